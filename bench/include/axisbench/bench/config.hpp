@@ -1,0 +1,103 @@
+#pragma once
+// The bench configuration: one TOML file whose every key has a default (the paper's Table 1
+// rig), a type and an allowed range. Any key can be overridden with `--set key=value`. Every bad
+// key or value is refused with a ConfigError that names the key and what is allowed.
+
+#include <array>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "axisbench/control/controller_factory.hpp"
+#include "axisbench/devices/imu_link.hpp"
+#include "axisbench/devices/mixer.hpp"
+#include "axisbench/emulator/imu_model.hpp"
+#include "axisbench/emulator/rig_model.hpp"
+
+namespace axisbench::bench {
+
+class ConfigError : public std::runtime_error {
+ public:
+  ConfigError(std::string key, const std::string& message)
+      : std::runtime_error(message), key_(std::move(key)) {}
+  /// The offending key ("" when the error is not about one key, e.g. a TOML syntax error).
+  const std::string& key() const { return key_; }
+
+ private:
+  std::string key_;
+};
+
+struct Config {
+  struct Control {
+    std::string controller = "adrc-emc";
+    double step_s = 0.020;
+    double actuator_pole = 13.8;  // beta = 0.276 at 20 ms
+    double inertia = 0.04;
+    double torque_limit_nm = 1.5;
+    std::array<double, 3> guidance_gamma{0.276, 0.276, 0.276};
+    std::array<double, 3> feedback_gamma{0.276, 0.276, 0.276};
+    std::array<double, 4> predictor_gamma{0.276, 0.300, 0.400, 0.500};
+    std::string known_torque = "none";  // "none" | "pendulum"
+    double pendulum_mgl_nm = 0.0;
+  } control;
+  control::CascadePidParams pid;    // .model unused: taken from [control]
+  control::LinearAdrcParams ladrc;  // .model unused: taken from [control]
+  struct Mixer {
+    std::string geometry = "plus";
+    double inter_axis_m = 0.5;
+    double base_thrust_n = 4.0;
+  } mixer;
+  struct Esc {
+    double max_thrust_n = 10.0;
+    double quadratic_fraction = 0.8;
+    int command_bits = 12;
+  } esc;
+  emulator::RigParams rig;   // .motors and .disturbances unused: from [mixer], [esc], faults
+  emulator::ImuParams imu;   // .mapping unused: from imu_axis
+  std::string imu_axis = "x";
+  struct Session {
+    double calibration_s = 2.0;
+    double spool_up_s = 1.0;
+    double spool_down_s = 1.0;
+    std::int64_t seed = 1;
+  } session;
+};
+
+/// Every key with its allowed values and default, one per line ("control.step_s  a number in
+/// [0.001, 0.1]  (default 0.02)"), for --help and docs.
+std::string config_reference();
+/// The dotted names of every key.
+std::vector<std::string> config_key_names();
+
+/// Reads a TOML file over the defaults. Throws ConfigError (unknown key, wrong type, out of
+/// range) naming the key and, for file errors, the file and line.
+void load_config_file(Config& config, const std::string& path);
+/// Same, from TOML text; `source_name` appears in messages.
+void load_config_text(Config& config, const std::string& text, const std::string& source_name);
+
+/// Applies one `key=value` override. The value is read as TOML (so 0.1, 3, [1, 2], "x");
+/// a bare word that is not TOML is taken as a string.
+void apply_override(Config& config, const std::string& assignment);
+
+/// Checks the relations between keys (inconsistent pairs) and designs the controller once to
+/// refuse bad gain sets. Throws ConfigError naming the key(s).
+void validate(const Config& config);
+
+/// Every key and its value, as a JSON object of sections.
+nlohmann::json config_to_json(const Config& config);
+/// Every key and its value, as a TOML document.
+std::string config_to_toml(const Config& config);
+
+// Typed parameter sets for the modules, derived from the config.
+control::AxisModelParams axis_model_params(const Config& config);
+control::ControllerParams controller_params(const Config& config);
+devices::MixerParams mixer_params(const Config& config);
+/// The emulated rig: [rig] plus the motors of [mixer] and [esc] (faults are applied later).
+emulator::RigParams rig_params(const Config& config);
+emulator::ImuParams imu_params(const Config& config);
+devices::ImuAxisMapping imu_mapping(const Config& config);
+
+}  // namespace axisbench::bench

@@ -1,0 +1,39 @@
+#pragma once
+// Target profiles: what the operator asks the axis to do, as a function of session time.
+//   hold:value=V                  constant V rad (value defaults to 0)
+//   step:amp=A,at=T               0 before T s, A rad after
+//   square:low=L,high=H,period=P  L for the first half of each period, H for the second
+//   sine:amp=A,freq=F             A sin(2 pi F t)
+//   chirp:amp=A,f0=F0,f1=F1[,dur=D]  linear sweep from F0 to F1 Hz over D s (default: the
+//                                   session's duration)
+// Times are seconds from the session's start (the CSV's t_s).
+
+#include <string>
+#include <string_view>
+
+namespace axisbench::bench {
+
+class Profile {
+ public:
+  enum class Kind { hold, step, square, sine, chirp };
+
+  /// Parses a spec; throws std::invalid_argument naming the spec and listing the accepted forms.
+  /// `session_duration_s` is the chirp's default sweep time.
+  static Profile parse(std::string_view spec, double session_duration_s);
+  static std::string_view forms();
+
+  /// Target angle at `t_s`, rad. Pure, cheap, allocation-free.
+  double at(double t_s) const;
+
+  Kind kind() const { return kind_; }
+  const std::string& spec() const { return spec_; }
+  /// The largest |target| the profile asks for.
+  double peak_abs() const;
+
+ private:
+  Kind kind_ = Kind::hold;
+  std::string spec_;
+  double a_ = 0.0, b_ = 0.0, c_ = 0.0, d_ = 0.0;  // meaning per kind, see parse()
+};
+
+}  // namespace axisbench::bench

@@ -1,0 +1,25 @@
+#pragma once
+// The session folder of DESIGN.md section 6: logs/<YYYYmmdd-HHMMSS>[-label]/ with session.csv
+// and session.json.
+
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace axisbench::bench {
+
+/// The software version recorded in every session.json (project version + git describe).
+std::string software_version();
+
+/// Creates the session folder: `out_dir` itself when given, else
+/// `logs_root`/<YYYYmmdd-HHMMSS>[-label]. Throws std::runtime_error when it cannot be created or
+/// is not writable.
+std::filesystem::path make_session_dir(const std::string& out_dir, const std::string& label,
+                                       const std::filesystem::path& logs_root = "logs");
+
+/// Writes `json` to `path` atomically (temporary file + rename), so a reader never sees half a
+/// file. Throws std::runtime_error on failure.
+void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json);
+
+}  // namespace axisbench::bench

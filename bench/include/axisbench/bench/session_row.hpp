@@ -1,0 +1,46 @@
+#pragma once
+// One row of session.csv per control step, and the session states that name it.
+
+#include <array>
+#include <cstdint>
+#include <string_view>
+
+#include "axisbench/devices/mixer.hpp"
+
+namespace axisbench::bench {
+
+enum class SessionState { idle, checks, calibrating, spool_up, closed_loop, spool_down, disarmed, aborted };
+
+/// The CSV/JSON name of a state ("closed_loop", ...).
+std::string_view state_name(SessionState state);
+
+struct SessionRow {
+  double t_s = 0.0;
+  std::uint64_t step = 0;
+  SessionState state = SessionState::idle;
+  double target_rad = 0.0;
+  double ref_angle_rad = 0.0;
+  double est_angle_rad = 0.0;
+  double meas_angle_rad = 0.0;
+  double gyro_rate_rad_s = 0.0;
+  double err_est_rad = 0.0;
+  double err_meas_rad = 0.0;
+  double u_ref_nm = 0.0;
+  double u_cmd_nm = 0.0;
+  bool u_sat = false;
+  double dist_est_nm = 0.0;
+  std::array<std::int16_t, devices::kMaxMotors> esc_cmd{};
+  double loop_late_us = 0.0;
+  // Present only where the plant is emulated in-process.
+  double true_angle_rad = 0.0;
+  double true_dist_nm = 0.0;
+};
+
+/// Where rows go (the CSV writer, the metrics, a test's vector).
+class RowSink {
+ public:
+  virtual ~RowSink() = default;
+  virtual void on_row(const SessionRow& row) = 0;
+};
+
+}  // namespace axisbench::bench

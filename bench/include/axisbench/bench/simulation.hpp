@@ -1,0 +1,52 @@
+#pragma once
+// `axisbench simulate`: the controller against the emulated rig in one process, as fast as the
+// CPU allows, on a virtual clock. The session runs as on the rig: a still phase calibrates the
+// gyro bias and the accelerometer level (rig held), the motors spool up to the base thrust, the
+// loop closes (bumpless, from the accelerometer angle) and runs to the duration, then the motors
+// spool down.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "axisbench/bench/config.hpp"
+#include "axisbench/bench/metrics.hpp"
+#include "axisbench/bench/profile.hpp"
+#include "axisbench/bench/session_row.hpp"
+#include "axisbench/emulator/fault_spec.hpp"
+
+namespace axisbench::bench {
+
+struct SimulationRequest {
+  Config config;               ///< validated by run_simulation
+  std::string profile_spec = "hold:value=0";
+  double duration_s = 10.0;    ///< session time at which the loop opens and spool-down starts
+  std::vector<std::string> faults;
+};
+
+struct SimulationSummary {
+  SessionMetrics metrics;
+  SessionState end_state = SessionState::disarmed;
+  std::uint64_t steps = 0;
+  double gyro_bias_estimate_rad_s = 0.0;
+  double gyro_bias_true_rad_s = 0.0;
+  double level_angle_rad = 0.0;      ///< accelerometer angle at engagement
+  std::uint64_t imu_samples = 0;
+  std::uint64_t imu_extrapolated_steps = 0;
+  std::uint64_t rejected_inputs = 0;
+  int motor_count = 0;
+  nlohmann::json controller;         ///< name, gains, eigenvalues
+};
+
+/// Runs the whole session, handing every row to `sink`. Throws ConfigError for a bad config and
+/// std::invalid_argument for a bad profile or fault spec, before any row is produced.
+SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink);
+
+/// The controller's design for session.json: name, gains and the loops' eigenvalues, computed
+/// numerically.
+nlohmann::json controller_design_json(const control::AxisController& controller);
+
+}  // namespace axisbench::bench

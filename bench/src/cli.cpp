@@ -1,0 +1,194 @@
+#include "axisbench/bench/cli.hpp"
+
+#include <chrono>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "axisbench/bench/config.hpp"
+#include "axisbench/bench/session_csv.hpp"
+#include "axisbench/bench/session_files.hpp"
+#include "axisbench/bench/simulation.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+/// Options every session command shares: config file, overrides, output folder.
+struct CommonOptions {
+  std::string config_file;
+  std::vector<std::string> overrides;
+  std::string out_dir;
+  std::string label;
+  bool quiet = false;
+};
+
+void add_common_options(CLI::App& app, CommonOptions& o) {
+  app.add_option("--config", o.config_file, "TOML config file (defaults: the paper's Table 1 rig)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--set", o.overrides, "Override a config key: --set control.step_s=0.01")
+      ->take_all();
+  app.add_option("--out", o.out_dir, "Session folder (default: logs/<YYYYmmdd-HHMMSS>[-label])");
+  app.add_option("--label", o.label, "Suffix of the session folder name");
+  app.add_flag("--quiet", o.quiet, "Print only errors and the session folder");
+}
+
+Config load_config(const CommonOptions& o) {
+  Config config;
+  if (!o.config_file.empty()) load_config_file(config, o.config_file);
+  for (const auto& assignment : o.overrides) apply_override(config, assignment);
+  validate(config);
+  return config;
+}
+
+void print_summary(std::ostream& out, const std::filesystem::path& dir, const SimulationSummary& s,
+                   double wall_s, double sim_s) {
+  const auto& m = s.metrics;
+  out << fmt::format("session   {}\n", dir.string());
+  out << fmt::format("controller {}   steps {}   closed-loop steps {}   end {}\n",
+                     s.controller.value("name", "?"), s.steps, m.closed_loop_steps,
+                     state_name(s.end_state));
+  out << fmt::format("gyro bias  estimated {:.6f} rad/s, true {:.6f} rad/s; level {:.5f} rad\n",
+                     s.gyro_bias_estimate_rad_s, s.gyro_bias_true_rad_s, s.level_angle_rad);
+  out << fmt::format("{:<22}{:>12}{:>12}\n", "closed loop", "max", "RMS");
+  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_est (rad)", m.err_est.max_abs, m.err_est.rms());
+  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_meas (rad)", m.err_meas.max_abs, m.err_meas.rms());
+  if (m.has_truth) {
+    out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_true (rad)", m.err_true.max_abs, m.err_true.rms());
+  }
+  out << fmt::format("{:<22}{:>12.4f}{:>12.4f}\n", "u_cmd (N m)", m.u_cmd.max_abs, m.u_cmd.rms());
+  out << fmt::format("{:<22}{:>12.4f}\n", "u_ref peak (N m)", m.u_ref.max_abs);
+  out << fmt::format("{:<22}{:>12.4f}\n", "saturated fraction", m.saturation_fraction());
+  out << fmt::format("real-time factor      {:.0f}x ({:.1f} s simulated in {:.3f} s)\n",
+                     wall_s > 0 ? sim_s / wall_s : 0.0, sim_s, wall_s);
+}
+
+int simulate_command(const CommonOptions& common, const std::string& profile, double duration,
+                     const std::vector<std::string>& faults, const std::string& controller,
+                     std::optional<std::int64_t> seed) {
+  SimulationRequest request;
+  request.config = load_config(common);
+  if (!controller.empty()) apply_override(request.config, "control.controller=" + controller);
+  if (seed) apply_override(request.config, fmt::format("session.seed={}", *seed));
+  request.profile_spec = profile;
+  request.duration_s = duration;
+  request.faults = faults;
+  // Refuse bad specs before creating any folder.
+  Profile::parse(profile, duration);
+  for (const auto& f : faults) emulator::parse_fault(f);
+  validate(request.config);
+
+  const auto dir = make_session_dir(common.out_dir, common.label);
+  const auto started = std::chrono::steady_clock::now();
+  SimulationSummary summary;
+  std::uint64_t rows = 0;
+  {
+    const devices::Mixer mixer(mixer_params(request.config));
+    SessionCsvWriter csv((dir / "session.csv").string(), mixer.motor_count(), true);
+    summary = run_simulation(request, csv);
+    if (!csv.flush()) throw std::runtime_error("writing session.csv failed");
+    rows = csv.rows_written();
+  }
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  const double sim_s = static_cast<double>(summary.steps) * request.config.control.step_s;
+
+  nlohmann::json j;
+  j["kind"] = "simulate";
+  j["software_version"] = software_version();
+  j["profile"] = profile;
+  j["duration_s"] = duration;
+  j["faults"] = faults;
+  j["seed"] = request.config.session.seed;
+  j["config"] = config_to_json(request.config);
+  j["controller"] = summary.controller;
+  j["metrics"] = summary.metrics.to_json();
+  j["calibration"] = {{"gyro_bias_estimate_rad_s", summary.gyro_bias_estimate_rad_s},
+                      {"gyro_bias_true_rad_s", summary.gyro_bias_true_rad_s},
+                      {"level_angle_rad", summary.level_angle_rad}};
+  j["counters"] = {{"steps", summary.steps},
+                   {"rows_written", rows},
+                   {"imu_samples", summary.imu_samples},
+                   {"imu_extrapolated_steps", summary.imu_extrapolated_steps},
+                   {"controller_rejected_inputs", summary.rejected_inputs}};
+  j["end_state"] = std::string(state_name(summary.end_state));
+  j["abort_reason"] = nullptr;
+  j["real_time_factor"] = wall_s > 0 ? sim_s / wall_s : 0.0;
+  write_json_atomically(dir / "session.json", j);
+
+  if (common.quiet) {
+    std::cout << dir.string() << '\n';
+  } else {
+    print_summary(std::cout, dir, summary, wall_s, sim_s);
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+int run_cli(int argc, char** argv) {
+  CLI::App app{"axisbench: mono-axial attitude test-bench (ADRC-EMC)"};
+  app.require_subcommand(1);
+  app.footer(fmt::format("Exit status: {} completed, {} internal error, {} bad command line or "
+                         "config, {} session aborted, {} pre-arm check refused.",
+                         kExitOk, kExitInternal, kExitConfig, kExitAborted, kExitPreArm));
+
+  CommonOptions common;
+  std::string profile = "square:low=0,high=0.1,period=4";
+  double duration = 20.0;
+  std::vector<std::string> faults;
+  std::string controller;
+  std::optional<std::int64_t> seed;
+  auto* simulate = app.add_subcommand(
+      "simulate", "Run the controller against the emulated rig, as fast as the CPU allows");
+  add_common_options(*simulate, common);
+  simulate->add_option("--profile", profile, std::string("Target profile:\n") + std::string(Profile::forms()))
+      ->capture_default_str();
+  simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
+      ->check(CLI::Range(0.5, 86400.0))
+      ->capture_default_str();
+  simulate->add_option("--fault", faults, std::string("Fault or disturbance (repeatable):\n") +
+                                              std::string(emulator::fault_spec_forms()));
+  simulate->add_option("--controller", controller, "adrc-emc | pid | ladrc (control.controller)");
+  simulate->add_option("--seed", seed, "Random seed (session.seed)");
+
+  auto* config_cmd = app.add_subcommand("config", "Print every config key with its allowed range "
+                                                  "and default, or the effective config as TOML");
+  CommonOptions config_common;
+  bool list_keys = false;
+  config_cmd->add_option("--config", config_common.config_file, "TOML config file")->check(CLI::ExistingFile);
+  config_cmd->add_option("--set", config_common.overrides, "Override a config key")->take_all();
+  config_cmd->add_flag("--keys", list_keys, "List keys, allowed values and defaults");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    const int code = app.exit(error);
+    return code == 0 ? kExitOk : kExitConfig;
+  }
+  try {
+    if (simulate->parsed()) {
+      return simulate_command(common, profile, duration, faults, controller, seed);
+    }
+    if (config_cmd->parsed()) {
+      if (list_keys) {
+        std::cout << config_reference();
+      } else {
+        std::cout << config_to_toml(load_config(config_common));
+      }
+      return kExitOk;
+    }
+  } catch (const ConfigError& error) {
+    std::cerr << "config error: " << error.what() << '\n';
+    return kExitConfig;
+  } catch (const std::invalid_argument& error) {
+    std::cerr << "error: " << error.what() << '\n';
+    return kExitConfig;
+  } catch (const std::exception& error) {
+    std::cerr << "error: " << error.what() << '\n';
+    return kExitInternal;
+  }
+  return kExitInternal;
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,447 @@
+#include "axisbench/bench/config.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <toml++/toml.h>
+
+namespace axisbench::bench {
+namespace {
+
+struct ConfigKey {
+  std::string name;
+  std::string allowed;
+  std::function<void(const toml::node&)> assign;  // throws ConfigError
+  std::function<nlohmann::json()> value;
+  std::function<std::string()> toml_value;
+};
+
+std::string describe_node(const toml::node& node) {
+  std::ostringstream out;
+  switch (node.type()) {
+    case toml::node_type::string: out << "string \"" << *node.value<std::string>() << '"'; break;
+    case toml::node_type::table: out << "a table"; break;
+    case toml::node_type::array: out << "an array"; break;
+    case toml::node_type::boolean: out << "boolean " << (*node.value<bool>() ? "true" : "false"); break;
+    default: node.visit([&out](const auto& value) { out << value; }); break;
+  }
+  return out.str();
+}
+
+std::string range_text(double lo, double hi) { return fmt::format("[{:g}, {:g}]", lo, hi); }
+
+std::optional<double> as_number(const toml::node& node) {
+  if (node.is_floating_point() || node.is_integer()) return node.value<double>();
+  return std::nullopt;
+}
+
+ConfigKey real_key(std::string name, double& target, double lo, double hi) {
+  ConfigKey key;
+  key.allowed = "a number in " + range_text(lo, hi);
+  key.assign = [&target, lo, hi, name, allowed = key.allowed](const toml::node& node) {
+    const auto number = as_number(node);
+    if (!number) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    if (!(std::isfinite(*number) && *number >= lo && *number <= hi)) {
+      throw ConfigError(name, fmt::format("config key '{}' = {:g} is out of range {}", name,
+                                          *number, range_text(lo, hi)));
+    }
+    target = *number;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("{}", target); };
+  key.name = std::move(name);
+  return key;
+}
+
+template <typename Int>
+ConfigKey integer_key(std::string name, Int& target, std::int64_t lo, std::int64_t hi) {
+  ConfigKey key;
+  key.allowed = fmt::format("an integer in [{}, {}]", lo, hi);
+  key.assign = [&target, lo, hi, name, allowed = key.allowed](const toml::node& node) {
+    if (!node.is_integer()) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    const std::int64_t v = *node.value<std::int64_t>();
+    if (v < lo || v > hi) {
+      throw ConfigError(name, fmt::format("config key '{}' = {} is out of range [{}, {}]", name,
+                                          v, lo, hi));
+    }
+    target = static_cast<Int>(v);
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("{}", target); };
+  key.name = std::move(name);
+  return key;
+}
+
+ConfigKey choice_key(std::string name, std::string& target, std::vector<std::string> choices) {
+  ConfigKey key;
+  std::string list;
+  for (const auto& c : choices) list += (list.empty() ? "" : ", ") + c;
+  key.allowed = "one of: " + list;
+  key.assign = [&target, choices, name, allowed = key.allowed](const toml::node& node) {
+    const auto text = node.value<std::string>();
+    if (!node.is_string() || !text) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    if (std::find(choices.begin(), choices.end(), *text) == choices.end()) {
+      throw ConfigError(name,
+                        fmt::format("config key '{}' = '{}' is not {}", name, *text, allowed));
+    }
+    target = *text;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("\"{}\"", target); };
+  key.name = std::move(name);
+  return key;
+}
+
+template <std::size_t N>
+ConfigKey real_array_key(std::string name, std::array<double, N>& target, double lo, double hi,
+                         bool open_interval) {
+  ConfigKey key;
+  const std::string interval =
+      open_interval ? fmt::format("({:g}, {:g})", lo, hi) : range_text(lo, hi);
+  key.allowed = fmt::format("an array of {} numbers in {}", N, interval);
+  key.assign = [&target, lo, hi, open_interval, name, allowed = key.allowed](const toml::node& node) {
+    const toml::array* array = node.as_array();
+    if (array == nullptr || array->size() != N) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    std::array<double, N> values{};
+    for (std::size_t i = 0; i < N; ++i) {
+      const auto number = as_number(*array->get(i));
+      const bool inside = number && std::isfinite(*number) &&
+                          (open_interval ? (*number > lo && *number < hi)
+                                         : (*number >= lo && *number <= hi));
+      if (!inside) {
+        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}",
+                                            name, i, describe_node(*array->get(i)), allowed));
+      }
+      values[i] = *number;
+    }
+    target = values;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("[{}]", fmt::join(target, ", ")); };
+  key.name = std::move(name);
+  return key;
+}
+
+std::vector<ConfigKey> config_keys(Config& c) {
+  std::vector<ConfigKey> k;
+  // [control]: the controller's internal model and gains.
+  k.push_back(choice_key("control.controller", c.control.controller, {"adrc-emc", "pid", "ladrc"}));
+  k.push_back(real_key("control.step_s", c.control.step_s, 0.001, 0.1));
+  k.push_back(real_key("control.actuator_pole", c.control.actuator_pole, 0.5, 500.0));
+  k.push_back(real_key("control.inertia", c.control.inertia, 1e-3, 10.0));
+  k.push_back(real_key("control.torque_limit_nm", c.control.torque_limit_nm, 0.01, 20.0));
+  k.push_back(real_array_key("control.guidance_gamma", c.control.guidance_gamma, 0.0, 2.0, true));
+  k.push_back(real_array_key("control.feedback_gamma", c.control.feedback_gamma, 0.0, 2.0, true));
+  k.push_back(real_array_key("control.predictor_gamma", c.control.predictor_gamma, 0.0, 2.0, true));
+  k.push_back(choice_key("control.known_torque", c.control.known_torque, {"none", "pendulum"}));
+  k.push_back(real_key("control.pendulum_mgl_nm", c.control.pendulum_mgl_nm, -50.0, 50.0));
+  // [pid]: the PX4-style cascade baseline.
+  k.push_back(real_key("pid.angle_p", c.pid.angle_p, 0.0, 100.0));
+  k.push_back(real_key("pid.rate_p", c.pid.rate_p, 0.0, 20.0));
+  k.push_back(real_key("pid.rate_i", c.pid.rate_i, 0.0, 100.0));
+  k.push_back(real_key("pid.rate_d", c.pid.rate_d, 0.0, 2.0));
+  k.push_back(real_key("pid.integrator_limit_nm", c.pid.integrator_limit_nm, 0.0, 20.0));
+  k.push_back(real_key("pid.d_cutoff_hz", c.pid.d_cutoff_hz, 0.1, 500.0));
+  // [ladrc]: the linear ADRC baseline.
+  k.push_back(real_key("ladrc.controller_bandwidth", c.ladrc.controller_bandwidth, 0.1, 200.0));
+  k.push_back(real_key("ladrc.observer_bandwidth", c.ladrc.observer_bandwidth, 0.1, 2000.0));
+  // [mixer] and [esc]: torque to motor commands (shared by the bench and the emulated ESCs).
+  k.push_back(choice_key("mixer.geometry", c.mixer.geometry, {"plus", "x"}));
+  k.push_back(real_key("mixer.inter_axis_m", c.mixer.inter_axis_m, 0.05, 5.0));
+  k.push_back(real_key("mixer.base_thrust_n", c.mixer.base_thrust_n, 0.0, 200.0));
+  k.push_back(real_key("esc.max_thrust_n", c.esc.max_thrust_n, 0.1, 200.0));
+  k.push_back(real_key("esc.quadratic_fraction", c.esc.quadratic_fraction, 0.0, 1.0));
+  k.push_back(integer_key("esc.command_bits", c.esc.command_bits, 4, 13));
+  // [rig]: the emulated rig's physics (the truth the controller's model is compared with).
+  k.push_back(real_key("rig.inertia", c.rig.inertia, 1e-3, 10.0));
+  k.push_back(real_key("rig.actuator_pole", c.rig.actuator_pole, 0.5, 500.0));
+  k.push_back(real_key("rig.mass_kg", c.rig.mass_kg, 0.01, 100.0));
+  k.push_back(real_key("rig.cog_offset_m", c.rig.cog_offset_m, -0.5, 0.5));
+  k.push_back(real_key("rig.viscous_friction", c.rig.viscous_friction, 0.0, 10.0));
+  k.push_back(real_key("rig.coulomb_friction_nm", c.rig.coulomb_friction_nm, 0.0, 10.0));
+  k.push_back(real_key("rig.imbalance_nm", c.rig.imbalance_nm, -20.0, 20.0));
+  k.push_back(real_key("rig.stop_angle_rad", c.rig.stop_angle_rad, 0.05, 3.1));
+  k.push_back(real_key("rig.plant_step_s", c.rig.plant_step_s, 1e-5, 0.01));
+  k.push_back(real_key("rig.initial_angle_rad", c.rig.initial_angle_rad, -3.1, 3.1));
+  // [imu]
+  k.push_back(real_key("imu.rate_hz", c.imu.rate_hz, 10.0, 4000.0));
+  k.push_back(choice_key("imu.axis", c.imu_axis, {"x", "-x", "y", "-y"}));
+  k.push_back(real_key("imu.gyro_noise_density", c.imu.gyro_noise_density, 0.0, 0.1));
+  k.push_back(real_key("imu.gyro_bias_rad_s", c.imu.gyro_bias_rad_s, -1.0, 1.0));
+  k.push_back(real_key("imu.gyro_bias_walk", c.imu.gyro_bias_walk, 0.0, 0.01));
+  k.push_back(real_key("imu.accel_noise_density", c.imu.accel_noise_density, 0.0, 1.0));
+  k.push_back(real_key("imu.lever_arm_m", c.imu.lever_arm_m, -1.0, 1.0));
+  k.push_back(real_key("imu.vibration_mps2", c.imu.vibration_mps2, 0.0, 50.0));
+  k.push_back(real_key("imu.vibration_hz", c.imu.vibration_hz, 0.0, 2000.0));
+  // [session]
+  k.push_back(real_key("session.calibration_s", c.session.calibration_s, 0.2, 60.0));
+  k.push_back(real_key("session.spool_up_s", c.session.spool_up_s, 0.0, 30.0));
+  k.push_back(real_key("session.spool_down_s", c.session.spool_down_s, 0.0, 30.0));
+  k.push_back(integer_key("session.seed", c.session.seed, 0, std::int64_t{1} << 53));
+  return k;
+}
+
+std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& section) {
+  std::string list;
+  for (const auto& key : keys) {
+    if (key.name.rfind(section + ".", 0) == 0) list += (list.empty() ? "" : ", ") + key.name;
+  }
+  return list;
+}
+
+[[noreturn]] void unknown_key(const std::vector<ConfigKey>& keys, const std::string& name) {
+  const auto dot = name.find('.');
+  const std::string section = dot == std::string::npos ? name : name.substr(0, dot);
+  const std::string known = section_keys(keys, section);
+  if (known.empty()) {
+    std::string sections;
+    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "session"}) {
+      sections += (sections.empty() ? "" : ", ") + std::string(s);
+    }
+    throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",
+                                        name, section, sections));
+  }
+  throw ConfigError(name, fmt::format("unknown config key '{}'; keys in [{}]: {}", name, section,
+                                      known));
+}
+
+ConfigKey& find_key(std::vector<ConfigKey>& keys, const std::string& name) {
+  for (auto& key : keys) {
+    if (key.name == name) return key;
+  }
+  unknown_key(keys, name);
+}
+
+void assign_table(std::vector<ConfigKey>& keys, const toml::table& table, const std::string& prefix,
+                  const std::string& source_name) {
+  for (const auto& [raw_key, node] : table) {
+    const std::string name = prefix.empty() ? std::string(raw_key.str())
+                                            : prefix + "." + std::string(raw_key.str());
+    try {
+      if (const toml::table* sub = node.as_table(); sub != nullptr && prefix.empty()) {
+        assign_table(keys, *sub, name, source_name);
+        continue;
+      }
+      find_key(keys, name).assign(node);
+    } catch (const ConfigError& error) {
+      if (error.key() != name) throw;  // already located in a nested table
+      const auto& where = node.source().begin;
+      throw ConfigError(error.key(), fmt::format("{}:{}: {}", source_name, where.line, error.what()));
+    }
+  }
+}
+
+}  // namespace
+
+void load_config_text(Config& config, const std::string& text, const std::string& source_name) {
+  toml::table table;
+  try {
+    table = toml::parse(text, source_name);
+  } catch (const toml::parse_error& error) {
+    throw ConfigError("", fmt::format("{}:{}:{}: TOML syntax error: {}", source_name,
+                                      error.source().begin.line, error.source().begin.column,
+                                      error.description()));
+  }
+  Config candidate = config;  // all or nothing: a bad file leaves `config` untouched
+  auto keys = config_keys(candidate);
+  assign_table(keys, table, "", source_name);
+  config = candidate;
+}
+
+void load_config_file(Config& config, const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError("", fmt::format("cannot read config file '{}'", path));
+  std::stringstream text;
+  text << in.rdbuf();
+  load_config_text(config, text.str(), path);
+}
+
+void apply_override(Config& config, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    throw ConfigError("", fmt::format("--set '{}': expected key=value, e.g. control.step_s=0.01",
+                                      assignment));
+  }
+  std::string name = assignment.substr(0, eq);
+  name.erase(name.find_last_not_of(" \t") + 1);
+  const std::string value = assignment.substr(eq + 1);
+  auto keys = config_keys(config);
+  ConfigKey& key = find_key(keys, name);
+  toml::table parsed;
+  try {
+    parsed = toml::parse("v = " + value);
+  } catch (const toml::parse_error&) {
+    // A bare word (controller=pid) is meant as a string.
+    parsed = toml::table{{"v", value}};
+  }
+  key.assign(*parsed.get("v"));
+}
+
+void validate(const Config& c) {
+  auto ratio_is_whole = [](double a, double b) {
+    const double r = a / b;
+    return std::abs(r - std::round(r)) < 1e-6 && std::round(r) >= 1.0;
+  };
+  if (!ratio_is_whole(c.control.step_s, c.rig.plant_step_s)) {
+    throw ConfigError("control.step_s",
+                      fmt::format("inconsistent pair: control.step_s ({:g}) must be a whole "
+                                  "multiple of rig.plant_step_s ({:g})",
+                                  c.control.step_s, c.rig.plant_step_s));
+  }
+  if (!ratio_is_whole(1.0 / c.imu.rate_hz, c.rig.plant_step_s)) {
+    throw ConfigError("imu.rate_hz",
+                      fmt::format("inconsistent pair: the IMU period 1/imu.rate_hz ({:g} s) must be "
+                                  "a whole multiple of rig.plant_step_s ({:g})",
+                                  1.0 / c.imu.rate_hz, c.rig.plant_step_s));
+  }
+  const double beta = c.control.actuator_pole * c.control.step_s;
+  if (!(beta < 1.0)) {
+    throw ConfigError("control.actuator_pole",
+                      fmt::format("inconsistent pair: beta = control.actuator_pole x "
+                                  "control.step_s = {:g} must be below 1",
+                                  beta));
+  }
+  if (c.mixer.base_thrust_n > c.esc.max_thrust_n) {
+    throw ConfigError("mixer.base_thrust_n",
+                      fmt::format("inconsistent pair: mixer.base_thrust_n ({:g}) exceeds "
+                                  "esc.max_thrust_n ({:g})",
+                                  c.mixer.base_thrust_n, c.esc.max_thrust_n));
+  }
+  // The differential thrust around the base must be able to give the torque limit.
+  const devices::Mixer mixer(mixer_params(c));
+  const double headroom = std::min(c.mixer.base_thrust_n, c.esc.max_thrust_n - c.mixer.base_thrust_n);
+  double authority = 0.0;
+  for (int m = 0; m < mixer.motor_count(); ++m) authority += std::abs(mixer.moment_arm_m(m)) * headroom;
+  if (c.control.torque_limit_nm > authority + 1e-9) {
+    throw ConfigError("control.torque_limit_nm",
+                      fmt::format("inconsistent pair: control.torque_limit_nm ({:g}) exceeds the "
+                                  "{:g} N m the motors can give around mixer.base_thrust_n ({:g}) "
+                                  "with esc.max_thrust_n ({:g})",
+                                  c.control.torque_limit_nm, authority, c.mixer.base_thrust_n,
+                                  c.esc.max_thrust_n));
+  }
+  if (c.control.known_torque == "pendulum" && c.control.pendulum_mgl_nm == 0.0) {
+    throw ConfigError("control.pendulum_mgl_nm",
+                      "inconsistent pair: control.known_torque = 'pendulum' needs a non-zero "
+                      "control.pendulum_mgl_nm");
+  }
+  try {
+    control::make_controller(c.control.controller, controller_params(c));
+  } catch (const std::invalid_argument& error) {
+    const std::string what = error.what();
+    std::string key = "control.controller";
+    for (const char* loop : {"guidance", "feedback", "predictor"}) {
+      if (what.rfind(loop, 0) == 0) key = std::string("control.") + loop + "_gamma";
+    }
+    throw ConfigError(key, key + ": " + what);
+  }
+}
+
+nlohmann::json config_to_json(const Config& config) {
+  Config copy = config;
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& key : config_keys(copy)) {
+    const auto dot = key.name.find('.');
+    out[key.name.substr(0, dot)][key.name.substr(dot + 1)] = key.value();
+  }
+  return out;
+}
+
+std::string config_to_toml(const Config& config) {
+  Config copy = config;
+  std::string out;
+  std::string section;
+  for (const auto& key : config_keys(copy)) {
+    const auto dot = key.name.find('.');
+    if (key.name.substr(0, dot) != section) {
+      section = key.name.substr(0, dot);
+      out += fmt::format("{}[{}]\n", out.empty() ? "" : "\n", section);
+    }
+    out += fmt::format("{} = {}\n", key.name.substr(dot + 1), key.toml_value());
+  }
+  return out;
+}
+
+std::string config_reference() {
+  Config defaults;
+  std::string out;
+  for (const auto& key : config_keys(defaults)) {
+    out += fmt::format("  {:<28} {}  (default {})\n", key.name, key.allowed, key.toml_value());
+  }
+  return out;
+}
+
+std::vector<std::string> config_key_names() {
+  Config defaults;
+  std::vector<std::string> names;
+  for (const auto& key : config_keys(defaults)) names.push_back(key.name);
+  return names;
+}
+
+control::AxisModelParams axis_model_params(const Config& c) {
+  return {c.control.step_s, c.control.actuator_pole, c.control.inertia, c.control.torque_limit_nm};
+}
+
+control::ControllerParams controller_params(const Config& c) {
+  control::ControllerParams p;
+  const auto model = axis_model_params(c);
+  p.adrc_emc.model = model;
+  p.adrc_emc.guidance_gammas = c.control.guidance_gamma;
+  p.adrc_emc.feedback_gammas = c.control.feedback_gamma;
+  p.adrc_emc.predictor_gammas = c.control.predictor_gamma;
+  p.adrc_emc.use_known_torque = c.control.known_torque == "pendulum";
+  p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
+  p.pid = c.pid;
+  p.pid.model = model;
+  p.ladrc = c.ladrc;
+  p.ladrc.model = model;
+  return p;
+}
+
+devices::MixerParams mixer_params(const Config& c) {
+  devices::MixerParams p;
+  p.geometry = devices::parse_geometry(c.mixer.geometry);
+  p.inter_axis_m = c.mixer.inter_axis_m;
+  p.base_thrust_n = c.mixer.base_thrust_n;
+  p.curve = devices::ThrustCurve{c.esc.max_thrust_n, c.esc.quadratic_fraction};
+  p.command_bits = c.esc.command_bits;
+  return p;
+}
+
+emulator::RigParams rig_params(const Config& c) {
+  emulator::RigParams p = c.rig;
+  p.motors = mixer_params(c);
+  p.disturbances.clear();
+  return p;
+}
+
+devices::ImuAxisMapping imu_mapping(const Config& c) {
+  return devices::ImuAxisMapping::parse(c.imu_axis);
+}
+
+emulator::ImuParams imu_params(const Config& c) {
+  emulator::ImuParams p = c.imu;
+  p.mapping = imu_mapping(c);
+  return p;
+}
+
+}  // namespace axisbench::bench

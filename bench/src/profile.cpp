@@ -1,0 +1,129 @@
+#include "axisbench/bench/profile.hpp"
+
+#include <charconv>
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <numbers>
+#include <optional>
+#include <stdexcept>
+#include <vector>
+
+namespace axisbench::bench {
+namespace {
+
+[[noreturn]] void refuse(std::string_view spec, const std::string& why) {
+  throw std::invalid_argument("profile '" + std::string(spec) + "': " + why +
+                              "; accepted forms:\n" + std::string(Profile::forms()));
+}
+
+}  // namespace
+
+std::string_view Profile::forms() {
+  return "  hold:value=V                     constant V rad\n"
+         "  step:amp=A,at=T                  A rad from T s on\n"
+         "  square:low=L,high=H,period=P     L then H, each for half of P s\n"
+         "  sine:amp=A,freq=F                A sin(2 pi F t)\n"
+         "  chirp:amp=A,f0=F0,f1=F1[,dur=D]  sweep F0 -> F1 Hz over D s";
+}
+
+Profile Profile::parse(std::string_view spec, double session_duration_s) {
+  const auto colon = spec.find(':');
+  const std::string name(spec.substr(0, colon));
+  std::map<std::string, double> args;
+  if (colon != std::string_view::npos) {
+    std::string_view rest = spec.substr(colon + 1);
+    while (!rest.empty()) {
+      const auto comma = rest.find(',');
+      const std::string_view item = rest.substr(0, comma);
+      const auto eq = item.find('=');
+      if (eq == std::string_view::npos) refuse(spec, "'" + std::string(item) + "' is not key=value");
+      double value = 0.0;
+      const std::string_view text = item.substr(eq + 1);
+      auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+      if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(value)) {
+        refuse(spec, "'" + std::string(text) + "' is not a number");
+      }
+      args[std::string(item.substr(0, eq))] = value;
+      rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
+    }
+  }
+  auto take = [&](const char* key, std::optional<double> fallback = std::nullopt) {
+    auto it = args.find(key);
+    if (it == args.end()) {
+      if (!fallback) refuse(spec, std::string("missing '") + key + "='");
+      return *fallback;
+    }
+    const double v = it->second;
+    args.erase(it);
+    return v;
+  };
+  Profile p;
+  p.spec_ = std::string(spec);
+  if (name == "hold") {
+    p.kind_ = Kind::hold;
+    p.a_ = take("value", 0.0);
+  } else if (name == "step") {
+    p.kind_ = Kind::step;
+    p.a_ = take("amp");
+    p.b_ = take("at");
+  } else if (name == "square") {
+    p.kind_ = Kind::square;
+    p.a_ = take("low");
+    p.b_ = take("high");
+    p.c_ = take("period");
+    if (p.c_ <= 0.0) refuse(spec, "period must be > 0");
+  } else if (name == "sine") {
+    p.kind_ = Kind::sine;
+    p.a_ = take("amp");
+    p.b_ = take("freq");
+    if (p.b_ < 0.0) refuse(spec, "freq must be >= 0");
+  } else if (name == "chirp") {
+    p.kind_ = Kind::chirp;
+    p.a_ = take("amp");
+    p.b_ = take("f0");
+    p.c_ = take("f1");
+    p.d_ = take("dur", session_duration_s);
+    if (p.b_ < 0.0 || p.c_ < 0.0) refuse(spec, "f0 and f1 must be >= 0");
+    if (p.d_ <= 0.0) refuse(spec, "dur must be > 0");
+  } else {
+    refuse(spec, "unknown profile '" + name + "'");
+  }
+  if (!args.empty()) refuse(spec, "unexpected '" + args.begin()->first + "='");
+  return p;
+}
+
+double Profile::at(double t) const {
+  switch (kind_) {
+    case Kind::hold:
+      return a_;
+    case Kind::step:
+      return t >= b_ ? a_ : 0.0;
+    case Kind::square: {
+      const double phase = std::fmod(t, c_);
+      return phase < 0.5 * c_ ? a_ : b_;
+    }
+    case Kind::sine:
+      return a_ * std::sin(2.0 * std::numbers::pi * b_ * t);
+    case Kind::chirp: {
+      const double tt = std::min(t, d_);
+      return a_ * std::sin(2.0 * std::numbers::pi * (b_ * tt + 0.5 * (c_ - b_) * tt * tt / d_));
+    }
+  }
+  return 0.0;
+}
+
+double Profile::peak_abs() const {
+  switch (kind_) {
+    case Kind::hold:
+    case Kind::step:
+    case Kind::sine:
+    case Kind::chirp:
+      return std::abs(a_);
+    case Kind::square:
+      return std::max(std::abs(a_), std::abs(b_));
+  }
+  return 0.0;
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,55 @@
+#include "axisbench/bench/session_files.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <ctime>
+#include <fstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#ifndef AXISBENCH_VERSION
+#define AXISBENCH_VERSION "unknown"
+#endif
+
+namespace axisbench::bench {
+
+std::string software_version() { return AXISBENCH_VERSION; }
+
+std::filesystem::path make_session_dir(const std::string& out_dir, const std::string& label,
+                                       const std::filesystem::path& logs_root) {
+  std::filesystem::path dir;
+  if (!out_dir.empty()) {
+    dir = out_dir;
+  } else {
+    const std::time_t now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+    std::tm local{};
+    localtime_r(&now, &local);
+    char stamp[32];
+    std::strftime(stamp, sizeof stamp, "%Y%m%d-%H%M%S", &local);
+    dir = logs_root / (label.empty() ? std::string(stamp) : std::string(stamp) + "-" + label);
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) throw std::runtime_error(fmt::format("cannot create session folder {}: {}", dir.string(), ec.message()));
+  if (::access(dir.c_str(), W_OK) != 0) {
+    throw std::runtime_error(fmt::format("session folder {} is not writable", dir.string()));
+  }
+  return dir;
+}
+
+void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json) {
+  const std::filesystem::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << json.dump(2) << '\n';
+    out.flush();
+    if (!out) throw std::runtime_error("cannot write " + tmp.string());
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) throw std::runtime_error(fmt::format("cannot rename {} to {}: {}", tmp.string(), path.string(), ec.message()));
+}
+
+}  // namespace axisbench::bench

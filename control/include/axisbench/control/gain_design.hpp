@@ -1,0 +1,57 @@
+#pragma once
+// Gain design of the ADRC-EMC unit from complementary eigenvalues gamma = 1 - lambda (paper
+// Table 1), by pole placement in closed form. With w = z - 1 the characteristic polynomials are:
+//   predictor (eq. 14, states x2 x3 xd1 xd2):
+//     w^4 + (beta + l1) w^3 + (beta (l0 + l1) + l2) w^2 + (beta l2 + l3) w + beta l3
+//   tracking loops (feedback K on eq. 15's error, guidance K_g of eq. 16): Phi(k) - I is a
+//   companion matrix, so  w^3 + beta (1 + k3) w^2 + beta k2 w + beta k1.
+// Matching them with prod(w + gamma_k) gives the gains below; tests check every design by
+// computing the eigenvalues numerically.
+
+#include <array>
+#include <complex>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace axisbench::control {
+
+struct PredictorGains {
+  double l0 = 0.0, l1 = 0.0, l2 = 0.0, l3 = 0.0;
+};
+
+/// Gains of a third-order tracking loop: the feedback K of eq. 15 or the guidance K_g of eq. 16.
+struct TrackingGains {
+  double k1 = 0.0, k2 = 0.0, k3 = 0.0;
+};
+
+using PredictorGammas = std::array<double, 4>;
+using TrackingGammas = std::array<double, 3>;
+
+/// Throws std::invalid_argument unless every gamma is finite and 0 < gamma < 2 (so that the
+/// eigenvalue 1 - gamma lies strictly inside the unit circle). The message names `loop`, the
+/// index and the value, e.g. "feedback: gamma[1] = 2.1 gives eigenvalue -1.1, ...".
+void check_complementary_eigenvalues(std::string_view loop, const double* gammas, int count);
+
+/// Predictor gains placing the eigenvalues of eq. 14's loop at 1 - gamma. Throws as above, or if
+/// beta is not in (0, 1).
+PredictorGains design_predictor(double beta, const PredictorGammas& gammas);
+
+/// Tracking-loop gains placing the eigenvalues of Phi(k) at 1 - gamma. `loop` names the loop in
+/// errors ("feedback" or "guidance").
+TrackingGains design_tracking(std::string_view loop, double beta, const TrackingGammas& gammas);
+
+/// The 4x4 closed-loop matrix of the predictor's corrected states (x2, x3, xd1, xd2), eq. 14.
+Eigen::Matrix4d predictor_loop_matrix(double beta, const PredictorGains& gains);
+
+/// Phi(k) of eq. 16 (also the closed-loop matrix of the tracking error under eq. 15).
+Eigen::Matrix3d tracking_loop_matrix(double beta, const TrackingGains& gains);
+
+/// Eigenvalues of a square matrix, sorted by real part then imaginary part.
+std::vector<std::complex<double>> eigenvalues(const Eigen::MatrixXd& matrix);
+
+/// Largest eigenvalue magnitude (spectral radius).
+double spectral_radius(const Eigen::MatrixXd& matrix);
+
+}  // namespace axisbench::control

@@ -1,0 +1,84 @@
+#include "axisbench/control/adrc_emc_controller.hpp"
+
+namespace axisbench::control {
+
+AdrcEmcController::AdrcEmcController(const AdrcEmcParams& params)
+    : params_(params),
+      model_(params.model),
+      predictor_(model_.beta(), design_predictor(model_.beta(), params.predictor_gammas)),
+      guidance_(model_.beta(), design_tracking("guidance", model_.beta(), params.guidance_gammas)),
+      feedback_(design_tracking("feedback", model_.beta(), params.feedback_gammas)) {
+  reset(0.0);
+}
+
+void AdrcEmcController::reset(double initial_angle_rad) {
+  state_ = PredictorState{};
+  state_.x1 = initial_angle_rad;
+  reference_ = ReferenceState{};
+  reference_.x1 = initial_angle_rad;
+  detail_ = AdrcEmcStatus{};
+  detail_.predictor = state_;
+  detail_.reference = reference_;
+  status_ = AxisStatus{};
+  status_.target_rad = initial_angle_rad;
+  status_.ref_angle_rad = initial_angle_rad;
+  status_.est_angle_rad = initial_angle_rad;
+  last_h_bar_ = 0.0;
+  have_previous_step_ = false;
+}
+
+double AdrcEmcController::known_term(double angle_rad) const {
+  if (!params_.use_known_torque) return 0.0;
+  return model_.torque_to_scaled(params_.known_torque.at(angle_rad));
+}
+
+double AdrcEmcController::step(const AxisStepInput& input) {
+  bool have_measurement = false;
+  const AxisStepInput in =
+      sanitize_input(input, status_.target_rad, status_.u_cmd_nm, status_, have_measurement);
+  const double beta = model_.beta();
+
+  // Bring the predictor from the last step to this one with that step's data. On the first step
+  // after reset() there is no last step: the state set by reset() is the current one.
+  if (have_previous_step_) {
+    const double u_applied = model_.torque_to_scaled(in.applied_torque_nm);
+    if (have_measurement) {
+      detail_.model_error =
+          predictor_.update(state_, in.angle_increment_rad, u_applied, last_h_bar_);
+    } else {
+      predictor_.predict(state_, u_applied, last_h_bar_);
+      detail_.model_error = 0.0;
+    }
+  }
+  have_previous_step_ = true;
+
+  const double h_bar = known_term(state_.x1);
+  const double u_ref = guidance_.command(reference_, in.target_rad);
+  // Eq. 15: the Q shift puts xd1 on the third error component; M = [1, 1/beta].
+  detail_.e1 = reference_.x1 - state_.x1;
+  detail_.e2 = reference_.x2 - state_.x2;
+  detail_.e3 = reference_.x3 - state_.xd1 - state_.x3;
+  detail_.u_feedback = feedback_.k1 * detail_.e1 + feedback_.k2 * detail_.e2 +
+                       feedback_.k3 * detail_.e3;
+  detail_.u_rejection = state_.xd1 + state_.xd2 / beta;
+  detail_.u_ref = u_ref;
+  detail_.h_bar = h_bar;
+  detail_.predictor = state_;
+  detail_.reference = reference_;
+  const double u_bar = u_ref + detail_.u_feedback - detail_.u_rejection - h_bar;
+
+  status_.ref_angle_rad = reference_.x1;
+  status_.ref_rate_rad_s = model_.scaled_to_rate(reference_.x2);
+  status_.est_angle_rad = state_.x1;
+  status_.est_rate_rad_s = model_.scaled_to_rate(state_.x2);
+  status_.u_ref_nm = model_.scaled_to_torque(u_ref);
+  status_.dist_est_nm = model_.scaled_to_torque(state_.xd1);
+  const double command =
+      apply_torque_limit(model_.scaled_to_torque(u_bar), model_.torque_limit_nm(), status_);
+
+  guidance_.update(reference_, u_ref);
+  last_h_bar_ = h_bar;
+  return command;
+}
+
+}  // namespace axisbench::control

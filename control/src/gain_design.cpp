@@ -1,0 +1,125 @@
+#include "axisbench/control/gain_design.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Eigenvalues>
+
+namespace axisbench::control {
+namespace {
+
+std::string format_double(double value) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.6g", value);
+  return buffer;
+}
+
+void check_beta(double beta) {
+  if (!(beta > 0.0 && beta < 1.0)) {
+    throw std::invalid_argument("beta = " + format_double(beta) + " must lie in (0, 1)");
+  }
+}
+
+// Coefficients c[k] of prod(w + gamma_j) = w^n + c[n-1] w^(n-1) + ... + c[0].
+template <std::size_t N>
+std::array<double, N> monic_coefficients(const std::array<double, N>& gammas) {
+  std::array<double, N + 1> poly{};
+  poly[0] = 1.0;  // poly[i] is the coefficient of w^i; start with the constant 1
+  for (std::size_t j = 0; j < N; ++j) {
+    // multiply by (w + gamma_j)
+    for (std::size_t i = j + 1; i > 0; --i) poly[i] = poly[i - 1] + gammas[j] * poly[i];
+    poly[0] = gammas[j] * poly[0];
+  }
+  std::array<double, N> c{};
+  for (std::size_t i = 0; i < N; ++i) c[i] = poly[i];
+  return c;
+}
+
+void check_stable(std::string_view loop, const Eigen::MatrixXd& matrix) {
+  const double radius = spectral_radius(matrix);
+  if (!(radius < 1.0)) {
+    throw std::invalid_argument(std::string(loop) + ": designed loop has spectral radius " +
+                                format_double(radius) + ", not strictly inside the unit circle");
+  }
+}
+
+}  // namespace
+
+void check_complementary_eigenvalues(std::string_view loop, const double* gammas, int count) {
+  for (int i = 0; i < count; ++i) {
+    const double gamma = gammas[i];
+    if (!(std::isfinite(gamma) && gamma > 0.0 && gamma < 2.0)) {
+      throw std::invalid_argument(std::string(loop) + ": gamma[" + std::to_string(i) +
+                                  "] = " + format_double(gamma) + " gives eigenvalue " +
+                                  format_double(1.0 - gamma) +
+                                  ", not strictly inside the unit circle (need 0 < gamma < 2)");
+    }
+  }
+}
+
+PredictorGains design_predictor(double beta, const PredictorGammas& gammas) {
+  check_beta(beta);
+  check_complementary_eigenvalues("predictor", gammas.data(), 4);
+  const auto c = monic_coefficients(gammas);
+  PredictorGains g;
+  g.l1 = c[3] - beta;
+  g.l3 = c[0] / beta;
+  g.l2 = (c[1] - g.l3) / beta;
+  g.l0 = (c[2] - g.l2) / beta - g.l1;
+  check_stable("predictor", predictor_loop_matrix(beta, g));
+  return g;
+}
+
+TrackingGains design_tracking(std::string_view loop, double beta, const TrackingGammas& gammas) {
+  check_beta(beta);
+  check_complementary_eigenvalues(loop, gammas.data(), 3);
+  const auto c = monic_coefficients(gammas);
+  TrackingGains g;
+  g.k1 = c[0] / beta;
+  g.k2 = c[1] / beta;
+  g.k3 = c[2] / beta - 1.0;
+  check_stable(loop, tracking_loop_matrix(beta, g));
+  return g;
+}
+
+Eigen::Matrix4d predictor_loop_matrix(double beta, const PredictorGains& g) {
+  Eigen::Matrix4d a;
+  // clang-format off
+  a << 1.0 - g.l1, 1.0,        1.0, 0.0,
+       -beta * g.l0, 1.0 - beta, 0.0, 0.0,
+       -g.l2,       0.0,        1.0, 1.0,
+       -g.l3,       0.0,        0.0, 1.0;
+  // clang-format on
+  return a;
+}
+
+Eigen::Matrix3d tracking_loop_matrix(double beta, const TrackingGains& g) {
+  Eigen::Matrix3d phi;
+  // clang-format off
+  phi << 1.0,           1.0,           0.0,
+         0.0,           1.0,           1.0,
+         -beta * g.k1,  -beta * g.k2,  1.0 - beta * (1.0 + g.k3);
+  // clang-format on
+  return phi;
+}
+
+std::vector<std::complex<double>> eigenvalues(const Eigen::MatrixXd& matrix) {
+  Eigen::EigenSolver<Eigen::MatrixXd> solver(matrix, false);
+  const Eigen::VectorXcd values = solver.eigenvalues();
+  std::vector<std::complex<double>> out(values.data(), values.data() + values.size());
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
+    return a.real() != b.real() ? a.real() < b.real() : a.imag() < b.imag();
+  });
+  return out;
+}
+
+double spectral_radius(const Eigen::MatrixXd& matrix) {
+  double radius = 0.0;
+  for (const auto& value : eigenvalues(matrix)) radius = std::max(radius, std::abs(value));
+  return radius;
+}
+
+}  // namespace axisbench::control

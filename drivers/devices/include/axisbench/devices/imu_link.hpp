@@ -1,0 +1,102 @@
+#pragma once
+// The IMU as the control loop sees it: samples in (from the bus or the in-process emulator),
+// one angle increment per control step out. The increment comes from the gyro's integral over
+// each sample (DroneCAN RawIMU rate_gyro_integral), which, unlike one rate sample, loses nothing
+// between samples; when samples are missing the link extrapolates with the latest rate and says
+// so. Pure computation; time is passed in.
+
+#include <array>
+#include <cstdint>
+#include <string_view>
+
+namespace axisbench::devices {
+
+using Vec3 = std::array<double, 3>;
+
+/// One IMU sample in the body frame (FRD), SI units.
+struct ImuSample {
+  std::uint64_t t_us = 0;                ///< end of the sample's integration interval
+  Vec3 rate_rad_s{};                     ///< latest gyro rate
+  Vec3 rate_integral_rad{};              ///< gyro integral over the interval
+  double integration_interval_s = 0.0;
+  Vec3 accel_mps2{};                     ///< latest specific force
+};
+
+/// Which body axis the rig's pivot is on, and the sign from body rotation to rig angle.
+struct ImuAxisMapping {
+  int axis = 0;  ///< 0: body x (roll), 1: body y (pitch)
+  int sign = 1;  ///< +1 or -1
+
+  /// Parses "x", "y", "-x" or "-y"; throws std::invalid_argument listing them otherwise.
+  static ImuAxisMapping parse(std::string_view text);
+
+  double about_axis(const Vec3& body) const {
+    return sign * body[static_cast<std::size_t>(axis)];
+  }
+  /// A body vector with `value` (rig convention) about the pivot axis and zero elsewhere.
+  Vec3 body_vector(double value) const {
+    Vec3 v{};
+    v[static_cast<std::size_t>(axis)] = sign * value;
+    return v;
+  }
+  /// Tilt about the pivot from gravity in the accelerometer's specific force (FRD: at rest and
+  /// level it reads (0, 0, -g)).
+  double tilt_rad(const Vec3& specific_force) const;
+};
+
+/// What one control step gets from the IMU.
+struct ImuStepMeasurement {
+  double angle_increment_rad = 0.0;  ///< about the pivot, bias removed
+  double rate_rad_s = 0.0;           ///< increment / step, bias removed
+  double accel_tilt_rad = 0.0;       ///< mean tilt of this step's samples (last known if none)
+  int samples = 0;                   ///< samples that arrived during the step
+  bool extrapolated = false;         ///< part of the increment is latest-rate x time
+  double extrapolated_s = 0.0;
+  double covered_s = 0.0;            ///< time the increment accounts for
+};
+
+struct ImuLinkCounters {
+  std::uint64_t samples = 0;
+  std::uint64_t out_of_order = 0;     ///< samples older than the last one, dropped
+  std::uint64_t non_finite = 0;       ///< samples with NaN/inf fields, dropped
+  std::uint64_t extrapolated_steps = 0;
+};
+
+class ImuLink {
+ public:
+  /// `expected_period_s`: the IMU's nominal sample period; a silence longer than
+  /// `gap_factor` periods is bridged by extrapolation.
+  explicit ImuLink(ImuAxisMapping mapping, double expected_period_s, double gap_factor = 1.5);
+
+  /// Forgets everything; the next sample starts the accounting at `now_us`.
+  void reset(std::uint64_t now_us);
+
+  /// Takes a sample. Drops (and counts) non-finite or out-of-order ones.
+  void push(const ImuSample& sample);
+
+  /// Closes the control step ending at `now_us`: returns the angle increment accounted since the
+  /// previous call, with `bias_rad_s` (about the pivot) removed.
+  ImuStepMeasurement take_step(std::uint64_t now_us, double step_s, double bias_rad_s);
+
+  const ImuLinkCounters& counters() const { return counters_; }
+  const ImuAxisMapping& mapping() const { return mapping_; }
+  /// Time of the last accepted sample (0 before any).
+  std::uint64_t last_sample_us() const { return last_sample_us_; }
+
+ private:
+  ImuAxisMapping mapping_;
+  std::uint64_t expected_period_us_;
+  double gap_factor_;
+  ImuLinkCounters counters_;
+  std::uint64_t accounted_until_us_ = 0;
+  std::uint64_t last_sample_us_ = 0;
+  double latest_rate_ = 0.0;
+  double latest_tilt_ = 0.0;
+  // Accumulated over the current step:
+  double increment_ = 0.0;
+  double accounted_s_ = 0.0;
+  double tilt_sum_ = 0.0;
+  int step_samples_ = 0;
+};
+
+}  // namespace axisbench::devices

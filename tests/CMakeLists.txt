@@ -1,0 +1,27 @@
+include(GoogleTest)
+
+# One test program per module; each registered with CTest through gtest_discover_tests.
+function(axisbench_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main axisbench_warnings)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+axisbench_test(test_control control/test_gain_design.cpp control/test_adrc_emc.cpp
+  control/test_baselines.cpp)
+target_link_libraries(test_control PRIVATE axisbench_control)
+
+axisbench_test(test_devices devices/test_mixer.cpp devices/test_imu_link.cpp)
+target_link_libraries(test_devices PRIVATE axisbench_devices)
+
+axisbench_test(test_emulator emulator/test_rig_model.cpp emulator/test_fault_spec.cpp)
+target_link_libraries(test_emulator PRIVATE axisbench_emulator)
+
+axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/test_simulation.cpp)
+target_link_libraries(test_bench PRIVATE axisbench_bench)
+
+foreach(dir can dronecan)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
