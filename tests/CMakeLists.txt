@@ -21,7 +21,7 @@ axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/tes
 target_link_libraries(test_bench PRIVATE axisbench_bench)
 
 foreach(dir can dronecan)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt AND NOT AXISBENCH_SKIP_${dir})
     add_subdirectory(${dir})
   endif()
 endforeach()

@@ -13,8 +13,8 @@ namespace axisbench::control {
 
 struct LinearAdrcParams {
   AxisModelParams model;
-  double controller_bandwidth = 5.0;  ///< omega_c, rad/s
-  double observer_bandwidth = 25.0;   ///< omega_o, rad/s
+  double controller_bandwidth = 3.0;  ///< omega_c, rad/s
+  double observer_bandwidth = 20.0;   ///< omega_o, rad/s
 };
 
 class LinearAdrcController final : public AxisController {

@@ -1,0 +1,153 @@
+// The TOML config: defaults valid; every bad key or value refused with its name and the allowed
+// range; overrides; inconsistent pairs; snapshot round trip.
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "axisbench/bench/config.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+// Runs `action`, expects a ConfigError whose key is `key` and whose message contains `key` and
+// every fragment of `fragments`.
+template <typename Action>
+void expect_config_error(Action action, const std::string& key,
+                         std::initializer_list<const char*> fragments = {}) {
+  try {
+    action();
+    FAIL() << "no error for " << key;
+  } catch (const ConfigError& e) {
+    const std::string what = e.what();
+    EXPECT_EQ(e.key(), key) << what;
+    EXPECT_NE(what.find(key), std::string::npos) << what;
+    for (const char* f : fragments) EXPECT_NE(what.find(f), std::string::npos) << what;
+  }
+}
+
+TEST(Config, DefaultsAreTable1AndValid) {
+  Config c;
+  EXPECT_NO_THROW(validate(c));
+  EXPECT_DOUBLE_EQ(c.control.step_s, 0.02);
+  EXPECT_NEAR(c.control.actuator_pole * c.control.step_s, 0.276, 1e-12);
+  EXPECT_DOUBLE_EQ(c.control.inertia, 0.04);
+  EXPECT_DOUBLE_EQ(c.rig.plant_step_s, 0.0005);
+  EXPECT_EQ(c.esc.command_bits, 12);
+}
+
+TEST(Config, UnknownKeyIsNamedWithTheKeysOfItsSection) {
+  Config c;
+  expect_config_error([&] { load_config_text(c, "[control]\nstepp = 0.01\n", "x.toml"); },
+                      "control.stepp", {"x.toml:2", "control.step_s"});
+  expect_config_error([&] { load_config_text(c, "[bogus]\na = 1\n", "x.toml"); }, "bogus.a",
+                      {"no section [bogus]"});
+  expect_config_error([&] { apply_override(c, "rig.inertiaa=1"); }, "rig.inertiaa");
+}
+
+TEST(Config, WrongTypeIsRefusedWithTheExpectedType) {
+  Config c;
+  expect_config_error([&] { load_config_text(c, "[control]\nstep_s = \"fast\"\n", "f"); },
+                      "control.step_s", {"must be a number in [0.001, 0.1]", "string"});
+  expect_config_error([&] { apply_override(c, "esc.command_bits=12.5"); }, "esc.command_bits",
+                      {"integer"});
+  expect_config_error([&] { apply_override(c, "control.predictor_gamma=[0.2, 0.3]"); },
+                      "control.predictor_gamma", {"array of 4 numbers"});
+  expect_config_error([&] { apply_override(c, "control.controller=3"); }, "control.controller",
+                      {"adrc-emc, pid, ladrc"});
+}
+
+TEST(Config, OutOfRangeIsRefusedWithTheRange) {
+  Config c;
+  expect_config_error([&] { apply_override(c, "control.step_s=0.5"); }, "control.step_s",
+                      {"[0.001, 0.1]"});
+  expect_config_error([&] { apply_override(c, "control.feedback_gamma=[0.2, 2.0, 0.3]"); },
+                      "control.feedback_gamma", {"element 1", "(0, 2)"});
+  expect_config_error([&] { apply_override(c, "control.controller=lqr"); }, "control.controller",
+                      {"one of: adrc-emc, pid, ladrc"});
+  expect_config_error([&] { apply_override(c, "session.seed=-1"); }, "session.seed");
+  // A refused value leaves the config as it was.
+  EXPECT_DOUBLE_EQ(c.control.step_s, 0.02);
+}
+
+TEST(Config, InconsistentPairsNameTheKeys) {
+  {
+    Config c;
+    apply_override(c, "rig.plant_step_s=0.0003");
+    expect_config_error([&] { validate(c); }, "control.step_s", {"rig.plant_step_s"});
+  }
+  {
+    Config c;
+    apply_override(c, "control.actuator_pole=60");
+    expect_config_error([&] { validate(c); }, "control.actuator_pole", {"control.step_s"});
+  }
+  {
+    Config c;
+    apply_override(c, "control.torque_limit_nm=5");
+    expect_config_error([&] { validate(c); }, "control.torque_limit_nm", {"mixer.base_thrust_n"});
+  }
+  {
+    Config c;
+    apply_override(c, "mixer.base_thrust_n=12");
+    expect_config_error([&] { validate(c); }, "mixer.base_thrust_n", {"esc.max_thrust_n"});
+  }
+  {
+    Config c;
+    apply_override(c, "imu.rate_hz=300");
+    expect_config_error([&] { validate(c); }, "imu.rate_hz", {"rig.plant_step_s"});
+  }
+  {
+    Config c;
+    apply_override(c, "control.known_torque=pendulum");
+    expect_config_error([&] { validate(c); }, "control.pendulum_mgl_nm");
+  }
+}
+
+TEST(Config, OverridesAcceptNumbersArraysAndBareWords) {
+  Config c;
+  apply_override(c, "control.step_s=0.01");
+  apply_override(c, "control.guidance_gamma=[0.1, 0.2, 0.3]");
+  apply_override(c, "control.controller=pid");
+  apply_override(c, "mixer.geometry=\"x\"");
+  apply_override(c, "session.seed=99");
+  apply_override(c, "rig.inertia=1");  // an integer where a number is expected
+  EXPECT_DOUBLE_EQ(c.control.step_s, 0.01);
+  EXPECT_DOUBLE_EQ(c.control.guidance_gamma[2], 0.3);
+  EXPECT_EQ(c.control.controller, "pid");
+  EXPECT_EQ(c.mixer.geometry, "x");
+  EXPECT_EQ(c.session.seed, 99);
+  EXPECT_DOUBLE_EQ(c.rig.inertia, 1.0);
+  expect_config_error([&] { apply_override(c, "novalue"); }, "", {"key=value"});
+}
+
+TEST(Config, TomlSyntaxErrorsGiveFileAndLine) {
+  Config c;
+  try {
+    load_config_text(c, "[control]\nstep_s = = 1\n", "bad.toml");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.toml:2"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Config, SnapshotRoundTripsThroughToml) {
+  Config c;
+  apply_override(c, "control.controller=ladrc");
+  apply_override(c, "rig.cog_offset_m=0.01");
+  Config back;
+  load_config_text(back, config_to_toml(c), "snapshot");
+  EXPECT_EQ(config_to_json(back), config_to_json(c));
+  EXPECT_EQ(config_to_json(c)["rig"]["cog_offset_m"], 0.01);
+  EXPECT_GT(config_key_names().size(), 40u);
+}
+
+TEST(Config, BadGainSetIsRefusedNamingItsKey) {
+  Config c;
+  // Each gamma is in range but beta must stay below 1 and designs must succeed: force a bad
+  // design through a valid-looking key set is impossible, so check the mapping of loop names.
+  c.control.feedback_gamma = {0.2, 2.5, 0.2};  // bypass the key check to reach the design
+  expect_config_error([&] { validate(c); }, "control.feedback_gamma", {"feedback: gamma[1]"});
+}
+
+}  // namespace
+}  // namespace axisbench::bench

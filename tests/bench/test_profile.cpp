@@ -1,0 +1,44 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "axisbench/bench/profile.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+TEST(Profile, EachKindGivesItsValues) {
+  EXPECT_DOUBLE_EQ(Profile::parse("hold:value=0.05", 10).at(3.0), 0.05);
+  EXPECT_DOUBLE_EQ(Profile::parse("hold", 10).at(3.0), 0.0);
+  const auto step = Profile::parse("step:amp=0.1,at=2", 10);
+  EXPECT_DOUBLE_EQ(step.at(1.99), 0.0);
+  EXPECT_DOUBLE_EQ(step.at(2.0), 0.1);
+  const auto square = Profile::parse("square:low=0,high=0.1,period=4", 10);
+  EXPECT_DOUBLE_EQ(square.at(1.0), 0.0);
+  EXPECT_DOUBLE_EQ(square.at(2.5), 0.1);
+  EXPECT_DOUBLE_EQ(square.at(4.5), 0.0);
+  EXPECT_DOUBLE_EQ(square.peak_abs(), 0.1);
+  EXPECT_NEAR(Profile::parse("sine:amp=0.2,freq=0.5", 10).at(0.5), 0.2, 1e-12);
+  const auto chirp = Profile::parse("chirp:amp=0.1,f0=0.1,f1=2", 20);
+  // Instantaneous frequency at t is f0 + (f1 - f0) t / D; phase at D is (f0 + f1) / 2 * D.
+  EXPECT_NEAR(chirp.at(20.0), 0.1 * std::sin(2.0 * std::numbers::pi * 1.05 * 20.0), 1e-12);
+}
+
+TEST(Profile, MalformedSpecsAreRefusedWithTheAcceptedForms) {
+  for (const char* bad : {"square:low=0,high=0.1", "step:amp=x,at=1", "ramp:rate=1",
+                          "sine:amp=0.1,freq=1,phase=2", "square:low=0,high=1,period=0",
+                          "step:amp0.1"}) {
+    try {
+      Profile::parse(bad, 10);
+      FAIL() << bad;
+    } catch (const std::invalid_argument& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(bad), std::string::npos) << what;
+      EXPECT_NE(what.find("square:low=L,high=H,period=P"), std::string::npos) << what;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace axisbench::bench

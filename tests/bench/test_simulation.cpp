@@ -1,0 +1,165 @@
+// Closed loop on the emulated rig with the Table 1 defaults (issue tests 3-6).
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "axisbench/bench/session_csv.hpp"
+#include "axisbench/bench/simulation.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+struct RowCollector final : RowSink {
+  std::vector<SessionRow> rows;
+  void on_row(const SessionRow& row) override { rows.push_back(row); }
+};
+
+RowCollector simulate(const std::string& profile, double duration,
+                      std::vector<std::string> faults = {}, Config config = {}) {
+  SimulationRequest request;
+  request.config = config;
+  request.profile_spec = profile;
+  request.duration_s = duration;
+  request.faults = std::move(faults);
+  RowCollector sink;
+  run_simulation(request, sink);
+  return sink;
+}
+
+TEST(Simulation, SquareWaveTracksTheReferenceOnTheEmulatedRig) {
+  const auto sink = simulate("square:low=0,high=0.1,period=4", 20.0);
+  double max_err = 0.0, max_u_ref = 0.0;
+  std::size_t closed = 0;
+  for (const auto& r : sink.rows) {
+    if (r.state != SessionState::closed_loop) continue;
+    ++closed;
+    max_err = std::max(max_err, std::abs(r.ref_angle_rad - r.true_angle_rad));
+    max_u_ref = std::max(max_u_ref, std::abs(r.u_ref_nm));
+  }
+  EXPECT_GT(closed, 800u);
+  EXPECT_LE(max_err, 0.012);
+  EXPECT_LT(max_u_ref, 1.0);
+  EXPECT_GT(max_u_ref, 0.5);  // the 0.1 rad steps did happen
+  // The reference did reach the high level.
+  double max_ref = 0.0;
+  for (const auto& r : sink.rows) max_ref = std::max(max_ref, r.ref_angle_rad);
+  EXPECT_NEAR(max_ref, 0.1, 0.002);
+}
+
+TEST(Simulation, TorqueStepAtHoldIsEstimatedWithin5PercentAndRejected) {
+  const auto sink = simulate("hold:value=0", 10.0, {"torque-step:0.2@6"});
+  // 0.1 s moving means (5 steps) from 1.5 s after the step on.
+  const auto& rows = sink.rows;
+  std::size_t checked = 0;
+  for (std::size_t i = 4; i < rows.size(); ++i) {
+    if (rows[i].state != SessionState::closed_loop || rows[i].t_s < 7.5) continue;
+    double est = 0.0, truth = 0.0;
+    for (std::size_t k = i - 4; k <= i; ++k) {
+      est += rows[k].dist_est_nm / 5.0;
+      truth += rows[k].true_dist_nm / 5.0;
+    }
+    EXPECT_NEAR(est, truth, 0.05 * 0.2) << "t = " << rows[i].t_s;
+    EXPECT_LT(std::abs(rows[i].ref_angle_rad - rows[i].true_angle_rad), 0.002) << "t = " << rows[i].t_s;
+    ++checked;
+  }
+  EXPECT_GT(checked, 100u);
+}
+
+// Mean of xd1 (as N m) over the last seconds of a hold at 0.1 rad with a pendulum rig.
+double mean_disturbance_estimate(bool model_pendulum) {
+  Config config;
+  config.rig.cog_offset_m = 0.004;  // m g l = 0.098 N m: 9.8 mN m at 0.1 rad
+  if (model_pendulum) {
+    config.control.known_torque = "pendulum";
+    config.control.pendulum_mgl_nm = config.rig.pendulum_mgl_nm();
+  }
+  const auto sink = simulate("hold:value=0.1", 12.0, {}, config);
+  double sum = 0.0;
+  int n = 0;
+  for (const auto& r : sink.rows) {
+    if (r.state == SessionState::closed_loop && r.t_s > 8.0) {
+      sum += r.dist_est_nm;
+      ++n;
+    }
+  }
+  return sum / n;
+}
+
+TEST(Simulation, ModelledPendulumTorqueIsNoLongerCarriedByTheDisturbanceEstimate) {
+  const double pendulum = -0.004 * 2.5 * 9.80665 * std::sin(0.1);
+  const double without = mean_disturbance_estimate(false);
+  const double with = mean_disturbance_estimate(true);
+  EXPECT_NEAR(without, pendulum, 0.2 * std::abs(pendulum));
+  EXPECT_LT(std::abs(with), 0.2 * std::abs(pendulum));
+}
+
+TEST(Simulation, SameSeedSameCsvByteForByte) {
+  const auto dir = std::filesystem::temp_directory_path() / "axisbench_test_seed";
+  std::filesystem::create_directories(dir);
+  auto run = [&](const std::string& name, std::int64_t seed) {
+    SimulationRequest request;
+    request.config.session.seed = seed;
+    request.profile_spec = "sine:amp=0.05,freq=0.5";
+    request.duration_s = 6.0;
+    request.faults = {"torque-pulse:0.1@4+0.5"};
+    const auto path = (dir / name).string();
+    {
+      SessionCsvWriter csv(path, 2, true);
+      run_simulation(request, csv);
+    }
+    std::ifstream in(path);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  };
+  const std::string a = run("a.csv", 5), b = run("b.csv", 5), c = run("c.csv", 6);
+  EXPECT_GT(a.size(), 10000u);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Simulation, BaselinesRunStableOnTheSameRig) {
+  for (const char* name : {"pid", "ladrc"}) {
+    Config config;
+    config.control.controller = name;
+    const auto sink = simulate("step:amp=0.1,at=5", 12.0, {}, config);
+    const auto& last = sink.rows[sink.rows.size() - sink.rows.size() / 20 - 60];
+    EXPECT_EQ(last.state, SessionState::closed_loop) << name;
+    EXPECT_NEAR(last.true_angle_rad, 0.1, 0.01) << name;
+  }
+}
+
+TEST(Simulation, CalibrationEstimatesTheGyroBiasAndEngagesBumplessly) {
+  SimulationRequest request;
+  request.profile_spec = "hold:value=0";
+  request.duration_s = 5.0;
+  RowCollector sink;
+  const auto summary = run_simulation(request, sink);
+  EXPECT_NEAR(summary.gyro_bias_estimate_rad_s, summary.gyro_bias_true_rad_s, 5e-4);
+  const auto first_closed = std::find_if(sink.rows.begin(), sink.rows.end(), [](const SessionRow& r) {
+    return r.state == SessionState::closed_loop;
+  });
+  ASSERT_NE(first_closed, sink.rows.end());
+  EXPECT_LT(std::abs(first_closed->u_cmd_nm), 0.05);
+  EXPECT_EQ(sink.rows.back().state, SessionState::disarmed);
+  EXPECT_EQ(sink.rows.back().esc_cmd, (std::array<std::int16_t, 4>{}));
+}
+
+TEST(Simulation, BadSpecsAreRefusedBeforeAnyRow) {
+  SimulationRequest request;
+  request.profile_spec = "square:low=0";
+  RowCollector sink;
+  EXPECT_THROW(run_simulation(request, sink), std::invalid_argument);
+  request.profile_spec = "hold";
+  request.faults = {"torque-step:1"};
+  EXPECT_THROW(run_simulation(request, sink), std::invalid_argument);
+  EXPECT_TRUE(sink.rows.empty());
+}
+
+}  // namespace
+}  // namespace axisbench::bench
