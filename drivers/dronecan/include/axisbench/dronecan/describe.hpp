@@ -1,0 +1,78 @@
+// Human- and machine-readable descriptions of received transfers, and a whole-log decoder:
+// the engine of `axisbench decode FILE.log`, so the CLI only opens the file and prints.
+//
+// Text line (one per transfer; fields in DSDL order, floats shortest round-trip):
+//   1700000000.123456 node 42 uavcan.equipment.esc.Status tid 3 error_count=0 voltage=16.2 ...
+// JSON line (one object per transfer, no newline; non-finite floats are written as null):
+//   {"t":1700000000.123456,"node":42,"type":"uavcan.equipment.esc.Status","dtid":1034,
+//    "tid":3,"prio":16,"fields":{"error_count":0,"voltage":16.2,...}}
+// A payload that does not decode is described with its error and its bytes in hex.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <iosfwd>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "axisbench/can/candump.hpp"
+#include "axisbench/dronecan/messages.hpp"
+#include "axisbench/dronecan/reassembly.hpp"
+
+namespace axisbench::dronecan {
+
+/// A received transfer that owns its payload (RxTransfer only views the Reassembler's buffer).
+struct DecodedTransfer {
+  std::uint64_t timestamp_us = 0;  ///< First frame (the log's time base).
+  std::uint64_t last_frame_us = 0;
+  std::uint8_t source_node = 0;
+  std::uint16_t data_type_id = 0;
+  std::uint8_t priority = 0;
+  std::uint8_t transfer_id = 0;
+  std::size_t line = 0;  ///< Log line of the last frame (0 when not from a log).
+  std::vector<std::uint8_t> payload;
+
+  /// Copies `t` (allocates the payload).
+  static DecodedTransfer from(const RxTransfer& t, std::size_t line = 0);
+};
+
+/// One line of text, no newline. Messages are recognized by the ids in `ids`; an unknown id
+/// prints as "dtid N" with the payload in hex. Allocates the returned string only.
+std::string describe_text(const DecodedTransfer& transfer, const MessageIds& ids = {});
+
+/// One JSON object on one line, no newline (hand-formatted; keys as in the header comment).
+std::string describe_json(const DecodedTransfer& transfer, const MessageIds& ids = {});
+
+/// The counters as one JSON object: {"frames":N,"transfers":N,...} (RxCounters::named()).
+std::string counters_json(const RxCounters& counters);
+
+struct LogDecodeOptions {
+  MessageIds ids{};
+  ReassemblerConfig reassembly{};
+  can::CandumpMode mode = can::CandumpMode::kLenient;
+  std::bitset<128> accepted_sources = std::bitset<128>().set();
+};
+
+struct LogDecodeResult {
+  std::vector<DecodedTransfer> transfers;
+  RxCounters counters;                        ///< Of the reassembly over the whole log.
+  std::vector<can::CandumpError> log_errors;  ///< Malformed lines (lenient mode).
+  std::size_t lines = 0;
+  std::size_t frames = 0;
+  std::size_t decode_errors = 0;      ///< Transfers whose payload did not decode as its type.
+  std::size_t incomplete_at_end = 0;  ///< Multi-frame transfers still open at end of log.
+};
+
+/// Reads a candump -L log from `in` (the caller opened it; `source_name` prefixes line errors),
+/// runs every frame through a Reassembler registered with the four bench types, and collects
+/// the transfers. Frame timestamps (the log's wall-clock microseconds) are the time base for
+/// timeouts. Strict mode throws can::CandumpParseError at the first malformed line.
+/// Memory grows with the number of transfers; not for the real-time path.
+LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
+                           const LogDecodeOptions& options = {});
+
+/// A few lines summarizing a LogDecodeResult (counts and every non-zero rejection counter).
+std::string summary_text(const LogDecodeResult& result);
+
+}  // namespace axisbench::dronecan
