@@ -41,6 +41,7 @@ TEST(Describe, EscStatusJsonParses) {
   EXPECT_EQ(line.find('\n'), std::string::npos);
   const auto j = nlohmann::json::parse(line);
   EXPECT_DOUBLE_EQ(j["t"].get<double>(), 1700000000.123456);
+  EXPECT_EQ(j["t_us"], 1700000000123456ULL);
   EXPECT_EQ(j["node"], 21);
   EXPECT_EQ(j["type"], "uavcan.equipment.esc.Status");
   EXPECT_EQ(j["dtid"], 1034);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <istream>
 #include <span>
+#include <type_traits>
 
 namespace axisbench::dronecan {
 namespace {
@@ -244,6 +245,8 @@ std::string describe_json(const DecodedTransfer& t, const MessageIds& ids) {
   out.reserve(200);
   out += "{\"t\":";
   append_time(out, t.timestamp_us);
+  out += ",\"t_us\":";  // exact; "t" as a double keeps only ~0.2 us at epoch times
+  append_int(out, t.timestamp_us);
   out += ",\"node\":";
   append_int(out, unsigned{t.source_node});
   const Kind kind = kind_of(t.data_type_id, ids);

@@ -4,11 +4,12 @@
 // Text line (one per transfer; fields in DSDL order, floats shortest round-trip):
 //   1700000000.123456 node 42 uavcan.equipment.esc.Status tid 3 error_count=0 voltage=16.2 ...
 // JSON line (one object per transfer, no newline; non-finite floats are written as null):
-//   {"t":1700000000.123456,"node":42,"type":"uavcan.equipment.esc.Status","dtid":1034,
+//   {"t":1700000000.123456,"t_us":1700000000123456,"node":42,"type":"uavcan.equipment.esc.Status","dtid":1034,
 //    "tid":3,"prio":16,"fields":{"error_count":0,"voltage":16.2,...}}
 // A payload that does not decode is described with its error and its bytes in hex.
 #pragma once
 
+#include <bitset>
 #include <cstddef>
 #include <cstdint>
 #include <iosfwd>
