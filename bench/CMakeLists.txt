@@ -12,7 +12,8 @@ add_library(axisbench_bench
 target_include_directories(axisbench_bench PUBLIC include)
 target_compile_definitions(axisbench_bench PRIVATE AXISBENCH_VERSION="${AXISBENCH_VERSION_STRING}")
 target_link_libraries(axisbench_bench
-  PUBLIC axisbench_control axisbench_devices axisbench_emulator nlohmann_json::nlohmann_json
+  PUBLIC axisbench_control axisbench_devices axisbench_emulator axisbench_rigbus
+         axisbench_transport nlohmann_json::nlohmann_json
          fmt::fmt
   PRIVATE tomlplusplus::tomlplusplus CLI11::CLI11 spdlog::spdlog axisbench_warnings)
 

@@ -1,8 +1,7 @@
-# drivers/: CAN frames and logs (can/), the DroneCAN codec (dronecan/), the rig device layer (devices/).
+# drivers/: CAN frames and logs (can/), transports (transport/), the DroneCAN codec (dronecan/),
+# the rig's devices (devices/: mixer, IMU link) and their bus layer (rigbus/).
+add_subdirectory(can)
+add_subdirectory(dronecan)
+add_subdirectory(transport)
 add_subdirectory(devices)
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/can/CMakeLists.txt)
-  add_subdirectory(can)
-endif()
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dronecan/CMakeLists.txt AND NOT AXISBENCH_SKIP_dronecan)
-  add_subdirectory(dronecan)
-endif()
+add_subdirectory(rigbus)

@@ -20,8 +20,11 @@ target_link_libraries(test_emulator PRIVATE axisbench_emulator)
 axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/test_simulation.cpp)
 target_link_libraries(test_bench PRIVATE axisbench_bench)
 
-foreach(dir can dronecan)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt AND NOT AXISBENCH_SKIP_${dir})
-    add_subdirectory(${dir})
-  endif()
-endforeach()
+add_subdirectory(can)
+add_subdirectory(dronecan)
+
+axisbench_test(test_transport transport/test_inprocess_bus.cpp)
+target_link_libraries(test_transport PRIVATE axisbench_transport)
+
+axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp)
+target_link_libraries(test_rigbus PRIVATE axisbench_emulator axisbench_rigbus)

@@ -141,6 +141,34 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
   return key;
 }
 
+ConfigKey integer_array_key(std::string name, std::vector<std::int64_t>& target, std::int64_t lo,
+                            std::int64_t hi, std::size_t max_count) {
+  ConfigKey key;
+  key.allowed = fmt::format("an array of 1 to {} integers in [{}, {}]", max_count, lo, hi);
+  key.assign = [&target, lo, hi, max_count, name, allowed = key.allowed](const toml::node& node) {
+    const toml::array* array = node.as_array();
+    if (array == nullptr || array->empty() || array->size() > max_count) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    std::vector<std::int64_t> values;
+    for (std::size_t i = 0; i < array->size(); ++i) {
+      const auto* element = array->get(i);
+      if (!element->is_integer() || *element->value<std::int64_t>() < lo ||
+          *element->value<std::int64_t>() > hi) {
+        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
+                                            i, describe_node(*element), allowed));
+      }
+      values.push_back(*element->value<std::int64_t>());
+    }
+    target = values;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("[{}]", fmt::join(target, ", ")); };
+  key.name = std::move(name);
+  return key;
+}
+
 std::vector<ConfigKey> config_keys(Config& c) {
   std::vector<ConfigKey> k;
   // [control]: the controller's internal model and gains.
@@ -192,6 +220,23 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("imu.lever_arm_m", c.imu.lever_arm_m, -1.0, 1.0));
   k.push_back(real_key("imu.vibration_mps2", c.imu.vibration_mps2, 0.0, 50.0));
   k.push_back(real_key("imu.vibration_hz", c.imu.vibration_hz, 0.0, 2000.0));
+  // [can]: the rig's DroneCAN bus.
+  k.push_back(integer_key("can.bench_node_id", c.can.bench_node_id, 1, 127));
+  k.push_back(integer_key("can.imu_node_id", c.can.imu_node_id, 1, 127));
+  k.push_back(integer_array_key("can.esc_node_ids", c.can.esc_node_ids, 1, 127, 4));
+  k.push_back(integer_array_key("can.esc_indices", c.can.esc_indices, 0, 19, 4));
+  k.push_back(integer_key("can.id_raw_command", c.can.id_raw_command, 0, 65535));
+  k.push_back(integer_key("can.id_esc_status", c.can.id_esc_status, 0, 65535));
+  k.push_back(integer_key("can.id_raw_imu", c.can.id_raw_imu, 0, 65535));
+  k.push_back(integer_key("can.id_node_status", c.can.id_node_status, 0, 65535));
+  k.push_back(integer_key("can.priority_raw_command", c.can.priority_raw_command, 0, 31));
+  k.push_back(integer_key("can.priority_raw_imu", c.can.priority_raw_imu, 0, 31));
+  k.push_back(integer_key("can.priority_esc_status", c.can.priority_esc_status, 0, 31));
+  k.push_back(integer_key("can.priority_node_status", c.can.priority_node_status, 0, 31));
+  k.push_back(real_key("can.esc_status_hz", c.can.esc_status_hz, 1.0, 1000.0));
+  k.push_back(real_key("can.node_status_hz", c.can.node_status_hz, 0.1, 100.0));
+  k.push_back(real_key("can.esc_timeout_s", c.can.esc_timeout_s, 0.005, 5.0));
+  k.push_back(real_key("can.tx_retry_budget_s", c.can.tx_retry_budget_s, 0.0, 0.01));
   // [session]
   k.push_back(real_key("session.calibration_s", c.session.calibration_s, 0.2, 60.0));
   k.push_back(real_key("session.spool_up_s", c.session.spool_up_s, 0.0, 30.0));
@@ -214,7 +259,7 @@ std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& 
   const std::string known = section_keys(keys, section);
   if (known.empty()) {
     std::string sections;
-    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "session"}) {
+    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session"}) {
       sections += (sections.empty() ? "" : ", ") + std::string(s);
     }
     throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",
@@ -344,6 +389,42 @@ void validate(const Config& c) {
                       "inconsistent pair: control.known_torque = 'pendulum' needs a non-zero "
                       "control.pendulum_mgl_nm");
   }
+  if (c.can.esc_node_ids.size() != static_cast<std::size_t>(mixer.motor_count())) {
+    throw ConfigError("can.esc_node_ids",
+                      fmt::format("inconsistent pair: can.esc_node_ids has {} entries but "
+                                  "mixer.geometry '{}' has {} motors",
+                                  c.can.esc_node_ids.size(), c.mixer.geometry, mixer.motor_count()));
+  }
+  if (c.can.esc_indices.size() != c.can.esc_node_ids.size()) {
+    throw ConfigError("can.esc_indices",
+                      fmt::format("inconsistent pair: can.esc_indices has {} entries, "
+                                  "can.esc_node_ids {}",
+                                  c.can.esc_indices.size(), c.can.esc_node_ids.size()));
+  }
+  {
+    std::vector<std::int64_t> nodes = c.can.esc_node_ids;
+    nodes.push_back(c.can.bench_node_id);
+    nodes.push_back(c.can.imu_node_id);
+    std::sort(nodes.begin(), nodes.end());
+    if (std::adjacent_find(nodes.begin(), nodes.end()) != nodes.end()) {
+      throw ConfigError("can.esc_node_ids",
+                        "inconsistent pair: can.bench_node_id, can.imu_node_id and "
+                        "can.esc_node_ids must all be different node IDs");
+    }
+    std::vector<std::int64_t> indices = c.can.esc_indices;
+    std::sort(indices.begin(), indices.end());
+    if (std::adjacent_find(indices.begin(), indices.end()) != indices.end()) {
+      throw ConfigError("can.esc_indices", "can.esc_indices must all be different");
+    }
+    std::vector<std::int64_t> ids{c.can.id_raw_command, c.can.id_esc_status, c.can.id_raw_imu,
+                                  c.can.id_node_status};
+    std::sort(ids.begin(), ids.end());
+    if (std::adjacent_find(ids.begin(), ids.end()) != ids.end()) {
+      throw ConfigError("can.id_raw_command",
+                        "inconsistent pair: can.id_raw_command, can.id_esc_status, can.id_raw_imu "
+                        "and can.id_node_status must all be different");
+    }
+  }
   try {
     control::make_controller(c.control.controller, controller_params(c));
   } catch (const std::invalid_argument& error) {
@@ -436,6 +517,30 @@ emulator::RigParams rig_params(const Config& c) {
 
 devices::ImuAxisMapping imu_mapping(const Config& c) {
   return devices::ImuAxisMapping::parse(c.imu_axis);
+}
+
+rigbus::RigBusParams rig_bus_params(const Config& c) {
+  rigbus::RigBusParams p;
+  auto u8 = [](std::int64_t v) { return static_cast<std::uint8_t>(v); };
+  auto u16 = [](std::int64_t v) { return static_cast<std::uint16_t>(v); };
+  p.bench_node_id = u8(c.can.bench_node_id);
+  p.imu_node_id = u8(c.can.imu_node_id);
+  p.esc_count = static_cast<int>(std::min<std::size_t>(c.can.esc_node_ids.size(), devices::kMaxMotors));
+  for (std::size_t k = 0; k < static_cast<std::size_t>(p.esc_count); ++k) {
+    p.esc_node_ids[k] = u8(c.can.esc_node_ids[k]);
+    p.esc_indices[k] = k < c.can.esc_indices.size() ? u8(c.can.esc_indices[k]) : u8(static_cast<std::int64_t>(k));
+  }
+  p.ids = {u16(c.can.id_raw_command), u16(c.can.id_esc_status), u16(c.can.id_raw_imu),
+           u16(c.can.id_node_status)};
+  p.priority_raw_command = u8(c.can.priority_raw_command);
+  p.priority_raw_imu = u8(c.can.priority_raw_imu);
+  p.priority_esc_status = u8(c.can.priority_esc_status);
+  p.priority_node_status = u8(c.can.priority_node_status);
+  p.imu_rate_hz = c.imu.rate_hz;
+  p.esc_status_hz = c.can.esc_status_hz;
+  p.node_status_hz = c.can.node_status_hz;
+  p.esc_timeout_s = c.can.esc_timeout_s;
+  return p;
 }
 
 emulator::ImuParams imu_params(const Config& c) {

@@ -1,6 +1,7 @@
 #include "axisbench/bench/simulation.hpp"
 
 #include <cmath>
+#include <stdexcept>
 
 #include "axisbench/devices/imu_link.hpp"
 #include "axisbench/devices/mixer.hpp"
@@ -24,6 +25,11 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
 
   emulator::RigParams rig_p = rig_params(cfg);
   const emulator::PlantFaults plant_faults = emulator::apply_faults(faults, rig_p);
+  if (plant_faults.has_bus_faults) {
+    throw std::invalid_argument(
+        "bus faults (imu-silence, imu-stuck, esc-silence, drop, bad-crc) act on the emulated "
+        "rig's CAN nodes; simulate has no bus: use `axisbench run` with the built-in emulator");
+  }
   const auto seed = static_cast<std::uint64_t>(cfg.session.seed);
   emulator::EmulatedRig rig(rig_p, imu_params(cfg), seed, plant_faults.gyro_noise_factor);
   const devices::Mixer mixer(mixer_params(cfg));

@@ -29,6 +29,15 @@ void EmulatedRig::command(const std::array<std::int16_t, devices::kMaxMotors>& r
   }
 }
 
+void EmulatedRig::update_auto_hold() {
+  const auto& mixer = model_.motors();
+  double sum = 0.0;
+  for (int k = 0; k < mixer.motor_count(); ++k) sum += state_.thrust_n[static_cast<std::size_t>(k)];
+  const bool hold = sum / mixer.motor_count() < auto_hold_thrust_n_;
+  if (hold && !state_.held) state_.rate_rad_s = 0.0;
+  state_.held = hold;
+}
+
 devices::ImuSample EmulatedRig::make_sample() {
   ImuTruth truth;
   truth.t_us = now_us_;

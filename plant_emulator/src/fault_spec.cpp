@@ -1,5 +1,6 @@
 #include "axisbench/emulator/fault_spec.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <stdexcept>
@@ -26,10 +27,27 @@ std::string_view fault_spec_forms() {
          "  torque-pulse:NM@T+D   torque NM from T s for D s\n"
          "  imbalance:NM          constant imbalance torque NM\n"
          "  gyro-noise:FACTOR     gyro noise times FACTOR (> 0)\n"
-         "  inertia:FACTOR        plant inertia times FACTOR (> 0)";
+         "  inertia:FACTOR        plant inertia times FACTOR (> 0)\n"
+         "  imu-silence@T         IMU stops publishing at T s\n"
+         "  imu-stuck@T           IMU repeats its last sample from T s on\n"
+         "  esc-silence:INDEX@T   ESC INDEX (0-31) stops publishing at T s\n"
+         "  drop:PROB             emulated nodes lose each frame with probability PROB\n"
+         "  bad-crc:PROB          emulated nodes corrupt each multi-frame CRC with probability PROB";
 }
 
 FaultSpec parse_fault(std::string_view text) {
+  for (const auto& [prefix, kind] : {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
+                                     std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck}}) {
+    if (text.substr(0, prefix.size()) == prefix) {
+      FaultSpec spec;
+      spec.text = std::string(text);
+      spec.kind = kind;
+      if (!parse_number(text.substr(prefix.size()), spec.at_s) || spec.at_s < 0.0) {
+        refuse(text, "bad time T (s, >= 0)");
+      }
+      return spec;
+    }
+  }
   const auto colon = text.find(':');
   if (colon == std::string_view::npos) refuse(text, "missing ':'");
   const std::string_view name = text.substr(0, colon);
@@ -65,6 +83,26 @@ FaultSpec parse_fault(std::string_view text) {
     if (!parse_number(args, spec.value) || spec.value <= 0.0) refuse(text, "bad factor (> 0)");
     return spec;
   }
+  if (name == "esc-silence") {
+    spec.kind = FaultSpec::Kind::esc_silence;
+    const auto at = args.find('@');
+    if (at == std::string_view::npos) refuse(text, "missing '@T'");
+    if (!parse_number(args.substr(0, at), spec.value) || spec.value < 0.0 || spec.value > 31.0 ||
+        spec.value != std::floor(spec.value)) {
+      refuse(text, "bad ESC index (an integer 0-31)");
+    }
+    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
+      refuse(text, "bad time T (s, >= 0)");
+    }
+    return spec;
+  }
+  if (name == "drop" || name == "bad-crc") {
+    spec.kind = name == "drop" ? FaultSpec::Kind::drop : FaultSpec::Kind::bad_crc;
+    if (!parse_number(args, spec.value) || spec.value < 0.0 || spec.value > 1.0) {
+      refuse(text, "bad probability (0..1)");
+    }
+    return spec;
+  }
   refuse(text, "unknown fault '" + std::string(name) + "'");
 }
 
@@ -86,6 +124,28 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
         break;
       case FaultSpec::Kind::inertia:
         rig.inertia *= f.value;
+        break;
+      case FaultSpec::Kind::imu_silence:
+        out.bus.imu_silence_at_s = std::min(out.bus.imu_silence_at_s, f.at_s);
+        out.has_bus_faults = true;
+        break;
+      case FaultSpec::Kind::imu_stuck:
+        out.bus.imu_stuck_at_s = std::min(out.bus.imu_stuck_at_s, f.at_s);
+        out.has_bus_faults = true;
+        break;
+      case FaultSpec::Kind::esc_silence: {
+        auto& at = out.bus.esc_silence_at_s[static_cast<std::size_t>(f.value)];
+        at = std::min(at, f.at_s);
+        out.has_bus_faults = true;
+        break;
+      }
+      case FaultSpec::Kind::drop:
+        out.bus.drop_probability = f.value;
+        out.has_bus_faults = true;
+        break;
+      case FaultSpec::Kind::bad_crc:
+        out.bus.bad_crc_probability = f.value;
+        out.has_bus_faults = true;
         break;
     }
   }

@@ -16,6 +16,7 @@
 #include "axisbench/devices/mixer.hpp"
 #include "axisbench/emulator/imu_model.hpp"
 #include "axisbench/emulator/rig_model.hpp"
+#include "axisbench/rigbus/rig_bus_params.hpp"
 
 namespace axisbench::bench {
 
@@ -58,6 +59,24 @@ struct Config {
   emulator::RigParams rig;   // .motors and .disturbances unused: from [mixer], [esc], faults
   emulator::ImuParams imu;   // .mapping unused: from imu_axis
   std::string imu_axis = "x";
+  struct Can {
+    std::int64_t bench_node_id = 100;
+    std::int64_t imu_node_id = 20;
+    std::vector<std::int64_t> esc_node_ids{30, 31};
+    std::vector<std::int64_t> esc_indices{0, 1};
+    std::int64_t id_raw_command = 1030;
+    std::int64_t id_esc_status = 1034;
+    std::int64_t id_raw_imu = 1003;
+    std::int64_t id_node_status = 341;
+    std::int64_t priority_raw_command = 8;
+    std::int64_t priority_raw_imu = 16;
+    std::int64_t priority_esc_status = 24;
+    std::int64_t priority_node_status = 31;
+    double esc_status_hz = 50.0;
+    double node_status_hz = 1.0;
+    double esc_timeout_s = 0.25;
+    double tx_retry_budget_s = 0.0005;
+  } can;
   struct Session {
     double calibration_s = 2.0;
     double spool_up_s = 1.0;
@@ -99,5 +118,7 @@ devices::MixerParams mixer_params(const Config& config);
 emulator::RigParams rig_params(const Config& config);
 emulator::ImuParams imu_params(const Config& config);
 devices::ImuAxisMapping imu_mapping(const Config& config);
+/// Node IDs, ESC indices, priorities, data type IDs and rates of the rig's bus.
+rigbus::RigBusParams rig_bus_params(const Config& config);
 
 }  // namespace axisbench::bench

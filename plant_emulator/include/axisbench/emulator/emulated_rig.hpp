@@ -20,12 +20,17 @@ class EmulatedRig {
   void command(const std::array<std::int16_t, devices::kMaxMotors>& raw);
   /// Holds the rig still (as on its lock) or releases it.
   void set_held(bool held) { state_.held = held; }
+  /// Lets the rig hold itself: resting on its lock while the mean motor thrust is below
+  /// `thrust_n`, free above (how the rig behaves when nobody tells it about session phases, as
+  /// over CAN). Zero disables.
+  void set_auto_hold(double thrust_n) { auto_hold_thrust_n_ = thrust_n; }
 
   /// Integrates the physics up to `t_us`, calling `on_sample(const devices::ImuSample&)` for
   /// every IMU sample due on the way, in time order.
   template <typename OnSample>
   void advance_to(std::uint64_t t_us, OnSample&& on_sample) {
     while (now_us_ + plant_step_us_ <= t_us) {
+      if (auto_hold_thrust_n_ > 0.0) update_auto_hold();
       model_.step(state_, thrust_target_);
       now_us_ += plant_step_us_;
       if (now_us_ >= next_sample_us_) {
@@ -44,6 +49,7 @@ class EmulatedRig {
 
  private:
   devices::ImuSample make_sample();
+  void update_auto_hold();
 
   RigModel model_;
   ImuModel imu_;
@@ -56,6 +62,7 @@ class EmulatedRig {
   std::uint64_t next_sample_us_;
   std::uint64_t last_sample_us_ = 0;
   double last_sample_angle_ = 0.0;
+  double auto_hold_thrust_n_ = 0.0;
 };
 
 }  // namespace axisbench::emulator

@@ -5,8 +5,16 @@
 //   imbalance:NM          a constant thrust-imbalance torque
 //   gyro-noise:FACTOR     gyro noise times FACTOR
 //   inertia:FACTOR        plant inertia times FACTOR
+// and, on the bus side (the emulated nodes):
+//   imu-silence@T         the IMU node stops publishing at T s
+//   imu-stuck@T           the IMU keeps publishing its last sample from T s on
+//   esc-silence:INDEX@T   the ESC with RawCommand index INDEX stops publishing at T s
+//   drop:PROB             every frame the emulated nodes send is lost with probability PROB
+//   bad-crc:PROB          every multi-frame transfer they send has a bad CRC with probability PROB
 // Times are seconds from the session's start (the CSV's t_s).
 
+#include <array>
+#include <limits>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -16,9 +24,12 @@
 namespace axisbench::emulator {
 
 struct FaultSpec {
-  enum class Kind { torque_step, torque_pulse, imbalance, gyro_noise, inertia };
+  enum class Kind {
+    torque_step, torque_pulse, imbalance, gyro_noise, inertia,
+    imu_silence, imu_stuck, esc_silence, drop, bad_crc
+  };
   Kind kind = Kind::torque_step;
-  double value = 0.0;       ///< N m, or a factor
+  double value = 0.0;       ///< N m, a factor, a probability or an ESC index
   double at_s = 0.0;
   double duration_s = -1.0;
   std::string text;         ///< as given
@@ -30,9 +41,26 @@ std::string_view fault_spec_forms();
 /// Parses one spec; throws std::invalid_argument naming the spec and listing the accepted forms.
 FaultSpec parse_fault(std::string_view text);
 
-/// Plant-side effect of a set of faults.
+/// The faults the emulated bus nodes inject (times in s from the session start; infinity: never).
+struct BusFaults {
+  double imu_silence_at_s = std::numeric_limits<double>::infinity();
+  double imu_stuck_at_s = std::numeric_limits<double>::infinity();
+  std::array<double, 32> esc_silence_at_s = filled_infinity();  ///< by RawCommand ESC index
+  double drop_probability = 0.0;
+  double bad_crc_probability = 0.0;
+
+  static std::array<double, 32> filled_infinity() {
+    std::array<double, 32> a{};
+    a.fill(std::numeric_limits<double>::infinity());
+    return a;
+  }
+};
+
+/// What a set of faults does beyond the rig parameters.
 struct PlantFaults {
   double gyro_noise_factor = 1.0;
+  BusFaults bus;
+  bool has_bus_faults = false;
 };
 
 /// Applies the faults to the rig parameters (torques, imbalance, inertia) and returns the rest.

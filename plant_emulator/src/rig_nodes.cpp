@@ -1,0 +1,224 @@
+#include "axisbench/emulator/rig_nodes.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "axisbench/dronecan/messages.hpp"
+
+namespace axisbench::emulator {
+namespace {
+
+dronecan::DataType with_id(dronecan::DataType type, std::uint16_t id) {
+  type.id = id;
+  return type;
+}
+
+std::uint64_t period_us(double hz) {
+  return static_cast<std::uint64_t>(std::llround(1e6 / std::max(hz, 1e-3)));
+}
+
+}  // namespace
+
+EmulatedRigNodes::EmulatedRigNodes(EmulatedRig& rig, const rigbus::RigBusParams& params,
+                                   transport::Transport& bus, const BusFaults& faults,
+                                   std::uint64_t seed, std::uint64_t start_us)
+    : rig_(rig),
+      params_(params),
+      bus_(bus),
+      faults_(faults),
+      start_us_(start_us),
+      types_(dronecan::bench_data_types(params.ids)),
+      reassembler_(types_),
+      imu_tx_(params.imu_node_id),
+      rng_(seed ^ 0x9E3779B97F4A7C15ULL) {
+  std::bitset<128> accepted;
+  accepted.set(params.bench_node_id);
+  reassembler_.set_source_filter(accepted);
+  for (int k = 0; k < params.esc_count; ++k) {
+    esc_tx_.emplace_back(params.esc_node_ids[static_cast<std::size_t>(k)]);
+    last_command_us_[static_cast<std::size_t>(k)] = start_us;
+  }
+  next_esc_status_us_ = start_us + period_us(params.esc_status_hz);
+  next_node_status_us_ = start_us;
+  timed_out_.fill(true);  // no motor runs before its first command
+}
+
+double EmulatedRigNodes::session_s(std::uint64_t bus_us) const {
+  return bus_us > start_us_ ? static_cast<double>(bus_us - start_us_) * 1e-6 : 0.0;
+}
+
+void EmulatedRigNodes::take_commands(std::uint64_t now_us) {
+  std::array<can::CanFrame, 64> frames;
+  for (;;) {
+    const std::size_t n = bus_.receive(frames);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto result = reassembler_.push(frames[i]);
+      if (result.status != dronecan::RxStatus::kTransfer ||
+          result.transfer.data_type_id != params_.ids.raw_command) {
+        continue;
+      }
+      dronecan::RawCommand msg;
+      if (dronecan::decode(result.transfer.payload, msg) != dronecan::DecodeStatus::kOk) {
+        ++counters_.decode_errors;
+        continue;
+      }
+      ++counters_.commands;
+      for (int k = 0; k < params_.esc_count; ++k) {
+        const auto kk = static_cast<std::size_t>(k);
+        const std::size_t index = params_.esc_indices[kk];
+        // A RawCommand shorter than an ESC's index does not address it.
+        if (index >= msg.cmd_count) continue;
+        // Negative values would mean reverse thrust; these ESCs do not reverse.
+        commanded_[kk] = std::max<std::int16_t>(msg.cmd[index], 0);
+        last_command_us_[kk] = result.transfer.last_frame_us;
+        timed_out_[kk] = false;
+      }
+    }
+    if (n < frames.size()) break;
+  }
+  reassembler_.expire(now_us);
+}
+
+void EmulatedRigNodes::apply_timeouts(std::uint64_t now_us) {
+  const auto timeout_us = static_cast<std::uint64_t>(params_.esc_timeout_s * 1e6);
+  for (int k = 0; k < params_.esc_count; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    if (!timed_out_[kk] && now_us > last_command_us_[kk] + timeout_us) {
+      timed_out_[kk] = true;
+      ++counters_.command_timeouts;
+    }
+    applied_[kk] = timed_out_[kk] ? std::int16_t{0} : commanded_[kk];
+  }
+  rig_.command(applied_);
+}
+
+void EmulatedRigNodes::send(std::uint8_t source, const dronecan::DataType& type,
+                            std::uint8_t priority, std::span<const std::uint8_t> payload,
+                            std::uint64_t now_us) {
+  dronecan::Transmitter* tx = &imu_tx_;
+  for (auto& t : esc_tx_) {
+    if (t.source_node() == source) tx = &t;
+  }
+  std::array<can::CanFrame, 24> frames;
+  const auto split = tx->send(type, priority, payload, now_us, frames);
+  if (split.status != dronecan::SplitStatus::kOk) {
+    ++counters_.tx_failures;
+    return;
+  }
+  if (split.frames > 1 && faults_.bad_crc_probability > 0.0 &&
+      uniform_(rng_) < faults_.bad_crc_probability) {
+    frames[0].data[0] ^= 0x5A;  // the CRC's low byte
+    ++counters_.injected_bad_crc;
+  }
+  for (std::size_t i = 0; i < split.frames; ++i) {
+    if (faults_.drop_probability > 0.0 && uniform_(rng_) < faults_.drop_probability) {
+      ++counters_.injected_drops;
+      continue;
+    }
+    if (bus_.send(frames[i]) == transport::TxStatus::kOk) {
+      ++counters_.frames_sent;
+    } else {
+      ++counters_.tx_failures;
+    }
+  }
+}
+
+void EmulatedRigNodes::publish_imu(const devices::ImuSample& fresh) {
+  const std::uint64_t bus_us = start_us_ + fresh.t_us;
+  const double t = session_s(bus_us);
+  if (t >= faults_.imu_silence_at_s) return;
+  devices::ImuSample sample = fresh;
+  if (t >= faults_.imu_stuck_at_s) {
+    if (!stuck_captured_) {
+      stuck_sample_ = fresh;
+      stuck_captured_ = true;
+    }
+    sample = stuck_sample_;
+  }
+  dronecan::RawImu msg;
+  msg.timestamp_us = bus_us & dronecan::RawImu::kTimestampMask;
+  msg.integration_interval = static_cast<float>(sample.integration_interval_s);
+  for (std::size_t i = 0; i < 3; ++i) {
+    msg.rate_gyro_latest[i] = static_cast<float>(sample.rate_rad_s[i]);
+    msg.rate_gyro_integral[i] = static_cast<float>(sample.rate_integral_rad[i]);
+    msg.accelerometer_latest[i] = static_cast<float>(sample.accel_mps2[i]);
+    msg.accelerometer_integral[i] = static_cast<float>(sample.accel_mps2[i] * sample.integration_interval_s);
+  }
+  std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> buffer;
+  const auto size = dronecan::encode(msg, buffer);
+  send(params_.imu_node_id, with_id(dronecan::RawImu::kType, params_.ids.raw_imu),
+       params_.priority_raw_imu, std::span(buffer.data(), size.value_or(0)), bus_us);
+  ++counters_.raw_imu;
+}
+
+void EmulatedRigNodes::publish_periodic(std::uint64_t now_us) {
+  const double t = session_s(now_us);
+  const auto& state = rig_.state();
+  const auto& mixer = rig_.model().motors();
+  while (now_us >= next_esc_status_us_) {
+    for (int k = 0; k < params_.esc_count; ++k) {
+      const auto kk = static_cast<std::size_t>(k);
+      if (t >= faults_.esc_silence_at_s[params_.esc_indices[kk]]) continue;
+      const double thrust = std::max(state.thrust_n[kk], 0.0);
+      const double fraction = thrust / mixer.params().curve.max_thrust_n;
+      dronecan::EscStatus msg;
+      msg.esc_index = params_.esc_indices[kk];
+      msg.rpm = static_cast<std::int32_t>(std::lround(9000.0 * std::sqrt(fraction)));
+      msg.current = static_cast<float>(0.3 + 2.0 * thrust);
+      msg.voltage = static_cast<float>(16.4 - 0.02 * msg.current);
+      msg.temperature = static_cast<float>(300.0 + 10.0 * fraction);
+      msg.power_rating_pct = static_cast<std::uint8_t>(std::lround(100.0 * fraction));
+      std::array<std::uint8_t, dronecan::EscStatus::kMaxEncodedSize> buffer;
+      const auto size = dronecan::encode(msg, buffer);
+      send(params_.esc_node_ids[kk], with_id(dronecan::EscStatus::kType, params_.ids.esc_status),
+           params_.priority_esc_status, std::span(buffer.data(), size.value_or(0)), now_us);
+      ++counters_.esc_status;
+    }
+    next_esc_status_us_ += period_us(params_.esc_status_hz);
+  }
+  while (now_us >= next_node_status_us_) {
+    dronecan::NodeStatus msg;
+    msg.uptime_sec = static_cast<std::uint32_t>(t);
+    std::array<std::uint8_t, dronecan::NodeStatus::kMaxEncodedSize> buffer;
+    const auto size = dronecan::encode(msg, buffer);
+    const auto type = with_id(dronecan::NodeStatus::kType, params_.ids.node_status);
+    const std::span payload(buffer.data(), size.value_or(0));
+    if (t < faults_.imu_silence_at_s) {
+      send(params_.imu_node_id, type, params_.priority_node_status, payload, now_us);
+      ++counters_.node_status;
+    }
+    for (int k = 0; k < params_.esc_count; ++k) {
+      const auto kk = static_cast<std::size_t>(k);
+      if (t >= faults_.esc_silence_at_s[params_.esc_indices[kk]]) continue;
+      send(params_.esc_node_ids[kk], type, params_.priority_node_status, payload, now_us);
+      ++counters_.node_status;
+    }
+    next_node_status_us_ += period_us(params_.node_status_hz);
+  }
+}
+
+void EmulatedRigNodes::step(std::uint64_t now_us) {
+  take_commands(now_us);
+  apply_timeouts(now_us);
+  const std::uint64_t rig_us = now_us > start_us_ ? now_us - start_us_ : 0;
+  rig_.advance_to(rig_us, [&](const devices::ImuSample& sample) {
+    publish_imu(sample);
+    if (truth_ != nullptr) {
+      TruthRow row;
+      const auto& s = rig_.state();
+      const auto torques = rig_.torques();
+      row.t_s = static_cast<double>(sample.t_us) * 1e-6;
+      row.angle_rad = s.angle_rad;
+      row.rate_rad_s = s.rate_rad_s;
+      row.motor_torque_nm = torques.motor_nm;
+      row.disturbance_nm = torques.disturbance_nm;
+      row.thrust_n = s.thrust_n;
+      row.esc_raw = applied_;
+      row.held = s.held;
+      truth_->on_truth(row);
+    }
+  });
+  publish_periodic(now_us);
+}
+
+}  // namespace axisbench::emulator
