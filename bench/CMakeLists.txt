@@ -1,6 +1,13 @@
 # bench/: the application: config, profiles, sessions, metrics, CLI.
+# The config on its own, so the plant-emulator executable reads the same TOML.
+add_library(axisbench_config src/config.cpp)
+target_include_directories(axisbench_config PUBLIC include)
+target_link_libraries(axisbench_config
+  PUBLIC axisbench_control axisbench_devices axisbench_emulator axisbench_rigbus
+         nlohmann_json::nlohmann_json fmt::fmt
+  PRIVATE tomlplusplus::tomlplusplus axisbench_warnings)
+
 add_library(axisbench_bench
-  src/config.cpp
   src/profile.cpp
   src/session_row.cpp
   src/session_csv.cpp
@@ -12,10 +19,8 @@ add_library(axisbench_bench
 target_include_directories(axisbench_bench PUBLIC include)
 target_compile_definitions(axisbench_bench PRIVATE AXISBENCH_VERSION="${AXISBENCH_VERSION_STRING}")
 target_link_libraries(axisbench_bench
-  PUBLIC axisbench_control axisbench_devices axisbench_emulator axisbench_rigbus
-         axisbench_transport nlohmann_json::nlohmann_json
-         fmt::fmt
-  PRIVATE tomlplusplus::tomlplusplus CLI11::CLI11 spdlog::spdlog axisbench_warnings)
+  PUBLIC axisbench_config axisbench_transport axisbench_dronecan
+  PRIVATE CLI11::CLI11 spdlog::spdlog axisbench_warnings)
 
 add_executable(axisbench src/main.cpp)
 target_link_libraries(axisbench PRIVATE axisbench_bench axisbench_warnings)

@@ -1,6 +1,7 @@
 #include "axisbench/bench/cli.hpp"
 
 #include <chrono>
+#include <fstream>
 #include <iostream>
 
 #include <CLI/CLI.hpp>
@@ -11,6 +12,7 @@
 #include "axisbench/bench/session_csv.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/simulation.hpp"
+#include "axisbench/dronecan/describe.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -124,6 +126,33 @@ int simulate_command(const CommonOptions& common, const std::string& profile, do
   return kExitOk;
 }
 
+int decode_command(const std::string& path, bool json, bool strict) {
+  std::ifstream in(path);
+  if (!in) {
+    std::cerr << "decode: cannot read " << path << '\n';
+    return kExitConfig;
+  }
+  dronecan::LogDecodeOptions options;
+  options.mode = strict ? can::CandumpMode::kStrict : can::CandumpMode::kLenient;
+  const auto result = dronecan::decode_log(in, path, options);
+  for (const auto& error : result.log_errors) std::cerr << error.message << '\n';
+  for (const auto& transfer : result.transfers) {
+    std::cout << (json ? dronecan::describe_json(transfer, options.ids)
+                       : dronecan::describe_text(transfer, options.ids))
+              << '\n';
+  }
+  if (json) {
+    std::cout << fmt::format("{{\"summary\":{{\"lines\":{},\"frames\":{},\"malformed_lines\":{},"
+                             "\"decode_errors\":{},\"incomplete_at_end\":{},\"counters\":{}}}}}\n",
+                             result.lines, result.frames, result.log_errors.size(),
+                             result.decode_errors, result.incomplete_at_end,
+                             dronecan::counters_json(result.counters));
+  } else {
+    std::cout << "--- summary\n" << dronecan::summary_text(result);
+  }
+  return kExitOk;
+}
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
@@ -160,6 +189,14 @@ int run_cli(int argc, char** argv) {
   config_cmd->add_option("--set", config_common.overrides, "Override a config key")->take_all();
   config_cmd->add_flag("--keys", list_keys, "List keys, allowed values and defaults");
 
+  auto* decode = app.add_subcommand(
+      "decode", "Print every DroneCAN transfer of a candump -L log, one a line, then counters");
+  std::string decode_path;
+  bool decode_json = false, decode_strict = false;
+  decode->add_option("FILE", decode_path, "candump -L log (e.g. a session's can.log)")->required();
+  decode->add_flag("--json", decode_json, "One JSON object a line, and a summary object");
+  decode->add_flag("--strict", decode_strict, "Stop at the first malformed line");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
@@ -170,6 +207,7 @@ int run_cli(int argc, char** argv) {
     if (simulate->parsed()) {
       return simulate_command(common, profile, duration, faults, controller, seed);
     }
+    if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
     if (config_cmd->parsed()) {
       if (list_keys) {
         std::cout << config_reference();
@@ -178,6 +216,9 @@ int run_cli(int argc, char** argv) {
       }
       return kExitOk;
     }
+  } catch (const can::CandumpParseError& error) {
+    std::cerr << "decode: " << error.what() << '\n';
+    return kExitConfig;
   } catch (const ConfigError& error) {
     std::cerr << "config error: " << error.what() << '\n';
     return kExitConfig;

@@ -1,5 +1,7 @@
 #include "axisbench/transport/socketcan.hpp"
 
+#include "axisbench/transport/clock.hpp"
+
 #include <linux/can.h>
 #include <linux/can/error.h>
 #include <linux/can/raw.h>
@@ -21,18 +23,6 @@
 namespace axisbench::transport {
 namespace {
 
-std::uint64_t monotonic_now_us() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::uint64_t>(ts.tv_sec) * 1'000'000u + static_cast<std::uint64_t>(ts.tv_nsec) / 1000u;
-}
-
-std::uint64_t wall_now_us() {
-  timespec ts{};
-  clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<std::uint64_t>(ts.tv_sec) * 1'000'000u + static_cast<std::uint64_t>(ts.tv_nsec) / 1000u;
-}
-
 std::string bring_up_hint(const std::string& iface) {
   return "bring one up with:\n  sudo modprobe vcan\n  sudo ip link add dev " + iface +
          " type vcan\n  sudo ip link set up " + iface +
@@ -48,7 +38,7 @@ struct SocketCanTransport::Impl {
 };
 
 std::int64_t SocketCanTransport::monotonic_to_wall_offset_us() {
-  return static_cast<std::int64_t>(wall_now_us()) - static_cast<std::int64_t>(monotonic_now_us());
+  return static_cast<std::int64_t>(wall_us()) - static_cast<std::int64_t>(monotonic_us());
 }
 
 SocketCanTransport::SocketCanTransport(const SocketCanParams& params)
@@ -121,7 +111,7 @@ TxStatus SocketCanTransport::send(const can::CanFrame& frame) {
   raw.can_dlc = std::min<std::uint8_t>(frame.dlc, 8);
   std::memcpy(raw.data, frame.data.data(), raw.can_dlc);
   const int fd = impl_->socket.native_handle();
-  const std::uint64_t deadline = monotonic_now_us() + static_cast<std::uint64_t>(params_.tx_retry_budget.count());
+  const std::uint64_t deadline = monotonic_us() + static_cast<std::uint64_t>(params_.tx_retry_budget.count());
   for (;;) {
     const ssize_t n = ::write(fd, &raw, sizeof raw);
     if (n == static_cast<ssize_t>(sizeof raw)) {
@@ -131,7 +121,7 @@ TxStatus SocketCanTransport::send(const can::CanFrame& frame) {
     const int err = n < 0 ? errno : EIO;
     if (err == ENOBUFS || err == EAGAIN) {
       // The qdisc or the driver queue is full: wait a little, within the budget.
-      if (monotonic_now_us() >= deadline) {
+      if (monotonic_us() >= deadline) {
         ++counters_.tx_queue_full;
         return TxStatus::kQueueFull;
       }
@@ -200,7 +190,7 @@ std::size_t SocketCanTransport::receive(std::span<can::CanFrame> out) {
       ++counters_.rx_errors;
       continue;
     }
-    std::uint64_t stamp = monotonic_now_us();
+    std::uint64_t stamp = monotonic_us();
     for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
       if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SO_TIMESTAMP) {
         timeval tv{};
