@@ -28,3 +28,9 @@ target_link_libraries(test_transport PRIVATE axisbench_transport)
 
 axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp)
 target_link_libraries(test_rigbus PRIVATE axisbench_emulator axisbench_rigbus)
+
+# Real SocketCAN tests: not registered with CTest (the host may have no vcan); run by
+# scripts/vcan-tests.sh, directly or inside the qemu VM (scripts/vcan-vm.sh).
+add_executable(test_socketcan vcan/test_socketcan.cpp)
+target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transport GTest::gtest_main
+  axisbench_warnings)
