@@ -12,6 +12,10 @@ add_library(axisbench_bench
   src/session_row.cpp
   src/session_csv.cpp
   src/session_files.cpp
+  src/recorder.cpp
+  src/rig_target.cpp
+  src/bench_session.cpp
+  src/session_runner.cpp
   src/metrics.cpp
   src/controller_design.cpp
   src/simulation.cpp

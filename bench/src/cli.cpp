@@ -1,5 +1,6 @@
 #include "axisbench/bench/cli.hpp"
 
+#include <csignal>
 #include <chrono>
 #include <fstream>
 #include <iostream>
@@ -11,6 +12,7 @@
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/session_csv.hpp"
 #include "axisbench/bench/session_files.hpp"
+#include "axisbench/bench/session_runner.hpp"
 #include "axisbench/bench/simulation.hpp"
 #include "axisbench/dronecan/describe.hpp"
 
@@ -153,6 +155,17 @@ int decode_command(const std::string& path, bool json, bool strict) {
   return kExitOk;
 }
 
+std::atomic<int> g_operator_signals{0};
+extern "C" void on_operator_signal(int) { g_operator_signals.fetch_add(1); }
+
+void install_signal_handlers() {
+  struct sigaction action{};
+  action.sa_handler = on_operator_signal;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
@@ -189,6 +202,36 @@ int run_cli(int argc, char** argv) {
   config_cmd->add_option("--set", config_common.overrides, "Override a config key")->take_all();
   config_cmd->add_flag("--keys", list_keys, "List keys, allowed values and defaults");
 
+  RunOptions run_options;
+  CommonOptions run_common;
+  auto* run = app.add_subcommand(
+      "run", "A real-time bench session: the built-in emulator (no --can) or the rig on --can");
+  add_common_options(*run, run_common);
+  run->add_option("--can", run_options.can_interface, "CAN interface of the rig (e.g. can0, vcan0)");
+  run->add_option("--profile", run_options.profile_spec, std::string("Target profile:\n") + std::string(Profile::forms()))
+      ->capture_default_str();
+  run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
+      ->check(CLI::Range(0.5, 1e7))
+      ->capture_default_str();
+  run->add_flag("--arm", run_options.arm,
+                "Let the motors spin (required on CAN; without it the session is a dry run that "
+                "checks the rig and sends zero commands)");
+  run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
+  run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)");
+  run->add_option("--fault", run_options.faults, std::string("Built-in emulator fault (repeatable):\n") +
+                                                     std::string(emulator::fault_spec_forms()));
+  run->add_flag("--virtual-clock", run_options.virtual_clock,
+                "Built-in emulator on a virtual clock: as fast as possible, deterministic");
+
+  RunOptions calibrate_options;
+  CommonOptions calibrate_common;
+  auto* calibrate = app.add_subcommand(
+      "calibrate", "Measure the gyro bias and the accelerometer level (rig held level and still), "
+                   "kept in session.calibration_file for later runs");
+  add_common_options(*calibrate, calibrate_common);
+  calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig");
+  calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock, "Built-in emulator on a virtual clock");
+
   auto* decode = app.add_subcommand(
       "decode", "Print every DroneCAN transfer of a candump -L log, one a line, then counters");
   std::string decode_path;
@@ -208,6 +251,17 @@ int run_cli(int argc, char** argv) {
       return simulate_command(common, profile, duration, faults, controller, seed);
     }
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
+    if (run->parsed() || calibrate->parsed()) {
+      RunOptions options = run->parsed() ? run_options : calibrate_options;
+      const CommonOptions& common_options = run->parsed() ? run_common : calibrate_common;
+      options.config = load_config(common_options);
+      options.out_dir = common_options.out_dir;
+      options.label = common_options.label;
+      options.quiet = common_options.quiet;
+      options.calibrate_only = calibrate->parsed();
+      install_signal_handlers();
+      return run_session(options, g_operator_signals);
+    }
     if (config_cmd->parsed()) {
       if (list_keys) {
         std::cout << config_reference();

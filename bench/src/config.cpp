@@ -141,6 +141,22 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
   return key;
 }
 
+ConfigKey text_key(std::string name, std::string& target) {
+  ConfigKey key;
+  key.allowed = "a string";
+  key.assign = [&target, name](const toml::node& node) {
+    if (!node.is_string()) {
+      throw ConfigError(name, fmt::format("config key '{}' must be a string, got {}", name,
+                                          describe_node(node)));
+    }
+    target = *node.value<std::string>();
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return nlohmann::json(target).dump(); };
+  key.name = std::move(name);
+  return key;
+}
+
 ConfigKey integer_array_key(std::string name, std::vector<std::int64_t>& target, std::int64_t lo,
                             std::int64_t hi, std::size_t max_count) {
   ConfigKey key;
@@ -242,6 +258,21 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("session.spool_up_s", c.session.spool_up_s, 0.0, 30.0));
   k.push_back(real_key("session.spool_down_s", c.session.spool_down_s, 0.0, 30.0));
   k.push_back(integer_key("session.seed", c.session.seed, 0, std::int64_t{1} << 53));
+  k.push_back(text_key("session.calibration_file", c.session.calibration_file));
+  k.push_back(real_key("session.zero_hold_s", c.session.zero_hold_s, 0.05, 10.0));
+  k.push_back(real_key("session.status_hz", c.session.status_hz, 0.1, 50.0));
+  // [safety]: pre-arm checks and the monitors while armed.
+  k.push_back(real_key("safety.checks_timeout_s", c.safety.checks_timeout_s, 0.1, 60.0));
+  k.push_back(real_key("safety.imu_min_rate_fraction", c.safety.imu_min_rate_fraction, 0.1, 1.0));
+  k.push_back(real_key("safety.still_rate_limit_rad_s", c.safety.still_rate_limit_rad_s, 1e-4, 1.0));
+  k.push_back(real_key("safety.imu_timeout_s", c.safety.imu_timeout_s, 0.002, 5.0));
+  k.push_back(integer_key("safety.imu_stuck_samples", c.safety.imu_stuck_samples, 2, 100000));
+  k.push_back(real_key("safety.esc_timeout_s", c.safety.esc_timeout_s, 0.005, 5.0));
+  k.push_back(real_key("safety.tilt_limit_rad", c.safety.tilt_limit_rad, 0.01, 1.5));
+  k.push_back(real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));
+  k.push_back(real_key("safety.overrun_late_us", c.safety.overrun_late_us, 0.0, 1e6));
+  k.push_back(integer_key("safety.max_consecutive_overruns", c.safety.max_consecutive_overruns, 1, 100000));
+  k.push_back(integer_key("safety.max_consecutive_tx_failures", c.safety.max_consecutive_tx_failures, 1, 1000));
   return k;
 }
 
@@ -259,7 +290,7 @@ std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& 
   const std::string known = section_keys(keys, section);
   if (known.empty()) {
     std::string sections;
-    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session"}) {
+    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session", "safety"}) {
       sections += (sections.empty() ? "" : ", ") + std::string(s);
     }
     throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",
@@ -383,6 +414,18 @@ void validate(const Config& c) {
                                   "with esc.max_thrust_n ({:g})",
                                   c.control.torque_limit_nm, authority, c.mixer.base_thrust_n,
                                   c.esc.max_thrust_n));
+  }
+  if (c.safety.imu_timeout_s < 2.0 / c.imu.rate_hz) {
+    throw ConfigError("safety.imu_timeout_s",
+                      fmt::format("inconsistent pair: safety.imu_timeout_s ({:g} s) must cover at "
+                                  "least two IMU periods (imu.rate_hz = {:g})",
+                                  c.safety.imu_timeout_s, c.imu.rate_hz));
+  }
+  if (c.safety.esc_timeout_s < 2.0 / c.can.esc_status_hz) {
+    throw ConfigError("safety.esc_timeout_s",
+                      fmt::format("inconsistent pair: safety.esc_timeout_s ({:g} s) must cover at "
+                                  "least two ESC Status periods (can.esc_status_hz = {:g})",
+                                  c.safety.esc_timeout_s, c.can.esc_status_hz));
   }
   if (c.control.known_torque == "pendulum" && c.control.pendulum_mgl_nm == 0.0) {
     throw ConfigError("control.pendulum_mgl_nm",

@@ -58,6 +58,12 @@ void BenchNode::handle(const dronecan::RxTransfer& t) {
       return;
     }
     ++counters_.raw_imu;
+    const bool identical = counters_.raw_imu > 1 &&
+                           msg.rate_gyro_integral == last_imu_.rate_gyro_integral &&
+                           msg.rate_gyro_latest == last_imu_.rate_gyro_latest &&
+                           msg.accelerometer_latest == last_imu_.accelerometer_latest;
+    imu_identical_run_ = identical ? imu_identical_run_ + 1 : 0;
+    last_imu_ = msg;
     imu_rate_.arrival(t.timestamp_us);
     imu_.push(to_imu_sample(msg, t.last_frame_us));
   } else if (t.data_type_id == ids.esc_status) {

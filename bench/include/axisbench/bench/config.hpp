@@ -82,7 +82,23 @@ struct Config {
     double spool_up_s = 1.0;
     double spool_down_s = 1.0;
     std::int64_t seed = 1;
+    std::string calibration_file = "logs/calibration.json";
+    double zero_hold_s = 0.5;        ///< zeros keep being sent this long after an abort
+    double status_hz = 4.0;          ///< live status line rate
   } session;
+  struct Safety {
+    double checks_timeout_s = 3.0;        ///< pre-arm: IMU and every ESC heard within this
+    double imu_min_rate_fraction = 0.8;   ///< pre-arm: IMU rate at least this x imu.rate_hz
+    double still_rate_limit_rad_s = 0.02; ///< calibration: |gyro rate - bias| must stay below
+    double imu_timeout_s = 0.05;          ///< armed: abort after this long without RawIMU
+    std::int64_t imu_stuck_samples = 20;  ///< armed: abort after this many identical samples
+    double esc_timeout_s = 0.2;           ///< armed: abort after this long without an ESC Status
+    double tilt_limit_rad = 0.35;         ///< abort beyond this angle (estimate or accelerometer)
+    double tracking_error_limit_rad = 0.1;
+    double overrun_late_us = 0.0;         ///< a step later than this is an overrun; 0: T/2
+    std::int64_t max_consecutive_overruns = 5;
+    std::int64_t max_consecutive_tx_failures = 3;
+  } safety;
 };
 
 /// Every key with its allowed values and default, one per line ("control.step_s  a number in

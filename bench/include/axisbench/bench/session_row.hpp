@@ -31,6 +31,10 @@ struct SessionRow {
   double dist_est_nm = 0.0;
   std::array<std::int16_t, devices::kMaxMotors> esc_cmd{};
   double loop_late_us = 0.0;
+  double compute_us = 0.0;   ///< time the step itself took
+  // For the live status line (not CSV columns).
+  double imu_rate_hz = 0.0;
+  double esc_rate_hz = 0.0;  ///< the slowest ESC's Status rate
   // Present only where the plant is emulated in-process.
   double true_angle_rad = 0.0;
   double true_dist_nm = 0.0;

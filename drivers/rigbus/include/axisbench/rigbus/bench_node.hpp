@@ -69,6 +69,10 @@ class BenchNode {
   const BenchNodeCounters& counters() const { return counters_; }
   const RigBusParams& params() const { return params_; }
   transport::Transport& bus() { return bus_; }
+  const transport::Transport& bus() const { return bus_; }
+  /// Consecutive RawIMU messages with exactly the same gyro and accelerometer values as the one
+  /// before: a live sensor's noise never repeats, a stuck one does.
+  std::uint64_t imu_identical_run() const { return imu_identical_run_; }
   /// Time of the last RawIMU's first frame (monotonic us), 0 before any.
   std::uint64_t last_imu_frame_us() const { return imu_rate_.last_us(); }
 
@@ -88,6 +92,8 @@ class BenchNode {
   RateMeter imu_rate_, imu_node_;
   BenchNodeCounters counters_;
   FrameTap* tap_ = nullptr;
+  dronecan::RawImu last_imu_{};
+  std::uint64_t imu_identical_run_ = 0;
   std::uint32_t uptime_start_s_ = 0;
   bool uptime_set_ = false;
 };

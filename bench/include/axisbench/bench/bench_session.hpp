@@ -1,0 +1,144 @@
+#pragma once
+// The bench session (DESIGN.md section 5): the state machine idle/checks -> calibrating ->
+// spool-up -> closed loop -> spool-down -> disarmed, any fault -> aborted, and the real-time
+// loop that runs it at the control step T on absolute deadlines. The loop owns the clock (real
+// or virtual); one tick() is one control step: poll the bus, close the IMU step, run the state,
+// check the monitors, send the command, hand the row to the recorder. A tick never allocates
+// and never throws once the session runs.
+//
+// Safety: nothing spins unless `armed`; every abort sends zero to every ESC in the step that
+// detected it and keeps sending zeros for session.zero_hold_s; the reason and time are kept.
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "axisbench/bench/config.hpp"
+#include "axisbench/bench/loop_clock.hpp"
+#include "axisbench/bench/profile.hpp"
+#include "axisbench/bench/recorder.hpp"
+#include "axisbench/bench/rig_target.hpp"
+#include "axisbench/bench/session_row.hpp"
+#include "axisbench/control/axis_controller.hpp"
+#include "axisbench/devices/imu_link.hpp"
+#include "axisbench/devices/mixer.hpp"
+#include "axisbench/rigbus/bench_node.hpp"
+
+namespace axisbench::bench {
+
+struct SessionPlan {
+  Config config;
+  std::string profile_spec = "hold:value=0";
+  double duration_s = 10.0;   ///< session time at which the loop opens and spool-down starts
+  bool armed = false;         ///< false: a dry run that checks the rig and sends zero commands
+  bool calibrate_only = false;
+  double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
+};
+
+enum class SessionOutcome { completed, aborted, refused };
+
+struct SessionCounters {
+  std::uint64_t steps = 0;
+  std::uint64_t overruns = 0;
+  std::uint64_t skipped_steps = 0;
+  std::uint64_t command_tx_failures = 0;
+  std::uint64_t rows_not_queued = 0;
+  double max_lateness_us = 0.0;
+  double max_compute_us = 0.0;
+};
+
+struct SessionResult {
+  SessionOutcome outcome = SessionOutcome::completed;
+  SessionState end_state = SessionState::disarmed;
+  std::string reason;          ///< why it aborted or was refused; empty when completed
+  double reason_t_s = -1.0;    ///< session time of the abort / refusal
+  double gyro_bias_rad_s = 0.0;
+  double rest_angle_rad = 0.0;  ///< accelerometer angle during calibration (level offset removed)
+  double raw_level_rad = 0.0;   ///< raw accelerometer tilt during calibration
+  bool operator_stop = false;
+  SessionCounters counters;
+};
+
+class BenchSession {
+ public:
+  /// Builds the controller, mixer and node. Throws ConfigError / std::invalid_argument on a bad
+  /// plan (before anything is sent). `recorder` and `operator_signals` may be null.
+  BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget& target, Recorder* recorder,
+               const std::atomic<int>* operator_signals);
+  ~BenchSession();
+
+  /// Starts the target and the session clock (session time 0 is now).
+  void start();
+  /// One control step (sleeps to its deadline first). False once the session is over.
+  bool tick();
+  /// Stops the target; the result of the whole session.
+  SessionResult finish();
+
+  /// Runs start(), tick() until done, finish().
+  SessionResult run();
+
+  SessionState state() const { return state_; }
+  double session_time_s() const;
+  const rigbus::BenchNode& node() const { return *node_; }
+  const control::AxisController& controller() const { return *controller_; }
+  const SessionRow& last_row() const { return row_; }
+  /// Test hook: from session time `at_s` on, every step takes `compute_us` (virtual clock only).
+  void inject_stall(double at_s, std::uint64_t compute_us) {
+    stall_at_s_ = at_s;
+    stall_us_ = compute_us;
+  }
+
+ private:
+  void step(std::uint64_t now_us, double lateness_us);
+  void enter(SessionState state, std::uint64_t now_us);
+  void abort(std::uint64_t now_us, const char* reason);
+  void refuse(std::uint64_t now_us, const char* reason);
+  bool monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m, bool closed_loop);
+  bool prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const;
+  void finish_calibration(std::uint64_t now_us);
+  double state_time_s(std::uint64_t now_us) const;
+  bool motors_may_spin() const;
+
+  SessionPlan plan_;
+  Profile profile_;
+  LoopClock& clock_;
+  RigTarget& target_;
+  Recorder* recorder_;
+  const std::atomic<int>* signals_;
+  std::uint64_t step_us_;
+  double step_s_;
+  devices::Mixer mixer_;
+  devices::ImuLink imu_;
+  std::unique_ptr<rigbus::BenchNode> node_;
+  std::unique_ptr<control::AxisController> controller_;
+
+  SessionState state_ = SessionState::checks;
+  std::uint64_t t0_us_ = 0;
+  std::uint64_t state_since_us_ = 0;
+  std::uint64_t step_index_ = 0;
+  std::uint64_t zero_until_us_ = 0;
+  std::uint64_t next_node_status_us_ = 0;
+  bool finished_ = false;
+  int signals_handled_ = 0;
+  double bias_ = 0.0;
+  double applied_torque_ = 0.0;
+  // Calibration accumulators.
+  double cal_increment_ = 0.0, cal_time_ = 0.0, cal_tilt_sum_ = 0.0;
+  double cal_rate_min_ = 0.0, cal_rate_max_ = 0.0, cal_tilt_min_ = 0.0, cal_tilt_max_ = 0.0;
+  std::uint64_t cal_samples_ = 0;
+  // Engagement window: mean accelerometer angle over the last steps of spool-up.
+  std::array<double, 16> engage_window_{};
+  std::size_t engage_count_ = 0;
+  std::uint64_t consecutive_overruns_ = 0;
+  std::uint64_t consecutive_tx_failures_ = 0;
+  double stall_at_s_ = 1e300;
+  std::uint64_t stall_us_ = 0;
+  std::array<char, 200> reason_{};
+  SessionResult result_;
+  SessionRow row_;
+  devices::MixerOutput out_;
+};
+
+}  // namespace axisbench::bench

@@ -1,0 +1,135 @@
+#pragma once
+// The recorder: the control loop hands it rows, CAN frames and events through lock-free queues
+// (Boost.Lockfree, fixed capacity: pushing never allocates or blocks); its own thread writes
+// session.csv, can.log (candump -L) and session.log (spdlog), flushes at least every
+// `flush_interval_s`, prints the live status line, and keeps the figures session.json needs
+// (metrics, lateness distribution). A full queue drops and counts; a write error is flagged so
+// the loop can abort safely.
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json_fwd.hpp>
+
+#include "axisbench/bench/metrics.hpp"
+#include "axisbench/bench/session_row.hpp"
+#include "axisbench/rigbus/bench_node.hpp"
+
+namespace spdlog {
+class logger;
+}
+
+namespace axisbench::bench {
+
+enum class EventLevel : std::uint8_t { info, warning, error };
+
+struct RecorderOptions {
+  std::filesystem::path dir;
+  int motor_count = 2;
+  bool with_truth = false;
+  std::string can_interface = "inproc";
+  /// Added to frame timestamps (loop clock, us) to write candump's epoch times.
+  std::int64_t frame_time_offset_us = 0;
+  bool status_line = true;
+  double status_hz = 4.0;
+  double flush_interval_s = 0.5;
+  std::size_t row_capacity = 1 << 14;
+  std::size_t frame_capacity = 1 << 16;
+};
+
+struct RecorderCounters {
+  std::uint64_t rows_written = 0;
+  std::uint64_t rows_dropped = 0;     ///< queue full
+  std::uint64_t frames_written = 0;
+  std::uint64_t frames_dropped = 0;   ///< queue full
+  std::uint64_t events_dropped = 0;
+  std::uint64_t flushes = 0;
+};
+
+class Recorder final : public rigbus::FrameTap {
+ public:
+  /// Opens every file (throws std::runtime_error naming the file when it cannot) and starts
+  /// the writer thread.
+  explicit Recorder(const RecorderOptions& options);
+  ~Recorder() override;
+  Recorder(const Recorder&) = delete;
+  Recorder& operator=(const Recorder&) = delete;
+
+  /// Loop side: never blocks, never allocates. False (and counted) when the queue is full.
+  bool push_row(const SessionRow& row);
+  void on_frame(const can::CanFrame& frame, bool transmitted) override;
+
+  /// Loop side: formats into a fixed buffer (truncating), no allocation.
+  template <typename... Args>
+  void event(std::uint64_t t_us, EventLevel level, fmt::format_string<Args...> format,
+             Args&&... args) {
+    EventRecord e;
+    e.t_us = t_us;
+    e.level = level;
+    const auto result = fmt::format_to_n(e.text.data(), e.text.size() - 1, format,
+                                         std::forward<Args>(args)...);
+    *result.out = '\0';
+    push_event(e);
+  }
+
+  /// Drains the queues, flushes and closes the files, joins the thread. Idempotent.
+  void stop();
+
+  /// True once a write or flush failed (disk full, ...): the loop must stop the motors.
+  bool write_failed() const { return write_failed_.load(std::memory_order_relaxed); }
+
+  // Valid after stop():
+  const RecorderCounters& counters() const { return counters_; }
+  const SessionMetrics& metrics() const { return metrics_; }
+  /// Lateness distribution over every row: {"p50":..,"p99":..,"max":..,"mean":..} in us,
+  /// and the same for the compute time.
+  nlohmann::json timing_json() const;
+  std::shared_ptr<spdlog::logger> logger() const { return logger_; }
+  /// Frames dropped at the queue plus rows dropped: what a reader would miss.
+  std::uint64_t frames_dropped() const { return frames_dropped_.load(); }
+  std::uint64_t rows_dropped() const { return rows_dropped_.load(); }
+
+ private:
+  struct EventRecord {
+    std::uint64_t t_us = 0;
+    EventLevel level = EventLevel::info;
+    std::array<char, 200> text{};
+  };
+  struct TappedFrame {
+    can::CanFrame frame;
+    bool transmitted = false;
+  };
+  struct Queues;
+
+  void push_event(const EventRecord& e);
+  void run();
+  bool drain();
+  void flush_files();
+  void print_status(const SessionRow& row);
+
+  RecorderOptions options_;
+  std::unique_ptr<Queues> queues_;
+  std::shared_ptr<spdlog::logger> logger_;
+  std::atomic<bool> stop_requested_{false};
+  std::atomic<bool> write_failed_{false};
+  std::atomic<std::uint64_t> rows_dropped_{0}, frames_dropped_{0}, events_dropped_{0};
+  std::thread thread_;
+  bool stopped_ = false;
+  // Writer-thread state:
+  struct Files;
+  std::unique_ptr<Files> files_;
+  RecorderCounters counters_;
+  SessionMetrics metrics_;
+  std::vector<float> lateness_us_, compute_us_;
+  SessionRow last_row_{};
+  bool have_row_ = false;
+};
+
+}  // namespace axisbench::bench

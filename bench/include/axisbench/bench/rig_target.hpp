@@ -1,0 +1,47 @@
+#pragma once
+// What `run` talks to: always a CAN transport, behind which is either a rig (or plant-emulator)
+// on a SocketCAN interface, or the built-in emulator on an in-process bus. The built-in emulator
+// runs on its own thread at 1 kHz on the real clock, or, on the virtual clock, at every tick of
+// the loop's sleep. It also exposes the truth (true angle, true disturbance) for the CSV.
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "axisbench/bench/config.hpp"
+#include "axisbench/bench/loop_clock.hpp"
+#include "axisbench/emulator/rig_nodes.hpp"
+#include "axisbench/transport/inprocess_bus.hpp"
+
+namespace axisbench::bench {
+
+struct Truth {
+  double angle_rad = 0.0;
+  double disturbance_nm = 0.0;
+};
+
+class RigTarget {
+ public:
+  virtual ~RigTarget() = default;
+  virtual transport::Transport& bus() = 0;
+  virtual bool has_truth() const { return false; }
+  virtual Truth truth() const { return {}; }
+  /// Starts whatever runs behind the bus, at loop time `now_us` (session time zero).
+  virtual void start(std::uint64_t now_us) = 0;
+  virtual void stop() = 0;
+  virtual std::string description() const = 0;
+  /// Counters of whatever runs behind the bus, for session.json (empty for a real rig).
+  virtual nlohmann::json counters_json() const;
+};
+
+/// The rig on a SocketCAN interface. Throws with how to bring the interface up.
+std::unique_ptr<RigTarget> make_socketcan_target(const Config& config, const std::string& iface);
+
+/// The built-in emulator on an in-process bus, with `faults` (torque and bus faults). On a
+/// virtual clock it installs itself as the clock's tick hook.
+std::unique_ptr<RigTarget> make_builtin_target(const Config& config,
+                                               const std::vector<emulator::FaultSpec>& faults,
+                                               LoopClock& clock);
+
+}  // namespace axisbench::bench

@@ -1,0 +1,46 @@
+#pragma once
+// `axisbench run` and `axisbench calibrate`: set up the target (built-in emulator or SocketCAN),
+// the clock, the recorder and the session folder, run the session, finalise session.json on
+// every exit path, and map the outcome to the exit status.
+
+#include <atomic>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "axisbench/bench/config.hpp"
+
+namespace axisbench::bench {
+
+struct RunOptions {
+  Config config;
+  std::string can_interface;       ///< empty: the built-in emulator
+  std::string profile_spec = "square:low=0,high=0.1,period=4";
+  double duration_s = 20.0;
+  bool arm = false;                ///< required on CAN; implied with the built-in emulator
+  bool realtime = false;           ///< SCHED_FIFO, mlockall, CPU affinity
+  int cpu = -1;                    ///< CPU for --rt (-1: the last one)
+  bool virtual_clock = false;      ///< built-in emulator only: as fast as possible, deterministic
+  std::vector<std::string> faults;
+  std::string out_dir, label;
+  bool quiet = false;
+  bool calibrate_only = false;     ///< `axisbench calibrate`
+};
+
+/// Runs the session; returns the process exit status (cli.hpp kExit*). `signals` counts
+/// SIGINT/SIGTERM (the caller installs the handlers).
+int run_session(const RunOptions& options, const std::atomic<int>& signals);
+
+/// The calibration kept between runs (session.calibration_file).
+struct Calibration {
+  double gyro_bias_rad_s = 0.0;
+  double accel_level_rad = 0.0;
+  std::string written_at;
+};
+
+/// Reads a calibration file. nullopt when it does not exist; throws std::runtime_error naming
+/// the file and the problem when it is unreadable, not JSON, or misses a key.
+std::optional<Calibration> read_calibration(const std::string& path);
+void write_calibration(const std::string& path, const Calibration& calibration);
+
+}  // namespace axisbench::bench

@@ -1,0 +1,442 @@
+#include "axisbench/bench/bench_session.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+
+#include "axisbench/control/controller_factory.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+std::uint64_t seconds_to_us(double s) { return static_cast<std::uint64_t>(std::llround(s * 1e6)); }
+
+template <std::size_t N, typename... Args>
+void format_into(std::array<char, N>& buffer, fmt::format_string<Args...> format, Args&&... args) {
+  const auto r = fmt::format_to_n(buffer.data(), N - 1, format, std::forward<Args>(args)...);
+  *r.out = '\0';
+}
+
+}  // namespace
+
+BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget& target,
+                           Recorder* recorder, const std::atomic<int>* operator_signals)
+    : plan_(plan),
+      profile_(Profile::parse(plan.profile_spec, plan.duration_s)),
+      clock_(clock),
+      target_(target),
+      recorder_(recorder),
+      signals_(operator_signals),
+      step_us_(seconds_to_us(plan.config.control.step_s)),
+      step_s_(plan.config.control.step_s),
+      mixer_(mixer_params(plan.config)),
+      imu_(imu_mapping(plan.config), 1.0 / plan.config.imu.rate_hz) {
+  validate(plan.config);
+  node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), target.bus(), imu_);
+  if (recorder_ != nullptr) node_->set_tap(recorder_);
+  controller_ = control::make_controller(plan.config.control.controller, controller_params(plan.config));
+  out_ = mixer_.zero();
+}
+
+BenchSession::~BenchSession() = default;
+
+double BenchSession::session_time_s() const {
+  return static_cast<double>(clock_.now_us() - t0_us_) * 1e-6;
+}
+
+double BenchSession::state_time_s(std::uint64_t now_us) const {
+  return static_cast<double>(now_us - state_since_us_) * 1e-6;
+}
+
+bool BenchSession::motors_may_spin() const {
+  return state_ == SessionState::spool_up || state_ == SessionState::closed_loop ||
+         state_ == SessionState::spool_down;
+}
+
+void BenchSession::start() {
+  t0_us_ = clock_.now_us();
+  state_since_us_ = t0_us_;
+  next_node_status_us_ = t0_us_;
+  imu_.reset(t0_us_);
+  target_.start(t0_us_);
+  state_ = SessionState::checks;
+  if (recorder_ != nullptr) {
+    recorder_->event(0, EventLevel::info, "session start: {} on {}, {}",
+                     plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
+                     target_.description(), plan_.profile_spec);
+  }
+}
+
+void BenchSession::enter(SessionState state, std::uint64_t now_us) {
+  if (recorder_ != nullptr) {
+    recorder_->event(now_us - t0_us_, EventLevel::info, "{:.3f} s: {} -> {}",
+                     static_cast<double>(now_us - t0_us_) * 1e-6, state_name(state_), state_name(state));
+  }
+  state_ = state;
+  state_since_us_ = now_us;
+  if (state == SessionState::disarmed || state == SessionState::aborted) {
+    zero_until_us_ = now_us + seconds_to_us(plan_.config.session.zero_hold_s);
+  }
+}
+
+void BenchSession::abort(std::uint64_t now_us, const char* reason) {
+  if (state_ == SessionState::aborted) return;
+  format_into(reason_, "{}", reason);
+  result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
+  result_.outcome = SessionOutcome::aborted;
+  if (recorder_ != nullptr) {
+    recorder_->event(now_us - t0_us_, EventLevel::error, "{:.3f} s: ABORT in {}: {} (all ESCs zeroed)",
+                     result_.reason_t_s, state_name(state_), reason);
+  }
+  enter(SessionState::aborted, now_us);
+}
+
+void BenchSession::refuse(std::uint64_t now_us, const char* reason) {
+  format_into(reason_, "pre-arm check refused: {}", reason);
+  result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
+  result_.outcome = SessionOutcome::refused;
+  if (recorder_ != nullptr) {
+    recorder_->event(now_us - t0_us_, EventLevel::error, "{:.3f} s: {}", result_.reason_t_s, reason_.data());
+  }
+  enter(SessionState::disarmed, now_us);
+}
+
+bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const {
+  const auto& c = plan_.config;
+  const double imu_rate = node_->imu_rate().rate_hz(now_us);
+  const double need = c.safety.imu_min_rate_fraction * c.imu.rate_hz;
+  if (imu_rate < need) {
+    format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", c.can.imu_node_id, imu_rate, need);
+    return false;
+  }
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const auto& esc = node_->esc(k);
+    if (esc.status.age_s(now_us) > c.safety.esc_timeout_s) {
+      format_into(why, "ESC {} (node {}) not reporting", c.can.esc_indices[static_cast<std::size_t>(k)],
+                  c.can.esc_node_ids[static_cast<std::size_t>(k)]);
+      return false;
+    }
+  }
+  return true;
+}
+
+void BenchSession::finish_calibration(std::uint64_t now_us) {
+  const auto& safety = plan_.config.safety;
+  if (cal_samples_ < 3 || cal_time_ <= 0.0) {
+    refuse(now_us, "no IMU data during calibration");
+    return;
+  }
+  bias_ = cal_increment_ / cal_time_;
+  const double raw_level = cal_tilt_sum_ / static_cast<double>(cal_samples_);
+  result_.gyro_bias_rad_s = bias_;
+  result_.raw_level_rad = raw_level;
+  result_.rest_angle_rad = raw_level - plan_.accel_level_offset_rad;
+  std::array<char, 160> why{};
+  if (cal_rate_max_ - cal_rate_min_ > 2.0 * safety.still_rate_limit_rad_s) {
+    format_into(why, "the rig moved during gyro calibration (rate spread {:.4f} rad/s, limit {:.4f})",
+                cal_rate_max_ - cal_rate_min_, 2.0 * safety.still_rate_limit_rad_s);
+    refuse(now_us, why.data());
+  } else if (cal_tilt_max_ - cal_tilt_min_ > 0.05) {
+    format_into(why, "the rig moved during calibration (accelerometer angle spread {:.3f} rad)",
+                cal_tilt_max_ - cal_tilt_min_);
+    refuse(now_us, why.data());
+  } else if (std::abs(result_.rest_angle_rad) > safety.tilt_limit_rad) {
+    format_into(why, "tilt {:+.3f} rad at rest beyond the {:.3f} rad limit", result_.rest_angle_rad,
+                safety.tilt_limit_rad);
+    refuse(now_us, why.data());
+  } else if (recorder_ != nullptr) {
+    recorder_->event(now_us - t0_us_, EventLevel::info,
+                     "calibrated: gyro bias {:+.6f} rad/s, accelerometer angle {:+.4f} rad", bias_,
+                     result_.rest_angle_rad);
+  }
+}
+
+bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
+                                 bool closed_loop) {
+  const auto& c = plan_.config;
+  std::array<char, 160> why{};
+  const double imu_age = node_->imu_rate().age_s(now_us);
+  if (imu_age > c.safety.imu_timeout_s) {
+    format_into(why, "IMU (node {}) silent for {:.0f} ms (limit {:.0f} ms)", c.can.imu_node_id,
+                std::min(imu_age, 1e6) * 1e3, c.safety.imu_timeout_s * 1e3);
+    abort(now_us, why.data());
+    return true;
+  }
+  if (node_->imu_identical_run() >= static_cast<std::uint64_t>(c.safety.imu_stuck_samples)) {
+    format_into(why, "IMU (node {}) stuck: {} identical samples", c.can.imu_node_id,
+                node_->imu_identical_run());
+    abort(now_us, why.data());
+    return true;
+  }
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const double age = node_->esc(k).status.age_s(now_us);
+    if (age > c.safety.esc_timeout_s) {
+      format_into(why, "ESC {} (node {}) silent for {:.0f} ms (limit {:.0f} ms)",
+                  c.can.esc_indices[static_cast<std::size_t>(k)],
+                  c.can.esc_node_ids[static_cast<std::size_t>(k)], std::min(age, 1e6) * 1e3,
+                  c.safety.esc_timeout_s * 1e3);
+      abort(now_us, why.data());
+      return true;
+    }
+  }
+  if (!std::isfinite(m.angle_increment_rad) || !std::isfinite(m.accel_tilt_rad)) {
+    abort(now_us, "non-finite IMU data");
+    return true;
+  }
+  const double meas = m.accel_tilt_rad - plan_.accel_level_offset_rad;
+  const double est = controller_->status().est_angle_rad;
+  if (std::abs(meas) > c.safety.tilt_limit_rad || (closed_loop && std::abs(est) > c.safety.tilt_limit_rad)) {
+    format_into(why, "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
+                c.safety.tilt_limit_rad, meas, est);
+    abort(now_us, why.data());
+    return true;
+  }
+  if (consecutive_overruns_ > static_cast<std::uint64_t>(c.safety.max_consecutive_overruns)) {
+    format_into(why, "{} consecutive loop overruns (limit {})", consecutive_overruns_,
+                c.safety.max_consecutive_overruns);
+    abort(now_us, why.data());
+    return true;
+  }
+  if (consecutive_tx_failures_ >= static_cast<std::uint64_t>(c.safety.max_consecutive_tx_failures)) {
+    format_into(why, "RawCommand not sent {} times in a row ({}, bus {})", consecutive_tx_failures_,
+                transport::to_string(node_->bus().bus_state() == transport::BusState::kBusOff
+                                         ? transport::TxStatus::kBusOff
+                                         : transport::TxStatus::kQueueFull),
+                transport::to_string(node_->bus().bus_state()));
+    abort(now_us, why.data());
+    return true;
+  }
+  if (recorder_ != nullptr && recorder_->write_failed()) {
+    abort(now_us, "the recorder cannot write the session files (disk full?)");
+    return true;
+  }
+  (void)closed_loop;
+  return false;
+}
+
+void BenchSession::step(std::uint64_t now_us, double lateness_us) {
+  const auto& c = plan_.config;
+  node_->poll(now_us);
+  const double t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
+  const bool calibrating = state_ == SessionState::checks || state_ == SessionState::calibrating;
+  const devices::ImuStepMeasurement m = imu_.take_step(now_us, step_s_, calibrating ? 0.0 : bias_);
+
+  // Operator signals: the first spools down, the second zeroes at once.
+  const int signals = signals_ != nullptr ? signals_->load(std::memory_order_relaxed) : 0;
+  if (signals > signals_handled_) {
+    signals_handled_ = signals;
+    result_.operator_stop = true;
+    if (signals >= 2 && motors_may_spin()) {
+      abort(now_us, "operator: second stop signal, motors zeroed at once");
+    } else if (state_ == SessionState::spool_up || state_ == SessionState::closed_loop) {
+      if (recorder_ != nullptr) recorder_->event(now_us - t0_us_, EventLevel::warning, "{:.3f} s: operator stop: spooling down", t_s);
+      enter(SessionState::spool_down, now_us);
+    } else if (!motors_may_spin() && state_ != SessionState::disarmed && state_ != SessionState::aborted) {
+      enter(SessionState::disarmed, now_us);
+    }
+  }
+
+  row_ = SessionRow{};
+  out_ = mixer_.zero();
+  switch (state_) {
+    case SessionState::idle:
+      if (t_s >= plan_.duration_s) enter(SessionState::disarmed, now_us);
+      break;
+    case SessionState::checks: {
+      std::array<char, 160> why{};
+      if (prearm_ok(now_us, why)) {
+        enter(SessionState::calibrating, now_us);
+      } else if (state_time_s(now_us) > c.safety.checks_timeout_s) {
+        refuse(now_us, why.data());
+      }
+      break;
+    }
+    case SessionState::calibrating:
+      if (m.samples > 0 && m.covered_s > 0.0) {
+        const double rate = m.angle_increment_rad / m.covered_s;
+        if (cal_samples_ == 0) {
+          cal_rate_min_ = cal_rate_max_ = rate;
+          cal_tilt_min_ = cal_tilt_max_ = m.accel_tilt_rad;
+        }
+        cal_rate_min_ = std::min(cal_rate_min_, rate);
+        cal_rate_max_ = std::max(cal_rate_max_, rate);
+        cal_tilt_min_ = std::min(cal_tilt_min_, m.accel_tilt_rad);
+        cal_tilt_max_ = std::max(cal_tilt_max_, m.accel_tilt_rad);
+        cal_increment_ += m.angle_increment_rad;
+        cal_time_ += m.covered_s;
+        cal_tilt_sum_ += m.accel_tilt_rad;
+        ++cal_samples_;
+      }
+      if (state_time_s(now_us) >= c.session.calibration_s) {
+        finish_calibration(now_us);
+        if (state_ == SessionState::calibrating) {
+          if (plan_.calibrate_only) {
+            enter(SessionState::disarmed, now_us);
+          } else {
+            enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
+          }
+        }
+      }
+      break;
+    case SessionState::spool_up: {
+      if (monitors_trip(now_us, m, false)) break;
+      const double fraction = c.session.spool_up_s > 0 ? state_time_s(now_us) / c.session.spool_up_s : 1.0;
+      engage_window_[engage_count_++ % engage_window_.size()] = m.accel_tilt_rad - plan_.accel_level_offset_rad;
+      if (fraction < 1.0) {
+        out_ = mixer_.mix(0.0, fraction);
+        break;
+      }
+      double sum = 0.0;
+      const std::size_t n = std::min(engage_count_, engage_window_.size());
+      for (std::size_t i = 0; i < n; ++i) sum += engage_window_[i];
+      controller_->reset(n > 0 ? sum / static_cast<double>(n) : result_.rest_angle_rad);
+      applied_torque_ = 0.0;
+      enter(SessionState::closed_loop, now_us);
+      [[fallthrough]];
+    }
+    case SessionState::closed_loop: {
+      if (t_s >= plan_.duration_s) {
+        enter(SessionState::spool_down, now_us);
+        if (!monitors_trip(now_us, m, false)) out_ = mixer_.mix(0.0, 1.0);
+        break;
+      }
+      const double target = profile_.at(t_s);
+      const double u = controller_->step({m.angle_increment_rad, target, applied_torque_});
+      const auto& status = controller_->status();
+      if (monitors_trip(now_us, m, true)) break;
+      if (status.input_rejected || !std::isfinite(u)) {
+        abort(now_us, "a non-finite value reached the controller");
+        break;
+      }
+      if (std::abs(status.ref_angle_rad - status.est_angle_rad) > c.safety.tracking_error_limit_rad) {
+        std::array<char, 160> why{};
+        format_into(why, "tracking error {:+.4f} rad beyond the {:.4f} rad limit",
+                    status.ref_angle_rad - status.est_angle_rad, c.safety.tracking_error_limit_rad);
+        abort(now_us, why.data());
+        break;
+      }
+      out_ = mixer_.mix(u);
+      applied_torque_ = out_.applied_torque_nm;
+      row_.u_ref_nm = status.u_ref_nm;
+      row_.u_cmd_nm = status.u_cmd_nm;
+      row_.u_sat = status.saturated;
+      row_.dist_est_nm = status.dist_est_nm;
+      break;
+    }
+    case SessionState::spool_down: {
+      if (monitors_trip(now_us, m, false)) break;
+      const double fraction = c.session.spool_down_s > 0 ? 1.0 - state_time_s(now_us) / c.session.spool_down_s : 0.0;
+      if (fraction <= 0.0) {
+        enter(SessionState::disarmed, now_us);
+      } else {
+        out_ = mixer_.mix(0.0, fraction);
+      }
+      break;
+    }
+    case SessionState::disarmed:
+    case SessionState::aborted:
+      if (now_us >= zero_until_us_) finished_ = true;
+      break;
+  }
+  if (!motors_may_spin()) out_ = mixer_.zero();  // an abort in this step zeroes this step
+
+  const auto tx = node_->send_command(out_.raw, now_us);
+  if (tx == transport::TxStatus::kOk) {
+    consecutive_tx_failures_ = 0;
+  } else {
+    ++consecutive_tx_failures_;
+    ++result_.counters.command_tx_failures;
+  }
+  if (now_us >= next_node_status_us_) {
+    node_->send_node_status(now_us, result_.outcome == SessionOutcome::completed ? 0 : 2, 0);
+    next_node_status_us_ += 1'000'000;
+  }
+
+  const auto& status = controller_->status();
+  row_.t_s = t_s;
+  row_.step = step_index_;
+  row_.state = state_;
+  row_.target_rad = profile_.at(t_s);
+  row_.ref_angle_rad = status.ref_angle_rad;
+  row_.est_angle_rad = status.est_angle_rad;
+  row_.meas_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
+  row_.gyro_rate_rad_s = m.rate_rad_s;
+  row_.err_est_rad = status.ref_angle_rad - status.est_angle_rad;
+  row_.err_meas_rad = status.ref_angle_rad - row_.meas_angle_rad;
+  if (state_ != SessionState::closed_loop) {
+    row_.u_ref_nm = row_.u_cmd_nm = row_.dist_est_nm = 0.0;
+    row_.u_sat = false;
+  }
+  row_.esc_cmd = out_.raw;
+  row_.loop_late_us = lateness_us;
+  row_.imu_rate_hz = node_->imu_rate().rate_hz(now_us);
+  double slowest = 1e9;
+  for (int k = 0; k < mixer_.motor_count(); ++k) slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));
+  row_.esc_rate_hz = slowest;
+  if (target_.has_truth()) {
+    const Truth truth = target_.truth();
+    row_.true_angle_rad = truth.angle_rad;
+    row_.true_dist_nm = truth.disturbance_nm;
+  }
+}
+
+bool BenchSession::tick() {
+  if (finished_) return false;
+  const std::uint64_t deadline = t0_us_ + step_index_ * step_us_;
+  clock_.sleep_until(deadline);
+  const std::uint64_t now = clock_.now_us();
+  const double lateness = static_cast<double>(now - deadline);
+  step(now, lateness);
+  if (clock_.is_virtual() && session_time_s() >= stall_at_s_) {
+    static_cast<VirtualLoopClock&>(clock_).spend(stall_us_);
+  }
+  const std::uint64_t done = clock_.now_us();
+  row_.compute_us = static_cast<double>(done - now);
+  if (recorder_ != nullptr && !recorder_->push_row(row_)) ++result_.counters.rows_not_queued;
+
+  auto& counters = result_.counters;
+  ++counters.steps;
+  counters.max_lateness_us = std::max(counters.max_lateness_us, lateness);
+  counters.max_compute_us = std::max(counters.max_compute_us, row_.compute_us);
+  const double late_limit = plan_.config.safety.overrun_late_us > 0.0 ? plan_.config.safety.overrun_late_us
+                                                                      : 0.5 * static_cast<double>(step_us_);
+  std::uint64_t next = step_index_ + 1;
+  const bool missed_next = done >= t0_us_ + next * step_us_;
+  if (lateness > late_limit || missed_next) {
+    ++counters.overruns;
+    ++consecutive_overruns_;
+  } else {
+    consecutive_overruns_ = 0;
+  }
+  // Overrun policy: skip the deadlines already missed, keep the grid (no drift).
+  while (t0_us_ + next * step_us_ <= done) {
+    ++next;
+    ++counters.skipped_steps;
+  }
+  step_index_ = next;
+  return !finished_;
+}
+
+SessionResult BenchSession::finish() {
+  target_.stop();
+  result_.end_state = state_;
+  result_.reason = reason_.data();
+  if (result_.outcome == SessionOutcome::completed && state_ == SessionState::aborted) {
+    result_.outcome = SessionOutcome::aborted;
+  }
+  if (recorder_ != nullptr) {
+    recorder_->event(clock_.now_us() - t0_us_, EventLevel::info, "session end: {}{}{}",
+                     state_name(state_), result_.reason.empty() ? "" : ": ", reason_.data());
+  }
+  return result_;
+}
+
+SessionResult BenchSession::run() {
+  start();
+  while (tick()) {
+  }
+  return finish();
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,293 @@
+#include "axisbench/bench/session_runner.hpp"
+
+#include <sched.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "axisbench/bench/bench_session.hpp"
+#include "axisbench/bench/cli.hpp"
+#include "axisbench/bench/session_files.hpp"
+#include "axisbench/bench/simulation.hpp"
+#include "axisbench/transport/socketcan.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+// Asks for real-time scheduling; says plainly what the system refused.
+std::vector<std::string> request_realtime(int cpu) {
+  std::vector<std::string> notes;
+  if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
+    notes.push_back(fmt::format("--rt: mlockall refused ({}): page faults may delay steps", std::strerror(errno)));
+  } else {
+    notes.push_back("--rt: memory locked (mlockall)");
+  }
+  sched_param sp{};
+  sp.sched_priority = 80;
+  if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+    notes.push_back(fmt::format("--rt: SCHED_FIFO priority 80 refused ({}): running with normal "
+                                "scheduling (needs root or CAP_SYS_NICE / rtprio in limits.conf)",
+                                std::strerror(errno)));
+  } else {
+    notes.push_back("--rt: SCHED_FIFO priority 80");
+  }
+  const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+  const int chosen = cpu >= 0 ? cpu : static_cast<int>(cpus - 1);
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(static_cast<unsigned>(chosen), &set);
+  if (sched_setaffinity(0, sizeof set, &set) != 0) {
+    notes.push_back(fmt::format("--rt: CPU {} refused ({})", chosen, std::strerror(errno)));
+  } else {
+    notes.push_back(fmt::format("--rt: pinned to CPU {}", chosen));
+  }
+  return notes;
+}
+
+std::string outcome_name(SessionOutcome o) {
+  switch (o) {
+    case SessionOutcome::completed: return "completed";
+    case SessionOutcome::aborted: return "aborted";
+    case SessionOutcome::refused: return "refused";
+  }
+  return "?";
+}
+
+std::string utc_now() {
+  const std::time_t now = std::time(nullptr);
+  std::tm utc{};
+  gmtime_r(&now, &utc);
+  char text[32];
+  std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%SZ", &utc);
+  return text;
+}
+
+}  // namespace
+
+std::optional<Calibration> read_calibration(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) {
+    if (!std::filesystem::exists(path)) return std::nullopt;
+    throw std::runtime_error("calibration file " + path + " exists but cannot be read");
+  }
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error("calibration file " + path + " is not valid JSON (half-written?): " + e.what() +
+                             "; run `axisbench calibrate` again or remove it");
+  }
+  Calibration c;
+  for (const char* key : {"gyro_bias_rad_s", "accel_level_rad"}) {
+    if (!j.contains(key) || !j[key].is_number() || !std::isfinite(j[key].get<double>())) {
+      throw std::runtime_error("calibration file " + path + " lacks a finite number '" + key +
+                               "'; run `axisbench calibrate` again or remove it");
+    }
+  }
+  c.gyro_bias_rad_s = j["gyro_bias_rad_s"].get<double>();
+  c.accel_level_rad = j["accel_level_rad"].get<double>();
+  c.written_at = j.value("written_at", "");
+  return c;
+}
+
+void write_calibration(const std::string& path, const Calibration& c) {
+  const std::filesystem::path p(path);
+  if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
+  write_json_atomically(p, {{"gyro_bias_rad_s", c.gyro_bias_rad_s},
+                            {"accel_level_rad", c.accel_level_rad},
+                            {"written_at", c.written_at},
+                            {"software_version", software_version()}});
+}
+
+int run_session(const RunOptions& o, const std::atomic<int>& signals) {
+  Config config = o.config;
+  validate(config);
+  const bool builtin = o.can_interface.empty();
+  if (!builtin && !o.faults.empty()) {
+    throw std::invalid_argument("--fault acts on the built-in emulator; with --can, give the faults "
+                                "to plant-emulator");
+  }
+  if (!builtin && o.virtual_clock) {
+    throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
+  }
+  std::vector<emulator::FaultSpec> faults;
+  for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
+  Profile::parse(o.profile_spec, o.duration_s);  // refuse a bad spec before anything starts
+
+  SessionPlan plan;
+  plan.config = config;
+  plan.profile_spec = o.profile_spec;
+  plan.duration_s = o.duration_s;
+  plan.armed = builtin || o.arm;  // the built-in emulator arms by default
+  plan.calibrate_only = o.calibrate_only;
+
+  std::optional<Calibration> calibration;
+  std::string calibration_problem;
+  try {
+    if (!o.calibrate_only) calibration = read_calibration(config.session.calibration_file);
+  } catch (const std::runtime_error& e) {
+    calibration_problem = e.what();
+  }
+  if (calibration) plan.accel_level_offset_rad = calibration->accel_level_rad;
+
+  const auto dir = make_session_dir(o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label);
+  std::unique_ptr<LoopClock> clock;
+  if (o.virtual_clock) {
+    clock = std::make_unique<VirtualLoopClock>();
+  } else {
+    clock = std::make_unique<RealLoopClock>();
+  }
+  std::unique_ptr<RigTarget> target =
+      builtin ? make_builtin_target(config, faults, *clock) : make_socketcan_target(config, o.can_interface);
+  const devices::Mixer mixer(mixer_params(config));
+
+  RecorderOptions ro;
+  ro.dir = dir;
+  ro.motor_count = mixer.motor_count();
+  ro.with_truth = target->has_truth();
+  ro.can_interface = builtin ? "inproc" : o.can_interface;
+  ro.frame_time_offset_us = static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
+  ro.status_line = !o.quiet;
+  ro.status_hz = config.session.status_hz;
+  Recorder recorder(ro);
+
+  nlohmann::json j;
+  j["kind"] = o.calibrate_only ? "calibrate" : "run";
+  j["software_version"] = software_version();
+  j["started_at"] = utc_now();
+  j["target"] = target->description();
+  j["armed"] = plan.armed;
+  j["profile"] = o.profile_spec;
+  j["duration_s"] = o.duration_s;
+  j["faults"] = o.faults;
+  j["seed"] = config.session.seed;
+  j["virtual_clock"] = o.virtual_clock;
+  j["config"] = config_to_json(config);
+  j["end_state"] = "running";
+  j["abort_reason"] = nullptr;
+  j["calibration_file"] = {{"path", config.session.calibration_file},
+                           {"loaded", calibration.has_value()},
+                           {"accel_level_rad", calibration ? calibration->accel_level_rad : 0.0}};
+
+  BenchSession session(plan, *clock, *target, &recorder, &signals);
+  j["controller"] = controller_design_json(session.controller());
+  // Written now, so a killed session still leaves a parseable session.json.
+  write_json_atomically(dir / "session.json", j);
+
+  if (o.realtime) {
+    for (const auto& note : request_realtime(o.cpu)) {
+      recorder.logger()->warn("{}", note);
+      std::cerr << note << '\n';
+    }
+  }
+  SessionResult result;
+  if (!calibration_problem.empty()) {
+    result.outcome = SessionOutcome::refused;
+    result.end_state = SessionState::disarmed;
+    result.reason = "pre-arm check refused: " + calibration_problem;
+    result.reason_t_s = 0.0;
+    recorder.logger()->error("{}", result.reason);
+    std::cerr << "! " << result.reason << '\n';
+  } else {
+    if (!calibration && !o.calibrate_only) {
+      recorder.event(0, EventLevel::info, "no calibration file at {}: accelerometer level offset 0",
+                     config.session.calibration_file);
+    }
+    result = session.run();
+  }
+  recorder.stop();
+
+  const auto& rc = recorder.counters();
+  const auto& node = session.node();
+  nlohmann::json rx = nlohmann::json::object();
+  for (const auto& [name, value] : node.rx_counters().named()) rx[std::string(name)] = value;
+  const auto& bus = node.bus().counters();
+  const auto& nc = node.counters();
+  j["end_state"] = std::string(state_name(result.end_state));
+  j["outcome"] = outcome_name(result.outcome);
+  j["abort_reason"] = result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason);
+  j["abort_time_s"] = result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason_t_s);
+  j["operator_stop"] = result.operator_stop;
+  j["finished_at"] = utc_now();
+  j["calibration"] = {{"gyro_bias_estimate_rad_s", result.gyro_bias_rad_s},
+                      {"rest_angle_rad", result.rest_angle_rad},
+                      {"raw_accel_level_rad", result.raw_level_rad}};
+  j["metrics"] = recorder.metrics().to_json();
+  j["timing"] = recorder.timing_json();
+  j["counters"] = {
+      {"steps", result.counters.steps},
+      {"rows_written", rc.rows_written},
+      {"rows_dropped", rc.rows_dropped + result.counters.rows_not_queued},
+      {"frames_logged", rc.frames_written},
+      {"frames_dropped_by_recorder", rc.frames_dropped},
+      {"events_dropped", rc.events_dropped},
+      {"overruns", result.counters.overruns},
+      {"skipped_steps", result.counters.skipped_steps},
+      {"max_lateness_us", result.counters.max_lateness_us},
+      {"max_compute_us", result.counters.max_compute_us},
+      {"command_tx_failures", result.counters.command_tx_failures},
+      {"raw_imu", nc.raw_imu},
+      {"esc_status", nc.esc_status},
+      {"node_status", nc.node_status},
+      {"decode_errors", nc.decode_errors},
+      {"unexpected_esc_index", nc.unexpected_esc_index},
+      {"commands_sent", nc.commands_sent},
+      {"imu_extrapolated_steps", 0},
+      {"rx", rx},
+      {"bus", {{"tx_frames", bus.tx_frames},
+               {"tx_queue_full", bus.tx_queue_full},
+               {"tx_retries", bus.tx_retries},
+               {"tx_bus_off", bus.tx_bus_off},
+               {"tx_errors", bus.tx_errors},
+               {"rx_frames", bus.rx_frames},
+               {"rx_dropped", bus.rx_dropped},
+               {"rx_errors", bus.rx_errors},
+               {"error_frames", bus.error_frames},
+               {"bus_off_events", bus.bus_off_events},
+               {"error_passive_events", bus.error_passive_events},
+               {"restarts", bus.restarts},
+               {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
+      {"emulator", target->counters_json()}};
+  write_json_atomically(dir / "session.json", j);
+
+  if (o.calibrate_only && result.outcome == SessionOutcome::completed) {
+    Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};
+    write_calibration(config.session.calibration_file, c);
+    std::cout << fmt::format("calibration written to {}: gyro bias {:+.6f} rad/s, accelerometer level {:+.5f} rad\n",
+                             config.session.calibration_file, c.gyro_bias_rad_s, c.accel_level_rad);
+  }
+
+  const auto& m = recorder.metrics();
+  if (o.quiet) {
+    std::cout << dir.string() << '\n';
+  } else {
+    std::cout << fmt::format("session   {}\n", dir.string());
+    std::cout << fmt::format("outcome   {} (end state {}){}{}\n", outcome_name(result.outcome),
+                             state_name(result.end_state), result.reason.empty() ? "" : ": ", result.reason);
+    std::cout << fmt::format("steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
+                             result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,
+                             rc.rows_written, rc.frames_written);
+    if (m.closed_loop_steps > 0) {
+      std::cout << fmt::format("closed loop: err_est max {:.5f} RMS {:.5f}; err_meas max {:.5f} RMS {:.5f}", m.err_est.max_abs,
+                               m.err_est.rms(), m.err_meas.max_abs, m.err_meas.rms());
+      if (m.has_truth) std::cout << fmt::format("; err_true max {:.5f} RMS {:.5f}", m.err_true.max_abs, m.err_true.rms());
+      std::cout << fmt::format("; u peak {:.3f} N m\n", m.u_cmd.max_abs);
+    }
+  }
+  switch (result.outcome) {
+    case SessionOutcome::completed: return kExitOk;
+    case SessionOutcome::aborted: return kExitAborted;
+    case SessionOutcome::refused: return kExitPreArm;
+  }
+  return kExitInternal;
+}
+
+}  // namespace axisbench::bench
