@@ -34,3 +34,14 @@ target_link_libraries(test_rigbus PRIVATE axisbench_emulator axisbench_rigbus)
 add_executable(test_socketcan vcan/test_socketcan.cpp)
 target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transport GTest::gtest_main
   axisbench_warnings)
+
+axisbench_test(test_session bench/test_session.cpp)
+target_link_libraries(test_session PRIVATE axisbench_bench)
+
+axisbench_test(test_no_alloc bench/test_no_alloc.cpp)
+target_link_libraries(test_no_alloc PRIVATE axisbench_bench)
+
+axisbench_test(test_process bench/test_process.cpp)
+target_link_libraries(test_process PRIVATE axisbench_bench)
+target_compile_definitions(test_process PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
+add_dependencies(test_process axisbench)

@@ -180,8 +180,11 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
       return true;
     }
   }
-  if (!std::isfinite(m.angle_increment_rad) || !std::isfinite(m.accel_tilt_rad)) {
-    abort(now_us, "non-finite IMU data");
+  if (!std::isfinite(m.angle_increment_rad) || !std::isfinite(m.accel_tilt_rad) ||
+      imu_.counters().non_finite > non_finite_at_arm_) {
+    format_into(why, "non-finite IMU data ({} samples with NaN/inf dropped)",
+                imu_.counters().non_finite - non_finite_at_arm_);
+    abort(now_us, why.data());
     return true;
   }
   const double meas = m.accel_tilt_rad - plan_.accel_level_offset_rad;
@@ -274,7 +277,8 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
           if (plan_.calibrate_only) {
             enter(SessionState::disarmed, now_us);
           } else {
-            enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
+            non_finite_at_arm_ = imu_.counters().non_finite;
+          enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
           }
         }
       }

@@ -43,7 +43,7 @@ class BuiltInTarget final : public RigTarget {
         bus_params_(rig_bus_params(config)),
         seed_(static_cast<std::uint64_t>(config.session.seed)) {
     // As over CAN, the rig rests on its lock until the motors are nearly up to the base thrust.
-    rig_.set_auto_hold(0.95 * config.mixer.base_thrust_n);
+    rig_.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
   }
   ~BuiltInTarget() override { stop(); }
 

@@ -30,6 +30,7 @@ std::string_view fault_spec_forms() {
          "  inertia:FACTOR        plant inertia times FACTOR (> 0)\n"
          "  imu-silence@T         IMU stops publishing at T s\n"
          "  imu-stuck@T           IMU repeats its last sample from T s on\n"
+         "  imu-nan@T             IMU publishes NaN rates from T s on\n"
          "  esc-silence:INDEX@T   ESC INDEX (0-31) stops publishing at T s\n"
          "  drop:PROB             emulated nodes lose each frame with probability PROB\n"
          "  bad-crc:PROB          emulated nodes corrupt each multi-frame CRC with probability PROB";
@@ -37,7 +38,8 @@ std::string_view fault_spec_forms() {
 
 FaultSpec parse_fault(std::string_view text) {
   for (const auto& [prefix, kind] : {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
-                                     std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck}}) {
+                                     std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck},
+                                     std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan}}) {
     if (text.substr(0, prefix.size()) == prefix) {
       FaultSpec spec;
       spec.text = std::string(text);
@@ -131,6 +133,10 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
         break;
       case FaultSpec::Kind::imu_stuck:
         out.bus.imu_stuck_at_s = std::min(out.bus.imu_stuck_at_s, f.at_s);
+        out.has_bus_faults = true;
+        break;
+      case FaultSpec::Kind::imu_nan:
+        out.bus.imu_nan_at_s = std::min(out.bus.imu_nan_at_s, f.at_s);
         out.has_bus_faults = true;
         break;
       case FaultSpec::Kind::esc_silence: {

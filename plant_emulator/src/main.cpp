@@ -91,7 +91,7 @@ int main(int argc, char** argv) {
                               plant_faults.gyro_noise_factor);
     // Over CAN nobody tells the rig the session phase: it rests on its lock until the motors
     // are up to 95 % of the base thrust.
-    rig.set_auto_hold(0.95 * config.mixer.base_thrust_n);
+    rig.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
     const std::uint64_t start = transport::monotonic_us();
     emulator::EmulatedRigNodes nodes(rig, bench::rig_bus_params(config), bus, plant_faults.bus,
                                      session_seed, start);

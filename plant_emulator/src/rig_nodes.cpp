@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "axisbench/dronecan/messages.hpp"
 
@@ -134,6 +135,10 @@ void EmulatedRigNodes::publish_imu(const devices::ImuSample& fresh) {
       stuck_captured_ = true;
     }
     sample = stuck_sample_;
+  }
+  if (t >= faults_.imu_nan_at_s) {
+    sample.rate_rad_s.fill(std::numeric_limits<double>::quiet_NaN());
+    sample.rate_integral_rad.fill(std::numeric_limits<double>::quiet_NaN());
   }
   dronecan::RawImu msg;
   msg.timestamp_us = bus_us & dronecan::RawImu::kTimestampMask;

@@ -131,6 +131,7 @@ class BenchSession {
   // Engagement window: mean accelerometer angle over the last steps of spool-up.
   std::array<double, 16> engage_window_{};
   std::size_t engage_count_ = 0;
+  std::uint64_t non_finite_at_arm_ = 0;
   std::uint64_t consecutive_overruns_ = 0;
   std::uint64_t consecutive_tx_failures_ = 0;
   double stall_at_s_ = 1e300;

@@ -57,6 +57,10 @@ struct Config {
     int command_bits = 12;
   } esc;
   emulator::RigParams rig;   // .motors and .disturbances unused: from [mixer], [esc], faults
+  /// The emulated rig rests on its lock until the mean motor thrust reaches this fraction of
+  /// the base thrust (0: no lock, always free). Used where nobody tells the rig the session
+  /// phase (over the bus).
+  double rig_lock_release_fraction = 0.95;
   emulator::ImuParams imu;   // .mapping unused: from imu_axis
   std::string imu_axis = "x";
   struct Can {

@@ -22,8 +22,11 @@ class EmulatedRig {
   void set_held(bool held) { state_.held = held; }
   /// Lets the rig hold itself: resting on its lock while the mean motor thrust is below
   /// `thrust_n`, free above (how the rig behaves when nobody tells it about session phases, as
-  /// over CAN). Zero disables.
-  void set_auto_hold(double thrust_n) { auto_hold_thrust_n_ = thrust_n; }
+  /// over CAN). Zero: no lock, the rig is free from now on.
+  void set_auto_hold(double thrust_n) {
+    auto_hold_thrust_n_ = thrust_n;
+    if (thrust_n <= 0.0) state_.held = false;
+  }
 
   /// Integrates the physics up to `t_us`, calling `on_sample(const devices::ImuSample&)` for
   /// every IMU sample due on the way, in time order.

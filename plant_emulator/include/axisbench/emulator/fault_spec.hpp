@@ -8,6 +8,7 @@
 // and, on the bus side (the emulated nodes):
 //   imu-silence@T         the IMU node stops publishing at T s
 //   imu-stuck@T           the IMU keeps publishing its last sample from T s on
+//   imu-nan@T             the IMU publishes NaN rates from T s on (a failing sensor)
 //   esc-silence:INDEX@T   the ESC with RawCommand index INDEX stops publishing at T s
 //   drop:PROB             every frame the emulated nodes send is lost with probability PROB
 //   bad-crc:PROB          every multi-frame transfer they send has a bad CRC with probability PROB
@@ -26,7 +27,7 @@ namespace axisbench::emulator {
 struct FaultSpec {
   enum class Kind {
     torque_step, torque_pulse, imbalance, gyro_noise, inertia,
-    imu_silence, imu_stuck, esc_silence, drop, bad_crc
+    imu_silence, imu_stuck, imu_nan, esc_silence, drop, bad_crc
   };
   Kind kind = Kind::torque_step;
   double value = 0.0;       ///< N m, a factor, a probability or an ESC index
@@ -45,6 +46,7 @@ FaultSpec parse_fault(std::string_view text);
 struct BusFaults {
   double imu_silence_at_s = std::numeric_limits<double>::infinity();
   double imu_stuck_at_s = std::numeric_limits<double>::infinity();
+  double imu_nan_at_s = std::numeric_limits<double>::infinity();
   std::array<double, 32> esc_silence_at_s = filled_infinity();  ///< by RawCommand ESC index
   double drop_probability = 0.0;
   double bad_crc_probability = 0.0;

@@ -1,0 +1,102 @@
+#pragma once
+// Helpers for whole-session tests: run `axisbench run` in-process on the virtual clock into a
+// temporary folder and read its files back.
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "axisbench/bench/session_runner.hpp"
+
+namespace axisbench::bench::testing {
+
+struct CsvTable {
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+  int column(const std::string& name) const {
+    for (std::size_t i = 0; i < header.size(); ++i) {
+      if (header[i] == name) return static_cast<int>(i);
+    }
+    return -1;
+  }
+  double number(std::size_t row, const std::string& name) const {
+    return std::stod(rows[row][static_cast<std::size_t>(column(name))]);
+  }
+  const std::string& text(std::size_t row, const std::string& name) const {
+    return rows[row][static_cast<std::size_t>(column(name))];
+  }
+};
+
+/// Parses a CSV; every row must have as many fields as the header (a torn last line fails).
+inline CsvTable read_csv(const std::filesystem::path& path, bool allow_torn_last_line = false) {
+  CsvTable t;
+  std::ifstream in(path);
+  std::string line;
+  auto split = [](const std::string& l) {
+    std::vector<std::string> out;
+    std::stringstream ss(l);
+    std::string field;
+    while (std::getline(ss, field, ',')) out.push_back(field);
+    return out;
+  };
+  if (std::getline(in, line)) t.header = split(line);
+  std::vector<std::string> lines;
+  while (std::getline(in, line)) lines.push_back(line);
+  for (std::size_t i = 0; i < lines.size(); ++i) {
+    auto fields = split(lines[i]);
+    if (fields.size() != t.header.size()) {
+      if (allow_torn_last_line && i + 1 == lines.size()) break;
+      throw std::runtime_error(path.string() + ": row " + std::to_string(i + 2) + " has " +
+                               std::to_string(fields.size()) + " fields");
+    }
+    t.rows.push_back(std::move(fields));
+  }
+  return t;
+}
+
+inline nlohmann::json read_json(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+struct SessionFiles {
+  int exit_code = -1;
+  std::filesystem::path dir;
+  nlohmann::json json;
+  CsvTable csv;
+};
+
+inline std::filesystem::path fresh_dir(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / ("axisbench_test_" + name);
+  std::filesystem::remove_all(dir);
+  return dir;
+}
+
+/// Runs a built-in-emulator session on the virtual clock.
+inline SessionFiles run_virtual(const std::string& name, const std::string& profile, double duration,
+                                std::vector<std::string> faults = {},
+                                std::vector<std::string> overrides = {}) {
+  RunOptions o;
+  for (const auto& s : overrides) apply_override(o.config, s);
+  o.config.session.calibration_file = (fresh_dir(name + "_cal") / "none.json").string();
+  o.profile_spec = profile;
+  o.duration_s = duration;
+  o.faults = std::move(faults);
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.out_dir = fresh_dir(name).string();
+  static std::atomic<int> no_signals{0};
+  SessionFiles f;
+  f.exit_code = run_session(o, no_signals);
+  f.dir = o.out_dir;
+  f.json = read_json(f.dir / "session.json");
+  f.csv = read_csv(f.dir / "session.csv");
+  return f;
+}
+
+}  // namespace axisbench::bench::testing

@@ -1,0 +1,75 @@
+// No heap allocation in a running control step: a counting global operator new (per thread,
+// so the recorder's own thread does not count) around many steps of a closed-loop session.
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <new>
+
+#include "axisbench/bench/bench_session.hpp"
+#include "session_test_support.hpp"
+
+namespace {
+thread_local std::uint64_t g_allocations = 0;
+}
+
+void* operator new(std::size_t size) {
+  ++g_allocations;
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) { return operator new(size); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace axisbench::bench {
+namespace {
+
+void expect_no_allocation_in_steps(const std::string& controller) {
+  Config config;
+  config.control.controller = controller;
+  VirtualLoopClock clock;
+  auto target = make_builtin_target(config, {}, clock);
+  const auto dir = testing::fresh_dir("noalloc_" + controller);
+  std::filesystem::create_directories(dir);
+  RecorderOptions ro;
+  ro.dir = dir;
+  ro.status_line = false;
+  Recorder recorder(ro);
+  SessionPlan plan;
+  plan.config = config;
+  // 0.05 rad: the baselines have no reference generator, their error jumps by the target step.
+  plan.profile_spec = "square:low=0,high=0.05,period=2";
+  plan.duration_s = 20.0;
+  plan.armed = true;
+  BenchSession session(plan, clock, *target, &recorder, nullptr);
+  session.start();
+  while (session.state() != SessionState::closed_loop) ASSERT_TRUE(session.tick());
+  for (int i = 0; i < 50; ++i) session.tick();  // warm up
+  const std::uint64_t before = g_allocations;
+  for (int i = 0; i < 500; ++i) ASSERT_TRUE(session.tick());  // 10 s: five target steps
+  const std::uint64_t during = g_allocations - before;
+  EXPECT_EQ(session.state(), SessionState::closed_loop);
+  EXPECT_EQ(during, 0u) << controller << ": " << during << " allocations in 500 control steps";
+  while (session.tick()) {
+  }
+  session.finish();
+  recorder.stop();
+  EXPECT_EQ(recorder.counters().rows_dropped, 0u);
+}
+
+TEST(NoAllocation, RunningControlStepsDoNotAllocate) {
+  for (const char* controller : {"adrc-emc", "pid", "ladrc"}) expect_no_allocation_in_steps(controller);
+}
+
+TEST(NoAllocation, TheCounterSeesAllocations) {
+  const std::uint64_t before = g_allocations;
+  auto* p = new int(3);
+  delete p;
+  EXPECT_EQ(g_allocations - before, 1u);
+}
+
+}  // namespace
+}  // namespace axisbench::bench

@@ -1,0 +1,295 @@
+// Whole `run` sessions on the virtual clock, through the in-process bus and the emulated rig's
+// DroneCAN nodes: tracking, every monitor with its fault (abort within its timeout plus one step,
+// every ESC zeroed, reason recorded, files intact), the dry run, pre-arm refusals.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "axisbench/bench/bench_session.hpp"
+#include "axisbench/bench/cli.hpp"
+#include "axisbench/dronecan/describe.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+using testing::run_virtual;
+using testing::SessionFiles;
+
+constexpr double kStep = 0.02;
+
+TEST(Session, SquareWaveTracksWithinTheSimulateBoundOverTheBus) {
+  const auto f = run_virtual("square", "square:low=0,high=0.1,period=4", 20.0);
+  ASSERT_EQ(f.exit_code, kExitOk) << f.json.dump(2);
+  EXPECT_EQ(f.json["end_state"], "disarmed");
+  EXPECT_EQ(f.json["outcome"], "completed");
+  EXPECT_LE(f.json["metrics"]["err_true_max_rad"].get<double>(), 0.012);
+  EXPECT_GT(f.json["metrics"]["closed_loop_steps"].get<int>(), 800);
+  EXPECT_EQ(f.json["counters"]["rx"]["bad_crc"], 0);
+  EXPECT_EQ(f.json["counters"]["rows_written"], f.json["counters"]["steps"]);
+  EXPECT_EQ(f.csv.rows.size(), f.json["counters"]["steps"].get<std::size_t>());
+  // The recorded can.log decodes with zero rejected transfers.
+  std::ifstream log(f.dir / "can.log");
+  const auto decoded = dronecan::decode_log(log, "can.log");
+  EXPECT_EQ(decoded.counters.rejected(), 0u);
+  EXPECT_EQ(decoded.decode_errors, 0u);
+  EXPECT_GT(decoded.transfers.size(), 5000u);
+}
+
+struct MonitorCase {
+  const char* name;
+  std::vector<std::string> faults;
+  std::vector<std::string> overrides;
+  const char* reason;       ///< a fragment of the abort reason
+  double fault_at_s;
+  double timeout_s;         ///< the monitor's timeout (0: immediate)
+};
+
+class Monitors : public ::testing::TestWithParam<MonitorCase> {};
+
+TEST_P(Monitors, AbortWithinTimeoutPlusOneStepZeroEveryEscAndKeepTheFiles) {
+  const MonitorCase& c = GetParam();
+  const auto f = run_virtual(c.name, "hold:value=0", 12.0, c.faults, c.overrides);
+  ASSERT_EQ(f.exit_code, kExitAborted) << f.json.dump(2);
+  EXPECT_EQ(f.json["end_state"], "aborted");
+  const std::string reason = f.json["abort_reason"].get<std::string>();
+  EXPECT_NE(reason.find(c.reason), std::string::npos) << reason;
+  const double abort_t = f.json["abort_time_s"].get<double>();
+  // Detected within its timeout plus one step (plus the bus's frame time).
+  EXPECT_GE(abort_t, c.fault_at_s);
+  EXPECT_LE(abort_t, c.fault_at_s + c.timeout_s + kStep + 0.002) << reason;
+  // From the detecting step on, every ESC command is zero.
+  std::size_t aborted_rows = 0;
+  for (std::size_t i = 0; i < f.csv.rows.size(); ++i) {
+    if (f.csv.text(i, "state") != "aborted") continue;
+    ++aborted_rows;
+    for (const char* esc : {"esc_cmd_0", "esc_cmd_1"}) EXPECT_EQ(f.csv.number(i, esc), 0.0) << "row " << i;
+  }
+  EXPECT_GE(aborted_rows, 20u);  // zeros keep being sent (session.zero_hold_s)
+  EXPECT_EQ(f.csv.rows.size(), f.json["counters"]["steps"].get<std::size_t>());
+  EXPECT_EQ(f.csv.text(f.csv.rows.size() - 1, "state"), "aborted");
+  // can.log: the last RawCommand the bench sent is all zeros.
+  std::ifstream log(f.dir / "can.log");
+  const auto decoded = dronecan::decode_log(log, "can.log");
+  const dronecan::DecodedTransfer* last = nullptr;
+  for (const auto& t : decoded.transfers) {
+    if (t.data_type_id == 1030) last = &t;
+  }
+  ASSERT_NE(last, nullptr);
+  dronecan::RawCommand cmd;
+  ASSERT_EQ(dronecan::decode(last->payload, cmd), dronecan::DecodeStatus::kOk);
+  for (auto v : cmd.commands()) EXPECT_EQ(v, 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    EveryMonitor, Monitors,
+    ::testing::Values(
+        MonitorCase{"imu_silence", {"imu-silence@6"}, {}, "IMU (node 20) silent", 6.0, 0.05},
+        MonitorCase{"imu_stuck", {"imu-stuck@6"}, {}, "stuck", 6.0, 20 * 0.005},
+        MonitorCase{"imu_nan", {"imu-nan@6"}, {}, "non-finite IMU data", 6.0, 0.0},
+        MonitorCase{"esc_silence", {"esc-silence:1@6"}, {}, "ESC 1 (node 31) silent", 6.0, 0.2},
+        MonitorCase{"tilt", {"torque-step:3@6"}, {"safety.tracking_error_limit_rad=1.0"},
+                    "tilt beyond", 6.0, 0.5},
+        MonitorCase{"tracking", {"torque-step:0.6@6"}, {"safety.tracking_error_limit_rad=0.01"},
+                    "tracking error", 6.0, 0.5}),
+    [](const auto& param_info) { return std::string(param_info.param.name); });
+
+TEST(Session, OverrunsBeyondTheLimitAbort) {
+  // Every step from 6 s on takes 1.5 periods: each one is an overrun.
+  RunOptions o;
+  o.config.session.calibration_file = "/nonexistent/cal.json";
+  o.virtual_clock = true;
+  VirtualLoopClock clock;
+  auto target = make_builtin_target(o.config, {}, clock);
+  SessionPlan plan;
+  plan.config = o.config;
+  plan.profile_spec = "hold:value=0";
+  plan.duration_s = 12.0;
+  plan.armed = true;
+  BenchSession session(plan, clock, *target, nullptr, nullptr);
+  session.inject_stall(6.0, 30000);
+  const auto result = session.run();
+  EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+  EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
+  // Five overruns are tolerated, the sixth aborts. A 30 ms step misses the next deadline, so
+  // steps run every 40 ms: the abort comes within 7 such steps (+1 step).
+  EXPECT_LE(result.reason_t_s, 6.0 + 7 * 2 * kStep + kStep);
+  EXPECT_GT(result.counters.skipped_steps, 0u);
+}
+
+// A transport that refuses every send from a given time on (a bus that went away).
+class FailingTransport final : public transport::Transport {
+ public:
+  FailingTransport(transport::Transport& inner, LoopClock& clock, std::uint64_t fail_from_us)
+      : inner_(inner), clock_(clock), fail_from_us_(fail_from_us) {}
+  transport::TxStatus send(const can::CanFrame& f) override {
+    if (clock_.now_us() >= fail_from_us_) {
+      ++counters_.tx_queue_full;
+      return transport::TxStatus::kQueueFull;
+    }
+    return inner_.send(f);
+  }
+  std::size_t receive(std::span<can::CanFrame> out) override { return inner_.receive(out); }
+  bool wait_readable(std::chrono::microseconds t) override { return inner_.wait_readable(t); }
+  const transport::TransportCounters& counters() const override { return counters_; }
+  transport::BusState bus_state() const override { return transport::BusState::kActive; }
+  const std::string& name() const override { return inner_.name(); }
+
+ private:
+  transport::Transport& inner_;
+  LoopClock& clock_;
+  std::uint64_t fail_from_us_;
+  transport::TransportCounters counters_;
+};
+
+class FailingTarget final : public RigTarget {
+ public:
+  FailingTarget(std::unique_ptr<RigTarget> inner, LoopClock& clock, std::uint64_t fail_from_us)
+      : inner_(std::move(inner)), failing_(inner_->bus(), clock, fail_from_us) {}
+  transport::Transport& bus() override { return failing_; }
+  bool has_truth() const override { return true; }
+  Truth truth() const override { return inner_->truth(); }
+  void start(std::uint64_t now_us) override { inner_->start(now_us); }
+  void stop() override { inner_->stop(); }
+  std::string description() const override { return "failing bus"; }
+
+ private:
+  std::unique_ptr<RigTarget> inner_;
+  FailingTransport failing_;
+};
+
+TEST(Session, CanTxFailuresAbort) {
+  Config config;
+  VirtualLoopClock clock;
+  FailingTarget target(make_builtin_target(config, {}, clock), clock, clock.now_us() + 6'000'000);
+  SessionPlan plan;
+  plan.config = config;
+  plan.duration_s = 12.0;
+  plan.armed = true;
+  BenchSession session(plan, clock, target, nullptr, nullptr);
+  const auto result = session.run();
+  EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+  EXPECT_NE(result.reason.find("RawCommand not sent 3 times"), std::string::npos) << result.reason;
+  EXPECT_LE(result.reason_t_s, 6.0 + 3 * kStep + kStep);
+}
+
+TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
+  Config config;
+  for (int signals_sent : {1, 2}) {
+    VirtualLoopClock clock;
+    auto target = make_builtin_target(config, {}, clock);
+    SessionPlan plan;
+    plan.config = config;
+    plan.duration_s = 12.0;
+    plan.armed = true;
+    std::atomic<int> signals{0};
+    BenchSession session(plan, clock, *target, nullptr, &signals);
+    session.start();
+    while (session.session_time_s() < 6.0) ASSERT_TRUE(session.tick());
+    signals = 1;
+    session.tick();
+    EXPECT_EQ(session.state(), SessionState::spool_down);
+    if (signals_sent == 2) {
+      signals = 2;
+      session.tick();
+      EXPECT_EQ(session.state(), SessionState::aborted);
+      EXPECT_EQ(session.last_row().esc_cmd, (std::array<std::int16_t, 4>{}));
+    }
+    while (session.tick()) {
+    }
+    const auto result = session.finish();
+    EXPECT_TRUE(result.operator_stop);
+    if (signals_sent == 1) {
+      EXPECT_EQ(result.outcome, SessionOutcome::completed);
+      EXPECT_EQ(result.end_state, SessionState::disarmed);
+    } else {
+      EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+      EXPECT_NE(result.reason.find("second stop signal"), std::string::npos);
+    }
+  }
+}
+
+TEST(Session, DryRunChecksTheRigAndNeverSendsANonZeroCommand) {
+  Config config;
+  VirtualLoopClock clock;
+  auto target = make_builtin_target(config, {}, clock);
+  SessionPlan plan;
+  plan.config = config;
+  plan.duration_s = 6.0;
+  plan.armed = false;
+  BenchSession session(plan, clock, *target, nullptr, nullptr);
+  session.start();
+  bool calibrated = false;
+  while (session.tick()) {
+    EXPECT_EQ(session.last_row().esc_cmd, (std::array<std::int16_t, 4>{}));
+    calibrated = calibrated || session.state() == SessionState::idle;
+  }
+  const auto result = session.finish();
+  EXPECT_TRUE(calibrated);
+  EXPECT_EQ(result.outcome, SessionOutcome::completed);
+}
+
+TEST(Session, PreArmRefusesASilentEscAndARigThatMoves) {
+  {
+    const auto f = run_virtual("prearm_esc", "hold", 6.0, {"esc-silence:0@0"});
+    EXPECT_EQ(f.exit_code, kExitPreArm);
+    EXPECT_NE(f.json["abort_reason"].get<std::string>().find("ESC 0 (node 30) not reporting"), std::string::npos);
+    EXPECT_EQ(f.json["end_state"], "disarmed");
+  }
+  {
+    // A rig without its lock, pushed during calibration, swings: refused.
+    const auto f = run_virtual("prearm_moves", "hold", 6.0, {"torque-pulse:0.05@0.5+0.5"},
+                               {"rig.lock_release_fraction=0"});
+    EXPECT_EQ(f.exit_code, kExitPreArm);
+    EXPECT_NE(f.json["abort_reason"].get<std::string>().find("the rig moved"), std::string::npos)
+        << f.json["abort_reason"];
+  }
+}
+
+TEST(Session, CorruptCalibrationFileIsRefusedBeforeAnythingSpins) {
+  const auto dir = testing::fresh_dir("badcal");
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "cal.json") << "{\"gyro_bias_rad_s\": 0.01, \"accel_le";
+  RunOptions o;
+  o.config.session.calibration_file = (dir / "cal.json").string();
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.duration_s = 5;
+  o.out_dir = (dir / "session").string();
+  std::atomic<int> no{0};
+  EXPECT_EQ(run_session(o, no), kExitPreArm);
+  const auto j = testing::read_json(dir / "session" / "session.json");
+  EXPECT_NE(j["abort_reason"].get<std::string>().find("not valid JSON"), std::string::npos) << j["abort_reason"];
+  const auto csv = testing::read_csv(dir / "session" / "session.csv");
+  EXPECT_TRUE(csv.rows.empty());
+}
+
+TEST(Session, CalibrateWritesTheFileThatLaterRunsUse) {
+  const auto dir = testing::fresh_dir("calibrate");
+  RunOptions o;
+  o.config.session.calibration_file = (dir / "cal.json").string();
+  o.config.rig.initial_angle_rad = 0.02;  // the "level" the accelerometer reports
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.calibrate_only = true;
+  o.out_dir = (dir / "cal_session").string();
+  std::atomic<int> no{0};
+  ASSERT_EQ(run_session(o, no), kExitOk);
+  const auto cal = read_calibration(o.config.session.calibration_file);
+  ASSERT_TRUE(cal.has_value());
+  EXPECT_NEAR(cal->accel_level_rad, 0.02, 0.003);
+  EXPECT_NEAR(cal->gyro_bias_rad_s, 0.01, 5e-4);
+  // A later run removes that level from the accelerometer angle.
+  o.calibrate_only = false;
+  o.duration_s = 5.0;
+  o.profile_spec = "hold";
+  o.out_dir = (dir / "run").string();
+  ASSERT_EQ(run_session(o, no), kExitOk);
+  const auto j = testing::read_json(dir / "run" / "session.json");
+  EXPECT_TRUE(j["calibration_file"]["loaded"].get<bool>());
+  EXPECT_NEAR(j["calibration"]["rest_angle_rad"].get<double>(), 0.0, 0.003);
+}
+
+}  // namespace
+}  // namespace axisbench::bench
