@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# The main job: build, run a simulated bench session against the emulated rig, plot it and
-# print its summary.   scripts/demo.sh [extra axisbench simulate options]
+# The main job: install and build, run a 20 s square-wave bench session in real time against
+# the built-in emulator (DroneCAN over the in-process bus), then plot it and print its summary.
+#   scripts/demo.sh [extra axisbench run options]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh release
 out="logs/$(date +%Y%m%d-%H%M%S)-demo"
-build/bench/axisbench simulate --profile "square:low=0,high=0.1,period=4" --duration 20 \
-  --out "$out" "$@"
+status=0
+build/bench/axisbench run --profile "square:low=0,high=0.1,period=4" --duration 20 \
+  --out "$out" "$@" || status=$?
 /usr/bin/python3 scripts/plot_session.py "$out"
-echo "session folder: $out"
+echo "session folder: $out (exit status $status)"
+exit "$status"

@@ -16,6 +16,7 @@ started=$(date +%s%N)
 
 # The commands run on the vcan host (here or in the VM). tbf on vcan1 makes a flood of writes
 # fail with ENOBUFS, as on a congested bus (DESIGN.md section 4).
+results=$(mktemp -d)
 stage='tc qdisc add dev vcan1 root tbf rate 100kbit burst 1600 limit 3000 && test_socketcan && vcan-session-tests.sh'
 
 have_local_vcan() {
@@ -32,12 +33,19 @@ if have_local_vcan; then
   tc qdisc del dev vcan1 root 2>/dev/null || true
   export PATH="$PWD/$build/tests:$PWD/$build/plant_emulator:$PWD/$build/bench:$PWD/scripts:$PATH"
   status=0
-  (cd "$(mktemp -d)" && bash -c "$stage") || status=$?
+  top=$PWD
+  (cd "$(mktemp -d)" && bash -c "$stage '$results' '$top/tests/vcan/vm-session.toml'") || status=$?
 else
   echo "vcan-tests: no vcan in this kernel: running in the qemu VM (scripts/vcan-vm.sh)"
+  export AXISBENCH_VCAN_IN_VM=1
   status=0
   scripts/vcan-vm.sh --timeout 1500 --file "$tests" --file "$emulator" --file "$axisbench" \
-    --file scripts/vcan-session-tests.sh -- "$stage" || status=$?
+    --file scripts/vcan-session-tests.sh --file tests/vcan/vm-session.toml \
+    --collect "/tmp/vcan-results:$results" -- "$stage" || status=$?
+fi
+if [ "$status" -eq 0 ]; then
+  echo "vcan-tests: checking the CAN session results in $results"
+  AXISBENCH_VCAN_RESULTS="$results" "$build/tests/test_vcan_results" || status=$?
 fi
 elapsed_ms=$((($(date +%s%N) - started) / 1000000))
 echo "vcan-tests: stage took $((elapsed_ms / 1000)).$(printf %03d $((elapsed_ms % 1000))) s, exit status $status"

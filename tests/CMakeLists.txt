@@ -45,3 +45,6 @@ axisbench_test(test_process bench/test_process.cpp)
 target_link_libraries(test_process PRIVATE axisbench_bench)
 target_compile_definitions(test_process PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
 add_dependencies(test_process axisbench)
+# Checks the results of scripts/vcan-session-tests.sh (run by scripts/vcan-tests.sh).
+add_executable(test_vcan_results vcan/test_vcan_results.cpp)
+target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_main axisbench_warnings)

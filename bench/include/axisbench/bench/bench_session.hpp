@@ -82,6 +82,7 @@ class BenchSession {
   SessionState state() const { return state_; }
   double session_time_s() const;
   const rigbus::BenchNode& node() const { return *node_; }
+  const devices::ImuLink& imu() const { return imu_; }
   const control::AxisController& controller() const { return *controller_; }
   const SessionRow& last_row() const { return row_; }
   /// Test hook: from session time `at_s` on, every step takes `compute_us` (virtual clock only).

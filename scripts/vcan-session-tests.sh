@@ -1,0 +1,27 @@
+#!/bin/sh
+# CAN session tests, run on a host with vcan0 (directly, or inside the qemu VM by
+# scripts/vcan-tests.sh): plant-emulator on vcan0 and `axisbench run` against it, once armed
+# (20 s square wave) and once without --arm (a dry run). The results are checked afterwards by
+# build/tests/test_vcan_results. POSIX sh (busybox in the VM).
+#   vcan-session-tests.sh [RESULTS_DIR] [CONFIG]
+set -e
+out="${1:-/tmp/vcan-results}"
+config="${2:-/data/vm-session.toml}"
+mkdir -p "$out"
+run_against_emulator() {
+  name="$1"
+  shift
+  plant-emulator --can vcan0 --config "$config" --truth "$out/$name-truth.csv" --quiet &
+  emulator=$!
+  sleep 1
+  status=0
+  axisbench run --can vcan0 --config "$config" --out "$out/$name" --quiet "$@" || status=$?
+  kill -TERM "$emulator"
+  wait "$emulator" || true
+  echo "$status" > "$out/$name.status"
+  echo "vcan-session-tests: $name exit status $status"
+}
+run_against_emulator armed --arm --duration 20 --profile square:low=0,high=0.1,period=4 \
+  --set session.calibration_file="$out/none.json"
+run_against_emulator dryrun --duration 6 --profile square:low=0,high=0.1,period=4 \
+  --set session.calibration_file="$out/none.json"
