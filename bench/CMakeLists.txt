@@ -16,12 +16,15 @@ add_library(axisbench_bench
   src/rig_target.cpp
   src/bench_session.cpp
   src/session_runner.cpp
+  src/session_reader.cpp
+  src/report.cpp
   src/metrics.cpp
   src/controller_design.cpp
   src/simulation.cpp
   src/cli.cpp)
 target_include_directories(axisbench_bench PUBLIC include)
-target_compile_definitions(axisbench_bench PRIVATE AXISBENCH_VERSION="${AXISBENCH_VERSION_STRING}")
+target_compile_definitions(axisbench_bench PRIVATE AXISBENCH_VERSION="${AXISBENCH_VERSION_STRING}"
+  AXISBENCH_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
 target_link_libraries(axisbench_bench
   PUBLIC axisbench_config axisbench_transport axisbench_dronecan
   PRIVATE CLI11::CLI11 spdlog::spdlog axisbench_warnings)

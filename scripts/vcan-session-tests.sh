@@ -11,11 +11,13 @@ mkdir -p "$out"
 run_against_emulator() {
   name="$1"
   shift
-  plant-emulator --can vcan0 --config "$config" --truth "$out/$name-truth.csv" --quiet &
+  # Both ask for SCHED_FIFO (the bench above the emulator): under emulation the VM has more
+  # busy threads than vCPUs, and plain scheduling stalls the loop for up to ~10 ms.
+  plant-emulator --can vcan0 --config "$config" --truth "$out/$name-truth.csv" --quiet --rt &
   emulator=$!
   sleep 1
   status=0
-  axisbench run --can vcan0 --config "$config" --out "$out/$name" --quiet "$@" || status=$?
+  axisbench run --can vcan0 --config "$config" --out "$out/$name" --quiet --rt "$@" || status=$?
   kill -TERM "$emulator"
   wait "$emulator" || true
   echo "$status" > "$out/$name.status"

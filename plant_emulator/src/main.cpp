@@ -3,7 +3,12 @@
 //   plant-emulator --can vcan0 [--config FILE] [--set key=value]... [--fault SPEC]...
 //                  [--duration S] [--truth FILE] [--seed N] [--quiet]
 
+#include <sched.h>
+#include <sys/mman.h>
+
+#include <cerrno>
 #include <csignal>
+#include <cstring>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -67,6 +72,8 @@ int main(int argc, char** argv) {
   app.add_option("--truth", truth_path, "Write the true rig state at every IMU sample (CSV)");
   app.add_option("--seed", seed, "Random seed (session.seed)");
   app.add_flag("--quiet", quiet, "Print only errors");
+  bool realtime = false;
+  app.add_flag("--rt", realtime, "Ask for SCHED_FIFO priority 70 (below the bench's 80) and mlockall");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -99,6 +106,14 @@ int main(int argc, char** argv) {
     if (!truth_path.empty()) {
       truth = std::make_unique<TruthCsv>(truth_path, rig.model().motors().motor_count());
       nodes.set_truth_sink(truth.get());
+    }
+    if (realtime) {
+      sched_param sp{};
+      sp.sched_priority = 70;
+      if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0 || sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+        std::cerr << "plant-emulator: --rt refused (" << std::strerror(errno)
+                  << "): running with normal scheduling\n";
+      }
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);

@@ -76,9 +76,10 @@ TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
   EXPECT_NEAR(max_ref, 0.1, 0.002);
   // The simulate bound (0.012 rad) plus what a 5 ms truth sample and the alignment can add at
   // the reference's peak rate (0.5 rad/s x 6 ms). Under plain emulation (the qemu VM stage,
-  // AXISBENCH_VCAN_IN_VM=1) the guest stalls for up to ~10 ms now and then, stretching one
-  // control step by half while the reference moves at its fastest; that costs a few mrad more
-  // (seen: 0.014 estimated, 0.018 true), so the VM stage allows 0.02 rad.
+  // AXISBENCH_VCAN_IN_VM=1) a guest stall of ~10 ms stretches a control step by half while the
+  // reference moves at its fastest. With --rt (as the stage runs) the VM's worst lateness was
+  // 2.4 ms and err_est max 0.007 rad; without it, stalls cost 0.014-0.027 rad. The VM stage
+  // keeps a margin for a loaded host: 0.02 rad.
   const bool in_vm = std::getenv("AXISBENCH_VCAN_IN_VM") != nullptr;
   EXPECT_LE(max_error, in_vm ? 0.02 : 0.015) << "max lateness " << j["timing"]["lateness_us"]["max"];
   EXPECT_LE(j["metrics"]["err_est_max_rad"].get<double>(), in_vm ? 0.02 : 0.012);
