@@ -48,3 +48,6 @@ add_dependencies(test_process axisbench)
 # Checks the results of scripts/vcan-session-tests.sh (run by scripts/vcan-tests.sh).
 add_executable(test_vcan_results vcan/test_vcan_results.cpp)
 target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_main axisbench_warnings)
+
+axisbench_test(test_report bench/test_report.cpp)
+target_link_libraries(test_report PRIVATE axisbench_bench)

@@ -13,6 +13,7 @@
 #include "axisbench/bench/session_csv.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_runner.hpp"
+#include "axisbench/bench/report.hpp"
 #include "axisbench/bench/simulation.hpp"
 #include "axisbench/dronecan/describe.hpp"
 
@@ -193,6 +194,8 @@ int run_cli(int argc, char** argv) {
                                               std::string(emulator::fault_spec_forms()));
   simulate->add_option("--controller", controller, "adrc-emc | pid | ladrc (control.controller)");
   simulate->add_option("--seed", seed, "Random seed (session.seed)");
+  bool simulate_no_report = false;
+  simulate->add_flag("--no-report", simulate_no_report, "Do not write the report at the end");
 
   auto* config_cmd = app.add_subcommand("config", "Print every config key with its allowed range "
                                                   "and default, or the effective config as TOML");
@@ -220,6 +223,8 @@ int run_cli(int argc, char** argv) {
   run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)");
   run->add_option("--fault", run_options.faults, std::string("Built-in emulator fault (repeatable):\n") +
                                                      std::string(emulator::fault_spec_forms()));
+  bool run_no_report = false;
+  run->add_flag("--no-report", run_no_report, "Do not write the report at the end");
   run->add_flag("--virtual-clock", run_options.virtual_clock,
                 "Built-in emulator on a virtual clock: as fast as possible, deterministic");
 
@@ -231,6 +236,16 @@ int run_cli(int argc, char** argv) {
   add_common_options(*calibrate, calibrate_common);
   calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig");
   calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock, "Built-in emulator on a virtual clock");
+
+  auto* report = app.add_subcommand(
+      "report", "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
+                "several folders: a comparison table and overlaid errors");
+  std::vector<std::string> report_dirs;
+  std::string report_out;
+  bool report_no_figures = false;
+  report->add_option("SESSION_DIR", report_dirs, "Session folder(s)")->required()->check(CLI::ExistingDirectory);
+  report->add_option("--out", report_out, "Where to write (one session: its folder; several: required)");
+  report->add_flag("--no-figures", report_no_figures, "Skip the PNG figures (no python3 needed)");
 
   auto* decode = app.add_subcommand(
       "decode", "Print every DroneCAN transfer of a candump -L log, one a line, then counters");
@@ -248,9 +263,27 @@ int run_cli(int argc, char** argv) {
   }
   try {
     if (simulate->parsed()) {
-      return simulate_command(common, profile, duration, faults, controller, seed);
+      const int code = simulate_command(common, profile, duration, faults, controller, seed);
+      if (!simulate_no_report) {
+        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true)) std::cerr << n << '\n';
+      }
+      return code;
     }
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
+    if (report->parsed()) {
+      std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
+      std::vector<std::string> notes;
+      if (dirs.size() == 1) {
+        notes = write_session_report(dirs[0], report_out.empty() ? dirs[0] : std::filesystem::path(report_out), !report_no_figures);
+        std::cout << "report: " << ((report_out.empty() ? dirs[0] : std::filesystem::path(report_out)) / "report.md").string() << '\n';
+      } else {
+        if (report_out.empty()) throw std::invalid_argument("report: several sessions need --out DIR for the comparison");
+        notes = write_comparison_report(dirs, report_out, !report_no_figures);
+        std::cout << "report: " << (std::filesystem::path(report_out) / "report.md").string() << '\n';
+      }
+      for (const auto& n : notes) std::cerr << n << '\n';
+      return kExitOk;
+    }
     if (run->parsed() || calibrate->parsed()) {
       RunOptions options = run->parsed() ? run_options : calibrate_options;
       const CommonOptions& common_options = run->parsed() ? run_common : calibrate_common;
@@ -260,7 +293,11 @@ int run_cli(int argc, char** argv) {
       options.quiet = common_options.quiet;
       options.calibrate_only = calibrate->parsed();
       install_signal_handlers();
-      return run_session(options, g_operator_signals);
+      const int code = run_session(options, g_operator_signals);
+      if (run->parsed() && !run_no_report && !last_session_dir().empty()) {
+        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true)) std::cerr << n << '\n';
+      }
+      return code;
     }
     if (config_cmd->parsed()) {
       if (list_keys) {

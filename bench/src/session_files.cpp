@@ -17,6 +17,12 @@ namespace axisbench::bench {
 
 std::string software_version() { return AXISBENCH_VERSION; }
 
+namespace {
+std::filesystem::path g_last_session_dir;
+}
+
+const std::filesystem::path& last_session_dir() { return g_last_session_dir; }
+
 std::filesystem::path make_session_dir(const std::string& out_dir, const std::string& label,
                                        const std::filesystem::path& logs_root) {
   std::filesystem::path dir;
@@ -36,6 +42,7 @@ std::filesystem::path make_session_dir(const std::string& out_dir, const std::st
   if (::access(dir.c_str(), W_OK) != 0) {
     throw std::runtime_error(fmt::format("session folder {} is not writable", dir.string()));
   }
+  g_last_session_dir = dir;
   return dir;
 }
 

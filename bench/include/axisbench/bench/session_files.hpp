@@ -18,6 +18,9 @@ std::string software_version();
 std::filesystem::path make_session_dir(const std::string& out_dir, const std::string& label,
                                        const std::filesystem::path& logs_root = "logs");
 
+/// The folder the last make_session_dir() call created in this process (empty before any).
+const std::filesystem::path& last_session_dir();
+
 /// Writes `json` to `path` atomically (temporary file + rename), so a reader never sees half a
 /// file. Throws std::runtime_error on failure.
 void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json);

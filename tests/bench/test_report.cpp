@@ -1,0 +1,131 @@
+// Report metrics against hand-computed values on small synthetic sessions, and the report of a
+// simulate session against its session.json.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include <fmt/format.h>
+
+#include "axisbench/bench/report.hpp"
+#include "axisbench/bench/session_csv.hpp"
+#include "axisbench/bench/session_files.hpp"
+#include "axisbench/bench/simulation.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+// A synthetic closed-loop session: target steps 0 -> 1 at t = 1 s; the "true" response `y(t)`.
+template <typename Response>
+std::filesystem::path synthetic_session(const std::string& name, Response y, double end_s = 6.0) {
+  const auto dir = testing::fresh_dir(name);
+  std::filesystem::create_directories(dir);
+  std::ofstream csv(dir / "session.csv");
+  csv << "t_s,state,target_rad,ref_angle_rad,est_angle_rad,err_est_rad,err_meas_rad,u_ref_nm,u_cmd_nm,"
+         "u_sat,dist_est_nm,loop_late_us,true_angle_rad,true_dist_nm\n";
+  for (int i = 0; i <= static_cast<int>(std::lround(end_s / 0.01)); ++i) {
+    const double t = i * 0.01;
+    const double target = t >= 1.0 ? 1.0 : 0.0;
+    const double v = y(t);
+    csv << fmt::format("{:.2f},closed_loop,{},{},{},{},{},0,{},{},0.1,{},{},0.12\n", t, target, target, v,
+                       target - v, target - v, i % 2 ? 0.5 : -0.5, i == 10 ? 1 : 0, 10 * (i % 5), v);
+  }
+  return dir;
+}
+
+TEST(Report, TriangleOvershootGivesHandComputedFigures) {
+  // Up linearly from 0 at 1 s to 1.2 at 2 s, down to 1.0 at 3 s, then flat.
+  const auto dir = synthetic_session("report_triangle", [](double t) {
+    if (t < 1.0) return 0.0;
+    if (t < 2.0) return 1.2 * (t - 1.0);
+    if (t < 3.0) return 1.2 - 0.2 * (t - 2.0);
+    return 1.0;
+  });
+  const auto r = session_report(dir);
+  ASSERT_EQ(r["steps"].size(), 1u);
+  const auto& s = r["steps"][0];
+  EXPECT_DOUBLE_EQ(s["t_s"].get<double>(), 1.0);
+  // 10 % at 1 + 0.1/1.2 = 1.0833 (first sample 1.09), 90 % at 1.75: 0.66 s.
+  EXPECT_NEAR(s["rise_time_s"].get<double>(), 0.75 - 0.1 / 1.2, 0.011);
+  EXPECT_NEAR(s["overshoot_pct"].get<double>(), 20.0, 1e-9);
+  // Inside +-0.02 from 2.9 s on (the first sample after the last one outside is 2.91 or 2.90).
+  EXPECT_NEAR(s["settling_time_s"].get<double>(), 1.9, 0.011);
+  EXPECT_NEAR(s["steady_state_error_rad"].get<double>(), 0.0, 1e-12);
+  // Command: alternating +-0.5, one saturated row out of 601.
+  EXPECT_NEAR(r["metrics"]["u_cmd_peak_nm"].get<double>(), 0.5, 1e-12);
+  EXPECT_NEAR(r["metrics"]["u_cmd_rms_nm"].get<double>(), 0.5, 1e-12);
+  EXPECT_NEAR(r["metrics"]["u_sat_fraction"].get<double>(), 1.0 / 601.0, 1e-12);
+  // Disturbance estimate 0.1 against a truth of 0.12.
+  EXPECT_NEAR(r["disturbance_estimate"]["mean_nm"].get<double>(), 0.1, 1e-12);
+  EXPECT_NEAR(r["disturbance_estimate"]["error_vs_truth"]["mean_nm"].get<double>(), -0.02, 1e-12);
+  // Lateness 0, 10, 20, 30, 40 us repeating: p50 20, max 40.
+  EXPECT_DOUBLE_EQ(r["timing"]["lateness_p50_us"].get<double>(), 20.0);
+  EXPECT_DOUBLE_EQ(r["timing"]["lateness_max_us"].get<double>(), 40.0);
+}
+
+TEST(Report, FirstOrderResponseGivesItsClosedForms) {
+  const double tau = 0.3;
+  const auto dir = synthetic_session("report_first_order", [tau](double t) {
+    return t < 1.0 ? 0.0 : 1.0 - std::exp(-(t - 1.0) / tau);
+  });
+  const auto s = session_report(dir)["steps"][0];
+  EXPECT_NEAR(s["rise_time_s"].get<double>(), tau * std::log(9.0), 0.011);
+  EXPECT_NEAR(s["overshoot_pct"].get<double>(), 0.0, 1e-12);
+  EXPECT_NEAR(s["settling_time_s"].get<double>(), tau * std::log(50.0), 0.011);
+  EXPECT_NEAR(s["steady_state_error_rad"].get<double>(), std::exp(-4.55 / tau), 1e-6);
+}
+
+TEST(Report, UnsettledStepHasNoSettlingTime) {
+  const auto dir = synthetic_session("report_unsettled", [](double t) { return t < 1.0 ? 0.0 : 0.5; });
+  const auto s = session_report(dir)["steps"][0];
+  EXPECT_TRUE(s["settling_time_s"].is_null());
+  EXPECT_TRUE(s["rise_time_s"].is_null());
+  EXPECT_NEAR(s["steady_state_error_rad"].get<double>(), 0.5, 1e-12);
+}
+
+TEST(Report, SimulateReportMatchesSessionJson) {
+  const auto dir = testing::fresh_dir("report_simulate");
+  std::filesystem::create_directories(dir);
+  SimulationRequest request;
+  request.profile_spec = "square:low=0,high=0.1,period=4";
+  request.duration_s = 12.0;
+  SimulationSummary summary;
+  {
+    SessionCsvWriter csv((dir / "session.csv").string(), 2, true);
+    summary = run_simulation(request, csv);
+  }
+  write_json_atomically(dir / "session.json", {{"kind", "simulate"}, {"metrics", summary.metrics.to_json()}});
+  ASSERT_TRUE(write_session_report(dir, dir, false).empty());
+  const auto report = testing::read_json(dir / "report.json");
+  const auto& expected = summary.metrics.to_json();
+  for (const auto& [key, value] : expected.items()) {
+    SCOPED_TRACE(key);
+    // The CSV carries 9 significant digits.
+    EXPECT_NEAR(report["metrics"][key].get<double>(), value.get<double>(), 1e-7 * (1.0 + std::abs(value.get<double>())));
+  }
+  EXPECT_EQ(report["steps"].size(), 4u);  // the loop closes at 3 s: changes at 4, 6, 8, 10 s
+  std::ifstream md(dir / "report.md");
+  std::stringstream text;
+  text << md.rdbuf();
+  EXPECT_NE(text.str().find("| estimated `err_est` |"), std::string::npos);
+}
+
+TEST(Report, ComparisonTableHasOneRowASession) {
+  const auto a = synthetic_session("report_cmp_a", [](double t) { return t < 1.0 ? 0.0 : 1.0; });
+  const auto b = synthetic_session("report_cmp_b", [](double t) { return t < 1.0 ? 0.0 : 0.9; });
+  const auto out = testing::fresh_dir("report_cmp_out");
+  write_comparison_report({a, b}, out, false);
+  const auto j = testing::read_json(out / "report.json");
+  ASSERT_EQ(j["sessions"].size(), 2u);
+  EXPECT_EQ(j["sessions"][1]["label"], "axisbench_test_report_cmp_b");
+  std::ifstream md(out / "report.md");
+  std::string line;
+  int rows = 0;
+  while (std::getline(md, line)) rows += line.rfind("| axisbench_test_report_cmp_", 0) == 0;
+  EXPECT_EQ(rows, 2);
+}
+
+}  // namespace
+}  // namespace axisbench::bench
