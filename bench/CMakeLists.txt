@@ -18,6 +18,7 @@ add_library(axisbench_bench
   src/session_runner.cpp
   src/session_reader.cpp
   src/report.cpp
+  src/tune.cpp
   src/metrics.cpp
   src/controller_design.cpp
   src/simulation.cpp
@@ -27,7 +28,7 @@ target_compile_definitions(axisbench_bench PRIVATE AXISBENCH_VERSION="${AXISBENC
   AXISBENCH_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
 target_link_libraries(axisbench_bench
   PUBLIC axisbench_config axisbench_transport axisbench_dronecan
-  PRIVATE CLI11::CLI11 spdlog::spdlog axisbench_warnings)
+  PRIVATE CLI11::CLI11 spdlog::spdlog tomlplusplus::tomlplusplus axisbench_warnings)
 
 add_executable(axisbench src/main.cpp)
 target_link_libraries(axisbench PRIVATE axisbench_bench axisbench_warnings)

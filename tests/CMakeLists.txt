@@ -51,3 +51,6 @@ target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_mai
 
 axisbench_test(test_report bench/test_report.cpp)
 target_link_libraries(test_report PRIVATE axisbench_bench)
+
+axisbench_test(test_tune bench/test_tune.cpp)
+target_link_libraries(test_tune PRIVATE axisbench_bench)

@@ -36,6 +36,7 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget&
   node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), target.bus(), imu_);
   if (recorder_ != nullptr) node_->set_tap(recorder_);
   controller_ = control::make_controller(plan.config.control.controller, controller_params(plan.config));
+  active_ = controller_.get();
   out_ = mixer_.zero();
 }
 
@@ -188,7 +189,7 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
     return true;
   }
   const double meas = m.accel_tilt_rad - plan_.accel_level_offset_rad;
-  const double est = controller_->status().est_angle_rad;
+  const double est = active_->status().est_angle_rad;
   if (std::abs(meas) > c.safety.tilt_limit_rad || (closed_loop && std::abs(est) > c.safety.tilt_limit_rad)) {
     format_into(why, "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
                 c.safety.tilt_limit_rad, meas, est);
@@ -294,7 +295,11 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
       double sum = 0.0;
       const std::size_t n = std::min(engage_count_, engage_window_.size());
       for (std::size_t i = 0; i < n; ++i) sum += engage_window_[i];
-      controller_->reset(n > 0 ? sum / static_cast<double>(n) : result_.rest_angle_rad);
+      if (plan_.director != nullptr) {
+        plan_.director->engaged(t_s);
+        active_ = &plan_.director->controller(t_s);
+      }
+      active_->reset(n > 0 ? sum / static_cast<double>(n) : result_.rest_angle_rad);
       applied_torque_ = 0.0;
       enter(SessionState::closed_loop, now_us);
       [[fallthrough]];
@@ -305,9 +310,17 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
         if (!monitors_trip(now_us, m, false)) out_ = mixer_.mix(0.0, 1.0);
         break;
       }
-      const double target = profile_.at(t_s);
-      const double u = controller_->step({m.angle_increment_rad, target, applied_torque_});
-      const auto& status = controller_->status();
+      double target = profile_.at(t_s);
+      if (plan_.director != nullptr) {
+        control::AxisController& wanted = plan_.director->controller(t_s);
+        if (&wanted != active_) {
+          wanted.take_over_from(*active_);  // bumpless: states carried over where possible
+          active_ = &wanted;
+        }
+        target = plan_.director->target(t_s);
+      }
+      const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
+      const auto& status = active_->status();
       if (monitors_trip(now_us, m, true)) break;
       if (status.input_rejected || !std::isfinite(u)) {
         abort(now_us, "a non-finite value reached the controller");
@@ -357,11 +370,12 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
     next_node_status_us_ += 1'000'000;
   }
 
-  const auto& status = controller_->status();
+  const auto& status = active_->status();
   row_.t_s = t_s;
   row_.step = step_index_;
   row_.state = state_;
-  row_.target_rad = profile_.at(t_s);
+  row_.target_rad = state_ == SessionState::closed_loop && plan_.director != nullptr ? plan_.director->target(t_s)
+                                                                                 : profile_.at(t_s);
   row_.ref_angle_rad = status.ref_angle_rad;
   row_.est_angle_rad = status.est_angle_rad;
   row_.meas_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
@@ -385,6 +399,13 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   }
 }
 
+void BenchSession::after_step(std::uint64_t now_us) {
+  if (state_ == SessionState::closed_loop && plan_.director != nullptr &&
+      plan_.director->observe(row_, target_.has_truth())) {
+    enter(SessionState::spool_down, now_us);
+  }
+}
+
 bool BenchSession::tick() {
   if (finished_) return false;
   const std::uint64_t deadline = t0_us_ + step_index_ * step_us_;
@@ -392,6 +413,7 @@ bool BenchSession::tick() {
   const std::uint64_t now = clock_.now_us();
   const double lateness = static_cast<double>(now - deadline);
   step(now, lateness);
+  after_step(now);
   if (clock_.is_virtual() && session_time_s() >= stall_at_s_) {
     static_cast<VirtualLoopClock&>(clock_).spend(stall_us_);
   }

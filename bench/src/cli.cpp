@@ -14,6 +14,7 @@
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_runner.hpp"
 #include "axisbench/bench/report.hpp"
+#include "axisbench/bench/tune.hpp"
 #include "axisbench/bench/simulation.hpp"
 #include "axisbench/dronecan/describe.hpp"
 
@@ -237,6 +238,22 @@ int run_cli(int argc, char** argv) {
   calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig");
   calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock, "Built-in emulator on a virtual clock");
 
+  RunOptions tune_options;
+  CommonOptions tune_common;
+  std::string tune_plan_path;
+  auto* tune = app.add_subcommand(
+      "tune", "Try a plan's candidate gains one after another: every candidate checked before "
+              "anything spins, trials cut short on a breach, a ranked report and best.toml");
+  add_common_options(*tune, tune_common);
+  tune->add_option("--plan", tune_plan_path, "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
+      ->required()
+      ->check(CLI::ExistingFile);
+  tune->add_option("--can", tune_options.can_interface, "CAN interface of the rig (default: built-in emulator)");
+  tune->add_flag("--arm", tune_options.arm, "Let the motors spin (required on CAN)");
+  tune->add_flag("--rt", tune_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
+  tune->add_option("--fault", tune_options.faults, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
+  tune->add_flag("--virtual-clock", tune_options.virtual_clock, "Built-in emulator on a virtual clock");
+
   auto* report = app.add_subcommand(
       "report", "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
                 "several folders: a comparison table and overlaid errors");
@@ -283,6 +300,16 @@ int run_cli(int argc, char** argv) {
       }
       for (const auto& n : notes) std::cerr << n << '\n';
       return kExitOk;
+    }
+    if (tune->parsed()) {
+      RunOptions options = tune_options;
+      options.config = load_config(tune_common);
+      options.out_dir = tune_common.out_dir;
+      options.label = tune_common.label.empty() ? "tune" : tune_common.label;
+      options.quiet = tune_common.quiet;
+      const TunePlan plan = load_tune_plan(tune_plan_path);
+      install_signal_handlers();
+      return run_tune(plan, options, g_operator_signals);
     }
     if (run->parsed() || calibrate->parsed()) {
       RunOptions options = run->parsed() ? run_options : calibrate_options;

@@ -110,11 +110,11 @@ ConfigKey choice_key(std::string name, std::string& target, std::vector<std::str
 
 template <std::size_t N>
 ConfigKey real_array_key(std::string name, std::array<double, N>& target, double lo, double hi,
-                         bool open_interval) {
+                         bool open_interval, const char* note = "") {
   ConfigKey key;
   const std::string interval =
       open_interval ? fmt::format("({:g}, {:g})", lo, hi) : range_text(lo, hi);
-  key.allowed = fmt::format("an array of {} numbers in {}", N, interval);
+  key.allowed = fmt::format("an array of {} numbers in {}{}", N, interval, note);
   key.assign = [&target, lo, hi, open_interval, name, allowed = key.allowed](const toml::node& node) {
     const toml::array* array = node.as_array();
     if (array == nullptr || array->size() != N) {
@@ -193,9 +193,12 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("control.actuator_pole", c.control.actuator_pole, 0.5, 500.0));
   k.push_back(real_key("control.inertia", c.control.inertia, 1e-3, 10.0));
   k.push_back(real_key("control.torque_limit_nm", c.control.torque_limit_nm, 0.01, 20.0));
-  k.push_back(real_array_key("control.guidance_gamma", c.control.guidance_gamma, 0.0, 2.0, true));
-  k.push_back(real_array_key("control.feedback_gamma", c.control.feedback_gamma, 0.0, 2.0, true));
-  k.push_back(real_array_key("control.predictor_gamma", c.control.predictor_gamma, 0.0, 2.0, true));
+  // Complementary eigenvalues gamma = 1 - lambda: inside (0, 2) the eigenvalue is strictly inside
+  // the unit circle.
+  constexpr const char* kGammaNote = " (complementary eigenvalues: 1 - gamma strictly inside the unit circle)";
+  k.push_back(real_array_key("control.guidance_gamma", c.control.guidance_gamma, 0.0, 2.0, true, kGammaNote));
+  k.push_back(real_array_key("control.feedback_gamma", c.control.feedback_gamma, 0.0, 2.0, true, kGammaNote));
+  k.push_back(real_array_key("control.predictor_gamma", c.control.predictor_gamma, 0.0, 2.0, true, kGammaNote));
   k.push_back(choice_key("control.known_torque", c.control.known_torque, {"none", "pendulum"}));
   k.push_back(real_key("control.pendulum_mgl_nm", c.control.pendulum_mgl_nm, -50.0, 50.0));
   // [pid]: the PX4-style cascade baseline.

@@ -93,7 +93,8 @@ Profile Profile::parse(std::string_view spec, double session_duration_s) {
   return p;
 }
 
-double Profile::at(double t) const {
+double Profile::at(double t_s) const {
+  const double t = std::max(t_s - offset_s_, 0.0);
   switch (kind_) {
     case Kind::hold:
       return a_;

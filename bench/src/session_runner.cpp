@@ -107,7 +107,8 @@ void write_calibration(const std::string& path, const Calibration& c) {
                             {"software_version", software_version()}});
 }
 
-int run_session(const RunOptions& o, const std::atomic<int>& signals) {
+int run_session(const RunOptions& o, const std::atomic<int>& signals,
+                const std::function<void(Recorder&)>& on_recorder) {
   Config config = o.config;
   validate(config);
   const bool builtin = o.can_interface.empty();
@@ -128,6 +129,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals) {
   plan.duration_s = o.duration_s;
   plan.armed = builtin || o.arm;  // the built-in emulator arms by default
   plan.calibrate_only = o.calibrate_only;
+  plan.director = o.director;
 
   std::optional<Calibration> calibration;
   std::string calibration_problem;
@@ -158,9 +160,10 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals) {
   ro.status_line = !o.quiet;
   ro.status_hz = config.session.status_hz;
   Recorder recorder(ro);
+  if (on_recorder) on_recorder(recorder);
 
   nlohmann::json j;
-  j["kind"] = o.calibrate_only ? "calibrate" : "run";
+  j["kind"] = !o.kind.empty() ? o.kind : (o.calibrate_only ? "calibrate" : "run");
   j["software_version"] = software_version();
   j["started_at"] = utc_now();
   j["target"] = target->description();

@@ -19,7 +19,8 @@ std::uint64_t steps_for(double seconds, double step_s) {
 SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink) {
   const Config& cfg = request.config;
   validate(cfg);
-  const Profile profile = Profile::parse(request.profile_spec, request.duration_s);
+  const Profile profile =
+      Profile::parse(request.profile_spec, request.duration_s).delayed(request.profile_delay_s);
   std::vector<emulator::FaultSpec> faults;
   for (const auto& text : request.faults) faults.push_back(emulator::parse_fault(text));
 

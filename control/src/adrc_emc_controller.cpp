@@ -27,6 +27,27 @@ void AdrcEmcController::reset(double initial_angle_rad) {
   have_previous_step_ = false;
 }
 
+void AdrcEmcController::take_over_from(const AxisController& previous) {
+  const auto* other = dynamic_cast<const AdrcEmcController*>(&previous);
+  if (other == nullptr || other->model().step_s() != model_.step_s()) {
+    AxisController::take_over_from(previous);
+    return;
+  }
+  reset(other->state_.x1);
+  const AxisModel& from = other->model_;
+  auto torque = [&](double scaled) { return model_.torque_to_scaled(from.scaled_to_torque(scaled)); };
+  state_ = other->state_;
+  state_.x3 = torque(other->state_.x3);
+  state_.xd1 = torque(other->state_.xd1);
+  state_.xd2 = torque(other->state_.xd2);
+  reference_ = other->reference_;
+  reference_.x3 = torque(other->reference_.x3);
+  last_h_bar_ = known_term(state_.x1);
+  have_previous_step_ = other->have_previous_step_;
+  status_.target_rad = other->status_.target_rad;
+  status_.u_cmd_nm = other->status_.u_cmd_nm;
+}
+
 double AdrcEmcController::known_term(double angle_rad) const {
   if (!params_.use_known_torque) return 0.0;
   return model_.torque_to_scaled(params_.known_torque.at(angle_rad));

@@ -28,6 +28,21 @@
 
 namespace axisbench::bench {
 
+/// Steers the closed loop of a session (tuning: trials of candidate gains). Called in the loop
+/// thread at every closed-loop step; must not allocate or block.
+class SessionDirector {
+ public:
+  virtual ~SessionDirector() = default;
+  /// Session time the loop closed at (the first closed-loop step).
+  virtual void engaged(double t_s) = 0;
+  /// The controller for this step. A different one than the last step's takes over bumplessly
+  /// (reset at the current angle estimate).
+  virtual control::AxisController& controller(double t_s) = 0;
+  virtual double target(double t_s) = 0;
+  /// After each closed-loop step. True when the directed part is over (the session spools down).
+  virtual bool observe(const SessionRow& row, bool has_truth) = 0;
+};
+
 struct SessionPlan {
   Config config;
   std::string profile_spec = "hold:value=0";
@@ -35,6 +50,7 @@ struct SessionPlan {
   bool armed = false;         ///< false: a dry run that checks the rig and sends zero commands
   bool calibrate_only = false;
   double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
+  SessionDirector* director = nullptr;  ///< optional; outlives the session
 };
 
 enum class SessionOutcome { completed, aborted, refused };
@@ -83,7 +99,7 @@ class BenchSession {
   double session_time_s() const;
   const rigbus::BenchNode& node() const { return *node_; }
   const devices::ImuLink& imu() const { return imu_; }
-  const control::AxisController& controller() const { return *controller_; }
+  const control::AxisController& controller() const { return *active_; }
   const SessionRow& last_row() const { return row_; }
   /// Test hook: from session time `at_s` on, every step takes `compute_us` (virtual clock only).
   void inject_stall(double at_s, std::uint64_t compute_us) {
@@ -93,6 +109,7 @@ class BenchSession {
 
  private:
   void step(std::uint64_t now_us, double lateness_us);
+  void after_step(std::uint64_t now_us);
   void enter(SessionState state, std::uint64_t now_us);
   void abort(std::uint64_t now_us, const char* reason);
   void refuse(std::uint64_t now_us, const char* reason);
@@ -114,6 +131,7 @@ class BenchSession {
   devices::ImuLink imu_;
   std::unique_ptr<rigbus::BenchNode> node_;
   std::unique_ptr<control::AxisController> controller_;
+  control::AxisController* active_ = nullptr;  ///< the controller of the closed loop
 
   SessionState state_ = SessionState::checks;
   std::uint64_t t0_us_ = 0;

@@ -25,6 +25,13 @@ class Profile {
   /// Target angle at `t_s`, rad. Pure, cheap, allocation-free.
   double at(double t_s) const;
 
+  /// The same profile started `offset_s` later (before that: its value at 0).
+  Profile delayed(double offset_s) const {
+    Profile p = *this;
+    p.offset_s_ += offset_s;
+    return p;
+  }
+
   Kind kind() const { return kind_; }
   const std::string& spec() const { return spec_; }
   /// The largest |target| the profile asks for.
@@ -34,6 +41,7 @@ class Profile {
   Kind kind_ = Kind::hold;
   std::string spec_;
   double a_ = 0.0, b_ = 0.0, c_ = 0.0, d_ = 0.0;  // meaning per kind, see parse()
+  double offset_s_ = 0.0;
 };
 
 }  // namespace axisbench::bench

@@ -4,6 +4,7 @@
 // every exit path, and map the outcome to the exit status.
 
 #include <atomic>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -11,6 +12,9 @@
 #include "axisbench/bench/config.hpp"
 
 namespace axisbench::bench {
+
+class SessionDirector;
+class Recorder;
 
 struct RunOptions {
   Config config;
@@ -25,11 +29,15 @@ struct RunOptions {
   std::string out_dir, label;
   bool quiet = false;
   bool calibrate_only = false;     ///< `axisbench calibrate`
+  SessionDirector* director = nullptr;  ///< `axisbench tune`: steers the closed loop
+  std::string kind;                ///< session.json "kind" (default run / calibrate)
 };
 
 /// Runs the session; returns the process exit status (cli.hpp kExit*). `signals` counts
 /// SIGINT/SIGTERM (the caller installs the handlers).
-int run_session(const RunOptions& options, const std::atomic<int>& signals);
+/// `on_recorder`, when given, is called with the session's recorder before the session starts.
+int run_session(const RunOptions& options, const std::atomic<int>& signals,
+                const std::function<void(Recorder&)>& on_recorder = {});
 
 /// The calibration kept between runs (session.calibration_file).
 struct Calibration {

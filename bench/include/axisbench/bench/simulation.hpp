@@ -25,6 +25,7 @@ struct SimulationRequest {
   std::string profile_spec = "hold:value=0";
   double duration_s = 10.0;    ///< session time at which the loop opens and spool-down starts
   std::vector<std::string> faults;
+  double profile_delay_s = 0.0;  ///< the profile starts this late (tune: at the loop's closing)
 };
 
 struct SimulationSummary {

@@ -104,6 +104,9 @@ class AdrcEmcController final : public AxisController {
   explicit AdrcEmcController(const AdrcEmcParams& params);
 
   void reset(double initial_angle_rad) override;
+  /// From another ADRC-EMC unit: its predictor and reference states, converted through physical
+  /// units (so a different inertia model is handled), continue here.
+  void take_over_from(const AxisController& previous) override;
   double step(const AxisStepInput& input) override;
   const AxisStatus& status() const override { return status_; }
   std::string_view name() const override { return "adrc-emc"; }

@@ -52,6 +52,11 @@ class AxisController {
   /// status().input_rejected. Never throws, never allocates.
   virtual double step(const AxisStepInput& input) = 0;
 
+  /// Takes over from `previous` mid-session without a bump: by default a reset() at its angle
+  /// estimate; a controller that can read `previous`'s states (same kind) carries them over,
+  /// disturbance estimate included.
+  virtual void take_over_from(const AxisController& previous) { reset(previous.status().est_angle_rad); }
+
   virtual const AxisStatus& status() const = 0;
 
   /// Short name as used on the command line: "adrc-emc", "pid", "ladrc".

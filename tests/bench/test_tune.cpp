@@ -1,0 +1,142 @@
+// Tuning sessions on the built-in emulator and the virtual clock: candidates refused before the
+// first trial with their reason; a candidate fine on the model but breaching on a mismatched rig
+// is cut short, the gains revert, the next trial runs; trial folders, ranking and best.toml.
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "axisbench/bench/cli.hpp"
+#include "axisbench/bench/tune.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+const char* kManoeuvre = R"(
+[manoeuvre]
+profile = "square:low=0,high=0.1,period=4"
+duration_s = 8.0
+hold_s = 2.0
+[limits]
+max_error_rad = 0.02
+)";
+
+RunOptions virtual_run(const std::string& name) {
+  RunOptions o;
+  o.config.session.calibration_file = (testing::fresh_dir(name + "_cal") / "none.json").string();
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.out_dir = testing::fresh_dir(name).string();
+  return o;
+}
+
+TEST(Tune, UnstableAndSaturatingCandidatesAreRefusedBeforeTheFirstTrial) {
+  const auto plan = parse_tune_plan(std::string(kManoeuvre) + R"(
+[[candidate]]
+name = "unstable"
+feedback_gamma = [0.3, 2.3, 0.3]
+[[candidate]]
+name = "saturating"
+guidance_gamma = [0.6, 0.6, 0.6]
+[[candidate]]
+name = "table1"
+)", "plan.toml");
+  const auto checks = check_candidates(plan, Config{});
+  ASSERT_EQ(checks.size(), 3u);
+  EXPECT_FALSE(checks[0].accepted);
+  EXPECT_NE(checks[0].reason.find("control.feedback_gamma"), std::string::npos) << checks[0].reason;
+  EXPECT_NE(checks[0].reason.find("unit circle"), std::string::npos) << checks[0].reason;
+  EXPECT_FALSE(checks[1].accepted);
+  EXPECT_NE(checks[1].reason.find("reference command peak"), std::string::npos) << checks[1].reason;
+  EXPECT_GT(checks[1].u_ref_peak_nm, 0.8 * 1.5);
+  EXPECT_TRUE(checks[2].accepted) << checks[2].reason;
+
+  std::atomic<int> no{0};
+  const auto o = virtual_run("tune_refused");
+  ASSERT_EQ(run_tune(plan, o, no), kExitOk);
+  const auto tune = testing::read_json(std::filesystem::path(o.out_dir) / "tune.json");
+  ASSERT_EQ(tune["trials"].size(), 1u);  // only the accepted one ever ran
+  EXPECT_EQ(tune["trials"][0]["name"], "table1");
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(o.out_dir) / "trial-1-unstable"));
+  EXPECT_EQ(tune["candidates"][0]["accepted"], false);
+  EXPECT_FALSE(tune["candidates"][1]["reason"].is_null());
+}
+
+TEST(Tune, EveryCandidateRefusedMeansNothingRuns) {
+  const auto plan = parse_tune_plan(std::string(kManoeuvre) + R"(
+[[candidate]]
+guidance_gamma = [0.7, 0.7, 0.7]
+)", "plan.toml");
+  std::atomic<int> no{0};
+  const auto o = virtual_run("tune_none");
+  EXPECT_EQ(run_tune(plan, o, no), kExitPreArm);
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(o.out_dir) / "session.csv"));
+}
+
+TEST(Tune, ABreachOnAMismatchedRigIsCutShortRevertsAndTheNextTrialRuns) {
+  // Both candidates are fine on the model (the pre-check simulation); the emulated rig is 60 %
+  // heavier than the model (plant mismatch): firmer feedback breaches the 0.02 rad limit there,
+  // a softer predictor does not.
+  const auto plan = parse_tune_plan(std::string(kManoeuvre) + R"(
+[[candidate]]
+name = "firm-feedback"
+feedback_gamma = [0.3, 0.3, 0.3]
+[[candidate]]
+name = "soft-predictor"
+predictor_gamma = [0.15, 0.2, 0.4, 0.5]
+)", "plan.toml");
+  auto o = virtual_run("tune_breach");
+  o.faults = {"inertia:1.6"};
+  std::atomic<int> no{0};
+  ASSERT_EQ(run_tune(plan, o, no), kExitOk);
+  const std::filesystem::path dir = o.out_dir;
+  const auto tune = testing::read_json(dir / "tune.json");
+  ASSERT_EQ(tune["trials"].size(), 2u);
+  const auto& first = tune["trials"][0];
+  const auto& second = tune["trials"][1];
+  EXPECT_TRUE(first["accepted"].get<bool>());
+  EXPECT_EQ(first["outcome"], "cut_short");
+  EXPECT_GT(std::abs(first["breach"]["err_est_rad"].get<double>()), 0.02);
+  EXPECT_EQ(second["outcome"], "completed");
+  EXPECT_LE(second["measured"]["err_est_max_rad"].get<double>(), 0.02);
+  EXPECT_EQ(tune["best"], "soft-predictor");
+  // Each trial is its own session folder; the cut one ends at its breach.
+  const auto t1 = testing::read_json(dir / "trial-1-firm-feedback" / "session.json");
+  EXPECT_EQ(t1["end_state"], "cut_short");
+  const auto csv1 = testing::read_csv(dir / "trial-1-firm-feedback" / "session.csv");
+  EXPECT_LE(csv1.number(csv1.rows.size() - 1, "t_s"), first["breach"]["t_s"].get<double>());
+  const auto csv2 = testing::read_csv(dir / "trial-2-soft-predictor" / "session.csv");
+  EXPECT_GT(csv2.rows.size(), 390u);  // 8 s at 50 Hz
+  // The revert happened between them (the session log says so), and the whole session ended
+  // normally.
+  std::ifstream log(dir / "session.log");
+  std::stringstream text;
+  text << log.rdbuf();
+  EXPECT_NE(text.str().find("back to the last good gains"), std::string::npos);
+  EXPECT_EQ(testing::read_json(dir / "session.json")["end_state"], "disarmed");
+  std::ifstream best(dir / "best.toml");
+  std::stringstream snippet;
+  snippet << best.rdbuf();
+  EXPECT_NE(snippet.str().find("predictor_gamma = [0.15, 0.2, 0.4, 0.5]"), std::string::npos) << snippet.str();
+}
+
+TEST(Tune, PlanErrorsNameTheKey) {
+  for (const auto& [text, key] : std::vector<std::pair<std::string, std::string>>{
+           {"[manoeuvre]\nspeed = 3\n[[candidate]]\n", "manoeuvre.speed"},
+           {"[limits]\nmax_error_rad = -1\n[[candidate]]\n", "limits.max_error_rad"},
+           {"[[candidate]]\ngains = 3\n", "candidate[0].gains"},
+           {"[extra]\n", "extra"},
+           {"[manoeuvre]\nduration_s = 5\n", "candidate"}}) {
+    try {
+      parse_tune_plan(text, "plan.toml");
+      FAIL() << text;
+    } catch (const ConfigError& e) {
+      EXPECT_EQ(e.key(), key) << e.what();
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace axisbench::bench
