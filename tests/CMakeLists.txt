@@ -52,5 +52,13 @@ target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_mai
 axisbench_test(test_report bench/test_report.cpp)
 target_link_libraries(test_report PRIVATE axisbench_bench)
 
+# Reliability (issue 7): fuzz targets and their replay test, fault tests.
+add_subdirectory(fuzz)
+axisbench_test(test_faults faults/test_fault_matrix.cpp faults/test_bus_faults.cpp
+  faults/test_recorder_and_files.cpp)
+target_link_libraries(test_faults PRIVATE axisbench_bench)
+axisbench_test(test_config_errors faults/test_config_errors.cpp)
+target_link_libraries(test_config_errors PRIVATE axisbench_bench)
+
 axisbench_test(test_tune bench/test_tune.cpp)
 target_link_libraries(test_tune PRIVATE axisbench_bench)

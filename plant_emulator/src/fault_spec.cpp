@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace axisbench::emulator {
@@ -33,7 +34,10 @@ std::string_view fault_spec_forms() {
          "  imu-nan@T             IMU publishes NaN rates from T s on\n"
          "  esc-silence:INDEX@T   ESC INDEX (0-31) stops publishing at T s\n"
          "  drop:PROB             emulated nodes lose each frame with probability PROB\n"
-         "  bad-crc:PROB          emulated nodes corrupt each multi-frame CRC with probability PROB";
+         "  bad-crc:PROB          emulated nodes corrupt each multi-frame CRC with probability PROB\n"
+         "  bad-dlc:PROB          emulated nodes shorten each frame's DLC with probability PROB\n"
+         "  foreign-flood:NODE@T  node NODE (1-127, not configured) floods the bus from T s on\n"
+         "  babble@T[+D]          a babbling node holds the bus at full load from T s (for D s)";
 }
 
 FaultSpec parse_fault(std::string_view text) {
@@ -49,6 +53,21 @@ FaultSpec parse_fault(std::string_view text) {
       }
       return spec;
     }
+  }
+  if (text.substr(0, 7) == "babble@") {
+    FaultSpec spec;
+    spec.text = std::string(text);
+    spec.kind = FaultSpec::Kind::babble;
+    std::string_view when = text.substr(7);
+    const auto plus = when.find('+');
+    if (plus != std::string_view::npos) {
+      if (!parse_number(when.substr(plus + 1), spec.duration_s) || spec.duration_s <= 0.0) {
+        refuse(text, "bad duration D (must be > 0)");
+      }
+      when = when.substr(0, plus);
+    }
+    if (!parse_number(when, spec.at_s) || spec.at_s < 0.0) refuse(text, "bad time T (s, >= 0)");
+    return spec;
   }
   const auto colon = text.find(':');
   if (colon == std::string_view::npos) refuse(text, "missing ':'");
@@ -98,8 +117,23 @@ FaultSpec parse_fault(std::string_view text) {
     }
     return spec;
   }
-  if (name == "drop" || name == "bad-crc") {
-    spec.kind = name == "drop" ? FaultSpec::Kind::drop : FaultSpec::Kind::bad_crc;
+  if (name == "foreign-flood") {
+    spec.kind = FaultSpec::Kind::foreign_flood;
+    const auto at = args.find('@');
+    if (at == std::string_view::npos) refuse(text, "missing '@T'");
+    if (!parse_number(args.substr(0, at), spec.value) || spec.value < 1.0 || spec.value > 127.0 ||
+        spec.value != std::floor(spec.value)) {
+      refuse(text, "bad node ID (an integer 1-127)");
+    }
+    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
+      refuse(text, "bad time T (s, >= 0)");
+    }
+    return spec;
+  }
+  if (name == "drop" || name == "bad-crc" || name == "bad-dlc") {
+    spec.kind = name == "drop"      ? FaultSpec::Kind::drop
+                : name == "bad-crc" ? FaultSpec::Kind::bad_crc
+                                    : FaultSpec::Kind::bad_dlc;
     if (!parse_number(args, spec.value) || spec.value < 0.0 || spec.value > 1.0) {
       refuse(text, "bad probability (0..1)");
     }
@@ -151,6 +185,21 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
         break;
       case FaultSpec::Kind::bad_crc:
         out.bus.bad_crc_probability = f.value;
+        out.has_bus_faults = true;
+        break;
+      case FaultSpec::Kind::bad_dlc:
+        out.bus.bad_dlc_probability = f.value;
+        out.has_bus_faults = true;
+        break;
+      case FaultSpec::Kind::foreign_flood:
+        out.bus.foreign_node_id = static_cast<int>(f.value);
+        out.bus.foreign_flood_at_s = f.at_s;
+        out.has_bus_faults = true;
+        break;
+      case FaultSpec::Kind::babble:
+        out.bus.babble_at_s = std::min(out.bus.babble_at_s, f.at_s);
+        out.bus.babble_until_s = f.duration_s > 0.0 ? f.at_s + f.duration_s
+                                                    : std::numeric_limits<double>::infinity();
         out.has_bus_faults = true;
         break;
     }

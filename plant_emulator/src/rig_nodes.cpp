@@ -42,6 +42,9 @@ EmulatedRigNodes::EmulatedRigNodes(EmulatedRig& rig, const rigbus::RigBusParams&
   next_esc_status_us_ = start_us + period_us(params.esc_status_hz);
   next_node_status_us_ = start_us;
   timed_out_.fill(true);  // no motor runs before its first command
+  if (faults.foreign_node_id >= 1 && faults.foreign_node_id <= 127) {
+    foreign_tx_.emplace(static_cast<std::uint8_t>(faults.foreign_node_id));
+  }
 }
 
 double EmulatedRigNodes::session_s(std::uint64_t bus_us) const {
@@ -100,6 +103,7 @@ void EmulatedRigNodes::send(std::uint8_t source, const dronecan::DataType& type,
   for (auto& t : esc_tx_) {
     if (t.source_node() == source) tx = &t;
   }
+  if (foreign_tx_ && foreign_tx_->source_node() == source) tx = &*foreign_tx_;
   std::array<can::CanFrame, 24> frames;
   const auto split = tx->send(type, priority, payload, now_us, frames);
   if (split.status != dronecan::SplitStatus::kOk) {
@@ -115,6 +119,12 @@ void EmulatedRigNodes::send(std::uint8_t source, const dronecan::DataType& type,
     if (faults_.drop_probability > 0.0 && uniform_(rng_) < faults_.drop_probability) {
       ++counters_.injected_drops;
       continue;
+    }
+    if (faults_.bad_dlc_probability > 0.0 && uniform_(rng_) < faults_.bad_dlc_probability) {
+      // The frame arrives shorter than sent (0 .. dlc-1 bytes): the tail byte is lost.
+      frames[i].dlc = static_cast<std::uint8_t>(
+          std::min<double>(uniform_(rng_) * frames[i].dlc, frames[i].dlc - 1.0));
+      ++counters_.injected_bad_dlc;
     }
     if (bus_.send(frames[i]) == transport::TxStatus::kOk) {
       ++counters_.frames_sent;
@@ -154,6 +164,52 @@ void EmulatedRigNodes::publish_imu(const devices::ImuSample& fresh) {
   send(params_.imu_node_id, with_id(dronecan::RawImu::kType, params_.ids.raw_imu),
        params_.priority_raw_imu, std::span(buffer.data(), size.value_or(0)), bus_us);
   ++counters_.raw_imu;
+  publish_foreign(sample, bus_us);
+}
+
+void EmulatedRigNodes::publish_foreign(const devices::ImuSample& sample, std::uint64_t bus_us) {
+  if (!foreign_tx_ || session_s(bus_us) < faults_.foreign_flood_at_s) return;
+  const std::uint64_t before = counters_.frames_sent;
+  const std::uint8_t node = foreign_tx_->source_node();
+  // What would hurt if it were not ignored: NaN rates, a tilted accelerometer, a stopped ESC.
+  dronecan::RawImu imu;
+  imu.timestamp_us = bus_us & dronecan::RawImu::kTimestampMask;
+  imu.integration_interval = static_cast<float>(sample.integration_interval_s);
+  imu.rate_gyro_latest.fill(std::numeric_limits<float>::quiet_NaN());
+  imu.rate_gyro_integral.fill(std::numeric_limits<float>::quiet_NaN());
+  imu.accelerometer_latest = {0.0F, 9.81F, 0.0F};
+  std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> buffer;
+  auto size = dronecan::encode(imu, buffer);
+  send(node, with_id(dronecan::RawImu::kType, params_.ids.raw_imu), params_.priority_raw_imu,
+       std::span(buffer.data(), size.value_or(0)), bus_us);
+  dronecan::EscStatus esc;
+  esc.esc_index = params_.esc_count > 0 ? params_.esc_indices[0] : std::uint8_t{0};
+  esc.error_count = 999;
+  size = dronecan::encode(esc, buffer);
+  send(node, with_id(dronecan::EscStatus::kType, params_.ids.esc_status), params_.priority_esc_status,
+       std::span(buffer.data(), size.value_or(0)), bus_us);
+  dronecan::NodeStatus status;
+  status.health = dronecan::NodeStatus::kHealthCritical;
+  size = dronecan::encode(status, buffer);
+  send(node, with_id(dronecan::NodeStatus::kType, params_.ids.node_status),
+       params_.priority_node_status, std::span(buffer.data(), size.value_or(0)), bus_us);
+  counters_.foreign_frames += counters_.frames_sent - before;
+}
+
+void EmulatedRigNodes::babble(std::uint64_t now_us) {
+  const double t = session_s(now_us);
+  if (t < faults_.babble_at_s || t >= faults_.babble_until_s) return;
+  // Node 125, top priority, an unregistered data type: single frames until the bus refuses.
+  can::CanFrame f;
+  f.id = dronecan::make_message_can_id(0, 1, 125);
+  f.dlc = 8;
+  for (int i = 0; i < 256; ++i) {
+    f.data[7] = static_cast<std::uint8_t>(0xC0U | (babble_tid_ & 0x1FU));
+    f.timestamp_us = now_us;
+    if (bus_.send(f) != transport::TxStatus::kOk) break;
+    ++babble_tid_;
+    ++counters_.babble_frames;
+  }
 }
 
 void EmulatedRigNodes::publish_periodic(std::uint64_t now_us) {
@@ -224,6 +280,7 @@ void EmulatedRigNodes::step(std::uint64_t now_us) {
     }
   });
   publish_periodic(now_us);
+  babble(now_us);
 }
 
 }  // namespace axisbench::emulator

@@ -12,6 +12,11 @@
 //   esc-silence:INDEX@T   the ESC with RawCommand index INDEX stops publishing at T s
 //   drop:PROB             every frame the emulated nodes send is lost with probability PROB
 //   bad-crc:PROB          every multi-frame transfer they send has a bad CRC with probability PROB
+//   bad-dlc:PROB          every frame they send arrives with a shorter DLC with probability PROB
+//   foreign-flood:NODE@T  from T s on, node NODE (not in the config) floods the bus with RawIMU
+//                         (NaN rates), ESC Status and NodeStatus at the IMU rate: to be ignored
+//   babble@T[+D]          from T s on (for D s), a babbling node keeps the bus at full load with
+//                         top-priority frames: everyone's sends are refused
 // Times are seconds from the session's start (the CSV's t_s).
 
 #include <array>
@@ -27,10 +32,11 @@ namespace axisbench::emulator {
 struct FaultSpec {
   enum class Kind {
     torque_step, torque_pulse, imbalance, gyro_noise, inertia,
-    imu_silence, imu_stuck, imu_nan, esc_silence, drop, bad_crc
+    imu_silence, imu_stuck, imu_nan, esc_silence, drop, bad_crc,
+    bad_dlc, foreign_flood, babble
   };
   Kind kind = Kind::torque_step;
-  double value = 0.0;       ///< N m, a factor, a probability or an ESC index
+  double value = 0.0;       ///< N m, a factor, a probability, an ESC index or a node ID
   double at_s = 0.0;
   double duration_s = -1.0;
   std::string text;         ///< as given
@@ -50,6 +56,11 @@ struct BusFaults {
   std::array<double, 32> esc_silence_at_s = filled_infinity();  ///< by RawCommand ESC index
   double drop_probability = 0.0;
   double bad_crc_probability = 0.0;
+  double bad_dlc_probability = 0.0;
+  int foreign_node_id = 0;  ///< 0: no foreign flood
+  double foreign_flood_at_s = std::numeric_limits<double>::infinity();
+  double babble_at_s = std::numeric_limits<double>::infinity();
+  double babble_until_s = std::numeric_limits<double>::infinity();
 
   static std::array<double, 32> filled_infinity() {
     std::array<double, 32> a{};

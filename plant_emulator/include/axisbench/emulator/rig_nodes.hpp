@@ -3,10 +3,12 @@
 // same DroneCAN traffic as from the real rig. The ESC nodes consume RawCommand (an ESC that
 // hears no command for its timeout stops its motor, as real ESCs do) and publish Status; the IMU
 // node publishes RawIMU at the IMU rate; every node publishes NodeStatus. Bus-side faults
-// (silence, stuck IMU, drops, bad CRCs) are injected here.
+// (silence, stuck IMU, drops, bad CRCs, shortened DLCs, a foreign node's flood, a babbling
+// node) are injected here.
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <random>
 #include <vector>
 
@@ -44,6 +46,9 @@ struct RigNodesCounters {
   std::uint64_t tx_failures = 0;       ///< frames the transport refused
   std::uint64_t injected_drops = 0;    ///< frames not sent by the drop fault
   std::uint64_t injected_bad_crc = 0;  ///< transfers corrupted by the bad-crc fault
+  std::uint64_t injected_bad_dlc = 0;  ///< frames sent with a shortened DLC (bad-dlc fault)
+  std::uint64_t foreign_frames = 0;    ///< frames sent by the foreign-flood node
+  std::uint64_t babble_frames = 0;     ///< frames the babbling node got onto the bus
   std::uint64_t decode_errors = 0;
 };
 
@@ -68,6 +73,8 @@ class EmulatedRigNodes {
   void apply_timeouts(std::uint64_t now_us);
   void publish_imu(const devices::ImuSample& sample);
   void publish_periodic(std::uint64_t now_us);
+  void publish_foreign(const devices::ImuSample& sample, std::uint64_t bus_us);
+  void babble(std::uint64_t now_us);
   void send(std::uint8_t source, const dronecan::DataType& type, std::uint8_t priority,
             std::span<const std::uint8_t> payload, std::uint64_t now_us);
   double session_s(std::uint64_t bus_us) const;
@@ -80,6 +87,8 @@ class EmulatedRigNodes {
   std::array<dronecan::DataType, 4> types_;
   dronecan::Reassembler reassembler_;
   dronecan::Transmitter imu_tx_;
+  std::optional<dronecan::Transmitter> foreign_tx_;
+  std::uint8_t babble_tid_ = 0;
   std::vector<dronecan::Transmitter> esc_tx_;
   std::array<std::int16_t, devices::kMaxMotors> commanded_{};
   std::array<std::int16_t, devices::kMaxMotors> applied_{};

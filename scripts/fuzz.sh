@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets (tests/fuzz/) with clang, ASan and UBSan into build-fuzz/ and runs
+# each for a bounded time, starting from its seed corpus (tests/fuzz/corpus/<target>/; the
+# corpus grown by the run is kept in build-fuzz/corpus/<target>/, not in the repo).
+#   scripts/fuzz.sh [SECONDS_PER_TARGET]       (default 20; 4 targets, so ~1.5 min + build)
+# A crash leaves its reproducer in build-fuzz/crashes/<target>-crash-*: copy it to
+# tests/fuzz/crashes/<corpus-name>-<what> and the replay test (test_fuzz_replay) runs it in the
+# normal suite. Exit status: 0 when no target crashed, 1 otherwise (2: build failed).
+# Environment: FUZZ_JOBS (build parallelism, default 2), FUZZ_BUILD_DIR (default build-fuzz).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds="${1:-20}"
+[[ $seconds =~ ^[0-9]+$ && $seconds -gt 0 ]] || { echo "fuzz: SECONDS must be a positive integer" >&2; exit 2; }
+build="${FUZZ_BUILD_DIR:-build-fuzz}"
+jobs="${FUZZ_JOBS:-2}"
+
+command -v clang++ >/dev/null || { echo "fuzz: clang++ missing (apt-get install clang libclang-rt-dev)" >&2; exit 2; }
+# libFuzzer ships in libclang-rt-*-dev on Debian.
+if ! echo 'extern "C" int LLVMFuzzerTestOneInput(const unsigned char*, unsigned long){return 0;}' \
+    | clang++ -x c++ -fsanitize=fuzzer -o /dev/null - 2>/dev/null; then
+  echo "fuzz: clang cannot link -fsanitize=fuzzer: installing libclang-rt-dev" >&2
+  sudo=""; [ "$(id -u)" -ne 0 ] && sudo=sudo
+  $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq libclang-rt-dev
+fi
+
+# Werror off: the gcc build keeps the warnings honest; clang may warn differently on others' code.
+cmake -S . -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DAXISBENCH_SANITIZE=ON -DAXISBENCH_FUZZ=ON -DAXISBENCH_BENCHMARKS=OFF -DAXISBENCH_WERROR=OFF \
+  >/dev/null || exit 2
+# name in the corpus : executable
+targets=(dronecan:fuzz_dronecan_frames candump:fuzz_candump_log config:fuzz_config_text specs:fuzz_spec_parsers)
+exes=()
+for t in "${targets[@]}"; do exes+=("${t#*:}"); done
+nice cmake --build "$build" -j "$jobs" --target "${exes[@]}" || exit 2
+
+mkdir -p "$build/crashes"
+status=0
+for t in "${targets[@]}"; do
+  name=${t%%:*} exe=${t#*:}
+  corpus="$build/corpus/$name"
+  mkdir -p "$corpus"
+  dict=()
+  [ -f "tests/fuzz/$name.dict" ] && dict=(-dict="tests/fuzz/$name.dict")
+  echo "fuzz: $exe for $seconds s"
+  if ! "$build/tests/fuzz/$exe" -max_total_time="$seconds" -max_len=4096 -timeout=10 \
+      -rss_limit_mb=2048 -print_final_stats=1 "${dict[@]}" \
+      -artifact_prefix="$build/crashes/$name-" "$corpus" "tests/fuzz/corpus/$name" \
+      >"$build/$name.log" 2>&1; then
+    status=1
+    echo "fuzz: $exe FAILED; reproducer(s):" >&2
+    ls "$build/crashes/$name-"* >&2 || true
+    grep -m 20 -E 'ERROR|invariant|SUMMARY|==[0-9]+==' "$build/$name.log" >&2 || true
+  fi
+  grep -E '^stat::number_of_executed_units|^stat::new_units_added|cov: ' "$build/$name.log" | tail -n 3 | sed "s/^/fuzz: $name: /"
+done
+[ "$status" -eq 0 ] && echo "fuzz: OK (${#targets[@]} targets x $seconds s, no crash)"
+exit "$status"

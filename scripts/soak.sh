@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# Soak run (not in CI): `axisbench run` against the built-in emulator at a 1 ms control step
+# (IMU at 1 kHz) for SECONDS of real time (default 3600), then the counters that matter for a
+# long session: rows written against steps run (must be equal), rows/frames dropped, overruns,
+# lateness (max, p99), and the process's RSS at start and end (VmRSS sampled from /proc every
+# 10 s). Exit 0 when rows == steps, nothing was dropped and the session completed.
+#   scripts/soak.sh [SECONDS] [extra axisbench run options, e.g. --rt]
+# Disk: ~0.6 MB/s of can.log and ~0.2 MB/s of CSV at 1 ms (about 3 GB for the hour).
+# Environment: AXISBENCH_BIN (default build/bench/axisbench, built by scripts/setup.sh release
+# when missing), SOAK_OUT (session folder, default logs/<stamp>-soak).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds="${1:-3600}"
+shift || true
+[[ $seconds =~ ^[0-9]+$ && $seconds -ge 10 ]] || { echo "soak: SECONDS must be an integer >= 10" >&2; exit 2; }
+bin="${AXISBENCH_BIN:-build/bench/axisbench}"
+[ -x "$bin" ] || scripts/setup.sh release
+out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
+
+# 1 ms step and a 1 kHz IMU; the timeouts follow the faster rates where validate() asks
+# (imu_timeout_s covers >= 2 IMU periods already; the calibration and spool times are kept).
+"$bin" run --quiet --no-report --out "$out" --duration "$seconds" \
+  --profile "square:low=0,high=0.1,period=4" \
+  --set control.step_s=0.001 --set imu.rate_hz=1000 --set session.status_hz=1 "$@" &
+pid=$!
+rss() { awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || true; }
+sleep 5
+rss_start=$(rss)
+rss_last=$rss_start rss_max=$rss_start
+while kill -0 "$pid" 2>/dev/null; do
+  r=$(rss)
+  if [ -n "$r" ]; then
+    rss_last=$r
+    [ "$r" -gt "$rss_max" ] && rss_max=$r
+  fi
+  sleep 10 &
+  wait $! || true
+done
+status=0
+wait "$pid" || status=$?
+
+python3 - "$out" "$status" "${rss_start:-0}" "${rss_last:-0}" "${rss_max:-0}" <<'PY'
+import json, sys
+out, status, rss0, rss1, rssmax = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+j = json.load(open(f"{out}/session.json"))
+c, t = j["counters"], j["timing"]
+ok = (status == 0 and c["rows_written"] == c["steps"] and c["rows_dropped"] == 0
+      and c["frames_dropped_by_recorder"] == 0 and j["outcome"] == "completed")
+print(f"soak: session folder {out}, exit status {status}, outcome {j['outcome']}"
+      + (f" ({j['abort_reason']})" if j.get("abort_reason") else ""))
+print(f"soak: steps {c['steps']}, rows written {c['rows_written']} "
+      f"({'equal' if c['rows_written'] == c['steps'] else 'NOT EQUAL'}), rows dropped {c['rows_dropped']}, "
+      f"frames logged {c['frames_logged']}, frames dropped {c['frames_dropped_by_recorder']}")
+print(f"soak: overruns {c['overruns']}, skipped steps {c['skipped_steps']}, lateness max "
+      f"{t['lateness_us']['max']:.0f} us, p99 {t['lateness_us']['p99']:.0f} us, p50 "
+      f"{t['lateness_us']['p50']:.0f} us; compute max {t['compute_us']['max']:.0f} us, p99 {t['compute_us']['p99']:.0f} us")
+print(f"soak: RSS start {rss0} kB, end {rss1} kB, max {rssmax} kB (growth {rss1 - rss0:+d} kB)")
+print(f"soak: rx rejected {sum(v for k, v in c['rx'].items() if k not in ('frames','transfers','single_frame_transfers','multi_frame_transfers'))}, "
+      f"bus tx_queue_full {c['bus']['tx_queue_full']}, rx_dropped {c['bus']['rx_dropped']}, "
+      f"imu extrapolated steps {c['imu_extrapolated_steps']}")
+sys.exit(0 if ok else 1)
+PY

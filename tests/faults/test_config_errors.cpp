@@ -1,0 +1,269 @@
+// Every config error names its key (issue 7): for every key of config_key_names(), a value of
+// the wrong type and values out of the range that config_reference() advertises are refused by
+// apply_override with a ConfigError whose key() is that key and whose message names it; unknown
+// keys likewise; and every inconsistent pair of validate() names the key(s) it is about.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "axisbench/bench/config.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+struct KeySpec {
+  std::string key;
+  std::string kind;  // number, integer, enum, string, numbers, integers
+  double lo = NAN, hi = NAN;
+  bool open = false;         // (lo, hi) rather than [lo, hi]
+  std::size_t min_len = 0, max_len = 0;
+};
+
+// Reads the allowed values of every key back from config_reference(), so that a new key or a
+// changed range is covered without editing this test.
+std::map<std::string, KeySpec> reference() {
+  std::map<std::string, KeySpec> out;
+  std::istringstream in(config_reference());
+  std::string line;
+  const std::regex number(R"(^\s*(\S+)\s+an? (number|integer) in \[([^,]+), ([^\]]+)\])");
+  const std::regex array(
+      R"(^\s*(\S+)\s+an array of (\d+)(?: to (\d+))? (numbers|integers) in ([\[(])([^,]+), ([^\])]+)[\])])");
+  const std::regex one_of(R"(^\s*(\S+)\s+one of: )");
+  const std::regex string(R"(^\s*(\S+)\s+a string)");
+  std::smatch m;
+  while (std::getline(in, line)) {
+    KeySpec s;
+    if (std::regex_search(line, m, number)) {
+      s.key = m[1];
+      s.kind = m[2];
+      s.lo = std::stod(m[3]);
+      s.hi = std::stod(m[4]);
+    } else if (std::regex_search(line, m, array)) {
+      s.key = m[1];
+      s.kind = m[4];
+      s.min_len = std::stoul(m[2]);
+      s.max_len = m[3].matched ? std::stoul(m[3]) : s.min_len;
+      s.open = m[5] == "(";
+      s.lo = std::stod(m[6]);
+      s.hi = std::stod(m[7]);
+    } else if (std::regex_search(line, m, one_of)) {
+      s.key = m[1];
+      s.kind = "enum";
+    } else if (std::regex_search(line, m, string)) {
+      s.key = m[1];
+      s.kind = "string";
+    } else {
+      continue;
+    }
+    out[s.key] = s;
+  }
+  return out;
+}
+
+// The override must be refused with a ConfigError naming `key`.
+void expect_refused(const std::string& assignment, const std::string& key) {
+  SCOPED_TRACE(assignment);
+  Config c;
+  try {
+    apply_override(c, assignment);
+    validate(c);
+    ADD_FAILURE() << "accepted: " << assignment;
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(e.key(), key) << e.what();
+    EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not a ConfigError: " << e.what();
+  }
+}
+
+std::string num(double v) {
+  std::ostringstream s;
+  s.precision(17);
+  s << v;
+  std::string t = s.str();
+  if (t.find_first_of(".eEn") == std::string::npos) t += ".0";  // a TOML float
+  return t;
+}
+
+std::string array_of(std::size_t n, const std::string& v) {
+  std::string out = "[";
+  for (std::size_t i = 0; i < n; ++i) out += (i ? ", " : "") + v;
+  return out + "]";
+}
+
+TEST(ConfigErrors, TheReferenceDescribesEveryKey) {
+  const auto ref = reference();
+  for (const auto& key : config_key_names()) EXPECT_EQ(ref.count(key), 1u) << key;
+  EXPECT_EQ(ref.size(), config_key_names().size());
+}
+
+TEST(ConfigErrors, EveryKeyRefusesAWrongTypeNamingTheKey) {
+  const auto ref = reference();
+  for (const auto& key : config_key_names()) {
+    const auto& s = ref.at(key);
+    if (s.kind == "number" || s.kind == "integer") {
+      expect_refused(key + "=\"text\"", key);
+      expect_refused(key + "=[1, 2]", key);
+      expect_refused(key + "=true", key);
+      if (s.kind == "integer") expect_refused(key + "=" + num(std::floor(s.lo) + 0.5), key);
+    } else if (s.kind == "numbers" || s.kind == "integers") {
+      expect_refused(key + "=3", key);
+      expect_refused(key + "=" + array_of(s.min_len, "\"a\""), key);
+      if (s.kind == "integers") expect_refused(key + "=" + array_of(s.min_len, num(s.lo + 0.5)), key);
+    } else {  // enum, string
+      expect_refused(key + "=3", key);
+      expect_refused(key + "=[\"a\"]", key);
+      if (s.kind == "enum") expect_refused(key + "=no-such-choice", key);
+    }
+  }
+}
+
+TEST(ConfigErrors, EveryRangedKeyRefusesValuesOutOfRangeNamingTheKey) {
+  const auto ref = reference();
+  std::size_t checked = 0;
+  for (const auto& key : config_key_names()) {
+    const auto& s = ref.at(key);
+    if (std::isnan(s.lo)) continue;
+    const bool integer = s.kind == "integer" || s.kind == "integers";
+    const double span = std::max(s.hi - s.lo, 1.0);
+    // Just outside each end (for integers the next integer; for (lo, hi) the end itself), and far.
+    std::vector<double> bad;
+    if (integer) {
+      bad = {s.lo - 1, s.hi + 1, s.hi + span};
+      if (s.hi > 1e15) bad = {s.lo - 1};  // beyond 2^53 a TOML integer still fits: skip the top
+    } else if (s.open) {
+      bad = {s.lo, s.hi, s.hi + span};
+    } else {
+      bad = {s.lo - 1e-6 * span, s.hi + 1e-6 * span, s.hi + span, s.lo - span};
+    }
+    for (double v : bad) {
+      const std::string text = integer ? std::to_string(static_cast<long long>(v)) : num(v);
+      if (s.kind == "numbers" || s.kind == "integers") {
+        expect_refused(key + "=" + array_of(s.min_len, text), key);
+      } else {
+        expect_refused(key + "=" + text, key);
+      }
+    }
+    if (!integer) {
+      expect_refused(key + "=nan", key);
+      expect_refused(key + "=inf", key);
+    }
+    if (s.kind == "numbers" || s.kind == "integers") {
+      // Wrong lengths.
+      const std::string ok = integer ? std::to_string(static_cast<long long>(s.lo))
+                                     : num(s.open ? (s.lo + s.hi) / 2 : s.lo);
+      if (s.min_len > 0) expect_refused(key + "=" + array_of(s.min_len - 1, ok), key);
+      expect_refused(key + "=" + array_of(s.max_len + 1, ok), key);
+    }
+    ++checked;
+  }
+  EXPECT_GT(checked, 60u);
+}
+
+TEST(ConfigErrors, UnknownKeysAreNamed) {
+  expect_refused("control.no_such_key=1", "control.no_such_key");
+  expect_refused("no_such_section.key=1", "no_such_section.key");
+  expect_refused("safety.imu_timeout=0.1", "safety.imu_timeout");
+  {
+    Config c;
+    try {
+      load_config_text(c, "[control]\nstep_s = 0.01\nstepsize = 0.01\n", "bench.toml");
+      ADD_FAILURE() << "unknown key accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_EQ(e.key(), "control.stepsize");
+      EXPECT_NE(std::string(e.what()).find("control.stepsize"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("bench.toml"), std::string::npos) << e.what();
+    }
+  }
+  {
+    Config c;
+    try {
+      load_config_text(c, "[nosection]\nx = 1\n", "bench.toml");
+      ADD_FAILURE() << "unknown section accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find("nosection"), std::string::npos) << e.what();
+    }
+  }
+  {
+    // A wrong type inside a file names the key and the file.
+    Config c;
+    try {
+      load_config_text(c, "[safety]\nimu_timeout_s = \"fast\"\n", "bench.toml");
+      ADD_FAILURE() << "wrong type accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_EQ(e.key(), "safety.imu_timeout_s");
+      EXPECT_NE(std::string(e.what()).find("safety.imu_timeout_s"), std::string::npos) << e.what();
+    }
+  }
+}
+
+struct PairCase {
+  std::vector<std::string> overrides;
+  std::string key;                  ///< ConfigError::key()
+  std::vector<std::string> named;   ///< also in the message
+};
+
+TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
+  const std::vector<PairCase> cases{
+      {{"rig.plant_step_s=0.0003"}, "control.step_s", {"control.step_s", "rig.plant_step_s"}},
+      {{"imu.rate_hz=300"}, "imu.rate_hz", {"imu.rate_hz", "rig.plant_step_s"}},
+      {{"control.actuator_pole=60"}, "control.actuator_pole", {"control.actuator_pole", "control.step_s"}},
+      {{"mixer.base_thrust_n=12"}, "mixer.base_thrust_n", {"mixer.base_thrust_n", "esc.max_thrust_n"}},
+      {{"control.torque_limit_nm=5"}, "control.torque_limit_nm",
+       {"control.torque_limit_nm", "mixer.base_thrust_n", "esc.max_thrust_n"}},
+      {{"safety.imu_timeout_s=0.005"}, "safety.imu_timeout_s", {"safety.imu_timeout_s", "imu.rate_hz"}},
+      {{"safety.esc_timeout_s=0.03"}, "safety.esc_timeout_s", {"safety.esc_timeout_s", "can.esc_status_hz"}},
+      {{"control.known_torque=pendulum"}, "control.pendulum_mgl_nm",
+       {"control.pendulum_mgl_nm", "control.known_torque"}},
+      {{"can.esc_node_ids=[30, 31, 32]", "can.esc_indices=[0, 1, 2]"}, "can.esc_node_ids",
+       {"can.esc_node_ids", "mixer.geometry"}},
+      {{"mixer.geometry=x"}, "can.esc_node_ids", {"can.esc_node_ids", "mixer.geometry"}},
+      {{"can.esc_indices=[0]"}, "can.esc_indices", {"can.esc_indices", "can.esc_node_ids"}},
+      {{"can.imu_node_id=30"}, "can.esc_node_ids", {"can.imu_node_id", "can.esc_node_ids"}},
+      {{"can.bench_node_id=20"}, "can.esc_node_ids", {"can.bench_node_id", "can.imu_node_id"}},
+      {{"can.esc_node_ids=[30, 30]"}, "can.esc_node_ids", {"can.esc_node_ids"}},
+      {{"can.esc_indices=[1, 1]"}, "can.esc_indices", {"can.esc_indices"}},
+      {{"can.id_esc_status=1030"}, "can.id_raw_command", {"can.id_raw_command", "can.id_esc_status"}},
+      {{"can.id_node_status=1003"}, "can.id_raw_command", {"can.id_raw_imu", "can.id_node_status"}},
+  };
+  for (const auto& c : cases) {
+    std::string all;
+    for (const auto& o : c.overrides) all += o + " ";
+    SCOPED_TRACE(all);
+    Config config;
+    for (const auto& o : c.overrides) apply_override(config, o);  // each is valid on its own
+    try {
+      validate(config);
+      ADD_FAILURE() << "accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_EQ(e.key(), c.key) << e.what();
+      for (const auto& k : c.named) EXPECT_NE(std::string(e.what()).find(k), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(ConfigErrors, AGainSetTheDesignRefusesNamesItsLoop) {
+  // Gammas in range one by one, but a design that fails (if any does) must name its loop.
+  for (const std::string loop : {"guidance", "feedback", "predictor"}) {
+    const std::string key = "control." + loop + "_gamma";
+    for (const std::string v : {"1.999", "1e-9", "1.0"}) {
+      Config c;
+      apply_override(c, key + "=" + (loop == "predictor" ? array_of(4, v) : array_of(3, v)));
+      try {
+        validate(c);
+      } catch (const ConfigError& e) {
+        EXPECT_EQ(e.key(), key) << e.what();
+        EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace axisbench::bench

@@ -1,0 +1,238 @@
+// The fault matrix of docs/safety.md on the in-process transport and the virtual clock: every
+// monitor of DESIGN.md section 5 with its fault -> time to detection, time until the bench's
+// RawCommand on the bus is zero, the reason recorded, files intact -- all read back from the
+// session's files. Each case prints a "FAULT-MATRIX | ... |" line (the table's row) and appends
+// it to $AXISBENCH_FAULT_MATRIX when set.
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+
+#include "axisbench/bench/bench_session.hpp"
+#include "axisbench/bench/cli.hpp"
+#include "axisbench/bench/recorder.hpp"
+#include "axisbench/bench/rig_target.hpp"
+#include "fault_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+using testing::FaultFigures;
+
+constexpr double kStep = 0.02;
+constexpr double kBusSlack = 0.002;  // frame times on the wire
+
+void expect_safe_abort(const FaultFigures& f, const std::string& fragment, double timeout_s) {
+  EXPECT_NE(f.reason.find(fragment), std::string::npos) << f.reason;
+  EXPECT_GE(f.detected_at_s, f.fault_at_s);
+  EXPECT_LE(f.detected_at_s, f.fault_at_s + timeout_s + kStep + kBusSlack) << f.reason;
+  // The detecting step's row already commands zero, and every later one.
+  EXPECT_LE(f.zero_row_at_s, f.detected_at_s + 1e-3);
+  // The zero command reaches the bus in the detecting step.
+  EXPECT_LE(f.zero_on_bus_at_s, f.detected_at_s + kBusSlack);
+  EXPECT_TRUE(f.last_command_zero);
+  EXPECT_TRUE(f.files_intact);
+}
+
+struct MatrixCase {
+  const char* name;
+  const char* monitor;
+  std::vector<std::string> faults;
+  std::vector<std::string> overrides;
+  const char* reason;
+  double fault_at_s;
+  double timeout_s;
+};
+
+class FaultMatrix : public ::testing::TestWithParam<MatrixCase> {};
+
+TEST_P(FaultMatrix, DetectZeroRecordAndKeepTheFiles) {
+  const auto& c = GetParam();
+  const auto s = testing::run_virtual(std::string("matrix_") + c.name, "hold:value=0", 12.0, c.faults,
+                                      c.overrides);
+  ASSERT_EQ(s.exit_code, kExitAborted) << s.json.dump(2);
+  EXPECT_EQ(s.json["end_state"], "aborted");
+  std::string fault;
+  for (const auto& f : c.faults) fault += (fault.empty() ? "" : " ") + f;
+  for (const auto& o : c.overrides) fault += " --set " + o;
+  auto f = testing::measure_session(s, c.monitor, fault, c.fault_at_s);
+  testing::report(f);
+  expect_safe_abort(f, c.reason, c.timeout_s);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    InProcess, FaultMatrix,
+    ::testing::Values(
+        MatrixCase{"imu_silence", "IMU silence", {"imu-silence@6"}, {}, "IMU (node 20) silent", 6.0, 0.05},
+        MatrixCase{"imu_stuck", "IMU stuck", {"imu-stuck@6"}, {}, "stuck", 6.0, 20 * 0.005},
+        MatrixCase{"imu_nan", "non-finite values", {"imu-nan@6"}, {}, "non-finite IMU data", 6.0, 0.0},
+        MatrixCase{"esc_silence", "ESC silence", {"esc-silence:1@6"}, {}, "ESC 1 (node 31) silent", 6.0, 0.2},
+        MatrixCase{"tilt", "tilt limit", {"torque-step:3@6"}, {"safety.tracking_error_limit_rad=1.0"},
+                   "tilt beyond", 6.0, 0.5},
+        MatrixCase{"tracking", "tracking error", {"torque-step:0.6@6"},
+                   {"safety.tracking_error_limit_rad=0.01"}, "tracking error", 6.0, 0.5},
+        // Faster IMU and step: the timeouts scale, the figures follow.
+        MatrixCase{"imu_silence_1ms", "IMU silence (1 ms step, 1 kHz IMU)", {"imu-silence@6"},
+                   {"control.step_s=0.001", "imu.rate_hz=1000", "safety.imu_timeout_s=0.01"},
+                   "IMU (node 20) silent", 6.0, 0.01 - kStep + 0.001}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+// --- cases driven through BenchSession with a Recorder (the hooks run_session lacks) ---------
+
+struct RecordedSession {
+  std::filesystem::path dir;
+  SessionResult result;
+};
+
+template <typename Drive>
+RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& target, const Config& config,
+                       std::atomic<int>* signals, Drive&& drive) {
+  RecordedSession out;
+  out.dir = testing::fresh_dir("matrix_" + name);
+  std::filesystem::create_directories(out.dir);
+  RecorderOptions ro;
+  ro.dir = out.dir;
+  ro.motor_count = 2;
+  ro.with_truth = target.has_truth();
+  ro.status_line = false;
+  Recorder recorder(ro);
+  SessionPlan plan;
+  plan.config = config;
+  plan.duration_s = 12.0;
+  plan.armed = true;
+  BenchSession session(plan, clock, target, &recorder, signals);
+  out.result = drive(session);
+  recorder.stop();
+  return out;
+}
+
+FaultFigures figures(const RecordedSession& s, const std::string& monitor, const std::string& fault,
+                     double fault_at_s) {
+  FaultFigures f;
+  f.monitor = monitor;
+  f.fault = fault;
+  f.fault_at_s = fault_at_s;
+  f.reason = s.result.reason;
+  f.detected_at_s = s.result.outcome == SessionOutcome::aborted ? s.result.reason_t_s : NAN;
+  testing::measure_files(s.dir, f, s.result.counters.steps);
+  return f;
+}
+
+TEST(FaultMatrixHooks, LoopOverruns) {
+  Config config;
+  VirtualLoopClock clock;
+  auto target = make_builtin_target(config, {}, clock);
+  const auto s = record("overruns", clock, *target, config, nullptr, [](BenchSession& session) {
+    session.inject_stall(6.0, 30000);  // every step from 6 s takes 1.5 periods
+    return session.run();
+  });
+  ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
+  auto f = figures(s, "loop overruns", "every step from 6 s takes 30 ms (T = 20 ms)", 6.0);
+  testing::report(f);
+  // Six consecutive overruns, steps every 40 ms once they miss their deadlines.
+  expect_safe_abort(f, "consecutive loop overruns", 7 * 2 * kStep);
+}
+
+// Refuses every send from a given time on (a bus that went away).
+class FailingTransport final : public transport::Transport {
+ public:
+  FailingTransport(transport::Transport& inner, LoopClock& clock, std::uint64_t fail_from_us)
+      : inner_(inner), clock_(clock), fail_from_us_(fail_from_us) {}
+  transport::TxStatus send(const can::CanFrame& f) override {
+    if (clock_.now_us() >= fail_from_us_) {
+      ++counters_.tx_queue_full;
+      return transport::TxStatus::kQueueFull;
+    }
+    return inner_.send(f);
+  }
+  std::size_t receive(std::span<can::CanFrame> out) override { return inner_.receive(out); }
+  bool wait_readable(std::chrono::microseconds t) override { return inner_.wait_readable(t); }
+  const transport::TransportCounters& counters() const override { return counters_; }
+  transport::BusState bus_state() const override { return transport::BusState::kActive; }
+  const std::string& name() const override { return inner_.name(); }
+
+ private:
+  transport::Transport& inner_;
+  LoopClock& clock_;
+  std::uint64_t fail_from_us_;
+  transport::TransportCounters counters_;
+};
+
+class FailingTarget final : public RigTarget {
+ public:
+  FailingTarget(std::unique_ptr<RigTarget> inner, LoopClock& clock, std::uint64_t fail_from_us)
+      : inner_(std::move(inner)), failing_(inner_->bus(), clock, fail_from_us) {}
+  transport::Transport& bus() override { return failing_; }
+  bool has_truth() const override { return true; }
+  Truth truth() const override { return inner_->truth(); }
+  void start(std::uint64_t now_us) override { inner_->start(now_us); }
+  void stop() override { inner_->stop(); }
+  std::string description() const override { return "failing bus"; }
+
+ private:
+  std::unique_ptr<RigTarget> inner_;
+  FailingTransport failing_;
+};
+
+TEST(FaultMatrixHooks, CanTxFailures) {
+  Config config;
+  VirtualLoopClock clock;
+  FailingTarget target(make_builtin_target(config, {}, clock), clock, clock.now_us() + 6'000'000);
+  const auto s = record("tx_failures", clock, target, config, nullptr,
+                        [](BenchSession& session) { return session.run(); });
+  ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
+  auto f = figures(s, "CAN tx failures", "every send refused from 6 s", 6.0);
+  // Nothing reaches the bus any more: the zero command cannot either. The emulated ESCs stop
+  // their motors on their own after can.esc_timeout_s without a command.
+  f.notes = "zeros cannot reach the bus; the ESCs stop on their command timeout (can.esc_timeout_s = " +
+            std::to_string(config.can.esc_timeout_s).substr(0, 4) + " s)";
+  testing::report(f);
+  EXPECT_NE(f.reason.find("RawCommand not sent 3 times"), std::string::npos) << f.reason;
+  EXPECT_LE(f.detected_at_s, 6.0 + 3 * kStep + kStep);
+  EXPECT_LE(f.zero_row_at_s, f.detected_at_s + 1e-3);
+  EXPECT_TRUE(std::isnan(f.zero_on_bus_at_s)) << "no zero command could have been sent";
+  EXPECT_TRUE(f.files_intact);
+}
+
+TEST(FaultMatrixHooks, OperatorSignals) {
+  Config config;
+  for (int signals_sent : {1, 2}) {
+    VirtualLoopClock clock;
+    auto target = make_builtin_target(config, {}, clock);
+    std::atomic<int> signals{0};
+    const auto s = record("signal" + std::to_string(signals_sent), clock, *target, config, &signals,
+                          [&](BenchSession& session) {
+                            session.start();
+                            while (session.session_time_s() < 6.0) EXPECT_TRUE(session.tick());
+                            signals = 1;
+                            session.tick();
+                            if (signals_sent == 2) {
+                              signals = 2;
+                              session.tick();
+                            }
+                            while (session.tick()) {
+                            }
+                            return session.finish();
+                          });
+    if (signals_sent == 1) {
+      auto f = figures(s, "operator signal (first)", "SIGINT at 6 s", 6.0);
+      f.detected_at_s = 6.0;  // acted on in the next step: spool-down, not an abort
+      f.reason = "(no abort: controlled spool-down over session.spool_down_s, outcome completed)";
+      testing::report(f);
+      EXPECT_EQ(s.result.outcome, SessionOutcome::completed);
+      EXPECT_TRUE(s.result.operator_stop);
+      // Spool-down takes session.spool_down_s, then zeros.
+      EXPECT_LE(f.zero_on_bus_at_s, 6.0 + config.session.spool_down_s + 2 * kStep + kBusSlack);
+      EXPECT_TRUE(f.last_command_zero);
+      EXPECT_TRUE(f.files_intact);
+    } else {
+      auto f = figures(s, "operator signal (second)", "SIGINT at 6 s, again one step later", 6.0 + kStep);
+      testing::report(f);
+      ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
+      expect_safe_abort(f, "second stop signal", kStep);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace axisbench::bench

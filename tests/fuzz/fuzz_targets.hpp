@@ -1,0 +1,23 @@
+#pragma once
+// The fuzz targets' entry points, one per parser, shared by the libFuzzer executables
+// (fuzz_main.cpp, built with -DAXISBENCH_FUZZ=ON under clang) and by the replay test
+// (test_fuzz_replay.cpp, part of the normal suite), which runs every file of the seed corpus
+// and of tests/fuzz/crashes/ through them. Each returns 0; a broken invariant aborts.
+
+#include <cstddef>
+#include <cstdint>
+
+namespace axisbench::fuzz {
+
+/// DroneCAN: the input is a sequence of frames (see frame_stream.hpp) pushed through a
+/// Reassembler registered with the four bench types; every transfer goes through its decoder
+/// (and every decoder sees the raw input as a payload too).
+int dronecan_frames(const std::uint8_t* data, std::size_t size);
+/// candump -L text through parse_candump_line, CandumpReader (lenient and strict) and decode_log.
+int candump_log(const std::uint8_t* data, std::size_t size);
+/// TOML text, then `%%` lines of key=value overrides, then validate().
+int config_text(const std::uint8_t* data, std::size_t size);
+/// One line: a profile spec for Profile::parse, and the same text for emulator::parse_fault.
+int spec_parsers(const std::uint8_t* data, std::size_t size);
+
+}  // namespace axisbench::fuzz
