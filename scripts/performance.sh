@@ -68,10 +68,10 @@ LOOP_TIMING_OUT="$work/loop_timing" "$repo/scripts/loop-timing.sh" "$build" >"$w
 
 # Peak RSS of a 60 s run (built-in emulator, real time, default config and profile).
 echo "performance: 60 s axisbench run under /usr/bin/time -v" >&2
-rss_args="--duration 60 --quiet --no-report"
+rss_args="--rt --duration 60 --quiet --no-report"  # --rt: without it a loaded machine can starve the loop into an abort
 rc=0
 /usr/bin/time -v "$axisbench" run $rss_args --out "$work/rss-session" >"$work/rss.stdout" 2>"$work/rss.txt" || rc=$?
-"$py" - "$work" "$rc" "$rss_args" <<'PY'
+"$py" - "$work" "$rc" "$rss_args" "$repo" <<'PY'
 import json, re, sys
 work, rc, args = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 t = open(f"{work}/rss.txt").read()
@@ -82,10 +82,13 @@ s = json.load(open(f"{work}/rss-session/session.json"))
 json.dump(dict(args=args, exit=rc, max_rss_kb=int(grab(r"Maximum resident set size \(kbytes\): (\d+)")),
                wall=grab(r"Elapsed \(wall clock\) time.*?: (\S+)"), user_s=grab(r"User time \(seconds\): (\S+)"),
                sys_s=grab(r"System time \(seconds\): (\S+)"), end_state=s.get("end_state"),
-               steps=s.get("counters", {}).get("steps")), open(f"{work}/rss.json", "w"))
+               steps=s.get("counters", {}).get("steps"), abort_reason=s.get("abort_reason")),
+          open(f"{work}/rss.json", "w"))
 sw = s.get("software_version")
 m = json.load(open(f"{work}/machine.json"))
-m["software"] = sw
+import subprocess
+head = subprocess.run(["git", "-C", sys.argv[4], "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+m["software"] = f"{sw} (repository HEAD at measurement: {head or '?'})"
 json.dump(m, open(f"{work}/machine.json", "w"))
 PY
 

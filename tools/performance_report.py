@@ -86,8 +86,8 @@ def main():
             L.append(f"{name} did not run (see the script's output).\n")
             continue
         lines, ctx = bench_table(path)
-        L.append(f"`build/benchmarks/{name} --benchmark_format=json --benchmark_min_time=...`; library build "
-                 f"type {ctx.get('library_build_type', '?')}, {ctx.get('num_cpus', '?')} CPUs at "
+        L.append(f"`benchmarks/{name} --benchmark_format=json --benchmark_min_time=0.2s` (axisbench Release build; "
+                 f"the Google Benchmark library itself reports build type {ctx.get('library_build_type', '?')}), {ctx.get('num_cpus', '?')} CPUs at "
                  f"{ctx.get('mhz_per_cpu', '?')} MHz, CPU scaling {'on' if ctx.get('cpu_scaling_enabled') else 'off'}.\n")
         L += lines
         L.append("")
@@ -120,8 +120,9 @@ def main():
         L.append(f"`/usr/bin/time -v axisbench run {r['args']}`: maximum resident set size "
                  f"**{r['max_rss_kb'] / 1024:.1f} MiB** ({r['max_rss_kb']} kB), wall {r['wall']}, user "
                  f"{r['user_s']} s, system {r['sys_s']} s, exit status {r['exit']}, end state `{r['end_state']}`, "
-                 f"{r['steps']} steps (the session: 2 s calibration, 1 s spool-up, closed loop to 60 s, spool-down; "
-                 "all session files written).\n")
+                 f"{r['steps']} steps" + (f", abort: {r['abort_reason']}" if r.get("abort_reason") else "")
+                 + " (the session: 2 s calibration, 1 s spool-up, closed loop to 60 s, spool-down; all session "
+                 "files written: session.csv, can.log, session.log, session.json).\n")
     else:
         L.append("not measured (see the script's output)\n")
     with open(a.out, "w") as f:
