@@ -19,6 +19,7 @@ add_library(axisbench_bench
   src/session_reader.cpp
   src/report.cpp
   src/tune.cpp
+  src/identify.cpp
   src/metrics.cpp
   src/controller_design.cpp
   src/simulation.cpp

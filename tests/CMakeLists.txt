@@ -8,6 +8,7 @@ function(axisbench_test name)
 endfunction()
 
 axisbench_test(test_control control/test_gain_design.cpp control/test_adrc_emc.cpp
+  control/test_identification.cpp
   control/test_baselines.cpp)
 target_link_libraries(test_control PRIVATE axisbench_control)
 
@@ -62,3 +63,6 @@ target_link_libraries(test_config_errors PRIVATE axisbench_bench)
 
 axisbench_test(test_tune bench/test_tune.cpp)
 target_link_libraries(test_tune PRIVATE axisbench_bench)
+
+axisbench_test(test_identify bench/test_identify.cpp)
+target_link_libraries(test_identify PRIVATE axisbench_bench)

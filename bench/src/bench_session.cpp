@@ -319,6 +319,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
         }
         target = plan_.director->target(t_s);
       }
+      const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
       const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
       const auto& status = active_->status();
       if (monitors_trip(now_us, m, true)) break;
@@ -333,8 +334,10 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
         abort(now_us, why.data());
         break;
       }
-      out_ = mixer_.mix(u);
+      const double limit = c.control.torque_limit_nm;
+      out_ = mixer_.mix(std::clamp(u + offset, -limit, limit));
       applied_torque_ = out_.applied_torque_nm;
+      row_.u_applied_nm = out_.applied_torque_nm;
       row_.u_ref_nm = status.u_ref_nm;
       row_.u_cmd_nm = status.u_cmd_nm;
       row_.u_sat = status.saturated;
@@ -388,6 +391,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   }
   row_.esc_cmd = out_.raw;
   row_.loop_late_us = lateness_us;
+  row_.imu_age_us = m.age_s * 1e6;
   row_.imu_rate_hz = node_->imu_rate().rate_hz(now_us);
   double slowest = 1e9;
   for (int k = 0; k < mixer_.motor_count(); ++k) slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));

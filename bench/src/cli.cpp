@@ -15,6 +15,7 @@
 #include "axisbench/bench/session_runner.hpp"
 #include "axisbench/bench/report.hpp"
 #include "axisbench/bench/tune.hpp"
+#include "axisbench/bench/identify.hpp"
 #include "axisbench/bench/simulation.hpp"
 #include "axisbench/dronecan/describe.hpp"
 
@@ -254,6 +255,21 @@ int run_cli(int argc, char** argv) {
   tune->add_option("--fault", tune_options.faults, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
   tune->add_flag("--virtual-clock", tune_options.virtual_clock, "Built-in emulator on a virtual clock");
 
+  RunOptions identify_options;
+  CommonOptions identify_common;
+  std::string identify_excitation;
+  auto* identify = app.add_subcommand(
+      "identify", "Measure the rig's inertia, actuator pole, constant torque and friction with a small "
+                  "excitation on the closed loop; writes identified.toml, identify.md and a tune plan");
+  add_common_options(*identify, identify_common);
+  identify->add_option("--excitation", identify_excitation,
+                       std::string("Excitation (default: identify.excitation):\n") + Excitation::forms());
+  identify->add_option("--can", identify_options.can_interface, "CAN interface of the rig (default: built-in emulator)");
+  identify->add_flag("--arm", identify_options.arm, "Let the motors spin (required on CAN)");
+  identify->add_flag("--rt", identify_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
+  identify->add_option("--fault", identify_options.faults, "Built-in emulator fault (repeatable)");
+  identify->add_flag("--virtual-clock", identify_options.virtual_clock, "Built-in emulator on a virtual clock");
+
   auto* report = app.add_subcommand(
       "report", "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
                 "several folders: a comparison table and overlaid errors");
@@ -300,6 +316,15 @@ int run_cli(int argc, char** argv) {
       }
       for (const auto& n : notes) std::cerr << n << '\n';
       return kExitOk;
+    }
+    if (identify->parsed()) {
+      RunOptions options = identify_options;
+      options.config = load_config(identify_common);
+      options.out_dir = identify_common.out_dir;
+      options.label = identify_common.label;
+      options.quiet = identify_common.quiet;
+      install_signal_handlers();
+      return run_identify(options, identify_excitation, g_operator_signals);
     }
     if (tune->parsed()) {
       RunOptions options = tune_options;

@@ -265,6 +265,13 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(text_key("session.calibration_file", c.session.calibration_file));
   k.push_back(real_key("session.zero_hold_s", c.session.zero_hold_s, 0.05, 10.0));
   k.push_back(real_key("session.status_hz", c.session.status_hz, 0.1, 50.0));
+  // [identify]
+  k.push_back(text_key("identify.excitation", c.identify.excitation));
+  k.push_back(real_key("identify.duration_s", c.identify.duration_s, 2.0, 3600.0));
+  k.push_back(real_key("identify.settle_s", c.identify.settle_s, 0.0, 60.0));
+  k.push_back(real_key("identify.max_amplitude_fraction", c.identify.max_amplitude_fraction, 0.01, 1.0));
+  k.push_back(choice_key("identify.pendulum", c.identify_pendulum_text, {"no", "yes"}));
+  k.push_back(text_key("identify.manoeuvre", c.identify.manoeuvre));
   // [safety]: pre-arm checks and the monitors while armed.
   k.push_back(real_key("safety.checks_timeout_s", c.safety.checks_timeout_s, 0.1, 60.0));
   k.push_back(real_key("safety.imu_min_rate_fraction", c.safety.imu_min_rate_fraction, 0.1, 1.0));
@@ -294,7 +301,7 @@ std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& 
   const std::string known = section_keys(keys, section);
   if (known.empty()) {
     std::string sections;
-    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session", "safety"}) {
+    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session", "identify", "safety"}) {
       sections += (sections.empty() ? "" : ", ") + std::string(s);
     }
     throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",

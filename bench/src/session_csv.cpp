@@ -9,9 +9,9 @@ namespace axisbench::bench {
 std::string SessionCsvWriter::header(int motor_count, bool with_truth) {
   std::string h =
       "t_s,step,state,target_rad,ref_angle_rad,est_angle_rad,meas_angle_rad,gyro_rate_rad_s,"
-      "err_est_rad,err_meas_rad,u_ref_nm,u_cmd_nm,u_sat,dist_est_nm";
+      "err_est_rad,err_meas_rad,u_ref_nm,u_cmd_nm,u_sat,dist_est_nm,u_applied_nm";
   for (int i = 0; i < motor_count; ++i) h += fmt::format(",esc_cmd_{}", i);
-  h += ",loop_late_us,compute_us";
+  h += ",loop_late_us,compute_us,imu_age_us";
   if (with_truth) h += ",true_angle_rad,true_dist_nm";
   return h;
 }
@@ -36,10 +36,11 @@ void SessionCsvWriter::on_row(const SessionRow& r) {
                  r.t_s, r.step, state_name(r.state), r.target_rad, r.ref_angle_rad,
                  r.est_angle_rad, r.meas_angle_rad, r.gyro_rate_rad_s, r.err_est_rad,
                  r.err_meas_rad, r.u_ref_nm, r.u_cmd_nm, r.u_sat ? 1 : 0, r.dist_est_nm);
+  fmt::format_to(out, ",{:.9g}", r.u_applied_nm);
   for (int i = 0; i < motor_count_; ++i) {
     fmt::format_to(out, ",{}", r.esc_cmd[static_cast<std::size_t>(i)]);
   }
-  fmt::format_to(out, ",{:.1f},{:.1f}", r.loop_late_us, r.compute_us);
+  fmt::format_to(out, ",{:.1f},{:.1f},{:.0f}", r.loop_late_us, r.compute_us, r.imu_age_us);
   if (with_truth_) fmt::format_to(out, ",{:.9g},{:.9g}", r.true_angle_rad, r.true_dist_nm);
   buffer_.push_back('\n');
   ++rows_;

@@ -1,5 +1,6 @@
 #include "axisbench/bench/simulation.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -67,6 +68,7 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
     row.target_rad = profile.at(t);
     row.meas_angle_rad = m.accel_tilt_rad;
     row.gyro_rate_rad_s = m.rate_rad_s;
+    row.imu_age_us = m.age_s * 1e6;
 
     if (i < calibration_end) {
       row.state = SessionState::calibrating;
@@ -96,8 +98,11 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
         applied_torque = 0.0;
       }
       const double command = controller->step({m.angle_increment_rad, row.target_rad, applied_torque});
-      out = mixer.mix(command);
+      const double offset = request.command_offset ? request.command_offset(t) : 0.0;
+      const double limit = cfg.control.torque_limit_nm;
+      out = mixer.mix(std::clamp(command + offset, -limit, limit));
       applied_torque = out.applied_torque_nm;
+      row.u_applied_nm = applied_torque;
     } else if (i < last_step) {
       row.state = SessionState::spool_down;
       const double fraction = static_cast<double>(last_step - i) / static_cast<double>(spool_down_steps);

@@ -95,6 +95,7 @@ ImuStepMeasurement ImuLink::take_step(std::uint64_t now_us, double step_s, doubl
   m.rate_rad_s = m.angle_increment_rad / step_s;
   m.samples = step_samples_;
   m.covered_s = accounted_s_;
+  m.age_s = now_us > accounted_until_us_ ? static_cast<double>(now_us - accounted_until_us_) * 1e-6 : 0.0;
   m.accel_tilt_rad = step_samples_ > 0 ? tilt_sum_ / step_samples_ : latest_tilt_;
   increment_ = 0.0;
   accounted_s_ = 0.0;

@@ -39,6 +39,8 @@ class SessionDirector {
   /// (reset at the current angle estimate).
   virtual control::AxisController& controller(double t_s) = 0;
   virtual double target(double t_s) = 0;
+  /// Torque added to the controller's command (identification's excitation), N m.
+  virtual double command_offset(double /*t_s*/) { return 0.0; }
   /// After each closed-loop step. True when the directed part is over (the session spools down).
   virtual bool observe(const SessionRow& row, bool has_truth) = 0;
 };

@@ -90,6 +90,14 @@ struct Config {
     double zero_hold_s = 0.5;        ///< zeros keep being sent this long after an abort
     double status_hz = 4.0;          ///< live status line rate
   } session;
+  struct Identify {
+    std::string excitation = "multisine:amp=0.5,f0=1,f1=8,n=12";
+    double duration_s = 24.0;        ///< length of the excitation
+    double settle_s = 2.0;           ///< hold before it
+    double max_amplitude_fraction = 0.5;  ///< excitation peak <= this x control.torque_limit_nm
+    std::string manoeuvre = "square:low=0,high=0.1,period=4";  ///< for the proposed tune plan
+  } identify;
+  std::string identify_pendulum_text = "no";  ///< identify.pendulum: also estimate m g l
   struct Safety {
     double checks_timeout_s = 3.0;        ///< pre-arm: IMU and every ESC heard within this
     double imu_min_rate_fraction = 0.8;   ///< pre-arm: IMU rate at least this x imu.rate_hz

@@ -29,9 +29,11 @@ struct SessionRow {
   double u_cmd_nm = 0.0;
   bool u_sat = false;
   double dist_est_nm = 0.0;
+  double u_applied_nm = 0.0;  ///< torque the quantized ESC commands give (excitation included)
   std::array<std::int16_t, devices::kMaxMotors> esc_cmd{};
   double loop_late_us = 0.0;
   double compute_us = 0.0;   ///< time the step itself took
+  double imu_age_us = 0.0;   ///< age of the newest gyro sample in the step's increment
   // For the live status line (not CSV columns).
   double imu_rate_hz = 0.0;
   double esc_rate_hz = 0.0;  ///< the slowest ESC's Status rate

@@ -6,6 +6,7 @@
 // spool down.
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -26,6 +27,8 @@ struct SimulationRequest {
   double duration_s = 10.0;    ///< session time at which the loop opens and spool-down starts
   std::vector<std::string> faults;
   double profile_delay_s = 0.0;  ///< the profile starts this late (tune: at the loop's closing)
+  /// Torque added to the command in closed loop at session time t (identification), N m.
+  std::function<double(double)> command_offset;
 };
 
 struct SimulationSummary {

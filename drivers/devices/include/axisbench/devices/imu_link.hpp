@@ -53,6 +53,7 @@ struct ImuStepMeasurement {
   bool extrapolated = false;         ///< part of the increment is latest-rate x time
   double extrapolated_s = 0.0;
   double covered_s = 0.0;            ///< time the increment accounts for
+  double age_s = 0.0;                ///< how old the newest accounted sample is at the step
 };
 
 struct ImuLinkCounters {

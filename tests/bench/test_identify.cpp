@@ -1,0 +1,70 @@
+// `axisbench identify`: excitations that would exceed the limits are refused before anything
+// starts; a session on the emulated rig writes its estimates, config snippet and a tune plan that
+// `tune` accepts.
+
+#include <gtest/gtest.h>
+
+#include "axisbench/bench/cli.hpp"
+#include "axisbench/bench/identify.hpp"
+#include "axisbench/bench/tune.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+TEST(Identify, ExcitationBeyondTheCommandOrTiltLimitsIsRefusedBeforeItStarts) {
+  Config c;
+  try {
+    check_excitation(c, Excitation::parse("prbs:amp=1.0,band=5"));
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("exceeds identify.max_amplitude_fraction"), std::string::npos) << e.what();
+  }
+  try {
+    check_excitation(c, Excitation::parse("multisine:amp=0.7,f0=0.1,f1=0.2,n=2"));
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("would"), std::string::npos) << e.what();
+  }
+  EXPECT_GT(check_excitation(c, Excitation::parse(c.identify.excitation)), 0.0);
+  EXPECT_THROW(Excitation::parse("chirp:amp=1"), std::invalid_argument);
+  EXPECT_THROW(Excitation::parse("multisine:amp=0.1,f0=3,f1=1"), std::invalid_argument);
+}
+
+TEST(Identify, ExcitationPeaksAtItsAmplitude) {
+  const auto m = Excitation::parse("multisine:amp=0.08,f0=0.5,f1=5,n=8");
+  double peak = 0.0;
+  for (double t = 0.0; t < 8.0; t += 0.001) peak = std::max(peak, std::abs(m.at(t)));
+  EXPECT_NEAR(peak, 0.08, 0.002);
+  const auto p = Excitation::parse("prbs:amp=0.05,band=5");
+  EXPECT_DOUBLE_EQ(std::abs(p.at(0.37)), 0.05);
+  EXPECT_DOUBLE_EQ(p.at(-1.0), 0.0);
+}
+
+TEST(Identify, SessionOnTheEmulatedRigWritesEstimatesAndAPlanTuneAccepts) {
+  RunOptions o;
+  o.config.session.calibration_file = (testing::fresh_dir("identify_cal") / "none.json").string();
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.out_dir = testing::fresh_dir("identify").string();
+  std::atomic<int> no{0};
+  ASSERT_EQ(run_identify(o, "", no), kExitOk);
+  const std::filesystem::path dir = o.out_dir;
+  const auto j = testing::read_json(dir / "identify.json");
+  const double inertia = j["estimates"]["inertia_kgm2"]["value"].get<double>();
+  const double pole = j["estimates"]["actuator_pole_rad_s"]["value"].get<double>();
+  // Coarse sanity on the emulated rig (J = 0.04, p = 13.8); the accuracy issue is open.
+  EXPECT_NEAR(inertia, 0.04, 0.004);
+  EXPECT_NEAR(pole, 13.8, 1.4);
+  EXPECT_GT(j["fit"]["fit_percent_holdout"].get<double>(), 50.0);
+  EXPECT_TRUE(std::filesystem::exists(dir / "identified.toml"));
+  const auto plan = load_tune_plan((dir / "tune-plan.toml").string());
+  ASSERT_EQ(plan.candidates.size(), 2u);
+  const auto checks = check_candidates(plan, Config{});
+  for (const auto& c : checks) {
+    EXPECT_LE(c.u_ref_peak_nm, 0.8 * 1.5 + 1e-9) << c.name << ": " << c.reason;
+  }
+}
+
+}  // namespace
+}  // namespace axisbench::bench
