@@ -2,7 +2,7 @@
 # Builds the libFuzzer targets (tests/fuzz/) with clang, ASan and UBSan into build-fuzz/ and runs
 # each for a bounded time, starting from its seed corpus (tests/fuzz/corpus/<target>/; the
 # corpus grown by the run is kept in build-fuzz/corpus/<target>/, not in the repo).
-#   scripts/fuzz.sh [SECONDS_PER_TARGET]       (default 20; 4 targets, so ~1.5 min + build)
+#   scripts/fuzz.sh [SECONDS_PER_TARGET]       (default 20; 5 targets, so ~2 min + build)
 # A crash leaves its reproducer in build-fuzz/crashes/<target>-crash-*: copy it to
 # tests/fuzz/crashes/<corpus-name>-<what> and the replay test (test_fuzz_replay) runs it in the
 # normal suite. Exit status: 0 when no target crashed, 1 otherwise (2: build failed).
@@ -28,7 +28,7 @@ cmake -S . -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDe
   -DAXISBENCH_SANITIZE=ON -DAXISBENCH_FUZZ=ON -DAXISBENCH_BENCHMARKS=OFF -DAXISBENCH_WERROR=OFF \
   >/dev/null || exit 2
 # name in the corpus : executable
-targets=(dronecan:fuzz_dronecan_frames candump:fuzz_candump_log config:fuzz_config_text specs:fuzz_spec_parsers)
+targets=(dronecan:fuzz_dronecan_frames candump:fuzz_candump_log config:fuzz_config_text specs:fuzz_spec_parsers tune:fuzz_tune_plan)
 exes=()
 for t in "${targets[@]}"; do exes+=("${t#*:}"); done
 nice cmake --build "$build" -j "$jobs" --target "${exes[@]}" || exit 2

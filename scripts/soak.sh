@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Soak run (not in CI): `axisbench run` against the built-in emulator at a 1 ms control step
-# (IMU at 1 kHz) for SECONDS of real time (default 3600), then the counters that matter for a
+# for SECONDS of real time (default 3600), then the counters that matter for a
 # long session: rows written against steps run (must be equal), rows/frames dropped, overruns,
 # lateness (max, p99), and the process's RSS at start and end (VmRSS sampled from /proc every
 # 10 s). Exit 0 when rows == steps, nothing was dropped and the session completed.
@@ -17,11 +17,21 @@ bin="${AXISBENCH_BIN:-build/bench/axisbench}"
 [ -x "$bin" ] || scripts/setup.sh release
 out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
 
-# 1 ms step and a 1 kHz IMU; the timeouts follow the faster rates where validate() asks
-# (imu_timeout_s covers >= 2 IMU periods already; the calibration and spool times are kept).
+# 1 ms step. What else that needs:
+#  - IMU at 500 Hz, not 1 kHz: a RawIMU is 7 frames of up to ~160 bits, so 1 kHz would need
+#    1.1 Mbit/s on the 1 Mbit/s bus (the emulator's sends are refused, the IMU arrives at
+#    ~135 Hz and the pre-arm check refuses); 500 Hz is ~0.6 Mbit/s. The loop extrapolates.
+#  - the gammas are per-step: Table 1's (for T = 20 ms) scaled by T/20 ms, i.e. the same
+#    closed-loop poles in continuous time (with Table 1's values at 1 ms the loop leaves the
+#    tracking limit within 0.1 s of closing);
+#  - the stillness limit of calibration: the per-sample gyro noise grows with the IMU rate.
 "$bin" run --quiet --no-report --out "$out" --duration "$seconds" \
   --profile "square:low=0,high=0.1,period=4" \
-  --set control.step_s=0.001 --set imu.rate_hz=1000 --set session.status_hz=1 "$@" &
+  --set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.06 \
+  --set 'control.guidance_gamma=[0.0138, 0.0138, 0.0138]' \
+  --set 'control.feedback_gamma=[0.0138, 0.0138, 0.0138]' \
+  --set 'control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]' \
+  --set session.status_hz=1 "$@" &
 pid=$!
 rss() { awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || true; }
 sleep 5

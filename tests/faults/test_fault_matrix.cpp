@@ -71,11 +71,12 @@ INSTANTIATE_TEST_SUITE_P(
                    "tilt beyond", 6.0, 0.5},
         MatrixCase{"tracking", "tracking error", {"torque-step:0.6@6"},
                    {"safety.tracking_error_limit_rad=0.01"}, "tracking error", 6.0, 0.5},
-        // Faster IMU and step: the timeouts scale, the figures follow.
-        MatrixCase{"imu_silence_1ms", "IMU silence (1 ms step, 1 kHz IMU)", {"imu-silence@6"},
-                   {"control.step_s=0.001", "imu.rate_hz=1000", "safety.imu_timeout_s=0.01"},
+        // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
+        // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does.)
+        MatrixCase{"imu_silence_1ms", "IMU silence (1 ms step, 500 Hz IMU)", {"imu-silence@6"},
+                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_timeout_s=0.01"},
                    "IMU (node 20) silent", 6.0, 0.01 - kStep + 0.001}),
-    [](const auto& info) { return std::string(info.param.name); });
+    [](const auto& param_info) { return std::string(param_info.param.name); });
 
 // --- cases driven through BenchSession with a Recorder (the hooks run_session lacks) ---------
 

@@ -11,6 +11,7 @@
 
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/profile.hpp"
+#include "axisbench/bench/tune.hpp"
 #include "axisbench/can/candump.hpp"
 #include "axisbench/dronecan/describe.hpp"
 #include "axisbench/dronecan/messages.hpp"
@@ -232,6 +233,32 @@ int spec_parsers(const std::uint8_t* data, std::size_t size) {
     (void)emulator::apply_faults({f}, rig);
     require(std::isfinite(f.value) && std::isfinite(f.at_s), "fault numbers are finite");
   } catch (const std::invalid_argument&) {
+  }
+  return 0;
+}
+
+int tune_plan(const std::uint8_t* data, std::size_t size) {
+  try {
+    const auto plan = bench::parse_tune_plan(std::string(as_text(data, size)), "fuzz-plan.toml");
+    require(std::isfinite(plan.trial_s) && std::isfinite(plan.hold_s), "plan times are finite");
+    // What the plan lets through must be a profile the session accepts.
+    try {
+      (void)bench::Profile::parse(plan.profile_spec, plan.trial_s);
+    } catch (const std::invalid_argument& e) {
+      std::fprintf(stderr, "plan profile refused later: %s\n", e.what());
+      require(false, "a parsed plan's profile parses");
+    }
+    for (const auto& c : plan.candidates) {
+      bench::Config config;
+      try {
+        for (const auto& o : c.overrides) bench::apply_override(config, o);
+        bench::validate(config);
+      } catch (const bench::ConfigError&) {
+        // a candidate may be refused by the pre-check: that is its job
+      }
+    }
+  } catch (const bench::ConfigError& e) {
+    require(e.what()[0] != '\0', "a refusal says why");
   }
   return 0;
 }

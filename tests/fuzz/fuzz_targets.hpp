@@ -19,5 +19,7 @@ int candump_log(const std::uint8_t* data, std::size_t size);
 int config_text(const std::uint8_t* data, std::size_t size);
 /// One line: a profile spec for Profile::parse, and the same text for emulator::parse_fault.
 int spec_parsers(const std::uint8_t* data, std::size_t size);
+/// A tune plan (TOML) through parse_tune_plan; each candidate's overrides applied and validated.
+int tune_plan(const std::uint8_t* data, std::size_t size);
 
 }  // namespace axisbench::fuzz

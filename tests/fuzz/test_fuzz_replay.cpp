@@ -45,6 +45,7 @@ std::size_t replay(const std::string& target, Entry entry) {
 TEST(FuzzReplay, DronecanFrames) { EXPECT_GT(replay("dronecan", axisbench::fuzz::dronecan_frames), 0u); }
 TEST(FuzzReplay, CandumpLog) { EXPECT_GT(replay("candump", axisbench::fuzz::candump_log), 0u); }
 TEST(FuzzReplay, ConfigText) { EXPECT_GT(replay("config", axisbench::fuzz::config_text), 0u); }
+TEST(FuzzReplay, TunePlan) { EXPECT_GT(replay("tune", axisbench::fuzz::tune_plan), 0u); }
 TEST(FuzzReplay, SpecParsers) { EXPECT_GT(replay("specs", axisbench::fuzz::spec_parsers), 0u); }
 
 }  // namespace
