@@ -7,7 +7,9 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh release
 out="logs/$(date +%Y%m%d-%H%M%S)-demo"
 status=0
-build/bench/axisbench run --profile "square:low=0,high=0.1,period=4" --duration 20 \
+# --rt: SCHED_FIFO and mlockall where allowed (said plainly when refused); on a loaded machine
+# plain scheduling can stall the emulator long enough for the IMU-silence monitor to abort.
+build/bench/axisbench run --profile "square:low=0,high=0.1,period=4" --duration 20 --rt \
   --out "$out" "$@" || status=$?
 /usr/bin/python3 scripts/plot_session.py "$out"
 echo "session folder: $out (exit status $status)"
