@@ -11,6 +11,7 @@ status=0
 # plain scheduling can stall the emulator long enough for the IMU-silence monitor to abort.
 build/bench/axisbench run --profile "square:low=0,high=0.1,period=4" --duration 20 --rt \
   --out "$out" "$@" || status=$?
-/usr/bin/python3 scripts/plot_session.py "$out"
-echo "session folder: $out (exit status $status)"
+# `run` wrote its report (report.md, tracking.png, disturbance.png, command.png, lateness.png).
+sed -n '1,/## Steps/p' "$out/report.md" | head -n -1
+echo "session folder: $out (report: $out/report.md, plot: $out/tracking.png; exit status $status)"
 exit "$status"
