@@ -72,9 +72,13 @@ INSTANTIATE_TEST_SUITE_P(
         MatrixCase{"tracking", "tracking error", {"torque-step:0.6@6"},
                    {"safety.tracking_error_limit_rad=0.01"}, "tracking error", 6.0, 0.5},
         // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
-        // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does.)
+        // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The gammas
+        // are per step: Table 1's scaled by T / 20 ms; the stillness limit follows the noise.)
         MatrixCase{"imu_silence_1ms", "IMU silence (1 ms step, 500 Hz IMU)", {"imu-silence@6"},
-                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_timeout_s=0.01"},
+                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_timeout_s=0.01",
+                    "safety.still_rate_limit_rad_s=0.06", "control.guidance_gamma=[0.0138, 0.0138, 0.0138]",
+                    "control.feedback_gamma=[0.0138, 0.0138, 0.0138]",
+                    "control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]"},
                    "IMU (node 20) silent", 6.0, 0.01 - kStep + 0.001}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 

@@ -158,7 +158,9 @@ TEST_P(BadCalibration, IsRefusedBeforeAnythingSpinsNamingTheFile) {
   EXPECT_NE(reason.find(c.fragment), std::string::npos) << reason;
   // Known gap (reported): for a path that cannot be read as a file (a directory), the message is
   // the bare stream error and does not name the file.
-  if (c.content != nullptr) EXPECT_NE(reason.find(file.string()), std::string::npos) << reason;
+  if (c.content != nullptr) {
+    EXPECT_NE(reason.find(file.string()), std::string::npos) << reason;
+  }
   EXPECT_EQ(j["end_state"], "disarmed");
   EXPECT_TRUE(testing::read_csv(dir / "session" / "session.csv").rows.empty());
 }
