@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "axisbench/can/candump.hpp"
 #include "fuzz_targets.hpp"
 
 namespace {
@@ -47,5 +48,16 @@ TEST(FuzzReplay, CandumpLog) { EXPECT_GT(replay("candump", axisbench::fuzz::cand
 TEST(FuzzReplay, ConfigText) { EXPECT_GT(replay("config", axisbench::fuzz::config_text), 0u); }
 TEST(FuzzReplay, TunePlan) { EXPECT_GT(replay("tune", axisbench::fuzz::tune_plan), 0u); }
 TEST(FuzzReplay, SpecParsers) { EXPECT_GT(replay("specs", axisbench::fuzz::spec_parsers), 0u); }
+
+// Found by fuzz_candump_log: the reader took an interface name with NUL bytes that the writer
+// refuses, so a frame read from a log could not be written back (crashes/candump-nul-*).
+TEST(FuzzRegression, ANulByteInTheInterfaceNameIsAMalformedLine) {
+  using namespace std::string_view_literals;
+  const auto p = axisbench::can::parse_candump_line("(0000000001.000000) i\0nproc 123#00"sv);
+  EXPECT_EQ(p.kind, axisbench::can::LineKind::kError);
+  EXPECT_NE(std::string(p.error).find("NUL"), std::string::npos) << p.error;
+  const auto ok = axisbench::can::parse_candump_line("(0000000001.000000) inproc 123#00");
+  EXPECT_EQ(ok.kind, axisbench::can::LineKind::kFrame);
+}
 
 }  // namespace
