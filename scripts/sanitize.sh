@@ -16,7 +16,9 @@ build="${SANITIZE_BUILD_DIR:-build-tsan}"
 jobs="${SANITIZE_JOBS:-2}"
 programs=(test_transport test_session test_faults test_process)
 
-flags="-fsanitize=thread -fno-omit-frame-pointer -g"
+# -Wno-tsan: GCC warns (an error with -Werror) that TSan does not model atomic_thread_fence,
+# which Boost.Asio's fenced blocks use; TSan still checks every access around them.
+flags="-fsanitize=thread -fno-omit-frame-pointer -g -Wno-tsan"
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DAXISBENCH_BENCHMARKS=OFF \
   -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
 nice cmake --build "$build" -j "$jobs" --target "${programs[@]}" axisbench
