@@ -7,7 +7,6 @@
 
 #include <cmath>
 #include <map>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -26,37 +25,53 @@ struct KeySpec {
 };
 
 // Reads the allowed values of every key back from config_reference(), so that a new key or a
-// changed range is covered without editing this test.
+// changed range is covered without editing this test. (Plain string parsing: <regex> trips
+// GCC 12's -Wmaybe-uninitialized in the ASan build.)
 std::map<std::string, KeySpec> reference() {
   std::map<std::string, KeySpec> out;
   std::istringstream in(config_reference());
   std::string line;
-  const std::regex number(R"(^\s*(\S+)\s+an? (number|integer) in \[([^,]+), ([^\]]+)\])");
-  const std::regex array(
-      R"(^\s*(\S+)\s+an array of (\d+)(?: to (\d+))? (numbers|integers) in ([\[(])([^,]+), ([^\])]+)[\])])");
-  const std::regex one_of(R"(^\s*(\S+)\s+one of: )");
-  const std::regex string(R"(^\s*(\S+)\s+a string)");
-  std::smatch m;
+  auto after = [](const std::string& text, const std::string& marker, std::string& rest) {
+    const auto at = text.find(marker);
+    if (at == std::string::npos) return false;
+    rest = text.substr(at + marker.size());
+    return true;
+  };
+  // "[lo, hi]" or "(lo, hi)" at the start of `text`.
+  auto range = [](const std::string& text, KeySpec& spec) {
+    if (text.empty() || (text[0] != '[' && text[0] != '(')) return;
+    spec.open = text[0] == '(';
+    const auto comma = text.find(',');
+    const auto close = text.find_first_of("])");
+    spec.lo = std::stod(text.substr(1, comma - 1));
+    spec.hi = std::stod(text.substr(comma + 1, close - comma - 1));
+  };
   while (std::getline(in, line)) {
+    std::istringstream words(line);
     KeySpec s;
-    if (std::regex_search(line, m, number)) {
-      s.key = m[1];
-      s.kind = m[2];
-      s.lo = std::stod(m[3]);
-      s.hi = std::stod(m[4]);
-    } else if (std::regex_search(line, m, array)) {
-      s.key = m[1];
-      s.kind = m[4];
-      s.min_len = std::stoul(m[2]);
-      s.max_len = m[3].matched ? std::stoul(m[3]) : s.min_len;
-      s.open = m[5] == "(";
-      s.lo = std::stod(m[6]);
-      s.hi = std::stod(m[7]);
-    } else if (std::regex_search(line, m, one_of)) {
-      s.key = m[1];
+    if (!(words >> s.key)) continue;
+    std::string rest;
+    const std::string desc = line.substr(line.find(s.key) + s.key.size());
+    if (after(desc, "a number in ", rest)) {
+      s.kind = "number";
+      range(rest, s);
+    } else if (after(desc, "an integer in ", rest)) {
+      s.kind = "integer";
+      range(rest, s);
+    } else if (after(desc, "an array of ", rest)) {
+      std::istringstream a(rest);
+      std::string word;
+      a >> s.min_len >> word;
+      s.max_len = s.min_len;
+      if (word == "to") a >> s.max_len >> word;
+      s.kind = word;  // numbers | integers
+      a >> word;      // in
+      std::string tail;
+      std::getline(a, tail);
+      range(tail.substr(tail.find_first_of("[(")), s);
+    } else if (desc.find("one of: ") != std::string::npos) {
       s.kind = "enum";
-    } else if (std::regex_search(line, m, string)) {
-      s.key = m[1];
+    } else if (desc.find("a string") != std::string::npos) {
       s.kind = "string";
     } else {
       continue;

@@ -35,8 +35,10 @@ std::size_t replay(const std::string& target, Entry entry) {
   if (fs::is_directory(root / "corpus" / target)) {
     for (const auto& e : fs::directory_iterator(root / "corpus" / target)) run(e.path());
   }
-  for (const auto& e : fs::directory_iterator(root / "crashes")) {
-    if (e.path().filename().string().rfind(target + "-", 0) == 0) run(e.path());
+  if (fs::is_directory(root / "crashes")) {
+    for (const auto& e : fs::directory_iterator(root / "crashes")) {
+      if (e.path().filename().string().rfind(target + "-", 0) == 0) run(e.path());
+    }
   }
   // Also the empty input.
   EXPECT_EQ(entry(nullptr, 0), 0);
