@@ -39,8 +39,11 @@ target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transpor
 axisbench_test(test_session bench/test_session.cpp)
 target_link_libraries(test_session PRIVATE axisbench_bench)
 
-axisbench_test(test_no_alloc bench/test_no_alloc.cpp)
-target_link_libraries(test_no_alloc PRIVATE axisbench_bench)
+# It replaces the global operator new, which the sanitizer runtimes intercept themselves.
+if(NOT AXISBENCH_SANITIZE)
+  axisbench_test(test_no_alloc bench/test_no_alloc.cpp)
+  target_link_libraries(test_no_alloc PRIVATE axisbench_bench)
+endif()
 
 axisbench_test(test_process bench/test_process.cpp)
 target_link_libraries(test_process PRIVATE axisbench_bench)

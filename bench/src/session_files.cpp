@@ -52,7 +52,12 @@ void write_json_atomically(const std::filesystem::path& path, const nlohmann::js
     std::ofstream out(tmp);
     out << json.dump(2) << '\n';
     out.flush();
-    if (!out) throw std::runtime_error("cannot write " + tmp.string());
+    if (!out) {
+      out.close();
+      std::error_code ignored;
+      std::filesystem::remove(tmp, ignored);  // keep the last complete session.json, no debris
+      throw std::runtime_error("cannot write " + tmp.string() + " (disk full?)");
+    }
   }
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);

@@ -262,7 +262,14 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
                {"restarts", bus.restarts},
                {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
       {"emulator", target->counters_json()}};
-  write_json_atomically(dir / "session.json", j);
+  bool json_written = true;
+  try {
+    write_json_atomically(dir / "session.json", j);
+  } catch (const std::runtime_error& e) {
+    // The motors are already stopped; the session.json written at the start stays readable.
+    json_written = false;
+    std::cerr << "! " << e.what() << ": session.json keeps its start-of-session content\n";
+  }
 
   if (o.calibrate_only && result.outcome == SessionOutcome::completed) {
     Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};
@@ -288,6 +295,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
       std::cout << fmt::format("; u peak {:.3f} N m\n", m.u_cmd.max_abs);
     }
   }
+  if (!json_written && result.outcome == SessionOutcome::completed) return kExitAborted;
   switch (result.outcome) {
     case SessionOutcome::completed: return kExitOk;
     case SessionOutcome::aborted: return kExitAborted;
