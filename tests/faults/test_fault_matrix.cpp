@@ -138,46 +138,7 @@ TEST(FaultMatrixHooks, LoopOverruns) {
   expect_safe_abort(f, "consecutive loop overruns", 7 * 2 * kStep);
 }
 
-// Refuses every send from a given time on (a bus that went away).
-class FailingTransport final : public transport::Transport {
- public:
-  FailingTransport(transport::Transport& inner, LoopClock& clock, std::uint64_t fail_from_us)
-      : inner_(inner), clock_(clock), fail_from_us_(fail_from_us) {}
-  transport::TxStatus send(const can::CanFrame& f) override {
-    if (clock_.now_us() >= fail_from_us_) {
-      ++counters_.tx_queue_full;
-      return transport::TxStatus::kQueueFull;
-    }
-    return inner_.send(f);
-  }
-  std::size_t receive(std::span<can::CanFrame> out) override { return inner_.receive(out); }
-  bool wait_readable(std::chrono::microseconds t) override { return inner_.wait_readable(t); }
-  const transport::TransportCounters& counters() const override { return counters_; }
-  transport::BusState bus_state() const override { return transport::BusState::kActive; }
-  const std::string& name() const override { return inner_.name(); }
-
- private:
-  transport::Transport& inner_;
-  LoopClock& clock_;
-  std::uint64_t fail_from_us_;
-  transport::TransportCounters counters_;
-};
-
-class FailingTarget final : public RigTarget {
- public:
-  FailingTarget(std::unique_ptr<RigTarget> inner, LoopClock& clock, std::uint64_t fail_from_us)
-      : inner_(std::move(inner)), failing_(inner_->bus(), clock, fail_from_us) {}
-  transport::Transport& bus() override { return failing_; }
-  bool has_truth() const override { return true; }
-  Truth truth() const override { return inner_->truth(); }
-  void start(std::uint64_t now_us) override { inner_->start(now_us); }
-  void stop() override { inner_->stop(); }
-  std::string description() const override { return "failing bus"; }
-
- private:
-  std::unique_ptr<RigTarget> inner_;
-  FailingTransport failing_;
-};
+using testing::FailingTarget;
 
 TEST(FaultMatrixHooks, CanTxFailures) {
   Config config;
