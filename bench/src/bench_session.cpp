@@ -243,6 +243,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
 
   row_ = SessionRow{};
   out_ = mixer_.zero();
+  bool have_target = false;  // the closed loop sets row_.target_rad once
   switch (state_) {
     case SessionState::idle:
       if (t_s >= plan_.duration_s) enter(SessionState::disarmed, now_us);
@@ -319,6 +320,8 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
         }
         target = plan_.director->target(t_s);
       }
+      row_.target_rad = target;
+      have_target = true;
       const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
       const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
       const auto& status = active_->status();
@@ -377,8 +380,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   row_.t_s = t_s;
   row_.step = step_index_;
   row_.state = state_;
-  row_.target_rad = state_ == SessionState::closed_loop && plan_.director != nullptr ? plan_.director->target(t_s)
-                                                                                 : profile_.at(t_s);
+  if (row_.state != SessionState::closed_loop || !have_target) row_.target_rad = profile_.at(t_s);
   row_.ref_angle_rad = status.ref_angle_rad;
   row_.est_angle_rad = status.est_angle_rad;
   row_.meas_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
