@@ -57,6 +57,7 @@ bool BenchSession::motors_may_spin() const {
 
 void BenchSession::start() {
   t0_us_ = clock_.now_us();
+  result_.clock_start_us = t0_us_;
   state_since_us_ = t0_us_;
   next_node_status_us_ = t0_us_;
   imu_.reset(t0_us_);

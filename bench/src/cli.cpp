@@ -148,9 +148,10 @@ int decode_command(const std::string& path, bool json, bool strict) {
   }
   if (json) {
     std::cout << fmt::format("{{\"summary\":{{\"lines\":{},\"frames\":{},\"malformed_lines\":{},"
-                             "\"decode_errors\":{},\"incomplete_at_end\":{},\"counters\":{}}}}}\n",
+                             "\"decode_errors\":{},\"incomplete_at_end\":{},\"truncated_at_start\":{},"
+                             "\"counters\":{}}}}}\n",
                              result.lines, result.frames, result.log_errors.size(),
-                             result.decode_errors, result.incomplete_at_end,
+                             result.decode_errors, result.incomplete_at_end, result.truncated_at_start,
                              dronecan::counters_json(result.counters));
   } else {
     std::cout << "--- summary\n" << dronecan::summary_text(result);

@@ -225,6 +225,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
                       {"raw_accel_level_rad", result.raw_level_rad}};
   j["metrics"] = recorder.metrics().to_json();
   j["timing"] = recorder.timing_json();
+  j["timing"]["clock_start_us"] = result.clock_start_us;
   j["counters"] = {
       {"steps", result.counters.steps},
       {"rows_written", rc.rows_written},
@@ -247,6 +248,9 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
       {"imu_extrapolated_steps", session.imu().counters().extrapolated_steps},
       {"imu_non_finite", session.imu().counters().non_finite},
       {"imu_out_of_order", session.imu().counters().out_of_order},
+      {"imu_late_samples", session.imu().counters().late_samples},
+      {"imu_lost_samples", session.imu().counters().lost_samples},
+      {"imu_written_off_s", session.imu().counters().written_off_s},
       {"rx", rx},
       {"bus", {{"tx_frames", bus.tx_frames},
                {"tx_queue_full", bus.tx_queue_full},

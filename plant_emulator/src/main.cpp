@@ -31,13 +31,14 @@ class TruthCsv final : public axisbench::emulator::TruthSink {
  public:
   TruthCsv(const std::string& path, int motors) : out_(path), motors_(motors) {
     if (!out_) throw std::runtime_error("cannot write " + path);
-    out_ << "t_s,true_angle_rad,true_rate_rad_s,motor_torque_nm,true_dist_nm,held";
+    out_ << "t_s,monotonic_us,true_angle_rad,true_rate_rad_s,motor_torque_nm,true_dist_nm,held";
     for (int k = 0; k < motors; ++k) out_ << ",thrust_" << k << "_n,esc_raw_" << k;
     out_ << '\n';
   }
   void on_truth(const axisbench::emulator::TruthRow& r) override {
-    out_ << fmt::format("{:.4f},{:.9g},{:.9g},{:.9g},{:.9g},{}", r.t_s, r.angle_rad, r.rate_rad_s,
-                        r.motor_torque_nm, r.disturbance_nm, r.held ? 1 : 0);
+    out_ << fmt::format("{:.4f},{},{:.9g},{:.9g},{:.9g},{:.9g},{}", r.t_s, r.monotonic_us,
+                        r.angle_rad, r.rate_rad_s, r.motor_torque_nm, r.disturbance_nm,
+                        r.held ? 1 : 0);
     for (int k = 0; k < motors_; ++k) {
       const auto kk = static_cast<std::size_t>(k);
       out_ << fmt::format(",{:.6g},{}", r.thrust_n[kk], r.esc_raw[kk]);

@@ -269,6 +269,7 @@ void EmulatedRigNodes::step(std::uint64_t now_us) {
       const auto& s = rig_.state();
       const auto torques = rig_.torques();
       row.t_s = static_cast<double>(sample.t_us) * 1e-6;
+      row.monotonic_us = start_us_ + sample.t_us;
       row.angle_rad = s.angle_rad;
       row.rate_rad_s = s.rate_rad_s;
       row.motor_torque_nm = torques.motor_nm;

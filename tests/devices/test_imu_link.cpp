@@ -1,5 +1,6 @@
-// The IMU link: per-step angle increments from the gyro integral, extrapolation over gaps
-// without double counting, accelerometer tilt with the axis mapping.
+// The IMU link: per-step angle increments from the gyro integral whatever the arrival times,
+// extrapolation over gaps whose guess late samples replace, lost samples, accelerometer tilt
+// with the axis mapping.
 
 #include <gtest/gtest.h>
 
@@ -33,7 +34,7 @@ TEST(ImuLink, SumsIntegralsPerStepAndRemovesBias) {
   EXPECT_NEAR(m.covered_s, 0.02, 1e-12);
 }
 
-TEST(ImuLink, BridgesASilenceWithTheLatestRateAndDoesNotCountItTwice) {
+TEST(ImuLink, BridgesASilenceAndLateSamplesReplaceTheGuess) {
   const ImuAxisMapping map{1, -1};
   ImuLink link(map, 0.005);
   link.reset(0);
@@ -44,12 +45,86 @@ TEST(ImuLink, BridgesASilenceWithTheLatestRateAndDoesNotCountItTwice) {
   m = link.take_step(20000, 0.015, 0.0);
   EXPECT_TRUE(m.extrapolated);
   EXPECT_NEAR(m.angle_increment_rad, 0.015, 1e-12);
-  // A late sample covering 15-20 ms... and one covering 17.5-22.5 overlapping the bridge.
-  link.push(sample_at(22500, 2.0, 0.005, map));
-  m = link.take_step(22500, 0.0025, 0.0);
+  // The three samples of 5-20 ms were late (rate 2, 3, 4), then one on time: each integral
+  // counts once; the guess for their stretch is taken back.
+  link.push(sample_at(22000, 2.0, 0.005, map));
+  link.push(sample_at(22100, 3.0, 0.005, map));
+  link.push(sample_at(22200, 4.0, 0.005, map));
+  link.push(sample_at(25000, 5.0, 0.005, map));
+  m = link.take_step(25000, 0.005, 0.0);
   EXPECT_FALSE(m.extrapolated);
-  EXPECT_NEAR(m.angle_increment_rad, 2.0 * 0.0025, 1e-12);  // only the unaccounted half
+  EXPECT_NEAR(m.angle_increment_rad, (2.0 + 3.0 + 4.0 + 5.0) * 0.005 - 0.015, 1e-12);
+  EXPECT_NEAR(m.covered_s, 0.005, 1e-12);  // 15 ms of the 20 were accounted before
   EXPECT_EQ(link.counters().extrapolated_steps, 1u);
+  EXPECT_EQ(link.counters().late_samples, 3u);
+}
+
+TEST(ImuLink, BunchedArrivalsLoseNothing) {
+  // A sender (or bus) that stalls delivers samples in bursts; the sum over the steps is the
+  // sum of the integrals whatever the receive times, bias removed over the sensor's time.
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005);
+  link.reset(0);
+  const double bias = 0.01;
+  double truth = 0.0, measured = 0.0;
+  std::uint64_t now = 0;
+  int k = 0;
+  for (int step = 0; step < 50; ++step) {
+    now += 20000;
+    // Steps 10 and 11: nothing arrives; step 12 brings them all (12 samples at once). The
+    // receive times are all just before the step.
+    const bool stalled = step == 10 || step == 11;
+    std::uint64_t arrival = now - 500;
+    while (!stalled && 5000u * static_cast<std::uint64_t>(k + 1) <= now) {
+      ++k;
+      const double rate = std::sin(0.05 * k);
+      truth += rate * 0.005;
+      link.push(sample_at(arrival += 10, rate + bias, 0.005, map));
+    }
+    measured += link.take_step(now, 0.02, bias).angle_increment_rad;
+  }
+  EXPECT_NEAR(measured, truth, 1e-12);
+  EXPECT_EQ(link.counters().extrapolated_steps, 2u);
+  EXPECT_EQ(link.counters().late_samples, 9u);  // 40.46 ms bridged: from the last arrival on
+}
+
+TEST(ImuLink, LostSamplesKeepTheirGuessAndAreNotCountedTwice) {
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005);
+  link.reset(0);
+  link.push(sample_at(5000, 1.0, 0.005, map));
+  // 10 000 (rate 1.5) was lost; 15 000 (rate 2) says so: the lost stretch is taken as the mean
+  // of the rates on either side.
+  ImuSample s = sample_at(15000, 2.0, 0.005, map);
+  s.lost_before = 1;
+  link.push(s);
+  auto m = link.take_step(15000, 0.015, 0.0);
+  EXPECT_NEAR(m.angle_increment_rad, 0.005 + 1.5 * 0.005 + 0.01, 1e-12);
+  EXPECT_NEAR(m.covered_s, 0.015, 1e-12);
+  // Lost after a bridge: the bridge's guess for that stretch stands.
+  m = link.take_step(30000, 0.015, 0.0);  // bridges 15 ms at rate 2
+  EXPECT_NEAR(m.angle_increment_rad, 0.03, 1e-12);
+  s = sample_at(30500, 4.0, 0.005, map);
+  s.lost_before = 2;  // 20 000 and 25 000 lost; this one covers 25-30 ms, late
+  link.push(s);
+  m = link.take_step(35000, 0.005, 0.0);
+  EXPECT_NEAR(m.angle_increment_rad, 4.0 * 0.005 - 2.0 * 0.005, 1e-12);
+  EXPECT_EQ(link.counters().lost_samples, 3u);
+}
+
+TEST(ImuLink, ASilenceBeyondTheLatencyLimitIsWrittenOff) {
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005, 1.5, 4.0);  // late samples accepted up to 20 ms
+  link.reset(0);
+  link.push(sample_at(5000, 1.0, 0.005, map));
+  link.take_step(5000, 0.005, 0.0);
+  auto m = link.take_step(105000, 0.1, 0.0);  // 100 ms silent: guessed at rate 1
+  EXPECT_NEAR(m.angle_increment_rad, 0.1, 1e-12);
+  EXPECT_NEAR(link.counters().written_off_s, 0.08, 1e-9);
+  // The sensor resumes: only the last 20 ms of guess can be replaced.
+  for (int k = 1; k <= 6; ++k) link.push(sample_at(105000 + 100u * k, 3.0, 0.005, map));
+  m = link.take_step(106000, 0.001, 0.0);
+  EXPECT_NEAR(m.angle_increment_rad, 6 * 3.0 * 0.005 - 0.02, 1e-12);
 }
 
 TEST(ImuLink, DropsAndCountsNonFiniteAndOutOfOrderSamples) {
@@ -68,9 +143,12 @@ TEST(ImuLink, DropsAndCountsNonFiniteAndOutOfOrderSamples) {
 
 TEST(ImuAxisMapping, TiltFromGravityForEachAxisAndSign) {
   const double g = 9.81, a = 0.2;
-  EXPECT_NEAR(ImuAxisMapping::parse("x").tilt_rad({0, -g * std::sin(a), -g * std::cos(a)}), a, 1e-12);
-  EXPECT_NEAR(ImuAxisMapping::parse("-x").tilt_rad({0, -g * std::sin(a), -g * std::cos(a)}), -a, 1e-12);
-  EXPECT_NEAR(ImuAxisMapping::parse("y").tilt_rad({g * std::sin(a), 0, -g * std::cos(a)}), a, 1e-12);
+  EXPECT_NEAR(ImuAxisMapping::parse("x").tilt_rad({0, -g * std::sin(a), -g * std::cos(a)}), a,
+              1e-12);
+  EXPECT_NEAR(ImuAxisMapping::parse("-x").tilt_rad({0, -g * std::sin(a), -g * std::cos(a)}), -a,
+              1e-12);
+  EXPECT_NEAR(ImuAxisMapping::parse("y").tilt_rad({g * std::sin(a), 0, -g * std::cos(a)}), a,
+              1e-12);
   EXPECT_NEAR(ImuAxisMapping::parse("-y").about_axis({0, 3.0, 0}), -3.0, 0);
   EXPECT_THROW(ImuAxisMapping::parse("z"), std::invalid_argument);
 }

@@ -203,5 +203,30 @@ TEST(DecodeLog, SourceFilterAndTimeouts) {
   EXPECT_EQ(g.transfers.size(), 1U);
 }
 
+TEST(DecodeLog, ALogThatBeginsMidTransferIsTruncatedNotRejected) {
+  // The RawIMU transfer of kLog (node 60) with its first frame cut off, as a recording that
+  // starts while the bus is busy sees it, then a complete NodeStatus and a later RawIMU
+  // continuation frame without its start, which is a real missed start.
+  std::istringstream in(
+      "(1.000500) vcan0 1003EB3C#23010ad7a33b0031\n"
+      "(1.000700) vcan0 1003EB3C#3000b8003f0ad711\n"
+      "(1.000800) vcan0 1001552A#3930000055efbec7\n"
+      "(1.000900) vcan0 1003EB3C#4353cdab89674591\n"  // start: node 60 is now in sync
+      "(1.001000) vcan0 1003EB3C#23010ad7a33b0031\n"
+      "(1.001100) vcan0 1003EB3C#3000b8003f0ad711\n"
+      "(1.001200) vcan0 1003EB3C#233a0ad723bb2931\n"
+      "(1.001300) vcan0 1003EB3C#5c0f3c000000b411\n"
+      "(1.001400) vcan0 1003EB3C#e8486f12833a0a31\n"
+      "(1.001500) vcan0 1003EB3C#d7a3bac3f5483d51\n"
+      "(1.001600) vcan0 1003EB3C#233a0ad723bb2931\n");  // continuation without a start
+  const LogDecodeResult r = decode_log(in, "late.log");
+  EXPECT_EQ(r.truncated_at_start, 2U);
+  EXPECT_EQ(r.counters.missed_start, 1U);
+  EXPECT_EQ(r.counters.rejected(), 1U);
+  ASSERT_EQ(r.transfers.size(), 2U);
+  EXPECT_EQ(r.transfers[1].data_type_id, 1003);
+  EXPECT_NE(summary_text(r).find("truncated at start 2 frames"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace axisbench::dronecan

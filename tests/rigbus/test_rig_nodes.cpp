@@ -85,6 +85,23 @@ TEST(RigNodes, BusFaultsSilenceAndCorrupt) {
   EXPECT_EQ(f.node.rx_counters().bad_crc, f.nodes->counters().injected_bad_crc);
 }
 
+TEST(RigNodes, LostRawImuTransfersAreToldToTheImuLinkByTheirTransferIds) {
+  emulator::BusFaults faults;
+  faults.drop_probability = 0.03;  // of every frame: a RawIMU transfer (7 frames) fails ~20 %
+  Fixture f(faults);
+  f.run(2.0, {1000, 1000, 0, 0});
+  const auto published = f.nodes->counters().raw_imu;
+  const auto received = f.node.counters().raw_imu;
+  ASSERT_GT(published - received, 20u);
+  // Every loss but one at the very end (no later sample to tell) is known.
+  EXPECT_LE(published - received - f.imu.counters().lost_samples, 1u);
+  EXPECT_GE(published - received, f.imu.counters().lost_samples);
+  // The lost stretches are guessed, not dropped: the rate over the whole run is the bias.
+  const auto m = f.imu.take_step(f.now, 2.0, 0.0);
+  EXPECT_NEAR(m.covered_s, 2.0, 0.01);
+  EXPECT_NEAR(m.angle_increment_rad / m.covered_s, 0.01, 2e-3);
+}
+
 TEST(RigNodes, FramesFromForeignNodesAreCountedAndIgnored) {
   Fixture f;
   auto intruder = f.bus.endpoint("intruder");

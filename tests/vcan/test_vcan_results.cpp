@@ -2,8 +2,9 @@
 // folder their results came back to ($AXISBENCH_VCAN_RESULTS):
 //  - armed: `axisbench run --arm` against plant-emulator over vcan0 for a 20 s square wave
 //    completes; the reference is tracked within bound (the true angle from plant-emulator's
-//    truth log, aligned on the release of the rig's lock); the recorded can.log decodes with
-//    zero rejected transfers;
+//    truth log, lined up on the shared monotonic clock); the recorded can.log decodes with
+//    zero rejected frames (frames of a transfer already under way when the log began are
+//    truncation, counted apart);
 //  - dryrun: without --arm no non-zero RawCommand ever appears in can.log.
 
 #include <gtest/gtest.h>
@@ -48,40 +49,39 @@ TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
 
   const auto csv = testing::read_csv(dir / "session.csv");
   const auto truth = testing::read_csv(results() / "armed-truth.csv", true);
-  // Align the two clocks on the engagement: the bench's first closed-loop row and the
-  // emulator's release of the lock (the motors reached the base thrust) are the same instant
-  // within a control step.
-  double bench_engage = -1, rig_release = -1;
-  for (std::size_t r = 0; r < csv.rows.size() && bench_engage < 0; ++r) {
-    if (csv.text(r, "state") == "closed_loop") bench_engage = csv.number(r, "t_s");
-  }
-  for (std::size_t r = 0; r < truth.rows.size() && rig_release < 0; ++r) {
-    if (truth.number(r, "held") == 0) rig_release = truth.number(r, "t_s");
-  }
-  ASSERT_GE(bench_engage, 0);
-  ASSERT_GE(rig_release, 0);
-  const double offset = rig_release - bench_engage;
-  double max_error = 0, max_ref = 0;
+  // Both processes stamp on the machine's CLOCK_MONOTONIC: the session's clock at t = 0 is in
+  // session.json, every truth row carries its own monotonic time. The truth (200 Hz) is
+  // interpolated to each control step.
+  const auto clock_start_us = j["timing"]["clock_start_us"].get<std::uint64_t>();
+  ASSERT_GT(clock_start_us, 0u);
+  double max_error = 0, max_ref = 0, max_drift = 0;
   std::size_t t = 0, compared = 0;
   for (std::size_t r = 0; r < csv.rows.size(); ++r) {
     if (csv.text(r, "state") != "closed_loop") continue;
-    const double at = csv.number(r, "t_s") + offset;
-    while (t + 1 < truth.rows.size() && truth.number(t + 1, "t_s") <= at) ++t;
+    const double at_us = static_cast<double>(clock_start_us) + csv.number(r, "t_s") * 1e6;
+    while (t + 2 < truth.rows.size() && truth.number(t + 1, "monotonic_us") <= at_us) ++t;
+    const double t0 = truth.number(t, "monotonic_us"), t1 = truth.number(t + 1, "monotonic_us");
+    ASSERT_LE(t0, at_us) << "the truth log starts after the session";
+    ASSERT_GE(t1, at_us) << "the truth log ends before the session";
+    const double a0 = truth.number(t, "true_angle_rad"), a1 = truth.number(t + 1, "true_angle_rad");
+    const double true_angle = a0 + (a1 - a0) * (at_us - t0) / (t1 - t0);
     const double ref = csv.number(r, "ref_angle_rad");
-    max_error = std::max(max_error, std::abs(ref - truth.number(t, "true_angle_rad")));
+    max_error = std::max(max_error, std::abs(ref - true_angle));
+    max_drift = std::max(max_drift, std::abs(csv.number(r, "est_angle_rad") - true_angle));
     max_ref = std::max(max_ref, ref);
     ++compared;
   }
   EXPECT_GT(compared, 700u);
   EXPECT_NEAR(max_ref, 0.1, 0.002);
-  // The simulate bound (0.012 rad) plus what a 5 ms truth sample and the alignment can add at
-  // the reference's peak rate (0.5 rad/s x 6 ms). Under plain emulation (the qemu VM stage,
-  // AXISBENCH_VCAN_IN_VM=1) a guest stall of ~10 ms stretches a control step by half while the
-  // reference moves at its fastest. With --rt (as the stage runs) the VM's worst lateness was
-  // 2.4 ms and err_est max 0.007 rad; without it, stalls cost 0.014-0.027 rad. The VM stage
-  // keeps a margin for a loaded host: 0.02 rad.
+  // ref - true = err_est + (est - true). err_est is bounded as in simulate (0.012 rad); est - true
+  // is the gyro integral's drift (bias estimate, noise). Under plain emulation (the qemu VM
+  // stage, AXISBENCH_VCAN_IN_VM=1, --rt) guest stalls delay the loop and bunch the IMU's
+  // samples; a 20 s run measured err_est max 0.0058, |est - true| 0.0044 and ref - true
+  // 0.0064 rad (worst lateness 6.7 ms). Before the IMU link counted bunched samples in full,
+  // bunching alone cost up to 0.015 rad. The VM keeps a margin for a loaded host.
   const bool in_vm = std::getenv("AXISBENCH_VCAN_IN_VM") != nullptr;
-  EXPECT_LE(max_error, in_vm ? 0.02 : 0.015) << "max lateness " << j["timing"]["lateness_us"]["max"];
+  EXPECT_LE(max_error, in_vm ? 0.02 : 0.015) << "max lateness " << j["timing"]["lateness_us"]["max"]
+                                             << " us, max |est - true| " << max_drift;
   EXPECT_LE(j["metrics"]["err_est_max_rad"].get<double>(), in_vm ? 0.02 : 0.012);
 }
 

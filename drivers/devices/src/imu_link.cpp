@@ -28,16 +28,22 @@ double ImuAxisMapping::tilt_rad(const Vec3& f) const {
   return sign * body_angle;
 }
 
-ImuLink::ImuLink(ImuAxisMapping mapping, double expected_period_s, double gap_factor)
+ImuLink::ImuLink(ImuAxisMapping mapping, double expected_period_s, double gap_factor,
+                 double latency_periods)
     : mapping_(mapping),
       expected_period_us_(static_cast<std::uint64_t>(std::llround(expected_period_s * 1e6))),
-      gap_factor_(gap_factor) {
+      gap_factor_(gap_factor),
+      max_debt_s_(latency_periods * expected_period_s) {
   if (!(expected_period_s > 0.0)) throw std::invalid_argument("IMU period must be > 0");
+  if (!(latency_periods >= 0.0)) throw std::invalid_argument("IMU latency periods must be >= 0");
 }
 
 void ImuLink::reset(std::uint64_t now_us) {
   counters_ = ImuLinkCounters{};
+  reset_us_ = now_us;
   accounted_until_us_ = now_us;
+  debt_s_ = 0.0;
+  debt_increment_ = 0.0;
   last_sample_us_ = 0;
   latest_rate_ = 0.0;
   latest_tilt_ = 0.0;
@@ -57,24 +63,55 @@ void ImuLink::push(const ImuSample& sample) {
     ++counters_.out_of_order;
     return;
   }
+  const bool first = counters_.samples == 0;
   ++counters_.samples;
   last_sample_us_ = sample.t_us;
+  const double previous_rate = latest_rate_;
   latest_rate_ = mapping_.about_axis(sample.rate_rad_s);
   latest_tilt_ = mapping_.tilt_rad(sample.accel_mps2);
   tilt_sum_ += latest_tilt_;
   ++step_samples_;
+  accounted_until_us_ = std::max(accounted_until_us_, sample.t_us);
 
-  // Count only the part of the sample's interval not yet accounted for (a stretch that was
-  // bridged by extrapolation must not be counted twice).
   const double interval_s = std::max(sample.integration_interval_s, 0.0);
-  const auto interval_us = static_cast<std::uint64_t>(std::llround(interval_s * 1e6));
-  const std::uint64_t start_us = sample.t_us > interval_us ? sample.t_us - interval_us : 0;
-  if (sample.t_us <= accounted_until_us_ || interval_us == 0) return;
-  const std::uint64_t from_us = std::max(start_us, accounted_until_us_);
-  const double fraction = static_cast<double>(sample.t_us - from_us) / static_cast<double>(interval_us);
-  increment_ += fraction * mapping_.about_axis(sample.rate_integral_rad);
-  accounted_s_ += static_cast<double>(sample.t_us - from_us) * 1e-6;
-  accounted_until_us_ = sample.t_us;
+  if (interval_s <= 0.0) return;
+  double integral = mapping_.about_axis(sample.rate_integral_rad);
+  double covered_s = interval_s;
+  if (first) {
+    // The stretch before the reset belongs to nobody's step.
+    const auto interval_us = static_cast<std::uint64_t>(std::llround(interval_s * 1e6));
+    const std::uint64_t start_us = sample.t_us > interval_us ? sample.t_us - interval_us : 0;
+    if (start_us < reset_us_) {
+      covered_s = static_cast<double>(sample.t_us - std::min(sample.t_us, reset_us_)) * 1e-6;
+      integral *= covered_s / interval_s;
+    }
+    if (covered_s <= 0.0) return;
+  }
+  if (sample.lost_before > 0) {
+    // Lost samples' stretch (as long as this one's each): what was bridged of it keeps its
+    // guess; what was not is guessed now from the rates on either side.
+    counters_.lost_samples += sample.lost_before;
+    const double lost_s = sample.lost_before * interval_s;
+    const double settled_s = std::min(lost_s, debt_s_);
+    pay_debt(settled_s, false);
+    const double unbridged_s = lost_s - settled_s;
+    increment_ += 0.5 * (previous_rate + integral / covered_s) * unbridged_s;
+    accounted_s_ += unbridged_s;
+  }
+  // A late sample: its stretch was bridged; its integral replaces that part of the guess.
+  const double replaced_s = std::min(covered_s, debt_s_);
+  if (replaced_s > 0.0) ++counters_.late_samples;
+  increment_ += integral - pay_debt(replaced_s, true);
+  accounted_s_ += covered_s - replaced_s;
+}
+
+double ImuLink::pay_debt(double seconds, bool replace) {
+  if (seconds <= 0.0 || debt_s_ <= 0.0) return 0.0;
+  const double share = std::min(seconds / debt_s_, 1.0);
+  const double guess = debt_increment_ * share;
+  debt_increment_ -= guess;
+  debt_s_ = share >= 1.0 ? 0.0 : debt_s_ - seconds;
+  return replace ? guess : 0.0;
 }
 
 ImuStepMeasurement ImuLink::take_step(std::uint64_t now_us, double step_s, double bias_rad_s) {
@@ -87,6 +124,15 @@ ImuStepMeasurement ImuLink::take_step(std::uint64_t now_us, double step_s, doubl
     increment_ += latest_rate_ * gap_s;
     accounted_s_ += gap_s;
     accounted_until_us_ = now_us;
+    debt_s_ += gap_s;
+    debt_increment_ += latest_rate_ * gap_s;
+    if (debt_s_ > max_debt_s_) {
+      // Older than any plausible latency: the sensor was silent; that stretch keeps its guess.
+      const double excess_s = debt_s_ - max_debt_s_;
+      counters_.written_off_s += excess_s;
+      debt_increment_ *= max_debt_s_ / debt_s_;
+      debt_s_ = max_debt_s_;
+    }
     m.extrapolated = true;
     m.extrapolated_s = gap_s;
     ++counters_.extrapolated_steps;
@@ -95,7 +141,8 @@ ImuStepMeasurement ImuLink::take_step(std::uint64_t now_us, double step_s, doubl
   m.rate_rad_s = m.angle_increment_rad / step_s;
   m.samples = step_samples_;
   m.covered_s = accounted_s_;
-  m.age_s = now_us > accounted_until_us_ ? static_cast<double>(now_us - accounted_until_us_) * 1e-6 : 0.0;
+  m.age_s =
+      now_us > accounted_until_us_ ? static_cast<double>(now_us - accounted_until_us_) * 1e-6 : 0.0;
   m.accel_tilt_rad = step_samples_ > 0 ? tilt_sum_ / step_samples_ : latest_tilt_;
   increment_ = 0.0;
   accounted_s_ = 0.0;

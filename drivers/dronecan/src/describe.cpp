@@ -1,10 +1,13 @@
 #include "axisbench/dronecan/describe.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <istream>
+#include <set>
 #include <span>
 #include <type_traits>
+#include <utility>
 
 namespace axisbench::dronecan {
 namespace {
@@ -299,7 +302,25 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
   can::CandumpReader reader(in, std::string(source_name), options.mode);
   LogDecodeResult result;
   can::CandumpEntry entry;
+  // (source node, data type id) pairs whose first start-of-transfer frame has been read.
+  std::set<std::pair<std::uint8_t, std::uint16_t>> started;
   while (reader.next(entry)) {
+    const can::CanFrame& frame = entry.frame;
+    if (frame.extended && frame.dlc >= 1 && frame.dlc <= can::kMaxDataLength) {
+      const CanIdFields id = parse_can_id(frame.id);
+      const bool registered = std::any_of(
+          types.begin(), types.end(), [&](const DataType& t) { return t.id == id.data_type_id; });
+      if (id.kind == TransferKind::kMessage && registered &&
+          options.accepted_sources.test(id.source_node)) {
+        const auto key = std::make_pair(id.source_node, id.data_type_id);
+        if (parse_tail_byte(frame.data[frame.dlc - 1U]).start_of_transfer) {
+          started.insert(key);
+        } else if (!started.contains(key)) {
+          ++result.truncated_at_start;
+          continue;
+        }
+      }
+    }
     // Time comes from the log itself; sweeping each frame keeps silent senders' stale
     // transfers counted as timeouts at the right moment.
     rx.expire(entry.frame.timestamp_us);
@@ -327,7 +348,8 @@ std::string summary_text(const LogDecodeResult& r) {
          std::to_string(r.counters.single_frame_transfers) + ", multi-frame " +
          std::to_string(r.counters.multi_frame_transfers) + "), undecodable " +
          std::to_string(r.decode_errors) + ", incomplete at end " +
-         std::to_string(r.incomplete_at_end) + "\n";
+         std::to_string(r.incomplete_at_end) + ", truncated at start " +
+         std::to_string(r.truncated_at_start) + " frames\n";
   std::string rejected;
   for (const auto& [name, value] : r.counters.named()) {
     if (value == 0 || name == "frames" || name == "transfers" || name == "single_frame_transfers" ||

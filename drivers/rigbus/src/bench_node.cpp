@@ -1,6 +1,7 @@
 #include "axisbench/rigbus/bench_node.hpp"
 
 #include <algorithm>
+#include <cmath>
 
 namespace axisbench::rigbus {
 namespace {
@@ -28,7 +29,8 @@ BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devi
       transmitter_(params.bench_node_id) {
   std::bitset<128> accepted;
   accepted.set(params.imu_node_id);
-  for (int k = 0; k < params.esc_count; ++k) accepted.set(params.esc_node_ids[static_cast<std::size_t>(k)]);
+  for (int k = 0; k < params.esc_count; ++k)
+    accepted.set(params.esc_node_ids[static_cast<std::size_t>(k)]);
   reassembler_.set_source_filter(accepted);
 }
 
@@ -49,6 +51,18 @@ std::size_t BenchNode::poll(std::uint64_t now_us) {
   return total;
 }
 
+std::uint32_t BenchNode::lost_imu_transfers(const dronecan::RxTransfer& t) const {
+  // Transfer IDs count modulo 32 per (source, type): a step of more than one is transfers that
+  // never arrived. A gap longer than the silence could hold (or a sender restart) is not taken
+  // for losses: at most one sample per nominal interval since the last one arrived.
+  const unsigned gap = (t.transfer_id - last_imu_transfer_id_ - 1U) & 31U;
+  if (gap == 0 || gap > 16 || !(params_.imu_rate_hz > 0.0)) return 0;
+  const double silence_s =
+      static_cast<double>(t.last_frame_us - std::min(t.last_frame_us, last_imu_receive_us_)) * 1e-6;
+  const auto plausible = static_cast<unsigned>(std::ceil(silence_s * params_.imu_rate_hz));
+  return std::min(gap, plausible);
+}
+
 void BenchNode::handle(const dronecan::RxTransfer& t) {
   const auto& ids = params_.ids;
   if (t.data_type_id == ids.raw_imu && t.source_node == params_.imu_node_id) {
@@ -65,7 +79,11 @@ void BenchNode::handle(const dronecan::RxTransfer& t) {
     imu_identical_run_ = identical ? imu_identical_run_ + 1 : 0;
     last_imu_ = msg;
     imu_rate_.arrival(t.timestamp_us);
-    imu_.push(to_imu_sample(msg, t.last_frame_us));
+    devices::ImuSample sample = to_imu_sample(msg, t.last_frame_us);
+    if (counters_.raw_imu > 1) sample.lost_before = lost_imu_transfers(t);
+    last_imu_transfer_id_ = t.transfer_id;
+    last_imu_receive_us_ = t.last_frame_us;
+    imu_.push(sample);
   } else if (t.data_type_id == ids.esc_status) {
     dronecan::EscStatus msg;
     if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
@@ -121,8 +139,8 @@ transport::TxStatus BenchNode::send(const dronecan::DataType& type, std::uint8_t
   return first_failure;
 }
 
-transport::TxStatus BenchNode::send_command(const std::array<std::int16_t, devices::kMaxMotors>& raw,
-                                            std::uint64_t now_us) {
+transport::TxStatus BenchNode::send_command(
+    const std::array<std::int16_t, devices::kMaxMotors>& raw, std::uint64_t now_us) {
   dronecan::RawCommand msg;
   for (int k = 0; k < params_.esc_count; ++k) {
     const auto kk = static_cast<std::size_t>(k);
@@ -135,7 +153,8 @@ transport::TxStatus BenchNode::send_command(const std::array<std::int16_t, devic
   if (!size) return transport::TxStatus::kError;
   dronecan::DataType type = dronecan::RawCommand::kType;
   type.id = params_.ids.raw_command;
-  const auto status = send(type, params_.priority_raw_command, std::span(buffer.data(), *size), now_us);
+  const auto status =
+      send(type, params_.priority_raw_command, std::span(buffer.data(), *size), now_us);
   ++counters_.commands_sent;
   if (status != transport::TxStatus::kOk) ++counters_.command_tx_failures;
   return status;
@@ -155,7 +174,8 @@ transport::TxStatus BenchNode::send_node_status(std::uint64_t now_us, std::uint8
   const auto size = dronecan::encode(msg, buffer);
   dronecan::DataType type = dronecan::NodeStatus::kType;
   type.id = params_.ids.node_status;
-  return send(type, params_.priority_node_status, std::span(buffer.data(), size.value_or(0)), now_us);
+  return send(type, params_.priority_node_status, std::span(buffer.data(), size.value_or(0)),
+              now_us);
 }
 
 }  // namespace axisbench::rigbus

@@ -76,6 +76,9 @@ struct SessionResult {
   double rest_angle_rad = 0.0;  ///< accelerometer angle during calibration (level offset removed)
   double raw_level_rad = 0.0;   ///< raw accelerometer tilt during calibration
   bool operator_stop = false;
+  /// The loop clock at session time 0 (CLOCK_MONOTONIC us on the real clock): lines the session
+  /// up with other logs of the same machine, such as plant-emulator's truth log.
+  std::uint64_t clock_start_us = 0;
   SessionCounters counters;
 };
 

@@ -22,7 +22,8 @@ namespace axisbench::emulator {
 
 /// One row of the emulator's truth log, at every IMU sample.
 struct TruthRow {
-  double t_s = 0.0;
+  double t_s = 0.0;                ///< emulator time since start
+  std::uint64_t monotonic_us = 0;  ///< the same instant on the bus clock (start + t_s)
   double angle_rad = 0.0;
   double rate_rad_s = 0.0;
   double motor_torque_nm = 0.0;

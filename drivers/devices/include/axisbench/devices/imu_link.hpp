@@ -2,8 +2,17 @@
 // The IMU as the control loop sees it: samples in (from the bus or the in-process emulator),
 // one angle increment per control step out. The increment comes from the gyro's integral over
 // each sample (DroneCAN RawIMU rate_gyro_integral), which, unlike one rate sample, loses nothing
-// between samples; when samples are missing the link extrapolates with the latest rate and says
-// so. Pure computation; time is passed in.
+// between samples.
+//
+// The sensor integrates without pause, so consecutive samples tile the sensor's time: each
+// sample's integral is counted once and in full, whatever its arrival time (a bus or an
+// emulator that stalls delivers samples in bunches; their receive times say nothing about the
+// intervals they cover). When no sample has arrived for longer than the gap limit the link
+// bridges the silence with the latest rate and says so; the bridged stretch is a debt that the
+// late samples, when they come, pay back (their integral replaces the guess). Samples the
+// sender says were lost (a DroneCAN transfer-ID gap) are not coming: their stretch keeps the
+// guess. A debt older than the latency limit is written off (the sensor was silent, not late).
+// Pure computation; time is passed in.
 
 #include <array>
 #include <cstdint>
@@ -15,11 +24,14 @@ using Vec3 = std::array<double, 3>;
 
 /// One IMU sample in the body frame (FRD), SI units.
 struct ImuSample {
-  std::uint64_t t_us = 0;                ///< end of the sample's integration interval
-  Vec3 rate_rad_s{};                     ///< latest gyro rate
-  Vec3 rate_integral_rad{};              ///< gyro integral over the interval
+  std::uint64_t t_us = 0;    ///< receive time (the interval's end plus the bus latency)
+  Vec3 rate_rad_s{};         ///< latest gyro rate
+  Vec3 rate_integral_rad{};  ///< gyro integral over the interval
   double integration_interval_s = 0.0;
-  Vec3 accel_mps2{};                     ///< latest specific force
+  Vec3 accel_mps2{};  ///< latest specific force
+  /// Samples the sender published just before this one that never arrived (from the transfer-ID
+  /// sequence); 0 when none are known lost.
+  std::uint32_t lost_before = 0;
 };
 
 /// Which body axis the rig's pivot is on, and the sign from body rotation to rig angle.
@@ -30,9 +42,7 @@ struct ImuAxisMapping {
   /// Parses "x", "y", "-x" or "-y"; throws std::invalid_argument listing them otherwise.
   static ImuAxisMapping parse(std::string_view text);
 
-  double about_axis(const Vec3& body) const {
-    return sign * body[static_cast<std::size_t>(axis)];
-  }
+  double about_axis(const Vec3& body) const { return sign * body[static_cast<std::size_t>(axis)]; }
   /// A body vector with `value` (rig convention) about the pivot axis and zero elsewhere.
   Vec3 body_vector(double value) const {
     Vec3 v{};
@@ -52,27 +62,34 @@ struct ImuStepMeasurement {
   int samples = 0;                   ///< samples that arrived during the step
   bool extrapolated = false;         ///< part of the increment is latest-rate x time
   double extrapolated_s = 0.0;
-  double covered_s = 0.0;            ///< time the increment accounts for
-  double age_s = 0.0;                ///< how old the newest accounted sample is at the step
+  double covered_s = 0.0;  ///< time the increment accounts for
+  double age_s = 0.0;      ///< how old the newest accounted sample is at the step
 };
 
 struct ImuLinkCounters {
   std::uint64_t samples = 0;
-  std::uint64_t out_of_order = 0;     ///< samples older than the last one, dropped
-  std::uint64_t non_finite = 0;       ///< samples with NaN/inf fields, dropped
+  std::uint64_t out_of_order = 0;  ///< samples older than the last one, dropped
+  std::uint64_t non_finite = 0;    ///< samples with NaN/inf fields, dropped
   std::uint64_t extrapolated_steps = 0;
+  std::uint64_t lost_samples = 0;  ///< reported lost by the sender's sequence (lost_before)
+  std::uint64_t late_samples = 0;  ///< arrived after their stretch was bridged; guess replaced
+  double written_off_s = 0.0;      ///< bridged time never covered by a late sample
 };
 
 class ImuLink {
  public:
   /// `expected_period_s`: the IMU's nominal sample period; a silence longer than
-  /// `gap_factor` periods is bridged by extrapolation.
-  explicit ImuLink(ImuAxisMapping mapping, double expected_period_s, double gap_factor = 1.5);
+  /// `gap_factor` periods is bridged by extrapolation; samples arriving up to
+  /// `latency_periods` periods after their stretch was bridged still replace the guess.
+  explicit ImuLink(ImuAxisMapping mapping, double expected_period_s, double gap_factor = 1.5,
+                   double latency_periods = 10.0);
 
   /// Forgets everything; the next sample starts the accounting at `now_us`.
   void reset(std::uint64_t now_us);
 
-  /// Takes a sample. Drops (and counts) non-finite or out-of-order ones.
+  /// Takes a sample (its t_us is the receive time). Drops (and counts) non-finite or
+  /// out-of-order ones. The first sample after reset() counts only the part of its interval
+  /// after the reset time; every later one counts its whole integral.
   void push(const ImuSample& sample);
 
   /// Closes the control step ending at `now_us`: returns the angle increment accounted since the
@@ -88,11 +105,19 @@ class ImuLink {
   ImuAxisMapping mapping_;
   std::uint64_t expected_period_us_;
   double gap_factor_;
+  double max_debt_s_;
   ImuLinkCounters counters_;
-  std::uint64_t accounted_until_us_ = 0;
+  std::uint64_t reset_us_ = 0;
+  std::uint64_t accounted_until_us_ = 0;  ///< receive time of the newest sample, or bridge end
   std::uint64_t last_sample_us_ = 0;
   double latest_rate_ = 0.0;
   double latest_tilt_ = 0.0;
+  /// Takes `seconds` off the debt; returns the guess for them when `replace` (the caller swaps
+  /// it for the measured integral), 0 when the guess stands.
+  double pay_debt(double seconds, bool replace);
+  // Bridged by extrapolation and not yet covered by a sample: time and guessed increment.
+  double debt_s_ = 0.0;
+  double debt_increment_ = 0.0;
   // Accumulated over the current step:
   double increment_ = 0.0;
   double accounted_s_ = 0.0;

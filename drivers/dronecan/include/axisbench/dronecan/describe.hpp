@@ -63,12 +63,18 @@ struct LogDecodeResult {
   std::size_t frames = 0;
   std::size_t decode_errors = 0;      ///< Transfers whose payload did not decode as its type.
   std::size_t incomplete_at_end = 0;  ///< Multi-frame transfers still open at end of log.
+  /// Frames of a (source, data type) pair seen before that pair's first start-of-transfer
+  /// frame: the log began in the middle of a transfer (a recording starts while the bus is
+  /// busy). Not passed to the reassembler, so they are not counted as missed starts; the
+  /// mirror of incomplete_at_end.
+  std::size_t truncated_at_start = 0;
 };
 
 /// Reads a candump -L log from `in` (the caller opened it; `source_name` prefixes line errors),
 /// runs every frame through a Reassembler registered with the four bench types, and collects
 /// the transfers. Frame timestamps (the log's wall-clock microseconds) are the time base for
-/// timeouts. Strict mode throws can::CandumpParseError at the first malformed line.
+/// timeouts. Frames preceding the first start-of-transfer of their (source, data type) pair are
+/// counted in truncated_at_start instead of as rejections. Strict mode throws can::CandumpParseError at the first malformed line.
 /// Memory grows with the number of transfers; not for the real-time path.
 LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
                            const LogDecodeOptions& options = {});

@@ -90,9 +90,13 @@ class BenchNode {
   std::array<EscTelemetry, devices::kMaxMotors> escs_{};
   std::array<RateMeter, devices::kMaxMotors> esc_nodes_{};
   RateMeter imu_rate_, imu_node_;
+  std::uint32_t lost_imu_transfers(const dronecan::RxTransfer& t) const;
+
   BenchNodeCounters counters_;
   FrameTap* tap_ = nullptr;
   dronecan::RawImu last_imu_{};
+  std::uint8_t last_imu_transfer_id_ = 0;
+  std::uint64_t last_imu_receive_us_ = 0;
   std::uint64_t imu_identical_run_ = 0;
   std::uint32_t uptime_start_s_ = 0;
   bool uptime_set_ = false;
