@@ -261,6 +261,7 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
   if (result.pendulum) j["estimates"]["pendulum_mgl_nm"] = estimate_json(*result.pendulum);
   j["fit"] = {{"residual_rms_rad_s", result.residual_rms},
               {"command_delay_s", result.command_delay_s},
+              {"command_delay_sigma_s", result.command_delay_sigma_s},
               {"measurement_lag_s", data.measurement_lag_s},
               {"fit_percent_holdout", result.fit_percent_holdout},
               {"whiteness_fraction", result.whiteness_fraction}};

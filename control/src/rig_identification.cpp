@@ -1,11 +1,10 @@
 #include "axisbench/control/rig_identification.hpp"
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
-
-#include <Eigen/Dense>
 
 namespace axisbench::control {
 namespace {
@@ -22,14 +21,18 @@ struct LinearFit {
 // acceleration over [t(k-1) - lag, t(k+1) - lag]: the actuator-state regressor is that mean of
 // u_m (the exact first-order lag of the held torque, on a fine grid); the others (1, omega,
 // sign(omega), sin(theta)) are taken at the triangle's centre. Target: the increment.
-// `delay_sub`: the command's transport delay to the actuator, in 1/20 steps (it shifts the
-// rate windows against the torque the other way than the measurement lag).
-Eigen::MatrixXd regressors(const IdentificationData& d, double p, const IdentificationOptions& o, std::size_t begin,
-                           std::size_t end, bool instruments = false, int delay_sub = 0) {
+// `delay_s`: the command's transport delay to the actuator. It adds to the measurement lag: u_m
+// at a window's time t is the undelayed lag's value at t - delay.
+Eigen::MatrixXd regressors(const IdentificationData& d, double p, const IdentificationOptions& o,
+                           std::size_t begin, std::size_t end, bool instruments, double delay_s) {
   constexpr int kSub = 20;
   const double h = d.step_s / kSub;
   const double a = std::exp(-p * h);
-  const int lag_sub = static_cast<int>(std::lround(d.measurement_lag_s / h)) - delay_sub;
+  // The shift in sub-intervals, split into a whole part and a fraction (linear interpolation
+  // between sub-intervals, so the delay is continuous for the search).
+  const double shift = (d.measurement_lag_s + delay_s) / h;
+  const auto lag_sub = static_cast<long>(std::floor(shift));
+  const double frac = shift - static_cast<double>(lag_sub);
   // u_m at the middle of every sub-interval, from step 0 on.
   std::vector<double> um(end * kSub + 2 * kSub, 0.0);
   double state = 0.0;
@@ -48,15 +51,17 @@ Eigen::MatrixXd regressors(const IdentificationData& d, double p, const Identifi
     double weighted = 0.0, weights = 0.0;
     for (int s = -kSub; s < kSub; ++s) {
       const long index = static_cast<long>(k) * kSub + s - lag_sub;
-      if (index < 0) continue;
+      if (index < 1) continue;
       const double w = 1.0 - std::abs(s + 0.5) / kSub;
-      weighted += w * um[static_cast<std::size_t>(index)];
+      const auto i = static_cast<std::size_t>(index);
+      weighted += w * ((1.0 - frac) * um[i] + frac * um[i - 1]);
       weights += w;
     }
     const auto r = static_cast<Eigen::Index>(k - begin);
     // ~ omega at the centre; as an instrument, the rate two steps before (its noise is not in
     // this row's target, and the command it caused is already in the past).
-    const double rate = instruments ? d.rate_rad_s[k >= 2 ? k - 2 : 0] : 0.5 * (d.rate_rad_s[k] + d.rate_rad_s[k + 1]);
+    const double rate = instruments ? d.rate_rad_s[k >= 2 ? k - 2 : 0]
+                                    : 0.5 * (d.rate_rad_s[k] + d.rate_rad_s[k + 1]);
     int c = 0;
     x(r, c++) = weights > 0 ? weighted / weights : 0.0;
     x(r, c++) = 1.0;
@@ -69,7 +74,8 @@ Eigen::MatrixXd regressors(const IdentificationData& d, double p, const Identifi
 
 Eigen::VectorXd targets(const IdentificationData& d, std::size_t begin, std::size_t end) {
   Eigen::VectorXd y(static_cast<Eigen::Index>(end - begin));
-  for (std::size_t k = begin; k < end; ++k) y(static_cast<Eigen::Index>(k - begin)) = d.rate_rad_s[k + 1] - d.rate_rad_s[k];
+  for (std::size_t k = begin; k < end; ++k)
+    y(static_cast<Eigen::Index>(k - begin)) = d.rate_rad_s[k + 1] - d.rate_rad_s[k];
   return y;
 }
 
@@ -79,7 +85,8 @@ LinearFit fit_iv(const Eigen::MatrixXd& x, const Eigen::MatrixXd& z, const Eigen
   const Eigen::MatrixXd zx = z.transpose() * x;
   Eigen::FullPivLU<Eigen::MatrixXd> lu(zx);
   if (!lu.isInvertible() || lu.rcond() < 1e-12) {
-    throw std::invalid_argument("identification: the excitation does not separate the parameters (singular fit)");
+    throw std::invalid_argument(
+        "identification: the excitation does not separate the parameters (singular fit)");
   }
   f.theta = lu.solve(z.transpose() * y);
   const Eigen::VectorXd residual = y - x * f.theta;
@@ -96,7 +103,8 @@ LinearFit fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y) {
   const Eigen::MatrixXd normal = x.transpose() * x;
   Eigen::LDLT<Eigen::MatrixXd> ldlt(normal);
   if (ldlt.info() != Eigen::Success || ldlt.rcond() < 1e-12) {
-    throw std::invalid_argument("identification: the excitation does not separate the parameters (singular fit)");
+    throw std::invalid_argument(
+        "identification: the excitation does not separate the parameters (singular fit)");
   }
   f.theta = ldlt.solve(x.transpose() * y);
   const Eigen::VectorXd residual = y - x * f.theta;
@@ -111,73 +119,125 @@ LinearFit fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y) {
 
 IdentificationResult identify_rig(const IdentificationData& d, const IdentificationOptions& o) {
   const std::size_t n = std::min({d.torque_nm.size(), d.rate_rad_s.size(), d.angle_rad.size()});
-  if (n < 50) throw std::invalid_argument("identification: too few samples (" + std::to_string(n) + ", need 50)");
-  const std::size_t fit_end = static_cast<std::size_t>(static_cast<double>(n - 1) * (1.0 - o.holdout_fraction));
+  if (n < 50)
+    throw std::invalid_argument("identification: too few samples (" + std::to_string(n) +
+                                ", need 50)");
+  const std::size_t fit_end =
+      static_cast<std::size_t>(static_cast<double>(n - 1) * (1.0 - o.holdout_fraction));
   const std::size_t begin = 2;
   const Eigen::VectorXd y = targets(d, begin, fit_end);
   const bool iv = d.excitation_nm.size() >= n;
-  int delay = 0;
-  auto solve = [&](double p) {
-    const Eigen::MatrixXd x = regressors(d, p, o, begin, fit_end, false, delay);
-    return iv ? fit_iv(x, regressors(d, p, o, begin, fit_end, true, delay), y) : fit(x, y);
+  auto solve = [&](double p, double delay_s) {
+    const Eigen::MatrixXd x = regressors(d, p, o, begin, fit_end, false, delay_s);
+    return iv ? fit_iv(x, regressors(d, p, o, begin, fit_end, true, delay_s), y) : fit(x, y);
   };
-  auto rss_at = [&](double p) { return solve(p).rss; };
+  auto rss_at = [&](double p, double delay_s) { return solve(p, delay_s).rss; };
 
-  // Golden-section search of p on a log scale, for each command delay of 0..5 ms (1 ms grid):
-  // the one with the smallest residual wins.
-  auto search_pole = [&] {
-    double lo = std::log(o.pole_min), hi = std::log(o.pole_max);
+  // Golden-section search of f over [lo, hi]; returns the argument of the minimum.
+  auto golden = [](double lo, double hi, double tolerance, const auto& f) {
     const double g = (std::sqrt(5.0) - 1.0) / 2.0;
     double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo);
-    double f1 = rss_at(std::exp(x1)), f2 = rss_at(std::exp(x2));
-    for (int i = 0; i < 80 && hi - lo > 1e-7; ++i) {
+    double f1 = f(x1), f2 = f(x2);
+    for (int i = 0; i < 100 && hi - lo > tolerance; ++i) {
       if (f1 < f2) {
-        hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = rss_at(std::exp(x1));
+        hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = f(x1);
       } else {
-        lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = rss_at(std::exp(x2));
+        lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = f(x2);
       }
     }
-    return std::exp(0.5 * (lo + hi));
+    return 0.5 * (lo + hi);
   };
-  double p = 0.0, best_rss = INFINITY;
-  int best_delay = 0;
-  const int max_delay = std::max(0, static_cast<int>(std::lround(0.005 / (d.step_s / 20))));
-  for (delay = 0; delay <= max_delay; ++delay) {
-    const double candidate = search_pole();
-    const double rss = rss_at(candidate);
-    if (rss < best_rss) {
-      best_rss = rss;
-      p = candidate;
-      best_delay = delay;
-    }
+  // p on a log scale, for a given command delay.
+  auto best_pole = [&](double delay_s) {
+    return std::exp(golden(std::log(o.pole_min), std::log(o.pole_max), 1e-6,
+                           [&](double lp) { return rss_at(std::exp(lp), delay_s); }));
+  };
+  // The command delay: the best of a 1 ms grid over [0, max_delay_s], then refined within one
+  // grid step (p re-optimised for each delay tried).
+  const double grid_s = 0.001;
+  double delay = 0.0, best_rss = INFINITY;
+  for (double trial = 0.0; trial <= o.max_delay_s + 1e-12; trial += grid_s) {
+    const double rss = rss_at(best_pole(trial), trial);
+    if (rss < best_rss) best_rss = rss, delay = trial;
   }
-  delay = best_delay;
+  delay = golden(std::max(0.0, delay - grid_s), std::min(o.max_delay_s, delay + grid_s), 1e-6,
+                 [&](double trial) { return rss_at(best_pole(trial), trial); });
+  const double p = best_pole(delay);
   const Eigen::MatrixXd x = regressors(d, p, o, begin, fit_end, false, delay);
-  const LinearFit f = solve(p);
+  const LinearFit f = solve(p, delay);
+
+  // Uncertainty: the residual linearised in every parameter at the optimum, the linear ones
+  // (theta) and the nonlinear pair (p, delay), whose columns are the derivatives of X theta
+  // (central differences; the instruments get the same derivative of their excitation column).
+  // Covariance by the instrumental-variable sandwich A^-1 S A^-T, A = Z'G, with S the
+  // Newey-West (Bartlett, 10 lags) estimate of the residuals' long-run covariance: the target
+  // is a difference of noisy rates, so the residuals are far from white and the textbook
+  // sigma^2 (G'G)^-1 misstates the spread. A delay at the edge of its range is held fixed.
+  const double hp = 0.02 * p, hd = 2e-4;
+  const bool delay_free = delay - hd >= 0.0 && delay + hd <= o.max_delay_s;
+  const Eigen::Index k_lin = f.theta.size();
+  const Eigen::Index k_all = k_lin + 1 + (delay_free ? 1 : 0);
+  const Eigen::Index rows = x.rows();
+  Eigen::MatrixXd g(rows, k_all), z(rows, k_all);
+  const Eigen::MatrixXd zx = iv ? regressors(d, p, o, begin, fit_end, true, delay) : x;
+  g.leftCols(k_lin) = x;
+  z.leftCols(k_lin) = zx;
+  auto derivative = [&](double p1, double d1, double p2, double d2, double step, bool instruments) {
+    return Eigen::VectorXd((regressors(d, p1, o, begin, fit_end, instruments, d1) -
+                            regressors(d, p2, o, begin, fit_end, instruments, d2)) *
+                           f.theta / (2 * step));
+  };
+  g.col(k_lin) = derivative(p + hp, delay, p - hp, delay, hp, false);
+  z.col(k_lin) =
+      iv ? derivative(p + hp, delay, p - hp, delay, hp, true) : Eigen::VectorXd(g.col(k_lin));
+  if (delay_free) {
+    g.col(k_lin + 1) = derivative(p, delay + hd, p, delay - hd, hd, false);
+    z.col(k_lin + 1) =
+        iv ? derivative(p, delay + hd, p, delay - hd, hd, true) : Eigen::VectorXd(g.col(k_lin + 1));
+  }
+  const Eigen::VectorXd residual = y - x * f.theta;
+  Eigen::MatrixXd long_run = Eigen::MatrixXd::Zero(k_all, k_all);
+  constexpr int kNeweyWestLags = 10;
+  for (int lag = 0; lag <= kNeweyWestLags && lag < rows; ++lag) {
+    Eigen::MatrixXd gamma = Eigen::MatrixXd::Zero(k_all, k_all);
+    for (Eigen::Index i = lag; i < rows; ++i) {
+      gamma += (z.row(i).transpose() * residual(i)) * (z.row(i - lag) * residual(i - lag));
+    }
+    const double weight = lag == 0 ? 1.0 : 1.0 - static_cast<double>(lag) / (kNeweyWestLags + 1);
+    long_run += lag == 0 ? gamma : weight * (gamma + gamma.transpose());
+  }
+  Eigen::FullPivLU<Eigen::MatrixXd> a_lu(z.transpose() * g);
+  Eigen::MatrixXd covariance = Eigen::MatrixXd::Constant(k_all, k_all, INFINITY);
+  if (a_lu.isInvertible()) {
+    const Eigen::MatrixXd a_inv = a_lu.inverse();
+    covariance = a_inv * long_run * a_inv.transpose();
+  }
 
   IdentificationResult r;
   r.samples = n;
+  r.actuator_pole = {p, std::sqrt(std::max(covariance(k_lin, k_lin), 0.0))};
+  r.command_delay_s = delay;
+  r.command_delay_sigma_s =
+      delay_free ? std::sqrt(std::max(covariance(k_lin + 1, k_lin + 1), 0.0)) : 0.0;
   const double t = d.step_s;
-  const double a1 = f.theta(0), s1 = std::sqrt(f.covariance(0, 0));
-  if (!(a1 > 0.0)) throw std::invalid_argument("identification: the command does not drive the rate (non-positive gain)");
-  r.inertia = {t / a1, t * s1 / (a1 * a1)};
+  const double a1 = f.theta(0);
+  if (!(a1 > 0.0))
+    throw std::invalid_argument(
+        "identification: the command does not drive the rate (non-positive gain)");
+  r.inertia = {t / a1, t * std::sqrt(std::max(covariance(0, 0), 0.0)) / (a1 * a1)};
   // A parameter c_i = -T theta_i / a1 (or +): delta method with the covariance of (a1, theta_i).
-  auto scaled = [&](int i, double sign) {
+  auto scaled = [&](Eigen::Index i, double sign) {
     const double v = sign * f.theta(i) / a1;
     const double dv_da1 = -sign * f.theta(i) / (a1 * a1), dv_di = sign / a1;
-    const double var = dv_da1 * dv_da1 * f.covariance(0, 0) + dv_di * dv_di * f.covariance(i, i) +
-                       2 * dv_da1 * dv_di * f.covariance(0, i);
+    const double var = dv_da1 * dv_da1 * covariance(0, 0) + dv_di * dv_di * covariance(i, i) +
+                       2 * dv_da1 * dv_di * covariance(0, i);
     return Estimate{v, std::sqrt(std::max(var, 0.0))};
   };
-  int c = 1;
+  Eigen::Index c = 1;
   r.constant_torque = scaled(c++, 1.0);
   r.viscous = scaled(c++, -1.0);
   if (o.estimate_coulomb) r.coulomb = scaled(c++, -1.0);
   if (o.estimate_pendulum) r.pendulum = scaled(c++, 1.0);
-  // p's uncertainty from the residual's curvature in p (profile likelihood: var = 2 sigma^2 / RSS'').
-  const double h = 0.02 * p;
-  const double curvature = (rss_at(p + h) - 2.0 * f.rss + rss_at(p - h)) / (h * h);
-  r.actuator_pole = {p, curvature > 0 ? std::sqrt(2.0 * f.sigma2 / curvature) : INFINITY};
   r.residual_rms = std::sqrt(f.rss / static_cast<double>(y.size())) / t;
 
   // Whiteness of the fit residuals.
@@ -192,7 +252,6 @@ IdentificationResult identify_rig(const IdentificationData& d, const Identificat
   r.whiteness_fraction = static_cast<double>(inside) / lags;
 
   // Held-out one-step predictions.
-  r.command_delay_s = delay * d.step_s / 20;
   const Eigen::MatrixXd xh = regressors(d, p, o, fit_end, n - 1, false, delay);
   const Eigen::VectorXd yh = targets(d, fit_end, n - 1);
   const Eigen::VectorXd yp = xh * f.theta;

@@ -2,6 +2,7 @@
 // starts; a session on the emulated rig writes its estimates, config snippet and a tune plan that
 // `tune` accepts.
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "axisbench/bench/cli.hpp"
@@ -18,7 +19,9 @@ TEST(Identify, ExcitationBeyondTheCommandOrTiltLimitsIsRefusedBeforeItStarts) {
     check_excitation(c, Excitation::parse("prbs:amp=1.0,band=5"));
     FAIL();
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("exceeds identify.max_amplitude_fraction"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("exceeds identify.max_amplitude_fraction"),
+              std::string::npos)
+        << e.what();
   }
   try {
     check_excitation(c, Excitation::parse("multisine:amp=0.7,f0=0.1,f1=0.2,n=2"));
@@ -53,9 +56,8 @@ TEST(Identify, SessionOnTheEmulatedRigWritesEstimatesAndAPlanTuneAccepts) {
   const auto j = testing::read_json(dir / "identify.json");
   const double inertia = j["estimates"]["inertia_kgm2"]["value"].get<double>();
   const double pole = j["estimates"]["actuator_pole_rad_s"]["value"].get<double>();
-  // Coarse sanity on the emulated rig (J = 0.04, p = 13.8); the accuracy issue is open.
-  EXPECT_NEAR(inertia, 0.04, 0.004);
-  EXPECT_NEAR(pole, 13.8, 1.4);
+  EXPECT_NEAR(inertia, 0.04, 0.05 * 0.04);
+  EXPECT_NEAR(pole, 13.8, 0.1 * 13.8);
   EXPECT_GT(j["fit"]["fit_percent_holdout"].get<double>(), 50.0);
   EXPECT_TRUE(std::filesystem::exists(dir / "identified.toml"));
   const auto plan = load_tune_plan((dir / "tune-plan.toml").string());
@@ -65,6 +67,52 @@ TEST(Identify, SessionOnTheEmulatedRigWritesEstimatesAndAPlanTuneAccepts) {
     EXPECT_LE(c.u_ref_peak_nm, 0.8 * 1.5 + 1e-9) << c.name << ": " << c.reason;
   }
 }
+
+// The emulated rig with other inertias and actuator poles (gyro noise, bias walk, friction on;
+// the controller keeps its configured model, as on a new rig): J within 5 % and p within 10 %
+// of the truth, and the truth within three reported standard deviations of every estimate
+// (inertia, pole, viscous and Coulomb friction).
+struct RigCase {
+  double inertia, pole;
+  std::uint64_t seed;
+};
+
+class IdentifyRig : public ::testing::TestWithParam<RigCase> {};
+
+TEST_P(IdentifyRig, EstimatesAreWithinTheirUncertaintyOfTheTruth) {
+  const RigCase rig = GetParam();
+  RunOptions o;
+  o.config.rig.inertia = rig.inertia;
+  o.config.rig.actuator_pole = rig.pole;
+  o.config.session.seed = rig.seed;
+  const std::string name = fmt::format("identify_{}_{}", rig.inertia, rig.pole);
+  o.config.session.calibration_file = (testing::fresh_dir(name + "_cal") / "none.json").string();
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.out_dir = testing::fresh_dir(name).string();
+  std::atomic<int> no{0};
+  ASSERT_EQ(run_identify(o, "", no), kExitOk);
+  const auto j = testing::read_json(std::filesystem::path(o.out_dir) / "identify.json");
+  const auto& e = j["estimates"];
+  auto value = [&](const char* key) { return e[key]["value"].get<double>(); };
+  auto sigma = [&](const char* key) { return e[key]["sigma"].get<double>(); };
+  EXPECT_NEAR(value("inertia_kgm2"), rig.inertia, 0.05 * rig.inertia);
+  EXPECT_NEAR(value("actuator_pole_rad_s"), rig.pole, 0.10 * rig.pole);
+  const std::pair<const char*, double> truths[] = {
+      {"inertia_kgm2", rig.inertia},
+      {"actuator_pole_rad_s", rig.pole},
+      {"viscous_nms", o.config.rig.viscous_friction},
+      {"coulomb_nm", o.config.rig.coulomb_friction_nm}};
+  for (const auto& [key, truth] : truths) {
+    EXPECT_GT(sigma(key), 0.0) << key;
+    EXPECT_LE(std::abs(value(key) - truth), 3.0 * sigma(key))
+        << key << " " << value(key) << " +- " << sigma(key) << ", truth " << truth;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(SeveralRigs, IdentifyRig,
+                         ::testing::Values(RigCase{0.03, 10.0, 11}, RigCase{0.04, 20.0, 12},
+                                           RigCase{0.05, 13.8, 13}, RigCase{0.05, 10.0, 14}));
 
 }  // namespace
 }  // namespace axisbench::bench

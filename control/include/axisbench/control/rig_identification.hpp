@@ -4,10 +4,13 @@
 // from a recorded session: per control step the applied torque u (N m, held over the step), the
 // mean gyro rate over the step and the angle. For a trial actuator pole p the actuator state u_m
 // follows from u exactly (first-order lag, zero-order hold), and the rest is linear in
-// (T/J, T tau0/J, -T b/J, -T c/J, T k/J): least squares on the rate increments. p is the value
-// that minimises the residual (golden-section search); its uncertainty comes from the residual's
-// curvature, the others' from the least-squares covariance (delta method). With the excitation
-// known, instrumental variables replace plain least squares (closed-loop data). Pure computation.
+// (T/J, T tau0/J, -T b/J, -T c/J, T k/J): least squares on the rate increments. p and the
+// command's transport delay to the actuator are the values that minimise the residual
+// (golden-section searches, the linear parameters re-fitted at each point); their covariance
+// comes from the residual's curvature in (p, delay), and the linear parameters' uncertainty is
+// their least-squares covariance (delta method) plus what the uncertainty of (p, delay) moves
+// them by. With the excitation known, instrumental variables replace plain least squares
+// (closed-loop data). Pure computation.
 
 #include <optional>
 #include <string>
@@ -38,6 +41,7 @@ struct IdentificationOptions {
   bool estimate_coulomb = true;
   double pole_min = 1.0, pole_max = 200.0;  ///< search range of p, rad/s
   double holdout_fraction = 0.25;           ///< last part kept out of the fit, for validation
+  double max_delay_s = 0.008;               ///< search range of the command delay: [0, max]
 };
 
 struct IdentificationResult {
@@ -49,6 +53,7 @@ struct IdentificationResult {
   std::optional<Estimate> pendulum;  ///< k = m g l, N m
   double residual_rms = 0.0;         ///< of the rate increments, rad/s
   double command_delay_s = 0.0;      ///< transport delay of the command to the actuator (fitted)
+  double command_delay_sigma_s = 0.0;  ///< its standard deviation (0 when held at a range edge)
   double fit_percent_holdout = 0.0;  ///< 100 (1 - |y - yhat| / |y - mean y|) on the held-out part
   double whiteness_fraction = 0.0;   ///< residual autocorrelations (lags 1..20) inside +-1.96/sqrt(N)
   std::size_t samples = 0;
