@@ -27,23 +27,60 @@ run_against_emulator armed --arm --duration 20 --profile square:low=0,high=0.1,p
   --set session.calibration_file="$out/none.json"
 run_against_emulator dryrun --duration 6 --profile square:low=0,high=0.1,period=4 \
   --set session.calibration_file="$out/none.json"
-# Fault matrix on vcan (issue 7, docs/safety.md): the emulator's IMU, then one ESC, goes silent
-# 8 s after the emulator started (~7 s into the bench's session); the bench must abort and
-# send zeros. Figures are read afterwards from each session's can.log (last RawIMU / Status of
-# the silent node -> first all-zero RawCommand) and session.json.
-run_fault_case() {
+# The fault matrix on vcan (issue 7, docs/safety.md): one short armed session per fault, holding
+# at 0. Emulator faults (--fault) act 7 s after the emulator started (~6 s into the bench's
+# session, ~3 s into the closed loop); faults on the bench's process or on the interface are
+# done by this script 6 s after the bench started, and their time is written to NAME.action_us
+# (CLOCK_BOOTTIME from /proc/uptime, 10 ms resolution: the VM never suspends, so it is the
+# bench's CLOCK_MONOTONIC). build/tests/test_vcan_results reads each session's files back
+# and prints the matrix's rows.
+uptime_us() { awk '{ printf "%d\n", $1 * 1000000 }' /proc/uptime; }
+#   fault_case NAME DURATION EMULATOR_FAULT ACTION [axisbench run options...]
+fault_case() {
   name="$1"
-  fault="$2"
-  plant-emulator --can vcan0 --config "$config" --quiet --rt --fault "$fault" &
+  duration="$2"
+  emulator_fault="$3"
+  action="$4"
+  shift 4
+  if [ -n "$emulator_fault" ]; then
+    plant-emulator --can vcan0 --config "$config" --quiet --rt --truth "$out/$name-truth.csv" \
+      --fault "$emulator_fault" &
+  else
+    plant-emulator --can vcan0 --config "$config" --quiet --rt --truth "$out/$name-truth.csv" &
+  fi
   emulator=$!
   sleep 1
+  axisbench run --can vcan0 --config "$config" --out "$out/$name" --quiet --rt --arm \
+    --duration "$duration" --profile hold:value=0 --set session.calibration_file="$out/none.json" "$@" &
+  bench=$!
+  if [ -n "$action" ]; then
+    sleep 6
+    uptime_us > "$out/$name.action_us"
+    eval "$action"
+  fi
   status=0
-  axisbench run --can vcan0 --config "$config" --out "$out/$name" --quiet --rt --arm --duration 12 \
-    --profile hold:value=0 --set session.calibration_file="$out/none.json" || status=$?
+  wait "$bench" || status=$?
   kill -TERM "$emulator"
   wait "$emulator" || true
+  ip link set vcan0 up 2>/dev/null || true
   echo "$status" > "$out/$name.status"
   echo "vcan-session-tests: $name exit status $status"
 }
-run_fault_case fault-imu-silence imu-silence@8
-run_fault_case fault-esc-silence esc-silence:1@8
+fault_case fault-imu-silence 10 imu-silence@7 ""
+fault_case fault-imu-stuck 10 imu-stuck@7 ""
+fault_case fault-imu-nan 10 imu-nan@7 ""
+fault_case fault-esc-silence 10 esc-silence:1@7 ""
+fault_case fault-tilt 10 torque-step:3@7 "" --set safety.tracking_error_limit_rad=1
+fault_case fault-tracking 10 torque-step:0.6@7 "" --set safety.tracking_error_limit_rad=0.01
+# The bench stopped for 1.2 s (as by a starved CPU): its deadlines pass while it sleeps (the VM's
+# limit is 50 overruns, 1 s; the emulated ESCs stop on their own after 1 s without a command).
+fault_case fault-stall 10 "" 'kill -STOP $bench; sleep 1.2; kill -CONT $bench'
+# The interface goes down for 0.6 s: every send fails (ENETDOWN) until it is back.
+fault_case fault-link-down 10 "" 'ip link set vcan0 down; sleep 0.6; ip link set vcan0 up'
+fault_case fault-sigint 10 "" 'kill -INT $bench'
+fault_case fault-sigint-twice 10 "" \
+  'kill -INT $bench; sleep 0.05; uptime_us > "$out/$name.action_us"; kill -INT $bench'
+# Faults that must not abort: a foreign node flooding, shortened frames.
+fault_case fault-foreign-flood 8 foreign-flood:77@0 ""
+fault_case fault-bad-dlc 8 bad-dlc:0.01 ""
+

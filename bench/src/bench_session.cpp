@@ -423,6 +423,7 @@ bool BenchSession::tick() {
   after_step(now);
   if (clock_.is_virtual() && session_time_s() >= stall_at_s_) {
     static_cast<VirtualLoopClock&>(clock_).spend(stall_us_);
+    if (stall_once_) stall_at_s_ = 1e300;
   }
   const std::uint64_t done = clock_.now_us();
   row_.compute_us = static_cast<double>(done - now);
@@ -435,19 +436,19 @@ bool BenchSession::tick() {
   const double late_limit = plan_.config.safety.overrun_late_us > 0.0 ? plan_.config.safety.overrun_late_us
                                                                       : 0.5 * static_cast<double>(step_us_);
   std::uint64_t next = step_index_ + 1;
-  const bool missed_next = done >= t0_us_ + next * step_us_;
-  if (lateness > late_limit || missed_next) {
+  // Overrun policy: skip the deadlines already missed, keep the grid (no drift). A skipped
+  // deadline is a step that did not run on time: it counts as an overrun too, so one long
+  // stall (a starved or stopped process) trips the overrun monitor like that many late steps.
+  std::uint64_t skipped = 0;
+  while (t0_us_ + (next + skipped) * step_us_ <= done) ++skipped;
+  if (lateness > late_limit || skipped > 0) {
     ++counters.overruns;
-    ++consecutive_overruns_;
+    consecutive_overruns_ += 1 + skipped;
   } else {
     consecutive_overruns_ = 0;
   }
-  // Overrun policy: skip the deadlines already missed, keep the grid (no drift).
-  while (t0_us_ + next * step_us_ <= done) {
-    ++next;
-    ++counters.skipped_steps;
-  }
-  step_index_ = next;
+  counters.skipped_steps += skipped;
+  step_index_ = next + skipped;
   return !finished_;
 }
 

@@ -1,11 +1,13 @@
 #include "axisbench/bench/session_files.hpp"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <ctime>
 #include <fstream>
 #include <stdexcept>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -44,6 +46,22 @@ std::filesystem::path make_session_dir(const std::string& out_dir, const std::st
   }
   g_last_session_dir = dir;
   return dir;
+}
+
+DiskReserve::DiskReserve(std::filesystem::path path, std::size_t bytes) : path_(std::move(path)) {
+  const int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return;
+  reserved_ = ::posix_fallocate(fd, 0, static_cast<off_t>(bytes)) == 0;
+  ::close(fd);
+  if (!reserved_) release();
+}
+
+DiskReserve::~DiskReserve() { release(); }
+
+void DiskReserve::release() {
+  std::error_code ignored;
+  std::filesystem::remove(path_, ignored);
+  reserved_ = false;
 }
 
 void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json) {

@@ -73,6 +73,11 @@ std::string utc_now() {
 }  // namespace
 
 std::optional<Calibration> read_calibration(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
+    throw std::runtime_error("calibration file " + path +
+                             " is not a regular file (a directory?); give session.calibration_file a file path");
+  }
   std::ifstream in(path);
   if (!in) {
     if (!std::filesystem::exists(path)) return std::nullopt;
@@ -184,6 +189,8 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   j["controller"] = controller_design_json(session.controller());
   // Written now, so a killed session still leaves a parseable session.json.
   write_json_atomically(dir / "session.json", j);
+  // Room for the final session.json (8x its start size), whatever the recorder does to the disk.
+  DiskReserve json_reserve(dir / ".session.json.reserve", 8 * j.dump(2).size() + 4096);
 
   if (o.realtime) {
     for (const auto& note : request_realtime(o.cpu)) {
@@ -268,6 +275,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
       {"emulator", target->counters_json()}};
   bool json_written = true;
   try {
+    json_reserve.release();
     write_json_atomically(dir / "session.json", j);
   } catch (const std::runtime_error& e) {
     // The motors are already stopped; the session.json written at the start stays readable.

@@ -118,6 +118,33 @@ TEST(Session, OverrunsBeyondTheLimitAbort) {
   EXPECT_GT(result.counters.skipped_steps, 0u);
 }
 
+TEST(Session, OneLongStallAbortsLikeThatManyOverruns) {
+  // One step at 6 s takes 120 ms (a process stopped or starved): six deadlines pass unrun,
+  // which the overrun monitor counts; a stall shorter than the limit is tolerated.
+  for (const std::uint64_t stall_us : {120000u, 60000u}) {
+    RunOptions o;
+    o.config.session.calibration_file = "/nonexistent/cal.json";
+    VirtualLoopClock clock;
+    auto target = make_builtin_target(o.config, {}, clock);
+    SessionPlan plan;
+    plan.config = o.config;
+    plan.profile_spec = "hold:value=0";
+    plan.duration_s = 8.0;
+    plan.armed = true;
+    BenchSession session(plan, clock, *target, nullptr, nullptr);
+    session.inject_stall(6.0, stall_us, /*once=*/true);
+    const auto result = session.run();
+    if (stall_us > 5 * 20000) {
+      EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+      EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
+      EXPECT_LE(result.reason_t_s, 6.0 + 0.12 + 2 * kStep);
+    } else {
+      EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+    }
+    EXPECT_GE(result.counters.skipped_steps, stall_us / 20000 - 1);
+  }
+}
+
 using testing::FailingTarget;
 
 TEST(Session, CanTxFailuresAbort) {

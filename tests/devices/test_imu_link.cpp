@@ -88,6 +88,20 @@ TEST(ImuLink, BunchedArrivalsLoseNothing) {
   EXPECT_EQ(link.counters().late_samples, 9u);  // 40.46 ms bridged: from the last arrival on
 }
 
+TEST(ImuLink, SamplesQueuedBeforeTheResetCountNothing) {
+  // A bus socket opened before the session started holds a second of samples; they arrive at
+  // the first poll with receive times before the session's start.
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005);
+  link.reset(1'000'000);
+  for (int k = 1; k <= 200; ++k) link.push(sample_at(5000u * k, 1.0, 0.005, map));
+  link.push(sample_at(1'002'000, 1.0, 0.005, map));  // 2 ms of it after the reset
+  link.push(sample_at(1'007'000, 1.0, 0.005, map));
+  const auto m = link.take_step(1'007'000, 0.007, 0.0);
+  EXPECT_NEAR(m.angle_increment_rad, 0.007, 1e-12);
+  EXPECT_NEAR(m.covered_s, 0.007, 1e-12);
+}
+
 TEST(ImuLink, LostSamplesKeepTheirGuessAndAreNotCountedTwice) {
   const ImuAxisMapping map{0, 1};
   ImuLink link(map, 0.005);

@@ -32,8 +32,10 @@ struct FaultFigures {
 
 /// Reads can.log and session.csv in `dir`. The k-th RawCommand the bench sent is the command of
 /// the k-th CSV row (one per step), which maps can.log's epoch time onto the CSV's t_s.
+/// `fault_corrupts_frames`: the fault itself puts undecodable transfers on the bus (and so in
+/// can.log); they do not count against the files.
 inline void measure_files(const std::filesystem::path& dir, FaultFigures& f, std::size_t steps,
-                          bool allow_torn_csv = false) {
+                          bool allow_torn_csv = false, bool fault_corrupts_frames = false) {
   const auto csv = read_csv(dir / "session.csv", allow_torn_csv);
   std::vector<int> esc_cols;
   for (int i = 0; i < 4; ++i) {
@@ -67,19 +69,21 @@ inline void measure_files(const std::filesystem::path& dir, FaultFigures& f, std
     }
   }
   f.files_intact = csv.rows.size() == steps && decoded.log_errors.empty() &&
-                   decoded.decode_errors == 0;
+                   (fault_corrupts_frames || decoded.decode_errors == 0);
 }
 
 /// The figures of a session run by run_session (session.json present).
 inline FaultFigures measure_session(const SessionFiles& s, const std::string& monitor,
-                                    const std::string& fault, double fault_at_s) {
+                                    const std::string& fault, double fault_at_s,
+                                    bool fault_corrupts_frames = false) {
   FaultFigures f;
   f.monitor = monitor;
   f.fault = fault;
   f.fault_at_s = fault_at_s;
   if (!s.json["abort_reason"].is_null()) f.reason = s.json["abort_reason"].get<std::string>();
   if (!s.json["abort_time_s"].is_null()) f.detected_at_s = s.json["abort_time_s"].get<double>();
-  measure_files(s.dir, f, s.json["counters"]["steps"].get<std::size_t>());
+  measure_files(s.dir, f, s.json["counters"]["steps"].get<std::size_t>(), false,
+                fault_corrupts_frames);
   return f;
 }
 

@@ -112,9 +112,9 @@ TEST(DiskFull, TheSessionAbortsSafelyAndItsFilesStayReadable) {
   std::printf("disk full: exit %d, %s\n", r.exit_code, r.log.c_str());
 }
 
-// Known bug (bench/src/session_files.cpp write_json_atomically throws on ENOSPC and
-// run_session does not catch it): enable once session.json is finalised on a full disk.
-TEST(DiskFull, DISABLED_SessionJsonIsFinalisedWithTheAbortReasonOnAFullDisk) {
+// The final session.json is written into space set aside at the start (DiskReserve), so the
+// abort's record survives the full disk.
+TEST(DiskFull, SessionJsonIsFinalisedWithTheAbortReasonOnAFullDisk) {
   const auto mount_point = testing::fresh_dir("tinydisk2");
   TinyDisk disk(mount_point, "512k");
   if (!disk.mounted()) GTEST_SKIP() << "needs root to mount a tmpfs";
@@ -124,6 +124,7 @@ TEST(DiskFull, DISABLED_SessionJsonIsFinalisedWithTheAbortReasonOnAFullDisk) {
   EXPECT_EQ(j["end_state"], "aborted");
   EXPECT_NE(j["abort_reason"].get<std::string>().find("recorder cannot write"), std::string::npos);
   EXPECT_FALSE(fs::exists(r.dir / "session.json.tmp"));
+  EXPECT_FALSE(fs::exists(r.dir / ".session.json.reserve"));
 }
 
 struct CalibrationCase {
@@ -156,11 +157,7 @@ TEST_P(BadCalibration, IsRefusedBeforeAnythingSpinsNamingTheFile) {
   ASSERT_TRUE(j["abort_reason"].is_string()) << j.dump(2);
   const std::string reason = j["abort_reason"].get<std::string>();
   EXPECT_NE(reason.find(c.fragment), std::string::npos) << reason;
-  // Known gap (reported): for a path that cannot be read as a file (a directory), the message is
-  // the bare stream error and does not name the file.
-  if (c.content != nullptr) {
-    EXPECT_NE(reason.find(file.string()), std::string::npos) << reason;
-  }
+  EXPECT_NE(reason.find(file.string()), std::string::npos) << reason;
   EXPECT_EQ(j["end_state"], "disarmed");
   EXPECT_TRUE(testing::read_csv(dir / "session" / "session.csv").rows.empty());
 }
@@ -171,7 +168,7 @@ INSTANTIATE_TEST_SUITE_P(
         CalibrationCase{"half_written", "{\"gyro_bias_rad_s\": 0.01, \"accel_le", "not valid JSON"},
         CalibrationCase{"empty", "", "not valid JSON"},
         CalibrationCase{"binary", "\x7f" "ELF\x02\x01\x01\x00\xff\xfe", "not valid JSON"},
-        CalibrationCase{"directory", nullptr, ""},
+        CalibrationCase{"directory", nullptr, "is not a regular file"},
         CalibrationCase{"missing_key", "{\"gyro_bias_rad_s\": 0.01}", "accel_level_rad"},
         CalibrationCase{"wrong_type", "{\"gyro_bias_rad_s\": 0.01, \"accel_level_rad\": \"level\"}",
                         "accel_level_rad"},

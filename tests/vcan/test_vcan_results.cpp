@@ -5,7 +5,11 @@
 //    truth log, lined up on the shared monotonic clock); the recorded can.log decodes with
 //    zero rejected frames (frames of a transfer already under way when the log began are
 //    truncation, counted apart);
-//  - dryrun: without --arm no non-zero RawCommand ever appears in can.log.
+//  - dryrun: without --arm no non-zero RawCommand ever appears in can.log;
+//  - fault-*: the fault matrix on vcan (docs/safety.md): each fault ends as it must (aborted
+//    with its reason, or completed), the last RawCommand on the bus is zero, the files read
+//    back whole; every case prints its row (FAULT-MATRIX | ... |, and to
+//    $AXISBENCH_FAULT_MATRIX when set).
 
 #include <gtest/gtest.h>
 
@@ -13,6 +17,7 @@
 #include <cstdlib>
 
 #include "../bench/session_test_support.hpp"
+#include "../faults/fault_test_support.hpp"
 #include "axisbench/bench/cli.hpp"
 #include "axisbench/dronecan/describe.hpp"
 
@@ -100,6 +105,82 @@ TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
   const auto j = testing::read_json(results() / "dryrun" / "session.json");
   EXPECT_FALSE(j["armed"].get<bool>());
 }
+
+struct VcanFault {
+  const char* name;     ///< the case's folder in the results
+  const char* monitor;  ///< the table's first column
+  const char* fault;    ///< what was done
+  double emulator_s;    ///< plant-emulator's --fault time (s after its start); < 0: the script's
+                        ///< action, at the time in NAME.action_us
+  const char* reason;   ///< part of the abort reason; nullptr: the session must complete
+};
+
+std::ostream& operator<<(std::ostream& out, const VcanFault& f) { return out << f.name; }
+
+class VcanFaultMatrix : public ::testing::TestWithParam<VcanFault> {};
+
+// When the fault happened, in the bench's session time: the emulator's start (its truth log's
+// rows carry the shared monotonic clock) plus the fault's time, or the time the script wrote.
+double fault_time_s(const VcanFault& f, std::uint64_t clock_start_us) {
+  double at_us = NAN;
+  if (f.emulator_s >= 0.0) {
+    const auto truth = testing::read_csv(results() / (std::string(f.name) + "-truth.csv"), true);
+    if (truth.rows.empty()) return NAN;
+    at_us = truth.number(0, "monotonic_us") - truth.number(0, "t_s") * 1e6 + f.emulator_s * 1e6;
+  } else {
+    std::ifstream in(results() / (std::string(f.name) + ".action_us"));
+    in >> at_us;
+  }
+  return (at_us - static_cast<double>(clock_start_us)) * 1e-6;
+}
+
+TEST_P(VcanFaultMatrix, EndsAsItMustWithZeroOnTheBusAndItsFilesWhole) {
+  const VcanFault& fault = GetParam();
+  const auto dir = results() / fault.name;
+  ASSERT_TRUE(std::filesystem::exists(dir / "session.json")) << dir;
+  const bool must_abort = fault.reason != nullptr;
+  EXPECT_EQ(exit_status(fault.name), must_abort ? kExitAborted : kExitOk);
+  testing::SessionFiles files;
+  files.dir = dir;
+  files.json = testing::read_json(dir / "session.json");
+  const auto& j = files.json;
+  auto figures = testing::measure_session(
+      files, fault.monitor, fault.fault,
+      fault_time_s(fault, j["timing"]["clock_start_us"].get<std::uint64_t>()),
+      /*fault_corrupts_frames=*/std::string(fault.name) == "fault-bad-dlc");
+  testing::report(figures);
+  EXPECT_TRUE(figures.files_intact);
+  EXPECT_TRUE(figures.last_command_zero);
+  if (must_abort) {
+    EXPECT_EQ(j["outcome"], "aborted");
+    EXPECT_NE(figures.reason.find(fault.reason), std::string::npos) << figures.reason;
+    EXPECT_GT(figures.detected_at_s, figures.fault_at_s - 0.05) << "detected before the fault";
+    EXPECT_FALSE(std::isnan(figures.zero_on_bus_at_s));
+  } else {
+    EXPECT_EQ(j["outcome"], "completed") << j["abort_reason"];
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Vcan, VcanFaultMatrix,
+    ::testing::Values(
+        VcanFault{"fault-imu-silence", "IMU silence", "imu-silence@7", 7, "IMU (node 20) silent"},
+        VcanFault{"fault-imu-stuck", "IMU stuck", "imu-stuck@7", 7, "stuck"},
+        VcanFault{"fault-imu-nan", "non-finite values", "imu-nan@7", 7, "non-finite"},
+        VcanFault{"fault-esc-silence", "ESC silence", "esc-silence:1@7", 7, "ESC 1 (node 31) silent"},
+        VcanFault{"fault-tilt", "tilt limit", "torque-step:3@7 (tracking limit 1 rad)", 7, "tilt beyond"},
+        VcanFault{"fault-tracking", "tracking error", "torque-step:0.6@7, tracking limit 0.01 rad",
+                  7, "tracking error"},
+        VcanFault{"fault-stall", "loop overruns", "bench process stopped 1.2 s (SIGSTOP/SIGCONT)",
+                  -1, "consecutive loop overruns"},
+        VcanFault{"fault-link-down", "CAN tx failures", "`ip link set vcan0 down` for 0.6 s", -1,
+                  "not sent"},
+        VcanFault{"fault-sigint", "operator signal, first", "SIGINT", -1, nullptr},
+        VcanFault{"fault-sigint-twice", "operator signal, second", "SIGINT twice, 50 ms apart (time of the second)",
+                  -1, "second stop signal"},
+        VcanFault{"fault-foreign-flood", "(must not abort) foreign-node flood", "foreign-flood:77@0",
+                  0, nullptr},
+        VcanFault{"fault-bad-dlc", "(must not abort) wrong DLC", "bad-dlc:0.01", 0, nullptr}));
 
 }  // namespace
 }  // namespace axisbench::bench

@@ -41,6 +41,7 @@ ImuLink::ImuLink(ImuAxisMapping mapping, double expected_period_s, double gap_fa
 void ImuLink::reset(std::uint64_t now_us) {
   counters_ = ImuLinkCounters{};
   reset_us_ = now_us;
+  counted_any_ = false;
   accounted_until_us_ = now_us;
   debt_s_ = 0.0;
   debt_increment_ = 0.0;
@@ -63,7 +64,6 @@ void ImuLink::push(const ImuSample& sample) {
     ++counters_.out_of_order;
     return;
   }
-  const bool first = counters_.samples == 0;
   ++counters_.samples;
   last_sample_us_ = sample.t_us;
   const double previous_rate = latest_rate_;
@@ -73,6 +73,10 @@ void ImuLink::push(const ImuSample& sample) {
   ++step_samples_;
   accounted_until_us_ = std::max(accounted_until_us_, sample.t_us);
 
+  // Received before the reset (queued while nobody read): its stretch belongs to nobody's step.
+  if (sample.t_us <= reset_us_) return;
+  const bool first = !counted_any_;
+  counted_any_ = true;
   const double interval_s = std::max(sample.integration_interval_s, 0.0);
   if (interval_s <= 0.0) return;
   double integral = mapping_.about_axis(sample.rate_integral_rad);

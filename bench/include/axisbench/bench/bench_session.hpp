@@ -107,9 +107,10 @@ class BenchSession {
   const control::AxisController& controller() const { return *active_; }
   const SessionRow& last_row() const { return row_; }
   /// Test hook: from session time `at_s` on, every step takes `compute_us` (virtual clock only).
-  void inject_stall(double at_s, std::uint64_t compute_us) {
+  void inject_stall(double at_s, std::uint64_t compute_us, bool once = false) {
     stall_at_s_ = at_s;
     stall_us_ = compute_us;
+    stall_once_ = once;
   }
 
  private:
@@ -160,6 +161,7 @@ class BenchSession {
   std::uint64_t consecutive_tx_failures_ = 0;
   double stall_at_s_ = 1e300;
   std::uint64_t stall_us_ = 0;
+  bool stall_once_ = false;
   std::array<char, 200> reason_{};
   SessionResult result_;
   SessionRow row_;

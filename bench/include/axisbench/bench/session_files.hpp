@@ -21,6 +21,27 @@ std::filesystem::path make_session_dir(const std::string& out_dir, const std::st
 /// The folder the last make_session_dir() call created in this process (empty before any).
 const std::filesystem::path& last_session_dir();
 
+/// Disk space set aside for the last write of a session (its final session.json), so that a
+/// recorder that fills the disk does not also cost the session its record: a file of `bytes`
+/// really allocated (posix_fallocate) at construction, removed by release() just before that
+/// write, and by the destructor. Best effort: when the space cannot be had, reserved() is false
+/// and nothing else changes.
+class DiskReserve {
+ public:
+  DiskReserve(std::filesystem::path path, std::size_t bytes);
+  ~DiskReserve();
+  DiskReserve(const DiskReserve&) = delete;
+  DiskReserve& operator=(const DiskReserve&) = delete;
+
+  /// Frees the space (idempotent).
+  void release();
+  bool reserved() const { return reserved_; }
+
+ private:
+  std::filesystem::path path_;
+  bool reserved_ = false;
+};
+
 /// Writes `json` to `path` atomically (temporary file + rename), so a reader never sees half a
 /// file. Throws std::runtime_error on failure.
 void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json);

@@ -88,8 +88,9 @@ class ImuLink {
   void reset(std::uint64_t now_us);
 
   /// Takes a sample (its t_us is the receive time). Drops (and counts) non-finite or
-  /// out-of-order ones. The first sample after reset() counts only the part of its interval
-  /// after the reset time; every later one counts its whole integral.
+  /// out-of-order ones. Samples received before the reset time count nothing (they were
+  /// queued while nobody read); the first one received after it counts only the part of its
+  /// interval after the reset time; every later one counts its whole integral.
   void push(const ImuSample& sample);
 
   /// Closes the control step ending at `now_us`: returns the angle increment accounted since the
@@ -108,6 +109,7 @@ class ImuLink {
   double max_debt_s_;
   ImuLinkCounters counters_;
   std::uint64_t reset_us_ = 0;
+  bool counted_any_ = false;  ///< a sample received after the reset has been counted
   std::uint64_t accounted_until_us_ = 0;  ///< receive time of the newest sample, or bridge end
   std::uint64_t last_sample_us_ = 0;
   double latest_rate_ = 0.0;
