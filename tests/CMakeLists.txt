@@ -47,7 +47,8 @@ endif()
 
 axisbench_test(test_process bench/test_process.cpp)
 target_link_libraries(test_process PRIVATE axisbench_bench)
-target_compile_definitions(test_process PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
+target_compile_definitions(test_process PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
+  AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
 add_dependencies(test_process axisbench)
 # Checks the results of scripts/vcan-session-tests.sh (run by scripts/vcan-tests.sh).
 add_executable(test_vcan_results vcan/test_vcan_results.cpp)

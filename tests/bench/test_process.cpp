@@ -29,8 +29,10 @@ Child start_run(const std::string& name) {
   const std::string cal = "session.calibration_file=" + (testing::fresh_dir(name + "_cal") / "c.json").string();
   c.pid = fork();
   if (c.pid == 0) {
-    execl(AXISBENCH_BINARY, AXISBENCH_BINARY, "run", "--duration", "60", "--profile",
-          "square:low=0,high=0.05,period=2", "--out", out.c_str(), "--quiet", "--set",
+    // The widened limits of a slow machine (sanitizers make this run 5-15x slower): these
+    // tests are about signals and files, not about the monitors tripping first.
+    execl(AXISBENCH_BINARY, AXISBENCH_BINARY, "run", "--config", AXISBENCH_SLOW_LIMITS, "--duration", "60",
+          "--profile", "square:low=0,high=0.05,period=2", "--out", out.c_str(), "--quiet", "--set",
           "session.calibration_s=0.5", "--set", "session.spool_up_s=0.3", "--set", cal.c_str(),
           static_cast<char*>(nullptr));
     _exit(127);
