@@ -18,7 +18,8 @@ target_link_libraries(test_devices PRIVATE axisbench_devices)
 axisbench_test(test_emulator emulator/test_rig_model.cpp emulator/test_fault_spec.cpp)
 target_link_libraries(test_emulator PRIVATE axisbench_emulator)
 
-axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/test_simulation.cpp)
+axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/test_simulation.cpp
+  bench/test_recorder.cpp)
 target_link_libraries(test_bench PRIVATE axisbench_bench)
 
 add_subdirectory(can)

@@ -204,11 +204,8 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
     return true;
   }
   if (consecutive_tx_failures_ >= static_cast<std::uint64_t>(c.safety.max_consecutive_tx_failures)) {
-    format_into(why, "RawCommand not sent {} times in a row ({}, bus {})", consecutive_tx_failures_,
-                transport::to_string(node_->bus().bus_state() == transport::BusState::kBusOff
-                                         ? transport::TxStatus::kBusOff
-                                         : transport::TxStatus::kQueueFull),
-                transport::to_string(node_->bus().bus_state()));
+    format_into(why, "RawCommand not sent {} times in a row (last: {}, bus {})", consecutive_tx_failures_,
+                transport::to_string(last_tx_failure_), transport::to_string(node_->bus().bus_state()));
     abort(now_us, why.data());
     return true;
   }
@@ -370,6 +367,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
     consecutive_tx_failures_ = 0;
   } else {
     ++consecutive_tx_failures_;
+    last_tx_failure_ = tx;
     ++result_.counters.command_tx_failures;
   }
   if (now_us >= next_node_status_us_) {

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 
@@ -46,8 +47,6 @@ Recorder::Recorder(const RecorderOptions& options)
   logger_ = std::make_shared<spdlog::logger>("session", file_sink);
   logger_->set_pattern("%Y-%m-%d %H:%M:%S.%e [%l] %v");
   logger_->flush_on(spdlog::level::warn);
-  lateness_us_.reserve(1 << 16);
-  compute_us_.reserve(1 << 16);
   thread_ = std::thread([this] { run(); });
 }
 
@@ -93,8 +92,8 @@ bool Recorder::drain() {
     files_->csv.on_row(row);
     ++counters_.rows_written;
     metrics_.add(row, options_.with_truth);
-    lateness_us_.push_back(static_cast<float>(row.loop_late_us));
-    compute_us_.push_back(static_cast<float>(row.compute_us));
+    lateness_us_.add(row.loop_late_us);
+    compute_us_.add(row.compute_us);
     last_row_ = row;
     have_row_ = true;
   }
@@ -156,19 +155,43 @@ void Recorder::stop() {
 }
 
 namespace {
-nlohmann::json distribution(std::vector<float> v) {
-  if (v.empty()) return {{"count", 0}};
-  std::sort(v.begin(), v.end());
-  double sum = 0.0;
-  for (float x : v) sum += x;
-  auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))]; };
-  return {{"count", v.size()}, {"mean", sum / static_cast<double>(v.size())}, {"p50", at(0.5)},
-          {"p99", at(0.99)},   {"max", v.back()}};
-}
 }  // namespace
 
+MicrosecondDistribution::MicrosecondDistribution()
+    : histogram_(boost::histogram::make_histogram_with(std::vector<std::uint32_t>(),
+                                                       boost::histogram::axis::integer<int>(0, 100000))) {}
+
+void MicrosecondDistribution::add(double us) {
+  if (!std::isfinite(us)) return;
+  us = std::max(us, 0.0);
+  histogram_(static_cast<int>(std::min(us, 1e9)));
+  ++count_;
+  sum_ += us;
+  max_ = std::max(max_, us);
+}
+
+double MicrosecondDistribution::percentile(double q) const {
+  // The value of rank floor(q * count) (0-based) in sorted order, as a sorted vector would give.
+  const auto rank = std::min(count_ - 1, static_cast<std::uint64_t>(q * static_cast<double>(count_)));
+  std::uint64_t below = 0;
+  for (auto&& bin : boost::histogram::indexed(histogram_)) {
+    below += *bin;
+    if (below > rank) return std::min(static_cast<double>(bin.bin()), max_);
+  }
+  return max_;  // in the overflow bin
+}
+
+nlohmann::json MicrosecondDistribution::to_json() const {
+  if (count_ == 0) return {{"count", 0}};
+  return {{"count", count_},
+          {"mean", sum_ / static_cast<double>(count_)},
+          {"p50", percentile(0.5)},
+          {"p99", percentile(0.99)},
+          {"max", max_}};
+}
+
 nlohmann::json Recorder::timing_json() const {
-  return {{"lateness_us", distribution(lateness_us_)}, {"compute_us", distribution(compute_us_)}};
+  return {{"lateness_us", lateness_us_.to_json()}, {"compute_us", compute_us_.to_json()}};
 }
 
 }  // namespace axisbench::bench

@@ -6,7 +6,7 @@ std::string_view to_string(TxStatus status) {
   switch (status) {
     case TxStatus::kOk: return "ok";
     case TxStatus::kQueueFull: return "tx queue full";
-    case TxStatus::kBusOff: return "bus-off";
+    case TxStatus::kBusOff: return "bus-off or interface down";
     case TxStatus::kError: return "write error";
   }
   return "?";

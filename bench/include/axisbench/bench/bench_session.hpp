@@ -159,6 +159,7 @@ class BenchSession {
   std::uint64_t non_finite_at_arm_ = 0;
   std::uint64_t consecutive_overruns_ = 0;
   std::uint64_t consecutive_tx_failures_ = 0;
+  transport::TxStatus last_tx_failure_ = transport::TxStatus::kOk;
   double stall_at_s_ = 1e300;
   std::uint64_t stall_us_ = 0;
   bool stall_once_ = false;

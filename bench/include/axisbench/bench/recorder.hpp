@@ -15,6 +15,7 @@
 #include <thread>
 #include <vector>
 
+#include <boost/histogram.hpp>
 #include <fmt/format.h>
 #include <nlohmann/json_fwd.hpp>
 
@@ -51,6 +52,25 @@ struct RecorderCounters {
   std::uint64_t frames_dropped = 0;   ///< queue full
   std::uint64_t events_dropped = 0;
   std::uint64_t flushes = 0;
+};
+
+/// A distribution of microsecond figures (loop lateness, compute time) in fixed memory: 1 us
+/// bins up to 100 ms (above: counted, and the exact maximum kept), so a session of any length
+/// costs the same ~400 kB. Percentiles are exact to the bin (1 us) below 100 ms.
+class MicrosecondDistribution {
+ public:
+  MicrosecondDistribution();
+  void add(double us);
+  /// {"count"} when empty; else {"count", "mean", "p50", "p99", "max"}.
+  nlohmann::json to_json() const;
+
+ private:
+  double percentile(double q) const;
+  using Histogram = decltype(boost::histogram::make_histogram_with(
+      std::vector<std::uint32_t>(), boost::histogram::axis::integer<int>(0, 100000)));
+  Histogram histogram_;
+  std::uint64_t count_ = 0;
+  double sum_ = 0.0, max_ = 0.0;
 };
 
 class Recorder final : public rigbus::FrameTap {
@@ -127,7 +147,7 @@ class Recorder final : public rigbus::FrameTap {
   std::unique_ptr<Files> files_;
   RecorderCounters counters_;
   SessionMetrics metrics_;
-  std::vector<float> lateness_us_, compute_us_;
+  MicrosecondDistribution lateness_us_, compute_us_;
   SessionRow last_row_{};
   bool have_row_ = false;
 };
