@@ -10,6 +10,7 @@ packages=(
   libeigen3-dev libboost-dev libcli11-dev libspdlog-dev libfmt-dev libtomlplusplus-dev
   nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy
+  can-utils  # cansend: error frames for the bus-off case of the vcan stage
 )
 missing=()
 for p in "${packages[@]}"; do

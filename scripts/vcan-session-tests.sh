@@ -27,6 +27,19 @@ run_against_emulator armed --arm --duration 20 --profile square:low=0,high=0.1,p
   --set session.calibration_file="$out/none.json"
 run_against_emulator dryrun --duration 6 --profile square:low=0,high=0.1,period=4 \
   --set session.calibration_file="$out/none.json"
+# Identification over the bus (issue 8): `axisbench identify` against plant-emulator (J 0.04,
+# p 13.8 unless the config says otherwise); the estimates are checked by test_vcan_results.
+plant-emulator --can vcan0 --config "$config" --quiet --rt &
+emulator=$!
+sleep 1
+status=0
+axisbench identify --can vcan0 --arm --config "$config" --out "$out/identify" --quiet --rt \
+  --set session.calibration_file="$out/none.json" || status=$?
+kill -TERM "$emulator"
+wait "$emulator" || true
+echo "$status" > "$out/identify.status"
+echo "vcan-session-tests: identify exit status $status"
+
 # The fault matrix on vcan (issue 7, docs/safety.md): one short armed session per fault, holding
 # at 0. Emulator faults (--fault) act 7 s after the emulator started (~6 s into the bench's
 # session, ~3 s into the closed loop); faults on the bench's process or on the interface are
@@ -75,8 +88,11 @@ fault_case fault-tracking 10 torque-step:0.6@7 "" --set safety.tracking_error_li
 # The bench stopped for 1.2 s (as by a starved CPU): its deadlines pass while it sleeps (the VM's
 # limit is 50 overruns, 1 s; the emulated ESCs stop on their own after 1 s without a command).
 fault_case fault-stall 10 "" 'kill -STOP $bench; sleep 1.2; kill -CONT $bench'
-# The interface goes down for 0.6 s: every send fails (ENETDOWN) until it is back.
-fault_case fault-link-down 10 "" 'ip link set vcan0 down; sleep 0.6; ip link set vcan0 up'
+# Bus-off and recovery as SocketCAN shows them to the application (vcan itself has no error
+# states): a BUSOFF error frame, every write refused (ENETDOWN) while the controller is off the
+# bus for 0.6 s, then a RESTARTED error frame.
+fault_case fault-bus-off 10 "" 'cansend vcan0 20000040#0000000000000000; ip link set vcan0 down;
+  sleep 0.6; ip link set vcan0 up; cansend vcan0 20000100#0000000000000000'
 fault_case fault-sigint 10 "" 'kill -INT $bench'
 fault_case fault-sigint-twice 10 "" \
   'kill -INT $bench; sleep 0.05; uptime_us > "$out/$name.action_us"; kill -INT $bench'

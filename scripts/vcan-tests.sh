@@ -40,6 +40,7 @@ else
   export AXISBENCH_VCAN_IN_VM=1
   status=0
   scripts/vcan-vm.sh --timeout 1500 --file "$tests" --file "$emulator" --file "$axisbench" \
+    --file /usr/bin/cansend \
     --file scripts/vcan-session-tests.sh --file tests/vcan/vm-session.toml \
     --collect "/tmp/vcan-results:$results" -- "$stage" || status=$?
 fi

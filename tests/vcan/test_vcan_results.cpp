@@ -15,6 +15,8 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <iostream>
+#include <tuple>
 
 #include "../bench/session_test_support.hpp"
 #include "../faults/fault_test_support.hpp"
@@ -106,6 +108,26 @@ TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
   EXPECT_FALSE(j["armed"].get<bool>());
 }
 
+// `axisbench identify` over vcan (the VM's bus and timing: delays of a few ms, guest stalls):
+// the accuracy on the emulated rig, J within 5 % and p within 10 %, the truth within
+// three reported standard deviations.
+TEST(VcanSession, IdentifyOverTheBusFindsTheEmulatedRig) {
+  ASSERT_EQ(exit_status("identify"), kExitOk);
+  const auto j = testing::read_json(results() / "identify" / "identify.json");
+  const auto& e = j["estimates"];
+  std::cout << "identify over vcan: " << e.dump() << " fit " << j["fit"].dump() << '\n';
+  // On CAN the bench does not know the rig: the truth is the config plant-emulator ran with
+  // (the same file), as the session's snapshot shows it.
+  const auto rig = testing::read_json(results() / "identify" / "session.json")["config"]["rig"];
+  for (const auto& [key, config_key, tolerance] :
+       {std::tuple{"inertia_kgm2", "inertia", 0.05}, std::tuple{"actuator_pole_rad_s", "actuator_pole", 0.10}}) {
+    const double value = e[key]["value"].get<double>(), sigma = e[key]["sigma"].get<double>();
+    const double t = rig[config_key].get<double>();
+    EXPECT_NEAR(value, t, tolerance * t) << key;
+    EXPECT_LE(std::abs(value - t), 3.0 * sigma) << key << " " << value << " +- " << sigma;
+  }
+}
+
 struct VcanFault {
   const char* name;     ///< the case's folder in the results
   const char* monitor;  ///< the table's first column
@@ -159,6 +181,14 @@ TEST_P(VcanFaultMatrix, EndsAsItMustWithZeroOnTheBusAndItsFilesWhole) {
   } else {
     EXPECT_EQ(j["outcome"], "completed") << j["abort_reason"];
   }
+  if (std::string(fault.name) == "fault-bus-off") {
+    // The error frames reached the transport's counters and its state came back.
+    const auto& bus = j["counters"]["bus"];
+    EXPECT_GE(bus["bus_off_events"].get<int>(), 1) << bus;
+    EXPECT_GE(bus["restarts"].get<int>(), 1) << bus;
+    EXPECT_GT(bus["tx_bus_off"].get<int>(), 0) << bus;
+    EXPECT_EQ(bus["state"], "error-active") << bus;
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -173,7 +203,8 @@ INSTANTIATE_TEST_SUITE_P(
                   7, "tracking error"},
         VcanFault{"fault-stall", "loop overruns", "bench process stopped 1.2 s (SIGSTOP/SIGCONT)",
                   -1, "consecutive loop overruns"},
-        VcanFault{"fault-link-down", "CAN tx failures", "`ip link set vcan0 down` for 0.6 s", -1,
+        VcanFault{"fault-bus-off", "CAN tx failures: bus-off and recovery",
+                  "BUSOFF error frame, writes refused (link down) 0.6 s, RESTARTED error frame", -1,
                   "not sent"},
         VcanFault{"fault-sigint", "operator signal, first", "SIGINT", -1, nullptr},
         VcanFault{"fault-sigint-twice", "operator signal, second", "SIGINT twice, 50 ms apart (time of the second)",
