@@ -90,9 +90,11 @@ fault_case fault-tracking 10 torque-step:0.6@7 "" --set safety.tracking_error_li
 fault_case fault-stall 10 "" 'kill -STOP $bench; sleep 1.2; kill -CONT $bench'
 # Bus-off and recovery as SocketCAN shows them to the application (vcan itself has no error
 # states): a BUSOFF error frame, every write refused (ENETDOWN) while the controller is off the
-# bus for 0.6 s, then a RESTARTED error frame.
+# bus for 0.6 s, then a RESTARTED error frame. Zeros are held for 3 s after the abort, so that
+# they are seen to reach the bus once it is back (each `ip`/`cansend` costs ~0.1-0.3 s here).
 fault_case fault-bus-off 10 "" 'cansend vcan0 20000040#0000000000000000; ip link set vcan0 down;
-  sleep 0.6; ip link set vcan0 up; cansend vcan0 20000100#0000000000000000'
+  sleep 0.6; ip link set vcan0 up; cansend vcan0 20000100#0000000000000000' \
+  --set session.zero_hold_s=3
 fault_case fault-sigint 10 "" 'kill -INT $bench'
 fault_case fault-sigint-twice 10 "" \
   'kill -INT $bench; sleep 0.05; uptime_us > "$out/$name.action_us"; kill -INT $bench'

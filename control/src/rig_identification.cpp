@@ -9,11 +9,11 @@
 namespace axisbench::control {
 namespace {
 
+// A linear fit at fixed (p, delay): the parameters and the residual sum of squares the
+// searches minimise (the uncertainty is computed once, at the optimum, over all parameters).
 struct LinearFit {
   Eigen::VectorXd theta;
-  Eigen::MatrixXd covariance;
   double rss = 0.0;
-  double sigma2 = 0.0;
 };
 
 // Rows: step k's mean rate covers [t(k-1) - lag, t(k) - lag]; its torque u(k) acts over
@@ -79,7 +79,7 @@ Eigen::VectorXd targets(const IdentificationData& d, std::size_t begin, std::siz
   return y;
 }
 
-// Instrumental variables: theta = (Z'X)^-1 Z'y, covariance sigma^2 (Z'X)^-1 Z'Z (X'Z)^-1.
+// Instrumental variables: theta = (Z'X)^-1 Z'y.
 LinearFit fit_iv(const Eigen::MatrixXd& x, const Eigen::MatrixXd& z, const Eigen::VectorXd& y) {
   LinearFit f;
   const Eigen::MatrixXd zx = z.transpose() * x;
@@ -91,10 +91,6 @@ LinearFit fit_iv(const Eigen::MatrixXd& x, const Eigen::MatrixXd& z, const Eigen
   f.theta = lu.solve(z.transpose() * y);
   const Eigen::VectorXd residual = y - x * f.theta;
   f.rss = residual.squaredNorm();
-  const double dof = static_cast<double>(std::max<Eigen::Index>(1, x.rows() - x.cols()));
-  f.sigma2 = f.rss / dof;
-  const Eigen::MatrixXd inv = lu.inverse();
-  f.covariance = f.sigma2 * inv * (z.transpose() * z) * inv.transpose();
   return f;
 }
 
@@ -109,9 +105,6 @@ LinearFit fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y) {
   f.theta = ldlt.solve(x.transpose() * y);
   const Eigen::VectorXd residual = y - x * f.theta;
   f.rss = residual.squaredNorm();
-  const double dof = static_cast<double>(std::max<Eigen::Index>(1, x.rows() - x.cols()));
-  f.sigma2 = f.rss / dof;
-  f.covariance = f.sigma2 * ldlt.solve(Eigen::MatrixXd::Identity(x.cols(), x.cols()));
   return f;
 }
 

@@ -134,7 +134,9 @@ struct VcanFault {
   const char* fault;    ///< what was done
   double emulator_s;    ///< plant-emulator's --fault time (s after its start); < 0: the script's
                         ///< action, at the time in NAME.action_us
-  const char* reason;   ///< part of the abort reason; nullptr: the session must complete
+  /// Part of the abort reason, or alternatives separated by '|' (whichever monitor sees the
+  /// fault first); nullptr: the session must complete.
+  const char* reason;
 };
 
 std::ostream& operator<<(std::ostream& out, const VcanFault& f) { return out << f.name; }
@@ -175,7 +177,14 @@ TEST_P(VcanFaultMatrix, EndsAsItMustWithZeroOnTheBusAndItsFilesWhole) {
   EXPECT_TRUE(figures.last_command_zero);
   if (must_abort) {
     EXPECT_EQ(j["outcome"], "aborted");
-    EXPECT_NE(figures.reason.find(fault.reason), std::string::npos) << figures.reason;
+    bool reason_found = false;
+    std::string_view alternatives = fault.reason;
+    while (!alternatives.empty()) {
+      const auto bar = alternatives.find('|');
+      reason_found |= figures.reason.find(alternatives.substr(0, bar)) != std::string::npos;
+      alternatives = bar == std::string_view::npos ? std::string_view{} : alternatives.substr(bar + 1);
+    }
+    EXPECT_TRUE(reason_found) << figures.reason << " (expected: " << fault.reason << ")";
     EXPECT_GT(figures.detected_at_s, figures.fault_at_s - 0.05) << "detected before the fault";
     EXPECT_FALSE(std::isnan(figures.zero_on_bus_at_s));
   } else {
@@ -202,7 +211,7 @@ INSTANTIATE_TEST_SUITE_P(
         VcanFault{"fault-tracking", "tracking error", "torque-step:0.6@7, tracking limit 0.01 rad",
                   7, "tracking error"},
         VcanFault{"fault-stall", "loop overruns", "bench process stopped 1.2 s (SIGSTOP/SIGCONT)",
-                  -1, "consecutive loop overruns"},
+                  -1, "consecutive loop overruns|IMU (node 20) silent"},
         VcanFault{"fault-bus-off", "CAN tx failures: bus-off and recovery",
                   "BUSOFF error frame, writes refused (link down) 0.6 s, RESTARTED error frame", -1,
                   "not sent"},
