@@ -393,6 +393,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   row_.esc_cmd = out_.raw;
   row_.loop_late_us = lateness_us;
   row_.imu_age_us = m.age_s * 1e6;
+  row_.imu_covered_us = m.covered_s * 1e6;
   row_.imu_rate_hz = node_->imu_rate().rate_hz(now_us);
   double slowest = 1e9;
   for (int k = 0; k < mixer_.motor_count(); ++k) slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));

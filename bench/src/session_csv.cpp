@@ -11,7 +11,7 @@ std::string SessionCsvWriter::header(int motor_count, bool with_truth) {
       "t_s,step,state,target_rad,ref_angle_rad,est_angle_rad,meas_angle_rad,gyro_rate_rad_s,"
       "err_est_rad,err_meas_rad,u_ref_nm,u_cmd_nm,u_sat,dist_est_nm,u_applied_nm";
   for (int i = 0; i < motor_count; ++i) h += fmt::format(",esc_cmd_{}", i);
-  h += ",loop_late_us,compute_us,imu_age_us";
+  h += ",loop_late_us,compute_us,imu_age_us,imu_covered_us";
   if (with_truth) h += ",true_angle_rad,true_dist_nm";
   return h;
 }
@@ -40,7 +40,8 @@ void SessionCsvWriter::on_row(const SessionRow& r) {
   for (int i = 0; i < motor_count_; ++i) {
     fmt::format_to(out, ",{}", r.esc_cmd[static_cast<std::size_t>(i)]);
   }
-  fmt::format_to(out, ",{:.1f},{:.1f},{:.0f}", r.loop_late_us, r.compute_us, r.imu_age_us);
+  fmt::format_to(out, ",{:.1f},{:.1f},{:.0f},{:.0f}", r.loop_late_us, r.compute_us, r.imu_age_us,
+                 r.imu_covered_us);
   if (with_truth_) fmt::format_to(out, ",{:.9g},{:.9g}", r.true_angle_rad, r.true_dist_nm);
   buffer_.push_back('\n');
   ++rows_;

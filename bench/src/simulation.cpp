@@ -69,6 +69,7 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
     row.meas_angle_rad = m.accel_tilt_rad;
     row.gyro_rate_rad_s = m.rate_rad_s;
     row.imu_age_us = m.age_s * 1e6;
+    row.imu_covered_us = m.covered_s * 1e6;
 
     if (i < calibration_end) {
       row.state = SessionState::calibrating;

@@ -16,27 +16,63 @@ struct LinearFit {
   double rss = 0.0;
 };
 
-// Rows: step k's mean rate covers [t(k-1) - lag, t(k) - lag]; its torque u(k) acts over
-// [t(k), t(k+1)]. The increment rate(k+1) - rate(k) is T times the triangle-weighted mean of the
-// acceleration over [t(k-1) - lag, t(k+1) - lag]: the actuator-state regressor is that mean of
-// u_m (the exact first-order lag of the held torque, on a fine grid); the others (1, omega,
-// sign(omega), sin(theta)) are taken at the triangle's centre. Target: the increment.
-// `delay_s`: the command's transport delay to the actuator. It adds to the measurement lag: u_m
-// at a window's time t is the undelayed lag's value at t - delay.
-Eigen::MatrixXd regressors(const IdentificationData& d, double p, const IdentificationOptions& o,
-                           std::size_t begin, std::size_t end, bool instruments, double delay_s) {
+// The gyro windows: step k's mean rate covers [end[k] - length[k], end[k]] (s, on the steps'
+// time axis, step k's torque starting at k T). The windows tile the sensor's time (every sample
+// counted once), so their ends follow from the cumulative coverage, placed so that the median
+// of t(k) - end[k] is the measured lag. Without per-step coverage every window is one step long.
+struct Windows {
+  std::vector<double> end, length, mean_rate;
+};
+
+Windows gyro_windows(const IdentificationData& d, std::size_t n) {
+  Windows w;
+  const double t = d.step_s;
+  double cumulative = 0.0;
+  std::vector<double> offsets;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double length = d.window_s.size() >= n ? d.window_s[k] : t;
+    cumulative += length;
+    w.end.push_back(cumulative);
+    w.length.push_back(length);
+    // rate_rad_s is the increment over T; over its window the mean rate is increment / length.
+    w.mean_rate.push_back(length > 0.0 ? d.rate_rad_s[k] * t / length : 0.0);
+    offsets.push_back(static_cast<double>(k) * t - cumulative);
+  }
+  std::nth_element(offsets.begin(), offsets.begin() + static_cast<long>(n / 2), offsets.end());
+  const double shift = offsets[n / 2] - d.measurement_lag_s;
+  for (auto& e : w.end) e += shift;
+  return w;
+}
+
+// The rows that enter a fit: k in [begin, end) whose window and the next are long enough for
+// their mean rates to mean something (a step that got almost no samples is left out).
+std::vector<std::size_t> usable_rows(const Windows& w, double step_s, std::size_t begin, std::size_t end) {
+  std::vector<std::size_t> rows;
+  for (std::size_t k = begin; k < end; ++k) {
+    if (w.length[k] >= 0.25 * step_s && w.length[k + 1] >= 0.25 * step_s) rows.push_back(k);
+  }
+  return rows;
+}
+
+// Row k: the increment of the window means, rate(k+1) - rate(k), is the integral of the
+// acceleration weighted by K_{k+1} - K_k, K_j(s) = clamp((end_j - s) / length_j, 0, 1) (a
+// triangle over two steps when the windows are regular). The actuator-state regressor is that
+// weighted integral of u_m (the exact first-order lag of the held torque, on a 1/20-step grid,
+// delayed by `delay_s`, the command's transport delay to the actuator); the others (1, omega,
+// sign(omega), sin(theta)) are taken at the windows' centre, times the weights' integral. All
+// divided by T, so the coefficients are T/J, T tau0/J, ... as for regular windows.
+Eigen::MatrixXd regressors(const IdentificationData& d, const Windows& w, double p,
+                           const IdentificationOptions& o, const std::vector<std::size_t>& rows,
+                           bool instruments, double delay_s) {
   constexpr int kSub = 20;
-  const double h = d.step_s / kSub;
+  const double t = d.step_s;
+  const double h = t / kSub;
   const double a = std::exp(-p * h);
-  // The shift in sub-intervals, split into a whole part and a fraction (linear interpolation
-  // between sub-intervals, so the delay is continuous for the search).
-  const double shift = (d.measurement_lag_s + delay_s) / h;
-  const auto lag_sub = static_cast<long>(std::floor(shift));
-  const double frac = shift - static_cast<double>(lag_sub);
+  const std::size_t steps = rows.empty() ? 0 : rows.back() + 2;
   // u_m at the middle of every sub-interval, from step 0 on.
-  std::vector<double> um(end * kSub + 2 * kSub, 0.0);
+  std::vector<double> um(steps * kSub + 2 * kSub, 0.0);
   double state = 0.0;
-  for (std::size_t k = 0; k < end + 1 && k < d.torque_nm.size(); ++k) {
+  for (std::size_t k = 0; k < steps && k < d.torque_nm.size(); ++k) {
     for (int s = 0; s < kSub; ++s) {
       const double u = instruments ? d.excitation_nm[k] : d.torque_nm[k];
       const double next = a * state + (1.0 - a) * u;
@@ -44,38 +80,51 @@ Eigen::MatrixXd regressors(const IdentificationData& d, double p, const Identifi
       state = next;
     }
   }
+  // u_m at time `at` (linear between the grid's midpoints; 0 before the data).
+  auto um_at = [&](double at) {
+    const double position = at / h - 0.5;
+    if (position <= 0.0) return position > -1.0 ? um[0] * (1.0 + position) : 0.0;
+    const auto i = static_cast<std::size_t>(position);
+    if (i + 1 >= um.size()) return um.back();
+    const double f = position - static_cast<double>(i);
+    return (1.0 - f) * um[i] + f * um[i + 1];
+  };
+  auto kernel = [&](std::size_t j, double at) {
+    return std::clamp((w.end[j] - at) / w.length[j], 0.0, 1.0);
+  };
   const int columns = 3 + (o.estimate_coulomb ? 1 : 0) + (o.estimate_pendulum ? 1 : 0);
-  Eigen::MatrixXd x(static_cast<Eigen::Index>(end - begin), columns);
-  for (std::size_t k = begin; k < end; ++k) {
-    // Triangle over [t(k-1), t(k+1)] shifted back by the lag, centre t(k) - lag.
+  Eigen::MatrixXd x(static_cast<Eigen::Index>(rows.size()), columns);
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    const std::size_t k = rows[r];
+    const double from = w.end[k] - w.length[k], to = w.end[k + 1];
     double weighted = 0.0, weights = 0.0;
-    for (int s = -kSub; s < kSub; ++s) {
-      const long index = static_cast<long>(k) * kSub + s - lag_sub;
-      if (index < 1) continue;
-      const double w = 1.0 - std::abs(s + 0.5) / kSub;
-      const auto i = static_cast<std::size_t>(index);
-      weighted += w * ((1.0 - frac) * um[i] + frac * um[i - 1]);
-      weights += w;
+    for (long m = static_cast<long>(std::floor(from / h)); m <= static_cast<long>(std::ceil(to / h)); ++m) {
+      const double at = (static_cast<double>(m) + 0.5) * h;
+      const double weight = kernel(k + 1, at) - kernel(k, at);
+      if (weight == 0.0) continue;
+      weighted += weight * h * um_at(at - delay_s);
+      weights += weight * h;
     }
-    const auto r = static_cast<Eigen::Index>(k - begin);
     // ~ omega at the centre; as an instrument, the rate two steps before (its noise is not in
     // this row's target, and the command it caused is already in the past).
-    const double rate = instruments ? d.rate_rad_s[k >= 2 ? k - 2 : 0]
-                                    : 0.5 * (d.rate_rad_s[k] + d.rate_rad_s[k + 1]);
+    const double rate = instruments ? w.mean_rate[k >= 2 ? k - 2 : 0]
+                                    : 0.5 * (w.mean_rate[k] + w.mean_rate[k + 1]);
+    const auto row = static_cast<Eigen::Index>(r);
     int c = 0;
-    x(r, c++) = weights > 0 ? weighted / weights : 0.0;
-    x(r, c++) = 1.0;
-    x(r, c++) = rate;
-    if (o.estimate_coulomb) x(r, c++) = std::tanh(rate / 0.01);
-    if (o.estimate_pendulum) x(r, c++) = std::sin(d.angle_rad[k]);
+    x(row, c++) = weighted / t;
+    x(row, c++) = weights / t;
+    x(row, c++) = weights / t * rate;
+    if (o.estimate_coulomb) x(row, c++) = weights / t * std::tanh(rate / 0.01);
+    if (o.estimate_pendulum) x(row, c++) = weights / t * std::sin(d.angle_rad[k]);
   }
   return x;
 }
 
-Eigen::VectorXd targets(const IdentificationData& d, std::size_t begin, std::size_t end) {
-  Eigen::VectorXd y(static_cast<Eigen::Index>(end - begin));
-  for (std::size_t k = begin; k < end; ++k)
-    y(static_cast<Eigen::Index>(k - begin)) = d.rate_rad_s[k + 1] - d.rate_rad_s[k];
+Eigen::VectorXd targets(const Windows& w, const std::vector<std::size_t>& rows) {
+  Eigen::VectorXd y(static_cast<Eigen::Index>(rows.size()));
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    y(static_cast<Eigen::Index>(r)) = w.mean_rate[rows[r] + 1] - w.mean_rate[rows[r]];
+  }
   return y;
 }
 
@@ -118,11 +167,17 @@ IdentificationResult identify_rig(const IdentificationData& d, const Identificat
   const std::size_t fit_end =
       static_cast<std::size_t>(static_cast<double>(n - 1) * (1.0 - o.holdout_fraction));
   const std::size_t begin = 2;
-  const Eigen::VectorXd y = targets(d, begin, fit_end);
+  const Windows windows = gyro_windows(d, n);
+  const std::vector<std::size_t> fit_rows = usable_rows(windows, d.step_s, begin, fit_end);
+  if (fit_rows.size() < 40) {
+    throw std::invalid_argument("identification: too few steps with gyro data (" +
+                                std::to_string(fit_rows.size()) + ")");
+  }
+  const Eigen::VectorXd y = targets(windows, fit_rows);
   const bool iv = d.excitation_nm.size() >= n;
   auto solve = [&](double p, double delay_s) {
-    const Eigen::MatrixXd x = regressors(d, p, o, begin, fit_end, false, delay_s);
-    return iv ? fit_iv(x, regressors(d, p, o, begin, fit_end, true, delay_s), y) : fit(x, y);
+    const Eigen::MatrixXd x = regressors(d, windows, p, o, fit_rows, false, delay_s);
+    return iv ? fit_iv(x, regressors(d, windows, p, o, fit_rows, true, delay_s), y) : fit(x, y);
   };
   auto rss_at = [&](double p, double delay_s) { return solve(p, delay_s).rss; };
 
@@ -156,7 +211,7 @@ IdentificationResult identify_rig(const IdentificationData& d, const Identificat
   delay = golden(std::max(0.0, delay - grid_s), std::min(o.max_delay_s, delay + grid_s), 1e-6,
                  [&](double trial) { return rss_at(best_pole(trial), trial); });
   const double p = best_pole(delay);
-  const Eigen::MatrixXd x = regressors(d, p, o, begin, fit_end, false, delay);
+  const Eigen::MatrixXd x = regressors(d, windows, p, o, fit_rows, false, delay);
   const LinearFit f = solve(p, delay);
 
   // Uncertainty: the residual linearised in every parameter at the optimum, the linear ones
@@ -172,12 +227,12 @@ IdentificationResult identify_rig(const IdentificationData& d, const Identificat
   const Eigen::Index k_all = k_lin + 1 + (delay_free ? 1 : 0);
   const Eigen::Index rows = x.rows();
   Eigen::MatrixXd g(rows, k_all), z(rows, k_all);
-  const Eigen::MatrixXd zx = iv ? regressors(d, p, o, begin, fit_end, true, delay) : x;
+  const Eigen::MatrixXd zx = iv ? regressors(d, windows, p, o, fit_rows, true, delay) : x;
   g.leftCols(k_lin) = x;
   z.leftCols(k_lin) = zx;
   auto derivative = [&](double p1, double d1, double p2, double d2, double step, bool instruments) {
-    return Eigen::VectorXd((regressors(d, p1, o, begin, fit_end, instruments, d1) -
-                            regressors(d, p2, o, begin, fit_end, instruments, d2)) *
+    return Eigen::VectorXd((regressors(d, windows, p1, o, fit_rows, instruments, d1) -
+                            regressors(d, windows, p2, o, fit_rows, instruments, d2)) *
                            f.theta / (2 * step));
   };
   g.col(k_lin) = derivative(p + hp, delay, p - hp, delay, hp, false);
@@ -245,8 +300,9 @@ IdentificationResult identify_rig(const IdentificationData& d, const Identificat
   r.whiteness_fraction = static_cast<double>(inside) / lags;
 
   // Held-out one-step predictions.
-  const Eigen::MatrixXd xh = regressors(d, p, o, fit_end, n - 1, false, delay);
-  const Eigen::VectorXd yh = targets(d, fit_end, n - 1);
+  const std::vector<std::size_t> holdout_rows = usable_rows(windows, d.step_s, fit_end, n - 1);
+  const Eigen::MatrixXd xh = regressors(d, windows, p, o, holdout_rows, false, delay);
+  const Eigen::VectorXd yh = targets(windows, holdout_rows);
   const Eigen::VectorXd yp = xh * f.theta;
   const double mean = yh.mean();
   const double denom = (yh.array() - mean).matrix().norm();

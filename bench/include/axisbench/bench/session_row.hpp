@@ -34,6 +34,7 @@ struct SessionRow {
   double loop_late_us = 0.0;
   double compute_us = 0.0;   ///< time the step itself took
   double imu_age_us = 0.0;   ///< age of the newest gyro sample in the step's increment
+  double imu_covered_us = 0.0;  ///< time the step's increment accounts for (T when regular)
   // For the live status line (not CSV columns).
   double imu_rate_hz = 0.0;
   double esc_rate_hz = 0.0;  ///< the slowest ESC's Status rate

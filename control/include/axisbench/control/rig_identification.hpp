@@ -23,8 +23,12 @@ struct IdentificationData {
   std::vector<double> torque_nm;   ///< applied over step k
   std::vector<double> rate_rad_s;  ///< mean rate over step k (angle increment / T)
   std::vector<double> angle_rad;   ///< at step k
-  /// How much older than the step time the rate windows end (the newest gyro sample's age), s.
+  /// How much older than the step time the rate windows end (the newest gyro sample's age), s:
+  /// the median, when window_s gives each window's length.
   double measurement_lag_s = 0.0;
+  /// The time each step's gyro increment covers (s), when known: samples arrive in bunches on a
+  /// real bus, so a step's increment may span more or less than T. Empty: T for every step.
+  std::vector<double> window_s;
   /// The excitation part of torque_nm, when known: then the fit uses instrumental variables
   /// (the excitation's actuator response and past rates), which removes the bias a closed loop
   /// gives plain least squares (the feedback part of the command reacts to the gyro noise).
