@@ -69,14 +69,22 @@ Eigen::MatrixXd regressors(const IdentificationData& d, const Windows& w, double
   const double h = t / kSub;
   const double a = std::exp(-p * h);
   const std::size_t steps = rows.empty() ? 0 : rows.back() + 2;
-  // u_m at the middle of every sub-interval, from step 0 on.
-  std::vector<double> um(steps * kSub + 2 * kSub, 0.0);
+  // u_m at the middle of every sub-interval, from step 0 on. Step k's torque holds from its
+  // actual start, k T plus the step's lateness when known (to the sub-interval), to the next.
+  const std::size_t cells = steps * kSub + 2 * kSub;
+  std::vector<double> um(cells, 0.0);
+  auto start_cell = [&](std::size_t k) {
+    const double late = d.step_late_s.size() > k ? std::max(d.step_late_s[k], 0.0) : 0.0;
+    return std::min(cells, static_cast<std::size_t>(std::lround((static_cast<double>(k) * t + late) / h)));
+  };
   double state = 0.0;
+  std::size_t cell = 0;
   for (std::size_t k = 0; k < steps && k < d.torque_nm.size(); ++k) {
-    for (int s = 0; s < kSub; ++s) {
-      const double u = instruments ? d.excitation_nm[k] : d.torque_nm[k];
+    const double u = instruments ? d.excitation_nm[k] : d.torque_nm[k];
+    const std::size_t until = k + 1 < steps && k + 1 < d.torque_nm.size() ? start_cell(k + 1) : cells;
+    for (cell = std::max(cell, start_cell(k)); cell < until; ++cell) {
       const double next = a * state + (1.0 - a) * u;
-      um[k * kSub + static_cast<std::size_t>(s)] = 0.5 * (state + next);
+      um[cell] = 0.5 * (state + next);
       state = next;
     }
   }
