@@ -26,14 +26,19 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
 #    tracking limit within 0.1 s of closing);
 #  - the stillness limit of calibration: the per-sample gyro noise grows with the IMU rate;
 #  - the overrun budget is in steps (missed deadlines count): 5 steps are 100 ms at 20 ms but
-#    5 ms at 1 ms, which one scheduler hiccup of a shared machine exceeds; 100 steps keep 100 ms.
+#    5 ms at 1 ms, which one scheduler hiccup of a shared machine exceeds; 100 steps keep 100 ms;
+#  - the silence limits: a soak measures the recorder and the loop over an hour, not the
+#    monitors; on a virtual machine whose host stalls it for ~50 ms now and then (measured: a
+#    53 ms lateness with SCHED_FIFO on an otherwise idle CPU, and the IMU then silent 55 ms >
+#    the 50 ms default) the IMU/ESC limits are 0.25 s / 0.5 s here.
 "$bin" run --quiet --no-report --out "$out" --duration "$seconds" \
   --profile "square:low=0,high=0.1,period=4" \
   --set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.06 \
   --set 'control.guidance_gamma=[0.0138, 0.0138, 0.0138]' \
   --set 'control.feedback_gamma=[0.0138, 0.0138, 0.0138]' \
   --set 'control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]' \
-  --set safety.max_consecutive_overruns=100 --set session.status_hz=1 "$@" &
+  --set safety.max_consecutive_overruns=100 --set safety.imu_timeout_s=0.25 \
+  --set safety.esc_timeout_s=0.5 --set can.esc_timeout_s=0.5 --set session.status_hz=1 "$@" &
 pid=$!
 rss() { awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || true; }
 sleep 5

@@ -258,12 +258,15 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
     case SessionState::calibrating:
       if (m.samples > 0 && m.covered_s > 0.0) {
         const double rate = m.angle_increment_rad / m.covered_s;
-        if (cal_samples_ == 0) {
-          cal_rate_min_ = cal_rate_max_ = rate;
-          cal_tilt_min_ = cal_tilt_max_ = m.accel_tilt_rad;
+        if (cal_samples_ == 0) cal_tilt_min_ = cal_tilt_max_ = m.accel_tilt_rad;
+        // The stillness check compares mean rates over at least half a step: a step that only
+        // got the tail of a late burst (a few ms, part of it a replaced guess) says nothing
+        // about motion. The bias below uses every step, weighted by its time.
+        if (m.covered_s >= 0.5 * step_s_) {
+          cal_rate_min_ = cal_rate_steps_ == 0 ? rate : std::min(cal_rate_min_, rate);
+          cal_rate_max_ = cal_rate_steps_ == 0 ? rate : std::max(cal_rate_max_, rate);
+          ++cal_rate_steps_;
         }
-        cal_rate_min_ = std::min(cal_rate_min_, rate);
-        cal_rate_max_ = std::max(cal_rate_max_, rate);
         cal_tilt_min_ = std::min(cal_tilt_min_, m.accel_tilt_rad);
         cal_tilt_max_ = std::max(cal_tilt_max_, m.accel_tilt_rad);
         cal_increment_ += m.angle_increment_rad;

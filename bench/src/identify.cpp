@@ -233,7 +233,7 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
     data.torque_nm.push_back(csv.at("u_applied_nm")[r]);
     data.rate_rad_s.push_back(csv.at("gyro_rate_rad_s")[r]);
     data.window_s.push_back(csv.at("imu_covered_us")[r] * 1e-6);
-    data.step_late_s.push_back(csv.at("loop_late_us")[r] * 1e-6);
+    data.step_time_s.push_back(t[r]);
     data.angle_rad.push_back(csv.at("est_angle_rad")[r]);
     data.excitation_nm.push_back(excitation.at(t[r] - director.start_s()));
   }

@@ -153,6 +153,7 @@ class BenchSession {
   double cal_increment_ = 0.0, cal_time_ = 0.0, cal_tilt_sum_ = 0.0;
   double cal_rate_min_ = 0.0, cal_rate_max_ = 0.0, cal_tilt_min_ = 0.0, cal_tilt_max_ = 0.0;
   std::uint64_t cal_samples_ = 0;
+  std::uint64_t cal_rate_steps_ = 0;  ///< calibration steps long enough for the stillness check
   // Engagement window: mean accelerometer angle over the last steps of spool-up.
   std::array<double, 16> engage_window_{};
   std::size_t engage_count_ = 0;
