@@ -95,21 +95,27 @@ INSTANTIATE_TEST_SUITE_P(
                     "tracking error", 6.0, 0.5}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
-TEST(Session, OverrunsBeyondTheLimitAbort) {
-  // Every step from 6 s on takes 1.5 periods: each one is an overrun.
-  RunOptions o;
-  o.config.session.calibration_file = "/nonexistent/cal.json";
-  o.virtual_clock = true;
+// An armed session holding 0 on the built-in emulator (virtual clock) for `duration_s`, with
+// `stall` applied to it before it runs.
+template <typename Stall>
+SessionResult run_stalled_session(double duration_s, const Stall& stall) {
+  Config config;
+  config.session.calibration_file = "/nonexistent/cal.json";
   VirtualLoopClock clock;
-  auto target = make_builtin_target(o.config, {}, clock);
+  auto target = make_builtin_target(config, {}, clock);
   SessionPlan plan;
-  plan.config = o.config;
+  plan.config = config;
   plan.profile_spec = "hold:value=0";
-  plan.duration_s = 12.0;
+  plan.duration_s = duration_s;
   plan.armed = true;
   BenchSession session(plan, clock, *target, nullptr, nullptr);
-  session.inject_stall(6.0, 30000);
-  const auto result = session.run();
+  stall(session);
+  return session.run();
+}
+
+TEST(Session, OverrunsBeyondTheLimitAbort) {
+  // Every step from 6 s on takes 1.5 periods: each one is an overrun.
+  const auto result = run_stalled_session(12.0, [](BenchSession& s) { s.inject_stall(6.0, 30000); });
   EXPECT_EQ(result.outcome, SessionOutcome::aborted);
   EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
   // Five overruns are tolerated, the sixth aborts. A 30 ms step misses the next deadline, so
@@ -122,18 +128,8 @@ TEST(Session, OneLongStallAbortsLikeThatManyOverruns) {
   // One step at 6 s takes 120 ms (a process stopped or starved): six deadlines pass unrun,
   // which the overrun monitor counts; a stall shorter than the limit is tolerated.
   for (const std::uint64_t stall_us : {120000u, 60000u}) {
-    RunOptions o;
-    o.config.session.calibration_file = "/nonexistent/cal.json";
-    VirtualLoopClock clock;
-    auto target = make_builtin_target(o.config, {}, clock);
-    SessionPlan plan;
-    plan.config = o.config;
-    plan.profile_spec = "hold:value=0";
-    plan.duration_s = 8.0;
-    plan.armed = true;
-    BenchSession session(plan, clock, *target, nullptr, nullptr);
-    session.inject_stall(6.0, stall_us, /*once=*/true);
-    const auto result = session.run();
+    const auto result = run_stalled_session(
+        8.0, [stall_us](BenchSession& s) { s.inject_stall(6.0, stall_us, /*once=*/true); });
     if (stall_us > 5 * 20000) {
       EXPECT_EQ(result.outcome, SessionOutcome::aborted);
       EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
