@@ -17,12 +17,18 @@ struct LinearFit {
 };
 
 // The gyro windows: step k's mean rate covers [end[k] - length[k], end[k]] (s, on the steps'
-// time axis, step k's torque starting at k T). The windows tile the sensor's time (every sample
+// time axis, step k's torque starting at step_start(k)). The windows tile the sensor's time (every sample
 // counted once), so their ends follow from the cumulative coverage, placed so that the median
 // of t(k) - end[k] is the measured lag. Without per-step coverage every window is one step long.
 struct Windows {
   std::vector<double> end, length, mean_rate;
 };
+
+// When step k started (s from the first row): its recorded time, else k T.
+double step_start(const IdentificationData& d, std::size_t k) {
+  if (d.step_time_s.size() > k) return d.step_time_s[k] - d.step_time_s[0];
+  return static_cast<double>(k) * d.step_s;
+}
 
 Windows gyro_windows(const IdentificationData& d, std::size_t n) {
   Windows w;
@@ -36,7 +42,7 @@ Windows gyro_windows(const IdentificationData& d, std::size_t n) {
     w.length.push_back(length);
     // rate_rad_s is the increment over T; over its window the mean rate is increment / length.
     w.mean_rate.push_back(length > 0.0 ? d.rate_rad_s[k] * t / length : 0.0);
-    offsets.push_back(static_cast<double>(k) * t - cumulative);
+    offsets.push_back(step_start(d, k) - cumulative);
   }
   std::nth_element(offsets.begin(), offsets.begin() + static_cast<long>(n / 2), offsets.end());
   const double shift = offsets[n / 2] - d.measurement_lag_s;
@@ -69,20 +75,20 @@ Eigen::MatrixXd regressors(const IdentificationData& d, const Windows& w, double
   const double h = t / kSub;
   const double a = std::exp(-p * h);
   const std::size_t steps = rows.empty() ? 0 : rows.back() + 2;
-  // u_m at the middle of every sub-interval, from step 0 on. Step k's torque holds from its
-  // actual start, k T plus the step's lateness when known (to the sub-interval), to the next.
-  const std::size_t cells = steps * kSub + 2 * kSub;
+  // u_m at the middle of every sub-interval, from time 0 on. Step k's torque holds from its
+  // start (to the sub-interval) to the next step's.
+  const double span_s = step_start(d, steps) + 2 * t;
+  const auto cells = static_cast<std::size_t>(std::ceil(span_s / h));
   std::vector<double> um(cells, 0.0);
   auto start_cell = [&](std::size_t k) {
-    const double late = d.step_late_s.size() > k ? std::max(d.step_late_s[k], 0.0) : 0.0;
-    return std::min(cells, static_cast<std::size_t>(std::lround((static_cast<double>(k) * t + late) / h)));
+    return std::min(cells, static_cast<std::size_t>(std::max(0L, std::lround(step_start(d, k) / h))));
   };
   double state = 0.0;
-  std::size_t cell = 0;
+  std::size_t cell = start_cell(0);
   for (std::size_t k = 0; k < steps && k < d.torque_nm.size(); ++k) {
     const double u = instruments ? d.excitation_nm[k] : d.torque_nm[k];
     const std::size_t until = k + 1 < steps && k + 1 < d.torque_nm.size() ? start_cell(k + 1) : cells;
-    for (cell = std::max(cell, start_cell(k)); cell < until; ++cell) {
+    for (; cell < until; ++cell) {
       const double next = a * state + (1.0 - a) * u;
       um[cell] = 0.5 * (state + next);
       state = next;

@@ -29,9 +29,9 @@ struct IdentificationData {
   /// The time each step's gyro increment covers (s), when known: samples arrive in bunches on a
   /// real bus, so a step's increment may span more or less than T. Empty: T for every step.
   std::vector<double> window_s;
-  /// How late each step ran (s, from the loop's lateness), when known: its torque reaches the
-  /// actuator that much later than k T. Empty: every step on time.
-  std::vector<double> step_late_s;
+  /// When each step ran (s, the session's t_s), when known: on a loaded machine steps run late
+  /// or are skipped, and step k's torque holds from its own start to the next. Empty: k T.
+  std::vector<double> step_time_s;
   /// The excitation part of torque_nm, when known: then the fit uses instrumental variables
   /// (the excitation's actuator response and past rates), which removes the bias a closed loop
   /// gives plain least squares (the feedback part of the command reacts to the gyro noise).
