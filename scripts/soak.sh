@@ -30,7 +30,12 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
 #  - the silence limits: a soak measures the recorder and the loop over an hour, not the
 #    monitors; on a virtual machine whose host stalls it for ~50 ms now and then (measured: a
 #    53 ms lateness with SCHED_FIFO on an otherwise idle CPU, and the IMU then silent 55 ms >
-#    the 50 ms default) the IMU/ESC limits are 0.25 s / 0.5 s here.
+#    the 50 ms default) the IMU/ESC limits are 0.25 s / 0.5 s here;
+#  - no gyro bias walk in the emulated IMU: the angle estimate integrates the gyro alone (paper
+#    eq. 14, x1 out of the loop), so a bias walk of 2e-5 rad/s/sqrt(s) drifts it by ~q t^1.5 /
+#    sqrt(3), 0.3 rad after half an hour (measured: the tilt monitor aborted a soak at 1730 s,
+#    accelerometer -0.35 rad, estimate +0.003, truth -0.30). That is the estimator's limit, not
+#    what a soak measures.
 "$bin" run --quiet --no-report --out "$out" --duration "$seconds" \
   --profile "square:low=0,high=0.1,period=4" \
   --set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.06 \
@@ -38,7 +43,8 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
   --set 'control.feedback_gamma=[0.0138, 0.0138, 0.0138]' \
   --set 'control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]' \
   --set safety.max_consecutive_overruns=100 --set safety.imu_timeout_s=0.25 \
-  --set safety.esc_timeout_s=0.5 --set can.esc_timeout_s=0.5 --set session.status_hz=1 "$@" &
+  --set safety.esc_timeout_s=0.5 --set can.esc_timeout_s=0.5 --set imu.gyro_bias_walk=0 \
+  --set session.status_hz=1 "$@" &
 pid=$!
 rss() { awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || true; }
 sleep 5
