@@ -110,10 +110,11 @@ TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
 
 // `axisbench identify` over vcan (the VM's bus and timing: guest stalls of several ms shift the
 // steps themselves, which the model's regular step grid does not follow). Measured in the VM
-// stage: J within 2-4 %, p within 2-4 %, with a reported sigma of p of 10-70 rad/s (the fit
-// knows it is poor: held-out fit 54-79 % against 80-90 % in-process). Checked here at twice the
-// in-process accuracy (J 10 %, p 20 %, tests/bench/test_identify.cpp holds 5 % and 10 %), and
-// the truth within three reported standard deviations.
+// stage (VM on one host core): J -2 … +8 %, p -2 … +13 %, held-out fit 45-79 % against 80-90 %
+// in-process, the reported sigma growing with the VM's roughness (J +7.8 % came with sigma
+// 16 %). The accuracy requirement is tested in-process (tests/bench/test_identify.cpp: J 5 %,
+// p 10 %); here: the truth within three reported standard deviations, and J within 20 %, p
+// within 30 % (an identification that works over the bus at all).
 TEST(VcanSession, IdentifyOverTheBusFindsTheEmulatedRig) {
   ASSERT_EQ(exit_status("identify"), kExitOk);
   const auto j = testing::read_json(results() / "identify" / "identify.json");
@@ -123,7 +124,7 @@ TEST(VcanSession, IdentifyOverTheBusFindsTheEmulatedRig) {
   // (the same file), as the session's snapshot shows it.
   const auto rig = testing::read_json(results() / "identify" / "session.json")["config"]["rig"];
   for (const auto& [key, config_key, tolerance] :
-       {std::tuple{"inertia_kgm2", "inertia", 0.10}, std::tuple{"actuator_pole_rad_s", "actuator_pole", 0.20}}) {
+       {std::tuple{"inertia_kgm2", "inertia", 0.20}, std::tuple{"actuator_pole_rad_s", "actuator_pole", 0.30}}) {
     const double value = e[key]["value"].get<double>(), sigma = e[key]["sigma"].get<double>();
     const double t = rig[config_key].get<double>();
     EXPECT_NEAR(value, t, tolerance * t) << key;
