@@ -41,6 +41,16 @@ void add_common_options(CLI::App& app, CommonOptions& o) {
   app.add_flag("--quiet", o.quiet, "Print only errors and the session folder");
 }
 
+// The rig a session-running subcommand (tune, identify) drives: CAN or the built-in emulator,
+// arming, real-time scheduling, emulator faults, the virtual clock.
+void add_rig_options(CLI::App& app, RunOptions& o, const std::string& fault_help) {
+  app.add_option("--can", o.can_interface, "CAN interface of the rig (default: built-in emulator)");
+  app.add_flag("--arm", o.arm, "Let the motors spin (required on CAN)");
+  app.add_flag("--rt", o.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
+  app.add_option("--fault", o.faults, fault_help);
+  app.add_flag("--virtual-clock", o.virtual_clock, "Built-in emulator on a virtual clock");
+}
+
 Config load_config(const CommonOptions& o) {
   Config config;
   if (!o.config_file.empty()) load_config_file(config, o.config_file);
@@ -250,11 +260,7 @@ int run_cli(int argc, char** argv) {
   tune->add_option("--plan", tune_plan_path, "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
       ->required()
       ->check(CLI::ExistingFile);
-  tune->add_option("--can", tune_options.can_interface, "CAN interface of the rig (default: built-in emulator)");
-  tune->add_flag("--arm", tune_options.arm, "Let the motors spin (required on CAN)");
-  tune->add_flag("--rt", tune_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
-  tune->add_option("--fault", tune_options.faults, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
-  tune->add_flag("--virtual-clock", tune_options.virtual_clock, "Built-in emulator on a virtual clock");
+  add_rig_options(*tune, tune_options, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
 
   RunOptions identify_options;
   CommonOptions identify_common;
@@ -265,11 +271,7 @@ int run_cli(int argc, char** argv) {
   add_common_options(*identify, identify_common);
   identify->add_option("--excitation", identify_excitation,
                        std::string("Excitation (default: identify.excitation):\n") + Excitation::forms());
-  identify->add_option("--can", identify_options.can_interface, "CAN interface of the rig (default: built-in emulator)");
-  identify->add_flag("--arm", identify_options.arm, "Let the motors spin (required on CAN)");
-  identify->add_flag("--rt", identify_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
-  identify->add_option("--fault", identify_options.faults, "Built-in emulator fault (repeatable)");
-  identify->add_flag("--virtual-clock", identify_options.virtual_clock, "Built-in emulator on a virtual clock");
+  add_rig_options(*identify, identify_options, "Built-in emulator fault (repeatable)");
 
   auto* report = app.add_subcommand(
       "report", "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "

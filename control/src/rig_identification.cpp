@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 namespace axisbench::control {
@@ -142,33 +143,29 @@ Eigen::VectorXd targets(const Windows& w, const std::vector<std::size_t>& rows) 
   return y;
 }
 
-// Instrumental variables: theta = (Z'X)^-1 Z'y.
-LinearFit fit_iv(const Eigen::MatrixXd& x, const Eigen::MatrixXd& z, const Eigen::VectorXd& y) {
-  LinearFit f;
-  const Eigen::MatrixXd zx = z.transpose() * x;
-  Eigen::FullPivLU<Eigen::MatrixXd> lu(zx);
-  if (!lu.isInvertible() || lu.rcond() < 1e-12) {
+// The fit of theta to y by x, refused when the solver found the equations singular.
+LinearFit finish_fit(bool singular, Eigen::VectorXd theta, const Eigen::MatrixXd& x,
+                     const Eigen::VectorXd& y) {
+  if (singular) {
     throw std::invalid_argument(
         "identification: the excitation does not separate the parameters (singular fit)");
   }
-  f.theta = lu.solve(z.transpose() * y);
-  const Eigen::VectorXd residual = y - x * f.theta;
-  f.rss = residual.squaredNorm();
-  return f;
+  const double rss = (y - x * theta).squaredNorm();
+  return {std::move(theta), rss};
 }
 
+// Instrumental variables: theta = (Z'X)^-1 Z'y.
+LinearFit fit_iv(const Eigen::MatrixXd& x, const Eigen::MatrixXd& z, const Eigen::VectorXd& y) {
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(z.transpose() * x);
+  const bool singular = !lu.isInvertible() || lu.rcond() < 1e-12;
+  return finish_fit(singular, singular ? Eigen::VectorXd() : Eigen::VectorXd(lu.solve(z.transpose() * y)), x, y);
+}
+
+// Least squares: theta = (X'X)^-1 X'y.
 LinearFit fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y) {
-  LinearFit f;
-  const Eigen::MatrixXd normal = x.transpose() * x;
-  Eigen::LDLT<Eigen::MatrixXd> ldlt(normal);
-  if (ldlt.info() != Eigen::Success || ldlt.rcond() < 1e-12) {
-    throw std::invalid_argument(
-        "identification: the excitation does not separate the parameters (singular fit)");
-  }
-  f.theta = ldlt.solve(x.transpose() * y);
-  const Eigen::VectorXd residual = y - x * f.theta;
-  f.rss = residual.squaredNorm();
-  return f;
+  Eigen::LDLT<Eigen::MatrixXd> ldlt(x.transpose() * x);
+  const bool singular = ldlt.info() != Eigen::Success || ldlt.rcond() < 1e-12;
+  return finish_fit(singular, singular ? Eigen::VectorXd() : Eigen::VectorXd(ldlt.solve(x.transpose() * y)), x, y);
 }
 
 }  // namespace
