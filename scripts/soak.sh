@@ -28,7 +28,9 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
 #  - the overrun budget is in steps (missed deadlines count): 5 steps are 100 ms at 20 ms but
 #    5 ms at 1 ms, which one scheduler hiccup of a shared machine exceeds; 100 steps keep 100 ms;
 #    likewise the tx-failure budget (3 steps = 60 ms at 20 ms; at 1 ms the backlog a host stall
-#    leaves on the 1 Mbit/s bus kept RawCommand out for 3 ms and aborted a soak at 261 s): 60;
+#    leaves on the 1 Mbit/s bus kept RawCommand out for 3 ms and aborted a soak at 261 s). Both
+#    are 250 steps here, the IMU silence limit below: a soak on this virtual machine measured a
+#    109 ms host stall (110 skipped deadlines, aborted at 461 s with a budget of 100);
 #  - the silence limits: a soak measures the recorder and the loop over an hour, not the
 #    monitors; on a virtual machine whose host stalls it for ~50 ms now and then (measured: a
 #    53 ms lateness with SCHED_FIFO on an otherwise idle CPU, and the IMU then silent 55 ms >
@@ -44,7 +46,7 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
   --set 'control.guidance_gamma=[0.0138, 0.0138, 0.0138]' \
   --set 'control.feedback_gamma=[0.0138, 0.0138, 0.0138]' \
   --set 'control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]' \
-  --set safety.max_consecutive_overruns=100 --set safety.max_consecutive_tx_failures=60 \
+  --set safety.max_consecutive_overruns=250 --set safety.max_consecutive_tx_failures=250 \
   --set safety.imu_timeout_s=0.25 \
   --set safety.esc_timeout_s=0.5 --set can.esc_timeout_s=0.5 --set imu.gyro_bias_walk=0 \
   --set session.status_hz=1 "$@" &
