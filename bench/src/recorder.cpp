@@ -154,12 +154,8 @@ void Recorder::stop() {
   files_.reset();  // closes the files
 }
 
-namespace {
-}  // namespace
-
 MicrosecondDistribution::MicrosecondDistribution()
-    : histogram_(boost::histogram::make_histogram_with(std::vector<std::uint32_t>(),
-                                                       boost::histogram::axis::integer<int>(0, 100000))) {}
+    : histogram_(boost::histogram::make_histogram_with(std::vector<std::uint32_t>(), Axis(0, kRangeUs))) {}
 
 void MicrosecondDistribution::add(double us) {
   if (!std::isfinite(us)) return;

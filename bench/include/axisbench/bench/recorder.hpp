@@ -66,8 +66,10 @@ class MicrosecondDistribution {
 
  private:
   double percentile(double q) const;
-  using Histogram = decltype(boost::histogram::make_histogram_with(
-      std::vector<std::uint32_t>(), boost::histogram::axis::integer<int>(0, 100000)));
+  static constexpr int kRangeUs = 100000;  ///< 1 us bins over [0, 100 ms)
+  using Axis = boost::histogram::axis::integer<int>;
+  using Histogram =
+      decltype(boost::histogram::make_histogram_with(std::vector<std::uint32_t>(), Axis(0, kRangeUs)));
   Histogram histogram_;
   std::uint64_t count_ = 0;
   double sum_ = 0.0, max_ = 0.0;
