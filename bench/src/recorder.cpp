@@ -155,7 +155,8 @@ void Recorder::stop() {
 }
 
 MicrosecondDistribution::MicrosecondDistribution()
-    : histogram_(boost::histogram::make_histogram_with(std::vector<std::uint32_t>(), Axis(0, kRangeUs))) {}
+    : histogram_(
+          boost::histogram::make_histogram_with(std::vector<std::uint32_t>(), Axis(0, kRangeUs))) {}
 
 void MicrosecondDistribution::add(double us) {
   if (!std::isfinite(us)) return;
@@ -168,7 +169,8 @@ void MicrosecondDistribution::add(double us) {
 
 double MicrosecondDistribution::percentile(double q) const {
   // The value of rank floor(q * count) (0-based) in sorted order, as a sorted vector would give.
-  const auto rank = std::min(count_ - 1, static_cast<std::uint64_t>(q * static_cast<double>(count_)));
+  const auto rank =
+      std::min(count_ - 1, static_cast<std::uint64_t>(q * static_cast<double>(count_)));
   std::uint64_t below = 0;
   for (auto&& bin : boost::histogram::indexed(histogram_)) {
     below += *bin;
