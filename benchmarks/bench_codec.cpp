@@ -1,9 +1,9 @@
 // Cost of the DroneCAN codec on the control path: per-message encode and decode, and the
 // transport work around a RawIMU transfer (7-9 frames at 200 Hz). Run: bench_codec
-#include <benchmark/benchmark.h>
-
 #include <array>
 #include <cstdint>
+
+#include <benchmark/benchmark.h>
 
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/dronecan/reassembly.hpp"

@@ -35,7 +35,8 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget&
   validate(plan.config);
   node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), target.bus(), imu_);
   if (recorder_ != nullptr) node_->set_tap(recorder_);
-  controller_ = control::make_controller(plan.config.control.controller, controller_params(plan.config));
+  controller_ =
+      control::make_controller(plan.config.control.controller, controller_params(plan.config));
   active_ = controller_.get();
   out_ = mixer_.zero();
 }
@@ -64,16 +65,18 @@ void BenchSession::start() {
   target_.start(t0_us_);
   state_ = SessionState::checks;
   if (recorder_ != nullptr) {
-    recorder_->event(0, EventLevel::info, "session start: {} on {}, {}",
-                     plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
-                     target_.description(), plan_.profile_spec);
+    recorder_->event(
+        0, EventLevel::info, "session start: {} on {}, {}",
+        plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
+        target_.description(), plan_.profile_spec);
   }
 }
 
 void BenchSession::enter(SessionState state, std::uint64_t now_us) {
   if (recorder_ != nullptr) {
     recorder_->event(now_us - t0_us_, EventLevel::info, "{:.3f} s: {} -> {}",
-                     static_cast<double>(now_us - t0_us_) * 1e-6, state_name(state_), state_name(state));
+                     static_cast<double>(now_us - t0_us_) * 1e-6, state_name(state_),
+                     state_name(state));
   }
   state_ = state;
   state_since_us_ = now_us;
@@ -88,8 +91,9 @@ void BenchSession::abort(std::uint64_t now_us, const char* reason) {
   result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
   result_.outcome = SessionOutcome::aborted;
   if (recorder_ != nullptr) {
-    recorder_->event(now_us - t0_us_, EventLevel::error, "{:.3f} s: ABORT in {}: {} (all ESCs zeroed)",
-                     result_.reason_t_s, state_name(state_), reason);
+    recorder_->event(now_us - t0_us_, EventLevel::error,
+                     "{:.3f} s: ABORT in {}: {} (all ESCs zeroed)", result_.reason_t_s,
+                     state_name(state_), reason);
   }
   enter(SessionState::aborted, now_us);
 }
@@ -99,7 +103,8 @@ void BenchSession::refuse(std::uint64_t now_us, const char* reason) {
   result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
   result_.outcome = SessionOutcome::refused;
   if (recorder_ != nullptr) {
-    recorder_->event(now_us - t0_us_, EventLevel::error, "{:.3f} s: {}", result_.reason_t_s, reason_.data());
+    recorder_->event(now_us - t0_us_, EventLevel::error, "{:.3f} s: {}", result_.reason_t_s,
+                     reason_.data());
   }
   enter(SessionState::disarmed, now_us);
 }
@@ -109,13 +114,15 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) c
   const double imu_rate = node_->imu_rate().rate_hz(now_us);
   const double need = c.safety.imu_min_rate_fraction * c.imu.rate_hz;
   if (imu_rate < need) {
-    format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", c.can.imu_node_id, imu_rate, need);
+    format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", c.can.imu_node_id,
+                imu_rate, need);
     return false;
   }
   for (int k = 0; k < mixer_.motor_count(); ++k) {
     const auto& esc = node_->esc(k);
     if (esc.status.age_s(now_us) > c.safety.esc_timeout_s) {
-      format_into(why, "ESC {} (node {}) not reporting", c.can.esc_indices[static_cast<std::size_t>(k)],
+      format_into(why, "ESC {} (node {}) not reporting",
+                  c.can.esc_indices[static_cast<std::size_t>(k)],
                   c.can.esc_node_ids[static_cast<std::size_t>(k)]);
       return false;
     }
@@ -136,7 +143,8 @@ void BenchSession::finish_calibration(std::uint64_t now_us) {
   result_.rest_angle_rad = raw_level - plan_.accel_level_offset_rad;
   std::array<char, 160> why{};
   if (cal_rate_max_ - cal_rate_min_ > 2.0 * safety.still_rate_limit_rad_s) {
-    format_into(why, "the rig moved during gyro calibration (rate spread {:.4f} rad/s, limit {:.4f})",
+    format_into(why,
+                "the rig moved during gyro calibration (rate spread {:.4f} rad/s, limit {:.4f})",
                 cal_rate_max_ - cal_rate_min_, 2.0 * safety.still_rate_limit_rad_s);
     refuse(now_us, why.data());
   } else if (cal_tilt_max_ - cal_tilt_min_ > 0.05) {
@@ -191,7 +199,8 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
   }
   const double meas = m.accel_tilt_rad - plan_.accel_level_offset_rad;
   const double est = active_->status().est_angle_rad;
-  if (std::abs(meas) > c.safety.tilt_limit_rad || (closed_loop && std::abs(est) > c.safety.tilt_limit_rad)) {
+  if (std::abs(meas) > c.safety.tilt_limit_rad ||
+      (closed_loop && std::abs(est) > c.safety.tilt_limit_rad)) {
     format_into(why, "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
                 c.safety.tilt_limit_rad, meas, est);
     abort(now_us, why.data());
@@ -203,9 +212,11 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
     abort(now_us, why.data());
     return true;
   }
-  if (consecutive_tx_failures_ >= static_cast<std::uint64_t>(c.safety.max_consecutive_tx_failures)) {
-    format_into(why, "RawCommand not sent {} times in a row (last: {}, bus {})", consecutive_tx_failures_,
-                transport::to_string(last_tx_failure_), transport::to_string(node_->bus().bus_state()));
+  if (consecutive_tx_failures_ >=
+      static_cast<std::uint64_t>(c.safety.max_consecutive_tx_failures)) {
+    format_into(why, "RawCommand not sent {} times in a row (last: {}, bus {})",
+                consecutive_tx_failures_, transport::to_string(last_tx_failure_),
+                transport::to_string(node_->bus().bus_state()));
     abort(now_us, why.data());
     return true;
   }
@@ -232,9 +243,12 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
     if (signals >= 2 && motors_may_spin()) {
       abort(now_us, "operator: second stop signal, motors zeroed at once");
     } else if (state_ == SessionState::spool_up || state_ == SessionState::closed_loop) {
-      if (recorder_ != nullptr) recorder_->event(now_us - t0_us_, EventLevel::warning, "{:.3f} s: operator stop: spooling down", t_s);
+      if (recorder_ != nullptr)
+        recorder_->event(now_us - t0_us_, EventLevel::warning,
+                         "{:.3f} s: operator stop: spooling down", t_s);
       enter(SessionState::spool_down, now_us);
-    } else if (!motors_may_spin() && state_ != SessionState::disarmed && state_ != SessionState::aborted) {
+    } else if (!motors_may_spin() && state_ != SessionState::disarmed &&
+               state_ != SessionState::aborted) {
       enter(SessionState::disarmed, now_us);
     }
   }
@@ -281,15 +295,17 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
             enter(SessionState::disarmed, now_us);
           } else {
             non_finite_at_arm_ = imu_.counters().non_finite;
-          enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
+            enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
           }
         }
       }
       break;
     case SessionState::spool_up: {
       if (monitors_trip(now_us, m, false)) break;
-      const double fraction = c.session.spool_up_s > 0 ? state_time_s(now_us) / c.session.spool_up_s : 1.0;
-      engage_window_[engage_count_++ % engage_window_.size()] = m.accel_tilt_rad - plan_.accel_level_offset_rad;
+      const double fraction =
+          c.session.spool_up_s > 0 ? state_time_s(now_us) / c.session.spool_up_s : 1.0;
+      engage_window_[engage_count_++ % engage_window_.size()] =
+          m.accel_tilt_rad - plan_.accel_level_offset_rad;
       if (fraction < 1.0) {
         out_ = mixer_.mix(0.0, fraction);
         break;
@@ -331,7 +347,8 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
         abort(now_us, "a non-finite value reached the controller");
         break;
       }
-      if (std::abs(status.ref_angle_rad - status.est_angle_rad) > c.safety.tracking_error_limit_rad) {
+      if (std::abs(status.ref_angle_rad - status.est_angle_rad) >
+          c.safety.tracking_error_limit_rad) {
         std::array<char, 160> why{};
         format_into(why, "tracking error {:+.4f} rad beyond the {:.4f} rad limit",
                     status.ref_angle_rad - status.est_angle_rad, c.safety.tracking_error_limit_rad);
@@ -350,7 +367,8 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
     }
     case SessionState::spool_down: {
       if (monitors_trip(now_us, m, false)) break;
-      const double fraction = c.session.spool_down_s > 0 ? 1.0 - state_time_s(now_us) / c.session.spool_down_s : 0.0;
+      const double fraction =
+          c.session.spool_down_s > 0 ? 1.0 - state_time_s(now_us) / c.session.spool_down_s : 0.0;
       if (fraction <= 0.0) {
         enter(SessionState::disarmed, now_us);
       } else {
@@ -399,7 +417,8 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   row_.imu_covered_us = m.covered_s * 1e6;
   row_.imu_rate_hz = node_->imu_rate().rate_hz(now_us);
   double slowest = 1e9;
-  for (int k = 0; k < mixer_.motor_count(); ++k) slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));
+  for (int k = 0; k < mixer_.motor_count(); ++k)
+    slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));
   row_.esc_rate_hz = slowest;
   if (target_.has_truth()) {
     const Truth truth = target_.truth();
@@ -435,8 +454,9 @@ bool BenchSession::tick() {
   ++counters.steps;
   counters.max_lateness_us = std::max(counters.max_lateness_us, lateness);
   counters.max_compute_us = std::max(counters.max_compute_us, row_.compute_us);
-  const double late_limit = plan_.config.safety.overrun_late_us > 0.0 ? plan_.config.safety.overrun_late_us
-                                                                      : 0.5 * static_cast<double>(step_us_);
+  const double late_limit = plan_.config.safety.overrun_late_us > 0.0
+                                ? plan_.config.safety.overrun_late_us
+                                : 0.5 * static_cast<double>(step_us_);
   std::uint64_t next = step_index_ + 1;
   // Overrun policy: skip the deadlines already missed, keep the grid (no drift). A skipped
   // deadline is a step that did not run on time: it counts as an overrun too, so one long

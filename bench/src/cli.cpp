@@ -1,7 +1,7 @@
 #include "axisbench/bench/cli.hpp"
 
-#include <csignal>
 #include <chrono>
+#include <csignal>
 #include <fstream>
 #include <iostream>
 
@@ -10,13 +10,13 @@
 #include <nlohmann/json.hpp>
 
 #include "axisbench/bench/config.hpp"
+#include "axisbench/bench/identify.hpp"
+#include "axisbench/bench/report.hpp"
 #include "axisbench/bench/session_csv.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_runner.hpp"
-#include "axisbench/bench/report.hpp"
-#include "axisbench/bench/tune.hpp"
-#include "axisbench/bench/identify.hpp"
 #include "axisbench/bench/simulation.hpp"
+#include "axisbench/bench/tune.hpp"
 #include "axisbench/dronecan/describe.hpp"
 
 namespace axisbench::bench {
@@ -69,10 +69,13 @@ void print_summary(std::ostream& out, const std::filesystem::path& dir, const Si
   out << fmt::format("gyro bias  estimated {:.6f} rad/s, true {:.6f} rad/s; level {:.5f} rad\n",
                      s.gyro_bias_estimate_rad_s, s.gyro_bias_true_rad_s, s.level_angle_rad);
   out << fmt::format("{:<22}{:>12}{:>12}\n", "closed loop", "max", "RMS");
-  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_est (rad)", m.err_est.max_abs, m.err_est.rms());
-  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_meas (rad)", m.err_meas.max_abs, m.err_meas.rms());
+  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_est (rad)", m.err_est.max_abs,
+                     m.err_est.rms());
+  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_meas (rad)", m.err_meas.max_abs,
+                     m.err_meas.rms());
   if (m.has_truth) {
-    out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_true (rad)", m.err_true.max_abs, m.err_true.rms());
+    out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_true (rad)", m.err_true.max_abs,
+                       m.err_true.rms());
   }
   out << fmt::format("{:<22}{:>12.4f}{:>12.4f}\n", "u_cmd (N m)", m.u_cmd.max_abs, m.u_cmd.rms());
   out << fmt::format("{:<22}{:>12.4f}\n", "u_ref peak (N m)", m.u_ref.max_abs);
@@ -107,7 +110,8 @@ int simulate_command(const CommonOptions& common, const std::string& profile, do
     if (!csv.flush()) throw std::runtime_error("writing session.csv failed");
     rows = csv.rows_written();
   }
-  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   const double sim_s = static_cast<double>(summary.steps) * request.config.control.step_s;
 
   nlohmann::json j;
@@ -157,12 +161,13 @@ int decode_command(const std::string& path, bool json, bool strict) {
               << '\n';
   }
   if (json) {
-    std::cout << fmt::format("{{\"summary\":{{\"lines\":{},\"frames\":{},\"malformed_lines\":{},"
-                             "\"decode_errors\":{},\"incomplete_at_end\":{},\"truncated_at_start\":{},"
-                             "\"counters\":{}}}}}\n",
-                             result.lines, result.frames, result.log_errors.size(),
-                             result.decode_errors, result.incomplete_at_end, result.truncated_at_start,
-                             dronecan::counters_json(result.counters));
+    std::cout << fmt::format(
+        "{{\"summary\":{{\"lines\":{},\"frames\":{},\"malformed_lines\":{},"
+        "\"decode_errors\":{},\"incomplete_at_end\":{},\"truncated_at_start\":{},"
+        "\"counters\":{}}}}}\n",
+        result.lines, result.frames, result.log_errors.size(), result.decode_errors,
+        result.incomplete_at_end, result.truncated_at_start,
+        dronecan::counters_json(result.counters));
   } else {
     std::cout << "--- summary\n" << dronecan::summary_text(result);
   }
@@ -173,7 +178,7 @@ std::atomic<int> g_operator_signals{0};
 extern "C" void on_operator_signal(int) { g_operator_signals.fetch_add(1); }
 
 void install_signal_handlers() {
-  struct sigaction action{};
+  struct sigaction action {};
   action.sa_handler = on_operator_signal;
   sigemptyset(&action.sa_mask);
   sigaction(SIGINT, &action, nullptr);
@@ -185,9 +190,10 @@ void install_signal_handlers() {
 int run_cli(int argc, char** argv) {
   CLI::App app{"axisbench: mono-axial attitude test-bench (ADRC-EMC)"};
   app.require_subcommand(1);
-  app.footer(fmt::format("Exit status: {} completed, {} internal error, {} bad command line or "
-                         "config, {} session aborted, {} pre-arm check refused.",
-                         kExitOk, kExitInternal, kExitConfig, kExitAborted, kExitPreArm));
+  app.footer(
+      fmt::format("Exit status: {} completed, {} internal error, {} bad command line or "
+                  "config, {} session aborted, {} pre-arm check refused.",
+                  kExitOk, kExitInternal, kExitConfig, kExitAborted, kExitPreArm));
 
   CommonOptions common;
   std::string profile = "square:low=0,high=0.1,period=4";
@@ -198,23 +204,28 @@ int run_cli(int argc, char** argv) {
   auto* simulate = app.add_subcommand(
       "simulate", "Run the controller against the emulated rig, as fast as the CPU allows");
   add_common_options(*simulate, common);
-  simulate->add_option("--profile", profile, std::string("Target profile:\n") + std::string(Profile::forms()))
+  simulate
+      ->add_option("--profile", profile,
+                   std::string("Target profile:\n") + std::string(Profile::forms()))
       ->capture_default_str();
   simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
       ->check(CLI::Range(0.5, 86400.0))
       ->capture_default_str();
-  simulate->add_option("--fault", faults, std::string("Fault or disturbance (repeatable):\n") +
-                                              std::string(emulator::fault_spec_forms()));
+  simulate->add_option("--fault", faults,
+                       std::string("Fault or disturbance (repeatable):\n") +
+                           std::string(emulator::fault_spec_forms()));
   simulate->add_option("--controller", controller, "adrc-emc | pid | ladrc (control.controller)");
   simulate->add_option("--seed", seed, "Random seed (session.seed)");
   bool simulate_no_report = false;
   simulate->add_flag("--no-report", simulate_no_report, "Do not write the report at the end");
 
-  auto* config_cmd = app.add_subcommand("config", "Print every config key with its allowed range "
-                                                  "and default, or the effective config as TOML");
+  auto* config_cmd = app.add_subcommand("config",
+                                        "Print every config key with its allowed range "
+                                        "and default, or the effective config as TOML");
   CommonOptions config_common;
   bool list_keys = false;
-  config_cmd->add_option("--config", config_common.config_file, "TOML config file")->check(CLI::ExistingFile);
+  config_cmd->add_option("--config", config_common.config_file, "TOML config file")
+      ->check(CLI::ExistingFile);
   config_cmd->add_option("--set", config_common.overrides, "Override a config key")->take_all();
   config_cmd->add_flag("--keys", list_keys, "List keys, allowed values and defaults");
 
@@ -223,8 +234,10 @@ int run_cli(int argc, char** argv) {
   auto* run = app.add_subcommand(
       "run", "A real-time bench session: the built-in emulator (no --can) or the rig on --can");
   add_common_options(*run, run_common);
-  run->add_option("--can", run_options.can_interface, "CAN interface of the rig (e.g. can0, vcan0)");
-  run->add_option("--profile", run_options.profile_spec, std::string("Target profile:\n") + std::string(Profile::forms()))
+  run->add_option("--can", run_options.can_interface,
+                  "CAN interface of the rig (e.g. can0, vcan0)");
+  run->add_option("--profile", run_options.profile_spec,
+                  std::string("Target profile:\n") + std::string(Profile::forms()))
       ->capture_default_str();
   run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
       ->check(CLI::Range(0.5, 1e7))
@@ -234,8 +247,9 @@ int run_cli(int argc, char** argv) {
                 "checks the rig and sends zero commands)");
   run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
   run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)");
-  run->add_option("--fault", run_options.faults, std::string("Built-in emulator fault (repeatable):\n") +
-                                                     std::string(emulator::fault_spec_forms()));
+  run->add_option("--fault", run_options.faults,
+                  std::string("Built-in emulator fault (repeatable):\n") +
+                      std::string(emulator::fault_spec_forms()));
   bool run_no_report = false;
   run->add_flag("--no-report", run_no_report, "Do not write the report at the end");
   run->add_flag("--virtual-clock", run_options.virtual_clock,
@@ -244,20 +258,24 @@ int run_cli(int argc, char** argv) {
   RunOptions calibrate_options;
   CommonOptions calibrate_common;
   auto* calibrate = app.add_subcommand(
-      "calibrate", "Measure the gyro bias and the accelerometer level (rig held level and still), "
-                   "kept in session.calibration_file for later runs");
+      "calibrate",
+      "Measure the gyro bias and the accelerometer level (rig held level and still), "
+      "kept in session.calibration_file for later runs");
   add_common_options(*calibrate, calibrate_common);
   calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig");
-  calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock, "Built-in emulator on a virtual clock");
+  calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock,
+                      "Built-in emulator on a virtual clock");
 
   RunOptions tune_options;
   CommonOptions tune_common;
   std::string tune_plan_path;
   auto* tune = app.add_subcommand(
-      "tune", "Try a plan's candidate gains one after another: every candidate checked before "
-              "anything spins, trials cut short on a breach, a ranked report and best.toml");
+      "tune",
+      "Try a plan's candidate gains one after another: every candidate checked before "
+      "anything spins, trials cut short on a breach, a ranked report and best.toml");
   add_common_options(*tune, tune_common);
-  tune->add_option("--plan", tune_plan_path, "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
+  tune->add_option("--plan", tune_plan_path,
+                   "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
       ->required()
       ->check(CLI::ExistingFile);
   add_rig_options(*tune, tune_options, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
@@ -266,21 +284,27 @@ int run_cli(int argc, char** argv) {
   CommonOptions identify_common;
   std::string identify_excitation;
   auto* identify = app.add_subcommand(
-      "identify", "Measure the rig's inertia, actuator pole, constant torque and friction with a small "
-                  "excitation on the closed loop; writes identified.toml, identify.md and a tune plan");
+      "identify",
+      "Measure the rig's inertia, actuator pole, constant torque and friction with a small "
+      "excitation on the closed loop; writes identified.toml, identify.md and a tune plan");
   add_common_options(*identify, identify_common);
-  identify->add_option("--excitation", identify_excitation,
-                       std::string("Excitation (default: identify.excitation):\n") + Excitation::forms());
+  identify->add_option(
+      "--excitation", identify_excitation,
+      std::string("Excitation (default: identify.excitation):\n") + Excitation::forms());
   add_rig_options(*identify, identify_options, "Built-in emulator fault (repeatable)");
 
   auto* report = app.add_subcommand(
-      "report", "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
-                "several folders: a comparison table and overlaid errors");
+      "report",
+      "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
+      "several folders: a comparison table and overlaid errors");
   std::vector<std::string> report_dirs;
   std::string report_out;
   bool report_no_figures = false;
-  report->add_option("SESSION_DIR", report_dirs, "Session folder(s)")->required()->check(CLI::ExistingDirectory);
-  report->add_option("--out", report_out, "Where to write (one session: its folder; several: required)");
+  report->add_option("SESSION_DIR", report_dirs, "Session folder(s)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  report->add_option("--out", report_out,
+                     "Where to write (one session: its folder; several: required)");
   report->add_flag("--no-figures", report_no_figures, "Skip the PNG figures (no python3 needed)");
 
   auto* decode = app.add_subcommand(
@@ -301,7 +325,8 @@ int run_cli(int argc, char** argv) {
     if (simulate->parsed()) {
       const int code = simulate_command(common, profile, duration, faults, controller, seed);
       if (!simulate_no_report) {
-        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true)) std::cerr << n << '\n';
+        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true))
+          std::cerr << n << '\n';
       }
       return code;
     }
@@ -310,12 +335,20 @@ int run_cli(int argc, char** argv) {
       std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
       std::vector<std::string> notes;
       if (dirs.size() == 1) {
-        notes = write_session_report(dirs[0], report_out.empty() ? dirs[0] : std::filesystem::path(report_out), !report_no_figures);
-        std::cout << "report: " << ((report_out.empty() ? dirs[0] : std::filesystem::path(report_out)) / "report.md").string() << '\n';
+        notes = write_session_report(
+            dirs[0], report_out.empty() ? dirs[0] : std::filesystem::path(report_out),
+            !report_no_figures);
+        std::cout << "report: "
+                  << ((report_out.empty() ? dirs[0] : std::filesystem::path(report_out)) /
+                      "report.md")
+                         .string()
+                  << '\n';
       } else {
-        if (report_out.empty()) throw std::invalid_argument("report: several sessions need --out DIR for the comparison");
+        if (report_out.empty())
+          throw std::invalid_argument("report: several sessions need --out DIR for the comparison");
         notes = write_comparison_report(dirs, report_out, !report_no_figures);
-        std::cout << "report: " << (std::filesystem::path(report_out) / "report.md").string() << '\n';
+        std::cout << "report: " << (std::filesystem::path(report_out) / "report.md").string()
+                  << '\n';
       }
       for (const auto& n : notes) std::cerr << n << '\n';
       return kExitOk;
@@ -350,7 +383,8 @@ int run_cli(int argc, char** argv) {
       install_signal_handlers();
       const int code = run_session(options, g_operator_signals);
       if (run->parsed() && !run_no_report && !last_session_dir().empty()) {
-        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true)) std::cerr << n << '\n';
+        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true))
+          std::cerr << n << '\n';
       }
       return code;
     }

@@ -2,9 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <limits>
-#include <fstream>
 #include <map>
 #include <sstream>
 
@@ -26,11 +26,21 @@ struct ConfigKey {
 std::string describe_node(const toml::node& node) {
   std::ostringstream out;
   switch (node.type()) {
-    case toml::node_type::string: out << "string \"" << *node.value<std::string>() << '"'; break;
-    case toml::node_type::table: out << "a table"; break;
-    case toml::node_type::array: out << "an array"; break;
-    case toml::node_type::boolean: out << "boolean " << (*node.value<bool>() ? "true" : "false"); break;
-    default: node.visit([&out](const auto& value) { out << value; }); break;
+    case toml::node_type::string:
+      out << "string \"" << *node.value<std::string>() << '"';
+      break;
+    case toml::node_type::table:
+      out << "a table";
+      break;
+    case toml::node_type::array:
+      out << "an array";
+      break;
+    case toml::node_type::boolean:
+      out << "boolean " << (*node.value<bool>() ? "true" : "false");
+      break;
+    default:
+      node.visit([&out](const auto& value) { out << value; });
+      break;
   }
   return out.str();
 }
@@ -74,8 +84,8 @@ ConfigKey integer_key(std::string name, Int& target, std::int64_t lo, std::int64
     }
     const std::int64_t v = *node.value<std::int64_t>();
     if (v < lo || v > hi) {
-      throw ConfigError(name, fmt::format("config key '{}' = {} is out of range [{}, {}]", name,
-                                          v, lo, hi));
+      throw ConfigError(
+          name, fmt::format("config key '{}' = {} is out of range [{}, {}]", name, v, lo, hi));
     }
     target = static_cast<Int>(v);
   };
@@ -115,7 +125,8 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
   const std::string interval =
       open_interval ? fmt::format("({:g}, {:g})", lo, hi) : range_text(lo, hi);
   key.allowed = fmt::format("an array of {} numbers in {}{}", N, interval, note);
-  key.assign = [&target, lo, hi, open_interval, name, allowed = key.allowed](const toml::node& node) {
+  key.assign = [&target, lo, hi, open_interval, name,
+                allowed = key.allowed](const toml::node& node) {
     const toml::array* array = node.as_array();
     if (array == nullptr || array->size() != N) {
       throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
@@ -124,12 +135,12 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
     std::array<double, N> values{};
     for (std::size_t i = 0; i < N; ++i) {
       const auto number = as_number(*array->get(i));
-      const bool inside = number && std::isfinite(*number) &&
-                          (open_interval ? (*number > lo && *number < hi)
-                                         : (*number >= lo && *number <= hi));
+      const bool inside =
+          number && std::isfinite(*number) &&
+          (open_interval ? (*number > lo && *number < hi) : (*number >= lo && *number <= hi));
       if (!inside) {
-        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}",
-                                            name, i, describe_node(*array->get(i)), allowed));
+        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
+                                            i, describe_node(*array->get(i)), allowed));
       }
       values[i] = *number;
     }
@@ -146,8 +157,8 @@ ConfigKey text_key(std::string name, std::string& target) {
   key.allowed = "a string";
   key.assign = [&target, name](const toml::node& node) {
     if (!node.is_string()) {
-      throw ConfigError(name, fmt::format("config key '{}' must be a string, got {}", name,
-                                          describe_node(node)));
+      throw ConfigError(
+          name, fmt::format("config key '{}' must be a string, got {}", name, describe_node(node)));
     }
     target = *node.value<std::string>();
   };
@@ -195,10 +206,14 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("control.torque_limit_nm", c.control.torque_limit_nm, 0.01, 20.0));
   // Complementary eigenvalues gamma = 1 - lambda: inside (0, 2) the eigenvalue is strictly inside
   // the unit circle.
-  constexpr const char* kGammaNote = " (complementary eigenvalues: 1 - gamma strictly inside the unit circle)";
-  k.push_back(real_array_key("control.guidance_gamma", c.control.guidance_gamma, 0.0, 2.0, true, kGammaNote));
-  k.push_back(real_array_key("control.feedback_gamma", c.control.feedback_gamma, 0.0, 2.0, true, kGammaNote));
-  k.push_back(real_array_key("control.predictor_gamma", c.control.predictor_gamma, 0.0, 2.0, true, kGammaNote));
+  constexpr const char* kGammaNote =
+      " (complementary eigenvalues: 1 - gamma strictly inside the unit circle)";
+  k.push_back(real_array_key("control.guidance_gamma", c.control.guidance_gamma, 0.0, 2.0, true,
+                             kGammaNote));
+  k.push_back(real_array_key("control.feedback_gamma", c.control.feedback_gamma, 0.0, 2.0, true,
+                             kGammaNote));
+  k.push_back(real_array_key("control.predictor_gamma", c.control.predictor_gamma, 0.0, 2.0, true,
+                             kGammaNote));
   k.push_back(choice_key("control.known_torque", c.control.known_torque, {"none", "pendulum"}));
   k.push_back(real_key("control.pendulum_mgl_nm", c.control.pendulum_mgl_nm, -50.0, 50.0));
   // [pid]: the PX4-style cascade baseline.
@@ -269,21 +284,26 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(text_key("identify.excitation", c.identify.excitation));
   k.push_back(real_key("identify.duration_s", c.identify.duration_s, 2.0, 3600.0));
   k.push_back(real_key("identify.settle_s", c.identify.settle_s, 0.0, 60.0));
-  k.push_back(real_key("identify.max_amplitude_fraction", c.identify.max_amplitude_fraction, 0.01, 1.0));
+  k.push_back(
+      real_key("identify.max_amplitude_fraction", c.identify.max_amplitude_fraction, 0.01, 1.0));
   k.push_back(choice_key("identify.pendulum", c.identify_pendulum_text, {"no", "yes"}));
   k.push_back(text_key("identify.manoeuvre", c.identify.manoeuvre));
   // [safety]: pre-arm checks and the monitors while armed.
   k.push_back(real_key("safety.checks_timeout_s", c.safety.checks_timeout_s, 0.1, 60.0));
   k.push_back(real_key("safety.imu_min_rate_fraction", c.safety.imu_min_rate_fraction, 0.1, 1.0));
-  k.push_back(real_key("safety.still_rate_limit_rad_s", c.safety.still_rate_limit_rad_s, 1e-4, 1.0));
+  k.push_back(
+      real_key("safety.still_rate_limit_rad_s", c.safety.still_rate_limit_rad_s, 1e-4, 1.0));
   k.push_back(real_key("safety.imu_timeout_s", c.safety.imu_timeout_s, 0.002, 5.0));
   k.push_back(integer_key("safety.imu_stuck_samples", c.safety.imu_stuck_samples, 2, 100000));
   k.push_back(real_key("safety.esc_timeout_s", c.safety.esc_timeout_s, 0.005, 5.0));
   k.push_back(real_key("safety.tilt_limit_rad", c.safety.tilt_limit_rad, 0.01, 1.5));
-  k.push_back(real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));
+  k.push_back(
+      real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));
   k.push_back(real_key("safety.overrun_late_us", c.safety.overrun_late_us, 0.0, 1e6));
-  k.push_back(integer_key("safety.max_consecutive_overruns", c.safety.max_consecutive_overruns, 1, 100000));
-  k.push_back(integer_key("safety.max_consecutive_tx_failures", c.safety.max_consecutive_tx_failures, 1, 1000));
+  k.push_back(
+      integer_key("safety.max_consecutive_overruns", c.safety.max_consecutive_overruns, 1, 100000));
+  k.push_back(integer_key("safety.max_consecutive_tx_failures",
+                          c.safety.max_consecutive_tx_failures, 1, 1000));
   return k;
 }
 
@@ -301,14 +321,15 @@ std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& 
   const std::string known = section_keys(keys, section);
   if (known.empty()) {
     std::string sections;
-    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session", "identify", "safety"}) {
+    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session",
+                          "identify", "safety"}) {
       sections += (sections.empty() ? "" : ", ") + std::string(s);
     }
     throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",
                                         name, section, sections));
   }
-  throw ConfigError(name, fmt::format("unknown config key '{}'; keys in [{}]: {}", name, section,
-                                      known));
+  throw ConfigError(name,
+                    fmt::format("unknown config key '{}'; keys in [{}]: {}", name, section, known));
 }
 
 ConfigKey& find_key(std::vector<ConfigKey>& keys, const std::string& name) {
@@ -321,8 +342,8 @@ ConfigKey& find_key(std::vector<ConfigKey>& keys, const std::string& name) {
 void assign_table(std::vector<ConfigKey>& keys, const toml::table& table, const std::string& prefix,
                   const std::string& source_name) {
   for (const auto& [raw_key, node] : table) {
-    const std::string name = prefix.empty() ? std::string(raw_key.str())
-                                            : prefix + "." + std::string(raw_key.str());
+    const std::string name =
+        prefix.empty() ? std::string(raw_key.str()) : prefix + "." + std::string(raw_key.str());
     try {
       if (const toml::table* sub = node.as_table(); sub != nullptr && prefix.empty()) {
         assign_table(keys, *sub, name, source_name);
@@ -332,7 +353,8 @@ void assign_table(std::vector<ConfigKey>& keys, const toml::table& table, const 
     } catch (const ConfigError& error) {
       if (error.key() != name) throw;  // already located in a nested table
       const auto& where = node.source().begin;
-      throw ConfigError(error.key(), fmt::format("{}:{}: {}", source_name, where.line, error.what()));
+      throw ConfigError(error.key(),
+                        fmt::format("{}:{}: {}", source_name, where.line, error.what()));
     }
   }
 }
@@ -344,9 +366,9 @@ void load_config_text(Config& config, const std::string& text, const std::string
   try {
     table = toml::parse(text, source_name);
   } catch (const toml::parse_error& error) {
-    throw ConfigError("", fmt::format("{}:{}:{}: TOML syntax error: {}", source_name,
-                                      error.source().begin.line, error.source().begin.column,
-                                      error.description()));
+    throw ConfigError(
+        "", fmt::format("{}:{}:{}: TOML syntax error: {}", source_name, error.source().begin.line,
+                        error.source().begin.column, error.description()));
   }
   Config candidate = config;  // all or nothing: a bad file leaves `config` untouched
   auto keys = config_keys(candidate);
@@ -365,8 +387,8 @@ void load_config_file(Config& config, const std::string& path) {
 void apply_override(Config& config, const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0) {
-    throw ConfigError("", fmt::format("--set '{}': expected key=value, e.g. control.step_s=0.01",
-                                      assignment));
+    throw ConfigError(
+        "", fmt::format("--set '{}': expected key=value, e.g. control.step_s=0.01", assignment));
   }
   std::string name = assignment.substr(0, eq);
   name.erase(name.find_last_not_of(" \t") + 1);
@@ -395,10 +417,11 @@ void validate(const Config& c) {
                                   c.control.step_s, c.rig.plant_step_s));
   }
   if (!ratio_is_whole(1.0 / c.imu.rate_hz, c.rig.plant_step_s)) {
-    throw ConfigError("imu.rate_hz",
-                      fmt::format("inconsistent pair: the IMU period 1/imu.rate_hz ({:g} s) must be "
-                                  "a whole multiple of rig.plant_step_s ({:g})",
-                                  1.0 / c.imu.rate_hz, c.rig.plant_step_s));
+    throw ConfigError(
+        "imu.rate_hz",
+        fmt::format("inconsistent pair: the IMU period 1/imu.rate_hz ({:g} s) must be "
+                    "a whole multiple of rig.plant_step_s ({:g})",
+                    1.0 / c.imu.rate_hz, c.rig.plant_step_s));
   }
   const double beta = c.control.actuator_pole * c.control.step_s;
   if (!(beta < 1.0)) {
@@ -415,9 +438,11 @@ void validate(const Config& c) {
   }
   // The differential thrust around the base must be able to give the torque limit.
   const devices::Mixer mixer(mixer_params(c));
-  const double headroom = std::min(c.mixer.base_thrust_n, c.esc.max_thrust_n - c.mixer.base_thrust_n);
+  const double headroom =
+      std::min(c.mixer.base_thrust_n, c.esc.max_thrust_n - c.mixer.base_thrust_n);
   double authority = 0.0;
-  for (int m = 0; m < mixer.motor_count(); ++m) authority += std::abs(mixer.moment_arm_m(m)) * headroom;
+  for (int m = 0; m < mixer.motor_count(); ++m)
+    authority += std::abs(mixer.moment_arm_m(m)) * headroom;
   if (c.control.torque_limit_nm > authority + 1e-9) {
     throw ConfigError("control.torque_limit_nm",
                       fmt::format("inconsistent pair: control.torque_limit_nm ({:g}) exceeds the "
@@ -444,10 +469,11 @@ void validate(const Config& c) {
                       "control.pendulum_mgl_nm");
   }
   if (c.can.esc_node_ids.size() != static_cast<std::size_t>(mixer.motor_count())) {
-    throw ConfigError("can.esc_node_ids",
-                      fmt::format("inconsistent pair: can.esc_node_ids has {} entries but "
-                                  "mixer.geometry '{}' has {} motors",
-                                  c.can.esc_node_ids.size(), c.mixer.geometry, mixer.motor_count()));
+    throw ConfigError(
+        "can.esc_node_ids",
+        fmt::format("inconsistent pair: can.esc_node_ids has {} entries but "
+                    "mixer.geometry '{}' has {} motors",
+                    c.can.esc_node_ids.size(), c.mixer.geometry, mixer.motor_count()));
   }
   if (c.can.esc_indices.size() != c.can.esc_node_ids.size()) {
     throw ConfigError("can.esc_indices",
@@ -579,10 +605,12 @@ rigbus::RigBusParams rig_bus_params(const Config& c) {
   auto u16 = [](std::int64_t v) { return static_cast<std::uint16_t>(v); };
   p.bench_node_id = u8(c.can.bench_node_id);
   p.imu_node_id = u8(c.can.imu_node_id);
-  p.esc_count = static_cast<int>(std::min<std::size_t>(c.can.esc_node_ids.size(), devices::kMaxMotors));
+  p.esc_count =
+      static_cast<int>(std::min<std::size_t>(c.can.esc_node_ids.size(), devices::kMaxMotors));
   for (std::size_t k = 0; k < static_cast<std::size_t>(p.esc_count); ++k) {
     p.esc_node_ids[k] = u8(c.can.esc_node_ids[k]);
-    p.esc_indices[k] = k < c.can.esc_indices.size() ? u8(c.can.esc_indices[k]) : u8(static_cast<std::int64_t>(k));
+    p.esc_indices[k] =
+        k < c.can.esc_indices.size() ? u8(c.can.esc_indices[k]) : u8(static_cast<std::int64_t>(k));
   }
   p.ids = {u16(c.can.id_raw_command), u16(c.can.id_esc_status), u16(c.can.id_raw_imu),
            u16(c.can.id_node_status)};

@@ -42,8 +42,11 @@ nlohmann::json controller_design_json(const control::AxisController& controller)
     j["known_torque"] = p.use_known_torque ? "pendulum" : "none";
   } else if (const auto* pid = dynamic_cast<const control::CascadePidController*>(&controller)) {
     const auto& p = pid->params();
-    j["gains"] = {{"angle_p", p.angle_p}, {"rate_p", p.rate_p}, {"rate_i", p.rate_i},
-                  {"rate_d", p.rate_d}, {"integrator_limit_nm", p.integrator_limit_nm},
+    j["gains"] = {{"angle_p", p.angle_p},
+                  {"rate_p", p.rate_p},
+                  {"rate_i", p.rate_i},
+                  {"rate_d", p.rate_d},
+                  {"integrator_limit_nm", p.integrator_limit_nm},
                   {"d_cutoff_hz", p.d_cutoff_hz}};
   } else if (const auto* ladrc = dynamic_cast<const control::LinearAdrcController*>(&controller)) {
     const auto& p = ladrc->params();

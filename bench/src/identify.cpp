@@ -29,7 +29,8 @@ namespace axisbench::bench {
 namespace {
 
 [[noreturn]] void refuse_spec(const std::string& spec, const std::string& why) {
-  throw std::invalid_argument("excitation '" + spec + "': " + why + "; accepted forms:\n" + Excitation::forms());
+  throw std::invalid_argument("excitation '" + spec + "': " + why + "; accepted forms:\n" +
+                              Excitation::forms());
 }
 
 std::map<std::string, double> spec_args(const std::string& spec, std::size_t colon) {
@@ -39,7 +40,8 @@ std::map<std::string, double> spec_args(const std::string& spec, std::size_t col
     const auto comma = rest.find(',');
     const auto item = rest.substr(0, comma);
     const auto eq = item.find('=');
-    if (eq == std::string_view::npos) refuse_spec(spec, "'" + std::string(item) + "' is not key=value");
+    if (eq == std::string_view::npos)
+      refuse_spec(spec, "'" + std::string(item) + "' is not key=value");
     double v = 0.0;
     const auto text = item.substr(eq + 1);
     auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
@@ -90,7 +92,8 @@ Excitation Excitation::parse(const std::string& spec) {
     if (!(f0 > 0.0 && f1 > f0)) refuse_spec(spec, "need 0 < f0 < f1");
     if (n < 1 || n > 200) refuse_spec(spec, "n must be in [1, 200]");
     for (int k = 0; k < n; ++k) {
-      e.frequencies_.push_back(n == 1 ? f0 : f0 * std::pow(f1 / f0, static_cast<double>(k) / (n - 1)));
+      e.frequencies_.push_back(n == 1 ? f0
+                                      : f0 * std::pow(f1 / f0, static_cast<double>(k) / (n - 1)));
       e.phases_.push_back(-std::numbers::pi * k * (k - 1) / n);  // Schroeder: a low crest factor
     }
     // Normalise the sum's peak over a long window, so the excitation peaks at the amplitude.
@@ -108,7 +111,8 @@ Excitation Excitation::parse(const std::string& spec) {
     e.chip_s_ = 1.0 / (2.0 * band);
     std::uint16_t lfsr = 0xACE1u;  // 16-bit maximal-length LFSR (taps 16, 14, 13, 11)
     for (int i = 0; i < 65535; ++i) {
-      const std::uint16_t bit = static_cast<std::uint16_t>(((lfsr >> 0) ^ (lfsr >> 2) ^ (lfsr >> 3) ^ (lfsr >> 5)) & 1u);
+      const std::uint16_t bit =
+          static_cast<std::uint16_t>(((lfsr >> 0) ^ (lfsr >> 2) ^ (lfsr >> 3) ^ (lfsr >> 5)) & 1u);
       lfsr = static_cast<std::uint16_t>((lfsr >> 1) | (bit << 15));
       e.sequence_.push_back((lfsr & 1u) ? 1 : -1);
     }
@@ -135,9 +139,10 @@ double Excitation::at(double t_s) const {
 double check_excitation(const Config& c, const Excitation& excitation) {
   const double limit = c.control.torque_limit_nm;
   if (excitation.peak_nm() > c.identify.max_amplitude_fraction * limit) {
-    throw std::invalid_argument(fmt::format(
-        "excitation peak {:.3f} N m exceeds identify.max_amplitude_fraction ({:.2f}) x the {:.2f} N m torque limit",
-        excitation.peak_nm(), c.identify.max_amplitude_fraction, limit));
+    throw std::invalid_argument(
+        fmt::format("excitation peak {:.3f} N m exceeds identify.max_amplitude_fraction ({:.2f}) x "
+                    "the {:.2f} N m torque limit",
+                    excitation.peak_nm(), c.identify.max_amplitude_fraction, limit));
   }
   // Simulate the session on the configured rig with the current gains.
   SimulationRequest request;
@@ -160,9 +165,10 @@ double check_excitation(const Config& c, const Excitation& excitation) {
   sink.c_limit = limit;
   run_simulation(request, sink);
   if (sink.peak_angle > 0.8 * c.safety.tilt_limit_rad) {
-    throw std::invalid_argument(fmt::format(
-        "excitation '{}' would tilt the rig to {:.3f} rad (simulated), beyond 0.8 x safety.tilt_limit_rad ({:.3f})",
-        excitation.spec(), sink.peak_angle, c.safety.tilt_limit_rad));
+    throw std::invalid_argument(
+        fmt::format("excitation '{}' would tilt the rig to {:.3f} rad (simulated), beyond 0.8 x "
+                    "safety.tilt_limit_rad ({:.3f})",
+                    excitation.spec(), sink.peak_angle, c.safety.tilt_limit_rad));
   }
   if (sink.peak_error > 0.8 * c.safety.tracking_error_limit_rad) {
     throw std::invalid_argument(fmt::format(
@@ -171,8 +177,9 @@ double check_excitation(const Config& c, const Excitation& excitation) {
         excitation.spec(), sink.peak_error, c.safety.tracking_error_limit_rad));
   }
   if (sink.saturated > 0) {
-    throw std::invalid_argument(fmt::format("excitation '{}' would saturate the command ({} steps, simulated)",
-                                            excitation.spec(), sink.saturated));
+    throw std::invalid_argument(
+        fmt::format("excitation '{}' would saturate the command ({} steps, simulated)",
+                    excitation.spec(), sink.saturated));
   }
   return sink.peak_angle;
 }
@@ -183,7 +190,10 @@ namespace {
 class IdentifyDirector final : public SessionDirector {
  public:
   IdentifyDirector(const Config& c, const Excitation& e, control::AxisController& controller)
-      : excitation_(e), controller_(controller), settle_s_(c.identify.settle_s), duration_s_(c.identify.duration_s) {}
+      : excitation_(e),
+        controller_(controller),
+        settle_s_(c.identify.settle_s),
+        duration_s_(c.identify.duration_s) {}
   void engaged(double t_s) override { start_s_ = t_s + settle_s_; }
   control::AxisController& controller(double) override { return controller_; }
   double target(double) override { return 0.0; }
@@ -200,22 +210,28 @@ class IdentifyDirector final : public SessionDirector {
   double settle_s_, duration_s_, start_s_ = 1e300;
 };
 
-nlohmann::json estimate_json(const control::Estimate& e) { return {{"value", e.value}, {"sigma", e.sigma}}; }
+nlohmann::json estimate_json(const control::Estimate& e) {
+  return {{"value", e.value}, {"sigma", e.sigma}};
+}
 
 }  // namespace
 
-int run_identify(const RunOptions& options, const std::string& excitation_spec, const std::atomic<int>& signals) {
+int run_identify(const RunOptions& options, const std::string& excitation_spec,
+                 const std::atomic<int>& signals) {
   Config config = options.config;
   validate(config);
-  const Excitation excitation = Excitation::parse(excitation_spec.empty() ? config.identify.excitation : excitation_spec);
-  const double predicted_angle = check_excitation(config, excitation);  // refuses before anything starts
+  const Excitation excitation =
+      Excitation::parse(excitation_spec.empty() ? config.identify.excitation : excitation_spec);
+  const double predicted_angle =
+      check_excitation(config, excitation);  // refuses before anything starts
   auto controller = control::make_controller(config.control.controller, controller_params(config));
   IdentifyDirector director(config, excitation, *controller);
   RunOptions o = options;
   o.kind = "identify";
   o.director = &director;
   o.profile_spec = "hold:value=0";
-  o.duration_s = engage_time_s(config) + config.identify.settle_s + config.identify.duration_s + 60.0;
+  o.duration_s =
+      engage_time_s(config) + config.identify.settle_s + config.identify.duration_s + 60.0;
   o.label = o.label.empty() ? "identify" : o.label;
   const int code = run_session(o, signals);
   const auto dir = last_session_dir();
@@ -229,7 +245,8 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
   data.step_s = config.control.step_s;
   const auto& t = csv.at("t_s");
   for (std::size_t r = 0; r < csv.rows; ++r) {
-    if (csv.state[r] != "closed_loop" || t[r] < director.start_s() || t[r] >= director.end_s()) continue;
+    if (csv.state[r] != "closed_loop" || t[r] < director.start_s() || t[r] >= director.end_s())
+      continue;
     data.torque_nm.push_back(csv.at("u_applied_nm")[r]);
     data.rate_rad_s.push_back(csv.at("gyro_rate_rad_s")[r]);
     data.window_s.push_back(csv.at("imu_covered_us")[r] * 1e-6);
@@ -240,7 +257,8 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
   {
     std::vector<double> ages;
     for (std::size_t r = 0; r < csv.rows; ++r) {
-      if (csv.state[r] == "closed_loop" && t[r] >= director.start_s() && t[r] < director.end_s()) ages.push_back(csv.at("imu_age_us")[r]);
+      if (csv.state[r] == "closed_loop" && t[r] >= director.start_s() && t[r] < director.end_s())
+        ages.push_back(csv.at("imu_age_us")[r]);
     }
     std::nth_element(ages.begin(), ages.begin() + static_cast<long>(ages.size() / 2), ages.end());
     data.measurement_lag_s = ages.empty() ? 0.0 : ages[ages.size() / 2] * 1e-6;
@@ -256,7 +274,9 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
   j["samples"] = result.samples;
   j["estimates"] = {{"inertia_kgm2", estimate_json(result.inertia)},
                     {"actuator_pole_rad_s", estimate_json(result.actuator_pole)},
-                    {"beta", {{"value", result.actuator_pole.value * data.step_s}, {"sigma", result.actuator_pole.sigma * data.step_s}}},
+                    {"beta",
+                     {{"value", result.actuator_pole.value * data.step_s},
+                      {"sigma", result.actuator_pole.sigma * data.step_s}}},
                     {"constant_torque_nm", estimate_json(result.constant_torque)},
                     {"viscous_nms", estimate_json(result.viscous)},
                     {"coulomb_nm", estimate_json(result.coulomb)}};
@@ -269,9 +289,12 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
               {"whiteness_fraction", result.whiteness_fraction}};
   if (options.can_interface.empty()) {
     // The built-in emulator: its truth, for comparison (not used by the estimate).
-    j["truth"] = {{"inertia_kgm2", config.rig.inertia}, {"actuator_pole_rad_s", config.rig.actuator_pole},
-                  {"viscous_nms", config.rig.viscous_friction}, {"coulomb_nm", config.rig.coulomb_friction_nm},
-                  {"constant_torque_nm", config.rig.imbalance_nm}, {"faults", options.faults}};
+    j["truth"] = {{"inertia_kgm2", config.rig.inertia},
+                  {"actuator_pole_rad_s", config.rig.actuator_pole},
+                  {"viscous_nms", config.rig.viscous_friction},
+                  {"coulomb_nm", config.rig.coulomb_friction_nm},
+                  {"constant_torque_nm", config.rig.imbalance_nm},
+                  {"faults", options.faults}};
   }
 
   // Proposed eigenvalue sets for tune: guidance and feedback at the identified actuator
@@ -283,9 +306,11 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
   const double beta = std::clamp(result.actuator_pole.value * data.step_s, 0.02, 0.9);
   const Profile manoeuvre = Profile::parse(config.identify.manoeuvre, 20.0);
   nlohmann::json proposals = nlohmann::json::array();
-  std::string plan = fmt::format("# Proposed by axisbench identify ({}): the identified model and eigenvalue sets\n"
-                                 "[manoeuvre]\nprofile = \"{}\"\nduration_s = 8.0\nhold_s = 2.0\n\n[limits]\ntorque_margin = 0.8\nmax_error_rad = 0.03\n",
-                                 dir.filename().string(), config.identify.manoeuvre);
+  std::string plan = fmt::format(
+      "# Proposed by axisbench identify ({}): the identified model and eigenvalue sets\n"
+      "[manoeuvre]\nprofile = \"{}\"\nduration_s = 8.0\nhold_s = 2.0\n\n[limits]\ntorque_margin = "
+      "0.8\nmax_error_rad = 0.03\n",
+      dir.filename().string(), config.identify.manoeuvre);
   for (const auto& [name, factor] : {std::pair{"at-actuator", 1.0}, std::pair{"gentle", 0.8}}) {
     double g = std::min(beta * factor, 1.5);
     double peak = 0.0;
@@ -307,50 +332,69 @@ int run_identify(const RunOptions& options, const std::string& excitation_spec, 
       }
       if (peak <= 0.8 * c.control.torque_limit_nm) break;
     }
-    proposals.push_back({{"name", name}, {"guidance_gamma", {g, g, g}}, {"feedback_gamma", {g, g, g}}, {"u_ref_peak_nm", peak}});
-    plan += fmt::format("\n[[candidate]]\nname = \"{}\"\nguidance_gamma = [{:.4f}, {:.4f}, {:.4f}]\nfeedback_gamma = [{:.4f}, {:.4f}, {:.4f}]\n"
-                        "[candidate.set]\n\"control.inertia\" = {:.6g}\n\"control.actuator_pole\" = {:.6g}\n",
-                        name, g, g, g, g, g, g, result.inertia.value, result.actuator_pole.value);
+    proposals.push_back({{"name", name},
+                         {"guidance_gamma", {g, g, g}},
+                         {"feedback_gamma", {g, g, g}},
+                         {"u_ref_peak_nm", peak}});
+    plan += fmt::format(
+        "\n[[candidate]]\nname = \"{}\"\nguidance_gamma = [{:.4f}, {:.4f}, {:.4f}]\nfeedback_gamma "
+        "= [{:.4f}, {:.4f}, {:.4f}]\n"
+        "[candidate.set]\n\"control.inertia\" = {:.6g}\n\"control.actuator_pole\" = {:.6g}\n",
+        name, g, g, g, g, g, g, result.inertia.value, result.actuator_pole.value);
   }
   j["proposals"] = proposals;
   write_json_atomically(dir / "identify.json", j);
   std::ofstream(dir / "tune-plan.toml") << plan;
   std::ofstream(dir / "identified.toml") << fmt::format(
-      "# axisbench identify ({}): estimates +- 1 sigma\n[control]\ninertia = {:.6g}          # +- {:.2g}\nactuator_pole = {:.6g}    # +- {:.2g} rad/s\n\n"
-      "[rig]   # the same figures, for the emulator\ninertia = {:.6g}\nactuator_pole = {:.6g}\nimbalance_nm = {:.6g}\nviscous_friction = {:.6g}\ncoulomb_friction_nm = {:.6g}\n",
-      dir.filename().string(), result.inertia.value, result.inertia.sigma, result.actuator_pole.value, result.actuator_pole.sigma,
-      result.inertia.value, result.actuator_pole.value, result.constant_torque.value, std::max(result.viscous.value, 0.0),
+      "# axisbench identify ({}): estimates +- 1 sigma\n[control]\ninertia = {:.6g}          # +- "
+      "{:.2g}\nactuator_pole = {:.6g}    # +- {:.2g} rad/s\n\n"
+      "[rig]   # the same figures, for the emulator\ninertia = {:.6g}\nactuator_pole = "
+      "{:.6g}\nimbalance_nm = {:.6g}\nviscous_friction = {:.6g}\ncoulomb_friction_nm = {:.6g}\n",
+      dir.filename().string(), result.inertia.value, result.inertia.sigma,
+      result.actuator_pole.value, result.actuator_pole.sigma, result.inertia.value,
+      result.actuator_pole.value, result.constant_torque.value, std::max(result.viscous.value, 0.0),
       std::max(result.coulomb.value, 0.0));
   {
     std::ofstream fit(dir / "identify-fit.csv");
     fit << "k,measured_rate_increment_rad_s,predicted_rate_increment_rad_s\n";
     for (std::size_t k = 0; k < result.holdout_measured.size(); ++k) {
-      fit << fmt::format("{},{:.9g},{:.9g}\n", k, result.holdout_measured[k], result.holdout_predicted[k]);
+      fit << fmt::format("{},{:.9g},{:.9g}\n", k, result.holdout_measured[k],
+                         result.holdout_predicted[k]);
     }
   }
-  auto row = [&](const char* name, const char* unit, const control::Estimate& e, const char* truth_key) {
+  auto row = [&](const char* name, const char* unit, const control::Estimate& e,
+                 const char* truth_key) {
     std::string truth = "—";
-    if (j.contains("truth") && truth_key != nullptr) truth = fmt::format("{:.5g}", j["truth"][truth_key].get<double>());
-    return fmt::format("| {} | {:.5g} | {:.2g} | {} | {} |\n", name, e.value, 3 * e.sigma, unit, truth);
+    if (j.contains("truth") && truth_key != nullptr)
+      truth = fmt::format("{:.5g}", j["truth"][truth_key].get<double>());
+    return fmt::format("| {} | {:.5g} | {:.2g} | {} | {} |\n", name, e.value, 3 * e.sigma, unit,
+                       truth);
   };
-  std::string md = fmt::format("# Identification {}\n\nExcitation `{}` for {:.0f} s on the closed loop ({} samples).\n\n"
-                               "| parameter | estimate | ± 3σ | unit | emulator truth |\n|---|---|---|---|---|\n",
-                               dir.filename().string(), excitation.spec(), config.identify.duration_s, result.samples);
+  std::string md = fmt::format(
+      "# Identification {}\n\nExcitation `{}` for {:.0f} s on the closed loop ({} samples).\n\n"
+      "| parameter | estimate | ± 3σ | unit | emulator truth |\n|---|---|---|---|---|\n",
+      dir.filename().string(), excitation.spec(), config.identify.duration_s, result.samples);
   md += row("inertia J", "kg·m²", result.inertia, "inertia_kgm2");
   md += row("actuator pole p", "rad/s", result.actuator_pole, "actuator_pole_rad_s");
   md += row("constant torque", "N·m", result.constant_torque, "constant_torque_nm");
   md += row("viscous friction", "N·m·s/rad", result.viscous, "viscous_nms");
   md += row("Coulomb friction", "N·m", result.coulomb, "coulomb_nm");
   if (result.pendulum) md += row("pendulum m·g·l", "N·m", *result.pendulum, nullptr);
-  md += fmt::format("\nFit: residual RMS {:.3g} rad/s; held-out fit {:.1f} %; residual whiteness {:.0f} % of lags 1–20 inside ±1.96/√N.\n\n"
-                    "Proposed for `tune` (`tune-plan.toml`): guidance and feedback γ at β = p·T = {:.3f}, scaled to keep the "
-                    "reference peak under 0.8 × the torque limit.\n\n![fit](identify-fit.png)\n![bode](identify-bode.png)\n",
-                    result.residual_rms, result.fit_percent_holdout, 100 * result.whiteness_fraction, beta);
+  md += fmt::format(
+      "\nFit: residual RMS {:.3g} rad/s; held-out fit {:.1f} %; residual whiteness {:.0f} % of "
+      "lags 1–20 inside ±1.96/√N.\n\n"
+      "Proposed for `tune` (`tune-plan.toml`): guidance and feedback γ at β = p·T = {:.3f}, scaled "
+      "to keep the "
+      "reference peak under 0.8 × the torque "
+      "limit.\n\n![fit](identify-fit.png)\n![bode](identify-bode.png)\n",
+      result.residual_rms, result.fit_percent_holdout, 100 * result.whiteness_fraction, beta);
   std::ofstream(dir / "identify.md") << md;
   const std::string script = std::string(AXISBENCH_SCRIPTS_DIR) + "/plot_identify.py";
   if (std::filesystem::exists(script)) {
-    const std::string command = "/usr/bin/python3 '" + script + "' '" + dir.string() + "' >/dev/null";
-    if (std::system(command.c_str()) != 0) std::cerr << "identify: figures skipped (" << command << " failed)\n";
+    const std::string command =
+        "/usr/bin/python3 '" + script + "' '" + dir.string() + "' >/dev/null";
+    if (std::system(command.c_str()) != 0)
+      std::cerr << "identify: figures skipped (" << command << " failed)\n";
   }
   if (!options.quiet) std::cout << md;
   return code;

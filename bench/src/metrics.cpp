@@ -29,8 +29,9 @@ void SessionMetrics::add(const SessionRow& row, bool with_truth) {
 }
 
 double SessionMetrics::saturation_fraction() const {
-  return closed_loop_steps ? static_cast<double>(saturated_steps) / static_cast<double>(closed_loop_steps)
-                           : 0.0;
+  return closed_loop_steps
+             ? static_cast<double>(saturated_steps) / static_cast<double>(closed_loop_steps)
+             : 0.0;
 }
 
 nlohmann::json SessionMetrics::to_json() const {

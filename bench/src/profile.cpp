@@ -1,7 +1,7 @@
 #include "axisbench/bench/profile.hpp"
 
-#include <charconv>
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <map>
 #include <numbers>
@@ -37,7 +37,8 @@ Profile Profile::parse(std::string_view spec, double session_duration_s) {
       const auto comma = rest.find(',');
       const std::string_view item = rest.substr(0, comma);
       const auto eq = item.find('=');
-      if (eq == std::string_view::npos) refuse(spec, "'" + std::string(item) + "' is not key=value");
+      if (eq == std::string_view::npos)
+        refuse(spec, "'" + std::string(item) + "' is not key=value");
       double value = 0.0;
       const std::string_view text = item.substr(eq + 1);
       auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);

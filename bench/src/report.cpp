@@ -18,7 +18,9 @@
 namespace axisbench::bench {
 namespace {
 
-nlohmann::json number_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+nlohmann::json number_or_null(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
 
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return NAN;
@@ -40,7 +42,8 @@ std::string scripts_dir() {
 // Runs scripts/plot_session.py with `args`; a note when it cannot.
 std::vector<std::string> run_plotter(const std::string& args) {
   const std::string script = scripts_dir() + "/plot_session.py";
-  if (!std::filesystem::exists(script)) return {"figures skipped: " + script + " not found (set AXISBENCH_SCRIPTS)"};
+  if (!std::filesystem::exists(script))
+    return {"figures skipped: " + script + " not found (set AXISBENCH_SCRIPTS)"};
   const std::string command = "/usr/bin/python3 '" + script + "' " + args + " >/dev/null";
   if (std::system(command.c_str()) != 0) {
     return {"figures skipped: '" + command + "' failed (python3-matplotlib installed?)"};
@@ -50,9 +53,11 @@ std::vector<std::string> run_plotter(const std::string& args) {
 
 }  // namespace
 
-std::vector<StepResponse> step_responses(const std::vector<double>& t, const std::vector<double>& target,
-                                         const std::vector<double>& y, const std::vector<bool>& active,
-                                         double band, double min_step) {
+std::vector<StepResponse> step_responses(const std::vector<double>& t,
+                                         const std::vector<double>& target,
+                                         const std::vector<double>& y,
+                                         const std::vector<bool>& active, double band,
+                                         double min_step) {
   std::vector<StepResponse> out;
   const std::size_t n = std::min({t.size(), target.size(), y.size(), active.size()});
   std::size_t i = 1;
@@ -145,31 +150,41 @@ nlohmann::json session_report(const std::filesystem::path& dir) {
   j["session"] = dir.filename().string();
   j["kind"] = session.value("kind", "?");
   j["label"] = dir.filename().string();
-  j["controller"] = session.contains("controller") ? session["controller"] : nlohmann::json::object();
+  j["controller"] =
+      session.contains("controller") ? session["controller"] : nlohmann::json::object();
   j["end_state"] = csv.rows ? csv.state.back() : "empty";
   j["abort_reason"] = session.value("abort_reason", nlohmann::json(nullptr));
   j["torn_last_line"] = csv.torn_last_line;
   j["rows"] = csv.rows;
   j["metrics"] = metrics.to_json();
   nlohmann::json d{{"mean_nm", dist_sum / n}, {"rms_nm", dist.rms()}};
-  if (truth) d["error_vs_truth"] = {{"mean_nm", dist_error_sum / n}, {"rms_nm", dist_error.rms()}, {"max_nm", dist_error.max_abs}};
+  if (truth)
+    d["error_vs_truth"] = {{"mean_nm", dist_error_sum / n},
+                           {"rms_nm", dist_error.rms()},
+                           {"max_nm", dist_error.max_abs}};
   j["disturbance_estimate"] = d;
 
   const std::string response = truth ? "true_angle_rad" : "est_angle_rad";
   nlohmann::json steps = nlohmann::json::array();
   for (const auto& s : step_responses(t, csv.at("target_rad"), csv.at(response), closed)) {
-    steps.push_back({{"t_s", s.t_s}, {"from_rad", s.from}, {"to_rad", s.to},
-                     {"rise_time_s", number_or_null(s.rise_time_s)}, {"overshoot_pct", s.overshoot_pct},
+    steps.push_back({{"t_s", s.t_s},
+                     {"from_rad", s.from},
+                     {"to_rad", s.to},
+                     {"rise_time_s", number_or_null(s.rise_time_s)},
+                     {"overshoot_pct", s.overshoot_pct},
                      {"settling_time_s", number_or_null(s.settling_time_s)},
                      {"steady_state_error_rad", s.steady_state_error}});
   }
   j["steps"] = steps;
   j["step_response_of"] = response;
 
-  j["timing"] = {{"lateness_p50_us", number_or_null(percentile(lateness, 0.5))},
-                 {"lateness_p99_us", number_or_null(percentile(lateness, 0.99))},
-                 {"lateness_max_us", number_or_null(lateness.empty() ? NAN : *std::max_element(lateness.begin(), lateness.end()))},
-                 {"overruns", session.contains("counters") ? session["counters"].value("overruns", 0) : 0}};
+  j["timing"] = {
+      {"lateness_p50_us", number_or_null(percentile(lateness, 0.5))},
+      {"lateness_p99_us", number_or_null(percentile(lateness, 0.99))},
+      {"lateness_max_us",
+       number_or_null(lateness.empty() ? NAN
+                                       : *std::max_element(lateness.begin(), lateness.end()))},
+      {"overruns", session.contains("counters") ? session["counters"].value("overruns", 0) : 0}};
 
   // Message rates and losses (sessions on a bus only).
   if (session.contains("counters") && session["counters"].contains("raw_imu")) {
@@ -183,18 +198,20 @@ nlohmann::json session_report(const std::filesystem::path& dir) {
     std::uint64_t rejected = 0;
     if (c.contains("rx")) {
       for (const auto& [name, value] : c["rx"].items()) {
-        if (name != "frames" && name != "transfers" && name != "single_frame_transfers" && name != "multi_frame_transfers") {
+        if (name != "frames" && name != "transfers" && name != "single_frame_transfers" &&
+            name != "multi_frame_transfers") {
           rejected += value.get<std::uint64_t>();
         }
       }
     }
-    j["messages"] = {{"imu_rate_hz", span_s > 0 ? imu_got / span_s : 0.0},
-                     {"imu_expected", std::floor(span_s * imu_rate)},
-                     {"imu_lost", std::max(0.0, std::floor(span_s * imu_rate) - imu_got)},
-                     {"esc_status_rate_hz", span_s > 0 ? esc_got / span_s / escs : 0.0},
-                     {"esc_status_lost", std::max(0.0, std::floor(span_s * esc_rate) * escs - esc_got)},
-                     {"decode_rejections", rejected},
-                     {"decode_errors", c.value("decode_errors", 0)}};
+    j["messages"] = {
+        {"imu_rate_hz", span_s > 0 ? imu_got / span_s : 0.0},
+        {"imu_expected", std::floor(span_s * imu_rate)},
+        {"imu_lost", std::max(0.0, std::floor(span_s * imu_rate) - imu_got)},
+        {"esc_status_rate_hz", span_s > 0 ? esc_got / span_s / escs : 0.0},
+        {"esc_status_lost", std::max(0.0, std::floor(span_s * esc_rate) * escs - esc_got)},
+        {"decode_rejections", rejected},
+        {"decode_errors", c.value("decode_errors", 0)}};
   }
   return j;
 }
@@ -203,48 +220,70 @@ namespace {
 
 std::string markdown(const nlohmann::json& r) {
   std::string md = fmt::format("# Session {}\n\n", r["session"].get<std::string>());
-  md += fmt::format("- kind: {}, controller: {}\n- end state: **{}**{}\n- closed-loop steps: {}\n\n",
-                    r["kind"].get<std::string>(), r["controller"].value("name", "?"), r["end_state"].get<std::string>(),
-                    r["abort_reason"].is_null() ? "" : ", reason: " + r["abort_reason"].get<std::string>(),
-                    r["metrics"]["closed_loop_steps"].get<std::uint64_t>());
+  md += fmt::format(
+      "- kind: {}, controller: {}\n- end state: **{}**{}\n- closed-loop steps: {}\n\n",
+      r["kind"].get<std::string>(), r["controller"].value("name", "?"),
+      r["end_state"].get<std::string>(),
+      r["abort_reason"].is_null() ? "" : ", reason: " + r["abort_reason"].get<std::string>(),
+      r["metrics"]["closed_loop_steps"].get<std::uint64_t>());
   const auto& m = r["metrics"];
   md += "## Tracking errors (closed loop)\n\n| error | max (rad) | RMS (rad) |\n|---|---|---|\n";
-  md += fmt::format("| estimated `err_est` | {:.5f} | {:.5f} |\n", m["err_est_max_rad"].get<double>(), m["err_est_rms_rad"].get<double>());
-  md += fmt::format("| measured `err_meas` | {:.5f} | {:.5f} |\n", m["err_meas_max_rad"].get<double>(), m["err_meas_rms_rad"].get<double>());
+  md += fmt::format("| estimated `err_est` | {:.5f} | {:.5f} |\n",
+                    m["err_est_max_rad"].get<double>(), m["err_est_rms_rad"].get<double>());
+  md += fmt::format("| measured `err_meas` | {:.5f} | {:.5f} |\n",
+                    m["err_meas_max_rad"].get<double>(), m["err_meas_rms_rad"].get<double>());
   if (m.contains("err_true_max_rad")) {
-    md += fmt::format("| true (emulator) | {:.5f} | {:.5f} |\n", m["err_true_max_rad"].get<double>(), m["err_true_rms_rad"].get<double>());
+    md += fmt::format("| true (emulator) | {:.5f} | {:.5f} |\n",
+                      m["err_true_max_rad"].get<double>(), m["err_true_rms_rad"].get<double>());
   }
-  md += fmt::format("\n## Steps of the target (response: `{}`)\n\n", r["step_response_of"].get<std::string>());
-  md += "| t (s) | from → to (rad) | rise 10–90 % (s) | overshoot (%) | settling 2 % (s) | steady-state error (rad) |\n|---|---|---|---|---|---|\n";
+  md += fmt::format("\n## Steps of the target (response: `{}`)\n\n",
+                    r["step_response_of"].get<std::string>());
+  md +=
+      "| t (s) | from → to (rad) | rise 10–90 % (s) | overshoot (%) | settling 2 % (s) | "
+      "steady-state error (rad) |\n|---|---|---|---|---|---|\n";
   for (const auto& s : r["steps"]) {
-    md += fmt::format("| {:.2f} | {:+.3f} → {:+.3f} | {} | {:.1f} | {} | {:+.5f} |\n", s["t_s"].get<double>(),
-                      s["from_rad"].get<double>(), s["to_rad"].get<double>(), fmt_or_dash(s["rise_time_s"], "{:.3f}"),
+    md += fmt::format("| {:.2f} | {:+.3f} → {:+.3f} | {} | {:.1f} | {} | {:+.5f} |\n",
+                      s["t_s"].get<double>(), s["from_rad"].get<double>(),
+                      s["to_rad"].get<double>(), fmt_or_dash(s["rise_time_s"], "{:.3f}"),
                       s["overshoot_pct"].get<double>(), fmt_or_dash(s["settling_time_s"], "{:.3f}"),
                       s["steady_state_error_rad"].get<double>());
   }
   md += "\n## Command and disturbance\n\n| figure | value |\n|---|---|\n";
-  md += fmt::format("| peak command (N·m) | {:.4f} |\n| RMS command (N·m) | {:.4f} |\n| saturated fraction | {:.4f} |\n",
-                    m["u_cmd_peak_nm"].get<double>(), m["u_cmd_rms_nm"].get<double>(), m["u_sat_fraction"].get<double>());
+  md += fmt::format(
+      "| peak command (N·m) | {:.4f} |\n| RMS command (N·m) | {:.4f} |\n| saturated fraction | "
+      "{:.4f} |\n",
+      m["u_cmd_peak_nm"].get<double>(), m["u_cmd_rms_nm"].get<double>(),
+      m["u_sat_fraction"].get<double>());
   const auto& d = r["disturbance_estimate"];
-  md += fmt::format("| disturbance estimate mean (N·m) | {:+.4f} |\n| disturbance estimate RMS (N·m) | {:.4f} |\n",
-                    d["mean_nm"].get<double>(), d["rms_nm"].get<double>());
+  md += fmt::format(
+      "| disturbance estimate mean (N·m) | {:+.4f} |\n| disturbance estimate RMS (N·m) | {:.4f} "
+      "|\n",
+      d["mean_nm"].get<double>(), d["rms_nm"].get<double>());
   if (d.contains("error_vs_truth")) {
-    md += fmt::format("| estimate − truth, mean / RMS (N·m) | {:+.4f} / {:.4f} |\n", d["error_vs_truth"]["mean_nm"].get<double>(),
+    md += fmt::format("| estimate − truth, mean / RMS (N·m) | {:+.4f} / {:.4f} |\n",
+                      d["error_vs_truth"]["mean_nm"].get<double>(),
                       d["error_vs_truth"]["rms_nm"].get<double>());
   }
   if (r.contains("messages")) {
     const auto& msg = r["messages"];
     md += "\n## Bus\n\n| figure | value |\n|---|---|\n";
-    md += fmt::format("| RawIMU rate (Hz) / lost | {:.1f} / {:.0f} |\n| ESC Status rate per ESC (Hz) / lost | {:.1f} / {:.0f} |\n"
-                      "| decode rejections / undecodable | {} / {} |\n",
-                      msg["imu_rate_hz"].get<double>(), msg["imu_lost"].get<double>(), msg["esc_status_rate_hz"].get<double>(),
-                      msg["esc_status_lost"].get<double>(), msg["decode_rejections"].get<std::uint64_t>(), msg["decode_errors"].dump());
+    md += fmt::format(
+        "| RawIMU rate (Hz) / lost | {:.1f} / {:.0f} |\n| ESC Status rate per ESC (Hz) / lost | "
+        "{:.1f} / {:.0f} |\n"
+        "| decode rejections / undecodable | {} / {} |\n",
+        msg["imu_rate_hz"].get<double>(), msg["imu_lost"].get<double>(),
+        msg["esc_status_rate_hz"].get<double>(), msg["esc_status_lost"].get<double>(),
+        msg["decode_rejections"].get<std::uint64_t>(), msg["decode_errors"].dump());
   }
   const auto& tm = r["timing"];
-  md += fmt::format("\n## Loop timing\n\n| lateness p50 (µs) | p99 (µs) | max (µs) | overruns |\n|---|---|---|---|\n| {} | {} | {} | {} |\n",
-                    fmt_or_dash(tm["lateness_p50_us"], "{:.0f}"), fmt_or_dash(tm["lateness_p99_us"], "{:.0f}"),
-                    fmt_or_dash(tm["lateness_max_us"], "{:.0f}"), tm["overruns"].dump());
-  md += "\n![tracking](tracking.png)\n![disturbance](disturbance.png)\n![command](command.png)\n![lateness](lateness.png)\n";
+  md += fmt::format(
+      "\n## Loop timing\n\n| lateness p50 (µs) | p99 (µs) | max (µs) | overruns "
+      "|\n|---|---|---|---|\n| {} | {} | {} | {} |\n",
+      fmt_or_dash(tm["lateness_p50_us"], "{:.0f}"), fmt_or_dash(tm["lateness_p99_us"], "{:.0f}"),
+      fmt_or_dash(tm["lateness_max_us"], "{:.0f}"), tm["overruns"].dump());
+  md +=
+      "\n![tracking](tracking.png)\n![disturbance](disturbance.png)\n![command](command.png)\n!["
+      "lateness](lateness.png)\n";
   return md;
 }
 
@@ -256,8 +295,8 @@ void write_text(const std::filesystem::path& path, const std::string& text) {
 
 }  // namespace
 
-std::vector<std::string> write_session_report(const std::filesystem::path& dir, const std::filesystem::path& out_dir,
-                                              bool figures) {
+std::vector<std::string> write_session_report(const std::filesystem::path& dir,
+                                              const std::filesystem::path& out_dir, bool figures) {
   const auto out = out_dir.empty() ? dir : out_dir;
   std::filesystem::create_directories(out);
   const auto r = session_report(dir);
@@ -268,11 +307,15 @@ std::vector<std::string> write_session_report(const std::filesystem::path& dir, 
 }
 
 std::vector<std::string> write_comparison_report(const std::vector<std::filesystem::path>& dirs,
-                                                 const std::filesystem::path& out_dir, bool figures) {
+                                                 const std::filesystem::path& out_dir,
+                                                 bool figures) {
   std::filesystem::create_directories(out_dir);
   std::vector<std::string> notes;
   nlohmann::json all = nlohmann::json::array();
-  std::string md = "# Session comparison\n\n| session | controller | gains | err_est max / RMS (rad) | err_meas RMS (rad) | err_true max / RMS (rad) | peak u (N·m) | saturated | end |\n|---|---|---|---|---|---|---|---|---|\n";
+  std::string md =
+      "# Session comparison\n\n| session | controller | gains | err_est max / RMS (rad) | err_meas "
+      "RMS (rad) | err_true max / RMS (rad) | peak u (N·m) | saturated | end "
+      "|\n|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& dir : dirs) {
     for (auto& n : write_session_report(dir, dir, figures)) notes.push_back(n);
     const auto r = session_report(dir);
@@ -280,16 +323,22 @@ std::vector<std::string> write_comparison_report(const std::vector<std::filesyst
     const auto& c = r["controller"];
     std::string gains;
     if (c.contains("feedback")) {
-      gains = fmt::format("pred {} fb {} guid {}", c["predictor"]["gamma"].dump(), c["feedback"]["gamma"].dump(), c["guidance"]["gamma"].dump());
+      gains = fmt::format("pred {} fb {} guid {}", c["predictor"]["gamma"].dump(),
+                          c["feedback"]["gamma"].dump(), c["guidance"]["gamma"].dump());
     } else if (c.contains("gains")) {
       gains = c["gains"].dump();
     }
     const auto& m = r["metrics"];
-    md += fmt::format("| {} | {} | {} | {:.5f} / {:.5f} | {:.5f} | {} | {:.3f} | {:.3f} | {} |\n", r["label"].get<std::string>(),
-                      c.value("name", "?"), gains, m["err_est_max_rad"].get<double>(), m["err_est_rms_rad"].get<double>(),
+    md += fmt::format("| {} | {} | {} | {:.5f} / {:.5f} | {:.5f} | {} | {:.3f} | {:.3f} | {} |\n",
+                      r["label"].get<std::string>(), c.value("name", "?"), gains,
+                      m["err_est_max_rad"].get<double>(), m["err_est_rms_rad"].get<double>(),
                       m["err_meas_rms_rad"].get<double>(),
-                      m.contains("err_true_max_rad") ? fmt::format("{:.5f} / {:.5f}", m["err_true_max_rad"].get<double>(), m["err_true_rms_rad"].get<double>()) : "—",
-                      m["u_cmd_peak_nm"].get<double>(), m["u_sat_fraction"].get<double>(), r["end_state"].get<std::string>());
+                      m.contains("err_true_max_rad")
+                          ? fmt::format("{:.5f} / {:.5f}", m["err_true_max_rad"].get<double>(),
+                                        m["err_true_rms_rad"].get<double>())
+                          : "—",
+                      m["u_cmd_peak_nm"].get<double>(), m["u_sat_fraction"].get<double>(),
+                      r["end_state"].get<std::string>());
   }
   md += "\n![errors](errors_overlay.png)\n";
   write_json_atomically(out_dir / "report.json", {{"sessions", all}});

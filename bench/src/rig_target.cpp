@@ -15,8 +15,8 @@ class SocketCanTarget final : public RigTarget {
   SocketCanTarget(const Config& config, const std::string& iface) {
     transport::SocketCanParams p;
     p.interface = iface;
-    p.tx_retry_budget = std::chrono::microseconds(
-        static_cast<std::int64_t>(config.can.tx_retry_budget_s * 1e6));
+    p.tx_retry_budget =
+        std::chrono::microseconds(static_cast<std::int64_t>(config.can.tx_retry_budget_s * 1e6));
     transport_ = std::make_unique<transport::SocketCanTransport>(p);
   }
   transport::Transport& bus() override { return *transport_; }
@@ -50,7 +50,8 @@ class BuiltInTarget final : public RigTarget {
   transport::Transport& bus() override { return *bench_end_; }
   bool has_truth() const override { return true; }
   Truth truth() const override {
-    return {truth_angle_.load(std::memory_order_relaxed), truth_dist_.load(std::memory_order_relaxed)};
+    return {truth_angle_.load(std::memory_order_relaxed),
+            truth_dist_.load(std::memory_order_relaxed)};
   }
 
   void start(std::uint64_t now_us) override {
@@ -74,7 +75,8 @@ class BuiltInTarget final : public RigTarget {
   void stop() override {
     running_ = false;
     if (thread_.joinable()) thread_.join();
-    if (auto* virtual_clock = dynamic_cast<VirtualLoopClock*>(&clock_)) virtual_clock->set_on_tick({});
+    if (auto* virtual_clock = dynamic_cast<VirtualLoopClock*>(&clock_))
+      virtual_clock->set_on_tick({});
   }
 
   std::string description() const override { return "built-in emulator (in-process bus)"; }

@@ -32,10 +32,11 @@ SessionCsvWriter::~SessionCsvWriter() {
 
 void SessionCsvWriter::on_row(const SessionRow& r) {
   auto out = std::back_inserter(buffer_);
-  fmt::format_to(out, "{:.4f},{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{},{:.9g}",
-                 r.t_s, r.step, state_name(r.state), r.target_rad, r.ref_angle_rad,
-                 r.est_angle_rad, r.meas_angle_rad, r.gyro_rate_rad_s, r.err_est_rad,
-                 r.err_meas_rad, r.u_ref_nm, r.u_cmd_nm, r.u_sat ? 1 : 0, r.dist_est_nm);
+  fmt::format_to(
+      out, "{:.4f},{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{},{:.9g}",
+      r.t_s, r.step, state_name(r.state), r.target_rad, r.ref_angle_rad, r.est_angle_rad,
+      r.meas_angle_rad, r.gyro_rate_rad_s, r.err_est_rad, r.err_meas_rad, r.u_ref_nm, r.u_cmd_nm,
+      r.u_sat ? 1 : 0, r.dist_est_nm);
   fmt::format_to(out, ",{:.9g}", r.u_applied_nm);
   for (int i = 0; i < motor_count_; ++i) {
     fmt::format_to(out, ",{}", r.esc_cmd[static_cast<std::size_t>(i)]);

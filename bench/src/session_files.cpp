@@ -40,7 +40,9 @@ std::filesystem::path make_session_dir(const std::string& out_dir, const std::st
   }
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
-  if (ec) throw std::runtime_error(fmt::format("cannot create session folder {}: {}", dir.string(), ec.message()));
+  if (ec)
+    throw std::runtime_error(
+        fmt::format("cannot create session folder {}: {}", dir.string(), ec.message()));
   if (::access(dir.c_str(), W_OK) != 0) {
     throw std::runtime_error(fmt::format("session folder {} is not writable", dir.string()));
   }
@@ -79,7 +81,9 @@ void write_json_atomically(const std::filesystem::path& path, const nlohmann::js
   }
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);
-  if (ec) throw std::runtime_error(fmt::format("cannot rename {} to {}: {}", tmp.string(), path.string(), ec.message()));
+  if (ec)
+    throw std::runtime_error(
+        fmt::format("cannot rename {} to {}: {}", tmp.string(), path.string(), ec.message()));
 }
 
 }  // namespace axisbench::bench

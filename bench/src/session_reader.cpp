@@ -13,7 +13,8 @@ std::vector<std::string_view> split(std::string_view line) {
   std::size_t start = 0;
   for (;;) {
     const auto comma = line.find(',', start);
-    out.push_back(line.substr(start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
+    out.push_back(line.substr(
+        start, comma == std::string_view::npos ? std::string_view::npos : comma - start));
     if (comma == std::string_view::npos) break;
     start = comma + 1;
   }
@@ -58,7 +59,8 @@ SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn
       throw std::runtime_error(path.string() + ":" + std::to_string(r + 2) + ": " + why);
     };
     if (fields.size() != t.header.size()) {
-      fail("has " + std::to_string(fields.size()) + " fields, the header " + std::to_string(t.header.size()));
+      fail("has " + std::to_string(fields.size()) + " fields, the header " +
+           std::to_string(t.header.size()));
       break;
     }
     std::vector<double> values(fields.size(), 0.0);

@@ -26,16 +26,18 @@ namespace {
 std::vector<std::string> request_realtime(int cpu) {
   std::vector<std::string> notes;
   if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
-    notes.push_back(fmt::format("--rt: mlockall refused ({}): page faults may delay steps", std::strerror(errno)));
+    notes.push_back(fmt::format("--rt: mlockall refused ({}): page faults may delay steps",
+                                std::strerror(errno)));
   } else {
     notes.push_back("--rt: memory locked (mlockall)");
   }
   sched_param sp{};
   sp.sched_priority = 80;
   if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
-    notes.push_back(fmt::format("--rt: SCHED_FIFO priority 80 refused ({}): running with normal "
-                                "scheduling (needs root or CAP_SYS_NICE / rtprio in limits.conf)",
-                                std::strerror(errno)));
+    notes.push_back(
+        fmt::format("--rt: SCHED_FIFO priority 80 refused ({}): running with normal "
+                    "scheduling (needs root or CAP_SYS_NICE / rtprio in limits.conf)",
+                    std::strerror(errno)));
   } else {
     notes.push_back("--rt: SCHED_FIFO priority 80");
   }
@@ -54,9 +56,12 @@ std::vector<std::string> request_realtime(int cpu) {
 
 std::string outcome_name(SessionOutcome o) {
   switch (o) {
-    case SessionOutcome::completed: return "completed";
-    case SessionOutcome::aborted: return "aborted";
-    case SessionOutcome::refused: return "refused";
+    case SessionOutcome::completed:
+      return "completed";
+    case SessionOutcome::aborted:
+      return "aborted";
+    case SessionOutcome::refused:
+      return "refused";
   }
   return "?";
 }
@@ -75,8 +80,9 @@ std::string utc_now() {
 std::optional<Calibration> read_calibration(const std::string& path) {
   std::error_code ec;
   if (std::filesystem::exists(path, ec) && !std::filesystem::is_regular_file(path, ec)) {
-    throw std::runtime_error("calibration file " + path +
-                             " is not a regular file (a directory?); give session.calibration_file a file path");
+    throw std::runtime_error(
+        "calibration file " + path +
+        " is not a regular file (a directory?); give session.calibration_file a file path");
   }
   std::ifstream in(path);
   if (!in) {
@@ -87,8 +93,8 @@ std::optional<Calibration> read_calibration(const std::string& path) {
   try {
     in >> j;
   } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error("calibration file " + path + " is not valid JSON (half-written?): " + e.what() +
-                             "; run `axisbench calibrate` again or remove it");
+    throw std::runtime_error("calibration file " + path + " is not valid JSON (half-written?): " +
+                             e.what() + "; run `axisbench calibrate` again or remove it");
   }
   Calibration c;
   for (const char* key : {"gyro_bias_rad_s", "accel_level_rad"}) {
@@ -118,8 +124,9 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   validate(config);
   const bool builtin = o.can_interface.empty();
   if (!builtin && !o.faults.empty()) {
-    throw std::invalid_argument("--fault acts on the built-in emulator; with --can, give the faults "
-                                "to plant-emulator");
+    throw std::invalid_argument(
+        "--fault acts on the built-in emulator; with --can, give the faults "
+        "to plant-emulator");
   }
   if (!builtin && o.virtual_clock) {
     throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
@@ -145,15 +152,16 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   }
   if (calibration) plan.accel_level_offset_rad = calibration->accel_level_rad;
 
-  const auto dir = make_session_dir(o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label);
+  const auto dir =
+      make_session_dir(o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label);
   std::unique_ptr<LoopClock> clock;
   if (o.virtual_clock) {
     clock = std::make_unique<VirtualLoopClock>();
   } else {
     clock = std::make_unique<RealLoopClock>();
   }
-  std::unique_ptr<RigTarget> target =
-      builtin ? make_builtin_target(config, faults, *clock) : make_socketcan_target(config, o.can_interface);
+  std::unique_ptr<RigTarget> target = builtin ? make_builtin_target(config, faults, *clock)
+                                              : make_socketcan_target(config, o.can_interface);
   const devices::Mixer mixer(mixer_params(config));
 
   RecorderOptions ro;
@@ -161,7 +169,8 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   ro.motor_count = mixer.motor_count();
   ro.with_truth = target->has_truth();
   ro.can_interface = builtin ? "inproc" : o.can_interface;
-  ro.frame_time_offset_us = static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
+  ro.frame_time_offset_us =
+      static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
   ro.status_line = !o.quiet;
   ro.status_hz = config.session.status_hz;
   Recorder recorder(ro);
@@ -223,8 +232,10 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   const auto& nc = node.counters();
   j["end_state"] = std::string(state_name(result.end_state));
   j["outcome"] = outcome_name(result.outcome);
-  j["abort_reason"] = result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason);
-  j["abort_time_s"] = result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason_t_s);
+  j["abort_reason"] =
+      result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason);
+  j["abort_time_s"] =
+      result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason_t_s);
   j["operator_stop"] = result.operator_stop;
   j["finished_at"] = utc_now();
   j["calibration"] = {{"gyro_bias_estimate_rad_s", result.gyro_bias_rad_s},
@@ -233,46 +244,46 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   j["metrics"] = recorder.metrics().to_json();
   j["timing"] = recorder.timing_json();
   j["timing"]["clock_start_us"] = result.clock_start_us;
-  j["counters"] = {
-      {"steps", result.counters.steps},
-      {"rows_written", rc.rows_written},
-      {"rows_dropped", rc.rows_dropped + result.counters.rows_not_queued},
-      {"frames_logged", rc.frames_written},
-      {"frames_dropped_by_recorder", rc.frames_dropped},
-      {"events_dropped", rc.events_dropped},
-      {"overruns", result.counters.overruns},
-      {"skipped_steps", result.counters.skipped_steps},
-      {"max_lateness_us", result.counters.max_lateness_us},
-      {"max_compute_us", result.counters.max_compute_us},
-      {"command_tx_failures", result.counters.command_tx_failures},
-      {"raw_imu", nc.raw_imu},
-      {"esc_status", nc.esc_status},
-      {"node_status", nc.node_status},
-      {"decode_errors", nc.decode_errors},
-      {"unexpected_esc_index", nc.unexpected_esc_index},
-      {"commands_sent", nc.commands_sent},
-      {"imu_samples", session.imu().counters().samples},
-      {"imu_extrapolated_steps", session.imu().counters().extrapolated_steps},
-      {"imu_non_finite", session.imu().counters().non_finite},
-      {"imu_out_of_order", session.imu().counters().out_of_order},
-      {"imu_late_samples", session.imu().counters().late_samples},
-      {"imu_lost_samples", session.imu().counters().lost_samples},
-      {"imu_written_off_s", session.imu().counters().written_off_s},
-      {"rx", rx},
-      {"bus", {{"tx_frames", bus.tx_frames},
-               {"tx_queue_full", bus.tx_queue_full},
-               {"tx_retries", bus.tx_retries},
-               {"tx_bus_off", bus.tx_bus_off},
-               {"tx_errors", bus.tx_errors},
-               {"rx_frames", bus.rx_frames},
-               {"rx_dropped", bus.rx_dropped},
-               {"rx_errors", bus.rx_errors},
-               {"error_frames", bus.error_frames},
-               {"bus_off_events", bus.bus_off_events},
-               {"error_passive_events", bus.error_passive_events},
-               {"restarts", bus.restarts},
-               {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
-      {"emulator", target->counters_json()}};
+  j["counters"] = {{"steps", result.counters.steps},
+                   {"rows_written", rc.rows_written},
+                   {"rows_dropped", rc.rows_dropped + result.counters.rows_not_queued},
+                   {"frames_logged", rc.frames_written},
+                   {"frames_dropped_by_recorder", rc.frames_dropped},
+                   {"events_dropped", rc.events_dropped},
+                   {"overruns", result.counters.overruns},
+                   {"skipped_steps", result.counters.skipped_steps},
+                   {"max_lateness_us", result.counters.max_lateness_us},
+                   {"max_compute_us", result.counters.max_compute_us},
+                   {"command_tx_failures", result.counters.command_tx_failures},
+                   {"raw_imu", nc.raw_imu},
+                   {"esc_status", nc.esc_status},
+                   {"node_status", nc.node_status},
+                   {"decode_errors", nc.decode_errors},
+                   {"unexpected_esc_index", nc.unexpected_esc_index},
+                   {"commands_sent", nc.commands_sent},
+                   {"imu_samples", session.imu().counters().samples},
+                   {"imu_extrapolated_steps", session.imu().counters().extrapolated_steps},
+                   {"imu_non_finite", session.imu().counters().non_finite},
+                   {"imu_out_of_order", session.imu().counters().out_of_order},
+                   {"imu_late_samples", session.imu().counters().late_samples},
+                   {"imu_lost_samples", session.imu().counters().lost_samples},
+                   {"imu_written_off_s", session.imu().counters().written_off_s},
+                   {"rx", rx},
+                   {"bus",
+                    {{"tx_frames", bus.tx_frames},
+                     {"tx_queue_full", bus.tx_queue_full},
+                     {"tx_retries", bus.tx_retries},
+                     {"tx_bus_off", bus.tx_bus_off},
+                     {"tx_errors", bus.tx_errors},
+                     {"rx_frames", bus.rx_frames},
+                     {"rx_dropped", bus.rx_dropped},
+                     {"rx_errors", bus.rx_errors},
+                     {"error_frames", bus.error_frames},
+                     {"bus_off_events", bus.bus_off_events},
+                     {"error_passive_events", bus.error_passive_events},
+                     {"restarts", bus.restarts},
+                     {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
+                   {"emulator", target->counters_json()}};
   bool json_written = true;
   try {
     json_reserve.release();
@@ -286,8 +297,9 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   if (o.calibrate_only && result.outcome == SessionOutcome::completed) {
     Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};
     write_calibration(config.session.calibration_file, c);
-    std::cout << fmt::format("calibration written to {}: gyro bias {:+.6f} rad/s, accelerometer level {:+.5f} rad\n",
-                             config.session.calibration_file, c.gyro_bias_rad_s, c.accel_level_rad);
+    std::cout << fmt::format(
+        "calibration written to {}: gyro bias {:+.6f} rad/s, accelerometer level {:+.5f} rad\n",
+        config.session.calibration_file, c.gyro_bias_rad_s, c.accel_level_rad);
   }
 
   const auto& m = recorder.metrics();
@@ -296,22 +308,30 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   } else {
     std::cout << fmt::format("session   {}\n", dir.string());
     std::cout << fmt::format("outcome   {} (end state {}){}{}\n", outcome_name(result.outcome),
-                             state_name(result.end_state), result.reason.empty() ? "" : ": ", result.reason);
-    std::cout << fmt::format("steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
-                             result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,
-                             rc.rows_written, rc.frames_written);
+                             state_name(result.end_state), result.reason.empty() ? "" : ": ",
+                             result.reason);
+    std::cout << fmt::format(
+        "steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
+        result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,
+        rc.rows_written, rc.frames_written);
     if (m.closed_loop_steps > 0) {
-      std::cout << fmt::format("closed loop: err_est max {:.5f} RMS {:.5f}; err_meas max {:.5f} RMS {:.5f}", m.err_est.max_abs,
-                               m.err_est.rms(), m.err_meas.max_abs, m.err_meas.rms());
-      if (m.has_truth) std::cout << fmt::format("; err_true max {:.5f} RMS {:.5f}", m.err_true.max_abs, m.err_true.rms());
+      std::cout << fmt::format(
+          "closed loop: err_est max {:.5f} RMS {:.5f}; err_meas max {:.5f} RMS {:.5f}",
+          m.err_est.max_abs, m.err_est.rms(), m.err_meas.max_abs, m.err_meas.rms());
+      if (m.has_truth)
+        std::cout << fmt::format("; err_true max {:.5f} RMS {:.5f}", m.err_true.max_abs,
+                                 m.err_true.rms());
       std::cout << fmt::format("; u peak {:.3f} N m\n", m.u_cmd.max_abs);
     }
   }
   if (!json_written && result.outcome == SessionOutcome::completed) return kExitAborted;
   switch (result.outcome) {
-    case SessionOutcome::completed: return kExitOk;
-    case SessionOutcome::aborted: return kExitAborted;
-    case SessionOutcome::refused: return kExitPreArm;
+    case SessionOutcome::completed:
+      return kExitOk;
+    case SessionOutcome::aborted:
+      return kExitAborted;
+    case SessionOutcome::refused:
+      return kExitPreArm;
   }
   return kExitInternal;
 }

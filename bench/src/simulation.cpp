@@ -40,9 +40,11 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
 
   const double step_s = cfg.control.step_s;
   const auto step_us = static_cast<std::uint64_t>(std::llround(step_s * 1e6));
-  const std::uint64_t calibration_end = std::max<std::uint64_t>(steps_for(cfg.session.calibration_s, step_s), 2);
+  const std::uint64_t calibration_end =
+      std::max<std::uint64_t>(steps_for(cfg.session.calibration_s, step_s), 2);
   const std::uint64_t spool_up_end = calibration_end + steps_for(cfg.session.spool_up_s, step_s);
-  const std::uint64_t closed_loop_end = std::max(steps_for(request.duration_s, step_s), spool_up_end);
+  const std::uint64_t closed_loop_end =
+      std::max(steps_for(request.duration_s, step_s), spool_up_end);
   const std::uint64_t spool_down_steps = steps_for(cfg.session.spool_down_s, step_s);
   const std::uint64_t last_step = closed_loop_end + spool_down_steps;
 
@@ -98,7 +100,8 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
         controller->reset(level);  // bumpless: start from the accelerometer angle
         applied_torque = 0.0;
       }
-      const double command = controller->step({m.angle_increment_rad, row.target_rad, applied_torque});
+      const double command =
+          controller->step({m.angle_increment_rad, row.target_rad, applied_torque});
       const double offset = request.command_offset ? request.command_offset(t) : 0.0;
       const double limit = cfg.control.torque_limit_nm;
       out = mixer.mix(std::clamp(command + offset, -limit, limit));
@@ -106,7 +109,8 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
       row.u_applied_nm = applied_torque;
     } else if (i < last_step) {
       row.state = SessionState::spool_down;
-      const double fraction = static_cast<double>(last_step - i) / static_cast<double>(spool_down_steps);
+      const double fraction =
+          static_cast<double>(last_step - i) / static_cast<double>(spool_down_steps);
       out = mixer.mix(0.0, fraction);
     } else {
       row.state = SessionState::disarmed;

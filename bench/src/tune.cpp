@@ -19,13 +19,14 @@
 namespace axisbench::bench {
 namespace {
 
-[[noreturn]] void plan_error(const std::string& source, const toml::node* node, const std::string& key,
-                             const std::string& what) {
+[[noreturn]] void plan_error(const std::string& source, const toml::node* node,
+                             const std::string& key, const std::string& what) {
   const auto line = node != nullptr ? node->source().begin.line : 0;
   throw ConfigError(key, fmt::format("{}:{}: plan key '{}': {}", source, line, key, what));
 }
 
-double plan_number(const std::string& source, const toml::node& node, const std::string& key, double lo, double hi) {
+double plan_number(const std::string& source, const toml::node& node, const std::string& key,
+                   double lo, double hi) {
   const auto v = node.value<double>();
   if (!(node.is_number()) || !v || !(*v >= lo && *v <= hi)) {
     plan_error(source, &node, key, fmt::format("must be a number in [{:g}, {:g}]", lo, hi));
@@ -53,7 +54,8 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
   try {
     table = toml::parse(text, source);
   } catch (const toml::parse_error& e) {
-    throw ConfigError("", fmt::format("{}:{}: TOML syntax error: {}", source, e.source().begin.line, e.description()));
+    throw ConfigError("", fmt::format("{}:{}: TOML syntax error: {}", source, e.source().begin.line,
+                                      e.description()));
   }
   TunePlan plan;
   for (const auto& [section_key, section] : table) {
@@ -87,10 +89,13 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
           plan.max_command_nm = plan_number(source, v, key, 0.01, 100);
         } else if (k == "on_breach" && v.is_string()) {
           const auto s = *v.value<std::string>();
-          if (s != "continue" && s != "stop") plan_error(source, &v, key, "must be \"continue\" or \"stop\"");
+          if (s != "continue" && s != "stop")
+            plan_error(source, &v, key, "must be \"continue\" or \"stop\"");
           plan.stop_on_breach = s == "stop";
         } else {
-          plan_error(source, &v, key, "unknown (limits keys: torque_margin, max_error_rad, max_command_nm, on_breach)");
+          plan_error(
+              source, &v, key,
+              "unknown (limits keys: torque_margin, max_error_rad, max_command_nm, on_breach)");
         }
       }
     } else if (name == "candidate" && section.is_array_of_tables()) {
@@ -112,8 +117,9 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
               candidate.overrides.push_back(std::string(sk.str()) + "=" + toml_text(sv));
             }
           } else {
-            plan_error(source, &v, key, "unknown (candidate keys: name, controller, predictor_gamma, "
-                                        "feedback_gamma, guidance_gamma, set)");
+            plan_error(source, &v, key,
+                       "unknown (candidate keys: name, controller, predictor_gamma, "
+                       "feedback_gamma, guidance_gamma, set)");
           }
         }
         for (char& ch : candidate.name) {
@@ -123,10 +129,12 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
         ++index;
       }
     } else {
-      plan_error(source, &section, name, "unknown section (plan sections: [manoeuvre], [limits], [[candidate]])");
+      plan_error(source, &section, name,
+                 "unknown section (plan sections: [manoeuvre], [limits], [[candidate]])");
     }
   }
-  if (plan.candidates.empty()) throw ConfigError("candidate", source + ": the plan has no [[candidate]]");
+  if (plan.candidates.empty())
+    throw ConfigError("candidate", source + ": the plan has no [[candidate]]");
   return plan;
 }
 
@@ -164,8 +172,9 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
         check.u_ref_peak_nm = std::max(check.u_ref_peak_nm, std::abs(guidance.status().u_ref_nm));
       }
       if (check.u_ref_peak_nm > plan.torque_margin * limit) {
-        check.reason = fmt::format("reference command peak {:.3f} N m exceeds {:.2f} x the {:.2f} N m torque limit",
-                                   check.u_ref_peak_nm, plan.torque_margin, limit);
+        check.reason = fmt::format(
+            "reference command peak {:.3f} N m exceeds {:.2f} x the {:.2f} N m torque limit",
+            check.u_ref_peak_nm, plan.torque_margin, limit);
         out.push_back(check);
         continue;
       }
@@ -183,11 +192,13 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
     check.predicted_sat_fraction = summary.metrics.saturation_fraction();
     const double max_command = plan.max_command_nm > 0 ? plan.max_command_nm : limit;
     if (check.predicted_err_est_max_rad > plan.max_error_rad) {
-      check.reason = fmt::format("simulation predicts a tracking error of {:.4f} rad, beyond the plan's {:.4f} rad",
-                                 check.predicted_err_est_max_rad, plan.max_error_rad);
+      check.reason = fmt::format(
+          "simulation predicts a tracking error of {:.4f} rad, beyond the plan's {:.4f} rad",
+          check.predicted_err_est_max_rad, plan.max_error_rad);
     } else if (check.predicted_u_peak_nm > max_command || check.predicted_sat_fraction > 0.0) {
-      check.reason = fmt::format("simulation predicts a command peak of {:.3f} N m (limit {:.3f}, saturated {:.1f} %)",
-                                 check.predicted_u_peak_nm, max_command, 100 * check.predicted_sat_fraction);
+      check.reason = fmt::format(
+          "simulation predicts a command peak of {:.3f} N m (limit {:.3f}, saturated {:.1f} %)",
+          check.predicted_u_peak_nm, max_command, 100 * check.predicted_sat_fraction);
     } else {
       check.accepted = true;
     }
@@ -213,12 +224,16 @@ struct TrialRecord {
 // trial and a hold on its gains; on a breach, back to the last good gains and a hold.
 class TuneDirector final : public SessionDirector {
  public:
-  TuneDirector(const TunePlan& plan, const Config& base, const std::vector<CandidateCheck>& checks, Recorder* recorder)
-      : plan_(plan), profile_(Profile::parse(plan.profile_spec, plan.trial_s)), recorder_(recorder) {
+  TuneDirector(const TunePlan& plan, const Config& base, const std::vector<CandidateCheck>& checks,
+               Recorder* recorder)
+      : plan_(plan),
+        profile_(Profile::parse(plan.profile_spec, plan.trial_s)),
+        recorder_(recorder) {
     base_ = control::make_controller(base.control.controller, controller_params(base));
     for (std::size_t i = 0; i < checks.size(); ++i) {
       if (!checks[i].accepted) continue;
-      controllers_.push_back(control::make_controller(checks[i].config.control.controller, controller_params(checks[i].config)));
+      controllers_.push_back(control::make_controller(checks[i].config.control.controller,
+                                                      controller_params(checks[i].config)));
       TrialRecord t;
       t.name = checks[i].name;
       t.check_index = i;
@@ -258,7 +273,9 @@ class TuneDirector final : public SessionDirector {
           trial.breach_s = t;
           trial.breach_error_rad = row.err_est_rad;
           trial.end_s = t;
-          event(t, EventLevel::warning, "trial {}/{} '{}' cut short at {:.2f} s: tracking error {:+.4f} rad beyond {:.4f}; back to the last good gains",
+          event(t, EventLevel::warning,
+                "trial {}/{} '{}' cut short at {:.2f} s: tracking error {:+.4f} rad beyond {:.4f}; "
+                "back to the last good gains",
                 index_ + 1, trials_.size(), trial.name, t, row.err_est_rad, plan_.max_error_rad);
           current_ = last_good_;
           start(Phase::hold, t);
@@ -266,8 +283,8 @@ class TuneDirector final : public SessionDirector {
         } else if (in_phase >= plan_.trial_s) {
           trial.end_s = t;
           last_good_ = controllers_[index_].get();
-          event(t, EventLevel::info, "trial {}/{} '{}' done: err_est max {:.4f} RMS {:.4f} rad", index_ + 1, trials_.size(),
-                trial.name, trial.err_est.max_abs, trial.err_est.rms());
+          event(t, EventLevel::info, "trial {}/{} '{}' done: err_est max {:.4f} RMS {:.4f} rad",
+                index_ + 1, trials_.size(), trial.name, trial.err_est.max_abs, trial.err_est.rms());
           start(Phase::hold, t);
         }
         return false;
@@ -281,7 +298,8 @@ class TuneDirector final : public SessionDirector {
         index_ = next_++;
         current_ = controllers_[index_].get();  // gains change at the hold, bumplessly
         trials_[index_].start_s = t;
-        event(t, EventLevel::info, "{} trial {}/{} '{}' starts", progress(index_), index_ + 1, trials_.size(), trials_[index_].name);
+        event(t, EventLevel::info, "{} trial {}/{} '{}' starts", progress(index_), index_ + 1,
+              trials_.size(), trials_[index_].name);
         start(Phase::trial, t);
         return false;
       case Phase::done:
@@ -308,7 +326,8 @@ class TuneDirector final : public SessionDirector {
   }
   template <typename... Args>
   void event(double t, EventLevel level, fmt::format_string<Args...> f, Args&&... args) {
-    if (recorder_ != nullptr) recorder_->event(static_cast<std::uint64_t>(t * 1e6), level, f, std::forward<Args>(args)...);
+    if (recorder_ != nullptr)
+      recorder_->event(static_cast<std::uint64_t>(t * 1e6), level, f, std::forward<Args>(args)...);
   }
 
   const TunePlan& plan_;
@@ -328,7 +347,8 @@ class TuneDirector final : public SessionDirector {
 };
 
 // Copies the rows of `source` with start_s <= t_s < end_s into `dir`/session.csv.
-void write_trial_csv(const std::filesystem::path& source, const std::filesystem::path& dir, double start_s, double end_s) {
+void write_trial_csv(const std::filesystem::path& source, const std::filesystem::path& dir,
+                     double start_s, double end_s) {
   std::ifstream in(source);
   std::ofstream out(dir / "session.csv");
   std::string line;
@@ -345,10 +365,11 @@ nlohmann::json check_json(const CandidateCheck& c) {
           {"accepted", c.accepted},
           {"reason", c.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(c.reason)},
           {"u_ref_peak_nm", c.u_ref_peak_nm},
-          {"predicted", {{"err_est_max_rad", c.predicted_err_est_max_rad},
-                         {"err_true_max_rad", c.predicted_err_true_max_rad},
-                         {"u_peak_nm", c.predicted_u_peak_nm},
-                         {"sat_fraction", c.predicted_sat_fraction}}}};
+          {"predicted",
+           {{"err_est_max_rad", c.predicted_err_est_max_rad},
+            {"err_true_max_rad", c.predicted_err_true_max_rad},
+            {"u_peak_nm", c.predicted_u_peak_nm},
+            {"sat_fraction", c.predicted_sat_fraction}}}};
 }
 
 }  // namespace
@@ -360,8 +381,10 @@ int run_tune(const TunePlan& plan, const RunOptions& options, const std::atomic<
   for (const auto& c : checks) {
     if (c.accepted) {
       ++accepted;
-      std::cout << fmt::format("  accepted  {:<16} u_ref peak {:.3f} N m, predicted err {:.4f} rad, command {:.3f} N m\n",
-                               c.name, c.u_ref_peak_nm, c.predicted_err_est_max_rad, c.predicted_u_peak_nm);
+      std::cout << fmt::format(
+          "  accepted  {:<16} u_ref peak {:.3f} N m, predicted err {:.4f} rad, command {:.3f} N "
+          "m\n",
+          c.name, c.u_ref_peak_nm, c.predicted_err_est_max_rad, c.predicted_u_peak_nm);
     } else {
       std::cout << fmt::format("  REFUSED   {:<16} {}\n", c.name, c.reason);
     }
@@ -375,15 +398,21 @@ int run_tune(const TunePlan& plan, const RunOptions& options, const std::atomic<
   RunOptions o = options;
   o.kind = "tune";
   o.director = &director;
-  o.profile_spec = fmt::format("hold:value={}", Profile::parse(plan.profile_spec, plan.trial_s).at(0.0));
-  o.duration_s = engage_time_s(o.config) + plan.hold_s + static_cast<double>(accepted) * (plan.trial_s + plan.hold_s) + 60.0;
+  o.profile_spec =
+      fmt::format("hold:value={}", Profile::parse(plan.profile_spec, plan.trial_s).at(0.0));
+  o.duration_s = engage_time_s(o.config) + plan.hold_s +
+                 static_cast<double>(accepted) * (plan.trial_s + plan.hold_s) + 60.0;
   const int code = run_session(o, signals, [&director](Recorder& r) { director.set_recorder(&r); });
   const auto dir = last_session_dir();
 
   // Each trial as its own session folder, then the ranked comparison.
-  nlohmann::json tune = {{"plan", {{"profile", plan.profile_spec}, {"trial_s", plan.trial_s}, {"hold_s", plan.hold_s},
-                                   {"torque_margin", plan.torque_margin}, {"max_error_rad", plan.max_error_rad},
-                                   {"on_breach", plan.stop_on_breach ? "stop" : "continue"}}},
+  nlohmann::json tune = {{"plan",
+                          {{"profile", plan.profile_spec},
+                           {"trial_s", plan.trial_s},
+                           {"hold_s", plan.hold_s},
+                           {"torque_margin", plan.torque_margin},
+                           {"max_error_rad", plan.max_error_rad},
+                           {"on_breach", plan.stop_on_breach ? "stop" : "continue"}}},
                          {"candidates", nlohmann::json::array()},
                          {"trials", nlohmann::json::array()}};
   for (const auto& c : checks) tune["candidates"].push_back(check_json(c));
@@ -408,58 +437,79 @@ int run_tune(const TunePlan& plan, const RunOptions& options, const std::atomic<
       sj["kind"] = "tune-trial";
       sj["candidate"] = t.name;
       sj["config"] = config_to_json(check.config);
-      sj["controller"] = controller_design_json(*control::make_controller(check.config.control.controller, controller_params(check.config)));
+      sj["controller"] = controller_design_json(*control::make_controller(
+          check.config.control.controller, controller_params(check.config)));
       sj["trial"] = {{"start_s", t.start_s}, {"end_s", t.end_s}, {"breached", t.breached}};
       sj["end_state"] = t.breached ? "cut_short" : (t.end_s >= 0 ? "completed" : "interrupted");
-      sj["abort_reason"] = t.breached ? nlohmann::json(fmt::format("tracking error {:+.4f} rad beyond the plan's {:.4f} rad at {:.2f} s",
-                                                                    t.breach_error_rad, plan.max_error_rad, t.breach_s))
-                                      : nlohmann::json(nullptr);
+      sj["abort_reason"] =
+          t.breached ? nlohmann::json(fmt::format(
+                           "tracking error {:+.4f} rad beyond the plan's {:.4f} rad at {:.2f} s",
+                           t.breach_error_rad, plan.max_error_rad, t.breach_s))
+                     : nlohmann::json(nullptr);
       write_json_atomically(trial_dir / "session.json", sj);
       trial_dirs.push_back(trial_dir);
       tj["folder"] = trial_dir.filename().string();
-      tj["measured"] = {{"err_est_max_rad", t.err_est.max_abs}, {"err_est_rms_rad", t.err_est.rms()}, {"u_peak_nm", t.u_cmd.max_abs}};
+      tj["measured"] = {{"err_est_max_rad", t.err_est.max_abs},
+                        {"err_est_rms_rad", t.err_est.rms()},
+                        {"u_peak_nm", t.u_cmd.max_abs}};
       if (t.has_truth) {
         tj["measured"]["err_true_max_rad"] = t.err_true.max_abs;
         tj["measured"]["err_true_rms_rad"] = t.err_true.rms();
       }
       tj["outcome"] = sj["end_state"];
       if (t.breached) tj["breach"] = {{"t_s", t.breach_s}, {"err_est_rad", t.breach_error_rad}};
-      if (!t.breached && t.end_s >= 0) ranking.push_back({t.has_truth ? t.err_true.rms() : t.err_est.rms(), k});
+      if (!t.breached && t.end_s >= 0)
+        ranking.push_back({t.has_truth ? t.err_true.rms() : t.err_est.rms(), k});
     }
     tune["trials"].push_back(tj);
   }
-  std::sort(ranking.begin(), ranking.end(), [](const Ranked& a, const Ranked& b) { return a.score < b.score; });
-  std::string md = fmt::format("# Tuning session {}\n\nManoeuvre `{}`, {:.1f} s a trial, holds of {:.1f} s; error limit {:.4f} rad.\n\n",
-                               dir.filename().string(), plan.profile_spec, plan.trial_s, plan.hold_s, plan.max_error_rad);
-  md += "## Candidates\n\n| candidate | checked | u_ref peak (N·m) | predicted err max (rad) | predicted u peak (N·m) | measured err max / RMS (rad) | outcome |\n|---|---|---|---|---|---|---|\n";
+  std::sort(ranking.begin(), ranking.end(),
+            [](const Ranked& a, const Ranked& b) { return a.score < b.score; });
+  std::string md = fmt::format(
+      "# Tuning session {}\n\nManoeuvre `{}`, {:.1f} s a trial, holds of {:.1f} s; error limit "
+      "{:.4f} rad.\n\n",
+      dir.filename().string(), plan.profile_spec, plan.trial_s, plan.hold_s, plan.max_error_rad);
+  md +=
+      "## Candidates\n\n| candidate | checked | u_ref peak (N·m) | predicted err max (rad) | "
+      "predicted u peak (N·m) | measured err max / RMS (rad) | outcome "
+      "|\n|---|---|---|---|---|---|---|\n";
   for (const auto& tj : tune["trials"]) {
-    const std::string measured = tj.contains("measured") ? fmt::format("{:.4f} / {:.4f}", tj["measured"]["err_est_max_rad"].get<double>(),
-                                                                       tj["measured"]["err_est_rms_rad"].get<double>())
-                                                         : "—";
-    md += fmt::format("| {} | accepted | {:.3f} | {:.4f} | {:.3f} | {} | {} |\n", tj["name"].get<std::string>(),
-                      tj["u_ref_peak_nm"].get<double>(), tj["predicted"]["err_est_max_rad"].get<double>(),
-                      tj["predicted"]["u_peak_nm"].get<double>(), measured, tj.value("outcome", "not run"));
+    const std::string measured =
+        tj.contains("measured")
+            ? fmt::format("{:.4f} / {:.4f}", tj["measured"]["err_est_max_rad"].get<double>(),
+                          tj["measured"]["err_est_rms_rad"].get<double>())
+            : "—";
+    md += fmt::format(
+        "| {} | accepted | {:.3f} | {:.4f} | {:.3f} | {} | {} |\n", tj["name"].get<std::string>(),
+        tj["u_ref_peak_nm"].get<double>(), tj["predicted"]["err_est_max_rad"].get<double>(),
+        tj["predicted"]["u_peak_nm"].get<double>(), measured, tj.value("outcome", "not run"));
   }
   for (const auto& c : checks) {
-    if (!c.accepted) md += fmt::format("| {} | **refused**: {} | | | | | never run |\n", c.name, c.reason);
+    if (!c.accepted)
+      md += fmt::format("| {} | **refused**: {} | | | | | never run |\n", c.name, c.reason);
   }
   md += "\n## Ranking (completed trials, by RMS error: true where emulated, else estimated)\n\n";
   for (std::size_t i = 0; i < ranking.size(); ++i) {
-    md += fmt::format("{}. {} — {:.5f} rad\n", i + 1, trials[ranking[i].trial].name, ranking[i].score);
+    md += fmt::format("{}. {} — {:.5f} rad\n", i + 1, trials[ranking[i].trial].name,
+                      ranking[i].score);
   }
   if (!ranking.empty()) {
     const auto& best = checks[trials[ranking.front().trial].check_index];
-    std::string snippet = fmt::format("# axisbench tune: best candidate '{}' of {}\n", best.name, dir.filename().string());
+    std::string snippet = fmt::format("# axisbench tune: best candidate '{}' of {}\n", best.name,
+                                      dir.filename().string());
     snippet += "[control]\n";
     snippet += fmt::format("controller = \"{}\"\n", best.config.control.controller);
     snippet += fmt::format("guidance_gamma = [{}]\nfeedback_gamma = [{}]\npredictor_gamma = [{}]\n",
-                           fmt::join(best.config.control.guidance_gamma, ", "), fmt::join(best.config.control.feedback_gamma, ", "),
+                           fmt::join(best.config.control.guidance_gamma, ", "),
+                           fmt::join(best.config.control.feedback_gamma, ", "),
                            fmt::join(best.config.control.predictor_gamma, ", "));
     const auto& p = best.config.pid;
-    snippet += fmt::format("\n[pid]\nangle_p = {}\nrate_p = {}\nrate_i = {}\nrate_d = {}\nintegrator_limit_nm = {}\n", p.angle_p,
-                           p.rate_p, p.rate_i, p.rate_d, p.integrator_limit_nm);
-    snippet += fmt::format("\n[ladrc]\ncontroller_bandwidth = {}\nobserver_bandwidth = {}\n", best.config.ladrc.controller_bandwidth,
-                           best.config.ladrc.observer_bandwidth);
+    snippet += fmt::format(
+        "\n[pid]\nangle_p = {}\nrate_p = {}\nrate_i = {}\nrate_d = {}\nintegrator_limit_nm = {}\n",
+        p.angle_p, p.rate_p, p.rate_i, p.rate_d, p.integrator_limit_nm);
+    snippet +=
+        fmt::format("\n[ladrc]\ncontroller_bandwidth = {}\nobserver_bandwidth = {}\n",
+                    best.config.ladrc.controller_bandwidth, best.config.ladrc.observer_bandwidth);
     std::ofstream(dir / "best.toml") << snippet;
     tune["best"] = best.name;
     md += fmt::format("\nBest: **{}**, gains in `best.toml`.\n", best.name);

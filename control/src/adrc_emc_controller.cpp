@@ -35,7 +35,9 @@ void AdrcEmcController::take_over_from(const AxisController& previous) {
   }
   reset(other->state_.x1);
   const AxisModel& from = other->model_;
-  auto torque = [&](double scaled) { return model_.torque_to_scaled(from.scaled_to_torque(scaled)); };
+  auto torque = [&](double scaled) {
+    return model_.torque_to_scaled(from.scaled_to_torque(scaled));
+  };
   state_ = other->state_;
   state_.x3 = torque(other->state_.x3);
   state_.xd1 = torque(other->state_.xd1);
@@ -79,8 +81,8 @@ double AdrcEmcController::step(const AxisStepInput& input) {
   detail_.e1 = reference_.x1 - state_.x1;
   detail_.e2 = reference_.x2 - state_.x2;
   detail_.e3 = reference_.x3 - state_.xd1 - state_.x3;
-  detail_.u_feedback = feedback_.k1 * detail_.e1 + feedback_.k2 * detail_.e2 +
-                       feedback_.k3 * detail_.e3;
+  detail_.u_feedback =
+      feedback_.k1 * detail_.e1 + feedback_.k2 * detail_.e2 + feedback_.k3 * detail_.e3;
   detail_.u_rejection = state_.xd1 + state_.xd2 / beta;
   detail_.u_ref = u_ref;
   detail_.h_bar = h_bar;

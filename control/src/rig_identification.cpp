@@ -1,11 +1,12 @@
 #include "axisbench/control/rig_identification.hpp"
 
-#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <utility>
 #include <vector>
+
+#include <Eigen/Dense>
 
 namespace axisbench::control {
 namespace {
@@ -18,9 +19,10 @@ struct LinearFit {
 };
 
 // The gyro windows: step k's mean rate covers [end[k] - length[k], end[k]] (s, on the steps'
-// time axis, step k's torque starting at step_start(k)). The windows tile the sensor's time (every sample
-// counted once), so their ends follow from the cumulative coverage, placed so that the median
-// of t(k) - end[k] is the measured lag. Without per-step coverage every window is one step long.
+// time axis, step k's torque starting at step_start(k)). The windows tile the sensor's time (every
+// sample counted once), so their ends follow from the cumulative coverage, placed so that the
+// median of t(k) - end[k] is the measured lag. Without per-step coverage every window is one step
+// long.
 struct Windows {
   std::vector<double> end, length, mean_rate;
 };
@@ -53,7 +55,8 @@ Windows gyro_windows(const IdentificationData& d, std::size_t n) {
 
 // The rows that enter a fit: k in [begin, end) whose window and the next are long enough for
 // their mean rates to mean something (a step that got almost no samples is left out).
-std::vector<std::size_t> usable_rows(const Windows& w, double step_s, std::size_t begin, std::size_t end) {
+std::vector<std::size_t> usable_rows(const Windows& w, double step_s, std::size_t begin,
+                                     std::size_t end) {
   std::vector<std::size_t> rows;
   for (std::size_t k = begin; k < end; ++k) {
     if (w.length[k] >= 0.25 * step_s && w.length[k + 1] >= 0.25 * step_s) rows.push_back(k);
@@ -82,13 +85,15 @@ Eigen::MatrixXd regressors(const IdentificationData& d, const Windows& w, double
   const auto cells = static_cast<std::size_t>(std::ceil(span_s / h));
   std::vector<double> um(cells, 0.0);
   auto start_cell = [&](std::size_t k) {
-    return std::min(cells, static_cast<std::size_t>(std::max(0L, std::lround(step_start(d, k) / h))));
+    return std::min(cells,
+                    static_cast<std::size_t>(std::max(0L, std::lround(step_start(d, k) / h))));
   };
   double state = 0.0;
   std::size_t cell = start_cell(0);
   for (std::size_t k = 0; k < steps && k < d.torque_nm.size(); ++k) {
     const double u = instruments ? d.excitation_nm[k] : d.torque_nm[k];
-    const std::size_t until = k + 1 < steps && k + 1 < d.torque_nm.size() ? start_cell(k + 1) : cells;
+    const std::size_t until =
+        k + 1 < steps && k + 1 < d.torque_nm.size() ? start_cell(k + 1) : cells;
     for (; cell < until; ++cell) {
       const double next = a * state + (1.0 - a) * u;
       um[cell] = 0.5 * (state + next);
@@ -113,7 +118,8 @@ Eigen::MatrixXd regressors(const IdentificationData& d, const Windows& w, double
     const std::size_t k = rows[r];
     const double from = w.end[k] - w.length[k], to = w.end[k + 1];
     double weighted = 0.0, weights = 0.0;
-    for (long m = static_cast<long>(std::floor(from / h)); m <= static_cast<long>(std::ceil(to / h)); ++m) {
+    for (long m = static_cast<long>(std::floor(from / h));
+         m <= static_cast<long>(std::ceil(to / h)); ++m) {
       const double at = (static_cast<double>(m) + 0.5) * h;
       const double weight = kernel(k + 1, at) - kernel(k, at);
       if (weight == 0.0) continue;
@@ -122,8 +128,8 @@ Eigen::MatrixXd regressors(const IdentificationData& d, const Windows& w, double
     }
     // ~ omega at the centre; as an instrument, the rate two steps before (its noise is not in
     // this row's target, and the command it caused is already in the past).
-    const double rate = instruments ? w.mean_rate[k >= 2 ? k - 2 : 0]
-                                    : 0.5 * (w.mean_rate[k] + w.mean_rate[k + 1]);
+    const double rate =
+        instruments ? w.mean_rate[k >= 2 ? k - 2 : 0] : 0.5 * (w.mean_rate[k] + w.mean_rate[k + 1]);
     const auto row = static_cast<Eigen::Index>(r);
     int c = 0;
     x(row, c++) = weighted / t;
@@ -158,14 +164,17 @@ LinearFit finish_fit(bool singular, Eigen::VectorXd theta, const Eigen::MatrixXd
 LinearFit fit_iv(const Eigen::MatrixXd& x, const Eigen::MatrixXd& z, const Eigen::VectorXd& y) {
   Eigen::FullPivLU<Eigen::MatrixXd> lu(z.transpose() * x);
   const bool singular = !lu.isInvertible() || lu.rcond() < 1e-12;
-  return finish_fit(singular, singular ? Eigen::VectorXd() : Eigen::VectorXd(lu.solve(z.transpose() * y)), x, y);
+  return finish_fit(
+      singular, singular ? Eigen::VectorXd() : Eigen::VectorXd(lu.solve(z.transpose() * y)), x, y);
 }
 
 // Least squares: theta = (X'X)^-1 X'y.
 LinearFit fit(const Eigen::MatrixXd& x, const Eigen::VectorXd& y) {
   Eigen::LDLT<Eigen::MatrixXd> ldlt(x.transpose() * x);
   const bool singular = ldlt.info() != Eigen::Success || ldlt.rcond() < 1e-12;
-  return finish_fit(singular, singular ? Eigen::VectorXd() : Eigen::VectorXd(ldlt.solve(x.transpose() * y)), x, y);
+  return finish_fit(singular,
+                    singular ? Eigen::VectorXd() : Eigen::VectorXd(ldlt.solve(x.transpose() * y)),
+                    x, y);
 }
 
 }  // namespace

@@ -13,8 +13,9 @@ EmulatedRig::EmulatedRig(const RigParams& rig, const ImuParams& imu, std::uint64
       plant_step_us_(static_cast<std::uint64_t>(std::llround(rig.plant_step_s * 1e6))),
       imu_period_us_(static_cast<std::uint64_t>(std::llround(1e6 / imu.rate_hz))) {
   if (plant_step_us_ == 0 || imu_period_us_ % plant_step_us_ != 0) {
-    throw std::invalid_argument("imu.rate_hz: the IMU period must be a whole number of plant steps"
-                                " (rig.plant_step_s)");
+    throw std::invalid_argument(
+        "imu.rate_hz: the IMU period must be a whole number of plant steps"
+        " (rig.plant_step_s)");
   }
   imu_.set_gyro_noise_factor(gyro_noise_factor);
   next_sample_us_ = imu_period_us_;
@@ -25,7 +26,8 @@ void EmulatedRig::command(const std::array<std::int16_t, devices::kMaxMotors>& r
   raw_ = raw;
   const auto& mixer = model_.motors();
   for (std::size_t k = 0; k < devices::kMaxMotors; ++k) {
-    thrust_target_[k] = static_cast<int>(k) < mixer.motor_count() ? mixer.thrust_of_raw(raw[k]) : 0.0;
+    thrust_target_[k] =
+        static_cast<int>(k) < mixer.motor_count() ? mixer.thrust_of_raw(raw[k]) : 0.0;
   }
 }
 
@@ -48,7 +50,8 @@ devices::ImuSample EmulatedRig::make_sample() {
   truth.interval_s = static_cast<double>(now_us_ - last_sample_us_) * 1e-6;
   const auto& mixer = model_.motors();
   double throttle = 0.0;
-  for (int k = 0; k < mixer.motor_count(); ++k) throttle += mixer.throttle_of_raw(raw_[static_cast<std::size_t>(k)]);
+  for (int k = 0; k < mixer.motor_count(); ++k)
+    throttle += mixer.throttle_of_raw(raw_[static_cast<std::size_t>(k)]);
   truth.mean_throttle = throttle / mixer.motor_count();
   last_sample_us_ = now_us_;
   last_sample_angle_ = state_.angle_rad;

@@ -34,16 +34,18 @@ std::string_view fault_spec_forms() {
          "  imu-nan@T             IMU publishes NaN rates from T s on\n"
          "  esc-silence:INDEX@T   ESC INDEX (0-31) stops publishing at T s\n"
          "  drop:PROB             emulated nodes lose each frame with probability PROB\n"
-         "  bad-crc:PROB          emulated nodes corrupt each multi-frame CRC with probability PROB\n"
+         "  bad-crc:PROB          emulated nodes corrupt each multi-frame CRC with probability "
+         "PROB\n"
          "  bad-dlc:PROB          emulated nodes shorten each frame's DLC with probability PROB\n"
          "  foreign-flood:NODE@T  node NODE (1-127, not configured) floods the bus from T s on\n"
          "  babble@T[+D]          a babbling node holds the bus at full load from T s (for D s)";
 }
 
 FaultSpec parse_fault(std::string_view text) {
-  for (const auto& [prefix, kind] : {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
-                                     std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck},
-                                     std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan}}) {
+  for (const auto& [prefix, kind] :
+       {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
+        std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck},
+        std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan}}) {
     if (text.substr(0, prefix.size()) == prefix) {
       FaultSpec spec;
       spec.text = std::string(text);
@@ -198,8 +200,8 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
         break;
       case FaultSpec::Kind::babble:
         out.bus.babble_at_s = std::min(out.bus.babble_at_s, f.at_s);
-        out.bus.babble_until_s = f.duration_s > 0.0 ? f.at_s + f.duration_s
-                                                    : std::numeric_limits<double>::infinity();
+        out.bus.babble_until_s =
+            f.duration_s > 0.0 ? f.at_s + f.duration_s : std::numeric_limits<double>::infinity();
         out.has_bus_faults = true;
         break;
     }

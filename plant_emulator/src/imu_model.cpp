@@ -15,7 +15,8 @@ ImuModel::ImuModel(const ImuParams& params, std::uint64_t seed) : params_(params
 devices::ImuSample ImuModel::sample(const ImuTruth& truth) {
   const double dt = truth.interval_s;
   const double sqrt_dt = std::sqrt(std::max(dt, 0.0));
-  const double rate_sigma = noise_factor_ * params_.gyro_noise_density * std::sqrt(0.5 * params_.rate_hz);
+  const double rate_sigma =
+      noise_factor_ * params_.gyro_noise_density * std::sqrt(0.5 * params_.rate_hz);
   const double arw_sigma = noise_factor_ * params_.gyro_noise_density * sqrt_dt;
   const double accel_sigma = params_.accel_noise_density * std::sqrt(0.5 * params_.rate_hz);
   const auto& map = params_.mapping;
@@ -39,13 +40,16 @@ devices::ImuSample ImuModel::sample(const ImuTruth& truth) {
   const double g = kGravity;
   devices::Vec3 f{};
   if (map.axis == 0) {  // roll about x
-    f = {0.0, body_accel * h - g * std::sin(body_angle), body_rate * body_rate * h - g * std::cos(body_angle)};
+    f = {0.0, body_accel * h - g * std::sin(body_angle),
+         body_rate * body_rate * h - g * std::cos(body_angle)};
   } else {  // pitch about y
-    f = {-body_accel * h + g * std::sin(body_angle), 0.0, body_rate * body_rate * h - g * std::cos(body_angle)};
+    f = {-body_accel * h + g * std::sin(body_angle), 0.0,
+         body_rate * body_rate * h - g * std::cos(body_angle)};
   }
   const double t_s = static_cast<double>(truth.t_us) * 1e-6;
-  const double vibration = params_.vibration_mps2 * truth.mean_throttle *
-                           std::sin(2.0 * std::numbers::pi * params_.vibration_hz * t_s + vibration_phase_);
+  const double vibration =
+      params_.vibration_mps2 * truth.mean_throttle *
+      std::sin(2.0 * std::numbers::pi * params_.vibration_hz * t_s + vibration_phase_);
   for (std::size_t i = 0; i < 3; ++i) {
     s.accel_mps2[i] = f[i] + vibration + accel_sigma * normal_(rng_);
   }

@@ -8,8 +8,8 @@
 
 #include <cerrno>
 #include <csignal>
-#include <cstring>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <iostream>
 
@@ -67,14 +67,15 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_file, "TOML config (the same file axisbench reads)")
       ->check(CLI::ExistingFile);
   app.add_option("--set", overrides, "Override a config key")->take_all();
-  app.add_option("--fault", faults, std::string("Fault (repeatable):\n") +
-                                        std::string(emulator::fault_spec_forms()));
+  app.add_option("--fault", faults,
+                 std::string("Fault (repeatable):\n") + std::string(emulator::fault_spec_forms()));
   app.add_option("--duration", duration, "Stop after S seconds (default: at SIGINT/SIGTERM)");
   app.add_option("--truth", truth_path, "Write the true rig state at every IMU sample (CSV)");
   app.add_option("--seed", seed, "Random seed (session.seed)");
   app.add_flag("--quiet", quiet, "Print only errors");
   bool realtime = false;
-  app.add_flag("--rt", realtime, "Ask for SCHED_FIFO priority 70 (below the bench's 80) and mlockall");
+  app.add_flag("--rt", realtime,
+               "Ask for SCHED_FIFO priority 70 (below the bench's 80) and mlockall");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -90,8 +91,8 @@ int main(int argc, char** argv) {
 
     transport::SocketCanParams can_params;
     can_params.interface = iface;
-    can_params.tx_retry_budget = std::chrono::microseconds(
-        static_cast<std::int64_t>(config.can.tx_retry_budget_s * 1e6));
+    can_params.tx_retry_budget =
+        std::chrono::microseconds(static_cast<std::int64_t>(config.can.tx_retry_budget_s * 1e6));
     transport::SocketCanTransport bus(can_params);
 
     const auto session_seed = static_cast<std::uint64_t>(config.session.seed);
@@ -119,9 +120,9 @@ int main(int argc, char** argv) {
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
     if (!quiet) {
-      std::cout << fmt::format("plant-emulator on {}: IMU node {}, ESC nodes {}, {} Hz IMU\n", iface,
-                               config.can.imu_node_id, fmt::join(config.can.esc_node_ids, ","),
-                               config.imu.rate_hz)
+      std::cout << fmt::format("plant-emulator on {}: IMU node {}, ESC nodes {}, {} Hz IMU\n",
+                               iface, config.can.imu_node_id,
+                               fmt::join(config.can.esc_node_ids, ","), config.imu.rate_hz)
                 << std::flush;
     }
     const std::uint64_t tick_us = 1000;
@@ -136,7 +137,8 @@ int main(int argc, char** argv) {
     if (!quiet) {
       std::cout << fmt::format(
           "plant-emulator: commands {}, command timeouts {}, RawIMU {}, Status {}, NodeStatus {}, "
-          "frames sent {}, tx failures {}, injected drops {}, injected bad CRC {}, rx rejected {}\n",
+          "frames sent {}, tx failures {}, injected drops {}, injected bad CRC {}, rx rejected "
+          "{}\n",
           c.commands, c.command_timeouts, c.raw_imu, c.esc_status, c.node_status, c.frames_sent,
           c.tx_failures, c.injected_drops, c.injected_bad_crc, nodes.rx_counters().rejected());
     }

@@ -51,9 +51,10 @@ RigTorques RigModel::torques(const RigState& state) const {
   return t;
 }
 
-RigModel::Derivative RigModel::derivative(
-    double t_s, double angle, double rate, const std::array<double, devices::kMaxMotors>& thrust,
-    const std::array<double, devices::kMaxMotors>& target, bool held) const {
+RigModel::Derivative RigModel::derivative(double t_s, double angle, double rate,
+                                          const std::array<double, devices::kMaxMotors>& thrust,
+                                          const std::array<double, devices::kMaxMotors>& target,
+                                          bool held) const {
   Derivative d;
   for (std::size_t k = 0; k < devices::kMaxMotors; ++k) {
     d.thrust[k] = params_.actuator_pole * (target[k] - thrust[k]);
@@ -75,20 +76,20 @@ void RigModel::step(RigState& s,
     return out;
   };
   const Derivative k1 = derivative(s.t_s, s.angle_rad, s.rate_rad_s, s.thrust_n, target, s.held);
-  const Derivative k2 =
-      derivative(s.t_s + 0.5 * h, s.angle_rad + 0.5 * h * k1.angle,
-                 s.rate_rad_s + 0.5 * h * k1.rate, add(s.thrust_n, k1.thrust, 0.5 * h), target,
-                 s.held);
-  const Derivative k3 =
-      derivative(s.t_s + 0.5 * h, s.angle_rad + 0.5 * h * k2.angle,
-                 s.rate_rad_s + 0.5 * h * k2.rate, add(s.thrust_n, k2.thrust, 0.5 * h), target,
-                 s.held);
-  const Derivative k4 = derivative(s.t_s + h, s.angle_rad + h * k3.angle, s.rate_rad_s + h * k3.rate,
-                                   add(s.thrust_n, k3.thrust, h), target, s.held);
+  const Derivative k2 = derivative(s.t_s + 0.5 * h, s.angle_rad + 0.5 * h * k1.angle,
+                                   s.rate_rad_s + 0.5 * h * k1.rate,
+                                   add(s.thrust_n, k1.thrust, 0.5 * h), target, s.held);
+  const Derivative k3 = derivative(s.t_s + 0.5 * h, s.angle_rad + 0.5 * h * k2.angle,
+                                   s.rate_rad_s + 0.5 * h * k2.rate,
+                                   add(s.thrust_n, k2.thrust, 0.5 * h), target, s.held);
+  const Derivative k4 =
+      derivative(s.t_s + h, s.angle_rad + h * k3.angle, s.rate_rad_s + h * k3.rate,
+                 add(s.thrust_n, k3.thrust, h), target, s.held);
   s.angle_rad += h / 6.0 * (k1.angle + 2.0 * k2.angle + 2.0 * k3.angle + k4.angle);
   s.rate_rad_s += h / 6.0 * (k1.rate + 2.0 * k2.rate + 2.0 * k3.rate + k4.rate);
   for (std::size_t k = 0; k < devices::kMaxMotors; ++k) {
-    s.thrust_n[k] += h / 6.0 * (k1.thrust[k] + 2.0 * k2.thrust[k] + 2.0 * k3.thrust[k] + k4.thrust[k]);
+    s.thrust_n[k] +=
+        h / 6.0 * (k1.thrust[k] + 2.0 * k2.thrust[k] + 2.0 * k3.thrust[k] + k4.thrust[k]);
   }
   s.t_s += h;
   // Mechanical stops: an inelastic contact.

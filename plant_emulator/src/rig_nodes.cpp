@@ -157,7 +157,8 @@ void EmulatedRigNodes::publish_imu(const devices::ImuSample& fresh) {
     msg.rate_gyro_latest[i] = static_cast<float>(sample.rate_rad_s[i]);
     msg.rate_gyro_integral[i] = static_cast<float>(sample.rate_integral_rad[i]);
     msg.accelerometer_latest[i] = static_cast<float>(sample.accel_mps2[i]);
-    msg.accelerometer_integral[i] = static_cast<float>(sample.accel_mps2[i] * sample.integration_interval_s);
+    msg.accelerometer_integral[i] =
+        static_cast<float>(sample.accel_mps2[i] * sample.integration_interval_s);
   }
   std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> buffer;
   const auto size = dronecan::encode(msg, buffer);
@@ -186,8 +187,8 @@ void EmulatedRigNodes::publish_foreign(const devices::ImuSample& sample, std::ui
   esc.esc_index = params_.esc_count > 0 ? params_.esc_indices[0] : std::uint8_t{0};
   esc.error_count = 999;
   size = dronecan::encode(esc, buffer);
-  send(node, with_id(dronecan::EscStatus::kType, params_.ids.esc_status), params_.priority_esc_status,
-       std::span(buffer.data(), size.value_or(0)), bus_us);
+  send(node, with_id(dronecan::EscStatus::kType, params_.ids.esc_status),
+       params_.priority_esc_status, std::span(buffer.data(), size.value_or(0)), bus_us);
   dronecan::NodeStatus status;
   status.health = dronecan::NodeStatus::kHealthCritical;
   size = dronecan::encode(status, buffer);

@@ -80,8 +80,8 @@ inline std::filesystem::path fresh_dir(const std::string& name) {
 }
 
 /// Runs a built-in-emulator session on the virtual clock.
-inline SessionFiles run_virtual(const std::string& name, const std::string& profile, double duration,
-                                std::vector<std::string> faults = {},
+inline SessionFiles run_virtual(const std::string& name, const std::string& profile,
+                                double duration, std::vector<std::string> faults = {},
                                 std::vector<std::string> overrides = {}) {
   RunOptions o;
   for (const auto& s : overrides) apply_override(o.config, s);

@@ -2,7 +2,6 @@
 // range; overrides; inconsistent pairs; snapshot round trip.
 
 #include <gtest/gtest.h>
-
 #include <nlohmann/json.hpp>
 
 #include "axisbench/bench/config.hpp"

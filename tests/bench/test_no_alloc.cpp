@@ -1,10 +1,10 @@
 // No heap allocation in a running control step: a counting global operator new (per thread,
 // so the recorder's own thread does not count) around many steps of a closed-loop session.
 
-#include <gtest/gtest.h>
-
 #include <cstdlib>
 #include <new>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/bench_session.hpp"
 #include "session_test_support.hpp"
@@ -61,7 +61,8 @@ void expect_no_allocation_in_steps(const std::string& controller) {
 }
 
 TEST(NoAllocation, RunningControlStepsDoNotAllocate) {
-  for (const char* controller : {"adrc-emc", "pid", "ladrc"}) expect_no_allocation_in_steps(controller);
+  for (const char* controller : {"adrc-emc", "pid", "ladrc"})
+    expect_no_allocation_in_steps(controller);
 }
 
 TEST(NoAllocation, TheCounterSeesAllocations) {

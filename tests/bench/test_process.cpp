@@ -2,13 +2,14 @@
 // down and exits 0 with complete files; SIGINT twice zeroes at once; kill -9 leaves session.csv
 // and can.log parseable up to the last flush. (Waits are bounded but assert nothing about time.)
 
-#include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <thread>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/cli.hpp"
 #include "axisbench/can/candump.hpp"
@@ -26,15 +27,16 @@ Child start_run(const std::string& name) {
   Child c;
   c.dir = testing::fresh_dir(name);
   const std::string out = c.dir.string();
-  const std::string cal = "session.calibration_file=" + (testing::fresh_dir(name + "_cal") / "c.json").string();
+  const std::string cal =
+      "session.calibration_file=" + (testing::fresh_dir(name + "_cal") / "c.json").string();
   c.pid = fork();
   if (c.pid == 0) {
     // The widened limits of a slow machine (sanitizers make this run 5-15x slower): these
     // tests are about signals and files, not about the monitors tripping first.
-    execl(AXISBENCH_BINARY, AXISBENCH_BINARY, "run", "--config", AXISBENCH_SLOW_LIMITS, "--duration", "60",
-          "--profile", "square:low=0,high=0.05,period=2", "--out", out.c_str(), "--quiet", "--set",
-          "session.calibration_s=0.5", "--set", "session.spool_up_s=0.3", "--set", cal.c_str(),
-          static_cast<char*>(nullptr));
+    execl(AXISBENCH_BINARY, AXISBENCH_BINARY, "run", "--config", AXISBENCH_SLOW_LIMITS,
+          "--duration", "60", "--profile", "square:low=0,high=0.05,period=2", "--out", out.c_str(),
+          "--quiet", "--set", "session.calibration_s=0.5", "--set", "session.spool_up_s=0.3",
+          "--set", cal.c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
   return c;
@@ -47,7 +49,8 @@ bool wait_for_closed_loop(const Child& c, std::size_t rows) {
     try {
       const auto csv = testing::read_csv(c.dir / "session.csv", true);
       std::size_t closed = 0;
-      for (std::size_t r = 0; r < csv.rows.size(); ++r) closed += csv.text(r, "state") == "closed_loop";
+      for (std::size_t r = 0; r < csv.rows.size(); ++r)
+        closed += csv.text(r, "state") == "closed_loop";
       if (closed >= rows) return true;
     } catch (const std::exception&) {
     }
@@ -72,7 +75,8 @@ TEST(Process, SigintSpoolsDownAndExitsZeroWithCompleteFiles) {
   const auto csv = testing::read_csv(c.dir / "session.csv");
   EXPECT_EQ(csv.rows.size(), j["counters"]["steps"].get<std::size_t>());
   bool spooled_down = false;
-  for (std::size_t r = 0; r < csv.rows.size(); ++r) spooled_down |= csv.text(r, "state") == "spool_down";
+  for (std::size_t r = 0; r < csv.rows.size(); ++r)
+    spooled_down |= csv.text(r, "state") == "spool_down";
   EXPECT_TRUE(spooled_down);
   EXPECT_EQ(csv.number(csv.rows.size() - 1, "esc_cmd_0"), 0.0);
   std::ifstream log(c.dir / "can.log");

@@ -1,7 +1,7 @@
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <numbers>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/profile.hpp"
 
@@ -26,9 +26,9 @@ TEST(Profile, EachKindGivesItsValues) {
 }
 
 TEST(Profile, MalformedSpecsAreRefusedWithTheAcceptedForms) {
-  for (const char* bad : {"square:low=0,high=0.1", "step:amp=x,at=1", "ramp:rate=1",
-                          "sine:amp=0.1,freq=1,phase=2", "square:low=0,high=1,period=0",
-                          "step:amp0.1"}) {
+  for (const char* bad :
+       {"square:low=0,high=0.1", "step:amp=x,at=1", "ramp:rate=1", "sine:amp=0.1,freq=1,phase=2",
+        "square:low=0,high=1,period=0", "step:amp0.1"}) {
     try {
       Profile::parse(bad, 10);
       FAIL() << bad;

@@ -1,12 +1,11 @@
 // The recorder's timing distribution: percentiles as a sorted list would give them (to the
 // microsecond), in memory that does not grow with the session.
 
-#include <gtest/gtest.h>
-
 #include <algorithm>
 #include <random>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include "axisbench/bench/recorder.hpp"
@@ -31,7 +30,8 @@ TEST(MicrosecondDistribution, PercentilesMatchTheSortedValues) {
   const auto j = d.to_json();
   EXPECT_EQ(j["count"], values.size());
   EXPECT_EQ(j["p50"].get<double>(), values[values.size() / 2]);
-  EXPECT_EQ(j["p99"].get<double>(), values[static_cast<std::size_t>(0.99 * static_cast<double>(values.size()))]);
+  EXPECT_EQ(j["p99"].get<double>(),
+            values[static_cast<std::size_t>(0.99 * static_cast<double>(values.size()))]);
   EXPECT_EQ(j["max"].get<double>(), 250000.0);
   double sum = 0.0;
   for (double v : values) sum += v;

@@ -1,12 +1,11 @@
 // Report metrics against hand-computed values on small synthetic sessions, and the report of a
 // simulate session against its session.json.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <fstream>
 
 #include <fmt/format.h>
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/report.hpp"
 #include "axisbench/bench/session_csv.hpp"
@@ -23,14 +22,16 @@ std::filesystem::path synthetic_session(const std::string& name, Response y, dou
   const auto dir = testing::fresh_dir(name);
   std::filesystem::create_directories(dir);
   std::ofstream csv(dir / "session.csv");
-  csv << "t_s,state,target_rad,ref_angle_rad,est_angle_rad,err_est_rad,err_meas_rad,u_ref_nm,u_cmd_nm,"
+  csv << "t_s,state,target_rad,ref_angle_rad,est_angle_rad,err_est_rad,err_meas_rad,u_ref_nm,u_cmd_"
+         "nm,"
          "u_sat,dist_est_nm,loop_late_us,true_angle_rad,true_dist_nm\n";
   for (int i = 0; i <= static_cast<int>(std::lround(end_s / 0.01)); ++i) {
     const double t = i * 0.01;
     const double target = t >= 1.0 ? 1.0 : 0.0;
     const double v = y(t);
-    csv << fmt::format("{:.2f},closed_loop,{},{},{},{},{},0,{},{},0.1,{},{},0.12\n", t, target, target, v,
-                       target - v, target - v, i % 2 ? 0.5 : -0.5, i == 10 ? 1 : 0, 10 * (i % 5), v);
+    csv << fmt::format("{:.2f},closed_loop,{},{},{},{},{},0,{},{},0.1,{},{},0.12\n", t, target,
+                       target, v, target - v, target - v, i % 2 ? 0.5 : -0.5, i == 10 ? 1 : 0,
+                       10 * (i % 5), v);
   }
   return dir;
 }
@@ -78,7 +79,8 @@ TEST(Report, FirstOrderResponseGivesItsClosedForms) {
 }
 
 TEST(Report, UnsettledStepHasNoSettlingTime) {
-  const auto dir = synthetic_session("report_unsettled", [](double t) { return t < 1.0 ? 0.0 : 0.5; });
+  const auto dir =
+      synthetic_session("report_unsettled", [](double t) { return t < 1.0 ? 0.0 : 0.5; });
   const auto s = session_report(dir)["steps"][0];
   EXPECT_TRUE(s["settling_time_s"].is_null());
   EXPECT_TRUE(s["rise_time_s"].is_null());
@@ -96,14 +98,16 @@ TEST(Report, SimulateReportMatchesSessionJson) {
     SessionCsvWriter csv((dir / "session.csv").string(), 2, true);
     summary = run_simulation(request, csv);
   }
-  write_json_atomically(dir / "session.json", {{"kind", "simulate"}, {"metrics", summary.metrics.to_json()}});
+  write_json_atomically(dir / "session.json",
+                        {{"kind", "simulate"}, {"metrics", summary.metrics.to_json()}});
   ASSERT_TRUE(write_session_report(dir, dir, false).empty());
   const auto report = testing::read_json(dir / "report.json");
   const auto& expected = summary.metrics.to_json();
   for (const auto& [key, value] : expected.items()) {
     SCOPED_TRACE(key);
     // The CSV carries 9 significant digits.
-    EXPECT_NEAR(report["metrics"][key].get<double>(), value.get<double>(), 1e-7 * (1.0 + std::abs(value.get<double>())));
+    EXPECT_NEAR(report["metrics"][key].get<double>(), value.get<double>(),
+                1e-7 * (1.0 + std::abs(value.get<double>())));
   }
   EXPECT_EQ(report["steps"].size(), 4u);  // the loop closes at 3 s: changes at 4, 6, 8, 10 s
   std::ifstream md(dir / "report.md");

@@ -2,9 +2,9 @@
 // DroneCAN nodes: tracking, every monitor with its fault (abort within its timeout plus one step,
 // every ESC zeroed, reason recorded, files intact), the dry run, pre-arm refusals.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/bench_session.hpp"
 #include "axisbench/bench/cli.hpp"
@@ -41,9 +41,9 @@ struct MonitorCase {
   const char* name;
   std::vector<std::string> faults;
   std::vector<std::string> overrides;
-  const char* reason;       ///< a fragment of the abort reason
+  const char* reason;  ///< a fragment of the abort reason
   double fault_at_s;
-  double timeout_s;         ///< the monitor's timeout (0: immediate)
+  double timeout_s;  ///< the monitor's timeout (0: immediate)
 };
 
 class Monitors : public ::testing::TestWithParam<MonitorCase> {};
@@ -64,7 +64,8 @@ TEST_P(Monitors, AbortWithinTimeoutPlusOneStepZeroEveryEscAndKeepTheFiles) {
   for (std::size_t i = 0; i < f.csv.rows.size(); ++i) {
     if (f.csv.text(i, "state") != "aborted") continue;
     ++aborted_rows;
-    for (const char* esc : {"esc_cmd_0", "esc_cmd_1"}) EXPECT_EQ(f.csv.number(i, esc), 0.0) << "row " << i;
+    for (const char* esc : {"esc_cmd_0", "esc_cmd_1"})
+      EXPECT_EQ(f.csv.number(i, esc), 0.0) << "row " << i;
   }
   EXPECT_GE(aborted_rows, 20u);  // zeros keep being sent (session.zero_hold_s)
   EXPECT_EQ(f.csv.rows.size(), f.json["counters"]["steps"].get<std::size_t>());
@@ -89,10 +90,18 @@ INSTANTIATE_TEST_SUITE_P(
         MonitorCase{"imu_stuck", {"imu-stuck@6"}, {}, "stuck", 6.0, 20 * 0.005},
         MonitorCase{"imu_nan", {"imu-nan@6"}, {}, "non-finite IMU data", 6.0, 0.0},
         MonitorCase{"esc_silence", {"esc-silence:1@6"}, {}, "ESC 1 (node 31) silent", 6.0, 0.2},
-        MonitorCase{"tilt", {"torque-step:3@6"}, {"safety.tracking_error_limit_rad=1.0"},
-                    "tilt beyond", 6.0, 0.5},
-        MonitorCase{"tracking", {"torque-step:0.6@6"}, {"safety.tracking_error_limit_rad=0.01"},
-                    "tracking error", 6.0, 0.5}),
+        MonitorCase{"tilt",
+                    {"torque-step:3@6"},
+                    {"safety.tracking_error_limit_rad=1.0"},
+                    "tilt beyond",
+                    6.0,
+                    0.5},
+        MonitorCase{"tracking",
+                    {"torque-step:0.6@6"},
+                    {"safety.tracking_error_limit_rad=0.01"},
+                    "tracking error",
+                    6.0,
+                    0.5}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
 // An armed session holding 0 on the built-in emulator (virtual clock) for `duration_s`, with
@@ -115,7 +124,8 @@ SessionResult run_stalled_session(double duration_s, const Stall& stall) {
 
 TEST(Session, OverrunsBeyondTheLimitAbort) {
   // Every step from 6 s on takes 1.5 periods: each one is an overrun.
-  const auto result = run_stalled_session(12.0, [](BenchSession& s) { s.inject_stall(6.0, 30000); });
+  const auto result =
+      run_stalled_session(12.0, [](BenchSession& s) { s.inject_stall(6.0, 30000); });
   EXPECT_EQ(result.outcome, SessionOutcome::aborted);
   EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
   // Five overruns are tolerated, the sixth aborts. A 30 ms step misses the next deadline, so
@@ -132,7 +142,8 @@ TEST(Session, OneLongStallAbortsLikeThatManyOverruns) {
         8.0, [stall_us](BenchSession& s) { s.inject_stall(6.0, stall_us, /*once=*/true); });
     if (stall_us > 5 * 20000) {
       EXPECT_EQ(result.outcome, SessionOutcome::aborted);
-      EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
+      EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos)
+          << result.reason;
       EXPECT_LE(result.reason_t_s, 6.0 + 0.12 + 2 * kStep);
     } else {
       EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
@@ -218,7 +229,8 @@ TEST(Session, PreArmRefusesASilentEscAndARigThatMoves) {
   {
     const auto f = run_virtual("prearm_esc", "hold", 6.0, {"esc-silence:0@0"});
     EXPECT_EQ(f.exit_code, kExitPreArm);
-    EXPECT_NE(f.json["abort_reason"].get<std::string>().find("ESC 0 (node 30) not reporting"), std::string::npos);
+    EXPECT_NE(f.json["abort_reason"].get<std::string>().find("ESC 0 (node 30) not reporting"),
+              std::string::npos);
     EXPECT_EQ(f.json["end_state"], "disarmed");
   }
   {
@@ -244,7 +256,8 @@ TEST(Session, CorruptCalibrationFileIsRefusedBeforeAnythingSpins) {
   std::atomic<int> no{0};
   EXPECT_EQ(run_session(o, no), kExitPreArm);
   const auto j = testing::read_json(dir / "session" / "session.json");
-  EXPECT_NE(j["abort_reason"].get<std::string>().find("not valid JSON"), std::string::npos) << j["abort_reason"];
+  EXPECT_NE(j["abort_reason"].get<std::string>().find("not valid JSON"), std::string::npos)
+      << j["abort_reason"];
   const auto csv = testing::read_csv(dir / "session" / "session.csv");
   EXPECT_TRUE(csv.rows.empty());
 }

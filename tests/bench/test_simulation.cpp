@@ -1,11 +1,11 @@
 // Closed loop on the emulated rig with the Table 1 defaults (issue tests 3-6).
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/session_csv.hpp"
 #include "axisbench/bench/simulation.hpp"
@@ -63,7 +63,8 @@ TEST(Simulation, TorqueStepAtHoldIsEstimatedWithin5PercentAndRejected) {
       truth += rows[k].true_dist_nm / 5.0;
     }
     EXPECT_NEAR(est, truth, 0.05 * 0.2) << "t = " << rows[i].t_s;
-    EXPECT_LT(std::abs(rows[i].ref_angle_rad - rows[i].true_angle_rad), 0.002) << "t = " << rows[i].t_s;
+    EXPECT_LT(std::abs(rows[i].ref_angle_rad - rows[i].true_angle_rad), 0.002)
+        << "t = " << rows[i].t_s;
     ++checked;
   }
   EXPECT_GT(checked, 100u);
@@ -141,9 +142,9 @@ TEST(Simulation, CalibrationEstimatesTheGyroBiasAndEngagesBumplessly) {
   RowCollector sink;
   const auto summary = run_simulation(request, sink);
   EXPECT_NEAR(summary.gyro_bias_estimate_rad_s, summary.gyro_bias_true_rad_s, 5e-4);
-  const auto first_closed = std::find_if(sink.rows.begin(), sink.rows.end(), [](const SessionRow& r) {
-    return r.state == SessionState::closed_loop;
-  });
+  const auto first_closed =
+      std::find_if(sink.rows.begin(), sink.rows.end(),
+                   [](const SessionRow& r) { return r.state == SessionState::closed_loop; });
   ASSERT_NE(first_closed, sink.rows.end());
   EXPECT_LT(std::abs(first_closed->u_cmd_nm), 0.05);
   EXPECT_EQ(sink.rows.back().state, SessionState::disarmed);

@@ -2,9 +2,9 @@
 // first trial with their reason; a candidate fine on the model but breaching on a mismatched rig
 // is cut short, the gains revert, the next trial runs; trial folders, ranking and best.toml.
 
-#include <gtest/gtest.h>
-
 #include <fstream>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/cli.hpp"
 #include "axisbench/bench/tune.hpp"
@@ -41,7 +41,8 @@ name = "saturating"
 guidance_gamma = [0.6, 0.6, 0.6]
 [[candidate]]
 name = "table1"
-)", "plan.toml");
+)",
+                                    "plan.toml");
   const auto checks = check_candidates(plan, Config{});
   ASSERT_EQ(checks.size(), 3u);
   EXPECT_FALSE(checks[0].accepted);
@@ -67,7 +68,8 @@ TEST(Tune, EveryCandidateRefusedMeansNothingRuns) {
   const auto plan = parse_tune_plan(std::string(kManoeuvre) + R"(
 [[candidate]]
 guidance_gamma = [0.7, 0.7, 0.7]
-)", "plan.toml");
+)",
+                                    "plan.toml");
   std::atomic<int> no{0};
   const auto o = virtual_run("tune_none");
   EXPECT_EQ(run_tune(plan, o, no), kExitPreArm);
@@ -85,7 +87,8 @@ feedback_gamma = [0.3, 0.3, 0.3]
 [[candidate]]
 name = "soft-predictor"
 predictor_gamma = [0.15, 0.2, 0.4, 0.5]
-)", "plan.toml");
+)",
+                                    "plan.toml");
   auto o = virtual_run("tune_breach");
   o.faults = {"inertia:1.6"};
   std::atomic<int> no{0};
@@ -118,7 +121,8 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
   std::ifstream best(dir / "best.toml");
   std::stringstream snippet;
   snippet << best.rdbuf();
-  EXPECT_NE(snippet.str().find("predictor_gamma = [0.15, 0.2, 0.4, 0.5]"), std::string::npos) << snippet.str();
+  EXPECT_NE(snippet.str().find("predictor_gamma = [0.15, 0.2, 0.4, 0.5]"), std::string::npos)
+      << snippet.str();
 }
 
 TEST(Tune, PlanErrorsNameTheKey) {

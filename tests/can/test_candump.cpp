@@ -1,7 +1,5 @@
 // candump -L log writer and reader. The expected lines follow what canutils' candump writes
 // with -L ("(%010lu.%06lu) %s %s", upper-case hex) and what canplayer reads back.
-#include <gtest/gtest.h>
-
 #include <array>
 #include <cstdint>
 #include <filesystem>
@@ -9,6 +7,8 @@
 #include <random>
 #include <sstream>
 #include <string>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/can/candump.hpp"
 

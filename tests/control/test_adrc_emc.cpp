@@ -1,9 +1,9 @@
 // The ADRC-EMC unit on the discrete model itself (paper eq. 11): disturbance estimation and
 // rejection, the reference generator, non-finite inputs.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/control/adrc_emc_controller.hpp"
 

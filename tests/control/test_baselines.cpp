@@ -1,8 +1,8 @@
 // The baselines on the same interface: PX4-style cascade and linear ADRC.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/control/controller_factory.hpp"
 #include "axisbench/control/gain_design.hpp"

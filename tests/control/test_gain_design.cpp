@@ -2,11 +2,11 @@
 // loop's eigenvalues numerically with Eigen (paper Table 1 sets and others), and bad sets are
 // refused with a message naming the loop and the value.
 
-#include <gtest/gtest.h>
-
 #include <algorithm>
 #include <complex>
 #include <random>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/control/gain_design.hpp"
 
@@ -48,7 +48,8 @@ void expect_eigenvalues(const Eigen::MatrixXd& matrix, const std::array<double, 
   std::vector<double> sorted(gammas.begin(), gammas.end());
   std::sort(sorted.begin(), sorted.end(), std::greater<>());  // ascending 1 - gamma
   bool distinct = true;
-  for (std::size_t i = 1; i < N; ++i) distinct = distinct && std::abs(sorted[i] - sorted[i - 1]) > 1e-3;
+  for (std::size_t i = 1; i < N; ++i)
+    distinct = distinct && std::abs(sorted[i] - sorted[i - 1]) > 1e-3;
   if (distinct) {
     for (std::size_t i = 0; i < N; ++i) {
       EXPECT_NEAR(computed[i].real(), 1.0 - sorted[i], 1e-9);

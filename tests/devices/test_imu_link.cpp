@@ -2,9 +2,9 @@
 // extrapolation over gaps whose guess late samples replace, lost samples, accelerometer tilt
 // with the axis mapping.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/devices/imu_link.hpp"
 

@@ -1,9 +1,9 @@
 // The mixer: torque to per-motor thrust around the base, through the thrust curve, clamped and
 // quantized; the applied torque it reports is the one the quantized commands give.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/devices/mixer.hpp"
 
@@ -55,7 +55,8 @@ TEST(Mixer, ResolutionFollowsTheCommandBits) {
     const double level = out.raw[static_cast<std::size_t>(k)] * 63.0 / kRawCommandMax;
     EXPECT_NEAR(level, std::round(level), 0.5 * 63.0 / kRawCommandMax + 1e-9);
     // The ESC side agrees on the throttle.
-    EXPECT_NEAR(mixer.throttle_of_raw(out.raw[static_cast<std::size_t>(k)]), std::round(level) / 63.0, 1e-12);
+    EXPECT_NEAR(mixer.throttle_of_raw(out.raw[static_cast<std::size_t>(k)]),
+                std::round(level) / 63.0, 1e-12);
   }
 }
 

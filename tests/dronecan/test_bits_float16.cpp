@@ -7,8 +7,6 @@
 //    from the 64-bit LCG below, packed back to back from bit 0;
 //  - kFloat16Cases: canardConvertNativeFloatToFloat16() and canardConvertFloat16ToNativeFloat()
 //    of each input; pydronecan's f16_from_f32 (dronecan/transport.py) gave the same halves.
-#include <gtest/gtest.h>
-
 #include <array>
 #include <bit>
 #include <cmath>
@@ -16,6 +14,8 @@
 #include <limits>
 #include <random>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/dronecan/bits.hpp"
 #include "axisbench/dronecan/float16.hpp"

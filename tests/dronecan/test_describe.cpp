@@ -1,11 +1,11 @@
 // Text/JSON descriptions and whole-log decoding (the engine of `axisbench decode`).
-#include <gtest/gtest.h>
-
 #include <array>
 #include <cstdint>
-#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "axisbench/can/candump.hpp"
 #include "axisbench/dronecan/describe.hpp"

@@ -7,13 +7,13 @@
 //   bytes_from_bits(msg._pack(tao=False))       -> non-TAO payload
 // The same payloads went through libcanard's canardBroadcast()/canardHandleRxFrame() unchanged
 // (see test_transport.cpp). Signatures: pydronecan get_data_type_signature() of each type.
-#include <gtest/gtest.h>
-
 #include <array>
 #include <bit>
 #include <cmath>
 #include <cstdint>
 #include <random>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/dronecan/float16.hpp"
 #include "axisbench/dronecan/messages.hpp"

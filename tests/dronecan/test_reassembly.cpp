@@ -1,13 +1,13 @@
 // Receive side: every rejection is checked to be refused AND counted under its reason.
 // Frames are produced by split_transfer(), whose output equals pydronecan's and libcanard's
 // (test_transport.cpp); the golden RawIMU frames below come from pydronecan directly.
-#include <gtest/gtest.h>
-
 #include <array>
 #include <cstdint>
 #include <random>
 #include <stdexcept>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/dronecan/reassembly.hpp"

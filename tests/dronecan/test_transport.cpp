@@ -7,12 +7,12 @@
 // then fed, payload by payload, to libcanard's canardBroadcast() (canard.c at 601ed35) and the
 // frames it queued compared: identical for every case below. libcanard's canardHandleRxFrame()
 // also reassembled each set back into the original payload.
-#include <gtest/gtest.h>
-
 #include <array>
 #include <cstdint>
 #include <stdexcept>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/dronecan/transport.hpp"

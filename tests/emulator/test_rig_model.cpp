@@ -1,10 +1,10 @@
 // Rig physics against closed forms: motor lag, constant torque, pendulum period, held rig,
 // friction; the IMU model's integral and tilt; determinism of the seeded emulator.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <numbers>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/emulator/emulated_rig.hpp"
 #include "axisbench/emulator/rig_model.hpp"
@@ -66,7 +66,8 @@ TEST(RigModel, HeldRigStaysStillAndFrictionOpposesMotion) {
   EXPECT_EQ(s.angle_rad, 0.0);
   EXPECT_EQ(s.rate_rad_s, 0.0);
   s.rate_rad_s = 1.0;
-  EXPECT_NEAR(model.torques(s).disturbance_nm, 0.5 - p.viscous_friction - p.coulomb_friction_nm, 1e-9);
+  EXPECT_NEAR(model.torques(s).disturbance_nm, 0.5 - p.viscous_friction - p.coulomb_friction_nm,
+              1e-9);
 }
 
 TEST(RigModel, StopsHoldTheAngle) {

@@ -3,14 +3,14 @@
 // where the runner wrote one, session.json): when the fault was detected, when the bench's
 // RawCommand on the bus became zero (and stayed so), whether the files read back whole.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <optional>
 #include <string>
+
+#include <gtest/gtest.h>
 
 #include "../bench/session_test_support.hpp"
 #include "axisbench/dronecan/describe.hpp"
@@ -21,12 +21,12 @@ namespace axisbench::bench::testing {
 struct FaultFigures {
   std::string monitor, fault;
   double fault_at_s = 0.0;
-  double detected_at_s = NAN;     ///< abort time (session.json, or the session result)
-  double zero_row_at_s = NAN;     ///< first CSV row from which every esc_cmd_* is 0 to the end
-  double zero_on_bus_at_s = NAN;  ///< first all-zero RawCommand in can.log after the last non-zero
-  bool last_command_zero = false; ///< the last RawCommand in can.log is all zeros
+  double detected_at_s = NAN;      ///< abort time (session.json, or the session result)
+  double zero_row_at_s = NAN;      ///< first CSV row from which every esc_cmd_* is 0 to the end
+  double zero_on_bus_at_s = NAN;   ///< first all-zero RawCommand in can.log after the last non-zero
+  bool last_command_zero = false;  ///< the last RawCommand in can.log is all zeros
   std::string reason;
-  bool files_intact = false;      ///< CSV rows == steps, can.log decodes without errors
+  bool files_intact = false;  ///< CSV rows == steps, can.log decodes without errors
   std::string notes;
 };
 
@@ -44,7 +44,8 @@ inline void measure_files(const std::filesystem::path& dir, FaultFigures& f, std
   }
   for (std::size_t r = csv.rows.size(); r-- > 0;) {
     bool zero = true;
-    for (int c : esc_cols) zero = zero && std::stod(csv.rows[r][static_cast<std::size_t>(c)]) == 0.0;
+    for (int c : esc_cols)
+      zero = zero && std::stod(csv.rows[r][static_cast<std::size_t>(c)]) == 0.0;
     if (!zero) break;
     f.zero_row_at_s = csv.number(r, "t_s");
   }
@@ -60,7 +61,8 @@ inline void measure_files(const std::filesystem::path& dir, FaultFigures& f, std
     commands.emplace_back(t.timestamp_us, zero);
   }
   if (!commands.empty() && !csv.rows.empty()) {
-    const double offset_s = static_cast<double>(commands.front().first) * 1e-6 - csv.number(0, "t_s");
+    const double offset_s =
+        static_cast<double>(commands.front().first) * 1e-6 - csv.number(0, "t_s");
     f.last_command_zero = commands.back().second;
     std::size_t k = commands.size();
     while (k > 0 && commands[k - 1].second) --k;
@@ -96,13 +98,13 @@ inline std::string ms(double s) {
 
 /// One line of the matrix (docs/safety.md), printed and appended to $AXISBENCH_FAULT_MATRIX.
 inline void report(const FaultFigures& f) {
-  const std::string line = "| " + f.monitor + " | `" + f.fault + "` | " +
-                           ms(f.detected_at_s - f.fault_at_s) + " | " +
-                           ms(f.zero_on_bus_at_s - f.fault_at_s) + " | " + f.reason + " | " +
-                           (f.files_intact ? "yes" : "NO") + (f.notes.empty() ? "" : "; " + f.notes) +
-                           " |";
+  const std::string line =
+      "| " + f.monitor + " | `" + f.fault + "` | " + ms(f.detected_at_s - f.fault_at_s) + " | " +
+      ms(f.zero_on_bus_at_s - f.fault_at_s) + " | " + f.reason + " | " +
+      (f.files_intact ? "yes" : "NO") + (f.notes.empty() ? "" : "; " + f.notes) + " |";
   std::printf("FAULT-MATRIX %s\n", line.c_str());
-  if (const char* path = std::getenv("AXISBENCH_FAULT_MATRIX")) std::ofstream(path, std::ios::app) << line << '\n';
+  if (const char* path = std::getenv("AXISBENCH_FAULT_MATRIX"))
+    std::ofstream(path, std::ios::app) << line << '\n';
 }
 
 }  // namespace axisbench::bench::testing

@@ -38,7 +38,8 @@ TEST(FaultSpecs, TheBusFloodFaultsParse) {
   }
   emulator::RigParams rig;
   const auto p = emulator::apply_faults(
-      {parse_fault("foreign-flood:77@5"), parse_fault("bad-dlc:0.1"), parse_fault("babble@6+1")}, rig);
+      {parse_fault("foreign-flood:77@5"), parse_fault("bad-dlc:0.1"), parse_fault("babble@6+1")},
+      rig);
   EXPECT_TRUE(p.has_bus_faults);
   EXPECT_EQ(p.bus.foreign_node_id, 77);
   EXPECT_EQ(p.bus.foreign_flood_at_s, 5.0);
@@ -51,7 +52,8 @@ TEST(BusFaults, AForeignNodeFloodIsCountedIgnoredAndChangesNothing) {
   const auto base = run_virtual("flood_base", "square:low=0,high=0.1,period=4", 12.0);
   // Node 77 sends RawIMU with NaN rates, an ESC Status for index 0 and a critical NodeStatus
   // at the IMU rate, from before the pre-arm checks on.
-  const auto s = run_virtual("flood", "square:low=0,high=0.1,period=4", 12.0, {"foreign-flood:77@0"});
+  const auto s =
+      run_virtual("flood", "square:low=0,high=0.1,period=4", 12.0, {"foreign-flood:77@0"});
   ASSERT_EQ(s.exit_code, kExitOk) << s.json.dump(2);
   EXPECT_EQ(s.json["outcome"], "completed");
   const auto& rx = s.json["counters"]["rx"];
@@ -86,8 +88,8 @@ TEST(BusFaults, FramesWithAWrongDlcAreCountedAndTheSessionCarriesOn) {
   const auto decode_errors = s.json["counters"]["decode_errors"].get<std::uint64_t>();
   EXPECT_GT(rejected + decode_errors, 50u) << rx.dump(2);
   std::printf("bad dlc 1%%: %llu frames/transfers rejected, %llu decode errors: %s\n",
-              static_cast<unsigned long long>(rejected), static_cast<unsigned long long>(decode_errors),
-              rx.dump().c_str());
+              static_cast<unsigned long long>(rejected),
+              static_cast<unsigned long long>(decode_errors), rx.dump().c_str());
   EXPECT_EQ(s.json["counters"]["rows_written"], s.json["counters"]["steps"]);
 }
 
@@ -110,7 +112,8 @@ TEST(BusFaults, ABabblingNodeAtFullLoadAbortsAndTheMotorsStop) {
   EXPECT_LE(f.zero_row_at_s, f.detected_at_s + 1e-3);
   EXPECT_GT(s.json["counters"]["bus"]["tx_queue_full"].get<int>(), 0);
   // The zeros cannot get through the jammed bus: the ESCs stop on their own command timeout.
-  EXPECT_GE(s.json["counters"]["emulator"]["command_timeouts"].get<int>(), 2) << s.json["counters"].dump(2);
+  EXPECT_GE(s.json["counters"]["emulator"]["command_timeouts"].get<int>(), 2)
+      << s.json["counters"].dump(2);
   f.notes = "zeros cannot get through; both emulated ESCs stopped on their command timeout (" +
             s.json["counters"]["emulator"]["command_timeouts"].dump() + ")";
   testing::report(f);

@@ -3,13 +3,13 @@
 // apply_override with a ConfigError whose key() is that key and whose message names it; unknown
 // keys likewise; and every inconsistent pair of validate() names the key(s) it is about.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <map>
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/config.hpp"
 
@@ -20,7 +20,7 @@ struct KeySpec {
   std::string key;
   std::string kind;  // number, integer, enum, string, numbers, integers
   double lo = NAN, hi = NAN;
-  bool open = false;         // (lo, hi) rather than [lo, hi]
+  bool open = false;  // (lo, hi) rather than [lo, hi]
   std::size_t min_len = 0, max_len = 0;
 };
 
@@ -130,7 +130,8 @@ TEST(ConfigErrors, EveryKeyRefusesAWrongTypeNamingTheKey) {
     } else if (s.kind == "numbers" || s.kind == "integers") {
       expect_refused(key + "=3", key);
       expect_refused(key + "=" + array_of(s.min_len, "\"a\""), key);
-      if (s.kind == "integers") expect_refused(key + "=" + array_of(s.min_len, num(s.lo + 0.5)), key);
+      if (s.kind == "integers")
+        expect_refused(key + "=" + array_of(s.min_len, num(s.lo + 0.5)), key);
     } else {  // enum, string
       expect_refused(key + "=3", key);
       expect_refused(key + "=[\"a\"]", key);
@@ -220,23 +221,34 @@ TEST(ConfigErrors, UnknownKeysAreNamed) {
 
 struct PairCase {
   std::vector<std::string> overrides;
-  std::string key;                  ///< ConfigError::key()
-  std::vector<std::string> named;   ///< also in the message
+  std::string key;                 ///< ConfigError::key()
+  std::vector<std::string> named;  ///< also in the message
 };
 
 TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
   const std::vector<PairCase> cases{
       {{"rig.plant_step_s=0.0003"}, "control.step_s", {"control.step_s", "rig.plant_step_s"}},
       {{"imu.rate_hz=300"}, "imu.rate_hz", {"imu.rate_hz", "rig.plant_step_s"}},
-      {{"control.actuator_pole=60"}, "control.actuator_pole", {"control.actuator_pole", "control.step_s"}},
-      {{"mixer.base_thrust_n=12"}, "mixer.base_thrust_n", {"mixer.base_thrust_n", "esc.max_thrust_n"}},
-      {{"control.torque_limit_nm=5"}, "control.torque_limit_nm",
+      {{"control.actuator_pole=60"},
+       "control.actuator_pole",
+       {"control.actuator_pole", "control.step_s"}},
+      {{"mixer.base_thrust_n=12"},
+       "mixer.base_thrust_n",
+       {"mixer.base_thrust_n", "esc.max_thrust_n"}},
+      {{"control.torque_limit_nm=5"},
+       "control.torque_limit_nm",
        {"control.torque_limit_nm", "mixer.base_thrust_n", "esc.max_thrust_n"}},
-      {{"safety.imu_timeout_s=0.005"}, "safety.imu_timeout_s", {"safety.imu_timeout_s", "imu.rate_hz"}},
-      {{"safety.esc_timeout_s=0.03"}, "safety.esc_timeout_s", {"safety.esc_timeout_s", "can.esc_status_hz"}},
-      {{"control.known_torque=pendulum"}, "control.pendulum_mgl_nm",
+      {{"safety.imu_timeout_s=0.005"},
+       "safety.imu_timeout_s",
+       {"safety.imu_timeout_s", "imu.rate_hz"}},
+      {{"safety.esc_timeout_s=0.03"},
+       "safety.esc_timeout_s",
+       {"safety.esc_timeout_s", "can.esc_status_hz"}},
+      {{"control.known_torque=pendulum"},
+       "control.pendulum_mgl_nm",
        {"control.pendulum_mgl_nm", "control.known_torque"}},
-      {{"can.esc_node_ids=[30, 31, 32]", "can.esc_indices=[0, 1, 2]"}, "can.esc_node_ids",
+      {{"can.esc_node_ids=[30, 31, 32]", "can.esc_indices=[0, 1, 2]"},
+       "can.esc_node_ids",
        {"can.esc_node_ids", "mixer.geometry"}},
       {{"mixer.geometry=x"}, "can.esc_node_ids", {"can.esc_node_ids", "mixer.geometry"}},
       {{"can.esc_indices=[0]"}, "can.esc_indices", {"can.esc_indices", "can.esc_node_ids"}},
@@ -244,7 +256,9 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
       {{"can.bench_node_id=20"}, "can.esc_node_ids", {"can.bench_node_id", "can.imu_node_id"}},
       {{"can.esc_node_ids=[30, 30]"}, "can.esc_node_ids", {"can.esc_node_ids"}},
       {{"can.esc_indices=[1, 1]"}, "can.esc_indices", {"can.esc_indices"}},
-      {{"can.id_esc_status=1030"}, "can.id_raw_command", {"can.id_raw_command", "can.id_esc_status"}},
+      {{"can.id_esc_status=1030"},
+       "can.id_raw_command",
+       {"can.id_raw_command", "can.id_esc_status"}},
       {{"can.id_node_status=1003"}, "can.id_raw_command", {"can.id_raw_imu", "can.id_node_status"}},
   };
   for (const auto& c : cases) {
@@ -258,7 +272,8 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
       ADD_FAILURE() << "accepted";
     } catch (const ConfigError& e) {
       EXPECT_EQ(e.key(), c.key) << e.what();
-      for (const auto& k : c.named) EXPECT_NE(std::string(e.what()).find(k), std::string::npos) << e.what();
+      for (const auto& k : c.named)
+        EXPECT_NE(std::string(e.what()).find(k), std::string::npos) << e.what();
     }
   }
 }

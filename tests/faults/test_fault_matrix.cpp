@@ -4,9 +4,9 @@
 // session's files. Each case prints a "FAULT-MATRIX | ... |" line (the table's row) and appends
 // it to $AXISBENCH_FAULT_MATRIX when set.
 
-#include <gtest/gtest.h>
-
 #include <atomic>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/bench_session.hpp"
 #include "axisbench/bench/cli.hpp"
@@ -48,8 +48,8 @@ class FaultMatrix : public ::testing::TestWithParam<MatrixCase> {};
 
 TEST_P(FaultMatrix, DetectZeroRecordAndKeepTheFiles) {
   const auto& c = GetParam();
-  const auto s = testing::run_virtual(std::string("matrix_") + c.name, "hold:value=0", 12.0, c.faults,
-                                      c.overrides);
+  const auto s = testing::run_virtual(std::string("matrix_") + c.name, "hold:value=0", 12.0,
+                                      c.faults, c.overrides);
   ASSERT_EQ(s.exit_code, kExitAborted) << s.json.dump(2);
   EXPECT_EQ(s.json["end_state"], "aborted");
   std::string fault;
@@ -63,23 +63,46 @@ TEST_P(FaultMatrix, DetectZeroRecordAndKeepTheFiles) {
 INSTANTIATE_TEST_SUITE_P(
     InProcess, FaultMatrix,
     ::testing::Values(
-        MatrixCase{"imu_silence", "IMU silence", {"imu-silence@6"}, {}, "IMU (node 20) silent", 6.0, 0.05},
+        MatrixCase{
+            "imu_silence", "IMU silence", {"imu-silence@6"}, {}, "IMU (node 20) silent", 6.0, 0.05},
         MatrixCase{"imu_stuck", "IMU stuck", {"imu-stuck@6"}, {}, "stuck", 6.0, 20 * 0.005},
-        MatrixCase{"imu_nan", "non-finite values", {"imu-nan@6"}, {}, "non-finite IMU data", 6.0, 0.0},
-        MatrixCase{"esc_silence", "ESC silence", {"esc-silence:1@6"}, {}, "ESC 1 (node 31) silent", 6.0, 0.2},
-        MatrixCase{"tilt", "tilt limit", {"torque-step:3@6"}, {"safety.tracking_error_limit_rad=1.0"},
-                   "tilt beyond", 6.0, 0.5},
-        MatrixCase{"tracking", "tracking error", {"torque-step:0.6@6"},
-                   {"safety.tracking_error_limit_rad=0.01"}, "tracking error", 6.0, 0.5},
+        MatrixCase{
+            "imu_nan", "non-finite values", {"imu-nan@6"}, {}, "non-finite IMU data", 6.0, 0.0},
+        MatrixCase{"esc_silence",
+                   "ESC silence",
+                   {"esc-silence:1@6"},
+                   {},
+                   "ESC 1 (node 31) silent",
+                   6.0,
+                   0.2},
+        MatrixCase{"tilt",
+                   "tilt limit",
+                   {"torque-step:3@6"},
+                   {"safety.tracking_error_limit_rad=1.0"},
+                   "tilt beyond",
+                   6.0,
+                   0.5},
+        MatrixCase{"tracking",
+                   "tracking error",
+                   {"torque-step:0.6@6"},
+                   {"safety.tracking_error_limit_rad=0.01"},
+                   "tracking error",
+                   6.0,
+                   0.5},
         // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
         // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The gammas
         // are per step: Table 1's scaled by T / 20 ms; the stillness limit follows the noise.)
-        MatrixCase{"imu_silence_1ms", "IMU silence (1 ms step, 500 Hz IMU)", {"imu-silence@6"},
+        MatrixCase{"imu_silence_1ms",
+                   "IMU silence (1 ms step, 500 Hz IMU)",
+                   {"imu-silence@6"},
                    {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_timeout_s=0.01",
-                    "safety.still_rate_limit_rad_s=0.06", "control.guidance_gamma=[0.0138, 0.0138, 0.0138]",
+                    "safety.still_rate_limit_rad_s=0.06",
+                    "control.guidance_gamma=[0.0138, 0.0138, 0.0138]",
                     "control.feedback_gamma=[0.0138, 0.0138, 0.0138]",
                     "control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]"},
-                   "IMU (node 20) silent", 6.0, 0.01 - kStep + 0.001}),
+                   "IMU (node 20) silent",
+                   6.0,
+                   0.01 - kStep + 0.001}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
 // --- cases driven through BenchSession with a Recorder (the hooks run_session lacks) ---------
@@ -90,8 +113,8 @@ struct RecordedSession {
 };
 
 template <typename Drive>
-RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& target, const Config& config,
-                       std::atomic<int>* signals, Drive&& drive) {
+RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& target,
+                       const Config& config, std::atomic<int>* signals, Drive&& drive) {
   RecordedSession out;
   out.dir = testing::fresh_dir("matrix_" + name);
   std::filesystem::create_directories(out.dir);
@@ -150,8 +173,9 @@ TEST(FaultMatrixHooks, CanTxFailures) {
   auto f = figures(s, "CAN tx failures", "every send refused from 6 s", 6.0);
   // Nothing reaches the bus any more: the zero command cannot either. The emulated ESCs stop
   // their motors on their own after can.esc_timeout_s without a command.
-  f.notes = "zeros cannot reach the bus; the ESCs stop on their command timeout (can.esc_timeout_s = " +
-            std::to_string(config.can.esc_timeout_s).substr(0, 4) + " s)";
+  f.notes =
+      "zeros cannot reach the bus; the ESCs stop on their command timeout (can.esc_timeout_s = " +
+      std::to_string(config.can.esc_timeout_s).substr(0, 4) + " s)";
   testing::report(f);
   EXPECT_NE(f.reason.find("RawCommand not sent 3 times"), std::string::npos) << f.reason;
   EXPECT_LE(f.detected_at_s, 6.0 + 3 * kStep + kStep);
@@ -192,7 +216,8 @@ TEST(FaultMatrixHooks, OperatorSignals) {
       EXPECT_TRUE(f.last_command_zero);
       EXPECT_TRUE(f.files_intact);
     } else {
-      auto f = figures(s, "operator signal (second)", "SIGINT at 6 s, again one step later", 6.0 + kStep);
+      auto f = figures(s, "operator signal (second)", "SIGINT at 6 s, again one step later",
+                       6.0 + kStep);
       testing::report(f);
       ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
       expect_safe_abort(f, "second stop signal", kStep);

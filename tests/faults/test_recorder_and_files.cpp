@@ -2,12 +2,13 @@
 // skipped), and calibration files that are unreadable, half-written, or wrong (extending
 // tests/bench/test_session.cpp's CorruptCalibrationFileIsRefusedBeforeAnythingSpins).
 
-#include <gtest/gtest.h>
 #include <sys/mount.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <fstream>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/bench/cli.hpp"
 #include "fault_test_support.hpp"
@@ -70,7 +71,8 @@ TEST(DiskFull, TheSessionAbortsSafelyAndItsFilesStayReadable) {
   // The abort happened and was logged, motors zeroed from the detecting row on.
   std::ifstream log_in(r.dir / "session.log");
   const std::string log((std::istreambuf_iterator<char>(log_in)), std::istreambuf_iterator<char>());
-  EXPECT_NE(log.find("ABORT in closed_loop: the recorder cannot write the session files"), std::string::npos)
+  EXPECT_NE(log.find("ABORT in closed_loop: the recorder cannot write the session files"),
+            std::string::npos)
       << log;
   const auto csv = testing::read_csv(r.dir / "session.csv", /*allow_torn_last_line=*/true);
   ASSERT_GT(csv.rows.size(), 100u);
@@ -105,9 +107,10 @@ TEST(DiskFull, TheSessionAbortsSafelyAndItsFilesStayReadable) {
   f.detected_at_s = abort_t;
   f.reason = "the recorder cannot write the session files (disk full?)";
   f.files_intact = decoded.log_errors.size() <= 1;
-  f.notes = "fault time = last CSV row on disk (" + std::to_string(last_row_t) +
-            " s); exit status " + std::to_string(r.exit_code) +
-            (j["end_state"] == "running" ? ", final session.json NOT written (end_state 'running')" : "");
+  f.notes =
+      "fault time = last CSV row on disk (" + std::to_string(last_row_t) + " s); exit status " +
+      std::to_string(r.exit_code) +
+      (j["end_state"] == "running" ? ", final session.json NOT written (end_state 'running')" : "");
   testing::report(f);
   std::printf("disk full: exit %d, %s\n", r.exit_code, r.log.c_str());
 }
@@ -129,8 +132,8 @@ TEST(DiskFull, SessionJsonIsFinalisedWithTheAbortReasonOnAFullDisk) {
 
 struct CalibrationCase {
   const char* name;
-  const char* content;  ///< nullptr: a directory at the file's path (unreadable as a file)
-  const char* fragment; ///< in the refusal
+  const char* content;   ///< nullptr: a directory at the file's path (unreadable as a file)
+  const char* fragment;  ///< in the refusal
 };
 
 class BadCalibration : public ::testing::TestWithParam<CalibrationCase> {};
@@ -167,7 +170,10 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(
         CalibrationCase{"half_written", "{\"gyro_bias_rad_s\": 0.01, \"accel_le", "not valid JSON"},
         CalibrationCase{"empty", "", "not valid JSON"},
-        CalibrationCase{"binary", "\x7f" "ELF\x02\x01\x01\x00\xff\xfe", "not valid JSON"},
+        CalibrationCase{"binary",
+                        "\x7f"
+                        "ELF\x02\x01\x01\x00\xff\xfe",
+                        "not valid JSON"},
         CalibrationCase{"directory", nullptr, "is not a regular file"},
         CalibrationCase{"missing_key", "{\"gyro_bias_rad_s\": 0.01}", "accel_level_rad"},
         CalibrationCase{"wrong_type", "{\"gyro_bias_rad_s\": 0.01, \"accel_level_rad\": \"level\"}",

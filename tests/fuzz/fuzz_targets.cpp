@@ -38,7 +38,8 @@ template <typename Msg>
 void decode_and_reencode(std::span<const std::uint8_t> payload, bool tao) {
   Msg msg;
   const auto status = [&] {
-    if constexpr (std::is_same_v<Msg, dronecan::RawCommand> || std::is_same_v<Msg, dronecan::RawImu>) {
+    if constexpr (std::is_same_v<Msg, dronecan::RawCommand> ||
+                  std::is_same_v<Msg, dronecan::RawImu>) {
       return dronecan::decode(payload, msg, tao);
     } else {
       return dronecan::decode(payload, msg);
@@ -49,7 +50,8 @@ void decode_and_reencode(std::span<const std::uint8_t> payload, bool tao) {
   // What decoded must encode again, into the advertised maximum size.
   std::array<std::uint8_t, Msg::kMaxEncodedSize> out{};
   std::optional<std::size_t> size;
-  if constexpr (std::is_same_v<Msg, dronecan::RawCommand> || std::is_same_v<Msg, dronecan::RawImu>) {
+  if constexpr (std::is_same_v<Msg, dronecan::RawCommand> ||
+                std::is_same_v<Msg, dronecan::RawImu>) {
     size = dronecan::encode(msg, out, tao);
   } else {
     size = dronecan::encode(msg, out);
@@ -60,7 +62,8 @@ void decode_and_reencode(std::span<const std::uint8_t> payload, bool tao) {
   if (payload.size() == *size) {
     Msg again;
     dronecan::DecodeStatus s2;
-    if constexpr (std::is_same_v<Msg, dronecan::RawCommand> || std::is_same_v<Msg, dronecan::RawImu>) {
+    if constexpr (std::is_same_v<Msg, dronecan::RawCommand> ||
+                  std::is_same_v<Msg, dronecan::RawImu>) {
       s2 = dronecan::decode(std::span<const std::uint8_t>(out.data(), *size), again, tao);
     } else {
       s2 = dronecan::decode(std::span<const std::uint8_t>(out.data(), *size), again);
@@ -99,7 +102,8 @@ int dronecan_frames(const std::uint8_t* data, std::size_t size) {
     const std::uint8_t flags = data[i];
     can::CanFrame f;
     f.id = static_cast<std::uint32_t>(data[i + 1]) | static_cast<std::uint32_t>(data[i + 2]) << 8U |
-           static_cast<std::uint32_t>(data[i + 3]) << 16U | static_cast<std::uint32_t>(data[i + 4]) << 24U;
+           static_cast<std::uint32_t>(data[i + 3]) << 16U |
+           static_cast<std::uint32_t>(data[i + 4]) << 24U;
     f.extended = (flags & 0x10U) == 0;
     f.id &= f.extended ? can::kExtendedIdMask : can::kStandardIdMask;
     f.dlc = static_cast<std::uint8_t>(flags & 0x0FU);
@@ -128,7 +132,8 @@ int dronecan_frames(const std::uint8_t* data, std::size_t size) {
   }
   const auto& c = rx.counters();
   require(c.frames == pushed, "every frame counted");
-  require(c.transfers == c.single_frame_transfers + c.multi_frame_transfers, "transfer counts add up");
+  require(c.transfers == c.single_frame_transfers + c.multi_frame_transfers,
+          "transfer counts add up");
   require(c.transfers + c.rejected() <= c.frames, "transfers + rejections <= frames");
   require(rx.transfers_in_progress() <= rx.config().max_sessions, "sessions bounded");
   (void)dronecan::counters_json(c);
@@ -141,8 +146,8 @@ int candump_log(const std::uint8_t* data, std::size_t size) {
   std::size_t start = 0;
   while (start <= text.size()) {
     const auto end = text.find('\n', start);
-    const std::string_view line =
-        std::string_view(text).substr(start, end == std::string::npos ? std::string::npos : end - start);
+    const std::string_view line = std::string_view(text).substr(
+        start, end == std::string::npos ? std::string::npos : end - start);
     const auto parsed = can::parse_candump_line(line);
     if (parsed.kind == can::LineKind::kFrame) {
       require(parsed.frame.valid(), "a parsed frame is valid");
@@ -167,7 +172,8 @@ int candump_log(const std::uint8_t* data, std::size_t size) {
   {
     std::istringstream in(text);
     const auto log = can::read_candump(in, "fuzz.log", can::CandumpMode::kLenient);
-    for (const auto& e : log.errors) require(e.message.rfind("fuzz.log:", 0) == 0, "error names the source");
+    for (const auto& e : log.errors)
+      require(e.message.rfind("fuzz.log:", 0) == 0, "error names the source");
   }
   try {
     std::istringstream in(text);

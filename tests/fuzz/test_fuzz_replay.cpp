@@ -2,13 +2,13 @@
 // tests/fuzz/crashes/<target>-* through the fuzz entry points (fuzz_targets.hpp), so the inputs
 // libFuzzer found stay fixed in the normal (gcc) suite. A broken invariant aborts the test.
 
-#include <gtest/gtest.h>
-
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/can/candump.hpp"
 #include "fuzz_targets.hpp"
@@ -45,7 +45,9 @@ std::size_t replay(const std::string& target, Entry entry) {
   return n;
 }
 
-TEST(FuzzReplay, DronecanFrames) { EXPECT_GT(replay("dronecan", axisbench::fuzz::dronecan_frames), 0u); }
+TEST(FuzzReplay, DronecanFrames) {
+  EXPECT_GT(replay("dronecan", axisbench::fuzz::dronecan_frames), 0u);
+}
 TEST(FuzzReplay, CandumpLog) { EXPECT_GT(replay("candump", axisbench::fuzz::candump_log), 0u); }
 TEST(FuzzReplay, ConfigText) { EXPECT_GT(replay("config", axisbench::fuzz::config_text), 0u); }
 TEST(FuzzReplay, TunePlan) { EXPECT_GT(replay("tune", axisbench::fuzz::tune_plan), 0u); }

@@ -8,7 +8,6 @@
 // with `tc qdisc add dev vcan1 root tbf rate 100kbit burst 1600 limit 3000`). The plant-emulator
 // binary is $AXISBENCH_PLANT_EMULATOR (default: plant-emulator on PATH).
 
-#include <gtest/gtest.h>
 #include <linux/can.h>
 #include <linux/can/error.h>
 #include <net/if.h>
@@ -20,6 +19,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <thread>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/rigbus/bench_node.hpp"
 #include "axisbench/transport/clock.hpp"
@@ -50,7 +51,8 @@ can::CanFrame frame(std::uint32_t id, std::uint8_t dlc) {
   return f;
 }
 
-std::size_t receive_for(Transport& t, std::span<can::CanFrame> out, std::chrono::milliseconds span) {
+std::size_t receive_for(Transport& t, std::span<can::CanFrame> out,
+                        std::chrono::milliseconds span) {
   std::size_t n = 0;
   const auto end = monotonic_us() + static_cast<std::uint64_t>(span.count()) * 1000u;
   while (n < out.size() && monotonic_us() < end) {

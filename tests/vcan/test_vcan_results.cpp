@@ -11,12 +11,12 @@
 //    back whole; every case prints its row (FAULT-MATRIX | ... |, and to
 //    $AXISBENCH_FAULT_MATRIX when set).
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <cstdlib>
 #include <iostream>
 #include <tuple>
+
+#include <gtest/gtest.h>
 
 #include "../bench/session_test_support.hpp"
 #include "../faults/fault_test_support.hpp"
@@ -124,7 +124,8 @@ TEST(VcanSession, IdentifyOverTheBusFindsTheEmulatedRig) {
   // (the same file), as the session's snapshot shows it.
   const auto rig = testing::read_json(results() / "identify" / "session.json")["config"]["rig"];
   for (const auto& [key, config_key, tolerance] :
-       {std::tuple{"inertia_kgm2", "inertia", 0.20}, std::tuple{"actuator_pole_rad_s", "actuator_pole", 0.30}}) {
+       {std::tuple{"inertia_kgm2", "inertia", 0.20},
+        std::tuple{"actuator_pole_rad_s", "actuator_pole", 0.30}}) {
     const double value = e[key]["value"].get<double>(), sigma = e[key]["sigma"].get<double>();
     const double t = rig[config_key].get<double>();
     EXPECT_NEAR(value, t, tolerance * t) << key;
@@ -186,7 +187,8 @@ TEST_P(VcanFaultMatrix, EndsAsItMustWithZeroOnTheBusAndItsFilesWhole) {
     while (!alternatives.empty()) {
       const auto bar = alternatives.find('|');
       reason_found |= figures.reason.find(alternatives.substr(0, bar)) != std::string::npos;
-      alternatives = bar == std::string_view::npos ? std::string_view{} : alternatives.substr(bar + 1);
+      alternatives =
+          bar == std::string_view::npos ? std::string_view{} : alternatives.substr(bar + 1);
     }
     EXPECT_TRUE(reason_found) << figures.reason << " (expected: " << fault.reason << ")";
     EXPECT_GT(figures.detected_at_s, figures.fault_at_s - 0.05) << "detected before the fault";
@@ -210,8 +212,10 @@ INSTANTIATE_TEST_SUITE_P(
         VcanFault{"fault-imu-silence", "IMU silence", "imu-silence@7", 7, "IMU (node 20) silent"},
         VcanFault{"fault-imu-stuck", "IMU stuck", "imu-stuck@7", 7, "stuck"},
         VcanFault{"fault-imu-nan", "non-finite values", "imu-nan@7", 7, "non-finite"},
-        VcanFault{"fault-esc-silence", "ESC silence", "esc-silence:1@7", 7, "ESC 1 (node 31) silent"},
-        VcanFault{"fault-tilt", "tilt limit", "torque-step:3@7 (tracking limit 1 rad)", 7, "tilt beyond"},
+        VcanFault{"fault-esc-silence", "ESC silence", "esc-silence:1@7", 7,
+                  "ESC 1 (node 31) silent"},
+        VcanFault{"fault-tilt", "tilt limit", "torque-step:3@7 (tracking limit 1 rad)", 7,
+                  "tilt beyond"},
         VcanFault{"fault-tracking", "tracking error", "torque-step:0.6@7, tracking limit 0.01 rad",
                   7, "tracking error"},
         VcanFault{"fault-stall", "loop overruns", "bench process stopped 1.2 s (SIGSTOP/SIGCONT)",
@@ -220,10 +224,10 @@ INSTANTIATE_TEST_SUITE_P(
                   "BUSOFF error frame, writes refused (link down) 0.6 s, RESTARTED error frame", -1,
                   "not sent"},
         VcanFault{"fault-sigint", "operator signal, first", "SIGINT", -1, nullptr},
-        VcanFault{"fault-sigint-twice", "operator signal, second", "SIGINT twice, 50 ms apart (time of the second)",
-                  -1, "second stop signal"},
-        VcanFault{"fault-foreign-flood", "(must not abort) foreign-node flood", "foreign-flood:77@0",
-                  0, nullptr},
+        VcanFault{"fault-sigint-twice", "operator signal, second",
+                  "SIGINT twice, 50 ms apart (time of the second)", -1, "second stop signal"},
+        VcanFault{"fault-foreign-flood", "(must not abort) foreign-node flood",
+                  "foreign-flood:77@0", 0, nullptr},
         VcanFault{"fault-bad-dlc", "(must not abort) wrong DLC", "bad-dlc:0.01", 0, nullptr}));
 
 }  // namespace

@@ -192,7 +192,8 @@ ParsedLine parse_candump_line(std::string_view line) noexcept {
   if (n == 0) return fail("missing interface name");
   r.interface = s.substr(0, n);
   // The writer refuses such names (interface_ok), so a line read must not carry one either.
-  if (r.interface.find('\0') != std::string_view::npos) return fail("NUL byte in the interface name");
+  if (r.interface.find('\0') != std::string_view::npos)
+    return fail("NUL byte in the interface name");
   s.remove_prefix(n);
   while (!s.empty() && is_space(s.front())) s.remove_prefix(1);
   if (s.empty()) return fail("missing frame after the interface name");

@@ -78,7 +78,8 @@ MixerOutput Mixer::mix(double torque_nm, double base_fraction) const {
   const double torque = std::isfinite(torque_nm) ? torque_nm : 0.0;
   const double base = params_.base_thrust_n * std::clamp(base_fraction, 0.0, 1.0);
   double arm_sq = 0.0;
-  for (int k = 0; k < motor_count_; ++k) arm_sq += arms_[static_cast<std::size_t>(k)] * arms_[static_cast<std::size_t>(k)];
+  for (int k = 0; k < motor_count_; ++k)
+    arm_sq += arms_[static_cast<std::size_t>(k)] * arms_[static_cast<std::size_t>(k)];
   MixerOutput out;
   for (std::size_t k = 0; k < static_cast<std::size_t>(motor_count_); ++k) {
     // Least-norm split: each motor takes torque * arm_k / sum(arm^2).

@@ -7,7 +7,8 @@ namespace axisbench::rigbus {
 void RateMeter::arrival(std::uint64_t t_us) {
   if (count_ > 0 && t_us > last_us_) {
     const double interval = static_cast<double>(t_us - last_us_) * 1e-6;
-    mean_interval_s_ = count_ == 1 ? interval : mean_interval_s_ + smoothing_ * (interval - mean_interval_s_);
+    mean_interval_s_ =
+        count_ == 1 ? interval : mean_interval_s_ + smoothing_ * (interval - mean_interval_s_);
   }
   last_us_ = t_us;
   ++count_;

@@ -94,8 +94,8 @@ TxStatus InProcessBus::transmit(Endpoint& from, const can::CanFrame& frame) {
       ++counters.tx_queue_full;
       return TxStatus::kQueueFull;
     }
-    const auto wire_us = static_cast<std::uint64_t>(
-        std::ceil(frame_bits(frame.dlc) * 1e6 / params_.bitrate));
+    const auto wire_us =
+        static_cast<std::uint64_t>(std::ceil(frame_bits(frame.dlc) * 1e6 / params_.bitrate));
     wire_free_at_us_ = start + wire_us;
     ++counters.tx_frames;
     if (params_.drop_probability > 0.0 && uniform_(rng_) < params_.drop_probability) {

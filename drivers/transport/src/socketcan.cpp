@@ -1,7 +1,5 @@
 #include "axisbench/transport/socketcan.hpp"
 
-#include "axisbench/transport/clock.hpp"
-
 #include <linux/can.h>
 #include <linux/can/error.h>
 #include <linux/can/raw.h>
@@ -9,8 +7,8 @@
 #include <poll.h>
 #include <sys/ioctl.h>
 #include <sys/socket.h>
-#include <unistd.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
@@ -19,6 +17,8 @@
 
 #include <boost/asio/generic/raw_protocol.hpp>
 #include <boost/asio/io_context.hpp>
+
+#include "axisbench/transport/clock.hpp"
 
 namespace axisbench::transport {
 namespace {
@@ -47,9 +47,10 @@ SocketCanTransport::SocketCanTransport(const SocketCanParams& params)
   boost::system::error_code ec;
   impl_->socket.open(raw_protocol(PF_CAN, CAN_RAW), ec);
   if (ec) {
-    throw std::runtime_error("cannot open a CAN socket (" + ec.message() +
-                             "): this kernel has no SocketCAN support (try: sudo modprobe can-raw); " +
-                             bring_up_hint(params.interface));
+    throw std::runtime_error(
+        "cannot open a CAN socket (" + ec.message() +
+        "): this kernel has no SocketCAN support (try: sudo modprobe can-raw); " +
+        bring_up_hint(params.interface));
   }
   const unsigned index = if_nametoindex(params.interface.c_str());
   if (index == 0) {
@@ -59,7 +60,8 @@ SocketCanTransport::SocketCanTransport(const SocketCanParams& params)
   const int fd = impl_->socket.native_handle();
   const int on = 1;
   setsockopt(fd, SOL_SOCKET, SO_TIMESTAMP, &on, sizeof on);
-  setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &params.receive_buffer_bytes, sizeof params.receive_buffer_bytes);
+  setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &params.receive_buffer_bytes,
+             sizeof params.receive_buffer_bytes);
   // Counts of frames the kernel dropped for this socket arrive as ancillary data.
   setsockopt(fd, SOL_SOCKET, SO_RXQ_OVFL, &on, sizeof on);
   if (params.receive_error_frames) {
@@ -72,15 +74,18 @@ SocketCanTransport::SocketCanTransport(const SocketCanParams& params)
   addr.can_ifindex = static_cast<int>(index);
   impl_->socket.bind(raw_protocol::endpoint(&addr, sizeof addr), ec);
   if (ec) {
-    throw std::runtime_error("cannot bind to CAN interface '" + params.interface + "': " + ec.message());
+    throw std::runtime_error("cannot bind to CAN interface '" + params.interface +
+                             "': " + ec.message());
   }
   impl_->socket.non_blocking(true, ec);
   ifreq ifr{};
   std::strncpy(ifr.ifr_name, params.interface.c_str(), IFNAMSIZ - 1);
   // A configured but down interface accepts the bind and then fails every write: say so now.
   if (::ioctl(fd, SIOCGIFFLAGS, &ifr) == 0 && (ifr.ifr_flags & IFF_UP) == 0) {
-    throw std::runtime_error("CAN interface '" + params.interface + "' is down; bring it up with: "
-                             "sudo ip link set up " + params.interface);
+    throw std::runtime_error("CAN interface '" + params.interface +
+                             "' is down; bring it up with: "
+                             "sudo ip link set up " +
+                             params.interface);
   }
 }
 
@@ -107,11 +112,13 @@ TxStatus SocketCanTransport::send(const can::CanFrame& frame) {
     return TxStatus::kBusOff;
   }
   can_frame raw{};
-  raw.can_id = frame.extended ? ((frame.id & CAN_EFF_MASK) | CAN_EFF_FLAG) : (frame.id & CAN_SFF_MASK);
+  raw.can_id =
+      frame.extended ? ((frame.id & CAN_EFF_MASK) | CAN_EFF_FLAG) : (frame.id & CAN_SFF_MASK);
   raw.can_dlc = std::min<std::uint8_t>(frame.dlc, 8);
   std::memcpy(raw.data, frame.data.data(), raw.can_dlc);
   const int fd = impl_->socket.native_handle();
-  const std::uint64_t deadline = monotonic_us() + static_cast<std::uint64_t>(params_.tx_retry_budget.count());
+  const std::uint64_t deadline =
+      monotonic_us() + static_cast<std::uint64_t>(params_.tx_retry_budget.count());
   for (;;) {
     const ssize_t n = ::write(fd, &raw, sizeof raw);
     if (n == static_cast<ssize_t>(sizeof raw)) {

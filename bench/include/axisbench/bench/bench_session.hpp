@@ -48,8 +48,8 @@ class SessionDirector {
 struct SessionPlan {
   Config config;
   std::string profile_spec = "hold:value=0";
-  double duration_s = 10.0;   ///< session time at which the loop opens and spool-down starts
-  bool armed = false;         ///< false: a dry run that checks the rig and sends zero commands
+  double duration_s = 10.0;  ///< session time at which the loop opens and spool-down starts
+  bool armed = false;        ///< false: a dry run that checks the rig and sends zero commands
   bool calibrate_only = false;
   double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
   SessionDirector* director = nullptr;  ///< optional; outlives the session
@@ -70,8 +70,8 @@ struct SessionCounters {
 struct SessionResult {
   SessionOutcome outcome = SessionOutcome::completed;
   SessionState end_state = SessionState::disarmed;
-  std::string reason;          ///< why it aborted or was refused; empty when completed
-  double reason_t_s = -1.0;    ///< session time of the abort / refusal
+  std::string reason;        ///< why it aborted or was refused; empty when completed
+  double reason_t_s = -1.0;  ///< session time of the abort / refusal
   double gyro_bias_rad_s = 0.0;
   double rest_angle_rad = 0.0;  ///< accelerometer angle during calibration (level offset removed)
   double raw_level_rad = 0.0;   ///< raw accelerometer tilt during calibration

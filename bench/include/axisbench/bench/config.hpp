@@ -56,12 +56,12 @@ struct Config {
     double quadratic_fraction = 0.8;
     int command_bits = 12;
   } esc;
-  emulator::RigParams rig;   // .motors and .disturbances unused: from [mixer], [esc], faults
+  emulator::RigParams rig;  // .motors and .disturbances unused: from [mixer], [esc], faults
   /// The emulated rig rests on its lock until the mean motor thrust reaches this fraction of
   /// the base thrust (0: no lock, always free). Used where nobody tells the rig the session
   /// phase (over the bus).
   double rig_lock_release_fraction = 0.95;
-  emulator::ImuParams imu;   // .mapping unused: from imu_axis
+  emulator::ImuParams imu;  // .mapping unused: from imu_axis
   std::string imu_axis = "x";
   struct Can {
     std::int64_t bench_node_id = 100;
@@ -87,27 +87,27 @@ struct Config {
     double spool_down_s = 1.0;
     std::int64_t seed = 1;
     std::string calibration_file = "logs/calibration.json";
-    double zero_hold_s = 0.5;        ///< zeros keep being sent this long after an abort
-    double status_hz = 4.0;          ///< live status line rate
+    double zero_hold_s = 0.5;  ///< zeros keep being sent this long after an abort
+    double status_hz = 4.0;    ///< live status line rate
   } session;
   struct Identify {
     std::string excitation = "multisine:amp=0.5,f0=1,f1=8,n=12";
-    double duration_s = 24.0;        ///< length of the excitation
-    double settle_s = 2.0;           ///< hold before it
+    double duration_s = 24.0;             ///< length of the excitation
+    double settle_s = 2.0;                ///< hold before it
     double max_amplitude_fraction = 0.5;  ///< excitation peak <= this x control.torque_limit_nm
     std::string manoeuvre = "square:low=0,high=0.1,period=4";  ///< for the proposed tune plan
   } identify;
   std::string identify_pendulum_text = "no";  ///< identify.pendulum: also estimate m g l
   struct Safety {
-    double checks_timeout_s = 3.0;        ///< pre-arm: IMU and every ESC heard within this
-    double imu_min_rate_fraction = 0.8;   ///< pre-arm: IMU rate at least this x imu.rate_hz
-    double still_rate_limit_rad_s = 0.02; ///< calibration: |gyro rate - bias| must stay below
-    double imu_timeout_s = 0.05;          ///< armed: abort after this long without RawIMU
-    std::int64_t imu_stuck_samples = 20;  ///< armed: abort after this many identical samples
-    double esc_timeout_s = 0.2;           ///< armed: abort after this long without an ESC Status
-    double tilt_limit_rad = 0.35;         ///< abort beyond this angle (estimate or accelerometer)
+    double checks_timeout_s = 3.0;         ///< pre-arm: IMU and every ESC heard within this
+    double imu_min_rate_fraction = 0.8;    ///< pre-arm: IMU rate at least this x imu.rate_hz
+    double still_rate_limit_rad_s = 0.02;  ///< calibration: |gyro rate - bias| must stay below
+    double imu_timeout_s = 0.05;           ///< armed: abort after this long without RawIMU
+    std::int64_t imu_stuck_samples = 20;   ///< armed: abort after this many identical samples
+    double esc_timeout_s = 0.2;            ///< armed: abort after this long without an ESC Status
+    double tilt_limit_rad = 0.35;          ///< abort beyond this angle (estimate or accelerometer)
     double tracking_error_limit_rad = 0.1;
-    double overrun_late_us = 0.0;         ///< a step later than this is an overrun; 0: T/2
+    double overrun_late_us = 0.0;  ///< a step later than this is an overrun; 0: T/2
     std::int64_t max_consecutive_overruns = 5;
     std::int64_t max_consecutive_tx_failures = 3;
   } safety;

@@ -34,7 +34,7 @@ class Excitation {
   double scale_ = 1.0;               // multisine: makes the peak equal the amplitude
   std::vector<double> frequencies_;  // multisine
   std::vector<double> phases_;
-  double chip_s_ = 0.1;              // prbs
+  double chip_s_ = 0.1;  // prbs
   std::vector<signed char> sequence_;
 };
 
@@ -45,6 +45,7 @@ double check_excitation(const Config& config, const Excitation& excitation);
 
 /// Runs the identification session on the target of `options` and writes the results into the
 /// session folder. Returns the exit status.
-int run_identify(const RunOptions& options, const std::string& excitation_spec, const std::atomic<int>& signals);
+int run_identify(const RunOptions& options, const std::string& excitation_spec,
+                 const std::atomic<int>& signals);
 
 }  // namespace axisbench::bench

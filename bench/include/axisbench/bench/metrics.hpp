@@ -23,7 +23,7 @@ struct SessionMetrics {
   std::uint64_t closed_loop_steps = 0;
   MaxRms err_est;
   MaxRms err_meas;
-  MaxRms err_true;   ///< ref - true angle
+  MaxRms err_true;  ///< ref - true angle
   MaxRms u_cmd;
   MaxRms u_ref;
   std::uint64_t saturated_steps = 0;

@@ -47,9 +47,9 @@ struct RecorderOptions {
 
 struct RecorderCounters {
   std::uint64_t rows_written = 0;
-  std::uint64_t rows_dropped = 0;     ///< queue full
+  std::uint64_t rows_dropped = 0;  ///< queue full
   std::uint64_t frames_written = 0;
-  std::uint64_t frames_dropped = 0;   ///< queue full
+  std::uint64_t frames_dropped = 0;  ///< queue full
   std::uint64_t events_dropped = 0;
   std::uint64_t flushes = 0;
 };
@@ -68,8 +68,8 @@ class MicrosecondDistribution {
   double percentile(double q) const;
   static constexpr int kRangeUs = 100000;  ///< 1 us bins over [0, 100 ms)
   using Axis = boost::histogram::axis::integer<int>;
-  using Histogram =
-      decltype(boost::histogram::make_histogram_with(std::vector<std::uint32_t>(), Axis(0, kRangeUs)));
+  using Histogram = decltype(boost::histogram::make_histogram_with(std::vector<std::uint32_t>(),
+                                                                   Axis(0, kRangeUs)));
   Histogram histogram_;
   std::uint64_t count_ = 0;
   double sum_ = 0.0, max_ = 0.0;
@@ -95,8 +95,8 @@ class Recorder final : public rigbus::FrameTap {
     EventRecord e;
     e.t_us = t_us;
     e.level = level;
-    const auto result = fmt::format_to_n(e.text.data(), e.text.size() - 1, format,
-                                         std::forward<Args>(args)...);
+    const auto result =
+        fmt::format_to_n(e.text.data(), e.text.size() - 1, format, std::forward<Args>(args)...);
     *result.out = '\0';
     push_event(e);
   }

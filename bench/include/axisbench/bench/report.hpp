@@ -26,9 +26,11 @@ struct StepResponse {
 
 /// The step responses of `y` to every change of `target` while `active`. A step lasts until
 /// the next change or the end of the active stretch; steps smaller than `min_step` are ignored.
-std::vector<StepResponse> step_responses(const std::vector<double>& t, const std::vector<double>& target,
-                                         const std::vector<double>& y, const std::vector<bool>& active,
-                                         double band = 0.02, double min_step = 1e-6);
+std::vector<StepResponse> step_responses(const std::vector<double>& t,
+                                         const std::vector<double>& target,
+                                         const std::vector<double>& y,
+                                         const std::vector<bool>& active, double band = 0.02,
+                                         double min_step = 1e-6);
 
 /// Every figure of the report of one session folder.
 nlohmann::json session_report(const std::filesystem::path& session_dir);
@@ -40,7 +42,8 @@ std::vector<std::string> write_session_report(const std::filesystem::path& sessi
 
 /// Several sessions: one comparison table (report.md / report.json) and overlaid error plots in
 /// `out_dir`, plus each session's own report in its folder.
-std::vector<std::string> write_comparison_report(const std::vector<std::filesystem::path>& session_dirs,
-                                                 const std::filesystem::path& out_dir, bool figures);
+std::vector<std::string> write_comparison_report(
+    const std::vector<std::filesystem::path>& session_dirs, const std::filesystem::path& out_dir,
+    bool figures);
 
 }  // namespace axisbench::bench

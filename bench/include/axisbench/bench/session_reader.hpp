@@ -13,8 +13,8 @@ namespace axisbench::bench {
 
 struct SessionTable {
   std::vector<std::string> header;
-  std::vector<std::string> state;                     ///< the `state` column
-  std::map<std::string, std::vector<double>> columns; ///< every other column, as numbers
+  std::vector<std::string> state;                      ///< the `state` column
+  std::map<std::string, std::vector<double>> columns;  ///< every other column, as numbers
   std::size_t rows = 0;
   bool torn_last_line = false;  ///< the last line was incomplete (a killed session) and skipped
 

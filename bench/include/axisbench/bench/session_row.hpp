@@ -9,7 +9,16 @@
 
 namespace axisbench::bench {
 
-enum class SessionState { idle, checks, calibrating, spool_up, closed_loop, spool_down, disarmed, aborted };
+enum class SessionState {
+  idle,
+  checks,
+  calibrating,
+  spool_up,
+  closed_loop,
+  spool_down,
+  disarmed,
+  aborted
+};
 
 /// The CSV/JSON name of a state ("closed_loop", ...).
 std::string_view state_name(SessionState state);
@@ -32,8 +41,8 @@ struct SessionRow {
   double u_applied_nm = 0.0;  ///< torque the quantized ESC commands give (excitation included)
   std::array<std::int16_t, devices::kMaxMotors> esc_cmd{};
   double loop_late_us = 0.0;
-  double compute_us = 0.0;   ///< time the step itself took
-  double imu_age_us = 0.0;   ///< age of the newest gyro sample in the step's increment
+  double compute_us = 0.0;      ///< time the step itself took
+  double imu_age_us = 0.0;      ///< age of the newest gyro sample in the step's increment
   double imu_covered_us = 0.0;  ///< time the step's increment accounts for (T when regular)
   // For the live status line (not CSV columns).
   double imu_rate_hz = 0.0;

@@ -18,19 +18,19 @@ class Recorder;
 
 struct RunOptions {
   Config config;
-  std::string can_interface;       ///< empty: the built-in emulator
+  std::string can_interface;  ///< empty: the built-in emulator
   std::string profile_spec = "square:low=0,high=0.1,period=4";
   double duration_s = 20.0;
-  bool arm = false;                ///< required on CAN; implied with the built-in emulator
-  bool realtime = false;           ///< SCHED_FIFO, mlockall, CPU affinity
-  int cpu = -1;                    ///< CPU for --rt (-1: the last one)
-  bool virtual_clock = false;      ///< built-in emulator only: as fast as possible, deterministic
+  bool arm = false;            ///< required on CAN; implied with the built-in emulator
+  bool realtime = false;       ///< SCHED_FIFO, mlockall, CPU affinity
+  int cpu = -1;                ///< CPU for --rt (-1: the last one)
+  bool virtual_clock = false;  ///< built-in emulator only: as fast as possible, deterministic
   std::vector<std::string> faults;
   std::string out_dir, label;
   bool quiet = false;
-  bool calibrate_only = false;     ///< `axisbench calibrate`
+  bool calibrate_only = false;          ///< `axisbench calibrate`
   SessionDirector* director = nullptr;  ///< `axisbench tune`: steers the closed loop
-  std::string kind;                ///< session.json "kind" (default run / calibrate)
+  std::string kind;                     ///< session.json "kind" (default run / calibrate)
 };
 
 /// Runs the session; returns the process exit status (cli.hpp kExit*). `signals` counts

@@ -22,9 +22,9 @@
 namespace axisbench::bench {
 
 struct SimulationRequest {
-  Config config;               ///< validated by run_simulation
+  Config config;  ///< validated by run_simulation
   std::string profile_spec = "hold:value=0";
-  double duration_s = 10.0;    ///< session time at which the loop opens and spool-down starts
+  double duration_s = 10.0;  ///< session time at which the loop opens and spool-down starts
   std::vector<std::string> faults;
   double profile_delay_s = 0.0;  ///< the profile starts this late (tune: at the loop's closing)
   /// Torque added to the command in closed loop at session time t (identification), N m.
@@ -37,12 +37,12 @@ struct SimulationSummary {
   std::uint64_t steps = 0;
   double gyro_bias_estimate_rad_s = 0.0;
   double gyro_bias_true_rad_s = 0.0;
-  double level_angle_rad = 0.0;      ///< accelerometer angle at engagement
+  double level_angle_rad = 0.0;  ///< accelerometer angle at engagement
   std::uint64_t imu_samples = 0;
   std::uint64_t imu_extrapolated_steps = 0;
   std::uint64_t rejected_inputs = 0;
   int motor_count = 0;
-  nlohmann::json controller;         ///< name, gains, eigenvalues
+  nlohmann::json controller;  ///< name, gains, eigenvalues
 };
 
 /// Runs the whole session, handing every row to `sink`. Throws ConfigError for a bad config and

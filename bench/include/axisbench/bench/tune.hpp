@@ -18,7 +18,7 @@
 //                on_breach = "continue" | "stop"
 //   [[candidate]] name = "fast"
 //                controller = "adrc-emc" | "pid" | "ladrc"           (optional)
-//                predictor_gamma = [..4], feedback_gamma = [..3], guidance_gamma = [..3]  (optional)
+//                predictor_gamma = [..4], feedback_gamma = [..3], guidance_gamma = [..3] (optional)
 //                [candidate.set] "pid.rate_p" = 0.3 ...  (any config key, optional)
 
 #include <atomic>
@@ -59,9 +59,9 @@ TunePlan load_tune_plan(const std::string& path);
 struct CandidateCheck {
   std::string name;
   bool accepted = false;
-  std::string reason;              ///< why refused
-  Config config;                   ///< base + overrides
-  double u_ref_peak_nm = 0.0;      ///< reference command's peak over the manoeuvre (ADRC-EMC)
+  std::string reason;          ///< why refused
+  Config config;               ///< base + overrides
+  double u_ref_peak_nm = 0.0;  ///< reference command's peak over the manoeuvre (ADRC-EMC)
   double predicted_err_est_max_rad = 0.0;
   double predicted_err_true_max_rad = 0.0;
   double predicted_u_peak_nm = 0.0;

@@ -23,16 +23,16 @@ struct AxisStepInput {
 /// Telemetry common to every controller, refreshed by each step().
 struct AxisStatus {
   double target_rad = 0.0;
-  double ref_angle_rad = 0.0;    ///< guidance reference angle (the target itself for baselines)
+  double ref_angle_rad = 0.0;  ///< guidance reference angle (the target itself for baselines)
   double ref_rate_rad_s = 0.0;
-  double est_angle_rad = 0.0;    ///< the controller's angle estimate (gyro only)
+  double est_angle_rad = 0.0;  ///< the controller's angle estimate (gyro only)
   double est_rate_rad_s = 0.0;
-  double u_ref_nm = 0.0;         ///< feed-forward (nominal) command, zero where there is none
-  double u_unlimited_nm = 0.0;   ///< command before the torque limit
-  double u_cmd_nm = 0.0;         ///< command after the torque limit (what step() returned)
-  double dist_est_nm = 0.0;      ///< estimated unknown disturbance torque
-  bool saturated = false;        ///< the torque limit clipped this step's command
-  bool input_rejected = false;   ///< this step had a non-finite input, which was not used
+  double u_ref_nm = 0.0;              ///< feed-forward (nominal) command, zero where there is none
+  double u_unlimited_nm = 0.0;        ///< command before the torque limit
+  double u_cmd_nm = 0.0;              ///< command after the torque limit (what step() returned)
+  double dist_est_nm = 0.0;           ///< estimated unknown disturbance torque
+  bool saturated = false;             ///< the torque limit clipped this step's command
+  bool input_rejected = false;        ///< this step had a non-finite input, which was not used
   std::uint64_t rejected_inputs = 0;  ///< non-finite inputs rejected since reset()
   std::uint64_t steps = 0;            ///< steps since reset()
 };
@@ -55,7 +55,9 @@ class AxisController {
   /// Takes over from `previous` mid-session without a bump: by default a reset() at its angle
   /// estimate; a controller that can read `previous`'s states (same kind) carries them over,
   /// disturbance estimate included.
-  virtual void take_over_from(const AxisController& previous) { reset(previous.status().est_angle_rad); }
+  virtual void take_over_from(const AxisController& previous) {
+    reset(previous.status().est_angle_rad);
+  }
 
   virtual const AxisStatus& status() const = 0;
 

@@ -9,10 +9,10 @@ namespace axisbench::control {
 
 /// Physical parameters of one controlled axis. Units: s, rad/s, kg*m^2, N*m.
 struct AxisModelParams {
-  double step_s = 0.020;          ///< control step T
-  double actuator_pole = 13.8;    ///< p in rad/s; beta = p*T (Table 1: 0.276 at T = 20 ms)
-  double inertia = 0.04;          ///< J about the pivot axis
-  double torque_limit_nm = 1.5;   ///< |u| never exceeds this
+  double step_s = 0.020;         ///< control step T
+  double actuator_pole = 13.8;   ///< p in rad/s; beta = p*T (Table 1: 0.276 at T = 20 ms)
+  double inertia = 0.04;         ///< J about the pivot axis
+  double torque_limit_nm = 1.5;  ///< |u| never exceeds this
 };
 
 /// A validated axis model. Construction throws std::invalid_argument naming the parameter and

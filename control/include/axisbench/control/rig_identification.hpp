@@ -52,17 +52,18 @@ struct IdentificationOptions {
 };
 
 struct IdentificationResult {
-  Estimate inertia;          ///< J, kg m^2
-  Estimate actuator_pole;    ///< p, rad/s
-  Estimate constant_torque;  ///< tau0, N m (imbalance)
-  Estimate viscous;          ///< b, N m s/rad
-  Estimate coulomb;          ///< c, N m
-  std::optional<Estimate> pendulum;  ///< k = m g l, N m
-  double residual_rms = 0.0;         ///< of the rate increments, rad/s
-  double command_delay_s = 0.0;      ///< transport delay of the command to the actuator (fitted)
+  Estimate inertia;                    ///< J, kg m^2
+  Estimate actuator_pole;              ///< p, rad/s
+  Estimate constant_torque;            ///< tau0, N m (imbalance)
+  Estimate viscous;                    ///< b, N m s/rad
+  Estimate coulomb;                    ///< c, N m
+  std::optional<Estimate> pendulum;    ///< k = m g l, N m
+  double residual_rms = 0.0;           ///< of the rate increments, rad/s
+  double command_delay_s = 0.0;        ///< transport delay of the command to the actuator (fitted)
   double command_delay_sigma_s = 0.0;  ///< its standard deviation (0 when held at a range edge)
-  double fit_percent_holdout = 0.0;  ///< 100 (1 - |y - yhat| / |y - mean y|) on the held-out part
-  double whiteness_fraction = 0.0;   ///< residual autocorrelations (lags 1..20) inside +-1.96/sqrt(N)
+  double fit_percent_holdout = 0.0;    ///< 100 (1 - |y - yhat| / |y - mean y|) on the held-out part
+  double whiteness_fraction =
+      0.0;  ///< residual autocorrelations (lags 1..20) inside +-1.96/sqrt(N)
   std::size_t samples = 0;
   /// One-step predictions of the rate increment over the held-out part (for the fit plot).
   std::vector<double> holdout_measured, holdout_predicted;
@@ -70,6 +71,7 @@ struct IdentificationResult {
 
 /// Throws std::invalid_argument when there are too few samples (< 50) or the excitation is too
 /// poor to separate the parameters (singular normal equations).
-IdentificationResult identify_rig(const IdentificationData& data, const IdentificationOptions& options = {});
+IdentificationResult identify_rig(const IdentificationData& data,
+                                  const IdentificationOptions& options = {});
 
 }  // namespace axisbench::control

@@ -31,15 +31,26 @@ namespace axisbench::emulator {
 
 struct FaultSpec {
   enum class Kind {
-    torque_step, torque_pulse, imbalance, gyro_noise, inertia,
-    imu_silence, imu_stuck, imu_nan, esc_silence, drop, bad_crc,
-    bad_dlc, foreign_flood, babble
+    torque_step,
+    torque_pulse,
+    imbalance,
+    gyro_noise,
+    inertia,
+    imu_silence,
+    imu_stuck,
+    imu_nan,
+    esc_silence,
+    drop,
+    bad_crc,
+    bad_dlc,
+    foreign_flood,
+    babble
   };
   Kind kind = Kind::torque_step;
-  double value = 0.0;       ///< N m, a factor, a probability, an ESC index or a node ID
+  double value = 0.0;  ///< N m, a factor, a probability, an ESC index or a node ID
   double at_s = 0.0;
   double duration_s = -1.0;
-  std::string text;         ///< as given
+  std::string text;  ///< as given
 };
 
 /// The accepted forms, one per line, for error messages and --help.

@@ -13,12 +13,12 @@ namespace axisbench::emulator {
 
 struct ImuParams {
   double rate_hz = 200.0;
-  double gyro_noise_density = 3e-4;      ///< rad/s/sqrt(Hz)
-  double gyro_bias_rad_s = 0.01;         ///< constant bias about every axis
-  double gyro_bias_walk = 2e-5;          ///< rad/s/sqrt(s)
-  double accel_noise_density = 0.003;    ///< m/s^2/sqrt(Hz)
-  double lever_arm_m = 0.05;             ///< IMU height above the pivot
-  double vibration_mps2 = 0.3;           ///< at full throttle
+  double gyro_noise_density = 3e-4;    ///< rad/s/sqrt(Hz)
+  double gyro_bias_rad_s = 0.01;       ///< constant bias about every axis
+  double gyro_bias_walk = 2e-5;        ///< rad/s/sqrt(s)
+  double accel_noise_density = 0.003;  ///< m/s^2/sqrt(Hz)
+  double lever_arm_m = 0.05;           ///< IMU height above the pivot
+  double vibration_mps2 = 0.3;         ///< at full throttle
   double vibration_hz = 87.0;
   devices::ImuAxisMapping mapping;
 };
@@ -26,12 +26,12 @@ struct ImuParams {
 /// The true motion of the rig over one IMU sample.
 struct ImuTruth {
   std::uint64_t t_us = 0;
-  double angle_rad = 0.0;          ///< at the end of the sample
-  double angle_change_rad = 0.0;   ///< over the sample's interval
+  double angle_rad = 0.0;         ///< at the end of the sample
+  double angle_change_rad = 0.0;  ///< over the sample's interval
   double rate_rad_s = 0.0;
   double angular_accel = 0.0;
   double interval_s = 0.0;
-  double mean_throttle = 0.0;      ///< drives the vibration amplitude
+  double mean_throttle = 0.0;  ///< drives the vibration amplitude
 };
 
 class ImuModel {

@@ -30,17 +30,17 @@ struct TorqueEvent {
 };
 
 struct RigParams {
-  double inertia = 0.04;             ///< kg m^2 about the pivot
-  double actuator_pole = 13.8;       ///< rad/s, each motor's thrust lag
+  double inertia = 0.04;        ///< kg m^2 about the pivot
+  double actuator_pole = 13.8;  ///< rad/s, each motor's thrust lag
   double mass_kg = 2.5;
-  double cog_offset_m = 0.0;         ///< CoG below the pivot (> 0: stable pendulum)
-  double viscous_friction = 0.002;   ///< N m per rad/s
+  double cog_offset_m = 0.0;        ///< CoG below the pivot (> 0: stable pendulum)
+  double viscous_friction = 0.002;  ///< N m per rad/s
   double coulomb_friction_nm = 0.004;
-  double imbalance_nm = 0.0;         ///< constant torque (e.g. unequal props)
-  double stop_angle_rad = 0.7;       ///< mechanical stops at +-this angle
-  double plant_step_s = 0.0005;      ///< RK4 step
+  double imbalance_nm = 0.0;     ///< constant torque (e.g. unequal props)
+  double stop_angle_rad = 0.7;   ///< mechanical stops at +-this angle
+  double plant_step_s = 0.0005;  ///< RK4 step
   double initial_angle_rad = 0.0;
-  devices::MixerParams motors;       ///< geometry, thrust curve, ESC resolution
+  devices::MixerParams motors;  ///< geometry, thrust curve, ESC resolution
   std::vector<TorqueEvent> disturbances;
 
   /// m g l of the pendulum term.

@@ -109,7 +109,7 @@ class ImuLink {
   double max_debt_s_;
   ImuLinkCounters counters_;
   std::uint64_t reset_us_ = 0;
-  bool counted_any_ = false;  ///< a sample received after the reset has been counted
+  bool counted_any_ = false;              ///< a sample received after the reset has been counted
   std::uint64_t accounted_until_us_ = 0;  ///< receive time of the newest sample, or bridge end
   std::uint64_t last_sample_us_ = 0;
   double latest_rate_ = 0.0;

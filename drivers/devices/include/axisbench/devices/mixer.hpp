@@ -38,14 +38,14 @@ struct MixerParams {
   double inter_axis_m = 0.5;  ///< distance between opposite motors; the arm is half of it
   double base_thrust_n = 4.0;
   ThrustCurve curve;
-  int command_bits = 12;      ///< ESC command resolution
+  int command_bits = 12;  ///< ESC command resolution
 };
 
 struct MixerOutput {
-  std::array<std::int16_t, kMaxMotors> raw{};    ///< RawCommand values, 0..kRawCommandMax
-  std::array<double, kMaxMotors> thrust_n{};     ///< static thrust those values give
-  double applied_torque_nm = 0.0;                ///< torque of those thrusts about the pivot
-  bool clipped = false;                          ///< a motor hit 0 or max thrust
+  std::array<std::int16_t, kMaxMotors> raw{};  ///< RawCommand values, 0..kRawCommandMax
+  std::array<double, kMaxMotors> thrust_n{};   ///< static thrust those values give
+  double applied_torque_nm = 0.0;              ///< torque of those thrusts about the pivot
+  bool clipped = false;                        ///< a motor hit 0 or max thrust
 };
 
 class Mixer {

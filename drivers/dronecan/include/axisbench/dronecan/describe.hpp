@@ -74,8 +74,9 @@ struct LogDecodeResult {
 /// runs every frame through a Reassembler registered with the four bench types, and collects
 /// the transfers. Frame timestamps (the log's wall-clock microseconds) are the time base for
 /// timeouts. Frames preceding the first start-of-transfer of their (source, data type) pair are
-/// counted in truncated_at_start instead of as rejections. Strict mode throws can::CandumpParseError at the first malformed line.
-/// Memory grows with the number of transfers; not for the real-time path.
+/// counted in truncated_at_start instead of as rejections. Strict mode throws
+/// can::CandumpParseError at the first malformed line. Memory grows with the number of transfers;
+/// not for the real-time path.
 LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
                            const LogDecodeOptions& options = {});
 

@@ -33,10 +33,11 @@ struct BenchNodeCounters {
   std::uint64_t raw_imu = 0;
   std::uint64_t esc_status = 0;
   std::uint64_t node_status = 0;
-  std::uint64_t decode_errors = 0;       ///< complete transfers whose payload did not decode
-  std::uint64_t unexpected_esc_index = 0;  ///< Status for an index not configured, or from the wrong node
+  std::uint64_t decode_errors = 0;  ///< complete transfers whose payload did not decode
+  std::uint64_t unexpected_esc_index =
+      0;  ///< Status for an index not configured, or from the wrong node
   std::uint64_t commands_sent = 0;
-  std::uint64_t command_tx_failures = 0;   ///< RawCommand transfers with a frame not sent
+  std::uint64_t command_tx_failures = 0;  ///< RawCommand transfers with a frame not sent
   std::uint64_t frames_sent = 0;
 };
 
@@ -56,7 +57,8 @@ class BenchNode {
   /// Sends zero to every ESC (abort path).
   transport::TxStatus send_zero(std::uint64_t now_us) { return send_command({}, now_us); }
   /// Publishes this node's NodeStatus.
-  transport::TxStatus send_node_status(std::uint64_t now_us, std::uint8_t health, std::uint8_t mode);
+  transport::TxStatus send_node_status(std::uint64_t now_us, std::uint8_t health,
+                                       std::uint8_t mode);
 
   void set_tap(FrameTap* tap) { tap_ = tap; }
 
@@ -64,7 +66,9 @@ class BenchNode {
   const RateMeter& imu_rate() const { return imu_rate_; }
   /// Last NodeStatus seen from the IMU node and from motor k's ESC node.
   const RateMeter& imu_node_status() const { return imu_node_; }
-  const RateMeter& esc_node_status(int motor) const { return esc_nodes_[static_cast<std::size_t>(motor)]; }
+  const RateMeter& esc_node_status(int motor) const {
+    return esc_nodes_[static_cast<std::size_t>(motor)];
+  }
   const dronecan::RxCounters& rx_counters() const { return reassembler_.counters(); }
   const BenchNodeCounters& counters() const { return counters_; }
   const RigBusParams& params() const { return params_; }

@@ -20,12 +20,12 @@
 namespace axisbench::transport {
 
 struct InProcessBusParams {
-  double bitrate = 1e6;                 ///< bit/s, for each frame's time on the wire
-  std::uint64_t latency_us = 0;         ///< extra delay from end of frame to arrival
-  double drop_probability = 0.0;        ///< chance that a frame is lost for every receiver
+  double bitrate = 1e6;                    ///< bit/s, for each frame's time on the wire
+  std::uint64_t latency_us = 0;            ///< extra delay from end of frame to arrival
+  double drop_probability = 0.0;           ///< chance that a frame is lost for every receiver
   std::uint64_t tx_queue_limit_us = 5000;  ///< backlog beyond which send() refuses (queue full)
-  std::size_t rx_capacity = 4096;       ///< frames each endpoint can hold before overflowing
-  std::uint64_t seed = 1;               ///< of the drop injection
+  std::size_t rx_capacity = 4096;          ///< frames each endpoint can hold before overflowing
+  std::uint64_t seed = 1;                  ///< of the drop injection
 };
 
 /// Monotonic microseconds.

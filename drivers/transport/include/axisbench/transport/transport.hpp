@@ -30,20 +30,20 @@ std::string_view to_string(BusState state);
 
 /// Counters, increasing from construction. Every frame not delivered has a counter.
 struct TransportCounters {
-  std::uint64_t tx_frames = 0;        ///< frames handed to the bus
-  std::uint64_t tx_queue_full = 0;    ///< frames dropped: queue full past the retry budget
-  std::uint64_t tx_retries = 0;       ///< writes retried after ENOBUFS/EAGAIN
-  std::uint64_t tx_bus_off = 0;       ///< frames dropped while bus-off
-  std::uint64_t tx_errors = 0;        ///< frames dropped on other write errors
-  std::uint64_t rx_frames = 0;        ///< data frames received
-  std::uint64_t rx_dropped = 0;       ///< frames lost before reaching us (queue overflow, kernel)
-  std::uint64_t rx_errors = 0;        ///< receive errors (short reads, bad frames)
-  std::uint64_t error_frames = 0;     ///< CAN error frames seen
+  std::uint64_t tx_frames = 0;      ///< frames handed to the bus
+  std::uint64_t tx_queue_full = 0;  ///< frames dropped: queue full past the retry budget
+  std::uint64_t tx_retries = 0;     ///< writes retried after ENOBUFS/EAGAIN
+  std::uint64_t tx_bus_off = 0;     ///< frames dropped while bus-off
+  std::uint64_t tx_errors = 0;      ///< frames dropped on other write errors
+  std::uint64_t rx_frames = 0;      ///< data frames received
+  std::uint64_t rx_dropped = 0;     ///< frames lost before reaching us (queue overflow, kernel)
+  std::uint64_t rx_errors = 0;      ///< receive errors (short reads, bad frames)
+  std::uint64_t error_frames = 0;   ///< CAN error frames seen
   std::uint64_t bus_off_events = 0;
   std::uint64_t error_passive_events = 0;
   std::uint64_t error_warning_events = 0;
-  std::uint64_t restarts = 0;         ///< controller restarted after bus-off
-  std::uint64_t injected_drops = 0;   ///< in-process bus: frames dropped by fault injection
+  std::uint64_t restarts = 0;        ///< controller restarted after bus-off
+  std::uint64_t injected_drops = 0;  ///< in-process bus: frames dropped by fault injection
 };
 
 class Transport {
