@@ -16,12 +16,7 @@ axisbench="$build/bench/axisbench"
 [[ -x "$axisbench" ]] || { echo "compare-controllers: $axisbench not found; build first (scripts/setup.sh)" >&2; exit 2; }
 
 py=/usr/bin/python3
-if ! "$py" -c 'import matplotlib, numpy' 2>/dev/null; then
-  sudo=""; [[ $(id -u) -eq 0 ]] || sudo=sudo
-  echo "compare-controllers: installing python3-matplotlib python3-numpy" >&2
-  $sudo apt-get install -y python3-matplotlib python3-numpy >/dev/null 2>&1 ||
-    { $sudo apt-get update >/dev/null && $sudo apt-get install -y python3-matplotlib python3-numpy >/dev/null; }
-fi
+"$repo/scripts/install-packages.sh" python3-matplotlib python3-numpy
 
 start=$(date +%s)
 nice "$py" "$repo/tools/compare_controllers.py" --axisbench "$axisbench" --docs "$repo/docs" \

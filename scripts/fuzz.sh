@@ -14,14 +14,8 @@ seconds="${1:-20}"
 build="${FUZZ_BUILD_DIR:-build-fuzz}"
 jobs="${FUZZ_JOBS:-2}"
 
-command -v clang++ >/dev/null || { echo "fuzz: clang++ missing (apt-get install clang libclang-rt-dev)" >&2; exit 2; }
 # libFuzzer ships in libclang-rt-*-dev on Debian.
-if ! echo 'extern "C" int LLVMFuzzerTestOneInput(const unsigned char*, unsigned long){return 0;}' \
-    | clang++ -x c++ -fsanitize=fuzzer -o /dev/null - 2>/dev/null; then
-  echo "fuzz: clang cannot link -fsanitize=fuzzer: installing libclang-rt-dev" >&2
-  sudo=""; [ "$(id -u)" -ne 0 ] && sudo=sudo
-  $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq libclang-rt-dev
-fi
+scripts/install-packages.sh clang libclang-rt-dev
 
 # Werror off: the gcc build keeps the warnings honest; clang may warn differently on others' code.
 cmake -S . -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -19,14 +19,7 @@ secs="${LOOP_S:-20}"
 out="${LOOP_TIMING_OUT:-$(mktemp -d /tmp/axisbench-loop-timing.XXXX)}"
 mkdir -p "$out"
 py=/usr/bin/python3
-sudo=""; [[ $(id -u) -eq 0 ]] || sudo=sudo
-
-apt_install() {  # apt-get update only when the install fails without it
-  $sudo apt-get install -y "$@" >/dev/null 2>&1 ||
-    { $sudo apt-get update >/dev/null && $sudo apt-get install -y "$@" >/dev/null; }
-}
-command -v cyclictest >/dev/null || { echo "loop-timing: installing rt-tests" >&2; apt_install rt-tests; }
-"$py" -c 'import numpy' 2>/dev/null || apt_install python3-numpy
+"$repo/scripts/install-packages.sh" rt-tests python3-numpy
 
 cpu=$(( $(nproc) - 1 ))  # axisbench --rt pins to the last CPU by default; cyclictest -a the same
 echo "loop-timing: CPU $cpu, SCHED_FIFO 80, ${secs} s per run, raw data in $out" >&2

@@ -13,13 +13,7 @@ build="$(cd "${1:-$repo/build}" && pwd)"
 axisbench="$build/bench/axisbench"
 [[ -x "$axisbench" ]] || { echo "performance: $axisbench not found; build first" >&2; exit 2; }
 py=/usr/bin/python3
-sudo=""; [[ $(id -u) -eq 0 ]] || sudo=sudo
-apt_install() {
-  $sudo apt-get install -y "$@" >/dev/null 2>&1 ||
-    { $sudo apt-get update >/dev/null && $sudo apt-get install -y "$@" >/dev/null; }
-}
-[[ -x /usr/bin/time ]] || { echo "performance: installing time" >&2; apt_install time; }
-"$py" -c 'import numpy' 2>/dev/null || apt_install python3-numpy
+"$repo/scripts/install-packages.sh" time python3-numpy
 
 start=$(date +%s)
 work="$(mktemp -d /tmp/axisbench-performance.XXXX)"

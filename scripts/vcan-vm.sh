@@ -86,19 +86,8 @@ command_line="$*"
 [[ $smp =~ ^[0-9]+$ && $smp -gt 0 ]] || die "--smp must be a positive integer, got '$smp'"
 
 # ---------------------------------------------------------------- host packages
-ensure_packages() {
-  local missing=() p
-  for p in "${host_packages[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
-  done
-  [[ ${#missing[@]} -eq 0 ]] && return 0
-  log "installing ${missing[*]}"
-  as_root apt-get update -qq
-  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-    "${missing[@]}" >/dev/null
-}
 command -v dpkg-query >/dev/null || die "this script needs a Debian-based host (dpkg/apt)"
-ensure_packages
+"$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/install-packages.sh" --no-recommends "${host_packages[@]}"
 export PATH="$PATH:/usr/sbin:/sbin"
 for tool in qemu-system-x86_64 cpio xz ldd ip tc depmod flock timeout base64; do
   command -v "$tool" >/dev/null || die "'$tool' not found after installing packages"
