@@ -120,12 +120,9 @@ namespace detail {
 constexpr std::array<std::uint16_t, 256> make_crc_table() noexcept {
   std::array<std::uint16_t, 256> t{};
   for (unsigned i = 0; i < 256; ++i) {
-    auto c = static_cast<std::uint16_t>(i << 8U);
-    for (int k = 0; k < 8; ++k) {
-      c = (c & 0x8000U) != 0 ? static_cast<std::uint16_t>((c << 1U) ^ 0x1021U)
-                             : static_cast<std::uint16_t>(c << 1U);
-    }
-    t[i] = c;
+    unsigned c = i << 8U;  // unsigned throughout: a uint16_t would be promoted to int by <<
+    for (int k = 0; k < 8; ++k) c = ((c & 0x8000U) != 0 ? (c << 1U) ^ 0x1021U : c << 1U) & 0xFFFFU;
+    t[i] = static_cast<std::uint16_t>(c);
   }
   return t;
 }
