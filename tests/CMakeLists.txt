@@ -19,6 +19,7 @@ axisbench_test(test_emulator emulator/test_rig_model.cpp emulator/test_fault_spe
 target_link_libraries(test_emulator PRIVATE axisbench_emulator)
 
 axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/test_simulation.cpp
+  bench/test_console.cpp
   bench/test_recorder.cpp)
 target_link_libraries(test_bench PRIVATE axisbench_bench)
 
@@ -51,6 +52,11 @@ target_link_libraries(test_process PRIVATE axisbench_bench)
 target_compile_definitions(test_process PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
   AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
 add_dependencies(test_process axisbench)
+axisbench_test(test_process_exits bench/test_process_exits.cpp)
+target_link_libraries(test_process_exits PRIVATE axisbench_bench)
+target_compile_definitions(test_process_exits PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
+  AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
+add_dependencies(test_process_exits axisbench)
 # Checks the results of scripts/vcan-session-tests.sh (run by scripts/vcan-tests.sh).
 add_executable(test_vcan_results vcan/test_vcan_results.cpp)
 target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_main axisbench_warnings)

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 
 #include <fmt/format.h>
 
@@ -20,8 +21,27 @@ void format_into(std::array<char, N>& buffer, fmt::format_string<Args...> format
 
 }  // namespace
 
+const char* stop_signal_description(int signo) noexcept {
+  switch (signo) {
+    case 0:
+      return "stop request";
+    case SIGINT:
+      return "SIGINT (Ctrl-C)";
+    case SIGTERM:
+      return "SIGTERM";
+    case SIGHUP:
+      return "SIGHUP (the terminal or SSH session hung up)";
+    case SIGQUIT:
+      return "SIGQUIT";
+    case SIGPIPE:
+      return "SIGPIPE (sent by another process)";
+    default:
+      return "a stop signal";
+  }
+}
+
 BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget& target,
-                           Recorder* recorder, const std::atomic<int>* operator_signals)
+                           Recorder* recorder, const OperatorSignals* operator_signals)
     : plan_(plan),
       profile_(Profile::parse(plan.profile_spec, plan.duration_s)),
       clock_(clock),
@@ -236,16 +256,20 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   const devices::ImuStepMeasurement m = imu_.take_step(now_us, step_s_, calibrating ? 0.0 : bias_);
 
   // Operator signals: the first spools down, the second zeroes at once.
-  const int signals = signals_ != nullptr ? signals_->load(std::memory_order_relaxed) : 0;
+  const int signals = signals_ != nullptr ? signals_->stops.load(std::memory_order_acquire) : 0;
   if (signals > signals_handled_) {
     signals_handled_ = signals;
     result_.operator_stop = true;
+    const char* why = stop_signal_description(signals_->last_signal.load());
+    format_into(stop_signal_, "{}", why);
     if (signals >= 2 && motors_may_spin()) {
-      abort(now_us, "operator: second stop signal, motors zeroed at once");
+      std::array<char, 160> text{};
+      format_into(text, "operator: second stop signal ({}), motors zeroed at once", why);
+      abort(now_us, text.data());
     } else if (state_ == SessionState::spool_up || state_ == SessionState::closed_loop) {
       if (recorder_ != nullptr)
         recorder_->event(now_us - t0_us_, EventLevel::warning,
-                         "{:.3f} s: operator stop: spooling down", t_s);
+                         "{:.3f} s: operator stop ({}): spooling down", t_s, why);
       enter(SessionState::spool_down, now_us);
     } else if (!motors_may_spin() && state_ != SessionState::disarmed &&
                state_ != SessionState::aborted) {
@@ -478,6 +502,7 @@ SessionResult BenchSession::finish() {
   target_.stop();
   result_.end_state = state_;
   result_.reason = reason_.data();
+  result_.stop_signal = stop_signal_.data();
   if (result_.outcome == SessionOutcome::completed && state_ == SessionState::aborted) {
     result_.outcome = SessionOutcome::aborted;
   }

@@ -1,5 +1,7 @@
 #include "axisbench/bench/cli.hpp"
 
+#include <unistd.h>
+
 #include <chrono>
 #include <csignal>
 #include <fstream>
@@ -59,90 +61,50 @@ Config load_config(const CommonOptions& o) {
   return config;
 }
 
-void print_summary(std::ostream& out, const std::filesystem::path& dir, const SimulationSummary& s,
-                   double wall_s, double sim_s) {
-  const auto& m = s.metrics;
-  out << fmt::format("session   {}\n", dir.string());
-  out << fmt::format("controller {}   steps {}   closed-loop steps {}   end {}\n",
-                     s.controller.value("name", "?"), s.steps, m.closed_loop_steps,
-                     state_name(s.end_state));
-  out << fmt::format("gyro bias  estimated {:.6f} rad/s, true {:.6f} rad/s; level {:.5f} rad\n",
-                     s.gyro_bias_estimate_rad_s, s.gyro_bias_true_rad_s, s.level_angle_rad);
-  out << fmt::format("{:<22}{:>12}{:>12}\n", "closed loop", "max", "RMS");
-  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_est (rad)", m.err_est.max_abs,
-                     m.err_est.rms());
-  out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_meas (rad)", m.err_meas.max_abs,
-                     m.err_meas.rms());
-  if (m.has_truth) {
-    out << fmt::format("{:<22}{:>12.5f}{:>12.5f}\n", "err_true (rad)", m.err_true.max_abs,
-                       m.err_true.rms());
-  }
-  out << fmt::format("{:<22}{:>12.4f}{:>12.4f}\n", "u_cmd (N m)", m.u_cmd.max_abs, m.u_cmd.rms());
-  out << fmt::format("{:<22}{:>12.4f}\n", "u_ref peak (N m)", m.u_ref.max_abs);
-  out << fmt::format("{:<22}{:>12.4f}\n", "saturated fraction", m.saturation_fraction());
-  out << fmt::format("real-time factor      {:.0f}x ({:.1f} s simulated in {:.3f} s)\n",
-                     wall_s > 0 ? sim_s / wall_s : 0.0, sim_s, wall_s);
+// The one process-wide place signals land: a handler cannot take an argument.
+OperatorSignals g_operator_signals;
+
+extern "C" void on_operator_signal(int signo, siginfo_t* info, void*) {
+  // A write of our own to a closed pipe raises SIGPIPE with our own pid (Linux sends it as
+  // SI_USER from the writer): that is a lost console, not a stop request. The write then fails
+  // with EPIPE and the console stops printing; the session carries on under its monitors.
+  // A SIGPIPE sent by another process (kill -PIPE) is a stop request like SIGTERM.
+  if (signo == SIGPIPE && info != nullptr && info->si_pid == ::getpid()) return;
+  g_operator_signals.request_stop(signo);
 }
 
+// For the commands that run a session: every way the operator's terminal can go away or ask
+// to stop (Ctrl-C, kill, a dropped SSH session, SIGQUIT) spools the motors down and finalises the
+// files, never the default action that ends the process with the last command on the bus.
+void install_signal_handlers() {
+  struct sigaction action {};
+  action.sa_sigaction = on_operator_signal;
+  action.sa_flags = SA_SIGINFO;
+  sigemptyset(&action.sa_mask);
+  for (const int signo : {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGPIPE})
+    sigaction(signo, &action, nullptr);
+}
+
+// `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
+// monitors, bus and files, as fast as the CPU allows.
 int simulate_command(const CommonOptions& common, const std::string& profile, double duration,
                      const std::vector<std::string>& faults, const std::string& controller,
                      std::optional<std::int64_t> seed) {
-  SimulationRequest request;
-  request.config = load_config(common);
-  if (!controller.empty()) apply_override(request.config, "control.controller=" + controller);
-  if (seed) apply_override(request.config, fmt::format("session.seed={}", *seed));
-  request.profile_spec = profile;
-  request.duration_s = duration;
-  request.faults = faults;
-  // Refuse bad specs before creating any folder.
-  Profile::parse(profile, duration);
-  for (const auto& f : faults) emulator::parse_fault(f);
-  validate(request.config);
-
-  const auto dir = make_session_dir(common.out_dir, common.label);
-  const auto started = std::chrono::steady_clock::now();
-  SimulationSummary summary;
-  std::uint64_t rows = 0;
-  {
-    const devices::Mixer mixer(mixer_params(request.config));
-    SessionCsvWriter csv((dir / "session.csv").string(), mixer.motor_count(), true);
-    summary = run_simulation(request, csv);
-    if (!csv.flush()) throw std::runtime_error("writing session.csv failed");
-    rows = csv.rows_written();
-  }
-  const double wall_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  const double sim_s = static_cast<double>(summary.steps) * request.config.control.step_s;
-
-  nlohmann::json j;
-  j["kind"] = "simulate";
-  j["software_version"] = software_version();
-  j["profile"] = profile;
-  j["duration_s"] = duration;
-  j["faults"] = faults;
-  j["seed"] = request.config.session.seed;
-  j["config"] = config_to_json(request.config);
-  j["controller"] = summary.controller;
-  j["metrics"] = summary.metrics.to_json();
-  j["calibration"] = {{"gyro_bias_estimate_rad_s", summary.gyro_bias_estimate_rad_s},
-                      {"gyro_bias_true_rad_s", summary.gyro_bias_true_rad_s},
-                      {"level_angle_rad", summary.level_angle_rad}};
-  j["counters"] = {{"steps", summary.steps},
-                   {"rows_written", rows},
-                   {"imu_samples", summary.imu_samples},
-                   {"imu_extrapolated_steps", summary.imu_extrapolated_steps},
-                   {"controller_rejected_inputs", summary.rejected_inputs}};
-  j["end_state"] = std::string(state_name(summary.end_state));
-  j["abort_reason"] = nullptr;
-  j["real_time_factor"] = wall_s > 0 ? sim_s / wall_s : 0.0;
-  write_json_atomically(dir / "session.json", j);
-
-  if (common.quiet) {
-    std::cout << dir.string() << '\n';
-  } else {
-    print_summary(std::cout, dir, summary, wall_s, sim_s);
-  }
-  return kExitOk;
+  RunOptions options;
+  options.config = load_config(common);
+  if (!controller.empty()) apply_override(options.config, "control.controller=" + controller);
+  if (seed) apply_override(options.config, fmt::format("session.seed={}", *seed));
+  validate(options.config);
+  options.profile_spec = profile;
+  options.duration_s = duration;
+  options.faults = faults;
+  options.virtual_clock = true;
+  options.kind = "simulate";
+  options.out_dir = common.out_dir;
+  options.label = common.label;
+  options.quiet = common.quiet;
+  install_signal_handlers();
+  return run_session(options, g_operator_signals);
 }
 
 int decode_command(const std::string& path, bool json, bool strict) {
@@ -172,17 +134,6 @@ int decode_command(const std::string& path, bool json, bool strict) {
     std::cout << "--- summary\n" << dronecan::summary_text(result);
   }
   return kExitOk;
-}
-
-std::atomic<int> g_operator_signals{0};
-extern "C" void on_operator_signal(int) { g_operator_signals.fetch_add(1); }
-
-void install_signal_handlers() {
-  struct sigaction action {};
-  action.sa_handler = on_operator_signal;
-  sigemptyset(&action.sa_mask);
-  sigaction(SIGINT, &action, nullptr);
-  sigaction(SIGTERM, &action, nullptr);
 }
 
 }  // namespace

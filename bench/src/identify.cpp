@@ -217,7 +217,7 @@ nlohmann::json estimate_json(const control::Estimate& e) {
 }  // namespace
 
 int run_identify(const RunOptions& options, const std::string& excitation_spec,
-                 const std::atomic<int>& signals) {
+                 const OperatorSignals& signals) {
   Config config = options.config;
   validate(config);
   const Excitation excitation =

@@ -9,6 +9,7 @@
 #include <fstream>
 
 #include <boost/lockfree/spsc_queue.hpp>
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/spdlog.h>
@@ -54,12 +55,21 @@ Recorder::~Recorder() { stop(); }
 
 bool Recorder::push_row(const SessionRow& row) {
   if (queues_->rows.push(row)) return true;
+  if (options_.wait_when_full) {
+    while (!queues_->rows.push(row)) std::this_thread::yield();
+    return true;
+  }
   rows_dropped_.fetch_add(1, std::memory_order_relaxed);
   return false;
 }
 
 void Recorder::on_frame(const can::CanFrame& frame, bool transmitted) {
-  if (!queues_->frames.push(TappedFrame{frame, transmitted})) {
+  const TappedFrame tapped{frame, transmitted};
+  if (options_.wait_when_full) {
+    while (!queues_->frames.push(tapped)) std::this_thread::yield();
+    return;
+  }
+  if (!queues_->frames.push(tapped)) {
     frames_dropped_.fetch_add(1, std::memory_order_relaxed);
   }
 }
@@ -78,7 +88,7 @@ bool Recorder::drain() {
                                                         : spdlog::level::info;
     logger_->log(level, "{}", e.text.data());
     if (options_.status_line || e.level != EventLevel::info) {
-      std::fprintf(stderr, "%s%s\n", e.level == EventLevel::info ? "" : "! ", e.text.data());
+      console_.event(e.level == EventLevel::info ? "" : "! ", e.text.data());
     }
   }
   TappedFrame f;
@@ -108,21 +118,60 @@ void Recorder::flush_files() {
   logger_->flush();
 }
 
-void Recorder::print_status(const SessionRow& r) {
-  std::fprintf(stdout,
-               "%7.2f s %-11s target %+.4f est %+.4f meas %+.4f err_est %+.4f err_meas %+.4f "
-               "u %+.3f dist %+.3f IMU %3.0f Hz ESC %3.0f Hz\n",
-               r.t_s, std::string(state_name(r.state)).c_str(), r.target_rad, r.est_angle_rad,
-               r.meas_angle_rad, r.err_est_rad, r.err_meas_rad, r.u_cmd_nm, r.dist_est_nm,
-               r.imu_rate_hz, r.esc_rate_hz);
-  std::fflush(stdout);
+std::string status_line_text(const SessionRow& r) {
+  // Fits 100 columns: what an operator watches (target, accelerometer angle, the estimated
+  // tracking error, the command, the rig's rates), with units; the rest is in session.csv.
+  return fmt::format(
+      "{:7.1f}s {:<11} tgt {:+.3f} acc {:+.3f} rad err {:+.1f} mrad u {:+.2f} N m "
+      "IMU {:.0f} ESC {:.0f} Hz",
+      r.t_s, state_name(r.state), r.target_rad, r.meas_angle_rad, r.err_est_rad * 1e3, r.u_cmd_nm,
+      r.imu_rate_hz, r.esc_rate_hz);
+}
+
+Console::Console(std::FILE* status, std::FILE* events)
+    : status_(status),
+      events_(events),
+      status_is_tty_(::isatty(::fileno(status)) == 1),
+      same_terminal_(status_is_tty_ && ::isatty(::fileno(events)) == 1) {}
+
+bool Console::put(std::FILE* stream, bool& ok, const char* a, const char* b, const char* end) {
+  if (!ok) return false;
+  // A closed pipe or a hung-up terminal: stop printing (the signal handler has asked the
+  // session to spool down); the files keep everything.
+  if (std::fputs(a, stream) < 0 || std::fputs(b, stream) < 0 || std::fputs(end, stream) < 0 ||
+      std::fflush(stream) != 0) {
+    ok = false;
+  }
+  return ok;
+}
+
+void Console::status(const std::string& line) {
+  if (status_is_tty_) {
+    put(status_, status_ok_, "\r", line.c_str(), "\x1b[K");  // one line, redrawn in place
+    status_pending_ = true;
+  } else {
+    put(status_, status_ok_, "", line.c_str(), "\n");
+  }
+}
+
+void Console::event(const char* prefix, const char* text) {
+  if (status_pending_ && same_terminal_) put(status_, status_ok_, "", "", "\n");
+  status_pending_ = false;
+  put(events_, events_ok_, prefix, text, "\n");
+}
+
+void Console::close() {
+  if (status_pending_) put(status_, status_ok_, "", "", "\n");
+  status_pending_ = false;
 }
 
 void Recorder::run() {
   using clock = std::chrono::steady_clock;
   auto next_flush = clock::now() + std::chrono::duration<double>(options_.flush_interval_s);
   auto next_status = clock::now();
-  const auto status_period = std::chrono::duration<double>(1.0 / options_.status_hz);
+  // A terminal redraws the line in place at status_hz; a pipe or file gets one line a second.
+  const auto status_period =
+      std::chrono::duration<double>(console_.redraws() ? 1.0 / options_.status_hz : 1.0);
   for (;;) {
     const bool stopping = stop_requested_.load();
     const bool any = drain();
@@ -133,14 +182,22 @@ void Recorder::run() {
                              std::chrono::duration<double>(options_.flush_interval_s));
     }
     if (options_.status_line && have_row_ && now >= next_status) {
-      print_status(last_row_);
+      console_.status(status_line_text(last_row_));
       next_status = now + std::chrono::duration_cast<clock::duration>(status_period);
+    }
+    if (!console_loss_logged_ && (!console_.status_ok() || !console_.events_ok())) {
+      console_loss_logged_ = true;
+      logger_->warn(
+          "the console ({}) cannot be written (a closed pipe or a hung-up terminal): "
+          "printing stopped, the session carries on",
+          console_.status_ok() ? "stderr" : "stdout");
     }
     if (stopping && !any) break;
     if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
   drain();
   flush_files();
+  console_.close();
 }
 
 void Recorder::stop() {

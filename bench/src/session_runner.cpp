@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cstring>
 #include <fstream>
 #include <iostream>
@@ -118,7 +119,7 @@ void write_calibration(const std::string& path, const Calibration& c) {
                             {"software_version", software_version()}});
 }
 
-int run_session(const RunOptions& o, const std::atomic<int>& signals,
+int run_session(const RunOptions& o, const OperatorSignals& signals,
                 const std::function<void(Recorder&)>& on_recorder) {
   Config config = o.config;
   validate(config);
@@ -173,6 +174,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
       static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
   ro.status_line = !o.quiet;
   ro.status_hz = config.session.status_hz;
+  ro.wait_when_full = o.virtual_clock;  // no deadline to keep: never lose a row or a frame
   Recorder recorder(ro);
   if (on_recorder) on_recorder(recorder);
 
@@ -208,6 +210,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
     }
   }
   SessionResult result;
+  double wall_s = 0.0;
   if (!calibration_problem.empty()) {
     result.outcome = SessionOutcome::refused;
     result.end_state = SessionState::disarmed;
@@ -220,7 +223,9 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
       recorder.event(0, EventLevel::info, "no calibration file at {}: accelerometer level offset 0",
                      config.session.calibration_file);
     }
+    const auto wall_start = std::chrono::steady_clock::now();
     result = session.run();
+    wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   }
   recorder.stop();
 
@@ -237,6 +242,8 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   j["abort_time_s"] =
       result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason_t_s);
   j["operator_stop"] = result.operator_stop;
+  j["stop_signal"] =
+      result.stop_signal.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.stop_signal);
   j["finished_at"] = utc_now();
   j["calibration"] = {{"gyro_bias_estimate_rad_s", result.gyro_bias_rad_s},
                       {"rest_angle_rad", result.rest_angle_rad},
@@ -244,6 +251,9 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   j["metrics"] = recorder.metrics().to_json();
   j["timing"] = recorder.timing_json();
   j["timing"]["clock_start_us"] = result.clock_start_us;
+  const double simulated_s = static_cast<double>(result.counters.steps) * config.control.step_s;
+  const double real_time_factor = wall_s > 0.0 ? simulated_s / wall_s : 0.0;
+  if (o.virtual_clock) j["real_time_factor"] = real_time_factor;
   j["counters"] = {{"steps", result.counters.steps},
                    {"rows_written", rc.rows_written},
                    {"rows_dropped", rc.rows_dropped + result.counters.rows_not_queued},
@@ -322,6 +332,11 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
         std::cout << fmt::format("; err_true max {:.5f} RMS {:.5f}", m.err_true.max_abs,
                                  m.err_true.rms());
       std::cout << fmt::format("; u peak {:.3f} N m\n", m.u_cmd.max_abs);
+    }
+    if (o.virtual_clock) {
+      std::cout << fmt::format(
+          "virtual clock: {:.1f} s in {:.2f} s of CPU time, {:.0f}x real time\n", simulated_s,
+          wall_s, real_time_factor);
     }
   }
   if (!json_written && result.outcome == SessionOutcome::completed) return kExitAborted;

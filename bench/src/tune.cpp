@@ -374,7 +374,7 @@ nlohmann::json check_json(const CandidateCheck& c) {
 
 }  // namespace
 
-int run_tune(const TunePlan& plan, const RunOptions& options, const std::atomic<int>& signals) {
+int run_tune(const TunePlan& plan, const RunOptions& options, const OperatorSignals& signals) {
   const auto checks = check_candidates(plan, options.config);
   std::size_t accepted = 0;
   std::cout << "tune: checking " << checks.size() << " candidates before anything spins\n";

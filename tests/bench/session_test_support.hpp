@@ -92,7 +92,7 @@ inline SessionFiles run_virtual(const std::string& name, const std::string& prof
   o.virtual_clock = true;
   o.quiet = true;
   o.out_dir = fresh_dir(name).string();
-  static std::atomic<int> no_signals{0};
+  static OperatorSignals no_signals;
   SessionFiles f;
   f.exit_code = run_session(o, no_signals);
   f.dir = o.out_dir;

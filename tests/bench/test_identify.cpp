@@ -50,7 +50,7 @@ TEST(Identify, SessionOnTheEmulatedRigWritesEstimatesAndAPlanTuneAccepts) {
   o.virtual_clock = true;
   o.quiet = true;
   o.out_dir = testing::fresh_dir("identify").string();
-  std::atomic<int> no{0};
+  OperatorSignals no;
   ASSERT_EQ(run_identify(o, "", no), kExitOk);
   const std::filesystem::path dir = o.out_dir;
   const auto j = testing::read_json(dir / "identify.json");
@@ -90,7 +90,7 @@ TEST_P(IdentifyRig, EstimatesAreWithinTheirUncertaintyOfTheTruth) {
   o.virtual_clock = true;
   o.quiet = true;
   o.out_dir = testing::fresh_dir(name).string();
-  std::atomic<int> no{0};
+  OperatorSignals no;
   ASSERT_EQ(run_identify(o, "", no), kExitOk);
   const auto j = testing::read_json(std::filesystem::path(o.out_dir) / "identify.json");
   const auto& e = j["estimates"];

@@ -3,6 +3,7 @@
 // every ESC zeroed, reason recorded, files intact), the dry run, pre-arm refusals.
 
 #include <cmath>
+#include <csignal>
 
 #include <gtest/gtest.h>
 
@@ -178,15 +179,15 @@ TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
     plan.config = config;
     plan.duration_s = 12.0;
     plan.armed = true;
-    std::atomic<int> signals{0};
+    OperatorSignals signals;
     BenchSession session(plan, clock, *target, nullptr, &signals);
     session.start();
     while (session.session_time_s() < 6.0) ASSERT_TRUE(session.tick());
-    signals = 1;
+    signals.request_stop(SIGINT);
     session.tick();
     EXPECT_EQ(session.state(), SessionState::spool_down);
     if (signals_sent == 2) {
-      signals = 2;
+      signals.request_stop(SIGINT);
       session.tick();
       EXPECT_EQ(session.state(), SessionState::aborted);
       EXPECT_EQ(session.last_row().esc_cmd, (std::array<std::int16_t, 4>{}));
@@ -253,7 +254,7 @@ TEST(Session, CorruptCalibrationFileIsRefusedBeforeAnythingSpins) {
   o.quiet = true;
   o.duration_s = 5;
   o.out_dir = (dir / "session").string();
-  std::atomic<int> no{0};
+  OperatorSignals no;
   EXPECT_EQ(run_session(o, no), kExitPreArm);
   const auto j = testing::read_json(dir / "session" / "session.json");
   EXPECT_NE(j["abort_reason"].get<std::string>().find("not valid JSON"), std::string::npos)
@@ -271,7 +272,7 @@ TEST(Session, CalibrateWritesTheFileThatLaterRunsUse) {
   o.quiet = true;
   o.calibrate_only = true;
   o.out_dir = (dir / "cal_session").string();
-  std::atomic<int> no{0};
+  OperatorSignals no;
   ASSERT_EQ(run_session(o, no), kExitOk);
   const auto cal = read_calibration(o.config.session.calibration_file);
   ASSERT_TRUE(cal.has_value());

@@ -53,7 +53,7 @@ name = "table1"
   EXPECT_GT(checks[1].u_ref_peak_nm, 0.8 * 1.5);
   EXPECT_TRUE(checks[2].accepted) << checks[2].reason;
 
-  std::atomic<int> no{0};
+  OperatorSignals no;
   const auto o = virtual_run("tune_refused");
   ASSERT_EQ(run_tune(plan, o, no), kExitOk);
   const auto tune = testing::read_json(std::filesystem::path(o.out_dir) / "tune.json");
@@ -70,7 +70,7 @@ TEST(Tune, EveryCandidateRefusedMeansNothingRuns) {
 guidance_gamma = [0.7, 0.7, 0.7]
 )",
                                     "plan.toml");
-  std::atomic<int> no{0};
+  OperatorSignals no;
   const auto o = virtual_run("tune_none");
   EXPECT_EQ(run_tune(plan, o, no), kExitPreArm);
   EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(o.out_dir) / "session.csv"));
@@ -91,7 +91,7 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
                                     "plan.toml");
   auto o = virtual_run("tune_breach");
   o.faults = {"inertia:1.6"};
-  std::atomic<int> no{0};
+  OperatorSignals no;
   ASSERT_EQ(run_tune(plan, o, no), kExitOk);
   const std::filesystem::path dir = o.out_dir;
   const auto tune = testing::read_json(dir / "tune.json");

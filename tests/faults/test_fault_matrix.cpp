@@ -5,6 +5,7 @@
 // it to $AXISBENCH_FAULT_MATRIX when set.
 
 #include <atomic>
+#include <csignal>
 
 #include <gtest/gtest.h>
 
@@ -114,7 +115,7 @@ struct RecordedSession {
 
 template <typename Drive>
 RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& target,
-                       const Config& config, std::atomic<int>* signals, Drive&& drive) {
+                       const Config& config, OperatorSignals* signals, Drive&& drive) {
   RecordedSession out;
   out.dir = testing::fresh_dir("matrix_" + name);
   std::filesystem::create_directories(out.dir);
@@ -189,15 +190,15 @@ TEST(FaultMatrixHooks, OperatorSignals) {
   for (int signals_sent : {1, 2}) {
     VirtualLoopClock clock;
     auto target = make_builtin_target(config, {}, clock);
-    std::atomic<int> signals{0};
+    OperatorSignals signals;
     const auto s = record("signal" + std::to_string(signals_sent), clock, *target, config, &signals,
                           [&](BenchSession& session) {
                             session.start();
                             while (session.session_time_s() < 6.0) EXPECT_TRUE(session.tick());
-                            signals = 1;
+                            signals.request_stop(SIGINT);
                             session.tick();
                             if (signals_sent == 2) {
-                              signals = 2;
+                              signals.request_stop(SIGINT);
                               session.tick();
                             }
                             while (session.tick()) {

@@ -50,7 +50,7 @@ DiskFullRun run_on_full_disk(const fs::path& mount_point) {
   o.virtual_clock = false;  // the recorder flushes on real time (every 0.5 s)
   o.quiet = true;
   o.out_dir = (mount_point / "session").string();
-  std::atomic<int> no_signals{0};
+  OperatorSignals no_signals;
   DiskFullRun r;
   r.dir = o.out_dir;
   try {
@@ -154,7 +154,7 @@ TEST_P(BadCalibration, IsRefusedBeforeAnythingSpinsNamingTheFile) {
   o.quiet = true;
   o.duration_s = 5;
   o.out_dir = (dir / "session").string();
-  std::atomic<int> no{0};
+  OperatorSignals no;
   EXPECT_EQ(run_session(o, no), kExitPreArm);
   const auto j = testing::read_json(dir / "session" / "session.json");
   ASSERT_TRUE(j["abort_reason"].is_string()) << j.dump(2);

@@ -17,6 +17,7 @@
 
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/loop_clock.hpp"
+#include "axisbench/bench/operator_signals.hpp"
 #include "axisbench/bench/profile.hpp"
 #include "axisbench/bench/recorder.hpp"
 #include "axisbench/bench/rig_target.hpp"
@@ -76,6 +77,7 @@ struct SessionResult {
   double rest_angle_rad = 0.0;  ///< accelerometer angle during calibration (level offset removed)
   double raw_level_rad = 0.0;   ///< raw accelerometer tilt during calibration
   bool operator_stop = false;
+  std::string stop_signal;  ///< what the operator's (first or last) stop request was, if any
   /// The loop clock at session time 0 (CLOCK_MONOTONIC us on the real clock): lines the session
   /// up with other logs of the same machine, such as plant-emulator's truth log.
   std::uint64_t clock_start_us = 0;
@@ -87,7 +89,7 @@ class BenchSession {
   /// Builds the controller, mixer and node. Throws ConfigError / std::invalid_argument on a bad
   /// plan (before anything is sent). `recorder` and `operator_signals` may be null.
   BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget& target, Recorder* recorder,
-               const std::atomic<int>* operator_signals);
+               const OperatorSignals* operator_signals);
   ~BenchSession();
 
   /// Starts the target and the session clock (session time 0 is now).
@@ -130,7 +132,7 @@ class BenchSession {
   LoopClock& clock_;
   RigTarget& target_;
   Recorder* recorder_;
-  const std::atomic<int>* signals_;
+  const OperatorSignals* signals_;
   std::uint64_t step_us_;
   double step_s_;
   devices::Mixer mixer_;
@@ -165,6 +167,7 @@ class BenchSession {
   std::uint64_t stall_us_ = 0;
   bool stall_once_ = false;
   std::array<char, 200> reason_{};
+  std::array<char, 64> stop_signal_{};
   SessionResult result_;
   SessionRow row_;
   devices::MixerOutput out_;

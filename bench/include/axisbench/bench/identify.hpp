@@ -46,6 +46,6 @@ double check_excitation(const Config& config, const Excitation& excitation);
 /// Runs the identification session on the target of `options` and writes the results into the
 /// session folder. Returns the exit status.
 int run_identify(const RunOptions& options, const std::string& excitation_spec,
-                 const std::atomic<int>& signals);
+                 const OperatorSignals& signals);
 
 }  // namespace axisbench::bench

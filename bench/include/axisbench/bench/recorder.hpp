@@ -9,6 +9,7 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -41,6 +42,9 @@ struct RecorderOptions {
   bool status_line = true;
   double status_hz = 4.0;
   double flush_interval_s = 0.5;
+  /// The virtual clock has no deadline: a full queue makes the loop wait for the writer instead
+  /// of dropping (a simulation loses nothing however fast it runs). Never on the real clock.
+  bool wait_when_full = false;
   std::size_t row_capacity = 1 << 14;
   std::size_t frame_capacity = 1 << 16;
 };
@@ -73,6 +77,34 @@ class MicrosecondDistribution {
   Histogram histogram_;
   std::uint64_t count_ = 0;
   double sum_ = 0.0, max_ = 0.0;
+};
+
+/// The live status line as printed: at most 100 columns, units named.
+std::string status_line_text(const SessionRow& row);
+
+/// The operator's console, written by the recorder thread only. On a terminal the status line is
+/// redrawn in place and events go on lines of their own; to a pipe or file every status is a line.
+/// A stream that fails (a closed pipe, a hung-up terminal) is never written again: printing is
+/// the one thing a lost console stops, the session and its files carry on.
+class Console {
+ public:
+  Console(std::FILE* status, std::FILE* events);
+  void status(const std::string& line);
+  void event(const char* prefix, const char* text);
+  /// Ends a line redrawn in place.
+  void close();
+  bool redraws() const { return status_is_tty_; }
+  bool status_ok() const { return status_ok_; }
+  bool events_ok() const { return events_ok_; }
+
+ private:
+  static bool put(std::FILE* stream, bool& ok, const char* a, const char* b, const char* end);
+  std::FILE* status_;
+  std::FILE* events_;
+  bool status_is_tty_;
+  bool same_terminal_;
+  bool status_ok_ = true, events_ok_ = true;
+  bool status_pending_ = false;  ///< a status line without its newline is on the terminal
 };
 
 class Recorder final : public rigbus::FrameTap {
@@ -134,9 +166,9 @@ class Recorder final : public rigbus::FrameTap {
   void run();
   bool drain();
   void flush_files();
-  void print_status(const SessionRow& row);
 
   RecorderOptions options_;
+  Console console_{stdout, stderr};
   std::unique_ptr<Queues> queues_;
   std::shared_ptr<spdlog::logger> logger_;
   std::atomic<bool> stop_requested_{false};
@@ -152,6 +184,7 @@ class Recorder final : public rigbus::FrameTap {
   MicrosecondDistribution lateness_us_, compute_us_;
   SessionRow last_row_{};
   bool have_row_ = false;
+  bool console_loss_logged_ = false;
 };
 
 }  // namespace axisbench::bench

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "axisbench/bench/config.hpp"
+#include "axisbench/bench/operator_signals.hpp"
 
 namespace axisbench::bench {
 
@@ -33,10 +34,10 @@ struct RunOptions {
   std::string kind;                     ///< session.json "kind" (default run / calibrate)
 };
 
-/// Runs the session; returns the process exit status (cli.hpp kExit*). `signals` counts
-/// SIGINT/SIGTERM (the caller installs the handlers).
+/// Runs the session; returns the process exit status (cli.hpp kExit*). `signals` carries the
+/// operator's stop requests (the caller installs the signal handlers).
 /// `on_recorder`, when given, is called with the session's recorder before the session starts.
-int run_session(const RunOptions& options, const std::atomic<int>& signals,
+int run_session(const RunOptions& options, const OperatorSignals& signals,
                 const std::function<void(Recorder&)>& on_recorder = {});
 
 /// The calibration kept between runs (session.calibration_file).

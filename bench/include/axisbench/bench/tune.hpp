@@ -74,6 +74,6 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
 /// Runs `axisbench tune`: checks, then the trials on the target given by `options` (its
 /// profile and duration are replaced by the plan's). Returns the exit status; writes the
 /// session folder with trial-N-NAME/ sub-folders, tune.json, tune.md and best.toml.
-int run_tune(const TunePlan& plan, const RunOptions& options, const std::atomic<int>& signals);
+int run_tune(const TunePlan& plan, const RunOptions& options, const OperatorSignals& signals);
 
 }  // namespace axisbench::bench

@@ -1,0 +1,239 @@
+// Every way out of a real `axisbench` process zeroes the motors and finalises the files
+// (issue 18): a closed output pipe (`| head -3`) stops the printing and nothing else; SIGHUP
+// (a dropped SSH session), SIGQUIT and a SIGPIPE sent by another process spool down like
+// SIGTERM; Ctrl-C on `simulate` finalises as on `run`; and each monitor of the fault matrix
+// still aborts, with zeros on the bus, while stdout and stderr are closed pipes.
+// (Waits are bounded but assert nothing about time.)
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "../faults/fault_test_support.hpp"
+#include "axisbench/bench/cli.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+struct Child {
+  pid_t pid = -1;
+  int output = -1;  ///< read end of the pipe that is the child's stdout and stderr (-1: closed)
+  std::filesystem::path dir;
+};
+
+// Starts `axisbench ARGS --out DIR` with stdout and stderr on one pipe. `close_output`: the read
+// end is closed before the child runs, so its first write meets a closed pipe.
+Child start(const std::string& name, std::vector<std::string> args, bool close_output) {
+  Child c;
+  c.dir = testing::fresh_dir(name);
+  args.insert(args.end(), {"--out", c.dir.string(), "--set",
+                           "session.calibration_file=" +
+                               (testing::fresh_dir(name + "_cal") / "c.json").string()});
+  int fds[2];
+  EXPECT_EQ(pipe(fds), 0);
+  if (close_output) ::close(fds[0]);
+  c.pid = fork();
+  if (c.pid == 0) {
+    ::dup2(fds[1], STDOUT_FILENO);
+    ::dup2(fds[1], STDERR_FILENO);
+    ::close(fds[1]);
+    if (!close_output) ::close(fds[0]);
+    signal(SIGPIPE, SIG_DFL);  // as from a shell: the default action, which used to kill it
+    std::vector<char*> argv{const_cast<char*>(AXISBENCH_BINARY)};
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(AXISBENCH_BINARY, argv.data());
+    _exit(127);
+  }
+  ::close(fds[1]);
+  c.output = close_output ? -1 : fds[0];
+  return c;
+}
+
+// A real-time session against the built-in emulator with the widened limits of a slow machine
+// (these tests are about exits and files, not about the monitors tripping first).
+std::vector<std::string> realtime_run(const std::string& duration) {
+  return {"run",
+          "--config",
+          AXISBENCH_SLOW_LIMITS,
+          "--duration",
+          duration,
+          "--profile",
+          "square:low=0,high=0.05,period=2",
+          "--set",
+          "session.calibration_s=0.5",
+          "--set",
+          "session.spool_up_s=0.3"};
+}
+
+bool wait_for_closed_loop(const Child& c, std::size_t rows) {
+  for (int i = 0; i < 600; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    try {
+      const auto csv = testing::read_csv(c.dir / "session.csv", true);
+      std::size_t closed = 0;
+      for (std::size_t r = 0; r < csv.rows.size(); ++r)
+        closed += csv.text(r, "state") == "closed_loop";
+      if (closed >= rows) return true;
+    } catch (const std::exception&) {
+    }
+  }
+  return false;
+}
+
+int wait_exit(const Child& c) {
+  int status = 0;
+  waitpid(c.pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+}
+
+// Reads whole lines from the child's output until `lines` of them or the end.
+std::string read_lines(int fd, int lines) {
+  std::string text;
+  char ch = 0;
+  while (lines > 0 && ::read(fd, &ch, 1) == 1) {
+    text += ch;
+    if (ch == '\n') --lines;
+  }
+  return text;
+}
+
+// The files of a finished session: final session.json, no reserve left, the last RawCommand on
+// the bus zero, can.log and session.csv whole.
+testing::FaultFigures expect_final_files(const Child& c, const nlohmann::json& j) {
+  EXPECT_NE(j["end_state"], "running") << j.dump(2);
+  EXPECT_FALSE(std::filesystem::exists(c.dir / ".session.json.reserve"));
+  testing::FaultFigures f;
+  testing::measure_files(c.dir, f, j["counters"]["steps"].get<std::size_t>());
+  EXPECT_TRUE(f.last_command_zero);
+  EXPECT_TRUE(f.files_intact);
+  return f;
+}
+
+TEST(ProcessExits, ClosedOutputPipeStopsPrintingAndTheSessionCarriesOn) {
+  // `axisbench run --duration 6 | head -3`
+  Child c = start("pipe_head", realtime_run("6"), false);
+  const std::string first = read_lines(c.output, 3);
+  EXPECT_NE(first.find(" mrad "), std::string::npos) << first;  // status lines, one a second
+  ::close(c.output);
+  ASSERT_EQ(wait_exit(c), kExitOk);
+  const auto j = testing::read_json(c.dir / "session.json");
+  EXPECT_EQ(j["end_state"], "disarmed");
+  EXPECT_EQ(j["outcome"], "completed");
+  EXPECT_FALSE(j["operator_stop"].get<bool>());
+  expect_final_files(c, j);
+  std::ifstream log(c.dir / "session.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("printing stopped, the session carries on"), std::string::npos);
+}
+
+struct SignalCase {
+  int signo;
+  const char* name;
+};
+
+class StopSignal : public ::testing::TestWithParam<SignalCase> {};
+
+TEST_P(StopSignal, SpoolsDownAndFinalisesLikeSigterm) {
+  const auto& p = GetParam();
+  Child c = start(std::string("signal_") + p.name, realtime_run("60"), false);
+  // Drain the output so the child never blocks on a full pipe.
+  std::thread drain([fd = c.output] {
+    char buffer[4096];
+    while (::read(fd, buffer, sizeof buffer) > 0) {
+    }
+  });
+  ASSERT_TRUE(wait_for_closed_loop(c, 50));
+  kill(c.pid, p.signo);
+  const int code = wait_exit(c);
+  drain.join();
+  ::close(c.output);
+  ASSERT_EQ(code, kExitOk);
+  const auto j = testing::read_json(c.dir / "session.json");
+  EXPECT_EQ(j["end_state"], "disarmed");
+  EXPECT_TRUE(j["operator_stop"].get<bool>());
+  EXPECT_NE(j["stop_signal"].get<std::string>().find(p.name), std::string::npos) << j.dump(2);
+  const auto csv = testing::read_csv(c.dir / "session.csv");
+  bool spooled_down = false;
+  for (std::size_t r = 0; r < csv.rows.size(); ++r)
+    spooled_down |= csv.text(r, "state") == "spool_down";
+  EXPECT_TRUE(spooled_down);
+  expect_final_files(c, j);
+}
+
+INSTANTIATE_TEST_SUITE_P(Signals, StopSignal,
+                         ::testing::Values(SignalCase{SIGHUP, "SIGHUP"},
+                                           SignalCase{SIGQUIT, "SIGQUIT"},
+                                           SignalCase{SIGPIPE, "SIGPIPE"},
+                                           SignalCase{SIGTERM, "SIGTERM"}),
+                         [](const auto& case_info) { return std::string(case_info.param.name); });
+
+TEST(ProcessExits, CtrlCOnSimulateFinalisesAsOnRun) {
+  Child c = start(
+      "simulate_sigint",
+      {"simulate", "--duration", "20000", "--profile", "hold:value=0", "--quiet", "--no-report"},
+      false);
+  ASSERT_TRUE(wait_for_closed_loop(c, 500));
+  kill(c.pid, SIGINT);
+  ASSERT_EQ(wait_exit(c), kExitOk);
+  ::close(c.output);
+  const auto j = testing::read_json(c.dir / "session.json");
+  EXPECT_EQ(j["kind"], "simulate");
+  EXPECT_EQ(j["end_state"], "disarmed");
+  EXPECT_TRUE(j["operator_stop"].get<bool>());
+  EXPECT_NE(j["stop_signal"].get<std::string>().find("SIGINT"), std::string::npos);
+  expect_final_files(c, j);
+}
+
+struct ClosedPipeCase {
+  const char* name;
+  std::vector<std::string> args;  ///< --fault and --set options
+  const char* reason;
+};
+
+class FaultWithClosedPipe : public ::testing::TestWithParam<ClosedPipeCase> {};
+
+// The fault matrix's monitors (tests/faults/test_fault_matrix.cpp) once more, as a process whose
+// stdout and stderr are closed pipes from the start: the console is lost, the monitor is not.
+TEST_P(FaultWithClosedPipe, TheMonitorStillAbortsWithZerosOnTheBus) {
+  const auto& p = GetParam();
+  std::vector<std::string> args{"run",       "--virtual-clock", "--duration", "12",
+                                "--profile", "hold:value=0",    "--no-report"};
+  args.insert(args.end(), p.args.begin(), p.args.end());
+  Child c = start(std::string("closed_pipe_") + p.name, args, true);
+  ASSERT_EQ(wait_exit(c), kExitAborted);
+  const auto j = testing::read_json(c.dir / "session.json");
+  EXPECT_EQ(j["end_state"], "aborted");
+  EXPECT_NE(j["abort_reason"].get<std::string>().find(p.reason), std::string::npos)
+      << j["abort_reason"];
+  const auto f = expect_final_files(c, j);
+  EXPECT_LE(f.zero_on_bus_at_s, j["abort_time_s"].get<double>() + 0.002);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Monitors, FaultWithClosedPipe,
+    ::testing::Values(
+        ClosedPipeCase{"imu_silence", {"--fault", "imu-silence@6"}, "IMU (node 20) silent"},
+        ClosedPipeCase{"imu_stuck", {"--fault", "imu-stuck@6"}, "stuck"},
+        ClosedPipeCase{"imu_nan", {"--fault", "imu-nan@6"}, "non-finite IMU data"},
+        ClosedPipeCase{"esc_silence", {"--fault", "esc-silence:1@6"}, "ESC 1 (node 31) silent"},
+        ClosedPipeCase{
+            "tilt",
+            {"--fault", "torque-step:3@6", "--set", "safety.tracking_error_limit_rad=1.0"},
+            "tilt beyond"},
+        ClosedPipeCase{
+            "tracking",
+            {"--fault", "torque-step:0.6@6", "--set", "safety.tracking_error_limit_rad=0.01"},
+            "tracking error"}),
+    [](const auto& case_info) { return std::string(case_info.param.name); });
+
+}  // namespace
+}  // namespace axisbench::bench
