@@ -473,6 +473,7 @@ bool BenchSession::tick() {
   const std::uint64_t done = clock_.now_us();
   row_.compute_us = static_cast<double>(done - now);
   if (recorder_ != nullptr && !recorder_->push_row(row_)) ++result_.counters.rows_not_queued;
+  if (plan_.row_sink != nullptr) plan_.row_sink->on_row(row_);
 
   auto& counters = result_.counters;
   ++counters.steps;

@@ -163,7 +163,13 @@ double check_excitation(const Config& c, const Excitation& excitation) {
     double c_limit = 0.0;
   } sink;
   sink.c_limit = limit;
-  run_simulation(request, sink);
+  const auto simulated = run_simulation(request, sink);
+  if (simulated.outcome != SessionOutcome::completed) {
+    throw std::invalid_argument(fmt::format(
+        "excitation '{}': the simulated session (the same engine and monitors as on the rig) did "
+        "not complete: {}",
+        excitation.spec(), simulated.reason));
+  }
   if (sink.peak_angle > 0.8 * c.safety.tilt_limit_rad) {
     throw std::invalid_argument(
         fmt::format("excitation '{}' would tilt the rig to {:.3f} rad (simulated), beyond 0.8 x "

@@ -51,7 +51,8 @@ class BuiltInTarget final : public RigTarget {
   bool has_truth() const override { return true; }
   Truth truth() const override {
     return {truth_angle_.load(std::memory_order_relaxed),
-            truth_dist_.load(std::memory_order_relaxed)};
+            truth_dist_.load(std::memory_order_relaxed),
+            truth_bias_.load(std::memory_order_relaxed)};
   }
 
   void start(std::uint64_t now_us) override {
@@ -101,6 +102,7 @@ class BuiltInTarget final : public RigTarget {
     nodes_->step(now_us);
     truth_angle_.store(rig_.state().angle_rad, std::memory_order_relaxed);
     truth_dist_.store(rig_.torques().disturbance_nm, std::memory_order_relaxed);
+    truth_bias_.store(rig_.imu().bias_about_axis(), std::memory_order_relaxed);
   }
 
   LoopClock& clock_;
@@ -114,7 +116,7 @@ class BuiltInTarget final : public RigTarget {
   std::unique_ptr<emulator::EmulatedRigNodes> nodes_;
   std::atomic<bool> running_{false};
   std::thread thread_;
-  std::atomic<double> truth_angle_{0.0}, truth_dist_{0.0};
+  std::atomic<double> truth_angle_{0.0}, truth_dist_{0.0}, truth_bias_{0.0};
 };
 
 }  // namespace

@@ -191,7 +191,10 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
     check.predicted_u_peak_nm = summary.metrics.u_cmd.max_abs;
     check.predicted_sat_fraction = summary.metrics.saturation_fraction();
     const double max_command = plan.max_command_nm > 0 ? plan.max_command_nm : limit;
-    if (check.predicted_err_est_max_rad > plan.max_error_rad) {
+    if (summary.outcome != SessionOutcome::completed) {
+      // The same session engine and monitors as the trial on the rig.
+      check.reason = "the simulated session did not complete: " + summary.reason;
+    } else if (check.predicted_err_est_max_rad > plan.max_error_rad) {
       check.reason = fmt::format(
           "simulation predicts a tracking error of {:.4f} rad, beyond the plan's {:.4f} rad",
           check.predicted_err_est_max_rad, plan.max_error_rad);

@@ -1,5 +1,6 @@
 // Closed loop on the emulated rig with the Table 1 defaults (issue tests 3-6).
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -128,10 +129,16 @@ TEST(Simulation, BaselinesRunStableOnTheSameRig) {
   for (const char* name : {"pid", "ladrc"}) {
     Config config;
     config.control.controller = name;
-    const auto sink = simulate("step:amp=0.1,at=5", 12.0, {}, config);
-    const auto& last = sink.rows[sink.rows.size() - sink.rows.size() / 20 - 60];
-    EXPECT_EQ(last.state, SessionState::closed_loop) << name;
-    EXPECT_NEAR(last.true_angle_rad, 0.1, 0.01) << name;
+    // A baseline's reference is the target itself: a step as large as the tracking-error limit
+    // (0.1 rad) trips that monitor at once, as it would on the rig.
+    const auto sink = simulate("step:amp=0.08,at=5", 12.0, {}, config);
+    const auto last_closed =
+        std::find_if(sink.rows.rbegin(), sink.rows.rend(),
+                     [](const SessionRow& r) { return r.state == SessionState::closed_loop; });
+    ASSERT_NE(last_closed, sink.rows.rend()) << name;
+    EXPECT_NEAR(last_closed->t_s, 12.0, 0.03) << name;  // the loop ran to the end
+    EXPECT_NEAR(last_closed->true_angle_rad, 0.08, 0.008) << name;
+    EXPECT_EQ(sink.rows.back().state, SessionState::disarmed) << name;
   }
 }
 
@@ -148,6 +155,20 @@ TEST(Simulation, CalibrationEstimatesTheGyroBiasAndEngagesBumplessly) {
   ASSERT_NE(first_closed, sink.rows.end());
   EXPECT_LT(std::abs(first_closed->u_cmd_nm), 0.05);
   EXPECT_EQ(sink.rows.back().state, SessionState::disarmed);
+  EXPECT_EQ(sink.rows.back().esc_cmd, (std::array<std::int16_t, 4>{}));
+}
+
+// The simulation is the session: its monitors act, and bus faults act on the emulated nodes.
+TEST(Simulation, AMonitorAbortsTheSimulationAsOnTheRig) {
+  SimulationRequest request;
+  request.profile_spec = "hold:value=0";
+  request.duration_s = 10.0;
+  request.faults = {"imu-silence@6"};
+  RowCollector sink;
+  const auto summary = run_simulation(request, sink);
+  EXPECT_EQ(summary.outcome, SessionOutcome::aborted);
+  EXPECT_NE(summary.reason.find("IMU (node 20) silent"), std::string::npos) << summary.reason;
+  EXPECT_EQ(sink.rows.back().state, SessionState::aborted);
   EXPECT_EQ(sink.rows.back().esc_cmd, (std::array<std::int16_t, 4>{}));
 }
 

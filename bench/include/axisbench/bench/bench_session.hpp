@@ -54,6 +54,9 @@ struct SessionPlan {
   bool calibrate_only = false;
   double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
   SessionDirector* director = nullptr;  ///< optional; outlives the session
+  /// Optional, outlives the session: every row, in the loop thread, as it is handed to the
+  /// recorder (in-memory simulations: tune's and identify's checks, benchmarks). Must not block.
+  RowSink* row_sink = nullptr;
 };
 
 enum class SessionOutcome { completed, aborted, refused };

@@ -19,6 +19,7 @@ namespace axisbench::bench {
 struct Truth {
   double angle_rad = 0.0;
   double disturbance_nm = 0.0;
+  double gyro_bias_rad_s = 0.0;  ///< the emulated gyro's bias about the axis now
 };
 
 class RigTarget {

@@ -1,9 +1,8 @@
 #pragma once
-// `axisbench simulate`: the controller against the emulated rig in one process, as fast as the
-// CPU allows, on a virtual clock. The session runs as on the rig: a still phase calibrates the
-// gyro bias and the accelerometer level (rig held), the motors spool up to the base thrust, the
-// loop closes (bumpless, from the accelerometer angle) and runs to the duration, then the motors
-// spool down.
+// A whole bench session in memory: the one session engine (BenchSession, every monitor) on the
+// virtual clock against the built-in emulator's nodes on the in-process bus, DroneCAN frames and
+// all, without files. What `tune` and `identify` check a candidate or an excitation with before
+// anything spins; `axisbench simulate` is the same session with its files (run_session).
 
 #include <cstdint>
 #include <functional>
@@ -13,6 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "axisbench/bench/bench_session.hpp"
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/metrics.hpp"
 #include "axisbench/bench/profile.hpp"
@@ -34,6 +34,8 @@ struct SimulationRequest {
 struct SimulationSummary {
   SessionMetrics metrics;
   SessionState end_state = SessionState::disarmed;
+  SessionOutcome outcome = SessionOutcome::completed;
+  std::string reason;  ///< why the session aborted or was refused (a monitor, a pre-arm check)
   std::uint64_t steps = 0;
   double gyro_bias_estimate_rad_s = 0.0;
   double gyro_bias_true_rad_s = 0.0;
@@ -45,8 +47,9 @@ struct SimulationSummary {
   nlohmann::json controller;  ///< name, gains, eigenvalues
 };
 
-/// Runs the whole session, handing every row to `sink`. Throws ConfigError for a bad config and
-/// std::invalid_argument for a bad profile or fault spec, before any row is produced.
+/// Runs the whole session, handing every row to `sink` (in the calling thread). Throws
+/// ConfigError for a bad config and std::invalid_argument for a bad profile or fault spec, before
+/// any row is produced. A monitor's abort is an outcome, not an exception.
 SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink);
 
 /// The controller's design for session.json: name, gains and the loops' eigenvalues, computed
