@@ -29,8 +29,9 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
   const emulator::PlantFaults plant_faults = emulator::apply_faults(faults, rig_p);
   if (plant_faults.has_bus_faults) {
     throw std::invalid_argument(
-        "bus faults (imu-silence, imu-stuck, esc-silence, drop, bad-crc) act on the emulated "
-        "rig's CAN nodes; simulate has no bus: use `axisbench run` with the built-in emulator");
+        "bus faults (" + std::string(emulator::bus_fault_names()) +
+        ") act on the emulated rig's CAN nodes; simulate has no bus: use `axisbench run` with "
+        "the built-in emulator");
   }
   const auto seed = static_cast<std::uint64_t>(cfg.session.seed);
   emulator::EmulatedRig rig(rig_p, imu_params(cfg), seed, plant_faults.gyro_noise_factor);

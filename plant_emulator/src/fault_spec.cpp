@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <stdexcept>
 
@@ -21,14 +22,51 @@ bool parse_number(std::string_view text, double& out) {
                               "; accepted forms:\n" + std::string(fault_spec_forms()));
 }
 
+// A number as a person reads it (1e+308, 0.25, 1e-12): never 300 digits nor 0.000000.
+std::string short_number(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", v);
+  return text;
+}
+
+std::string range_text(double lo, double hi) {
+  return "[" + short_number(lo) + ", " + short_number(hi) + "]";
+}
+
+// A torque (N m) in [-kMaxFaultTorqueNm, kMaxFaultTorqueNm].
+bool parse_torque(std::string_view text, double& out) {
+  return parse_number(text, out) && std::abs(out) <= kMaxFaultTorqueNm;
+}
+
+std::string bad_torque(std::string_view text) {
+  return "bad torque '" + std::string(text) + "' (N m, a number in " +
+         range_text(-kMaxFaultTorqueNm, kMaxFaultTorqueNm) + ")";
+}
+
+// The form line of fault `name` in fault_spec_forms(), trimmed ("" when unknown).
+std::string form_of(std::string_view name) {
+  std::string_view forms = fault_spec_forms();
+  while (!forms.empty()) {
+    const auto nl = forms.find('\n');
+    std::string_view line = forms.substr(0, nl);
+    forms = nl == std::string_view::npos ? std::string_view{} : forms.substr(nl + 1);
+    const auto start = line.find_first_not_of(' ');
+    if (start == std::string_view::npos) continue;
+    line = line.substr(start);
+    const auto end = line.find_first_of(":@ ");
+    if (line.substr(0, end) == name) return std::string(line.substr(0, line.find(' ')));
+  }
+  return {};
+}
+
 }  // namespace
 
 std::string_view fault_spec_forms() {
-  return "  torque-step:NM@T      torque NM (N m) from T s on\n"
+  return "  torque-step:NM@T      torque NM (N m, -20..20) from T s on\n"
          "  torque-pulse:NM@T+D   torque NM from T s for D s\n"
          "  imbalance:NM          constant imbalance torque NM\n"
-         "  gyro-noise:FACTOR     gyro noise times FACTOR (> 0)\n"
-         "  inertia:FACTOR        plant inertia times FACTOR (> 0)\n"
+         "  gyro-noise:FACTOR     gyro noise times FACTOR (0.001-1000)\n"
+         "  inertia:FACTOR        plant inertia times FACTOR (0.001-1000)\n"
          "  imu-silence@T         IMU stops publishing at T s\n"
          "  imu-stuck@T           IMU repeats its last sample from T s on\n"
          "  imu-nan@T             IMU publishes NaN rates from T s on\n"
@@ -56,6 +94,11 @@ FaultSpec parse_fault(std::string_view text) {
       return spec;
     }
   }
+  // A known fault without its arguments ("babble", "imu-silence", "torque-step"): say what it
+  // needs rather than what character is missing.
+  if (const std::string form = form_of(text); !form.empty()) {
+    refuse(text, "'" + std::string(text) + "' needs its arguments: " + form);
+  }
   if (text.substr(0, 7) == "babble@") {
     FaultSpec spec;
     spec.text = std::string(text);
@@ -80,7 +123,7 @@ FaultSpec parse_fault(std::string_view text) {
   if (name == "torque-step" || name == "torque-pulse") {
     const auto at = args.find('@');
     if (at == std::string_view::npos) refuse(text, "missing '@T'");
-    if (!parse_number(args.substr(0, at), spec.value)) refuse(text, "bad torque");
+    if (!parse_torque(args.substr(0, at), spec.value)) refuse(text, bad_torque(args.substr(0, at)));
     std::string_view when = args.substr(at + 1);
     if (name == "torque-pulse") {
       spec.kind = FaultSpec::Kind::torque_pulse;
@@ -98,12 +141,16 @@ FaultSpec parse_fault(std::string_view text) {
   }
   if (name == "imbalance") {
     spec.kind = FaultSpec::Kind::imbalance;
-    if (!parse_number(args, spec.value)) refuse(text, "bad torque");
+    if (!parse_torque(args, spec.value)) refuse(text, bad_torque(args));
     return spec;
   }
   if (name == "gyro-noise" || name == "inertia") {
     spec.kind = name == "inertia" ? FaultSpec::Kind::inertia : FaultSpec::Kind::gyro_noise;
-    if (!parse_number(args, spec.value) || spec.value <= 0.0) refuse(text, "bad factor (> 0)");
+    if (!parse_number(args, spec.value) || !(spec.value >= kMinFaultFactor) ||
+        !(spec.value <= kMaxFaultFactor)) {
+      refuse(text, "bad factor '" + std::string(args) + "' (a number in " +
+                       range_text(kMinFaultFactor, kMaxFaultFactor) + ")");
+    }
     return spec;
   }
   if (name == "esc-silence") {
@@ -141,7 +188,44 @@ FaultSpec parse_fault(std::string_view text) {
     }
     return spec;
   }
+  if (const std::string form = form_of(name); !form.empty()) {
+    refuse(text, "'" + std::string(name) + "' takes the form " + form);
+  }
   refuse(text, "unknown fault '" + std::string(name) + "'");
+}
+
+bool is_bus_fault(FaultSpec::Kind kind) {
+  switch (kind) {
+    case FaultSpec::Kind::torque_step:
+    case FaultSpec::Kind::torque_pulse:
+    case FaultSpec::Kind::imbalance:
+    case FaultSpec::Kind::gyro_noise:
+    case FaultSpec::Kind::inertia:
+      return false;
+    default:
+      return true;
+  }
+}
+
+std::string_view bus_fault_names() {
+  return "imu-silence, imu-stuck, imu-nan, esc-silence, drop, bad-crc, bad-dlc, foreign-flood, "
+         "babble";
+}
+
+bool has_start_time(FaultSpec::Kind kind) {
+  switch (kind) {
+    case FaultSpec::Kind::torque_step:
+    case FaultSpec::Kind::torque_pulse:
+    case FaultSpec::Kind::imu_silence:
+    case FaultSpec::Kind::imu_stuck:
+    case FaultSpec::Kind::imu_nan:
+    case FaultSpec::Kind::esc_silence:
+    case FaultSpec::Kind::foreign_flood:
+    case FaultSpec::Kind::babble:
+      return true;
+    default:
+      return false;
+  }
 }
 
 PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {

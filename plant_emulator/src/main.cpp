@@ -9,6 +9,7 @@
 #include <cerrno>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <iostream>
@@ -69,7 +70,17 @@ int main(int argc, char** argv) {
   app.add_option("--set", overrides, "Override a config key")->take_all();
   app.add_option("--fault", faults,
                  std::string("Fault (repeatable):\n") + std::string(emulator::fault_spec_forms()));
-  app.add_option("--duration", duration, "Stop after S seconds (default: at SIGINT/SIGTERM)");
+  app.add_option("--duration", duration, "Stop after S seconds (default: at SIGINT/SIGTERM)")
+      ->check(CLI::Validator(
+          [](std::string& text) -> std::string {
+            char* end = nullptr;
+            const double v = std::strtod(text.c_str(), &end);
+            // Finite and within a year (CLI::Range would let NaN through).
+            if (text.empty() || end != text.c_str() + text.size() || !(v > 0.0 && v <= 3.2e7))
+              return "'" + text + "' is not a finite number of seconds in (0, 3.2e7]";
+            return {};
+          },
+          "in (0, 3.2e7]"));
   app.add_option("--truth", truth_path, "Write the true rig state at every IMU sample (CSV)");
   app.add_option("--seed", seed, "Random seed (session.seed)");
   app.add_flag("--quiet", quiet, "Print only errors");

@@ -2,16 +2,24 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 
 namespace axisbench::emulator {
 namespace {
+// %g: 4e-14 reads as 4e-14, not as 0.000000.
+std::string number_text(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", v);
+  return text;
+}
+
 void require_range(const char* name, double value, double lo, double hi) {
   if (!(value >= lo && value <= hi)) {
-    throw std::invalid_argument(std::string("rig.") + name + " = " + std::to_string(value) +
-                                " is out of range [" + std::to_string(lo) + ", " +
-                                std::to_string(hi) + "]");
+    throw std::invalid_argument(std::string("rig.") + name + " = " + number_text(value) +
+                                " is out of range [" + number_text(lo) + ", " + number_text(hi) +
+                                "]");
   }
 }
 // Coulomb friction is smoothed over this rate so RK4 sees a continuous right-hand side.

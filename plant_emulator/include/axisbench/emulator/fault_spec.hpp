@@ -53,11 +53,26 @@ struct FaultSpec {
   std::string text;  ///< as given
 };
 
+/// Bounds parse_fault() enforces on magnitudes: torques (N m) within +-kMaxFaultTorqueNm, factors
+/// (gyro-noise, inertia) in [kMinFaultFactor, kMaxFaultFactor]. What the factor does to the
+/// configured rig is checked against the config's ranges by the bench (session checks).
+inline constexpr double kMaxFaultTorqueNm = 20.0;
+inline constexpr double kMinFaultFactor = 1e-3;
+inline constexpr double kMaxFaultFactor = 1e3;
+
 /// The accepted forms, one per line, for error messages and --help.
 std::string_view fault_spec_forms();
 
-/// Parses one spec; throws std::invalid_argument naming the spec and listing the accepted forms.
+/// Parses one spec; throws std::invalid_argument naming the spec, why, and listing the accepted
+/// forms.
 FaultSpec parse_fault(std::string_view text);
+
+/// Faults that act on the emulated rig's CAN nodes (not on its physics).
+bool is_bus_fault(FaultSpec::Kind kind);
+/// Their names, comma-separated, for messages.
+std::string_view bus_fault_names();
+/// Faults that start at a time T (`@T`); the others act for the whole session.
+bool has_start_time(FaultSpec::Kind kind);
 
 /// The faults the emulated bus nodes inject (times in s from the session start; infinity: never).
 struct BusFaults {
