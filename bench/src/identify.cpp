@@ -48,7 +48,8 @@ std::map<std::string, double> spec_args(const std::string& spec, std::size_t col
     if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(v)) {
       refuse_spec(spec, "'" + std::string(text) + "' is not a number");
     }
-    args[std::string(item.substr(0, eq))] = v;
+    const std::string key(item.substr(0, eq));
+    if (!args.emplace(key, v).second) refuse_spec(spec, "'" + key + "=' is given twice");
     rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
   }
   return args;
@@ -84,13 +85,26 @@ Excitation Excitation::parse(const std::string& spec) {
     args.erase(it);
     return v;
   };
+  // Bounds before any use: the torque range of control.torque_limit_nm, frequencies up to the
+  // Nyquist frequency of the shortest control step (check_excitation compares with the config).
+  auto within = [&spec](const char* key, double v, double lo, double hi, const char* unit) {
+    if (!(v >= lo && v <= hi)) {
+      refuse_spec(spec,
+                  fmt::format("{}={:g} is out of range [{:g}, {:g}] {}", key, v, lo, hi, unit));
+    }
+    return v;
+  };
   e.amplitude_ = take("amp");
   if (!(e.amplitude_ > 0.0)) refuse_spec(spec, "amp must be > 0");
+  within("amp", e.amplitude_, 0.0, 20.0, "N m");
   if (kind == "multisine") {
-    const double f0 = take("f0"), f1 = take("f1");
-    const int n = static_cast<int>(take("n", 10.0));
+    const double f0 = within("f0", take("f0"), 0.01, 500.0, "Hz");
+    const double f1 = within("f1", take("f1"), 0.01, 500.0, "Hz");
+    const double n_value = take("n", 10.0);
+    if (!(n_value >= 1 && n_value <= 200 && n_value == std::floor(n_value)))
+      refuse_spec(spec, fmt::format("n={:g} must be an integer in [1, 200]", n_value));
+    const int n = static_cast<int>(n_value);
     if (!(f0 > 0.0 && f1 > f0)) refuse_spec(spec, "need 0 < f0 < f1");
-    if (n < 1 || n > 200) refuse_spec(spec, "n must be in [1, 200]");
     for (int k = 0; k < n; ++k) {
       e.frequencies_.push_back(n == 1 ? f0
                                       : f0 * std::pow(f1 / f0, static_cast<double>(k) / (n - 1)));
@@ -108,6 +122,7 @@ Excitation Excitation::parse(const std::string& spec) {
     e.prbs_ = true;
     const double band = take("band");
     if (!(band > 0.0)) refuse_spec(spec, "band must be > 0");
+    within("band", band, 0.0, 500.0, "Hz");
     e.chip_s_ = 1.0 / (2.0 * band);
     std::uint16_t lfsr = 0xACE1u;  // 16-bit maximal-length LFSR (taps 16, 14, 13, 11)
     for (int i = 0; i < 65535; ++i) {
@@ -136,12 +151,24 @@ double Excitation::at(double t_s) const {
   return amplitude_ * scale_ * sum;
 }
 
+double Excitation::max_frequency_hz() const {
+  if (prbs_) return 1.0 / (2.0 * chip_s_);
+  return frequencies_.empty() ? 0.0 : *std::max_element(frequencies_.begin(), frequencies_.end());
+}
+
 double check_excitation(const Config& c, const Excitation& excitation) {
   const double limit = c.control.torque_limit_nm;
+  const double nyquist_hz = 0.5 / c.control.step_s;
+  if (excitation.max_frequency_hz() > nyquist_hz) {
+    throw std::invalid_argument(fmt::format(
+        "excitation '{}' reaches {:g} Hz, beyond the control loop's Nyquist frequency {:g} Hz "
+        "(control.step_s = {:g} s)",
+        excitation.spec(), excitation.max_frequency_hz(), nyquist_hz, c.control.step_s));
+  }
   if (excitation.peak_nm() > c.identify.max_amplitude_fraction * limit) {
     throw std::invalid_argument(
-        fmt::format("excitation peak {:.3f} N m exceeds identify.max_amplitude_fraction ({:.2f}) x "
-                    "the {:.2f} N m torque limit",
+        fmt::format("excitation peak {:.3g} N m exceeds identify.max_amplitude_fraction ({:g}) x "
+                    "the {:g} N m torque limit",
                     excitation.peak_nm(), c.identify.max_amplitude_fraction, limit));
   }
   // Simulate the session on the configured rig with the current gains.

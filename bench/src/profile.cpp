@@ -9,6 +9,8 @@
 #include <stdexcept>
 #include <vector>
 
+#include <fmt/format.h>
+
 namespace axisbench::bench {
 namespace {
 
@@ -16,6 +18,18 @@ namespace {
   throw std::invalid_argument("profile '" + std::string(spec) + "': " + why +
                               "; accepted forms:\n" + std::string(Profile::forms()));
 }
+
+// What a parameter may be: an angle (rad), a time (s) or a frequency (Hz). Angles stay within
+// the largest stop angle a rig may have (rig.stop_angle_rad <= 3.1), times within the longest
+// run, frequencies within the Nyquist frequency of the shortest control step (1 ms); the session
+// checks then compare with the configured limits.
+struct Bound {
+  double lo, hi;
+  const char* unit;
+};
+constexpr Bound kAngle{-Profile::kMaxAngleRad, Profile::kMaxAngleRad, "rad"};
+constexpr Bound kTime{0.0, Profile::kMaxTimeS, "s"};
+constexpr Bound kFrequency{0.0, Profile::kMaxFrequencyHz, "Hz"};
 
 }  // namespace
 
@@ -45,17 +59,23 @@ Profile Profile::parse(std::string_view spec, double session_duration_s) {
       if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(value)) {
         refuse(spec, "'" + std::string(text) + "' is not a number");
       }
-      args[std::string(item.substr(0, eq))] = value;
+      const std::string key(item.substr(0, eq));
+      if (!args.emplace(key, value).second) refuse(spec, "'" + key + "=' is given twice");
       rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
     }
   }
-  auto take = [&](const char* key, std::optional<double> fallback = std::nullopt) {
+  auto take = [&](const char* key, const Bound& bound,
+                  std::optional<double> fallback = std::nullopt) {
     auto it = args.find(key);
     if (it == args.end()) {
       if (!fallback) refuse(spec, std::string("missing '") + key + "='");
       return *fallback;
     }
     const double v = it->second;
+    if (!(v >= bound.lo && v <= bound.hi)) {
+      refuse(spec, fmt::format("{}={:g} is out of range [{:g}, {:g}] {}", key, v, bound.lo,
+                               bound.hi, bound.unit));
+    }
     args.erase(it);
     return v;
   };
@@ -63,29 +83,27 @@ Profile Profile::parse(std::string_view spec, double session_duration_s) {
   p.spec_ = std::string(spec);
   if (name == "hold") {
     p.kind_ = Kind::hold;
-    p.a_ = take("value", 0.0);
+    p.a_ = take("value", kAngle, 0.0);
   } else if (name == "step") {
     p.kind_ = Kind::step;
-    p.a_ = take("amp");
-    p.b_ = take("at");
+    p.a_ = take("amp", kAngle);
+    p.b_ = take("at", kTime);
   } else if (name == "square") {
     p.kind_ = Kind::square;
-    p.a_ = take("low");
-    p.b_ = take("high");
-    p.c_ = take("period");
+    p.a_ = take("low", kAngle);
+    p.b_ = take("high", kAngle);
+    p.c_ = take("period", kTime);
     if (p.c_ <= 0.0) refuse(spec, "period must be > 0");
   } else if (name == "sine") {
     p.kind_ = Kind::sine;
-    p.a_ = take("amp");
-    p.b_ = take("freq");
-    if (p.b_ < 0.0) refuse(spec, "freq must be >= 0");
+    p.a_ = take("amp", kAngle);
+    p.b_ = take("freq", kFrequency);
   } else if (name == "chirp") {
     p.kind_ = Kind::chirp;
-    p.a_ = take("amp");
-    p.b_ = take("f0");
-    p.c_ = take("f1");
-    p.d_ = take("dur", session_duration_s);
-    if (p.b_ < 0.0 || p.c_ < 0.0) refuse(spec, "f0 and f1 must be >= 0");
+    p.a_ = take("amp", kAngle);
+    p.b_ = take("f0", kFrequency);
+    p.c_ = take("f1", kFrequency);
+    p.d_ = take("dur", kTime, session_duration_s);
     if (p.d_ <= 0.0) refuse(spec, "dur must be > 0");
   } else {
     refuse(spec, "unknown profile '" + name + "'");
@@ -124,6 +142,21 @@ double Profile::peak_abs() const {
       return std::abs(a_);
     case Kind::square:
       return std::max(std::abs(a_), std::abs(b_));
+  }
+  return 0.0;
+}
+
+double Profile::max_frequency_hz() const {
+  switch (kind_) {
+    case Kind::hold:
+    case Kind::step:
+      return 0.0;
+    case Kind::square:
+      return 1.0 / c_;
+    case Kind::sine:
+      return b_;
+    case Kind::chirp:
+      return std::max(b_, c_);
   }
   return 0.0;
 }

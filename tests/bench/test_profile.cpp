@@ -40,5 +40,28 @@ TEST(Profile, MalformedSpecsAreRefusedWithTheAcceptedForms) {
   }
 }
 
+// Parameters bounded (no 1e308, no negative time, no 1e9 Hz), each key once (issue 18).
+TEST(Profile, ParametersAreBoundedAndGivenOnce) {
+  for (const auto& [bad, fragment] :
+       {std::pair{"square:low=0,high=1e308,period=4",
+                  "high=1e+308 is out of range [-3.1, 3.1] rad"},
+        std::pair{"hold:value=-3.2", "value=-3.2 is out of range"},
+        std::pair{"step:amp=0.1,at=-1", "at=-1 is out of range [0, 1e+07] s"},
+        std::pair{"sine:amp=0.1,freq=1e9", "freq=1e+09 is out of range [0, 500] Hz"},
+        std::pair{"chirp:amp=0.1,f0=0,f1=600", "f1=600 is out of range"},
+        std::pair{"square:low=0,low=0.1,high=0.1,period=4", "'low=' is given twice"}}) {
+    try {
+      Profile::parse(bad, 10);
+      ADD_FAILURE() << bad;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_DOUBLE_EQ(Profile::parse("sine:amp=0.1,freq=3", 10).max_frequency_hz(), 3.0);
+  EXPECT_DOUBLE_EQ(Profile::parse("square:low=0,high=0.1,period=4", 10).max_frequency_hz(), 0.25);
+  EXPECT_DOUBLE_EQ(Profile::parse("chirp:amp=0.1,f0=0.1,f1=2", 10).max_frequency_hz(), 2.0);
+  EXPECT_DOUBLE_EQ(Profile::parse("step:amp=0.1,at=1", 10).max_frequency_hz(), 0.0);
+}
+
 }  // namespace
 }  // namespace axisbench::bench

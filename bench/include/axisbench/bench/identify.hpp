@@ -25,6 +25,8 @@ class Excitation {
   /// Torque at time t since the excitation started, N m. Pure; no allocation.
   double at(double t_s) const;
   double peak_nm() const { return amplitude_; }
+  /// The highest frequency it holds, Hz (multisine: f1; prbs: the band).
+  double max_frequency_hz() const;
   const std::string& spec() const { return spec_; }
 
  private:
@@ -39,8 +41,8 @@ class Excitation {
 };
 
 /// Refuses (std::invalid_argument with the reason) an excitation that would exceed the command
-/// limit or, simulated on the configured rig with the current gains, the tilt, tracking or
-/// command limits. Returns the predicted peak angle deviation.
+/// limit or the Nyquist frequency of control.step_s, or, simulated on the configured rig with the
+/// current gains, the tilt, tracking or command limits. Returns the predicted peak angle deviation.
 double check_excitation(const Config& config, const Excitation& excitation);
 
 /// Runs the identification session on the target of `options` and writes the results into the

@@ -16,6 +16,12 @@ namespace axisbench::bench {
 class Profile {
  public:
   enum class Kind { hold, step, square, sine, chirp };
+  // Bounds of the parameters parse() accepts (each spec key at most once): angles within
+  // +-kMaxAngleRad, times in [0, kMaxTimeS], frequencies in [0, kMaxFrequencyHz] (the Nyquist
+  // frequency of the shortest control step). The session checks compare with the config.
+  static constexpr double kMaxAngleRad = 3.1;
+  static constexpr double kMaxTimeS = 1e7;
+  static constexpr double kMaxFrequencyHz = 500.0;
 
   /// Parses a spec; throws std::invalid_argument naming the spec and listing the accepted forms.
   /// `session_duration_s` is the chirp's default sweep time.
@@ -36,6 +42,8 @@ class Profile {
   const std::string& spec() const { return spec_; }
   /// The largest |target| the profile asks for.
   double peak_abs() const;
+  /// The highest frequency in the target, Hz (a square: 1 / period; hold and step: 0).
+  double max_frequency_hz() const;
 
  private:
   Kind kind_ = Kind::hold;
