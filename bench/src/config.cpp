@@ -18,6 +18,8 @@ namespace {
 struct ConfigKey {
   std::string name;
   std::string allowed;
+  double lo = std::numeric_limits<double>::quiet_NaN();  // numbers and integers: the range
+  double hi = std::numeric_limits<double>::quiet_NaN();
   std::function<void(const toml::node&)> assign;  // throws ConfigError
   std::function<nlohmann::json()> value;
   std::function<std::string()> toml_value;
@@ -70,6 +72,8 @@ ConfigKey real_key(std::string name, double& target, double lo, double hi) {
   key.value = [&target] { return nlohmann::json(target); };
   key.toml_value = [&target] { return fmt::format("{}", target); };
   key.name = std::move(name);
+  key.lo = lo;
+  key.hi = hi;
   return key;
 }
 
@@ -92,6 +96,8 @@ ConfigKey integer_key(std::string name, Int& target, std::int64_t lo, std::int64
   key.value = [&target] { return nlohmann::json(target); };
   key.toml_value = [&target] { return fmt::format("{}", target); };
   key.name = std::move(name);
+  key.lo = static_cast<double>(lo);
+  key.hi = static_cast<double>(hi);
   return key;
 }
 
@@ -128,9 +134,14 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
   key.assign = [&target, lo, hi, open_interval, name,
                 allowed = key.allowed](const toml::node& node) {
     const toml::array* array = node.as_array();
-    if (array == nullptr || array->size() != N) {
+    if (array == nullptr) {
       throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
                                           describe_node(node)));
+    }
+    if (array->size() != N) {
+      throw ConfigError(name, fmt::format("config key '{}' needs {} numbers, got an array of {}; "
+                                          "it must be {}",
+                                          name, N, array->size(), allowed));
     }
     std::array<double, N> values{};
     for (std::size_t i = 0; i < N; ++i) {
@@ -174,9 +185,14 @@ ConfigKey integer_array_key(std::string name, std::vector<std::int64_t>& target,
   key.allowed = fmt::format("an array of 1 to {} integers in [{}, {}]", max_count, lo, hi);
   key.assign = [&target, lo, hi, max_count, name, allowed = key.allowed](const toml::node& node) {
     const toml::array* array = node.as_array();
-    if (array == nullptr || array->empty() || array->size() > max_count) {
+    if (array == nullptr) {
       throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
                                           describe_node(node)));
+    }
+    if (array->empty() || array->size() > max_count) {
+      throw ConfigError(name, fmt::format("config key '{}' needs 1 to {} integers, got an array "
+                                          "of {}; it must be {}",
+                                          name, max_count, array->size(), allowed));
     }
     std::vector<std::int64_t> values;
     for (std::size_t i = 0; i < array->size(); ++i) {
@@ -463,6 +479,13 @@ void validate(const Config& c) {
                                   "least two ESC Status periods (can.esc_status_hz = {:g})",
                                   c.safety.esc_timeout_s, c.can.esc_status_hz));
   }
+  if (c.safety.tilt_limit_rad > c.rig.stop_angle_rad) {
+    throw ConfigError("safety.tilt_limit_rad",
+                      fmt::format("inconsistent pair: safety.tilt_limit_rad ({:g} rad) is beyond "
+                                  "the rig's mechanical stops, rig.stop_angle_rad ({:g} rad): the "
+                                  "tilt monitor could never trip",
+                                  c.safety.tilt_limit_rad, c.rig.stop_angle_rad));
+  }
   if (c.control.known_torque == "pendulum" && c.control.pendulum_mgl_nm == 0.0) {
     throw ConfigError("control.pendulum_mgl_nm",
                       "inconsistent pair: control.known_torque = 'pendulum' needs a non-zero "
@@ -549,6 +572,17 @@ std::string config_reference() {
     out += fmt::format("  {:<28} {}  (default {})\n", key.name, key.allowed, key.toml_value());
   }
   return out;
+}
+
+std::optional<KeyRange> config_key_range(const std::string& name) {
+  Config defaults;
+  for (const auto& key : config_keys(defaults)) {
+    if (key.name == name) {
+      if (std::isnan(key.lo)) return std::nullopt;
+      return KeyRange{key.lo, key.hi};
+    }
+  }
+  return std::nullopt;
 }
 
 std::vector<std::string> config_key_names() {

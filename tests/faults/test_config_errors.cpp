@@ -260,6 +260,10 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
        "can.id_raw_command",
        {"can.id_raw_command", "can.id_esc_status"}},
       {{"can.id_node_status=1003"}, "can.id_raw_command", {"can.id_raw_imu", "can.id_node_status"}},
+      {{"safety.tilt_limit_rad=0.8"},
+       "safety.tilt_limit_rad",
+       {"safety.tilt_limit_rad", "rig.stop_angle_rad"}},
+      {{"rig.stop_angle_rad=0.2"}, "safety.tilt_limit_rad", {"rig.stop_angle_rad"}},
   };
   for (const auto& c : cases) {
     std::string all;
@@ -274,6 +278,38 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
       EXPECT_EQ(e.key(), c.key) << e.what();
       for (const auto& k : c.named)
         EXPECT_NE(std::string(e.what()).find(k), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(ConfigErrors, AnArrayOfTheWrongLengthSaysTheLengthWanted) {
+  for (const auto& [assignment, fragment] :
+       {std::pair{"control.guidance_gamma=[0.2, 0.3]", "needs 3 numbers, got an array of 2"},
+        std::pair{"control.predictor_gamma=[0.2, 0.3, 0.4, 0.5, 0.6]",
+                  "needs 4 numbers, got an array of 5"},
+        std::pair{"can.esc_indices=[]", "needs 1 to 4 integers, got an array of 0"}}) {
+    SCOPED_TRACE(assignment);
+    Config c;
+    try {
+      apply_override(c, assignment);
+      ADD_FAILURE() << "accepted";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(ConfigErrors, TheRangeOfEveryNumberKeyIsTheOneAdvertised) {
+  const auto ref = reference();
+  for (const auto& key : config_key_names()) {
+    const auto& s = ref.at(key);
+    const auto range = config_key_range(key);
+    if (s.kind == "number" || s.kind == "integer") {
+      ASSERT_TRUE(range.has_value()) << key;
+      EXPECT_DOUBLE_EQ(range->lo, s.lo) << key;
+      EXPECT_DOUBLE_EQ(range->hi, s.hi) << key;
+    } else {
+      EXPECT_FALSE(range.has_value()) << key;
     }
   }
 }

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -118,6 +119,11 @@ struct Config {
 std::string config_reference();
 /// The dotted names of every key.
 std::vector<std::string> config_key_names();
+/// The allowed range of a number or integer key (nullopt for other keys and unknown names).
+struct KeyRange {
+  double lo, hi;
+};
+std::optional<KeyRange> config_key_range(const std::string& name);
 
 /// Reads a TOML file over the defaults. Throws ConfigError (unknown key, wrong type, out of
 /// range) naming the key and, for file errors, the file and line.
