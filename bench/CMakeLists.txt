@@ -16,6 +16,7 @@ add_library(axisbench_bench
   src/rig_target.cpp
   src/bench_session.cpp
   src/session_runner.cpp
+  src/session_checks.cpp
   src/session_reader.cpp
   src/report.cpp
   src/tune.cpp

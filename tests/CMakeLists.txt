@@ -71,3 +71,7 @@ target_link_libraries(test_tune PRIVATE axisbench_bench)
 
 axisbench_test(test_identify bench/test_identify.cpp)
 target_link_libraries(test_identify PRIVATE axisbench_bench)
+
+# Bad input refused before anything spins (issue 18): the command line, in-process.
+axisbench_test(test_cli_input bench/test_cli_input.cpp)
+target_link_libraries(test_cli_input PRIVATE axisbench_bench)

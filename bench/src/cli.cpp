@@ -1,7 +1,11 @@
 #include "axisbench/bench/cli.hpp"
 
+#include <unistd.h>
+
 #include <chrono>
+#include <cmath>
 #include <csignal>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 
@@ -12,6 +16,7 @@
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/identify.hpp"
 #include "axisbench/bench/report.hpp"
+#include "axisbench/bench/session_checks.hpp"
 #include "axisbench/bench/session_csv.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_runner.hpp"
@@ -21,6 +26,60 @@
 
 namespace axisbench::bench {
 namespace {
+
+// A number option in [lo, hi]. CLI::Range lets NaN through (every comparison with NaN is false),
+// so every number option of every subcommand takes this instead.
+CLI::Validator finite_in(double lo, double hi) {
+  return CLI::Validator(
+      [lo, hi](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        if (text.empty() || end != text.c_str() + text.size() || !std::isfinite(v) || v < lo ||
+            v > hi) {
+          return fmt::format("'{}' is not a finite number in [{:g}, {:g}]", text, lo, hi);
+        }
+        return {};
+      },
+      fmt::format("in [{:g}, {:g}]", lo, hi));
+}
+
+// The edit distance between two words (for "did you mean").
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = up;
+    }
+  }
+  return row[b.size()];
+}
+
+// An unknown first word is named with the closest command, rather than "a subcommand is
+// required". Returns the message, or "" when `word` is a command (or an option).
+std::string unknown_command(CLI::App& app, const std::string& word) {
+  if (word.empty() || word[0] == '-') return {};
+  std::string closest, names;
+  std::size_t best = std::string::npos;
+  for (const CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; })) {
+    const std::string& name = sub->get_name();
+    if (name == word) return {};
+    names += (names.empty() ? "" : ", ") + name;
+    const std::size_t d = name.rfind(word, 0) == 0 ? 1 : edit_distance(word, name);
+    if (d < best) {
+      best = d;
+      closest = name;
+    }
+  }
+  std::string message = fmt::format("unknown command '{}'", word);
+  if (best <= std::max<std::size_t>(2, word.size() / 3))
+    message += fmt::format("; did you mean '{}'?", closest);
+  return message + fmt::format(" (commands: {}; axisbench --help)", names);
+}
 
 /// Options every session command shares: config file, overrides, output folder.
 struct CommonOptions {
@@ -52,11 +111,24 @@ void add_rig_options(CLI::App& app, RunOptions& o, const std::string& fault_help
 }
 
 Config load_config(const CommonOptions& o) {
-  Config config;
-  if (!o.config_file.empty()) load_config_file(config, o.config_file);
-  for (const auto& assignment : o.overrides) apply_override(config, assignment);
-  validate(config);
-  return config;
+  if (!o.label.empty() && !o.out_dir.empty()) {
+    throw std::invalid_argument(
+        "--label names the default folder (logs/<YYYYmmdd-HHMMSS>-<label>); with --out give the "
+        "folder name itself");
+  }
+  return load_session_config(o.config_file, o.overrides);
+}
+
+// --controller and --seed are shorthands of --set keys: giving both would drop one silently.
+void refuse_twice_given(const CommonOptions& o, const char* option, const std::string& key) {
+  for (const auto& assignment : o.overrides) {
+    std::string name = assignment.substr(0, assignment.find('='));
+    name.erase(name.find_last_not_of(" \t") + 1);
+    if (name == key) {
+      throw std::invalid_argument(
+          fmt::format("{} and --set {} both set {}: give it once", option, assignment, key));
+    }
+  }
 }
 
 void print_summary(std::ostream& out, const std::filesystem::path& dir, const SimulationSummary& s,
@@ -89,15 +161,15 @@ int simulate_command(const CommonOptions& common, const std::string& profile, do
                      std::optional<std::int64_t> seed) {
   SimulationRequest request;
   request.config = load_config(common);
+  if (!controller.empty()) refuse_twice_given(common, "--controller", "control.controller");
+  if (seed) refuse_twice_given(common, "--seed", "session.seed");
   if (!controller.empty()) apply_override(request.config, "control.controller=" + controller);
   if (seed) apply_override(request.config, fmt::format("session.seed={}", *seed));
   request.profile_spec = profile;
   request.duration_s = duration;
   request.faults = faults;
-  // Refuse bad specs before creating any folder.
-  Profile::parse(profile, duration);
-  for (const auto& f : faults) emulator::parse_fault(f);
-  validate(request.config);
+  // Refuse bad input before creating any folder (simulate's plant has no CAN bus).
+  check_session_input(request.config, {profile, duration, faults, false, false});
 
   const auto dir = make_session_dir(common.out_dir, common.label);
   const auto started = std::chrono::steady_clock::now();
@@ -190,6 +262,7 @@ void install_signal_handlers() {
 int run_cli(int argc, char** argv) {
   CLI::App app{"axisbench: mono-axial attitude test-bench (ADRC-EMC)"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", software_version());
   app.footer(
       fmt::format("Exit status: {} completed, {} internal error, {} bad command line or "
                   "config, {} session aborted, {} pre-arm check refused.",
@@ -209,13 +282,14 @@ int run_cli(int argc, char** argv) {
                    std::string("Target profile:\n") + std::string(Profile::forms()))
       ->capture_default_str();
   simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
-      ->check(CLI::Range(0.5, 86400.0))
+      ->check(finite_in(0.5, 86400.0))
       ->capture_default_str();
   simulate->add_option("--fault", faults,
                        std::string("Fault or disturbance (repeatable):\n") +
                            std::string(emulator::fault_spec_forms()));
   simulate->add_option("--controller", controller, "adrc-emc | pid | ladrc (control.controller)");
-  simulate->add_option("--seed", seed, "Random seed (session.seed)");
+  simulate->add_option("--seed", seed, "Random seed (session.seed)")
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 53));
   bool simulate_no_report = false;
   simulate->add_flag("--no-report", simulate_no_report, "Do not write the report at the end");
 
@@ -240,13 +314,16 @@ int run_cli(int argc, char** argv) {
                   std::string("Target profile:\n") + std::string(Profile::forms()))
       ->capture_default_str();
   run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
-      ->check(CLI::Range(0.5, 1e7))
+      ->check(finite_in(0.5, 1e7))
       ->capture_default_str();
   run->add_flag("--arm", run_options.arm,
                 "Let the motors spin (required on CAN; without it the session is a dry run that "
                 "checks the rig and sends zero commands)");
-  run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
-  run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)");
+  auto* run_rt =
+      run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
+  run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)")
+      ->check(CLI::Range(0, static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN))) - 1))
+      ->needs(run_rt);
   run->add_option("--fault", run_options.faults,
                   std::string("Built-in emulator fault (repeatable):\n") +
                       std::string(emulator::fault_spec_forms()));
@@ -315,6 +392,12 @@ int run_cli(int argc, char** argv) {
   decode->add_flag("--json", decode_json, "One JSON object a line, and a summary object");
   decode->add_flag("--strict", decode_strict, "Stop at the first malformed line");
 
+  if (argc > 1) {
+    if (const std::string unknown = unknown_command(app, argv[1]); !unknown.empty()) {
+      std::cerr << unknown << '\n';
+      return kExitConfig;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& error) {
@@ -390,6 +473,9 @@ int run_cli(int argc, char** argv) {
     }
     if (config_cmd->parsed()) {
       if (list_keys) {
+        // --config and --set are checked even here: a bad one is never silently ignored.
+        if (!config_common.config_file.empty() || !config_common.overrides.empty())
+          load_config(config_common);
         std::cout << config_reference();
       } else {
         std::cout << config_to_toml(load_config(config_common));

@@ -15,6 +15,7 @@
 
 #include "axisbench/bench/bench_session.hpp"
 #include "axisbench/bench/cli.hpp"
+#include "axisbench/bench/session_checks.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/simulation.hpp"
 #include "axisbench/transport/socketcan.hpp"
@@ -131,9 +132,10 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   if (!builtin && o.virtual_clock) {
     throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
   }
+  // Refuse bad input (duration, profile, faults, config) before any folder or motor.
+  check_session_input(config, {o.profile_spec, o.duration_s, o.faults, o.calibrate_only, true});
   std::vector<emulator::FaultSpec> faults;
   for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
-  Profile::parse(o.profile_spec, o.duration_s);  // refuse a bad spec before anything starts
 
   SessionPlan plan;
   plan.config = config;

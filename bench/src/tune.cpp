@@ -11,6 +11,7 @@
 #include "axisbench/bench/cli.hpp"
 #include "axisbench/bench/profile.hpp"
 #include "axisbench/bench/report.hpp"
+#include "axisbench/bench/session_checks.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_reader.hpp"
 #include "axisbench/bench/simulation.hpp"
@@ -375,6 +376,14 @@ nlohmann::json check_json(const CandidateCheck& c) {
 }  // namespace
 
 int run_tune(const TunePlan& plan, const RunOptions& options, const std::atomic<int>& signals) {
+  // The manoeuvre and the faults, against the longest session the plan can give, before the
+  // candidates are simulated (run_session checks the session it runs again).
+  check_session_input(
+      options.config,
+      {plan.profile_spec,
+       engage_time_s(options.config) + plan.hold_s +
+           static_cast<double>(plan.candidates.size()) * (plan.trial_s + plan.hold_s) + 60.0,
+       options.faults, false, true});
   const auto checks = check_candidates(plan, options.config);
   std::size_t accepted = 0;
   std::cout << "tune: checking " << checks.size() << " candidates before anything spins\n";

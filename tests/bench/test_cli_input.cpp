@@ -1,0 +1,410 @@
+// Bad input is refused before anything spins (issue 18, rows 3-7, 11, 12 and the smaller ones):
+// the command line entry run_cli, in-process, with every refusal asserted by its exit status
+// (2), the words of its message, and the absence of a session folder.
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include "axisbench/bench/cli.hpp"
+#include "axisbench/bench/config.hpp"
+#include "axisbench/bench/session_checks.hpp"
+#include "axisbench/bench/session_files.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CliResult {
+  int code = -1;
+  std::string out, err;
+};
+
+// Runs `axisbench ARGS...` in this process, capturing std::cout and std::cerr.
+CliResult cli(const std::vector<std::string>& args) {
+  std::vector<std::string> all{"axisbench"};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::ostringstream out, err;
+  auto* old_out = std::cout.rdbuf(out.rdbuf());
+  auto* old_err = std::cerr.rdbuf(err.rdbuf());
+  CliResult r;
+  try {
+    r.code = run_cli(static_cast<int>(all.size()), argv.data());
+  } catch (...) {
+    std::cout.rdbuf(old_out);
+    std::cerr.rdbuf(old_err);
+    throw;
+  }
+  std::cout.rdbuf(old_out);
+  std::cerr.rdbuf(old_err);
+  r.out = out.str();
+  r.err = err.str();
+  return r;
+}
+
+std::string joined(const std::vector<std::string>& args) {
+  std::string s;
+  for (const auto& a : args) s += (s.empty() ? "" : " ") + a;
+  return s;
+}
+
+struct Refusal {
+  std::string name;
+  std::vector<std::string> args;       ///< after `axisbench`; --out is appended for sessions
+  std::vector<std::string> fragments;  ///< each must appear in the message
+  bool session = true;                 ///< a session command: --out DIR must not be created
+};
+
+std::ostream& operator<<(std::ostream& os, const Refusal& r) { return os << joined(r.args); }
+
+class Refused : public ::testing::TestWithParam<Refusal> {};
+
+// The refusal: exit status 2, the message names what is wrong and what is allowed, no folder,
+// no number of 300 digits.
+TEST_P(Refused, WithExitStatus2AndAMessageNamingWhy) {
+  const auto& c = GetParam();
+  const fs::path out = testing::fresh_dir("cli_" + c.name);
+  std::vector<std::string> args = c.args;
+  if (c.session) {
+    args.push_back("--out");
+    args.push_back(out.string());
+  }
+  const auto r = cli(args);
+  EXPECT_EQ(r.code, kExitConfig) << joined(args) << "\nstdout: " << r.out << "\nstderr: " << r.err;
+  for (const auto& f : c.fragments)
+    EXPECT_NE(r.err.find(f), std::string::npos) << "missing '" << f << "' in: " << r.err;
+  EXPECT_EQ(r.err.find("0000000000"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("0.000000"), std::string::npos) << r.err;
+  if (c.session) {
+    EXPECT_FALSE(fs::exists(out)) << "a session folder was created for a refusal";
+  }
+}
+
+std::string name_of(const ::testing::TestParamInfo<Refusal>& info) { return info.param.name; }
+
+// A tune plan file (in a temp folder) with `manoeuvre` as its [manoeuvre] table's body.
+std::string plan_file(const std::string& name, const std::string& manoeuvre) {
+  const auto dir = testing::fresh_dir("plan_" + name);
+  fs::create_directories(dir);
+  const auto path = dir / "plan.toml";
+  std::ofstream(path) << "[manoeuvre]\n" << manoeuvre << "\n[[candidate]]\nname = \"base\"\n";
+  return path.string();
+}
+
+// A config file (in a temp folder) with `text`.
+std::string config_file(const std::string& name, const std::string& text) {
+  const auto dir = testing::fresh_dir("config_" + name);
+  fs::create_directories(dir);
+  const auto path = dir / "bench.toml";
+  std::ofstream(path) << text;
+  return path.string();
+}
+
+const std::string kVc = "--virtual-clock";
+
+// Row 3: every number option of every subcommand, and every number inside a spec, refuses NaN
+// and infinities, naming the option and the allowed range.
+INSTANTIATE_TEST_SUITE_P(
+    Row3NonFinite, Refused,
+    ::testing::Values(Refusal{"simulate_duration_nan",
+                              {"simulate", "--duration", "nan"},
+                              {"--duration", "'nan'", "[0.5, 86400]"}},
+                      Refusal{"simulate_duration_inf",
+                              {"simulate", "--duration", "inf"},
+                              {"--duration", "[0.5, 86400]"}},
+                      Refusal{"run_duration_nan",
+                              {"run", kVc, "--duration", "nan"},
+                              {"--duration", "'nan'", "[0.5, 1e+07]"}},
+                      Refusal{"run_duration_minus_inf",
+                              {"run", kVc, "--duration", "-inf"},
+                              {"--duration", "[0.5, 1e+07]"}},
+                      Refusal{"simulate_seed_nan", {"simulate", "--seed", "nan"}, {"--seed"}},
+                      Refusal{"run_cpu_nan", {"run", kVc, "--rt", "--cpu", "nan"}, {"--cpu"}},
+                      Refusal{"profile_number_nan",
+                              {"simulate", "--profile", "hold:value=nan"},
+                              {"hold:value=nan", "not a number"}},
+                      Refusal{"fault_torque_nan",
+                              {"simulate", "--fault", "torque-step:nan@6"},
+                              {"torque-step:nan@6", "bad torque", "[-20, 20]"}},
+                      Refusal{"fault_time_inf",
+                              {"simulate", "--fault", "torque-step:0.1@inf"},
+                              {"torque-step:0.1@inf", "bad time"}},
+                      Refusal{"excitation_nan",
+                              {"identify", kVc, "--excitation", "multisine:amp=nan,f0=1,f1=8"},
+                              {"multisine:amp=nan,f0=1,f1=8", "not a number"}},
+                      Refusal{"set_real_nan",
+                              {"simulate", "--set", "control.step_s=nan"},
+                              {"control.step_s", "[0.001, 0.1]"}},
+                      Refusal{"set_real_inf",
+                              {"run", kVc, "--set", "safety.tilt_limit_rad=inf"},
+                              {"safety.tilt_limit_rad", "[0.01, 1.5]"}},
+                      Refusal{"config_set_nan",
+                              {"config", "--set", "control.inertia=nan"},
+                              {"control.inertia", "[0.001, 10]"},
+                              false},
+                      Refusal{"plan_number_nan",
+                              {"tune", kVc, "--plan",
+                               plan_file("nan", "profile = \"hold:value=0.05\"\nduration_s = nan")},
+                              {"manoeuvre.duration_s", "[0.5, 3600]"}}),
+    name_of);
+
+// Row 4: a target beyond the tilt limit (or absurd profile numbers) is refused before arming.
+INSTANTIATE_TEST_SUITE_P(
+    Row4ProfilePeak, Refused,
+    ::testing::Values(Refusal{"simulate_hold_beyond_tilt",
+                              {"simulate", "--profile", "hold:value=0.5"},
+                              {"hold:value=0.5", "0.5 rad", "safety.tilt_limit_rad (0.35 rad)"}},
+                      Refusal{"run_hold_beyond_tilt",
+                              {"run", kVc, "--profile", "hold:value=0.5"},
+                              {"hold:value=0.5", "safety.tilt_limit_rad"}},
+                      Refusal{"run_real_time_hold_beyond_tilt",
+                              {"run", "--profile", "square:low=-0.4,high=0.1,period=4"},
+                              {"asks for 0.4 rad", "safety.tilt_limit_rad"}},
+                      Refusal{"sine_beyond_lowered_tilt",
+                              {"simulate", "--set", "safety.tilt_limit_rad=0.05", "--profile",
+                               "sine:amp=0.1,freq=0.5"},
+                              {"0.1 rad", "safety.tilt_limit_rad (0.05 rad)"}},
+                      Refusal{"hold_beyond_any_stop",
+                              {"simulate", "--profile", "hold:value=3.2"},
+                              {"value=3.2 is out of range [-3.1, 3.1] rad"}},
+                      Refusal{"huge_high",
+                              {"simulate", "--profile", "square:low=0,high=1e308,period=4"},
+                              {"high=1e+308 is out of range [-3.1, 3.1] rad"}},
+                      Refusal{
+                          "tune_manoeuvre_beyond_tilt",
+                          {"tune", kVc, "--plan",
+                           plan_file("peak", "profile = \"step:amp=0.5,at=1\"\nduration_s = 4")},
+                          {"step:amp=0.5,at=1", "safety.tilt_limit_rad"}}),
+    name_of);
+
+// Row 5: fault magnitudes bounded, the range in the message; what a factor does to the rig is
+// compared with the config key's own range.
+INSTANTIATE_TEST_SUITE_P(
+    Row5FaultMagnitudes, Refused,
+    ::testing::Values(
+        Refusal{"torque_step_huge",
+                {"simulate", "--fault", "torque-step:1e308@6"},
+                {"torque-step:1e308@6", "bad torque '1e308'", "[-20, 20]"}},
+        Refusal{"imbalance_huge",
+                {"run", kVc, "--fault", "imbalance:-1e9"},
+                {"imbalance:-1e9", "[-20, 20]"}},
+        Refusal{"gyro_noise_huge",
+                {"simulate", "--fault", "gyro-noise:1e12"},
+                {"gyro-noise:1e12", "[0.001, 1000]"}},
+        Refusal{"gyro_noise_beyond_the_config_range",
+                {"simulate", "--fault", "gyro-noise:500"},
+                {"gyro-noise:500", "imu.gyro_noise_density 0.15", "[0, 0.1]"}},
+        Refusal{"gyro_noise_without_noise",
+                {"simulate", "--set", "imu.gyro_noise_density=0", "--fault", "gyro-noise:3"},
+                {"gyro-noise:3", "imu.gyro_noise_density is 0"}},
+        Refusal{"inertia_tiny",
+                {"simulate", "--fault", "inertia:1e-12"},
+                {"inertia:1e-12", "bad factor '1e-12'", "[0.001, 1000]"}},
+        Refusal{"inertia_beyond_the_config_range",
+                {"run", kVc, "--fault", "inertia:0.01"},
+                {"inertia:0.01", "rig.inertia 0.0004", "[0.001, 10]"}},
+        Refusal{"imbalance_sum_beyond_the_config_range",
+                {"run", kVc, "--set", "rig.imbalance_nm=10", "--fault", "imbalance:15"},
+                {"imbalance:15", "rig.imbalance_nm 25", "[-20, 20]"}}),
+    name_of);
+
+// Row 6: a fault that cannot act is refused, naming why.
+INSTANTIATE_TEST_SUITE_P(
+    Row6FaultsThatCannotAct, Refused,
+    ::testing::Values(Refusal{"after_the_end",
+                              {"run", kVc, "--fault", "imu-silence@100", "--duration", "8"},
+                              {"imu-silence@100", "after the session ends at 9 s", "never act"}},
+                      Refusal{"simulate_after_the_end",
+                              {"simulate", "--fault", "torque-step:0.1@30", "--duration", "8"},
+                              {"torque-step:0.1@30", "after the session ends"}},
+                      Refusal{"esc_index_not_configured",
+                              {"run", kVc, "--fault", "esc-silence:5@6"},
+                              {"esc-silence:5@6", "ESC index 5", "can.esc_indices = [0, 1]"}},
+                      Refusal{"foreign_flood_from_the_imu",
+                              {"run", kVc, "--fault", "foreign-flood:20@6"},
+                              {"foreign-flood:20@6", "node 20", "can.imu_node_id"}},
+                      Refusal{"foreign_flood_from_an_esc",
+                              {"run", kVc, "--fault", "foreign-flood:31@6"},
+                              {"node 31", "can.esc_node_ids = [30, 31]"}},
+                      Refusal{"foreign_flood_from_the_bench",
+                              {"run", kVc, "--fault", "foreign-flood:100@6"},
+                              {"node 100", "can.bench_node_id"}},
+                      Refusal{"one_drop_acts",
+                              {"run", kVc, "--fault", "drop:0.1", "--fault", "drop:0.2"},
+                              {"drop:0.1", "drop:0.2", "give it once"}},
+                      Refusal{"simulate_bus_faults_listed",
+                              {"simulate", "--fault", "imu-silence@6"},
+                              {"imu-silence@6",
+                               "imu-silence, imu-stuck, imu-nan, esc-silence, drop, bad-crc, "
+                               "bad-dlc, foreign-flood, babble"}}),
+    name_of);
+
+// Row 7: a duration that ends before the loop closes.
+INSTANTIATE_TEST_SUITE_P(
+    Row7DurationTooShort, Refused,
+    ::testing::Values(Refusal{"run_one_second",
+                              {"run", kVc, "--duration", "1"},
+                              {"--duration 1 s ends before the loop closes",
+                               "shortest duration with a closed loop is 3.1 s"}},
+                      Refusal{"run_real_time_one_second",
+                              {"run", "--duration", "1"},
+                              {"ends before the loop closes"}},
+                      Refusal{"simulate_long_spool_up",
+                              {"simulate", "--set", "session.spool_up_s=25", "--duration", "5"},
+                              {"--duration 5 s", "session.spool_up_s = 25 s", "is 27.1 s"}}),
+    name_of);
+
+// Row 11: every key holding a spec is checked when the config is loaded.
+INSTANTIATE_TEST_SUITE_P(
+    Row11KeysAtLoad, Refused,
+    ::testing::Values(Refusal{"config_manoeuvre",
+                              {"config", "--set", "identify.manoeuvre=garbage"},
+                              {"identify.manoeuvre", "garbage"},
+                              false},
+                      Refusal{"config_excitation",
+                              {"config", "--set", "identify.excitation=multisine:amp=0.5"},
+                              {"identify.excitation", "missing 'f0='"},
+                              false},
+                      Refusal{"identify_manoeuvre",
+                              {"identify", kVc, "--set", "identify.manoeuvre=garbage"},
+                              {"identify.manoeuvre"}},
+                      Refusal{
+                          "run_manoeuvre_in_a_file",
+                          {"run", kVc, "--config",
+                           config_file("manoeuvre", "[identify]\nmanoeuvre = \"sine:amp=0.1\"\n")},
+                          {"identify.manoeuvre", "bench.toml", "missing 'freq='"}}),
+    name_of);
+
+// Row 12 (command line) and the smaller ones.
+INSTANTIATE_TEST_SUITE_P(
+    Row12AndSmallerOnes, Refused,
+    ::testing::Values(
+        Refusal{"unknown_command",
+                {"simulat"},
+                {"unknown command 'simulat'; did you mean 'simulate'?"},
+                false},
+        Refusal{"unknown_command_far", {"frobnicate"}, {"unknown command 'frobnicate'"}, false},
+        Refusal{"config_keys_with_bad_set",
+                {"config", "--keys", "--set", "control.step_s=9"},
+                {"control.step_s", "[0.001, 0.1]"},
+                false},
+        Refusal{"gamma_length",
+                {"config", "--set", "control.guidance_gamma=[0.2, 0.3]"},
+                {"control.guidance_gamma", "needs 3 numbers, got an array of 2"},
+                false},
+        Refusal{"cross_key_names_the_file",
+                {"config", "--config", config_file("pair", "[rig]\nplant_step_s = 0.0003\n")},
+                {"bench.toml", "control.step_s", "rig.plant_step_s"},
+                false},
+        Refusal{"cross_key_names_the_override",
+                {"config", "--set", "control.actuator_pole=60"},
+                {"with --set control.actuator_pole=60", "inconsistent pair"},
+                false},
+        Refusal{"tilt_limit_beyond_the_stops",
+                {"config", "--set", "safety.tilt_limit_rad=0.8"},
+                {"safety.tilt_limit_rad (0.8 rad)", "rig.stop_angle_rad (0.7 rad)"},
+                false},
+        Refusal{"babble_alone",
+                {"run", kVc, "--fault", "babble"},
+                {"'babble' needs its arguments: babble@T[+D]"}},
+        Refusal{"imu_silence_alone",
+                {"run", kVc, "--fault", "imu-silence"},
+                {"'imu-silence' needs its arguments: imu-silence@T"}},
+        Refusal{"duplicate_profile_key",
+                {"simulate", "--profile", "square:low=0,low=0.1,high=0.1,period=4"},
+                {"'low=' is given twice"}},
+        Refusal{"negative_at",
+                {"simulate", "--profile", "step:amp=0.1,at=-1"},
+                {"at=-1 is out of range [0, 1e+07] s"}},
+        Refusal{"frequency_huge",
+                {"simulate", "--profile", "sine:amp=0.1,freq=1e9"},
+                {"freq=1e+09 is out of range [0, 500] Hz"}},
+        Refusal{"frequency_beyond_nyquist",
+                {"run", kVc, "--profile", "sine:amp=0.1,freq=30"},
+                {"30 Hz", "Nyquist frequency 25 Hz", "control.step_s = 0.02"}},
+        Refusal{"square_beyond_nyquist",
+                {"simulate", "--profile", "square:low=0,high=0.1,period=0.01"},
+                {"Nyquist frequency 25 Hz"}},
+        Refusal{"excitation_beyond_nyquist",
+                {"identify", kVc, "--excitation", "multisine:amp=0.3,f0=1,f1=40"},
+                {"40 Hz", "Nyquist frequency 25 Hz"}},
+        Refusal{"excitation_huge_amplitude",
+                {"identify", kVc, "--excitation", "prbs:amp=1e308,band=5"},
+                {"amp=1e+308 is out of range [0, 20] N m"}},
+        Refusal{"label_with_out",
+                {"simulate", "--label", "x"},
+                {"--label names the default folder", "with --out give the folder name itself"}},
+        Refusal{"run_label_with_out", {"run", kVc, "--label", "x"}, {"--label"}},
+        Refusal{"cpu_without_rt", {"run", kVc, "--cpu", "0"}, {"--cpu requires --rt"}},
+        Refusal{"controller_twice",
+                {"simulate", "--controller", "pid", "--set", "control.controller=ladrc"},
+                {"--controller and --set control.controller=ladrc", "give it once"}},
+        Refusal{"seed_twice",
+                {"simulate", "--seed", "3", "--set", "session.seed=4"},
+                {"--seed and --set session.seed=4"}}),
+    name_of);
+
+TEST(CliInput, VersionPrintsTheSoftwareVersion) {
+  const auto r = cli({"--version"});
+  EXPECT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_NE(r.out.find(software_version()), std::string::npos) << r.out;
+}
+
+TEST(CliInput, ConfigKeysStillListsWithAGoodSet) {
+  const auto r = cli({"config", "--keys", "--set", "control.step_s=0.01"});
+  EXPECT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_NE(r.out.find("control.step_s"), std::string::npos);
+}
+
+// The number in the refusal of a short duration, read back from its message.
+double shortest_from_message(const std::string& err) {
+  const std::string marker = "the shortest duration with a closed loop is ";
+  const auto at = err.find(marker);
+  if (at == std::string::npos) return NAN;
+  return std::strtod(err.c_str() + at + marker.size(), nullptr);
+}
+
+// Row 7: the duration the refusal states does close the loop (virtual clock: deterministic).
+TEST(CliInput, TheShortestDurationStatedGivesAClosedLoop) {
+  const std::string cal =
+      "session.calibration_file=" + (testing::fresh_dir("shortest_cal") / "c.json").string();
+  for (const std::string command : {"run", "simulate"}) {
+    SCOPED_TRACE(command);
+    std::vector<std::string> base{command, "--set", "session.spool_up_s=0.5", "--set", cal};
+    if (command == "run") base.push_back(kVc);
+    auto refused = base;
+    refused.insert(refused.end(), {"--duration", "2"});
+    const auto r = cli(refused);
+    ASSERT_EQ(r.code, kExitConfig) << r.err;
+    const double shortest = shortest_from_message(r.err);
+    ASSERT_TRUE(std::isfinite(shortest)) << r.err;
+    EXPECT_DOUBLE_EQ(shortest, shortest_session_duration_s([] {
+                       Config c;
+                       c.session.spool_up_s = 0.5;
+                       return c;
+                     }()));
+    const auto out = testing::fresh_dir("shortest_" + command);
+    auto accepted = base;
+    accepted.insert(accepted.end(), {"--duration", fmt::format("{:g}", shortest), "--out",
+                                     out.string(), "--quiet", "--no-report"});
+    const auto a = cli(accepted);
+    ASSERT_EQ(a.code, kExitOk) << a.err;
+    const auto j = testing::read_json(out / "session.json");
+    EXPECT_GT(j["metrics"]["closed_loop_steps"].get<std::uint64_t>(), 0u) << j["metrics"].dump();
+  }
+}
+
+}  // namespace
+}  // namespace axisbench::bench
