@@ -193,6 +193,18 @@ TEST(ProcessExits, CtrlCOnSimulateFinalisesAsOnRun) {
   expect_final_files(c, j);
 }
 
+// issue 12: simulate is the session: a bus fault trips its monitor, zeros follow, as on `run`.
+TEST(ProcessExits, SimulateAbortsOnTheImuSilenceMonitorAsRunDoes) {
+  Child c = start("simulate_imu_silence",
+                  {"simulate", "--fault", "imu-silence@8", "--quiet", "--no-report"}, true);
+  ASSERT_EQ(wait_exit(c), kExitAborted);
+  const auto j = testing::read_json(c.dir / "session.json");
+  EXPECT_EQ(j["end_state"], "aborted");
+  EXPECT_NE(j["abort_reason"].get<std::string>().find("IMU (node 20) silent"), std::string::npos);
+  const auto f = expect_final_files(c, j);
+  EXPECT_LE(f.zero_on_bus_at_s, j["abort_time_s"].get<double>() + 0.002);
+}
+
 struct ClosedPipeCase {
   const char* name;
   std::vector<std::string> args;  ///< --fault and --set options
