@@ -71,3 +71,9 @@ target_link_libraries(test_tune PRIVATE axisbench_bench)
 
 axisbench_test(test_identify bench/test_identify.cpp)
 target_link_libraries(test_identify PRIVATE axisbench_bench)
+
+# Issue 18 rows 8-10, 12, 13: session folders, disk space, report and decode on bad input.
+axisbench_test(test_session_files bench/test_session_files.cpp)
+target_link_libraries(test_session_files PRIVATE axisbench_bench)
+target_compile_definitions(test_session_files PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
+add_dependencies(test_session_files axisbench)

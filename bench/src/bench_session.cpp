@@ -5,6 +5,7 @@
 
 #include <fmt/format.h>
 
+#include "axisbench/bench/session_budget.hpp"
 #include "axisbench/control/controller_factory.hpp"
 
 namespace axisbench::bench {
@@ -159,6 +160,25 @@ void BenchSession::finish_calibration(std::uint64_t now_us) {
     recorder_->event(now_us - t0_us_, EventLevel::info,
                      "calibrated: gyro bias {:+.6f} rad/s, accelerometer angle {:+.4f} rad", bias_,
                      result_.rest_angle_rad);
+    // On a rig the IMU's noise is not in the config: the residual of the bias is the standard
+    // error of the mean of the rates just averaged (their spread / sqrt(steps)); with the
+    // config's bias walk, the drift it allows over the rest of the session (session_budget.hpp).
+    // The built-in emulator's figure comes from the config, before the session (run_session).
+    if (!target_.has_truth() && !plan_.calibrate_only && cal_rate_steps_ > 1) {
+      const double n = static_cast<double>(cal_rate_steps_);
+      const double mean = cal_rate_sum_ / n;
+      const double spread = std::sqrt(std::max(0.0, cal_rate_sq_sum_ / n - mean * mean));
+      const double residual = spread / std::sqrt(n);
+      const double rest_s = plan_.duration_s - static_cast<double>(now_us - t0_us_) * 1e-6;
+      const double drift = gyro_drift_rad(residual, plan_.config.imu.gyro_bias_walk, rest_s);
+      if (drift > kDriftFractionOfTiltLimit * safety.tilt_limit_rad) {
+        recorder_->event(now_us - t0_us_, EventLevel::warning,
+                         "gyro bias residual ~{:.1e} rad/s (measured): the estimate may drift "
+                         "~{:.2f} rad in {:.0f} s, beyond {:.0f} % of the tilt limit; a drift "
+                         "watch is coming",
+                         residual, drift, rest_s, kDriftFractionOfTiltLimit * 100.0);
+      }
+    }
   }
 }
 
@@ -253,6 +273,16 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
     }
   }
 
+  // A record that cannot be written ends the session in every state; monitors_trip covers
+  // the ones where the motors may spin.
+  if (recorder_ != nullptr && recorder_->write_failed()) {
+    if (state_ == SessionState::checks || state_ == SessionState::calibrating) {
+      refuse(now_us, "the session files cannot be written (disk full?)");
+    } else if (state_ == SessionState::idle) {
+      abort(now_us, "the recorder cannot write the session files (disk full?)");
+    }
+  }
+
   row_ = SessionRow{};
   out_ = mixer_.zero();
   bool have_target = false;  // the closed loop sets row_.target_rad once
@@ -280,6 +310,8 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
           cal_rate_min_ = cal_rate_steps_ == 0 ? rate : std::min(cal_rate_min_, rate);
           cal_rate_max_ = cal_rate_steps_ == 0 ? rate : std::max(cal_rate_max_, rate);
           ++cal_rate_steps_;
+          cal_rate_sum_ += rate;
+          cal_rate_sq_sum_ += rate * rate;
         }
         cal_tilt_min_ = std::min(cal_tilt_min_, m.accel_tilt_rad);
         cal_tilt_max_ = std::max(cal_tilt_max_, m.accel_tilt_rad);
@@ -449,6 +481,12 @@ bool BenchSession::tick() {
   const std::uint64_t done = clock_.now_us();
   row_.compute_us = static_cast<double>(done - now);
   if (recorder_ != nullptr && !recorder_->push_row(row_)) ++result_.counters.rows_not_queued;
+  // On the virtual clock the session outruns the recorder's real-time flushes: wait for it
+  // every flush interval of session time, so a write failure aborts as on the real clock.
+  if (recorder_ != nullptr && clock_.is_virtual() && done >= next_recorder_sync_us_) {
+    recorder_->sync();
+    next_recorder_sync_us_ = done + seconds_to_us(recorder_->flush_interval_s());
+  }
 
   auto& counters = result_.counters;
   ++counters.steps;

@@ -12,6 +12,7 @@
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/identify.hpp"
 #include "axisbench/bench/report.hpp"
+#include "axisbench/bench/session_budget.hpp"
 #include "axisbench/bench/session_csv.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_runner.hpp"
@@ -29,6 +30,7 @@ struct CommonOptions {
   std::string out_dir;
   std::string label;
   bool quiet = false;
+  bool force = false;
 };
 
 void add_common_options(CLI::App& app, CommonOptions& o) {
@@ -39,6 +41,8 @@ void add_common_options(CLI::App& app, CommonOptions& o) {
   app.add_option("--out", o.out_dir, "Session folder (default: logs/<YYYYmmdd-HHMMSS>[-label])");
   app.add_option("--label", o.label, "Suffix of the session folder name");
   app.add_flag("--quiet", o.quiet, "Print only errors and the session folder");
+  app.add_flag("--force", o.force,
+               "Replace the session in a non-empty --out folder (its old files are removed)");
 }
 
 // The rig a session-running subcommand (tune, identify) drives: CAN or the built-in emulator,
@@ -99,7 +103,9 @@ int simulate_command(const CommonOptions& common, const std::string& profile, do
   for (const auto& f : faults) emulator::parse_fault(f);
   validate(request.config);
 
-  const auto dir = make_session_dir(common.out_dir, common.label);
+  const auto dir = make_session_dir(common.out_dir, common.label, "logs", common.force);
+  if (auto warning = gyro_drift_warning(request.config, duration))
+    std::cerr << "! " << *warning << '\n';
   const auto started = std::chrono::steady_clock::now();
   SimulationSummary summary;
   std::uint64_t rows = 0;
@@ -145,7 +151,29 @@ int simulate_command(const CommonOptions& common, const std::string& profile, do
   return kExitOk;
 }
 
+// The report after a session: a failure is said, and never hides the session's own exit
+// status (an abort stays 3); after a completed session it is an internal error.
+int report_after_session(int code, const std::filesystem::path& dir) {
+  try {
+    for (const auto& n : write_session_report(dir, dir, true)) std::cerr << n << '\n';
+  } catch (const std::exception& e) {
+    std::cerr << "! report of " << dir.string() << " failed: " << e.what() << '\n';
+    return code == kExitOk ? kExitInternal : code;
+  }
+  return code;
+}
+
 int decode_command(const std::string& path, bool json, bool strict) {
+  // A binary or foreign file is refused after this many lines without one frame; of the
+  // malformed lines of a real log, the first kErrorsShown are printed, the rest counted.
+  constexpr std::size_t kGiveUpAfter = 1000;
+  constexpr std::size_t kErrorsShown = 20;
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    std::cerr << "decode: " << path << " is a directory, not a candump -L log (give a file, e.g. "
+              << (std::filesystem::path(path) / "can.log").string() << ")\n";
+    return kExitConfig;
+  }
   std::ifstream in(path);
   if (!in) {
     std::cerr << "decode: cannot read " << path << '\n';
@@ -153,8 +181,22 @@ int decode_command(const std::string& path, bool json, bool strict) {
   }
   dronecan::LogDecodeOptions options;
   options.mode = strict ? can::CandumpMode::kStrict : can::CandumpMode::kLenient;
+  options.max_log_errors_kept = kErrorsShown;
+  options.give_up_after_malformed = kGiveUpAfter;
   const auto result = dronecan::decode_log(in, path, options);
   for (const auto& error : result.log_errors) std::cerr << error.message << '\n';
+  if (result.malformed_lines > result.log_errors.size()) {
+    std::cerr << fmt::format("decode: ... and {} more malformed lines (the first {} shown)\n",
+                             result.malformed_lines - result.log_errors.size(),
+                             result.log_errors.size());
+  }
+  if (result.gave_up || (result.frames == 0 && result.malformed_lines > 0)) {
+    std::cerr << fmt::format(
+        "decode: {}: no line parsed as candump -L in the {} {} lines{}: not a candump log?\n", path,
+        result.gave_up ? "first" : "file's", result.lines,
+        result.gave_up ? " (stopped reading)" : "");
+    return kExitConfig;
+  }
   for (const auto& transfer : result.transfers) {
     std::cout << (json ? dronecan::describe_json(transfer, options.ids)
                        : dronecan::describe_text(transfer, options.ids))
@@ -165,7 +207,7 @@ int decode_command(const std::string& path, bool json, bool strict) {
         "{{\"summary\":{{\"lines\":{},\"frames\":{},\"malformed_lines\":{},"
         "\"decode_errors\":{},\"incomplete_at_end\":{},\"truncated_at_start\":{},"
         "\"counters\":{}}}}}\n",
-        result.lines, result.frames, result.log_errors.size(), result.decode_errors,
+        result.lines, result.frames, result.malformed_lines, result.decode_errors,
         result.incomplete_at_end, result.truncated_at_start,
         dronecan::counters_json(result.counters));
   } else {
@@ -324,11 +366,7 @@ int run_cli(int argc, char** argv) {
   try {
     if (simulate->parsed()) {
       const int code = simulate_command(common, profile, duration, faults, controller, seed);
-      if (!simulate_no_report) {
-        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true))
-          std::cerr << n << '\n';
-      }
-      return code;
+      return simulate_no_report ? code : report_after_session(code, last_session_dir());
     }
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
     if (report->parsed()) {
@@ -357,6 +395,7 @@ int run_cli(int argc, char** argv) {
       RunOptions options = identify_options;
       options.config = load_config(identify_common);
       options.out_dir = identify_common.out_dir;
+      options.force = identify_common.force;
       options.label = identify_common.label;
       options.quiet = identify_common.quiet;
       install_signal_handlers();
@@ -366,6 +405,7 @@ int run_cli(int argc, char** argv) {
       RunOptions options = tune_options;
       options.config = load_config(tune_common);
       options.out_dir = tune_common.out_dir;
+      options.force = tune_common.force;
       options.label = tune_common.label.empty() ? "tune" : tune_common.label;
       options.quiet = tune_common.quiet;
       const TunePlan plan = load_tune_plan(tune_plan_path);
@@ -377,15 +417,14 @@ int run_cli(int argc, char** argv) {
       const CommonOptions& common_options = run->parsed() ? run_common : calibrate_common;
       options.config = load_config(common_options);
       options.out_dir = common_options.out_dir;
+      options.force = common_options.force;
       options.label = common_options.label;
       options.quiet = common_options.quiet;
       options.calibrate_only = calibrate->parsed();
       install_signal_handlers();
       const int code = run_session(options, g_operator_signals);
-      if (run->parsed() && !run_no_report && !last_session_dir().empty()) {
-        for (const auto& n : write_session_report(last_session_dir(), last_session_dir(), true))
-          std::cerr << n << '\n';
-      }
+      if (run->parsed() && !run_no_report && !last_session_dir().empty())
+        return report_after_session(code, last_session_dir());
       return code;
     }
     if (config_cmd->parsed()) {

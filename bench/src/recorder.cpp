@@ -84,13 +84,12 @@ bool Recorder::drain() {
   TappedFrame f;
   while (queues_->frames.pop(f)) {
     any = true;
-    if (files_->can_log.write(f.frame)) ++counters_.frames_written;
+    if (files_->can_log.write(f.frame)) ++frames_unflushed_;
   }
   SessionRow row;
   while (queues_->rows.pop(row)) {
     any = true;
     files_->csv.on_row(row);
-    ++counters_.rows_written;
     metrics_.add(row, options_.with_truth);
     lateness_us_.add(row.loop_late_us);
     compute_us_.add(row.compute_us);
@@ -104,6 +103,16 @@ void Recorder::flush_files() {
   ++counters_.flushes;
   const bool csv_ok = files_->csv.flush();
   files_->can_out.flush();
+  // Written means handed to the OS without error: rows as the CSV writer counts them, frames
+  // at a flush that succeeded (a lower bound once one failed).
+  counters_.rows_written = files_->csv.rows_written();
+  counters_.rows_not_written = files_->csv.rows_lost();
+  if (files_->can_out) {
+    counters_.frames_written += frames_unflushed_;
+  } else {
+    counters_.frames_not_written += frames_unflushed_;
+  }
+  frames_unflushed_ = 0;
   if (!csv_ok || !files_->can_out) write_failed_.store(true, std::memory_order_relaxed);
   logger_->flush();
 }
@@ -125,28 +134,53 @@ void Recorder::run() {
   const auto status_period = std::chrono::duration<double>(1.0 / options_.status_hz);
   for (;;) {
     const bool stopping = stop_requested_.load();
+    const std::uint64_t sync_wanted = sync_requested_.load();
     const bool any = drain();
     const auto now = clock::now();
-    if (now >= next_flush) {
+    if (now >= next_flush || sync_wanted > sync_done_.load()) {
       flush_files();
       next_flush = now + std::chrono::duration_cast<clock::duration>(
                              std::chrono::duration<double>(options_.flush_interval_s));
+      if (sync_wanted > sync_done_.load()) {
+        const std::lock_guard lock(sync_mutex_);
+        sync_done_.store(sync_wanted);
+        sync_cv_.notify_all();
+      }
     }
     if (options_.status_line && have_row_ && now >= next_status) {
       print_status(last_row_);
       next_status = now + std::chrono::duration_cast<clock::duration>(status_period);
     }
     if (stopping && !any) break;
-    if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    if (!any) {
+      std::unique_lock lock(sync_mutex_);
+      sync_cv_.wait_for(lock, std::chrono::milliseconds(2), [this] {
+        return sync_requested_.load() > sync_done_.load() || stop_requested_.load();
+      });
+    }
   }
   drain();
   flush_files();
+  const std::lock_guard lock(sync_mutex_);
+  writer_done_ = true;
+  sync_cv_.notify_all();
+}
+
+void Recorder::sync() {
+  std::unique_lock lock(sync_mutex_);
+  const std::uint64_t ticket = sync_requested_.fetch_add(1) + 1;
+  sync_cv_.notify_all();
+  sync_cv_.wait(lock, [this, ticket] { return sync_done_.load() >= ticket || writer_done_; });
 }
 
 void Recorder::stop() {
   if (stopped_) return;
   stopped_ = true;
-  stop_requested_.store(true);
+  {
+    const std::lock_guard lock(sync_mutex_);
+    stop_requested_.store(true);
+    sync_cv_.notify_all();
+  }
   if (thread_.joinable()) thread_.join();
   counters_.rows_dropped = rows_dropped_.load();
   counters_.frames_dropped = frames_dropped_.load();

@@ -107,10 +107,15 @@ std::vector<StepResponse> step_responses(const std::vector<double>& t,
   return out;
 }
 
-nlohmann::json session_report(const std::filesystem::path& dir) {
+namespace {
+
+nlohmann::json build_report(const std::filesystem::path& dir) {
   const SessionTable csv = read_session_csv(dir / "session.csv", true);
   nlohmann::json session = nlohmann::json::object();
   if (std::filesystem::exists(dir / "session.json")) session = read_json_file(dir / "session.json");
+  if (!session.is_object())
+    throw SessionFileError((dir / "session.json").string() + ": not a JSON object (" +
+                           std::string(session.type_name()) + ")");
   const bool truth = csv.has("true_angle_rad");
 
   std::vector<bool> closed(csv.rows);
@@ -152,10 +157,52 @@ nlohmann::json session_report(const std::filesystem::path& dir) {
   j["label"] = dir.filename().string();
   j["controller"] =
       session.contains("controller") ? session["controller"] : nlohmann::json::object();
-  j["end_state"] = csv.rows ? csv.state.back() : "empty";
-  j["abort_reason"] = session.value("abort_reason", nlohmann::json(nullptr));
+  // The end state is session.json's (the session's own word); the CSV's last row is checked
+  // against it, and what the files say about a session cut short is said plainly.
+  const std::string csv_last_state = csv.rows ? csv.state.back() : "empty";
+  const auto json_end = session.find("end_state");
+  const std::string json_end_state =
+      json_end != session.end() && json_end->is_string() ? json_end->get<std::string>() : "";
+  j["end_state"] = json_end_state.empty() ? csv_last_state : json_end_state;
+  j["csv_last_state"] = csv_last_state;
+  const auto abort_reason = session.find("abort_reason");
+  j["abort_reason"] = abort_reason != session.end() && abort_reason->is_string()
+                          ? *abort_reason
+                          : nlohmann::json(nullptr);
   j["torn_last_line"] = csv.torn_last_line;
   j["rows"] = csv.rows;
+  const std::uint64_t rows_recorded =
+      session.contains("counters") && session["counters"].is_object()
+          ? session["counters"].value("rows_written", std::uint64_t{0})
+          : 0;
+  j["rows_recorded"] = rows_recorded;
+  const bool truncated = csv.torn_last_line || rows_recorded > csv.rows;
+  j["truncated"] = truncated;
+  j["last_row_t_s"] = csv.rows ? number_or_null(t.back()) : nlohmann::json(nullptr);
+  j["never_finished"] = json_end_state == "running";
+  nlohmann::json warnings = nlohmann::json::array();
+  if (session.empty()) warnings.push_back("no session.json: end state taken from session.csv");
+  if (truncated) {
+    std::string w = csv.rows ? fmt::format("session.csv is truncated at t = {:.3f} s (row {})",
+                                           t.back(), csv.rows)
+                             : std::string("session.csv is truncated before its first row");
+    if (csv.torn_last_line) w += ", its last line cut mid-line and skipped";
+    if (rows_recorded > csv.rows)
+      w += fmt::format("; session.json counts {} rows written, {} are there", rows_recorded,
+                       csv.rows);
+    warnings.push_back(w + ": figures are over the rows present");
+  }
+  if (json_end_state == "running") {
+    warnings.push_back(
+        "the session never finished (killed?): session.json still says end state 'running', "
+        "with no end-of-session counters; figures are over the rows present");
+  } else if (!json_end_state.empty() && json_end_state != csv_last_state) {
+    warnings.push_back(fmt::format(
+        "session.json and session.csv disagree: end state '{}' in session.json, '{}' in the last "
+        "row of session.csv",
+        json_end_state, csv_last_state));
+  }
+  j["warnings"] = warnings;
   j["metrics"] = metrics.to_json();
   nlohmann::json d{{"mean_nm", dist_sum / n}, {"rms_nm", dist.rms()}};
   if (truth)
@@ -190,7 +237,13 @@ nlohmann::json session_report(const std::filesystem::path& dir) {
   if (session.contains("counters") && session["counters"].contains("raw_imu")) {
     const auto& c = session["counters"];
     const auto& config = session["config"];
-    const double span_s = csv.rows > 1 ? t.back() - t.front() : 0.0;
+    // The counters cover the whole session (every step), whatever part of session.csv is
+    // left, so the rates are over the steps' time; the CSV's span only without a step count.
+    const double counted_steps = c.value("steps", 0.0);
+    const double step_s = config.contains("control") ? config["control"].value("step_s", 0.0) : 0.0;
+    const double span_s = counted_steps > 0 && step_s > 0 ? counted_steps * step_s
+                          : csv.rows > 1                  ? t.back() - t.front()
+                                                          : 0.0;
     const double imu_rate = config["imu"].value("rate_hz", 200.0);
     const double esc_rate = config["can"].value("esc_status_hz", 50.0);
     const double escs = static_cast<double>(config["can"]["esc_node_ids"].size());
@@ -205,6 +258,7 @@ nlohmann::json session_report(const std::filesystem::path& dir) {
       }
     }
     j["messages"] = {
+        {"over_s", span_s},
         {"imu_rate_hz", span_s > 0 ? imu_got / span_s : 0.0},
         {"imu_expected", std::floor(span_s * imu_rate)},
         {"imu_lost", std::max(0.0, std::floor(span_s * imu_rate) - imu_got)},
@@ -214,6 +268,18 @@ nlohmann::json session_report(const std::filesystem::path& dir) {
         {"decode_errors", c.value("decode_errors", 0)}};
   }
   return j;
+}
+
+}  // namespace
+
+nlohmann::json session_report(const std::filesystem::path& dir) {
+  try {
+    return build_report(dir);
+  } catch (const nlohmann::json::exception& e) {
+    // Valid JSON of the wrong shape (a key of the wrong type): bad input, named.
+    throw SessionFileError((dir / "session.json").string() +
+                           ": unexpected content (edited or from another program?): " + e.what());
+  }
 }
 
 namespace {
@@ -226,6 +292,10 @@ std::string markdown(const nlohmann::json& r) {
       r["end_state"].get<std::string>(),
       r["abort_reason"].is_null() ? "" : ", reason: " + r["abort_reason"].get<std::string>(),
       r["metrics"]["closed_loop_steps"].get<std::uint64_t>());
+  if (r.contains("warnings") && !r["warnings"].empty()) {
+    for (const auto& w : r["warnings"]) md += "> **Warning:** " + w.get<std::string>() + "\n>\n";
+    md += "\n";
+  }
   const auto& m = r["metrics"];
   md += "## Tracking errors (closed loop)\n\n| error | max (rad) | RMS (rad) |\n|---|---|---|\n";
   md += fmt::format("| estimated `err_est` | {:.5f} | {:.5f} |\n",

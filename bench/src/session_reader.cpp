@@ -1,5 +1,6 @@
 #include "axisbench/bench/session_reader.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <fstream>
@@ -30,11 +31,16 @@ const std::vector<double>& SessionTable::at(const std::string& name) const {
 }
 
 SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn_last_line) {
-  std::ifstream in(path);
+  std::error_code exists_error;
+  if (!std::filesystem::exists(path, exists_error))
+    throw SessionFileError(path.string() + ": no such file (not a session folder?)");
+  std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error("cannot read " + path.string());
   SessionTable t;
   std::string line;
-  if (!std::getline(in, line)) throw std::runtime_error(path.string() + ": empty file");
+  if (!std::getline(in, line) || line.empty())
+    throw SessionFileError(path.string() + ": empty file (no header line)");
+  if (in.eof()) throw SessionFileError(path.string() + ": the header line is cut off (no newline)");
   for (auto name : split(line)) t.header.emplace_back(name);
   std::vector<std::vector<double>*> targets;
   int state_index = -1;
@@ -46,8 +52,17 @@ SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn
       targets.push_back(&t.columns[t.header[i]]);
     }
   }
+  for (const char* needed : {"t_s", "state"}) {
+    if (std::find(t.header.begin(), t.header.end(), needed) == t.header.end())
+      throw SessionFileError(path.string() + ": the header has no '" + needed +
+                             "' column (not a session.csv?)");
+  }
   std::vector<std::string> lines;
-  while (std::getline(in, line)) lines.push_back(line);
+  bool ends_with_newline = true;
+  while (std::getline(in, line)) {
+    ends_with_newline = !in.eof();
+    lines.push_back(line);
+  }
   for (std::size_t r = 0; r < lines.size(); ++r) {
     const auto fields = split(lines[r]);
     const bool last = r + 1 == lines.size();
@@ -56,8 +71,14 @@ SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn
         t.torn_last_line = true;
         return;
       }
-      throw std::runtime_error(path.string() + ":" + std::to_string(r + 2) + ": " + why);
+      throw SessionFileError(path.string() + ":" + std::to_string(r + 2) + ": " + why);
     };
+    // A last line without its newline was cut mid-line (kill -9, a full disk, a copy cut
+    // short): even with every field present, its last number may be cut.
+    if (last && !ends_with_newline) {
+      fail("the last line is cut off (no newline at the end of the file)");
+      break;
+    }
     if (fields.size() != t.header.size()) {
       fail("has " + std::to_string(fields.size()) + " fields, the header " +
            std::to_string(t.header.size()));
@@ -73,7 +94,8 @@ SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn
         if (f == "nan" || f == "-nan") {
           values[i] = std::nan("");
         } else {
-          fail("column " + t.header[i] + ": '" + std::string(f) + "' is not a number");
+          fail("column " + t.header[i] + ": '" + std::string(f.substr(0, 40)) +
+               "' is not a number");
           ok = false;
         }
       }
@@ -97,7 +119,7 @@ nlohmann::json read_json_file(const std::filesystem::path& path) {
   try {
     return nlohmann::json::parse(in);
   } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(path.string() + ": " + e.what());
+    throw SessionFileError(path.string() + ": not valid JSON (cut short or edited?): " + e.what());
   }
 }
 

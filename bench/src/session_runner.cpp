@@ -15,6 +15,7 @@
 
 #include "axisbench/bench/bench_session.hpp"
 #include "axisbench/bench/cli.hpp"
+#include "axisbench/bench/session_budget.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/simulation.hpp"
 #include "axisbench/transport/socketcan.hpp"
@@ -144,16 +145,16 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   plan.director = o.director;
 
   std::optional<Calibration> calibration;
-  std::string calibration_problem;
+  std::string prearm_problem;
   try {
     if (!o.calibrate_only) calibration = read_calibration(config.session.calibration_file);
   } catch (const std::runtime_error& e) {
-    calibration_problem = e.what();
+    prearm_problem = e.what();
   }
   if (calibration) plan.accel_level_offset_rad = calibration->accel_level_rad;
 
-  const auto dir =
-      make_session_dir(o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label);
+  const auto dir = make_session_dir(
+      o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label, "logs", o.force);
   std::unique_ptr<LoopClock> clock;
   if (o.virtual_clock) {
     clock = std::make_unique<VirtualLoopClock>();
@@ -173,8 +174,26 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
       static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
   ro.status_line = !o.quiet;
   ro.status_hz = config.session.status_hz;
+  // Pre-arm: room on the disk for the whole planned session (checked before the recorder
+  // opens its files).
+  const double session_s =
+      o.calibrate_only ? config.safety.checks_timeout_s + config.session.calibration_s +
+                             config.session.zero_hold_s
+                       : o.duration_s + config.session.spool_down_s + config.session.zero_hold_s;
+  if (auto problem =
+          disk_space_problem(dir, estimate_session_disk(config, session_s, ro.motor_count,
+                                                        ro.with_truth, ro.can_interface));
+      problem && prearm_problem.empty())
+    prearm_problem = *problem;
   Recorder recorder(ro);
   if (on_recorder) on_recorder(recorder);
+  // The built-in emulator's IMU noise is the config's; a rig's is measured by its calibration
+  // (BenchSession warns then).
+  if (auto warning =
+          o.calibrate_only || !builtin ? std::nullopt : gyro_drift_warning(config, o.duration_s)) {
+    recorder.logger()->warn("{}", *warning);
+    std::cerr << "! " << *warning << '\n';
+  }
 
   nlohmann::json j;
   j["kind"] = !o.kind.empty() ? o.kind : (o.calibrate_only ? "calibrate" : "run");
@@ -208,10 +227,10 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
     }
   }
   SessionResult result;
-  if (!calibration_problem.empty()) {
+  if (!prearm_problem.empty()) {
     result.outcome = SessionOutcome::refused;
     result.end_state = SessionState::disarmed;
-    result.reason = "pre-arm check refused: " + calibration_problem;
+    result.reason = "pre-arm check refused: " + prearm_problem;
     result.reason_t_s = 0.0;
     recorder.logger()->error("{}", result.reason);
     std::cerr << "! " << result.reason << '\n';
@@ -223,6 +242,13 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
     result = session.run();
   }
   recorder.stop();
+  if (recorder.write_failed() && result.outcome == SessionOutcome::completed) {
+    // The last flush (after the loop's last check) failed: the record is incomplete.
+    result.outcome = SessionOutcome::aborted;
+    result.reason = "the recorder cannot write the session files (disk full?)";
+    result.reason_t_s = session.session_time_s();
+    std::cerr << "! " << result.reason << '\n';
+  }
 
   const auto& rc = recorder.counters();
   const auto& node = session.node();
@@ -246,6 +272,8 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   j["timing"]["clock_start_us"] = result.clock_start_us;
   j["counters"] = {{"steps", result.counters.steps},
                    {"rows_written", rc.rows_written},
+                   {"rows_not_written", rc.rows_not_written},
+                   {"frames_not_written", rc.frames_not_written},
                    {"rows_dropped", rc.rows_dropped + result.counters.rows_not_queued},
                    {"frames_logged", rc.frames_written},
                    {"frames_dropped_by_recorder", rc.frames_dropped},

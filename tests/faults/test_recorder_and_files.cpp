@@ -2,7 +2,9 @@
 // skipped), and calibration files that are unreadable, half-written, or wrong (extending
 // tests/bench/test_session.cpp's CorruptCalibrationFileIsRefusedBeforeAnythingSpins).
 
+#include <fcntl.h>
 #include <sys/mount.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -42,6 +44,22 @@ struct DiskFullRun {
   std::string log;
 };
 
+// Takes all but `leave` bytes of the file system of `dir`, as another process filling the disk
+// would.
+void fill_disk_leaving(const fs::path& dir, std::uint64_t leave) {
+  struct statvfs s {};
+  if (::statvfs(dir.c_str(), &s) != 0) return;
+  const std::uint64_t available = static_cast<std::uint64_t>(s.f_bavail) * s.f_frsize;
+  if (available <= leave) return;
+  const int fd = ::open((dir / "filler").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd < 0) return;
+  (void)::posix_fallocate(fd, 0, static_cast<off_t>(available - leave));
+  ::close(fd);
+}
+
+// The disk (a tmpfs of 4 MB, enough for the pre-arm free-space check of a 9 s session) fills
+// up once the session has started: 512 kB are left, which the session's ~100 kB/s of can.log
+// and CSV fill in closed loop (from ~3 s), around 5 s.
 DiskFullRun run_on_full_disk(const fs::path& mount_point) {
   RunOptions o;
   o.config.session.calibration_file = (mount_point / "none.json").string();
@@ -54,7 +72,8 @@ DiskFullRun run_on_full_disk(const fs::path& mount_point) {
   DiskFullRun r;
   r.dir = o.out_dir;
   try {
-    r.exit_code = run_session(o, no_signals);
+    r.exit_code =
+        run_session(o, no_signals, [&](Recorder&) { fill_disk_leaving(mount_point, 512 * 1024); });
   } catch (const std::exception& e) {
     r.exit_code = kExitInternal;  // what main() turns an escaped exception into
     r.log = e.what();
@@ -64,8 +83,7 @@ DiskFullRun run_on_full_disk(const fs::path& mount_point) {
 
 TEST(DiskFull, TheSessionAbortsSafelyAndItsFilesStayReadable) {
   const auto mount_point = testing::fresh_dir("tinydisk");
-  // ~100 kB/s of can.log + CSV: 512 kB fill up in closed loop (from ~3 s), around 5 s.
-  TinyDisk disk(mount_point, "512k");
+  TinyDisk disk(mount_point, "4m");
   if (!disk.mounted()) GTEST_SKIP() << "needs root to mount a tmpfs";
   const auto r = run_on_full_disk(mount_point);
   // The abort happened and was logged, motors zeroed from the detecting row on.
@@ -102,7 +120,7 @@ TEST(DiskFull, TheSessionAbortsSafelyAndItsFilesStayReadable) {
   const double last_row_t = csv.number(csv.rows.size() - 1, "t_s");
   testing::FaultFigures f;
   f.monitor = "recorder write failure";
-  f.fault = "disk full (tmpfs 512 kB)";
+  f.fault = "disk full (512 kB left on a tmpfs)";
   f.fault_at_s = last_row_t;
   f.detected_at_s = abort_t;
   f.reason = "the recorder cannot write the session files (disk full?)";
@@ -119,7 +137,7 @@ TEST(DiskFull, TheSessionAbortsSafelyAndItsFilesStayReadable) {
 // abort's record survives the full disk.
 TEST(DiskFull, SessionJsonIsFinalisedWithTheAbortReasonOnAFullDisk) {
   const auto mount_point = testing::fresh_dir("tinydisk2");
-  TinyDisk disk(mount_point, "512k");
+  TinyDisk disk(mount_point, "4m");
   if (!disk.mounted()) GTEST_SKIP() << "needs root to mount a tmpfs";
   const auto r = run_on_full_disk(mount_point);
   EXPECT_EQ(r.exit_code, kExitAborted) << r.log;

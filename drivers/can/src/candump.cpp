@@ -255,7 +255,12 @@ bool CandumpReader::next(CandumpEntry& out) {
     if (p.kind == LineKind::kError) {
       CandumpError e{line_, make_message(source_, line_, p.error)};
       if (mode_ == CandumpMode::kStrict) throw CandumpParseError(std::move(e));
-      errors_.push_back(std::move(e));
+      ++error_count_;
+      if (errors_.size() < max_errors_kept_) errors_.push_back(std::move(e));
+      if (frames_ == 0 && give_up_after_ > 0 && error_count_ >= give_up_after_) {
+        gave_up_ = true;  // nothing parsed so far: not a candump log, stop reading it
+        return false;
+      }
       continue;
     }
     out.frame = p.frame;

@@ -300,6 +300,8 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
   Reassembler rx(types, options.reassembly);
   rx.set_source_filter(options.accepted_sources);
   can::CandumpReader reader(in, std::string(source_name), options.mode);
+  reader.set_max_errors_kept(options.max_log_errors_kept);
+  reader.set_give_up_after(options.give_up_after_malformed);
   LogDecodeResult result;
   can::CandumpEntry entry;
   // (source node, data type id) pairs whose first start-of-transfer frame has been read.
@@ -334,6 +336,8 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
   }
   result.counters = rx.counters();
   result.log_errors = reader.errors();
+  result.malformed_lines = reader.error_count();
+  result.gave_up = reader.gave_up();
   result.lines = reader.lines_read();
   result.frames = reader.frames_read();
   result.incomplete_at_end = rx.transfers_in_progress();
@@ -343,7 +347,8 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
 std::string summary_text(const LogDecodeResult& r) {
   std::string out;
   out += "lines " + std::to_string(r.lines) + ", frames " + std::to_string(r.frames) +
-         ", malformed lines " + std::to_string(r.log_errors.size()) + "\n";
+         ", malformed lines " + std::to_string(std::max(r.malformed_lines, r.log_errors.size())) +
+         (r.gave_up ? " (stopped reading: no frame parsed)" : "") + "\n";
   out += "transfers " + std::to_string(r.transfers.size()) + " (single-frame " +
          std::to_string(r.counters.single_frame_transfers) + ", multi-frame " +
          std::to_string(r.counters.multi_frame_transfers) + "), undecodable " +

@@ -144,6 +144,7 @@ class BenchSession {
   std::uint64_t state_since_us_ = 0;
   std::uint64_t step_index_ = 0;
   std::uint64_t zero_until_us_ = 0;
+  std::uint64_t next_recorder_sync_us_ = 0;  ///< virtual clock: when to wait for the recorder
   std::uint64_t next_node_status_us_ = 0;
   bool finished_ = false;
   int signals_handled_ = 0;
@@ -154,6 +155,7 @@ class BenchSession {
   double cal_rate_min_ = 0.0, cal_rate_max_ = 0.0, cal_tilt_min_ = 0.0, cal_tilt_max_ = 0.0;
   std::uint64_t cal_samples_ = 0;
   std::uint64_t cal_rate_steps_ = 0;  ///< calibration steps long enough for the stillness check
+  double cal_rate_sum_ = 0.0, cal_rate_sq_sum_ = 0.0;  ///< over those steps: the rate spread
   // Engagement window: mean accelerometer angle over the last steps of spool-up.
   std::array<double, 16> engage_window_{};
   std::size_t engage_count_ = 0;

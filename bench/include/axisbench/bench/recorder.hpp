@@ -8,9 +8,11 @@
 
 #include <array>
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -46,10 +48,12 @@ struct RecorderOptions {
 };
 
 struct RecorderCounters {
-  std::uint64_t rows_written = 0;
-  std::uint64_t rows_dropped = 0;  ///< queue full
-  std::uint64_t frames_written = 0;
-  std::uint64_t frames_dropped = 0;  ///< queue full
+  std::uint64_t rows_written = 0;        ///< reached session.csv whole (written without error)
+  std::uint64_t rows_not_written = 0;    ///< queued, but a write error kept them off the disk
+  std::uint64_t rows_dropped = 0;        ///< queue full
+  std::uint64_t frames_written = 0;      ///< in can.log, counted at each successful flush
+  std::uint64_t frames_not_written = 0;  ///< written after the last good flush, then a flush failed
+  std::uint64_t frames_dropped = 0;      ///< queue full
   std::uint64_t events_dropped = 0;
   std::uint64_t flushes = 0;
 };
@@ -107,6 +111,13 @@ class Recorder final : public rigbus::FrameTap {
   /// True once a write or flush failed (disk full, ...): the loop must stop the motors.
   bool write_failed() const { return write_failed_.load(std::memory_order_relaxed); }
 
+  /// Loop side, virtual clock only (it blocks): returns once everything pushed before the call
+  /// is written and flushed, so write_failed() is up to date. On the real clock the writer
+  /// flushes every `flush_interval_s` of real time; a virtual session, many times faster, calls
+  /// this every `flush_interval_s` of session time to get the same detection.
+  void sync();
+  double flush_interval_s() const { return options_.flush_interval_s; }
+
   // Valid after stop():
   const RecorderCounters& counters() const { return counters_; }
   const SessionMetrics& metrics() const { return metrics_; }
@@ -142,6 +153,10 @@ class Recorder final : public rigbus::FrameTap {
   std::atomic<bool> stop_requested_{false};
   std::atomic<bool> write_failed_{false};
   std::atomic<std::uint64_t> rows_dropped_{0}, frames_dropped_{0}, events_dropped_{0};
+  std::atomic<std::uint64_t> sync_requested_{0}, sync_done_{0};
+  std::mutex sync_mutex_;
+  std::condition_variable sync_cv_;
+  bool writer_done_ = false;  ///< under sync_mutex_
   std::thread thread_;
   bool stopped_ = false;
   // Writer-thread state:
@@ -152,6 +167,7 @@ class Recorder final : public rigbus::FrameTap {
   MicrosecondDistribution lateness_us_, compute_us_;
   SessionRow last_row_{};
   bool have_row_ = false;
+  std::uint64_t frames_unflushed_ = 0;
 };
 
 }  // namespace axisbench::bench

@@ -12,11 +12,16 @@ namespace axisbench::bench {
 /// The software version recorded in every session.json (project version + git describe).
 std::string software_version();
 
-/// Creates the session folder: `out_dir` itself when given, else
-/// `logs_root`/<YYYYmmdd-HHMMSS>[-label]. Throws std::runtime_error when it cannot be created or
-/// is not writable.
+/// Creates the session folder and returns it: `out_dir` itself when given, else
+/// `logs_root`/<YYYYmmdd-HHMMSS>[-label], with -2, -3, ... appended when that name is taken
+/// (the folder is made with mkdir, which fails if it exists, so concurrent processes never
+/// share one). An existing `out_dir` must be empty: else std::invalid_argument, unless `force`,
+/// which first removes everything in it (only when it holds a session: session.json,
+/// session.csv, can.log or session.log). Throws std::runtime_error when the folder cannot be
+/// created or is not writable.
 std::filesystem::path make_session_dir(const std::string& out_dir, const std::string& label,
-                                       const std::filesystem::path& logs_root = "logs");
+                                       const std::filesystem::path& logs_root = "logs",
+                                       bool force = false);
 
 /// The folder the last make_session_dir() call created in this process (empty before any).
 const std::filesystem::path& last_session_dir();

@@ -4,12 +4,21 @@
 
 #include <filesystem>
 #include <map>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 namespace axisbench::bench {
+
+/// A session file that is there but malformed (not JSON, a row that does not parse, no
+/// header): bad input, which the command line answers with exit status 2. The message names
+/// the file (and line) and the problem.
+class SessionFileError : public std::invalid_argument {
+ public:
+  using std::invalid_argument::invalid_argument;
+};
 
 struct SessionTable {
   std::vector<std::string> header;
@@ -23,12 +32,15 @@ struct SessionTable {
   const std::vector<double>& at(const std::string& name) const;
 };
 
-/// Parses session.csv. Every row must have the header's field count, except that a torn last
-/// line (kill -9) is skipped when `allow_torn_last_line`. Throws std::runtime_error naming the
-/// file and row otherwise.
+/// Parses session.csv. Every row must have the header's field count and parse, except that a
+/// torn last line (cut mid-line: no newline at the end of the file, or a short or bad row) is
+/// skipped when `allow_torn_last_line`. Throws SessionFileError naming the file and row
+/// otherwise (or when the file is missing, empty or has no t_s/state column),
+/// std::runtime_error when it cannot be read.
 SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn_last_line = false);
 
-/// Parses a JSON file; throws std::runtime_error naming it.
+/// Parses a JSON file; throws SessionFileError naming it when it is not valid JSON,
+/// std::runtime_error when it cannot be read.
 nlohmann::json read_json_file(const std::filesystem::path& path);
 
 }  // namespace axisbench::bench

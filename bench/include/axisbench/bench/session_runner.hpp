@@ -27,6 +27,7 @@ struct RunOptions {
   bool virtual_clock = false;  ///< built-in emulator only: as fast as possible, deterministic
   std::vector<std::string> faults;
   std::string out_dir, label;
+  bool force = false;  ///< an existing non-empty out_dir (a session) is cleared, not refused
   bool quiet = false;
   bool calibrate_only = false;          ///< `axisbench calibrate`
   SessionDirector* director = nullptr;  ///< `axisbench tune`: steers the closed loop

@@ -143,7 +143,17 @@ class CandumpReader {
   /// std::runtime_error when the stream reports a read error (badbit).
   bool next(CandumpEntry& out);
 
+  /// The malformed lines kept (the first set_max_errors_kept() of them; all by default).
   const std::vector<CandumpError>& errors() const noexcept { return errors_; }
+  /// Every malformed line read, kept or not.
+  std::size_t error_count() const noexcept { return error_count_; }
+  /// Keep at most `n` malformed lines in errors() (the rest are only counted).
+  void set_max_errors_kept(std::size_t n) noexcept { max_errors_kept_ = n; }
+  /// Lenient mode: stop (next() returns false, gave_up() true) once `n` malformed lines were
+  /// read before any frame: the input is not a candump log (a binary file, another format),
+  /// and reading all of it would only repeat that. 0 (the default): never.
+  void set_give_up_after(std::size_t n) noexcept { give_up_after_ = n; }
+  bool gave_up() const noexcept { return gave_up_; }
   std::size_t lines_read() const noexcept { return line_; }
   std::size_t frames_read() const noexcept { return frames_; }
   const std::string& source_name() const noexcept { return source_; }
@@ -156,6 +166,10 @@ class CandumpReader {
   std::size_t line_ = 0;
   std::size_t frames_ = 0;
   std::vector<CandumpError> errors_;
+  std::size_t error_count_ = 0;
+  std::size_t max_errors_kept_ = static_cast<std::size_t>(-1);
+  std::size_t give_up_after_ = 0;
+  bool gave_up_ = false;
 };
 
 /// A whole log in memory.

@@ -53,12 +53,20 @@ struct LogDecodeOptions {
   ReassemblerConfig reassembly{};
   can::CandumpMode mode = can::CandumpMode::kLenient;
   std::bitset<128> accepted_sources = std::bitset<128>().set();
+  /// Lenient mode: keep the messages of this many malformed lines (the rest are counted).
+  std::size_t max_log_errors_kept = static_cast<std::size_t>(-1);
+  /// Lenient mode: stop reading after this many malformed lines when no frame has parsed yet
+  /// (not a candump log); 0: read everything.
+  std::size_t give_up_after_malformed = 0;
 };
 
 struct LogDecodeResult {
   std::vector<DecodedTransfer> transfers;
   RxCounters counters;                        ///< Of the reassembly over the whole log.
-  std::vector<can::CandumpError> log_errors;  ///< Malformed lines (lenient mode).
+  std::vector<can::CandumpError> log_errors;  ///< Malformed lines kept (lenient mode).
+  std::size_t malformed_lines = 0;            ///< Every malformed line, kept or not.
+  /// Reading stopped early: give_up_after_malformed malformed lines and no frame.
+  bool gave_up = false;
   std::size_t lines = 0;
   std::size_t frames = 0;
   std::size_t decode_errors = 0;      ///< Transfers whose payload did not decode as its type.
