@@ -217,5 +217,38 @@ TEST(CandumpReader, ReadsFileAndReportsMissingFile) {
   EXPECT_THROW(read_candump_file(path), std::runtime_error);
 }
 
+TEST(CandumpReader, GivesUpOnInputWithNoFrameAndKeepsOnlyTheFirstErrors) {
+  std::string garbage;
+  for (int i = 0; i < 500; ++i) garbage += "not a frame\n";
+  std::istringstream in(garbage);
+  CandumpReader reader(in, "x.bin");
+  reader.set_max_errors_kept(20);
+  reader.set_give_up_after(100);
+  CandumpEntry e;
+  EXPECT_FALSE(reader.next(e));
+  EXPECT_TRUE(reader.gave_up());
+  EXPECT_EQ(reader.lines_read(), 100U);  // stopped there, the other 400 lines unread
+  EXPECT_EQ(reader.error_count(), 100U);
+  EXPECT_EQ(reader.errors().size(), 20U);
+}
+
+TEST(CandumpReader, NeverGivesUpOnceAFrameParsed) {
+  std::string log = "(1.000000) vcan0 00000001#01\n";
+  for (int i = 0; i < 300; ++i) log += "not a frame\n";
+  log += "(2.000000) vcan0 00000002#02\n";
+  std::istringstream in(log);
+  CandumpReader reader(in, "can.log");
+  reader.set_give_up_after(100);
+  const CandumpLog all = [&] {
+    CandumpLog l;
+    CandumpEntry e;
+    while (reader.next(e)) l.entries.push_back(e);
+    return l;
+  }();
+  EXPECT_EQ(all.entries.size(), 2U);
+  EXPECT_FALSE(reader.gave_up());
+  EXPECT_EQ(reader.error_count(), 300U);
+}
+
 }  // namespace
 }  // namespace axisbench::can
