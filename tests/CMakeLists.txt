@@ -81,3 +81,8 @@ target_link_libraries(test_identify PRIVATE axisbench_bench)
 # Bad input refused before anything spins (issue 18): the command line, in-process.
 axisbench_test(test_cli_input bench/test_cli_input.cpp)
 target_link_libraries(test_cli_input PRIVATE axisbench_bench)
+# Issue 18 rows 8-10, 12, 13: session folders, disk space, report and decode on bad input.
+axisbench_test(test_session_files bench/test_session_files.cpp)
+target_link_libraries(test_session_files PRIVATE axisbench_bench)
+target_compile_definitions(test_session_files PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
+add_dependencies(test_session_files axisbench)
