@@ -13,15 +13,14 @@
 
 #include "axisbench/bench/cli.hpp"
 #include "axisbench/can/candump.hpp"
-#include "session_test_support.hpp"
+#include "process_test_support.hpp"
 
 namespace axisbench::bench {
 namespace {
 
-struct Child {
-  pid_t pid = -1;
-  std::filesystem::path dir;
-};
+using testing::Child;
+using testing::wait_exit;
+using testing::wait_for_closed_loop;
 
 Child start_run(const std::string& name) {
   Child c;
@@ -40,28 +39,6 @@ Child start_run(const std::string& name) {
     _exit(127);
   }
   return c;
-}
-
-// Waits (bounded) until the session has written `rows` closed-loop rows.
-bool wait_for_closed_loop(const Child& c, std::size_t rows) {
-  for (int i = 0; i < 600; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    try {
-      const auto csv = testing::read_csv(c.dir / "session.csv", true);
-      std::size_t closed = 0;
-      for (std::size_t r = 0; r < csv.rows.size(); ++r)
-        closed += csv.text(r, "state") == "closed_loop";
-      if (closed >= rows) return true;
-    } catch (const std::exception&) {
-    }
-  }
-  return false;
-}
-
-int wait_exit(const Child& c) {
-  int status = 0;
-  waitpid(c.pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
 }
 
 TEST(Process, SigintSpoolsDownAndExitsZeroWithCompleteFiles) {

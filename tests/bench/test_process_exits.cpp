@@ -18,16 +18,14 @@
 
 #include "../faults/fault_test_support.hpp"
 #include "axisbench/bench/cli.hpp"
-#include "session_test_support.hpp"
+#include "process_test_support.hpp"
 
 namespace axisbench::bench {
 namespace {
 
-struct Child {
-  pid_t pid = -1;
-  int output = -1;  ///< read end of the pipe that is the child's stdout and stderr (-1: closed)
-  std::filesystem::path dir;
-};
+using testing::Child;
+using testing::wait_exit;
+using testing::wait_for_closed_loop;
 
 // Starts `axisbench ARGS --out DIR` with stdout and stderr on one pipe. `close_output`: the read
 // end is closed before the child runs, so its first write meets a closed pipe.
@@ -72,27 +70,6 @@ std::vector<std::string> realtime_run(const std::string& duration) {
           "session.calibration_s=0.5",
           "--set",
           "session.spool_up_s=0.3"};
-}
-
-bool wait_for_closed_loop(const Child& c, std::size_t rows) {
-  for (int i = 0; i < 600; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    try {
-      const auto csv = testing::read_csv(c.dir / "session.csv", true);
-      std::size_t closed = 0;
-      for (std::size_t r = 0; r < csv.rows.size(); ++r)
-        closed += csv.text(r, "state") == "closed_loop";
-      if (closed >= rows) return true;
-    } catch (const std::exception&) {
-    }
-  }
-  return false;
-}
-
-int wait_exit(const Child& c) {
-  int status = 0;
-  waitpid(c.pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
 }
 
 // Reads whole lines from the child's output until `lines` of them or the end.

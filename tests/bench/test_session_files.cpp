@@ -25,12 +25,14 @@
 #include "axisbench/bench/session_budget.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_reader.hpp"
+#include "disk_test_support.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::TinyDisk;
 
 std::string slurp(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
@@ -203,32 +205,10 @@ TEST(SessionFolder, ThreeSimulateRunsAtOnceGetThreeFolders) {
 // ---------------------------------------------------------------------------------------------
 // Row 9: disk space, rows actually written, write failures on the virtual clock
 
-class TinyDisk {
- public:
-  TinyDisk(const fs::path& dir, const std::string& size) : dir_(dir) {
-    fs::create_directories(dir);
-    if (::geteuid() != 0) return;
-    mounted_ = ::mount("tmpfs", dir.c_str(), "tmpfs", 0, ("size=" + size).c_str()) == 0;
-  }
-  ~TinyDisk() {
-    if (mounted_) ::umount2(dir_.c_str(), MNT_DETACH);
-  }
-  bool mounted() const { return mounted_; }
-
- private:
-  fs::path dir_;
-  bool mounted_ = false;
-};
-
 // Takes all but `leave` bytes of the file system of `dir` (what another process filling the
 // disk does).
 void fill_disk_leaving(const fs::path& dir, std::uint64_t leave) {
-  const auto available = available_bytes(dir).value_or(0);
-  if (available <= leave) return;
-  const int fd = ::open((dir / "filler").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  ASSERT_GE(fd, 0);
-  ASSERT_EQ(::posix_fallocate(fd, 0, static_cast<off_t>(available - leave)), 0);
-  ::close(fd);
+  ASSERT_TRUE(testing::fill_disk_leaving(dir, leave));
 }
 
 RunOptions tiny_disk_options(const fs::path& mount_point, double duration, bool virtual_clock) {

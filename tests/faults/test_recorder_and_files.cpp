@@ -12,6 +12,7 @@
 
 #include <gtest/gtest.h>
 
+#include "../bench/disk_test_support.hpp"
 #include "axisbench/bench/cli.hpp"
 #include "fault_test_support.hpp"
 
@@ -19,43 +20,14 @@ namespace axisbench::bench {
 namespace {
 
 namespace fs = std::filesystem;
-
-// A tmpfs of `size` at `dir`, unmounted at the end. mounted() is false without root.
-class TinyDisk {
- public:
-  TinyDisk(const fs::path& dir, const std::string& size) : dir_(dir) {
-    fs::create_directories(dir);
-    if (::geteuid() != 0) return;
-    mounted_ = ::mount("tmpfs", dir.c_str(), "tmpfs", 0, ("size=" + size).c_str()) == 0;
-  }
-  ~TinyDisk() {
-    if (mounted_) ::umount2(dir_.c_str(), MNT_DETACH);
-  }
-  bool mounted() const { return mounted_; }
-
- private:
-  fs::path dir_;
-  bool mounted_ = false;
-};
+using testing::fill_disk_leaving;
+using testing::TinyDisk;
 
 struct DiskFullRun {
   int exit_code = -1;
   fs::path dir;
   std::string log;
 };
-
-// Takes all but `leave` bytes of the file system of `dir`, as another process filling the disk
-// would.
-void fill_disk_leaving(const fs::path& dir, std::uint64_t leave) {
-  struct statvfs s {};
-  if (::statvfs(dir.c_str(), &s) != 0) return;
-  const std::uint64_t available = static_cast<std::uint64_t>(s.f_bavail) * s.f_frsize;
-  if (available <= leave) return;
-  const int fd = ::open((dir / "filler").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) return;
-  (void)::posix_fallocate(fd, 0, static_cast<off_t>(available - leave));
-  ::close(fd);
-}
 
 // The disk (a tmpfs of 4 MB, enough for the pre-arm free-space check of a 9 s session) fills
 // up once the session has started: 512 kB are left, which the session's ~100 kB/s of can.log
