@@ -96,8 +96,11 @@ fault_case fault-bus-off 10 "" 'cansend vcan0 20000040#0000000000000000; ip link
   sleep 0.6; ip link set vcan0 up; cansend vcan0 20000100#0000000000000000' \
   --set session.zero_hold_s=3
 fault_case fault-sigint 10 "" 'kill -INT $bench'
+# A spool-down of 3 s: on a loaded host the VM has taken over 1 s between the two kills, and a
+# second signal after the disarm is (rightly) nothing.
 fault_case fault-sigint-twice 10 "" \
-  'kill -INT $bench; sleep 0.05; uptime_us > "$out/$name.action_us"; kill -INT $bench'
+  'kill -INT $bench; sleep 0.05; uptime_us > "$out/$name.action_us"; kill -INT $bench' \
+  --set session.spool_down_s=3
 # Faults that must not abort: a foreign node flooding, shortened frames.
 fault_case fault-foreign-flood 8 foreign-flood:77@0 ""
 fault_case fault-bad-dlc 8 bad-dlc:0.01 ""
