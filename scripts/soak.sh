@@ -47,9 +47,9 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
   --set 'control.feedback_gamma=[0.0138, 0.0138, 0.0138]' \
   --set 'control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]' \
   --set safety.max_consecutive_overruns=250 --set safety.max_consecutive_tx_failures=250 \
-  --set safety.imu_timeout_s=0.25 \
-  --set safety.esc_timeout_s=0.5 --set can.esc_timeout_s=0.5 --set imu.gyro_bias_walk=0 \
-  --set session.status_hz=1 "$@" &
+  --set safety.imu_silence_timeout_s=0.25 \
+  --set safety.esc_silence_timeout_s=0.5 --set can.esc_command_timeout_s=0.5 --set imu.gyro_bias_walk=0 \
+  --set session.status_line_hz=1 "$@" &
 pid=$!
 rss() { awk '/^VmRSS:/ {print $2}' "/proc/$pid/status" 2>/dev/null || true; }
 sleep 5

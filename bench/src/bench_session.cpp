@@ -141,7 +141,7 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) c
   }
   for (int k = 0; k < mixer_.motor_count(); ++k) {
     const auto& esc = node_->esc(k);
-    if (esc.status.age_s(now_us) > c.safety.esc_timeout_s) {
+    if (esc.status.age_s(now_us) > c.safety.esc_silence_timeout_s) {
       format_into(why, "ESC {} (node {}) not reporting",
                   c.can.esc_indices[static_cast<std::size_t>(k)],
                   c.can.esc_node_ids[static_cast<std::size_t>(k)]);
@@ -207,9 +207,9 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
   const auto& c = plan_.config;
   std::array<char, 160> why{};
   const double imu_age = node_->imu_rate().age_s(now_us);
-  if (imu_age > c.safety.imu_timeout_s) {
+  if (imu_age > c.safety.imu_silence_timeout_s) {
     format_into(why, "IMU (node {}) silent for {:.0f} ms (limit {:.0f} ms)", c.can.imu_node_id,
-                std::min(imu_age, 1e6) * 1e3, c.safety.imu_timeout_s * 1e3);
+                std::min(imu_age, 1e6) * 1e3, c.safety.imu_silence_timeout_s * 1e3);
     abort(now_us, why.data());
     return true;
   }
@@ -221,11 +221,11 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
   }
   for (int k = 0; k < mixer_.motor_count(); ++k) {
     const double age = node_->esc(k).status.age_s(now_us);
-    if (age > c.safety.esc_timeout_s) {
+    if (age > c.safety.esc_silence_timeout_s) {
       format_into(why, "ESC {} (node {}) silent for {:.0f} ms (limit {:.0f} ms)",
                   c.can.esc_indices[static_cast<std::size_t>(k)],
                   c.can.esc_node_ids[static_cast<std::size_t>(k)], std::min(age, 1e6) * 1e3,
-                  c.safety.esc_timeout_s * 1e3);
+                  c.safety.esc_silence_timeout_s * 1e3);
       abort(now_us, why.data());
       return true;
     }

@@ -118,7 +118,9 @@ Config load_config(const CommonOptions& o) {
         "--label names the default folder (logs/<YYYYmmdd-HHMMSS>-<label>); with --out give the "
         "folder name itself");
   }
-  return load_session_config(o.config_file, o.overrides);
+  Config config = load_session_config(o.config_file, o.overrides);
+  for (const auto& warning : config.warnings) std::cerr << "warning: " << warning << '\n';
+  return config;
 }
 
 // --controller and --seed are shorthands of --set keys: giving both would drop one silently.

@@ -23,7 +23,13 @@ struct ConfigKey {
   std::function<void(const toml::node&)> assign;  // throws ConfigError
   std::function<nlohmann::json()> value;
   std::function<std::string()> toml_value;
+  std::string help;  // what the key is, where its name alone could mislead; "" for most keys
 };
+
+ConfigKey with_help(ConfigKey key, std::string help) {
+  key.help = std::move(help);
+  return key;
+}
 
 std::string describe_node(const toml::node& node) {
   std::ostringstream out;
@@ -286,7 +292,11 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(integer_key("can.priority_node_status", c.can.priority_node_status, 0, 31));
   k.push_back(real_key("can.esc_status_hz", c.can.esc_status_hz, 1.0, 1000.0));
   k.push_back(real_key("can.node_status_hz", c.can.node_status_hz, 0.1, 100.0));
-  k.push_back(real_key("can.esc_timeout_s", c.can.esc_timeout_s, 0.005, 5.0));
+  k.push_back(with_help(
+      real_key("can.esc_command_timeout_s", c.can.esc_command_timeout_s, 0.005, 5.0),
+      "The ESC firmware's own command watchdog (AP_Periph ESC_CMD_TIMO): an ESC that hears no "
+      "RawCommand for this long stops its motor; the emulated ESCs apply it. Not the bench's "
+      "monitor: that is safety.esc_silence_timeout_s."));
   k.push_back(real_key("can.tx_retry_budget_s", c.can.tx_retry_budget_s, 0.0, 0.01));
   // [session]
   k.push_back(real_key("session.calibration_s", c.session.calibration_s, 0.2, 60.0));
@@ -295,7 +305,10 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(integer_key("session.seed", c.session.seed, 0, std::int64_t{1} << 53));
   k.push_back(text_key("session.calibration_file", c.session.calibration_file));
   k.push_back(real_key("session.zero_hold_s", c.session.zero_hold_s, 0.05, 10.0));
-  k.push_back(real_key("session.status_hz", c.session.status_hz, 0.1, 50.0));
+  k.push_back(with_help(real_key("session.status_line_hz", c.session.status_line_hz, 0.1, 50.0),
+                        "How often the live status line on the console is redrawn (a terminal; "
+                        "a pipe gets one line a second). No bus message: the ESC Status and "
+                        "NodeStatus rates are can.esc_status_hz and can.node_status_hz."));
   // [identify]
   k.push_back(text_key("identify.excitation", c.identify.excitation));
   k.push_back(real_key("identify.duration_s", c.identify.duration_s, 2.0, 3600.0));
@@ -309,9 +322,15 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("safety.imu_min_rate_fraction", c.safety.imu_min_rate_fraction, 0.1, 1.0));
   k.push_back(
       real_key("safety.still_rate_limit_rad_s", c.safety.still_rate_limit_rad_s, 1e-4, 1.0));
-  k.push_back(real_key("safety.imu_timeout_s", c.safety.imu_timeout_s, 0.002, 5.0));
+  k.push_back(with_help(
+      real_key("safety.imu_silence_timeout_s", c.safety.imu_silence_timeout_s, 0.002, 5.0),
+      "The bench's IMU-silence monitor: armed, the session aborts when no RawIMU has arrived "
+      "for this long."));
   k.push_back(integer_key("safety.imu_stuck_samples", c.safety.imu_stuck_samples, 2, 100000));
-  k.push_back(real_key("safety.esc_timeout_s", c.safety.esc_timeout_s, 0.005, 5.0));
+  k.push_back(with_help(
+      real_key("safety.esc_silence_timeout_s", c.safety.esc_silence_timeout_s, 0.005, 5.0),
+      "The bench's ESC-silence monitor: armed, the session aborts when an ESC has sent no "
+      "Status for this long. Not the ESC's own watchdog: that is can.esc_command_timeout_s."));
   k.push_back(real_key("safety.tilt_limit_rad", c.safety.tilt_limit_rad, 0.01, 1.5));
   k.push_back(
       real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));
@@ -355,22 +374,69 @@ ConfigKey& find_key(std::vector<ConfigKey>& keys, const std::string& name) {
   unknown_key(keys, name);
 }
 
-void assign_table(std::vector<ConfigKey>& keys, const toml::table& table, const std::string& prefix,
-                  const std::string& source_name) {
+// The key's current name: `name` itself, or the new name of an old one.
+std::string current_name(const std::string& name) {
+  for (const auto& renamed : renamed_config_keys()) {
+    if (name == renamed.old_name) return renamed.new_name;
+  }
+  return name;
+}
+
+void add_warning(Config& config, std::string text) {
+  if (std::find(config.warnings.begin(), config.warnings.end(), text) == config.warnings.end())
+    config.warnings.push_back(std::move(text));
+}
+
+// `where` is the source ("bench.toml:9" or "--set can.esc_timeout_s=0.5").
+void warn_old_name(Config& config, const std::string& where, const std::string& old_name) {
+  add_warning(config, fmt::format("{}: config key '{}' is an old name: it is now '{}' (the old "
+                                  "name still works, with this warning)",
+                                  where, old_name, current_name(old_name)));
+}
+
+[[noreturn]] void refuse_both_names(const std::string& where, const std::string& first,
+                                    const std::string& second) {
+  const std::string key = current_name(first);
+  const std::string& old_name = first == key ? second : first;
+  throw ConfigError(key,
+                    fmt::format("{}config keys '{}' and '{}' are the same key ('{}' is the old "
+                                "name of '{}'): give only '{}'",
+                                where, first, second, old_name, key, key));
+}
+
+// Re-throws an error about the key `name` was read as, saying which name was given.
+[[noreturn]] void rethrow_as_given(const ConfigError& error, const std::string& name) {
+  if (name == current_name(name)) throw error;
+  throw ConfigError(error.key(),
+                    fmt::format("{} (given as its old name '{}')", error.what(), name));
+}
+
+// `given`: the name each key was given by in this file, to refuse an old and new name together.
+void assign_table(Config& config, std::vector<ConfigKey>& keys, const toml::table& table,
+                  const std::string& prefix, const std::string& source_name,
+                  std::map<std::string, std::string>& given) {
   for (const auto& [raw_key, node] : table) {
     const std::string name =
         prefix.empty() ? std::string(raw_key.str()) : prefix + "." + std::string(raw_key.str());
+    const std::string key_name = current_name(name);
+    const auto& where = node.source().begin;
+    const std::string located = fmt::format("{}:{}", source_name, where.line);
     try {
       if (const toml::table* sub = node.as_table(); sub != nullptr && prefix.empty()) {
-        assign_table(keys, *sub, name, source_name);
+        assign_table(config, keys, *sub, name, source_name, given);
         continue;
       }
-      find_key(keys, name).assign(node);
+      if (const auto [at, fresh] = given.emplace(key_name, name); !fresh && at->second != name)
+        refuse_both_names("", at->second, name);
+      try {
+        find_key(keys, key_name).assign(node);
+      } catch (const ConfigError& error) {
+        rethrow_as_given(error, name);
+      }
+      if (key_name != name) warn_old_name(config, located, name);
     } catch (const ConfigError& error) {
-      if (error.key() != name) throw;  // already located in a nested table
-      const auto& where = node.source().begin;
-      throw ConfigError(error.key(),
-                        fmt::format("{}:{}: {}", source_name, where.line, error.what()));
+      if (error.key() != key_name) throw;  // already located in a nested table
+      throw ConfigError(error.key(), fmt::format("{}: {}", located, error.what()));
     }
   }
 }
@@ -388,7 +454,8 @@ void load_config_text(Config& config, const std::string& text, const std::string
   }
   Config candidate = config;  // all or nothing: a bad file leaves `config` untouched
   auto keys = config_keys(candidate);
-  assign_table(keys, table, "", source_name);
+  std::map<std::string, std::string> given;
+  assign_table(candidate, keys, table, "", source_name, given);
   config = candidate;
 }
 
@@ -410,7 +477,7 @@ void apply_override(Config& config, const std::string& assignment) {
   name.erase(name.find_last_not_of(" \t") + 1);
   const std::string value = assignment.substr(eq + 1);
   auto keys = config_keys(config);
-  ConfigKey& key = find_key(keys, name);
+  ConfigKey& key = find_key(keys, current_name(name));
   toml::table parsed;
   try {
     parsed = toml::parse("v = " + value);
@@ -418,7 +485,39 @@ void apply_override(Config& config, const std::string& assignment) {
     // A bare word (controller=pid) is meant as a string.
     parsed = toml::table{{"v", value}};
   }
-  key.assign(*parsed.get("v"));
+  try {
+    key.assign(*parsed.get("v"));
+  } catch (const ConfigError& error) {
+    rethrow_as_given(error, name);
+  }
+  if (key.name != name) warn_old_name(config, "--set " + assignment, name);
+}
+
+void apply_overrides(Config& config, const std::vector<std::string>& assignments) {
+  std::map<std::string, std::string> given;  // key -> the assignment that gave it
+  for (const auto& assignment : assignments) {
+    std::string name = assignment.substr(0, assignment.find('='));
+    name.erase(name.find_last_not_of(" \t") + 1);
+    const auto [at, fresh] = given.emplace(current_name(name), assignment);
+    if (fresh) continue;
+    std::string first = at->second.substr(0, at->second.find('='));
+    first.erase(first.find_last_not_of(" \t") + 1);
+    if (first != name) {
+      refuse_both_names(fmt::format("--set {} and --set {}: ", at->second, assignment), first,
+                        name);
+    }
+  }
+  for (const auto& assignment : assignments) apply_override(config, assignment);
+}
+
+const std::vector<RenamedKey>& renamed_config_keys() {
+  static const std::vector<RenamedKey> renamed{
+      {"can.esc_timeout_s", "can.esc_command_timeout_s"},
+      {"safety.esc_timeout_s", "safety.esc_silence_timeout_s"},
+      {"safety.imu_timeout_s", "safety.imu_silence_timeout_s"},
+      {"session.status_hz", "session.status_line_hz"},
+  };
+  return renamed;
 }
 
 void validate(const Config& c) {
@@ -467,17 +566,18 @@ void validate(const Config& c) {
                                   c.control.torque_limit_nm, authority, c.mixer.base_thrust_n,
                                   c.esc.max_thrust_n));
   }
-  if (c.safety.imu_timeout_s < 2.0 / c.imu.rate_hz) {
-    throw ConfigError("safety.imu_timeout_s",
-                      fmt::format("inconsistent pair: safety.imu_timeout_s ({:g} s) must cover at "
-                                  "least two IMU periods (imu.rate_hz = {:g})",
-                                  c.safety.imu_timeout_s, c.imu.rate_hz));
+  if (c.safety.imu_silence_timeout_s < 2.0 / c.imu.rate_hz) {
+    throw ConfigError("safety.imu_silence_timeout_s",
+                      fmt::format("inconsistent pair: safety.imu_silence_timeout_s ({:g} s) must "
+                                  "cover at least two IMU periods (imu.rate_hz = {:g})",
+                                  c.safety.imu_silence_timeout_s, c.imu.rate_hz));
   }
-  if (c.safety.esc_timeout_s < 2.0 / c.can.esc_status_hz) {
-    throw ConfigError("safety.esc_timeout_s",
-                      fmt::format("inconsistent pair: safety.esc_timeout_s ({:g} s) must cover at "
-                                  "least two ESC Status periods (can.esc_status_hz = {:g})",
-                                  c.safety.esc_timeout_s, c.can.esc_status_hz));
+  if (c.safety.esc_silence_timeout_s < 2.0 / c.can.esc_status_hz) {
+    throw ConfigError("safety.esc_silence_timeout_s",
+                      fmt::format("inconsistent pair: safety.esc_silence_timeout_s ({:g} s) must "
+                                  "cover at least two ESC Status periods (can.esc_status_hz = "
+                                  "{:g})",
+                                  c.safety.esc_silence_timeout_s, c.can.esc_status_hz));
   }
   if (c.safety.tilt_limit_rad > c.rig.stop_angle_rad) {
     throw ConfigError("safety.tilt_limit_rad",
@@ -570,6 +670,14 @@ std::string config_reference() {
   std::string out;
   for (const auto& key : config_keys(defaults)) {
     out += fmt::format("  {:<28} {}  (default {})\n", key.name, key.allowed, key.toml_value());
+    std::string help = key.help;
+    for (const auto& renamed : renamed_config_keys()) {
+      if (key.name == renamed.new_name) {
+        help += fmt::format("{}Old name: {} (still read, with a warning).", help.empty() ? "" : " ",
+                            renamed.old_name);
+      }
+    }
+    if (!help.empty()) out += "      " + help + "\n";
   }
   return out;
 }
@@ -655,7 +763,7 @@ rigbus::RigBusParams rig_bus_params(const Config& c) {
   p.imu_rate_hz = c.imu.rate_hz;
   p.esc_status_hz = c.can.esc_status_hz;
   p.node_status_hz = c.can.node_status_hz;
-  p.esc_timeout_s = c.can.esc_timeout_s;
+  p.esc_command_timeout_s = c.can.esc_command_timeout_s;
   return p;
 }
 

@@ -160,7 +160,7 @@ void check_faults(const Config& c, const SessionInput& in) {
 Config load_session_config(const std::string& file, const std::vector<std::string>& overrides) {
   Config config;
   if (!file.empty()) load_config_file(config, file);
-  for (const auto& assignment : overrides) apply_override(config, assignment);
+  apply_overrides(config, overrides);
   try {
     validate(config);
     validate_config_specs(config);

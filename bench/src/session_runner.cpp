@@ -176,7 +176,7 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
   ro.frame_time_offset_us =
       static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
   ro.status_line = !o.quiet;
-  ro.status_hz = config.session.status_hz;
+  ro.status_hz = config.session.status_line_hz;
   ro.wait_when_full = o.virtual_clock;  // no deadline to keep: never lose a row or a frame
   // Pre-arm: room on the disk for the whole planned session (checked before the recorder
   // opens its files).
@@ -191,6 +191,8 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
     prearm_problem = *problem;
   Recorder recorder(ro);
   if (on_recorder) on_recorder(recorder);
+  // Old key names and the like: the command line printed them when it loaded the config.
+  for (const auto& warning : config.warnings) recorder.logger()->warn("{}", warning);
   // The built-in emulator's IMU noise is the config's; a rig's is measured by its calibration
   // (BenchSession warns then).
   if (auto warning =

@@ -154,7 +154,7 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
     check.name = candidate.name;
     check.config = base;
     try {
-      for (const auto& o : candidate.overrides) apply_override(check.config, o);
+      apply_overrides(check.config, candidate.overrides);
       validate(check.config);  // designs the gains: eigenvalues strictly inside the unit circle
     } catch (const ConfigError& e) {
       check.reason = e.what();

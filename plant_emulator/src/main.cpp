@@ -92,9 +92,11 @@ int main(int argc, char** argv) {
   try {
     bench::Config config;
     if (!config_file.empty()) bench::load_config_file(config, config_file);
-    for (const auto& o : overrides) bench::apply_override(config, o);
+    bench::apply_overrides(config, overrides);
     if (seed) bench::apply_override(config, fmt::format("session.seed={}", *seed));
     bench::validate(config);
+    for (const auto& warning : config.warnings)
+      std::cerr << "plant-emulator: warning: " << warning << '\n';
     std::vector<emulator::FaultSpec> specs;
     for (const auto& f : faults) specs.push_back(emulator::parse_fault(f));
     emulator::RigParams rig_params = bench::rig_params(config);

@@ -84,7 +84,7 @@ void EmulatedRigNodes::take_commands(std::uint64_t now_us) {
 }
 
 void EmulatedRigNodes::apply_timeouts(std::uint64_t now_us) {
-  const auto timeout_us = static_cast<std::uint64_t>(params_.esc_timeout_s * 1e6);
+  const auto timeout_us = static_cast<std::uint64_t>(params_.esc_command_timeout_s * 1e6);
   for (int k = 0; k < params_.esc_count; ++k) {
     const auto kk = static_cast<std::size_t>(k);
     if (!timed_out_[kk] && now_us > last_command_us_[kk] + timeout_us) {

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <iterator>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -399,6 +400,59 @@ TEST(CliInput, TheShortestDurationStatedGivesAClosedLoop) {
     const auto j = testing::read_json(out / "session.json");
     EXPECT_GT(j["metrics"]["closed_loop_steps"].get<std::uint64_t>(), 0u) << j["metrics"].dump();
   }
+}
+
+// Issue 12: an old key name still works from the command line and from a file, warns once on
+// stderr and once in session.log naming the new name; the effective config and session.json
+// use the new names only; old and new together are refused naming both.
+std::size_t count_of(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (auto at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {
+  const auto out = testing::fresh_dir("old_key_name");
+  const std::string cal =
+      "session.calibration_file=" + (testing::fresh_dir("old_key_name_cal") / "c.json").string();
+  const auto r = cli({"simulate", "--set", "can.esc_timeout_s=0.3", "--set", cal, "--duration",
+                      "3.5", "--out", out.string(), "--quiet", "--no-report"});
+  ASSERT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_EQ(count_of(r.err, "'can.esc_timeout_s'"), 1u) << r.err;
+  EXPECT_NE(r.err.find("warning: --set can.esc_timeout_s=0.3: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("'can.esc_command_timeout_s'"), std::string::npos) << r.err;
+  std::ifstream log_in(out / "session.log");
+  const std::string log((std::istreambuf_iterator<char>(log_in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(count_of(log, "'can.esc_timeout_s'"), 1u) << log;
+  EXPECT_NE(log.find("'can.esc_command_timeout_s'"), std::string::npos) << log;
+  const auto j = testing::read_json(out / "session.json");
+  EXPECT_DOUBLE_EQ(j["config"]["can"]["esc_command_timeout_s"].get<double>(), 0.3);
+  EXPECT_FALSE(j["config"]["can"].contains("esc_timeout_s"));
+}
+
+TEST(CliInput, ConfigPrintsTheNewNameOfAnOldOneAndRefusesBoth) {
+  const auto dir = testing::fresh_dir("old_key_config");
+  fs::create_directories(dir);
+  const auto file = dir / "old.toml";
+  std::ofstream(file) << "[safety]\nesc_timeout_s = 0.3\n";
+  const auto r = cli({"config", "--config", file.string(), "--set", "session.status_hz=2"});
+  ASSERT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_NE(r.out.find("\nesc_silence_timeout_s = 0.3\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\nstatus_line_hz = 2\n"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("\nesc_timeout_s"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("\nstatus_hz"), std::string::npos) << r.out;
+  EXPECT_EQ(count_of(r.err, "warning: "), 2u) << r.err;
+  EXPECT_NE(r.err.find(file.string() + ":2: config key 'safety.esc_timeout_s'"), std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("'safety.esc_silence_timeout_s'"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("'session.status_line_hz'"), std::string::npos) << r.err;
+
+  const auto both = cli(
+      {"config", "--set", "safety.imu_timeout_s=0.1", "--set", "safety.imu_silence_timeout_s=0.2"});
+  EXPECT_EQ(both.code, kExitConfig) << both.err;
+  EXPECT_NE(both.err.find("'safety.imu_timeout_s'"), std::string::npos) << both.err;
+  EXPECT_NE(both.err.find("'safety.imu_silence_timeout_s'"), std::string::npos) << both.err;
+  EXPECT_TRUE(both.out.empty()) << both.out;
 }
 
 }  // namespace

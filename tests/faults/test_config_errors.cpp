@@ -3,6 +3,7 @@
 // apply_override with a ConfigError whose key() is that key and whose message names it; unknown
 // keys likewise; and every inconsistent pair of validate() names the key(s) it is about.
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <sstream>
@@ -10,6 +11,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "axisbench/bench/config.hpp"
 
@@ -47,6 +49,7 @@ std::map<std::string, KeySpec> reference() {
     spec.hi = std::stod(text.substr(comma + 1, close - comma - 1));
   };
   while (std::getline(in, line)) {
+    if (line.rfind("      ", 0) == 0) continue;  // a key's help text, under its line
     std::istringstream words(line);
     KeySpec s;
     if (!(words >> s.key)) continue;
@@ -210,11 +213,12 @@ TEST(ConfigErrors, UnknownKeysAreNamed) {
     // A wrong type inside a file names the key and the file.
     Config c;
     try {
-      load_config_text(c, "[safety]\nimu_timeout_s = \"fast\"\n", "bench.toml");
+      load_config_text(c, "[safety]\nimu_silence_timeout_s = \"fast\"\n", "bench.toml");
       ADD_FAILURE() << "wrong type accepted";
     } catch (const ConfigError& e) {
-      EXPECT_EQ(e.key(), "safety.imu_timeout_s");
-      EXPECT_NE(std::string(e.what()).find("safety.imu_timeout_s"), std::string::npos) << e.what();
+      EXPECT_EQ(e.key(), "safety.imu_silence_timeout_s");
+      EXPECT_NE(std::string(e.what()).find("safety.imu_silence_timeout_s"), std::string::npos)
+          << e.what();
     }
   }
 }
@@ -238,12 +242,12 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
       {{"control.torque_limit_nm=5"},
        "control.torque_limit_nm",
        {"control.torque_limit_nm", "mixer.base_thrust_n", "esc.max_thrust_n"}},
-      {{"safety.imu_timeout_s=0.005"},
-       "safety.imu_timeout_s",
-       {"safety.imu_timeout_s", "imu.rate_hz"}},
-      {{"safety.esc_timeout_s=0.03"},
-       "safety.esc_timeout_s",
-       {"safety.esc_timeout_s", "can.esc_status_hz"}},
+      {{"safety.imu_silence_timeout_s=0.005"},
+       "safety.imu_silence_timeout_s",
+       {"safety.imu_silence_timeout_s", "imu.rate_hz"}},
+      {{"safety.esc_silence_timeout_s=0.03"},
+       "safety.esc_silence_timeout_s",
+       {"safety.esc_silence_timeout_s", "can.esc_status_hz"}},
       {{"control.known_torque=pendulum"},
        "control.pendulum_mgl_nm",
        {"control.pendulum_mgl_nm", "control.known_torque"}},
@@ -280,6 +284,181 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
         EXPECT_NE(std::string(e.what()).find(k), std::string::npos) << e.what();
     }
   }
+}
+
+// A key renamed to say what it is (issue 12) is still read by its old name, in a file and in
+// --set, with one warning naming the new name; the effective config uses the new name only;
+// old and new name together are refused naming both.
+struct Renamed {
+  std::string old_name, new_name;
+  std::string section() const { return new_name.substr(0, new_name.find('.')); }
+  std::string old_leaf() const { return old_name.substr(old_name.find('.') + 1); }
+  std::string new_leaf() const { return new_name.substr(new_name.find('.') + 1); }
+  // The key's value in the effective config.
+  double value(const Config& c) const {
+    return config_to_json(c)[section()][new_leaf()].get<double>();
+  }
+  // A value in range other than the default.
+  double other_value() const {
+    const auto range = config_key_range(new_name);
+    return range ? (range->lo + range->hi) / 2.0 : NAN;
+  }
+};
+
+std::vector<Renamed> renamed_keys() {
+  std::vector<Renamed> out;
+  for (const auto& r : renamed_config_keys()) out.push_back({r.old_name, r.new_name});
+  return out;
+}
+
+bool has_line_starting(const std::string& text, const std::string& start) {
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(start, 0) == 0) return true;
+  }
+  return false;
+}
+
+TEST(ConfigErrors, TheRenamedKeysAreTheOnesOfIssue12) {
+  std::map<std::string, std::string> names;
+  for (const auto& r : renamed_keys()) names[r.old_name] = r.new_name;
+  EXPECT_EQ(names["can.esc_timeout_s"], "can.esc_command_timeout_s");
+  EXPECT_EQ(names["safety.esc_timeout_s"], "safety.esc_silence_timeout_s");
+  EXPECT_EQ(names["safety.imu_timeout_s"], "safety.imu_silence_timeout_s");
+  EXPECT_EQ(names["session.status_hz"], "session.status_line_hz");
+  const auto keys = config_key_names();
+  for (const auto& r : renamed_keys()) {
+    EXPECT_NE(std::find(keys.begin(), keys.end(), r.new_name), keys.end()) << r.new_name;
+    EXPECT_EQ(std::find(keys.begin(), keys.end(), r.old_name), keys.end()) << r.old_name;
+  }
+}
+
+TEST(ConfigErrors, AnOldNameInSetStillWorksAndWarnsOnceWithTheNewName) {
+  for (const auto& r : renamed_keys()) {
+    SCOPED_TRACE(r.old_name);
+    const double v = r.other_value();
+    ASSERT_TRUE(std::isfinite(v));
+    Config c;
+    ASSERT_NE(r.value(c), v);
+    const std::string assignment = r.old_name + "=" + num(v);
+    apply_override(c, assignment);
+    apply_override(c, assignment);  // the same words twice: one warning
+    EXPECT_DOUBLE_EQ(r.value(c), v);
+    ASSERT_EQ(c.warnings.size(), 1u);
+    EXPECT_NE(c.warnings[0].find("'" + r.old_name + "'"), std::string::npos) << c.warnings[0];
+    EXPECT_NE(c.warnings[0].find("'" + r.new_name + "'"), std::string::npos) << c.warnings[0];
+    EXPECT_NE(c.warnings[0].find("--set " + assignment), std::string::npos) << c.warnings[0];
+    // The effective config speaks the new name only.
+    const std::string toml = config_to_toml(c);
+    EXPECT_TRUE(has_line_starting(toml, r.new_leaf() + " = ")) << toml;
+    EXPECT_FALSE(has_line_starting(toml, r.old_leaf() + " = ")) << toml;
+    EXPECT_FALSE(config_to_json(c)[r.section()].contains(r.old_leaf()));
+    // The new name gives no warning.
+    Config fresh;
+    apply_override(fresh, r.new_name + "=" + num(v));
+    EXPECT_TRUE(fresh.warnings.empty());
+    EXPECT_DOUBLE_EQ(r.value(fresh), v);
+  }
+}
+
+TEST(ConfigErrors, AnOldNameInAFileStillWorksAndWarnsWithTheFileAndLine) {
+  for (const auto& r : renamed_keys()) {
+    SCOPED_TRACE(r.old_name);
+    const double v = r.other_value();
+    Config c;
+    load_config_text(c, "# comment\n[" + r.section() + "]\n" + r.old_leaf() + " = " + num(v) + "\n",
+                     "bench.toml");
+    EXPECT_DOUBLE_EQ(r.value(c), v);
+    ASSERT_EQ(c.warnings.size(), 1u);
+    EXPECT_NE(c.warnings[0].find("bench.toml:3"), std::string::npos) << c.warnings[0];
+    EXPECT_NE(c.warnings[0].find("'" + r.old_name + "'"), std::string::npos) << c.warnings[0];
+    EXPECT_NE(c.warnings[0].find("'" + r.new_name + "'"), std::string::npos) << c.warnings[0];
+    // A file may give the old name and --set the new one (an override), and the other way.
+    apply_override(c, r.new_name + "=" + num(r.other_value() / 2.0));
+    EXPECT_DOUBLE_EQ(r.value(c), v / 2.0);
+  }
+}
+
+TEST(ConfigErrors, OldAndNewNameTogetherAreRefusedNamingBoth) {
+  for (const auto& r : renamed_keys()) {
+    SCOPED_TRACE(r.old_name);
+    const std::string v = num(r.other_value());
+    auto expect_both = [&](const ConfigError& e, const std::string& also) {
+      EXPECT_EQ(e.key(), r.new_name) << e.what();
+      const std::string what = e.what();
+      EXPECT_NE(what.find("'" + r.old_name + "'"), std::string::npos) << what;
+      EXPECT_NE(what.find("'" + r.new_name + "'"), std::string::npos) << what;
+      EXPECT_NE(what.find(also), std::string::npos) << what;
+    };
+    {
+      Config c;
+      try {
+        load_config_text(c,
+                         "[" + r.section() + "]\n" + r.old_leaf() + " = " + v + "\n" +
+                             r.new_leaf() + " = " + v + "\n",
+                         "bench.toml");
+        ADD_FAILURE() << "both names accepted in a file";
+      } catch (const ConfigError& e) {
+        expect_both(e, "bench.toml:");
+      }
+      EXPECT_TRUE(c.warnings.empty());  // a refused file leaves the config untouched
+    }
+    for (const bool old_first : {true, false}) {
+      Config c;
+      const std::vector<std::string> both{r.old_name + "=" + v, r.new_name + "=" + v};
+      try {
+        apply_overrides(c, old_first ? both : std::vector<std::string>{both[1], both[0]});
+        ADD_FAILURE() << "both names accepted in --set";
+      } catch (const ConfigError& e) {
+        expect_both(e, "--set");
+      }
+    }
+  }
+}
+
+TEST(ConfigErrors, AnOldNameOutOfRangeNamesTheNewAndTheGivenName) {
+  for (const auto& r : renamed_keys()) {
+    SCOPED_TRACE(r.old_name);
+    const auto range = config_key_range(r.new_name);
+    ASSERT_TRUE(range);
+    const std::string bad = num(range->hi * 2.0);
+    for (const bool in_file : {false, true}) {
+      Config c;
+      try {
+        if (in_file) {
+          load_config_text(c, "[" + r.section() + "]\n" + r.old_leaf() + " = " + bad + "\n",
+                           "bench.toml");
+        } else {
+          apply_override(c, r.old_name + "=" + bad);
+        }
+        ADD_FAILURE() << "out of range accepted";
+      } catch (const ConfigError& e) {
+        EXPECT_EQ(e.key(), r.new_name) << e.what();
+        const std::string what = e.what();
+        EXPECT_NE(what.find("old name '" + r.old_name + "'"), std::string::npos) << what;
+        if (in_file) {
+          EXPECT_NE(what.find("bench.toml:2"), std::string::npos) << what;
+        }
+      }
+    }
+  }
+}
+
+TEST(ConfigErrors, TheReferenceExplainsARenamedKeyAndItsOldName) {
+  const std::string ref = config_reference();
+  for (const auto& r : renamed_keys()) {
+    const auto at = ref.find("  " + r.new_name + " ");
+    ASSERT_NE(at, std::string::npos) << r.new_name;
+    const auto help_start = ref.find('\n', at) + 1;
+    const std::string help = ref.substr(help_start, ref.find('\n', help_start) - help_start);
+    EXPECT_EQ(help.rfind("      ", 0), 0u) << help;
+    EXPECT_NE(help.find("Old name: " + r.old_name), std::string::npos) << help;
+  }
+  // The two timeouts that were both "esc_timeout_s" each point at the other.
+  EXPECT_NE(ref.find("ESC_CMD_TIMO"), std::string::npos);
+  EXPECT_NE(ref.find("that is safety.esc_silence_timeout_s"), std::string::npos);
+  EXPECT_NE(ref.find("that is can.esc_command_timeout_s"), std::string::npos);
 }
 
 TEST(ConfigErrors, AnArrayOfTheWrongLengthSaysTheLengthWanted) {

@@ -96,7 +96,7 @@ INSTANTIATE_TEST_SUITE_P(
         MatrixCase{"imu_silence_1ms",
                    "IMU silence (1 ms step, 500 Hz IMU)",
                    {"imu-silence@6"},
-                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_timeout_s=0.01",
+                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_silence_timeout_s=0.01",
                     "safety.still_rate_limit_rad_s=0.06",
                     "control.guidance_gamma=[0.0138, 0.0138, 0.0138]",
                     "control.feedback_gamma=[0.0138, 0.0138, 0.0138]",
@@ -173,10 +173,11 @@ TEST(FaultMatrixHooks, CanTxFailures) {
   ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
   auto f = figures(s, "CAN tx failures", "every send refused from 6 s", 6.0);
   // Nothing reaches the bus any more: the zero command cannot either. The emulated ESCs stop
-  // their motors on their own after can.esc_timeout_s without a command.
+  // their motors on their own after can.esc_command_timeout_s without a command.
   f.notes =
-      "zeros cannot reach the bus; the ESCs stop on their command timeout (can.esc_timeout_s = " +
-      std::to_string(config.can.esc_timeout_s).substr(0, 4) + " s)";
+      "zeros cannot reach the bus; the ESCs stop on their command timeout "
+      "(can.esc_command_timeout_s = " +
+      std::to_string(config.can.esc_command_timeout_s).substr(0, 4) + " s)";
   testing::report(f);
   EXPECT_NE(f.reason.find("RawCommand not sent 3 times"), std::string::npos) << f.reason;
   EXPECT_LE(f.detected_at_s, 6.0 + 3 * kStep + kStep);

@@ -79,7 +79,9 @@ struct Config {
     std::int64_t priority_node_status = 31;
     double esc_status_hz = 50.0;
     double node_status_hz = 1.0;
-    double esc_timeout_s = 0.25;
+    /// The ESC firmware's own command watchdog (AP_Periph ESC_CMD_TIMO): an ESC that hears no
+    /// RawCommand for this long stops its motor. The emulated ESCs apply it.
+    double esc_command_timeout_s = 0.25;
     double tx_retry_budget_s = 0.0005;
   } can;
   struct Session {
@@ -88,8 +90,8 @@ struct Config {
     double spool_down_s = 1.0;
     std::int64_t seed = 1;
     std::string calibration_file = "logs/calibration.json";
-    double zero_hold_s = 0.5;  ///< zeros keep being sent this long after an abort
-    double status_hz = 4.0;    ///< live status line rate
+    double zero_hold_s = 0.5;     ///< zeros keep being sent this long after an abort
+    double status_line_hz = 4.0;  ///< live status line rate (console, not a bus message)
   } session;
   struct Identify {
     std::string excitation = "multisine:amp=0.5,f0=1,f1=8,n=12";
@@ -103,15 +105,19 @@ struct Config {
     double checks_timeout_s = 3.0;         ///< pre-arm: IMU and every ESC heard within this
     double imu_min_rate_fraction = 0.8;    ///< pre-arm: IMU rate at least this x imu.rate_hz
     double still_rate_limit_rad_s = 0.02;  ///< calibration: |gyro rate - bias| must stay below
-    double imu_timeout_s = 0.05;           ///< armed: abort after this long without RawIMU
+    double imu_silence_timeout_s = 0.05;   ///< armed: abort after this long without RawIMU
     std::int64_t imu_stuck_samples = 20;   ///< armed: abort after this many identical samples
-    double esc_timeout_s = 0.2;            ///< armed: abort after this long without an ESC Status
+    double esc_silence_timeout_s = 0.2;    ///< armed: abort after this long without an ESC Status
     double tilt_limit_rad = 0.35;          ///< abort beyond this angle (estimate or accelerometer)
     double tracking_error_limit_rad = 0.1;
     double overrun_late_us = 0.0;  ///< a step later than this is an overrun; 0: T/2
     std::int64_t max_consecutive_overruns = 5;
     std::int64_t max_consecutive_tx_failures = 3;
   } safety;
+  /// Not a key: what loading noticed that is allowed but should change (a key given by its old
+  /// name). Each text once; the command line prints them and a session writes them to
+  /// session.log.
+  std::vector<std::string> warnings;
 };
 
 /// Every key with its allowed values and default, one per line ("control.step_s  a number in
@@ -126,7 +132,8 @@ struct KeyRange {
 std::optional<KeyRange> config_key_range(const std::string& name);
 
 /// Reads a TOML file over the defaults. Throws ConfigError (unknown key, wrong type, out of
-/// range) naming the key and, for file errors, the file and line.
+/// range, a key given by its old and new name) naming the key and, for file errors, the file
+/// and line. An old key name adds a warning to `config.warnings`.
 void load_config_file(Config& config, const std::string& path);
 /// Same, from TOML text; `source_name` appears in messages.
 void load_config_text(Config& config, const std::string& text, const std::string& source_name);
@@ -134,6 +141,19 @@ void load_config_text(Config& config, const std::string& text, const std::string
 /// Applies one `key=value` override. The value is read as TOML (so 0.1, 3, [1, 2], "x");
 /// a bare word that is not TOML is taken as a string.
 void apply_override(Config& config, const std::string& assignment);
+/// Applies `--set` overrides in order, after refusing a key given by both its old and its new
+/// name among them (ConfigError naming both).
+void apply_overrides(Config& config, const std::vector<std::string>& assignments);
+
+/// A key renamed to say what it is. Its old name is still read, in files and overrides, and adds
+/// a warning naming the new one to Config::warnings; giving both names in one file, or both
+/// among the overrides, is refused. The effective config (config_to_toml, config_to_json) uses
+/// the new names only.
+struct RenamedKey {
+  const char* old_name;
+  const char* new_name;
+};
+const std::vector<RenamedKey>& renamed_config_keys();
 
 /// Checks the relations between keys (inconsistent pairs) and designs the controller once to
 /// refuse bad gain sets. Throws ConfigError naming the key(s).

@@ -25,7 +25,8 @@ struct RigBusParams {
   double imu_rate_hz = 200.0;
   double esc_status_hz = 50.0;
   double node_status_hz = 1.0;
-  double esc_timeout_s = 0.25;  ///< an ESC with no command for this long stops its motor
+  double esc_command_timeout_s = 0.25;  ///< the ESC firmware's command watchdog: an ESC with no
+                                        ///< command for this long stops its motor
 };
 
 }  // namespace axisbench::rigbus
