@@ -205,7 +205,7 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
   j["kind"] = !o.kind.empty() ? o.kind : (o.calibrate_only ? "calibrate" : "run");
   j["software_version"] = software_version();
   j["started_at"] = utc_now();
-  j["target"] = target->description();
+  j["rig"] = target->description();
   j["armed"] = plan.armed;
   j["profile"] = o.profile_spec;
   j["duration_s"] = o.duration_s;

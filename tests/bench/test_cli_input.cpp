@@ -428,6 +428,9 @@ TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {
   const auto j = testing::read_json(out / "session.json");
   EXPECT_DOUBLE_EQ(j["config"]["can"]["esc_command_timeout_s"].get<double>(), 0.3);
   EXPECT_FALSE(j["config"]["can"].contains("esc_timeout_s"));
+  // "target" is the angle set-point only: what the session talked to is the "rig".
+  EXPECT_EQ(j["rig"], "built-in emulator (in-process bus)");
+  EXPECT_FALSE(j.contains("target"));
 }
 
 TEST(CliInput, ConfigPrintsTheNewNameOfAnOldOneAndRefusesBoth) {

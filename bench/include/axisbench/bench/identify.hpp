@@ -45,7 +45,7 @@ class Excitation {
 /// current gains, the tilt, tracking or command limits. Returns the predicted peak angle deviation.
 double check_excitation(const Config& config, const Excitation& excitation);
 
-/// Runs the identification session on the target of `options` and writes the results into the
+/// Runs the identification session on the rig of `options` and writes the results into the
 /// session folder. Returns the exit status.
 int run_identify(const RunOptions& options, const std::string& excitation_spec,
                  const OperatorSignals& signals);

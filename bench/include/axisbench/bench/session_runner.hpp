@@ -1,5 +1,5 @@
 #pragma once
-// `axisbench run` and `axisbench calibrate`: set up the target (built-in emulator or SocketCAN),
+// `axisbench run` and `axisbench calibrate`: set up the rig (built-in emulator or SocketCAN),
 // the clock, the recorder and the session folder, run the session, finalise session.json on
 // every exit path, and map the outcome to the exit status.
 

@@ -68,10 +68,10 @@ struct CandidateCheck {
   double predicted_sat_fraction = 0.0;
 };
 
-/// Checks every candidate of `plan` against `base` (nothing runs on the target).
+/// Checks every candidate of `plan` against `base` (nothing runs on the rig).
 std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config& base);
 
-/// Runs `axisbench tune`: checks, then the trials on the target given by `options` (its
+/// Runs `axisbench tune`: checks, then the trials on the rig given by `options` (its
 /// profile and duration are replaced by the plan's). Returns the exit status; writes the
 /// session folder with trial-N-NAME/ sub-folders, tune.json, tune.md and best.toml.
 int run_tune(const TunePlan& plan, const RunOptions& options, const OperatorSignals& signals);
