@@ -41,12 +41,12 @@ const char* stop_signal_description(int signo) noexcept {
   }
 }
 
-BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget& target,
+BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnection& rig,
                            Recorder* recorder, const OperatorSignals* operator_signals)
     : plan_(plan),
       profile_(Profile::parse(plan.profile_spec, plan.duration_s)),
       clock_(clock),
-      target_(target),
+      rig_(rig),
       recorder_(recorder),
       signals_(operator_signals),
       step_us_(seconds_to_us(plan.config.control.step_s)),
@@ -54,7 +54,7 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget&
       mixer_(mixer_params(plan.config)),
       imu_(imu_mapping(plan.config), 1.0 / plan.config.imu.rate_hz) {
   validate(plan.config);
-  node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), target.bus(), imu_);
+  node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), rig.bus(), imu_);
   if (recorder_ != nullptr) node_->set_tap(recorder_);
   controller_ =
       control::make_controller(plan.config.control.controller, controller_params(plan.config));
@@ -83,13 +83,13 @@ void BenchSession::start() {
   state_since_us_ = t0_us_;
   next_node_status_us_ = t0_us_;
   imu_.reset(t0_us_);
-  target_.start(t0_us_);
+  rig_.start(t0_us_);
   state_ = SessionState::checks;
   if (recorder_ != nullptr) {
     recorder_->event(
         0, EventLevel::info, "session start: {} on {}, {}",
         plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
-        target_.description(), plan_.profile_spec);
+        rig_.description(), plan_.profile_spec);
   }
 }
 
@@ -184,7 +184,7 @@ void BenchSession::finish_calibration(std::uint64_t now_us) {
     // error of the mean of the rates just averaged (their spread / sqrt(steps)); with the
     // config's bias walk, the drift it allows over the rest of the session (session_budget.hpp).
     // The built-in emulator's figure comes from the config, before the session (run_session).
-    if (!target_.has_truth() && !plan_.calibrate_only && cal_rate_steps_ > 1) {
+    if (!rig_.has_truth() && !plan_.calibrate_only && cal_rate_steps_ > 1) {
       const double n = static_cast<double>(cal_rate_steps_);
       const double mean = cal_rate_sum_ / n;
       const double spread = std::sqrt(std::max(0.0, cal_rate_sq_sum_ / n - mean * mean));
@@ -476,8 +476,8 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   for (int k = 0; k < mixer_.motor_count(); ++k)
     slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));
   row_.esc_rate_hz = slowest;
-  if (target_.has_truth()) {
-    const Truth truth = target_.truth();
+  if (rig_.has_truth()) {
+    const Truth truth = rig_.truth();
     row_.true_angle_rad = truth.angle_rad;
     row_.true_dist_nm = truth.disturbance_nm;
   }
@@ -485,7 +485,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
 
 void BenchSession::after_step(std::uint64_t now_us) {
   if (state_ == SessionState::closed_loop && plan_.director != nullptr &&
-      plan_.director->observe(row_, target_.has_truth())) {
+      plan_.director->observe(row_, rig_.has_truth())) {
     enter(SessionState::spool_down, now_us);
   }
 }
@@ -538,7 +538,7 @@ bool BenchSession::tick() {
 }
 
 SessionResult BenchSession::finish() {
-  target_.stop();
+  rig_.stop();
   result_.end_state = state_;
   result_.reason = reason_.data();
   result_.stop_signal = stop_signal_.data();

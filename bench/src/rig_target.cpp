@@ -6,13 +6,13 @@
 
 namespace axisbench::bench {
 
-nlohmann::json RigTarget::counters_json() const { return nlohmann::json::object(); }
+nlohmann::json RigConnection::counters_json() const { return nlohmann::json::object(); }
 
 namespace {
 
-class SocketCanTarget final : public RigTarget {
+class SocketCanRig final : public RigConnection {
  public:
-  SocketCanTarget(const Config& config, const std::string& iface) {
+  SocketCanRig(const Config& config, const std::string& iface) {
     transport::SocketCanParams p;
     p.interface = iface;
     p.tx_retry_budget =
@@ -28,10 +28,9 @@ class SocketCanTarget final : public RigTarget {
   std::unique_ptr<transport::SocketCanTransport> transport_;
 };
 
-class BuiltInTarget final : public RigTarget {
+class BuiltInRig final : public RigConnection {
  public:
-  BuiltInTarget(const Config& config, const std::vector<emulator::FaultSpec>& faults,
-                LoopClock& clock)
+  BuiltInRig(const Config& config, const std::vector<emulator::FaultSpec>& faults, LoopClock& clock)
       : clock_(clock),
         bus_(transport::InProcessBusParams{}, [&clock] { return clock.now_us(); }),
         bench_end_(bus_.endpoint("bench")),
@@ -45,7 +44,7 @@ class BuiltInTarget final : public RigTarget {
     // As over CAN, the rig rests on its lock until the motors are nearly up to the base thrust.
     rig_.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
   }
-  ~BuiltInTarget() override { stop(); }
+  ~BuiltInRig() override { stop(); }
 
   transport::Transport& bus() override { return *bench_end_; }
   bool has_truth() const override { return true; }
@@ -121,14 +120,14 @@ class BuiltInTarget final : public RigTarget {
 
 }  // namespace
 
-std::unique_ptr<RigTarget> make_socketcan_target(const Config& config, const std::string& iface) {
-  return std::make_unique<SocketCanTarget>(config, iface);
+std::unique_ptr<RigConnection> make_socketcan_rig(const Config& config, const std::string& iface) {
+  return std::make_unique<SocketCanRig>(config, iface);
 }
 
-std::unique_ptr<RigTarget> make_builtin_target(const Config& config,
-                                               const std::vector<emulator::FaultSpec>& faults,
-                                               LoopClock& clock) {
-  return std::make_unique<BuiltInTarget>(config, faults, clock);
+std::unique_ptr<RigConnection> make_builtin_rig(const Config& config,
+                                                const std::vector<emulator::FaultSpec>& faults,
+                                                LoopClock& clock) {
+  return std::make_unique<BuiltInRig>(config, faults, clock);
 }
 
 }  // namespace axisbench::bench

@@ -164,14 +164,14 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
   } else {
     clock = std::make_unique<RealLoopClock>();
   }
-  std::unique_ptr<RigTarget> target = builtin ? make_builtin_target(config, faults, *clock)
-                                              : make_socketcan_target(config, o.can_interface);
+  std::unique_ptr<RigConnection> rig = builtin ? make_builtin_rig(config, faults, *clock)
+                                               : make_socketcan_rig(config, o.can_interface);
   const devices::Mixer mixer(mixer_params(config));
 
   RecorderOptions ro;
   ro.dir = dir;
   ro.motor_count = mixer.motor_count();
-  ro.with_truth = target->has_truth();
+  ro.with_truth = rig->has_truth();
   ro.can_interface = builtin ? "inproc" : o.can_interface;
   ro.frame_time_offset_us =
       static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
@@ -205,7 +205,7 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
   j["kind"] = !o.kind.empty() ? o.kind : (o.calibrate_only ? "calibrate" : "run");
   j["software_version"] = software_version();
   j["started_at"] = utc_now();
-  j["rig"] = target->description();
+  j["rig"] = rig->description();
   j["armed"] = plan.armed;
   j["profile"] = o.profile_spec;
   j["duration_s"] = o.duration_s;
@@ -219,7 +219,7 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
                            {"loaded", calibration.has_value()},
                            {"accel_level_rad", calibration ? calibration->accel_level_rad : 0.0}};
 
-  BenchSession session(plan, *clock, *target, &recorder, &signals);
+  BenchSession session(plan, *clock, *rig, &recorder, &signals);
   j["controller"] = controller_design_json(session.controller());
   // Written now, so a killed session still leaves a parseable session.json.
   write_json_atomically(dir / "session.json", j);
@@ -325,7 +325,7 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
                      {"error_passive_events", bus.error_passive_events},
                      {"restarts", bus.restarts},
                      {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
-                   {"emulator", target->counters_json()}};
+                   {"emulator", rig->counters_json()}};
   bool json_written = true;
   try {
     json_reserve.release();

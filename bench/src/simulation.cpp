@@ -59,7 +59,7 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
   for (const auto& text : request.faults) faults.push_back(emulator::parse_fault(text));
 
   VirtualLoopClock clock;
-  const auto target = make_builtin_target(config, faults, clock);
+  const auto rig = make_builtin_rig(config, faults, clock);
   MeasuringSink measuring(sink);
   std::unique_ptr<RequestDirector> director;
   if (request.profile_delay_s != 0.0 || request.command_offset) {
@@ -72,14 +72,14 @@ SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink
   plan.armed = true;
   plan.director = director.get();
   plan.row_sink = &measuring;
-  BenchSession session(plan, clock, *target, nullptr, nullptr);
+  BenchSession session(plan, clock, *rig, nullptr, nullptr);
   SimulationSummary summary;
   summary.controller = controller_design_json(session.controller());
   session.start();
   while (session.tick()) {
   }
   // The truth before the emulator stops: the gyro bias calibration was to find.
-  summary.gyro_bias_true_rad_s = target->truth().gyro_bias_rad_s;
+  summary.gyro_bias_true_rad_s = rig->truth().gyro_bias_rad_s;
   const SessionResult result = session.finish();
 
   summary.metrics = measuring.metrics;

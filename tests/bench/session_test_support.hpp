@@ -126,9 +126,9 @@ class FailingTransport final : public transport::Transport {
   transport::TransportCounters counters_;
 };
 
-class FailingTarget final : public RigTarget {
+class FailingRig final : public RigConnection {
  public:
-  FailingTarget(std::unique_ptr<RigTarget> inner, LoopClock& clock, std::uint64_t fail_from_us)
+  FailingRig(std::unique_ptr<RigConnection> inner, LoopClock& clock, std::uint64_t fail_from_us)
       : inner_(std::move(inner)), failing_(inner_->bus(), clock, fail_from_us) {}
   transport::Transport& bus() override { return failing_; }
   bool has_truth() const override { return true; }
@@ -138,7 +138,7 @@ class FailingTarget final : public RigTarget {
   std::string description() const override { return "failing bus"; }
 
  private:
-  std::unique_ptr<RigTarget> inner_;
+  std::unique_ptr<RigConnection> inner_;
   FailingTransport failing_;
 };
 

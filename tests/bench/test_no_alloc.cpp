@@ -31,7 +31,7 @@ void expect_no_allocation_in_steps(const std::string& controller) {
   Config config;
   config.control.controller = controller;
   VirtualLoopClock clock;
-  auto target = make_builtin_target(config, {}, clock);
+  auto rig = make_builtin_rig(config, {}, clock);
   const auto dir = testing::fresh_dir("noalloc_" + controller);
   std::filesystem::create_directories(dir);
   RecorderOptions ro;
@@ -44,7 +44,7 @@ void expect_no_allocation_in_steps(const std::string& controller) {
   plan.profile_spec = "square:low=0,high=0.05,period=2";
   plan.duration_s = 20.0;
   plan.armed = true;
-  BenchSession session(plan, clock, *target, &recorder, nullptr);
+  BenchSession session(plan, clock, *rig, &recorder, nullptr);
   session.start();
   while (session.state() != SessionState::closed_loop) ASSERT_TRUE(session.tick());
   for (int i = 0; i < 50; ++i) session.tick();  // warm up

@@ -112,13 +112,13 @@ SessionResult run_stalled_session(double duration_s, const Stall& stall) {
   Config config;
   config.session.calibration_file = "/nonexistent/cal.json";
   VirtualLoopClock clock;
-  auto target = make_builtin_target(config, {}, clock);
+  auto rig = make_builtin_rig(config, {}, clock);
   SessionPlan plan;
   plan.config = config;
   plan.profile_spec = "hold:value=0";
   plan.duration_s = duration_s;
   plan.armed = true;
-  BenchSession session(plan, clock, *target, nullptr, nullptr);
+  BenchSession session(plan, clock, *rig, nullptr, nullptr);
   stall(session);
   return session.run();
 }
@@ -153,17 +153,17 @@ TEST(Session, OneLongStallAbortsLikeThatManyOverruns) {
   }
 }
 
-using testing::FailingTarget;
+using testing::FailingRig;
 
 TEST(Session, CanTxFailuresAbort) {
   Config config;
   VirtualLoopClock clock;
-  FailingTarget target(make_builtin_target(config, {}, clock), clock, clock.now_us() + 6'000'000);
+  FailingRig rig(make_builtin_rig(config, {}, clock), clock, clock.now_us() + 6'000'000);
   SessionPlan plan;
   plan.config = config;
   plan.duration_s = 12.0;
   plan.armed = true;
-  BenchSession session(plan, clock, target, nullptr, nullptr);
+  BenchSession session(plan, clock, rig, nullptr, nullptr);
   const auto result = session.run();
   EXPECT_EQ(result.outcome, SessionOutcome::aborted);
   EXPECT_NE(result.reason.find("RawCommand not sent 3 times"), std::string::npos) << result.reason;
@@ -174,13 +174,13 @@ TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
   Config config;
   for (int signals_sent : {1, 2}) {
     VirtualLoopClock clock;
-    auto target = make_builtin_target(config, {}, clock);
+    auto rig = make_builtin_rig(config, {}, clock);
     SessionPlan plan;
     plan.config = config;
     plan.duration_s = 12.0;
     plan.armed = true;
     OperatorSignals signals;
-    BenchSession session(plan, clock, *target, nullptr, &signals);
+    BenchSession session(plan, clock, *rig, nullptr, &signals);
     session.start();
     while (session.session_time_s() < 6.0) ASSERT_TRUE(session.tick());
     signals.request_stop(SIGINT);
@@ -209,12 +209,12 @@ TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
 TEST(Session, DryRunChecksTheRigAndNeverSendsANonZeroCommand) {
   Config config;
   VirtualLoopClock clock;
-  auto target = make_builtin_target(config, {}, clock);
+  auto rig = make_builtin_rig(config, {}, clock);
   SessionPlan plan;
   plan.config = config;
   plan.duration_s = 6.0;
   plan.armed = false;
-  BenchSession session(plan, clock, *target, nullptr, nullptr);
+  BenchSession session(plan, clock, *rig, nullptr, nullptr);
   session.start();
   bool calibrated = false;
   while (session.tick()) {

@@ -114,7 +114,7 @@ struct RecordedSession {
 };
 
 template <typename Drive>
-RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& target,
+RecordedSession record(const std::string& name, LoopClock& clock, RigConnection& rig,
                        const Config& config, OperatorSignals* signals, Drive&& drive) {
   RecordedSession out;
   out.dir = testing::fresh_dir("matrix_" + name);
@@ -122,14 +122,14 @@ RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& tar
   RecorderOptions ro;
   ro.dir = out.dir;
   ro.motor_count = 2;
-  ro.with_truth = target.has_truth();
+  ro.with_truth = rig.has_truth();
   ro.status_line = false;
   Recorder recorder(ro);
   SessionPlan plan;
   plan.config = config;
   plan.duration_s = 12.0;
   plan.armed = true;
-  BenchSession session(plan, clock, target, &recorder, signals);
+  BenchSession session(plan, clock, rig, &recorder, signals);
   out.result = drive(session);
   recorder.stop();
   return out;
@@ -150,8 +150,8 @@ FaultFigures figures(const RecordedSession& s, const std::string& monitor, const
 TEST(FaultMatrixHooks, LoopOverruns) {
   Config config;
   VirtualLoopClock clock;
-  auto target = make_builtin_target(config, {}, clock);
-  const auto s = record("overruns", clock, *target, config, nullptr, [](BenchSession& session) {
+  auto rig = make_builtin_rig(config, {}, clock);
+  const auto s = record("overruns", clock, *rig, config, nullptr, [](BenchSession& session) {
     session.inject_stall(6.0, 30000);  // every step from 6 s takes 1.5 periods
     return session.run();
   });
@@ -162,13 +162,13 @@ TEST(FaultMatrixHooks, LoopOverruns) {
   expect_safe_abort(f, "consecutive loop overruns", 7 * 2 * kStep);
 }
 
-using testing::FailingTarget;
+using testing::FailingRig;
 
 TEST(FaultMatrixHooks, CanTxFailures) {
   Config config;
   VirtualLoopClock clock;
-  FailingTarget target(make_builtin_target(config, {}, clock), clock, clock.now_us() + 6'000'000);
-  const auto s = record("tx_failures", clock, target, config, nullptr,
+  FailingRig rig(make_builtin_rig(config, {}, clock), clock, clock.now_us() + 6'000'000);
+  const auto s = record("tx_failures", clock, rig, config, nullptr,
                         [](BenchSession& session) { return session.run(); });
   ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
   auto f = figures(s, "CAN tx failures", "every send refused from 6 s", 6.0);
@@ -190,9 +190,9 @@ TEST(FaultMatrixHooks, OperatorSignals) {
   Config config;
   for (int signals_sent : {1, 2}) {
     VirtualLoopClock clock;
-    auto target = make_builtin_target(config, {}, clock);
+    auto rig = make_builtin_rig(config, {}, clock);
     OperatorSignals signals;
-    const auto s = record("signal" + std::to_string(signals_sent), clock, *target, config, &signals,
+    const auto s = record("signal" + std::to_string(signals_sent), clock, *rig, config, &signals,
                           [&](BenchSession& session) {
                             session.start();
                             while (session.session_time_s() < 6.0) EXPECT_TRUE(session.tick());

@@ -91,15 +91,15 @@ class BenchSession {
  public:
   /// Builds the controller, mixer and node. Throws ConfigError / std::invalid_argument on a bad
   /// plan (before anything is sent). `recorder` and `operator_signals` may be null.
-  BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget& target, Recorder* recorder,
+  BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnection& rig, Recorder* recorder,
                const OperatorSignals* operator_signals);
   ~BenchSession();
 
-  /// Starts the target and the session clock (session time 0 is now).
+  /// Starts the rig and the session clock (session time 0 is now).
   void start();
   /// One control step (sleeps to its deadline first). False once the session is over.
   bool tick();
-  /// Stops the target; the result of the whole session.
+  /// Stops the rig; the result of the whole session.
   SessionResult finish();
 
   /// Runs start(), tick() until done, finish().
@@ -133,7 +133,7 @@ class BenchSession {
   SessionPlan plan_;
   Profile profile_;
   LoopClock& clock_;
-  RigTarget& target_;
+  RigConnection& rig_;
   Recorder* recorder_;
   const OperatorSignals* signals_;
   std::uint64_t step_us_;

@@ -22,9 +22,9 @@ struct Truth {
   double gyro_bias_rad_s = 0.0;  ///< the emulated gyro's bias about the axis now
 };
 
-class RigTarget {
+class RigConnection {
  public:
-  virtual ~RigTarget() = default;
+  virtual ~RigConnection() = default;
   virtual transport::Transport& bus() = 0;
   virtual bool has_truth() const { return false; }
   virtual Truth truth() const { return {}; }
@@ -37,12 +37,12 @@ class RigTarget {
 };
 
 /// The rig on a SocketCAN interface. Throws with how to bring the interface up.
-std::unique_ptr<RigTarget> make_socketcan_target(const Config& config, const std::string& iface);
+std::unique_ptr<RigConnection> make_socketcan_rig(const Config& config, const std::string& iface);
 
 /// The built-in emulator on an in-process bus, with `faults` (torque and bus faults). On a
 /// virtual clock it installs itself as the clock's tick hook.
-std::unique_ptr<RigTarget> make_builtin_target(const Config& config,
-                                               const std::vector<emulator::FaultSpec>& faults,
-                                               LoopClock& clock);
+std::unique_ptr<RigConnection> make_builtin_rig(const Config& config,
+                                                const std::vector<emulator::FaultSpec>& faults,
+                                                LoopClock& clock);
 
 }  // namespace axisbench::bench
