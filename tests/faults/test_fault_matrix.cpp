@@ -96,7 +96,7 @@ INSTANTIATE_TEST_SUITE_P(
         MatrixCase{"imu_silence_1ms",
                    "IMU silence (1 ms step, 500 Hz IMU)",
                    {"imu-silence@6"},
-                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_timeout_s=0.01",
+                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_silence_timeout_s=0.01",
                     "safety.still_rate_limit_rad_s=0.06",
                     "control.guidance_gamma=[0.0138, 0.0138, 0.0138]",
                     "control.feedback_gamma=[0.0138, 0.0138, 0.0138]",
@@ -114,7 +114,7 @@ struct RecordedSession {
 };
 
 template <typename Drive>
-RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& target,
+RecordedSession record(const std::string& name, LoopClock& clock, RigConnection& rig,
                        const Config& config, OperatorSignals* signals, Drive&& drive) {
   RecordedSession out;
   out.dir = testing::fresh_dir("matrix_" + name);
@@ -122,14 +122,14 @@ RecordedSession record(const std::string& name, LoopClock& clock, RigTarget& tar
   RecorderOptions ro;
   ro.dir = out.dir;
   ro.motor_count = 2;
-  ro.with_truth = target.has_truth();
+  ro.with_truth = rig.has_truth();
   ro.status_line = false;
   Recorder recorder(ro);
   SessionPlan plan;
   plan.config = config;
   plan.duration_s = 12.0;
   plan.armed = true;
-  BenchSession session(plan, clock, target, &recorder, signals);
+  BenchSession session(plan, clock, rig, &recorder, signals);
   out.result = drive(session);
   recorder.stop();
   return out;
@@ -150,8 +150,8 @@ FaultFigures figures(const RecordedSession& s, const std::string& monitor, const
 TEST(FaultMatrixHooks, LoopOverruns) {
   Config config;
   VirtualLoopClock clock;
-  auto target = make_builtin_target(config, {}, clock);
-  const auto s = record("overruns", clock, *target, config, nullptr, [](BenchSession& session) {
+  auto rig = make_builtin_rig(config, {}, clock);
+  const auto s = record("overruns", clock, *rig, config, nullptr, [](BenchSession& session) {
     session.inject_stall(6.0, 30000);  // every step from 6 s takes 1.5 periods
     return session.run();
   });
@@ -162,21 +162,22 @@ TEST(FaultMatrixHooks, LoopOverruns) {
   expect_safe_abort(f, "consecutive loop overruns", 7 * 2 * kStep);
 }
 
-using testing::FailingTarget;
+using testing::FailingRig;
 
 TEST(FaultMatrixHooks, CanTxFailures) {
   Config config;
   VirtualLoopClock clock;
-  FailingTarget target(make_builtin_target(config, {}, clock), clock, clock.now_us() + 6'000'000);
-  const auto s = record("tx_failures", clock, target, config, nullptr,
+  FailingRig rig(make_builtin_rig(config, {}, clock), clock, clock.now_us() + 6'000'000);
+  const auto s = record("tx_failures", clock, rig, config, nullptr,
                         [](BenchSession& session) { return session.run(); });
   ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
   auto f = figures(s, "CAN tx failures", "every send refused from 6 s", 6.0);
   // Nothing reaches the bus any more: the zero command cannot either. The emulated ESCs stop
-  // their motors on their own after can.esc_timeout_s without a command.
+  // their motors on their own after can.esc_command_timeout_s without a command.
   f.notes =
-      "zeros cannot reach the bus; the ESCs stop on their command timeout (can.esc_timeout_s = " +
-      std::to_string(config.can.esc_timeout_s).substr(0, 4) + " s)";
+      "zeros cannot reach the bus; the ESCs stop on their command timeout "
+      "(can.esc_command_timeout_s = " +
+      std::to_string(config.can.esc_command_timeout_s).substr(0, 4) + " s)";
   testing::report(f);
   EXPECT_NE(f.reason.find("RawCommand not sent 3 times"), std::string::npos) << f.reason;
   EXPECT_LE(f.detected_at_s, 6.0 + 3 * kStep + kStep);
@@ -189,9 +190,9 @@ TEST(FaultMatrixHooks, OperatorSignals) {
   Config config;
   for (int signals_sent : {1, 2}) {
     VirtualLoopClock clock;
-    auto target = make_builtin_target(config, {}, clock);
+    auto rig = make_builtin_rig(config, {}, clock);
     OperatorSignals signals;
-    const auto s = record("signal" + std::to_string(signals_sent), clock, *target, config, &signals,
+    const auto s = record("signal" + std::to_string(signals_sent), clock, *rig, config, &signals,
                           [&](BenchSession& session) {
                             session.start();
                             while (session.session_time_s() < 6.0) EXPECT_TRUE(session.tick());
