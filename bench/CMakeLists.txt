@@ -12,6 +12,7 @@ add_library(axisbench_bench
   src/session_row.cpp
   src/session_csv.cpp
   src/session_files.cpp
+  src/threads.cpp
   src/recorder.cpp
   src/rig_target.cpp
   src/bench_session.cpp

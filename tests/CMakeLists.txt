@@ -51,6 +51,11 @@ target_link_libraries(test_process PRIVATE axisbench_bench)
 target_compile_definitions(test_process PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
   AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
 add_dependencies(test_process axisbench)
+axisbench_test(test_threads bench/test_threads.cpp)
+target_link_libraries(test_threads PRIVATE axisbench_bench)
+target_compile_definitions(test_threads PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
+  AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
+add_dependencies(test_threads axisbench)
 # Checks the results of scripts/vcan-session-tests.sh (run by scripts/vcan-tests.sh).
 add_executable(test_vcan_results vcan/test_vcan_results.cpp)
 target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_main axisbench_warnings)

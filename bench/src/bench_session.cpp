@@ -57,18 +57,26 @@ bool BenchSession::motors_may_spin() const {
 }
 
 void BenchSession::start() {
+  target_.start(clock_.now_us());
+  if (plan_.on_started) plan_.on_started();
   t0_us_ = clock_.now_us();
   result_.clock_start_us = t0_us_;
   state_since_us_ = t0_us_;
   next_node_status_us_ = t0_us_;
   imu_.reset(t0_us_);
-  target_.start(t0_us_);
-  state_ = SessionState::checks;
+  // With nothing behind the bus there is nothing to check or calibrate: a dry run to the end.
+  state_ = target_.has_rig() ? SessionState::checks : SessionState::idle;
   if (recorder_ != nullptr) {
     recorder_->event(
         0, EventLevel::info, "session start: {} on {}, {}",
         plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
         target_.description(), plan_.profile_spec);
+    if (!target_.has_rig()) {
+      recorder_->event(0, EventLevel::info,
+                       "no rig behind the bus: no checks, no calibration; the loop idles "
+                       "(zero commands) to {:.3f} s",
+                       plan_.duration_s);
+    }
   }
 }
 

@@ -47,7 +47,7 @@ Recorder::Recorder(const RecorderOptions& options)
   logger_ = std::make_shared<spdlog::logger>("session", file_sink);
   logger_->set_pattern("%Y-%m-%d %H:%M:%S.%e [%l] %v");
   logger_->flush_on(spdlog::level::warn);
-  thread_ = std::thread([this] { run(); });
+  thread_ = HelperThread("ab-recorder", [this] { run(); });
 }
 
 Recorder::~Recorder() { stop(); }

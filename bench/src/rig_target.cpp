@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "axisbench/bench/threads.hpp"
 #include "axisbench/transport/socketcan.hpp"
 
 namespace axisbench::bench {
@@ -62,7 +63,8 @@ class BuiltInTarget final : public RigTarget {
       return;
     }
     running_ = true;
-    thread_ = std::thread([this, now_us] {
+    // Not the loop: SCHED_OTHER, off the loop's CPU, whether or not --rt came first.
+    thread_ = HelperThread("ab-emulator", [this, now_us] {
       std::uint64_t next = now_us;
       while (running_.load(std::memory_order_relaxed)) {
         next += 1000;
@@ -113,11 +115,37 @@ class BuiltInTarget final : public RigTarget {
   std::uint64_t seed_;
   std::unique_ptr<emulator::EmulatedRigNodes> nodes_;
   std::atomic<bool> running_{false};
-  std::thread thread_;
+  HelperThread thread_;
   std::atomic<double> truth_angle_{0.0}, truth_dist_{0.0};
 };
 
+// The bench alone on an in-process bus: nothing answers and no other thread runs behind it, so
+// a session against it measures the loop's own cost and timing (scripts/loop-timing.sh). Every
+// frame the loop sends takes its wire time (a backlog is refused and counted as on the built-in
+// bus) and reaches no one.
+class LoopbackTarget final : public RigTarget {
+ public:
+  explicit LoopbackTarget(LoopClock& clock)
+      : bus_(transport::InProcessBusParams{}, [&clock] { return clock.now_us(); }),
+        bench_end_(bus_.endpoint("bench")) {}
+  transport::Transport& bus() override { return *bench_end_; }
+  bool has_rig() const override { return false; }
+  void start(std::uint64_t) override {}
+  void stop() override {}
+  std::string description() const override {
+    return "loopback in-process bus (no rig, no emulator: a dry run, zero commands)";
+  }
+
+ private:
+  transport::InProcessBus bus_;
+  std::unique_ptr<transport::Transport> bench_end_;
+};
+
 }  // namespace
+
+std::unique_ptr<RigTarget> make_loopback_target(LoopClock& clock) {
+  return std::make_unique<LoopbackTarget>(clock);
+}
 
 std::unique_ptr<RigTarget> make_socketcan_target(const Config& config, const std::string& iface) {
   return std::make_unique<SocketCanTarget>(config, iface);

@@ -17,6 +17,7 @@
 #include "axisbench/bench/cli.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/simulation.hpp"
+#include "axisbench/bench/threads.hpp"
 #include "axisbench/transport/socketcan.hpp"
 
 namespace axisbench::bench {
@@ -49,7 +50,8 @@ std::vector<std::string> request_realtime(int cpu) {
   if (sched_setaffinity(0, sizeof set, &set) != 0) {
     notes.push_back(fmt::format("--rt: CPU {} refused ({})", chosen, std::strerror(errno)));
   } else {
-    notes.push_back(fmt::format("--rt: pinned to CPU {}", chosen));
+    notes.push_back(fmt::format("--rt: pinned to CPU {}; other threads on CPUs {}", chosen,
+                                fmt::join(reserve_loop_cpu(chosen), ",")));
   }
   return notes;
 }
@@ -123,6 +125,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   Config config = o.config;
   validate(config);
   const bool builtin = o.can_interface.empty();
+  const bool loopback = o.can_interface == kLoopbackInterface;
   if (!builtin && !o.faults.empty()) {
     throw std::invalid_argument(
         "--fault acts on the built-in emulator; with --can, give the faults "
@@ -139,7 +142,7 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   plan.config = config;
   plan.profile_spec = o.profile_spec;
   plan.duration_s = o.duration_s;
-  plan.armed = builtin || o.arm;  // the built-in emulator arms by default
+  plan.armed = !loopback && (builtin || o.arm);  // the built-in emulator arms by default
   plan.calibrate_only = o.calibrate_only;
   plan.director = o.director;
 
@@ -160,8 +163,9 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   } else {
     clock = std::make_unique<RealLoopClock>();
   }
-  std::unique_ptr<RigTarget> target = builtin ? make_builtin_target(config, faults, *clock)
-                                              : make_socketcan_target(config, o.can_interface);
+  std::unique_ptr<RigTarget> target = builtin    ? make_builtin_target(config, faults, *clock)
+                                      : loopback ? make_loopback_target(*clock)
+                                                 : make_socketcan_target(config, o.can_interface);
   const devices::Mixer mixer(mixer_params(config));
 
   RecorderOptions ro;
@@ -194,6 +198,8 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
                            {"loaded", calibration.has_value()},
                            {"accel_level_rad", calibration ? calibration->accel_level_rad : 0.0}};
 
+  // Every thread of the process as the kernel schedules it, once all are running.
+  plan.on_started = [&j] { j["threads"] = threads_json(current_tid()); };
   BenchSession session(plan, *clock, *target, &recorder, &signals);
   j["controller"] = controller_design_json(session.controller());
   // Written now, so a killed session still leaves a parseable session.json.

@@ -12,6 +12,7 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -53,6 +54,9 @@ struct SessionPlan {
   bool calibrate_only = false;
   double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
   SessionDirector* director = nullptr;  ///< optional; outlives the session
+  /// Called once by start() on the loop's thread, after the target started and before session
+  /// time zero is taken (so what it costs delays no step): `run` measures the threads there.
+  std::function<void()> on_started;
 };
 
 enum class SessionOutcome { completed, aborted, refused };

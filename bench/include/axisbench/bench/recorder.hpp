@@ -21,6 +21,7 @@
 
 #include "axisbench/bench/metrics.hpp"
 #include "axisbench/bench/session_row.hpp"
+#include "axisbench/bench/threads.hpp"
 #include "axisbench/rigbus/bench_node.hpp"
 
 namespace spdlog {
@@ -142,7 +143,7 @@ class Recorder final : public rigbus::FrameTap {
   std::atomic<bool> stop_requested_{false};
   std::atomic<bool> write_failed_{false};
   std::atomic<std::uint64_t> rows_dropped_{0}, frames_dropped_{0}, events_dropped_{0};
-  std::thread thread_;
+  HelperThread thread_;  // SCHED_OTHER, off the loop's CPU (threads.hpp)
   bool stopped_ = false;
   // Writer-thread state:
   struct Files;

@@ -1,8 +1,9 @@
 #pragma once
 // What `run` talks to: always a CAN transport, behind which is either a rig (or plant-emulator)
-// on a SocketCAN interface, or the built-in emulator on an in-process bus. The built-in emulator
-// runs on its own thread at 1 kHz on the real clock, or, on the virtual clock, at every tick of
-// the loop's sleep. It also exposes the truth (true angle, true disturbance) for the CSV.
+// on a SocketCAN interface, or the built-in emulator on an in-process bus, or nothing (the
+// loopback target). The built-in emulator runs on its own thread at 1 kHz on the real clock (a
+// HelperThread, threads.hpp: SCHED_OTHER, never on the loop's CPU), or, on the virtual clock, at
+// every tick of the loop's sleep. It also exposes the truth (true angle, true disturbance).
 
 #include <atomic>
 #include <memory>
@@ -26,6 +27,9 @@ class RigTarget {
   virtual ~RigTarget() = default;
   virtual transport::Transport& bus() = 0;
   virtual bool has_truth() const { return false; }
+  /// False when nothing is behind the bus (the loopback target): the session skips the checks
+  /// and runs dry (idle) to its end.
+  virtual bool has_rig() const { return true; }
   virtual Truth truth() const { return {}; }
   /// Starts whatever runs behind the bus, at loop time `now_us` (session time zero).
   virtual void start(std::uint64_t now_us) = 0;
@@ -37,6 +41,13 @@ class RigTarget {
 
 /// The rig on a SocketCAN interface. Throws with how to bring the interface up.
 std::unique_ptr<RigTarget> make_socketcan_target(const Config& config, const std::string& iface);
+
+/// `--can` name of the loopback target.
+inline constexpr const char* kLoopbackInterface = "loopback";
+
+/// The bench alone on an in-process bus (no rig, no emulator, no thread behind it): what the loop
+/// costs and how late it wakes with nothing else in the process (scripts/loop-timing.sh).
+std::unique_ptr<RigTarget> make_loopback_target(LoopClock& clock);
 
 /// The built-in emulator on an in-process bus, with `faults` (torque and bus faults). On a
 /// virtual clock it installs itself as the clock's tick hook.
