@@ -1,16 +1,25 @@
 #!/usr/bin/env python3
-"""Analysis for scripts/loop-timing.sh: cyclictest against `axisbench run` at the same period.
+"""Analysis for scripts/loop-timing.sh: paired, interleaved cyclictest / `axisbench run` runs.
 
-    tools/loop_timing.py --out DIR PERIOD_US:CYCLICTEST_LOG:SESSION_DIR ...
+    tools/loop_timing.py --out DIR --runs RUNS_TSV --commands FILE [--cpu N --seconds S ...]
+    tools/loop_timing.py --splice DOC.md --section SECTION.md
 
-Prints a Markdown report to stdout and writes DIR/loop_timing.json. Inputs:
-- CYCLICTEST_LOG: `cyclictest -v` output (one `thread: loop: latency_us` line per wake-up).
-- SESSION_DIR: an `axisbench run` session: session.csv (loop_late_us, compute_us per step),
-  can.log (candump -L, written by the recorder), session.json (config, counters, timing).
+The first form prints the Markdown section "Real-time loop against the machine's floor" and
+writes DIR/loop_timing.json. RUNS_TSV (written by the script) has one line per run: period_us,
+round, kind (cyclictest | emulator | loopback), path, load1, started, exit. Inputs per kind:
+- cyclictest: `cyclictest -v` output (one `thread: loop: latency_us` line per wake-up);
+- emulator, loopback: an `axisbench run` session folder: session.csv (loop_late_us, compute_us
+  per step), can.log (candump -L), session.json (config, counters, threads).
 
-IMU-to-command latency, from can.log timestamps: for each RawCommand (data type 1030 from the
-bench node), the time since the end frame (tail byte bit 6) of the last RawIMU transfer (1003
-from the IMU node) logged at or before it.
+A pair is one bench run and the cyclictest run of the same round and period; its ratio is the
+bench run's p99 lateness over cyclictest's. The median and the spread (min, max) are over pairs.
+
+IMU-to-command latency (emulator runs), from can.log timestamps: for each RawCommand (data type
+1030 from the bench node), the time since the end frame (tail byte bit 6) of the last RawIMU
+transfer (1003 from the IMU node) logged at or before it.
+
+The second form replaces, in DOC.md, the section that starts with the same `## ` heading as
+SECTION.md (up to the next `## ` heading) by SECTION.md.
 """
 
 import argparse
@@ -20,6 +29,8 @@ import os
 import sys
 
 import numpy as np
+
+HEADING = "## Real-time loop against the machine's floor"
 
 
 def dist(values):
@@ -50,14 +61,13 @@ def read_session(d):
     late = [float(x[col["loop_late_us"]]) for x in rows]
     comp = [float(x[col["compute_us"]]) for x in rows] if "compute_us" in col else []
     state = [x[col["state"]] for x in rows]
-    t_s = np.array([float(x[col["t_s"]]) for x in rows])
     with open(os.path.join(d, "session.json")) as f:
         js = json.load(f)
-    return late, comp, state, js, t_s
+    return late, comp, state, js
 
 
 def can_latency(path, bench_node, imu_node, id_cmd, id_imu):
-    """IMU end frame -> RawCommand, from the log's timestamps (us), one per RawCommand."""
+    """Per RawCommand: age of the last RawIMU end frame; per RawIMU: time to the next command."""
     frames = []
     with open(path) as f:
         for line in f:
@@ -68,126 +78,215 @@ def can_latency(path, bench_node, imu_node, id_cmd, id_imu):
             cid, data = parts[2].split("#", 1)
             if len(cid) != 8:
                 continue
-            can_id = int(cid, 16)
-            frames.append((t_us, can_id, data))
+            frames.append((t_us, int(cid, 16), data))
     frames.sort(key=lambda x: x[0])  # stable: equal stamps keep the recorder's order
     last_imu_end = None
     fresh = False
-    lat = []  # per RawCommand: (its stamp, age of the last RawIMU or None before the first)
-    first = []  # per RawIMU transfer: to the first RawCommand after it
+    lat, first = [], []
     for t_us, can_id, data in frames:
-        service = (can_id >> 7) & 1
+        if (can_id >> 7) & 1:
+            continue  # service
         source = can_id & 0x7F
         type_id = (can_id >> 8) & 0xFFFF
-        if service:
-            continue
         if type_id == id_imu and source == imu_node and len(data) >= 2:
-            tail = int(data[-2:], 16)
-            if tail & 0x40:
+            if int(data[-2:], 16) & 0x40:
                 last_imu_end = t_us
                 fresh = True
         elif type_id == id_cmd and source == bench_node:
-            lat.append((t_us, None if last_imu_end is None else t_us - last_imu_end))
+            if last_imu_end is not None:
+                lat.append(t_us - last_imu_end)
             if fresh:
                 first.append(t_us - last_imu_end)
                 fresh = False
     return lat, first
 
 
-def ratio(a, b):
-    return a / b if b else float("inf")
+def fmt_dist(d):
+    if d is None:
+        return "0 | – | – | – | –"
+    return f"{d['count']} | {d['mean']:.1f} | {d['p50']:.0f} | {d['p99']:.0f} | {d['max']:.0f}"
+
+
+def summary(values):
+    a = np.asarray(values, dtype=float)
+    return dict(median=float(np.median(a)), min=float(np.min(a)), max=float(np.max(a)),
+                q1=float(np.percentile(a, 25)), q3=float(np.percentile(a, 75)), n=int(a.size))
+
+
+def analyse(args):
+    runs = []
+    with open(args.runs) as f:
+        for row in csv.DictReader(f, delimiter="\t"):
+            row["period_us"] = int(row["period_us"])
+            row["round"] = int(row["round"])
+            runs.append(row)
+    periods = sorted({r["period_us"] for r in runs})
+    kinds = ("emulator", "loopback")
+    result = dict(cpu=args.cpu, seconds=args.seconds, commit=args.commit, periods=[])
+    md = []
+    loads = [float(r["load1"]) for r in runs]
+    md.append(f"{HEADING}\n")
+    md.append(f"Generated by `{args.invocation}` (repository HEAD {args.commit}), runs from "
+              f"{runs[0]['started']} to {runs[-1]['started']} UTC; 1-minute load average before each run "
+              f"{min(loads):.2f} to {max(loads):.2f} (per run below). Do not edit by hand.\n")
+    md.append(f"Paired, interleaved repetitions at SCHED_FIFO 80 on CPU {args.cpu}, {args.seconds} s each: "
+              "per period and round, `cyclictest` (rt-tests), then `axisbench run --rt` in two configurations, "
+              "in an order that alternates from round to round (emulator first in odd rounds):\n")
+    md.append("- **emulator**: the built-in emulator on the in-process bus. Its thread and the recorder's are "
+              "SCHED_OTHER on the other CPU (`session.json` \"threads\", measured; listed below), and the bus "
+              "hand-off is lock-free, so nothing the emulator does can hold the loop.")
+    md.append("- **loopback**: `--can loopback`, the bench alone on an in-process bus with no rig and no "
+              "emulator: nothing answers, so the session runs dry (no checks, no calibration; the loop idles "
+              "to the end, sending a zero RawCommand every step and NodeStatus at 1 Hz, its rows and frames "
+              "written by the recorder thread). The bench's own floor: the process a rig on SocketCAN sees "
+              "(loop and recorder, no emulator), without the controller's arithmetic (~0.1 µs a step) and the "
+              "decoding of received frames.\n")
+    md.append("Lateness = wake-up time minus the deadline (cyclictest: its latency; axisbench: `loop_late_us` "
+              "of every step in session.csv). A pair = one bench run and the cyclictest run of its round; its "
+              "ratio = the bench run's p99 over cyclictest's p99. The goal (issue 19) is a median ratio ≤ 1.0.\n")
+    md.append("Commands:\n")
+    with open(args.commands) as f:
+        md.append(f.read().rstrip() + "\n")
+
+    for period in periods:
+        label = f"{period / 1000:g} ms"
+        rows = [r for r in runs if r["period_us"] == period]
+        rounds = sorted({r["round"] for r in rows})
+        per = dict(period_us=period, pairs=[], summary={})
+        md.append(f"### {label}\n")
+        md.append("| round | load | cyclictest p99 (µs) | emulator p99 (µs) | **ratio** | end | "
+                  "loopback p99 (µs) | **ratio** | end |")
+        md.append("|---|---|---|---|---|---|---|---|---|")
+        ratios = {k: [] for k in kinds}
+        pooled = {k: dict(late=[], comp=[], lat=[], first=[]) for k in kinds}
+        pooled_ct = []
+        threads_seen = {}
+        notes = []
+        for rnd in rounds:
+            by_kind = {r["kind"]: r for r in rows if r["round"] == rnd}
+            ct_run = by_kind.get("cyclictest")
+            ct = dist(read_cyclictest(ct_run["path"])) if ct_run and os.path.exists(ct_run["path"]) else None
+            if ct_run and os.path.exists(ct_run["path"]):
+                pooled_ct += read_cyclictest(ct_run["path"])
+            pair = dict(round=rnd, cyclictest=ct, load1=float(ct_run["load1"]) if ct_run else None)
+            cells = []
+            for k in kinds:
+                run = by_kind.get(k)
+                if run is None or not os.path.exists(os.path.join(run["path"], "session.csv")):
+                    cells += ["–", "–", "did not run"]
+                    continue
+                late, comp, state, js = read_session(run["path"])
+                d = dist(late)
+                c = js.get("counters", {})
+                end = js.get("outcome", "?") + (f" ({js.get('abort_reason')})" if js.get("abort_reason") else "")
+                r = d["p99"] / ct["p99"] if ct and d and ct["p99"] > 0 else None
+                if r is not None:
+                    ratios[k].append(r)
+                pair[k] = dict(lateness=d, ratio_p99=r, outcome=js.get("outcome"),
+                               abort_reason=js.get("abort_reason"), steps=c.get("steps"),
+                               overruns=c.get("overruns"), skipped_steps=c.get("skipped_steps"),
+                               load1=float(run["load1"]), exit=int(run["exit"]))
+                pooled[k]["late"] += late
+                pooled[k]["comp"] += [x for x, s in zip(comp, state) if s in ("closed_loop", "idle")]
+                if k == "emulator":
+                    cfg = js.get("config", {})
+                    can = cfg.get("can", {})
+                    lat, first = can_latency(os.path.join(run["path"], "can.log"), can.get("bench_node_id", 100),
+                                             can.get("imu_node_id", 20), can.get("id_raw_command", 1030),
+                                             can.get("id_raw_imu", 1003))
+                    pooled[k]["lat"] += lat
+                    pooled[k]["first"] += first
+                if k not in threads_seen and "threads" in js:
+                    threads_seen[k] = js["threads"]
+                if js.get("outcome") != "completed":
+                    notes.append(f"round {rnd} {k}: {end}, {c.get('steps')} steps")
+                cells += [f"{d['p99']:.0f}" if d else "–", f"**{r:.2f}**" if r is not None else "–",
+                          f"{js.get('outcome', '?')}, {c.get('steps')} steps, {c.get('overruns')} overruns"]
+            per["pairs"].append(pair)
+            md.append(f"| {rnd} | {pair['load1']:.2f} | {ct['p99']:.0f} | " if ct else f"| {rnd} | – | – | ")
+            md[-1] += " | ".join(cells) + " |"
+        md.append("")
+        for k in kinds:
+            if ratios[k]:
+                s = summary(ratios[k])
+                per["summary"][k] = s
+                md.append(f"- **{k}, {label}: median p99 ratio {s['median']:.2f}** over {s['n']} pairs "
+                          f"(min {s['min']:.2f}, max {s['max']:.2f}; quartiles {s['q1']:.2f}–{s['q3']:.2f}); "
+                          f"ratios in round order: {', '.join(f'{x:.2f}' for x in ratios[k])}.")
+        for n in notes:
+            md.append(f"- not completed: {n}.")
+        md.append("")
+        md.append("All runs of the period pooled (lateness: every wake-up; compute_us: steps in the closed loop "
+                  "for the emulator, idle for the loopback):\n")
+        md.append("| source | samples | mean (µs) | p50 (µs) | p99 (µs) | max (µs) |")
+        md.append("|---|---|---|---|---|---|")
+        md.append(f"| cyclictest: latency | {fmt_dist(dist(pooled_ct))} |")
+        for k in kinds:
+            md.append(f"| {k}: lateness | {fmt_dist(dist(pooled[k]['late']))} |")
+            md.append(f"| {k}: compute_us | {fmt_dist(dist(pooled[k]['comp']))} |")
+        md.append(f"| emulator: each RawIMU end frame -> the first RawCommand after it (can.log) | "
+                  f"{fmt_dist(dist(pooled['emulator']['first']))} |")
+        md.append(f"| emulator: each RawCommand <- the last RawIMU end frame before it (can.log) | "
+                  f"{fmt_dist(dist(pooled['emulator']['lat']))} |")
+        md.append("")
+        for k, threads in threads_seen.items():
+            desc = "; ".join(f"`{t['name']}` {'(loop) ' if t.get('loop') else ''}{t['policy']}"
+                             f"{' ' + str(t['priority']) if t['priority'] else ''} on CPU "
+                             f"{','.join(str(c) for c in t['cpus'])}" for t in threads)
+            md.append(f"- threads of the first {k} session at its start (session.json): {desc}.")
+        md.append("")
+        per["pooled"] = {k: dict(lateness=dist(v["late"]), compute_us=dist(v["comp"])) for k, v in pooled.items()}
+        per["pooled"]["cyclictest"] = dist(pooled_ct)
+        result["periods"].append(per)
+
+    md.append("The IMU-to-command rows come from log timestamps, not a probe: the RawIMU stamps are the "
+              "in-process bus's modelled wire arrival times (the frame's end on a 1 Mbit/s wire) and the "
+              "RawCommand is stamped with the step's wake-up time, before the step's computation, so the "
+              "command leaves up to compute_us later. Both are dominated by the phase between the IMU's and the "
+              "loop's periods (500 Hz vs 1 ms; 200 Hz vs 20 ms), not by computation.")
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "loop_timing.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    print("\n".join(md))
+
+
+def splice(doc, section):
+    with open(section) as f:
+        new = f.read().strip() + "\n"
+    heading = new.splitlines()[0]
+    with open(doc) as f:
+        lines = f.read().splitlines(keepends=True)
+    start = next((i for i, l in enumerate(lines) if l.rstrip() == heading), None)
+    if start is None:
+        sys.exit(f"loop_timing: {heading!r} not found in {doc}")
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+    text = "".join(lines[:start]) + new + "\n" + "".join(lines[end:])
+    # The page's first line says every figure came from one performance.sh run; no longer so.
+    claim = "every figure below was measured in that run"
+    note = (" (but the section \"Real-time loop against the machine's floor\", regenerated on its own by "
+            "`scripts/loop-timing.sh --doc`, which gives its own date and load)")
+    if claim in text and note not in text:
+        text = text.replace(claim, claim + note, 1)
+    with open(doc, "w") as f:
+        f.write(text)
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--out", required=True)
-    ap.add_argument("runs", nargs="+", help="PERIOD_US:CYCLICTEST_LOG:SESSION_DIR")
+    ap.add_argument("--out")
+    ap.add_argument("--runs")
+    ap.add_argument("--commands")
+    ap.add_argument("--cpu", default="?")
+    ap.add_argument("--seconds", default="?")
+    ap.add_argument("--commit", default="?")
+    ap.add_argument("--invocation", default="scripts/loop-timing.sh")
+    ap.add_argument("--splice")
+    ap.add_argument("--section")
     args = ap.parse_args()
-    summary = []
-    md = []
-    md.append("| period | source | samples | mean (µs) | p50 (µs) | p99 (µs) | max (µs) |")
-    md.append("|---|---|---|---|---|---|---|")
-    details = []
-    for spec in args.runs:
-        period, ct_log, sess = spec.split(":", 2)
-        period = int(period)
-        ct = dist(read_cyclictest(ct_log)) if os.path.exists(ct_log) else None
-        late, comp, state, js, t_s = read_session(sess)
-        cfg = js.get("config", {})
-        can = cfg.get("can", {})
-        run_late = dist(late)
-        closed = dist([x for x, s in zip(late, state) if s == "closed_loop"])
-        compute = dist(comp)
-        compute_cl = dist([x for x, s in zip(comp, state) if s == "closed_loop"])
-        lat, first = can_latency(os.path.join(sess, "can.log"), can.get("bench_node_id", 100),
-                                     can.get("imu_node_id", 20), can.get("id_raw_command", 1030),
-                                     can.get("id_raw_imu", 1003))
-        lat_d = dist([x for _, x in lat if x is not None])
-        first_d = dist(first)
-        # Upper bound on the true IMU->transmit time: the RawCommand frame is stamped with the step's
-        # wake time (now_us) but sent after the step's computation; compute_us is the whole step.
-        # One RawCommand per step (a failed send is not logged), one CSV row per step: matched by
-        # time, the stamp being the step's now_us and t_s = now_us - t0 (first command = step 0).
-        bound = None
-        if lat and len(t_s):
-            t_first = lat[0][0]
-            pairs = []
-            for t_us, x in lat:
-                if x is None:
-                    continue
-                k = int(np.argmin(np.abs(t_s - (t_s[0] + (t_us - t_first) * 1e-6))))
-                pairs.append(x + comp[k])
-            bound = dist(pairs)
-        entry = dict(period_us=period, cyclictest=ct, axisbench_lateness=run_late,
-                     axisbench_lateness_closed_loop=closed, compute_us=compute,
-                     compute_us_closed_loop=compute_cl, imu_to_command_us=lat_d, imu_to_first_command_us=first_d,
-                     imu_to_command_plus_compute_us=bound,
-                     end_state=js.get("end_state"), abort_reason=js.get("abort_reason"),
-                     overruns=js.get("counters", {}).get("overruns"),
-                     skipped_steps=js.get("counters", {}).get("skipped_steps"),
-                     steps=js.get("counters", {}).get("steps"),
-                     imu_rate_hz=cfg.get("imu", {}).get("rate_hz"))
-        if ct and run_late:
-            entry["ratio_axisbench_over_cyclictest"] = {k: ratio(run_late[k], ct[k]) for k in ("mean", "p99", "max")}
-        summary.append(entry)
-        label = f"{period / 1000:g} ms"
-        for name, d in (("cyclictest -p 80", ct), ("axisbench run --rt: lateness, all steps", run_late),
-                        ("axisbench: lateness, closed loop only", closed),
-                        ("**ratio axisbench / cyclictest**", None)):
-            if name.startswith("**"):
-                r = entry.get("ratio_axisbench_over_cyclictest")
-                if r:
-                    md.append(f"| {label} | {name} | | {r['mean']:.2f} | | {r['p99']:.2f} | {r['max']:.2f} |")
-                continue
-            if d is None:
-                md.append(f"| {label} | {name} | 0 | – | – | – | – |")
-            else:
-                md.append(f"| {label} | {name} | {d['count']} | {d['mean']:.1f} | {d['p50']:.0f} | {d['p99']:.0f} "
-                          f"| {d['max']:.0f} |")
-        details.append((label, entry))
-    md.append("")
-    md.append("| period | per-step cost / latency | samples | mean (µs) | p50 (µs) | p99 (µs) | max (µs) |")
-    md.append("|---|---|---|---|---|---|---|")
-    for label, e in details:
-        for name, d in (("compute_us, all steps", e["compute_us"]), ("compute_us, closed loop", e["compute_us_closed_loop"]),
-                        ("each RawIMU end frame -> the first RawCommand after it (can.log)", e["imu_to_first_command_us"]),
-                        ("each RawCommand <- the last RawIMU end frame before it (can.log)", e["imu_to_command_us"]),
-                        ("  the same + that step's compute_us (upper bound)", e["imu_to_command_plus_compute_us"])):
-            if d is None:
-                md.append(f"| {label} | {name} | 0 | – | – | – | – |")
-            else:
-                md.append(f"| {label} | {name} | {d['count']} | {d['mean']:.1f} | {d['p50']:.0f} | {d['p99']:.0f} "
-                          f"| {d['max']:.0f} |")
-    md.append("")
-    for label, e in details:
-        md.append(f"- {label}: {e['steps']} steps, IMU at {e['imu_rate_hz']:g} Hz, end state `{e['end_state']}`"
-                  + (f" ({e['abort_reason']})" if e["abort_reason"] else "")
-                  + f", {e['overruns']} overruns (late by more than half a period or past the next deadline), "
-                  f"{e['skipped_steps']} skipped deadlines.")
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "loop_timing.json"), "w") as f:
-        json.dump(summary, f, indent=1)
-    print("\n".join(md))
+    if args.splice:
+        splice(args.splice, args.section)
+    else:
+        analyse(args)
 
 
 if __name__ == "__main__":

@@ -92,23 +92,7 @@ def main():
         L += lines
         L.append("")
 
-    L.append("## Real-time loop against the machine's floor\n")
-    L.append("`scripts/loop-timing.sh`: `cyclictest` (rt-tests) and `axisbench run --rt` against the built-in "
-             "emulator, one after the other on the same CPU at the same period and priority (SCHED_FIFO 80, "
-             "mlockall). Lateness = wake-up time minus the deadline (cyclictest: its latency; axisbench: "
-             "`loop_late_us` of every step in session.csv). compute_us = the step's work, from the wake-up to "
-             "the end of the step (poll the bus, the controller, the mixer, the RawCommand, the row).\n")
-    L.append("**IMU-to-command latency is measured from log timestamps** (can.log, candump -L, written by the "
-             "recorder), not by a probe: for each RawCommand (data type 1030 from node 100), the time since the "
-             "end frame of the last RawIMU transfer (1003 from node 20, tail byte end bit) logged before it; "
-             "and, per RawIMU transfer, the time to the first RawCommand after it, i.e. the delay before a new "
-             "sample can act. Two things limit what these stamps mean: the RawIMU stamps are the in-process "
-             "bus's modelled wire arrival times (drivers/transport/src/inprocess_bus.cpp, the frame's end on a "
-             "1 Mbit/s wire), and the RawCommand is stamped with the step's wake-up time `now_us`, before the "
-             "step's computation (bench/src/bench_session.cpp, `send_command(out_.raw, now_us)`), so the "
-             "command really leaves up to compute_us later: the last row adds that step's compute_us as an "
-             "upper bound. The latency is therefore dominated by the phase between the IMU's and the loop's "
-             "periods (IMU 200 Hz vs 20 ms; 500 Hz vs 1 ms), not by computation.\n")
+    # The whole section, heading included, as scripts/loop-timing.sh prints it.
     with open(os.path.join(d, "loop_timing.md")) as f:
         L.append(f.read().strip() + "\n")
 
