@@ -58,7 +58,7 @@ bool BenchSession::motors_may_spin() const {
 
 void BenchSession::start() {
   target_.start(clock_.now_us());
-  if (plan_.on_started) plan_.on_started();
+  if (plan_.on_started != nullptr) plan_.on_started->target_started();
   t0_us_ = clock_.now_us();
   result_.clock_start_us = t0_us_;
   state_since_us_ = t0_us_;

@@ -56,6 +56,15 @@ std::vector<std::string> request_realtime(int cpu) {
   return notes;
 }
 
+class ThreadsAtStart final : public SessionStartObserver {
+ public:
+  explicit ThreadsAtStart(nlohmann::json& out) : out_(out) {}
+  void target_started() override { out_ = threads_json(current_tid()); }
+
+ private:
+  nlohmann::json& out_;
+};
+
 std::string outcome_name(SessionOutcome o) {
   switch (o) {
     case SessionOutcome::completed:
@@ -199,7 +208,8 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
                            {"accel_level_rad", calibration ? calibration->accel_level_rad : 0.0}};
 
   // Every thread of the process as the kernel schedules it, once all are running.
-  plan.on_started = [&j] { j["threads"] = threads_json(current_tid()); };
+  ThreadsAtStart threads_at_start(j["threads"]);
+  plan.on_started = &threads_at_start;
   BenchSession session(plan, *clock, *target, &recorder, &signals);
   j["controller"] = controller_design_json(session.controller());
   // Written now, so a killed session still leaves a parseable session.json.

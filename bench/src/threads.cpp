@@ -1,6 +1,5 @@
 #include "axisbench/bench/threads.hpp"
 
-#include <dirent.h>
 #include <sched.h>
 #include <sys/syscall.h>
 #include <unistd.h>
@@ -10,10 +9,12 @@
 #include <cstdlib>
 #include <exception>
 #include <fstream>
+#include <future>
 #include <memory>
 #include <mutex>
 #include <system_error>
 
+#include <dirent.h>
 #include <nlohmann/json.hpp>
 
 namespace axisbench::bench {
@@ -60,6 +61,7 @@ std::vector<int> to_list(const cpu_set_t& s) {
 
 struct Start {
   std::function<void()> body;
+  std::promise<void> registered;  // the creator waits for it: see HelperThread's constructor
 };
 
 void* trampoline(void* arg) {
@@ -74,6 +76,7 @@ void* trampoline(void* arg) {
     const cpu_set_t s = r.helper_set();
     sched_setaffinity(0, sizeof s, &s);
   }
+  start->registered.set_value();
   try {
     start->body();
   } catch (...) {
@@ -124,7 +127,9 @@ HelperThread::HelperThread(const std::string& name, std::function<void()> body) 
   pthread_attr_setschedpolicy(&attr, SCHED_OTHER);
   pthread_attr_setschedparam(&attr, &param);
   pthread_attr_setaffinity_np(&attr, sizeof cpus, &cpus);
-  auto start = std::make_unique<Start>(Start{std::move(body)});
+  auto start = std::make_unique<Start>();
+  start->body = std::move(body);
+  std::future<void> registered = start->registered.get_future();
   const int rc = pthread_create(&handle_, &attr, trampoline, start.get());
   pthread_attr_destroy(&attr);
   if (rc != 0) throw std::system_error(rc, std::generic_category(), "thread " + name);
@@ -132,6 +137,8 @@ HelperThread::HelperThread(const std::string& name, std::function<void()> body) 
   joinable_ = true;
   // Named from here, so that it has its name as soon as the constructor returns.
   pthread_setname_np(handle_, name.substr(0, 15).c_str());
+  // Once registered, a later reserve_loop_cpu() moves it too: whatever the order of start-up.
+  registered.wait();
 }
 
 HelperThread::HelperThread(HelperThread&& other) noexcept

@@ -108,9 +108,9 @@ nlohmann::json run_rt(const std::string& name, std::vector<std::string> extra) {
   const auto dir = testing::fresh_dir(name);
   const std::string cal =
       "session.calibration_file=" + (testing::fresh_dir(name + "_cal") / "c.json").string();
-  std::vector<std::string> args = {AXISBENCH_BINARY, "run",     "--rt",    "--quiet",
-                                   "--no-report",    "--out",   dir.string(), "--set",
-                                   cal,              "--config", AXISBENCH_SLOW_LIMITS};
+  std::vector<std::string> args = {
+      AXISBENCH_BINARY, "run",   "--rt", "--quiet",  "--no-report",        "--out",
+      dir.string(),     "--set", cal,    "--config", AXISBENCH_SLOW_LIMITS};
   args.insert(args.end(), extra.begin(), extra.end());
   const pid_t pid = fork();
   if (pid == 0) {
@@ -160,9 +160,9 @@ void expect_loop_alone(const nlohmann::json& j, const std::vector<std::string>& 
 }
 
 TEST(Threads, RunRtWithTheBuiltInEmulatorKeepsTheLoopAlone) {
-  const auto j = run_rt("threads_builtin",
-                        {"--duration", "0.5", "--set", "session.calibration_s=0.3", "--set",
-                         "session.spool_up_s=0.1", "--set", "session.spool_down_s=0.1"});
+  const auto j =
+      run_rt("threads_builtin", {"--duration", "0.5", "--set", "session.calibration_s=0.3", "--set",
+                                 "session.spool_up_s=0.1", "--set", "session.spool_down_s=0.1"});
   expect_loop_alone(j, {"ab-recorder", "ab-emulator"});
 }
 

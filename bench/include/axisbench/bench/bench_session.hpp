@@ -12,7 +12,6 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <string>
 
@@ -46,17 +45,24 @@ class SessionDirector {
   virtual bool observe(const SessionRow& row, bool has_truth) = 0;
 };
 
+/// Told once by BenchSession::start(), on the loop's thread, after the target started and
+/// before session time zero is taken (so what it costs delays no step): `run` measures the
+/// process's threads there.
+class SessionStartObserver {
+ public:
+  virtual ~SessionStartObserver() = default;
+  virtual void target_started() = 0;
+};
+
 struct SessionPlan {
   Config config;
   std::string profile_spec = "hold:value=0";
   double duration_s = 10.0;  ///< session time at which the loop opens and spool-down starts
   bool armed = false;        ///< false: a dry run that checks the rig and sends zero commands
   bool calibrate_only = false;
-  double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
-  SessionDirector* director = nullptr;  ///< optional; outlives the session
-  /// Called once by start() on the loop's thread, after the target started and before session
-  /// time zero is taken (so what it costs delays no step): `run` measures the threads there.
-  std::function<void()> on_started;
+  double accel_level_offset_rad = 0.0;         ///< from the calibration file: tilt read when level
+  SessionDirector* director = nullptr;         ///< optional; outlives the session
+  SessionStartObserver* on_started = nullptr;  ///< optional; outlives the session
 };
 
 enum class SessionOutcome { completed, aborted, refused };

@@ -27,7 +27,8 @@ class HelperThread {
  public:
   HelperThread() = default;
   /// Starts `body` on a new thread named `name` (at most 15 characters shown, as
-  /// pthread_setname_np allows). Throws std::system_error if the thread cannot be created.
+  /// pthread_setname_np allows). Returns once the thread runs and is known to reserve_loop_cpu().
+  /// Throws std::system_error if the thread cannot be created.
   HelperThread(const std::string& name, std::function<void()> body);
   HelperThread(HelperThread&& other) noexcept;
   HelperThread& operator=(HelperThread&& other) noexcept;
@@ -54,11 +55,11 @@ std::vector<int> helper_cpus();
 
 struct ThreadInfo {
   pid_t tid = 0;
-  std::string name;        ///< /proc/self/task/TID/comm
-  std::string policy;      ///< "SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", ... or "?" if unreadable
-  int priority = 0;        ///< sched_getparam: the real-time priority (0 for SCHED_OTHER)
-  std::vector<int> cpus;   ///< sched_getaffinity
-  bool loop = false;       ///< the thread given as the loop
+  std::string name;       ///< /proc/self/task/TID/comm
+  std::string policy;     ///< "SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", ... or "?" if unreadable
+  int priority = 0;       ///< sched_getparam: the real-time priority (0 for SCHED_OTHER)
+  std::vector<int> cpus;  ///< sched_getaffinity
+  bool loop = false;      ///< the thread given as the loop
 };
 
 /// Every thread of this process as the kernel has it now. `loop_tid` marks the control loop.
