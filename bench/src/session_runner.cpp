@@ -135,6 +135,9 @@ int run_session(const RunOptions& o, const std::atomic<int>& signals,
   validate(config);
   const bool builtin = o.can_interface.empty();
   const bool loopback = o.can_interface == kLoopbackInterface;
+  if (loopback && (o.calibrate_only || o.director != nullptr)) {
+    throw std::invalid_argument("--can loopback has no rig behind it: only `run` (a dry run)");
+  }
   if (!builtin && !o.faults.empty()) {
     throw std::invalid_argument(
         "--fault acts on the built-in emulator; with --can, give the faults "
