@@ -13,6 +13,7 @@ add_library(axisbench_bench
   src/session_csv.cpp
   src/session_files.cpp
   src/session_budget.cpp
+  src/threads.cpp
   src/recorder.cpp
   src/rig_target.cpp
   src/bench_session.cpp

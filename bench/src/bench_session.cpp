@@ -78,18 +78,26 @@ bool BenchSession::motors_may_spin() const {
 }
 
 void BenchSession::start() {
+  rig_.start(clock_.now_us());
+  if (plan_.on_started != nullptr) plan_.on_started->rig_started();
   t0_us_ = clock_.now_us();
   result_.clock_start_us = t0_us_;
   state_since_us_ = t0_us_;
   next_node_status_us_ = t0_us_;
   imu_.reset(t0_us_);
-  rig_.start(t0_us_);
-  state_ = SessionState::checks;
+  // With nothing behind the bus there is nothing to check or calibrate: a dry run to the end.
+  state_ = rig_.has_rig() ? SessionState::checks : SessionState::idle;
   if (recorder_ != nullptr) {
     recorder_->event(
         0, EventLevel::info, "session start: {} on {}, {}",
         plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
         rig_.description(), plan_.profile_spec);
+    if (!rig_.has_rig()) {
+      recorder_->event(0, EventLevel::info,
+                       "no rig behind the bus: no checks, no calibration; the loop idles "
+                       "(zero commands) to {:.3f} s",
+                       plan_.duration_s);
+    }
   }
 }
 

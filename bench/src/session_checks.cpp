@@ -208,7 +208,7 @@ void check_session_input(const Config& config, const SessionInput& in) {
   }
   if (!in.calibrate_only) {
     const double shortest = shortest_session_duration_s(config);
-    if (in.duration_s < shortest) {
+    if (in.loop_closes && in.duration_s < shortest) {
       refuse(fmt::format(
           "--duration {:g} s ends before the loop closes: the pre-arm checks, calibration "
           "(session.calibration_s = {:g} s) and spool-up (session.spool_up_s = {:g} s) come "

@@ -20,6 +20,7 @@
 #include "axisbench/bench/session_checks.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/simulation.hpp"
+#include "axisbench/bench/threads.hpp"
 #include "axisbench/transport/socketcan.hpp"
 
 namespace axisbench::bench {
@@ -52,10 +53,20 @@ std::vector<std::string> request_realtime(int cpu) {
   if (sched_setaffinity(0, sizeof set, &set) != 0) {
     notes.push_back(fmt::format("--rt: CPU {} refused ({})", chosen, std::strerror(errno)));
   } else {
-    notes.push_back(fmt::format("--rt: pinned to CPU {}", chosen));
+    notes.push_back(fmt::format("--rt: pinned to CPU {}; other threads on CPUs {}", chosen,
+                                fmt::join(reserve_loop_cpu(chosen), ",")));
   }
   return notes;
 }
+
+class ThreadsAtStart final : public SessionStartObserver {
+ public:
+  explicit ThreadsAtStart(nlohmann::json& out) : out_(out) {}
+  void rig_started() override { out_ = threads_json(current_tid()); }
+
+ private:
+  nlohmann::json& out_;
+};
 
 std::string outcome_name(SessionOutcome o) {
   switch (o) {
@@ -126,6 +137,10 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
   Config config = o.config;
   validate(config);
   const bool builtin = o.can_interface.empty();
+  const bool loopback = o.can_interface == kLoopbackInterface;
+  if (loopback && (o.calibrate_only || o.director != nullptr)) {
+    throw std::invalid_argument("--can loopback has no rig behind it: only `run` (a dry run)");
+  }
   if (!builtin && !o.faults.empty()) {
     throw std::invalid_argument(
         "--fault acts on the built-in emulator; with --can, give the faults "
@@ -135,7 +150,8 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
     throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
   }
   // Refuse bad input (duration, profile, faults, config) before any folder or motor.
-  check_session_input(config, {o.profile_spec, o.duration_s, o.faults, o.calibrate_only});
+  check_session_input(config,
+                      {o.profile_spec, o.duration_s, o.faults, o.calibrate_only, !loopback});
   std::vector<emulator::FaultSpec> faults;
   for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
 
@@ -143,7 +159,7 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
   plan.config = config;
   plan.profile_spec = o.profile_spec;
   plan.duration_s = o.duration_s;
-  plan.armed = builtin || o.arm;  // the built-in emulator arms by default
+  plan.armed = !loopback && (builtin || o.arm);  // the built-in emulator arms by default
   plan.calibrate_only = o.calibrate_only;
   plan.director = o.director;
 
@@ -164,8 +180,9 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
   } else {
     clock = std::make_unique<RealLoopClock>();
   }
-  std::unique_ptr<RigConnection> rig = builtin ? make_builtin_rig(config, faults, *clock)
-                                               : make_socketcan_rig(config, o.can_interface);
+  std::unique_ptr<RigConnection> rig = builtin    ? make_builtin_rig(config, faults, *clock)
+                                       : loopback ? make_loopback_rig(*clock)
+                                                  : make_socketcan_rig(config, o.can_interface);
   const devices::Mixer mixer(mixer_params(config));
 
   RecorderOptions ro;
@@ -219,6 +236,9 @@ int run_session(const RunOptions& o, const OperatorSignals& signals,
                            {"loaded", calibration.has_value()},
                            {"accel_level_rad", calibration ? calibration->accel_level_rad : 0.0}};
 
+  // Every thread of the process as the kernel schedules it, once all are running.
+  ThreadsAtStart threads_at_start(j["threads"]);
+  plan.on_started = &threads_at_start;
   BenchSession session(plan, *clock, *rig, &recorder, &signals);
   j["controller"] = controller_design_json(session.controller());
   // Written now, so a killed session still leaves a parseable session.json.

@@ -26,7 +26,8 @@ inline bool wait_for_closed_loop(const Child& c, std::size_t rows) {
     try {
       const auto csv = read_csv(c.dir / "session.csv", true);
       std::size_t closed = 0;
-      for (std::size_t r = 0; r < csv.rows.size(); ++r) closed += csv.text(r, "state") == "closed_loop";
+      for (std::size_t r = 0; r < csv.rows.size(); ++r)
+        closed += csv.text(r, "state") == "closed_loop";
       if (closed >= rows) return true;
     } catch (const std::exception&) {
     }

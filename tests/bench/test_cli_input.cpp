@@ -2,6 +2,8 @@
 // the command line entry run_cli, in-process, with every refusal asserted by its exit status
 // (2), the words of its message, and the absence of a session folder.
 
+#include <unistd.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -95,9 +97,13 @@ TEST_P(Refused, WithExitStatus2AndAMessageNamingWhy) {
 
 std::string name_of(const ::testing::TestParamInfo<Refusal>& info) { return info.param.name; }
 
+// The files below are written while the test cases are instantiated, i.e. by every process
+// ctest starts for one case: a folder per process, or parallel cases rewrite each other's file.
+std::string per_process(const std::string& name) { return name + "_" + std::to_string(::getpid()); }
+
 // A tune plan file (in a temp folder) with `manoeuvre` as its [manoeuvre] table's body.
 std::string plan_file(const std::string& name, const std::string& manoeuvre) {
-  const auto dir = testing::fresh_dir("plan_" + name);
+  const auto dir = testing::fresh_dir(per_process("plan_" + name));
   fs::create_directories(dir);
   const auto path = dir / "plan.toml";
   std::ofstream(path) << "[manoeuvre]\n" << manoeuvre << "\n[[candidate]]\nname = \"base\"\n";
@@ -106,7 +112,7 @@ std::string plan_file(const std::string& name, const std::string& manoeuvre) {
 
 // A config file (in a temp folder) with `text`.
 std::string config_file(const std::string& name, const std::string& text) {
-  const auto dir = testing::fresh_dir("config_" + name);
+  const auto dir = testing::fresh_dir(per_process("config_" + name));
   fs::create_directories(dir);
   const auto path = dir / "bench.toml";
   std::ofstream(path) << text;

@@ -46,6 +46,15 @@ class SessionDirector {
   virtual bool observe(const SessionRow& row, bool has_truth) = 0;
 };
 
+/// Told once by BenchSession::start(), on the loop's thread, after the target started and
+/// before session time zero is taken (so what it costs delays no step): `run` measures the
+/// process's threads there.
+class SessionStartObserver {
+ public:
+  virtual ~SessionStartObserver() = default;
+  virtual void rig_started() = 0;
+};
+
 struct SessionPlan {
   Config config;
   std::string profile_spec = "hold:value=0";
@@ -57,6 +66,7 @@ struct SessionPlan {
   /// Optional, outlives the session: every row, in the loop thread, as it is handed to the
   /// recorder (in-memory simulations: tune's and identify's checks, benchmarks). Must not block.
   RowSink* row_sink = nullptr;
+  SessionStartObserver* on_started = nullptr;  ///< optional; outlives the session
 };
 
 enum class SessionOutcome { completed, aborted, refused };

@@ -24,6 +24,7 @@
 
 #include "axisbench/bench/metrics.hpp"
 #include "axisbench/bench/session_row.hpp"
+#include "axisbench/bench/threads.hpp"
 #include "axisbench/rigbus/bench_node.hpp"
 
 namespace spdlog {
@@ -189,7 +190,7 @@ class Recorder final : public rigbus::FrameTap {
   std::mutex sync_mutex_;
   std::condition_variable sync_cv_;
   bool writer_done_ = false;  ///< under sync_mutex_
-  std::thread thread_;
+  HelperThread thread_;       // SCHED_OTHER, off the loop's CPU (threads.hpp)
   bool stopped_ = false;
   // Writer-thread state:
   struct Files;

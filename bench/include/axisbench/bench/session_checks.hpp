@@ -31,6 +31,7 @@ struct SessionInput {
   double duration_s = 20.0;  ///< session time at which the loop opens
   std::vector<std::string> faults;
   bool calibrate_only = false;  ///< `calibrate`: no closed loop, no profile
+  bool loop_closes = true;      ///< false: nothing behind the bus (loopback), the loop idles
 };
 
 /// Refuses, before anything starts, input with which the session cannot do what it was asked:
