@@ -15,6 +15,8 @@ add_library(axisbench_bench
   src/session_budget.cpp
   src/recorder.cpp
   src/rig_target.cpp
+  src/calibration_accumulator.cpp
+  src/session_monitors.cpp
   src/bench_session.cpp
   src/session_runner.cpp
   src/session_checks.cpp

@@ -40,6 +40,10 @@ target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transpor
 
 axisbench_test(test_session bench/test_session.cpp)
 target_link_libraries(test_session PRIVATE axisbench_bench)
+# The session's own units on hand-made inputs: calibration and monitors.
+axisbench_test(test_session_units bench/test_calibration_accumulator.cpp
+  bench/test_session_monitors.cpp)
+target_link_libraries(test_session_units PRIVATE axisbench_bench)
 
 # It replaces the global operator new, which the sanitizer runtimes intercept themselves.
 if(NOT AXISBENCH_SANITIZE)

@@ -1,0 +1,207 @@
+// The session's monitors on their own, with hand-made inputs: each monitor trips on its own
+// input with its reason, and the first in the order of precedence wins.
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "axisbench/bench/session_monitors.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+// A healthy step of the default config's rig (two ESCs), in closed loop unless told otherwise.
+MonitorInputs healthy(bool closed_loop = true) {
+  MonitorInputs in;
+  in.imu_age_s = 0.004;
+  in.imu_identical_run = 1;
+  in.esc_count = 2;
+  in.esc_age_s = {0.01, 0.015, 0.0, 0.0};
+  in.angle_increment_rad = 1e-4;
+  in.accel_tilt_rad = 0.01;
+  in.accel_angle_rad = 0.01;
+  in.est_angle_rad = 0.012;
+  if (closed_loop) in.closed_loop = ClosedLoopInputs{false, 0.002};
+  return in;
+}
+
+struct Checked {
+  Monitor monitor;
+  std::string reason;
+};
+
+Checked check(const MonitorInputs& in, const Config& config = Config{}) {
+  SessionMonitors monitors(config);
+  const Monitor m = monitors.check(in);
+  return {m, monitors.reason()};
+}
+
+TEST(SessionMonitors, AHealthyStepTripsNothingInAnyArmedState) {
+  for (const bool closed_loop : {false, true}) {
+    const auto c = check(healthy(closed_loop));
+    EXPECT_EQ(c.monitor, Monitor::none);
+    EXPECT_EQ(c.reason, "");
+  }
+}
+
+TEST(SessionMonitors, ImuSilence) {
+  auto in = healthy();
+  in.imu_age_s = 0.051;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::imu_silence);
+  EXPECT_EQ(c.reason, "IMU (node 20) silent for 51 ms (limit 50 ms)");
+  in.imu_age_s = std::numeric_limits<double>::infinity();  // never heard: capped in the text
+  EXPECT_EQ(check(in).reason, "IMU (node 20) silent for 1000000000 ms (limit 50 ms)");
+}
+
+TEST(SessionMonitors, ImuStuck) {
+  auto in = healthy();
+  in.imu_identical_run = 19;
+  EXPECT_EQ(check(in).monitor, Monitor::none);
+  in.imu_identical_run = 20;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::imu_stuck);
+  EXPECT_EQ(c.reason, "IMU (node 20) stuck: 20 identical samples");
+}
+
+TEST(SessionMonitors, EscSilenceNamesTheEscAndItsNode) {
+  auto in = healthy();
+  in.esc_age_s[1] = 0.25;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::esc_silence);
+  EXPECT_EQ(c.reason, "ESC 1 (node 31) silent for 250 ms (limit 200 ms)");
+  // Only the configured ESCs count.
+  in = healthy();
+  in.esc_age_s[2] = 10.0;
+  EXPECT_EQ(check(in).monitor, Monitor::none);
+}
+
+TEST(SessionMonitors, NonFiniteImuData) {
+  auto in = healthy();
+  in.angle_increment_rad = std::nan("");
+  auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::imu_non_finite);
+  EXPECT_EQ(c.reason, "non-finite IMU data (0 samples with NaN/inf dropped)");
+  in = healthy();
+  in.imu_non_finite_since_arm = 3;  // dropped by the IMU link: the step itself looks fine
+  c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::imu_non_finite);
+  EXPECT_EQ(c.reason, "non-finite IMU data (3 samples with NaN/inf dropped)");
+  in = healthy();
+  in.accel_tilt_rad = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(check(in).monitor, Monitor::imu_non_finite);
+}
+
+TEST(SessionMonitors, TiltOfTheAccelerometerAlwaysOfTheEstimateInClosedLoop) {
+  auto in = healthy(false);
+  in.accel_angle_rad = -0.36;
+  auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::tilt);
+  EXPECT_EQ(c.reason, "tilt beyond the 0.350 rad limit (accelerometer -0.360, estimate +0.012)");
+  in = healthy(false);
+  in.est_angle_rad = 0.4;  // the estimate is not the loop's before it closes
+  EXPECT_EQ(check(in).monitor, Monitor::none);
+  in = healthy(true);
+  in.est_angle_rad = 0.4;
+  c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::tilt);
+  EXPECT_EQ(c.reason, "tilt beyond the 0.350 rad limit (accelerometer +0.010, estimate +0.400)");
+}
+
+TEST(SessionMonitors, ConsecutiveOverrunsBeyondTheLimit) {
+  auto in = healthy();
+  in.consecutive_overruns = 5;
+  EXPECT_EQ(check(in).monitor, Monitor::none);
+  in.consecutive_overruns = 6;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::overruns);
+  EXPECT_EQ(c.reason, "6 consecutive loop overruns (limit 5)");
+}
+
+TEST(SessionMonitors, TxFailuresInARow) {
+  auto in = healthy();
+  in.consecutive_tx_failures = 2;
+  in.last_tx_failure = transport::TxStatus::kQueueFull;
+  EXPECT_EQ(check(in).monitor, Monitor::none);
+  in.consecutive_tx_failures = 3;
+  in.bus_state = transport::BusState::kBusOff;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::tx_failures);
+  EXPECT_EQ(c.reason, "RawCommand not sent 3 times in a row (last: " +
+                          std::string(transport::to_string(transport::TxStatus::kQueueFull)) +
+                          ", bus " +
+                          std::string(transport::to_string(transport::BusState::kBusOff)) + ")");
+}
+
+TEST(SessionMonitors, RecorderWriteFailure) {
+  auto in = healthy(false);
+  in.recorder_write_failed = true;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::recorder);
+  EXPECT_EQ(c.reason, "the recorder cannot write the session files (disk full?)");
+}
+
+TEST(SessionMonitors, NonFiniteControllerOutputInClosedLoop) {
+  auto in = healthy();
+  in.closed_loop->output_non_finite = true;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::controller_non_finite);
+  EXPECT_EQ(c.reason, "a non-finite value reached the controller");
+}
+
+TEST(SessionMonitors, TrackingErrorInClosedLoopOnly) {
+  auto in = healthy();
+  in.closed_loop->tracking_error_rad = -0.1001;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::tracking_error);
+  EXPECT_EQ(c.reason, "tracking error -0.1001 rad beyond the 0.1000 rad limit");
+  in.closed_loop->tracking_error_rad = 0.0999;
+  EXPECT_EQ(check(in).monitor, Monitor::none);
+  Config tight;
+  tight.safety.tracking_error_limit_rad = 0.01;
+  in.closed_loop->tracking_error_rad = 0.02;
+  EXPECT_EQ(check(in, tight).monitor, Monitor::tracking_error);
+}
+
+TEST(SessionMonitors, TheFirstInTheOrderOfPrecedenceWins) {
+  // Every monitor tripped at once; then each one cleared in turn: the next in order names it.
+  auto in = healthy();
+  in.imu_age_s = 1.0;
+  in.imu_identical_run = 100;
+  in.esc_age_s[0] = 1.0;
+  in.imu_non_finite_since_arm = 1;
+  in.accel_angle_rad = 1.0;
+  in.consecutive_overruns = 10;
+  in.consecutive_tx_failures = 10;
+  in.recorder_write_failed = true;
+  in.closed_loop = ClosedLoopInputs{true, 1.0};
+  SessionMonitors monitors{Config{}};
+  EXPECT_EQ(monitors.check(in), Monitor::imu_silence);
+  in.imu_age_s = 0.0;
+  EXPECT_EQ(monitors.check(in), Monitor::imu_stuck);
+  in.imu_identical_run = 0;
+  EXPECT_EQ(monitors.check(in), Monitor::esc_silence);
+  in.esc_age_s[0] = 0.0;
+  EXPECT_EQ(monitors.check(in), Monitor::imu_non_finite);
+  in.imu_non_finite_since_arm = 0;
+  EXPECT_EQ(monitors.check(in), Monitor::tilt);
+  in.accel_angle_rad = 0.0;
+  in.est_angle_rad = 0.0;
+  EXPECT_EQ(monitors.check(in), Monitor::overruns);
+  in.consecutive_overruns = 0;
+  EXPECT_EQ(monitors.check(in), Monitor::tx_failures);
+  in.consecutive_tx_failures = 0;
+  EXPECT_EQ(monitors.check(in), Monitor::recorder);
+  in.recorder_write_failed = false;
+  EXPECT_EQ(monitors.check(in), Monitor::controller_non_finite);
+  in.closed_loop->output_non_finite = false;
+  EXPECT_EQ(monitors.check(in), Monitor::tracking_error);
+  in.closed_loop->tracking_error_rad = 0.0;
+  EXPECT_EQ(monitors.check(in), Monitor::none);
+  EXPECT_STREQ(monitors.reason(), "");  // cleared by a check that trips nothing
+}
+
+}  // namespace
+}  // namespace axisbench::bench
