@@ -498,10 +498,6 @@ bool BenchSession::tick() {
   const double lateness = static_cast<double>(now - deadline);
   step(now, lateness);
   after_step(now);
-  if (clock_.is_virtual() && session_time_s() >= stall_at_s_) {
-    static_cast<VirtualLoopClock&>(clock_).spend(stall_us_);
-    if (stall_once_) stall_at_s_ = 1e300;
-  }
   const std::uint64_t done = clock_.now_us();
   row_.compute_us = static_cast<double>(done - now);
   if (recorder_ != nullptr && !recorder_->push_row(row_)) ++result_.counters.rows_not_queued;

@@ -58,10 +58,7 @@ class BuiltInTarget final : public RigTarget {
   void start(std::uint64_t now_us) override {
     nodes_ = std::make_unique<emulator::EmulatedRigNodes>(rig_, bus_params_, *rig_end_,
                                                           plant_faults_.bus, seed_, now_us);
-    if (auto* virtual_clock = dynamic_cast<VirtualLoopClock*>(&clock_)) {
-      virtual_clock->set_on_tick([this](std::uint64_t t) { step(t); });
-      return;
-    }
+    if (clock_.set_on_tick([this](std::uint64_t t) { step(t); })) return;
     running_ = true;
     thread_ = std::thread([this, now_us] {
       std::uint64_t next = now_us;
@@ -76,8 +73,7 @@ class BuiltInTarget final : public RigTarget {
   void stop() override {
     running_ = false;
     if (thread_.joinable()) thread_.join();
-    if (auto* virtual_clock = dynamic_cast<VirtualLoopClock*>(&clock_))
-      virtual_clock->set_on_tick({});
+    clock_.set_on_tick({});
   }
 
   std::string description() const override { return "built-in emulator (in-process bus)"; }

@@ -2,8 +2,10 @@
 // Helpers for whole-session tests: run `axisbench run` in-process on the virtual clock into a
 // temporary folder and read its files back.
 
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <string>
@@ -140,6 +142,46 @@ class FailingTarget final : public RigTarget {
  private:
   std::unique_ptr<RigTarget> inner_;
   FailingTransport failing_;
+};
+
+// The clock of a stalled or starved loop: from session time `at_s` on (only once when
+// `once`), every control step takes `compute_us` of virtual time. The session runs on this
+// clock, the target (its bus and emulator) on `inner`, which this clock drives: the first
+// reading after each sleep_until is the wake-up time (the step's start), and the next one finds
+// `compute_us` spent, as a real clock read at the end of a step that long would. Session time
+// is counted from `inner`'s time at construction (the session starts there).
+class StallingClock final : public LoopClock {
+ public:
+  StallingClock(VirtualLoopClock& inner, double at_s, std::uint64_t compute_us, bool once = false)
+      : inner_(inner), t0_us_(inner.now_us()), at_s_(at_s), compute_us_(compute_us), once_(once) {}
+
+  std::uint64_t now_us() override {
+    const std::uint64_t now = inner_.now_us();
+    if (reads_since_wake_ < 0) return now;
+    if (reads_since_wake_++ == 0) return now;  // the step's start
+    reads_since_wake_ = -1;
+    if (static_cast<double>(now - t0_us_) * 1e-6 >= at_s_) {
+      inner_.spend(compute_us_);
+      if (once_) at_s_ = 1e300;
+    }
+    return inner_.now_us();
+  }
+  void sleep_until(std::uint64_t t_us) override {
+    inner_.sleep_until(t_us);
+    reads_since_wake_ = 0;
+  }
+  bool is_virtual() const override { return true; }
+  bool set_on_tick(std::function<void(std::uint64_t)> hook) override {
+    return inner_.set_on_tick(std::move(hook));
+  }
+
+ private:
+  VirtualLoopClock& inner_;
+  std::uint64_t t0_us_;
+  double at_s_;
+  std::uint64_t compute_us_;
+  bool once_;
+  int reads_since_wake_ = -1;  ///< -1: not in a step
 };
 
 }  // namespace axisbench::bench::testing

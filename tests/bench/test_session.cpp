@@ -105,28 +105,27 @@ INSTANTIATE_TEST_SUITE_P(
                     0.5}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
-// An armed session holding 0 on the built-in emulator (virtual clock) for `duration_s`, with
-// `stall` applied to it before it runs.
-template <typename Stall>
-SessionResult run_stalled_session(double duration_s, const Stall& stall) {
+// An armed session holding 0 on the built-in emulator (virtual clock) for `duration_s`, whose
+// steps take `compute_us` from session time `at_s` on (only the first such step when `once`).
+SessionResult run_stalled_session(double duration_s, double at_s, std::uint64_t compute_us,
+                                  bool once = false) {
   Config config;
   config.session.calibration_file = "/nonexistent/cal.json";
   VirtualLoopClock clock;
   auto target = make_builtin_target(config, {}, clock);
+  testing::StallingClock stalling(clock, at_s, compute_us, once);
   SessionPlan plan;
   plan.config = config;
   plan.profile_spec = "hold:value=0";
   plan.duration_s = duration_s;
   plan.armed = true;
-  BenchSession session(plan, clock, *target, nullptr, nullptr);
-  stall(session);
+  BenchSession session(plan, stalling, *target, nullptr, nullptr);
   return session.run();
 }
 
 TEST(Session, OverrunsBeyondTheLimitAbort) {
   // Every step from 6 s on takes 1.5 periods: each one is an overrun.
-  const auto result =
-      run_stalled_session(12.0, [](BenchSession& s) { s.inject_stall(6.0, 30000); });
+  const auto result = run_stalled_session(12.0, 6.0, 30000);
   EXPECT_EQ(result.outcome, SessionOutcome::aborted);
   EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
   // Five overruns are tolerated, the sixth aborts. A 30 ms step misses the next deadline, so
@@ -139,8 +138,7 @@ TEST(Session, OneLongStallAbortsLikeThatManyOverruns) {
   // One step at 6 s takes 120 ms (a process stopped or starved): six deadlines pass unrun,
   // which the overrun monitor counts; a stall shorter than the limit is tolerated.
   for (const std::uint64_t stall_us : {120000u, 60000u}) {
-    const auto result = run_stalled_session(
-        8.0, [stall_us](BenchSession& s) { s.inject_stall(6.0, stall_us, /*once=*/true); });
+    const auto result = run_stalled_session(8.0, 6.0, stall_us, /*once=*/true);
     if (stall_us > 5 * 20000) {
       EXPECT_EQ(result.outcome, SessionOutcome::aborted);
       EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos)

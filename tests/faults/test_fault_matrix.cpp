@@ -151,10 +151,9 @@ TEST(FaultMatrixHooks, LoopOverruns) {
   Config config;
   VirtualLoopClock clock;
   auto target = make_builtin_target(config, {}, clock);
-  const auto s = record("overruns", clock, *target, config, nullptr, [](BenchSession& session) {
-    session.inject_stall(6.0, 30000);  // every step from 6 s takes 1.5 periods
-    return session.run();
-  });
+  testing::StallingClock stalling(clock, 6.0, 30000);  // every step from 6 s takes 1.5 periods
+  const auto s = record("overruns", stalling, *target, config, nullptr,
+                        [](BenchSession& session) { return session.run(); });
   ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
   auto f = figures(s, "loop overruns", "every step from 6 s takes 30 ms (T = 20 ms)", 6.0);
   testing::report(f);

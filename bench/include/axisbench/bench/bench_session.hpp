@@ -111,12 +111,6 @@ class BenchSession {
   const devices::ImuLink& imu() const { return imu_; }
   const control::AxisController& controller() const { return *active_; }
   const SessionRow& last_row() const { return row_; }
-  /// Test hook: from session time `at_s` on, every step takes `compute_us` (virtual clock only).
-  void inject_stall(double at_s, std::uint64_t compute_us, bool once = false) {
-    stall_at_s_ = at_s;
-    stall_us_ = compute_us;
-    stall_once_ = once;
-  }
 
  private:
   void step(std::uint64_t now_us, double lateness_us);
@@ -168,9 +162,6 @@ class BenchSession {
   std::uint64_t consecutive_overruns_ = 0;
   std::uint64_t consecutive_tx_failures_ = 0;
   transport::TxStatus last_tx_failure_ = transport::TxStatus::kOk;
-  double stall_at_s_ = 1e300;
-  std::uint64_t stall_us_ = 0;
-  bool stall_once_ = false;
   std::array<char, 200> reason_{};
   std::array<char, 64> stop_signal_{};
   SessionResult result_;

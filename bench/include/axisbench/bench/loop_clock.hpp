@@ -18,6 +18,10 @@ class LoopClock {
   /// Returns at (real) or at exactly (virtual) the absolute time `t_us`; at once if past.
   virtual void sleep_until(std::uint64_t t_us) = 0;
   virtual bool is_virtual() const = 0;
+  /// Installs `hook`, called with the new time at every tick while the loop sleeps (what runs
+  /// behind the bus runs there); an empty hook removes it. False, and nothing installed, on a
+  /// clock without ticks (the real clock: whatever runs behind the bus keeps its own time).
+  virtual bool set_on_tick(std::function<void(std::uint64_t)> hook) = 0;
 };
 
 class RealLoopClock final : public LoopClock {
@@ -25,6 +29,7 @@ class RealLoopClock final : public LoopClock {
   std::uint64_t now_us() override { return transport::monotonic_us(); }
   void sleep_until(std::uint64_t t_us) override { transport::sleep_until_us(t_us); }
   bool is_virtual() const override { return false; }
+  bool set_on_tick(std::function<void(std::uint64_t)>) override { return false; }
 };
 
 class VirtualLoopClock final : public LoopClock {
@@ -41,9 +46,12 @@ class VirtualLoopClock final : public LoopClock {
   }
   bool is_virtual() const override { return true; }
 
-  /// Called with the new time at every tick while the loop sleeps.
-  void set_on_tick(std::function<void(std::uint64_t)> hook) { on_tick_ = std::move(hook); }
-  /// Moves time forward without ticking (a loop step that took `us` of compute).
+  bool set_on_tick(std::function<void(std::uint64_t)> hook) override {
+    on_tick_ = std::move(hook);
+    return true;
+  }
+  /// Moves time forward without ticking (a loop step that took `us` of compute: tests' clocks
+  /// of a stalled loop).
   void spend(std::uint64_t us) { now_ += us; }
 
  private:
