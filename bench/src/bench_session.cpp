@@ -4,20 +4,20 @@
 #include <cmath>
 #include <csignal>
 
-#include <fmt/format.h>
-
 #include "axisbench/bench/session_budget.hpp"
 #include "axisbench/control/controller_factory.hpp"
+#include "format_into.hpp"
 
 namespace axisbench::bench {
 namespace {
 
 std::uint64_t seconds_to_us(double s) { return static_cast<std::uint64_t>(std::llround(s * 1e6)); }
 
-template <std::size_t N, typename... Args>
-void format_into(std::array<char, N>& buffer, fmt::format_string<Args...> format, Args&&... args) {
-  const auto r = fmt::format_to_n(buffer.data(), N - 1, format, std::forward<Args>(args)...);
-  *r.out = '\0';
+CalibrationLimits calibration_limits(const Config::Safety& safety) {
+  CalibrationLimits limits;
+  limits.still_rate_limit_rad_s = safety.still_rate_limit_rad_s;
+  limits.tilt_limit_rad = safety.tilt_limit_rad;
+  return limits;  // the tilt spread limit: the unit's own
 }
 
 }  // namespace
@@ -52,7 +52,9 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigTarget&
       step_us_(seconds_to_us(plan.config.control.step_s)),
       step_s_(plan.config.control.step_s),
       mixer_(mixer_params(plan.config)),
-      imu_(imu_mapping(plan.config), 1.0 / plan.config.imu.rate_hz) {
+      imu_(imu_mapping(plan.config), 1.0 / plan.config.imu.rate_hz),
+      calibration_(plan.config.control.step_s),
+      monitors_(plan.config) {
   validate(plan.config);
   node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), target.bus(), imu_);
   if (recorder_ != nullptr) node_->set_tap(recorder_);
@@ -152,321 +154,291 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) c
 }
 
 void BenchSession::finish_calibration(std::uint64_t now_us) {
-  const auto& safety = plan_.config.safety;
-  if (cal_samples_ < 3 || cal_time_ <= 0.0) {
-    refuse(now_us, "no IMU data during calibration");
+  const CalibrationResult cal =
+      calibration_.finish(plan_.accel_level_offset_rad, calibration_limits(plan_.config.safety));
+  if (cal.measured) {
+    bias_ = cal.gyro_bias_rad_s;
+    result_.gyro_bias_rad_s = bias_;
+    result_.raw_level_rad = cal.raw_level_rad;
+    result_.rest_angle_rad = cal.rest_angle_rad;
+  }
+  if (cal.refused()) {
+    refuse(now_us, cal.refusal.data());
     return;
   }
-  bias_ = cal_increment_ / cal_time_;
-  const double raw_level = cal_tilt_sum_ / static_cast<double>(cal_samples_);
-  result_.gyro_bias_rad_s = bias_;
-  result_.raw_level_rad = raw_level;
-  result_.rest_angle_rad = raw_level - plan_.accel_level_offset_rad;
-  std::array<char, 160> why{};
-  if (cal_rate_max_ - cal_rate_min_ > 2.0 * safety.still_rate_limit_rad_s) {
-    format_into(why,
-                "the rig moved during gyro calibration (rate spread {:.4f} rad/s, limit {:.4f})",
-                cal_rate_max_ - cal_rate_min_, 2.0 * safety.still_rate_limit_rad_s);
-    refuse(now_us, why.data());
-  } else if (cal_tilt_max_ - cal_tilt_min_ > 0.05) {
-    format_into(why, "the rig moved during calibration (accelerometer angle spread {:.3f} rad)",
-                cal_tilt_max_ - cal_tilt_min_);
-    refuse(now_us, why.data());
-  } else if (std::abs(result_.rest_angle_rad) > safety.tilt_limit_rad) {
-    format_into(why, "tilt {:+.3f} rad at rest beyond the {:.3f} rad limit", result_.rest_angle_rad,
-                safety.tilt_limit_rad);
-    refuse(now_us, why.data());
-  } else if (recorder_ != nullptr) {
-    recorder_->event(now_us - t0_us_, EventLevel::info,
-                     "calibrated: gyro bias {:+.6f} rad/s, accelerometer angle {:+.4f} rad", bias_,
-                     result_.rest_angle_rad);
-    // On a rig the IMU's noise is not in the config: the residual of the bias is the standard
-    // error of the mean of the rates just averaged (their spread / sqrt(steps)); with the
-    // config's bias walk, the drift it allows over the rest of the session (session_budget.hpp).
-    // The built-in emulator's figure comes from the config, before the session (run_session).
-    if (!target_.has_truth() && !plan_.calibrate_only && cal_rate_steps_ > 1) {
-      const double n = static_cast<double>(cal_rate_steps_);
-      const double mean = cal_rate_sum_ / n;
-      const double spread = std::sqrt(std::max(0.0, cal_rate_sq_sum_ / n - mean * mean));
-      const double residual = spread / std::sqrt(n);
-      const double rest_s = plan_.duration_s - static_cast<double>(now_us - t0_us_) * 1e-6;
-      const double drift = gyro_drift_rad(residual, plan_.config.imu.gyro_bias_walk, rest_s);
-      if (drift > kDriftFractionOfTiltLimit * safety.tilt_limit_rad) {
-        recorder_->event(now_us - t0_us_, EventLevel::warning,
-                         "gyro bias residual ~{:.1e} rad/s (measured): the estimate may drift "
-                         "~{:.2f} rad in {:.0f} s, beyond {:.0f} % of the tilt limit; a drift "
-                         "watch is coming",
-                         residual, drift, rest_s, kDriftFractionOfTiltLimit * 100.0);
-      }
-    }
+  if (recorder_ == nullptr) return;
+  recorder_->event(now_us - t0_us_, EventLevel::info,
+                   "calibrated: gyro bias {:+.6f} rad/s, accelerometer angle {:+.4f} rad", bias_,
+                   result_.rest_angle_rad);
+  warn_if_bias_may_drift(now_us, cal);
+}
+
+void BenchSession::warn_if_bias_may_drift(std::uint64_t now_us, const CalibrationResult& cal) {
+  // On a rig the IMU's noise is not in the config: the residual of the bias is the standard
+  // error of the mean of the rates just averaged (their spread / sqrt(steps)); with the
+  // config's bias walk, the drift it allows over the rest of the session (session_budget.hpp).
+  // The built-in emulator's figure comes from the config, before the session (run_session).
+  if (target_.has_truth() || plan_.calibrate_only || !cal.rate_residual_rad_s) return;
+  const double residual = *cal.rate_residual_rad_s;
+  const double rest_s = plan_.duration_s - static_cast<double>(now_us - t0_us_) * 1e-6;
+  const double drift = gyro_drift_rad(residual, plan_.config.imu.gyro_bias_walk, rest_s);
+  if (drift > kDriftFractionOfTiltLimit * plan_.config.safety.tilt_limit_rad) {
+    recorder_->event(now_us - t0_us_, EventLevel::warning,
+                     "gyro bias residual ~{:.1e} rad/s (measured): the estimate may drift "
+                     "~{:.2f} rad in {:.0f} s, beyond {:.0f} % of the tilt limit; a drift "
+                     "watch is coming",
+                     residual, drift, rest_s, kDriftFractionOfTiltLimit * 100.0);
   }
+}
+
+MonitorInputs BenchSession::monitor_inputs(std::uint64_t now_us,
+                                           const devices::ImuStepMeasurement& m) const {
+  MonitorInputs in;
+  in.imu_age_s = node_->imu_rate().age_s(now_us);
+  in.imu_identical_run = node_->imu_identical_run();
+  in.esc_count = mixer_.motor_count();
+  for (int k = 0; k < in.esc_count; ++k) {
+    in.esc_age_s[static_cast<std::size_t>(k)] = node_->esc(k).status.age_s(now_us);
+  }
+  in.angle_increment_rad = m.angle_increment_rad;
+  in.accel_tilt_rad = m.accel_tilt_rad;
+  const std::uint64_t non_finite = imu_.counters().non_finite;
+  in.imu_non_finite_since_arm =
+      non_finite > non_finite_at_arm_ ? non_finite - non_finite_at_arm_ : 0;
+  in.accel_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
+  in.est_angle_rad = active_->status().est_angle_rad;
+  in.consecutive_overruns = consecutive_overruns_;
+  in.consecutive_tx_failures = consecutive_tx_failures_;
+  in.last_tx_failure = last_tx_failure_;
+  in.bus_state = node_->bus().bus_state();
+  in.recorder_write_failed = recorder_ != nullptr && recorder_->write_failed();
+  return in;
 }
 
 bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
-                                 bool closed_loop) {
-  const auto& c = plan_.config;
-  std::array<char, 160> why{};
-  const double imu_age = node_->imu_rate().age_s(now_us);
-  if (imu_age > c.safety.imu_timeout_s) {
-    format_into(why, "IMU (node {}) silent for {:.0f} ms (limit {:.0f} ms)", c.can.imu_node_id,
-                std::min(imu_age, 1e6) * 1e3, c.safety.imu_timeout_s * 1e3);
-    abort(now_us, why.data());
-    return true;
-  }
-  if (node_->imu_identical_run() >= static_cast<std::uint64_t>(c.safety.imu_stuck_samples)) {
-    format_into(why, "IMU (node {}) stuck: {} identical samples", c.can.imu_node_id,
-                node_->imu_identical_run());
-    abort(now_us, why.data());
-    return true;
-  }
-  for (int k = 0; k < mixer_.motor_count(); ++k) {
-    const double age = node_->esc(k).status.age_s(now_us);
-    if (age > c.safety.esc_timeout_s) {
-      format_into(why, "ESC {} (node {}) silent for {:.0f} ms (limit {:.0f} ms)",
-                  c.can.esc_indices[static_cast<std::size_t>(k)],
-                  c.can.esc_node_ids[static_cast<std::size_t>(k)], std::min(age, 1e6) * 1e3,
-                  c.safety.esc_timeout_s * 1e3);
-      abort(now_us, why.data());
-      return true;
-    }
-  }
-  if (!std::isfinite(m.angle_increment_rad) || !std::isfinite(m.accel_tilt_rad) ||
-      imu_.counters().non_finite > non_finite_at_arm_) {
-    format_into(why, "non-finite IMU data ({} samples with NaN/inf dropped)",
-                imu_.counters().non_finite - non_finite_at_arm_);
-    abort(now_us, why.data());
-    return true;
-  }
-  const double meas = m.accel_tilt_rad - plan_.accel_level_offset_rad;
-  const double est = active_->status().est_angle_rad;
-  if (std::abs(meas) > c.safety.tilt_limit_rad ||
-      (closed_loop && std::abs(est) > c.safety.tilt_limit_rad)) {
-    format_into(why, "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
-                c.safety.tilt_limit_rad, meas, est);
-    abort(now_us, why.data());
-    return true;
-  }
-  if (consecutive_overruns_ > static_cast<std::uint64_t>(c.safety.max_consecutive_overruns)) {
-    format_into(why, "{} consecutive loop overruns (limit {})", consecutive_overruns_,
-                c.safety.max_consecutive_overruns);
-    abort(now_us, why.data());
-    return true;
-  }
-  if (consecutive_tx_failures_ >=
-      static_cast<std::uint64_t>(c.safety.max_consecutive_tx_failures)) {
-    format_into(why, "RawCommand not sent {} times in a row (last: {}, bus {})",
-                consecutive_tx_failures_, transport::to_string(last_tx_failure_),
-                transport::to_string(node_->bus().bus_state()));
-    abort(now_us, why.data());
-    return true;
-  }
-  if (recorder_ != nullptr && recorder_->write_failed()) {
-    abort(now_us, "the recorder cannot write the session files (disk full?)");
-    return true;
-  }
-  (void)closed_loop;
-  return false;
+                                 const ClosedLoopInputs* closed_loop) {
+  MonitorInputs in = monitor_inputs(now_us, m);
+  if (closed_loop != nullptr) in.closed_loop = *closed_loop;
+  if (monitors_.check(in) == Monitor::none) return false;
+  abort(now_us, monitors_.reason());
+  return true;
 }
 
 void BenchSession::step(std::uint64_t now_us, double lateness_us) {
-  const auto& c = plan_.config;
   node_->poll(now_us);
   const double t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
   const bool calibrating = state_ == SessionState::checks || state_ == SessionState::calibrating;
   const devices::ImuStepMeasurement m = imu_.take_step(now_us, step_s_, calibrating ? 0.0 : bias_);
-
-  // Operator signals: the first spools down, the second zeroes at once.
-  const int signals = signals_ != nullptr ? signals_->stops.load(std::memory_order_acquire) : 0;
-  if (signals > signals_handled_) {
-    signals_handled_ = signals;
-    result_.operator_stop = true;
-    const char* why = stop_signal_description(signals_->last_signal.load());
-    format_into(stop_signal_, "{}", why);
-    if (signals >= 2 && motors_may_spin()) {
-      std::array<char, 160> text{};
-      format_into(text, "operator: second stop signal ({}), motors zeroed at once", why);
-      abort(now_us, text.data());
-    } else if (state_ == SessionState::spool_up || state_ == SessionState::closed_loop) {
-      if (recorder_ != nullptr)
-        recorder_->event(now_us - t0_us_, EventLevel::warning,
-                         "{:.3f} s: operator stop ({}): spooling down", t_s, why);
-      enter(SessionState::spool_down, now_us);
-    } else if (!motors_may_spin() && state_ != SessionState::disarmed &&
-               state_ != SessionState::aborted) {
-      enter(SessionState::disarmed, now_us);
-    }
-  }
-
-  // A record that cannot be written ends the session in every state; monitors_trip covers
-  // the ones where the motors may spin.
-  if (recorder_ != nullptr && recorder_->write_failed()) {
-    if (state_ == SessionState::checks || state_ == SessionState::calibrating) {
-      refuse(now_us, "the session files cannot be written (disk full?)");
-    } else if (state_ == SessionState::idle) {
-      abort(now_us, "the recorder cannot write the session files (disk full?)");
-    }
-  }
+  handle_operator_signals(now_us, t_s);
+  stop_if_unrecordable(now_us);
 
   row_ = SessionRow{};
   out_ = mixer_.zero();
-  bool have_target = false;  // the closed loop sets row_.target_rad once
   switch (state_) {
     case SessionState::idle:
-      if (t_s >= plan_.duration_s) enter(SessionState::disarmed, now_us);
+      step_idle(now_us, t_s);
       break;
-    case SessionState::checks: {
-      std::array<char, 160> why{};
-      if (prearm_ok(now_us, why)) {
-        enter(SessionState::calibrating, now_us);
-      } else if (state_time_s(now_us) > c.safety.checks_timeout_s) {
-        refuse(now_us, why.data());
-      }
+    case SessionState::checks:
+      step_checks(now_us);
       break;
-    }
     case SessionState::calibrating:
-      if (m.samples > 0 && m.covered_s > 0.0) {
-        const double rate = m.angle_increment_rad / m.covered_s;
-        if (cal_samples_ == 0) cal_tilt_min_ = cal_tilt_max_ = m.accel_tilt_rad;
-        // The stillness check compares mean rates over at least half a step: a step that only
-        // got the tail of a late burst (a few ms, part of it a replaced guess) says nothing
-        // about motion. The bias below uses every step, weighted by its time.
-        if (m.covered_s >= 0.5 * step_s_) {
-          cal_rate_min_ = cal_rate_steps_ == 0 ? rate : std::min(cal_rate_min_, rate);
-          cal_rate_max_ = cal_rate_steps_ == 0 ? rate : std::max(cal_rate_max_, rate);
-          ++cal_rate_steps_;
-          cal_rate_sum_ += rate;
-          cal_rate_sq_sum_ += rate * rate;
-        }
-        cal_tilt_min_ = std::min(cal_tilt_min_, m.accel_tilt_rad);
-        cal_tilt_max_ = std::max(cal_tilt_max_, m.accel_tilt_rad);
-        cal_increment_ += m.angle_increment_rad;
-        cal_time_ += m.covered_s;
-        cal_tilt_sum_ += m.accel_tilt_rad;
-        ++cal_samples_;
-      }
-      if (state_time_s(now_us) >= c.session.calibration_s) {
-        finish_calibration(now_us);
-        if (state_ == SessionState::calibrating) {
-          if (plan_.calibrate_only) {
-            enter(SessionState::disarmed, now_us);
-          } else {
-            non_finite_at_arm_ = imu_.counters().non_finite;
-            enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
-          }
-        }
-      }
+      step_calibrating(now_us, m);
       break;
-    case SessionState::spool_up: {
-      if (monitors_trip(now_us, m, false)) break;
-      const double fraction =
-          c.session.spool_up_s > 0 ? state_time_s(now_us) / c.session.spool_up_s : 1.0;
-      engage_window_[engage_count_++ % engage_window_.size()] =
-          m.accel_tilt_rad - plan_.accel_level_offset_rad;
-      if (fraction < 1.0) {
-        out_ = mixer_.mix(0.0, fraction);
-        break;
-      }
-      double sum = 0.0;
-      const std::size_t n = std::min(engage_count_, engage_window_.size());
-      for (std::size_t i = 0; i < n; ++i) sum += engage_window_[i];
-      if (plan_.director != nullptr) {
-        plan_.director->engaged(t_s);
-        active_ = &plan_.director->controller(t_s);
-      }
-      active_->reset(n > 0 ? sum / static_cast<double>(n) : result_.rest_angle_rad);
-      applied_torque_ = 0.0;
-      enter(SessionState::closed_loop, now_us);
-      [[fallthrough]];
-    }
-    case SessionState::closed_loop: {
-      if (t_s >= plan_.duration_s) {
-        enter(SessionState::spool_down, now_us);
-        if (!monitors_trip(now_us, m, false)) out_ = mixer_.mix(0.0, 1.0);
-        break;
-      }
-      double target = profile_.at(t_s);
-      if (plan_.director != nullptr) {
-        control::AxisController& wanted = plan_.director->controller(t_s);
-        if (&wanted != active_) {
-          wanted.take_over_from(*active_);  // bumpless: states carried over where possible
-          active_ = &wanted;
-        }
-        target = plan_.director->target(t_s);
-      }
-      row_.target_rad = target;
-      have_target = true;
-      const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
-      const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
-      const auto& status = active_->status();
-      if (monitors_trip(now_us, m, true)) break;
-      if (status.input_rejected || !std::isfinite(u)) {
-        abort(now_us, "a non-finite value reached the controller");
-        break;
-      }
-      if (std::abs(status.ref_angle_rad - status.est_angle_rad) >
-          c.safety.tracking_error_limit_rad) {
-        std::array<char, 160> why{};
-        format_into(why, "tracking error {:+.4f} rad beyond the {:.4f} rad limit",
-                    status.ref_angle_rad - status.est_angle_rad, c.safety.tracking_error_limit_rad);
-        abort(now_us, why.data());
-        break;
-      }
-      const double limit = c.control.torque_limit_nm;
-      out_ = mixer_.mix(std::clamp(u + offset, -limit, limit));
-      applied_torque_ = out_.applied_torque_nm;
-      row_.u_applied_nm = out_.applied_torque_nm;
-      row_.u_ref_nm = status.u_ref_nm;
-      row_.u_cmd_nm = status.u_cmd_nm;
-      row_.u_sat = status.saturated;
-      row_.dist_est_nm = status.dist_est_nm;
+    case SessionState::spool_up:
+      step_spool_up(now_us, t_s, m);
       break;
-    }
-    case SessionState::spool_down: {
-      if (monitors_trip(now_us, m, false)) break;
-      const double fraction =
-          c.session.spool_down_s > 0 ? 1.0 - state_time_s(now_us) / c.session.spool_down_s : 0.0;
-      if (fraction <= 0.0) {
-        enter(SessionState::disarmed, now_us);
-      } else {
-        out_ = mixer_.mix(0.0, fraction);
-      }
+    case SessionState::closed_loop:
+      step_closed_loop(now_us, t_s, m);
       break;
-    }
+    case SessionState::spool_down:
+      step_spool_down(now_us, m);
+      break;
     case SessionState::disarmed:
     case SessionState::aborted:
-      if (now_us >= zero_until_us_) finished_ = true;
+      step_disarmed(now_us);
       break;
   }
   if (!motors_may_spin()) out_ = mixer_.zero();  // an abort in this step zeroes this step
 
+  send_command(now_us);
+  send_node_status(now_us);
+  fill_row(now_us, t_s, lateness_us, m);
+}
+
+// The first stop spools down, the second zeroes at once.
+void BenchSession::handle_operator_signals(std::uint64_t now_us, double t_s) {
+  const int signals = signals_ != nullptr ? signals_->stops.load(std::memory_order_acquire) : 0;
+  if (signals <= signals_handled_) return;
+  signals_handled_ = signals;
+  result_.operator_stop = true;
+  const char* why = stop_signal_description(signals_->last_signal.load());
+  format_into(stop_signal_, "{}", why);
+  if (signals >= 2 && motors_may_spin()) {
+    std::array<char, 160> text{};
+    format_into(text, "operator: second stop signal ({}), motors zeroed at once", why);
+    abort(now_us, text.data());
+  } else if (state_ == SessionState::spool_up || state_ == SessionState::closed_loop) {
+    if (recorder_ != nullptr)
+      recorder_->event(now_us - t0_us_, EventLevel::warning,
+                       "{:.3f} s: operator stop ({}): spooling down", t_s, why);
+    enter(SessionState::spool_down, now_us);
+  } else if (!motors_may_spin() && state_ != SessionState::disarmed &&
+             state_ != SessionState::aborted) {
+    enter(SessionState::disarmed, now_us);
+  }
+}
+
+// A record that cannot be written ends the session in every state; the monitors cover the
+// ones where the motors may spin.
+void BenchSession::stop_if_unrecordable(std::uint64_t now_us) {
+  if (recorder_ == nullptr || !recorder_->write_failed()) return;
+  if (state_ == SessionState::checks || state_ == SessionState::calibrating) {
+    refuse(now_us, "the session files cannot be written (disk full?)");
+  } else if (state_ == SessionState::idle) {
+    abort(now_us, "the recorder cannot write the session files (disk full?)");
+  }
+}
+
+// A dry run: calibrated, nothing spins, until the session's end.
+void BenchSession::step_idle(std::uint64_t now_us, double t_s) {
+  if (t_s >= plan_.duration_s) enter(SessionState::disarmed, now_us);
+}
+
+void BenchSession::step_checks(std::uint64_t now_us) {
+  std::array<char, 160> why{};
+  if (prearm_ok(now_us, why)) {
+    enter(SessionState::calibrating, now_us);
+  } else if (state_time_s(now_us) > plan_.config.safety.checks_timeout_s) {
+    refuse(now_us, why.data());
+  }
+}
+
+void BenchSession::step_calibrating(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
+  calibration_.add(m);
+  if (state_time_s(now_us) < plan_.config.session.calibration_s) return;
+  finish_calibration(now_us);
+  if (state_ != SessionState::calibrating) return;  // refused
+  if (plan_.calibrate_only) {
+    enter(SessionState::disarmed, now_us);
+    return;
+  }
+  non_finite_at_arm_ = imu_.counters().non_finite;
+  enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
+}
+
+void BenchSession::step_spool_up(std::uint64_t now_us, double t_s,
+                                 const devices::ImuStepMeasurement& m) {
+  if (monitors_trip(now_us, m, nullptr)) return;
+  const double spool_up_s = plan_.config.session.spool_up_s;
+  const double fraction = spool_up_s > 0 ? state_time_s(now_us) / spool_up_s : 1.0;
+  engage_window_[engage_count_++ % engage_window_.size()] =
+      m.accel_tilt_rad - plan_.accel_level_offset_rad;
+  if (fraction < 1.0) {
+    out_ = mixer_.mix(0.0, fraction);
+    return;
+  }
+  engage(now_us, t_s);
+  step_closed_loop(now_us, t_s, m);  // this step is the first of the closed loop
+}
+
+// Closes the loop at the mean accelerometer angle over the last steps of spool-up.
+void BenchSession::engage(std::uint64_t now_us, double t_s) {
+  double sum = 0.0;
+  const std::size_t n = std::min(engage_count_, engage_window_.size());
+  for (std::size_t i = 0; i < n; ++i) sum += engage_window_[i];
+  if (plan_.director != nullptr) {
+    plan_.director->engaged(t_s);
+    active_ = &plan_.director->controller(t_s);
+  }
+  active_->reset(n > 0 ? sum / static_cast<double>(n) : result_.rest_angle_rad);
+  applied_torque_ = 0.0;
+  enter(SessionState::closed_loop, now_us);
+}
+
+void BenchSession::step_closed_loop(std::uint64_t now_us, double t_s,
+                                    const devices::ImuStepMeasurement& m) {
+  if (t_s >= plan_.duration_s) {
+    enter(SessionState::spool_down, now_us);
+    if (!monitors_trip(now_us, m, nullptr)) out_ = mixer_.mix(0.0, 1.0);
+    return;
+  }
+  const double target = closed_loop_target(t_s);
+  row_.target_rad = target;
+  const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
+  const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
+  const auto& status = active_->status();
+  const ClosedLoopInputs loop{status.input_rejected || !std::isfinite(u),
+                              status.ref_angle_rad - status.est_angle_rad};
+  if (monitors_trip(now_us, m, &loop)) return;
+  const double limit = plan_.config.control.torque_limit_nm;
+  out_ = mixer_.mix(std::clamp(u + offset, -limit, limit));
+  applied_torque_ = out_.applied_torque_nm;
+  row_.u_applied_nm = out_.applied_torque_nm;
+  row_.u_ref_nm = status.u_ref_nm;
+  row_.u_cmd_nm = status.u_cmd_nm;
+  row_.u_sat = status.saturated;
+  row_.dist_est_nm = status.dist_est_nm;
+}
+
+// The profile's target, or the director's with its controller (taking over bumplessly: states
+// carried over where possible).
+double BenchSession::closed_loop_target(double t_s) {
+  if (plan_.director == nullptr) return profile_.at(t_s);
+  control::AxisController& wanted = plan_.director->controller(t_s);
+  if (&wanted != active_) {
+    wanted.take_over_from(*active_);
+    active_ = &wanted;
+  }
+  return plan_.director->target(t_s);
+}
+
+void BenchSession::step_spool_down(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
+  if (monitors_trip(now_us, m, nullptr)) return;
+  const double spool_down_s = plan_.config.session.spool_down_s;
+  const double fraction = spool_down_s > 0 ? 1.0 - state_time_s(now_us) / spool_down_s : 0.0;
+  if (fraction <= 0.0) {
+    enter(SessionState::disarmed, now_us);
+  } else {
+    out_ = mixer_.mix(0.0, fraction);
+  }
+}
+
+// Disarmed or aborted: zeros for session.zero_hold_s, then the session is over.
+void BenchSession::step_disarmed(std::uint64_t now_us) {
+  if (now_us >= zero_until_us_) finished_ = true;
+}
+
+void BenchSession::send_command(std::uint64_t now_us) {
   const auto tx = node_->send_command(out_.raw, now_us);
   if (tx == transport::TxStatus::kOk) {
     consecutive_tx_failures_ = 0;
-  } else {
-    ++consecutive_tx_failures_;
-    last_tx_failure_ = tx;
-    ++result_.counters.command_tx_failures;
+    return;
   }
-  if (now_us >= next_node_status_us_) {
-    node_->send_node_status(now_us, result_.outcome == SessionOutcome::completed ? 0 : 2, 0);
-    next_node_status_us_ += 1'000'000;
-  }
+  ++consecutive_tx_failures_;
+  last_tx_failure_ = tx;
+  ++result_.counters.command_tx_failures;
+}
 
+void BenchSession::send_node_status(std::uint64_t now_us) {
+  if (now_us < next_node_status_us_) return;
+  node_->send_node_status(now_us, result_.outcome == SessionOutcome::completed ? 0 : 2, 0);
+  next_node_status_us_ += 1'000'000;
+}
+
+// The step's row; the closed loop has already set the target and its command columns.
+void BenchSession::fill_row(std::uint64_t now_us, double t_s, double lateness_us,
+                            const devices::ImuStepMeasurement& m) {
   const auto& status = active_->status();
   row_.t_s = t_s;
   row_.step = step_index_;
   row_.state = state_;
-  if (row_.state != SessionState::closed_loop || !have_target) row_.target_rad = profile_.at(t_s);
+  if (state_ != SessionState::closed_loop) row_.target_rad = profile_.at(t_s);
   row_.ref_angle_rad = status.ref_angle_rad;
   row_.est_angle_rad = status.est_angle_rad;
   row_.meas_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
   row_.gyro_rate_rad_s = m.rate_rad_s;
   row_.err_est_rad = status.ref_angle_rad - status.est_angle_rad;
   row_.err_meas_rad = status.ref_angle_rad - row_.meas_angle_rad;
-  if (state_ != SessionState::closed_loop) {
-    row_.u_ref_nm = row_.u_cmd_nm = row_.dist_est_nm = 0.0;
-    row_.u_sat = false;
-  }
   row_.esc_cmd = out_.raw;
   row_.loop_late_us = lateness_us;
   row_.imu_age_us = m.age_s * 1e6;
@@ -500,29 +472,37 @@ bool BenchSession::tick() {
   after_step(now);
   const std::uint64_t done = clock_.now_us();
   row_.compute_us = static_cast<double>(done - now);
+  hand_over_row(done);
+  count_step(lateness, done);
+  return !finished_;
+}
+
+void BenchSession::hand_over_row(std::uint64_t done_us) {
   if (recorder_ != nullptr && !recorder_->push_row(row_)) ++result_.counters.rows_not_queued;
   if (plan_.row_sink != nullptr) plan_.row_sink->on_row(row_);
   // On the virtual clock the session outruns the recorder's real-time flushes: wait for it
   // every flush interval of session time, so a write failure aborts as on the real clock.
-  if (recorder_ != nullptr && clock_.is_virtual() && done >= next_recorder_sync_us_) {
+  if (recorder_ != nullptr && clock_.is_virtual() && done_us >= next_recorder_sync_us_) {
     recorder_->sync();
-    next_recorder_sync_us_ = done + seconds_to_us(recorder_->flush_interval_s());
+    next_recorder_sync_us_ = done_us + seconds_to_us(recorder_->flush_interval_s());
   }
+}
 
+// Overrun policy: skip the deadlines already missed, keep the grid (no drift). A skipped
+// deadline is a step that did not run on time: it counts as an overrun too, so one long stall
+// (a starved or stopped process) trips the overrun monitor like that many late steps.
+void BenchSession::count_step(double lateness_us, std::uint64_t done_us) {
   auto& counters = result_.counters;
   ++counters.steps;
-  counters.max_lateness_us = std::max(counters.max_lateness_us, lateness);
+  counters.max_lateness_us = std::max(counters.max_lateness_us, lateness_us);
   counters.max_compute_us = std::max(counters.max_compute_us, row_.compute_us);
   const double late_limit = plan_.config.safety.overrun_late_us > 0.0
                                 ? plan_.config.safety.overrun_late_us
                                 : 0.5 * static_cast<double>(step_us_);
-  std::uint64_t next = step_index_ + 1;
-  // Overrun policy: skip the deadlines already missed, keep the grid (no drift). A skipped
-  // deadline is a step that did not run on time: it counts as an overrun too, so one long
-  // stall (a starved or stopped process) trips the overrun monitor like that many late steps.
+  const std::uint64_t next = step_index_ + 1;
   std::uint64_t skipped = 0;
-  while (t0_us_ + (next + skipped) * step_us_ <= done) ++skipped;
-  if (lateness > late_limit || skipped > 0) {
+  while (t0_us_ + (next + skipped) * step_us_ <= done_us) ++skipped;
+  if (lateness_us > late_limit || skipped > 0) {
     ++counters.overruns;
     consecutive_overruns_ += 1 + skipped;
   } else {
@@ -530,7 +510,6 @@ bool BenchSession::tick() {
   }
   counters.skipped_steps += skipped;
   step_index_ = next + skipped;
-  return !finished_;
 }
 
 SessionResult BenchSession::finish() {

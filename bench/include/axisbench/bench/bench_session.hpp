@@ -2,9 +2,11 @@
 // The bench session (DESIGN.md section 5): the state machine idle/checks -> calibrating ->
 // spool-up -> closed loop -> spool-down -> disarmed, any fault -> aborted, and the real-time
 // loop that runs it at the control step T on absolute deadlines. The loop owns the clock (real
-// or virtual); one tick() is one control step: poll the bus, close the IMU step, run the state,
-// check the monitors, send the command, hand the row to the recorder. A tick never allocates
-// and never throws once the session runs.
+// or virtual); one tick() is one control step: poll the bus, close the IMU step, act on the
+// operator's signals, run the state (one function per state; the calibration's accumulators
+// and the monitors are units of their own: calibration_accumulator.hpp, session_monitors.hpp),
+// send the command, hand the row to the recorder. A tick never allocates and never throws once
+// the session runs.
 //
 // Safety: nothing spins unless `armed`; every abort sends zero to every ESC in the step that
 // detected it and keeps sending zeros for session.zero_hold_s; the reason and time are kept.
@@ -15,12 +17,14 @@
 #include <memory>
 #include <string>
 
+#include "axisbench/bench/calibration_accumulator.hpp"
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/loop_clock.hpp"
 #include "axisbench/bench/operator_signals.hpp"
 #include "axisbench/bench/profile.hpp"
 #include "axisbench/bench/recorder.hpp"
 #include "axisbench/bench/rig_target.hpp"
+#include "axisbench/bench/session_monitors.hpp"
 #include "axisbench/bench/session_row.hpp"
 #include "axisbench/control/axis_controller.hpp"
 #include "axisbench/devices/imu_link.hpp"
@@ -113,14 +117,38 @@ class BenchSession {
   const SessionRow& last_row() const { return row_; }
 
  private:
+  // One control step: the dispatch, then one function per state.
   void step(std::uint64_t now_us, double lateness_us);
+  void handle_operator_signals(std::uint64_t now_us, double t_s);
+  void stop_if_unrecordable(std::uint64_t now_us);
+  void step_idle(std::uint64_t now_us, double t_s);
+  void step_checks(std::uint64_t now_us);
+  void step_calibrating(std::uint64_t now_us, const devices::ImuStepMeasurement& m);
+  void step_spool_up(std::uint64_t now_us, double t_s, const devices::ImuStepMeasurement& m);
+  void step_closed_loop(std::uint64_t now_us, double t_s, const devices::ImuStepMeasurement& m);
+  void step_spool_down(std::uint64_t now_us, const devices::ImuStepMeasurement& m);
+  void step_disarmed(std::uint64_t now_us);
+  void send_command(std::uint64_t now_us);
+  void send_node_status(std::uint64_t now_us);
+  void fill_row(std::uint64_t now_us, double t_s, double lateness_us,
+                const devices::ImuStepMeasurement& m);
   void after_step(std::uint64_t now_us);
+  void hand_over_row(std::uint64_t done_us);
+  void count_step(double lateness_us, std::uint64_t done_us);
+
   void enter(SessionState state, std::uint64_t now_us);
   void abort(std::uint64_t now_us, const char* reason);
   void refuse(std::uint64_t now_us, const char* reason);
-  bool monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m, bool closed_loop);
   bool prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const;
   void finish_calibration(std::uint64_t now_us);
+  void warn_if_bias_may_drift(std::uint64_t now_us, const CalibrationResult& calibration);
+  void engage(std::uint64_t now_us, double t_s);
+  double closed_loop_target(double t_s);
+  /// Runs the monitors on this step's inputs (`closed_loop`: the closed loop's, after the
+  /// controller's step; null in the other armed states); aborts and returns true if one trips.
+  bool monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
+                     const ClosedLoopInputs* closed_loop);
+  MonitorInputs monitor_inputs(std::uint64_t now_us, const devices::ImuStepMeasurement& m) const;
   double state_time_s(std::uint64_t now_us) const;
   bool motors_may_spin() const;
 
@@ -149,12 +177,8 @@ class BenchSession {
   int signals_handled_ = 0;
   double bias_ = 0.0;
   double applied_torque_ = 0.0;
-  // Calibration accumulators.
-  double cal_increment_ = 0.0, cal_time_ = 0.0, cal_tilt_sum_ = 0.0;
-  double cal_rate_min_ = 0.0, cal_rate_max_ = 0.0, cal_tilt_min_ = 0.0, cal_tilt_max_ = 0.0;
-  std::uint64_t cal_samples_ = 0;
-  std::uint64_t cal_rate_steps_ = 0;  ///< calibration steps long enough for the stillness check
-  double cal_rate_sum_ = 0.0, cal_rate_sq_sum_ = 0.0;  ///< over those steps: the rate spread
+  CalibrationAccumulator calibration_;
+  SessionMonitors monitors_;
   // Engagement window: mean accelerometer angle over the last steps of spool-up.
   std::array<double, 16> engage_window_{};
   std::size_t engage_count_ = 0;
