@@ -50,7 +50,8 @@ void BM_EmulatedRigControlPeriod(benchmark::State& state) {
 }
 BENCHMARK(BM_EmulatedRigControlPeriod);
 
-struct NullSink final : bench::RowSink {
+// Keeps the rows from being optimised away, and nothing else.
+struct DiscardingSink final : bench::RowSink {
   void on_row(const bench::SessionRow& row) override { benchmark::DoNotOptimize(row); }
 };
 
@@ -59,7 +60,7 @@ void BM_SimulateRealTimeFactor(benchmark::State& state) {
   bench::SimulationRequest request;
   request.profile_spec = "square:low=0,high=0.1,period=4";
   request.duration_s = 20.0;
-  NullSink sink;
+  DiscardingSink sink;
   double simulated_s = 0.0;
   for (auto _ : state) {
     const auto summary = bench::run_simulation(request, sink);

@@ -15,6 +15,7 @@
 #include "axisbench/bench/cli.hpp"
 #include "axisbench/bench/profile.hpp"
 #include "axisbench/bench/report.hpp"
+#include "axisbench/bench/session_checks.hpp"
 #include "axisbench/bench/session_files.hpp"
 #include "axisbench/bench/session_reader.hpp"
 #include "axisbench/bench/simulation.hpp"
@@ -54,12 +55,6 @@ std::map<std::string, double> spec_args(const std::string& spec, std::size_t col
   }
   return args;
 }
-
-struct NullSink final : RowSink {
-  void on_row(const SessionRow&) override {}
-};
-
-double engage_time_s(const Config& c) { return c.session.calibration_s + c.session.spool_up_s; }
 
 }  // namespace
 

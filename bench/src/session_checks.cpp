@@ -200,6 +200,10 @@ double shortest_session_duration_s(const Config& c) {
   return std::ceil(loop_closes_s * 10.0 - 1e-9) / 10.0;
 }
 
+double engage_time_s(const Config& config) {
+  return config.session.calibration_s + config.session.spool_up_s;
+}
+
 void check_session_input(const Config& config, const SessionInput& in) {
   validate(config);
   validate_config_specs(config);

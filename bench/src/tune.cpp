@@ -41,13 +41,6 @@ std::string toml_text(const toml::node& node) {
   return out.str();
 }
 
-struct NullSink final : RowSink {
-  void on_row(const SessionRow&) override {}
-};
-
-// Closed-loop start of a session with `config`: calibration then spool-up.
-double engage_time_s(const Config& c) { return c.session.calibration_s + c.session.spool_up_s; }
-
 }  // namespace
 
 TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
@@ -185,7 +178,7 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
     request.profile_spec = plan.profile_spec;
     request.profile_delay_s = engage_time_s(c);
     request.duration_s = engage_time_s(c) + plan.trial_s;
-    NullSink sink;
+    NullRowSink sink;
     const auto summary = run_simulation(request, sink);
     check.predicted_err_est_max_rad = summary.metrics.err_est.max_abs;
     check.predicted_err_true_max_rad = summary.metrics.err_true.max_abs;

@@ -26,6 +26,11 @@ void validate_config_specs(const Config& config);
 /// session.spool_up_s and one control step, rounded up to 0.1 s.
 double shortest_session_duration_s(const Config& config);
 
+/// Session time at which the loop of a session with `config` closes, as the plans of `tune` and
+/// `identify` count it: calibration then spool-up (the pre-arm checks, a few IMU periods, come
+/// first and are left out).
+double engage_time_s(const Config& config);
+
 struct SessionInput {
   std::string profile_spec;  ///< the target profile of the closed loop
   double duration_s = 20.0;  ///< session time at which the loop opens

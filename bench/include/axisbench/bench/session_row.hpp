@@ -59,4 +59,10 @@ class RowSink {
   virtual void on_row(const SessionRow& row) = 0;
 };
 
+/// Takes every row and keeps none (a simulation whose summary is all that is wanted).
+class NullRowSink final : public RowSink {
+ public:
+  void on_row(const SessionRow&) override {}
+};
+
 }  // namespace axisbench::bench
