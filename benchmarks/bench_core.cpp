@@ -63,7 +63,7 @@ void BM_SimulateRealTimeFactor(benchmark::State& state) {
   DiscardingSink sink;
   double simulated_s = 0.0;
   for (auto _ : state) {
-    const auto summary = bench::run_simulation(request, sink);
+    const auto summary = bench::simulate_in_memory(request, sink);
     simulated_s += static_cast<double>(summary.steps) * request.config.control.step_s;
   }
   state.counters["rtf"] = benchmark::Counter(simulated_s, benchmark::Counter::kIsRate);

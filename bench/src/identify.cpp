@@ -185,7 +185,7 @@ double check_excitation(const Config& c, const Excitation& excitation) {
     double c_limit = 0.0;
   } sink;
   sink.c_limit = limit;
-  const auto simulated = run_simulation(request, sink);
+  const auto simulated = simulate_in_memory(request, sink);
   if (simulated.outcome != SessionOutcome::completed) {
     throw std::invalid_argument(fmt::format(
         "excitation '{}': the simulated session (the same engine and monitors as on the rig) did "

@@ -50,7 +50,7 @@ class MeasuringSink final : public RowSink {
 
 }  // namespace
 
-SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink) {
+SimulationSummary simulate_in_memory(const SimulationRequest& request, RowSink& sink) {
   const Config& config = request.config;
   validate(config);
   const Profile profile =

@@ -179,7 +179,7 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
     request.profile_delay_s = engage_time_s(c);
     request.duration_s = engage_time_s(c) + plan.trial_s;
     NullRowSink sink;
-    const auto summary = run_simulation(request, sink);
+    const auto summary = simulate_in_memory(request, sink);
     check.predicted_err_est_max_rad = summary.metrics.err_est.max_abs;
     check.predicted_err_true_max_rad = summary.metrics.err_true.max_abs;
     check.predicted_u_peak_nm = summary.metrics.u_cmd.max_abs;

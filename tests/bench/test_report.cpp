@@ -96,7 +96,7 @@ TEST(Report, SimulateReportMatchesSessionJson) {
   SimulationSummary summary;
   {
     SessionCsvWriter csv((dir / "session.csv").string(), 2, true);
-    summary = run_simulation(request, csv);
+    summary = simulate_in_memory(request, csv);
   }
   write_json_atomically(dir / "session.json",
                         {{"kind", "simulate"}, {"metrics", summary.metrics.to_json()}});

@@ -27,7 +27,7 @@ RowCollector simulate(const std::string& profile, double duration,
   request.duration_s = duration;
   request.faults = std::move(faults);
   RowCollector sink;
-  run_simulation(request, sink);
+  simulate_in_memory(request, sink);
   return sink;
 }
 
@@ -111,7 +111,7 @@ TEST(Simulation, SameSeedSameCsvByteForByte) {
     const auto path = (dir / name).string();
     {
       SessionCsvWriter csv(path, 2, true);
-      run_simulation(request, csv);
+      simulate_in_memory(request, csv);
     }
     std::ifstream in(path);
     std::stringstream text;
@@ -147,7 +147,7 @@ TEST(Simulation, CalibrationEstimatesTheGyroBiasAndEngagesBumplessly) {
   request.profile_spec = "hold:value=0";
   request.duration_s = 5.0;
   RowCollector sink;
-  const auto summary = run_simulation(request, sink);
+  const auto summary = simulate_in_memory(request, sink);
   EXPECT_NEAR(summary.gyro_bias_estimate_rad_s, summary.gyro_bias_true_rad_s, 5e-4);
   const auto first_closed =
       std::find_if(sink.rows.begin(), sink.rows.end(),
@@ -165,7 +165,7 @@ TEST(Simulation, AMonitorAbortsTheSimulationAsOnTheRig) {
   request.duration_s = 10.0;
   request.faults = {"imu-silence@6"};
   RowCollector sink;
-  const auto summary = run_simulation(request, sink);
+  const auto summary = simulate_in_memory(request, sink);
   EXPECT_EQ(summary.outcome, SessionOutcome::aborted);
   EXPECT_NE(summary.reason.find("IMU (node 20) silent"), std::string::npos) << summary.reason;
   EXPECT_EQ(sink.rows.back().state, SessionState::aborted);
@@ -176,10 +176,10 @@ TEST(Simulation, BadSpecsAreRefusedBeforeAnyRow) {
   SimulationRequest request;
   request.profile_spec = "square:low=0";
   RowCollector sink;
-  EXPECT_THROW(run_simulation(request, sink), std::invalid_argument);
+  EXPECT_THROW(simulate_in_memory(request, sink), std::invalid_argument);
   request.profile_spec = "hold";
   request.faults = {"torque-step:1"};
-  EXPECT_THROW(run_simulation(request, sink), std::invalid_argument);
+  EXPECT_THROW(simulate_in_memory(request, sink), std::invalid_argument);
   EXPECT_TRUE(sink.rows.empty());
 }
 

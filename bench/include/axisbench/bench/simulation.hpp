@@ -22,7 +22,7 @@
 namespace axisbench::bench {
 
 struct SimulationRequest {
-  Config config;  ///< validated by run_simulation
+  Config config;  ///< validated by simulate_in_memory
   std::string profile_spec = "hold:value=0";
   double duration_s = 10.0;  ///< session time at which the loop opens and spool-down starts
   std::vector<std::string> faults;
@@ -50,7 +50,7 @@ struct SimulationSummary {
 /// Runs the whole session, handing every row to `sink` (in the calling thread). Throws
 /// ConfigError for a bad config and std::invalid_argument for a bad profile or fault spec, before
 /// any row is produced. A monitor's abort is an outcome, not an exception.
-SimulationSummary run_simulation(const SimulationRequest& request, RowSink& sink);
+SimulationSummary simulate_in_memory(const SimulationRequest& request, RowSink& sink);
 
 /// The controller's design for session.json: name, gains and the loops' eigenvalues, computed
 /// numerically.
