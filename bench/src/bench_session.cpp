@@ -215,7 +215,11 @@ MonitorInputs BenchSession::monitor_inputs(std::uint64_t now_us,
       non_finite > non_finite_at_arm_ ? non_finite - non_finite_at_arm_ : 0;
   in.accel_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
   in.est_angle_rad = active_->status().est_angle_rad;
-  in.consecutive_overruns = consecutive_overruns_;
+  // The deadlines this step already missed when it started count now, not after the step:
+  // a loop that wakes from a long stall names the stall before what it finds on the bus.
+  const std::uint64_t deadline = t0_us_ + step_index_ * step_us_;
+  const std::uint64_t missed = now_us > deadline ? (now_us - deadline) / step_us_ : 0;
+  in.consecutive_overruns = consecutive_overruns_ + (missed > 0 ? 1 + missed : 0);
   in.consecutive_tx_failures = consecutive_tx_failures_;
   in.last_tx_failure = last_tx_failure_;
   in.bus_state = node_->bus().bus_state();

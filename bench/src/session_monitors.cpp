@@ -19,6 +19,13 @@ SessionMonitors::SessionMonitors(const Config& config)
 Monitor SessionMonitors::check(const MonitorInputs& in) {
   reason_[0] = '\0';
   const auto& s = safety_;
+  // First: a loop that has not run on time sees every other symptom late (a rig that fell
+  // while the process was stopped, a bunched IMU queue); the stall is the cause to name.
+  if (in.consecutive_overruns > static_cast<std::uint64_t>(s.max_consecutive_overruns)) {
+    format_into(reason_, "{} consecutive loop overruns (limit {})", in.consecutive_overruns,
+                s.max_consecutive_overruns);
+    return Monitor::overruns;
+  }
   if (in.imu_age_s > s.imu_silence_timeout_s) {
     format_into(reason_, "IMU (node {}) silent for {:.0f} ms (limit {:.0f} ms)", imu_node_id_,
                 std::min(in.imu_age_s, 1e6) * 1e3, s.imu_silence_timeout_s * 1e3);
@@ -51,11 +58,6 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
                 "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
                 s.tilt_limit_rad, in.accel_angle_rad, in.est_angle_rad);
     return Monitor::tilt;
-  }
-  if (in.consecutive_overruns > static_cast<std::uint64_t>(s.max_consecutive_overruns)) {
-    format_into(reason_, "{} consecutive loop overruns (limit {})", in.consecutive_overruns,
-                s.max_consecutive_overruns);
-    return Monitor::overruns;
   }
   if (in.consecutive_tx_failures >= static_cast<std::uint64_t>(s.max_consecutive_tx_failures)) {
     format_into(reason_, "RawCommand not sent {} times in a row (last: {}, bus {})",

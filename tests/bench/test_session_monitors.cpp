@@ -178,6 +178,8 @@ TEST(SessionMonitors, TheFirstInTheOrderOfPrecedenceWins) {
   in.recorder_write_failed = true;
   in.closed_loop = ClosedLoopInputs{true, 1.0};
   SessionMonitors monitors{Config{}};
+  EXPECT_EQ(monitors.check(in), Monitor::overruns);
+  in.consecutive_overruns = 0;
   EXPECT_EQ(monitors.check(in), Monitor::imu_silence);
   in.imu_age_s = 0.0;
   EXPECT_EQ(monitors.check(in), Monitor::imu_stuck);
@@ -189,8 +191,6 @@ TEST(SessionMonitors, TheFirstInTheOrderOfPrecedenceWins) {
   EXPECT_EQ(monitors.check(in), Monitor::tilt);
   in.accel_angle_rad = 0.0;
   in.est_angle_rad = 0.0;
-  EXPECT_EQ(monitors.check(in), Monitor::overruns);
-  in.consecutive_overruns = 0;
   EXPECT_EQ(monitors.check(in), Monitor::tx_failures);
   in.consecutive_tx_failures = 0;
   EXPECT_EQ(monitors.check(in), Monitor::recorder);

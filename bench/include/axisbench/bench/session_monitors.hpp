@@ -1,6 +1,6 @@
 #pragma once
-// The monitors of an armed session (DESIGN.md section 5): IMU silence and stuck samples, ESC
-// silence, non-finite values, the tilt limit, loop overruns, CAN tx failures, the recorder and,
+// The monitors of an armed session (DESIGN.md section 5): loop overruns, IMU silence and stuck
+// samples, ESC silence, non-finite values, the tilt limit, CAN tx failures, the recorder and,
 // in closed loop, a non-finite controller output and the tracking-error limit. Given one
 // step's inputs, check() names the first monitor that trips, in that order of precedence, with
 // its reason. Pure: no I/O, no clock; check() never allocates or throws (the reason is
@@ -18,12 +18,12 @@ namespace axisbench::bench {
 
 enum class Monitor {
   none,
+  overruns,
   imu_silence,
   imu_stuck,
   esc_silence,
   imu_non_finite,
   tilt,
-  overruns,
   tx_failures,
   recorder,
   controller_non_finite,
@@ -47,6 +47,7 @@ struct MonitorInputs {
   std::uint64_t imu_non_finite_since_arm = 0;  ///< IMU samples dropped as NaN/inf since arming
   double accel_angle_rad = 0.0;                ///< accelerometer angle, level offset removed
   double est_angle_rad = 0.0;  ///< the controller's estimate (checked in closed loop only)
+  /// Overruns in a row, counting the deadlines already missed when this step started.
   std::uint64_t consecutive_overruns = 0;
   std::uint64_t consecutive_tx_failures = 0;
   transport::TxStatus last_tx_failure = transport::TxStatus::kOk;
