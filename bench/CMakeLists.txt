@@ -1,40 +1,91 @@
-# bench/: the application: config, profiles, sessions, metrics, CLI.
-# The config on its own, so the plant-emulator executable reads the same TOML.
-add_library(axisbench_config src/config.cpp)
-target_include_directories(axisbench_config PUBLIC include)
+# bench/: the application. Each folder is a layer; a layer links only those below it:
+#   cli -> procedures -> {session, analysis} -> record -> {config, platform}
+#       -> control / drivers / plant_emulator
+# (README.md, "Layout").
+
+# The config schema, TOML in and out, overrides and validation; the plant-emulator program
+# reads the same TOML through it.
+add_library(axisbench_config config/src/config.cpp)
+target_include_directories(axisbench_config PUBLIC config/include)
 target_link_libraries(axisbench_config
   PUBLIC axisbench_control axisbench_devices axisbench_emulator axisbench_rigbus
          nlohmann_json::nlohmann_json fmt::fmt
   PRIVATE tomlplusplus::tomlplusplus axisbench_warnings)
 
-add_library(axisbench_bench
-  src/profile.cpp
-  src/session_row.cpp
-  src/session_csv.cpp
-  src/session_files.cpp
-  src/session_budget.cpp
-  src/threads.cpp
-  src/recorder.cpp
-  src/rig_target.cpp
-  src/calibration_accumulator.cpp
-  src/session_monitors.cpp
-  src/bench_session.cpp
-  src/session_runner.cpp
-  src/session_checks.cpp
-  src/session_reader.cpp
-  src/report.cpp
-  src/tune.cpp
-  src/identify.cpp
-  src/metrics.cpp
-  src/controller_design.cpp
-  src/simulation.cpp
-  src/cli.cpp)
-target_include_directories(axisbench_bench PUBLIC include)
-target_compile_definitions(axisbench_bench PRIVATE AXISBENCH_VERSION="${AXISBENCH_VERSION_STRING}"
-  AXISBENCH_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
-target_link_libraries(axisbench_bench
-  PUBLIC axisbench_config axisbench_transport axisbench_dronecan
-  PRIVATE CLI11::CLI11 spdlog::spdlog tomlplusplus::tomlplusplus axisbench_warnings)
+# The process's threads and their scheduling (helper threads, as measured).
+add_library(axisbench_platform platform/src/threads.cpp)
+target_include_directories(axisbench_platform PUBLIC platform/include)
+target_link_libraries(axisbench_platform PUBLIC nlohmann_json::nlohmann_json
+  PRIVATE axisbench_warnings)
 
-add_executable(axisbench src/main.cpp)
-target_link_libraries(axisbench PRIVATE axisbench_bench axisbench_warnings)
+# What a session leaves on disk: rows, CSV, the recorder thread, session folders and
+# session.json, reading them back, and the metrics over rows.
+add_library(axisbench_record
+  record/src/session_row.cpp
+  record/src/session_csv.cpp
+  record/src/metrics.cpp
+  record/src/recorder.cpp
+  record/src/session_files.cpp
+  record/src/session_reader.cpp)
+target_include_directories(axisbench_record PUBLIC record/include)
+target_compile_definitions(axisbench_record PRIVATE AXISBENCH_VERSION="${AXISBENCH_VERSION_STRING}")
+target_link_libraries(axisbench_record
+  PUBLIC axisbench_config axisbench_platform axisbench_rigbus axisbench_can
+  PRIVATE spdlog::spdlog axisbench_warnings)
+
+# The one session loop: state dispatch, calibration, monitors, the loop clock, target
+# profiles, the rig connection (built-in emulator or SocketCAN), input checks and budgets.
+add_library(axisbench_session
+  session/src/profile.cpp
+  session/src/excitation.cpp
+  session/src/rig_connection.cpp
+  session/src/calibration_accumulator.cpp
+  session/src/session_monitors.cpp
+  session/src/session_budget.cpp
+  session/src/session_checks.cpp
+  session/src/bench_session.cpp)
+target_include_directories(axisbench_session PUBLIC session/include)
+target_link_libraries(axisbench_session
+  PUBLIC axisbench_record axisbench_config axisbench_platform axisbench_transport
+         axisbench_dronecan axisbench_emulator
+  PRIVATE axisbench_warnings)
+
+# Reports over recorded sessions, and the one place that calls the python plotting scripts.
+add_library(axisbench_analysis analysis/src/report.cpp)
+target_include_directories(axisbench_analysis PUBLIC analysis/include)
+target_compile_definitions(axisbench_analysis PRIVATE
+  AXISBENCH_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
+target_link_libraries(axisbench_analysis PUBLIC axisbench_record
+  PRIVATE tomlplusplus::tomlplusplus axisbench_warnings)
+
+# What the commands do: run and calibrate, simulate, tune, identify, the controller design.
+add_library(axisbench_procedures
+  procedures/src/session_runner.cpp
+  procedures/src/simulation.cpp
+  procedures/src/controller_design.cpp
+  procedures/src/tune.cpp
+  procedures/src/identify.cpp)
+target_include_directories(axisbench_procedures PUBLIC procedures/include)
+target_compile_definitions(axisbench_procedures PRIVATE
+  AXISBENCH_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
+target_link_libraries(axisbench_procedures
+  PUBLIC axisbench_session axisbench_analysis axisbench_record axisbench_config
+  PRIVATE spdlog::spdlog tomlplusplus::tomlplusplus axisbench_warnings)
+
+# The command line: options, console output, exit codes, signals.
+add_library(axisbench_cli cli/src/cli.cpp)
+target_include_directories(axisbench_cli PUBLIC cli/include)
+target_link_libraries(axisbench_cli PUBLIC axisbench_procedures
+  PRIVATE CLI11::CLI11 spdlog::spdlog axisbench_warnings)
+
+# Everything, for the tests.
+add_library(axisbench_bench INTERFACE)
+target_link_libraries(axisbench_bench INTERFACE axisbench_cli)
+
+add_executable(axisbench cli/src/main.cpp)
+target_link_libraries(axisbench PRIVATE axisbench_cli axisbench_warnings)
+
+# The emulated rig on a CAN interface; it reads the bench's TOML, so it lives at this level.
+add_executable(plant-emulator cli/src/plant_emulator_main.cpp)
+target_link_libraries(plant-emulator PRIVATE axisbench_emulator axisbench_config
+  axisbench_transport CLI11::CLI11 fmt::fmt axisbench_warnings)

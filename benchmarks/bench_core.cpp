@@ -3,9 +3,9 @@
 
 #include <benchmark/benchmark.h>
 
-#include "axisbench/bench/simulation.hpp"
 #include "axisbench/control/controller_factory.hpp"
 #include "axisbench/emulator/emulated_rig.hpp"
+#include "axisbench/procedures/simulation.hpp"
 
 namespace {
 

@@ -5,8 +5,3 @@ target_include_directories(axisbench_emulator PUBLIC include)
 target_link_libraries(axisbench_emulator PUBLIC axisbench_control axisbench_devices
   axisbench_rigbus
   PRIVATE axisbench_warnings)
-
-# The executable reads the bench's TOML config, so it links the config library of bench/.
-add_executable(plant-emulator src/main.cpp)
-target_link_libraries(plant-emulator PRIVATE axisbench_emulator axisbench_config
-  axisbench_transport CLI11::CLI11 fmt::fmt axisbench_warnings)

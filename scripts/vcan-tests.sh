@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 build="${1:-build}"
 tests="$build/tests/test_socketcan"
-emulator="$build/plant_emulator/plant-emulator"
+emulator="$build/bench/plant-emulator"
 axisbench="$build/bench/axisbench"
 for f in "$tests" "$emulator" "$axisbench"; do
   [ -x "$f" ] || { echo "vcan-tests: $f is not built (run scripts/setup.sh first)" >&2; exit 1; }
@@ -31,7 +31,7 @@ have_local_vcan() {
 if have_local_vcan; then
   echo "vcan-tests: this kernel has vcan: running directly"
   tc qdisc del dev vcan1 root 2>/dev/null || true
-  export PATH="$PWD/$build/tests:$PWD/$build/plant_emulator:$PWD/$build/bench:$PWD/scripts:$PATH"
+  export PATH="$PWD/$build/tests:$PWD/$build/bench:$PWD/scripts:$PATH"
   status=0
   top=$PWD
   (cd "$(mktemp -d)" && bash -c "$stage '$results' '$top/tests/vcan/vm-session.toml'") || status=$?

@@ -95,3 +95,6 @@ axisbench_test(test_session_files bench/test_session_files.cpp)
 target_link_libraries(test_session_files PRIVATE axisbench_bench)
 target_compile_definitions(test_session_files PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
 add_dependencies(test_session_files axisbench)
+
+# README.md's layering, checked on the sources (scripts/check-layers.sh).
+add_test(NAME Layout.IncludesRunDownTheLayers COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh)

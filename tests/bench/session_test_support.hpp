@@ -13,9 +13,10 @@
 
 #include <nlohmann/json.hpp>
 
-#include "axisbench/bench/loop_clock.hpp"
-#include "axisbench/bench/rig_target.hpp"
-#include "axisbench/bench/session_runner.hpp"
+#include "axisbench/cli/cli.hpp"
+#include "axisbench/procedures/session_runner.hpp"
+#include "axisbench/session/loop_clock.hpp"
+#include "axisbench/session/rig_connection.hpp"
 
 namespace axisbench::bench::testing {
 
@@ -96,7 +97,7 @@ inline SessionFiles run_virtual(const std::string& name, const std::string& prof
   o.out_dir = fresh_dir(name).string();
   static OperatorSignals no_signals;
   SessionFiles f;
-  f.exit_code = run_session(o, no_signals);
+  f.exit_code = exit_status(run_session(o, no_signals));
   f.dir = o.out_dir;
   f.json = read_json(f.dir / "session.json");
   f.csv = read_csv(f.dir / "session.csv");

@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/calibration_accumulator.hpp"
+#include "axisbench/session/calibration_accumulator.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -16,10 +16,10 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/cli.hpp"
-#include "axisbench/bench/config.hpp"
-#include "axisbench/bench/session_checks.hpp"
-#include "axisbench/bench/session_files.hpp"
+#include "axisbench/cli/cli.hpp"
+#include "axisbench/config/config.hpp"
+#include "axisbench/record/session_files.hpp"
+#include "axisbench/session/session_checks.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {

@@ -4,7 +4,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "axisbench/bench/config.hpp"
+#include "axisbench/config/config.hpp"
 
 namespace axisbench::bench {
 namespace {

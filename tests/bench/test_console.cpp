@@ -9,7 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/recorder.hpp"
+#include "axisbench/record/recorder.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -5,9 +5,9 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/cli.hpp"
-#include "axisbench/bench/identify.hpp"
-#include "axisbench/bench/tune.hpp"
+#include "axisbench/cli/cli.hpp"
+#include "axisbench/procedures/identify.hpp"
+#include "axisbench/procedures/tune.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -51,7 +51,7 @@ TEST(Identify, SessionOnTheEmulatedRigWritesEstimatesAndAPlanTuneAccepts) {
   o.quiet = true;
   o.out_dir = testing::fresh_dir("identify").string();
   OperatorSignals no;
-  ASSERT_EQ(run_identify(o, "", no), kExitOk);
+  ASSERT_EQ(exit_status(run_identify(o, "", no)), kExitOk);
   const std::filesystem::path dir = o.out_dir;
   const auto j = testing::read_json(dir / "identify.json");
   const double inertia = j["estimates"]["inertia_kgm2"]["value"].get<double>();
@@ -91,7 +91,7 @@ TEST_P(IdentifyRig, EstimatesAreWithinTheirUncertaintyOfTheTruth) {
   o.quiet = true;
   o.out_dir = testing::fresh_dir(name).string();
   OperatorSignals no;
-  ASSERT_EQ(run_identify(o, "", no), kExitOk);
+  ASSERT_EQ(exit_status(run_identify(o, "", no)), kExitOk);
   const auto j = testing::read_json(std::filesystem::path(o.out_dir) / "identify.json");
   const auto& e = j["estimates"];
   auto value = [&](const char* key) { return e[key]["value"].get<double>(); };

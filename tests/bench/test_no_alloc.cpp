@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/bench_session.hpp"
+#include "axisbench/session/bench_session.hpp"
 #include "session_test_support.hpp"
 
 namespace {

@@ -11,8 +11,8 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/cli.hpp"
 #include "axisbench/can/candump.hpp"
+#include "axisbench/cli/cli.hpp"
 #include "process_test_support.hpp"
 
 namespace axisbench::bench {

@@ -17,7 +17,7 @@
 #include <gtest/gtest.h>
 
 #include "../faults/fault_test_support.hpp"
-#include "axisbench/bench/cli.hpp"
+#include "axisbench/cli/cli.hpp"
 #include "process_test_support.hpp"
 
 namespace axisbench::bench {

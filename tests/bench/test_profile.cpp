@@ -3,7 +3,7 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/profile.hpp"
+#include "axisbench/session/profile.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -8,7 +8,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "axisbench/bench/recorder.hpp"
+#include "axisbench/record/recorder.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -7,10 +7,10 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/report.hpp"
-#include "axisbench/bench/session_csv.hpp"
-#include "axisbench/bench/session_files.hpp"
-#include "axisbench/bench/simulation.hpp"
+#include "axisbench/analysis/report.hpp"
+#include "axisbench/procedures/simulation.hpp"
+#include "axisbench/record/session_csv.hpp"
+#include "axisbench/record/session_files.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {

@@ -7,9 +7,9 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/bench_session.hpp"
-#include "axisbench/bench/cli.hpp"
+#include "axisbench/cli/cli.hpp"
 #include "axisbench/dronecan/describe.hpp"
+#include "axisbench/session/bench_session.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -253,7 +253,7 @@ TEST(Session, CorruptCalibrationFileIsRefusedBeforeAnythingSpins) {
   o.duration_s = 5;
   o.out_dir = (dir / "session").string();
   OperatorSignals no;
-  EXPECT_EQ(run_session(o, no), kExitPreArm);
+  EXPECT_EQ(exit_status(run_session(o, no)), kExitPreArm);
   const auto j = testing::read_json(dir / "session" / "session.json");
   EXPECT_NE(j["abort_reason"].get<std::string>().find("not valid JSON"), std::string::npos)
       << j["abort_reason"];
@@ -271,7 +271,7 @@ TEST(Session, CalibrateWritesTheFileThatLaterRunsUse) {
   o.calibrate_only = true;
   o.out_dir = (dir / "cal_session").string();
   OperatorSignals no;
-  ASSERT_EQ(run_session(o, no), kExitOk);
+  ASSERT_EQ(exit_status(run_session(o, no)), kExitOk);
   const auto cal = read_calibration(o.config.session.calibration_file);
   ASSERT_TRUE(cal.has_value());
   EXPECT_NEAR(cal->accel_level_rad, 0.02, 0.003);
@@ -281,7 +281,7 @@ TEST(Session, CalibrateWritesTheFileThatLaterRunsUse) {
   o.duration_s = 5.0;
   o.profile_spec = "hold";
   o.out_dir = (dir / "run").string();
-  ASSERT_EQ(run_session(o, no), kExitOk);
+  ASSERT_EQ(exit_status(run_session(o, no)), kExitOk);
   const auto j = testing::read_json(dir / "run" / "session.json");
   EXPECT_TRUE(j["calibration_file"]["loaded"].get<bool>());
   EXPECT_NEAR(j["calibration"]["rest_angle_rad"].get<double>(), 0.0, 0.003);

@@ -20,11 +20,11 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/cli.hpp"
-#include "axisbench/bench/report.hpp"
-#include "axisbench/bench/session_budget.hpp"
-#include "axisbench/bench/session_files.hpp"
-#include "axisbench/bench/session_reader.hpp"
+#include "axisbench/analysis/report.hpp"
+#include "axisbench/cli/cli.hpp"
+#include "axisbench/record/session_files.hpp"
+#include "axisbench/record/session_reader.hpp"
+#include "axisbench/session/session_budget.hpp"
 #include "disk_test_support.hpp"
 #include "session_test_support.hpp"
 
@@ -228,7 +228,7 @@ TEST(DiskSpace, APlannedSessionLargerThanTheFreeSpaceIsRefusedBeforeArming) {
   if (!disk.mounted()) GTEST_SKIP() << "needs root to mount a tmpfs";
   OperatorSignals no_signals;
   const auto o = tiny_disk_options(mount_point, 20.0, true);
-  EXPECT_EQ(run_session(o, no_signals), kExitPreArm);
+  EXPECT_EQ(exit_status(run_session(o, no_signals)), kExitPreArm);
   const auto j = testing::read_json(fs::path(o.out_dir) / "session.json");
   EXPECT_EQ(j["end_state"], "disarmed");
   const std::string reason = j["abort_reason"].get<std::string>();
@@ -273,7 +273,8 @@ FilledDiskRun run_on_filling_disk(const std::string& name, std::uint64_t leave) 
   if (!disk.mounted()) return r;
   OperatorSignals no_signals;
   const auto o = tiny_disk_options(mount_point, 12.0, true);
-  r.code = run_session(o, no_signals, [&](Recorder&) { fill_disk_leaving(mount_point, leave); });
+  r.code = exit_status(
+      run_session(o, no_signals, [&](Recorder&) { fill_disk_leaving(mount_point, leave); }));
   r.dir = o.out_dir;
   r.json = testing::read_json(r.dir / "session.json");
   r.log = slurp(r.dir / "session.log");

@@ -7,7 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/session_monitors.hpp"
+#include "axisbench/session/session_monitors.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -8,8 +8,8 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/session_csv.hpp"
-#include "axisbench/bench/simulation.hpp"
+#include "axisbench/procedures/simulation.hpp"
+#include "axisbench/record/session_csv.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -16,7 +16,7 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/threads.hpp"
+#include "axisbench/platform/threads.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {

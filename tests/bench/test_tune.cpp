@@ -6,8 +6,8 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/cli.hpp"
-#include "axisbench/bench/tune.hpp"
+#include "axisbench/cli/cli.hpp"
+#include "axisbench/procedures/tune.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -55,7 +55,7 @@ name = "table1"
 
   OperatorSignals no;
   const auto o = virtual_run("tune_refused");
-  ASSERT_EQ(run_tune(plan, o, no), kExitOk);
+  ASSERT_EQ(exit_status(run_tune(plan, o, no)), kExitOk);
   const auto tune = testing::read_json(std::filesystem::path(o.out_dir) / "tune.json");
   ASSERT_EQ(tune["trials"].size(), 1u);  // only the accepted one ever ran
   EXPECT_EQ(tune["trials"][0]["name"], "table1");
@@ -72,7 +72,7 @@ guidance_gamma = [0.7, 0.7, 0.7]
                                     "plan.toml");
   OperatorSignals no;
   const auto o = virtual_run("tune_none");
-  EXPECT_EQ(run_tune(plan, o, no), kExitPreArm);
+  EXPECT_EQ(exit_status(run_tune(plan, o, no)), kExitPreArm);
   EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(o.out_dir) / "session.csv"));
 }
 
@@ -92,7 +92,7 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
   auto o = virtual_run("tune_breach");
   o.faults = {"inertia:1.6"};
   OperatorSignals no;
-  ASSERT_EQ(run_tune(plan, o, no), kExitOk);
+  ASSERT_EQ(exit_status(run_tune(plan, o, no)), kExitOk);
   const std::filesystem::path dir = o.out_dir;
   const auto tune = testing::read_json(dir / "tune.json");
   ASSERT_EQ(tune["trials"].size(), 2u);

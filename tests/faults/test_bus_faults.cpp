@@ -6,7 +6,7 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/cli.hpp"
+#include "axisbench/cli/cli.hpp"
 #include "axisbench/emulator/fault_spec.hpp"
 #include "fault_test_support.hpp"
 

@@ -13,7 +13,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "axisbench/bench/config.hpp"
+#include "axisbench/config/config.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -9,10 +9,10 @@
 
 #include <gtest/gtest.h>
 
-#include "axisbench/bench/bench_session.hpp"
-#include "axisbench/bench/cli.hpp"
-#include "axisbench/bench/recorder.hpp"
-#include "axisbench/bench/rig_target.hpp"
+#include "axisbench/cli/cli.hpp"
+#include "axisbench/record/recorder.hpp"
+#include "axisbench/session/bench_session.hpp"
+#include "axisbench/session/rig_connection.hpp"
 #include "fault_test_support.hpp"
 
 namespace axisbench::bench {

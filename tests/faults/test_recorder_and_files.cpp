@@ -13,7 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "../bench/disk_test_support.hpp"
-#include "axisbench/bench/cli.hpp"
+#include "axisbench/cli/cli.hpp"
 #include "fault_test_support.hpp"
 
 namespace axisbench::bench {
@@ -44,8 +44,8 @@ DiskFullRun run_on_full_disk(const fs::path& mount_point) {
   DiskFullRun r;
   r.dir = o.out_dir;
   try {
-    r.exit_code =
-        run_session(o, no_signals, [&](Recorder&) { fill_disk_leaving(mount_point, 512 * 1024); });
+    r.exit_code = exit_status(
+        run_session(o, no_signals, [&](Recorder&) { fill_disk_leaving(mount_point, 512 * 1024); }));
   } catch (const std::exception& e) {
     r.exit_code = kExitInternal;  // what main() turns an escaped exception into
     r.log = e.what();
@@ -145,7 +145,7 @@ TEST_P(BadCalibration, IsRefusedBeforeAnythingSpinsNamingTheFile) {
   o.duration_s = 5;
   o.out_dir = (dir / "session").string();
   OperatorSignals no;
-  EXPECT_EQ(run_session(o, no), kExitPreArm);
+  EXPECT_EQ(exit_status(run_session(o, no)), kExitPreArm);
   const auto j = testing::read_json(dir / "session" / "session.json");
   ASSERT_TRUE(j["abort_reason"].is_string()) << j.dump(2);
   const std::string reason = j["abort_reason"].get<std::string>();

@@ -9,14 +9,14 @@
 #include <string>
 #include <string_view>
 
-#include "axisbench/bench/config.hpp"
-#include "axisbench/bench/profile.hpp"
-#include "axisbench/bench/tune.hpp"
 #include "axisbench/can/candump.hpp"
+#include "axisbench/config/config.hpp"
 #include "axisbench/dronecan/describe.hpp"
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/dronecan/reassembly.hpp"
 #include "axisbench/emulator/fault_spec.hpp"
+#include "axisbench/procedures/tune.hpp"
+#include "axisbench/session/profile.hpp"
 
 namespace axisbench::fuzz {
 namespace {

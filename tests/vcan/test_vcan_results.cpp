@@ -20,7 +20,7 @@
 
 #include "../bench/session_test_support.hpp"
 #include "../faults/fault_test_support.hpp"
-#include "axisbench/bench/cli.hpp"
+#include "axisbench/cli/cli.hpp"
 #include "axisbench/dronecan/describe.hpp"
 
 namespace axisbench::bench {

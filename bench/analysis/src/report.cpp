@@ -1,0 +1,424 @@
+#include "axisbench/analysis/report.hpp"
+
+#include <algorithm>
+#include <cstdlib>
+#include <fstream>
+#include <numeric>
+
+#include <fmt/format.h>
+
+#include "axisbench/record/metrics.hpp"
+#include "axisbench/record/session_files.hpp"
+#include "axisbench/record/session_reader.hpp"
+
+#ifndef AXISBENCH_SCRIPTS_DIR
+#define AXISBENCH_SCRIPTS_DIR "scripts"
+#endif
+
+namespace axisbench::bench {
+namespace {
+
+nlohmann::json number_or_null(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))];
+}
+
+std::string fmt_or_dash(const nlohmann::json& v, const char* format = "{:.4f}") {
+  if (v.is_null()) return "—";
+  if (v.is_number()) return fmt::format(fmt::runtime(format), v.get<double>());
+  return v.dump();
+}
+
+std::string scripts_dir() {
+  const char* env = std::getenv("AXISBENCH_SCRIPTS");
+  return env != nullptr ? env : AXISBENCH_SCRIPTS_DIR;
+}
+
+// Runs scripts/plot_session.py with `args`; a note when it cannot.
+std::vector<std::string> run_plotter(const std::string& args) {
+  const std::string script = scripts_dir() + "/plot_session.py";
+  if (!std::filesystem::exists(script))
+    return {"figures skipped: " + script + " not found (set AXISBENCH_SCRIPTS)"};
+  const std::string command = "/usr/bin/python3 '" + script + "' " + args + " >/dev/null";
+  if (std::system(command.c_str()) != 0) {
+    return {"figures skipped: '" + command + "' failed (python3-matplotlib installed?)"};
+  }
+  return {};
+}
+
+}  // namespace
+
+std::vector<StepResponse> step_responses(const std::vector<double>& t,
+                                         const std::vector<double>& target,
+                                         const std::vector<double>& y,
+                                         const std::vector<bool>& active, double band,
+                                         double min_step) {
+  std::vector<StepResponse> out;
+  const std::size_t n = std::min({t.size(), target.size(), y.size(), active.size()});
+  std::size_t i = 1;
+  while (i < n) {
+    if (!(active[i] && active[i - 1] && std::abs(target[i] - target[i - 1]) > min_step)) {
+      ++i;
+      continue;
+    }
+    const std::size_t begin = i;
+    std::size_t end = i + 1;  // one past the segment's last row
+    while (end < n && active[end] && std::abs(target[end] - target[end - 1]) <= min_step) ++end;
+    StepResponse s;
+    s.t_s = t[begin];
+    s.from = target[begin - 1];
+    s.to = target[begin];
+    const double span = s.to - s.from;
+    const double direction = span > 0 ? 1.0 : -1.0;
+    double t10 = NAN, t90 = NAN, peak = 0.0, last_out = NAN;
+    for (std::size_t k = begin; k < end; ++k) {
+      const double progress = (y[k] - s.from) / span;  // 0 at the old value, 1 at the new
+      if (std::isnan(t10) && progress >= 0.1) t10 = t[k];
+      if (std::isnan(t90) && progress >= 0.9) t90 = t[k];
+      peak = std::max(peak, direction * (y[k] - s.to));
+      if (std::abs(y[k] - s.to) > band * std::abs(span)) last_out = t[k];
+    }
+    s.rise_time_s = std::isfinite(t10) && std::isfinite(t90) ? t90 - t10 : NAN;
+    s.overshoot_pct = 100.0 * peak / std::abs(span);
+    // Settled when the response ends inside the band: the settling time is when it entered it
+    // for good (the row after its last exit), 0 if it never left.
+    const bool settled = std::abs(y[end - 1] - s.to) <= band * std::abs(span);
+    if (settled) {
+      s.settling_time_s = 0.0;
+      for (std::size_t k = begin; k < end && std::isfinite(last_out); ++k) {
+        if (t[k] > last_out) {
+          s.settling_time_s = t[k] - s.t_s;
+          break;
+        }
+      }
+    }
+    const std::size_t tail = std::max<std::size_t>(1, (end - begin) / 10);
+    double sum = 0.0;
+    for (std::size_t k = end - tail; k < end; ++k) sum += s.to - y[k];
+    s.steady_state_error = sum / static_cast<double>(tail);
+    out.push_back(s);
+    i = end;
+  }
+  return out;
+}
+
+namespace {
+
+nlohmann::json build_report(const std::filesystem::path& dir) {
+  const SessionTable csv = read_session_csv(dir / "session.csv", true);
+  nlohmann::json session = nlohmann::json::object();
+  if (std::filesystem::exists(dir / "session.json")) session = read_json_file(dir / "session.json");
+  if (!session.is_object())
+    throw SessionFileError((dir / "session.json").string() + ": not a JSON object (" +
+                           std::string(session.type_name()) + ")");
+  const bool truth = csv.has("true_angle_rad");
+
+  std::vector<bool> closed(csv.rows);
+  for (std::size_t r = 0; r < csv.rows; ++r) closed[r] = csv.state[r] == "closed_loop";
+
+  // The same metrics code as the session itself, so both give the same figures.
+  SessionMetrics metrics;
+  MaxRms dist, dist_error;
+  double dist_sum = 0.0, dist_error_sum = 0.0;
+  std::vector<double> lateness;
+  const auto& t = csv.at("t_s");
+  for (std::size_t r = 0; r < csv.rows; ++r) {
+    if (csv.has("loop_late_us")) lateness.push_back(csv.at("loop_late_us")[r]);
+    if (!closed[r]) continue;
+    SessionRow row;
+    row.state = SessionState::closed_loop;
+    row.err_est_rad = csv.at("err_est_rad")[r];
+    row.err_meas_rad = csv.at("err_meas_rad")[r];
+    row.u_cmd_nm = csv.at("u_cmd_nm")[r];
+    row.u_ref_nm = csv.at("u_ref_nm")[r];
+    row.u_sat = csv.at("u_sat")[r] != 0.0;
+    row.ref_angle_rad = csv.at("ref_angle_rad")[r];
+    if (truth) row.true_angle_rad = csv.at("true_angle_rad")[r];
+    metrics.add(row, truth);
+    const double d = csv.at("dist_est_nm")[r];
+    dist.add(d);
+    dist_sum += d;
+    if (truth) {
+      const double e = d - csv.at("true_dist_nm")[r];
+      dist_error.add(e);
+      dist_error_sum += e;
+    }
+  }
+  const double n = static_cast<double>(std::max<std::uint64_t>(metrics.closed_loop_steps, 1));
+
+  nlohmann::json j;
+  j["session"] = dir.filename().string();
+  j["kind"] = session.value("kind", "?");
+  j["label"] = dir.filename().string();
+  j["controller"] =
+      session.contains("controller") ? session["controller"] : nlohmann::json::object();
+  // The end state is session.json's (the session's own word); the CSV's last row is checked
+  // against it, and what the files say about a session cut short is said plainly.
+  const std::string csv_last_state = csv.rows ? csv.state.back() : "empty";
+  const auto json_end = session.find("end_state");
+  const std::string json_end_state =
+      json_end != session.end() && json_end->is_string() ? json_end->get<std::string>() : "";
+  j["end_state"] = json_end_state.empty() ? csv_last_state : json_end_state;
+  j["csv_last_state"] = csv_last_state;
+  const auto abort_reason = session.find("abort_reason");
+  j["abort_reason"] = abort_reason != session.end() && abort_reason->is_string()
+                          ? *abort_reason
+                          : nlohmann::json(nullptr);
+  j["torn_last_line"] = csv.torn_last_line;
+  j["rows"] = csv.rows;
+  const std::uint64_t rows_recorded =
+      session.contains("counters") && session["counters"].is_object()
+          ? session["counters"].value("rows_written", std::uint64_t{0})
+          : 0;
+  j["rows_recorded"] = rows_recorded;
+  const bool truncated = csv.torn_last_line || rows_recorded > csv.rows;
+  j["truncated"] = truncated;
+  j["last_row_t_s"] = csv.rows ? number_or_null(t.back()) : nlohmann::json(nullptr);
+  j["never_finished"] = json_end_state == "running";
+  nlohmann::json warnings = nlohmann::json::array();
+  if (session.empty()) warnings.push_back("no session.json: end state taken from session.csv");
+  if (truncated) {
+    std::string w = csv.rows ? fmt::format("session.csv is truncated at t = {:.3f} s (row {})",
+                                           t.back(), csv.rows)
+                             : std::string("session.csv is truncated before its first row");
+    if (csv.torn_last_line) w += ", its last line cut mid-line and skipped";
+    if (rows_recorded > csv.rows)
+      w += fmt::format("; session.json counts {} rows written, {} are there", rows_recorded,
+                       csv.rows);
+    warnings.push_back(w + ": figures are over the rows present");
+  }
+  if (json_end_state == "running") {
+    warnings.push_back(
+        "the session never finished (killed?): session.json still says end state 'running', "
+        "with no end-of-session counters; figures are over the rows present");
+  } else if (!json_end_state.empty() && json_end_state != csv_last_state) {
+    warnings.push_back(fmt::format(
+        "session.json and session.csv disagree: end state '{}' in session.json, '{}' in the last "
+        "row of session.csv",
+        json_end_state, csv_last_state));
+  }
+  j["warnings"] = warnings;
+  j["metrics"] = metrics.to_json();
+  nlohmann::json d{{"mean_nm", dist_sum / n}, {"rms_nm", dist.rms()}};
+  if (truth)
+    d["error_vs_truth"] = {{"mean_nm", dist_error_sum / n},
+                           {"rms_nm", dist_error.rms()},
+                           {"max_nm", dist_error.max_abs}};
+  j["disturbance_estimate"] = d;
+
+  const std::string response = truth ? "true_angle_rad" : "est_angle_rad";
+  nlohmann::json steps = nlohmann::json::array();
+  for (const auto& s : step_responses(t, csv.at("target_rad"), csv.at(response), closed)) {
+    steps.push_back({{"t_s", s.t_s},
+                     {"from_rad", s.from},
+                     {"to_rad", s.to},
+                     {"rise_time_s", number_or_null(s.rise_time_s)},
+                     {"overshoot_pct", s.overshoot_pct},
+                     {"settling_time_s", number_or_null(s.settling_time_s)},
+                     {"steady_state_error_rad", s.steady_state_error}});
+  }
+  j["steps"] = steps;
+  j["step_response_of"] = response;
+
+  j["timing"] = {
+      {"lateness_p50_us", number_or_null(percentile(lateness, 0.5))},
+      {"lateness_p99_us", number_or_null(percentile(lateness, 0.99))},
+      {"lateness_max_us",
+       number_or_null(lateness.empty() ? NAN
+                                       : *std::max_element(lateness.begin(), lateness.end()))},
+      {"overruns", session.contains("counters") ? session["counters"].value("overruns", 0) : 0}};
+
+  // Message rates and losses (sessions on a bus only).
+  if (session.contains("counters") && session["counters"].contains("raw_imu")) {
+    const auto& c = session["counters"];
+    const auto& config = session["config"];
+    // The counters cover the whole session (every step), whatever part of session.csv is
+    // left, so the rates are over the steps' time; the CSV's span only without a step count.
+    const double counted_steps = c.value("steps", 0.0);
+    const double step_s = config.contains("control") ? config["control"].value("step_s", 0.0) : 0.0;
+    const double span_s = counted_steps > 0 && step_s > 0 ? counted_steps * step_s
+                          : csv.rows > 1                  ? t.back() - t.front()
+                                                          : 0.0;
+    const double imu_rate = config["imu"].value("rate_hz", 200.0);
+    const double esc_rate = config["can"].value("esc_status_hz", 50.0);
+    const double escs = static_cast<double>(config["can"]["esc_node_ids"].size());
+    const double imu_got = c.value("raw_imu", 0.0), esc_got = c.value("esc_status", 0.0);
+    std::uint64_t rejected = 0;
+    if (c.contains("rx")) {
+      for (const auto& [name, value] : c["rx"].items()) {
+        if (name != "frames" && name != "transfers" && name != "single_frame_transfers" &&
+            name != "multi_frame_transfers") {
+          rejected += value.get<std::uint64_t>();
+        }
+      }
+    }
+    j["messages"] = {
+        {"over_s", span_s},
+        {"imu_rate_hz", span_s > 0 ? imu_got / span_s : 0.0},
+        {"imu_expected", std::floor(span_s * imu_rate)},
+        {"imu_lost", std::max(0.0, std::floor(span_s * imu_rate) - imu_got)},
+        {"esc_status_rate_hz", span_s > 0 ? esc_got / span_s / escs : 0.0},
+        {"esc_status_lost", std::max(0.0, std::floor(span_s * esc_rate) * escs - esc_got)},
+        {"decode_rejections", rejected},
+        {"decode_errors", c.value("decode_errors", 0)}};
+  }
+  return j;
+}
+
+}  // namespace
+
+nlohmann::json session_report(const std::filesystem::path& dir) {
+  try {
+    return build_report(dir);
+  } catch (const nlohmann::json::exception& e) {
+    // Valid JSON of the wrong shape (a key of the wrong type): bad input, named.
+    throw SessionFileError((dir / "session.json").string() +
+                           ": unexpected content (edited or from another program?): " + e.what());
+  }
+}
+
+namespace {
+
+std::string markdown(const nlohmann::json& r) {
+  std::string md = fmt::format("# Session {}\n\n", r["session"].get<std::string>());
+  md += fmt::format(
+      "- kind: {}, controller: {}\n- end state: **{}**{}\n- closed-loop steps: {}\n\n",
+      r["kind"].get<std::string>(), r["controller"].value("name", "?"),
+      r["end_state"].get<std::string>(),
+      r["abort_reason"].is_null() ? "" : ", reason: " + r["abort_reason"].get<std::string>(),
+      r["metrics"]["closed_loop_steps"].get<std::uint64_t>());
+  if (r.contains("warnings") && !r["warnings"].empty()) {
+    for (const auto& w : r["warnings"]) md += "> **Warning:** " + w.get<std::string>() + "\n>\n";
+    md += "\n";
+  }
+  const auto& m = r["metrics"];
+  md += "## Tracking errors (closed loop)\n\n| error | max (rad) | RMS (rad) |\n|---|---|---|\n";
+  md += fmt::format("| estimated `err_est` | {:.5f} | {:.5f} |\n",
+                    m["err_est_max_rad"].get<double>(), m["err_est_rms_rad"].get<double>());
+  md += fmt::format("| measured `err_meas` | {:.5f} | {:.5f} |\n",
+                    m["err_meas_max_rad"].get<double>(), m["err_meas_rms_rad"].get<double>());
+  if (m.contains("err_true_max_rad")) {
+    md += fmt::format("| true (emulator) | {:.5f} | {:.5f} |\n",
+                      m["err_true_max_rad"].get<double>(), m["err_true_rms_rad"].get<double>());
+  }
+  md += fmt::format("\n## Steps of the target (response: `{}`)\n\n",
+                    r["step_response_of"].get<std::string>());
+  md +=
+      "| t (s) | from → to (rad) | rise 10–90 % (s) | overshoot (%) | settling 2 % (s) | "
+      "steady-state error (rad) |\n|---|---|---|---|---|---|\n";
+  for (const auto& s : r["steps"]) {
+    md += fmt::format("| {:.2f} | {:+.3f} → {:+.3f} | {} | {:.1f} | {} | {:+.5f} |\n",
+                      s["t_s"].get<double>(), s["from_rad"].get<double>(),
+                      s["to_rad"].get<double>(), fmt_or_dash(s["rise_time_s"], "{:.3f}"),
+                      s["overshoot_pct"].get<double>(), fmt_or_dash(s["settling_time_s"], "{:.3f}"),
+                      s["steady_state_error_rad"].get<double>());
+  }
+  md += "\n## Command and disturbance\n\n| figure | value |\n|---|---|\n";
+  md += fmt::format(
+      "| peak command (N·m) | {:.4f} |\n| RMS command (N·m) | {:.4f} |\n| saturated fraction | "
+      "{:.4f} |\n",
+      m["u_cmd_peak_nm"].get<double>(), m["u_cmd_rms_nm"].get<double>(),
+      m["u_sat_fraction"].get<double>());
+  const auto& d = r["disturbance_estimate"];
+  md += fmt::format(
+      "| disturbance estimate mean (N·m) | {:+.4f} |\n| disturbance estimate RMS (N·m) | {:.4f} "
+      "|\n",
+      d["mean_nm"].get<double>(), d["rms_nm"].get<double>());
+  if (d.contains("error_vs_truth")) {
+    md += fmt::format("| estimate − truth, mean / RMS (N·m) | {:+.4f} / {:.4f} |\n",
+                      d["error_vs_truth"]["mean_nm"].get<double>(),
+                      d["error_vs_truth"]["rms_nm"].get<double>());
+  }
+  if (r.contains("messages")) {
+    const auto& msg = r["messages"];
+    md += "\n## Bus\n\n| figure | value |\n|---|---|\n";
+    md += fmt::format(
+        "| RawIMU rate (Hz) / lost | {:.1f} / {:.0f} |\n| ESC Status rate per ESC (Hz) / lost | "
+        "{:.1f} / {:.0f} |\n"
+        "| decode rejections / undecodable | {} / {} |\n",
+        msg["imu_rate_hz"].get<double>(), msg["imu_lost"].get<double>(),
+        msg["esc_status_rate_hz"].get<double>(), msg["esc_status_lost"].get<double>(),
+        msg["decode_rejections"].get<std::uint64_t>(), msg["decode_errors"].dump());
+  }
+  const auto& tm = r["timing"];
+  md += fmt::format(
+      "\n## Loop timing\n\n| lateness p50 (µs) | p99 (µs) | max (µs) | overruns "
+      "|\n|---|---|---|---|\n| {} | {} | {} | {} |\n",
+      fmt_or_dash(tm["lateness_p50_us"], "{:.0f}"), fmt_or_dash(tm["lateness_p99_us"], "{:.0f}"),
+      fmt_or_dash(tm["lateness_max_us"], "{:.0f}"), tm["overruns"].dump());
+  md +=
+      "\n![tracking](tracking.png)\n![disturbance](disturbance.png)\n![command](command.png)\n!["
+      "lateness](lateness.png)\n";
+  return md;
+}
+
+void write_text(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path);
+  out << text;
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+}
+
+}  // namespace
+
+std::vector<std::string> write_session_report(const std::filesystem::path& dir,
+                                              const std::filesystem::path& out_dir, bool figures) {
+  const auto out = out_dir.empty() ? dir : out_dir;
+  std::filesystem::create_directories(out);
+  const auto r = session_report(dir);
+  write_json_atomically(out / "report.json", r);
+  write_text(out / "report.md", markdown(r));
+  if (!figures) return {};
+  return run_plotter(fmt::format("'{}' --figures '{}'", dir.string(), out.string()));
+}
+
+std::vector<std::string> write_comparison_report(const std::vector<std::filesystem::path>& dirs,
+                                                 const std::filesystem::path& out_dir,
+                                                 bool figures) {
+  std::filesystem::create_directories(out_dir);
+  std::vector<std::string> notes;
+  nlohmann::json all = nlohmann::json::array();
+  std::string md =
+      "# Session comparison\n\n| session | controller | gains | err_est max / RMS (rad) | err_meas "
+      "RMS (rad) | err_true max / RMS (rad) | peak u (N·m) | saturated | end "
+      "|\n|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& dir : dirs) {
+    for (auto& n : write_session_report(dir, dir, figures)) notes.push_back(n);
+    const auto r = session_report(dir);
+    all.push_back(r);
+    const auto& c = r["controller"];
+    std::string gains;
+    if (c.contains("feedback")) {
+      gains = fmt::format("pred {} fb {} guid {}", c["predictor"]["gamma"].dump(),
+                          c["feedback"]["gamma"].dump(), c["guidance"]["gamma"].dump());
+    } else if (c.contains("gains")) {
+      gains = c["gains"].dump();
+    }
+    const auto& m = r["metrics"];
+    md += fmt::format("| {} | {} | {} | {:.5f} / {:.5f} | {:.5f} | {} | {:.3f} | {:.3f} | {} |\n",
+                      r["label"].get<std::string>(), c.value("name", "?"), gains,
+                      m["err_est_max_rad"].get<double>(), m["err_est_rms_rad"].get<double>(),
+                      m["err_meas_rms_rad"].get<double>(),
+                      m.contains("err_true_max_rad")
+                          ? fmt::format("{:.5f} / {:.5f}", m["err_true_max_rad"].get<double>(),
+                                        m["err_true_rms_rad"].get<double>())
+                          : "—",
+                      m["u_cmd_peak_nm"].get<double>(), m["u_sat_fraction"].get<double>(),
+                      r["end_state"].get<std::string>());
+  }
+  md += "\n![errors](errors_overlay.png)\n";
+  write_json_atomically(out_dir / "report.json", {{"sessions", all}});
+  write_text(out_dir / "report.md", md);
+  if (figures) {
+    std::string args = fmt::format("--compare '{}'", out_dir.string());
+    for (const auto& d : dirs) args += " '" + d.string() + "'";
+    for (auto& n : run_plotter(args)) notes.push_back(n);
+  }
+  return notes;
+}
+
+}  // namespace axisbench::bench

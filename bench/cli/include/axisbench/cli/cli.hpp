@@ -1,0 +1,19 @@
+#pragma once
+// The `axisbench` command line (CLI11). Exit status: see kExit*.
+
+#include "axisbench/procedures/procedure_result.hpp"
+
+namespace axisbench::bench {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitInternal = 1;  ///< an unexpected error
+inline constexpr int kExitConfig = 2;    ///< bad command line, config key, profile or fault spec
+inline constexpr int kExitAborted = 3;   ///< the session aborted (reason in session.json)
+inline constexpr int kExitPreArm = 4;    ///< a pre-arm check refused the session
+
+/// The exit status of a procedure's result: completed 0, aborted 3, refused 4.
+int exit_status(const ProcedureResult& result);
+
+int run_cli(int argc, char** argv);
+
+}  // namespace axisbench::bench

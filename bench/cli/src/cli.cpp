@@ -1,0 +1,505 @@
+#include "axisbench/cli/cli.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "axisbench/analysis/report.hpp"
+#include "axisbench/config/config.hpp"
+#include "axisbench/dronecan/describe.hpp"
+#include "axisbench/procedures/identify.hpp"
+#include "axisbench/procedures/session_runner.hpp"
+#include "axisbench/procedures/tune.hpp"
+#include "axisbench/record/session_files.hpp"
+#include "axisbench/session/session_budget.hpp"
+#include "axisbench/session/session_checks.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+// A number option in [lo, hi]. CLI::Range lets NaN through (every comparison with NaN is false),
+// so every number option of every subcommand takes this instead.
+CLI::Validator finite_in(double lo, double hi) {
+  return CLI::Validator(
+      [lo, hi](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        if (text.empty() || end != text.c_str() + text.size() || !std::isfinite(v) || v < lo ||
+            v > hi) {
+          return fmt::format("'{}' is not a finite number in [{:g}, {:g}]", text, lo, hi);
+        }
+        return {};
+      },
+      fmt::format("in [{:g}, {:g}]", lo, hi));
+}
+
+// The edit distance between two words (for "did you mean").
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = up;
+    }
+  }
+  return row[b.size()];
+}
+
+// An unknown first word is named with the closest command, rather than "a subcommand is
+// required". Returns the message, or "" when `word` is a command (or an option).
+std::string unknown_command(CLI::App& app, const std::string& word) {
+  if (word.empty() || word[0] == '-') return {};
+  std::string closest, names;
+  std::size_t best = std::string::npos;
+  for (const CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; })) {
+    const std::string& name = sub->get_name();
+    if (name == word) return {};
+    names += (names.empty() ? "" : ", ") + name;
+    const std::size_t d = name.rfind(word, 0) == 0 ? 1 : edit_distance(word, name);
+    if (d < best) {
+      best = d;
+      closest = name;
+    }
+  }
+  std::string message = fmt::format("unknown command '{}'", word);
+  if (best <= std::max<std::size_t>(2, word.size() / 3))
+    message += fmt::format("; did you mean '{}'?", closest);
+  return message + fmt::format(" (commands: {}; axisbench --help)", names);
+}
+
+/// Options every session command shares: config file, overrides, output folder.
+struct CommonOptions {
+  std::string config_file;
+  std::vector<std::string> overrides;
+  std::string out_dir;
+  std::string label;
+  bool quiet = false;
+  bool force = false;
+};
+
+void add_common_options(CLI::App& app, CommonOptions& o) {
+  app.add_option("--config", o.config_file, "TOML config file (defaults: the paper's Table 1 rig)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--set", o.overrides, "Override a config key: --set control.step_s=0.01")
+      ->take_all();
+  app.add_option("--out", o.out_dir, "Session folder (default: logs/<YYYYmmdd-HHMMSS>[-label])");
+  app.add_option("--label", o.label, "Suffix of the session folder name");
+  app.add_flag("--quiet", o.quiet, "Print only errors and the session folder");
+  app.add_flag("--force", o.force,
+               "Replace the session in a non-empty --out folder (its old files are removed)");
+}
+
+// The rig a session-running subcommand (tune, identify) drives: CAN or the built-in emulator,
+// arming, real-time scheduling, emulator faults, the virtual clock.
+void add_rig_options(CLI::App& app, RunOptions& o, const std::string& fault_help) {
+  app.add_option("--can", o.can_interface, "CAN interface of the rig (default: built-in emulator)");
+  app.add_flag("--arm", o.arm, "Let the motors spin (required on CAN)");
+  app.add_flag("--rt", o.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
+  app.add_option("--fault", o.faults, fault_help);
+  app.add_flag("--virtual-clock", o.virtual_clock, "Built-in emulator on a virtual clock");
+}
+
+Config load_config(const CommonOptions& o) {
+  if (!o.label.empty() && !o.out_dir.empty()) {
+    throw std::invalid_argument(
+        "--label names the default folder (logs/<YYYYmmdd-HHMMSS>-<label>); with --out give the "
+        "folder name itself");
+  }
+  Config config = load_session_config(o.config_file, o.overrides);
+  for (const auto& warning : config.warnings) std::cerr << "warning: " << warning << '\n';
+  return config;
+}
+
+// --controller and --seed are shorthands of --set keys: giving both would drop one silently.
+void refuse_twice_given(const CommonOptions& o, const char* option, const std::string& key) {
+  for (const auto& assignment : o.overrides) {
+    std::string name = assignment.substr(0, assignment.find('='));
+    name.erase(name.find_last_not_of(" \t") + 1);
+    if (name == key) {
+      throw std::invalid_argument(
+          fmt::format("{} and --set {} both set {}: give it once", option, assignment, key));
+    }
+  }
+}
+
+// The one process-wide place signals land: a handler cannot take an argument.
+OperatorSignals g_operator_signals;
+
+extern "C" void on_operator_signal(int signo, siginfo_t* info, void*) {
+  // A write of our own to a closed pipe raises SIGPIPE with our own pid (Linux sends it as
+  // SI_USER from the writer): that is a lost console, not a stop request. The write then fails
+  // with EPIPE and the console stops printing; the session carries on under its monitors.
+  // A SIGPIPE sent by another process (kill -PIPE) is a stop request like SIGTERM.
+  if (signo == SIGPIPE && info != nullptr && info->si_pid == ::getpid()) return;
+  g_operator_signals.request_stop(signo);
+}
+
+// For the commands that run a session: every way the operator's terminal can go away or ask
+// to stop (Ctrl-C, kill, a dropped SSH session, SIGQUIT) spools the motors down and finalises the
+// files, never the default action that ends the process with the last command on the bus.
+void install_signal_handlers() {
+  struct sigaction action {};
+  action.sa_sigaction = on_operator_signal;
+  action.sa_flags = SA_SIGINFO;
+  sigemptyset(&action.sa_mask);
+  for (const int signo : {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGPIPE})
+    sigaction(signo, &action, nullptr);
+}
+
+// `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
+// monitors, bus and files, as fast as the CPU allows.
+ProcedureResult simulate_command(const CommonOptions& common, const std::string& profile,
+                                 double duration, const std::vector<std::string>& faults,
+                                 const std::string& controller, std::optional<std::int64_t> seed) {
+  RunOptions options;
+  options.config = load_config(common);
+  if (!controller.empty()) refuse_twice_given(common, "--controller", "control.controller");
+  if (seed) refuse_twice_given(common, "--seed", "session.seed");
+  if (!controller.empty()) apply_override(options.config, "control.controller=" + controller);
+  if (seed) apply_override(options.config, fmt::format("session.seed={}", *seed));
+  validate(options.config);
+  options.profile_spec = profile;
+  options.duration_s = duration;
+  options.faults = faults;
+  options.virtual_clock = true;
+  options.kind = "simulate";
+  options.out_dir = common.out_dir;
+  options.label = common.label;
+  options.quiet = common.quiet;
+  options.force = common.force;
+  install_signal_handlers();
+  return run_session(options, g_operator_signals);
+}
+
+// The report after a session: a failure is said, and never hides the session's own exit
+// status (an abort stays 3); after a completed session it is an internal error.
+int report_after_session(const ProcedureResult& session) {
+  const int code = exit_status(session);
+  if (session.folder.empty()) return code;
+  const auto& dir = session.folder;
+  try {
+    for (const auto& n : write_session_report(dir, dir, true)) std::cerr << n << '\n';
+  } catch (const std::exception& e) {
+    std::cerr << "! report of " << dir.string() << " failed: " << e.what() << '\n';
+    return code == kExitOk ? kExitInternal : code;
+  }
+  return code;
+}
+
+int decode_command(const std::string& path, bool json, bool strict) {
+  // A binary or foreign file is refused after this many lines without one frame; of the
+  // malformed lines of a real log, the first kErrorsShown are printed, the rest counted.
+  constexpr std::size_t kGiveUpAfter = 1000;
+  constexpr std::size_t kErrorsShown = 20;
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    std::cerr << "decode: " << path << " is a directory, not a candump -L log (give a file, e.g. "
+              << (std::filesystem::path(path) / "can.log").string() << ")\n";
+    return kExitConfig;
+  }
+  std::ifstream in(path);
+  if (!in) {
+    std::cerr << "decode: cannot read " << path << '\n';
+    return kExitConfig;
+  }
+  dronecan::LogDecodeOptions options;
+  options.mode = strict ? can::CandumpMode::kStrict : can::CandumpMode::kLenient;
+  options.max_log_errors_kept = kErrorsShown;
+  options.give_up_after_malformed = kGiveUpAfter;
+  const auto result = dronecan::decode_log(in, path, options);
+  for (const auto& error : result.log_errors) std::cerr << error.message << '\n';
+  if (result.malformed_lines > result.log_errors.size()) {
+    std::cerr << fmt::format("decode: ... and {} more malformed lines (the first {} shown)\n",
+                             result.malformed_lines - result.log_errors.size(),
+                             result.log_errors.size());
+  }
+  if (result.gave_up || (result.frames == 0 && result.malformed_lines > 0)) {
+    std::cerr << fmt::format(
+        "decode: {}: no line parsed as candump -L in the {} {} lines{}: not a candump log?\n", path,
+        result.gave_up ? "first" : "file's", result.lines,
+        result.gave_up ? " (stopped reading)" : "");
+    return kExitConfig;
+  }
+  for (const auto& transfer : result.transfers) {
+    std::cout << (json ? dronecan::describe_json(transfer, options.ids)
+                       : dronecan::describe_text(transfer, options.ids))
+              << '\n';
+  }
+  if (json) {
+    std::cout << fmt::format(
+        "{{\"summary\":{{\"lines\":{},\"frames\":{},\"malformed_lines\":{},"
+        "\"decode_errors\":{},\"incomplete_at_end\":{},\"truncated_at_start\":{},"
+        "\"counters\":{}}}}}\n",
+        result.lines, result.frames, result.malformed_lines, result.decode_errors,
+        result.incomplete_at_end, result.truncated_at_start,
+        dronecan::counters_json(result.counters));
+  } else {
+    std::cout << "--- summary\n" << dronecan::summary_text(result);
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+int exit_status(const ProcedureResult& result) {
+  switch (result.outcome) {
+    case SessionOutcome::completed:
+      return kExitOk;
+    case SessionOutcome::aborted:
+      return kExitAborted;
+    case SessionOutcome::refused:
+      return kExitPreArm;
+  }
+  return kExitInternal;
+}
+
+int run_cli(int argc, char** argv) {
+  CLI::App app{"axisbench: mono-axial attitude test-bench (ADRC-EMC)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", software_version());
+  app.footer(
+      fmt::format("Exit status: {} completed, {} internal error, {} bad command line or "
+                  "config, {} session aborted, {} pre-arm check refused.",
+                  kExitOk, kExitInternal, kExitConfig, kExitAborted, kExitPreArm));
+
+  CommonOptions common;
+  std::string profile = "square:low=0,high=0.1,period=4";
+  double duration = 20.0;
+  std::vector<std::string> faults;
+  std::string controller;
+  std::optional<std::int64_t> seed;
+  auto* simulate = app.add_subcommand(
+      "simulate", "Run the controller against the emulated rig, as fast as the CPU allows");
+  add_common_options(*simulate, common);
+  simulate
+      ->add_option("--profile", profile,
+                   std::string("Target profile:\n") + std::string(Profile::forms()))
+      ->capture_default_str();
+  simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
+      ->check(finite_in(0.5, 86400.0))
+      ->capture_default_str();
+  simulate->add_option("--fault", faults,
+                       std::string("Fault or disturbance (repeatable):\n") +
+                           std::string(emulator::fault_spec_forms()));
+  simulate->add_option("--controller", controller, "adrc-emc | pid | ladrc (control.controller)");
+  simulate->add_option("--seed", seed, "Random seed (session.seed)")
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 53));
+  bool simulate_no_report = false;
+  simulate->add_flag("--no-report", simulate_no_report, "Do not write the report at the end");
+
+  auto* config_cmd = app.add_subcommand("config",
+                                        "Print every config key with its allowed range "
+                                        "and default, or the effective config as TOML");
+  CommonOptions config_common;
+  bool list_keys = false;
+  config_cmd->add_option("--config", config_common.config_file, "TOML config file")
+      ->check(CLI::ExistingFile);
+  config_cmd->add_option("--set", config_common.overrides, "Override a config key")->take_all();
+  config_cmd->add_flag("--keys", list_keys, "List keys, allowed values and defaults");
+
+  RunOptions run_options;
+  CommonOptions run_common;
+  auto* run = app.add_subcommand(
+      "run", "A real-time bench session: the built-in emulator (no --can) or the rig on --can");
+  add_common_options(*run, run_common);
+  run->add_option("--can", run_options.can_interface,
+                  "CAN interface of the rig (e.g. can0, vcan0)");
+  run->add_option("--profile", run_options.profile_spec,
+                  std::string("Target profile:\n") + std::string(Profile::forms()))
+      ->capture_default_str();
+  run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
+      ->check(finite_in(0.5, 1e7))
+      ->capture_default_str();
+  run->add_flag("--arm", run_options.arm,
+                "Let the motors spin (required on CAN; without it the session is a dry run that "
+                "checks the rig and sends zero commands)");
+  auto* run_rt =
+      run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
+  run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)")
+      ->check(CLI::Range(0, static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN))) - 1))
+      ->needs(run_rt);
+  run->add_option("--fault", run_options.faults,
+                  std::string("Built-in emulator fault (repeatable):\n") +
+                      std::string(emulator::fault_spec_forms()));
+  bool run_no_report = false;
+  run->add_flag("--no-report", run_no_report, "Do not write the report at the end");
+  run->add_flag("--virtual-clock", run_options.virtual_clock,
+                "Built-in emulator on a virtual clock: as fast as possible, deterministic");
+
+  RunOptions calibrate_options;
+  CommonOptions calibrate_common;
+  auto* calibrate = app.add_subcommand(
+      "calibrate",
+      "Measure the gyro bias and the accelerometer level (rig held level and still), "
+      "kept in session.calibration_file for later runs");
+  add_common_options(*calibrate, calibrate_common);
+  calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig");
+  calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock,
+                      "Built-in emulator on a virtual clock");
+
+  RunOptions tune_options;
+  CommonOptions tune_common;
+  std::string tune_plan_path;
+  auto* tune = app.add_subcommand(
+      "tune",
+      "Try a plan's candidate gains one after another: every candidate checked before "
+      "anything spins, trials cut short on a breach, a ranked report and best.toml");
+  add_common_options(*tune, tune_common);
+  tune->add_option("--plan", tune_plan_path,
+                   "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
+      ->required()
+      ->check(CLI::ExistingFile);
+  add_rig_options(*tune, tune_options, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
+
+  RunOptions identify_options;
+  CommonOptions identify_common;
+  std::string identify_excitation;
+  auto* identify = app.add_subcommand(
+      "identify",
+      "Measure the rig's inertia, actuator pole, constant torque and friction with a small "
+      "excitation on the closed loop; writes identified.toml, identify.md and a tune plan");
+  add_common_options(*identify, identify_common);
+  identify->add_option(
+      "--excitation", identify_excitation,
+      std::string("Excitation (default: identify.excitation):\n") + Excitation::forms());
+  add_rig_options(*identify, identify_options, "Built-in emulator fault (repeatable)");
+
+  auto* report = app.add_subcommand(
+      "report",
+      "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
+      "several folders: a comparison table and overlaid errors");
+  std::vector<std::string> report_dirs;
+  std::string report_out;
+  bool report_no_figures = false;
+  report->add_option("SESSION_DIR", report_dirs, "Session folder(s)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  report->add_option("--out", report_out,
+                     "Where to write (one session: its folder; several: required)");
+  report->add_flag("--no-figures", report_no_figures, "Skip the PNG figures (no python3 needed)");
+
+  auto* decode = app.add_subcommand(
+      "decode", "Print every DroneCAN transfer of a candump -L log, one a line, then counters");
+  std::string decode_path;
+  bool decode_json = false, decode_strict = false;
+  decode->add_option("FILE", decode_path, "candump -L log (e.g. a session's can.log)")->required();
+  decode->add_flag("--json", decode_json, "One JSON object a line, and a summary object");
+  decode->add_flag("--strict", decode_strict, "Stop at the first malformed line");
+
+  if (argc > 1) {
+    if (const std::string unknown = unknown_command(app, argv[1]); !unknown.empty()) {
+      std::cerr << unknown << '\n';
+      return kExitConfig;
+    }
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    const int code = app.exit(error);
+    return code == 0 ? kExitOk : kExitConfig;
+  }
+  try {
+    if (simulate->parsed()) {
+      const ProcedureResult session =
+          simulate_command(common, profile, duration, faults, controller, seed);
+      return simulate_no_report ? exit_status(session) : report_after_session(session);
+    }
+    if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
+    if (report->parsed()) {
+      std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
+      std::vector<std::string> notes;
+      if (dirs.size() == 1) {
+        notes = write_session_report(
+            dirs[0], report_out.empty() ? dirs[0] : std::filesystem::path(report_out),
+            !report_no_figures);
+        std::cout << "report: "
+                  << ((report_out.empty() ? dirs[0] : std::filesystem::path(report_out)) /
+                      "report.md")
+                         .string()
+                  << '\n';
+      } else {
+        if (report_out.empty())
+          throw std::invalid_argument("report: several sessions need --out DIR for the comparison");
+        notes = write_comparison_report(dirs, report_out, !report_no_figures);
+        std::cout << "report: " << (std::filesystem::path(report_out) / "report.md").string()
+                  << '\n';
+      }
+      for (const auto& n : notes) std::cerr << n << '\n';
+      return kExitOk;
+    }
+    if (identify->parsed()) {
+      RunOptions options = identify_options;
+      options.config = load_config(identify_common);
+      options.out_dir = identify_common.out_dir;
+      options.force = identify_common.force;
+      options.label = identify_common.label;
+      options.quiet = identify_common.quiet;
+      install_signal_handlers();
+      return exit_status(run_identify(options, identify_excitation, g_operator_signals));
+    }
+    if (tune->parsed()) {
+      RunOptions options = tune_options;
+      options.config = load_config(tune_common);
+      options.out_dir = tune_common.out_dir;
+      options.force = tune_common.force;
+      options.label = tune_common.label.empty() ? "tune" : tune_common.label;
+      options.quiet = tune_common.quiet;
+      const TunePlan plan = load_tune_plan(tune_plan_path);
+      install_signal_handlers();
+      return exit_status(run_tune(plan, options, g_operator_signals));
+    }
+    if (run->parsed() || calibrate->parsed()) {
+      RunOptions options = run->parsed() ? run_options : calibrate_options;
+      const CommonOptions& common_options = run->parsed() ? run_common : calibrate_common;
+      options.config = load_config(common_options);
+      options.out_dir = common_options.out_dir;
+      options.force = common_options.force;
+      options.label = common_options.label;
+      options.quiet = common_options.quiet;
+      options.calibrate_only = calibrate->parsed();
+      install_signal_handlers();
+      const ProcedureResult session = run_session(options, g_operator_signals);
+      if (run->parsed() && !run_no_report) return report_after_session(session);
+      return exit_status(session);
+    }
+    if (config_cmd->parsed()) {
+      if (list_keys) {
+        // --config and --set are checked even here: a bad one is never silently ignored.
+        if (!config_common.config_file.empty() || !config_common.overrides.empty())
+          load_config(config_common);
+        std::cout << config_reference();
+      } else {
+        std::cout << config_to_toml(load_config(config_common));
+      }
+      return kExitOk;
+    }
+  } catch (const can::CandumpParseError& error) {
+    std::cerr << "decode: " << error.what() << '\n';
+    return kExitConfig;
+  } catch (const ConfigError& error) {
+    std::cerr << "config error: " << error.what() << '\n';
+    return kExitConfig;
+  } catch (const std::invalid_argument& error) {
+    std::cerr << "error: " << error.what() << '\n';
+    return kExitConfig;
+  } catch (const std::exception& error) {
+    std::cerr << "error: " << error.what() << '\n';
+    return kExitInternal;
+  }
+  return kExitInternal;
+}
+
+}  // namespace axisbench::bench

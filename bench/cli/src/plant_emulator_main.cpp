@@ -1,0 +1,169 @@
+// plant-emulator: the rig model in real time, as the IMU node and one node per ESC on a CAN
+// interface, so `axisbench run --can IFACE` sees the rig it would see on the bench.
+//   plant-emulator --can vcan0 [--config FILE] [--set key=value]... [--fault SPEC]...
+//                  [--duration S] [--truth FILE] [--seed N] [--quiet]
+
+#include <sched.h>
+#include <sys/mman.h>
+
+#include <cerrno>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "axisbench/config/config.hpp"
+#include "axisbench/emulator/fault_spec.hpp"
+#include "axisbench/emulator/rig_nodes.hpp"
+#include "axisbench/transport/clock.hpp"
+#include "axisbench/transport/socketcan.hpp"
+
+namespace {
+
+volatile std::sig_atomic_t g_stop = 0;
+void on_signal(int) { g_stop = 1; }
+
+class TruthCsv final : public axisbench::emulator::TruthSink {
+ public:
+  TruthCsv(const std::string& path, int motors) : out_(path), motors_(motors) {
+    if (!out_) throw std::runtime_error("cannot write " + path);
+    out_ << "t_s,monotonic_us,true_angle_rad,true_rate_rad_s,motor_torque_nm,true_dist_nm,held";
+    for (int k = 0; k < motors; ++k) out_ << ",thrust_" << k << "_n,esc_raw_" << k;
+    out_ << '\n';
+  }
+  void on_truth(const axisbench::emulator::TruthRow& r) override {
+    out_ << fmt::format("{:.4f},{},{:.9g},{:.9g},{:.9g},{:.9g},{}", r.t_s, r.monotonic_us,
+                        r.angle_rad, r.rate_rad_s, r.motor_torque_nm, r.disturbance_nm,
+                        r.held ? 1 : 0);
+    for (int k = 0; k < motors_; ++k) {
+      const auto kk = static_cast<std::size_t>(k);
+      out_ << fmt::format(",{:.6g},{}", r.thrust_n[kk], r.esc_raw[kk]);
+    }
+    out_ << '\n';
+    if (++rows_ % 200 == 0) out_.flush();  // about once a second at 200 Hz
+  }
+
+ private:
+  std::ofstream out_;
+  int motors_;
+  std::uint64_t rows_ = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace axisbench;
+  CLI::App app{"plant-emulator: the emulated mono-axial rig as DroneCAN nodes on a CAN interface"};
+  std::string iface, config_file, truth_path;
+  std::vector<std::string> overrides, faults;
+  double duration = 0.0;
+  std::optional<std::int64_t> seed;
+  bool quiet = false;
+  app.add_option("--can", iface, "CAN interface, e.g. vcan0")->required();
+  app.add_option("--config", config_file, "TOML config (the same file axisbench reads)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--set", overrides, "Override a config key")->take_all();
+  app.add_option("--fault", faults,
+                 std::string("Fault (repeatable):\n") + std::string(emulator::fault_spec_forms()));
+  app.add_option("--duration", duration, "Stop after S seconds (default: at SIGINT/SIGTERM)")
+      ->check(CLI::Validator(
+          [](std::string& text) -> std::string {
+            char* end = nullptr;
+            const double v = std::strtod(text.c_str(), &end);
+            // Finite and within a year (CLI::Range would let NaN through).
+            if (text.empty() || end != text.c_str() + text.size() || !(v > 0.0 && v <= 3.2e7))
+              return "'" + text + "' is not a finite number of seconds in (0, 3.2e7]";
+            return {};
+          },
+          "in (0, 3.2e7]"));
+  app.add_option("--truth", truth_path, "Write the true rig state at every IMU sample (CSV)");
+  app.add_option("--seed", seed, "Random seed (session.seed)");
+  app.add_flag("--quiet", quiet, "Print only errors");
+  bool realtime = false;
+  app.add_flag("--rt", realtime,
+               "Ask for SCHED_FIFO priority 70 (below the bench's 80) and mlockall");
+  CLI11_PARSE(app, argc, argv);
+
+  try {
+    bench::Config config;
+    if (!config_file.empty()) bench::load_config_file(config, config_file);
+    bench::apply_overrides(config, overrides);
+    if (seed) bench::apply_override(config, fmt::format("session.seed={}", *seed));
+    bench::validate(config);
+    for (const auto& warning : config.warnings)
+      std::cerr << "plant-emulator: warning: " << warning << '\n';
+    std::vector<emulator::FaultSpec> specs;
+    for (const auto& f : faults) specs.push_back(emulator::parse_fault(f));
+    emulator::RigParams rig_params = bench::rig_params(config);
+    const auto plant_faults = emulator::apply_faults(specs, rig_params);
+
+    transport::SocketCanParams can_params;
+    can_params.interface = iface;
+    can_params.tx_retry_budget =
+        std::chrono::microseconds(static_cast<std::int64_t>(config.can.tx_retry_budget_s * 1e6));
+    transport::SocketCanTransport bus(can_params);
+
+    const auto session_seed = static_cast<std::uint64_t>(config.session.seed);
+    emulator::EmulatedRig rig(rig_params, bench::imu_params(config), session_seed,
+                              plant_faults.gyro_noise_factor);
+    // Over CAN nobody tells the rig the session phase: it rests on its lock until the motors
+    // are up to 95 % of the base thrust.
+    rig.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
+    const std::uint64_t start = transport::monotonic_us();
+    emulator::EmulatedRigNodes nodes(rig, bench::rig_bus_params(config), bus, plant_faults.bus,
+                                     session_seed, start);
+    std::unique_ptr<TruthCsv> truth;
+    if (!truth_path.empty()) {
+      truth = std::make_unique<TruthCsv>(truth_path, rig.model().motors().motor_count());
+      nodes.set_truth_sink(truth.get());
+    }
+    if (realtime) {
+      sched_param sp{};
+      sp.sched_priority = 70;
+      if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0 || sched_setscheduler(0, SCHED_FIFO, &sp) != 0) {
+        std::cerr << "plant-emulator: --rt refused (" << std::strerror(errno)
+                  << "): running with normal scheduling\n";
+      }
+    }
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    if (!quiet) {
+      std::cout << fmt::format("plant-emulator on {}: IMU node {}, ESC nodes {}, {} Hz IMU\n",
+                               iface, config.can.imu_node_id,
+                               fmt::join(config.can.esc_node_ids, ","), config.imu.rate_hz)
+                << std::flush;
+    }
+    const std::uint64_t tick_us = 1000;
+    const auto end = duration > 0 ? start + static_cast<std::uint64_t>(duration * 1e6) : UINT64_MAX;
+    std::uint64_t next = start;
+    while (g_stop == 0 && next < end) {
+      next += tick_us;
+      transport::sleep_until_us(next);
+      nodes.step(transport::monotonic_us());
+    }
+    const auto& c = nodes.counters();
+    if (!quiet) {
+      std::cout << fmt::format(
+          "plant-emulator: commands {}, command timeouts {}, RawIMU {}, Status {}, NodeStatus {}, "
+          "frames sent {}, tx failures {}, injected drops {}, injected bad CRC {}, rx rejected "
+          "{}\n",
+          c.commands, c.command_timeouts, c.raw_imu, c.esc_status, c.node_status, c.frames_sent,
+          c.tx_failures, c.injected_drops, c.injected_bad_crc, nodes.rx_counters().rejected());
+    }
+  } catch (const bench::ConfigError& e) {
+    std::cerr << "config error: " << e.what() << '\n';
+    return 2;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "error: " << e.what() << '\n';
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "plant-emulator: " << e.what() << '\n';
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,776 @@
+#include "axisbench/config/config.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <map>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <toml++/toml.h>
+
+namespace axisbench::bench {
+namespace {
+
+struct ConfigKey {
+  std::string name;
+  std::string allowed;
+  double lo = std::numeric_limits<double>::quiet_NaN();  // numbers and integers: the range
+  double hi = std::numeric_limits<double>::quiet_NaN();
+  std::function<void(const toml::node&)> assign;  // throws ConfigError
+  std::function<nlohmann::json()> value;
+  std::function<std::string()> toml_value;
+  std::string help;  // what the key is, where its name alone could mislead; "" for most keys
+};
+
+ConfigKey with_help(ConfigKey key, std::string help) {
+  key.help = std::move(help);
+  return key;
+}
+
+std::string describe_node(const toml::node& node) {
+  std::ostringstream out;
+  switch (node.type()) {
+    case toml::node_type::string:
+      out << "string \"" << *node.value<std::string>() << '"';
+      break;
+    case toml::node_type::table:
+      out << "a table";
+      break;
+    case toml::node_type::array:
+      out << "an array";
+      break;
+    case toml::node_type::boolean:
+      out << "boolean " << (*node.value<bool>() ? "true" : "false");
+      break;
+    default:
+      node.visit([&out](const auto& value) { out << value; });
+      break;
+  }
+  return out.str();
+}
+
+std::string range_text(double lo, double hi) { return fmt::format("[{:g}, {:g}]", lo, hi); }
+
+std::optional<double> as_number(const toml::node& node) {
+  if (node.is_floating_point() || node.is_integer()) return node.value<double>();
+  return std::nullopt;
+}
+
+ConfigKey real_key(std::string name, double& target, double lo, double hi) {
+  ConfigKey key;
+  key.allowed = "a number in " + range_text(lo, hi);
+  key.assign = [&target, lo, hi, name, allowed = key.allowed](const toml::node& node) {
+    const auto number = as_number(node);
+    if (!number) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    if (!(std::isfinite(*number) && *number >= lo && *number <= hi)) {
+      throw ConfigError(name, fmt::format("config key '{}' = {:g} is out of range {}", name,
+                                          *number, range_text(lo, hi)));
+    }
+    target = *number;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("{}", target); };
+  key.name = std::move(name);
+  key.lo = lo;
+  key.hi = hi;
+  return key;
+}
+
+template <typename Int>
+ConfigKey integer_key(std::string name, Int& target, std::int64_t lo, std::int64_t hi) {
+  ConfigKey key;
+  key.allowed = fmt::format("an integer in [{}, {}]", lo, hi);
+  key.assign = [&target, lo, hi, name, allowed = key.allowed](const toml::node& node) {
+    if (!node.is_integer()) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    const std::int64_t v = *node.value<std::int64_t>();
+    if (v < lo || v > hi) {
+      throw ConfigError(
+          name, fmt::format("config key '{}' = {} is out of range [{}, {}]", name, v, lo, hi));
+    }
+    target = static_cast<Int>(v);
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("{}", target); };
+  key.name = std::move(name);
+  key.lo = static_cast<double>(lo);
+  key.hi = static_cast<double>(hi);
+  return key;
+}
+
+ConfigKey choice_key(std::string name, std::string& target, std::vector<std::string> choices) {
+  ConfigKey key;
+  std::string list;
+  for (const auto& c : choices) list += (list.empty() ? "" : ", ") + c;
+  key.allowed = "one of: " + list;
+  key.assign = [&target, choices, name, allowed = key.allowed](const toml::node& node) {
+    const auto text = node.value<std::string>();
+    if (!node.is_string() || !text) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    if (std::find(choices.begin(), choices.end(), *text) == choices.end()) {
+      throw ConfigError(name,
+                        fmt::format("config key '{}' = '{}' is not {}", name, *text, allowed));
+    }
+    target = *text;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("\"{}\"", target); };
+  key.name = std::move(name);
+  return key;
+}
+
+template <std::size_t N>
+ConfigKey real_array_key(std::string name, std::array<double, N>& target, double lo, double hi,
+                         bool open_interval, const char* note = "") {
+  ConfigKey key;
+  const std::string interval =
+      open_interval ? fmt::format("({:g}, {:g})", lo, hi) : range_text(lo, hi);
+  key.allowed = fmt::format("an array of {} numbers in {}{}", N, interval, note);
+  key.assign = [&target, lo, hi, open_interval, name,
+                allowed = key.allowed](const toml::node& node) {
+    const toml::array* array = node.as_array();
+    if (array == nullptr) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    if (array->size() != N) {
+      throw ConfigError(name, fmt::format("config key '{}' needs {} numbers, got an array of {}; "
+                                          "it must be {}",
+                                          name, N, array->size(), allowed));
+    }
+    std::array<double, N> values{};
+    for (std::size_t i = 0; i < N; ++i) {
+      const auto number = as_number(*array->get(i));
+      const bool inside =
+          number && std::isfinite(*number) &&
+          (open_interval ? (*number > lo && *number < hi) : (*number >= lo && *number <= hi));
+      if (!inside) {
+        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
+                                            i, describe_node(*array->get(i)), allowed));
+      }
+      values[i] = *number;
+    }
+    target = values;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("[{}]", fmt::join(target, ", ")); };
+  key.name = std::move(name);
+  return key;
+}
+
+ConfigKey text_key(std::string name, std::string& target) {
+  ConfigKey key;
+  key.allowed = "a string";
+  key.assign = [&target, name](const toml::node& node) {
+    if (!node.is_string()) {
+      throw ConfigError(
+          name, fmt::format("config key '{}' must be a string, got {}", name, describe_node(node)));
+    }
+    target = *node.value<std::string>();
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return nlohmann::json(target).dump(); };
+  key.name = std::move(name);
+  return key;
+}
+
+ConfigKey integer_array_key(std::string name, std::vector<std::int64_t>& target, std::int64_t lo,
+                            std::int64_t hi, std::size_t max_count) {
+  ConfigKey key;
+  key.allowed = fmt::format("an array of 1 to {} integers in [{}, {}]", max_count, lo, hi);
+  key.assign = [&target, lo, hi, max_count, name, allowed = key.allowed](const toml::node& node) {
+    const toml::array* array = node.as_array();
+    if (array == nullptr) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    if (array->empty() || array->size() > max_count) {
+      throw ConfigError(name, fmt::format("config key '{}' needs 1 to {} integers, got an array "
+                                          "of {}; it must be {}",
+                                          name, max_count, array->size(), allowed));
+    }
+    std::vector<std::int64_t> values;
+    for (std::size_t i = 0; i < array->size(); ++i) {
+      const auto* element = array->get(i);
+      if (!element->is_integer() || *element->value<std::int64_t>() < lo ||
+          *element->value<std::int64_t>() > hi) {
+        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
+                                            i, describe_node(*element), allowed));
+      }
+      values.push_back(*element->value<std::int64_t>());
+    }
+    target = values;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return fmt::format("[{}]", fmt::join(target, ", ")); };
+  key.name = std::move(name);
+  return key;
+}
+
+std::vector<ConfigKey> config_keys(Config& c) {
+  std::vector<ConfigKey> k;
+  // [control]: the controller's internal model and gains.
+  k.push_back(choice_key("control.controller", c.control.controller, {"adrc-emc", "pid", "ladrc"}));
+  k.push_back(real_key("control.step_s", c.control.step_s, 0.001, 0.1));
+  k.push_back(real_key("control.actuator_pole", c.control.actuator_pole, 0.5, 500.0));
+  k.push_back(real_key("control.inertia", c.control.inertia, 1e-3, 10.0));
+  k.push_back(real_key("control.torque_limit_nm", c.control.torque_limit_nm, 0.01, 20.0));
+  // Complementary eigenvalues gamma = 1 - lambda: inside (0, 2) the eigenvalue is strictly inside
+  // the unit circle.
+  constexpr const char* kGammaNote =
+      " (complementary eigenvalues: 1 - gamma strictly inside the unit circle)";
+  k.push_back(real_array_key("control.guidance_gamma", c.control.guidance_gamma, 0.0, 2.0, true,
+                             kGammaNote));
+  k.push_back(real_array_key("control.feedback_gamma", c.control.feedback_gamma, 0.0, 2.0, true,
+                             kGammaNote));
+  k.push_back(real_array_key("control.predictor_gamma", c.control.predictor_gamma, 0.0, 2.0, true,
+                             kGammaNote));
+  k.push_back(choice_key("control.known_torque", c.control.known_torque, {"none", "pendulum"}));
+  k.push_back(real_key("control.pendulum_mgl_nm", c.control.pendulum_mgl_nm, -50.0, 50.0));
+  // [pid]: the PX4-style cascade baseline.
+  k.push_back(real_key("pid.angle_p", c.pid.angle_p, 0.0, 100.0));
+  k.push_back(real_key("pid.rate_p", c.pid.rate_p, 0.0, 20.0));
+  k.push_back(real_key("pid.rate_i", c.pid.rate_i, 0.0, 100.0));
+  k.push_back(real_key("pid.rate_d", c.pid.rate_d, 0.0, 2.0));
+  k.push_back(real_key("pid.integrator_limit_nm", c.pid.integrator_limit_nm, 0.0, 20.0));
+  k.push_back(real_key("pid.d_cutoff_hz", c.pid.d_cutoff_hz, 0.1, 500.0));
+  // [ladrc]: the linear ADRC baseline.
+  k.push_back(real_key("ladrc.controller_bandwidth", c.ladrc.controller_bandwidth, 0.1, 200.0));
+  k.push_back(real_key("ladrc.observer_bandwidth", c.ladrc.observer_bandwidth, 0.1, 2000.0));
+  // [mixer] and [esc]: torque to motor commands (shared by the bench and the emulated ESCs).
+  k.push_back(choice_key("mixer.geometry", c.mixer.geometry, {"plus", "x"}));
+  k.push_back(real_key("mixer.inter_axis_m", c.mixer.inter_axis_m, 0.05, 5.0));
+  k.push_back(real_key("mixer.base_thrust_n", c.mixer.base_thrust_n, 0.0, 200.0));
+  k.push_back(real_key("esc.max_thrust_n", c.esc.max_thrust_n, 0.1, 200.0));
+  k.push_back(real_key("esc.quadratic_fraction", c.esc.quadratic_fraction, 0.0, 1.0));
+  k.push_back(integer_key("esc.command_bits", c.esc.command_bits, 4, 13));
+  // [rig]: the emulated rig's physics (the truth the controller's model is compared with).
+  k.push_back(real_key("rig.inertia", c.rig.inertia, 1e-3, 10.0));
+  k.push_back(real_key("rig.actuator_pole", c.rig.actuator_pole, 0.5, 500.0));
+  k.push_back(real_key("rig.mass_kg", c.rig.mass_kg, 0.01, 100.0));
+  k.push_back(real_key("rig.cog_offset_m", c.rig.cog_offset_m, -0.5, 0.5));
+  k.push_back(real_key("rig.viscous_friction", c.rig.viscous_friction, 0.0, 10.0));
+  k.push_back(real_key("rig.coulomb_friction_nm", c.rig.coulomb_friction_nm, 0.0, 10.0));
+  k.push_back(real_key("rig.imbalance_nm", c.rig.imbalance_nm, -20.0, 20.0));
+  k.push_back(real_key("rig.stop_angle_rad", c.rig.stop_angle_rad, 0.05, 3.1));
+  k.push_back(real_key("rig.plant_step_s", c.rig.plant_step_s, 1e-5, 0.01));
+  k.push_back(real_key("rig.initial_angle_rad", c.rig.initial_angle_rad, -3.1, 3.1));
+  k.push_back(real_key("rig.lock_release_fraction", c.rig_lock_release_fraction, 0.0, 1.0));
+  // [imu]
+  k.push_back(real_key("imu.rate_hz", c.imu.rate_hz, 10.0, 4000.0));
+  k.push_back(choice_key("imu.axis", c.imu_axis, {"x", "-x", "y", "-y"}));
+  k.push_back(real_key("imu.gyro_noise_density", c.imu.gyro_noise_density, 0.0, 0.1));
+  k.push_back(real_key("imu.gyro_bias_rad_s", c.imu.gyro_bias_rad_s, -1.0, 1.0));
+  k.push_back(real_key("imu.gyro_bias_walk", c.imu.gyro_bias_walk, 0.0, 0.01));
+  k.push_back(real_key("imu.accel_noise_density", c.imu.accel_noise_density, 0.0, 1.0));
+  k.push_back(real_key("imu.lever_arm_m", c.imu.lever_arm_m, -1.0, 1.0));
+  k.push_back(real_key("imu.vibration_mps2", c.imu.vibration_mps2, 0.0, 50.0));
+  k.push_back(real_key("imu.vibration_hz", c.imu.vibration_hz, 0.0, 2000.0));
+  // [can]: the rig's DroneCAN bus.
+  k.push_back(integer_key("can.bench_node_id", c.can.bench_node_id, 1, 127));
+  k.push_back(integer_key("can.imu_node_id", c.can.imu_node_id, 1, 127));
+  k.push_back(integer_array_key("can.esc_node_ids", c.can.esc_node_ids, 1, 127, 4));
+  k.push_back(integer_array_key("can.esc_indices", c.can.esc_indices, 0, 19, 4));
+  k.push_back(integer_key("can.id_raw_command", c.can.id_raw_command, 0, 65535));
+  k.push_back(integer_key("can.id_esc_status", c.can.id_esc_status, 0, 65535));
+  k.push_back(integer_key("can.id_raw_imu", c.can.id_raw_imu, 0, 65535));
+  k.push_back(integer_key("can.id_node_status", c.can.id_node_status, 0, 65535));
+  k.push_back(integer_key("can.priority_raw_command", c.can.priority_raw_command, 0, 31));
+  k.push_back(integer_key("can.priority_raw_imu", c.can.priority_raw_imu, 0, 31));
+  k.push_back(integer_key("can.priority_esc_status", c.can.priority_esc_status, 0, 31));
+  k.push_back(integer_key("can.priority_node_status", c.can.priority_node_status, 0, 31));
+  k.push_back(real_key("can.esc_status_hz", c.can.esc_status_hz, 1.0, 1000.0));
+  k.push_back(real_key("can.node_status_hz", c.can.node_status_hz, 0.1, 100.0));
+  k.push_back(with_help(
+      real_key("can.esc_command_timeout_s", c.can.esc_command_timeout_s, 0.005, 5.0),
+      "The ESC firmware's own command watchdog (AP_Periph ESC_CMD_TIMO): an ESC that hears no "
+      "RawCommand for this long stops its motor; the emulated ESCs apply it. Not the bench's "
+      "monitor: that is safety.esc_silence_timeout_s."));
+  k.push_back(real_key("can.tx_retry_budget_s", c.can.tx_retry_budget_s, 0.0, 0.01));
+  // [session]
+  k.push_back(real_key("session.calibration_s", c.session.calibration_s, 0.2, 60.0));
+  k.push_back(real_key("session.spool_up_s", c.session.spool_up_s, 0.0, 30.0));
+  k.push_back(real_key("session.spool_down_s", c.session.spool_down_s, 0.0, 30.0));
+  k.push_back(integer_key("session.seed", c.session.seed, 0, std::int64_t{1} << 53));
+  k.push_back(text_key("session.calibration_file", c.session.calibration_file));
+  k.push_back(real_key("session.zero_hold_s", c.session.zero_hold_s, 0.05, 10.0));
+  k.push_back(with_help(real_key("session.status_line_hz", c.session.status_line_hz, 0.1, 50.0),
+                        "How often the live status line on the console is redrawn (a terminal; "
+                        "a pipe gets one line a second). No bus message: the ESC Status and "
+                        "NodeStatus rates are can.esc_status_hz and can.node_status_hz."));
+  // [identify]
+  k.push_back(text_key("identify.excitation", c.identify.excitation));
+  k.push_back(real_key("identify.duration_s", c.identify.duration_s, 2.0, 3600.0));
+  k.push_back(real_key("identify.settle_s", c.identify.settle_s, 0.0, 60.0));
+  k.push_back(
+      real_key("identify.max_amplitude_fraction", c.identify.max_amplitude_fraction, 0.01, 1.0));
+  k.push_back(choice_key("identify.pendulum", c.identify_pendulum_text, {"no", "yes"}));
+  k.push_back(text_key("identify.manoeuvre", c.identify.manoeuvre));
+  // [safety]: pre-arm checks and the monitors while armed.
+  k.push_back(real_key("safety.checks_timeout_s", c.safety.checks_timeout_s, 0.1, 60.0));
+  k.push_back(real_key("safety.imu_min_rate_fraction", c.safety.imu_min_rate_fraction, 0.1, 1.0));
+  k.push_back(
+      real_key("safety.still_rate_limit_rad_s", c.safety.still_rate_limit_rad_s, 1e-4, 1.0));
+  k.push_back(with_help(
+      real_key("safety.imu_silence_timeout_s", c.safety.imu_silence_timeout_s, 0.002, 5.0),
+      "The bench's IMU-silence monitor: armed, the session aborts when no RawIMU has arrived "
+      "for this long."));
+  k.push_back(integer_key("safety.imu_stuck_samples", c.safety.imu_stuck_samples, 2, 100000));
+  k.push_back(with_help(
+      real_key("safety.esc_silence_timeout_s", c.safety.esc_silence_timeout_s, 0.005, 5.0),
+      "The bench's ESC-silence monitor: armed, the session aborts when an ESC has sent no "
+      "Status for this long. Not the ESC's own watchdog: that is can.esc_command_timeout_s."));
+  k.push_back(real_key("safety.tilt_limit_rad", c.safety.tilt_limit_rad, 0.01, 1.5));
+  k.push_back(
+      real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));
+  k.push_back(real_key("safety.overrun_late_us", c.safety.overrun_late_us, 0.0, 1e6));
+  k.push_back(
+      integer_key("safety.max_consecutive_overruns", c.safety.max_consecutive_overruns, 1, 100000));
+  k.push_back(integer_key("safety.max_consecutive_tx_failures",
+                          c.safety.max_consecutive_tx_failures, 1, 1000));
+  return k;
+}
+
+std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& section) {
+  std::string list;
+  for (const auto& key : keys) {
+    if (key.name.rfind(section + ".", 0) == 0) list += (list.empty() ? "" : ", ") + key.name;
+  }
+  return list;
+}
+
+[[noreturn]] void unknown_key(const std::vector<ConfigKey>& keys, const std::string& name) {
+  const auto dot = name.find('.');
+  const std::string section = dot == std::string::npos ? name : name.substr(0, dot);
+  const std::string known = section_keys(keys, section);
+  if (known.empty()) {
+    std::string sections;
+    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session",
+                          "identify", "safety"}) {
+      sections += (sections.empty() ? "" : ", ") + std::string(s);
+    }
+    throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",
+                                        name, section, sections));
+  }
+  throw ConfigError(name,
+                    fmt::format("unknown config key '{}'; keys in [{}]: {}", name, section, known));
+}
+
+ConfigKey& find_key(std::vector<ConfigKey>& keys, const std::string& name) {
+  for (auto& key : keys) {
+    if (key.name == name) return key;
+  }
+  unknown_key(keys, name);
+}
+
+// The key's current name: `name` itself, or the new name of an old one.
+std::string current_name(const std::string& name) {
+  for (const auto& renamed : renamed_config_keys()) {
+    if (name == renamed.old_name) return renamed.new_name;
+  }
+  return name;
+}
+
+void add_warning(Config& config, std::string text) {
+  if (std::find(config.warnings.begin(), config.warnings.end(), text) == config.warnings.end())
+    config.warnings.push_back(std::move(text));
+}
+
+// `where` is the source ("bench.toml:9" or "--set can.esc_timeout_s=0.5").
+void warn_old_name(Config& config, const std::string& where, const std::string& old_name) {
+  add_warning(config, fmt::format("{}: config key '{}' is an old name: it is now '{}' (the old "
+                                  "name still works, with this warning)",
+                                  where, old_name, current_name(old_name)));
+}
+
+[[noreturn]] void refuse_both_names(const std::string& where, const std::string& first,
+                                    const std::string& second) {
+  const std::string key = current_name(first);
+  const std::string& old_name = first == key ? second : first;
+  throw ConfigError(key,
+                    fmt::format("{}config keys '{}' and '{}' are the same key ('{}' is the old "
+                                "name of '{}'): give only '{}'",
+                                where, first, second, old_name, key, key));
+}
+
+// Re-throws an error about the key `name` was read as, saying which name was given.
+[[noreturn]] void rethrow_as_given(const ConfigError& error, const std::string& name) {
+  if (name == current_name(name)) throw error;
+  throw ConfigError(error.key(),
+                    fmt::format("{} (given as its old name '{}')", error.what(), name));
+}
+
+// `given`: the name each key was given by in this file, to refuse an old and new name together.
+void assign_table(Config& config, std::vector<ConfigKey>& keys, const toml::table& table,
+                  const std::string& prefix, const std::string& source_name,
+                  std::map<std::string, std::string>& given) {
+  for (const auto& [raw_key, node] : table) {
+    const std::string name =
+        prefix.empty() ? std::string(raw_key.str()) : prefix + "." + std::string(raw_key.str());
+    const std::string key_name = current_name(name);
+    const auto& where = node.source().begin;
+    const std::string located = fmt::format("{}:{}", source_name, where.line);
+    try {
+      if (const toml::table* sub = node.as_table(); sub != nullptr && prefix.empty()) {
+        assign_table(config, keys, *sub, name, source_name, given);
+        continue;
+      }
+      if (const auto [at, fresh] = given.emplace(key_name, name); !fresh && at->second != name)
+        refuse_both_names("", at->second, name);
+      try {
+        find_key(keys, key_name).assign(node);
+      } catch (const ConfigError& error) {
+        rethrow_as_given(error, name);
+      }
+      if (key_name != name) warn_old_name(config, located, name);
+    } catch (const ConfigError& error) {
+      if (error.key() != key_name) throw;  // already located in a nested table
+      throw ConfigError(error.key(), fmt::format("{}: {}", located, error.what()));
+    }
+  }
+}
+
+}  // namespace
+
+void load_config_text(Config& config, const std::string& text, const std::string& source_name) {
+  toml::table table;
+  try {
+    table = toml::parse(text, source_name);
+  } catch (const toml::parse_error& error) {
+    throw ConfigError(
+        "", fmt::format("{}:{}:{}: TOML syntax error: {}", source_name, error.source().begin.line,
+                        error.source().begin.column, error.description()));
+  }
+  Config candidate = config;  // all or nothing: a bad file leaves `config` untouched
+  auto keys = config_keys(candidate);
+  std::map<std::string, std::string> given;
+  assign_table(candidate, keys, table, "", source_name, given);
+  config = candidate;
+}
+
+void load_config_file(Config& config, const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError("", fmt::format("cannot read config file '{}'", path));
+  std::stringstream text;
+  text << in.rdbuf();
+  load_config_text(config, text.str(), path);
+}
+
+void apply_override(Config& config, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    throw ConfigError(
+        "", fmt::format("--set '{}': expected key=value, e.g. control.step_s=0.01", assignment));
+  }
+  std::string name = assignment.substr(0, eq);
+  name.erase(name.find_last_not_of(" \t") + 1);
+  const std::string value = assignment.substr(eq + 1);
+  auto keys = config_keys(config);
+  ConfigKey& key = find_key(keys, current_name(name));
+  toml::table parsed;
+  try {
+    parsed = toml::parse("v = " + value);
+  } catch (const toml::parse_error&) {
+    // A bare word (controller=pid) is meant as a string.
+    parsed = toml::table{{"v", value}};
+  }
+  try {
+    key.assign(*parsed.get("v"));
+  } catch (const ConfigError& error) {
+    rethrow_as_given(error, name);
+  }
+  if (key.name != name) warn_old_name(config, "--set " + assignment, name);
+}
+
+void apply_overrides(Config& config, const std::vector<std::string>& assignments) {
+  std::map<std::string, std::string> given;  // key -> the assignment that gave it
+  for (const auto& assignment : assignments) {
+    std::string name = assignment.substr(0, assignment.find('='));
+    name.erase(name.find_last_not_of(" \t") + 1);
+    const auto [at, fresh] = given.emplace(current_name(name), assignment);
+    if (fresh) continue;
+    std::string first = at->second.substr(0, at->second.find('='));
+    first.erase(first.find_last_not_of(" \t") + 1);
+    if (first != name) {
+      refuse_both_names(fmt::format("--set {} and --set {}: ", at->second, assignment), first,
+                        name);
+    }
+  }
+  for (const auto& assignment : assignments) apply_override(config, assignment);
+}
+
+const std::vector<RenamedKey>& renamed_config_keys() {
+  static const std::vector<RenamedKey> renamed{
+      {"can.esc_timeout_s", "can.esc_command_timeout_s"},
+      {"safety.esc_timeout_s", "safety.esc_silence_timeout_s"},
+      {"safety.imu_timeout_s", "safety.imu_silence_timeout_s"},
+      {"session.status_hz", "session.status_line_hz"},
+  };
+  return renamed;
+}
+
+void validate(const Config& c) {
+  auto ratio_is_whole = [](double a, double b) {
+    const double r = a / b;
+    return std::abs(r - std::round(r)) < 1e-6 && std::round(r) >= 1.0;
+  };
+  if (!ratio_is_whole(c.control.step_s, c.rig.plant_step_s)) {
+    throw ConfigError("control.step_s",
+                      fmt::format("inconsistent pair: control.step_s ({:g}) must be a whole "
+                                  "multiple of rig.plant_step_s ({:g})",
+                                  c.control.step_s, c.rig.plant_step_s));
+  }
+  if (!ratio_is_whole(1.0 / c.imu.rate_hz, c.rig.plant_step_s)) {
+    throw ConfigError(
+        "imu.rate_hz",
+        fmt::format("inconsistent pair: the IMU period 1/imu.rate_hz ({:g} s) must be "
+                    "a whole multiple of rig.plant_step_s ({:g})",
+                    1.0 / c.imu.rate_hz, c.rig.plant_step_s));
+  }
+  const double beta = c.control.actuator_pole * c.control.step_s;
+  if (!(beta < 1.0)) {
+    throw ConfigError("control.actuator_pole",
+                      fmt::format("inconsistent pair: beta = control.actuator_pole x "
+                                  "control.step_s = {:g} must be below 1",
+                                  beta));
+  }
+  if (c.mixer.base_thrust_n > c.esc.max_thrust_n) {
+    throw ConfigError("mixer.base_thrust_n",
+                      fmt::format("inconsistent pair: mixer.base_thrust_n ({:g}) exceeds "
+                                  "esc.max_thrust_n ({:g})",
+                                  c.mixer.base_thrust_n, c.esc.max_thrust_n));
+  }
+  // The differential thrust around the base must be able to give the torque limit.
+  const devices::Mixer mixer(mixer_params(c));
+  const double headroom =
+      std::min(c.mixer.base_thrust_n, c.esc.max_thrust_n - c.mixer.base_thrust_n);
+  double authority = 0.0;
+  for (int m = 0; m < mixer.motor_count(); ++m)
+    authority += std::abs(mixer.moment_arm_m(m)) * headroom;
+  if (c.control.torque_limit_nm > authority + 1e-9) {
+    throw ConfigError("control.torque_limit_nm",
+                      fmt::format("inconsistent pair: control.torque_limit_nm ({:g}) exceeds the "
+                                  "{:g} N m the motors can give around mixer.base_thrust_n ({:g}) "
+                                  "with esc.max_thrust_n ({:g})",
+                                  c.control.torque_limit_nm, authority, c.mixer.base_thrust_n,
+                                  c.esc.max_thrust_n));
+  }
+  if (c.safety.imu_silence_timeout_s < 2.0 / c.imu.rate_hz) {
+    throw ConfigError("safety.imu_silence_timeout_s",
+                      fmt::format("inconsistent pair: safety.imu_silence_timeout_s ({:g} s) must "
+                                  "cover at least two IMU periods (imu.rate_hz = {:g})",
+                                  c.safety.imu_silence_timeout_s, c.imu.rate_hz));
+  }
+  if (c.safety.esc_silence_timeout_s < 2.0 / c.can.esc_status_hz) {
+    throw ConfigError("safety.esc_silence_timeout_s",
+                      fmt::format("inconsistent pair: safety.esc_silence_timeout_s ({:g} s) must "
+                                  "cover at least two ESC Status periods (can.esc_status_hz = "
+                                  "{:g})",
+                                  c.safety.esc_silence_timeout_s, c.can.esc_status_hz));
+  }
+  if (c.safety.tilt_limit_rad > c.rig.stop_angle_rad) {
+    throw ConfigError("safety.tilt_limit_rad",
+                      fmt::format("inconsistent pair: safety.tilt_limit_rad ({:g} rad) is beyond "
+                                  "the rig's mechanical stops, rig.stop_angle_rad ({:g} rad): the "
+                                  "tilt monitor could never trip",
+                                  c.safety.tilt_limit_rad, c.rig.stop_angle_rad));
+  }
+  if (c.control.known_torque == "pendulum" && c.control.pendulum_mgl_nm == 0.0) {
+    throw ConfigError("control.pendulum_mgl_nm",
+                      "inconsistent pair: control.known_torque = 'pendulum' needs a non-zero "
+                      "control.pendulum_mgl_nm");
+  }
+  if (c.can.esc_node_ids.size() != static_cast<std::size_t>(mixer.motor_count())) {
+    throw ConfigError(
+        "can.esc_node_ids",
+        fmt::format("inconsistent pair: can.esc_node_ids has {} entries but "
+                    "mixer.geometry '{}' has {} motors",
+                    c.can.esc_node_ids.size(), c.mixer.geometry, mixer.motor_count()));
+  }
+  if (c.can.esc_indices.size() != c.can.esc_node_ids.size()) {
+    throw ConfigError("can.esc_indices",
+                      fmt::format("inconsistent pair: can.esc_indices has {} entries, "
+                                  "can.esc_node_ids {}",
+                                  c.can.esc_indices.size(), c.can.esc_node_ids.size()));
+  }
+  {
+    std::vector<std::int64_t> nodes = c.can.esc_node_ids;
+    nodes.push_back(c.can.bench_node_id);
+    nodes.push_back(c.can.imu_node_id);
+    std::sort(nodes.begin(), nodes.end());
+    if (std::adjacent_find(nodes.begin(), nodes.end()) != nodes.end()) {
+      throw ConfigError("can.esc_node_ids",
+                        "inconsistent pair: can.bench_node_id, can.imu_node_id and "
+                        "can.esc_node_ids must all be different node IDs");
+    }
+    std::vector<std::int64_t> indices = c.can.esc_indices;
+    std::sort(indices.begin(), indices.end());
+    if (std::adjacent_find(indices.begin(), indices.end()) != indices.end()) {
+      throw ConfigError("can.esc_indices", "can.esc_indices must all be different");
+    }
+    std::vector<std::int64_t> ids{c.can.id_raw_command, c.can.id_esc_status, c.can.id_raw_imu,
+                                  c.can.id_node_status};
+    std::sort(ids.begin(), ids.end());
+    if (std::adjacent_find(ids.begin(), ids.end()) != ids.end()) {
+      throw ConfigError("can.id_raw_command",
+                        "inconsistent pair: can.id_raw_command, can.id_esc_status, can.id_raw_imu "
+                        "and can.id_node_status must all be different");
+    }
+  }
+  try {
+    control::make_controller(c.control.controller, controller_params(c));
+  } catch (const std::invalid_argument& error) {
+    const std::string what = error.what();
+    std::string key = "control.controller";
+    for (const char* loop : {"guidance", "feedback", "predictor"}) {
+      if (what.rfind(loop, 0) == 0) key = std::string("control.") + loop + "_gamma";
+    }
+    throw ConfigError(key, key + ": " + what);
+  }
+}
+
+nlohmann::json config_to_json(const Config& config) {
+  Config copy = config;
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& key : config_keys(copy)) {
+    const auto dot = key.name.find('.');
+    out[key.name.substr(0, dot)][key.name.substr(dot + 1)] = key.value();
+  }
+  return out;
+}
+
+std::string config_to_toml(const Config& config) {
+  Config copy = config;
+  std::string out;
+  std::string section;
+  for (const auto& key : config_keys(copy)) {
+    const auto dot = key.name.find('.');
+    if (key.name.substr(0, dot) != section) {
+      section = key.name.substr(0, dot);
+      out += fmt::format("{}[{}]\n", out.empty() ? "" : "\n", section);
+    }
+    out += fmt::format("{} = {}\n", key.name.substr(dot + 1), key.toml_value());
+  }
+  return out;
+}
+
+std::string config_reference() {
+  Config defaults;
+  std::string out;
+  for (const auto& key : config_keys(defaults)) {
+    out += fmt::format("  {:<28} {}  (default {})\n", key.name, key.allowed, key.toml_value());
+    std::string help = key.help;
+    for (const auto& renamed : renamed_config_keys()) {
+      if (key.name == renamed.new_name) {
+        help += fmt::format("{}Old name: {} (still read, with a warning).", help.empty() ? "" : " ",
+                            renamed.old_name);
+      }
+    }
+    if (!help.empty()) out += "      " + help + "\n";
+  }
+  return out;
+}
+
+std::optional<KeyRange> config_key_range(const std::string& name) {
+  Config defaults;
+  for (const auto& key : config_keys(defaults)) {
+    if (key.name == name) {
+      if (std::isnan(key.lo)) return std::nullopt;
+      return KeyRange{key.lo, key.hi};
+    }
+  }
+  return std::nullopt;
+}
+
+std::vector<std::string> config_key_names() {
+  Config defaults;
+  std::vector<std::string> names;
+  for (const auto& key : config_keys(defaults)) names.push_back(key.name);
+  return names;
+}
+
+control::AxisModelParams axis_model_params(const Config& c) {
+  return {c.control.step_s, c.control.actuator_pole, c.control.inertia, c.control.torque_limit_nm};
+}
+
+control::ControllerParams controller_params(const Config& c) {
+  control::ControllerParams p;
+  const auto model = axis_model_params(c);
+  p.adrc_emc.model = model;
+  p.adrc_emc.guidance_gammas = c.control.guidance_gamma;
+  p.adrc_emc.feedback_gammas = c.control.feedback_gamma;
+  p.adrc_emc.predictor_gammas = c.control.predictor_gamma;
+  p.adrc_emc.use_known_torque = c.control.known_torque == "pendulum";
+  p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
+  p.pid = c.pid;
+  p.pid.model = model;
+  p.ladrc = c.ladrc;
+  p.ladrc.model = model;
+  return p;
+}
+
+devices::MixerParams mixer_params(const Config& c) {
+  devices::MixerParams p;
+  p.geometry = devices::parse_geometry(c.mixer.geometry);
+  p.inter_axis_m = c.mixer.inter_axis_m;
+  p.base_thrust_n = c.mixer.base_thrust_n;
+  p.curve = devices::ThrustCurve{c.esc.max_thrust_n, c.esc.quadratic_fraction};
+  p.command_bits = c.esc.command_bits;
+  return p;
+}
+
+emulator::RigParams rig_params(const Config& c) {
+  emulator::RigParams p = c.rig;
+  p.motors = mixer_params(c);
+  p.disturbances.clear();
+  return p;
+}
+
+devices::ImuAxisMapping imu_mapping(const Config& c) {
+  return devices::ImuAxisMapping::parse(c.imu_axis);
+}
+
+rigbus::RigBusParams rig_bus_params(const Config& c) {
+  rigbus::RigBusParams p;
+  auto u8 = [](std::int64_t v) { return static_cast<std::uint8_t>(v); };
+  auto u16 = [](std::int64_t v) { return static_cast<std::uint16_t>(v); };
+  p.bench_node_id = u8(c.can.bench_node_id);
+  p.imu_node_id = u8(c.can.imu_node_id);
+  p.esc_count =
+      static_cast<int>(std::min<std::size_t>(c.can.esc_node_ids.size(), devices::kMaxMotors));
+  for (std::size_t k = 0; k < static_cast<std::size_t>(p.esc_count); ++k) {
+    p.esc_node_ids[k] = u8(c.can.esc_node_ids[k]);
+    p.esc_indices[k] =
+        k < c.can.esc_indices.size() ? u8(c.can.esc_indices[k]) : u8(static_cast<std::int64_t>(k));
+  }
+  p.ids = {u16(c.can.id_raw_command), u16(c.can.id_esc_status), u16(c.can.id_raw_imu),
+           u16(c.can.id_node_status)};
+  p.priority_raw_command = u8(c.can.priority_raw_command);
+  p.priority_raw_imu = u8(c.can.priority_raw_imu);
+  p.priority_esc_status = u8(c.can.priority_esc_status);
+  p.priority_node_status = u8(c.can.priority_node_status);
+  p.imu_rate_hz = c.imu.rate_hz;
+  p.esc_status_hz = c.can.esc_status_hz;
+  p.node_status_hz = c.can.node_status_hz;
+  p.esc_command_timeout_s = c.can.esc_command_timeout_s;
+  return p;
+}
+
+emulator::ImuParams imu_params(const Config& c) {
+  emulator::ImuParams p = c.imu;
+  p.mapping = imu_mapping(c);
+  return p;
+}
+
+}  // namespace axisbench::bench

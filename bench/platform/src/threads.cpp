@@ -1,0 +1,220 @@
+#include "axisbench/platform/threads.hpp"
+
+#include <sched.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdlib>
+#include <exception>
+#include <fstream>
+#include <future>
+#include <memory>
+#include <mutex>
+#include <system_error>
+
+#include <dirent.h>
+#include <nlohmann/json.hpp>
+
+namespace axisbench::bench {
+namespace {
+
+// The helpers, so that reserving the loop's CPU can move those already running. Taken at a
+// helper's start and end and by reserve_loop_cpu(): never by the loop while it steps.
+struct Registry {
+  std::mutex mutex;
+  cpu_set_t process{};  // the CPUs the process could use at the first call
+  int loop_cpu = -1;
+  std::vector<pid_t> helpers;
+
+  Registry() {
+    CPU_ZERO(&process);
+    if (sched_getaffinity(0, sizeof process, &process) != 0 || CPU_COUNT(&process) == 0) {
+      for (long c = 0; c < sysconf(_SC_NPROCESSORS_CONF) && c < CPU_SETSIZE; ++c)
+        CPU_SET(static_cast<unsigned>(c), &process);
+    }
+  }
+  // Called with `mutex` held.
+  cpu_set_t helper_set() const {
+    cpu_set_t s = process;
+    if (loop_cpu >= 0 && CPU_COUNT(&s) > 1) CPU_CLR(static_cast<unsigned>(loop_cpu), &s);
+    if (CPU_COUNT(&s) == 0) s = process;
+    return s;
+  }
+};
+
+Registry& registry() {
+  static Registry r;
+  return r;
+}
+
+// At start-up, before any thread can pin itself: the process's CPUs as it was started.
+[[maybe_unused]] const bool primed = (registry(), true);
+
+std::vector<int> to_list(const cpu_set_t& s) {
+  std::vector<int> cpus;
+  for (int c = 0; c < CPU_SETSIZE; ++c)
+    if (CPU_ISSET(static_cast<unsigned>(c), &s)) cpus.push_back(c);
+  return cpus;
+}
+
+struct Start {
+  std::function<void()> body;
+  std::promise<void> registered;  // the creator waits for it: see HelperThread's constructor
+};
+
+void* trampoline(void* arg) {
+  std::unique_ptr<Start> start(static_cast<Start*>(arg));
+  const pid_t tid = current_tid();
+  auto& r = registry();
+  {
+    // The attributes set the affinity at creation; this covers a reservation made between
+    // pthread_create and now.
+    std::lock_guard lock(r.mutex);
+    r.helpers.push_back(tid);
+    const cpu_set_t s = r.helper_set();
+    sched_setaffinity(0, sizeof s, &s);
+  }
+  start->registered.set_value();
+  try {
+    start->body();
+  } catch (...) {
+    std::terminate();  // as std::thread does
+  }
+  std::lock_guard lock(r.mutex);
+  r.helpers.erase(std::remove(r.helpers.begin(), r.helpers.end(), tid), r.helpers.end());
+  return nullptr;
+}
+
+std::string policy_name(int policy) {
+  switch (policy) {
+    case SCHED_OTHER:
+      return "SCHED_OTHER";
+    case SCHED_FIFO:
+      return "SCHED_FIFO";
+    case SCHED_RR:
+      return "SCHED_RR";
+    case SCHED_BATCH:
+      return "SCHED_BATCH";
+    case SCHED_IDLE:
+      return "SCHED_IDLE";
+#ifdef SCHED_DEADLINE
+    case SCHED_DEADLINE:
+      return "SCHED_DEADLINE";
+#endif
+    default:
+      return "?";
+  }
+}
+
+}  // namespace
+
+pid_t current_tid() { return static_cast<pid_t>(syscall(SYS_gettid)); }
+
+HelperThread::HelperThread(const std::string& name, std::function<void()> body) {
+  auto& r = registry();
+  cpu_set_t cpus;
+  {
+    std::lock_guard lock(r.mutex);
+    cpus = r.helper_set();
+  }
+  pthread_attr_t attr;
+  pthread_attr_init(&attr);
+  sched_param param{};
+  param.sched_priority = 0;
+  pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
+  pthread_attr_setschedpolicy(&attr, SCHED_OTHER);
+  pthread_attr_setschedparam(&attr, &param);
+  pthread_attr_setaffinity_np(&attr, sizeof cpus, &cpus);
+  auto start = std::make_unique<Start>();
+  start->body = std::move(body);
+  std::future<void> registered = start->registered.get_future();
+  const int rc = pthread_create(&handle_, &attr, trampoline, start.get());
+  pthread_attr_destroy(&attr);
+  if (rc != 0) throw std::system_error(rc, std::generic_category(), "thread " + name);
+  start.release();  // the thread owns it now
+  joinable_ = true;
+  // Named from here, so that it has its name as soon as the constructor returns.
+  pthread_setname_np(handle_, name.substr(0, 15).c_str());
+  // Once registered, a later reserve_loop_cpu() moves it too: whatever the order of start-up.
+  registered.wait();
+}
+
+HelperThread::HelperThread(HelperThread&& other) noexcept
+    : handle_(other.handle_), joinable_(other.joinable_) {
+  other.joinable_ = false;
+}
+
+HelperThread& HelperThread::operator=(HelperThread&& other) noexcept {
+  if (this != &other) {
+    join();
+    handle_ = other.handle_;
+    joinable_ = other.joinable_;
+    other.joinable_ = false;
+  }
+  return *this;
+}
+
+HelperThread::~HelperThread() { join(); }
+
+void HelperThread::join() {
+  if (!joinable_) return;
+  pthread_join(handle_, nullptr);
+  joinable_ = false;
+}
+
+std::vector<int> reserve_loop_cpu(int cpu) {
+  auto& r = registry();
+  std::lock_guard lock(r.mutex);
+  r.loop_cpu = cpu;
+  const cpu_set_t s = r.helper_set();
+  for (pid_t tid : r.helpers) sched_setaffinity(tid, sizeof s, &s);
+  return to_list(s);
+}
+
+std::vector<int> helper_cpus() {
+  auto& r = registry();
+  std::lock_guard lock(r.mutex);
+  return to_list(r.helper_set());
+}
+
+std::vector<ThreadInfo> list_threads(pid_t loop_tid) {
+  std::vector<ThreadInfo> out;
+  DIR* dir = opendir("/proc/self/task");
+  if (dir == nullptr) return out;
+  while (const dirent* e = readdir(dir)) {
+    if (e->d_name[0] < '0' || e->d_name[0] > '9') continue;
+    ThreadInfo t;
+    t.tid = static_cast<pid_t>(std::strtol(e->d_name, nullptr, 10));
+    std::ifstream comm(std::string("/proc/self/task/") + e->d_name + "/comm");
+    std::getline(comm, t.name);
+    const int policy = sched_getscheduler(t.tid);
+    t.policy = policy < 0 ? "?" : policy_name(policy & ~SCHED_RESET_ON_FORK);
+    sched_param param{};
+    if (sched_getparam(t.tid, &param) == 0) t.priority = param.sched_priority;
+    cpu_set_t s;
+    CPU_ZERO(&s);
+    if (sched_getaffinity(t.tid, sizeof s, &s) == 0) t.cpus = to_list(s);
+    t.loop = t.tid == loop_tid;
+    out.push_back(std::move(t));
+  }
+  closedir(dir);
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.tid < b.tid; });
+  return out;
+}
+
+nlohmann::json threads_json(pid_t loop_tid) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const auto& t : list_threads(loop_tid)) {
+    list.push_back({{"tid", t.tid},
+                    {"name", t.name},
+                    {"loop", t.loop},
+                    {"policy", t.policy},
+                    {"priority", t.priority},
+                    {"cpus", t.cpus}});
+  }
+  return list;
+}
+
+}  // namespace axisbench::bench

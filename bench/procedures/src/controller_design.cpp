@@ -1,0 +1,62 @@
+#include <nlohmann/json.hpp>
+
+#include "axisbench/control/adrc_emc_controller.hpp"
+#include "axisbench/control/cascade_pid_controller.hpp"
+#include "axisbench/control/gain_design.hpp"
+#include "axisbench/control/linear_adrc_controller.hpp"
+#include "axisbench/procedures/simulation.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+nlohmann::json eigen_json(const Eigen::MatrixXd& matrix) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const auto& value : control::eigenvalues(matrix)) {
+    list.push_back({{"re", value.real()}, {"im", value.imag()}, {"abs", std::abs(value)}});
+  }
+  return list;
+}
+
+nlohmann::json tracking_json(const control::TrackingGains& g, double beta,
+                             const std::array<double, 3>& gammas) {
+  return {{"gamma", gammas},
+          {"k", {g.k1, g.k2, g.k3}},
+          {"eigenvalues", eigen_json(control::tracking_loop_matrix(beta, g))}};
+}
+
+}  // namespace
+
+nlohmann::json controller_design_json(const control::AxisController& controller) {
+  nlohmann::json j;
+  j["name"] = std::string(controller.name());
+  if (const auto* adrc = dynamic_cast<const control::AdrcEmcController*>(&controller)) {
+    const double beta = adrc->model().beta();
+    const auto& p = adrc->params();
+    const auto& l = adrc->predictor_gains();
+    j["beta"] = beta;
+    j["predictor"] = {{"gamma", p.predictor_gammas},
+                      {"l", {l.l0, l.l1, l.l2, l.l3}},
+                      {"eigenvalues", eigen_json(control::predictor_loop_matrix(beta, l))}};
+    j["feedback"] = tracking_json(adrc->feedback_gains(), beta, p.feedback_gammas);
+    j["guidance"] = tracking_json(adrc->guidance_gains(), beta, p.guidance_gammas);
+    j["known_torque"] = p.use_known_torque ? "pendulum" : "none";
+  } else if (const auto* pid = dynamic_cast<const control::CascadePidController*>(&controller)) {
+    const auto& p = pid->params();
+    j["gains"] = {{"angle_p", p.angle_p},
+                  {"rate_p", p.rate_p},
+                  {"rate_i", p.rate_i},
+                  {"rate_d", p.rate_d},
+                  {"integrator_limit_nm", p.integrator_limit_nm},
+                  {"d_cutoff_hz", p.d_cutoff_hz}};
+  } else if (const auto* ladrc = dynamic_cast<const control::LinearAdrcController*>(&controller)) {
+    const auto& p = ladrc->params();
+    const auto& l = ladrc->observer_gain();
+    j["gains"] = {{"controller_bandwidth", p.controller_bandwidth},
+                  {"observer_bandwidth", p.observer_bandwidth},
+                  {"observer_l", {l(0), l(1), l(2)}}};
+    j["observer_eigenvalues"] = eigen_json(ladrc->observer_error_matrix());
+  }
+  return j;
+}
+
+}  // namespace axisbench::bench

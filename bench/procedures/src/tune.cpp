@@ -1,0 +1,530 @@
+#include "axisbench/procedures/tune.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include "axisbench/analysis/report.hpp"
+#include "axisbench/control/controller_factory.hpp"
+#include "axisbench/procedures/simulation.hpp"
+#include "axisbench/record/session_files.hpp"
+#include "axisbench/record/session_reader.hpp"
+#include "axisbench/session/profile.hpp"
+#include "axisbench/session/session_checks.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+[[noreturn]] void plan_error(const std::string& source, const toml::node* node,
+                             const std::string& key, const std::string& what) {
+  const auto line = node != nullptr ? node->source().begin.line : 0;
+  throw ConfigError(key, fmt::format("{}:{}: plan key '{}': {}", source, line, key, what));
+}
+
+double plan_number(const std::string& source, const toml::node& node, const std::string& key,
+                   double lo, double hi) {
+  const auto v = node.value<double>();
+  if (!(node.is_number()) || !v || !(*v >= lo && *v <= hi)) {
+    plan_error(source, &node, key, fmt::format("must be a number in [{:g}, {:g}]", lo, hi));
+  }
+  return *v;
+}
+
+std::string toml_text(const toml::node& node) {
+  std::ostringstream out;
+  node.visit([&out](const auto& value) { out << value; });
+  return out.str();
+}
+
+}  // namespace
+
+TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
+  toml::table table;
+  try {
+    table = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    throw ConfigError("", fmt::format("{}:{}: TOML syntax error: {}", source, e.source().begin.line,
+                                      e.description()));
+  }
+  TunePlan plan;
+  for (const auto& [section_key, section] : table) {
+    const std::string name(section_key.str());
+    if (name == "manoeuvre" && section.is_table()) {
+      for (const auto& [k, v] : *section.as_table()) {
+        const std::string key = "manoeuvre." + std::string(k.str());
+        if (k == "profile" && v.is_string()) {
+          plan.profile_spec = *v.value<std::string>();
+          try {
+            Profile::parse(plan.profile_spec, 10.0);
+          } catch (const std::invalid_argument& e) {
+            plan_error(source, &v, key, e.what());
+          }
+        } else if (k == "duration_s") {
+          plan.trial_s = plan_number(source, v, key, 0.5, 3600);
+        } else if (k == "hold_s") {
+          plan.hold_s = plan_number(source, v, key, 0.2, 600);
+        } else {
+          plan_error(source, &v, key, "unknown (manoeuvre keys: profile, duration_s, hold_s)");
+        }
+      }
+    } else if (name == "limits" && section.is_table()) {
+      for (const auto& [k, v] : *section.as_table()) {
+        const std::string key = "limits." + std::string(k.str());
+        if (k == "torque_margin") {
+          plan.torque_margin = plan_number(source, v, key, 0.05, 1.0);
+        } else if (k == "max_error_rad") {
+          plan.max_error_rad = plan_number(source, v, key, 1e-4, 1.5);
+        } else if (k == "max_command_nm") {
+          plan.max_command_nm = plan_number(source, v, key, 0.01, 100);
+        } else if (k == "on_breach" && v.is_string()) {
+          const auto s = *v.value<std::string>();
+          if (s != "continue" && s != "stop")
+            plan_error(source, &v, key, "must be \"continue\" or \"stop\"");
+          plan.stop_on_breach = s == "stop";
+        } else {
+          plan_error(
+              source, &v, key,
+              "unknown (limits keys: torque_margin, max_error_rad, max_command_nm, on_breach)");
+        }
+      }
+    } else if (name == "candidate" && section.is_array_of_tables()) {
+      std::size_t index = 0;
+      for (const auto& element : *section.as_array()) {
+        const auto& c = *element.as_table();
+        TuneCandidate candidate;
+        candidate.name = fmt::format("candidate{}", index + 1);
+        for (const auto& [k, v] : c) {
+          const std::string key = fmt::format("candidate[{}].{}", index, k.str());
+          if (k == "name" && v.is_string()) {
+            candidate.name = *v.value<std::string>();
+          } else if (k == "controller" && v.is_string()) {
+            candidate.overrides.push_back("control.controller=" + *v.value<std::string>());
+          } else if (k == "predictor_gamma" || k == "feedback_gamma" || k == "guidance_gamma") {
+            candidate.overrides.push_back("control." + std::string(k.str()) + "=" + toml_text(v));
+          } else if (k == "set" && v.is_table()) {
+            for (const auto& [sk, sv] : *v.as_table()) {
+              candidate.overrides.push_back(std::string(sk.str()) + "=" + toml_text(sv));
+            }
+          } else {
+            plan_error(source, &v, key,
+                       "unknown (candidate keys: name, controller, predictor_gamma, "
+                       "feedback_gamma, guidance_gamma, set)");
+          }
+        }
+        for (char& ch : candidate.name) {
+          if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-' && ch != '_') ch = '_';
+        }
+        plan.candidates.push_back(candidate);
+        ++index;
+      }
+    } else {
+      plan_error(source, &section, name,
+                 "unknown section (plan sections: [manoeuvre], [limits], [[candidate]])");
+    }
+  }
+  if (plan.candidates.empty())
+    throw ConfigError("candidate", source + ": the plan has no [[candidate]]");
+  return plan;
+}
+
+TunePlan load_tune_plan(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError("", "cannot read plan " + path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return parse_tune_plan(text.str(), path);
+}
+
+std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config& base) {
+  std::vector<CandidateCheck> out;
+  for (const auto& candidate : plan.candidates) {
+    CandidateCheck check;
+    check.name = candidate.name;
+    check.config = base;
+    try {
+      apply_overrides(check.config, candidate.overrides);
+      validate(check.config);  // designs the gains: eigenvalues strictly inside the unit circle
+    } catch (const ConfigError& e) {
+      check.reason = e.what();
+      out.push_back(check);
+      continue;
+    }
+    const Config& c = check.config;
+    const double limit = c.control.torque_limit_nm;
+    const Profile profile = Profile::parse(plan.profile_spec, plan.trial_s);
+    if (c.control.controller == "adrc-emc") {
+      // The guidance runs open loop on the target: its command peak needs no plant.
+      control::AdrcEmcController guidance(controller_params(c).adrc_emc);
+      guidance.reset(profile.at(0.0));
+      for (double t = 0.0; t < plan.trial_s; t += c.control.step_s) {
+        guidance.step({0.0, profile.at(t), 0.0});
+        check.u_ref_peak_nm = std::max(check.u_ref_peak_nm, std::abs(guidance.status().u_ref_nm));
+      }
+      if (check.u_ref_peak_nm > plan.torque_margin * limit) {
+        check.reason = fmt::format(
+            "reference command peak {:.3f} N m exceeds {:.2f} x the {:.2f} N m torque limit",
+            check.u_ref_peak_nm, plan.torque_margin, limit);
+        out.push_back(check);
+        continue;
+      }
+    }
+    SimulationRequest request;
+    request.config = c;
+    request.profile_spec = plan.profile_spec;
+    request.profile_delay_s = engage_time_s(c);
+    request.duration_s = engage_time_s(c) + plan.trial_s;
+    NullRowSink sink;
+    const auto summary = simulate_in_memory(request, sink);
+    check.predicted_err_est_max_rad = summary.metrics.err_est.max_abs;
+    check.predicted_err_true_max_rad = summary.metrics.err_true.max_abs;
+    check.predicted_u_peak_nm = summary.metrics.u_cmd.max_abs;
+    check.predicted_sat_fraction = summary.metrics.saturation_fraction();
+    const double max_command = plan.max_command_nm > 0 ? plan.max_command_nm : limit;
+    if (summary.outcome != SessionOutcome::completed) {
+      // The same session engine and monitors as the trial on the rig.
+      check.reason = "the simulated session did not complete: " + summary.reason;
+    } else if (check.predicted_err_est_max_rad > plan.max_error_rad) {
+      check.reason = fmt::format(
+          "simulation predicts a tracking error of {:.4f} rad, beyond the plan's {:.4f} rad",
+          check.predicted_err_est_max_rad, plan.max_error_rad);
+    } else if (check.predicted_u_peak_nm > max_command || check.predicted_sat_fraction > 0.0) {
+      check.reason = fmt::format(
+          "simulation predicts a command peak of {:.3f} N m (limit {:.3f}, saturated {:.1f} %)",
+          check.predicted_u_peak_nm, max_command, 100 * check.predicted_sat_fraction);
+    } else {
+      check.accepted = true;
+    }
+    out.push_back(check);
+  }
+  return out;
+}
+
+namespace {
+
+struct TrialRecord {
+  std::string name;
+  std::size_t check_index = 0;
+  double start_s = -1.0, end_s = -1.0;
+  bool breached = false;
+  double breach_s = -1.0, breach_error_rad = 0.0;
+  MaxRms err_est, err_true, u_cmd;
+  bool has_truth = false;
+  bool ran() const { return start_s >= 0.0; }
+};
+
+// The trials as a SessionDirector: an initial hold on the base gains, then for each candidate a
+// trial and a hold on its gains; on a breach, back to the last good gains and a hold.
+class TuneDirector final : public SessionDirector {
+ public:
+  TuneDirector(const TunePlan& plan, const Config& base, const std::vector<CandidateCheck>& checks,
+               Recorder* recorder)
+      : plan_(plan),
+        profile_(Profile::parse(plan.profile_spec, plan.trial_s)),
+        recorder_(recorder) {
+    base_ = control::make_controller(base.control.controller, controller_params(base));
+    for (std::size_t i = 0; i < checks.size(); ++i) {
+      if (!checks[i].accepted) continue;
+      controllers_.push_back(control::make_controller(checks[i].config.control.controller,
+                                                      controller_params(checks[i].config)));
+      TrialRecord t;
+      t.name = checks[i].name;
+      t.check_index = i;
+      trials_.push_back(t);
+    }
+    last_good_ = base_.get();
+    hold_angle_ = profile_.at(0.0);
+  }
+
+  void set_recorder(Recorder* r) { recorder_ = r; }
+  const std::vector<TrialRecord>& trials() const { return trials_; }
+
+  void engaged(double t_s) override {
+    phase_ = Phase::hold;
+    phase_start_ = t_s;
+    current_ = last_good_;
+  }
+  control::AxisController& controller(double) override { return *current_; }
+  double target(double t_s) override {
+    return phase_ == Phase::trial ? profile_.at(t_s - phase_start_) : hold_angle_;
+  }
+
+  bool observe(const SessionRow& row, bool has_truth) override {
+    const double t = row.t_s;
+    const double in_phase = t - phase_start_;
+    switch (phase_) {
+      case Phase::trial: {
+        TrialRecord& trial = trials_[index_];
+        trial.err_est.add(row.err_est_rad);
+        trial.u_cmd.add(row.u_cmd_nm);
+        if (has_truth) {
+          trial.has_truth = true;
+          trial.err_true.add(row.ref_angle_rad - row.true_angle_rad);
+        }
+        if (std::abs(row.err_est_rad) > plan_.max_error_rad) {
+          trial.breached = true;
+          trial.breach_s = t;
+          trial.breach_error_rad = row.err_est_rad;
+          trial.end_s = t;
+          event(t, EventLevel::warning,
+                "trial {}/{} '{}' cut short at {:.2f} s: tracking error {:+.4f} rad beyond {:.4f}; "
+                "back to the last good gains",
+                index_ + 1, trials_.size(), trial.name, t, row.err_est_rad, plan_.max_error_rad);
+          current_ = last_good_;
+          start(Phase::hold, t);
+          stop_after_hold_ = plan_.stop_on_breach;
+        } else if (in_phase >= plan_.trial_s) {
+          trial.end_s = t;
+          last_good_ = controllers_[index_].get();
+          event(t, EventLevel::info, "trial {}/{} '{}' done: err_est max {:.4f} RMS {:.4f} rad",
+                index_ + 1, trials_.size(), trial.name, trial.err_est.max_abs, trial.err_est.rms());
+          start(Phase::hold, t);
+        }
+        return false;
+      }
+      case Phase::hold:
+        if (in_phase < plan_.hold_s) return false;
+        if (stop_after_hold_ || next_ >= trials_.size()) {
+          phase_ = Phase::done;
+          return true;
+        }
+        index_ = next_++;
+        current_ = controllers_[index_].get();  // gains change at the hold, bumplessly
+        trials_[index_].start_s = t;
+        event(t, EventLevel::info, "{} trial {}/{} '{}' starts", progress(index_), index_ + 1,
+              trials_.size(), trials_[index_].name);
+        start(Phase::trial, t);
+        return false;
+      case Phase::done:
+        return true;
+    }
+    return false;
+  }
+
+ private:
+  enum class Phase { hold, trial, done };
+  void start(Phase p, double t) {
+    phase_ = p;
+    phase_start_ = t;
+  }
+  // "[###-------]" (a fixed buffer: no allocation in the loop).
+  const char* progress(std::size_t done) {
+    const std::size_t width = progress_.size() - 3;
+    const std::size_t filled = trials_.empty() ? 0 : done * width / trials_.size();
+    progress_[0] = '[';
+    for (std::size_t i = 0; i < width; ++i) progress_[i + 1] = i < filled ? '#' : '-';
+    progress_[width + 1] = ']';
+    progress_[width + 2] = '\0';
+    return progress_.data();
+  }
+  template <typename... Args>
+  void event(double t, EventLevel level, fmt::format_string<Args...> f, Args&&... args) {
+    if (recorder_ != nullptr)
+      recorder_->event(static_cast<std::uint64_t>(t * 1e6), level, f, std::forward<Args>(args)...);
+  }
+
+  const TunePlan& plan_;
+  Profile profile_;
+  Recorder* recorder_;
+  std::unique_ptr<control::AxisController> base_;
+  std::vector<std::unique_ptr<control::AxisController>> controllers_;
+  std::vector<TrialRecord> trials_;
+  control::AxisController* last_good_ = nullptr;
+  control::AxisController* current_ = nullptr;
+  Phase phase_ = Phase::hold;
+  double phase_start_ = 0.0;
+  double hold_angle_ = 0.0;
+  std::size_t index_ = 0, next_ = 0;
+  bool stop_after_hold_ = false;
+  std::array<char, 24> progress_{};
+};
+
+// Copies the rows of `source` with start_s <= t_s < end_s into `dir`/session.csv.
+void write_trial_csv(const std::filesystem::path& source, const std::filesystem::path& dir,
+                     double start_s, double end_s) {
+  std::ifstream in(source);
+  std::ofstream out(dir / "session.csv");
+  std::string line;
+  std::getline(in, line);
+  out << line << '\n';
+  while (std::getline(in, line)) {
+    const double t = std::strtod(line.c_str(), nullptr);
+    if (t >= start_s - 1e-9 && t < end_s - 1e-9) out << line << '\n';
+  }
+}
+
+nlohmann::json check_json(const CandidateCheck& c) {
+  return {{"name", c.name},
+          {"accepted", c.accepted},
+          {"reason", c.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(c.reason)},
+          {"u_ref_peak_nm", c.u_ref_peak_nm},
+          {"predicted",
+           {{"err_est_max_rad", c.predicted_err_est_max_rad},
+            {"err_true_max_rad", c.predicted_err_true_max_rad},
+            {"u_peak_nm", c.predicted_u_peak_nm},
+            {"sat_fraction", c.predicted_sat_fraction}}}};
+}
+
+}  // namespace
+
+ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
+                         const OperatorSignals& signals) {
+  // The manoeuvre and the faults, against the longest session the plan can give, before the
+  // candidates are simulated (run_session checks the session it runs again).
+  check_session_input(
+      options.config,
+      {plan.profile_spec,
+       engage_time_s(options.config) + plan.hold_s +
+           static_cast<double>(plan.candidates.size()) * (plan.trial_s + plan.hold_s) + 60.0,
+       options.faults, false});
+  const auto checks = check_candidates(plan, options.config);
+  std::size_t accepted = 0;
+  std::cout << "tune: checking " << checks.size() << " candidates before anything spins\n";
+  for (const auto& c : checks) {
+    if (c.accepted) {
+      ++accepted;
+      std::cout << fmt::format(
+          "  accepted  {:<16} u_ref peak {:.3f} N m, predicted err {:.4f} rad, command {:.3f} N "
+          "m\n",
+          c.name, c.u_ref_peak_nm, c.predicted_err_est_max_rad, c.predicted_u_peak_nm);
+    } else {
+      std::cout << fmt::format("  REFUSED   {:<16} {}\n", c.name, c.reason);
+    }
+  }
+  std::cout << std::flush;
+  if (accepted == 0) {
+    std::cerr << "tune: every candidate was refused; nothing runs\n";
+    return {{}, SessionOutcome::refused, "every candidate was refused by the pre-check"};
+  }
+  TuneDirector director(plan, options.config, checks, nullptr);
+  RunOptions o = options;
+  o.kind = "tune";
+  o.director = &director;
+  o.profile_spec =
+      fmt::format("hold:value={}", Profile::parse(plan.profile_spec, plan.trial_s).at(0.0));
+  o.duration_s = engage_time_s(o.config) + plan.hold_s +
+                 static_cast<double>(accepted) * (plan.trial_s + plan.hold_s) + 60.0;
+  const ProcedureResult tune_session =
+      run_session(o, signals, [&director](Recorder& r) { director.set_recorder(&r); });
+  const auto& dir = tune_session.folder;
+
+  // Each trial as its own session folder, then the ranked comparison.
+  nlohmann::json tune = {{"plan",
+                          {{"profile", plan.profile_spec},
+                           {"trial_s", plan.trial_s},
+                           {"hold_s", plan.hold_s},
+                           {"torque_margin", plan.torque_margin},
+                           {"max_error_rad", plan.max_error_rad},
+                           {"on_breach", plan.stop_on_breach ? "stop" : "continue"}}},
+                         {"candidates", nlohmann::json::array()},
+                         {"trials", nlohmann::json::array()}};
+  for (const auto& c : checks) tune["candidates"].push_back(check_json(c));
+  const auto session = read_json_file(dir / "session.json");
+  std::vector<std::filesystem::path> trial_dirs;
+  struct Ranked {
+    double score;
+    std::size_t trial;
+  };
+  std::vector<Ranked> ranking;
+  const auto& trials = director.trials();
+  for (std::size_t k = 0; k < trials.size(); ++k) {
+    const auto& t = trials[k];
+    const auto& check = checks[t.check_index];
+    nlohmann::json tj = check_json(check);
+    tj["ran"] = t.ran();
+    if (t.ran()) {
+      const auto trial_dir = dir / fmt::format("trial-{}-{}", k + 1, t.name);
+      std::filesystem::create_directories(trial_dir);
+      write_trial_csv(dir / "session.csv", trial_dir, t.start_s, t.end_s >= 0 ? t.end_s : 1e300);
+      nlohmann::json sj = session;
+      sj["kind"] = "tune-trial";
+      sj["candidate"] = t.name;
+      sj["config"] = config_to_json(check.config);
+      sj["controller"] = controller_design_json(*control::make_controller(
+          check.config.control.controller, controller_params(check.config)));
+      sj["trial"] = {{"start_s", t.start_s}, {"end_s", t.end_s}, {"breached", t.breached}};
+      sj["end_state"] = t.breached ? "cut_short" : (t.end_s >= 0 ? "completed" : "interrupted");
+      sj["abort_reason"] =
+          t.breached ? nlohmann::json(fmt::format(
+                           "tracking error {:+.4f} rad beyond the plan's {:.4f} rad at {:.2f} s",
+                           t.breach_error_rad, plan.max_error_rad, t.breach_s))
+                     : nlohmann::json(nullptr);
+      write_json_atomically(trial_dir / "session.json", sj);
+      trial_dirs.push_back(trial_dir);
+      tj["folder"] = trial_dir.filename().string();
+      tj["measured"] = {{"err_est_max_rad", t.err_est.max_abs},
+                        {"err_est_rms_rad", t.err_est.rms()},
+                        {"u_peak_nm", t.u_cmd.max_abs}};
+      if (t.has_truth) {
+        tj["measured"]["err_true_max_rad"] = t.err_true.max_abs;
+        tj["measured"]["err_true_rms_rad"] = t.err_true.rms();
+      }
+      tj["outcome"] = sj["end_state"];
+      if (t.breached) tj["breach"] = {{"t_s", t.breach_s}, {"err_est_rad", t.breach_error_rad}};
+      if (!t.breached && t.end_s >= 0)
+        ranking.push_back({t.has_truth ? t.err_true.rms() : t.err_est.rms(), k});
+    }
+    tune["trials"].push_back(tj);
+  }
+  std::sort(ranking.begin(), ranking.end(),
+            [](const Ranked& a, const Ranked& b) { return a.score < b.score; });
+  std::string md = fmt::format(
+      "# Tuning session {}\n\nManoeuvre `{}`, {:.1f} s a trial, holds of {:.1f} s; error limit "
+      "{:.4f} rad.\n\n",
+      dir.filename().string(), plan.profile_spec, plan.trial_s, plan.hold_s, plan.max_error_rad);
+  md +=
+      "## Candidates\n\n| candidate | checked | u_ref peak (N·m) | predicted err max (rad) | "
+      "predicted u peak (N·m) | measured err max / RMS (rad) | outcome "
+      "|\n|---|---|---|---|---|---|---|\n";
+  for (const auto& tj : tune["trials"]) {
+    const std::string measured =
+        tj.contains("measured")
+            ? fmt::format("{:.4f} / {:.4f}", tj["measured"]["err_est_max_rad"].get<double>(),
+                          tj["measured"]["err_est_rms_rad"].get<double>())
+            : "—";
+    md += fmt::format(
+        "| {} | accepted | {:.3f} | {:.4f} | {:.3f} | {} | {} |\n", tj["name"].get<std::string>(),
+        tj["u_ref_peak_nm"].get<double>(), tj["predicted"]["err_est_max_rad"].get<double>(),
+        tj["predicted"]["u_peak_nm"].get<double>(), measured, tj.value("outcome", "not run"));
+  }
+  for (const auto& c : checks) {
+    if (!c.accepted)
+      md += fmt::format("| {} | **refused**: {} | | | | | never run |\n", c.name, c.reason);
+  }
+  md += "\n## Ranking (completed trials, by RMS error: true where emulated, else estimated)\n\n";
+  for (std::size_t i = 0; i < ranking.size(); ++i) {
+    md += fmt::format("{}. {} — {:.5f} rad\n", i + 1, trials[ranking[i].trial].name,
+                      ranking[i].score);
+  }
+  if (!ranking.empty()) {
+    const auto& best = checks[trials[ranking.front().trial].check_index];
+    std::string snippet = fmt::format("# axisbench tune: best candidate '{}' of {}\n", best.name,
+                                      dir.filename().string());
+    snippet += "[control]\n";
+    snippet += fmt::format("controller = \"{}\"\n", best.config.control.controller);
+    snippet += fmt::format("guidance_gamma = [{}]\nfeedback_gamma = [{}]\npredictor_gamma = [{}]\n",
+                           fmt::join(best.config.control.guidance_gamma, ", "),
+                           fmt::join(best.config.control.feedback_gamma, ", "),
+                           fmt::join(best.config.control.predictor_gamma, ", "));
+    const auto& p = best.config.pid;
+    snippet += fmt::format(
+        "\n[pid]\nangle_p = {}\nrate_p = {}\nrate_i = {}\nrate_d = {}\nintegrator_limit_nm = {}\n",
+        p.angle_p, p.rate_p, p.rate_i, p.rate_d, p.integrator_limit_nm);
+    snippet +=
+        fmt::format("\n[ladrc]\ncontroller_bandwidth = {}\nobserver_bandwidth = {}\n",
+                    best.config.ladrc.controller_bandwidth, best.config.ladrc.observer_bandwidth);
+    std::ofstream(dir / "best.toml") << snippet;
+    tune["best"] = best.name;
+    md += fmt::format("\nBest: **{}**, gains in `best.toml`.\n", best.name);
+  }
+  write_json_atomically(dir / "tune.json", tune);
+  std::ofstream(dir / "tune.md") << md;
+  if (!trial_dirs.empty()) write_comparison_report(trial_dirs, dir / "comparison", false);
+  if (!options.quiet) std::cout << md;
+  return tune_session;
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,51 @@
+#pragma once
+// The session folder of DESIGN.md section 6: logs/<YYYYmmdd-HHMMSS>[-label]/ with session.csv
+// and session.json.
+
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace axisbench::bench {
+
+/// The software version recorded in every session.json (project version + git describe).
+std::string software_version();
+
+/// Creates the session folder and returns it: `out_dir` itself when given, else
+/// `logs_root`/<YYYYmmdd-HHMMSS>[-label], with -2, -3, ... appended when that name is taken
+/// (the folder is made with mkdir, which fails if it exists, so concurrent processes never
+/// share one). An existing `out_dir` must be empty: else std::invalid_argument, unless `force`,
+/// which first removes everything in it (only when it holds a session: session.json,
+/// session.csv, can.log or session.log). Throws std::runtime_error when the folder cannot be
+/// created or is not writable.
+std::filesystem::path make_session_dir(const std::string& out_dir, const std::string& label,
+                                       const std::filesystem::path& logs_root = "logs",
+                                       bool force = false);
+
+/// Disk space set aside for the last write of a session (its final session.json), so that a
+/// recorder that fills the disk does not also cost the session its record: a file of `bytes`
+/// really allocated (posix_fallocate) at construction, removed by release() just before that
+/// write, and by the destructor. Best effort: when the space cannot be had, reserved() is false
+/// and nothing else changes.
+class DiskReserve {
+ public:
+  DiskReserve(std::filesystem::path path, std::size_t bytes);
+  ~DiskReserve();
+  DiskReserve(const DiskReserve&) = delete;
+  DiskReserve& operator=(const DiskReserve&) = delete;
+
+  /// Frees the space (idempotent).
+  void release();
+  bool reserved() const { return reserved_; }
+
+ private:
+  std::filesystem::path path_;
+  bool reserved_ = false;
+};
+
+/// Writes `json` to `path` atomically (temporary file + rename), so a reader never sees half a
+/// file. Throws std::runtime_error on failure.
+void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json);
+
+}  // namespace axisbench::bench

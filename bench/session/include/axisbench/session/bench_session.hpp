@@ -1,0 +1,206 @@
+#pragma once
+// The bench session (DESIGN.md section 5): the state machine idle/checks -> calibrating ->
+// spool-up -> closed loop -> spool-down -> disarmed, any fault -> aborted, and the real-time
+// loop that runs it at the control step T on absolute deadlines. The loop owns the clock (real
+// or virtual); one tick() is one control step: poll the bus, close the IMU step, act on the
+// operator's signals, run the state (one function per state; the calibration's accumulators
+// and the monitors are units of their own: calibration_accumulator.hpp, session_monitors.hpp),
+// send the command, hand the row to the recorder. A tick never allocates and never throws once
+// the session runs.
+//
+// Safety: nothing spins unless `armed`; every abort sends zero to every ESC in the step that
+// detected it and keeps sending zeros for session.zero_hold_s; the reason and time are kept.
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "axisbench/config/config.hpp"
+#include "axisbench/control/axis_controller.hpp"
+#include "axisbench/devices/imu_link.hpp"
+#include "axisbench/devices/mixer.hpp"
+#include "axisbench/record/recorder.hpp"
+#include "axisbench/record/session_row.hpp"
+#include "axisbench/rigbus/bench_node.hpp"
+#include "axisbench/session/calibration_accumulator.hpp"
+#include "axisbench/session/loop_clock.hpp"
+#include "axisbench/session/operator_signals.hpp"
+#include "axisbench/session/profile.hpp"
+#include "axisbench/session/rig_connection.hpp"
+#include "axisbench/session/session_monitors.hpp"
+
+namespace axisbench::bench {
+
+/// Steers the closed loop of a session (tuning: trials of candidate gains). Called in the loop
+/// thread at every closed-loop step; must not allocate or block.
+class SessionDirector {
+ public:
+  virtual ~SessionDirector() = default;
+  /// Session time the loop closed at (the first closed-loop step).
+  virtual void engaged(double t_s) = 0;
+  /// The controller for this step. A different one than the last step's takes over bumplessly
+  /// (reset at the current angle estimate).
+  virtual control::AxisController& controller(double t_s) = 0;
+  virtual double target(double t_s) = 0;
+  /// Torque added to the controller's command (identification's excitation), N m.
+  virtual double command_offset(double /*t_s*/) { return 0.0; }
+  /// After each closed-loop step. True when the directed part is over (the session spools down).
+  virtual bool observe(const SessionRow& row, bool has_truth) = 0;
+};
+
+/// Told once by BenchSession::start(), on the loop's thread, after the target started and
+/// before session time zero is taken (so what it costs delays no step): `run` measures the
+/// process's threads there.
+class SessionStartObserver {
+ public:
+  virtual ~SessionStartObserver() = default;
+  virtual void rig_started() = 0;
+};
+
+struct SessionPlan {
+  Config config;
+  std::string profile_spec = "hold:value=0";
+  double duration_s = 10.0;  ///< session time at which the loop opens and spool-down starts
+  bool armed = false;        ///< false: a dry run that checks the rig and sends zero commands
+  bool calibrate_only = false;
+  double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
+  SessionDirector* director = nullptr;  ///< optional; outlives the session
+  /// Optional, outlives the session: every row, in the loop thread, as it is handed to the
+  /// recorder (in-memory simulations: tune's and identify's checks, benchmarks). Must not block.
+  RowSink* row_sink = nullptr;
+  SessionStartObserver* on_started = nullptr;  ///< optional; outlives the session
+};
+
+enum class SessionOutcome { completed, aborted, refused };
+
+struct SessionCounters {
+  std::uint64_t steps = 0;
+  std::uint64_t overruns = 0;
+  std::uint64_t skipped_steps = 0;
+  std::uint64_t command_tx_failures = 0;
+  std::uint64_t rows_not_queued = 0;
+  double max_lateness_us = 0.0;
+  double max_compute_us = 0.0;
+};
+
+struct SessionResult {
+  SessionOutcome outcome = SessionOutcome::completed;
+  SessionState end_state = SessionState::disarmed;
+  std::string reason;        ///< why it aborted or was refused; empty when completed
+  double reason_t_s = -1.0;  ///< session time of the abort / refusal
+  double gyro_bias_rad_s = 0.0;
+  double rest_angle_rad = 0.0;  ///< accelerometer angle during calibration (level offset removed)
+  double raw_level_rad = 0.0;   ///< raw accelerometer tilt during calibration
+  bool operator_stop = false;
+  std::string stop_signal;  ///< what the operator's (first or last) stop request was, if any
+  /// The loop clock at session time 0 (CLOCK_MONOTONIC us on the real clock): lines the session
+  /// up with other logs of the same machine, such as plant-emulator's truth log.
+  std::uint64_t clock_start_us = 0;
+  SessionCounters counters;
+};
+
+class BenchSession {
+ public:
+  /// Builds the controller, mixer and node. Throws ConfigError / std::invalid_argument on a bad
+  /// plan (before anything is sent). `recorder` and `operator_signals` may be null.
+  BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnection& rig, Recorder* recorder,
+               const OperatorSignals* operator_signals);
+  ~BenchSession();
+
+  /// Starts the rig and the session clock (session time 0 is now).
+  void start();
+  /// One control step (sleeps to its deadline first). False once the session is over.
+  bool tick();
+  /// Stops the rig; the result of the whole session.
+  SessionResult finish();
+
+  /// Runs start(), tick() until done, finish().
+  SessionResult run();
+
+  SessionState state() const { return state_; }
+  double session_time_s() const;
+  const rigbus::BenchNode& node() const { return *node_; }
+  const devices::ImuLink& imu() const { return imu_; }
+  const control::AxisController& controller() const { return *active_; }
+  const SessionRow& last_row() const { return row_; }
+
+ private:
+  // One control step: the dispatch, then one function per state.
+  void step(std::uint64_t now_us, double lateness_us);
+  void handle_operator_signals(std::uint64_t now_us, double t_s);
+  void stop_if_unrecordable(std::uint64_t now_us);
+  void step_idle(std::uint64_t now_us, double t_s);
+  void step_checks(std::uint64_t now_us);
+  void step_calibrating(std::uint64_t now_us, const devices::ImuStepMeasurement& m);
+  void step_spool_up(std::uint64_t now_us, double t_s, const devices::ImuStepMeasurement& m);
+  void step_closed_loop(std::uint64_t now_us, double t_s, const devices::ImuStepMeasurement& m);
+  void step_spool_down(std::uint64_t now_us, const devices::ImuStepMeasurement& m);
+  void step_disarmed(std::uint64_t now_us);
+  void send_command(std::uint64_t now_us);
+  void send_node_status(std::uint64_t now_us);
+  void fill_row(std::uint64_t now_us, double t_s, double lateness_us,
+                const devices::ImuStepMeasurement& m);
+  void after_step(std::uint64_t now_us);
+  void hand_over_row(std::uint64_t done_us);
+  void count_step(double lateness_us, std::uint64_t done_us);
+
+  void enter(SessionState state, std::uint64_t now_us);
+  void abort(std::uint64_t now_us, const char* reason);
+  void refuse(std::uint64_t now_us, const char* reason);
+  bool prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const;
+  void finish_calibration(std::uint64_t now_us);
+  void warn_if_bias_may_drift(std::uint64_t now_us, const CalibrationResult& calibration);
+  void engage(std::uint64_t now_us, double t_s);
+  double closed_loop_target(double t_s);
+  /// Runs the monitors on this step's inputs (`closed_loop`: the closed loop's, after the
+  /// controller's step; null in the other armed states); aborts and returns true if one trips.
+  bool monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
+                     const ClosedLoopInputs* closed_loop);
+  MonitorInputs monitor_inputs(std::uint64_t now_us, const devices::ImuStepMeasurement& m) const;
+  double state_time_s(std::uint64_t now_us) const;
+  bool motors_may_spin() const;
+
+  SessionPlan plan_;
+  Profile profile_;
+  LoopClock& clock_;
+  RigConnection& rig_;
+  Recorder* recorder_;
+  const OperatorSignals* signals_;
+  std::uint64_t step_us_;
+  double step_s_;
+  devices::Mixer mixer_;
+  devices::ImuLink imu_;
+  std::unique_ptr<rigbus::BenchNode> node_;
+  std::unique_ptr<control::AxisController> controller_;
+  control::AxisController* active_ = nullptr;  ///< the controller of the closed loop
+
+  SessionState state_ = SessionState::checks;
+  std::uint64_t t0_us_ = 0;
+  std::uint64_t state_since_us_ = 0;
+  std::uint64_t step_index_ = 0;
+  std::uint64_t zero_until_us_ = 0;
+  std::uint64_t next_recorder_sync_us_ = 0;  ///< virtual clock: when to wait for the recorder
+  std::uint64_t next_node_status_us_ = 0;
+  bool finished_ = false;
+  int signals_handled_ = 0;
+  double bias_ = 0.0;
+  double applied_torque_ = 0.0;
+  CalibrationAccumulator calibration_;
+  SessionMonitors monitors_;
+  // Engagement window: mean accelerometer angle over the last steps of spool-up.
+  std::array<double, 16> engage_window_{};
+  std::size_t engage_count_ = 0;
+  std::uint64_t non_finite_at_arm_ = 0;
+  std::uint64_t consecutive_overruns_ = 0;
+  std::uint64_t consecutive_tx_failures_ = 0;
+  transport::TxStatus last_tx_failure_ = transport::TxStatus::kOk;
+  std::array<char, 200> reason_{};
+  std::array<char, 64> stop_signal_{};
+  SessionResult result_;
+  SessionRow row_;
+  devices::MixerOutput out_;
+};
+
+}  // namespace axisbench::bench

@@ -1,0 +1,79 @@
+#pragma once
+// The monitors of an armed session (DESIGN.md section 5): loop overruns, IMU silence and stuck
+// samples, ESC silence, non-finite values, the tilt limit, CAN tx failures, the recorder and,
+// in closed loop, a non-finite controller output and the tracking-error limit. Given one
+// step's inputs, check() names the first monitor that trips, in that order of precedence, with
+// its reason. Pure: no I/O, no clock; check() never allocates or throws (the reason is
+// formatted into a fixed buffer).
+
+#include <array>
+#include <cstdint>
+#include <optional>
+
+#include "axisbench/config/config.hpp"
+#include "axisbench/devices/mixer.hpp"
+#include "axisbench/transport/transport.hpp"
+
+namespace axisbench::bench {
+
+enum class Monitor {
+  none,
+  overruns,
+  imu_silence,
+  imu_stuck,
+  esc_silence,
+  imu_non_finite,
+  tilt,
+  tx_failures,
+  recorder,
+  controller_non_finite,
+  tracking_error,
+};
+
+/// What the closed loop adds to a step's checks, after the controller's step.
+struct ClosedLoopInputs {
+  bool output_non_finite = false;   ///< the controller rejected its input or returned NaN/inf
+  double tracking_error_rad = 0.0;  ///< reference angle - estimate
+};
+
+/// One step's inputs, read by the session at the point of the check.
+struct MonitorInputs {
+  double imu_age_s = 0.0;                               ///< since the newest RawIMU
+  std::uint64_t imu_identical_run = 0;                  ///< identical samples in a row
+  int esc_count = 0;                                    ///< the configured ESCs, in config order
+  std::array<double, devices::kMaxMotors> esc_age_s{};  ///< since each ESC's newest Status
+  double angle_increment_rad = 0.0;                     ///< the step's IMU measurement
+  double accel_tilt_rad = 0.0;                          ///< raw, as measured
+  std::uint64_t imu_non_finite_since_arm = 0;  ///< IMU samples dropped as NaN/inf since arming
+  double accel_angle_rad = 0.0;                ///< accelerometer angle, level offset removed
+  double est_angle_rad = 0.0;  ///< the controller's estimate (checked in closed loop only)
+  /// Overruns in a row, counting the deadlines already missed when this step started.
+  std::uint64_t consecutive_overruns = 0;
+  std::uint64_t consecutive_tx_failures = 0;
+  transport::TxStatus last_tx_failure = transport::TxStatus::kOk;
+  transport::BusState bus_state = transport::BusState::kActive;
+  bool recorder_write_failed = false;
+  /// Set in closed loop only (then the estimate's tilt is checked too).
+  std::optional<ClosedLoopInputs> closed_loop;
+};
+
+class SessionMonitors {
+ public:
+  /// Keeps the limits (config.safety) and the node IDs and ESC indices the reasons name.
+  explicit SessionMonitors(const Config& config);
+
+  /// The first monitor that trips on `in` (Monitor::none when none does); its reason is then
+  /// in reason() until the next call. O(ESC count); no allocation.
+  Monitor check(const MonitorInputs& in);
+  /// NUL-terminated; empty after a check that tripped nothing.
+  const char* reason() const { return reason_.data(); }
+
+ private:
+  Config::Safety safety_;
+  std::int64_t imu_node_id_;
+  std::array<std::int64_t, devices::kMaxMotors> esc_indices_{};
+  std::array<std::int64_t, devices::kMaxMotors> esc_node_ids_{};
+  std::array<char, 160> reason_{};
+};
+
+}  // namespace axisbench::bench

@@ -1,0 +1,549 @@
+#include "axisbench/session/bench_session.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <csignal>
+
+#include "axisbench/control/controller_factory.hpp"
+#include "axisbench/session/session_budget.hpp"
+#include "format_into.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+std::uint64_t seconds_to_us(double s) { return static_cast<std::uint64_t>(std::llround(s * 1e6)); }
+
+CalibrationLimits calibration_limits(const Config::Safety& safety) {
+  CalibrationLimits limits;
+  limits.still_rate_limit_rad_s = safety.still_rate_limit_rad_s;
+  limits.tilt_limit_rad = safety.tilt_limit_rad;
+  return limits;  // the tilt spread limit: the unit's own
+}
+
+}  // namespace
+
+const char* stop_signal_description(int signo) noexcept {
+  switch (signo) {
+    case 0:
+      return "stop request";
+    case SIGINT:
+      return "SIGINT (Ctrl-C)";
+    case SIGTERM:
+      return "SIGTERM";
+    case SIGHUP:
+      return "SIGHUP (the terminal or SSH session hung up)";
+    case SIGQUIT:
+      return "SIGQUIT";
+    case SIGPIPE:
+      return "SIGPIPE (sent by another process)";
+    default:
+      return "a stop signal";
+  }
+}
+
+BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnection& rig,
+                           Recorder* recorder, const OperatorSignals* operator_signals)
+    : plan_(plan),
+      profile_(Profile::parse(plan.profile_spec, plan.duration_s)),
+      clock_(clock),
+      rig_(rig),
+      recorder_(recorder),
+      signals_(operator_signals),
+      step_us_(seconds_to_us(plan.config.control.step_s)),
+      step_s_(plan.config.control.step_s),
+      mixer_(mixer_params(plan.config)),
+      imu_(imu_mapping(plan.config), 1.0 / plan.config.imu.rate_hz),
+      calibration_(plan.config.control.step_s),
+      monitors_(plan.config) {
+  validate(plan.config);
+  node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), rig.bus(), imu_);
+  if (recorder_ != nullptr) node_->set_tap(recorder_);
+  controller_ =
+      control::make_controller(plan.config.control.controller, controller_params(plan.config));
+  active_ = controller_.get();
+  out_ = mixer_.zero();
+}
+
+BenchSession::~BenchSession() = default;
+
+double BenchSession::session_time_s() const {
+  return static_cast<double>(clock_.now_us() - t0_us_) * 1e-6;
+}
+
+double BenchSession::state_time_s(std::uint64_t now_us) const {
+  return static_cast<double>(now_us - state_since_us_) * 1e-6;
+}
+
+bool BenchSession::motors_may_spin() const {
+  return state_ == SessionState::spool_up || state_ == SessionState::closed_loop ||
+         state_ == SessionState::spool_down;
+}
+
+void BenchSession::start() {
+  rig_.start(clock_.now_us());
+  if (plan_.on_started != nullptr) plan_.on_started->rig_started();
+  t0_us_ = clock_.now_us();
+  result_.clock_start_us = t0_us_;
+  state_since_us_ = t0_us_;
+  next_node_status_us_ = t0_us_;
+  imu_.reset(t0_us_);
+  // With nothing behind the bus there is nothing to check or calibrate: a dry run to the end.
+  state_ = rig_.has_rig() ? SessionState::checks : SessionState::idle;
+  if (recorder_ != nullptr) {
+    recorder_->event(
+        0, EventLevel::info, "session start: {} on {}, {}",
+        plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
+        rig_.description(), plan_.profile_spec);
+    if (!rig_.has_rig()) {
+      recorder_->event(0, EventLevel::info,
+                       "no rig behind the bus: no checks, no calibration; the loop idles "
+                       "(zero commands) to {:.3f} s",
+                       plan_.duration_s);
+    }
+  }
+}
+
+void BenchSession::enter(SessionState state, std::uint64_t now_us) {
+  if (recorder_ != nullptr) {
+    recorder_->event(now_us - t0_us_, EventLevel::info, "{:.3f} s: {} -> {}",
+                     static_cast<double>(now_us - t0_us_) * 1e-6, state_name(state_),
+                     state_name(state));
+  }
+  state_ = state;
+  state_since_us_ = now_us;
+  if (state == SessionState::disarmed || state == SessionState::aborted) {
+    zero_until_us_ = now_us + seconds_to_us(plan_.config.session.zero_hold_s);
+  }
+}
+
+void BenchSession::abort(std::uint64_t now_us, const char* reason) {
+  if (state_ == SessionState::aborted) return;
+  format_into(reason_, "{}", reason);
+  result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
+  result_.outcome = SessionOutcome::aborted;
+  if (recorder_ != nullptr) {
+    recorder_->event(now_us - t0_us_, EventLevel::error,
+                     "{:.3f} s: ABORT in {}: {} (all ESCs zeroed)", result_.reason_t_s,
+                     state_name(state_), reason);
+  }
+  enter(SessionState::aborted, now_us);
+}
+
+void BenchSession::refuse(std::uint64_t now_us, const char* reason) {
+  format_into(reason_, "pre-arm check refused: {}", reason);
+  result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
+  result_.outcome = SessionOutcome::refused;
+  if (recorder_ != nullptr) {
+    recorder_->event(now_us - t0_us_, EventLevel::error, "{:.3f} s: {}", result_.reason_t_s,
+                     reason_.data());
+  }
+  enter(SessionState::disarmed, now_us);
+}
+
+bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const {
+  const auto& c = plan_.config;
+  const double imu_rate = node_->imu_rate().rate_hz(now_us);
+  const double need = c.safety.imu_min_rate_fraction * c.imu.rate_hz;
+  if (imu_rate < need) {
+    format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", c.can.imu_node_id,
+                imu_rate, need);
+    return false;
+  }
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const auto& esc = node_->esc(k);
+    if (esc.status.age_s(now_us) > c.safety.esc_silence_timeout_s) {
+      format_into(why, "ESC {} (node {}) not reporting",
+                  c.can.esc_indices[static_cast<std::size_t>(k)],
+                  c.can.esc_node_ids[static_cast<std::size_t>(k)]);
+      return false;
+    }
+  }
+  return true;
+}
+
+void BenchSession::finish_calibration(std::uint64_t now_us) {
+  const CalibrationResult cal =
+      calibration_.finish(plan_.accel_level_offset_rad, calibration_limits(plan_.config.safety));
+  if (cal.measured) {
+    bias_ = cal.gyro_bias_rad_s;
+    result_.gyro_bias_rad_s = bias_;
+    result_.raw_level_rad = cal.raw_level_rad;
+    result_.rest_angle_rad = cal.rest_angle_rad;
+  }
+  if (cal.refused()) {
+    refuse(now_us, cal.refusal.data());
+    return;
+  }
+  if (recorder_ == nullptr) return;
+  recorder_->event(now_us - t0_us_, EventLevel::info,
+                   "calibrated: gyro bias {:+.6f} rad/s, accelerometer angle {:+.4f} rad", bias_,
+                   result_.rest_angle_rad);
+  warn_if_bias_may_drift(now_us, cal);
+}
+
+void BenchSession::warn_if_bias_may_drift(std::uint64_t now_us, const CalibrationResult& cal) {
+  // On a rig the IMU's noise is not in the config: the residual of the bias is the standard
+  // error of the mean of the rates just averaged (their spread / sqrt(steps)); with the
+  // config's bias walk, the drift it allows over the rest of the session (session_budget.hpp).
+  // The built-in emulator's figure comes from the config, before the session (run_session).
+  if (rig_.has_truth() || plan_.calibrate_only || !cal.rate_residual_rad_s) return;
+  const double residual = *cal.rate_residual_rad_s;
+  const double rest_s = plan_.duration_s - static_cast<double>(now_us - t0_us_) * 1e-6;
+  const double drift = gyro_drift_rad(residual, plan_.config.imu.gyro_bias_walk, rest_s);
+  if (drift > kDriftFractionOfTiltLimit * plan_.config.safety.tilt_limit_rad) {
+    recorder_->event(now_us - t0_us_, EventLevel::warning,
+                     "gyro bias residual ~{:.1e} rad/s (measured): the estimate may drift "
+                     "~{:.2f} rad in {:.0f} s, beyond {:.0f} % of the tilt limit; a drift "
+                     "watch is coming",
+                     residual, drift, rest_s, kDriftFractionOfTiltLimit * 100.0);
+  }
+}
+
+MonitorInputs BenchSession::monitor_inputs(std::uint64_t now_us,
+                                           const devices::ImuStepMeasurement& m) const {
+  MonitorInputs in;
+  in.imu_age_s = node_->imu_rate().age_s(now_us);
+  in.imu_identical_run = node_->imu_identical_run();
+  in.esc_count = mixer_.motor_count();
+  for (int k = 0; k < in.esc_count; ++k) {
+    in.esc_age_s[static_cast<std::size_t>(k)] = node_->esc(k).status.age_s(now_us);
+  }
+  in.angle_increment_rad = m.angle_increment_rad;
+  in.accel_tilt_rad = m.accel_tilt_rad;
+  const std::uint64_t non_finite = imu_.counters().non_finite;
+  in.imu_non_finite_since_arm =
+      non_finite > non_finite_at_arm_ ? non_finite - non_finite_at_arm_ : 0;
+  in.accel_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
+  in.est_angle_rad = active_->status().est_angle_rad;
+  // The deadlines this step already missed when it started count now, not after the step:
+  // a loop that wakes from a long stall names the stall before what it finds on the bus.
+  const std::uint64_t deadline = t0_us_ + step_index_ * step_us_;
+  const std::uint64_t missed = now_us > deadline ? (now_us - deadline) / step_us_ : 0;
+  in.consecutive_overruns = consecutive_overruns_ + (missed > 0 ? 1 + missed : 0);
+  in.consecutive_tx_failures = consecutive_tx_failures_;
+  in.last_tx_failure = last_tx_failure_;
+  in.bus_state = node_->bus().bus_state();
+  in.recorder_write_failed = recorder_ != nullptr && recorder_->write_failed();
+  return in;
+}
+
+bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
+                                 const ClosedLoopInputs* closed_loop) {
+  MonitorInputs in = monitor_inputs(now_us, m);
+  if (closed_loop != nullptr) in.closed_loop = *closed_loop;
+  if (monitors_.check(in) == Monitor::none) return false;
+  abort(now_us, monitors_.reason());
+  return true;
+}
+
+void BenchSession::step(std::uint64_t now_us, double lateness_us) {
+  node_->poll(now_us);
+  const double t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
+  const bool calibrating = state_ == SessionState::checks || state_ == SessionState::calibrating;
+  const devices::ImuStepMeasurement m = imu_.take_step(now_us, step_s_, calibrating ? 0.0 : bias_);
+  handle_operator_signals(now_us, t_s);
+  stop_if_unrecordable(now_us);
+
+  row_ = SessionRow{};
+  out_ = mixer_.zero();
+  switch (state_) {
+    case SessionState::idle:
+      step_idle(now_us, t_s);
+      break;
+    case SessionState::checks:
+      step_checks(now_us);
+      break;
+    case SessionState::calibrating:
+      step_calibrating(now_us, m);
+      break;
+    case SessionState::spool_up:
+      step_spool_up(now_us, t_s, m);
+      break;
+    case SessionState::closed_loop:
+      step_closed_loop(now_us, t_s, m);
+      break;
+    case SessionState::spool_down:
+      step_spool_down(now_us, m);
+      break;
+    case SessionState::disarmed:
+    case SessionState::aborted:
+      step_disarmed(now_us);
+      break;
+  }
+  if (!motors_may_spin()) out_ = mixer_.zero();  // an abort in this step zeroes this step
+
+  send_command(now_us);
+  send_node_status(now_us);
+  fill_row(now_us, t_s, lateness_us, m);
+}
+
+// The first stop spools down, the second zeroes at once.
+void BenchSession::handle_operator_signals(std::uint64_t now_us, double t_s) {
+  const int signals = signals_ != nullptr ? signals_->stops.load(std::memory_order_acquire) : 0;
+  if (signals <= signals_handled_) return;
+  signals_handled_ = signals;
+  result_.operator_stop = true;
+  const char* why = stop_signal_description(signals_->last_signal.load());
+  format_into(stop_signal_, "{}", why);
+  if (signals >= 2 && motors_may_spin()) {
+    std::array<char, 160> text{};
+    format_into(text, "operator: second stop signal ({}), motors zeroed at once", why);
+    abort(now_us, text.data());
+  } else if (state_ == SessionState::spool_up || state_ == SessionState::closed_loop) {
+    if (recorder_ != nullptr)
+      recorder_->event(now_us - t0_us_, EventLevel::warning,
+                       "{:.3f} s: operator stop ({}): spooling down", t_s, why);
+    enter(SessionState::spool_down, now_us);
+  } else if (!motors_may_spin() && state_ != SessionState::disarmed &&
+             state_ != SessionState::aborted) {
+    enter(SessionState::disarmed, now_us);
+  }
+}
+
+// A record that cannot be written ends the session in every state; the monitors cover the
+// ones where the motors may spin.
+void BenchSession::stop_if_unrecordable(std::uint64_t now_us) {
+  if (recorder_ == nullptr || !recorder_->write_failed()) return;
+  if (state_ == SessionState::checks || state_ == SessionState::calibrating) {
+    refuse(now_us, "the session files cannot be written (disk full?)");
+  } else if (state_ == SessionState::idle) {
+    abort(now_us, "the recorder cannot write the session files (disk full?)");
+  }
+}
+
+// A dry run: calibrated, nothing spins, until the session's end.
+void BenchSession::step_idle(std::uint64_t now_us, double t_s) {
+  if (t_s >= plan_.duration_s) enter(SessionState::disarmed, now_us);
+}
+
+void BenchSession::step_checks(std::uint64_t now_us) {
+  std::array<char, 160> why{};
+  if (prearm_ok(now_us, why)) {
+    enter(SessionState::calibrating, now_us);
+  } else if (state_time_s(now_us) > plan_.config.safety.checks_timeout_s) {
+    refuse(now_us, why.data());
+  }
+}
+
+void BenchSession::step_calibrating(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
+  calibration_.add(m);
+  if (state_time_s(now_us) < plan_.config.session.calibration_s) return;
+  finish_calibration(now_us);
+  if (state_ != SessionState::calibrating) return;  // refused
+  if (plan_.calibrate_only) {
+    enter(SessionState::disarmed, now_us);
+    return;
+  }
+  non_finite_at_arm_ = imu_.counters().non_finite;
+  enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
+}
+
+void BenchSession::step_spool_up(std::uint64_t now_us, double t_s,
+                                 const devices::ImuStepMeasurement& m) {
+  if (monitors_trip(now_us, m, nullptr)) return;
+  const double spool_up_s = plan_.config.session.spool_up_s;
+  const double fraction = spool_up_s > 0 ? state_time_s(now_us) / spool_up_s : 1.0;
+  engage_window_[engage_count_++ % engage_window_.size()] =
+      m.accel_tilt_rad - plan_.accel_level_offset_rad;
+  if (fraction < 1.0) {
+    out_ = mixer_.mix(0.0, fraction);
+    return;
+  }
+  engage(now_us, t_s);
+  step_closed_loop(now_us, t_s, m);  // this step is the first of the closed loop
+}
+
+// Closes the loop at the mean accelerometer angle over the last steps of spool-up.
+void BenchSession::engage(std::uint64_t now_us, double t_s) {
+  double sum = 0.0;
+  const std::size_t n = std::min(engage_count_, engage_window_.size());
+  for (std::size_t i = 0; i < n; ++i) sum += engage_window_[i];
+  if (plan_.director != nullptr) {
+    plan_.director->engaged(t_s);
+    active_ = &plan_.director->controller(t_s);
+  }
+  active_->reset(n > 0 ? sum / static_cast<double>(n) : result_.rest_angle_rad);
+  applied_torque_ = 0.0;
+  enter(SessionState::closed_loop, now_us);
+}
+
+void BenchSession::step_closed_loop(std::uint64_t now_us, double t_s,
+                                    const devices::ImuStepMeasurement& m) {
+  if (t_s >= plan_.duration_s) {
+    enter(SessionState::spool_down, now_us);
+    if (!monitors_trip(now_us, m, nullptr)) out_ = mixer_.mix(0.0, 1.0);
+    return;
+  }
+  const double target = closed_loop_target(t_s);
+  row_.target_rad = target;
+  const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
+  const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
+  const auto& status = active_->status();
+  const ClosedLoopInputs loop{status.input_rejected || !std::isfinite(u),
+                              status.ref_angle_rad - status.est_angle_rad};
+  if (monitors_trip(now_us, m, &loop)) return;
+  const double limit = plan_.config.control.torque_limit_nm;
+  out_ = mixer_.mix(std::clamp(u + offset, -limit, limit));
+  applied_torque_ = out_.applied_torque_nm;
+  row_.u_applied_nm = out_.applied_torque_nm;
+  row_.u_ref_nm = status.u_ref_nm;
+  row_.u_cmd_nm = status.u_cmd_nm;
+  row_.u_sat = status.saturated;
+  row_.dist_est_nm = status.dist_est_nm;
+}
+
+// The profile's target, or the director's with its controller (taking over bumplessly: states
+// carried over where possible).
+double BenchSession::closed_loop_target(double t_s) {
+  if (plan_.director == nullptr) return profile_.at(t_s);
+  control::AxisController& wanted = plan_.director->controller(t_s);
+  if (&wanted != active_) {
+    wanted.take_over_from(*active_);
+    active_ = &wanted;
+  }
+  return plan_.director->target(t_s);
+}
+
+void BenchSession::step_spool_down(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
+  if (monitors_trip(now_us, m, nullptr)) return;
+  const double spool_down_s = plan_.config.session.spool_down_s;
+  const double fraction = spool_down_s > 0 ? 1.0 - state_time_s(now_us) / spool_down_s : 0.0;
+  if (fraction <= 0.0) {
+    enter(SessionState::disarmed, now_us);
+  } else {
+    out_ = mixer_.mix(0.0, fraction);
+  }
+}
+
+// Disarmed or aborted: zeros for session.zero_hold_s, then the session is over.
+void BenchSession::step_disarmed(std::uint64_t now_us) {
+  if (now_us >= zero_until_us_) finished_ = true;
+}
+
+void BenchSession::send_command(std::uint64_t now_us) {
+  const auto tx = node_->send_command(out_.raw, now_us);
+  if (tx == transport::TxStatus::kOk) {
+    consecutive_tx_failures_ = 0;
+    return;
+  }
+  ++consecutive_tx_failures_;
+  last_tx_failure_ = tx;
+  ++result_.counters.command_tx_failures;
+}
+
+void BenchSession::send_node_status(std::uint64_t now_us) {
+  if (now_us < next_node_status_us_) return;
+  node_->send_node_status(now_us, result_.outcome == SessionOutcome::completed ? 0 : 2, 0);
+  next_node_status_us_ += 1'000'000;
+}
+
+// The step's row; the closed loop has already set the target and its command columns.
+void BenchSession::fill_row(std::uint64_t now_us, double t_s, double lateness_us,
+                            const devices::ImuStepMeasurement& m) {
+  const auto& status = active_->status();
+  row_.t_s = t_s;
+  row_.step = step_index_;
+  row_.state = state_;
+  if (state_ != SessionState::closed_loop) row_.target_rad = profile_.at(t_s);
+  row_.ref_angle_rad = status.ref_angle_rad;
+  row_.est_angle_rad = status.est_angle_rad;
+  row_.meas_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;
+  row_.gyro_rate_rad_s = m.rate_rad_s;
+  row_.err_est_rad = status.ref_angle_rad - status.est_angle_rad;
+  row_.err_meas_rad = status.ref_angle_rad - row_.meas_angle_rad;
+  row_.esc_cmd = out_.raw;
+  row_.loop_late_us = lateness_us;
+  row_.imu_age_us = m.age_s * 1e6;
+  row_.imu_covered_us = m.covered_s * 1e6;
+  row_.imu_rate_hz = node_->imu_rate().rate_hz(now_us);
+  double slowest = 1e9;
+  for (int k = 0; k < mixer_.motor_count(); ++k)
+    slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));
+  row_.esc_rate_hz = slowest;
+  if (rig_.has_truth()) {
+    const Truth truth = rig_.truth();
+    row_.true_angle_rad = truth.angle_rad;
+    row_.true_dist_nm = truth.disturbance_nm;
+  }
+}
+
+void BenchSession::after_step(std::uint64_t now_us) {
+  if (state_ == SessionState::closed_loop && plan_.director != nullptr &&
+      plan_.director->observe(row_, rig_.has_truth())) {
+    enter(SessionState::spool_down, now_us);
+  }
+}
+
+bool BenchSession::tick() {
+  if (finished_) return false;
+  const std::uint64_t deadline = t0_us_ + step_index_ * step_us_;
+  clock_.sleep_until(deadline);
+  const std::uint64_t now = clock_.now_us();
+  const double lateness = static_cast<double>(now - deadline);
+  step(now, lateness);
+  after_step(now);
+  const std::uint64_t done = clock_.now_us();
+  row_.compute_us = static_cast<double>(done - now);
+  hand_over_row(done);
+  count_step(lateness, done);
+  return !finished_;
+}
+
+void BenchSession::hand_over_row(std::uint64_t done_us) {
+  if (recorder_ != nullptr && !recorder_->push_row(row_)) ++result_.counters.rows_not_queued;
+  if (plan_.row_sink != nullptr) plan_.row_sink->on_row(row_);
+  // On the virtual clock the session outruns the recorder's real-time flushes: wait for it
+  // every flush interval of session time, so a write failure aborts as on the real clock.
+  if (recorder_ != nullptr && clock_.is_virtual() && done_us >= next_recorder_sync_us_) {
+    recorder_->sync();
+    next_recorder_sync_us_ = done_us + seconds_to_us(recorder_->flush_interval_s());
+  }
+}
+
+// Overrun policy: skip the deadlines already missed, keep the grid (no drift). A skipped
+// deadline is a step that did not run on time: it counts as an overrun too, so one long stall
+// (a starved or stopped process) trips the overrun monitor like that many late steps.
+void BenchSession::count_step(double lateness_us, std::uint64_t done_us) {
+  auto& counters = result_.counters;
+  ++counters.steps;
+  counters.max_lateness_us = std::max(counters.max_lateness_us, lateness_us);
+  counters.max_compute_us = std::max(counters.max_compute_us, row_.compute_us);
+  const double late_limit = plan_.config.safety.overrun_late_us > 0.0
+                                ? plan_.config.safety.overrun_late_us
+                                : 0.5 * static_cast<double>(step_us_);
+  const std::uint64_t next = step_index_ + 1;
+  std::uint64_t skipped = 0;
+  while (t0_us_ + (next + skipped) * step_us_ <= done_us) ++skipped;
+  if (lateness_us > late_limit || skipped > 0) {
+    ++counters.overruns;
+    consecutive_overruns_ += 1 + skipped;
+  } else {
+    consecutive_overruns_ = 0;
+  }
+  counters.skipped_steps += skipped;
+  step_index_ = next + skipped;
+}
+
+SessionResult BenchSession::finish() {
+  rig_.stop();
+  result_.end_state = state_;
+  result_.reason = reason_.data();
+  result_.stop_signal = stop_signal_.data();
+  if (result_.outcome == SessionOutcome::completed && state_ == SessionState::aborted) {
+    result_.outcome = SessionOutcome::aborted;
+  }
+  if (recorder_ != nullptr) {
+    recorder_->event(clock_.now_us() - t0_us_, EventLevel::info, "session end: {}{}{}",
+                     state_name(state_), result_.reason.empty() ? "" : ": ", reason_.data());
+  }
+  return result_;
+}
+
+SessionResult BenchSession::run() {
+  start();
+  while (tick()) {
+  }
+  return finish();
+}
+
+}  // namespace axisbench::bench

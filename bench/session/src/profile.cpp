@@ -1,0 +1,164 @@
+#include "axisbench/session/profile.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <map>
+#include <numbers>
+#include <optional>
+#include <stdexcept>
+#include <vector>
+
+#include <fmt/format.h>
+
+namespace axisbench::bench {
+namespace {
+
+[[noreturn]] void refuse(std::string_view spec, const std::string& why) {
+  throw std::invalid_argument("profile '" + std::string(spec) + "': " + why +
+                              "; accepted forms:\n" + std::string(Profile::forms()));
+}
+
+// What a parameter may be: an angle (rad), a time (s) or a frequency (Hz). Angles stay within
+// the largest stop angle a rig may have (rig.stop_angle_rad <= 3.1), times within the longest
+// run, frequencies within the Nyquist frequency of the shortest control step (1 ms); the session
+// checks then compare with the configured limits.
+struct Bound {
+  double lo, hi;
+  const char* unit;
+};
+constexpr Bound kAngle{-Profile::kMaxAngleRad, Profile::kMaxAngleRad, "rad"};
+constexpr Bound kTime{0.0, Profile::kMaxTimeS, "s"};
+constexpr Bound kFrequency{0.0, Profile::kMaxFrequencyHz, "Hz"};
+
+}  // namespace
+
+std::string_view Profile::forms() {
+  return "  hold:value=V                     constant V rad\n"
+         "  step:amp=A,at=T                  A rad from T s on\n"
+         "  square:low=L,high=H,period=P     L then H, each for half of P s\n"
+         "  sine:amp=A,freq=F                A sin(2 pi F t)\n"
+         "  chirp:amp=A,f0=F0,f1=F1[,dur=D]  sweep F0 -> F1 Hz over D s";
+}
+
+Profile Profile::parse(std::string_view spec, double session_duration_s) {
+  const auto colon = spec.find(':');
+  const std::string name(spec.substr(0, colon));
+  std::map<std::string, double> args;
+  if (colon != std::string_view::npos) {
+    std::string_view rest = spec.substr(colon + 1);
+    while (!rest.empty()) {
+      const auto comma = rest.find(',');
+      const std::string_view item = rest.substr(0, comma);
+      const auto eq = item.find('=');
+      if (eq == std::string_view::npos)
+        refuse(spec, "'" + std::string(item) + "' is not key=value");
+      double value = 0.0;
+      const std::string_view text = item.substr(eq + 1);
+      auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+      if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(value)) {
+        refuse(spec, "'" + std::string(text) + "' is not a number");
+      }
+      const std::string key(item.substr(0, eq));
+      if (!args.emplace(key, value).second) refuse(spec, "'" + key + "=' is given twice");
+      rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
+    }
+  }
+  auto take = [&](const char* key, const Bound& bound,
+                  std::optional<double> fallback = std::nullopt) {
+    auto it = args.find(key);
+    if (it == args.end()) {
+      if (!fallback) refuse(spec, std::string("missing '") + key + "='");
+      return *fallback;
+    }
+    const double v = it->second;
+    if (!(v >= bound.lo && v <= bound.hi)) {
+      refuse(spec, fmt::format("{}={:g} is out of range [{:g}, {:g}] {}", key, v, bound.lo,
+                               bound.hi, bound.unit));
+    }
+    args.erase(it);
+    return v;
+  };
+  Profile p;
+  p.spec_ = std::string(spec);
+  if (name == "hold") {
+    p.kind_ = Kind::hold;
+    p.a_ = take("value", kAngle, 0.0);
+  } else if (name == "step") {
+    p.kind_ = Kind::step;
+    p.a_ = take("amp", kAngle);
+    p.b_ = take("at", kTime);
+  } else if (name == "square") {
+    p.kind_ = Kind::square;
+    p.a_ = take("low", kAngle);
+    p.b_ = take("high", kAngle);
+    p.c_ = take("period", kTime);
+    if (p.c_ <= 0.0) refuse(spec, "period must be > 0");
+  } else if (name == "sine") {
+    p.kind_ = Kind::sine;
+    p.a_ = take("amp", kAngle);
+    p.b_ = take("freq", kFrequency);
+  } else if (name == "chirp") {
+    p.kind_ = Kind::chirp;
+    p.a_ = take("amp", kAngle);
+    p.b_ = take("f0", kFrequency);
+    p.c_ = take("f1", kFrequency);
+    p.d_ = take("dur", kTime, session_duration_s);
+    if (p.d_ <= 0.0) refuse(spec, "dur must be > 0");
+  } else {
+    refuse(spec, "unknown profile '" + name + "'");
+  }
+  if (!args.empty()) refuse(spec, "unexpected '" + args.begin()->first + "='");
+  return p;
+}
+
+double Profile::at(double t_s) const {
+  const double t = std::max(t_s - offset_s_, 0.0);
+  switch (kind_) {
+    case Kind::hold:
+      return a_;
+    case Kind::step:
+      return t >= b_ ? a_ : 0.0;
+    case Kind::square: {
+      const double phase = std::fmod(t, c_);
+      return phase < 0.5 * c_ ? a_ : b_;
+    }
+    case Kind::sine:
+      return a_ * std::sin(2.0 * std::numbers::pi * b_ * t);
+    case Kind::chirp: {
+      const double tt = std::min(t, d_);
+      return a_ * std::sin(2.0 * std::numbers::pi * (b_ * tt + 0.5 * (c_ - b_) * tt * tt / d_));
+    }
+  }
+  return 0.0;
+}
+
+double Profile::peak_abs() const {
+  switch (kind_) {
+    case Kind::hold:
+    case Kind::step:
+    case Kind::sine:
+    case Kind::chirp:
+      return std::abs(a_);
+    case Kind::square:
+      return std::max(std::abs(a_), std::abs(b_));
+  }
+  return 0.0;
+}
+
+double Profile::max_frequency_hz() const {
+  switch (kind_) {
+    case Kind::hold:
+    case Kind::step:
+      return 0.0;
+    case Kind::square:
+      return 1.0 / c_;
+    case Kind::sine:
+      return b_;
+    case Kind::chirp:
+      return std::max(b_, c_);
+  }
+  return 0.0;
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,227 @@
+#include "axisbench/session/session_checks.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "axisbench/emulator/fault_spec.hpp"
+#include "axisbench/session/excitation.hpp"
+#include "axisbench/session/profile.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+[[noreturn]] void refuse(const std::string& what) { throw std::invalid_argument(what); }
+
+// `value` must lie in the range of config key `key`; `what` says where the value came from.
+void require_key_range(const std::string& key, double value, const std::string& what,
+                       const char* unit) {
+  const auto range = config_key_range(key);
+  if (!range) return;
+  if (!(value >= range->lo && value <= range->hi)) {
+    refuse(fmt::format("{} makes {} {:g} {}, outside its range [{:g}, {:g}]", what, key, value,
+                       unit, range->lo, range->hi));
+  }
+}
+
+std::string ids_text(const std::vector<std::int64_t>& ids) {
+  return fmt::format("[{}]", fmt::join(ids, ", "));
+}
+
+void check_profile(const Config& c, const std::string& spec, double duration_s) {
+  const Profile profile = Profile::parse(spec, duration_s);
+  const double peak = profile.peak_abs();
+  if (peak > c.safety.tilt_limit_rad) {
+    refuse(
+        fmt::format("profile '{}' asks for {:g} rad, beyond safety.tilt_limit_rad ({:g} rad): "
+                    "the tilt monitor would abort; keep the target within +-{:g} rad",
+                    spec, peak, c.safety.tilt_limit_rad, c.safety.tilt_limit_rad));
+  }
+  if (peak > c.rig.stop_angle_rad) {
+    refuse(
+        fmt::format("profile '{}' asks for {:g} rad, beyond the rig's stops "
+                    "(rig.stop_angle_rad = {:g} rad)",
+                    spec, peak, c.rig.stop_angle_rad));
+  }
+  const double nyquist_hz = 0.5 / c.control.step_s;
+  if (profile.max_frequency_hz() > nyquist_hz) {
+    refuse(
+        fmt::format("profile '{}' has {:g} Hz, beyond the control loop's Nyquist frequency "
+                    "{:g} Hz (control.step_s = {:g} s)",
+                    spec, profile.max_frequency_hz(), nyquist_hz, c.control.step_s));
+  }
+}
+
+void check_faults(const Config& c, const SessionInput& in) {
+  using Kind = emulator::FaultSpec::Kind;
+  const double end_s = in.duration_s + c.session.spool_down_s;
+  double inertia_factor = 1.0, noise_factor = 1.0, imbalance_nm = c.rig.imbalance_nm;
+  std::vector<std::string> inertia_specs, noise_specs, imbalance_specs;
+  std::vector<const emulator::FaultSpec*> seen;
+  std::vector<emulator::FaultSpec> faults;
+  for (const auto& text : in.faults) faults.push_back(emulator::parse_fault(text));
+  for (const auto& f : faults) {
+    if (emulator::has_start_time(f.kind) && f.at_s >= end_s) {
+      refuse(
+          fmt::format("fault '{}' starts at {:g} s, after the session ends at {:g} s "
+                      "(duration {:g} s + session.spool_down_s {:g} s): it would never act",
+                      f.text, f.at_s, end_s, in.duration_s, c.session.spool_down_s));
+    }
+    // Faults of which only one acts (the emulator keeps the last): refuse the second.
+    const bool single = f.kind == Kind::drop || f.kind == Kind::bad_crc ||
+                        f.kind == Kind::bad_dlc || f.kind == Kind::foreign_flood ||
+                        f.kind == Kind::babble;
+    if (single) {
+      for (const auto* other : seen) {
+        if (other->kind == f.kind) {
+          refuse(fmt::format("faults '{}' and '{}': only one of this kind acts; give it once",
+                             other->text, f.text));
+        }
+      }
+    }
+    seen.push_back(&f);
+    switch (f.kind) {
+      case Kind::esc_silence: {
+        const auto index = static_cast<std::int64_t>(f.value);
+        const auto& indices = c.can.esc_indices;
+        if (std::find(indices.begin(), indices.end(), index) == indices.end()) {
+          refuse(
+              fmt::format("fault '{}': ESC index {} is not in the config (can.esc_indices = "
+                          "{}): it would never act",
+                          f.text, index, ids_text(indices)));
+        }
+        break;
+      }
+      case Kind::foreign_flood: {
+        const auto node = static_cast<std::int64_t>(f.value);
+        std::string key;
+        if (node == c.can.bench_node_id) key = "can.bench_node_id";
+        if (node == c.can.imu_node_id) key = "can.imu_node_id";
+        const auto& escs = c.can.esc_node_ids;
+        if (std::find(escs.begin(), escs.end(), node) != escs.end())
+          key = fmt::format("can.esc_node_ids = {}", ids_text(escs));
+        if (!key.empty()) {
+          refuse(
+              fmt::format("fault '{}': node {} is a configured node ({}); a foreign flood "
+                          "needs a node ID that is not the bench's, the IMU's or an ESC's",
+                          f.text, node, key));
+        }
+        break;
+      }
+      case Kind::inertia:
+        inertia_factor *= f.value;
+        inertia_specs.push_back(f.text);
+        break;
+      case Kind::gyro_noise:
+        noise_factor *= f.value;
+        noise_specs.push_back(f.text);
+        break;
+      case Kind::imbalance:
+        imbalance_nm += f.value;
+        imbalance_specs.push_back(f.text);
+        break;
+      default:
+        break;
+    }
+  }
+  auto named = [](const std::vector<std::string>& specs) {
+    return fmt::format("fault{} '{}'", specs.size() > 1 ? "s" : "", fmt::join(specs, "', '"));
+  };
+  if (!inertia_specs.empty()) {
+    require_key_range("rig.inertia", c.rig.inertia * inertia_factor,
+                      fmt::format("{} (rig.inertia {:g} x {:g})", named(inertia_specs),
+                                  c.rig.inertia, inertia_factor),
+                      "kg m^2");
+  }
+  if (!noise_specs.empty()) {
+    if (c.imu.gyro_noise_density == 0.0) {
+      refuse(
+          fmt::format("{}: imu.gyro_noise_density is 0, so no factor makes gyro noise; set "
+                      "imu.gyro_noise_density instead",
+                      named(noise_specs)));
+    }
+    require_key_range("imu.gyro_noise_density", c.imu.gyro_noise_density * noise_factor,
+                      fmt::format("{} (imu.gyro_noise_density {:g} x {:g})", named(noise_specs),
+                                  c.imu.gyro_noise_density, noise_factor),
+                      "rad/s/sqrt(Hz)");
+  }
+  if (!imbalance_specs.empty()) {
+    require_key_range(
+        "rig.imbalance_nm", imbalance_nm,
+        fmt::format("{} (with rig.imbalance_nm {:g})", named(imbalance_specs), c.rig.imbalance_nm),
+        "N m");
+  }
+}
+
+}  // namespace
+
+Config load_session_config(const std::string& file, const std::vector<std::string>& overrides) {
+  Config config;
+  if (!file.empty()) load_config_file(config, file);
+  apply_overrides(config, overrides);
+  try {
+    validate(config);
+    validate_config_specs(config);
+  } catch (const ConfigError& error) {
+    if (file.empty() && overrides.empty()) throw;
+    std::string source = file.empty() ? std::string() : "in " + file;
+    if (!overrides.empty()) {
+      source += fmt::format("{}with --set {}", source.empty() ? "" : " ",
+                            fmt::join(overrides, " --set "));
+    }
+    throw ConfigError(error.key(), fmt::format("{}: {}", source, error.what()));
+  }
+  return config;
+}
+
+void validate_config_specs(const Config& c) {
+  try {
+    Profile::parse(c.identify.manoeuvre, 20.0);
+  } catch (const std::invalid_argument& e) {
+    throw ConfigError(
+        "identify.manoeuvre",
+        fmt::format("config key 'identify.manoeuvre' must be a target profile: {}", e.what()));
+  }
+  try {
+    Excitation::parse(c.identify.excitation);
+  } catch (const std::invalid_argument& e) {
+    throw ConfigError(
+        "identify.excitation",
+        fmt::format("config key 'identify.excitation' must be an excitation: {}", e.what()));
+  }
+}
+
+double shortest_session_duration_s(const Config& c) {
+  const double checks_s = std::max(2.0 / c.imu.rate_hz, 1.0 / c.can.esc_status_hz);
+  const double loop_closes_s =
+      checks_s + c.session.calibration_s + c.session.spool_up_s + c.control.step_s;
+  return std::ceil(loop_closes_s * 10.0 - 1e-9) / 10.0;
+}
+
+double engage_time_s(const Config& config) {
+  return config.session.calibration_s + config.session.spool_up_s;
+}
+
+void check_session_input(const Config& config, const SessionInput& in) {
+  validate(config);
+  validate_config_specs(config);
+  if (!std::isfinite(in.duration_s) || in.duration_s <= 0.0) {
+    refuse(fmt::format("--duration {}: must be a finite number of seconds above 0", in.duration_s));
+  }
+  if (!in.calibrate_only) {
+    const double shortest = shortest_session_duration_s(config);
+    if (in.loop_closes && in.duration_s < shortest) {
+      refuse(fmt::format(
+          "--duration {:g} s ends before the loop closes: the pre-arm checks, calibration "
+          "(session.calibration_s = {:g} s) and spool-up (session.spool_up_s = {:g} s) come "
+          "first; the shortest duration with a closed loop is {:g} s",
+          in.duration_s, config.session.calibration_s, config.session.spool_up_s, shortest));
+    }
+    check_profile(config, in.profile_spec, in.duration_s);
+  }
+  check_faults(config, in);
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,86 @@
+#include "axisbench/session/session_monitors.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "format_into.hpp"
+
+namespace axisbench::bench {
+
+SessionMonitors::SessionMonitors(const Config& config)
+    : safety_(config.safety), imu_node_id_(config.can.imu_node_id) {
+  const auto copy = [](const std::vector<std::int64_t>& from, auto& to) {
+    std::copy_n(from.begin(), std::min(from.size(), to.size()), to.begin());
+  };
+  copy(config.can.esc_indices, esc_indices_);
+  copy(config.can.esc_node_ids, esc_node_ids_);
+}
+
+Monitor SessionMonitors::check(const MonitorInputs& in) {
+  reason_[0] = '\0';
+  const auto& s = safety_;
+  // First: a loop that has not run on time sees every other symptom late (a rig that fell
+  // while the process was stopped, a bunched IMU queue); the stall is the cause to name.
+  if (in.consecutive_overruns > static_cast<std::uint64_t>(s.max_consecutive_overruns)) {
+    format_into(reason_, "{} consecutive loop overruns (limit {})", in.consecutive_overruns,
+                s.max_consecutive_overruns);
+    return Monitor::overruns;
+  }
+  if (in.imu_age_s > s.imu_silence_timeout_s) {
+    format_into(reason_, "IMU (node {}) silent for {:.0f} ms (limit {:.0f} ms)", imu_node_id_,
+                std::min(in.imu_age_s, 1e6) * 1e3, s.imu_silence_timeout_s * 1e3);
+    return Monitor::imu_silence;
+  }
+  if (in.imu_identical_run >= static_cast<std::uint64_t>(s.imu_stuck_samples)) {
+    format_into(reason_, "IMU (node {}) stuck: {} identical samples", imu_node_id_,
+                in.imu_identical_run);
+    return Monitor::imu_stuck;
+  }
+  const auto escs = static_cast<std::size_t>(std::clamp(in.esc_count, 0, devices::kMaxMotors));
+  for (std::size_t k = 0; k < escs; ++k) {
+    const double age = in.esc_age_s[k];
+    if (age > s.esc_silence_timeout_s) {
+      format_into(reason_, "ESC {} (node {}) silent for {:.0f} ms (limit {:.0f} ms)",
+                  esc_indices_[k], esc_node_ids_[k], std::min(age, 1e6) * 1e3,
+                  s.esc_silence_timeout_s * 1e3);
+      return Monitor::esc_silence;
+    }
+  }
+  if (!std::isfinite(in.angle_increment_rad) || !std::isfinite(in.accel_tilt_rad) ||
+      in.imu_non_finite_since_arm > 0) {
+    format_into(reason_, "non-finite IMU data ({} samples with NaN/inf dropped)",
+                in.imu_non_finite_since_arm);
+    return Monitor::imu_non_finite;
+  }
+  if (std::abs(in.accel_angle_rad) > s.tilt_limit_rad ||
+      (in.closed_loop && std::abs(in.est_angle_rad) > s.tilt_limit_rad)) {
+    format_into(reason_,
+                "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
+                s.tilt_limit_rad, in.accel_angle_rad, in.est_angle_rad);
+    return Monitor::tilt;
+  }
+  if (in.consecutive_tx_failures >= static_cast<std::uint64_t>(s.max_consecutive_tx_failures)) {
+    format_into(reason_, "RawCommand not sent {} times in a row (last: {}, bus {})",
+                in.consecutive_tx_failures, transport::to_string(in.last_tx_failure),
+                transport::to_string(in.bus_state));
+    return Monitor::tx_failures;
+  }
+  if (in.recorder_write_failed) {
+    format_into(reason_, "the recorder cannot write the session files (disk full?)");
+    return Monitor::recorder;
+  }
+  if (!in.closed_loop) return Monitor::none;
+  if (in.closed_loop->output_non_finite) {
+    format_into(reason_, "a non-finite value reached the controller");
+    return Monitor::controller_non_finite;
+  }
+  const double error = in.closed_loop->tracking_error_rad;
+  if (std::abs(error) > s.tracking_error_limit_rad) {
+    format_into(reason_, "tracking error {:+.4f} rad beyond the {:.4f} rad limit", error,
+                s.tracking_error_limit_rad);
+    return Monitor::tracking_error;
+  }
+  return Monitor::none;
+}
+
+}  // namespace axisbench::bench

@@ -1,3 +1,0 @@
-#include "axisbench/bench/cli.hpp"
-
-int main(int argc, char** argv) { return axisbench::bench::run_cli(argc, argv); }
