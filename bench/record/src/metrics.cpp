@@ -1,4 +1,4 @@
-#include "axisbench/bench/metrics.hpp"
+#include "axisbench/record/metrics.hpp"
 
 #include <cmath>
 
