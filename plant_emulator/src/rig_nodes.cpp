@@ -52,7 +52,7 @@ double EmulatedRigNodes::session_s(std::uint64_t bus_us) const {
 }
 
 void EmulatedRigNodes::take_commands(std::uint64_t now_us) {
-  std::array<can::CanFrame, 64> frames;
+  auto& frames = rx_frames_;
   for (;;) {
     const std::size_t n = bus_.receive(frames);
     for (std::size_t i = 0; i < n; ++i) {
@@ -104,7 +104,7 @@ void EmulatedRigNodes::send(std::uint8_t source, const dronecan::DataType& type,
     if (t.source_node() == source) tx = &t;
   }
   if (foreign_tx_ && foreign_tx_->source_node() == source) tx = &*foreign_tx_;
-  std::array<can::CanFrame, 24> frames;
+  auto& frames = tx_frames_;
   const auto split = tx->send(type, priority, payload, now_us, frames);
   if (split.status != dronecan::SplitStatus::kOk) {
     ++counters_.tx_failures;

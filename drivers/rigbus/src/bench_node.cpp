@@ -4,9 +4,7 @@
 #include <cmath>
 
 namespace axisbench::rigbus {
-namespace {
-constexpr std::size_t kRxBatch = 64;
-}
+namespace {}
 
 devices::ImuSample to_imu_sample(const dronecan::RawImu& msg, std::uint64_t receive_us) {
   devices::ImuSample s;
@@ -35,7 +33,7 @@ BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devi
 }
 
 std::size_t BenchNode::poll(std::uint64_t now_us) {
-  std::array<can::CanFrame, kRxBatch> frames;
+  auto& frames = rx_frames_;
   std::size_t total = 0;
   for (;;) {
     const std::size_t n = bus_.receive(frames);
@@ -123,7 +121,7 @@ void BenchNode::handle(const dronecan::RxTransfer& t) {
 
 transport::TxStatus BenchNode::send(const dronecan::DataType& type, std::uint8_t priority,
                                     std::span<const std::uint8_t> payload, std::uint64_t now_us) {
-  std::array<can::CanFrame, 24> frames;
+  auto& frames = tx_frames_;
   const auto split = transmitter_.send(type, priority, payload, now_us, frames);
   if (split.status != dronecan::SplitStatus::kOk) return transport::TxStatus::kError;
   transport::TxStatus first_failure = transport::TxStatus::kOk;

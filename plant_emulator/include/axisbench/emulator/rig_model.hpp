@@ -75,23 +75,19 @@ class RigModel {
   /// Torques at `state` with motor thrust targets irrelevant (thrusts are states).
   RigTorques torques(const RigState& state) const;
 
-  /// Advances `state` by one RK4 step of params().plant_step_s with the motors' thrust targets
-  /// held constant over the step. While held, angle and rate stay put.
+  /// Advances `state` by one step of params().plant_step_s with the motors' thrust targets
+  /// held constant over the step: thrusts exactly (first-order lag), angle and rate by RK4.
+  /// While held, angle and rate stay put.
   void step(RigState& state, const std::array<double, devices::kMaxMotors>& thrust_target_n) const;
 
  private:
-  struct Derivative {
-    double angle = 0.0, rate = 0.0;
-    std::array<double, devices::kMaxMotors> thrust{};
-  };
-  Derivative derivative(double t_s, double angle, double rate,
-                        const std::array<double, devices::kMaxMotors>& thrust,
-                        const std::array<double, devices::kMaxMotors>& target, bool held) const;
   double disturbance_nm(double t_s, double angle, double rate) const;
 
   RigParams params_;
   devices::Mixer mixer_;
   control::PendulumTorque pendulum_;
+  double decay_step_;       ///< e^(-p h): the thrust gap left after one plant step
+  double decay_half_step_;  ///< e^(-p h / 2)
 };
 
 }  // namespace axisbench::emulator

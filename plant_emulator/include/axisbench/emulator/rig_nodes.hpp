@@ -87,6 +87,9 @@ class EmulatedRigNodes {
   std::uint64_t start_us_;
   std::array<dronecan::DataType, 4> types_;
   dronecan::Reassembler reassembler_;
+  // Kept between calls: on the stack they were cleared on every receive and send.
+  std::array<can::CanFrame, 64> rx_frames_{};
+  std::array<can::CanFrame, 24> tx_frames_{};
   dronecan::Transmitter imu_tx_;
   std::optional<dronecan::Transmitter> foreign_tx_;
   std::uint8_t babble_tid_ = 0;

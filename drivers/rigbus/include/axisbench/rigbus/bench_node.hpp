@@ -91,6 +91,10 @@ class BenchNode {
   std::array<dronecan::DataType, 4> types_;
   dronecan::Reassembler reassembler_;
   dronecan::Transmitter transmitter_;
+  // Frame buffers kept between calls: built on the stack they were cleared on every poll and
+  // send, the largest cost of the in-process bus in a simulation.
+  std::array<can::CanFrame, 64> rx_frames_{};
+  std::array<can::CanFrame, 24> tx_frames_{};
   std::array<EscTelemetry, devices::kMaxMotors> escs_{};
   std::array<RateMeter, devices::kMaxMotors> esc_nodes_{};
   RateMeter imu_rate_, imu_node_;
