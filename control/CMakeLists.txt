@@ -8,6 +8,7 @@ add_library(axisbench_control
   src/cascade_pid_controller.cpp
   src/linear_adrc_controller.cpp
   src/controller_factory.cpp
+  src/loop_margins.cpp
   src/rig_identification.cpp)
 target_include_directories(axisbench_control PUBLIC include)
 target_link_libraries(axisbench_control PUBLIC Eigen3::Eigen PRIVATE axisbench_warnings)
