@@ -144,6 +144,16 @@ std::pair<double, double> refined_peak(F magnitude, const std::vector<double>& g
   return {grid[best], best_value};
 }
 
+// theta / d of the closed loop at z = e^{j theta}: the angle row itself, or the running sum of
+// the increment row, Theta = Y z / (z - 1).
+std::complex<double> angle_response(const FeedbackLoop& loop, const MatrixXd& closed,
+                                    double theta) {
+  const std::complex<double> y = evaluate(closed, loop.disturbance_input, loop.angle_output, theta);
+  if (!loop.angle_sums_output) return y;
+  const std::complex<double> z = std::polar(1.0, theta);
+  return y * z / (z - 1.0);
+}
+
 }  // namespace
 
 StateSpace linear_model(const AdrcEmcParams& params) {
@@ -334,8 +344,42 @@ StateSpace discretize_rig(const RigDesignModel& rig) {
   return ss;
 }
 
+StateSpace discretize_rig_increments(const RigDesignModel& rig) {
+  require(rig.pendulum_mgl_nm == 0.0,
+          "discretize_rig_increments: a pendulum makes the angle part of the loop");
+  const StateSpace full = discretize_rig(rig);
+  // Without a pendulum theta enters only its own update (theta' = theta + ...) and theta_prev'
+  // (= theta), so y' = theta' - theta_prev' is the theta row without its theta column.
+  const Index n = full.states() - 1;
+  const Index rest = full.states() - 4;
+  StateSpace ss;
+  ss.a = MatrixXd::Zero(n, n);
+  ss.b = MatrixXd::Zero(n, 2);
+  // New order: y, omega, u_m, rest; old: theta(0), omega(1), u_m(2), theta_prev(3), rest(4..).
+  auto old_columns = [&](Index row) {
+    Eigen::RowVectorXd r(n);
+    r << 0.0, full.a.block(row, 1, 1, 2), full.a.block(row, 4, 1, rest);
+    return r;
+  };
+  ss.a.row(0) = old_columns(0);
+  ss.b.row(0) = full.b.row(0);
+  for (Index i = 1; i < 3; ++i) {
+    ss.a.row(i) = old_columns(i);
+    ss.b.row(i) = full.b.row(i);
+  }
+  for (Index i = 0; i < rest; ++i) {
+    ss.a.row(3 + i) = old_columns(4 + i);
+    ss.b.row(3 + i) = full.b.row(4 + i);
+  }
+  ss.c = MatrixXd::Zero(2, n);
+  ss.c(0, 0) = 1.0;
+  ss.c(1, 0) = 1.0;
+  ss.d = MatrixXd::Zero(2, 2);
+  return ss;
+}
+
 FeedbackLoop make_feedback_loop(const StateSpace& controller, const StateSpace& plant,
-                                double step_s) {
+                                double step_s, bool angle_sums_output) {
   require(controller.inputs() == 3 && controller.outputs() == 1 &&
               controller.a.cols() == controller.states() && controller.d.rows() == 1 &&
               controller.d.cols() == 3 && controller.c.cols() == controller.states(),
@@ -355,6 +399,7 @@ FeedbackLoop make_feedback_loop(const StateSpace& controller, const StateSpace& 
 
   FeedbackLoop loop;
   loop.step_s = step_s;
+  loop.angle_sums_output = angle_sums_output;
   StateSpace& ol = loop.open_loop;
   ol.a = MatrixXd::Zero(n, n);
   ol.a.topLeftCorner(np, np) = plant.a;
@@ -383,8 +428,7 @@ std::complex<double> loop_transfer(const FeedbackLoop& loop, double omega_rad_s)
 }
 
 std::complex<double> disturbance_response(const FeedbackLoop& loop, double omega_rad_s) {
-  return evaluate(closed_loop_matrix(loop), loop.disturbance_input, loop.angle_output,
-                  omega_rad_s * loop.step_s);
+  return angle_response(loop, closed_loop_matrix(loop), omega_rad_s * loop.step_s);
 }
 
 std::vector<FrequencyPoint> frequency_sweep(const FeedbackLoop& loop, int points,
@@ -400,7 +444,7 @@ std::vector<FrequencyPoint> frequency_sweep(const FeedbackLoop& loop, int points
     p.omega_rad_s = theta / loop.step_s;
     p.loop = -evaluate(loop.open_loop.a, loop.open_loop.b.col(0), loop.open_loop.c.row(0), theta);
     p.sensitivity = 1.0 / (1.0 + p.loop);
-    p.disturbance = evaluate(closed, loop.disturbance_input, loop.angle_output, theta);
+    p.disturbance = angle_response(loop, closed, theta);
     out.push_back(p);
   }
   return out;
@@ -470,11 +514,8 @@ LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options)
       refined_peak([&](double x) { return 1.0 / std::abs(1.0 + l_of(x)); }, grid);
   out.sensitivity_peak = ms;
   out.sensitivity_peak_omega_rad_s = ms_theta / t;
-  const auto [d_theta, d_peak] = refined_peak(
-      [&](double x) {
-        return std::abs(evaluate(closed, loop.disturbance_input, loop.angle_output, x));
-      },
-      grid);
+  const auto [d_theta, d_peak] =
+      refined_peak([&](double x) { return std::abs(angle_response(loop, closed, x)); }, grid);
   out.disturbance_peak_rad_per_nm = d_peak;
   out.disturbance_peak_omega_rad_s = d_theta / t;
 
@@ -483,8 +524,10 @@ LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options)
   VectorXd x = VectorXd::Zero(closed.rows());
   out.disturbance_step_peak_rad = 0.0;
   out.disturbance_step_peak_time_s = 0.0;
+  double summed = 0.0;
   for (long k = 0; k <= steps; ++k) {
-    const double angle = std::abs(loop.angle_output.dot(x));
+    summed = loop.angle_sums_output ? summed + loop.angle_output.dot(x) : loop.angle_output.dot(x);
+    const double angle = std::abs(summed);
     if (angle > out.disturbance_step_peak_rad) {
       out.disturbance_step_peak_rad = angle;
       out.disturbance_step_peak_time_s = static_cast<double>(k) * t;
@@ -502,6 +545,10 @@ FeedbackLoop controller_loop(std::string_view kind, const ControllerParams& para
   require(std::abs(model.step_s - rig.step_s) <= 1e-12 * rig.step_s,
           "controller_loop: the controller's step_s (" + std::to_string(model.step_s) +
               ") differs from the rig model's (" + std::to_string(rig.step_s) + ")");
+  if (rig.pendulum_mgl_nm == 0.0) {
+    return make_feedback_loop(linear_model(kind, params), discretize_rig_increments(rig),
+                              rig.step_s, true);
+  }
   return make_feedback_loop(linear_model(kind, params), discretize_rig(rig), rig.step_s);
 }
 

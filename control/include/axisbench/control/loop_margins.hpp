@@ -107,6 +107,14 @@ RigDesignModel rig_design_model(const AxisModelParams& model);
 /// std::invalid_argument naming the field when a parameter is out of range.
 StateSpace discretize_rig(const RigDesignModel& rig);
 
+/// The same rig seen through its increments only, for a rig without pendulum: the absolute
+/// angle is then a pure sum of the increments that nothing in the loop measures (the gyro-only
+/// estimate drifts, paper section 3.2.2), a mode at z = 1 that no controller can move; leaving it
+/// out keeps the loop's spectral radius about the loop. Inputs (u, d); outputs (y, y); D = 0.
+/// States: y (the last increment), omega, u_m, then the delay states as in discretize_rig.
+/// Throws std::invalid_argument as discretize_rig does, or when pendulum_mgl_nm != 0.
+StateSpace discretize_rig_increments(const RigDesignModel& rig);
+
 // ---------------------------------------------------------------------------------------------
 // The loop.
 
@@ -116,15 +124,19 @@ struct FeedbackLoop {
   /// D = 0. The loop transfer is L(z) = -C (zI - A)^-1 B, so the closed loop is 1 / (1 + L).
   StateSpace open_loop;
   Eigen::VectorXd disturbance_input;  ///< B column of the disturbance torque d
-  Eigen::RowVectorXd angle_output;    ///< C row of the angle theta
+  Eigen::RowVectorXd angle_output;    ///< C row of the angle theta (or of y, see below)
+  /// True when the plant gives the increment y as its second output: the angle is then the
+  /// running sum of that output (theta_k = theta_{k-1} + y_k), computed outside the loop.
+  bool angle_sums_output = false;
   double step_s = 0.0;
 };
 
 /// Connects `controller` (inputs y, target, applied; output u) and `plant` (inputs u, d;
 /// outputs y, theta; D = 0) with a_k = u_{k-1} inside the controller side. Throws
 /// std::invalid_argument when the shapes do not match or the plant has a direct feed-through.
+/// `angle_sums_output`: the plant's second output is the increment (discretize_rig_increments).
 FeedbackLoop make_feedback_loop(const StateSpace& controller, const StateSpace& plant,
-                                double step_s);
+                                double step_s, bool angle_sums_output = false);
 
 /// The closed-loop state matrix with the physical torque v = gain * u.
 Eigen::MatrixXd closed_loop_matrix(const FeedbackLoop& loop, double gain = 1.0);
@@ -200,7 +212,8 @@ struct LoopMargins {
 LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options = {});
 
 /// The loop of the controller `kind` with `params` around `rig` (same step; throws
-/// std::invalid_argument otherwise).
+/// std::invalid_argument otherwise): the increments-only rig when it has no pendulum, the full
+/// one otherwise.
 FeedbackLoop controller_loop(std::string_view kind, const ControllerParams& params,
                              const RigDesignModel& rig);
 
