@@ -456,6 +456,12 @@ LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options)
   out.spectral_radius = spectral_radius(closed);
   if (!(out.spectral_radius < 1.0)) return out;
   out.status = LoopStatus::stable;
+  // Found below as the least over the crossings; none found leaves these.
+  out.gain_margin = LoopMargins::kInfinite;
+  out.gain_reduction_margin = 0.0;
+  out.phase_margin_deg = LoopMargins::kInfinite;
+  out.delay_margin_s = LoopMargins::kInfinite;
+  out.delay_margin_steps = LoopMargins::kInfinite;
 
   const double t = loop.step_s;
   const VectorXd b = loop.open_loop.b.col(0);

@@ -363,6 +363,16 @@ TEST(LoopMargins, BaselinesGainMarginsMatchTheirSpectralRadius) {
     EXPECT_GT(spectral_radius(closed_loop_matrix(loop, 1.005 * m.gain_margin)), 1.0);
     EXPECT_GT(m.phase_margin_deg, 0.0);
     EXPECT_GT(m.sensitivity_peak, 1.0);
+    // A latency between command and actuator just short of the delay margin keeps the loop,
+    // just beyond it loses it (the crossovers are well below Nyquist, so a fractional delay is
+    // close to the pure phase lag the margin assumes).
+    for (const double factor : {0.97, 1.03}) {
+      RigDesignModel rig;
+      rig.command_delay_s = factor * m.delay_margin_s;
+      EXPECT_EQ(spectral_radius(closed_loop_matrix(controller_loop(kind, params, rig))) < 1.0,
+                factor < 1.0)
+          << factor;
+    }
   }
 }
 
@@ -394,6 +404,8 @@ TEST(LoopMargins, UnstableLoopsAreReportedAsSuch) {
   const LoopMargins m = design_margins("adrc-emc", params, rig);
   EXPECT_EQ(m.status, LoopStatus::unstable);
   EXPECT_GE(m.spectral_radius, 1.0);
+  EXPECT_TRUE(std::isnan(m.gain_margin) && std::isnan(m.phase_margin_deg) &&
+              std::isnan(m.delay_margin_s) && std::isnan(m.sensitivity_peak));
   ControllerParams other_step;
   other_step.adrc_emc.model.step_s = 0.01;
   other_step.adrc_emc.model.actuator_pole = 13.8;

@@ -172,7 +172,10 @@ enum class LoopStatus {
   unstable,  ///< closed loop unstable at gain 1: only spectral_radius is meaningful
 };
 
-/// Everything `axisbench design` prints. Frequencies in rad/s; NaN where not applicable.
+/// Everything `axisbench design` prints. Frequencies in rad/s. When the loop is unstable every
+/// field but status and spectral_radius is NaN. With a strictly proper plant (any from
+/// discretize_rig) the loop transfer is strictly proper, so some gain always destabilises it and
+/// gain_margin is finite; kInfinite is kept for loops where no phase crossover exists.
 struct LoopMargins {
   static constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
   static constexpr double kInfinite = std::numeric_limits<double>::infinity();
@@ -181,23 +184,23 @@ struct LoopMargins {
   double spectral_radius = kNone;  ///< of the closed loop at gain 1
 
   /// Smallest gain factor > 1 at which the loop goes unstable; kInfinite when none exists.
-  double gain_margin = kInfinite;
-  double gain_margin_db = kInfinite;
+  double gain_margin = kNone;
+  double gain_margin_db = kNone;
   double gain_margin_omega_rad_s = kNone;  ///< phase crossover where it happens
   /// Largest gain factor < 1 at which the loop goes unstable (a conditionally stable loop);
   /// 0 when the loop stays stable down to zero gain.
-  double gain_reduction_margin = 0.0;
+  double gain_reduction_margin = kNone;
   double gain_reduction_omega_rad_s = kNone;
 
   /// Smallest phase margin over all gain crossovers (|L| = 1), degrees; kInfinite if |L| never
   /// crosses 1.
-  double phase_margin_deg = kInfinite;
+  double phase_margin_deg = kNone;
   double gain_crossover_omega_rad_s = kNone;  ///< crossover of that phase margin
   /// Smallest added delay at the plant input that destabilises the loop (over every crossover),
   /// in s and in control steps (fractional; whole extra steps up to floor(delay_margin_steps)
   /// keep it stable).
-  double delay_margin_s = kInfinite;
-  double delay_margin_steps = kInfinite;
+  double delay_margin_s = kNone;
+  double delay_margin_steps = kNone;
 
   double sensitivity_peak = kNone;  ///< Ms = max |S|
   double sensitivity_peak_omega_rad_s = kNone;
