@@ -376,6 +376,49 @@ TEST(LoopMargins, BaselinesGainMarginsMatchTheirSpectralRadius) {
   }
 }
 
+// docs/results.md's robustness sweep ran `axisbench simulate` (emulated rig: friction, noise,
+// quantization, the bus) with the rig's inertia or actuator pole scaled and the controllers'
+// models nominal, and called a run stable when the true error's std over the last 3 s was below
+// 2 mrad without saturation. The linear loop on the design model must give the same verdicts:
+// 1 = stable there, 0 = oscillating. One exception, ADRC-EMC at inertia x1.75: linearly stable
+// (its limit is 1 / gain_reduction_margin = x1.9), but so lightly damped there that the gyro
+// noise it amplifies exceeds the 2 mrad criterion; it is left out.
+TEST(LoopMargins, PredictTheVerdictsOfTheSimulatedRobustnessSweep) {
+  const ControllerParams params = tuned_baselines();
+  struct Sweep {
+    bool inertia;  // else the actuator pole
+    std::vector<double> factors;
+    std::vector<std::vector<int>> verdicts;  // adrc-emc, pid, ladrc; -1 = left out
+  };
+  const std::vector<Sweep> sweeps = {
+      {true,
+       {0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0},
+       {{0, 0, 0, 1, 1, 1, 1, 1, 1, -1, 0, 0, 0},
+        {0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0},
+        {0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1}}},
+      {false,
+       {0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 2.0},
+       {{0, 0, 1, 1, 1, 1, 1, 1, 1, 0},
+        {0, 0, 1, 1, 1, 1, 1, 1, 0, 0},
+        {0, 0, 0, 0, 0, 1, 1, 1, 1, 1}}},
+  };
+  const char* kinds[] = {"adrc-emc", "pid", "ladrc"};
+  for (const auto& sweep : sweeps) {
+    for (std::size_t c = 0; c < 3; ++c) {
+      for (std::size_t i = 0; i < sweep.factors.size(); ++i) {
+        const int verdict = sweep.verdicts[c][i];
+        if (verdict < 0) continue;
+        RigDesignModel rig;
+        (sweep.inertia ? rig.inertia : rig.actuator_pole) *= sweep.factors[i];
+        const double rho =
+            spectral_radius(closed_loop_matrix(controller_loop(kinds[c], params, rig)));
+        EXPECT_EQ(rho < 1.0, verdict == 1) << kinds[c] << (sweep.inertia ? " inertia x" : " pole x")
+                                           << sweep.factors[i] << ": spectral radius " << rho;
+      }
+    }
+  }
+}
+
 TEST(LoopMargins, DisturbanceResponseIsTheClosedLoopsAndItsStepPeakIsSimulated) {
   const ControllerParams params;
   const FeedbackLoop loop = controller_loop("adrc-emc", params, RigDesignModel{});
