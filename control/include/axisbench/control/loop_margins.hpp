@@ -15,6 +15,11 @@
 //   delay that sampling and hold give: u_k computed from y_k first shows in y_{k+1}. A measurement
 //   lag (the age of the newest IMU sample) commutes with the command delay in the loop transfer,
 //   so add it to command_delay_s. The torque disturbance d is held constant over each step.
+//   There is no further whole step: BenchSession::step_closed_loop mixes and sends u_k in the
+//   same step() that read y_k. (Cross-check: the tuned cascade and LADRC of docs/results.md have
+//   delay margins of 3 and 2 ms here and run stable in the session, which they could not with a
+//   step more; the residual latency identified is 2-4 ms, docs/identification.md.) Use
+//   extra_delay_steps to study a loop that computes on one tick and sends on the next.
 //
 // Loop broken at the command (the plant input): the controller's own a_k = u_{k-1} feedback is
 // inside the controller (the bench knows what it sent), the physical torque is v = k * u. So the
