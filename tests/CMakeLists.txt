@@ -1,13 +1,15 @@
 include(GoogleTest)
 
 # One test program per module; each registered with CTest through gtest_discover_tests.
+# Optional PREFIX: prepended to the program's CTest names (so `ctest -R control` selects it).
 function(axisbench_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(PARSE_ARGV 1 arg "" "PREFIX" "")
+  add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE GTest::gtest_main axisbench_warnings)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${arg_PREFIX}")
 endfunction()
 
-axisbench_test(test_control control/test_gain_design.cpp control/test_adrc_emc.cpp
+axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control/test_adrc_emc.cpp
   control/test_identification.cpp
   control/test_baselines.cpp control/test_loop_margins.cpp
   control/test_internal_model.cpp)
