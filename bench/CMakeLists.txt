@@ -5,7 +5,7 @@
 
 # The config schema, TOML in and out, overrides and validation; the plant-emulator program
 # reads the same TOML through it.
-add_library(axisbench_config config/src/config.cpp)
+add_library(axisbench_config config/src/config.cpp config/src/spec_args.cpp)
 target_include_directories(axisbench_config PUBLIC config/include)
 target_link_libraries(axisbench_config
   PUBLIC axisbench_control axisbench_devices axisbench_emulator axisbench_rigbus
@@ -66,8 +66,6 @@ add_library(axisbench_procedures
   procedures/src/tune.cpp
   procedures/src/identify.cpp)
 target_include_directories(axisbench_procedures PUBLIC procedures/include)
-target_compile_definitions(axisbench_procedures PRIVATE
-  AXISBENCH_SCRIPTS_DIR="${CMAKE_SOURCE_DIR}/scripts")
 target_link_libraries(axisbench_procedures
   PUBLIC axisbench_session axisbench_analysis axisbench_record axisbench_config
   PRIVATE spdlog::spdlog tomlplusplus::tomlplusplus axisbench_warnings)

@@ -22,10 +22,6 @@
 #include "axisbench/session/profile.hpp"
 #include "axisbench/session/session_checks.hpp"
 
-#ifndef AXISBENCH_SCRIPTS_DIR
-#define AXISBENCH_SCRIPTS_DIR "scripts"
-#endif
-
 namespace axisbench::bench {
 
 double check_excitation(const Config& c, const Excitation& excitation) {
@@ -294,13 +290,8 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
       "limit.\n\n![fit](identify-fit.png)\n![bode](identify-bode.png)\n",
       result.residual_rms, result.fit_percent_holdout, 100 * result.whiteness_fraction, beta);
   std::ofstream(dir / "identify.md") << md;
-  const std::string script = std::string(AXISBENCH_SCRIPTS_DIR) + "/plot_identify.py";
-  if (std::filesystem::exists(script)) {
-    const std::string command =
-        "/usr/bin/python3 '" + script + "' '" + dir.string() + "' >/dev/null";
-    if (std::system(command.c_str()) != 0)
-      std::cerr << "identify: figures skipped (" << command << " failed)\n";
-  }
+  for (const auto& note : run_plot_script("plot_identify.py", "'" + dir.string() + "'"))
+    std::cerr << "identify: " << note << '\n';
   if (!options.quiet) std::cout << md;
   return session;
 }

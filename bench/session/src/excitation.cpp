@@ -11,34 +11,14 @@
 
 #include <fmt/format.h>
 
+#include "axisbench/config/spec_args.hpp"
+
 namespace axisbench::bench {
 namespace {
 
 [[noreturn]] void refuse_spec(const std::string& spec, const std::string& why) {
   throw std::invalid_argument("excitation '" + spec + "': " + why + "; accepted forms:\n" +
                               Excitation::forms());
-}
-
-std::map<std::string, double> spec_args(const std::string& spec, std::size_t colon) {
-  std::map<std::string, double> args;
-  std::string_view rest = std::string_view(spec).substr(colon + 1);
-  while (!rest.empty()) {
-    const auto comma = rest.find(',');
-    const auto item = rest.substr(0, comma);
-    const auto eq = item.find('=');
-    if (eq == std::string_view::npos)
-      refuse_spec(spec, "'" + std::string(item) + "' is not key=value");
-    double v = 0.0;
-    const auto text = item.substr(eq + 1);
-    auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
-    if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(v)) {
-      refuse_spec(spec, "'" + std::string(text) + "' is not a number");
-    }
-    const std::string key(item.substr(0, eq));
-    if (!args.emplace(key, v).second) refuse_spec(spec, "'" + key + "=' is given twice");
-    rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
-  }
-  return args;
 }
 
 }  // namespace
@@ -54,16 +34,10 @@ Excitation Excitation::parse(const std::string& spec) {
   const auto colon = spec.find(':');
   if (colon == std::string::npos) refuse_spec(spec, "missing ':'");
   const std::string kind = spec.substr(0, colon);
-  auto args = spec_args(spec, colon);
+  SpecArgs args(std::string_view(spec).substr(colon + 1),
+                [&spec](const std::string& why) { refuse_spec(spec, why); });
   auto take = [&](const char* key, std::optional<double> fallback = std::nullopt) {
-    const auto it = args.find(key);
-    if (it == args.end()) {
-      if (!fallback) refuse_spec(spec, std::string("missing '") + key + "='");
-      return *fallback;
-    }
-    const double v = it->second;
-    args.erase(it);
-    return v;
+    return args.take(key, fallback);
   };
   // Bounds before any use: the torque range of control.torque_limit_nm, frequencies up to the
   // Nyquist frequency of the shortest control step (check_excitation compares with the config).
@@ -114,7 +88,7 @@ Excitation Excitation::parse(const std::string& spec) {
   } else {
     refuse_spec(spec, "unknown excitation '" + kind + "'");
   }
-  if (!args.empty()) refuse_spec(spec, "unexpected '" + args.begin()->first + "='");
+  args.refuse_unexpected();
   return e;
 }
 

@@ -11,6 +11,8 @@
 
 #include <fmt/format.h>
 
+#include "axisbench/config/spec_args.hpp"
+
 namespace axisbench::bench {
 namespace {
 
@@ -44,40 +46,11 @@ std::string_view Profile::forms() {
 Profile Profile::parse(std::string_view spec, double session_duration_s) {
   const auto colon = spec.find(':');
   const std::string name(spec.substr(0, colon));
-  std::map<std::string, double> args;
-  if (colon != std::string_view::npos) {
-    std::string_view rest = spec.substr(colon + 1);
-    while (!rest.empty()) {
-      const auto comma = rest.find(',');
-      const std::string_view item = rest.substr(0, comma);
-      const auto eq = item.find('=');
-      if (eq == std::string_view::npos)
-        refuse(spec, "'" + std::string(item) + "' is not key=value");
-      double value = 0.0;
-      const std::string_view text = item.substr(eq + 1);
-      auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-      if (ec != std::errc() || ptr != text.data() + text.size() || !std::isfinite(value)) {
-        refuse(spec, "'" + std::string(text) + "' is not a number");
-      }
-      const std::string key(item.substr(0, eq));
-      if (!args.emplace(key, value).second) refuse(spec, "'" + key + "=' is given twice");
-      rest = comma == std::string_view::npos ? std::string_view{} : rest.substr(comma + 1);
-    }
-  }
+  SpecArgs args(colon == std::string_view::npos ? std::string_view{} : spec.substr(colon + 1),
+                [spec](const std::string& why) { refuse(spec, why); });
   auto take = [&](const char* key, const Bound& bound,
                   std::optional<double> fallback = std::nullopt) {
-    auto it = args.find(key);
-    if (it == args.end()) {
-      if (!fallback) refuse(spec, std::string("missing '") + key + "='");
-      return *fallback;
-    }
-    const double v = it->second;
-    if (!(v >= bound.lo && v <= bound.hi)) {
-      refuse(spec, fmt::format("{}={:g} is out of range [{:g}, {:g}] {}", key, v, bound.lo,
-                               bound.hi, bound.unit));
-    }
-    args.erase(it);
-    return v;
+    return args.take(key, bound.lo, bound.hi, bound.unit, fallback);
   };
   Profile p;
   p.spec_ = std::string(spec);
@@ -108,7 +81,7 @@ Profile Profile::parse(std::string_view spec, double session_duration_s) {
   } else {
     refuse(spec, "unknown profile '" + name + "'");
   }
-  if (!args.empty()) refuse(spec, "unexpected '" + args.begin()->first + "='");
+  args.refuse_unexpected();
   return p;
 }
 
