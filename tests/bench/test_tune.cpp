@@ -123,6 +123,14 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
   snippet << best.rdbuf();
   EXPECT_NE(snippet.str().find("predictor_gamma = [0.15, 0.2, 0.4, 0.5]"), std::string::npos)
       << snippet.str();
+  // It is a config file: read back over the defaults it gives the gains that ran, every key of
+  // the gain sections written (pid.d_cutoff_hz was once left out).
+  Config read_back;
+  load_config_text(read_back, snippet.str(), "best.toml");
+  EXPECT_EQ(read_back.control.predictor_gamma, (std::array<double, 4>{0.15, 0.2, 0.4, 0.5}));
+  EXPECT_NE(snippet.str().find("d_cutoff_hz = "), std::string::npos) << snippet.str();
+  EXPECT_EQ(config_to_toml(read_back, {"control", "pid", "ladrc"}),
+            snippet.str().substr(snippet.str().find('\n') + 1));
 }
 
 TEST(Tune, PlanErrorsNameTheKey) {

@@ -650,12 +650,16 @@ nlohmann::json config_to_json(const Config& config) {
   return out;
 }
 
-std::string config_to_toml(const Config& config) {
+std::string config_to_toml(const Config& config, const std::vector<std::string>& sections) {
   Config copy = config;
   std::string out;
   std::string section;
   for (const auto& key : config_keys(copy)) {
     const auto dot = key.name.find('.');
+    if (!sections.empty() &&
+        std::find(sections.begin(), sections.end(), key.name.substr(0, dot)) == sections.end()) {
+      continue;
+    }
     if (key.name.substr(0, dot) != section) {
       section = key.name.substr(0, dot);
       out += fmt::format("{}[{}]\n", out.empty() ? "" : "\n", section);

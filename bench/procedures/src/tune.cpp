@@ -503,19 +503,9 @@ ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
     const auto& best = checks[trials[ranking.front().trial].check_index];
     std::string snippet = fmt::format("# axisbench tune: best candidate '{}' of {}\n", best.name,
                                       dir.filename().string());
-    snippet += "[control]\n";
-    snippet += fmt::format("controller = \"{}\"\n", best.config.control.controller);
-    snippet += fmt::format("guidance_gamma = [{}]\nfeedback_gamma = [{}]\npredictor_gamma = [{}]\n",
-                           fmt::join(best.config.control.guidance_gamma, ", "),
-                           fmt::join(best.config.control.feedback_gamma, ", "),
-                           fmt::join(best.config.control.predictor_gamma, ", "));
-    const auto& p = best.config.pid;
-    snippet += fmt::format(
-        "\n[pid]\nangle_p = {}\nrate_p = {}\nrate_i = {}\nrate_d = {}\nintegrator_limit_nm = {}\n",
-        p.angle_p, p.rate_p, p.rate_i, p.rate_d, p.integrator_limit_nm);
-    snippet +=
-        fmt::format("\n[ladrc]\ncontroller_bandwidth = {}\nobserver_bandwidth = {}\n",
-                    best.config.ladrc.controller_bandwidth, best.config.ladrc.observer_bandwidth);
+    // Every key of the gain sections, written by the config's own TOML writer, so the file
+    // reads back as the config that ran (pid.d_cutoff_hz and all).
+    snippet += config_to_toml(best.config, {"control", "pid", "ladrc"});
     std::ofstream(dir / "best.toml") << snippet;
     tune["best"] = best.name;
     md += fmt::format("\nBest: **{}**, gains in `best.toml`.\n", best.name);

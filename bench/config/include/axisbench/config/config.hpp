@@ -161,8 +161,9 @@ void validate(const Config& config);
 
 /// Every key and its value, as a JSON object of sections.
 nlohmann::json config_to_json(const Config& config);
-/// Every key and its value, as a TOML document.
-std::string config_to_toml(const Config& config);
+/// Every key and its value, as a TOML document; with `sections`, those sections only (in the
+/// config's order), every key of each.
+std::string config_to_toml(const Config& config, const std::vector<std::string>& sections = {});
 
 // Typed parameter sets for the modules, derived from the config.
 control::AxisModelParams axis_model_params(const Config& config);
