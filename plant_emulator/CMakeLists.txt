@@ -2,6 +2,6 @@
 add_library(axisbench_emulator src/rig_model.cpp src/imu_model.cpp src/emulated_rig.cpp
   src/fault_spec.cpp src/rig_nodes.cpp)
 target_include_directories(axisbench_emulator PUBLIC include)
-target_link_libraries(axisbench_emulator PUBLIC axisbench_control axisbench_devices
+target_link_libraries(axisbench_emulator PUBLIC axisbench_control axisbench_devices Boost::headers
   axisbench_rigbus
   PRIVATE axisbench_warnings)

@@ -27,7 +27,7 @@ devices::ImuSample ImuModel::sample(const ImuTruth& truth) {
   const devices::Vec3 true_rate = map.body_vector(truth.rate_rad_s);
   const devices::Vec3 true_change = map.body_vector(truth.angle_change_rad);
   for (std::size_t i = 0; i < 3; ++i) {
-    bias_[i] += params_.gyro_bias_walk * sqrt_dt * normal_(rng_);
+    if (params_.gyro_bias_walk != 0.0) bias_[i] += params_.gyro_bias_walk * sqrt_dt * normal_(rng_);
     s.rate_rad_s[i] = true_rate[i] + bias_[i] + rate_sigma * normal_(rng_);
     s.rate_integral_rad[i] = true_change[i] + bias_[i] * dt + arw_sigma * normal_(rng_);
   }

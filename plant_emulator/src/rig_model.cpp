@@ -67,7 +67,7 @@ double RigModel::disturbance_nm(double t_s, double angle, double rate) const {
   if (pendulum_.mgl_nm != 0.0) torque += pendulum_.at(angle);
   torque -= params_.viscous_friction * rate;
   if (params_.coulomb_friction_nm != 0.0)
-    torque -= params_.coulomb_friction_nm * smoothed_sign(rate / kCoulombSmoothing);
+    torque -= params_.coulomb_friction_nm * smoothed_sign(rate * (1.0 / kCoulombSmoothing));
   for (const auto& event : params_.disturbances) torque += event.at(t_s);
   return torque;
 }
@@ -96,9 +96,9 @@ void RigModel::step(RigState& s,
     thrust_end[k] = target[k] + gap * decay_step_;
   }
   if (!s.held) {
-    const double inertia = params_.inertia;
+    const double inverse_inertia = 1.0 / params_.inertia;
     const auto accel = [&](double t_s, double angle, double rate, double motor_nm) {
-      return (motor_nm + disturbance_nm(t_s, angle, rate)) / inertia;
+      return (motor_nm + disturbance_nm(t_s, angle, rate)) * inverse_inertia;
     };
     const double motor_start = mixer_.torque_of(s.thrust_n);
     const double motor_half = mixer_.torque_of(thrust_half);

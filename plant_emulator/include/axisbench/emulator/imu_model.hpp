@@ -7,6 +7,8 @@
 #include <cstdint>
 #include <random>
 
+#include <boost/random/normal_distribution.hpp>
+
 #include "axisbench/devices/imu_link.hpp"
 
 namespace axisbench::emulator {
@@ -51,7 +53,9 @@ class ImuModel {
  private:
   ImuParams params_;
   std::mt19937_64 rng_;
-  std::normal_distribution<double> normal_{0.0, 1.0};
+  // Boost's ziggurat normal: a third of std::normal_distribution's cost (its polar method
+  // takes a log and a sqrt per pair), and the IMU draws up to twelve a sample.
+  boost::random::normal_distribution<double> normal_{0.0, 1.0};
   devices::Vec3 bias_{};
   double noise_factor_ = 1.0;
   double vibration_phase_ = 0.0;
