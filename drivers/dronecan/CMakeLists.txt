@@ -4,7 +4,9 @@ add_library(axisbench_dronecan
   src/transport.cpp
   src/messages.cpp
   src/reassembly.cpp
-  src/describe.cpp)
+  src/describe.cpp
+  src/protocol.cpp
+  src/service_calls.cpp)
 add_library(axisbench::dronecan ALIAS axisbench_dronecan)
 target_include_directories(axisbench_dronecan PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(axisbench_dronecan PUBLIC cxx_std_20)

@@ -58,6 +58,8 @@ const char* to_string(DecodeStatus status) noexcept {
       return "payload too long";
     case DecodeStatus::kBadArrayLength:
       return "bad array length";
+    case DecodeStatus::kBadUnionTag:
+      return "bad union tag";
   }
   return "unknown";
 }

@@ -36,6 +36,10 @@ const char* to_string(RxReject reason) noexcept {
       return "too_long";
     case RxReject::kBadCrc:
       return "bad_crc";
+    case RxReject::kOtherDestination:
+      return "other_destination";
+    case RxReject::kUnknownService:
+      return "unknown_service";
   }
   return "unknown";
 }
@@ -70,6 +74,10 @@ std::uint64_t RxCounters::count(RxReject reason) const noexcept {
       return too_long;
     case RxReject::kBadCrc:
       return bad_crc;
+    case RxReject::kOtherDestination:
+      return other_destination;
+    case RxReject::kUnknownService:
+      return unknown_service;
   }
   return 0;
 }
@@ -77,10 +85,10 @@ std::uint64_t RxCounters::count(RxReject reason) const noexcept {
 std::uint64_t RxCounters::rejected() const noexcept {
   return not_extended + empty_frame + service_ignored + anonymous + source_filtered +
          unknown_data_type + no_free_slot + missed_start + wrong_toggle + unexpected_transfer_id +
-         short_frame + too_long + bad_crc;
+         short_frame + too_long + bad_crc + other_destination + unknown_service;
 }
 
-std::array<std::pair<std::string_view, std::uint64_t>, 19> RxCounters::named() const noexcept {
+std::array<std::pair<std::string_view, std::uint64_t>, 24> RxCounters::named() const noexcept {
   return {{{"frames", frames},
            {"transfers", transfers},
            {"single_frame_transfers", single_frame_transfers},
@@ -99,7 +107,12 @@ std::array<std::pair<std::string_view, std::uint64_t>, 19> RxCounters::named() c
            {"too_long", too_long},
            {"bad_crc", bad_crc},
            {"timeout", timeout},
-           {"interrupted", interrupted}}};
+           {"interrupted", interrupted},
+           {"other_destination", other_destination},
+           {"unknown_service", unknown_service},
+           {"anonymous_transfers", anonymous_transfers},
+           {"service_requests", service_requests},
+           {"service_responses", service_responses}}};
 }
 
 Reassembler::Reassembler(std::span<const DataType> types, ReassemblerConfig config)
@@ -108,18 +121,29 @@ Reassembler::Reassembler(std::span<const DataType> types, ReassemblerConfig conf
   if (config_.max_sessions == 0) {
     throw std::invalid_argument("dronecan reassembler: max_sessions must be at least 1");
   }
+  if (config_.local_node > kMaxNodeId) {
+    throw std::invalid_argument("dronecan reassembler: local_node must be 0..127, got " +
+                                std::to_string(config_.local_node));
+  }
   for (std::size_t i = 0; i < types_.size(); ++i) {
-    if (types_[i].max_payload == 0) {
-      throw std::invalid_argument("dronecan reassembler: data type " +
-                                  std::to_string(types_[i].id) + " has max_payload 0");
+    const DataType& t = types_[i];
+    // A service's request may be empty (GetNodeInfo), its response not.
+    if ((t.service ? t.max_response_payload : t.max_payload) == 0) {
+      throw std::invalid_argument("dronecan reassembler: data type " + std::to_string(t.id) +
+                                  " has max_payload 0");
+    }
+    if (t.service && t.id > 0xFF) {
+      throw std::invalid_argument("dronecan reassembler: service type id " + std::to_string(t.id) +
+                                  " does not fit 8 bits");
     }
     for (std::size_t j = 0; j < i; ++j) {
-      if (types_[j].id == types_[i].id) {
-        throw std::invalid_argument("dronecan reassembler: data type id " +
-                                    std::to_string(types_[i].id) + " registered twice");
+      if (types_[j].id == t.id && types_[j].service == t.service) {
+        throw std::invalid_argument(std::string("dronecan reassembler: ") +
+                                    (t.service ? "service" : "data") + " type id " +
+                                    std::to_string(t.id) + " registered twice");
       }
     }
-    slot_size_ = std::max(slot_size_, types_[i].max_payload);
+    slot_size_ = std::max({slot_size_, t.max_payload, t.max_response_payload});
   }
   sessions_.resize(config_.max_sessions);
   storage_.resize(config_.max_sessions * slot_size_);
@@ -169,6 +193,12 @@ RxResult Reassembler::reject(RxReject reason) noexcept {
     case RxReject::kBadCrc:
       ++counters_.bad_crc;
       break;
+    case RxReject::kOtherDestination:
+      ++counters_.other_destination;
+      break;
+    case RxReject::kUnknownService:
+      ++counters_.unknown_service;
+      break;
   }
   RxResult r;
   r.status = RxStatus::kRejected;
@@ -180,11 +210,32 @@ bool Reassembler::stale(const Session& s, std::uint64_t now_us) const noexcept {
   return now_us > s.last_us && now_us - s.last_us > config_.transfer_timeout_us;
 }
 
-Reassembler::Session* Reassembler::find(std::uint8_t source, std::uint16_t data_type_id) noexcept {
+Reassembler::Session* Reassembler::find(std::uint8_t source, std::uint16_t data_type_id,
+                                        TransferKind kind, std::uint8_t destination) noexcept {
   for (Session& s : sessions_) {
-    if (s.used && s.source_node == source && s.data_type_id == data_type_id) return &s;
+    if (s.used && s.source_node == source && s.data_type_id == data_type_id && s.kind == kind &&
+        s.destination == destination) {
+      return &s;
+    }
   }
   return nullptr;
+}
+
+std::size_t Reassembler::find_type(std::uint16_t id, bool service) const noexcept {
+  for (std::size_t i = 0; i < types_.size(); ++i) {
+    if (types_[i].id == id && types_[i].service == service) return i;
+  }
+  return types_.size();
+}
+
+void Reassembler::set_local_node(std::uint8_t node) noexcept {
+  if (node > kMaxNodeId || node == config_.local_node) return;
+  for (Session& s : sessions_) {
+    const bool service =
+        s.kind == TransferKind::kServiceRequest || s.kind == TransferKind::kServiceResponse;
+    if (s.used && service && !config_.promiscuous) s = Session{};
+  }
+  config_.local_node = node;
 }
 
 Reassembler::Session* Reassembler::allocate(std::uint64_t now_us) noexcept {
@@ -209,31 +260,55 @@ std::uint8_t* Reassembler::buffer(const Session& s) noexcept {
   return storage_.data() + index * slot_size_;
 }
 
+void Reassembler::count_kind(TransferKind kind) noexcept {
+  switch (kind) {
+    case TransferKind::kMessage:
+      break;
+    case TransferKind::kAnonymousMessage:
+      ++counters_.anonymous_transfers;
+      break;
+    case TransferKind::kServiceRequest:
+      ++counters_.service_requests;
+      break;
+    case TransferKind::kServiceResponse:
+      ++counters_.service_responses;
+      break;
+  }
+}
+
 RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
   ++counters_.frames;
   if (!frame.extended) return reject(RxReject::kNotExtended);
   if (frame.dlc == 0 || frame.dlc > can::kMaxDataLength) return reject(RxReject::kEmptyFrame);
   const CanIdFields id = parse_can_id(frame.id);
-  if (id.kind == TransferKind::kServiceRequest || id.kind == TransferKind::kServiceResponse) {
-    return reject(RxReject::kServiceFrame);
-  }
-  if (id.kind == TransferKind::kAnonymousMessage) return reject(RxReject::kAnonymous);
-  if (!accepted_.test(id.source_node)) return reject(RxReject::kSourceFiltered);
-  std::size_t type_index = types_.size();
-  for (std::size_t i = 0; i < types_.size(); ++i) {
-    if (types_[i].id == id.data_type_id) {
-      type_index = i;
-      break;
+  const bool service =
+      id.kind == TransferKind::kServiceRequest || id.kind == TransferKind::kServiceResponse;
+  const bool anonymous = id.kind == TransferKind::kAnonymousMessage;
+  if (service) {
+    if (config_.local_node == 0 && !config_.promiscuous) return reject(RxReject::kServiceFrame);
+    if (!config_.promiscuous && id.destination_node != config_.local_node) {
+      return reject(RxReject::kOtherDestination);
     }
   }
-  if (type_index == types_.size()) return reject(RxReject::kUnknownDataType);
+  if (!anonymous && !accepted_.test(id.source_node)) return reject(RxReject::kSourceFiltered);
+  const std::size_t type_index = find_type(id.data_type_id, service);
+  if (type_index == types_.size()) {
+    return reject(service     ? RxReject::kUnknownService
+                  : anonymous ? RxReject::kAnonymous
+                              : RxReject::kUnknownDataType);
+  }
   const DataType& type = types_[type_index];
+  const std::size_t max_payload = type.max_payload_for(id.kind == TransferKind::kServiceResponse);
 
   const std::uint64_t now = frame.timestamp_us;
   const TailByte tail = parse_tail_byte(frame.data[frame.dlc - 1U]);
   const std::size_t n = frame.dlc - 1U;  // payload bytes in this frame
 
-  Session* s = find(id.source_node, id.data_type_id);
+  if (anonymous && !(tail.start_of_transfer && tail.end_of_transfer)) {
+    return reject(RxReject::kAnonymous);  // every anonymous node shares source 0: no sessions
+  }
+  Session* s =
+      anonymous ? nullptr : find(id.source_node, id.data_type_id, id.kind, id.destination_node);
   if (s != nullptr && stale(*s, now)) {
     if (s->in_progress) ++counters_.timeout;
     *s = Session{};
@@ -246,10 +321,12 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
   out.transfer.priority = id.priority;
   out.transfer.transfer_id = tail.transfer_id;
   out.transfer.type = &type;
+  out.transfer.kind = id.kind;
+  out.transfer.destination_node = id.destination_node;
 
   if (tail.start_of_transfer && tail.end_of_transfer) {
     if (tail.toggle) return reject(RxReject::kWrongToggle);
-    if (n > type.max_payload) return reject(RxReject::kTooLong);
+    if (n > max_payload) return reject(RxReject::kTooLong);
     if (s != nullptr && s->in_progress) {
       ++counters_.interrupted;
       s->in_progress = false;
@@ -257,6 +334,7 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
     std::copy_n(frame.data.begin(), n, single_.begin());
     ++counters_.transfers;
     ++counters_.single_frame_transfers;
+    count_kind(id.kind);
     out.status = RxStatus::kTransfer;
     out.transfer.timestamp_us = now;
     out.transfer.last_frame_us = now;
@@ -271,7 +349,7 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
       return reject(RxReject::kUnexpectedTransferId);  // a repeat of the last transfer
     }
     if (frame.dlc < 4) return reject(RxReject::kShortFrame);
-    if (n - 2U > type.max_payload) return reject(RxReject::kTooLong);
+    if (n - 2U > max_payload) return reject(RxReject::kTooLong);
     if (s == nullptr) {
       s = allocate(now);
       if (s == nullptr) return reject(RxReject::kNoFreeSlot);
@@ -279,6 +357,8 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
       s->used = true;
       s->source_node = id.source_node;
       s->data_type_id = id.data_type_id;
+      s->kind = id.kind;
+      s->destination = id.destination_node;
     } else if (s->in_progress) {
       ++counters_.interrupted;
     }
@@ -303,7 +383,7 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
   if (s == nullptr || !s->in_progress) return reject(RxReject::kMissedStart);
   if (tail.toggle != s->next_toggle) return reject(RxReject::kWrongToggle);
   if (tail.transfer_id != s->transfer_id) return reject(RxReject::kUnexpectedTransferId);
-  if (s->length + n > type.max_payload) {
+  if (s->length + n > max_payload) {
     s->in_progress = false;
     return reject(RxReject::kTooLong);
   }
@@ -320,6 +400,7 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
   if (s->crc_running != s->crc_expected) return reject(RxReject::kBadCrc);
   ++counters_.transfers;
   ++counters_.multi_frame_transfers;
+  count_kind(id.kind);
   out.status = RxStatus::kTransfer;
   out.transfer.timestamp_us = s->start_us;
   out.transfer.last_frame_us = now;

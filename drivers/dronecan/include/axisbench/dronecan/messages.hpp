@@ -30,6 +30,7 @@ enum class DecodeStatus : std::uint8_t {
   kTooLong,         ///< More bytes than the fields use.
   kBadArrayLength,  ///< A dynamic array longer than its DSDL bound, or a TAO payload whose size
                     ///< is not a whole number of elements plus padding.
+  kBadUnionTag,     ///< A union tag with no field (protocol.hpp).
 };
 
 const char* to_string(DecodeStatus status) noexcept;

@@ -1,14 +1,25 @@
-// Receive side of the DroneCAN transport: frames in, complete message transfers out.
+// Receive side of the DroneCAN transport: frames in, complete transfers out (messages, anonymous
+// messages, service requests and responses).
 //
-// One session per (source node, data type id) tracks the transfer in progress, as libcanard's
-// RxState does, so transfers from several nodes (and of several types) interleave freely.
+// One session per (source node, data type id, transfer kind, destination node) tracks the
+// transfer in progress, as libcanard's RxState does with its transfer descriptor, so transfers
+// from several nodes (and of several types, and a node's requests beside its messages of the
+// same id) interleave freely.
 // Every frame that does not contribute to a delivered transfer is counted by reason; every
 // transfer abandoned half-way (timeout, interrupted by a new start) is counted too. Those
 // counters are what the bench reports in session.json.
 //
 // Rules (libcanard's, made explicit):
-//  - only extended data frames, dlc >= 1, message (not service) frames with a source node are
-//    considered, and only for registered data types and accepted source nodes;
+//  - only extended data frames with dlc >= 1 are considered;
+//  - message frames: registered message types and accepted source nodes only;
+//  - anonymous message frames (source 0; only 2 bits of the type id on the wire): a registered
+//    message type whose id is exactly that 2-bit value (0..3, e.g. Allocation = 1); single frame
+//    only (the spec forbids multi-frame anonymous transfers); the source filter does not apply
+//    (an anonymous node has no ID to filter on);
+//  - service frames: only when the Reassembler is a node (config.local_node 1..127, else they
+//    are counted as service_ignored) and addressed to it (others are counted as
+//    other_destination and dropped), or to anyone in promiscuous mode (log decoding); then the
+//    source filter and a registered service type (else counted as unknown_service);
 //  - a single-frame transfer (start and end set) is delivered at once; its toggle must be 0;
 //  - a multi-frame transfer starts with toggle 0, needs dlc >= 4 in its first frame (CRC + at
 //    least one byte), alternates the toggle, keeps the transfer ID, must not exceed the data
@@ -41,8 +52,8 @@ enum class RxReject : std::uint8_t {
   kNone,
   kNotExtended,           ///< Standard (11-bit) frame: not DroneCAN.
   kEmptyFrame,            ///< dlc 0 (no tail byte) or dlc > 8.
-  kServiceFrame,          ///< Service request/response: the bench only uses messages.
-  kAnonymous,             ///< Anonymous message (source node 0).
+  kServiceFrame,          ///< Service frame while no local node ID is set (config.local_node 0).
+  kAnonymous,             ///< Anonymous message of no registered type 0..3, or multi-frame.
   kSourceFiltered,        ///< Source node not in the accepted set.
   kUnknownDataType,       ///< Data type id not registered.
   kNoFreeSlot,            ///< Start of transfer while every session holds a transfer in progress.
@@ -52,6 +63,8 @@ enum class RxReject : std::uint8_t {
   kShortFrame,            ///< First frame of a multi-frame transfer with dlc < 4.
   kTooLong,               ///< Payload exceeds the data type's max payload; transfer dropped.
   kBadCrc,                ///< Last frame arrived, CRC mismatch; transfer dropped.
+  kOtherDestination,      ///< Service frame addressed to another node.
+  kUnknownService,        ///< Service frame (to us) of a service type not registered.
 };
 
 const char* to_string(RxReject reason) noexcept;
@@ -79,13 +92,20 @@ struct RxCounters {
   // Transfers abandoned before their last frame.
   std::uint64_t timeout = 0;      ///< Session idle beyond the timeout with a transfer in progress.
   std::uint64_t interrupted = 0;  ///< A new start frame replaced a transfer in progress.
+  // Added with service transfers (issue 13); kept after the older counters so named() keeps
+  // its first 19 entries in place.
+  std::uint64_t other_destination = 0;
+  std::uint64_t unknown_service = 0;
+  std::uint64_t anonymous_transfers = 0;  ///< Delivered anonymous transfers (also in transfers).
+  std::uint64_t service_requests = 0;     ///< Delivered requests (also in transfers).
+  std::uint64_t service_responses = 0;    ///< Delivered responses (also in transfers).
 
   /// The counter for one rejection reason (0 for kNone).
   std::uint64_t count(RxReject reason) const noexcept;
   /// Sum of all frame rejections.
   std::uint64_t rejected() const noexcept;
   /// Every counter with its snake_case name, in declaration order, for reports and JSON.
-  std::array<std::pair<std::string_view, std::uint64_t>, 19> named() const noexcept;
+  std::array<std::pair<std::string_view, std::uint64_t>, 24> named() const noexcept;
 };
 
 /// A complete transfer. `payload` views the Reassembler's storage: valid until the next call of
@@ -93,10 +113,12 @@ struct RxCounters {
 struct RxTransfer {
   std::uint64_t timestamp_us = 0;   ///< First frame's timestamp.
   std::uint64_t last_frame_us = 0;  ///< Last frame's timestamp.
-  std::uint16_t data_type_id = 0;
-  std::uint8_t source_node = 0;
+  std::uint16_t data_type_id = 0;   ///< Full id of the registered type (also for anonymous).
+  std::uint8_t source_node = 0;     ///< 0 for anonymous transfers.
   std::uint8_t priority = 0;
   std::uint8_t transfer_id = 0;
+  TransferKind kind = TransferKind::kMessage;
+  std::uint8_t destination_node = 0;  ///< Services only.
   std::size_t frame_count = 0;
   const DataType* type = nullptr;  ///< The registered type (points into the Reassembler).
   std::span<const std::uint8_t> payload{};
@@ -116,7 +138,11 @@ struct RxResult {
 
 struct ReassemblerConfig {
   std::uint64_t transfer_timeout_us = 2'000'000;  ///< libcanard's TRANSFER_TIMEOUT_USEC.
-  std::size_t max_sessions = 32;                  ///< Concurrent (source, data type) pairs.
+  std::size_t max_sessions = 32;                  ///< Concurrent sessions (see the top).
+  /// Our node ID (1..127) for service frames; 0: not a node, service frames are not taken.
+  std::uint8_t local_node = 0;
+  /// Take service frames whatever their destination (a bus monitor / log decoder).
+  bool promiscuous = false;
 };
 
 /// Reassembles message transfers of registered data types. All memory is allocated in the
@@ -124,8 +150,9 @@ struct ReassemblerConfig {
 /// O(max_sessions + registered types + frame size). Not thread-safe.
 class Reassembler {
  public:
-  /// Registers `types` (copied; ids must be distinct). Throws std::invalid_argument on
-  /// duplicate ids, an empty list, max_sessions == 0 or a type with max_payload == 0.
+  /// Registers `types` (copied; ids distinct among messages and among services). Throws
+  /// std::invalid_argument on duplicate ids, an empty list, max_sessions == 0, a message type
+  /// with max_payload == 0, a service id > 255 or config.local_node > 127.
   Reassembler(std::span<const DataType> types, ReassemblerConfig config = {});
 
   /// Feeds one received frame; `frame.timestamp_us` is the current time (monotonic us).
@@ -135,6 +162,10 @@ class Reassembler {
   /// on them as timed out. Call periodically so stale transfers are counted even when their
   /// sender went silent; push() also applies the timeout to the session it touches.
   void expire(std::uint64_t now_us) noexcept;
+
+  /// Sets our node ID for service frames (0: none), e.g. once the bench has one. Sessions of
+  /// services addressed to the old ID are dropped (not counted). 0..127, else ignored.
+  void set_local_node(std::uint8_t node) noexcept;
 
   /// Accept only frames from these source nodes (bit n = node n); all accepted by default.
   void set_source_filter(const std::bitset<128>& accepted) noexcept { accepted_ = accepted; }
@@ -160,6 +191,8 @@ class Reassembler {
     std::uint8_t transfer_id = 0;  ///< Transfer in progress, or the last one finished.
     std::uint8_t priority = 0;
     std::uint16_t data_type_id = 0;
+    TransferKind kind = TransferKind::kMessage;
+    std::uint8_t destination = 0;
     std::uint16_t crc_expected = 0;
     std::uint16_t crc_running = 0;
     std::size_t type_index = 0;
@@ -170,8 +203,11 @@ class Reassembler {
   };
 
   RxResult reject(RxReject reason) noexcept;
+  void count_kind(TransferKind kind) noexcept;
   bool stale(const Session& s, std::uint64_t now_us) const noexcept;
-  Session* find(std::uint8_t source, std::uint16_t data_type_id) noexcept;
+  Session* find(std::uint8_t source, std::uint16_t data_type_id, TransferKind kind,
+                std::uint8_t destination) noexcept;
+  std::size_t find_type(std::uint16_t id, bool service) const noexcept;
   Session* allocate(std::uint64_t now_us) noexcept;
   std::uint8_t* buffer(const Session& s) noexcept;
 
