@@ -6,7 +6,8 @@ add_library(axisbench_dronecan
   src/reassembly.cpp
   src/describe.cpp
   src/protocol.cpp
-  src/service_calls.cpp)
+  src/service_calls.cpp
+  src/allocation.cpp)
 add_library(axisbench::dronecan ALIAS axisbench_dronecan)
 target_include_directories(axisbench_dronecan PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(axisbench_dronecan PUBLIC cxx_std_20)

@@ -9,7 +9,8 @@ add_executable(test_dronecan
   test_reassembly.cpp
   test_describe.cpp
   test_protocol.cpp
-  test_services.cpp)
+  test_services.cpp
+  test_allocation.cpp)
 target_link_libraries(test_dronecan PRIVATE axisbench_dronecan GTest::gtest_main
   nlohmann_json::nlohmann_json axisbench_warnings)
 gtest_discover_tests(test_dronecan)
