@@ -112,6 +112,73 @@ TEST(Describe, ConfiguredIds) {
   EXPECT_NE(describe_text(transfer(1030, 10, "fffc"), ids).find("dtid 1030"), std::string::npos);
 }
 
+DecodedTransfer service(std::uint16_t id, TransferKind kind, std::uint8_t src, std::uint8_t dst,
+                        const char* payload_hex) {
+  DecodedTransfer d = transfer(id, src, payload_hex, 5'000'000);
+  d.kind = kind;
+  d.destination_node = dst;
+  return d;
+}
+
+TEST(Describe, ServicesNameTheirHalfAndDestination) {
+  // Payloads: pydronecan golden vectors (test_protocol.cpp).
+  EXPECT_EQ(describe_text(service(11, TransferKind::kServiceRequest, 10, 42,
+                                  "000105000000000000004553435f494e444558")),
+            "5.000000 node 10 uavcan.protocol.param.GetSet request to 42 tid 3 index=0 "
+            "value.integer_value=5 name=\"ESC_INDEX\"");
+  EXPECT_EQ(describe_text(
+                service(11, TransferKind::kServiceResponse, 42, 10, "020000c0bf0002000000400058")),
+            "5.000000 node 42 uavcan.protocol.param.GetSet response to 10 tid 3 "
+            "value.real_value=-1.5 default_value=\"empty\" max_value.real_value=2 "
+            "min_value=\"empty\" name=\"X\"");
+  EXPECT_EQ(describe_text(service(1, TransferKind::kServiceRequest, 10, 42, "")),
+            "5.000000 node 10 uavcan.protocol.GetNodeInfo request to 42 tid 3");
+  EXPECT_EQ(describe_text(service(5, TransferKind::kServiceRequest, 10, 42, "1e1b55ceac")),
+            "5.000000 node 10 uavcan.protocol.RestartNode request to 42 tid 3 "
+            "magic_number=742196058910");
+  EXPECT_EQ(describe_text(service(10, TransferKind::kServiceResponse, 42, 10, "9a785634120080")),
+            "5.000000 node 42 uavcan.protocol.param.ExecuteOpcode response to 10 tid 3 "
+            "argument=78187493530 ok=1");
+  EXPECT_EQ(describe_text(service(200, TransferKind::kServiceRequest, 10, 42, "01")),
+            "5.000000 node 10 service 200 request to 42 tid 3 payload=01");
+  const auto j = nlohmann::json::parse(describe_json(service(
+      1, TransferKind::kServiceResponse, 42, 10,
+      "4d000000083412010501efbeadde08070605040302010203101112131415161718191a1b1c1d1e1f02aabb6f7267"
+      "2e6172647570696c6f742e61705f706572697068")));
+  EXPECT_EQ(j["type"], "uavcan.protocol.GetNodeInfo");
+  EXPECT_EQ(j["kind"], "response");
+  EXPECT_EQ(j["dst"], 10);
+  EXPECT_EQ(j["fields"]["name"], "org.ardupilot.ap_periph");
+  EXPECT_EQ(j["fields"]["status.uptime_sec"], 77);
+  EXPECT_EQ(j["fields"]["software_version.vcs_commit"], 0xDEADBEEFU);
+  EXPECT_EQ(j["fields"]["hardware_version.unique_id"], "101112131415161718191a1b1c1d1e1f");
+  EXPECT_EQ(j["fields"]["hardware_version.certificate_of_authenticity"], "aabb");
+}
+
+TEST(Describe, AllocationArmingAndSafety) {
+  DecodedTransfer a = transfer(1, 0, "55101112131415", 0);
+  a.kind = TransferKind::kAnonymousMessage;
+  EXPECT_EQ(describe_text(a),
+            "0.000000 node 0 uavcan.protocol.dynamic_node_id.Allocation anonymous tid 3 "
+            "node_id=42 first_part_of_unique_id=1 unique_id=\"101112131415\"");
+  EXPECT_EQ(nlohmann::json::parse(describe_json(a))["kind"], "anonymous");
+  EXPECT_EQ(describe_text(transfer(1100, 10, "ff", 0)),
+            "0.000000 node 10 uavcan.equipment.safety.ArmingStatus tid 3 status=255");
+  EXPECT_EQ(describe_text(transfer(20000, 10, "00", 0)),
+            "0.000000 node 10 ardupilot.indication.SafetyState tid 3 status=0");
+  // Message JSON has no kind/dst (unchanged format).
+  EXPECT_FALSE(nlohmann::json::parse(describe_json(transfer(1100, 10, "ff"))).contains("kind"));
+}
+
+TEST(Describe, NamesAreEscapedIntoValidJson) {
+  // GetSet request, index 0, empty value, name bytes '"', '\\', 0x01, 0xff.
+  const auto d = service(11, TransferKind::kServiceRequest, 10, 42, "0000225c01ff");
+  EXPECT_NE(describe_text(d).find("name=\"\\\"\\\\\\u0001\\u00ff\""), std::string::npos)
+      << describe_text(d);
+  const auto j = nlohmann::json::parse(describe_json(d));
+  EXPECT_EQ(j["fields"]["name"], "\"\\\x01\u00ff");
+}
+
 TEST(Describe, CountersJson) {
   RxCounters c;
   c.frames = 10;
@@ -170,6 +237,36 @@ TEST(DecodeLog, DecodesTransfersAndCountsEverythingElse) {
   EXPECT_NE(summary.find("transfers 4 (single-frame 2, multi-frame 2)"), std::string::npos);
   EXPECT_NE(summary.find("not_extended 1, bad_crc 1"), std::string::npos);
   EXPECT_NE(summary.find("malformed lines 1"), std::string::npos);
+}
+
+TEST(DecodeLog, ServicesBetweenAnyNodesAndAnonymousFramesAreDecoded) {
+  // pydronecan golden frames (test_services.cpp): a GetSet request 10 -> 42 in three frames,
+  // an anonymous Allocation, a RestartNode response, an ArmingStatus.
+  std::istringstream in(
+      "(1.000100) vcan0 1E0BAA8A#46b6000105000080\n"
+      "(1.000200) vcan0 1E6F5D00#55101112131415c0\n"
+      "(1.000300) vcan0 1E0BAA8A#0000000000455320\n"
+      "(1.000400) vcan0 1E0BAA8A#435f494e44455840\n"
+      "(1.000500) vcan0 1E050AAA#80c9\n"
+      "(1.000600) vcan0 14044C0A#ffc2\n"
+      "(1.000700) vcan0 1E0BAA8A#0000000000455320\n");  // a middle frame: truncated at start
+  const LogDecodeResult r = decode_log(in, "svc.log");
+  ASSERT_EQ(r.transfers.size(), 4U);
+  EXPECT_EQ(r.decode_errors, 0U);
+  EXPECT_EQ(describe_text(r.transfers[0]),
+            "1.000200 node 0 uavcan.protocol.dynamic_node_id.Allocation anonymous tid 0 "
+            "node_id=42 first_part_of_unique_id=1 unique_id=\"101112131415\"");
+  EXPECT_EQ(describe_text(r.transfers[1]),
+            "1.000100 node 10 uavcan.protocol.param.GetSet request to 42 tid 0 index=0 "
+            "value.integer_value=5 name=\"ESC_INDEX\"");
+  EXPECT_EQ(describe_text(r.transfers[2]),
+            "1.000500 node 42 uavcan.protocol.RestartNode response to 10 tid 9 ok=1");
+  EXPECT_EQ(r.transfers[3].data_type_id, 1100);
+  EXPECT_EQ(r.counters.service_requests, 1U);
+  EXPECT_EQ(r.counters.service_responses, 1U);
+  EXPECT_EQ(r.counters.anonymous_transfers, 1U);
+  EXPECT_EQ(r.counters.missed_start, 1U);  // the session ended: a repeat middle frame
+  EXPECT_EQ(r.truncated_at_start, 0U);
 }
 
 TEST(DecodeLog, StrictModeThrowsAtTheBadLine) {

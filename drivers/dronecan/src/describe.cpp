@@ -6,8 +6,11 @@
 #include <istream>
 #include <set>
 #include <span>
+#include <tuple>
 #include <type_traits>
 #include <utility>
+
+#include "axisbench/dronecan/protocol.hpp"
 
 namespace axisbench::dronecan {
 namespace {
@@ -44,6 +47,27 @@ void append_hex(std::string& out, std::span<const std::uint8_t> bytes) {
   }
 }
 
+// A JSON string body (also used quoted in text): quotes, backslashes and control bytes escaped;
+// bytes >= 0x80 as \u00XX, so a name that is not UTF-8 still gives valid JSON.
+void append_quoted(std::string& out, std::string_view text) {
+  constexpr char kHex[] = "0123456789abcdef";
+  out += '"';
+  for (char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += ch;
+    } else if (c < 0x20 || c >= 0x7F) {
+      out += "\\u00";
+      out += kHex[c >> 4U];
+      out += kHex[c & 0xFU];
+    } else {
+      out += ch;
+    }
+  }
+  out += '"';
+}
+
 // Field sinks: the message visitors below describe each message once, in DSDL order, and the
 // sinks decide the syntax.
 struct TextSink {
@@ -57,6 +81,16 @@ struct TextSink {
   void real(std::string_view name, float v) {
     key(name);
     append_float(out, v, false);
+  }
+  void text(std::string_view name, std::string_view v) {
+    key(name);
+    append_quoted(out, v);
+  }
+  void bytes(std::string_view name, std::span<const std::uint8_t> v) {
+    key(name);
+    out += '"';
+    append_hex(out, v);
+    out += '"';
   }
   template <class T>
   void array(std::string_view name, std::span<const T> values) {
@@ -90,6 +124,16 @@ struct JsonSink {
   void real(std::string_view name, float v) {
     key(name);
     append_float(out, v, true);
+  }
+  void text(std::string_view name, std::string_view v) {
+    key(name);
+    append_quoted(out, v);
+  }
+  void bytes(std::string_view name, std::span<const std::uint8_t> v) {
+    key(name);
+    out += '"';
+    append_hex(out, v);
+    out += '"';
   }
   template <class T>
   void array(std::string_view name, std::span<const T> values) {
@@ -143,18 +187,199 @@ void visit(const NodeStatus& m, Sink& s) {
   s.integer("vendor_specific_status_code", unsigned{m.vendor_specific_status_code});
 }
 
-enum class Kind { kRawCommand, kEscStatus, kRawImu, kNodeStatus, kUnknown };
+// Builds "prefix.name" for the fields of nested unions (describe allocates its output anyway).
+struct Prefixed {
+  std::string buf;
+  std::string_view operator()(std::string_view prefix, std::string_view name) {
+    buf.assign(prefix).append(".").append(name);
+    return buf;
+  }
+};
 
-Kind kind_of(std::uint16_t id, const MessageIds& ids) {
+template <class Sink>
+void visit_value(std::string_view prefix, const ParamValue& v, Sink& s) {
+  Prefixed p;
+  switch (v.tag) {
+    case ParamValue::Tag::kEmpty:
+      s.text(prefix, "empty");
+      break;
+    case ParamValue::Tag::kInteger:
+      s.integer(p(prefix, "integer_value"), v.integer_value);
+      break;
+    case ParamValue::Tag::kReal:
+      s.real(p(prefix, "real_value"), v.real_value);
+      break;
+    case ParamValue::Tag::kBoolean:
+      s.integer(p(prefix, "boolean_value"), unsigned{v.boolean_value});
+      break;
+    case ParamValue::Tag::kString:
+      s.text(p(prefix, "string_value"), v.string_view());
+      break;
+  }
+}
+
+template <class Sink>
+void visit_value(std::string_view prefix, const NumericValue& v, Sink& s) {
+  Prefixed p;
+  switch (v.tag) {
+    case NumericValue::Tag::kEmpty:
+      s.text(prefix, "empty");
+      break;
+    case NumericValue::Tag::kInteger:
+      s.integer(p(prefix, "integer_value"), v.integer_value);
+      break;
+    case NumericValue::Tag::kReal:
+      s.real(p(prefix, "real_value"), v.real_value);
+      break;
+  }
+}
+
+template <class Sink>
+void visit(const Allocation& m, Sink& s) {
+  s.integer("node_id", unsigned{m.node_id});
+  s.integer("first_part_of_unique_id", unsigned{m.first_part_of_unique_id});
+  s.bytes("unique_id", m.unique_id_bytes());
+}
+
+template <class Sink>
+void visit(const GetNodeInfoRequest&, Sink&) {}
+
+template <class Sink>
+void visit(const GetNodeInfoResponse& m, Sink& s) {
+  s.integer("status.uptime_sec", m.status.uptime_sec);
+  s.integer("status.health", unsigned{m.status.health});
+  s.integer("status.mode", unsigned{m.status.mode});
+  s.integer("status.sub_mode", unsigned{m.status.sub_mode});
+  s.integer("status.vendor_specific_status_code", unsigned{m.status.vendor_specific_status_code});
+  const SoftwareVersion& sw = m.software_version;
+  s.integer("software_version.major", unsigned{sw.major});
+  s.integer("software_version.minor", unsigned{sw.minor});
+  s.integer("software_version.optional_field_flags", unsigned{sw.optional_field_flags});
+  s.integer("software_version.vcs_commit", sw.vcs_commit);
+  s.integer("software_version.image_crc", sw.image_crc);
+  const HardwareVersion& hw = m.hardware_version;
+  s.integer("hardware_version.major", unsigned{hw.major});
+  s.integer("hardware_version.minor", unsigned{hw.minor});
+  s.bytes("hardware_version.unique_id", hw.unique_id);
+  s.bytes(
+      "hardware_version.certificate_of_authenticity",
+      std::span<const std::uint8_t>(hw.certificate_of_authenticity.data(), hw.certificate_count));
+  s.text("name", m.name_view());
+}
+
+template <class Sink>
+void visit(const GetSetRequest& m, Sink& s) {
+  s.integer("index", unsigned{m.index});
+  visit_value("value", m.value, s);
+  s.text("name", m.name_view());
+}
+
+template <class Sink>
+void visit(const GetSetResponse& m, Sink& s) {
+  visit_value("value", m.value, s);
+  visit_value("default_value", m.default_value, s);
+  visit_value("max_value", m.max_value, s);
+  visit_value("min_value", m.min_value, s);
+  s.text("name", m.name_view());
+}
+
+template <class Sink>
+void visit(const ExecuteOpcodeRequest& m, Sink& s) {
+  s.integer("opcode", unsigned{m.opcode});
+  s.integer("argument", m.argument);
+}
+
+template <class Sink>
+void visit(const ExecuteOpcodeResponse& m, Sink& s) {
+  s.integer("argument", m.argument);
+  s.integer("ok", unsigned{m.ok});
+}
+
+template <class Sink>
+void visit(const RestartNodeRequest& m, Sink& s) {
+  s.integer("magic_number", m.magic_number);
+}
+
+template <class Sink>
+void visit(const RestartNodeResponse& m, Sink& s) {
+  s.integer("ok", unsigned{m.ok});
+}
+
+template <class Sink>
+void visit(const ArmingStatus& m, Sink& s) {
+  s.integer("status", unsigned{m.status});
+}
+
+template <class Sink>
+void visit(const SafetyState& m, Sink& s) {
+  s.integer("status", unsigned{m.status});
+}
+
+enum class Kind {
+  kRawCommand,
+  kEscStatus,
+  kRawImu,
+  kNodeStatus,
+  kAllocation,
+  kArmingStatus,
+  kSafetyState,
+  kGetNodeInfoRequest,
+  kGetNodeInfoResponse,
+  kGetSetRequest,
+  kGetSetResponse,
+  kExecuteOpcodeRequest,
+  kExecuteOpcodeResponse,
+  kRestartNodeRequest,
+  kRestartNodeResponse,
+  kUnknown
+};
+
+Kind kind_of(std::uint16_t id, TransferKind transfer, const MessageIds& ids) {
+  if (transfer == TransferKind::kServiceRequest || transfer == TransferKind::kServiceResponse) {
+    const bool req = transfer == TransferKind::kServiceRequest;
+    if (id == GetNodeInfoRequest::kType.id) {
+      return req ? Kind::kGetNodeInfoRequest : Kind::kGetNodeInfoResponse;
+    }
+    if (id == GetSetRequest::kType.id) return req ? Kind::kGetSetRequest : Kind::kGetSetResponse;
+    if (id == ExecuteOpcodeRequest::kType.id) {
+      return req ? Kind::kExecuteOpcodeRequest : Kind::kExecuteOpcodeResponse;
+    }
+    if (id == RestartNodeRequest::kType.id) {
+      return req ? Kind::kRestartNodeRequest : Kind::kRestartNodeResponse;
+    }
+    return Kind::kUnknown;
+  }
   if (id == ids.raw_command) return Kind::kRawCommand;
   if (id == ids.esc_status) return Kind::kEscStatus;
   if (id == ids.raw_imu) return Kind::kRawImu;
   if (id == ids.node_status) return Kind::kNodeStatus;
+  if (id == Allocation::kType.id) return Kind::kAllocation;
+  if (transfer == TransferKind::kAnonymousMessage) return Kind::kUnknown;
+  if (id == ArmingStatus::kType.id) return Kind::kArmingStatus;
+  if (id == SafetyState::kType.id) return Kind::kSafetyState;
   return Kind::kUnknown;
 }
 
 std::string_view name_of(Kind k) {
   switch (k) {
+    case Kind::kAllocation:
+      return Allocation::kType.name;
+    case Kind::kArmingStatus:
+      return ArmingStatus::kType.name;
+    case Kind::kSafetyState:
+      return SafetyState::kType.name;
+    case Kind::kGetNodeInfoRequest:
+    case Kind::kGetNodeInfoResponse:
+      return GetNodeInfoRequest::kType.name;
+    case Kind::kGetSetRequest:
+    case Kind::kGetSetResponse:
+      return GetSetRequest::kType.name;
+    case Kind::kExecuteOpcodeRequest:
+    case Kind::kExecuteOpcodeResponse:
+      return ExecuteOpcodeRequest::kType.name;
+    case Kind::kRestartNodeRequest:
+    case Kind::kRestartNodeResponse:
+      return RestartNodeRequest::kType.name;
     case Kind::kRawCommand:
       return RawCommand::kType.name;
     case Kind::kEscStatus:
@@ -169,11 +394,59 @@ std::string_view name_of(Kind k) {
   return {};
 }
 
+template <class Msg, class Sink>
+DecodeStatus decode_visit(std::span<const std::uint8_t> payload, Sink& sink) {
+  Msg m;
+  const DecodeStatus st = decode(payload, m);
+  if (st == DecodeStatus::kOk) visit(m, sink);
+  return st;
+}
+
+const char* kind_name(TransferKind k) {
+  switch (k) {
+    case TransferKind::kMessage:
+      return "message";
+    case TransferKind::kAnonymousMessage:
+      return "anonymous";
+    case TransferKind::kServiceRequest:
+      return "request";
+    case TransferKind::kServiceResponse:
+      return "response";
+  }
+  return "unknown";
+}
+
+bool is_service(TransferKind k) {
+  return k == TransferKind::kServiceRequest || k == TransferKind::kServiceResponse;
+}
+
 // Decodes the payload as `kind` and feeds its fields to `sink`; returns the decode status.
 template <class Sink>
 DecodeStatus decode_into(Kind kind, std::span<const std::uint8_t> payload, Sink& sink) {
   DecodeStatus st = DecodeStatus::kOk;
   switch (kind) {
+    case Kind::kAllocation:
+      return decode_visit<Allocation>(payload, sink);
+    case Kind::kArmingStatus:
+      return decode_visit<ArmingStatus>(payload, sink);
+    case Kind::kSafetyState:
+      return decode_visit<SafetyState>(payload, sink);
+    case Kind::kGetNodeInfoRequest:
+      return decode_visit<GetNodeInfoRequest>(payload, sink);
+    case Kind::kGetNodeInfoResponse:
+      return decode_visit<GetNodeInfoResponse>(payload, sink);
+    case Kind::kGetSetRequest:
+      return decode_visit<GetSetRequest>(payload, sink);
+    case Kind::kGetSetResponse:
+      return decode_visit<GetSetResponse>(payload, sink);
+    case Kind::kExecuteOpcodeRequest:
+      return decode_visit<ExecuteOpcodeRequest>(payload, sink);
+    case Kind::kExecuteOpcodeResponse:
+      return decode_visit<ExecuteOpcodeResponse>(payload, sink);
+    case Kind::kRestartNodeRequest:
+      return decode_visit<RestartNodeRequest>(payload, sink);
+    case Kind::kRestartNodeResponse:
+      return decode_visit<RestartNodeResponse>(payload, sink);
     case Kind::kRawCommand: {
       RawCommand m;
       if ((st = decode(payload, m)) == DecodeStatus::kOk) visit(m, sink);
@@ -210,6 +483,8 @@ DecodedTransfer DecodedTransfer::from(const RxTransfer& t, std::size_t line) {
   d.data_type_id = t.data_type_id;
   d.priority = t.priority;
   d.transfer_id = t.transfer_id;
+  d.kind = t.kind;
+  d.destination_node = t.destination_node;
   d.line = line;
   d.payload.assign(t.payload.begin(), t.payload.end());
   return d;
@@ -222,12 +497,19 @@ std::string describe_text(const DecodedTransfer& t, const MessageIds& ids) {
   out += " node ";
   append_int(out, unsigned{t.source_node});
   out += ' ';
-  const Kind kind = kind_of(t.data_type_id, ids);
+  const Kind kind = kind_of(t.data_type_id, t.kind, ids);
   if (kind == Kind::kUnknown) {
-    out += "dtid ";
+    out += is_service(t.kind) ? "service " : "dtid ";
     append_int(out, unsigned{t.data_type_id});
   } else {
     out.append(name_of(kind));
+  }
+  if (t.kind != TransferKind::kMessage) {
+    out.append(" ").append(kind_name(t.kind));
+    if (is_service(t.kind)) {
+      out += " to ";
+      append_int(out, unsigned{t.destination_node});
+    }
   }
   out += " tid ";
   append_int(out, unsigned{t.transfer_id});
@@ -252,12 +534,19 @@ std::string describe_json(const DecodedTransfer& t, const MessageIds& ids) {
   append_int(out, t.timestamp_us);
   out += ",\"node\":";
   append_int(out, unsigned{t.source_node});
-  const Kind kind = kind_of(t.data_type_id, ids);
+  const Kind kind = kind_of(t.data_type_id, t.kind, ids);
   out += ",\"type\":";
   if (kind == Kind::kUnknown) {
     out += "null";
   } else {
     out.append("\"").append(name_of(kind)).append("\"");
+  }
+  if (t.kind != TransferKind::kMessage) {
+    out.append(",\"kind\":\"").append(kind_name(t.kind)).append("\"");
+    if (is_service(t.kind)) {
+      out += ",\"dst\":";
+      append_int(out, unsigned{t.destination_node});
+    }
   }
   out += ",\"dtid\":";
   append_int(out, unsigned{t.data_type_id});
@@ -296,25 +585,39 @@ std::string counters_json(const RxCounters& counters) {
 
 LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
                            const LogDecodeOptions& options) {
-  const auto types = bench_data_types(options.ids);
-  Reassembler rx(types, options.reassembly);
+  std::vector<DataType> types;
+  for (const DataType& t : bench_data_types(options.ids)) types.push_back(t);
+  for (const DataType& t : protocol_data_types()) {
+    const bool clash = std::any_of(types.begin(), types.end(), [&](const DataType& o) {
+      return o.id == t.id && o.service == t.service;
+    });
+    if (!clash) types.push_back(t);
+  }
+  ReassemblerConfig rx_config = options.reassembly;
+  rx_config.promiscuous = true;  // a log shows every node's calls, not only ours
+  Reassembler rx(types, rx_config);
   rx.set_source_filter(options.accepted_sources);
   can::CandumpReader reader(in, std::string(source_name), options.mode);
   reader.set_max_errors_kept(options.max_log_errors_kept);
   reader.set_give_up_after(options.give_up_after_malformed);
   LogDecodeResult result;
   can::CandumpEntry entry;
-  // (source node, data type id) pairs whose first start-of-transfer frame has been read.
-  std::set<std::pair<std::uint8_t, std::uint16_t>> started;
+  // Sessions (source, data type id, kind, destination) whose first start-of-transfer frame has
+  // been read.
+  std::set<std::tuple<std::uint8_t, std::uint16_t, TransferKind, std::uint8_t>> started;
   while (reader.next(entry)) {
     const can::CanFrame& frame = entry.frame;
     if (frame.extended && frame.dlc >= 1 && frame.dlc <= can::kMaxDataLength) {
       const CanIdFields id = parse_can_id(frame.id);
-      const bool registered = std::any_of(
-          types.begin(), types.end(), [&](const DataType& t) { return t.id == id.data_type_id; });
-      if (id.kind == TransferKind::kMessage && registered &&
+      const bool service =
+          id.kind == TransferKind::kServiceRequest || id.kind == TransferKind::kServiceResponse;
+      const bool registered = std::any_of(types.begin(), types.end(), [&](const DataType& t) {
+        return t.id == id.data_type_id && t.service == service;
+      });
+      if (id.kind != TransferKind::kAnonymousMessage && registered &&
           options.accepted_sources.test(id.source_node)) {
-        const auto key = std::make_pair(id.source_node, id.data_type_id);
+        const auto key =
+            std::make_tuple(id.source_node, id.data_type_id, id.kind, id.destination_node);
         if (parse_tail_byte(frame.data[frame.dlc - 1U]).start_of_transfer) {
           started.insert(key);
         } else if (!started.contains(key)) {
@@ -331,7 +634,7 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
     result.transfers.push_back(DecodedTransfer::from(r.transfer, entry.line));
     std::string discard;
     TextSink sink{discard};
-    const Kind kind = kind_of(r.transfer.data_type_id, options.ids);
+    const Kind kind = kind_of(r.transfer.data_type_id, r.transfer.kind, options.ids);
     if (decode_into(kind, r.transfer.payload, sink) != DecodeStatus::kOk) ++result.decode_errors;
   }
   result.counters = rx.counters();

@@ -3,9 +3,18 @@
 //
 // Text line (one per transfer; fields in DSDL order, floats shortest round-trip):
 //   1700000000.123456 node 42 uavcan.equipment.esc.Status tid 3 error_count=0 voltage=16.2 ...
+// Services say which half and where it went, anonymous messages say so:
+//   5.000000 node 10 uavcan.protocol.param.GetSet request to 42 tid 0 index=0
+//   value.integer_value=5 name="ESC_INDEX"
+//   5.000000 node 0 uavcan.protocol.dynamic_node_id.Allocation anonymous tid 0 node_id=42 ...
+// Nested fields are flattened with dots (status.uptime_sec); of a union only the active field
+// is printed (value.real_value=0.5, or value="empty"); byte arrays are hex, names are quoted
+// strings (JSON escapes; bytes >= 0x80 as \u00XX so every line is valid JSON).
 // JSON line (one object per transfer, no newline; non-finite floats are written as null):
 //   {"t":1700000000.123456,"t_us":1700000000123456,"node":42,"type":"uavcan.equipment.esc.Status","dtid":1034,
 //    "tid":3,"prio":16,"fields":{"error_count":0,"voltage":16.2,...}}
+//   (services and anonymous messages add "kind":"request"|"response"|"anonymous" after "type",
+//   and services "dst":N; message lines are unchanged)
 // A payload that does not decode is described with its error and its bytes in hex.
 #pragma once
 
@@ -31,15 +40,18 @@ struct DecodedTransfer {
   std::uint16_t data_type_id = 0;
   std::uint8_t priority = 0;
   std::uint8_t transfer_id = 0;
-  std::size_t line = 0;  ///< Log line of the last frame (0 when not from a log).
+  TransferKind kind = TransferKind::kMessage;
+  std::uint8_t destination_node = 0;  ///< Services only.
+  std::size_t line = 0;               ///< Log line of the last frame (0 when not from a log).
   std::vector<std::uint8_t> payload;
 
   /// Copies `t` (allocates the payload).
   static DecodedTransfer from(const RxTransfer& t, std::size_t line = 0);
 };
 
-/// One line of text, no newline. Messages are recognized by the ids in `ids`; an unknown id
-/// prints as "dtid N" with the payload in hex. Allocates the returned string only.
+/// One line of text, no newline. The bench's four messages are recognized by the ids in `ids`,
+/// the protocol types (protocol.hpp) by their default ids (the bench's ids win a clash); an
+/// unknown id prints as "dtid N" with the payload in hex. Allocates the returned string only.
 std::string describe_text(const DecodedTransfer& transfer, const MessageIds& ids = {});
 
 /// One JSON object on one line, no newline (hand-formatted; keys as in the header comment).
@@ -79,9 +91,11 @@ struct LogDecodeResult {
 };
 
 /// Reads a candump -L log from `in` (the caller opened it; `source_name` prefixes line errors),
-/// runs every frame through a Reassembler registered with the four bench types, and collects
+/// runs every frame through a promiscuous Reassembler (services to any node) registered with the
+/// four bench types and the protocol types (those whose message id clashes with a configured
+/// bench id are left out), and collects
 /// the transfers. Frame timestamps (the log's wall-clock microseconds) are the time base for
-/// timeouts. Frames preceding the first start-of-transfer of their (source, data type) pair are
+/// timeouts. Frames preceding the first start-of-transfer of their session are
 /// counted in truncated_at_start instead of as rejections. Strict mode throws
 /// can::CandumpParseError at the first malformed line. Memory grows with the number of transfers;
 /// not for the real-time path.
