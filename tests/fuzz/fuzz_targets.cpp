@@ -1,5 +1,6 @@
 #include "fuzz_targets.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -8,14 +9,19 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <type_traits>
+#include <vector>
 
 #include "axisbench/bench/config.hpp"
 #include "axisbench/bench/profile.hpp"
 #include "axisbench/bench/tune.hpp"
 #include "axisbench/can/candump.hpp"
+#include "axisbench/dronecan/allocation.hpp"
 #include "axisbench/dronecan/describe.hpp"
 #include "axisbench/dronecan/messages.hpp"
+#include "axisbench/dronecan/protocol.hpp"
 #include "axisbench/dronecan/reassembly.hpp"
+#include "axisbench/dronecan/service_calls.hpp"
 #include "axisbench/emulator/fault_spec.hpp"
 
 namespace axisbench::fuzz {
@@ -72,6 +78,28 @@ void decode_and_reencode(std::span<const std::uint8_t> payload, bool tao) {
   }
 }
 
+// The protocol types (classic CAN layout only): what decodes encodes again within
+// kMaxEncodedSize, and decodes to the same value (saturation and void bits make the first
+// decode the fixed point, not the input bytes).
+template <typename Msg>
+void decode_reencode_protocol(std::span<const std::uint8_t> payload) {
+  Msg msg;
+  const auto status = dronecan::decode(payload, msg);
+  require(dronecan::to_string(status) != nullptr, "DecodeStatus has a name");
+  if (status != dronecan::DecodeStatus::kOk) return;
+  std::array<std::uint8_t, Msg::kMaxEncodedSize + 1> out{};
+  const auto size = dronecan::encode(msg, std::span(out).first(Msg::kMaxEncodedSize));
+  require(size.has_value(), "a decoded protocol message encodes again");
+  require(*size <= Msg::kMaxEncodedSize, "encoded size within kMaxEncodedSize");
+  require(*size <= std::max(Msg::kType.max_payload, Msg::kType.max_response_payload),
+          "encoded size within the DSDL maximum");
+  Msg again;
+  require(dronecan::decode(std::span<const std::uint8_t>(out.data(), *size), again) ==
+              dronecan::DecodeStatus::kOk,
+          "re-encoded protocol message decodes");
+  require(again == msg, "protocol decode -> encode -> decode is a fixed point");
+}
+
 void decode_all(std::span<const std::uint8_t> payload) {
   for (bool tao : {true, false}) {
     decode_and_reencode<dronecan::RawCommand>(payload, tao);
@@ -79,6 +107,24 @@ void decode_all(std::span<const std::uint8_t> payload) {
   }
   decode_and_reencode<dronecan::EscStatus>(payload, true);
   decode_and_reencode<dronecan::NodeStatus>(payload, true);
+  decode_reencode_protocol<dronecan::Allocation>(payload);
+  decode_reencode_protocol<dronecan::GetNodeInfoRequest>(payload);
+  decode_reencode_protocol<dronecan::GetNodeInfoResponse>(payload);
+  decode_reencode_protocol<dronecan::GetSetRequest>(payload);
+  decode_reencode_protocol<dronecan::GetSetResponse>(payload);
+  decode_reencode_protocol<dronecan::ExecuteOpcodeRequest>(payload);
+  decode_reencode_protocol<dronecan::ExecuteOpcodeResponse>(payload);
+  decode_reencode_protocol<dronecan::RestartNodeRequest>(payload);
+  decode_reencode_protocol<dronecan::RestartNodeResponse>(payload);
+  decode_reencode_protocol<dronecan::ArmingStatus>(payload);
+  decode_reencode_protocol<dronecan::SafetyState>(payload);
+}
+
+std::vector<dronecan::DataType> fuzz_data_types() {
+  std::vector<dronecan::DataType> t;
+  for (const auto& d : dronecan::bench_data_types()) t.push_back(d);
+  for (const auto& d : dronecan::protocol_data_types()) t.push_back(d);
+  return t;
 }
 
 }  // namespace
@@ -87,8 +133,24 @@ int dronecan_frames(const std::uint8_t* data, std::size_t size) {
   // Frame stream: [flags][id: 4 bytes LE][data: dlc bytes][dt: 1 byte, x 256 us] per frame;
   // flags: bits 0-3 dlc (values > 8 are kept: the reassembler must reject them), bit 4 a
   // standard frame, bit 5 "timestamp jumps back", bit 6 expire() after this frame.
-  static const auto types = dronecan::bench_data_types();
-  dronecan::Reassembler rx(types, dronecan::ReassemblerConfig{2'000'000, 4});
+  // First byte: bit 0 a source filter, bit 1 the reassembler is node 42 (services to it are
+  // taken), bit 2 promiscuous. Allocation transfers also go through an allocation server and a
+  // client, service responses through a call table.
+  static const auto types = fuzz_data_types();
+  dronecan::ReassemblerConfig config{2'000'000, 4};
+  if (size > 0 && (data[0] & 2U)) config.local_node = 42;
+  if (size > 0 && (data[0] & 4U)) config.promiscuous = true;
+  dronecan::Reassembler rx(types, config);
+  dronecan::AllocationServerConfig server_config;
+  server_config.own_node_id = 42;
+  server_config.static_nodes.set(20).set(30);
+  dronecan::AllocationServer server(server_config, {});
+  dronecan::UniqueId client_id{};
+  for (std::size_t k = 0; k < client_id.size() && k + 1 < size; ++k) client_id[k] = data[k + 1];
+  dronecan::AllocationClient client(dronecan::AllocationClientConfig{client_id, 0, size}, 0);
+  dronecan::ServiceCallTable calls;
+  for (std::uint8_t k = 0; k < 4; ++k)
+    (void)calls.start(11, static_cast<std::uint8_t>(20 + k), k, 0);
   if (size > 0 && (data[0] & 1U)) {
     std::bitset<128> accepted;
     accepted.set(20).set(30).set(31).set(100);
@@ -119,9 +181,37 @@ int dronecan_frames(const std::uint8_t* data, std::size_t size) {
     require(dronecan::to_string(r.reject) != nullptr, "RxReject has a name");
     if (r.status == dronecan::RxStatus::kTransfer) {
       require(r.transfer.type != nullptr, "transfer has its type");
-      require(r.transfer.payload.size() <= r.transfer.type->max_payload, "payload within max");
+      const bool response = r.transfer.kind == dronecan::TransferKind::kServiceResponse;
+      require(r.transfer.payload.size() <= r.transfer.type->max_payload_for(response),
+              "payload within max");
       require(r.transfer.data_type_id == r.transfer.type->id, "transfer id matches its type");
+      require(config.promiscuous || r.transfer.destination_node == config.local_node ||
+                  r.transfer.kind == dronecan::TransferKind::kMessage ||
+                  r.transfer.kind == dronecan::TransferKind::kAnonymousMessage,
+              "a service transfer is for us");
+      require(r.transfer.kind != dronecan::TransferKind::kAnonymousMessage ||
+                  r.transfer.frame_count == 1,
+              "anonymous transfers are single-frame");
       decode_all(r.transfer.payload);
+      dronecan::Allocation alloc;
+      if (r.transfer.type->id == dronecan::Allocation::kType.id && !r.transfer.type->service &&
+          dronecan::decode(r.transfer.payload, alloc) == dronecan::DecodeStatus::kOk) {
+        const auto reply = server.on_allocation(alloc, r.transfer.source_node, now);
+        if (reply) {
+          require(reply->unique_id_count <= 16, "server echo within 16 bytes");
+          require(reply->node_id == 0 ||
+                      (reply->node_id >= 1 && reply->node_id <= 125 && reply->node_id != 42 &&
+                       reply->node_id != 20 && reply->node_id != 30),
+                  "allocated IDs are free ones");
+          client.on_allocation(*reply, 42, now);
+        }
+        client.on_allocation(alloc, r.transfer.source_node, now);
+        (void)client.poll(now);
+      }
+      if (response) {
+        (void)calls.on_response(r.transfer.data_type_id, r.transfer.source_node,
+                                r.transfer.transfer_id, now);
+      }
       const auto owned = dronecan::DecodedTransfer::from(r.transfer);
       require(!dronecan::describe_text(owned).empty(), "text description");
       require(!dronecan::describe_json(owned).empty(), "json description");
@@ -134,6 +224,16 @@ int dronecan_frames(const std::uint8_t* data, std::size_t size) {
   require(c.frames == pushed, "every frame counted");
   require(c.transfers == c.single_frame_transfers + c.multi_frame_transfers,
           "transfer counts add up");
+  require(c.anonymous_transfers + c.service_requests + c.service_responses <= c.transfers,
+          "transfer kinds within transfers");
+  for (std::size_t a = 0; a < server.table().size(); ++a) {
+    for (std::size_t b = 0; b < a; ++b) {
+      require(server.table()[a].node_id != server.table()[b].node_id, "one node ID per entry");
+      require(server.table()[a].unique_id != server.table()[b].unique_id, "one entry per node");
+    }
+  }
+  const auto& sc = calls.counters();
+  require(sc.answered + calls.size() == sc.requests, "every call answered or pending");
   require(c.transfers + c.rejected() <= c.frames, "transfers + rejections <= frames");
   require(rx.transfers_in_progress() <= rx.config().max_sessions, "sessions bounded");
   (void)dronecan::counters_json(c);

@@ -9,9 +9,10 @@
 
 namespace axisbench::fuzz {
 
-/// DroneCAN: the input is a sequence of frames (see frame_stream.hpp) pushed through a
-/// Reassembler registered with the four bench types; every transfer goes through its decoder
-/// (and every decoder sees the raw input as a payload too).
+/// DroneCAN: the input is a sequence of frames (see fuzz_targets.cpp) pushed through a
+/// Reassembler registered with the four bench types and the protocol types (services, anonymous
+/// Allocation); every transfer goes through every decoder (the raw input too), Allocation
+/// transfers through an allocation server and client, responses through a service call table.
 int dronecan_frames(const std::uint8_t* data, std::size_t size);
 /// candump -L text through parse_candump_line, CandumpReader (lenient and strict) and decode_log.
 int candump_log(const std::uint8_t* data, std::size_t size);
