@@ -267,6 +267,12 @@ TEST(DecodeLog, ServicesBetweenAnyNodesAndAnonymousFramesAreDecoded) {
   EXPECT_EQ(r.counters.anonymous_transfers, 1U);
   EXPECT_EQ(r.counters.missed_start, 1U);  // the session ended: a repeat middle frame
   EXPECT_EQ(r.truncated_at_start, 0U);
+  const std::string summary = summary_text(r);
+  EXPECT_NE(summary.find("transfers 4 (single-frame 3, multi-frame 1), of which anonymous 1, "
+                         "service requests 1, responses 1,"),
+            std::string::npos)
+      << summary;
+  EXPECT_NE(summary.find("rejections: missed_start 1\n"), std::string::npos) << summary;
 }
 
 TEST(DecodeLog, StrictModeThrowsAtTheBadLine) {

@@ -652,16 +652,25 @@ std::string summary_text(const LogDecodeResult& r) {
   out += "lines " + std::to_string(r.lines) + ", frames " + std::to_string(r.frames) +
          ", malformed lines " + std::to_string(std::max(r.malformed_lines, r.log_errors.size())) +
          (r.gave_up ? " (stopped reading: no frame parsed)" : "") + "\n";
+  // Only when there are any, so a bench-only log reads as before.
+  const std::uint64_t service = r.counters.service_requests + r.counters.service_responses;
+  const std::string kinds =
+      service + r.counters.anonymous_transfers == 0
+          ? std::string()
+          : ", of which anonymous " + std::to_string(r.counters.anonymous_transfers) +
+                ", service requests " + std::to_string(r.counters.service_requests) +
+                ", responses " + std::to_string(r.counters.service_responses);
   out += "transfers " + std::to_string(r.transfers.size()) + " (single-frame " +
          std::to_string(r.counters.single_frame_transfers) + ", multi-frame " +
-         std::to_string(r.counters.multi_frame_transfers) + "), undecodable " +
+         std::to_string(r.counters.multi_frame_transfers) + ")" + kinds + ", undecodable " +
          std::to_string(r.decode_errors) + ", incomplete at end " +
          std::to_string(r.incomplete_at_end) + ", truncated at start " +
          std::to_string(r.truncated_at_start) + " frames\n";
   std::string rejected;
   for (const auto& [name, value] : r.counters.named()) {
     if (value == 0 || name == "frames" || name == "transfers" || name == "single_frame_transfers" ||
-        name == "multi_frame_transfers") {
+        name == "multi_frame_transfers" || name == "anonymous_transfers" ||
+        name == "service_requests" || name == "service_responses") {
       continue;
     }
     rejected.append(rejected.empty() ? "" : ", ")
