@@ -322,5 +322,69 @@ TEST(ServiceCallTable, TimeoutsAreCountedAsUnanswered) {
   EXPECT_EQ(calls.size(), 0U);
 }
 
+// The bench's flow end to end: ask a node for its info, record the call, reassemble and match
+// the answer; a second answer (a duplicate) and an answer after the timeout are counted.
+TEST(ServiceCallTable, GetNodeInfoRoundTripThroughFrames) {
+  const auto types = all_types();
+  ReassemblerConfig bench_cfg;
+  bench_cfg.local_node = 10;
+  ReassemblerConfig node_cfg;
+  node_cfg.local_node = 42;
+  Reassembler bench_rx(types, bench_cfg);
+  Reassembler node_rx(types, node_cfg);
+  Transmitter bench_tx(10);
+  Transmitter node_tx(42);
+  ServiceCallTable calls;
+  std::array<can::CanFrame, 64> frames{};
+  std::uint64_t now = 1'000'000;
+
+  for (int round = 0; round < 2; ++round) {
+    std::uint8_t tid = 0;
+    ASSERT_EQ(
+        bench_tx.send_request(GetNodeInfoRequest::kType, 42, kPriorityLow, {}, now, frames, &tid)
+            .status,
+        SplitStatus::kOk);
+    ASSERT_TRUE(calls.start(GetNodeInfoRequest::kType.id, 42, tid, now, 500'000, 42));
+    const RxResult req = node_rx.push(frames[0]);
+    ASSERT_EQ(req.status, RxStatus::kTransfer);
+    ASSERT_EQ(req.transfer.kind, TransferKind::kServiceRequest);
+    GetNodeInfoResponse info;
+    info.set_name("org.ardupilot.ap_periph");
+    info.hardware_version.unique_id[0] = 0xA5;
+    std::array<std::uint8_t, GetNodeInfoResponse::kMaxEncodedSize> buf{};
+    const auto n = encode(info, buf);
+    ASSERT_TRUE(n);
+    const auto sent = node_tx.send_response(
+        GetNodeInfoRequest::kType, req.transfer.source_node, req.transfer.transfer_id,
+        req.transfer.priority, std::span<const std::uint8_t>(buf.data(), *n), now, frames);
+    ASSERT_EQ(sent.status, SplitStatus::kOk);
+    now += round == 0 ? 1'000 : 600'000;  // the second answer comes after the call's deadline
+    if (round == 1) {
+      EXPECT_EQ(calls.expire(now), 1U);
+    }
+    RxResult resp;
+    for (std::size_t i = 0; i < sent.frames; ++i) {
+      frames[i].timestamp_us = now;
+      resp = bench_rx.push(frames[i]);
+    }
+    ASSERT_EQ(resp.status, RxStatus::kTransfer);
+    const ResponseResult m = calls.on_response(
+        resp.transfer.data_type_id, resp.transfer.source_node, resp.transfer.transfer_id, now);
+    if (round == 0) {
+      ASSERT_EQ(m.match, ResponseMatch::kMatched);
+      EXPECT_EQ(m.call.tag, 42U);
+      GetNodeInfoResponse got;
+      ASSERT_EQ(decode(resp.transfer.payload, got), DecodeStatus::kOk);
+      EXPECT_EQ(got, info);
+    } else {
+      EXPECT_EQ(m.match, ResponseMatch::kUnsolicited);  // it was given up on
+    }
+  }
+  EXPECT_EQ(calls.counters().requests, 2U);
+  EXPECT_EQ(calls.counters().answered, 1U);
+  EXPECT_EQ(calls.counters().unanswered, 1U);
+  EXPECT_EQ(bench_tx.counters().peek(1, TransferKind::kServiceRequest, 42), 2);
+}
+
 }  // namespace
 }  // namespace axisbench::dronecan
