@@ -15,6 +15,7 @@
 #include "../bench/session_test_support.hpp"
 #include "axisbench/dronecan/describe.hpp"
 #include "axisbench/dronecan/messages.hpp"
+#include "axisbench/dronecan/protocol.hpp"
 
 namespace axisbench::bench::testing {
 
@@ -25,6 +26,9 @@ struct FaultFigures {
   double zero_row_at_s = NAN;      ///< first CSV row from which every esc_cmd_* is 0 to the end
   double zero_on_bus_at_s = NAN;   ///< first all-zero RawCommand in can.log after the last non-zero
   bool last_command_zero = false;  ///< the last RawCommand in can.log is all zeros
+  /// First ArmingStatus DISARMED in can.log after the last FULLY_ARMED (NaN: never armed).
+  double disarmed_on_bus_at_s = NAN;
+  bool last_arming_disarmed = false;  ///< the last ArmingStatus in can.log says DISARMED
   std::string reason;
   bool files_intact = false;  ///< CSV rows == steps, can.log decodes without errors
   std::string notes;
@@ -52,7 +56,14 @@ inline void measure_files(const std::filesystem::path& dir, FaultFigures& f, std
   std::ifstream log(dir / "can.log");
   const auto decoded = dronecan::decode_log(log, "can.log");
   std::vector<std::pair<std::uint64_t, bool>> commands;  // (log time, all zero)
+  std::vector<std::pair<std::uint64_t, bool>> arming;    // (log time, disarmed)
   for (const auto& t : decoded.transfers) {
+    if (t.data_type_id == dronecan::ArmingStatus::kType.id) {
+      dronecan::ArmingStatus a;
+      if (dronecan::decode(t.payload, a) == dronecan::DecodeStatus::kOk)
+        arming.emplace_back(t.timestamp_us, a.status == dronecan::ArmingStatus::kStatusDisarmed);
+      continue;
+    }
     if (t.data_type_id != 1030) continue;
     dronecan::RawCommand cmd;
     if (dronecan::decode(t.payload, cmd) != dronecan::DecodeStatus::kOk) continue;
@@ -68,6 +79,13 @@ inline void measure_files(const std::filesystem::path& dir, FaultFigures& f, std
     while (k > 0 && commands[k - 1].second) --k;
     if (k < commands.size()) {
       f.zero_on_bus_at_s = static_cast<double>(commands[k].first) * 1e-6 - offset_s;
+    }
+    if (!arming.empty()) {
+      f.last_arming_disarmed = arming.back().second;
+      std::size_t a = arming.size();
+      while (a > 0 && arming[a - 1].second) --a;
+      if (a > 0 && a < arming.size())
+        f.disarmed_on_bus_at_s = static_cast<double>(arming[a].first) * 1e-6 - offset_s;
     }
   }
   f.files_intact = csv.rows.size() == steps && decoded.log_errors.empty() &&

@@ -4,6 +4,7 @@
 // session's files. Each case prints a "FAULT-MATRIX | ... |" line (the table's row) and appends
 // it to $AXISBENCH_FAULT_MATRIX when set.
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 
@@ -32,6 +33,9 @@ void expect_safe_abort(const FaultFigures& f, const std::string& fragment, doubl
   // The zero command reaches the bus in the detecting step.
   EXPECT_LE(f.zero_on_bus_at_s, f.detected_at_s + kBusSlack);
   EXPECT_TRUE(f.last_command_zero);
+  // The ESCs were told FULLY_ARMED, and DISARMED again in the detecting step (ArmingStatus).
+  EXPECT_LE(f.disarmed_on_bus_at_s, f.detected_at_s + kBusSlack) << "ArmingStatus";
+  EXPECT_TRUE(f.last_arming_disarmed);
   EXPECT_TRUE(f.files_intact);
 }
 
@@ -115,7 +119,8 @@ struct RecordedSession {
 
 template <typename Drive>
 RecordedSession record(const std::string& name, LoopClock& clock, RigConnection& rig,
-                       const Config& config, OperatorSignals* signals, Drive&& drive) {
+                       const Config& config, OperatorSignals* signals, Drive&& drive,
+                       bool armed = true) {
   RecordedSession out;
   out.dir = testing::fresh_dir("matrix_" + name);
   std::filesystem::create_directories(out.dir);
@@ -128,7 +133,7 @@ RecordedSession record(const std::string& name, LoopClock& clock, RigConnection&
   SessionPlan plan;
   plan.config = config;
   plan.duration_s = 12.0;
-  plan.armed = true;
+  plan.armed = armed;
   BenchSession session(plan, clock, rig, &recorder, signals);
   out.result = drive(session);
   recorder.stop();
@@ -222,6 +227,64 @@ TEST(FaultMatrixHooks, OperatorSignals) {
       testing::report(f);
       ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
       expect_safe_abort(f, "second stop signal", kStep);
+    }
+  }
+}
+
+// ArmingStatus (1100) and SafetyState (20000) on the bus: a dry run checks and calibrates the
+// rig but never says FULLY_ARMED; an armed session says it from spool-up to the end of
+// spool-down and DISARMED again before and after (the fault cases check the abort step).
+TEST(ArmingState, DryRunNeverArmsAndAnArmedRunArmsOnlyWhileTheMotorsMaySpin) {
+  for (const bool armed : {false, true}) {
+    Config config;
+    VirtualLoopClock clock;
+    auto rig = make_builtin_rig(config, {}, clock);
+    std::vector<SessionState> states;  // the state of each step
+    const auto s = record(
+        armed ? "arming_armed" : "arming_dry", clock, *rig, config, nullptr,
+        [&](BenchSession& session) {
+          session.start();
+          while (session.tick()) states.push_back(session.state());
+          return session.finish();
+        },
+        armed);
+    ASSERT_EQ(s.result.outcome, SessionOutcome::completed);
+    std::ifstream log(s.dir / "can.log");
+    const auto decoded = dronecan::decode_log(log, "can.log");
+    std::size_t arming_frames = 0, safety_frames = 0, fully_armed = 0, safety_off = 0;
+    for (const auto& t : decoded.transfers) {
+      if (t.data_type_id == dronecan::ArmingStatus::kType.id) {
+        dronecan::ArmingStatus a;
+        ASSERT_EQ(dronecan::decode(t.payload, a), dronecan::DecodeStatus::kOk);
+        ++arming_frames;
+        fully_armed += a.status == dronecan::ArmingStatus::kStatusFullyArmed ? 1 : 0;
+      } else if (t.data_type_id == dronecan::SafetyState::kType.id) {
+        dronecan::SafetyState a;
+        ASSERT_EQ(dronecan::decode(t.payload, a), dronecan::DecodeStatus::kOk);
+        ++safety_frames;
+        safety_off += a.status == dronecan::SafetyState::kStatusSafetyOff ? 1 : 0;
+      }
+    }
+    // 12 s at 2 Hz, plus one message per change.
+    EXPECT_GE(arming_frames, 24u);
+    EXPECT_EQ(arming_frames, safety_frames);
+    EXPECT_EQ(fully_armed, safety_off);
+    if (!armed) {
+      EXPECT_EQ(fully_armed, 0u);
+    } else {
+      // Armed for the spool-up, closed-loop and spool-down stretch only: about its length at
+      // 2 Hz, and never in the first (checks) or last (disarmed) message.
+      const auto spinning = std::count_if(states.begin(), states.end(), [](SessionState st) {
+        return st == SessionState::spool_up || st == SessionState::closed_loop ||
+               st == SessionState::spool_down;
+      });
+      const double spinning_s = static_cast<double>(spinning) * config.control.step_s;
+      EXPECT_GT(spinning_s, 5.0);
+      EXPECT_NEAR(static_cast<double>(fully_armed), spinning_s * config.can.arming_state_hz, 2.0);
+      testing::FaultFigures f;
+      testing::measure_files(s.dir, f, s.result.counters.steps);
+      EXPECT_TRUE(f.last_arming_disarmed);
+      EXPECT_FALSE(std::isnan(f.disarmed_on_bus_at_s));
     }
   }
 }

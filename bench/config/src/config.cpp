@@ -290,8 +290,16 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(integer_key("can.priority_raw_imu", c.can.priority_raw_imu, 0, 31));
   k.push_back(integer_key("can.priority_esc_status", c.can.priority_esc_status, 0, 31));
   k.push_back(integer_key("can.priority_node_status", c.can.priority_node_status, 0, 31));
+  k.push_back(
+      with_help(integer_key("can.priority_arming", c.can.priority_arming, 0, 31),
+                "Priority of the bench's ArmingStatus (1100) and SafetyState (20000) messages."));
   k.push_back(real_key("can.esc_status_hz", c.can.esc_status_hz, 1.0, 1000.0));
   k.push_back(real_key("can.node_status_hz", c.can.node_status_hz, 0.1, 100.0));
+  k.push_back(with_help(
+      real_key("can.arming_state_hz", c.can.arming_state_hz, 0.5, 50.0),
+      "How often the bench repeats ArmingStatus and SafetyState (also sent on every change): "
+      "FULLY_ARMED / SAFETY_OFF from spool-up to the end of spool-down of an armed session, "
+      "DISARMED / SAFETY_ON otherwise. ESC firmware (AM32, AP_Periph) holds zero without them."));
   k.push_back(with_help(
       real_key("can.esc_command_timeout_s", c.can.esc_command_timeout_s, 0.005, 5.0),
       "The ESC firmware's own command watchdog (AP_Periph ESC_CMD_TIMO): an ESC that hears no "
@@ -764,6 +772,8 @@ rigbus::RigBusParams rig_bus_params(const Config& c) {
   p.priority_raw_imu = u8(c.can.priority_raw_imu);
   p.priority_esc_status = u8(c.can.priority_esc_status);
   p.priority_node_status = u8(c.can.priority_node_status);
+  p.priority_arming = u8(c.can.priority_arming);
+  p.arming_state_hz = c.can.arming_state_hz;
   p.imu_rate_hz = c.imu.rate_hz;
   p.esc_status_hz = c.can.esc_status_hz;
   p.node_status_hz = c.can.node_status_hz;

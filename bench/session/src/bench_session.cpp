@@ -273,6 +273,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   if (!motors_may_spin()) out_ = mixer_.zero();  // an abort in this step zeroes this step
 
   send_command(now_us);
+  send_arming_state(now_us);
   send_node_status(now_us);
   fill_row(now_us, t_s, lateness_us, m);
 }
@@ -429,6 +430,17 @@ void BenchSession::send_command(std::uint64_t now_us) {
   ++consecutive_tx_failures_;
   last_tx_failure_ = tx;
   ++result_.counters.command_tx_failures;
+}
+
+void BenchSession::send_arming_state(std::uint64_t now_us) {
+  // A dry run never says FULLY_ARMED; an armed session says it from spool-up to the end of
+  // spool-down, and DISARMED again in the step that leaves those states.
+  const int armed = plan_.armed && motors_may_spin() ? 1 : 0;
+  if (armed == arming_state_sent_ && now_us < next_arming_state_us_) return;
+  node_->send_arming_state(now_us, armed == 1);
+  arming_state_sent_ = armed;
+  const double hz = plan_.config.can.arming_state_hz;
+  next_arming_state_us_ = now_us + static_cast<std::uint64_t>(1e6 / hz);
 }
 
 void BenchSession::send_node_status(std::uint64_t now_us) {

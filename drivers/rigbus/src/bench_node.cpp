@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "axisbench/dronecan/protocol.hpp"
+
 namespace axisbench::rigbus {
 namespace {}
 
@@ -174,6 +176,24 @@ transport::TxStatus BenchNode::send_node_status(std::uint64_t now_us, std::uint8
   type.id = params_.ids.node_status;
   return send(type, params_.priority_node_status, std::span(buffer.data(), size.value_or(0)),
               now_us);
+}
+
+transport::TxStatus BenchNode::send_arming_state(std::uint64_t now_us, bool armed) {
+  std::array<std::uint8_t, 1> buffer{};
+  dronecan::ArmingStatus arming;
+  arming.status =
+      armed ? dronecan::ArmingStatus::kStatusFullyArmed : dronecan::ArmingStatus::kStatusDisarmed;
+  const auto arming_size = dronecan::encode(arming, buffer);
+  const transport::TxStatus first = send(dronecan::ArmingStatus::kType, params_.priority_arming,
+                                         std::span(buffer.data(), arming_size.value_or(0)), now_us);
+  dronecan::SafetyState safety;
+  safety.status =
+      armed ? dronecan::SafetyState::kStatusSafetyOff : dronecan::SafetyState::kStatusSafetyOn;
+  const auto safety_size = dronecan::encode(safety, buffer);
+  const transport::TxStatus second =
+      send(dronecan::SafetyState::kType, params_.priority_arming,
+           std::span(buffer.data(), safety_size.value_or(0)), now_us);
+  return first != transport::TxStatus::kOk ? first : second;
 }
 
 }  // namespace axisbench::rigbus

@@ -77,8 +77,11 @@ struct Config {
     std::int64_t priority_raw_imu = 16;
     std::int64_t priority_esc_status = 24;
     std::int64_t priority_node_status = 31;
+    std::int64_t priority_arming = 24;
     double esc_status_hz = 50.0;
     double node_status_hz = 1.0;
+    /// ArmingStatus and SafetyState repeat rate (also sent on every change).
+    double arming_state_hz = 2.0;
     /// The ESC firmware's own command watchdog (AP_Periph ESC_CMD_TIMO): an ESC that hears no
     /// RawCommand for this long stops its motor. The emulated ESCs apply it.
     double esc_command_timeout_s = 0.25;

@@ -140,6 +140,9 @@ class BenchSession {
   void step_disarmed(std::uint64_t now_us);
   void send_command(std::uint64_t now_us);
   void send_node_status(std::uint64_t now_us);
+  /// ArmingStatus and SafetyState: on every change of "armed and the motors may spin" (so in
+  /// the very step of an abort) and at the configured repeat rate.
+  void send_arming_state(std::uint64_t now_us);
   void fill_row(std::uint64_t now_us, double t_s, double lateness_us,
                 const devices::ImuStepMeasurement& m);
   void after_step(std::uint64_t now_us);
@@ -183,6 +186,8 @@ class BenchSession {
   std::uint64_t zero_until_us_ = 0;
   std::uint64_t next_recorder_sync_us_ = 0;  ///< virtual clock: when to wait for the recorder
   std::uint64_t next_node_status_us_ = 0;
+  std::uint64_t next_arming_state_us_ = 0;
+  int arming_state_sent_ = -1;  ///< -1 before the first; else the armed flag last published
   bool finished_ = false;
   int signals_handled_ = 0;
   double bias_ = 0.0;

@@ -59,6 +59,11 @@ class BenchNode {
   /// Publishes this node's NodeStatus.
   transport::TxStatus send_node_status(std::uint64_t now_us, std::uint8_t health,
                                        std::uint8_t mode);
+  /// Publishes uavcan.equipment.safety.ArmingStatus and ardupilot.indication.SafetyState:
+  /// FULLY_ARMED and SAFETY_OFF when `armed`, else DISARMED and SAFETY_ON. Real ESC firmware
+  /// holds its output at zero until it hears them armed (AM32 REQUIRE_ARMING waits for
+  /// FULLY_ARMED; AP_Periph's ESC outputs wait for SAFETY_OFF). Returns the first failure.
+  transport::TxStatus send_arming_state(std::uint64_t now_us, bool armed);
 
   void set_tap(FrameTap* tap) { tap_ = tap; }
 

@@ -22,6 +22,11 @@ struct RigBusParams {
   std::uint8_t priority_raw_imu = dronecan::kPriorityMedium;
   std::uint8_t priority_esc_status = dronecan::kPriorityLow;
   std::uint8_t priority_node_status = dronecan::kPriorityLowest;
+  /// ArmingStatus and SafetyState, below RawCommand and the rig's telemetry.
+  std::uint8_t priority_arming = dronecan::kPriorityLow;
+  /// How often the arming state is repeated (it is also sent on every change), as ArduPilot's
+  /// AP_DroneCAN does (2 Hz).
+  double arming_state_hz = 2.0;
   double imu_rate_hz = 200.0;
   double esc_status_hz = 50.0;
   double node_status_hz = 1.0;
