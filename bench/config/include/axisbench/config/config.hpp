@@ -73,7 +73,10 @@ struct Config {
     std::int64_t id_esc_status = 1034;
     std::int64_t id_raw_imu = 1003;
     std::int64_t id_node_status = 341;
-    std::int64_t priority_raw_command = 8;
+    /// 7, one above HIGH (8), as ArduPilot's AP_DroneCAN sends it so that it wins over the
+    /// other outputs (libraries/AP_DroneCAN/AP_DroneCAN.cpp, init():
+    /// `esc_raw.set_priority(CANARD_TRANSFER_PRIORITY_HIGH - 1)`).
+    std::int64_t priority_raw_command = 7;
     std::int64_t priority_raw_imu = 16;
     std::int64_t priority_esc_status = 24;
     std::int64_t priority_node_status = 31;

@@ -18,7 +18,7 @@ struct RigBusParams {
   /// RawCommand index of each motor's ESC (motor k is mixer motor k).
   std::array<std::uint8_t, devices::kMaxMotors> esc_indices{0, 1, 2, 3};
   dronecan::MessageIds ids;
-  std::uint8_t priority_raw_command = dronecan::kPriorityHigh;
+  std::uint8_t priority_raw_command = dronecan::kPriorityHigh - 1;  ///< as ArduPilot's
   std::uint8_t priority_raw_imu = dronecan::kPriorityMedium;
   std::uint8_t priority_esc_status = dronecan::kPriorityLow;
   std::uint8_t priority_node_status = dronecan::kPriorityLowest;
