@@ -12,7 +12,7 @@ endfunction()
 axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control/test_adrc_emc.cpp
   control/test_identification.cpp
   control/test_baselines.cpp control/test_loop_margins.cpp
-  control/test_internal_model.cpp)
+  control/test_internal_model.cpp control/test_exact_predictor.cpp)
 target_link_libraries(test_control PRIVATE axisbench_control)
 
 axisbench_test(test_devices devices/test_mixer.cpp devices/test_imu_link.cpp)

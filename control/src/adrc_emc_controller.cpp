@@ -1,11 +1,36 @@
 #include "axisbench/control/adrc_emc_controller.hpp"
 
 namespace axisbench::control {
+namespace {
+
+// The paper's model keeps its closed-form design (and so its gains bit for bit).
+PredictorGains predictor_gains_for(const AdrcEmcParams& params, double beta) {
+  if (params.internal_model == InternalModel::exact)
+    return design_predictor(exact_axis_model(beta), beta, params.predictor_gammas);
+  return design_predictor(beta, params.predictor_gammas);
+}
+
+}  // namespace
+
+std::optional<InternalModel> parse_internal_model(std::string_view text) {
+  if (text == "paper") return InternalModel::paper;
+  if (text == "exact") return InternalModel::exact;
+  return std::nullopt;
+}
+
+std::string_view to_string(InternalModel model) {
+  return model == InternalModel::exact ? "exact" : "paper";
+}
+
+StatePredictor::StatePredictor(double beta, const PredictorGains& gains, InternalModel model)
+    : beta_(beta), gains_(gains), exact_(model == InternalModel::exact) {
+  if (exact_) m_ = exact_axis_model(beta);
+}
 
 AdrcEmcController::AdrcEmcController(const AdrcEmcParams& params)
     : params_(params),
       model_(params.model),
-      predictor_(model_.beta(), design_predictor(model_.beta(), params.predictor_gammas)),
+      predictor_(model_.beta(), predictor_gains_for(params, model_.beta()), params.internal_model),
       guidance_(model_.beta(), design_tracking("guidance", model_.beta(), params.guidance_gammas)),
       feedback_(design_tracking("feedback", model_.beta(), params.feedback_gammas)) {
   reset(0.0);

@@ -73,6 +73,47 @@ PredictorGains design_predictor(double beta, const PredictorGammas& gammas) {
   return g;
 }
 
+namespace {
+
+// The predictor's error system (x2, x3, xd1, xd2) without correction, and its measurement row.
+void predictor_pair(const DiscreteAxisModel& m, Eigen::Matrix4d& a, Eigen::RowVector4d& c) {
+  // clang-format off
+  a << 1.0, m.phi(1, 2), 1.0, 0.0,
+       0.0, m.phi(2, 2), 0.0, 0.0,
+       0.0, 0.0,         1.0, 1.0,
+       0.0, 0.0,         0.0, 1.0;
+  // clang-format on
+  c << m.increment_row(1), m.increment_row(2), m.disturbance_increment, 0.0;
+}
+
+}  // namespace
+
+PredictorGains design_predictor(const DiscreteAxisModel& model, double beta,
+                                const PredictorGammas& gammas) {
+  check_beta(beta);
+  check_complementary_eigenvalues("predictor", gammas.data(), 4);
+  Eigen::Matrix4d a;
+  Eigen::RowVector4d c;
+  predictor_pair(model, a, c);
+  // Ackermann for the observer: L = p(A) O^-1 e4, p(z) = prod(z - (1 - gamma)), O = [C; CA; ...].
+  Eigen::Matrix4d observability;
+  Eigen::RowVector4d row = c;
+  for (int i = 0; i < 4; ++i) {
+    observability.row(i) = row;
+    row = row * a;
+  }
+  Eigen::Matrix4d p = Eigen::Matrix4d::Identity();
+  for (const double gamma : gammas) p = p * (a - (1.0 - gamma) * Eigen::Matrix4d::Identity());
+  const Eigen::Vector4d l = p * observability.inverse() * Eigen::Vector4d(0.0, 0.0, 0.0, 1.0);
+  PredictorGains g;
+  g.l1 = l(0);
+  g.l0 = l(1) / beta;
+  g.l2 = l(2);
+  g.l3 = l(3);
+  check_stable("predictor", predictor_loop_matrix(model, beta, g));
+  return g;
+}
+
 TrackingGains design_tracking(std::string_view loop, double beta, const TrackingGammas& gammas) {
   check_beta(beta);
   check_complementary_eigenvalues(loop, gammas.data(), 3);
@@ -94,6 +135,15 @@ Eigen::Matrix4d predictor_loop_matrix(double beta, const PredictorGains& g) {
        -g.l3,       0.0,        0.0, 1.0;
   // clang-format on
   return a;
+}
+
+Eigen::Matrix4d predictor_loop_matrix(const DiscreteAxisModel& model, double beta,
+                                      const PredictorGains& g) {
+  Eigen::Matrix4d a;
+  Eigen::RowVector4d c;
+  predictor_pair(model, a, c);
+  const Eigen::Vector4d l(g.l1, beta * g.l0, g.l2, g.l3);
+  return a - l * c;
 }
 
 Eigen::Matrix3d tracking_loop_matrix(double beta, const TrackingGains& g) {

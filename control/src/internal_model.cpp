@@ -59,6 +59,7 @@ DiscreteAxisModel exact_axis_model(double beta) {
   // The increment over the step: x1' - x1 = x2 + p2 x3 + gamma_1 u_bar.
   m.increment_row << 0.0, 1.0, p2;
   m.increment_input = beta * p3;
+  m.disturbance_increment = 0.5;
   return m;
 }
 

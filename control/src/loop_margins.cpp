@@ -161,7 +161,7 @@ StateSpace linear_model(const AdrcEmcParams& params) {
   const AdrcEmcController controller(params);
   const AxisModel& model = controller.model();
   const double beta = model.beta();
-  const StatePredictor predictor(beta, controller.predictor_gains());
+  const StatePredictor predictor = controller.predictor();
   const ReferenceGenerator guidance(beta, controller.guidance_gains());
   const TrackingGains fb = controller.feedback_gains();
   // known_term(x1) = torque_to_scaled(-mgl sin x1), linearised at zero.

@@ -159,6 +159,12 @@ TEST(LinearModels, ReproduceTheRealControllersStepByStep) {
   pendulum.adrc_emc.known_torque.mgl_nm = 1e-4;
   AdrcEmcController controller(pendulum.adrc_emc);
   expect_model_reproduces(controller, linear_model(pendulum.adrc_emc));
+  // The exact internal model (control.internal_model = "exact"), with and without known torque.
+  for (ControllerParams exact : {defaults, pendulum}) {
+    exact.adrc_emc.internal_model = InternalModel::exact;
+    AdrcEmcController exact_controller(exact.adrc_emc);
+    expect_model_reproduces(exact_controller, linear_model(exact.adrc_emc));
+  }
 }
 
 // A textbook loop: plant K / (tau s + 1) under ZOH at T, P(z) = b / (z - a) with a = e^{-T/tau},

@@ -3,9 +3,13 @@
 // predictor with the second-order disturbance rejector (eq. 14), the control law (eq. 15) and
 // the model-based reference generator (eq. 16), all in the scaled units of eq. 10.
 
+#include <optional>
+#include <string_view>
+
 #include "axisbench/control/axis_controller.hpp"
 #include "axisbench/control/axis_model.hpp"
 #include "axisbench/control/gain_design.hpp"
+#include "axisbench/control/internal_model.hpp"
 
 namespace axisbench::control {
 
@@ -20,16 +24,50 @@ struct ReferenceState {
   double x1 = 0.0, x2 = 0.0, x3 = 0.0;
 };
 
+/// Which discretisation of the design model the state predictor runs (internal_model.hpp).
+enum class InternalModel {
+  paper,  ///< eq. 14 as written (Euler forward; the increment predicted as x2)
+  exact,  ///< the zero-order-hold model of the double integrator with actuator lag
+};
+
+/// "paper" | "exact"; nullopt for another text.
+std::optional<InternalModel> parse_internal_model(std::string_view text);
+std::string_view to_string(InternalModel model);
+
 /// The state predictor of eq. 14. Holds the model and gains only; the state is passed in.
+///
+/// With InternalModel::paper it is eq. 14 term by term. With InternalModel::exact the same five
+/// states and gains run the exact model: the predicted increment over the step is
+///   y_hat = x2 + phi_2 x3 + beta phi_3 u_bar + (xd1 + h_bar) / 2
+/// (x2 = T omega at the tick), the model error e_m = y_bar - y_hat, and
+///   x1'  = x1 + y_hat
+///   x2'  = x2 + phi_1 x3 + beta phi_2 u_bar + xd1 + h_bar + l1 e_m
+///   x3'  = e^-beta x3 + (1 - e^-beta) u_bar + beta l0 e_m
+///   xd1' = xd1 + xd2 + l2 e_m,   xd2' = xd2 + l3 e_m
+/// with the gains of design_predictor(exact_axis_model(beta), ...).
 class StatePredictor {
  public:
+  /// The paper's predictor (eq. 14).
   StatePredictor(double beta, const PredictorGains& gains) : beta_(beta), gains_(gains) {}
+  /// A predictor running `model` (InternalModel::paper gives the constructor above).
+  StatePredictor(double beta, const PredictorGains& gains, InternalModel model);
 
   /// Advances `state` by one step with the measured increment y_bar, the applied scaled command
-  /// u_bar and the known term h_bar of that step. Returns the model error e_m = y_bar - x2.
+  /// u_bar and the known term h_bar of that step. Returns the model error e_m = y_bar - y_hat
+  /// (y_hat = x2 in the paper's model).
   double update(PredictorState& state, double y_bar, double u_bar, double h_bar) const {
-    const double e_m = y_bar - state.x2;
     const PredictorState s = state;
+    if (exact_) {
+      const double y_hat = predicted_increment(s, u_bar, h_bar);
+      const double e_m = y_bar - y_hat;
+      state.x1 = s.x1 + y_hat;
+      state.x2 = s.x2 + m_.phi(1, 2) * s.x3 + m_.gamma(1) * u_bar + s.xd1 + h_bar + gains_.l1 * e_m;
+      state.x3 = m_.phi(2, 2) * s.x3 + m_.gamma(2) * u_bar + beta_ * gains_.l0 * e_m;
+      state.xd1 = s.xd1 + s.xd2 + gains_.l2 * e_m;
+      state.xd2 = s.xd2 + gains_.l3 * e_m;
+      return e_m;
+    }
+    const double e_m = y_bar - s.x2;
     state.x1 = s.x1 + s.x2;
     state.x2 = s.x2 + s.x3 + s.xd1 + h_bar + gains_.l1 * e_m;
     state.x3 = (1.0 - beta_) * s.x3 + beta_ * u_bar + beta_ * gains_.l0 * e_m;
@@ -40,14 +78,24 @@ class StatePredictor {
 
   /// Advances `state` with no measurement (e_m taken as zero).
   void predict(PredictorState& state, double u_bar, double h_bar) const {
-    update(state, state.x2, u_bar, h_bar);
+    update(state, exact_ ? predicted_increment(state, u_bar, h_bar) : state.x2, u_bar, h_bar);
   }
 
   const PredictorGains& gains() const { return gains_; }
+  InternalModel internal_model() const {
+    return exact_ ? InternalModel::exact : InternalModel::paper;
+  }
 
  private:
+  double predicted_increment(const PredictorState& s, double u_bar, double h_bar) const {
+    return s.x2 + m_.increment_row(2) * s.x3 + m_.increment_input * u_bar +
+           m_.disturbance_increment * (s.xd1 + h_bar);
+  }
+
   double beta_;
   PredictorGains gains_;
+  bool exact_ = false;
+  DiscreteAxisModel m_{};  // used when exact_
 };
 
 /// The reference generator of eq. 16.
@@ -84,6 +132,8 @@ struct AdrcEmcParams {
   /// The known torque h of the rig; when `use_known_torque` is false h_bar is zero.
   bool use_known_torque = false;
   PendulumTorque known_torque;
+  /// The predictor's model; the reference generator and the control law stay eq. 15-16.
+  InternalModel internal_model = InternalModel::paper;
 };
 
 /// Everything inside the unit at the current step, for logs and tests.
@@ -114,6 +164,7 @@ class AdrcEmcController final : public AxisController {
   const AdrcEmcStatus& detail() const { return detail_; }
   const AxisModel& model() const { return model_; }
   const PredictorGains& predictor_gains() const { return predictor_.gains(); }
+  const StatePredictor& predictor() const { return predictor_; }
   const TrackingGains& feedback_gains() const { return feedback_; }
   const TrackingGains& guidance_gains() const { return guidance_.gains(); }
   const AdrcEmcParams& params() const { return params_; }

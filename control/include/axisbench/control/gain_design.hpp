@@ -15,6 +15,8 @@
 
 #include <Eigen/Core>
 
+#include "axisbench/control/internal_model.hpp"
+
 namespace axisbench::control {
 
 struct PredictorGains {
@@ -38,12 +40,29 @@ void check_complementary_eigenvalues(std::string_view loop, const double* gammas
 /// beta is not in (0, 1).
 PredictorGains design_predictor(double beta, const PredictorGammas& gammas);
 
+/// Predictor gains for a predictor that runs `model` (paper_axis_model or exact_axis_model of
+/// the same beta): the error of the corrected states (x2, x3, xd1, xd2) evolves with
+/// predictor_loop_matrix(model, beta, gains), whose eigenvalues this places at 1 - gamma by
+/// Ackermann's formula (the pair is observable for every beta in (0, 1)). The correction of x3
+/// is beta * l0 * e_m in both models, as in eq. 14. For the paper's model it gives
+/// design_predictor(beta, gammas) to rounding. Throws as design_predictor does, or when the
+/// placement leaves the loop unstable (numerically lost observability).
+PredictorGains design_predictor(const DiscreteAxisModel& model, double beta,
+                                const PredictorGammas& gammas);
+
 /// Tracking-loop gains placing the eigenvalues of Phi(k) at 1 - gamma. `loop` names the loop in
 /// errors ("feedback" or "guidance").
 TrackingGains design_tracking(std::string_view loop, double beta, const TrackingGammas& gammas);
 
 /// The 4x4 closed-loop matrix of the predictor's corrected states (x2, x3, xd1, xd2), eq. 14.
 Eigen::Matrix4d predictor_loop_matrix(double beta, const PredictorGains& gains);
+
+/// The same for a predictor running `model`: A - L C with A the model's (x2, x3, xd1, xd2) block
+/// (disturbance on x2, ramp model), C the predicted increment's row (increment_row, and
+/// disturbance_increment on xd1) and L = (l1, beta l0, l2, l3). Equals the matrix above for
+/// paper_axis_model(beta).
+Eigen::Matrix4d predictor_loop_matrix(const DiscreteAxisModel& model, double beta,
+                                      const PredictorGains& gains);
 
 /// Phi(k) of eq. 16 (also the closed-loop matrix of the tracking error under eq. 15).
 Eigen::Matrix3d tracking_loop_matrix(double beta, const TrackingGains& gains);

@@ -15,8 +15,12 @@
 // (row (0, 1, 0), no input term); in the exact one the actuator state and the command of the
 // step add to it. Back in physical units the two agree to first order in T (the paper's model is
 // the Euler-forward step of the continuous one); tests check that and the exact one against the
-// matrix exponential. Only the matrices are offered here: the predictor still runs the paper's
-// model (control.internal_model = "exact" is a later part of issue 15).
+// matrix exponential. AdrcEmcParams::internal_model chooses which one the state predictor runs
+// (control.internal_model, paper by default).
+//
+// A torque disturbance held over the step (d_bar = T^2 d / J) adds d_bar to x2 in both models;
+// to the increment it adds disturbance_increment * d_bar: 1/2 in the exact model (the angle a
+// constant torque gives in one step), 0 in the paper's, whose increment is x2 alone.
 
 #include <Eigen/Core>
 
@@ -27,6 +31,7 @@ struct DiscreteAxisModel {
   Eigen::Vector3d gamma;
   Eigen::RowVector3d increment_row;  ///< y' = increment_row x + increment_input u_bar
   double increment_input = 0.0;
+  double disturbance_increment = 0.0;  ///< increment per d_bar held over the step
 };
 
 /// Eqs. 9-11 as the paper writes them. Throws std::invalid_argument unless 0 < beta < 1.
