@@ -5,7 +5,7 @@
 
 # The config schema, TOML in and out, overrides and validation; the plant-emulator program
 # reads the same TOML through it.
-add_library(axisbench_config config/src/config.cpp)
+add_library(axisbench_config config/src/config.cpp config/src/design_check.cpp)
 target_include_directories(axisbench_config PUBLIC config/include)
 target_link_libraries(axisbench_config
   PUBLIC axisbench_control axisbench_devices axisbench_emulator axisbench_rigbus
@@ -63,6 +63,7 @@ add_library(axisbench_procedures
   procedures/src/session_runner.cpp
   procedures/src/simulation.cpp
   procedures/src/controller_design.cpp
+  procedures/src/design.cpp
   procedures/src/tune.cpp
   procedures/src/identify.cpp)
 target_include_directories(axisbench_procedures PUBLIC procedures/include)

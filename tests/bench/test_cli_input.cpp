@@ -167,6 +167,46 @@ INSTANTIATE_TEST_SUITE_P(
                               {"manoeuvre.duration_s", "[0.5, 3600]"}}),
     name_of);
 
+// `axisbench design`: every option's bad input, and the margins config keys, refused before any
+// folder is made.
+INSTANTIATE_TEST_SUITE_P(
+    DesignOptions, Refused,
+    ::testing::Values(Refusal{"design_no_config",
+                              {"design", "--config", "/nonexistent/bench.toml"},
+                              {"--config", "/nonexistent/bench.toml"}},
+                      Refusal{"design_bad_set",
+                              {"design", "--set", "design.min_gain=2"},
+                              {"design.min_gain", "design.min_gain_margin"}},
+                      Refusal{"design_internal_model",
+                              {"design", "--set", "control.internal_model=euler"},
+                              {"control.internal_model", "paper, exact"}},
+                      Refusal{"design_min_gain_margin",
+                              {"design", "--set", "design.min_gain_margin=-1"},
+                              {"design.min_gain_margin", "[0, 100]"}},
+                      Refusal{"design_min_phase_margin_nan",
+                              {"design", "--set", "design.min_phase_margin_deg=nan"},
+                              {"design.min_phase_margin_deg", "[0, 90]"}},
+                      Refusal{"design_enforce_not_bool",
+                              {"design", "--set", "design.enforce_margins=2"},
+                              {"design.enforce_margins", "true or false"}},
+                      Refusal{"design_command_delay",
+                              {"design", "--set", "design.command_delay_s=1"},
+                              {"design.command_delay_s", "[0, 0.1]"}},
+                      Refusal{"design_unknown_option", {"design", "--every"}, {"--every"}},
+                      Refusal{"design_all_takes_no_value", {"design", "--all=maybe"}, {"--all"}},
+                      Refusal{"design_bad_gains",
+                              {"design", "--set", "control.feedback_gamma=[0.3, 2.5, 0.3]"},
+                              {"control.feedback_gamma", "unit circle"}},
+                      // Enforced, the paper's Table 1 design (gain margin 1.54) refuses to run.
+                      Refusal{"simulate_enforced_margins",
+                              {"simulate", "--set", "design.enforce_margins=true"},
+                              {"design.min_gain_margin = 2", "gain margin 1.54"}},
+                      Refusal{"run_enforced_phase_margin",
+                              {"run", kVc, "--set", "design.enforce_margins=true", "--set",
+                               "design.min_gain_margin=0"},
+                              {"phase margin 32.5 deg", "design.min_phase_margin_deg = 35"}}),
+    name_of);
+
 // Row 4: a target beyond the tilt limit (or absurd profile numbers) is refused before arming.
 INSTANTIATE_TEST_SUITE_P(
     Row4ProfilePeak, Refused,
@@ -462,6 +502,76 @@ TEST(CliInput, ConfigPrintsTheNewNameOfAnOldOneAndRefusesBoth) {
   EXPECT_NE(both.err.find("'safety.imu_timeout_s'"), std::string::npos) << both.err;
   EXPECT_NE(both.err.find("'safety.imu_silence_timeout_s'"), std::string::npos) << both.err;
   EXPECT_TRUE(both.out.empty()) << both.out;
+}
+
+TEST(CliInput, DesignOutMustBeANewOrEmptyFolder) {
+  const auto dir = testing::fresh_dir("design_out_taken");
+  fs::create_directories(dir);
+  std::ofstream(dir / "notes.txt") << "keep\n";
+  const auto r = cli({"design", "--no-figures", "--out", dir.string()});
+  EXPECT_EQ(r.code, kExitConfig) << r.err;
+  EXPECT_NE(r.err.find(dir.string()), std::string::npos) << r.err;
+  EXPECT_TRUE(fs::exists(dir / "notes.txt"));
+  EXPECT_FALSE(fs::exists(dir / "design.json"));
+}
+
+// The default config is the paper's Table 1: below the default minimum gain margin, which design
+// reports (exit 4, naming the margin, its value and the limit), and simulate only warns about.
+TEST(CliInput, DesignRefusesTheTable1DesignBelowTheDefaultMinimumsAndSaysWhy) {
+  const auto dir = testing::fresh_dir("design_table1");
+  const auto r = cli({"design", "--no-figures", "--out", dir.string()});
+  EXPECT_EQ(r.code, kExitPreArm) << r.err;
+  EXPECT_NE(r.out.find("gain margin"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("1.54"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("BELOW"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("adrc-emc refused: gain margin 1.54 (3.8 dB) is below "
+                       "design.min_gain_margin = 2 (6.0 dB)"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("phase margin 32.5 deg is below design.min_phase_margin_deg = 35"),
+            std::string::npos)
+      << r.err;
+  const auto j = testing::read_json(dir / "design.json");
+  ASSERT_EQ(j["designs"].size(), 1u);
+  EXPECT_NEAR(j["designs"][0]["margins"]["gain_margin"].get<double>(), 1.54, 0.01);
+  EXPECT_FALSE(j["passes"].get<bool>());
+  const auto csv = testing::read_csv(dir / "frequency-adrc-emc.csv");
+  EXPECT_EQ(csv.rows.size(), 400u);
+
+  const auto lenient =
+      cli({"design", "--no-figures", "--out", (dir / "lenient").string(), "--set",
+           "design.min_gain_margin=1.5", "--set", "design.min_phase_margin_deg=30"});
+  EXPECT_EQ(lenient.code, kExitOk) << lenient.err;
+  EXPECT_EQ(lenient.err.find("refused"), std::string::npos) << lenient.err;
+}
+
+TEST(CliInput, DesignAllPrintsTheThreeControllersAsJson) {
+  const auto dir = testing::fresh_dir("design_all");
+  const auto r = cli({"design", "--all", "--json", "--no-figures", "--out", dir.string(), "--set",
+                      "control.controller=pid"});
+  EXPECT_EQ(r.code, kExitPreArm) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["designs"].size(), 3u);
+  EXPECT_EQ(j["designs"][0]["controller"], "pid");  // the configured one first
+  for (const char* kind : {"adrc-emc", "pid", "ladrc"})
+    EXPECT_TRUE(fs::exists(dir / fmt::format("frequency-{}.csv", kind))) << kind;
+  for (const auto& d : j["designs"]) {
+    EXPECT_EQ(d["margins"]["status"], "stable") << d["controller"];
+    EXPECT_GT(d["margins"]["delay_margin_s"].get<double>(), 0.0) << d["controller"];
+  }
+}
+
+TEST(CliInput, SimulateBelowTheMinimumMarginsWarnsOnStderrAndInSessionLog) {
+  const auto dir = testing::fresh_dir("margins_warning");
+  const auto r =
+      cli({"simulate", "--duration", "3.5", "--no-report", "--quiet", "--out", dir.string(),
+           "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json")});
+  ASSERT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_EQ(count_of(r.err, "warning: the adrc-emc design is below the minimum margins"), 1u)
+      << r.err;
+  std::ifstream log(dir / "session.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("gain margin 1.54"), std::string::npos) << text;
 }
 
 }  // namespace

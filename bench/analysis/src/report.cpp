@@ -39,9 +39,14 @@ std::string scripts_dir() {
   return env != nullptr ? env : AXISBENCH_SCRIPTS_DIR;
 }
 
-// Runs scripts/plot_session.py with `args`; a note when it cannot.
 std::vector<std::string> run_plotter(const std::string& args) {
-  const std::string script = scripts_dir() + "/plot_session.py";
+  return run_plot_script("plot_session.py", args);
+}
+
+}  // namespace
+
+std::vector<std::string> run_plot_script(const std::string& script_name, const std::string& args) {
+  const std::string script = scripts_dir() + "/" + script_name;
   if (!std::filesystem::exists(script))
     return {"figures skipped: " + script + " not found (set AXISBENCH_SCRIPTS)"};
   const std::string command = "/usr/bin/python3 '" + script + "' " + args + " >/dev/null";
@@ -50,8 +55,6 @@ std::vector<std::string> run_plotter(const std::string& args) {
   }
   return {};
 }
-
-}  // namespace
 
 std::vector<StepResponse> step_responses(const std::vector<double>& t,
                                          const std::vector<double>& target,

@@ -15,7 +15,9 @@
 
 #include "axisbench/analysis/report.hpp"
 #include "axisbench/config/config.hpp"
+#include "axisbench/config/design_check.hpp"
 #include "axisbench/dronecan/describe.hpp"
+#include "axisbench/procedures/design.hpp"
 #include "axisbench/procedures/identify.hpp"
 #include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/procedures/tune.hpp"
@@ -135,6 +137,91 @@ void refuse_twice_given(const CommonOptions& o, const char* option, const std::s
   }
 }
 
+// run and simulate start a design below the minimum margins, with a warning on the console and
+// in session.log (validate() refuses it instead when design.enforce_margins is true).
+void warn_below_margins(Config& config) {
+  if (config.design.enforce_margins) return;
+  const auto shortfalls = margin_shortfalls(config_margins(config), config.design);
+  if (shortfalls.empty()) return;
+  const std::string text = fmt::format(
+      "the {} design is below the minimum margins: {} (axisbench design shows them; "
+      "design.enforce_margins = true refuses such a config)",
+      config.control.controller, describe(shortfalls));
+  std::cerr << "warning: " << text << '\n';
+  config.warnings.push_back(text);
+}
+
+std::string margin_line(double value, const char* format, double omega) {
+  if (std::isnan(value)) return "-";
+  if (std::isinf(value)) return "none";
+  std::string s = fmt::format(fmt::runtime(format), value);
+  if (std::isfinite(omega)) s += fmt::format(" at {:.3g} rad/s", omega);
+  return s;
+}
+
+// The console table of `axisbench design`.
+void print_design(const DesignResult& r) {
+  std::cout << fmt::format(
+      "design: rig model T = {:g} s, J = {:g} kg m^2, actuator pole {:g} rad/s, "
+      "command delay {:g} s{}; ADRC-EMC internal model '{}'\n",
+      r.rig.step_s, r.rig.inertia, r.rig.actuator_pole, r.rig.command_delay_s,
+      r.rig.pendulum_mgl_nm != 0.0 ? fmt::format(", pendulum {:g} N m", r.rig.pendulum_mgl_nm)
+                                   : std::string(),
+      r.internal_model);
+  const auto limit = [](double v, const std::string& text) {
+    return v > 0.0 ? text : std::string("(no minimum)");
+  };
+  for (const auto& d : r.designs) {
+    const auto& m = d.margins;
+    std::cout << fmt::format("\n{}: {}\n", d.kind,
+                             m.status == control::LoopStatus::stable ? "stable" : "UNSTABLE");
+    const auto row = [](const char* name, const std::string& value, const std::string& tail) {
+      std::cout << fmt::format("  {:<24} {:<34} {}\n", name, value, tail);
+    };
+    auto verdict = [&](const char* key) {
+      for (const auto& s : d.shortfalls)
+        if (s.key == key) return std::string("BELOW ");
+      return std::string("ok    ");
+    };
+    row("spectral radius", fmt::format("{:.4f}", m.spectral_radius), "");
+    if (m.status != control::LoopStatus::stable) continue;
+    row("gain margin",
+        margin_line(m.gain_margin, "{:.3f}", m.gain_margin_omega_rad_s) +
+            (std::isfinite(m.gain_margin_db) ? fmt::format(" ({:.1f} dB)", m.gain_margin_db) : ""),
+        verdict("design.min_gain_margin") +
+            limit(r.limits.min_gain_margin,
+                  fmt::format("min {:g} ({:.1f} dB)", r.limits.min_gain_margin,
+                              20.0 * std::log10(r.limits.min_gain_margin))));
+    row("gain reduction margin",
+        m.gain_reduction_margin == 0.0
+            ? std::string("0 (stable down to zero gain)")
+            : margin_line(m.gain_reduction_margin, "{:.3f}", m.gain_reduction_omega_rad_s),
+        "");
+    row("phase margin", margin_line(m.phase_margin_deg, "{:.1f} deg", m.gain_crossover_omega_rad_s),
+        verdict("design.min_phase_margin_deg") +
+            limit(r.limits.min_phase_margin_deg,
+                  fmt::format("min {:g} deg", r.limits.min_phase_margin_deg)));
+    row("delay margin",
+        std::isfinite(m.delay_margin_s)
+            ? fmt::format("{:.1f} ms ({:.2f} steps)", 1e3 * m.delay_margin_s, m.delay_margin_steps)
+            : margin_line(m.delay_margin_s, "{}", NAN),
+        "");
+    row("sensitivity peak Ms",
+        margin_line(m.sensitivity_peak, "{:.3f}", m.sensitivity_peak_omega_rad_s), "");
+    row("disturbance peak",
+        margin_line(m.disturbance_peak_rad_per_nm, "{:.4g} rad/(N m)",
+                    m.disturbance_peak_omega_rad_s),
+        "");
+    row("0.2 N m torque step peak",
+        std::isfinite(m.disturbance_step_peak_rad)
+            ? fmt::format("{:.2f} mrad at {:.2f} s", 1e3 * m.disturbance_step_peak_rad,
+                          m.disturbance_step_peak_time_s)
+            : "-",
+        "");
+  }
+  if (!r.folder.empty()) std::cout << "\ndesign: " << (r.folder / "design.json").string() << '\n';
+}
+
 // The one process-wide place signals land: a handler cannot take an argument.
 OperatorSignals g_operator_signals;
 
@@ -171,6 +258,7 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
   if (!controller.empty()) apply_override(options.config, "control.controller=" + controller);
   if (seed) apply_override(options.config, fmt::format("session.seed={}", *seed));
   validate(options.config);
+  warn_below_margins(options.config);
   options.profile_spec = profile;
   options.duration_s = duration;
   options.faults = faults;
@@ -399,6 +487,23 @@ int run_cli(int argc, char** argv) {
   decode->add_flag("--json", decode_json, "One JSON object a line, and a summary object");
   decode->add_flag("--strict", decode_strict, "Stop at the first malformed line");
 
+  CommonOptions design_common;
+  bool design_all = false, design_json_out = false, design_no_figures = false;
+  auto* design = app.add_subcommand(
+      "design",
+      "Stability margins of the controller on its design model (gain, phase and delay margins, "
+      "Ms, disturbance response), checked against design.min_*; Bode and Nyquist data and "
+      "figures");
+  design->add_option("--config", design_common.config_file, "TOML config file")
+      ->check(CLI::ExistingFile);
+  design->add_option("--set", design_common.overrides, "Override a config key")->take_all();
+  design->add_option("--out", design_common.out_dir,
+                     "Folder for design.json, the CSVs and figures (default: "
+                     "logs/<YYYYmmdd-HHMMSS>-design; must be new or empty)");
+  design->add_flag("--all", design_all, "All three controllers, not only control.controller");
+  design->add_flag("--json", design_json_out, "Print design.json instead of the table");
+  design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
+
   if (argc > 1) {
     if (const std::string unknown = unknown_command(app, argv[1]); !unknown.empty()) {
       std::cerr << unknown << '\n';
@@ -416,6 +521,27 @@ int run_cli(int argc, char** argv) {
       const ProcedureResult session =
           simulate_command(common, profile, duration, faults, controller, seed);
       return simulate_no_report ? exit_status(session) : report_after_session(session);
+    }
+    if (design->parsed()) {
+      DesignRequest request;
+      request.config = load_config(design_common);
+      validate(request.config);
+      request.all = design_all;
+      request.out_dir = design_common.out_dir;
+      request.figures = !design_no_figures;
+      const DesignResult result = run_design(request);
+      if (design_json_out) {
+        std::cout << design_json(result).dump(2) << '\n';
+      } else {
+        print_design(result);
+      }
+      for (const auto& n : result.notes) std::cerr << n << '\n';
+      if (result.passes()) return kExitOk;
+      for (const auto& d : result.designs) {
+        if (!d.shortfalls.empty())
+          std::cerr << "design: " << d.kind << " refused: " << describe(d.shortfalls) << '\n';
+      }
+      return kExitPreArm;
     }
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
     if (report->parsed()) {
@@ -470,6 +596,10 @@ int run_cli(int argc, char** argv) {
       options.label = common_options.label;
       options.quiet = common_options.quiet;
       options.calibrate_only = calibrate->parsed();
+      if (run->parsed()) {
+        validate(options.config);
+        warn_below_margins(options.config);
+      }
       install_signal_handlers();
       const ProcedureResult session = run_session(options, g_operator_signals);
       if (run->parsed() && !run_no_report) return report_after_session(session);

@@ -12,6 +12,8 @@
 #include <nlohmann/json.hpp>
 #include <toml++/toml.h>
 
+#include "axisbench/config/design_check.hpp"
+
 namespace axisbench::bench {
 namespace {
 
@@ -169,6 +171,22 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
   return key;
 }
 
+ConfigKey bool_key(std::string name, bool& target) {
+  ConfigKey key;
+  key.allowed = "true or false";
+  key.assign = [&target, name](const toml::node& node) {
+    if (!node.is_boolean()) {
+      throw ConfigError(name, fmt::format("config key '{}' must be true or false, got {}", name,
+                                          describe_node(node)));
+    }
+    target = *node.value<bool>();
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return std::string(target ? "true" : "false"); };
+  key.name = std::move(name);
+  return key;
+}
+
 ConfigKey text_key(std::string name, std::string& target) {
   ConfigKey key;
   key.allowed = "a string";
@@ -238,6 +256,25 @@ std::vector<ConfigKey> config_keys(Config& c) {
                              kGammaNote));
   k.push_back(choice_key("control.known_torque", c.control.known_torque, {"none", "pendulum"}));
   k.push_back(real_key("control.pendulum_mgl_nm", c.control.pendulum_mgl_nm, -50.0, 50.0));
+  k.push_back(with_help(
+      choice_key("control.internal_model", c.control.internal_model, {"paper", "exact"}),
+      "ADRC-EMC's state predictor: 'paper' runs eq. 14 as written (Euler forward), 'exact' the "
+      "zero-order-hold discretisation of the same rig model (docs/design.md)."));
+  // [design]: minimum stability margins and the timing they are computed with.
+  k.push_back(with_help(real_key("design.min_gain_margin", c.design.min_gain_margin, 0.0, 100.0),
+                        "Smallest accepted gain margin (a factor; 2 = 6 dB); 0 turns it off. "
+                        "Enforced by axisbench design and tune's pre-check; by run and simulate "
+                        "only with design.enforce_margins."));
+  k.push_back(
+      with_help(real_key("design.min_phase_margin_deg", c.design.min_phase_margin_deg, 0.0, 90.0),
+                "Smallest accepted phase margin, degrees; 0 turns it off. Enforced as "
+                "design.min_gain_margin is."));
+  k.push_back(with_help(bool_key("design.enforce_margins", c.design.enforce_margins),
+                        "true: every command refuses a config whose controller is below "
+                        "design.min_*; false: run and simulate only warn."));
+  k.push_back(with_help(real_key("design.command_delay_s", c.design.command_delay_s, 0.0, 0.1),
+                        "Latency from the control tick to the actuator (plus the IMU sample's "
+                        "age) that the margins assume, s."));
   // [pid]: the PX4-style cascade baseline.
   k.push_back(real_key("pid.angle_p", c.pid.angle_p, 0.0, 100.0));
   k.push_back(real_key("pid.rate_p", c.pid.rate_p, 0.0, 20.0));
@@ -356,8 +393,8 @@ std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& 
   const std::string known = section_keys(keys, section);
   if (known.empty()) {
     std::string sections;
-    for (const char* s : {"control", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can", "session",
-                          "identify", "safety"}) {
+    for (const char* s : {"control", "design", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can",
+                          "session", "identify", "safety"}) {
       sections += (sections.empty() ? "" : ", ") + std::string(s);
     }
     throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",
@@ -638,6 +675,15 @@ void validate(const Config& c) {
     }
     throw ConfigError(key, key + ": " + what);
   }
+  if (c.design.enforce_margins) {
+    const auto shortfalls = margin_shortfalls(config_margins(c), c.design);
+    if (!shortfalls.empty()) {
+      throw ConfigError(shortfalls.front().key,
+                        fmt::format("the {} design is below the minimum margins (design."
+                                    "enforce_margins = true): {}",
+                                    c.control.controller, describe(shortfalls)));
+    }
+  }
 }
 
 nlohmann::json config_to_json(const Config& config) {
@@ -713,6 +759,8 @@ control::ControllerParams controller_params(const Config& c) {
   p.adrc_emc.predictor_gammas = c.control.predictor_gamma;
   p.adrc_emc.use_known_torque = c.control.known_torque == "pendulum";
   p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
+  p.adrc_emc.internal_model = control::parse_internal_model(c.control.internal_model)
+                                  .value_or(control::InternalModel::paper);
   p.pid = c.pid;
   p.pid.model = model;
   p.ladrc = c.ladrc;

@@ -34,9 +34,13 @@ nlohmann::json controller_design_json(const control::AxisController& controller)
     const auto& p = adrc->params();
     const auto& l = adrc->predictor_gains();
     j["beta"] = beta;
+    const control::DiscreteAxisModel model = p.internal_model == control::InternalModel::exact
+                                                 ? control::exact_axis_model(beta)
+                                                 : control::paper_axis_model(beta);
     j["predictor"] = {{"gamma", p.predictor_gammas},
                       {"l", {l.l0, l.l1, l.l2, l.l3}},
-                      {"eigenvalues", eigen_json(control::predictor_loop_matrix(beta, l))}};
+                      {"internal_model", std::string(control::to_string(p.internal_model))},
+                      {"eigenvalues", eigen_json(control::predictor_loop_matrix(model, beta, l))}};
     j["feedback"] = tracking_json(adrc->feedback_gains(), beta, p.feedback_gammas);
     j["guidance"] = tracking_json(adrc->guidance_gains(), beta, p.guidance_gammas);
     j["known_torque"] = p.use_known_torque ? "pendulum" : "none";

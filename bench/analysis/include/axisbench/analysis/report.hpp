@@ -40,6 +40,12 @@ nlohmann::json session_report(const std::filesystem::path& session_dir);
 std::vector<std::string> write_session_report(const std::filesystem::path& session_dir,
                                               const std::filesystem::path& out_dir, bool figures);
 
+/// The one place the bench runs python: `/usr/bin/python3 <scripts>/<script_name> <args>` with
+/// stdout discarded, <scripts> being $AXISBENCH_SCRIPTS or the source tree's scripts/. `args`
+/// goes to the shell as it is: quote paths in it ('...'). Returns a note when the script is
+/// missing or fails (no python3, no matplotlib), empty when it ran.
+std::vector<std::string> run_plot_script(const std::string& script_name, const std::string& args);
+
 /// Several sessions: one comparison table (report.md / report.json) and overlaid error plots in
 /// `out_dir`, plus each session's own report in its folder.
 std::vector<std::string> write_comparison_report(

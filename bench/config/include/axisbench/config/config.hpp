@@ -44,7 +44,18 @@ struct Config {
     std::array<double, 4> predictor_gamma{0.276, 0.300, 0.400, 0.500};
     std::string known_torque = "none";  // "none" | "pendulum"
     double pendulum_mgl_nm = 0.0;
+    std::string internal_model = "paper";  // ADRC-EMC's predictor: "paper" | "exact"
   } control;
+  /// Minimum stability margins of a design (axisbench design, tune's pre-check; docs/design.md
+  /// says where they are enforced) and the timing the margins are computed with.
+  struct Design {
+    double min_gain_margin = 2.0;        ///< 6 dB; 0 turns the check off
+    double min_phase_margin_deg = 35.0;  ///< 0 turns the check off
+    /// Refuse, in validate(), a config whose controller is below the minimums (run, simulate,
+    /// every command). Off by default: the paper's Table 1 design has a gain margin of 1.54.
+    bool enforce_margins = false;
+    double command_delay_s = 0.0;  ///< latency tick -> actuator assumed by the margins, s
+  } design;
   control::CascadePidParams pid;    // .model unused: taken from [control]
   control::LinearAdrcParams ladrc;  // .model unused: taken from [control]
   struct Mixer {
@@ -156,7 +167,9 @@ struct RenamedKey {
 const std::vector<RenamedKey>& renamed_config_keys();
 
 /// Checks the relations between keys (inconsistent pairs) and designs the controller once to
-/// refuse bad gain sets. Throws ConfigError naming the key(s).
+/// refuse bad gain sets; with design.enforce_margins also computes the controller's stability
+/// margins and refuses a design below design.min_* (design_check.hpp). Throws ConfigError naming
+/// the key(s).
 void validate(const Config& config);
 
 /// Every key and its value, as a JSON object of sections.
