@@ -22,8 +22,19 @@ hold_s = 2.0
 max_error_rad = 0.02
 )";
 
+// The paper's Table 1 design is below the default minimum margins (gain margin 1.54, phase
+// margin 32.5 deg): the tests of the other pre-checks and of the trials start from a base config
+// whose minimums it meets (and the firm feedback of the breach test, gain margin 1.32).
+Config table1_minimums() {
+  Config c;
+  c.design.min_gain_margin = 1.25;
+  c.design.min_phase_margin_deg = 25.0;
+  return c;
+}
+
 RunOptions virtual_run(const std::string& name) {
   RunOptions o;
+  o.config = table1_minimums();
   o.config.session.calibration_file = (testing::fresh_dir(name + "_cal") / "none.json").string();
   o.virtual_clock = true;
   o.quiet = true;
@@ -43,7 +54,7 @@ guidance_gamma = [0.6, 0.6, 0.6]
 name = "table1"
 )",
                                     "plan.toml");
-  const auto checks = check_candidates(plan, Config{});
+  const auto checks = check_candidates(plan, table1_minimums());
   ASSERT_EQ(checks.size(), 3u);
   EXPECT_FALSE(checks[0].accepted);
   EXPECT_NE(checks[0].reason.find("control.feedback_gamma"), std::string::npos) << checks[0].reason;
@@ -62,6 +73,43 @@ name = "table1"
   EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(o.out_dir) / "trial-1-unstable"));
   EXPECT_EQ(tune["candidates"][0]["accepted"], false);
   EXPECT_FALSE(tune["candidates"][1]["reason"].is_null());
+  // Every candidate whose gains design has its margins recorded.
+  EXPECT_NEAR(tune["candidates"][2]["margins"]["gain_margin"].get<double>(), 1.54, 0.01);
+  EXPECT_NEAR(tune["candidates"][2]["margins"]["phase_margin_deg"].get<double>(), 32.5, 0.1);
+}
+
+// Each candidate is held to the base config's design.min_* whatever design.enforce_margins says,
+// and a candidate's own [candidate.set] cannot lower them.
+TEST(Tune, CandidatesBelowTheMinimumMarginsAreRefusedNamingTheMargin) {
+  const auto plan = parse_tune_plan(std::string(kManoeuvre) + R"(
+[[candidate]]
+name = "table1"
+[[candidate]]
+name = "lowers-its-own-limit"
+[candidate.set]
+"design.min_gain_margin" = 1.0
+"design.min_phase_margin_deg" = 0.0
+[[candidate]]
+name = "margined"
+feedback_gamma = [0.15, 0.15, 0.15]
+predictor_gamma = [0.3, 0.4, 0.5, 0.6]
+)",
+                                    "plan.toml");
+  const auto checks = check_candidates(plan, Config{});
+  ASSERT_EQ(checks.size(), 3u);
+  for (const std::size_t i : {0u, 1u}) {
+    EXPECT_FALSE(checks[i].accepted);
+    EXPECT_NE(
+        checks[i].reason.find("gain margin 1.54 (3.8 dB) is below design.min_gain_margin = 2"),
+        std::string::npos)
+        << checks[i].reason;
+    EXPECT_NE(checks[i].reason.find("phase margin 32.5 deg"), std::string::npos)
+        << checks[i].reason;
+  }
+  // Margins 2.09 and 35.7 deg: past the margin check (the simulation decides the rest).
+  EXPECT_GE(checks[2].margins.gain_margin, 2.0);
+  EXPECT_GE(checks[2].margins.phase_margin_deg, 35.0);
+  EXPECT_EQ(checks[2].reason.find("stability margins"), std::string::npos) << checks[2].reason;
 }
 
 TEST(Tune, EveryCandidateRefusedMeansNothingRuns) {

@@ -10,6 +10,7 @@
 
 #include "axisbench/analysis/report.hpp"
 #include "axisbench/control/controller_factory.hpp"
+#include "axisbench/procedures/design.hpp"
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/record/session_reader.hpp"
@@ -150,6 +151,15 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
       validate(check.config);  // designs the gains: eigenvalues strictly inside the unit circle
     } catch (const ConfigError& e) {
       check.reason = e.what();
+      out.push_back(check);
+      continue;
+    }
+    // Every candidate is held to the base config's minimum margins (a candidate's own
+    // [candidate.set] cannot lower them), whatever design.enforce_margins says.
+    check.margins = config_margins(check.config);
+    if (const auto shortfalls = margin_shortfalls(check.margins, base.design);
+        !shortfalls.empty()) {
+      check.reason = "stability margins: " + describe(shortfalls);
       out.push_back(check);
       continue;
     }
@@ -361,6 +371,7 @@ nlohmann::json check_json(const CandidateCheck& c) {
           {"accepted", c.accepted},
           {"reason", c.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(c.reason)},
           {"u_ref_peak_nm", c.u_ref_peak_nm},
+          {"margins", margins_json(c.margins)},
           {"predicted",
            {{"err_est_max_rad", c.predicted_err_est_max_rad},
             {"err_true_max_rad", c.predicted_err_true_max_rad},

@@ -1,8 +1,9 @@
 #pragma once
 // `axisbench tune --plan FILE`: a tuning session is a list of candidates tried one after another
 // with the same manoeuvre. Before anything spins every candidate is checked (gain design with
-// eigenvalues strictly inside the unit circle, the reference command's peak against the torque
-// limit with the plan's margin, and a simulation of the manoeuvre on the emulator with the
+// eigenvalues strictly inside the unit circle, stability margins at least the base config's
+// design.min_gain_margin and design.min_phase_margin_deg, the reference command's peak against the
+// torque limit with the plan's margin, and a simulation of the manoeuvre on the emulator with the
 // configured rig whose predicted error and command stay inside the plan's limits); refused
 // candidates are listed with the reason and never run. The accepted ones then run in one armed
 // session, each trial between holds where the gains change bumplessly; a trial that breaches
@@ -30,6 +31,7 @@
 #include <nlohmann/json.hpp>
 
 #include "axisbench/config/config.hpp"
+#include "axisbench/config/design_check.hpp"
 #include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/session/bench_session.hpp"
 
@@ -66,6 +68,9 @@ struct CandidateCheck {
   double predicted_err_true_max_rad = 0.0;
   double predicted_u_peak_nm = 0.0;
   double predicted_sat_fraction = 0.0;
+  /// Stability margins on the design model (config/design_check.hpp), computed once the gains
+  /// design; a candidate below the base config's design.min_* is refused naming the margin.
+  control::LoopMargins margins;
 };
 
 /// Checks every candidate of `plan` against `base` (nothing runs on the rig).
