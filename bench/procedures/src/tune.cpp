@@ -154,15 +154,7 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
       out.push_back(check);
       continue;
     }
-    // Every candidate is held to the base config's minimum margins (a candidate's own
-    // [candidate.set] cannot lower them), whatever design.enforce_margins says.
-    check.margins = config_margins(check.config);
-    if (const auto shortfalls = margin_shortfalls(check.margins, base.design);
-        !shortfalls.empty()) {
-      check.reason = "stability margins: " + describe(shortfalls);
-      out.push_back(check);
-      continue;
-    }
+    check.margins = config_margins(check.config);  // recorded for every designed candidate
     const Config& c = check.config;
     const double limit = c.control.torque_limit_nm;
     const Profile profile = Profile::parse(plan.profile_spec, plan.trial_s);
@@ -181,6 +173,14 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
         out.push_back(check);
         continue;
       }
+    }
+    // Every candidate is held to the base config's minimum margins (a candidate's own
+    // [candidate.set] cannot lower them), whatever design.enforce_margins says.
+    if (const auto shortfalls = margin_shortfalls(check.margins, base.design);
+        !shortfalls.empty()) {
+      check.reason = "stability margins: " + describe(shortfalls);
+      out.push_back(check);
+      continue;
     }
     SimulationRequest request;
     request.config = c;
