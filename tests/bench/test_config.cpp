@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "axisbench/config/config.hpp"
+#include "axisbench/config/design_check.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -146,6 +147,89 @@ TEST(Config, BadGainSetIsRefusedNamingItsKey) {
   // design through a valid-looking key set is impossible, so check the mapping of loop names.
   c.control.feedback_gamma = {0.2, 2.5, 0.2};  // bypass the key check to reach the design
   expect_config_error([&] { validate(c); }, "control.feedback_gamma", {"feedback: gamma[1]"});
+}
+
+TEST(Config, DesignKeysRoundTripAndMapToTheController) {
+  Config c;
+  apply_override(c, "design.enforce_margins=true");
+  apply_override(c, "design.min_gain_margin=1.5");
+  apply_override(c, "control.internal_model=exact");
+  Config back;
+  load_config_text(back, config_to_toml(c), "snapshot");
+  EXPECT_TRUE(back.design.enforce_margins);
+  EXPECT_EQ(back.design.min_gain_margin, 1.5);
+  EXPECT_EQ(controller_params(back).adrc_emc.internal_model, control::InternalModel::exact);
+  EXPECT_EQ(controller_params(Config{}).adrc_emc.internal_model, control::InternalModel::paper);
+}
+
+// The paper's Table 1 (the default config): gain margin 1.54, phase margin 32.5 deg.
+TEST(DesignCheck, Table1IsBelowTheDefaultMinimumsAndEachLimitNamesItsKey) {
+  const Config c;
+  const auto m = config_margins(c);
+  ASSERT_EQ(m.status, control::LoopStatus::stable);
+  const auto below = margin_shortfalls(m, c.design);
+  ASSERT_EQ(below.size(), 2u);
+  EXPECT_EQ(below[0].key, "design.min_gain_margin");
+  EXPECT_NEAR(below[0].value, 1.543, 0.005);
+  EXPECT_EQ(below[0].limit, 2.0);
+  EXPECT_EQ(below[1].key, "design.min_phase_margin_deg");
+  EXPECT_NEAR(below[1].value, 32.5, 0.1);
+  Config::Design off;
+  off.min_gain_margin = 0.0;
+  off.min_phase_margin_deg = 0.0;
+  EXPECT_TRUE(margin_shortfalls(m, off).empty());
+  Config::Design met;
+  met.min_gain_margin = 1.5;
+  met.min_phase_margin_deg = 32.0;
+  EXPECT_TRUE(margin_shortfalls(m, met).empty());
+}
+
+TEST(DesignCheck, AnUnstableLoopIsOneShortfallWhateverTheLimits) {
+  Config c;
+  apply_override(c, "control.predictor_gamma=[0.4, 0.5, 0.6, 0.7]");  // paper model: rho 1.34
+  const auto m = config_margins(c);
+  ASSERT_EQ(m.status, control::LoopStatus::unstable);
+  Config::Design off;
+  off.min_gain_margin = 0.0;
+  off.min_phase_margin_deg = 0.0;
+  const auto below = margin_shortfalls(m, off);
+  ASSERT_EQ(below.size(), 1u);
+  EXPECT_EQ(below[0].margin, "closed-loop stability");
+  EXPECT_GT(below[0].value, 1.0);
+  // The exact internal model keeps the same predictor stable.
+  apply_override(c, "control.internal_model=exact");
+  EXPECT_EQ(config_margins(c).status, control::LoopStatus::stable);
+}
+
+TEST(DesignCheck, EnforcedMarginsAreRefusedByValidateNamingMarginValueAndLimit) {
+  Config c;
+  validate(c);  // the default config never refuses itself
+  c.design.enforce_margins = true;
+  expect_config_error([&] { validate(c); }, "design.min_gain_margin",
+                      {"gain margin 1.54", "design.min_gain_margin = 2", "phase margin 32.5 deg"});
+  c.design.min_gain_margin = 1.5;
+  expect_config_error([&] { validate(c); }, "design.min_phase_margin_deg",
+                      {"phase margin 32.5 deg is below design.min_phase_margin_deg = 35"});
+  c.design.min_phase_margin_deg = 30.0;
+  validate(c);
+}
+
+TEST(DesignCheck, TheRigIsTheControllersModelWithTheConfiguredLatency) {
+  Config c;
+  c.control.inertia = 0.05;
+  c.rig.inertia = 0.08;  // the emulated truth: not what the design assumes
+  c.design.command_delay_s = 0.003;
+  const auto rig = design_rig(c);
+  EXPECT_EQ(rig.inertia, 0.05);
+  EXPECT_EQ(rig.command_delay_s, 0.003);
+  EXPECT_EQ(rig.pendulum_mgl_nm, 0.0);
+  // Latency costs phase: the phase margin drops.
+  Config no_latency = c;
+  no_latency.design.command_delay_s = 0.0;
+  EXPECT_LT(config_margins(c).phase_margin_deg, config_margins(no_latency).phase_margin_deg - 1.0);
+  c.control.known_torque = "pendulum";
+  c.control.pendulum_mgl_nm = 0.2;
+  EXPECT_EQ(design_rig(c).pendulum_mgl_nm, 0.2);
 }
 
 }  // namespace

@@ -176,7 +176,9 @@ void print_design(const DesignResult& r) {
     std::cout << fmt::format("\n{}: {}\n", d.kind,
                              m.status == control::LoopStatus::stable ? "stable" : "UNSTABLE");
     const auto row = [](const char* name, const std::string& value, const std::string& tail) {
-      std::cout << fmt::format("  {:<24} {:<34} {}\n", name, value, tail);
+      std::string line = fmt::format("  {:<24} {:<34} {}", name, value, tail);
+      line.erase(line.find_last_not_of(' ') + 1);
+      std::cout << line << '\n';
     };
     auto verdict = [&](const char* key) {
       for (const auto& s : d.shortfalls)
