@@ -563,15 +563,25 @@ TEST(CliInput, DesignAllPrintsTheThreeControllersAsJson) {
 
 TEST(CliInput, SimulateBelowTheMinimumMarginsWarnsOnStderrAndInSessionLog) {
   const auto dir = testing::fresh_dir("margins_warning");
-  const auto r =
-      cli({"simulate", "--duration", "3.5", "--no-report", "--quiet", "--out", dir.string(),
-           "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json")});
+  const auto r = cli({"simulate", "--duration", "3.5", "--no-report", "--out", dir.string(),
+                      "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json")});
   ASSERT_EQ(r.code, kExitOk) << r.err;
   EXPECT_EQ(count_of(r.err, "warning: the adrc-emc design is below the minimum margins"), 1u)
       << r.err;
   std::ifstream log(dir / "session.log");
   const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("gain margin 1.54"), std::string::npos) << text;
+  // --quiet keeps the console to errors; session.log still says it.
+  const auto quiet_dir = testing::fresh_dir("margins_warning_quiet");
+  const auto q =
+      cli({"simulate", "--duration", "3.5", "--no-report", "--quiet", "--out", quiet_dir.string(),
+           "--set", "session.calibration_file=" + (quiet_dir.string() + "-cal/none.json")});
+  ASSERT_EQ(q.code, kExitOk) << q.err;
+  EXPECT_EQ(q.err.find("minimum margins"), std::string::npos) << q.err;
+  std::ifstream quiet_log(quiet_dir / "session.log");
+  const std::string quiet_text((std::istreambuf_iterator<char>(quiet_log)),
+                               std::istreambuf_iterator<char>());
+  EXPECT_NE(quiet_text.find("gain margin 1.54"), std::string::npos) << quiet_text;
 }
 
 }  // namespace

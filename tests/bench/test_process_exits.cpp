@@ -96,9 +96,10 @@ testing::FaultFigures expect_final_files(const Child& c, const nlohmann::json& j
 }
 
 TEST(ProcessExits, ClosedOutputPipeStopsPrintingAndTheSessionCarriesOn) {
-  // `axisbench run --duration 6 | head -3`
+  // `axisbench run --duration 6 | head -4` (the default config's design is below the minimum
+  // margins: one warning line before the session's own)
   Child c = start("pipe_head", realtime_run("6"), false);
-  const std::string first = read_lines(c.output, 3);
+  const std::string first = read_lines(c.output, 4);
   EXPECT_NE(first.find(" mrad "), std::string::npos) << first;  // status lines, one a second
   ::close(c.output);
   ASSERT_EQ(wait_exit(c), kExitOk);

@@ -20,7 +20,7 @@ namespace {
 
 struct KeySpec {
   std::string key;
-  std::string kind;  // number, integer, enum, string, numbers, integers
+  std::string kind;  // number, integer, enum, string, boolean, numbers, integers
   double lo = NAN, hi = NAN;
   bool open = false;  // (lo, hi) rather than [lo, hi]
   std::size_t min_len = 0, max_len = 0;
@@ -76,6 +76,8 @@ std::map<std::string, KeySpec> reference() {
       s.kind = "enum";
     } else if (desc.find("a string") != std::string::npos) {
       s.kind = "string";
+    } else if (desc.find("true or false") != std::string::npos) {
+      s.kind = "boolean";
     } else {
       continue;
     }
@@ -135,10 +137,14 @@ TEST(ConfigErrors, EveryKeyRefusesAWrongTypeNamingTheKey) {
       expect_refused(key + "=" + array_of(s.min_len, "\"a\""), key);
       if (s.kind == "integers")
         expect_refused(key + "=" + array_of(s.min_len, num(s.lo + 0.5)), key);
-    } else {  // enum, string
+    } else {  // enum, string, boolean
       expect_refused(key + "=3", key);
       expect_refused(key + "=[\"a\"]", key);
       if (s.kind == "enum") expect_refused(key + "=no-such-choice", key);
+      if (s.kind == "boolean") {
+        expect_refused(key + "=\"true\"", key);
+        expect_refused(key + "=yes", key);
+      }
     }
   }
 }

@@ -137,9 +137,11 @@ void refuse_twice_given(const CommonOptions& o, const char* option, const std::s
   }
 }
 
-// run and simulate start a design below the minimum margins, with a warning on the console and
-// in session.log (validate() refuses it instead when design.enforce_margins is true).
-void warn_below_margins(Config& config) {
+// run and simulate start a design below the minimum margins, with a warning in session.log and,
+// unless --quiet, on the console (validate() refuses it instead when design.enforce_margins is
+// true). Called after install_signal_handlers(): a closed console then costs the write, not the
+// process (SIGPIPE).
+void warn_below_margins(Config& config, bool quiet) {
   if (config.design.enforce_margins) return;
   const auto shortfalls = margin_shortfalls(config_margins(config), config.design);
   if (shortfalls.empty()) return;
@@ -147,7 +149,7 @@ void warn_below_margins(Config& config) {
       "the {} design is below the minimum margins: {} (axisbench design shows them; "
       "design.enforce_margins = true refuses such a config)",
       config.control.controller, describe(shortfalls));
-  std::cerr << "warning: " << text << '\n';
+  if (!quiet) std::cerr << "warning: " << text << '\n';
   config.warnings.push_back(text);
 }
 
@@ -260,7 +262,6 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
   if (!controller.empty()) apply_override(options.config, "control.controller=" + controller);
   if (seed) apply_override(options.config, fmt::format("session.seed={}", *seed));
   validate(options.config);
-  warn_below_margins(options.config);
   options.profile_spec = profile;
   options.duration_s = duration;
   options.faults = faults;
@@ -271,6 +272,7 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
   options.quiet = common.quiet;
   options.force = common.force;
   install_signal_handlers();
+  warn_below_margins(options.config, options.quiet);
   return run_session(options, g_operator_signals);
 }
 
@@ -598,11 +600,9 @@ int run_cli(int argc, char** argv) {
       options.label = common_options.label;
       options.quiet = common_options.quiet;
       options.calibrate_only = calibrate->parsed();
-      if (run->parsed()) {
-        validate(options.config);
-        warn_below_margins(options.config);
-      }
+      if (run->parsed()) validate(options.config);
       install_signal_handlers();
+      if (run->parsed()) warn_below_margins(options.config, options.quiet);
       const ProcedureResult session = run_session(options, g_operator_signals);
       if (run->parsed() && !run_no_report) return report_after_session(session);
       return exit_status(session);
