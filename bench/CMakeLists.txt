@@ -1,5 +1,5 @@
 # bench/: the application. Each folder is a layer; a layer links only those below it:
-#   cli -> procedures -> {session, analysis} -> record -> {config, platform}
+#   cli -> live -> procedures -> {session, analysis} -> record -> {config, platform}
 #       -> control / drivers / plant_emulator
 # (README.md, "Layout").
 
@@ -72,10 +72,18 @@ target_link_libraries(axisbench_procedures
   PUBLIC axisbench_session axisbench_analysis axisbench_record axisbench_config
   PRIVATE spdlog::spdlog tomlplusplus::tomlplusplus axisbench_warnings)
 
+# The live view (--live): the HTTP + WebSocket server (Boost.Beast, header-only) on a helper
+# thread, fed by the loop through a lock-free ring; the page built in.
+find_package(Threads REQUIRED)
+add_library(axisbench_live live/src/live_server.cpp live/src/live_page.cpp)
+target_include_directories(axisbench_live PUBLIC live/include)
+target_link_libraries(axisbench_live PUBLIC axisbench_procedures
+  PRIVATE Boost::headers Threads::Threads fmt::fmt axisbench_warnings)
+
 # The command line: options, console output, exit codes, signals.
 add_library(axisbench_cli cli/src/cli.cpp)
 target_include_directories(axisbench_cli PUBLIC cli/include)
-target_link_libraries(axisbench_cli PUBLIC axisbench_procedures
+target_link_libraries(axisbench_cli PUBLIC axisbench_procedures axisbench_live
   PRIVATE CLI11::CLI11 spdlog::spdlog axisbench_warnings)
 
 # Everything, for the tests.

@@ -5,12 +5,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Top to bottom; a layer may include itself and anything after it.
-layers=(cli procedures session analysis record config platform)
+layers=(cli live procedures session analysis record config platform)
 # The libraries under bench/ (control, drivers, plant_emulator) never include a bench layer.
 status=0
 check() {  # folder, allowed include prefixes (regex alternatives)
   local folder=$1 allowed=$2 bad
-  bad=$(grep -rnE '#include "axisbench/(cli|procedures|session|analysis|record|config|platform)/' \
+  bad=$(grep -rnE '#include "axisbench/(cli|live|procedures|session|analysis|record|config|platform)/' \
           "$folder" | grep -vE "#include \"axisbench/($allowed)/" || true)
   if [ -n "$bad" ]; then
     echo "layering: $folder includes a layer above it:"; echo "$bad"; status=1

@@ -90,6 +90,10 @@ target_link_libraries(test_tune PRIVATE axisbench_bench)
 axisbench_test(test_identify bench/test_identify.cpp)
 target_link_libraries(test_identify PRIVATE axisbench_bench)
 
+# The live view (issue 17): ring, HTTP, WebSocket, stop token, a stalled client.
+axisbench_test(test_live bench/test_live.cpp)
+target_link_libraries(test_live PRIVATE axisbench_bench Boost::headers)
+
 # Bad input refused before anything spins (issue 18): the command line, in-process.
 axisbench_test(test_cli_input bench/test_cli_input.cpp)
 target_link_libraries(test_cli_input PRIVATE axisbench_bench)

@@ -2,6 +2,7 @@
 // the command line entry run_cli, in-process, with every refusal asserted by its exit status
 // (2), the words of its message, and the absence of a session folder.
 
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -13,8 +14,10 @@
 #include <string>
 #include <vector>
 
+#include <arpa/inet.h>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 
 #include "axisbench/cli/cli.hpp"
 #include "axisbench/config/config.hpp"
@@ -120,6 +123,47 @@ std::string config_file(const std::string& name, const std::string& text) {
 }
 
 const std::string kVc = "--virtual-clock";
+
+// A port of 127.0.0.1 this process listens on as long as it runs (the socket is kept open on
+// purpose), for --live to find in use.
+std::string held_port() {
+  static const std::string port = [] {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t size = sizeof a;
+    if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr*>(&a), size) != 0 || ::listen(fd, 1) != 0 ||
+        ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size) != 0)
+      return std::string("0");
+    return std::to_string(ntohs(a.sin_port));
+  }();
+  return port;
+}
+
+// --live (issue 17): a bad port, an address that is not an IP literal or not this machine's, a
+// port in use: refused with the reason before any folder, before anything spins.
+INSTANTIATE_TEST_SUITE_P(
+    LiveView, Refused,
+    ::testing::Values(
+        Refusal{"live_port_too_big", {"run", kVc, "--live", "99999"}, {"--live", "[1, 65535]"}},
+        Refusal{"live_port_zero", {"simulate", "--live", "127.0.0.1:0"}, {"port '0'"}},
+        Refusal{"live_port_word", {"simulate", "--live", "http"}, {"port 'http'"}},
+        Refusal{"live_bad_ipv4",
+                {"tune", kVc, "--plan", plan_file("live", "profile = \"hold:value=0.05\""),
+                 "--live", "300.1.1.1:8000"},
+                {"'300.1.1.1' is not an IP address"}},
+        Refusal{"live_dns_name",
+                {"identify", kVc, "--live", "bench.example:8000"},
+                {"'bench.example' is not an IP address"}},
+        Refusal{"live_ipv6_unbracketed", {"run", kVc, "--live", "::1:8000"}, {"[ADDR]:PORT"}},
+        Refusal{"live_not_this_machine",
+                {"run", kVc, "--live", "192.0.2.1:8000"},
+                {"--live 192.0.2.1:8000", "cannot listen there"}},
+        Refusal{"live_port_in_use",
+                {"simulate", "--live", "127.0.0.1:" + held_port()},
+                {"cannot listen there", "in use"}}),
+    name_of);
 
 // Row 3: every number option of every subcommand, and every number inside a spec, refuses NaN
 // and infinities, naming the option and the allowed range.

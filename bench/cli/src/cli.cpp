@@ -16,6 +16,7 @@
 #include "axisbench/analysis/report.hpp"
 #include "axisbench/config/config.hpp"
 #include "axisbench/dronecan/describe.hpp"
+#include "axisbench/live/live_server.hpp"
 #include "axisbench/procedures/identify.hpp"
 #include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/procedures/tune.hpp"
@@ -159,12 +160,27 @@ void install_signal_handlers() {
     sigaction(signo, &action, nullptr);
 }
 
+// --live [ADDR:]PORT (issue 17, bench/live/): the server listens before anything else is set
+// up, so a bad address or a port in use is refused (exit 2) before the session starts.
+std::unique_ptr<LiveServer> start_live(const std::vector<CLI::Option*>& given,
+                                       const std::string& spec) {
+  if (std::none_of(given.begin(), given.end(), [](CLI::Option* o) { return o->count() > 0; }))
+    return nullptr;
+  LiveOptions options;
+  options.endpoint = parse_live_endpoint(spec);
+  auto server = std::make_unique<LiveServer>(options, g_operator_signals);
+  std::cerr << fmt::format("live view: {} (stop token {})\n", server->url(), server->token());
+  return server;
+}
+
 // `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
 // monitors, bus and files, as fast as the CPU allows.
 ProcedureResult simulate_command(const CommonOptions& common, const std::string& profile,
                                  double duration, const std::vector<std::string>& faults,
-                                 const std::string& controller, std::optional<std::int64_t> seed) {
+                                 const std::string& controller, std::optional<std::int64_t> seed,
+                                 SessionWatcher* watcher) {
   RunOptions options;
+  options.watcher = watcher;
   options.config = load_config(common);
   if (!controller.empty()) refuse_twice_given(common, "--controller", "control.controller");
   if (seed) refuse_twice_given(common, "--seed", "session.seed");
@@ -377,6 +393,14 @@ int run_cli(int argc, char** argv) {
       std::string("Excitation (default: identify.excitation):\n") + Excitation::forms());
   add_rig_options(*identify, identify_options, "Built-in emulator fault (repeatable)");
 
+  std::string live_spec;  // one parses: the one variable serves the four
+  std::vector<CLI::Option*> live_given;
+  for (CLI::App* sub : {simulate, run, tune, identify})
+    live_given.push_back(sub->add_option("--live", live_spec,
+                                         "Serve the live view at [ADDR:]PORT (default "
+                                         "127.0.0.1:8765; beyond loopback only with ADDR given)")
+                             ->expected(0, 1));
+
   auto* report = app.add_subcommand(
       "report",
       "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
@@ -412,9 +436,10 @@ int run_cli(int argc, char** argv) {
     return code == 0 ? kExitOk : kExitConfig;
   }
   try {
+    const std::unique_ptr<LiveServer> live = start_live(live_given, live_spec);
     if (simulate->parsed()) {
       const ProcedureResult session =
-          simulate_command(common, profile, duration, faults, controller, seed);
+          simulate_command(common, profile, duration, faults, controller, seed, live.get());
       return simulate_no_report ? exit_status(session) : report_after_session(session);
     }
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
@@ -447,6 +472,7 @@ int run_cli(int argc, char** argv) {
       options.force = identify_common.force;
       options.label = identify_common.label;
       options.quiet = identify_common.quiet;
+      options.watcher = live.get();
       install_signal_handlers();
       return exit_status(run_identify(options, identify_excitation, g_operator_signals));
     }
@@ -457,6 +483,7 @@ int run_cli(int argc, char** argv) {
       options.force = tune_common.force;
       options.label = tune_common.label.empty() ? "tune" : tune_common.label;
       options.quiet = tune_common.quiet;
+      options.watcher = live.get();
       const TunePlan plan = load_tune_plan(tune_plan_path);
       install_signal_handlers();
       return exit_status(run_tune(plan, options, g_operator_signals));
@@ -470,6 +497,7 @@ int run_cli(int argc, char** argv) {
       options.label = common_options.label;
       options.quiet = common_options.quiet;
       options.calibrate_only = calibrate->parsed();
+      options.watcher = live.get();
       install_signal_handlers();
       const ProcedureResult session = run_session(options, g_operator_signals);
       if (run->parsed() && !run_no_report) return report_after_session(session);

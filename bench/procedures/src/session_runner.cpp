@@ -161,6 +161,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   plan.armed = !loopback && (builtin || o.arm);  // the built-in emulator arms by default
   plan.calibrate_only = o.calibrate_only;
   plan.director = o.director;
+  if (o.watcher != nullptr) plan.row_sink = &o.watcher->row_sink();
 
   std::optional<Calibration> calibration;
   std::string prearm_problem;
@@ -244,6 +245,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   write_json_atomically(dir / "session.json", j);
   // Room for the final session.json (8x its start size), whatever the recorder does to the disk.
   DiskReserve json_reserve(dir / ".session.json.reserve", 8 * j.dump(2).size() + 4096);
+  if (o.watcher != nullptr) o.watcher->session_started(dir, config);
 
   if (o.realtime) {
     for (const auto& note : request_realtime(o.cpu)) {
@@ -354,6 +356,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     json_written = false;
     std::cerr << "! " << e.what() << ": session.json keeps its start-of-session content\n";
   }
+  if (o.watcher != nullptr) o.watcher->session_finished();
 
   if (o.calibrate_only && result.outcome == SessionOutcome::completed) {
     Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};

@@ -4,6 +4,7 @@
 // every exit path, and map the outcome to the exit status.
 
 #include <atomic>
+#include <filesystem>
 #include <functional>
 #include <optional>
 #include <string>
@@ -17,6 +18,20 @@ namespace axisbench::bench {
 
 class SessionDirector;
 class Recorder;
+class RowSink;
+
+/// Watches a session from outside its loop (the live view, bench/live/). Told on the caller's
+/// thread before the loop starts and after session.json is final; its row sink is handed every
+/// row in the loop thread and must never block or allocate (RowSink, SessionPlan::row_sink).
+class SessionWatcher {
+ public:
+  virtual ~SessionWatcher() = default;
+  virtual RowSink& row_sink() = 0;
+  /// The folder exists and session.json holds its start-of-session content.
+  virtual void session_started(const std::filesystem::path& dir, const Config& config) = 0;
+  /// session.json is final (or kept its start content when it could not be written).
+  virtual void session_finished() = 0;
+};
 
 struct RunOptions {
   Config config;
@@ -34,6 +49,7 @@ struct RunOptions {
   bool calibrate_only = false;          ///< `axisbench calibrate`
   SessionDirector* director = nullptr;  ///< `axisbench tune`: steers the closed loop
   std::string kind;                     ///< session.json "kind" (default run / calibrate)
+  SessionWatcher* watcher = nullptr;    ///< `--live`: optional, outlives the session
 };
 
 /// Runs the session; returns its folder, outcome and reason. `signals` carries the

@@ -1,0 +1,107 @@
+#pragma once
+// The live view (`--live [ADDR:]PORT`, issue 17): a session watched, and stopped, from a
+// browser. One HTTP + WebSocket server (Boost.Beast) on a HelperThread of its own:
+//
+//   GET  /             the page (HTML, JS and CSS built into the binary; nothing fetched from
+//                      anywhere else), with this session's stop token embedded
+//   GET  /api/status   the latest row as JSON (the live line's fields), the monitors against
+//                      their limits, the state timeline, the live view's counters
+//   GET  /api/session  session.json as it stands (written atomically by the session)
+//   WS   /api/stream   rows as JSON batches, decimated to ?rate=HZ (default 50) on session
+//                      time; the last history_s seconds first, then live
+//   POST /api/stop     header X-Axisbench-Token: the token; the first request is what the
+//                      first SIGINT does (spool down), the second what the second does (zero at
+//                      once): it is OperatorSignals::request_stop, the signal handlers' path
+//
+// Everything else is 404 (unknown path) or 405 (a known path, another method). Nothing served
+// can arm, change gains or start motors: the one thing that reaches the session is a stop.
+// A wrong or missing token is 403 and counted. Against DNS rebinding, every request's Host must
+// name this server by an IP literal, "localhost" or this machine's name (with our port), and a
+// stop's Origin, when the browser sends one, must be that same host.
+//
+// The loop is never delayed: it hands rows to a LiveRing (lock-free, fixed size, drops and counts
+// when full) and nothing else. This thread drains the ring every drain_interval_s, and each
+// client gets what it asked for only as fast as it reads: a client whose unsent data exceeds
+// client_queue_bytes loses the new batch (its rows counted as dropped; the next batch it gets
+// says how many).
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "axisbench/procedures/session_runner.hpp"
+#include "axisbench/session/operator_signals.hpp"
+
+namespace axisbench::bench {
+
+struct LiveEndpoint {
+  std::string address = "127.0.0.1";
+  std::uint16_t port = 8765;
+};
+
+/// Parses `--live`'s "[ADDR:]PORT" ("8000", "127.0.0.1:8000", "0.0.0.0:8000", "[::1]:8000",
+/// "localhost:8000"); an empty text is the default 127.0.0.1:8765. The address must be an IP
+/// literal or localhost; the port 1..65535. Throws std::invalid_argument saying what is wrong.
+LiveEndpoint parse_live_endpoint(const std::string& spec);
+
+struct LiveOptions {
+  LiveEndpoint endpoint;          ///< port 0: any free port (tests); see LiveServer::port()
+  std::size_t ring_capacity = 8192;  ///< rows between the loop and this thread
+  double history_s = 10.0;        ///< session time replayed to a client that connects
+  std::size_t client_queue_bytes = 4u << 20;  ///< unsent data a client may have before drops
+  int max_connections = 64;       ///< beyond: closed at once, counted
+  double default_rate_hz = 50.0;  ///< WS rows per second of session time, unless ?rate=
+  double drain_interval_s = 0.02;
+  std::string token;  ///< the stop token; empty: 128 random bits from std::random_device
+};
+
+/// Counters of the live view (each read atomically; a snapshot, not one instant).
+struct LiveCounters {
+  std::uint64_t rows_pushed = 0;          ///< rows the loop put into the ring
+  std::uint64_t ring_dropped = 0;         ///< rows the loop found the ring full for
+  std::uint64_t rows_seen = 0;            ///< rows this thread took out of the ring
+  std::uint64_t client_rows_sent = 0;     ///< rows queued to clients, summed over clients
+  std::uint64_t client_rows_dropped = 0;  ///< rows a slow client could not take, summed
+  std::uint64_t stream_clients = 0;       ///< WebSocket clients now
+  std::uint64_t http_requests = 0;
+  std::uint64_t stop_requests = 0;  ///< accepted stops, passed to OperatorSignals
+  std::uint64_t stop_refused = 0;   ///< 403: no token or a wrong one, or a foreign Origin
+  std::uint64_t host_refused = 0;   ///< 403: a Host that is not this server's (DNS rebinding)
+  std::uint64_t not_found = 0;      ///< 404
+  std::uint64_t bad_method = 0;     ///< 405
+  std::uint64_t connections_refused = 0;  ///< beyond max_connections
+};
+
+class LiveServer final : public SessionWatcher {
+ public:
+  /// Listens (so a port in use or an address not of this machine is refused here, before any
+  /// session starts: std::invalid_argument naming the endpoint and the reason) and starts the
+  /// server thread. `signals` outlives the server; a stop request is all it is used for.
+  LiveServer(const LiveOptions& options, OperatorSignals& signals);
+  /// Stops serving and joins the thread.
+  ~LiveServer() override;
+  LiveServer(const LiveServer&) = delete;
+  LiveServer& operator=(const LiveServer&) = delete;
+
+  std::uint16_t port() const;
+  const std::string& token() const;
+  /// "http://ADDR:PORT/" (an IPv6 address in brackets).
+  std::string url() const;
+  LiveCounters counters() const;
+
+  // SessionWatcher: the ring (loop side), and the session's folder and limits.
+  RowSink& row_sink() override;
+  void session_started(const std::filesystem::path& dir, const Config& config) override;
+  void session_finished() override;
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+/// The page served at GET / with `token` in it.
+std::string live_page(const std::string& token);
+
+}  // namespace axisbench::bench

@@ -1,0 +1,752 @@
+#include "axisbench/live/live_server.hpp"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <cctype>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange
+#include <vector>
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "axisbench/live/live_ring.hpp"
+#include "axisbench/platform/threads.hpp"
+#include "axisbench/record/recorder.hpp"
+
+namespace axisbench::bench {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+
+namespace {
+
+constexpr std::size_t kHeaderLimit = 8 * 1024;  // a request's headers; beyond: 431 and closed
+constexpr std::size_t kBodyLimit = 4 * 1024;    // nothing served needs a body
+constexpr auto kReadTimeout = std::chrono::seconds(10);
+constexpr double kMinRateHz = 0.1, kMaxRateHz = 100000.0;
+
+std::uint16_t parse_port(const std::string& text, const std::string& spec, bool allow_zero) {
+  unsigned value = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size() ||
+      value > 65535 || (value == 0 && !allow_zero)) {
+    throw std::invalid_argument(fmt::format(
+        "--live '{}': port '{}' is not a number in [1, 65535] (give [ADDR:]PORT)", spec, text));
+  }
+  return static_cast<std::uint16_t>(value);
+}
+
+// A row as JSON, its numbers as fmt writes them (shortest round trip: the values of
+// session.csv); a non-finite number is null, as JSON has no NaN.
+void append_number(std::string& out, double v) {
+  if (std::isfinite(v)) {
+    fmt::format_to(std::back_inserter(out), "{}", v);
+  } else {
+    out += "null";
+  }
+}
+
+std::string row_json(const SessionRow& r) {
+  std::string s;
+  s.reserve(420);
+  fmt::format_to(std::back_inserter(s), "{{\"step\":{},\"state\":\"{}\"", r.step,
+                 state_name(r.state));
+  const std::pair<const char*, double> fields[] = {
+      {"t_s", r.t_s},
+      {"target_rad", r.target_rad},
+      {"ref_angle_rad", r.ref_angle_rad},
+      {"est_angle_rad", r.est_angle_rad},
+      {"meas_angle_rad", r.meas_angle_rad},
+      {"true_angle_rad", r.true_angle_rad},
+      {"err_est_rad", r.err_est_rad},
+      {"err_meas_rad", r.err_meas_rad},
+      {"u_ref_nm", r.u_ref_nm},
+      {"u_cmd_nm", r.u_cmd_nm},
+      {"dist_est_nm", r.dist_est_nm},
+      {"true_dist_nm", r.true_dist_nm},
+      {"loop_late_us", r.loop_late_us},
+      {"imu_age_us", r.imu_age_us},
+      {"imu_rate_hz", r.imu_rate_hz},
+      {"esc_rate_hz", r.esc_rate_hz}};
+  for (const auto& [name, value] : fields) {
+    s += ",\"";
+    s += name;
+    s += "\":";
+    append_number(s, value);
+  }
+  s += r.u_sat ? ",\"u_sat\":true}" : ",\"u_sat\":false}";
+  return s;
+}
+
+std::string random_token() {
+  std::random_device device;
+  std::string token;
+  for (int i = 0; i < 4; ++i) token += fmt::format("{:08x}", device());
+  return token;
+}
+
+// Compares without an early exit, so the time taken says nothing of how much of a guess was
+// right.
+bool same_token(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    diff = static_cast<unsigned char>(diff | (a[i] ^ b[i]));
+  return diff == 0;
+}
+
+std::string machine_name() {
+  char name[256] = {};
+  if (::gethostname(name, sizeof name - 1) != 0) return {};
+  return name;
+}
+
+// The query parameter `key` of a target ("/api/stream?rate=10"), or "".
+std::string query_value(std::string_view target, std::string_view key) {
+  const auto q = target.find('?');
+  if (q == std::string_view::npos) return {};
+  std::string_view rest = target.substr(q + 1);
+  while (!rest.empty()) {
+    const auto amp = rest.find('&');
+    const std::string_view pair = rest.substr(0, amp);
+    const auto eq = pair.find('=');
+    if (pair.substr(0, eq) == key && eq != std::string_view::npos)
+      return std::string(pair.substr(eq + 1));
+    if (amp == std::string_view::npos) break;
+    rest = rest.substr(amp + 1);
+  }
+  return {};
+}
+
+}  // namespace
+
+LiveEndpoint parse_live_endpoint(const std::string& spec) {
+  LiveEndpoint e;
+  if (spec.empty()) return e;
+  std::string address, port;
+  if (spec.front() == '[') {
+    const auto close = spec.find(']');
+    if (close == std::string::npos || close + 1 >= spec.size() || spec[close + 1] != ':')
+      throw std::invalid_argument(
+          fmt::format("--live '{}': an IPv6 address is written [ADDR]:PORT", spec));
+    address = spec.substr(1, close - 1);
+    port = spec.substr(close + 2);
+  } else if (const auto colon = spec.rfind(':'); colon != std::string::npos) {
+    address = spec.substr(0, colon);
+    port = spec.substr(colon + 1);
+    if (address.find(':') != std::string::npos)
+      throw std::invalid_argument(
+          fmt::format("--live '{}': an IPv6 address is written [ADDR]:PORT", spec));
+  } else {
+    port = spec;
+  }
+  e.port = parse_port(port, spec, false);
+  if (!address.empty()) {
+    if (address == "localhost") address = "127.0.0.1";
+    boost::system::error_code ec;
+    const auto parsed = asio::ip::make_address(address, ec);
+    if (ec)
+      throw std::invalid_argument(fmt::format(
+          "--live '{}': '{}' is not an IP address (give an IPv4 or [IPv6] literal, localhost, "
+          "or 0.0.0.0 for every interface)",
+          spec, address));
+    e.address = parsed.to_string();
+  }
+  return e;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The server's state lives on its own thread: every member below the atomics is touched only by
+// handlers run by `ioc`, which one thread runs. The loop reaches only `ring`; the caller's
+// thread reaches the rest through asio::post.
+
+class WsClient;
+
+struct LiveServer::Impl {
+  Impl(const LiveOptions& o, OperatorSignals& s)
+      : options(o),
+        signals(s),
+        token(o.token.empty() ? random_token() : o.token),
+        ring(o.ring_capacity),
+        batch(o.ring_capacity),
+        acceptor(ioc),
+        drain_timer(ioc),
+        work(asio::make_work_guard(ioc)) {}
+
+  void listen();
+  void accept();
+  void drain();
+  void schedule_drain();
+  nlohmann::json status_json() const;
+  bool host_allowed(std::string_view host) const;
+  http::response<http::string_body> handle(const http::request<http::string_body>& req);
+  void take(const SessionRow& row);
+
+  LiveOptions options;
+  OperatorSignals& signals;
+  const std::string token;
+  LiveRing ring;
+  std::uint16_t bound_port = 0;
+  std::string hostname = machine_name();
+  bool loopback_only = true;
+
+  std::atomic<std::uint64_t> rows_seen{0}, client_rows_sent{0}, client_rows_dropped{0},
+      stream_clients{0}, http_requests{0}, stop_requests{0}, stop_refused{0}, host_refused{0},
+      not_found{0}, bad_method{0}, connections_refused{0};
+  int connections = 0;
+
+  // Server-thread state.
+  std::vector<SessionRow> batch;  ///< rows taken from the ring in one drain
+  std::deque<SessionRow> history;
+  std::vector<std::weak_ptr<WsClient>> clients;
+  std::filesystem::path dir;
+  bool session_known = false, session_over = false;
+  SessionRow last{};
+  bool have_row = false;
+  std::vector<std::pair<SessionState, double>> timeline;
+  double tilt_limit = 0.0, tracking_limit = 0.0, imu_silence_us = 0.0, late_limit_us = 0.0;
+  double step_s = 0.0;
+
+  // Declared after the state above: destroying `ioc` destroys the connections still pending,
+  // which count themselves out of `connections`.
+  asio::io_context ioc{1};
+  tcp::acceptor acceptor;
+  asio::steady_timer drain_timer;
+  asio::executor_work_guard<asio::io_context::executor_type> work;
+  HelperThread thread;  // last: joined before anything it uses goes
+};
+
+// One WebSocket client of /api/stream. Its writes go out one at a time; what piles up behind a
+// slow reader is bounded by client_queue_bytes.
+class WsClient : public std::enable_shared_from_this<WsClient> {
+ public:
+  WsClient(tcp::socket socket, LiveServer::Impl& server, double rate_hz)
+      : ws_(std::move(socket)), server_(server), rate_hz_(rate_hz) {}
+  ~WsClient() { --server_.connections; }
+
+  void accept(http::request<http::string_body> req) {
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
+      if (ec) return;
+      self->server_.clients.push_back(self);
+      ++self->server_.stream_clients;
+      self->offer(self->server_.history.begin(), self->server_.history.end(), nullptr);
+      self->read();
+    });
+  }
+
+  // Queues the rows of [begin, end) this client's rate keeps (`json`: the rows' JSON,
+  // index-aligned, or null to format them here), as messages of at most kRowsPerMessage rows.
+  // A message that would take the client's unsent data beyond client_queue_bytes is dropped,
+  // its rows counted; the next message sent says how many were lost so far.
+  template <typename It>
+  void offer(It begin, It end, const std::vector<std::string>* json) {
+    constexpr std::uint64_t kRowsPerMessage = 256;
+    std::string message;
+    std::uint64_t count = 0;
+    std::size_t i = 0;
+    for (It it = begin; it != end; ++it, ++i) {
+      // One row per 1/rate of session time: slot k holds [k/rate, (k+1)/rate).
+      const auto slot = static_cast<std::int64_t>(std::floor(it->t_s * rate_hz_ + 1e-6));
+      if (have_slot_ && slot == last_slot_) continue;
+      have_slot_ = true;
+      last_slot_ = slot;
+      message += count++ == 0 ? "{\"rows\":[" : ",";
+      message += json != nullptr ? (*json)[i] : row_json(*it);
+      if (count == kRowsPerMessage) {
+        send(std::move(message), count);
+        message.clear();
+        count = 0;
+      }
+    }
+    if (count > 0) send(std::move(message), count);
+  }
+
+  bool open() const { return open_; }
+
+ private:
+  void send(std::string message, std::uint64_t count) {
+    if (queued_bytes_ + message.size() > server_.options.client_queue_bytes) {
+      dropped_ += count;
+      server_.client_rows_dropped += count;
+      return;
+    }
+    message += fmt::format("],\"dropped\":{},\"ring_dropped\":{}}}", dropped_,
+                           server_.ring.dropped());
+    sent_ += count;
+    server_.client_rows_sent += count;
+    queued_bytes_ += message.size();
+    queue_.push_back(std::move(message));
+    if (!writing_) write();
+  }
+
+  void write() {
+    writing_ = true;
+    ws_.text(true);
+    ws_.async_write(asio::buffer(queue_.front()),
+                    [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                      self->queued_bytes_ -= self->queue_.front().size();
+                      self->queue_.pop_front();
+                      self->writing_ = false;
+                      if (ec) {
+                        self->close();
+                        return;
+                      }
+                      if (!self->queue_.empty()) self->write();
+                    });
+  }
+
+  // Reading keeps the connection's control frames (ping, close) answered; a client may change
+  // its rate with a text message {"rate": HZ}.
+  void read() {
+    ws_.async_read(in_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) {
+        self->close();
+        return;
+      }
+      try {
+        const auto j = nlohmann::json::parse(beast::buffers_to_string(self->in_.data()));
+        if (j.contains("rate") && j["rate"].is_number()) {
+          const double r = j["rate"].get<double>();
+          if (std::isfinite(r)) self->rate_hz_ = std::clamp(r, kMinRateHz, kMaxRateHz);
+        }
+      } catch (const nlohmann::json::exception&) {
+        // Anything else a client says is ignored: the stream is one way.
+      }
+      self->in_.consume(self->in_.size());
+      self->read();
+    });
+  }
+
+  void close() {
+    if (!open_) return;
+    open_ = false;
+    --server_.stream_clients;
+    beast::error_code ignored;
+    beast::get_lowest_layer(ws_).socket().close(ignored);
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  LiveServer::Impl& server_;
+  double rate_hz_;
+  bool have_slot_ = false;
+  std::int64_t last_slot_ = 0;
+  std::deque<std::string> queue_;
+  std::size_t queued_bytes_ = 0;
+  bool writing_ = false;
+  bool open_ = true;
+  std::uint64_t sent_ = 0, dropped_ = 0;
+  beast::flat_buffer in_;
+};
+
+// One HTTP connection: requests answered in turn (keep-alive), or handed over to a WsClient.
+class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
+ public:
+  HttpConnection(tcp::socket socket, LiveServer::Impl& server)
+      : stream_(std::move(socket)), server_(server) {}
+  ~HttpConnection() {
+    if (!upgraded_) --server_.connections;
+  }
+
+  void read() {
+    parser_.emplace();
+    parser_->header_limit(kHeaderLimit);
+    parser_->body_limit(kBodyLimit);
+    stream_.expires_after(kReadTimeout);
+    http::async_read(stream_, buffer_, *parser_,
+                     [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                       self->on_read(ec);
+                     });
+  }
+
+ private:
+  void on_read(beast::error_code ec) {
+    if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
+        ec == asio::error::operation_aborted || ec == asio::error::connection_reset) {
+      return shutdown();
+    }
+    if (ec) {
+      // Malformed or oversized: one plain answer, then the connection is closed.
+      http::response<http::string_body> res{ec == http::error::header_limit
+                                                ? http::status::request_header_fields_too_large
+                                                : http::status::bad_request,
+                                            11};
+      res.set(http::field::content_type, "text/plain");
+      res.body() = ec.message() + "\n";
+      res.keep_alive(false);
+      res.prepare_payload();
+      return write(std::move(res));
+    }
+    auto req = parser_->release();
+    ++server_.http_requests;
+    const std::string_view target(req.target().data(), req.target().size());
+    const std::string_view path = target.substr(0, target.find('?'));
+    if (path == "/api/stream" && websocket::is_upgrade(req)) {
+      const std::string_view host(req[http::field::host].data(), req[http::field::host].size());
+      double rate = server_.options.default_rate_hz;
+      const std::string asked = query_value(target, "rate");
+      char* end = nullptr;
+      if (!asked.empty()) rate = std::strtod(asked.c_str(), &end);
+      if (!server_.host_allowed(host) ||
+          (!asked.empty() && (end != asked.c_str() + asked.size() || !std::isfinite(rate) ||
+                              rate < kMinRateHz || rate > kMaxRateHz))) {
+        if (!server_.host_allowed(host)) ++server_.host_refused;
+        http::response<http::string_body> res{
+            server_.host_allowed(host) ? http::status::bad_request : http::status::forbidden,
+            req.version()};
+        res.body() = fmt::format("rate must be a number in [{:g}, {:g}] rows/s, Host this server\n",
+                                 kMinRateHz, kMaxRateHz);
+        res.keep_alive(false);
+        res.prepare_payload();
+        return write(std::move(res));
+      }
+      stream_.expires_never();
+      upgraded_ = true;
+      auto client = std::make_shared<WsClient>(stream_.release_socket(), server_, rate);
+      client->accept(std::move(req));
+      return;
+    }
+    write(server_.handle(req));
+  }
+
+  void write(http::response<http::string_body> res) {
+    response_ = std::make_shared<http::response<http::string_body>>(std::move(res));
+    stream_.expires_after(kReadTimeout);
+    http::async_write(stream_, *response_,
+                      [self = shared_from_this()](beast::error_code ec, std::size_t) {
+                        if (ec || !self->response_->keep_alive()) return self->shutdown();
+                        self->read();
+                      });
+  }
+
+  void shutdown() {
+    beast::error_code ignored;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+  }
+
+  beast::tcp_stream stream_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  std::shared_ptr<http::response<http::string_body>> response_;
+  LiveServer::Impl& server_;
+  bool upgraded_ = false;
+};
+
+void LiveServer::Impl::listen() {
+  const auto& e = options.endpoint;
+  boost::system::error_code ec;
+  const auto address = asio::ip::make_address(e.address, ec);
+  const std::string name = address.is_v6() ? fmt::format("[{}]:{}", e.address, e.port)
+                                           : fmt::format("{}:{}", e.address, e.port);
+  auto fail = [&](const char* what) {
+    throw std::invalid_argument(
+        fmt::format("--live {}: cannot {} ({}); give another [ADDR:]PORT", name, what,
+                    ec.message()));
+  };
+  if (ec) fail("parse the address");
+  const tcp::endpoint endpoint(address, e.port);
+  acceptor.open(endpoint.protocol(), ec);
+  if (ec) fail("open a socket");
+  // Without this a port held by a closed session's TIME_WAIT connections is refused for a
+  // minute; a port a live process listens on is still refused.
+  acceptor.set_option(asio::socket_base::reuse_address(true), ec);
+  acceptor.bind(endpoint, ec);
+  if (ec) fail("listen there");
+  acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) fail("listen there");
+  bound_port = acceptor.local_endpoint().port();
+  loopback_only = address.is_loopback();
+}
+
+void LiveServer::Impl::accept() {
+  acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
+    if (ec == asio::error::operation_aborted) return;
+    if (!ec) {
+      if (connections >= options.max_connections) {
+        ++connections_refused;
+        beast::error_code ignored;
+        socket.close(ignored);
+      } else {
+        ++connections;
+        std::make_shared<HttpConnection>(std::move(socket), *this)->read();
+      }
+    }
+    accept();
+  });
+}
+
+void LiveServer::Impl::take(const SessionRow& row) {
+  if (!have_row || row.state != last.state) timeline.emplace_back(row.state, row.t_s);
+  last = row;
+  have_row = true;
+  history.push_back(row);
+  while (!history.empty() && history.front().t_s < row.t_s - options.history_s)
+    history.pop_front();
+}
+
+void LiveServer::Impl::drain() {
+  const std::size_t n = ring.pop(batch.data(), batch.size());
+  if (n > 0) {
+    rows_seen += n;
+    std::vector<std::string> json;
+    json.reserve(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      take(batch[i]);
+      json.push_back(row_json(batch[i]));
+    }
+    for (auto it = clients.begin(); it != clients.end();) {
+      auto client = it->lock();
+      if (!client || !client->open()) {
+        it = clients.erase(it);
+        continue;
+      }
+      client->offer(batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n), &json);
+      ++it;
+    }
+  }
+  schedule_drain();
+}
+
+void LiveServer::Impl::schedule_drain() {
+  drain_timer.expires_after(std::chrono::microseconds(
+      static_cast<std::int64_t>(std::max(0.001, options.drain_interval_s) * 1e6)));
+  drain_timer.async_wait([this](beast::error_code ec) {
+    if (!ec) drain();
+  });
+}
+
+// Host names this server: an IP literal or localhost when it listens on loopback only, or this
+// machine's name as well when it listens beyond; with our port when a port is given. A DNS
+// name of someone else's (DNS rebinding: evil.example resolving to 127.0.0.1) is refused.
+bool LiveServer::Impl::host_allowed(std::string_view host) const {
+  if (host.empty()) return false;
+  std::string_view name = host, port;
+  if (host.front() == '[') {
+    const auto close = host.find(']');
+    if (close == std::string_view::npos) return false;
+    name = host.substr(1, close - 1);
+    if (close + 1 < host.size()) {
+      if (host[close + 1] != ':') return false;
+      port = host.substr(close + 2);
+    }
+  } else if (const auto colon = host.rfind(':'); colon != std::string_view::npos) {
+    name = host.substr(0, colon);
+    port = host.substr(colon + 1);
+  }
+  if (!port.empty() && port != std::to_string(bound_port)) return false;
+  if (name == "localhost") return true;
+  boost::system::error_code ec;
+  const auto address = asio::ip::make_address(std::string(name), ec);
+  if (!ec) return !loopback_only || address.is_loopback();
+  return !loopback_only && !hostname.empty() && name == hostname;
+}
+
+nlohmann::json LiveServer::Impl::status_json() const {
+  nlohmann::json j;
+  j["session"] = session_known ? nlohmann::json(dir.string()) : nlohmann::json(nullptr);
+  j["session_over"] = session_over;
+  j["step_s"] = step_s;
+  const SessionRow& r = last;
+  j["have_row"] = have_row;
+  j["line"] = have_row ? status_line_text(r) : std::string();
+  j["row"] = have_row ? nlohmann::json::parse(row_json(r)) : nlohmann::json(nullptr);
+  // The live line's fields by its names.
+  j["t_s"] = r.t_s;
+  j["state"] = std::string(state_name(r.state));
+  j["target_rad"] = r.target_rad;
+  j["meas_angle_rad"] = r.meas_angle_rad;
+  j["err_est_rad"] = r.err_est_rad;
+  j["u_cmd_nm"] = r.u_cmd_nm;
+  j["imu_rate_hz"] = r.imu_rate_hz;
+  j["esc_rate_hz"] = r.esc_rate_hz;
+  auto monitor = [](const char* name, double value, double limit, const char* unit) {
+    return nlohmann::json{{"name", name},
+                          {"value", std::isfinite(value) ? nlohmann::json(value) : nullptr},
+                          {"limit", limit},
+                          {"unit", unit},
+                          {"fraction", limit > 0.0 && std::isfinite(value) ? value / limit : 0.0}};
+  };
+  j["monitors"] = nlohmann::json::array(
+      {monitor("tilt", std::max(std::abs(r.est_angle_rad), std::abs(r.meas_angle_rad)),
+               tilt_limit, "rad"),
+       monitor("tracking error", std::abs(r.ref_angle_rad - r.est_angle_rad), tracking_limit,
+               "rad"),
+       monitor("IMU age", r.imu_age_us, imu_silence_us, "us"),
+       monitor("loop lateness", r.loop_late_us, late_limit_us, "us")});
+  nlohmann::json tl = nlohmann::json::array();
+  for (const auto& [state, t] : timeline)
+    tl.push_back({{"state", std::string(state_name(state))}, {"t_s", t}});
+  j["timeline"] = tl;
+  j["stops"] = signals.stops.load();
+  j["counters"] = {{"rows_pushed", ring.pushed()},
+                   {"ring_dropped", ring.dropped()},
+                   {"rows_seen", rows_seen.load()},
+                   {"client_rows_sent", client_rows_sent.load()},
+                   {"client_rows_dropped", client_rows_dropped.load()},
+                   {"stream_clients", stream_clients.load()},
+                   {"http_requests", http_requests.load()},
+                   {"stop_requests", stop_requests.load()},
+                   {"stop_refused", stop_refused.load()},
+                   {"host_refused", host_refused.load()},
+                   {"not_found", not_found.load()},
+                   {"bad_method", bad_method.load()},
+                   {"connections_refused", connections_refused.load()}};
+  return j;
+}
+
+http::response<http::string_body> LiveServer::Impl::handle(
+    const http::request<http::string_body>& req) {
+  auto answer = [&req](http::status status, std::string content_type, std::string body) {
+    http::response<http::string_body> res{status, req.version()};
+    res.set(http::field::content_type, content_type);
+    res.set(http::field::cache_control, "no-store");
+    res.keep_alive(req.keep_alive());
+    res.body() = std::move(body);
+    res.prepare_payload();
+    return res;
+  };
+  auto text = [&](http::status status, const std::string& body) {
+    return answer(status, "text/plain; charset=utf-8", body + "\n");
+  };
+  const std::string_view host(req[http::field::host].data(), req[http::field::host].size());
+  if (!host_allowed(host)) {
+    ++host_refused;
+    return text(http::status::forbidden, "Host does not name this server");
+  }
+  const std::string_view target(req.target().data(), req.target().size());
+  const std::string_view path = target.substr(0, target.find('?'));
+  const bool get = req.method() == http::verb::get;
+  auto wrong_method = [&](const char* allowed) {
+    ++bad_method;
+    auto res = text(http::status::method_not_allowed, "method not allowed");
+    res.set(http::field::allow, allowed);
+    return res;
+  };
+  if (path == "/") {
+    if (!get) return wrong_method("GET");
+    return answer(http::status::ok, "text/html; charset=utf-8", live_page(token));
+  }
+  if (path == "/api/status") {
+    if (!get) return wrong_method("GET");
+    return answer(http::status::ok, "application/json", status_json().dump());
+  }
+  if (path == "/api/session") {
+    if (!get) return wrong_method("GET");
+    if (!session_known) return text(http::status::service_unavailable, "no session yet");
+    std::ifstream in(dir / "session.json");
+    if (!in) return text(http::status::service_unavailable, "session.json cannot be read");
+    std::ostringstream body;
+    body << in.rdbuf();
+    return answer(http::status::ok, "application/json", body.str());
+  }
+  if (path == "/api/stream") {
+    if (!get) return wrong_method("GET");
+    return text(http::status::bad_request, "a WebSocket upgrade is expected here");
+  }
+  if (path == "/api/stop") {
+    if (req.method() != http::verb::post) return wrong_method("POST");
+    const auto origin = req[http::field::origin];
+    const std::string expected = "http://" + std::string(host);
+    const std::string_view given(req["X-Axisbench-Token"].data(),
+                                 req["X-Axisbench-Token"].size());
+    if ((!origin.empty() && std::string_view(origin.data(), origin.size()) != expected) ||
+        !same_token(given, token)) {
+      ++stop_refused;
+      return text(http::status::forbidden,
+                  "stop refused: the token of this session (X-Axisbench-Token) is needed");
+    }
+    ++stop_requests;
+    signals.request_stop(0);
+    return answer(http::status::ok, "application/json",
+                  nlohmann::json{{"stops", signals.stops.load()}}.dump());
+  }
+  ++not_found;
+  return text(http::status::not_found, "not found");
+}
+
+LiveServer::LiveServer(const LiveOptions& options, OperatorSignals& signals)
+    : impl_(std::make_unique<Impl>(options, signals)) {
+  for (const char c : impl_->token) {
+    if (!std::isalnum(static_cast<unsigned char>(c)))
+      throw std::invalid_argument("the live view's stop token must be letters and digits");
+  }
+  impl_->listen();
+  impl_->accept();
+  impl_->schedule_drain();
+  impl_->thread = HelperThread("axisbench-live", [impl = impl_.get()] { impl->ioc.run(); });
+}
+
+LiveServer::~LiveServer() {
+  impl_->work.reset();
+  impl_->ioc.stop();
+  impl_->thread.join();
+}
+
+std::uint16_t LiveServer::port() const { return impl_->bound_port; }
+const std::string& LiveServer::token() const { return impl_->token; }
+
+std::string LiveServer::url() const {
+  const auto& a = impl_->options.endpoint.address;
+  return a.find(':') != std::string::npos ? fmt::format("http://[{}]:{}/", a, port())
+                                          : fmt::format("http://{}:{}/", a, port());
+}
+
+LiveCounters LiveServer::counters() const {
+  const Impl& i = *impl_;
+  LiveCounters c;
+  c.rows_pushed = i.ring.pushed();
+  c.ring_dropped = i.ring.dropped();
+  c.rows_seen = i.rows_seen.load();
+  c.client_rows_sent = i.client_rows_sent.load();
+  c.client_rows_dropped = i.client_rows_dropped.load();
+  c.stream_clients = i.stream_clients.load();
+  c.http_requests = i.http_requests.load();
+  c.stop_requests = i.stop_requests.load();
+  c.stop_refused = i.stop_refused.load();
+  c.host_refused = i.host_refused.load();
+  c.not_found = i.not_found.load();
+  c.bad_method = i.bad_method.load();
+  c.connections_refused = i.connections_refused.load();
+  return c;
+}
+
+RowSink& LiveServer::row_sink() { return impl_->ring; }
+
+void LiveServer::session_started(const std::filesystem::path& dir, const Config& config) {
+  const double late_us = config.safety.overrun_late_us > 0.0 ? config.safety.overrun_late_us
+                                                             : 0.5 * config.control.step_s * 1e6;
+  asio::post(impl_->ioc, [impl = impl_.get(), dir, late_us, tilt = config.safety.tilt_limit_rad,
+                          tracking = config.safety.tracking_error_limit_rad,
+                          imu_us = config.safety.imu_silence_timeout_s * 1e6,
+                          step = config.control.step_s] {
+    impl->dir = dir;
+    impl->session_known = true;
+    impl->session_over = false;
+    impl->tilt_limit = tilt;
+    impl->tracking_limit = tracking;
+    impl->imu_silence_us = imu_us;
+    impl->late_limit_us = late_us;
+    impl->step_s = step;
+  });
+}
+
+void LiveServer::session_finished() {
+  asio::post(impl_->ioc, [impl = impl_.get()] { impl->session_over = true; });
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,465 @@
+// The live view (issue 17): its ring against the loop, its HTTP and WebSocket answers, the stop
+// token rule, and a stalled client against whole sessions on the virtual clock. Every figure
+// asserted is a counter or a row count per second of session time, never a wall-clock time.
+
+#include <sys/socket.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <thread>
+#include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/websocket.hpp>
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "axisbench/live/live_ring.hpp"
+#include "axisbench/live/live_server.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+
+struct Reply {
+  int status = 0;
+  std::string body;
+  std::string allow;
+};
+
+// One HTTP/1.1 request to the server on loopback; `host` replaces the Host header.
+Reply request(std::uint16_t port, http::verb verb, const std::string& target,
+              const std::map<std::string, std::string>& headers = {},
+              const std::string& host = "") {
+  asio::io_context ioc;
+  tcp::socket socket(ioc);
+  socket.connect({asio::ip::make_address("127.0.0.1"), port});
+  http::request<http::string_body> req{verb, target, 11};
+  req.set(http::field::host, host.empty() ? fmt::format("127.0.0.1:{}", port) : host);
+  for (const auto& [name, value] : headers) req.set(name, value);
+  req.keep_alive(false);
+  req.prepare_payload();
+  http::write(socket, req);
+  beast::flat_buffer buffer;
+  http::response<http::string_body> res;
+  http::read(socket, buffer, res);
+  return {static_cast<int>(res.result_int()), res.body(), std::string(res[http::field::allow])};
+}
+
+Reply get(std::uint16_t port, const std::string& target) {
+  return request(port, http::verb::get, target);
+}
+
+Reply stop(std::uint16_t port, const std::map<std::string, std::string>& headers) {
+  return request(port, http::verb::post, "/api/stop", headers);
+}
+
+// A session on the virtual clock, the built-in emulator, into a fresh folder.
+RunOptions virtual_session(const std::string& name, double duration_s,
+                           std::vector<std::string> overrides = {}) {
+  RunOptions o;
+  for (const auto& s : overrides) apply_override(o.config, s);
+  o.config.session.calibration_file = (testing::fresh_dir(name + "_cal") / "none.json").string();
+  o.profile_spec = "square:low=0,high=0.1,period=4";
+  o.duration_s = duration_s;
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.out_dir = testing::fresh_dir(name).string();
+  return o;
+}
+
+LiveOptions loopback_any_port() {
+  LiveOptions o;
+  o.endpoint.port = 0;
+  o.token = "t0ken0123456789abcdef";
+  return o;
+}
+
+// Waits (bounded) until the server has taken every row the loop gave the ring.
+void wait_drained(const LiveServer& server) {
+  for (int i = 0; i < 2000; ++i) {
+    const auto c = server.counters();
+    if (c.rows_seen == c.rows_pushed) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  // The batch that brought rows_seen up is offered to the clients in the same handler.
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+}
+
+nlohmann::json status_of(std::uint16_t port) {
+  const auto r = get(port, "/api/status");
+  EXPECT_EQ(r.status, 200);
+  return nlohmann::json::parse(r.body);
+}
+
+// Polls /api/status until the session is in `state` (bounded: a session that never gets there
+// fails the test, it does not hang it).
+bool wait_for_state(std::uint16_t port, const std::string& state) {
+  for (int i = 0; i < 3000; ++i) {
+    if (status_of(port).value("state", "") == state) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return false;
+}
+
+TEST(LiveRing, NeverBlocksTheWriterAndCountsWhatItDrops) {
+  LiveRing ring(4);
+  SessionRow row;
+  // No reader at all: every push returns at once (a push that waited would hang this test).
+  for (std::uint64_t i = 0; i < 10; ++i) {
+    row.step = i;
+    ring.on_row(row);
+  }
+  EXPECT_EQ(ring.pushed(), 4u);
+  EXPECT_EQ(ring.dropped(), 6u);
+  std::array<SessionRow, 8> out{};
+  ASSERT_EQ(ring.pop(out.data(), out.size()), 4u);
+  for (std::uint64_t i = 0; i < 4; ++i) EXPECT_EQ(out[i].step, i) << "oldest first";
+  // Room again once read.
+  row.step = 99;
+  ring.on_row(row);
+  EXPECT_EQ(ring.pushed(), 5u);
+  EXPECT_EQ(ring.dropped(), 6u);
+}
+
+TEST(LiveRing, AConcurrentReaderSeesEveryRowInOrderOrItIsCounted) {
+  LiveRing ring(64);
+  constexpr std::uint64_t kRows = 200000;
+  std::atomic<bool> done{false};
+  std::uint64_t seen = 0, last = 0;
+  bool ordered = true;
+  std::thread reader([&] {
+    std::array<SessionRow, 32> out{};
+    while (true) {
+      const bool finished = done.load();
+      const std::size_t n = ring.pop(out.data(), out.size());
+      for (std::size_t i = 0; i < n; ++i) {
+        if (seen > 0 && out[i].step <= last) ordered = false;
+        last = out[i].step;
+        ++seen;
+      }
+      if (finished && n == 0) break;
+    }
+  });
+  SessionRow row;
+  for (std::uint64_t i = 1; i <= kRows; ++i) {
+    row.step = i;
+    ring.on_row(row);
+  }
+  done = true;
+  reader.join();
+  EXPECT_TRUE(ordered);
+  EXPECT_EQ(ring.pushed() + ring.dropped(), kRows);
+  EXPECT_EQ(seen, ring.pushed());
+}
+
+TEST(LiveEndpoint, ParsesPortAddressAndRefusesTheRest) {
+  EXPECT_EQ(parse_live_endpoint("").address, "127.0.0.1");
+  EXPECT_EQ(parse_live_endpoint("").port, 8765);
+  EXPECT_EQ(parse_live_endpoint("9000").port, 9000);
+  EXPECT_EQ(parse_live_endpoint("9000").address, "127.0.0.1") << "loopback unless asked";
+  EXPECT_EQ(parse_live_endpoint("0.0.0.0:80").address, "0.0.0.0");
+  EXPECT_EQ(parse_live_endpoint("localhost:80").address, "127.0.0.1");
+  EXPECT_EQ(parse_live_endpoint("[::1]:81").address, "::1");
+  for (const char* bad : {"0", "65536", "-1", "80x", "abc", "1.2.3:80", "host.example:80",
+                          "::1:80", "[::1]80", "127.0.0.1:"}) {
+    EXPECT_THROW(parse_live_endpoint(bad), std::invalid_argument) << bad;
+  }
+}
+
+TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  const auto port = server.port();
+  ASSERT_NE(port, 0);
+
+  const auto page = get(port, "/");
+  EXPECT_EQ(page.status, 200);
+  EXPECT_NE(page.body.find("createElement(\"canvas\")"), std::string::npos)
+      << "the plots are drawn on canvases";
+  EXPECT_NE(page.body.find(">STOP</button>"), std::string::npos);
+  EXPECT_NE(page.body.find(server.token()), std::string::npos) << "the stop token is in the page";
+  EXPECT_EQ(page.body.find("http://"), std::string::npos) << "nothing fetched from elsewhere";
+  EXPECT_EQ(page.body.find("https://"), std::string::npos);
+  EXPECT_EQ(get(port, "/api/session").status, 503) << "no session yet";
+
+  auto o = virtual_session("live_http", 5.0);
+  o.watcher = &server;
+  const auto result = run_session(o, signals);
+  EXPECT_EQ(result.outcome, SessionOutcome::completed);
+  wait_drained(server);
+
+  const auto status = status_of(port);
+  for (const char* key : {"t_s", "state", "target_rad", "meas_angle_rad", "err_est_rad",
+                          "u_cmd_nm", "imu_rate_hz", "esc_rate_hz", "line", "monitors",
+                          "timeline", "counters", "row"}) {
+    EXPECT_TRUE(status.contains(key)) << key;
+  }
+  EXPECT_EQ(status["state"], "disarmed");
+  EXPECT_TRUE(status["session_over"].get<bool>());
+  std::vector<std::string> states;
+  for (const auto& e : status["timeline"]) states.push_back(e["state"]);
+  EXPECT_NE(std::find(states.begin(), states.end(), "closed_loop"), states.end());
+  EXPECT_EQ(states.back(), "disarmed");
+  EXPECT_EQ(status["monitors"].size(), 4u);
+  EXPECT_DOUBLE_EQ(status["monitors"][0]["limit"].get<double>(), o.config.safety.tilt_limit_rad);
+  const auto json = testing::read_json(result.folder / "session.json");
+  EXPECT_EQ(status["counters"]["rows_pushed"].get<std::uint64_t>(),
+            json["counters"]["steps"].get<std::uint64_t>())
+      << "every step reached the ring";
+
+  const auto session = get(port, "/api/session");
+  EXPECT_EQ(session.status, 200);
+  EXPECT_EQ(nlohmann::json::parse(session.body), json) << "session.json as it stands";
+
+  // Nothing else: no other path, no other method, no foreign Host.
+  EXPECT_EQ(get(port, "/api/arm").status, 404);
+  EXPECT_EQ(get(port, "/api/gains").status, 404);
+  EXPECT_EQ(request(port, http::verb::post, "/api/arm").status, 404);
+  EXPECT_EQ(request(port, http::verb::post, "/").status, 405);
+  EXPECT_EQ(request(port, http::verb::delete_, "/api/session").status, 405);
+  EXPECT_EQ(request(port, http::verb::put, "/api/status").status, 405);
+  const auto stop_get = get(port, "/api/stop");
+  EXPECT_EQ(stop_get.status, 405);
+  EXPECT_EQ(stop_get.allow, "POST");
+  EXPECT_EQ(request(port, http::verb::get, "/", {}, "evil.example").status, 403);
+  EXPECT_EQ(request(port, http::verb::get, "/", {}, fmt::format("evil.example:{}", port)).status,
+            403)
+      << "DNS rebinding: a name of someone else's resolving to 127.0.0.1";
+  EXPECT_EQ(request(port, http::verb::get, "/", {}, "127.0.0.1:1").status, 403) << "other port";
+  EXPECT_EQ(request(port, http::verb::get, "/", {}, fmt::format("localhost:{}", port)).status,
+            200);
+  const auto c = server.counters();
+  EXPECT_EQ(c.not_found, 3u);
+  EXPECT_EQ(c.bad_method, 4u);
+  EXPECT_EQ(c.host_refused, 3u);
+  EXPECT_EQ(signals.stops.load(), 0) << "nothing of this stopped anything";
+}
+
+// A WebSocket client of /api/stream on loopback.
+class StreamClient {
+ public:
+  StreamClient(std::uint16_t port, const std::string& target) : ws_(ioc_) {
+    beast::get_lowest_layer(ws_).connect({asio::ip::make_address("127.0.0.1"), port});
+    ws_.handshake(fmt::format("127.0.0.1:{}", port), target);
+  }
+  nlohmann::json read() {
+    beast::flat_buffer buffer;
+    ws_.read(buffer);
+    return nlohmann::json::parse(beast::buffers_to_string(buffer.data()));
+  }
+  websocket::stream<tcp::socket>& ws() { return ws_; }
+
+ private:
+  asio::io_context ioc_;
+  websocket::stream<tcp::socket> ws_;
+};
+
+void wait_for_clients(const LiveServer& server, std::uint64_t n) {
+  for (int i = 0; i < 2000 && server.counters().stream_clients < n; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_EQ(server.counters().stream_clients, n);
+}
+
+TEST(LiveServer, StreamsRowsAtTheAskedRateOfSessionTime) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  StreamClient ten(server.port(), "/api/stream?rate=10");
+  StreamClient fifty(server.port(), "/api/stream");  // the default: 50 rows/s
+  wait_for_clients(server, 2);
+
+  auto o = virtual_session("live_stream", 6.0);
+  o.watcher = &server;
+  const auto result = run_session(o, signals);
+  ASSERT_EQ(result.outcome, SessionOutcome::completed);
+  wait_drained(server);
+  const auto c = server.counters();
+  ASSERT_EQ(c.ring_dropped, 0u) << "the session's rows fit the ring: all reach the clients";
+  ASSERT_EQ(c.client_rows_dropped, 0u);
+
+  const auto csv = testing::read_csv(result.folder / "session.csv");
+  std::map<std::uint64_t, std::size_t> csv_row;
+  for (std::size_t i = 0; i < csv.rows.size(); ++i)
+    csv_row[static_cast<std::uint64_t>(csv.number(i, "step"))] = i;
+
+  const double last_t = csv.number(csv.rows.size() - 1, "t_s");
+  auto collect = [&](StreamClient& client, double rate) {
+    // A client gets the first row of each 1/rate slot of session time: read until the last
+    // slot's.
+    const auto last_slot = static_cast<long>(std::floor(last_t * rate + 1e-6));
+    std::vector<nlohmann::json> rows;
+    while (rows.empty() ||
+           static_cast<long>(std::floor(rows.back()["t_s"].get<double>() * rate + 1e-6)) <
+               last_slot) {
+      const auto m = client.read();
+      EXPECT_EQ(m["dropped"].get<std::uint64_t>(), 0u);
+      for (const auto& r : m["rows"]) rows.push_back(r);
+    }
+    return rows;
+  };
+  for (auto* client : {&ten, &fifty}) {
+    const double rate = client == &ten ? 10.0 : 50.0;
+    const auto rows = collect(*client, rate);
+    ASSERT_FALSE(rows.empty());
+    std::map<long, int> per_second;
+    std::uint64_t last_step = 0;
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const auto step = rows[i]["step"].get<std::uint64_t>();
+      if (i > 0) {
+        EXPECT_GT(step, last_step) << "none reordered";
+      }
+      last_step = step;
+      ++per_second[static_cast<long>(std::floor(rows[i]["t_s"].get<double>()))];
+      // The same values as session.csv's row of that step.
+      ASSERT_TRUE(csv_row.count(step)) << step;
+      const std::size_t k = csv_row[step];
+      EXPECT_NEAR(rows[i]["est_angle_rad"].get<double>(), csv.number(k, "est_angle_rad"), 1e-9);
+      EXPECT_NEAR(rows[i]["u_cmd_nm"].get<double>(), csv.number(k, "u_cmd_nm"), 1e-9);
+      EXPECT_EQ(rows[i]["state"].get<std::string>(), csv.text(k, "state"));
+    }
+    // Every whole second of session time but the last (cut by the session's end).
+    const long last_second = per_second.rbegin()->first;
+    int seconds = 0;
+    for (const auto& [second, count] : per_second) {
+      if (second < 0 || second >= last_second) continue;
+      EXPECT_NEAR(count, rate, 1.0) << "second " << second << " at " << rate << " rows/s";
+      ++seconds;
+    }
+    EXPECT_GE(seconds, 6) << "session time runs from 0 to 6 s + spool-down";
+    std::cout << fmt::format("stream at {} rows/s: {} rows over {} whole seconds\n", rate,
+                             rows.size(), seconds);
+  }
+}
+
+TEST(LiveServer, StopWithoutTheTokenIsRefusedWithItSpoolsDownLikeSigint) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  const auto port = server.port();
+  // Long enough that it is still in closed loop whatever this machine's speed.
+  auto o = virtual_session("live_stop", 7200.0);
+  o.watcher = &server;
+  ProcedureResult result;
+  std::thread loop([&] { result = run_session(o, signals); });
+  const bool closed = wait_for_state(port, "closed_loop");
+  EXPECT_TRUE(closed);
+
+  EXPECT_EQ(stop(port, {}).status, 403) << "no token";
+  EXPECT_EQ(stop(port, {{"X-Axisbench-Token", "wrong"}}).status, 403);
+  EXPECT_EQ(stop(port, {{"X-Axisbench-Token", server.token() + "0"}}).status, 403);
+  EXPECT_EQ(stop(port, {{"X-Axisbench-Token", server.token()}, {"Origin", "http://evil.example"}})
+                .status,
+            403)
+      << "a page of another origin, even one that learned the token";
+  EXPECT_EQ(server.counters().stop_refused, 4u);
+  EXPECT_EQ(signals.stops.load(), 0);
+  const double t_before = status_of(port)["t_s"].get<double>();
+  bool went_on = false;
+  for (int i = 0; i < 3000 && !went_on; ++i) {
+    const auto s = status_of(port);
+    went_on = s["state"] == "closed_loop" && s["t_s"].get<double>() > t_before;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  EXPECT_TRUE(went_on) << "the session goes on in closed loop";
+
+  const auto accepted = stop(port, {{"X-Axisbench-Token", server.token()},
+                                    {"Origin", fmt::format("http://127.0.0.1:{}", port)}});
+  EXPECT_EQ(accepted.status, 200);
+  loop.join();
+  EXPECT_EQ(server.counters().stop_requests, 1u);
+  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  const auto json = testing::read_json(result.folder / "session.json");
+  EXPECT_EQ(json["end_state"], "disarmed");
+  EXPECT_TRUE(json["operator_stop"].get<bool>());
+  EXPECT_EQ(json["stop_signal"], "stop request");
+  EXPECT_TRUE(json["abort_reason"].is_null()) << "a controlled spool-down, not an abort";
+  const auto csv = testing::read_csv(result.folder / "session.csv");
+  bool spooled_down = false;
+  for (std::size_t i = 0; i < csv.rows.size(); ++i)
+    spooled_down = spooled_down || csv.text(i, "state") == "spool_down";
+  EXPECT_TRUE(spooled_down);
+  EXPECT_LT(csv.number(csv.rows.size() - 1, "t_s"), 7200.0) << "stopped early";
+}
+
+TEST(LiveServer, TwoStopsZeroAtOnceLikeTheSecondSigint) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  const auto port = server.port();
+  auto o = virtual_session("live_stop_twice", 7200.0);
+  o.watcher = &server;
+  ProcedureResult result;
+  std::thread loop([&] { result = run_session(o, signals); });
+  EXPECT_TRUE(wait_for_state(port, "closed_loop"));
+  const std::map<std::string, std::string> token{{"X-Axisbench-Token", server.token()}};
+  EXPECT_EQ(stop(port, token).status, 200);
+  // The second press: while spooling down, or before the loop saw the first (both then count).
+  const auto second = stop(port, token);
+  loop.join();
+  EXPECT_EQ(second.status, 200);
+  EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+  EXPECT_NE(result.reason.find("second stop signal"), std::string::npos) << result.reason;
+  const auto json = testing::read_json(result.folder / "session.json");
+  EXPECT_EQ(json["end_state"], "aborted");
+  EXPECT_TRUE(json["operator_stop"].get<bool>());
+}
+
+TEST(LiveServer, AStalledClientCostsTheLoopNothing) {
+  OperatorSignals signals;
+  LiveOptions lo = loopback_any_port();
+  lo.client_queue_bytes = 256 * 1024;
+  LiveServer server(lo, signals);
+  // A client that asks for every row, then never reads: its socket buffers fill, then its queue.
+  asio::io_context ioc;
+  websocket::stream<tcp::socket> stalled(ioc);
+  auto& socket = beast::get_lowest_layer(stalled);
+  socket.open(tcp::v4());
+  socket.set_option(asio::socket_base::receive_buffer_size(4096));
+  socket.connect({asio::ip::make_address("127.0.0.1"), server.port()});
+  stalled.handshake(fmt::format("127.0.0.1:{}", server.port()), "/api/stream?rate=100000");
+  wait_for_clients(server, 1);
+
+  // 1 ms steps for 30 s of session time: some 35 000 rows, megabytes of JSON.
+  // (The 1 ms settings of docs/performance.md: gains for that step, a 500 Hz IMU.)
+  auto o = virtual_session(
+      "live_stalled", 30.0,
+      {"control.step_s=0.001", "imu.rate_hz=500", "safety.still_rate_limit_rad_s=0.08",
+       "control.guidance_gamma=[0.01602,0.01602,0.01602]",
+       "control.feedback_gamma=[0.01602,0.01602,0.01602]",
+       "control.predictor_gamma=[0.01602,0.01768,0.02522,0.03406]"});
+  o.profile_spec = "hold:value=0";
+  o.watcher = &server;
+  const auto result = run_session(o, signals);
+  wait_drained(server);
+  const auto c = server.counters();
+  const auto json = testing::read_json(result.folder / "session.json");
+  const auto steps = json["counters"]["steps"].get<std::uint64_t>();
+  std::cout << fmt::format(
+      "stalled client: {} steps; ring: {} pushed, {} dropped; client: {} rows queued, {} "
+      "dropped\n",
+      steps, c.rows_pushed, c.ring_dropped, c.client_rows_sent, c.client_rows_dropped);
+  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  EXPECT_GT(steps, 30000u);
+  // Every step went through the loop and was offered to the ring, which returned each time.
+  EXPECT_EQ(c.rows_pushed + c.ring_dropped, steps);
+  // Every step is in the record: the recorder lost nothing.
+  EXPECT_EQ(json["counters"]["rows_written"].get<std::uint64_t>(), steps);
+  EXPECT_EQ(json["counters"]["rows_dropped"].get<std::uint64_t>(), 0u);
+  EXPECT_EQ(json["counters"]["overruns"].get<std::uint64_t>(), 0u);
+  // What the client could not take was dropped and counted, not waited for.
+  EXPECT_GT(c.client_rows_dropped, 0u);
+  EXPECT_EQ(c.client_rows_sent + c.client_rows_dropped, c.rows_seen)
+      << "each row the server saw was either queued to the client or counted as dropped";
+}
+
+}  // namespace
+}  // namespace axisbench::bench
