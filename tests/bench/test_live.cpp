@@ -172,8 +172,8 @@ TEST(LiveEndpoint, ParsesPortAddressAndRefusesTheRest) {
   EXPECT_EQ(parse_live_endpoint("0.0.0.0:80").address, "0.0.0.0");
   EXPECT_EQ(parse_live_endpoint("localhost:80").address, "127.0.0.1");
   EXPECT_EQ(parse_live_endpoint("[::1]:81").address, "::1");
-  for (const char* bad : {"0", "65536", "-1", "80x", "abc", "1.2.3:80", "host.example:80",
-                          "::1:80", "[::1]80", "127.0.0.1:"}) {
+  for (const char* bad : {"0", "65536", "-1", "80x", "abc", "1.2.3:80", "host.example:80", "::1:80",
+                          "[::1]80", "127.0.0.1:"}) {
     EXPECT_THROW(parse_live_endpoint(bad), std::invalid_argument) << bad;
   }
 }
@@ -201,9 +201,9 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
   wait_drained(server);
 
   const auto status = status_of(port);
-  for (const char* key : {"t_s", "state", "target_rad", "meas_angle_rad", "err_est_rad",
-                          "u_cmd_nm", "imu_rate_hz", "esc_rate_hz", "line", "monitors",
-                          "timeline", "counters", "row"}) {
+  for (const char* key :
+       {"t_s", "state", "target_rad", "meas_angle_rad", "err_est_rad", "u_cmd_nm", "imu_rate_hz",
+        "esc_rate_hz", "line", "monitors", "timeline", "counters", "row"}) {
     EXPECT_TRUE(status.contains(key)) << key;
   }
   EXPECT_EQ(status["state"], "disarmed");
@@ -219,6 +219,9 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
             json["counters"]["steps"].get<std::uint64_t>())
       << "every step reached the ring";
 
+  EXPECT_EQ(json["counters"]["live"]["rows_pushed"], json["counters"]["steps"])
+      << "the live view's counters reach session.json";
+  EXPECT_GT(status["bus"]["rx_frames"].get<std::uint64_t>(), 0u);
   const auto session = get(port, "/api/session");
   EXPECT_EQ(session.status, 200);
   EXPECT_EQ(nlohmann::json::parse(session.body), json) << "session.json as it stands";
@@ -238,8 +241,7 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
             403)
       << "DNS rebinding: a name of someone else's resolving to 127.0.0.1";
   EXPECT_EQ(request(port, http::verb::get, "/", {}, "127.0.0.1:1").status, 403) << "other port";
-  EXPECT_EQ(request(port, http::verb::get, "/", {}, fmt::format("localhost:{}", port)).status,
-            200);
+  EXPECT_EQ(request(port, http::verb::get, "/", {}, fmt::format("localhost:{}", port)).status, 200);
   const auto c = server.counters();
   EXPECT_EQ(c.not_found, 3u);
   EXPECT_EQ(c.bad_method, 4u);
@@ -299,9 +301,8 @@ TEST(LiveServer, StreamsRowsAtTheAskedRateOfSessionTime) {
     // slot's.
     const auto last_slot = static_cast<long>(std::floor(last_t * rate + 1e-6));
     std::vector<nlohmann::json> rows;
-    while (rows.empty() ||
-           static_cast<long>(std::floor(rows.back()["t_s"].get<double>() * rate + 1e-6)) <
-               last_slot) {
+    while (rows.empty() || static_cast<long>(std::floor(rows.back()["t_s"].get<double>() * rate +
+                                                        1e-6)) < last_slot) {
       const auto m = client.read();
       EXPECT_EQ(m["dropped"].get<std::uint64_t>(), 0u);
       for (const auto& r : m["rows"]) rows.push_back(r);
@@ -357,9 +358,9 @@ TEST(LiveServer, StopWithoutTheTokenIsRefusedWithItSpoolsDownLikeSigint) {
   EXPECT_EQ(stop(port, {}).status, 403) << "no token";
   EXPECT_EQ(stop(port, {{"X-Axisbench-Token", "wrong"}}).status, 403);
   EXPECT_EQ(stop(port, {{"X-Axisbench-Token", server.token() + "0"}}).status, 403);
-  EXPECT_EQ(stop(port, {{"X-Axisbench-Token", server.token()}, {"Origin", "http://evil.example"}})
-                .status,
-            403)
+  EXPECT_EQ(
+      stop(port, {{"X-Axisbench-Token", server.token()}, {"Origin", "http://evil.example"}}).status,
+      403)
       << "a page of another origin, even one that learned the token";
   EXPECT_EQ(server.counters().stop_refused, 4u);
   EXPECT_EQ(signals.stops.load(), 0);
@@ -457,6 +458,12 @@ TEST(LiveServer, AStalledClientCostsTheLoopNothing) {
   EXPECT_EQ(json["counters"]["overruns"].get<std::uint64_t>(), 0u);
   // What the client could not take was dropped and counted, not waited for.
   EXPECT_GT(c.client_rows_dropped, 0u);
+  // session.json takes the counters as the session ends, before the last rows are drained.
+  EXPECT_EQ(json["counters"]["live"]["rows_pushed"].get<std::uint64_t>() +
+                json["counters"]["live"]["ring_dropped"].get<std::uint64_t>(),
+            steps);
+  EXPECT_LE(json["counters"]["live"]["client_rows_dropped"].get<std::uint64_t>(),
+            c.client_rows_dropped);
   EXPECT_EQ(c.client_rows_sent + c.client_rows_dropped, c.rows_seen)
       << "each row the server saw was either queued to the client or counted as dropped";
 }

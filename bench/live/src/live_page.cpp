@@ -159,7 +159,7 @@ async function poll() {
       "ESC rate (slowest), Hz": s.esc_rate_hz.toFixed(0), "rows here": got,
       "rows dropped for this page": dropped, "ring dropped": ringDropped,
       "stop requests": s.stops}, s.counters);
-    if (s.row && s.row.bus) Object.assign(c, s.row.bus);
+    for (const [k, v] of Object.entries(s.bus)) c["bus " + k] = v;
     document.getElementById("counters").innerHTML = Object.entries(c).map(([k, v]) =>
       "<tr><td>" + esc(k) + "</td><td>" + esc(v) + "</td></tr>").join("");
     let text = esc(s.session || "no session yet") + (s.session_over ? " (finished)" : "");

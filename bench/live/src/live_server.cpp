@@ -43,8 +43,8 @@ constexpr double kMinRateHz = 0.1, kMaxRateHz = 100000.0;
 std::uint16_t parse_port(const std::string& text, const std::string& spec, bool allow_zero) {
   unsigned value = 0;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
-  if (text.empty() || ec != std::errc() || end != text.data() + text.size() ||
-      value > 65535 || (value == 0 && !allow_zero)) {
+  if (text.empty() || ec != std::errc() || end != text.data() + text.size() || value > 65535 ||
+      (value == 0 && !allow_zero)) {
     throw std::invalid_argument(fmt::format(
         "--live '{}': port '{}' is not a number in [1, 65535] (give [ADDR:]PORT)", spec, text));
   }
@@ -66,23 +66,22 @@ std::string row_json(const SessionRow& r) {
   s.reserve(420);
   fmt::format_to(std::back_inserter(s), "{{\"step\":{},\"state\":\"{}\"", r.step,
                  state_name(r.state));
-  const std::pair<const char*, double> fields[] = {
-      {"t_s", r.t_s},
-      {"target_rad", r.target_rad},
-      {"ref_angle_rad", r.ref_angle_rad},
-      {"est_angle_rad", r.est_angle_rad},
-      {"meas_angle_rad", r.meas_angle_rad},
-      {"true_angle_rad", r.true_angle_rad},
-      {"err_est_rad", r.err_est_rad},
-      {"err_meas_rad", r.err_meas_rad},
-      {"u_ref_nm", r.u_ref_nm},
-      {"u_cmd_nm", r.u_cmd_nm},
-      {"dist_est_nm", r.dist_est_nm},
-      {"true_dist_nm", r.true_dist_nm},
-      {"loop_late_us", r.loop_late_us},
-      {"imu_age_us", r.imu_age_us},
-      {"imu_rate_hz", r.imu_rate_hz},
-      {"esc_rate_hz", r.esc_rate_hz}};
+  const std::pair<const char*, double> fields[] = {{"t_s", r.t_s},
+                                                   {"target_rad", r.target_rad},
+                                                   {"ref_angle_rad", r.ref_angle_rad},
+                                                   {"est_angle_rad", r.est_angle_rad},
+                                                   {"meas_angle_rad", r.meas_angle_rad},
+                                                   {"true_angle_rad", r.true_angle_rad},
+                                                   {"err_est_rad", r.err_est_rad},
+                                                   {"err_meas_rad", r.err_meas_rad},
+                                                   {"u_ref_nm", r.u_ref_nm},
+                                                   {"u_cmd_nm", r.u_cmd_nm},
+                                                   {"dist_est_nm", r.dist_est_nm},
+                                                   {"true_dist_nm", r.true_dist_nm},
+                                                   {"loop_late_us", r.loop_late_us},
+                                                   {"imu_age_us", r.imu_age_us},
+                                                   {"imu_rate_hz", r.imu_rate_hz},
+                                                   {"esc_rate_hz", r.esc_rate_hz}};
   for (const auto& [name, value] : fields) {
     s += ",\"";
     s += name;
@@ -131,6 +130,21 @@ std::string query_value(std::string_view target, std::string_view key) {
     rest = rest.substr(amp + 1);
   }
   return {};
+}
+
+nlohmann::json to_json(const LiveCounters& c) {
+  return {{"rows_pushed", c.rows_pushed},
+          {"ring_dropped", c.ring_dropped},
+          {"rows_seen", c.rows_seen},
+          {"client_rows_sent", c.client_rows_sent},
+          {"client_rows_dropped", c.client_rows_dropped},
+          {"http_requests", c.http_requests},
+          {"stop_requests", c.stop_requests},
+          {"stop_refused", c.stop_refused},
+          {"host_refused", c.host_refused},
+          {"not_found", c.not_found},
+          {"bad_method", c.bad_method},
+          {"connections_refused", c.connections_refused}};
 }
 
 }  // namespace
@@ -193,6 +207,7 @@ struct LiveServer::Impl {
   void drain();
   void schedule_drain();
   nlohmann::json status_json() const;
+  LiveCounters snapshot() const;
   bool host_allowed(std::string_view host) const;
   http::response<http::string_body> handle(const http::request<http::string_body>& req);
   void take(const SessionRow& row);
@@ -286,8 +301,8 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       server_.client_rows_dropped += count;
       return;
     }
-    message += fmt::format("],\"dropped\":{},\"ring_dropped\":{}}}", dropped_,
-                           server_.ring.dropped());
+    message +=
+        fmt::format("],\"dropped\":{},\"ring_dropped\":{}}}", dropped_, server_.ring.dropped());
     sent_ += count;
     server_.client_rows_sent += count;
     queued_bytes_ += message.size();
@@ -368,10 +383,9 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     parser_->header_limit(kHeaderLimit);
     parser_->body_limit(kBodyLimit);
     stream_.expires_after(kReadTimeout);
-    http::async_read(stream_, buffer_, *parser_,
-                     [self = shared_from_this()](beast::error_code ec, std::size_t) {
-                       self->on_read(ec);
-                     });
+    http::async_read(
+        stream_, buffer_, *parser_,
+        [self = shared_from_this()](beast::error_code ec, std::size_t) { self->on_read(ec); });
   }
 
  private:
@@ -447,6 +461,24 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   bool upgraded_ = false;
 };
 
+LiveCounters LiveServer::Impl::snapshot() const {
+  LiveCounters c;
+  c.rows_pushed = ring.pushed();
+  c.ring_dropped = ring.dropped();
+  c.rows_seen = rows_seen.load();
+  c.client_rows_sent = client_rows_sent.load();
+  c.client_rows_dropped = client_rows_dropped.load();
+  c.stream_clients = stream_clients.load();
+  c.http_requests = http_requests.load();
+  c.stop_requests = stop_requests.load();
+  c.stop_refused = stop_refused.load();
+  c.host_refused = host_refused.load();
+  c.not_found = not_found.load();
+  c.bad_method = bad_method.load();
+  c.connections_refused = connections_refused.load();
+  return c;
+}
+
 void LiveServer::Impl::listen() {
   const auto& e = options.endpoint;
   boost::system::error_code ec;
@@ -454,9 +486,8 @@ void LiveServer::Impl::listen() {
   const std::string name = address.is_v6() ? fmt::format("[{}]:{}", e.address, e.port)
                                            : fmt::format("{}:{}", e.address, e.port);
   auto fail = [&](const char* what) {
-    throw std::invalid_argument(
-        fmt::format("--live {}: cannot {} ({}); give another [ADDR:]PORT", name, what,
-                    ec.message()));
+    throw std::invalid_argument(fmt::format("--live {}: cannot {} ({}); give another [ADDR:]PORT",
+                                            name, what, ec.message()));
   };
   if (ec) fail("parse the address");
   const tcp::endpoint endpoint(address, e.port);
@@ -495,8 +526,7 @@ void LiveServer::Impl::take(const SessionRow& row) {
   last = row;
   have_row = true;
   history.push_back(row);
-  while (!history.empty() && history.front().t_s < row.t_s - options.history_s)
-    history.pop_front();
+  while (!history.empty() && history.front().t_s < row.t_s - options.history_s) history.pop_front();
 }
 
 void LiveServer::Impl::drain() {
@@ -582,8 +612,8 @@ nlohmann::json LiveServer::Impl::status_json() const {
                           {"fraction", limit > 0.0 && std::isfinite(value) ? value / limit : 0.0}};
   };
   j["monitors"] = nlohmann::json::array(
-      {monitor("tilt", std::max(std::abs(r.est_angle_rad), std::abs(r.meas_angle_rad)),
-               tilt_limit, "rad"),
+      {monitor("tilt", std::max(std::abs(r.est_angle_rad), std::abs(r.meas_angle_rad)), tilt_limit,
+               "rad"),
        monitor("tracking error", std::abs(r.ref_angle_rad - r.est_angle_rad), tracking_limit,
                "rad"),
        monitor("IMU age", r.imu_age_us, imu_silence_us, "us"),
@@ -592,20 +622,12 @@ nlohmann::json LiveServer::Impl::status_json() const {
   for (const auto& [state, t] : timeline)
     tl.push_back({{"state", std::string(state_name(state))}, {"t_s", t}});
   j["timeline"] = tl;
+  j["bus"] = {{"tx_frames", r.bus_tx_frames},       {"rx_frames", r.bus_rx_frames},
+              {"tx_failures", r.bus_tx_failures},   {"rx_lost", r.bus_rx_lost},
+              {"error_frames", r.bus_error_frames}, {"decode_errors", r.decode_errors}};
   j["stops"] = signals.stops.load();
-  j["counters"] = {{"rows_pushed", ring.pushed()},
-                   {"ring_dropped", ring.dropped()},
-                   {"rows_seen", rows_seen.load()},
-                   {"client_rows_sent", client_rows_sent.load()},
-                   {"client_rows_dropped", client_rows_dropped.load()},
-                   {"stream_clients", stream_clients.load()},
-                   {"http_requests", http_requests.load()},
-                   {"stop_requests", stop_requests.load()},
-                   {"stop_refused", stop_refused.load()},
-                   {"host_refused", host_refused.load()},
-                   {"not_found", not_found.load()},
-                   {"bad_method", bad_method.load()},
-                   {"connections_refused", connections_refused.load()}};
+  j["counters"] = to_json(snapshot());
+  j["counters"]["stream_clients"] = stream_clients.load();
   return j;
 }
 
@@ -662,8 +684,7 @@ http::response<http::string_body> LiveServer::Impl::handle(
     if (req.method() != http::verb::post) return wrong_method("POST");
     const auto origin = req[http::field::origin];
     const std::string expected = "http://" + std::string(host);
-    const std::string_view given(req["X-Axisbench-Token"].data(),
-                                 req["X-Axisbench-Token"].size());
+    const std::string_view given(req["X-Axisbench-Token"].data(), req["X-Axisbench-Token"].size());
     if ((!origin.empty() && std::string_view(origin.data(), origin.size()) != expected) ||
         !same_token(given, token)) {
       ++stop_refused;
@@ -706,43 +727,28 @@ std::string LiveServer::url() const {
                                           : fmt::format("http://{}:{}/", a, port());
 }
 
-LiveCounters LiveServer::counters() const {
-  const Impl& i = *impl_;
-  LiveCounters c;
-  c.rows_pushed = i.ring.pushed();
-  c.ring_dropped = i.ring.dropped();
-  c.rows_seen = i.rows_seen.load();
-  c.client_rows_sent = i.client_rows_sent.load();
-  c.client_rows_dropped = i.client_rows_dropped.load();
-  c.stream_clients = i.stream_clients.load();
-  c.http_requests = i.http_requests.load();
-  c.stop_requests = i.stop_requests.load();
-  c.stop_refused = i.stop_refused.load();
-  c.host_refused = i.host_refused.load();
-  c.not_found = i.not_found.load();
-  c.bad_method = i.bad_method.load();
-  c.connections_refused = i.connections_refused.load();
-  return c;
-}
+LiveCounters LiveServer::counters() const { return impl_->snapshot(); }
 
 RowSink& LiveServer::row_sink() { return impl_->ring; }
+
+nlohmann::json LiveServer::counters_json() const { return to_json(counters()); }
 
 void LiveServer::session_started(const std::filesystem::path& dir, const Config& config) {
   const double late_us = config.safety.overrun_late_us > 0.0 ? config.safety.overrun_late_us
                                                              : 0.5 * config.control.step_s * 1e6;
-  asio::post(impl_->ioc, [impl = impl_.get(), dir, late_us, tilt = config.safety.tilt_limit_rad,
-                          tracking = config.safety.tracking_error_limit_rad,
-                          imu_us = config.safety.imu_silence_timeout_s * 1e6,
-                          step = config.control.step_s] {
-    impl->dir = dir;
-    impl->session_known = true;
-    impl->session_over = false;
-    impl->tilt_limit = tilt;
-    impl->tracking_limit = tracking;
-    impl->imu_silence_us = imu_us;
-    impl->late_limit_us = late_us;
-    impl->step_s = step;
-  });
+  asio::post(impl_->ioc,
+             [impl = impl_.get(), dir, late_us, tilt = config.safety.tilt_limit_rad,
+              tracking = config.safety.tracking_error_limit_rad,
+              imu_us = config.safety.imu_silence_timeout_s * 1e6, step = config.control.step_s] {
+               impl->dir = dir;
+               impl->session_known = true;
+               impl->session_over = false;
+               impl->tilt_limit = tilt;
+               impl->tracking_limit = tracking;
+               impl->imu_silence_us = imu_us;
+               impl->late_limit_us = late_us;
+               impl->step_s = step;
+             });
 }
 
 void LiveServer::session_finished() {

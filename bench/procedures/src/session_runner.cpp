@@ -347,6 +347,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
                      {"restarts", bus.restarts},
                      {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
                    {"emulator", rig->counters_json()}};
+  if (o.watcher != nullptr) j["counters"]["live"] = o.watcher->counters_json();
   bool json_written = true;
   try {
     json_reserve.release();

@@ -460,6 +460,13 @@ void BenchSession::fill_row(std::uint64_t now_us, double t_s, double lateness_us
   for (int k = 0; k < mixer_.motor_count(); ++k)
     slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));
   row_.esc_rate_hz = slowest;
+  const auto& bus = node_->bus().counters();
+  row_.bus_tx_frames = bus.tx_frames;
+  row_.bus_rx_frames = bus.rx_frames;
+  row_.bus_tx_failures = bus.tx_queue_full + bus.tx_bus_off + bus.tx_errors;
+  row_.bus_rx_lost = bus.rx_dropped + bus.rx_errors;
+  row_.bus_error_frames = bus.error_frames;
+  row_.decode_errors = node_->counters().decode_errors;
   if (rig_.has_truth()) {
     const Truth truth = rig_.truth();
     row_.true_angle_rad = truth.angle_rad;

@@ -46,12 +46,12 @@ struct LiveEndpoint {
 LiveEndpoint parse_live_endpoint(const std::string& spec);
 
 struct LiveOptions {
-  LiveEndpoint endpoint;          ///< port 0: any free port (tests); see LiveServer::port()
+  LiveEndpoint endpoint;             ///< port 0: any free port (tests); see LiveServer::port()
   std::size_t ring_capacity = 8192;  ///< rows between the loop and this thread
-  double history_s = 10.0;        ///< session time replayed to a client that connects
+  double history_s = 10.0;           ///< session time replayed to a client that connects
   std::size_t client_queue_bytes = 4u << 20;  ///< unsent data a client may have before drops
-  int max_connections = 64;       ///< beyond: closed at once, counted
-  double default_rate_hz = 50.0;  ///< WS rows per second of session time, unless ?rate=
+  int max_connections = 64;                   ///< beyond: closed at once, counted
+  double default_rate_hz = 50.0;              ///< WS rows per second of session time, unless ?rate=
   double drain_interval_s = 0.02;
   std::string token;  ///< the stop token; empty: 128 random bits from std::random_device
 };
@@ -65,11 +65,11 @@ struct LiveCounters {
   std::uint64_t client_rows_dropped = 0;  ///< rows a slow client could not take, summed
   std::uint64_t stream_clients = 0;       ///< WebSocket clients now
   std::uint64_t http_requests = 0;
-  std::uint64_t stop_requests = 0;  ///< accepted stops, passed to OperatorSignals
-  std::uint64_t stop_refused = 0;   ///< 403: no token or a wrong one, or a foreign Origin
-  std::uint64_t host_refused = 0;   ///< 403: a Host that is not this server's (DNS rebinding)
-  std::uint64_t not_found = 0;      ///< 404
-  std::uint64_t bad_method = 0;     ///< 405
+  std::uint64_t stop_requests = 0;        ///< accepted stops, passed to OperatorSignals
+  std::uint64_t stop_refused = 0;         ///< 403: no token or a wrong one, or a foreign Origin
+  std::uint64_t host_refused = 0;         ///< 403: a Host that is not this server's (DNS rebinding)
+  std::uint64_t not_found = 0;            ///< 404
+  std::uint64_t bad_method = 0;           ///< 405
   std::uint64_t connections_refused = 0;  ///< beyond max_connections
 };
 
@@ -94,6 +94,7 @@ class LiveServer final : public SessionWatcher {
   RowSink& row_sink() override;
   void session_started(const std::filesystem::path& dir, const Config& config) override;
   void session_finished() override;
+  nlohmann::json counters_json() const override;
 
   struct Impl;
 

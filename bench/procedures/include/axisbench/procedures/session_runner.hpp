@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
+
 #include "axisbench/config/config.hpp"
 #include "axisbench/procedures/procedure_result.hpp"
 #include "axisbench/session/operator_signals.hpp"
@@ -29,6 +31,8 @@ class SessionWatcher {
   virtual RowSink& row_sink() = 0;
   /// The folder exists and session.json holds its start-of-session content.
   virtual void session_started(const std::filesystem::path& dir, const Config& config) = 0;
+  /// Its counters for session.json's "counters"."live", taken just before the final write.
+  virtual nlohmann::json counters_json() const = 0;
   /// session.json is final (or kept its start content when it could not be written).
   virtual void session_finished() = 0;
 };

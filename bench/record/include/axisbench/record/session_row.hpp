@@ -47,6 +47,12 @@ struct SessionRow {
   // For the live status line (not CSV columns).
   double imu_rate_hz = 0.0;
   double esc_rate_hz = 0.0;  ///< the slowest ESC's Status rate
+  // For the live view (not CSV columns): the bus as the loop sees it, totals so far.
+  std::uint64_t bus_tx_frames = 0, bus_rx_frames = 0;
+  std::uint64_t bus_tx_failures = 0;  ///< queue full, bus-off and other write errors
+  std::uint64_t bus_rx_lost = 0;      ///< dropped before reaching us, and receive errors
+  std::uint64_t bus_error_frames = 0;
+  std::uint64_t decode_errors = 0;  ///< DroneCAN transfers the bench node rejected
   // Present only where the plant is emulated in-process.
   double true_angle_rad = 0.0;
   double true_dist_nm = 0.0;
