@@ -2,7 +2,8 @@
 # The multithreaded parts under ThreadSanitizer: builds into build-tsan/ (-fsanitize=thread,
 # no preset) and runs the test programs that exercise threads -- the recorder thread and the
 # real-time built-in emulator (test_session, test_faults), real processes with signals
-# (test_process), the in-process bus (test_transport). test_no_alloc is left out: it replaces
+# (test_process), the in-process bus (test_transport), the live view's server thread and ring
+# against sessions (test_live). test_no_alloc is left out: it replaces
 # operator new, which TSan's runtime also intercepts.
 #   scripts/sanitize.sh tsan [GTEST_FILTER]
 # Exit status: 0 when every program passed with no TSan report.
@@ -14,7 +15,7 @@ filter="${2:-*}"
 [ "$kind" = tsan ] || { echo "usage: scripts/sanitize.sh tsan [GTEST_FILTER]   (ASan+UBSan: scripts/test.sh asan)" >&2; exit 2; }
 build="${SANITIZE_BUILD_DIR:-build-tsan}"
 jobs="${SANITIZE_JOBS:-2}"
-programs=(test_transport test_session test_faults test_process)
+programs=(test_transport test_session test_faults test_process test_live)
 
 # -Wno-tsan: GCC warns (an error with -Werror) that TSan does not model atomic_thread_fence,
 # which Boost.Asio's fenced blocks use; TSan still checks every access around them.

@@ -21,6 +21,7 @@
 
 #include "axisbench/live/live_ring.hpp"
 #include "axisbench/live/live_server.hpp"
+#include "axisbench/procedures/tune.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -466,6 +467,41 @@ TEST(LiveServer, AStalledClientCostsTheLoopNothing) {
             c.client_rows_dropped);
   EXPECT_EQ(c.client_rows_sent + c.client_rows_dropped, c.rows_seen)
       << "each row the server saw was either queued to the client or counted as dropped";
+}
+
+TEST(LiveServer, ShowsTheTrialsOfATuneAndTheirGains) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  const auto plan = parse_tune_plan(R"(
+[manoeuvre]
+profile = "square:low=0,high=0.1,period=4"
+duration_s = 4.0
+hold_s = 1.0
+[limits]
+max_error_rad = 0.05
+[[candidate]]
+name = "table1"
+[[candidate]]
+name = "softer"
+feedback_gamma = [0.2, 0.2, 0.2]
+)",
+                                    "plan.toml");
+  auto o = virtual_session("live_tune", 5.0);
+  o.watcher = &server;
+  ASSERT_EQ(run_tune(plan, o, signals).outcome, SessionOutcome::completed);
+  wait_drained(server);
+  const auto status = status_of(server.port());
+  ASSERT_TRUE(status.contains("tune")) << status.dump();
+  const auto& tune = status["tune"];
+  ASSERT_EQ(tune["trials"].size(), 2u);
+  EXPECT_EQ(tune["trials"][1]["name"], "softer");
+  EXPECT_EQ(tune["trials"][1]["control"]["feedback_gamma"], nlohmann::json({0.2, 0.2, 0.2}));
+  // Each trial's start and end (a hold), in order, none lost.
+  std::vector<int> order;
+  for (const auto& e : tune["timeline"]) order.push_back(e["trial"].get<int>());
+  EXPECT_EQ(order, (std::vector<int>{0, -1, 1, -1}));
+  EXPECT_EQ(tune["current"], -1);
+  EXPECT_EQ(tune["changes_dropped"], 0);
 }
 
 }  // namespace

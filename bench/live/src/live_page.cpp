@@ -163,6 +163,14 @@ async function poll() {
     document.getElementById("counters").innerHTML = Object.entries(c).map(([k, v]) =>
       "<tr><td>" + esc(k) + "</td><td>" + esc(v) + "</td></tr>").join("");
     let text = esc(s.session || "no session yet") + (s.session_over ? " (finished)" : "");
+    if (s.tune) {
+      const t = s.tune.current >= 0 ? s.tune.trials[s.tune.current] : null;
+      text += "<br><b>tune</b>: " + (t ? "trial " + (s.tune.current + 1) + "/" + s.tune.trials.length +
+        " '" + esc(t.name) + "'" : "hold on the last good gains");
+      if (t) text += "<br>" + Object.entries(t.control).filter(([k]) =>
+        k === "controller" || k.includes("gamma") || k.includes("gain")).map(([k, v]) =>
+        esc(k) + " = " + esc(JSON.stringify(v))).join("<br>");
+    }
     document.getElementById("session").innerHTML = text;
   } catch (e) { document.getElementById("state").textContent = "no answer"; }
   setTimeout(poll, 500);

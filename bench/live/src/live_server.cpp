@@ -18,6 +18,7 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/lockfree/spsc_queue.hpp>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -216,6 +217,12 @@ struct LiveServer::Impl {
   OperatorSignals& signals;
   const std::string token;
   LiveRing ring;
+  struct TrialChange {
+    int index = -1;
+    double t_s = 0.0;
+  };
+  boost::lockfree::spsc_queue<TrialChange> trial_changes{256};  ///< tune: loop -> this thread
+  std::atomic<std::uint64_t> trial_changes_dropped{0};
   std::uint16_t bound_port = 0;
   std::string hostname = machine_name();
   bool loopback_only = true;
@@ -236,6 +243,8 @@ struct LiveServer::Impl {
   std::vector<std::pair<SessionState, double>> timeline;
   double tilt_limit = 0.0, tracking_limit = 0.0, imu_silence_us = 0.0, late_limit_us = 0.0;
   double step_s = 0.0;
+  nlohmann::json trials;  ///< tune: the planned trials; null otherwise
+  std::vector<TrialChange> trial_timeline;
 
   // Declared after the state above: destroying `ioc` destroys the connections still pending,
   // which count themselves out of `connections`.
@@ -530,6 +539,7 @@ void LiveServer::Impl::take(const SessionRow& row) {
 }
 
 void LiveServer::Impl::drain() {
+  trial_changes.consume_all([this](const TrialChange& c) { trial_timeline.push_back(c); });
   const std::size_t n = ring.pop(batch.data(), batch.size());
   if (n > 0) {
     rows_seen += n;
@@ -626,6 +636,15 @@ nlohmann::json LiveServer::Impl::status_json() const {
               {"tx_failures", r.bus_tx_failures},   {"rx_lost", r.bus_rx_lost},
               {"error_frames", r.bus_error_frames}, {"decode_errors", r.decode_errors}};
   j["stops"] = signals.stops.load();
+  if (!trials.is_null()) {
+    const int current = trial_timeline.empty() ? -1 : trial_timeline.back().index;
+    nlohmann::json trial_tl = nlohmann::json::array();
+    for (const auto& c : trial_timeline) trial_tl.push_back({{"trial", c.index}, {"t_s", c.t_s}});
+    j["tune"] = {{"trials", trials},
+                 {"current", current},  // 0-based index into trials; -1: a hold
+                 {"timeline", trial_tl},
+                 {"changes_dropped", trial_changes_dropped.load()}};
+  }
   j["counters"] = to_json(snapshot());
   j["counters"]["stream_clients"] = stream_clients.load();
   return j;
@@ -749,6 +768,14 @@ void LiveServer::session_started(const std::filesystem::path& dir, const Config&
                impl->late_limit_us = late_us;
                impl->step_s = step;
              });
+}
+
+void LiveServer::trials_planned(const nlohmann::json& trials) {
+  asio::post(impl_->ioc, [impl = impl_.get(), trials] { impl->trials = trials; });
+}
+
+void LiveServer::trial_running(int index, double t_s) noexcept {
+  if (!impl_->trial_changes.push({index, t_s})) ++impl_->trial_changes_dropped;
 }
 
 void LiveServer::session_finished() {

@@ -240,6 +240,7 @@ class TuneDirector final : public SessionDirector {
   }
 
   void set_recorder(Recorder* r) { recorder_ = r; }
+  void set_watcher(SessionWatcher* w) { watcher_ = w; }
   const std::vector<TrialRecord>& trials() const { return trials_; }
 
   void engaged(double t_s) override {
@@ -275,6 +276,7 @@ class TuneDirector final : public SessionDirector {
                 index_ + 1, trials_.size(), trial.name, t, row.err_est_rad, plan_.max_error_rad);
           current_ = last_good_;
           start(Phase::hold, t);
+          if (watcher_ != nullptr) watcher_->trial_running(-1, t);
           stop_after_hold_ = plan_.stop_on_breach;
         } else if (in_phase >= plan_.trial_s) {
           trial.end_s = t;
@@ -282,6 +284,7 @@ class TuneDirector final : public SessionDirector {
           event(t, EventLevel::info, "trial {}/{} '{}' done: err_est max {:.4f} RMS {:.4f} rad",
                 index_ + 1, trials_.size(), trial.name, trial.err_est.max_abs, trial.err_est.rms());
           start(Phase::hold, t);
+          if (watcher_ != nullptr) watcher_->trial_running(-1, t);
         }
         return false;
       }
@@ -297,6 +300,7 @@ class TuneDirector final : public SessionDirector {
         event(t, EventLevel::info, "{} trial {}/{} '{}' starts", progress(index_), index_ + 1,
               trials_.size(), trials_[index_].name);
         start(Phase::trial, t);
+        if (watcher_ != nullptr) watcher_->trial_running(static_cast<int>(index_), t);
         return false;
       case Phase::done:
         return true;
@@ -326,6 +330,7 @@ class TuneDirector final : public SessionDirector {
       recorder_->event(static_cast<std::uint64_t>(t * 1e6), level, f, std::forward<Args>(args)...);
   }
 
+  SessionWatcher* watcher_ = nullptr;  ///< `--live`: told when each trial starts and ends
   const TunePlan& plan_;
   Profile profile_;
   Recorder* recorder_;
@@ -403,6 +408,15 @@ ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
   RunOptions o = options;
   o.kind = "tune";
   o.director = &director;
+  if (o.watcher != nullptr) {
+    nlohmann::json planned = nlohmann::json::array();
+    for (const auto& c : checks) {
+      if (c.accepted)
+        planned.push_back({{"name", c.name}, {"control", config_to_json(c.config)["control"]}});
+    }
+    o.watcher->trials_planned(planned);
+    director.set_watcher(o.watcher);
+  }
   o.profile_spec =
       fmt::format("hold:value={}", Profile::parse(plan.profile_spec, plan.trial_s).at(0.0));
   o.duration_s = engage_time_s(o.config) + plan.hold_s +

@@ -95,6 +95,9 @@ class LiveServer final : public SessionWatcher {
   void session_started(const std::filesystem::path& dir, const Config& config) override;
   void session_finished() override;
   nlohmann::json counters_json() const override;
+  void trials_planned(const nlohmann::json& trials) override;
+  /// Loop side: into a lock-free queue of its own (a full one drops and counts the change).
+  void trial_running(int index, double t_s) noexcept override;
 
   struct Impl;
 

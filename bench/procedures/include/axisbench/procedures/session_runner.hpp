@@ -35,6 +35,12 @@ class SessionWatcher {
   virtual nlohmann::json counters_json() const = 0;
   /// session.json is final (or kept its start content when it could not be written).
   virtual void session_finished() = 0;
+  /// `tune`, on the caller's thread before the session: the trials to run, in order, as JSON
+  /// [{"name", "control"}] (the candidate's [control] table: controller and gains).
+  virtual void trials_planned(const nlohmann::json& /*trials*/) {}
+  /// `tune`, in the loop thread (wait-free, no allocation): trial `index` (0-based, of the
+  /// planned ones) starts at session time `t_s`; -1: a hold on the last good gains.
+  virtual void trial_running(int /*index*/, double /*t_s*/) noexcept {}
 };
 
 struct RunOptions {
