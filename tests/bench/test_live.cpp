@@ -397,7 +397,9 @@ TEST(LiveServer, TwoStopsZeroAtOnceLikeTheSecondSigint) {
   OperatorSignals signals;
   LiveServer server(loopback_any_port(), signals);
   const auto port = server.port();
-  auto o = virtual_session("live_stop_twice", 7200.0);
+  // The longest spool-down, so that the second stop, a request later, still finds it running
+  // however fast the virtual clock goes.
+  auto o = virtual_session("live_stop_twice", 7200.0, {"session.spool_down_s=30"});
   o.watcher = &server;
   ProcedureResult result;
   std::thread loop([&] { result = run_session(o, signals); });
