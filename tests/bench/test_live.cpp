@@ -490,6 +490,10 @@ feedback_gamma = [0.2, 0.2, 0.2]
                                     "plan.toml");
   auto o = virtual_session("live_tune", 5.0);
   o.watcher = &server;
+  // Table 1 is below the default minimum margins (GM 1.54, PM 32.5 deg: docs/design.md); this
+  // test is about the page, not the pre-check.
+  o.config.design.min_gain_margin = 1.25;
+  o.config.design.min_phase_margin_deg = 25.0;
   ASSERT_EQ(run_tune(plan, o, signals).outcome, SessionOutcome::completed);
   wait_drained(server);
   const auto status = status_of(server.port());
