@@ -16,9 +16,10 @@ if(AXISBENCH_FUZZ)
     message(FATAL_ERROR "AXISBENCH_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
   endif()
   # Coverage feedback for the code under test (the libraries live in other folders: their
-  # compile options can still be extended from here).
-  foreach(lib axisbench_can axisbench_dronecan axisbench_config axisbench_bench axisbench_emulator
-          axisbench_fuzz_targets)
+  # compile options can still be extended from here). The bench's layers one by one:
+  # axisbench_bench is an INTERFACE library that only gathers them.
+  foreach(lib axisbench_can axisbench_dronecan axisbench_config axisbench_record
+          axisbench_session axisbench_procedures axisbench_emulator axisbench_fuzz_targets)
     target_compile_options(${lib} PRIVATE -fsanitize=fuzzer-no-link)
   endforeach()
   foreach(target dronecan_frames candump_log config_text spec_parsers tune_plan)
