@@ -26,6 +26,12 @@ endif()
 if(AXISBENCH_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  # GCC's flow analysis under -fsanitize=address reports -Wmaybe-uninitialized false positives
+  # inside Boost.Beast's parser (boost::optional in basic_parser::content_length); the release
+  # build keeps the warning as an error, so only the instrumented build drops it.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    target_compile_options(axisbench_warnings INTERFACE -Wno-maybe-uninitialized)
+  endif()
 endif()
 
 # The software version recorded in every session.json.
