@@ -12,7 +12,12 @@
 #include <atomic>
 #include <cerrno>
 #include <cstring>
+#include <fstream>
+#include <sstream>
+#include <string>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -101,6 +106,118 @@ TEST(Threads, HelpersNeitherInheritTheLoopsPolicyNorShareItsCpu) {
     EXPECT_FALSE(contains(t.cpus, loop_it->cpus[0])) << t.name << " on the loop's CPU";
   }
   EXPECT_EQ(helpers, 2);
+}
+
+// What the kernel reports through /proc, read independently of list_threads()'s syscalls:
+// /proc/self/task/TID/stat (field 40 rt_priority, field 41 policy, numbered as proc(5) does)
+// and Cpus_allowed_list in .../status ("0-3,5").
+struct ProcView {
+  int policy = -1;
+  int rt_priority = -1;
+  std::vector<int> cpus;
+};
+
+ProcView read_proc(pid_t tid) {
+  ProcView v;
+  const std::string base = "/proc/self/task/" + std::to_string(tid);
+  std::ifstream stat(base + "/stat");
+  std::string line;
+  std::getline(stat, line);
+  // The name (field 2) may hold spaces and parentheses: the fields resume after the last ')'.
+  std::istringstream rest(line.substr(line.rfind(')') + 2));
+  std::vector<std::string> fields;
+  for (std::string f; rest >> f;) fields.push_back(f);
+  if (fields.size() >= 39) {  // fields[0] is field 3 (state)
+    v.rt_priority = std::stoi(fields[40 - 3]);
+    v.policy = std::stoi(fields[41 - 3]);
+  }
+  std::ifstream status(base + "/status");
+  while (std::getline(status, line)) {
+    if (line.rfind("Cpus_allowed_list:", 0) != 0) continue;
+    std::istringstream list(line.substr(line.find(':') + 1));
+    for (std::string range; std::getline(list, range, ',');) {
+      const auto dash = range.find('-');
+      const int lo = std::stoi(range.substr(0, dash));
+      const int hi = dash == std::string::npos ? lo : std::stoi(range.substr(dash + 1));
+      for (int c = lo; c <= hi; ++c) v.cpus.push_back(c);
+    }
+  }
+  return v;
+}
+
+std::string policy_of(int policy) {
+  switch (policy) {
+    case SCHED_OTHER:
+      return "SCHED_OTHER";
+    case SCHED_FIFO:
+      return "SCHED_FIFO";
+    case SCHED_RR:
+      return "SCHED_RR";
+    case SCHED_BATCH:
+      return "SCHED_BATCH";
+    case SCHED_IDLE:
+      return "SCHED_IDLE";
+    default:
+      return "policy " + std::to_string(policy);
+  }
+}
+
+// The record is what /proc shows, thread by thread, including a real-time one pinned to one CPU
+// (when the system grants it) beside a helper that is neither.
+TEST(Threads, TheRecordMatchesProcForEveryThread) {
+  std::vector<ThreadInfo> listed;
+  std::vector<std::pair<pid_t, ProcView>> proc;
+  std::string fifo_refused;
+  bool pinned = false;
+  std::thread loop([&] {
+    sched_param sp{};
+    sp.sched_priority = 11;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) fifo_refused = std::strerror(errno);
+    const int cpu = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)) - 1;
+    cpu_set_t one;
+    CPU_ZERO(&one);
+    CPU_SET(static_cast<unsigned>(cpu), &one);
+    pinned = sched_setaffinity(0, sizeof one, &one) == 0;
+    reserve_loop_cpu(cpu);
+    std::atomic<bool> stop{false};
+    HelperThread helper("ab-proc-check", [&stop] {
+      while (!stop) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    });
+    listed = list_threads(current_tid());
+    for (const auto& t : listed) proc.emplace_back(t.tid, read_proc(t.tid));
+    stop = true;
+    helper.join();
+    reserve_loop_cpu(-1);
+  });
+  loop.join();
+  ASSERT_EQ(listed.size(), proc.size());
+  ASSERT_GE(listed.size(), 3u);  // this test's main thread, the stand-in loop, the helper
+  bool saw_helper = false;
+  for (std::size_t i = 0; i < listed.size(); ++i) {
+    const auto& t = listed[i];
+    const auto& p = proc[i].second;
+    ASSERT_EQ(t.tid, proc[i].first);
+    EXPECT_EQ(t.policy, policy_of(p.policy)) << t.name;
+    EXPECT_EQ(t.priority, p.rt_priority) << t.name;
+    EXPECT_EQ(t.cpus, p.cpus) << t.name;
+    if (t.loop && fifo_refused.empty()) {
+      EXPECT_EQ(t.policy, "SCHED_FIFO");
+      EXPECT_EQ(t.priority, 11);
+    }
+    if (t.name == "ab-proc-check") {
+      saw_helper = true;
+      EXPECT_EQ(p.policy, SCHED_OTHER);
+      EXPECT_EQ(p.rt_priority, 0);
+      if (pinned && sysconf(_SC_NPROCESSORS_ONLN) > 1) {
+        const auto loop_it =
+            std::find_if(listed.begin(), listed.end(), [](auto& x) { return x.loop; });
+        ASSERT_NE(loop_it, listed.end());
+        ASSERT_EQ(loop_it->cpus.size(), 1u);
+        EXPECT_FALSE(contains(p.cpus, loop_it->cpus[0])) << "helper on the loop's CPU";
+      }
+    }
+  }
+  EXPECT_TRUE(saw_helper);
 }
 
 // The real process: `axisbench run --rt`, against the built-in emulator and the loopback rig.
