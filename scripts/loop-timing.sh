@@ -19,6 +19,7 @@
 #
 #   scripts/loop-timing.sh [BUILD_DIR] [--doc FILE]    (default build; ~ pairs x 2 x 65 s)
 #   LOOP_S=20 LOOP_PAIRS=5 LOOP_PERIODS="1000 20000" LOOP_TIMING_OUT=/tmp/lt scripts/loop-timing.sh
+#   (PAIRS=N works as LOOP_PAIRS=N)
 #
 # Output: the Markdown section "Real-time loop against the machine's floor" on stdout (with
 # --doc FILE, also spliced into FILE in place of that section: docs/performance.md); raw
@@ -38,15 +39,42 @@ done
 axisbench="$build/bench/axisbench"
 [[ -x "$axisbench" ]] || { echo "loop-timing: $axisbench not found; build first" >&2; exit 2; }
 secs="${LOOP_S:-20}"
-pairs="${LOOP_PAIRS:-5}"
+pairs="${LOOP_PAIRS:-${PAIRS:-5}}"  # PAIRS is accepted as a short name for LOOP_PAIRS
 periods="${LOOP_PERIODS:-1000 20000}"
+[[ $secs =~ ^[0-9]+$ && $secs -ge 1 ]] || { echo "loop-timing: LOOP_S=$secs: whole seconds per run, 1 or more" >&2; exit 2; }
+[[ $pairs =~ ^[0-9]+$ && $pairs -ge 1 ]] || { echo "loop-timing: LOOP_PAIRS=$pairs: pairs per period, 1 or more (5 or more for the issue-19 figures)" >&2; exit 2; }
+for p in $periods; do
+  [[ $p == 1000 || $p == 20000 ]] || { echo "loop-timing: LOOP_PERIODS has $p: each period must be 1000 or 20000 (us; the settings for other steps are not written)" >&2; exit 2; }
+done
 out="${LOOP_TIMING_OUT:-$(mktemp -d /tmp/axisbench-loop-timing.XXXX)}"
 mkdir -p "$out"
 py=/usr/bin/python3
 "$repo/scripts/install-packages.sh" rt-tests python3-numpy
 
-cpu=$(( $(nproc) - 1 ))  # axisbench --rt pins to the last CPU by default; cyclictest -a the same
-echo "loop-timing: CPU $cpu, SCHED_FIFO 80, ${secs} s per run, $pairs pairs per period, raw data in $out" >&2
+# The measured CPU (cyclictest -a and axisbench --rt --cpu alike): LOOP_CPU, or by default the
+# CPU that takes the fewest interrupts of the devices whose affinity cannot be changed (managed
+# interrupts, e.g. virtio-blk's here: read-only smp_affinity_list; counts so far in
+# /proc/interrupts), the last CPU on a tie (axisbench's own default).
+ncpu=$(nproc)
+unmovable_on() {  # CPU -> interrupts taken from unmovable device interrupts
+  local c=$1 n=0 d irq
+  for d in /proc/irq/[0-9]*; do
+    [[ $(stat -c %A "$d/smp_affinity_list" 2>/dev/null) == *w* ]] && continue
+    irq=${d##*/}
+    n=$(( n + $(awk -v irq="$irq:" -v col=$(( c + 2 )) '$1 == irq { print $col + 0; f = 1 } END { if (!f) print 0 }' /proc/interrupts) ))
+  done
+  echo "$n"
+}
+if [[ -n ${LOOP_CPU:-} ]]; then
+  cpu=$LOOP_CPU
+  [[ $cpu =~ ^[0-9]+$ && $cpu -lt $ncpu ]] || { echo "loop-timing: LOOP_CPU=$cpu: a CPU number from 0 to $(( ncpu - 1 ))" >&2; exit 2; }
+else
+  cpu=$(( ncpu - 1 )); best=$(unmovable_on "$cpu")
+  for (( c = ncpu - 2; c >= 0; c-- )); do
+    n=$(unmovable_on "$c"); if (( n < best )); then cpu=$c; best=$n; fi
+  done
+fi
+echo "loop-timing: CPU $cpu (interrupts so far from unmovable devices there: $(unmovable_on "$cpu")), SCHED_FIFO 80, ${secs} s per run, $pairs pairs per period, raw data in $out" >&2
 
 # 1 ms needs more than control.step_s (the config refuses or the session aborts otherwise):
 #  - imu.rate_hz: 1000 Hz RawIMU does not fit a 1 Mbit/s bus (7 frames, ~1.1 ms of wire time per
@@ -70,11 +98,49 @@ set_1ms=(--set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rat
          --set "control.predictor_gamma=$(gam 0.276 0.3 0.4 0.5)"
          --set safety.max_consecutive_overruns=100 --set safety.max_consecutive_tx_failures=60)
 set_20ms=(--set control.step_s=0.02)
+# Said where the figures go too (stderr now, and the report's command list): which budgets are
+# scaled, to what, and why, until they are given in seconds.
+budgets_note="Budgets scaled at 1 ms only (both still counted in steps until the issue on settings in seconds lands; every limit given in seconds keeps its default): safety.max_consecutive_overruns 5 -> 100 steps and safety.max_consecutive_tx_failures 3 -> 60 steps, i.e. the 100 ms and 60 ms the defaults allow at the paper's 20 ms step (5 steps at 1 ms is 5 ms, which one scheduler hiccup of a shared virtual machine exceeds)."
+echo "loop-timing: $budgets_note" >&2
+
+# Device interrupts off the measured CPU (LOOP_IRQS=move, the default; LOOP_IRQS=leave measures
+# the machine as it is). The bench writes session.csv and can.log all along and cyclictest
+# writes nothing, so wherever the disk's interrupt lands, its handler and BLOCK softirq run
+# there. On this virtual machine virtio-blk's interrupt is managed (cannot be moved) and lands on
+# CPU 1, the default loop CPU: an ftrace of a 5 s `run --rt` at 1 ms there found that handler
+# between the loop's wake-up and its run in 11 of the 130 slowest wake-ups (none in
+# cyclictest's), hence the choice of CPU above. The movable ones are moved: ordinary RT tuning
+# (as isolating the CPU is), for cyclictest's runs and the bench's alike, every affinity put
+# back on exit. Each run's count of device interrupts on the CPU is reported.
+irqs_mode="${LOOP_IRQS:-move}"
+[[ $irqs_mode == move || $irqs_mode == leave ]] || { echo "loop-timing: LOOP_IRQS=$irqs_mode: move or leave" >&2; exit 2; }
+irq_saved=()
+moved=()
+restore_irqs() {
+  local e
+  for e in "${irq_saved[@]}"; do echo "${e#*=}" >"${e%%=*}/smp_affinity_list" 2>/dev/null || true; done
+  irq_saved=()
+}
+trap restore_irqs EXIT
+others=$(seq 0 $(( $(nproc) - 1 )) | grep -vx "$cpu" | paste -sd, -)
+if [[ $irqs_mode == move && -n $others ]]; then
+  for d in /proc/irq/[0-9]*; do
+    # Managed interrupts (multi-queue devices) are read-only: they stay where they are (the
+    # measured CPU was chosen to take the fewest of them). Root passes -w, hence the mode.
+    [[ $(stat -c %A "$d/smp_affinity_list") == *w* ]] || continue
+    was=$(cat "$d/smp_affinity_list")
+    [[ $was == "$others" ]] && continue
+    if echo "$others" >"$d/smp_affinity_list" 2>/dev/null; then irq_saved+=("$d=$was"); moved+=("${d##*/}"); fi
+  done
+  echo "loop-timing: LOOP_IRQS=move: ${#moved[@]} interrupts set to CPUs $others for the runs (put back on exit): ${moved[*]}" >&2
+fi
+# Device interrupts (the numbered lines of /proc/interrupts) the measured CPU has taken so far.
+cpu_irqs() { awk -v col=$(( cpu + 2 )) '$1 ~ /^[0-9]+:$/ { n += $col } END { print n + 0 }' /proc/interrupts; }
 
 runs="$out/runs.tsv"
-printf 'period_us\tround\tkind\tpath\tload1\tstarted\texit\n' >"$runs"
+printf 'period_us\tround\tkind\tpath\tload1\tstarted\texit\tcpu_irqs\n' >"$runs"
 load1() { cut -d' ' -f1 /proc/loadavg; }
-record() { printf '%s\t%s\t%s\t%s\t%s\t%s\t%s\n' "$@" >>"$runs"; }
+record() { printf '%s\t%s\t%s\t%s\t%s\t%s\t%s\t%s\n' "$@" >>"$runs"; }
 
 bench_run() {  # period round kind
   local period=$1 round=$2 kind=$3 sess="$out/$3-${1}us-$2" rc=0 l started
@@ -82,24 +148,24 @@ bench_run() {  # period round kind
   if [[ $period -eq 1000 ]]; then extra=("${set_1ms[@]}"); else extra=("${set_20ms[@]}"); fi
   [[ $kind == loopback ]] && target=(--can loopback)
   rm -rf "$sess"
-  l=$(load1); started=$(date -u +%H:%M:%S)
+  l=$(load1); started=$(date -u +%H:%M:%S); irq0=$(cpu_irqs)
   echo "loop-timing: ${period} us round $round: $kind (load $l)" >&2
-  "$axisbench" run --rt "${target[@]}" --profile hold:value=0 --duration "$secs" --quiet --no-report \
+  "$axisbench" run --rt --cpu "$cpu" "${target[@]}" --profile hold:value=0 --duration "$secs" --quiet --no-report \
     --out "$sess" "${extra[@]}" >"$sess.stdout" 2>"$sess.stderr" || rc=$?
   grep -- "--rt" "$sess.stderr" | sed "s/^/loop-timing:   /" >&2 || true
-  [[ $rc -eq 0 ]] || { echo "loop-timing: $kind at ${period} us exited $rc:" >&2; grep '^!' "$sess.stderr" >&2 || true; }
-  record "$period" "$round" "$kind" "$sess" "$l" "$started" "$rc"
+  [[ $rc -eq 0 ]] || { echo "loop-timing: $kind at ${period} us exited $rc:" >&2; grep -E '^(!|error)' "$sess.stderr" >&2 || tail -n 3 "$sess.stderr" >&2; }
+  record "$period" "$round" "$kind" "$sess" "$l" "$started" "$rc" $(( $(cpu_irqs) - irq0 ))
 }
 
 for period in $periods; do
   loops=$(( secs * 1000000 / period ))
   for round in $(seq 1 "$pairs"); do
     ct="$out/cyclictest-${period}us-$round.log"
-    l=$(load1); started=$(date -u +%H:%M:%S); rc=0
+    l=$(load1); started=$(date -u +%H:%M:%S); rc=0; irq0=$(cpu_irqs)
     echo "loop-timing: ${period} us round $round: cyclictest (load $l)" >&2
     cyclictest -m -p 80 --policy=fifo -a "$cpu" -t 1 -i "$period" -l "$loops" -v >"$ct" 2>"$ct.err" || rc=$?
     [[ $rc -eq 0 ]] || { echo "loop-timing: cyclictest failed at ${period} us (no RT privilege?):" >&2; cat "$ct.err" >&2; }
-    record "$period" "$round" cyclictest "$ct" "$l" "$started" "$rc"
+    record "$period" "$round" cyclictest "$ct" "$l" "$started" "$rc" $(( $(cpu_irqs) - irq0 ))
     if (( round % 2 )); then order=(emulator loopback); else order=(loopback emulator); fi
     for kind in "${order[@]}"; do bench_run "$period" "$round" "$kind"; done
   done
@@ -108,8 +174,16 @@ done
 commands="$out/commands.md"
 {
   echo "    cyclictest -m -p 80 --policy=fifo -a $cpu -t 1 -v -i 1000 -l $(( secs * 1000 ))   # and -i 20000 -l $(( secs * 50 ))"
-  echo "    axisbench run --rt [--can loopback] --profile hold:value=0 --duration $secs ${set_1ms[*]}   # 1 ms"
-  echo "    axisbench run --rt [--can loopback] --profile hold:value=0 --duration $secs ${set_20ms[*]}   # 20 ms"
+  echo "    axisbench run --rt --cpu $cpu [--can loopback] --profile hold:value=0 --duration $secs ${set_1ms[*]}   # 1 ms"
+  echo "    axisbench run --rt --cpu $cpu [--can loopback] --profile hold:value=0 --duration $secs ${set_20ms[*]}   # 20 ms"
+  echo
+  echo "$budgets_note"
+  echo
+  if [[ $irqs_mode == move ]]; then
+    echo "Measured CPU $cpu: $([[ -n ${LOOP_CPU:-} ]] && echo "LOOP_CPU" || echo "the one taking the fewest interrupts from devices whose affinity cannot be changed (managed interrupts, as virtio-blk's on a virtual machine)"). Device interrupts moved off it for the runs (LOOP_IRQS=move; put back afterwards): ${moved[*]:-none could be moved}. The bench writes its session files all along and cyclictest writes nothing, so the disk's interrupt on the measured CPU would count against the bench only."
+  else
+    echo "Device interrupts left where the machine routes them (LOOP_IRQS=leave)."
+  fi
 } >"$commands"
 head=$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo "?")
 "$py" "$repo/tools/loop_timing.py" --out "$out" --runs "$runs" --commands "$commands" --cpu "$cpu" \

@@ -193,7 +193,8 @@ def analyse(args):
                 pair[k] = dict(lateness=d, ratio_p99=r, outcome=js.get("outcome"),
                                abort_reason=js.get("abort_reason"), steps=c.get("steps"),
                                overruns=c.get("overruns"), skipped_steps=c.get("skipped_steps"),
-                               load1=float(run["load1"]), exit=int(run["exit"]))
+                               load1=float(run["load1"]), exit=int(run["exit"]),
+                               cpu_irqs=int(run["cpu_irqs"]) if run.get("cpu_irqs") else None)
                 pooled[k]["late"] += late
                 pooled[k]["comp"] += [x for x, s in zip(comp, state) if s in ("closed_loop", "idle")]
                 if k == "emulator":
@@ -223,6 +224,14 @@ def analyse(args):
                           f"ratios in round order: {', '.join(f'{x:.2f}' for x in ratios[k])}.")
         for n in notes:
             md.append(f"- not completed: {n}.")
+        if rows and rows[0].get("cpu_irqs") not in (None, ""):
+            per_round = []
+            for rnd in rounds:
+                got = {r["kind"]: r["cpu_irqs"] for r in rows if r["round"] == rnd}
+                per_round.append(f"round {rnd}: " + ", ".join(f"{k} {got[k]}" for k in ("cyclictest", *kinds)
+                                                              if k in got))
+            md.append(f"- device interrupts taken by CPU {args.cpu} during each run (/proc/interrupts): "
+                      + "; ".join(per_round) + ".")
         md.append("")
         md.append("All runs of the period pooled (lateness: every wake-up; compute_us: steps in the closed loop "
                   "for the emulator, idle for the loopback):\n")
