@@ -19,7 +19,8 @@
 #
 #   scripts/loop-timing.sh [BUILD_DIR] [--doc FILE]    (default build; ~ pairs x 2 x 65 s)
 #   LOOP_S=20 LOOP_PAIRS=5 LOOP_PERIODS="1000 20000" LOOP_TIMING_OUT=/tmp/lt scripts/loop-timing.sh
-#   (PAIRS=N works as LOOP_PAIRS=N)
+#   (PAIRS=N works as LOOP_PAIRS=N; LOOP_S_20MS sets the 20 ms runs' length apart; LOOP_CPU,
+#   LOOP_IRQS=move|leave: the measured CPU and its interrupts, see below)
 #
 # Output: the Markdown section "Real-time loop against the machine's floor" on stdout (with
 # --doc FILE, also spliced into FILE in place of that section: docs/performance.md); raw
@@ -42,6 +43,12 @@ secs="${LOOP_S:-20}"
 pairs="${LOOP_PAIRS:-${PAIRS:-5}}"  # PAIRS is accepted as a short name for LOOP_PAIRS
 periods="${LOOP_PERIODS:-1000 20000}"
 [[ $secs =~ ^[0-9]+$ && $secs -ge 1 ]] || { echo "loop-timing: LOOP_S=$secs: whole seconds per run, 1 or more" >&2; exit 2; }
+# The 20 ms runs' length apart: at 20 ms a 20 s run has 1 000 wake-ups, so its p99 is its 10th
+# worst and one host hiccup moves it; LOOP_S_20MS=100 gives 5 000 (the 1 ms runs' 20 000 take
+# 20 s). Default: LOOP_S, as before.
+secs_20ms="${LOOP_S_20MS:-$secs}"
+[[ $secs_20ms =~ ^[0-9]+$ && $secs_20ms -ge 1 ]] || { echo "loop-timing: LOOP_S_20MS=$secs_20ms: whole seconds per 20 ms run, 1 or more" >&2; exit 2; }
+secs_for() { if [[ $1 -eq 1000 ]]; then echo "$secs"; else echo "$secs_20ms"; fi; }
 [[ $pairs =~ ^[0-9]+$ && $pairs -ge 1 ]] || { echo "loop-timing: LOOP_PAIRS=$pairs: pairs per period, 1 or more (5 or more for the issue-19 figures)" >&2; exit 2; }
 for p in $periods; do
   [[ $p == 1000 || $p == 20000 ]] || { echo "loop-timing: LOOP_PERIODS has $p: each period must be 1000 or 20000 (us; the settings for other steps are not written)" >&2; exit 2; }
@@ -74,7 +81,7 @@ else
     n=$(unmovable_on "$c"); if (( n < best )); then cpu=$c; best=$n; fi
   done
 fi
-echo "loop-timing: CPU $cpu (interrupts so far from unmovable devices there: $(unmovable_on "$cpu")), SCHED_FIFO 80, ${secs} s per run, $pairs pairs per period, raw data in $out" >&2
+echo "loop-timing: CPU $cpu (interrupts so far from unmovable devices there: $(unmovable_on "$cpu")), SCHED_FIFO 80, ${secs} s per 1 ms run and ${secs_20ms} s per 20 ms run, $pairs pairs per period, raw data in $out" >&2
 
 # 1 ms needs more than control.step_s (the config refuses or the session aborts otherwise):
 #  - imu.rate_hz: 1000 Hz RawIMU does not fit a 1 Mbit/s bus (7 frames, ~1.1 ms of wire time per
@@ -150,7 +157,7 @@ bench_run() {  # period round kind
   rm -rf "$sess"
   l=$(load1); started=$(date -u +%H:%M:%S); irq0=$(cpu_irqs)
   echo "loop-timing: ${period} us round $round: $kind (load $l)" >&2
-  "$axisbench" run --rt --cpu "$cpu" "${target[@]}" --profile hold:value=0 --duration "$secs" --quiet --no-report \
+  "$axisbench" run --rt --cpu "$cpu" "${target[@]}" --profile hold:value=0 --duration "$(secs_for "$period")" --quiet --no-report \
     --out "$sess" "${extra[@]}" >"$sess.stdout" 2>"$sess.stderr" || rc=$?
   grep -- "--rt" "$sess.stderr" | sed "s/^/loop-timing:   /" >&2 || true
   [[ $rc -eq 0 ]] || { echo "loop-timing: $kind at ${period} us exited $rc:" >&2; grep -E '^(!|error)' "$sess.stderr" >&2 || tail -n 3 "$sess.stderr" >&2; }
@@ -158,7 +165,7 @@ bench_run() {  # period round kind
 }
 
 for period in $periods; do
-  loops=$(( secs * 1000000 / period ))
+  loops=$(( $(secs_for "$period") * 1000000 / period ))
   for round in $(seq 1 "$pairs"); do
     ct="$out/cyclictest-${period}us-$round.log"
     l=$(load1); started=$(date -u +%H:%M:%S); rc=0; irq0=$(cpu_irqs)
@@ -173,21 +180,24 @@ done
 
 commands="$out/commands.md"
 {
-  echo "    cyclictest -m -p 80 --policy=fifo -a $cpu -t 1 -v -i 1000 -l $(( secs * 1000 ))   # and -i 20000 -l $(( secs * 50 ))"
+  echo "    cyclictest -m -p 80 --policy=fifo -a $cpu -t 1 -v -i 1000 -l $(( secs * 1000 ))   # and -i 20000 -l $(( secs_20ms * 50 ))"
   echo "    axisbench run --rt --cpu $cpu [--can loopback] --profile hold:value=0 --duration $secs ${set_1ms[*]}   # 1 ms"
-  echo "    axisbench run --rt --cpu $cpu [--can loopback] --profile hold:value=0 --duration $secs ${set_20ms[*]}   # 20 ms"
+  echo "    axisbench run --rt --cpu $cpu [--can loopback] --profile hold:value=0 --duration $secs_20ms ${set_20ms[*]}   # 20 ms"
   echo
   echo "$budgets_note"
   echo
+  cpu_why="LOOP_CPU"
+  [[ -n ${LOOP_CPU:-} ]] || cpu_why="the one taking the fewest interrupts from devices whose affinity cannot be changed (managed interrupts, as virtio-blk's on a virtual machine)"
   if [[ $irqs_mode == move ]]; then
-    echo "Measured CPU $cpu: $([[ -n ${LOOP_CPU:-} ]] && echo "LOOP_CPU" || echo "the one taking the fewest interrupts from devices whose affinity cannot be changed (managed interrupts, as virtio-blk's on a virtual machine)"). Device interrupts moved off it for the runs (LOOP_IRQS=move; put back afterwards): ${moved[*]:-none could be moved}. The bench writes its session files all along and cyclictest writes nothing, so the disk's interrupt on the measured CPU would count against the bench only."
+    echo "Measured CPU $cpu: $cpu_why. Device interrupts moved off it for the runs (LOOP_IRQS=move; put back afterwards): ${moved[*]:-none could be moved}. The bench writes its session files all along and cyclictest writes nothing, so the disk's interrupt on the measured CPU would count against the bench only."
   else
-    echo "Device interrupts left where the machine routes them (LOOP_IRQS=leave)."
+    echo "Measured CPU $cpu: $cpu_why. Device interrupts left where the machine routes them (LOOP_IRQS=leave)."
   fi
 } >"$commands"
 head=$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo "?")
 "$py" "$repo/tools/loop_timing.py" --out "$out" --runs "$runs" --commands "$commands" --cpu "$cpu" \
-  --seconds "$secs" --commit "$head" --invocation "LOOP_S=$secs LOOP_PAIRS=$pairs scripts/loop-timing.sh" \
+  --seconds "$([[ $secs == "$secs_20ms" ]] && echo "$secs" || echo "$secs (1 ms) or $secs_20ms (20 ms)")" --commit "$head" \
+  --invocation "LOOP_S=$secs$([[ $secs == "$secs_20ms" ]] || echo " LOOP_S_20MS=$secs_20ms") LOOP_PAIRS=$pairs scripts/loop-timing.sh" \
   >"$out/loop_timing.md"
 cat "$out/loop_timing.md"
 if [[ -n $doc ]]; then
