@@ -4,6 +4,7 @@
 // session.json with the loop FIFO (when the system allows it) and no other thread FIFO or on
 // the loop's CPU. Real-time refused (no privilege) skips what needs it and says so.
 
+#include <fcntl.h>
 #include <sched.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
@@ -12,8 +13,10 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -277,6 +280,41 @@ void expect_loop_alone(const nlohmann::json& j, const std::vector<std::string>& 
           << "on the loop's CPU: " << t.dump();
     }
   }
+}
+
+// The PM QoS request is the aggregate /dev/cpu_dma_latency reads back (the smallest of all
+// held): held at 7 us it reads 7 (or less if another process holds less), and a second call
+// moves the same request to 0.
+std::optional<std::int32_t> read_cpu_latency_limit() {
+  const int fd = ::open("/dev/cpu_dma_latency", O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return std::nullopt;
+  std::int32_t v = -1;
+  const bool ok = ::read(fd, &v, sizeof v) == static_cast<ssize_t>(sizeof v);
+  ::close(fd);
+  return ok ? std::optional<std::int32_t>(v) : std::nullopt;
+}
+
+TEST(Threads, TheWakeUpLatencyRequestIsHeldAndCanBeChanged) {
+  const auto before = read_cpu_latency_limit();
+  const int probe = ::open("/dev/cpu_dma_latency", O_RDWR | O_CLOEXEC);
+  if (!before || probe < 0) {
+    const std::string why = std::strerror(errno);
+    const std::string note = hold_cpu_wakeup_latency(0);
+    EXPECT_NE(note.find("not held"), std::string::npos) << note;
+    GTEST_SKIP() << "/dev/cpu_dma_latency not usable here (" << why << "): " << note;
+  }
+  ::close(probe);
+  const std::string seven = hold_cpu_wakeup_latency(7);
+  EXPECT_NE(seven.find("held at 7 us"), std::string::npos) << seven;
+  const auto at7 = read_cpu_latency_limit();
+  ASSERT_TRUE(at7);
+  EXPECT_LE(*at7, 7);
+  if (*before > 7) {
+    EXPECT_EQ(*at7, 7);
+  }
+  const std::string zero = hold_cpu_wakeup_latency(0);
+  EXPECT_NE(zero.find("held at 0 us"), std::string::npos) << zero;
+  EXPECT_EQ(read_cpu_latency_limit(), std::optional<std::int32_t>(0));
 }
 
 // A port of 127.0.0.1 free a moment ago (the kernel's pick for port 0), for --live, which

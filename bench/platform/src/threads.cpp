@@ -1,12 +1,15 @@
 #include "axisbench/platform/threads.hpp"
 
+#include <fcntl.h>
 #include <sched.h>
 #include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <exception>
 #include <fstream>
 #include <future>
@@ -202,6 +205,26 @@ std::vector<ThreadInfo> list_threads(pid_t loop_tid) {
   closedir(dir);
   std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.tid < b.tid; });
   return out;
+}
+
+std::string hold_cpu_wakeup_latency(int max_us) {
+  // Held for the process's lifetime on purpose: the kernel drops the request when the file is
+  // closed, and the loop's memory lock and scheduling (request_realtime) last as long.
+  static int fd = -1;
+  static std::mutex mutex;
+  std::lock_guard lock(mutex);
+  if (fd < 0) fd = ::open("/dev/cpu_dma_latency", O_RDWR | O_CLOEXEC);
+  if (fd < 0) {
+    return "--rt: CPU wake-up latency not held (/dev/cpu_dma_latency: " +
+           std::string(std::strerror(errno)) + "): idle CPUs may take their deepest C-state";
+  }
+  const std::int32_t value = max_us;
+  if (::write(fd, &value, sizeof value) != static_cast<ssize_t>(sizeof value)) {
+    return "--rt: CPU wake-up latency not held (writing /dev/cpu_dma_latency: " +
+           std::string(std::strerror(errno)) + ")";
+  }
+  return "--rt: CPU wake-up latency held at " + std::to_string(max_us) +
+         " us (/dev/cpu_dma_latency, as cyclictest)";
 }
 
 nlohmann::json threads_json(pid_t loop_tid) {

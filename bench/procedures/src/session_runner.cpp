@@ -44,6 +44,8 @@ std::vector<std::string> request_realtime(int cpu) {
   } else {
     notes.push_back("--rt: SCHED_FIFO priority 80");
   }
+  // The deadline's wake-up from idle, as cyclictest has it by default (see threads.hpp).
+  notes.push_back(hold_cpu_wakeup_latency(0));
   const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
   const int chosen = cpu >= 0 ? cpu : static_cast<int>(cpus - 1);
   cpu_set_t set;

@@ -6,6 +6,8 @@
 // it never inherits the loop's policy or CPU, whichever is started first. When the loop
 // reserves its CPU after helpers already run, reserve_loop_cpu() moves them off it.
 //
+// hold_cpu_wakeup_latency() keeps idle CPUs out of deep C-states for --rt, as cyclictest does.
+//
 // list_threads() measures what the kernel actually applies to each thread of the process
 // (/proc/self/task, sched_getscheduler, sched_getparam, sched_getaffinity per TID), for
 // session.json.
@@ -70,5 +72,13 @@ nlohmann::json threads_json(pid_t loop_tid);
 
 /// The calling thread's TID (gettid).
 pid_t current_tid();
+
+/// Asks the kernel to keep every CPU's wake-up latency at or below `max_us` from now until the
+/// process exits (PM QoS: an int32 written to /dev/cpu_dma_latency, held as long as the file
+/// stays open; cyclictest does the same with 0 unless --laptop). Without it a CPU idle between
+/// two steps may sit in a deep C-state and pay its exit latency at the deadline: at 20 ms far
+/// more than at 1 ms. Idempotent: a second call changes the request. Returns a line for the
+/// --rt notes: what was set, or why not (no such device, no permission).
+std::string hold_cpu_wakeup_latency(int max_us);
 
 }  // namespace axisbench::bench
