@@ -76,7 +76,10 @@ std::string_view fault_spec_forms() {
          "PROB\n"
          "  bad-dlc:PROB          emulated nodes shorten each frame's DLC with probability PROB\n"
          "  foreign-flood:NODE@T  node NODE (1-127, not configured) floods the bus from T s on\n"
-         "  babble@T[+D]          a babbling node holds the bus at full load from T s (for D s)";
+         "  babble@T[+D]          a babbling node holds the bus at full load from T s (for D s)\n"
+         "  node-restart:imu|esc@T  the IMU node or every ESC node restarts at T s\n"
+         "  node-health:imu|esc:warning|error|critical@T  NodeStatus health from T s on\n"
+         "  esc-refuse:INDEX@T    ESC INDEX (0-31) disarms itself at T s (zero output, 0 rpm)";
 }
 
 FaultSpec parse_fault(std::string_view text) {
@@ -179,6 +182,54 @@ FaultSpec parse_fault(std::string_view text) {
     }
     return spec;
   }
+  if (name == "node-restart" || name == "node-health") {
+    spec.kind =
+        name == "node-restart" ? FaultSpec::Kind::node_restart : FaultSpec::Kind::node_health;
+    const auto at = args.find('@');
+    if (at == std::string_view::npos) refuse(text, "missing '@T'");
+    std::string_view what = args.substr(0, at);
+    if (spec.kind == FaultSpec::Kind::node_health) {
+      const auto colon2 = what.find(':');
+      if (colon2 == std::string_view::npos) {
+        refuse(text, "missing ':LEVEL' (warning, error or critical)");
+      }
+      const std::string_view level = what.substr(colon2 + 1);
+      if (level == "warning") {
+        spec.level = 1;
+      } else if (level == "error") {
+        spec.level = 2;
+      } else if (level == "critical") {
+        spec.level = 3;
+      } else {
+        refuse(text, "bad health '" + std::string(level) + "' (warning, error or critical)");
+      }
+      what = what.substr(0, colon2);
+    }
+    if (what == "imu") {
+      spec.value = FaultSpec::kTargetImu;
+    } else if (what == "esc") {
+      spec.value = FaultSpec::kTargetEsc;
+    } else {
+      refuse(text, "bad node '" + std::string(what) + "' (imu or esc)");
+    }
+    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
+      refuse(text, "bad time T (s, >= 0)");
+    }
+    return spec;
+  }
+  if (name == "esc-refuse") {
+    spec.kind = FaultSpec::Kind::esc_refuse;
+    const auto at = args.find('@');
+    if (at == std::string_view::npos) refuse(text, "missing '@T'");
+    if (!parse_number(args.substr(0, at), spec.value) || spec.value < 0.0 || spec.value > 31.0 ||
+        spec.value != std::floor(spec.value)) {
+      refuse(text, "bad ESC index (an integer 0-31)");
+    }
+    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
+      refuse(text, "bad time T (s, >= 0)");
+    }
+    return spec;
+  }
   if (name == "drop" || name == "bad-crc" || name == "bad-dlc") {
     spec.kind = name == "drop"      ? FaultSpec::Kind::drop
                 : name == "bad-crc" ? FaultSpec::Kind::bad_crc
@@ -209,7 +260,7 @@ bool is_bus_fault(FaultSpec::Kind kind) {
 
 std::string_view bus_fault_names() {
   return "imu-silence, imu-stuck, imu-nan, esc-silence, drop, bad-crc, bad-dlc, foreign-flood, "
-         "babble";
+         "babble, node-restart, node-health, esc-refuse";
 }
 
 bool has_start_time(FaultSpec::Kind kind) {
@@ -222,6 +273,9 @@ bool has_start_time(FaultSpec::Kind kind) {
     case FaultSpec::Kind::esc_silence:
     case FaultSpec::Kind::foreign_flood:
     case FaultSpec::Kind::babble:
+    case FaultSpec::Kind::node_restart:
+    case FaultSpec::Kind::node_health:
+    case FaultSpec::Kind::esc_refuse:
       return true;
     default:
       return false;
@@ -288,6 +342,28 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
             f.duration_s > 0.0 ? f.at_s + f.duration_s : std::numeric_limits<double>::infinity();
         out.has_bus_faults = true;
         break;
+      case FaultSpec::Kind::node_restart: {
+        auto& at = out.bus.node_restart_at_s[f.value == FaultSpec::kTargetEsc ? 1U : 0U];
+        at = std::min(at, f.at_s);
+        out.has_bus_faults = true;
+        break;
+      }
+      case FaultSpec::Kind::node_health: {
+        const std::size_t target = f.value == FaultSpec::kTargetEsc ? 1U : 0U;
+        // The earliest one wins, as for the other @T faults.
+        if (f.at_s < out.bus.node_health_at_s[target]) {
+          out.bus.node_health_at_s[target] = f.at_s;
+          out.bus.node_health_level[target] = static_cast<std::uint8_t>(f.level);
+        }
+        out.has_bus_faults = true;
+        break;
+      }
+      case FaultSpec::Kind::esc_refuse: {
+        auto& at = out.bus.esc_refuse_at_s[static_cast<std::size_t>(f.value)];
+        at = std::min(at, f.at_s);
+        out.has_bus_faults = true;
+        break;
+      }
     }
   }
   return out;

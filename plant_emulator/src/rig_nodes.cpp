@@ -5,9 +5,13 @@
 #include <limits>
 
 #include "axisbench/dronecan/messages.hpp"
+#include "firmware_node.hpp"
 
 namespace axisbench::emulator {
 namespace {
+
+// The static profile's stand-in for a reboot (node-restart fault): silent this long.
+constexpr std::uint64_t kStaticRebootUs = 1'000'000;
 
 dronecan::DataType with_id(dronecan::DataType type, std::uint16_t id) {
   type.id = id;
@@ -20,9 +24,12 @@ std::uint64_t period_us(double hz) {
 
 }  // namespace
 
+EmulatedRigNodes::~EmulatedRigNodes() = default;
+
 EmulatedRigNodes::EmulatedRigNodes(EmulatedRig& rig, const rigbus::RigBusParams& params,
                                    transport::Transport& bus, const BusFaults& faults,
-                                   std::uint64_t seed, std::uint64_t start_us)
+                                   std::uint64_t seed, std::uint64_t start_us,
+                                   const EmulatorOptions& options)
     : rig_(rig),
       params_(params),
       bus_(bus),
@@ -31,7 +38,9 @@ EmulatedRigNodes::EmulatedRigNodes(EmulatedRig& rig, const rigbus::RigBusParams&
       types_(dronecan::bench_data_types(params.ids)),
       reassembler_(types_),
       imu_tx_(params.imu_node_id),
-      rng_(seed ^ 0x9E3779B97F4A7C15ULL) {
+      rng_(seed ^ 0x9E3779B97F4A7C15ULL),
+      options_(options),
+      store_(options.store != nullptr ? options.store : &own_store_) {
   std::bitset<128> accepted;
   accepted.set(params.bench_node_id);
   reassembler_.set_source_filter(accepted);
@@ -45,6 +54,8 @@ EmulatedRigNodes::EmulatedRigNodes(EmulatedRig& rig, const rigbus::RigBusParams&
   if (faults.foreign_node_id >= 1 && faults.foreign_node_id <= 127) {
     foreign_tx_.emplace(static_cast<std::uint8_t>(faults.foreign_node_id));
   }
+  static_boot_us_.fill(start_us);
+  if (options_.profile != NodeProfile::kStatic) fw_setup(seed);
 }
 
 double EmulatedRigNodes::session_s(std::uint64_t bus_us) const {
@@ -93,7 +104,33 @@ void EmulatedRigNodes::apply_timeouts(std::uint64_t now_us) {
     }
     applied_[kk] = timed_out_[kk] ? std::int16_t{0} : commanded_[kk];
   }
+  static_restarts_and_refusals(now_us);
   rig_.command(applied_);
+}
+
+void EmulatedRigNodes::static_restarts_and_refusals(std::uint64_t now_us) {
+  const double t = session_s(now_us);
+  for (std::size_t target = 0; target < 2; ++target) {
+    if (!restart_done_[target] && t >= faults_.node_restart_at_s[target]) {
+      restart_done_[target] = true;
+      static_boot_us_[target] = now_us;
+      static_restart_until_us_[target] = now_us + kStaticRebootUs;
+      ++counters_.restarts;
+    }
+  }
+  for (int k = 0; k < params_.esc_count; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    const bool rebooting = now_us < static_restart_until_us_[1];
+    if (rebooting) {
+      // A rebooting ESC forgets its command: it needs a new one after the reboot.
+      commanded_[kk] = 0;
+      timed_out_[kk] = true;
+    }
+    if (rebooting || t >= faults_.esc_refuse_at_s[params_.esc_indices[kk]]) {
+      if (applied_[kk] != 0) ++counters_.refused_commands;
+      applied_[kk] = 0;
+    }
+  }
 }
 
 void EmulatedRigNodes::send(std::uint8_t source, const dronecan::DataType& type,
@@ -110,6 +147,11 @@ void EmulatedRigNodes::send(std::uint8_t source, const dronecan::DataType& type,
     ++counters_.tx_failures;
     return;
   }
+  emit(frames, split.frames);
+}
+
+void EmulatedRigNodes::emit(std::span<can::CanFrame> frames, std::size_t count) {
+  const dronecan::SplitResult split{dronecan::SplitStatus::kOk, count};
   if (split.frames > 1 && faults_.bad_crc_probability > 0.0 &&
       uniform_(rng_) < faults_.bad_crc_probability) {
     frames[0].data[0] ^= 0x5A;  // the CRC's low byte
@@ -150,6 +192,12 @@ void EmulatedRigNodes::publish_imu(const devices::ImuSample& fresh) {
     sample.rate_rad_s.fill(std::numeric_limits<double>::quiet_NaN());
     sample.rate_integral_rad.fill(std::numeric_limits<double>::quiet_NaN());
   }
+  if (options_.profile != NodeProfile::kStatic) {
+    fw_publish_imu(sample, bus_us);
+    publish_foreign(sample, bus_us);
+    return;
+  }
+  if (bus_us < static_restart_until_us_[0]) return;
   dronecan::RawImu msg;
   msg.timestamp_us = bus_us & dronecan::RawImu::kTimestampMask;
   msg.integration_interval = static_cast<float>(sample.integration_interval_s);
@@ -221,6 +269,7 @@ void EmulatedRigNodes::publish_periodic(std::uint64_t now_us) {
     for (int k = 0; k < params_.esc_count; ++k) {
       const auto kk = static_cast<std::size_t>(k);
       if (t >= faults_.esc_silence_at_s[params_.esc_indices[kk]]) continue;
+      if (now_us < static_restart_until_us_[1]) continue;
       const double thrust = std::max(state.thrust_n[kk], 0.0);
       const double fraction = thrust / mixer.params().curve.max_thrust_n;
       dronecan::EscStatus msg;
@@ -239,20 +288,26 @@ void EmulatedRigNodes::publish_periodic(std::uint64_t now_us) {
     next_esc_status_us_ += period_us(params_.esc_status_hz);
   }
   while (now_us >= next_node_status_us_) {
-    dronecan::NodeStatus msg;
-    msg.uptime_sec = static_cast<std::uint32_t>(t);
-    std::array<std::uint8_t, dronecan::NodeStatus::kMaxEncodedSize> buffer;
-    const auto size = dronecan::encode(msg, buffer);
     const auto type = with_id(dronecan::NodeStatus::kType, params_.ids.node_status);
-    const std::span payload(buffer.data(), size.value_or(0));
-    if (t < faults_.imu_silence_at_s) {
-      send(params_.imu_node_id, type, params_.priority_node_status, payload, now_us);
+    // [0] the IMU node, [1] the ESC nodes: each with its own uptime (restarts) and health.
+    std::array<std::array<std::uint8_t, dronecan::NodeStatus::kMaxEncodedSize>, 2> buffers{};
+    std::array<std::span<const std::uint8_t>, 2> payloads;
+    for (std::size_t target = 0; target < 2; ++target) {
+      dronecan::NodeStatus msg;
+      msg.uptime_sec = static_cast<std::uint32_t>(t - session_s(static_boot_us_[target]));
+      if (t >= faults_.node_health_at_s[target]) msg.health = faults_.node_health_level[target];
+      const auto size = dronecan::encode(msg, buffers[target]);
+      payloads[target] = std::span<const std::uint8_t>(buffers[target].data(), size.value_or(0));
+    }
+    if (t < faults_.imu_silence_at_s && now_us >= static_restart_until_us_[0]) {
+      send(params_.imu_node_id, type, params_.priority_node_status, payloads[0], now_us);
       ++counters_.node_status;
     }
     for (int k = 0; k < params_.esc_count; ++k) {
       const auto kk = static_cast<std::size_t>(k);
       if (t >= faults_.esc_silence_at_s[params_.esc_indices[kk]]) continue;
-      send(params_.esc_node_ids[kk], type, params_.priority_node_status, payload, now_us);
+      if (now_us < static_restart_until_us_[1]) continue;
+      send(params_.esc_node_ids[kk], type, params_.priority_node_status, payloads[1], now_us);
       ++counters_.node_status;
     }
     next_node_status_us_ += period_us(params_.node_status_hz);
@@ -260,8 +315,14 @@ void EmulatedRigNodes::publish_periodic(std::uint64_t now_us) {
 }
 
 void EmulatedRigNodes::step(std::uint64_t now_us) {
-  take_commands(now_us);
-  apply_timeouts(now_us);
+  const bool firmware = options_.profile != NodeProfile::kStatic;
+  if (firmware) {
+    fw_take(now_us);
+    fw_update(now_us);
+  } else {
+    take_commands(now_us);
+    apply_timeouts(now_us);
+  }
   const std::uint64_t rig_us = now_us > start_us_ ? now_us - start_us_ : 0;
   rig_.advance_to(rig_us, [&](const devices::ImuSample& sample) {
     publish_imu(sample);
@@ -281,7 +342,11 @@ void EmulatedRigNodes::step(std::uint64_t now_us) {
       truth_->on_truth(row);
     }
   });
-  publish_periodic(now_us);
+  if (firmware) {
+    fw_periodic(now_us);
+  } else {
+    publish_periodic(now_us);
+  }
   babble(now_us);
 }
 

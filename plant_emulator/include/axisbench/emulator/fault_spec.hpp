@@ -17,9 +17,21 @@
 //                         (NaN rates), ESC Status and NodeStatus at the IMU rate: to be ignored
 //   babble@T[+D]          from T s on (for D s), a babbling node keeps the bus at full load with
 //                         top-priority frames: everyone's sends are refused
+//   node-restart:imu|esc@T
+//                         at T s the IMU node (imu) or every ESC node (esc) restarts as after a
+//                         RestartNode request: it goes silent, its uptime starts again from 0,
+//                         it asks for a node ID again (firmware profiles) with the same unique
+//                         ID; the static profile's nodes are silent for 1 s instead
+//   node-health:imu|esc:warning|error|critical@T
+//                         from T s on the node(s) report that health in NodeStatus (and in
+//                         GetNodeInfo's status)
+//   esc-refuse:INDEX@T    from T s on the ESC driving RawCommand index INDEX (0-31) disarms
+//                         itself: its output stays zero whatever it is commanded, it keeps
+//                         publishing NodeStatus and Status, and its rpm falls to 0
 // Times are seconds from the session's start (the CSV's t_s).
 
 #include <array>
+#include <cstdint>
 #include <limits>
 #include <string>
 #include <string_view>
@@ -30,6 +42,8 @@
 namespace axisbench::emulator {
 
 struct FaultSpec {
+  static constexpr double kTargetImu = 0.0;
+  static constexpr double kTargetEsc = 1.0;
   enum class Kind {
     torque_step,
     torque_pulse,
@@ -44,10 +58,15 @@ struct FaultSpec {
     bad_crc,
     bad_dlc,
     foreign_flood,
-    babble
+    babble,
+    node_restart,
+    node_health,
+    esc_refuse
   };
   Kind kind = Kind::torque_step;
-  double value = 0.0;  ///< N m, a factor, a probability, an ESC index or a node ID
+  double value = 0.0;  ///< N m, a factor, a probability, an ESC index or a node ID; for
+                       ///< node-restart and node-health the target (kTargetImu, kTargetEsc)
+  int level = 0;       ///< node-health: the NodeStatus health (1 warning, 2 error, 3 critical)
   double at_s = 0.0;
   double duration_s = -1.0;
   std::string text;  ///< as given
@@ -87,6 +106,13 @@ struct BusFaults {
   double foreign_flood_at_s = std::numeric_limits<double>::infinity();
   double babble_at_s = std::numeric_limits<double>::infinity();
   double babble_until_s = std::numeric_limits<double>::infinity();
+  /// node-restart and node-health, by target: [0] the IMU node, [1] the ESC nodes.
+  std::array<double, 2> node_restart_at_s{std::numeric_limits<double>::infinity(),
+                                          std::numeric_limits<double>::infinity()};
+  std::array<double, 2> node_health_at_s{std::numeric_limits<double>::infinity(),
+                                         std::numeric_limits<double>::infinity()};
+  std::array<std::uint8_t, 2> node_health_level{0, 0};
+  std::array<double, 32> esc_refuse_at_s = filled_infinity();  ///< by RawCommand ESC index
 
   static std::array<double, 32> filled_infinity() {
     std::array<double, 32> a{};

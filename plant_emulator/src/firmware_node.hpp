@@ -1,0 +1,96 @@
+#pragma once
+// The state of one emulated firmware node (ap_periph and am32 profiles): private to
+// rig_nodes.cpp and rig_nodes_firmware.cpp.
+
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "axisbench/dronecan/allocation.hpp"
+#include "axisbench/dronecan/protocol.hpp"
+#include "axisbench/dronecan/transport.hpp"
+#include "axisbench/emulator/rig_nodes.hpp"
+
+namespace axisbench::emulator {
+
+enum class FwRole : std::uint8_t {
+  kImu,        ///< the AP_Periph IMU board (both firmware profiles)
+  kPeriphEsc,  ///< the AP_Periph ESC board, every motor on one node
+  kAm32Esc,    ///< one AM32 ESC, one motor
+};
+
+struct EmulatedRigNodes::FwParam {
+  /// The firmware's storage type: AP_Periph's AP_Int16 (no range check on set), AM32's
+  /// T_UINT8 / T_UINT16 / T_BOOL.
+  enum class Kind : std::uint8_t { kInt16, kUint8, kUint16, kBool };
+  std::string name;
+  Kind kind = Kind::kInt16;
+  std::int64_t min = 0;  ///< AM32's table: reported in GetSet, checked by load_settings()
+  std::int64_t max = 0;
+  std::int64_t firmware_default = 0;  ///< what ExecuteOpcode erase restores
+  std::int64_t commissioned = 0;      ///< the emulated rig's flash before anything was saved
+  std::int64_t value = 0;             ///< in RAM, what the node runs with
+};
+
+struct EmulatedRigNodes::FwNode {
+  FwRole role = FwRole::kImu;
+  std::uint8_t role_byte = 0;
+  int motor = -1;  ///< the AM32 ESC's motor (mixer motor index); -1 otherwise
+  dronecan::UniqueId unique_id{};
+  std::string name;
+  dronecan::SoftwareVersion software{};
+  std::uint8_t hw_major = 0, hw_minor = 0;
+  std::vector<FwParam> params;
+  std::uint64_t seed = 1;
+
+  // Bus identity.
+  std::optional<dronecan::AllocationClient> allocation;
+  std::optional<dronecan::Transmitter> tx;
+  std::uint8_t node_id = 0;
+  std::uint8_t anonymous_tid = 0;
+  std::uint64_t boot_us = 0;
+  std::uint64_t reboot_at_us = std::numeric_limits<std::uint64_t>::max();
+  std::uint32_t restarts = 0;
+  std::uint8_t mode = dronecan::NodeStatus::kModeOperational;
+  std::uint64_t next_1hz_us = 0;
+  std::uint64_t next_telem_us = 0;
+  std::uint16_t commands_since_status = 0;
+
+  // AP_Periph ESC board (rc_out.cpp): per motor output (output n drives motor n-1).
+  bool safety_off = false;
+  bool new_data = false;  ///< rcout_has_new_data_to_update
+  std::uint8_t last_num_channels = 0;
+  std::uint64_t last_command_us = 0;
+  std::uint64_t last_telem_us = 0;
+  std::uint64_t telem_period_us = 0;  ///< from ESC_TELEM_RATE at boot (RebootRequired)
+  std::array<std::int16_t, devices::kMaxMotors> output{};
+
+  // AM32 (DroneCAN.c set_input(), main.c tenKhzRoutine()).
+  bool dronecan_armed = false;
+  bool armed = false;               ///< main.c's own arming, after 1 s of zero input
+  bool input_set = false;           ///< main.c inputSet: set_input() has run since boot
+  std::int16_t last_can_input = 0;  ///< the RawCommand value, after the arming gate
+  std::uint64_t last_raw_command_us = 0;
+  std::uint64_t zero_since_us = 0;
+  bool zero_running = false;
+
+  bool allocated() const { return node_id != 0; }
+  FwParam* find(std::string_view param_name) {
+    for (auto& p : params) {
+      if (p.name == param_name) return &p;
+    }
+    return nullptr;
+  }
+  std::int64_t get(std::string_view param_name) const {
+    for (const auto& p : params) {
+      if (p.name == param_name) return p.value;
+    }
+    return 0;
+  }
+};
+
+}  // namespace axisbench::emulator
