@@ -20,6 +20,9 @@ target_link_libraries(test_devices PRIVATE axisbench_devices)
 
 axisbench_test(test_emulator emulator/test_rig_model.cpp emulator/test_fault_spec.cpp)
 target_link_libraries(test_emulator PRIVATE axisbench_emulator)
+# The firmware profiles of the emulated nodes (issue 13) against a test-side allocator.
+axisbench_test(test_emulator_firmware emulator/test_firmware_nodes.cpp)
+target_link_libraries(test_emulator_firmware PRIVATE axisbench_emulator axisbench_transport)
 
 axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/test_simulation.cpp
   bench/test_console.cpp

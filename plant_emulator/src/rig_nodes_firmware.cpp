@@ -19,9 +19,9 @@
 
 #include <algorithm>
 #include <bit>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
-#include <cctype>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
@@ -201,9 +201,8 @@ void EmulatedRigNodes::fw_setup(std::uint64_t seed) {
     // RawCommand index configured for that motor (can.esc_indices).
     for (int k = 0; k < params_.esc_count; ++k) {
       const auto kk = static_cast<std::size_t>(k);
-      esc.params.push_back({"OUT" + std::to_string(k + 1) + "_FUNCTION", Kind::Kind::kInt16, 0,
-                            200, kFunctionRcin1 + k,
-                            kFunctionMotor1 + params_.esc_indices[kk], 0});
+      esc.params.push_back({"OUT" + std::to_string(k + 1) + "_FUNCTION", Kind::Kind::kInt16, 0, 200,
+                            kFunctionRcin1 + k, kFunctionMotor1 + params_.esc_indices[kk], 0});
     }
     // [periph-par] ESC_CMD_TIMO default 200 ms (0: never time out), ESC_TELEM_RATE default
     // AP_PERIPH_ESC_TELEM_RATE_DEFAULT 50 Hz (RebootRequired).
@@ -494,7 +493,8 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
     } else if (req.index < n.params.size()) {
       p = &n.params[req.index];
     }
-    const bool set = p != nullptr && !name.empty() && req.value.tag != dronecan::ParamValue::Tag::kEmpty;
+    const bool set =
+        p != nullptr && !name.empty() && req.value.tag != dronecan::ParamValue::Tag::kEmpty;
     if (set && !am32) {
       // [periph-can] handle_param_getset(): an integer parameter takes an integer value only
       // (otherwise no response at all); AP_Int16::set_and_save_ifchanged() stores it cast to
@@ -689,7 +689,10 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
         ++counters_.command_timeouts;
       }
       n.input_set = true;
-      // [am32-main] tenKhzRoutine(): not armed until the input has been 0 for one second.
+    }
+    if (n.role == FwRole::kAm32Esc && n.input_set) {
+      // [am32-main] tenKhzRoutine(), with or without a node ID once an input was set: not
+      // armed until the input has been 0 for one second.
       if (!n.armed) {
         if (n.last_can_input == 0) {
           if (!n.zero_running) {
@@ -725,8 +728,7 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
   rig_.command(applied_);
 }
 
-dronecan::NodeStatus EmulatedRigNodes::fw_node_status(const FwNode& n,
-                                                      std::uint64_t now_us) const {
+dronecan::NodeStatus EmulatedRigNodes::fw_node_status(const FwNode& n, std::uint64_t now_us) const {
   dronecan::NodeStatus s;
   s.uptime_sec = static_cast<std::uint32_t>((now_us - n.boot_us) / kSecondUs);
   s.mode = n.mode;
@@ -762,7 +764,12 @@ void EmulatedRigNodes::fw_esc_status(FwNode& n, int motor, std::uint8_t esc_inde
   // The same synthetic sensor values as the static profile (the rig's thrust through the motor
   // model); power_rating_pct 0: AM32 leaves it 0, AP_Periph fills it only with extended
   // telemetry.
-  msg.rpm = static_cast<std::int32_t>(std::lround(9000.0 * std::sqrt(fraction)));
+  // An ESC driving zero is not commutating: it measures no speed ([am32-can] send_ESCStatus()
+  // reports e_rpm, which only commutation updates), so a refusing ESC says 0 rpm at once while
+  // the rotor coasts down in the physics.
+  msg.rpm = applied_[static_cast<std::size_t>(motor)] == 0
+                ? 0
+                : static_cast<std::int32_t>(std::lround(9000.0 * std::sqrt(fraction)));
   msg.current = static_cast<float>(0.3 + 2.0 * thrust);
   msg.voltage = static_cast<float>(16.4 - 0.02 * msg.current);
   msg.temperature = static_cast<float>(300.0 + 10.0 * fraction);
@@ -785,7 +792,8 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
       // The ESC board goes silent only when every ESC it carries is silenced.
       silent = params_.esc_count > 0;
       for (int k = 0; k < params_.esc_count; ++k) {
-        silent = silent && t >= faults_.esc_silence_at_s[params_.esc_indices[static_cast<std::size_t>(k)]];
+        silent = silent &&
+                 t >= faults_.esc_silence_at_s[params_.esc_indices[static_cast<std::size_t>(k)]];
       }
     }
     if (n.role != FwRole::kAm32Esc) {

@@ -1,0 +1,744 @@
+// The firmware profiles of the emulated rig nodes (ap_periph, am32) on the in-process bus, on a
+// virtual clock, against a small test-side bench: a dynamic node-ID allocator
+// (dronecan::AllocationServer), hand-made RawCommand / SafetyState / ArmingStatus frames and
+// service requests. The assertions are on frames and on the thrust the emulated physics gets.
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "axisbench/dronecan/allocation.hpp"
+#include "axisbench/dronecan/messages.hpp"
+#include "axisbench/dronecan/protocol.hpp"
+#include "axisbench/dronecan/reassembly.hpp"
+#include "axisbench/dronecan/transport.hpp"
+#include "axisbench/emulator/fault_spec.hpp"
+#include "axisbench/emulator/rig_nodes.hpp"
+#include "axisbench/transport/inprocess_bus.hpp"
+
+namespace axisbench {
+namespace {
+
+using dronecan::TransferKind;
+using emulator::NodeProfile;
+
+constexpr std::uint8_t kBench = 100;
+
+struct Seen {
+  std::uint64_t t_us;
+  TransferKind kind;
+  std::uint16_t type;
+  std::uint8_t source;
+  std::vector<std::uint8_t> payload;
+  std::uint8_t transfer_id;
+};
+
+std::vector<dronecan::DataType> all_types() {
+  std::vector<dronecan::DataType> types;
+  for (const auto& t : dronecan::bench_data_types()) types.push_back(t);
+  for (const auto& t : dronecan::protocol_data_types()) types.push_back(t);
+  return types;
+}
+
+// The bench side: allocator, transmitter, everything received kept.
+struct Bench {
+  std::uint64_t now = 0;
+  transport::InProcessBus bus{{}, [this] { return now; }};
+  std::unique_ptr<transport::Transport> bench_end = bus.endpoint("bench");
+  std::unique_ptr<transport::Transport> rig_end = bus.endpoint("rig");
+  rigbus::RigBusParams params;
+  emulator::EmulatedRig rig{emulator::RigParams{}, emulator::ImuParams{}, 1};
+  emulator::NodeParamStore store;
+  std::unique_ptr<emulator::EmulatedRigNodes> nodes;
+  dronecan::AllocationServer allocator{dronecan::AllocationServerConfig{kBench}, {}};
+  dronecan::Reassembler rx{all_types(), dronecan::ReassemblerConfig{2'000'000, 32, kBench, false}};
+  dronecan::Transmitter tx{kBench};
+  std::vector<Seen> seen;
+  bool allocating = true;
+  std::array<can::CanFrame, 64> out{};
+  std::array<can::CanFrame, 64> in{};
+
+  explicit Bench(NodeProfile profile, emulator::BusFaults faults = {}, bool telemetry = true,
+                 emulator::NodeParamStore* shared = nullptr) {
+    emulator::EmulatorOptions options;
+    options.profile = profile;
+    options.esc_telemetry = telemetry;
+    options.store = shared != nullptr ? shared : &store;
+    nodes = std::make_unique<emulator::EmulatedRigNodes>(rig, params, *rig_end, faults, 7, 0,
+                                                         options);
+  }
+
+  void send_frames(std::size_t n) {
+    for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(bench_end->send(out[i]), transport::TxStatus::kOk);
+  }
+  template <class Msg>
+  void broadcast(const Msg& msg, std::uint8_t priority = dronecan::kPriorityLow) {
+    std::array<std::uint8_t, Msg::kMaxEncodedSize> buffer;
+    const auto size = dronecan::encode(msg, buffer);
+    const auto split = tx.send(Msg::kType, priority, std::span(buffer.data(), *size), now, out);
+    ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
+    send_frames(split.frames);
+  }
+  void command(std::array<std::int16_t, 4> raw, std::uint8_t count = 2) {
+    dronecan::RawCommand c;
+    c.cmd_count = count;
+    std::copy_n(raw.begin(), 4, c.cmd.begin());
+    broadcast(c, 7);
+  }
+  template <class Req>
+  std::uint8_t request(std::uint8_t node, const Req& req) {
+    std::array<std::uint8_t, Req::kMaxEncodedSize + 1> buffer;
+    const auto size = dronecan::encode(req, buffer);
+    std::uint8_t tid = 0;
+    const auto split = tx.send_request(Req::kType, node, dronecan::kPriorityLow,
+                                       std::span(buffer.data(), *size), now, out, &tid);
+    EXPECT_EQ(split.status, dronecan::SplitStatus::kOk);
+    send_frames(split.frames);
+    return tid;
+  }
+
+  void poll() {
+    for (;;) {
+      const std::size_t n = bench_end->receive(in);
+      for (std::size_t i = 0; i < n; ++i) {
+        const auto r = rx.push(in[i]);
+        if (r.status != dronecan::RxStatus::kTransfer) continue;
+        const auto& t = r.transfer;
+        seen.push_back({now, t.kind, t.data_type_id, t.source_node,
+                        {t.payload.begin(), t.payload.end()}, t.transfer_id});
+        // No note_node_seen(): the only nodes here are the allocatees, and a restarted node
+        // that saw its own old ID marked "seen" would be refused its table entry as a conflict.
+        if (allocating && t.kind == TransferKind::kAnonymousMessage &&
+            t.data_type_id == dronecan::Allocation::kType.id) {
+          dronecan::Allocation a;
+          ASSERT_EQ(dronecan::decode(t.payload, a), dronecan::DecodeStatus::kOk);
+          if (const auto reply = allocator.on_allocation(a, 0, now)) broadcast(*reply);
+        }
+      }
+      if (n < in.size()) break;
+    }
+  }
+  // `seconds` of bus time in 1 ms ticks; `each` runs every tick after the nodes stepped.
+  template <class Each>
+  void run(double seconds, Each&& each) {
+    const auto end = now + static_cast<std::uint64_t>(seconds * 1e6);
+    while (now < end) {
+      now += 1000;
+      nodes->step(now);
+      poll();
+      each();
+    }
+  }
+  void run(double seconds) {
+    run(seconds, [] {});
+  }
+  bool all_allocated() const {
+    const auto list = nodes->nodes();
+    return std::all_of(list.begin(), list.end(), [](const auto& n) { return n.node_id != 0; });
+  }
+  // Runs until every node has its ID; returns how long it took.
+  double allocate(double limit_s = 20.0) {
+    const std::uint64_t start = now;
+    while (!all_allocated() && now - start < static_cast<std::uint64_t>(limit_s * 1e6)) run(0.001);
+    EXPECT_TRUE(all_allocated());
+    return static_cast<double>(now - start) * 1e-6;
+  }
+  std::uint8_t id_of(std::uint8_t role) const {
+    for (const auto& n : nodes->nodes()) {
+      if (n.role == role) return n.node_id;
+    }
+    return 0;
+  }
+  std::size_t count(TransferKind kind, std::uint16_t type, std::uint8_t source,
+                    std::uint64_t after_us = 0) const {
+    return static_cast<std::size_t>(std::count_if(seen.begin(), seen.end(), [&](const Seen& s) {
+      return s.kind == kind && s.type == type && s.source == source && s.t_us > after_us;
+    }));
+  }
+  template <class Resp>
+  std::optional<Resp> response(std::uint8_t source, std::uint8_t tid) const {
+    for (const auto& s : seen) {
+      if (s.kind == TransferKind::kServiceResponse && s.type == Resp::kType.id &&
+          s.source == source && s.transfer_id == tid) {
+        Resp r;
+        if (dronecan::decode(s.payload, r) == dronecan::DecodeStatus::kOk) return r;
+      }
+    }
+    return std::nullopt;
+  }
+  template <class Req, class Resp>
+  std::optional<Resp> call(std::uint8_t node, const Req& req) {
+    const std::uint8_t tid = request(node, req);
+    run(0.02);
+    return response<Resp>(node, tid);
+  }
+};
+
+dronecan::GetSetRequest get_by_name(const std::string& name) {
+  dronecan::GetSetRequest r;
+  r.set_name(name);
+  return r;
+}
+dronecan::GetSetRequest set_integer(const std::string& name, std::int64_t v) {
+  auto r = get_by_name(name);
+  r.value = dronecan::ParamValue::integer(v);
+  return r;
+}
+
+TEST(FirmwareNodes, UniqueIdsAreTheContract) {
+  const auto id = emulator::emulated_unique_id(emulator::kRoleAm32EscBase + 1);
+  const dronecan::UniqueId expected{'A', 'X', 'B', 'E', 'M', 'U', 0x11, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+  EXPECT_EQ(id, expected);
+  EXPECT_EQ(emulator::kRoleApPeriphImu, 0x01);
+  EXPECT_EQ(emulator::kRoleApPeriphEsc, 0x02);
+  EXPECT_EQ(emulator::kRoleAm32EscBase, 0x10);
+  EXPECT_EQ(emulator::parse_node_profile("ap_periph"), NodeProfile::kApPeriph);
+  EXPECT_EQ(emulator::parse_node_profile("AM32"), std::nullopt);
+}
+
+TEST(FirmwareNodes, ApPeriphSendsOnlyAllocationUntilItHasAnId) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocating = false;
+  b.run(5.0);
+  ASSERT_FALSE(b.seen.empty());
+  for (const auto& s : b.seen) {
+    EXPECT_EQ(s.kind, TransferKind::kAnonymousMessage);
+    EXPECT_EQ(s.type, dronecan::Allocation::kType.id);
+  }
+  // Rule B, and rule C: hearing the other node's request restarts a node's timer, so the two
+  // share one request every 0.6-1.0 s.
+  EXPECT_GE(b.seen.size(), 4u);
+  EXPECT_LE(b.seen.size(), 9u);
+  b.allocating = true;
+  const double took = b.allocate();
+  EXPECT_LT(took, 10.0);
+  RecordProperty("allocation_s", std::to_string(took));
+  const std::uint8_t imu = b.id_of(emulator::kRoleApPeriphImu);
+  const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+  EXPECT_NE(imu, 0);
+  EXPECT_NE(esc, 0);
+  EXPECT_NE(imu, esc);
+  const std::uint64_t allocated_at = b.now;
+  b.run(3.0);
+  // NodeStatus at 1 Hz from both, RawIMU at the IMU rate with timestamp 0 and rate 0.
+  EXPECT_NEAR(static_cast<double>(b.count(TransferKind::kMessage, dronecan::NodeStatus::kType.id,
+                                          imu, allocated_at)),
+              3.0, 1.0);
+  EXPECT_NEAR(static_cast<double>(b.count(TransferKind::kMessage, dronecan::NodeStatus::kType.id,
+                                          esc, allocated_at)),
+              3.0, 1.0);
+  EXPECT_NEAR(static_cast<double>(
+                  b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, imu, allocated_at)),
+              600.0, 3.0);
+  for (const auto& s : b.seen) {
+    if (s.type != dronecan::RawImu::kType.id || s.kind != TransferKind::kMessage) continue;
+    dronecan::RawImu m;
+    ASSERT_EQ(dronecan::decode(s.payload, m), dronecan::DecodeStatus::kOk);
+    EXPECT_EQ(m.timestamp_us, 0u);
+    EXPECT_EQ(m.rate_gyro_latest[0], 0.0F);
+    EXPECT_GT(m.integration_interval, 0.0F);
+  }
+  // The ESC board sends no Status: nobody commands it.
+  EXPECT_EQ(b.count(TransferKind::kMessage, dronecan::EscStatus::kType.id, esc), 0u);
+}
+
+TEST(FirmwareNodes, ApPeriphEscStaysAtZeroUntilSafetyOff) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocate();
+  int tick = 0;
+  auto commanding = [&] {
+    if (++tick % 5 == 0) b.command({3000, -500, 0, 0});
+  };
+  b.run(1.0, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 0);
+  EXPECT_LT(b.rig.state().thrust_n[0], 1e-9);
+  EXPECT_GT(b.nodes->counters().refused_commands, 0u);
+  dronecan::SafetyState off;
+  off.status = dronecan::SafetyState::kStatusSafetyOff;
+  b.broadcast(off);
+  b.run(0.5, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 3000);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 0);  // negative commands clamped to 0
+  EXPECT_GT(b.rig.state().thrust_n[0], 0.1);
+  // SafetyState stops coming: the outputs stay enabled (no timeout on it).
+  b.run(2.0, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 3000);
+  // Safety on again: zero.
+  dronecan::SafetyState on;
+  b.broadcast(on);
+  b.run(0.1, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 0);
+}
+
+TEST(FirmwareNodes, ApPeriphCommandTimeoutIsEscCmdTimo) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocate();
+  dronecan::SafetyState off;
+  off.status = dronecan::SafetyState::kStatusSafetyOff;
+  b.broadcast(off);
+  b.command({2000, 2000, 0, 0});
+  b.run(0.19);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 2000);
+  b.run(0.02);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 0);
+  EXPECT_EQ(b.nodes->counters().command_timeouts, 1u);
+  // ESC_CMD_TIMO is a parameter: 0 turns the timeout off.
+  const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+  const auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      esc, set_integer("ESC_CMD_TIMO", 0));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.integer_value, 0);
+  b.command({2000, 2000, 0, 0});
+  b.run(1.0);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 2000);
+}
+
+TEST(FirmwareNodes, ApPeriphStatusOnlyWithTelemetryAndCommandsAtItsRate) {
+  for (const bool telemetry : {true, false}) {
+    Bench b(NodeProfile::kApPeriph, {}, telemetry);
+    b.allocate();
+    const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+    const std::uint64_t from = b.now;
+    int tick = 0;
+    b.run(2.0, [&] {
+      if (++tick % 2 == 0) b.command({1000, 1000, 0, 0});  // 500 Hz
+    });
+    const auto status = b.count(TransferKind::kMessage, dronecan::EscStatus::kType.id, esc, from);
+    if (telemetry) {
+      // ESC_TELEM_RATE 50 Hz, both ESCs of the board: 2 x 100 in 2 s.
+      EXPECT_NEAR(static_cast<double>(status), 200.0, 4.0);
+    } else {
+      EXPECT_EQ(status, 0u);
+    }
+    // Commands stop: after the timeout's zeroing, no more Status.
+    b.run(0.5);
+    const std::uint64_t quiet = b.now;
+    b.run(1.0);
+    EXPECT_EQ(b.count(TransferKind::kMessage, dronecan::EscStatus::kType.id, esc, quiet), 0u);
+  }
+}
+
+TEST(FirmwareNodes, Am32NeedsFullyArmedAndAZeroFirst) {
+  Bench b(NodeProfile::kAm32);
+  // Armed and commanded from the start: the ESCs never see 1 s of zero input, they do not arm.
+  dronecan::ArmingStatus armed;
+  armed.status = dronecan::ArmingStatus::kStatusFullyArmed;
+  b.broadcast(armed);
+  int tick = 0;
+  std::array<std::int16_t, 4> raw{3000, 3000, 0, 0};
+  auto commanding = [&] {
+    if (++tick % 5 == 0) b.command(raw);
+    if (tick % 500 == 0) b.broadcast(armed);
+  };
+  while (!b.all_allocated() && b.now < 20'000'000) b.run(0.001, commanding);
+  ASSERT_TRUE(b.all_allocated());
+  RecordProperty("allocation_s", std::to_string(static_cast<double>(b.now) * 1e-6));
+  b.run(3.0, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 0);
+  EXPECT_LT(b.rig.state().thrust_n[0], 1e-9);
+  // Zeros for 1.2 s: it arms itself; then it spins.
+  raw = {0, 0, 0, 0};
+  b.run(1.2, commanding);
+  raw = {3000, 3000, 0, 0};
+  b.run(0.5, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 3000);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 3000);
+  EXPECT_GT(b.rig.state().thrust_n[0], 0.1);
+  // DISARMED: input forced to 0 at once.
+  dronecan::ArmingStatus disarmed;
+  armed = disarmed;
+  b.broadcast(disarmed);
+  b.run(0.05, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 0);
+}
+
+TEST(FirmwareNodes, Am32WithoutArmingStatusNeverSpins) {
+  Bench b(NodeProfile::kAm32);
+  b.allocate();
+  int tick = 0;
+  b.run(3.0, [&] {
+    if (++tick % 5 == 0) b.command({0, 0, 0, 0});
+  });
+  b.run(2.0, [&] {
+    if (++tick % 5 == 0) b.command({4000, 4000, 0, 0});
+  });
+  EXPECT_EQ(b.nodes->applied_raw()[0], 0);
+  EXPECT_LT(b.rig.state().thrust_n[1], 1e-9);
+  // REQUIRE_ARMING 0 (set, not saved): it spins, the zeros before having armed it.
+  const std::uint8_t esc0 = b.id_of(emulator::kRoleAm32EscBase);
+  auto req = get_by_name("REQUIRE_ARMING");
+  req.value = dronecan::ParamValue::boolean(false);
+  const auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc0, req);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.tag, dronecan::ParamValue::Tag::kBoolean);
+  EXPECT_EQ(r->value.boolean_value, 0);
+  b.run(0.3, [&] {
+    if (++tick % 5 == 0) b.command({4000, 4000, 0, 0});
+  });
+  EXPECT_EQ(b.nodes->applied_raw()[0], 4000);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 0);  // the other ESC still requires arming
+}
+
+TEST(FirmwareNodes, Am32TelemetryAt25HzAndTimeoutAt250ms) {
+  Bench b(NodeProfile::kAm32);
+  b.allocate();
+  const std::uint8_t esc1 = b.id_of(emulator::kRoleAm32EscBase + 1);
+  b.run(0.5);  // past the catch-up of the deadlines missed before the allocation
+  const std::uint64_t from = b.now;
+  b.run(2.0);
+  EXPECT_NEAR(static_cast<double>(
+                  b.count(TransferKind::kMessage, dronecan::EscStatus::kType.id, esc1, from)),
+              50.0, 1.0);
+  EXPECT_NEAR(static_cast<double>(
+                  b.count(TransferKind::kMessage, dronecan::NodeStatus::kType.id, esc1, from)),
+              2.0, 1.0);
+  // Status carries ESC_INDEX.
+  for (const auto& s : b.seen) {
+    if (s.type != dronecan::EscStatus::kType.id || s.source != esc1) continue;
+    dronecan::EscStatus m;
+    ASSERT_EQ(dronecan::decode(s.payload, m), dronecan::DecodeStatus::kOk);
+    EXPECT_EQ(m.esc_index, 1);
+  }
+  // Armed and spinning, then commands stop: zero after 250 ms.
+  dronecan::ArmingStatus armed;
+  armed.status = dronecan::ArmingStatus::kStatusFullyArmed;
+  b.broadcast(armed);
+  b.command({2500, 2500, 0, 0});
+  b.run(0.24);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 2500);
+  b.run(0.02);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 0);
+}
+
+TEST(FirmwareNodes, EveryNodeAnswersGetNodeInfoWithItsFixedUniqueId) {
+  for (const auto profile : {NodeProfile::kApPeriph, NodeProfile::kAm32}) {
+    Bench b(profile);
+    b.allocate();
+    for (const auto& n : b.nodes->nodes()) {
+      const auto r = b.call<dronecan::GetNodeInfoRequest, dronecan::GetNodeInfoResponse>(
+          n.node_id, dronecan::GetNodeInfoRequest{});
+      ASSERT_TRUE(r) << n.name;
+      EXPECT_EQ(r->hardware_version.unique_id, emulator::emulated_unique_id(n.role));
+      EXPECT_EQ(r->name_view(), n.name);
+      if (profile == NodeProfile::kAm32 && n.role != emulator::kRoleApPeriphImu) {
+        EXPECT_EQ(r->name_view(), "L431 CAN");
+        EXPECT_EQ(r->software_version.major, 2);
+        EXPECT_EQ(r->hardware_version.major, 2);
+        EXPECT_EQ(r->hardware_version.minor, 3);
+      } else {
+        EXPECT_EQ(r->name_view().substr(0, 14), "org.ardupilot.");
+        EXPECT_EQ(r->software_version.major, 1);
+        EXPECT_EQ(r->software_version.minor, 3);
+      }
+    }
+    EXPECT_GT(b.nodes->counters().service_responses, 0u);
+  }
+}
+
+std::vector<std::string> list_params(Bench& b, std::uint8_t node) {
+  std::vector<std::string> names;
+  for (std::uint16_t i = 0; i < 64; ++i) {
+    dronecan::GetSetRequest r;
+    r.index = i;
+    const auto resp = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(node, r);
+    if (!resp) {
+      ADD_FAILURE() << "no answer to index " << i;
+      break;
+    }
+    if (resp->name_view().empty()) break;
+    names.emplace_back(resp->name_view());
+  }
+  return names;
+}
+
+TEST(FirmwareNodes, ParametersAreListedAndSetAsTheFirmwareDoes) {
+  {
+    Bench b(NodeProfile::kApPeriph);
+    b.allocate();
+    const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+    EXPECT_EQ(list_params(b, esc),
+              (std::vector<std::string>{"CAN_NODE", "OUT1_FUNCTION", "OUT2_FUNCTION",
+                                        "ESC_CMD_TIMO", "ESC_TELEM_RATE"}));
+    // Commissioned: output 1 is Motor1 (33), output 2 Motor2.
+    auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc,
+                                                                       get_by_name("OUT2_FUNCTION"));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->value.integer_value, 34);
+    EXPECT_EQ(r->default_value.tag, dronecan::ParamValue::Tag::kEmpty);  // value and name only
+    // No range check, an AP_Int16 cast; a real value for an integer is not answered.
+    r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc,
+                                                                  set_integer("ESC_CMD_TIMO", 70000));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->value.integer_value, static_cast<std::int16_t>(70000));
+    auto real = get_by_name("ESC_CMD_TIMO");
+    real.value = dronecan::ParamValue::real(1.0F);
+    EXPECT_FALSE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc, real)));
+    // Unknown name: the empty answer.
+    r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc, get_by_name("NOPE"));
+    ASSERT_TRUE(r);
+    EXPECT_TRUE(r->name_view().empty());
+    EXPECT_EQ(r->value.tag, dronecan::ParamValue::Tag::kEmpty);
+    // Saved on set: in the store.
+    EXPECT_EQ(b.store.get(emulator::emulated_unique_id(emulator::kRoleApPeriphEsc), "ESC_CMD_TIMO"),
+              static_cast<std::int16_t>(70000));
+  }
+  {
+    Bench b(NodeProfile::kAm32);
+    b.allocate();
+    const std::uint8_t esc1 = b.id_of(emulator::kRoleAm32EscBase + 1);
+    EXPECT_EQ(list_params(b, esc1),
+              (std::vector<std::string>{"CAN_NODE", "ESC_INDEX", "TELEM_RATE", "DEBUG_RATE",
+                                        "REQUIRE_ARMING", "REQUIRE_ZERO_THROTTLE", "MOTOR_KV",
+                                        "MOTOR_POLES"}));
+    auto r =
+        b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc1, get_by_name("ESC_INDEX"));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->value.integer_value, 1);          // commissioned
+    EXPECT_EQ(r->default_value.integer_value, 0);  // the firmware's default
+    EXPECT_EQ(r->max_value.integer_value, 32);
+    // A uint8: 300 is stored as 44 (no clamp), and out of range it is reset at the next boot.
+    r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc1,
+                                                                  set_integer("TELEM_RATE", 300));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->value.integer_value, 44);
+  }
+}
+
+TEST(FirmwareNodes, SaveEraseAndRestartAsTheFirmwareDoes) {
+  emulator::NodeParamStore shared;
+  Bench b(NodeProfile::kAm32, {}, true, &shared);
+  b.allocate();
+  const std::uint8_t esc0 = b.id_of(emulator::kRoleAm32EscBase);
+  // Set TELEM_RATE 10 and save; set DEBUG_RATE 5 without saving; restart.
+  ASSERT_TRUE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      esc0, set_integer("TELEM_RATE", 10))));
+  dronecan::ExecuteOpcodeRequest save;
+  const auto saved =
+      b.call<dronecan::ExecuteOpcodeRequest, dronecan::ExecuteOpcodeResponse>(esc0, save);
+  ASSERT_TRUE(saved);
+  EXPECT_TRUE(saved->ok);
+  ASSERT_TRUE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      esc0, set_integer("DEBUG_RATE", 5))));
+  const std::uint64_t restart_at = b.now;
+  // AM32 resets at once and does not answer; it comes back by allocation, same unique ID.
+  b.request(esc0, dronecan::RestartNodeRequest{});
+  b.run(0.02);
+  EXPECT_FALSE((b.response<dronecan::RestartNodeResponse>(esc0, 0)));
+  EXPECT_EQ(b.id_of(emulator::kRoleAm32EscBase), 0);
+  const double back = b.allocate();
+  EXPECT_LT(back, 10.0);
+  EXPECT_EQ(b.id_of(emulator::kRoleAm32EscBase), esc0);  // the allocator's table
+  EXPECT_EQ(b.nodes->counters().restarts, 1u);
+  // Silent meanwhile but for Allocation; uptime from 0 again.
+  const std::uint64_t reallocated = b.now;
+  for (const auto& s : b.seen) {
+    if (s.t_us > restart_at + 1000 && s.t_us < reallocated && s.source == esc0) {
+      ADD_FAILURE() << "node " << int(esc0) << " sent type " << s.type << " while restarting";
+    }
+  }
+  b.run(1.1);
+  for (const auto& s : b.seen) {
+    if (s.t_us > reallocated && s.source == esc0 && s.type == dronecan::NodeStatus::kType.id) {
+      dronecan::NodeStatus st;
+      ASSERT_EQ(dronecan::decode(s.payload, st), dronecan::DecodeStatus::kOk);
+      EXPECT_LE(st.uptime_sec, static_cast<std::uint32_t>((s.t_us - restart_at) / 1'000'000 + 1));
+    }
+  }
+  auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc0, get_by_name("TELEM_RATE"));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.integer_value, 10);  // saved
+  r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc0, get_by_name("DEBUG_RATE"));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.integer_value, 0);  // not saved: lost
+  // Erase: the firmware defaults, ESC_INDEX 0 included.
+  dronecan::ExecuteOpcodeRequest erase;
+  erase.opcode = dronecan::ExecuteOpcodeRequest::kOpcodeErase;
+  const auto erased =
+      b.call<dronecan::ExecuteOpcodeRequest, dronecan::ExecuteOpcodeResponse>(esc0, erase);
+  ASSERT_TRUE(erased);
+  EXPECT_TRUE(erased->ok);
+  EXPECT_EQ(shared.get(emulator::emulated_unique_id(emulator::kRoleAm32EscBase), "TELEM_RATE"), 25);
+
+  // AP_Periph: answers ok, reboots 1 s later.
+  Bench p(NodeProfile::kApPeriph);
+  p.allocate();
+  const std::uint8_t imu = p.id_of(emulator::kRoleApPeriphImu);
+  const std::uint8_t tid = p.request(imu, dronecan::RestartNodeRequest{});
+  p.run(0.5);
+  const auto ok = p.response<dronecan::RestartNodeResponse>(imu, tid);
+  ASSERT_TRUE(ok);
+  EXPECT_TRUE(ok->ok);
+  EXPECT_EQ(p.id_of(emulator::kRoleApPeriphImu), imu);  // still running
+  p.run(0.6);
+  EXPECT_EQ(p.id_of(emulator::kRoleApPeriphImu), 0);  // rebooted
+  p.allocate();
+  EXPECT_EQ(p.id_of(emulator::kRoleApPeriphImu), imu);
+}
+
+TEST(FirmwareNodes, SavedParametersPersistInTheStateFile) {
+  const auto path =
+      (std::filesystem::temp_directory_path() / "axisbench-test-emulator-state.txt").string();
+  std::filesystem::remove(path);
+  {
+    emulator::NodeParamStore file(path);
+    Bench b(NodeProfile::kApPeriph, {}, true, &file);
+    b.allocate();
+    ASSERT_TRUE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+        b.id_of(emulator::kRoleApPeriphEsc), set_integer("ESC_CMD_TIMO", 150))));
+  }
+  emulator::NodeParamStore again(path);
+  EXPECT_EQ(again.get(emulator::emulated_unique_id(emulator::kRoleApPeriphEsc), "ESC_CMD_TIMO"),
+            150);
+  {
+    std::ofstream bad(path, std::ios::app);
+    bad << "not a line\n";
+  }
+  try {
+    emulator::NodeParamStore broken(path);
+    ADD_FAILURE() << "a malformed line was taken";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("line 4"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove(path);
+}
+
+TEST(FirmwareNodes, FaultsRestartHealthAndRefusal) {
+  emulator::RigParams rig_params;
+  const auto pf = emulator::apply_faults(
+      {emulator::parse_fault("node-restart:esc@8"), emulator::parse_fault("node-health:imu:error@3"),
+       emulator::parse_fault("esc-refuse:1@20")},
+      rig_params);
+  Bench b(NodeProfile::kAm32, pf.bus);
+  b.allocate();
+  ASSERT_LT(b.now, 6'000'000u);
+  const std::uint8_t imu = b.id_of(emulator::kRoleApPeriphImu);
+  const std::uint8_t esc1 = b.id_of(emulator::kRoleAm32EscBase + 1);
+  dronecan::ArmingStatus armed;
+  armed.status = dronecan::ArmingStatus::kStatusFullyArmed;
+  int tick = 0;
+  std::array<std::int16_t, 4> raw{0, 0, 0, 0};
+  auto commanding = [&] {
+    if (++tick % 5 == 0) b.command(raw);
+    if (tick % 500 == 0) b.broadcast(armed);
+  };
+  auto run_to = [&](double t_s) {
+    b.run(t_s - static_cast<double>(b.now) * 1e-6, commanding);
+  };
+  b.broadcast(armed);
+  run_to(6.5);  // zeros: the ESCs arm themselves
+  raw = {2000, 2000, 0, 0};
+  run_to(7.99);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 2000);
+  // Health from 3 s on, in the IMU's NodeStatus.
+  std::size_t statuses = 0;
+  for (const auto& s : b.seen) {
+    if (s.source != imu || s.type != dronecan::NodeStatus::kType.id) continue;
+    dronecan::NodeStatus st;
+    ASSERT_EQ(dronecan::decode(s.payload, st), dronecan::DecodeStatus::kOk);
+    ++statuses;
+    EXPECT_EQ(st.health, s.t_us >= 3'000'000 ? dronecan::NodeStatus::kHealthError
+                                             : dronecan::NodeStatus::kHealthOk);
+  }
+  EXPECT_GE(statuses, 3u);
+  // 8 s: the ESCs restart, lose their ID and their arming: zero thrust at once.
+  run_to(8.02);
+  EXPECT_EQ(b.id_of(emulator::kRoleAm32EscBase + 1), 0);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 0);
+  EXPECT_EQ(b.nodes->counters().restarts, 2u);
+  while (!b.all_allocated() && b.now < 16'000'000) b.run(0.001, commanding);
+  ASSERT_TRUE(b.all_allocated());
+  EXPECT_EQ(b.id_of(emulator::kRoleAm32EscBase + 1), esc1);
+  // Still zero: commanded non-zero since its boot, it never saw its second of zeros.
+  b.run(0.5, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 0);
+  raw = {0, 0, 0, 0};
+  b.run(1.2, commanding);
+  raw = {2000, 2000, 0, 0};
+  run_to(19.9);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 2000);
+  // From 20 s ESC 1 refuses: zero output, Status keeps coming, rpm falls to 0.
+  run_to(21.0);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 0);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 2000);
+  EXPECT_GT(b.count(TransferKind::kMessage, dronecan::EscStatus::kType.id, esc1, 20'500'000), 10u);
+  const auto& last = *std::find_if(b.seen.rbegin(), b.seen.rend(), [&](const Seen& s) {
+    return s.source == esc1 && s.type == dronecan::EscStatus::kType.id;
+  });
+  dronecan::EscStatus st;
+  ASSERT_EQ(dronecan::decode(last.payload, st), dronecan::DecodeStatus::kOk);
+  EXPECT_EQ(st.rpm, 0);
+}
+
+TEST(FirmwareNodes, StaticProfileTakesTheNewFaults) {
+  emulator::RigParams rig_params;
+  const auto pf = emulator::apply_faults(
+      {emulator::parse_fault("esc-refuse:0@1"), emulator::parse_fault("node-health:esc:warning@0.5"),
+       emulator::parse_fault("node-restart:imu@1")},
+      rig_params);
+  Bench b(NodeProfile::kStatic, pf.bus);
+  b.allocating = false;
+  int tick = 0;
+  auto commanding = [&] {
+    if (++tick % 5 == 0) b.command({2000, 2000, 0, 0});
+  };
+  b.run(0.9, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 2000);
+  b.run(0.2, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 0);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 2000);
+  // The IMU is silent for 1 s from 1 s.
+  EXPECT_EQ(b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, b.params.imu_node_id,
+                    1'005'000),
+            0u);
+  b.run(1.0, commanding);
+  EXPECT_GT(b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, b.params.imu_node_id,
+                    2'001'000),
+            10u);
+  for (const auto& s : b.seen) {
+    if (s.type != dronecan::NodeStatus::kType.id) continue;
+    dronecan::NodeStatus st;
+    ASSERT_EQ(dronecan::decode(s.payload, st), dronecan::DecodeStatus::kOk);
+    if (s.source == b.params.esc_node_ids[0] && s.t_us > 600'000) {
+      EXPECT_EQ(st.health, dronecan::NodeStatus::kHealthWarning);
+    }
+    if (s.source == b.params.imu_node_id && s.t_us > 2'000'000) {
+      EXPECT_LE(st.uptime_sec, 1u);
+    }
+  }
+}
+
+TEST(FirmwareNodes, FaultSpecsParse) {
+  auto f = emulator::parse_fault("node-restart:imu@2.5");
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::node_restart);
+  EXPECT_EQ(f.value, emulator::FaultSpec::kTargetImu);
+  EXPECT_DOUBLE_EQ(f.at_s, 2.5);
+  f = emulator::parse_fault("node-health:esc:critical@1");
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::node_health);
+  EXPECT_EQ(f.value, emulator::FaultSpec::kTargetEsc);
+  EXPECT_EQ(f.level, 3);
+  f = emulator::parse_fault("esc-refuse:3@0");
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::esc_refuse);
+  EXPECT_EQ(f.value, 3.0);
+  EXPECT_TRUE(emulator::is_bus_fault(f.kind));
+  EXPECT_TRUE(emulator::has_start_time(f.kind));
+  for (const char* bad :
+       {"node-restart:gps@1", "node-restart:imu", "node-health:imu@1", "node-health:imu:bad@1",
+        "esc-refuse:32@1", "esc-refuse:1.5@1", "esc-refuse:1@-1", "node-restart"}) {
+    try {
+      emulator::parse_fault(bad);
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace axisbench
