@@ -1,7 +1,9 @@
 // plant-emulator: the rig model in real time, as the IMU node and one node per ESC on a CAN
 // interface, so `axisbench run --can IFACE` sees the rig it would see on the bench.
 //   plant-emulator --can vcan0 [--config FILE] [--set key=value]... [--fault SPEC]...
-//                  [--duration S] [--truth FILE] [--seed N] [--quiet]
+//                  [--duration S] [--truth FILE] [--seed N] [--state FILE] [--quiet]
+// emulator.profile says how the nodes behave (static, ap_periph, am32: docs/emulator.md);
+// --state keeps the firmware nodes' saved parameters in FILE across runs.
 
 #include <sched.h>
 #include <sys/mman.h>
@@ -59,7 +61,7 @@ class TruthCsv final : public axisbench::emulator::TruthSink {
 int main(int argc, char** argv) {
   using namespace axisbench;
   CLI::App app{"plant-emulator: the emulated mono-axial rig as DroneCAN nodes on a CAN interface"};
-  std::string iface, config_file, truth_path;
+  std::string iface, config_file, truth_path, state_path;
   std::vector<std::string> overrides, faults;
   double duration = 0.0;
   std::optional<std::int64_t> seed;
@@ -83,6 +85,9 @@ int main(int argc, char** argv) {
           "in (0, 3.2e7]"));
   app.add_option("--truth", truth_path, "Write the true rig state at every IMU sample (CSV)");
   app.add_option("--seed", seed, "Random seed (session.seed)");
+  app.add_option("--state", state_path,
+                 "Keep the emulated firmware nodes' saved parameters (ExecuteOpcode save, "
+                 "AP_Periph's set) in this file, read at start");
   app.add_flag("--quiet", quiet, "Print only errors");
   bool realtime = false;
   app.add_flag("--rt", realtime,
@@ -115,8 +120,12 @@ int main(int argc, char** argv) {
     // are up to 95 % of the base thrust.
     rig.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
     const std::uint64_t start = transport::monotonic_us();
+    emulator::NodeParamStore store;
+    if (!state_path.empty()) store = emulator::NodeParamStore(state_path);
+    emulator::EmulatorOptions options = bench::emulator_options(config);
+    options.store = &store;
     emulator::EmulatedRigNodes nodes(rig, bench::rig_bus_params(config), bus, plant_faults.bus,
-                                     session_seed, start);
+                                     session_seed, start, options);
     std::unique_ptr<TruthCsv> truth;
     if (!truth_path.empty()) {
       truth = std::make_unique<TruthCsv>(truth_path, rig.model().motors().motor_count());
@@ -132,10 +141,17 @@ int main(int argc, char** argv) {
     }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    if (!quiet) {
+    if (!quiet && options.profile == emulator::NodeProfile::kStatic) {
       std::cout << fmt::format("plant-emulator on {}: IMU node {}, ESC nodes {}, {} Hz IMU\n",
                                iface, config.can.imu_node_id,
                                fmt::join(config.can.esc_node_ids, ","), config.imu.rate_hz)
+                << std::flush;
+    } else if (!quiet) {
+      std::cout << fmt::format(
+                       "plant-emulator on {}: profile {}, {} nodes asking for node IDs, "
+                       "{} Hz IMU\n",
+                       iface, emulator::to_string(options.profile), nodes.nodes().size(),
+                       config.imu.rate_hz)
                 << std::flush;
     }
     const std::uint64_t tick_us = 1000;
@@ -154,6 +170,11 @@ int main(int argc, char** argv) {
           "{}\n",
           c.commands, c.command_timeouts, c.raw_imu, c.esc_status, c.node_status, c.frames_sent,
           c.tx_failures, c.injected_drops, c.injected_bad_crc, nodes.rx_counters().rejected());
+      for (const auto& n : nodes.nodes()) {
+        std::cout << fmt::format(
+            "plant-emulator: node '{}' role 0x{:02x}: node ID {}, {} restarts\n", n.name, n.role,
+            n.node_id, n.restarts);
+      }
     }
   } catch (const bench::ConfigError& e) {
     std::cerr << "config error: " << e.what() << '\n';

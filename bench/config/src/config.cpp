@@ -343,6 +343,18 @@ std::vector<ConfigKey> config_keys(Config& c) {
       "RawCommand for this long stops its motor; the emulated ESCs apply it. Not the bench's "
       "monitor: that is safety.esc_silence_timeout_s."));
   k.push_back(real_key("can.tx_retry_budget_s", c.can.tx_retry_budget_s, 0.0, 0.01));
+  // [emulator]: the emulated rig's nodes (built-in target and plant-emulator).
+  k.push_back(with_help(
+      choice_key("emulator.profile", c.emulator.profile, {"static", "ap_periph", "am32"}),
+      "How the emulated rig's nodes behave (docs/emulator.md): 'static' the configured node IDs "
+      "and ESCs that spin on any RawCommand; 'ap_periph' ArduPilot AP_Periph firmware (an IMU "
+      "board and one ESC board for every motor, node IDs by allocation, outputs off until "
+      "SafetyState SAFETY_OFF); 'am32' AM32 firmware (one ESC node per motor, by allocation, "
+      "driven only while ArmingStatus says FULLY_ARMED and after 1 s of zero input)."));
+  k.push_back(with_help(bool_key("emulator.esc_telemetry", c.emulator.esc_telemetry),
+                        "ap_periph: the ESC board has ESC telemetry and sends esc.Status (at its "
+                        "ESC_TELEM_RATE, while commanded); false: it sends none. AM32 always "
+                        "sends it (TELEM_RATE)."));
   // [session]
   k.push_back(real_key("session.calibration_s", c.session.calibration_s, 0.2, 60.0));
   k.push_back(real_key("session.spool_up_s", c.session.spool_up_s, 0.0, 30.0));
@@ -402,7 +414,7 @@ std::string section_keys(const std::vector<ConfigKey>& keys, const std::string& 
   if (known.empty()) {
     std::string sections;
     for (const char* s : {"control", "design", "pid", "ladrc", "mixer", "esc", "rig", "imu", "can",
-                          "session", "identify", "safety"}) {
+                          "emulator", "session", "identify", "safety"}) {
       sections += (sections.empty() ? "" : ", ") + std::string(s);
     }
     throw ConfigError(name, fmt::format("unknown config key '{}': no section [{}] (sections: {})",
@@ -827,6 +839,15 @@ rigbus::RigBusParams rig_bus_params(const Config& c) {
   p.node_status_hz = c.can.node_status_hz;
   p.esc_command_timeout_s = c.can.esc_command_timeout_s;
   return p;
+}
+
+emulator::EmulatorOptions emulator_options(const Config& c) {
+  emulator::EmulatorOptions o;
+  // choice_key() admits only the three names, so the parse cannot fail here.
+  o.profile =
+      emulator::parse_node_profile(c.emulator.profile).value_or(emulator::NodeProfile::kStatic);
+  o.esc_telemetry = c.emulator.esc_telemetry;
+  return o;
 }
 
 emulator::ImuParams imu_params(const Config& c) {

@@ -41,7 +41,10 @@ class BuiltInRig final : public RigConnection {
         rig_(rig_params_, imu_params(config), static_cast<std::uint64_t>(config.session.seed),
              plant_faults_.gyro_noise_factor),
         bus_params_(rig_bus_params(config)),
+        emulator_options_(emulator_options(config)),
         seed_(static_cast<std::uint64_t>(config.session.seed)) {
+    // Saved node parameters last as long as this emulator, over its sessions.
+    emulator_options_.store = &param_store_;
     // As over CAN, the rig rests on its lock until the motors are nearly up to the base thrust.
     rig_.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
   }
@@ -56,8 +59,8 @@ class BuiltInRig final : public RigConnection {
   }
 
   void start(std::uint64_t now_us) override {
-    nodes_ = std::make_unique<emulator::EmulatedRigNodes>(rig_, bus_params_, *rig_end_,
-                                                          plant_faults_.bus, seed_, now_us);
+    nodes_ = std::make_unique<emulator::EmulatedRigNodes>(
+        rig_, bus_params_, *rig_end_, plant_faults_.bus, seed_, now_us, emulator_options_);
     if (clock_.set_on_tick([this](std::uint64_t t) { step(t); })) return;
     running_ = true;
     // Not the loop: SCHED_OTHER, off the loop's CPU, whether or not --rt came first.
@@ -109,6 +112,8 @@ class BuiltInRig final : public RigConnection {
   emulator::PlantFaults plant_faults_;
   emulator::EmulatedRig rig_;
   rigbus::RigBusParams bus_params_;
+  emulator::NodeParamStore param_store_;
+  emulator::EmulatorOptions emulator_options_;
   std::uint64_t seed_;
   std::unique_ptr<emulator::EmulatedRigNodes> nodes_;
   std::atomic<bool> running_{false};

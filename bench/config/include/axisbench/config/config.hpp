@@ -17,6 +17,7 @@
 #include "axisbench/devices/mixer.hpp"
 #include "axisbench/emulator/imu_model.hpp"
 #include "axisbench/emulator/rig_model.hpp"
+#include "axisbench/emulator/rig_nodes.hpp"
 #include "axisbench/rigbus/rig_bus_params.hpp"
 
 namespace axisbench::bench {
@@ -101,6 +102,15 @@ struct Config {
     double esc_command_timeout_s = 0.25;
     double tx_retry_budget_s = 0.0005;
   } can;
+  /// The built-in emulator and plant-emulator: how the emulated rig's nodes behave on the bus
+  /// (docs/emulator.md).
+  struct Emulator {
+    /// "static" (configured node IDs, the bench's own assumptions), "ap_periph" (ArduPilot
+    /// AP_Periph IMU and ESC boards) or "am32" (one AM32 ESC per motor, the AP_Periph IMU).
+    std::string profile = "static";
+    /// The AP_Periph ESC board has ESC telemetry (esc.Status); AM32 always sends it.
+    bool esc_telemetry = true;
+  } emulator;
   struct Session {
     double calibration_s = 2.0;
     double spool_up_s = 1.0;
@@ -194,5 +204,8 @@ emulator::ImuParams imu_params(const Config& config);
 devices::ImuAxisMapping imu_mapping(const Config& config);
 /// Node IDs, ESC indices, priorities, data type IDs and rates of the rig's bus.
 rigbus::RigBusParams rig_bus_params(const Config& config);
+/// The emulated nodes' profile and telemetry ([emulator]); `store` is left null (the caller
+/// owns the saved parameters).
+emulator::EmulatorOptions emulator_options(const Config& config);
 
 }  // namespace axisbench::bench
