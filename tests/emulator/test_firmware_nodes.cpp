@@ -71,12 +71,13 @@ struct Bench {
     options.profile = profile;
     options.esc_telemetry = telemetry;
     options.store = shared != nullptr ? shared : &store;
-    nodes = std::make_unique<emulator::EmulatedRigNodes>(rig, params, *rig_end, faults, 7, 0,
-                                                         options);
+    nodes =
+        std::make_unique<emulator::EmulatedRigNodes>(rig, params, *rig_end, faults, 7, 0, options);
   }
 
   void send_frames(std::size_t n) {
-    for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(bench_end->send(out[i]), transport::TxStatus::kOk);
+    for (std::size_t i = 0; i < n; ++i)
+      ASSERT_EQ(bench_end->send(out[i]), transport::TxStatus::kOk);
   }
   template <class Msg>
   void broadcast(const Msg& msg, std::uint8_t priority = dronecan::kPriorityLow) {
@@ -111,8 +112,12 @@ struct Bench {
         const auto r = rx.push(in[i]);
         if (r.status != dronecan::RxStatus::kTransfer) continue;
         const auto& t = r.transfer;
-        seen.push_back({now, t.kind, t.data_type_id, t.source_node,
-                        {t.payload.begin(), t.payload.end()}, t.transfer_id});
+        seen.push_back({now,
+                        t.kind,
+                        t.data_type_id,
+                        t.source_node,
+                        {t.payload.begin(), t.payload.end()},
+                        t.transfer_id});
         // No note_node_seen(): the only nodes here are the allocatees, and a restarted node
         // that saw its own old ID marked "seen" would be refused its table entry as a conflict.
         if (allocating && t.kind == TransferKind::kAnonymousMessage &&
@@ -467,14 +472,14 @@ TEST(FirmwareNodes, ParametersAreListedAndSetAsTheFirmwareDoes) {
               (std::vector<std::string>{"CAN_NODE", "OUT1_FUNCTION", "OUT2_FUNCTION",
                                         "ESC_CMD_TIMO", "ESC_TELEM_RATE"}));
     // Commissioned: output 1 is Motor1 (33), output 2 Motor2.
-    auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc,
-                                                                       get_by_name("OUT2_FUNCTION"));
+    auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+        esc, get_by_name("OUT2_FUNCTION"));
     ASSERT_TRUE(r);
     EXPECT_EQ(r->value.integer_value, 34);
     EXPECT_EQ(r->default_value.tag, dronecan::ParamValue::Tag::kEmpty);  // value and name only
     // No range check, an AP_Int16 cast; a real value for an integer is not answered.
-    r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc,
-                                                                  set_integer("ESC_CMD_TIMO", 70000));
+    r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+        esc, set_integer("ESC_CMD_TIMO", 70000));
     ASSERT_TRUE(r);
     EXPECT_EQ(r->value.integer_value, static_cast<std::int16_t>(70000));
     auto real = get_by_name("ESC_CMD_TIMO");
@@ -551,7 +556,8 @@ TEST(FirmwareNodes, SaveEraseAndRestartAsTheFirmwareDoes) {
       EXPECT_LE(st.uptime_sec, static_cast<std::uint32_t>((s.t_us - restart_at) / 1'000'000 + 1));
     }
   }
-  auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc0, get_by_name("TELEM_RATE"));
+  auto r =
+      b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc0, get_by_name("TELEM_RATE"));
   ASSERT_TRUE(r);
   EXPECT_EQ(r->value.integer_value, 10);  // saved
   r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc0, get_by_name("DEBUG_RATE"));
@@ -612,8 +618,8 @@ TEST(FirmwareNodes, SavedParametersPersistInTheStateFile) {
 TEST(FirmwareNodes, FaultsRestartHealthAndRefusal) {
   emulator::RigParams rig_params;
   const auto pf = emulator::apply_faults(
-      {emulator::parse_fault("node-restart:esc@8"), emulator::parse_fault("node-health:imu:error@3"),
-       emulator::parse_fault("esc-refuse:1@20")},
+      {emulator::parse_fault("node-restart:esc@8"),
+       emulator::parse_fault("node-health:imu:error@3"), emulator::parse_fault("esc-refuse:1@20")},
       rig_params);
   Bench b(NodeProfile::kAm32, pf.bus);
   b.allocate();
@@ -628,9 +634,7 @@ TEST(FirmwareNodes, FaultsRestartHealthAndRefusal) {
     if (++tick % 5 == 0) b.command(raw);
     if (tick % 500 == 0) b.broadcast(armed);
   };
-  auto run_to = [&](double t_s) {
-    b.run(t_s - static_cast<double>(b.now) * 1e-6, commanding);
-  };
+  auto run_to = [&](double t_s) { b.run(t_s - static_cast<double>(b.now) * 1e-6, commanding); };
   b.broadcast(armed);
   run_to(6.5);  // zeros: the ESCs arm themselves
   raw = {2000, 2000, 0, 0};
@@ -678,10 +682,10 @@ TEST(FirmwareNodes, FaultsRestartHealthAndRefusal) {
 
 TEST(FirmwareNodes, StaticProfileTakesTheNewFaults) {
   emulator::RigParams rig_params;
-  const auto pf = emulator::apply_faults(
-      {emulator::parse_fault("esc-refuse:0@1"), emulator::parse_fault("node-health:esc:warning@0.5"),
-       emulator::parse_fault("node-restart:imu@1")},
-      rig_params);
+  const auto pf = emulator::apply_faults({emulator::parse_fault("esc-refuse:0@1"),
+                                          emulator::parse_fault("node-health:esc:warning@0.5"),
+                                          emulator::parse_fault("node-restart:imu@1")},
+                                         rig_params);
   Bench b(NodeProfile::kStatic, pf.bus);
   b.allocating = false;
   int tick = 0;
@@ -694,13 +698,13 @@ TEST(FirmwareNodes, StaticProfileTakesTheNewFaults) {
   EXPECT_EQ(b.nodes->applied_raw()[0], 0);
   EXPECT_EQ(b.nodes->applied_raw()[1], 2000);
   // The IMU is silent for 1 s from 1 s.
-  EXPECT_EQ(b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, b.params.imu_node_id,
-                    1'005'000),
-            0u);
+  EXPECT_EQ(
+      b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, b.params.imu_node_id, 1'005'000),
+      0u);
   b.run(1.0, commanding);
-  EXPECT_GT(b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, b.params.imu_node_id,
-                    2'001'000),
-            10u);
+  EXPECT_GT(
+      b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, b.params.imu_node_id, 2'001'000),
+      10u);
   for (const auto& s : b.seen) {
     if (s.type != dronecan::NodeStatus::kType.id) continue;
     dronecan::NodeStatus st;
