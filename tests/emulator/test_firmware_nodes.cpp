@@ -744,5 +744,59 @@ TEST(FirmwareNodes, FaultSpecsParse) {
   }
 }
 
+// Cold bus to "every node has its ID", over seeds, and the emulated nodes' own bus load once
+// they run (RawCommand at 400 Hz, SafetyState/ArmingStatus at 2 Hz from the test bench), as
+// properties for the report; bounded so that a regression fails.
+TEST(FirmwareNodes, AllocationTimeAndBusLoadFromAColdBus) {
+  for (const auto profile : {NodeProfile::kApPeriph, NodeProfile::kAm32}) {
+    double worst = 0.0, sum = 0.0;
+    constexpr int kSeeds = 8;
+    double load = 0.0;
+    for (int seed = 1; seed <= kSeeds; ++seed) {
+      Bench b(profile);
+      b.nodes = std::make_unique<emulator::EmulatedRigNodes>(
+          b.rig, b.params, *b.rig_end, emulator::BusFaults{}, static_cast<std::uint64_t>(seed), 0,
+          emulator::EmulatorOptions{profile, true, &b.store});
+      const double took = b.allocate();
+      worst = std::max(worst, took);
+      sum += took;
+      if (seed != 1) continue;
+      dronecan::SafetyState off;
+      off.status = dronecan::SafetyState::kStatusSafetyOff;
+      dronecan::ArmingStatus armed;
+      armed.status = dronecan::ArmingStatus::kStatusFullyArmed;
+      int tick = 0;
+      b.run(2.0, [&] {
+        if (++tick % 500 == 0) {
+          b.broadcast(off);
+          b.broadcast(armed);
+        }
+      });
+      const auto frames_before = b.nodes->counters().frames_sent;
+      b.run(5.0, [&] {
+        if (++tick % 500 == 0) {
+          b.broadcast(off);
+          b.broadcast(armed);
+        }
+        if (tick % 5 == 0 || tick % 5 == 2 || tick % 5 == 4) b.command({1500, 1500, 0, 0});
+      });
+      const auto frames = b.nodes->counters().frames_sent - frames_before;
+      // Worst-case stuffed bits of a full 8-byte frame: an upper bound on the nodes' load.
+      const std::uint64_t bits = frames * transport::frame_bits(8);
+      load = static_cast<double>(bits) / 5.0 / 1e6;
+      RecordProperty(std::string(emulator::to_string(profile)) + "_frames_per_s",
+                     std::to_string(static_cast<double>(frames) / 5.0));
+    }
+    RecordProperty(std::string(emulator::to_string(profile)) + "_allocation_mean_s",
+                   std::to_string(sum / kSeeds));
+    RecordProperty(std::string(emulator::to_string(profile)) + "_allocation_worst_s",
+                   std::to_string(worst));
+    RecordProperty(std::string(emulator::to_string(profile)) + "_load_upper_bound",
+                   std::to_string(load));
+    EXPECT_LT(worst, 15.0);
+    EXPECT_LT(load, 0.6);
+  }
+}
+
 }  // namespace
 }  // namespace axisbench
