@@ -162,6 +162,25 @@ TEST(Config, DesignKeysRoundTripAndMapToTheController) {
   EXPECT_EQ(controller_params(Config{}).adrc_emc.internal_model, control::InternalModel::paper);
 }
 
+// [emulator] (issue 13): the profile and the ESC board's telemetry reach the emulator options;
+// a profile that is not one of the three is refused naming the key and the choices.
+TEST(Config, EmulatorKeysMapToTheEmulatorOptions) {
+  Config c;
+  EXPECT_EQ(emulator_options(c).profile, emulator::NodeProfile::kStatic);
+  EXPECT_TRUE(emulator_options(c).esc_telemetry);
+  apply_override(c, "emulator.profile=am32");
+  apply_override(c, "emulator.esc_telemetry=false");
+  Config back;
+  load_config_text(back, config_to_toml(c), "snapshot");
+  EXPECT_EQ(emulator_options(back).profile, emulator::NodeProfile::kAm32);
+  EXPECT_FALSE(emulator_options(back).esc_telemetry);
+  EXPECT_EQ(emulator_options(back).store, nullptr);
+  apply_override(c, "emulator.profile=ap_periph");
+  EXPECT_EQ(emulator_options(c).profile, emulator::NodeProfile::kApPeriph);
+  expect_config_error([&] { apply_override(c, "emulator.profile=px4"); }, "emulator.profile",
+                      {"static", "ap_periph", "am32"});
+}
+
 // The paper's Table 1 (the default config): gain margin 1.54, phase margin 32.5 deg.
 TEST(DesignCheck, Table1IsBelowTheDefaultMinimumsAndEachLimitNamesItsKey) {
   const Config c;

@@ -252,6 +252,9 @@ TEST(FirmwareNodes, ApPeriphSendsOnlyAllocationUntilItHasAnId) {
   }
   // The ESC board sends no Status: nobody commands it.
   EXPECT_EQ(b.count(TransferKind::kMessage, dronecan::EscStatus::kType.id, esc), 0u);
+  // The nodes' receiver took the allocator's answers, and nothing was rejected.
+  EXPECT_GT(b.nodes->rx_counters().transfers, 0u);
+  EXPECT_EQ(b.nodes->rx_counters().rejected(), 0u);
 }
 
 TEST(FirmwareNodes, ApPeriphEscStaysAtZeroUntilSafetyOff) {

@@ -155,7 +155,10 @@ class EmulatedRigNodes {
 
   void set_truth_sink(TruthSink* sink) { truth_ = sink; }
   const RigNodesCounters& counters() const { return counters_; }
-  const dronecan::RxCounters& rx_counters() const { return reassembler_.counters(); }
+  /// What the nodes' receiver counted (the firmware profiles have their own receiver).
+  const dronecan::RxCounters& rx_counters() const {
+    return fw_rx_ ? fw_rx_->counters() : reassembler_.counters();
+  }
   /// The raw command each motor's ESC is applying now.
   const std::array<std::int16_t, devices::kMaxMotors>& applied_raw() const { return applied_; }
   NodeProfile profile() const { return options_.profile; }
