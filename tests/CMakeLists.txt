@@ -35,6 +35,10 @@ target_link_libraries(test_transport PRIVATE axisbench_transport)
 axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp)
 target_link_libraries(test_rigbus PRIVATE axisbench_emulator axisbench_rigbus)
 
+# The bench as a full DroneCAN node against test-side fake nodes (no emulator).
+axisbench_test(test_bench_node rigbus/test_bench_node.cpp)
+target_link_libraries(test_bench_node PRIVATE axisbench_rigbus axisbench_transport)
+
 # Real SocketCAN tests: not registered with CTest (the host may have no vcan); run by
 # scripts/vcan-tests.sh, directly or inside the qemu VM (scripts/vcan-vm.sh).
 add_executable(test_socketcan vcan/test_socketcan.cpp)

@@ -6,8 +6,6 @@
 #include "axisbench/dronecan/protocol.hpp"
 
 namespace axisbench::rigbus {
-namespace {}
-
 devices::ImuSample to_imu_sample(const dronecan::RawImu& msg, std::uint64_t receive_us) {
   devices::ImuSample s;
   s.t_us = receive_us;
@@ -20,21 +18,66 @@ devices::ImuSample to_imu_sample(const dronecan::RawImu& msg, std::uint64_t rece
   return s;
 }
 
+namespace {
+
+std::array<dronecan::DataType, 11> node_data_types(const dronecan::MessageIds& ids) {
+  std::array<dronecan::DataType, 11> types{};
+  const auto bench = dronecan::bench_data_types(ids);
+  const auto protocol = dronecan::protocol_data_types();
+  std::copy(bench.begin(), bench.end(), types.begin());
+  std::copy(protocol.begin(), protocol.end(),
+            types.begin() + static_cast<std::ptrdiff_t>(bench.size()));
+  return types;
+}
+
+dronecan::ReassemblerConfig node_rx_config(const RigBusParams& params) {
+  dronecan::ReassemblerConfig c;
+  c.local_node = params.bench_node_id;
+  return c;
+}
+
+dronecan::AllocationServerConfig allocator_config(const RigBusParams& params) {
+  dronecan::AllocationServerConfig c;
+  c.own_node_id = params.bench_node_id;
+  c.static_nodes = static_role_ids(params);
+  return c;
+}
+
+dronecan::UniqueId unique_id_of(const dronecan::Allocation& a) {
+  dronecan::UniqueId id{};
+  std::copy_n(a.unique_id.begin(), std::min<std::size_t>(a.unique_id_count, id.size()), id.begin());
+  return id;
+}
+
+// Every node on the bus sends NodeStatus at least once a second (DSDL NodeStatus
+// MAX_BROADCASTING_PERIOD_MS = 1000): listening this long after start before answering any
+// allocation request means every node already on the bus has been heard, so no ID it holds is
+// given out again. The hold then lasts while a node heard is not yet known (its GetNodeInfo
+// unanswered), at most NodeDirectory::kMaxInfoAttempts timeouts per node (pydronecan's
+// allocator waits for discovery the same way, unbounded). The allocatee's requests are simply
+// dropped meanwhile: it repeats them every 0.6..1 s.
+constexpr std::uint64_t kListenBeforeAllocatingUs = 1'100'000;
+
+// GetNodeInfo requests sent per poll at most: a bus full of new nodes is asked over a few
+// steps rather than in one burst.
+constexpr int kInfoRequestsPerPoll = 2;
+
+}  // namespace
+
 BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devices::ImuLink& imu)
     : params_(params),
       bus_(bus),
       imu_(imu),
-      types_(dronecan::bench_data_types(params.ids)),
-      reassembler_(types_),
-      transmitter_(params.bench_node_id) {
-  std::bitset<128> accepted;
-  accepted.set(params.imu_node_id);
-  for (int k = 0; k < params.esc_count; ++k)
-    accepted.set(params.esc_node_ids[static_cast<std::size_t>(k)]);
-  reassembler_.set_source_filter(accepted);
-}
+      types_(node_data_types(params.ids)),
+      reassembler_(types_, node_rx_config(params)),
+      allocator_(allocator_config(params), allocation_start_table(params)),
+      transmitter_(params.bench_node_id) {}
 
 std::size_t BenchNode::poll(std::uint64_t now_us) {
+  if (!polled_) {
+    polled_ = true;
+    first_poll_us_ = now_us;
+  }
   auto& frames = rx_frames_;
   std::size_t total = 0;
   for (;;) {
@@ -42,13 +85,65 @@ std::size_t BenchNode::poll(std::uint64_t now_us) {
     for (std::size_t i = 0; i < n; ++i) {
       if (tap_ != nullptr) tap_->on_frame(frames[i], false);
       const auto result = reassembler_.push(frames[i]);
-      if (result.status == dronecan::RxStatus::kTransfer) handle(result.transfer);
+      if (result.status == dronecan::RxStatus::kTransfer) {
+        handle(result.transfer, now_us);
+      } else if (result.status == dronecan::RxStatus::kRejected) {
+        note_rejected(frames[i], result.reject);
+      }
     }
     total += n;
     if (n < frames.size()) break;
   }
   reassembler_.expire(now_us);
+  calls_.expire(now_us, [&](const dronecan::PendingCall& c) {
+    directory_.on_info_timeout(c.server_node, now_us);
+    if (directory_.node(c.server_node).info_given_up) last_discovery_us_ = now_us;
+  });
+  ask_node_info(now_us);
   return total;
+}
+
+void BenchNode::note_rejected(const can::CanFrame& frame, dronecan::RxReject reason) {
+  if (reason != dronecan::RxReject::kUnknownService &&
+      reason != dronecan::RxReject::kOtherDestination) {
+    return;
+  }
+  // One event per transfer (its first frame), not per frame; the Reassembler counts frames.
+  if (frame.dlc == 0 || !dronecan::parse_tail_byte(frame.data[frame.dlc - 1U]).start_of_transfer) {
+    return;
+  }
+  const auto f = dronecan::parse_can_id(frame.id);
+  directory_.push_event({reason == dronecan::RxReject::kUnknownService
+                             ? NodeEventKind::kServiceUnknown
+                             : NodeEventKind::kServiceNotForUs,
+                         frame.timestamp_us,
+                         f.source_node,
+                         f.data_type_id,
+                         {}});
+}
+
+void BenchNode::ask_node_info(std::uint64_t now_us) {
+  const auto service = dronecan::GetNodeInfoRequest::kType.id;
+  for (int i = 0; i < kInfoRequestsPerPoll; ++i) {
+    const auto node = directory_.next_info_request(
+        now_us, [&](std::uint8_t n) { return calls_.pending(service, n); });
+    if (!node) return;
+    directory_.info_requested(*node, now_us);
+    std::uint8_t tid = 0;
+    const auto split =
+        transmitter_.send_request(dronecan::GetNodeInfoRequest::kType, *node,
+                                  params_.priority_services, {}, now_us, tx_frames_, &tid);
+    const bool split_ok = split.status == dronecan::SplitStatus::kOk;
+    if (!split_ok || send_frames(split) != transport::TxStatus::kOk) {
+      ++counters_.service_tx_failures;
+    }
+    // A request not sent whole is still waited on: its timeout counts it as unanswered and
+    // paces the retry. A call that cannot be recorded is taken as timed out at once.
+    if (!split_ok ||
+        !calls_.start(service, *node, tid, now_us, NodeDirectory::kInfoTimeoutUs, *node)) {
+      directory_.on_info_timeout(*node, now_us);
+    }
+  }
 }
 
 std::uint32_t BenchNode::lost_imu_transfers(const dronecan::RxTransfer& t) const {
@@ -63,9 +158,31 @@ std::uint32_t BenchNode::lost_imu_transfers(const dronecan::RxTransfer& t) const
   return std::min(gap, plausible);
 }
 
-void BenchNode::handle(const dronecan::RxTransfer& t) {
+void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
+  if (t.source_node != 0 && t.source_node == params_.bench_node_id) {
+    // Two nodes with one ID corrupt each other's transfers; nothing it says can be trusted.
+    ++counters_.own_id_claims;
+    directory_.push_event(
+        {NodeEventKind::kOwnIdClaimed, t.timestamp_us, t.source_node, t.data_type_id, {}});
+    return;
+  }
+  switch (t.kind) {
+    case dronecan::TransferKind::kAnonymousMessage:
+      if (t.data_type_id == dronecan::Allocation::kType.id) handle_allocation(t, now_us);
+      return;
+    case dronecan::TransferKind::kServiceRequest:
+      handle_request(t, now_us);
+      return;
+    case dronecan::TransferKind::kServiceResponse:
+      handle_response(t, now_us);
+      return;
+    case dronecan::TransferKind::kMessage:
+      break;
+  }
   const auto& ids = params_.ids;
-  if (t.data_type_id == ids.raw_imu && t.source_node == params_.imu_node_id) {
+  if (t.data_type_id == ids.raw_imu && t.source_node != params_.imu_node_id) {
+    ++counters_.foreign_messages;
+  } else if (t.data_type_id == ids.raw_imu) {
     dronecan::RawImu msg;
     if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
       ++counters_.decode_errors;
@@ -112,20 +229,141 @@ void BenchNode::handle(const dronecan::RxTransfer& t) {
       return;
     }
     ++counters_.node_status;
+    if (directory_.on_node_status(t.source_node, msg, t.timestamp_us)) ++counters_.restarts_seen;
+    // An ID the table holds is not "taken" by its own node: only a node of another unique ID
+    // there is a conflict, and that is known from its GetNodeInfo (handle_response).
+    const auto table = allocator_.table();
+    if (std::none_of(table.begin(), table.end(),
+                     [&](const auto& e) { return e.node_id == t.source_node; })) {
+      allocator_.note_node_seen(t.source_node);
+    }
     if (t.source_node == params_.imu_node_id) imu_node_.arrival(t.timestamp_us);
     for (int k = 0; k < params_.esc_count; ++k) {
       if (params_.esc_node_ids[static_cast<std::size_t>(k)] == t.source_node) {
         esc_nodes_[static_cast<std::size_t>(k)].arrival(t.timestamp_us);
       }
     }
+  } else if (t.data_type_id == dronecan::Allocation::kType.id) {
+    // A non-anonymous Allocation is another allocator's answer: the server counts it.
+    dronecan::Allocation msg;
+    if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
+      ++counters_.decode_errors;
+      return;
+    }
+    (void)allocator_.on_allocation(msg, t.source_node, t.last_frame_us);
+  }
+}
+
+void BenchNode::handle_allocation(const dronecan::RxTransfer& t, std::uint64_t now_us) {
+  ++counters_.allocation_requests;
+  if (!params_.allocator) {
+    ++counters_.allocation_ignored;
+    return;
+  }
+  dronecan::Allocation msg;
+  if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
+    ++counters_.decode_errors;
+    return;
+  }
+  if (now_us - first_poll_us_ < kListenBeforeAllocatingUs || !directory_.discovery_complete()) {
+    ++counters_.allocation_held;
+    return;
+  }
+  const dronecan::AllocationServerCounters before = allocator_.counters();
+  const auto reply = allocator_.on_allocation(msg, 0, t.last_frame_us);
+  const dronecan::AllocationServerCounters& after = allocator_.counters();
+  if (after.unique_id_changed != before.unique_id_changed) {
+    directory_.push_event(
+        {NodeEventKind::kUniqueIdChanged, t.timestamp_us, 0, 0, unique_id_of(msg)});
+  }
+  if (after.conflicts != before.conflicts && allocator_.last_conflict()) {
+    const auto& c = *allocator_.last_conflict();
+    directory_.push_event({NodeEventKind::kAllocationRefused, t.timestamp_us, c.node_id,
+                           static_cast<std::uint16_t>(c.is_static ? 1U : 0U), c.unique_id});
+  }
+  if (!reply) return;
+  std::array<std::uint8_t, dronecan::Allocation::kMaxEncodedSize> buffer{};
+  const auto size = dronecan::encode(*reply, buffer);
+  if (!size || send(dronecan::Allocation::kType, params_.priority_services,
+                    std::span(buffer.data(), *size), now_us) != transport::TxStatus::kOk) {
+    ++counters_.service_tx_failures;
+  }
+  ++counters_.allocation_answers;
+  if (reply->node_id != 0) {
+    ++counters_.allocations;
+    directory_.on_allocated(reply->node_id, unique_id_of(*reply),
+                            after.new_entries == before.new_entries, t.timestamp_us);
+  }
+}
+
+void BenchNode::handle_request(const dronecan::RxTransfer& t, std::uint64_t now_us) {
+  if (t.data_type_id != dronecan::GetNodeInfoRequest::kType.id) {
+    // A service the bench knows but does not serve (param.GetSet, ExecuteOpcode, RestartNode):
+    // no response, as a libuavcan node without that server.
+    ++counters_.requests_unserved;
+    directory_.push_event(
+        {NodeEventKind::kServiceUnknown, t.timestamp_us, t.source_node, t.data_type_id, {}});
+    return;
+  }
+  dronecan::GetNodeInfoResponse info;
+  info.status.uptime_sec = last_uptime_s_;
+  info.status.health = last_health_;
+  info.status.mode = last_mode_;
+  info.software_version.major = AXISBENCH_VERSION_MAJOR;
+  info.software_version.minor = AXISBENCH_VERSION_MINOR;
+  info.hardware_version.unique_id = params_.bench_unique_id;
+  info.set_name(kBenchNodeName);
+  std::array<std::uint8_t, dronecan::GetNodeInfoResponse::kMaxEncodedSize> buffer{};
+  const auto size = dronecan::encode(info, buffer);
+  const auto split = size ? transmitter_.send_response(
+                                dronecan::GetNodeInfoResponse::kType, t.source_node, t.transfer_id,
+                                t.priority, std::span(buffer.data(), *size), now_us, tx_frames_)
+                          : dronecan::SplitResult{dronecan::SplitStatus::kBufferTooSmall, 0};
+  if (split.status != dronecan::SplitStatus::kOk ||
+      send_frames(split) != transport::TxStatus::kOk) {
+    ++counters_.service_tx_failures;
+    return;
+  }
+  ++counters_.node_info_served;
+}
+
+void BenchNode::handle_response(const dronecan::RxTransfer& t, std::uint64_t now_us) {
+  const auto match = calls_.on_response(t.data_type_id, t.source_node, t.transfer_id, now_us);
+  if (match.match != dronecan::ResponseMatch::kMatched) {
+    directory_.push_event({NodeEventKind::kWrongResponder,
+                           t.timestamp_us,
+                           t.source_node,
+                           static_cast<std::uint16_t>(match.match),
+                           {}});
+    return;
+  }
+  if (t.data_type_id != dronecan::GetNodeInfoResponse::kType.id) return;
+  dronecan::GetNodeInfoResponse info;
+  if (dronecan::decode(t.payload, info) != dronecan::DecodeStatus::kOk) {
+    ++counters_.decode_errors;
+    directory_.on_info_timeout(t.source_node, now_us);  // an answer not understood is none
+    return;
+  }
+  directory_.on_node_info(t.source_node, info, t.timestamp_us);
+  last_discovery_us_ = now_us;
+  // A node of another unique ID at an ID the table holds: that ID is taken from now on.
+  const auto table = allocator_.table();
+  if (std::any_of(table.begin(), table.end(), [&](const auto& e) {
+        return e.node_id == t.source_node && e.unique_id != info.hardware_version.unique_id;
+      })) {
+    allocator_.note_node_seen(t.source_node);
   }
 }
 
 transport::TxStatus BenchNode::send(const dronecan::DataType& type, std::uint8_t priority,
                                     std::span<const std::uint8_t> payload, std::uint64_t now_us) {
-  auto& frames = tx_frames_;
-  const auto split = transmitter_.send(type, priority, payload, now_us, frames);
+  const auto split = transmitter_.send(type, priority, payload, now_us, tx_frames_);
   if (split.status != dronecan::SplitStatus::kOk) return transport::TxStatus::kError;
+  return send_frames(split);
+}
+
+transport::TxStatus BenchNode::send_frames(const dronecan::SplitResult& split) {
+  auto& frames = tx_frames_;
   transport::TxStatus first_failure = transport::TxStatus::kOk;
   for (std::size_t i = 0; i < split.frames; ++i) {
     const auto status = bus_.send(frames[i]);
@@ -170,6 +408,9 @@ transport::TxStatus BenchNode::send_node_status(std::uint64_t now_us, std::uint8
   msg.uptime_sec = static_cast<std::uint32_t>(now_us / 1'000'000u) - uptime_start_s_;
   msg.health = health;
   msg.mode = mode;
+  last_uptime_s_ = msg.uptime_sec;
+  last_health_ = health;
+  last_mode_ = mode;
   std::array<std::uint8_t, dronecan::NodeStatus::kMaxEncodedSize> buffer;
   const auto size = dronecan::encode(msg, buffer);
   dronecan::DataType type = dronecan::NodeStatus::kType;

@@ -1,14 +1,26 @@
 #pragma once
 // The bench's DroneCAN node: per control step it takes what arrived (RawIMU into the IMU link,
 // ESC Status into per-ESC telemetry, NodeStatus into node liveness) and sends the RawCommand.
-// Frames from node IDs not in the configuration are counted and ignored. Every frame in and out
-// can be copied to a tap (the can.log recorder). No heap after construction.
+// RawIMU and ESC Status from node IDs not in the configuration are counted and ignored.
+//
+// It is also a full node for the rest of the bus (issue 13): the dynamic node-ID allocator on
+// anonymous Allocation frames (answers broadcast from the bench's ID), a registry of every
+// node seen (NodeDirectory), GetNodeInfo answered about itself and asked once of every node,
+// and bad input (a unique ID changing mid-exchange, a response from the wrong node, a service
+// frame of an unknown type or for another node, a node claiming the bench's ID) counted,
+// dropped, and queued as NodeEvents for the log.
+//
+// Every frame in and out can be copied to a tap (the can.log recorder). No heap after
+// construction.
 
 #include <array>
 #include <cstdint>
 
 #include "axisbench/devices/imu_link.hpp"
+#include "axisbench/dronecan/allocation.hpp"
 #include "axisbench/dronecan/reassembly.hpp"
+#include "axisbench/dronecan/service_calls.hpp"
+#include "axisbench/rigbus/node_directory.hpp"
 #include "axisbench/rigbus/rate_meter.hpp"
 #include "axisbench/rigbus/rig_bus_params.hpp"
 #include "axisbench/transport/transport.hpp"
@@ -39,7 +51,22 @@ struct BenchNodeCounters {
   std::uint64_t commands_sent = 0;
   std::uint64_t command_tx_failures = 0;  ///< RawCommand transfers with a frame not sent
   std::uint64_t frames_sent = 0;
+  // Issue 13: the node's other traffic and its bad input.
+  std::uint64_t foreign_messages = 0;     ///< RawIMU from a node that is not the IMU
+  std::uint64_t allocation_requests = 0;  ///< Anonymous Allocation messages received
+  std::uint64_t allocation_held = 0;      ///< Of those, dropped while discovery was running
+  std::uint64_t allocation_ignored = 0;   ///< Received while the allocator is off
+  std::uint64_t allocation_answers = 0;   ///< Allocation messages broadcast
+  std::uint64_t allocations = 0;          ///< Node IDs granted
+  std::uint64_t node_info_served = 0;     ///< GetNodeInfo requests answered
+  std::uint64_t requests_unserved = 0;    ///< Requests of a known type the bench does not serve
+  std::uint64_t own_id_claims = 0;        ///< Frames from the bench's own node ID
+  std::uint64_t service_tx_failures = 0;  ///< Requests, responses, Allocations not sent whole
+  std::uint64_t restarts_seen = 0;        ///< Other nodes' uptime going back
 };
+
+/// The name the bench gives in its GetNodeInfo response.
+inline constexpr std::string_view kBenchNodeName = "org.axisbench.bench";
 
 class BenchNode {
  public:
@@ -67,6 +94,19 @@ class BenchNode {
 
   void set_tap(FrameTap* tap) { tap_ = tap; }
 
+  /// Every node seen on the bus, and the events to log (drain them off the control loop or
+  /// once per step: NodeDirectory::drain_events does not allocate).
+  const NodeDirectory& directory() const { return directory_; }
+  NodeDirectory& directory() { return directory_; }
+  /// The allocator (its table and counters). The caller persists the table when
+  /// table_generation() moved.
+  const dronecan::AllocationServer& allocator() const { return allocator_; }
+  /// The GetNodeInfo calls the bench made: requests, answered, unanswered, and responses that
+  /// matched no call (wrong node, wrong transfer ID, unsolicited).
+  const dronecan::ServiceCallCounters& service_calls() const { return calls_.counters(); }
+  /// The time the last node became known (GetNodeInfo answered or given up), 0 before any.
+  std::uint64_t last_discovery_us() const { return last_discovery_us_; }
+
   const EscTelemetry& esc(int motor) const { return escs_[static_cast<std::size_t>(motor)]; }
   const RateMeter& imu_rate() const { return imu_rate_; }
   /// Last NodeStatus seen from the IMU node and from motor k's ESC node.
@@ -86,20 +126,32 @@ class BenchNode {
   std::uint64_t last_imu_frame_us() const { return imu_rate_.last_us(); }
 
  private:
-  void handle(const dronecan::RxTransfer& transfer);
+  void handle(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
+  void handle_allocation(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
+  void handle_request(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
+  void handle_response(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
+  void note_rejected(const can::CanFrame& frame, dronecan::RxReject reason);
+  void ask_node_info(std::uint64_t now_us);
   transport::TxStatus send(const dronecan::DataType& type, std::uint8_t priority,
                            std::span<const std::uint8_t> payload, std::uint64_t now_us);
+  transport::TxStatus send_frames(const dronecan::SplitResult& split);
 
   RigBusParams params_;
   transport::Transport& bus_;
   devices::ImuLink& imu_;
-  std::array<dronecan::DataType, 4> types_;
+  std::array<dronecan::DataType, 11> types_;
   dronecan::Reassembler reassembler_;
+  dronecan::AllocationServer allocator_;
+  dronecan::ServiceCallTable calls_;
+  NodeDirectory directory_;
+  std::uint64_t first_poll_us_ = 0;
+  bool polled_ = false;
+  std::uint64_t last_discovery_us_ = 0;
   dronecan::Transmitter transmitter_;
   // Frame buffers kept between calls: built on the stack they were cleared on every poll and
   // send, the largest cost of the in-process bus in a simulation.
   std::array<can::CanFrame, 64> rx_frames_{};
-  std::array<can::CanFrame, 24> tx_frames_{};
+  std::array<can::CanFrame, 24> tx_frames_{};  // the bench's largest transfer: its node info
   std::array<EscTelemetry, devices::kMaxMotors> escs_{};
   std::array<RateMeter, devices::kMaxMotors> esc_nodes_{};
   RateMeter imu_rate_, imu_node_;
@@ -112,6 +164,10 @@ class BenchNode {
   std::uint64_t last_imu_receive_us_ = 0;
   std::uint64_t imu_identical_run_ = 0;
   std::uint32_t uptime_start_s_ = 0;
+  // What the last NodeStatus said, repeated in the GetNodeInfo response.
+  std::uint32_t last_uptime_s_ = 0;
+  std::uint8_t last_health_ = dronecan::NodeStatus::kHealthOk;
+  std::uint8_t last_mode_ = dronecan::NodeStatus::kModeInitialization;
   bool uptime_set_ = false;
 };
 
