@@ -55,8 +55,8 @@ struct FakeNode {
   std::uint64_t info_requests = 0;
   std::optional<std::uint64_t> allocated_us;
 
-  FakeNode(transport::InProcessBus& bus, UniqueId id, std::string node_name,
-           std::uint8_t static_id, std::uint64_t seed, std::uint64_t now)
+  FakeNode(transport::InProcessBus& bus, UniqueId id, std::string node_name, std::uint8_t static_id,
+           std::uint64_t seed, std::uint64_t now)
       : uid(id), name(std::move(node_name)), end(bus.endpoint(name)), start_us(now) {
     if (static_id != 0) {
       take_id(static_id, now);
@@ -108,10 +108,10 @@ struct FakeNode {
       const auto size = dronecan::encode(*req, buf);
       ASSERT_TRUE(size);
       can::CanFrame f;
-      ASSERT_EQ(dronecan::make_anonymous_frame(dronecan::Allocation::kType,
-                                               dronecan::kPriorityLow, anonymous_tid++,
-                                               std::span(buf.data(), *size), now, f),
-                dronecan::SplitStatus::kOk);
+      ASSERT_EQ(
+          dronecan::make_anonymous_frame(dronecan::Allocation::kType, dronecan::kPriorityLow,
+                                         anonymous_tid++, std::span(buf.data(), *size), now, f),
+          dronecan::SplitStatus::kOk);
       end->send(f);
       return;
     }
@@ -143,9 +143,8 @@ struct FakeNode {
     std::array<std::uint8_t, dronecan::GetNodeInfoResponse::kMaxEncodedSize> buf{};
     const auto size = dronecan::encode(info, buf);
     std::array<can::CanFrame, 64> frames{};
-    send_all(tx->send_response(dronecan::GetNodeInfoResponse::kType, t.source_node,
-                               t.transfer_id, t.priority, std::span(buf.data(), *size), now,
-                               frames),
+    send_all(tx->send_response(dronecan::GetNodeInfoResponse::kType, t.source_node, t.transfer_id,
+                               t.priority, std::span(buf.data(), *size), now, frames),
              frames);
   }
 };
@@ -163,8 +162,8 @@ struct Fixture {
     node = std::make_unique<rigbus::BenchNode>(params, *bench_end, imu);
   }
   FakeNode& add(UniqueId uid, std::string name, std::uint8_t static_id = 0) {
-    fakes.push_back(std::make_unique<FakeNode>(bus, uid, std::move(name), static_id,
-                                               fakes.size() + 7, now));
+    fakes.push_back(
+        std::make_unique<FakeNode>(bus, uid, std::move(name), static_id, fakes.size() + 7, now));
     return *fakes.back();
   }
   void tick() {
@@ -249,9 +248,9 @@ TEST(BenchNodeBus, AnswersGetNodeInfoAboutItself) {
   FakeNode& asker = f.add(emulator_uid(0x03), "asker", 42);
   f.run(1.0);  // the bench has sent a NodeStatus
   std::array<can::CanFrame, 2> frames{};
-  const auto split = asker.tx->send_request(dronecan::GetNodeInfoRequest::kType,
-                                            params.bench_node_id, dronecan::kPriorityLow, {},
-                                            f.now, frames);
+  const auto split =
+      asker.tx->send_request(dronecan::GetNodeInfoRequest::kType, params.bench_node_id,
+                             dronecan::kPriorityLow, {}, f.now, frames);
   ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
   // Capture the response at a raw receiver with a Reassembler acting as node 42.
   std::vector<dronecan::DataType> types = fake_types();
@@ -316,8 +315,8 @@ TEST(BenchNodeBus, ANodeInTheTableGetsItsIdBackAfterARestart) {
   f.run(0.5);
   FakeNode& again = f.add(emulator_uid(0x10), "am32_0_again");
   again.uptime_offset_s = 0;
-  ASSERT_TRUE(f.run_until([&] { return f.all_known() && f.node->counters().restarts_seen == 1; },
-                          10.0));
+  ASSERT_TRUE(
+      f.run_until([&] { return f.all_known() && f.node->counters().restarts_seen == 1; }, 10.0));
   EXPECT_EQ(*again.node_id(), 77);
   EXPECT_EQ(f.node->directory().node(77).restarts, 1u);
   EXPECT_EQ(f.node->allocator().counters().conflicts, 0u);
@@ -358,28 +357,28 @@ TEST(BenchNodeBus, BadInputIsCountedDroppedAndNamed) {
   dronecan::Transmitter impostor(params.bench_node_id);
   auto split = impostor.send(dronecan::NodeStatus::kType, dronecan::kPriorityLowest,
                              std::array<std::uint8_t, 7>{}, f.now, frames);
-                             ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
+  ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
   f.send_raw(frames[0]);
   // A response from a node the bench asked nothing (wrong node / unsolicited).
   split = other.tx->send_response(dronecan::RestartNodeRequest::kType, params.bench_node_id, 3,
                                   dronecan::kPriorityLow, one, f.now, frames);
-                                  ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
+  ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
   other.end->send(frames[0]);
   // A service frame of a type the bench does not know, and one for another node.
   dronecan::DataType unknown{200, 0x1234, 4, "x.Unknown", true, 4};
-  split = other.tx->send_request(unknown, params.bench_node_id, dronecan::kPriorityLow, one,
-                                 f.now, frames);
-                                 ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
+  split = other.tx->send_request(unknown, params.bench_node_id, dronecan::kPriorityLow, one, f.now,
+                                 frames);
+  ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
   other.end->send(frames[0]);
-  split = other.tx->send_request(dronecan::GetNodeInfoRequest::kType, 61,
-                                 dronecan::kPriorityLow, {}, f.now, frames);
-                                 ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
+  split = other.tx->send_request(dronecan::GetNodeInfoRequest::kType, 61, dronecan::kPriorityLow,
+                                 {}, f.now, frames);
+  ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
   other.end->send(frames[0]);
   // A service the bench knows but does not serve.
-  split = other.tx->send_request(dronecan::RestartNodeRequest::kType, params.bench_node_id,
-                                 dronecan::kPriorityLow, std::array<std::uint8_t, 5>{}, f.now,
-                                 frames);
-                                 ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
+  split =
+      other.tx->send_request(dronecan::RestartNodeRequest::kType, params.bench_node_id,
+                             dronecan::kPriorityLow, std::array<std::uint8_t, 5>{}, f.now, frames);
+  ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
   other.end->send(frames[0]);
   // An Allocation exchange whose unique ID changes after its first stage.
   const auto anonymous = [&](std::uint8_t first, bool first_part) {
@@ -446,7 +445,7 @@ TEST(RigBusParams, BindingConflictsAreRefusedNamingBoth) {
   } catch (const std::invalid_argument& e) {
     const std::string what = e.what();
     EXPECT_NE(what.find("the IMU"), std::string::npos) << what;
-    EXPECT_NE(what.find("ESC 1"), std::string::npos) << what;
+    EXPECT_NE(what.find("ESC 0"), std::string::npos) << what;
     EXPECT_NE(what.find(rigbus::unique_id_hex(emulator_uid(2))), std::string::npos) << what;
   }
   rigbus::RigBusParams q;

@@ -50,7 +50,10 @@ TEST(RigNodes, CommandsReachTheEscsAndTelemetryArrivesAtItsRates) {
     EXPECT_LT(f.node.esc_node_status(k).age_s(f.now), 1.01);
   }
   EXPECT_EQ(f.node.rx_counters().rejected(), 0u);
-  EXPECT_EQ(f.nodes->rx_counters().rejected(), 0u);
+  // The bench asks each node for its GetNodeInfo; the static emulated nodes are not DroneCAN
+  // nodes for services and drop those requests, counted.
+  EXPECT_EQ(f.nodes->rx_counters().rejected(), f.nodes->rx_counters().service_ignored);
+  EXPECT_GT(f.node.service_calls().requests, 0u);
   EXPECT_GT(f.nodes->counters().commands, 90u);
   // The gyro integral came through: the rig is held (thrust below base), so only the bias.
   const auto m = f.imu.take_step(f.now, 2.0, 0.0);
@@ -103,15 +106,29 @@ TEST(RigNodes, LostRawImuTransfersAreToldToTheImuLinkByTheirTransferIds) {
 }
 
 TEST(RigNodes, FramesFromForeignNodesAreCountedAndIgnored) {
+  // A node not in the config enters the bench's registry by its NodeStatus (pre-arm lists it,
+  // so it can be bound); its RawIMU is counted and ignored.
   Fixture f;
   auto intruder = f.bus.endpoint("intruder");
   dronecan::Transmitter tx(77);
-  std::array<std::uint8_t, 7> payload{};
-  std::array<can::CanFrame, 2> frames;
-  tx.send(dronecan::NodeStatus::kType, 24, payload, 0, frames);
-  for (int i = 0; i < 10; ++i) intruder->send(frames[0]);
+  std::array<std::uint8_t, 7> status{};
+  std::array<can::CanFrame, 8> frames;
+  ASSERT_EQ(tx.send(dronecan::NodeStatus::kType, 24, status, 0, frames).status,
+            dronecan::SplitStatus::kOk);
+  intruder->send(frames[0]);
+  std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> imu{};
+  const auto size = dronecan::encode(dronecan::RawImu{}, imu);
+  ASSERT_TRUE(size);
+  // Three transfers of 7 frames: within the in-process bus's 5 ms transmit backlog.
+  for (int i = 0; i < 3; ++i) {
+    const auto split =
+        tx.send(dronecan::RawImu::kType, 16, std::span(imu.data(), *size), 0, frames);
+    ASSERT_EQ(split.status, dronecan::SplitStatus::kOk);
+    for (std::size_t k = 0; k < split.frames; ++k) intruder->send(frames[k]);
+  }
   f.run(0.1, {0, 0, 0, 0});
-  EXPECT_EQ(f.node.rx_counters().source_filtered, 10u);
+  EXPECT_TRUE(f.node.directory().node(77).status_seen);
+  EXPECT_EQ(f.node.counters().foreign_messages, 3u);
 }
 
 }  // namespace

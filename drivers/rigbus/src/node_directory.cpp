@@ -105,7 +105,8 @@ void NodeDirectory::on_allocated(std::uint8_t node_id, const dronecan::UniqueId&
   r.origin = from_table ? NodeOrigin::kFromTable : NodeOrigin::kAllocated;
   r.unique_id = unique_id;
   r.unique_id_known = true;
-  push_event({NodeEventKind::kAllocated, now_us, node_id, static_cast<std::uint16_t>(from_table ? 1 : 0), unique_id});
+  push_event({NodeEventKind::kAllocated, now_us, node_id,
+              static_cast<std::uint16_t>(from_table ? 1 : 0), unique_id});
 }
 
 void NodeDirectory::on_node_info(std::uint8_t node_id, const dronecan::GetNodeInfoResponse& info,

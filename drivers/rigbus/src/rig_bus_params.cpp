@@ -16,7 +16,8 @@ std::vector<Role> roles(const RigBusParams& p) {
   std::vector<Role> out{{"the IMU", p.imu_node_id, &p.imu_unique_id}};
   for (int k = 0; k < p.esc_count; ++k) {
     const auto kk = static_cast<std::size_t>(k);
-    out.push_back({"ESC " + std::to_string(k + 1), p.esc_node_ids[kk], &p.esc_unique_ids[kk]});
+    out.push_back(
+        {"ESC " + std::to_string(p.esc_indices[kk]), p.esc_node_ids[kk], &p.esc_unique_ids[kk]});
   }
   return out;
 }
@@ -94,9 +95,9 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(const RigBusParams
       if (rs[i].node_id != rs[j].node_id && rs[i].unique_id->has_value() &&
           rs[j].unique_id->has_value() && **rs[i].unique_id == **rs[j].unique_id) {
         throw std::invalid_argument("unique ID " + unique_id_hex(**rs[i].unique_id) +
-                                    " is bound to node " + std::to_string(rs[j].node_id) +
-                                    " for " + rs[j].name + " and to node " +
-                                    std::to_string(rs[i].node_id) + " for " + rs[i].name);
+                                    " is bound to node " + std::to_string(rs[j].node_id) + " for " +
+                                    rs[j].name + " and to node " + std::to_string(rs[i].node_id) +
+                                    " for " + rs[i].name);
       }
     }
   }
@@ -127,9 +128,8 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(const RigBusParams
   }
   for (const Role& r : rs) {
     if (!r.unique_id->has_value()) continue;
-    const bool present = std::any_of(table.begin(), table.end(), [&](const auto& e) {
-      return e.node_id == r.node_id;
-    });
+    const bool present = std::any_of(table.begin(), table.end(),
+                                     [&](const auto& e) { return e.node_id == r.node_id; });
     if (!present) table.push_back({**r.unique_id, r.node_id});
   }
   return table;

@@ -75,8 +75,8 @@ struct NodeEvent {
   NodeEventKind kind = NodeEventKind::kNewNode;
   std::uint64_t t_us = 0;
   std::uint8_t node_id = 0;
-  std::uint16_t detail = 0;  ///< Health (kHealthChanged), service id (service events),
-                             ///< dronecan::ResponseMatch (kWrongResponder).
+  std::uint16_t detail = 0;        ///< Health (kHealthChanged), service id (service events),
+                                   ///< dronecan::ResponseMatch (kWrongResponder).
   dronecan::UniqueId unique_id{};  ///< kAllocated, kAllocationRefused, kUniqueIdChanged.
 };
 
@@ -121,9 +121,7 @@ class NodeDirectory {
   /// is asked at most kMaxInfoAttempts times, kInfoTimeoutUs apart.
   bool discovery_complete() const noexcept;
 
-  const NodeRecord& node(std::uint8_t node_id) const noexcept {
-    return nodes_[node_id & 0x7FU];
-  }
+  const NodeRecord& node(std::uint8_t node_id) const noexcept { return nodes_[node_id & 0x7FU]; }
   std::size_t nodes_seen() const noexcept;
 
   /// Appends an event (the oldest is overwritten when full; overwritten ones are counted).
