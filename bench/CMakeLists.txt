@@ -44,6 +44,7 @@ add_library(axisbench_session
   session/src/session_monitors.cpp
   session/src/session_budget.cpp
   session/src/session_checks.cpp
+  session/src/node_report.cpp
   session/src/bench_session.cpp)
 target_include_directories(axisbench_session PUBLIC session/include)
 target_link_libraries(axisbench_session

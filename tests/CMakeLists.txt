@@ -47,6 +47,10 @@ target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transpor
 
 axisbench_test(test_session bench/test_session.cpp)
 target_link_libraries(test_session PRIVATE axisbench_bench)
+
+# The bench as a full DroneCAN node in whole sessions (an allocatee beside the static emulator).
+axisbench_test(test_session_nodes bench/test_session_nodes.cpp)
+target_link_libraries(test_session_nodes PRIVATE axisbench_bench)
 # The session's own units on hand-made inputs: calibration and monitors.
 axisbench_test(test_session_units bench/test_calibration_accumulator.cpp
   bench/test_session_monitors.cpp)

@@ -1,6 +1,12 @@
 // The TOML config: defaults valid; every bad key or value refused with its name and the allowed
 // range; overrides; inconsistent pairs; snapshot round trip.
 
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -230,6 +236,89 @@ TEST(DesignCheck, TheRigIsTheControllersModelWithTheConfiguredLatency) {
   c.control.known_torque = "pendulum";
   c.control.pendulum_mgl_nm = 0.2;
   EXPECT_EQ(design_rig(c).pendulum_mgl_nm, 0.2);
+}
+
+TEST(Config, CanNodeKeysBindRolesAndRefuseConflictsNamingBoth) {
+  const std::string imu_uid = "415842454d5501" + std::string(18, '0');
+  const std::string esc_uid = "415842454d5502" + std::string(18, '0');
+  {
+    // One AP_Periph board carrying both ESCs, bound by unique ID; the IMU bound too.
+    Config c;
+    apply_override(c, "can.esc_node_ids=[30, 30]");
+    apply_override(c, "can.imu_unique_id=\"" + imu_uid + "\"");
+    apply_override(c, "can.esc_unique_ids=[\"" + esc_uid + "\", \"\"]");
+    apply_override(c, "esc.telemetry=[true, false]");
+    validate(c);
+    const auto p = rig_bus_params(c);
+    EXPECT_EQ(p.esc_node_ids[1], 30);
+    ASSERT_TRUE(p.imu_unique_id);
+    EXPECT_EQ(rigbus::unique_id_hex(*p.imu_unique_id), imu_uid);
+    ASSERT_TRUE(p.esc_unique_ids[0]);
+    EXPECT_FALSE(p.esc_unique_ids[1]);
+    EXPECT_TRUE(p.esc_telemetry[0]);
+    EXPECT_FALSE(p.esc_telemetry[1]);
+    EXPECT_TRUE(p.allocator);
+    // Round trip through the effective config.
+    Config d;
+    load_config_text(d, config_to_toml(c), "snapshot");
+    EXPECT_EQ(d.can.esc_unique_ids, c.can.esc_unique_ids);
+    EXPECT_EQ(d.esc.telemetry, c.esc.telemetry);
+  }
+  {
+    Config c;
+    expect_config_error([&] { apply_override(c, "can.imu_unique_id=\"12ab\""); },
+                        "can.imu_unique_id", {"32 hex digits"});
+    expect_config_error([&] { apply_override(c, "can.esc_unique_ids=[\"\", \"zz\"]"); },
+                        "can.esc_unique_ids", {"element 1"});
+    expect_config_error([&] { apply_override(c, "esc.telemetry=[1, 0]"); }, "esc.telemetry",
+                        {"booleans"});
+  }
+  {
+    // The IMU and ESC 1 at one node ID, bound to two unique IDs.
+    Config c;
+    apply_override(c, "can.imu_node_id=30");
+    apply_override(c, "can.esc_node_ids=[31, 32]");
+    apply_override(c, "can.esc_unique_ids=[\"" + esc_uid + "\", \"" + imu_uid + "\"]");
+    apply_override(c, "can.imu_unique_id=\"" + imu_uid + "\"");
+    expect_config_error([&] { validate(c); }, "can.imu_unique_id", {"the IMU", "ESC 1"});
+  }
+  {
+    Config c;
+    apply_override(c, "can.esc_unique_ids=[\"" + esc_uid + "\"]");
+    expect_config_error([&] { validate(c); }, "can.esc_unique_ids", {"can.esc_node_ids"});
+  }
+  {
+    Config c;
+    apply_override(c, "can.esc_node_ids=[20, 31]");  // the IMU's ID
+    expect_config_error([&] { validate(c); }, "can.esc_node_ids", {"can.imu_node_id"});
+  }
+}
+
+TEST(Config, AllocationTableFileRoundTripsAndRefusesBadEntries) {
+  const std::string dir = ::testing::TempDir() + "/axisbench_alloc_" + std::to_string(::getpid());
+  const std::string path = dir + "/sub/allocation.toml";
+  EXPECT_TRUE(load_allocation_table(path).empty());  // no file yet: an empty table
+  std::vector<dronecan::AllocationEntry> table{{{1, 2, 3}, 125}, {{9}, 20}};
+  save_allocation_table(path, table);
+  EXPECT_EQ(load_allocation_table(path), table);
+  {
+    std::ofstream out(path);
+    out << "[[node]]\nunique_id = \"00\"\nnode_id = 3\n";
+  }
+  expect_config_error([&] { (void)load_allocation_table(path); }, "can.allocation_table",
+                      {path.c_str(), "entry 1", "32 hex digits"});
+  {
+    std::ofstream out(path);
+    const std::string u = std::string(32, 'a');
+    out << "[[node]]\nunique_id = \"" << u << "\"\nnode_id = 3\n[[node]]\nunique_id = \""
+        << std::string(32, 'b') << "\"\nnode_id = 3\n";
+  }
+  expect_config_error([&] { (void)load_allocation_table(path); }, "can.allocation_table",
+                      {"entry 2", "node_id 3"});
+  Config c;
+  c.can.allocation_table = "/abs/table.toml";
+  EXPECT_EQ(allocation_table_path(c), "/abs/table.toml");
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -165,12 +165,69 @@ TEST(SessionMonitors, TrackingErrorInClosedLoopOnly) {
   EXPECT_EQ(check(in, tight).monitor, Monitor::tracking_error);
 }
 
+TEST(SessionMonitors, ARigNodeThatRestartsWhileArmedAborts) {
+  auto in = healthy();
+  in.imu_node_restarts = 1;
+  EXPECT_EQ(check(in).monitor, Monitor::node_restart);
+  EXPECT_EQ(check(in).reason, "IMU node 20 restarted while armed (its uptime went back)");
+  in = healthy();
+  in.esc_node_restarts[1] = 2;
+  EXPECT_EQ(check(in).reason, "ESC 1 node 31 restarted while armed (its uptime went back)");
+}
+
+TEST(SessionMonitors, HealthErrorOrCriticalAbortsWarningDoesNot) {
+  auto in = healthy();
+  in.esc_node_health[0] = dronecan::NodeStatus::kHealthWarning;
+  in.imu_node_health = dronecan::NodeStatus::kHealthWarning;
+  EXPECT_EQ(check(in).monitor, Monitor::none);  // the session logs it, once per node
+  in.esc_node_health[0] = dronecan::NodeStatus::kHealthError;
+  EXPECT_EQ(check(in).monitor, Monitor::node_health);
+  EXPECT_EQ(check(in).reason, "ESC 0 node 30 reports health ERROR while armed");
+  in.esc_node_health[0] = 0;
+  in.imu_node_health = dronecan::NodeStatus::kHealthCritical;
+  EXPECT_EQ(check(in).reason, "IMU node 20 reports health CRITICAL while armed");
+}
+
+TEST(SessionMonitors, AnEscThatRefusesToSpinAbortsAfterItsTimeout) {
+  auto in = healthy();
+  in.esc_commanded_throttle[1] = 0.35;
+  in.esc_zero_rpm_s[1] = 0.5;  // at the limit: not yet
+  EXPECT_EQ(check(in).monitor, Monitor::none);
+  in.esc_zero_rpm_s[1] = 0.52;
+  const auto c = check(in);
+  EXPECT_EQ(c.monitor, Monitor::esc_refuses_to_spin);
+  EXPECT_EQ(c.reason,
+            "ESC 1 (node 31) refuses to spin: 0 rpm for 520 ms while commanded 35 % (limit "
+            "500 ms; disarmed by itself?)");
+  // Without telemetry there is no rpm to judge: the monitor does not apply.
+  Config config;
+  config.esc.telemetry = {true, false};
+  EXPECT_EQ(check(in, config).monitor, Monitor::none);
+}
+
+TEST(SessionMonitors, AnEscWithoutTelemetryIsLiveByItsNodeStatus) {
+  Config config;
+  config.esc.telemetry = {false};
+  auto in = healthy();
+  in.esc_age_s = {1e9, 1e9, 0.0, 0.0};  // never a Status: fine without telemetry
+  in.esc_node_age_s = {0.9, 2.9, 0.0, 0.0};
+  EXPECT_EQ(check(in, config).monitor, Monitor::none);
+  in.esc_node_age_s[1] = 3.1;
+  const auto c = check(in, config);
+  EXPECT_EQ(c.monitor, Monitor::esc_silence);
+  EXPECT_EQ(c.reason,
+            "ESC 1 (node 31, no telemetry) sent no NodeStatus for 3100 ms (limit 3000 ms)");
+}
+
 TEST(SessionMonitors, TheFirstInTheOrderOfPrecedenceWins) {
   // Every monitor tripped at once; then each one cleared in turn: the next in order names it.
   auto in = healthy();
   in.imu_age_s = 1.0;
   in.imu_identical_run = 100;
   in.esc_age_s[0] = 1.0;
+  in.imu_node_restarts = 1;
+  in.esc_node_health[1] = dronecan::NodeStatus::kHealthCritical;
+  in.esc_zero_rpm_s[0] = 1.0;
   in.imu_non_finite_since_arm = 1;
   in.accel_angle_rad = 1.0;
   in.consecutive_overruns = 10;
@@ -186,6 +243,12 @@ TEST(SessionMonitors, TheFirstInTheOrderOfPrecedenceWins) {
   in.imu_identical_run = 0;
   EXPECT_EQ(monitors.check(in), Monitor::esc_silence);
   in.esc_age_s[0] = 0.0;
+  EXPECT_EQ(monitors.check(in), Monitor::node_restart);
+  in.imu_node_restarts = 0;
+  EXPECT_EQ(monitors.check(in), Monitor::node_health);
+  in.esc_node_health[1] = 0;
+  EXPECT_EQ(monitors.check(in), Monitor::esc_refuses_to_spin);
+  in.esc_zero_rpm_s[0] = 0.0;
   EXPECT_EQ(monitors.check(in), Monitor::imu_non_finite);
   in.imu_non_finite_since_arm = 0;
   EXPECT_EQ(monitors.check(in), Monitor::tilt);

@@ -228,6 +228,9 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
   j["steps"] = steps;
   j["step_response_of"] = response;
 
+  // The bench as a DroneCAN node: the nodes on the bus and the allocation / service counters.
+  if (session.contains("dronecan")) j["dronecan"] = session["dronecan"];
+
   j["timing"] = {
       {"lateness_p50_us", number_or_null(percentile(lateness, 0.5))},
       {"lateness_p99_us", number_or_null(percentile(lateness, 0.99))},
@@ -254,8 +257,10 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
     std::uint64_t rejected = 0;
     if (c.contains("rx")) {
       for (const auto& [name, value] : c["rx"].items()) {
+        // Delivered transfers are counted beside the rejections: leave them out.
         if (name != "frames" && name != "transfers" && name != "single_frame_transfers" &&
-            name != "multi_frame_transfers") {
+            name != "multi_frame_transfers" && name != "anonymous_transfers" &&
+            name != "service_requests" && name != "service_responses") {
           rejected += value.get<std::uint64_t>();
         }
       }
@@ -347,6 +352,41 @@ std::string markdown(const nlohmann::json& r) {
         msg["imu_rate_hz"].get<double>(), msg["imu_lost"].get<double>(),
         msg["esc_status_rate_hz"].get<double>(), msg["esc_status_lost"].get<double>(),
         msg["decode_rejections"].get<std::uint64_t>(), msg["decode_errors"].dump());
+  }
+  if (r.contains("dronecan")) {
+    const auto& dc = r["dronecan"]["counters"];
+    const auto n = [&](const char* key) { return dc.value(key, std::uint64_t{0}); };
+    if (!r.contains("messages")) md += "\n## Bus\n\n| figure | value |\n|---|---|\n";
+    md += fmt::format(
+        "| allocations / requests / held for discovery | {} / {} / {} |\n"
+        "| service calls sent / answered / unanswered | {} / {} / {} |\n"
+        "| responses from the wrong node / unsolicited / wrong transfer ID | {} / {} / {} |\n"
+        "| requests served (GetNodeInfo) / not served | {} / {} |\n"
+        "| service frames of unknown type / for other nodes | {} / {} |\n"
+        "| allocation unique ID changed mid-exchange / conflicts | {} / {} |\n"
+        "| frames claiming the bench's node ID | {} |\n",
+        n("allocations"), n("allocation_requests"), n("allocation_held"),
+        n("service_requests_sent"), n("service_answered"), n("service_unanswered"),
+        n("service_wrong_node"), n("service_unsolicited"), n("service_wrong_transfer_id"),
+        n("node_info_served"), n("requests_unserved"), n("service_unknown_type"),
+        n("service_not_for_us"), n("allocation_unique_id_changed"), n("allocation_conflicts"),
+        n("own_id_claims"));
+    const auto& nodes = r["dronecan"]["nodes"];
+    if (!nodes.empty()) {
+      md +=
+          "\n| node | ID from | role | name | sw / hw | unique ID | health | restarts |\n"
+          "|---|---|---|---|---|---|---|---|\n";
+      const auto text = [](const nlohmann::json& v) {
+        return v.is_null() ? std::string("—") : v.is_string() ? v.get<std::string>() : v.dump();
+      };
+      for (const auto& node : nodes) {
+        md +=
+            fmt::format("| {} | {} | {} | {} | {} / {} | {} | {} | {} |\n", node["node_id"].dump(),
+                        text(node["origin"]), text(node["role"]), text(node["name"]),
+                        text(node["software_version"]), text(node["hardware_version"]),
+                        text(node["unique_id"]), text(node["health"]), node["restarts"].dump());
+      }
+    }
   }
   const auto& tm = r["timing"];
   md += fmt::format(

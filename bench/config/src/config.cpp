@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <limits>
@@ -236,6 +238,99 @@ ConfigKey integer_array_key(std::string name, std::vector<std::int64_t>& target,
   return key;
 }
 
+// A unique ID: "" (not bound) or 32 hex digits.
+void check_unique_id_text(const std::string& name, const std::string& text, const char* which) {
+  if (!text.empty() && !rigbus::parse_unique_id(text)) {
+    throw ConfigError(name, fmt::format("config key '{}'{}: \"{}\" is not a unique ID; must be "
+                                        "\"\" (bound by node ID only) or 32 hex digits",
+                                        name, which, text));
+  }
+}
+
+ConfigKey unique_id_key(std::string name, std::string& target) {
+  ConfigKey key = text_key(name, target);
+  key.allowed = "a string: \"\" or a unique ID of 32 hex digits";
+  key.assign = [&target, name](const toml::node& node) {
+    if (!node.is_string()) {
+      throw ConfigError(
+          name, fmt::format("config key '{}' must be a string, got {}", name, describe_node(node)));
+    }
+    const std::string text = *node.value<std::string>();
+    check_unique_id_text(name, text, "");
+    target = text;
+  };
+  return key;
+}
+
+ConfigKey unique_id_array_key(std::string name, std::vector<std::string>& target,
+                              std::size_t max_count) {
+  ConfigKey key;
+  key.allowed = fmt::format(
+      "a string list of 0 to {} entries, each \"\" or a unique ID of 32 hex digits", max_count);
+  key.assign = [&target, max_count, name, allowed = key.allowed](const toml::node& node) {
+    const toml::array* array = node.as_array();
+    if (array == nullptr || array->size() > max_count) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    std::vector<std::string> values;
+    for (std::size_t i = 0; i < array->size(); ++i) {
+      const auto* element = array->get(i);
+      if (!element->is_string()) {
+        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
+                                            i, describe_node(*element), allowed));
+      }
+      values.push_back(*element->value<std::string>());
+      check_unique_id_text(name, values.back(), fmt::format(" element {}", i).c_str());
+    }
+    target = values;
+  };
+  key.value = [&target] { return nlohmann::json(target); };
+  key.toml_value = [&target] { return nlohmann::json(target).dump(); };
+  key.name = std::move(name);
+  return key;
+}
+
+// true, false, or an array of 1..max_count booleans (one per motor).
+ConfigKey bool_or_bool_array_key(std::string name, std::vector<bool>& target,
+                                 std::size_t max_count) {
+  ConfigKey key;
+  key.allowed =
+      fmt::format("true or false, or a list of 1 to {} booleans (one per ESC)", max_count);
+  key.assign = [&target, max_count, name, allowed = key.allowed](const toml::node& node) {
+    if (node.is_boolean()) {
+      target = {*node.value<bool>()};
+      return;
+    }
+    const toml::array* array = node.as_array();
+    if (array == nullptr || array->empty() || array->size() > max_count) {
+      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
+                                          describe_node(node)));
+    }
+    std::vector<bool> values;
+    for (std::size_t i = 0; i < array->size(); ++i) {
+      if (!array->get(i)->is_boolean()) {
+        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
+                                            i, describe_node(*array->get(i)), allowed));
+      }
+      values.push_back(*array->get(i)->value<bool>());
+    }
+    target = values;
+  };
+  key.value = [&target] {
+    return target.size() == 1 ? nlohmann::json(static_cast<bool>(target[0]))
+                              : nlohmann::json(std::vector<bool>(target));
+  };
+  key.toml_value = [&target] {
+    if (target.size() == 1) return std::string(target[0] ? "true" : "false");
+    std::vector<std::string> words;
+    for (bool b : target) words.emplace_back(b ? "true" : "false");
+    return fmt::format("[{}]", fmt::join(words, ", "));
+  };
+  key.name = std::move(name);
+  return key;
+}
+
 std::vector<ConfigKey> config_keys(Config& c) {
   std::vector<ConfigKey> k;
   // [control]: the controller's internal model and gains.
@@ -292,6 +387,11 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("esc.max_thrust_n", c.esc.max_thrust_n, 0.1, 200.0));
   k.push_back(real_key("esc.quadratic_fraction", c.esc.quadratic_fraction, 0.0, 1.0));
   k.push_back(integer_key("esc.command_bits", c.esc.command_bits, 4, 13));
+  k.push_back(with_help(
+      bool_or_bool_array_key("esc.telemetry", c.esc.telemetry, devices::kMaxMotors),
+      "Whether each ESC sends esc.Status (one value: every ESC). Pre-arm and the armed monitors "
+      "want Status from an ESC with telemetry; an ESC without it is live by its NodeStatus "
+      "(AP_Periph sends Status only with ESC telemetry)."));
   // [rig]: the emulated rig's physics (the truth the controller's model is compared with).
   k.push_back(real_key("rig.inertia", c.rig.inertia, 1e-3, 10.0));
   k.push_back(real_key("rig.actuator_pole", c.rig.actuator_pole, 0.5, 500.0));
@@ -317,7 +417,10 @@ std::vector<ConfigKey> config_keys(Config& c) {
   // [can]: the rig's DroneCAN bus.
   k.push_back(integer_key("can.bench_node_id", c.can.bench_node_id, 1, 127));
   k.push_back(integer_key("can.imu_node_id", c.can.imu_node_id, 1, 127));
-  k.push_back(integer_array_key("can.esc_node_ids", c.can.esc_node_ids, 1, 127, 4));
+  k.push_back(with_help(
+      integer_array_key("can.esc_node_ids", c.can.esc_node_ids, 1, 127, 4),
+      "Node ID of each motor's ESC; an ID may repeat (one board carrying several ESC indices, "
+      "as an AP_Periph ESC node)."));
   k.push_back(integer_array_key("can.esc_indices", c.can.esc_indices, 0, 19, 4));
   k.push_back(integer_key("can.id_raw_command", c.can.id_raw_command, 0, 65535));
   k.push_back(integer_key("can.id_esc_status", c.can.id_esc_status, 0, 65535));
@@ -343,6 +446,21 @@ std::vector<ConfigKey> config_keys(Config& c) {
       "RawCommand for this long stops its motor; the emulated ESCs apply it. Not the bench's "
       "monitor: that is safety.esc_silence_timeout_s."));
   k.push_back(real_key("can.tx_retry_budget_s", c.can.tx_retry_budget_s, 0.0, 0.01));
+  k.push_back(with_help(bool_key("can.allocator", c.can.allocator),
+                        "Run the dynamic node-ID allocator (DroneCAN's centralized allocator, "
+                        "as pydronecan's): nodes with CAN_NODE 0 (AP_Periph's and AM32's "
+                        "default) get their ID from the bench."));
+  k.push_back(with_help(text_key("can.allocation_table", c.can.allocation_table),
+                        "The allocator's table file ([[node]] unique_id, node_id), so a node "
+                        "gets the same ID every time; \"\" keeps it in memory only. Read at "
+                        "start, written after a session that changed it."));
+  k.push_back(with_help(unique_id_key("can.imu_unique_id", c.can.imu_unique_id),
+                        "Binds the IMU role to a node by its unique ID: the allocator grants "
+                        "can.imu_node_id to it. \"\": bound by node ID only."));
+  k.push_back(with_help(
+      unique_id_array_key("can.esc_unique_ids", c.can.esc_unique_ids, devices::kMaxMotors),
+      "Binds each ESC role to a node by unique ID (one per ESC, \"\" entries allowed; empty: "
+      "none): the allocator grants that ESC's can.esc_node_ids entry to it."));
   // [session]
   k.push_back(real_key("session.calibration_s", c.session.calibration_s, 0.2, 60.0));
   k.push_back(real_key("session.spool_up_s", c.session.spool_up_s, 0.0, 30.0));
@@ -376,6 +494,17 @@ std::vector<ConfigKey> config_keys(Config& c) {
       real_key("safety.esc_silence_timeout_s", c.safety.esc_silence_timeout_s, 0.005, 5.0),
       "The bench's ESC-silence monitor: armed, the session aborts when an ESC has sent no "
       "Status for this long. Not the ESC's own watchdog: that is can.esc_command_timeout_s."));
+  k.push_back(with_help(
+      real_key("safety.node_silence_timeout_s", c.safety.node_silence_timeout_s, 1.1, 10.0),
+      "Pre-arm and armed: an ESC without telemetry (esc.telemetry false) is live while its "
+      "NodeStatus is younger than this (DSDL's offline timeout: 3 s)."));
+  k.push_back(with_help(
+      real_key("safety.esc_spin_min_throttle", c.safety.esc_spin_min_throttle, 0.01, 1.0),
+      "The ESC-refuses-to-spin monitor: armed, an ESC with telemetry commanded at least this "
+      "throttle fraction but reporting 0 rpm for safety.esc_spin_timeout_s aborts."));
+  k.push_back(with_help(
+      real_key("safety.esc_spin_timeout_s", c.safety.esc_spin_timeout_s, 0.05, 10.0),
+      "How long an ESC may report 0 rpm while commanded (see safety.esc_spin_min_throttle), s."));
   k.push_back(real_key("safety.tilt_limit_rad", c.safety.tilt_limit_rad, 0.01, 1.5));
   k.push_back(
       real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));
@@ -650,14 +779,41 @@ void validate(const Config& c) {
                                   c.can.esc_indices.size(), c.can.esc_node_ids.size()));
   }
   {
+    // ESC node IDs may repeat (one node carrying several ESC indices); the bench and the IMU
+    // each have an ID of their own.
     std::vector<std::int64_t> nodes = c.can.esc_node_ids;
+    std::sort(nodes.begin(), nodes.end());
+    nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
     nodes.push_back(c.can.bench_node_id);
     nodes.push_back(c.can.imu_node_id);
     std::sort(nodes.begin(), nodes.end());
     if (std::adjacent_find(nodes.begin(), nodes.end()) != nodes.end()) {
       throw ConfigError("can.esc_node_ids",
                         "inconsistent pair: can.bench_node_id, can.imu_node_id and "
-                        "can.esc_node_ids must all be different node IDs");
+                        "can.esc_node_ids must be different node IDs (an ESC node ID may "
+                        "repeat within can.esc_node_ids)");
+    }
+    if (!c.can.esc_unique_ids.empty() && c.can.esc_unique_ids.size() != c.can.esc_node_ids.size()) {
+      throw ConfigError("can.esc_unique_ids",
+                        fmt::format("inconsistent pair: can.esc_unique_ids has {} entries, "
+                                    "can.esc_node_ids {} (give one per ESC, \"\" for none, or "
+                                    "an empty array)",
+                                    c.can.esc_unique_ids.size(), c.can.esc_node_ids.size()));
+    }
+    if (c.esc.telemetry.size() != 1 && c.esc.telemetry.size() != c.can.esc_node_ids.size()) {
+      throw ConfigError("esc.telemetry",
+                        fmt::format("inconsistent pair: esc.telemetry has {} entries, "
+                                    "can.esc_node_ids {} (one value for all, or one per ESC)",
+                                    c.esc.telemetry.size(), c.can.esc_node_ids.size()));
+    }
+    try {
+      (void)rigbus::allocation_start_table(rig_bus_params(c));
+    } catch (const std::invalid_argument& error) {
+      const std::string what = error.what();
+      const bool esc_side = what.find("ESC") != std::string::npos;
+      const std::string key =
+          esc_side && c.can.imu_unique_id.empty() ? "can.esc_unique_ids" : "can.imu_unique_id";
+      throw ConfigError(key, fmt::format("{}: conflicting role bindings: {}", key, what));
     }
     std::vector<std::int64_t> indices = c.can.esc_indices;
     std::sort(indices.begin(), indices.end());
@@ -826,7 +982,102 @@ rigbus::RigBusParams rig_bus_params(const Config& c) {
   p.esc_status_hz = c.can.esc_status_hz;
   p.node_status_hz = c.can.node_status_hz;
   p.esc_command_timeout_s = c.can.esc_command_timeout_s;
+  p.allocator = c.can.allocator;
+  p.imu_unique_id = rigbus::parse_unique_id(c.can.imu_unique_id);
+  for (std::size_t k = 0; k < static_cast<std::size_t>(p.esc_count); ++k) {
+    if (k < c.can.esc_unique_ids.size()) {
+      p.esc_unique_ids[k] = rigbus::parse_unique_id(c.can.esc_unique_ids[k]);
+    }
+    p.esc_telemetry[k] = c.esc.telemetry.size() == 1  ? c.esc.telemetry[0]
+                         : k < c.esc.telemetry.size() ? c.esc.telemetry[k]
+                                                      : true;
+  }
   return p;
+}
+
+std::string allocation_table_path(const Config& c) {
+  const std::string& path = c.can.allocation_table;
+  if (path.rfind("~/", 0) == 0) {
+    const char* home = std::getenv("HOME");
+    if (home == nullptr || *home == '\0') {
+      throw ConfigError("can.allocation_table",
+                        fmt::format("can.allocation_table '{}' starts with ~/ but $HOME is not "
+                                    "set; give an absolute path or \"\"",
+                                    path));
+    }
+    return std::string(home) + path.substr(1);
+  }
+  return path;
+}
+
+std::vector<dronecan::AllocationEntry> load_allocation_table(const std::string& path) {
+  std::vector<dronecan::AllocationEntry> table;
+  if (path.empty() || !std::filesystem::exists(path)) return table;
+  toml::table doc;
+  try {
+    doc = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    throw ConfigError("can.allocation_table",
+                      fmt::format("can.allocation_table: allocation table {}:{}: {}", path,
+                                  e.source().begin.line, e.description()));
+  }
+  const toml::array* nodes = doc["node"].as_array();
+  if (nodes == nullptr) {
+    if (doc.empty()) return table;
+    throw ConfigError(
+        "can.allocation_table",
+        fmt::format("can.allocation_table: allocation table {}: expected [[node]] entries", path));
+  }
+  for (std::size_t i = 0; i < nodes->size(); ++i) {
+    const auto bad = [&](const std::string& why) {
+      return ConfigError(
+          "can.allocation_table",
+          fmt::format("can.allocation_table: allocation table {}: [[node]] entry {}: {}", path,
+                      i + 1, why));
+    };
+    const toml::table* entry = nodes->get(i)->as_table();
+    if (entry == nullptr) throw bad("not a table");
+    const auto uid_text = (*entry)["unique_id"].value<std::string>();
+    const auto id = (*entry)["node_id"].value<std::int64_t>();
+    if (!uid_text) throw bad("unique_id missing (a string of 32 hex digits)");
+    const auto uid = rigbus::parse_unique_id(*uid_text);
+    if (!uid) throw bad(fmt::format("unique_id \"{}\" is not 32 hex digits", *uid_text));
+    if (!id || *id < 1 || *id > 127) throw bad("node_id must be an integer in [1, 127]");
+    for (const auto& other : table) {
+      if (other.unique_id == *uid) throw bad("unique_id " + *uid_text + " listed twice");
+      if (other.node_id == *id) {
+        throw bad(fmt::format("node_id {} given to both {} and {}", *id,
+                              rigbus::unique_id_hex(other.unique_id), *uid_text));
+      }
+    }
+    table.push_back({*uid, static_cast<std::uint8_t>(*id)});
+  }
+  return table;
+}
+
+void save_allocation_table(const std::string& path,
+                           std::span<const dronecan::AllocationEntry> table) {
+  if (path.empty()) return;
+  toml::array nodes;
+  for (const auto& e : table) {
+    nodes.push_back(toml::table{{"unique_id", rigbus::unique_id_hex(e.unique_id)},
+                                {"node_id", static_cast<std::int64_t>(e.node_id)}});
+  }
+  toml::table doc{{"node", std::move(nodes)}};
+  const std::filesystem::path target(path);
+  std::error_code ec;
+  if (target.has_parent_path()) std::filesystem::create_directories(target.parent_path(), ec);
+  const std::filesystem::path tmp = target.string() + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << "# axisbench allocation table: the node ID the allocator gives each unique ID\n"
+        << toml::toml_formatter(doc) << "\n";
+    if (!out) throw std::runtime_error("cannot write allocation table " + tmp.string());
+  }
+  std::filesystem::rename(tmp, target, ec);
+  if (ec) {
+    throw std::runtime_error("cannot write allocation table " + path + ": " + ec.message());
+  }
 }
 
 emulator::ImuParams imu_params(const Config& c) {

@@ -18,6 +18,7 @@
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/session/bench_session.hpp"
+#include "axisbench/session/node_report.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
 #include "axisbench/transport/socketcan.hpp"
@@ -348,6 +349,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
                      {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
                    {"emulator", rig->counters_json()}};
   if (o.watcher != nullptr) j["counters"]["live"] = o.watcher->counters_json();
+  j["dronecan"] = dronecan_json(node);
   bool json_written = true;
   try {
     json_reserve.release();

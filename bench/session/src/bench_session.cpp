@@ -56,7 +56,16 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnect
       calibration_(plan.config.control.step_s),
       monitors_(plan.config) {
   validate(plan.config);
-  node_ = std::make_unique<rigbus::BenchNode>(rig_bus_params(plan.config), rig.bus(), imu_);
+  rigbus::RigBusParams bus = rig_bus_params(plan.config);
+  allocation_table_path_ = allocation_table_path(plan.config);
+  bus.allocation_table = load_allocation_table(allocation_table_path_);
+  try {
+    node_ = std::make_unique<rigbus::BenchNode>(bus, rig.bus(), imu_);
+  } catch (const std::invalid_argument& e) {
+    // Bindings against the config were checked by validate(): what is left is the table file.
+    throw ConfigError("can.allocation_table",
+                      fmt::format("can.allocation_table {}: {}", allocation_table_path_, e.what()));
+  }
   if (recorder_ != nullptr) node_->set_tap(recorder_);
   controller_ =
       control::make_controller(plan.config.control.controller, controller_params(plan.config));
@@ -140,8 +149,75 @@ void BenchSession::refuse(std::uint64_t now_us, const char* reason) {
   enter(SessionState::disarmed, now_us);
 }
 
+const char* BenchSession::role_of(std::uint8_t node_id) const {
+  // By RawCommand index, as the monitors' reasons name ESCs.
+  static constexpr std::array<const char*, 20> kEsc{
+      "ESC 0",  "ESC 1",  "ESC 2",  "ESC 3",  "ESC 4",  "ESC 5",  "ESC 6",
+      "ESC 7",  "ESC 8",  "ESC 9",  "ESC 10", "ESC 11", "ESC 12", "ESC 13",
+      "ESC 14", "ESC 15", "ESC 16", "ESC 17", "ESC 18", "ESC 19"};
+  const auto& p = node_->params();
+  if (node_id == p.imu_node_id) return "the IMU";
+  for (int k = 0; k < p.esc_count; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    if (p.esc_node_ids[kk] == node_id) return kEsc[p.esc_indices[kk] % kEsc.size()];
+  }
+  return "not in the config";
+}
+
+namespace {
+
+std::array<char, 33> hex_of(const dronecan::UniqueId& id) {
+  constexpr char kHex[] = "0123456789abcdef";
+  std::array<char, 33> out{};
+  for (std::size_t i = 0; i < id.size(); ++i) {
+    out[2 * i] = kHex[id[i] >> 4U];
+    out[2 * i + 1] = kHex[id[i] & 0xFU];
+  }
+  return out;
+}
+
+}  // namespace
+
+int BenchSession::log_unconfigured_nodes(std::uint64_t now_us) const {
+  const auto& dir = node_->directory();
+  int n = 0;
+  for (unsigned id = 1; id < 128; ++id) {
+    const auto node_id = static_cast<std::uint8_t>(id);
+    const auto& r = dir.node(node_id);
+    if (!r.seen || node_id == node_->params().bench_node_id ||
+        std::string_view(role_of(node_id)) != "not in the config") {
+      continue;
+    }
+    ++n;
+    if (recorder_ == nullptr) continue;
+    const auto hex = hex_of(r.unique_id);
+    recorder_->event(now_us - t0_us_, EventLevel::warning,
+                     "node {} on the bus is not in the config: '{}', unique ID {}, ID {}; bind "
+                     "it with can.imu_unique_id or can.esc_unique_ids",
+                     id, r.name_view(), r.unique_id_known ? hex.data() : "unknown",
+                     rigbus::to_string(r.origin));
+  }
+  return n;
+}
+
 bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const {
   const auto& c = plan_.config;
+  const auto& p = node_->params();
+  const auto& dir = node_->directory();
+  // Presence first: a node that never sent NodeStatus (an AP_Periph still without an ID) is
+  // named as absent, not as a slow IMU.
+  if (!dir.node(p.imu_node_id).status_seen) {
+    format_into(why, "IMU (node {}) not reporting: not present (no NodeStatus)", c.can.imu_node_id);
+    return false;
+  }
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    if (!dir.node(p.esc_node_ids[kk]).status_seen) {
+      format_into(why, "ESC {} (node {}) not reporting: not present (no NodeStatus)",
+                  c.can.esc_indices[kk], c.can.esc_node_ids[kk]);
+      return false;
+    }
+  }
   const double imu_rate = node_->imu_rate().rate_hz(now_us);
   const double need = c.safety.imu_min_rate_fraction * c.imu.rate_hz;
   if (imu_rate < need) {
@@ -150,11 +226,19 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) c
     return false;
   }
   for (int k = 0; k < mixer_.motor_count(); ++k) {
-    const auto& esc = node_->esc(k);
-    if (esc.status.age_s(now_us) > c.safety.esc_silence_timeout_s) {
-      format_into(why, "ESC {} (node {}) not reporting",
-                  c.can.esc_indices[static_cast<std::size_t>(k)],
-                  c.can.esc_node_ids[static_cast<std::size_t>(k)]);
+    const auto kk = static_cast<std::size_t>(k);
+    if (!p.esc_telemetry[kk]) {
+      if (node_->esc_node_status(k).age_s(now_us) > c.safety.node_silence_timeout_s) {
+        format_into(why, "ESC {} (node {}, no telemetry) sent no NodeStatus for {:.1f} s",
+                    c.can.esc_indices[kk], c.can.esc_node_ids[kk],
+                    std::min(node_->esc_node_status(k).age_s(now_us), 1e6));
+        return false;
+      }
+      continue;
+    }
+    if (node_->esc(k).status.age_s(now_us) > c.safety.esc_silence_timeout_s) {
+      format_into(why, "ESC {} (node {}) not reporting esc.Status (telemetry)",
+                  c.can.esc_indices[kk], c.can.esc_node_ids[kk]);
       return false;
     }
   }
@@ -205,8 +289,22 @@ MonitorInputs BenchSession::monitor_inputs(std::uint64_t now_us,
   in.imu_age_s = node_->imu_rate().age_s(now_us);
   in.imu_identical_run = node_->imu_identical_run();
   in.esc_count = mixer_.motor_count();
+  const auto& p = node_->params();
+  const auto& dir = node_->directory();
+  const auto& imu_node = dir.node(p.imu_node_id);
+  in.imu_node_restarts = imu_node.restarts - imu_restarts_at_arm_;
+  in.imu_node_health = imu_node.status.health;
   for (int k = 0; k < in.esc_count; ++k) {
-    in.esc_age_s[static_cast<std::size_t>(k)] = node_->esc(k).status.age_s(now_us);
+    const auto kk = static_cast<std::size_t>(k);
+    in.esc_age_s[kk] = node_->esc(k).status.age_s(now_us);
+    in.esc_node_age_s[kk] = node_->esc_node_status(k).age_s(now_us);
+    const auto& esc_node = dir.node(p.esc_node_ids[kk]);
+    in.esc_node_restarts[kk] = esc_node.restarts - esc_restarts_at_arm_[kk];
+    in.esc_node_health[kk] = esc_node.status.health;
+    in.esc_zero_rpm_s[kk] = zero_rpm_since_us_[kk] != 0 && now_us > zero_rpm_since_us_[kk]
+                                ? static_cast<double>(now_us - zero_rpm_since_us_[kk]) * 1e-6
+                                : 0.0;
+    in.esc_commanded_throttle[kk] = commanded_throttle_[kk];
   }
   in.angle_increment_rad = m.angle_increment_rad;
   in.accel_tilt_rad = m.accel_tilt_rad;
@@ -238,6 +336,7 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
 
 void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   node_->poll(now_us);
+  log_node_events();
   const double t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
   const bool calibrating = state_ == SessionState::checks || state_ == SessionState::calibrating;
   const devices::ImuStepMeasurement m = imu_.take_step(now_us, step_s_, calibrating ? 0.0 : bias_);
@@ -322,7 +421,15 @@ void BenchSession::step_checks(std::uint64_t now_us) {
   if (prearm_ok(now_us, why)) {
     enter(SessionState::calibrating, now_us);
   } else if (state_time_s(now_us) > plan_.config.safety.checks_timeout_s) {
-    refuse(now_us, why.data());
+    const int strangers = log_unconfigured_nodes(now_us);
+    if (strangers > 0) {
+      std::array<char, 160> text{};
+      format_into(text, "{}; {} node(s) on the bus not in the config (unique IDs in session.log)",
+                  why.data(), strangers);
+      refuse(now_us, text.data());
+    } else {
+      refuse(now_us, why.data());
+    }
   }
 }
 
@@ -336,6 +443,11 @@ void BenchSession::step_calibrating(std::uint64_t now_us, const devices::ImuStep
     return;
   }
   non_finite_at_arm_ = imu_.counters().non_finite;
+  imu_restarts_at_arm_ = node_->directory().node(node_->params().imu_node_id).restarts;
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    esc_restarts_at_arm_[kk] = node_->directory().node(node_->params().esc_node_ids[kk]).restarts;
+  }
   enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
 }
 
@@ -421,7 +533,86 @@ void BenchSession::step_disarmed(std::uint64_t now_us) {
   if (now_us >= zero_until_us_) finished_ = true;
 }
 
+void BenchSession::track_zero_rpm(std::uint64_t now_us) {
+  const auto& p = node_->params();
+  const double min_raw = plan_.config.safety.esc_spin_min_throttle * devices::kRawCommandMax;
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    commanded_throttle_[kk] = static_cast<double>(out_.raw[kk]) / devices::kRawCommandMax;
+    const bool refusing = motors_may_spin() && p.esc_telemetry[kk] &&
+                          static_cast<double>(out_.raw[kk]) >= min_raw && node_->esc(k).rpm == 0;
+    if (!refusing) {
+      zero_rpm_since_us_[kk] = 0;
+    } else if (zero_rpm_since_us_[kk] == 0) {
+      zero_rpm_since_us_[kk] = now_us;
+    }
+  }
+}
+
+void BenchSession::log_node_events() {
+  node_->directory().drain_events([&](const rigbus::NodeEvent& e) {
+    if (recorder_ == nullptr) return;
+    const std::uint64_t t = e.t_us > t0_us_ ? e.t_us - t0_us_ : 0;
+    const auto hex = hex_of(e.unique_id);
+    using K = rigbus::NodeEventKind;
+    switch (e.kind) {
+      case K::kHealthChanged:
+        if (e.detail == dronecan::NodeStatus::kHealthWarning && !health_warned_.test(e.node_id)) {
+          health_warned_.set(e.node_id);
+          recorder_->event(t, EventLevel::warning, "node {} ({}) reports health WARNING", e.node_id,
+                           role_of(e.node_id));
+        } else if (e.detail >= dronecan::NodeStatus::kHealthError) {
+          recorder_->event(t, EventLevel::warning, "node {} ({}) reports health {}", e.node_id,
+                           role_of(e.node_id),
+                           rigbus::health_name(static_cast<std::uint8_t>(e.detail)));
+        }
+        return;
+      case K::kNewNode:
+      case K::kInfoKnown:
+        recorder_->event(t, EventLevel::info, "node {} ({}): {}{}{}", e.node_id, role_of(e.node_id),
+                         rigbus::to_string(e.kind), e.kind == K::kInfoKnown ? ", unique ID " : "",
+                         e.kind == K::kInfoKnown ? hex.data() : "");
+        return;
+      case K::kAllocated:
+        recorder_->event(t, EventLevel::info, "allocator: node ID {} ({}) to unique ID {}{}",
+                         e.node_id, role_of(e.node_id), hex.data(),
+                         e.detail != 0 ? " (from the table)" : "");
+        return;
+      case K::kAllocationRefused:
+        recorder_->event(t, EventLevel::warning,
+                         "allocator: refused unique ID {}: its table ID {} is {}", hex.data(),
+                         e.node_id, e.detail != 0 ? "a static node's" : "in use by another node");
+        return;
+      default:
+        recorder_->event(t, EventLevel::warning, "bus: {} (node {}, type {})",
+                         rigbus::to_string(e.kind), e.node_id, e.detail);
+        return;
+    }
+  });
+}
+
+void BenchSession::save_allocation_table_if_changed() {
+  const auto& allocator = node_->allocator();
+  if (allocation_table_path_.empty() || allocator.table_generation() == table_generation_saved_) {
+    return;
+  }
+  try {
+    save_allocation_table(allocation_table_path_, allocator.table());
+    table_generation_saved_ = allocator.table_generation();
+    if (recorder_ != nullptr) {
+      recorder_->event(clock_.now_us() - t0_us_, EventLevel::info,
+                       "allocation table saved to {} ({} entries)", allocation_table_path_,
+                       allocator.table().size());
+    }
+  } catch (const std::exception& e) {
+    if (recorder_ != nullptr) {
+      recorder_->event(clock_.now_us() - t0_us_, EventLevel::warning, "{}", e.what());
+    }
+  }
+}
+
 void BenchSession::send_command(std::uint64_t now_us) {
+  track_zero_rpm(now_us);
   const auto tx = node_->send_command(out_.raw, now_us);
   if (tx == transport::TxStatus::kOk) {
     consecutive_tx_failures_ = 0;
@@ -545,6 +736,7 @@ void BenchSession::count_step(double lateness_us, std::uint64_t done_us) {
 
 SessionResult BenchSession::finish() {
   rig_.stop();
+  save_allocation_table_if_changed();  // after the loop: file I/O never delays a step
   result_.end_state = state_;
   result_.reason = reason_.data();
   result_.stop_signal = stop_signal_.data();

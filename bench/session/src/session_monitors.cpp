@@ -14,6 +14,8 @@ SessionMonitors::SessionMonitors(const Config& config)
   };
   copy(config.can.esc_indices, esc_indices_);
   copy(config.can.esc_node_ids, esc_node_ids_);
+  const auto bus = rig_bus_params(config);
+  esc_telemetry_ = bus.esc_telemetry;
 }
 
 Monitor SessionMonitors::check(const MonitorInputs& in) {
@@ -39,11 +41,60 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
   const auto escs = static_cast<std::size_t>(std::clamp(in.esc_count, 0, devices::kMaxMotors));
   for (std::size_t k = 0; k < escs; ++k) {
     const double age = in.esc_age_s[k];
-    if (age > s.esc_silence_timeout_s) {
+    if (esc_telemetry_[k] && age > s.esc_silence_timeout_s) {
       format_into(reason_, "ESC {} (node {}) silent for {:.0f} ms (limit {:.0f} ms)",
                   esc_indices_[k], esc_node_ids_[k], std::min(age, 1e6) * 1e3,
                   s.esc_silence_timeout_s * 1e3);
       return Monitor::esc_silence;
+    }
+    const double node_age = in.esc_node_age_s[k];
+    if (!esc_telemetry_[k] && node_age > s.node_silence_timeout_s) {
+      format_into(reason_,
+                  "ESC {} (node {}, no telemetry) sent no NodeStatus for {:.0f} ms (limit "
+                  "{:.0f} ms)",
+                  esc_indices_[k], esc_node_ids_[k], std::min(node_age, 1e6) * 1e3,
+                  s.node_silence_timeout_s * 1e3);
+      return Monitor::esc_silence;
+    }
+  }
+  // A node that rebooted lost its state (an ESC its arming, an IMU its filters): whatever it
+  // sends now was not there when the session armed.
+  if (in.imu_node_restarts > 0) {
+    format_into(reason_, "IMU node {} restarted while armed (its uptime went back)", imu_node_id_);
+    return Monitor::node_restart;
+  }
+  for (std::size_t k = 0; k < escs; ++k) {
+    if (in.esc_node_restarts[k] > 0) {
+      format_into(reason_, "ESC {} node {} restarted while armed (its uptime went back)",
+                  esc_indices_[k], esc_node_ids_[k]);
+      return Monitor::node_restart;
+    }
+  }
+  const auto bad_health = [](std::uint8_t h) {
+    return h == dronecan::NodeStatus::kHealthError || h == dronecan::NodeStatus::kHealthCritical;
+  };
+  if (bad_health(in.imu_node_health)) {
+    format_into(reason_, "IMU node {} reports health {} while armed", imu_node_id_,
+                in.imu_node_health == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
+    return Monitor::node_health;
+  }
+  for (std::size_t k = 0; k < escs; ++k) {
+    if (bad_health(in.esc_node_health[k])) {
+      format_into(
+          reason_, "ESC {} node {} reports health {} while armed", esc_indices_[k],
+          esc_node_ids_[k],
+          in.esc_node_health[k] == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
+      return Monitor::node_health;
+    }
+  }
+  for (std::size_t k = 0; k < escs; ++k) {
+    if (esc_telemetry_[k] && in.esc_zero_rpm_s[k] > s.esc_spin_timeout_s) {
+      format_into(reason_,
+                  "ESC {} (node {}) refuses to spin: 0 rpm for {:.0f} ms while commanded "
+                  "{:.0f} % (limit {:.0f} ms; disarmed by itself?)",
+                  esc_indices_[k], esc_node_ids_[k], in.esc_zero_rpm_s[k] * 1e3,
+                  in.esc_commanded_throttle[k] * 100.0, s.esc_spin_timeout_s * 1e3);
+      return Monitor::esc_refuses_to_spin;
     }
   }
   if (!std::isfinite(in.angle_increment_rad) || !std::isfinite(in.accel_tilt_rad) ||

@@ -6,6 +6,7 @@
 #include <array>
 #include <cstdint>
 #include <optional>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -67,6 +68,9 @@ struct Config {
     double max_thrust_n = 10.0;
     double quadratic_fraction = 0.8;
     int command_bits = 12;
+    /// esc.telemetry: whether each ESC sends esc.Status (one entry: every ESC). An ESC without
+    /// telemetry has its NodeStatus as liveness (AP_Periph sends Status only with telemetry).
+    std::vector<bool> telemetry{true};
   } esc;
   emulator::RigParams rig;  // .motors and .disturbances unused: from [mixer], [esc], faults
   /// The emulated rig rests on its lock until the mean motor thrust reaches this fraction of
@@ -100,6 +104,14 @@ struct Config {
     /// RawCommand for this long stops its motor. The emulated ESCs apply it.
     double esc_command_timeout_s = 0.25;
     double tx_retry_budget_s = 0.0005;
+    /// Run the dynamic node-ID allocator (nodes with CAN_NODE 0 ask for an ID).
+    bool allocator = true;
+    /// Where the allocator keeps its table ("" = in memory only); "~/" is $HOME.
+    std::string allocation_table = "~/.local/share/axisbench/allocation.toml";
+    /// Role bindings by unique ID (32 hex digits; "" = bound by node ID only): the allocator
+    /// grants the role's node ID to that unique ID.
+    std::string imu_unique_id;
+    std::vector<std::string> esc_unique_ids;  ///< empty, or one per ESC ("" entries allowed)
   } can;
   struct Session {
     double calibration_s = 2.0;
@@ -125,7 +137,14 @@ struct Config {
     double imu_silence_timeout_s = 0.05;   ///< armed: abort after this long without RawIMU
     std::int64_t imu_stuck_samples = 20;   ///< armed: abort after this many identical samples
     double esc_silence_timeout_s = 0.2;    ///< armed: abort after this long without an ESC Status
-    double tilt_limit_rad = 0.35;          ///< abort beyond this angle (estimate or accelerometer)
+    /// Armed: an ESC without telemetry aborts after this long without its NodeStatus (DSDL
+    /// NodeStatus OFFLINE_TIMEOUT_MS).
+    double node_silence_timeout_s = 3.0;
+    /// Armed: an ESC with telemetry commanded at least this throttle fraction but reporting
+    /// 0 rpm for longer than esc_spin_timeout_s aborts (it disarmed itself).
+    double esc_spin_min_throttle = 0.1;
+    double esc_spin_timeout_s = 0.5;
+    double tilt_limit_rad = 0.35;  ///< abort beyond this angle (estimate or accelerometer)
     double tracking_error_limit_rad = 0.1;
     double overrun_late_us = 0.0;  ///< a step later than this is an overrun; 0: T/2
     std::int64_t max_consecutive_overruns = 5;
@@ -192,7 +211,20 @@ devices::MixerParams mixer_params(const Config& config);
 emulator::RigParams rig_params(const Config& config);
 emulator::ImuParams imu_params(const Config& config);
 devices::ImuAxisMapping imu_mapping(const Config& config);
-/// Node IDs, ESC indices, priorities, data type IDs and rates of the rig's bus.
+/// Node IDs, ESC indices, priorities, data type IDs and rates of the rig's bus, the role
+/// bindings and esc.telemetry (the allocation table is not read here: see
+/// load_allocation_table()).
 rigbus::RigBusParams rig_bus_params(const Config& config);
+
+/// can.allocation_table with a leading "~/" replaced by $HOME ("" stays "").
+std::string allocation_table_path(const Config& config);
+/// Reads an allocation table file ([[node]] unique_id = "32 hex", node_id = N). A missing file
+/// is an empty table. Throws ConfigError (key can.allocation_table) naming the file and the
+/// entry for a malformed entry, a node ID outside 1..127, or an ID or unique ID listed twice.
+std::vector<dronecan::AllocationEntry> load_allocation_table(const std::string& path);
+/// Writes the table (creating its folder) through a temporary file renamed over the old one, so
+/// a crash leaves the old table or the new one. Throws std::runtime_error naming the file.
+void save_allocation_table(const std::string& path,
+                           std::span<const dronecan::AllocationEntry> table);
 
 }  // namespace axisbench::bench

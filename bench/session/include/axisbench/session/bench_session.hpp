@@ -13,6 +13,7 @@
 
 #include <array>
 #include <atomic>
+#include <bitset>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -122,6 +123,8 @@ class BenchSession {
   SessionState state() const { return state_; }
   double session_time_s() const;
   const rigbus::BenchNode& node() const { return *node_; }
+  /// The bus parameters the node was built with (roles, bindings, the table loaded at start).
+  const rigbus::RigBusParams& bus_params() const { return node_->params(); }
   const devices::ImuLink& imu() const { return imu_; }
   const control::AxisController& controller() const { return *active_; }
   const SessionRow& last_row() const { return row_; }
@@ -153,6 +156,17 @@ class BenchSession {
   void abort(std::uint64_t now_us, const char* reason);
   void refuse(std::uint64_t now_us, const char* reason);
   bool prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const;
+  /// Logs every node on the bus that is in no role of the config, with its unique ID (so the
+  /// operator can bind it); returns how many.
+  int log_unconfigured_nodes(std::uint64_t now_us) const;
+  /// The node's queued events into the session log (health WARNING once per node).
+  void log_node_events();
+  /// Tracks, per ESC with telemetry, since when it reports 0 rpm while commanded.
+  void track_zero_rpm(std::uint64_t now_us);
+  /// "the IMU", "ESC 1", "not in the config": the role a node ID has.
+  const char* role_of(std::uint8_t node_id) const;
+  /// Writes the allocation table when it changed (after the loop).
+  void save_allocation_table_if_changed();
   void finish_calibration(std::uint64_t now_us);
   void warn_if_bias_may_drift(std::uint64_t now_us, const CalibrationResult& calibration);
   void engage(std::uint64_t now_us, double t_s);
@@ -198,6 +212,14 @@ class BenchSession {
   std::array<double, 16> engage_window_{};
   std::size_t engage_count_ = 0;
   std::uint64_t non_finite_at_arm_ = 0;
+  // Rig node restarts seen when the session armed (the monitor counts the ones after it).
+  std::uint32_t imu_restarts_at_arm_ = 0;
+  std::array<std::uint32_t, devices::kMaxMotors> esc_restarts_at_arm_{};
+  std::array<std::uint64_t, devices::kMaxMotors> zero_rpm_since_us_{};  ///< 0: not at 0 rpm
+  std::array<double, devices::kMaxMotors> commanded_throttle_{};        ///< last sent, per motor
+  std::bitset<128> health_warned_{};  ///< nodes whose health WARNING was logged
+  std::string allocation_table_path_;
+  std::uint64_t table_generation_saved_ = 0;
   std::uint64_t consecutive_overruns_ = 0;
   std::uint64_t consecutive_tx_failures_ = 0;
   transport::TxStatus last_tx_failure_ = transport::TxStatus::kOk;

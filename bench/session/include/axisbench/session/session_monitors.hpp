@@ -1,7 +1,9 @@
 #pragma once
 // The monitors of an armed session (DESIGN.md section 5): loop overruns, IMU silence and stuck
-// samples, ESC silence, non-finite values, the tilt limit, CAN tx failures, the recorder and,
-// in closed loop, a non-finite controller output and the tracking-error limit. Given one
+// samples, ESC silence (an ESC without telemetry: its NodeStatus), a rig node that restarted or
+// reports health ERROR/CRITICAL, an ESC that refuses to spin, non-finite values, the tilt
+// limit, CAN tx failures, the recorder and, in closed loop, a non-finite controller output and
+// the tracking-error limit. Given one
 // step's inputs, check() names the first monitor that trips, in that order of precedence, with
 // its reason. Pure: no I/O, no clock; check() never allocates or throws (the reason is
 // formatted into a fixed buffer).
@@ -22,6 +24,9 @@ enum class Monitor {
   imu_silence,
   imu_stuck,
   esc_silence,
+  node_restart,
+  node_health,
+  esc_refuses_to_spin,
   imu_non_finite,
   tilt,
   tx_failures,
@@ -42,8 +47,21 @@ struct MonitorInputs {
   std::uint64_t imu_identical_run = 0;                  ///< identical samples in a row
   int esc_count = 0;                                    ///< the configured ESCs, in config order
   std::array<double, devices::kMaxMotors> esc_age_s{};  ///< since each ESC's newest Status
-  double angle_increment_rad = 0.0;                     ///< the step's IMU measurement
-  double accel_tilt_rad = 0.0;                          ///< raw, as measured
+  /// Since each ESC node's newest NodeStatus: the liveness of an ESC without telemetry
+  /// (esc.telemetry false), checked against safety.node_silence_timeout_s.
+  std::array<double, devices::kMaxMotors> esc_node_age_s{};
+  /// Restarts (uptime going back) seen since arming, and the last health (NodeStatus 0..3), of
+  /// the IMU's node and of each ESC's node.
+  std::uint32_t imu_node_restarts = 0;
+  std::uint8_t imu_node_health = 0;
+  std::array<std::uint32_t, devices::kMaxMotors> esc_node_restarts{};
+  std::array<std::uint8_t, devices::kMaxMotors> esc_node_health{};
+  /// How long each ESC with telemetry has reported 0 rpm while commanded at least
+  /// safety.esc_spin_min_throttle (0 when not), s; and that command, as a throttle fraction.
+  std::array<double, devices::kMaxMotors> esc_zero_rpm_s{};
+  std::array<double, devices::kMaxMotors> esc_commanded_throttle{};
+  double angle_increment_rad = 0.0;            ///< the step's IMU measurement
+  double accel_tilt_rad = 0.0;                 ///< raw, as measured
   std::uint64_t imu_non_finite_since_arm = 0;  ///< IMU samples dropped as NaN/inf since arming
   double accel_angle_rad = 0.0;                ///< accelerometer angle, level offset removed
   double est_angle_rad = 0.0;  ///< the controller's estimate (checked in closed loop only)
@@ -73,6 +91,7 @@ class SessionMonitors {
   std::int64_t imu_node_id_;
   std::array<std::int64_t, devices::kMaxMotors> esc_indices_{};
   std::array<std::int64_t, devices::kMaxMotors> esc_node_ids_{};
+  std::array<bool, devices::kMaxMotors> esc_telemetry_{};
   std::array<char, 160> reason_{};
 };
 
