@@ -201,13 +201,13 @@ TEST(SessionMonitors, AnEscThatRefusesToSpinAbortsAfterItsTimeout) {
             "500 ms; disarmed by itself?)");
   // Without telemetry there is no rpm to judge: the monitor does not apply.
   Config config;
-  config.esc.telemetry = {true, false};
+  config.esc.telemetry = {1, 0};
   EXPECT_EQ(check(in, config).monitor, Monitor::none);
 }
 
 TEST(SessionMonitors, AnEscWithoutTelemetryIsLiveByItsNodeStatus) {
   Config config;
-  config.esc.telemetry = {false};
+  config.esc.telemetry = {0};
   auto in = healthy();
   in.esc_age_s = {1e9, 1e9, 0.0, 0.0};  // never a Status: fine without telemetry
   in.esc_node_age_s = {0.9, 2.9, 0.0, 0.0};

@@ -202,7 +202,8 @@ TEST(SessionNodes, APreArmRefusalNamesTheAbsentRoleAndCountsTheStrangers) {
   BenchSession session(plan, clock, rig, nullptr, nullptr);
   const auto result = session.run();
   EXPECT_EQ(result.outcome, SessionOutcome::refused);
-  EXPECT_NE(result.reason.find("IMU (node 21) not reporting: not present (no NodeStatus)"), std::string::npos)
+  EXPECT_NE(result.reason.find("IMU (node 21) not reporting: not present (no NodeStatus)"),
+            std::string::npos)
       << result.reason;
   EXPECT_NE(result.reason.find("2 node(s) on the bus not in the config"), std::string::npos)
       << result.reason;

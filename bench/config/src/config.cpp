@@ -292,14 +292,14 @@ ConfigKey unique_id_array_key(std::string name, std::vector<std::string>& target
 }
 
 // true, false, or an array of 1..max_count booleans (one per motor).
-ConfigKey bool_or_bool_array_key(std::string name, std::vector<bool>& target,
+ConfigKey bool_or_bool_array_key(std::string name, std::vector<std::uint8_t>& target,
                                  std::size_t max_count) {
   ConfigKey key;
   key.allowed =
       fmt::format("true or false, or a list of 1 to {} booleans (one per ESC)", max_count);
   key.assign = [&target, max_count, name, allowed = key.allowed](const toml::node& node) {
     if (node.is_boolean()) {
-      target = {*node.value<bool>()};
+      target = {static_cast<std::uint8_t>(*node.value<bool>() ? 1 : 0)};
       return;
     }
     const toml::array* array = node.as_array();
@@ -307,24 +307,26 @@ ConfigKey bool_or_bool_array_key(std::string name, std::vector<bool>& target,
       throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
                                           describe_node(node)));
     }
-    std::vector<bool> values;
+    std::vector<std::uint8_t> values;
     for (std::size_t i = 0; i < array->size(); ++i) {
       if (!array->get(i)->is_boolean()) {
         throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
                                             i, describe_node(*array->get(i)), allowed));
       }
-      values.push_back(*array->get(i)->value<bool>());
+      values.push_back(static_cast<std::uint8_t>(*array->get(i)->value<bool>() ? 1 : 0));
     }
     target = values;
   };
   key.value = [&target] {
-    return target.size() == 1 ? nlohmann::json(static_cast<bool>(target[0]))
-                              : nlohmann::json(std::vector<bool>(target));
+    if (target.size() == 1) return nlohmann::json(target[0] != 0);
+    nlohmann::json list = nlohmann::json::array();
+    for (std::uint8_t b : target) list.push_back(b != 0);
+    return list;
   };
   key.toml_value = [&target] {
     if (target.size() == 1) return std::string(target[0] ? "true" : "false");
     std::vector<std::string> words;
-    for (bool b : target) words.emplace_back(b ? "true" : "false");
+    for (std::uint8_t b : target) words.emplace_back(b != 0 ? "true" : "false");
     return fmt::format("[{}]", fmt::join(words, ", "));
   };
   key.name = std::move(name);
@@ -988,9 +990,8 @@ rigbus::RigBusParams rig_bus_params(const Config& c) {
     if (k < c.can.esc_unique_ids.size()) {
       p.esc_unique_ids[k] = rigbus::parse_unique_id(c.can.esc_unique_ids[k]);
     }
-    p.esc_telemetry[k] = c.esc.telemetry.size() == 1  ? c.esc.telemetry[0]
-                         : k < c.esc.telemetry.size() ? c.esc.telemetry[k]
-                                                      : true;
+    const std::size_t at = c.esc.telemetry.size() == 1 ? 0 : k;
+    p.esc_telemetry[k] = at >= c.esc.telemetry.size() || c.esc.telemetry[at] != 0;
   }
   return p;
 }

@@ -10,7 +10,8 @@ std::string role_of(const rigbus::RigBusParams& p, std::uint8_t node_id) {
   std::string role = node_id == p.imu_node_id ? "imu" : "";
   for (int k = 0; k < p.esc_count; ++k) {
     if (p.esc_node_ids[static_cast<std::size_t>(k)] != node_id) continue;
-    role += (role.empty() ? "esc " : ", esc ") + std::to_string(p.esc_indices[static_cast<std::size_t>(k)]);
+    role += (role.empty() ? "esc " : ", esc ") +
+            std::to_string(p.esc_indices[static_cast<std::size_t>(k)]);
   }
   return role;
 }
@@ -30,14 +31,13 @@ nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
         {"origin", rigbus::to_string(r.origin)},
         {"role", role.empty() ? nlohmann::json(nullptr) : nlohmann::json(role)},
         {"name", r.info_known ? nlohmann::json(std::string(r.name_view())) : nullptr},
-        {"software_version",
-         r.info_known ? nlohmann::json(std::to_string(r.software_version.major) + "." +
-                                       std::to_string(r.software_version.minor))
-                      : nullptr},
-        {"hardware_version",
-         r.info_known ? nlohmann::json(std::to_string(r.hardware_major) + "." +
-                                       std::to_string(r.hardware_minor))
-                      : nullptr},
+        {"software_version", r.info_known
+                                 ? nlohmann::json(std::to_string(r.software_version.major) + "." +
+                                                  std::to_string(r.software_version.minor))
+                                 : nullptr},
+        {"hardware_version", r.info_known ? nlohmann::json(std::to_string(r.hardware_major) + "." +
+                                                           std::to_string(r.hardware_minor))
+                                          : nullptr},
         {"unique_id",
          r.unique_id_known ? nlohmann::json(rigbus::unique_id_hex(r.unique_id)) : nullptr},
         {"health", r.status_seen ? nlohmann::json(rigbus::health_name(r.status.health)) : nullptr},
@@ -84,10 +84,10 @@ nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
       {"service_tx_failures", c.service_tx_failures},
       {"restarts_seen", c.restarts_seen},
       {"events_lost", dir.events_lost()},
-      {"discovery_complete_s", node.last_discovery_us() > 0
-                                   ? nlohmann::json(static_cast<double>(node.last_discovery_us()) *
-                                                    1e-6)
-                                   : nullptr},
+      {"discovery_complete_s",
+       node.last_discovery_us() > 0
+           ? nlohmann::json(static_cast<double>(node.last_discovery_us()) * 1e-6)
+           : nullptr},
   };
   return {{"nodes", nodes}, {"counters", counters}};
 }

@@ -70,7 +70,8 @@ struct Config {
     int command_bits = 12;
     /// esc.telemetry: whether each ESC sends esc.Status (one entry: every ESC). An ESC without
     /// telemetry has its NodeStatus as liveness (AP_Periph sends Status only with telemetry).
-    std::vector<bool> telemetry{true};
+    /// (Bytes 0/1, not std::vector<bool>: GCC 12 warns inside its bit references.)
+    std::vector<std::uint8_t> telemetry{1};
   } esc;
   emulator::RigParams rig;  // .motors and .disturbances unused: from [mixer], [esc], faults
   /// The emulated rig rests on its lock until the mean motor thrust reaches this fraction of
