@@ -57,10 +57,13 @@ TEST(BusFaults, AForeignNodeFloodIsCountedIgnoredAndChangesNothing) {
   ASSERT_EQ(s.exit_code, kExitOk) << s.json.dump(2);
   EXPECT_EQ(s.json["outcome"], "completed");
   const auto& rx = s.json["counters"]["rx"];
-  // ~200 Hz x (7 + 2 + 1) frames for the whole session, every one filtered.
-  EXPECT_GT(rx["source_filtered"].get<double>(), 10 * 200 * 9.0);
+  // The bench takes every node's NodeStatus (its node registry), so the flood is not filtered
+  // by source any more: ~200 Hz of RawIMU counted as foreign and ignored, of ESC Status counted
+  // as unexpected and ignored; node 77's critical health is in no role, so nothing aborts.
+  EXPECT_EQ(rx["source_filtered"], 0);
+  EXPECT_GT(s.json["dronecan"]["counters"]["foreign_messages"].get<double>(), 10 * 200 * 0.9);
+  EXPECT_GT(s.json["counters"]["unexpected_esc_index"].get<double>(), 10 * 200 * 0.9);
   EXPECT_EQ(s.json["counters"]["imu_non_finite"], 0);
-  EXPECT_EQ(s.json["counters"]["unexpected_esc_index"], 0);
   EXPECT_EQ(s.json["counters"]["decode_errors"], 0);
   EXPECT_EQ(s.json["counters"]["raw_imu"], base.json["counters"]["raw_imu"]);
   EXPECT_EQ(s.json["counters"]["rows_written"], s.json["counters"]["steps"]);

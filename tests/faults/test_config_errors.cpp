@@ -264,7 +264,9 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
       {{"can.esc_indices=[0]"}, "can.esc_indices", {"can.esc_indices", "can.esc_node_ids"}},
       {{"can.imu_node_id=30"}, "can.esc_node_ids", {"can.imu_node_id", "can.esc_node_ids"}},
       {{"can.bench_node_id=20"}, "can.esc_node_ids", {"can.bench_node_id", "can.imu_node_id"}},
-      {{"can.esc_node_ids=[30, 30]"}, "can.esc_node_ids", {"can.esc_node_ids"}},
+      {{"can.esc_node_ids=[20, 31]"},
+       "can.esc_node_ids",
+       {"can.imu_node_id"}},  // an ESC ID may repeat, not be the IMU's
       {{"can.esc_indices=[1, 1]"}, "can.esc_indices", {"can.esc_indices"}},
       {{"can.id_esc_status=1030"},
        "can.id_raw_command",

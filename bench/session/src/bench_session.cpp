@@ -573,6 +573,11 @@ void BenchSession::log_node_events() {
                          rigbus::to_string(e.kind), e.kind == K::kInfoKnown ? ", unique ID " : "",
                          e.kind == K::kInfoKnown ? hex.data() : "");
         return;
+      case K::kInfoGivenUp:
+        // Informative: a node without GetNodeInfo (the static emulator) is no fault.
+        recorder_->event(t, EventLevel::info, "node {} ({}) did not answer GetNodeInfo ({} tries)",
+                         e.node_id, role_of(e.node_id), e.detail);
+        return;
       case K::kAllocated:
         recorder_->event(t, EventLevel::info, "allocator: node ID {} ({}) to unique ID {}{}",
                          e.node_id, role_of(e.node_id), hex.data(),
