@@ -94,8 +94,7 @@ void wait_drained(const LiveServer& server) {
     if (c.rows_seen == c.rows_pushed) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  // The batch that brought rows_seen up is offered to the clients in the same handler.
-  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  // rows_seen counts a batch only after it was offered to every client: nothing to wait for.
 }
 
 nlohmann::json status_of(std::uint16_t port) {

@@ -542,7 +542,6 @@ void LiveServer::Impl::drain() {
   trial_changes.consume_all([this](const TrialChange& c) { trial_timeline.push_back(c); });
   const std::size_t n = ring.pop(batch.data(), batch.size());
   if (n > 0) {
-    rows_seen += n;
     std::vector<std::string> json;
     json.reserve(n);
     for (std::size_t i = 0; i < n; ++i) {
@@ -558,6 +557,10 @@ void LiveServer::Impl::drain() {
       client->offer(batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n), &json);
       ++it;
     }
+    // Counted once every client has been offered the batch, so that a reader who sees
+    // rows_seen reach rows_pushed also sees every one of those rows queued or dropped (under
+    // ASan a batch of 8192 rows took longer than the tests' grace period to offer).
+    rows_seen += n;
   }
   schedule_drain();
 }
