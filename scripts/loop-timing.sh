@@ -54,21 +54,11 @@ echo "loop-timing: CPU $cpu, SCHED_FIFO 80, ${secs} s per run, $pairs pairs per 
 #    rig.plant_step_s (0.5 ms) that fits with margin;
 #  - safety.still_rate_limit_rad_s: the gyro-noise spread during calibration grows with the rate
 #    (0.044 rad/s at 500 Hz against the 0.04 limit);
-#  - the ADRC-EMC eigenvalues: Table 1's gammas are per 20 ms step; the same continuous-time poles
-#    at 1 ms are gamma' = 1 - (1 - gamma)^(1/20) (Table 1's at 1 ms drive the loop unstable and the
-#    tracking-error monitor aborts);
-#  - the two safety budgets still counted in steps (until the issue on settings in seconds
-#    lands), scaled to keep the time the defaults give at the paper's 20 ms step:
-#    safety.max_consecutive_overruns 5 steps = 100 ms at 20 ms -> 100 steps at 1 ms (5 steps at
-#    1 ms is 5 ms, which one scheduler hiccup of this shared virtual machine exceeds: issue 19's
-#    1 ms sessions aborted at 3 061 and 7 439 steps); safety.max_consecutive_tx_failures 3 steps =
-#    60 ms at 20 ms -> 60 steps at 1 ms. Every limit given in seconds keeps its default.
-gam() { "$py" -c "import sys; print('[' + ','.join('%.5f' % (1 - (1 - float(g)) ** (1 / 20)) for g in sys.argv[1:]) + ']')" "$@"; }
-set_1ms=(--set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.08
-         --set "control.guidance_gamma=$(gam 0.276 0.276 0.276)"
-         --set "control.feedback_gamma=$(gam 0.276 0.276 0.276)"
-         --set "control.predictor_gamma=$(gam 0.276 0.3 0.4 0.5)"
-         --set safety.max_consecutive_overruns=100 --set safety.max_consecutive_tx_failures=60)
+#  - nothing else: the ADRC-EMC eigenvalues are bandwidths (control.*_bandwidth, rad/s: Table 1's
+#    at 20 ms, the same continuous-time loop at 1 ms), and the overrun and tx-failure budgets are
+#    in seconds (safety.overrun_budget_s 0.1 s = 100 steps at 1 ms, safety.tx_failure_budget_s
+#    0.06 s = 60 steps), the values this script once computed by hand.
+set_1ms=(--set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.08)
 set_20ms=(--set control.step_s=0.02)
 
 runs="$out/runs.tsv"

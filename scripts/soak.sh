@@ -21,32 +21,28 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
 #  - IMU at 500 Hz, not 1 kHz: a RawIMU is 7 frames of up to ~160 bits, so 1 kHz would need
 #    1.1 Mbit/s on the 1 Mbit/s bus (the emulator's sends are refused, the IMU arrives at
 #    ~135 Hz and the pre-arm check refuses); 500 Hz is ~0.6 Mbit/s. The loop extrapolates.
-#  - the gammas are per-step: Table 1's (for T = 20 ms) scaled by T/20 ms, i.e. the same
-#    closed-loop poles in continuous time (with Table 1's values at 1 ms the loop leaves the
-#    tracking limit within 0.1 s of closing);
+#  - nothing for the control gains: the eigenvalues are bandwidths (rad/s, control.*_bandwidth),
+#    the same continuous-time loop at any step (Table 1's at 20 ms);
 #  - the stillness limit of calibration: the per-sample gyro noise grows with the IMU rate;
-#  - the overrun budget is in steps (missed deadlines count): 5 steps are 100 ms at 20 ms but
-#    5 ms at 1 ms, which one scheduler hiccup of a shared machine exceeds; 100 steps keep 100 ms;
-#    likewise the tx-failure budget (3 steps = 60 ms at 20 ms; at 1 ms the backlog a host stall
-#    leaves on the 1 Mbit/s bus kept RawCommand out for 3 ms and aborted a soak at 261 s). Both
-#    are 250 steps here, the IMU silence limit below: a soak on this virtual machine measured a
-#    109 ms host stall (110 skipped deadlines, aborted at 461 s with a budget of 100);
+#  - the overrun and tx-failure budgets are in seconds (the same at any step); the defaults,
+#    100 ms and 60 ms, are shorter than the host stalls of this virtual machine: a soak measured a
+#    109 ms host stall (110 skipped deadlines, aborted at 461 s with 100 ms), and at 1 ms the
+#    backlog a host stall leaves on the 1 Mbit/s bus kept RawCommand out for 3 ms and more; both
+#    budgets are 0.25 s here, as the IMU silence limit below;
 #  - the silence limits: a soak measures the recorder and the loop over an hour, not the
 #    monitors; on a virtual machine whose host stalls it for ~50 ms now and then (measured: a
 #    53 ms lateness with SCHED_FIFO on an otherwise idle CPU, and the IMU then silent 55 ms >
 #    the 50 ms default) the IMU/ESC limits are 0.25 s / 0.5 s here;
 #  - no gyro bias walk in the emulated IMU: the angle estimate integrates the gyro alone (paper
 #    eq. 14, x1 out of the loop), so a bias walk of 2e-5 rad/s/sqrt(s) drifts it by ~q t^1.5 /
-#    sqrt(3), 0.3 rad after half an hour (measured: the tilt monitor aborted a soak at 1730 s,
-#    accelerometer -0.35 rad, estimate +0.003, truth -0.30). That is the estimator's limit, not
-#    what a soak measures.
+#    sqrt(3), 0.3 rad after half an hour (measured before the drift watch: the tilt monitor
+#    aborted a soak at 1730 s, accelerometer -0.35 rad, estimate +0.003, truth -0.30). That is
+#    the estimator's limit, not what a soak measures; the drift watch (safety.drift_limit_rad)
+#    stops such a run: `scripts/soak.sh 3600 --set imu.gyro_bias_walk=2e-5` (a later --set wins).
 "$bin" run --quiet --no-report --out "$out" --duration "$seconds" \
   --profile "square:low=0,high=0.1,period=4" \
   --set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.06 \
-  --set 'control.guidance_gamma=[0.0138, 0.0138, 0.0138]' \
-  --set 'control.feedback_gamma=[0.0138, 0.0138, 0.0138]' \
-  --set 'control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]' \
-  --set safety.max_consecutive_overruns=250 --set safety.max_consecutive_tx_failures=250 \
+  --set safety.overrun_budget_s=0.25 --set safety.tx_failure_budget_s=0.25 \
   --set safety.imu_silence_timeout_s=0.25 \
   --set safety.esc_silence_timeout_s=0.5 --set can.esc_command_timeout_s=0.5 --set imu.gyro_bias_walk=0 \
   --set session.status_line_hz=1 "$@" &
@@ -86,5 +82,12 @@ print(f"soak: RSS start {rss0} kB, end {rss1} kB, max {rssmax} kB (growth {rss1 
 print(f"soak: rx rejected {sum(v for k, v in c['rx'].items() if k not in ('frames','transfers','single_frame_transfers','multi_frame_transfers'))}, "
       f"bus tx_queue_full {c['bus']['tx_queue_full']}, rx_dropped {c['bus']['rx_dropped']}, "
       f"imu extrapolated steps {c['imu_extrapolated_steps']}")
+m = j.get("metrics", {})
+sc = j["config"]["safety"]
+if "est_true_max_rad" in m:
+    print(f"soak: angle estimate max |est - true| {m['est_true_max_rad']:.4f} rad, tracking max "
+          f"|ref - true| {m['err_true_max_rad']:.4f} rad; drift watch max |filtered est - acc| "
+          f"{m.get('drift_filtered_max_rad', 0):.4f} rad (warning at {sc['drift_limit_rad'] / 2:.3f}, "
+          f"abort at {sc['drift_limit_rad']:.3f} rad)")
 sys.exit(0 if ok else 1)
 PY

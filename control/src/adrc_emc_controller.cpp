@@ -119,6 +119,8 @@ double AdrcEmcController::step(const AxisStepInput& input) {
   status_.ref_rate_rad_s = model_.scaled_to_rate(reference_.x2);
   status_.est_angle_rad = state_.x1;
   status_.est_rate_rad_s = model_.scaled_to_rate(state_.x2);
+  // x2 grows by x3 + xd1 + h_bar per step (eq. 14): that over T^2 is the angular acceleration.
+  status_.est_accel_rad_s2 = (state_.x3 + state_.xd1 + h_bar) / (model_.step_s() * model_.step_s());
   status_.u_ref_nm = model_.scaled_to_torque(u_ref);
   status_.dist_est_nm = model_.scaled_to_torque(state_.xd1);
   const double command =

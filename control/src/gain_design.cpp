@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -47,6 +48,15 @@ void check_stable(std::string_view loop, const Eigen::MatrixXd& matrix) {
 }
 
 }  // namespace
+
+double gamma_from_bandwidth(double bandwidth_rad_s, double step_s) {
+  return -std::expm1(-bandwidth_rad_s * step_s);
+}
+
+double bandwidth_from_gamma(double gamma, double step_s) {
+  if (!(gamma > 0.0 && gamma < 1.0)) return std::numeric_limits<double>::quiet_NaN();
+  return -std::log1p(-gamma) / step_s;
+}
 
 void check_complementary_eigenvalues(std::string_view loop, const double* gammas, int count) {
   for (int i = 0; i < count; ++i) {

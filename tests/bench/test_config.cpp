@@ -1,6 +1,10 @@
 // The TOML config: defaults valid; every bad key or value refused with its name and the allowed
 // range; overrides; inconsistent pairs; snapshot round trip.
 
+#include <cmath>
+#include <tuple>
+
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -112,7 +116,8 @@ TEST(Config, OverridesAcceptNumbersArraysAndBareWords) {
   apply_override(c, "session.seed=99");
   apply_override(c, "rig.inertia=1");  // an integer where a number is expected
   EXPECT_DOUBLE_EQ(c.control.step_s, 0.01);
-  EXPECT_DOUBLE_EQ(c.control.guidance_gamma[2], 0.3);
+  EXPECT_DOUBLE_EQ(c.control.guidance.gamma[2], 0.3);
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::per_step);
   EXPECT_EQ(c.control.controller, "pid");
   EXPECT_EQ(c.mixer.geometry, "x");
   EXPECT_EQ(c.session.seed, 99);
@@ -145,8 +150,111 @@ TEST(Config, BadGainSetIsRefusedNamingItsKey) {
   Config c;
   // Each gamma is in range but beta must stay below 1 and designs must succeed: force a bad
   // design through a valid-looking key set is impossible, so check the mapping of loop names.
-  c.control.feedback_gamma = {0.2, 2.5, 0.2};  // bypass the key check to reach the design
+  c.control.feedback.set_gammas({0.2, 2.5, 0.2});  // bypass the key check to reach the design
   expect_config_error([&] { validate(c); }, "control.feedback_gamma", {"feedback: gamma[1]"});
+}
+
+TEST(Config, DefaultBandwidthsGiveTable1GammasBitForBitAt20Ms) {
+  const Config c;
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::bandwidth);
+  const auto p = controller_params(c).adrc_emc;
+  EXPECT_EQ(p.guidance_gammas, (control::TrackingGammas{0.276, 0.276, 0.276}));
+  EXPECT_EQ(p.feedback_gammas, (control::TrackingGammas{0.276, 0.276, 0.276}));
+  EXPECT_EQ(p.predictor_gammas, (control::PredictorGammas{0.276, 0.300, 0.400, 0.500}));
+  // The effective config shows the derived per-step form too.
+  const auto j = config_to_json(c);
+  EXPECT_EQ(j["control"]["predictor_gamma"], nlohmann::json({0.276, 0.3, 0.4, 0.5}));
+  EXPECT_EQ(j["control"]["guidance_bandwidth"][0].get<double>(),
+            control::kTable1TrackingBandwidths[0]);
+  EXPECT_EQ(derived_config_keys(c),
+            (std::vector<std::string>{"control.guidance_gamma", "control.feedback_gamma",
+                                      "control.predictor_gamma"}));
+}
+
+TEST(Config, AnotherStepAloneKeepsTheContinuousTimeLoop) {
+  Config c;
+  apply_override(c, "control.step_s=0.005");
+  const auto p = controller_params(c).adrc_emc;
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_NEAR(p.guidance_gammas[i], 1.0 - std::pow(1.0 - 0.276, 0.25), 1e-15);
+    EXPECT_NEAR(p.feedback_gammas[i], 1.0 - std::pow(1.0 - 0.276, 0.25), 1e-15);
+  }
+  EXPECT_NEAR(p.predictor_gammas[3], 1.0 - std::pow(0.5, 0.25), 1e-15);
+  // Per-step gammas stay what was given, and the bandwidths are derived from them.
+  apply_override(c, "control.feedback_gamma=[0.1, 0.1, 0.1]");
+  EXPECT_EQ(controller_params(c).adrc_emc.feedback_gammas,
+            (control::TrackingGammas{0.1, 0.1, 0.1}));
+  EXPECT_NEAR(config_to_json(c)["control"]["feedback_bandwidth"][1].get<double>(),
+              -std::log(0.9) / 0.005, 1e-9);
+  // A gamma beyond 1 (a negative eigenvalue) has no bandwidth: null, not a made-up number.
+  apply_override(c, "control.feedback_gamma=[0.1, 1.2, 0.1]");
+  EXPECT_TRUE(config_to_json(c)["control"]["feedback_bandwidth"][1].is_null());
+}
+
+TEST(Config, BothFormsOfOneEigenvalueSetAreRefusedNamingBoth) {
+  Config c;
+  expect_config_error(
+      [&] {
+        load_config_text(c,
+                         "[control]\nguidance_bandwidth = [10, 10, 10]\n"
+                         "guidance_gamma = [0.2, 0.2, 0.2]\n",
+                         "both.toml");
+      },
+      "control.guidance_gamma", {"control.guidance_bandwidth", "both.toml:3", "only one"});
+  expect_config_error(
+      [&] {
+        apply_overrides(c, {"control.predictor_gamma=[0.2, 0.3, 0.4, 0.5]",
+                            "control.predictor_bandwidth=[10, 12, 14, 16]"});
+      },
+      "control.predictor_bandwidth", {"control.predictor_gamma", "only one"});
+  // Different loops in different forms are fine; a later layer (--set over a file) replaces the
+  // form.
+  load_config_text(c,
+                   "[control]\nguidance_bandwidth = [10, 11, 12]\nfeedback_gamma = [0.2, 0.2, "
+                   "0.2]\n",
+                   "mixed.toml");
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::bandwidth);
+  EXPECT_EQ(c.control.feedback.form, EigenvalueForm::per_step);
+  apply_overrides(c, {"control.guidance_gamma=[0.3, 0.3, 0.3]"});
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::per_step);
+  EXPECT_EQ(controller_params(c).adrc_emc.guidance_gammas,
+            (control::TrackingGammas{0.3, 0.3, 0.3}));
+}
+
+TEST(Config, TheDerivedFormIsACommentInTheTomlSnapshot) {
+  Config c;
+  apply_override(c, "control.feedback_gamma=[0.2, 0.2, 0.2]");
+  const std::string toml = config_to_toml(c, {"control"});
+  EXPECT_NE(toml.find("\nfeedback_gamma = [0.2, 0.2, 0.2]\n"), std::string::npos) << toml;
+  EXPECT_NE(toml.find("\n# feedback_bandwidth = ["), std::string::npos) << toml;
+  EXPECT_NE(toml.find("\nguidance_bandwidth = ["), std::string::npos) << toml;
+  EXPECT_NE(toml.find("\n# guidance_gamma = [0.276, 0.276, 0.276]  (derived"), std::string::npos)
+      << toml;
+  Config back;
+  load_config_text(back, toml, "snapshot");  // one form each: no refusal
+  EXPECT_EQ(config_to_json(back), config_to_json(c));
+  EXPECT_EQ(back.control.feedback.form, EigenvalueForm::per_step);
+}
+
+TEST(Config, StepCountedSafetyKeysAreRefusedWithTheirBudgetInSeconds) {
+  // Each removed key, in a file and in --set, names its new key and the value that keeps the
+  // time at the configured step.
+  for (const auto& [old_key, new_key, steps, at_1ms] :
+       {std::tuple{"safety.max_consecutive_overruns", "safety.overrun_budget_s", 250, "0.25"},
+        std::tuple{"safety.max_consecutive_tx_failures", "safety.tx_failure_budget_s", 60,
+                   "0.06"}}) {
+    Config c;
+    expect_config_error(
+        [&] {
+          apply_overrides(c, {"control.step_s=0.001", fmt::format("{}={}", old_key, steps)});
+        },
+        old_key, {new_key, "in seconds", fmt::format("{} = {}", new_key, at_1ms).c_str()});
+    const std::string leaf = std::string(old_key).substr(7);
+    Config f;
+    expect_config_error(
+        [&] { load_config_text(f, fmt::format("[safety]\n{} = 5\n", leaf), "old.toml"); }, old_key,
+        {new_key, "old.toml:2", fmt::format("{} = {:g}", new_key, 5 * 0.02).c_str()});
+  }
 }
 
 TEST(Config, DesignKeysRoundTripAndMapToTheController) {

@@ -433,13 +433,11 @@ TEST(LiveServer, AStalledClientCostsTheLoopNothing) {
   wait_for_clients(server, 1);
 
   // 1 ms steps for 30 s of session time: some 35 000 rows, megabytes of JSON.
-  // (The 1 ms settings of docs/performance.md: gains for that step, a 500 Hz IMU.)
+  // (The 1 ms settings of docs/performance.md: a 500 Hz IMU; the default bandwidths give the
+  // gains for that step.)
   auto o = virtual_session(
       "live_stalled", 30.0,
-      {"control.step_s=0.001", "imu.rate_hz=500", "safety.still_rate_limit_rad_s=0.08",
-       "control.guidance_gamma=[0.01602,0.01602,0.01602]",
-       "control.feedback_gamma=[0.01602,0.01602,0.01602]",
-       "control.predictor_gamma=[0.01602,0.01768,0.02522,0.03406]"});
+      {"control.step_s=0.001", "imu.rate_hz=500", "safety.still_rate_limit_rad_s=0.08"});
   o.profile_spec = "hold:value=0";
   o.watcher = &server;
   const auto result = run_session(o, signals);

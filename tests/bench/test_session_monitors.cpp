@@ -117,7 +117,31 @@ TEST(SessionMonitors, ConsecutiveOverrunsBeyondTheLimit) {
   in.consecutive_overruns = 6;
   const auto c = check(in);
   EXPECT_EQ(c.monitor, Monitor::overruns);
-  EXPECT_EQ(c.reason, "6 consecutive loop overruns (limit 5)");
+  EXPECT_EQ(c.reason, "6 consecutive loop overruns (limit 5 steps, 0.100 s)");
+}
+
+TEST(SessionMonitors, BudgetsInSecondsMeanTheSameTimeAtAnyStep) {
+  // The default budgets (0.1 s of overruns, 0.06 s of tx failures) are 100 and 60 steps at 1 ms.
+  Config config;
+  config.control.step_s = 0.001;
+  auto in = healthy();
+  in.consecutive_overruns = 100;
+  EXPECT_EQ(check(in, config).monitor, Monitor::none);
+  in.consecutive_overruns = 101;
+  EXPECT_EQ(check(in, config).reason, "101 consecutive loop overruns (limit 100 steps, 0.100 s)");
+  in = healthy();
+  in.consecutive_tx_failures = 59;
+  EXPECT_EQ(check(in, config).monitor, Monitor::none);
+  in.consecutive_tx_failures = 60;
+  EXPECT_EQ(check(in, config).monitor, Monitor::tx_failures);
+  // A budget shorter than one step still allows one step.
+  config.safety.overrun_budget_s = 0.001;
+  config.control.step_s = 0.02;
+  in = healthy();
+  in.consecutive_overruns = 1;
+  EXPECT_EQ(check(in, config).monitor, Monitor::none);
+  in.consecutive_overruns = 2;
+  EXPECT_EQ(check(in, config).monitor, Monitor::overruns);
 }
 
 TEST(SessionMonitors, TxFailuresInARow) {
@@ -132,7 +156,60 @@ TEST(SessionMonitors, TxFailuresInARow) {
   EXPECT_EQ(c.reason, "RawCommand not sent 3 times in a row (last: " +
                           std::string(transport::to_string(transport::TxStatus::kQueueFull)) +
                           ", bus " +
-                          std::string(transport::to_string(transport::BusState::kBusOff)) + ")");
+                          std::string(transport::to_string(transport::BusState::kBusOff)) +
+                          "; budget 0.060 s)");
+}
+
+TEST(SessionMonitors, DriftWatchWarnsAtHalfTheLimitAndTripsBeyondIt) {
+  // A short tau (0.1 s, five steps): the filter settles within the 200 steps of each phase.
+  Config config;
+  config.safety.drift_time_constant_s = 0.1;
+  config.safety.drift_limit_rad = 0.2;
+  SessionMonitors monitors(config);
+  auto in = healthy();
+  in.accel_angle_rad = 0.0;
+  in.est_angle_rad = 0.09;  // below half the limit once settled
+  for (int i = 0; i < 200; ++i) ASSERT_EQ(monitors.check(in), Monitor::none);
+  EXPECT_NEAR(monitors.drift().filtered_rad, 0.09, 1e-9);
+  EXPECT_FALSE(monitors.drift().warning);
+  in.est_angle_rad = 0.15;
+  int began = 0;
+  for (int i = 0; i < 200; ++i) {
+    ASSERT_EQ(monitors.check(in), Monitor::none);
+    began += monitors.drift().warning_began ? 1 : 0;
+  }
+  EXPECT_TRUE(monitors.drift().warning);
+  EXPECT_EQ(began, 1);       // raised once, not every step
+  in.est_angle_rad = -0.25;  // the other sign counts the same
+  Monitor m = Monitor::none;
+  for (int i = 0; i < 200 && m == Monitor::none; ++i) m = monitors.check(in);
+  EXPECT_EQ(m, Monitor::drift);
+  EXPECT_NE(std::string(monitors.reason()).find("drifted -0.20"), std::string::npos)
+      << monitors.reason();
+  EXPECT_NE(std::string(monitors.reason()).find("limit 0.200 rad"), std::string::npos);
+  EXPECT_NEAR(monitors.drift().max_abs_rad, 0.2, 0.01);
+}
+
+TEST(SessionMonitors, DriftWatchFiltersAndIsClosedLoopOnly) {
+  Config config;  // tau 5 s at 20 ms
+  SessionMonitors monitors(config);
+  auto in = healthy(false);
+  in.accel_angle_rad = 0.0;
+  in.est_angle_rad = 1.0;  // spool-up and -down: the estimate is not running, nothing filtered
+  EXPECT_EQ(monitors.check(in), Monitor::none);
+  EXPECT_EQ(monitors.drift().filtered_rad, 0.0);
+  // A one-step 1 rad difference (a lever-arm spike) moves the 5 s filter by T / tau only.
+  in = healthy();
+  in.accel_angle_rad = 0.0;
+  in.est_angle_rad = 0.3;  // also below the tilt limit
+  EXPECT_EQ(monitors.check(in), Monitor::none);
+  EXPECT_NEAR(monitors.drift().filtered_rad, 0.3 * -std::expm1(-0.02 / 5.0), 1e-12);
+  // Off: never trips.
+  config.safety.drift_limit_rad = 0.0;
+  SessionMonitors off(config);
+  in.est_angle_rad = 0.34;
+  for (int i = 0; i < 2000; ++i) ASSERT_EQ(off.check(in), Monitor::none);
+  EXPECT_GT(off.drift().filtered_rad, 0.33);  // still measured
 }
 
 TEST(SessionMonitors, RecorderWriteFailure) {

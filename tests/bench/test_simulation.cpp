@@ -172,6 +172,56 @@ TEST(Simulation, AMonitorAbortsTheSimulationAsOnTheRig) {
   EXPECT_EQ(sink.rows.back().esc_cmd, (std::array<std::int16_t, 4>{}));
 }
 
+// Issue 16: the eigenvalues are bandwidths, so another step alone keeps the loop (Table 1's
+// per-step gammas at 5 ms would be a loop four times faster).
+TEST(Simulation, SquareWaveTracksAt5MsWithOnlyTheStepChanged) {
+  Config config;
+  apply_override(config, "control.step_s=0.005");
+  const auto sink = simulate("square:low=0,high=0.1,period=4", 20.0, {}, config);
+  double max_err = 0.0, max_ref = 0.0;
+  std::size_t closed = 0;
+  for (const auto& r : sink.rows) {
+    if (r.state != SessionState::closed_loop) continue;
+    ++closed;
+    max_err = std::max(max_err, std::abs(r.ref_angle_rad - r.true_angle_rad));
+    max_ref = std::max(max_ref, r.ref_angle_rad);
+  }
+  EXPECT_GT(closed, 3200u);
+  EXPECT_LE(max_err, 0.012);
+  EXPECT_NEAR(max_ref, 0.1, 0.002);
+}
+
+// The tilt monitor reads the accelerometer with the lever-arm acceleration removed: a fast
+// manoeuvre at the torque limit lifts the raw accelerometer angle beyond the tilt limit, yet only
+// a real tilt trips it.
+TEST(Simulation, ALeverArmAccelerationIsNotReadAsTilt) {
+  Config config;
+  apply_override(config, "safety.tilt_limit_rad=0.25");
+  apply_override(config, "safety.tracking_error_limit_rad=1");        // the reference runs ahead
+  apply_override(config, "control.guidance_bandwidth=[25, 25, 25]");  // a step at the limit
+  apply_override(config, "imu.lever_arm_m=0.2");  // an IMU 20 cm above the pivot
+  const auto sink = simulate("step:amp=0.2,at=5", 10.0, {}, config);
+  double raw_peak = 0.0, u_peak = 0.0;
+  for (const auto& r : sink.rows) {
+    if (r.state != SessionState::closed_loop) continue;
+    raw_peak = std::max(raw_peak, std::abs(r.meas_angle_rad));
+    u_peak = std::max(u_peak, std::abs(r.u_cmd_nm));
+  }
+  EXPECT_EQ(sink.rows.back().state, SessionState::disarmed);  // completed, no abort
+  EXPECT_NEAR(u_peak, config.control.torque_limit_nm, 1e-9);  // at the torque limit
+  EXPECT_GT(raw_peak, 0.25);  // what the monitor would have read without the correction
+
+  SimulationRequest tilt;
+  tilt.config = config;
+  tilt.profile_spec = "step:amp=0.3,at=5";
+  tilt.duration_s = 10.0;
+  RowCollector tilted;
+  const auto summary = simulate_in_memory(tilt, tilted);
+  EXPECT_EQ(summary.outcome, SessionOutcome::aborted);
+  EXPECT_NE(summary.reason.find("tilt beyond the 0.250 rad limit"), std::string::npos)
+      << summary.reason;
+}
+
 TEST(Simulation, BadSpecsAreRefusedBeforeAnyRow) {
   SimulationRequest request;
   request.profile_spec = "square:low=0";

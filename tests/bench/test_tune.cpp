@@ -175,7 +175,8 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
   // the gain sections written (pid.d_cutoff_hz was once left out).
   Config read_back;
   load_config_text(read_back, snippet.str(), "best.toml");
-  EXPECT_EQ(read_back.control.predictor_gamma, (std::array<double, 4>{0.15, 0.2, 0.4, 0.5}));
+  EXPECT_EQ(read_back.control.predictor.gammas(read_back.control.step_s),
+            (std::array<double, 4>{0.15, 0.2, 0.4, 0.5}));
   EXPECT_NE(snippet.str().find("d_cutoff_hz = "), std::string::npos) << snippet.str();
   EXPECT_EQ(config_to_toml(read_back, {"control", "pid", "ladrc"}),
             snippet.str().substr(snippet.str().find('\n') + 1));

@@ -3,6 +3,7 @@
 // refused with a message naming the loop and the value.
 
 #include <algorithm>
+#include <cmath>
 #include <complex>
 #include <random>
 
@@ -102,6 +103,32 @@ TEST(GainDesign, RandomSetsAndBetas) {
     expect_eigenvalues(predictor_loop_matrix(b, design_predictor(b, pg)), pg);
     expect_eigenvalues(tracking_loop_matrix(b, design_tracking("guidance", b, tg)), tg);
   }
+}
+
+TEST(GainDesign, Table1BandwidthsGiveTable1GammasExactlyAt20Ms) {
+  // Bit-for-bit: the default config is given as these bandwidths, and the 20 ms controller must
+  // stay the paper's.
+  const TrackingGammas tracking{0.276, 0.276, 0.276};
+  const PredictorGammas predictor{0.276, 0.300, 0.400, 0.500};
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(kTable1TrackingBandwidths[i], -std::log1p(-tracking[i]) / kTable1StepS);
+    EXPECT_EQ(gamma_from_bandwidth(kTable1TrackingBandwidths[i], kTable1StepS), tracking[i]);
+  }
+  for (std::size_t i = 0; i < 4; ++i) {
+    EXPECT_EQ(kTable1PredictorBandwidths[i], -std::log1p(-predictor[i]) / kTable1StepS);
+    EXPECT_EQ(gamma_from_bandwidth(kTable1PredictorBandwidths[i], kTable1StepS), predictor[i]);
+  }
+}
+
+TEST(GainDesign, BandwidthMapsToTheSamePoleAtAnyStep) {
+  // z = exp(-w T): the eigenvalue after one 20 ms step equals twenty 1 ms eigenvalues.
+  const double w = kTable1TrackingBandwidths[0];
+  const double lambda_1ms = 1.0 - gamma_from_bandwidth(w, 0.001);
+  EXPECT_NEAR(std::pow(lambda_1ms, 20), 1.0 - 0.276, 1e-12);
+  EXPECT_NEAR(gamma_from_bandwidth(w, 0.001), 1.0 - std::pow(1.0 - 0.276, 1.0 / 20.0), 1e-15);
+  EXPECT_NEAR(bandwidth_from_gamma(gamma_from_bandwidth(w, 0.005), 0.005), w, 1e-9);
+  EXPECT_TRUE(std::isnan(bandwidth_from_gamma(1.2, 0.02)));  // eigenvalue -0.2: no real pole
+  EXPECT_TRUE(std::isnan(bandwidth_from_gamma(0.0, 0.02)));
 }
 
 TEST(GainDesign, EigenvaluesOutsideTheUnitCircleAreRefusedNamingLoopAndValue) {

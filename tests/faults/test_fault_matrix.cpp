@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 
 #include <gtest/gtest.h>
@@ -95,16 +96,14 @@ INSTANTIATE_TEST_SUITE_P(
                    6.0,
                    0.5},
         // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
-        // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The gammas
-        // are per step: Table 1's scaled by T / 20 ms; the stillness limit follows the noise.)
+        // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The
+        // eigenvalues are the default bandwidths, the same loop at 1 ms; the stillness limit
+        // follows the noise.)
         MatrixCase{"imu_silence_1ms",
                    "IMU silence (1 ms step, 500 Hz IMU)",
                    {"imu-silence@6"},
                    {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_silence_timeout_s=0.01",
-                    "safety.still_rate_limit_rad_s=0.06",
-                    "control.guidance_gamma=[0.0138, 0.0138, 0.0138]",
-                    "control.feedback_gamma=[0.0138, 0.0138, 0.0138]",
-                    "control.predictor_gamma=[0.0138, 0.015, 0.02, 0.025]"},
+                    "safety.still_rate_limit_rad_s=0.06"},
                    "IMU (node 20) silent",
                    6.0,
                    0.01 - kStep + 0.001}),
@@ -164,6 +163,31 @@ TEST(FaultMatrixHooks, LoopOverruns) {
   testing::report(f);
   // Six consecutive overruns, steps every 40 ms once they miss their deadlines.
   expect_safe_abort(f, "consecutive loop overruns", 7 * 2 * kStep);
+}
+
+// The drift watch: a gyro bias walk far above the emulator's default (so that the estimate runs
+// off within a minute) against the accelerometer, the tilt limit left at its default. There is
+// no fault instant: "fault at" is the first closed-loop row whose estimate is farther from the
+// truth than the drift limit, and the watch must name it within a few filter time constants,
+// before the tilt monitor sees the rig leave the level.
+TEST(FaultMatrixDrift, AGyroBiasWalkIsStoppedByTheDriftWatchBeforeTheTiltMonitor) {
+  const std::vector<std::string> overrides{"imu.gyro_bias_walk=0.003",
+                                           "safety.drift_time_constant_s=1"};
+  const auto s = testing::run_virtual("matrix_drift", "hold:value=0", 120.0, {}, overrides);
+  ASSERT_EQ(s.exit_code, kExitAborted) << s.json.dump(2);
+  double fault_at_s = NAN;
+  for (std::size_t r = 0; r < s.csv.rows.size() && std::isnan(fault_at_s); ++r) {
+    if (s.csv.text(r, "state") != "closed_loop") continue;
+    const double off = s.csv.number(r, "est_angle_rad") - s.csv.number(r, "true_angle_rad");
+    if (std::abs(off) > Config{}.safety.drift_limit_rad) fault_at_s = s.csv.number(r, "t_s");
+  }
+  ASSERT_FALSE(std::isnan(fault_at_s)) << "the estimate never drifted beyond the limit";
+  std::string fault = "gyro bias walk (estimate off the truth by the limit)";
+  for (const auto& o : overrides) fault += " --set " + o;
+  auto f = testing::measure_session(s, "drift watch", fault, fault_at_s);
+  testing::report(f);
+  EXPECT_EQ(f.reason.find("tilt"), std::string::npos) << f.reason;
+  expect_safe_abort(f, "angle estimate drifted", 3.0);
 }
 
 using testing::FailingRig;

@@ -26,6 +26,9 @@ struct ConfigKey {
   std::function<nlohmann::json()> value;
   std::function<std::string()> toml_value;
   std::string help;  // what the key is, where its name alone could mislead; "" for most keys
+  // Set for a key whose value may be derived from another key (an eigenvalue set's other form):
+  // true when it is, and then config_to_toml writes it as a comment, not as a key to read back.
+  std::function<bool()> derived;
 };
 
 ConfigKey with_help(ConfigKey key, std::string help) {
@@ -171,6 +174,55 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
   return key;
 }
 
+// The two keys of one loop's eigenvalues: `control.<loop>_bandwidth` (rad/s) and
+// `control.<loop>_gamma` (per step). Assigning either sets the form; each shows the other's
+// value derived at the configured step.
+template <std::size_t N>
+void add_eigenvalue_keys(std::vector<ConfigKey>& k, const std::string& loop, Eigenvalues<N>& ev,
+                         const double& step_s) {
+  constexpr const char* kGammaNote =
+      " (complementary eigenvalues: 1 - gamma strictly inside the unit circle)";
+  ConfigKey bandwidth =
+      real_array_key("control." + loop + "_bandwidth", ev.bandwidth_rad_s, 0.0, 1e4, true);
+  bandwidth.assign = [inner = bandwidth.assign, &ev](const toml::node& node) {
+    inner(node);
+    ev.form = EigenvalueForm::bandwidth;
+  };
+  bandwidth.value = [&ev, &step_s] {
+    nlohmann::json out = nlohmann::json::array();
+    for (double w : ev.bandwidths(step_s))
+      out.push_back(std::isfinite(w) ? nlohmann::json(w) : nullptr);
+    return out;
+  };
+  bandwidth.toml_value = [&ev, &step_s] {
+    return fmt::format("[{}]", fmt::join(ev.bandwidths(step_s), ", "));
+  };
+  bandwidth.derived = [&ev] { return ev.form != EigenvalueForm::bandwidth; };
+  bandwidth.help = fmt::format(
+      "The {} loop's eigenvalues as continuous-time bandwidths, rad/s: gamma = 1 - exp(-w "
+      "control.step_s), so the loop is the same at any step (default: Table 1's gammas at "
+      "20 ms). Give this or control.{}_gamma, not both.",
+      loop, loop);
+  ConfigKey gamma =
+      real_array_key("control." + loop + "_gamma", ev.gamma, 0.0, 2.0, true, kGammaNote);
+  gamma.assign = [inner = gamma.assign, &ev](const toml::node& node) {
+    inner(node);
+    ev.form = EigenvalueForm::per_step;
+  };
+  gamma.value = [&ev, &step_s] { return nlohmann::json(ev.gammas(step_s)); };
+  gamma.toml_value = [&ev, &step_s] {
+    return fmt::format("[{}]", fmt::join(ev.gammas(step_s), ", "));
+  };
+  gamma.derived = [&ev] { return ev.form != EigenvalueForm::per_step; };
+  gamma.help = fmt::format(
+      "The {} loop's eigenvalues per step (paper Table 1's form): they describe a different "
+      "loop at another control.step_s. Give this or control.{}_bandwidth, not both; when "
+      "not given, derived from the bandwidths.",
+      loop, loop);
+  k.push_back(std::move(bandwidth));
+  k.push_back(std::move(gamma));
+}
+
 ConfigKey bool_key(std::string name, bool& target) {
   ConfigKey key;
   key.allowed = "true or false";
@@ -245,15 +297,10 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("control.inertia", c.control.inertia, 1e-3, 10.0));
   k.push_back(real_key("control.torque_limit_nm", c.control.torque_limit_nm, 0.01, 20.0));
   // Complementary eigenvalues gamma = 1 - lambda: inside (0, 2) the eigenvalue is strictly inside
-  // the unit circle.
-  constexpr const char* kGammaNote =
-      " (complementary eigenvalues: 1 - gamma strictly inside the unit circle)";
-  k.push_back(real_array_key("control.guidance_gamma", c.control.guidance_gamma, 0.0, 2.0, true,
-                             kGammaNote));
-  k.push_back(real_array_key("control.feedback_gamma", c.control.feedback_gamma, 0.0, 2.0, true,
-                             kGammaNote));
-  k.push_back(real_array_key("control.predictor_gamma", c.control.predictor_gamma, 0.0, 2.0, true,
-                             kGammaNote));
+  // the unit circle; a bandwidth w > 0 gives gamma = 1 - exp(-w T) in (0, 1).
+  add_eigenvalue_keys(k, "guidance", c.control.guidance, c.control.step_s);
+  add_eigenvalue_keys(k, "feedback", c.control.feedback, c.control.step_s);
+  add_eigenvalue_keys(k, "predictor", c.control.predictor, c.control.step_s);
   k.push_back(choice_key("control.known_torque", c.control.known_torque, {"none", "pendulum"}));
   k.push_back(real_key("control.pendulum_mgl_nm", c.control.pendulum_mgl_nm, -50.0, 50.0));
   k.push_back(with_help(
@@ -380,10 +427,25 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(
       real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));
   k.push_back(real_key("safety.overrun_late_us", c.safety.overrun_late_us, 0.0, 1e6));
+  k.push_back(with_help(
+      real_key("safety.drift_time_constant_s", c.safety.drift_time_constant_s, 0.1, 600.0),
+      "Drift watch: time constant of the low-pass filter on (estimate - accelerometer angle) in "
+      "closed loop, s."));
+  k.push_back(with_help(
+      real_key("safety.drift_limit_rad", c.safety.drift_limit_rad, 0.0, 1.5),
+      "Drift watch: the session aborts when the filtered |estimate - accelerometer angle| "
+      "exceeds this (a warning in the log and on the status line at half); 0 turns it off. The "
+      "estimate integrates the gyro alone (paper eq. 14): a residual gyro bias drifts it."));
+  k.push_back(with_help(
+      real_key("safety.overrun_budget_s", c.safety.overrun_budget_s, 0.001, 100.0),
+      "Armed, the session aborts when loop overruns in a row last longer than this (counted in "
+      "steps: more than round(budget / control.step_s), at least 1). Replaces "
+      "safety.max_consecutive_overruns (steps)."));
   k.push_back(
-      integer_key("safety.max_consecutive_overruns", c.safety.max_consecutive_overruns, 1, 100000));
-  k.push_back(integer_key("safety.max_consecutive_tx_failures",
-                          c.safety.max_consecutive_tx_failures, 1, 1000));
+      with_help(real_key("safety.tx_failure_budget_s", c.safety.tx_failure_budget_s, 0.001, 60.0),
+                "Armed, the session aborts when RawCommand fails to go out for this long in a row "
+                "(round(budget / control.step_s) steps, at least 1). Replaces "
+                "safety.max_consecutive_tx_failures (steps)."));
   return k;
 }
 
@@ -425,6 +487,52 @@ std::string current_name(const std::string& name) {
     if (name == renamed.old_name) return renamed.new_name;
   }
   return name;
+}
+
+// Keys that counted control steps, removed for a key in seconds: the old name is refused (not
+// read with a warning as a renamed key is), since its value means something else at another step.
+struct StepCountedKey {
+  const char* old_name;
+  const char* new_name;
+};
+constexpr std::array<StepCountedKey, 2> kStepCountedKeys{{
+    {"safety.max_consecutive_overruns", "safety.overrun_budget_s"},
+    {"safety.max_consecutive_tx_failures", "safety.tx_failure_budget_s"},
+}};
+
+// Throws for a removed step-counted key, naming the new key and the value that keeps the same
+// time at the step configured so far (`config`: what was read before this key).
+void refuse_step_counted(const Config& config, const std::string& name, const toml::node& node) {
+  for (const auto& key : kStepCountedKeys) {
+    if (name != key.old_name) continue;
+    const auto steps = as_number(node);
+    const double step_s = config.control.step_s;
+    const std::string equivalent =
+        steps ? fmt::format("; {:g} steps at control.step_s = {:g} s is {} = {:g}", *steps, step_s,
+                            key.new_name, *steps * step_s)
+              : "";
+    throw ConfigError(name, fmt::format("config key '{}' (a count of control steps) is gone: "
+                                        "give '{}', in seconds, the same at any control.step_s{}",
+                                        name, key.new_name, equivalent));
+  }
+}
+
+// The other form of an eigenvalue set's key (control.guidance_gamma <-> _bandwidth), or "".
+std::string other_eigenvalue_form(const std::string& name) {
+  for (const char* loop : {"guidance", "feedback", "predictor"}) {
+    const std::string bandwidth = fmt::format("control.{}_bandwidth", loop);
+    const std::string gamma = fmt::format("control.{}_gamma", loop);
+    if (name == bandwidth) return gamma;
+    if (name == gamma) return bandwidth;
+  }
+  return "";
+}
+
+[[noreturn]] void refuse_both_forms(const std::string& where, const std::string& first,
+                                    const std::string& second) {
+  throw ConfigError(second, fmt::format("{}config keys '{}' and '{}' give the same eigenvalues in "
+                                        "two forms (rad/s and per step): give only one",
+                                        where, first, second));
 }
 
 void add_warning(Config& config, std::string text) {
@@ -473,6 +581,9 @@ void assign_table(Config& config, std::vector<ConfigKey>& keys, const toml::tabl
       }
       if (const auto [at, fresh] = given.emplace(key_name, name); !fresh && at->second != name)
         refuse_both_names("", at->second, name);
+      if (const std::string other = other_eigenvalue_form(key_name); given.count(other) > 0)
+        refuse_both_forms("", other, key_name);
+      refuse_step_counted(config, key_name, node);
       try {
         find_key(keys, key_name).assign(node);
       } catch (const ConfigError& error) {
@@ -521,8 +632,6 @@ void apply_override(Config& config, const std::string& assignment) {
   std::string name = assignment.substr(0, eq);
   name.erase(name.find_last_not_of(" \t") + 1);
   const std::string value = assignment.substr(eq + 1);
-  auto keys = config_keys(config);
-  ConfigKey& key = find_key(keys, current_name(name));
   toml::table parsed;
   try {
     parsed = toml::parse("v = " + value);
@@ -530,6 +639,9 @@ void apply_override(Config& config, const std::string& assignment) {
     // A bare word (controller=pid) is meant as a string.
     parsed = toml::table{{"v", value}};
   }
+  refuse_step_counted(config, name, *parsed.get("v"));
+  auto keys = config_keys(config);
+  ConfigKey& key = find_key(keys, current_name(name));
   try {
     key.assign(*parsed.get("v"));
   } catch (const ConfigError& error) {
@@ -544,6 +656,11 @@ void apply_overrides(Config& config, const std::vector<std::string>& assignments
     std::string name = assignment.substr(0, assignment.find('='));
     name.erase(name.find_last_not_of(" \t") + 1);
     const auto [at, fresh] = given.emplace(current_name(name), assignment);
+    if (const auto other = given.find(other_eigenvalue_form(current_name(name)));
+        fresh && other != given.end()) {
+      refuse_both_forms(fmt::format("--set {} and --set {}: ", other->second, assignment),
+                        other->first, current_name(name));
+    }
     if (fresh) continue;
     std::string first = at->second.substr(0, at->second.find('='));
     first.erase(first.find_last_not_of(" \t") + 1);
@@ -678,8 +795,14 @@ void validate(const Config& c) {
   } catch (const std::invalid_argument& error) {
     const std::string what = error.what();
     std::string key = "control.controller";
-    for (const char* loop : {"guidance", "feedback", "predictor"}) {
-      if (what.rfind(loop, 0) == 0) key = std::string("control.") + loop + "_gamma";
+    const auto& ctl = c.control;
+    for (const auto& [loop, form] :
+         {std::pair{"guidance", ctl.guidance.form}, std::pair{"feedback", ctl.feedback.form},
+          std::pair{"predictor", ctl.predictor.form}}) {
+      if (what.rfind(loop, 0) == 0) {
+        key = fmt::format("control.{}_{}", loop,
+                          form == EigenvalueForm::bandwidth ? "bandwidth" : "gamma");
+      }
     }
     throw ConfigError(key, key + ": " + what);
   }
@@ -718,9 +841,27 @@ std::string config_to_toml(const Config& config, const std::vector<std::string>&
       section = key.name.substr(0, dot);
       out += fmt::format("{}[{}]\n", out.empty() ? "" : "\n", section);
     }
-    out += fmt::format("{} = {}\n", key.name.substr(dot + 1), key.toml_value());
+    if (key.derived && key.derived()) {
+      out += fmt::format("# {} = {}  (derived at control.step_s = {:g} s; not read)\n",
+                         key.name.substr(dot + 1), key.toml_value(), config.control.step_s);
+    } else {
+      out += fmt::format("{} = {}\n", key.name.substr(dot + 1), key.toml_value());
+    }
   }
   return out;
+}
+
+std::vector<std::string> derived_config_keys(const Config& config) {
+  Config copy = config;
+  std::vector<std::string> names;
+  for (const auto& key : config_keys(copy)) {
+    if (key.derived && key.derived()) names.push_back(key.name);
+  }
+  return names;
+}
+
+std::int64_t budget_steps(double budget_s, double step_s) {
+  return std::max<std::int64_t>(1, std::llround(budget_s / step_s));
 }
 
 std::string config_reference() {
@@ -766,9 +907,9 @@ control::ControllerParams controller_params(const Config& c) {
   control::ControllerParams p;
   const auto model = axis_model_params(c);
   p.adrc_emc.model = model;
-  p.adrc_emc.guidance_gammas = c.control.guidance_gamma;
-  p.adrc_emc.feedback_gammas = c.control.feedback_gamma;
-  p.adrc_emc.predictor_gammas = c.control.predictor_gamma;
+  p.adrc_emc.guidance_gammas = c.control.guidance.gammas(c.control.step_s);
+  p.adrc_emc.feedback_gammas = c.control.feedback.gammas(c.control.step_s);
+  p.adrc_emc.predictor_gammas = c.control.predictor.gammas(c.control.step_s);
   p.adrc_emc.use_known_torque = c.control.known_torque == "pendulum";
   p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
   p.adrc_emc.internal_model = control::parse_internal_model(c.control.internal_model)

@@ -217,8 +217,8 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
     double peak = 0.0;
     for (int attempt = 0; attempt < 40; ++attempt, g *= 0.95) {
       Config c = identified;
-      c.control.guidance_gamma = {g, g, g};
-      c.control.feedback_gamma = {g, g, g};
+      c.control.guidance.set_gammas({g, g, g});
+      c.control.feedback.set_gammas({g, g, g});
       try {
         validate(c);
       } catch (const ConfigError&) {

@@ -230,6 +230,8 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   j["seed"] = config.session.seed;
   j["virtual_clock"] = o.virtual_clock;
   j["config"] = config_to_json(config);
+  // The keys whose values above were derived (the other form of each eigenvalue set), not given.
+  j["config_derived"] = derived_config_keys(config);
   j["end_state"] = "running";
   j["abort_reason"] = nullptr;
   j["calibration_file"] = {{"path", config.session.calibration_file},

@@ -22,9 +22,11 @@ void SessionMetrics::add(const SessionRow& row, bool with_truth) {
   u_cmd.add(row.u_cmd_nm);
   u_ref.add(row.u_ref_nm);
   if (row.u_sat) ++saturated_steps;
+  drift.add(row.drift_rad);
   if (with_truth) {
     has_truth = true;
     err_true.add(row.ref_angle_rad - row.true_angle_rad);
+    est_true.add(row.est_angle_rad - row.true_angle_rad);
   }
 }
 
@@ -44,7 +46,9 @@ nlohmann::json SessionMetrics::to_json() const {
   if (has_truth) {
     j["err_true_max_rad"] = err_true.max_abs;
     j["err_true_rms_rad"] = err_true.rms();
+    j["est_true_max_rad"] = est_true.max_abs;
   }
+  j["drift_filtered_max_rad"] = drift.max_abs;
   j["u_cmd_peak_nm"] = u_cmd.max_abs;
   j["u_cmd_rms_nm"] = u_cmd.rms();
   j["u_ref_peak_nm"] = u_ref.max_abs;

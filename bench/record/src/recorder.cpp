@@ -130,6 +130,14 @@ void Recorder::flush_files() {
 std::string status_line_text(const SessionRow& r) {
   // Fits 100 columns: what an operator watches (target, accelerometer angle, the estimated
   // tracking error, the command, the rig's rates), with units; the rest is in session.csv.
+  // A drift warning takes the rates' place: the estimate leaving the accelerometer matters more.
+  if (r.drift_warning) {
+    return fmt::format(
+        "{:7.1f}s {:<11} tgt {:+.3f} acc {:+.3f} rad err {:+.1f} mrad u {:+.2f} N m "
+        "DRIFT {:+.3f} rad",
+        r.t_s, state_name(r.state), r.target_rad, r.meas_angle_rad, r.err_est_rad * 1e3, r.u_cmd_nm,
+        r.drift_rad);
+  }
   return fmt::format(
       "{:7.1f}s {:<11} tgt {:+.3f} acc {:+.3f} rad err {:+.1f} mrad u {:+.2f} N m "
       "IMU {:.0f} ESC {:.0f} Hz",

@@ -193,9 +193,10 @@ void BenchSession::warn_if_bias_may_drift(std::uint64_t now_us, const Calibratio
   if (drift > kDriftFractionOfTiltLimit * plan_.config.safety.tilt_limit_rad) {
     recorder_->event(now_us - t0_us_, EventLevel::warning,
                      "gyro bias residual ~{:.1e} rad/s (measured): the estimate may drift "
-                     "~{:.2f} rad in {:.0f} s, beyond {:.0f} % of the tilt limit; a drift "
-                     "watch is coming",
-                     residual, drift, rest_s, kDriftFractionOfTiltLimit * 100.0);
+                     "~{:.2f} rad in {:.0f} s, beyond {:.0f} % of the tilt limit; the drift "
+                     "watch aborts beyond {:.2f} rad (safety.drift_limit_rad, 0 = off)",
+                     residual, drift, rest_s, kDriftFractionOfTiltLimit * 100.0,
+                     plan_.config.safety.drift_limit_rad);
   }
 }
 
@@ -230,8 +231,26 @@ MonitorInputs BenchSession::monitor_inputs(std::uint64_t now_us,
 bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
                                  const ClosedLoopInputs* closed_loop) {
   MonitorInputs in = monitor_inputs(now_us, m);
-  if (closed_loop != nullptr) in.closed_loop = *closed_loop;
-  if (monitors_.check(in) == Monitor::none) return false;
+  if (closed_loop != nullptr) {
+    in.closed_loop = *closed_loop;
+    // The accelerometer imu.lever_arm_m above the pivot also reads the tangential acceleration
+    // h alpha as a tilt of -h alpha / g: put it back (alpha from the controller's predictor), so
+    // that a fast manoeuvre is not read as tilt by the tilt monitor and the drift watch.
+    in.accel_angle_rad +=
+        plan_.config.imu.lever_arm_m * accel_over_imu_interval_rad_s2_ / emulator::kGravity;
+  }
+  if (monitors_.check(in) == Monitor::none) {
+    const DriftWatch& drift = monitors_.drift();
+    if (drift.warning_began && recorder_ != nullptr) {
+      recorder_->event(now_us - t0_us_, EventLevel::warning,
+                       "{:.3f} s: drift watch: the angle estimate is {:+.3f} rad from the "
+                       "accelerometer (filtered), half the {:.3f} rad limit: the gyro bias has "
+                       "moved since calibration",
+                       static_cast<double>(now_us - t0_us_) * 1e-6, drift.filtered_rad,
+                       plan_.config.safety.drift_limit_rad);
+    }
+    return false;
+  }
   abort(now_us, monitors_.reason());
   return true;
 }
@@ -378,6 +397,9 @@ void BenchSession::step_closed_loop(std::uint64_t now_us, double t_s,
   const double target = closed_loop_target(t_s);
   row_.target_rad = target;
   const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
+  // The step's accelerometer samples cover the interval the previous step predicted: its
+  // acceleration, not the one predicted now for the next interval, is what they read.
+  accel_over_imu_interval_rad_s2_ = active_->status().est_accel_rad_s2;
   const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
   const auto& status = active_->status();
   const ClosedLoopInputs loop{status.input_rejected || !std::isfinite(u),
@@ -468,6 +490,8 @@ void BenchSession::fill_row(std::uint64_t now_us, double t_s, double lateness_us
   row_.imu_age_us = m.age_s * 1e6;
   row_.imu_covered_us = m.covered_s * 1e6;
   row_.imu_rate_hz = node_->imu_rate().rate_hz(now_us);
+  row_.drift_rad = monitors_.drift().filtered_rad;
+  row_.drift_warning = monitors_.drift().warning;
   double slowest = 1e9;
   for (int k = 0; k < mixer_.motor_count(); ++k)
     slowest = std::min(slowest, node_->esc(k).status.rate_hz(now_us));

@@ -122,9 +122,14 @@ std::optional<std::string> gyro_drift_warning(const Config& c, double duration_s
       "(residual bias ~{:.1e} rad/s after {:.1f} s of calibration, bias walk {:.1e} "
       "rad/s/sqrt(s)), "
       "beyond {:.0f} % of the {:.2f} rad tilt limit (reached after ~{:.0f} s); a long session may "
-      "abort on tilt or track a drifted angle. A drift watch against the accelerometer is coming",
+      "abort on tilt or track a drifted angle; {}",
       duration_s, drift, residual, c.session.calibration_s, walk, kDriftFractionOfTiltLimit * 100.0,
-      c.safety.tilt_limit_rad, lo);
+      c.safety.tilt_limit_rad, lo,
+      c.safety.drift_limit_rad > 0.0
+          ? fmt::format("the drift watch aborts it at {:.2f} rad against the accelerometer "
+                        "(safety.drift_limit_rad)",
+                        c.safety.drift_limit_rad)
+          : std::string("the drift watch is off (safety.drift_limit_rad = 0)"));
 }
 
 }  // namespace axisbench::bench

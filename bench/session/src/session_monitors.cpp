@@ -8,7 +8,11 @@
 namespace axisbench::bench {
 
 SessionMonitors::SessionMonitors(const Config& config)
-    : safety_(config.safety), imu_node_id_(config.can.imu_node_id) {
+    : safety_(config.safety),
+      overrun_steps_(budget_steps(config.safety.overrun_budget_s, config.control.step_s)),
+      tx_failure_steps_(budget_steps(config.safety.tx_failure_budget_s, config.control.step_s)),
+      drift_alpha_(-std::expm1(-config.control.step_s / config.safety.drift_time_constant_s)),
+      imu_node_id_(config.can.imu_node_id) {
   const auto copy = [](const std::vector<std::int64_t>& from, auto& to) {
     std::copy_n(from.begin(), std::min(from.size(), to.size()), to.begin());
   };
@@ -21,9 +25,9 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
   const auto& s = safety_;
   // First: a loop that has not run on time sees every other symptom late (a rig that fell
   // while the process was stopped, a bunched IMU queue); the stall is the cause to name.
-  if (in.consecutive_overruns > static_cast<std::uint64_t>(s.max_consecutive_overruns)) {
-    format_into(reason_, "{} consecutive loop overruns (limit {})", in.consecutive_overruns,
-                s.max_consecutive_overruns);
+  if (in.consecutive_overruns > static_cast<std::uint64_t>(overrun_steps_)) {
+    format_into(reason_, "{} consecutive loop overruns (limit {} steps, {:.3f} s)",
+                in.consecutive_overruns, overrun_steps_, s.overrun_budget_s);
     return Monitor::overruns;
   }
   if (in.imu_age_s > s.imu_silence_timeout_s) {
@@ -59,10 +63,11 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
                 s.tilt_limit_rad, in.accel_angle_rad, in.est_angle_rad);
     return Monitor::tilt;
   }
-  if (in.consecutive_tx_failures >= static_cast<std::uint64_t>(s.max_consecutive_tx_failures)) {
-    format_into(reason_, "RawCommand not sent {} times in a row (last: {}, bus {})",
+  if (in.consecutive_tx_failures >= static_cast<std::uint64_t>(tx_failure_steps_)) {
+    format_into(reason_,
+                "RawCommand not sent {} times in a row (last: {}, bus {}; budget {:.3f} s)",
                 in.consecutive_tx_failures, transport::to_string(in.last_tx_failure),
-                transport::to_string(in.bus_state));
+                transport::to_string(in.bus_state), s.tx_failure_budget_s);
     return Monitor::tx_failures;
   }
   if (in.recorder_write_failed) {
@@ -79,6 +84,33 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
     format_into(reason_, "tracking error {:+.4f} rad beyond the {:.4f} rad limit", error,
                 s.tracking_error_limit_rad);
     return Monitor::tracking_error;
+  }
+  return check_drift(in);
+}
+
+// Last: the estimate runs away from the accelerometer slowly (a gyro bias the calibration did
+// not remove); every faster symptom has its own monitor above.
+Monitor SessionMonitors::check_drift(const MonitorInputs& in) {
+  drift_.warning_began = false;
+  const double difference = in.est_angle_rad - in.accel_angle_rad;
+  if (!std::isfinite(difference)) return Monitor::none;  // named by imu_non_finite / controller
+  drift_.filtered_rad += drift_alpha_ * (difference - drift_.filtered_rad);
+  const double size = std::abs(drift_.filtered_rad);
+  drift_.max_abs_rad = std::max(drift_.max_abs_rad, size);
+  const double limit = safety_.drift_limit_rad;
+  if (limit <= 0.0) return Monitor::none;
+  if (size > limit) {
+    format_into(reason_,
+                "angle estimate drifted {:+.3f} rad from the accelerometer (filtered, tau {:g} s; "
+                "limit {:.3f} rad)",
+                drift_.filtered_rad, safety_.drift_time_constant_s, limit);
+    return Monitor::drift;
+  }
+  if (!drift_.warning && size >= 0.5 * limit) {
+    drift_.warning = true;
+    drift_.warning_began = true;
+  } else if (drift_.warning && size < 0.4 * limit) {
+    drift_.warning = false;
   }
   return Monitor::none;
 }

@@ -27,6 +27,9 @@ struct AxisStatus {
   double ref_rate_rad_s = 0.0;
   double est_angle_rad = 0.0;  ///< the controller's angle estimate (gyro only)
   double est_rate_rad_s = 0.0;
+  /// The controller's angular acceleration estimate, rad/s^2 (ADRC-EMC: its predictor's
+  /// actuator, disturbance and known-torque states; 0 for a controller without a model).
+  double est_accel_rad_s2 = 0.0;
   double u_ref_nm = 0.0;              ///< feed-forward (nominal) command, zero where there is none
   double u_unlimited_nm = 0.0;        ///< command before the torque limit
   double u_cmd_nm = 0.0;              ///< command after the torque limit (what step() returned)

@@ -31,6 +31,28 @@ struct TrackingGains {
 using PredictorGammas = std::array<double, 4>;
 using TrackingGammas = std::array<double, 3>;
 
+/// The per-step complementary eigenvalue of a continuous-time pole at -bandwidth_rad_s sampled
+/// every step_s (the pole's zero-order-hold image z = exp(-w T)): gamma = 1 - exp(-w T), computed
+/// as -expm1(-w T). In (0, 1) for every bandwidth > 0 and step > 0; the same w gives the same
+/// continuous-time loop at any step.
+double gamma_from_bandwidth(double bandwidth_rad_s, double step_s);
+
+/// The inverse of gamma_from_bandwidth: -ln(1 - gamma) / step_s (as -log1p(-gamma) / step_s).
+/// NaN for gamma outside (0, 1): an eigenvalue 1 - gamma at or left of 0 has no real
+/// continuous-time equivalent.
+double bandwidth_from_gamma(double gamma, double step_s);
+
+/// The step at which kTable1*Bandwidths reproduce Table 1's gammas (the paper's 20 ms).
+inline constexpr double kTable1StepS = 0.020;
+/// Table 1's tracking gammas {0.276, 0.276, 0.276} as bandwidths, rad/s: -log1p(-gamma) / 0.02,
+/// written to 17 digits so that gamma_from_bandwidth(w, 0.02) gives Table 1's doubles exactly
+/// (tests/control/test_gain_design.cpp checks both).
+inline constexpr std::array<double, 3> kTable1TrackingBandwidths{
+    16.148194329821035, 16.148194329821035, 16.148194329821035};
+/// Table 1's predictor gammas {0.276, 0.3, 0.4, 0.5} as bandwidths, rad/s, likewise.
+inline constexpr std::array<double, 4> kTable1PredictorBandwidths{
+    16.148194329821035, 17.833747196936617, 25.541281188299536, 34.657359027997266};
+
 /// Throws std::invalid_argument unless every gamma is finite and 0 < gamma < 2 (so that the
 /// eigenvalue 1 - gamma lies strictly inside the unit circle). The message names `loop`, the
 /// index and the value, e.g. "feedback: gamma[1] = 2.1 gives eigenvalue -1.1, ...".

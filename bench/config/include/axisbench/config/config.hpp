@@ -13,6 +13,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include "axisbench/control/controller_factory.hpp"
+#include "axisbench/control/gain_design.hpp"
 #include "axisbench/devices/imu_link.hpp"
 #include "axisbench/devices/mixer.hpp"
 #include "axisbench/emulator/imu_model.hpp"
@@ -32,6 +33,43 @@ class ConfigError : public std::runtime_error {
   std::string key_;
 };
 
+/// How a set of ADRC-EMC eigenvalues was given: as continuous-time bandwidths (rad/s, the same
+/// loop at any control.step_s) or as per-step complementary eigenvalues gamma (Table 1's form,
+/// tied to the step it was designed at).
+enum class EigenvalueForm { bandwidth, per_step };
+
+/// One loop's eigenvalues in the form they were given; the other form is derived at the step.
+template <std::size_t N>
+struct Eigenvalues {
+  std::array<double, N> bandwidth_rad_s{};  ///< read in the bandwidth form
+  std::array<double, N> gamma{};            ///< read in the per-step form
+  EigenvalueForm form = EigenvalueForm::bandwidth;
+
+  void set_bandwidths(const std::array<double, N>& w) {
+    bandwidth_rad_s = w;
+    form = EigenvalueForm::bandwidth;
+  }
+  void set_gammas(const std::array<double, N>& g) {
+    gamma = g;
+    form = EigenvalueForm::per_step;
+  }
+  /// The per-step gammas at `step_s`: given, or 1 - exp(-w step_s).
+  std::array<double, N> gammas(double step_s) const {
+    if (form == EigenvalueForm::per_step) return gamma;
+    std::array<double, N> g{};
+    for (std::size_t i = 0; i < N; ++i)
+      g[i] = control::gamma_from_bandwidth(bandwidth_rad_s[i], step_s);
+    return g;
+  }
+  /// The bandwidths at `step_s`: given, or -ln(1 - gamma) / step_s (NaN for a gamma >= 1).
+  std::array<double, N> bandwidths(double step_s) const {
+    if (form == EigenvalueForm::bandwidth) return bandwidth_rad_s;
+    std::array<double, N> w{};
+    for (std::size_t i = 0; i < N; ++i) w[i] = control::bandwidth_from_gamma(gamma[i], step_s);
+    return w;
+  }
+};
+
 struct Config {
   struct Control {
     std::string controller = "adrc-emc";
@@ -39,9 +77,11 @@ struct Config {
     double actuator_pole = 13.8;  // beta = 0.276 at 20 ms
     double inertia = 0.04;
     double torque_limit_nm = 1.5;
-    std::array<double, 3> guidance_gamma{0.276, 0.276, 0.276};
-    std::array<double, 3> feedback_gamma{0.276, 0.276, 0.276};
-    std::array<double, 4> predictor_gamma{0.276, 0.300, 0.400, 0.500};
+    // Table 1, given as the bandwidths that map back to its gammas exactly at 20 ms, so that
+    // another control.step_s alone gives the same continuous-time loop.
+    Eigenvalues<3> guidance{control::kTable1TrackingBandwidths, {0.276, 0.276, 0.276}};
+    Eigenvalues<3> feedback{control::kTable1TrackingBandwidths, {0.276, 0.276, 0.276}};
+    Eigenvalues<4> predictor{control::kTable1PredictorBandwidths, {0.276, 0.300, 0.400, 0.500}};
     std::string known_torque = "none";  // "none" | "pendulum"
     double pendulum_mgl_nm = 0.0;
     std::string internal_model = "paper";  // ADRC-EMC's predictor: "paper" | "exact"
@@ -128,8 +168,17 @@ struct Config {
     double tilt_limit_rad = 0.35;          ///< abort beyond this angle (estimate or accelerometer)
     double tracking_error_limit_rad = 0.1;
     double overrun_late_us = 0.0;  ///< a step later than this is an overrun; 0: T/2
-    std::int64_t max_consecutive_overruns = 5;
-    std::int64_t max_consecutive_tx_failures = 3;
+    /// Drift watch (closed loop): the estimate minus the accelerometer angle, low-pass filtered
+    /// with this time constant, s (long against the lever-arm and vibration terms of the
+    /// accelerometer, short against a gyro-bias drift).
+    double drift_time_constant_s = 5.0;
+    /// Abort when the filtered |estimate - accelerometer| exceeds this, rad (warning at half);
+    /// 0 turns the drift watch off.
+    double drift_limit_rad = 0.2;
+    /// Overruns in a row may last this long (budget_steps at the step); 5 steps at 20 ms.
+    double overrun_budget_s = 0.1;
+    /// RawCommand may fail to go out this long in a row (budget_steps); 3 steps at 20 ms.
+    double tx_failure_budget_s = 0.06;
   } safety;
   /// Not a key: what loading noticed that is allowed but should change (a key given by its old
   /// name). Each text once; the command line prints them and a session writes them to
@@ -178,7 +227,15 @@ const std::vector<RenamedKey>& renamed_config_keys();
 /// the key(s).
 void validate(const Config& config);
 
-/// Every key and its value, as a JSON object of sections.
+/// The keys whose values were derived rather than given (the other form of each eigenvalue set:
+/// control.*_gamma when the bandwidths were given, and the reverse), for session.json.
+std::vector<std::string> derived_config_keys(const Config& config);
+
+/// A budget in seconds as whole control steps: round(budget_s / step_s), at least 1.
+std::int64_t budget_steps(double budget_s, double step_s);
+
+/// Every key and its value, as a JSON object of sections (derived keys with their derived
+/// values; a bandwidth that has no real equivalent, for a gamma >= 1, is null).
 nlohmann::json config_to_json(const Config& config);
 /// Every key and its value, as a TOML document; with `sections`, those sections only (in the
 /// config's order), every key of each.

@@ -24,6 +24,8 @@ struct SessionMetrics {
   MaxRms err_est;
   MaxRms err_meas;
   MaxRms err_true;  ///< ref - true angle
+  MaxRms est_true;  ///< estimate - true angle (the estimate's drift, where the truth is known)
+  MaxRms drift;     ///< the drift watch's filtered (estimate - accelerometer angle)
   MaxRms u_cmd;
   MaxRms u_ref;
   std::uint64_t saturated_steps = 0;

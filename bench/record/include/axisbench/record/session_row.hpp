@@ -46,7 +46,9 @@ struct SessionRow {
   double imu_covered_us = 0.0;  ///< time the step's increment accounts for (T when regular)
   // For the live status line (not CSV columns).
   double imu_rate_hz = 0.0;
-  double esc_rate_hz = 0.0;  ///< the slowest ESC's Status rate
+  double esc_rate_hz = 0.0;    ///< the slowest ESC's Status rate
+  double drift_rad = 0.0;      ///< the drift watch's filtered (estimate - accelerometer angle)
+  bool drift_warning = false;  ///< the drift watch is at or beyond half its limit
   // For the live view (not CSV columns): the bus as the loop sees it, totals so far.
   std::uint64_t bus_tx_frames = 0, bus_rx_frames = 0;
   std::uint64_t bus_tx_failures = 0;  ///< queue full, bus-off and other write errors

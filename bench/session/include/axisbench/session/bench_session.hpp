@@ -172,6 +172,9 @@ class BenchSession {
   Recorder* recorder_;
   const OperatorSignals* signals_;
   std::uint64_t step_us_;
+  /// The controller's angular acceleration over the interval this step's IMU samples cover
+  /// (predicted by the previous step), for the lever-arm correction of the accelerometer angle.
+  double accel_over_imu_interval_rad_s2_ = 0.0;
   double step_s_;
   devices::Mixer mixer_;
   devices::ImuLink imu_;

@@ -1,10 +1,11 @@
 #pragma once
 // The monitors of an armed session (DESIGN.md section 5): loop overruns, IMU silence and stuck
 // samples, ESC silence, non-finite values, the tilt limit, CAN tx failures, the recorder and,
-// in closed loop, a non-finite controller output and the tracking-error limit. Given one
-// step's inputs, check() names the first monitor that trips, in that order of precedence, with
-// its reason. Pure: no I/O, no clock; check() never allocates or throws (the reason is
-// formatted into a fixed buffer).
+// in closed loop, a non-finite controller output, the tracking-error limit and the drift watch.
+// Given one step's inputs, check() names the first monitor that trips, in that order of
+// precedence, with its reason. No I/O, no clock; the one state kept between checks is the drift
+// watch's filter (so check() is called once per step); check() never allocates or throws (the
+// reason is formatted into a fixed buffer).
 
 #include <array>
 #include <cstdint>
@@ -28,12 +29,21 @@ enum class Monitor {
   recorder,
   controller_non_finite,
   tracking_error,
+  drift,
 };
 
 /// What the closed loop adds to a step's checks, after the controller's step.
 struct ClosedLoopInputs {
   bool output_non_finite = false;   ///< the controller rejected its input or returned NaN/inf
   double tracking_error_rad = 0.0;  ///< reference angle - estimate
+};
+
+/// The drift watch's state after a check (closed loop only; zeros before).
+struct DriftWatch {
+  double filtered_rad = 0.0;   ///< low-pass filtered (estimate - accelerometer angle)
+  double max_abs_rad = 0.0;    ///< the largest |filtered_rad| so far
+  bool warning = false;        ///< |filtered_rad| at or beyond half the limit
+  bool warning_began = false;  ///< this check raised the warning (false -> true)
 };
 
 /// One step's inputs, read by the session at the point of the check.
@@ -45,7 +55,9 @@ struct MonitorInputs {
   double angle_increment_rad = 0.0;                     ///< the step's IMU measurement
   double accel_tilt_rad = 0.0;                          ///< raw, as measured
   std::uint64_t imu_non_finite_since_arm = 0;  ///< IMU samples dropped as NaN/inf since arming
-  double accel_angle_rad = 0.0;                ///< accelerometer angle, level offset removed
+  /// Accelerometer angle, level offset removed; in closed loop also the lever-arm term
+  /// (imu.lever_arm_m x the predictor's angular acceleration / g) removed.
+  double accel_angle_rad = 0.0;
   double est_angle_rad = 0.0;  ///< the controller's estimate (checked in closed loop only)
   /// Overruns in a row, counting the deadlines already missed when this step started.
   std::uint64_t consecutive_overruns = 0;
@@ -67,9 +79,19 @@ class SessionMonitors {
   Monitor check(const MonitorInputs& in);
   /// NUL-terminated; empty after a check that tripped nothing.
   const char* reason() const { return reason_.data(); }
+  /// The drift watch, updated by each closed-loop check: (est_angle_rad - accel_angle_rad)
+  /// through a first-order low-pass of safety.drift_time_constant_s, warning at half of
+  /// safety.drift_limit_rad (cleared again below 0.4 of it), Monitor::drift beyond it.
+  const DriftWatch& drift() const { return drift_; }
 
  private:
+  Monitor check_drift(const MonitorInputs& in);
+
   Config::Safety safety_;
+  std::int64_t overrun_steps_;     ///< the overrun budget in steps (budget_steps)
+  std::int64_t tx_failure_steps_;  ///< the tx-failure budget in steps
+  double drift_alpha_;             ///< the drift filter's gain per step, 1 - exp(-T / tau)
+  DriftWatch drift_;
   std::int64_t imu_node_id_;
   std::array<std::int64_t, devices::kMaxMotors> esc_indices_{};
   std::array<std::int64_t, devices::kMaxMotors> esc_node_ids_{};
