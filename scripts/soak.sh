@@ -82,12 +82,12 @@ print(f"soak: RSS start {rss0} kB, end {rss1} kB, max {rssmax} kB (growth {rss1 
 print(f"soak: rx rejected {sum(v for k, v in c['rx'].items() if k not in ('frames','transfers','single_frame_transfers','multi_frame_transfers'))}, "
       f"bus tx_queue_full {c['bus']['tx_queue_full']}, rx_dropped {c['bus']['rx_dropped']}, "
       f"imu extrapolated steps {c['imu_extrapolated_steps']}")
-m = j.get("metrics", {})
+m, d = j.get("metrics", {}), j.get("drift_watch", {})
 sc = j["config"]["safety"]
-if "est_true_max_rad" in m:
-    print(f"soak: angle estimate max |est - true| {m['est_true_max_rad']:.4f} rad, tracking max "
+if "est_true_max_rad" in d:
+    print(f"soak: angle estimate max |est - true| {d['est_true_max_rad']:.4f} rad, tracking max "
           f"|ref - true| {m['err_true_max_rad']:.4f} rad; drift watch max |filtered est - acc| "
-          f"{m.get('drift_filtered_max_rad', 0):.4f} rad (warning at {sc['drift_limit_rad'] / 2:.3f}, "
+          f"{d['filtered_max_rad']:.4f} rad (warning at {sc['drift_limit_rad'] / 2:.3f}, "
           f"abort at {sc['drift_limit_rad']:.3f} rad)")
 sys.exit(0 if ok else 1)
 PY

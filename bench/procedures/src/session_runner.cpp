@@ -302,6 +302,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
                       {"rest_angle_rad", result.rest_angle_rad},
                       {"raw_accel_level_rad", result.raw_level_rad}};
   j["metrics"] = recorder.metrics().to_json();
+  j["drift_watch"] = recorder.metrics().drift_json();
   j["timing"] = recorder.timing_json();
   j["timing"]["clock_start_us"] = result.clock_start_us;
   const double simulated_s = static_cast<double>(result.counters.steps) * config.control.step_s;

@@ -30,6 +30,13 @@ void SessionMetrics::add(const SessionRow& row, bool with_truth) {
   }
 }
 
+nlohmann::json SessionMetrics::drift_json() const {
+  nlohmann::json j;
+  j["filtered_max_rad"] = drift.max_abs;
+  if (has_truth) j["est_true_max_rad"] = est_true.max_abs;
+  return j;
+}
+
 double SessionMetrics::saturation_fraction() const {
   return closed_loop_steps
              ? static_cast<double>(saturated_steps) / static_cast<double>(closed_loop_steps)
@@ -46,9 +53,7 @@ nlohmann::json SessionMetrics::to_json() const {
   if (has_truth) {
     j["err_true_max_rad"] = err_true.max_abs;
     j["err_true_rms_rad"] = err_true.rms();
-    j["est_true_max_rad"] = est_true.max_abs;
   }
-  j["drift_filtered_max_rad"] = drift.max_abs;
   j["u_cmd_peak_nm"] = u_cmd.max_abs;
   j["u_cmd_rms_nm"] = u_cmd.rms();
   j["u_ref_peak_nm"] = u_ref.max_abs;

@@ -399,7 +399,11 @@ void BenchSession::step_closed_loop(std::uint64_t now_us, double t_s,
   const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
   // The step's accelerometer samples cover the interval the previous step predicted: its
   // acceleration, not the one predicted now for the next interval, is what they read.
-  accel_over_imu_interval_rad_s2_ = active_->status().est_accel_rad_s2;
+  // Bounded by what the motors can give: a predictor whose disturbance estimate runs away (a
+  // loop losing the rig) must not make up a tilt the accelerometer does not read.
+  const double max_accel = plan_.config.control.torque_limit_nm / plan_.config.control.inertia;
+  accel_over_imu_interval_rad_s2_ =
+      std::clamp(active_->status().est_accel_rad_s2, -max_accel, max_accel);
   const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
   const auto& status = active_->status();
   const ClosedLoopInputs loop{status.input_rejected || !std::isfinite(u),

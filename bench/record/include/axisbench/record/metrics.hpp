@@ -26,6 +26,10 @@ struct SessionMetrics {
   MaxRms err_true;  ///< ref - true angle
   MaxRms est_true;  ///< estimate - true angle (the estimate's drift, where the truth is known)
   MaxRms drift;     ///< the drift watch's filtered (estimate - accelerometer angle)
+  /// The drift watch's largest filtered |estimate - accelerometer| and, with the truth, the
+  /// largest |estimate - true angle| (session.json "drift_watch"; not in to_json(), whose keys a
+  /// report recomputes from session.csv, which has no drift column).
+  nlohmann::json drift_json() const;
   MaxRms u_cmd;
   MaxRms u_ref;
   std::uint64_t saturated_steps = 0;
