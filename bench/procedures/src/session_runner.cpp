@@ -233,6 +233,8 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   j["seed"] = config.session.seed;
   j["virtual_clock"] = o.virtual_clock;
   j["config"] = config_to_json(config);
+  // The keys whose values above were derived (the other form of each eigenvalue set), not given.
+  j["config_derived"] = derived_config_keys(config);
   j["end_state"] = "running";
   j["abort_reason"] = nullptr;
   j["calibration_file"] = {{"path", config.session.calibration_file},
@@ -303,6 +305,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
                       {"rest_angle_rad", result.rest_angle_rad},
                       {"raw_accel_level_rad", result.raw_level_rad}};
   j["metrics"] = recorder.metrics().to_json();
+  j["drift_watch"] = recorder.metrics().drift_json();
   j["timing"] = recorder.timing_json();
   j["timing"]["clock_start_us"] = result.clock_start_us;
   const double simulated_s = static_cast<double>(result.counters.steps) * config.control.step_s;

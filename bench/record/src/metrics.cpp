@@ -22,10 +22,19 @@ void SessionMetrics::add(const SessionRow& row, bool with_truth) {
   u_cmd.add(row.u_cmd_nm);
   u_ref.add(row.u_ref_nm);
   if (row.u_sat) ++saturated_steps;
+  drift.add(row.drift_rad);
   if (with_truth) {
     has_truth = true;
     err_true.add(row.ref_angle_rad - row.true_angle_rad);
+    est_true.add(row.est_angle_rad - row.true_angle_rad);
   }
+}
+
+nlohmann::json SessionMetrics::drift_json() const {
+  nlohmann::json j;
+  j["filtered_max_rad"] = drift.max_abs;
+  if (has_truth) j["est_true_max_rad"] = est_true.max_abs;
+  return j;
 }
 
 double SessionMetrics::saturation_fraction() const {
