@@ -97,7 +97,7 @@ set_1ms=(--set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rat
 set_20ms=(--set control.step_s=0.02)
 # Said where the figures go too (stderr now, and the report's command list): which budgets are
 # scaled, to what, and why, until they are given in seconds.
-budgets_note="Budgets scaled at 1 ms only (both still counted in steps until the issue on settings in seconds lands; every limit given in seconds keeps its default): safety.max_consecutive_overruns 5 -> 100 steps and safety.max_consecutive_tx_failures 3 -> 60 steps, i.e. the 100 ms and 60 ms the defaults allow at the paper's 20 ms step (5 steps at 1 ms is 5 ms, which one scheduler hiccup of a shared virtual machine exceeds)."
+budgets_note="Budgets in seconds (safety.overrun_budget_s, safety.tx_failure_budget_s, their defaults): the same time at 1 ms and at 20 ms, nothing scaled by hand."
 echo "loop-timing: $budgets_note" >&2
 
 # Device interrupts off the measured CPU (LOOP_IRQS=move, the default; LOOP_IRQS=leave measures
