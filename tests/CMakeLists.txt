@@ -6,7 +6,10 @@ function(axisbench_test name)
   cmake_parse_arguments(PARSE_ARGV 1 arg "" "PREFIX" "")
   add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE GTest::gtest_main axisbench_warnings)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${arg_PREFIX}")
+  # HOME inside the build tree: what a session keeps under ~ (the allocator's table) never
+  # touches the user's, nor carries from one clean build's run to the next.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${arg_PREFIX}"
+                       PROPERTIES ENVIRONMENT "HOME=${CMAKE_BINARY_DIR}/test-home")
 endfunction()
 
 axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control/test_adrc_emc.cpp

@@ -95,6 +95,30 @@ INSTANTIATE_TEST_SUITE_P(
                    "tracking error",
                    6.0,
                    0.5},
+        // The rig's nodes as DroneCAN nodes (NodeStatus, once a second): a node that says it is
+        // failing, one that rebooted, an ESC that disarmed itself. The restart is of the IMU
+        // board, whose silence (1 s in the emulator) would trip first at its default timeout.
+        MatrixCase{"node_health",
+                   "rig node health",
+                   {"node-health:imu:error@6"},
+                   {},
+                   "IMU node 20 reports health ERROR while armed",
+                   6.0,
+                   1.0},
+        MatrixCase{"node_restart",
+                   "rig node restart",
+                   {"node-restart:imu@6"},
+                   {"safety.imu_silence_timeout_s=3"},
+                   "IMU node 20 restarted while armed",
+                   6.0,
+                   2.0},
+        MatrixCase{"esc_refuse",
+                   "ESC refuses to spin",
+                   {"esc-refuse:1@6"},
+                   {"safety.esc_spin_timeout_s=0.1"},
+                   "ESC 1 (node 31) refuses to spin",
+                   6.0,
+                   0.1 + 0.02},
         // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
         // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The
         // eigenvalues are the default bandwidths, the same loop at 1 ms; the stillness limit

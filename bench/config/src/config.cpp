@@ -1,5 +1,7 @@
 #include "axisbench/config/config.hpp"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -1230,7 +1232,8 @@ void save_allocation_table(const std::string& path,
   const std::filesystem::path target(path);
   std::error_code ec;
   if (target.has_parent_path()) std::filesystem::create_directories(target.parent_path(), ec);
-  const std::filesystem::path tmp = target.string() + ".tmp";
+  // One temporary file per process: two sessions ending at once never write the same one.
+  const std::filesystem::path tmp = fmt::format("{}.{}.tmp", target.string(), ::getpid());
   {
     std::ofstream out(tmp);
     out << "# axisbench allocation table: the node ID the allocator gives each unique ID\n"

@@ -83,7 +83,8 @@ void check_faults(const Config& c, const SessionInput& in) {
     }
     seen.push_back(&f);
     switch (f.kind) {
-      case Kind::esc_silence: {
+      case Kind::esc_silence:
+      case Kind::esc_refuse: {
         const auto index = static_cast<std::int64_t>(f.value);
         const auto& indices = c.can.esc_indices;
         if (std::find(indices.begin(), indices.end(), index) == indices.end()) {
