@@ -8,16 +8,26 @@ set -e
 out="${1:-/tmp/vcan-results}"
 config="${2:-/data/vm-session.toml}"
 mkdir -p "$out"
+# The armed and dry-run sessions: the default rig, two emulated AP_Periph boards that start
+# without a node ID (the bench allocates them) and drive nothing until SafetyState SAFETY_OFF.
+# The ESC board's ESC_CMD_TIMO is set to 1 s in its saved parameters, as a lab would for a rig
+# whose commands come late: under plain emulation guest stalls exceed the firmware's 200 ms.
+# (set -f: the TOML arrays' brackets are not file patterns.)
+set -f
+firmware="--set emulator.profile=ap_periph --set can.esc_node_ids=[30,30] --set can.esc_unique_ids=[\"415842454d5502000000000000000000\",\"415842454d5502000000000000000000\"]"
+printf '415842454d5502000000000000000000 ESC_CMD_TIMO 1000\n' > "$out/emulator-state.txt"
 run_against_emulator() {
   name="$1"
   shift
   # Both ask for SCHED_FIFO (the bench above the emulator): under emulation the VM has more
   # busy threads than vCPUs, and plain scheduling stalls the loop for up to ~10 ms.
-  plant-emulator --can vcan0 --config "$config" --truth "$out/$name-truth.csv" --quiet --rt &
+  plant-emulator --can vcan0 --config "$config" $firmware --state "$out/emulator-state.txt" \
+    --truth "$out/$name-truth.csv" --quiet --rt &
   emulator=$!
   sleep 1
   status=0
-  axisbench run --can vcan0 --config "$config" --out "$out/$name" --quiet --rt "$@" || status=$?
+  axisbench run --can vcan0 --config "$config" $firmware --out "$out/$name" --quiet --rt "$@" ||
+    status=$?
   kill -TERM "$emulator"
   wait "$emulator" || true
   echo "$status" > "$out/$name.status"

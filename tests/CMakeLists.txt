@@ -119,3 +119,5 @@ add_dependencies(test_session_files axisbench)
 
 # README.md's layering, checked on the sources (scripts/check-layers.sh).
 add_test(NAME Layout.IncludesRunDownTheLayers COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh)
+axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
+target_link_libraries(test_session_profiles PRIVATE axisbench_bench)

@@ -22,6 +22,7 @@
 #include "../faults/fault_test_support.hpp"
 #include "axisbench/cli/cli.hpp"
 #include "axisbench/dronecan/describe.hpp"
+#include "axisbench/dronecan/protocol.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -90,6 +91,18 @@ TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
   EXPECT_LE(max_error, in_vm ? 0.02 : 0.015) << "max lateness " << j["timing"]["lateness_us"]["max"]
                                              << " us, max |est - true| " << max_drift;
   EXPECT_LE(j["metrics"]["err_est_max_rad"].get<double>(), in_vm ? 0.02 : 0.012);
+
+  // The default rig (vcan-session-tests.sh): two emulated AP_Periph boards that came up without
+  // a node ID; the bench's allocator gave each the ID its role is bound to by unique ID.
+  bool imu_known = false, esc_known = false;
+  for (const auto& n : j["dronecan"]["nodes"]) {
+    if (n["node_id"] == 20) imu_known = n["role"] == "imu" && n["info"] == "known";
+    if (n["node_id"] == 30) esc_known = n["role"] == "esc 0, esc 1" && n["info"] == "known";
+  }
+  EXPECT_TRUE(imu_known && esc_known) << j["dronecan"].dump(2);
+  EXPECT_GE(j["dronecan"]["counters"]["allocations"].get<int>(), 2);
+  std::cout << "armed over vcan, ap_periph boards: all nodes allocated and known "
+            << j["dronecan"]["counters"]["discovery_complete_s"] << " s after the session start\n";
 }
 
 TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
@@ -104,6 +117,17 @@ TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
     ++commands;
   }
   EXPECT_GT(commands, 100u);
+  // Nor is the rig ever told it is armed: the AP_Periph ESC board would drive its outputs only
+  // after SAFETY_OFF, AM32 ESCs only after FULLY_ARMED.
+  std::size_t arming = 0;
+  for (const auto& transfer : decoded.transfers) {
+    if (transfer.data_type_id != dronecan::ArmingStatus::kType.id) continue;
+    dronecan::ArmingStatus status;
+    ASSERT_EQ(dronecan::decode(transfer.payload, status), dronecan::DecodeStatus::kOk);
+    ASSERT_EQ(status.status, dronecan::ArmingStatus::kStatusDisarmed) << "line " << transfer.line;
+    ++arming;
+  }
+  EXPECT_GT(arming, 5u);
   const auto j = testing::read_json(results() / "dryrun" / "session.json");
   EXPECT_FALSE(j["armed"].get<bool>());
 }

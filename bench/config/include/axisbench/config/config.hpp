@@ -158,7 +158,8 @@ struct Config {
     /// reports in GetNodeInfo; session.log lists those of nodes in no role). For a real rig,
     /// its own boards' IDs, or "" and [] to bind by node ID only.
     std::string imu_unique_id = "415842454d5501000000000000000000";
-    std::vector<std::string> esc_unique_ids{  ///< empty, or one per ESC ("" entries allowed)
+    std::vector<std::string> esc_unique_ids{
+        ///< empty, or one per ESC ("" entries allowed)
         "415842454d5502000000000000000000", "415842454d5502000000000000000000"};
   } can;
   /// The built-in emulator and plant-emulator: how the emulated rig's nodes behave on the bus
