@@ -124,8 +124,7 @@ struct Config {
   struct Can {
     std::int64_t bench_node_id = 100;
     std::int64_t imu_node_id = 20;
-    /// Both motors on the emulated AP_Periph ESC board (one node, several ESC indices).
-    std::vector<std::int64_t> esc_node_ids{30, 30};
+    std::vector<std::int64_t> esc_node_ids{30, 31};
     std::vector<std::int64_t> esc_indices{0, 1};
     std::int64_t id_raw_command = 1030;
     std::int64_t id_esc_status = 1034;
@@ -153,21 +152,15 @@ struct Config {
     std::string allocation_table = "~/.local/share/axisbench/allocation.toml";
     /// Role bindings by unique ID (32 hex digits; "" = bound by node ID only): the allocator
     /// grants the role's node ID to that unique ID.
-    /// The built-in emulator's AP_Periph boards (docs/emulator.md: "AXBEMU", the board's role
-    /// byte, zeros), bound here as a lab binds its rig's boards once (the unique IDs a node
-    /// reports in GetNodeInfo; session.log lists those of nodes in no role). For a real rig,
-    /// its own boards' IDs, or "" and [] to bind by node ID only.
-    std::string imu_unique_id = "415842454d5501000000000000000000";
-    std::vector<std::string> esc_unique_ids{
-        ///< empty, or one per ESC ("" entries allowed)
-        "415842454d5502000000000000000000", "415842454d5502000000000000000000"};
+    std::string imu_unique_id;
+    std::vector<std::string> esc_unique_ids;  ///< empty, or one per ESC ("" entries allowed)
   } can;
   /// The built-in emulator and plant-emulator: how the emulated rig's nodes behave on the bus
   /// (docs/emulator.md).
   struct Emulator {
     /// "static" (configured node IDs, the bench's own assumptions), "ap_periph" (ArduPilot
     /// AP_Periph IMU and ESC boards) or "am32" (one AM32 ESC per motor, the AP_Periph IMU).
-    std::string profile = "ap_periph";
+    std::string profile = "static";
     /// The AP_Periph ESC board has ESC telemetry (esc.Status); AM32 always sends it.
     bool esc_telemetry = true;
   } emulator;
@@ -189,10 +182,7 @@ struct Config {
   } identify;
   std::string identify_pendulum_text = "no";  ///< identify.pendulum: also estimate m g l
   struct Safety {
-    /// Pre-arm: IMU and every ESC heard within this. A cold bus with dynamic node-ID allocation
-    /// takes seconds (AP_Periph and AM32 ask about once a second per stage, three stages; the
-    /// allocator first listens 1.1 s): 3-5 s with the emulated AP_Periph and AM32 nodes.
-    double checks_timeout_s = 10.0;
+    double checks_timeout_s = 3.0;         ///< pre-arm: IMU and every ESC heard within this
     double imu_min_rate_fraction = 0.8;    ///< pre-arm: IMU rate at least this x imu.rate_hz
     double still_rate_limit_rad_s = 0.02;  ///< calibration: |gyro rate - bias| must stay below
     double imu_silence_timeout_s = 0.05;   ///< armed: abort after this long without RawIMU
