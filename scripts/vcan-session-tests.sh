@@ -8,13 +8,13 @@ set -e
 out="${1:-/tmp/vcan-results}"
 config="${2:-/data/vm-session.toml}"
 mkdir -p "$out"
-# The armed and dry-run sessions: the default rig, two emulated AP_Periph boards that start
+# The armed and dry-run sessions: two emulated AP_Periph boards, bound by unique ID, that start
 # without a node ID (the bench allocates them) and drive nothing until SafetyState SAFETY_OFF.
 # The ESC board's ESC_CMD_TIMO is set to 1 s in its saved parameters, as a lab would for a rig
 # whose commands come late: under plain emulation guest stalls exceed the firmware's 200 ms.
 # (set -f: the TOML arrays' brackets are not file patterns.)
 set -f
-firmware="--set emulator.profile=ap_periph --set can.esc_node_ids=[30,30] --set can.esc_unique_ids=[\"415842454d5502000000000000000000\",\"415842454d5502000000000000000000\"]"
+firmware="--set emulator.profile=ap_periph --set can.imu_unique_id=\"415842454d5501000000000000000000\" --set can.esc_node_ids=[30,30] --set can.esc_unique_ids=[\"415842454d5502000000000000000000\",\"415842454d5502000000000000000000\"]"
 printf '415842454d5502000000000000000000 ESC_CMD_TIMO 1000\n' > "$out/emulator-state.txt"
 run_against_emulator() {
   name="$1"

@@ -1,5 +1,5 @@
 // Whole sessions on the virtual clock against each profile of the emulated rig (issue 13): the
-// AP_Periph boards of the default config, AM32 ESCs, and the old static nodes. Every session
+// AP_Periph boards, AM32 ESCs, and the static nodes (still the default). Every session
 // starts on a cold bus: the firmware nodes have no ID until the bench's allocator gives them the
 // one their role is bound to, and their ESCs drive nothing until the bench arms them.
 
@@ -17,6 +17,7 @@ namespace {
 constexpr const char* kSquare = "square:low=0,high=0.1,period=4";
 // The emulated boards' unique IDs (docs/emulator.md): "AXBEMU", the role byte, zeros.
 constexpr const char* kImuBoard = "415842454d5501000000000000000000";
+constexpr const char* kEscBoard = "415842454d5502000000000000000000";
 constexpr const char* kAm32Esc0 = "415842454d5510000000000000000000";
 constexpr const char* kAm32Esc1 = "415842454d5511000000000000000000";
 
@@ -36,10 +37,18 @@ void expect_tracks(const testing::SessionFiles& s) {
   EXPECT_LT(s.json["metrics"]["err_true_max_rad"].get<double>(), 0.012);
 }
 
-TEST(SessionProfiles, TheDefaultRigIsTwoApPeriphBoardsThatGetTheirBoundIdsFromTheBench) {
-  const Config defaults;
-  ASSERT_EQ(defaults.emulator.profile, "ap_periph");
-  const auto s = testing::run_virtual("profile_ap_periph", kSquare, 10.0);
+// The rig's roles bound to the AP_Periph boards (docs/emulator.md), with time for a cold bus.
+std::vector<std::string> ap_periph(std::vector<std::string> more = {}) {
+  std::vector<std::string> o{"emulator.profile=ap_periph",
+                             fmt::format("can.imu_unique_id=\"{}\"", kImuBoard),
+                             fmt::format("can.esc_unique_ids=[\"{0}\", \"{0}\"]", kEscBoard),
+                             "can.esc_node_ids=[30, 30]", "safety.checks_timeout_s=10"};
+  o.insert(o.end(), more.begin(), more.end());
+  return o;
+}
+
+TEST(SessionProfiles, TwoApPeriphBoardsGetTheirBoundIdsFromTheBenchAndTrack) {
+  const auto s = testing::run_virtual("profile_ap_periph", kSquare, 14.0, {}, ap_periph());
   expect_tracks(s);
   const auto* imu = find_node(s.json, 20);
   const auto* esc = find_node(s.json, 30);
@@ -58,9 +67,9 @@ TEST(SessionProfiles, TheDefaultRigIsTwoApPeriphBoardsThatGetTheirBoundIdsFromTh
 
 TEST(SessionProfiles, Am32EscsAllocatedAndArmedByTheBenchTrackTheSquareWave) {
   const auto s = testing::run_virtual(
-      "profile_am32", kSquare, 10.0, {},
-      {"emulator.profile=am32", "can.esc_node_ids=[30, 31]",
-       fmt::format("can.esc_unique_ids=[\"{}\", \"{}\"]", kAm32Esc0, kAm32Esc1)});
+      "profile_am32", kSquare, 14.0, {},
+      ap_periph({"emulator.profile=am32", "can.esc_node_ids=[30, 31]",
+                 fmt::format("can.esc_unique_ids=[\"{}\", \"{}\"]", kAm32Esc0, kAm32Esc1)}));
   expect_tracks(s);
   const auto* esc1 = find_node(s.json, 31);
   ASSERT_NE(esc1, nullptr) << s.json["dronecan"].dump(2);
@@ -72,8 +81,8 @@ TEST(SessionProfiles, Am32EscsAllocatedAndArmedByTheBenchTrackTheSquareWave) {
 TEST(SessionProfiles, AnUnboundFirmwareRigIsRefusedAtPreArmWithItsNodesListed) {
   // The IMU board's binding removed: it is allocated an ID of no role (the highest free), and
   // the pre-arm check names the absent IMU and counts the stranger.
-  const auto s = testing::run_virtual("profile_unbound", kSquare, 10.0, {},
-                                      {"can.imu_unique_id=\"\""});
+  const auto s = testing::run_virtual("profile_unbound", kSquare, 14.0, {},
+                                      ap_periph({"can.imu_unique_id=\"\""}));
   EXPECT_EQ(s.exit_code, kExitPreArm) << s.json.dump(2);
   const std::string reason = s.json["abort_reason"].get<std::string>();
   EXPECT_NE(reason.find("IMU (node 20) not reporting: not present"), std::string::npos) << reason;
@@ -85,8 +94,9 @@ TEST(SessionProfiles, AnUnboundFirmwareRigIsRefusedAtPreArmWithItsNodesListed) {
 }
 
 TEST(SessionProfiles, TheStaticNodesOfTheFirstRoadStillWork) {
-  const auto s = testing::run_virtual("profile_static", kSquare, 10.0, {},
-                                      {"emulator.profile=static", "can.esc_node_ids=[30, 31]"});
+  const Config defaults;
+  ASSERT_EQ(defaults.emulator.profile, "static");
+  const auto s = testing::run_virtual("profile_static", kSquare, 10.0);
   expect_tracks(s);
   EXPECT_EQ(s.json["dronecan"]["counters"]["allocations"], 0);
 }

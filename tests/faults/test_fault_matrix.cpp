@@ -78,7 +78,7 @@ INSTANTIATE_TEST_SUITE_P(
                    "ESC silence",
                    {"esc-silence:1@6"},
                    {},
-                   "ESC 1 (node 30) silent",
+                   "ESC 1 (node 31) silent",
                    6.0,
                    0.2},
         MatrixCase{"tilt",
@@ -116,7 +116,7 @@ INSTANTIATE_TEST_SUITE_P(
                    "ESC refuses to spin",
                    {"esc-refuse:1@6"},
                    {"safety.esc_spin_timeout_s=0.1"},
-                   "ESC 1 (node 30) refuses to spin",
+                   "ESC 1 (node 31) refuses to spin",
                    6.0,
                    0.1 + 0.02},
         // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
