@@ -14,7 +14,9 @@ mkdir -p "$out"
 # whose commands come late: under plain emulation guest stalls exceed the firmware's 200 ms.
 # (set -f: the TOML arrays' brackets are not file patterns.)
 set -f
-firmware="--set emulator.profile=ap_periph --set can.imu_unique_id=\"415842454d5501000000000000000000\" --set can.esc_node_ids=[30,30] --set can.esc_unique_ids=[\"415842454d5502000000000000000000\",\"415842454d5502000000000000000000\"]"
+# Their allocation table is a file of their own: the static sessions after them refuse a table
+# that gives a static node's ID to a board.
+firmware="--set can.allocation_table=\"/tmp/axisbench-ap-periph-allocation.toml\" --set emulator.profile=ap_periph --set can.imu_unique_id=\"415842454d5501000000000000000000\" --set can.esc_node_ids=[30,30] --set can.esc_unique_ids=[\"415842454d5502000000000000000000\",\"415842454d5502000000000000000000\"]"
 printf '415842454d5502000000000000000000 ESC_CMD_TIMO 1000\n' > "$out/emulator-state.txt"
 run_against_emulator() {
   name="$1"

@@ -42,7 +42,11 @@ std::vector<std::string> ap_periph(std::vector<std::string> more = {}) {
   std::vector<std::string> o{"emulator.profile=ap_periph",
                              fmt::format("can.imu_unique_id=\"{}\"", kImuBoard),
                              fmt::format("can.esc_unique_ids=[\"{0}\", \"{0}\"]", kEscBoard),
-                             "can.esc_node_ids=[30, 30]", "safety.checks_timeout_s=10"};
+                             "can.esc_node_ids=[30, 30]", "safety.checks_timeout_s=10",
+                             // In memory only: a table file would carry these boards' IDs into
+                             // the other tests' sessions (a static session refuses a table entry
+                             // at a static node's ID).
+                             "can.allocation_table=\"\""};
   o.insert(o.end(), more.begin(), more.end());
   return o;
 }

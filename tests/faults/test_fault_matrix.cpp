@@ -118,7 +118,9 @@ INSTANTIATE_TEST_SUITE_P(
                    {"safety.esc_spin_timeout_s=0.1"},
                    "ESC 1 (node 31) refuses to spin",
                    6.0,
-                   0.1 + 0.02},
+                   // The rotor coasts: its telemetry reads 0 rpm only once it stopped (1.38 s
+                   // of the emulated motor's thrust lag), then the 0.1 s timeout runs.
+                   1.38 + 0.1 + 0.02},
         // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
         // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The
         // eigenvalues are the default bandwidths, the same loop at 1 ms; the stillness limit
