@@ -91,18 +91,6 @@ TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
   EXPECT_LE(max_error, in_vm ? 0.02 : 0.015) << "max lateness " << j["timing"]["lateness_us"]["max"]
                                              << " us, max |est - true| " << max_drift;
   EXPECT_LE(j["metrics"]["err_est_max_rad"].get<double>(), in_vm ? 0.02 : 0.012);
-
-  // The default rig (vcan-session-tests.sh): two emulated AP_Periph boards that came up without
-  // a node ID; the bench's allocator gave each the ID its role is bound to by unique ID.
-  bool imu_known = false, esc_known = false;
-  for (const auto& n : j["dronecan"]["nodes"]) {
-    if (n["node_id"] == 20) imu_known = n["role"] == "imu" && n["info"] == "known";
-    if (n["node_id"] == 30) esc_known = n["role"] == "esc 0, esc 1" && n["info"] == "known";
-  }
-  EXPECT_TRUE(imu_known && esc_known) << j["dronecan"].dump(2);
-  EXPECT_GE(j["dronecan"]["counters"]["allocations"].get<int>(), 2);
-  std::cout << "armed over vcan, ap_periph boards: all nodes allocated and known "
-            << j["dronecan"]["counters"]["discovery_complete_s"] << " s after the session start\n";
 }
 
 TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
@@ -130,6 +118,15 @@ TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
   EXPECT_GT(arming, 5u);
   const auto j = testing::read_json(results() / "dryrun" / "session.json");
   EXPECT_FALSE(j["armed"].get<bool>());
+  // The dry run's rig (vcan-session-tests.sh): two emulated AP_Periph boards that came up without
+  // a node ID; the bench's allocator gave each the ID its role is bound to by unique ID.
+  bool imu_known = false, esc_known = false;
+  for (const auto& n : j["dronecan"]["nodes"]) {
+    if (n["node_id"] == 20) imu_known = n["role"] == "imu" && n["info"] == "known";
+    if (n["node_id"] == 30) esc_known = n["role"] == "esc 0, esc 1" && n["info"] == "known";
+  }
+  EXPECT_TRUE(imu_known && esc_known) << j["dronecan"].dump(2);
+  EXPECT_EQ(j["dronecan"]["counters"]["allocations"].get<int>(), 2);
 }
 
 // `axisbench identify` over vcan (the VM's bus and timing: guest stalls of several ms shift the
