@@ -379,7 +379,9 @@ void EmulatedRigNodes::fw_take(std::uint64_t now_us) {
         }
         for (auto& n : fw_nodes_) {
           if (n.allocated() || !n.allocation) continue;
-          n.allocation->on_allocation(msg, t.source_node, t.last_frame_us);
+          // The node's own clock, as for RawCommand below (AP_Periph's allocation handler
+          // reads AP_HAL::millis()).
+          n.allocation->on_allocation(msg, t.source_node, now_us);
           if (const auto id = n.allocation->node_id()) {
             n.node_id = *id;
             n.tx.emplace(*id);
@@ -392,7 +394,12 @@ void EmulatedRigNodes::fw_take(std::uint64_t now_us) {
           continue;
         }
         ++counters_.commands;
-        fw_on_raw_command(msg, t.last_frame_us);
+        // Stamped with the node's own clock as it handles the command, as the firmware does
+        // (AP_Periph handle_esc_rawcommand(): last_esc_raw_command_ms = AP_HAL::millis()), not
+        // with the frame's receive time: on a real bus that can be later than this step's now,
+        // and ESC_CMD_TIMO's unsigned age then wrapped and zeroed the outputs (seen over vcan:
+        // both outputs at zero for ~25 ms every 0.15-0.3 s).
+        fw_on_raw_command(msg, now_us);
       } else if (t.data_type_id == dronecan::ArmingStatus::kType.id) {
         dronecan::ArmingStatus msg;
         if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
