@@ -8,7 +8,7 @@ set -e
 out="${1:-/tmp/vcan-results}"
 config="${2:-/data/vm-session.toml}"
 mkdir -p "$out"
-# The dry-run session: two emulated AP_Periph boards, bound by unique ID, that start
+# The armed and dry-run sessions: two emulated AP_Periph boards, bound by unique ID, that start
 # without a node ID (the bench allocates them) and drive nothing until SafetyState SAFETY_OFF.
 # The ESC board's ESC_CMD_TIMO is set to 1 s in its saved parameters, as a lab would for a rig
 # whose commands come late: under plain emulation guest stalls exceed the firmware's 200 ms.
@@ -37,10 +37,9 @@ run_against_emulator() {
   echo "$status" > "$out/$name.status"
   echo "vcan-session-tests: $name exit status $status"
 }
-# The armed run on the static nodes: against the AP_Periph boards it aborted in this stage (both
-# ESC outputs dropping together for tens of ms several times, the rig back on its lock; not yet
-# understood, issue 13's note), while the same session in-process tracks within 0.009 rad.
-run_against_emulator armed "" --arm --duration 20 --profile square:low=0,high=0.1,period=4 \
+# The armed run: 23 s, of which the cold bus's allocation takes ~3 s (IMU board allocated 2.8 s,
+# both boards known 3.7 s after the start over vcan), so that 20 s of square wave remain.
+run_against_emulator armed "$firmware" --arm --duration 23 --profile square:low=0,high=0.1,period=4 \
   --set session.calibration_file="$out/none.json"
 run_against_emulator dryrun "$firmware" --duration 6 --profile square:low=0,high=0.1,period=4 \
   --set session.calibration_file="$out/none.json"
