@@ -12,6 +12,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <string_view>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -72,13 +73,20 @@ std::vector<std::string> realtime_run(const std::string& duration) {
           "session.spool_up_s=0.3"};
 }
 
-// Reads whole lines from the child's output until `lines` of them or the end.
-std::string read_lines(int fd, int lines) {
+// Reads whole lines from the child's output until one holds `needle`, `max_lines` of them or the
+// end. (How many lines precede the first status line depends on the host's timing: a node event
+// such as "node 20 (the IMU): new_node" may or may not come before it.)
+std::string read_until_line_with(int fd, std::string_view needle, int max_lines) {
   std::string text;
+  std::string line;
   char ch = 0;
-  while (lines > 0 && ::read(fd, &ch, 1) == 1) {
+  while (max_lines > 0 && ::read(fd, &ch, 1) == 1) {
     text += ch;
-    if (ch == '\n') --lines;
+    line += ch;
+    if (ch != '\n') continue;
+    --max_lines;
+    if (line.find(needle) != std::string::npos) break;
+    line.clear();
   }
   return text;
 }
@@ -96,10 +104,10 @@ testing::FaultFigures expect_final_files(const Child& c, const nlohmann::json& j
 }
 
 TEST(ProcessExits, ClosedOutputPipeStopsPrintingAndTheSessionCarriesOn) {
-  // `axisbench run --duration 6 | head -4` (the default config's design is below the minimum
-  // margins: one warning line before the session's own)
+  // `axisbench run --duration 6 | head`, the reader going away after the first status line (the
+  // default config's design is below the minimum margins: a warning line before the session's own)
   Child c = start("pipe_head", realtime_run("6"), false);
-  const std::string first = read_lines(c.output, 4);
+  const std::string first = read_until_line_with(c.output, " mrad ", 12);
   EXPECT_NE(first.find(" mrad "), std::string::npos) << first;  // status lines, one a second
   ::close(c.output);
   ASSERT_EQ(wait_exit(c), kExitOk);
