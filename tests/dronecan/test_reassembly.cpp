@@ -175,6 +175,32 @@ TEST_F(ReassemblyTest, MissingLastFrameTimesOut) {
   EXPECT_EQ(rx_.transfers_in_progress(), 0U);
 }
 
+TEST_F(ReassemblyTest, ExpireForgetsEachStalledTransferAtItsOwnDeadline) {
+  // Two transfers stall, the second 1.5 s after the first: expire() (which skips its scan while
+  // no session can be stale) must still take each at its own deadline, and a session touched
+  // again after a scan must not be forgotten early.
+  auto first = split(RawImu::kType, 60, 1, imu_payload(1), 1000, 100);
+  auto second = split(RawImu::kType, 61, 1, imu_payload(2), 1'500'000, 100);
+  first.pop_back();
+  second.pop_back();
+  const std::uint64_t first_last = first.back().timestamp_us;
+  const std::uint64_t second_last = second.back().timestamp_us;
+  EXPECT_TRUE(feed(first).empty());
+  rx_.expire(first_last + 1'000'000);  // a scan that finds nothing stale
+  EXPECT_TRUE(feed(second).empty());
+  ASSERT_EQ(rx_.transfers_in_progress(), 2U);
+  rx_.expire(first_last + 2'000'000);
+  EXPECT_EQ(rx_.counters().timeout, 0U);
+  rx_.expire(first_last + 2'000'001);
+  EXPECT_EQ(rx_.counters().timeout, 1U);
+  EXPECT_EQ(rx_.transfers_in_progress(), 1U);
+  rx_.expire(second_last + 2'000'000);
+  EXPECT_EQ(rx_.counters().timeout, 1U);
+  rx_.expire(second_last + 2'000'001);
+  EXPECT_EQ(rx_.counters().timeout, 2U);
+  EXPECT_EQ(rx_.transfers_in_progress(), 0U);
+}
+
 TEST_F(ReassemblyTest, MissingFirstFrameIsMissedStart) {
   auto frames = split(RawImu::kType, 60, 6, imu_payload(6));
   frames.erase(frames.begin());

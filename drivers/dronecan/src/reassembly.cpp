@@ -375,7 +375,7 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
     s->length = bytes.size();
     s->frames = 1;
     s->start_us = now;
-    s->last_us = now;
+    touch(*s, now);
     return out;  // kAccepted
   }
 
@@ -392,7 +392,7 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
   s->length += n;
   s->crc_running = crc16_add(s->crc_running, bytes);
   s->next_toggle = !s->next_toggle;
-  s->last_us = now;
+  touch(*s, now);
   ++s->frames;
   if (!tail.end_of_transfer) return out;  // kAccepted
 
@@ -410,11 +410,23 @@ RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
   return out;
 }
 
+void Reassembler::touch(Session& s, std::uint64_t now_us) noexcept {
+  s.last_us = now_us;
+  const std::uint64_t deadline = now_us + config_.transfer_timeout_us;
+  if (deadline < fresh_until_us_) fresh_until_us_ = deadline;
+}
+
 void Reassembler::expire(std::uint64_t now_us) noexcept {
+  if (now_us <= fresh_until_us_) return;  // stale() needs now_us > last_us + timeout
+  fresh_until_us_ = std::numeric_limits<std::uint64_t>::max();
   for (Session& s : sessions_) {
-    if (s.used && stale(s, now_us)) {
+    if (!s.used) continue;
+    if (stale(s, now_us)) {
       if (s.in_progress) ++counters_.timeout;
       s = Session{};
+    } else {
+      const std::uint64_t deadline = s.last_us + config_.transfer_timeout_us;
+      if (deadline < fresh_until_us_) fresh_until_us_ = deadline;
     }
   }
 }

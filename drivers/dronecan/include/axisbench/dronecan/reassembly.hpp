@@ -37,6 +37,7 @@
 #include <bitset>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <string_view>
 #include <utility>
@@ -161,6 +162,7 @@ class Reassembler {
   /// Forgets sessions idle for more than the timeout at `now_us`, counting transfers in progress
   /// on them as timed out. Call periodically so stale transfers are counted even when their
   /// sender went silent; push() also applies the timeout to the session it touches.
+  /// O(1) while no session can have gone stale since the last scan, else O(max_sessions).
   void expire(std::uint64_t now_us) noexcept;
 
   /// Sets our node ID for service frames (0: none), e.g. once the bench has one. Sessions of
@@ -219,6 +221,11 @@ class Reassembler {
   std::array<std::uint8_t, can::kMaxDataLength> single_{};  ///< Payload of the last single frame.
   std::bitset<128> accepted_;
   RxCounters counters_;
+  /// No session can be stale at or before this time: a lower bound of every used session's
+  /// last_us + timeout, lowered whenever a last_us is set, recomputed by a full expire() scan.
+  /// It lets expire(), called on every poll, return without scanning the sessions.
+  std::uint64_t fresh_until_us_ = std::numeric_limits<std::uint64_t>::max();
+  void touch(Session& s, std::uint64_t now_us) noexcept;
 };
 
 }  // namespace axisbench::dronecan
