@@ -43,6 +43,28 @@ std::string bad_torque(std::string_view text) {
          range_text(-kMaxFaultTorqueNm, kMaxFaultTorqueNm) + ")";
 }
 
+// T of a fault (s, >= 0) into at_s, else refused.
+void parse_time(std::string_view text, std::string_view when, double& at_s) {
+  if (!parse_number(when, at_s) || at_s < 0.0) refuse(text, "bad time T (s, >= 0)");
+}
+
+// Splits the arguments "TARGET@T": T into spec.at_s; returns TARGET.
+std::string_view target_before_time(std::string_view text, std::string_view args, FaultSpec& spec) {
+  const auto at = args.find('@');
+  if (at == std::string_view::npos) refuse(text, "missing '@T'");
+  parse_time(text, args.substr(at + 1), spec.at_s);
+  return args.substr(0, at);
+}
+
+// An integer in [lo, hi] into out, else refused naming `what` ("ESC index").
+void parse_integer(std::string_view text, std::string_view number, double lo, double hi,
+                   std::string_view what, double& out) {
+  if (!parse_number(number, out) || out < lo || out > hi || out != std::floor(out)) {
+    refuse(text, "bad " + std::string(what) + " (an integer " + short_number(lo) + "-" +
+                     short_number(hi) + ")");
+  }
+}
+
 // The form line of fault `name` in fault_spec_forms(), trimmed ("" when unknown).
 std::string form_of(std::string_view name) {
   std::string_view forms = fault_spec_forms();
@@ -91,9 +113,7 @@ FaultSpec parse_fault(std::string_view text) {
       FaultSpec spec;
       spec.text = std::string(text);
       spec.kind = kind;
-      if (!parse_number(text.substr(prefix.size()), spec.at_s) || spec.at_s < 0.0) {
-        refuse(text, "bad time T (s, >= 0)");
-      }
+      parse_time(text, text.substr(prefix.size()), spec.at_s);
       return spec;
     }
   }
@@ -114,7 +134,7 @@ FaultSpec parse_fault(std::string_view text) {
       }
       when = when.substr(0, plus);
     }
-    if (!parse_number(when, spec.at_s) || spec.at_s < 0.0) refuse(text, "bad time T (s, >= 0)");
+    parse_time(text, when, spec.at_s);
     return spec;
   }
   const auto colon = text.find(':');
@@ -139,7 +159,7 @@ FaultSpec parse_fault(std::string_view text) {
     } else {
       spec.kind = FaultSpec::Kind::torque_step;
     }
-    if (!parse_number(when, spec.at_s) || spec.at_s < 0.0) refuse(text, "bad time T (s, >= 0)");
+    parse_time(text, when, spec.at_s);
     return spec;
   }
   if (name == "imbalance") {
@@ -158,36 +178,18 @@ FaultSpec parse_fault(std::string_view text) {
   }
   if (name == "esc-silence") {
     spec.kind = FaultSpec::Kind::esc_silence;
-    const auto at = args.find('@');
-    if (at == std::string_view::npos) refuse(text, "missing '@T'");
-    if (!parse_number(args.substr(0, at), spec.value) || spec.value < 0.0 || spec.value > 31.0 ||
-        spec.value != std::floor(spec.value)) {
-      refuse(text, "bad ESC index (an integer 0-31)");
-    }
-    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
-      refuse(text, "bad time T (s, >= 0)");
-    }
+    parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
     return spec;
   }
   if (name == "foreign-flood") {
     spec.kind = FaultSpec::Kind::foreign_flood;
-    const auto at = args.find('@');
-    if (at == std::string_view::npos) refuse(text, "missing '@T'");
-    if (!parse_number(args.substr(0, at), spec.value) || spec.value < 1.0 || spec.value > 127.0 ||
-        spec.value != std::floor(spec.value)) {
-      refuse(text, "bad node ID (an integer 1-127)");
-    }
-    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
-      refuse(text, "bad time T (s, >= 0)");
-    }
+    parse_integer(text, target_before_time(text, args, spec), 1, 127, "node ID", spec.value);
     return spec;
   }
   if (name == "node-restart" || name == "node-health") {
     spec.kind =
         name == "node-restart" ? FaultSpec::Kind::node_restart : FaultSpec::Kind::node_health;
-    const auto at = args.find('@');
-    if (at == std::string_view::npos) refuse(text, "missing '@T'");
-    std::string_view what = args.substr(0, at);
+    std::string_view what = target_before_time(text, args, spec);
     if (spec.kind == FaultSpec::Kind::node_health) {
       const auto colon2 = what.find(':');
       if (colon2 == std::string_view::npos) {
@@ -212,22 +214,11 @@ FaultSpec parse_fault(std::string_view text) {
     } else {
       refuse(text, "bad node '" + std::string(what) + "' (imu or esc)");
     }
-    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
-      refuse(text, "bad time T (s, >= 0)");
-    }
     return spec;
   }
   if (name == "esc-refuse") {
     spec.kind = FaultSpec::Kind::esc_refuse;
-    const auto at = args.find('@');
-    if (at == std::string_view::npos) refuse(text, "missing '@T'");
-    if (!parse_number(args.substr(0, at), spec.value) || spec.value < 0.0 || spec.value > 31.0 ||
-        spec.value != std::floor(spec.value)) {
-      refuse(text, "bad ESC index (an integer 0-31)");
-    }
-    if (!parse_number(args.substr(at + 1), spec.at_s) || spec.at_s < 0.0) {
-      refuse(text, "bad time T (s, >= 0)");
-    }
+    parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
     return spec;
   }
   if (name == "drop" || name == "bad-crc" || name == "bad-dlc") {
