@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The layering of README.md's "Layout", checked on the sources: every file includes headers of
-# its own layer or of the layers below it only, and exit codes are known to bench/cli/ alone.
+# its own layer or of the layers below it only, exit codes are known to bench/cli/ alone, and the
+# procedures print nothing themselves.
 # Exit 1 with each offending line named.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,5 +27,8 @@ for lib in control drivers plant_emulator; do check "$lib" "none"; done
 bad=$(grep -rn 'kExit\|axisbench/cli/cli.hpp' bench plant_emulator drivers control \
         | grep -v '^bench/cli/' || true)
 if [ -n "$bad" ]; then echo "exit codes outside bench/cli/:"; echo "$bad"; status=1; fi
+# Procedures never print: their words go through ProcedureOutput, which the command line shows.
+bad=$(grep -rnE 'std::(cout|cerr|clog)|[^a-z_]printf\(|fmt::print\(|<iostream>' bench/procedures || true)
+if [ -n "$bad" ]; then echo "printing in bench/procedures/:"; echo "$bad"; status=1; fi
 [ $status -eq 0 ] && echo "layering: every include runs down the layers of README.md"
 exit $status

@@ -242,6 +242,38 @@ TEST(Session, PreArmRefusesASilentEscAndARigThatMoves) {
   }
 }
 
+// Collects what a procedure says, as the console would show it.
+struct CapturedOutput final : ProcedureOutput {
+  std::string said, warned;
+  void say(std::string_view text) override { said += text; }
+  void warn(std::string_view text) override { warned += text; }
+};
+
+TEST(Session, ItsWordsGoToTheOutputItIsGivenNeverToTheConsole) {
+  CapturedOutput output;
+  RunOptions o;
+  o.config.session.calibration_file = (testing::fresh_dir("words_cal") / "none.json").string();
+  o.profile_spec = "hold";
+  o.duration_s = 6.0;
+  o.faults = {"esc-silence:0@0"};  // refused at pre-arm: the summary says why
+  o.virtual_clock = true;
+  o.out_dir = testing::fresh_dir("words").string();
+  o.output = &output;
+  OperatorSignals no_signals;
+  ::testing::internal::CaptureStdout();
+  ::testing::internal::CaptureStderr();
+  const ProcedureResult r = run_session(o, no_signals);
+  const std::string console =
+      ::testing::internal::GetCapturedStdout() + ::testing::internal::GetCapturedStderr();
+  EXPECT_EQ(r.outcome, SessionOutcome::refused);
+  EXPECT_NE(output.said.find("outcome   refused (end state disarmed): pre-arm check refused: ESC 0 "
+                             "(node 30) not reporting"),
+            std::string::npos)
+      << output.said;
+  EXPECT_NE(output.said.find(r.folder.string()), std::string::npos) << output.said;
+  EXPECT_EQ(console.find("outcome"), std::string::npos) << console;
+}
+
 TEST(Session, CorruptCalibrationFileIsRefusedBeforeAnythingSpins) {
   const auto dir = testing::fresh_dir("badcal");
   std::filesystem::create_directories(dir);

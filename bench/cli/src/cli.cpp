@@ -242,6 +242,18 @@ extern "C" void on_operator_signal(int signo, siginfo_t* info, void*) {
 // For the commands that run a session: every way the operator's terminal can go away or ask
 // to stop (Ctrl-C, kill, a dropped SSH session, SIGQUIT) spools the motors down and finalises the
 // files, never the default action that ends the process with the last command on the bus.
+// The procedures' words at the console: progress and results on stdout, warnings on stderr.
+class ConsoleOutput final : public ProcedureOutput {
+ public:
+  void say(std::string_view text) override { std::cout << text << std::flush; }
+  void warn(std::string_view text) override { std::cerr << text; }
+};
+
+ProcedureOutput& console_output() {
+  static ConsoleOutput console;  // stateless
+  return console;
+}
+
 void install_signal_handlers() {
   struct sigaction action {};
   action.sa_sigaction = on_operator_signal;
@@ -272,6 +284,7 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
                                  SessionWatcher* watcher) {
   RunOptions options;
   options.watcher = watcher;
+  options.output = &console_output();
   options.config = load_config(common);
   if (!controller.empty()) refuse_twice_given(common, "--controller", "control.controller");
   if (seed) refuse_twice_given(common, "--seed", "session.seed");
@@ -603,6 +616,7 @@ int run_cli(int argc, char** argv) {
       options.label = identify_common.label;
       options.quiet = identify_common.quiet;
       options.watcher = live.get();
+      options.output = &console_output();
       install_signal_handlers();
       return exit_status(run_identify(options, identify_excitation, g_operator_signals));
     }
@@ -614,6 +628,7 @@ int run_cli(int argc, char** argv) {
       options.label = tune_common.label.empty() ? "tune" : tune_common.label;
       options.quiet = tune_common.quiet;
       options.watcher = live.get();
+      options.output = &console_output();
       const TunePlan plan = load_tune_plan(tune_plan_path);
       install_signal_handlers();
       return exit_status(run_tune(plan, options, g_operator_signals));
@@ -629,6 +644,7 @@ int run_cli(int argc, char** argv) {
       options.calibrate_only = calibrate->parsed();
       if (run->parsed()) validate(options.config);
       options.watcher = live.get();
+      options.output = &console_output();
       install_signal_handlers();
       if (run->parsed()) warn_below_margins(options.config, options.quiet);
       const ProcedureResult session = run_session(options, g_operator_signals);

@@ -4,7 +4,6 @@
 #include <charconv>
 #include <cmath>
 #include <fstream>
-#include <iostream>
 #include <map>
 #include <numbers>
 
@@ -137,7 +136,9 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
   const ProcedureResult session = run_session(o, signals);
   const auto& dir = session.folder;
   if (session.outcome != SessionOutcome::completed) {
-    std::cerr << "identify: the session did not complete (" << session.reason << "); no estimate\n";
+    output_or_silent(options.output)
+        .warn(fmt::format("identify: the session did not complete ({}); no estimate\n",
+                          session.reason));
     return session;
   }
 
@@ -291,8 +292,8 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
       result.residual_rms, result.fit_percent_holdout, 100 * result.whiteness_fraction, beta);
   std::ofstream(dir / "identify.md") << md;
   for (const auto& note : run_plot_script("plot_identify.py", "'" + dir.string() + "'"))
-    std::cerr << "identify: " << note << '\n';
-  if (!options.quiet) std::cout << md;
+    output_or_silent(options.output).warn("identify: " + note + '\n');
+  if (!options.quiet) output_or_silent(options.output).say(md);
   return session;
 }
 

@@ -8,7 +8,6 @@
 #include <chrono>
 #include <cstring>
 #include <fstream>
-#include <iostream>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -136,6 +135,7 @@ void write_calibration(const std::string& path, const Calibration& c) {
 
 ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
                             const std::function<void(Recorder&)>& on_recorder) {
+  ProcedureOutput& output = output_or_silent(o.output);
   Config config = o.config;
   validate(config);
   const bool builtin = o.can_interface.empty();
@@ -218,7 +218,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   if (auto warning =
           o.calibrate_only || !builtin ? std::nullopt : gyro_drift_warning(config, o.duration_s)) {
     recorder.logger()->warn("{}", *warning);
-    std::cerr << "! " << *warning << '\n';
+    output.warn(fmt::format("! {}\n", *warning));
   }
 
   nlohmann::json j;
@@ -255,7 +255,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   if (o.realtime) {
     for (const auto& note : request_realtime(o.cpu)) {
       recorder.logger()->warn("{}", note);
-      std::cerr << note << '\n';
+      output.warn(note + '\n');
     }
   }
   SessionResult result;
@@ -266,7 +266,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     result.reason = "pre-arm check refused: " + prearm_problem;
     result.reason_t_s = 0.0;
     recorder.logger()->error("{}", result.reason);
-    std::cerr << "! " << result.reason << '\n';
+    output.warn(fmt::format("! {}\n", result.reason));
   } else {
     if (!calibration && !o.calibrate_only) {
       recorder.event(0, EventLevel::info, "no calibration file at {}: accelerometer level offset 0",
@@ -282,7 +282,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     result.outcome = SessionOutcome::aborted;
     result.reason = "the recorder cannot write the session files (disk full?)";
     result.reason_t_s = session.session_time_s();
-    std::cerr << "! " << result.reason << '\n';
+    output.warn(fmt::format("! {}\n", result.reason));
   }
 
   const auto& rc = recorder.counters();
@@ -362,44 +362,45 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   } catch (const std::runtime_error& e) {
     // The motors are already stopped; the session.json written at the start stays readable.
     json_written = false;
-    std::cerr << "! " << e.what() << ": session.json keeps its start-of-session content\n";
+    output.warn(fmt::format("! {}: session.json keeps its start-of-session content\n", e.what()));
   }
   if (o.watcher != nullptr) o.watcher->session_finished();
 
   if (o.calibrate_only && result.outcome == SessionOutcome::completed) {
     Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};
     write_calibration(config.session.calibration_file, c);
-    std::cout << fmt::format(
+    output.say(fmt::format(
         "calibration written to {}: gyro bias {:+.6f} rad/s, accelerometer level {:+.5f} rad\n",
-        config.session.calibration_file, c.gyro_bias_rad_s, c.accel_level_rad);
+        config.session.calibration_file, c.gyro_bias_rad_s, c.accel_level_rad));
   }
 
   const auto& m = recorder.metrics();
   if (o.quiet) {
-    std::cout << dir.string() << '\n';
+    output.say(dir.string() + '\n');
   } else {
-    std::cout << fmt::format("session   {}\n", dir.string());
-    std::cout << fmt::format("outcome   {} (end state {}){}{}\n", outcome_name(result.outcome),
-                             state_name(result.end_state), result.reason.empty() ? "" : ": ",
-                             result.reason);
-    std::cout << fmt::format(
-        "steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
-        result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,
-        rc.rows_written, rc.frames_written);
+    std::string summary = fmt::format("session   {}\n", dir.string());
+    fmt::format_to(std::back_inserter(summary), "outcome   {} (end state {}){}{}\n",
+                   outcome_name(result.outcome), state_name(result.end_state),
+                   result.reason.empty() ? "" : ": ", result.reason);
+    fmt::format_to(std::back_inserter(summary),
+                   "steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
+                   result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,
+                   rc.rows_written, rc.frames_written);
     if (m.closed_loop_steps > 0) {
-      std::cout << fmt::format(
-          "closed loop: err_est max {:.5f} RMS {:.5f}; err_meas max {:.5f} RMS {:.5f}",
-          m.err_est.max_abs, m.err_est.rms(), m.err_meas.max_abs, m.err_meas.rms());
+      fmt::format_to(std::back_inserter(summary),
+                     "closed loop: err_est max {:.5f} RMS {:.5f}; err_meas max {:.5f} RMS {:.5f}",
+                     m.err_est.max_abs, m.err_est.rms(), m.err_meas.max_abs, m.err_meas.rms());
       if (m.has_truth)
-        std::cout << fmt::format("; err_true max {:.5f} RMS {:.5f}", m.err_true.max_abs,
-                                 m.err_true.rms());
-      std::cout << fmt::format("; u peak {:.3f} N m\n", m.u_cmd.max_abs);
+        fmt::format_to(std::back_inserter(summary), "; err_true max {:.5f} RMS {:.5f}",
+                       m.err_true.max_abs, m.err_true.rms());
+      fmt::format_to(std::back_inserter(summary), "; u peak {:.3f} N m\n", m.u_cmd.max_abs);
     }
     if (o.virtual_clock) {
-      std::cout << fmt::format(
-          "virtual clock: {:.1f} s in {:.2f} s of CPU time, {:.0f}x real time\n", simulated_s,
-          wall_s, real_time_factor);
+      fmt::format_to(std::back_inserter(summary),
+                     "virtual clock: {:.1f} s in {:.2f} s of CPU time, {:.0f}x real time\n",
+                     simulated_s, wall_s, real_time_factor);
     }
+    output.say(summary);
   }
   ProcedureResult out{dir, result.outcome, result.reason};
   if (!json_written && out.outcome == SessionOutcome::completed) {

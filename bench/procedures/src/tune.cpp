@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <fstream>
-#include <iostream>
 #include <sstream>
 
 #include <fmt/format.h>
@@ -398,21 +397,24 @@ ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
        options.faults, false});
   const auto checks = check_candidates(plan, options.config);
   std::size_t accepted = 0;
-  std::cout << "tune: checking " << checks.size() << " candidates before anything spins\n";
+  ProcedureOutput& output = output_or_silent(options.output);
+  std::string listing =
+      fmt::format("tune: checking {} candidates before anything spins\n", checks.size());
   for (const auto& c : checks) {
     if (c.accepted) {
       ++accepted;
-      std::cout << fmt::format(
+      fmt::format_to(
+          std::back_inserter(listing),
           "  accepted  {:<16} u_ref peak {:.3f} N m, predicted err {:.4f} rad, command {:.3f} N "
           "m\n",
           c.name, c.u_ref_peak_nm, c.predicted_err_est_max_rad, c.predicted_u_peak_nm);
     } else {
-      std::cout << fmt::format("  REFUSED   {:<16} {}\n", c.name, c.reason);
+      fmt::format_to(std::back_inserter(listing), "  REFUSED   {:<16} {}\n", c.name, c.reason);
     }
   }
-  std::cout << std::flush;
+  output.say(listing);
   if (accepted == 0) {
-    std::cerr << "tune: every candidate was refused; nothing runs\n";
+    output.warn("tune: every candidate was refused; nothing runs\n");
     return {{}, SessionOutcome::refused, "every candidate was refused by the pre-check"};
   }
   TuneDirector director(plan, options.config, checks, nullptr);
@@ -538,7 +540,7 @@ ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
   write_json_atomically(dir / "tune.json", tune);
   std::ofstream(dir / "tune.md") << md;
   if (!trial_dirs.empty()) write_comparison_report(trial_dirs, dir / "comparison", false);
-  if (!options.quiet) std::cout << md;
+  if (!options.quiet) output.say(md);
   return tune_session;
 }
 

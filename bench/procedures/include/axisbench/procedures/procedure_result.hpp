@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <string>
+#include <string_view>
 
 #include "axisbench/session/bench_session.hpp"
 
@@ -17,5 +18,30 @@ struct ProcedureResult {
   SessionOutcome outcome = SessionOutcome::refused;
   std::string reason;  ///< why it did not complete; empty when it did
 };
+
+/// Where a procedure's words for the operator go: procedures never print, the command line
+/// decides how this is shown (bench/cli: stdout and stderr). Called on the procedure's thread,
+/// never from the control loop. `text` is shown as given (whole lines, '\n' included).
+class ProcedureOutput {
+ public:
+  virtual ~ProcedureOutput() = default;
+  /// Progress and results (the console's stdout).
+  virtual void say(std::string_view text) = 0;
+  /// A warning, a refusal or a failure the operator must see (the console's stderr).
+  virtual void warn(std::string_view text) = 0;
+};
+
+/// Says nothing (the output when a caller gives none: tests, tools).
+class SilentOutput final : public ProcedureOutput {
+ public:
+  void say(std::string_view /*text*/) override {}
+  void warn(std::string_view /*text*/) override {}
+};
+
+/// `output`, or a SilentOutput when it is null.
+inline ProcedureOutput& output_or_silent(ProcedureOutput* output) {
+  static SilentOutput silent;  // stateless: nothing is kept between calls
+  return output != nullptr ? *output : silent;
+}
 
 }  // namespace axisbench::bench

@@ -60,6 +60,7 @@ struct RunOptions {
   SessionDirector* director = nullptr;  ///< `axisbench tune`: steers the closed loop
   std::string kind;                     ///< session.json "kind" (default run / calibrate)
   SessionWatcher* watcher = nullptr;    ///< `--live`: optional, outlives the session
+  ProcedureOutput* output = nullptr;    ///< the operator's words; null: say nothing
 };
 
 /// Runs the session; returns its folder, outcome and reason. `signals` carries the
