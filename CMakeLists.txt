@@ -9,6 +9,16 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+# ccache when installed (scripts/setup.sh installs it): a rebuild of the same sources, from this
+# checkout or another one (the base directory makes paths relative; the build directory is left
+# out of the hash, so debug info may name the first checkout that compiled a file), takes minutes
+# less. A machine without it compiles as before.
+find_program(AXISBENCH_CCACHE ccache)
+if(AXISBENCH_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR}
+      CCACHE_NOHASHDIR=1 ${AXISBENCH_CCACHE})
+endif()
+
 option(AXISBENCH_WERROR "Treat warnings as errors" ON)
 option(AXISBENCH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(AXISBENCH_BENCHMARKS "Build the Google Benchmark programs" ON)
