@@ -35,7 +35,7 @@ target_link_libraries(test_bench PRIVATE axisbench_bench)
 add_subdirectory(can)
 add_subdirectory(dronecan)
 
-axisbench_test(test_transport transport/test_inprocess_bus.cpp)
+axisbench_test(test_transport transport/test_inprocess_bus.cpp transport/test_can_link.cpp)
 target_link_libraries(test_transport PRIVATE axisbench_transport)
 
 axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp)

@@ -5,7 +5,6 @@
 #include <linux/can/raw.h>
 #include <net/if.h>
 #include <poll.h>
-#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
@@ -23,11 +22,11 @@
 namespace axisbench::transport {
 namespace {
 
-std::string bring_up_hint(const std::string& iface) {
+std::string no_can_support_hint(const std::string& iface) {
   return "bring one up with:\n  sudo modprobe vcan\n  sudo ip link add dev " + iface +
          " type vcan\n  sudo ip link set up " + iface +
-         "\n(or, for a real adapter: sudo ip link set " + iface +
-         " up type can bitrate 1000000), or run without --can to use the built-in emulator";
+         "\n(or, for a real adapter: " + can_link_setup_command(iface, 1'000'000) +
+         "), or run without --can to use the built-in emulator";
 }
 
 }  // namespace
@@ -43,6 +42,10 @@ std::int64_t SocketCanTransport::monotonic_to_wall_offset_us() {
 
 SocketCanTransport::SocketCanTransport(const SocketCanParams& params)
     : impl_(std::make_unique<Impl>()), params_(params) {
+  // rtnetlink needs no CAN support in the kernel: a wrong name or a down interface is said as
+  // such even where the CAN socket below cannot open.
+  link_check_ = check_can_link(query_link(params.interface), params.interface, params.link);
+  if (link_check_.refusal) throw CanInterfaceError(*link_check_.refusal);
   using boost::asio::generic::raw_protocol;
   boost::system::error_code ec;
   impl_->socket.open(raw_protocol(PF_CAN, CAN_RAW), ec);
@@ -50,12 +53,11 @@ SocketCanTransport::SocketCanTransport(const SocketCanParams& params)
     throw std::runtime_error(
         "cannot open a CAN socket (" + ec.message() +
         "): this kernel has no SocketCAN support (try: sudo modprobe can-raw); " +
-        bring_up_hint(params.interface));
+        no_can_support_hint(params.interface));
   }
   const unsigned index = if_nametoindex(params.interface.c_str());
-  if (index == 0) {
-    throw std::runtime_error("CAN interface '" + params.interface + "' does not exist; " +
-                             bring_up_hint(params.interface));
+  if (index == 0) {  // removed since the check above
+    throw CanInterfaceError("no such interface '" + params.interface + "'");
   }
   const int fd = impl_->socket.native_handle();
   const int on = 1;
@@ -78,15 +80,6 @@ SocketCanTransport::SocketCanTransport(const SocketCanParams& params)
                              "': " + ec.message());
   }
   impl_->socket.non_blocking(true, ec);
-  ifreq ifr{};
-  std::strncpy(ifr.ifr_name, params.interface.c_str(), IFNAMSIZ - 1);
-  // A configured but down interface accepts the bind and then fails every write: say so now.
-  if (::ioctl(fd, SIOCGIFFLAGS, &ifr) == 0 && (ifr.ifr_flags & IFF_UP) == 0) {
-    throw std::runtime_error("CAN interface '" + params.interface +
-                             "' is down; bring it up with: "
-                             "sudo ip link set up " +
-                             params.interface);
-  }
 }
 
 SocketCanTransport::~SocketCanTransport() = default;
