@@ -25,6 +25,7 @@
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
+#include "axisbench/transport/can_link.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -655,6 +656,10 @@ int run_cli(int argc, char** argv) {
   } catch (const std::invalid_argument& error) {
     std::cerr << "error: " << error.what() << '\n';
     return kExitConfig;
+  } catch (const transport::CanInterfaceError& error) {
+    // A set-up the session cannot start with, as a pre-arm refusal (nothing spun, no folder).
+    std::cerr << "error: " << error.what() << '\n';
+    return kExitPreArm;
   } catch (const std::exception& error) {
     std::cerr << "error: " << error.what() << '\n';
     return kExitInternal;

@@ -111,7 +111,14 @@ int main(int argc, char** argv) {
     can_params.interface = iface;
     can_params.tx_retry_budget =
         std::chrono::microseconds(static_cast<std::int64_t>(config.can.tx_retry_budget_s * 1e6));
+    // The same interface check as the bench's (can.bitrate); the emulated nodes' own burst
+    // is not held against txqueuelen.
+    can_params.link.bitrate = static_cast<std::uint32_t>(config.can.bitrate);
+    can_params.link.bitrate_min = static_cast<std::uint32_t>(bench::kCanBitrateMin);
+    can_params.link.bitrate_max = static_cast<std::uint32_t>(bench::kCanBitrateMax);
     transport::SocketCanTransport bus(can_params);
+    for (const auto& warning : bus.link_check().warnings)
+      std::cerr << "plant-emulator: warning: " << warning << '\n';
 
     const auto session_seed = static_cast<std::uint64_t>(config.session.seed);
     emulator::EmulatedRig rig(rig_params, bench::imu_params(config), session_seed,

@@ -497,6 +497,11 @@ std::vector<ConfigKey> config_keys(Config& c) {
       "RawCommand for this long stops its motor; the emulated ESCs apply it. Not the bench's "
       "monitor: that is safety.esc_silence_timeout_s."));
   k.push_back(real_key("can.tx_retry_budget_s", c.can.tx_retry_budget_s, 0.0, 0.01));
+  k.push_back(with_help(
+      integer_key("can.bitrate", c.can.bitrate, kCanBitrateMin, kCanBitrateMax),
+      "The bus's bitrate, bit/s (classic CAN). Before a session on --can the interface's bit "
+      "timing (rtnetlink) must match it, or the session is refused with the `ip link` command "
+      "that sets it; vcan has none and is accepted as virtual."));
   k.push_back(with_help(bool_key("can.allocator", c.can.allocator),
                         "Run the dynamic node-ID allocator (DroneCAN's centralized allocator, "
                         "as pydronecan's): nodes with CAN_NODE 0 (AP_Periph's and AM32's "

@@ -175,17 +175,19 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   }
   if (calibration) plan.accel_level_offset_rad = calibration->accel_level_rad;
 
-  const auto dir = make_session_dir(
-      o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label, "logs", o.force);
   std::unique_ptr<LoopClock> clock;
   if (o.virtual_clock) {
     clock = std::make_unique<VirtualLoopClock>();
   } else {
     clock = std::make_unique<RealLoopClock>();
   }
+  // Before the session folder: a SocketCAN interface that is missing, down, not CAN or at
+  // another bitrate is refused (transport::CanInterfaceError) with nothing left behind.
   std::unique_ptr<RigConnection> rig = builtin    ? make_builtin_rig(config, faults, *clock)
                                        : loopback ? make_loopback_rig(*clock)
                                                   : make_socketcan_rig(config, o.can_interface);
+  const auto dir = make_session_dir(
+      o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label, "logs", o.force);
   const devices::Mixer mixer(mixer_params(config));
 
   RecorderOptions ro;
@@ -213,6 +215,15 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   if (on_recorder) on_recorder(recorder);
   // Old key names and the like: the command line printed them when it loaded the config.
   for (const auto& warning : config.warnings) recorder.logger()->warn("{}", warning);
+  // The interface's set-up, and at pre-arm what in it may stop the session later (a bus-off
+  // that never recovers, a tx queue too short for the step's burst).
+  if (const transport::CanLinkVerdict* link = rig->interface_check()) {
+    recorder.logger()->info("interface {}", link->summary);
+    for (const auto& warning : link->warnings) {
+      recorder.logger()->warn("{}", warning);
+      std::cerr << "! " << warning << '\n';
+    }
+  }
   // The built-in emulator's IMU noise is the config's; a rig's is measured by its calibration
   // (BenchSession warns then).
   if (auto warning =
@@ -226,6 +237,8 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   j["software_version"] = software_version();
   j["started_at"] = utc_now();
   j["rig"] = rig->description();
+  if (const transport::CanLinkVerdict* link = rig->interface_check())
+    j["can_interface"] = {{"summary", link->summary}, {"warnings", link->warnings}};
   j["armed"] = plan.armed;
   j["profile"] = o.profile_spec;
   j["duration_s"] = o.duration_s;

@@ -353,9 +353,24 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
   return true;
 }
 
+void BenchSession::log_bus_off(std::uint64_t now_us) {
+  const std::uint64_t events = node_->bus().counters().bus_off_events;
+  if (events == bus_off_events_logged_) return;
+  bus_off_events_logged_ = events;
+  const transport::CanLinkVerdict* link = rig_.interface_check();
+  if (recorder_ == nullptr || link == nullptr) return;
+  // The advice lines were written when the rig opened: nothing is formatted but into the
+  // recorder's fixed event buffer.
+  for (const auto& line : link->bus_off_advice) {
+    recorder_->event(now_us - t0_us_, EventLevel::warning, "{:.3f} s: CAN bus-off on {}: {}",
+                     static_cast<double>(now_us - t0_us_) * 1e-6, node_->bus().name(), line);
+  }
+}
+
 void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   node_->poll(now_us);
   log_node_events();
+  log_bus_off(now_us);
   const double t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
   const bool calibrating = state_ == SessionState::checks || state_ == SessionState::calibrating;
   const devices::ImuStepMeasurement m = imu_.take_step(now_us, step_s_, calibrating ? 0.0 : bias_);

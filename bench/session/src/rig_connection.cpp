@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include "axisbench/platform/threads.hpp"
+#include "axisbench/session/session_budget.hpp"
 #include "axisbench/transport/socketcan.hpp"
 
 namespace axisbench::bench {
@@ -18,7 +19,16 @@ class SocketCanRig final : public RigConnection {
     p.interface = iface;
     p.tx_retry_budget =
         std::chrono::microseconds(static_cast<std::int64_t>(config.can.tx_retry_budget_s * 1e6));
+    p.link.bitrate = static_cast<std::uint32_t>(config.can.bitrate);
+    p.link.bitrate_min = static_cast<std::uint32_t>(kCanBitrateMin);
+    p.link.bitrate_max = static_cast<std::uint32_t>(kCanBitrateMax);
+    const TxBurst burst = busiest_step_tx_burst(config);
+    p.link.tx_burst_frames = burst.frames;
+    p.link.tx_burst_detail = burst.detail;
     transport_ = std::make_unique<transport::SocketCanTransport>(p);
+  }
+  const transport::CanLinkVerdict* interface_check() const override {
+    return &transport_->link_check();
   }
   transport::Transport& bus() override { return *transport_; }
   void start(std::uint64_t) override {}

@@ -3,13 +3,17 @@
 #include <sys/statvfs.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <vector>
 
 #include <fmt/format.h>
 
 #include "axisbench/dronecan/messages.hpp"
+#include "axisbench/dronecan/protocol.hpp"
 #include "axisbench/dronecan/transport.hpp"
 #include "axisbench/record/session_csv.hpp"
+#include "axisbench/rigbus/bench_node.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -17,6 +21,39 @@ namespace {
 double mb(std::uint64_t bytes) { return static_cast<double>(bytes) / 1e6; }
 
 }  // namespace
+
+TxBurst busiest_step_tx_burst(const Config& c) {
+  dronecan::RawCommand command;
+  for (const auto index : c.can.esc_indices) {
+    command.cmd_count =
+        std::max(command.cmd_count, static_cast<std::uint8_t>(std::clamp<std::int64_t>(
+                                        index + 1, 0, dronecan::RawCommand::kMaxCommands)));
+  }
+  std::array<std::uint8_t, dronecan::RawCommand::kMaxEncodedSize> buffer{};
+  const std::size_t command_bytes = dronecan::encode(command, buffer).value_or(buffer.size());
+  struct Part {
+    const char* what;
+    std::size_t frames;
+  };
+  std::vector<Part> parts{
+      {"RawCommand", dronecan::frame_count(command_bytes)},
+      {"NodeStatus", dronecan::frame_count(dronecan::NodeStatus::kMaxEncodedSize)},
+      {"ArmingStatus", dronecan::frame_count(dronecan::ArmingStatus::kMaxEncodedSize)},
+      {"SafetyState", dronecan::frame_count(dronecan::SafetyState::kMaxEncodedSize)},
+      {"GetNodeInfo requests",
+       static_cast<std::size_t>(rigbus::kInfoRequestsPerPoll) *
+           dronecan::frame_count(dronecan::GetNodeInfoRequest::kMaxEncodedSize)}};
+  if (c.can.allocator)
+    parts.push_back(
+        {"Allocation answer", dronecan::frame_count(dronecan::Allocation::kMaxEncodedSize)});
+  TxBurst burst;
+  for (const auto& part : parts) {
+    burst.frames += static_cast<std::uint32_t>(part.frames);
+    if (!burst.detail.empty()) burst.detail += ", ";
+    burst.detail += fmt::format("{} {}", part.what, part.frames);
+  }
+  return burst;
+}
 
 DiskEstimate estimate_session_disk(const Config& c, double session_s, int motor_count,
                                    bool with_truth, const std::string& can_interface) {

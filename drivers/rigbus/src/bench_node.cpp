@@ -58,10 +58,6 @@ dronecan::UniqueId unique_id_of(const dronecan::Allocation& a) {
 // dropped meanwhile: it repeats them every 0.6..1 s.
 constexpr std::uint64_t kListenBeforeAllocatingUs = 1'100'000;
 
-// GetNodeInfo requests sent per poll at most: a bus full of new nodes is asked over a few
-// steps rather than in one burst.
-constexpr int kInfoRequestsPerPoll = 2;
-
 }  // namespace
 
 BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devices::ImuLink& imu)

@@ -9,7 +9,9 @@ inline constexpr int kExitOk = 0;
 inline constexpr int kExitInternal = 1;  ///< an unexpected error
 inline constexpr int kExitConfig = 2;    ///< bad command line, config key, profile or fault spec
 inline constexpr int kExitAborted = 3;   ///< the session aborted (reason in session.json)
-inline constexpr int kExitPreArm = 4;    ///< a pre-arm check refused the session
+/// A pre-arm check refused the session, or its SocketCAN interface is missing, down, not CAN
+/// or at another bitrate than can.bitrate (refused before the session folder is made).
+inline constexpr int kExitPreArm = 4;
 
 /// The exit status of a procedure's result: completed 0, aborted 3, refused 4.
 int exit_status(const ProcedureResult& result);

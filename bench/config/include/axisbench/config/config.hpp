@@ -72,6 +72,10 @@ struct Eigenvalues {
   }
 };
 
+/// The range of can.bitrate, bit/s: the classic CAN bitrates SocketCAN drivers take.
+inline constexpr std::int64_t kCanBitrateMin = 10'000;
+inline constexpr std::int64_t kCanBitrateMax = 1'000'000;
+
 struct Config {
   struct Control {
     std::string controller = "adrc-emc";
@@ -146,6 +150,8 @@ struct Config {
     /// RawCommand for this long stops its motor. The emulated ESCs apply it.
     double esc_command_timeout_s = 0.25;
     double tx_retry_budget_s = 0.0005;
+    /// The bus's bitrate, bit/s: a SocketCAN interface (--can) running at another is refused.
+    std::int64_t bitrate = 1'000'000;
     /// Run the dynamic node-ID allocator (nodes with CAN_NODE 0 ask for an ID).
     bool allocator = true;
     /// Where the allocator keeps its table ("" = in memory only); "~/" is $HOME.

@@ -161,6 +161,8 @@ class BenchSession {
   int log_unconfigured_nodes(std::uint64_t now_us) const;
   /// The node's queued events into the session log (health WARNING once per node).
   void log_node_events();
+  /// A bus-off of the SocketCAN controller: logs what the interface check says to do about it.
+  void log_bus_off(std::uint64_t now_us);
   /// Tracks, per ESC with telemetry, since when it reports 0 rpm while commanded.
   void track_zero_rpm(std::uint64_t now_us);
   /// "the IMU", "ESC 1", "not in the config": the role a node ID has.
@@ -226,6 +228,7 @@ class BenchSession {
   std::uint64_t consecutive_overruns_ = 0;
   std::uint64_t consecutive_tx_failures_ = 0;
   transport::TxStatus last_tx_failure_ = transport::TxStatus::kOk;
+  std::uint64_t bus_off_events_logged_ = 0;
   std::array<char, 200> reason_{};
   std::array<char, 64> stop_signal_{};
   SessionResult result_;

@@ -13,6 +13,7 @@
 #include "axisbench/config/config.hpp"
 #include "axisbench/emulator/rig_nodes.hpp"
 #include "axisbench/session/loop_clock.hpp"
+#include "axisbench/transport/can_link.hpp"
 #include "axisbench/transport/inprocess_bus.hpp"
 
 namespace axisbench::bench {
@@ -38,9 +39,15 @@ class RigConnection {
   virtual std::string description() const = 0;
   /// Counters of whatever runs behind the bus, for session.json (empty for a real rig).
   virtual nlohmann::json counters_json() const;
+  /// What the SocketCAN interface check found when the rig opened (its summary, warnings for
+  /// pre-arm, what to say in a bus-off); nullptr for the in-process rigs.
+  virtual const transport::CanLinkVerdict* interface_check() const { return nullptr; }
 };
 
-/// The rig on a SocketCAN interface. Throws with how to bring the interface up.
+/// The rig on a SocketCAN interface, checked first (can_link.hpp: exists, up, CAN, bitrate
+/// can.bitrate; txqueuelen against busiest_step_tx_burst()). Throws
+/// transport::CanInterfaceError with the `ip link` command that fixes the interface, or
+/// std::runtime_error when the kernel has no CAN support.
 std::unique_ptr<RigConnection> make_socketcan_rig(const Config& config, const std::string& iface);
 
 /// `--can` name of the loopback rig.

@@ -32,6 +32,19 @@ struct DiskEstimate {
 DiskEstimate estimate_session_disk(const Config& config, double session_s, int motor_count,
                                    bool with_truth, const std::string& can_interface);
 
+/// The frames the bench may queue in its busiest control step, for the tx queue check of a
+/// SocketCAN interface (its txqueuelen): a step where everything falls due together, the
+/// RawCommand (its frames for the highest configured ESC index), NodeStatus, ArmingStatus and
+/// SafetyState (each rate is at most one per step), the GetNodeInfo requests of one poll
+/// (rigbus::kInfoRequestsPerPoll) and, with can.allocator, one Allocation answer. Answers to
+/// other nodes' GetNodeInfo requests are left out: only a tool on the bus asks, never the
+/// rig's nodes. O(1).
+struct TxBurst {
+  std::uint32_t frames = 0;
+  std::string detail;  ///< "RawCommand 1, NodeStatus 1, ...", for the warning
+};
+TxBurst busiest_step_tx_burst(const Config& config);
+
 /// Bytes an unprivileged writer may still use on the file system of `path` (statvfs
 /// f_bavail x f_frsize); nullopt when statvfs fails.
 std::optional<std::uint64_t> available_bytes(const std::filesystem::path& path);

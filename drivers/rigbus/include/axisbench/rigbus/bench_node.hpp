@@ -65,6 +65,10 @@ struct BenchNodeCounters {
   std::uint64_t restarts_seen = 0;        ///< Other nodes' uptime going back
 };
 
+/// GetNodeInfo requests BenchNode::poll() sends at most: a bus full of new nodes is asked over a
+/// few steps rather than in one burst (the tx queue's length is checked against it).
+inline constexpr int kInfoRequestsPerPoll = 2;
+
 /// The name the bench gives in its GetNodeInfo response.
 inline constexpr std::string_view kBenchNodeName = "org.axisbench.bench";
 
