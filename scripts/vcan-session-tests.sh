@@ -8,6 +8,16 @@ set -e
 out="${1:-/tmp/vcan-results}"
 config="${2:-/data/vm-session.toml}"
 mkdir -p "$out"
+# The interface checks (issue 14): a session on a vcan that is down (vcan2, left down by
+# scripts/vcan-tests.sh) or missing (vcan9) is refused with the pre-arm exit status and the
+# command that fixes it, before any session folder.
+for iface in vcan2 vcan9; do
+  status=0
+  axisbench run --can "$iface" --config "$config" --out "$out/refused-$iface" --quiet \
+    2>"$out/refused-$iface.err" || status=$?
+  echo "$status" > "$out/refused-$iface.status"
+  echo "vcan-session-tests: refused-$iface exit status $status"
+done
 # The armed and dry-run sessions: two emulated AP_Periph boards, bound by unique ID, that start
 # without a node ID (the bench allocates them) and drive nothing until SafetyState SAFETY_OFF.
 # The ESC board's ESC_CMD_TIMO is set to 1 s in its saved parameters, as a lab would for a rig

@@ -15,9 +15,10 @@ done
 started=$(date +%s%N)
 
 # The commands run on the vcan host (here or in the VM). tbf on vcan1 makes a flood of writes
-# fail with ENOBUFS, as on a congested bus (DESIGN.md section 4).
+# fail with ENOBUFS, as on a congested bus (DESIGN.md section 4); vcan2 is left down, for the
+# interface checks' refusal (issue 14).
 results=$(mktemp -d)
-stage='tc qdisc add dev vcan1 root tbf rate 100kbit burst 1600 limit 3000 && test_socketcan && vcan-session-tests.sh'
+stage='tc qdisc add dev vcan1 root tbf rate 100kbit burst 1600 limit 3000 && { ip link show vcan2 >/dev/null 2>&1 || ip link add dev vcan2 type vcan; } && ip link set vcan2 down && test_socketcan && vcan-session-tests.sh'
 
 have_local_vcan() {
   ip link show vcan0 >/dev/null 2>&1 && ip link show vcan1 >/dev/null 2>&1 && return 0

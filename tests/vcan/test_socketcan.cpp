@@ -1,12 +1,14 @@
 // Real SocketCAN on vcan (run directly where the kernel has vcan, else inside the qemu VM
 // stage, scripts/vcan-vm.sh; never registered with the host's CTest, never skipped):
 // open/bind/filters, send and receive with kernel timestamps, error frames into counters and
-// bus states, a flood into a rate-limited tx queue handled and counted, and plant-emulator
-// serving a bench node.
+// bus states, a flood into a rate-limited tx queue handled and counted, plant-emulator
+// serving a bench node, and the interface checks (issue 14: vcan accepted as virtual, a down
+// or missing interface refused with the command that fixes it).
 //
-// Interfaces: $AXISBENCH_VCAN (default vcan0, plain) and $AXISBENCH_VCAN_TBF (default vcan1,
-// with `tc qdisc add dev vcan1 root tbf rate 100kbit burst 1600 limit 3000`). The plant-emulator
-// binary is $AXISBENCH_PLANT_EMULATOR (default: plant-emulator on PATH).
+// Interfaces: $AXISBENCH_VCAN (default vcan0, plain), $AXISBENCH_VCAN_TBF (default vcan1,
+// with `tc qdisc add dev vcan1 root tbf rate 100kbit burst 1600 limit 3000`) and
+// $AXISBENCH_VCAN_DOWN (default vcan2, a vcan left down; scripts/vcan-tests.sh makes it). The
+// plant-emulator binary is $AXISBENCH_PLANT_EMULATOR (default: plant-emulator on PATH).
 
 #include <linux/can.h>
 #include <linux/can/error.h>
@@ -36,6 +38,7 @@ std::string env_or(const char* name, const char* fallback) {
 
 const std::string kVcan = env_or("AXISBENCH_VCAN", "vcan0");
 const std::string kVcanTbf = env_or("AXISBENCH_VCAN_TBF", "vcan1");
+const std::string kVcanDown = env_or("AXISBENCH_VCAN_DOWN", "vcan2");
 
 SocketCanParams params_for(const std::string& iface) {
   SocketCanParams p;
@@ -154,11 +157,44 @@ TEST(SocketCan, MissingInterfaceSaysHowToBringOneUp) {
   try {
     SocketCanTransport t(params_for("vcan9"));
     FAIL();
-  } catch (const std::runtime_error& e) {
+  } catch (const CanInterfaceError& e) {
     const std::string what = e.what();
-    EXPECT_NE(what.find("vcan9"), std::string::npos) << what;
+    EXPECT_NE(what.find("no such interface 'vcan9'"), std::string::npos) << what;
     EXPECT_NE(what.find("ip link add dev vcan9 type vcan"), std::string::npos) << what;
     EXPECT_NE(what.find("modprobe vcan"), std::string::npos) << what;
+  }
+}
+
+TEST(SocketCanInterface, VcanIsAcceptedAsVirtualWithoutBitTiming) {
+  const LinkReply r = query_link(kVcan);
+  ASSERT_EQ(r.status, LinkReplyStatus::kLink) << std::strerror(r.error);
+  EXPECT_EQ(r.info.kind, "vcan");
+  EXPECT_TRUE(r.info.is_can());
+  EXPECT_TRUE(r.info.up);
+  EXPECT_FALSE(r.info.bitrate);
+  EXPECT_EQ(r.info.malformed_attributes, 0u);
+  // The bench's own requirements: 1 Mbit/s and a burst larger than vcan's txqueuelen (0).
+  SocketCanParams p = params_for(kVcan);
+  p.link.tx_burst_frames = 9;
+  SocketCanTransport t(p);
+  EXPECT_NE(t.link_check().summary.find(kVcan + ": virtual CAN (vcan), up"), std::string::npos)
+      << t.link_check().summary;
+  EXPECT_TRUE(t.link_check().warnings.empty());
+  EXPECT_TRUE(t.link_check().bus_off_advice.empty());
+}
+
+TEST(SocketCanInterface, DownIsRefusedWithTheCommandThatBringsItUp) {
+  const LinkReply r = query_link(kVcanDown);
+  ASSERT_EQ(r.status, LinkReplyStatus::kLink)
+      << kVcanDown << " missing: scripts/vcan-tests.sh creates it (a vcan left down)";
+  ASSERT_FALSE(r.info.up) << kVcanDown << " is up: the test needs it down";
+  try {
+    SocketCanTransport t(params_for(kVcanDown));
+    FAIL() << kVcanDown << " accepted while down";
+  } catch (const CanInterfaceError& e) {
+    EXPECT_EQ(std::string(e.what()), "virtual CAN interface '" + kVcanDown +
+                                         "' is down; bring it up with: sudo ip link set up " +
+                                         kVcanDown);
   }
 }
 

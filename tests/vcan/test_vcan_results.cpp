@@ -5,7 +5,10 @@
 //    truth log, lined up on the shared monotonic clock); the recorded can.log decodes with
 //    zero rejected frames (frames of a transfer already under way when the log began are
 //    truncation, counted apart);
-//  - dryrun: without --arm no non-zero RawCommand ever appears in can.log;
+//  - dryrun: without --arm no non-zero RawCommand ever appears in can.log; its session.json
+//    names vcan0 as virtual CAN (the interface check, issue 14);
+//  - refused-vcan2, refused-vcan9: a session on a down or a missing interface is refused with
+//    the pre-arm status and the command that fixes it, and leaves no folder;
 //  - fault-*: the fault matrix on vcan (docs/safety.md): each fault ends as it must (aborted
 //    with its reason, or completed), the last RawCommand on the bus is zero, the files read
 //    back whole; every case prints its row (FAULT-MATRIX | ... |, and to
@@ -13,7 +16,10 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
 #include <iostream>
+#include <iterator>
+#include <string>
 #include <tuple>
 
 #include <gtest/gtest.h>
@@ -136,6 +142,29 @@ TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
 // 16 %). The accuracy requirement is tested in-process (tests/bench/test_identify.cpp: J 5 %,
 // p 10 %); here: the truth within three reported standard deviations, and J within 20 %, p
 // within 30 % (an identification that works over the bus at all).
+TEST(VcanSession, TheInterfaceCheckAcceptsVcanAsVirtualAndRefusesDownOrMissing) {
+  const auto j = testing::read_json(results() / "dryrun" / "session.json");
+  ASSERT_TRUE(j.contains("can_interface")) << j.dump(2);
+  EXPECT_NE(j["can_interface"]["summary"].get<std::string>().find("vcan0: virtual CAN (vcan), up"),
+            std::string::npos)
+      << j["can_interface"];
+  const auto error_of = [](const std::string& name) {
+    std::ifstream in(results() / (name + ".err"));
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  EXPECT_EQ(exit_status("refused-vcan2"), kExitPreArm);
+  EXPECT_NE(error_of("refused-vcan2")
+                .find("virtual CAN interface 'vcan2' is down; bring it up with: sudo ip link set "
+                      "up vcan2"),
+            std::string::npos)
+      << error_of("refused-vcan2");
+  EXPECT_EQ(exit_status("refused-vcan9"), kExitPreArm);
+  EXPECT_NE(error_of("refused-vcan9").find("no such interface 'vcan9'"), std::string::npos)
+      << error_of("refused-vcan9");
+  EXPECT_FALSE(std::filesystem::exists(results() / "refused-vcan2"));
+  EXPECT_FALSE(std::filesystem::exists(results() / "refused-vcan9"));
+}
+
 TEST(VcanSession, IdentifyOverTheBusFindsTheEmulatedRig) {
   ASSERT_EQ(exit_status("identify"), kExitOk);
   const auto j = testing::read_json(results() / "identify" / "identify.json");
