@@ -125,8 +125,7 @@ struct CanDevice {
 // The attributes in the order rtnl_fill_ifinfo() and can_fill_info() put them, with the ones
 // the parser does not read (MTU, operstate, bit-timing constants, clock) among them.
 std::vector<std::uint8_t> can_reply(const CanDevice& d) {
-  Netlink m =
-      Netlink::link(ARPHRD_CAN, d.up ? (IFF_UP | IFF_RUNNING | IFF_NOARP) : IFF_NOARP);
+  Netlink m = Netlink::link(ARPHRD_CAN, d.up ? (IFF_UP | IFF_RUNNING | IFF_NOARP) : IFF_NOARP);
   m.text(IFLA_IFNAME, d.name).u32(IFLA_TXQLEN, d.txqueuelen).u8(IFLA_OPERSTATE, d.up ? 6 : 2);
   m.u32(IFLA_MTU, 16).begin(IFLA_LINKINFO).text(IFLA_INFO_KIND, "can");
   m.begin(IFLA_INFO_DATA);
@@ -250,8 +249,7 @@ TEST(CanLink, RestartMsZeroWarnsAndTellsTheBusOffCommand) {
   EXPECT_EQ(v.bus_off_advice[0],
             "restart-ms is 0 on can0: it stays bus-off until restarted: sudo ip link set can0 "
             "type can restart");
-  EXPECT_EQ(v.bus_off_advice[1],
-            "to have can0 restart by itself after a bus-off: " + kSetup);
+  EXPECT_EQ(v.bus_off_advice[1], "to have can0 restart by itself after a bus-off: " + kSetup);
   for (const auto& line : v.bus_off_advice) EXPECT_LT(line.size(), 150u) << line;
 }
 
@@ -408,8 +406,8 @@ TEST(CanLink, BadAttributeLengthsAreCountedAndSkipped) {
 
   // An attribute whose length runs past the message, and one shorter than its own header:
   // counted, and the walk stops there (nothing after it can be located).
-  for (const unsigned short bad_len : {static_cast<unsigned short>(400),
-                                       static_cast<unsigned short>(2)}) {
+  for (const unsigned short bad_len :
+       {static_cast<unsigned short>(400), static_cast<unsigned short>(2)}) {
     std::vector<std::uint8_t> bytes = can_reply({});
     const std::size_t at = NLMSG_SPACE(sizeof(ifinfomsg));  // IFLA_IFNAME, the first
     std::memcpy(bytes.data() + at, &bad_len, sizeof bad_len);

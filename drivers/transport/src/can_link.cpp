@@ -118,8 +118,8 @@ LinkReply parse_link_reply(Bytes bytes) {
     if (length < NLMSG_LENGTH(sizeof(int))) return reply;
     const int error = -read_as<int>(message, NLMSG_HDRLEN);
     if (error <= 0) return reply;  // an acknowledgement, not an answer about a link
-    reply.status = error == ENODEV ? LinkReplyStatus::kNoSuchInterface
-                                   : LinkReplyStatus::kKernelError;
+    reply.status =
+        error == ENODEV ? LinkReplyStatus::kNoSuchInterface : LinkReplyStatus::kKernelError;
     reply.error = error;
     return reply;
   }
@@ -146,7 +146,8 @@ LinkReply parse_link_reply(Bytes bytes) {
       case IFLA_LINKINFO:
         for_each_attribute(payload, info.malformed_attributes,
                            [&](std::uint16_t inner, Bytes inner_payload) {
-                             if (inner == IFLA_INFO_KIND) info.kind = attribute_string(inner_payload);
+                             if (inner == IFLA_INFO_KIND)
+                               info.kind = attribute_string(inner_payload);
                              if (inner == IFLA_INFO_DATA) can_data = inner_payload;
                            });
         return;
@@ -213,9 +214,10 @@ LinkReply query_link(const std::string& name) {
 }
 
 std::string can_link_setup_command(const std::string& name, std::uint32_t bitrate) {
-  return fmt::format("sudo ip link set {0} down; sudo ip link set {0} up type can bitrate {1} "
-                     "restart-ms 100",
-                     name, bitrate);
+  return fmt::format(
+      "sudo ip link set {0} down; sudo ip link set {0} up type can bitrate {1} "
+      "restart-ms 100",
+      name, bitrate);
 }
 
 CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
@@ -259,12 +261,14 @@ CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
   }
   const std::string setup = can_link_setup_command(name, needs.bitrate);
   if (info.is_virtual()) {
-    v.summary = fmt::format("{}: virtual CAN ({}), {}: no bit timing (accepted, no bitrate to check)",
-                            name, info.kind, info.up ? "up" : "down");
+    v.summary =
+        fmt::format("{}: virtual CAN ({}), {}: no bit timing (accepted, no bitrate to check)", name,
+                    info.kind, info.up ? "up" : "down");
     if (!info.up) {
-      v.refusal = fmt::format("virtual CAN interface '{0}' is down; bring it up with: sudo ip "
-                              "link set up {0}",
-                              name);
+      v.refusal = fmt::format(
+          "virtual CAN interface '{0}' is down; bring it up with: sudo ip "
+          "link set up {0}",
+          name);
     }
     return v;
   }
@@ -279,8 +283,7 @@ CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
                           timing, info.restart_ms ? fmt::format("{}", *info.restart_ms) : "?",
                           info.txqueuelen ? fmt::format("{}", *info.txqueuelen) : "?");
   if (!info.up) {
-    v.refusal =
-        fmt::format("CAN interface '{}' is down; bring it up with: {}", name, setup);
+    v.refusal = fmt::format("CAN interface '{}' is down; bring it up with: {}", name, setup);
     return v;
   }
   if (info.kind == "can" && (!info.bitrate || *info.bitrate == 0)) {

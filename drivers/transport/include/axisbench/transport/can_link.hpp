@@ -23,12 +23,12 @@ namespace axisbench::transport {
 
 /// One interface as RTM_NEWLINK describes it. Fields the reply did not carry stay unset.
 struct CanLinkInfo {
-  std::string name;              ///< IFLA_IFNAME
-  int index = 0;                 ///< ifinfomsg.ifi_index
-  std::uint16_t link_type = 0;   ///< ifinfomsg.ifi_type: ARPHRD_CAN (280) for any CAN device
-  bool up = false;               ///< IFF_UP: administratively up (`ip link set ... up`)
-  bool running = false;          ///< IFF_RUNNING: the driver has a carrier
-  std::string kind;              ///< IFLA_LINKINFO/IFLA_INFO_KIND: "can", "vcan", "vxcan", ""
+  std::string name;             ///< IFLA_IFNAME
+  int index = 0;                ///< ifinfomsg.ifi_index
+  std::uint16_t link_type = 0;  ///< ifinfomsg.ifi_type: ARPHRD_CAN (280) for any CAN device
+  bool up = false;              ///< IFF_UP: administratively up (`ip link set ... up`)
+  bool running = false;         ///< IFF_RUNNING: the driver has a carrier
+  std::string kind;             ///< IFLA_LINKINFO/IFLA_INFO_KIND: "can", "vcan", "vxcan", ""
   std::optional<std::uint32_t> bitrate;       ///< IFLA_CAN_BITTIMING.bitrate, bit/s
   std::optional<std::uint32_t> sample_point;  ///< IFLA_CAN_BITTIMING, tenths of a percent
   std::optional<std::uint32_t> restart_ms;    ///< IFLA_CAN_RESTART_MS (0: never restarts)
@@ -69,8 +69,9 @@ LinkReply query_link(const std::string& name);
 /// What the bench needs of the interface.
 struct CanLinkRequirements {
   std::uint32_t bitrate = 1'000'000;  ///< bit/s the bus must run at (config can.bitrate)
-  std::uint32_t bitrate_min = 10'000;     ///< range of can.bitrate, quoted in the refusal
-  std::uint32_t bitrate_max = 1'000'000;  ///<
+  /// The range can.bitrate allows, quoted in the refusal.
+  std::uint32_t bitrate_min = 10'000;
+  std::uint32_t bitrate_max = 1'000'000;
   /// Frames the sender may queue in its busiest control step; 0: txqueuelen not checked.
   std::uint32_t tx_burst_frames = 0;
   /// What those frames are ("RawCommand 1, NodeStatus 1, ..."), quoted in the warning.
@@ -90,10 +91,11 @@ struct CanLinkVerdict {
 };
 
 /// Judges `reply` about interface `name` against `needs`. Pure. Refuses: no such interface, a
-/// kernel error, a malformed reply or any malformed attribute, not ARPHRD_CAN, down, a real controller ("can") without bit
-/// timing or at another bitrate than needs.bitrate, a controller bus-off now. Accepts vcan and
-/// vxcan as virtual (no bit timing). Warns: restart-ms 0, txqueuelen below
-/// needs.tx_burst_frames, a CAN device of another kind whose bitrate the kernel does not give.
+/// kernel error, a malformed reply or any malformed attribute, not ARPHRD_CAN, down, a real
+/// controller ("can") without bit timing or at another bitrate than needs.bitrate, a controller
+/// bus-off now. Accepts vcan and vxcan as virtual (no bit timing). Warns: restart-ms 0, txqueuelen
+/// below needs.tx_burst_frames, a CAN device of another kind whose bitrate the kernel does not
+/// give.
 CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
                               const CanLinkRequirements& needs);
 
