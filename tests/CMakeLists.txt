@@ -35,7 +35,7 @@ target_link_libraries(test_bench PRIVATE axisbench_bench)
 add_subdirectory(can)
 add_subdirectory(dronecan)
 
-axisbench_test(test_transport transport/test_inprocess_bus.cpp)
+axisbench_test(test_transport transport/test_inprocess_bus.cpp transport/test_can_link.cpp)
 target_link_libraries(test_transport PRIVATE axisbench_transport)
 
 axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp)
@@ -121,3 +121,7 @@ add_dependencies(test_session_files axisbench)
 add_test(NAME Layout.IncludesRunDownTheLayers COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh)
 axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
 target_link_libraries(test_session_profiles PRIVATE axisbench_bench)
+# The SocketCAN interface checks at the command line (issue 14): `--can lo`, a missing name,
+# can.bitrate out of range, the busiest step's frame count.
+axisbench_test(test_can_interface bench/test_can_interface.cpp)
+target_link_libraries(test_can_interface PRIVATE axisbench_bench)
