@@ -95,7 +95,9 @@ fault_case() {
   if [ -n "$action" ]; then
     sleep 6
     uptime_us > "$out/$name.action_us"
-    eval "$action"
+    # A bench that already ended (an earlier abort) makes a kill fail: say so and go on, so that
+    # the cases after this one still run (test_vcan_results then reports this case's outcome).
+    eval "$action" || echo "vcan-session-tests: $name: the action failed (the bench had ended?)"
   fi
   status=0
   wait "$bench" || status=$?

@@ -221,7 +221,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     recorder.logger()->info("interface {}", link->summary);
     for (const auto& warning : link->warnings) {
       recorder.logger()->warn("{}", warning);
-      std::cerr << "! " << warning << '\n';
+      output.warn(fmt::format("! {}\n", warning));
     }
   }
   // The built-in emulator's IMU noise is the config's; a rig's is measured by its calibration
