@@ -76,7 +76,8 @@ target_link_libraries(axisbench_procedures
 # The live view (--live): the HTTP + WebSocket server (Boost.Beast, header-only) on a helper
 # thread, fed by the loop through a lock-free ring; the page built in.
 find_package(Threads REQUIRED)
-add_library(axisbench_live live/src/live_server.cpp live/src/live_page.cpp)
+add_library(axisbench_live live/src/live_server.cpp live/src/live_page.cpp
+  live/src/report_server.cpp)
 target_include_directories(axisbench_live PUBLIC live/include)
 target_link_libraries(axisbench_live PUBLIC axisbench_procedures
   PRIVATE Boost::headers Threads::Threads fmt::fmt axisbench_warnings)

@@ -107,6 +107,13 @@ target_link_libraries(test_identify PRIVATE axisbench_bench)
 # The live view (issue 17): ring, HTTP, WebSocket, stop token, a stalled client.
 axisbench_test(test_live bench/test_live.cpp)
 target_link_libraries(test_live PRIVATE axisbench_bench Boost::headers)
+# ... and in a real browser: headless Chromium driven by selenium (python3 script) against a
+# real-clock `run --live`; `ctest -L browser` selects it. Its screenshots: test-output/live_browser.
+add_test(NAME LiveBrowser.PlotAdvancesAndStopSpoolsDown
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/bench/test_live_browser.py
+          --axisbench $<TARGET_FILE:axisbench> --out ${CMAKE_BINARY_DIR}/test-output/live_browser)
+set_tests_properties(LiveBrowser.PlotAdvancesAndStopSpoolsDown PROPERTIES LABELS "browser;live"
+  TIMEOUT 600)
 
 # Bad input refused before anything spins (issue 18): the command line, in-process.
 axisbench_test(test_cli_input bench/test_cli_input.cpp)

@@ -2,12 +2,19 @@
 // token rule, and a stalled client against whole sessions on the virtual clock. Every figure
 // asserted is a counter or a row count per second of session time, never a wall-clock time.
 
+#include <sys/resource.h>
 #include <sys/socket.h>
+#include <sys/time.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstring>
+#include <fstream>
 #include <map>
+#include <memory>
+#include <sstream>
 #include <thread>
 #include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange
 
@@ -17,10 +24,13 @@
 #include <boost/beast/websocket.hpp>
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <nlohmann/json.hpp>
 
+#include "axisbench/analysis/report.hpp"
 #include "axisbench/live/live_ring.hpp"
 #include "axisbench/live/live_server.hpp"
+#include "axisbench/live/report_server.hpp"
 #include "axisbench/procedures/tune.hpp"
 #include "session_test_support.hpp"
 
@@ -37,6 +47,8 @@ struct Reply {
   int status = 0;
   std::string body;
   std::string allow;
+  std::string content_type;
+  std::string content_disposition;
 };
 
 // One HTTP/1.1 request to the server on loopback; `host` replaces the Host header.
@@ -55,7 +67,9 @@ Reply request(std::uint16_t port, http::verb verb, const std::string& target,
   beast::flat_buffer buffer;
   http::response<http::string_body> res;
   http::read(socket, buffer, res);
-  return {static_cast<int>(res.result_int()), res.body(), std::string(res[http::field::allow])};
+  return {static_cast<int>(res.result_int()), res.body(), std::string(res[http::field::allow]),
+          std::string(res[http::field::content_type]),
+          std::string(res[http::field::content_disposition])};
 }
 
 Reply get(std::uint16_t port, const std::string& target) {
@@ -505,6 +519,360 @@ feedback_gamma = [0.2, 0.2, 0.2]
   EXPECT_EQ(order, (std::vector<int>{0, -1, 1, -1}));
   EXPECT_EQ(tune["current"], -1);
   EXPECT_EQ(tune["changes_dropped"], 0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hostile clients (issue 17, "bad input"): malformed HTTP, very long headers, a WebSocket that
+// never reads, 1 000 connections opened and held. The server answers or closes; the loop never
+// notices. Every wait below is bounded by a count of polls or a socket timeout, and what is
+// asserted is a status code or a counter, never how long something took.
+
+// A raw TCP connection to the server on loopback (POSIX sockets: bytes exactly as given, which
+// Beast's own writer would refuse to produce). Reads give up after kRawTimeout, so a server that
+// never answers fails the test instead of hanging it.
+class RawConnection {
+ public:
+  explicit RawConnection(std::uint16_t port, int receive_buffer = 0) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    if (fd_ < 0) throw std::runtime_error(fmt::format("socket: {}", std::strerror(errno)));
+    timeval timeout{};
+    timeout.tv_sec = kRawTimeout;
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+    ::setsockopt(fd_, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof timeout);
+    if (receive_buffer > 0)
+      ::setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &receive_buffer, sizeof receive_buffer);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(port);
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd_, reinterpret_cast<const sockaddr*>(&address), sizeof address) != 0) {
+      const int e = errno;
+      ::close(fd_);
+      throw std::runtime_error(fmt::format("connect: {}", std::strerror(e)));
+    }
+  }
+  ~RawConnection() { ::close(fd_); }
+  RawConnection(const RawConnection&) = delete;
+  RawConnection& operator=(const RawConnection&) = delete;
+
+  /// Sends all of `bytes`; false when the server closed (or reset) the connection first.
+  bool send_all(std::string_view bytes) {
+    while (!bytes.empty()) {
+      const auto n = ::send(fd_, bytes.data(), bytes.size(), MSG_NOSIGNAL);
+      if (n <= 0) return false;
+      bytes.remove_prefix(static_cast<std::size_t>(n));
+    }
+    return true;
+  }
+
+  enum class End { closed, reset, timed_out };
+  /// Everything the server sends until it closes the connection, and how it ended.
+  std::pair<std::string, End> read_to_end() {
+    std::string got;
+    char buffer[4096];
+    while (true) {
+      const auto n = ::recv(fd_, buffer, sizeof buffer, 0);
+      if (n > 0) {
+        got.append(buffer, static_cast<std::size_t>(n));
+        continue;
+      }
+      if (n == 0) return {got, End::closed};
+      return {got, errno == EAGAIN || errno == EWOULDBLOCK ? End::timed_out : End::reset};
+    }
+  }
+
+ private:
+  static constexpr int kRawTimeout = 30;
+  int fd_ = -1;
+};
+
+// The status code of the first response in `raw` ("HTTP/1.1 400 Bad Request..."), or 0.
+int status_of_raw(const std::string& raw) {
+  if (raw.rfind("HTTP/1.1 ", 0) != 0 || raw.size() < 12) return 0;
+  return std::atoi(raw.substr(9, 3).c_str());
+}
+
+// Sends `bytes` on a fresh connection and reads until the server closes it.
+std::pair<int, RawConnection::End> send_raw(std::uint16_t port, const std::string& bytes) {
+  RawConnection c(port);
+  c.send_all(bytes);
+  const auto [raw, end] = c.read_to_end();
+  return {status_of_raw(raw), end};
+}
+
+std::string long_header_request(std::uint16_t port, std::size_t header_bytes) {
+  return fmt::format("GET / HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nX-Long: {}\r\n\r\n", port,
+                     std::string(header_bytes, 'a'));
+}
+
+// Opens `n` connections to be held; raises this process's open-file limit when it is too low
+// for them (a Debian login's soft limit is 1024; the hard limit is far above).
+std::vector<std::unique_ptr<RawConnection>> hold_connections(std::uint16_t port, int n) {
+  rlimit limit{};
+  getrlimit(RLIMIT_NOFILE, &limit);
+  const rlim_t needed = static_cast<rlim_t>(n) * 2 + 256;  // ours, the server's, the rest
+  if (limit.rlim_cur < needed && limit.rlim_max >= needed) {
+    limit.rlim_cur = needed;
+    setrlimit(RLIMIT_NOFILE, &limit);
+  }
+  std::vector<std::unique_ptr<RawConnection>> held;
+  for (int i = 0; i < n; ++i) held.push_back(std::make_unique<RawConnection>(port));
+  return held;
+}
+
+TEST(LiveServer, MalformedAndOversizedRequestsAreAnsweredThenClosed) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  const auto port = server.port();
+  const std::string host = fmt::format("Host: 127.0.0.1:{}\r\n", port);
+  struct Case {
+    const char* what;
+    std::string bytes;
+    int status;
+  };
+  const std::vector<Case> cases = {
+      {"not HTTP at all", "hello server\r\n\r\n", 400},
+      {"binary", std::string("\x00\x01\x02\xff\xfe\r\n\r\n", 9), 400},
+      {"a bad version", "GET / HTTP/9\r\n" + host + "\r\n", 400},
+      {"a space in the target", "GET /a b HTTP/1.1\r\n" + host + "\r\n", 400},
+      {"a header without a colon", "GET / HTTP/1.1\r\n" + host + "NoColonHere\r\n\r\n", 400},
+      {"two Content-Lengths",
+       "POST /api/stop HTTP/1.1\r\n" + host + "Content-Length: 1\r\nContent-Length: 2\r\n\r\nab",
+       400},
+      {"a Content-Length that is a word",
+       "POST /api/stop HTTP/1.1\r\n" + host + "Content-Length: many\r\n\r\n", 400},
+      {"a body over the 4 kB limit",
+       "POST /api/stop HTTP/1.1\r\n" + host + "Content-Length: 5000\r\n\r\n" +
+           std::string(5000, 'x'),
+       400},
+      {"bad chunked encoding",
+       "POST /api/stop HTTP/1.1\r\n" + host +
+           "Transfer-Encoding: chunked\r\n\r\nzz\r\nhello\r\n0\r\n\r\n",
+       400},
+      {"headers just over 8 kB", long_header_request(port, 9000), 431},
+  };
+  for (const auto& c : cases) {
+    const auto [status, end] = send_raw(port, c.bytes);
+    EXPECT_EQ(status, c.status) << c.what;
+    EXPECT_NE(end, RawConnection::End::timed_out) << c.what << ": the server closes";
+  }
+  EXPECT_EQ(server.counters().bad_requests, cases.size());
+
+  // Headers of 4 MB: the server stops reading at 8 kB, answers 431 and closes; the client may
+  // see the answer, or a reset when its unread megabytes are still in flight as it closes.
+  {
+    RawConnection c(port);
+    c.send_all(long_header_request(port, 4u << 20));
+    const auto [raw, end] = c.read_to_end();
+    EXPECT_NE(end, RawConnection::End::timed_out) << "the server closes";
+    if (!raw.empty()) {
+      EXPECT_EQ(status_of_raw(raw), 431);
+    }
+  }
+  // A stop hidden in a malformed request stops nothing; the server still answers properly.
+  EXPECT_EQ(signals.stops.load(), 0);
+  EXPECT_EQ(get(port, "/").status, 200);
+  EXPECT_EQ(server.counters().stop_requests, 0u);
+}
+
+TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
+  OperatorSignals signals;
+  LiveOptions lo = loopback_any_port();
+  lo.client_queue_bytes = 64 * 1024;
+  LiveServer server(lo, signals);
+  const auto port = server.port();
+  // Long enough that it is still in closed loop whatever this machine's speed: stopped below.
+  auto o = virtual_session("live_hostile", 7200.0);
+  o.profile_spec = "hold:value=0";
+  o.watcher = &server;
+  ProcedureResult result;
+  std::thread loop([&] { result = run_session(o, signals); });
+  ASSERT_TRUE(wait_for_state(port, "closed_loop"));
+
+  // A WebSocket that asks for every row and never reads.
+  RawConnection stalled(port, 4096);
+  stalled.send_all(fmt::format(
+      "GET /api/stream?rate=100000 HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nUpgrade: websocket\r\n"
+      "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+      "Sec-WebSocket-Version: 13\r\n\r\n",
+      port));
+  wait_for_clients(server, 1);
+
+  // Malformed requests and very long headers, a hundred of each.
+  for (int i = 0; i < 100; ++i) {
+    EXPECT_EQ(send_raw(port, "\x16\x03\x01 not http\r\n\r\n").first, 400);
+    EXPECT_EQ(send_raw(port, long_header_request(port, 9000)).first, 431);
+  }
+  EXPECT_EQ(server.counters().bad_requests, 200u);
+
+  // 1 000 connections opened and held: the server keeps max_connections and closes the rest at
+  // once, counting them.
+  constexpr int kHeld = 1000;
+  for (int i = 0; i < 2000 && server.counters().connections_open != 1; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_EQ(server.counters().connections_open, 1u) << "only the stalled WebSocket is left";
+  const auto offered = [&server] {
+    const auto c = server.counters();
+    return c.rows_pushed + c.ring_dropped;  // every step the loop made, taken or not
+  };
+  const auto steps_before = offered();
+  {
+    auto held = hold_connections(port, kHeld);
+    ASSERT_EQ(held.size(), static_cast<std::size_t>(kHeld));
+    const auto cap = static_cast<std::uint64_t>(lo.max_connections);
+    LiveCounters c;
+    for (int i = 0; i < 4000; ++i) {
+      c = server.counters();
+      // The stalled WebSocket is one of the cap's connections.
+      if (c.connections_refused + c.connections_open >= kHeld + 1) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    EXPECT_EQ(c.connections_open, cap) << "the cap holds";
+    EXPECT_EQ(c.connections_refused, kHeld + 1 - cap);
+    // A refused connection is closed by the server: the first of those held beyond the cap
+    // reads its end (the first ones were accepted and are held open).
+    EXPECT_EQ(held.back()->read_to_end().second, RawConnection::End::closed);
+    // And the loop goes on meanwhile: it keeps offering rows to the ring.
+    bool advanced = false;
+    for (int i = 0; i < 4000 && !advanced; ++i) {
+      advanced = offered() > steps_before + 2000;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    EXPECT_TRUE(advanced) << "the session advances while the server is at its cap";
+  }
+  // Once they are closed the server answers again.
+  int status = 0;
+  for (int i = 0; i < 4000 && status != 200; ++i) {
+    try {
+      status = get(port, "/api/status").status;
+    } catch (const std::exception&) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  }
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(signals.stops.load(), 0) << "nothing of this stopped anything";
+
+  signals.request_stop(0);
+  loop.join();
+  wait_drained(server);
+  const auto c = server.counters();
+  const auto json = testing::read_json(result.folder / "session.json");
+  const auto steps = json["counters"]["steps"].get<std::uint64_t>();
+  std::cout << fmt::format(
+      "hostile: {} steps; {} connections refused, {} bad requests; ring {} pushed, {} dropped; "
+      "stalled client {} rows dropped\n",
+      steps, c.connections_refused, c.bad_requests, c.rows_pushed, c.ring_dropped,
+      c.client_rows_dropped);
+  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  EXPECT_EQ(json["end_state"], "disarmed") << "the stop spooled down, nothing aborted";
+  EXPECT_TRUE(json["abort_reason"].is_null());
+  // Every step recorded, none lost, none late; every step offered to the ring.
+  EXPECT_EQ(json["counters"]["rows_written"].get<std::uint64_t>(), steps);
+  EXPECT_EQ(json["counters"]["rows_dropped"].get<std::uint64_t>(), 0u);
+  EXPECT_EQ(json["counters"]["overruns"].get<std::uint64_t>(), 0u);
+  EXPECT_EQ(c.rows_pushed + c.ring_dropped, steps);
+  EXPECT_GT(c.client_rows_dropped, 0u) << "the stalled client's rows were dropped, counted";
+}
+
+// ---------------------------------------------------------------------------------------------
+// report --serve: finished sessions read-only, through the same server.
+
+std::string file_text(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+TEST(ReportServer, ServesFinishedSessionsReadOnly) {
+  auto o = virtual_session("live_report_serve", 6.0);
+  OperatorSignals signals;
+  const auto result = run_session(o, signals);
+  ASSERT_EQ(result.outcome, SessionOutcome::completed);
+  const auto& dir = result.folder;
+  write_session_report(dir, dir, false);
+  ASSERT_TRUE(std::filesystem::exists(dir / "report.md"));
+  // A figure (the plotting script's output is not what is tested here: its bytes are).
+  const std::string png("\x89PNG\r\n\x1a\n-figure-bytes", 21);
+  std::ofstream(dir / "tracking.png", std::ios::binary) << png;
+  std::ofstream(dir / "secret.key") << "not served: not a kind of file the report view serves";
+  std::filesystem::create_symlink("/etc/hostname", dir / "linked.txt");
+
+  const auto not_a_session = testing::fresh_dir("live_report_empty");
+  std::filesystem::create_directories(not_a_session);
+  EXPECT_THROW(ReportServer(LiveEndpoint{"127.0.0.1", 0}, {dir, not_a_session}),
+               std::invalid_argument)
+      << "a folder without session.json is refused";
+  ReportServer server(LiveEndpoint{"127.0.0.1", 0}, {dir});
+  const auto port = server.port();
+
+  const auto index = get(port, "/");
+  EXPECT_EQ(index.status, 200);
+  EXPECT_NE(index.body.find(dir.filename().string()), std::string::npos);
+  EXPECT_NE(index.body.find("<td>disarmed</td>"), std::string::npos) << "the end state";
+  EXPECT_NE(index.body.find("href=\"/s/0/\""), std::string::npos);
+  EXPECT_NE(index.body.find("href=\"/s/0/session.csv\""), std::string::npos);
+
+  const auto report = get(port, "/s/0/");
+  EXPECT_EQ(report.status, 200);
+  EXPECT_EQ(report.content_type, "text/html; charset=utf-8");
+  EXPECT_NE(report.body.find("<h1>Session "), std::string::npos) << "report.md rendered";
+  EXPECT_NE(report.body.find("<table>"), std::string::npos);
+  EXPECT_EQ(report.body.find("| error |"), std::string::npos) << "tables rendered, not raw";
+
+  const auto json = get(port, "/s/0/session.json");
+  EXPECT_EQ(json.status, 200);
+  EXPECT_EQ(json.content_type, "application/json");
+  EXPECT_EQ(json.body, file_text(dir / "session.json"));
+  const auto csv = get(port, "/s/0/session.csv");
+  EXPECT_EQ(csv.status, 200);
+  EXPECT_EQ(csv.body, file_text(dir / "session.csv")) << "the CSV whole";
+  EXPECT_EQ(csv.content_disposition,
+            "attachment; filename=\"" + dir.filename().string() + "-session.csv\"");
+  const auto figure = get(port, "/s/0/tracking.png");
+  EXPECT_EQ(figure.status, 200);
+  EXPECT_EQ(figure.content_type, "image/png");
+  EXPECT_EQ(figure.body, png) << "binary bytes unchanged";
+
+  // Nothing outside the folders, nothing but the kinds of file listed, nothing written.
+  for (const char* target :
+       {"/s/0/../session.json", "/s/0/..%2fsession.json", "/s/0/%2e%2e/x.json", "/s/1/", "/s/-1/",
+        "/s/00x/", "/s/0/missing.json", "/s/0/secret.key", "/s/0/linked.txt", "/s/0/.hidden.json",
+        "/s/0/sub/session.json", "/etc/hostname", "/api/status", "/api/session"}) {
+    EXPECT_EQ(get(port, target).status, 404) << target;
+  }
+  EXPECT_EQ(request(port, http::verb::post, "/s/0/").status, 405);
+  EXPECT_EQ(request(port, http::verb::post, "/api/stop").status, 405) << "nothing to stop";
+  EXPECT_EQ(request(port, http::verb::put, "/s/0/session.json").status, 405);
+  EXPECT_EQ(request(port, http::verb::delete_, "/s/0/session.csv").status, 405);
+  EXPECT_EQ(request(port, http::verb::get, "/", {}, "evil.example").status, 403);
+  // No stream in the report view: the upgrade is answered as a plain request.
+  EXPECT_THROW(StreamClient(port, "/api/stream"), boost::system::system_error);
+  const auto c = server.counters();
+  EXPECT_EQ(c.bad_method, 4u);
+  EXPECT_EQ(c.host_refused, 1u);
+  EXPECT_EQ(c.stream_clients, 0u);
+  EXPECT_EQ(file_text(dir / "session.json"), json.body) << "unchanged";
+}
+
+TEST(ReportServer, MarkdownIsEscapedAndOnlyPlainTargetsAreLinked) {
+  const auto html = markdown_html(
+      "# Title <b>\n\nText with `code` and **bold** & <script>alert(1)</script>.\n\n"
+      "| a | b |\n|---|---|\n| 1 | <i> |\n\n- item [doc](report.json)\n"
+      "- bad [x](javascript:alert(1)) [y](../../etc/passwd)\n\n![fig](tracking.png)\n\n"
+      "    indented <code>\n",
+      "/s/3/");
+  EXPECT_NE(html.find("<h1>Title &lt;b&gt;</h1>"), std::string::npos) << html;
+  EXPECT_NE(html.find("<code>code</code>"), std::string::npos);
+  EXPECT_NE(html.find("<b>bold</b> &amp; &lt;script&gt;"), std::string::npos);
+  EXPECT_EQ(html.find("<script>"), std::string::npos);
+  EXPECT_NE(html.find("<tr><th>a</th><th>b</th></tr>"), std::string::npos);
+  EXPECT_NE(html.find("<tr><td>1</td><td>&lt;i&gt;</td></tr>"), std::string::npos);
+  EXPECT_NE(html.find("<a href=\"/s/3/report.json\">doc</a>"), std::string::npos);
+  EXPECT_EQ(html.find("href=\"javascript"), std::string::npos);
+  EXPECT_EQ(html.find("href=\"../"), std::string::npos);
+  EXPECT_NE(html.find("<img src=\"/s/3/tracking.png\" alt=\"fig\">"), std::string::npos);
+  EXPECT_NE(html.find("<pre>indented &lt;code&gt;\n</pre>"), std::string::npos);
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <thread>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -18,6 +19,7 @@
 #include "axisbench/config/design_check.hpp"
 #include "axisbench/dronecan/describe.hpp"
 #include "axisbench/live/live_server.hpp"
+#include "axisbench/live/report_server.hpp"
 #include "axisbench/procedures/design.hpp"
 #include "axisbench/procedures/identify.hpp"
 #include "axisbench/procedures/session_runner.hpp"
@@ -506,6 +508,15 @@ int run_cli(int argc, char** argv) {
   report->add_option("--out", report_out,
                      "Where to write (one session: its folder; several: required)");
   report->add_flag("--no-figures", report_no_figures, "Skip the PNG figures (no python3 needed)");
+  std::string report_serve;
+  auto* report_serve_option =
+      report
+          ->add_option("--serve", report_serve,
+                       "Serve the folders' reports, figures, session.json and CSV read-only at "
+                       "[ADDR:]PORT (default 127.0.0.1:8765) until Ctrl-C; writes nothing")
+          ->expected(0, 1)
+          ->excludes("--out")
+          ->excludes("--no-figures");
 
   auto* decode = app.add_subcommand(
       "decode", "Print every DroneCAN transfer of a candump -L log, one a line, then counters");
@@ -575,6 +586,15 @@ int run_cli(int argc, char** argv) {
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
     if (report->parsed()) {
       std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
+      if (report_serve_option->count() > 0) {
+        const ReportServer server(parse_live_endpoint(report_serve, "--serve"), dirs);
+        install_signal_handlers();
+        std::cerr << fmt::format("report view: {} ({} session(s), read-only; Ctrl-C ends)\n",
+                                 server.url(), dirs.size());
+        while (g_operator_signals.stops.load() == 0)
+          std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        return kExitOk;
+      }
       std::vector<std::string> notes;
       if (dirs.size() == 1) {
         notes = write_session_report(

@@ -35,7 +35,7 @@ table{border-collapse:collapse;width:100%}td{padding:1px 4px}td:last-child{text-
 .legend span{margin-right:.8em}
 </style></head><body>
 <header>
- <b>axisbench live</b><span id="state">connecting</span><span id="line"></span>
+ <b>axisbench live</b><span id="state">connecting</span><span id="line"></span><span id="conn"></span>
  <button id="pause">pause</button>
  <label>window <select id="win"><option>5</option><option selected>10</option>
  <option>30</option><option>60</option></select> s</label>
@@ -60,6 +60,13 @@ const PLOTS = [
 const STATE_COLORS = {idle:"#555",checks:"#77a",calibrating:"#a7f",spool_up:"#aa3",
  closed_loop:"#3a3",spool_down:"#d80",disarmed:"#666",aborted:"#d22"};
 let rows = [], paused = false, seenTruth = false, dropped = 0, ringDropped = 0, got = 0;
+let over = false;  // the session has ended (the server said so, or closed the stream after it)
+// The state shown: from the newest row streamed, and from each status poll; when the server is
+// gone (the session's process ended) the last one stays, marked as such, not replaced by an error.
+function showState(state) {
+  const st = document.getElementById("state");
+  st.textContent = state; st.style.background = STATE_COLORS[state] || "#333";
+}
 const plots = document.getElementById("plots");
 for (const p of PLOTS) {
   const c = document.createElement("canvas"); p.canvas = c;
@@ -87,7 +94,7 @@ function draw() {
       const pad = (hi - lo) * 0.08; lo -= pad; hi += pad;
       const x = t => (t - t0) / windowS() * w, y = v => h - (v - lo) / (hi - lo) * h;
       g.strokeStyle = "#333"; g.fillStyle = "#888"; g.font = "11px sans-serif";
-      for (let i = 0; i <= 4; ++i) {
+      for (let i = 1; i <= 4; ++i) {  // not at the bottom: the time labels are there
         const v = lo + (hi - lo) * i / 4; g.beginPath(); g.moveTo(0, y(v)); g.lineTo(w, y(v));
         g.stroke(); g.fillText(v.toPrecision(3), 2, y(v) - 2);
       }
@@ -111,11 +118,18 @@ function connect() {
   ws.onmessage = ev => {
     const m = JSON.parse(ev.data); dropped = m.dropped; ringDropped = m.ring_dropped;
     for (const r of m.rows) { if (r.true_angle_rad) seenTruth = true; rows.push(r); ++got; }
+    if (m.rows.length) {
+      const state = m.rows[m.rows.length - 1].state;
+      showState(state); if (state === "disarmed" || state === "aborted") over = true;
+    }
     const keep = rows.length ? rows[rows.length - 1].t_s - 60 : 0;
     let i = 0; while (i < rows.length && rows[i].t_s < keep) ++i;
     if (i) rows.splice(0, i);
   };
-  ws.onclose = () => setTimeout(connect, 1000);
+  ws.onclose = () => {
+    if (over) document.getElementById("conn").textContent = "session over; the server has closed";
+    setTimeout(connect, 1000);
+  };
 }
 connect();
 document.getElementById("pause").onclick = ev => {
@@ -135,9 +149,9 @@ function esc(s) { return String(s).replace(/[&<>]/g, c => ({"&":"&amp;","<":"&lt
 async function poll() {
   try {
     const s = await (await fetch("/api/status")).json();
-    const st = document.getElementById("state");
-    st.textContent = s.have_row ? s.state : "waiting for the session";
-    st.style.background = STATE_COLORS[s.state] || "#333";
+    showState(s.have_row ? s.state : "waiting for the session");
+    if (s.session_over) over = true;
+    document.getElementById("conn").textContent = over ? "session over" : "";
     document.getElementById("line").textContent = s.line;
     const tl = document.getElementById("timeline"), tEnd = s.t_s || 1;
     tl.innerHTML = s.timeline.map((e, i) => {
@@ -172,7 +186,10 @@ async function poll() {
         esc(k) + " = " + esc(JSON.stringify(v))).join("<br>");
     }
     document.getElementById("session").innerHTML = text;
-  } catch (e) { document.getElementById("state").textContent = "no answer"; }
+  } catch (e) {
+    document.getElementById("conn").textContent =
+      over ? "session over; the server has closed" : "no answer from the server";
+  }
   setTimeout(poll, 500);
 }
 poll();

@@ -9,6 +9,8 @@
 #include <cmath>
 #include <deque>
 #include <fstream>
+#include <functional>
+#include <future>
 #include <random>
 #include <sstream>
 #include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange
@@ -41,13 +43,14 @@ constexpr std::size_t kBodyLimit = 4 * 1024;    // nothing served needs a body
 constexpr auto kReadTimeout = std::chrono::seconds(10);
 constexpr double kMinRateHz = 0.1, kMaxRateHz = 100000.0;
 
-std::uint16_t parse_port(const std::string& text, const std::string& spec, bool allow_zero) {
+std::uint16_t parse_port(const std::string& text, const std::string& spec, std::string_view option,
+                         bool allow_zero) {
   unsigned value = 0;
   const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), value);
   if (text.empty() || ec != std::errc() || end != text.data() + text.size() || value > 65535 ||
       (value == 0 && !allow_zero)) {
     throw std::invalid_argument(fmt::format(
-        "--live '{}': port '{}' is not a number in [1, 65535] (give [ADDR:]PORT)", spec, text));
+        "{} '{}': port '{}' is not a number in [1, 65535] (give [ADDR:]PORT)", option, spec, text));
   }
   return static_cast<std::uint16_t>(value);
 }
@@ -145,12 +148,14 @@ nlohmann::json to_json(const LiveCounters& c) {
           {"host_refused", c.host_refused},
           {"not_found", c.not_found},
           {"bad_method", c.bad_method},
-          {"connections_refused", c.connections_refused}};
+          {"connections_refused", c.connections_refused},
+          {"connections_open", c.connections_open},
+          {"bad_requests", c.bad_requests}};
 }
 
 }  // namespace
 
-LiveEndpoint parse_live_endpoint(const std::string& spec) {
+LiveEndpoint parse_live_endpoint(const std::string& spec, std::string_view option) {
   LiveEndpoint e;
   if (spec.empty()) return e;
   std::string address, port;
@@ -158,7 +163,7 @@ LiveEndpoint parse_live_endpoint(const std::string& spec) {
     const auto close = spec.find(']');
     if (close == std::string::npos || close + 1 >= spec.size() || spec[close + 1] != ':')
       throw std::invalid_argument(
-          fmt::format("--live '{}': an IPv6 address is written [ADDR]:PORT", spec));
+          fmt::format("{} '{}': an IPv6 address is written [ADDR]:PORT", option, spec));
     address = spec.substr(1, close - 1);
     port = spec.substr(close + 2);
   } else if (const auto colon = spec.rfind(':'); colon != std::string::npos) {
@@ -166,20 +171,20 @@ LiveEndpoint parse_live_endpoint(const std::string& spec) {
     port = spec.substr(colon + 1);
     if (address.find(':') != std::string::npos)
       throw std::invalid_argument(
-          fmt::format("--live '{}': an IPv6 address is written [ADDR]:PORT", spec));
+          fmt::format("{} '{}': an IPv6 address is written [ADDR]:PORT", option, spec));
   } else {
     port = spec;
   }
-  e.port = parse_port(port, spec, false);
+  e.port = parse_port(port, spec, option, false);
   if (!address.empty()) {
     if (address == "localhost") address = "127.0.0.1";
     boost::system::error_code ec;
     const auto parsed = asio::ip::make_address(address, ec);
     if (ec)
       throw std::invalid_argument(fmt::format(
-          "--live '{}': '{}' is not an IP address (give an IPv4 or [IPv6] literal, localhost, "
+          "{} '{}': '{}' is not an IP address (give an IPv4 or [IPv6] literal, localhost, "
           "or 0.0.0.0 for every interface)",
-          spec, address));
+          option, spec, address));
     e.address = parsed.to_string();
   }
   return e;
@@ -206,7 +211,9 @@ struct LiveServer::Impl {
   void listen();
   void accept();
   void drain();
+  std::size_t drain_once();  ///< the rows taken
   void schedule_drain();
+  void finish(std::function<void()> done);
   nlohmann::json status_json() const;
   LiveCounters snapshot() const;
   bool host_allowed(std::string_view host) const;
@@ -229,8 +236,9 @@ struct LiveServer::Impl {
 
   std::atomic<std::uint64_t> rows_seen{0}, client_rows_sent{0}, client_rows_dropped{0},
       stream_clients{0}, http_requests{0}, stop_requests{0}, stop_refused{0}, host_refused{0},
-      not_found{0}, bad_method{0}, connections_refused{0};
-  int connections = 0;
+      not_found{0}, bad_method{0}, connections_refused{0}, bad_requests{0};
+  // Changed on this thread only; atomic so that counters() may read it from another.
+  std::atomic<int> connections{0};
 
   // Server-thread state.
   std::vector<SessionRow> batch;  ///< rows taken from the ring in one drain
@@ -303,7 +311,20 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
 
   bool open() const { return open_; }
 
+  /// Sends what is queued, then a WebSocket close; `done` runs once the client is closed (or
+  /// at once when it already is).
+  void finish(std::function<void()> done) {
+    done_ = std::move(done);
+    if (!open_) return close();
+    if (!writing_) close_gracefully();
+  }
+
  private:
+  void close_gracefully() {
+    ws_.async_close(websocket::close_code::normal,
+                    [self = shared_from_this()](beast::error_code) { self->close(); });
+  }
+
   void send(std::string message, std::uint64_t count) {
     if (queued_bytes_ + message.size() > server_.options.client_queue_bytes) {
       dropped_ += count;
@@ -331,7 +352,11 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
                         self->close();
                         return;
                       }
-                      if (!self->queue_.empty()) self->write();
+                      if (!self->queue_.empty()) {
+                        self->write();
+                      } else if (self->done_) {
+                        self->close_gracefully();
+                      }
                     });
   }
 
@@ -358,11 +383,13 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   }
 
   void close() {
-    if (!open_) return;
-    open_ = false;
-    --server_.stream_clients;
-    beast::error_code ignored;
-    beast::get_lowest_layer(ws_).socket().close(ignored);
+    if (open_) {
+      open_ = false;
+      --server_.stream_clients;
+      beast::error_code ignored;
+      beast::get_lowest_layer(ws_).socket().close(ignored);
+    }
+    if (done_) std::exchange(done_, nullptr)();
   }
 
   websocket::stream<beast::tcp_stream> ws_;
@@ -376,6 +403,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   bool open_ = true;
   std::uint64_t sent_ = 0, dropped_ = 0;
   beast::flat_buffer in_;
+  std::function<void()> done_;  ///< set by finish()
 };
 
 // One HTTP connection: requests answered in turn (keep-alive), or handed over to a WsClient.
@@ -405,6 +433,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     }
     if (ec) {
       // Malformed or oversized: one plain answer, then the connection is closed.
+      ++server_.bad_requests;
       http::response<http::string_body> res{ec == http::error::header_limit
                                                 ? http::status::request_header_fields_too_large
                                                 : http::status::bad_request,
@@ -419,7 +448,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     ++server_.http_requests;
     const std::string_view target(req.target().data(), req.target().size());
     const std::string_view path = target.substr(0, target.find('?'));
-    if (path == "/api/stream" && websocket::is_upgrade(req)) {
+    if (path == "/api/stream" && websocket::is_upgrade(req) &&
+        server_.options.report_dirs.empty()) {
       const std::string_view host(req[http::field::host].data(), req[http::field::host].size());
       double rate = server_.options.default_rate_hz;
       const std::string asked = query_value(target, "rate");
@@ -485,6 +515,8 @@ LiveCounters LiveServer::Impl::snapshot() const {
   c.not_found = not_found.load();
   c.bad_method = bad_method.load();
   c.connections_refused = connections_refused.load();
+  c.connections_open = static_cast<std::uint64_t>(std::max(0, connections.load()));
+  c.bad_requests = bad_requests.load();
   return c;
 }
 
@@ -495,8 +527,9 @@ void LiveServer::Impl::listen() {
   const std::string name = address.is_v6() ? fmt::format("[{}]:{}", e.address, e.port)
                                            : fmt::format("{}:{}", e.address, e.port);
   auto fail = [&](const char* what) {
-    throw std::invalid_argument(fmt::format("--live {}: cannot {} ({}); give another [ADDR:]PORT",
-                                            name, what, ec.message()));
+    throw std::invalid_argument(fmt::format(
+        "{} {}: cannot {} ({}); give another [ADDR:]PORT",
+        options.report_dirs.empty() ? "--live" : "report --serve", name, what, ec.message()));
   };
   if (ec) fail("parse the address");
   const tcp::endpoint endpoint(address, e.port);
@@ -539,6 +572,11 @@ void LiveServer::Impl::take(const SessionRow& row) {
 }
 
 void LiveServer::Impl::drain() {
+  drain_once();
+  schedule_drain();
+}
+
+std::size_t LiveServer::Impl::drain_once() {
   trial_changes.consume_all([this](const TrialChange& c) { trial_timeline.push_back(c); });
   const std::size_t n = ring.pop(batch.data(), batch.size());
   if (n > 0) {
@@ -562,7 +600,26 @@ void LiveServer::Impl::drain() {
     // ASan a batch of 8192 rows took longer than the tests' grace period to offer).
     rows_seen += n;
   }
-  schedule_drain();
+  return n;
+}
+
+// The session's last rows (its end state) to every client, then a close to each; `done` once
+// all are closed.
+void LiveServer::Impl::finish(std::function<void()> done) {
+  drain_timer.cancel();
+  while (drain_once() > 0) {
+  }
+  auto pending = std::make_shared<std::size_t>(0);
+  std::vector<std::shared_ptr<WsClient>> open;
+  for (const auto& weak : clients)
+    if (auto client = weak.lock(); client && client->open()) open.push_back(std::move(client));
+  if (open.empty()) return done();
+  *pending = open.size();
+  for (const auto& client : open) {
+    client->finish([pending, done] {
+      if (--*pending == 0) done();
+    });
+  }
 }
 
 void LiveServer::Impl::schedule_drain() {
@@ -675,6 +732,22 @@ http::response<http::string_body> LiveServer::Impl::handle(
   const std::string_view target(req.target().data(), req.target().size());
   const std::string_view path = target.substr(0, target.find('?'));
   const bool get = req.method() == http::verb::get;
+  if (!options.report_dirs.empty()) {
+    // report --serve: finished sessions, read-only; nothing of the live routes.
+    if (!get) {
+      ++bad_method;
+      auto res = text(http::status::method_not_allowed, "method not allowed: read-only");
+      res.set(http::field::allow, "GET");
+      return res;
+    }
+    ReportAnswer a = report_answer(options.report_dirs, path);
+    if (a.status == 404) ++not_found;
+    auto res = answer(static_cast<http::status>(a.status), a.content_type, std::move(a.body));
+    if (!a.download_name.empty())
+      res.set(http::field::content_disposition,
+              fmt::format("attachment; filename=\"{}\"", a.download_name));
+    return res;
+  }
   auto wrong_method = [&](const char* allowed) {
     ++bad_method;
     auto res = text(http::status::method_not_allowed, "method not allowed");
@@ -735,6 +808,15 @@ LiveServer::LiveServer(const LiveOptions& options, OperatorSignals& signals)
 }
 
 LiveServer::~LiveServer() {
+  // A last look for the pages still open: the rows left in the ring (the session's end state)
+  // go to every client, then a WebSocket close, waited for at most kFinalFlush (a client that
+  // does not read holds it no longer than that).
+  constexpr auto kFinalFlush = std::chrono::seconds(2);
+  auto flushed = std::make_shared<std::promise<void>>();
+  auto future = flushed->get_future();
+  asio::post(impl_->ioc,
+             [impl = impl_.get(), flushed] { impl->finish([flushed] { flushed->set_value(); }); });
+  future.wait_for(kFinalFlush);
   impl_->work.reset();
   impl_->ioc.stop();
   impl_->thread.join();

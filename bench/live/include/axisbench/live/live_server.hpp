@@ -29,6 +29,8 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/session/operator_signals.hpp"
@@ -42,8 +44,9 @@ struct LiveEndpoint {
 
 /// Parses `--live`'s "[ADDR:]PORT" ("8000", "127.0.0.1:8000", "0.0.0.0:8000", "[::1]:8000",
 /// "localhost:8000"); an empty text is the default 127.0.0.1:8765. The address must be an IP
-/// literal or localhost; the port 1..65535. Throws std::invalid_argument saying what is wrong.
-LiveEndpoint parse_live_endpoint(const std::string& spec);
+/// literal or localhost; the port 1..65535. Throws std::invalid_argument saying what is wrong
+/// (the message names `option`: "--live", or "--serve" for report --serve).
+LiveEndpoint parse_live_endpoint(const std::string& spec, std::string_view option = "--live");
 
 struct LiveOptions {
   LiveEndpoint endpoint;             ///< port 0: any free port (tests); see LiveServer::port()
@@ -54,6 +57,9 @@ struct LiveOptions {
   double default_rate_hz = 50.0;              ///< WS rows per second of session time, unless ?rate=
   double drain_interval_s = 0.02;
   std::string token;  ///< the stop token; empty: 128 random bits from std::random_device
+  /// Non-empty: `report --serve`, these finished sessions' folders read-only (report_server.hpp)
+  /// instead of a session: no stream, no status, nothing to stop.
+  std::vector<std::filesystem::path> report_dirs;
 };
 
 /// Counters of the live view (each read atomically; a snapshot, not one instant).
@@ -71,6 +77,8 @@ struct LiveCounters {
   std::uint64_t not_found = 0;            ///< 404
   std::uint64_t bad_method = 0;           ///< 405
   std::uint64_t connections_refused = 0;  ///< beyond max_connections
+  std::uint64_t connections_open = 0;     ///< HTTP and WebSocket connections now (<= the cap)
+  std::uint64_t bad_requests = 0;         ///< 400 malformed or 431 headers too long, then closed
 };
 
 class LiveServer final : public SessionWatcher {
@@ -107,5 +115,14 @@ class LiveServer final : public SessionWatcher {
 
 /// The page served at GET / with `token` in it.
 std::string live_page(const std::string& token);
+
+/// What `report --serve` answers for `path` (report_server.cpp).
+struct ReportAnswer {
+  int status = 200;
+  std::string content_type;
+  std::string body;
+  std::string download_name;  ///< non-empty: sent as an attachment of that name (the CSV)
+};
+ReportAnswer report_answer(const std::vector<std::filesystem::path>& dirs, std::string_view path);
 
 }  // namespace axisbench::bench
