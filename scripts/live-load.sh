@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The live view under load (issue 17): a 1 ms real-time session with 20 WebSocket clients of
+# the live view against the same session with none, in one run side by side (interleaved:
+# none, clients[, clients, none ...]); the loop's lateness distribution of each and the rows the
+# recorder lost (must be 0). tools/live_load.py does the work; this installs what it needs.
+#
+#   scripts/live-load.sh [BUILD_DIR] [--doc FILE]
+#   LIVE_LOAD_S=60 LIVE_LOAD_CLIENTS=20 LIVE_LOAD_RATE=50 LIVE_LOAD_ROUNDS=1 LIVE_LOAD_RT=1 \
+#     LIVE_LOAD_OUT=/tmp/ll scripts/live-load.sh build --doc docs/performance.md
+#
+# LIVE_LOAD_RT=1 (the default when root) runs the sessions with --rt --cpu LIVE_LOAD_CPU
+# (default: the last CPU). Output in $LIVE_LOAD_OUT (default a new /tmp/axisbench-live-load.XXXX):
+# the sessions, runs.json, live_load.md, live_load.png; with --doc FILE the section "Live view
+# under load" is spliced into FILE and the figure copied to figures/live-load.png beside it,
+# only when every run started with a load average below 0.5 (LIVE_LOAD_FORCE=1 overrides).
+# LIVE_LOAD_SET="KEY=VALUE ..." adds config overrides to every run (a trial on a busy machine
+# needs the widened limits of tests/vcan/vm-session.toml, or the sessions abort before the
+# figures mean anything). Run it on a quiet machine. Not part of CI. Exit status 1 when any row
+# was lost.
+set -euo pipefail
+repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="$repo/build"
+doc=()
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --doc) doc=(--doc "$2"); shift 2 ;;
+    *) build="$(cd "$1" && pwd)"; shift ;;
+  esac
+done
+axisbench="$build/bench/axisbench"
+[[ -x "$axisbench" ]] || { echo "live-load: $axisbench not found; build first" >&2; exit 2; }
+"$repo/scripts/install-packages.sh" python3-numpy python3-matplotlib
+out="${LIVE_LOAD_OUT:-$(mktemp -d /tmp/axisbench-live-load.XXXX)}"
+rt=()
+if [[ ${LIVE_LOAD_RT:-$([[ $(id -u) -eq 0 ]] && echo 1 || echo 0)} == 1 ]]; then
+  rt=(--rt --cpu "${LIVE_LOAD_CPU:-$(( $(nproc) - 1 ))}")
+fi
+force=()
+[[ ${LIVE_LOAD_FORCE:-0} == 1 ]] && force=(--force)
+sets=()
+for kv in ${LIVE_LOAD_SET:-}; do sets+=(--set "$kv"); done
+echo "live-load: load average now $(cut -d' ' -f1-3 /proc/loadavg); output in $out" >&2
+exec /usr/bin/python3 "$repo/tools/live_load.py" --axisbench "$axisbench" --out "$out" \
+  --seconds "${LIVE_LOAD_S:-60}" --clients "${LIVE_LOAD_CLIENTS:-20}" \
+  --rate "${LIVE_LOAD_RATE:-50}" --rounds "${LIVE_LOAD_ROUNDS:-1}" \
+  --commit "$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo '?')" \
+  "${rt[@]}" "${force[@]}" "${sets[@]}" "${doc[@]}"
