@@ -60,6 +60,11 @@ done
 echo "performance: loop timing" >&2
 LOOP_TIMING_OUT="$work/loop_timing" "$repo/scripts/loop-timing.sh" "$build" >"$work/loop_timing.md"
 
+# The live view under load (issue 17): 20 clients vs none on a 1 ms run.
+echo "performance: live view under load" >&2
+LIVE_LOAD_OUT="$work/live_load" "$repo/scripts/live-load.sh" "$build" >"$work/live_load.md" ||
+  echo "performance: live-load failed (see $work/live_load)" >&2
+
 # Peak RSS of a 60 s run (built-in emulator, real time, default config and profile).
 echo "performance: 60 s axisbench run under /usr/bin/time -v" >&2
 rss_args="--rt --duration 60 --quiet --no-report"  # --rt: without it a loaded machine can starve the loop into an abort
@@ -91,4 +96,5 @@ import json, sys
 m = json.load(open(sys.argv[1])); m["elapsed_s"] = int(sys.argv[2]); json.dump(m, open(sys.argv[1], "w"))
 PY
 "$py" "$repo/tools/performance_report.py" --dir "$work" --out "$repo/docs/performance.md"
+[[ -f "$work/live_load/live_load.png" ]] && cp "$work/live_load/live_load.png" "$repo/docs/figures/live-load.png"
 echo "performance: wrote $repo/docs/performance.md in $(( $(date +%s) - start )) s (raw data: $work)"

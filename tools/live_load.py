@@ -266,6 +266,11 @@ def splice(doc, text):
         end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")),
                    len(lines))
         body = "".join(lines[:start]) + text + "\n" + "".join(lines[end:])
+    # The page's first line says every figure came from one performance.sh run; no longer so.
+    claim = "every figure below was measured in that run"
+    note = ' (and the section "Live view under load", by `scripts/live-load.sh --doc`)'
+    if claim in body and note not in body:
+        body = body.replace(claim, claim + note, 1)
     Path(doc).write_text(body)
 
 

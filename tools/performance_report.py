@@ -5,7 +5,7 @@
 
 MEASUREMENTS_DIR holds: machine.json, bench_core.json and bench_codec.json (Google Benchmark
 --benchmark_format=json), loop_timing.md (stdout of scripts/loop-timing.sh) and its
-loop_timing/loop_timing.json, rss.txt (/usr/bin/time -v of a 60 s `axisbench run`), rss.json.
+loop_timing/loop_timing.json, live_load.md (stdout of scripts/live-load.sh), rss.txt (/usr/bin/time -v of a 60 s `axisbench run`), rss.json.
 """
 
 import argparse
@@ -95,6 +95,12 @@ def main():
     # The whole section, heading included, as scripts/loop-timing.sh prints it.
     with open(os.path.join(d, "loop_timing.md")) as f:
         L.append(f.read().strip() + "\n")
+
+    # The live view under load, as scripts/live-load.sh prints it (heading included).
+    live_load = os.path.join(d, "live_load.md")
+    if os.path.exists(live_load) and os.path.getsize(live_load) > 0:
+        with open(live_load) as f:
+            L.append(f.read().strip() + "\n")
 
     L.append("## Memory: peak RSS of a 60 s `axisbench run`\n")
     rss_path = os.path.join(d, "rss.json")
