@@ -165,6 +165,31 @@ INSTANTIATE_TEST_SUITE_P(
                 {"cannot listen there", "in use"}}),
     name_of);
 
+// An existing folder that is not a session's (no session.json), for report --serve.
+std::string not_a_session_folder() {
+  const auto dir = testing::fresh_dir(per_process("cli_not_a_session"));
+  std::filesystem::create_directories(dir);
+  return dir.string();
+}
+
+// report --serve (issue 17): a folder that is not a session's, the --live rules for the
+// endpoint (named --serve), and the options that write, which --serve never does.
+INSTANTIATE_TEST_SUITE_P(
+    ReportServe, Refused,
+    ::testing::Values(Refusal{"serve_not_a_session",
+                              {"report", not_a_session_folder(), "--serve"},
+                              {"report --serve", "not a session folder", "no session.json"},
+                              false},
+                      Refusal{"serve_port_too_big",
+                              {"report", not_a_session_folder(), "--serve", "70000"},
+                              {"--serve '70000'", "[1, 65535]"},
+                              false},
+                      Refusal{"serve_with_out",
+                              {"report", not_a_session_folder(), "--serve", "--out", "x"},
+                              {"--serve", "excludes", "--out"},
+                              false}),
+    name_of);
+
 // Row 3: every number option of every subcommand, and every number inside a spec, refuses NaN
 // and infinities, naming the option and the allowed range.
 INSTANTIATE_TEST_SUITE_P(

@@ -19,11 +19,20 @@ std::string escape(std::string_view text) {
   out.reserve(text.size());
   for (const char c : text) {
     switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
     }
   }
   return out;
@@ -150,16 +159,16 @@ std::string file_links(std::size_t n, const std::filesystem::path& dir) {
 }
 
 std::string index_page(const std::vector<std::filesystem::path>& dirs) {
-  std::string body = "<h1>axisbench sessions</h1><p>Finished sessions, read-only.</p><table>"
-                     "<tr><th>#</th><th>folder</th><th>kind</th><th>controller</th>"
-                     "<th>started</th><th>end state</th><th>files</th></tr>";
+  std::string body =
+      "<h1>axisbench sessions</h1><p>Finished sessions, read-only.</p><table>"
+      "<tr><th>#</th><th>folder</th><th>kind</th><th>controller</th>"
+      "<th>started</th><th>end state</th><th>files</th></tr>";
   for (std::size_t i = 0; i < dirs.size(); ++i) {
     const auto j = read_session_json(dirs[i]);
     body += fmt::format(
-        "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-        i, escape(dirs[i].filename().string()), escape(field(j, "kind")),
-        escape(controller_name(j)), escape(field(j, "started_at")), escape(field(j, "end_state")),
-        file_links(i, dirs[i]));
+        "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>", i,
+        escape(dirs[i].filename().string()), escape(field(j, "kind")), escape(controller_name(j)),
+        escape(field(j, "started_at")), escape(field(j, "end_state")), file_links(i, dirs[i]));
   }
   return page("axisbench sessions", body + "</table>");
 }
@@ -299,7 +308,8 @@ ReportAnswer report_answer(const std::vector<std::filesystem::path>& dirs, std::
   const auto size = std::filesystem::file_size(file, error);
   if (error) return not_found();
   if (size > kMaxFileBytes)
-    return {413, "text/plain; charset=utf-8",
+    return {413,
+            "text/plain; charset=utf-8",
             fmt::format("{} is {} bytes, more than the {} this view serves: copy it from {}\n",
                         std::string(name), size, kMaxFileBytes, dir.string()),
             {}};
