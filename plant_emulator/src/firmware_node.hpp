@@ -78,7 +78,29 @@ struct EmulatedRigNodes::FwNode {
   std::uint64_t zero_since_us = 0;
   bool zero_running = false;
 
+  // What the RawCommand path reads, cached from `params` by params_changed() (the hot path
+  // must not build "OUTn_FUNCTION" names and search for them per command).
+  /// AP_Periph ESC board: the RawCommand index output n+1 takes (OUTn_FUNCTION - Motor1), -1
+  /// for an output that is no motor (or beyond the table).
+  std::array<std::int64_t, devices::kMaxMotors> output_index{};
+  std::int64_t esc_index = 0;  ///< AM32: ESC_INDEX
+
   bool allocated() const { return node_id != 0; }
+  /// Call after any change to a parameter's value (boot, GetSet, erase): refreshes the cache
+  /// above. `function_motor1` is the function number of Motor1 (SRV_Channel::k_motor1).
+  void params_changed(std::int64_t function_motor1) {
+    for (std::size_t k = 0; k < output_index.size(); ++k) {
+      const FwParam* p = find_const("OUT" + std::to_string(k + 1) + "_FUNCTION");
+      output_index[k] = p != nullptr ? p->value - function_motor1 : -1;
+    }
+    esc_index = get("ESC_INDEX");
+  }
+  const FwParam* find_const(std::string_view param_name) const {
+    for (const auto& p : params) {
+      if (p.name == param_name) return &p;
+    }
+    return nullptr;
+  }
   FwParam* find(std::string_view param_name) {
     for (auto& p : params) {
       if (p.name == param_name) return &p;

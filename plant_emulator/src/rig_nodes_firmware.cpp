@@ -262,6 +262,7 @@ void EmulatedRigNodes::fw_boot(FwNode& n, std::uint64_t now_us) {
       p.value = p.firmware_default;
     }
   }
+  n.params_changed(kFunctionMotor1);
   n.tx.reset();
   n.allocation.reset();
   n.node_id = 0;
@@ -445,8 +446,7 @@ void EmulatedRigNodes::fw_on_raw_command(const dronecan::RawCommand& msg, std::u
       // [periph-can] handle_esc_rawcommand(): last_esc_num_channels, last_esc_raw_command_ms.
       const std::int64_t channels = std::min<std::int64_t>(msg.cmd_count, kPeriphMotorMax);
       for (int k = 0; k < params_.esc_count; ++k) {
-        const std::int64_t index =
-            n.get("OUT" + std::to_string(k + 1) + "_FUNCTION") - kFunctionMotor1;
+        const std::int64_t index = n.output_index[static_cast<std::size_t>(k)];
         if (index < 0 || index >= channels) continue;
         n.output[static_cast<std::size_t>(k)] =
             std::max<std::int16_t>(0, msg.cmd[static_cast<std::size_t>(index)]);
@@ -457,7 +457,7 @@ void EmulatedRigNodes::fw_on_raw_command(const dronecan::RawCommand& msg, std::u
     } else if (n.role == FwRole::kAm32Esc) {
       // [am32-can] handle_RawCommand(): "see if it is for us" (len > ESC_INDEX); negative
       // values are reverse thrust, 0 unless BI_DIRECTIONAL (not emulated: off by default).
-      const std::int64_t index = n.get("ESC_INDEX");
+      const std::int64_t index = n.esc_index;
       if (msg.cmd_count <= index) continue;
       const std::int16_t value = msg.cmd[static_cast<std::size_t>(index)];
       ++n.commands_since_status;
@@ -508,6 +508,7 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
       // int16, no range check, and saves it at once.
       if (req.value.tag != dronecan::ParamValue::Tag::kInteger) return;
       p->value = static_cast<std::int16_t>(req.value.integer_value);
+      n.params_changed(kFunctionMotor1);
       store_->set(n.unique_id, p->name, p->value);
     } else if (set) {
       // [am32-can]: T_UINT8 stores integer_value cast to uint8, T_UINT16 to uint16, T_BOOL
@@ -528,6 +529,7 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
           p->value = static_cast<std::int16_t>(raw);
           break;
       }
+      n.params_changed(kFunctionMotor1);
     }
     dronecan::GetSetResponse r;  // all empty: "no such parameter"
     if (p != nullptr) {
@@ -618,8 +620,9 @@ void EmulatedRigNodes::fw_erase(FwNode& n) {
   // flash and loaded (the CAN settings, 0xFF there, reset to their defaults by load_settings()).
   for (auto& p : n.params) {
     p.value = p.firmware_default;
-    store_->set(n.unique_id, p.name, p.value);
   }
+  n.params_changed(kFunctionMotor1);
+  for (const auto& p : n.params) store_->set(n.unique_id, p.name, p.value);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -794,7 +797,7 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
     if (n.role == FwRole::kImu) {
       silent = t >= faults_.imu_silence_at_s;
     } else if (n.role == FwRole::kAm32Esc) {
-      silent = t >= faults_.esc_silence_at_s[static_cast<std::size_t>(n.get("ESC_INDEX") & 31)];
+      silent = t >= faults_.esc_silence_at_s[static_cast<std::size_t>(n.esc_index & 31)];
     } else {
       // The ESC board goes silent only when every ESC it carries is silenced.
       silent = params_.esc_count > 0;
@@ -823,7 +826,7 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
       const std::int64_t rate = n.get("TELEM_RATE");
       if (rate > 0 && now_us >= n.next_telem_us) {
         n.next_telem_us += kSecondUs / static_cast<std::uint64_t>(rate);
-        fw_esc_status(n, n.motor, static_cast<std::uint8_t>(n.get("ESC_INDEX") & 31), now_us);
+        fw_esc_status(n, n.motor, static_cast<std::uint8_t>(n.esc_index & 31), now_us);
       }
     } else if (n.role == FwRole::kPeriphEsc && n.new_data) {
       // [periph-rc] rcout_update(): only when new output data came (a RawCommand, a
@@ -834,8 +837,7 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
       if (options_.esc_telemetry && now_us - n.last_telem_us >= n.telem_period_us) {
         n.last_telem_us = now_us;
         for (int k = 0; k < params_.esc_count; ++k) {
-          const std::int64_t index =
-              n.get("OUT" + std::to_string(k + 1) + "_FUNCTION") - kFunctionMotor1;
+          const std::int64_t index = n.output_index[static_cast<std::size_t>(k)];
           if (index < 0 || index >= kPeriphMotorMax) continue;
           fw_esc_status(n, k, static_cast<std::uint8_t>(index), now_us);
         }

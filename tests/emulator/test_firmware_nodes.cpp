@@ -285,6 +285,74 @@ TEST(FirmwareNodes, ApPeriphEscStaysAtZeroUntilSafetyOff) {
   EXPECT_EQ(b.nodes->applied_raw()[0], 0);
 }
 
+// The RawCommand path reads a cache of OUTn_FUNCTION (and AM32's ESC_INDEX), not the
+// parameter table: a set, a restart and an erase must each reach it.
+TEST(FirmwareNodes, OutputMappingFollowsItsParametersThroughSetRestartAndErase) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocate();
+  const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+  dronecan::SafetyState off;
+  off.status = dronecan::SafetyState::kStatusSafetyOff;
+  std::array<std::int16_t, 4> cmd{1000, 2000, 0, 0};
+  int tick = 0;
+  auto commanding = [&] {
+    if (++tick % 5 == 0) b.command(cmd);
+  };
+  b.broadcast(off);
+  b.run(0.1, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 1000);  // commissioned: output 1 is Motor1 (index 0)
+  EXPECT_EQ(b.nodes->applied_raw()[1], 2000);
+  // Output 1 made Motor2 (34): it takes index 1 from the next command on.
+  ASSERT_TRUE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      esc, set_integer("OUT1_FUNCTION", 34))));
+  b.run(0.1, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 2000);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 2000);
+  // AP_Periph saved the set: after a restart the mapping is the same.
+  b.request(esc, dronecan::RestartNodeRequest{});
+  b.run(1.1);
+  EXPECT_EQ(b.id_of(emulator::kRoleApPeriphEsc), 0);
+  b.allocate();
+  b.broadcast(off);
+  cmd = {1500, 700, 0, 0};
+  b.run(0.1, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 700);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 700);
+  // Erase: OUTn_FUNCTION back to RCIN n, no output is a motor: a new command moves none
+  // (outputs of functions no command covers keep their value, [periph-rc] rcout_esc()).
+  dronecan::ExecuteOpcodeRequest erase;
+  erase.opcode = dronecan::ExecuteOpcodeRequest::kOpcodeErase;
+  ASSERT_TRUE(
+      (b.call<dronecan::ExecuteOpcodeRequest, dronecan::ExecuteOpcodeResponse>(esc, erase)));
+  cmd = {300, 400, 0, 0};
+  b.run(0.1, commanding);
+  EXPECT_EQ(b.nodes->applied_raw()[0], 700);
+  EXPECT_EQ(b.nodes->applied_raw()[1], 700);
+
+  // AM32: ESC_INDEX set takes effect at once (in RAM, before any save).
+  Bench a(NodeProfile::kAm32);
+  a.allocate();
+  const std::uint8_t esc1 = a.id_of(emulator::kRoleAm32EscBase + 1);
+  dronecan::ArmingStatus armed;
+  armed.status = dronecan::ArmingStatus::kStatusFullyArmed;
+  std::array<std::int16_t, 4> zero{0, 0, 0, 0};
+  tick = 0;
+  auto arming = [&](const std::array<std::int16_t, 4>& c) {
+    return [&a, &tick, &armed, c] {
+      if (++tick % 5 == 0) a.command(c);
+      if (tick % 250 == 0) a.broadcast(armed);
+    };
+  };
+  a.broadcast(armed);
+  a.run(1.5, arming(zero));  // AM32 arms itself after 1 s of zero input
+  a.run(0.2, arming({1000, 2000, 0, 0}));
+  EXPECT_EQ(a.nodes->applied_raw()[1], 2000);
+  ASSERT_TRUE((a.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      esc1, set_integer("ESC_INDEX", 0))));
+  a.run(0.2, arming({1000, 2000, 0, 0}));
+  EXPECT_EQ(a.nodes->applied_raw()[1], 1000);
+}
+
 TEST(FirmwareNodes, ApPeriphCommandTimeoutIsEscCmdTimo) {
   Bench b(NodeProfile::kApPeriph);
   b.allocate();
