@@ -449,8 +449,17 @@ TEST(RigBusParams, BindingConflictsAreRefusedNamingBoth) {
     EXPECT_NE(what.find(rigbus::unique_id_hex(emulator_uid(2))), std::string::npos) << what;
   }
   rigbus::RigBusParams q;
-  q.allocation_table = {{emulator_uid(3), q.imu_node_id}};  // the IMU's static ID
-  EXPECT_THROW((void)rigbus::allocation_start_table(q), std::invalid_argument);
+  // An entry at the IMU's static ID (a firmware session's table read by a static one): the
+  // static node wins, the entry is set aside for the caller, not refused, not allocated.
+  q.allocation_table = {{emulator_uid(3), q.imu_node_id}, {emulator_uid(4), 90}};
+  std::vector<dronecan::AllocationEntry> aside;
+  const auto kept = rigbus::allocation_start_table(q, &aside);
+  ASSERT_EQ(kept.size(), 1u);
+  EXPECT_EQ(kept[0].node_id, 90);
+  ASSERT_EQ(aside.size(), 1u);
+  EXPECT_EQ(aside[0].unique_id, emulator_uid(3));
+  EXPECT_EQ(aside[0].node_id, q.imu_node_id);
+  EXPECT_EQ(rigbus::allocation_start_table(q).size(), 1u);  // without a set-aside list too
   q.allocation_table = {{emulator_uid(3), q.bench_node_id}};
   EXPECT_THROW((void)rigbus::allocation_start_table(q), std::invalid_argument);
   q.allocation_table = {};

@@ -70,7 +70,7 @@ BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devi
       imu_(imu),
       types_(node_data_types(params.ids)),
       reassembler_(types_, node_rx_config(params)),
-      allocator_(allocator_config(params), allocation_start_table(params)),
+      allocator_(allocator_config(params), allocation_start_table(params, &set_aside_)),
       transmitter_(params.bench_node_id) {}
 
 std::size_t BenchNode::poll(std::uint64_t now_us) {

@@ -71,7 +71,8 @@ std::bitset<128> static_role_ids(const RigBusParams& params) {
   return ids;
 }
 
-std::vector<dronecan::AllocationEntry> allocation_start_table(const RigBusParams& params) {
+std::vector<dronecan::AllocationEntry> allocation_start_table(
+    const RigBusParams& params, std::vector<dronecan::AllocationEntry>* set_aside) {
   const auto rs = roles(params);
   for (std::size_t i = 0; i < rs.size(); ++i) {
     if (rs[i].node_id == params.bench_node_id) {
@@ -115,14 +116,8 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(const RigBusParams
     });
     if (bound_here || uid_bound) continue;  // replaced by the binding below
     if (statics.test(e.node_id & 0x7FU)) {
-      std::string who;
-      for (const Role& r : rs) {
-        if (r.node_id == e.node_id) who += (who.empty() ? "" : ", ") + r.name;
-      }
-      throw std::invalid_argument("allocation table gives node ID " + std::to_string(e.node_id) +
-                                  " to " + unique_id_hex(e.unique_id) + ", but " + who +
-                                  " has that ID as a static node (no unique ID bound); bind it "
-                                  "or remove the table entry");
+      if (set_aside != nullptr) set_aside->push_back(e);
+      continue;
     }
     table.push_back(e);
   }

@@ -101,6 +101,9 @@ class BenchNode {
   /// The allocator (its table and counters). The caller persists the table when
   /// table_generation() moved.
   const dronecan::AllocationServer& allocator() const { return allocator_; }
+  /// Loaded table entries left out of the allocator because their node ID is a static role's
+  /// (allocation_start_table()): the session warns about them and keeps them in the file.
+  const std::vector<dronecan::AllocationEntry>& set_aside_entries() const { return set_aside_; }
   /// The GetNodeInfo calls the bench made: requests, answered, unanswered, and responses that
   /// matched no call (wrong node, wrong transfer ID, unsolicited).
   const dronecan::ServiceCallCounters& service_calls() const { return calls_.counters(); }
@@ -141,6 +144,7 @@ class BenchNode {
   devices::ImuLink& imu_;
   std::array<dronecan::DataType, 11> types_;
   dronecan::Reassembler reassembler_;
+  std::vector<dronecan::AllocationEntry> set_aside_;  // before allocator_: filled by its init
   dronecan::AllocationServer allocator_;
   dronecan::ServiceCallTable calls_;
   NodeDirectory directory_;

@@ -62,8 +62,14 @@ struct RigBusParams {
 /// a loaded entry for a bound ID or unique ID is replaced, as the config is the operator's
 /// word). Throws std::invalid_argument with a message naming both sides of a conflict: two
 /// unique IDs bound to one node ID, a role at the bench's own ID, a table entry holding the
-/// bench's ID or a static role's ID (a role bound by node ID only).
-std::vector<dronecan::AllocationEntry> allocation_start_table(const RigBusParams& params);
+/// bench's ID.
+/// A loaded entry at a static role's ID (a role bound by node ID only) is stale for this config
+/// (typically a firmware session's entry, read by a static session sharing the table file): the
+/// configured static node wins, the entry is left out of the returned table and appended to
+/// `set_aside` (when given) for the caller to name in a warning and keep in the file, so the
+/// next session that binds that node by unique ID still finds it.
+std::vector<dronecan::AllocationEntry> allocation_start_table(
+    const RigBusParams& params, std::vector<dronecan::AllocationEntry>* set_aside = nullptr);
 
 /// The node IDs reserved for roles bound by node ID only (the allocator never gives them out).
 std::bitset<128> static_role_ids(const RigBusParams& params);
