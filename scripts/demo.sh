@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The main job: install and build, run a 20 s square-wave bench session in real time against
-# the built-in emulator (DroneCAN over the in-process bus), then plot it and print its summary.
+# the built-in emulator (DroneCAN over the in-process bus; the default rig is the emulated
+# AP_Periph IMU and ESC boards: allocation takes the first ~3 s of the session's pre-arm
+# checks), then plot it and print its summary.
 #   scripts/demo.sh [extra axisbench run options]
 set -euo pipefail
 cd "$(dirname "$0")/.."

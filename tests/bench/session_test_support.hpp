@@ -82,6 +82,20 @@ inline std::filesystem::path fresh_dir(const std::string& name) {
   return dir;
 }
 
+/// The emulated rig on the `static` profile (configured node IDs, no allocation, ESCs that spin
+/// on any RawCommand) instead of the default AP_Periph boards: the default role bindings are
+/// those boards' unique IDs, with both ESCs on the ESC board's node, so they go too. Only for a
+/// test whose subject needs the static nodes; say why at the call.
+inline std::vector<std::string> static_nodes(std::vector<std::string> more = {}) {
+  std::vector<std::string> o{"emulator.profile=static", "can.imu_unique_id=\"\"",
+                             "can.esc_unique_ids=[]", "can.esc_node_ids=[30, 31]"};
+  o.insert(o.end(), more.begin(), more.end());
+  return o;
+}
+inline void use_static_nodes(Config& config) {
+  for (const auto& s : static_nodes()) apply_override(config, s);
+}
+
 /// Runs a built-in-emulator session on the virtual clock.
 inline SessionFiles run_virtual(const std::string& name, const std::string& profile,
                                 double duration, std::vector<std::string> faults = {},

@@ -31,11 +31,16 @@ Child start_run(const std::string& name) {
   c.pid = fork();
   if (c.pid == 0) {
     // The widened limits of a slow machine (sanitizers make this run 5-15x slower): these
-    // tests are about signals and files, not about the monitors tripping first.
+    // tests are about signals and files, not about the monitors tripping first. That file sets
+    // the VM stage's static nodes; these sessions run the default rig, the AP_Periph boards.
     execl(AXISBENCH_BINARY, AXISBENCH_BINARY, "run", "--config", AXISBENCH_SLOW_LIMITS,
           "--duration", "60", "--profile", "square:low=0,high=0.05,period=2", "--out", out.c_str(),
           "--quiet", "--set", "session.calibration_s=0.5", "--set", "session.spool_up_s=0.3",
-          "--set", cal.c_str(), static_cast<char*>(nullptr));
+          "--set", cal.c_str(), "--set", "emulator.profile=ap_periph", "--set",
+          "can.esc_node_ids=[30, 30]", "--set",
+          "can.esc_unique_ids=[\"415842454d5502000000000000000000\", "
+          "\"415842454d5502000000000000000000\"]",
+          static_cast<char*>(nullptr));
     _exit(127);
   }
   return c;

@@ -203,7 +203,9 @@ class FaultWithClosedPipe : public ::testing::TestWithParam<ClosedPipeCase> {};
 // stdout and stderr are closed pipes from the start: the console is lost, the monitor is not.
 TEST_P(FaultWithClosedPipe, TheMonitorStillAbortsWithZerosOnTheBus) {
   const auto& p = GetParam();
-  std::vector<std::string> args{"run",       "--virtual-clock", "--duration", "12",
+  // Faults at 9 s, 3 s into the closed loop: the default rig's cold bus passes the pre-arm
+  // checks at ~3 s, then 2 s calibration and 1 s spool-up.
+  std::vector<std::string> args{"run",       "--virtual-clock", "--duration", "15",
                                 "--profile", "hold:value=0",    "--no-report"};
   args.insert(args.end(), p.args.begin(), p.args.end());
   Child c = start(std::string("closed_pipe_") + p.name, args, true);
@@ -219,17 +221,17 @@ TEST_P(FaultWithClosedPipe, TheMonitorStillAbortsWithZerosOnTheBus) {
 INSTANTIATE_TEST_SUITE_P(
     Monitors, FaultWithClosedPipe,
     ::testing::Values(
-        ClosedPipeCase{"imu_silence", {"--fault", "imu-silence@6"}, "IMU (node 20) silent"},
-        ClosedPipeCase{"imu_stuck", {"--fault", "imu-stuck@6"}, "stuck"},
-        ClosedPipeCase{"imu_nan", {"--fault", "imu-nan@6"}, "non-finite IMU data"},
-        ClosedPipeCase{"esc_silence", {"--fault", "esc-silence:1@6"}, "ESC 1 (node 31) silent"},
+        ClosedPipeCase{"imu_silence", {"--fault", "imu-silence@9"}, "IMU (node 20) silent"},
+        ClosedPipeCase{"imu_stuck", {"--fault", "imu-stuck@9"}, "stuck"},
+        ClosedPipeCase{"imu_nan", {"--fault", "imu-nan@9"}, "non-finite IMU data"},
+        ClosedPipeCase{"esc_silence", {"--fault", "esc-silence:1@9"}, "ESC 1 (node 30) silent"},
         ClosedPipeCase{
             "tilt",
-            {"--fault", "torque-step:3@6", "--set", "safety.tracking_error_limit_rad=1.0"},
+            {"--fault", "torque-step:3@9", "--set", "safety.tracking_error_limit_rad=1.0"},
             "tilt beyond"},
         ClosedPipeCase{
             "tracking",
-            {"--fault", "torque-step:0.6@6", "--set", "safety.tracking_error_limit_rad=0.01"},
+            {"--fault", "torque-step:0.6@9", "--set", "safety.tracking_error_limit_rad=0.01"},
             "tracking error"}),
     [](const auto& case_info) { return std::string(case_info.param.name); });
 

@@ -21,7 +21,9 @@ using testing::SessionFiles;
 constexpr double kStep = 0.02;
 
 TEST(Session, SquareWaveTracksWithinTheSimulateBoundOverTheBus) {
-  const auto f = run_virtual("square", "square:low=0,high=0.1,period=4", 20.0);
+  // 23 s: 20 s of the old static rig plus the ~3 s the default rig's cold bus takes to pass the
+  // pre-arm checks (node-ID allocation).
+  const auto f = run_virtual("square", "square:low=0,high=0.1,period=4", 23.0);
   ASSERT_EQ(f.exit_code, kExitOk) << f.json.dump(2);
   EXPECT_EQ(f.json["end_state"], "disarmed");
   EXPECT_EQ(f.json["outcome"], "completed");
@@ -51,7 +53,8 @@ class Monitors : public ::testing::TestWithParam<MonitorCase> {};
 
 TEST_P(Monitors, AbortWithinTimeoutPlusOneStepZeroEveryEscAndKeepTheFiles) {
   const MonitorCase& c = GetParam();
-  const auto f = run_virtual(c.name, "hold:value=0", 12.0, c.faults, c.overrides);
+  // Faults at 9 s, 3 s into the closed loop (the default rig's cold bus: pre-arm passes at ~3 s).
+  const auto f = run_virtual(c.name, "hold:value=0", 15.0, c.faults, c.overrides);
   ASSERT_EQ(f.exit_code, kExitAborted) << f.json.dump(2);
   EXPECT_EQ(f.json["end_state"], "aborted");
   const std::string reason = f.json["abort_reason"].get<std::string>();
@@ -87,21 +90,21 @@ TEST_P(Monitors, AbortWithinTimeoutPlusOneStepZeroEveryEscAndKeepTheFiles) {
 INSTANTIATE_TEST_SUITE_P(
     EveryMonitor, Monitors,
     ::testing::Values(
-        MonitorCase{"imu_silence", {"imu-silence@6"}, {}, "IMU (node 20) silent", 6.0, 0.05},
-        MonitorCase{"imu_stuck", {"imu-stuck@6"}, {}, "stuck", 6.0, 20 * 0.005},
-        MonitorCase{"imu_nan", {"imu-nan@6"}, {}, "non-finite IMU data", 6.0, 0.0},
-        MonitorCase{"esc_silence", {"esc-silence:1@6"}, {}, "ESC 1 (node 31) silent", 6.0, 0.2},
+        MonitorCase{"imu_silence", {"imu-silence@9"}, {}, "IMU (node 20) silent", 9.0, 0.05},
+        MonitorCase{"imu_stuck", {"imu-stuck@9"}, {}, "stuck", 9.0, 20 * 0.005},
+        MonitorCase{"imu_nan", {"imu-nan@9"}, {}, "non-finite IMU data", 9.0, 0.0},
+        MonitorCase{"esc_silence", {"esc-silence:1@9"}, {}, "ESC 1 (node 30) silent", 9.0, 0.2},
         MonitorCase{"tilt",
-                    {"torque-step:3@6"},
+                    {"torque-step:3@9"},
                     {"safety.tracking_error_limit_rad=1.0"},
                     "tilt beyond",
-                    6.0,
+                    9.0,
                     0.5},
         MonitorCase{"tracking",
-                    {"torque-step:0.6@6"},
+                    {"torque-step:0.6@9"},
                     {"safety.tracking_error_limit_rad=0.01"},
                     "tracking error",
-                    6.0,
+                    9.0,
                     0.5}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
@@ -233,8 +236,9 @@ TEST(Session, PreArmRefusesASilentEscAndARigThatMoves) {
     EXPECT_EQ(f.json["end_state"], "disarmed");
   }
   {
-    // A rig without its lock, pushed during calibration, swings: refused.
-    const auto f = run_virtual("prearm_moves", "hold", 6.0, {"torque-pulse:0.05@0.5+0.5"},
+    // A rig without its lock, pushed during calibration (from ~3 s, once the cold bus passed
+    // the checks), swings: refused.
+    const auto f = run_virtual("prearm_moves", "hold", 8.0, {"torque-pulse:0.05@3.5+0.5"},
                                {"rig.lock_release_fraction=0"});
     EXPECT_EQ(f.exit_code, kExitPreArm);
     EXPECT_NE(f.json["abort_reason"].get<std::string>().find("the rig moved"), std::string::npos)

@@ -71,7 +71,7 @@ TEST(SessionMonitors, EscSilenceNamesTheEscAndItsNode) {
   in.esc_age_s[1] = 0.25;
   const auto c = check(in);
   EXPECT_EQ(c.monitor, Monitor::esc_silence);
-  EXPECT_EQ(c.reason, "ESC 1 (node 31) silent for 250 ms (limit 200 ms)");
+  EXPECT_EQ(c.reason, "ESC 1 (node 30) silent for 250 ms (limit 200 ms)");
   // Only the configured ESCs count.
   in = healthy();
   in.esc_age_s[2] = 10.0;
@@ -249,7 +249,7 @@ TEST(SessionMonitors, ARigNodeThatRestartsWhileArmedAborts) {
   EXPECT_EQ(check(in).reason, "IMU node 20 restarted while armed (its uptime went back)");
   in = healthy();
   in.esc_node_restarts[1] = 2;
-  EXPECT_EQ(check(in).reason, "ESC 1 node 31 restarted while armed (its uptime went back)");
+  EXPECT_EQ(check(in).reason, "ESC 1 node 30 restarted while armed (its uptime went back)");
 }
 
 TEST(SessionMonitors, HealthErrorOrCriticalAbortsWarningDoesNot) {
@@ -274,7 +274,8 @@ TEST(SessionMonitors, AnEscThatRefusesToSpinAbortsAfterItsTimeout) {
   const auto c = check(in);
   EXPECT_EQ(c.monitor, Monitor::esc_refuses_to_spin);
   EXPECT_EQ(c.reason,
-            "ESC 1 (node 31) refuses to spin: 0 rpm for 520 ms while commanded 35 % (limit "
+            "ESC 1 (node 30) refuses to spin: at most 300 rpm for 520 ms while commanded 35 % "
+            "(limit "
             "500 ms; disarmed by itself?)");
   // Without telemetry there is no rpm to judge: the monitor does not apply.
   Config config;
@@ -293,7 +294,7 @@ TEST(SessionMonitors, AnEscWithoutTelemetryIsLiveByItsNodeStatus) {
   const auto c = check(in, config);
   EXPECT_EQ(c.monitor, Monitor::esc_silence);
   EXPECT_EQ(c.reason,
-            "ESC 1 (node 31, no telemetry) sent no NodeStatus for 3100 ms (limit 3000 ms)");
+            "ESC 1 (node 30, no telemetry) sent no NodeStatus for 3100 ms (limit 3000 ms)");
 }
 
 TEST(SessionMonitors, TheFirstInTheOrderOfPrecedenceWins) {

@@ -1,8 +1,8 @@
 // Whole sessions on the virtual clock with the bench as a full DroneCAN node (issue 13): the
-// `static` built-in emulator plus a test-side allocatee (an AP_Periph-like node with CAN_NODE 0)
-// spliced into the bench's transport. The allocatee gets its ID from the bench during the
-// session, becomes known by GetNodeInfo, and appears in the nodes table; a pre-arm refusal names
-// what is missing and counts the nodes on the bus that are in no role.
+// built-in emulator's default AP_Periph boards plus a test-side allocatee (an AP_Periph-like node
+// with CAN_NODE 0) spliced into the bench's transport. The allocatee gets its ID from the bench
+// during the session, becomes known by GetNodeInfo, and appears in the nodes table; a pre-arm
+// refusal names what is missing and counts the nodes on the bus that are in no role.
 
 #include <deque>
 #include <optional>
@@ -21,7 +21,8 @@ namespace axisbench::bench {
 namespace {
 
 dronecan::UniqueId fake_uid() {
-  return {'A', 'X', 'B', 'E', 'M', 'U', 0x01};  // the emulator helper's IMU-board ID pattern
+  // The emulated boards' pattern with a role byte no emulated node has (the IMU board is 0x01).
+  return {'A', 'X', 'B', 'E', 'M', 'U', 0x7E};
 }
 
 // The bench's transport with one more node behind it: frames the bench sends reach the
@@ -180,19 +181,19 @@ TEST(SessionNodes, AnAllocateeGetsItsIdFromTheBenchDuringAnArmedSession) {
     EXPECT_EQ(n["info"], "known");
   }
   EXPECT_TRUE(listed) << j.dump(2);
-  EXPECT_EQ(j["counters"]["allocations"], 1);
-  // The static emulated nodes (20, 30, 31) never answer GetNodeInfo: three attempts each.
-  EXPECT_EQ(j["counters"]["service_unanswered"], 9);
-  EXPECT_EQ(j["counters"]["service_answered"], 1);
+  EXPECT_EQ(j["counters"]["allocations"], 3);  // the IMU board, the ESC board, the allocatee
+  // The AP_Periph boards (20, 30) answer GetNodeInfo as the allocatee does: once each.
+  EXPECT_EQ(j["counters"]["service_unanswered"], 0);
+  EXPECT_EQ(j["counters"]["service_answered"], 3);
 }
 
 TEST(SessionNodes, APreArmRefusalNamesTheAbsentRoleAndCountsTheStrangers) {
   const Config rig_config = memory_only_config();
   Config config = rig_config;
-  config.can.imu_node_id = 21;  // the emulated IMU is at 20: in no role of this config
-  // Long enough for the allocatee: the allocator holds it until the static nodes' GetNodeInfo
-  // calls (unanswered by the static emulator) are given up, about 3 s.
-  config.safety.checks_timeout_s = 6.0;
+  // The IMU role at 21 and bound by node ID only: the IMU board, unbound, is allocated an ID
+  // of no role, as the allocatee is.
+  config.can.imu_node_id = 21;
+  config.can.imu_unique_id = "";
   VirtualLoopClock clock;
   RigWithAllocatee rig(make_builtin_rig(rig_config, {}, clock), clock);
   SessionPlan plan;

@@ -3,12 +3,17 @@
 // starts on a cold bus: the firmware nodes have no ID until the bench's allocator gives them the
 // one their role is bound to, and their ESCs drive nothing until the bench arms them.
 
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <gtest/gtest.h>
 
 #include "axisbench/config/config.hpp"
+#include "axisbench/rigbus/rig_bus_params.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -37,21 +42,19 @@ void expect_tracks(const testing::SessionFiles& s) {
   EXPECT_LT(s.json["metrics"]["err_true_max_rad"].get<double>(), 0.012);
 }
 
-// The rig's roles bound to the AP_Periph boards (docs/emulator.md), with time for a cold bus.
+// The default rig: the AP_Periph boards, bound by the default config. The table in memory
+// only: these sessions must not depend on what other tests left in build/test-home.
 std::vector<std::string> ap_periph(std::vector<std::string> more = {}) {
-  std::vector<std::string> o{"emulator.profile=ap_periph",
-                             fmt::format("can.imu_unique_id=\"{}\"", kImuBoard),
-                             fmt::format("can.esc_unique_ids=[\"{0}\", \"{0}\"]", kEscBoard),
-                             "can.esc_node_ids=[30, 30]", "safety.checks_timeout_s=10",
-                             // In memory only: a table file would carry these boards' IDs into
-                             // the other tests' sessions (a static session refuses a table entry
-                             // at a static node's ID).
-                             "can.allocation_table=\"\""};
+  std::vector<std::string> o{"can.allocation_table=\"\""};
   o.insert(o.end(), more.begin(), more.end());
   return o;
 }
 
 TEST(SessionProfiles, TwoApPeriphBoardsGetTheirBoundIdsFromTheBenchAndTrack) {
+  // The defaults alone: profile, bindings and the pre-arm timeout fit the emulated boards.
+  const Config defaults;
+  ASSERT_EQ(defaults.emulator.profile, "ap_periph");
+  ASSERT_EQ(defaults.can.imu_unique_id, kImuBoard);
   const auto s = testing::run_virtual("profile_ap_periph", kSquare, 14.0, {}, ap_periph());
   expect_tracks(s);
   const auto* imu = find_node(s.json, 20);
@@ -97,12 +100,78 @@ TEST(SessionProfiles, AnUnboundFirmwareRigIsRefusedAtPreArmWithItsNodesListed) {
   EXPECT_TRUE((*stranger)["role"].is_null());
 }
 
+// Static profile: its subject is the static nodes themselves.
 TEST(SessionProfiles, TheStaticNodesOfTheFirstRoadStillWork) {
-  const Config defaults;
-  ASSERT_EQ(defaults.emulator.profile, "static");
-  const auto s = testing::run_virtual("profile_static", kSquare, 10.0);
+  const auto s = testing::run_virtual("profile_static", kSquare, 10.0, {}, testing::static_nodes());
   expect_tracks(s);
   EXPECT_EQ(s.json["dronecan"]["counters"]["allocations"], 0);
+}
+
+std::string read_text(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Static and firmware sessions sharing one HOME: a firmware session's table (here the ESC
+// board at 30 and an AM32 ESC at 31, as sessions on unbound boards leave it) read by a static
+// session whose config gives both IDs to static ESCs. The static nodes win, each entry is named
+// in a warning and kept in the file for the next firmware session.
+// Static profile: the subject is a static session reading a firmware session's table.
+TEST(SessionProfiles, AStaleTableEntryAtAStaticNodesIdIsNamedAndKeptNotRefused) {
+  const auto dir = testing::fresh_dir("profile_stale_table");
+  std::filesystem::create_directories(dir);
+  const auto table = (dir / "allocation.toml").string();
+  const std::vector<dronecan::AllocationEntry> written{{*rigbus::parse_unique_id(kEscBoard), 30},
+                                                       {*rigbus::parse_unique_id(kAm32Esc1), 31}};
+  save_allocation_table(table, written);
+  const auto table_key = fmt::format("can.allocation_table=\"{}\"", table);
+
+  const auto s = testing::run_virtual("profile_stale_static", kSquare, 12.0, {},
+                                      testing::static_nodes({table_key}));
+  expect_tracks(s);
+  const std::string log = read_text(s.dir / "session.log");
+  for (const auto& [node, uid, role] :
+       {std::tuple{30, kEscBoard, "ESC 0"}, std::tuple{31, kAm32Esc1, "ESC 1"}}) {
+    EXPECT_NE(log.find(fmt::format("allocation table {}: its entry node {} = {} is stale here: {} "
+                                   "has node ID {} as a static node",
+                                   table, node, uid, role, node)),
+              std::string::npos)
+        << log;
+  }
+  EXPECT_EQ(load_allocation_table(table), written);  // kept
+  // The next firmware session (the default AP_Periph boards, bound) is not disturbed by them.
+  const auto again = testing::run_virtual("profile_stale_fw", kSquare, 12.0, {}, {table_key});
+  expect_tracks(again);
+  EXPECT_EQ(load_allocation_table(table), written);
+}
+
+// The ESC-refuses-to-spin monitor's floor: a refusing ESC whose rotor still coasts reports a
+// falling, non-zero speed for over a second; with the floor it is caught as the speed drops
+// below it, not only once it reads exactly 0. Static profile: only the static ESC reports its
+// rotor's coasting speed; the firmware ESCs report 0 rpm as soon as they drive zero.
+TEST(SessionProfiles, TheSpinFloorCatchesARefusingEscWhoseRotorStillCoasts) {
+  auto refuse = [](const std::string& name, const std::string& floor) {
+    return testing::run_virtual(name, "hold:value=0", 12.0, {"esc-refuse:1@6"},
+                                testing::static_nodes({"safety.esc_spin_timeout_s=0.1",
+                                                       "safety.esc_spin_min_rpm=" + floor}));
+  };
+  const auto exact = refuse("spin_floor_0", "0");
+  const auto floored = refuse("spin_floor_300", "300");
+  for (const auto* s : {&exact, &floored}) {
+    ASSERT_EQ(s->exit_code, kExitAborted) << s->json.dump(2);
+    EXPECT_NE(s->json["abort_reason"].get<std::string>().find("ESC 1 (node 31) refuses to spin"),
+              std::string::npos)
+        << s->json["abort_reason"];
+  }
+  const double exact_s = exact.json["abort_time_s"].get<double>() - 6.0;
+  const double floored_s = floored.json["abort_time_s"].get<double>() - 6.0;
+  RecordProperty("detect_exact_0_rpm_s", std::to_string(exact_s));
+  RecordProperty("detect_floor_300_rpm_s", std::to_string(floored_s));
+  EXPECT_GT(exact_s, 1.3);  // the coast to exactly 0 rpm, then the 0.1 s
+  EXPECT_LT(floored_s, exact_s - 0.5);
+  EXPECT_GT(floored_s, 0.1);
 }
 
 }  // namespace

@@ -49,11 +49,20 @@ TEST(FaultSpecs, TheBusFloodFaultsParse) {
 }
 
 TEST(BusFaults, AForeignNodeFloodIsCountedIgnoredAndChangesNothing) {
-  const auto base = run_virtual("flood_base", "square:low=0,high=0.1,period=4", 12.0);
   // Node 77 sends RawIMU with NaN rates, an ESC Status for index 0 and a critical NodeStatus
-  // at the IMU rate, from before the pre-arm checks on.
+  // at the IMU rate. From the start, during the pre-arm checks: the session still passes them
+  // and completes; it is later than without the flood, by design: node 77 never answers
+  // GetNodeInfo, and the allocator holds the rig's boards until it has given node 77 up (three
+  // timeouts, as pydronecan's allocator waits for discovery).
+  const auto early =
+      run_virtual("flood_early", "square:low=0,high=0.1,period=4", 12.0, {"foreign-flood:77@0"});
+  ASSERT_EQ(early.exit_code, kExitOk) << early.json.dump(2);
+  EXPECT_GT(early.json["dronecan"]["counters"]["foreign_messages"].get<double>(), 1000.0);
+  // From 3.5 s (the boards allocated, calibrating) against the same session without it: the
+  // flood must change nothing.
+  const auto base = run_virtual("flood_base", "square:low=0,high=0.1,period=4", 12.0);
   const auto s =
-      run_virtual("flood", "square:low=0,high=0.1,period=4", 12.0, {"foreign-flood:77@0"});
+      run_virtual("flood", "square:low=0,high=0.1,period=4", 12.0, {"foreign-flood:77@3.5"});
   ASSERT_EQ(s.exit_code, kExitOk) << s.json.dump(2);
   EXPECT_EQ(s.json["outcome"], "completed");
   const auto& rx = s.json["counters"]["rx"];
@@ -61,8 +70,8 @@ TEST(BusFaults, AForeignNodeFloodIsCountedIgnoredAndChangesNothing) {
   // by source any more: ~200 Hz of RawIMU counted as foreign and ignored, of ESC Status counted
   // as unexpected and ignored; node 77's critical health is in no role, so nothing aborts.
   EXPECT_EQ(rx["source_filtered"], 0);
-  EXPECT_GT(s.json["dronecan"]["counters"]["foreign_messages"].get<double>(), 10 * 200 * 0.9);
-  EXPECT_GT(s.json["counters"]["unexpected_esc_index"].get<double>(), 10 * 200 * 0.9);
+  EXPECT_GT(s.json["dronecan"]["counters"]["foreign_messages"].get<double>(), 8 * 200 * 0.9);
+  EXPECT_GT(s.json["counters"]["unexpected_esc_index"].get<double>(), 8 * 200 * 0.9);
   EXPECT_EQ(s.json["counters"]["imu_non_finite"], 0);
   EXPECT_EQ(s.json["counters"]["decode_errors"], 0);
   EXPECT_EQ(s.json["counters"]["raw_imu"], base.json["counters"]["raw_imu"]);
@@ -102,36 +111,42 @@ TEST(BusFaults, AWrongDlcOnEveryFrameIsRefusedBeforeArming) {
   for (std::size_t i = 0; i < s.csv.rows.size(); ++i) EXPECT_EQ(s.csv.number(i, "esc_cmd_0"), 0.0);
 }
 
+// The babble at 9 s, 3 s into the closed loop (the default rig's cold bus takes ~3 s to pass
+// the pre-arm checks, then 2 s calibration and 1 s spool-up).
 TEST(BusFaults, ABabblingNodeAtFullLoadAbortsAndTheMotorsStop) {
-  const auto s = run_virtual("babble", "hold:value=0", 12.0, {"babble@6"});
+  const auto s = run_virtual("babble", "hold:value=0", 15.0, {"babble@9"});
   ASSERT_EQ(s.exit_code, kExitAborted) << s.json.dump(2);
-  auto f = testing::measure_session(s, "babbling node (full bus load)", "babble@6", 6.0);
+  auto f = testing::measure_session(s, "babbling node (full bus load)", "babble@9", 9.0);
   // Either the bench's RawCommand is refused (tx-failure monitor) or the IMU's frames are
   // (IMU silence): whichever comes first.
   const bool tx = f.reason.find("RawCommand not sent") != std::string::npos;
   const bool imu = f.reason.find("IMU (node 20) silent") != std::string::npos;
   EXPECT_TRUE(tx || imu) << f.reason;
-  EXPECT_LE(f.detected_at_s, 6.0 + 0.05 + 2 * 0.02 + 0.002);
+  EXPECT_LE(f.detected_at_s, 9.0 + 0.05 + 2 * 0.02 + 0.002);
   EXPECT_LE(f.zero_row_at_s, f.detected_at_s + 1e-3);
   EXPECT_GT(s.json["counters"]["bus"]["tx_queue_full"].get<int>(), 0);
   // The zeros cannot get through the jammed bus: the ESCs stop on their own command timeout.
-  EXPECT_GE(s.json["counters"]["emulator"]["command_timeouts"].get<int>(), 2)
+  // One AP_Periph board drives both motors: its ESC_CMD_TIMO zeroes both outputs at once (one
+  // timeout counted per board).
+  EXPECT_GE(s.json["counters"]["emulator"]["command_timeouts"].get<int>(), 1)
       << s.json["counters"].dump(2);
-  f.notes = "zeros cannot get through; both emulated ESCs stopped on their command timeout (" +
-            s.json["counters"]["emulator"]["command_timeouts"].dump() + ")";
+  f.notes =
+      "zeros cannot get through; the emulated ESC board zeroed both outputs on its command "
+      "timeout (" +
+      s.json["counters"]["emulator"]["command_timeouts"].dump() + ")";
   testing::report(f);
 }
 
 TEST(BusFaults, AfterTheBabbleStopsTheHeldZerosReachTheEscs) {
   // 0.3 s of babble: the bench aborts and keeps sending zeros (session.zero_hold_s = 0.5 s);
   // once the bus is free the zeros get through.
-  const auto s = run_virtual("babble_recovers", "hold:value=0", 12.0, {"babble@6+0.3"});
+  const auto s = run_virtual("babble_recovers", "hold:value=0", 15.0, {"babble@9+0.3"});
   ASSERT_EQ(s.exit_code, kExitAborted) << s.json.dump(2);
-  auto f = testing::measure_session(s, "babbling node, stops after 0.3 s", "babble@6+0.3", 6.0);
+  auto f = testing::measure_session(s, "babbling node, stops after 0.3 s", "babble@9+0.3", 9.0);
   testing::report(f);
   EXPECT_TRUE(f.last_command_zero);
-  EXPECT_GE(f.zero_on_bus_at_s, 6.3 - 0.001);
-  EXPECT_LE(f.zero_on_bus_at_s, 6.3 + 0.03);
+  EXPECT_GE(f.zero_on_bus_at_s, 9.3 - 0.001);
+  EXPECT_LE(f.zero_on_bus_at_s, 9.3 + 0.03);
 }
 
 }  // namespace

@@ -23,6 +23,11 @@ namespace {
 using testing::FaultFigures;
 
 constexpr double kStep = 0.02;
+// The faults come at 9 s, 3 s into the closed loop: on the default rig (the AP_Periph boards,
+// cold bus) the pre-arm checks pass at ~3 s (allocation), then 2 s of calibration and 1 s of
+// spool-up. The sessions run 15 s.
+constexpr double kFaultAtS = 9.0;
+constexpr double kRunS = 15.0;
 constexpr double kBusSlack = 0.002;  // frame times on the wire
 
 void expect_safe_abort(const FaultFigures& f, const std::string& fragment, double timeout_s) {
@@ -54,7 +59,7 @@ class FaultMatrix : public ::testing::TestWithParam<MatrixCase> {};
 
 TEST_P(FaultMatrix, DetectZeroRecordAndKeepTheFiles) {
   const auto& c = GetParam();
-  const auto s = testing::run_virtual(std::string("matrix_") + c.name, "hold:value=0", 12.0,
+  const auto s = testing::run_virtual(std::string("matrix_") + c.name, "hold:value=0", kRunS,
                                       c.faults, c.overrides);
   ASSERT_EQ(s.exit_code, kExitAborted) << s.json.dump(2);
   EXPECT_EQ(s.json["end_state"], "aborted");
@@ -70,68 +75,73 @@ INSTANTIATE_TEST_SUITE_P(
     InProcess, FaultMatrix,
     ::testing::Values(
         MatrixCase{
-            "imu_silence", "IMU silence", {"imu-silence@6"}, {}, "IMU (node 20) silent", 6.0, 0.05},
-        MatrixCase{"imu_stuck", "IMU stuck", {"imu-stuck@6"}, {}, "stuck", 6.0, 20 * 0.005},
+            "imu_silence", "IMU silence", {"imu-silence@9"}, {}, "IMU (node 20) silent", 9.0, 0.05},
+        MatrixCase{"imu_stuck", "IMU stuck", {"imu-stuck@9"}, {}, "stuck", 9.0, 20 * 0.005},
         MatrixCase{
-            "imu_nan", "non-finite values", {"imu-nan@6"}, {}, "non-finite IMU data", 6.0, 0.0},
+            "imu_nan", "non-finite values", {"imu-nan@9"}, {}, "non-finite IMU data", 9.0, 0.0},
         MatrixCase{"esc_silence",
                    "ESC silence",
-                   {"esc-silence:1@6"},
+                   {"esc-silence:1@9"},
                    {},
-                   "ESC 1 (node 31) silent",
-                   6.0,
+                   "ESC 1 (node 30) silent",
+                   9.0,
                    0.2},
         MatrixCase{"tilt",
                    "tilt limit",
-                   {"torque-step:3@6"},
+                   {"torque-step:3@9"},
                    {"safety.tracking_error_limit_rad=1.0"},
                    "tilt beyond",
-                   6.0,
+                   9.0,
                    0.5},
         MatrixCase{"tracking",
                    "tracking error",
-                   {"torque-step:0.6@6"},
+                   {"torque-step:0.6@9"},
                    {"safety.tracking_error_limit_rad=0.01"},
                    "tracking error",
-                   6.0,
+                   9.0,
                    0.5},
         // The rig's nodes as DroneCAN nodes (NodeStatus, once a second): a node that says it is
         // failing, one that rebooted, an ESC that disarmed itself. The restart is of the IMU
         // board, whose silence (1 s in the emulator) would trip first at its default timeout.
         MatrixCase{"node_health",
                    "rig node health",
-                   {"node-health:imu:error@6"},
+                   {"node-health:imu:error@9"},
                    {},
                    "IMU node 20 reports health ERROR while armed",
-                   6.0,
+                   9.0,
                    1.0},
+        // Static profile: the subject is the uptime going back. An AP_Periph board that
+        // reboots is silent until it is allocated again (2-3 s): at the default silence timeout
+        // the IMU-silence monitor names it at once, and with that raised the uncontrolled rig
+        // trips the tilt limit first. The static node comes back after 1 s.
         MatrixCase{"node_restart",
                    "rig node restart",
-                   {"node-restart:imu@6"},
-                   {"safety.imu_silence_timeout_s=3"},
+                   {"node-restart:imu@9"},
+                   testing::static_nodes({"safety.imu_silence_timeout_s=3"}),
                    "IMU node 20 restarted while armed",
-                   6.0,
+                   9.0,
                    2.0},
         MatrixCase{"esc_refuse",
                    "ESC refuses to spin",
-                   {"esc-refuse:1@6"},
+                   {"esc-refuse:1@9"},
                    {"safety.esc_spin_timeout_s=0.1"},
-                   "ESC 1 (node 31) refuses to spin",
-                   6.0,
-                   // The rotor coasts: its telemetry reads 0 rpm only once it stopped (1.38 s
-                   // of the emulated motor's thrust lag), then the 0.1 s timeout runs.
-                   1.38 + 0.1 + 0.02},
+                   "ESC 1 (node 30) refuses to spin",
+                   9.0,
+                   // The AP_Periph board reports 0 rpm for an output it drives at zero at once
+                   // (no commutation, no speed); its next esc.Status (50 Hz) shows it, then the
+                   // 0.1 s timeout runs.
+                   0.02 + 0.1 + 0.02},
         // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
         // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The
         // eigenvalues are the default bandwidths, the same loop at 1 ms; the stillness limit
         // follows the noise.)
         MatrixCase{"imu_silence_1ms",
                    "IMU silence (1 ms step, 500 Hz IMU)",
-                   {"imu-silence@6"},
+                   {"imu-silence@9"},
                    {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_silence_timeout_s=0.01",
                     "safety.still_rate_limit_rad_s=0.06"},
                    "IMU (node 20) silent",
-                   6.0,
+                   9.0,
                    0.01 - kStep + 0.001}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
@@ -157,7 +167,7 @@ RecordedSession record(const std::string& name, LoopClock& clock, RigConnection&
   Recorder recorder(ro);
   SessionPlan plan;
   plan.config = config;
-  plan.duration_s = 12.0;
+  plan.duration_s = kRunS;
   plan.armed = armed;
   BenchSession session(plan, clock, rig, &recorder, signals);
   out.result = drive(session);
@@ -181,11 +191,11 @@ TEST(FaultMatrixHooks, LoopOverruns) {
   Config config;
   VirtualLoopClock clock;
   auto rig = make_builtin_rig(config, {}, clock);
-  testing::StallingClock stalling(clock, 6.0, 30000);  // every step from 6 s takes 1.5 periods
+  testing::StallingClock stalling(clock, kFaultAtS, 30000);  // every step from then takes 1.5 T
   const auto s = record("overruns", stalling, *rig, config, nullptr,
                         [](BenchSession& session) { return session.run(); });
   ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
-  auto f = figures(s, "loop overruns", "every step from 6 s takes 30 ms (T = 20 ms)", 6.0);
+  auto f = figures(s, "loop overruns", "every step from 9 s takes 30 ms (T = 20 ms)", kFaultAtS);
   testing::report(f);
   // Six consecutive overruns, steps every 40 ms once they miss their deadlines.
   expect_safe_abort(f, "consecutive loop overruns", 7 * 2 * kStep);
@@ -221,11 +231,11 @@ using testing::FailingRig;
 TEST(FaultMatrixHooks, CanTxFailures) {
   Config config;
   VirtualLoopClock clock;
-  FailingRig rig(make_builtin_rig(config, {}, clock), clock, clock.now_us() + 6'000'000);
+  FailingRig rig(make_builtin_rig(config, {}, clock), clock, clock.now_us() + 9'000'000);
   const auto s = record("tx_failures", clock, rig, config, nullptr,
                         [](BenchSession& session) { return session.run(); });
   ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
-  auto f = figures(s, "CAN tx failures", "every send refused from 6 s", 6.0);
+  auto f = figures(s, "CAN tx failures", "every send refused from 9 s", kFaultAtS);
   // Nothing reaches the bus any more: the zero command cannot either. The emulated ESCs stop
   // their motors on their own after can.esc_command_timeout_s without a command.
   f.notes =
@@ -234,7 +244,7 @@ TEST(FaultMatrixHooks, CanTxFailures) {
       std::to_string(config.can.esc_command_timeout_s).substr(0, 4) + " s)";
   testing::report(f);
   EXPECT_NE(f.reason.find("RawCommand not sent 3 times"), std::string::npos) << f.reason;
-  EXPECT_LE(f.detected_at_s, 6.0 + 3 * kStep + kStep);
+  EXPECT_LE(f.detected_at_s, kFaultAtS + 3 * kStep + kStep);
   EXPECT_LE(f.zero_row_at_s, f.detected_at_s + 1e-3);
   EXPECT_TRUE(std::isnan(f.zero_on_bus_at_s)) << "no zero command could have been sent";
   EXPECT_TRUE(f.files_intact);
@@ -249,7 +259,8 @@ TEST(FaultMatrixHooks, OperatorSignals) {
     const auto s = record("signal" + std::to_string(signals_sent), clock, *rig, config, &signals,
                           [&](BenchSession& session) {
                             session.start();
-                            while (session.session_time_s() < 6.0) EXPECT_TRUE(session.tick());
+                            while (session.session_time_s() < kFaultAtS)
+                              EXPECT_TRUE(session.tick());
                             signals.request_stop(SIGINT);
                             session.tick();
                             if (signals_sent == 2) {
@@ -261,19 +272,20 @@ TEST(FaultMatrixHooks, OperatorSignals) {
                             return session.finish();
                           });
     if (signals_sent == 1) {
-      auto f = figures(s, "operator signal (first)", "SIGINT at 6 s", 6.0);
-      f.detected_at_s = 6.0;  // acted on in the next step: spool-down, not an abort
+      auto f = figures(s, "operator signal (first)", "SIGINT at 9 s", kFaultAtS);
+      f.detected_at_s = kFaultAtS;  // acted on in the next step: spool-down, not an abort
       f.reason = "(no abort: controlled spool-down over session.spool_down_s, outcome completed)";
       testing::report(f);
       EXPECT_EQ(s.result.outcome, SessionOutcome::completed);
       EXPECT_TRUE(s.result.operator_stop);
       // Spool-down takes session.spool_down_s, then zeros.
-      EXPECT_LE(f.zero_on_bus_at_s, 6.0 + config.session.spool_down_s + 2 * kStep + kBusSlack);
+      EXPECT_LE(f.zero_on_bus_at_s,
+                kFaultAtS + config.session.spool_down_s + 2 * kStep + kBusSlack);
       EXPECT_TRUE(f.last_command_zero);
       EXPECT_TRUE(f.files_intact);
     } else {
-      auto f = figures(s, "operator signal (second)", "SIGINT at 6 s, again one step later",
-                       6.0 + kStep);
+      auto f = figures(s, "operator signal (second)", "SIGINT at 9 s, again one step later",
+                       kFaultAtS + kStep);
       testing::report(f);
       ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
       expect_safe_abort(f, "second stop signal", kStep);

@@ -564,10 +564,16 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(with_help(
       real_key("safety.esc_spin_min_throttle", c.safety.esc_spin_min_throttle, 0.01, 1.0),
       "The ESC-refuses-to-spin monitor: armed, an ESC with telemetry commanded at least this "
-      "throttle fraction but reporting 0 rpm for safety.esc_spin_timeout_s aborts."));
+      "throttle fraction but reporting at most safety.esc_spin_min_rpm for "
+      "safety.esc_spin_timeout_s aborts."));
   k.push_back(with_help(
       real_key("safety.esc_spin_timeout_s", c.safety.esc_spin_timeout_s, 0.05, 10.0),
-      "How long an ESC may report 0 rpm while commanded (see safety.esc_spin_min_throttle), s."));
+      "How long an ESC may report no speed while commanded (see safety.esc_spin_min_throttle), "
+      "s."));
+  k.push_back(with_help(
+      real_key("safety.esc_spin_min_rpm", c.safety.esc_spin_min_rpm, 0.0, 5000.0),
+      "The ESC-refuses-to-spin monitor's floor: an ESC reporting |rpm| at or below this is not "
+      "spinning (telemetry noise, a creeping rotor); 0: only exactly 0 rpm."));
   k.push_back(real_key("safety.tilt_limit_rad", c.safety.tilt_limit_rad, 0.01, 1.5));
   k.push_back(
       real_key("safety.tracking_error_limit_rad", c.safety.tracking_error_limit_rad, 0.001, 1.5));

@@ -109,6 +109,22 @@ void BenchSession::start() {
                        "(zero commands) to {:.3f} s",
                        plan_.duration_s);
     }
+    const auto& p = node_->params();
+    for (const dronecan::AllocationEntry& e : node_->set_aside_entries()) {
+      std::string roles;
+      if (e.node_id == p.imu_node_id) roles = "the IMU";
+      for (int k = 0; k < p.esc_count; ++k) {
+        const auto kk = static_cast<std::size_t>(k);
+        if (p.esc_node_ids[kk] != e.node_id) continue;
+        roles += fmt::format("{}ESC {}", roles.empty() ? "" : ", ", p.esc_indices[kk]);
+      }
+      recorder_->event(0, EventLevel::warning,
+                       "allocation table {}: its entry node {} = {} is stale here: {} has node "
+                       "ID {} as a static node (no unique ID bound), and the static node wins; "
+                       "the entry stays in the file, unused in this session",
+                       allocation_table_path_, e.node_id, rigbus::unique_id_hex(e.unique_id), roles,
+                       e.node_id);
+    }
   }
 }
 
@@ -565,8 +581,9 @@ void BenchSession::track_zero_rpm(std::uint64_t now_us) {
   for (int k = 0; k < mixer_.motor_count(); ++k) {
     const auto kk = static_cast<std::size_t>(k);
     commanded_throttle_[kk] = static_cast<double>(out_.raw[kk]) / devices::kRawCommandMax;
-    const bool refusing = motors_may_spin() && p.esc_telemetry[kk] &&
-                          static_cast<double>(out_.raw[kk]) >= min_raw && node_->esc(k).rpm == 0;
+    const bool refusing =
+        motors_may_spin() && p.esc_telemetry[kk] && static_cast<double>(out_.raw[kk]) >= min_raw &&
+        std::abs(static_cast<double>(node_->esc(k).rpm)) <= plan_.config.safety.esc_spin_min_rpm;
     if (!refusing) {
       zero_rpm_since_us_[kk] = 0;
     } else if (zero_rpm_since_us_[kk] == 0) {
@@ -628,12 +645,23 @@ void BenchSession::save_allocation_table_if_changed() {
     return;
   }
   try {
-    save_allocation_table(allocation_table_path_, allocator.table());
+    // The entries set aside at start (a static node's ID in this config) stay in the file
+    // unless this session gave their unique ID another ID.
+    std::vector<dronecan::AllocationEntry> table(allocator.table().begin(),
+                                                 allocator.table().end());
+    for (const dronecan::AllocationEntry& e : node_->set_aside_entries()) {
+      if (std::none_of(table.begin(), table.end(), [&](const dronecan::AllocationEntry& t) {
+            return t.unique_id == e.unique_id || t.node_id == e.node_id;
+          })) {
+        table.push_back(e);
+      }
+    }
+    save_allocation_table(allocation_table_path_, table);
     table_generation_saved_ = allocator.table_generation();
     if (recorder_ != nullptr) {
       recorder_->event(clock_.now_us() - t0_us_, EventLevel::info,
                        "allocation table saved to {} ({} entries)", allocation_table_path_,
-                       allocator.table().size());
+                       table.size());
     }
   } catch (const std::exception& e) {
     if (recorder_ != nullptr) {

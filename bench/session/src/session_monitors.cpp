@@ -94,9 +94,9 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
   for (std::size_t k = 0; k < escs; ++k) {
     if (esc_telemetry_[k] && in.esc_zero_rpm_s[k] > s.esc_spin_timeout_s) {
       format_into(reason_,
-                  "ESC {} (node {}) refuses to spin: 0 rpm for {:.0f} ms while commanded "
-                  "{:.0f} % (limit {:.0f} ms; disarmed by itself?)",
-                  esc_indices_[k], esc_node_ids_[k], in.esc_zero_rpm_s[k] * 1e3,
+                  "ESC {} (node {}) refuses to spin: at most {:.0f} rpm for {:.0f} ms while "
+                  "commanded {:.0f} % (limit {:.0f} ms; disarmed by itself?)",
+                  esc_indices_[k], esc_node_ids_[k], s.esc_spin_min_rpm, in.esc_zero_rpm_s[k] * 1e3,
                   in.esc_commanded_throttle[k] * 100.0, s.esc_spin_timeout_s * 1e3);
       return Monitor::esc_refuses_to_spin;
     }

@@ -124,7 +124,9 @@ struct Config {
   struct Can {
     std::int64_t bench_node_id = 100;
     std::int64_t imu_node_id = 20;
-    std::vector<std::int64_t> esc_node_ids{30, 31};
+    /// Both motors on the emulated AP_Periph ESC board (one node carrying several ESC indices,
+    /// as one AP_Periph board driving several ESCs).
+    std::vector<std::int64_t> esc_node_ids{30, 30};
     std::vector<std::int64_t> esc_indices{0, 1};
     std::int64_t id_raw_command = 1030;
     std::int64_t id_esc_status = 1034;
@@ -151,16 +153,23 @@ struct Config {
     /// Where the allocator keeps its table ("" = in memory only); "~/" is $HOME.
     std::string allocation_table = "~/.local/share/axisbench/allocation.toml";
     /// Role bindings by unique ID (32 hex digits; "" = bound by node ID only): the allocator
-    /// grants the role's node ID to that unique ID.
-    std::string imu_unique_id;
-    std::vector<std::string> esc_unique_ids;  ///< empty, or one per ESC ("" entries allowed)
+    /// grants the role's node ID to that unique ID. The defaults are the emulated AP_Periph
+    /// boards' fixed IDs (docs/emulator.md: "AXBEMU", the board's role byte, zeros), bound as a
+    /// lab binds its own rig's boards once, so that a default session against the built-in
+    /// emulator works out of the box. A real rig: its boards' IDs (session.log names the unique
+    /// ID of every node in no role), or "" and [] to bind by node ID only.
+    std::string imu_unique_id = "415842454d5501000000000000000000";
+    std::vector<std::string> esc_unique_ids{  ///< empty, or one per ESC ("" entries allowed)
+        "415842454d5502000000000000000000", "415842454d5502000000000000000000"};
   } can;
   /// The built-in emulator and plant-emulator: how the emulated rig's nodes behave on the bus
   /// (docs/emulator.md).
   struct Emulator {
     /// "static" (configured node IDs, the bench's own assumptions), "ap_periph" (ArduPilot
-    /// AP_Periph IMU and ESC boards) or "am32" (one AM32 ESC per motor, the AP_Periph IMU).
-    std::string profile = "static";
+    /// AP_Periph IMU and ESC boards, the default: every session exercises node-ID allocation
+    /// and SafetyState arming as a real rig does) or "am32" (one AM32 ESC per motor, the
+    /// AP_Periph IMU).
+    std::string profile = "ap_periph";
     /// The AP_Periph ESC board has ESC telemetry (esc.Status); AM32 always sends it.
     bool esc_telemetry = true;
   } emulator;
@@ -182,7 +191,12 @@ struct Config {
   } identify;
   std::string identify_pendulum_text = "no";  ///< identify.pendulum: also estimate m g l
   struct Safety {
-    double checks_timeout_s = 3.0;         ///< pre-arm: IMU and every ESC heard within this
+    /// Pre-arm: the IMU and every ESC present and heard within this. A cold bus with dynamic
+    /// node-ID allocation needs seconds (AP_Periph and AM32 ask about once a second per stage,
+    /// three stages, 0.6-1 s apart; the allocator first listens 1.1 s): the emulated AP_Periph
+    /// boards pass at 3.0-4.0 s, the AM32 ESCs at 3.9-5.0 s (seeds 1-8, docs/emulator.md), near
+    /// the protocol's worst case (~5.1 s). 10 s is twice that, room for a real board's boot.
+    double checks_timeout_s = 10.0;
     double imu_min_rate_fraction = 0.8;    ///< pre-arm: IMU rate at least this x imu.rate_hz
     double still_rate_limit_rad_s = 0.02;  ///< calibration: |gyro rate - bias| must stay below
     double imu_silence_timeout_s = 0.05;   ///< armed: abort after this long without RawIMU
@@ -195,6 +209,10 @@ struct Config {
     /// 0 rpm for longer than esc_spin_timeout_s aborts (it disarmed itself).
     double esc_spin_min_throttle = 0.1;
     double esc_spin_timeout_s = 0.5;
+    /// An ESC reporting at most this speed counts as not spinning, rpm: telemetry noise or a
+    /// rotor creeping (coasting, or turned by the other rotor's air) must not hide an ESC that
+    /// refuses; far below the slowest commanded speed (~2000 rpm at the 10 % floor above).
+    double esc_spin_min_rpm = 300.0;
     double tilt_limit_rad = 0.35;  ///< abort beyond this angle (estimate or accelerometer)
     double tracking_error_limit_rad = 0.1;
     double overrun_late_us = 0.0;  ///< a step later than this is an overrun; 0: T/2

@@ -65,8 +65,9 @@ struct MonitorInputs {
   std::uint8_t imu_node_health = 0;
   std::array<std::uint32_t, devices::kMaxMotors> esc_node_restarts{};
   std::array<std::uint8_t, devices::kMaxMotors> esc_node_health{};
-  /// How long each ESC with telemetry has reported 0 rpm while commanded at least
-  /// safety.esc_spin_min_throttle (0 when not), s; and that command, as a throttle fraction.
+  /// How long each ESC with telemetry has reported at most safety.esc_spin_min_rpm while
+  /// commanded at least safety.esc_spin_min_throttle (0 when not), s; and that command, as a
+  /// throttle fraction.
   std::array<double, devices::kMaxMotors> esc_zero_rpm_s{};
   std::array<double, devices::kMaxMotors> esc_commanded_throttle{};
   double angle_increment_rad = 0.0;            ///< the step's IMU measurement
