@@ -279,7 +279,7 @@ TEST(Config, DesignKeysRoundTripAndMapToTheController) {
 // a profile that is not one of the three is refused naming the key and the choices.
 TEST(Config, EmulatorKeysMapToTheEmulatorOptions) {
   Config c;
-  EXPECT_EQ(emulator_options(c).profile, emulator::NodeProfile::kStatic);
+  EXPECT_EQ(emulator_options(c).profile, emulator::NodeProfile::kApPeriph);  // the default
   EXPECT_TRUE(emulator_options(c).esc_telemetry);
   apply_override(c, "emulator.profile=am32");
   apply_override(c, "emulator.esc_telemetry=false");

@@ -92,7 +92,7 @@ TEST(Report, SimulateReportMatchesSessionJson) {
   std::filesystem::create_directories(dir);
   SimulationRequest request;
   request.profile_spec = "square:low=0,high=0.1,period=4";
-  request.duration_s = 12.0;
+  request.duration_s = 16.0;  // the loop closes at ~6 s on the default rig (cold bus)
   SimulationSummary summary;
   {
     SessionCsvWriter csv((dir / "session.csv").string(), 2, true);
@@ -109,7 +109,9 @@ TEST(Report, SimulateReportMatchesSessionJson) {
     EXPECT_NEAR(report["metrics"][key].get<double>(), value.get<double>(),
                 1e-7 * (1.0 + std::abs(value.get<double>())));
   }
-  EXPECT_EQ(report["steps"].size(), 4u);  // the loop closes at 3 s: changes at 4, 6, 8, 10 s
+  // The loop closes at ~6 s (the cold bus passes the pre-arm checks at ~3 s): the square wave
+  // (period 4 s) changes at 8, 10, 12 and 14 s in the closed loop.
+  EXPECT_EQ(report["steps"].size(), 4u);
   std::ifstream md(dir / "report.md");
   std::stringstream text;
   text << md.rdbuf();

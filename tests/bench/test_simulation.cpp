@@ -31,8 +31,10 @@ RowCollector simulate(const std::string& profile, double duration,
   return sink;
 }
 
+// 23 s: the 20 s of the static rig plus the ~3 s the default rig's cold bus takes to pass the
+// pre-arm checks (node-ID allocation); the same for the other sessions here.
 TEST(Simulation, SquareWaveTracksTheReferenceOnTheEmulatedRig) {
-  const auto sink = simulate("square:low=0,high=0.1,period=4", 20.0);
+  const auto sink = simulate("square:low=0,high=0.1,period=4", 23.0);
   double max_err = 0.0, max_u_ref = 0.0;
   std::size_t closed = 0;
   for (const auto& r : sink.rows) {
@@ -145,7 +147,7 @@ TEST(Simulation, BaselinesRunStableOnTheSameRig) {
 TEST(Simulation, CalibrationEstimatesTheGyroBiasAndEngagesBumplessly) {
   SimulationRequest request;
   request.profile_spec = "hold:value=0";
-  request.duration_s = 5.0;
+  request.duration_s = 8.0;
   RowCollector sink;
   const auto summary = simulate_in_memory(request, sink);
   EXPECT_NEAR(summary.gyro_bias_estimate_rad_s, summary.gyro_bias_true_rad_s, 5e-4);
@@ -177,7 +179,7 @@ TEST(Simulation, AMonitorAbortsTheSimulationAsOnTheRig) {
 TEST(Simulation, SquareWaveTracksAt5MsWithOnlyTheStepChanged) {
   Config config;
   apply_override(config, "control.step_s=0.005");
-  const auto sink = simulate("square:low=0,high=0.1,period=4", 20.0, {}, config);
+  const auto sink = simulate("square:low=0,high=0.1,period=4", 23.0, {}, config);
   double max_err = 0.0, max_ref = 0.0;
   std::size_t closed = 0;
   for (const auto& r : sink.rows) {
