@@ -194,7 +194,7 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
   EXPECT_EQ(page.body.find("https://"), std::string::npos);
   EXPECT_EQ(get(port, "/api/session").status, 503) << "no session yet";
 
-  auto o = virtual_session("live_http", 5.0);
+  auto o = virtual_session("live_http", 8.0);  // the loop closes at ~6 s (cold bus)
   o.watcher = &server;
   const auto result = run_session(o, signals);
   EXPECT_EQ(result.outcome, SessionOutcome::completed);

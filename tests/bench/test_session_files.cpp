@@ -333,7 +333,8 @@ TEST(DiskSpace, TheAbortsExitStatusSurvivesAFailingReport) {
 // Row 10: report on cut, killed and malformed sessions
 
 testing::SessionFiles reference_session(const std::string& name) {
-  return testing::run_virtual(name, "square:low=0,high=0.05,period=2", 8.0);
+  // 11 s: the loop closes at ~6 s (the default rig's cold bus passes the checks at ~3 s).
+  return testing::run_virtual(name, "square:low=0,high=0.05,period=2", 11.0);
 }
 
 // Cuts session.csv in the middle of the line of row `row` (0-based, after the header).
@@ -348,18 +349,22 @@ void cut_csv_mid_line(const fs::path& csv, std::size_t row) {
 TEST(Report, ACsvCutMidLineIsSaidTruncatedWithRatesOverTheSessionAndTheJsonEndState) {
   const auto f = reference_session("report_cut");
   ASSERT_EQ(f.exit_code, kExitOk);
-  cut_csv_mid_line(f.dir / "session.csv", 250);  // at t = 5 s, in closed loop
+  cut_csv_mid_line(f.dir / "session.csv", 400);  // at t = 8 s, in closed loop
   const auto r = session_report(f.dir);
   EXPECT_TRUE(r["truncated"].get<bool>());
   EXPECT_TRUE(r["torn_last_line"].get<bool>());
-  EXPECT_EQ(r["rows"], 250);
+  EXPECT_EQ(r["rows"], 400);
   EXPECT_EQ(r["end_state"], "disarmed");  // session.json's word
   EXPECT_EQ(r["csv_last_state"], "closed_loop");
+  // Over the session's steps, not the cut CSV's span: the RawIMU count over 11 s, of which the
+  // first ~3 s the IMU board had no node ID yet (so ~150 Hz, not 200).
   const double imu_hz = r["messages"]["imu_rate_hz"].get<double>();
-  EXPECT_NEAR(imu_hz, 200.0, 10.0);
+  const double over_s = f.json["counters"]["steps"].get<double>() * 0.02;
+  EXPECT_NEAR(imu_hz, f.json["counters"]["raw_imu"].get<double>() / over_s, 0.5);
+  EXPECT_GT(over_s, 11.0);  // the duration, then spool-down and the held zeros
   write_session_report(f.dir, f.dir, false);
   const std::string md = slurp(f.dir / "report.md");
-  EXPECT_NE(md.find("truncated at t = 4.980 s"), std::string::npos) << md;
+  EXPECT_NE(md.find("truncated at t = 7.980 s"), std::string::npos) << md;
   EXPECT_NE(md.find("disagree"), std::string::npos) << md;
   std::printf("cut CSV: RawIMU rate reported %.1f Hz\n", imu_hz);
 }

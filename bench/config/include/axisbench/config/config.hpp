@@ -153,14 +153,14 @@ struct Config {
     /// Where the allocator keeps its table ("" = in memory only); "~/" is $HOME.
     std::string allocation_table = "~/.local/share/axisbench/allocation.toml";
     /// Role bindings by unique ID (32 hex digits; "" = bound by node ID only): the allocator
-    /// grants the role's node ID to that unique ID. The defaults are the emulated AP_Periph
-    /// boards' fixed IDs (docs/emulator.md: "AXBEMU", the board's role byte, zeros), bound as a
-    /// lab binds its own rig's boards once, so that a default session against the built-in
-    /// emulator works out of the box. A real rig: its boards' IDs (session.log names the unique
-    /// ID of every node in no role), or "" and [] to bind by node ID only.
+    /// grants the role's node ID to that unique ID; esc_unique_ids is empty or one per ESC (""
+    /// entries allowed). The defaults are the emulated AP_Periph boards' fixed IDs
+    /// (docs/emulator.md: "AXBEMU", the board's role byte, zeros), bound as a lab binds its own
+    /// boards once, so that a default session against the built-in emulator works out of the
+    /// box. A real rig: its boards' IDs (session.log names those of nodes in no role), or "", [].
     std::string imu_unique_id = "415842454d5501000000000000000000";
-    std::vector<std::string> esc_unique_ids{  ///< empty, or one per ESC ("" entries allowed)
-        "415842454d5502000000000000000000", "415842454d5502000000000000000000"};
+    std::vector<std::string> esc_unique_ids{"415842454d5502000000000000000000",
+                                            "415842454d5502000000000000000000"};
   } can;
   /// The built-in emulator and plant-emulator: how the emulated rig's nodes behave on the bus
   /// (docs/emulator.md).
