@@ -62,6 +62,10 @@ constexpr std::uint64_t kListenBeforeAllocatingUs = 1'100'000;
 // steps rather than in one burst.
 constexpr int kInfoRequestsPerPoll = 2;
 
+// The tag of the operator's call in the ServiceCallTable: the discovery's GetNodeInfo calls are
+// tagged with their node ID (0..127).
+constexpr std::uint32_t kOperatorCallTag = 0x10000;
+
 }  // namespace
 
 BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devices::ImuLink& imu)
@@ -96,6 +100,11 @@ std::size_t BenchNode::poll(std::uint64_t now_us) {
   }
   reassembler_.expire(now_us);
   calls_.expire(now_us, [&](const dronecan::PendingCall& c) {
+    if (c.tag == kOperatorCallTag) {
+      call_state_ = CallState::kTimedOut;
+      ++counters_.calls_unanswered;
+      return;
+    }
     directory_.on_info_timeout(c.server_node, now_us);
     if (directory_.node(c.server_node).info_given_up) last_discovery_us_ = now_us;
   });
@@ -179,6 +188,7 @@ void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
     case dronecan::TransferKind::kMessage:
       break;
   }
+  if (t.source_node != 0) directory_.on_message(t.source_node, t.data_type_id, t.timestamp_us);
   const auto& ids = params_.ids;
   if (t.data_type_id == ids.raw_imu && t.source_node != params_.imu_node_id) {
     ++counters_.foreign_messages;
@@ -337,6 +347,13 @@ void BenchNode::handle_response(const dronecan::RxTransfer& t, std::uint64_t now
                            {}});
     return;
   }
+  if (match.call.tag == kOperatorCallTag) {
+    call_size_ = std::min(t.payload.size(), call_payload_.size());
+    std::copy_n(t.payload.begin(), call_size_, call_payload_.begin());
+    call_state_ = CallState::kAnswered;
+    ++counters_.calls_answered;
+    return;
+  }
   if (t.data_type_id != dronecan::GetNodeInfoResponse::kType.id) return;
   dronecan::GetNodeInfoResponse info;
   if (dronecan::decode(t.payload, info) != dronecan::DecodeStatus::kOk) {
@@ -353,6 +370,47 @@ void BenchNode::handle_response(const dronecan::RxTransfer& t, std::uint64_t now
       })) {
     allocator_.note_node_seen(t.source_node);
   }
+}
+
+const char* to_string(CallState state) noexcept {
+  switch (state) {
+    case CallState::kIdle:
+      return "idle";
+    case CallState::kPending:
+      return "pending";
+    case CallState::kAnswered:
+      return "answered";
+    case CallState::kTimedOut:
+      return "timed out";
+    case CallState::kNotSent:
+      return "not sent";
+  }
+  return "?";
+}
+
+CallState BenchNode::start_call(const dronecan::DataType& type, std::uint8_t server_node,
+                                std::span<const std::uint8_t> payload, std::uint64_t now_us,
+                                std::uint64_t timeout_us) {
+  if (call_state_ == CallState::kPending) {
+    ++counters_.calls_not_sent;
+    return CallState::kNotSent;
+  }
+  call_size_ = 0;
+  std::uint8_t tid = 0;
+  const auto split = transmitter_.send_request(type, server_node, params_.priority_services,
+                                               payload, now_us, tx_frames_, &tid);
+  if (split.status != dronecan::SplitStatus::kOk ||
+      send_frames(split) != transport::TxStatus::kOk ||
+      !calls_.start(type.id, server_node, tid, now_us, timeout_us, kOperatorCallTag)) {
+    // A request cut short is not waited on: the caller says it was not sent and may retry.
+    ++counters_.service_tx_failures;
+    ++counters_.calls_not_sent;
+    call_state_ = CallState::kNotSent;
+    return call_state_;
+  }
+  ++counters_.calls_started;
+  call_state_ = CallState::kPending;
+  return call_state_;
 }
 
 transport::TxStatus BenchNode::send(const dronecan::DataType& type, std::uint8_t priority,

@@ -70,6 +70,35 @@ NodeRecord& NodeDirectory::mark_seen(std::uint8_t node_id, std::uint64_t now_us)
   return r;
 }
 
+void NodeDirectory::on_message(std::uint8_t node_id, std::uint16_t data_type_id,
+                               std::uint64_t now_us) noexcept {
+  NodeRecord& r = nodes_[node_id & 0x7FU];
+  for (std::size_t i = 0; i < r.published_count; ++i) {
+    PublishedType& p = r.published[i];
+    if (p.data_type_id != data_type_id) continue;
+    ++p.count;
+    p.last_us = now_us;
+    ++p.window_count;
+    if (now_us - p.window_first_us >= PublishedType::kWindowUs) {
+      p.window_rate_hz = static_cast<double>(p.window_count - 1) * 1e6 /
+                         static_cast<double>(now_us - p.window_first_us);
+      p.window_first_us = now_us;
+      p.window_count = 1;
+    }
+    return;
+  }
+  if (r.published_count == r.published.size()) {
+    ++r.published_dropped;
+    return;
+  }
+  PublishedType& p = r.published[r.published_count++];
+  p = PublishedType{};
+  p.data_type_id = data_type_id;
+  p.count = 1;
+  p.first_us = p.last_us = p.window_first_us = now_us;
+  p.window_count = 1;
+}
+
 bool NodeDirectory::on_node_status(std::uint8_t node_id, const dronecan::NodeStatus& status,
                                    std::uint64_t now_us) noexcept {
   NodeRecord& r = mark_seen(node_id, now_us);
@@ -103,6 +132,7 @@ void NodeDirectory::on_allocated(std::uint8_t node_id, const dronecan::UniqueId&
                                  bool from_table, std::uint64_t now_us) noexcept {
   NodeRecord& r = mark_seen(node_id, now_us);
   r.origin = from_table ? NodeOrigin::kFromTable : NodeOrigin::kAllocated;
+  r.last_allocated_us = now_us;
   r.unique_id = unique_id;
   r.unique_id_known = true;
   push_event({NodeEventKind::kAllocated, now_us, node_id,

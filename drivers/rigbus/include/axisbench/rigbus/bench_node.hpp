@@ -63,7 +63,22 @@ struct BenchNodeCounters {
   std::uint64_t own_id_claims = 0;        ///< Frames from the bench's own node ID
   std::uint64_t service_tx_failures = 0;  ///< Requests, responses, Allocations not sent whole
   std::uint64_t restarts_seen = 0;        ///< Other nodes' uptime going back
+  // Issue 14: the operator's service calls (start_call).
+  std::uint64_t calls_started = 0;     ///< Requests sent whole and waited on
+  std::uint64_t calls_answered = 0;    ///< Of those, answered in time
+  std::uint64_t calls_unanswered = 0;  ///< Of those, timed out
+  std::uint64_t calls_not_sent = 0;    ///< Requests refused (one pending, or not sent whole)
 };
+
+/// Where the operator's service call is (BenchNode::start_call).
+enum class CallState : std::uint8_t {
+  kIdle,      ///< None started yet.
+  kPending,   ///< Sent, waiting for its response.
+  kAnswered,  ///< Its response arrived: call_response() holds the payload.
+  kTimedOut,  ///< No response before the deadline.
+  kNotSent,   ///< The request could not be sent whole (or recorded): nothing to wait for.
+};
+const char* to_string(CallState state) noexcept;
 
 /// The name the bench gives in its GetNodeInfo response.
 inline constexpr std::string_view kBenchNodeName = "org.axisbench.bench";
@@ -93,6 +108,23 @@ class BenchNode {
   transport::TxStatus send_arming_state(std::uint64_t now_us, bool armed);
 
   void set_tap(FrameTap* tap) { tap_ = tap; }
+
+  /// The operator's generic service call (param.GetSet, ExecuteOpcode, RestartNode, ...):
+  /// sends a request of `type` with `payload` to `server_node`, and later polls take its
+  /// response (matched by service, node and transfer ID) or time it out after `timeout_us`.
+  /// One such call at a time, beside the node's own GetNodeInfo discovery. Returns the call's
+  /// state right after sending: kPending, or kNotSent (a call still pending, the frames not
+  /// all sent, or the call table full). No heap.
+  CallState start_call(const dronecan::DataType& type, std::uint8_t server_node,
+                       std::span<const std::uint8_t> payload, std::uint64_t now_us,
+                       std::uint64_t timeout_us = dronecan::ServiceCallTable::kDefaultTimeoutUs);
+  CallState call_state() const { return call_state_; }
+  /// The response payload of the last call (empty unless call_state() is kAnswered).
+  std::span<const std::uint8_t> call_response() const {
+    return call_state_ == CallState::kAnswered
+               ? std::span<const std::uint8_t>(call_payload_.data(), call_size_)
+               : std::span<const std::uint8_t>();
+  }
 
   /// Every node seen on the bus, and the events to log (drain them off the control loop or
   /// once per step: NodeDirectory::drain_events does not allocate).
@@ -159,6 +191,9 @@ class BenchNode {
 
   BenchNodeCounters counters_;
   FrameTap* tap_ = nullptr;
+  CallState call_state_ = CallState::kIdle;
+  std::array<std::uint8_t, 384> call_payload_{};  // the largest response: GetSet's 370 bytes
+  std::size_t call_size_ = 0;
   dronecan::RawImu last_imu_{};
   std::uint8_t last_imu_transfer_id_ = 0;
   std::uint64_t last_imu_receive_us_ = 0;

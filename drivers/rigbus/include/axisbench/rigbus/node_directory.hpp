@@ -30,7 +30,31 @@ const char* to_string(NodeOrigin origin) noexcept;
 /// "ok", "warning", "error", "critical" (NodeStatus health), "?" beyond.
 const char* health_name(std::uint8_t health) noexcept;
 
+/// One message type a node publishes, as heard (for `axisbench nodes`).
+struct PublishedType {
+  /// The rate is measured over windows of at least this long: the mean since the first message
+  /// would count a node's catch-up burst after its allocation (AM32 sends the periods it
+  /// missed, one per update) as its rate.
+  static constexpr std::uint64_t kWindowUs = 2'000'000;
+  std::uint16_t data_type_id = 0;
+  std::uint64_t count = 0;
+  std::uint64_t first_us = 0, last_us = 0;
+  std::uint64_t window_first_us = 0;  ///< the current window's first message
+  std::uint64_t window_count = 0;     ///< messages in the current window, its first included
+  double window_rate_hz = 0.0;        ///< the last complete window's rate; 0 before one
+
+  /// The last complete window's rate, or before one the mean over the messages heard
+  /// ((count - 1) / (last - first); 0 below two messages).
+  double rate_hz() const noexcept {
+    if (window_rate_hz > 0.0) return window_rate_hz;
+    return count > 1 && last_us > first_us
+               ? static_cast<double>(count - 1) * 1e6 / static_cast<double>(last_us - first_us)
+               : 0.0;
+  }
+};
+
 struct NodeRecord {
+  static constexpr std::size_t kMaxPublished = 8;
   bool seen = false;  ///< At least one NodeStatus (or an allocation) from this ID.
   bool status_seen = false;
   NodeOrigin origin = NodeOrigin::kStatic;
@@ -40,6 +64,7 @@ struct NodeRecord {
   std::uint64_t status_count = 0;
   std::uint32_t restarts = 0;  ///< Times the uptime went back.
   std::uint64_t last_restart_us = 0;
+  std::uint64_t last_allocated_us = 0;  ///< When the allocator last gave it this ID, 0: never
   // From GetNodeInfo (or, for the unique ID, from the allocation exchange).
   bool info_known = false;
   bool info_given_up = false;  ///< Every attempt went unanswered.
@@ -51,6 +76,11 @@ struct NodeRecord {
   std::uint8_t name_count = 0;
   std::uint8_t info_attempts = 0;
   std::uint64_t next_info_us = 0;  ///< When the next GetNodeInfo may be sent.
+  /// The message types heard from the node, in the order first heard (the first
+  /// kMaxPublished; later ones are counted in published_dropped).
+  std::array<PublishedType, kMaxPublished> published{};
+  std::uint8_t published_count = 0;
+  std::uint64_t published_dropped = 0;
 
   std::string_view name_view() const noexcept { return {name.data(), name_count}; }
 };
@@ -90,6 +120,8 @@ class NodeDirectory {
   /// which also makes the node's info be asked again. O(1).
   bool on_node_status(std::uint8_t node_id, const dronecan::NodeStatus& status,
                       std::uint64_t now_us) noexcept;
+  /// A broadcast message of `data_type_id` from `node_id` (any type, known or not). O(8).
+  void on_message(std::uint8_t node_id, std::uint16_t data_type_id, std::uint64_t now_us) noexcept;
   /// The allocator granted `node_id` to `unique_id` (`from_table`: the ID was in the table).
   void on_allocated(std::uint8_t node_id, const dronecan::UniqueId& unique_id, bool from_table,
                     std::uint64_t now_us) noexcept;
