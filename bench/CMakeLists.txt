@@ -14,7 +14,7 @@ target_link_libraries(axisbench_config
   PRIVATE tomlplusplus::tomlplusplus axisbench_warnings)
 
 # The process's threads and their scheduling (helper threads, as measured).
-add_library(axisbench_platform platform/src/threads.cpp)
+add_library(axisbench_platform platform/src/threads.cpp platform/src/interface_lock.cpp)
 target_include_directories(axisbench_platform PUBLIC platform/include)
 target_link_libraries(axisbench_platform PUBLIC nlohmann_json::nlohmann_json
   PRIVATE axisbench_warnings)

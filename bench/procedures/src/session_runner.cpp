@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
+#include "axisbench/platform/interface_lock.hpp"
 #include "axisbench/platform/threads.hpp"
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/record/session_files.hpp"
@@ -162,6 +163,13 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   plan.profile_spec = o.profile_spec;
   plan.duration_s = o.duration_s;
   plan.armed = !loopback && (builtin || o.arm);  // the built-in emulator arms by default
+  // One session per CAN interface: held to the return (or the process's end, however it ends).
+  // A dry run takes it too: its zero RawCommands between an armed run's would stop its motors.
+  std::unique_ptr<InterfaceLock> interface_lock;
+  if (!builtin && !loopback) {
+    interface_lock = std::make_unique<InterfaceLock>(
+        o.can_interface, o.calibrate_only ? "calibrate" : (plan.armed ? "run --arm" : "run"));
+  }
   plan.calibrate_only = o.calibrate_only;
   plan.director = o.director;
   if (o.watcher != nullptr) plan.row_sink = &o.watcher->row_sink();
