@@ -524,6 +524,10 @@ std::vector<ConfigKey> config_keys(Config& c) {
                         "ap_periph: the ESC board has ESC telemetry and sends esc.Status (at its "
                         "ESC_TELEM_RATE, while commanded); false: it sends none. AM32 always "
                         "sends it (TELEM_RATE)."));
+  k.push_back(with_help(text_key("emulator.state_file", c.emulator.state_file),
+                        "The built-in emulator's saved node parameters (what ExecuteOpcode save "
+                        "or an AP_Periph set stored), kept in this file across sessions and "
+                        "commands, as plant-emulator --state FILE; \"\": in memory only."));
   // [session]
   k.push_back(real_key("session.calibration_s", c.session.calibration_s, 0.2, 60.0));
   k.push_back(real_key("session.spool_up_s", c.session.spool_up_s, 0.0, 30.0));

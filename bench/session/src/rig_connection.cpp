@@ -43,7 +43,10 @@ class BuiltInRig final : public RigConnection {
         bus_params_(rig_bus_params(config)),
         emulator_options_(emulator_options(config)),
         seed_(static_cast<std::uint64_t>(config.session.seed)) {
-    // Saved node parameters last as long as this emulator, over its sessions.
+    // Saved node parameters last as long as this emulator, over its sessions; with
+    // emulator.state_file also across processes (`axisbench param ... save`, then `run`).
+    if (!config.emulator.state_file.empty())
+      param_store_ = emulator::NodeParamStore(config.emulator.state_file);
     emulator_options_.store = &param_store_;
     // As over CAN, the rig rests on its lock until the motors are nearly up to the base thrust.
     rig_.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);

@@ -163,6 +163,9 @@ struct Config {
     std::string profile = "static";
     /// The AP_Periph ESC board has ESC telemetry (esc.Status); AM32 always sends it.
     bool esc_telemetry = true;
+    /// The built-in emulator's saved node parameters (NodeParamStore file, as
+    /// `plant-emulator --state FILE`); "" keeps them in memory for the process's life.
+    std::string state_file;
   } emulator;
   struct Session {
     double calibration_s = 2.0;
