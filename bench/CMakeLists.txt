@@ -67,7 +67,8 @@ add_library(axisbench_procedures
   procedures/src/controller_design.cpp
   procedures/src/design.cpp
   procedures/src/tune.cpp
-  procedures/src/identify.cpp)
+  procedures/src/identify.cpp
+  procedures/src/commissioning.cpp)
 target_include_directories(axisbench_procedures PUBLIC procedures/include)
 target_link_libraries(axisbench_procedures
   PUBLIC axisbench_session axisbench_analysis axisbench_record axisbench_config

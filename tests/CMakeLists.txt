@@ -121,3 +121,8 @@ add_dependencies(test_session_files axisbench)
 add_test(NAME Layout.IncludesRunDownTheLayers COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh)
 axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
 target_link_libraries(test_session_profiles PRIVATE axisbench_bench)
+
+# Commissioning (issue 14): nodes, param, --assign and the interface lock against the built-in
+# emulator's firmware profiles on the virtual clock.
+axisbench_test(test_commissioning PREFIX commissioning. commissioning/test_commissioning.cpp)
+target_link_libraries(test_commissioning PRIVATE axisbench_bench)

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <map>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -18,6 +19,8 @@
 #include "axisbench/config/design_check.hpp"
 #include "axisbench/dronecan/describe.hpp"
 #include "axisbench/live/live_server.hpp"
+#include "axisbench/platform/interface_lock.hpp"
+#include "axisbench/procedures/commissioning.hpp"
 #include "axisbench/procedures/design.hpp"
 #include "axisbench/procedures/identify.hpp"
 #include "axisbench/procedures/session_runner.hpp"
@@ -360,6 +363,195 @@ int decode_command(const std::string& path, bool json, bool strict) {
   return kExitOk;
 }
 
+int commissioning_exit(CommissioningStatus status) {
+  switch (status) {
+    case CommissioningStatus::kOk:
+      return kExitOk;
+    case CommissioningStatus::kBadInput:
+      return kExitConfig;
+    case CommissioningStatus::kNodeFailed:
+      return kExitNode;
+  }
+  return kExitInternal;
+}
+
+// The table of `axisbench nodes`: one row a node, then what it publishes.
+void print_nodes(const NodesResult& r) {
+  std::cout << fmt::format("{} node(s) heard in {:.1f} s\n", r.nodes.size(), r.listened_s);
+  if (r.nodes.empty()) return;
+  std::cout << fmt::format(
+      "{:>4}  {:<14}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>7}  {}\n", "node", "ID from",
+      "name", "sw", "hw", "unique ID", "health", "mode", "uptime", "role");
+  const auto dash = [](const std::string& s) { return s.empty() ? std::string("-") : s; };
+  for (const auto& n : r.nodes) {
+    std::cout << fmt::format(
+        "{:>4}  {:<14}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>5} s  {}\n", n.node_id,
+        n.origin, n.info == "known" ? n.name : "(GetNodeInfo " + n.info + ")",
+        dash(n.software_version), dash(n.hardware_version), dash(n.unique_id), dash(n.health),
+        dash(n.mode), n.uptime_s, n.role);
+    std::string published;
+    for (const auto& p : n.publishes) {
+      published += (published.empty() ? "" : ", ") +
+                   fmt::format("{} {:.1f} Hz ({})", p.type, p.rate_hz, p.count);
+    }
+    std::cout << "      publishes: " << (published.empty() ? "nothing heard" : published) << '\n';
+  }
+}
+
+void print_param(const ParamEntry& e) {
+  std::string line = e.index >= 0 ? fmt::format("{:>4}  ", e.index) : std::string();
+  line += fmt::format("{:<24} {:<8} {}", e.name, type_name(e.value), format_value(e.value));
+  if (e.default_value.tag != dronecan::ParamValue::Tag::kEmpty)
+    line += fmt::format("  (default {})", format_value(e.default_value));
+  if (e.min_value.tag != dronecan::NumericValue::Tag::kEmpty ||
+      e.max_value.tag != dronecan::NumericValue::Tag::kEmpty) {
+    line += fmt::format("  [{}, {}]", format_value(e.min_value), format_value(e.max_value));
+  }
+  std::cout << line << '\n';
+}
+
+struct CommissioningCli {
+  CommonOptions common;
+  std::string can;
+  std::vector<std::string> faults;
+  bool json = false;
+};
+
+CommissioningOptions commissioning_options(const CommissioningCli& c) {
+  CommissioningOptions o;
+  o.config = load_config(c.common);
+  o.can_interface = c.can;
+  o.faults = c.faults;
+  return o;
+}
+
+std::vector<int> parse_esc_order(const std::string& text) {
+  std::vector<int> ids;
+  std::size_t at = 0;
+  while (at <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', at), text.size());
+    const std::string item = text.substr(at, comma - at);
+    char* end = nullptr;
+    const long v = std::strtol(item.c_str(), &end, 10);
+    if (item.empty() || end != item.c_str() + item.size() || v < 1 || v > 127) {
+      throw std::invalid_argument(fmt::format(
+          "--esc-order '{}': '{}' is not a node ID (1..127); give one ID per ESC, comma-separated",
+          text, item));
+    }
+    ids.push_back(static_cast<int>(v));
+    at = comma + 1;
+  }
+  return ids;
+}
+
+int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool assign,
+                  const std::string& esc_order) {
+  CommissioningOptions options = commissioning_options(c);
+  if (assign) {
+    const std::vector<int> order =
+        esc_order.empty() ? std::vector<int>{} : parse_esc_order(esc_order);
+    const EscChooser ask = [](int motor, const NodesResult& nodes) -> std::optional<int> {
+      print_nodes(nodes);
+      std::cout << fmt::format("Which node drives ESC {} (motor {})? Node ID: ", motor, motor)
+                << std::flush;
+      std::string line;
+      if (!std::getline(std::cin, line)) return std::nullopt;
+      char* end = nullptr;
+      const long v = std::strtol(line.c_str(), &end, 10);
+      if (line.empty() || end != line.c_str() + line.size() || v < 1 || v > 127)
+        throw std::invalid_argument(fmt::format("'{}' is not a node ID (1..127)", line));
+      return static_cast<int>(v);
+    };
+    const AssignResult r = assign_escs(options, order, ask);
+    for (const auto& s : r.steps) {
+      std::cout << fmt::format("ESC {}: node {} ({}) {} {} -> {} (read back after restart: {})\n",
+                               s.motor, s.node_id, s.firmware, s.param, s.before, s.value, s.after);
+    }
+    for (const auto& n : r.notes) std::cerr << "note: " << n << '\n';
+    if (r.status != CommissioningStatus::kOk) std::cerr << "nodes --assign: " << r.message << '\n';
+    return commissioning_exit(r.status);
+  }
+  if (watch) {
+    options.real_clock = true;
+    install_signal_handlers();
+    watch_nodes(options, 1.0, 0.0, g_operator_signals, [&](const NodesResult& r) {
+      if (c.json) {
+        std::cout << nodes_json(r).dump() << std::endl;
+      } else {
+        std::cout << fmt::format("--- {:.0f} s\n", r.listened_s);
+        print_nodes(r);
+        std::cout << std::flush;
+      }
+    });
+    return kExitOk;
+  }
+  const NodesResult r = list_nodes(options, listen_s);
+  if (c.json) {
+    std::cout << nodes_json(r).dump(2) << '\n';
+  } else {
+    print_nodes(r);
+  }
+  for (const auto& n : r.notes) std::cerr << n << '\n';
+  return kExitOk;
+}
+
+int param_command_cli(const CommissioningCli& c, int node, const std::vector<std::string>& args,
+                      bool save) {
+  static const std::map<std::string, std::pair<ParamAction, std::size_t>> kActions = {
+      {"list", {ParamAction::kList, 1}},   {"get", {ParamAction::kGet, 2}},
+      {"set", {ParamAction::kSet, 3}},     {"save", {ParamAction::kSave, 1}},
+      {"erase", {ParamAction::kErase, 1}}, {"restart", {ParamAction::kRestart, 1}}};
+  const auto it = args.empty() ? kActions.end() : kActions.find(args[0]);
+  if (it == kActions.end()) {
+    throw std::invalid_argument(fmt::format(
+        "param: '{}' is not an action: list | get NAME | set NAME VALUE | save | erase | restart",
+        args.empty() ? "" : args[0]));
+  }
+  if (args.size() != it->second.second) {
+    throw std::invalid_argument(
+        fmt::format("param {} takes {}", args[0],
+                    it->second.second == 1 ? "nothing more"
+                                           : (it->second.second == 2 ? "NAME" : "NAME VALUE")));
+  }
+  ParamRequest request;
+  request.node_id = node;
+  request.action = it->second.first;
+  if (args.size() > 1) request.name = args[1];
+  if (args.size() > 2) request.value = args[2];
+  if (save && request.action != ParamAction::kSet)
+    throw std::invalid_argument("--save goes with param set (param save saves on its own)");
+  request.save = save;
+  const ParamResult r = param_command(commissioning_options(c), request);
+  if (c.json) {
+    nlohmann::json entries = nlohmann::json::array();
+    for (const auto& e : r.entries) {
+      entries.push_back({{"index", e.index},
+                         {"name", e.name},
+                         {"type", type_name(e.value)},
+                         {"value", format_value(e.value)},
+                         {"default", format_value(e.default_value)},
+                         {"min", format_value(e.min_value)},
+                         {"max", format_value(e.max_value)}});
+    }
+    std::cout << nlohmann::json{{"node", node},
+                                {"action", args[0]},
+                                {"ok", r.status == CommissioningStatus::kOk},
+                                {"message", r.message},
+                                {"parameters", entries},
+                                {"counters", r.counters}}
+                     .dump(2)
+              << '\n';
+  } else {
+    if (request.action == ParamAction::kSet && r.before) {
+      std::cout << fmt::format("{} was {}\n", request.name, format_value(r.before->value));
+    }
+    for (const auto& e : r.entries) print_param(e);
+    if (r.status == CommissioningStatus::kOk && !r.message.empty()) std::cout << r.message << '\n';
+  }
+  if (r.status != CommissioningStatus::kOk) std::cerr << "param: " << r.message << '\n';
+  return commissioning_exit(r.status);
+}
+
 }  // namespace
 
 int exit_status(const ProcedureResult& result) {
@@ -380,8 +572,9 @@ int run_cli(int argc, char** argv) {
   app.set_version_flag("--version", software_version());
   app.footer(
       fmt::format("Exit status: {} completed, {} internal error, {} bad command line or "
-                  "config, {} session aborted, {} pre-arm check refused.",
-                  kExitOk, kExitInternal, kExitConfig, kExitAborted, kExitPreArm));
+                  "config, {} session aborted, {} pre-arm check refused (or the CAN interface "
+                  "is held by an armed run), {} a node did not answer or refused (nodes, param).",
+                  kExitOk, kExitInternal, kExitConfig, kExitAborted, kExitPreArm, kExitNode));
 
   CommonOptions common;
   std::string profile = "square:low=0,high=0.1,period=4";
@@ -532,6 +725,50 @@ int run_cli(int argc, char** argv) {
   design->add_flag("--json", design_json_out, "Print design.json instead of the table");
   design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
 
+  // Commissioning (issue 14): the nodes on the bus and their parameters. Nothing spins.
+  const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c) {
+    sub.add_option("--config", c.common.config_file, "TOML config file")->check(CLI::ExistingFile);
+    sub.add_option("--set", c.common.overrides, "Override a config key")->take_all();
+    sub.add_option("--can", c.can, "CAN interface of the rig (default: built-in emulator)");
+    sub.add_option("--fault", c.faults,
+                   "Built-in emulator fault (repeatable), e.g. node-restart:esc@5");
+    sub.add_flag("--json", c.json, "Print one JSON document");
+  };
+  CommissioningCli nodes_cli;
+  bool nodes_watch = false, nodes_assign = false;
+  double nodes_listen = kDefaultListenS;
+  std::string nodes_esc_order;
+  auto* nodes = app.add_subcommand(
+      "nodes",
+      "List the nodes on the bus (running the allocator): ID and how it got it, name, versions, "
+      "unique ID, health, mode, uptime, what it publishes, its role in the config; --assign "
+      "writes each ESC's index");
+  add_commissioning(*nodes, nodes_cli);
+  nodes->add_flag("--watch", nodes_watch, "Refresh every second until Ctrl-C");
+  nodes->add_option("--listen", nodes_listen, "Seconds to listen before the list")
+      ->check(finite_in(0.5, 3600.0))
+      ->capture_default_str();
+  nodes->add_flag("--assign", nodes_assign,
+                  "For each ESC role: which node (asked, or --esc-order), write ESC_INDEX (AM32) "
+                  "or OUTn_FUNCTION (AP_Periph), save, restart, check. Spins nothing");
+  nodes->add_option("--esc-order", nodes_esc_order,
+                    "With --assign: the node ID of each ESC, in motor order, e.g. 30,31");
+  CommissioningCli param_cli;
+  int param_node = 0;
+  std::vector<std::string> param_args;
+  bool param_save = false;
+  auto* param = app.add_subcommand(
+      "param", "A node's parameters: list | get NAME | set NAME VALUE | save | erase | restart");
+  add_commissioning(*param, param_cli);
+  param->add_option("--node", param_node, "Node ID")->required()->check(CLI::Range(1, 127));
+  param
+      ->add_option("ACTION", param_args,
+                   "list | get NAME | set NAME VALUE | save | erase | restart")
+      ->required();
+  param->add_flag("--save", param_save,
+                  "With set: save (ExecuteOpcode save) once the node took the value; AM32 keeps "
+                  "a set in RAM until then");
+
   if (argc > 1) {
     if (const std::string unknown = unknown_command(app, argv[1]); !unknown.empty()) {
       std::cerr << unknown << '\n';
@@ -573,6 +810,14 @@ int run_cli(int argc, char** argv) {
       return kExitPreArm;
     }
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
+    if (nodes->parsed()) {
+      if (!nodes_esc_order.empty() && !nodes_assign)
+        throw std::invalid_argument("--esc-order goes with --assign");
+      if (nodes_assign && nodes_watch)
+        throw std::invalid_argument("--assign and --watch: give one");
+      return nodes_command(nodes_cli, nodes_watch, nodes_listen, nodes_assign, nodes_esc_order);
+    }
+    if (param->parsed()) return param_command_cli(param_cli, param_node, param_args, param_save);
     if (report->parsed()) {
       std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
       std::vector<std::string> notes;
@@ -646,6 +891,9 @@ int run_cli(int argc, char** argv) {
       }
       return kExitOk;
     }
+  } catch (const InterfaceBusy& error) {
+    std::cerr << "refused: " << error.what() << '\n';
+    return kExitPreArm;
   } catch (const can::CandumpParseError& error) {
     std::cerr << "decode: " << error.what() << '\n';
     return kExitConfig;

@@ -9,7 +9,10 @@ inline constexpr int kExitOk = 0;
 inline constexpr int kExitInternal = 1;  ///< an unexpected error
 inline constexpr int kExitConfig = 2;    ///< bad command line, config key, profile or fault spec
 inline constexpr int kExitAborted = 3;   ///< the session aborted (reason in session.json)
-inline constexpr int kExitPreArm = 4;    ///< a pre-arm check refused the session
+inline constexpr int kExitPreArm = 4;    ///< a pre-arm check refused the session (or the
+                                         ///< CAN interface is held by an armed run)
+inline constexpr int kExitNode = 5;  ///< nodes/param: a node did not answer, refused a request or
+                                     ///< kept another value than the one set
 
 /// The exit status of a procedure's result: completed 0, aborted 3, refused 4.
 int exit_status(const ProcedureResult& result);

@@ -1,0 +1,802 @@
+#include "axisbench/procedures/commissioning.hpp"
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <memory>
+#include <map>
+#include <set>
+#include <variant>
+
+#include <fmt/format.h>
+
+#include "axisbench/devices/imu_link.hpp"
+#include "axisbench/dronecan/messages.hpp"
+#include "axisbench/emulator/fault_spec.hpp"
+#include "axisbench/platform/interface_lock.hpp"
+#include "axisbench/session/loop_clock.hpp"
+#include "axisbench/session/rig_connection.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+constexpr std::uint64_t kSecondUs = 1'000'000;
+// How often the commissioning loop polls the bus: fine enough that a response is taken within
+// a few ms, coarse enough that the virtual clock's emulator ticks dominate the cost.
+constexpr std::uint64_t kPollUs = 2'000;
+// A request is sent twice before the node is taken as not answering (one frame lost on a real
+// bus is not a dead node); each waits libuavcan's default 1 s.
+constexpr int kAttempts = 2;
+// See restart_node().
+constexpr double kSettleAfterRestartS = 0.5;
+// SRV_Channel::k_motor1: AP_Periph output function Motor1 takes RawCommand index 0
+// (docs/emulator.md, [periph-rc] rcout_esc()).
+constexpr std::int64_t kFunctionMotor1 = 33;
+
+std::uint64_t seconds_us(double s) { return static_cast<std::uint64_t>(std::llround(s * 1e6)); }
+
+// The bus, the bench node and the clock of one commissioning command.
+class Link {
+ public:
+  Link(const CommissioningOptions& o, const std::string& purpose)
+      : config_(o.config),
+        imu_(imu_mapping(o.config), 1.0 / o.config.imu.rate_hz) {
+    validate(config_);
+    const bool builtin = o.can_interface.empty();
+    if (!builtin && !o.faults.empty()) {
+      throw std::invalid_argument(
+          "--fault acts on the built-in emulator; with --can, give the faults to plant-emulator");
+    }
+    std::vector<emulator::FaultSpec> faults;
+    for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
+    // The lock before the socket: nothing goes on a bus an armed run holds.
+    if (!builtin) lock_ = std::make_unique<InterfaceLock>(o.can_interface, purpose);
+    if (builtin && !o.real_clock) {
+      clock_ = std::make_unique<VirtualLoopClock>();
+    } else {
+      clock_ = std::make_unique<RealLoopClock>();
+    }
+    rig_ = builtin ? make_builtin_rig(config_, faults, *clock_)
+                   : make_socketcan_rig(config_, o.can_interface);
+    rigbus::RigBusParams bus = rig_bus_params(config_);
+    table_path_ = allocation_table_path(config_);
+    bus.allocation_table = load_allocation_table(table_path_);
+    try {
+      node_ = std::make_unique<rigbus::BenchNode>(bus, rig_->bus(), imu_);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError("can.allocation_table",
+                        fmt::format("can.allocation_table {}: {}", table_path_, e.what()));
+    }
+    if (o.tap != nullptr) node_->set_tap(o.tap);
+    generation_ = node_->allocator().table_generation();
+    start_us_ = clock_->now_us();
+    rig_->start(start_us_);
+    next_status_us_ = start_us_;
+  }
+  ~Link() {
+    rig_->stop();
+  }
+  Link(const Link&) = delete;
+  Link& operator=(const Link&) = delete;
+
+  /// One poll period: sleep, take what arrived, publish the bench's NodeStatus once a second.
+  void step() {
+    clock_->sleep_until(clock_->now_us() + kPollUs);
+    const std::uint64_t now = clock_->now_us();
+    node_->poll(now);
+    if (now >= next_status_us_) {
+      // Maintenance: the bench is setting the bus up, not flying anything.
+      node_->send_node_status(now, dronecan::NodeStatus::kHealthOk,
+                              dronecan::NodeStatus::kModeMaintenance);
+      next_status_us_ += kSecondUs;
+    }
+    // Events are for session logs; here the directory itself is read.
+    node_->directory().drain_events([](const rigbus::NodeEvent&) {});
+  }
+  void run_for(double s) {
+    const std::uint64_t until = clock_->now_us() + seconds_us(s);
+    while (clock_->now_us() < until) step();
+  }
+  /// Steps until `done()` or `s` seconds; returns done().
+  template <class Done>
+  bool run_until(Done&& done, double s) {
+    const std::uint64_t until = clock_->now_us() + seconds_us(s);
+    while (!done()) {
+      if (clock_->now_us() >= until) return false;
+      step();
+    }
+    return true;
+  }
+
+  /// One service call, retried once; the response payload, or nullopt when unanswered.
+  template <class Request>
+  std::optional<std::vector<std::uint8_t>> call(const Request& request, std::uint8_t server,
+                                                int attempts = kAttempts) {
+    std::array<std::uint8_t, 400> buffer{};
+    const auto size = dronecan::encode(request, buffer);
+    if (!size) throw std::logic_error("a request did not encode");
+    for (int attempt = 0; attempt < attempts; ++attempt) {
+      if (node_->start_call(Request::kType, server, std::span(buffer.data(), *size),
+                            clock_->now_us()) != rigbus::CallState::kPending) {
+        step();  // the tx queue may drain
+        continue;
+      }
+      while (node_->call_state() == rigbus::CallState::kPending) step();
+      if (node_->call_state() == rigbus::CallState::kAnswered) {
+        const auto r = node_->call_response();
+        return std::vector<std::uint8_t>(r.begin(), r.end());
+      }
+    }
+    return std::nullopt;
+  }
+
+  /// Whether node `id` has been heard and its GetNodeInfo answered (or given up on).
+  bool node_ready(std::uint8_t id) const {
+    const auto& r = node_->directory().node(id);
+    return r.status_seen && (r.info_known || r.info_given_up);
+  }
+
+  double elapsed_s() const {
+    return static_cast<double>(clock_->now_us() - start_us_) * 1e-6;
+  }
+  double since_start_s(std::uint64_t t_us) const {
+    return static_cast<double>(t_us - std::min(t_us, start_us_)) * 1e-6;
+  }
+
+  /// Saves the allocation table when it changed; a note for the operator, or "".
+  std::string save_table() {
+    if (table_path_.empty() || node_->allocator().table_generation() == generation_) return {};
+    save_allocation_table(table_path_, node_->allocator().table());
+    generation_ = node_->allocator().table_generation();
+    return fmt::format("allocation table saved to {} ({} entries)", table_path_,
+                       node_->allocator().table().size());
+  }
+
+  NodesResult snapshot() const;
+  nlohmann::json counters() const;
+  rigbus::BenchNode& node() { return *node_; }
+  const Config& config() const { return config_; }
+
+ private:
+  Config config_;
+  devices::ImuLink imu_;
+  std::unique_ptr<InterfaceLock> lock_;
+  std::unique_ptr<LoopClock> clock_;
+  std::unique_ptr<RigConnection> rig_;
+  std::unique_ptr<rigbus::BenchNode> node_;
+  std::string table_path_;
+  std::uint64_t generation_ = 0;
+  std::uint64_t start_us_ = 0;
+  std::uint64_t next_status_us_ = 0;
+};
+
+std::string role_text(const rigbus::RigBusParams& p, int id) {
+  std::string role = id == p.imu_node_id ? "IMU" : "";
+  for (int k = 0; k < p.esc_count; ++k) {
+    if (p.esc_node_ids[static_cast<std::size_t>(k)] != id) continue;
+    role += (role.empty() ? "ESC " : ", ESC ") +
+            std::to_string(p.esc_indices[static_cast<std::size_t>(k)]);
+  }
+  return role.empty() ? "not in the config" : role;
+}
+
+const char* mode_name(std::uint8_t mode) {
+  switch (mode) {
+    case dronecan::NodeStatus::kModeOperational:
+      return "operational";
+    case dronecan::NodeStatus::kModeInitialization:
+      return "initialization";
+    case dronecan::NodeStatus::kModeMaintenance:
+      return "maintenance";
+    case dronecan::NodeStatus::kModeSoftwareUpdate:
+      return "software update";
+    case dronecan::NodeStatus::kModeOffline:
+      return "offline";
+    default:
+      return "?";
+  }
+}
+
+std::string type_label(const rigbus::RigBusParams& p, std::uint16_t id) {
+  for (const auto& t : dronecan::bench_data_types(p.ids))
+    if (!t.service && t.id == id) return std::string(t.name);
+  for (const auto& t : dronecan::protocol_data_types())
+    if (!t.service && t.id == id) return std::string(t.name);
+  return fmt::format("id {}", id);
+}
+
+const char* origin_text(rigbus::NodeOrigin o) {
+  switch (o) {
+    case rigbus::NodeOrigin::kStatic:
+      return "static";
+    case rigbus::NodeOrigin::kAllocated:
+      return "allocated now";
+    case rigbus::NodeOrigin::kFromTable:
+      return "from the table";
+  }
+  return "?";
+}
+
+NodesResult Link::snapshot() const {
+  NodesResult result;
+  result.listened_s = elapsed_s();
+  const auto& p = node_->params();
+  const auto& dir = node_->directory();
+  for (int id = 1; id < 128; ++id) {
+    const auto& r = dir.node(static_cast<std::uint8_t>(id));
+    if (!r.seen || id == p.bench_node_id) continue;
+    NodeRow row;
+    row.node_id = id;
+    row.origin = origin_text(r.origin);
+    row.info = r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending");
+    if (r.info_known) {
+      row.name = std::string(r.name_view());
+      row.software_version =
+          fmt::format("{}.{}", r.software_version.major, r.software_version.minor);
+      row.hardware_version = fmt::format("{}.{}", r.hardware_major, r.hardware_minor);
+    }
+    if (r.unique_id_known) row.unique_id = rigbus::unique_id_hex(r.unique_id);
+    row.health = r.status_seen ? rigbus::health_name(r.status.health) : "";
+    row.mode = r.status_seen ? mode_name(r.status.mode) : "";
+    row.uptime_s = r.status.uptime_sec;
+    for (std::size_t i = 0; i < r.published_count; ++i) {
+      const auto& t = r.published[i];
+      row.publishes.push_back({type_label(p, t.data_type_id), t.data_type_id, t.count, t.rate_hz()});
+    }
+    row.role = role_text(p, id);
+    result.nodes.push_back(std::move(row));
+  }
+  result.counters = counters();
+  return result;
+}
+
+nlohmann::json Link::counters() const {
+  const auto& c = node_->counters();
+  const auto& s = node_->service_calls();
+  return {{"allocation_requests", c.allocation_requests},
+          {"allocations", c.allocations},
+          {"allocation_table_entries", node_->allocator().table().size()},
+          {"allocation_conflicts", node_->allocator().counters().conflicts},
+          {"service_requests_sent", s.requests},
+          {"service_answered", s.answered},
+          {"service_unanswered", s.unanswered},
+          {"calls_started", c.calls_started},
+          {"calls_answered", c.calls_answered},
+          {"calls_unanswered", c.calls_unanswered},
+          {"calls_not_sent", c.calls_not_sent},
+          {"restarts_seen", c.restarts_seen},
+          {"frames_sent", c.frames_sent},
+          {"commands_sent", c.commands_sent}};
+}
+
+std::optional<dronecan::GetSetResponse> decode_getset(const std::vector<std::uint8_t>& payload) {
+  dronecan::GetSetResponse r;
+  if (dronecan::decode(payload, r) != dronecan::DecodeStatus::kOk) return std::nullopt;
+  return r;
+}
+
+ParamEntry entry_of(const dronecan::GetSetResponse& r, int index, double t_s) {
+  ParamEntry e;
+  e.index = index;
+  e.name = std::string(r.name_view());
+  e.value = r.value;
+  e.default_value = r.default_value;
+  e.min_value = r.min_value;
+  e.max_value = r.max_value;
+  e.t_s = t_s;
+  return e;
+}
+
+// A GetSet by name (get, or set with `value` non-empty). nullopt: unanswered or undecodable.
+std::optional<dronecan::GetSetResponse> getset(Link& link, std::uint8_t node,
+                                               std::string_view name,
+                                               const dronecan::ParamValue& value = {}) {
+  dronecan::GetSetRequest req;
+  req.set_name(name);
+  req.value = value;
+  const auto payload = link.call(req, node);
+  if (!payload) return std::nullopt;
+  return decode_getset(*payload);
+}
+
+std::optional<double> parse_double(const std::string& text) {
+  char* end = nullptr;
+  errno = 0;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0 || !std::isfinite(v))
+    return std::nullopt;
+  return v;
+}
+
+std::optional<std::int64_t> parse_integer(const std::string& text) {
+  char* end = nullptr;
+  errno = 0;
+  const long long v = std::strtoll(text.c_str(), &end, 10);
+  if (text.empty() || end != text.c_str() + text.size() || errno != 0) return std::nullopt;
+  return static_cast<std::int64_t>(v);
+}
+
+// The text of `set NAME VALUE` in the type the node reports for NAME; an error message when it
+// is not one of that type or outside the range the node reports.
+std::variant<dronecan::ParamValue, std::string> value_for(const ParamEntry& p,
+                                                          const std::string& text) {
+  using Tag = dronecan::ParamValue::Tag;
+  const auto range_error = [&](const std::string& shown) -> std::optional<std::string> {
+    const auto as_double = [](const dronecan::NumericValue& n) {
+      return n.tag == dronecan::NumericValue::Tag::kInteger ? static_cast<double>(n.integer_value)
+                                                             : static_cast<double>(n.real_value);
+    };
+    const bool has_min = p.min_value.tag != dronecan::NumericValue::Tag::kEmpty;
+    const bool has_max = p.max_value.tag != dronecan::NumericValue::Tag::kEmpty;
+    const double v = *parse_double(shown);
+    if ((has_min && v < as_double(p.min_value)) || (has_max && v > as_double(p.max_value))) {
+      return fmt::format("{} = {} is out of range: the node takes [{}, {}]", p.name, shown,
+                         has_min ? format_value(p.min_value) : "-inf",
+                         has_max ? format_value(p.max_value) : "+inf");
+    }
+    return std::nullopt;
+  };
+  switch (p.value.tag) {
+    case Tag::kInteger: {
+      const auto v = parse_integer(text);
+      if (!v) return fmt::format("{} is an integer parameter: '{}' is not an integer", p.name, text);
+      if (auto e = range_error(text)) return *e;
+      return dronecan::ParamValue::integer(*v);
+    }
+    case Tag::kReal: {
+      const auto v = parse_double(text);
+      if (!v) return fmt::format("{} is a real parameter: '{}' is not a finite number", p.name, text);
+      if (auto e = range_error(text)) return *e;
+      return dronecan::ParamValue::real(static_cast<float>(*v));
+    }
+    case Tag::kBoolean:
+      if (text == "true" || text == "1") return dronecan::ParamValue::boolean(true);
+      if (text == "false" || text == "0") return dronecan::ParamValue::boolean(false);
+      return fmt::format("{} is a boolean parameter: give true or false (or 1, 0), not '{}'", p.name,
+                         text);
+    case Tag::kString:
+      if (text.size() > dronecan::ParamValue::kMaxString)
+        return fmt::format("{} is a string parameter of at most {} bytes: '{}' has {}", p.name,
+                           dronecan::ParamValue::kMaxString, text, text.size());
+      return dronecan::ParamValue::string(text);
+    case Tag::kEmpty:
+      break;
+  }
+  return fmt::format("{} reports an empty value: the node gives no type to set it in", p.name);
+}
+
+// Waits for node `id`; a message when it does not come.
+std::optional<std::string> wait_for_node(Link& link, int id) {
+  if (link.run_until([&] { return link.node_ready(static_cast<std::uint8_t>(id)); }, kNodeWaitS))
+    return std::nullopt;
+  const auto& r = link.node().directory().node(static_cast<std::uint8_t>(id));
+  if (!r.status_seen) {
+    return fmt::format(
+        "node {} was not heard within {:g} s (axisbench nodes lists the nodes on the bus)", id,
+        kNodeWaitS);
+  }
+  return fmt::format("node {} does not answer GetNodeInfo within {:g} s", id, kNodeWaitS);
+}
+
+// Sends RestartNode and waits for the node to be back: heard again after its uptime went back,
+// and known. AM32 resets without an answer, AP_Periph answers then reboots 1 s later.
+std::optional<std::string> restart_node(Link& link, int id) {
+  const auto node = static_cast<std::uint8_t>(id);
+  const auto& record = link.node().directory().node(node);
+  const std::uint32_t restarts_before = record.restarts;
+  const std::uint32_t uptime_before = record.status.uptime_sec;
+  const double t0 = link.elapsed_s();
+  const auto answer = link.call(dronecan::RestartNodeRequest{}, node, 1);
+  if (answer) {
+    dronecan::RestartNodeResponse r;
+    if (dronecan::decode(*answer, r) == dronecan::DecodeStatus::kOk && !r.ok)
+      return fmt::format("node {} refused RestartNode (ok = false)", id);
+  }
+  // Back: heard after the request, and restarted by one of the signs a reboot leaves: the
+  // directory saw its uptime go back, the allocator gave an ID again (a node with CAN_NODE 0
+  // asks for one after every boot), or its uptime is short of what it would be without a
+  // reboot (a node restarted a second or two after its boot can come back with an uptime
+  // no lower than before: then only the other two tell).
+  const auto back = [&] {
+    const double heard_s = link.since_start_s(record.last_seen_us);
+    if (heard_s <= t0 || !link.node_ready(node)) return false;
+    return record.restarts > restarts_before ||
+           (record.last_allocated_us != 0 && link.since_start_s(record.last_allocated_us) > t0) ||
+           static_cast<double>(record.status.uptime_sec) + 1.5 <
+               static_cast<double>(uptime_before) + (heard_s - t0);
+  };
+  if (!link.run_until(back, kNodeWaitS)) {
+    return fmt::format("node {} did not come back within {:g} s of RestartNode{}", id, kNodeWaitS,
+                       answer ? "" : " (it gave no answer)");
+  }
+  // A node just back sends the periodic messages it missed, one per update (AM32): on the
+  // bus a burst in which requests and their answers can be refused. Let it pass first.
+  link.run_for(kSettleAfterRestartS);
+  return std::nullopt;
+}
+
+std::optional<std::string> execute_opcode(Link& link, int id, std::uint8_t opcode) {
+  dronecan::ExecuteOpcodeRequest req;
+  req.opcode = opcode;
+  const char* what = opcode == dronecan::ExecuteOpcodeRequest::kOpcodeSave ? "save" : "erase";
+  const auto answer = link.call(req, static_cast<std::uint8_t>(id));
+  if (!answer)
+    return fmt::format("node {} did not answer ExecuteOpcode {} ({} attempts)", id, what, kAttempts);
+  dronecan::ExecuteOpcodeResponse r;
+  if (dronecan::decode(*answer, r) != dronecan::DecodeStatus::kOk)
+    return fmt::format("node {}: its ExecuteOpcode answer did not decode", id);
+  if (!r.ok) {
+    return fmt::format("node {} answered ExecuteOpcode {} with ok = false (AM32 refuses while its "
+                       "motor runs)",
+                       id, what);
+  }
+  return std::nullopt;
+}
+
+void check_node_id(int id) {
+  if (id < 1 || id > 127)
+    throw std::invalid_argument(fmt::format("--node {} is not a node ID: 1..127", id));
+}
+
+}  // namespace
+
+const char* type_name(const dronecan::ParamValue& value) noexcept {
+  switch (value.tag) {
+    case dronecan::ParamValue::Tag::kEmpty:
+      return "empty";
+    case dronecan::ParamValue::Tag::kInteger:
+      return "integer";
+    case dronecan::ParamValue::Tag::kReal:
+      return "real";
+    case dronecan::ParamValue::Tag::kBoolean:
+      return "boolean";
+    case dronecan::ParamValue::Tag::kString:
+      return "string";
+  }
+  return "?";
+}
+
+std::string format_value(const dronecan::ParamValue& v) {
+  switch (v.tag) {
+    case dronecan::ParamValue::Tag::kEmpty:
+      return "(empty)";
+    case dronecan::ParamValue::Tag::kInteger:
+      return std::to_string(v.integer_value);
+    case dronecan::ParamValue::Tag::kReal:
+      return fmt::format("{:g}", v.real_value);
+    case dronecan::ParamValue::Tag::kBoolean:
+      return v.boolean_value != 0 ? "true" : "false";
+    case dronecan::ParamValue::Tag::kString:
+      return fmt::format("\"{}\"", v.string_view());
+  }
+  return "?";
+}
+
+std::string format_value(const dronecan::NumericValue& v) {
+  switch (v.tag) {
+    case dronecan::NumericValue::Tag::kEmpty:
+      return "(empty)";
+    case dronecan::NumericValue::Tag::kInteger:
+      return std::to_string(v.integer_value);
+    case dronecan::NumericValue::Tag::kReal:
+      return fmt::format("{:g}", v.real_value);
+  }
+  return "?";
+}
+
+SetOutcome classify_set(const dronecan::ParamValue& asked, const dronecan::ParamValue& before,
+                        const dronecan::ParamValue& after) noexcept {
+  if (after == asked) return SetOutcome::kApplied;
+  if (after == before) return SetOutcome::kKept;
+  return SetOutcome::kChanged;
+}
+
+nlohmann::json nodes_json(const NodesResult& r) {
+  nlohmann::json nodes = nlohmann::json::array();
+  const auto or_null = [](const std::string& s) {
+    return s.empty() ? nlohmann::json(nullptr) : nlohmann::json(s);
+  };
+  for (const auto& n : r.nodes) {
+    nlohmann::json publishes = nlohmann::json::array();
+    for (const auto& p : n.publishes) {
+      publishes.push_back({{"type", p.type},
+                           {"data_type_id", p.data_type_id},
+                           {"count", p.count},
+                           {"rate_hz", std::round(p.rate_hz * 10.0) / 10.0}});
+    }
+    nodes.push_back({{"node_id", n.node_id},
+                     {"origin", n.origin},
+                     {"info", n.info},
+                     {"name", or_null(n.name)},
+                     {"software_version", or_null(n.software_version)},
+                     {"hardware_version", or_null(n.hardware_version)},
+                     {"unique_id", or_null(n.unique_id)},
+                     {"health", or_null(n.health)},
+                     {"mode", or_null(n.mode)},
+                     {"uptime_s", n.uptime_s},
+                     {"publishes", publishes},
+                     {"role", n.role}});
+  }
+  return {{"listened_s", r.listened_s},
+          {"nodes", nodes},
+          {"notes", r.notes},
+          {"counters", r.counters}};
+}
+
+NodesResult list_nodes(const CommissioningOptions& options, double listen_s) {
+  Link link(options, "nodes");
+  link.run_for(listen_s);
+  NodesResult result = link.snapshot();
+  if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
+  return result;
+}
+
+void watch_nodes(const CommissioningOptions& options, double refresh_s, double max_s,
+                 const OperatorSignals& signals,
+                 const std::function<void(const NodesResult&)>& on_refresh) {
+  Link link(options, "nodes --watch");
+  const int stops_before = signals.stops.load(std::memory_order_acquire);
+  const auto stopped = [&] { return signals.stops.load(std::memory_order_acquire) != stops_before; };
+  while (!stopped() && (max_s <= 0.0 || link.elapsed_s() < max_s)) {
+    link.run_until(stopped, refresh_s);
+    NodesResult result = link.snapshot();
+    if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
+    on_refresh(result);
+  }
+}
+
+ParamResult param_command(const CommissioningOptions& options, const ParamRequest& request) {
+  check_node_id(request.node_id);
+  if ((request.action == ParamAction::kGet || request.action == ParamAction::kSet) &&
+      (request.name.empty() || request.name.size() > dronecan::GetSetRequest::kMaxName)) {
+    throw std::invalid_argument(fmt::format("a parameter name is 1..{} characters, not '{}'",
+                                            dronecan::GetSetRequest::kMaxName, request.name));
+  }
+  static constexpr const char* kPurpose[] = {"param list", "param get",   "param set",
+                                             "param save", "param erase", "param restart"};
+  Link link(options, kPurpose[static_cast<int>(request.action)]);
+  const auto node = static_cast<std::uint8_t>(request.node_id);
+  ParamResult result;
+  const auto fail = [&](CommissioningStatus status, std::string message) {
+    result.status = status;
+    result.message = std::move(message);
+    result.counters = link.counters();
+    (void)link.save_table();
+    return result;
+  };
+  if (auto problem = wait_for_node(link, request.node_id))
+    return fail(CommissioningStatus::kNodeFailed, *problem);
+  result.ready_s = link.elapsed_s();
+
+  switch (request.action) {
+    case ParamAction::kList:
+      for (std::uint16_t index = 0; index <= dronecan::GetSetRequest::kMaxIndex; ++index) {
+        dronecan::GetSetRequest req;
+        req.index = index;
+        const auto payload = link.call(req, node);
+        if (!payload) {
+          return fail(CommissioningStatus::kNodeFailed,
+                      fmt::format("node {} stopped answering at parameter index {} (GetSet "
+                                  "unanswered {} times, 1 s each; {} parameters listed before)",
+                                  request.node_id, index, kAttempts, result.entries.size()));
+        }
+        const auto r = decode_getset(*payload);
+        if (!r) {
+          return fail(CommissioningStatus::kNodeFailed,
+                      fmt::format("node {}: its GetSet answer for index {} did not decode",
+                                  request.node_id, index));
+        }
+        if (r->name_count == 0) break;  // the end of the list
+        result.entries.push_back(entry_of(*r, index, link.elapsed_s()));
+      }
+      break;
+    case ParamAction::kGet:
+    case ParamAction::kSet: {
+      const auto r = getset(link, node, request.name);
+      if (!r) {
+        return fail(CommissioningStatus::kNodeFailed,
+                    fmt::format("node {} did not answer GetSet for {}", request.node_id,
+                                request.name));
+      }
+      if (r->name_count == 0) {
+        return fail(CommissioningStatus::kBadInput,
+                    fmt::format("node {} has no parameter '{}' (axisbench param --node {} list "
+                                "shows its names)",
+                                request.node_id, request.name, request.node_id));
+      }
+      const ParamEntry current = entry_of(*r, -1, link.elapsed_s());
+      if (request.action == ParamAction::kGet) {
+        result.entries.push_back(current);
+        break;
+      }
+      const auto value = value_for(current, request.value);
+      if (const auto* error = std::get_if<std::string>(&value))
+        return fail(CommissioningStatus::kBadInput, *error);
+      const auto& asked = std::get<dronecan::ParamValue>(value);
+      result.before = current;
+      const auto after = getset(link, node, request.name, asked);
+      if (!after) {
+        return fail(CommissioningStatus::kNodeFailed,
+                    fmt::format("node {} did not answer the set of {} (AP_Periph gives no answer "
+                                "to a value of another type)",
+                                request.node_id, request.name));
+      }
+      result.entries.push_back(entry_of(*after, -1, link.elapsed_s()));
+      const SetOutcome outcome = classify_set(asked, current.value, after->value);
+      result.set_outcome = outcome;
+      if (outcome == SetOutcome::kKept) {
+        return fail(CommissioningStatus::kNodeFailed,
+                    fmt::format("node {} kept {} = {}, not {}: the parameter is read-only or the "
+                                "node refused the value",
+                                request.node_id, request.name, format_value(after->value),
+                                format_value(asked)));
+      }
+      if (outcome == SetOutcome::kChanged) {
+        return fail(CommissioningStatus::kNodeFailed,
+                    fmt::format("node {} stored {} = {}, not {}: the firmware clamped or cast the "
+                                "value (it was {})",
+                                request.node_id, request.name, format_value(after->value),
+                                format_value(asked), format_value(current.value)));
+      }
+      if (request.save) {
+        if (auto problem =
+                execute_opcode(link, request.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
+          return fail(CommissioningStatus::kNodeFailed, *problem);
+        result.message = fmt::format("node {}: parameters saved", request.node_id);
+      }
+      break;
+    }
+    case ParamAction::kSave:
+    case ParamAction::kErase: {
+      const bool save = request.action == ParamAction::kSave;
+      if (auto problem = execute_opcode(link, request.node_id,
+                                        save ? dronecan::ExecuteOpcodeRequest::kOpcodeSave
+                                             : dronecan::ExecuteOpcodeRequest::kOpcodeErase))
+        return fail(CommissioningStatus::kNodeFailed, *problem);
+      result.message = save ? fmt::format("node {}: parameters saved", request.node_id)
+                            : fmt::format("node {}: parameters erased to their defaults (from the "
+                                          "next restart on some firmware)",
+                                          request.node_id);
+      break;
+    }
+    case ParamAction::kRestart:
+      if (auto problem = restart_node(link, request.node_id))
+        return fail(CommissioningStatus::kNodeFailed, *problem);
+      result.message = fmt::format("node {} restarted and is back (uptime {} s)", request.node_id,
+                                   link.node().directory().node(node).status.uptime_sec);
+
+      break;
+  }
+  result.counters = link.counters();
+  if (auto note = link.save_table(); !note.empty()) result.message += (result.message.empty() ? "" : "; ") + note;
+  return result;
+}
+
+AssignResult assign_escs(const CommissioningOptions& options, const std::vector<int>& esc_order,
+                         const EscChooser& choose) {
+  const int escs = rig_bus_params(options.config).esc_count;
+  if (!esc_order.empty() && static_cast<int>(esc_order.size()) != escs) {
+    throw std::invalid_argument(fmt::format(
+        "--esc-order names {} nodes; the config has {} ESC roles (one node ID per ESC, in "
+        "motor order)",
+        esc_order.size(), escs));
+  }
+  for (const int id : esc_order) check_node_id(id);
+  Link link(options, "nodes --assign");
+  AssignResult result;
+  const auto fail = [&](CommissioningStatus status, std::string message) {
+    result.status = status;
+    result.message = std::move(message);
+    result.counters = link.counters();
+    (void)link.save_table();
+    return result;
+  };
+  // Listen first when the operator chooses: among the nodes heard.
+  if (esc_order.empty()) link.run_for(kDefaultListenS);
+  const auto& params = link.node().params();
+  std::vector<int> order = esc_order;
+  for (int k = 0; order.size() < static_cast<std::size_t>(escs); ++k) {
+    const auto id = choose ? choose(k, link.snapshot()) : std::nullopt;
+    if (!id) return fail(CommissioningStatus::kBadInput, fmt::format("no node given for ESC {}", k));
+    check_node_id(*id);
+    order.push_back(*id);
+  }
+  // Which firmware each node runs, from the parameter it has.
+  std::map<int, std::string> firmware;
+  std::map<int, int> outputs_used;
+  for (int k = 0; k < escs; ++k) {
+    const int id = order[static_cast<std::size_t>(k)];
+    const auto node = static_cast<std::uint8_t>(id);
+    if (!firmware.count(id)) {
+      if (auto problem = wait_for_node(link, id)) return fail(CommissioningStatus::kNodeFailed, *problem);
+      const auto am32 = getset(link, node, "ESC_INDEX");
+      if (!am32) return fail(CommissioningStatus::kNodeFailed, fmt::format("node {} did not answer GetSet", id));
+      if (am32->name_count != 0) {
+        firmware[id] = "am32";
+      } else {
+        const auto periph = getset(link, node, "OUT1_FUNCTION");
+        if (!periph) return fail(CommissioningStatus::kNodeFailed, fmt::format("node {} did not answer GetSet", id));
+        if (periph->name_count == 0) {
+          return fail(CommissioningStatus::kBadInput,
+                      fmt::format("node {} has neither ESC_INDEX (AM32) nor OUT1_FUNCTION "
+                                  "(AP_Periph): not an ESC this bench knows",
+                                  id));
+        }
+        firmware[id] = "ap_periph";
+      }
+    } else if (firmware[id] == "am32") {
+      return fail(CommissioningStatus::kBadInput,
+                  fmt::format("node {} (AM32) is named for two ESCs: an AM32 drives one motor", id));
+    }
+    AssignStep step;
+    step.motor = k;
+    step.node_id = id;
+    step.firmware = firmware[id];
+    const std::int64_t index = params.esc_indices[static_cast<std::size_t>(k)];
+    if (step.firmware == "am32") {
+      step.param = "ESC_INDEX";
+      step.value = index;
+    } else {
+      step.param = fmt::format("OUT{}_FUNCTION", ++outputs_used[id]);
+      step.value = kFunctionMotor1 + index;
+    }
+    const auto before = getset(link, node, step.param);
+    if (!before || before->name_count == 0) {
+      return fail(CommissioningStatus::kNodeFailed,
+                  fmt::format("node {} has no {} (or did not answer)", id, step.param));
+    }
+    step.before = before->value.integer_value;
+    const auto asked = dronecan::ParamValue::integer(step.value);
+    const auto after = getset(link, node, step.param, asked);
+    if (!after) return fail(CommissioningStatus::kNodeFailed, fmt::format("node {} did not answer the set of {}", id, step.param));
+    if (classify_set(asked, before->value, after->value) != SetOutcome::kApplied) {
+      return fail(CommissioningStatus::kNodeFailed,
+                  fmt::format("node {} reports {} = {} after the set of {}", id, step.param,
+                              format_value(after->value), step.value));
+    }
+    result.steps.push_back(step);
+  }
+  // Save, restart and read back each node written, once.
+  std::set<int> done;
+  for (const auto& step : result.steps) {
+    if (!done.insert(step.node_id).second) continue;
+    if (auto problem = execute_opcode(link, step.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
+      return fail(CommissioningStatus::kNodeFailed, *problem);
+    if (auto problem = restart_node(link, step.node_id))
+      return fail(CommissioningStatus::kNodeFailed, *problem);
+  }
+  for (auto& step : result.steps) {
+    const auto back = getset(link, static_cast<std::uint8_t>(step.node_id), step.param);
+    if (!back) {
+      const auto& rec = link.node().directory().node(static_cast<std::uint8_t>(step.node_id));
+      return fail(CommissioningStatus::kNodeFailed,
+                  fmt::format("node {} did not answer GetSet for {} after its restart (last "
+                              "NodeStatus {:.1f} s ago, uptime {} s)",
+                              step.node_id, step.param,
+                              link.elapsed_s() - link.since_start_s(rec.last_seen_us),
+                              rec.status.uptime_sec));
+    }
+    step.after = back->value.integer_value;
+    if (step.after != step.value) {
+      return fail(CommissioningStatus::kNodeFailed,
+                  fmt::format("node {}: {} is {} after the save and restart, not {} (not saved)",
+                              step.node_id, step.param, step.after, step.value));
+    }
+  }
+  // The run finds each ESC by can.esc_node_ids: say when the config names other nodes.
+  for (int k = 0; k < escs; ++k) {
+    const int configured = params.esc_node_ids[static_cast<std::size_t>(k)];
+    if (configured != order[static_cast<std::size_t>(k)]) {
+      result.notes.push_back(fmt::format(
+          "ESC {} is node {}, but can.esc_node_ids[{}] is {}: set can.esc_node_ids (or bind the "
+          "node's unique ID in can.esc_unique_ids) before a run",
+          k, order[static_cast<std::size_t>(k)], k, configured));
+    }
+  }
+  result.counters = link.counters();
+  if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
+  return result;
+}
+
+}  // namespace axisbench::bench
