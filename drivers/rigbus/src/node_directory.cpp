@@ -70,6 +70,11 @@ NodeRecord& NodeDirectory::mark_seen(std::uint8_t node_id, std::uint64_t now_us)
   return r;
 }
 
+namespace {
+// See on_message(): longer than a catch-up burst (tens of messages, 1 ms apart).
+constexpr std::uint64_t kRateSkipUs = 500'000;
+}  // namespace
+
 void NodeDirectory::on_message(std::uint8_t node_id, std::uint16_t data_type_id,
                                std::uint64_t now_us) noexcept {
   NodeRecord& r = nodes_[node_id & 0x7FU];
@@ -78,6 +83,15 @@ void NodeDirectory::on_message(std::uint8_t node_id, std::uint16_t data_type_id,
     if (p.data_type_id != data_type_id) continue;
     ++p.count;
     p.last_us = now_us;
+    if (p.window_count == 0) {
+      // The first window opens kRateSkipUs after the first message: a node just allocated
+      // first sends the periods it missed, one per update (AM32), a burst no window may hold.
+      if (now_us - p.first_us >= kRateSkipUs) {
+        p.window_first_us = now_us;
+        p.window_count = 1;
+      }
+      return;
+    }
     ++p.window_count;
     if (now_us - p.window_first_us >= PublishedType::kWindowUs) {
       p.window_rate_hz = static_cast<double>(p.window_count - 1) * 1e6 /
@@ -95,8 +109,7 @@ void NodeDirectory::on_message(std::uint8_t node_id, std::uint16_t data_type_id,
   p = PublishedType{};
   p.data_type_id = data_type_id;
   p.count = 1;
-  p.first_us = p.last_us = p.window_first_us = now_us;
-  p.window_count = 1;
+  p.first_us = p.last_us = now_us;
 }
 
 bool NodeDirectory::on_node_status(std::uint8_t node_id, const dronecan::NodeStatus& status,
