@@ -17,12 +17,12 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "../bench/session_test_support.hpp"
 #include "axisbench/cli/cli.hpp"
 #include "axisbench/config/config.hpp"
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/platform/interface_lock.hpp"
 #include "axisbench/procedures/commissioning.hpp"
-#include "../bench/session_test_support.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -228,11 +228,11 @@ TEST(Param, Am32ListGetSetSaveRestartRoundTrip) {
   ASSERT_EQ(set_ram.code, kExitOk) << set_ram.err;
   EXPECT_NE(set_ram.out.find("TELEM_RATE was 25"), std::string::npos) << set_ram.out;
   EXPECT_NE(set_ram.out.find("integer  40"), std::string::npos) << set_ram.out;
-  EXPECT_NE(cli(with_keys({"param", "--node", "30", "get", "TELEM_RATE"}, keys))
-                .out.find("integer  25"),
-            std::string::npos);
-  const auto set = cli(
-      with_keys({"param", "--node", "30", "set", "TELEM_RATE", "50", "--save"}, keys));
+  EXPECT_NE(
+      cli(with_keys({"param", "--node", "30", "get", "TELEM_RATE"}, keys)).out.find("integer  25"),
+      std::string::npos);
+  const auto set =
+      cli(with_keys({"param", "--node", "30", "set", "TELEM_RATE", "50", "--save"}, keys));
   ASSERT_EQ(set.code, kExitOk) << set.err;
   EXPECT_NE(set.out.find("integer  50"), std::string::npos) << set.out;
   EXPECT_NE(set.out.find("saved"), std::string::npos) << set.out;
@@ -296,14 +296,18 @@ TEST(Param, BadInputIsNamedAndRefused) {
   };
   const std::vector<Case> cases = {
       {{"get", "TELEM_RAT"}, &am32, kExitConfig, "node 30 has no parameter 'TELEM_RAT'"},
-      {{"set", "ESC_INDEX", "40"}, &am32, kExitConfig,
+      {{"set", "ESC_INDEX", "40"},
+       &am32,
+       kExitConfig,
        "ESC_INDEX = 40 is out of range: the node takes [0, 32]"},
       {{"set", "ESC_INDEX", "two"}, &am32, kExitConfig, "'two' is not an integer"},
       {{"set", "REQUIRE_ARMING", "maybe"}, &am32, kExitConfig, "give true or false"},
       {{"frobnicate"}, &am32, kExitConfig, "'frobnicate' is not an action"},
       {{"get"}, &am32, kExitConfig, "param get takes NAME"},
       // AP_Periph reports no range and casts to int16: the bench says what it stored.
-      {{"set", "OUT1_FUNCTION", "70000"}, &periph, kExitNode,
+      {{"set", "OUT1_FUNCTION", "70000"},
+       &periph,
+       kExitNode,
        "node 30 stored OUT1_FUNCTION = 4464, not 70000"},
       {{"get", "ESC_CMD_TIMO_TOO_LONG_NAME"}, &periph, kExitConfig, "has no parameter"},
   };
@@ -345,8 +349,8 @@ TEST(Param, ANodeThatStopsAnsweringMidListIsNamed) {
   // The request for index 3 may have been taken just before the restart.
   ASSERT_GE(cut.entries.size(), 3u);
   ASSERT_LE(cut.entries.size(), 4u);
-  EXPECT_NE(cut.message.find(fmt::format("node 30 stopped answering at parameter index {}",
-                                         cut.entries.size())),
+  EXPECT_NE(cut.message.find(
+                fmt::format("node 30 stopped answering at parameter index {}", cut.entries.size())),
             std::string::npos)
       << cut.message;
   EXPECT_GE(cut.counters["calls_unanswered"].get<int>(), 2);
@@ -363,8 +367,8 @@ TEST(Lock, ACommandRefusesAnInterfaceAnArmedRunHolds) {
           std::vector<std::string>{"param", "--node", "30", "--can", "vcanlock0", "list"},
           std::vector<std::string>{"nodes", "--can", "vcanlock0", "--assign", "--esc-order",
                                    "30,31"},
-          std::vector<std::string>{"run", "--can", "vcanlock0", "--arm", "--duration", "5",
-                                   "--out", (dir / "run").string()}}) {
+          std::vector<std::string>{"run", "--can", "vcanlock0", "--arm", "--duration", "5", "--out",
+                                   (dir / "run").string()}}) {
       const auto r = cli(args);
       EXPECT_EQ(r.code, kExitPreArm) << args[0] << ": " << r.err;
       EXPECT_NE(r.err.find("CAN interface vcanlock0 is in use by pid " +
@@ -414,7 +418,8 @@ TEST(Assign, ApPeriphBoardGetsOutputFunctionsFromTheOrder) {
   const auto keys = rig_keys("ap_periph", state_file("assign_periph"));
   auto o = options_for(keys, nullptr);
   // Factory state: outputs on RCIN (51, 52), saved at once by AP_Periph.
-  for (const auto& [name, value] : {std::pair{"OUT1_FUNCTION", "51"}, std::pair{"OUT2_FUNCTION", "52"}})
+  for (const auto& [name, value] :
+       {std::pair{"OUT1_FUNCTION", "51"}, std::pair{"OUT2_FUNCTION", "52"}})
     ASSERT_EQ(param_command(o, {30, ParamAction::kSet, name, value}).status,
               CommissioningStatus::kOk);
   // The operator answers on stdin: the board for both ESCs.

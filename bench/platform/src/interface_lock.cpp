@@ -16,8 +16,7 @@ std::filesystem::path interface_lock_dir() {
   if (const char* dir = std::getenv("AXISBENCH_LOCK_DIR"); dir != nullptr && *dir != '\0')
     return dir;
   if (::access("/run/lock", W_OK) == 0) return "/run/lock";
-  if (const char* dir = std::getenv("XDG_RUNTIME_DIR"); dir != nullptr && *dir != '\0')
-    return dir;
+  if (const char* dir = std::getenv("XDG_RUNTIME_DIR"); dir != nullptr && *dir != '\0') return dir;
   return "/tmp";
 }
 
@@ -43,7 +42,8 @@ InterfaceLock::InterfaceLock(const std::string& interface, const std::string& pu
   fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0666);
   if (fd_ < 0) {
     throw std::runtime_error("cannot open the lock file " + path_.string() + ": " +
-                             std::strerror(errno) + " (set AXISBENCH_LOCK_DIR to a writable folder)");
+                             std::strerror(errno) +
+                             " (set AXISBENCH_LOCK_DIR to a writable folder)");
   }
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int error = errno;
@@ -57,8 +57,7 @@ InterfaceLock::InterfaceLock(const std::string& interface, const std::string& pu
     }
     throw std::runtime_error("cannot lock " + path_.string() + ": " + std::strerror(error));
   }
-  const std::string text =
-      "pid " + std::to_string(::getpid()) + " (axisbench " + purpose + ")\n";
+  const std::string text = "pid " + std::to_string(::getpid()) + " (axisbench " + purpose + ")\n";
   if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, text.data(), text.size(), 0) < 0) {
     // The lock holds without its note: the refusal message then says less, nothing worse.
   }

@@ -4,8 +4,8 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
-#include <memory>
 #include <map>
+#include <memory>
 #include <set>
 #include <variant>
 
@@ -40,8 +40,7 @@ std::uint64_t seconds_us(double s) { return static_cast<std::uint64_t>(std::llro
 class Link {
  public:
   Link(const CommissioningOptions& o, const std::string& purpose)
-      : config_(o.config),
-        imu_(imu_mapping(o.config), 1.0 / o.config.imu.rate_hz) {
+      : config_(o.config), imu_(imu_mapping(o.config), 1.0 / o.config.imu.rate_hz) {
     validate(config_);
     const bool builtin = o.can_interface.empty();
     if (!builtin && !o.faults.empty()) {
@@ -74,9 +73,7 @@ class Link {
     rig_->start(start_us_);
     next_status_us_ = start_us_;
   }
-  ~Link() {
-    rig_->stop();
-  }
+  ~Link() { rig_->stop(); }
   Link(const Link&) = delete;
   Link& operator=(const Link&) = delete;
 
@@ -137,9 +134,7 @@ class Link {
     return r.status_seen && (r.info_known || r.info_given_up);
   }
 
-  double elapsed_s() const {
-    return static_cast<double>(clock_->now_us() - start_us_) * 1e-6;
-  }
+  double elapsed_s() const { return static_cast<double>(clock_->now_us() - start_us_) * 1e-6; }
   double since_start_s(std::uint64_t t_us) const {
     return static_cast<double>(t_us - std::min(t_us, start_us_)) * 1e-6;
   }
@@ -242,7 +237,8 @@ NodesResult Link::snapshot() const {
     row.uptime_s = r.status.uptime_sec;
     for (std::size_t i = 0; i < r.published_count; ++i) {
       const auto& t = r.published[i];
-      row.publishes.push_back({type_label(p, t.data_type_id), t.data_type_id, t.count, t.rate_hz()});
+      row.publishes.push_back(
+          {type_label(p, t.data_type_id), t.data_type_id, t.count, t.rate_hz()});
     }
     row.role = role_text(p, id);
     result.nodes.push_back(std::move(row));
@@ -289,8 +285,7 @@ ParamEntry entry_of(const dronecan::GetSetResponse& r, int index, double t_s) {
 }
 
 // A GetSet by name (get, or set with `value` non-empty). nullopt: unanswered or undecodable.
-std::optional<dronecan::GetSetResponse> getset(Link& link, std::uint8_t node,
-                                               std::string_view name,
+std::optional<dronecan::GetSetResponse> getset(Link& link, std::uint8_t node, std::string_view name,
                                                const dronecan::ParamValue& value = {}) {
   dronecan::GetSetRequest req;
   req.set_name(name);
@@ -325,7 +320,7 @@ std::variant<dronecan::ParamValue, std::string> value_for(const ParamEntry& p,
   const auto range_error = [&](const std::string& shown) -> std::optional<std::string> {
     const auto as_double = [](const dronecan::NumericValue& n) {
       return n.tag == dronecan::NumericValue::Tag::kInteger ? static_cast<double>(n.integer_value)
-                                                             : static_cast<double>(n.real_value);
+                                                            : static_cast<double>(n.real_value);
     };
     const bool has_min = p.min_value.tag != dronecan::NumericValue::Tag::kEmpty;
     const bool has_max = p.max_value.tag != dronecan::NumericValue::Tag::kEmpty;
@@ -340,21 +335,23 @@ std::variant<dronecan::ParamValue, std::string> value_for(const ParamEntry& p,
   switch (p.value.tag) {
     case Tag::kInteger: {
       const auto v = parse_integer(text);
-      if (!v) return fmt::format("{} is an integer parameter: '{}' is not an integer", p.name, text);
+      if (!v)
+        return fmt::format("{} is an integer parameter: '{}' is not an integer", p.name, text);
       if (auto e = range_error(text)) return *e;
       return dronecan::ParamValue::integer(*v);
     }
     case Tag::kReal: {
       const auto v = parse_double(text);
-      if (!v) return fmt::format("{} is a real parameter: '{}' is not a finite number", p.name, text);
+      if (!v)
+        return fmt::format("{} is a real parameter: '{}' is not a finite number", p.name, text);
       if (auto e = range_error(text)) return *e;
       return dronecan::ParamValue::real(static_cast<float>(*v));
     }
     case Tag::kBoolean:
       if (text == "true" || text == "1") return dronecan::ParamValue::boolean(true);
       if (text == "false" || text == "0") return dronecan::ParamValue::boolean(false);
-      return fmt::format("{} is a boolean parameter: give true or false (or 1, 0), not '{}'", p.name,
-                         text);
+      return fmt::format("{} is a boolean parameter: give true or false (or 1, 0), not '{}'",
+                         p.name, text);
     case Tag::kString:
       if (text.size() > dronecan::ParamValue::kMaxString)
         return fmt::format("{} is a string parameter of at most {} bytes: '{}' has {}", p.name,
@@ -422,14 +419,16 @@ std::optional<std::string> execute_opcode(Link& link, int id, std::uint8_t opcod
   const char* what = opcode == dronecan::ExecuteOpcodeRequest::kOpcodeSave ? "save" : "erase";
   const auto answer = link.call(req, static_cast<std::uint8_t>(id));
   if (!answer)
-    return fmt::format("node {} did not answer ExecuteOpcode {} ({} attempts)", id, what, kAttempts);
+    return fmt::format("node {} did not answer ExecuteOpcode {} ({} attempts)", id, what,
+                       kAttempts);
   dronecan::ExecuteOpcodeResponse r;
   if (dronecan::decode(*answer, r) != dronecan::DecodeStatus::kOk)
     return fmt::format("node {}: its ExecuteOpcode answer did not decode", id);
   if (!r.ok) {
-    return fmt::format("node {} answered ExecuteOpcode {} with ok = false (AM32 refuses while its "
-                       "motor runs)",
-                       id, what);
+    return fmt::format(
+        "node {} answered ExecuteOpcode {} with ok = false (AM32 refuses while its "
+        "motor runs)",
+        id, what);
   }
   return std::nullopt;
 }
@@ -518,10 +517,8 @@ nlohmann::json nodes_json(const NodesResult& r) {
                      {"publishes", publishes},
                      {"role", n.role}});
   }
-  return {{"listened_s", r.listened_s},
-          {"nodes", nodes},
-          {"notes", r.notes},
-          {"counters", r.counters}};
+  return {
+      {"listened_s", r.listened_s}, {"nodes", nodes}, {"notes", r.notes}, {"counters", r.counters}};
 }
 
 NodesResult list_nodes(const CommissioningOptions& options, double listen_s) {
@@ -537,7 +534,9 @@ void watch_nodes(const CommissioningOptions& options, double refresh_s, double m
                  const std::function<void(const NodesResult&)>& on_refresh) {
   Link link(options, "nodes --watch");
   const int stops_before = signals.stops.load(std::memory_order_acquire);
-  const auto stopped = [&] { return signals.stops.load(std::memory_order_acquire) != stops_before; };
+  const auto stopped = [&] {
+    return signals.stops.load(std::memory_order_acquire) != stops_before;
+  };
   while (!stopped() && (max_s <= 0.0 || link.elapsed_s() < max_s)) {
     link.run_until(stopped, refresh_s);
     NodesResult result = link.snapshot();
@@ -595,9 +594,9 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
     case ParamAction::kSet: {
       const auto r = getset(link, node, request.name);
       if (!r) {
-        return fail(CommissioningStatus::kNodeFailed,
-                    fmt::format("node {} did not answer GetSet for {}", request.node_id,
-                                request.name));
+        return fail(
+            CommissioningStatus::kNodeFailed,
+            fmt::format("node {} did not answer GetSet for {}", request.node_id, request.name));
       }
       if (r->name_count == 0) {
         return fail(CommissioningStatus::kBadInput,
@@ -655,9 +654,10 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
                                              : dronecan::ExecuteOpcodeRequest::kOpcodeErase))
         return fail(CommissioningStatus::kNodeFailed, *problem);
       result.message = save ? fmt::format("node {}: parameters saved", request.node_id)
-                            : fmt::format("node {}: parameters erased to their defaults (from the "
-                                          "next restart on some firmware)",
-                                          request.node_id);
+                            : fmt::format(
+                                  "node {}: parameters erased to their defaults (from the "
+                                  "next restart on some firmware)",
+                                  request.node_id);
       break;
     }
     case ParamAction::kRestart:
@@ -669,7 +669,8 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
       break;
   }
   result.counters = link.counters();
-  if (auto note = link.save_table(); !note.empty()) result.message += (result.message.empty() ? "" : "; ") + note;
+  if (auto note = link.save_table(); !note.empty())
+    result.message += (result.message.empty() ? "" : "; ") + note;
   return result;
 }
 
@@ -698,7 +699,8 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
   std::vector<int> order = esc_order;
   for (int k = 0; order.size() < static_cast<std::size_t>(escs); ++k) {
     const auto id = choose ? choose(k, link.snapshot()) : std::nullopt;
-    if (!id) return fail(CommissioningStatus::kBadInput, fmt::format("no node given for ESC {}", k));
+    if (!id)
+      return fail(CommissioningStatus::kBadInput, fmt::format("no node given for ESC {}", k));
     check_node_id(*id);
     order.push_back(*id);
   }
@@ -709,14 +711,19 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
     const int id = order[static_cast<std::size_t>(k)];
     const auto node = static_cast<std::uint8_t>(id);
     if (!firmware.count(id)) {
-      if (auto problem = wait_for_node(link, id)) return fail(CommissioningStatus::kNodeFailed, *problem);
+      if (auto problem = wait_for_node(link, id))
+        return fail(CommissioningStatus::kNodeFailed, *problem);
       const auto am32 = getset(link, node, "ESC_INDEX");
-      if (!am32) return fail(CommissioningStatus::kNodeFailed, fmt::format("node {} did not answer GetSet", id));
+      if (!am32)
+        return fail(CommissioningStatus::kNodeFailed,
+                    fmt::format("node {} did not answer GetSet", id));
       if (am32->name_count != 0) {
         firmware[id] = "am32";
       } else {
         const auto periph = getset(link, node, "OUT1_FUNCTION");
-        if (!periph) return fail(CommissioningStatus::kNodeFailed, fmt::format("node {} did not answer GetSet", id));
+        if (!periph)
+          return fail(CommissioningStatus::kNodeFailed,
+                      fmt::format("node {} did not answer GetSet", id));
         if (periph->name_count == 0) {
           return fail(CommissioningStatus::kBadInput,
                       fmt::format("node {} has neither ESC_INDEX (AM32) nor OUT1_FUNCTION "
@@ -726,8 +733,9 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
         firmware[id] = "ap_periph";
       }
     } else if (firmware[id] == "am32") {
-      return fail(CommissioningStatus::kBadInput,
-                  fmt::format("node {} (AM32) is named for two ESCs: an AM32 drives one motor", id));
+      return fail(
+          CommissioningStatus::kBadInput,
+          fmt::format("node {} (AM32) is named for two ESCs: an AM32 drives one motor", id));
     }
     AssignStep step;
     step.motor = k;
@@ -749,7 +757,9 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
     step.before = before->value.integer_value;
     const auto asked = dronecan::ParamValue::integer(step.value);
     const auto after = getset(link, node, step.param, asked);
-    if (!after) return fail(CommissioningStatus::kNodeFailed, fmt::format("node {} did not answer the set of {}", id, step.param));
+    if (!after)
+      return fail(CommissioningStatus::kNodeFailed,
+                  fmt::format("node {} did not answer the set of {}", id, step.param));
     if (classify_set(asked, before->value, after->value) != SetOutcome::kApplied) {
       return fail(CommissioningStatus::kNodeFailed,
                   fmt::format("node {} reports {} = {} after the set of {}", id, step.param,
@@ -761,7 +771,8 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
   std::set<int> done;
   for (const auto& step : result.steps) {
     if (!done.insert(step.node_id).second) continue;
-    if (auto problem = execute_opcode(link, step.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
+    if (auto problem =
+            execute_opcode(link, step.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
       return fail(CommissioningStatus::kNodeFailed, *problem);
     if (auto problem = restart_node(link, step.node_id))
       return fail(CommissioningStatus::kNodeFailed, *problem);

@@ -116,10 +116,10 @@ SetOutcome classify_set(const dronecan::ParamValue& asked, const dronecan::Param
 struct ParamResult {
   CommissioningStatus status = CommissioningStatus::kOk;
   std::string message;  ///< why, when not kOk; the outcome of save/erase/restart when kOk
-  std::vector<ParamEntry> entries;  ///< list: every one; get: one; set: the value reported back
-  std::optional<ParamEntry> before;        ///< set: the parameter before
-  std::optional<SetOutcome> set_outcome;   ///< set
-  double ready_s = 0.0;  ///< bus time at which the node was heard and known
+  std::vector<ParamEntry> entries;   ///< list: every one; get: one; set: the value reported back
+  std::optional<ParamEntry> before;  ///< set: the parameter before
+  std::optional<SetOutcome> set_outcome;  ///< set
+  double ready_s = 0.0;                   ///< bus time at which the node was heard and known
   nlohmann::json counters;
 };
 
