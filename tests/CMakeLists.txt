@@ -132,3 +132,8 @@ target_link_libraries(test_session_profiles PRIVATE axisbench_bench)
 # can.bitrate out of range, the busiest step's frame count.
 axisbench_test(test_can_interface bench/test_can_interface.cpp)
 target_link_libraries(test_can_interface PRIVATE axisbench_bench)
+
+# Commissioning (issue 14): nodes, param, --assign and the interface lock against the built-in
+# emulator's firmware profiles on the virtual clock.
+axisbench_test(test_commissioning PREFIX commissioning. commissioning/test_commissioning.cpp)
+target_link_libraries(test_commissioning PRIVATE axisbench_bench)
