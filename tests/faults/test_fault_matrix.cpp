@@ -2,14 +2,17 @@
 // monitor of DESIGN.md section 5 with its fault -> time to detection, time until the bench's
 // RawCommand on the bus is zero, the reason recorded, files intact -- all read back from the
 // session's files. Each case prints a "FAULT-MATRIX | ... |" line (the table's row) and appends
-// it to $AXISBENCH_FAULT_MATRIX when set.
+// it to $AXISBENCH_FAULT_MATRIX when set. Every case also runs through `simulate` and through
+// `run --virtual-clock` at the command line, which must end the same way (one session engine).
 
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <csignal>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "axisbench/cli/cli.hpp"
 #include "axisbench/record/recorder.hpp"
@@ -71,79 +74,130 @@ TEST_P(FaultMatrix, DetectZeroRecordAndKeepTheFiles) {
   expect_safe_abort(f, c.reason, c.timeout_s);
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    InProcess, FaultMatrix,
-    ::testing::Values(
-        MatrixCase{
-            "imu_silence", "IMU silence", {"imu-silence@9"}, {}, "IMU (node 20) silent", 9.0, 0.05},
-        MatrixCase{"imu_stuck", "IMU stuck", {"imu-stuck@9"}, {}, "stuck", 9.0, 20 * 0.005},
-        MatrixCase{
-            "imu_nan", "non-finite values", {"imu-nan@9"}, {}, "non-finite IMU data", 9.0, 0.0},
-        MatrixCase{"esc_silence",
-                   "ESC silence",
-                   {"esc-silence:1@9"},
-                   {},
-                   "ESC 1 (node 30) silent",
-                   9.0,
-                   0.2},
-        MatrixCase{"tilt",
-                   "tilt limit",
-                   {"torque-step:3@9"},
-                   {"safety.tracking_error_limit_rad=1.0"},
-                   "tilt beyond",
-                   9.0,
-                   0.5},
-        MatrixCase{"tracking",
-                   "tracking error",
-                   {"torque-step:0.6@9"},
-                   {"safety.tracking_error_limit_rad=0.01"},
-                   "tracking error",
-                   9.0,
-                   0.5},
-        // The rig's nodes as DroneCAN nodes (NodeStatus, once a second): a node that says it is
-        // failing, one that rebooted, an ESC that disarmed itself. The restart is of the IMU
-        // board, whose silence (1 s in the emulator) would trip first at its default timeout.
-        MatrixCase{"node_health",
-                   "rig node health",
-                   {"node-health:imu:error@9"},
-                   {},
-                   "IMU node 20 reports health ERROR while armed",
-                   9.0,
-                   1.0},
-        // Static profile: the subject is the uptime going back. An AP_Periph board that
-        // reboots is silent until it is allocated again (2-3 s): at the default silence timeout
-        // the IMU-silence monitor names it at once, and with that raised the uncontrolled rig
-        // trips the tilt limit first. The static node comes back after 1 s.
-        MatrixCase{"node_restart",
-                   "rig node restart",
-                   {"node-restart:imu@9"},
-                   testing::static_nodes({"safety.imu_silence_timeout_s=3"}),
-                   "IMU node 20 restarted while armed",
-                   9.0,
-                   2.0},
-        MatrixCase{"esc_refuse",
-                   "ESC refuses to spin",
-                   {"esc-refuse:1@9"},
-                   {"safety.esc_spin_timeout_s=0.1"},
-                   "ESC 1 (node 30) refuses to spin",
-                   9.0,
-                   // The AP_Periph board reports 0 rpm for an output it drives at zero at once
-                   // (no commutation, no speed); its next esc.Status (50 Hz) shows it, then the
-                   // 0.1 s timeout runs.
-                   0.02 + 0.1 + 0.02},
-        // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
-        // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The
-        // eigenvalues are the default bandwidths, the same loop at 1 ms; the stillness limit
-        // follows the noise.)
-        MatrixCase{"imu_silence_1ms",
-                   "IMU silence (1 ms step, 500 Hz IMU)",
-                   {"imu-silence@9"},
-                   {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_silence_timeout_s=0.01",
-                    "safety.still_rate_limit_rad_s=0.06"},
-                   "IMU (node 20) silent",
-                   9.0,
-                   0.01 - kStep + 0.001}),
-    [](const auto& param_info) { return std::string(param_info.param.name); });
+// Every case of the matrix (docs/safety.md), for the matrix itself and for the comparison of
+// `simulate` with `run --virtual-clock` below.
+const auto kMatrixCases = ::testing::Values(
+    MatrixCase{
+        "imu_silence", "IMU silence", {"imu-silence@9"}, {}, "IMU (node 20) silent", 9.0, 0.05},
+    MatrixCase{"imu_stuck", "IMU stuck", {"imu-stuck@9"}, {}, "stuck", 9.0, 20 * 0.005},
+    MatrixCase{"imu_nan", "non-finite values", {"imu-nan@9"}, {}, "non-finite IMU data", 9.0, 0.0},
+    MatrixCase{
+        "esc_silence", "ESC silence", {"esc-silence:1@9"}, {}, "ESC 1 (node 30) silent", 9.0, 0.2},
+    MatrixCase{"tilt",
+               "tilt limit",
+               {"torque-step:3@9"},
+               {"safety.tracking_error_limit_rad=1.0"},
+               "tilt beyond",
+               9.0,
+               0.5},
+    MatrixCase{"tracking",
+               "tracking error",
+               {"torque-step:0.6@9"},
+               {"safety.tracking_error_limit_rad=0.01"},
+               "tracking error",
+               9.0,
+               0.5},
+    // The rig's nodes as DroneCAN nodes (NodeStatus, once a second): a node that says it is
+    // failing, one that rebooted, an ESC that disarmed itself. The restart is of the IMU
+    // board, whose silence (1 s in the emulator) would trip first at its default timeout.
+    MatrixCase{"node_health",
+               "rig node health",
+               {"node-health:imu:error@9"},
+               {},
+               "IMU node 20 reports health ERROR while armed",
+               9.0,
+               1.0},
+    // Static profile: the subject is the uptime going back. An AP_Periph board that
+    // reboots is silent until it is allocated again (2-3 s): at the default silence timeout
+    // the IMU-silence monitor names it at once, and with that raised the uncontrolled rig
+    // trips the tilt limit first. The static node comes back after 1 s.
+    MatrixCase{"node_restart",
+               "rig node restart",
+               {"node-restart:imu@9"},
+               testing::static_nodes({"safety.imu_silence_timeout_s=3"}),
+               "IMU node 20 restarted while armed",
+               9.0,
+               2.0},
+    MatrixCase{"esc_refuse",
+               "ESC refuses to spin",
+               {"esc-refuse:1@9"},
+               {"safety.esc_spin_timeout_s=0.1"},
+               "ESC 1 (node 30) refuses to spin",
+               9.0,
+               // The AP_Periph board reports 0 rpm for an output it drives at zero at once
+               // (no commutation, no speed); its next esc.Status (50 Hz) shows it, then the
+               // 0.1 s timeout runs.
+               0.02 + 0.1 + 0.02},
+    // Faster step and IMU: the timeouts scale, the figures follow. (A 1 kHz RawIMU does not
+    // fit on a 1 Mbit/s bus: 7 frames of ~160 bits each per sample; 500 Hz does. The
+    // eigenvalues are the default bandwidths, the same loop at 1 ms; the stillness limit
+    // follows the noise.)
+    MatrixCase{"imu_silence_1ms",
+               "IMU silence (1 ms step, 500 Hz IMU)",
+               {"imu-silence@9"},
+               {"control.step_s=0.001", "imu.rate_hz=500", "safety.imu_silence_timeout_s=0.01",
+                "safety.still_rate_limit_rad_s=0.06"},
+               "IMU (node 20) silent",
+               9.0,
+               0.01 - kStep + 0.001});
+
+std::string case_name(const ::testing::TestParamInfo<MatrixCase>& info) { return info.param.name; }
+
+INSTANTIATE_TEST_SUITE_P(InProcess, FaultMatrix, kMatrixCases, case_name);
+
+// `simulate` is `run` on the virtual clock: one session engine. Each matrix case through both
+// commands, as an operator types them, ends the same way: exit status, end state, reason,
+// abort time, steps, the last command zero.
+class SimulateAndRun : public ::testing::TestWithParam<MatrixCase> {};
+
+struct CommandEnd {
+  int code = -1;
+  nlohmann::json json;
+};
+
+CommandEnd run_command(const std::string& command, const MatrixCase& c) {
+  const auto dir = testing::fresh_dir(std::string("same_end_") + command + "_" + c.name);
+  std::vector<std::string> args{command,
+                                "--profile",
+                                "hold:value=0",
+                                "--duration",
+                                fmt::format("{}", kRunS),
+                                "--out",
+                                dir.string(),
+                                "--force",
+                                "--quiet",
+                                "--no-report",
+                                "--set",
+                                "session.calibration_file=" + (dir / "none.json").string()};
+  if (command == "run") args.emplace_back("--virtual-clock");
+  for (const auto& f : c.faults) args.insert(args.end(), {"--fault", f});
+  for (const auto& o : c.overrides) args.insert(args.end(), {"--set", o});
+  std::vector<char*> argv{const_cast<char*>("axisbench")};
+  for (auto& a : args) argv.push_back(a.data());
+  CommandEnd end;
+  end.code = run_cli(static_cast<int>(argv.size()), argv.data());
+  end.json = testing::read_json(dir / "session.json");
+  return end;
+}
+
+TEST_P(SimulateAndRun, EndTheSameWay) {
+  const auto& c = GetParam();
+  const CommandEnd simulated = run_command("simulate", c);
+  const CommandEnd run = run_command("run", c);
+  EXPECT_EQ(simulated.code, kExitAborted);
+  EXPECT_EQ(run.code, simulated.code);
+  EXPECT_EQ(simulated.json["kind"], "simulate");
+  EXPECT_EQ(run.json["kind"], "run");
+  for (const char* key : {"end_state", "outcome", "abort_reason", "abort_time_s"}) {
+    EXPECT_EQ(run.json[key], simulated.json[key]) << key;
+  }
+  EXPECT_EQ(run.json["counters"]["steps"], simulated.json["counters"]["steps"]);
+  EXPECT_EQ(run.json["metrics"], simulated.json["metrics"]);
+  EXPECT_NE(simulated.json["abort_reason"].get<std::string>().find(c.reason), std::string::npos)
+      << simulated.json["abort_reason"];
+}
+
+INSTANTIATE_TEST_SUITE_P(InProcess, SimulateAndRun, kMatrixCases, case_name);
 
 // --- cases driven through BenchSession with a Recorder (the hooks run_session lacks) ---------
 
