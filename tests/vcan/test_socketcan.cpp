@@ -203,8 +203,13 @@ TEST(SocketCan, PlantEmulatorServesABenchNode) {
   const pid_t child = fork();
   ASSERT_GE(child, 0);
   if (child == 0) {
+    // Static nodes at the IDs the bench node below expects (20; 30 and 31): this test is about
+    // the transport carrying a session's traffic, not about allocation (the VM's session tests
+    // run the AP_Periph boards).
     execlp(emulator.c_str(), emulator.c_str(), "--can", kVcan.c_str(), "--duration", "30",
-           "--quiet", static_cast<char*>(nullptr));
+           "--quiet", "--set", "emulator.profile=static", "--set", "can.imu_unique_id=\"\"",
+           "--set", "can.esc_unique_ids=[]", "--set", "can.esc_node_ids=[30, 31]",
+           static_cast<char*>(nullptr));
     _exit(127);
   }
   SocketCanTransport bus(params_for(kVcan));
