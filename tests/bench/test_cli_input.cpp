@@ -23,6 +23,7 @@
 #include "axisbench/config/config.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/session/session_checks.hpp"
+#include "cli_test_support.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -30,35 +31,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliResult {
-  int code = -1;
-  std::string out, err;
-};
-
-// Runs `axisbench ARGS...` in this process, capturing std::cout and std::cerr.
-CliResult cli(const std::vector<std::string>& args) {
-  std::vector<std::string> all{"axisbench"};
-  all.insert(all.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : all) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  std::ostringstream out, err;
-  auto* old_out = std::cout.rdbuf(out.rdbuf());
-  auto* old_err = std::cerr.rdbuf(err.rdbuf());
-  CliResult r;
-  try {
-    r.code = run_cli(static_cast<int>(all.size()), argv.data());
-  } catch (...) {
-    std::cout.rdbuf(old_out);
-    std::cerr.rdbuf(old_err);
-    throw;
-  }
-  std::cout.rdbuf(old_out);
-  std::cerr.rdbuf(old_err);
-  r.out = out.str();
-  r.err = err.str();
-  return r;
-}
+using testing::cli;
+using testing::CliResult;
 
 std::string joined(const std::vector<std::string>& args) {
   std::string s;

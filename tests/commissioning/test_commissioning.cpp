@@ -17,6 +17,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "../bench/cli_test_support.hpp"
 #include "../bench/session_test_support.hpp"
 #include "axisbench/cli/cli.hpp"
 #include "axisbench/config/config.hpp"
@@ -34,33 +35,8 @@ constexpr const char* kEscBoard = "415842454d5502000000000000000000";
 constexpr const char* kAm32Esc0 = "415842454d5510000000000000000000";
 constexpr const char* kAm32Esc1 = "415842454d5511000000000000000000";
 
-struct CliResult {
-  int code = -1;
-  std::string out, err;
-};
-
-CliResult cli(std::vector<std::string> args) {
-  args.insert(args.begin(), "axisbench");
-  std::vector<char*> argv;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  std::ostringstream out, err;
-  auto* old_out = std::cout.rdbuf(out.rdbuf());
-  auto* old_err = std::cerr.rdbuf(err.rdbuf());
-  CliResult r;
-  try {
-    r.code = run_cli(static_cast<int>(args.size()), argv.data());
-  } catch (...) {
-    std::cout.rdbuf(old_out);
-    std::cerr.rdbuf(old_err);
-    throw;
-  }
-  std::cout.rdbuf(old_out);
-  std::cerr.rdbuf(old_err);
-  r.out = out.str();
-  r.err = err.str();
-  return r;
-}
+using testing::cli;
+using testing::CliResult;
 
 // The config keys of a profile's rig, its roles bound to the emulated boards, with the saved
 // parameters in `state` (so they outlive one command, as on a real rig).
