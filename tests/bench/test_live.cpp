@@ -705,8 +705,8 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
   }
   EXPECT_EQ(server.counters().bad_requests, 200u);
 
-  // 1 000 connections opened and held: the server keeps max_connections and closes the rest at
-  // once, counting them.
+  // 1 000 connections opened and held: the server keeps max_connections open, closing the
+  // oldest idle one for each newcomer and counting it; the session's STOP still gets through.
   constexpr int kHeld = 1000;
   for (int i = 0; i < 2000 && server.counters().connections_open != 1; ++i)
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
@@ -723,15 +723,18 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
     LiveCounters c;
     for (int i = 0; i < 4000; ++i) {
       c = server.counters();
-      // The stalled WebSocket is one of the cap's connections.
-      if (c.connections_refused + c.connections_open >= kHeld + 1) break;
+      // The stalled WebSocket is one of the cap's connections, and is never the one evicted.
+      if (c.connections_evicted + c.connections_refused >= kHeld + 1 - cap &&
+          c.connections_open == cap)
+        break;
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     EXPECT_EQ(c.connections_open, cap) << "the cap holds";
-    EXPECT_EQ(c.connections_refused, kHeld + 1 - cap);
-    // A refused connection is closed by the server: the first of those held beyond the cap
-    // reads its end (the first ones were accepted and are held open).
-    EXPECT_EQ(held.back()->read_to_end().second, RawConnection::End::closed);
+    EXPECT_EQ(c.connections_evicted, kHeld + 1 - cap) << "the oldest idle ones made room";
+    EXPECT_EQ(c.connections_refused, 0u) << "an idle one could always be closed";
+    EXPECT_EQ(c.stream_clients, 1u) << "the WebSocket viewer is kept";
+    // An evicted connection is closed by the server: the first one held reads its end.
+    EXPECT_EQ(held.front()->read_to_end().second, RawConnection::End::closed);
     // And the loop goes on meanwhile: it keeps offering rows to the ring.
     bool advanced = false;
     for (int i = 0; i < 4000 && !advanced; ++i) {
@@ -739,30 +742,21 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     EXPECT_TRUE(advanced) << "the session advances while the server is at its cap";
+    EXPECT_EQ(signals.stops.load(), 0) << "nothing of this stopped anything";
+    // The page's STOP, sent while the 1 000 are held, reaches the session.
+    EXPECT_EQ(stop(port, {{"X-Axisbench-Token", server.token()}}).status, 200);
+    EXPECT_EQ(signals.stops.load(), 1);
   }
-  // Once they are closed the server answers again.
-  int status = 0;
-  for (int i = 0; i < 4000 && status != 200; ++i) {
-    try {
-      status = get(port, "/api/status").status;
-    } catch (const std::exception&) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-  }
-  EXPECT_EQ(status, 200);
-  EXPECT_EQ(signals.stops.load(), 0) << "nothing of this stopped anything";
-
-  signals.request_stop(0);
   loop.join();
   wait_drained(server);
   const auto c = server.counters();
   const auto json = testing::read_json(result.folder / "session.json");
   const auto steps = json["counters"]["steps"].get<std::uint64_t>();
   std::cout << fmt::format(
-      "hostile: {} steps; {} connections refused, {} bad requests; ring {} pushed, {} dropped; "
-      "stalled client {} rows dropped\n",
-      steps, c.connections_refused, c.bad_requests, c.rows_pushed, c.ring_dropped,
-      c.client_rows_dropped);
+      "hostile: {} steps; {} connections evicted, {} refused, {} bad requests; ring {} pushed, "
+      "{} dropped; stalled client {} rows dropped\n",
+      steps, c.connections_evicted, c.connections_refused, c.bad_requests, c.rows_pushed,
+      c.ring_dropped, c.client_rows_dropped);
   EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
   EXPECT_EQ(json["end_state"], "disarmed") << "the stop spooled down, nothing aborted";
   EXPECT_TRUE(json["abort_reason"].is_null());

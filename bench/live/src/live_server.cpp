@@ -11,6 +11,7 @@
 #include <fstream>
 #include <functional>
 #include <future>
+#include <list>
 #include <random>
 #include <sstream>
 #include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange
@@ -149,6 +150,7 @@ nlohmann::json to_json(const LiveCounters& c) {
           {"not_found", c.not_found},
           {"bad_method", c.bad_method},
           {"connections_refused", c.connections_refused},
+          {"connections_evicted", c.connections_evicted},
           {"connections_open", c.connections_open},
           {"bad_requests", c.bad_requests}};
 }
@@ -196,6 +198,7 @@ LiveEndpoint parse_live_endpoint(const std::string& spec, std::string_view optio
 // thread reaches the rest through asio::post.
 
 class WsClient;
+class HttpConnection;
 
 struct LiveServer::Impl {
   Impl(const LiveOptions& o, OperatorSignals& s)
@@ -236,7 +239,7 @@ struct LiveServer::Impl {
 
   std::atomic<std::uint64_t> rows_seen{0}, client_rows_sent{0}, client_rows_dropped{0},
       stream_clients{0}, http_requests{0}, stop_requests{0}, stop_refused{0}, host_refused{0},
-      not_found{0}, bad_method{0}, connections_refused{0}, bad_requests{0};
+      not_found{0}, bad_method{0}, connections_refused{0}, connections_evicted{0}, bad_requests{0};
   // Changed on this thread only; atomic so that counters() may read it from another.
   std::atomic<int> connections{0};
 
@@ -244,6 +247,11 @@ struct LiveServer::Impl {
   std::vector<SessionRow> batch;  ///< rows taken from the ring in one drain
   std::deque<SessionRow> history;
   std::vector<std::weak_ptr<WsClient>> clients;
+  /// HTTP connections not upgraded to WebSocket, oldest first: at the cap the oldest one waiting
+  /// for a request is closed to make room, so that held or idle connections can never keep a
+  /// STOP from the page out (the WebSocket viewers are never closed for it).
+  std::list<std::weak_ptr<HttpConnection>> http_connections;
+  bool evict_oldest_idle();
   std::filesystem::path dir;
   bool session_known = false, session_over = false;
   SessionRow last{};
@@ -412,10 +420,30 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   HttpConnection(tcp::socket socket, LiveServer::Impl& server)
       : stream_(std::move(socket)), server_(server) {}
   ~HttpConnection() {
+    if (registered_) server_.http_connections.erase(slot_);
     if (!upgraded_) --server_.connections;
   }
 
+  /// Registers the connection among the HTTP ones (for eviction at the cap), then reads.
+  void start() {
+    slot_ = server_.http_connections.insert(server_.http_connections.end(), weak_from_this());
+    registered_ = true;
+    read();
+  }
+
+  /// True while the connection waits for (or reads) a request: no answer of ours is in flight.
+  bool idle() const { return reading_ && !evicted_; }
+
+  /// Closes the connection to make room for a newer one; its pending read ends aborted.
+  void evict() {
+    evicted_ = true;
+    beast::error_code ignored;
+    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+    stream_.socket().close(ignored);
+  }
+
   void read() {
+    reading_ = true;
     parser_.emplace();
     parser_->header_limit(kHeaderLimit);
     parser_->body_limit(kBodyLimit);
@@ -427,6 +455,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
 
  private:
   void on_read(beast::error_code ec) {
+    reading_ = false;
+    if (evicted_) return;
     if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
         ec == asio::error::operation_aborted || ec == asio::error::connection_reset) {
       return shutdown();
@@ -470,6 +500,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
       }
       stream_.expires_never();
       upgraded_ = true;
+      server_.http_connections.erase(slot_);
+      registered_ = false;
       auto client = std::make_shared<WsClient>(stream_.release_socket(), server_, rate);
       client->accept(std::move(req));
       return;
@@ -498,7 +530,22 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   std::shared_ptr<http::response<http::string_body>> response_;
   LiveServer::Impl& server_;
   bool upgraded_ = false;
+  bool registered_ = false;
+  bool reading_ = false;
+  bool evicted_ = false;
+  std::list<std::weak_ptr<HttpConnection>>::iterator slot_;
 };
+
+bool LiveServer::Impl::evict_oldest_idle() {
+  for (const auto& weak : http_connections) {
+    if (auto connection = weak.lock(); connection && connection->idle()) {
+      connection->evict();
+      ++connections_evicted;
+      return true;
+    }
+  }
+  return false;
+}
 
 LiveCounters LiveServer::Impl::snapshot() const {
   LiveCounters c;
@@ -515,6 +562,7 @@ LiveCounters LiveServer::Impl::snapshot() const {
   c.not_found = not_found.load();
   c.bad_method = bad_method.load();
   c.connections_refused = connections_refused.load();
+  c.connections_evicted = connections_evicted.load();
   c.connections_open = static_cast<std::uint64_t>(std::max(0, connections.load()));
   c.bad_requests = bad_requests.load();
   return c;
@@ -550,13 +598,16 @@ void LiveServer::Impl::accept() {
   acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
     if (ec == asio::error::operation_aborted) return;
     if (!ec) {
-      if (connections >= options.max_connections) {
+      // At the cap the oldest idle HTTP connection makes room (it is counted out when its
+      // aborted read has run, so `connections` may stand one above the cap meanwhile); with
+      // every slot a WebSocket viewer or busy, the newcomer is closed.
+      if (connections >= options.max_connections && !evict_oldest_idle()) {
         ++connections_refused;
         beast::error_code ignored;
         socket.close(ignored);
       } else {
         ++connections;
-        std::make_shared<HttpConnection>(std::move(socket), *this)->read();
+        std::make_shared<HttpConnection>(std::move(socket), *this)->start();
       }
     }
     accept();

@@ -53,8 +53,10 @@ struct LiveOptions {
   std::size_t ring_capacity = 8192;  ///< rows between the loop and this thread
   double history_s = 10.0;           ///< session time replayed to a client that connects
   std::size_t client_queue_bytes = 4u << 20;  ///< unsent data a client may have before drops
-  int max_connections = 64;                   ///< beyond: closed at once, counted
-  double default_rate_hz = 50.0;              ///< WS rows per second of session time, unless ?rate=
+  /// At the cap the oldest idle HTTP connection is closed for a newcomer (counted as evicted);
+  /// with every slot a WebSocket or busy, the newcomer is closed at once (counted as refused).
+  int max_connections = 64;
+  double default_rate_hz = 50.0;  ///< WS rows per second of session time, unless ?rate=
   double drain_interval_s = 0.02;
   std::string token;  ///< the stop token; empty: 128 random bits from std::random_device
   /// Non-empty: `report --serve`, these finished sessions' folders read-only (report_server.hpp)
@@ -76,7 +78,8 @@ struct LiveCounters {
   std::uint64_t host_refused = 0;         ///< 403: a Host that is not this server's (DNS rebinding)
   std::uint64_t not_found = 0;            ///< 404
   std::uint64_t bad_method = 0;           ///< 405
-  std::uint64_t connections_refused = 0;  ///< beyond max_connections
+  std::uint64_t connections_refused = 0;  ///< beyond max_connections, no idle one to evict
+  std::uint64_t connections_evicted = 0;  ///< idle HTTP connections closed for a newcomer
   std::uint64_t connections_open = 0;     ///< HTTP and WebSocket connections now (<= the cap)
   std::uint64_t bad_requests = 0;         ///< 400 malformed or 431 headers too long, then closed
 };
