@@ -6,10 +6,12 @@
 #
 #   scripts/live-load.sh [BUILD_DIR] [--doc FILE]
 #   LIVE_LOAD_S=60 LIVE_LOAD_CLIENTS=20 LIVE_LOAD_RATE=50 LIVE_LOAD_ROUNDS=1 LIVE_LOAD_RT=1 \
+#     LIVE_LOAD_CLIENT_CPUS=0 LIVE_LOAD_CLIENT_NICE=10 \
 #     LIVE_LOAD_OUT=/tmp/ll scripts/live-load.sh build --doc docs/performance.md
 #
 # LIVE_LOAD_RT=1 (the default when root) runs the sessions with --rt --cpu LIVE_LOAD_CPU
-# (default: the last CPU). Output in $LIVE_LOAD_OUT (default a new /tmp/axisbench-live-load.XXXX):
+# (default: the last CPU); the clients run niced (LIVE_LOAD_CLIENT_NICE, default 10) on
+# LIVE_LOAD_CLIENT_CPUS (default: every CPU but the loop's). Output in $LIVE_LOAD_OUT (default a new /tmp/axisbench-live-load.XXXX):
 # the sessions, runs.json, live_load.md, live_load.png; with --doc FILE the section "Live view
 # under load" is spliced into FILE and the figure copied to figures/live-load.png beside it,
 # only when every run started with a load average below 0.5 (LIVE_LOAD_FORCE=1 overrides).
@@ -43,5 +45,6 @@ echo "live-load: load average now $(cut -d' ' -f1-3 /proc/loadavg); output in $o
 exec /usr/bin/python3 "$repo/tools/live_load.py" --axisbench "$axisbench" --out "$out" \
   --seconds "${LIVE_LOAD_S:-60}" --clients "${LIVE_LOAD_CLIENTS:-20}" \
   --rate "${LIVE_LOAD_RATE:-50}" --rounds "${LIVE_LOAD_ROUNDS:-1}" \
+  --client-cpus "${LIVE_LOAD_CLIENT_CPUS:-}" --client-nice "${LIVE_LOAD_CLIENT_NICE:-10}" \
   --commit "$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo '?')" \
   "${rt[@]}" "${force[@]}" "${sets[@]}" "${doc[@]}"

@@ -104,7 +104,14 @@ class StreamClient:
                 return
 
 
-def run_clients(host, port, n, rate, stop, result):
+def run_clients(host, port, n, rate, stop, result, cpus, niceness):
+    # This thread only (Linux: a TID names one thread): the clients stand for viewers elsewhere,
+    # so they stay off the loop's CPU and below the session's helpers, as a browser on the rig
+    # computer would be asked to; the session itself keeps the CPUs and priority it was given.
+    tid = threading.get_native_id()
+    if cpus:
+        os.sched_setaffinity(tid, cpus)
+    os.setpriority(os.PRIO_PROCESS, tid, niceness)
     clients = [StreamClient(host, port, rate) for _ in range(n)]
     result["connected"] = len(clients)
     sel = selectors.DefaultSelector()
@@ -122,6 +129,16 @@ def run_clients(host, port, n, rate, stop, result):
     result["dropped"] = [c.dropped for c in clients]
     for c in clients:
         c.sock.close()
+
+
+def client_cpus(args):
+    """The CPUs the clients may use: --client-cpus, or with --rt every CPU but the loop's."""
+    if args.client_cpus:
+        return sorted(int(c) for c in args.client_cpus.split(","))
+    if args.rt:
+        others = sorted(os.sched_getaffinity(0) - {args.cpu})
+        return others or [args.cpu]
+    return []
 
 
 def wait_for_line(path, process, prefix, bound_s=60.0):
@@ -160,7 +177,8 @@ def one_run(args, kind, index, out):
     wait_for_line(stderr_path, p, "live view: ")
     if kind == "clients":
         thread = threading.Thread(target=run_clients,
-                                  args=("127.0.0.1", port, args.clients, args.rate, stop, clients))
+                                  args=("127.0.0.1", port, args.clients, args.rate, stop, clients,
+                                        client_cpus(args), args.client_nice))
         thread.start()
     p.wait()
     stop.set()
@@ -226,7 +244,10 @@ def section(args, runs, quiet):
         f"`--profile hold:value=0`, the 1 ms settings above"
         f"{''.join(', `--set ' + kv + '`' for kv in args.set)}) with `--live`, with {args.clients} "
         f"WebSocket clients of `/api/stream?rate={args.rate}` and with none, interleaved "
-        f"({', '.join(r['kind'] for r in runs)}). The clients run on the same machine. "
+        f"({', '.join(r['kind'] for r in runs)}). The clients run on the same machine, "
+        f"{('on CPU ' + ','.join(map(str, client_cpus(args)))) if client_cpus(args) else 'on any CPU'}"
+        f", nice {args.client_nice} (as a browser on the rig computer should be; from another "
+        "machine only the network stack's share would be left). "
         "Lateness over the closed-loop steps.")
     if not quiet:
         lines += ["", "**Not a figure for this page: the machine was not quiet** (load average "
@@ -284,6 +305,9 @@ def main():
     ap.add_argument("--rounds", type=int, default=1, help="pairs: none+clients, clients+none, ...")
     ap.add_argument("--rt", action="store_true")
     ap.add_argument("--cpu", type=int, default=max(0, (os.cpu_count() or 1) - 1))
+    ap.add_argument("--client-cpus", default="",
+                    help="CPUs for the clients, e.g. 0 (default: with --rt all but --cpu)")
+    ap.add_argument("--client-nice", type=int, default=10)
     ap.add_argument("--commit", default="?")
     ap.add_argument("--set", action="append", default=[],
                     help="KEY=VALUE for every run (e.g. widened limits for a trial on a busy machine)")
