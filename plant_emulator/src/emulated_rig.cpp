@@ -20,15 +20,23 @@ EmulatedRig::EmulatedRig(const RigParams& rig, const ImuParams& imu, std::uint64
   imu_.set_gyro_noise_factor(gyro_noise_factor);
   next_sample_us_ = imu_period_us_;
   last_sample_angle_ = state_.angle_rad;
+  command(raw_);  // the targets and mean throttle of no command
 }
 
 void EmulatedRig::command(const std::array<std::int16_t, devices::kMaxMotors>& raw) {
+  // The emulated firmware hands over its outputs every tick (1 kHz), mostly unchanged: the
+  // thrust targets and mean throttle are a function of `raw` alone, so they are kept.
+  if (have_command_ && raw == raw_) return;
+  have_command_ = true;
   raw_ = raw;
   const auto& mixer = model_.motors();
+  double throttle = 0.0;
   for (std::size_t k = 0; k < devices::kMaxMotors; ++k) {
-    thrust_target_[k] =
-        static_cast<int>(k) < mixer.motor_count() ? mixer.thrust_of_raw(raw[k]) : 0.0;
+    const bool motor = static_cast<int>(k) < mixer.motor_count();
+    thrust_target_[k] = motor ? mixer.thrust_of_raw(raw[k]) : 0.0;
+    if (motor) throttle += mixer.throttle_of_raw(raw[k]);
   }
+  mean_throttle_ = throttle / mixer.motor_count();
 }
 
 void EmulatedRig::update_auto_hold() {
@@ -48,11 +56,7 @@ devices::ImuSample EmulatedRig::make_sample() {
   truth.rate_rad_s = state_.rate_rad_s;
   truth.angular_accel = model_.torques(state_).angular_accel;
   truth.interval_s = static_cast<double>(now_us_ - last_sample_us_) * 1e-6;
-  const auto& mixer = model_.motors();
-  double throttle = 0.0;
-  for (int k = 0; k < mixer.motor_count(); ++k)
-    throttle += mixer.throttle_of_raw(raw_[static_cast<std::size_t>(k)]);
-  truth.mean_throttle = throttle / mixer.motor_count();
+  truth.mean_throttle = mean_throttle_;
   last_sample_us_ = now_us_;
   last_sample_angle_ = state_.angle_rad;
   return imu_.sample(truth);

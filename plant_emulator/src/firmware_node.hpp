@@ -2,6 +2,7 @@
 // The state of one emulated firmware node (ap_periph and am32 profiles): private to
 // rig_nodes.cpp and rig_nodes_firmware.cpp.
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <limits>
@@ -84,6 +85,8 @@ struct EmulatedRigNodes::FwNode {
   /// for an output that is no motor (or beyond the table).
   std::array<std::int64_t, devices::kMaxMotors> output_index{};
   std::int64_t esc_index = 0;  ///< AM32: ESC_INDEX
+  /// AP_Periph ESC board: ESC_CMD_TIMO in ms, negative taken as 0 (never), read every tick.
+  std::int64_t command_timeout_ms = 0;
 
   bool allocated() const { return node_id != 0; }
   /// Call after any change to a parameter's value (boot, GetSet, erase): refreshes the cache
@@ -94,6 +97,7 @@ struct EmulatedRigNodes::FwNode {
       output_index[k] = p != nullptr ? p->value - function_motor1 : -1;
     }
     esc_index = get("ESC_INDEX");
+    command_timeout_ms = std::max<std::int64_t>(get("ESC_CMD_TIMO"), 0);
   }
   const FwParam* find_const(std::string_view param_name) const {
     for (const auto& p : params) {

@@ -678,7 +678,7 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
     if (n.role == FwRole::kPeriphEsc) {
       // [periph-rc] rcout_update(): ESC_CMD_TIMO (negative taken as 0, 0: never) zeroes the
       // outputs once, until commands come again.
-      const std::int64_t timeout_ms = std::max<std::int64_t>(n.get("ESC_CMD_TIMO"), 0);
+      const std::int64_t timeout_ms = n.command_timeout_ms;
       if (timeout_ms != 0 && n.last_num_channels > 0 &&
           now_us - n.last_command_us >= static_cast<std::uint64_t>(timeout_ms) * 1000U) {
         n.output.fill(0);

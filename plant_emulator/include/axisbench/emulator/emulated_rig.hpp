@@ -59,6 +59,8 @@ class EmulatedRig {
   RigState state_;
   std::array<double, devices::kMaxMotors> thrust_target_{};
   std::array<std::int16_t, devices::kMaxMotors> raw_{};
+  bool have_command_ = false;   ///< command() has run: thrust_target_ and mean_throttle_ hold
+  double mean_throttle_ = 0.0;  ///< of raw_, over the motors
   std::uint64_t plant_step_us_;
   std::uint64_t imu_period_us_;
   std::uint64_t now_us_ = 0;
