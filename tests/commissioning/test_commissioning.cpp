@@ -127,7 +127,7 @@ TEST(Nodes, ApPeriphBoardsListedWithEveryField) {
   EXPECT_EQ((*imu)["health"], "ok");
   EXPECT_EQ((*imu)["mode"], "operational");
   EXPECT_EQ((*imu)["role"], "IMU");
-  EXPECT_EQ((*imu)["origin"], "from the table");  // the role's binding is the table's entry
+  EXPECT_EQ((*imu)["origin"], "bound by unique ID");  // can.imu_unique_id, not a table entry
   EXPECT_GE((*imu)["uptime_s"].get<int>(), 1);
   const Config defaults;
   EXPECT_NEAR(rate_of(*imu, "uavcan.equipment.ahrs.RawIMU"), defaults.imu.rate_hz,
@@ -136,7 +136,8 @@ TEST(Nodes, ApPeriphBoardsListedWithEveryField) {
   EXPECT_NEAR(rate_of(*imu, "uavcan.protocol.NodeStatus"), 1.0, 0.1) << imu->dump(2);
   EXPECT_EQ((*esc)["name"], "org.ardupilot.AXBEMU_ESC");
   EXPECT_EQ((*esc)["unique_id"], kEscBoard);
-  EXPECT_EQ((*esc)["role"], "ESC 0, ESC 1");
+  EXPECT_EQ((*esc)["origin"], "bound by unique ID");
+  EXPECT_EQ((*esc)["role"], "ESC 0, 1");  // one board, two RawCommand indices
   // Not commanded: the board sends no esc.Status, only its NodeStatus.
   EXPECT_EQ(rate_of(*esc, "uavcan.equipment.esc.Status"), 0.0) << esc->dump(2);
   EXPECT_NEAR(rate_of(*esc, "uavcan.protocol.NodeStatus"), 1.0, 0.1);
@@ -177,6 +178,28 @@ TEST(Nodes, Am32EscsListedAndANodeOutsideTheConfigSaysSo) {
   ASSERT_EQ(text.code, kExitOk) << text.err;
   EXPECT_NE(text.out.find("not in the config"), std::string::npos) << text.out;
   EXPECT_NE(text.out.find("L431 CAN"), std::string::npos) << text.out;
+}
+
+TEST(Nodes, AnUnboundNodeIsAllocatedNowThenFromTheTable) {
+  const fs::path state = state_file("nodes_table");
+  auto keys = rig_keys("ap_periph", state);
+  keys.push_back("can.imu_unique_id=\"\"");
+  keys.push_back(
+      fmt::format("can.allocation_table=\"{}\"", (state.parent_path() / "table.toml").string()));
+  for (const char* origin : {"allocated now", "from the table"}) {
+    const auto r = cli(with_keys({"nodes", "--json"}, keys));
+    ASSERT_EQ(r.code, kExitOk) << r.err;
+    const auto doc = nlohmann::json::parse(r.out);
+    int imu_boards = 0;
+    for (const auto& n : doc["nodes"]) {
+      if (n["unique_id"] != kImuBoard) continue;
+      ++imu_boards;
+      EXPECT_EQ(n["origin"], origin) << doc.dump(2);
+      EXPECT_EQ(n["role"], "not in the config");
+    }
+    EXPECT_EQ(imu_boards, 1) << doc.dump(2);
+    EXPECT_EQ((*node_of(doc, 30))["origin"], "bound by unique ID");
+  }
 }
 
 TEST(Param, Am32ListGetSetSaveRestartRoundTrip) {

@@ -396,12 +396,12 @@ void print_nodes(const NodesResult& r) {
   std::cout << fmt::format("{} node(s) heard in {:.1f} s\n", r.nodes.size(), r.listened_s);
   if (r.nodes.empty()) return;
   std::cout << fmt::format(
-      "{:>4}  {:<14}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>7}  {}\n", "node", "ID from",
+      "{:>4}  {:<18}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>7}  {}\n", "node", "ID from",
       "name", "sw", "hw", "unique ID", "health", "mode", "uptime", "role");
   const auto dash = [](const std::string& s) { return s.empty() ? std::string("-") : s; };
   for (const auto& n : r.nodes) {
     std::cout << fmt::format(
-        "{:>4}  {:<14}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>5} s  {}\n", n.node_id,
+        "{:>4}  {:<18}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>5} s  {}\n", n.node_id,
         n.origin, n.info == "known" ? n.name : "(GetNodeInfo " + n.info + ")",
         dash(n.software_version), dash(n.hardware_version), dash(n.unique_id), dash(n.health),
         dash(n.mode), n.uptime_s, n.role);

@@ -167,13 +167,19 @@ class Link {
 };
 
 std::string role_text(const rigbus::RigBusParams& p, int id) {
-  std::string role = id == p.imu_node_id ? "IMU" : "";
-  for (int k = 0; k < p.esc_count; ++k) {
-    if (p.esc_node_ids[static_cast<std::size_t>(k)] != id) continue;
-    role += (role.empty() ? "ESC " : ", ESC ") +
-            std::to_string(p.esc_indices[static_cast<std::size_t>(k)]);
-  }
+  const std::string role = rigbus::role_label(p, static_cast<std::uint8_t>(id));
   return role.empty() ? "not in the config" : role;
+}
+
+// Whether a role at node `id` binds it to `unique_id` (can.imu_unique_id, can.esc_unique_ids):
+// the allocator then grants the ID from the binding, which it holds as a table entry.
+bool bound_by_unique_id(const rigbus::RigBusParams& p, int id, const dronecan::UniqueId& uid) {
+  if (id == p.imu_node_id && p.imu_unique_id == uid) return true;
+  for (int k = 0; k < p.esc_count; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    if (p.esc_node_ids[kk] == id && p.esc_unique_ids[kk] == uid) return true;
+  }
+  return false;
 }
 
 const char* mode_name(std::uint8_t mode) {
@@ -223,7 +229,10 @@ NodesResult Link::snapshot() const {
     if (!r.seen || id == p.bench_node_id) continue;
     NodeRow row;
     row.node_id = id;
-    row.origin = origin_text(r.origin);
+    row.origin = r.origin == rigbus::NodeOrigin::kFromTable && r.unique_id_known &&
+                         bound_by_unique_id(p, id, r.unique_id)
+                     ? "bound by unique ID"
+                     : origin_text(r.origin);
     row.info = r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending");
     if (r.info_known) {
       row.name = std::string(r.name_view());

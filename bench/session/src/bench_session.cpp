@@ -67,6 +67,13 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnect
                       fmt::format("can.allocation_table {}: {}", allocation_table_path_, e.what()));
   }
   if (recorder_ != nullptr) node_->set_tap(recorder_);
+  for (std::size_t id = 0; id < role_labels_.size(); ++id) {
+    const auto node_id = static_cast<std::uint8_t>(id);
+    const std::string role = rigbus::role_label(node_->params(), node_id);
+    role_labels_[id] = node_id == node_->params().imu_node_id
+                           ? "the " + role  // "the IMU" (or "the IMU, ESC 0")
+                           : (role.empty() ? "not in the config" : role);
+  }
   controller_ =
       control::make_controller(plan.config.control.controller, controller_params(plan.config));
   active_ = controller_.get();
@@ -166,18 +173,7 @@ void BenchSession::refuse(std::uint64_t now_us, const char* reason) {
 }
 
 const char* BenchSession::role_of(std::uint8_t node_id) const {
-  // By RawCommand index, as the monitors' reasons name ESCs.
-  static constexpr std::array<const char*, 20> kEsc{
-      "ESC 0",  "ESC 1",  "ESC 2",  "ESC 3",  "ESC 4",  "ESC 5",  "ESC 6",
-      "ESC 7",  "ESC 8",  "ESC 9",  "ESC 10", "ESC 11", "ESC 12", "ESC 13",
-      "ESC 14", "ESC 15", "ESC 16", "ESC 17", "ESC 18", "ESC 19"};
-  const auto& p = node_->params();
-  if (node_id == p.imu_node_id) return "the IMU";
-  for (int k = 0; k < p.esc_count; ++k) {
-    const auto kk = static_cast<std::size_t>(k);
-    if (p.esc_node_ids[kk] == node_id) return kEsc[p.esc_indices[kk] % kEsc.size()];
-  }
-  return "not in the config";
+  return role_labels_[node_id & 0x7FU].c_str();
 }
 
 namespace {

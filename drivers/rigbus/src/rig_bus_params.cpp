@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <stdexcept>
+#include <string>
 
 namespace axisbench::rigbus {
 namespace {
@@ -32,6 +33,19 @@ const std::optional<dronecan::UniqueId>* binding_of(const std::vector<Role>& rs,
 }
 
 }  // namespace
+
+std::string role_label(const RigBusParams& p, std::uint8_t node_id) {
+  std::string label = node_id == p.imu_node_id ? "IMU" : "";
+  bool esc = false;
+  for (int k = 0; k < p.esc_count; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    if (p.esc_node_ids[kk] != node_id) continue;
+    label += esc ? ", " : (label.empty() ? "ESC " : ", ESC ");
+    label += std::to_string(p.esc_indices[kk]);
+    esc = true;
+  }
+  return label;
+}
 
 std::string unique_id_hex(const dronecan::UniqueId& id) {
   constexpr char kHex[] = "0123456789abcdef";

@@ -49,13 +49,15 @@ struct PublishedRate {
 
 struct NodeRow {
   int node_id = 0;
-  std::string origin;  ///< "static", "allocated now", "from the table"
-  std::string info;    ///< "known", "unanswered", "pending" (GetNodeInfo)
+  /// "static", "allocated now", "from the table", "bound by unique ID" (granted by a role's
+  /// can.imu_unique_id / can.esc_unique_ids binding).
+  std::string origin;
+  std::string info;  ///< "known", "unanswered", "pending" (GetNodeInfo)
   std::string name, software_version, hardware_version, unique_id;  ///< "" when unknown
   std::string health, mode;
   std::uint32_t uptime_s = 0;
   std::vector<PublishedRate> publishes;
-  std::string role;  ///< "IMU", "ESC 0", "ESC 0, ESC 1", or "not in the config"
+  std::string role;  ///< "IMU", "ESC 0", "ESC 0, 1" (rigbus::role_label), or "not in the config"
 };
 
 struct NodesResult {

@@ -165,7 +165,8 @@ class BenchSession {
   void log_bus_off(std::uint64_t now_us);
   /// Tracks, per ESC with telemetry, since when it reports 0 rpm while commanded.
   void track_zero_rpm(std::uint64_t now_us);
-  /// "the IMU", "ESC 1", "not in the config": the role a node ID has.
+  /// "the IMU", "ESC 1", "ESC 0, 1", "not in the config": the role a node ID has (made once at
+  /// construction, so the loop's log lines allocate nothing).
   const char* role_of(std::uint8_t node_id) const;
   /// Writes the allocation table when it changed (after the loop).
   void save_allocation_table_if_changed();
@@ -195,6 +196,7 @@ class BenchSession {
   devices::Mixer mixer_;
   devices::ImuLink imu_;
   std::unique_ptr<rigbus::BenchNode> node_;
+  std::array<std::string, 128> role_labels_;  ///< role_of() by node ID
   std::unique_ptr<control::AxisController> controller_;
   control::AxisController* active_ = nullptr;  ///< the controller of the closed loop
 

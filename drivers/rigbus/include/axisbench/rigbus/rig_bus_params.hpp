@@ -74,6 +74,10 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(
 /// The node IDs reserved for roles bound by node ID only (the allocator never gives them out).
 std::bitset<128> static_role_ids(const RigBusParams& params);
 
+/// The roles node `node_id` has in `params`, for people: "IMU", "ESC 0", "ESC 0, 1" (one board
+/// driving two ESC indices), "IMU, ESC 2"; "" when it has none.
+std::string role_label(const RigBusParams& params, std::uint8_t node_id);
+
 /// 32 lowercase hex digits.
 std::string unique_id_hex(const dronecan::UniqueId& id);
 /// Parses 32 hex digits (either case); nullopt for anything else.
