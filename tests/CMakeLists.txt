@@ -137,3 +137,9 @@ target_link_libraries(test_can_interface PRIVATE axisbench_bench)
 # emulator's firmware profiles on the virtual clock.
 axisbench_test(test_commissioning PREFIX commissioning. commissioning/test_commissioning.cpp)
 target_link_libraries(test_commissioning PRIVATE axisbench_bench)
+
+# docs/rig-setup.md, run (issue 14): every ```console block's commands against the built-in
+# emulator, each checked for its exit status and the output the page shows.
+axisbench_test(test_docs PREFIX docs. docs/test_rig_setup.cpp)
+target_link_libraries(test_docs PRIVATE axisbench_bench)
+target_compile_definitions(test_docs PRIVATE AXISBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
