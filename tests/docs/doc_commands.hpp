@@ -38,11 +38,11 @@ namespace axisbench::bench::testing {
 
 /// One command of a console block, or one file of a toml block, in page order.
 struct DocStep {
-  int line = 0;             ///< 1-based line of the page where it starts
-  std::string file;         ///< a toml block: the file it is written to; "" for a command
-  std::string text;         ///< the command as shown (continuations joined), or the file's text
+  int line = 0;      ///< 1-based line of the page where it starts
+  std::string file;  ///< a toml block: the file it is written to; "" for a command
+  std::string text;  ///< the command as shown (continuations joined), or the file's text
   std::vector<std::string> shown;  ///< the output lines shown after the command
-  int exit_status = 0;      ///< from a following `$ echo $?`, else 0
+  int exit_status = 0;             ///< from a following `$ echo $?`, else 0
 };
 
 struct DocParse {

@@ -62,15 +62,15 @@ TEST(DocCommands, AShownLineNotPrintedFailsAndEllipsisMatchesWhatVaries) {
       "```console\n$ axisbench nodes\n2 node(s) heard in … s\n"
       "node ID from name …\n  20   bound   by unique ID  …  IMU\n```\n";
   EXPECT_TRUE(check("shown_ok", ok).empty()) << joined(check("shown_ok", ok));
-  const auto f = check("shown_bad",
-                       "```console\n$ axisbench nodes\n3 node(s) heard in … s\n```\n");
+  const auto f = check("shown_bad", "```console\n$ axisbench nodes\n3 node(s) heard in … s\n```\n");
   ASSERT_EQ(f.size(), 1u) << joined(f);
   EXPECT_NE(f[0].find("did not print, in this order:\n  > 3 node(s) heard in … s"),
             std::string::npos)
       << f[0];
   // Out of order: the table's header before the count line.
-  EXPECT_EQ(check("order", "```console\n$ axisbench nodes\nnode ID from …\n"
-                           "2 node(s) heard in … s\n```\n")
+  EXPECT_EQ(check("order",
+                  "```console\n$ axisbench nodes\nnode ID from …\n"
+                  "2 node(s) heard in … s\n```\n")
                 .size(),
             1u);
 }
@@ -80,8 +80,8 @@ TEST(DocCommands, ExitStatusIsCheckedByEchoDollarQuestion) {
       "```console\n$ axisbench param --node 30 get NOPE\n"
       "param: node 30 has no parameter 'NOPE' …\n$ echo $?\n2\n```\n";
   EXPECT_TRUE(check("exit_ok", refused).empty()) << joined(check("exit_ok", refused));
-  const auto f = check("exit_bad",
-                       "```console\n$ axisbench param --node 30 get NOPE\n$ echo $?\n0\n```\n");
+  const auto f =
+      check("exit_bad", "```console\n$ axisbench param --node 30 get NOPE\n$ echo $?\n0\n```\n");
   ASSERT_EQ(f.size(), 1u) << joined(f);
   EXPECT_NE(f[0].find("exited 2, the page shows 0"), std::string::npos) << f[0];
 }
@@ -97,8 +97,7 @@ TEST(DocCommands, CommandsOutsideTheConventionAreNamed) {
   EXPECT_NE(f[1].find("page.md:5: an axisbench command in a ```sh block is never run"),
             std::string::npos)
       << f[1];
-  EXPECT_NE(f[2].find("page.md:8: a console block runs axisbench commands only"),
-            std::string::npos)
+  EXPECT_NE(f[2].find("page.md:8: a console block runs axisbench commands only"), std::string::npos)
       << f[2];
   EXPECT_NE(f[3].find("page.md:10: an axisbench command outside a ```console block"),
             std::string::npos)
