@@ -36,6 +36,15 @@ constexpr std::int64_t kFunctionMotor1 = 33;
 
 std::uint64_t seconds_us(double s) { return static_cast<std::uint64_t>(std::llround(s * 1e6)); }
 
+enum class AnswerStatus { kUnanswered, kOk, kUndecodable };
+// A service call's outcome: `response` holds the decoded answer when `status` is kOk.
+template <class Response>
+struct Answer {
+  AnswerStatus status = AnswerStatus::kUnanswered;
+  Response response{};
+  bool ok() const { return status == AnswerStatus::kOk; }
+};
+
 // The bus, the bench node and the clock of one commissioning command.
 class Link {
  public:
@@ -106,10 +115,9 @@ class Link {
     return true;
   }
 
-  /// One service call, retried once; the response payload, or nullopt when unanswered.
-  template <class Request>
-  std::optional<std::vector<std::uint8_t>> call(const Request& request, std::uint8_t server,
-                                                int attempts = kAttempts) {
+  /// One service call, retried once (`attempts`), its answer decoded as `Response`.
+  template <class Response, class Request>
+  Answer<Response> call(const Request& request, std::uint8_t server, int attempts = kAttempts) {
     std::array<std::uint8_t, 400> buffer{};
     const auto size = dronecan::encode(request, buffer);
     if (!size) throw std::logic_error("a request did not encode");
@@ -121,11 +129,15 @@ class Link {
       }
       while (node_->call_state() == rigbus::CallState::kPending) step();
       if (node_->call_state() == rigbus::CallState::kAnswered) {
-        const auto r = node_->call_response();
-        return std::vector<std::uint8_t>(r.begin(), r.end());
+        Answer<Response> a;
+        a.status =
+            dronecan::decode(node_->call_response(), a.response) == dronecan::DecodeStatus::kOk
+                ? AnswerStatus::kOk
+                : AnswerStatus::kUndecodable;
+        return a;
       }
     }
-    return std::nullopt;
+    return {};
   }
 
   /// Whether node `id` has been heard and its GetNodeInfo answered (or given up on).
@@ -275,12 +287,6 @@ nlohmann::json Link::counters() const {
           {"commands_sent", c.commands_sent}};
 }
 
-std::optional<dronecan::GetSetResponse> decode_getset(const std::vector<std::uint8_t>& payload) {
-  dronecan::GetSetResponse r;
-  if (dronecan::decode(payload, r) != dronecan::DecodeStatus::kOk) return std::nullopt;
-  return r;
-}
-
 ParamEntry entry_of(const dronecan::GetSetResponse& r, int index, double t_s) {
   ParamEntry e;
   e.index = index;
@@ -299,9 +305,9 @@ std::optional<dronecan::GetSetResponse> getset(Link& link, std::uint8_t node, st
   dronecan::GetSetRequest req;
   req.set_name(name);
   req.value = value;
-  const auto payload = link.call(req, node);
-  if (!payload) return std::nullopt;
-  return decode_getset(*payload);
+  auto answer = link.call<dronecan::GetSetResponse>(req, node);
+  if (!answer.ok()) return std::nullopt;
+  return answer.response;
 }
 
 std::optional<double> parse_double(const std::string& text) {
@@ -393,12 +399,10 @@ std::optional<std::string> restart_node(Link& link, int id) {
   const std::uint32_t restarts_before = record.restarts;
   const std::uint32_t uptime_before = record.status.uptime_sec;
   const double t0 = link.elapsed_s();
-  const auto answer = link.call(dronecan::RestartNodeRequest{}, node, 1);
-  if (answer) {
-    dronecan::RestartNodeResponse r;
-    if (dronecan::decode(*answer, r) == dronecan::DecodeStatus::kOk && !r.ok)
-      return fmt::format("node {} refused RestartNode (ok = false)", id);
-  }
+  const auto answer =
+      link.call<dronecan::RestartNodeResponse>(dronecan::RestartNodeRequest{}, node, 1);
+  if (answer.ok() && !answer.response.ok)
+    return fmt::format("node {} refused RestartNode (ok = false)", id);
   // Back: heard after the request, and restarted by one of the signs a reboot leaves: the
   // directory saw its uptime go back, the allocator gave an ID again (a node with CAN_NODE 0
   // asks for one after every boot), or its uptime is short of what it would be without a
@@ -414,7 +418,7 @@ std::optional<std::string> restart_node(Link& link, int id) {
   };
   if (!link.run_until(back, kNodeWaitS)) {
     return fmt::format("node {} did not come back within {:g} s of RestartNode{}", id, kNodeWaitS,
-                       answer ? "" : " (it gave no answer)");
+                       answer.status == AnswerStatus::kUnanswered ? " (it gave no answer)" : "");
   }
   // A node just back sends the periodic messages it missed, one per update (AM32): on the
   // bus a burst in which requests and their answers can be refused. Let it pass first.
@@ -426,14 +430,14 @@ std::optional<std::string> execute_opcode(Link& link, int id, std::uint8_t opcod
   dronecan::ExecuteOpcodeRequest req;
   req.opcode = opcode;
   const char* what = opcode == dronecan::ExecuteOpcodeRequest::kOpcodeSave ? "save" : "erase";
-  const auto answer = link.call(req, static_cast<std::uint8_t>(id));
-  if (!answer)
+  const auto answer =
+      link.call<dronecan::ExecuteOpcodeResponse>(req, static_cast<std::uint8_t>(id));
+  if (answer.status == AnswerStatus::kUnanswered)
     return fmt::format("node {} did not answer ExecuteOpcode {} ({} attempts)", id, what,
                        kAttempts);
-  dronecan::ExecuteOpcodeResponse r;
-  if (dronecan::decode(*answer, r) != dronecan::DecodeStatus::kOk)
+  if (answer.status == AnswerStatus::kUndecodable)
     return fmt::format("node {}: its ExecuteOpcode answer did not decode", id);
-  if (!r.ok) {
+  if (!answer.response.ok) {
     return fmt::format(
         "node {} answered ExecuteOpcode {} with ok = false (AM32 refuses while its "
         "motor runs)",
@@ -582,19 +586,19 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
       for (std::uint16_t index = 0; index <= dronecan::GetSetRequest::kMaxIndex; ++index) {
         dronecan::GetSetRequest req;
         req.index = index;
-        const auto payload = link.call(req, node);
-        if (!payload) {
+        const auto answer = link.call<dronecan::GetSetResponse>(req, node);
+        if (answer.status == AnswerStatus::kUnanswered) {
           return fail(CommissioningStatus::kNodeFailed,
                       fmt::format("node {} stopped answering at parameter index {} (GetSet "
                                   "unanswered {} times, 1 s each; {} parameters listed before)",
                                   request.node_id, index, kAttempts, result.entries.size()));
         }
-        const auto r = decode_getset(*payload);
-        if (!r) {
+        if (answer.status == AnswerStatus::kUndecodable) {
           return fail(CommissioningStatus::kNodeFailed,
                       fmt::format("node {}: its GetSet answer for index {} did not decode",
                                   request.node_id, index));
         }
+        const auto* r = &answer.response;
         if (r->name_count == 0) break;  // the end of the list
         result.entries.push_back(entry_of(*r, index, link.elapsed_s()));
       }
