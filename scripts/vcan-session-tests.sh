@@ -1,7 +1,8 @@
 #!/bin/sh
 # CAN session tests, run on a host with vcan0 (directly, or inside the qemu VM by
 # scripts/vcan-tests.sh): plant-emulator on vcan0 and `axisbench run` against it, once armed
-# (20 s square wave) and once without --arm (a dry run). The results are checked afterwards by
+# (20 s square wave) and once without --arm (a dry run); the am32 rig commissioned with
+# `nodes` and `param` then run armed; identification; the fault matrix. The results are checked afterwards by
 # build/tests/test_vcan_results. POSIX sh (busybox in the VM).
 #   vcan-session-tests.sh [RESULTS_DIR] [CONFIG]
 set -e
@@ -53,6 +54,40 @@ run_against_emulator armed "$firmware" --arm --duration 23 --profile square:low=
   --set session.calibration_file="$out/none.json"
 run_against_emulator dryrun "$firmware" --duration 6 --profile square:low=0,high=0.1,period=4 \
   --set session.calibration_file="$out/none.json"
+# Commissioning over the bus (issue 14): plant-emulator's am32 rig (the AP_Periph IMU board and
+# one AM32 ESC per motor, all without a node ID) with its flash in a --state file, as a lab's
+# rig: `nodes`, then ESC 0's TELEM_RATE set (AM32 keeps it in RAM), saved, the node restarted
+# (it boots from its flash) and read back, then an armed session on the commissioned rig. Each
+# command's stdout, stderr and exit status go to NAME.out, NAME.err, NAME.status.
+am32="--set can.allocation_table=\"/tmp/axisbench-am32-allocation.toml\" --set emulator.profile=am32 --set can.imu_unique_id=\"415842454d5501000000000000000000\" --set can.esc_node_ids=[30,31] --set can.esc_unique_ids=[\"415842454d5510000000000000000000\",\"415842454d5511000000000000000000\"]"
+plant-emulator --can vcan0 --config "$config" $am32 --state "$out/am32-state.txt" \
+  --truth "$out/am32-armed-truth.csv" --quiet --rt &
+emulator=$!
+sleep 1
+#   commission NAME AXISBENCH_ARGS...
+commission() {
+  name="$1"
+  shift
+  status=0
+  axisbench "$@" --can vcan0 --config "$config" $am32 >"$out/$name.out" 2>"$out/$name.err" ||
+    status=$?
+  echo "$status" > "$out/$name.status"
+  echo "vcan-session-tests: $name exit status $status"
+}
+# 12 s: the cold bus's allocation takes ~4-5 s of them (docs/emulator.md), more in the VM.
+commission am32-nodes nodes --json --listen 12
+commission am32-set param --node 30 set TELEM_RATE 50
+commission am32-save param --node 30 save
+commission am32-restart param --node 30 restart
+commission am32-get param --node 30 get TELEM_RATE
+status=0
+axisbench run --can vcan0 --config "$config" $am32 --out "$out/am32-armed" --quiet --rt --arm \
+  --duration 23 --profile square:low=0,high=0.1,period=4 \
+  --set session.calibration_file="$out/none.json" || status=$?
+kill -TERM "$emulator"
+wait "$emulator" || true
+echo "$status" > "$out/am32-armed.status"
+echo "vcan-session-tests: am32-armed exit status $status"
 # Identification over the bus (issue 8): `axisbench identify` against plant-emulator (J 0.04,
 # p 13.8 unless the config says otherwise); the estimates are checked by test_vcan_results.
 plant-emulator --can vcan0 --config "$config" --quiet --rt &

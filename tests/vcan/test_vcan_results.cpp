@@ -7,6 +7,9 @@
 //    truncation, counted apart);
 //  - dryrun: without --arm no non-zero RawCommand ever appears in can.log; its session.json
 //    names vcan0 as virtual CAN (the interface check, issue 14);
+//  - am32-*: the am32 rig commissioned over vcan0: `nodes` lists its three nodes in their roles,
+//    `param set` + `save` + `restart` of ESC 0's TELEM_RATE survives the reboot, then an armed
+//    square wave completes and tracks, ESC 0 reporting at its new rate;
 //  - refused-vcan2, refused-vcan9: a session on a down or a missing interface is refused with
 //    the pre-arm status and the command that fixes it, and leaves no folder;
 //  - fault-*: the fault matrix on vcan (docs/safety.md): each fault ends as it must (aborted
@@ -19,10 +22,12 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
+#include <map>
 #include <string>
 #include <tuple>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "../bench/session_test_support.hpp"
 #include "../faults/fault_test_support.hpp"
@@ -50,9 +55,11 @@ dronecan::LogDecodeResult decode(const std::filesystem::path& log) {
   return dronecan::decode_log(in, log.string());
 }
 
-TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
-  ASSERT_EQ(exit_status("armed"), kExitOk);
-  const auto dir = results() / "armed";
+// The armed 20 s square wave of the results' folder `name` completed and tracked (its true
+// angle from plant-emulator's NAME-truth.csv), its can.log decoding cleanly.
+void expect_armed_square_wave_tracks(const std::string& name) {
+  ASSERT_EQ(exit_status(name), kExitOk);
+  const auto dir = results() / name;
   const auto j = testing::read_json(dir / "session.json");
   EXPECT_EQ(j["outcome"], "completed") << j["abort_reason"];
   const auto decoded = decode(dir / "can.log");
@@ -62,7 +69,7 @@ TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
   EXPECT_GT(decoded.transfers.size(), 2000u);
 
   const auto csv = testing::read_csv(dir / "session.csv");
-  const auto truth = testing::read_csv(results() / "armed-truth.csv", true);
+  const auto truth = testing::read_csv(results() / (name + "-truth.csv"), true);
   // Both processes stamp on the machine's CLOCK_MONOTONIC: the session's clock at t = 0 is in
   // session.json, every truth row carries its own monotonic time. The truth (200 Hz) is
   // interpolated to each control step.
@@ -97,6 +104,73 @@ TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
   EXPECT_LE(max_error, in_vm ? 0.02 : 0.015) << "max lateness " << j["timing"]["lateness_us"]["max"]
                                              << " us, max |est - true| " << max_drift;
   EXPECT_LE(j["metrics"]["err_est_max_rad"].get<double>(), in_vm ? 0.02 : 0.012);
+}
+
+TEST(VcanSession, ArmedSquareWaveTracksAndItsCanLogDecodesCleanly) {
+  expect_armed_square_wave_tracks("armed");
+}
+
+std::string text_of(const std::string& file) {
+  std::ifstream in(results() / file);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// The am32 rig commissioned over vcan0 (vcan-session-tests.sh): plant-emulator's AM32 ESCs with
+// their flash in its --state file; `nodes`, `param set` + `save` + `restart` + `get`, then an
+// armed session.
+TEST(VcanSession, Am32RigCommissionedWithNodesAndParamThenRunsArmed) {
+  ASSERT_EQ(exit_status("am32-nodes"), kExitOk) << text_of("am32-nodes.err");
+  const auto doc = nlohmann::json::parse(text_of("am32-nodes.out"));
+  std::map<int, nlohmann::json> nodes;
+  for (const auto& n : doc["nodes"]) nodes[n["node_id"].get<int>()] = n;
+  ASSERT_EQ(nodes.size(), 3u) << doc.dump(2);
+  EXPECT_EQ(nodes[20]["role"], "IMU") << doc.dump(2);
+  EXPECT_EQ(nodes[20]["name"], "org.ardupilot.AXBEMU_IMU");
+  for (const auto& [id, role, uid] :
+       {std::tuple{30, "ESC 0", "415842454d5510000000000000000000"},
+        std::tuple{31, "ESC 1", "415842454d5511000000000000000000"}}) {
+    const auto& n = nodes[id];
+    EXPECT_EQ(n["role"], role) << doc.dump(2);
+    EXPECT_EQ(n["origin"], "bound by unique ID") << doc.dump(2);
+    EXPECT_EQ(n["unique_id"], uid);
+    EXPECT_EQ(n["name"], "L431 CAN");
+    EXPECT_EQ(n["health"], "ok");
+  }
+  EXPECT_EQ(doc["counters"]["commands_sent"], 0);  // nothing spins while commissioning
+
+  ASSERT_EQ(exit_status("am32-set"), kExitOk) << text_of("am32-set.err");
+  EXPECT_NE(text_of("am32-set.out").find("TELEM_RATE was 25"), std::string::npos)
+      << text_of("am32-set.out");
+  EXPECT_NE(text_of("am32-set.out").find("integer  50"), std::string::npos);
+  ASSERT_EQ(exit_status("am32-save"), kExitOk) << text_of("am32-save.err");
+  EXPECT_NE(text_of("am32-save.out").find("node 30: parameters saved"), std::string::npos);
+  ASSERT_EQ(exit_status("am32-restart"), kExitOk) << text_of("am32-restart.err");
+  EXPECT_NE(text_of("am32-restart.out").find("node 30 restarted and is back"), std::string::npos)
+      << text_of("am32-restart.out");
+  // Read after the reboot: the node runs with what it saved.
+  ASSERT_EQ(exit_status("am32-get"), kExitOk) << text_of("am32-get.err");
+  EXPECT_NE(text_of("am32-get.out").find("integer  50"), std::string::npos)
+      << text_of("am32-get.out");
+  EXPECT_NE(text_of("am32-state.txt").find("415842454d5510000000000000000000 TELEM_RATE 50"),
+            std::string::npos)
+      << text_of("am32-state.txt");
+
+  expect_armed_square_wave_tracks("am32-armed");
+  // In the session ESC 0 reports at the TELEM_RATE it was given, ESC 1 at the firmware's 25 Hz.
+  const auto decoded = decode(results() / "am32-armed" / "can.log");
+  std::map<int, std::vector<std::uint64_t>> status_us;
+  for (const auto& transfer : decoded.transfers) {
+    if (transfer.data_type_id == dronecan::EscStatus::kType.id)
+      status_us[transfer.source_node].push_back(transfer.timestamp_us);
+  }
+  const auto rate_hz = [&](int node) {
+    const auto& t = status_us[node];
+    return t.size() < 2 ? 0.0
+                        : static_cast<double>(t.size() - 1) /
+                              (static_cast<double>(t.back() - t.front()) * 1e-6);
+  };
+  EXPECT_NEAR(rate_hz(30), 50.0, 5.0);
+  EXPECT_NEAR(rate_hz(31), 25.0, 2.5);
 }
 
 TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
