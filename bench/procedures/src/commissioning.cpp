@@ -183,17 +183,6 @@ std::string role_text(const rigbus::RigBusParams& p, int id) {
   return role.empty() ? "not in the config" : role;
 }
 
-// Whether a role at node `id` binds it to `unique_id` (can.imu_unique_id, can.esc_unique_ids):
-// the allocator then grants the ID from the binding, which it holds as a table entry.
-bool bound_by_unique_id(const rigbus::RigBusParams& p, int id, const dronecan::UniqueId& uid) {
-  if (id == p.imu_node_id && p.imu_unique_id == uid) return true;
-  for (int k = 0; k < p.esc_count; ++k) {
-    const auto kk = static_cast<std::size_t>(k);
-    if (p.esc_node_ids[kk] == id && p.esc_unique_ids[kk] == uid) return true;
-  }
-  return false;
-}
-
 const char* mode_name(std::uint8_t mode) {
   switch (mode) {
     case dronecan::NodeStatus::kModeOperational:
@@ -242,7 +231,7 @@ NodesResult Link::snapshot() const {
     NodeRow row;
     row.node_id = id;
     row.origin = r.origin == rigbus::NodeOrigin::kFromTable && r.unique_id_known &&
-                         bound_by_unique_id(p, id, r.unique_id)
+                         rigbus::bound_by_unique_id(p, static_cast<std::uint8_t>(id), r.unique_id)
                      ? "bound by unique ID"
                      : origin_text(r.origin);
     row.info = r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending");

@@ -635,7 +635,10 @@ void BenchSession::log_node_events() {
       case K::kAllocated:
         recorder_->event(t, EventLevel::info, "allocator: node ID {} ({}) to unique ID {}{}",
                          e.node_id, role_of(e.node_id), hex.data(),
-                         e.detail != 0 ? " (from the table)" : "");
+                         e.detail == 0 ? ""
+                         : rigbus::bound_by_unique_id(node_->params(), e.node_id, e.unique_id)
+                             ? " (bound by unique ID)"
+                             : " (from the table)");
         return;
       case K::kAllocationRefused:
         recorder_->event(t, EventLevel::warning,

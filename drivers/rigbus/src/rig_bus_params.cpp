@@ -47,6 +47,16 @@ std::string role_label(const RigBusParams& p, std::uint8_t node_id) {
   return label;
 }
 
+bool bound_by_unique_id(const RigBusParams& p, std::uint8_t node_id,
+                        const dronecan::UniqueId& unique_id) noexcept {
+  if (node_id == p.imu_node_id && p.imu_unique_id == unique_id) return true;
+  for (int k = 0; k < p.esc_count; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    if (p.esc_node_ids[kk] == node_id && p.esc_unique_ids[kk] == unique_id) return true;
+  }
+  return false;
+}
+
 std::string unique_id_hex(const dronecan::UniqueId& id) {
   constexpr char kHex[] = "0123456789abcdef";
   std::string s;

@@ -78,6 +78,11 @@ std::bitset<128> static_role_ids(const RigBusParams& params);
 /// driving two ESC indices), "IMU, ESC 2"; "" when it has none.
 std::string role_label(const RigBusParams& params, std::uint8_t node_id);
 
+/// Whether a role at `node_id` binds it to `unique_id` (imu_unique_id, esc_unique_ids): the
+/// allocator then grants that ID from the binding, which it holds as a table entry. O(ESCs).
+bool bound_by_unique_id(const RigBusParams& params, std::uint8_t node_id,
+                        const dronecan::UniqueId& unique_id) noexcept;
+
 /// 32 lowercase hex digits.
 std::string unique_id_hex(const dronecan::UniqueId& id);
 /// Parses 32 hex digits (either case); nullopt for anything else.
