@@ -67,6 +67,7 @@ add_library(axisbench_procedures
   procedures/src/controller_design.cpp
   procedures/src/design.cpp
   procedures/src/tune.cpp
+  procedures/src/tune_search.cpp
   procedures/src/identify.cpp
   procedures/src/commissioning.cpp)
 target_include_directories(axisbench_procedures PUBLIC procedures/include)

@@ -10,6 +10,7 @@ add_library(axisbench_control
   src/controller_factory.cpp
   src/loop_margins.cpp
   src/internal_model.cpp
-  src/rig_identification.cpp)
+  src/rig_identification.cpp
+  src/gain_search.cpp)
 target_include_directories(axisbench_control PUBLIC include)
 target_link_libraries(axisbench_control PUBLIC Eigen3::Eigen PRIVATE axisbench_warnings)

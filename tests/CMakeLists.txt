@@ -15,7 +15,7 @@ endfunction()
 axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control/test_adrc_emc.cpp
   control/test_identification.cpp
   control/test_baselines.cpp control/test_loop_margins.cpp
-  control/test_internal_model.cpp control/test_exact_predictor.cpp)
+  control/test_internal_model.cpp control/test_exact_predictor.cpp control/test_gain_search.cpp)
 target_link_libraries(test_control PRIVATE axisbench_control)
 
 axisbench_test(test_devices devices/test_mixer.cpp devices/test_imu_link.cpp)
@@ -100,6 +100,8 @@ target_link_libraries(test_config_errors PRIVATE axisbench_bench)
 
 axisbench_test(test_tune bench/test_tune.cpp)
 target_link_libraries(test_tune PRIVATE axisbench_bench)
+axisbench_test(test_tune_search bench/test_tune_search.cpp)
+target_link_libraries(test_tune_search PRIVATE axisbench_bench)
 
 axisbench_test(test_identify bench/test_identify.cpp)
 target_link_libraries(test_identify PRIVATE axisbench_bench)

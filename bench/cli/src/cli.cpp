@@ -27,6 +27,7 @@
 #include "axisbench/procedures/identify.hpp"
 #include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/procedures/tune.hpp"
+#include "axisbench/procedures/tune_search.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
@@ -675,11 +676,38 @@ int run_cli(int argc, char** argv) {
       "Try a plan's candidate gains one after another: every candidate checked before "
       "anything spins, trials cut short on a breach, a ranked report and best.toml");
   add_common_options(*tune, tune_common);
-  tune->add_option("--plan", tune_plan_path,
-                   "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
-      ->required()
-      ->check(CLI::ExistingFile);
+  auto* tune_plan_option =
+      tune->add_option("--plan", tune_plan_path,
+                       "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
+          ->check(CLI::ExistingFile);
   add_rig_options(*tune, tune_options, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
+  // tune --search: the model-based gain search (procedures/tune_search.hpp).
+  SearchRequest search_request;
+  search_request.jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  bool tune_search = false;
+  auto* tune_search_flag = tune->add_flag(
+      "--search", tune_search,
+      "Search the gains in simulation instead: writes search.json and a ranked tune-plan.toml "
+      "for --plan");
+  tune_search_flag->excludes(tune_plan_option);
+  const auto search_only = [&](CLI::Option* option) { option->needs(tune_search_flag); };
+  search_only(tune->add_option("--budget", search_request.budget,
+                               "--search: candidates to simulate (default 200)")
+                  ->check(CLI::Range(1, 100000)));
+  search_only(tune->add_option("--jobs", search_request.jobs,
+                               "--search: worker threads (default: the cores)")
+                  ->check(CLI::Range(1, 256)));
+  search_only(tune->add_option("--seed", search_request.seed,
+                               "--search: the search's seed (the simulations use session.seed)"));
+  search_only(tune->add_option("--controller", search_request.controller,
+                               "--search: adrc-emc | pid | ladrc (default control.controller)"));
+  search_only(tune->add_option("--rig", search_request.rig_file,
+                               "--search: an identified rig (identified.toml from identify) "
+                               "laid over the config")
+                  ->check(CLI::ExistingFile));
+  search_only(tune->add_flag(
+      "--no-robustness", [&search_request](std::int64_t) { search_request.robustness = false; },
+      "--search: score on the nominal rig only (faster)"));
 
   RunOptions identify_options;
   CommonOptions identify_common;
@@ -885,6 +913,25 @@ int run_cli(int argc, char** argv) {
       options.output = &console_output();
       install_signal_handlers();
       return exit_status(run_identify(options, identify_excitation, g_operator_signals));
+    }
+    if (tune->parsed() && tune_search) {
+      search_request.config = load_config(tune_common);
+      if (!search_request.rig_file.empty()) {
+        // The identified rig over the config file, then --set over both.
+        load_config_file(search_request.config, search_request.rig_file);
+        apply_overrides(search_request.config, tune_common.overrides);
+      }
+      validate(search_request.config);
+      search_request.out_dir = tune_common.out_dir;
+      search_request.label = tune_common.label;
+      search_request.force = tune_common.force;
+      search_request.output = tune_common.quiet ? nullptr : &console_output();
+      const SearchResult searched = run_search(search_request);
+      if (tune_common.quiet) std::cout << searched.procedure.folder.string() << '\n';
+      return exit_status(searched.procedure);
+    }
+    if (tune->parsed() && tune_plan_path.empty()) {
+      throw std::invalid_argument("tune: give --plan FILE (try candidates on the rig) or --search");
     }
     if (tune->parsed()) {
       RunOptions options = tune_options;

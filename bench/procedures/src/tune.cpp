@@ -91,6 +91,12 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
               "unknown (limits keys: torque_margin, max_error_rad, max_command_nm, on_breach)");
         }
       }
+    } else if (name == "search" && section.is_table()) {
+      // How `tune --search` made the plan (cost, constraints, budget): kept for the record in
+      // tune.json, never acted on.
+      for (const auto& [k, v] : *section.as_table()) {
+        plan.search.emplace_back(std::string(k.str()), toml_text(v));
+      }
     } else if (name == "candidate" && section.is_array_of_tables()) {
       std::size_t index = 0;
       for (const auto& element : *section.as_array()) {
@@ -123,7 +129,8 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
       }
     } else {
       plan_error(source, &section, name,
-                 "unknown section (plan sections: [manoeuvre], [limits], [[candidate]])");
+                 "unknown section (plan sections: [manoeuvre], [limits], [[candidate]], "
+                 "[search])");
     }
   }
   if (plan.candidates.empty())
@@ -137,6 +144,20 @@ TunePlan load_tune_plan(const std::string& path) {
   std::stringstream text;
   text << in.rdbuf();
   return parse_tune_plan(text.str(), path);
+}
+
+double reference_command_peak_nm(const Config& c, const TunePlan& plan) {
+  if (c.control.controller != "adrc-emc") return 0.0;
+  // The guidance runs open loop on the target: its command peak needs no plant.
+  const Profile profile = Profile::parse(plan.profile_spec, plan.trial_s);
+  control::AdrcEmcController guidance(controller_params(c).adrc_emc);
+  guidance.reset(profile.at(0.0));
+  double peak = 0.0;
+  for (double t = 0.0; t < plan.trial_s; t += c.control.step_s) {
+    guidance.step({0.0, profile.at(t), 0.0});
+    peak = std::max(peak, std::abs(guidance.status().u_ref_nm));
+  }
+  return peak;
 }
 
 std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config& base) {
@@ -158,13 +179,7 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
     const double limit = c.control.torque_limit_nm;
     const Profile profile = Profile::parse(plan.profile_spec, plan.trial_s);
     if (c.control.controller == "adrc-emc") {
-      // The guidance runs open loop on the target: its command peak needs no plant.
-      control::AdrcEmcController guidance(controller_params(c).adrc_emc);
-      guidance.reset(profile.at(0.0));
-      for (double t = 0.0; t < plan.trial_s; t += c.control.step_s) {
-        guidance.step({0.0, profile.at(t), 0.0});
-        check.u_ref_peak_nm = std::max(check.u_ref_peak_nm, std::abs(guidance.status().u_ref_nm));
-      }
+      check.u_ref_peak_nm = reference_command_peak_nm(c, plan);
       if (check.u_ref_peak_nm > plan.torque_margin * limit) {
         check.reason = fmt::format(
             "reference command peak {:.3f} N m exceeds {:.2f} x the {:.2f} N m torque limit",
@@ -445,7 +460,13 @@ ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
                            {"hold_s", plan.hold_s},
                            {"torque_margin", plan.torque_margin},
                            {"max_error_rad", plan.max_error_rad},
-                           {"on_breach", plan.stop_on_breach ? "stop" : "continue"}}},
+                           {"on_breach", plan.stop_on_breach ? "stop" : "continue"},
+                           {"search",
+                            [&plan] {
+                              nlohmann::json j = nlohmann::json::object();
+                              for (const auto& [k, v] : plan.search) j[k] = v;
+                              return j;
+                            }()}}},
                          {"candidates", nlohmann::json::array()},
                          {"trials", nlohmann::json::array()}};
   for (const auto& c : checks) tune["candidates"].push_back(check_json(c));

@@ -21,11 +21,14 @@
 //                controller = "adrc-emc" | "pid" | "ladrc"           (optional)
 //                predictor_gamma = [..4], feedback_gamma = [..3], guidance_gamma = [..3] (optional)
 //                [candidate.set] "pid.rate_p" = 0.3 ...  (any config key, optional)
+//   [search]     (optional) how `tune --search` made the plan: its cost, constraints, budget;
+//                kept in tune.json as written, not acted on (tune_search.hpp)
 
 #include <atomic>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -51,6 +54,7 @@ struct TunePlan {
   double max_command_nm = -1.0;  ///< < 0: the config's torque limit
   bool stop_on_breach = false;
   std::vector<TuneCandidate> candidates;
+  std::vector<std::pair<std::string, std::string>> search;  ///< [search] key, TOML value text
 };
 
 /// Parses a plan; throws ConfigError naming the plan key (or candidate) and what is allowed.
@@ -72,6 +76,11 @@ struct CandidateCheck {
   /// design; a candidate below the base config's design.min_* is refused naming the margin.
   control::LoopMargins margins;
 };
+
+/// ADRC-EMC's reference command peak over the plan's manoeuvre (its guidance, open loop on the
+/// target), N m; 0 for another controller. The pre-check refuses a candidate above
+/// plan.torque_margin x control.torque_limit_nm.
+double reference_command_peak_nm(const Config& config, const TunePlan& plan);
 
 /// Checks every candidate of `plan` against `base` (nothing runs on the rig).
 std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config& base);

@@ -1,0 +1,606 @@
+#include "axisbench/procedures/tune_search.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <fstream>
+#include <mutex>
+#include <set>
+#include <stdexcept>
+#include <thread>
+
+#include <fmt/format.h>
+
+#include "axisbench/config/design_check.hpp"
+#include "axisbench/control/gain_design.hpp"
+#include "axisbench/control/gain_search.hpp"
+#include "axisbench/procedures/design.hpp"
+#include "axisbench/procedures/simulation.hpp"
+#include "axisbench/procedures/tune.hpp"
+#include "axisbench/record/session_files.hpp"
+#include "axisbench/session/session_checks.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+double from_cube(const SearchDimension& d, double x) {
+  return d.lo * std::pow(d.hi / d.lo, std::clamp(x, 0.0, 1.0));
+}
+double to_cube(const SearchDimension& d, double v) {
+  if (!(v > 0.0)) return 0.0;
+  return std::clamp(std::log(v / d.lo) / std::log(d.hi / d.lo), 0.0, 1.0);
+}
+
+template <std::size_t N>
+std::string gamma_list(double base_rad_s, double spread, double step_s) {
+  std::string s = "[";
+  for (std::size_t i = 0; i < N; ++i) {
+    const double w =
+        base_rad_s * std::pow(spread, N > 1 ? static_cast<double>(i) / (N - 1.0) : 0.0);
+    s += fmt::format("{}{:.6g}", i == 0 ? "" : ", ", control::gamma_from_bandwidth(w, step_s));
+  }
+  return s + "]";
+}
+
+// The (base, spread) of a set of bandwidths: the smallest and the ratio of largest to smallest.
+template <std::size_t N>
+std::pair<double, double> base_and_spread(const std::array<double, N>& w) {
+  const auto [lo, hi] = std::minmax_element(w.begin(), w.end());
+  return {*lo, *lo > 0.0 ? *hi / *lo : 1.0};
+}
+
+// The model keys a candidate carries into the plan, so that `tune --plan` builds the gains on
+// the model they were searched on (an identified rig's) whatever its base config says.
+std::vector<std::string> model_overrides(const std::string& controller, const Config& base) {
+  std::vector<std::string> o{"control.controller=\"" + controller + "\"",
+                             fmt::format("control.inertia={:.6g}", base.control.inertia),
+                             fmt::format("control.actuator_pole={:.6g}", base.control.actuator_pole)};
+  if (controller == "adrc-emc")
+    o.push_back("control.internal_model=\"" + base.control.internal_model + "\"");
+  return o;
+}
+
+struct Row {
+  double t, e, u;
+  bool sat;
+};
+
+class CollectingSink final : public RowSink {
+ public:
+  void on_row(const SessionRow& row) override {
+    if (row.state == SessionState::closed_loop)
+      rows.push_back({row.t_s, row.target_rad - row.true_angle_rad, row.u_cmd_nm, row.u_sat});
+  }
+  std::vector<Row> rows;
+};
+
+double stddev(const std::vector<double>& v) {
+  if (v.size() < 2) return 0.0;
+  double mean = 0.0;
+  for (const double x : v) mean += x;
+  mean /= static_cast<double>(v.size());
+  double s = 0.0;
+  for (const double x : v) s += (x - mean) * (x - mean);
+  return std::sqrt(s / static_cast<double>(v.size()));
+}
+
+SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name) {
+  SearchFigures f;
+  f.rig = std::move(name);
+  const double t0 = cost.closure_s;
+  const double step = c.control.step_s;
+  bool completed = true;
+
+  {  // The torque step at hold.
+    const double event = t0 + 3.0;
+    SimulationRequest r;
+    r.config = c;
+    r.profile_spec = "hold:value=0";
+    r.duration_s = event + 5.0;
+    r.faults = {fmt::format("torque-step:{:g}@{:g}", cost.torque_step_nm, event)};
+    CollectingSink sink;
+    const auto summary = simulate_in_memory(r, sink);
+    completed = completed && summary.outcome == SessionOutcome::completed;
+    std::vector<double> quiet, tail;
+    bool tail_saturated = false;
+    for (const auto& row : sink.rows) {
+      if (row.t >= event - 1e-9) {
+        f.iae_rad_s += std::abs(row.e) * step;
+        f.peak_rad = std::max(f.peak_rad, std::abs(row.e));
+      } else if (row.t >= t0 + 1.0) {
+        quiet.push_back(row.u);
+      }
+      if (row.t >= r.duration_s - 2.0) {
+        tail.push_back(row.e);
+        tail_saturated = tail_saturated || row.sat;
+      }
+    }
+    f.quiet_u_std_nm = stddev(quiet);
+    f.still = !tail.empty() && stddev(tail) < cost.still_std_rad && !tail_saturated &&
+              summary.outcome == SessionOutcome::completed;
+  }
+  {  // The target step.
+    const double at = t0 + 2.0;
+    SimulationRequest r;
+    r.config = c;
+    r.profile_spec = fmt::format("step:amp={:g},at={:g}", cost.target_step_rad, at);
+    r.duration_s = at + 5.0;
+    CollectingSink sink;
+    const auto summary = simulate_in_memory(r, sink);
+    completed = completed && summary.outcome == SessionOutcome::completed;
+    double over = 0.0;
+    std::size_t first = sink.rows.size(), last_out = sink.rows.size();
+    for (std::size_t i = 0; i < sink.rows.size(); ++i) {
+      const auto& row = sink.rows[i];
+      if (row.t < at - 1e-9) continue;
+      if (first == sink.rows.size()) first = i;
+      over = std::max(over, -row.e);  // the true angle beyond the target
+      if (std::abs(row.e) > 0.05 * cost.target_step_rad) last_out = i;
+    }
+    f.overshoot_pct = 100.0 * over / cost.target_step_rad;
+    if (first < sink.rows.size()) {
+      if (last_out == sink.rows.size()) {
+        f.settling_s = 0.0;
+      } else if (last_out + 1 < sink.rows.size()) {
+        f.settling_s = sink.rows[last_out + 1].t - at;
+      }
+    }
+  }
+  f.completed = completed;
+  return f;
+}
+
+SearchEvaluation infeasible(SearchEvaluation e, double violation, std::string reason) {
+  e.feasible = false;
+  e.violation = violation;
+  e.reason = std::move(reason);
+  return e;
+}
+
+}  // namespace
+
+std::vector<SearchDimension> search_dimensions(const std::string& controller) {
+  if (controller == "adrc-emc") {
+    // Bandwidths (rad/s) of the three loops; a spread is the ratio of a loop's fastest
+    // eigenvalue to its slowest, the others geometric in between (Table 1's predictor spreads
+    // 2.15, its tracking loops 1). The guidance shapes the reference only: one bandwidth.
+    // The ranges hold Table 1 well inside; beyond them the guidance's reference command on
+    // tune's manoeuvre passes the torque margin, and the loops go unstable (measured).
+    return {{"guidance_bandwidth", 2.0, 30.0},
+            {"feedback_bandwidth", 2.0, 50.0},
+            {"feedback_spread", 1.0, 4.0},
+            {"predictor_bandwidth", 4.0, 80.0},
+            {"predictor_spread", 1.0, 4.0}};
+  }
+  if (controller == "pid") {
+    return {{"pid.angle_p", 0.5, 50.0},
+            {"pid.rate_p", 0.02, 5.0},
+            {"pid.rate_i", 0.01, 30.0},
+            {"pid.rate_d", 1e-4, 0.2}};
+  }
+  if (controller == "ladrc") {
+    return {{"ladrc.controller_bandwidth", 0.5, 60.0}, {"ladrc.observer_bandwidth", 2.0, 400.0}};
+  }
+  throw std::invalid_argument("tune --search: controller '" + controller +
+                              "' (allowed: adrc-emc, pid, ladrc)");
+}
+
+std::vector<std::string> search_overrides(const std::string& controller, const Config& base,
+                                          const std::vector<double>& point) {
+  const auto dims = search_dimensions(controller);
+  if (point.size() != dims.size())
+    throw std::invalid_argument("tune --search: a point of the wrong size");
+  std::vector<std::string> o = model_overrides(controller, base);
+  if (controller == "adrc-emc") {
+    const double t = base.control.step_s;
+    const double wg = from_cube(dims[0], point[0]);
+    o.push_back("control.guidance_gamma=" + gamma_list<3>(wg, 1.0, t));
+    o.push_back("control.feedback_gamma=" +
+                gamma_list<3>(from_cube(dims[1], point[1]), from_cube(dims[2], point[2]), t));
+    o.push_back("control.predictor_gamma=" +
+                gamma_list<4>(from_cube(dims[3], point[3]), from_cube(dims[4], point[4]), t));
+    return o;
+  }
+  for (std::size_t i = 0; i < dims.size(); ++i)
+    o.push_back(fmt::format("{}={:.6g}", dims[i].name, from_cube(dims[i], point[i])));
+  return o;
+}
+
+std::vector<double> search_point_of(const std::string& controller, const Config& base) {
+  const auto dims = search_dimensions(controller);
+  std::vector<double> values;
+  if (controller == "adrc-emc") {
+    const double t = base.control.step_s;
+    const auto g = base.control.guidance.bandwidths(t);
+    values.push_back(std::cbrt(g[0] * g[1] * g[2]));
+    const auto [wf, sf] = base_and_spread(base.control.feedback.bandwidths(t));
+    const auto [wp, sp] = base_and_spread(base.control.predictor.bandwidths(t));
+    values.insert(values.end(), {wf, sf, wp, sp});
+  } else if (controller == "pid") {
+    values = {base.pid.angle_p, base.pid.rate_p, base.pid.rate_i, base.pid.rate_d};
+  } else {
+    values = {base.ladrc.controller_bandwidth, base.ladrc.observer_bandwidth};
+  }
+  std::vector<double> p;
+  for (std::size_t i = 0; i < dims.size(); ++i) p.push_back(to_cube(dims[i], values[i]));
+  return p;
+}
+
+double loop_closure_s(const Config& config) {
+  SimulationRequest r;
+  r.config = config;
+  r.duration_s = engage_time_s(config) + 8.0;
+  CollectingSink sink;
+  const auto summary = simulate_in_memory(r, sink);
+  if (sink.rows.empty()) {
+    throw std::runtime_error("tune --search: the loop never closed in a simulated session (" +
+                             summary.reason + ")");
+  }
+  return sink.rows.front().t;
+}
+
+SearchEvaluation evaluate_search_candidate(const Config& candidate, const SearchCost& given,
+                                           bool robustness) {
+  SearchEvaluation e;
+  try {
+    validate(candidate);
+  } catch (const ConfigError& error) {
+    return infeasible(e, 10.0, error.what());
+  }
+  SearchCost cost = given;
+  // The margins first: below them a candidate is infeasible, whatever it would simulate to.
+  e.margins = config_margins(candidate);
+  if (const auto shortfalls = margin_shortfalls(e.margins, candidate.design);
+      !shortfalls.empty()) {
+    // Violations grade how far out a candidate is, so that the search heads for feasibility:
+    // below the margins from 2 up, the reference command 1-2, a simulated constraint from 0.
+    double v = 2.0;
+    for (const auto& s : shortfalls) {
+      v += s.margin == "closed-loop stability" || !std::isfinite(s.value)
+               ? 1.0 + (std::isfinite(s.value) ? s.value : 1.0)
+               : std::max(0.0, (s.limit - s.value) / s.limit);
+    }
+    return infeasible(e, v, "stability margins: " + describe(shortfalls));
+  }
+  // The reference command of tune's manoeuvre within tune's margin: what its pre-check asks
+  // (a plan candidate above it would be refused before anything spins).
+  const TunePlan manoeuvre;
+  if (const double peak = reference_command_peak_nm(candidate, manoeuvre);
+      peak > manoeuvre.torque_margin * candidate.control.torque_limit_nm) {
+    return infeasible(
+        e, 1.0 + std::min(1.0, peak / (manoeuvre.torque_margin * candidate.control.torque_limit_nm) - 1.0),
+        fmt::format("reference command peak {:.3f} N m on tune's manoeuvre exceeds {:.2f} x the "
+                    "{:.2f} N m torque limit",
+                    peak, manoeuvre.torque_margin, candidate.control.torque_limit_nm));
+  }
+  if (cost.closure_s <= 0.0) cost.closure_s = loop_closure_s(candidate);
+  e.figures.push_back(run_rig(candidate, cost, "nominal"));
+  if (robustness) {
+    for (const double f : {1.0 - cost.robustness_factor, 1.0 + cost.robustness_factor}) {
+      Config c = candidate;
+      c.rig.inertia *= f;
+      e.figures.push_back(run_rig(c, cost, fmt::format("inertia x{:g}", f)));
+    }
+    for (const double f : {1.0 - cost.robustness_factor, 1.0 + cost.robustness_factor}) {
+      Config c = candidate;
+      c.rig.actuator_pole *= f;
+      e.figures.push_back(run_rig(c, cost, fmt::format("actuator pole x{:g}", f)));
+    }
+  }
+  const SearchFigures& n = e.figures.front();
+  double violation = 0.0;
+  std::vector<std::string> reasons;
+  if (!n.completed || !n.still) {
+    violation += 1.0;
+    reasons.push_back(n.completed ? "nominal rig: not still after the torque step"
+                                  : "nominal rig: a session aborted");
+  }
+  if (n.overshoot_pct > cost.max_overshoot_pct) {
+    violation += (n.overshoot_pct - cost.max_overshoot_pct) / cost.max_overshoot_pct;
+    reasons.push_back(fmt::format("overshoot {:.1f} % above {:g} %", n.overshoot_pct,
+                                  cost.max_overshoot_pct));
+  }
+  if (n.settling_s < 0.0) {
+    violation += 0.5;
+    reasons.push_back("target step not settled within 5 %");
+  }
+  double worst = 0.0;
+  for (std::size_t i = 1; i < e.figures.size(); ++i) {
+    const auto& r = e.figures[i];
+    if (!r.completed || !r.still) {
+      violation += 0.5;
+      reasons.push_back(r.rig + (r.completed ? ": not still" : ": a session aborted"));
+    }
+    worst = std::max(worst, r.iae_rad_s / cost.iae_scale + r.peak_rad / cost.peak_scale);
+  }
+  e.cost = n.iae_rad_s / cost.iae_scale + n.peak_rad / cost.peak_scale +
+           n.quiet_u_std_nm / cost.noise_scale + cost.robustness_weight * worst;
+  if (violation > 0.0) {
+    std::string reason;
+    for (const auto& r : reasons) reason += (reason.empty() ? "" : "; ") + r;
+    return infeasible(e, violation, reason);
+  }
+  e.feasible = true;
+  e.violation = 0.0;
+  return e;
+}
+
+nlohmann::json search_evaluation_json(const SearchEvaluation& e) {
+  nlohmann::json figures = nlohmann::json::array();
+  for (const auto& f : e.figures) {
+    figures.push_back(
+        {{"rig", f.rig},
+         {"completed", f.completed},
+         {"still", f.still},
+         {"iae_rad_s", f.iae_rad_s},
+         {"peak_rad", f.peak_rad},
+         {"quiet_u_std_nm", f.quiet_u_std_nm},
+         {"overshoot_pct", f.overshoot_pct},
+         {"settling_s", f.settling_s >= 0.0 ? nlohmann::json(f.settling_s) : nullptr}});
+  }
+  return {{"point", e.point},
+          {"overrides", e.overrides},
+          {"generation", e.generation},
+          {"feasible", e.feasible},
+          {"cost", e.figures.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.cost)},
+          {"violation", e.violation},
+          {"reason", e.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(e.reason)},
+          {"margins", margins_json(e.margins)},
+          {"figures", figures}};
+}
+
+std::string search_plan_text(const SearchRequest& request, const std::string& controller,
+                             const std::vector<const SearchEvaluation*>& ranked, int evaluated,
+                             int feasible, std::vector<std::string>* names) {
+  const SearchCost& k = request.cost;
+  const TunePlan defaults;
+  std::string s = fmt::format(
+      "# axisbench tune --search: the best feasible {} candidates of {} evaluated ({} feasible),\n"
+      "# ranked by the cost below on the simulated rig. The search proposes, the rig decides:\n"
+      "#   axisbench tune --plan tune-plan.toml [--can IFACE --arm]\n\n"
+      "[search]\ncontroller = \"{}\"\nseed = {}\nbudget = {}\nevaluated = {}\nfeasible = {}\n"
+      "rig = \"{}\"\n"
+      "cost = \"IAE / {:g} + peak / {:g} + quiet command std / {:g} + {:g} x max over the "
+      "robustness rigs of (IAE / {:g} + peak / {:g})\"\n"
+      "runs = \"{:g} N m torque step at hold (IAE, peak over 5 s; command std over the quiet hold "
+      "before it); {:g} rad target step (overshoot, 5 % settling); robustness: rig inertia and "
+      "actuator pole x{:g}, x{:g}\"\n"
+      "constraints = \"gain margin >= {:g}, phase margin >= {:g} deg (design); ADRC-EMC: "
+      "reference command peak on the manoeuvre <= torque_margin x the torque limit; nominal: "
+      "overshoot <= {:g} %, settled, still after the torque step; every robustness rig: still\"\n"
+      "min_gain_margin = {:g}\nmin_phase_margin_deg = {:g}\n\n"
+      "[manoeuvre]\nprofile = \"{}\"\nduration_s = {:g}\nhold_s = {:g}\n\n"
+      "[limits]\ntorque_margin = {:g}\nmax_error_rad = {:g}\non_breach = \"continue\"\n",
+      controller, evaluated, feasible, controller, request.seed, request.budget, evaluated,
+      feasible, request.rig_file.empty() ? "configured" : request.rig_file, k.iae_scale,
+      k.peak_scale, k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale,
+      k.torque_step_nm, k.target_step_rad, 1.0 - k.robustness_factor, 1.0 + k.robustness_factor,
+      request.config.design.min_gain_margin, request.config.design.min_phase_margin_deg,
+      k.max_overshoot_pct, request.config.design.min_gain_margin,
+      request.config.design.min_phase_margin_deg, defaults.profile_spec, defaults.trial_s,
+      defaults.hold_s, defaults.torque_margin, defaults.max_error_rad);
+  int rank = 0;
+  for (const auto* e : ranked) {
+    ++rank;
+    const auto& n = e->figures.front();
+    std::string worst;
+    double worst_peak = -1.0;
+    for (std::size_t i = 1; i < e->figures.size(); ++i) {
+      if (e->figures[i].peak_rad > worst_peak) {
+        worst_peak = e->figures[i].peak_rad;
+        worst = fmt::format("; worst robustness rig {} (peak {:.1f} mrad)", e->figures[i].rig,
+                            1e3 * worst_peak);
+      }
+    }
+    const std::string name = fmt::format("search-{}", rank);
+    if (names != nullptr) names->push_back(name);
+    s += fmt::format(
+        "\n# rank {}: J = {:.4f}; nominal IAE {:.5f} rad s, peak {:.2f} mrad, overshoot {:.1f} %, "
+        "settling {:.2f} s, quiet command std {:.4f} N m{}; gain margin {:.3f}, phase margin "
+        "{:.1f} deg\n[[candidate]]\nname = \"{}\"\n[candidate.set]\n",
+        rank, e->cost, n.iae_rad_s, 1e3 * n.peak_rad, n.overshoot_pct, n.settling_s,
+        n.quiet_u_std_nm, worst, e->margins.gain_margin, e->margins.phase_margin_deg, name);
+    for (const auto& o : e->overrides) {
+      const auto eq = o.find('=');
+      s += fmt::format("\"{}\" = {}\n", o.substr(0, eq), o.substr(eq + 1));
+    }
+  }
+  return s;
+}
+
+SearchResult run_search(const SearchRequest& request) {
+  const std::string controller =
+      request.controller.empty() ? request.config.control.controller : request.controller;
+  const auto dims = search_dimensions(controller);
+  if (request.budget < 1 || request.budget > 100000)
+    throw std::invalid_argument(fmt::format("--budget {}: must be in [1, 100000]", request.budget));
+  if (request.jobs < 1 || request.jobs > 256)
+    throw std::invalid_argument(fmt::format("--jobs {}: must be in [1, 256]", request.jobs));
+  Config base = request.config;
+  apply_override(base, "control.controller=\"" + controller + "\"");
+  validate(base);
+  ProcedureOutput& output = output_or_silent(request.output);
+  SearchCost cost = request.cost;
+  if (cost.closure_s <= 0.0) cost.closure_s = loop_closure_s(base);
+
+  control::SearchOptions options;
+  options.dimensions = static_cast<int>(dims.size());
+  options.budget = request.budget;
+  options.seed = request.seed;
+  options.starts = {search_point_of(controller, base)};  // the configured gains come first
+  control::GainOptimizer optimizer(options);
+
+  SearchResult result;
+  result.procedure.folder = make_session_dir(
+      request.out_dir,
+      request.out_dir.empty() ? (request.label.empty() ? "search" : request.label) : "", "logs",
+      request.force);
+  output.say(fmt::format(
+      "tune --search: {} on the {} rig, {} candidates on {} worker(s), seed {}; searching {}\n",
+      controller, request.rig_file.empty() ? "configured" : "identified (" + request.rig_file + ")",
+      request.budget, request.jobs, request.seed, [&dims] {
+        std::string s;
+        for (const auto& d : dims) s += fmt::format("{}{} [{:g}, {:g}]", s.empty() ? "" : ", ",
+                                                    d.name, d.lo, d.hi);
+        return s;
+      }()));
+
+  const auto started = std::chrono::steady_clock::now();
+  int feasible = 0;
+  for (auto batch = optimizer.ask(); !batch.empty(); batch = optimizer.ask()) {
+    std::vector<SearchEvaluation> evaluations(batch.size());
+    std::atomic<std::size_t> next{0};
+    std::mutex failure_mutex;
+    std::exception_ptr failure;
+    const auto work = [&] {
+      for (std::size_t i = next++; i < batch.size(); i = next++) {
+        SearchEvaluation& e = evaluations[i];
+        try {
+          e.overrides = search_overrides(controller, base, batch[i]);
+          Config c = base;
+          try {
+            apply_overrides(c, e.overrides);
+          } catch (const ConfigError& error) {
+            e = infeasible(e, 10.0, error.what());
+            continue;
+          }
+          std::vector<std::string> overrides = std::move(e.overrides);
+          e = evaluate_search_candidate(c, cost, request.robustness);
+          e.overrides = std::move(overrides);
+        } catch (...) {
+          const std::lock_guard lock(failure_mutex);
+          if (!failure) failure = std::current_exception();
+        }
+      }
+    };
+    std::vector<std::thread> workers;
+    const auto helpers = std::min<std::size_t>(static_cast<std::size_t>(request.jobs),
+                                               batch.size()) - 1;
+    for (std::size_t w = 0; w < helpers; ++w) workers.emplace_back(work);
+    work();
+    for (auto& w : workers) w.join();
+    if (failure) std::rethrow_exception(failure);
+
+    std::vector<control::SearchScore> scores;
+    for (std::size_t i = 0; i < batch.size(); ++i) {
+      evaluations[i].point = batch[i];
+      scores.push_back({evaluations[i].feasible, evaluations[i].cost, evaluations[i].violation});
+      feasible += evaluations[i].feasible ? 1 : 0;
+    }
+    optimizer.tell(scores);
+    for (auto& e : evaluations) {
+      e.generation = optimizer.trials()[result.evaluations.size()].generation;
+      result.evaluations.push_back(std::move(e));
+    }
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const auto best = optimizer.best();
+    std::string best_text = "none feasible yet";
+    if (best && result.evaluations[*best].feasible) {
+      const auto& b = result.evaluations[*best];
+      const auto& n = b.figures.front();
+      best_text = fmt::format(
+          "best J {:.4f} (peak {:.2f} mrad, IAE {:.5f} rad s, command std {:.4f} N m, gain margin "
+          "{:.2f}, phase margin {:.1f} deg)",
+          b.cost, 1e3 * n.peak_rad, n.iae_rad_s, n.quiet_u_std_nm, b.margins.gain_margin,
+          b.margins.phase_margin_deg);
+    }
+    output.say(fmt::format("search: {}/{} candidates, {:.1f}/s, {} feasible; {}\n",
+                           result.evaluations.size(), request.budget,
+                           static_cast<double>(result.evaluations.size()) / std::max(elapsed, 1e-9),
+                           feasible, best_text));
+  }
+
+  // The ranking: feasible candidates only, best first, each gain set once.
+  std::set<std::vector<std::string>> seen;
+  for (const auto i : optimizer.ranking()) {
+    const auto& e = result.evaluations[i];
+    if (!e.feasible) break;  // Deb's rule ranks every feasible one first
+    if (seen.insert(e.overrides).second) result.ranking.push_back(i);
+  }
+
+  nlohmann::json json = {{"controller", controller},
+                         {"seed", request.seed},
+                         {"budget", request.budget},
+                         {"jobs", request.jobs},
+                         {"rig_file", request.rig_file},
+                         {"robustness", request.robustness},
+                         {"dimensions", nlohmann::json::array()},
+                         {"cost",
+                          {{"iae_scale", request.cost.iae_scale},
+                           {"peak_scale", request.cost.peak_scale},
+                           {"noise_scale", request.cost.noise_scale},
+                           {"robustness_weight", request.cost.robustness_weight},
+                           {"max_overshoot_pct", request.cost.max_overshoot_pct},
+                           {"torque_step_nm", request.cost.torque_step_nm},
+                           {"target_step_rad", request.cost.target_step_rad},
+                           {"robustness_factor", request.cost.robustness_factor},
+                           {"loop_closure_s", cost.closure_s},
+                           {"min_gain_margin", base.design.min_gain_margin},
+                           {"min_phase_margin_deg", base.design.min_phase_margin_deg}}},
+                         {"ranking", result.ranking},
+                         {"evaluations", nlohmann::json::array()}};
+  for (const auto& d : dims)
+    json["dimensions"].push_back({{"name", d.name}, {"lo", d.lo}, {"hi", d.hi}});
+  for (const auto& e : result.evaluations) json["evaluations"].push_back(search_evaluation_json(e));
+
+  // The plan: the best few, each through tune's own pre-check (what `tune --plan` will do
+  // before anything spins); one it refuses is left out, and the next in rank takes its place.
+  std::vector<const SearchEvaluation*> planned;
+  nlohmann::json refused = nlohmann::json::array();
+  const int evaluated = static_cast<int>(result.evaluations.size());
+  for (const auto i : result.ranking) {
+    if (static_cast<int>(planned.size()) >= request.plan_candidates) break;
+    const auto* e = &result.evaluations[i];
+    const std::string one = search_plan_text(request, controller, {e}, evaluated, feasible);
+    const auto checks = check_candidates(parse_tune_plan(one, "search"), base);
+    if (checks.front().accepted) {
+      planned.push_back(e);
+    } else {
+      refused.push_back({{"evaluation", i}, {"reason", checks.front().reason}});
+    }
+  }
+  json["plan_refused"] = refused;
+  if (!planned.empty()) {
+    const std::string text =
+        search_plan_text(request, controller, planned, evaluated, feasible, &result.planned);
+    parse_tune_plan(text, "tune-plan.toml");  // what tune --plan reads: it must parse
+    result.plan_file = result.procedure.folder / "tune-plan.toml";
+    std::ofstream out(result.plan_file);
+    out << text;
+    if (!out) throw std::runtime_error("cannot write " + result.plan_file.string());
+  }
+  json["plan"] = result.plan_file.empty() ? nlohmann::json(nullptr)
+                                          : nlohmann::json(result.plan_file.filename().string());
+  write_json_atomically(result.procedure.folder / "search.json", json);
+
+  std::string summary = fmt::format("\nsearch: {} of {} candidates feasible", feasible, evaluated);
+  for (std::size_t r = 0; r < std::min<std::size_t>(planned.size(), 5); ++r) {
+    const auto& e = *planned[r];
+    const auto& n = e.figures.front();
+    summary += fmt::format(
+        "\n  {}. J {:.4f}: peak {:.2f} mrad, IAE {:.5f} rad s, overshoot {:.1f} %, command std "
+        "{:.4f} N m, gain margin {:.2f}, phase margin {:.1f} deg",
+        r + 1, e.cost, 1e3 * n.peak_rad, n.iae_rad_s, n.overshoot_pct, n.quiet_u_std_nm,
+        e.margins.gain_margin, e.margins.phase_margin_deg);
+  }
+  output.say(summary + "\n");
+  for (const auto& r : refused)
+    output.warn(fmt::format("search: a ranked candidate left out of the plan, tune's pre-check "
+                            "refuses it: {}\n",
+                            r["reason"].get<std::string>()));
+  if (result.plan_file.empty()) {
+    result.procedure.outcome = SessionOutcome::refused;
+    result.procedure.reason = "no feasible candidate: nothing to plan (search.json lists why)";
+    output.warn("search: " + result.procedure.reason + "\n");
+  } else {
+    result.procedure.outcome = SessionOutcome::completed;
+    output.say(fmt::format("search: plan {} ({} candidates); try it with axisbench tune --plan\n",
+                           result.plan_file.string(), planned.size()));
+  }
+  return result;
+}
+
+}  // namespace axisbench::bench

@@ -1,0 +1,173 @@
+// `tune --search` (procedures/tune_search.hpp) on the built-in emulator in memory: the same seed
+// gives the same candidates, figures and ranking on one worker or two; only feasible candidates
+// are ranked, and a candidate below the minimum margins is infeasible without a simulation; the
+// plan it writes is read back by `tune --plan` and run there.
+
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "axisbench/cli/cli.hpp"
+#include "axisbench/config/design_check.hpp"
+#include "axisbench/procedures/tune.hpp"
+#include "axisbench/procedures/tune_search.hpp"
+#include "session_test_support.hpp"
+
+namespace axisbench::bench {
+namespace {
+
+SearchRequest small_search(const std::string& name, int jobs) {
+  SearchRequest r;
+  r.config.session.calibration_file = (testing::fresh_dir(name + "_cal") / "none.json").string();
+  r.budget = 14;
+  r.jobs = jobs;
+  r.seed = 3;
+  r.robustness = false;  // the nominal rig: a test-sized search
+  // Minimums that Table 1 (gain margin 1.54) still misses but that leave a test-sized budget
+  // room to find feasible candidates.
+  r.config.design.min_gain_margin = 1.6;
+  r.config.design.min_phase_margin_deg = 30.0;
+  r.out_dir = testing::fresh_dir(name).string();
+  return r;
+}
+
+TEST(TuneSearch, TheSameSeedGivesTheSameSearchOnOneWorkerOrTwo) {
+  const SearchResult one = run_search(small_search("search_jobs1", 1));
+  const SearchResult two = run_search(small_search("search_jobs2", 2));
+  ASSERT_EQ(one.evaluations.size(), 14u);
+  ASSERT_EQ(two.evaluations.size(), 14u);
+  for (std::size_t i = 0; i < one.evaluations.size(); ++i) {
+    const auto& a = one.evaluations[i];
+    const auto& b = two.evaluations[i];
+    EXPECT_EQ(a.overrides, b.overrides) << i;
+    EXPECT_EQ(a.feasible, b.feasible) << i;
+    EXPECT_EQ(a.cost, b.cost) << i;  // bit for bit: the simulations are deterministic
+    EXPECT_EQ(a.violation, b.violation) << i;
+  }
+  EXPECT_EQ(one.ranking, two.ranking);
+  EXPECT_EQ(one.planned, two.planned);
+  // Another seed searches elsewhere (the first candidate, the configured gains, aside).
+  SearchRequest other = small_search("search_seed4", 2);
+  other.seed = 4;
+  const SearchResult four = run_search(other);
+  EXPECT_EQ(four.evaluations[0].overrides, one.evaluations[0].overrides);
+  EXPECT_NE(four.evaluations[1].overrides, one.evaluations[1].overrides);
+}
+
+TEST(TuneSearch, OnlyFeasibleCandidatesAreRankedAndBelowTheMarginsNothingIsSimulated) {
+  SearchRequest r = small_search("search_feasible", 2);
+  r.budget = 20;
+  const SearchResult result = run_search(r);
+  ASSERT_FALSE(result.ranking.empty());
+  int below = 0;
+  for (const auto& e : result.evaluations) {
+    const bool below_margins = !margin_shortfalls(e.margins, r.config.design).empty();
+    if (below_margins) {
+      ++below;
+      EXPECT_FALSE(e.feasible);
+      EXPECT_TRUE(e.figures.empty());  // refused on the margins: never simulated
+      EXPECT_NE(e.reason.find("stability margins"), std::string::npos) << e.reason;
+    }
+  }
+  // Table 1 comes first (the configured gains) and is below the minimums.
+  EXPECT_GE(below, 1);
+  EXPECT_FALSE(result.evaluations[0].feasible);
+  double previous = -1.0;
+  for (const auto i : result.ranking) {
+    const auto& e = result.evaluations[i];
+    EXPECT_TRUE(e.feasible);
+    EXPECT_GE(e.margins.gain_margin, r.config.design.min_gain_margin);
+    EXPECT_GE(e.margins.phase_margin_deg, r.config.design.min_phase_margin_deg);
+    EXPECT_GE(e.cost, previous);  // best first
+    previous = e.cost;
+  }
+  const auto json = testing::read_json(std::filesystem::path(r.out_dir) / "search.json");
+  EXPECT_EQ(json["evaluations"].size(), 20u);
+  EXPECT_EQ(json["ranking"].size(), result.ranking.size());
+
+  // Minimums no design meets: nothing is feasible, no plan, the procedure says refused.
+  SearchRequest impossible = small_search("search_impossible", 2);
+  impossible.budget = 6;
+  impossible.config.design.min_gain_margin = 90.0;
+  const SearchResult none = run_search(impossible);
+  EXPECT_TRUE(none.ranking.empty());
+  EXPECT_TRUE(none.plan_file.empty());
+  EXPECT_EQ(none.procedure.outcome, SessionOutcome::refused);
+  for (const auto& e : none.evaluations) EXPECT_FALSE(e.feasible);
+}
+
+TEST(TuneSearch, ThePlanItWritesIsReadBackAndRunByTunePlan) {
+  SearchRequest r = small_search("search_plan", 2);
+  r.budget = 20;
+  r.plan_candidates = 2;
+  const SearchResult result = run_search(r);
+  ASSERT_FALSE(result.plan_file.empty());
+  const TunePlan plan = load_tune_plan(result.plan_file.string());
+  ASSERT_EQ(plan.candidates.size(), result.planned.size());
+  EXPECT_EQ(plan.candidates.front().name, "search-1");
+  // The [search] record travels with the plan.
+  bool has_cost = false;
+  for (const auto& [k, v] : plan.search) has_cost = has_cost || (k == "cost" && !v.empty());
+  EXPECT_TRUE(has_cost);
+  // The plan's candidate is the ranked best, its gains as evaluated.
+  const auto& best = result.evaluations[result.ranking.front()];
+  Config planned = r.config;
+  apply_overrides(planned, plan.candidates.front().overrides);
+  Config searched = r.config;
+  apply_overrides(searched, best.overrides);
+  EXPECT_EQ(config_to_json(planned), config_to_json(searched));
+  for (const auto& check : check_candidates(plan, r.config))
+    EXPECT_TRUE(check.accepted) << check.name << ": " << check.reason;
+
+  RunOptions o;
+  o.config = r.config;
+  o.virtual_clock = true;
+  o.quiet = true;
+  o.out_dir = testing::fresh_dir("search_plan_run").string();
+  OperatorSignals no;
+  ASSERT_EQ(exit_status(run_tune(plan, o, no)), kExitOk);
+  const auto tune = testing::read_json(std::filesystem::path(o.out_dir) / "tune.json");
+  EXPECT_EQ(tune["trials"].size(), plan.candidates.size());
+  EXPECT_TRUE(tune["plan"]["search"].contains("constraints"));
+}
+
+TEST(TuneSearch, RefusesAnUnknownControllerAndABadBudget) {
+  SearchRequest r = small_search("search_bad", 1);
+  r.controller = "pd";
+  EXPECT_THROW(run_search(r), std::invalid_argument);
+  r.controller = "pid";
+  r.budget = 0;
+  EXPECT_THROW(run_search(r), std::invalid_argument);
+}
+
+TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
+  Config c;
+  for (const std::string controller : {"pid", "ladrc"}) {
+    const auto point = search_point_of(controller, c);
+    Config back = c;
+    apply_overrides(back, search_overrides(controller, c, point));
+    const auto dims = search_dimensions(controller);
+    for (const auto& d : dims) {
+      const auto key = d.name;
+      EXPECT_NEAR(config_to_json(back)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
+                      .get<double>(),
+                  config_to_json(c)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
+                      .get<double>(),
+                  1e-5 * std::abs(config_to_json(c)[key.substr(0, key.find('.'))]
+                                                   [key.substr(key.find('.') + 1)]
+                                                       .get<double>()))
+          << controller << " " << key;
+    }
+  }
+  // ADRC-EMC: Table 1's tracking loops are one bandwidth each (spread 1), reproduced.
+  const auto point = search_point_of("adrc-emc", c);
+  Config back = c;
+  apply_overrides(back, search_overrides("adrc-emc", c, point));
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_NEAR(back.control.feedback.gammas(0.02)[i], 0.276, 1e-5);
+    EXPECT_NEAR(back.control.guidance.gammas(0.02)[i], 0.276, 1e-5);
+  }
+}
+
+}  // namespace
+}  // namespace axisbench::bench
