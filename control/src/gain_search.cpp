@@ -41,9 +41,8 @@ GainOptimizer::GainOptimizer(SearchOptions options)
   }
   for (const auto& start : options_.starts) {
     if (start.size() != d) {
-      throw std::invalid_argument("gain search: a start point has " +
-                                  std::to_string(start.size()) + " coordinates, not " +
-                                  std::to_string(d));
+      throw std::invalid_argument("gain search: a start point has " + std::to_string(start.size()) +
+                                  " coordinates, not " + std::to_string(d));
     }
     std::vector<double> p(d);
     std::transform(start.begin(), start.end(), p.begin(), clamp01);

@@ -149,13 +149,14 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
     const auto dims = search_dimensions(controller);
     for (const auto& d : dims) {
       const auto key = d.name;
-      EXPECT_NEAR(config_to_json(back)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
-                      .get<double>(),
-                  config_to_json(c)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
-                      .get<double>(),
-                  1e-5 * std::abs(config_to_json(c)[key.substr(0, key.find('.'))]
-                                                   [key.substr(key.find('.') + 1)]
-                                                       .get<double>()))
+      EXPECT_NEAR(
+          config_to_json(back)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
+              .get<double>(),
+          config_to_json(c)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
+              .get<double>(),
+          1e-5 * std::abs(
+                     config_to_json(c)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
+                         .get<double>()))
           << controller << " " << key;
     }
   }

@@ -54,9 +54,10 @@ std::pair<double, double> base_and_spread(const std::array<double, N>& w) {
 // The model keys a candidate carries into the plan, so that `tune --plan` builds the gains on
 // the model they were searched on (an identified rig's) whatever its base config says.
 std::vector<std::string> model_overrides(const std::string& controller, const Config& base) {
-  std::vector<std::string> o{"control.controller=\"" + controller + "\"",
-                             fmt::format("control.inertia={:.6g}", base.control.inertia),
-                             fmt::format("control.actuator_pole={:.6g}", base.control.actuator_pole)};
+  std::vector<std::string> o{
+      "control.controller=\"" + controller + "\"",
+      fmt::format("control.inertia={:.6g}", base.control.inertia),
+      fmt::format("control.actuator_pole={:.6g}", base.control.actuator_pole)};
   if (controller == "adrc-emc")
     o.push_back("control.internal_model=\"" + base.control.internal_model + "\"");
   return o;
@@ -252,8 +253,7 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
   SearchCost cost = given;
   // The margins first: below them a candidate is infeasible, whatever it would simulate to.
   e.margins = config_margins(candidate);
-  if (const auto shortfalls = margin_shortfalls(e.margins, candidate.design);
-      !shortfalls.empty()) {
+  if (const auto shortfalls = margin_shortfalls(e.margins, candidate.design); !shortfalls.empty()) {
     // Violations grade how far out a candidate is, so that the search heads for feasibility:
     // below the margins from 2 up, the reference command 1-2, a simulated constraint from 0.
     double v = 2.0;
@@ -270,7 +270,9 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
   if (const double peak = reference_command_peak_nm(candidate, manoeuvre);
       peak > manoeuvre.torque_margin * candidate.control.torque_limit_nm) {
     return infeasible(
-        e, 1.0 + std::min(1.0, peak / (manoeuvre.torque_margin * candidate.control.torque_limit_nm) - 1.0),
+        e,
+        1.0 + std::min(1.0,
+                       peak / (manoeuvre.torque_margin * candidate.control.torque_limit_nm) - 1.0),
         fmt::format("reference command peak {:.3f} N m on tune's manoeuvre exceeds {:.2f} x the "
                     "{:.2f} N m torque limit",
                     peak, manoeuvre.torque_margin, candidate.control.torque_limit_nm));
@@ -299,8 +301,8 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
   }
   if (n.overshoot_pct > cost.max_overshoot_pct) {
     violation += (n.overshoot_pct - cost.max_overshoot_pct) / cost.max_overshoot_pct;
-    reasons.push_back(fmt::format("overshoot {:.1f} % above {:g} %", n.overshoot_pct,
-                                  cost.max_overshoot_pct));
+    reasons.push_back(
+        fmt::format("overshoot {:.1f} % above {:g} %", n.overshoot_pct, cost.max_overshoot_pct));
   }
   if (n.settling_s < 0.0) {
     violation += 0.5;
@@ -375,8 +377,8 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
       "[limits]\ntorque_margin = {:g}\nmax_error_rad = {:g}\non_breach = \"continue\"\n",
       controller, evaluated, feasible, controller, request.seed, request.budget, evaluated,
       feasible, request.rig_file.empty() ? "configured" : request.rig_file, k.iae_scale,
-      k.peak_scale, k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale,
-      k.torque_step_nm, k.target_step_rad, 1.0 - k.robustness_factor, 1.0 + k.robustness_factor,
+      k.peak_scale, k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale, k.torque_step_nm,
+      k.target_step_rad, 1.0 - k.robustness_factor, 1.0 + k.robustness_factor,
       request.config.design.min_gain_margin, request.config.design.min_phase_margin_deg,
       k.max_overshoot_pct, request.config.design.min_gain_margin,
       request.config.design.min_phase_margin_deg, defaults.profile_spec, defaults.trial_s,
@@ -442,8 +444,8 @@ SearchResult run_search(const SearchRequest& request) {
       controller, request.rig_file.empty() ? "configured" : "identified (" + request.rig_file + ")",
       request.budget, request.jobs, request.seed, [&dims] {
         std::string s;
-        for (const auto& d : dims) s += fmt::format("{}{} [{:g}, {:g}]", s.empty() ? "" : ", ",
-                                                    d.name, d.lo, d.hi);
+        for (const auto& d : dims)
+          s += fmt::format("{}{} [{:g}, {:g}]", s.empty() ? "" : ", ", d.name, d.lo, d.hi);
         return s;
       }()));
 
@@ -476,8 +478,8 @@ SearchResult run_search(const SearchRequest& request) {
       }
     };
     std::vector<std::thread> workers;
-    const auto helpers = std::min<std::size_t>(static_cast<std::size_t>(request.jobs),
-                                               batch.size()) - 1;
+    const auto helpers =
+        std::min<std::size_t>(static_cast<std::size_t>(request.jobs), batch.size()) - 1;
     for (std::size_t w = 0; w < helpers; ++w) workers.emplace_back(work);
     work();
     for (auto& w : workers) w.join();
@@ -588,9 +590,10 @@ SearchResult run_search(const SearchRequest& request) {
   }
   output.say(summary + "\n");
   for (const auto& r : refused)
-    output.warn(fmt::format("search: a ranked candidate left out of the plan, tune's pre-check "
-                            "refuses it: {}\n",
-                            r["reason"].get<std::string>()));
+    output.warn(
+        fmt::format("search: a ranked candidate left out of the plan, tune's pre-check "
+                    "refuses it: {}\n",
+                    r["reason"].get<std::string>()));
   if (result.plan_file.empty()) {
     result.procedure.outcome = SessionOutcome::refused;
     result.procedure.reason = "no feasible candidate: nothing to plan (search.json lists why)";

@@ -38,10 +38,10 @@ bool ranks_before(const SearchScore& a, const SearchScore& b);
 
 struct SearchOptions {
   int dimensions = 1;
-  int budget = 100;         ///< points to evaluate in all, >= 1
-  std::uint64_t seed = 1;   ///< the same seed, the same points
-  int initial_points = 0;   ///< Latin hypercube size; 0: max(2 d + 2, budget / 4)
-  int batch = 0;            ///< lambda, points per generation; 0: 4 + 3 ln d, at least 6
+  int budget = 100;            ///< points to evaluate in all, >= 1
+  std::uint64_t seed = 1;      ///< the same seed, the same points
+  int initial_points = 0;      ///< Latin hypercube size; 0: max(2 d + 2, budget / 4)
+  int batch = 0;               ///< lambda, points per generation; 0: 4 + 3 ln d, at least 6
   double initial_step = 0.15;  ///< per-coordinate step of the first generation (cube units)
   /// Points evaluated first, before the hypercube (e.g. the configured gains); each coordinate
   /// is clamped into [0, 1]. They count against the budget.

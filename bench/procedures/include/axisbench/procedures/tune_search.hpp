@@ -83,9 +83,9 @@ std::vector<double> search_point_of(const std::string& controller, const Config&
 
 /// The figures of one rig.
 struct SearchFigures {
-  std::string rig;        ///< "nominal", "inertia x0.7", ...
-  bool completed = false;  ///< both sessions completed (no monitor abort)
-  bool still = false;      ///< torque run: the last 2 s are still and unsaturated
+  std::string rig;                         ///< "nominal", "inertia x0.7", ...
+  bool completed = false;                  ///< both sessions completed (no monitor abort)
+  bool still = false;                      ///< torque run: the last 2 s are still and unsaturated
   double iae_rad_s = 0.0, peak_rad = 0.0;  ///< after the torque step, true error
   double quiet_u_std_nm = 0.0;             ///< command std at the quiet hold
   double overshoot_pct = 0.0;              ///< target step
@@ -109,16 +109,16 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
                                            bool robustness = true);
 
 struct SearchRequest {
-  Config config;                  ///< base config (the rig and the model), validated
-  std::string controller;         ///< "": config.control.controller
-  std::string rig_file;           ///< the identified rig laid over config ("" none), for the record
-  int budget = 200;               ///< candidates in all
-  int jobs = 1;                   ///< worker threads
-  std::uint64_t seed = 1;         ///< the optimiser's seed (the simulations use config.seed)
-  int plan_candidates = 5;        ///< the best feasible candidates written into the plan
-  bool robustness = true;         ///< false: the nominal rig only (faster; tests)
+  Config config;            ///< base config (the rig and the model), validated
+  std::string controller;   ///< "": config.control.controller
+  std::string rig_file;     ///< the identified rig laid over config ("" none), for the record
+  int budget = 200;         ///< candidates in all
+  int jobs = 1;             ///< worker threads
+  std::uint64_t seed = 1;   ///< the optimiser's seed (the simulations use config.seed)
+  int plan_candidates = 5;  ///< the best feasible candidates written into the plan
+  bool robustness = true;   ///< false: the nominal rig only (faster; tests)
   SearchCost cost;
-  std::string out_dir, label;     ///< as every session folder (logs/<stamp>-search)
+  std::string out_dir, label;  ///< as every session folder (logs/<stamp>-search)
   bool force = false;
   ProcedureOutput* output = nullptr;  ///< progress: candidates/s, best so far
 };
