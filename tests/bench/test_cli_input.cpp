@@ -566,19 +566,23 @@ TEST(CliInput, DesignOutMustBeANewOrEmptyFolder) {
 }
 
 // The default config is the paper's Table 1: below the default minimum gain margin, which design
-// reports (exit 4, naming the margin, its value and the limit), and simulate only warns about.
-TEST(CliInput, DesignRefusesTheTable1DesignBelowTheDefaultMinimumsAndSaysWhy) {
+// reports (exit 4, naming the margin, its value and the limit, and that it is the default), and
+// simulate only records in session.log.
+TEST(CliInput, DesignReportsTheTable1DesignBelowTheDefaultMinimumsAndSaysWhy) {
   const auto dir = testing::fresh_dir("design_table1");
   const auto r = cli({"design", "--no-figures", "--out", dir.string()});
   EXPECT_EQ(r.code, kExitPreArm) << r.err;
   EXPECT_NE(r.out.find("gain margin"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("1.54"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("BELOW"), std::string::npos) << r.out;
-  EXPECT_NE(r.err.find("adrc-emc refused: gain margin 1.54 (3.8 dB) is below "
-                       "design.min_gain_margin = 2 (6.0 dB)"),
+  EXPECT_NE(r.err.find("adrc-emc is below the minimum margins: gain margin 1.54 (3.8 dB) is "
+                       "below design.min_gain_margin = 2 (6.0 dB)"),
             std::string::npos)
       << r.err;
   EXPECT_NE(r.err.find("phase margin 32.5 deg is below design.min_phase_margin_deg = 35"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("(the default design; axisbench tune --search --controller adrc-emc"),
             std::string::npos)
       << r.err;
   const auto j = testing::read_json(dir / "design.json");
@@ -611,27 +615,46 @@ TEST(CliInput, DesignAllPrintsTheThreeControllersAsJson) {
   }
 }
 
+// The default design (Table 1, below the default minimums) is said in session.log only; a
+// design the config changed that is below them warns on the console as well.
 TEST(CliInput, SimulateBelowTheMinimumMarginsWarnsOnStderrAndInSessionLog) {
+  const auto table1_dir = testing::fresh_dir("margins_default");
+  const auto d =
+      cli({"simulate", "--duration", "3.5", "--no-report", "--out", table1_dir.string(), "--set",
+           "session.calibration_file=" + (table1_dir.string() + "-cal/none.json")});
+  ASSERT_EQ(d.code, kExitOk) << d.err;
+  EXPECT_EQ(d.err.find("minimum margins"), std::string::npos) << d.err;
+  {
+    std::ifstream log(table1_dir / "session.log");
+    const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find("the default adrc-emc design (the paper's Table 1) is below the minimum "
+                        "margins: gain margin 1.54"),
+              std::string::npos)
+        << text;
+  }
   const auto dir = testing::fresh_dir("margins_warning");
+  // A faster feedback than Table 1's: gain margin 1.77, phase margin 32.3 deg.
   const auto r = cli({"simulate", "--duration", "3.5", "--no-report", "--out", dir.string(),
-                      "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json")});
+                      "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json"),
+                      "--set", "control.feedback_gamma=[0.25, 0.25, 0.25]"});
   ASSERT_EQ(r.code, kExitOk) << r.err;
   EXPECT_EQ(count_of(r.err, "warning: the adrc-emc design is below the minimum margins"), 1u)
       << r.err;
   std::ifstream log(dir / "session.log");
   const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
-  EXPECT_NE(text.find("gain margin 1.54"), std::string::npos) << text;
+  EXPECT_NE(text.find("gain margin 1.77"), std::string::npos) << text;
   // --quiet keeps the console to errors; session.log still says it.
   const auto quiet_dir = testing::fresh_dir("margins_warning_quiet");
   const auto q =
       cli({"simulate", "--duration", "3.5", "--no-report", "--quiet", "--out", quiet_dir.string(),
-           "--set", "session.calibration_file=" + (quiet_dir.string() + "-cal/none.json")});
+           "--set", "session.calibration_file=" + (quiet_dir.string() + "-cal/none.json"), "--set",
+           "control.feedback_gamma=[0.25, 0.25, 0.25]"});
   ASSERT_EQ(q.code, kExitOk) << q.err;
   EXPECT_EQ(q.err.find("minimum margins"), std::string::npos) << q.err;
   std::ifstream quiet_log(quiet_dir / "session.log");
   const std::string quiet_text((std::istreambuf_iterator<char>(quiet_log)),
                                std::istreambuf_iterator<char>());
-  EXPECT_NE(quiet_text.find("gain margin 1.54"), std::string::npos) << quiet_text;
+  EXPECT_NE(quiet_text.find("gain margin 1.77"), std::string::npos) << quiet_text;
 }
 
 }  // namespace

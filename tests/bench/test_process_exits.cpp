@@ -105,7 +105,7 @@ testing::FaultFigures expect_final_files(const Child& c, const nlohmann::json& j
 
 TEST(ProcessExits, ClosedOutputPipeStopsPrintingAndTheSessionCarriesOn) {
   // `axisbench run --duration 6 | head`, the reader going away after the first status line (the
-  // default config's design is below the minimum margins: a warning line before the session's own)
+  // default design's margins shortfall goes to session.log only: the first line is the session's)
   Child c = start("pipe_head", realtime_run("6"), false);
   const std::string first = read_until_line_with(c.output, " mrad ", 12);
   EXPECT_NE(first.find(" mrad "), std::string::npos) << first;  // status lines, one a second

@@ -145,14 +145,38 @@ void refuse_twice_given(const CommonOptions& o, const char* option, const std::s
   }
 }
 
-// run and simulate start a design below the minimum margins, with a warning in session.log and,
-// unless --quiet, on the console (validate() refuses it instead when design.enforce_margins is
-// true). Called after install_signal_handlers(): a closed console then costs the write, not the
-// process (SIGPIPE).
+// Whether `config` runs its controller's default design: the gains and the model they are built
+// on as shipped (for ADRC-EMC the paper's Table 1), whatever else the config changes.
+bool default_design(const Config& config) {
+  Config shipped;
+  shipped.control.controller = config.control.controller;
+  const auto mine = config_to_json(config);
+  const auto theirs = config_to_json(shipped);
+  for (const char* section : {"control", "pid", "ladrc", "design"}) {
+    if (mine[section] != theirs[section]) return false;
+  }
+  return true;
+}
+
+// run and simulate start a design below the minimum margins (validate() refuses it instead
+// when design.enforce_margins is true). The shipped default design (Table 1) is below them
+// and stays the default (docs/design.md, "The default gains"): a line in session.log says so,
+// the console does not, every time. A design the config changed warns on the console too,
+// unless --quiet. Called after install_signal_handlers(): a closed console then costs the
+// write, not the process (SIGPIPE).
 void warn_below_margins(Config& config, bool quiet) {
   if (config.design.enforce_margins) return;
   const auto shortfalls = margin_shortfalls(config_margins(config), config.design);
   if (shortfalls.empty()) return;
+  if (default_design(config)) {
+    config.warnings.push_back(fmt::format(
+        "the default {} design{} is below the minimum margins: {} (kept as the default: "
+        "docs/design.md; axisbench tune --search finds gains that meet them)",
+        config.control.controller,
+        config.control.controller == "adrc-emc" ? " (the paper's Table 1)" : "",
+        describe(shortfalls)));
+    return;
+  }
   const std::string text = fmt::format(
       "the {} design is below the minimum margins: {} (axisbench design shows them; "
       "design.enforce_margins = true refuses such a config)",
@@ -857,8 +881,16 @@ int run_cli(int argc, char** argv) {
       for (const auto& n : result.notes) std::cerr << n << '\n';
       if (result.passes()) return kExitOk;
       for (const auto& d : result.designs) {
-        if (!d.shortfalls.empty())
-          std::cerr << "design: " << d.kind << " refused: " << describe(d.shortfalls) << '\n';
+        if (d.shortfalls.empty()) continue;
+        Config as_run = request.config;
+        as_run.control.controller = d.kind;
+        std::cerr << "design: " << d.kind
+                  << " is below the minimum margins: " << describe(d.shortfalls)
+                  << (default_design(as_run)
+                          ? " (the default design; axisbench tune --search --controller " + d.kind +
+                                " finds gains that meet them)"
+                          : std::string())
+                  << '\n';
       }
       return kExitPreArm;
     }
