@@ -153,6 +153,16 @@ SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name)
   return f;
 }
 
+// The manoeuvre and limits of the plan a search writes (tune_search.hpp says why they differ).
+TunePlan search_manoeuvre(const std::string& controller) {
+  TunePlan plan;
+  if (controller != "adrc-emc") {
+    plan.profile_spec = "square:low=0,high=0.05,period=4";
+    plan.max_error_rad = 0.08;
+  }
+  return plan;
+}
+
 SearchEvaluation infeasible(SearchEvaluation e, double violation, std::string reason) {
   e.feasible = false;
   e.violation = violation;
@@ -357,7 +367,7 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
                              const std::vector<const SearchEvaluation*>& ranked, int evaluated,
                              int feasible, std::vector<std::string>* names) {
   const SearchCost& k = request.cost;
-  const TunePlan defaults;
+  const TunePlan defaults = search_manoeuvre(controller);
   std::string s = fmt::format(
       "# axisbench tune --search: the best feasible {} candidates of {} evaluated ({} feasible),\n"
       "# ranked by the cost below on the simulated rig. The search proposes, the rig decides:\n"

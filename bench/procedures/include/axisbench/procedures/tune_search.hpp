@@ -11,7 +11,8 @@
 //                IAE and peak of the true error after the step, the command's standard
 //                deviation over the quiet hold before it (from closure + 1 s), and whether the
 //                last 2 s are still (true-error std < 2 mrad, no saturation)
-//   step run     a 0.1 rad target step at closure + 2 s, 5 s after it: overshoot (%) and the
+//   step run     a 0.05 rad target step 2 s after the loop closes, 5 s after it: overshoot (%) and
+//   the
 //                5 % settling time of the true angle
 //   robustness   both runs again on the rig with its inertia and its actuator pole x0.7, x1.3
 //                (the controller's model unchanged)
@@ -31,6 +32,9 @@
 // Output: a folder with search.json (every candidate, its overrides and figures, ranked) and
 // tune-plan.toml, the best feasible candidates as a plan that `axisbench tune --plan` takes as
 // it is (each is run through tune's own pre-check first; one it refuses is left out and said).
+// The plan's manoeuvre is tune's default square wave 0 -> 0.1 rad with a 0.03 rad error limit
+// for ADRC-EMC; for the cascade and the LADRC, whose tracking error is the raw step, 0 -> 0.05
+// rad with a 0.08 rad limit (under the session's 0.1 rad tracking-error monitor).
 
 #include <cstdint>
 #include <filesystem>
@@ -53,7 +57,10 @@ struct SearchCost {
   double robustness_weight = 0.5;
   double max_overshoot_pct = 10.0;
   double torque_step_nm = 0.2;
-  double target_step_rad = 0.1;
+  /// Half the default tracking-error limit (0.1 rad): the cascade and the LADRC see the whole
+  /// step as tracking error at once (ADRC-EMC's is against its smoothed reference), and a step
+  /// at the limit would trip the monitor whatever the gains.
+  double target_step_rad = 0.05;
   double robustness_factor = 0.3;  ///< inertia and actuator pole x (1 -+ this)
   double still_std_rad = 0.002;    ///< the last 2 s of the torque run: true-error std below
   /// Session time at which the loop closes (pre-arm checks, calibration, spool-up): the runs'
