@@ -265,8 +265,10 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
   e.margins = config_margins(candidate);
   if (const auto shortfalls = margin_shortfalls(e.margins, candidate.design); !shortfalls.empty()) {
     // Violations grade how far out a candidate is, so that the search heads for feasibility:
-    // below the margins from 2 up, the reference command 1-2, a simulated constraint from 0.
-    double v = 2.0;
+    // below the margins from 10 up, the reference command 5-6, the simulated constraints 0-5.5
+    // (a candidate that meets the margins but fails in simulation is nearer than one that
+    // does not).
+    double v = 10.0;
     for (const auto& s : shortfalls) {
       v += s.margin == "closed-loop stability" || !std::isfinite(s.value)
                ? 1.0 + (std::isfinite(s.value) ? s.value : 1.0)
@@ -281,7 +283,7 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
       peak > manoeuvre.torque_margin * candidate.control.torque_limit_nm) {
     return infeasible(
         e,
-        1.0 + std::min(1.0,
+        5.0 + std::min(1.0,
                        peak / (manoeuvre.torque_margin * candidate.control.torque_limit_nm) - 1.0),
         fmt::format("reference command peak {:.3f} N m on tune's manoeuvre exceeds {:.2f} x the "
                     "{:.2f} N m torque limit",
@@ -310,7 +312,7 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
                                   : "nominal rig: a session aborted");
   }
   if (n.overshoot_pct > cost.max_overshoot_pct) {
-    violation += (n.overshoot_pct - cost.max_overshoot_pct) / cost.max_overshoot_pct;
+    violation += std::min(1.0, (n.overshoot_pct - cost.max_overshoot_pct) / cost.max_overshoot_pct);
     reasons.push_back(
         fmt::format("overshoot {:.1f} % above {:g} %", n.overshoot_pct, cost.max_overshoot_pct));
   }
@@ -330,6 +332,13 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
   e.cost = n.iae_rad_s / cost.iae_scale + n.peak_rad / cost.peak_scale +
            n.quiet_u_std_nm / cost.noise_scale + cost.robustness_weight * worst;
   if (violation > 0.0) {
+    // A session the monitor aborts stops near the same error whatever the gains; the design
+    // model's step peak (linear, no monitor) grades how far off it is, so the search has a
+    // slope to follow out of the aborting region.
+    const double linear_peak = e.margins.disturbance_step_peak_rad;
+    violation += 0.5 * std::min(2.0, std::isfinite(linear_peak)
+                                         ? linear_peak / candidate.safety.tracking_error_limit_rad
+                                         : 2.0);
     std::string reason;
     for (const auto& r : reasons) reason += (reason.empty() ? "" : "; ") + r;
     return infeasible(e, violation, reason);
