@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# ADRC-EMC (Table 1) against the fairly tuned cascade PID and linear ADRC on the emulated rig
-# (issue 6): tunes the baselines, runs every scenario with the same rig, limits and seeds, and
-# regenerates docs/results.md and docs/figures/compare_*.png, tuning_*.png.
+# ADRC-EMC (Table 1 and tuned, paper and exact internal model) against the cascade PID and the
+# linear ADRC on the emulated rig (issues 6 and 15): every tuned row by `axisbench tune --search`
+# with the same budget, cost and minimum margins (gain margin >= 2, phase margin >= 35 deg), then
+# every scenario with the same rig, limits and seeds; regenerates docs/results.md,
+# docs/results.json and docs/figures/compare_*.png, tuning_search.png, robustness_sweep.png.
 #
-#   scripts/compare-controllers.sh [BUILD_DIR]      (default: build; about 2-4 min on 2 cores)
-#   SEEDS=1,2,3 JOBS=2 scripts/compare-controllers.sh /work/build-perf
+#   scripts/compare-controllers.sh [BUILD_DIR]      (default: build; about 5 min on 2 cores)
+#   SEEDS=1,2,3 JOBS=2 BUDGET=300 scripts/compare-controllers.sh /work/build-perf
 #
 # Needs a built axisbench (scripts/setup.sh or cmake) and Debian's python3-matplotlib and
 # python3-numpy (installed here when missing). Not part of CI: slow and machine-dependent.
@@ -20,5 +22,5 @@ py=/usr/bin/python3
 
 start=$(date +%s)
 nice "$py" "$repo/tools/compare_controllers.py" --axisbench "$axisbench" --docs "$repo/docs" \
-  --seeds "${SEEDS:-1,2,3}" --jobs "${JOBS:-2}"
-echo "compare-controllers: wrote $repo/docs/results.md and $repo/docs/figures/ in $(( $(date +%s) - start )) s"
+  --seeds "${SEEDS:-1,2,3}" --jobs "${JOBS:-2}" --budget "${BUDGET:-300}"
+echo "compare-controllers: wrote $repo/docs/results.md, results.json and $repo/docs/figures/ in $(( $(date +%s) - start )) s"

@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
-"""ADRC-EMC against the two baselines on the emulated rig (issue 6).
+"""ADRC-EMC against the two baselines on the emulated rig (issues 6 and 15).
 
     tools/compare_controllers.py --axisbench BUILD/bench/axisbench --docs docs [--seeds 1,2,3]
+                                 [--budget 300] [--jobs 2]
 
-1. Tunes the baselines (pid, ladrc) on the nominal rig: a coarse grid, then a coordinate
-   search, minimising the integrated absolute true angle error after a 0.2 N m torque step at
-   hold, subject to <= 10 % overshoot (and settling inside 5 %) on a 0.1 rad step.
-2. Runs every scenario for ADRC-EMC (Table 1 defaults, untouched) and the tuned baselines with
-   the same rig, limits and seeds.
-3. Writes docs/results.md and docs/figures/*.png. Every number and curve comes from the
-   `axisbench simulate` runs made here.
+1. Tunes every tuned row with `axisbench tune --search` (the same budget, seed, cost and minimum
+   margins for each: gain margin >= 2, phase margin >= 35 deg, the config's defaults): ADRC-EMC
+   with the paper's internal model, ADRC-EMC with the exact one, the cascade PID, the LADRC.
+   ADRC-EMC (Table 1) is the paper's gains, untouched.
+2. Runs every scenario for every row with the same rig, limits and seeds, and the robustness
+   sweep.
+3. Writes docs/results.md, docs/results.json (per row: its gains as config overrides for
+   `axisbench simulate --set`, its margins, each scenario's figures) and docs/figures/*.png.
+   Every number and curve comes from the `axisbench` runs made here.
 
 Error is always the true one: target_rad - true_angle_rad (the emulator's angle against the
 operator's target, the same yardstick for every controller; ADRC-EMC's own err_true in
@@ -39,49 +42,45 @@ import numpy as np  # noqa: E402
 BAND_RAD = 0.002  # recovery band for disturbances, rad, around the undisturbed error level
 STEP_BAND = 0.05  # settling band for target steps, fraction of the step
 OVERSHOOT_LIMIT_PCT = 10.0
-CONTROLLERS = ("adrc-emc", "pid", "ladrc")
-LABEL = {"adrc-emc": "ADRC-EMC (Table 1)", "pid": "cascade PID (tuned)", "ladrc": "LADRC (tuned)"}
-COLOR = {"adrc-emc": "tab:blue", "pid": "tab:red", "ladrc": "tab:green"}
+ROWS = ["adrc-emc-table1", "adrc-emc-tuned", "adrc-emc-exact-tuned", "pid", "ladrc"]  # less any without a feasible design
+CONTROLLER = {"adrc-emc-table1": "adrc-emc", "adrc-emc-tuned": "adrc-emc",
+              "adrc-emc-exact-tuned": "adrc-emc", "pid": "pid", "ladrc": "ladrc"}
+LABEL = {"adrc-emc-table1": "ADRC-EMC (Table 1)", "adrc-emc-tuned": "ADRC-EMC (tuned)",
+         "adrc-emc-exact-tuned": "ADRC-EMC exact model (tuned)", "pid": "cascade PID (tuned)",
+         "ladrc": "LADRC (tuned)"}
+COLOR = {"adrc-emc-table1": "tab:blue", "adrc-emc-tuned": "tab:purple",
+         "adrc-emc-exact-tuned": "tab:orange", "pid": "tab:red", "ladrc": "tab:green"}
+# What each tuned row's search starts from (besides --controller): the exact row's model.
+SEARCH_SETS = {"adrc-emc-tuned": [], "adrc-emc-exact-tuned": ["control.internal_model=exact"],
+               "pid": [], "ladrc": []}
+# Every comparison run, every row alike: the tracking-error monitor (0.1 rad by default) would
+# abort the cascade and the LADRC at every 0.1 rad target step, whose whole size is their
+# tracking error at once (ADRC-EMC's is against its smoothed reference): a safety limit, not a
+# figure of merit. The searches keep the default (their target step is 0.05 rad).
+BENCH_SETS = ("safety.tracking_error_limit_rad=0.3",)
+MIN_GAIN_MARGIN = 2.0  # the config's defaults, which every search is held to
+MIN_PHASE_MARGIN_DEG = 35.0
 
-# Tuning runs (nominal rig, seed 1).
-TUNE_DIST = dict(profile="hold:value=0", duration=11.0, faults=["torque-step:0.2@6"], event=6.0)
-TUNE_STEP = dict(profile="step:amp=0.1,at=5", duration=10.0, faults=[])
-
-PID_KEYS = ("angle_p", "rate_p", "rate_i", "rate_d")
-PID_RANGE = {"angle_p": (0.05, 100.0), "rate_p": (0.005, 20.0), "rate_i": (0.0, 100.0), "rate_d": (0.0, 2.0)}
-PID_GRID = {
-    "angle_p": [2.0, 4.0, 8.0, 16.0],
-    "rate_p": [0.1, 0.2, 0.4, 0.8, 1.6],
-    "rate_i": [0.3, 1.0, 3.0, 10.0],
-    "rate_d": [0.0, 0.004, 0.016, 0.064],
-}
-LADRC_KEYS = ("controller_bandwidth", "observer_bandwidth")
-LADRC_RANGE = {"controller_bandwidth": (0.1, 200.0), "observer_bandwidth": (0.1, 2000.0)}
-LADRC_GRID = {
-    "controller_bandwidth": [round(x, 3) for x in np.geomspace(0.5, 40.0, 14)],
-    "observer_bandwidth": [round(x, 3) for x in np.geomspace(2.0, 200.0, 14)],
-}
-
-SQUARE = "square:low=0,high=0.1,period=8"
-SWEEP = dict(profile="hold:value=0", duration=12.0, faults=["torque-step:0.2@6"], event=6.0)
+SQUARE = "square:low=0,high=0.1,period=6"  # the loop closes at ~6.0 s: on a low level
+SWEEP = dict(profile="hold:value=0", duration=15.0, faults=["torque-step:0.2@9"], event=9.0)
 SWEEP_INERTIA = [0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0]
 SWEEP_POLE = [0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 2.0]
 SCENARIOS = [
-    dict(key="square", title="0 -> 0.1 rad square wave", profile=SQUARE, duration=20.0, kind="track"),
+    dict(key="square", title="0 -> 0.1 rad square wave", profile=SQUARE, duration=24.0, kind="track"),
     dict(key="torque_step", title="0.2 N m torque step at hold (t = 8 s)", profile="hold:value=0",
          duration=14.0, faults=["torque-step:0.2@8"], kind="event", event=8.0, zoom=(7.0, 14.0)),
     dict(key="imbalance", title="constant imbalance torque 0.3 N m, hold (from loop closure)",
          profile="hold:value=0", duration=10.0, faults=["imbalance:0.3"], kind="engage", zoom=(2.5, 10.0)),
-    dict(key="inertia_x0.5", title="plant inertia x0.5, square wave", profile=SQUARE, duration=20.0,
+    dict(key="inertia_x0.5", title="plant inertia x0.5, square wave", profile=SQUARE, duration=24.0,
          faults=["inertia:0.5"], kind="track"),
-    dict(key="inertia_x2", title="plant inertia x2, square wave", profile=SQUARE, duration=20.0,
+    dict(key="inertia_x2", title="plant inertia x2, square wave", profile=SQUARE, duration=24.0,
          faults=["inertia:2"], kind="track"),
-    dict(key="gyro_noise_x3", title="gyro noise x3, square wave", profile=SQUARE, duration=20.0,
+    dict(key="gyro_noise_x3", title="gyro noise x3, square wave", profile=SQUARE, duration=24.0,
          faults=["gyro-noise:3"], kind="track"),
     dict(key="actuator_pole_-30pct", title="actuator pole -30 % (rig 9.66 rad/s, model 13.8), square wave",
-         profile=SQUARE, duration=20.0, sets=["rig.actuator_pole=9.66"], kind="track"),
-    dict(key="jump_0.2", title="0.2 rad jump (saturates the command)", profile="step:amp=0.2,at=5",
-         duration=10.0, kind="track", zoom=(4.5, 10.0)),
+         profile=SQUARE, duration=24.0, sets=["rig.actuator_pole=9.66"], kind="track"),
+    dict(key="jump_0.2", title="0.2 rad jump (saturates the command)", profile="step:amp=0.2,at=9",
+         duration=14.0, kind="track", zoom=(8.5, 14.0)),
     dict(key="vibration", title="hold under vibration (imu.vibration_mps2 = 3, x10)", profile="hold:value=0",
          duration=10.0, sets=["imu.vibration_mps2=3"], kind="hold"),
 ]
@@ -105,12 +104,16 @@ class Runner:
                "--duration", str(duration), "--seed", str(seed), "--out", out, "--no-report", "--quiet"]
         for f in faults:
             cmd += ["--fault", f]
-        for s in sets:
+        for s in list(sets) + list(BENCH_SETS):
             cmd += ["--set", s]
         proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
+        # 3: a monitor aborted the session (e.g. the tracking-error limit); 4: a pre-arm check
+        # refused it (e.g. the calibration under gyro noise x3): results, kept and marked.
+        if proc.returncode not in (0, 3, 4):
             raise RuntimeError(f"{' '.join(cmd)} -> {proc.returncode}: {proc.stderr.strip()}")
         data = read_csv(os.path.join(out, "session.csv"))
+        data["aborted"] = proc.returncode in (3, 4)
+        data["abort_reason"] = proc.stderr.strip().splitlines()[-1] if proc.returncode else None
         with open(os.path.join(out, "session.json")) as f:
             data["json"] = json.load(f)
         data["cmd"] = " ".join(cmd[1:]).replace(out, "DIR")
@@ -173,6 +176,11 @@ def step_metrics(d):
 
 def metrics(d, scenario):
     a = d["active"]
+    if not a.any():  # aborted before the loop closed
+        nan = float("nan")
+        return dict(err_max=nan, err_rms=nan, u_peak=nan, sat=nan, u_rms=nan, meas_err_max=nan,
+                    meas_err_rms=nan, recovery=None, overshoot=0.0, aborted=True,
+                    abort_reason=d.get("abort_reason"))
     t = d["t_s"][a]
     e = (d["target_rad"] - d["true_angle_rad"])[a]
     u = d["u_cmd_nm"][a]
@@ -180,6 +188,8 @@ def metrics(d, scenario):
              u_peak=float(np.max(np.abs(u))), sat=float(np.mean(d["u_sat"][a])),
              u_rms=float(np.sqrt(np.mean(u ** 2))))
     em = (d["target_rad"] - d["meas_angle_rad"])[a]
+    m["aborted"] = bool(d.get("aborted"))
+    m["abort_reason"] = d.get("abort_reason")
     m["meas_err_max"] = float(np.max(np.abs(em)))
     m["meas_err_rms"] = float(np.sqrt(np.mean(em ** 2)))
     kind = scenario.get("kind")
@@ -187,9 +197,9 @@ def metrics(d, scenario):
     m["overshoot"] = None
     if kind == "track":
         steps = step_metrics(d)
-        m["overshoot"] = max(s["overshoot_pct"] for s in steps)
+        m["overshoot"] = max((s["overshoot_pct"] for s in steps), default=0.0)
         settles = [s["settling_s"] for s in steps]
-        m["recovery"] = None if any(s is None for s in settles) else max(settles)
+        m["recovery"] = None if (not settles or any(s is None for s in settles)) else max(settles)
     elif kind == "event":
         # Around the error level of the second before the event: the gyro-only angle estimate
         # drifts (bias walk) the same way for every controller, and that is not the recovery.
@@ -203,74 +213,100 @@ def metrics(d, scenario):
 
 # ---------------------------------------------------------------- tuning
 
-def tune_eval(runner, controller, gains):
-    sets = [f"{controller}.{k}={v:.6g}" for k, v in gains.items()]
-    dist = runner.run(controller, TUNE_DIST["profile"], TUNE_DIST["duration"], TUNE_DIST["faults"], sets)
-    step = runner.run(controller, TUNE_STEP["profile"], TUNE_STEP["duration"], TUNE_STEP["faults"], sets)
+def parse_value(text):
+    """A --set value as JSON (numbers, arrays, quoted strings), else the bare word."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def search(axisbench, row, budget, jobs, workdir, log):
+    """`axisbench tune --search` for one tuned row; returns (overrides, search.json, seconds)."""
+    cache = os.environ.get("SEARCH_CACHE")  # reuse a finished search of the same budget (a rerun)
+    out = os.path.join(cache or workdir, f"search-{row}-{budget}")
+    cmd = [axisbench, "tune", "--search", "--controller", CONTROLLER[row], "--budget", str(budget),
+           "--jobs", str(jobs), "--seed", "1", "--out", out]
+    for st in SEARCH_SETS[row]:
+        cmd += ["--set", st]
+    t0 = time.time()
+    if cache and os.path.exists(os.path.join(out, "search.json")):
+        proc = subprocess.CompletedProcess(cmd, 0 if os.path.exists(os.path.join(out, "tune-plan.toml")) else 4)
+        took = float(open(os.path.join(out, "seconds")).read()) if os.path.exists(os.path.join(out, "seconds")) else 0.0
+    else:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        took = time.time() - t0
+        if os.path.isdir(out):
+            with open(os.path.join(out, "seconds"), "w") as f:
+                f.write(f"{took:.1f}\n")
+    if proc.returncode == 4 and os.path.exists(os.path.join(out, "search.json")):
+        # No feasible candidate: the row is reported as such, with how close the search came.
+        with open(os.path.join(out, "search.json")) as f:
+            sj = json.load(f)
+        margined = [e for e in sj["evaluations"] if e["reason"] and not e["reason"].startswith("stability margins")]
+        close = min(sj["evaluations"], key=lambda e: e["violation"])
+        log.append(f"{row}: `axisbench tune --search --controller {CONTROLLER[row]} --budget {budget} --seed 1"
+                   + "".join(f" --set {x}" for x in SEARCH_SETS[row])
+                   + f"`: {len(sj['evaluations'])} candidates, **none feasible** ({len(margined)} met the minimum "
+                   f"margins but failed in simulation; the closest: {close['reason']}); {took:.0f} s")
+        print(log[-1], flush=True)
+        return None, sj, took
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} -> {proc.returncode}: {proc.stderr.strip()}\n{proc.stdout[-2000:]}")
+    with open(os.path.join(out, "search.json")) as f:
+        sj = json.load(f)
+    best = sj["evaluations"][sj["ranking"][0]]
+    overrides = {}
+    for o in best["overrides"]:
+        k, v = o.split("=", 1)
+        overrides[k] = parse_value(v)
+    feasible = sum(1 for e in sj["evaluations"] if e["feasible"])
+    log.append(f"{row}: `axisbench tune --search --controller {CONTROLLER[row]} --budget {budget} --seed 1"
+               + "".join(f" --set {x}" for x in SEARCH_SETS[row])
+               + f"`: {len(sj['evaluations'])} candidates, {feasible} feasible, {took:.0f} s; best J "
+               f"{best['cost']:.4f}")
+    print(log[-1], flush=True)
+    return overrides, sj, took
+
+
+def set_args(overrides):
+    """The --set assignments of a row for `simulate --controller C` (the controller itself is
+    given by --controller, so it is left out here)."""
+    return [f"{k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in overrides.items()
+            if k != "control.controller"]
+
+
+def design_margins(axisbench, overrides, workdir):
+    """`axisbench design --json` margins of a row's design."""
+    out = tempfile.mkdtemp(prefix="design-", dir=workdir)
+    os.rmdir(out)
+    cmd = [axisbench, "design", "--json", "--no-figures", "--out", out]
+    for k, v in overrides.items():
+        cmd += ["--set", f"{k}={json.dumps(v) if not isinstance(v, str) else v}"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode not in (0, 4):
+        raise RuntimeError(f"{' '.join(cmd)} -> {proc.returncode}: {proc.stderr.strip()}")
+    shutil.rmtree(out, ignore_errors=True)
+    return json.loads(proc.stdout)["designs"][0]["margins"]
+
+
+def tune_eval(runner, row, sets, closure):
+    """The search's own figures (bench/procedures/tune_search.hpp), for every row alike: a 0.2 N m
+    torque step 3 s after the loop closes (IAE and peak over 5 s, command std over the quiet hold
+    from closure + 1 s), a 0.05 rad target step 2 s after it (overshoot, 5 % settling)."""
+    c = CONTROLLER[row]
+    event = closure + 3.0
+    dist = runner.run(c, "hold:value=0", round(event + 5.0, 3), [f"torque-step:0.2@{event:g}"], sets)
+    step = runner.run(c, f"step:amp=0.05,at={closure + 2.0:g}", round(closure + 7.0, 3), [], sets)
     t = dist["t_s"]
     e = dist["target_rad"] - dist["true_angle_rad"]
-    w = (t >= TUNE_DIST["event"]) & dist["active"]
+    w = (t >= event - 1e-9) & dist["active"]
     dt = float(t[1] - t[0])
-    iae = float(np.sum(np.abs(e[w])) * dt)
-    peak = float(np.max(np.abs(e[w])))
-    quiet = (t >= 4.0) & (t < TUNE_DIST["event"]) & dist["active"]
-    u_quiet_rms = float(np.std(dist["u_cmd_nm"][quiet]))
+    quiet = (t >= closure + 1.0) & (t < event) & dist["active"]
     sm = step_metrics(step)[0]
-    feasible = (sm["overshoot_pct"] <= OVERSHOOT_LIMIT_PCT and sm["settling_s"] is not None
-                and math.isfinite(iae) and peak < 0.3)
-    return dict(gains=dict(gains), iae=iae, peak=peak, overshoot=sm["overshoot_pct"],
-                settling=sm["settling_s"], u_quiet_rms=u_quiet_rms, feasible=feasible)
-
-
-def cost(r):
-    return r["iae"] if r["feasible"] else math.inf
-
-
-def clamp(controller, k, v):
-    lo, hi = (PID_RANGE if controller == "pid" else LADRC_RANGE)[k]
-    return min(max(v, lo), hi)
-
-
-def tune(runner, controller, log):
-    keys = PID_KEYS if controller == "pid" else LADRC_KEYS
-    grid = PID_GRID if controller == "pid" else LADRC_GRID
-    points = [{}]
-    for k in keys:
-        points = [dict(p, **{k: v}) for p in points for v in grid[k]]
-    evals = runner.map(lambda g: tune_eval(runner, controller, g), points)
-    grid_evals = list(evals)
-    feasible = [r for r in evals if r["feasible"]]
-    if not feasible:
-        raise RuntimeError(f"{controller}: no feasible grid point")
-    best = min(feasible, key=cost)
-    log.append(f"{controller}: grid of {len(points)} points, {len(feasible)} feasible, best IAE "
-               f"{best['iae']:.5f} at {best['gains']}")
-    # Coordinate search: multiply/divide each gain by f, accept the best improvement, shrink f.
-    coord = []
-    for f in (2.0, 1.41, 1.19, 1.09, 1.045):
-        improved = True
-        rounds = 0
-        while improved and rounds < 6:
-            improved = False
-            rounds += 1
-            cands = []
-            for k in keys:
-                base = best["gains"][k]
-                options = [base * f, base / f] if base > 0 else [grid[k][1] / 4.0]
-                for v in options:
-                    g = dict(best["gains"])
-                    g[k] = round(clamp(controller, k, v), 6)
-                    if g != best["gains"]:
-                        cands.append(g)
-            res = runner.map(lambda g: tune_eval(runner, controller, g), cands)
-            coord += res
-            top = min(res, key=cost) if res else None
-            if top is not None and cost(top) < cost(best) - 1e-9:
-                best = top
-                improved = True
-    log.append(f"{controller}: coordinate search, {len(coord)} more evaluations, best IAE "
-               f"{best['iae']:.5f} at {best['gains']} (overshoot {best['overshoot']:.2f} %)")
-    return best, grid_evals, coord
+    return dict(iae=float(np.sum(np.abs(e[w])) * dt), peak=float(np.max(np.abs(e[w]))),
+                overshoot=sm["overshoot_pct"], settling=sm["settling_s"],
+                u_quiet_std=float(np.std(dist["u_cmd_nm"][quiet])))
 
 
 # ---------------------------------------------------------------- robustness sweep
@@ -280,7 +316,7 @@ def sweep(runner, gain_sets, seed):
     actuator pole factors (the controllers' models unchanged)."""
     out = {}
     for what, factors in (("inertia", SWEEP_INERTIA), ("actuator_pole", SWEEP_POLE)):
-        jobs = [(c, f) for c in CONTROLLERS for f in factors]
+        jobs = [(c, f) for c in ROWS for f in factors]
 
         def go(cf, what=what):
             c, f = cf
@@ -290,18 +326,21 @@ def sweep(runner, gain_sets, seed):
                 faults.append(f"inertia:{f:g}")
             else:
                 sets.append(f"rig.actuator_pole={13.8 * f:.6g}")
-            d = runner.run(c, SWEEP["profile"], SWEEP["duration"], faults, sets, seed)
+            d = runner.run(CONTROLLER[c], SWEEP["profile"], SWEEP["duration"], faults, sets, seed)
             a = d["active"]
+            if not a.any():
+                return dict(err_max=float("nan"), sat=float("nan"), stable=False)
             t = d["t_s"][a]
             e = (d["target_rad"] - d["true_angle_rad"])[a]
             tail = t >= t[-1] - 3.0
             wobble = float(np.std(e[tail]))
             sat_tail = float(np.mean(d["u_sat"][a][tail]))
             return dict(err_max=float(np.max(np.abs(e))), sat=float(np.mean(d["u_sat"][a])),
-                        stable=wobble < BAND_RAD and sat_tail == 0.0 and float(np.max(np.abs(e))) < 0.3)
+                        stable=(not d["aborted"]) and wobble < BAND_RAD and sat_tail == 0.0
+                        and float(np.max(np.abs(e))) < 0.3)
 
         res = dict(zip(jobs, runner.map(go, jobs)))
-        out[what] = {c: [(f, res[(c, f)]) for f in factors] for c in CONTROLLERS}
+        out[what] = {c: [(f, res[(c, f)]) for f in factors] for c in ROWS}
     return out
 
 
@@ -309,7 +348,7 @@ def plot_sweep(path, sw):
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, (what, label) in zip(axes, (("inertia", "rig inertia / model inertia (0.04 kg m^2)"),
                                          ("actuator_pole", "rig actuator pole / model pole (13.8 rad/s)"))):
-        for c in CONTROLLERS:
+        for c in ROWS:
             pts = sw[what][c]
             f = [p[0] for p in pts]
             y = [p[1]["err_max"] for p in pts]
@@ -326,7 +365,7 @@ def plot_sweep(path, sw):
         ax.set_ylabel("max |true error| (rad)")
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=8)
-    fig.suptitle("Robustness: hold, 0.2 N m torque step at 6 s, seed 1 (x: sustained oscillation or "
+    fig.suptitle(f"Robustness: hold, 0.2 N m torque step at {SWEEP['event']:g} s, seed 1 (x: sustained oscillation or "
                  "saturation in the last 3 s)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -345,7 +384,7 @@ def plot_scenario(path, scenario, runs):
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, gridspec_kw=dict(height_ratios=[2, 1]))
     zoom = scenario.get("zoom")
     first = True
-    for c in CONTROLLERS:
+    for c in ROWS:
         d = runs[c]
         a = d["active"]
         t = d["t_s"]
@@ -370,26 +409,24 @@ def plot_scenario(path, scenario, runs):
     plt.close(fig)
 
 
-def plot_tuning(path, ladrc_grid, ladrc_best):
-    wcs = LADRC_GRID["controller_bandwidth"]
-    wos = LADRC_GRID["observer_bandwidth"]
-    z = np.full((len(wos), len(wcs)), np.nan)
-    for r in ladrc_grid:
-        i = wos.index(r["gains"]["observer_bandwidth"])
-        j = wcs.index(r["gains"]["controller_bandwidth"])
-        z[i, j] = math.log10(r["iae"]) if r["feasible"] else np.nan
-    fig, ax = plt.subplots(figsize=(7, 5.5))
-    im = ax.pcolormesh(np.arange(len(wcs) + 1), np.arange(len(wos) + 1), z, cmap="viridis", shading="flat")
-    ax.set_xticks(np.arange(len(wcs)) + 0.5)
-    ax.set_xticklabels([f"{w:.3g}" for w in wcs], rotation=60, fontsize=7)
-    ax.set_yticks(np.arange(len(wos)) + 0.5)
-    ax.set_yticklabels([f"{w:.3g}" for w in wos], fontsize=7)
-    ax.set_xlabel("ladrc.controller_bandwidth (rad/s)")
-    ax.set_ylabel("ladrc.observer_bandwidth (rad/s)")
-    ax.set_title("LADRC grid: log10 IAE after a 0.2 N m step (blank: > 10 % overshoot\n"
-                 f"or unsettled); refined optimum wc={ladrc_best['gains']['controller_bandwidth']:.3g}, "
-                 f"wo={ladrc_best['gains']['observer_bandwidth']:.3g}", fontsize=9)
-    fig.colorbar(im, ax=ax, label="log10 IAE (rad s)")
+def plot_search(path, searches):
+    """Best feasible cost so far against candidates evaluated, per tuned row."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for row, (_, sj, _) in searches.items():
+        best, xs, ys = math.inf, [], []
+        for i, e in enumerate(sj["evaluations"]):
+            if e["feasible"] and e["cost"] < best:
+                best = e["cost"]
+            if math.isfinite(best):
+                xs.append(i + 1)
+                ys.append(best)
+        ax.plot(xs, ys, color=COLOR[row], lw=1.2, label=LABEL[row])
+    ax.set_xlabel("candidates evaluated (tune --search, seed 1)")
+    ax.set_ylabel("best feasible cost J")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title("Gain search progress (same budget, cost and minimum margins for every row)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -401,54 +438,88 @@ def main():
     ap.add_argument("--docs", required=True)
     ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--budget", type=int, default=300, help="tune --search candidates per tuned row")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     t0 = time.time()
     figdir = os.path.join(args.docs, "figures")
     os.makedirs(figdir, exist_ok=True)
     work = tempfile.mkdtemp(prefix="axisbench-compare-")
-    runner = Runner(os.path.abspath(args.axisbench), work, args.jobs)
+    axisbench = os.path.abspath(args.axisbench)
+    runner = Runner(axisbench, work, args.jobs)
     log = []
     try:
-        probe = runner.run("adrc-emc", TUNE_STEP["profile"], TUNE_STEP["duration"])
+        probe = runner.run("adrc-emc", "hold:value=0", 10.0)
         version = "axisbench " + str(probe["json"].get("software_version", "?"))
-        tuned = {}
+        closure = float(probe["t_s"][probe["active"]][0])
         searches = {}
-        for c in ("pid", "ladrc"):
-            best, grid_evals, coord = tune(runner, c, log)
-            tuned[c] = best
-            searches[c] = (grid_evals, coord)
-            print(log[-2], "\n" + log[-1], flush=True)
-        reference = tune_eval(runner, "adrc-emc", {})
-        gain_sets = {"adrc-emc": [], "pid": [f"pid.{k}={v:.6g}" for k, v in tuned["pid"]["gains"].items()],
-                     "ladrc": [f"ladrc.{k}={v:.6g}" for k, v in tuned["ladrc"]["gains"].items()]}
-        n_tuning_runs = runner.count
+        overrides = {"adrc-emc-table1": {"control.controller": "adrc-emc"}}
+        for row in list(ROWS[1:]):
+            ov, sj, took = search(axisbench, row, args.budget, args.jobs, work, log)
+            searches[row] = (ov, sj, took)
+            if ov is None:
+                ROWS.remove(row)
+            else:
+                overrides[row] = ov
+        search_seconds = sum(x[2] for x in searches.values())
+        gain_sets = {row: set_args(overrides[row]) for row in ROWS}
+        margins = {row: design_margins(axisbench, overrides[row], work) for row in ROWS}
+        tuning = {row: tune_eval(runner, row, gain_sets[row], closure) for row in ROWS}
 
         results = {}
         for sc in SCENARIOS:
-            jobs = [(c, s) for c in CONTROLLERS for s in seeds]
+            jobs = [(c, s) for c in ROWS for s in seeds]
 
             def go(cs, sc=sc):
                 c, s = cs
-                return runner.run(c, sc["profile"], sc["duration"], sc.get("faults", []),
+                return runner.run(CONTROLLER[c], sc["profile"], sc["duration"], sc.get("faults", []),
                                   list(sc.get("sets", [])) + gain_sets[c], s)
 
             runs = dict(zip(jobs, runner.map(go, jobs)))
-            results[sc["key"]] = {c: [metrics(runs[(c, s)], sc) for s in seeds] for c in CONTROLLERS}
-            results[sc["key"]]["_cmd"] = {c: runs[(c, seeds[0])]["cmd"] for c in CONTROLLERS}
+            results[sc["key"]] = {c: [metrics(runs[(c, s)], sc) for s in seeds] for c in ROWS}
+            results[sc["key"]]["_cmd"] = {c: runs[(c, seeds[0])]["cmd"] for c in ROWS}
             plot_scenario(os.path.join(figdir, f"compare_{sc['key']}.png"), sc,
-                          {c: runs[(c, seeds[0])] for c in CONTROLLERS})
+                          {c: runs[(c, seeds[0])] for c in ROWS})
             print(f"scenario {sc['key']}: done", flush=True)
-        plot_tuning(os.path.join(figdir, "tuning_ladrc_grid.png"), searches["ladrc"][0], tuned["ladrc"])
+        plot_search(os.path.join(figdir, "tuning_search.png"), searches)
         sw = sweep(runner, gain_sets, seeds[0])
         plot_sweep(os.path.join(figdir, "robustness_sweep.png"), sw)
         print("robustness sweep: done", flush=True)
         elapsed = time.time() - t0
-        write_md(os.path.join(args.docs, "results.md"), version, seeds, tuned, reference, searches, log,
-                 results, n_tuning_runs, runner.count, elapsed, sw)
+        write_json(os.path.join(args.docs, "results.json"), version, seeds, args.budget, overrides, margins,
+                   tuning, results, sw, closure)
+        write_md(os.path.join(args.docs, "results.md"), version, seeds, args.budget, overrides, margins, tuning,
+                 searches, log, results, runner.count, elapsed, search_seconds, sw, closure)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    print(f"compare-controllers: {runner.count} simulate runs in {time.time() - t0:.0f} s", flush=True)
+    print(f"compare-controllers: {runner.count} simulate runs and {len(ROWS) - 1} searches in "
+          f"{time.time() - t0:.0f} s", flush=True)
+
+
+def write_json(path, version, seeds, budget, overrides, margins, tuning, results, sw, closure):
+    rows = []
+    for row in ROWS:
+        scen = {}
+        for sc in SCENARIOS:
+            ms = results[sc["key"]][row]
+            scen[sc["key"]] = dict(per_seed=ms, command=results[sc["key"]]["_cmd"][row])
+        rows.append(dict(key=row, label=LABEL[row], controller=CONTROLLER[row], overrides=overrides[row],
+                         margins={k: margins[row].get(k) for k in ("status", "gain_margin", "phase_margin_deg",
+                                                                   "delay_margin_s", "sensitivity_peak")},
+                         tuning_figures=tuning[row], scenarios=scen,
+                         robustness={what: [dict(factor=f, **r) for f, r in sw[what][row]]
+                                     for what in ("inertia", "actuator_pole")}))
+    doc = dict(generated_by="scripts/compare-controllers.sh", version=version, seeds=seeds,
+               search_budget=budget, min_gain_margin=MIN_GAIN_MARGIN, min_phase_margin_deg=MIN_PHASE_MARGIN_DEG,
+               loop_closure_s=closure,
+               rerun="axisbench simulate --set KEY=VALUE for each entry of a row's overrides "
+                     "(arrays and strings as JSON) and of bench_sets, plus the scenario's command "
+                     "(--profile/--duration/--fault/--seed)",
+               bench_sets=list(BENCH_SETS),
+               rows=rows)
+    with open(path, "w") as f:
+        json.dump(doc, f, indent=1)
+        f.write("\n")
 
 
 def agg(ms, key, how):
@@ -464,19 +535,87 @@ def agg(ms, key, how):
     return float(np.max(vals)), None
 
 
-def write_md(path, version, seeds, tuned, reference, searches, log, results, n_tune, n_all, elapsed, sw):
+def gains_text(overrides):
+    skip = ("control.controller", "control.inertia", "control.actuator_pole")
+    parts = []
+    for k, v in overrides.items():
+        if k in skip:
+            continue
+        if isinstance(v, list):
+            v = "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+        elif isinstance(v, float):
+            v = f"{v:.4g}"
+        parts.append(f"`{k}` = {v}")
+    return ", ".join(parts) if parts else "Table 1 (untouched)"
+
+
+def margin_text(m):
+    if m.get("status") != "stable":
+        return "unstable"
+    gm = m.get("gain_margin")
+    pm = m.get("phase_margin_deg")
+    gm_s = "inf" if gm in (None, "inf") else f"{gm:.2f}"
+    pm_s = "-" if pm is None else f"{pm:.1f}"
+    return gm_s, pm_s
+
+
+def stable_range(sw_row):
+    ok = [f for f, r in sw_row if r["stable"]]
+    if not ok:
+        return None
+    return min(ok), max(ok)
+
+
+def goal_lines(results, tuning, margins, sw):
+    """Issue 15's goal, measured: tuned ADRC-EMC against the tuned cascade."""
+    L = ["## Goal (issue 15), as measured\n"]
+    peak = {row: max(m["err_max"] for m in results["torque_step"][row]) for row in ROWS}
+    L.append("| row | peak error, 0.2 N m step at hold (rad, worst seed) | ratio to the tuned cascade | quiet-hold "
+             "command std (N m) | stable inertia range | gain margin | phase margin (deg) |")
+    L.append("|---|---|---|---|---|---|---|")
+    for row in ROWS:
+        rng = stable_range(sw["inertia"][row])
+        m = margin_text(margins[row])
+        gm, pm = (m, m) if isinstance(m, str) else m
+        L.append(f"| {LABEL[row]} | {peak[row]:.4f} | {(peak[row] / peak['pid']) if 'pid' in peak else float('nan'):.2f} | {tuning[row]['u_quiet_std']:.4f} | "
+                 + (f"x{rng[0]:g} - x{rng[1]:g}" if rng else "none") + f" | {gm} | {pm} |")
+    L.append("")
+    if "pid" not in ROWS or not any(r in ROWS for r in ("adrc-emc-tuned", "adrc-emc-exact-tuned")):
+        L.append("No feasible tuned cascade or tuned ADRC-EMC: the goal cannot be measured (see the search lines above).")
+        return L
+    best_adrc = min((r for r in ("adrc-emc-tuned", "adrc-emc-exact-tuned") if r in ROWS), key=lambda r: peak[r])
+    ratio = peak[best_adrc] / peak["pid"]
+    quieter = tuning[best_adrc]["u_quiet_std"] <= tuning["pid"]["u_quiet_std"]
+    ra, rp = stable_range(sw["inertia"][best_adrc]), stable_range(sw["inertia"]["pid"])
+    wider = bool(ra) and (not rp or (ra[1] / ra[0] > rp[1] / rp[0]))
+    met = ratio <= 1.0 and quieter and wider
+    L.append(f"Best tuned ADRC-EMC row: {LABEL[best_adrc]}. Peak ratio to the tuned cascade {ratio:.2f} "
+             f"(goal <= 1.0, aim 0.8); quiet-hold command std {tuning[best_adrc]['u_quiet_std']:.4f} against "
+             f"{tuning['pid']['u_quiet_std']:.4f} N m ({'no higher' if quieter else 'higher'}); stable inertia range "
+             + (f"x{ra[0]:g}-x{ra[1]:g}" if ra else "none") + " against "
+             + (f"x{rp[0]:g}-x{rp[1]:g}" if rp else "none") + f" ({'wider' if wider else 'not wider'}). "
+             + ("**Goal met.**" if met else "**Goal not met**: docs/design.md, \"What limits ADRC-EMC at the minimum "
+                "margins\", says what limits it."))
+    L.append("")
+    return L
+
+
+def write_md(path, version, seeds, budget, overrides, margins, tuning, searches, log, results, n_all, elapsed,
+             search_seconds, sw, closure):
     L = []
     L.append("# ADRC-EMC against the tuned baselines on the emulated rig\n")
     L.append("Generated by `scripts/compare-controllers.sh` "
              f"({datetime.datetime.now().astimezone().strftime('%Y-%m-%d %H:%M %Z')}, {version}, "
-             f"{platform.node() or 'host'}; {n_all} `axisbench simulate` runs, {n_tune} of them for tuning, "
-             f"{elapsed:.0f} s). Do not edit by hand: every number and figure below comes from those runs.\n")
+             f"{platform.node() or 'host'}; {len(ROWS) - 1} `axisbench tune --search` runs of {budget} candidates "
+             f"each ({search_seconds:.0f} s), {n_all} `axisbench simulate` runs, {elapsed:.0f} s in all). Do not edit "
+             "by hand: every number and figure below comes from those runs.\n")
     L.append("## How it is measured\n")
     L.append("- Plant: the in-process emulated rig of `axisbench simulate` (paper Table 1 rig, default config), "
              "same limits (torque limit 1.5 N m, ESC quantization) and the same seeds "
              f"({', '.join(map(str, seeds))}) for every controller. Control step T = 20 ms, IMU 200 Hz.")
     L.append("- **Error = true angle error from the emulator**: `target_rad - true_angle_rad`, over the "
-             "closed-loop rows (the loop closes at t = 3 s after calibration and spool-up). It is taken against "
+             f"closed-loop rows (the loop closes at t = {closure:.2f} s, after the nodes' pre-arm checks, "
+             "calibration and spool-up). It is taken against "
              "the operator's target for every controller (ADRC-EMC's `err_true` in session.json is against its "
              "smoothed guidance reference instead, which would flatter it on steps).")
     L.append(f"- Recovery: for target steps, the worst 5 % settling time over the scenario's steps (time until "
@@ -486,51 +625,50 @@ def write_md(path, version, seeds, tuned, reference, searches, log, results, n_t
              "its mean over the last second. (Bands are relative because the gyro-only angle estimate drifts "
              "with the emulated gyro bias walk, by a few mrad over a session, the same for every controller.) "
              "`not settled` = outside the band at the end of the segment.")
+    L.append("- Every run here has `--set safety.tracking_error_limit_rad=0.3` (default 0.1 rad), every row alike: "
+             "the cascade's and the LADRC's tracking error is the whole 0.1 rad target step at once, and the "
+             "monitor would abort them at every step of the square wave. Aborts and pre-arm refusals that remain "
+             "are marked in the tables with the monitor's words.")
     L.append("- Peak command = max |u_cmd| (N m, after the torque limit); saturation fraction = share of "
              "closed-loop steps where the limit clipped the command.")
     L.append(f"- Each cell is the mean over the {len(seeds)} seeds (max error and peak command: the worst "
              "seed). Figures show seed 1.")
-    L.append("- Square wave: `square:low=0,high=0.1,period=8` for 20 s (steps at 4, 8, 12, 16 s; period 8 so the "
-             "loop closes on the low level and each level lasts 4 s).\n")
+    L.append(f"- Square wave: `{SQUARE.split()[0]}` for 24 s (period 6 so that the loop closes on the low level, "
+             "each level lasting 3 s: the cascade's and the LADRC's tracking error is the whole step at once, and a "
+             "loop closing onto a 0.1 rad target would trip the 0.1 rad tracking-error monitor).")
+    L.append("- Every row's gains as `--set` overrides, its margins and every figure below: `docs/results.json`.\n")
 
-    L.append("## Tuned baseline gains\n")
-    L.append("Search on the nominal rig, seed 1: cost = integral of |true error| (IAE, rad s) over the 5 s after "
-             "a 0.2 N m torque step at hold (`hold:value=0 --fault torque-step:0.2@6 --duration 11`); "
-             "constraint: overshoot <= 10 % and settled within 5 % on a 0.1 rad step "
-             "(`step:amp=0.1,at=5 --duration 10`), true angle. First a full grid, then a coordinate search from "
-             "the best feasible grid point (each gain multiplied and divided by f = 2, 1.41, 1.19, 1.09, 1.045 "
-             "in turn, the best improving move kept until none improves), gains clamped to the config ranges. "
-             "Not tuned (left at their defaults, the same limits for all): `pid.integrator_limit_nm` = 0.6, "
-             "`pid.d_cutoff_hz` = 15, the torque limit.\n")
-    L.append("| controller | gains | IAE after 0.2 N m step (rad s) | peak error (rad) | overshoot 0.1 rad step (%) "
-             "| settling 5 % (s) | quiet-hold command std (N m) |")
-    L.append("|---|---|---|---|---|---|---|")
-    defaults = {"pid": "defaults: angle_p 4, rate_p 0.3, rate_i 0.6, rate_d 0.004",
-                "ladrc": "defaults: controller_bandwidth 3, observer_bandwidth 20"}
-    rows = [("adrc-emc", reference, "Table 1 (untouched)")]
-    for c in ("pid", "ladrc"):
-        rows.append((c, tuned[c], ", ".join(f"`{c}.{k}` = {v:.4g}" for k, v in tuned[c]["gains"].items())))
-    for c, r, g in rows:
-        L.append(f"| {LABEL[c]} | {g} | {r['iae']:.5f} | {r['peak']:.4f} | {r['overshoot']:.2f} | "
-                 f"{fmt(r['settling'], '.2f')} | {r['u_quiet_rms']:.4f} |")
+    L.append("## Tuning: the same search for every controller\n")
+    L.append(f"Every tuned row is the best feasible candidate of `axisbench tune --search --budget {budget} --seed 1` "
+             "(bench/procedures/include/axisbench/procedures/tune_search.hpp; docs/design.md, \"Model-based gain "
+             "search\"): the same budget, the same cost and the same constraints for each, on the nominal "
+             "emulated rig with seed 1. **Minimum margins: gain margin >= "
+             f"{MIN_GAIN_MARGIN:g} (6 dB), phase margin >= {MIN_PHASE_MARGIN_DEG:g} deg** (the config's "
+             "`design.min_*` defaults; a candidate below them is infeasible before any simulation). "
+             "Cost J = IAE / 0.01 + peak / 0.01 + quiet-hold command std / 0.01 + 0.5 x the worst (IAE / 0.01 + "
+             "peak / 0.01) of the rig with inertia and actuator pole x0.7 and x1.3; constraints: overshoot <= 10 % "
+             "and settled (5 %) on a 0.05 rad target step, still after the torque step on the nominal and the four "
+             "robustness rigs, and (ADRC-EMC) the reference command of tune's manoeuvre within 0.8 x the torque "
+             "limit. Searched: ADRC-EMC's guidance bandwidth, feedback and predictor bandwidths and spreads "
+             "(5 dimensions); the cascade's four gains; the LADRC's two bandwidths; all in log-space. "
+             "Not tuned (the same for all): `pid.integrator_limit_nm` = 0.6, `pid.d_cutoff_hz` = 15, the torque "
+             "limit. The figures in this table are the search's own runs (torque step 3 s after the loop "
+             "closes, target step 2 s after), seed 1; margins from `axisbench design`.\n")
+    L.append("| controller | gains | gain margin | phase margin (deg) | IAE after 0.2 N m step (rad s) | peak error "
+             "(rad) | overshoot 0.05 rad step (%) | settling 5 % (s) | quiet-hold command std (N m) |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
+    for row in ROWS:
+        r = tuning[row]
+        m = margin_text(margins[row])
+        gm, pm = (m, m) if isinstance(m, str) else m
+        L.append(f"| {LABEL[row]} | {gains_text(overrides[row])} | {gm} | {pm} | {r['iae']:.5f} | {r['peak']:.4f} | "
+                 f"{r['overshoot']:.2f} | {fmt(r['settling'], '.2f')} | {r['u_quiet_std']:.4f} |")
     L.append("")
-    for c in ("pid", "ladrc"):
-        grid_evals, coord = searches[c]
-        L.append(f"- {c}: {defaults[c]}. " + " ".join(x for x in log if x.startswith(c + ":")).replace(c + ": ", ""))
-        seen, top = set(), []
-        for r in sorted([r for r in grid_evals + coord if r["feasible"]], key=cost):
-            k = tuple(f"{v:.4g}" for v in r["gains"].values())
-            if k not in seen:
-                seen.add(k)
-                top.append(r)
-        top = top[:5]
-        L.append(f"  Five best feasible points: " + "; ".join(
-            "(" + ", ".join(f"{v:.4g}" for v in r["gains"].values()) + f") IAE {r['iae']:.5f}, OS {r['overshoot']:.1f} %"
-            for r in top) + ".")
-        inf = [r for r in grid_evals if not r["feasible"]]
-        L.append(f"  {len(inf)} of {len(grid_evals)} grid points violated the constraint.")
-    L.append("\n![LADRC tuning grid](figures/tuning_ladrc_grid.png)\n")
+    for x in log:
+        L.append(f"- {x}")
+    L.append("\n![search progress](figures/tuning_search.png)\n")
 
+    L.extend(goal_lines(results, tuning, margins, sw))
     L.append("## Results per scenario\n")
     for sc in SCENARIOS:
         res = results[sc["key"]]
@@ -538,7 +676,7 @@ def write_md(path, version, seeds, tuned, reference, searches, log, results, n_t
         extra = " ".join(f"--fault {f}" for f in sc.get("faults", [])) + " " + " ".join(
             f"--set {s}" for s in sc.get("sets", []))
         L.append(f"`axisbench simulate --profile {sc['profile']} --duration {sc['duration']:g} {extra.strip()}` "
-                 "(+ the tuned `--set` gains for the baselines)\n")
+                 "(+ each tuned row's `--set` gains, docs/results.json)\n")
         head = "| controller | max \\|e\\| (rad) | RMS e (rad) | recovery (s) | peak \\|u\\| (N m) | saturation fraction |"
         sep = "|---|---|---|---|---|---|"
         if sc["kind"] == "track":
@@ -549,7 +687,7 @@ def write_md(path, version, seeds, tuned, reference, searches, log, results, n_t
             sep += "---|---|"
         L.append(head)
         L.append(sep)
-        for c in CONTROLLERS:
+        for c in ROWS:
             ms = res[c]
             emax, _ = agg(ms, "err_max", "max")
             erms, _ = agg(ms, "err_rms", "mean")
@@ -560,7 +698,9 @@ def write_md(path, version, seeds, tuned, reference, searches, log, results, n_t
                 rec = note if note else f"{v:.2f}"
             up, _ = agg(ms, "u_peak", "max")
             sat, _ = agg(ms, "sat", "mean")
-            line = f"| {LABEL[c]} | {emax:.4f} | {erms:.5f} | {rec} | {up:.3f} | {sat:.4f} |"
+            n_ab = sum(1 for m in ms if m.get("aborted"))
+            ab = f" (**aborted or refused**, {n_ab}/{len(ms)} seeds)" if n_ab else ""
+            line = f"| {LABEL[c]} | {emax:.4f}{ab} | {erms:.5f} | {rec} | {up:.3f} | {sat:.4f} |"
             if sc["kind"] == "track":
                 os_, _ = agg(ms, "overshoot", "max")
                 line += f" {os_:.1f} |"
@@ -569,6 +709,9 @@ def write_md(path, version, seeds, tuned, reference, searches, log, results, n_t
                 mr, _ = agg(ms, "meas_err_rms", "mean")
                 line += f" {mm:.4f} | {mr:.5f} |"
             L.append(line)
+        reasons = sorted({f"{LABEL[c]}: {m['abort_reason']}" for c in ROWS for m in res[c] if m.get("abort_reason")})
+        for r_ in reasons:
+            L.append(f"\n- {r_}")
         if sc["key"] == "vibration":
             L.append("\nIn the emulator the vibration (`imu.vibration_mps2`) is added to the accelerometer only "
                      "(plant_emulator/src/imu_model.cpp), and the loop is gyro-only (DESIGN.md section 2): it "
@@ -576,19 +719,19 @@ def write_md(path, version, seeds, tuned, reference, searches, log, results, n_t
                      "also reach the gyro; this scenario does not model that.")
         L.append(f"\n![{sc['title']}](figures/compare_{sc['key']}.png)\n")
     L.append("## Robustness margins\n")
-    L.append("Hold, 0.2 N m torque step at 6 s, 12 s session, seed 1; the rig's inertia (`--fault inertia:F`) or "
+    L.append(f"Hold, 0.2 N m torque step at {SWEEP['event']:g} s, {SWEEP['duration']:g} s session, seed 1; the rig's inertia (`--fault inertia:F`) or "
              "actuator pole (`--set rig.actuator_pole=13.8*F`) scaled, every controller's model left at the "
              "nominal values. Stable = in the last 3 s the true error's standard deviation is below "
              f"{BAND_RAD * 1e3:.0f} mrad and the command never saturates.\n")
     for what, title in (("inertia", "inertia factor"), ("actuator_pole", "actuator pole factor")):
-        factors = [f for f, _ in sw[what][CONTROLLERS[0]]]
+        factors = [f for f, _ in sw[what][ROWS[0]]]
         L.append(f"| {title} | " + " | ".join(f"{f:g}" for f in factors) + " |")
         L.append("|---|" + "---|" * len(factors))
-        for c in CONTROLLERS:
+        for c in ROWS:
             L.append(f"| {LABEL[c]} max \\|e\\| (rad) | " + " | ".join(
                 f"{r['err_max']:.3f}" + ("" if r["stable"] else " **osc**") for _, r in sw[what][c]) + " |")
         L.append("")
-        for c in CONTROLLERS:
+        for c in ROWS:
             ok = [f for f, r in sw[what][c] if r["stable"]]
             if not ok:
                 L.append(f"- {LABEL[c]}: not stable at any {title} tried")
