@@ -5,6 +5,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -563,6 +564,38 @@ TEST(CliInput, DesignOutMustBeANewOrEmptyFolder) {
   EXPECT_NE(r.err.find(dir.string()), std::string::npos) << r.err;
   EXPECT_TRUE(fs::exists(dir / "notes.txt"));
   EXPECT_FALSE(fs::exists(dir / "design.json"));
+}
+
+// `tune --search`: its options only with --search, --plan or --search required, and an
+// identified rig laid over the config, then --set over both.
+TEST(CliInput, TuneSearchOptionsAndTheIdentifiedRig) {
+  EXPECT_EQ(cli({"tune"}).code, kExitConfig);
+  EXPECT_NE(cli({"tune"}).err.find("give --plan FILE"), std::string::npos);
+  const auto budget_alone = cli({"tune", "--budget", "3"});
+  EXPECT_EQ(budget_alone.code, kExitConfig);
+  EXPECT_NE(budget_alone.err.find("--budget requires --search"), std::string::npos)
+      << budget_alone.err;
+  EXPECT_EQ(cli({"tune", "--search", "--budget", "0"}).code, kExitConfig);
+  EXPECT_EQ(cli({"tune", "--search", "--controller", "pd", "--budget", "1"}).code, kExitConfig);
+
+  const auto dir = testing::fresh_dir("search_identified");
+  fs::create_directories(dir);
+  std::ofstream(dir / "identified.toml")
+      << "[control]\ninertia = 0.05\nactuator_pole = 12.0\n[rig]\ninertia = 0.05\n";
+  const auto out = dir / "search";
+  const auto r = cli({"tune", "--search", "--budget", "2", "--jobs", "1", "--no-robustness",
+                      "--rig", (dir / "identified.toml").string(), "--out", out.string(), "--set",
+                      "control.actuator_pole=12.5", "--set",
+                      "session.calibration_file=" + (dir / "cal" / "none.json").string()});
+  EXPECT_TRUE(r.code == kExitOk || r.code == kExitPreArm) << r.err;  // 4: nothing feasible
+  const auto j = testing::read_json(out / "search.json");
+  ASSERT_EQ(j["evaluations"].size(), 2u);
+  const auto overrides = j["evaluations"][0]["overrides"].get<std::vector<std::string>>();
+  // The file's model, with --set over it, is what every candidate is built on.
+  EXPECT_NE(std::find(overrides.begin(), overrides.end(), "control.inertia=0.05"), overrides.end());
+  EXPECT_NE(std::find(overrides.begin(), overrides.end(), "control.actuator_pole=12.5"),
+            overrides.end());
+  EXPECT_NE(r.out.find("identified ("), std::string::npos) << r.out;
 }
 
 // The default config is the paper's Table 1: below the default minimum gain margin, which design
