@@ -5,6 +5,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -565,20 +566,56 @@ TEST(CliInput, DesignOutMustBeANewOrEmptyFolder) {
   EXPECT_FALSE(fs::exists(dir / "design.json"));
 }
 
+// `tune --search`: its options only with --search, --plan or --search required, and an
+// identified rig laid over the config, then --set over both.
+TEST(CliInput, TuneSearchOptionsAndTheIdentifiedRig) {
+  EXPECT_EQ(cli({"tune"}).code, kExitConfig);
+  EXPECT_NE(cli({"tune"}).err.find("give --plan FILE"), std::string::npos);
+  const auto budget_alone = cli({"tune", "--budget", "3"});
+  EXPECT_EQ(budget_alone.code, kExitConfig);
+  EXPECT_NE(budget_alone.err.find("--budget requires --search"), std::string::npos)
+      << budget_alone.err;
+  EXPECT_EQ(cli({"tune", "--search", "--budget", "0"}).code, kExitConfig);
+  EXPECT_EQ(cli({"tune", "--search", "--controller", "pd", "--budget", "1"}).code, kExitConfig);
+
+  const auto dir = testing::fresh_dir("search_identified");
+  fs::create_directories(dir);
+  std::ofstream(dir / "identified.toml")
+      << "[control]\ninertia = 0.05\nactuator_pole = 12.0\n[rig]\ninertia = 0.05\n";
+  const auto out = dir / "search";
+  const auto r = cli({"tune", "--search", "--budget", "2", "--jobs", "1", "--no-robustness",
+                      "--rig", (dir / "identified.toml").string(), "--out", out.string(), "--set",
+                      "control.actuator_pole=12.5", "--set",
+                      "session.calibration_file=" + (dir / "cal" / "none.json").string()});
+  EXPECT_TRUE(r.code == kExitOk || r.code == kExitPreArm) << r.err;  // 4: nothing feasible
+  const auto j = testing::read_json(out / "search.json");
+  ASSERT_EQ(j["evaluations"].size(), 2u);
+  const auto overrides = j["evaluations"][0]["overrides"].get<std::vector<std::string>>();
+  // The file's model, with --set over it, is what every candidate is built on.
+  EXPECT_NE(std::find(overrides.begin(), overrides.end(), "control.inertia=0.05"), overrides.end());
+  EXPECT_NE(std::find(overrides.begin(), overrides.end(), "control.actuator_pole=12.5"),
+            overrides.end());
+  EXPECT_NE(r.out.find("identified ("), std::string::npos) << r.out;
+}
+
 // The default config is the paper's Table 1: below the default minimum gain margin, which design
-// reports (exit 4, naming the margin, its value and the limit), and simulate only warns about.
-TEST(CliInput, DesignRefusesTheTable1DesignBelowTheDefaultMinimumsAndSaysWhy) {
+// reports (exit 4, naming the margin, its value and the limit, and that it is the default), and
+// simulate only records in session.log.
+TEST(CliInput, DesignReportsTheTable1DesignBelowTheDefaultMinimumsAndSaysWhy) {
   const auto dir = testing::fresh_dir("design_table1");
   const auto r = cli({"design", "--no-figures", "--out", dir.string()});
   EXPECT_EQ(r.code, kExitPreArm) << r.err;
   EXPECT_NE(r.out.find("gain margin"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("1.54"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("BELOW"), std::string::npos) << r.out;
-  EXPECT_NE(r.err.find("adrc-emc refused: gain margin 1.54 (3.8 dB) is below "
-                       "design.min_gain_margin = 2 (6.0 dB)"),
+  EXPECT_NE(r.err.find("adrc-emc is below the minimum margins: gain margin 1.54 (3.8 dB) is "
+                       "below design.min_gain_margin = 2 (6.0 dB)"),
             std::string::npos)
       << r.err;
   EXPECT_NE(r.err.find("phase margin 32.5 deg is below design.min_phase_margin_deg = 35"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("(the default design; axisbench tune --search --controller adrc-emc"),
             std::string::npos)
       << r.err;
   const auto j = testing::read_json(dir / "design.json");
@@ -611,27 +648,46 @@ TEST(CliInput, DesignAllPrintsTheThreeControllersAsJson) {
   }
 }
 
+// The default design (Table 1, below the default minimums) is said in session.log only; a
+// design the config changed that is below them warns on the console as well.
 TEST(CliInput, SimulateBelowTheMinimumMarginsWarnsOnStderrAndInSessionLog) {
+  const auto table1_dir = testing::fresh_dir("margins_default");
+  const auto d =
+      cli({"simulate", "--duration", "3.5", "--no-report", "--out", table1_dir.string(), "--set",
+           "session.calibration_file=" + (table1_dir.string() + "-cal/none.json")});
+  ASSERT_EQ(d.code, kExitOk) << d.err;
+  EXPECT_EQ(d.err.find("minimum margins"), std::string::npos) << d.err;
+  {
+    std::ifstream log(table1_dir / "session.log");
+    const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find("the default adrc-emc design (the paper's Table 1) is below the minimum "
+                        "margins: gain margin 1.54"),
+              std::string::npos)
+        << text;
+  }
   const auto dir = testing::fresh_dir("margins_warning");
+  // A faster feedback than Table 1's: gain margin 1.77, phase margin 32.3 deg.
   const auto r = cli({"simulate", "--duration", "3.5", "--no-report", "--out", dir.string(),
-                      "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json")});
+                      "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json"),
+                      "--set", "control.feedback_gamma=[0.25, 0.25, 0.25]"});
   ASSERT_EQ(r.code, kExitOk) << r.err;
   EXPECT_EQ(count_of(r.err, "warning: the adrc-emc design is below the minimum margins"), 1u)
       << r.err;
   std::ifstream log(dir / "session.log");
   const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
-  EXPECT_NE(text.find("gain margin 1.54"), std::string::npos) << text;
+  EXPECT_NE(text.find("gain margin 1.77"), std::string::npos) << text;
   // --quiet keeps the console to errors; session.log still says it.
   const auto quiet_dir = testing::fresh_dir("margins_warning_quiet");
   const auto q =
       cli({"simulate", "--duration", "3.5", "--no-report", "--quiet", "--out", quiet_dir.string(),
-           "--set", "session.calibration_file=" + (quiet_dir.string() + "-cal/none.json")});
+           "--set", "session.calibration_file=" + (quiet_dir.string() + "-cal/none.json"), "--set",
+           "control.feedback_gamma=[0.25, 0.25, 0.25]"});
   ASSERT_EQ(q.code, kExitOk) << q.err;
   EXPECT_EQ(q.err.find("minimum margins"), std::string::npos) << q.err;
   std::ifstream quiet_log(quiet_dir / "session.log");
   const std::string quiet_text((std::istreambuf_iterator<char>(quiet_log)),
                                std::istreambuf_iterator<char>());
-  EXPECT_NE(quiet_text.find("gain margin 1.54"), std::string::npos) << quiet_text;
+  EXPECT_NE(quiet_text.find("gain margin 1.77"), std::string::npos) << quiet_text;
 }
 
 }  // namespace

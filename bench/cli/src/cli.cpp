@@ -27,6 +27,7 @@
 #include "axisbench/procedures/identify.hpp"
 #include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/procedures/tune.hpp"
+#include "axisbench/procedures/tune_search.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
@@ -144,14 +145,38 @@ void refuse_twice_given(const CommonOptions& o, const char* option, const std::s
   }
 }
 
-// run and simulate start a design below the minimum margins, with a warning in session.log and,
-// unless --quiet, on the console (validate() refuses it instead when design.enforce_margins is
-// true). Called after install_signal_handlers(): a closed console then costs the write, not the
-// process (SIGPIPE).
+// Whether `config` runs its controller's default design: the gains and the model they are built
+// on as shipped (for ADRC-EMC the paper's Table 1), whatever else the config changes.
+bool default_design(const Config& config) {
+  Config shipped;
+  shipped.control.controller = config.control.controller;
+  const auto mine = config_to_json(config);
+  const auto theirs = config_to_json(shipped);
+  for (const char* section : {"control", "pid", "ladrc", "design"}) {
+    if (mine[section] != theirs[section]) return false;
+  }
+  return true;
+}
+
+// run and simulate start a design below the minimum margins (validate() refuses it instead
+// when design.enforce_margins is true). The shipped default design (Table 1) is below them
+// and stays the default (docs/design.md, "The default gains"): a line in session.log says so,
+// the console does not, every time. A design the config changed warns on the console too,
+// unless --quiet. Called after install_signal_handlers(): a closed console then costs the
+// write, not the process (SIGPIPE).
 void warn_below_margins(Config& config, bool quiet) {
   if (config.design.enforce_margins) return;
   const auto shortfalls = margin_shortfalls(config_margins(config), config.design);
   if (shortfalls.empty()) return;
+  if (default_design(config)) {
+    config.warnings.push_back(fmt::format(
+        "the default {} design{} is below the minimum margins: {} (kept as the default: "
+        "docs/design.md; axisbench tune --search finds gains that meet them)",
+        config.control.controller,
+        config.control.controller == "adrc-emc" ? " (the paper's Table 1)" : "",
+        describe(shortfalls)));
+    return;
+  }
   const std::string text = fmt::format(
       "the {} design is below the minimum margins: {} (axisbench design shows them; "
       "design.enforce_margins = true refuses such a config)",
@@ -675,11 +700,38 @@ int run_cli(int argc, char** argv) {
       "Try a plan's candidate gains one after another: every candidate checked before "
       "anything spins, trials cut short on a breach, a ranked report and best.toml");
   add_common_options(*tune, tune_common);
-  tune->add_option("--plan", tune_plan_path,
-                   "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
-      ->required()
-      ->check(CLI::ExistingFile);
+  auto* tune_plan_option =
+      tune->add_option("--plan", tune_plan_path,
+                       "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
+          ->check(CLI::ExistingFile);
   add_rig_options(*tune, tune_options, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
+  // tune --search: the model-based gain search (procedures/tune_search.hpp).
+  SearchRequest search_request;
+  search_request.jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  bool tune_search = false;
+  auto* tune_search_flag = tune->add_flag(
+      "--search", tune_search,
+      "Search the gains in simulation instead: writes search.json and a ranked tune-plan.toml "
+      "for --plan");
+  tune_search_flag->excludes(tune_plan_option);
+  const auto search_only = [&](CLI::Option* option) { option->needs(tune_search_flag); };
+  search_only(tune->add_option("--budget", search_request.budget,
+                               "--search: candidates to simulate (default 200)")
+                  ->check(CLI::Range(1, 100000)));
+  search_only(tune->add_option("--jobs", search_request.jobs,
+                               "--search: worker threads (default: the cores)")
+                  ->check(CLI::Range(1, 256)));
+  search_only(tune->add_option("--seed", search_request.seed,
+                               "--search: the search's seed (the simulations use session.seed)"));
+  search_only(tune->add_option("--controller", search_request.controller,
+                               "--search: adrc-emc | pid | ladrc (default control.controller)"));
+  search_only(tune->add_option("--rig", search_request.rig_file,
+                               "--search: an identified rig (identified.toml from identify) "
+                               "laid over the config")
+                  ->check(CLI::ExistingFile));
+  search_only(tune->add_flag(
+      "--no-robustness", [&search_request](std::int64_t) { search_request.robustness = false; },
+      "--search: score on the nominal rig only (faster)"));
 
   RunOptions identify_options;
   CommonOptions identify_common;
@@ -829,8 +881,16 @@ int run_cli(int argc, char** argv) {
       for (const auto& n : result.notes) std::cerr << n << '\n';
       if (result.passes()) return kExitOk;
       for (const auto& d : result.designs) {
-        if (!d.shortfalls.empty())
-          std::cerr << "design: " << d.kind << " refused: " << describe(d.shortfalls) << '\n';
+        if (d.shortfalls.empty()) continue;
+        Config as_run = request.config;
+        as_run.control.controller = d.kind;
+        std::cerr << "design: " << d.kind
+                  << " is below the minimum margins: " << describe(d.shortfalls)
+                  << (default_design(as_run)
+                          ? " (the default design; axisbench tune --search --controller " + d.kind +
+                                " finds gains that meet them)"
+                          : std::string())
+                  << '\n';
       }
       return kExitPreArm;
     }
@@ -885,6 +945,25 @@ int run_cli(int argc, char** argv) {
       options.output = &console_output();
       install_signal_handlers();
       return exit_status(run_identify(options, identify_excitation, g_operator_signals));
+    }
+    if (tune->parsed() && tune_search) {
+      search_request.config = load_config(tune_common);
+      if (!search_request.rig_file.empty()) {
+        // The identified rig over the config file, then --set over both.
+        load_config_file(search_request.config, search_request.rig_file);
+        apply_overrides(search_request.config, tune_common.overrides);
+      }
+      validate(search_request.config);
+      search_request.out_dir = tune_common.out_dir;
+      search_request.label = tune_common.label;
+      search_request.force = tune_common.force;
+      search_request.output = tune_common.quiet ? nullptr : &console_output();
+      const SearchResult searched = run_search(search_request);
+      if (tune_common.quiet) std::cout << searched.procedure.folder.string() << '\n';
+      return exit_status(searched.procedure);
+    }
+    if (tune->parsed() && tune_plan_path.empty()) {
+      throw std::invalid_argument("tune: give --plan FILE (try candidates on the rig) or --search");
     }
     if (tune->parsed()) {
       RunOptions options = tune_options;
