@@ -155,6 +155,93 @@ TEST(ImuLink, DropsAndCountsNonFiniteAndOutOfOrderSamples) {
   EXPECT_EQ(link.counters().non_finite, 1u);
 }
 
+// A sender that stamps its samples: its clock is `clock_offset_us` behind the bench's.
+ImuSample stamped(std::uint64_t sensor_us, std::uint64_t receive_us, double rate,
+                  const ImuAxisMapping& map) {
+  ImuSample s = sample_at(receive_us, rate, 0.005, map);
+  s.sensor_us = sensor_us;
+  return s;
+}
+
+TEST(ImuLink, StampedSamplesAreTimedByTheSenderClockAndTheirJitterCounted) {
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005);
+  link.reset(0);
+  const std::uint64_t behind = 7'000'000;  // the sender booted 7 s after the bench
+  // 200 us on the bus, except samples 5-7 which wait 3 ms behind a burst.
+  for (std::uint64_t k = 1; k <= 10; ++k) {
+    const std::uint64_t sent = behind + 5000 * k;
+    const std::uint64_t delay = k >= 5 && k <= 7 ? 3200 : 200;
+    link.push(stamped(sent - behind, sent + delay, 1.0, map));
+    if (k == 7) {
+      // Timed at its sending plus the least delay (and the offset's few us of creep), not at
+      // its late arrival.
+      EXPECT_NEAR(static_cast<double>(link.last_sample_us()), static_cast<double>(sent + 200), 5.0);
+      const auto m = link.take_step(sent + delay, 0.035, 0.0);
+      EXPECT_NEAR(m.age_s, 0.003, 5e-6);
+    }
+  }
+  EXPECT_EQ(link.counters().timestamped_samples, 10u);
+  EXPECT_NEAR(link.counters().timestamp_jitter_max_s, 0.003, 5e-6);
+  EXPECT_NEAR(link.counters().timestamp_jitter_sum_s, 0.009, 15e-6);
+  EXPECT_EQ(link.counters().clock_resyncs, 0u);
+}
+
+TEST(ImuLink, UnstampedSamplesAreTimedOnReceipt) {
+  // AP_Periph leaves RawIMU.timestamp 0: the receive time is all there is.
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005);
+  link.reset(0);
+  link.push(stamped(0, 5200, 1.0, map));
+  link.push(stamped(0, 13200, 1.0, map));
+  EXPECT_EQ(link.last_sample_us(), 13200u);
+  EXPECT_EQ(link.counters().timestamped_samples, 0u);
+  EXPECT_EQ(link.counters().timestamp_jitter_max_s, 0.0);
+  const auto m = link.take_step(13200, 0.0132, 0.0);
+  EXPECT_EQ(m.age_s, 0.0);
+  EXPECT_NEAR(m.angle_increment_rad, 0.010, 1e-12);
+}
+
+TEST(ImuLink, StampedSamplesQueuedBeforeTheResetCountNothingWhateverTheirArrival) {
+  // A socket read late hands over, after the session's start, samples the sender stamped
+  // before it: by receive time they would count; by their stamps they belong to nobody's step.
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005);
+  link.reset(0);
+  for (std::uint64_t k = 1; k <= 4; ++k) link.push(stamped(5000 * k, 5000 * k + 100, 1.0, map));
+  link.reset(50'000);
+  for (std::uint64_t k = 5; k <= 9; ++k) link.push(stamped(5000 * k, 52'000 + k, 1.0, map));
+  link.push(stamped(50'000, 52'010, 1.0, map));  // sent at 50 100 on the bench clock: 100 us
+  link.push(stamped(55'000, 55'100, 1.0, map));  // counted
+  const auto m = link.take_step(55'100, 0.0051, 0.0);
+  // Within the offset's creep over the six late samples (1 us each).
+  EXPECT_NEAR(m.angle_increment_rad, 0.0051, 1e-5);
+  EXPECT_NEAR(m.covered_s, 0.0051, 1e-5);
+}
+
+TEST(ImuLink, FollowsASlowSenderClockAndResyncsWhenItRestarts) {
+  const ImuAxisMapping map{0, 1};
+  ImuLink link(map, 0.005);
+  link.reset(0);
+  // The sender's clock runs 100 ppm slow: over 100 s the receive delay grows by 10 ms, which
+  // the offset's creep follows instead of counting it as jitter.
+  std::uint64_t receive = 0;
+  for (std::uint64_t k = 1; k <= 20'000; ++k) {
+    receive = 5000 * k + 300;
+    link.push(stamped(
+        static_cast<std::uint64_t>(std::llround(5000.0 * static_cast<double>(k) * (1.0 - 1e-4))),
+        receive, 1.0, map));
+  }
+  EXPECT_LT(link.counters().timestamp_jitter_max_s, 1e-6);
+  EXPECT_EQ(link.counters().clock_resyncs, 0u);
+  // It restarts: its stamps begin again near 0; the offset is taken afresh.
+  link.push(stamped(5000, receive + 5000, 1.0, map));
+  link.push(stamped(10000, receive + 10000, 1.0, map));
+  EXPECT_EQ(link.counters().clock_resyncs, 1u);
+  EXPECT_EQ(link.last_sample_us(), receive + 10000);
+  EXPECT_EQ(link.counters().out_of_order, 0u);
+}
+
 TEST(ImuAxisMapping, TiltFromGravityForEachAxisAndSign) {
   const double g = 9.81, a = 0.2;
   EXPECT_NEAR(ImuAxisMapping::parse("x").tilt_rad({0, -g * std::sin(a), -g * std::cos(a)}), a,

@@ -358,6 +358,14 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
                    {"imu_late_samples", session.imu().counters().late_samples},
                    {"imu_lost_samples", session.imu().counters().lost_samples},
                    {"imu_written_off_s", session.imu().counters().written_off_s},
+                   {"imu_timestamped_samples", session.imu().counters().timestamped_samples},
+                   {"imu_timestamp_jitter_max_s", session.imu().counters().timestamp_jitter_max_s},
+                   {"imu_timestamp_jitter_mean_s",
+                    session.imu().counters().timestamped_samples > 0
+                        ? session.imu().counters().timestamp_jitter_sum_s /
+                              static_cast<double>(session.imu().counters().timestamped_samples)
+                        : 0.0},
+                   {"imu_clock_resyncs", session.imu().counters().clock_resyncs},
                    {"rx", rx},
                    {"bus",
                     {{"tx_frames", bus.tx_frames},

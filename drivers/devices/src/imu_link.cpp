@@ -52,14 +52,39 @@ void ImuLink::reset(std::uint64_t now_us) {
   accounted_s_ = 0.0;
   tilt_sum_ = 0.0;
   step_samples_ = 0;
+  // The clock offset estimate is kept: the sender's clock did not change with the session.
 }
 
-void ImuLink::push(const ImuSample& sample) {
-  if (!all_finite(sample.rate_rad_s) || !all_finite(sample.rate_integral_rad) ||
-      !all_finite(sample.accel_mps2) || !std::isfinite(sample.integration_interval_s)) {
+std::uint64_t ImuLink::sample_time_us(std::uint64_t receive_us, std::uint64_t sensor_us) {
+  const double delay_us = static_cast<double>(receive_us) - static_cast<double>(sensor_us);
+  const bool went_back = clock_synced_ && sensor_us <= last_sensor_us_;
+  if (clock_synced_ && !went_back) {
+    clock_offset_us_ += kClockCreep * static_cast<double>(sensor_us - last_sensor_us_);
+    clock_offset_us_ = std::min(clock_offset_us_, delay_us);
+  }
+  if (!clock_synced_ || went_back || delay_us - clock_offset_us_ > kClockResyncS * 1e6) {
+    if (clock_synced_) ++counters_.clock_resyncs;
+    clock_offset_us_ = delay_us;
+    clock_synced_ = true;
+  }
+  last_sensor_us_ = sensor_us;
+  const double jitter_s = (delay_us - clock_offset_us_) * 1e-6;
+  ++counters_.timestamped_samples;
+  counters_.timestamp_jitter_max_s = std::max(counters_.timestamp_jitter_max_s, jitter_s);
+  counters_.timestamp_jitter_sum_s += jitter_s;
+  // The offset never exceeds the delay, so the sample time is never after its receive time.
+  const double t_us = static_cast<double>(sensor_us) + clock_offset_us_;
+  return t_us <= 0.0 ? 0 : std::min(receive_us, static_cast<std::uint64_t>(std::llround(t_us)));
+}
+
+void ImuLink::push(const ImuSample& received) {
+  if (!all_finite(received.rate_rad_s) || !all_finite(received.rate_integral_rad) ||
+      !all_finite(received.accel_mps2) || !std::isfinite(received.integration_interval_s)) {
     ++counters_.non_finite;
     return;
   }
+  ImuSample sample = received;
+  if (sample.sensor_us != 0) sample.t_us = sample_time_us(received.t_us, received.sensor_us);
   if (last_sample_us_ != 0 && sample.t_us <= last_sample_us_) {
     ++counters_.out_of_order;
     return;

@@ -9,6 +9,8 @@ namespace axisbench::rigbus {
 devices::ImuSample to_imu_sample(const dronecan::RawImu& msg, std::uint64_t receive_us) {
   devices::ImuSample s;
   s.t_us = receive_us;
+  // 0 from AP_Periph (it never fills the field): the link then times the sample on receipt.
+  s.sensor_us = msg.timestamp_us;
   s.integration_interval_s = msg.integration_interval;
   for (std::size_t i = 0; i < 3; ++i) {
     s.rate_rad_s[i] = msg.rate_gyro_latest[i];

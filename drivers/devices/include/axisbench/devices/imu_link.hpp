@@ -12,6 +12,14 @@
 // late samples, when they come, pay back (their integral replaces the guess). Samples the
 // sender says were lost (a DroneCAN transfer-ID gap) are not coming: their stretch keeps the
 // guess. A debt older than the latency limit is written off (the sensor was silent, not late).
+//
+// Sample time: a sender that stamps its samples (DroneCAN RawIMU `timestamp`, non-zero) gives
+// each sample's time on its own clock; the link maps it to the bench clock with the offset
+// estimated by minimum-delay tracking (the least receive-minus-stamp delay seen, allowed to creep
+// up by kClockCreep of the elapsed time so a sender clock slower than the bench's is followed),
+// so a frame held in a queue keeps its sample time instead of taking its late arrival's. The
+// excess delay over that minimum is the jitter, counted. A sender that leaves it 0 (AP_Periph)
+// is timed by its receive time.
 // Pure computation; time is passed in.
 
 #include <array>
@@ -24,9 +32,10 @@ using Vec3 = std::array<double, 3>;
 
 /// One IMU sample in the body frame (FRD), SI units.
 struct ImuSample {
-  std::uint64_t t_us = 0;    ///< receive time (the interval's end plus the bus latency)
-  Vec3 rate_rad_s{};         ///< latest gyro rate
-  Vec3 rate_integral_rad{};  ///< gyro integral over the interval
+  std::uint64_t t_us = 0;       ///< receive time (the interval's end plus the bus latency)
+  std::uint64_t sensor_us = 0;  ///< the sender's stamp of the interval's end; 0 = none
+  Vec3 rate_rad_s{};            ///< latest gyro rate
+  Vec3 rate_integral_rad{};     ///< gyro integral over the interval
   double integration_interval_s = 0.0;
   Vec3 accel_mps2{};  ///< latest specific force
   /// Samples the sender published just before this one that never arrived (from the transfer-ID
@@ -74,23 +83,39 @@ struct ImuLinkCounters {
   std::uint64_t lost_samples = 0;  ///< reported lost by the sender's sequence (lost_before)
   std::uint64_t late_samples = 0;  ///< arrived after their stretch was bridged; guess replaced
   double written_off_s = 0.0;      ///< bridged time never covered by a late sample
+  /// Samples timed by the sender's stamp (the rest by their receive time).
+  std::uint64_t timestamped_samples = 0;
+  /// Receive delay beyond the tracked minimum, over the timestamped samples.
+  double timestamp_jitter_max_s = 0.0;
+  double timestamp_jitter_sum_s = 0.0;
+  /// Times the offset was re-taken because the sender's clock went back or jumped by more
+  /// than kClockResyncS (the sender restarted or its clock was set).
+  std::uint64_t clock_resyncs = 0;
 };
 
 class ImuLink {
  public:
+  /// How fast the estimated offset may grow (s per s of sender time): a sender clock up to
+  /// this much slower than the bench's is followed without counting its drift as jitter.
+  static constexpr double kClockCreep = 2e-4;
+  /// A receive delay this far above the tracked minimum is not jitter but a clock change.
+  static constexpr double kClockResyncS = 1.0;
+
   /// `expected_period_s`: the IMU's nominal sample period; a silence longer than
   /// `gap_factor` periods is bridged by extrapolation; samples arriving up to
   /// `latency_periods` periods after their stretch was bridged still replace the guess.
   explicit ImuLink(ImuAxisMapping mapping, double expected_period_s, double gap_factor = 1.5,
                    double latency_periods = 10.0);
 
-  /// Forgets everything; the next sample starts the accounting at `now_us`.
+  /// Forgets the accounting and the counters (not the sender's clock offset); the next sample
+  /// starts the accounting at `now_us`.
   void reset(std::uint64_t now_us);
 
-  /// Takes a sample (its t_us is the receive time). Drops (and counts) non-finite or
-  /// out-of-order ones. Samples received before the reset time count nothing (they were
-  /// queued while nobody read); the first one received after it counts only the part of its
-  /// interval after the reset time; every later one counts its whole integral.
+  /// Takes a sample (its t_us is the receive time; its sensor_us, when non-zero, the sender's
+  /// stamp, which then times it). Drops (and counts) non-finite or out-of-order ones. Samples
+  /// received before the reset time count nothing (they were queued while nobody read); the first
+  /// one received after it counts only the part of its interval after the reset time; every later
+  /// one counts its whole integral.
   void push(const ImuSample& sample);
 
   /// Closes the control step ending at `now_us`: returns the angle increment accounted since the
@@ -99,7 +124,7 @@ class ImuLink {
 
   const ImuLinkCounters& counters() const { return counters_; }
   const ImuAxisMapping& mapping() const { return mapping_; }
-  /// Time of the last accepted sample (0 before any).
+  /// Time (bench clock) of the last accepted sample (0 before any).
   std::uint64_t last_sample_us() const { return last_sample_us_; }
 
  private:
@@ -117,6 +142,11 @@ class ImuLink {
   /// Takes `seconds` off the debt; returns the guess for them when `replace` (the caller swaps
   /// it for the measured integral), 0 when the guess stands.
   double pay_debt(double seconds, bool replace);
+  /// The bench-clock time of a stamped sample (updates the offset estimate and the jitter).
+  std::uint64_t sample_time_us(std::uint64_t receive_us, std::uint64_t sensor_us);
+  bool clock_synced_ = false;
+  std::uint64_t last_sensor_us_ = 0;
+  double clock_offset_us_ = 0.0;  ///< receive minus stamp, minimum tracked
   // Bridged by extrapolation and not yet covered by a sample: time and guessed increment.
   double debt_s_ = 0.0;
   double debt_increment_ = 0.0;

@@ -214,7 +214,8 @@ class BenchNode {
   bool uptime_set_ = false;
 };
 
-/// The IMU sample a RawIMU message carries, stamped with its receive time.
+/// The IMU sample a RawIMU message carries, stamped with its receive time and the sender's
+/// `timestamp` (0 when the sender leaves it unset).
 devices::ImuSample to_imu_sample(const dronecan::RawImu& msg, std::uint64_t receive_us);
 
 }  // namespace axisbench::rigbus
