@@ -1,5 +1,9 @@
 #include "axisbench/control/adrc_emc_controller.hpp"
 
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
 namespace axisbench::control {
 namespace {
 
@@ -33,6 +37,17 @@ AdrcEmcController::AdrcEmcController(const AdrcEmcParams& params)
       predictor_(model_.beta(), predictor_gains_for(params, model_.beta()), params.internal_model),
       guidance_(model_.beta(), design_tracking("guidance", model_.beta(), params.guidance_gammas)),
       feedback_(design_tracking("feedback", model_.beta(), params.feedback_gammas)) {
+  const AngleAiding& aiding = params.angle_aiding;
+  if (aiding.enabled) {
+    const double nyquist_hz = 0.5 / model_.step_s();
+    if (!(aiding.crossover_hz > 0.0 && aiding.crossover_hz < nyquist_hz))
+      throw std::invalid_argument("angle aiding crossover " + std::to_string(aiding.crossover_hz) +
+                                  " Hz: must be > 0 and below " + std::to_string(nyquist_hz) +
+                                  " Hz (half the control rate)");
+    if (!std::isfinite(aiding.lever_arm_m))
+      throw std::invalid_argument("angle aiding lever arm must be finite");
+    aiding_gain_ = aiding_gain(aiding.crossover_hz, model_.step_s());
+  }
   reset(0.0);
 }
 
@@ -99,6 +114,16 @@ double AdrcEmcController::step(const AxisStepInput& input) {
     }
   }
   have_previous_step_ = true;
+  detail_.aiding_correction = 0.0;
+  if (params_.angle_aiding.enabled && std::isfinite(in.accel_angle_rad)) {
+    // The samples cover the step just predicted: the acceleration of that step (still in
+    // status_) is the one they read through the lever arm.
+    const double max_accel = model_.torque_limit_nm() / model_.params().inertia;
+    const double accel_angle = lever_arm_free_angle(
+        in.accel_angle_rad, params_.angle_aiding.lever_arm_m, status_.est_accel_rad_s2, max_accel);
+    detail_.aiding_correction = aiding_gain_ * (accel_angle - state_.x1);
+    state_.x1 += detail_.aiding_correction;
+  }
 
   const double h_bar = known_term(state_.x1);
   const double u_ref = guidance_.command(reference_, in.target_rad);

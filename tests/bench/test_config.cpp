@@ -275,6 +275,24 @@ TEST(Config, DesignKeysRoundTripAndMapToTheController) {
   EXPECT_EQ(controller_params(Config{}).adrc_emc.internal_model, control::InternalModel::paper);
 }
 
+// Angle aiding (issue 16, beyond the paper): off by default; on, it reaches the controller with
+// its crossover and the IMU's lever arm; the crossover's range is named when refused.
+TEST(Config, AngleAidingKeysMapToTheControllerWithTheirRange) {
+  EXPECT_FALSE(controller_params(Config{}).adrc_emc.angle_aiding.enabled);
+  Config c;
+  apply_override(c, "control.angle_aiding=true");
+  apply_override(c, "control.angle_aiding_crossover_hz=0.1");
+  apply_override(c, "imu.lever_arm_m=0.07");
+  Config back;
+  load_config_text(back, config_to_toml(c), "snapshot");
+  const auto aiding = controller_params(back).adrc_emc.angle_aiding;
+  EXPECT_TRUE(aiding.enabled);
+  EXPECT_EQ(aiding.crossover_hz, 0.1);
+  EXPECT_EQ(aiding.lever_arm_m, 0.07);
+  expect_config_error([&] { apply_override(c, "control.angle_aiding_crossover_hz=5"); },
+                      "control.angle_aiding_crossover_hz", {"[0.001, 1]"});
+}
+
 // [emulator] (issue 13): the profile and the ESC board's telemetry reach the emulator options;
 // a profile that is not one of the three is refused naming the key and the choices.
 TEST(Config, EmulatorKeysMapToTheEmulatorOptions) {

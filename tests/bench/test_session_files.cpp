@@ -483,6 +483,9 @@ TEST(GyroDrift, ADefaultSessionIsQuietAThousandSecondsAreWarned) {
   EXPECT_NE(w->find("may drift by ~"), std::string::npos) << *w;
   EXPECT_NE(w->find("drift watch"), std::string::npos) << *w;
   std::printf("%s\n", w->c_str());
+  // Aided by the accelerometer the estimate cannot drift that way: nothing to warn.
+  config.control.angle_aiding = true;
+  EXPECT_FALSE(gyro_drift_warning(config, 1000.0).has_value());
 }
 
 TEST(GyroDrift, TheWarningReachesTheConsoleAndTheSessionLogWithoutRefusing) {

@@ -224,6 +224,36 @@ TEST(Simulation, ALeverArmAccelerationIsNotReadAsTilt) {
       << summary.reason;
 }
 
+// Issue 16, angle aiding (beyond the paper): a gyro bias that moves after calibration (the
+// emulated walk, 15x its default) drifts the paper's estimate without bound; aided by the
+// accelerometer it stays within what the bias over the crossover allows. Virtual clock, 5 min.
+TEST(Simulation, AngleAidingBoundsTheDriftOfTheEstimate) {
+  Config config;
+  apply_override(config, "imu.gyro_bias_walk=3e-4");
+  apply_override(config, "safety.drift_limit_rad=0");  // the watch would stop the paper's run
+  apply_override(config, "safety.tilt_limit_rad=0.6");
+  auto est_true_max = [](const RowCollector& sink, double from_s) {
+    double worst = 0.0;
+    for (const auto& r : sink.rows) {
+      if (r.state != SessionState::closed_loop || r.t_s < from_s) continue;
+      worst = std::max(worst, std::abs(r.est_angle_rad - r.true_angle_rad));
+    }
+    return worst;
+  };
+  const auto paper = simulate("square:low=0,high=0.1,period=4", 300.0, {}, config);
+  apply_override(config, "control.angle_aiding=true");
+  const auto aided = simulate("square:low=0,high=0.1,period=4", 300.0, {}, config);
+  EXPECT_EQ(aided.rows.back().state, SessionState::disarmed);
+  EXPECT_GT(est_true_max(paper, 0.0), 0.1);
+  EXPECT_LT(est_true_max(aided, 0.0), 0.03);
+  // And the tracking still holds (the aided loop follows the accelerometer's truth).
+  double err = 0.0;
+  for (const auto& r : aided.rows)
+    if (r.state == SessionState::closed_loop && r.t_s > 10.0)
+      err = std::max(err, std::abs(r.ref_angle_rad - r.true_angle_rad));
+  EXPECT_LT(err, 0.03);
+}
+
 TEST(Simulation, BadSpecsAreRefusedBeforeAnyRow) {
   SimulationRequest request;
   request.profile_spec = "square:low=0";

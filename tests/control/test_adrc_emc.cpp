@@ -1,7 +1,9 @@
 // The ADRC-EMC unit on the discrete model itself (paper eq. 11): disturbance estimation and
 // rejection, the reference generator, non-finite inputs.
 
+#include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include <gtest/gtest.h>
 
@@ -158,6 +160,95 @@ TEST(AdrcEmc, KnownTorqueEntersPredictorAndControlLaw) {
   EXPECT_NEAR(controller.detail().h_bar, expected_h, 1e-15);
   // At rest on target the command cancels the known torque.
   EXPECT_NEAR(controller.status().u_cmd_nm, 0.5 * std::sin(0.1), 1e-12);
+}
+
+// Angle aiding (beyond the paper): the closed loop on the discrete model over an hour at 20 ms,
+// the gyro reading a constant bias the calibration missed, the accelerometer reading the true
+// angle minus the lever-arm term h alpha / g: the largest |estimate - truth| over all steps
+// and over the last `tail_steps`, and the last one.
+struct BiasRun {
+  double max_all = 0.0;
+  double max_tail = 0.0;
+  double final_error = 0.0;
+};
+
+BiasRun closed_loop_with_bias(const AdrcEmcParams& params, double bias_rad_s, int steps,
+                              int tail_steps, double lever_arm_m) {
+  AdrcEmcController controller{params};
+  DiscreteModel plant;
+  const double t = plant.model.step_s();
+  controller.reset(0.0);
+  double applied = 0.0, accel_angle = 0.0;
+  BiasRun run;
+  for (int i = 0; i < steps; ++i) {
+    const double target = (i / 200) % 2 == 0 ? 0.0 : 0.1;  // square wave, period 8 s
+    const double u =
+        controller.step({plant.last_increment + bias_rad_s * t, target, applied, accel_angle});
+    applied = u;
+    const double error = std::abs(controller.status().est_angle_rad - plant.x1);
+    const double x2_before = plant.x2;
+    plant.step(u, 0.0);
+    // The samples of the step just taken: the true angle, read with the tangential
+    // acceleration through the lever arm.
+    const double alpha = (plant.x2 - x2_before) / (t * t);
+    accel_angle = plant.x1 - lever_arm_m * alpha / kStandardGravity;
+    run.max_all = std::max(run.max_all, error);
+    if (i >= steps - tail_steps) run.max_tail = std::max(run.max_tail, error);
+    run.final_error = error;
+  }
+  return run;
+}
+
+TEST(AdrcEmcAngleAiding, AConstantGyroBiasNoLongerDriftsTheEstimate) {
+  const double bias = 1e-4;  // rad/s: what a 2 s calibration leaves on the emulated gyro
+  const int hour = 180'000;  // 20 ms steps
+  AdrcEmcParams paper;
+  const BiasRun off = closed_loop_with_bias(paper, bias, hour, hour / 2, 0.05);
+  // Eq. 14 integrates the bias: 0.36 rad in the hour.
+  EXPECT_GT(off.final_error, 0.3);
+  AdrcEmcParams aided;
+  aided.angle_aiding = {true, 0.05, 0.05};
+  const BiasRun on = closed_loop_with_bias(aided, bias, hour, hour / 2, 0.05);
+  // Bounded: b / (2 pi f_c) = 3.2e-4 rad of steady offset, plus the transients of the steps.
+  EXPECT_LT(on.max_all, 0.005);
+  EXPECT_LT(on.final_error, 1e-3);
+  // No slow growth: the second half no worse than the whole.
+  EXPECT_LE(on.max_tail, on.max_all);
+  // Without the lever-arm term removed the 0.1 rad steps' accelerations leak into the angle.
+  AdrcEmcParams no_lever = aided;
+  no_lever.angle_aiding.lever_arm_m = 0.0;
+  const BiasRun leaky = closed_loop_with_bias(no_lever, bias, hour / 10, hour / 20, 0.05);
+  EXPECT_GT(leaky.max_all, on.max_all);
+}
+
+TEST(AdrcEmcAngleAiding, OffTheAccelerometerIsNotRead) {
+  // Off (the default, paper eq. 14): an accelerometer angle changes nothing, bit for bit.
+  AdrcEmcController with_accel{AdrcEmcParams{}};
+  AdrcEmcController without{AdrcEmcParams{}};
+  DiscreteModel plant;
+  double applied = 0.0;
+  for (int i = 0; i < 500; ++i) {
+    const double target = i < 250 ? 0.1 : -0.05;
+    const double a = with_accel.step({plant.last_increment, target, applied, 0.3 * (i % 7)});
+    const double b = without.step({plant.last_increment, target, applied});
+    ASSERT_EQ(a, b) << i;
+    ASSERT_EQ(with_accel.status().est_angle_rad, without.status().est_angle_rad) << i;
+    EXPECT_EQ(with_accel.detail().aiding_correction, 0.0);
+    applied = a;
+    plant.step(a, 0.0);
+  }
+  EXPECT_EQ(without.status().rejected_inputs, 0u);  // "no accelerometer" is not a bad input
+}
+
+TEST(AdrcEmcAngleAiding, ACrossoverAtOrAboveNyquistIsRefused) {
+  AdrcEmcParams params;
+  params.angle_aiding = {true, 25.0, 0.0};  // Nyquist at 20 ms: 25 Hz
+  EXPECT_THROW(AdrcEmcController{params}, std::invalid_argument);
+  params.angle_aiding.crossover_hz = 0.0;
+  EXPECT_THROW(AdrcEmcController{params}, std::invalid_argument);
+  params.angle_aiding.crossover_hz = 0.05;
+  EXPECT_NO_THROW(AdrcEmcController{params});
+  EXPECT_NEAR(aiding_gain(0.05, 0.02), 2.0 * std::acos(-1.0) * 0.05 * 0.02, 2e-5);
 }
 
 }  // namespace

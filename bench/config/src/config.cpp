@@ -406,6 +406,14 @@ std::vector<ConfigKey> config_keys(Config& c) {
       choice_key("control.internal_model", c.control.internal_model, {"paper", "exact"}),
       "ADRC-EMC's state predictor: 'paper' runs eq. 14 as written (Euler forward), 'exact' the "
       "zero-order-hold discretisation of the same rig model (docs/design.md)."));
+  k.push_back(with_help(bool_key("control.angle_aiding", c.control.angle_aiding),
+                        "Beyond the paper (off = eq. 14): ADRC-EMC's angle estimate pulled toward "
+                        "the accelerometer angle (lever-arm term removed) at "
+                        "control.angle_aiding_crossover_hz, so gyro bias cannot make it drift."));
+  k.push_back(with_help(real_key("control.angle_aiding_crossover_hz",
+                                 c.control.angle_aiding_crossover_hz, 0.001, 1.0),
+                        "Crossover of the angle aiding, Hz: below it the accelerometer sets the "
+                        "angle, above it the gyro (vibration rejected)."));
   // [design]: minimum stability margins and the timing they are computed with.
   k.push_back(with_help(real_key("design.min_gain_margin", c.design.min_gain_margin, 0.0, 100.0),
                         "Smallest accepted gain margin (a factor; 2 = 6 dB); 0 turns it off. "
@@ -1101,6 +1109,8 @@ control::ControllerParams controller_params(const Config& c) {
   p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
   p.adrc_emc.internal_model = control::parse_internal_model(c.control.internal_model)
                                   .value_or(control::InternalModel::paper);
+  p.adrc_emc.angle_aiding = {c.control.angle_aiding, c.control.angle_aiding_crossover_hz,
+                             c.imu.lever_arm_m};
   p.pid = c.pid;
   p.pid.model = model;
   p.ladrc = c.ladrc;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <csignal>
 
+#include "axisbench/control/angle_aiding.hpp"
 #include "axisbench/control/controller_factory.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "format_into.hpp"
@@ -348,10 +349,13 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
   if (closed_loop != nullptr) {
     in.closed_loop = *closed_loop;
     // The accelerometer imu.lever_arm_m above the pivot also reads the tangential acceleration
-    // h alpha as a tilt of -h alpha / g: put it back (alpha from the controller's predictor), so
-    // that a fast manoeuvre is not read as tilt by the tilt monitor and the drift watch.
-    in.accel_angle_rad +=
-        plan_.config.imu.lever_arm_m * accel_over_imu_interval_rad_s2_ / emulator::kGravity;
+    // as tilt: put it back (alpha from the controller's predictor), so that a fast manoeuvre is
+    // not read as tilt by the tilt monitor and the drift watch (the correction angle aiding
+    // makes too).
+    const double max_accel = plan_.config.control.torque_limit_nm / plan_.config.control.inertia;
+    in.accel_angle_rad =
+        control::lever_arm_free_angle(in.accel_angle_rad, plan_.config.imu.lever_arm_m,
+                                      accel_over_imu_interval_rad_s2_, max_accel);
   }
   if (monitors_.check(in) == Monitor::none) {
     const DriftWatch& drift = monitors_.drift();
@@ -542,12 +546,9 @@ void BenchSession::step_closed_loop(std::uint64_t now_us, double t_s,
   const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
   // The step's accelerometer samples cover the interval the previous step predicted: its
   // acceleration, not the one predicted now for the next interval, is what they read.
-  // Bounded by what the motors can give: a predictor whose disturbance estimate runs away (a
-  // loop losing the rig) must not make up a tilt the accelerometer does not read.
-  const double max_accel = plan_.config.control.torque_limit_nm / plan_.config.control.inertia;
-  accel_over_imu_interval_rad_s2_ =
-      std::clamp(active_->status().est_accel_rad_s2, -max_accel, max_accel);
-  const double u = active_->step({m.angle_increment_rad, target, applied_torque_});
+  accel_over_imu_interval_rad_s2_ = active_->status().est_accel_rad_s2;
+  const double u = active_->step({m.angle_increment_rad, target, applied_torque_,
+                                  m.accel_tilt_rad - plan_.accel_level_offset_rad});
   const auto& status = active_->status();
   const ClosedLoopInputs loop{status.input_rejected || !std::isfinite(u),
                               status.ref_angle_rad - status.est_angle_rad};

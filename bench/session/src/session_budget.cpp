@@ -142,6 +142,7 @@ std::optional<std::string> gyro_drift_warning(const Config& c, double duration_s
   // with whatever bias the calibration left. The residual is the calibration's noise floor;
   // the config's IMU noise parameters describe the emulated IMU (on a rig, the session logs
   // the residual its calibration measured, from the spread of the rates it averaged).
+  if (c.control.angle_aiding) return std::nullopt;
   const double residual =
       residual_gyro_bias_rad_s(c.imu.gyro_noise_density, c.session.calibration_s);
   const double walk = c.imu.gyro_bias_walk;

@@ -6,6 +6,7 @@
 #include <optional>
 #include <string_view>
 
+#include "axisbench/control/angle_aiding.hpp"
 #include "axisbench/control/axis_controller.hpp"
 #include "axisbench/control/axis_model.hpp"
 #include "axisbench/control/gain_design.hpp"
@@ -134,6 +135,10 @@ struct AdrcEmcParams {
   PendulumTorque known_torque;
   /// The predictor's model; the reference generator and the control law stay eq. 15-16.
   InternalModel internal_model = InternalModel::paper;
+  /// Beyond the paper: after each predictor update x1 += k (accel angle - x1), the accelerometer
+  /// angle with the lever-arm term removed (lever_arm_free_angle, with the predictor's
+  /// acceleration over the samples' interval); k = aiding_gain(crossover, T). Off: eq. 14.
+  AngleAiding angle_aiding;
 };
 
 /// Everything inside the unit at the current step, for logs and tests.
@@ -146,11 +151,13 @@ struct AdrcEmcStatus {
   double u_feedback = 0.0;   ///< K e (scaled)
   double u_rejection = 0.0;  ///< xd1 + xd2 / beta (scaled)
   double e1 = 0.0, e2 = 0.0, e3 = 0.0;
+  double aiding_correction = 0.0;  ///< what angle aiding added to x1 this step, rad
 };
 
 class AdrcEmcController final : public AxisController {
  public:
-  /// Designs all gains; throws std::invalid_argument naming the loop or parameter on a bad set.
+  /// Designs all gains; throws std::invalid_argument naming the loop or parameter on a bad set
+  /// (angle_aiding.crossover_hz must be > 0 and below the Nyquist rate 1 / (2 T) when enabled).
   explicit AdrcEmcController(const AdrcEmcParams& params);
 
   void reset(double initial_angle_rad) override;
@@ -184,6 +191,7 @@ class AdrcEmcController final : public AxisController {
   AxisStatus status_;
   double last_h_bar_ = 0.0;
   bool have_previous_step_ = false;
+  double aiding_gain_ = 0.0;
 };
 
 }  // namespace axisbench::control

@@ -4,6 +4,7 @@
 // inputs passed in, a status struct out. No clock, no I/O, no allocation in step().
 
 #include <cstdint>
+#include <limits>
 #include <string_view>
 
 namespace axisbench::control {
@@ -18,6 +19,10 @@ struct AxisStepInput {
   /// Torque actually applied over the last step (after the limit, the mixer and the ESC
   /// quantization), N*m.
   double applied_torque_nm = 0.0;
+  /// The accelerometer's angle about the pivot over the last step, rad (level offset removed,
+  /// lever-arm term not removed); NaN when there is none. Read only by ADRC-EMC with angle
+  /// aiding on (AngleAiding); never counted as a rejected input.
+  double accel_angle_rad = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// Telemetry common to every controller, refreshed by each step().
@@ -25,7 +30,7 @@ struct AxisStatus {
   double target_rad = 0.0;
   double ref_angle_rad = 0.0;  ///< guidance reference angle (the target itself for baselines)
   double ref_rate_rad_s = 0.0;
-  double est_angle_rad = 0.0;  ///< the controller's angle estimate (gyro only)
+  double est_angle_rad = 0.0;  ///< the controller's angle estimate (gyro; aided if enabled)
   double est_rate_rad_s = 0.0;
   /// The controller's angular acceleration estimate, rad/s^2 (ADRC-EMC: its predictor's
   /// actuator, disturbance and known-torque states; 0 for a controller without a model).

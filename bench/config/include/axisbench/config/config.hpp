@@ -91,6 +91,8 @@ struct Config {
     std::string known_torque = "none";  // "none" | "pendulum"
     double pendulum_mgl_nm = 0.0;
     std::string internal_model = "paper";  // ADRC-EMC's predictor: "paper" | "exact"
+    bool angle_aiding = false;             // beyond the paper: x1 aided by the accelerometer
+    double angle_aiding_crossover_hz = 0.05;
   } control;
   /// Minimum stability margins of a design (axisbench design, tune's pre-check; docs/design.md
   /// says where they are enforced) and the timing the margins are computed with.

@@ -67,7 +67,8 @@ double gyro_drift_rad(double residual_rad_s, double walk, double t_s);
 
 /// The warning for a `--duration` longer than the bias residual allows: when the drift over
 /// `duration_s` (from the config's IMU noise parameters and calibration time) exceeds
-/// kDriftFractionOfTiltLimit x safety.tilt_limit_rad. nullopt when it does not.
+/// kDriftFractionOfTiltLimit x safety.tilt_limit_rad. nullopt when it does not, and always with
+/// control.angle_aiding on (the accelerometer then bounds the estimate).
 std::optional<std::string> gyro_drift_warning(const Config& config, double duration_s);
 inline constexpr double kDriftFractionOfTiltLimit = 0.5;
 
