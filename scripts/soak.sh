@@ -5,6 +5,9 @@
 # lateness (max, p99), and the process's RSS at start and end (VmRSS sampled from /proc every
 # 10 s). Exit 0 when rows == steps, nothing was dropped and the session completed.
 #   scripts/soak.sh [SECONDS] [extra axisbench run options, e.g. --rt]
+#   scripts/soak.sh 3600 --virtual-clock    the same session on the virtual clock (the built-in
+#     emulator, as fast as the CPU allows: the hour in minutes; lateness and RSS then say
+#     nothing about real time, the estimate and the drift watch the same as in real time)
 # Disk: ~0.6 MB/s of can.log and ~0.2 MB/s of CSV at 1 ms (about 3 GB for the hour).
 # Environment: AXISBENCH_BIN (default build/bench/axisbench, built by scripts/setup.sh release
 # when missing), SOAK_OUT (session folder, default logs/<stamp>-soak).
@@ -38,7 +41,9 @@ out="${SOAK_OUT:-logs/$(date +%Y%m%d-%H%M%S)-soak}"
 #    sqrt(3), 0.3 rad after half an hour (measured before the drift watch: the tilt monitor
 #    aborted a soak at 1730 s, accelerometer -0.35 rad, estimate +0.003, truth -0.30). That is
 #    the estimator's limit, not what a soak measures; the drift watch (safety.drift_limit_rad)
-#    stops such a run: `scripts/soak.sh 3600 --set imu.gyro_bias_walk=2e-5` (a later --set wins).
+#    stops such a run: `scripts/soak.sh 3600 --set imu.gyro_bias_walk=2e-5` (a later --set wins);
+#    with `--set control.angle_aiding=true` (beyond the paper) the accelerometer bounds the
+#    estimate and the walk runs the hour (docs/safety.md, scripts/drift-hour.sh).
 "$bin" run --quiet --no-report --out "$out" --duration "$seconds" \
   --profile "square:low=0,high=0.1,period=4" \
   --set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.06 \

@@ -232,8 +232,9 @@ struct Config {
     /// accelerometer, short against a gyro-bias drift).
     double drift_time_constant_s = 5.0;
     /// Abort when the filtered |estimate - accelerometer| exceeds this, rad (warning at half);
-    /// 0 turns the drift watch off.
-    double drift_limit_rad = 0.2;
+    /// 0 turns the drift watch off. 0.1: with angle aiding the hour's filtered maximum is 0.005
+    /// (docs/safety.md); without it every bias-walk hour trips it well before the tilt limit.
+    double drift_limit_rad = 0.1;
     /// Overruns in a row may last this long (budget_steps at the step); 5 steps at 20 ms.
     double overrun_budget_s = 0.1;
     /// RawCommand may fail to go out this long in a row (budget_steps); 3 steps at 20 ms.
