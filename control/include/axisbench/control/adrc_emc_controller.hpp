@@ -103,9 +103,13 @@ class ReferenceGenerator {
  public:
   ReferenceGenerator(double beta, const TrackingGains& gains) : beta_(beta), gains_(gains) {}
 
-  /// u_ref = -K_g x_ref + kg1 * target (scaled units).
+  /// u_ref = -K_g x_ref + kg1 * target (scaled units); exactly 0 when the reference rests on the
+  /// target (x1 == target, x2 == x3 == 0).
   double command(const ReferenceState& ref, double target) const {
-    return -gains_.k1 * ref.x1 - gains_.k2 * ref.x2 - gains_.k3 * ref.x3 + gains_.k1 * target;
+    // kg1 * (target - x1), not kg1 * target - kg1 * x1: where the compiler fuses a multiply-add
+    // (GCC on aarch64 does by default), the latter leaves the rounding error of one product
+    // (~1e-18) instead of the exact zero a reference at rest on its target must command.
+    return gains_.k1 * (target - ref.x1) - gains_.k2 * ref.x2 - gains_.k3 * ref.x3;
   }
 
   /// x_ref <- Phi(K_g) x_ref + (0, 0, beta kg1) target, written as the guidance model driven by
