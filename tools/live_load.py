@@ -274,8 +274,30 @@ def section(args, runs, quiet):
             lines.append(f"- **{kind}**: over {late.size} closed-loop steps, p50 {p[0]:.1f} us, "
                          f"p99 {p[1]:.1f} us, p99.9 {p[2]:.1f} us; rows lost "
                          f"{sum(s['rows_dropped'] for s in sel)}.")
+    # Each round is a pair (none, clients or clients, none): its p99 ratio clients/none is
+    # measured minutes apart on the same machine, so the median over pairs says more than the
+    # pooled figures when the host's own noise moves the p99 from run to run.
+    ratios = pair_ratios(runs)
+    if ratios:
+        import numpy as np
+        lines.append("")
+        lines.append(
+            "- **p99 ratio clients / none, per pair** (round by round): "
+            + ", ".join(f"{x:.2f}" for x in ratios)
+            + f"; median **{float(np.median(ratios)):.2f}** (min {min(ratios):.2f}, "
+            f"max {max(ratios):.2f}) over {len(ratios)} pairs.")
     lines += ["", "![lateness with and without clients](figures/live-load.png)", ""]
     return "\n".join(lines)
+
+
+def pair_ratios(runs):
+    """p99 clients / p99 none of each complete round (runs 2k and 2k+1)."""
+    ratios = []
+    for k in range(0, len(runs) - 1, 2):
+        by_kind = {r["kind"]: r["a"]["p99"] for r in runs[k:k + 2]}
+        if set(by_kind) == {"none", "clients"} and by_kind["none"] > 0:
+            ratios.append(by_kind["clients"] / by_kind["none"])
+    return ratios
 
 
 def splice(doc, text):
