@@ -181,9 +181,9 @@ class StallingClock final : public LoopClock {
     }
     return inner_.now_us();
   }
-  void sleep_until(std::uint64_t t_us) override {
-    inner_.sleep_until(t_us);
-    reads_since_wake_ = 0;
+  std::uint64_t sleep_until(std::uint64_t t_us) override {
+    reads_since_wake_ = 1;  // what this returns is the first reading: the wake-up time
+    return inner_.sleep_until(t_us);
   }
   bool is_virtual() const override { return true; }
   bool set_on_tick(std::function<void(std::uint64_t)> hook) override {

@@ -88,8 +88,7 @@ class Link {
 
   /// One poll period: sleep, take what arrived, publish the bench's NodeStatus once a second.
   void step() {
-    clock_->sleep_until(clock_->now_us() + kPollUs);
-    const std::uint64_t now = clock_->now_us();
+    const std::uint64_t now = clock_->sleep_until(clock_->now_us() + kPollUs);
     node_->poll(now);
     if (now >= next_status_us_) {
       // Maintenance: the bench is setting the bus up, not flying anything.

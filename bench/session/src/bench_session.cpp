@@ -763,8 +763,7 @@ void BenchSession::after_step(std::uint64_t now_us) {
 bool BenchSession::tick() {
   if (finished_) return false;
   const std::uint64_t deadline = t0_us_ + step_index_ * step_us_;
-  clock_.sleep_until(deadline);
-  const std::uint64_t now = clock_.now_us();
+  const std::uint64_t now = clock_.sleep_until(deadline);
   const double lateness = static_cast<double>(now - deadline);
   step(now, lateness);
   after_step(now);

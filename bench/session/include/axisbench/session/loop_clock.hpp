@@ -16,7 +16,10 @@ class LoopClock {
   virtual ~LoopClock() = default;
   virtual std::uint64_t now_us() = 0;
   /// Returns at (real) or at exactly (virtual) the absolute time `t_us`; at once if past.
-  virtual void sleep_until(std::uint64_t t_us) = 0;
+  /// Returns now_us() as read the moment the sleep ended (real: the first thing after the
+  /// kernel gives the thread back, as cyclictest reads its clock, so the lateness measured is
+  /// the wake-up's and not that of the code on the way back to the caller).
+  virtual std::uint64_t sleep_until(std::uint64_t t_us) = 0;
   virtual bool is_virtual() const = 0;
   /// Installs `hook`, called with the new time at every tick while the loop sleeps (what runs
   /// behind the bus runs there); an empty hook removes it. False, and nothing installed, on a
@@ -27,7 +30,10 @@ class LoopClock {
 class RealLoopClock final : public LoopClock {
  public:
   std::uint64_t now_us() override { return transport::monotonic_us(); }
-  void sleep_until(std::uint64_t t_us) override { transport::sleep_until_us(t_us); }
+  std::uint64_t sleep_until(std::uint64_t t_us) override {
+    transport::sleep_until_us(t_us);
+    return transport::monotonic_us();
+  }
   bool is_virtual() const override { return false; }
   bool set_on_tick(std::function<void(std::uint64_t)>) override { return false; }
 };
@@ -38,11 +44,12 @@ class VirtualLoopClock final : public LoopClock {
       : now_(start_us), tick_us_(tick_us) {}
 
   std::uint64_t now_us() override { return now_; }
-  void sleep_until(std::uint64_t t_us) override {
+  std::uint64_t sleep_until(std::uint64_t t_us) override {
     while (now_ < t_us) {
       now_ = std::min(now_ + tick_us_, t_us);
       if (on_tick_) on_tick_(now_);
     }
+    return now_;
   }
   bool is_virtual() const override { return true; }
 
