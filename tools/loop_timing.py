@@ -224,13 +224,16 @@ def analyse(args):
                           f"ratios in round order: {', '.join(f'{x:.2f}' for x in ratios[k])}.")
         for n in notes:
             md.append(f"- not completed: {n}.")
-        if rows and rows[0].get("cpu_irqs") not in (None, ""):
+        for column, what in (("cpu_irqs", "device interrupts"),
+                             ("cpu_calls", "function-call IPIs (CAL: idle-balance kicks among them)")):
+            if not rows or rows[0].get(column) in (None, ""):
+                continue
             per_round = []
             for rnd in rounds:
-                got = {r["kind"]: r["cpu_irqs"] for r in rows if r["round"] == rnd}
+                got = {r["kind"]: r[column] for r in rows if r["round"] == rnd}
                 per_round.append(f"round {rnd}: " + ", ".join(f"{k} {got[k]}" for k in ("cyclictest", *kinds)
                                                               if k in got))
-            md.append(f"- device interrupts taken by CPU {args.cpu} during each run (/proc/interrupts): "
+            md.append(f"- {what} taken by CPU {args.cpu} during each run (/proc/interrupts): "
                       + "; ".join(per_round) + ".")
         md.append("")
         md.append("All runs of the period pooled (lateness: every wake-up; compute_us: steps in the closed loop "
