@@ -6,7 +6,7 @@
 #
 #   scripts/live-load.sh [BUILD_DIR] [--doc FILE]
 #   LIVE_LOAD_S=60 LIVE_LOAD_CLIENTS=20 LIVE_LOAD_RATE=50 LIVE_LOAD_ROUNDS=1 LIVE_LOAD_RT=1 \
-#     LIVE_LOAD_CLIENT_CPUS=0 LIVE_LOAD_CLIENT_NICE=10 \
+#     LIVE_LOAD_CLIENT_CPUS=0 LIVE_LOAD_CLIENT_NICE=10 LIVE_LOAD_BALANCE=off \
 #     LIVE_LOAD_OUT=/tmp/ll scripts/live-load.sh build --doc docs/performance.md
 #
 # LIVE_LOAD_RT=1 (the default when root) runs the sessions with --rt --cpu LIVE_LOAD_CPU
@@ -41,10 +41,19 @@ force=()
 [[ ${LIVE_LOAD_FORCE:-0} == 1 ]] && force=(--force)
 sets=()
 for kv in ${LIVE_LOAD_SET:-}; do sets+=(--set "$kv"); done
+# Load balancing off while it measures (LIVE_LOAD_BALANCE=off, the default; =on leaves it): the
+# clients keep the other CPU busy, and with balancing on the kernel kicks the loop's idle CPU
+# with an IPI to pull their work (scripts/lib/rt-tuning.sh).
+source "$repo/scripts/lib/rt-tuning.sh"
+balance_mode="${LIVE_LOAD_BALANCE:-off}"
+[[ $balance_mode == off || $balance_mode == on ]] || { echo "live-load: LIVE_LOAD_BALANCE=$balance_mode: off or on" >&2; exit 2; }
+balance_off "$balance_mode" "${LIVE_LOAD_CPU:-$(( $(nproc) - 1 ))}"
+trap restore_balance EXIT
+echo "live-load: $balance_note (LIVE_LOAD_BALANCE=$balance_mode)" >&2
 echo "live-load: load average now $(cut -d' ' -f1-3 /proc/loadavg); output in $out" >&2
-exec /usr/bin/python3 "$repo/tools/live_load.py" --axisbench "$axisbench" --out "$out" \
+/usr/bin/python3 "$repo/tools/live_load.py" --axisbench "$axisbench" --out "$out" \
   --seconds "${LIVE_LOAD_S:-60}" --clients "${LIVE_LOAD_CLIENTS:-20}" \
   --rate "${LIVE_LOAD_RATE:-50}" --rounds "${LIVE_LOAD_ROUNDS:-1}" \
   --client-cpus "${LIVE_LOAD_CLIENT_CPUS:-}" --client-nice "${LIVE_LOAD_CLIENT_NICE:-10}" \
   --commit "$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo '?')" \
-  "${rt[@]}" "${force[@]}" "${sets[@]}" "${doc[@]}"
+  --note "$balance_note" "${rt[@]}" "${force[@]}" "${sets[@]}" "${doc[@]}"

@@ -20,7 +20,8 @@
 #   scripts/loop-timing.sh [BUILD_DIR] [--doc FILE]    (default build; ~ pairs x 2 x 65 s)
 #   LOOP_S=20 LOOP_PAIRS=5 LOOP_PERIODS="1000 20000" LOOP_TIMING_OUT=/tmp/lt scripts/loop-timing.sh
 #   (PAIRS=N works as LOOP_PAIRS=N; LOOP_S_20MS sets the 20 ms runs' length apart; LOOP_CPU,
-#   LOOP_IRQS=move|leave: the measured CPU and its interrupts, see below)
+#   LOOP_IRQS=move|leave, LOOP_BALANCE=off|on: the measured CPU, its interrupts and the
+#   scheduler's load balancing, see below)
 #
 # Output: the Markdown section "Real-time loop against the machine's floor" on stdout (with
 # --doc FILE, also spliced into FILE in place of that section: docs/performance.md); raw
@@ -131,35 +132,13 @@ if [[ $irqs_mode == move && -n $others ]]; then
   done
   echo "loop-timing: LOOP_IRQS=move: ${#moved[@]} interrupts set to CPUs $others for the runs (put back on exit): ${moved[*]}" >&2
 fi
-# The scheduler's load balancing off for the runs (LOOP_BALANCE=off, the default; =on leaves it).
-# With it on, an idle CPU is a candidate for nohz idle balancing: whenever another CPU has two
-# runnable tasks (the bench's recorder and emulator threads, a kworker writing the session's
-# files) the kernel kicks the idle one with a function-call IPI to pull work, and a kick that
-# lands as the loop wakes delays it. Measured on this machine at 20 ms, 40 s each: cyclictest
-# took 10 such IPIs on its CPU, a loopback `run --rt` 131; cyclictest with two threads busy 3 ms
-# in 20 on the other CPU took 2 025 (one a wake-up). With the root cpuset's
-# sched_load_balance at 0 every CPU is its own domain, no CPU joins idle balancing
-# (kernel/sched/fair.c nohz_balance_enter_idle: "a completely isolated CPU ... don't play"),
-# and the count fell to 26: what `isolcpus=domain,N` does at boot on a rig computer. Every
-# thread here is pinned (cyclictest -a; axisbench --rt pins the loop and puts the others on the
-# other CPUs), so nothing needs moving. Put back on exit. Function-call IPIs (CAL) taken by the
-# measured CPU are counted per run.
+# The scheduler's load balancing off for the runs (LOOP_BALANCE=off, the default; =on leaves it):
+# why, in scripts/lib/rt-tuning.sh. Function-call IPIs taken by the measured CPU are counted per run.
+source "$repo/scripts/lib/rt-tuning.sh"
 balance_mode="${LOOP_BALANCE:-off}"
 [[ $balance_mode == off || $balance_mode == on ]] || { echo "loop-timing: LOOP_BALANCE=$balance_mode: off or on" >&2; exit 2; }
-balance_file=/sys/fs/cgroup/cpuset/cpuset.sched_load_balance
-balance_was=""
-restore_balance() { [[ -n $balance_was ]] && echo "$balance_was" >"$balance_file" 2>/dev/null; balance_was=""; }
-balance_note="Scheduler load balancing left on (LOOP_BALANCE=on)."
-if [[ $balance_mode == off ]]; then
-  if [[ -w $balance_file ]]; then
-    balance_was=$(cat "$balance_file")
-    echo 0 >"$balance_file"
-    balance_note="Scheduler load balancing off for the runs (LOOP_BALANCE=off: the root cpuset's sched_load_balance 0, put back afterwards), so the idle measured CPU is never kicked to balance the others' threads, as \`isolcpus=domain,$cpu\` would do."
-  else
-    balance_note="Scheduler load balancing could not be turned off (no writable $balance_file: cgroup v1 cpuset not mounted): the idle measured CPU may be kicked to balance the others' threads."
-  fi
-  echo "loop-timing: $balance_note" >&2
-fi
+balance_off "$balance_mode" "$cpu"
+echo "loop-timing: $balance_note (LOOP_BALANCE=$balance_mode)" >&2
 trap 'restore_irqs; restore_balance' EXIT
 # Function-call IPIs (the CAL line) the measured CPU has taken so far.
 cpu_calls() { awk -v col=$(( cpu + 2 )) '$1 == "CAL:" { print $col + 0; f = 1 } END { if (!f) print 0 }' /proc/interrupts; }
@@ -178,24 +157,24 @@ bench_run() {  # period round kind
   if [[ $period -eq 1000 ]]; then extra=("${set_1ms[@]}"); else extra=("${set_20ms[@]}"); fi
   [[ $kind == loopback ]] && target=(--can loopback)
   rm -rf "$sess"
-  l=$(load1); started=$(date -u +%H:%M:%S); irq0=$(cpu_irqs); cal0=$(cpu_calls)
+  l=$(load1); started=$(date -u +%H:%M:%S); irq0=$(cpu_irqs); cal0=$(cpu_calls "$cpu")
   echo "loop-timing: ${period} us round $round: $kind (load $l)" >&2
   "$axisbench" run --rt --cpu "$cpu" "${target[@]}" --profile hold:value=0 --duration "$(secs_for "$period")" --quiet --no-report \
     --out "$sess" "${extra[@]}" >"$sess.stdout" 2>"$sess.stderr" || rc=$?
   grep -- "--rt" "$sess.stderr" | sed "s/^/loop-timing:   /" >&2 || true
   [[ $rc -eq 0 ]] || { echo "loop-timing: $kind at ${period} us exited $rc:" >&2; grep -E '^(!|error)' "$sess.stderr" >&2 || tail -n 3 "$sess.stderr" >&2; }
-  record "$period" "$round" "$kind" "$sess" "$l" "$started" "$rc" $(( $(cpu_irqs) - irq0 )) $(( $(cpu_calls) - cal0 ))
+  record "$period" "$round" "$kind" "$sess" "$l" "$started" "$rc" $(( $(cpu_irqs) - irq0 )) $(( $(cpu_calls "$cpu") - cal0 ))
 }
 
 for period in $periods; do
   loops=$(( $(secs_for "$period") * 1000000 / period ))
   for round in $(seq 1 "$pairs"); do
     ct="$out/cyclictest-${period}us-$round.log"
-    l=$(load1); started=$(date -u +%H:%M:%S); rc=0; irq0=$(cpu_irqs); cal0=$(cpu_calls)
+    l=$(load1); started=$(date -u +%H:%M:%S); rc=0; irq0=$(cpu_irqs); cal0=$(cpu_calls "$cpu")
     echo "loop-timing: ${period} us round $round: cyclictest (load $l)" >&2
     cyclictest -m -p 80 --policy=fifo -a "$cpu" -t 1 -i "$period" -l "$loops" -v >"$ct" 2>"$ct.err" || rc=$?
     [[ $rc -eq 0 ]] || { echo "loop-timing: cyclictest failed at ${period} us (no RT privilege?):" >&2; cat "$ct.err" >&2; }
-    record "$period" "$round" cyclictest "$ct" "$l" "$started" "$rc" $(( $(cpu_irqs) - irq0 )) $(( $(cpu_calls) - cal0 ))
+    record "$period" "$round" cyclictest "$ct" "$l" "$started" "$rc" $(( $(cpu_irqs) - irq0 )) $(( $(cpu_calls "$cpu") - cal0 ))
     if (( round % 2 )); then order=(emulator loopback); else order=(loopback emulator); fi
     for kind in "${order[@]}"; do bench_run "$period" "$round" "$kind"; done
   done
@@ -217,7 +196,7 @@ commands="$out/commands.md"
     echo "Measured CPU $cpu: $cpu_why. Device interrupts left where the machine routes them (LOOP_IRQS=leave)."
   fi
   echo
-  echo "$balance_note"
+  echo "$balance_note (LOOP_BALANCE=$balance_mode)"
 } >"$commands"
 head=$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo "?")
 "$py" "$repo/tools/loop_timing.py" --out "$out" --runs "$runs" --commands "$commands" --cpu "$cpu" \

@@ -248,7 +248,7 @@ def section(args, runs, quiet):
         f"{('on CPU ' + ','.join(map(str, client_cpus(args)))) if client_cpus(args) else 'on any CPU'}"
         f", nice {args.client_nice} (as a browser on the rig computer should be; from another "
         "machine only the network stack's share would be left). "
-        "Lateness over the closed-loop steps.")
+        "Lateness over the closed-loop steps." + (f" {args.note}" if args.note else ""))
     if not quiet:
         lines += ["", "**Not a figure for this page: the machine was not quiet** (load average "
                   f"{max(r['load1'] for r in runs):.2f} at a run's start, above 0.5)."]
@@ -333,6 +333,7 @@ def main():
     ap.add_argument("--commit", default="?")
     ap.add_argument("--set", action="append", default=[],
                     help="KEY=VALUE for every run (e.g. widened limits for a trial on a busy machine)")
+    ap.add_argument("--note", default="", help="a sentence on how the machine was set up")
     ap.add_argument("--doc")
     ap.add_argument("--force", action="store_true", help="--doc even on a busy machine")
     args = ap.parse_args()
