@@ -12,7 +12,12 @@ set(CMAKE_CXX_COMPILER aarch64-linux-gnu-g++)
 # come from /usr/share and /usr/include as for the native build.
 set(CMAKE_LIBRARY_ARCHITECTURE aarch64-linux-gnu)
 # Target programs (the test programs at gtest_discover_tests time, and under ctest) run through
-# qemu-user; -L gives its dynamic loader the cross toolchain's libc and libstdc++, and the
-# :arm64 libraries are found at their multiarch paths on the host.
+# qemu-user with the arm64 system's own loader and libraries, at their multiarch paths on the
+# host (libc6:arm64 comes with the :arm64 -dev packages: /lib/ld-linux-aarch64.so.1). Not
+# `-L /usr/aarch64-linux-gnu`: that pairs the cross toolchain's loader (libc6-arm64-cross
+# 2.36-8cross1) with the multiarch libc.so.6 it then finds (libc6:arm64 2.36-9+deb12u15), two
+# builds whose private ld.so/libc layout differs, and every program that starts a thread hung
+# in pthread_create (walking the stack cache list of the other build: a 3-line std::thread
+# program, the recorder of every session, test_transport's bus test).
 find_program(AXISBENCH_QEMU_AARCH64 qemu-aarch64 REQUIRED)
-set(CMAKE_CROSSCOMPILING_EMULATOR ${AXISBENCH_QEMU_AARCH64} -L /usr/aarch64-linux-gnu)
+set(CMAKE_CROSSCOMPILING_EMULATOR ${AXISBENCH_QEMU_AARCH64})

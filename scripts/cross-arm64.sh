@@ -48,8 +48,9 @@ cmake --preset arm64 >/dev/null
 nice cmake --build --preset arm64 -j "$jobs"
 stage "build"
 # ctest and the session below run the arm64 programs through this (the toolchain file's
-# CMAKE_CROSSCOMPILING_EMULATOR: -L gives qemu's loader the cross toolchain's libc).
-qemu=(qemu-aarch64 -L /usr/aarch64-linux-gnu)
+# CMAKE_CROSSCOMPILING_EMULATOR): the multiarch arm64 loader and libc, never the cross
+# toolchain's loader with them (cmake/toolchain-aarch64.cmake says why).
+qemu=(qemu-aarch64)
 
 # 3. The CTest suite under qemu-user, less what cannot run there:
 # - the live view's browser test (label browser): Chromium drives a real-clock `run --live` that
