@@ -56,21 +56,19 @@ qemu=(qemu-aarch64)
 # - the live view's browser test (label browser): Chromium drives a real-clock `run --live` that
 #   the python script starts as a child process, and the kernel cannot exec an arm64 program
 #   without a binfmt_misc handler for qemu (absent in containers);
-# - for the same reason the tests that start axisbench as a child process (test_process,
-#   test_process_exits, test_threads, test_session_files' process cases): they are skipped
-#   unless /proc/sys/fs/binfmt_misc has an enabled aarch64 handler (qemu-user-static +
-#   binfmt-support on a host that allows it), with which they run as the rest.
+# - for the same reason the programs that start axisbench as a child process (CTest label
+#   `exec`, tests/CMakeLists.txt: test_process, test_process_exits, test_threads,
+#   test_session_files): left out unless /proc/sys/fs/binfmt_misc has an enabled aarch64
+#   handler (qemu-user-static + binfmt-support on a host that allows it), with which they run
+#   as the rest.
 # The tests that need vcan are not in CTest (scripts/vcan-tests.sh, a VM stage on amd64).
-exec_tests='^(Process|ProcessExits|StopSignal|FaultWithClosedPipe|Threads)\.'
-exec_tests+='|^SessionFolder\.ThreeSimulateRunsAtOnceGetThreeFolders$'
-exec_tests+='|^DiskSpace\.TheAbortsExitStatusSurvivesAFailingReport$'
 if [ "$run_tests" -eq 1 ]; then
-  exclude=()
+  labels=browser
   if ! grep -qsx enabled /proc/sys/fs/binfmt_misc/qemu-aarch64; then
-    echo "cross-arm64: no binfmt_misc handler for aarch64: the tests that exec axisbench are skipped"
-    exclude=(-E "$exec_tests")
+    echo "cross-arm64: no binfmt_misc handler for aarch64: the tests that exec axisbench (label exec) are left out"
+    labels="browser|exec"
   fi
-  ctest --preset arm64 -j "$jobs" -LE browser "${exclude[@]}"
+  ctest --preset arm64 -j "$jobs" -LE "$labels"
   stage "ctest under qemu-aarch64"
 fi
 

@@ -2,14 +2,21 @@ include(GoogleTest)
 
 # One test program per module; each registered with CTest through gtest_discover_tests.
 # Optional PREFIX: prepended to the program's CTest names (so `ctest -R control` selects it).
+# Optional LABELS, last: CTest labels of every test of the program. `exec` marks the programs
+# that start the axisbench binary as a child process (scripts/cross-arm64.sh leaves them out
+# under qemu-user, where an arm64 child cannot be exec'd without a binfmt_misc handler).
 function(axisbench_test name)
-  cmake_parse_arguments(PARSE_ARGV 1 arg "" "PREFIX" "")
+  cmake_parse_arguments(PARSE_ARGV 1 arg "" "PREFIX" "LABELS")
   add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE GTest::gtest_main axisbench_warnings)
   # HOME inside the build tree: what a session keeps under ~ (the allocator's table) never
   # touches the user's, nor carries from one clean build's run to the next.
+  set(properties ENVIRONMENT "HOME=${CMAKE_BINARY_DIR}/test-home")
+  if(arg_LABELS)
+    list(APPEND properties LABELS "${arg_LABELS}")
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${arg_PREFIX}"
-                       PROPERTIES ENVIRONMENT "HOME=${CMAKE_BINARY_DIR}/test-home")
+                       PROPERTIES ${properties})
 endfunction()
 
 axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control/test_adrc_emc.cpp
@@ -68,17 +75,17 @@ if(NOT AXISBENCH_SANITIZE)
   target_link_libraries(test_no_alloc PRIVATE axisbench_bench)
 endif()
 
-axisbench_test(test_process bench/test_process.cpp)
+axisbench_test(test_process bench/test_process.cpp LABELS exec)
 target_link_libraries(test_process PRIVATE axisbench_bench)
 target_compile_definitions(test_process PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
   AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
 add_dependencies(test_process axisbench)
-axisbench_test(test_process_exits bench/test_process_exits.cpp)
+axisbench_test(test_process_exits bench/test_process_exits.cpp LABELS exec)
 target_link_libraries(test_process_exits PRIVATE axisbench_bench)
 target_compile_definitions(test_process_exits PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
   AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
 add_dependencies(test_process_exits axisbench)
-axisbench_test(test_threads bench/test_threads.cpp)
+axisbench_test(test_threads bench/test_threads.cpp LABELS exec)
 target_link_libraries(test_threads PRIVATE axisbench_bench)
 target_compile_definitions(test_threads PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
   AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
@@ -121,7 +128,7 @@ set_tests_properties(LiveBrowser.PlotAdvancesAndStopSpoolsDown PROPERTIES LABELS
 axisbench_test(test_cli_input bench/test_cli_input.cpp)
 target_link_libraries(test_cli_input PRIVATE axisbench_bench)
 # Issue 18 rows 8-10, 12, 13: session folders, disk space, report and decode on bad input.
-axisbench_test(test_session_files bench/test_session_files.cpp)
+axisbench_test(test_session_files bench/test_session_files.cpp LABELS exec)
 target_link_libraries(test_session_files PRIVATE axisbench_bench)
 target_compile_definitions(test_session_files PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
 add_dependencies(test_session_files axisbench)
