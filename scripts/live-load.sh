@@ -10,7 +10,7 @@
 #     LIVE_LOAD_OUT=/tmp/ll scripts/live-load.sh build --doc docs/performance.md
 #
 # LIVE_LOAD_RT=1 (the default when root) runs the sessions with --rt --cpu LIVE_LOAD_CPU
-# (default: the last CPU); the clients run niced (LIVE_LOAD_CLIENT_NICE, default 10) on
+# (default: the CPU taking the fewest unmovable device interrupts, as loop-timing.sh); the clients run niced (LIVE_LOAD_CLIENT_NICE, default 10) on
 # LIVE_LOAD_CLIENT_CPUS (default: every CPU but the loop's). Output in $LIVE_LOAD_OUT (default a new /tmp/axisbench-live-load.XXXX):
 # the sessions, runs.json, live_load.md, live_load.png; with --doc FILE the section "Live view
 # under load" is spliced into FILE and the figure copied to figures/live-load.png beside it,
@@ -33,9 +33,13 @@ axisbench="$build/bench/axisbench"
 [[ -x "$axisbench" ]] || { echo "live-load: $axisbench not found; build first" >&2; exit 2; }
 "$repo/scripts/install-packages.sh" python3-numpy python3-matplotlib
 out="${LIVE_LOAD_OUT:-$(mktemp -d /tmp/axisbench-live-load.XXXX)}"
+source "$repo/scripts/lib/rt-tuning.sh"
+# The loop's CPU: LIVE_LOAD_CPU, or the one taking the fewest unmovable device interrupts (as
+# loop-timing.sh chooses; here the last CPU takes virtio-blk's).
+loop_cpu="${LIVE_LOAD_CPU:-$(quietest_cpu)}"
 rt=()
 if [[ ${LIVE_LOAD_RT:-$([[ $(id -u) -eq 0 ]] && echo 1 || echo 0)} == 1 ]]; then
-  rt=(--rt --cpu "${LIVE_LOAD_CPU:-$(( $(nproc) - 1 ))}")
+  rt=(--rt --cpu "$loop_cpu")
 fi
 force=()
 [[ ${LIVE_LOAD_FORCE:-0} == 1 ]] && force=(--force)
@@ -44,10 +48,9 @@ for kv in ${LIVE_LOAD_SET:-}; do sets+=(--set "$kv"); done
 # Load balancing off while it measures (LIVE_LOAD_BALANCE=off, the default; =on leaves it): the
 # clients keep the other CPU busy, and with balancing on the kernel kicks the loop's idle CPU
 # with an IPI to pull their work (scripts/lib/rt-tuning.sh).
-source "$repo/scripts/lib/rt-tuning.sh"
 balance_mode="${LIVE_LOAD_BALANCE:-off}"
 [[ $balance_mode == off || $balance_mode == on ]] || { echo "live-load: LIVE_LOAD_BALANCE=$balance_mode: off or on" >&2; exit 2; }
-balance_off "$balance_mode" "${LIVE_LOAD_CPU:-$(( $(nproc) - 1 ))}"
+balance_off "$balance_mode" "$loop_cpu"
 trap restore_balance EXIT
 echo "live-load: $balance_note (LIVE_LOAD_BALANCE=$balance_mode)" >&2
 echo "live-load: load average now $(cut -d' ' -f1-3 /proc/loadavg); output in $out" >&2

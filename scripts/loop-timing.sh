@@ -63,24 +63,13 @@ py=/usr/bin/python3
 # CPU that takes the fewest interrupts of the devices whose affinity cannot be changed (managed
 # interrupts, e.g. virtio-blk's here: read-only smp_affinity_list; counts so far in
 # /proc/interrupts), the last CPU on a tie (axisbench's own default).
+source "$repo/scripts/lib/rt-tuning.sh"
 ncpu=$(nproc)
-unmovable_on() {  # CPU -> interrupts taken from unmovable device interrupts
-  local c=$1 n=0 d irq
-  for d in /proc/irq/[0-9]*; do
-    [[ $(stat -c %A "$d/smp_affinity_list" 2>/dev/null) == *w* ]] && continue
-    irq=${d##*/}
-    n=$(( n + $(awk -v irq="$irq:" -v col=$(( c + 2 )) '$1 == irq { print $col + 0; f = 1 } END { if (!f) print 0 }' /proc/interrupts) ))
-  done
-  echo "$n"
-}
 if [[ -n ${LOOP_CPU:-} ]]; then
   cpu=$LOOP_CPU
   [[ $cpu =~ ^[0-9]+$ && $cpu -lt $ncpu ]] || { echo "loop-timing: LOOP_CPU=$cpu: a CPU number from 0 to $(( ncpu - 1 ))" >&2; exit 2; }
 else
-  cpu=$(( ncpu - 1 )); best=$(unmovable_on "$cpu")
-  for (( c = ncpu - 2; c >= 0; c-- )); do
-    n=$(unmovable_on "$c"); if (( n < best )); then cpu=$c; best=$n; fi
-  done
+  cpu=$(quietest_cpu)
 fi
 echo "loop-timing: CPU $cpu (interrupts so far from unmovable devices there: $(unmovable_on "$cpu")), SCHED_FIFO 80, ${secs} s per 1 ms run and ${secs_20ms} s per 20 ms run, $pairs pairs per period, raw data in $out" >&2
 
@@ -134,7 +123,6 @@ if [[ $irqs_mode == move && -n $others ]]; then
 fi
 # The scheduler's load balancing off for the runs (LOOP_BALANCE=off, the default; =on leaves it):
 # why, in scripts/lib/rt-tuning.sh. Function-call IPIs taken by the measured CPU are counted per run.
-source "$repo/scripts/lib/rt-tuning.sh"
 balance_mode="${LOOP_BALANCE:-off}"
 [[ $balance_mode == off || $balance_mode == on ]] || { echo "loop-timing: LOOP_BALANCE=$balance_mode: off or on" >&2; exit 2; }
 balance_off "$balance_mode" "$cpu"

@@ -17,6 +17,11 @@
 #                          sets balance_note to a sentence for the report
 #   restore_balance        puts the saved value back (call it from an EXIT trap)
 #   cpu_calls CPU          function-call IPIs (the CAL line of /proc/interrupts) taken so far
+#   unmovable_on CPU       interrupts CPU has taken so far from devices whose affinity cannot be
+#                          changed (managed interrupts, e.g. virtio-blk's: read-only
+#                          smp_affinity_list)
+#   quietest_cpu           the CPU that has taken the fewest of those, the last CPU on a tie
+#                          (axisbench --rt's own default): the one to measure a loop on
 balance_file=/sys/fs/cgroup/cpuset/cpuset.sched_load_balance
 balance_was=""
 balance_note=""
@@ -37,3 +42,21 @@ restore_balance() {
   balance_was=""
 }
 cpu_calls() { awk -v col=$(( $1 + 2 )) '$1 == "CAL:" { print $col + 0; f = 1 } END { if (!f) print 0 }' /proc/interrupts; }
+unmovable_on() {
+  local c=$1 n=0 d irq
+  for d in /proc/irq/[0-9]*; do
+    [[ $(stat -c %A "$d/smp_affinity_list" 2>/dev/null) == *w* ]] && continue
+    irq=${d##*/}
+    n=$(( n + $(awk -v irq="$irq:" -v col=$(( c + 2 )) '$1 == irq { print $col + 0; f = 1 } END { if (!f) print 0 }' /proc/interrupts) ))
+  done
+  echo "$n"
+}
+quietest_cpu() {
+  local ncpu c n best cpu
+  ncpu=$(nproc)
+  cpu=$(( ncpu - 1 )); best=$(unmovable_on "$cpu")
+  for (( c = ncpu - 2; c >= 0; c-- )); do
+    n=$(unmovable_on "$c"); if (( n < best )); then cpu=$c; best=$n; fi
+  done
+  echo "$cpu"
+}
