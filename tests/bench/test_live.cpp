@@ -406,28 +406,64 @@ TEST(LiveServer, StopWithoutTheTokenIsRefusedWithItSpoolsDownLikeSigint) {
   EXPECT_LT(csv.number(csv.rows.size() - 1, "t_s"), 7200.0) << "stopped early";
 }
 
+// The live server as the session's watcher, but the loop's first spool-down row waits (bounded)
+// until the test lets it go: on the virtual clock a whole spool-down (or, with the rig coasting
+// on zero torque, a tilt abort: CI's ASan stage saw one 1.3 s into it) can pass between two HTTP
+// requests, so "the second press finds it spooling down" must not be left to the scheduler.
+class SpoolDownGate final : public SessionWatcher, private RowSink {
+ public:
+  explicit SpoolDownGate(LiveServer& server) : server_(server) {}
+  RowSink& row_sink() override { return *this; }
+  void session_started(const std::filesystem::path& dir, const Config& config) override {
+    server_.session_started(dir, config);
+  }
+  nlohmann::json counters_json() const override { return server_.counters_json(); }
+  void session_finished() override { server_.session_finished(); }
+  void open() { open_.store(true); }
+  bool held() const { return held_.load(); }
+
+ private:
+  void on_row(const SessionRow& row) override {
+    server_.row_sink().on_row(row);
+    if (row.state != SessionState::spool_down || held_.exchange(true)) return;
+    for (int i = 0; i < 4000 && !open_.load(); ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  LiveServer& server_;
+  std::atomic<bool> open_{false}, held_{false};
+};
+
 TEST(LiveServer, TwoStopsZeroAtOnceLikeTheSecondSigint) {
   OperatorSignals signals;
   LiveServer server(loopback_any_port(), signals);
   const auto port = server.port();
-  // The longest spool-down, so that the second stop, a request later, still finds it running
-  // however fast the virtual clock goes.
+  SpoolDownGate gate(server);
   auto o = virtual_session("live_stop_twice", 7200.0, {"session.spool_down_s=30"});
-  o.watcher = &server;
+  o.watcher = &gate;
   ProcedureResult result;
   std::thread loop([&] { result = run_session(o, signals); });
   EXPECT_TRUE(wait_for_state(port, "closed_loop"));
   const std::map<std::string, std::string> token{{"X-Axisbench-Token", server.token()}};
   EXPECT_EQ(stop(port, token).status, 200);
-  // The second press: while spooling down, or before the loop saw the first (both then count).
+  // The second press while the loop is held in its first spool-down step.
+  for (int i = 0; i < 4000 && !gate.held(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  EXPECT_TRUE(gate.held()) << "the first stop started a spool-down";
   const auto second = stop(port, token);
+  gate.open();
   loop.join();
   EXPECT_EQ(second.status, 200);
+  EXPECT_EQ(server.counters().stop_requests, 2u);
   EXPECT_EQ(result.outcome, SessionOutcome::aborted);
   EXPECT_NE(result.reason.find("second stop signal"), std::string::npos) << result.reason;
   const auto json = testing::read_json(result.folder / "session.json");
   EXPECT_EQ(json["end_state"], "aborted");
   EXPECT_TRUE(json["operator_stop"].get<bool>());
+  const auto csv = testing::read_csv(result.folder / "session.csv");
+  std::size_t spool_down_rows = 0;
+  for (std::size_t i = 0; i < csv.rows.size(); ++i)
+    spool_down_rows += csv.text(i, "state") == "spool_down" ? 1u : 0u;
+  EXPECT_LE(spool_down_rows, 2u) << "the second stop zeroes at the next step, not after 30 s";
 }
 
 TEST(LiveServer, AStalledClientCostsTheLoopNothing) {
