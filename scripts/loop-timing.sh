@@ -20,8 +20,8 @@
 #   scripts/loop-timing.sh [BUILD_DIR] [--doc FILE]    (default build; ~ pairs x 2 x 65 s)
 #   LOOP_S=20 LOOP_PAIRS=5 LOOP_PERIODS="1000 20000" LOOP_TIMING_OUT=/tmp/lt scripts/loop-timing.sh
 #   (PAIRS=N works as LOOP_PAIRS=N; LOOP_S_20MS sets the 20 ms runs' length apart; LOOP_CPU,
-#   LOOP_IRQS=move|leave, LOOP_BALANCE=off|on: the measured CPU, its interrupts and the
-#   scheduler's load balancing, see below)
+#   LOOP_IRQS=move|leave, LOOP_BALANCE=off|on, LOOP_CT_MAIN=other|same: the measured CPU, its interrupts, the
+#   scheduler's load balancing and where cyclictest's main thread runs, see below)
 #
 # Output: the Markdown section "Real-time loop against the machine's floor" on stdout (with
 # --doc FILE, also spliced into FILE in place of that section: docs/performance.md); raw
@@ -134,6 +134,25 @@ cpu_calls() { awk -v col=$(( cpu + 2 )) '$1 == "CAL:" { print $col + 0; f = 1 } 
 # Device interrupts (the numbered lines of /proc/interrupts) the measured CPU has taken so far.
 cpu_irqs() { awk -v col=$(( cpu + 2 )) '$1 ~ /^[0-9]+:$/ { n += $col } END { print n + 0 }' /proc/interrupts; }
 
+# cyclictest's main thread: by default on the other CPUs (--mainaffinity), so that its measured
+# CPU holds one thread that sleeps a whole period, as the bench's loop CPU does. With -a alone
+# rt-tests pins the main thread to the measured CPU too, and it wakes there every 10 ms (measured:
+# 99 wake-ups/s; in 40 s at 20 ms the CPU took 11 402 local-timer interrupts under cyclictest
+# against 4 368 under a loopback `run --rt`): at 20 ms its measured thread then never wakes a CPU
+# that has idled more than 10 ms, the bench's always does, and the floor it gives is not the one
+# the bench's loop can reach (p50 44-49 us against 52-53 with the main thread elsewhere, one
+# 60 s run each). LOOP_CT_MAIN=same keeps rt-tests' default, for comparison with older figures.
+ct_main_mode="${LOOP_CT_MAIN:-other}"
+[[ $ct_main_mode == other || $ct_main_mode == same ]] || { echo "loop-timing: LOOP_CT_MAIN=$ct_main_mode: other or same" >&2; exit 2; }
+ct_main=()
+if [[ $ct_main_mode == other && -n $others ]]; then ct_main=(--mainaffinity="$others"); fi
+if [[ ${#ct_main[@]} -gt 0 ]]; then
+  ct_main_note="cyclictest's main thread on CPUs $others (--mainaffinity; LOOP_CT_MAIN=other): its measured CPU holds only the measured thread, which sleeps a whole period, as the bench's loop CPU holds only the loop. rt-tests' default (-a alone) puts the main thread on the measured CPU as well, where it wakes every 10 ms and keeps that CPU from idling more than 10 ms: at 20 ms a lower floor than a loop sleeping 20 ms can reach."
+else
+  ct_main_note="cyclictest's main thread on the measured CPU (rt-tests' default; LOOP_CT_MAIN=same or one CPU): it wakes there every 10 ms, so at 20 ms the measured CPU never idles more than 10 ms, while the bench's loop CPU idles the whole period."
+fi
+echo "loop-timing: $ct_main_note" >&2
+
 runs="$out/runs.tsv"
 printf 'period_us\tround\tkind\tpath\tload1\tstarted\texit\tcpu_irqs\tcpu_calls\n' >"$runs"
 load1() { cut -d' ' -f1 /proc/loadavg; }
@@ -160,7 +179,7 @@ for period in $periods; do
     ct="$out/cyclictest-${period}us-$round.log"
     l=$(load1); started=$(date -u +%H:%M:%S); rc=0; irq0=$(cpu_irqs); cal0=$(cpu_calls "$cpu")
     echo "loop-timing: ${period} us round $round: cyclictest (load $l)" >&2
-    cyclictest -m -p 80 --policy=fifo -a "$cpu" -t 1 -i "$period" -l "$loops" -v >"$ct" 2>"$ct.err" || rc=$?
+    cyclictest -m -p 80 --policy=fifo -a "$cpu" "${ct_main[@]}" -t 1 -i "$period" -l "$loops" -v >"$ct" 2>"$ct.err" || rc=$?
     [[ $rc -eq 0 ]] || { echo "loop-timing: cyclictest failed at ${period} us (no RT privilege?):" >&2; cat "$ct.err" >&2; }
     record "$period" "$round" cyclictest "$ct" "$l" "$started" "$rc" $(( $(cpu_irqs) - irq0 )) $(( $(cpu_calls "$cpu") - cal0 ))
     if (( round % 2 )); then order=(emulator loopback); else order=(loopback emulator); fi
@@ -170,7 +189,7 @@ done
 
 commands="$out/commands.md"
 {
-  echo "    cyclictest -m -p 80 --policy=fifo -a $cpu -t 1 -v -i 1000 -l $(( secs * 1000 ))   # and -i 20000 -l $(( secs_20ms * 50 ))"
+  echo "    cyclictest -m -p 80 --policy=fifo -a $cpu ${ct_main[*]} -t 1 -v -i 1000 -l $(( secs * 1000 ))   # and -i 20000 -l $(( secs_20ms * 50 ))"
   echo "    axisbench run --rt --cpu $cpu [--can loopback] --profile hold:value=0 --duration $secs ${set_1ms[*]}   # 1 ms"
   echo "    axisbench run --rt --cpu $cpu [--can loopback] --profile hold:value=0 --duration $secs_20ms ${set_20ms[*]}   # 20 ms"
   echo
@@ -185,6 +204,8 @@ commands="$out/commands.md"
   fi
   echo
   echo "$balance_note (LOOP_BALANCE=$balance_mode)"
+  echo
+  echo "$ct_main_note"
 } >"$commands"
 head=$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo "?")
 "$py" "$repo/tools/loop_timing.py" --out "$out" --runs "$runs" --commands "$commands" --cpu "$cpu" \
