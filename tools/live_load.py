@@ -154,6 +154,29 @@ def wait_for_line(path, process, prefix, bound_s=60.0):
     sys.exit(f"live_load: no '{prefix}' line within {bound_s} s; see {path}")
 
 
+def cpu_counts(cpu):
+    """The loop CPU's interrupt counts by name (/proc/interrupts: LOC, CAL, RES, TLB, ...; the
+    numbered device lines summed as "devices") and its softirqs (/proc/softirqs: NET_RX, TIMER,
+    RCU, SCHED, ...): a run's share is the difference of two readings."""
+    counts = {}
+    with open("/proc/interrupts") as f:
+        f.readline()
+        for line in f:
+            fields = line.split()
+            if len(fields) < cpu + 2 or not fields[cpu + 1].isdigit():
+                continue
+            name = fields[0].rstrip(":")
+            key = "devices" if name.isdigit() else name
+            counts[key] = counts.get(key, 0) + int(fields[cpu + 1])
+    with open("/proc/softirqs") as f:
+        f.readline()
+        for line in f:
+            fields = line.split()
+            if len(fields) >= cpu + 2 and fields[cpu + 1].isdigit():
+                counts[fields[0].rstrip(":")] = int(fields[cpu + 1])
+    return counts
+
+
 def one_run(args, kind, index, out):
     sess = out / f"{index:02d}-{kind}"
     with socket.socket() as s:  # a free port (the race with another process is harmless here)
@@ -169,6 +192,7 @@ def one_run(args, kind, index, out):
         cmd += ["--set", kv]
     stderr_path = out / f"{index:02d}-{kind}.stderr"
     load1 = os.getloadavg()[0]
+    counts_before = cpu_counts(args.cpu)
     with open(stderr_path, "w") as err:
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
     clients = {}
@@ -181,11 +205,14 @@ def one_run(args, kind, index, out):
                                         client_cpus(args), args.client_nice))
         thread.start()
     p.wait()
+    counts_after = cpu_counts(args.cpu)
     stop.set()
     if thread:
         thread.join()
+    on_cpu = {k: v - counts_before.get(k, 0) for k, v in counts_after.items()
+              if v - counts_before.get(k, 0) > 0}
     return {"kind": kind, "index": index, "dir": str(sess), "exit": p.returncode, "load1": load1,
-            "command": cmd, "clients": clients}
+            "command": cmd, "clients": clients, "cpu_counts": on_cpu}
 
 
 def analyse(run):
@@ -286,6 +313,15 @@ def section(args, runs, quiet):
             + ", ".join(f"{x:.2f}" for x in ratios)
             + f"; median **{float(np.median(ratios)):.2f}** (min {min(ratios):.2f}, "
             f"max {max(ratios):.2f}) over {len(ratios)} pairs.")
+    # Whatever the kernel did on the loop's CPU during each run (start to exit of the process):
+    # a run whose wake-ups are held there shows what held them beside the runs that were not.
+    lines.append("")
+    lines.append(
+        f"- interrupts and softirqs taken by CPU {args.cpu} during each run (/proc/interrupts, "
+        "/proc/softirqs; \"devices\" = the numbered device lines): " + "; ".join(
+            f"run {r['index']} ({r['kind']}): "
+            + ", ".join(f"{k} {v}" for k, v in sorted(r.get("cpu_counts", {}).items()))
+            for r in runs) + ".")
     lines += ["", "![lateness with and without clients](figures/live-load.png)", ""]
     return "\n".join(lines)
 
