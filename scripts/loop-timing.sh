@@ -128,8 +128,6 @@ balance_mode="${LOOP_BALANCE:-off}"
 balance_off "$balance_mode" "$cpu"
 echo "loop-timing: $balance_note (LOOP_BALANCE=$balance_mode)" >&2
 trap 'restore_irqs; restore_balance' EXIT
-# Function-call IPIs (the CAL line) the measured CPU has taken so far.
-cpu_calls() { awk -v col=$(( cpu + 2 )) '$1 == "CAL:" { print $col + 0; f = 1 } END { if (!f) print 0 }' /proc/interrupts; }
 
 # Device interrupts (the numbered lines of /proc/interrupts) the measured CPU has taken so far.
 cpu_irqs() { awk -v col=$(( cpu + 2 )) '$1 ~ /^[0-9]+:$/ { n += $col } END { print n + 0 }' /proc/interrupts; }

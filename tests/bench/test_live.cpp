@@ -101,13 +101,23 @@ LiveOptions loopback_any_port() {
   return o;
 }
 
-// Waits (bounded) until the server has taken every row the loop gave the ring.
-void wait_drained(const LiveServer& server) {
-  for (int i = 0; i < 2000; ++i) {
-    const auto c = server.counters();
-    if (c.rows_seen == c.rows_pushed) break;
+// Polls `done` every 5 ms, at most `tries` times: true once it holds. Bounded, so that what never
+// happens fails the test instead of hanging it; the bound is a timeout, never the behaviour tested.
+template <class Done>
+bool poll_until(int tries, Done done) {
+  for (int i = 0; i < tries; ++i) {
+    if (done()) return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
+  return done();
+}
+
+// Waits (bounded) until the server has taken every row the loop gave the ring.
+void wait_drained(const LiveServer& server) {
+  poll_until(2000, [&] {
+    const auto c = server.counters();
+    return c.rows_seen == c.rows_pushed;
+  });
   // rows_seen counts a batch only after it was offered to every client: nothing to wait for.
 }
 
@@ -120,11 +130,7 @@ nlohmann::json status_of(std::uint16_t port) {
 // Polls /api/status until the session is in `state` (bounded: a session that never gets there
 // fails the test, it does not hang it).
 bool wait_for_state(std::uint16_t port, const std::string& state) {
-  for (int i = 0; i < 3000; ++i) {
-    if (status_of(port).value("state", "") == state) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
-  return false;
+  return poll_until(3000, [&] { return status_of(port).value("state", "") == state; });
 }
 
 TEST(LiveRing, NeverBlocksTheWriterAndCountsWhatItDrops) {
@@ -283,8 +289,7 @@ class StreamClient {
 };
 
 void wait_for_clients(const LiveServer& server, std::uint64_t n) {
-  for (int i = 0; i < 2000 && server.counters().stream_clients < n; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  poll_until(2000, [&] { return server.counters().stream_clients >= n; });
   ASSERT_EQ(server.counters().stream_clients, n);
 }
 
@@ -426,8 +431,7 @@ class SpoolDownGate final : public SessionWatcher, private RowSink {
   void on_row(const SessionRow& row) override {
     server_.row_sink().on_row(row);
     if (row.state != SessionState::spool_down || held_.exchange(true)) return;
-    for (int i = 0; i < 4000 && !open_.load(); ++i)
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    poll_until(4000, [&] { return open_.load(); });
   }
   LiveServer& server_;
   std::atomic<bool> open_{false}, held_{false};
@@ -446,9 +450,8 @@ TEST(LiveServer, TwoStopsZeroAtOnceLikeTheSecondSigint) {
   const std::map<std::string, std::string> token{{"X-Axisbench-Token", server.token()}};
   EXPECT_EQ(stop(port, token).status, 200);
   // The second press while the loop is held in its first spool-down step.
-  for (int i = 0; i < 4000 && !gate.held(); ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  EXPECT_TRUE(gate.held()) << "the first stop started a spool-down";
+  EXPECT_TRUE(poll_until(4000, [&] { return gate.held(); }))
+      << "the first stop started a spool-down";
   const auto second = stop(port, token);
   gate.open();
   loop.join();
@@ -744,8 +747,7 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
   // 1 000 connections opened and held: the server keeps max_connections open, closing the
   // oldest idle one for each newcomer and counting it; the session's STOP still gets through.
   constexpr int kHeld = 1000;
-  for (int i = 0; i < 2000 && server.counters().connections_open != 1; ++i)
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  poll_until(2000, [&] { return server.counters().connections_open == 1; });
   ASSERT_EQ(server.counters().connections_open, 1u) << "only the stalled WebSocket is left";
   const auto offered = [&server] {
     const auto c = server.counters();
