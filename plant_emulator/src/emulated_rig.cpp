@@ -1,6 +1,8 @@
 #include "axisbench/emulator/emulated_rig.hpp"
 
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 
 namespace axisbench::emulator {
@@ -26,7 +28,10 @@ EmulatedRig::EmulatedRig(const RigParams& rig, const ImuParams& imu, std::uint64
 void EmulatedRig::command(const std::array<std::int16_t, devices::kMaxMotors>& raw) {
   // The emulated firmware hands over its outputs every tick (1 kHz), mostly unchanged: the
   // thrust targets and mean throttle are a function of `raw` alone, so they are kept.
-  if (have_command_ && raw == raw_) return;
+  // Compared as one word: std::array's == is a call to memcmp here, 3 % of a simulated session.
+  static_assert(sizeof raw == sizeof(std::uint64_t));
+  if (have_command_ && std::bit_cast<std::uint64_t>(raw) == std::bit_cast<std::uint64_t>(raw_))
+    return;
   have_command_ = true;
   raw_ = raw;
   const auto& mixer = model_.motors();

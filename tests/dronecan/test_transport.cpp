@@ -9,6 +9,8 @@
 // also reassembled each set back into the original payload.
 #include <array>
 #include <cstdint>
+#include <random>
+#include <span>
 #include <stdexcept>
 #include <vector>
 
@@ -69,6 +71,39 @@ TEST(TailByte, Layout) {
 TEST(Crc, CcittFalseCheckValue) {
   const std::array<std::uint8_t, 9> check{'1', '2', '3', '4', '5', '6', '7', '8', '9'};
   EXPECT_EQ(crc16_add(kCrcInitial, check), 0x29B1);  // the catalogued CRC-16/CCITT-FALSE check
+}
+
+// The definition, bit by bit (CRC-16/CCITT-FALSE: poly 0x1021, MSB first, no reflection):
+// the sliced table code must give the same register for every length and every way of feeding
+// it in pieces (the reassembler adds one frame's bytes at a time).
+std::uint16_t crc16_bitwise(std::uint16_t crc, std::span<const std::uint8_t> bytes) {
+  for (std::uint8_t b : bytes) {
+    crc = static_cast<std::uint16_t>(crc ^ (b << 8U));
+    for (int k = 0; k < 8; ++k) {
+      crc = static_cast<std::uint16_t>((crc & 0x8000U) != 0 ? (crc << 1U) ^ 0x1021U : crc << 1U);
+    }
+  }
+  return crc;
+}
+
+TEST(Crc, SlicedTableEqualsTheBitwiseDefinitionForEveryLengthAndSplit) {
+  std::mt19937 rng(7);
+  std::vector<std::uint8_t> bytes(64);
+  for (int round = 0; round < 50; ++round) {
+    for (auto& b : bytes) b = static_cast<std::uint8_t>(rng());
+    const auto seed = static_cast<std::uint16_t>(rng());
+    for (std::size_t n = 0; n <= bytes.size(); ++n) {
+      const std::span<const std::uint8_t> all(bytes.data(), n);
+      const std::uint16_t expected = crc16_bitwise(seed, all);
+      ASSERT_EQ(crc16_add(seed, all), expected) << "length " << n;
+      for (std::size_t cut = 0; cut <= n; ++cut) {
+        ASSERT_EQ(crc16_add(crc16_add(seed, all.first(cut)), all.subspan(cut)), expected)
+            << "length " << n << " cut at " << cut;
+      }
+    }
+  }
+  static_assert(crc16_add(kCrcInitial, std::array<std::uint8_t, 9>{'1', '2', '3', '4', '5', '6',
+                                                                   '7', '8', '9'}) == 0x29B1);
 }
 
 TEST(Crc, SeededWithSignature) {

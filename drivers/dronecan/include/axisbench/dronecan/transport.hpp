@@ -147,26 +147,47 @@ constexpr TailByte parse_tail_byte(std::uint8_t tail) noexcept {
 // Transfer CRC (CRC-16-CCITT-FALSE)
 
 namespace detail {
-constexpr std::array<std::uint16_t, 256> make_crc_table() noexcept {
-  std::array<std::uint16_t, 256> t{};
+// Slicing-by-4 tables: kCrcTables[n][a] is the CRC register, from zero, after byte `a` and then
+// n zero bytes; kCrcTables[0] is the classic byte-at-a-time table. The CRC is linear, so four
+// bytes b0..b3 fold into a 16-bit register c as
+//   c' = T3[(c >> 8) ^ b0] ^ T2[(c & 0xFF) ^ b1] ^ T1[b2] ^ T0[b3],
+// four independent loads instead of a chain of four dependent ones (the byte loop was ~13 % of
+// a simulated session: every RawIMU is split and reassembled with its CRC).
+constexpr std::array<std::array<std::uint16_t, 256>, 4> make_crc_tables() noexcept {
+  std::array<std::array<std::uint16_t, 256>, 4> t{};
   for (unsigned i = 0; i < 256; ++i) {
     unsigned c = i << 8U;  // unsigned throughout: a uint16_t would be promoted to int by <<
     for (int k = 0; k < 8; ++k) c = ((c & 0x8000U) != 0 ? (c << 1U) ^ 0x1021U : c << 1U) & 0xFFFFU;
-    t[i] = static_cast<std::uint16_t>(c);
+    t[0][i] = static_cast<std::uint16_t>(c);
+  }
+  for (std::size_t n = 1; n < 4; ++n) {
+    for (unsigned i = 0; i < 256; ++i) {
+      const unsigned prev = t[n - 1][i];  // one more zero byte through the byte-wise step
+      t[n][i] = static_cast<std::uint16_t>(((prev << 8U) & 0xFFFFU) ^ t[0][prev >> 8U]);
+    }
   }
   return t;
 }
-inline constexpr std::array<std::uint16_t, 256> kCrcTable = make_crc_table();
+inline constexpr std::array<std::array<std::uint16_t, 256>, 4> kCrcTables = make_crc_tables();
 }  // namespace detail
 
 inline constexpr std::uint16_t kCrcInitial = 0xFFFF;
 
-/// Adds bytes to a running CRC. Table-driven, O(n), constexpr.
+/// Adds bytes to a running CRC. Table-driven (four bytes a round), O(n), constexpr; the same
+/// result as the byte-at-a-time definition for every input.
 constexpr std::uint16_t crc16_add(std::uint16_t crc, std::span<const std::uint8_t> bytes) noexcept {
-  for (std::uint8_t b : bytes) {
-    crc = static_cast<std::uint16_t>((crc << 8U) ^ detail::kCrcTable[((crc >> 8U) ^ b) & 0xFFU]);
+  const auto& t = detail::kCrcTables;
+  std::size_t i = 0;
+  unsigned c = crc;
+  for (; i + 4 <= bytes.size(); i += 4) {
+    c = static_cast<unsigned>(t[3][((c >> 8U) ^ bytes[i]) & 0xFFU] ^
+                              t[2][(c ^ bytes[i + 1]) & 0xFFU] ^ t[1][bytes[i + 2]] ^
+                              t[0][bytes[i + 3]]);
   }
-  return crc;
+  for (; i < bytes.size(); ++i) {
+    c = ((c << 8U) & 0xFFFFU) ^ t[0][((c >> 8U) ^ bytes[i]) & 0xFFU];
+  }
+  return static_cast<std::uint16_t>(c);
 }
 
 /// Adds the 8 signature bytes, least significant first (libcanard crcAddSignature).
