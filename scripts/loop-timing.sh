@@ -14,8 +14,9 @@
 #             received frames (~0.2 us per RawIMU, bench_codec).
 # The order of the two bench runs alternates from round to round (emulator first in odd rounds),
 # so neither always follows cyclictest directly. Each pair's p99 ratio is that bench run's p99
-# lateness over the same round's cyclictest p99; the report gives every pair, and the median
-# and spread (min, max) over pairs.
+# lateness over the same round's cyclictest p99; the report gives every pair, the median
+# and spread (min, max) over pairs, and the band the median would fall in (5th-95th percentile)
+# for a bench exactly as good as cyclictest, from the spread of cyclictest's own runs in the set.
 #
 #   scripts/loop-timing.sh [BUILD_DIR] [--doc FILE]    (default build; ~ pairs x 2 x 65 s)
 #   LOOP_S=20 LOOP_PAIRS=5 LOOP_PERIODS="1000 20000" LOOP_TIMING_OUT=/tmp/lt scripts/loop-timing.sh

@@ -114,6 +114,22 @@ def summary(values):
                 q1=float(np.percentile(a, 25)), q3=float(np.percentile(a, 75)), n=int(a.size))
 
 
+def null_band(cyclictest_p99s, pairs, draws=20000, seed=1):
+    """Where the median of `pairs` ratios falls, 5th to 95th percentile, for a bench run exactly as
+    good as cyclictest: each ratio then is the quotient of two independent runs' p99, and cyclictest's
+    own runs of the set give that spread (a lognormal with their standard deviation of log p99).
+    None with fewer than 3 cyclictest runs (no spread to speak of)."""
+    logs = np.log(np.asarray([x for x in cyclictest_p99s if x > 0], dtype=float))
+    if logs.size < 3 or pairs < 1:
+        return None
+    sd = float(np.std(logs, ddof=1))
+    rng = np.random.default_rng(seed)
+    ratios = np.exp(rng.normal(0.0, sd * np.sqrt(2.0), size=(draws, pairs)))
+    medians = np.median(ratios, axis=1)
+    return dict(sd_log_p99=sd, pairs=pairs, low=float(np.percentile(medians, 5)),
+                high=float(np.percentile(medians, 95)))
+
+
 def analyse(args):
     runs = []
     with open(args.runs) as f:
@@ -222,6 +238,17 @@ def analyse(args):
                 md.append(f"- **{k}, {label}: median p99 ratio {s['median']:.2f}** over {s['n']} pairs "
                           f"(min {s['min']:.2f}, max {s['max']:.2f}; quartiles {s['q1']:.2f}–{s['q3']:.2f}); "
                           f"ratios in round order: {', '.join(f'{x:.2f}' for x in ratios[k])}.")
+        ct_p99s = [p["cyclictest"]["p99"] for p in per["pairs"] if p.get("cyclictest")]
+        n_pairs = max((len(v) for v in ratios.values()), default=0)
+        band = null_band(ct_p99s, n_pairs)
+        if band:
+            per["null_band"] = band
+            md.append(f"- what {band['pairs']} pairs can resolve: cyclictest's own p99 varies from run to run "
+                      f"(standard deviation of log p99 {band['sd_log_p99']:.2f} over its {len(ct_p99s)} runs "
+                      f"here), so for a bench run exactly as good as cyclictest the median ratio would fall "
+                      f"between **{band['low']:.2f} and {band['high']:.2f}** (5th–95th percentile; "
+                      f"independent lognormal runs, 20 000 draws). A median inside that band is at the "
+                      f"floor as closely as this set can tell.")
         for n in notes:
             md.append(f"- not completed: {n}.")
         for column, what in (("cpu_irqs", "device interrupts"),
