@@ -5,8 +5,8 @@
 Runs are interleaved A B B A ... (none, clients, clients, none, ...: --rounds pairs) so that a
 drift of the machine during the run weighs on both alike. Each run is `axisbench run --live`
 at 1 ms on the built-in emulator (`--rt --cpu CPU` with --rt); in a "clients" run, the clients
-connect as soon as the server listens (before the session starts) and read everything they are
-sent until the server closes. Lateness is the loop's `loop_late_us` over the closed-loop rows of
+connect as soon as the console shows the live view's line (the session has started, before its
+calibration) and read everything they are sent until the server closes. Lateness is the loop's `loop_late_us` over the closed-loop rows of
 session.csv; rows lost are the recorder's (`rows_dropped`, and `rows_written` against `steps`).
 The clients run in this process on the same machine, so they also compete for its CPUs: a
 heavier case than browsers on another machine.

@@ -2,10 +2,16 @@
 // The command line in this process, for tests: `axisbench ARGS...` through run_cli with
 // std::cout and std::cerr captured (restored whatever run_cli throws).
 
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <iostream>
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
 
 #include "axisbench/cli/cli.hpp"
 
@@ -38,6 +44,20 @@ inline CliResult cli(const std::vector<std::string>& args) {
   r.out = out.str();
   r.err = err.str();
   return r;
+}
+
+// A port of 127.0.0.1 free a moment ago (the kernel's pick for port 0), for --live, which
+// refuses port 0.
+inline std::string free_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t size = sizeof a;
+  const bool ok = fd >= 0 && ::bind(fd, reinterpret_cast<sockaddr*>(&a), size) == 0 &&
+                  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size) == 0;
+  if (fd >= 0) ::close(fd);
+  return ok ? std::to_string(ntohs(a.sin_port)) : "8765";
 }
 
 }  // namespace axisbench::bench::testing

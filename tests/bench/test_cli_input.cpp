@@ -508,6 +508,27 @@ std::size_t count_of(const std::string& text, const std::string& what) {
   return n;
 }
 
+// --live (issue 17): the console line with the page's address and stop token comes when the
+// session starts, so a command refused before that prints its error alone (the server listened
+// meanwhile: a port in use is still refused first, above); a session that starts prints it once.
+TEST(CliInput, TheLiveViewLineComesOnlyWithASession) {
+  const std::string port = testing::free_port();
+  const auto out = testing::fresh_dir("live_line_refused");
+  const auto refused = cli({"simulate", "--live", "127.0.0.1:" + port, "--set", "control.step_s=5",
+                            "--out", out.string()});
+  EXPECT_EQ(refused.code, kExitConfig) << refused.err;
+  EXPECT_NE(refused.err.find("control.step_s"), std::string::npos) << refused.err;
+  EXPECT_EQ(refused.err.find("live view:"), std::string::npos) << refused.err;
+  EXPECT_FALSE(fs::exists(out));
+
+  const auto ran_dir = testing::fresh_dir("live_line_session");
+  const auto ran = cli({"simulate", "--live", "127.0.0.1:" + testing::free_port(), "--duration",
+                        "8", "--out", ran_dir.string(), "--quiet", "--no-report"});
+  EXPECT_EQ(ran.code, kExitOk) << ran.err;
+  EXPECT_EQ(count_of(ran.err, "live view: http://127.0.0.1:"), 1u) << ran.err;
+  EXPECT_NE(ran.err.find("stop token "), std::string::npos) << ran.err;
+}
+
 TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {
   const auto out = testing::fresh_dir("old_key_name");
   const std::string cal =

@@ -28,6 +28,7 @@
 #include <netinet/in.h>
 
 #include "axisbench/platform/threads.hpp"
+#include "cli_test_support.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -317,27 +318,13 @@ TEST(Threads, TheWakeUpLatencyRequestIsHeldAndCanBeChanged) {
   EXPECT_EQ(read_cpu_latency_limit(), std::optional<std::int32_t>(0));
 }
 
-// A port of 127.0.0.1 free a moment ago (the kernel's pick for port 0), for --live, which
-// refuses port 0.
-std::string free_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t size = sizeof a;
-  const bool ok = fd >= 0 && ::bind(fd, reinterpret_cast<sockaddr*>(&a), size) == 0 &&
-                  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size) == 0;
-  if (fd >= 0) ::close(fd);
-  return ok ? std::to_string(ntohs(a.sin_port)) : "8765";
-}
-
 // The emulator's, the recorder's and the live view's threads: all started by the session's
 // own code, before or after the loop asks for SCHED_FIFO and its CPU.
 TEST(Threads, RunRtWithTheBuiltInEmulatorAndTheLiveViewKeepsTheLoopAlone) {
   const auto j =
       run_rt("threads_builtin", {"--duration", "0.5", "--set", "session.calibration_s=0.3", "--set",
                                  "session.spool_up_s=0.1", "--set", "session.spool_down_s=0.1",
-                                 "--live", "127.0.0.1:" + free_port()});
+                                 "--live", "127.0.0.1:" + testing::free_port()});
   expect_loop_alone(j, {"ab-recorder", "ab-emulator", "axisbench-live"});
 }
 

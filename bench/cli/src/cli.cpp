@@ -294,17 +294,44 @@ void install_signal_handlers() {
     sigaction(signo, &action, nullptr);
 }
 
+// The live view as the session's watcher. It says its console line (address and stop token)
+// when the session starts, i.e. once its folder exists: a command refused before that (a config
+// key out of range, a bad profile or fault, a folder in the way) prints its error alone, not the
+// address of a page that will never show a session. Everything else goes to the server as is.
+class AnnouncedLiveView final : public SessionWatcher {
+ public:
+  explicit AnnouncedLiveView(std::unique_ptr<LiveServer> server) : server_(std::move(server)) {}
+  RowSink& row_sink() override { return server_->row_sink(); }
+  void session_started(const std::filesystem::path& dir, const Config& config) override {
+    if (!announced_) {
+      std::cerr << fmt::format("live view: {} (stop token {})\n", server_->url(), server_->token());
+      announced_ = true;
+    }
+    server_->session_started(dir, config);
+  }
+  void session_finished() override { server_->session_finished(); }
+  nlohmann::json counters_json() const override { return server_->counters_json(); }
+  void trials_planned(const nlohmann::json& trials) override { server_->trials_planned(trials); }
+  void trial_running(int index, double t_s) noexcept override {
+    server_->trial_running(index, t_s);
+  }
+
+ private:
+  std::unique_ptr<LiveServer> server_;
+  bool announced_ = false;
+};
+
 // --live [ADDR:]PORT (issue 17, bench/live/): the server listens before anything else is set
-// up, so a bad address or a port in use is refused (exit 2) before the session starts.
-std::unique_ptr<LiveServer> start_live(const std::vector<CLI::Option*>& given,
-                                       const std::string& spec) {
+// up, so a bad address or a port in use is refused (exit 2) before the session starts; its
+// console line waits for the session (AnnouncedLiveView).
+std::unique_ptr<SessionWatcher> start_live(const std::vector<CLI::Option*>& given,
+                                           const std::string& spec) {
   if (std::none_of(given.begin(), given.end(), [](CLI::Option* o) { return o->count() > 0; }))
     return nullptr;
   LiveOptions options;
   options.endpoint = parse_live_endpoint(spec);
-  auto server = std::make_unique<LiveServer>(options, g_operator_signals);
-  std::cerr << fmt::format("live view: {} (stop token {})\n", server->url(), server->token());
-  return server;
+  return std::make_unique<AnnouncedLiveView>(
+      std::make_unique<LiveServer>(options, g_operator_signals));
 }
 
 // `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
@@ -859,7 +886,7 @@ int run_cli(int argc, char** argv) {
     return code == 0 ? kExitOk : kExitConfig;
   }
   try {
-    const std::unique_ptr<LiveServer> live = start_live(live_given, live_spec);
+    const std::unique_ptr<SessionWatcher> live = start_live(live_given, live_spec);
     if (simulate->parsed()) {
       const ProcedureResult session =
           simulate_command(common, profile, duration, faults, controller, seed, live.get());
