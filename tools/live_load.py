@@ -6,10 +6,10 @@ Runs are interleaved A B B A ... (none, clients, clients, none, ...: --rounds pa
 drift of the machine during the run weighs on both alike. Each run is `axisbench run --live`
 at 1 ms on the built-in emulator (`--rt --cpu CPU` with --rt); in a "clients" run, the clients
 connect as soon as the console shows the live view's line (the session has started, before its
-calibration) and read everything they are sent until the server closes. Lateness is the loop's `loop_late_us` over the closed-loop rows of
-session.csv; rows lost are the recorder's (`rows_dropped`, and `rows_written` against `steps`).
-The clients run in this process on the same machine, so they also compete for its CPUs: a
-heavier case than browsers on another machine.
+calibration) and read everything they are sent until the server closes. Lateness is the loop's
+`loop_late_us` over the closed-loop rows of session.csv; rows lost are the recorder's
+(`rows_dropped`, and `rows_written` against `steps`). The clients run in this process on the
+same machine, so they also compete for its CPUs: a heavier case than browsers on another machine.
 
 Writes into --out: each run's session folder, runs.json, live_load.md (the Markdown section)
 and live_load.png (the lateness distributions); with --doc FILE, splices the section into FILE

@@ -126,7 +126,7 @@ def null_band(cyclictest_p99s, pairs, draws=20000, seed=1):
     rng = np.random.default_rng(seed)
     ratios = np.exp(rng.normal(0.0, sd * np.sqrt(2.0), size=(draws, pairs)))
     medians = np.median(ratios, axis=1)
-    return dict(sd_log_p99=sd, pairs=pairs, low=float(np.percentile(medians, 5)),
+    return dict(sd_log_p99=sd, pairs=pairs, draws=draws, low=float(np.percentile(medians, 5)),
                 high=float(np.percentile(medians, 95)))
 
 
@@ -247,7 +247,7 @@ def analyse(args):
                       f"(standard deviation of log p99 {band['sd_log_p99']:.2f} over its {len(ct_p99s)} runs "
                       f"here), so for a bench run exactly as good as cyclictest the median ratio would fall "
                       f"between **{band['low']:.2f} and {band['high']:.2f}** (5th–95th percentile; "
-                      f"independent lognormal runs, 20 000 draws). A median inside that band is at the "
+                      f"independent lognormal runs, {band['draws']:,} draws). A median inside that band is at the "
                       f"floor as closely as this set can tell.")
         for n in notes:
             md.append(f"- not completed: {n}.")

@@ -69,8 +69,9 @@ TEST(TailByte, Layout) {
 }
 
 TEST(Crc, CcittFalseCheckValue) {
-  const std::array<std::uint8_t, 9> check{'1', '2', '3', '4', '5', '6', '7', '8', '9'};
+  constexpr std::array<std::uint8_t, 9> check{'1', '2', '3', '4', '5', '6', '7', '8', '9'};
   EXPECT_EQ(crc16_add(kCrcInitial, check), 0x29B1);  // the catalogued CRC-16/CCITT-FALSE check
+  static_assert(crc16_add(kCrcInitial, check) == 0x29B1);  // and the same at compile time
 }
 
 // The definition, bit by bit (CRC-16/CCITT-FALSE: poly 0x1021, MSB first, no reflection):
@@ -102,8 +103,6 @@ TEST(Crc, SlicedTableEqualsTheBitwiseDefinitionForEveryLengthAndSplit) {
       }
     }
   }
-  static_assert(crc16_add(kCrcInitial, std::array<std::uint8_t, 9>{'1', '2', '3', '4', '5', '6',
-                                                                   '7', '8', '9'}) == 0x29B1);
 }
 
 TEST(Crc, SeededWithSignature) {
