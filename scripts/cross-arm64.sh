@@ -40,7 +40,8 @@ scripts/install-packages.sh --no-recommends \
   libeigen3-dev libcli11-dev nlohmann-json3-dev \
   libboost-dev:arm64 libfmt-dev:arm64 libspdlog-dev:arm64 libtomlplusplus-dev:arm64 \
   libgtest-dev:arm64 libgmock-dev:arm64 \
-  python3 python3-matplotlib python3-numpy
+  python3 python3-matplotlib python3-numpy \
+  libjs-dygraphs  # arch-independent: the live view's tests read it from the host's /usr/share
 stage "packages"
 
 # 2. Cross build (through ccache like the native one: CMakeLists.txt sets the launcher).

@@ -72,6 +72,13 @@ Reply request(std::uint16_t port, http::verb verb, const std::string& target,
           std::string(res[http::field::content_disposition])};
 }
 
+std::string file_text(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
 Reply get(std::uint16_t port, const std::string& target) {
   return request(port, http::verb::get, target);
 }
@@ -206,8 +213,23 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
 
   const auto page = get(port, "/");
   EXPECT_EQ(page.status, 200);
-  EXPECT_NE(page.body.find("createElement(\"canvas\")"), std::string::npos)
-      << "the plots are drawn on canvases";
+  EXPECT_NE(page.body.find("<script src=\"/lib/dygraphs/dygraph.min.js\"></script>"),
+            std::string::npos)
+      << "the plots are dygraphs', from this server";
+  EXPECT_NE(page.body.find("format=binary"), std::string::npos) << "the page reads the binary form";
+  const LiveOptions defaults;
+  for (const auto& [path, file, type] :
+       {std::tuple{"/lib/dygraphs/dygraph.min.js", "dygraph.min.js", "text/javascript"},
+        std::tuple{"/lib/dygraphs/dygraph.min.css", "dygraph.min.css", "text/css"}}) {
+    const auto served = get(port, path);
+    EXPECT_EQ(served.status, 200) << path;
+    EXPECT_EQ(served.content_type.rfind(type, 0), 0u) << path << ": " << served.content_type;
+    EXPECT_EQ(served.body, file_text(defaults.plot_library_dir / file))
+        << path << " is Debian's file as installed";
+  }
+  EXPECT_EQ(get(port, "/lib/dygraphs/dygraph.js").status, 404)
+      << "only the two files the page uses";
+  EXPECT_EQ(get(port, "/lib/dygraphs/../../etc/passwd").status, 404);
   EXPECT_NE(page.body.find(">STOP</button>"), std::string::npos);
   EXPECT_NE(page.body.find(server.token()), std::string::npos) << "the stop token is in the page";
   EXPECT_EQ(page.body.find("http://"), std::string::npos) << "nothing fetched from elsewhere";
@@ -263,7 +285,7 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
   EXPECT_EQ(request(port, http::verb::get, "/", {}, "127.0.0.1:1").status, 403) << "other port";
   EXPECT_EQ(request(port, http::verb::get, "/", {}, fmt::format("localhost:{}", port)).status, 200);
   const auto c = server.counters();
-  EXPECT_EQ(c.not_found, 3u);
+  EXPECT_EQ(c.not_found, 5u);
   EXPECT_EQ(c.bad_method, 4u);
   EXPECT_EQ(c.host_refused, 3u);
   EXPECT_EQ(signals.stops.load(), 0) << "nothing of this stopped anything";
@@ -277,9 +299,15 @@ class StreamClient {
     ws_.handshake(fmt::format("127.0.0.1:{}", port), target);
   }
   nlohmann::json read() {
+    const auto [data, text] = read_message();
+    EXPECT_TRUE(text) << "a JSON message is a text message";
+    return nlohmann::json::parse(data);
+  }
+  /// One message's bytes, and whether it came as a text message (else binary).
+  std::pair<std::string, bool> read_message() {
     beast::flat_buffer buffer;
     ws_.read(buffer);
-    return nlohmann::json::parse(beast::buffers_to_string(buffer.data()));
+    return {beast::buffers_to_string(buffer.data()), ws_.got_text()};
   }
   websocket::stream<tcp::socket>& ws() { return ws_; }
 
@@ -359,6 +387,138 @@ TEST(LiveServer, StreamsRowsAtTheAskedRateOfSessionTime) {
     EXPECT_GE(seconds, 6) << "session time runs from 0 to 6 s + spool-down";
     std::cout << fmt::format("stream at {} rows/s: {} rows over {} whole seconds\n", rate,
                              rows.size(), seconds);
+  }
+}
+
+// A little-endian integer of `bytes` bytes at `at` of a binary message.
+std::uint64_t le(const std::string& m, std::size_t at, int bytes) {
+  std::uint64_t v = 0;
+  for (int i = bytes - 1; i >= 0; --i)
+    v = (v << 8) | static_cast<unsigned char>(m[at + static_cast<std::size_t>(i)]);
+  return v;
+}
+
+TEST(LiveServer, TheBinaryFormCarriesTheJsonFormsRowsBitForBitInUnderHalfTheBytes) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  // Every row (the loop's 50 Hz is below the asked rate), in both forms side by side.
+  StreamClient binary(server.port(), "/api/stream?rate=1000&format=binary");
+  StreamClient json(server.port(), "/api/stream?rate=1000&format=json");
+  wait_for_clients(server, 2);
+  auto o = virtual_session("live_binary", 6.0);
+  o.watcher = &server;
+  const auto result = run_session(o, signals);
+  ASSERT_EQ(result.outcome, SessionOutcome::completed);
+  wait_drained(server);
+  const auto csv = testing::read_csv(result.folder / "session.csv");
+  const std::uint64_t last_step =
+      static_cast<std::uint64_t>(csv.number(csv.rows.size() - 1, "step"));
+
+  // The layout first, as a text message.
+  const auto [first, first_text] = binary.read_message();
+  ASSERT_TRUE(first_text);
+  const auto layout = nlohmann::json::parse(first);
+  EXPECT_EQ(layout["format"], "binary");
+  EXPECT_EQ(layout["version"], 1);
+  const auto header_bytes = layout["header_bytes"].get<std::size_t>();
+  const auto row_bytes = layout["row_bytes"].get<std::size_t>();
+  EXPECT_EQ(header_bytes % 8, 0u) << "rows start 8-byte aligned";
+  EXPECT_EQ(row_bytes % 8, 0u);
+  const auto fields = layout["fields"].get<std::vector<std::string>>();
+  const auto states = layout["states"].get<std::vector<std::string>>();
+  ASSERT_EQ(row_bytes, 16 + 8 * fields.size());
+  EXPECT_EQ(states.front(), "idle");
+  EXPECT_NE(std::find(states.begin(), states.end(), "closed_loop"), states.end());
+
+  std::vector<nlohmann::json> decoded;
+  std::size_t binary_bytes = 0;
+  while (decoded.empty() || decoded.back()["step"].get<std::uint64_t>() < last_step) {
+    const auto [m, text] = binary.read_message();
+    ASSERT_FALSE(text) << "rows come as binary messages";
+    ASSERT_GE(m.size(), header_bytes);
+    ASSERT_EQ(m.substr(0, 4), "AXR1");
+    const auto n = le(m, 4, 4);
+    ASSERT_EQ(m.size(), header_bytes + n * row_bytes) << "the count says the message's length";
+    EXPECT_EQ(le(m, 8, 8), 0u) << "none dropped for this client";
+    EXPECT_EQ(le(m, 16, 8), 0u) << "none dropped by the ring";
+    binary_bytes += m.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t at = header_bytes + i * row_bytes;
+      nlohmann::json r;
+      r["step"] = le(m, at, 8);
+      const auto state = le(m, at + 8, 1);
+      ASSERT_LT(state, states.size());
+      r["state"] = states[state];
+      r["u_sat"] = (le(m, at + 9, 1) & 1u) != 0;
+      EXPECT_EQ(le(m, at + 10, 6), 0u) << "the padding is zero";
+      for (std::size_t f = 0; f < fields.size(); ++f) {
+        const double v = std::bit_cast<double>(le(m, at + 16 + 8 * f, 8));
+        r[fields[f]] = std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+      }
+      decoded.push_back(std::move(r));
+    }
+  }
+  std::vector<nlohmann::json> from_json;
+  std::size_t json_bytes = 0;
+  while (from_json.empty() || from_json.back()["step"].get<std::uint64_t>() < last_step) {
+    const auto [m, text] = json.read_message();
+    ASSERT_TRUE(text);
+    json_bytes += m.size();
+    const auto batch = nlohmann::json::parse(m);  // named: the loop below reads into it
+    for (const auto& r : batch["rows"]) from_json.push_back(r);
+  }
+
+  ASSERT_EQ(decoded.size(), csv.rows.size()) << "every row of the session, once";
+  ASSERT_EQ(from_json.size(), decoded.size());
+  for (std::size_t i = 0; i < decoded.size(); ++i) {
+    // The JSON form's numbers are shortest round-trip: equal doubles mean the same bits.
+    ASSERT_EQ(decoded[i], from_json[i]) << "row " << i;
+    EXPECT_EQ(decoded[i]["step"].get<double>(), csv.number(i, "step")) << "in order, none missing";
+    EXPECT_EQ(decoded[i]["state"], csv.text(i, "state"));
+    for (const char* name : {"est_angle_rad", "meas_angle_rad", "u_cmd_nm", "err_meas_rad"}) {
+      const double v = decoded[i][name].get<double>();
+      EXPECT_NEAR(v, csv.number(i, name), 1e-8 * std::max(1.0, std::abs(v)))
+          << name << " row " << i << " (session.csv keeps 9 digits)";
+    }
+  }
+  const double per_row_binary =
+      static_cast<double>(binary_bytes) / static_cast<double>(decoded.size());
+  const double per_row_json =
+      static_cast<double>(json_bytes) / static_cast<double>(from_json.size());
+  EXPECT_LT(per_row_binary * 2.0, per_row_json) << "compact: well under half of JSON's bytes";
+  std::cout << fmt::format("stream bytes a row: binary {:.1f}, JSON {:.1f} ({} rows)\n",
+                           per_row_binary, per_row_json, decoded.size());
+}
+
+TEST(LiveServer, RefusesAStreamFormItDoesNotHaveAndAMissingPlottingLibrary) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  const std::map<std::string, std::string> upgrade = {
+      {"Connection", "Upgrade"},
+      {"Upgrade", "websocket"},
+      {"Sec-WebSocket-Version", "13"},
+      {"Sec-WebSocket-Key", "dGhlIHNhbXBsZSBub25jZQ=="}};
+  const auto xml = request(server.port(), http::verb::get, "/api/stream?format=xml", upgrade);
+  EXPECT_EQ(xml.status, 400);
+  EXPECT_NE(xml.body.find("format 'xml' must be json or binary"), std::string::npos) << xml.body;
+  const auto slow = request(server.port(), http::verb::get, "/api/stream?rate=0", upgrade);
+  EXPECT_EQ(slow.status, 400);
+  EXPECT_NE(slow.body.find("rate '0' must be a number in [0.1,"), std::string::npos) << slow.body;
+  EXPECT_EQ(server.counters().stream_clients, 0u);
+
+  // Without Debian's libjs-dygraphs the page could not plot: refused when the server starts
+  // (before any session), naming the file and the package.
+  auto o = loopback_any_port();
+  o.plot_library_dir = testing::fresh_dir("live_no_dygraphs");
+  std::filesystem::create_directories(o.plot_library_dir);
+  try {
+    LiveServer without(o, signals);
+    ADD_FAILURE() << "started without the plotting library";
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find((o.plot_library_dir / "dygraph.min.js").string()), std::string::npos)
+        << what;
+    EXPECT_NE(what.find("libjs-dygraphs"), std::string::npos) << what;
   }
 }
 
@@ -808,13 +968,6 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
 
 // ---------------------------------------------------------------------------------------------
 // report --serve: finished sessions read-only, through the same server.
-
-std::string file_text(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 TEST(ReportServer, ServesFinishedSessionsReadOnly) {
   auto o = virtual_session("live_report_serve", 6.0);

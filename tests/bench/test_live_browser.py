@@ -3,7 +3,9 @@
 
 Headless Chromium, driven by selenium through chromedriver (Debian: chromium, chromium-driver,
 python3-selenium; scripts/setup.sh installs them), opens the page of a running real-clock
-`axisbench run --live` against the built-in emulator, sees the plots advance, presses STOP and
+`axisbench run --live` against the built-in emulator, sees the plots (dygraphs, from Debian's
+libjs-dygraphs as the server serves it) advance, zooms one by dragging and sees every plot hold
+that window while rows still arrive, goes back to live with a double-click, presses STOP and
 sees the state become spool_down, then disarmed. Screenshots of the page go into --out (and,
 with --docs-screenshot, one to that path: docs/live-view.png is made this way).
 
@@ -69,11 +71,53 @@ def start_browser():
     return webdriver.Chrome(service=Service(executable_path=chromedriver), options=options)
 
 
+def zoom_and_back(driver, running):
+    """A drag across the middle of the first plot zooms every plot to the dragged time span,
+    which then stays put while rows keep arriving; a double-click goes back to the live window."""
+    from selenium.webdriver.common.action_chains import ActionChains
+    ranges = "return PLOTS.map(p => p.graph.xAxisRange());"
+    newest = "return rows[rows.length - 1].t_s;"
+    live = driver.execute_script(ranges)
+    span = live[0][1] - live[0][0]
+    plot = driver.find_element("css selector", "#plots .plot")
+    width = plot.size["width"]
+    # From 30 % to 60 % of the plot's width, at mid-height (offsets are from the centre).
+    ActionChains(driver).move_to_element_with_offset(plot, int(-0.2 * width), 0).click_and_hold() \
+        .move_by_offset(int(0.1 * width), 0).move_by_offset(int(0.2 * width), 0).release() \
+        .perform()
+    wait_until("the page saying it is zoomed", running(lambda: driver.execute_script(
+        "return zoomed;") and driver.find_element("id", "zoomed").is_displayed()), ADVANCE_S)
+    zoomed = driver.execute_script(ranges)
+    assert 0.1 * span < zoomed[0][1] - zoomed[0][0] < 0.5 * span, (live, zoomed)
+    assert all(r == zoomed[0] for r in zoomed), f"every plot shows the zoomed window: {zoomed}"
+    t_zoom = driver.execute_script(newest)
+    wait_until("rows arriving while zoomed", running(
+        lambda: driver.execute_script(newest) >= t_zoom + 1.0), ADVANCE_S)
+    assert driver.execute_script(ranges) == zoomed, "the zoomed window held while rows arrived"
+    driver.save_screenshot(str(driver.axisbench_out / "live-zoomed.png"))
+    if driver.axisbench_docs_screenshot:
+        docs = Path(driver.axisbench_docs_screenshot)
+        shutil.copyfile(driver.axisbench_out / "live-zoomed.png",
+                        docs.with_name(docs.stem + "-zoomed" + docs.suffix))
+    print(f"test_live_browser: zoomed from {live[0]} to {zoomed[0]} on every plot")
+
+    ActionChains(driver).double_click(plot).perform()
+    wait_until("the page back to live", running(lambda: not driver.execute_script(
+        "return zoomed;")), ADVANCE_S)
+
+    def following():
+        r = driver.execute_script(ranges)
+        return r[0][1] > zoomed[0][1] + 1.0 and abs((r[0][1] - r[0][0]) - span) < 1e-6 * span
+    wait_until("the plots following the session again, the window as before", running(following),
+               ADVANCE_S)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--axisbench", required=True, help="the axisbench binary")
     ap.add_argument("--out", required=True, help="output folder (emptied first)")
-    ap.add_argument("--docs-screenshot", help="also save the closed-loop screenshot here")
+    ap.add_argument("--docs-screenshot", help="also save the closed-loop screenshot here (and "
+                    "the zoomed one beside it, its name ending -zoomed)")
     args = ap.parse_args()
 
     out = Path(args.out)
@@ -115,6 +159,8 @@ def main():
         print(f"test_live_browser: {line}")
 
         driver = start_browser()
+        driver.axisbench_out = out
+        driver.axisbench_docs_screenshot = args.docs_screenshot
         driver.get(url)
         assert driver.title == "axisbench live", driver.title
 
@@ -154,6 +200,8 @@ def main():
         errors = [e for e in driver.get_log("browser")
                   if e["level"] == "SEVERE" and "favicon.ico" not in e["message"]]
         assert not errors, f"errors in the page: {errors}"
+
+        zoom_and_back(driver, running)
 
         # STOP: the first press spools down.
         driver.find_element("id", "stop").click()

@@ -1,7 +1,10 @@
-// The live view's page: one self-contained document (HTML, CSS, JS; the plots are drawn on
-// canvases by the script below), so a browser on an offline bench network needs nothing from
-// anywhere but this server. The page only reads (/api/status, /api/stream) and can only stop
-// (/api/stop with the token): there is no control on it that arms, changes gains or spins.
+// The live view's page: one document (HTML, CSS, JS) whose plots are drawn by dygraphs, which
+// this same server serves from Debian's libjs-dygraphs (/lib/dygraphs/...), so a browser on an
+// offline bench network needs nothing from anywhere else. dygraphs rather than Chart.js (both are
+// in Debian): it is made for long numeric time series redrawn often, and it zooms by dragging
+// (double-click goes back) without a plugin, which the window's zoom needed. The page only reads
+// (/api/status, /api/stream in its binary form) and can only stop (/api/stop with the token):
+// there is no control on it that arms, changes gains or spins.
 
 #include <string>
 
@@ -16,6 +19,8 @@ constexpr const char* kPage = R"PAGE(<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
 <title>axisbench live</title>
+<link rel="stylesheet" href="/lib/dygraphs/dygraph.min.css">
+<script src="/lib/dygraphs/dygraph.min.js"></script>
 <style>
 body{font:13px system-ui,sans-serif;margin:0;background:#111;color:#ddd}
 header{display:flex;gap:1em;align-items:center;padding:.5em 1em;background:#222;flex-wrap:wrap}
@@ -24,7 +29,7 @@ header{display:flex;gap:1em;align-items:center;padding:.5em 1em;background:#222;
  padding:.4em 1.4em;cursor:pointer}
 #stop.second{background:#700}
 main{display:grid;grid-template-columns:1fr 300px;gap:.5em;padding:.5em}
-canvas{width:100%;height:170px;background:#181818;display:block;margin-bottom:.4em}
+.plot{width:100%;height:170px;background:#181818;margin-bottom:.4em}
 .panel{background:#1b1b1b;padding:.5em;border-radius:4px;margin-bottom:.5em}
 .bar{height:12px;background:#333;border-radius:3px;overflow:hidden;margin:2px 0 6px}
 .bar div{height:100%;background:#3a3}
@@ -32,7 +37,9 @@ canvas{width:100%;height:170px;background:#181818;display:block;margin-bottom:.4
 #timeline{display:flex;height:14px;margin-top:4px}
 #timeline div{height:100%;border-right:1px solid #111}
 table{border-collapse:collapse;width:100%}td{padding:1px 4px}td:last-child{text-align:right}
-.legend span{margin-right:.8em}
+.legend{min-height:1.3em}.legend b{margin-right:.8em}
+.dygraph-axis-label{color:#999}.dygraph-legend{background:transparent;position:static}
+#zoomed{color:#fc3;display:none}
 </style></head><body>
 <header>
  <b>axisbench live</b><span id="state">connecting</span><span id="line"></span><span id="conn"></span>
@@ -41,6 +48,8 @@ table{border-collapse:collapse;width:100%}td{padding:1px 4px}td:last-child{text-
  <option>30</option><option>60</option></select> s</label>
  <button id="stop" title="first press: spool down; second press: zero at once">STOP</button>
  <span id="stopmsg"></span>
+ <span id="zoomed">zoomed (drag: zoom further, shift-drag: pan, double-click: back)
+  <button id="live">back to live</button></span>
 </header>
 <main><div id="plots"></div><div>
  <div class="panel"><b>timeline</b><div id="timeline"></div><div id="tltext"></div></div>
@@ -61,6 +70,9 @@ const STATE_COLORS = {idle:"#555",checks:"#77a",calibrating:"#a7f",spool_up:"#aa
  closed_loop:"#3a3",spool_down:"#d80",disarmed:"#666",aborted:"#d22"};
 let rows = [], paused = false, seenTruth = false, dropped = 0, ringDropped = 0, got = 0;
 let over = false;  // the session has ended (the server said so, or closed the stream after it)
+// zoomed: the operator dragged a zoom on a plot; every plot then shows that window and stops
+// following the session until double-click or "back to live" (as pause does; rows still arrive).
+let zoomed = false, fresh = false, lastDraw = 0;
 // The state shown: from the newest row streamed, and from each status poll; when the server is
 // gone (the session's process ended) the last one stays, marked as such, not replaced by an error.
 function showState(state) {
@@ -69,57 +81,92 @@ function showState(state) {
 }
 const plots = document.getElementById("plots");
 for (const p of PLOTS) {
-  const c = document.createElement("canvas"); p.canvas = c;
-  const legend = document.createElement("div"); legend.className = "legend";
-  legend.innerHTML = "<b>" + p.title + "</b> " + p.keys.map(k =>
-    '<span style="color:' + k[1] + '">' + k[0] + "</span>").join("");
-  plots.appendChild(legend); plots.appendChild(c);
+  p.legend = document.createElement("div"); p.legend.className = "legend";
+  p.legend.innerHTML = "<b>" + p.title + "</b><span></span>";
+  p.div = document.createElement("div"); p.div.className = "plot";
+  plots.appendChild(p.legend); plots.appendChild(p.div);
 }
 function windowS() { return Number(document.getElementById("win").value); }
-function draw() {
-  if (!paused && rows.length) {
+function showZoomed(on) {
+  zoomed = on; fresh = true;
+  document.getElementById("zoomed").style.display = on ? "inline" : "none";
+}
+// A zoom on one plot (dygraphs calls this after a drag, and after the double-click that resets
+// it) becomes every plot's time window; a reset on one resets them all.
+let syncing = false;
+function onZoom(graph, lo, hi) {
+  if (syncing) return;
+  syncing = true;
+  showZoomed(graph.isZoomed());
+  for (const p of PLOTS) {
+    if (!p.graph || p.graph === graph) continue;
+    if (zoomed) p.graph.updateOptions({dateWindow: [lo, hi]}); else p.graph.resetZoom();
+  }
+  syncing = false;
+}
+function backToLive() {
+  syncing = true;
+  for (const p of PLOTS) if (p.graph) p.graph.resetZoom();
+  syncing = false;
+  showZoomed(false);
+}
+function number(v) { return v === null || v === undefined || !isFinite(v) ? null : v; }
+// At most ten redraws a second of what the window holds; none while paused or zoomed.
+function draw(now) {
+  if (!paused && !zoomed && fresh && rows.length && now - lastDraw >= 100) {
+    lastDraw = now; fresh = false;
     const tEnd = rows[rows.length - 1].t_s, t0 = tEnd - windowS();
+    let first = rows.length - 1;
+    while (first > 0 && rows[first - 1].t_s >= t0) --first;
+    const shown = rows.slice(first);
     for (const p of PLOTS) {
-      const c = p.canvas, w = c.width = c.clientWidth, h = c.height = c.clientHeight;
-      const g = c.getContext("2d");
-      const shown = rows.filter(r => r.t_s >= t0);
-      let lo = Infinity, hi = -Infinity;
-      for (const r of shown) for (const [k] of p.keys) {
-        if (k === "true_angle_rad" && !seenTruth) continue;
-        const v = r[k]; if (v === null || v === undefined) continue;
-        lo = Math.min(lo, v); hi = Math.max(hi, v);
-      }
-      if (!isFinite(lo)) continue;
-      if (hi - lo < 1e-9) { hi += 1e-3; lo -= 1e-3; }
-      const pad = (hi - lo) * 0.08; lo -= pad; hi += pad;
-      const x = t => (t - t0) / windowS() * w, y = v => h - (v - lo) / (hi - lo) * h;
-      g.strokeStyle = "#333"; g.fillStyle = "#888"; g.font = "11px sans-serif";
-      for (let i = 1; i <= 4; ++i) {  // not at the bottom: the time labels are there
-        const v = lo + (hi - lo) * i / 4; g.beginPath(); g.moveTo(0, y(v)); g.lineTo(w, y(v));
-        g.stroke(); g.fillText(v.toPrecision(3), 2, y(v) - 2);
-      }
-      g.fillText(t0.toFixed(1) + " s", 2, h - 2); g.fillText(tEnd.toFixed(1) + " s", w - 50, h - 2);
-      for (const [k, color] of p.keys) {
-        if (k === "true_angle_rad" && !seenTruth) continue;
-        g.strokeStyle = color; g.beginPath(); let started = false;
-        for (const r of shown) {
-          const v = r[k]; if (v === null || v === undefined) { started = false; continue; }
-          if (!started) { g.moveTo(x(r.t_s), y(v)); started = true; } else g.lineTo(x(r.t_s), y(v));
-        }
-        g.stroke();
-      }
+      const data = shown.map(r => [r.t_s].concat(p.keys.map(([k]) => number(r[k]))));
+      const options = {file: data, dateWindow: [t0, tEnd],
+        visibility: p.keys.map(([k]) => k !== "true_angle_rad" || seenTruth)};
+      if (p.graph) { p.graph.updateOptions(options); continue; }
+      p.graph = new Dygraph(p.div, data, Object.assign(options, {
+        labels: ["t_s"].concat(p.keys.map(([k]) => k)), colors: p.keys.map(k => k[1]),
+        labelsDiv: p.legend.querySelector("span"), legend: "always", labelsSeparateLines: false,
+        connectSeparatedPoints: false, animatedZooms: false, axisLabelFontSize: 11,
+        gridLineColor: "#333", axisLineColor: "#555", strokeWidth: 1.2,
+        axes: {x: {valueFormatter: t => t.toFixed(3) + " s", axisLabelFormatter: t => t + " s"},
+               y: {axisLabelWidth: 60}},
+        zoomCallback: function(lo, hi) { onZoom(this, lo, hi); }}));
     }
   }
   requestAnimationFrame(draw);
 }
 requestAnimationFrame(draw);
+document.getElementById("win").onchange = () => { fresh = true; };
+document.getElementById("live").onclick = backToLive;
+// The stream in its binary form (live_server.hpp): a text message saying the layout, then one
+// binary message per batch. A row becomes an object with the JSON form's keys.
+let layout = null;
+function decode(buffer) {
+  const v = new DataView(buffer);
+  if (!layout || String.fromCharCode(v.getUint8(0), v.getUint8(1), v.getUint8(2), v.getUint8(3)) !==
+      "AXR1") throw new Error("the stream's binary message is not one this page knows");
+  dropped = Number(v.getBigUint64(8, true)); ringDropped = Number(v.getBigUint64(16, true));
+  const out = [], n = v.getUint32(4, true);
+  for (let i = 0; i < n; ++i) {
+    const at = layout.header_bytes + i * layout.row_bytes;
+    const r = {step: Number(v.getBigUint64(at, true)), state: layout.states[v.getUint8(at + 8)],
+               u_sat: (v.getUint8(at + 9) & 1) === 1};
+    layout.fields.forEach((f, j) => { r[f] = number(v.getFloat64(at + 16 + 8 * j, true)); });
+    out.push(r);
+  }
+  return out;
+}
 function connect() {
-  const ws = new WebSocket("ws://" + location.host + "/api/stream?rate=50");
+  const ws = new WebSocket("ws://" + location.host + "/api/stream?rate=50&format=binary");
+  ws.binaryType = "arraybuffer";
   ws.onmessage = ev => {
-    const m = JSON.parse(ev.data); dropped = m.dropped; ringDropped = m.ring_dropped;
-    for (const r of m.rows) { if (r.true_angle_rad) seenTruth = true; rows.push(r); ++got; }
-    if (m.rows.length) {
-      const state = m.rows[m.rows.length - 1].state;
+    if (typeof ev.data === "string") { layout = JSON.parse(ev.data); return; }
+    const batch = decode(ev.data);
+    for (const r of batch) { if (r.true_angle_rad) seenTruth = true; rows.push(r); ++got; }
+    if (batch.length) {
+      fresh = true;
+      const state = batch[batch.length - 1].state;
       showState(state); if (state === "disarmed" || state === "aborted") over = true;
     }
     const keep = rows.length ? rows[rows.length - 1].t_s - 60 : 0;
@@ -127,13 +174,14 @@ function connect() {
     if (i) rows.splice(0, i);
   };
   ws.onclose = () => {
+    layout = null;
     if (over) document.getElementById("conn").textContent = "session over; the server has closed";
     setTimeout(connect, 1000);
   };
 }
 connect();
 document.getElementById("pause").onclick = ev => {
-  paused = !paused; ev.target.textContent = paused ? "resume" : "pause";
+  paused = !paused; fresh = true; ev.target.textContent = paused ? "resume" : "pause";
 };
 let stopsSent = 0;
 document.getElementById("stop").onclick = async () => {

@@ -2,7 +2,9 @@
 
 #include <unistd.h>
 
+#include <array>
 #include <atomic>
+#include <bit>
 #include <cctype>
 #include <charconv>
 #include <chrono>
@@ -66,28 +68,34 @@ void append_number(std::string& out, double v) {
   }
 }
 
+// The numbers of a streamed row besides step, state and u_sat, in the order of both forms (the
+// JSON keys, the binary form's "fields").
+constexpr std::size_t kStreamFields = 16;
+std::array<std::pair<const char*, double>, kStreamFields> stream_fields(const SessionRow& r) {
+  return {{{"t_s", r.t_s},
+           {"target_rad", r.target_rad},
+           {"ref_angle_rad", r.ref_angle_rad},
+           {"est_angle_rad", r.est_angle_rad},
+           {"meas_angle_rad", r.meas_angle_rad},
+           {"true_angle_rad", r.true_angle_rad},
+           {"err_est_rad", r.err_est_rad},
+           {"err_meas_rad", r.err_meas_rad},
+           {"u_ref_nm", r.u_ref_nm},
+           {"u_cmd_nm", r.u_cmd_nm},
+           {"dist_est_nm", r.dist_est_nm},
+           {"true_dist_nm", r.true_dist_nm},
+           {"loop_late_us", r.loop_late_us},
+           {"imu_age_us", r.imu_age_us},
+           {"imu_rate_hz", r.imu_rate_hz},
+           {"esc_rate_hz", r.esc_rate_hz}}};
+}
+
 std::string row_json(const SessionRow& r) {
   std::string s;
   s.reserve(420);
   fmt::format_to(std::back_inserter(s), "{{\"step\":{},\"state\":\"{}\"", r.step,
                  state_name(r.state));
-  const std::pair<const char*, double> fields[] = {{"t_s", r.t_s},
-                                                   {"target_rad", r.target_rad},
-                                                   {"ref_angle_rad", r.ref_angle_rad},
-                                                   {"est_angle_rad", r.est_angle_rad},
-                                                   {"meas_angle_rad", r.meas_angle_rad},
-                                                   {"true_angle_rad", r.true_angle_rad},
-                                                   {"err_est_rad", r.err_est_rad},
-                                                   {"err_meas_rad", r.err_meas_rad},
-                                                   {"u_ref_nm", r.u_ref_nm},
-                                                   {"u_cmd_nm", r.u_cmd_nm},
-                                                   {"dist_est_nm", r.dist_est_nm},
-                                                   {"true_dist_nm", r.true_dist_nm},
-                                                   {"loop_late_us", r.loop_late_us},
-                                                   {"imu_age_us", r.imu_age_us},
-                                                   {"imu_rate_hz", r.imu_rate_hz},
-                                                   {"esc_rate_hz", r.esc_rate_hz}};
-  for (const auto& [name, value] : fields) {
+  for (const auto& [name, value] : stream_fields(r)) {
     s += ",\"";
     s += name;
     s += "\":";
@@ -95,6 +103,68 @@ std::string row_json(const SessionRow& r) {
   }
   s += r.u_sat ? ",\"u_sat\":true}" : ",\"u_sat\":false}";
   return s;
+}
+
+// The binary form (live_server.hpp gives the layout).
+constexpr std::size_t kBinaryHeaderBytes = 24;
+constexpr std::size_t kBinaryRowBytes = 16 + 8 * kStreamFields;
+
+// Writes `v`'s low `bytes` bytes at `at`, least significant first, whatever this machine's order.
+void put_le(std::string& out, std::size_t at, std::uint64_t v, int bytes) {
+  for (int i = 0; i < bytes; ++i)
+    out[at + static_cast<std::size_t>(i)] = static_cast<char>((v >> (8 * i)) & 0xffu);
+}
+
+void append_row_binary(std::string& out, const SessionRow& r) {
+  const std::size_t at = out.size();
+  out.resize(at + kBinaryRowBytes, '\0');
+  put_le(out, at, r.step, 8);
+  put_le(out, at + 8, static_cast<std::uint64_t>(r.state), 1);
+  put_le(out, at + 9, r.u_sat ? 1u : 0u, 1);
+  std::size_t field = at + 16;
+  for (const auto& [name, value] : stream_fields(r)) {
+    put_le(out, field, std::bit_cast<std::uint64_t>(value), 8);
+    field += 8;
+  }
+}
+
+// The text message a binary client gets first: what the binary messages after it hold.
+std::string binary_schema() {
+  nlohmann::json fields = nlohmann::json::array();
+  for (const auto& [name, value] : stream_fields(SessionRow{})) fields.push_back(name);
+  nlohmann::json states = nlohmann::json::array();
+  for (int s = 0; s <= static_cast<int>(kLastSessionState); ++s)
+    states.push_back(state_name(static_cast<SessionState>(s)));
+  return nlohmann::json{
+      {"format", "binary"},           {"version", 1},     {"header_bytes", kBinaryHeaderBytes},
+      {"row_bytes", kBinaryRowBytes}, {"fields", fields}, {"states", states}}
+      .dump();
+}
+
+enum class StreamForm { json, binary };
+
+// The plotting library's files as the page asks for them, and where Debian installs them.
+struct PlotFile {
+  const char* path;  ///< what GET asks for
+  const char* file;  ///< in LiveOptions::plot_library_dir
+  const char* content_type;
+};
+constexpr PlotFile kPlotFiles[] = {
+    {"/lib/dygraphs/dygraph.min.js", "dygraph.min.js", "text/javascript; charset=utf-8"},
+    {"/lib/dygraphs/dygraph.min.css", "dygraph.min.css", "text/css; charset=utf-8"}};
+
+std::string read_plot_file(const std::filesystem::path& dir, const char* file) {
+  const auto path = dir / file;
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream body;
+  if (in) body << in.rdbuf();
+  if (!in || body.str().empty()) {
+    throw std::invalid_argument(fmt::format(
+        "--live: the page's plotting library {} cannot be read; it is Debian's libjs-dygraphs "
+        "(apt-get install libjs-dygraphs, which scripts/setup.sh does)",
+        path.string()));
+  }
+  return body.str();
 }
 
 std::string random_token() {
@@ -209,7 +279,12 @@ struct LiveServer::Impl {
         batch(o.ring_capacity),
         acceptor(ioc),
         drain_timer(ioc),
-        work(asio::make_work_guard(ioc)) {}
+        work(asio::make_work_guard(ioc)) {
+    if (o.report_dirs.empty()) {
+      for (std::size_t i = 0; i < plot_bodies.size(); ++i)
+        plot_bodies[i] = read_plot_file(o.plot_library_dir, kPlotFiles[i].file);
+    }
+  }
 
   void listen();
   void accept();
@@ -226,6 +301,8 @@ struct LiveServer::Impl {
   LiveOptions options;
   OperatorSignals& signals;
   const std::string token;
+  /// kPlotFiles' contents, read once at the start (a live session only).
+  std::array<std::string, std::size(kPlotFiles)> plot_bodies;
   LiveRing ring;
   struct TrialChange {
     int index = -1;
@@ -275,8 +352,8 @@ struct LiveServer::Impl {
 // slow reader is bounded by client_queue_bytes.
 class WsClient : public std::enable_shared_from_this<WsClient> {
  public:
-  WsClient(tcp::socket socket, LiveServer::Impl& server, double rate_hz)
-      : ws_(std::move(socket)), server_(server), rate_hz_(rate_hz) {}
+  WsClient(tcp::socket socket, LiveServer::Impl& server, double rate_hz, StreamForm form)
+      : ws_(std::move(socket)), server_(server), rate_hz_(rate_hz), form_(form) {}
   ~WsClient() { --server_.connections; }
 
   void accept(http::request<http::string_body> req) {
@@ -285,13 +362,15 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       if (ec) return;
       self->server_.clients.push_back(self);
       ++self->server_.stream_clients;
+      if (self->form_ == StreamForm::binary) self->queue(binary_schema(), true);
       self->offer(self->server_.history.begin(), self->server_.history.end(), nullptr);
       self->read();
     });
   }
 
-  // Queues the rows of [begin, end) this client's rate keeps (`json`: the rows' JSON,
-  // index-aligned, or null to format them here), as messages of at most kRowsPerMessage rows.
+  // Queues the rows of [begin, end) this client's rate keeps, in its form (`json`: the rows'
+  // JSON, index-aligned, or null to format them here when they are wanted), as messages of at
+  // most kRowsPerMessage rows.
   // A message that would take the client's unsent data beyond client_queue_bytes is dropped,
   // its rows counted; the next message sent says how many were lost so far.
   template <typename It>
@@ -306,8 +385,13 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       if (have_slot_ && slot == last_slot_) continue;
       have_slot_ = true;
       last_slot_ = slot;
-      message += count++ == 0 ? "{\"rows\":[" : ",";
-      message += json != nullptr ? (*json)[i] : row_json(*it);
+      if (form_ == StreamForm::binary) {
+        if (count++ == 0) message.assign(kBinaryHeaderBytes, '\0');
+        append_row_binary(message, *it);
+      } else {
+        message += count++ == 0 ? "{\"rows\":[" : ",";
+        message += json != nullptr ? (*json)[i] : row_json(*it);
+      }
       if (count == kRowsPerMessage) {
         send(std::move(message), count);
         message.clear();
@@ -318,6 +402,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   }
 
   bool open() const { return open_; }
+  bool wants_json() const { return form_ == StreamForm::json; }
 
   /// Sends what is queued, then a WebSocket close; `done` runs once the client is closed (or
   /// at once when it already is).
@@ -339,21 +424,32 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       server_.client_rows_dropped += count;
       return;
     }
-    message +=
-        fmt::format("],\"dropped\":{},\"ring_dropped\":{}}}", dropped_, server_.ring.dropped());
+    if (form_ == StreamForm::binary) {
+      message.replace(0, 4, "AXR1");
+      put_le(message, 4, count, 4);
+      put_le(message, 8, dropped_, 8);
+      put_le(message, 16, server_.ring.dropped(), 8);
+    } else {
+      message +=
+          fmt::format("],\"dropped\":{},\"ring_dropped\":{}}}", dropped_, server_.ring.dropped());
+    }
     sent_ += count;
     server_.client_rows_sent += count;
+    queue(std::move(message), form_ == StreamForm::json);
+  }
+
+  void queue(std::string message, bool text) {
     queued_bytes_ += message.size();
-    queue_.push_back(std::move(message));
+    queue_.push_back({std::move(message), text});
     if (!writing_) write();
   }
 
   void write() {
     writing_ = true;
-    ws_.text(true);
-    ws_.async_write(asio::buffer(queue_.front()),
+    ws_.text(queue_.front().text);
+    ws_.async_write(asio::buffer(queue_.front().data),
                     [self = shared_from_this()](beast::error_code ec, std::size_t) {
-                      self->queued_bytes_ -= self->queue_.front().size();
+                      self->queued_bytes_ -= self->queue_.front().data.size();
                       self->queue_.pop_front();
                       self->writing_ = false;
                       if (ec) {
@@ -403,9 +499,14 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   websocket::stream<beast::tcp_stream> ws_;
   LiveServer::Impl& server_;
   double rate_hz_;
+  StreamForm form_;
   bool have_slot_ = false;
   std::int64_t last_slot_ = 0;
-  std::deque<std::string> queue_;
+  struct Outgoing {
+    std::string data;
+    bool text;  ///< a WebSocket text message (JSON), else binary
+  };
+  std::deque<Outgoing> queue_;
   std::size_t queued_bytes_ = 0;
   bool writing_ = false;
   bool open_ = true;
@@ -464,15 +565,9 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (ec) {
       // Malformed or oversized: one plain answer, then the connection is closed.
       ++server_.bad_requests;
-      http::response<http::string_body> res{ec == http::error::header_limit
-                                                ? http::status::request_header_fields_too_large
-                                                : http::status::bad_request,
-                                            11};
-      res.set(http::field::content_type, "text/plain");
-      res.body() = ec.message() + "\n";
-      res.keep_alive(false);
-      res.prepare_payload();
-      return write(std::move(res));
+      return refuse(ec == http::error::header_limit ? http::status::request_header_fields_too_large
+                                                    : http::status::bad_request,
+                    ec.message());
     }
     auto req = parser_->release();
     ++server_.http_requests;
@@ -481,32 +576,44 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (path == "/api/stream" && websocket::is_upgrade(req) &&
         server_.options.report_dirs.empty()) {
       const std::string_view host(req[http::field::host].data(), req[http::field::host].size());
+      if (!server_.host_allowed(host)) {
+        ++server_.host_refused;
+        return refuse(http::status::forbidden, "Host does not name this server");
+      }
       double rate = server_.options.default_rate_hz;
       const std::string asked = query_value(target, "rate");
       char* end = nullptr;
       if (!asked.empty()) rate = std::strtod(asked.c_str(), &end);
-      if (!server_.host_allowed(host) ||
-          (!asked.empty() && (end != asked.c_str() + asked.size() || !std::isfinite(rate) ||
-                              rate < kMinRateHz || rate > kMaxRateHz))) {
-        if (!server_.host_allowed(host)) ++server_.host_refused;
-        http::response<http::string_body> res{
-            server_.host_allowed(host) ? http::status::bad_request : http::status::forbidden,
-            req.version()};
-        res.body() = fmt::format("rate must be a number in [{:g}, {:g}] rows/s, Host this server\n",
-                                 kMinRateHz, kMaxRateHz);
-        res.keep_alive(false);
-        res.prepare_payload();
-        return write(std::move(res));
+      if (!asked.empty() && (end != asked.c_str() + asked.size() || !std::isfinite(rate) ||
+                             rate < kMinRateHz || rate > kMaxRateHz)) {
+        return refuse(http::status::bad_request,
+                      fmt::format("rate '{}' must be a number in [{:g}, {:g}] rows/s", asked,
+                                  kMinRateHz, kMaxRateHz));
       }
+      const std::string form_name = query_value(target, "format");
+      if (!form_name.empty() && form_name != "json" && form_name != "binary")
+        return refuse(http::status::bad_request,
+                      fmt::format("format '{}' must be json or binary", form_name));
+      const auto form = form_name == "binary" ? StreamForm::binary : StreamForm::json;
       stream_.expires_never();
       upgraded_ = true;
       server_.http_connections.erase(slot_);
       registered_ = false;
-      auto client = std::make_shared<WsClient>(stream_.release_socket(), server_, rate);
+      auto client = std::make_shared<WsClient>(stream_.release_socket(), server_, rate, form);
       client->accept(std::move(req));
       return;
     }
     write(server_.handle(req));
+  }
+
+  // A stream request refused: one plain answer saying why, then the connection is closed.
+  void refuse(http::status status, const std::string& why) {
+    http::response<http::string_body> res{status, 11};
+    res.set(http::field::content_type, "text/plain; charset=utf-8");
+    res.body() = why + "\n";
+    res.keep_alive(false);
+    res.prepare_payload();
+    write(std::move(res));
   }
 
   void write(http::response<http::string_body> res) {
@@ -631,11 +738,16 @@ std::size_t LiveServer::Impl::drain_once() {
   trial_changes.consume_all([this](const TrialChange& c) { trial_timeline.push_back(c); });
   const std::size_t n = ring.pop(batch.data(), batch.size());
   if (n > 0) {
+    // Each row's JSON is made once for all the JSON clients (and not at all without one).
+    bool any_json = false;
+    for (const auto& weak : clients)
+      if (auto client = weak.lock(); client && client->open() && client->wants_json())
+        any_json = true;
     std::vector<std::string> json;
-    json.reserve(n);
+    json.reserve(any_json ? n : 0);
     for (std::size_t i = 0; i < n; ++i) {
       take(batch[i]);
-      json.push_back(row_json(batch[i]));
+      if (any_json) json.push_back(row_json(batch[i]));
     }
     for (auto it = clients.begin(); it != clients.end();) {
       auto client = it->lock();
@@ -643,7 +755,8 @@ std::size_t LiveServer::Impl::drain_once() {
         it = clients.erase(it);
         continue;
       }
-      client->offer(batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n), &json);
+      client->offer(batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n),
+                    any_json ? &json : nullptr);
       ++it;
     }
     // Counted once every client has been offered the batch, so that a reader who sees
@@ -808,6 +921,13 @@ http::response<http::string_body> LiveServer::Impl::handle(
   if (path == "/") {
     if (!get) return wrong_method("GET");
     return answer(http::status::ok, "text/html; charset=utf-8", live_page(token));
+  }
+  for (std::size_t i = 0; i < plot_bodies.size(); ++i) {
+    if (path != kPlotFiles[i].path) continue;
+    if (!get) return wrong_method("GET");
+    auto res = answer(http::status::ok, kPlotFiles[i].content_type, plot_bodies[i]);
+    res.set(http::field::cache_control, "max-age=3600");  // the same file all session long
+    return res;
   }
   if (path == "/api/status") {
     if (!get) return wrong_method("GET");

@@ -2,13 +2,16 @@
 // The live view (`--live [ADDR:]PORT`, issue 17): a session watched, and stopped, from a
 // browser. One HTTP + WebSocket server (Boost.Beast) on a HelperThread of its own:
 //
-//   GET  /             the page (HTML, JS and CSS built into the binary; nothing fetched from
-//                      anywhere else), with this session's stop token embedded
+//   GET  /             the page (HTML, JS and CSS built into the binary), with this session's
+//                      stop token embedded; its plots are drawn by dygraphs, below
+//   GET  /lib/dygraphs/dygraph.min.js, .css   Debian's libjs-dygraphs as installed
+//                      (/usr/share/javascript/dygraphs): nothing is fetched from anywhere else
 //   GET  /api/status   the latest row as JSON (the live line's fields), the monitors against
 //                      their limits, the state timeline, the live view's counters
 //   GET  /api/session  session.json as it stands (written atomically by the session)
-//   WS   /api/stream   rows as JSON batches, decimated to ?rate=HZ (default 50) on session
-//                      time; the last history_s seconds first, then live
+//   WS   /api/stream   rows decimated to ?rate=HZ (default 50) on session time, the last
+//                      history_s seconds first, then live; as JSON batches (?format=json, the
+//                      default) or in the compact binary form (?format=binary, below)
 //   POST /api/stop     header X-Axisbench-Token: the token; the first request is what the
 //                      first SIGINT does (spool down), the second what the second does (zero at
 //                      once): it is OperatorSignals::request_stop, the signal handlers' path
@@ -24,6 +27,20 @@
 // client gets what it asked for only as fast as it reads: a client whose unsent data exceeds
 // client_queue_bytes loses the new batch (its rows counted as dropped; the next batch it gets
 // says how many).
+//
+// The binary form (?format=binary): a first text message describes it,
+//   {"format":"binary","version":1,"header_bytes":24,"row_bytes":144,"fields":[...],"states":[...]}
+// then each batch is one binary message, every integer and number little-endian:
+//   offset 0   "AXR1" (4 bytes)
+//          4   u32  rows in this message
+//          8   u64  rows dropped for this client so far (as "dropped" in the JSON form)
+//         16   u64  rows the ring dropped so far ("ring_dropped")
+//         24   the rows, row_bytes each: u64 step, u8 state (an index into "states"), u8 flags
+//              (bit 0: u_sat), 6 zero bytes, then one IEEE-754 f64 per name of "fields", in its
+//              order (NaN where the JSON form has null)
+// Every row starts on an 8-byte boundary, so a Float64Array can view a message's numbers; a row
+// is 144 bytes against ~360 as JSON, and its numbers are the loop's doubles bit for bit (as are
+// the JSON form's, written shortest-round-trip; session.csv rounds to 9 digits).
 
 #include <cstdint>
 #include <filesystem>
@@ -59,6 +76,10 @@ struct LiveOptions {
   double default_rate_hz = 50.0;  ///< WS rows per second of session time, unless ?rate=
   double drain_interval_s = 0.02;
   std::string token;  ///< the stop token; empty: 128 random bits from std::random_device
+  /// Where Debian's libjs-dygraphs put its files. A live session's server reads dygraph.min.js
+  /// and dygraph.min.css from here when it starts (a missing or unreadable one is refused then,
+  /// naming the file and the package); `report --serve` needs neither.
+  std::filesystem::path plot_library_dir = "/usr/share/javascript/dygraphs";
   /// Non-empty: `report --serve`, these finished sessions' folders read-only (report_server.hpp)
   /// instead of a session: no stream, no status, nothing to stop.
   std::vector<std::filesystem::path> report_dirs;
@@ -86,8 +107,9 @@ struct LiveCounters {
 
 class LiveServer final : public SessionWatcher {
  public:
-  /// Listens (so a port in use or an address not of this machine is refused here, before any
-  /// session starts: std::invalid_argument naming the endpoint and the reason) and starts the
+  /// Reads the plotting library and listens (so a missing libjs-dygraphs, a port in use or an
+  /// address not of this machine is refused here, before any session starts:
+  /// std::invalid_argument naming the file or the endpoint and the reason) and starts the
   /// server thread. `signals` outlives the server; a stop request is all it is used for.
   LiveServer(const LiveOptions& options, OperatorSignals& signals);
   /// Stops serving and joins the thread.

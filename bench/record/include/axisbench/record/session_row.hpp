@@ -19,6 +19,8 @@ enum class SessionState {
   disarmed,
   aborted
 };
+/// The enum's last state (codes 0..this are the states; the live view's binary form lists them).
+inline constexpr SessionState kLastSessionState = SessionState::aborted;
 
 /// The CSV/JSON name of a state ("closed_loop", ...).
 std::string_view state_name(SessionState state);
