@@ -128,6 +128,17 @@ void wait_drained(const LiveServer& server) {
   // rows_seen counts a batch only after it was offered to every client: nothing to wait for.
 }
 
+// A virtual-clock session watched by `server`, run to its end, and every row it pushed taken by
+// the server (offered to every client).
+ProcedureResult watched_session(LiveServer& server, OperatorSignals& signals,
+                                const std::string& name, double duration_s) {
+  auto o = virtual_session(name, duration_s);
+  o.watcher = &server;
+  auto result = run_session(o, signals);
+  wait_drained(server);
+  return result;
+}
+
 nlohmann::json status_of(std::uint16_t port) {
   const auto r = get(port, "/api/status");
   EXPECT_EQ(r.status, 200);
@@ -328,11 +339,8 @@ TEST(LiveServer, StreamsRowsAtTheAskedRateOfSessionTime) {
   StreamClient fifty(server.port(), "/api/stream");  // the default: 50 rows/s
   wait_for_clients(server, 2);
 
-  auto o = virtual_session("live_stream", 6.0);
-  o.watcher = &server;
-  const auto result = run_session(o, signals);
+  const auto result = watched_session(server, signals, "live_stream", 6.0);
   ASSERT_EQ(result.outcome, SessionOutcome::completed);
-  wait_drained(server);
   const auto c = server.counters();
   ASSERT_EQ(c.ring_dropped, 0u) << "the session's rows fit the ring: all reach the clients";
   ASSERT_EQ(c.client_rows_dropped, 0u);
@@ -405,11 +413,8 @@ TEST(LiveServer, TheBinaryFormCarriesTheJsonFormsRowsBitForBitInUnderHalfTheByte
   StreamClient binary(server.port(), "/api/stream?rate=1000&format=binary");
   StreamClient json(server.port(), "/api/stream?rate=1000&format=json");
   wait_for_clients(server, 2);
-  auto o = virtual_session("live_binary", 6.0);
-  o.watcher = &server;
-  const auto result = run_session(o, signals);
+  const auto result = watched_session(server, signals, "live_binary", 6.0);
   ASSERT_EQ(result.outcome, SessionOutcome::completed);
-  wait_drained(server);
   const auto csv = testing::read_csv(result.folder / "session.csv");
   const std::uint64_t last_step =
       static_cast<std::uint64_t>(csv.number(csv.rows.size() - 1, "step"));
