@@ -5,7 +5,8 @@ Headless Chromium, driven by selenium through chromedriver (Debian: chromium, ch
 python3-selenium; scripts/setup.sh installs them), opens the page of a running real-clock
 `axisbench run --live` against the built-in emulator, sees the plots (dygraphs, from Debian's
 libjs-dygraphs as the server serves it) advance, zooms one by dragging and sees every plot hold
-that window while rows still arrive, goes back to live with a double-click, presses STOP and
+that window while rows still arrive, goes back to live with a double-click, sees the page
+reconnect its closed stream without holding a row twice, presses STOP and
 sees the state become spool_down, then disarmed. Screenshots of the page go into --out (and,
 with --docs-screenshot, one to that path: docs/live-view.png is made this way).
 
@@ -112,6 +113,21 @@ def zoom_and_back(driver, running):
                ADVANCE_S)
 
 
+def reconnect(driver, running):
+    """The stream closed under the page: it reconnects, and the 10 s the server replays then
+    replace what the page held of them, so its rows stay one per step, in order."""
+    in_order = "return rows.every((r, i) => i === 0 || r.step > rows[i - 1].step);"
+    got = driver.execute_script("return got;")
+    first = driver.execute_script("return rows[0].step;")
+    driver.execute_script("stream.close();")
+    wait_until("the page streaming again after its stream was closed",
+               running(lambda: driver.execute_script("return got;") > got + 100), ADVANCE_S)
+    assert driver.execute_script(in_order), "no row twice or out of order after the replay"
+    assert driver.execute_script("return rows[0].step;") == first, "the rows before the replay kept"
+    print(f"test_live_browser: reconnected; {driver.execute_script('return rows.length;')} rows "
+          "held, one per step, in order")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--axisbench", required=True, help="the axisbench binary")
@@ -202,6 +218,7 @@ def main():
         assert not errors, f"errors in the page: {errors}"
 
         zoom_and_back(driver, running)
+        reconnect(driver, running)
 
         # STOP: the first press spools down.
         driver.find_element("id", "stop").click()

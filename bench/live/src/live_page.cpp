@@ -141,7 +141,7 @@ document.getElementById("win").onchange = () => { fresh = true; };
 document.getElementById("live").onclick = backToLive;
 // The stream in its binary form (live_server.hpp): a text message saying the layout, then one
 // binary message per batch. A row becomes an object with the JSON form's keys.
-let layout = null;
+let layout = null, stream = null;  // stream: the WebSocket now open (the browser test closes it)
 function decode(buffer) {
   const v = new DataView(buffer);
   if (!layout || String.fromCharCode(v.getUint8(0), v.getUint8(1), v.getUint8(2), v.getUint8(3)) !==
@@ -158,11 +158,18 @@ function decode(buffer) {
   return out;
 }
 function connect() {
-  const ws = new WebSocket("ws://" + location.host + "/api/stream?rate=50&format=binary");
+  const ws = stream = new WebSocket("ws://" + location.host + "/api/stream?rate=50&format=binary");
   ws.binaryType = "arraybuffer";
   ws.onmessage = ev => {
     if (typeof ev.data === "string") { layout = JSON.parse(ev.data); return; }
     const batch = decode(ev.data);
+    // After a reconnect the server replays its last 10 s: those rows replace the ones held from
+    // that step on (all of them when a new session's steps start again from 0), so the plots
+    // never get a row twice or out of order.
+    if (batch.length && rows.length && batch[0].step <= rows[rows.length - 1].step) {
+      const from = batch[0].step;
+      rows = rows.filter(r => r.step < from);
+    }
     for (const r of batch) { if (r.true_angle_rad) seenTruth = true; rows.push(r); ++got; }
     if (batch.length) {
       fresh = true;
