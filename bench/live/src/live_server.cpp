@@ -158,13 +158,14 @@ std::string read_plot_file(const std::filesystem::path& dir, const char* file) {
   std::ifstream in(path, std::ios::binary);
   std::ostringstream body;
   if (in) body << in.rdbuf();
-  if (!in || body.str().empty()) {
+  std::string text = std::move(body).str();
+  if (!in || text.empty()) {  // an empty file is a broken install, not a library
     throw std::invalid_argument(fmt::format(
         "--live: the page's plotting library {} cannot be read; it is Debian's libjs-dygraphs "
         "(apt-get install libjs-dygraphs, which scripts/setup.sh does)",
         path.string()));
   }
-  return body.str();
+  return text;
 }
 
 std::string random_token() {
