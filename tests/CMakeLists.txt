@@ -58,7 +58,7 @@ add_executable(test_socketcan vcan/test_socketcan.cpp)
 target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transport GTest::gtest_main
   axisbench_warnings)
 
-axisbench_test(test_session bench/test_session.cpp)
+axisbench_test(test_session bench/test_session.cpp bench/test_loop_clock.cpp)
 target_link_libraries(test_session PRIVATE axisbench_bench)
 
 # The bench as a full DroneCAN node in whole sessions (an allocatee beside the static emulator).

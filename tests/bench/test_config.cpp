@@ -110,6 +110,20 @@ TEST(Config, InconsistentPairsNameTheKeys) {
     apply_override(c, "control.known_torque=pendulum");
     expect_config_error([&] { validate(c); }, "control.pendulum_mgl_nm");
   }
+  {
+    // Half a 1 ms step is the most the loop may spin; 0.5 ms is allowed, 0.6 ms is not.
+    Config c;
+    apply_overrides(c, {"control.step_s=0.001", "imu.rate_hz=500", "session.wake_ahead_s=0.0005"});
+    EXPECT_NO_THROW(validate(c));
+    apply_override(c, "session.wake_ahead_s=0.0006");
+    expect_config_error([&] { validate(c); }, "session.wake_ahead_s",
+                        {"control.step_s", "half"});
+  }
+  {
+    Config c;
+    expect_config_error([&] { apply_override(c, "session.wake_ahead_s=0.01"); },
+                        "session.wake_ahead_s", {"0.005"});
+  }
 }
 
 TEST(Config, OverridesAcceptNumbersArraysAndBareWords) {

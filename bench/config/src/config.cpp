@@ -552,6 +552,13 @@ std::vector<ConfigKey> config_keys(Config& c) {
                         "How often the live status line on the console is redrawn (a terminal; "
                         "a pipe gets one line a second). No bus message: the ESC Status and "
                         "NodeStatus rates are can.esc_status_hz and can.node_status_hz."));
+  k.push_back(with_help(
+      real_key("session.wake_ahead_s", c.session.wake_ahead_s, 0.0, 0.005),
+      "Real clock only: the loop asks to be woken this long before each step's deadline and "
+      "spins on the clock to it, so the kernel's wake-up latency is paid before the deadline "
+      "(the step then starts on time unless the wake-up was later than this), at the price of "
+      "up to this much of the loop's CPU every step. At most half of control.step_s; 0: sleep "
+      "to the deadline (cyclictest's way). docs/performance.md has the figures."));
   // [identify]
   k.push_back(text_key("identify.excitation", c.identify.excitation));
   k.push_back(real_key("identify.duration_s", c.identify.duration_s, 2.0, 3600.0));
@@ -860,6 +867,13 @@ void validate(const Config& c) {
                       fmt::format("inconsistent pair: control.step_s ({:g}) must be a whole "
                                   "multiple of rig.plant_step_s ({:g})",
                                   c.control.step_s, c.rig.plant_step_s));
+  }
+  if (c.session.wake_ahead_s > 0.5 * c.control.step_s) {
+    throw ConfigError("session.wake_ahead_s",
+                      fmt::format("inconsistent pair: session.wake_ahead_s ({:g}) must be at "
+                                  "most half of control.step_s ({:g}): the loop would spin "
+                                  "through most of every step",
+                                  c.session.wake_ahead_s, c.control.step_s));
   }
   if (!ratio_is_whole(1.0 / c.imu.rate_hz, c.rig.plant_step_s)) {
     throw ConfigError(

@@ -184,10 +184,14 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   if (calibration) plan.accel_level_offset_rad = calibration->accel_level_rad;
 
   std::unique_ptr<LoopClock> clock;
+  const RealLoopClock* real_clock = nullptr;  // for what its wake-ahead spun, in session.json
   if (o.virtual_clock) {
     clock = std::make_unique<VirtualLoopClock>();
   } else {
-    clock = std::make_unique<RealLoopClock>();
+    auto real = std::make_unique<RealLoopClock>(
+        static_cast<std::uint64_t>(std::llround(config.session.wake_ahead_s * 1e6)));
+    real_clock = real.get();
+    clock = std::move(real);
   }
   // Before the session folder: a SocketCAN interface that is missing, down, not CAN or at
   // another bitrate is refused (transport::CanInterfaceError) with nothing left behind.
@@ -329,6 +333,13 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   j["drift_watch"] = recorder.metrics().drift_json();
   j["timing"] = recorder.timing_json();
   j["timing"]["clock_start_us"] = result.clock_start_us;
+  if (real_clock != nullptr) {
+    // What the wake-ahead cost: the share of the session's wall time the loop spun.
+    j["timing"]["wake_ahead_us"] = real_clock->wake_ahead_us();
+    j["timing"]["spun_us"] = real_clock->spun_us();
+    j["timing"]["spin_fraction"] =
+        wall_s > 0.0 ? static_cast<double>(real_clock->spun_us()) * 1e-6 / wall_s : 0.0;
+  }
   const double simulated_s = static_cast<double>(result.counters.steps) * config.control.step_s;
   const double real_time_factor = wall_s > 0.0 ? simulated_s / wall_s : 0.0;
   if (o.virtual_clock) j["real_time_factor"] = real_time_factor;

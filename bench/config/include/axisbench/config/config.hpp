@@ -192,6 +192,9 @@ struct Config {
     std::string calibration_file = "logs/calibration.json";
     double zero_hold_s = 0.5;     ///< zeros keep being sent this long after an abort
     double status_line_hz = 4.0;  ///< live status line rate (console, not a bus message)
+    /// Real clock: wake this long before each step's deadline and spin to it (0: sleep all
+    /// the way). RealLoopClock says what it buys and costs.
+    double wake_ahead_s = 0.0;
   } session;
   struct Identify {
     std::string excitation = "multisine:amp=0.5,f0=1,f1=8,n=12";

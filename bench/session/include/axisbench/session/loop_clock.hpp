@@ -27,15 +27,71 @@ class LoopClock {
   virtual bool set_on_tick(std::function<void(std::uint64_t)> hook) = 0;
 };
 
+/// The real clock: absolute CLOCK_MONOTONIC deadlines.
+///
+/// With `wake_ahead_us` > 0 (session.wake_ahead_s) the thread asks the kernel to wake it that
+/// long before each deadline and spins on the clock for the rest: the kernel's wake-up latency
+/// (on a VM, a halted vCPU woken by the host: 50-100 us p99 at a 20 ms period here,
+/// docs/performance.md) is then paid before the deadline instead of after it, and the step
+/// starts within a clock read of it unless the wake-up itself was later than the margin. The
+/// price is the spin: up to `wake_ahead_us` of the loop's CPU every period (spun_us() counts
+/// it). 0 (the default) sleeps all the way, as cyclictest does.
 class RealLoopClock final : public LoopClock {
  public:
-  std::uint64_t now_us() override { return transport::monotonic_us(); }
+  /// The two calls the clock makes (injected so tests can drive the spin with a fake time).
+  struct Platform {
+    std::uint64_t (*now_us)();
+    void (*sleep_until_us)(std::uint64_t);
+  };
+
+  explicit RealLoopClock(std::uint64_t wake_ahead_us = 0)
+      : RealLoopClock(wake_ahead_us, {transport::monotonic_us, transport::sleep_until_us}) {}
+  RealLoopClock(std::uint64_t wake_ahead_us, Platform platform)
+      : wake_ahead_us_(wake_ahead_us), platform_(platform) {}
+
+  std::uint64_t now_us() override { return platform_.now_us(); }
+  /// Never returns before `t_us`. Without wake-ahead: one sleep, then one clock read. With
+  /// it: a sleep to `t_us - wake_ahead_us` when that is still ahead, then clock reads until
+  /// one reaches `t_us` (returned, so the lateness is the spin's end, not the sleep's).
   std::uint64_t sleep_until(std::uint64_t t_us) override {
-    transport::sleep_until_us(t_us);
-    return transport::monotonic_us();
+    if (wake_ahead_us_ == 0) {
+      platform_.sleep_until_us(t_us);
+      return platform_.now_us();
+    }
+    std::uint64_t now = platform_.now_us();
+    if (t_us > now + wake_ahead_us_) {
+      platform_.sleep_until_us(t_us - wake_ahead_us_);
+      now = platform_.now_us();
+    }
+    const std::uint64_t spin_from = now;
+    while (now < t_us) {
+      spin_pause();
+      now = platform_.now_us();
+    }
+    spun_us_ += now - spin_from;
+    return now;
   }
   bool is_virtual() const override { return false; }
   bool set_on_tick(std::function<void(std::uint64_t)>) override { return false; }
+
+  std::uint64_t wake_ahead_us() const { return wake_ahead_us_; }
+  /// Microseconds spent spinning to deadlines so far (0 without wake-ahead).
+  std::uint64_t spun_us() const { return spun_us_; }
+
+ private:
+  // Tells the core this is a spin (x86 PAUSE, arm64 YIELD): the sibling hyperthread gets the
+  // pipeline and the loop leaves the spin without a memory-order mis-speculation penalty.
+  static void spin_pause() {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#elif defined(__aarch64__)
+    asm volatile("yield");
+#endif
+  }
+
+  std::uint64_t wake_ahead_us_;
+  Platform platform_;
+  std::uint64_t spun_us_ = 0;
 };
 
 class VirtualLoopClock final : public LoopClock {
