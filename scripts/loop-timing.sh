@@ -86,6 +86,16 @@ echo "loop-timing: CPU $cpu (interrupts so far from unmovable devices there: $(u
 #    0.06 s = 60 steps), the values this script once computed by hand.
 set_1ms=(--set control.step_s=0.001 --set imu.rate_hz=500 --set safety.still_rate_limit_rad_s=0.08)
 set_20ms=(--set control.step_s=0.02)
+# LOOP_WAKE_AHEAD_US: the bench runs wake that long before each deadline and spin onto it
+# (session.wake_ahead_s; 0, the default, sleeps all the way as cyclictest does). Its section in
+# the report is its own ("..., woken ahead (N us)"), beside the sleeping loop's.
+wake_ahead_us="${LOOP_WAKE_AHEAD_US:-0}"
+[[ $wake_ahead_us =~ ^[0-9]+$ && $wake_ahead_us -le 500 ]] || { echo "loop-timing: LOOP_WAKE_AHEAD_US=$wake_ahead_us: whole microseconds, 0 to 500 (half the 1 ms step)" >&2; exit 2; }
+if [[ $wake_ahead_us -gt 0 ]]; then
+  wake_set=(--set "session.wake_ahead_s=$(awk -v us="$wake_ahead_us" 'BEGIN { printf "%g", us / 1e6 }')")
+  set_1ms+=("${wake_set[@]}")
+  set_20ms+=("${wake_set[@]}")
+fi
 # Said where the figures go too (stderr now, and the report's command list): which budgets are
 # scaled, to what, and why, until they are given in seconds.
 budgets_note="Budgets in seconds (safety.overrun_budget_s, safety.tx_failure_budget_s, their defaults): the same time at 1 ms and at 20 ms, nothing scaled by hand."
@@ -209,7 +219,8 @@ commands="$out/commands.md"
 head=$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo "?")
 "$py" "$repo/tools/loop_timing.py" --out "$out" --runs "$runs" --commands "$commands" --cpu "$cpu" \
   --seconds "$([[ $secs == "$secs_20ms" ]] && echo "$secs" || echo "$secs (1 ms) or $secs_20ms (20 ms)")" --commit "$head" \
-  --invocation "LOOP_S=$secs$([[ $secs == "$secs_20ms" ]] || echo " LOOP_S_20MS=$secs_20ms") LOOP_PAIRS=$pairs scripts/loop-timing.sh" \
+  --wake-ahead-us "$wake_ahead_us" \
+  --invocation "LOOP_S=$secs$([[ $secs == "$secs_20ms" ]] || echo " LOOP_S_20MS=$secs_20ms") LOOP_PAIRS=$pairs$([[ $wake_ahead_us -eq 0 ]] || echo " LOOP_WAKE_AHEAD_US=$wake_ahead_us") scripts/loop-timing.sh" \
   >"$out/loop_timing.md"
 cat "$out/loop_timing.md"
 if [[ -n $doc ]]; then
