@@ -1,5 +1,5 @@
 # bench/: the application. Each folder is a layer; a layer links only those below it:
-#   cli -> live -> procedures -> {session, analysis} -> record -> {config, platform}
+#   cli -> live -> procedures -> {session, analysis} -> record -> config -> platform
 #       -> control / drivers / plant_emulator
 # (README.md, "Layout").
 
@@ -11,10 +11,11 @@ target_include_directories(axisbench_config PUBLIC config/include)
 target_link_libraries(axisbench_config
   PUBLIC axisbench_control axisbench_devices axisbench_emulator axisbench_rigbus
          nlohmann_json::nlohmann_json fmt::fmt
-  PRIVATE tomlplusplus::tomlplusplus axisbench_warnings)
+  PRIVATE tomlplusplus::tomlplusplus axisbench_platform axisbench_warnings)
 
 # The process's threads and their scheduling (helper threads, as measured).
-add_library(axisbench_platform platform/src/threads.cpp platform/src/interface_lock.cpp)
+add_library(axisbench_platform platform/src/threads.cpp platform/src/interface_lock.cpp
+  platform/src/files.cpp)
 target_include_directories(axisbench_platform PUBLIC platform/include)
 target_link_libraries(axisbench_platform PUBLIC nlohmann_json::nlohmann_json
   PRIVATE axisbench_warnings)

@@ -116,8 +116,7 @@ TEST(Config, InconsistentPairsNameTheKeys) {
     apply_overrides(c, {"control.step_s=0.001", "imu.rate_hz=500", "session.wake_ahead_s=0.0005"});
     EXPECT_NO_THROW(validate(c));
     apply_override(c, "session.wake_ahead_s=0.0006");
-    expect_config_error([&] { validate(c); }, "session.wake_ahead_s",
-                        {"control.step_s", "half"});
+    expect_config_error([&] { validate(c); }, "session.wake_ahead_s", {"control.step_s", "half"});
   }
   {
     Config c;

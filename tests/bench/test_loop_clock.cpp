@@ -1,9 +1,9 @@
 // The real loop clock's wake-ahead (session.wake_ahead_s) driven by a fake time: where it
 // sleeps to, that it never returns before the deadline, and what it counts as spun.
-#include <gtest/gtest.h>
-
 #include <cstdint>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "axisbench/session/loop_clock.hpp"
 

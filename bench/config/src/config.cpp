@@ -17,6 +17,7 @@
 #include <toml++/toml.h>
 
 #include "axisbench/config/design_check.hpp"
+#include "axisbench/platform/files.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -791,11 +792,9 @@ void load_config_text(Config& config, const std::string& text, const std::string
 }
 
 void load_config_file(Config& config, const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError("", fmt::format("cannot read config file '{}'", path));
-  std::stringstream text;
-  text << in.rdbuf();
-  load_config_text(config, text.str(), path);
+  const auto text = read_whole_file(path);
+  if (!text) throw ConfigError("", fmt::format("cannot read config file '{}'", path));
+  load_config_text(config, *text, path);
 }
 
 void apply_override(Config& config, const std::string& assignment) {

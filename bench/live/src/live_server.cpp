@@ -28,6 +28,7 @@
 #include <nlohmann/json.hpp>
 
 #include "axisbench/live/live_ring.hpp"
+#include "axisbench/platform/files.hpp"
 #include "axisbench/platform/threads.hpp"
 #include "axisbench/record/recorder.hpp"
 
@@ -155,11 +156,8 @@ constexpr PlotFile kPlotFiles[] = {
 
 std::string read_plot_file(const std::filesystem::path& dir, const char* file) {
   const auto path = dir / file;
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream body;
-  if (in) body << in.rdbuf();
-  std::string text = std::move(body).str();
-  if (!in || text.empty()) {  // an empty file is a broken install, not a library
+  std::string text = read_whole_file(path).value_or("");
+  if (text.empty()) {  // an empty file is a broken install, not a library
     throw std::invalid_argument(fmt::format(
         "--live: the page's plotting library {} cannot be read; it is Debian's libjs-dygraphs "
         "(apt-get install libjs-dygraphs, which scripts/setup.sh does)",
@@ -937,11 +935,9 @@ http::response<http::string_body> LiveServer::Impl::handle(
   if (path == "/api/session") {
     if (!get) return wrong_method("GET");
     if (!session_known) return text(http::status::service_unavailable, "no session yet");
-    std::ifstream in(dir / "session.json");
-    if (!in) return text(http::status::service_unavailable, "session.json cannot be read");
-    std::ostringstream body;
-    body << in.rdbuf();
-    return answer(http::status::ok, "application/json", body.str());
+    auto body = read_whole_file(dir / "session.json");
+    if (!body) return text(http::status::service_unavailable, "session.json cannot be read");
+    return answer(http::status::ok, "application/json", std::move(*body));
   }
   if (path == "/api/stream") {
     if (!get) return wrong_method("GET");

@@ -9,6 +9,8 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "axisbench/platform/files.hpp"
+
 namespace axisbench::bench {
 namespace {
 
@@ -285,11 +287,8 @@ ReportAnswer report_answer(const std::vector<std::filesystem::path>& dirs, std::
   const std::string prefix = fmt::format("/s/{}/", n);
   if (name.empty()) {
     std::string body = "<nav><a href=\"/\">all sessions</a></nav>" + file_links(n, dir);
-    std::ifstream in(dir / "report.md");
-    if (in) {
-      std::ostringstream md;
-      md << in.rdbuf();
-      body += markdown_html(md.str(), prefix);
+    if (const auto md = read_whole_file(dir / "report.md")) {
+      body += markdown_html(*md, prefix);
     } else {
       body += fmt::format(
           "<h1>{}</h1><p>No report.md in this folder yet (<code>axisbench report {}</code> "
@@ -313,11 +312,9 @@ ReportAnswer report_answer(const std::vector<std::filesystem::path>& dirs, std::
             fmt::format("{} is {} bytes, more than the {} this view serves: copy it from {}\n",
                         std::string(name), size, kMaxFileBytes, dir.string()),
             {}};
-  std::ifstream in(file, std::ios::binary);
-  if (!in) return not_found();
-  std::ostringstream body;
-  body << in.rdbuf();
-  ReportAnswer a{200, type, body.str(), {}};
+  auto body = read_whole_file(file);
+  if (!body) return not_found();
+  ReportAnswer a{200, type, std::move(*body), {}};
   if (file.extension() == ".csv") {
     // The folder's name in the saved file's, reduced to plain characters (it goes in a header).
     std::string folder = dir.filename().string();

@@ -9,6 +9,7 @@
 
 #include "axisbench/analysis/report.hpp"
 #include "axisbench/control/controller_factory.hpp"
+#include "axisbench/platform/files.hpp"
 #include "axisbench/procedures/design.hpp"
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/record/session_files.hpp"
@@ -139,11 +140,9 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
 }
 
 TunePlan load_tune_plan(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError("", "cannot read plan " + path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return parse_tune_plan(text.str(), path);
+  const auto text = read_whole_file(path);
+  if (!text) throw ConfigError("", "cannot read plan " + path);
+  return parse_tune_plan(*text, path);
 }
 
 double reference_command_peak_nm(const Config& c, const TunePlan& plan) {
