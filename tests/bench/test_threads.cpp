@@ -335,5 +335,22 @@ TEST(Threads, RunRtOnTheLoopbackRigKeepsTheLoopAloneAndRunsDry) {
   for (const auto& t : j["threads"]) EXPECT_NE(t["name"], "ab-emulator");
 }
 
+// session.wake_ahead_s reaches the real clock and session.json says what it cost; without it
+// the loop never spins. (How the spin itself behaves: test_loop_clock.cpp, on a fake time.)
+TEST(Threads, ARealClockSessionRecordsItsWakeAheadAndWhatItSpun) {
+  const auto sleeping = run_rt("threads_sleeping", {"--can", "loopback", "--duration", "0.5"});
+  ASSERT_TRUE(sleeping.contains("timing")) << sleeping.dump(1);
+  EXPECT_EQ(sleeping["timing"]["wake_ahead_us"], 0);
+  EXPECT_EQ(sleeping["timing"]["spun_us"], 0);
+  EXPECT_EQ(sleeping["timing"]["spin_fraction"], 0.0);
+  const auto woken = run_rt("threads_woken", {"--can", "loopback", "--duration", "0.5", "--set",
+                                              "session.wake_ahead_s=0.0002"});
+  EXPECT_EQ(woken["outcome"], "completed");
+  EXPECT_EQ(woken["timing"]["wake_ahead_us"], 200);
+  const double fraction = woken["timing"]["spin_fraction"].get<double>();
+  EXPECT_GE(fraction, 0.0);
+  EXPECT_LE(fraction, 1.0);
+}
+
 }  // namespace
 }  // namespace axisbench::bench
