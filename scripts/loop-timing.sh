@@ -92,9 +92,9 @@ set_20ms=(--set control.step_s=0.02)
 wake_ahead_us="${LOOP_WAKE_AHEAD_US:-0}"
 [[ $wake_ahead_us =~ ^[0-9]+$ && $wake_ahead_us -le 500 ]] || { echo "loop-timing: LOOP_WAKE_AHEAD_US=$wake_ahead_us: whole microseconds, 0 to 500 (half the 1 ms step)" >&2; exit 2; }
 if [[ $wake_ahead_us -gt 0 ]]; then
-  wake_set=(--set "session.wake_ahead_s=$(awk -v us="$wake_ahead_us" 'BEGIN { printf "%g", us / 1e6 }')")
-  set_1ms+=("${wake_set[@]}")
-  set_20ms+=("${wake_set[@]}")
+  wake_s=$(awk -v us="$wake_ahead_us" 'BEGIN { printf "%g", us / 1e6 }')
+  set_1ms+=(--set "session.wake_ahead_s=$wake_s")
+  set_20ms+=(--set "session.wake_ahead_s=$wake_s")
 fi
 # Said where the figures go too (stderr now, and the report's command list): which budgets are
 # scaled, to what, and why, until they are given in seconds.

@@ -327,19 +327,18 @@ def splice(doc, section):
     heading = new.splitlines()[0]
     with open(doc) as f:
         lines = f.read().splitlines(keepends=True)
+    def section_end(start):
+        return next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+
     start = next((i for i, l in enumerate(lines) if l.rstrip() == heading), None)
-    if start is None and heading.startswith(HEADING + ","):
-        # A woken-ahead run's section goes right after the sleeping loop's, the first time.
+    if start is not None:
+        end = section_end(start)  # the section is replaced
+    else:
+        # A woken-ahead run's section the first time: inserted right after the sleeping loop's.
         base = next((i for i, l in enumerate(lines) if l.rstrip() == HEADING), None)
-        if base is not None:
-            start = next((i for i in range(base + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
-            text = "".join(lines[:start]) + new + "\n" + "".join(lines[start:])
-            with open(doc, "w") as f:
-                f.write(text)
-            return
-    if start is None:
-        sys.exit(f"loop_timing: {heading!r} not found in {doc}")
-    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        if base is None or not heading.startswith(HEADING + ","):
+            sys.exit(f"loop_timing: {heading!r} not found in {doc}")
+        start = end = section_end(base)
     text = "".join(lines[:start]) + new + "\n" + "".join(lines[end:])
     # The page's first line says every figure came from one performance.sh run; no longer so.
     claim = "every figure below was measured in that run"
