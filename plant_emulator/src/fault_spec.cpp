@@ -101,14 +101,17 @@ std::string_view fault_spec_forms() {
          "  babble@T[+D]          a babbling node holds the bus at full load from T s (for D s)\n"
          "  node-restart:imu|esc@T  the IMU node or every ESC node restarts at T s\n"
          "  node-health:imu|esc:warning|error|critical@T  NodeStatus health from T s on\n"
-         "  esc-refuse:INDEX@T    ESC INDEX (0-31) disarms itself at T s (zero output, 0 rpm)";
+         "  esc-refuse:INDEX@T    ESC INDEX (0-31) disarms itself at T s (zero output, 0 rpm)\n"
+         "  power-cycle@T         every firmware board loses power at T s and boots (RAM lost, "
+         "flash kept)";
 }
 
 FaultSpec parse_fault(std::string_view text) {
   for (const auto& [prefix, kind] :
        {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
         std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck},
-        std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan}}) {
+        std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan},
+        std::pair{std::string_view("power-cycle@"), FaultSpec::Kind::power_cycle}}) {
     if (text.substr(0, prefix.size()) == prefix) {
       FaultSpec spec;
       spec.text = std::string(text);
@@ -251,7 +254,7 @@ bool is_bus_fault(FaultSpec::Kind kind) {
 
 std::string_view bus_fault_names() {
   return "imu-silence, imu-stuck, imu-nan, esc-silence, drop, bad-crc, bad-dlc, foreign-flood, "
-         "babble, node-restart, node-health, esc-refuse";
+         "babble, node-restart, node-health, esc-refuse, power-cycle";
 }
 
 bool has_start_time(FaultSpec::Kind kind) {
@@ -267,6 +270,7 @@ bool has_start_time(FaultSpec::Kind kind) {
     case FaultSpec::Kind::node_restart:
     case FaultSpec::Kind::node_health:
     case FaultSpec::Kind::esc_refuse:
+    case FaultSpec::Kind::power_cycle:
       return true;
     default:
       return false;
@@ -355,6 +359,10 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
         out.has_bus_faults = true;
         break;
       }
+      case FaultSpec::Kind::power_cycle:
+        out.bus.power_cycle_at_s = std::min(out.bus.power_cycle_at_s, f.at_s);
+        out.has_bus_faults = true;
+        break;
     }
   }
   return out;

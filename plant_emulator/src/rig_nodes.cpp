@@ -118,6 +118,15 @@ void EmulatedRigNodes::static_restarts_and_refusals(std::uint64_t now_us) {
       ++counters_.restarts;
     }
   }
+  // power-cycle@T: the static nodes have no RAM worth the name; both restart as node-restart.
+  if (!power_cycle_done_ && t >= faults_.power_cycle_at_s) {
+    power_cycle_done_ = true;
+    for (std::size_t target = 0; target < 2; ++target) {
+      static_boot_us_[target] = now_us;
+      static_restart_until_us_[target] = now_us + kStaticRebootUs;
+      ++counters_.restarts;
+    }
+  }
   for (int k = 0; k < params_.esc_count; ++k) {
     const auto kk = static_cast<std::size_t>(k);
     const bool rebooting = now_us < static_restart_until_us_[1];

@@ -148,6 +148,38 @@ void NodeParamStore::set(const dronecan::UniqueId& node, std::string_view name,
   write();
 }
 
+void NodeParamStore::set_all(const dronecan::UniqueId& node,
+                             std::span<const std::pair<std::string, std::int64_t>> values) {
+  const std::string prefix = hex(node) + " ";
+  bool changed = false;
+  for (const auto& [name, value] : values) {
+    auto [it, inserted] = values_.try_emplace(prefix + name, value);
+    if (!inserted && it->second != value) {
+      it->second = value;
+      changed = true;
+    }
+    changed = changed || inserted;
+  }
+  if (changed) write();
+}
+
+void NodeParamStore::erase_parameters(const dronecan::UniqueId& node) {
+  const std::string prefix = hex(node) + " ";
+  for (auto it = values_.lower_bound(prefix);
+       it != values_.end() && it->first.compare(0, prefix.size(), prefix) == 0;) {
+    if (is_power_record(std::string_view(it->first).substr(prefix.size()))) {
+      ++it;
+    } else {
+      it = values_.erase(it);
+    }
+  }
+  write();
+}
+
+bool NodeParamStore::is_power_record(std::string_view name) noexcept {
+  return !name.empty() && std::islower(static_cast<unsigned char>(name[0])) != 0;
+}
+
 void NodeParamStore::write() const {
   if (path_.empty()) return;
   std::ofstream out(path_, std::ios::trunc);

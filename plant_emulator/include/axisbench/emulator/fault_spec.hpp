@@ -25,6 +25,9 @@
 //   node-health:imu|esc:warning|error|critical@T
 //                         from T s on the node(s) report that health in NodeStatus (and in
 //                         GetNodeInfo's status)
+//   power-cycle@T         at T s every firmware board loses power and boots: RAM lost (its node
+//                         ID, RAM parameters, arming), flash kept; as node-restart of both in
+//                         the static profile
 //   esc-refuse:INDEX@T    from T s on the ESC driving RawCommand index INDEX (0-31) disarms
 //                         itself: its output stays zero whatever it is commanded, it keeps
 //                         publishing NodeStatus and Status, and its rpm falls to 0
@@ -61,7 +64,8 @@ struct FaultSpec {
     babble,
     node_restart,
     node_health,
-    esc_refuse
+    esc_refuse,
+    power_cycle
   };
   Kind kind = Kind::torque_step;
   double value = 0.0;  ///< N m, a factor, a probability, an ESC index or a node ID; for
@@ -112,7 +116,8 @@ struct BusFaults {
   std::array<double, 2> node_health_at_s{std::numeric_limits<double>::infinity(),
                                          std::numeric_limits<double>::infinity()};
   std::array<std::uint8_t, 2> node_health_level{0, 0};
-  std::array<double, 32> esc_refuse_at_s = filled_infinity();  ///< by RawCommand ESC index
+  std::array<double, 32> esc_refuse_at_s = filled_infinity();         ///< by RawCommand ESC index
+  double power_cycle_at_s = std::numeric_limits<double>::infinity();  ///< every board boots
 
   static std::array<double, 32> filled_infinity() {
     std::array<double, 32> a{};

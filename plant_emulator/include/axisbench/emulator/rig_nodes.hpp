@@ -25,6 +25,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "axisbench/dronecan/allocation.hpp"
@@ -78,8 +79,21 @@ dronecan::UniqueId emulated_unique_id(std::uint8_t role) noexcept;
 /// path, also in that file (`plant-emulator --state FILE`), rewritten on every change.
 /// File format: one `<32 hex digits of the unique ID> <NAME> <integer>` per line; '#' lines
 /// and blank lines are comments.
+///
+/// Besides the flash, each firmware board keeps its power record here (EmulatorOptions::
+/// keep_powered): names beginning with a lowercase letter, which no firmware parameter has
+/// (both firmwares' names are upper case):
+///   `power.node_id`       the node ID it runs with (0: still without one)
+///   `power.boot_unix_ms`  the Unix time (ms) of its last boot
+///   `ram.<NAME>`          the value of parameter NAME in its RAM (AM32 sets live in RAM until
+///                         ExecuteOpcode save)
+/// A board writes its record whenever one of these changes (boot, allocation, a RAM value).
 class NodeParamStore {
  public:
+  /// Prefixes of the power-record names (reserved: lower case).
+  static constexpr std::string_view kPowerPrefix = "power.";
+  static constexpr std::string_view kRamPrefix = "ram.";
+
   NodeParamStore() = default;
   /// Reads `path` when it exists (a missing file is an empty store, created on the first
   /// save). Throws std::runtime_error naming the file and line on a malformed line.
@@ -89,6 +103,15 @@ class NodeParamStore {
   /// Stores one value (and rewrites the file, if any). Throws std::runtime_error naming the
   /// file when it cannot be written.
   void set(const dronecan::UniqueId& node, std::string_view name, std::int64_t value);
+  /// Stores several values of one node with one rewrite of the file (values equal to the
+  /// stored ones cost no write). Throws as set().
+  void set_all(const dronecan::UniqueId& node,
+               std::span<const std::pair<std::string, std::int64_t>> values);
+  /// Removes every saved firmware parameter of `node` (the names not reserved above), as a
+  /// firmware's storage erase does; its power record stays. Rewrites the file; throws as set().
+  void erase_parameters(const dronecan::UniqueId& node);
+  /// True when `name` is a reserved power-record name (begins with a lowercase letter).
+  static bool is_power_record(std::string_view name) noexcept;
   const std::string& path() const noexcept { return path_; }
   std::size_t size() const noexcept { return values_.size(); }
 
@@ -105,6 +128,16 @@ struct EmulatorOptions {
   bool esc_telemetry = true;
   /// Saved parameters; null: the nodes keep their own store for their life.
   NodeParamStore* store = nullptr;
+  /// The boards stay powered between emulators (one per `axisbench` command): a firmware board
+  /// with a power record in `store` is restored as running (its node ID, uptime, RAM
+  /// parameters, mode, 1 Hz phase; safety on, outputs 0, ESCs not armed) instead of booting.
+  /// A board boots only without a record, on RestartNode, node-restart or power-cycle@T.
+  /// false: every board boots at `start_us` (a new process is a power-on).
+  bool keep_powered = false;
+  /// The Unix time in us at `start_us`, given by the caller (the emulator reads no clock): a
+  /// restored board's uptime is this minus its recorded boot time; boot times are recorded
+  /// from it. 0 with keep_powered: a restored board's uptime starts at 0.
+  std::uint64_t wall_clock_us = 0;
 };
 
 /// What an emulated firmware node is, for logs and tests.
@@ -114,6 +147,7 @@ struct EmulatedNodeInfo {
   std::string name;          ///< as GetNodeInfo reports it
   std::uint8_t node_id = 0;  ///< 0 while it has none
   std::uint32_t restarts = 0;
+  bool restored = false;  ///< kept powered from an earlier emulator (keep_powered), not booted
 };
 
 struct RigNodesCounters {
@@ -132,8 +166,11 @@ struct RigNodesCounters {
   std::uint64_t allocation_requests = 0;  ///< anonymous Allocation requests sent
   std::uint64_t service_requests = 0;     ///< requests addressed to an emulated node
   std::uint64_t service_responses = 0;    ///< responses sent
-  std::uint64_t restarts = 0;             ///< node restarts (RestartNode, node-restart fault)
-  std::uint64_t refused_commands = 0;     ///< steps with a non-zero command held at zero
+  std::uint64_t restarts = 0;  ///< node restarts (RestartNode, node-restart, power-cycle)
+  std::uint64_t restored = 0;  ///< boards restored as powered (keep_powered)
+  /// AP_Periph: GetNodeInfo responses sent to Allocation messages (the data type ID quirk)
+  std::uint64_t allocation_quirk_responses = 0;
+  std::uint64_t refused_commands = 0;  ///< steps with a non-zero command held at zero
 };
 
 class EmulatedRigNodes {
@@ -201,6 +238,11 @@ class EmulatedRigNodes {
   dronecan::NodeStatus fw_node_status(const FwNode& node, std::uint64_t now_us) const;
   void fw_save(FwNode& node);
   void fw_erase(FwNode& node);
+  // Power records (keep_powered): written on every change, read once at construction.
+  void fw_write_power(const FwNode& node, std::uint64_t now_us);
+  bool fw_restore(FwNode& node);
+  void fw_restart(FwNode& node, std::uint64_t now_us);
+  void fw_allocation_quirk(const dronecan::RxTransfer& t, std::uint64_t now_us);
 
   EmulatedRig& rig_;
   rigbus::RigBusParams params_;
@@ -238,6 +280,7 @@ class EmulatedRigNodes {
   std::array<std::uint64_t, 2> static_restart_until_us_{};  ///< node-restart, static profile
   std::array<std::uint64_t, 2> static_boot_us_{};
   std::array<bool, 2> restart_done_{};
+  bool power_cycle_done_ = false;
 };
 
 }  // namespace axisbench::emulator
