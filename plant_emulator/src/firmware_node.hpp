@@ -53,13 +53,27 @@ struct EmulatedRigNodes::FwNode {
   std::optional<dronecan::Transmitter> tx;
   std::uint8_t node_id = 0;
   std::uint8_t anonymous_tid = 0;
-  std::uint64_t boot_us = 0;
+  std::uint64_t boot_us = 0;         ///< bus time at which `uptime_base_us` of uptime had passed
+  std::uint64_t uptime_base_us = 0;  ///< 0 after a boot; a restored board's uptime at start
+  std::uint64_t boot_unix_ms = 0;    ///< power.boot_unix_ms
+  bool restored = false;
   std::uint64_t reboot_at_us = std::numeric_limits<std::uint64_t>::max();
   std::uint32_t restarts = 0;
   std::uint8_t mode = dronecan::NodeStatus::kModeOperational;
   std::uint64_t next_1hz_us = 0;
   std::uint64_t next_telem_us = 0;
   std::uint16_t commands_since_status = 0;
+  /// AP_Periph: node_status.vendor_specific_status_code, 0 (static storage) until the first
+  /// node_status_send() sets the capped free memory.
+  std::uint16_t periph_vendor_code = 0;
+
+  // AP_Periph IMU board (AP_Periph.cpp init(), imu.cpp can_imu_update()).
+  bool imu_thread = false;  ///< INS_SAMPLE_RATE was non-zero at boot: the IMU thread runs
+  std::uint64_t last_imu_us = 0;
+  bool imu_sent = false;
+  std::array<double, 3> gyro_integral{};  ///< accumulated over the samples not yet sent
+  std::array<double, 3> accel_integral{};
+  double interval_s = 0.0;
 
   // AP_Periph ESC board (rc_out.cpp): per motor output (output n drives motor n-1).
   bool safety_off = false;

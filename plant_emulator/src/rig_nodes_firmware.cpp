@@ -10,6 +10,19 @@
 //                Tools/AP_Periph/imu.cpp
 //  [periph-ver]  ArduPilot/ardupilot@0268976dac645ce036dd4372db7ec64ec40c3644
 //                Tools/AP_Periph/version.h (AP_Periph 1.3)
+//  [periph-imu25] ArduPilot/ardupilot@82c18c1ca890d9d2cdeb239972b96fb9d1337c03
+//                Tools/AP_Periph/imu.cpp (the 2025 can_imu_update(): rate_gyro_latest filled,
+//                delay 1000/INS_SAMPLE_RATE ms per loop)
+//  [periph-main] Tools/AP_Periph/AP_Periph.cpp init() of the 2025 tree (AP_PERIPH_IMU_ENABLED:
+//                "if (g.imu_sample_rate) { imu.init(...); thread_create(can_imu_update) }")
+//  [periph-par2] ArduPilot/ardupilot@9f045c9d8cae315c5d7756081ae3c19bf09f67d3
+//                Tools/AP_Periph/Parameters.cpp load_parameters() (FORMAT_VERSION) and
+//                ESC_CMD_TIMO; Parameters.h k_format_version = 2
+//  [periph-brd]  Tools/ardupilotwaf/boards.py, class sitl_periph_universal (APJ_BOARD_ID 100,
+//                CAN_APP_NODE_NAME "org.ardupilot.ap_periph_universal", 33 characters)
+//  [canard]      DroneCAN/libcanard canard.c canardRequestOrRespondObj() (no check of the
+//                destination) and canardHandleRxFrame() (the CRC of a multi-frame transfer
+//                with the signature shouldAcceptTransfer() gave)
 //  [am32-can]    am32-firmware/AM32@ea6b5077c554d7f2cfdbc0d47de4a4fb89d4e3ab
 //                Src/DroneCAN/DroneCAN.c
 //  [am32-main]   am32-firmware/AM32 Src/main.c, tenKhzRoutine() (self-arming)
@@ -51,6 +64,16 @@ constexpr std::int64_t kFunctionRcin1 = 51;
 constexpr std::int64_t kPeriphMotorMax = 32;
 // AP_Param's AP_MAX_NAME_SIZE: [periph-can] handle_param_getset() finds nothing for a longer name.
 constexpr std::size_t kPeriphMaxNameSize = 16;
+// [periph-par2] Parameters::k_format_version.
+constexpr std::int64_t kPeriphFormatVersion = 2;
+// [periph-can] node_status_send(): MIN(hal.util->available_memory(), UINT16_MAX); a board has
+// more than 64 KiB free.
+constexpr std::uint16_t kPeriphFreeMemoryCapped = 65535;
+// [periph-brd] APJ_BOARD_ID of sitl_periph_universal, the universal board the emulated boards
+// are modelled on: [periph-can] handle_get_node_info() sends APJ_BOARD_ID >> 8, & 0xFF.
+constexpr std::uint16_t kPeriphBoardId = 100;
+// The image CRC of the emulated firmware's app descriptor (image_crc1, image_crc2): fixed.
+constexpr std::uint64_t kPeriphImageCrc = 0x41584245'4d553238ULL;  // "AXBEMU28"
 
 dronecan::DataType with_id(dronecan::DataType type, std::uint16_t id) {
   type.id = id;
@@ -68,6 +91,14 @@ std::string hex(const dronecan::UniqueId& id) {
 }
 
 using Kind = EmulatedRigNodes::FwParam;
+
+const std::string kRecordNodeId = std::string(NodeParamStore::kPowerPrefix) + "node_id";
+const std::string kRecordBoot = std::string(NodeParamStore::kPowerPrefix) + "boot_unix_ms";
+const std::string kRecordImuThread = std::string(NodeParamStore::kPowerPrefix) + "imu_thread";
+
+std::string ram_name(const std::string& param) {
+  return std::string(NodeParamStore::kRamPrefix) + param;
+}
 
 }  // namespace
 
@@ -209,25 +240,36 @@ void EmulatedRigNodes::fw_setup(std::uint64_t seed) {
     // [periph-can] handle_get_node_info(): CAN_APP_NODE_NAME, "org.ardupilot." CHIBIOS_BOARD_NAME
     // (AP_Periph.h); the emulated boards have their own board names.
     n.name = std::string("org.ardupilot.") + board;
-    // [periph-ver] FW_MAJOR 1, FW_MINOR 3. The firmware also sets VCS_COMMIT and IMAGE_CRC from
-    // its app descriptor; the emulator has no image, so it gives the commit of [periph-can]
-    // (the behaviour it follows) and no image CRC.
+    // [periph-ver] FW_MAJOR 1, FW_MINOR 3. [periph-can] handle_get_node_info(): flags
+    // VCS_COMMIT | IMAGE_CRC (3), git_hash and image_crc1/2 of the app descriptor: the commit of
+    // [periph-can] (the behaviour followed) and a fixed image CRC.
     n.software.major = 1;
     n.software.minor = 3;
-    n.software.optional_field_flags = dronecan::SoftwareVersion::kFlagVcsCommit;
+    n.software.optional_field_flags =
+        dronecan::SoftwareVersion::kFlagVcsCommit | dronecan::SoftwareVersion::kFlagImageCrc;
     n.software.vcs_commit = 0x098928a0U;
-    // [periph-can]: APJ_BOARD_ID >> 8 and & 0xFF; no APJ board ID for an emulated board.
-    n.hw_major = 0;
-    n.hw_minor = 0;
+    n.software.image_crc = kPeriphImageCrc;
+    n.hw_major = static_cast<std::uint8_t>(kPeriphBoardId >> 8);
+    n.hw_minor = static_cast<std::uint8_t>(kPeriphBoardId & 0xFF);
+    // [periph-par2] FORMAT_VERSION: GSCALAR default 0, load_parameters() saves k_format_version
+    // (2) after a wipe, so the commissioned flash holds 2. AP_Int16.
+    n.params.push_back(
+        {"FORMAT_VERSION", Kind::Kind::kInt16, 0, 32767, 0, kPeriphFormatVersion, 0});
     // [periph-par] CAN_NODE: "Value of 0 requests any ID from a DNA server"; default
     // HAL_CAN_DEFAULT_NODE_ID (0 on the boards without a fixed one). Stored as AP_Int16.
     n.params.push_back({"CAN_NODE", Kind::Kind::kInt16, 0, 127, 0, 0, 0});
     return n;
   };
 
-  fw_nodes_.push_back(periph_node(FwRole::kImu, kRoleApPeriphImu, "AXBEMU_IMU"));
+  // 33 characters, as the universal board's "org.ardupilot.ap_periph_universal" [periph-brd].
+  FwNode imu = periph_node(FwRole::kImu, kRoleApPeriphImu, "AXBEMU_periph_imu_1");
+  // [periph-main] INS_SAMPLE_RATE: firmware default 0 (no IMU thread, no RawIMU); the emulated
+  // rig comes commissioned with its IMU rate.
+  imu.params.push_back({"INS_SAMPLE_RATE", Kind::Kind::kInt16, 0, 1000, 0,
+                        static_cast<std::int64_t>(std::lround(params_.imu_rate_hz)), 0});
+  fw_nodes_.push_back(std::move(imu));
   if (options_.profile == NodeProfile::kApPeriph) {
-    FwNode esc = periph_node(FwRole::kPeriphEsc, kRoleApPeriphEsc, "AXBEMU_ESC");
+    FwNode esc = periph_node(FwRole::kPeriphEsc, kRoleApPeriphEsc, "AXBEMU_periph_esc_1");
     // Output n drives motor n-1. The firmware default is RCIN n ([periph-rc] rcout_init()); the
     // emulated rig comes commissioned: OUTn_FUNCTION = Motor(esc index + 1), i.e. 33 + the
     // RawCommand index configured for that motor (can.esc_indices).
@@ -236,8 +278,9 @@ void EmulatedRigNodes::fw_setup(std::uint64_t seed) {
       esc.params.push_back({"OUT" + std::to_string(k + 1) + "_FUNCTION", Kind::Kind::kInt16, 0, 200,
                             kFunctionRcin1 + k, kFunctionMotor1 + params_.esc_indices[kk], 0});
     }
-    // [periph-par] ESC_CMD_TIMO default 200 ms (0: never time out), ESC_TELEM_RATE default
-    // AP_PERIPH_ESC_TELEM_RATE_DEFAULT 50 Hz (RebootRequired).
+    // [periph-par2] ESC_CMD_TIMO default 200 ms, range 0-10000, "To disable zeroing of outputs
+    // in event of CAN loss, use 0"; ESC_TELEM_RATE default AP_PERIPH_ESC_TELEM_RATE_DEFAULT
+    // 50 Hz (RebootRequired).
     esc.params.push_back({"ESC_CMD_TIMO", Kind::Kind::kInt16, 0, 10000, 200, 200, 0});
     esc.params.push_back({"ESC_TELEM_RATE", Kind::Kind::kInt16, 0, 1000, 50, 50, 0});
     fw_nodes_.push_back(std::move(esc));
@@ -276,13 +319,132 @@ void EmulatedRigNodes::fw_setup(std::uint64_t seed) {
   }
   for (auto& n : fw_nodes_) {
     n.seed = (seed ^ 0xA5A5F00DULL) * 0x9E3779B97F4A7C15ULL + n.role_byte;
-    fw_boot(n, start_us_);
+    if (!(options_.keep_powered && fw_restore(n))) fw_boot(n, start_us_);
   }
+}
+
+namespace {
+
+// What a board's RAM holds after a boot, and what a restored board starts with besides its
+// node ID, uptime and parameters: safety on, outputs 0, not armed, no command seen.
+void reset_outputs(EmulatedRigNodes::FwNode& n, std::uint64_t now_us) {
+  n.reboot_at_us = std::numeric_limits<std::uint64_t>::max();
+  n.commands_since_status = 0;
+  // [periph-rc] rcout_init(): "start up with safety enabled"; telemetry period from
+  // ESC_TELEM_RATE, constrained to 1..1000 Hz, in whole ms.
+  n.safety_off = false;
+  n.new_data = false;
+  n.last_num_channels = 0;
+  n.last_command_us = now_us;
+  n.last_telem_us = now_us;
+  const std::int64_t rate = std::clamp<std::int64_t>(n.get("ESC_TELEM_RATE"), 1, 1000);
+  n.telem_period_us = static_cast<std::uint64_t>(1000 / rate) * 1000U;
+  n.output.fill(0);
+  n.dronecan_armed = false;
+  n.armed = false;
+  n.input_set = false;
+  n.last_can_input = 0;
+  n.last_raw_command_us = 0;
+  n.zero_running = false;
+  n.imu_sent = false;
+  n.gyro_integral.fill(0.0);
+  n.accel_integral.fill(0.0);
+  n.interval_s = 0.0;
+}
+
+// The next instant, at or after `from_us`, at which a board `uptime_us` into its life at
+// `from_us` reaches a whole multiple of `period_us` of uptime (its periodic task's phase).
+std::uint64_t next_phase(std::uint64_t from_us, std::uint64_t uptime_us, std::uint64_t period_us) {
+  return from_us + (period_us - uptime_us % period_us) % period_us;
+}
+
+// The Unix time (ms) at bus time `now_us`: the caller's wall clock at start_us, plus the time
+// since.
+std::uint64_t unix_ms_at(const EmulatorOptions& options, std::uint64_t start_us,
+                         std::uint64_t now_us) {
+  const std::uint64_t since_start = now_us > start_us ? now_us - start_us : 0;
+  return (options.wall_clock_us + since_start) / 1000U;
+}
+
+}  // namespace
+
+void EmulatedRigNodes::fw_write_power(const FwNode& n, std::uint64_t now_us) {
+  (void)now_us;
+  std::vector<std::pair<std::string, std::int64_t>> record;
+  record.reserve(n.params.size() + 3);
+  record.emplace_back(kRecordNodeId, n.node_id);
+  record.emplace_back(kRecordBoot, static_cast<std::int64_t>(n.boot_unix_ms));
+  if (n.role == FwRole::kImu) record.emplace_back(kRecordImuThread, n.imu_thread ? 1 : 0);
+  for (const auto& p : n.params) record.emplace_back(ram_name(p.name), p.value);
+  store_->set_all(n.unique_id, record);
+}
+
+bool EmulatedRigNodes::fw_restore(FwNode& n) {
+  const auto boot_ms = store_->get(n.unique_id, kRecordBoot);
+  if (!boot_ms || *boot_ms < 0) return false;
+  // RAM as the last command left it: each parameter's RAM value, else its flash.
+  for (auto& p : n.params) {
+    p.value = store_->get(n.unique_id, ram_name(p.name))
+                  .value_or(store_->get(n.unique_id, p.name).value_or(p.commissioned));
+  }
+  n.params_changed(kFunctionMotor1);
+  n.boot_unix_ms = static_cast<std::uint64_t>(*boot_ms);
+  // Uptime continues from the boot: wall clock now minus the boot time, never negative, kept as
+  // an offset so that a small start_us cannot underflow.
+  const std::uint64_t boot_us = n.boot_unix_ms * 1000U;
+  n.uptime_base_us = options_.wall_clock_us > boot_us ? options_.wall_clock_us - boot_us : 0;
+  n.boot_us = start_us_;
+  n.tx.reset();
+  n.allocation.reset();
+  n.anonymous_tid = 0;
+  n.node_id = 0;
+  const std::int64_t id = store_->get(n.unique_id, kRecordNodeId).value_or(0);
+  if (id >= 1 && id <= 127) {
+    // A running board keeps its ID until it reboots: no Allocation request.
+    n.node_id = static_cast<std::uint8_t>(id);
+    n.tx.emplace(n.node_id);
+  } else {
+    // Still without one: it keeps asking.
+    n.allocation.emplace(dronecan::AllocationClientConfig{n.unique_id, 0, n.seed + n.restarts},
+                         start_us_);
+  }
+  if (n.role == FwRole::kAm32Esc) {
+    n.mode = dronecan::NodeStatus::kModeOperational;
+    n.next_1hz_us = next_phase(start_us_, n.uptime_base_us, kSecondUs);
+    const std::int64_t rate = n.get("TELEM_RATE");
+    n.next_telem_us = rate > 0 ? next_phase(start_us_, n.uptime_base_us,
+                                            kSecondUs / static_cast<std::uint64_t>(rate))
+                               : start_us_;
+  } else {
+    // [periph-can] process1HzTasks() at every whole second of uptime from 1 s on; it has set
+    // OPERATIONAL after its first run.
+    n.mode = n.uptime_base_us >= kSecondUs ? dronecan::NodeStatus::kModeOperational
+                                           : dronecan::NodeStatus::kModeInitialization;
+    n.next_1hz_us = n.uptime_base_us < kSecondUs
+                        ? start_us_ + (kSecondUs - n.uptime_base_us)
+                        : next_phase(start_us_, n.uptime_base_us, kSecondUs);
+    // The IMU thread runs if it was started at the board's boot.
+    n.imu_thread = store_->get(n.unique_id, kRecordImuThread).value_or(0) != 0;
+    n.periph_vendor_code = n.uptime_base_us >= kSecondUs ? kPeriphFreeMemoryCapped : 0;
+  }
+  reset_outputs(n, start_us_);
+  n.restored = true;
+  ++counters_.restored;
+  fw_write_power(n, start_us_);
+  return true;
+}
+
+void EmulatedRigNodes::fw_restart(FwNode& n, std::uint64_t now_us) {
+  ++n.restarts;
+  ++counters_.restarts;
+  fw_boot(n, now_us);
 }
 
 void EmulatedRigNodes::fw_boot(FwNode& n, std::uint64_t now_us) {
   n.boot_us = now_us;
-  n.reboot_at_us = std::numeric_limits<std::uint64_t>::max();
+  n.uptime_base_us = 0;
+  n.restored = false;
+  n.boot_unix_ms = unix_ms_at(options_, start_us_, now_us);
   // RAM from flash: what was saved, else what the rig was commissioned with.
   for (auto& p : n.params) {
     p.value = store_->get(n.unique_id, p.name).value_or(p.commissioned);
@@ -293,6 +455,18 @@ void EmulatedRigNodes::fw_boot(FwNode& n, std::uint64_t now_us) {
         (p.value < p.min || p.value > p.max)) {
       p.value = p.firmware_default;
     }
+  }
+  if (n.role != FwRole::kAm32Esc && n.get("FORMAT_VERSION") != kPeriphFormatVersion) {
+    // [periph-par2] load_parameters(): a stored FORMAT_VERSION other than k_format_version
+    // erases the storage and every parameter (StorageManager::erase(), AP_Param::erase_all():
+    // the firmware defaults, not the commissioning), then saves k_format_version.
+    store_->erase_parameters(n.unique_id);
+    for (auto& p : n.params) {
+      p.value = p.firmware_default;
+      store_->set(n.unique_id, p.name, p.value);
+    }
+    n.find("FORMAT_VERSION")->value = kPeriphFormatVersion;
+    store_->set(n.unique_id, "FORMAT_VERSION", kPeriphFormatVersion);
   }
   n.params_changed(kFunctionMotor1);
   n.tx.reset();
@@ -320,26 +494,15 @@ void EmulatedRigNodes::fw_boot(FwNode& n, std::uint64_t now_us) {
   } else {
     // [periph-can] can_start(): MODE_INITIALIZATION until the first process1HzTasks(), which
     // runs 1 s after boot (last_1Hz_ms starts at 0), sends NodeStatus, then sets OPERATIONAL.
+    // A board allocated later than 1 s after its boot so says OPERATIONAL in its first one.
     n.mode = dronecan::NodeStatus::kModeInitialization;
     n.next_1hz_us = now_us + kSecondUs;
+    n.periph_vendor_code = 0;
+    // [periph-main] init(): the IMU thread is created only when INS_SAMPLE_RATE is non-zero.
+    n.imu_thread = n.role == FwRole::kImu && n.get("INS_SAMPLE_RATE") != 0;
   }
-  n.commands_since_status = 0;
-  // [periph-rc] rcout_init(): "start up with safety enabled"; telemetry period from
-  // ESC_TELEM_RATE, constrained to 1..1000 Hz, in whole ms.
-  n.safety_off = false;
-  n.new_data = false;
-  n.last_num_channels = 0;
-  n.last_command_us = now_us;
-  n.last_telem_us = now_us;
-  const std::int64_t rate = std::clamp<std::int64_t>(n.get("ESC_TELEM_RATE"), 1, 1000);
-  n.telem_period_us = static_cast<std::uint64_t>(1000 / rate) * 1000U;
-  n.output.fill(0);
-  n.dronecan_armed = false;
-  n.armed = false;
-  n.input_set = false;
-  n.last_can_input = 0;
-  n.last_raw_command_us = 0;
-  n.zero_running = false;
+  reset_outputs(n, now_us);
+  fw_write_power(n, now_us);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -370,6 +533,19 @@ std::int64_t union_integer(const dronecan::ParamValue& v) {
       break;
   }
   return 0;
+}
+
+// [periph-can] handle_get_node_info(), [am32-can] handle_GetNodeInfo(): the encoded response.
+std::size_t node_info(const EmulatedRigNodes::FwNode& n, const dronecan::NodeStatus& status,
+                      std::span<std::uint8_t> buffer) {
+  dronecan::GetNodeInfoResponse r;
+  r.status = status;
+  r.software_version = n.software;
+  r.hardware_version.major = n.hw_major;
+  r.hardware_version.minor = n.hw_minor;
+  r.hardware_version.unique_id = n.unique_id;
+  r.set_name(n.name);
+  return dronecan::encode(r, buffer).value_or(0);
 }
 
 // [am32-can] set_input(): the arming gate.
@@ -405,6 +581,7 @@ void EmulatedRigNodes::fw_take(std::uint64_t now_us) {
       }
       if (t.kind == dronecan::TransferKind::kServiceResponse) continue;
       if (t.data_type_id == dronecan::Allocation::kType.id) {
+        fw_allocation_quirk(t, now_us);
         dronecan::Allocation msg;
         if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
           ++counters_.decode_errors;
@@ -418,6 +595,7 @@ void EmulatedRigNodes::fw_take(std::uint64_t now_us) {
           if (const auto id = n.allocation->node_id()) {
             n.node_id = *id;
             n.tx.emplace(*id);
+            fw_write_power(n, now_us);
           }
         }
       } else if (t.data_type_id == params_.ids.raw_command) {
@@ -506,17 +684,9 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
                                      std::uint64_t now_us) {
   const bool am32 = n.role == FwRole::kAm32Esc;
   if (t.data_type_id == dronecan::GetNodeInfoRequest::kType.id) {
-    dronecan::GetNodeInfoResponse r;
-    r.status = fw_node_status(n, now_us);
-    r.software_version = n.software;
-    r.hardware_version.major = n.hw_major;
-    r.hardware_version.minor = n.hw_minor;
-    r.hardware_version.unique_id = n.unique_id;
-    r.set_name(n.name);
     std::array<std::uint8_t, dronecan::GetNodeInfoResponse::kMaxEncodedSize> buffer;
-    const auto size = dronecan::encode(r, buffer);
-    fw_respond(n, t, dronecan::GetNodeInfoRequest::kType,
-               std::span(buffer.data(), size.value_or(0)), now_us);
+    const auto size = node_info(n, fw_node_status(n, now_us), buffer);
+    fw_respond(n, t, dronecan::GetNodeInfoRequest::kType, std::span(buffer.data(), size), now_us);
     return;
   }
   if (t.data_type_id == dronecan::GetSetRequest::kType.id) {
@@ -542,6 +712,7 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
       p->value = static_cast<std::int16_t>(req.value.integer_value);
       n.params_changed(kFunctionMotor1);
       store_->set(n.unique_id, p->name, p->value);
+      fw_write_power(n, now_us);
     } else if (set) {
       // [am32-can]: T_UINT8 stores integer_value cast to uint8, T_UINT16 to uint16, T_BOOL
       // boolean_value ? 1 : 0; no range check (load_settings() resets out-of-range T_UINT8 and
@@ -562,6 +733,7 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
           break;
       }
       n.params_changed(kFunctionMotor1);
+      fw_write_power(n, now_us);
     }
     dronecan::GetSetResponse r;  // all empty: "no such parameter"
     if (p != nullptr) {
@@ -628,9 +800,7 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
     // ok and reboots 1 s later ([periph-can] onTransferReceived(), can_update()); AM32 turns
     // its outputs off and resets at once, without an answer ([am32-can] handle_RestartNode()).
     if (am32) {
-      ++n.restarts;
-      ++counters_.restarts;
-      fw_boot(n, now_us);
+      fw_restart(n, now_us);
       return;
     }
     dronecan::RestartNodeResponse r;
@@ -655,6 +825,7 @@ void EmulatedRigNodes::fw_erase(FwNode& n) {
   }
   n.params_changed(kFunctionMotor1);
   for (const auto& p : n.params) store_->set(n.unique_id, p.name, p.value);
+  fw_write_power(n, 0);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -667,17 +838,16 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
     restart_done_[target] = true;
     for (auto& n : fw_nodes_) {
       if ((n.role == FwRole::kImu) != (target == 0)) continue;
-      ++n.restarts;
-      ++counters_.restarts;
-      fw_boot(n, now_us);
+      fw_restart(n, now_us);
     }
   }
+  // power-cycle@T: every board loses power and boots (RAM lost, flash kept).
+  if (!power_cycle_done_ && t >= faults_.power_cycle_at_s) {
+    power_cycle_done_ = true;
+    for (auto& n : fw_nodes_) fw_restart(n, now_us);
+  }
   for (auto& n : fw_nodes_) {
-    if (now_us >= n.reboot_at_us) {
-      ++n.restarts;
-      ++counters_.restarts;
-      fw_boot(n, now_us);
-    }
+    if (now_us >= n.reboot_at_us) fw_restart(n, now_us);
   }
   // Allocation requests: anonymous, one frame each ([periph-can] can_do_dna(), [am32-can]
   // request_DNA(), both at CANARD_TRANSFER_PRIORITY_LOW).
@@ -704,6 +874,15 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
       if (&other == &n || other.allocated() || !other.allocation) continue;
       other.allocation->on_allocation(*request, 0, now_us);
     }
+    // ... and the allocated AP_Periph boards answer it (fw_allocation_quirk()).
+    dronecan::RxTransfer heard;
+    heard.data_type_id = dronecan::Allocation::kType.id;
+    heard.kind = dronecan::TransferKind::kAnonymousMessage;
+    heard.source_node = 0;
+    heard.priority = dronecan::kPriorityLow;
+    heard.transfer_id = static_cast<std::uint8_t>((n.anonymous_tid - 1U) & 31U);
+    heard.frame_count = 1;
+    fw_allocation_quirk(heard, now_us);
   }
   // The ESCs.
   for (auto& n : fw_nodes_) {
@@ -772,18 +951,22 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
 
 dronecan::NodeStatus EmulatedRigNodes::fw_node_status(const FwNode& n, std::uint64_t now_us) const {
   dronecan::NodeStatus s;
-  s.uptime_sec = static_cast<std::uint32_t>((now_us - n.boot_us) / kSecondUs);
+  const std::uint64_t since_boot = now_us > n.boot_us ? now_us - n.boot_us : 0;
+  s.uptime_sec = static_cast<std::uint32_t>((n.uptime_base_us + since_boot) / kSecondUs);
   s.mode = n.mode;
   const std::size_t target = n.role == FwRole::kImu ? 0U : 1U;
   if (session_s(now_us) >= faults_.node_health_at_s[target]) {
     s.health = faults_.node_health_level[target];
   }
-  // AM32: RawCommands since the last NodeStatus; AP_Periph: the free memory, not emulated (0).
-  if (n.role == FwRole::kAm32Esc) s.vendor_specific_status_code = n.commands_since_status;
+  // AM32: RawCommands since the last NodeStatus; AP_Periph: the free memory, capped at 65535
+  // ([periph-can] node_status_send()), 0 until the first NodeStatus set it.
+  s.vendor_specific_status_code =
+      n.role == FwRole::kAm32Esc ? n.commands_since_status : n.periph_vendor_code;
   return s;
 }
 
 void EmulatedRigNodes::fw_status(FwNode& n, std::uint64_t now_us) {
+  if (n.role != FwRole::kAm32Esc) n.periph_vendor_code = kPeriphFreeMemoryCapped;
   const dronecan::NodeStatus s = fw_node_status(n, now_us);
   std::array<std::uint8_t, dronecan::NodeStatus::kMaxEncodedSize> buffer;
   const auto size = dronecan::encode(s, buffer);
@@ -880,19 +1063,42 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
 
 void EmulatedRigNodes::fw_publish_imu(const devices::ImuSample& sample, std::uint64_t bus_us) {
   for (auto& n : fw_nodes_) {
-    if (n.role != FwRole::kImu || !n.allocated()) continue;
-    // [periph-imu] can_imu_update(): timestamp left 0, rate_gyro_latest left 0, the integrals
-    // and the latest acceleration filled, priority HIGH.
+    // [periph-main] no IMU thread unless INS_SAMPLE_RATE was non-zero at boot.
+    if (n.role != FwRole::kImu || !n.imu_thread) continue;
+    // The INS accumulates every sample until the thread's next imu.update() (delta angle and
+    // velocity over the whole interval).
+    for (std::size_t i = 0; i < 3; ++i) {
+      n.gyro_integral[i] += sample.rate_integral_rad[i];
+      n.accel_integral[i] += sample.accel_mps2[i] * sample.integration_interval_s;
+    }
+    n.interval_s += sample.integration_interval_s;
+    // [periph-imu25] can_imu_update(): each loop first sleeps 1000U / g.imu_sample_rate ms
+    // (read on every loop, so a set takes effect at once; 0 or negative: no sleep, as the
+    // unsigned division gives 0 on the board's core), then takes what the INS has.
+    const std::int64_t rate = n.get("INS_SAMPLE_RATE");
+    const std::uint64_t period_us =
+        rate > 0 ? (1000U / static_cast<std::uint64_t>(rate)) * 1000U : 0;
+    // Half a sample of slack: the samples arrive at the IMU rate, the sleep is in whole ms.
+    const auto half_sample_us = static_cast<std::uint64_t>(sample.integration_interval_s * 0.5e6);
+    if (n.imu_sent && bus_us - n.last_imu_us + half_sample_us < period_us) continue;
+    n.imu_sent = true;
+    n.last_imu_us = bus_us;
+    // [periph-imu25]: timestamp left 0; the integrals, the latest acceleration and (new in the
+    // 2025 imu.cpp) the latest gyro rate filled; priority HIGH. canard_broadcast() refuses it
+    // without a node ID, but the INS's interval is consumed all the same.
     dronecan::RawImu msg;
     msg.timestamp_us = 0;
-    msg.integration_interval = static_cast<float>(sample.integration_interval_s);
+    msg.integration_interval = static_cast<float>(n.interval_s);
     for (std::size_t i = 0; i < 3; ++i) {
-      msg.rate_gyro_latest[i] = 0.0F;
-      msg.rate_gyro_integral[i] = static_cast<float>(sample.rate_integral_rad[i]);
+      msg.rate_gyro_latest[i] = static_cast<float>(sample.rate_rad_s[i]);
+      msg.rate_gyro_integral[i] = static_cast<float>(n.gyro_integral[i]);
       msg.accelerometer_latest[i] = static_cast<float>(sample.accel_mps2[i]);
-      msg.accelerometer_integral[i] =
-          static_cast<float>(sample.accel_mps2[i] * sample.integration_interval_s);
+      msg.accelerometer_integral[i] = static_cast<float>(n.accel_integral[i]);
     }
+    n.gyro_integral.fill(0.0);
+    n.accel_integral.fill(0.0);
+    n.interval_s = 0.0;
+    if (!n.allocated()) continue;
     std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> buffer;
     const auto size = dronecan::encode(msg, buffer);
     fw_send(n, with_id(dronecan::RawImu::kType, params_.ids.raw_imu), dronecan::kPriorityHigh,
@@ -931,10 +1137,50 @@ void EmulatedRigNodes::fw_respond(FwNode& n, const dronecan::RxTransfer& request
   emit(fw_tx_frames_, split.frames);
 }
 
+void EmulatedRigNodes::fw_allocation_quirk(const dronecan::RxTransfer& t, std::uint64_t now_us) {
+  // [periph-can] once a board has its node ID, shouldAcceptTransfer() and onTransferReceived()
+  // switch on the data type ID alone, whatever the transfer kind: Allocation's ID 1 is
+  // GetNodeInfo's, so the board takes the message for a GetNodeInfo request and
+  // handle_get_node_info() answers it with canard_respond(): a GetNodeInfo response to the
+  // message's source node (0 for an anonymous allocatee's request), with its transfer ID and
+  // priority ([canard] canardRequestOrRespondObj() does not check the destination).
+  // shouldAcceptTransfer() gives GetNodeInfo's signature, and [canard] canardHandleRxFrame()
+  // checks a multi-frame transfer's CRC with it: a multi-frame Allocation (an allocator's
+  // answer with 12 or 16 unique-ID bytes) fails (CANARD_ERROR_RX_BAD_CRC) and gets nothing.
+  // A single frame has no CRC. AM32 is not affected: it checks the transfer kind ([am32-can]
+  // shouldAcceptTransfer(), onTransferReceived()) and handle_DNA_Allocation() returns once
+  // allocated.
+  if (t.frame_count > 1) return;
+  for (auto& n : fw_nodes_) {
+    if (n.role == FwRole::kAm32Esc || !n.allocated() || !n.tx) continue;
+    if (session_s(now_us) >= faults_.imu_silence_at_s && n.role == FwRole::kImu) continue;
+    std::array<std::uint8_t, dronecan::GetNodeInfoResponse::kMaxEncodedSize> buffer;
+    const auto size = node_info(n, fw_node_status(n, now_us), buffer);
+    // The project's transmitter refuses destination 0 (the DSDL has no such response); the
+    // firmware sends it. Split to a stand-in destination, then clear the destination field
+    // (bits 8-14 of a service frame's ID; the transfer CRC does not cover the ID).
+    const std::uint8_t destination = t.source_node;
+    const std::uint8_t stand_in = destination != 0 ? destination : (n.node_id == 1 ? 2 : 1);
+    const auto split =
+        n.tx->send_response(dronecan::GetNodeInfoRequest::kType, stand_in, t.transfer_id,
+                            t.priority, std::span(buffer.data(), size), now_us, fw_tx_frames_);
+    if (split.status != dronecan::SplitStatus::kOk) {
+      ++counters_.tx_failures;
+      continue;
+    }
+    if (destination == 0) {
+      for (std::size_t i = 0; i < split.frames; ++i) fw_tx_frames_[i].id &= ~(0x7FU << 8U);
+    }
+    ++counters_.service_responses;
+    ++counters_.allocation_quirk_responses;
+    emit(fw_tx_frames_, split.frames);
+  }
+}
+
 std::vector<EmulatedNodeInfo> EmulatedRigNodes::nodes() const {
   std::vector<EmulatedNodeInfo> out;
   for (const auto& n : fw_nodes_) {
-    out.push_back({n.role_byte, n.unique_id, n.name, n.node_id, n.restarts});
+    out.push_back({n.role_byte, n.unique_id, n.name, n.node_id, n.restarts, n.restored});
   }
   return out;
 }

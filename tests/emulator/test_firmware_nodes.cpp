@@ -232,7 +232,8 @@ TEST(FirmwareNodes, ApPeriphSendsOnlyAllocationUntilItHasAnId) {
   EXPECT_NE(imu, esc);
   const std::uint64_t allocated_at = b.now;
   b.run(3.0);
-  // NodeStatus at 1 Hz from both, RawIMU at the IMU rate with timestamp 0 and rate 0.
+  // NodeStatus at 1 Hz from both, RawIMU at the IMU rate (INS_SAMPLE_RATE, commissioned) with
+  // timestamp 0 and, from the 2025 imu.cpp on, the latest gyro rate filled.
   EXPECT_NEAR(static_cast<double>(b.count(TransferKind::kMessage, dronecan::NodeStatus::kType.id,
                                           imu, allocated_at)),
               3.0, 1.0);
@@ -242,14 +243,16 @@ TEST(FirmwareNodes, ApPeriphSendsOnlyAllocationUntilItHasAnId) {
   EXPECT_NEAR(static_cast<double>(
                   b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, imu, allocated_at)),
               600.0, 3.0);
+  std::size_t with_rate = 0;
   for (const auto& s : b.seen) {
     if (s.type != dronecan::RawImu::kType.id || s.kind != TransferKind::kMessage) continue;
     dronecan::RawImu m;
     ASSERT_EQ(dronecan::decode(s.payload, m), dronecan::DecodeStatus::kOk);
     EXPECT_EQ(m.timestamp_us, 0u);
-    EXPECT_EQ(m.rate_gyro_latest[0], 0.0F);
+    if (m.rate_gyro_latest[0] != 0.0F) ++with_rate;
     EXPECT_GT(m.integration_interval, 0.0F);
   }
+  EXPECT_GT(with_rate, 300u);  // the gyro's noise: never exactly 0 but by chance
   // The ESC board sends no Status: nobody commands it.
   EXPECT_EQ(b.count(TransferKind::kMessage, dronecan::EscStatus::kType.id, esc), 0u);
   // The nodes' receiver took the allocator's answers, and nothing was rejected.
@@ -540,8 +543,10 @@ TEST(FirmwareNodes, ParametersAreListedAndSetAsTheFirmwareDoes) {
     b.allocate();
     const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
     EXPECT_EQ(list_params(b, esc),
-              (std::vector<std::string>{"CAN_NODE", "OUT1_FUNCTION", "OUT2_FUNCTION",
-                                        "ESC_CMD_TIMO", "ESC_TELEM_RATE"}));
+              (std::vector<std::string>{"FORMAT_VERSION", "CAN_NODE", "OUT1_FUNCTION",
+                                        "OUT2_FUNCTION", "ESC_CMD_TIMO", "ESC_TELEM_RATE"}));
+    EXPECT_EQ(list_params(b, b.id_of(emulator::kRoleApPeriphImu)),
+              (std::vector<std::string>{"FORMAT_VERSION", "CAN_NODE", "INS_SAMPLE_RATE"}));
     // Commissioned: output 1 is Motor1 (33), output 2 Motor2.
     auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
         esc, get_by_name("OUT2_FUNCTION"));
@@ -673,6 +678,15 @@ TEST(FirmwareNodes, SavedParametersPersistInTheStateFile) {
   emulator::NodeParamStore again(path);
   EXPECT_EQ(again.get(emulator::emulated_unique_id(emulator::kRoleApPeriphEsc), "ESC_CMD_TIMO"),
             150);
+  // The boards' power records are in the file too (lowercase names).
+  EXPECT_EQ(again.get(emulator::emulated_unique_id(emulator::kRoleApPeriphEsc), "ram.ESC_CMD_TIMO"),
+            150);
+  EXPECT_TRUE(again.get(emulator::emulated_unique_id(emulator::kRoleApPeriphImu), "power.node_id"));
+  std::size_t lines = 0;
+  {
+    std::ifstream in(path);
+    for (std::string line; std::getline(in, line);) ++lines;
+  }
   {
     std::ofstream bad(path, std::ios::app);
     bad << "not a line\n";
@@ -681,7 +695,8 @@ TEST(FirmwareNodes, SavedParametersPersistInTheStateFile) {
     emulator::NodeParamStore broken(path);
     ADD_FAILURE() << "a malformed line was taken";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("line 4"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("line " + std::to_string(lines + 1)), std::string::npos)
+        << e.what();
   }
   std::filesystem::remove(path);
 }
