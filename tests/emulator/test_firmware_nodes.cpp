@@ -65,12 +65,20 @@ struct Bench {
   std::array<can::CanFrame, 64> out{};
   std::array<can::CanFrame, 64> in{};
 
+  std::vector<can::CanFrame> frames;  ///< every frame the nodes sent, as received
+
   explicit Bench(NodeProfile profile, emulator::BusFaults faults = {}, bool telemetry = true,
                  emulator::NodeParamStore* shared = nullptr) {
     emulator::EmulatorOptions options;
     options.profile = profile;
     options.esc_telemetry = telemetry;
     options.store = shared != nullptr ? shared : &store;
+    nodes =
+        std::make_unique<emulator::EmulatedRigNodes>(rig, params, *rig_end, faults, 7, 0, options);
+  }
+  // With the caller's options (keep_powered, wall clock); `options.store` null: this bench's.
+  Bench(emulator::EmulatorOptions options, emulator::BusFaults faults = {}) {
+    if (options.store == nullptr) options.store = &store;
     nodes =
         std::make_unique<emulator::EmulatedRigNodes>(rig, params, *rig_end, faults, 7, 0, options);
   }
@@ -109,6 +117,7 @@ struct Bench {
     for (;;) {
       const std::size_t n = bench_end->receive(in);
       for (std::size_t i = 0; i < n; ++i) {
+        frames.push_back(in[i]);
         const auto r = rx.push(in[i]);
         if (r.status != dronecan::RxStatus::kTransfer) continue;
         const auto& t = r.transfer;
@@ -828,6 +837,388 @@ TEST(FirmwareNodes, FaultSpecsParse) {
       EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
     }
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Issue 28: boards that stay powered, the AP_Periph quirk, the 2025 firmware facts.
+
+constexpr std::uint64_t kWallUs = 1'750'000'000'000'000ULL;  // a Unix time in 2025
+
+emulator::EmulatorOptions powered(NodeProfile profile, emulator::NodeParamStore& store,
+                                  std::uint64_t wall_us, bool keep = true) {
+  emulator::EmulatorOptions o;
+  o.profile = profile;
+  o.store = &store;
+  o.keep_powered = keep;
+  o.wall_clock_us = wall_us;
+  return o;
+}
+
+std::size_t allocation_requests(const Bench& b) {
+  return b.count(TransferKind::kAnonymousMessage, dronecan::Allocation::kType.id, 0);
+}
+
+std::uint32_t last_uptime(const Bench& b, std::uint8_t node) {
+  std::uint32_t up = 0;
+  for (const auto& s : b.seen) {
+    if (s.source != node || s.type != dronecan::NodeStatus::kType.id) continue;
+    dronecan::NodeStatus st;
+    EXPECT_EQ(dronecan::decode(s.payload, st), dronecan::DecodeStatus::kOk);
+    up = st.uptime_sec;
+  }
+  return up;
+}
+
+TEST(FirmwareNodes, KeptPoweredBoardsKeepTheirIdUptimeAndRamAcrossEmulators) {
+  for (const auto profile : {NodeProfile::kApPeriph, NodeProfile::kAm32}) {
+    emulator::NodeParamStore store;
+    std::map<std::uint8_t, std::uint8_t> ids;
+    const std::uint8_t esc_role =
+        profile == NodeProfile::kAm32 ? emulator::kRoleAm32EscBase : emulator::kRoleApPeriphEsc;
+    {
+      Bench first(powered(profile, store, kWallUs));
+      first.allocate();
+      for (const auto& n : first.nodes->nodes()) {
+        EXPECT_FALSE(n.restored);
+        ids[n.role] = n.node_id;
+      }
+      if (profile == NodeProfile::kAm32) {
+        // A set not saved: in RAM only, and RAM survives while powered.
+        ASSERT_TRUE((first.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+            ids[esc_role], set_integer("DEBUG_RATE", 5))));
+      }
+      first.run(2.0);
+    }
+    // The next command, 100 s of wall clock later: the boards are running, not booting.
+    Bench next(powered(profile, store, kWallUs + 100'000'000));
+    for (const auto& n : next.nodes->nodes()) {
+      EXPECT_TRUE(n.restored) << n.name;
+      EXPECT_EQ(n.node_id, ids[n.role]) << n.name;
+    }
+    EXPECT_EQ(next.nodes->counters().restored, next.nodes->nodes().size());
+    next.run(3.0);
+    EXPECT_EQ(allocation_requests(next), 0u);
+    EXPECT_EQ(next.nodes->counters().allocation_requests, 0u);
+    const std::uint8_t imu = ids[emulator::kRoleApPeriphImu];
+    EXPECT_GT(next.count(TransferKind::kMessage, dronecan::RawImu::kType.id, imu), 500u);
+    // Uptime continues: wall clock now minus the boot time (the first emulator booted them at
+    // kWallUs), 100 s and more.
+    EXPECT_GE(last_uptime(next, imu), 102u);
+    EXPECT_LE(last_uptime(next, imu), 104u);
+    EXPECT_GE(last_uptime(next, ids[esc_role]), 102u);
+    for (const auto& s : next.seen) {
+      if (s.type != dronecan::NodeStatus::kType.id) continue;
+      dronecan::NodeStatus st;
+      ASSERT_EQ(dronecan::decode(s.payload, st), dronecan::DecodeStatus::kOk);
+      EXPECT_EQ(st.mode, dronecan::NodeStatus::kModeOperational);
+    }
+    if (profile == NodeProfile::kAm32) {
+      const auto r = next.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+          ids[esc_role], get_by_name("DEBUG_RATE"));
+      ASSERT_TRUE(r);
+      EXPECT_EQ(r->value.integer_value, 5);  // RAM kept; not saved, so lost at the next boot
+    }
+  }
+}
+
+TEST(FirmwareNodes, RestoredBoardsStartSafeAndUptimeNeverUnderflows) {
+  emulator::NodeParamStore store;
+  {
+    Bench first(powered(NodeProfile::kApPeriph, store, kWallUs));
+    first.allocate();
+    dronecan::SafetyState off;
+    off.status = dronecan::SafetyState::kStatusSafetyOff;
+    first.broadcast(off);
+    first.command({2000, 2000, 0, 0});
+    first.run(0.05);
+    ASSERT_EQ(first.nodes->applied_raw()[0], 2000);
+  }
+  // A wall clock before the recorded boot (a clock stepped back): uptime 0, not 2^64 us.
+  Bench next(powered(NodeProfile::kApPeriph, store, kWallUs - 5'000'000));
+  next.command({2000, 2000, 0, 0});
+  next.run(2.0);
+  EXPECT_EQ(next.nodes->applied_raw()[0], 0);  // safety on again after the last command
+  EXPECT_LE(last_uptime(next, next.id_of(emulator::kRoleApPeriphImu)), 2u);
+}
+
+TEST(FirmwareNodes, BoardsBootWithoutKeepPoweredOnRestartAndOnPowerCycle) {
+  emulator::NodeParamStore store;
+  std::uint8_t imu = 0;
+  {
+    Bench first(powered(NodeProfile::kApPeriph, store, kWallUs));
+    first.allocate();
+    imu = first.id_of(emulator::kRoleApPeriphImu);
+  }
+  {
+    // keep_powered false (plant-emulator --state, a new process): a power-on.
+    Bench cold(powered(NodeProfile::kApPeriph, store, kWallUs + 10'000'000, false));
+    for (const auto& n : cold.nodes->nodes()) {
+      EXPECT_FALSE(n.restored);
+      EXPECT_EQ(n.node_id, 0);
+    }
+    cold.allocating = false;
+    cold.run(1.0);
+    EXPECT_GT(allocation_requests(cold), 0u);
+  }
+  // Powered again (a record from the cold run: it was still asking): it keeps asking.
+  {
+    Bench still(powered(NodeProfile::kApPeriph, store, kWallUs + 20'000'000));
+    EXPECT_EQ(still.id_of(emulator::kRoleApPeriphImu), 0);
+    still.allocate();
+    imu = still.id_of(emulator::kRoleApPeriphImu);
+  }
+  {
+    // RestartNode on a restored board: it boots, asks again, uptime from 0.
+    Bench next(powered(NodeProfile::kApPeriph, store, kWallUs + 30'000'000));
+    ASSERT_EQ(next.id_of(emulator::kRoleApPeriphImu), imu);
+    next.request(imu, dronecan::RestartNodeRequest{});
+    next.run(1.1);
+    EXPECT_EQ(next.id_of(emulator::kRoleApPeriphImu), 0);
+    next.allocate();
+    EXPECT_GT(allocation_requests(next), 0u);
+    imu = next.id_of(emulator::kRoleApPeriphImu);
+    const std::uint64_t after = next.now;
+    next.run(1.5);
+    std::uint32_t up = 99;
+    for (const auto& s : next.seen) {
+      if (s.t_us <= after || s.source != imu || s.type != dronecan::NodeStatus::kType.id) continue;
+      dronecan::NodeStatus st;
+      ASSERT_EQ(dronecan::decode(s.payload, st), dronecan::DecodeStatus::kOk);
+      up = std::min(up, st.uptime_sec);
+    }
+    EXPECT_LT(up, 10u);
+  }
+  // power-cycle@1: every board boots.
+  emulator::RigParams rig_params;
+  const auto pf = emulator::apply_faults({emulator::parse_fault("power-cycle@1")}, rig_params);
+  Bench cycled(powered(NodeProfile::kApPeriph, store, kWallUs + 40'000'000), pf.bus);
+  cycled.allocating = false;
+  cycled.run(0.9);
+  EXPECT_EQ(allocation_requests(cycled), 0u);
+  EXPECT_NE(cycled.id_of(emulator::kRoleApPeriphEsc), 0);
+  cycled.run(0.2);
+  EXPECT_EQ(cycled.id_of(emulator::kRoleApPeriphEsc), 0);
+  EXPECT_EQ(cycled.id_of(emulator::kRoleApPeriphImu), 0);
+  EXPECT_EQ(cycled.nodes->counters().restarts, 2u);
+  cycled.run(1.0);
+  EXPECT_GT(allocation_requests(cycled), 0u);
+}
+
+TEST(FirmwareNodes, PowerCycleParsesAndActsOnTheStaticNodes) {
+  const auto f = emulator::parse_fault("power-cycle@2.5");
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::power_cycle);
+  EXPECT_DOUBLE_EQ(f.at_s, 2.5);
+  EXPECT_TRUE(emulator::is_bus_fault(f.kind));
+  EXPECT_TRUE(emulator::has_start_time(f.kind));
+  EXPECT_NE(emulator::fault_spec_forms().find("power-cycle@T"), std::string_view::npos);
+  EXPECT_NE(emulator::bus_fault_names().find("power-cycle"), std::string_view::npos);
+  for (const char* bad : {"power-cycle", "power-cycle@", "power-cycle@-1", "power-cycle@x"}) {
+    EXPECT_THROW(emulator::parse_fault(bad), std::invalid_argument) << bad;
+  }
+  emulator::RigParams rig_params;
+  const auto pf = emulator::apply_faults({emulator::parse_fault("power-cycle@1")}, rig_params);
+  EXPECT_DOUBLE_EQ(pf.bus.power_cycle_at_s, 1.0);
+  Bench b(NodeProfile::kStatic, pf.bus);
+  b.allocating = false;
+  b.run(1.5);
+  EXPECT_EQ(b.nodes->counters().restarts, 2u);  // as node-restart of both
+  EXPECT_EQ(
+      b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, b.params.imu_node_id, 1'005'000),
+      0u);
+}
+
+TEST(FirmwareNodes, StorePowerRecordsAreReservedAndSurviveAnErase) {
+  emulator::NodeParamStore store;
+  const auto id = emulator::emulated_unique_id(emulator::kRoleApPeriphEsc);
+  store.set(id, "ESC_CMD_TIMO", 150);
+  const std::vector<std::pair<std::string, std::int64_t>> record{{"power.node_id", 30},
+                                                                 {"ram.ESC_CMD_TIMO", 150}};
+  store.set_all(id, record);
+  EXPECT_TRUE(emulator::NodeParamStore::is_power_record("power.node_id"));
+  EXPECT_FALSE(emulator::NodeParamStore::is_power_record("CAN_NODE"));
+  store.erase_parameters(id);
+  EXPECT_FALSE(store.get(id, "ESC_CMD_TIMO"));
+  EXPECT_EQ(store.get(id, "power.node_id"), 30);
+  EXPECT_EQ(store.get(id, "ram.ESC_CMD_TIMO"), 150);
+}
+
+// [periph-can]: an allocated AP_Periph board answers every single-frame Allocation with a
+// GetNodeInfo response to its source, with its transfer ID and priority.
+TEST(FirmwareNodes, ApPeriphAnswersAllocationMessagesWithGetNodeInfo) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocate();
+  const std::uint8_t imu = b.id_of(emulator::kRoleApPeriphImu);
+  const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+  b.allocating = false;
+  b.run(0.1);
+  b.frames.clear();
+  b.seen.clear();
+  // (During the allocation the first board allocated answered the other's requests already.)
+  const auto base = b.nodes->counters().allocation_quirk_responses;
+  // An anonymous allocatee's first-stage request, transfer ID 5: the response goes to node 0.
+  dronecan::Allocation request;
+  request.first_part_of_unique_id = true;
+  request.unique_id_count = 6;
+  std::array<std::uint8_t, dronecan::Allocation::kMaxEncodedSize> buffer;
+  auto size = dronecan::encode(request, buffer);
+  can::CanFrame frame;
+  ASSERT_EQ(dronecan::make_anonymous_frame(dronecan::Allocation::kType, dronecan::kPriorityLow, 5,
+                                           std::span(buffer.data(), *size), b.now, frame),
+            dronecan::SplitStatus::kOk);
+  ASSERT_EQ(b.bench_end->send(frame), transport::TxStatus::kOk);
+  b.run(0.01);
+  std::map<std::uint8_t, std::size_t> ends;  // source -> end-of-transfer frames
+  for (const auto& f : b.frames) {
+    const bool service = (f.id >> 7U) & 1U;
+    if (!service || ((f.id >> 16U) & 0xFFU) != dronecan::GetNodeInfoRequest::kType.id) continue;
+    EXPECT_EQ((f.id >> 15U) & 1U, 0u);               // a response
+    EXPECT_EQ((f.id >> 8U) & 0x7FU, 0u);             // to node 0
+    EXPECT_EQ(f.id >> 24U, dronecan::kPriorityLow);  // the message's priority
+    EXPECT_EQ(f.data[f.dlc - 1U] & 0x1FU, 5u);       // its transfer ID
+    if ((f.data[f.dlc - 1U] & 0x40U) != 0) ++ends[static_cast<std::uint8_t>(f.id & 0x7FU)];
+  }
+  EXPECT_EQ(ends[imu], 1u);
+  EXPECT_EQ(ends[esc], 1u);
+  EXPECT_EQ(b.nodes->counters().allocation_quirk_responses - base, 2u);
+  // An allocator's single-frame answer (6 unique-ID bytes) from the bench: a GetNodeInfo
+  // response to the bench, which decodes as one.
+  dronecan::Allocation answer;
+  answer.unique_id_count = 6;
+  b.broadcast(answer);
+  b.run(0.01);
+  std::size_t to_bench = 0;
+  for (const auto& s : b.seen) {
+    if (s.kind != TransferKind::kServiceResponse ||
+        s.type != dronecan::GetNodeInfoRequest::kType.id)
+      continue;
+    dronecan::GetNodeInfoResponse r;
+    ASSERT_EQ(dronecan::decode(s.payload, r), dronecan::DecodeStatus::kOk);
+    EXPECT_EQ(r.hardware_version.unique_id,
+              emulator::emulated_unique_id(s.source == imu ? emulator::kRoleApPeriphImu
+                                                           : emulator::kRoleApPeriphEsc));
+    ++to_bench;
+  }
+  EXPECT_EQ(to_bench, 2u);
+  // A multi-frame answer (16 bytes): its CRC, checked with GetNodeInfo's signature, fails.
+  answer.unique_id_count = 16;
+  b.broadcast(answer);
+  answer.unique_id_count = 12;
+  b.broadcast(answer);
+  b.run(0.01);
+  EXPECT_EQ(b.nodes->counters().allocation_quirk_responses - base, 4u);
+  // AM32 checks the transfer kind: only the (AP_Periph) IMU board answers.
+  Bench a(NodeProfile::kAm32);
+  a.allocate();
+  a.allocating = false;
+  a.run(0.1);
+  const auto before = a.nodes->counters().allocation_quirk_responses;
+  answer.unique_id_count = 6;
+  a.broadcast(answer);
+  a.run(0.01);
+  EXPECT_EQ(a.nodes->counters().allocation_quirk_responses - before, 1u);
+}
+
+// [periph-main]: no IMU thread without INS_SAMPLE_RATE; [periph-imu25]: the rate follows it.
+TEST(FirmwareNodes, RawImuOnlyWithInsSampleRate) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocate();
+  const std::uint8_t imu = b.id_of(emulator::kRoleApPeriphImu);
+  auto r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      imu, get_by_name("INS_SAMPLE_RATE"));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.integer_value, 200);  // commissioned: the rig's IMU rate
+  // 100 Hz: read on every loop of the thread, at once.
+  ASSERT_TRUE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      imu, set_integer("INS_SAMPLE_RATE", 100))));
+  std::uint64_t from = b.now;
+  b.run(2.0);
+  EXPECT_NEAR(
+      static_cast<double>(b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, imu, from)),
+      200.0, 3.0);
+  // Erased (firmware default 0) and restarted: no RawIMU at all.
+  dronecan::ExecuteOpcodeRequest erase;
+  erase.opcode = dronecan::ExecuteOpcodeRequest::kOpcodeErase;
+  ASSERT_TRUE(
+      (b.call<dronecan::ExecuteOpcodeRequest, dronecan::ExecuteOpcodeResponse>(imu, erase)));
+  b.request(imu, dronecan::RestartNodeRequest{});
+  b.run(1.1);
+  b.allocate();
+  from = b.now;
+  b.run(2.0);
+  EXPECT_EQ(b.count(TransferKind::kMessage, dronecan::RawImu::kType.id, imu, from), 0u);
+  EXPECT_GT(b.count(TransferKind::kMessage, dronecan::NodeStatus::kType.id, imu, from), 0u);
+}
+
+TEST(FirmwareNodes, ApPeriphNodeStatusAndGetNodeInfoFacts) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocate();
+  const std::uint64_t allocated = b.now;
+  b.run(2.5);
+  for (const std::uint8_t role : {emulator::kRoleApPeriphImu, emulator::kRoleApPeriphEsc}) {
+    const std::uint8_t id = b.id_of(role);
+    bool first = true;
+    for (const auto& s : b.seen) {
+      if (s.t_us <= allocated || s.source != id || s.type != dronecan::NodeStatus::kType.id)
+        continue;
+      dronecan::NodeStatus st;
+      ASSERT_EQ(dronecan::decode(s.payload, st), dronecan::DecodeStatus::kOk);
+      if (first) {
+        EXPECT_EQ(st.mode, dronecan::NodeStatus::kModeOperational);
+      }
+      EXPECT_EQ(st.vendor_specific_status_code, 65535);
+      first = false;
+    }
+    EXPECT_FALSE(first);
+    const auto r = b.call<dronecan::GetNodeInfoRequest, dronecan::GetNodeInfoResponse>(
+        id, dronecan::GetNodeInfoRequest{});
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->software_version.optional_field_flags, 3);
+    EXPECT_EQ(r->software_version.vcs_commit, 0x098928a0U);
+    EXPECT_EQ(r->software_version.image_crc, 0x415842454d553238ULL);
+    EXPECT_EQ(r->hardware_version.major, 0);
+    EXPECT_EQ(r->hardware_version.minor, 100);  // APJ_BOARD_ID 100
+    EXPECT_EQ(r->name_view().size(), 33u);
+    EXPECT_EQ(r->name_view(), role == emulator::kRoleApPeriphImu
+                                  ? "org.ardupilot.AXBEMU_periph_imu_1"
+                                  : "org.ardupilot.AXBEMU_periph_esc_1");
+  }
+}
+
+// [periph-par2] load_parameters(): a FORMAT_VERSION other than 2 wipes every parameter at the
+// next boot, to the firmware defaults (not the commissioning).
+TEST(FirmwareNodes, ApPeriphFormatVersionWipesAtBoot) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocate();
+  const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+  auto r =
+      b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc, get_by_name("FORMAT_VERSION"));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.integer_value, 2);
+  ASSERT_TRUE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      esc, set_integer("ESC_CMD_TIMO", 150))));
+  ASSERT_TRUE((b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(
+      esc, set_integer("FORMAT_VERSION", 1))));
+  // Nothing happens until the boot.
+  r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc, get_by_name("OUT1_FUNCTION"));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.integer_value, 33);
+  b.request(esc, dronecan::RestartNodeRequest{});
+  b.run(1.1);
+  b.allocate();
+  const std::uint8_t esc2 = b.id_of(emulator::kRoleApPeriphEsc);
+  for (const auto& [name, expected] : std::vector<std::pair<std::string, std::int64_t>>{
+           {"FORMAT_VERSION", 2}, {"OUT1_FUNCTION", 51}, {"ESC_CMD_TIMO", 200}}) {
+    r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(esc2, get_by_name(name));
+    ASSERT_TRUE(r) << name;
+    EXPECT_EQ(r->value.integer_value, expected) << name;
+  }
+  EXPECT_EQ(b.store.get(emulator::emulated_unique_id(emulator::kRoleApPeriphEsc), "FORMAT_VERSION"),
+            2);
+  // The IMU board kept its parameters.
+  r = b.call<dronecan::GetSetRequest, dronecan::GetSetResponse>(b.id_of(emulator::kRoleApPeriphImu),
+                                                                get_by_name("INS_SAMPLE_RATE"));
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->value.integer_value, 200);
 }
 
 // Cold bus to "every node has its ID", over seeds, and the emulated nodes' own bus load once
