@@ -74,6 +74,11 @@ struct EmulatedRigNodes::FwNode {
   std::array<double, 3> gyro_integral{};  ///< accumulated over the samples not yet sent
   std::array<double, 3> accel_integral{};
   double interval_s = 0.0;
+  /// The board's other sensors (compass.cpp, baro.cpp, gps.cpp): bus time of the next
+  /// MagneticFieldStrength, StaticPressure + StaticTemperature, Fix2 + Auxiliary + gnss.Status.
+  std::uint64_t next_mag_us = 0;
+  std::uint64_t next_baro_us = 0;
+  std::uint64_t next_gnss_us = 0;
 
   // AP_Periph ESC board (rc_out.cpp): per motor output (output n drives motor n-1).
   bool safety_off = false;

@@ -13,6 +13,15 @@
 //  [periph-imu25] ArduPilot/ardupilot@82c18c1ca890d9d2cdeb239972b96fb9d1337c03
 //                Tools/AP_Periph/imu.cpp (the 2025 can_imu_update(): rate_gyro_latest filled,
 //                delay 1000/INS_SAMPLE_RATE ms per loop)
+//  [periph-mag]  ArduPilot/ardupilot@090d76a47a7fa5e264131f60e0f7d920b0411585
+//                Tools/AP_Periph/compass.cpp can_mag_update() (AP_PERIPH_MAG_MAX_RATE 25)
+//  [periph-baro] ArduPilot/ardupilot@04dc0b71a37d744b653ff93ac4d02f8e0487a101
+//                Tools/AP_Periph/baro.cpp can_baro_update()
+//  [periph-gps]  ArduPilot/ardupilot@0000428eda930f5df6fa5abb4d554aa7bf8df4a0
+//                Tools/AP_Periph/gps.cpp can_gps_update() (Fix2, Auxiliary, gnss.Status)
+//                (these three as the code index labels them, like [periph-can])
+//  [dsdl]        dronecan/DSDL@04e0e818b06c180eb1720fcdf16484d0f12895ee: the layouts of
+//                periph_sensors.hpp
 //  [periph-main] Tools/AP_Periph/AP_Periph.cpp init() of the 2025 tree (AP_PERIPH_IMU_ENABLED:
 //                "if (g.imu_sample_rate) { imu.init(...); thread_create(can_imu_update) }")
 //  [periph-par2] ArduPilot/ardupilot@9f045c9d8cae315c5d7756081ae3c19bf09f67d3
@@ -42,6 +51,7 @@
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/emulator/rig_nodes.hpp"
 #include "firmware_node.hpp"
+#include "periph_sensors.hpp"
 
 namespace axisbench::emulator {
 namespace {
@@ -74,6 +84,24 @@ constexpr std::uint16_t kPeriphFreeMemoryCapped = 65535;
 constexpr std::uint16_t kPeriphBoardId = 100;
 // The image CRC of the emulated firmware's app descriptor (image_crc1, image_crc2): fixed.
 constexpr std::uint64_t kPeriphImageCrc = 0x41584245'4d553238ULL;  // "AXBEMU28"
+
+// The IMU board's other sensors, each on a fixed phase from the board's boot (so runs are
+// deterministic), the offsets keeping them off NodeStatus's whole seconds (7 + 40k, 20 + 100k
+// and 130 + 200k ms never are) and off each other.
+// [periph-mag] can_mag_update(): "don't flood the bus", at most AP_PERIPH_MAG_MAX_RATE = 25 Hz
+// (now_ms - last_mag_update_ms < 1000U / 25 returns); the compass samples faster, so 25 Hz.
+constexpr std::uint64_t kMagPeriodUs = 40'000;
+constexpr std::uint64_t kMagPhaseUs = 7'000;
+// [periph-baro] can_baro_update(): one StaticPressure + StaticTemperature per new healthy baro
+// sample, so the rate is the baro driver's. SITL's AP_Baro_SITL samples every 10 ms (100 Hz);
+// a real board's rate depends on its sensor and is not confirmed, so the emulator takes a
+// modest 10 Hz (nobody decodes them; a tenth of the frames of 100 Hz).
+constexpr std::uint64_t kBaroPeriodUs = 100'000;
+constexpr std::uint64_t kBaroPhaseUs = 20'000;
+// [periph-gps] can_gps_update(): Fix2, Auxiliary and gnss.Status once per new GPS message; the
+// receiver reports at 5 Hz (AP_GPS GPS_RATE_MS 200; SITL's SIM_GPS1_HZ 5).
+constexpr std::uint64_t kGnssPeriodUs = 200'000;
+constexpr std::uint64_t kGnssPhaseUs = 130'000;
 
 dronecan::DataType with_id(dronecan::DataType type, std::uint16_t id) {
   type.id = id;
@@ -358,6 +386,100 @@ std::uint64_t next_phase(std::uint64_t from_us, std::uint64_t uptime_us, std::ui
   return from_us + (period_us - uptime_us % period_us) % period_us;
 }
 
+// The first bus time from `from_us` on at which the board's uptime (`uptime_us` at `from_us`)
+// is `phase_us` (< period_us) plus a whole multiple of `period_us`.
+std::uint64_t sensor_deadline(std::uint64_t from_us, std::uint64_t uptime_us,
+                              std::uint64_t period_us, std::uint64_t phase_us) {
+  return next_phase(from_us, uptime_us + period_us - phase_us, period_us);
+}
+
+// The IMU board's sensor tasks, on their fixed phases from its boot (uptime `uptime_us` at
+// `from_us`): at a boot, and for a board restored as running.
+void schedule_sensors(EmulatedRigNodes::FwNode& n, std::uint64_t from_us, std::uint64_t uptime_us) {
+  n.next_mag_us = sensor_deadline(from_us, uptime_us, kMagPeriodUs, kMagPhaseUs);
+  n.next_baro_us = sensor_deadline(from_us, uptime_us, kBaroPeriodUs, kBaroPhaseUs);
+  n.next_gnss_us = sensor_deadline(from_us, uptime_us, kGnssPeriodUs, kGnssPhaseUs);
+}
+
+// A sensor task is due at `deadline_us` <= `now_us`: its next deadline on the same phase after
+// `now_us` (one message per update at most: missed ones are skipped, not sent in a burst).
+std::uint64_t next_deadline(std::uint64_t deadline_us, std::uint64_t now_us,
+                            std::uint64_t period_us) {
+  return deadline_us + ((now_us - deadline_us) / period_us + 1U) * period_us;
+}
+
+// What the IMU board's sensors read: constant, a level board at rest at sea level, facing
+// magnetic north, its GPS receiver attached but without a fix.
+// [periph-mag]: compass.get_field() (body frame FRD, mG) * 0.001; level and facing north, FRD is
+// NED: 0.25 G north, 0.4375 G down (|B| 0.50 G, inclination 60 degrees: mid-latitudes), both
+// exact in float16. No covariance.
+constexpr periph::MagneticFieldStrength kBoardField{{0.25F, 0.0F, 0.4375F}, {}, 0};
+// [periph-baro]: the ISA sea-level 101325 Pa and 15 degC, sent as C_TO_KELVIN(temp) = 288.15 K;
+// both variances 0 ("should we make this a parameter?").
+constexpr periph::StaticPressure kBoardPressure{101325.0F, 0.0F};
+constexpr periph::StaticTemperature kBoardTemperature{288.15F, 0.0F};
+// [periph-gps] Auxiliary: only hdop and vdop are set, get_hdop() * 0.01 and get_vdop() * 0.01;
+// AP_GPS reports GPS_UNKNOWN_DOP (UINT16_MAX) until the receiver gives one: 655.35.
+constexpr periph::GnssAuxiliary kBoardGnssAux{0.0F, 0.0F, 655.35F, 655.35F, 0.0F, 0.0F, 0.0F, 0, 0};
+// [periph-gps] gnss.Status: healthy (a receiver that reports at its rate, fix or not), ARMABLE
+// (healthy and configured), no LOGGING (no raw-data logging by default), no error codes.
+constexpr periph::GnssStatus kBoardGnssStatus{0, true, periph::GnssStatus::kStatusArmable};
+
+// [periph-gps] Fix2 without a fix: timestamp.usec = AP_HAL::micros64() (before the first 2D
+// lock), gnss_timestamp 0 so gnss_time_standard NONE, position, heights and velocity 0 (no
+// location yet), sats_used 0, status NO_FIX, mode SINGLE, sub_mode DGPS_OTHER; covariance.len
+// = 6, left 0 (the receiver reports no accuracy); pdop and the ECEF element not filled.
+periph::Fix2 board_fix(std::uint64_t uptime_us) {
+  periph::Fix2 fix;
+  fix.timestamp_us = uptime_us;
+  fix.covariance_count = 6;
+  return fix;
+}
+
+// The IMU board's sensor tasks at bus time `now_us`: each due one advances to its next phase
+// and, when `on_bus` (the board has its node ID, canard_broadcast() refuses without, and is not
+// silenced), hands its encoded message(s) to `send(type, payload)`. Priority LOW for all:
+// [periph-mag], [periph-baro], [periph-gps] canard_broadcast(..., CANARD_TRANSFER_PRIORITY_LOW).
+// Stack buffers only.
+template <class Send>
+void periph_sensors(EmulatedRigNodes::FwNode& n, std::uint64_t now_us, bool on_bus, Send&& send) {
+  const auto payload = [](const auto& buffer, std::optional<std::size_t> size) {
+    return std::span<const std::uint8_t>(buffer.data(), size.value_or(0));
+  };
+  if (now_us >= n.next_mag_us) {
+    n.next_mag_us = next_deadline(n.next_mag_us, now_us, kMagPeriodUs);
+    if (on_bus) {
+      std::array<std::uint8_t, periph::MagneticFieldStrength::kMaxEncodedSize> buffer;
+      send(periph::MagneticFieldStrength::kType,
+           payload(buffer, periph::encode(kBoardField, buffer)));
+    }
+  }
+  if (now_us >= n.next_baro_us) {
+    n.next_baro_us = next_deadline(n.next_baro_us, now_us, kBaroPeriodUs);
+    if (on_bus) {
+      std::array<std::uint8_t, periph::StaticPressure::kMaxEncodedSize> pressure;
+      send(periph::StaticPressure::kType,
+           payload(pressure, periph::encode(kBoardPressure, pressure)));
+      std::array<std::uint8_t, periph::StaticTemperature::kMaxEncodedSize> temperature;
+      send(periph::StaticTemperature::kType,
+           payload(temperature, periph::encode(kBoardTemperature, temperature)));
+    }
+  }
+  if (now_us >= n.next_gnss_us) {
+    n.next_gnss_us = next_deadline(n.next_gnss_us, now_us, kGnssPeriodUs);
+    if (on_bus) {
+      const std::uint64_t since_boot = now_us > n.boot_us ? now_us - n.boot_us : 0;
+      std::array<std::uint8_t, periph::Fix2::kMaxEncodedSize> fix;
+      send(periph::Fix2::kType,
+           payload(fix, periph::encode(board_fix(n.uptime_base_us + since_boot), fix)));
+      std::array<std::uint8_t, periph::GnssAuxiliary::kMaxEncodedSize> aux;
+      send(periph::GnssAuxiliary::kType, payload(aux, periph::encode(kBoardGnssAux, aux)));
+      std::array<std::uint8_t, periph::GnssStatus::kMaxEncodedSize> status;
+      send(periph::GnssStatus::kType, payload(status, periph::encode(kBoardGnssStatus, status)));
+    }
+  }
+}
+
 // The Unix time (ms) at bus time `now_us`: the caller's wall clock at start_us, plus the time
 // since.
 std::uint64_t unix_ms_at(const EmulatorOptions& options, std::uint64_t start_us,
@@ -426,6 +548,7 @@ bool EmulatedRigNodes::fw_restore(FwNode& n) {
     // The IMU thread runs if it was started at the board's boot.
     n.imu_thread = store_->get(n.unique_id, kRecordImuThread).value_or(0) != 0;
     n.periph_vendor_code = n.uptime_base_us >= kSecondUs ? kPeriphFreeMemoryCapped : 0;
+    schedule_sensors(n, start_us_, n.uptime_base_us);
   }
   reset_outputs(n, start_us_);
   n.restored = true;
@@ -500,6 +623,7 @@ void EmulatedRigNodes::fw_boot(FwNode& n, std::uint64_t now_us) {
     n.periph_vendor_code = 0;
     // [periph-main] init(): the IMU thread is created only when INS_SAMPLE_RATE is non-zero.
     n.imu_thread = n.role == FwRole::kImu && n.get("INS_SAMPLE_RATE") != 0;
+    schedule_sensors(n, now_us, 0);
   }
   reset_outputs(n, now_us);
   fw_write_power(n, now_us);
@@ -1029,6 +1153,12 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
         n.mode = dronecan::NodeStatus::kModeOperational;
         n.next_1hz_us += kSecondUs;
       }
+    }
+    if (n.role == FwRole::kImu) {
+      periph_sensors(n, now_us, n.allocated() && !silent,
+                     [&](const dronecan::DataType& type, std::span<const std::uint8_t> payload) {
+                       fw_send(n, type, dronecan::kPriorityLow, payload, now_us);
+                     });
     }
     if (!n.allocated()) continue;
     if (n.role == FwRole::kAm32Esc) {
