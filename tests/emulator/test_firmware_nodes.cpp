@@ -22,6 +22,9 @@
 #include "axisbench/emulator/fault_spec.hpp"
 #include "axisbench/emulator/rig_nodes.hpp"
 #include "axisbench/transport/inprocess_bus.hpp"
+// The emulator's private encoders of the AP_Periph sensor broadcasts (linked in
+// axisbench_emulator).
+#include "../../plant_emulator/src/periph_sensors.hpp"
 
 namespace axisbench {
 namespace {
@@ -44,6 +47,13 @@ std::vector<dronecan::DataType> all_types() {
   std::vector<dronecan::DataType> types;
   for (const auto& t : dronecan::bench_data_types()) types.push_back(t);
   for (const auto& t : dronecan::protocol_data_types()) types.push_back(t);
+  // The IMU board's sensor broadcasts, so that they are reassembled (CRC-checked) and counted.
+  for (const auto& t :
+       {emulator::periph::MagneticFieldStrength::kType, emulator::periph::StaticPressure::kType,
+        emulator::periph::StaticTemperature::kType, emulator::periph::Fix2::kType,
+        emulator::periph::GnssAuxiliary::kType, emulator::periph::GnssStatus::kType}) {
+    types.push_back(t);
+  }
   return types;
 }
 
@@ -1272,6 +1282,282 @@ TEST(FirmwareNodes, AllocationTimeAndBusLoadFromAColdBus) {
                    std::to_string(load));
     EXPECT_LT(worst, 15.0);
     EXPECT_LT(load, 0.6);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The IMU board's sensor broadcasts (plant_emulator/src/periph_sensors.cpp).
+//
+// Expected bytes worked out by hand from the DSDL layouts (periph_sensors.hpp): DSDL writes each
+// field at the next bit, no alignment; a field of N bits goes out as its bytes from the least
+// significant on, each byte most significant bit first, and a last partial byte contributes its
+// N % 8 low bits (the bits.hpp rule); the payload is zero-padded to a byte. float32 is the IEEE
+// bit pattern (little-endian bytes); float16 as libcanard rounds it. The same values were
+// cross-checked once with pydronecan (dronecan/pydronecan@08cda37a, Message._pack(tao=True)),
+// which gave these bytes exactly.
+
+using Bytes = std::vector<std::uint8_t>;
+
+template <class Msg>
+Bytes encoded(const Msg& msg) {
+  std::array<std::uint8_t, Msg::kMaxEncodedSize> buffer{};
+  const auto size = emulator::periph::encode(msg, buffer);
+  EXPECT_TRUE(size.has_value());
+  return {buffer.begin(), buffer.begin() + static_cast<std::ptrdiff_t>(size.value_or(0))};
+}
+
+TEST(PeriphSensors, MagneticFieldStrengthHasNoCovarianceLength) {
+  // float16: 0.25 = 2^-2: exponent 13 -> 0x3400; 0.4375 = 1.75 * 2^-2: 0x3400 | 0.75 * 1024 =
+  // 0x3700; each little-endian. The covariance is the last field: tail array optimisation, no
+  // length prefix, so an empty one is nothing and the payload is 48 bits.
+  emulator::periph::MagneticFieldStrength board{{0.25F, 0.0F, 0.4375F}, {}, 0};
+  EXPECT_EQ(encoded(board), (Bytes{0x00, 0x34, 0x00, 0x00, 0x00, 0x37}));
+  // -1.0 = 0xBC00, 0.5 = 0x3800; two covariance entries 1.0 = 0x3C00, 2.0 = 0x4000 follow with
+  // no 4-bit count in front (which would have shifted them by 4 bits).
+  emulator::periph::MagneticFieldStrength with_cov{{-1.0F, 0.5F, 0.0F}, {1.0F, 2.0F}, 2};
+  EXPECT_EQ(encoded(with_cov), (Bytes{0x00, 0xBC, 0x00, 0x38, 0x00, 0x00, 0x00, 0x3C, 0x00, 0x40}));
+  with_cov.covariance_count = 10;  // beyond float16[<=9]
+  std::array<std::uint8_t, 32> buffer{};
+  EXPECT_FALSE(emulator::periph::encode(with_cov, buffer));
+}
+
+TEST(PeriphSensors, StaticPressureIsFloat32AndTemperatureFloat16) {
+  // 101325 needs 17 significant bits (float16 has 11 and ends at 65504): the DSDL has float32.
+  // 101325 = 1.546 * 2^16: exponent 127 + 16 = 0x8F, mantissa 101325 * 2^7 - 2^23 = 0x45E680:
+  // 0 10001111 1000101'1110'0110'1000'0000 = 0x47C5E680 -> 80 E6 C5 47; variance 0 -> 00 00,
+  // 2.0 -> 0x4000.
+  EXPECT_EQ(encoded(emulator::periph::StaticPressure{101325.0F, 0.0F}),
+            (Bytes{0x80, 0xE6, 0xC5, 0x47, 0x00, 0x00}));
+  EXPECT_EQ(encoded(emulator::periph::StaticPressure{101325.0F, 2.0F}),
+            (Bytes{0x80, 0xE6, 0xC5, 0x47, 0x00, 0x40}));
+  // 288.15 K = 1.1256 * 2^8: exponent 23 = 10111b, mantissa 0.1256 * 1024 = 128.6 -> 129 =
+  // 0x081: 0 10111 0010000001 = 0x5C81 (288.25 K, the nearest float16) -> 81 5C; 0.5 -> 0x3800.
+  EXPECT_EQ(encoded(emulator::periph::StaticTemperature{288.15F, 0.0F}),
+            (Bytes{0x81, 0x5C, 0x00, 0x00}));
+  EXPECT_EQ(encoded(emulator::periph::StaticTemperature{288.15F, 0.5F}),
+            (Bytes{0x81, 0x5C, 0x00, 0x38}));
+  std::array<std::uint8_t, 5> short_buffer{};
+  EXPECT_FALSE(emulator::periph::encode(emulator::periph::StaticPressure{}, short_buffer));
+}
+
+TEST(PeriphSensors, Fix2LayoutWithCovarianceLengthAndNoEcef) {
+  // What the board sends without a fix: timestamp (uint56, bytes 0-6) the uptime, everything
+  // else 0 but the covariance length 6. Bit offsets: gnss_timestamp 56, gnss_time_standard 112,
+  // void13 115, num_leap_seconds 128, longitude 136 (int37), latitude 173, height_ellipsoid 210
+  // (int27), height_msl 237, ned_velocity 264 (3 x float32), sats_used 360 (uint6), status 366
+  // (uint2), mode 368 (uint4), sub_mode 372 (uint6), covariance length 378 (6 bits: not the
+  // last field), 6 x float16 384-479, pdop 480-495; ecef_position_velocity[<=1] is the last
+  // field: empty and, with the tail array optimisation, no bits. 496 bits = 62 bytes. Byte 47
+  // (bits 376-383) = sub_mode's 2 low bits 00, then the length 000110: 0x06.
+  emulator::periph::Fix2 board;
+  board.timestamp_us = 0x0123456789ABCDULL;
+  board.covariance_count = 6;
+  Bytes expected(62, 0x00);
+  const Bytes stamp{0xCD, 0xAB, 0x89, 0x67, 0x45, 0x23, 0x01};
+  std::copy(stamp.begin(), stamp.end(), expected.begin());
+  expected[47] = 0x06;
+  EXPECT_EQ(encoded(board), expected);
+
+  // Every field set, the signed ones at their edges:
+  //  0-6   timestamp 0x0123456789ABCD;  7-13 gnss_timestamp 0x11223344556677
+  //  14    gnss_time_standard UTC 2 = 010, void13: 010'00000 = 0x40; 15 = 0x00
+  //  16    num_leap_seconds 18 = 0x12
+  //  17-20 longitude -1: 37 one bits (136-172): FF FF FF FF, then byte 21's top 5 bits
+  //  21    11111 + latitude 0 (173-209) -> 0xF8; 22-25 0x00
+  //  26    bits 208-209 latitude 00, height_ellipsoid -1 (27 ones, 210-236): 00'111111 = 0x3F
+  //  27-28 FF FF; 29: bits 232-236 ones, then height_msl 1 from bit 237: its low byte 0x01 goes
+  //        out MSB first at 237-244, so 11111'000 = 0xF8, 30 = 0000'1'000 = 0x08; 31-32 0x00
+  //  33-44 ned_velocity 1.0 (0x3F800000), -0.5 (0xBF000000), 0: 00 00 80 3F 00 00 00 BF 0...
+  //  45    sats_used 12 = 001100, status 3D_FIX = 11: 0x33
+  //  46    mode RTK 2 = 0010, sub_mode RTK_FIXED 1 = 000001's top 4 bits 0000: 0x20
+  //  47    sub_mode's low 2 bits 01, covariance length 2 = 000010: 01'000010 = 0x42
+  //  48-51 covariance 1.0 = 0x3C00, 0.25 = 0x3400; 52-53 pdop 1.5 = 0x3E00. 54 bytes.
+  emulator::periph::Fix2 rich;
+  rich.timestamp_us = 0x0123456789ABCDULL;
+  rich.gnss_timestamp_us = 0x11223344556677ULL;
+  rich.gnss_time_standard = emulator::periph::Fix2::kTimeStandardUtc;
+  rich.num_leap_seconds = 18;
+  rich.longitude_deg_1e8 = -1;
+  rich.latitude_deg_1e8 = 0;
+  rich.height_ellipsoid_mm = -1;
+  rich.height_msl_mm = 1;
+  rich.ned_velocity = {1.0F, -0.5F, 0.0F};
+  rich.sats_used = 12;
+  rich.status = emulator::periph::Fix2::kStatus3dFix;
+  rich.mode = 2;
+  rich.sub_mode = 1;
+  rich.covariance[0] = 1.0F;
+  rich.covariance[1] = 0.25F;
+  rich.covariance_count = 2;
+  rich.pdop = 1.5F;
+  EXPECT_EQ(encoded(rich), (Bytes{0xCD, 0xAB, 0x89, 0x67, 0x45, 0x23, 0x01, 0x77, 0x66, 0x55, 0x44,
+                                  0x33, 0x22, 0x11, 0x40, 0x00, 0x12, 0xFF, 0xFF, 0xFF, 0xFF, 0xF8,
+                                  0x00, 0x00, 0x00, 0x00, 0x3F, 0xFF, 0xFF, 0xF8, 0x08, 0x00, 0x00,
+                                  0x00, 0x00, 0x80, 0x3F, 0x00, 0x00, 0x00, 0xBF, 0x00, 0x00, 0x00,
+                                  0x00, 0x33, 0x20, 0x42, 0x00, 0x3C, 0x00, 0x34, 0x00, 0x3E}));
+  rich.covariance_count = 37;
+  std::array<std::uint8_t, emulator::periph::Fix2::kMaxEncodedSize> buffer{};
+  EXPECT_FALSE(emulator::periph::encode(rich, buffer));
+  rich.covariance_count = 36;  // the largest: exactly kMaxEncodedSize
+  EXPECT_EQ(emulator::periph::encode(rich, buffer), emulator::periph::Fix2::kMaxEncodedSize);
+}
+
+TEST(PeriphSensors, GnssAuxiliaryAndStatus) {
+  // Auxiliary: 7 x float16, uint7 sats_visible at bit 112, uint6 sats_used at 119: 125 bits, 16
+  // bytes. hdop = vdop = 655.35 (AP_GPS's unknown 65535 * 0.01) = 1.28 * 2^9: exponent 24 =
+  // 11000b, mantissa 0.27998 * 1024 = 286.7 -> 287 = 0x11F: 0 11000 0100011111 = 0x611F (655.5,
+  // the nearest float16) -> 1F 61 at bytes 4-5 and 6-7.
+  emulator::periph::GnssAuxiliary board{};
+  board.hdop = 655.35F;
+  board.vdop = 655.35F;
+  EXPECT_EQ(encoded(board), (Bytes{0x00, 0x00, 0x00, 0x00, 0x1F, 0x61, 0x1F, 0x61, 0x00, 0x00, 0x00,
+                                   0x00, 0x00, 0x00, 0x00, 0x00}));
+  // gdop 1.0 = 0x3C00; sats_visible 9 = 0001001, sats_used 5 = 000101: byte 14 = 0001001'0 =
+  // 0x12, byte 15 = 00101 + 3 padding bits = 0x28.
+  emulator::periph::GnssAuxiliary sats{};
+  sats.gdop = 1.0F;
+  sats.sats_visible = 9;
+  sats.sats_used = 5;
+  EXPECT_EQ(encoded(sats), (Bytes{0x00, 0x3C, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+                                  0x00, 0x00, 0x00, 0x12, 0x28}));
+  // gnss.Status: uint32 error_codes (bytes 0-3), bool healthy at bit 32, uint23 status at 33-55.
+  // Healthy and ARMABLE (2): 1 then 0x02 MSB first at 33-40: byte 4 = 1'0000001 = 0x81, byte 5
+  // = 0 (0x02's last bit) + 0x00's first 7 bits, byte 6 = 0.
+  EXPECT_EQ(encoded(emulator::periph::GnssStatus{0, true, 2}),
+            (Bytes{0x00, 0x00, 0x00, 0x00, 0x81, 0x00, 0x00}));
+  // error_codes 0x12345678 -> 78 56 34 12; not healthy; status 0x400003: low byte 0x03 at 33-40
+  // (byte 4 = 0'0000001 = 0x01, byte 5 = 1'0000000 = 0x80), middle byte 0x00 at 41-48, the 7
+  // high bits 1000000 at 49-55: byte 6 = 0'1000000 = 0x40.
+  EXPECT_EQ(encoded(emulator::periph::GnssStatus{0x12345678, false, 0x400003}),
+            (Bytes{0x78, 0x56, 0x34, 0x12, 0x01, 0x80, 0x40}));
+}
+
+struct SensorFrames {
+  std::map<std::uint16_t, std::size_t> frames;  ///< by data type ID
+  std::size_t wrong_priority = 0;
+  std::size_t wrong_source = 0;
+};
+
+constexpr std::array<std::uint16_t, 6> kSensorTypes{1001, 1028, 1029, 1061, 1063, 20003};
+
+bool is_periph_sensor(std::uint16_t type) {
+  return std::find(kSensorTypes.begin(), kSensorTypes.end(), type) != kSensorTypes.end();
+}
+
+// The message frames of the sensor types among `frames` (CAN ID: priority 24-28, data type ID
+// 8-23, service flag bit 7, source 0-6).
+SensorFrames sensor_frames(const std::vector<can::CanFrame>& frames, std::uint8_t source) {
+  SensorFrames out;
+  for (const auto& f : frames) {
+    if ((f.id & 0x80U) != 0) continue;
+    const auto type = static_cast<std::uint16_t>((f.id >> 8U) & 0xFFFFU);
+    if (!is_periph_sensor(type)) continue;
+    ++out.frames[type];
+    if (((f.id >> 24U) & 0x1FU) != dronecan::kPriorityLow) ++out.wrong_priority;
+    if ((f.id & 0x7FU) != source) ++out.wrong_source;
+  }
+  return out;
+}
+
+// [periph-mag], [periph-baro], [periph-gps]: the IMU board sends what a universal AP_Periph
+// board does out of the box, at the firmware's priority, on fixed phases from its boot, and
+// nothing before it has its node ID.
+TEST(FirmwareNodes, ImuBoardSendsMagBaroAndGnssAtTheirRates) {
+  Bench b(NodeProfile::kApPeriph);
+  b.allocating = false;
+  b.run(3.0);
+  for (const auto& s : b.seen) EXPECT_FALSE(is_periph_sensor(s.type)) << s.type;
+  EXPECT_TRUE(sensor_frames(b.frames, 0).frames.empty());  // anonymous or not: none
+  b.allocating = true;
+  b.allocate();
+  const std::uint8_t imu = b.id_of(emulator::kRoleApPeriphImu);
+  const std::uint8_t esc = b.id_of(emulator::kRoleApPeriphEsc);
+  const std::uint64_t from = b.now;
+  const std::size_t first_frame = b.frames.size();
+  b.run(4.0);
+  const auto count = [&](std::uint16_t type, std::uint8_t source) {
+    return b.count(TransferKind::kMessage, type, source, from);
+  };
+  // 4 s: 25 Hz, 10 Hz, 5 Hz (a phase may fall either side of the window's ends).
+  EXPECT_NEAR(static_cast<double>(count(1001, imu)), 100.0, 1.0);
+  EXPECT_NEAR(static_cast<double>(count(1028, imu)), 40.0, 1.0);
+  EXPECT_NEAR(static_cast<double>(count(1029, imu)), 40.0, 1.0);
+  EXPECT_NEAR(static_cast<double>(count(1063, imu)), 20.0, 1.0);
+  EXPECT_EQ(count(1061, imu), count(1063, imu));
+  EXPECT_EQ(count(20003, imu), count(1063, imu));
+  for (const std::uint16_t type : kSensorTypes) {
+    EXPECT_EQ(count(type, esc), 0u) << type;  // the ESC board has none of these sensors
+  }
+  // Frames: single-frame but Fix2 (62 bytes + CRC: 10 frames) and Auxiliary (16 + 2: 3 frames);
+  // all at priority LOW, from the IMU board.
+  const auto frames = sensor_frames(
+      {b.frames.begin() + static_cast<std::ptrdiff_t>(first_frame), b.frames.end()}, imu);
+  EXPECT_EQ(frames.wrong_priority, 0u);
+  EXPECT_EQ(frames.wrong_source, 0u);
+  EXPECT_EQ(frames.frames.at(1063), 10 * count(1063, imu));
+  EXPECT_EQ(frames.frames.at(1061), 3 * count(1061, imu));
+  EXPECT_EQ(frames.frames.at(1001), count(1001, imu));
+  EXPECT_EQ(frames.frames.at(20003), count(20003, imu));
+  // Constant contents (the encoders' bytes are checked above), on fixed phases from the boot at
+  // bus time 0: mag at 7 + 40k ms, baro at 20 + 100k, GNSS at 130 + 200k. Fix2's timestamp is
+  // the board's uptime (micros64()) as it sends, exactly on the phase; the bench receives each
+  // transfer once its last frame is off the wire (1 Mbit/s), polled every 1 ms: a few ms later.
+  const auto after_phase = [](std::uint64_t t_us, std::uint64_t period, std::uint64_t phase) {
+    return (t_us + period - phase) % period;
+  };
+  std::size_t fixes = 0;
+  for (const auto& s : b.seen) {
+    if (s.t_us <= from || s.source != imu) continue;
+    if (s.type == 1001) {
+      EXPECT_EQ(s.payload, (Bytes{0x00, 0x34, 0x00, 0x00, 0x00, 0x37}));
+      EXPECT_LT(after_phase(s.t_us, 40'000, 7'000), 5'000u);
+    } else if (s.type == 1028) {
+      EXPECT_EQ(s.payload, (Bytes{0x80, 0xE6, 0xC5, 0x47, 0x00, 0x00}));
+      EXPECT_LT(after_phase(s.t_us, 100'000, 20'000), 5'000u);
+    } else if (s.type == 1029) {
+      EXPECT_EQ(s.payload, (Bytes{0x81, 0x5C, 0x00, 0x00}));
+    } else if (s.type == 1063) {
+      ASSERT_EQ(s.payload.size(), 62u);
+      std::uint64_t stamp = 0;
+      for (std::size_t i = 0; i < 7; ++i) stamp |= std::uint64_t{s.payload[i]} << (8U * i);
+      EXPECT_EQ(stamp % 200'000, 130'000u);
+      EXPECT_LT(s.t_us - stamp, 5'000u);
+      EXPECT_EQ(s.payload[47], 0x06);  // covariance length 6, status NO_FIX, sats_used 0
+      EXPECT_EQ(std::count(s.payload.begin() + 7, s.payload.end(), 0), 54);
+      ++fixes;
+    } else if (s.type == 1061) {
+      EXPECT_EQ(s.payload, (Bytes{0x00, 0x00, 0x00, 0x00, 0x1F, 0x61, 0x1F, 0x61, 0x00, 0x00, 0x00,
+                                  0x00, 0x00, 0x00, 0x00, 0x00}));
+    } else if (s.type == 20003) {
+      EXPECT_EQ(s.payload, (Bytes{0x00, 0x00, 0x00, 0x00, 0x81, 0x00, 0x00}));
+    }
+  }
+  EXPECT_EQ(fixes, count(1063, imu));
+  // The bench side's receiver took every transfer: signatures (the multi-frame CRCs), lengths
+  // and toggles right. (Its other_destination counts the service frames to other nodes: the
+  // GetNodeInfo answers to node 0 of the AP_Periph Allocation quirk.)
+  const auto& rx = b.rx.counters();
+  EXPECT_EQ(rx.bad_crc, 0u);
+  EXPECT_EQ(rx.too_long, 0u);
+  EXPECT_EQ(rx.unknown_data_type, 0u);
+  EXPECT_EQ(rx.wrong_toggle + rx.missed_start + rx.unexpected_transfer_id + rx.short_frame, 0u);
+}
+
+// The IMU board of the am32 profile is the same AP_Periph board; silenced, it sends none.
+TEST(FirmwareNodes, ImuBoardSensorsInAm32ProfileAndSilencedWithTheBoard) {
+  emulator::BusFaults faults;
+  faults.imu_silence_at_s = 8.0;
+  Bench b(NodeProfile::kAm32, faults);
+  b.allocate();
+  const std::uint8_t imu = b.id_of(emulator::kRoleApPeriphImu);
+  ASSERT_LT(b.now, 7'000'000u);
+  b.run(8.0 - static_cast<double>(b.now) * 1e-6);
+  const std::uint64_t silenced = b.now;
+  EXPECT_GT(b.count(TransferKind::kMessage, 1001, imu), 0u);
+  EXPECT_GT(b.count(TransferKind::kMessage, 1063, imu), 0u);
+  b.run(1.0);
+  for (const std::uint16_t type : kSensorTypes) {
+    EXPECT_EQ(b.count(TransferKind::kMessage, type, imu, silenced), 0u) << type;
   }
 }
 
