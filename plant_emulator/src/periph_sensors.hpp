@@ -12,10 +12,12 @@
 // when it is a dynamic array of elements of 8 bits or more, has no length prefix (its length is
 // what is left of the payload); every other dynamic array has one.
 //
-// The data type signatures were computed from those DSDL files with pydronecan's dsdl parser
-// (dronecan/pydronecan@08cda37a, get_data_type_signature()); they match the *_SIGNATURE macros
-// of the dsdlc-generated C headers the firmware builds with (e.g.
-// UAVCAN_EQUIPMENT_GNSS_FIX2_SIGNATURE 0xCA41E7000F37435F).
+// The data types (IDs, signatures, max sizes) are the codec's (dronecan::named_data_types(),
+// messages.hpp), which the bench reassembles: the signatures were computed from those DSDL
+// files with pydronecan's dsdl parser (dronecan/pydronecan@08cda37a,
+// get_data_type_signature()); they match the *_SIGNATURE macros of the dsdlc-generated C
+// headers the firmware builds with (e.g. UAVCAN_EQUIPMENT_GNSS_FIX2_SIGNATURE
+// 0xCA41E7000F37435F).
 
 #include <array>
 #include <cstddef>
@@ -23,6 +25,7 @@
 #include <optional>
 #include <span>
 
+#include "axisbench/dronecan/messages.hpp"
 #include "axisbench/dronecan/transport.hpp"
 
 namespace axisbench::emulator::periph {
@@ -32,8 +35,7 @@ namespace axisbench::emulator::periph {
 //   float16[3] magnetic_field_ga
 //   float16[<=9] magnetic_field_covariance      (last field: no length prefix)
 struct MagneticFieldStrength {
-  static constexpr dronecan::DataType kType{1001, 0xE2A7D4A9460BC2F2ULL, 25,
-                                            "uavcan.equipment.ahrs.MagneticFieldStrength"};
+  static constexpr dronecan::DataType kType = dronecan::kMagneticFieldStrengthType;
   static constexpr std::size_t kMaxCovariance = 9;
   static constexpr std::size_t kMaxEncodedSize = 25;  // (48 + 9 * 16) / 8 = 24, DSDL max 196 bits
   std::array<float, 3> magnetic_field_ga{};
@@ -46,8 +48,7 @@ struct MagneticFieldStrength {
 //   float32 static_pressure                 # Pascal
 //   float16 static_pressure_variance        # Pascal^2
 struct StaticPressure {
-  static constexpr dronecan::DataType kType{1028, 0xCDC7C43412BDC89AULL, 6,
-                                            "uavcan.equipment.air_data.StaticPressure"};
+  static constexpr dronecan::DataType kType = dronecan::kStaticPressureType;
   static constexpr std::size_t kMaxEncodedSize = 6;
   float static_pressure_pa = 0.0F;
   float static_pressure_variance = 0.0F;
@@ -58,8 +59,7 @@ struct StaticPressure {
 //   float16 static_temperature              # Kelvin
 //   float16 static_temperature_variance     # Kelvin^2
 struct StaticTemperature {
-  static constexpr dronecan::DataType kType{1029, 0x49272A6477D96271ULL, 4,
-                                            "uavcan.equipment.air_data.StaticTemperature"};
+  static constexpr dronecan::DataType kType = dronecan::kStaticTemperatureType;
   static constexpr std::size_t kMaxEncodedSize = 4;
   float static_temperature_k = 0.0F;
   float static_temperature_variance = 0.0F;
@@ -76,8 +76,7 @@ struct StaticTemperature {
 //   ECEFPositionVelocity[<=1] ecef_position_velocity   (last: no prefix; never sent here)
 // 400 bits with no covariance; AP_Periph sends 6 covariance entries: 496 bits, 62 bytes.
 struct Fix2 {
-  static constexpr dronecan::DataType kType{1063, 0xCA41E7000F37435FULL, 222,
-                                            "uavcan.equipment.gnss.Fix2"};
+  static constexpr dronecan::DataType kType = dronecan::kGnssFix2Type;
   static constexpr std::uint8_t kTimeStandardNone = 0;
   static constexpr std::uint8_t kTimeStandardUtc = 2;
   static constexpr std::uint8_t kStatusNoFix = 0;
@@ -109,8 +108,7 @@ struct Fix2 {
 //   float16 gdop, pdop, hdop, vdop, tdop, ndop, edop; uint7 sats_visible; uint6 sats_used
 // 125 bits: 16 bytes, the last 3 bits padding (so two frames plus a third: multi-frame).
 struct GnssAuxiliary {
-  static constexpr dronecan::DataType kType{1061, 0x9BE8BDC4C3DBBFD2ULL, 16,
-                                            "uavcan.equipment.gnss.Auxiliary"};
+  static constexpr dronecan::DataType kType = dronecan::kGnssAuxiliaryType;
   static constexpr std::size_t kMaxEncodedSize = 16;
   float gdop = 0.0F, pdop = 0.0F, hdop = 0.0F, vdop = 0.0F, tdop = 0.0F, ndop = 0.0F, edop = 0.0F;
   std::uint8_t sats_visible = 0;
@@ -121,8 +119,7 @@ struct GnssAuxiliary {
 // ardupilot/gnss/20003.Status.uavcan:
 //   uint32 error_codes; bool healthy; uint23 status (STATUS_LOGGING = 1, STATUS_ARMABLE = 2)
 struct GnssStatus {
-  static constexpr dronecan::DataType kType{20003, 0xBA3CB4ABBB007F69ULL, 7,
-                                            "ardupilot.gnss.Status"};
+  static constexpr dronecan::DataType kType = dronecan::kGnssStatusType;
   static constexpr std::size_t kMaxEncodedSize = 7;
   static constexpr std::uint32_t kStatusLogging = 1;
   static constexpr std::uint32_t kStatusArmable = 2;

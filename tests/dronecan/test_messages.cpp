@@ -17,6 +17,7 @@
 
 #include "axisbench/dronecan/float16.hpp"
 #include "axisbench/dronecan/messages.hpp"
+#include "axisbench/dronecan/protocol.hpp"
 #include "test_util.hpp"
 
 namespace axisbench::dronecan {
@@ -340,6 +341,23 @@ TEST(NodeStatusMsg, RandomRoundTrip) {
     ASSERT_EQ(decode(unhex(encode_hex(m)), d), DecodeStatus::kOk);
     ASSERT_EQ(d, m);
   }
+}
+
+// The names `axisbench nodes` gives the types it hears: the decoded types by their own kType
+// names, the others a universal AP_Periph board sends by their DSDL names.
+TEST(StandardNames, DecodedTypesKeepTheirNamesAndOthersAreNamedByTheirDsdlId) {
+  for (const auto& t : bench_data_types()) EXPECT_EQ(standard_message_name(t.id), t.name);
+  for (const auto& t : protocol_data_types()) {
+    if (!t.service) {
+      EXPECT_EQ(standard_message_name(t.id), t.name) << t.id;
+    }
+  }
+  EXPECT_EQ(standard_message_name(1001), "uavcan.equipment.ahrs.MagneticFieldStrength");
+  EXPECT_EQ(standard_message_name(1028), "uavcan.equipment.air_data.StaticPressure");
+  EXPECT_EQ(standard_message_name(1063), "uavcan.equipment.gnss.Fix2");
+  EXPECT_EQ(standard_message_name(20003), "ardupilot.gnss.Status");
+  EXPECT_EQ(standard_message_name(16383), "");  // not one the bench reassembles
+  EXPECT_EQ(standard_message_name(4242), "");
 }
 
 }  // namespace

@@ -593,6 +593,10 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
     });
     if (!clash) types.push_back(t);
   }
+  for (const DataType& t : named_data_types()) {
+    if (std::none_of(types.begin(), types.end(), [&](const DataType& o) { return o.id == t.id; }))
+      types.push_back(t);
+  }
   ReassemblerConfig rx_config = options.reassembly;
   rx_config.promiscuous = true;  // a log shows every node's calls, not only ours
   Reassembler rx(types, rx_config);

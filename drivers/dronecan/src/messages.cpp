@@ -5,6 +5,7 @@
 
 #include "axisbench/dronecan/bits.hpp"
 #include "axisbench/dronecan/float16.hpp"
+#include "axisbench/dronecan/protocol.hpp"
 
 namespace axisbench::dronecan {
 namespace {
@@ -238,6 +239,21 @@ std::array<DataType, 4> bench_data_types(const MessageIds& ids) noexcept {
   t[2].id = ids.raw_imu;
   t[3].id = ids.node_status;
   return t;
+}
+
+std::array<DataType, 6> named_data_types() noexcept {
+  return {kMagneticFieldStrengthType, kStaticPressureType, kStaticTemperatureType, kGnssFix2Type,
+          kGnssAuxiliaryType,         kGnssStatusType};
+}
+
+std::string_view standard_message_name(std::uint16_t id) noexcept {
+  for (const DataType& t : bench_data_types())
+    if (t.id == id) return t.name;
+  for (const DataType& t : protocol_data_types())
+    if (!t.service && t.id == id) return t.name;
+  for (const DataType& t : named_data_types())
+    if (t.id == id) return t.name;
+  return {};
 }
 
 }  // namespace axisbench::dronecan

@@ -145,4 +145,29 @@ struct MessageIds {
 
 std::array<DataType, 4> bench_data_types(const MessageIds& ids = {}) noexcept;
 
+/// Broadcast types a rig's boards send that the bench reassembles (CRC checked) and names but
+/// does not decode: what a universal AP_Periph board sends out of the box besides NodeStatus
+/// and RawIMU (magnetometer, barometer, GNSS; Tools/AP_Periph compass.cpp, baro.cpp, gps.cpp).
+/// IDs and max sizes from dronecan/DSDL@04e0e818 (uavcan/equipment/ahrs/
+/// 1001.MagneticFieldStrength.uavcan, air_data/1028.StaticPressure, 1029.StaticTemperature,
+/// gnss/1063.Fix2, 1061.Auxiliary, ardupilot/gnss/20003.Status); signatures computed from them
+/// with pydronecan's parser, equal to the firmware's generated *_SIGNATURE macros.
+inline constexpr DataType kMagneticFieldStrengthType{1001, 0xE2A7D4A9460BC2F2ULL, 25,
+                                                     "uavcan.equipment.ahrs.MagneticFieldStrength"};
+inline constexpr DataType kStaticPressureType{1028, 0xCDC7C43412BDC89AULL, 6,
+                                              "uavcan.equipment.air_data.StaticPressure"};
+inline constexpr DataType kStaticTemperatureType{1029, 0x49272A6477D96271ULL, 4,
+                                                 "uavcan.equipment.air_data.StaticTemperature"};
+inline constexpr DataType kGnssFix2Type{1063, 0xCA41E7000F37435FULL, 222,
+                                        "uavcan.equipment.gnss.Fix2"};
+inline constexpr DataType kGnssAuxiliaryType{1061, 0x9BE8BDC4C3DBBFD2ULL, 16,
+                                             "uavcan.equipment.gnss.Auxiliary"};
+inline constexpr DataType kGnssStatusType{20003, 0xBA3CB4ABBB007F69ULL, 7, "ardupilot.gnss.Status"};
+std::array<DataType, 6> named_data_types() noexcept;
+
+/// The DSDL full name of a broadcast message by its default data type ID: the types the bench
+/// decodes (bench_data_types(), protocol_data_types()) and named_data_types(); "" for another
+/// ID. O(types).
+std::string_view standard_message_name(std::uint16_t data_type_id) noexcept;
+
 }  // namespace axisbench::dronecan
