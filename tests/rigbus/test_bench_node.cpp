@@ -224,7 +224,7 @@ TEST(BenchNodeBus, TwoAnonymousNodesAreAllocatedAndKnownFromAColdBus) {
   EXPECT_EQ(ids, (std::vector<std::uint8_t>{124, 125}));
   for (const auto& fake : f.fakes) {
     const auto& r = f.node->directory().node(*fake->node_id());
-    EXPECT_EQ(r.origin, rigbus::NodeOrigin::kAllocated);
+    EXPECT_EQ(r.origin, rigbus::NodeOrigin::kAllocatedNow);
     EXPECT_EQ(r.name_view(), "org.ardupilot.ap_periph");
     EXPECT_EQ(r.unique_id, fake->uid);
     EXPECT_EQ(r.software_version.minor, 5);
@@ -297,8 +297,8 @@ TEST(BenchNodeBus, ARoleBoundByUniqueIdGetsItsConfiguredId) {
   ASSERT_TRUE(f.run_until([&] { return f.all_known(); }, 10.0));
   EXPECT_EQ(*f.fakes[0]->node_id(), 20);
   EXPECT_EQ(*f.fakes[1]->node_id(), 30);
-  EXPECT_EQ(f.node->directory().node(20).origin, rigbus::NodeOrigin::kFromTable);
-  EXPECT_EQ(f.node->directory().node(30).origin, rigbus::NodeOrigin::kFromTable);
+  EXPECT_EQ(f.node->directory().node(20).origin, rigbus::NodeOrigin::kAllocatedNow);
+  EXPECT_EQ(f.node->directory().node(30).origin, rigbus::NodeOrigin::kAllocatedNow);
   // The bound IDs came from the start table: nothing new was added.
   EXPECT_EQ(f.node->allocator().counters().new_entries, 0u);
 }

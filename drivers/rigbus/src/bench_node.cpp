@@ -22,13 +22,17 @@ devices::ImuSample to_imu_sample(const dronecan::RawImu& msg, std::uint64_t rece
 
 namespace {
 
-std::array<dronecan::DataType, 11> node_data_types(const dronecan::MessageIds& ids) {
-  std::array<dronecan::DataType, 11> types{};
+// What the node reassembles: its own types, the protocol's, and the ones a rig's boards send
+// that it only names (so `nodes` lists them by name and their transfers are CRC-checked, not
+// counted as unknown).
+std::array<dronecan::DataType, 17> node_data_types(const dronecan::MessageIds& ids) {
+  std::array<dronecan::DataType, 17> types{};
   const auto bench = dronecan::bench_data_types(ids);
   const auto protocol = dronecan::protocol_data_types();
-  std::copy(bench.begin(), bench.end(), types.begin());
-  std::copy(protocol.begin(), protocol.end(),
-            types.begin() + static_cast<std::ptrdiff_t>(bench.size()));
+  const auto named = dronecan::named_data_types();
+  auto at = std::copy(bench.begin(), bench.end(), types.begin());
+  at = std::copy(protocol.begin(), protocol.end(), at);
+  std::copy(named.begin(), named.end(), at);
   return types;
 }
 
@@ -67,13 +71,24 @@ constexpr std::uint32_t kOperatorCallTag = 0x10000;
 }  // namespace
 
 BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devices::ImuLink& imu)
-    : params_(params),
+    : configured_(params),
+      params_(params),
+      roles_(params),
       bus_(bus),
       imu_(imu),
       types_(node_data_types(params.ids)),
       reassembler_(types_, node_rx_config(params)),
       allocator_(allocator_config(params), allocation_start_table(params, &set_aside_)),
-      transmitter_(params.bench_node_id) {}
+      transmitter_(params.bench_node_id) {
+  static_ids_ = static_role_ids(params);
+  const auto start = allocator_.table();
+  const auto& loaded = params.allocation_table;
+  start_table_differs_ =
+      start.size() != loaded.size() ||
+      std::any_of(start.begin(), start.end(), [&](const dronecan::AllocationEntry& e) {
+        return std::find(loaded.begin(), loaded.end(), e) == loaded.end();
+      });
+}
 
 std::size_t BenchNode::poll(std::uint64_t now_us) {
   if (!polled_) {
@@ -107,19 +122,95 @@ std::size_t BenchNode::poll(std::uint64_t now_us) {
     if (directory_.node(c.server_node).info_given_up) last_discovery_us_ = now_us;
   });
   ask_node_info(now_us);
+  follow_roles(now_us);
   return total;
+}
+
+namespace {
+// How often the roles are checked between the events that move them (a node known, allocated,
+// restarted): often enough that a node gone silent is let go within a step or two of its
+// offline timeout.
+constexpr std::uint64_t kRoleCheckUs = 200'000;
+// An AP_Periph board answers an Allocation message at once; a response this much later is not
+// taken for its answer.
+constexpr std::uint64_t kAllocationAnswerUs = 1'000'000;
+}  // namespace
+
+void BenchNode::follow_roles(std::uint64_t now_us) {
+  if (roles_held_ || (!roles_dirty_ && now_us < next_role_check_us_)) return;
+  roles_dirty_ = false;
+  next_role_check_us_ = now_us + kRoleCheckUs;
+  if (!roles_.resolve(directory_, now_us)) return;
+  const std::uint8_t imu_before = params_.imu_node_id;
+  const auto esc_before = params_.esc_node_ids;
+  roles_.apply(params_);
+  ++counters_.role_moves;
+  // What was measured of the old node is not the new one's.
+  if (params_.imu_node_id != imu_before) {
+    imu_rate_ = RateMeter{};
+    imu_node_ = RateMeter{};
+  }
+  for (std::size_t k = 0; k < esc_before.size(); ++k) {
+    if (params_.esc_node_ids[k] == esc_before[k]) continue;
+    escs_[k] = EscTelemetry{};
+    esc_nodes_[k] = RateMeter{};
+  }
+}
+
+void BenchNode::classify_origin(std::uint8_t id) {
+  const NodeRecord& r = directory_.node(id);
+  if (r.origin == NodeOrigin::kAllocatedNow) return;
+  NodeOrigin origin = NodeOrigin::kUnknown;
+  if (static_ids_.test(id & 0x7FU)) {
+    origin = NodeOrigin::kStatic;
+  } else if (r.unique_id_known) {
+    const auto& loaded = configured_.allocation_table;
+    const bool earlier = std::any_of(loaded.begin(), loaded.end(), [&](const auto& e) {
+      return e.node_id == id && e.unique_id == r.unique_id;
+    });
+    origin = earlier ? NodeOrigin::kAllocatedEarlier : NodeOrigin::kAllocatedElsewhere;
+  }
+  directory_.set_origin(id, origin,
+                        origin == NodeOrigin::kAllocatedElsewhere ? granted_by_[id & 0x7FU] : 0);
+}
+
+void BenchNode::note_allocation(std::uint8_t source, std::uint8_t transfer_id, std::uint64_t t_us) {
+  allocations_seen_[allocations_seen_next_] = {source, transfer_id, t_us, true};
+  allocations_seen_next_ = (allocations_seen_next_ + 1) % allocations_seen_.size();
+}
+
+bool BenchNode::answers_allocation(std::uint8_t destination, std::uint8_t transfer_id,
+                                   std::uint64_t t_us) const {
+  return std::any_of(allocations_seen_.begin(), allocations_seen_.end(), [&](const auto& a) {
+    return a.seen && a.source == destination && a.transfer_id == transfer_id &&
+           t_us + kAllocationAnswerUs >= a.t_us && t_us <= a.t_us + kAllocationAnswerUs;
+  });
 }
 
 void BenchNode::note_rejected(const can::CanFrame& frame, dronecan::RxReject reason) {
   if (reason != dronecan::RxReject::kUnknownService &&
-      reason != dronecan::RxReject::kOtherDestination) {
+      reason != dronecan::RxReject::kOtherDestination &&
+      reason != dronecan::RxReject::kUnknownDataType) {
     return;
   }
   // One event per transfer (its first frame), not per frame; the Reassembler counts frames.
-  if (frame.dlc == 0 || !dronecan::parse_tail_byte(frame.data[frame.dlc - 1U]).start_of_transfer) {
+  if (frame.dlc == 0) return;
+  const auto tail = dronecan::parse_tail_byte(frame.data[frame.dlc - 1U]);
+  if (!tail.start_of_transfer) return;
+  const auto f = dronecan::parse_can_id(frame.id);
+  if (reason == dronecan::RxReject::kUnknownDataType) {
+    // A message the bench does not decode is still what the node publishes (`nodes`).
+    if (f.kind == dronecan::TransferKind::kMessage) {
+      directory_.on_message(f.source_node, f.data_type_id, frame.timestamp_us);
+    }
     return;
   }
-  const auto f = dronecan::parse_can_id(frame.id);
+  if (f.kind == dronecan::TransferKind::kServiceResponse &&
+      f.data_type_id == dronecan::GetNodeInfoRequest::kType.id &&
+      answers_allocation(f.destination_node, tail.transfer_id, frame.timestamp_us)) {
+    ++counters_.node_info_after_allocation;  // to an allocatee: see the counter
+    return;
+  }
   directory_.push_event({reason == dronecan::RxReject::kUnknownService
                              ? NodeEventKind::kServiceUnknown
                              : NodeEventKind::kServiceNotForUs,
@@ -175,7 +266,10 @@ void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
   }
   switch (t.kind) {
     case dronecan::TransferKind::kAnonymousMessage:
-      if (t.data_type_id == dronecan::Allocation::kType.id) handle_allocation(t, now_us);
+      if (t.data_type_id == dronecan::Allocation::kType.id) {
+        note_allocation(0, t.transfer_id, t.timestamp_us);
+        handle_allocation(t, now_us);
+      }
       return;
     case dronecan::TransferKind::kServiceRequest:
       handle_request(t, now_us);
@@ -205,7 +299,10 @@ void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
     last_imu_ = msg;
     imu_rate_.arrival(t.timestamp_us);
     devices::ImuSample sample = to_imu_sample(msg, t.last_frame_us);
-    if (counters_.raw_imu > 1) sample.lost_before = lost_imu_transfers(t);
+    if (counters_.raw_imu > 1 && t.source_node == imu_source_) {
+      sample.lost_before = lost_imu_transfers(t);
+    }
+    imu_source_ = t.source_node;
     last_imu_transfer_id_ = t.transfer_id;
     last_imu_receive_us_ = t.last_frame_us;
     imu_.push(sample);
@@ -237,7 +334,15 @@ void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
       return;
     }
     ++counters_.node_status;
-    if (directory_.on_node_status(t.source_node, msg, t.timestamp_us)) ++counters_.restarts_seen;
+    const bool known_before = directory_.node(t.source_node).status_seen;
+    if (directory_.on_node_status(t.source_node, msg, t.timestamp_us)) {
+      ++counters_.restarts_seen;
+      roles_dirty_ = true;
+    }
+    if (!known_before) {
+      classify_origin(t.source_node);
+      roles_dirty_ = true;
+    }
     // An ID the table holds is not "taken" by its own node: only a node of another unique ID
     // there is a conflict, and that is known from its GetNodeInfo (handle_response).
     const auto table = allocator_.table();
@@ -253,10 +358,15 @@ void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
     }
   } else if (t.data_type_id == dronecan::Allocation::kType.id) {
     // A non-anonymous Allocation is another allocator's answer: the server counts it.
+    note_allocation(t.source_node, t.transfer_id, t.timestamp_us);
     dronecan::Allocation msg;
     if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
       ++counters_.decode_errors;
       return;
+    }
+    // Its final answer (a whole unique ID and an ID) is how that node got its ID.
+    if (msg.node_id != 0 && msg.unique_id_count == dronecan::UniqueId{}.size()) {
+      granted_by_[msg.node_id & 0x7FU] = t.source_node;
     }
     (void)allocator_.on_allocation(msg, t.source_node, t.last_frame_us);
   }
@@ -295,12 +405,17 @@ void BenchNode::handle_allocation(const dronecan::RxTransfer& t, std::uint64_t n
   if (!size || send(dronecan::Allocation::kType, params_.priority_services,
                     std::span(buffer.data(), *size), now_us) != transport::TxStatus::kOk) {
     ++counters_.service_tx_failures;
+  } else {
+    const can::CanFrame& first = tx_frames_[0];
+    note_allocation(params_.bench_node_id,
+                    dronecan::parse_tail_byte(first.data[first.dlc - 1U]).transfer_id, now_us);
   }
   ++counters_.allocation_answers;
   if (reply->node_id != 0) {
     ++counters_.allocations;
     directory_.on_allocated(reply->node_id, unique_id_of(*reply),
                             after.new_entries == before.new_entries, t.timestamp_us);
+    roles_dirty_ = true;
   }
 }
 
@@ -338,6 +453,11 @@ void BenchNode::handle_request(const dronecan::RxTransfer& t, std::uint64_t now_
 void BenchNode::handle_response(const dronecan::RxTransfer& t, std::uint64_t now_us) {
   const auto match = calls_.on_response(t.data_type_id, t.source_node, t.transfer_id, now_us);
   if (match.match != dronecan::ResponseMatch::kMatched) {
+    if (t.data_type_id == dronecan::GetNodeInfoRequest::kType.id &&
+        answers_allocation(params_.bench_node_id, t.transfer_id, t.timestamp_us)) {
+      ++counters_.node_info_after_allocation;  // AP_Periph answering our Allocation: see there
+      return;
+    }
     directory_.push_event({NodeEventKind::kWrongResponder,
                            t.timestamp_us,
                            t.source_node,
@@ -360,6 +480,8 @@ void BenchNode::handle_response(const dronecan::RxTransfer& t, std::uint64_t now
     return;
   }
   directory_.on_node_info(t.source_node, info, t.timestamp_us);
+  classify_origin(t.source_node);
+  roles_dirty_ = true;
   last_discovery_us_ = now_us;
   // A node of another unique ID at an ID the table holds: that ID is taken from now on.
   const auto table = allocator_.table();

@@ -6,12 +6,16 @@ namespace axisbench::rigbus {
 
 const char* to_string(NodeOrigin origin) noexcept {
   switch (origin) {
+    case NodeOrigin::kUnknown:
+      return "unknown";
     case NodeOrigin::kStatic:
       return "static";
-    case NodeOrigin::kAllocated:
-      return "allocated";
-    case NodeOrigin::kFromTable:
-      return "from_table";
+    case NodeOrigin::kAllocatedNow:
+      return "allocated now";
+    case NodeOrigin::kAllocatedEarlier:
+      return "allocated earlier";
+    case NodeOrigin::kAllocatedElsewhere:
+      return "allocated elsewhere";
   }
   return "?";
 }
@@ -144,12 +148,19 @@ bool NodeDirectory::on_node_status(std::uint8_t node_id, const dronecan::NodeSta
 void NodeDirectory::on_allocated(std::uint8_t node_id, const dronecan::UniqueId& unique_id,
                                  bool from_table, std::uint64_t now_us) noexcept {
   NodeRecord& r = mark_seen(node_id, now_us);
-  r.origin = from_table ? NodeOrigin::kFromTable : NodeOrigin::kAllocated;
+  r.origin = NodeOrigin::kAllocatedNow;
   r.last_allocated_us = now_us;
   r.unique_id = unique_id;
   r.unique_id_known = true;
   push_event({NodeEventKind::kAllocated, now_us, node_id,
               static_cast<std::uint16_t>(from_table ? 1 : 0), unique_id});
+}
+
+void NodeDirectory::set_origin(std::uint8_t node_id, NodeOrigin origin,
+                               std::uint8_t allocator_node) noexcept {
+  NodeRecord& r = nodes_[node_id & 0x7FU];
+  r.origin = origin;
+  r.allocator_node = allocator_node;
 }
 
 void NodeDirectory::on_node_info(std::uint8_t node_id, const dronecan::GetNodeInfoResponse& info,

@@ -120,8 +120,8 @@ std::string moved_role_note(const RoleSlot& role, const std::string& label) {
   return fmt::format(
       "{} board {} is node {}, not the preferred {}: it takes {} at its next boot, or now with "
       "`axisbench nodes --rebind`",
-      label, role.unique_id ? unique_id_hex(*role.unique_id) : "?", role.node_id,
-      role.preferred_id, role.preferred_id);
+      label, role.unique_id ? unique_id_hex(*role.unique_id) : "?", role.node_id, role.preferred_id,
+      role.preferred_id);
 }
 
 std::string role_problem_text(const RoleSlot& role, const NodeDirectory& dir) {
@@ -143,8 +143,8 @@ std::string role_problem_text(const RoleSlot& role, const NodeDirectory& dir) {
       return fmt::format(
           "{}: its node ID {} is held by another board{}, unique ID {}, while the {} is bound to "
           "{}{}: give one of them another ID (can.{} or the other board's CAN_NODE)",
-          role.name, role.other_node, name_of(role.other_node),
-          unique_id_hex(role.other_unique_id), role.name, uid,
+          role.name, role.other_node, name_of(role.other_node), unique_id_hex(role.other_unique_id),
+          role.name, uid,
           role.node_id != role.preferred_id && role.node_id != 0
               ? fmt::format(" (now node {})", role.node_id)
               : std::string(" (not heard)"),

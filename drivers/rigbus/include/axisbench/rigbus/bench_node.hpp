@@ -10,10 +10,15 @@
 // frame of an unknown type or for another node, a node claiming the bench's ID) counted,
 // dropped, and queued as NodeEvents for the log.
 //
+// Roles bound by unique ID follow their boards (RoleMap): params() holds each role's node ID
+// as it is now, which is the configured (preferred) one until a board that reports a role's
+// unique ID is found at another ID.
+//
 // Every frame in and out can be copied to a tap (the can.log recorder). No heap after
 // construction.
 
 #include <array>
+#include <bitset>
 #include <cstdint>
 
 #include "axisbench/devices/imu_link.hpp"
@@ -23,6 +28,7 @@
 #include "axisbench/rigbus/node_directory.hpp"
 #include "axisbench/rigbus/rate_meter.hpp"
 #include "axisbench/rigbus/rig_bus_params.hpp"
+#include "axisbench/rigbus/role_map.hpp"
 #include "axisbench/transport/transport.hpp"
 
 namespace axisbench::rigbus {
@@ -63,6 +69,13 @@ struct BenchNodeCounters {
   std::uint64_t own_id_claims = 0;        ///< Frames from the bench's own node ID
   std::uint64_t service_tx_failures = 0;  ///< Requests, responses, Allocations not sent whole
   std::uint64_t restarts_seen = 0;        ///< Other nodes' uptime going back
+  /// GetNodeInfo responses that answer an Allocation message: AP_Periph's onTransferReceived()
+  /// (Tools/AP_Periph/can.cpp) switches on the data type ID without looking at the transfer
+  /// kind, and Allocation's ID 1 is GetNodeInfo's, so an allocated board answers every
+  /// single-frame Allocation on the bus with a GetNodeInfo response to its source (0 for an
+  /// allocatee's request). Known behaviour: counted here, not reported as bad input.
+  std::uint64_t node_info_after_allocation = 0;
+  std::uint64_t role_moves = 0;  ///< Times a bound role was put on another node ID
   // Issue 14: the operator's service calls (start_call).
   std::uint64_t calls_started = 0;     ///< Requests sent whole and waited on
   std::uint64_t calls_answered = 0;    ///< Of those, answered in time
@@ -130,6 +143,18 @@ class BenchNode {
                : std::span<const std::uint8_t>();
   }
 
+  /// Where each role is (its board's node ID now, problems). RoleMap::generation() moves when a
+  /// role's node ID changed (params() then has the new one).
+  const RoleMap& roles() const { return roles_; }
+  /// The roles as configured (each role's preferred node ID).
+  const RigBusParams& configured() const { return configured_; }
+  /// Stops roles from moving (the session holds them from arming on: a board that comes back
+  /// elsewhere while armed is a restart, which the monitors abort on).
+  void hold_roles(bool held) { roles_held_ = held; }
+  /// Whether the allocator's start table (the loaded table with the role bindings) differs
+  /// from the table as loaded: the caller saves it, so the file records the bindings.
+  bool start_table_differs() const { return start_table_differs_; }
+
   /// Every node seen on the bus, and the events to log (drain them off the control loop or
   /// once per step: NodeDirectory::drain_events does not allocate).
   const NodeDirectory& directory() const { return directory_; }
@@ -170,15 +195,41 @@ class BenchNode {
   void handle_request(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
   void handle_response(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
   void note_rejected(const can::CanFrame& frame, dronecan::RxReject reason);
+  void classify_origin(std::uint8_t node_id);
+  void follow_roles(std::uint64_t now_us);
+  bool answers_allocation(std::uint8_t destination, std::uint8_t transfer_id,
+                          std::uint64_t t_us) const;
   void ask_node_info(std::uint64_t now_us);
   transport::TxStatus send(const dronecan::DataType& type, std::uint8_t priority,
                            std::span<const std::uint8_t> payload, std::uint64_t now_us);
   transport::TxStatus send_frames(const dronecan::SplitResult& split);
 
-  RigBusParams params_;
+  RigBusParams configured_;
+  RigBusParams params_;  // configured_ with each role's node ID as it is now
+  RoleMap roles_;
+  bool roles_held_ = false;
+  bool roles_dirty_ = false;
+  std::uint64_t next_role_check_us_ = 0;
+  bool start_table_differs_ = false;
+  /// The allocator heard granting each node ID (another allocator's answers), 0: none.
+  std::array<std::uint8_t, 128> granted_by_{};
+  // The last Allocation messages on the bus (sent by the bench, source its ID; or an
+  // allocatee's, source 0): their source and transfer ID tell AP_Periph's GetNodeInfo answers
+  // to them (node_info_after_allocation).
+  struct AllocationSeen {
+    std::uint8_t source = 0;
+    std::uint8_t transfer_id = 0;
+    std::uint64_t t_us = 0;
+    bool seen = false;
+  };
+  void note_allocation(std::uint8_t source, std::uint8_t transfer_id, std::uint64_t t_us);
+  std::array<AllocationSeen, 8> allocations_seen_{};
+  std::size_t allocations_seen_next_ = 0;
+  std::bitset<128> static_ids_{};
+  std::uint8_t imu_source_ = 0;  // the node of the last RawIMU taken
   transport::Transport& bus_;
   devices::ImuLink& imu_;
-  std::array<dronecan::DataType, 11> types_;
+  std::array<dronecan::DataType, 17> types_;
   dronecan::Reassembler reassembler_;
   std::vector<dronecan::AllocationEntry> set_aside_;  // before allocator_: filled by its init
   dronecan::AllocationServer allocator_;

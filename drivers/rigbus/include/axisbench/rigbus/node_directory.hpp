@@ -19,12 +19,19 @@
 
 namespace axisbench::rigbus {
 
-/// How a node got its ID, as far as the bench can tell.
+/// How a node got its ID, as far as the bench can tell. A board keeps its ID until it reboots
+/// and asks for one only at boot (AP_Periph can.cpp can_start()), so a command after the one
+/// that allocated it meets it with its ID already: the bench tells from its table.
 enum class NodeOrigin : std::uint8_t {
-  kStatic,     ///< Appeared with an ID the bench did not give (configured or set by hand).
-  kAllocated,  ///< Given by the bench's allocator, new to the table.
-  kFromTable,  ///< Given by the bench's allocator from the table (or a role binding).
+  kUnknown,             ///< Heard, its unique ID not known yet.
+  kStatic,              ///< A role's configured ID, bound by node ID only.
+  kAllocatedNow,        ///< The bench's allocator gave it in this command.
+  kAllocatedEarlier,    ///< The bench's table (as loaded) gives its unique ID this ID.
+  kAllocatedElsewhere,  ///< Not given by this bench: the board's own CAN_NODE, or another
+                        ///< allocator (NodeRecord::allocator_node when heard granting it).
 };
+/// For people and session files alike: "unknown", "static", "allocated now", "allocated
+/// earlier", "allocated elsewhere".
 const char* to_string(NodeOrigin origin) noexcept;
 
 /// "ok", "warning", "error", "critical" (NodeStatus health), "?" beyond.
@@ -54,11 +61,13 @@ struct PublishedType {
 };
 
 struct NodeRecord {
-  static constexpr std::size_t kMaxPublished = 8;
+  /// A universal AP_Periph board sends about ten types out of the box.
+  static constexpr std::size_t kMaxPublished = 16;
   bool seen = false;  ///< At least one NodeStatus (or an allocation) from this ID.
   bool status_seen = false;
-  NodeOrigin origin = NodeOrigin::kStatic;
-  dronecan::NodeStatus status{};  ///< The last NodeStatus.
+  NodeOrigin origin = NodeOrigin::kUnknown;
+  std::uint8_t allocator_node = 0;  ///< kAllocatedElsewhere: the allocator heard granting it
+  dronecan::NodeStatus status{};    ///< The last NodeStatus.
   std::uint64_t first_seen_us = 0;
   std::uint64_t last_seen_us = 0;  ///< Last NodeStatus.
   std::uint64_t status_count = 0;
@@ -125,6 +134,9 @@ class NodeDirectory {
   /// The allocator granted `node_id` to `unique_id` (`from_table`: the ID was in the table).
   void on_allocated(std::uint8_t node_id, const dronecan::UniqueId& unique_id, bool from_table,
                     std::uint64_t now_us) noexcept;
+  /// How `node_id` got its ID (the BenchNode tells, from its table and config).
+  void set_origin(std::uint8_t node_id, NodeOrigin origin,
+                  std::uint8_t allocator_node = 0) noexcept;
   /// A GetNodeInfo response from `node_id` (already matched to our call).
   void on_node_info(std::uint8_t node_id, const dronecan::GetNodeInfoResponse& info,
                     std::uint64_t now_us) noexcept;

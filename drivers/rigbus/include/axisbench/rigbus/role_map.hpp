@@ -37,8 +37,8 @@ const char* to_string(RoleProblem problem) noexcept;
 
 /// One role and where it is.
 struct RoleSlot {
-  std::string name;  ///< "IMU", "ESC 0" (ESC k by its RawCommand index)
-  std::uint8_t preferred_id = 0;  ///< the config's node ID for the role
+  std::string name;                             ///< "IMU", "ESC 0" (ESC k by its RawCommand index)
+  std::uint8_t preferred_id = 0;                ///< the config's node ID for the role
   std::optional<dronecan::UniqueId> unique_id;  ///< the binding, if the role has one
   std::uint8_t node_id = 0;  ///< where the role is now (the preferred ID until found elsewhere)
   RoleProblem problem = RoleProblem::kNone;
