@@ -37,6 +37,7 @@ Child start_run(const std::string& name) {
           "--duration", "60", "--profile", "square:low=0,high=0.05,period=2", "--out", out.c_str(),
           "--quiet", "--set", "session.calibration_s=0.5", "--set", "session.spool_up_s=0.3",
           "--set", cal.c_str(), "--set", "emulator.profile=ap_periph", "--set",
+          "can.imu_unique_id=\"415842454d5501000000000000000000\"", "--set",
           "can.esc_node_ids=[30, 30]", "--set",
           "can.esc_unique_ids=[\"415842454d5502000000000000000000\", "
           "\"415842454d5502000000000000000000\"]",

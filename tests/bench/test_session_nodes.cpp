@@ -166,7 +166,7 @@ TEST(SessionNodes, AnAllocateeGetsItsIdFromTheBenchDuringAnArmedSession) {
   EXPECT_EQ(*rig.allocatee().node_id(), 125);  // the highest free ID, no preference
   EXPECT_EQ(rig.allocatee().info_requests, 1u);
   const auto& r = session.node().directory().node(125);
-  EXPECT_EQ(r.origin, rigbus::NodeOrigin::kAllocated);
+  EXPECT_EQ(r.origin, rigbus::NodeOrigin::kAllocatedNow);
   EXPECT_TRUE(r.info_known);
   EXPECT_EQ(r.name_view(), "org.ardupilot.ap_periph");
 
@@ -175,7 +175,7 @@ TEST(SessionNodes, AnAllocateeGetsItsIdFromTheBenchDuringAnArmedSession) {
   for (const auto& n : j["nodes"]) {
     if (n["node_id"] != 125) continue;
     listed = true;
-    EXPECT_EQ(n["origin"], "allocated");
+    EXPECT_EQ(n["origin"], "allocated now");
     EXPECT_TRUE(n["role"].is_null());
     EXPECT_EQ(n["unique_id"], rigbus::unique_id_hex(fake_uid()));
     EXPECT_EQ(n["info"], "known");

@@ -63,7 +63,7 @@ TEST(SessionProfiles, TwoApPeriphBoardsGetTheirBoundIdsFromTheBenchAndTrack) {
   ASSERT_NE(esc, nullptr) << s.json["dronecan"].dump(2);
   EXPECT_EQ((*imu)["role"], "imu");
   EXPECT_EQ((*imu)["unique_id"], kImuBoard);
-  EXPECT_EQ((*imu)["name"], "org.ardupilot.AXBEMU_IMU");
+  EXPECT_EQ((*imu)["name"], "org.ardupilot.AXBEMU_periph_imu_1");
   EXPECT_EQ((*esc)["role"], "esc 0, esc 1");  // one board, both ESC indices
   EXPECT_EQ((*esc)["info"], "known");
   EXPECT_EQ(s.json["dronecan"]["counters"]["allocations"], 2);
@@ -141,10 +141,15 @@ TEST(SessionProfiles, AStaleTableEntryAtAStaticNodesIdIsNamedAndKeptNotRefused) 
         << log;
   }
   EXPECT_EQ(load_allocation_table(table), written);  // kept
-  // The next firmware session (the default AP_Periph boards, bound) is not disturbed by them.
+  // The next firmware session (the default AP_Periph boards, bound) is not disturbed by them,
+  // and records its bindings in the file beside them (the IMU board at 20).
   const auto again = testing::run_virtual("profile_stale_fw", kSquare, 12.0, {}, {table_key});
   expect_tracks(again);
-  EXPECT_EQ(load_allocation_table(table), written);
+  auto after = load_allocation_table(table);
+  for (const auto& e : written) EXPECT_NE(std::find(after.begin(), after.end(), e), after.end());
+  const dronecan::AllocationEntry imu_bound{*rigbus::parse_unique_id(kImuBoard), 20};
+  EXPECT_NE(std::find(after.begin(), after.end(), imu_bound), after.end());
+  EXPECT_EQ(after.size(), 3u);
 }
 
 // The ESC-refuses-to-spin monitor's floor: a refusing ESC whose rotor still coasts reports a

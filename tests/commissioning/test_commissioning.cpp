@@ -120,23 +120,23 @@ TEST(Nodes, ApPeriphBoardsListedWithEveryField) {
   const auto* esc = node_of(doc, 30);
   ASSERT_NE(imu, nullptr) << doc.dump(2);
   ASSERT_NE(esc, nullptr) << doc.dump(2);
-  EXPECT_EQ((*imu)["name"], "org.ardupilot.AXBEMU_IMU");
+  EXPECT_EQ((*imu)["name"], "org.ardupilot.AXBEMU_periph_imu_1");
   EXPECT_EQ((*imu)["software_version"], "1.3");
-  EXPECT_EQ((*imu)["hardware_version"], "0.0");
+  EXPECT_EQ((*imu)["hardware_version"], "0.100");  // APJ_BOARD_ID 100, as sitl_periph_universal
   EXPECT_EQ((*imu)["unique_id"], kImuBoard);
   EXPECT_EQ((*imu)["health"], "ok");
   EXPECT_EQ((*imu)["mode"], "operational");
   EXPECT_EQ((*imu)["role"], "IMU");
-  EXPECT_EQ((*imu)["origin"], "bound by unique ID");  // can.imu_unique_id, not a table entry
+  EXPECT_EQ((*imu)["origin"], "allocated now");  // its bound ID, from can.imu_unique_id
   EXPECT_GE((*imu)["uptime_s"].get<int>(), 1);
   const Config defaults;
   EXPECT_NEAR(rate_of(*imu, "uavcan.equipment.ahrs.RawIMU"), defaults.imu.rate_hz,
               0.05 * defaults.imu.rate_hz)
       << imu->dump(2);
   EXPECT_NEAR(rate_of(*imu, "uavcan.protocol.NodeStatus"), 1.0, 0.1) << imu->dump(2);
-  EXPECT_EQ((*esc)["name"], "org.ardupilot.AXBEMU_ESC");
+  EXPECT_EQ((*esc)["name"], "org.ardupilot.AXBEMU_periph_esc_1");
   EXPECT_EQ((*esc)["unique_id"], kEscBoard);
-  EXPECT_EQ((*esc)["origin"], "bound by unique ID");
+  EXPECT_EQ((*esc)["origin"], "allocated now");
   EXPECT_EQ((*esc)["role"], "ESC 0, 1");  // one board, two RawCommand indices
   // Not commanded: the board sends no esc.Status, only its NodeStatus.
   EXPECT_EQ(rate_of(*esc, "uavcan.equipment.esc.Status"), 0.0) << esc->dump(2);
@@ -180,13 +180,15 @@ TEST(Nodes, Am32EscsListedAndANodeOutsideTheConfigSaysSo) {
   EXPECT_NE(text.out.find("L431 CAN"), std::string::npos) << text.out;
 }
 
-TEST(Nodes, AnUnboundNodeIsAllocatedNowThenFromTheTable) {
+// The boards stay powered between the two commands (emulator.state_file): the second meets
+// them with the IDs the first gave, which the table tells.
+TEST(Nodes, AnUnboundNodeIsAllocatedNowThenAllocatedEarlier) {
   const fs::path state = state_file("nodes_table");
   auto keys = rig_keys("ap_periph", state);
   keys.push_back("can.imu_unique_id=\"\"");
   keys.push_back(
       fmt::format("can.allocation_table=\"{}\"", (state.parent_path() / "table.toml").string()));
-  for (const char* origin : {"allocated now", "from the table"}) {
+  for (const char* origin : {"allocated now", "allocated earlier"}) {
     const auto r = cli(with_keys({"nodes", "--json"}, keys));
     ASSERT_EQ(r.code, kExitOk) << r.err;
     const auto doc = nlohmann::json::parse(r.out);
@@ -198,7 +200,7 @@ TEST(Nodes, AnUnboundNodeIsAllocatedNowThenFromTheTable) {
       EXPECT_EQ(n["role"], "not in the config");
     }
     EXPECT_EQ(imu_boards, 1) << doc.dump(2);
-    EXPECT_EQ((*node_of(doc, 30))["origin"], "bound by unique ID");
+    EXPECT_EQ((*node_of(doc, 30))["origin"], origin);
   }
 }
 
@@ -221,12 +223,17 @@ TEST(Param, Am32ListGetSetSaveRestartRoundTrip) {
   EXPECT_NE(got.out.find("TELEM_RATE"), std::string::npos);
   EXPECT_NE(got.out.find("integer  25"), std::string::npos) << got.out;
 
-  // AM32 keeps a set in RAM until ExecuteOpcode save: the built-in emulator boots again from
-  // its flash (emulator.state_file) in every command, so set and save go in one (--save).
+  // AM32 keeps a set in RAM until ExecuteOpcode save: the board stays powered between the
+  // commands (emulator.state_file), so the next command reads the RAM value; a restart loads
+  // the flash again.
   const auto set_ram = cli(with_keys({"param", "--node", "30", "set", "TELEM_RATE", "40"}, keys));
   ASSERT_EQ(set_ram.code, kExitOk) << set_ram.err;
   EXPECT_NE(set_ram.out.find("TELEM_RATE was 25"), std::string::npos) << set_ram.out;
   EXPECT_NE(set_ram.out.find("integer  40"), std::string::npos) << set_ram.out;
+  EXPECT_NE(
+      cli(with_keys({"param", "--node", "30", "get", "TELEM_RATE"}, keys)).out.find("integer  40"),
+      std::string::npos);
+  ASSERT_EQ(cli(with_keys({"param", "--node", "30", "restart"}, keys)).code, kExitOk);
   EXPECT_NE(
       cli(with_keys({"param", "--node", "30", "get", "TELEM_RATE"}, keys)).out.find("integer  25"),
       std::string::npos);
@@ -271,9 +278,9 @@ TEST(Param, ApPeriphSetIsSavedAtOnceAndSurvivesTheRestart) {
   const auto doc = nlohmann::json::parse(list.out);
   std::vector<std::string> names;
   for (const auto& p : doc["parameters"]) names.push_back(p["name"]);
-  EXPECT_EQ(names, (std::vector<std::string>{"CAN_NODE", "OUT1_FUNCTION", "OUT2_FUNCTION",
-                                             "ESC_CMD_TIMO", "ESC_TELEM_RATE"}));
-  EXPECT_EQ(doc["parameters"][1]["value"], "33");  // commissioned: Motor1
+  EXPECT_EQ(names, (std::vector<std::string>{"FORMAT_VERSION", "CAN_NODE", "OUT1_FUNCTION",
+                                             "OUT2_FUNCTION", "ESC_CMD_TIMO", "ESC_TELEM_RATE"}));
+  EXPECT_EQ(doc["parameters"][2]["value"], "33");  // commissioned: Motor1
   const auto set = cli(with_keys({"param", "--node", "30", "set", "ESC_CMD_TIMO", "300"}, keys));
   ASSERT_EQ(set.code, kExitOk) << set.err;
   EXPECT_NE(set.out.find("ESC_CMD_TIMO was 200"), std::string::npos) << set.out;
@@ -339,9 +346,11 @@ TEST(Param, ANodeThatStopsAnsweringMidListIsNamed) {
   const ParamResult whole = param_command(o, list);
   ASSERT_EQ(whole.status, CommissioningStatus::kOk) << whole.message;
   ASSERT_GE(whole.entries.size(), 5u);
-  // The same bus again (virtual clock: the same times), the ESC nodes restarting between the
+  // The same cold bus again (virtual clock: the same times; a state file of its own, as the
+  // first command's boards stay powered in theirs), the ESC nodes restarting between the
   // answers for index 2 and 3; a restarted AM32 answers nothing until it has an ID again.
   const double t = 0.5 * (whole.entries[2].t_s + whole.entries[3].t_s);
+  o = options_for(rig_keys("am32", state_file("param_midlist_cut")), nullptr);
   o.faults = {fmt::format("node-restart:esc@{:.4f}", t)};
   const ParamResult cut = param_command(o, list);
   EXPECT_EQ(cut.status, CommissioningStatus::kNodeFailed);

@@ -60,7 +60,7 @@ TEST(DocCommands, AnOptionTheProgramDoesNotHaveFails) {
 TEST(DocCommands, AShownLineNotPrintedFailsAndEllipsisMatchesWhatVaries) {
   const std::string ok =
       "```console\n$ axisbench nodes\n2 node(s) heard in … s\n"
-      "node ID from name …\n  20   bound   by unique ID  …  IMU\n```\n";
+      "node ID from name …\n  20   allocated   now  …  IMU\n```\n";
   EXPECT_TRUE(check("shown_ok", ok).empty()) << joined(check("shown_ok", ok));
   const auto f = check("shown_bad", "```console\n$ axisbench nodes\n3 node(s) heard in … s\n```\n");
   ASSERT_EQ(f.size(), 1u) << joined(f);
@@ -120,7 +120,7 @@ TEST(DocCommands, AFileBlockIsWrittenBeforeTheCommandsAfterIt) {
   const std::string page =
       "```toml rig.toml\n[can]\nimu_node_id = 21\n```\n"
       "```console\n$ axisbench nodes --config rig.toml\n"
-      " 21  bound by unique ID  …  IMU\n```\n";
+      " 21  allocated now  …  IMU\n```\n";
   // The IMU role at 21, bound to the IMU board's unique ID (the default binding): granted 21.
   const auto f = check("file", page);
   EXPECT_TRUE(f.empty()) << joined(f);

@@ -125,7 +125,7 @@ TEST(VcanSession, Am32RigCommissionedWithNodesAndParamThenRunsArmed) {
   for (const auto& n : doc["nodes"]) nodes[n["node_id"].get<int>()] = n;
   ASSERT_EQ(nodes.size(), 3u) << doc.dump(2);
   EXPECT_EQ(nodes[20]["role"], "IMU") << doc.dump(2);
-  EXPECT_EQ(nodes[20]["name"], "org.ardupilot.AXBEMU_IMU");
+  EXPECT_EQ(nodes[20]["name"], "org.ardupilot.AXBEMU_periph_imu_1");
   for (const auto& [id, role, uid] :
        {std::tuple{30, "ESC 0", "415842454d5510000000000000000000"},
         std::tuple{31, "ESC 1", "415842454d5511000000000000000000"}}) {

@@ -443,20 +443,33 @@ int commissioning_exit(CommissioningStatus status) {
   return kExitInternal;
 }
 
-// The table of `axisbench nodes`: one row a node, then what it publishes.
+// The table of `axisbench nodes`: one row a node, then what it publishes. Each column is as
+// wide as its widest entry (a real AP_Periph's name is 33 characters).
 void print_nodes(const NodesResult& r) {
   std::cout << fmt::format("{} node(s) heard in {:.1f} s\n", r.nodes.size(), r.listened_s);
   if (r.nodes.empty()) return;
-  std::cout << fmt::format(
-      "{:>4}  {:<18}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>7}  {}\n", "node", "ID from",
-      "name", "sw", "hw", "unique ID", "health", "mode", "uptime", "role");
   const auto dash = [](const std::string& s) { return s.empty() ? std::string("-") : s; };
+  const auto name_of = [](const NodeRow& n) {
+    return n.info == "known" ? n.name : "(GetNodeInfo " + n.info + ")";
+  };
+  std::size_t w_origin = 7, w_name = 4, w_sw = 2, w_hw = 2, w_mode = 4;
+  for (const auto& n : r.nodes) {
+    w_origin = std::max(w_origin, n.origin.size());
+    w_name = std::max(w_name, name_of(n).size());
+    w_sw = std::max(w_sw, dash(n.software_version).size());
+    w_hw = std::max(w_hw, dash(n.hardware_version).size());
+    w_mode = std::max(w_mode, dash(n.mode).size());
+  }
+  std::cout << fmt::format(
+      "{:>4}  {:<{}}  {:<{}}  {:<{}}  {:<{}}  {:<32}  {:<8}  {:<{}}  {:>7}  {}\n", "node",
+      "ID from", w_origin, "name", w_name, "sw", w_sw, "hw", w_hw, "unique ID", "health", "mode",
+      w_mode, "uptime", "role");
   for (const auto& n : r.nodes) {
     std::cout << fmt::format(
-        "{:>4}  {:<18}  {:<26}  {:<5}  {:<5}  {:<32}  {:<8}  {:<14}  {:>5} s  {}\n", n.node_id,
-        n.origin, n.info == "known" ? n.name : "(GetNodeInfo " + n.info + ")",
-        dash(n.software_version), dash(n.hardware_version), dash(n.unique_id), dash(n.health),
-        dash(n.mode), n.uptime_s, n.role);
+        "{:>4}  {:<{}}  {:<{}}  {:<{}}  {:<{}}  {:<32}  {:<8}  {:<{}}  {:>5} s  {}\n", n.node_id,
+        n.origin, w_origin, name_of(n), w_name, dash(n.software_version), w_sw,
+        dash(n.hardware_version), w_hw, dash(n.unique_id), dash(n.health), dash(n.mode), w_mode,
+        n.uptime_s, n.role);
     std::string published;
     for (const auto& p : n.publishes) {
       published += (published.empty() ? "" : ", ") +
@@ -512,6 +525,18 @@ std::vector<int> parse_esc_order(const std::string& text) {
   return ids;
 }
 
+int rebind_command(const CommissioningCli& c, double listen_s) {
+  const RebindResult r = rebind_roles(commissioning_options(c), listen_s);
+  for (const auto& s : r.steps) {
+    std::cout << fmt::format("{} board {}: node {} -> {} (restarted, back in {:.1f} s)\n", s.roles,
+                             s.unique_id, s.from, s.to, s.back_s);
+  }
+  if (r.status == CommissioningStatus::kOk && !r.message.empty()) std::cout << r.message << '\n';
+  for (const auto& n : r.notes) std::cerr << n << '\n';
+  if (r.status != CommissioningStatus::kOk) std::cerr << "nodes --rebind: " << r.message << '\n';
+  return commissioning_exit(r.status);
+}
+
 int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool assign,
                   const std::string& esc_order) {
   CommissioningOptions options = commissioning_options(c);
@@ -531,11 +556,13 @@ int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool a
       return static_cast<int>(v);
     };
     const AssignResult r = assign_escs(options, order, ask);
-    for (const auto& s : r.steps) {
-      std::cout << fmt::format("ESC {}: node {} ({}) {} {} -> {} (read back after restart: {})\n",
-                               s.motor, s.node_id, s.firmware, s.param, s.before, s.value, s.after);
-    }
     for (const auto& n : r.notes) std::cerr << "note: " << n << '\n';
+    for (const auto& s : r.steps) {
+      std::cout << fmt::format(
+          "ESC {}: node {} ({}) {} {} -> {} (read back after restart{}: {})\n", s.motor, s.node_id,
+          s.firmware, s.param, s.before, s.value,
+          s.back_as != s.node_id ? fmt::format(" as node {}", s.back_as) : std::string(), s.after);
+    }
     if (r.status != CommissioningStatus::kOk) std::cerr << "nodes --assign: " << r.message << '\n';
     return commissioning_exit(r.status);
   }
@@ -564,7 +591,7 @@ int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool a
 }
 
 int param_command_cli(const CommissioningCli& c, int node, const std::vector<std::string>& args,
-                      bool save) {
+                      bool save, bool force) {
   static const std::map<std::string, std::pair<ParamAction, std::size_t>> kActions = {
       {"list", {ParamAction::kList, 1}},   {"get", {ParamAction::kGet, 2}},
       {"set", {ParamAction::kSet, 3}},     {"save", {ParamAction::kSave, 1}},
@@ -589,7 +616,11 @@ int param_command_cli(const CommissioningCli& c, int node, const std::vector<std
   if (save && request.action != ParamAction::kSet)
     throw std::invalid_argument("--save goes with param set (param save saves on its own)");
   request.save = save;
+  if (force && request.action != ParamAction::kSet)
+    throw std::invalid_argument("--force goes with param set (of FORMAT_VERSION)");
+  request.force = force;
   const ParamResult r = param_command(commissioning_options(c), request);
+  for (const auto& n : r.notes) std::cerr << "note: " << n << '\n';
   if (c.json) {
     nlohmann::json entries = nlohmann::json::array();
     for (const auto& e : r.entries) {
@@ -602,6 +633,8 @@ int param_command_cli(const CommissioningCli& c, int node, const std::vector<std
                          {"max", format_value(e.max_value)}});
     }
     std::cout << nlohmann::json{{"node", node},
+                                {"node_now", r.node_id},
+                                {"notes", r.notes},
                                 {"action", args[0]},
                                 {"ok", r.status == CommissioningStatus::kOk},
                                 {"message", r.message},
@@ -839,7 +872,7 @@ int run_cli(int argc, char** argv) {
     sub.add_flag("--json", c.json, "Print one JSON document");
   };
   CommissioningCli nodes_cli;
-  bool nodes_watch = false, nodes_assign = false;
+  bool nodes_watch = false, nodes_assign = false, nodes_rebind = false;
   double nodes_listen = kDefaultListenS;
   std::string nodes_esc_order;
   auto* nodes = app.add_subcommand(
@@ -857,10 +890,13 @@ int run_cli(int argc, char** argv) {
                   "or OUTn_FUNCTION (AP_Periph), save, restart, check. Spins nothing");
   nodes->add_option("--esc-order", nodes_esc_order,
                     "With --assign: the node ID of each ESC, in motor order, e.g. 30,31");
+  nodes->add_flag("--rebind", nodes_rebind,
+                  "Restart (RestartNode) each board bound by unique ID that is not at its role's "
+                  "node ID, and wait until it is back there. Spins nothing");
   CommissioningCli param_cli;
   int param_node = 0;
   std::vector<std::string> param_args;
-  bool param_save = false;
+  bool param_save = false, param_force = false;
   auto* param = app.add_subcommand(
       "param", "A node's parameters: list | get NAME | set NAME VALUE | save | erase | restart");
   add_commissioning(*param, param_cli);
@@ -872,6 +908,9 @@ int run_cli(int argc, char** argv) {
   param->add_flag("--save", param_save,
                   "With set: save (ExecuteOpcode save) once the node took the value; AM32 keeps "
                   "a set in RAM until then");
+  param->add_flag("--force", param_force,
+                  "With set: allow FORMAT_VERSION, which makes AP_Periph erase every parameter "
+                  "at its next boot");
 
   if (argc > 1) {
     if (const std::string unknown = unknown_command(app, argv[1]); !unknown.empty()) {
@@ -925,11 +964,13 @@ int run_cli(int argc, char** argv) {
     if (nodes->parsed()) {
       if (!nodes_esc_order.empty() && !nodes_assign)
         throw std::invalid_argument("--esc-order goes with --assign");
-      if (nodes_assign && nodes_watch)
-        throw std::invalid_argument("--assign and --watch: give one");
+      if (int(nodes_assign) + int(nodes_watch) + int(nodes_rebind) > 1)
+        throw std::invalid_argument("--assign, --watch and --rebind: give one");
+      if (nodes_rebind) return rebind_command(nodes_cli, nodes_listen);
       return nodes_command(nodes_cli, nodes_watch, nodes_listen, nodes_assign, nodes_esc_order);
     }
-    if (param->parsed()) return param_command_cli(param_cli, param_node, param_args, param_save);
+    if (param->parsed())
+      return param_command_cli(param_cli, param_node, param_args, param_save, param_force);
     if (report->parsed()) {
       std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
       if (report_serve_option->count() > 0) {

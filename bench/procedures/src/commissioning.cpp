@@ -78,6 +78,8 @@ class Link {
     }
     if (o.tap != nullptr) node_->set_tap(o.tap);
     generation_ = node_->allocator().table_generation();
+    // The file records the role bindings from the first command that reads it.
+    if (node_->start_table_differs()) generation_ = ~std::uint64_t{0};
     start_us_ = clock_->now_us();
     rig_->start(start_us_);
     next_status_us_ = start_us_;
@@ -145,6 +147,35 @@ class Link {
     return r.status_seen && (r.info_known || r.info_given_up);
   }
 
+  /// The role bound by unique ID whose preferred node ID is `id`, if any.
+  const rigbus::RoleSlot* bound_role_at(int id) const {
+    for (const auto& r : node_->roles().roles()) {
+      if (r.unique_id && r.preferred_id == id) return &r;
+    }
+    return nullptr;
+  }
+
+  /// What the operator should know of the roles' boards, each once a command: a board not at
+  /// its role's ID, two boards with one unique ID, a bound ID held by another board. With
+  /// `only`, of the roles that `only` says yes to.
+  std::vector<std::string> role_notes(
+      const std::function<bool(const rigbus::RoleSlot&)>& only = {}) {
+    std::vector<std::string> notes;
+    const auto roles = node_->roles().roles();
+    for (const auto& r : roles) {
+      if (!r.unique_id || (only && !only(r))) continue;
+      std::string note;
+      if (r.problem != rigbus::RoleProblem::kNone) {
+        note = rigbus::role_problem_text(r, node_->directory());
+      } else if (r.moved() && r.identity_confirmed) {
+        note = rigbus::moved_role_note(r, rigbus::roles_of_board(roles, *r.unique_id));
+      }
+      if (note.empty() || !told_.insert(note).second) continue;
+      notes.push_back(std::move(note));
+    }
+    return notes;
+  }
+
   double elapsed_s() const { return static_cast<double>(clock_->now_us() - start_us_) * 1e-6; }
   double since_start_s(std::uint64_t t_us) const {
     return static_cast<double>(t_us - std::min(t_us, start_us_)) * 1e-6;
@@ -175,6 +206,7 @@ class Link {
   std::uint64_t generation_ = 0;
   std::uint64_t start_us_ = 0;
   std::uint64_t next_status_us_ = 0;
+  std::set<std::string> told_;  // role_notes() already given
 };
 
 std::string role_text(const rigbus::RigBusParams& p, int id) {
@@ -199,24 +231,20 @@ const char* mode_name(std::uint8_t mode) {
   }
 }
 
+// A type by its DSDL name: the configured IDs of the bench's own types first, then the
+// standard IDs; "id N" for one the bench does not know.
 std::string type_label(const rigbus::RigBusParams& p, std::uint16_t id) {
   for (const auto& t : dronecan::bench_data_types(p.ids))
     if (!t.service && t.id == id) return std::string(t.name);
-  for (const auto& t : dronecan::protocol_data_types())
-    if (!t.service && t.id == id) return std::string(t.name);
+  if (const auto name = dronecan::standard_message_name(id); !name.empty())
+    return std::string(name);
   return fmt::format("id {}", id);
 }
 
-const char* origin_text(rigbus::NodeOrigin o) {
-  switch (o) {
-    case rigbus::NodeOrigin::kStatic:
-      return "static";
-    case rigbus::NodeOrigin::kAllocated:
-      return "allocated now";
-    case rigbus::NodeOrigin::kFromTable:
-      return "from the table";
-  }
-  return "?";
+std::string origin_text(const rigbus::NodeRecord& r) {
+  if (r.origin == rigbus::NodeOrigin::kAllocatedElsewhere && r.allocator_node != 0)
+    return fmt::format("{} (node {})", rigbus::to_string(r.origin), r.allocator_node);
+  return rigbus::to_string(r.origin);
 }
 
 NodesResult Link::snapshot() const {
@@ -229,10 +257,7 @@ NodesResult Link::snapshot() const {
     if (!r.seen || id == p.bench_node_id) continue;
     NodeRow row;
     row.node_id = id;
-    row.origin = r.origin == rigbus::NodeOrigin::kFromTable && r.unique_id_known &&
-                         rigbus::bound_by_unique_id(p, static_cast<std::uint8_t>(id), r.unique_id)
-                     ? "bound by unique ID"
-                     : origin_text(r.origin);
+    row.origin = origin_text(r);
     row.info = r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending");
     if (r.info_known) {
       row.name = std::string(r.name_view());
@@ -366,24 +391,50 @@ std::variant<dronecan::ParamValue, std::string> value_for(const ParamEntry& p,
   return fmt::format("{} reports an empty value: the node gives no type to set it in", p.name);
 }
 
-// Waits for node `id`; a message when it does not come.
-std::optional<std::string> wait_for_node(Link& link, int id) {
-  if (link.run_until([&] { return link.node_ready(static_cast<std::uint8_t>(id)); }, kNodeWaitS))
-    return std::nullopt;
-  const auto& r = link.node().directory().node(static_cast<std::uint8_t>(id));
+// Where a command to node `id` goes: `id` itself, or, when a role bound by unique ID has `id`
+// as its node ID and its board is known elsewhere, that board's node ID now.
+struct Target {
+  int node_id = 0;
+  std::optional<std::string> problem;  ///< why there is none
+};
+
+// Waits for node `id` (or the board of the role bound at `id`); the node to talk to, or a
+// message when none comes.
+Target wait_for_node(Link& link, int id) {
+  const auto node = static_cast<std::uint8_t>(id);
+  const rigbus::RoleSlot* role = link.bound_role_at(id);
+  const auto found = [&]() -> bool {
+    if (role != nullptr && role->problem != rigbus::RoleProblem::kNone) return true;
+    if (role != nullptr && role->moved() && role->identity_confirmed) return true;
+    return link.node_ready(node) &&
+           (role == nullptr || link.node().directory().node(node).info_given_up ||
+            role->identity_confirmed);
+  };
+  const bool came = link.run_until(found, kNodeWaitS);
+  if (came && role != nullptr && role->problem != rigbus::RoleProblem::kNone)
+    return {0, rigbus::role_problem_text(*role, link.node().directory())};
+  if (came && role != nullptr && role->moved()) return {role->node_id, std::nullopt};
+  if (came) return {id, std::nullopt};
+  const auto& r = link.node().directory().node(node);
   if (!r.status_seen) {
-    return fmt::format(
-        "node {} was not heard within {:g} s (axisbench nodes lists the nodes on the bus)", id,
-        kNodeWaitS);
+    return {0,
+            fmt::format(
+                "node {} was not heard within {:g} s (axisbench nodes lists the nodes on the bus)",
+                id, kNodeWaitS)};
   }
-  return fmt::format("node {} does not answer GetNodeInfo within {:g} s", id, kNodeWaitS);
+  return {0, fmt::format("node {} does not answer GetNodeInfo within {:g} s", id, kNodeWaitS)};
 }
 
-// Sends RestartNode and waits for the node to be back: heard again after its uptime went back,
-// and known. AM32 resets without an answer, AP_Periph answers then reboots 1 s later.
-std::optional<std::string> restart_node(Link& link, int id) {
+// Sends RestartNode and waits for the board to be back, by its unique ID when known: a board
+// that asks for allocation at boot can come back at another ID (its role's, from a binding).
+// AM32 resets without an answer, AP_Periph answers then reboots 1 s later. Returns the node ID
+// it is back at, or a message.
+std::variant<int, std::string> restart_node(Link& link, int id) {
   const auto node = static_cast<std::uint8_t>(id);
-  const auto& record = link.node().directory().node(node);
+  const auto& dir = link.node().directory();
+  const auto& record = dir.node(node);
+  const std::optional<dronecan::UniqueId> uid =
+      record.unique_id_known ? std::optional(record.unique_id) : std::nullopt;
   const std::uint32_t restarts_before = record.restarts;
   const std::uint32_t uptime_before = record.status.uptime_sec;
   const double t0 = link.elapsed_s();
@@ -391,27 +442,49 @@ std::optional<std::string> restart_node(Link& link, int id) {
       link.call<dronecan::RestartNodeResponse>(dronecan::RestartNodeRequest{}, node, 1);
   if (answer.ok() && !answer.response.ok)
     return fmt::format("node {} refused RestartNode (ok = false)", id);
-  // Back: heard after the request, and restarted by one of the signs a reboot leaves: the
-  // directory saw its uptime go back, the allocator gave an ID again (a node with CAN_NODE 0
-  // asks for one after every boot), or its uptime is short of what it would be without a
-  // reboot (a node restarted a second or two after its boot can come back with an uptime
-  // no lower than before: then only the other two tell).
-  const auto back = [&] {
-    const double heard_s = link.since_start_s(record.last_seen_us);
-    if (heard_s <= t0 || !link.node_ready(node)) return false;
-    return record.restarts > restarts_before ||
-           (record.last_allocated_us != 0 && link.since_start_s(record.last_allocated_us) > t0) ||
-           static_cast<double>(record.status.uptime_sec) + 1.5 <
+  // Back at `at`: heard after the request, known, and restarted by one of the signs a reboot
+  // leaves: the directory saw its uptime go back, the allocator gave an ID again (a node with
+  // CAN_NODE 0 asks for one after every boot), or its uptime is short of what it would be
+  // without a reboot (a node restarted a second or two after its boot can come back with an
+  // uptime no lower than before: then only the other two tell). At another ID: a node first
+  // heard after the request, reporting the board's unique ID.
+  const auto back_at = [&](int at) {
+    const auto& r = dir.node(static_cast<std::uint8_t>(at));
+    const double heard_s = link.since_start_s(r.last_seen_us);
+    if (heard_s <= t0 || !link.node_ready(static_cast<std::uint8_t>(at))) return false;
+    const bool allocated_since =
+        r.last_allocated_us != 0 && link.since_start_s(r.last_allocated_us) > t0;
+    if (at != id) {
+      return uid && r.info_known && r.unique_id == *uid &&
+             (link.since_start_s(r.first_seen_us) > t0 || allocated_since ||
+              static_cast<double>(r.status.uptime_sec) < heard_s - t0 + 1.5);
+    }
+    if (uid && r.info_known && r.unique_id != *uid) return false;  // another board took it
+    return r.restarts > restarts_before || allocated_since ||
+           static_cast<double>(r.status.uptime_sec) + 1.5 <
                static_cast<double>(uptime_before) + (heard_s - t0);
   };
-  if (!link.run_until(back, kNodeWaitS)) {
-    return fmt::format("node {} did not come back within {:g} s of RestartNode{}", id, kNodeWaitS,
-                       answer.status == AnswerStatus::kUnanswered ? " (it gave no answer)" : "");
+  int back = 0;
+  const auto came_back = [&] {
+    for (int at = 1; at < 128; ++at) {
+      if ((at == id || uid) && back_at(at)) {
+        back = at;
+        return true;
+      }
+    }
+    return false;
+  };
+  if (!link.run_until(came_back, kNodeWaitS)) {
+    return fmt::format(
+        "node {} did not come back within {:g} s of RestartNode{}{}", id, kNodeWaitS,
+        answer.status == AnswerStatus::kUnanswered ? " (it gave no answer)" : "",
+        uid ? fmt::format(" (no node reported its unique ID {})", rigbus::unique_id_hex(*uid))
+            : std::string());
   }
   // A node just back sends the periodic messages it missed, one per update (AM32): on the
   // bus a burst in which requests and their answers can be refused. Let it pass first.
   link.run_for(kSettleAfterRestartS);
-  return std::nullopt;
+  return back;
 }
 
 std::optional<std::string> execute_opcode(Link& link, int id, std::uint8_t opcode) {
@@ -485,6 +558,8 @@ std::string format_value(const dronecan::NumericValue& v) {
   return "?";
 }
 
+bool erases_storage(std::string_view name) noexcept { return name == "FORMAT_VERSION"; }
+
 SetOutcome classify_set(const dronecan::ParamValue& asked, const dronecan::ParamValue& before,
                         const dronecan::ParamValue& after) noexcept {
   if (after == asked) return SetOutcome::kApplied;
@@ -526,6 +601,7 @@ NodesResult list_nodes(const CommissioningOptions& options, double listen_s) {
   Link link(options, "nodes");
   link.run_for(listen_s);
   NodesResult result = link.snapshot();
+  result.notes = link.role_notes();
   if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
   return result;
 }
@@ -541,6 +617,7 @@ void watch_nodes(const CommissioningOptions& options, double refresh_s, double m
   while (!stopped() && (max_s <= 0.0 || link.elapsed_s() < max_s)) {
     link.run_until(stopped, refresh_s);
     NodesResult result = link.snapshot();
+    result.notes = link.role_notes();
     if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
     on_refresh(result);
   }
@@ -553,10 +630,15 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
     throw std::invalid_argument(fmt::format("a parameter name is 1..{} characters, not '{}'",
                                             dronecan::GetSetRequest::kMaxName, request.name));
   }
+  if (request.action == ParamAction::kSet && erases_storage(request.name) && !request.force) {
+    throw std::invalid_argument(fmt::format(
+        "param set {}: a FORMAT_VERSION other than the firmware's makes AP_Periph erase every "
+        "parameter at its next boot (load_parameters()); give --force to set it anyway",
+        request.name));
+  }
   static constexpr const char* kPurpose[] = {"param list", "param get",   "param set",
                                              "param save", "param erase", "param restart"};
   Link link(options, kPurpose[static_cast<int>(request.action)]);
-  const auto node = static_cast<std::uint8_t>(request.node_id);
   ParamResult result;
   const auto fail = [&](CommissioningStatus status, std::string message) {
     result.status = status;
@@ -565,9 +647,17 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
     (void)link.save_table();
     return result;
   };
-  if (auto problem = wait_for_node(link, request.node_id))
-    return fail(CommissioningStatus::kNodeFailed, *problem);
+  const Target target = wait_for_node(link, request.node_id);
+  for (auto& note : link.role_notes([&](const rigbus::RoleSlot& r) {
+         return r.preferred_id == request.node_id || r.node_id == target.node_id;
+       })) {
+    result.notes.push_back(std::move(note));
+  }
+  if (target.problem) return fail(CommissioningStatus::kNodeFailed, *target.problem);
+  result.node_id = target.node_id;
   result.ready_s = link.elapsed_s();
+  const auto node = static_cast<std::uint8_t>(target.node_id);
+  const int id = target.node_id;  // in the messages: the node talked to
 
   switch (request.action) {
     case ParamAction::kList:
@@ -579,12 +669,12 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
           return fail(CommissioningStatus::kNodeFailed,
                       fmt::format("node {} stopped answering at parameter index {} (GetSet "
                                   "unanswered {} times, 1 s each; {} parameters listed before)",
-                                  request.node_id, index, kAttempts, result.entries.size()));
+                                  id, index, kAttempts, result.entries.size()));
         }
         if (answer.status == AnswerStatus::kUndecodable) {
-          return fail(CommissioningStatus::kNodeFailed,
-                      fmt::format("node {}: its GetSet answer for index {} did not decode",
-                                  request.node_id, index));
+          return fail(
+              CommissioningStatus::kNodeFailed,
+              fmt::format("node {}: its GetSet answer for index {} did not decode", id, index));
         }
         const auto* r = &answer.response;
         if (r->name_count == 0) break;  // the end of the list
@@ -595,15 +685,14 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
     case ParamAction::kSet: {
       const auto r = getset(link, node, request.name);
       if (!r) {
-        return fail(
-            CommissioningStatus::kNodeFailed,
-            fmt::format("node {} did not answer GetSet for {}", request.node_id, request.name));
+        return fail(CommissioningStatus::kNodeFailed,
+                    fmt::format("node {} did not answer GetSet for {}", id, request.name));
       }
       if (r->name_count == 0) {
         return fail(CommissioningStatus::kBadInput,
                     fmt::format("node {} has no parameter '{}' (axisbench param --node {} list "
                                 "shows its names)",
-                                request.node_id, request.name, request.node_id));
+                                id, request.name, id));
       }
       const ParamEntry current = entry_of(*r, -1, link.elapsed_s());
       if (request.action == ParamAction::kGet) {
@@ -620,7 +709,7 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
         return fail(CommissioningStatus::kNodeFailed,
                     fmt::format("node {} did not answer the set of {} (AP_Periph gives no answer "
                                 "to a value of another type)",
-                                request.node_id, request.name));
+                                id, request.name));
       }
       result.entries.push_back(entry_of(*after, -1, link.elapsed_s()));
       const SetOutcome outcome = classify_set(asked, current.value, after->value);
@@ -629,45 +718,48 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
         return fail(CommissioningStatus::kNodeFailed,
                     fmt::format("node {} kept {} = {}, not {}: the parameter is read-only or the "
                                 "node refused the value",
-                                request.node_id, request.name, format_value(after->value),
-                                format_value(asked)));
+                                id, request.name, format_value(after->value), format_value(asked)));
       }
       if (outcome == SetOutcome::kChanged) {
         return fail(CommissioningStatus::kNodeFailed,
                     fmt::format("node {} stored {} = {}, not {}: the firmware clamped or cast the "
                                 "value (it was {})",
-                                request.node_id, request.name, format_value(after->value),
-                                format_value(asked), format_value(current.value)));
+                                id, request.name, format_value(after->value), format_value(asked),
+                                format_value(current.value)));
       }
       if (request.save) {
-        if (auto problem =
-                execute_opcode(link, request.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
+        if (auto problem = execute_opcode(link, id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
           return fail(CommissioningStatus::kNodeFailed, *problem);
-        result.message = fmt::format("node {}: parameters saved", request.node_id);
+        result.message = fmt::format("node {}: parameters saved", id);
       }
       break;
     }
     case ParamAction::kSave:
     case ParamAction::kErase: {
       const bool save = request.action == ParamAction::kSave;
-      if (auto problem = execute_opcode(link, request.node_id,
+      if (auto problem = execute_opcode(link, id,
                                         save ? dronecan::ExecuteOpcodeRequest::kOpcodeSave
                                              : dronecan::ExecuteOpcodeRequest::kOpcodeErase))
         return fail(CommissioningStatus::kNodeFailed, *problem);
-      result.message = save ? fmt::format("node {}: parameters saved", request.node_id)
+      result.message = save ? fmt::format("node {}: parameters saved", id)
                             : fmt::format(
                                   "node {}: parameters erased to their defaults (from the "
                                   "next restart on some firmware)",
-                                  request.node_id);
+                                  id);
       break;
     }
-    case ParamAction::kRestart:
-      if (auto problem = restart_node(link, request.node_id))
+    case ParamAction::kRestart: {
+      const auto back = restart_node(link, id);
+      if (const auto* problem = std::get_if<std::string>(&back))
         return fail(CommissioningStatus::kNodeFailed, *problem);
-      result.message = fmt::format("node {} restarted and is back (uptime {} s)", request.node_id,
-                                   link.node().directory().node(node).status.uptime_sec);
-
+      const int at = std::get<int>(back);
+      result.node_id = at;
+      result.message = fmt::format(
+          "node {} restarted and is back{} (uptime {} s)", id,
+          at == id ? std::string() : fmt::format(" as node {}", at),
+          link.node().directory().node(static_cast<std::uint8_t>(at)).status.uptime_sec);
       break;
+    }
   }
   result.counters = link.counters();
   if (auto note = link.save_table(); !note.empty())
@@ -705,6 +797,14 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
     check_node_id(*id);
     order.push_back(*id);
   }
+  // A node ID that is a bound role's goes to that role's board wherever it is now.
+  for (int& id : order) {
+    const Target target = wait_for_node(link, id);
+    if (target.problem) return fail(CommissioningStatus::kNodeFailed, *target.problem);
+    id = target.node_id;
+  }
+  for (auto& note : link.role_notes([](const rigbus::RoleSlot& r) { return r.name != "IMU"; }))
+    result.notes.push_back(std::move(note));
   // Which firmware each node runs, from the parameter it has.
   std::map<int, std::string> firmware;
   std::map<int, int> outputs_used;
@@ -712,8 +812,6 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
     const int id = order[static_cast<std::size_t>(k)];
     const auto node = static_cast<std::uint8_t>(id);
     if (!firmware.count(id)) {
-      if (auto problem = wait_for_node(link, id))
-        return fail(CommissioningStatus::kNodeFailed, *problem);
       const auto am32 = getset(link, node, "ESC_INDEX");
       if (!am32)
         return fail(CommissioningStatus::kNodeFailed,
@@ -768,24 +866,28 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
     }
     result.steps.push_back(step);
   }
-  // Save, restart and read back each node written, once.
-  std::set<int> done;
+  // Save, restart and read back each node written, once; a board that comes back at another
+  // ID (its role's, from a binding) is read back there.
+  std::map<int, int> back_as;
   for (const auto& step : result.steps) {
-    if (!done.insert(step.node_id).second) continue;
+    if (back_as.count(step.node_id)) continue;
     if (auto problem =
             execute_opcode(link, step.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
       return fail(CommissioningStatus::kNodeFailed, *problem);
-    if (auto problem = restart_node(link, step.node_id))
+    const auto back = restart_node(link, step.node_id);
+    if (const auto* problem = std::get_if<std::string>(&back))
       return fail(CommissioningStatus::kNodeFailed, *problem);
+    back_as[step.node_id] = std::get<int>(back);
   }
   for (auto& step : result.steps) {
-    const auto back = getset(link, static_cast<std::uint8_t>(step.node_id), step.param);
+    step.back_as = back_as[step.node_id];
+    const auto back = getset(link, static_cast<std::uint8_t>(step.back_as), step.param);
     if (!back) {
-      const auto& rec = link.node().directory().node(static_cast<std::uint8_t>(step.node_id));
+      const auto& rec = link.node().directory().node(static_cast<std::uint8_t>(step.back_as));
       return fail(CommissioningStatus::kNodeFailed,
                   fmt::format("node {} did not answer GetSet for {} after its restart (last "
                               "NodeStatus {:.1f} s ago, uptime {} s)",
-                              step.node_id, step.param,
+                              step.back_as, step.param,
                               link.elapsed_s() - link.since_start_s(rec.last_seen_us),
                               rec.status.uptime_sec));
     }
@@ -796,16 +898,68 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
                               step.node_id, step.param, step.after, step.value));
     }
   }
-  // The run finds each ESC by can.esc_node_ids: say when the config names other nodes.
+  // The run finds each ESC by can.esc_node_ids, or by its board's unique ID when bound: say
+  // when the config names another board.
   for (int k = 0; k < escs; ++k) {
-    const int configured = params.esc_node_ids[static_cast<std::size_t>(k)];
-    if (configured != order[static_cast<std::size_t>(k)]) {
+    const auto kk = static_cast<std::size_t>(k);
+    const int configured = link.node().configured().esc_node_ids[kk];
+    const auto& bound = link.node().configured().esc_unique_ids[kk];
+    const auto& rec =
+        link.node().directory().node(static_cast<std::uint8_t>(result.steps[kk].back_as));
+    const bool same_board = bound && rec.unique_id_known && rec.unique_id == *bound;
+    if (!same_board && configured != result.steps[kk].back_as) {
       result.notes.push_back(fmt::format(
           "ESC {} is node {}, but can.esc_node_ids[{}] is {}: set can.esc_node_ids (or bind the "
           "node's unique ID in can.esc_unique_ids) before a run",
-          k, order[static_cast<std::size_t>(k)], k, configured));
+          k, result.steps[kk].back_as, k, configured));
     }
   }
+  result.counters = link.counters();
+  if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
+  return result;
+}
+
+RebindResult rebind_roles(const CommissioningOptions& options, double listen_s) {
+  Link link(options, "nodes --rebind");
+  RebindResult result;
+  const auto fail = [&](CommissioningStatus status, std::string message) {
+    result.status = status;
+    result.message = std::move(message);
+    result.counters = link.counters();
+    (void)link.save_table();
+    return result;
+  };
+  link.run_for(listen_s);
+  const auto roles = link.node().roles().roles();
+  for (const auto& r : roles) {
+    if (r.problem != rigbus::RoleProblem::kNone)
+      return fail(CommissioningStatus::kBadInput,
+                  rigbus::role_problem_text(r, link.node().directory()));
+  }
+  std::set<int> done;
+  for (const auto& r : roles) {
+    if (!r.unique_id || !r.moved() || !r.identity_confirmed || done.count(r.node_id)) continue;
+    done.insert(r.node_id);
+    RebindStep step;
+    step.roles = rigbus::roles_of_board(roles, *r.unique_id);
+    step.unique_id = rigbus::unique_id_hex(*r.unique_id);
+    step.from = r.node_id;
+    const double t0 = link.elapsed_s();
+    const auto back = restart_node(link, r.node_id);
+    if (const auto* problem = std::get_if<std::string>(&back))
+      return fail(CommissioningStatus::kNodeFailed, *problem);
+    step.to = std::get<int>(back);
+    step.back_s = link.elapsed_s() - t0;
+    result.steps.push_back(step);
+    if (step.to != r.preferred_id) {
+      return fail(CommissioningStatus::kNodeFailed,
+                  fmt::format("the {} board {} came back as node {}, not {}: another allocator "
+                              "on the bus, or CAN_NODE set on the board (axisbench param --node "
+                              "{} get CAN_NODE)",
+                              step.roles, step.unique_id, step.to, r.preferred_id, step.to));
+    }
+  }
+  if (result.steps.empty()) result.message = "every bound board is at its role's node ID";
   result.counters = link.counters();
   if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
   return result;

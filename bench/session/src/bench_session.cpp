@@ -68,13 +68,9 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnect
                       fmt::format("can.allocation_table {}: {}", allocation_table_path_, e.what()));
   }
   if (recorder_ != nullptr) node_->set_tap(recorder_);
-  for (std::size_t id = 0; id < role_labels_.size(); ++id) {
-    const auto node_id = static_cast<std::uint8_t>(id);
-    const std::string role = rigbus::role_label(node_->params(), node_id);
-    role_labels_[id] = node_id == node_->params().imu_node_id
-                           ? "the " + role  // "the IMU" (or "the IMU, ESC 0")
-                           : (role.empty() ? "not in the config" : role);
-  }
+  // The file records the role bindings from the first session that reads it.
+  if (node_->start_table_differs()) table_generation_saved_ = ~std::uint64_t{0};
+  label_roles();
   controller_ =
       control::make_controller(plan.config.control.controller, controller_params(plan.config));
   active_ = controller_.get();
@@ -177,6 +173,34 @@ const char* BenchSession::role_of(std::uint8_t node_id) const {
   return role_labels_[node_id & 0x7FU].c_str();
 }
 
+void BenchSession::label_roles() {
+  for (std::size_t id = 0; id < role_labels_.size(); ++id) {
+    const auto node_id = static_cast<std::uint8_t>(id);
+    const std::string role = rigbus::role_label(node_->params(), node_id);
+    role_labels_[id] = node_id == node_->params().imu_node_id
+                           ? "the " + role  // "the IMU" (or "the IMU, ESC 0")
+                           : (role.empty() ? "not in the config" : role);
+  }
+  roles_generation_ = node_->roles().generation();
+}
+
+void BenchSession::follow_roles(std::uint64_t now_us) {
+  if (node_->roles().generation() == roles_generation_) return;
+  label_roles();
+  if (recorder_ == nullptr) return;
+  const auto roles = node_->roles().roles();
+  for (std::size_t i = 0; i < roles.size(); ++i) {
+    const rigbus::RoleSlot& r = roles[i];
+    if (!r.moved() || !r.unique_id || role_move_told_.test(i)) continue;
+    // One line a board: the roles it holds ("ESC 0, 1") told together.
+    for (std::size_t j = 0; j < roles.size(); ++j) {
+      if (roles[j].unique_id == r.unique_id) role_move_told_.set(j);
+    }
+    recorder_->event(now_us - t0_us_, EventLevel::warning, "{}",
+                     rigbus::moved_role_note(r, rigbus::roles_of_board(roles, *r.unique_id)));
+  }
+}
+
 namespace {
 
 std::array<char, 33> hex_of(const dronecan::UniqueId& id) {
@@ -220,22 +244,49 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) c
   // Presence first: a node that never sent NodeStatus (an AP_Periph still without an ID) is
   // named as absent, not as a slow IMU.
   if (!dir.node(p.imu_node_id).status_seen) {
-    format_into(why, "IMU (node {}) not reporting: not present (no NodeStatus)", c.can.imu_node_id);
+    format_into(why, "IMU (node {}) not reporting: not present (no NodeStatus)", p.imu_node_id);
     return false;
   }
   for (int k = 0; k < mixer_.motor_count(); ++k) {
     const auto kk = static_cast<std::size_t>(k);
     if (!dir.node(p.esc_node_ids[kk]).status_seen) {
       format_into(why, "ESC {} (node {}) not reporting: not present (no NodeStatus)",
-                  c.can.esc_indices[kk], c.can.esc_node_ids[kk]);
+                  c.can.esc_indices[kk], p.esc_node_ids[kk]);
+      return false;
+    }
+  }
+  // A role bound by unique ID runs only on its own board, known by its GetNodeInfo.
+  for (const rigbus::RoleSlot& r : node_->roles().roles()) {
+    if (r.problem != rigbus::RoleProblem::kNone) {
+      format_into(why, "{}", rigbus::role_problem_text(r, dir));
+      return false;
+    }
+    if (!r.identity_confirmed) {
+      const auto& rec = dir.node(r.node_id);
+      format_into(why, "{} (node {}): {}, not the bound unique ID {}", r.name, r.node_id,
+                  rec.unique_id_known
+                      ? "another board, unique ID " + rigbus::unique_id_hex(rec.unique_id)
+                      : (rec.info_given_up ? std::string("no answer to GetNodeInfo")
+                                           : std::string("unique ID not known yet")),
+                  r.unique_id ? rigbus::unique_id_hex(*r.unique_id) : "?");
       return false;
     }
   }
   const double imu_rate = node_->imu_rate().rate_hz(now_us);
   const double need = c.safety.imu_min_rate_fraction * c.imu.rate_hz;
   if (imu_rate < need) {
-    format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", c.can.imu_node_id,
-                imu_rate, need);
+    if (imu_rate == 0.0 && node_->counters().foreign_messages == 0 &&
+        dir.node(p.imu_node_id).info_known &&
+        dir.node(p.imu_node_id).name_view().starts_with("org.ardupilot.")) {
+      // AP_Periph publishes RawIMU only with INS_SAMPLE_RATE set (imu.cpp; default 0).
+      format_into(why,
+                  "IMU (node {}) publishes no RawIMU: on AP_Periph set INS_SAMPLE_RATE "
+                  "(axisbench param --node {} set INS_SAMPLE_RATE {:.0f})",
+                  p.imu_node_id, p.imu_node_id, c.imu.rate_hz);
+      return false;
+    }
+    format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", p.imu_node_id, imu_rate,
+                need);
     return false;
   }
   for (int k = 0; k < mixer_.motor_count(); ++k) {
@@ -243,7 +294,7 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) c
     if (!p.esc_telemetry[kk]) {
       if (node_->esc_node_status(k).age_s(now_us) > c.safety.node_silence_timeout_s) {
         format_into(why, "ESC {} (node {}, no telemetry) sent no NodeStatus for {:.1f} s",
-                    c.can.esc_indices[kk], c.can.esc_node_ids[kk],
+                    c.can.esc_indices[kk], p.esc_node_ids[kk],
                     std::min(node_->esc_node_status(k).age_s(now_us), 1e6));
         return false;
       }
@@ -251,7 +302,7 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) c
     }
     if (node_->esc(k).status.age_s(now_us) > c.safety.esc_silence_timeout_s) {
       format_into(why, "ESC {} (node {}) not reporting esc.Status (telemetry)",
-                  c.can.esc_indices[kk], c.can.esc_node_ids[kk]);
+                  c.can.esc_indices[kk], p.esc_node_ids[kk]);
       return false;
     }
   }
@@ -468,7 +519,10 @@ void BenchSession::step_idle(std::uint64_t now_us, double t_s) {
 
 void BenchSession::step_checks(std::uint64_t now_us) {
   std::array<char, 160> why{};
+  follow_roles(now_us);
   if (prearm_ok(now_us, why)) {
+    // From here on the IMU's samples are the calibration's: its role stays on this node.
+    node_->hold_roles(true);
     enter(SessionState::calibrating, now_us);
   } else if (state_time_s(now_us) > plan_.config.safety.checks_timeout_s) {
     const int strangers = log_unconfigured_nodes(now_us);
@@ -637,9 +691,14 @@ void BenchSession::log_node_events() {
         recorder_->event(t, EventLevel::info, "allocator: node ID {} ({}) to unique ID {}{}",
                          e.node_id, role_of(e.node_id), hex.data(),
                          e.detail == 0 ? ""
-                         : rigbus::bound_by_unique_id(node_->params(), e.node_id, e.unique_id)
+                         : rigbus::bound_by_unique_id(node_->configured(), e.node_id, e.unique_id)
                              ? " (bound by unique ID)"
                              : " (from the table)");
+        return;
+      case K::kWrongResponder:
+        recorder_->event(t, EventLevel::warning,
+                         "bus: a service response from node {} matched no call ({})", e.node_id,
+                         dronecan::to_string(static_cast<dronecan::ResponseMatch>(e.detail)));
         return;
       case K::kAllocationRefused:
         recorder_->event(t, EventLevel::warning,
@@ -647,7 +706,7 @@ void BenchSession::log_node_events() {
                          e.node_id, e.detail != 0 ? "a static node's" : "in use by another node");
         return;
       default:
-        recorder_->event(t, EventLevel::warning, "bus: {} (node {}, type {})",
+        recorder_->event(t, EventLevel::warning, "bus: {} (node {}, data type ID {})",
                          rigbus::to_string(e.kind), e.node_id, e.detail);
         return;
     }

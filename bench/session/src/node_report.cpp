@@ -29,6 +29,7 @@ nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
     nlohmann::json n = {
         {"node_id", id},
         {"origin", rigbus::to_string(r.origin)},
+        {"allocated_by", r.allocator_node != 0 ? nlohmann::json(r.allocator_node) : nullptr},
         {"role", role.empty() ? nlohmann::json(nullptr) : nlohmann::json(role)},
         {"name", r.info_known ? nlohmann::json(std::string(r.name_view())) : nullptr},
         {"software_version", r.info_known
@@ -83,13 +84,25 @@ nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
       {"foreign_messages", c.foreign_messages},
       {"service_tx_failures", c.service_tx_failures},
       {"restarts_seen", c.restarts_seen},
+      {"node_info_after_allocation", c.node_info_after_allocation},
+      {"role_moves", c.role_moves},
       {"events_lost", dir.events_lost()},
       {"discovery_complete_s",
        node.last_discovery_us() > 0
            ? nlohmann::json(static_cast<double>(node.last_discovery_us()) * 1e-6)
            : nullptr},
   };
-  return {{"nodes", nodes}, {"counters", counters}};
+  nlohmann::json roles = nlohmann::json::array();
+  for (const rigbus::RoleSlot& r : node.roles().roles()) {
+    roles.push_back(
+        {{"role", r.name},
+         {"preferred_node_id", r.preferred_id},
+         {"node_id", r.node_id},
+         {"unique_id", r.unique_id ? nlohmann::json(rigbus::unique_id_hex(*r.unique_id)) : nullptr},
+         {"identity_confirmed", r.identity_confirmed},
+         {"problem", rigbus::to_string(r.problem)}});
+  }
+  return {{"nodes", nodes}, {"counters", counters}, {"roles", roles}};
 }
 
 }  // namespace axisbench::bench

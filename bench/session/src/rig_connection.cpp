@@ -1,5 +1,7 @@
 #include "axisbench/session/rig_connection.hpp"
 
+#include <chrono>
+
 #include <nlohmann/json.hpp>
 
 #include "axisbench/platform/threads.hpp"
@@ -54,9 +56,13 @@ class BuiltInRig final : public RigConnection {
         emulator_options_(emulator_options(config)),
         seed_(static_cast<std::uint64_t>(config.session.seed)) {
     // Saved node parameters last as long as this emulator, over its sessions; with
-    // emulator.state_file also across processes (`axisbench param ... save`, then `run`).
-    if (!config.emulator.state_file.empty())
+    // emulator.state_file also across processes (`axisbench param ... save`, then `run`), and
+    // the boards stay powered between the commands as a rig's do: each keeps its node ID, its
+    // uptime and its RAM, and asks for an ID only at a boot (RestartNode, power-cycle@T).
+    if (!config.emulator.state_file.empty()) {
       param_store_ = emulator::NodeParamStore(config.emulator.state_file);
+      emulator_options_.keep_powered = true;
+    }
     emulator_options_.store = &param_store_;
     // As over CAN, the rig rests on its lock until the motors are nearly up to the base thrust.
     rig_.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
@@ -72,6 +78,11 @@ class BuiltInRig final : public RigConnection {
   }
 
   void start(std::uint64_t now_us) override {
+    // The boards' uptime runs on between commands (and processes) in wall-clock time.
+    emulator_options_.wall_clock_us =
+        static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                       std::chrono::system_clock::now().time_since_epoch())
+                                       .count());
     nodes_ = std::make_unique<emulator::EmulatedRigNodes>(
         rig_, bus_params_, *rig_end_, plant_faults_.bus, seed_, now_us, emulator_options_);
     if (clock_.set_on_tick([this](std::uint64_t t) { step(t); })) return;
@@ -107,7 +118,9 @@ class BuiltInRig final : public RigConnection {
             {"tx_failures", c.tx_failures},
             {"injected_drops", c.injected_drops},
             {"injected_bad_crc", c.injected_bad_crc},
-            {"rx_rejected", nodes_->rx_counters().rejected()}};
+            {"rx_rejected", nodes_->rx_counters().rejected()},
+            {"boards_restored", c.restored},
+            {"allocation_quirk_responses", c.allocation_quirk_responses}};
   }
 
  private:

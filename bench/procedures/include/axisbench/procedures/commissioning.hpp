@@ -49,8 +49,10 @@ struct PublishedRate {
 
 struct NodeRow {
   int node_id = 0;
-  /// "static", "allocated now", "from the table", "bound by unique ID" (granted by a role's
-  /// can.imu_unique_id / can.esc_unique_ids binding).
+  /// How it got its ID (rigbus::to_string(NodeOrigin)): "static" (a role's configured ID),
+  /// "allocated now", "allocated earlier" (this bench's table gives it), "allocated elsewhere"
+  /// (not by this bench: its own CAN_NODE or another allocator; "allocated elsewhere (node N)"
+  /// when that allocator was heard), "unknown" (its unique ID not known yet).
   std::string origin;
   std::string info;  ///< "known", "unanswered", "pending" (GetNodeInfo)
   std::string name, software_version, hardware_version, unique_id;  ///< "" when unknown
@@ -88,7 +90,14 @@ struct ParamRequest {
   std::string value;  ///< set: parsed in the parameter's DroneCAN type as the node reports it
   /// set: ExecuteOpcode save after a set that took (AM32 keeps a set in RAM until then).
   bool save = false;
+  /// set: allowed to set a parameter that erases the node's storage (FORMAT_VERSION).
+  bool force = false;
 };
+
+/// Whether setting parameter `name` makes the firmware erase its storage: AP_Periph's
+/// load_parameters() (Tools/AP_Periph/AP_Periph.cpp) erases every parameter at boot when the
+/// stored FORMAT_VERSION is not the firmware's.
+bool erases_storage(std::string_view name) noexcept;
 
 /// One parameter as the node reported it.
 struct ParamEntry {
@@ -122,6 +131,10 @@ struct ParamResult {
   std::optional<ParamEntry> before;  ///< set: the parameter before
   std::optional<SetOutcome> set_outcome;  ///< set
   double ready_s = 0.0;                   ///< bus time at which the node was heard and known
+  /// The node the command went to: request.node_id, or the board a role bound there by unique
+  /// ID is on now; after `restart`, the ID it came back with.
+  int node_id = 0;
+  std::vector<std::string> notes;  ///< where a role's board is, for the operator
   nlohmann::json counters;
 };
 
@@ -149,6 +162,7 @@ struct AssignStep {
   std::int64_t value = 0;
   std::int64_t before = 0;
   std::int64_t after = 0;  ///< read back after the save and restart
+  int back_as = 0;         ///< the node ID the board came back with after its restart
 };
 
 struct AssignResult {
@@ -165,5 +179,27 @@ struct AssignResult {
 /// n), then every node written is saved, restarted and read back. Spins nothing.
 AssignResult assign_escs(const CommissioningOptions& options, const std::vector<int>& esc_order,
                          const EscChooser& choose);
+
+/// One board `nodes --rebind` moved.
+struct RebindStep {
+  std::string roles;      ///< "IMU", "ESC 0, 1"
+  std::string unique_id;  ///< 32 hex digits
+  int from = 0, to = 0;   ///< the node ID before, the preferred ID it came back at
+  double back_s = 0.0;    ///< seconds from RestartNode until it was back and known
+};
+
+struct RebindResult {
+  CommissioningStatus status = CommissioningStatus::kOk;
+  std::string message;
+  std::vector<RebindStep> steps;  ///< the boards restarted, in role order
+  std::vector<std::string> notes;
+  nlohmann::json counters;
+};
+
+/// `axisbench nodes --rebind`: listens like `nodes`, then restarts (RestartNode) each board
+/// bound to a role by unique ID that is not at its role's node ID, and waits until it is back
+/// there (the allocator gives a bound board its role's ID). Refused, naming both, when a bound
+/// ID is held by another board or two boards report one unique ID. Spins nothing.
+RebindResult rebind_roles(const CommissioningOptions& options, double listen_s);
 
 }  // namespace axisbench::bench

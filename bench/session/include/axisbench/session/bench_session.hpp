@@ -168,6 +168,11 @@ class BenchSession {
   /// "the IMU", "ESC 1", "ESC 0, 1", "not in the config": the role a node ID has (made once at
   /// construction, so the loop's log lines allocate nothing).
   const char* role_of(std::uint8_t node_id) const;
+  /// Makes role_labels_ again from the node's params (roles follow their boards' node IDs).
+  void label_roles();
+  /// When a bound role was put on another node: says where its board is, once per role, and
+  /// relabels (before arming only: the roles are held from calibration on).
+  void follow_roles(std::uint64_t now_us);
   /// Writes the allocation table when it changed (after the loop).
   void save_allocation_table_if_changed();
   void finish_calibration(std::uint64_t now_us);
@@ -197,6 +202,8 @@ class BenchSession {
   devices::ImuLink imu_;
   std::unique_ptr<rigbus::BenchNode> node_;
   std::array<std::string, 128> role_labels_;  ///< role_of() by node ID
+  std::uint64_t roles_generation_ = 0;        ///< the node's RoleMap generation labelled
+  std::bitset<1 + devices::kMaxMotors> role_move_told_{};
   std::unique_ptr<control::AxisController> controller_;
   control::AxisController* active_ = nullptr;  ///< the controller of the closed loop
 
