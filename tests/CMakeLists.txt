@@ -49,7 +49,8 @@ axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp)
 target_link_libraries(test_rigbus PRIVATE axisbench_emulator axisbench_rigbus)
 
 # The bench as a full DroneCAN node against test-side fake nodes (no emulator).
-axisbench_test(test_bench_node rigbus/test_bench_node.cpp)
+# RoleMap (roles bound by unique ID follow their boards) against a directory fed by hand.
+axisbench_test(test_bench_node rigbus/test_bench_node.cpp rigbus/test_role_map.cpp)
 target_link_libraries(test_bench_node PRIVATE axisbench_rigbus axisbench_transport)
 
 # Real SocketCAN tests: not registered with CTest (the host may have no vcan); run by
