@@ -2,7 +2,8 @@
 # CAN session tests, run on a host with vcan0 (directly, or inside the qemu VM by
 # scripts/vcan-tests.sh): plant-emulator on vcan0 and `axisbench run` against it, once armed
 # (20 s square wave) and once without --arm (a dry run); the am32 rig commissioned with
-# `nodes` and `param` then run armed; identification; the fault matrix. The results are checked afterwards by
+# `nodes` and `param` then run armed; the day-one path on boards that stay powered;
+# identification; the fault matrix. The results are checked afterwards by
 # build/tests/test_vcan_results. POSIX sh (busybox in the VM).
 #   vcan-session-tests.sh [RESULTS_DIR] [CONFIG]
 set -e
@@ -88,6 +89,44 @@ kill -TERM "$emulator"
 wait "$emulator" || true
 echo "$status" > "$out/am32-armed.status"
 echo "vcan-session-tests: am32-armed exit status $status"
+# The day-one path (issue 28) against ONE plant-emulator that stays up between the commands, as
+# a lab's boards stay powered: `nodes` on factory boards (no role bound: allocated 124 and 125),
+# then with the roles bound to those boards: `nodes` meets them where they are (allocated
+# earlier), `param --node 20` reaches the IMU board at its current ID, `--assign` reads the ESC
+# board back at 30 after its restart, `--rebind` moves the IMU board to 20, then an armed run. No
+# power cycle. Each command's stdout, stderr and exit status go to NAME.out, NAME.err,
+# NAME.status; test_vcan_results checks them.
+dayone="--set can.allocation_table=\"/tmp/axisbench-dayone-allocation.toml\" --set emulator.profile=ap_periph"
+unbound="--set can.imu_unique_id=\"\" --set can.esc_unique_ids=[]"
+bound="--set can.imu_unique_id=\"415842454d5501000000000000000000\" --set can.esc_node_ids=[30,30] --set can.esc_unique_ids=[\"415842454d5502000000000000000000\",\"415842454d5502000000000000000000\"]"
+printf '415842454d5502000000000000000000 ESC_CMD_TIMO 1000\n' > "$out/dayone-state.txt"
+plant-emulator --can vcan0 --config "$config" $dayone --state "$out/dayone-state.txt" \
+  --truth "$out/dayone-armed-truth.csv" --quiet --rt &
+emulator=$!
+sleep 1
+#   day_one NAME AXISBENCH_ARGS...
+day_one() {
+  name="$1"
+  shift
+  status=0
+  axisbench "$@" --can vcan0 --config "$config" >"$out/$name.out" 2>"$out/$name.err" ||
+    status=$?
+  echo "$status" > "$out/$name.status"
+  echo "vcan-session-tests: $name exit status $status"
+}
+day_one dayone-factory nodes --json --listen 12 $dayone $unbound
+day_one dayone-bound nodes --json --listen 8 $dayone $bound
+day_one dayone-param param --node 20 get INS_SAMPLE_RATE $dayone $bound
+day_one dayone-assign nodes --assign --esc-order 30,30 $dayone $bound
+day_one dayone-rebind nodes --rebind --listen 8 $dayone $bound
+status=0
+axisbench run --can vcan0 --config "$config" $dayone $bound --out "$out/dayone-armed" --quiet --rt \
+  --arm --duration 20 --profile square:low=0,high=0.1,period=4 \
+  --set session.calibration_file="$out/none.json" || status=$?
+kill -TERM "$emulator"
+wait "$emulator" || true
+echo "$status" > "$out/dayone-armed.status"
+echo "vcan-session-tests: dayone-armed exit status $status"
 # Identification over the bus (issue 8): `axisbench identify` against plant-emulator (J 0.04,
 # p 13.8 unless the config says otherwise); the estimates are checked by test_vcan_results.
 plant-emulator --can vcan0 --config "$config" --quiet --rt &

@@ -10,6 +10,9 @@
 //  - am32-*: the am32 rig commissioned over vcan0: `nodes` lists its three nodes in their roles,
 //    `param set` + `save` + `restart` of ESC 0's TELEM_RATE survives the reboot, then an armed
 //    square wave completes and tracks, ESC 0 reporting at its new rate;
+//  - dayone-*: the day-one path against one plant-emulator whose boards stay powered: factory
+//    boards allocated 124/125, then bound: met where they are, param by the role's ID, --assign
+//    read back at the bound ID after the restart, --rebind, an armed run that tracks;
 //  - refused-vcan2, refused-vcan9: a session on a down or a missing interface is refused with
 //    the pre-arm status and the command that fixes it, and leaves no folder;
 //  - fault-*: the fault matrix on vcan (docs/safety.md): each fault ends as it must (aborted
@@ -26,6 +29,7 @@
 #include <string>
 #include <tuple>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -131,7 +135,7 @@ TEST(VcanSession, Am32RigCommissionedWithNodesAndParamThenRunsArmed) {
         std::tuple{31, "ESC 1", "415842454d5511000000000000000000"}}) {
     const auto& n = nodes[id];
     EXPECT_EQ(n["role"], role) << doc.dump(2);
-    EXPECT_EQ(n["origin"], "bound by unique ID") << doc.dump(2);
+    EXPECT_EQ(n["origin"], "allocated now") << doc.dump(2);  // their bound IDs
     EXPECT_EQ(n["unique_id"], uid);
     EXPECT_EQ(n["name"], "L431 CAN");
     EXPECT_EQ(n["health"], "ok");
@@ -171,6 +175,61 @@ TEST(VcanSession, Am32RigCommissionedWithNodesAndParamThenRunsArmed) {
   };
   EXPECT_NEAR(rate_hz(30), 50.0, 5.0);
   EXPECT_NEAR(rate_hz(31), 25.0, 2.5);
+}
+
+// The day-one path (vcan-session-tests.sh, issue 28): one plant-emulator up for every command,
+// no power cycle, nothing refused.
+TEST(VcanSession, DayOnePathOnPoweredBoardsNeedsNoPowerCycle) {
+  ASSERT_EQ(exit_status("dayone-factory"), kExitOk) << text_of("dayone-factory.err");
+  const auto factory = nlohmann::json::parse(text_of("dayone-factory.out"));
+  std::map<std::string, int> id_of;  // unique ID -> node ID on the factory bus
+  for (const auto& n : factory["nodes"]) {
+    EXPECT_EQ(n["origin"], "allocated now") << factory.dump(2);
+    EXPECT_EQ(n["role"], "not in the config") << factory.dump(2);
+    id_of[n["unique_id"].get<std::string>()] = n["node_id"].get<int>();
+  }
+  const std::string imu = "415842454d5501000000000000000000";
+  const std::string esc = "415842454d5502000000000000000000";
+  ASSERT_EQ(id_of.size(), 2u) << factory.dump(2);
+  EXPECT_GE(id_of[imu], 124);
+  EXPECT_GE(id_of[esc], 124);
+
+  ASSERT_EQ(exit_status("dayone-bound"), kExitOk) << text_of("dayone-bound.err");
+  const auto bound = nlohmann::json::parse(text_of("dayone-bound.out"));
+  for (const auto& n : bound["nodes"]) {
+    // The boards kept their IDs: the bench's table tells, and the roles follow them.
+    EXPECT_EQ(n["node_id"], id_of[n["unique_id"].get<std::string>()]) << bound.dump(2);
+    EXPECT_EQ(n["origin"], "allocated earlier") << bound.dump(2);
+    EXPECT_EQ(n["role"], n["unique_id"] == imu ? "IMU" : "ESC 0, 1") << bound.dump(2);
+  }
+  EXPECT_NE(text_of("dayone-bound.err")
+                .find(fmt::format("IMU board {} is node {}, not the preferred 20", imu, id_of[imu])),
+            std::string::npos)
+      << text_of("dayone-bound.err");
+
+  ASSERT_EQ(exit_status("dayone-param"), kExitOk) << text_of("dayone-param.err");
+  EXPECT_NE(text_of("dayone-param.out").find("INS_SAMPLE_RATE"), std::string::npos);
+  ASSERT_EQ(exit_status("dayone-assign"), kExitOk) << text_of("dayone-assign.err");
+  EXPECT_NE(text_of("dayone-assign.out")
+                .find(fmt::format("ESC 0: node {} (ap_periph) OUT1_FUNCTION 33 -> 33 (read back "
+                                  "after restart as node 30: 33)",
+                                  id_of[esc])),
+            std::string::npos)
+      << text_of("dayone-assign.out");
+  ASSERT_EQ(exit_status("dayone-rebind"), kExitOk) << text_of("dayone-rebind.err");
+  EXPECT_NE(text_of("dayone-rebind.out")
+                .find(fmt::format("IMU board {}: node {} -> 20", imu, id_of[imu])),
+            std::string::npos)
+      << text_of("dayone-rebind.out");
+
+  expect_armed_square_wave_tracks("dayone-armed");
+  const auto j = testing::read_json(results() / "dayone-armed" / "session.json");
+  for (const auto& r : j["dronecan"]["roles"]) {
+    EXPECT_EQ(r["node_id"], r["preferred_node_id"]) << j["dronecan"].dump(2);
+    EXPECT_TRUE(r["identity_confirmed"].get<bool>());
+  }
+  // Allocated by the day's earlier commands, not in this one: no allocation exchange.
+  EXPECT_EQ(j["dronecan"]["counters"]["allocations"], 0) << j["dronecan"].dump(2);
 }
 
 TEST(VcanSession, WithoutArmNoNonZeroRawCommandEverAppears) {
