@@ -237,7 +237,7 @@ int BenchSession::log_unconfigured_nodes(std::uint64_t now_us) const {
   return n;
 }
 
-bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const {
+bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const {
   const auto& c = plan_.config;
   const auto& p = node_->params();
   const auto& dir = node_->directory();
@@ -518,7 +518,7 @@ void BenchSession::step_idle(std::uint64_t now_us, double t_s) {
 }
 
 void BenchSession::step_checks(std::uint64_t now_us) {
-  std::array<char, 160> why{};
+  std::array<char, kReasonChars> why{};
   follow_roles(now_us);
   if (prearm_ok(now_us, why)) {
     // From here on the IMU's samples are the calibration's: its role stays on this node.
@@ -527,7 +527,7 @@ void BenchSession::step_checks(std::uint64_t now_us) {
   } else if (state_time_s(now_us) > plan_.config.safety.checks_timeout_s) {
     const int strangers = log_unconfigured_nodes(now_us);
     if (strangers > 0) {
-      std::array<char, 160> text{};
+      std::array<char, kReasonChars> text{};
       format_into(text, "{}; {} node(s) on the bus not in the config (unique IDs in session.log)",
                   why.data(), strangers);
       refuse(now_us, text.data());

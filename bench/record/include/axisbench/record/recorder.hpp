@@ -166,7 +166,7 @@ class Recorder final : public rigbus::FrameTap {
   struct EventRecord {
     std::uint64_t t_us = 0;
     EventLevel level = EventLevel::info;
-    std::array<char, 200> text{};
+    std::array<char, 512> text{};  // a refusal naming two boards in full fits
   };
   struct TappedFrame {
     can::CanFrame frame;

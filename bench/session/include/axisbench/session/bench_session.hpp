@@ -155,7 +155,10 @@ class BenchSession {
   void enter(SessionState state, std::uint64_t now_us);
   void abort(std::uint64_t now_us, const char* reason);
   void refuse(std::uint64_t now_us, const char* reason);
-  bool prearm_ok(std::uint64_t now_us, std::array<char, 160>& why) const;
+  /// Room for a reason naming two boards in full: role_problem_text() gives two node names (up
+  /// to 80 characters each) and two unique IDs.
+  static constexpr std::size_t kReasonChars = 512;
+  bool prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
   /// Logs every node on the bus that is in no role of the config, with its unique ID (so the
   /// operator can bind it); returns how many.
   int log_unconfigured_nodes(std::uint64_t now_us) const;
@@ -238,7 +241,7 @@ class BenchSession {
   std::uint64_t consecutive_tx_failures_ = 0;
   transport::TxStatus last_tx_failure_ = transport::TxStatus::kOk;
   std::uint64_t bus_off_events_logged_ = 0;
-  std::array<char, 200> reason_{};
+  std::array<char, kReasonChars> reason_{};
   std::array<char, 64> stop_signal_{};
   SessionResult result_;
   SessionRow row_;
