@@ -147,6 +147,13 @@ target_link_libraries(test_can_interface PRIVATE axisbench_bench)
 # emulator's firmware profiles on the virtual clock.
 axisbench_test(test_commissioning PREFIX commissioning. commissioning/test_commissioning.cpp)
 target_link_libraries(test_commissioning PRIVATE axisbench_bench)
+# The day-one path of docs/rig-setup.md on boards that stay powered (factory boards allocated
+# 124/125 and followed by unique ID, boards numbered elsewhere rebound, a bound ID held by another
+# board refused), and the AP_Periph facts the bench meets there (the Allocation/GetNodeInfo quirk,
+# FORMAT_VERSION, the sensor broadcasts).
+axisbench_test(test_day_one PREFIX commissioning. commissioning/test_day_one.cpp
+  commissioning/test_periph_facts_bench.cpp)
+target_link_libraries(test_day_one PRIVATE axisbench_bench)
 
 # docs/rig-setup.md, run (issue 14): every ```console block's commands against the built-in
 # emulator, each checked for its exit status and the output the page shows.
