@@ -558,10 +558,15 @@ int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool a
     const AssignResult r = assign_escs(options, order, ask);
     for (const auto& n : r.notes) std::cerr << "note: " << n << '\n';
     for (const auto& s : r.steps) {
-      std::cout << fmt::format(
-          "ESC {}: node {} ({}) {} {} -> {} (read back after restart{}: {})\n", s.motor, s.node_id,
-          s.firmware, s.param, s.before, s.value,
-          s.back_as != s.node_id ? fmt::format(" as node {}", s.back_as) : std::string(), s.after);
+      // A value is shown as read back only when it was (a failure can stop before).
+      const std::string back =
+          !s.read_back ? std::string("not read back")
+                       : fmt::format("read back after restart{}: {}",
+                                     s.back_as != s.node_id ? fmt::format(" as node {}", s.back_as)
+                                                            : std::string(),
+                                     s.after);
+      std::cout << fmt::format("ESC {}: node {} ({}) {} {} -> {} ({})\n", s.motor, s.node_id,
+                               s.firmware, s.param, s.before, s.value, back);
     }
     if (r.status != CommissioningStatus::kOk) std::cerr << "nodes --assign: " << r.message << '\n';
     return commissioning_exit(r.status);

@@ -77,9 +77,7 @@ class Link {
                         fmt::format("can.allocation_table {}: {}", table_path_, e.what()));
     }
     if (o.tap != nullptr) node_->set_tap(o.tap);
-    generation_ = node_->allocator().table_generation();
-    // The file records the role bindings from the first command that reads it.
-    if (node_->start_table_differs()) generation_ = ~std::uint64_t{0};
+    generation_ = node_->allocation_record_generation();
     start_us_ = clock_->now_us();
     rig_->start(start_us_);
     next_status_us_ = start_us_;
@@ -183,11 +181,11 @@ class Link {
 
   /// Saves the allocation table when it changed; a note for the operator, or "".
   std::string save_table() {
-    if (table_path_.empty() || node_->allocator().table_generation() == generation_) return {};
-    save_allocation_table(table_path_, node_->allocator().table());
-    generation_ = node_->allocator().table_generation();
+    if (table_path_.empty() || node_->allocation_record_generation() == generation_) return {};
+    save_allocation_table(table_path_, node_->allocation_record());
+    generation_ = node_->allocation_record_generation();
     return fmt::format("allocation table saved to {} ({} entries)", table_path_,
-                       node_->allocator().table().size());
+                       node_->allocation_record().size());
   }
 
   NodesResult snapshot() const;
@@ -892,6 +890,7 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
                               rec.status.uptime_sec));
     }
     step.after = back->value.integer_value;
+    step.read_back = true;
     if (step.after != step.value) {
       return fail(CommissioningStatus::kNodeFailed,
                   fmt::format("node {}: {} is {} after the save and restart, not {} (not saved)",

@@ -68,8 +68,6 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnect
                       fmt::format("can.allocation_table {}: {}", allocation_table_path_, e.what()));
   }
   if (recorder_ != nullptr) node_->set_tap(recorder_);
-  // The file records the role bindings from the first session that reads it.
-  if (node_->start_table_differs()) table_generation_saved_ = ~std::uint64_t{0};
   label_roles();
   controller_ =
       control::make_controller(plan.config.control.controller, controller_params(plan.config));
@@ -714,24 +712,16 @@ void BenchSession::log_node_events() {
 }
 
 void BenchSession::save_allocation_table_if_changed() {
-  const auto& allocator = node_->allocator();
-  if (allocation_table_path_.empty() || allocator.table_generation() == table_generation_saved_) {
+  if (allocation_table_path_.empty() ||
+      node_->allocation_record_generation() == table_generation_saved_) {
     return;
   }
   try {
-    // The entries set aside at start (a static node's ID in this config) stay in the file
-    // unless this session gave their unique ID another ID.
-    std::vector<dronecan::AllocationEntry> table(allocator.table().begin(),
-                                                 allocator.table().end());
-    for (const dronecan::AllocationEntry& e : node_->set_aside_entries()) {
-      if (std::none_of(table.begin(), table.end(), [&](const dronecan::AllocationEntry& t) {
-            return t.unique_id == e.unique_id || t.node_id == e.node_id;
-          })) {
-        table.push_back(e);
-      }
-    }
+    // The table as loaded with what this session's allocator gave: the entries set aside at
+    // start (a static node's ID in this config) stay unless their unique ID got another ID.
+    const auto& table = node_->allocation_record();
     save_allocation_table(allocation_table_path_, table);
-    table_generation_saved_ = allocator.table_generation();
+    table_generation_saved_ = node_->allocation_record_generation();
     if (recorder_ != nullptr) {
       recorder_->event(clock_.now_us() - t0_us_, EventLevel::info,
                        "allocation table saved to {} ({} entries)", allocation_table_path_,

@@ -81,13 +81,8 @@ BenchNode::BenchNode(const RigBusParams& params, transport::Transport& bus, devi
       allocator_(allocator_config(params), allocation_start_table(params, &set_aside_)),
       transmitter_(params.bench_node_id) {
   static_ids_ = static_role_ids(params);
-  const auto start = allocator_.table();
-  const auto& loaded = params.allocation_table;
-  start_table_differs_ =
-      start.size() != loaded.size() ||
-      std::any_of(start.begin(), start.end(), [&](const dronecan::AllocationEntry& e) {
-        return std::find(loaded.begin(), loaded.end(), e) == loaded.end();
-      });
+  granted_ = params.allocation_table;
+  granted_.reserve(dronecan::kMaxNodeId + 1U);  // record_grant() never allocates
 }
 
 std::size_t BenchNode::poll(std::uint64_t now_us) {
@@ -172,6 +167,16 @@ void BenchNode::classify_origin(std::uint8_t id) {
   }
   directory_.set_origin(id, origin,
                         origin == NodeOrigin::kAllocatedElsewhere ? granted_by_[id & 0x7FU] : 0);
+}
+
+void BenchNode::record_grant(const dronecan::UniqueId& uid, std::uint8_t node_id) {
+  const dronecan::AllocationEntry entry{uid, node_id};
+  if (std::find(granted_.begin(), granted_.end(), entry) != granted_.end()) return;
+  std::erase_if(granted_, [&](const dronecan::AllocationEntry& e) {
+    return e.unique_id == uid || e.node_id == node_id;
+  });
+  granted_.push_back(entry);
+  ++granted_generation_;
 }
 
 void BenchNode::note_allocation(std::uint8_t source, std::uint8_t transfer_id, std::uint64_t t_us) {
@@ -413,8 +418,10 @@ void BenchNode::handle_allocation(const dronecan::RxTransfer& t, std::uint64_t n
   ++counters_.allocation_answers;
   if (reply->node_id != 0) {
     ++counters_.allocations;
-    directory_.on_allocated(reply->node_id, unique_id_of(*reply),
-                            after.new_entries == before.new_entries, t.timestamp_us);
+    const dronecan::UniqueId uid = unique_id_of(*reply);
+    directory_.on_allocated(reply->node_id, uid, after.new_entries == before.new_entries,
+                            t.timestamp_us);
+    record_grant(uid, reply->node_id);
     roles_dirty_ = true;
   }
 }

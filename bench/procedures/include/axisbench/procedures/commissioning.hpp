@@ -161,7 +161,8 @@ struct AssignStep {
   std::string param;     ///< ESC_INDEX or OUTn_FUNCTION
   std::int64_t value = 0;
   std::int64_t before = 0;
-  std::int64_t after = 0;  ///< read back after the save and restart
+  std::int64_t after = 0;  ///< read back after the save and restart (when read_back)
+  bool read_back = false;  ///< whether `after` was read (a failure can stop before)
   int back_as = 0;         ///< the node ID the board came back with after its restart
 };
 

@@ -151,9 +151,13 @@ class BenchNode {
   /// Stops roles from moving (the session holds them from arming on: a board that comes back
   /// elsewhere while armed is a restart, which the monitors abort on).
   void hold_roles(bool held) { roles_held_ = held; }
-  /// Whether the allocator's start table (the loaded table with the role bindings) differs
-  /// from the table as loaded: the caller saves it, so the file records the bindings.
-  bool start_table_differs() const { return start_table_differs_; }
+  /// What the table file should hold: the table as loaded, with every ID this bench's
+  /// allocator has given since (an entry of the same unique ID or node ID replaced). A role's
+  /// binding enters it only once the allocator has granted it, so that a board this bench
+  /// allocated earlier, which kept that ID, is still known as allocated earlier by the next
+  /// command. The caller saves it when allocation_record_generation() moved.
+  const std::vector<dronecan::AllocationEntry>& allocation_record() const { return granted_; }
+  std::uint64_t allocation_record_generation() const { return granted_generation_; }
 
   /// Every node seen on the bus, and the events to log (drain them off the control loop or
   /// once per step: NodeDirectory::drain_events does not allocate).
@@ -196,6 +200,7 @@ class BenchNode {
   void handle_response(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
   void note_rejected(const can::CanFrame& frame, dronecan::RxReject reason);
   void classify_origin(std::uint8_t node_id);
+  void record_grant(const dronecan::UniqueId& unique_id, std::uint8_t node_id);
   void follow_roles(std::uint64_t now_us);
   bool answers_allocation(std::uint8_t destination, std::uint8_t transfer_id,
                           std::uint64_t t_us) const;
@@ -210,7 +215,8 @@ class BenchNode {
   bool roles_held_ = false;
   bool roles_dirty_ = false;
   std::uint64_t next_role_check_us_ = 0;
-  bool start_table_differs_ = false;
+  std::vector<dronecan::AllocationEntry> granted_;  // allocation_record()
+  std::uint64_t granted_generation_ = 0;
   /// The allocator heard granting each node ID (another allocator's answers), 0: none.
   std::array<std::uint8_t, 128> granted_by_{};
   // The last Allocation messages on the bus (sent by the bench, source its ID; or an
