@@ -202,9 +202,10 @@ TEST(VcanSession, DayOnePathOnPoweredBoardsNeedsNoPowerCycle) {
     EXPECT_EQ(n["origin"], "allocated earlier") << bound.dump(2);
     EXPECT_EQ(n["role"], n["unique_id"] == imu ? "IMU" : "ESC 0, 1") << bound.dump(2);
   }
-  EXPECT_NE(text_of("dayone-bound.err")
-                .find(fmt::format("IMU board {} is node {}, not the preferred 20", imu, id_of[imu])),
-            std::string::npos)
+  EXPECT_NE(
+      text_of("dayone-bound.err")
+          .find(fmt::format("IMU board {} is node {}, not the preferred 20", imu, id_of[imu])),
+      std::string::npos)
       << text_of("dayone-bound.err");
 
   ASSERT_EQ(exit_status("dayone-param"), kExitOk) << text_of("dayone-param.err");
