@@ -48,6 +48,14 @@ inline CliResult cli(const std::vector<std::string>& args) {
 
 // A port of 127.0.0.1 free a moment ago (the kernel's pick for port 0), for --live, which
 // refuses port 0.
+/// `args` then `--set` and each of `keys` (config overrides, `--set` takes them all).
+inline std::vector<std::string> with_keys(std::vector<std::string> args,
+                                          const std::vector<std::string>& keys) {
+  args.push_back("--set");
+  args.insert(args.end(), keys.begin(), keys.end());
+  return args;
+}
+
 inline std::string free_port() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};

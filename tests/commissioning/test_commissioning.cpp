@@ -37,6 +37,7 @@ constexpr const char* kAm32Esc1 = "415842454d5511000000000000000000";
 
 using testing::cli;
 using testing::CliResult;
+using testing::with_keys;
 
 // The config keys of a profile's rig, its roles bound to the emulated boards, with the saved
 // parameters in `state` (so they outlive one command, as on a real rig).
@@ -54,13 +55,6 @@ std::vector<std::string> rig_keys(const std::string& profile, const fs::path& st
     keys.push_back("can.esc_node_ids=[30, 31]");
   }
   return keys;
-}
-
-std::vector<std::string> with_keys(std::vector<std::string> args,
-                                   const std::vector<std::string>& keys) {
-  args.push_back("--set");
-  args.insert(args.end(), keys.begin(), keys.end());
-  return args;
 }
 
 fs::path state_file(const std::string& name) {

@@ -23,6 +23,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::cli;
+using testing::with_keys;
 
 // A fresh folder; the keys that keep what the commands write in it. `powered`: the boards stay
 // powered between the commands (emulator.state_file).
@@ -35,13 +36,6 @@ std::vector<std::string> folder_keys(const fs::path& dir, bool powered) {
     keys.push_back(
         fmt::format("emulator.state_file=\"{}\"", (dir / "emulator-state.txt").string()));
   return keys;
-}
-
-std::vector<std::string> with_keys(std::vector<std::string> args,
-                                   const std::vector<std::string>& keys) {
-  args.push_back("--set");
-  args.insert(args.end(), keys.begin(), keys.end());
-  return args;
 }
 
 std::vector<std::string> lines_with(const std::vector<std::string>& lines, const std::string& s) {

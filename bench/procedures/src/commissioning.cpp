@@ -207,6 +207,18 @@ class Link {
   std::set<std::string> told_;  // role_notes() already given
 };
 
+// A command's early return: its status and message, the bus counters, the table saved.
+template <class Result>
+auto failing(Link& link, Result& result) {
+  return [&link, &result](CommissioningStatus status, std::string message) {
+    result.status = status;
+    result.message = std::move(message);
+    result.counters = link.counters();
+    (void)link.save_table();
+    return result;
+  };
+}
+
 std::string role_text(const rigbus::RigBusParams& p, int id) {
   const std::string role = rigbus::role_label(p, static_cast<std::uint8_t>(id));
   return role.empty() ? "not in the config" : role;
@@ -638,13 +650,7 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
                                              "param save", "param erase", "param restart"};
   Link link(options, kPurpose[static_cast<int>(request.action)]);
   ParamResult result;
-  const auto fail = [&](CommissioningStatus status, std::string message) {
-    result.status = status;
-    result.message = std::move(message);
-    result.counters = link.counters();
-    (void)link.save_table();
-    return result;
-  };
+  const auto fail = failing(link, result);
   const Target target = wait_for_node(link, request.node_id);
   for (auto& note : link.role_notes([&](const rigbus::RoleSlot& r) {
          return r.preferred_id == request.node_id || r.node_id == target.node_id;
@@ -777,13 +783,7 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
   for (const int id : esc_order) check_node_id(id);
   Link link(options, "nodes --assign");
   AssignResult result;
-  const auto fail = [&](CommissioningStatus status, std::string message) {
-    result.status = status;
-    result.message = std::move(message);
-    result.counters = link.counters();
-    (void)link.save_table();
-    return result;
-  };
+  const auto fail = failing(link, result);
   // Listen first when the operator chooses: among the nodes heard.
   if (esc_order.empty()) link.run_for(kDefaultListenS);
   const auto& params = link.node().params();
@@ -921,13 +921,7 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
 RebindResult rebind_roles(const CommissioningOptions& options, double listen_s) {
   Link link(options, "nodes --rebind");
   RebindResult result;
-  const auto fail = [&](CommissioningStatus status, std::string message) {
-    result.status = status;
-    result.message = std::move(message);
-    result.counters = link.counters();
-    (void)link.save_table();
-    return result;
-  };
+  const auto fail = failing(link, result);
   link.run_for(listen_s);
   const auto roles = link.node().roles().roles();
   for (const auto& r : roles) {
