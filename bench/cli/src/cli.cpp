@@ -52,6 +52,19 @@ CLI::Validator finite_in(double lo, double hi) {
       fmt::format("in [{:g}, {:g}]", lo, hi));
 }
 
+// A --can value: an interface name. An empty or blank one is refused, not taken for "no
+// --can" (the built-in emulator): `--can "$IFACE"` with IFACE unset must not run a rig
+// command against the emulator, nor overwrite the rig's calibration with the emulator's.
+const CLI::Validator kInterfaceName(
+    [](std::string& text) -> std::string {
+      if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
+        return "an empty or blank interface name: give the rig's CAN interface (e.g. can0), or "
+               "leave out --can for the built-in emulator";
+      }
+      return {};
+    },
+    "IFACE");
+
 // The edit distance between two words (for "did you mean").
 std::size_t edit_distance(const std::string& a, const std::string& b) {
   std::vector<std::size_t> row(b.size() + 1);
@@ -115,7 +128,8 @@ void add_common_options(CLI::App& app, CommonOptions& o) {
 // The rig a session-running subcommand (tune, identify) drives: CAN or the built-in emulator,
 // arming, real-time scheduling, emulator faults, the virtual clock.
 void add_rig_options(CLI::App& app, RunOptions& o, const std::string& fault_help) {
-  app.add_option("--can", o.can_interface, "CAN interface of the rig (default: built-in emulator)");
+  app.add_option("--can", o.can_interface, "CAN interface of the rig (default: built-in emulator)")
+      ->check(kInterfaceName);
   app.add_flag("--arm", o.arm, "Let the motors spin (required on CAN)");
   app.add_flag("--rt", o.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
   app.add_option("--fault", o.faults, fault_help);
@@ -722,8 +736,8 @@ int run_cli(int argc, char** argv) {
   auto* run = app.add_subcommand(
       "run", "A real-time bench session: the built-in emulator (no --can) or the rig on --can");
   add_common_options(*run, run_common);
-  run->add_option("--can", run_options.can_interface,
-                  "CAN interface of the rig (e.g. can0, vcan0)");
+  run->add_option("--can", run_options.can_interface, "CAN interface of the rig (e.g. can0, vcan0)")
+      ->check(kInterfaceName);
   run->add_option("--profile", run_options.profile_spec,
                   std::string("Target profile:\n") + std::string(Profile::forms()))
       ->capture_default_str();
@@ -753,7 +767,8 @@ int run_cli(int argc, char** argv) {
       "Measure the gyro bias and the accelerometer level (rig held level and still), "
       "kept in session.calibration_file for later runs");
   add_common_options(*calibrate, calibrate_common);
-  calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig");
+  calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig")
+      ->check(kInterfaceName);
   calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock,
                       "Built-in emulator on a virtual clock");
 
@@ -871,7 +886,8 @@ int run_cli(int argc, char** argv) {
   const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c) {
     sub.add_option("--config", c.common.config_file, "TOML config file")->check(CLI::ExistingFile);
     sub.add_option("--set", c.common.overrides, "Override a config key")->take_all();
-    sub.add_option("--can", c.can, "CAN interface of the rig (default: built-in emulator)");
+    sub.add_option("--can", c.can, "CAN interface of the rig (default: built-in emulator)")
+        ->check(kInterfaceName);
     sub.add_option("--fault", c.faults,
                    "Built-in emulator fault (repeatable), e.g. node-restart:esc@5");
     sub.add_flag("--json", c.json, "Print one JSON document");

@@ -66,7 +66,15 @@ int main(int argc, char** argv) {
   double duration = 0.0;
   std::optional<std::int64_t> seed;
   bool quiet = false;
-  app.add_option("--can", iface, "CAN interface, e.g. vcan0")->required();
+  app.add_option("--can", iface, "CAN interface, e.g. vcan0")
+      ->required()
+      ->check(CLI::Validator(
+          [](std::string& text) -> std::string {
+            return text.find_first_not_of(" \t\r\n") == std::string::npos
+                       ? "an empty or blank interface name: give the CAN interface (e.g. vcan0)"
+                       : std::string();
+          },
+          "IFACE"));
   app.add_option("--config", config_file, "TOML config (the same file axisbench reads)")
       ->check(CLI::ExistingFile);
   app.add_option("--set", overrides, "Override a config key")->take_all();
