@@ -138,6 +138,8 @@ add_dependencies(test_session_files axisbench)
 add_test(NAME Layout.IncludesRunDownTheLayers COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh)
 axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
 target_link_libraries(test_session_profiles PRIVATE axisbench_bench)
+axisbench_test(test_prearm_hazards bench/test_prearm_hazards.cpp)
+target_link_libraries(test_prearm_hazards PRIVATE axisbench_bench)
 # The SocketCAN interface checks at the command line (issue 14): `--can lo`, a missing name,
 # can.bitrate out of range, the busiest step's frame count.
 axisbench_test(test_can_interface bench/test_can_interface.cpp)

@@ -182,9 +182,10 @@ TEST(SessionNodes, AnAllocateeGetsItsIdFromTheBenchDuringAnArmedSession) {
   }
   EXPECT_TRUE(listed) << j.dump(2);
   EXPECT_EQ(j["counters"]["allocations"], 3);  // the IMU board, the ESC board, the allocatee
-  // The AP_Periph boards (20, 30) answer GetNodeInfo as the allocatee does: once each.
+  // The AP_Periph boards (20, 30) answer GetNodeInfo as the allocatee does: once each; the ESC
+  // board also the pre-arm's GetSet of its ESC_CMD_TIMO.
   EXPECT_EQ(j["counters"]["service_unanswered"], 0);
-  EXPECT_EQ(j["counters"]["service_answered"], 3);
+  EXPECT_EQ(j["counters"]["service_answered"], 4);
 }
 
 TEST(SessionNodes, APreArmRefusalNamesTheAbsentRoleAndCountsTheStrangers) {

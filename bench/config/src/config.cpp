@@ -874,6 +874,14 @@ void validate(const Config& c) {
                                   "through most of every step",
                                   c.session.wake_ahead_s, c.control.step_s));
   }
+  // An ESC watchdog shorter than two command periods stops the motor between commands (every
+  // late step); the ESC firmware's own is checked at pre-arm (AP_Periph ESC_CMD_TIMO).
+  if (c.can.esc_command_timeout_s < 2.0 * c.control.step_s) {
+    throw ConfigError("can.esc_command_timeout_s",
+                      fmt::format("inconsistent pair: can.esc_command_timeout_s ({:g} s) must be "
+                                  "at least two command periods, 2 x control.step_s = {:g} s",
+                                  c.can.esc_command_timeout_s, 2.0 * c.control.step_s));
+  }
   if (!ratio_is_whole(1.0 / c.imu.rate_hz, c.rig.plant_step_s)) {
     throw ConfigError(
         "imu.rate_hz",

@@ -235,6 +235,131 @@ int BenchSession::log_unconfigured_nodes(std::uint64_t now_us) const {
   return n;
 }
 
+bool BenchSession::esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why,
+                                    bool& refuse_now) {
+  const auto& c = plan_.config;
+  const auto& p = node_->params();
+  const auto& dir = node_->directory();
+  const double step_ms = c.control.step_s * 1e3;
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    Watchdog& state = esc_watchdog_[kk];
+    if (state == Watchdog::kOk) continue;
+    const std::uint8_t id = p.esc_node_ids[kk];
+    // One board carrying several motors answers once for all of them.
+    for (std::size_t j = 0; j < kk && state == Watchdog::kUnknown; ++j) {
+      if (p.esc_node_ids[j] == id) state = esc_watchdog_[j];
+    }
+    if (state == Watchdog::kOk) continue;
+    const auto& rec = dir.node(id);
+    // AM32 has no such parameter (a fixed 250 ms in DroneCAN.c DroneCAN_update()); a node that
+    // answers no GetNodeInfo (the static emulator, whose watchdog is can.esc_command_timeout_s,
+    // checked with the config) cannot be asked.
+    if (rec.info_given_up || (rec.info_known && !rec.name_view().starts_with("org.ardupilot."))) {
+      state = Watchdog::kOk;
+      continue;
+    }
+    if (!rec.info_known) {
+      // A role bound by unique ID has its board's identity (pre-arm waits for it). A role bound
+      // by node ID only is not held up by a node slow to answer GetNodeInfo, or deaf to it.
+      if (!node_->configured().esc_unique_ids[kk]) continue;
+      format_into(why, "ESC {} (node {}): waiting for its GetNodeInfo", c.can.esc_indices[kk], id);
+      return false;
+    }
+    if (state == Watchdog::kUnknown) {
+      dronecan::GetSetRequest req;
+      req.set_name("ESC_CMD_TIMO");
+      std::array<std::uint8_t, dronecan::GetSetRequest::kMaxEncodedSize> buffer{};
+      const auto size = dronecan::encode(req, buffer);
+      if (size &&
+          node_->start_call(dronecan::GetSetRequest::kType, id, std::span(buffer.data(), *size),
+                            now_us) == rigbus::CallState::kPending) {
+        state = Watchdog::kAsking;
+        ++esc_watchdog_asked_[kk];
+      }
+      format_into(why, "ESC {} (node {}): reading its ESC_CMD_TIMO", c.can.esc_indices[kk], id);
+      return false;
+    }
+    const rigbus::CallState call = node_->call_state();
+    if (call == rigbus::CallState::kPending) {
+      format_into(why, "ESC {} (node {}): reading its ESC_CMD_TIMO", c.can.esc_indices[kk], id);
+      return false;
+    }
+    dronecan::GetSetResponse r;
+    const bool answered =
+        call == rigbus::CallState::kAnswered &&
+        dronecan::decode(node_->call_response(), r) == dronecan::DecodeStatus::kOk;
+    if (!answered) {
+      state = esc_watchdog_asked_[kk] < 3 ? Watchdog::kUnknown : Watchdog::kBad;
+      format_into(why, "ESC {} (node {}) did not answer GetSet ESC_CMD_TIMO ({} tries)",
+                  c.can.esc_indices[kk], id, esc_watchdog_asked_[kk]);
+      refuse_now = state == Watchdog::kBad;
+      return false;
+    }
+    const std::int64_t ms = r.value.tag == dronecan::ParamValue::Tag::kInteger
+                                ? r.value.integer_value
+                                : std::int64_t{-1};
+    if (r.name_count == 0) {
+      state = Watchdog::kOk;  // a board without the parameter: nothing to read
+    } else if (ms == 0) {
+      state = Watchdog::kBad;
+      format_into(why,
+                  "ESC {} (node {}) has ESC_CMD_TIMO 0: no command timeout, so a bench that stops "
+                  "sending leaves its last command running; set it: axisbench param --node {} "
+                  "set ESC_CMD_TIMO 200",
+                  c.can.esc_indices[kk], id, id);
+    } else if (static_cast<double>(ms) < 2.0 * step_ms) {
+      state = Watchdog::kBad;
+      format_into(why,
+                  "ESC {} (node {}) has ESC_CMD_TIMO {} ms, below two command periods ({:g} ms "
+                  "at control.step_s {:g}): a late step would stop the motor; set it: axisbench "
+                  "param --node {} set ESC_CMD_TIMO 200",
+                  c.can.esc_indices[kk], id, ms, 2.0 * step_ms, c.control.step_s, id);
+    } else {
+      state = Watchdog::kOk;
+    }
+    if (state == Watchdog::kBad) {
+      refuse_now = true;
+      return false;
+    }
+  }
+  return true;
+}
+
+bool BenchSession::rig_node_in_trouble(std::array<char, kReasonChars>& why) const {
+  // What the armed monitors abort on in their first step (node health ERROR or CRITICAL, a
+  // stuck IMU) refuses before anything spins instead.
+  const auto& c = plan_.config;
+  const auto& p = node_->params();
+  const auto& dir = node_->directory();
+  const auto bad_health = [](std::uint8_t h) {
+    return h == dronecan::NodeStatus::kHealthError || h == dronecan::NodeStatus::kHealthCritical;
+  };
+  const auto& imu = dir.node(p.imu_node_id);
+  if (imu.status_seen && bad_health(imu.status.health)) {
+    format_into(why, "IMU (node {}) reports health {}", p.imu_node_id,
+                rigbus::health_name(imu.status.health));
+    return true;
+  }
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    const auto& esc = dir.node(p.esc_node_ids[kk]);
+    if (esc.status_seen && bad_health(esc.status.health)) {
+      format_into(why, "ESC {} (node {}) reports health {}", c.can.esc_indices[kk],
+                  p.esc_node_ids[kk], rigbus::health_name(esc.status.health));
+      return true;
+    }
+  }
+  if (node_->imu_identical_run() >= static_cast<std::uint64_t>(c.safety.imu_stuck_samples)) {
+    format_into(why,
+                "IMU (node {}) stuck: {} identical samples in a row (safety.imu_stuck_samples "
+                "{})",
+                p.imu_node_id, node_->imu_identical_run(), c.safety.imu_stuck_samples);
+    return true;
+  }
+  return false;
+}
+
 bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const {
   const auto& c = plan_.config;
   const auto& p = node_->params();
@@ -253,6 +378,7 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars
       return false;
     }
   }
+  if (rig_node_in_trouble(why)) return false;
   // A role bound by unique ID runs only on its own board, known by its GetNodeInfo.
   for (const rigbus::RoleSlot& r : node_->roles().roles()) {
     if (r.problem != rigbus::RoleProblem::kNone) {
@@ -518,9 +644,16 @@ void BenchSession::step_idle(std::uint64_t now_us, double t_s) {
 void BenchSession::step_checks(std::uint64_t now_us) {
   std::array<char, kReasonChars> why{};
   follow_roles(now_us);
-  if (prearm_ok(now_us, why)) {
+  bool refuse_now = false;  // a finding no wait can change
+  const bool ready = prearm_ok(now_us, why) && esc_watchdogs_ok(now_us, why, refuse_now);
+  if (refuse_now) {
+    refuse(now_us, why.data());
+    return;
+  }
+  if (ready) {
     // From here on the IMU's samples are the calibration's: its role stays on this node.
     node_->hold_roles(true);
+    monitors_.set_node_ids(node_->params().imu_node_id, node_->params().esc_node_ids);
     enter(SessionState::calibrating, now_us);
   } else if (state_time_s(now_us) > plan_.config.safety.checks_timeout_s) {
     const int strangers = log_unconfigured_nodes(now_us);
@@ -536,6 +669,11 @@ void BenchSession::step_checks(std::uint64_t now_us) {
 }
 
 void BenchSession::step_calibrating(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
+  std::array<char, kReasonChars> trouble{};
+  if (rig_node_in_trouble(trouble)) {
+    refuse(now_us, trouble.data());
+    return;
+  }
   calibration_.add(m);
   if (state_time_s(now_us) < plan_.config.session.calibration_s) return;
   finish_calibration(now_us);

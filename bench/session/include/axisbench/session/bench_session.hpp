@@ -158,6 +158,13 @@ class BenchSession {
   /// Room for a reason naming two boards in full: role_problem_text() gives two node names (up
   /// to 80 characters each) and two unique IDs.
   static constexpr std::size_t kReasonChars = 512;
+  /// The ESC firmware's own command watchdog, read from each AP_Periph ESC board (GetSet
+  /// ESC_CMD_TIMO, one call a step): true once every ESC's is known good. A watchdog that is
+  /// off (0) or shorter than two command periods sets `refuse_now` and says so in `why`.
+  bool esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why,
+                        bool& refuse_now);
+  /// A rig node reporting health ERROR or CRITICAL, or a stuck IMU: `why` says which.
+  bool rig_node_in_trouble(std::array<char, kReasonChars>& why) const;
   bool prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
   /// Logs every node on the bus that is in no role of the config, with its unique ID (so the
   /// operator can bind it); returns how many.
@@ -207,6 +214,9 @@ class BenchSession {
   std::array<std::string, 128> role_labels_;  ///< role_of() by node ID
   std::uint64_t roles_generation_ = 0;        ///< the node's RoleMap generation labelled
   std::bitset<1 + devices::kMaxMotors> role_move_told_{};
+  enum class Watchdog : std::uint8_t { kUnknown, kAsking, kOk, kBad };
+  std::array<Watchdog, devices::kMaxMotors> esc_watchdog_{};  ///< esc_watchdogs_ok()
+  std::array<std::uint8_t, devices::kMaxMotors> esc_watchdog_asked_{};
   std::unique_ptr<control::AxisController> controller_;
   control::AxisController* active_ = nullptr;  ///< the controller of the closed loop
 

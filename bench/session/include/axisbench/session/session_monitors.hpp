@@ -95,6 +95,13 @@ class SessionMonitors {
   /// The first monitor that trips on `in` (Monitor::none when none does); its reason is then
   /// in reason() until the next call. O(ESC count); no allocation.
   Monitor check(const MonitorInputs& in);
+  /// The node IDs the reasons name: the roles' boards where they are now (a role bound by
+  /// unique ID follows its board; the configured IDs until this is called).
+  void set_node_ids(std::uint8_t imu_node_id,
+                    const std::array<std::uint8_t, devices::kMaxMotors>& esc_node_ids) {
+    imu_node_id_ = imu_node_id;
+    for (std::size_t k = 0; k < esc_node_ids_.size(); ++k) esc_node_ids_[k] = esc_node_ids[k];
+  }
   /// NUL-terminated; empty after a check that tripped nothing.
   const char* reason() const { return reason_.data(); }
   /// The drift watch, updated by each closed-loop check: (est_angle_rad - accel_angle_rad)
