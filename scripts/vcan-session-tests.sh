@@ -100,8 +100,8 @@ dayone="--set can.allocation_table=\"/tmp/axisbench-dayone-allocation.toml\" --s
 unbound="--set can.imu_unique_id=\"\" --set can.esc_unique_ids=[]"
 bound="--set can.imu_unique_id=\"415842454d5501000000000000000000\" --set can.esc_node_ids=[30,30] --set can.esc_unique_ids=[\"415842454d5502000000000000000000\",\"415842454d5502000000000000000000\"]"
 printf '415842454d5502000000000000000000 ESC_CMD_TIMO 1000\n' > "$out/dayone-state.txt"
-plant-emulator --can vcan0 --config "$config" $dayone --state "$out/dayone-state.txt" \
-  --truth "$out/dayone-armed-truth.csv" --quiet --rt &
+plant-emulator --can vcan0 --config "$config" $dayone --state "$out/dayone-state.txt" --quiet \
+  --rt &
 emulator=$!
 sleep 1
 #   day_one NAME AXISBENCH_ARGS...
@@ -121,7 +121,7 @@ day_one dayone-assign nodes --assign --esc-order 30,30 $dayone $bound
 day_one dayone-rebind nodes --rebind --listen 8 $dayone $bound
 status=0
 axisbench run --can vcan0 --config "$config" $dayone $bound --out "$out/dayone-armed" --quiet --rt \
-  --arm --duration 20 --profile square:low=0,high=0.1,period=4 \
+  --arm --duration 12 --profile square:low=0,high=0.1,period=4 \
   --set session.calibration_file="$out/none.json" || status=$?
 kill -TERM "$emulator"
 wait "$emulator" || true

@@ -223,8 +223,14 @@ TEST(VcanSession, DayOnePathOnPoweredBoardsNeedsNoPowerCycle) {
             std::string::npos)
       << text_of("dayone-rebind.out");
 
-  expect_armed_square_wave_tracks("dayone-armed");
+  // The armed run on the bound boards completes (how well it tracks is the armed and
+  // am32-armed cases' to measure: this one is about the path).
+  ASSERT_EQ(exit_status("dayone-armed"), kExitOk);
   const auto j = testing::read_json(results() / "dayone-armed" / "session.json");
+  EXPECT_EQ(j["outcome"], "completed") << j["abort_reason"];
+  EXPECT_GT(j["metrics"]["closed_loop_steps"].get<int>(), 200) << j["metrics"].dump(2);
+  const auto decoded = decode(results() / "dayone-armed" / "can.log");
+  EXPECT_EQ(decoded.counters.rejected(), 0u) << dronecan::summary_text(decoded);
   for (const auto& r : j["dronecan"]["roles"]) {
     EXPECT_EQ(r["node_id"], r["preferred_node_id"]) << j["dronecan"].dump(2);
     EXPECT_TRUE(r["identity_confirmed"].get<bool>());
