@@ -416,6 +416,25 @@ TEST(Assign, Am32EscsSwappedAreAssignedSavedAndThenRunArmed) {
   EXPECT_LT(s.json["metrics"]["err_true_max_rad"].get<double>(), 0.012);
 }
 
+// The whole order is checked before anything is written (issue 29 item 13): an order whose
+// second node is no ESC (the IMU board) leaves the first ESC's parameter as it was, and no
+// value is reported read back.
+TEST(Assign, AnOrderWithANodeThatIsNoEscWritesNothing) {
+  const auto keys = rig_keys("ap_periph", state_file("assign_not_esc"));
+  auto o = options_for(keys, nullptr);
+  ASSERT_EQ(param_command(o, {30, ParamAction::kSet, "OUT1_FUNCTION", "51"}).status,
+            CommissioningStatus::kOk);
+  const AssignResult r = assign_escs(o, {30, 20}, nullptr);
+  EXPECT_EQ(r.status, CommissioningStatus::kBadInput) << r.message;
+  EXPECT_NE(r.message.find("node 20 has neither ESC_INDEX (AM32) nor OUT1_FUNCTION"),
+            std::string::npos)
+      << r.message;
+  EXPECT_TRUE(r.steps.empty());
+  const ParamResult got = param_command(o, {30, ParamAction::kGet, "OUT1_FUNCTION", ""});
+  ASSERT_EQ(got.status, CommissioningStatus::kOk) << got.message;
+  EXPECT_EQ(got.entries.at(0).value, dronecan::ParamValue::integer(51));
+}
+
 TEST(Assign, ApPeriphBoardGetsOutputFunctionsFromTheOrder) {
   const auto keys = rig_keys("ap_periph", state_file("assign_periph"));
   auto o = options_for(keys, nullptr);

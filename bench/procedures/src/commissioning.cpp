@@ -803,7 +803,9 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
   }
   for (auto& note : link.role_notes([](const rigbus::RoleSlot& r) { return r.name != "IMU"; }))
     result.notes.push_back(std::move(note));
-  // Which firmware each node runs, from the parameter it has.
+  // Every node of the order found and known for what it is before anything is written: which
+  // firmware it runs (from the parameter it has), the parameter and its value now.
+  std::vector<AssignStep> planned;
   std::map<int, std::string> firmware;
   std::map<int, int> outputs_used;
   for (int k = 0; k < escs; ++k) {
@@ -852,15 +854,21 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
                   fmt::format("node {} has no {} (or did not answer)", id, step.param));
     }
     step.before = before->value.integer_value;
+    planned.push_back(step);
+  }
+  // Then the writes; a step is in the result once written.
+  for (const AssignStep& step : planned) {
+    const auto node = static_cast<std::uint8_t>(step.node_id);
     const auto asked = dronecan::ParamValue::integer(step.value);
     const auto after = getset(link, node, step.param, asked);
     if (!after)
       return fail(CommissioningStatus::kNodeFailed,
-                  fmt::format("node {} did not answer the set of {}", id, step.param));
-    if (classify_set(asked, before->value, after->value) != SetOutcome::kApplied) {
+                  fmt::format("node {} did not answer the set of {}", step.node_id, step.param));
+    if (classify_set(asked, dronecan::ParamValue::integer(step.before), after->value) !=
+        SetOutcome::kApplied) {
       return fail(CommissioningStatus::kNodeFailed,
-                  fmt::format("node {} reports {} = {} after the set of {}", id, step.param,
-                              format_value(after->value), step.value));
+                  fmt::format("node {} reports {} = {} after the set of {}", step.node_id,
+                              step.param, format_value(after->value), step.value));
     }
     result.steps.push_back(step);
   }
