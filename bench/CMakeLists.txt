@@ -101,4 +101,6 @@ target_link_libraries(axisbench PRIVATE axisbench_cli axisbench_warnings)
 # The emulated rig on a CAN interface; it reads the bench's TOML, so it lives at this level.
 add_executable(plant-emulator cli/src/plant_emulator_main.cpp)
 target_link_libraries(plant-emulator PRIVATE axisbench_emulator axisbench_config
-  axisbench_transport CLI11::CLI11 fmt::fmt axisbench_warnings)
+  axisbench_record axisbench_transport CLI11::CLI11 fmt::fmt axisbench_warnings)
+# The exit statuses (kExit*, header-only constants) are the bench's.
+target_include_directories(plant-emulator PRIVATE cli/include)

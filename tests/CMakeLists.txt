@@ -84,8 +84,9 @@ add_dependencies(test_process axisbench)
 axisbench_test(test_process_exits bench/test_process_exits.cpp LABELS exec)
 target_link_libraries(test_process_exits PRIVATE axisbench_bench)
 target_compile_definitions(test_process_exits PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"
+  PLANT_EMULATOR_BINARY="$<TARGET_FILE:plant-emulator>"
   AXISBENCH_SLOW_LIMITS="${CMAKE_CURRENT_SOURCE_DIR}/vcan/vm-session.toml")
-add_dependencies(test_process_exits axisbench)
+add_dependencies(test_process_exits axisbench plant-emulator)
 axisbench_test(test_threads bench/test_threads.cpp LABELS exec)
 target_link_libraries(test_threads PRIVATE axisbench_bench)
 target_compile_definitions(test_threads PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>"

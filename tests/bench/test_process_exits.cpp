@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <string_view>
 #include <thread>
@@ -234,6 +235,31 @@ INSTANTIATE_TEST_SUITE_P(
             {"--fault", "torque-step:0.6@9", "--set", "safety.tracking_error_limit_rad=0.01"},
             "tracking error"}),
     [](const auto& case_info) { return std::string(case_info.param.name); });
+
+// plant-emulator's exit statuses are the bench's (issue 29 item 17): a bad option is 2 (CLI11
+// gave 106), an interface the check refuses is 4 (was 1), with no advice to leave out a --can it
+// requires; --version answers.
+TEST(ProcessExits, PlantEmulatorExitsWithTheBenchsStatuses) {
+  const auto run = [](const std::string& args, std::string* text = nullptr) {
+    const std::string command = std::string(PLANT_EMULATOR_BINARY) + " " + args + " 2>&1";
+    FILE* pipe = ::popen(command.c_str(), "r");
+    std::string out;
+    char buffer[512];
+    while (pipe != nullptr && std::fgets(buffer, sizeof buffer, pipe) != nullptr) out += buffer;
+    const int status = pipe != nullptr ? ::pclose(pipe) : -1;
+    if (text != nullptr) *text = out;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  };
+  std::string text;
+  EXPECT_EQ(run("--no-such-option", &text), kExitConfig) << text;
+  EXPECT_EQ(run("--can ''", &text), kExitConfig) << text;
+  EXPECT_NE(text.find("an empty or blank interface name"), std::string::npos) << text;
+  EXPECT_EQ(run("--can axbnosuch0 --duration 1", &text), kExitPreArm) << text;
+  EXPECT_NE(text.find("axbnosuch0"), std::string::npos) << text;
+  EXPECT_EQ(text.find("without --can"), std::string::npos) << text;
+  EXPECT_EQ(run("--version", &text), kExitOk);
+  EXPECT_FALSE(text.empty());
+}
 
 }  // namespace
 }  // namespace axisbench::bench

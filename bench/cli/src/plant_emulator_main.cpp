@@ -19,9 +19,12 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include "axisbench/cli/exit_status.hpp"
 #include "axisbench/config/config.hpp"
 #include "axisbench/emulator/fault_spec.hpp"
 #include "axisbench/emulator/rig_nodes.hpp"
+#include "axisbench/record/session_files.hpp"
+#include "axisbench/transport/can_link.hpp"
 #include "axisbench/transport/clock.hpp"
 #include "axisbench/transport/socketcan.hpp"
 
@@ -61,6 +64,11 @@ class TruthCsv final : public axisbench::emulator::TruthSink {
 int main(int argc, char** argv) {
   using namespace axisbench;
   CLI::App app{"plant-emulator: the emulated mono-axial rig as DroneCAN nodes on a CAN interface"};
+  app.set_version_flag("--version", bench::software_version());
+  app.footer(
+      fmt::format("Exit status: {} done, {} internal error, {} bad command line or config, "
+                  "{} the CAN interface refused (missing, down, not CAN, other bitrate).",
+                  bench::kExitOk, bench::kExitInternal, bench::kExitConfig, bench::kExitPreArm));
   std::string iface, config_file, truth_path, state_path;
   std::vector<std::string> overrides, faults;
   double duration = 0.0;
@@ -100,7 +108,12 @@ int main(int argc, char** argv) {
   bool realtime = false;
   app.add_flag("--rt", realtime,
                "Ask for SCHED_FIFO priority 70 (below the bench's 80) and mlockall");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& error) {
+    // --help and --version are 0; any bad option is the bench's bad-command-line status.
+    return app.exit(error) == 0 ? bench::kExitOk : bench::kExitConfig;
+  }
 
   try {
     bench::Config config;
@@ -193,13 +206,22 @@ int main(int argc, char** argv) {
     }
   } catch (const bench::ConfigError& e) {
     std::cerr << "config error: " << e.what() << '\n';
-    return 2;
+    return bench::kExitConfig;
   } catch (const std::invalid_argument& e) {
     std::cerr << "error: " << e.what() << '\n';
-    return 2;
+    return bench::kExitConfig;
+  } catch (const transport::CanInterfaceError& e) {
+    // The interface check's advice is the bench's, whose --can is optional: here it is not.
+    std::string text = e.what();
+    constexpr std::string_view kBenchOnly = ", or run without --can to use the built-in emulator";
+    if (const auto cut = text.find(kBenchOnly); cut != std::string::npos) {
+      text.erase(cut, kBenchOnly.size());
+    }
+    std::cerr << "plant-emulator: " << text << '\n';
+    return bench::kExitPreArm;
   } catch (const std::exception& e) {
     std::cerr << "plant-emulator: " << e.what() << '\n';
-    return 1;
+    return bench::kExitInternal;
   }
-  return 0;
+  return bench::kExitOk;
 }
