@@ -102,5 +102,5 @@ target_link_libraries(axisbench PRIVATE axisbench_cli axisbench_warnings)
 add_executable(plant-emulator cli/src/plant_emulator_main.cpp)
 target_link_libraries(plant-emulator PRIVATE axisbench_emulator axisbench_config
   axisbench_record axisbench_transport CLI11::CLI11 fmt::fmt axisbench_warnings)
-# The exit statuses (kExit*, header-only constants) are the bench's.
+# The exit statuses (exit_status.hpp, header-only constants) are the bench's.
 target_include_directories(plant-emulator PRIVATE cli/include)
