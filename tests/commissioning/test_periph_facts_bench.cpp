@@ -133,5 +133,20 @@ TEST(PeriphFacts, NodesListsTheImuBoardsSensorBroadcastsByName) {
     EXPECT_NE(text.out.find(name), std::string::npos) << text.out;
 }
 
+// A type heard once in a short listen has no rate: `nodes` says so instead of "0.0 Hz (1)"
+// (issue 29 item 18). The boards are powered already, so NodeStatus comes once a second from
+// the first second on.
+TEST(PeriphFacts, NodesGivesNoRateForATypeHeardOnce) {
+  const auto keys = folder_keys(testing::fresh_dir("periph_once"), true);
+  ASSERT_EQ(cli(with_keys({"nodes"}, keys)).code, kExitOk);
+  const auto r = cli(with_keys({"nodes", "--listen", "1"}, keys));
+  ASSERT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_EQ(r.out.find("NodeStatus 0.0 Hz"), std::string::npos) << r.out;
+  const bool once =
+      r.out.find("uavcan.protocol.NodeStatus (1 message, no rate yet)") != std::string::npos;
+  const bool twice = r.out.find("uavcan.protocol.NodeStatus 1.0 Hz (2)") != std::string::npos;
+  EXPECT_TRUE(once || twice) << r.out;  // twice only when a second falls on the window's edge
+}
+
 }  // namespace
 }  // namespace axisbench::bench

@@ -486,8 +486,10 @@ void print_nodes(const NodesResult& r) {
         n.uptime_s, n.role);
     std::string published;
     for (const auto& p : n.publishes) {
+      // One message has no rate: say how many were heard instead of "0.0 Hz".
       published += (published.empty() ? "" : ", ") +
-                   fmt::format("{} {:.1f} Hz ({})", p.type, p.rate_hz, p.count);
+                   (p.count < 2 ? fmt::format("{} (1 message, no rate yet)", p.type)
+                                : fmt::format("{} {:.1f} Hz ({})", p.type, p.rate_hz, p.count));
     }
     std::cout << "      publishes: " << (published.empty() ? "nothing heard" : published) << '\n';
   }
