@@ -4,6 +4,9 @@
 
 #include <cmath>
 #include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 
 #include <gtest/gtest.h>
 
@@ -205,6 +208,41 @@ TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
       EXPECT_NE(result.reason.find("second stop signal"), std::string::npos);
     }
   }
+}
+
+// A stop before anything spun (here during the pre-arm checks) ends the session disarmed and
+// is said in session.log, not only shown as "checks -> disarmed" (issue 29 item 15).
+TEST(Session, AStopDuringTheChecksIsSaidAndEndsDisarmed) {
+  Config config;
+  VirtualLoopClock clock;
+  auto rig = make_builtin_rig(config, {}, clock);
+  const auto dir = testing::fresh_dir("stop_in_checks");
+  std::filesystem::create_directories(dir);
+  RecorderOptions ro;
+  ro.dir = dir;
+  ro.status_line = false;
+  Recorder recorder(ro);
+  SessionPlan plan;
+  plan.config = config;
+  plan.duration_s = 12.0;
+  plan.armed = true;
+  OperatorSignals signals;
+  BenchSession session(plan, clock, *rig, &recorder, &signals);
+  session.start();
+  while (session.session_time_s() < 1.0) ASSERT_TRUE(session.tick());
+  ASSERT_EQ(session.state(), SessionState::checks);
+  signals.request_stop(SIGINT);
+  while (session.tick()) {
+  }
+  const auto result = session.finish();
+  recorder.stop();
+  EXPECT_TRUE(result.operator_stop);
+  EXPECT_EQ(result.end_state, SessionState::disarmed);
+  std::ifstream log(dir / "session.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), {});
+  EXPECT_NE(text.find("operator stop (SIGINT (Ctrl-C)) in checks: nothing was armed"),
+            std::string::npos)
+      << text;
 }
 
 TEST(Session, DryRunChecksTheRigAndNeverSendsANonZeroCommand) {

@@ -419,9 +419,12 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     output.say(dir.string() + '\n');
   } else {
     std::string summary = fmt::format("session   {}\n", dir.string());
-    fmt::format_to(std::back_inserter(summary), "outcome   {} (end state {}){}{}\n",
+    fmt::format_to(std::back_inserter(summary), "outcome   {} (end state {}){}{}{}\n",
                    outcome_name(result.outcome), state_name(result.end_state),
-                   result.reason.empty() ? "" : ": ", result.reason);
+                   result.reason.empty() ? "" : ": ", result.reason,
+                   result.operator_stop && result.outcome == SessionOutcome::completed
+                       ? fmt::format(": stopped by the operator ({})", result.stop_signal)
+                       : std::string());
     fmt::format_to(std::back_inserter(summary),
                    "steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
                    result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,

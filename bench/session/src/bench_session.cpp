@@ -621,6 +621,12 @@ void BenchSession::handle_operator_signals(std::uint64_t now_us, double t_s) {
     enter(SessionState::spool_down, now_us);
   } else if (!motors_may_spin() && state_ != SessionState::disarmed &&
              state_ != SessionState::aborted) {
+    // Stopped before anything spun (checks, calibration, a dry run): said, not only shown as
+    // a state change.
+    if (recorder_ != nullptr)
+      recorder_->event(now_us - t0_us_, EventLevel::warning,
+                       "{:.3f} s: operator stop ({}) in {}: nothing was armed, the session ends",
+                       t_s, why, state_name(state_));
     enter(SessionState::disarmed, now_us);
   }
 }
