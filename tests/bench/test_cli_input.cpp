@@ -598,6 +598,15 @@ TEST(CliInput, TuneSearchOptionsAndTheIdentifiedRig) {
       << budget_alone.err;
   EXPECT_EQ(cli({"tune", "--search", "--budget", "0"}).code, kExitConfig);
   EXPECT_EQ(cli({"tune", "--search", "--controller", "pd", "--budget", "1"}).code, kExitConfig);
+  // A seed the search files cannot hold is refused before any work, and no folder is made.
+  const auto seed_dir = testing::fresh_dir("search_bad_seed");
+  for (const char* seed : {"-1", "18446744073709551615"}) {
+    const auto bad = cli(
+        {"tune", "--search", "--budget", "1", "--seed", seed, "--out", (seed_dir / "s").string()});
+    EXPECT_EQ(bad.code, kExitConfig) << seed << ": " << bad.err;
+    EXPECT_NE(bad.err.find("--seed"), std::string::npos) << bad.err;
+    EXPECT_FALSE(fs::exists(seed_dir / "s")) << seed;
+  }
 
   const auto dir = testing::fresh_dir("search_identified");
   fs::create_directories(dir);

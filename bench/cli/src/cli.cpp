@@ -803,8 +803,11 @@ int run_cli(int argc, char** argv) {
   search_only(tune->add_option("--jobs", search_request.jobs,
                                "--search: worker threads (default: the cores)")
                   ->check(CLI::Range(1, 256)));
+  // Checked before any work: the seed goes into search.json and tune-plan.toml, whose integers
+  // are signed 64-bit (a -1 read as 2^64 - 1 failed only when the TOML was written).
   search_only(tune->add_option("--seed", search_request.seed,
-                               "--search: the search's seed (the simulations use session.seed)"));
+                               "--search: the search's seed (the simulations use session.seed)")
+                  ->check(CLI::Range(std::uint64_t{0}, std::uint64_t{1} << 53)));
   search_only(tune->add_option("--controller", search_request.controller,
                                "--search: adrc-emc | pid | ladrc (default control.controller)"));
   search_only(tune->add_option("--rig", search_request.rig_file,
