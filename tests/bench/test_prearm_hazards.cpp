@@ -104,5 +104,18 @@ TEST(PreArmHazards, AnEmptyOrBlankInterfaceNameIsRefusedEverywhere) {
   EXPECT_FALSE(std::filesystem::exists(out));  // nothing ran
 }
 
+// `nodes` and `param` on the loopback pseudo-interface (the bench alone, for loop timing) say
+// so, instead of advising `ip link add dev loopback type vcan` (issue 29 item 17).
+TEST(PreArmHazards, CommissioningOnTheLoopbackBusSaysItHasNoRig) {
+  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
+           {"nodes", "--can", "loopback"},
+           {"param", "--can", "loopback", "--node", "30", "list"}}) {
+    const auto r = testing::cli(args);
+    EXPECT_EQ(r.code, kExitConfig) << args[0] << ": " << r.err;
+    EXPECT_NE(r.err.find("--can loopback has no rig behind it"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find("type vcan"), std::string::npos) << r.err;
+  }
+}
+
 }  // namespace
 }  // namespace axisbench::bench

@@ -52,6 +52,11 @@ class Link {
       : config_(o.config), imu_(imu_mapping(o.config), 1.0 / o.config.imu.rate_hz) {
     validate(config_);
     const bool builtin = o.can_interface.empty();
+    if (o.can_interface == kLoopbackInterface) {
+      throw std::invalid_argument(
+          "--can loopback has no rig behind it: only `run` (a dry run); give the rig's CAN "
+          "interface, or leave out --can for the built-in emulator");
+    }
     if (!builtin && !o.faults.empty()) {
       throw std::invalid_argument(
           "--fault acts on the built-in emulator; with --can, give the faults to plant-emulator");
