@@ -60,7 +60,8 @@ TEST(CalibrationAccumulator, MovingRigIsRefusedNamingTheRateSpread) {
   ASSERT_TRUE(r.refused());
   EXPECT_TRUE(r.measured);  // the figures are still there for the record
   EXPECT_EQ(std::string(r.refusal.data()),
-            "the rig moved during gyro calibration (rate spread 0.1000 rad/s, limit 0.0400)");
+            "the rig moved during gyro calibration (rate spread 0.1000 rad/s, limit 0.0400: 2 x "
+            "safety.still_rate_limit_rad_s)");
 }
 
 TEST(CalibrationAccumulator, TiltThatMovesIsRefused) {
@@ -69,7 +70,7 @@ TEST(CalibrationAccumulator, TiltThatMovesIsRefused) {
   const CalibrationResult r = cal.finish(0.0, CalibrationLimits{});
   ASSERT_TRUE(r.refused());
   EXPECT_EQ(std::string(r.refusal.data()),
-            "the rig moved during calibration (accelerometer angle spread 0.060 rad)");
+            "the rig moved during calibration (accelerometer angle spread 0.060 rad, limit 0.050)");
 }
 
 TEST(CalibrationAccumulator, TiltBeyondTheLimitIsRefusedUnlessTheLevelOffsetExplainsIt) {
@@ -78,7 +79,7 @@ TEST(CalibrationAccumulator, TiltBeyondTheLimitIsRefusedUnlessTheLevelOffsetExpl
   const CalibrationResult beyond = cal.finish(0.0, CalibrationLimits{});
   ASSERT_TRUE(beyond.refused());
   EXPECT_EQ(std::string(beyond.refusal.data()),
-            "tilt +0.400 rad at rest beyond the 0.350 rad limit");
+            "tilt +0.400 rad at rest beyond the 0.350 rad limit (safety.tilt_limit_rad)");
   // The same readings on a rig whose accelerometer reads 0.1 rad when level: 0.3 rad at rest.
   const CalibrationResult within = cal.finish(0.1, CalibrationLimits{});
   EXPECT_FALSE(within.refused()) << within.refusal.data();

@@ -48,15 +48,18 @@ CalibrationResult CalibrationAccumulator::finish(double accel_level_offset_rad,
   }
   if (rate_max_ - rate_min_ > 2.0 * limits.still_rate_limit_rad_s) {
     format_into(r.refusal,
-                "the rig moved during gyro calibration (rate spread {:.4f} rad/s, limit {:.4f})",
+                "the rig moved during gyro calibration (rate spread {:.4f} rad/s, limit {:.4f}: "
+                "2 x safety.still_rate_limit_rad_s)",
                 rate_max_ - rate_min_, 2.0 * limits.still_rate_limit_rad_s);
   } else if (tilt_max_ - tilt_min_ > limits.tilt_spread_limit_rad) {
     format_into(r.refusal,
-                "the rig moved during calibration (accelerometer angle spread {:.3f} rad)",
-                tilt_max_ - tilt_min_);
+                "the rig moved during calibration (accelerometer angle spread {:.3f} rad, limit "
+                "{:.3f})",
+                tilt_max_ - tilt_min_, limits.tilt_spread_limit_rad);
   } else if (std::abs(r.rest_angle_rad) > limits.tilt_limit_rad) {
-    format_into(r.refusal, "tilt {:+.3f} rad at rest beyond the {:.3f} rad limit", r.rest_angle_rad,
-                limits.tilt_limit_rad);
+    format_into(r.refusal,
+                "tilt {:+.3f} rad at rest beyond the {:.3f} rad limit (safety.tilt_limit_rad)",
+                r.rest_angle_rad, limits.tilt_limit_rad);
   }
   return r;
 }
