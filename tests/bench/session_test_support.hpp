@@ -96,6 +96,16 @@ inline void use_static_nodes(Config& config) {
   for (const auto& s : static_nodes()) apply_override(config, s);
 }
 
+/// A fresh session folder `name` (made here) and recorder options writing into it, without the
+/// console's status line.
+inline RecorderOptions quiet_recorder_options(const std::string& name) {
+  RecorderOptions ro;
+  ro.dir = fresh_dir(name);
+  std::filesystem::create_directories(ro.dir);
+  ro.status_line = false;
+  return ro;
+}
+
 /// Runs a built-in-emulator session on the virtual clock.
 inline SessionFiles run_virtual(const std::string& name, const std::string& profile,
                                 double duration, std::vector<std::string> faults = {},

@@ -32,11 +32,7 @@ void expect_no_allocation_in_steps(const std::string& controller) {
   config.control.controller = controller;
   VirtualLoopClock clock;
   auto rig = make_builtin_rig(config, {}, clock);
-  const auto dir = testing::fresh_dir("noalloc_" + controller);
-  std::filesystem::create_directories(dir);
-  RecorderOptions ro;
-  ro.dir = dir;
-  ro.status_line = false;
+  const RecorderOptions ro = testing::quiet_recorder_options("noalloc_" + controller);
   Recorder recorder(ro);
   SessionPlan plan;
   plan.config = config;

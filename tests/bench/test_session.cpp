@@ -216,11 +216,8 @@ TEST(Session, AStopDuringTheChecksIsSaidAndEndsDisarmed) {
   Config config;
   VirtualLoopClock clock;
   auto rig = make_builtin_rig(config, {}, clock);
-  const auto dir = testing::fresh_dir("stop_in_checks");
-  std::filesystem::create_directories(dir);
-  RecorderOptions ro;
-  ro.dir = dir;
-  ro.status_line = false;
+  const RecorderOptions ro = testing::quiet_recorder_options("stop_in_checks");
+  const auto dir = ro.dir;
   Recorder recorder(ro);
   SessionPlan plan;
   plan.config = config;
