@@ -344,6 +344,9 @@ TEST(DayOne, ABoundIdHeldByAnotherBoardIsRefusedNamingBoth) {
   EXPECT_NE(reason.find("its node ID 20 is held by another board"), std::string::npos) << reason;
   EXPECT_NE(reason.find(kEscBoard), std::string::npos) << reason;
   EXPECT_NE(reason.find(kImuBoard), std::string::npos) << reason;
+  // Refused once the conflict outlasted a node's offline timeout (3 s), not at the checks'
+  // timeout (10 s): no reboot was in progress.
+  EXPECT_LT(json["abort_time_s"].get<double>(), 8.0) << json.dump(2);
   // The operator reads it whole on the console and in session.log too.
   std::string console;
   for (const auto& l : refused.out) console += l + '\n';

@@ -652,6 +652,21 @@ void BenchSession::step_checks(std::uint64_t now_us) {
   follow_roles(now_us);
   bool refuse_now = false;  // a finding no wait can change
   const bool ready = prearm_ok(now_us, why) && esc_watchdogs_ok(now_us, why, refuse_now);
+  // A role conflict (two boards with one unique ID, a bound ID held by another board) that
+  // outlasts a node's offline timeout is no reboot in progress: refused then, not at the
+  // checks' timeout.
+  const rigbus::RoleSlot* conflict = nullptr;
+  for (const rigbus::RoleSlot& r : node_->roles().roles()) {
+    if (r.problem != rigbus::RoleProblem::kNone && conflict == nullptr) conflict = &r;
+  }
+  if (conflict == nullptr) {
+    role_conflict_since_us_ = 0;
+  } else if (role_conflict_since_us_ == 0) {
+    role_conflict_since_us_ = now_us;
+  } else if (now_us - role_conflict_since_us_ >= rigbus::kNodeOfflineUs) {
+    format_into(why, "{}", rigbus::role_problem_text(*conflict, node_->directory()));
+    refuse_now = true;
+  }
   if (refuse_now) {
     refuse(now_us, why.data());
     return;

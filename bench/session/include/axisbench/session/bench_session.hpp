@@ -214,6 +214,7 @@ class BenchSession {
   std::array<std::string, 128> role_labels_;  ///< role_of() by node ID
   std::uint64_t roles_generation_ = 0;        ///< the node's RoleMap generation labelled
   std::bitset<1 + devices::kMaxMotors> role_move_told_{};
+  std::uint64_t role_conflict_since_us_ = 0;  ///< when the roles' current conflict began, 0: none
   enum class Watchdog : std::uint8_t { kUnknown, kAsking, kOk, kBad };
   std::array<Watchdog, devices::kMaxMotors> esc_watchdog_{};  ///< esc_watchdogs_ok()
   std::array<std::uint8_t, devices::kMaxMotors> esc_watchdog_asked_{};
