@@ -240,7 +240,6 @@ bool BenchSession::esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReas
   const auto& c = plan_.config;
   const auto& p = node_->params();
   const auto& dir = node_->directory();
-  const double step_ms = c.control.step_s * 1e3;
   for (int k = 0; k < mixer_.motor_count(); ++k) {
     const auto kk = static_cast<std::size_t>(k);
     Watchdog& state = esc_watchdog_[kk];
@@ -296,34 +295,41 @@ bool BenchSession::esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReas
       refuse_now = state == Watchdog::kBad;
       return false;
     }
-    const std::int64_t ms = r.value.tag == dronecan::ParamValue::Tag::kInteger
-                                ? r.value.integer_value
-                                : std::int64_t{-1};
-    if (r.name_count == 0) {
-      state = Watchdog::kOk;  // a board without the parameter: nothing to read
-    } else if (ms == 0) {
-      state = Watchdog::kBad;
-      format_into(why,
-                  "ESC {} (node {}) has ESC_CMD_TIMO 0: no command timeout, so a bench that stops "
-                  "sending leaves its last command running; set it: axisbench param --node {} "
-                  "set ESC_CMD_TIMO 200",
-                  c.can.esc_indices[kk], id, id);
-    } else if (static_cast<double>(ms) < 2.0 * step_ms) {
-      state = Watchdog::kBad;
-      format_into(why,
-                  "ESC {} (node {}) has ESC_CMD_TIMO {} ms, below two command periods ({:g} ms "
-                  "at control.step_s {:g}): a late step would stop the motor; set it: axisbench "
-                  "param --node {} set ESC_CMD_TIMO 200",
-                  c.can.esc_indices[kk], id, ms, 2.0 * step_ms, c.control.step_s, id);
-    } else {
-      state = Watchdog::kOk;
-    }
+    state = esc_timeout_verdict(k, r, why);
     if (state == Watchdog::kBad) {
       refuse_now = true;
       return false;
     }
   }
   return true;
+}
+
+BenchSession::Watchdog BenchSession::esc_timeout_verdict(
+    int motor, const dronecan::GetSetResponse& r, std::array<char, kReasonChars>& why) const {
+  const auto& c = plan_.config;
+  const auto kk = static_cast<std::size_t>(motor);
+  const std::uint8_t id = node_->params().esc_node_ids[kk];
+  const double step_ms = c.control.step_s * 1e3;
+  if (r.name_count == 0) return Watchdog::kOk;  // a board without the parameter: nothing to read
+  const std::int64_t ms =
+      r.value.tag == dronecan::ParamValue::Tag::kInteger ? r.value.integer_value : std::int64_t{-1};
+  if (ms == 0) {
+    format_into(why,
+                "ESC {} (node {}) has ESC_CMD_TIMO 0: no command timeout, so a bench that stops "
+                "sending leaves its last command running; set it: axisbench param --node {} "
+                "set ESC_CMD_TIMO 200",
+                c.can.esc_indices[kk], id, id);
+    return Watchdog::kBad;
+  }
+  if (static_cast<double>(ms) < 2.0 * step_ms) {
+    format_into(why,
+                "ESC {} (node {}) has ESC_CMD_TIMO {} ms, below two command periods ({:g} ms "
+                "at control.step_s {:g}): a late step would stop the motor; set it: axisbench "
+                "param --node {} set ESC_CMD_TIMO 200",
+                c.can.esc_indices[kk], id, ms, 2.0 * step_ms, c.control.step_s, id);
+    return Watchdog::kBad;
+  }
+  return Watchdog::kOk;
 }
 
 bool BenchSession::rig_node_in_trouble(std::array<char, kReasonChars>& why) const {

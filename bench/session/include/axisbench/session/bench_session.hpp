@@ -163,6 +163,11 @@ class BenchSession {
   /// off (0) or shorter than two command periods sets `refuse_now` and says so in `why`.
   bool esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why,
                         bool& refuse_now);
+  enum class Watchdog : std::uint8_t { kUnknown, kAsking, kOk, kBad };
+  /// What motor `motor`'s ESC_CMD_TIMO answer means: kBad (with `why`) for 0 or below two
+  /// command periods, kOk otherwise (a board without the parameter included).
+  Watchdog esc_timeout_verdict(int motor, const dronecan::GetSetResponse& answer,
+                               std::array<char, kReasonChars>& why) const;
   /// A rig node reporting health ERROR or CRITICAL, or a stuck IMU: `why` says which.
   bool rig_node_in_trouble(std::array<char, kReasonChars>& why) const;
   bool prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
@@ -215,7 +220,6 @@ class BenchSession {
   std::uint64_t roles_generation_ = 0;        ///< the node's RoleMap generation labelled
   std::bitset<1 + devices::kMaxMotors> role_move_told_{};
   std::uint64_t role_conflict_since_us_ = 0;  ///< when the roles' current conflict began, 0: none
-  enum class Watchdog : std::uint8_t { kUnknown, kAsking, kOk, kBad };
   std::array<Watchdog, devices::kMaxMotors> esc_watchdog_{};  ///< esc_watchdogs_ok()
   std::array<std::uint8_t, devices::kMaxMotors> esc_watchdog_asked_{};
   std::unique_ptr<control::AxisController> controller_;
