@@ -3,6 +3,8 @@
 # each for a bounded time, starting from its seed corpus (tests/fuzz/corpus/<target>/; the
 # corpus grown by the run is kept in build-fuzz/corpus/<target>/, not in the repo).
 #   scripts/fuzz.sh [SECONDS_PER_TARGET]       (default 20; 5 targets, so ~2 min + build)
+#   FUZZ_RUNS=10000000 scripts/fuzz.sh 0       (a campaign: each target for that many executions,
+#                                               no time limit; scripts/fuzz-campaign.sh)
 # A crash leaves its reproducer in build-fuzz/crashes/<target>-crash-*: copy it to
 # tests/fuzz/crashes/<corpus-name>-<what> and the replay test (test_fuzz_replay) runs it in the
 # normal suite. Exit status: 0 when no target crashed, 1 otherwise (2: build failed).
@@ -10,7 +12,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds="${1:-20}"
-[[ $seconds =~ ^[0-9]+$ && $seconds -gt 0 ]] || { echo "fuzz: SECONDS must be a positive integer" >&2; exit 2; }
+runs="${FUZZ_RUNS:-}"
+if [ -n "$runs" ]; then
+  [[ $runs =~ ^[0-9]+$ && $runs -gt 0 ]] || { echo "fuzz: FUZZ_RUNS must be a positive integer" >&2; exit 2; }
+  [[ $seconds =~ ^[0-9]+$ ]] || { echo "fuzz: SECONDS must be an integer (0: no time limit)" >&2; exit 2; }
+else
+  [[ $seconds =~ ^[0-9]+$ && $seconds -gt 0 ]] || { echo "fuzz: SECONDS must be a positive integer" >&2; exit 2; }
+fi
+# libFuzzer's bound: a time (-max_total_time), or with FUZZ_RUNS a count of executions (-runs).
+bound=(-max_total_time="$seconds")
+[ -n "$runs" ] && bound=(-runs="$runs" -max_total_time="$seconds")
 build="${FUZZ_BUILD_DIR:-build-fuzz}"
 jobs="${FUZZ_JOBS:-2}"
 
@@ -35,8 +46,8 @@ for t in "${targets[@]}"; do
   mkdir -p "$corpus"
   dict=()
   [ -f "tests/fuzz/$name.dict" ] && dict=(-dict="tests/fuzz/$name.dict")
-  echo "fuzz: $exe for $seconds s"
-  if ! "$build/tests/fuzz/$exe" -max_total_time="$seconds" -max_len=4096 -timeout=10 \
+  if [ -n "$runs" ]; then echo "fuzz: $exe for $runs executions"; else echo "fuzz: $exe for $seconds s"; fi
+  if ! "$build/tests/fuzz/$exe" "${bound[@]}" -max_len=4096 -timeout=10 \
       -rss_limit_mb=2048 -print_final_stats=1 "${dict[@]}" \
       -artifact_prefix="$build/crashes/$name-" "$corpus" "tests/fuzz/corpus/$name" \
       >"$build/$name.log" 2>&1; then
@@ -45,7 +56,10 @@ for t in "${targets[@]}"; do
     ls "$build/crashes/$name-"* >&2 || true
     grep -m 20 -E 'ERROR|invariant|SUMMARY|==[0-9]+==' "$build/$name.log" >&2 || true
   fi
-  grep -E '^stat::number_of_executed_units|^stat::new_units_added|cov: ' "$build/$name.log" | tail -n 3 | sed "s/^/fuzz: $name: /"
+  grep -E '^stat::number_of_executed_units|^stat::average_exec_per_sec|^stat::new_units_added|cov: ' "$build/$name.log" | tail -n 4 | sed "s/^/fuzz: $name: /"
 done
-[ "$status" -eq 0 ] && echo "fuzz: OK (${#targets[@]} targets x $seconds s, no crash)"
+if [ "$status" -eq 0 ]; then
+  if [ -n "$runs" ]; then echo "fuzz: OK (${#targets[@]} targets x $runs executions, no crash)"
+  else echo "fuzz: OK (${#targets[@]} targets x $seconds s, no crash)"; fi
+fi
 exit "$status"

@@ -126,14 +126,12 @@ TEST(SessionFolder, ForceReplacesTheOldSessionWithoutMixingFiles) {
             kExitOk);
   ASSERT_TRUE(fs::exists(dir / "report.md"));
   ASSERT_TRUE(fs::exists(dir / "session.log"));
-  std::ofstream(dir / "notes-of-the-old-session.txt") << "old\n";
   auto args = quick_simulate(dir);
   args.push_back("--force");
   const auto forced = run(args, base, "force");
   ASSERT_EQ(forced.code, kExitOk) << forced.err;
   EXPECT_EQ(testing::read_json(dir / "session.json")["kind"], "simulate");
   EXPECT_FALSE(fs::exists(dir / "report.md"));
-  EXPECT_FALSE(fs::exists(dir / "notes-of-the-old-session.txt"));
   // simulate writes the same files as run: they hold the new session only.
   const auto j = testing::read_json(dir / "session.json");
   std::ifstream log(dir / "can.log");
@@ -155,6 +153,35 @@ TEST(SessionFolder, ForceNeverEmptiesAFolderThatHoldsNoSession) {
   EXPECT_EQ(r.code, kExitConfig);
   EXPECT_NE(r.err.find("holds no session"), std::string::npos) << r.err;
   EXPECT_EQ(slurp(dir / "thesis.tex"), "precious\n");
+}
+
+TEST(SessionFolder, ForceRefusesASessionFolderHoldingOtherFilesListingThemAndRemovesNothing) {
+  const auto base = testing::fresh_dir("out_force_notes");
+  const auto dir = base / "session";
+  ASSERT_EQ(run(quick_simulate(dir), base, "first").code, kExitOk);
+  const std::string json_before = slurp(dir / "session.json");
+  std::ofstream(dir / "notes.txt") << "gimbal bearing replaced\n";
+  fs::create_directories(dir / "sub");
+  std::ofstream(dir / "sub" / "photo.jpg") << "jpeg\n";
+  auto args = quick_simulate(dir);
+  args.push_back("--force");
+  const auto r = run(args, base, "force");
+  EXPECT_EQ(r.code, kExitConfig);
+  EXPECT_NE(r.err.find("notes.txt"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("sub/"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("photo.jpg"), std::string::npos) << "a folder is listed once: " << r.err;
+  EXPECT_EQ(slurp(dir / "notes.txt"), "gimbal bearing replaced\n");
+  EXPECT_EQ(slurp(dir / "sub" / "photo.jpg"), "jpeg\n");
+  EXPECT_EQ(slurp(dir / "session.json"), json_before);
+}
+
+TEST(SessionFolder, EveryFileATuneWritesIsOneForceMayReplace) {
+  EXPECT_TRUE(axisbench::bench::is_session_file("trial-2-fast/session.csv", false));
+  EXPECT_TRUE(axisbench::bench::is_session_file("comparison/report.md", false));
+  EXPECT_TRUE(axisbench::bench::is_session_file("session.json.tmp", false));
+  EXPECT_FALSE(axisbench::bench::is_session_file("trial-2-fast/notes.txt", false));
+  EXPECT_FALSE(axisbench::bench::is_session_file("sub", true));
+  EXPECT_FALSE(axisbench::bench::is_session_file("trial-2-fast/deeper/session.csv", false));
 }
 
 TEST(SessionFolder, AnEmptyExistingOutIsUsed) {

@@ -9,10 +9,13 @@
 #include <cstring>
 #include <ctime>
 #include <fstream>
+#include <set>
 #include <stdexcept>
 #include <utility>
+#include <vector>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #ifndef AXISBENCH_VERSION
 #define AXISBENCH_VERSION "unknown"
@@ -22,16 +25,57 @@ namespace axisbench::bench {
 
 std::string software_version() { return AXISBENCH_VERSION; }
 
+bool is_session_file(const std::filesystem::path& relative_path, bool is_folder) {
+  // Every name a bench command writes in its folder (session, report, design, tune, search,
+  // identify and their figures), with the `.tmp` of an atomic write and the hidden disk reserve;
+  // and the folders of a tune (trial-<k>-<name>/, comparison/) holding the same kinds.
+  static const std::set<std::string, std::less<>> kFiles = {
+      "session.json",      "session.csv",        "can.log",          "session.log",
+      "report.md",         "report.json",        "design.json",      "tune-plan.toml",
+      "tune.md",           "tune.json",          "search.json",      "front.json",
+      "identify.md",       "identify.json",      "identify-fit.csv", "identified.toml",
+      "best.toml",         "tracking.png",       "disturbance.png",  "command.png",
+      "lateness.png",      "bode.png",           "nyquist.png",      "identify-fit.png",
+      "identify-bode.png", "errors_overlay.png", "front.png",        ".session.json.reserve"};
+  const auto is_tune_folder = [](const std::string& name) {
+    return name == "comparison" || name.starts_with("trial-");
+  };
+  const std::vector<std::filesystem::path> parts(relative_path.begin(), relative_path.end());
+  if (parts.size() == 2)
+    return is_tune_folder(parts[0].string()) && is_session_file(parts[1], is_folder);
+  if (parts.size() != 1) return false;
+  std::string name = parts[0].string();
+  if (is_folder) return is_tune_folder(name);
+  if (name.ends_with(".tmp")) name.resize(name.size() - 4);
+  return kFiles.contains(name);
+}
+
 namespace {
 
-// Files a session folder can hold: what make_session_dir(force) clears, and what makes a
-// folder recognisably a session folder.
+// What makes a folder recognisably a session folder (the files every session writes).
 bool looks_like_session_folder(const std::filesystem::path& dir) {
   std::error_code ec;
   for (const char* name : {"session.json", "session.csv", "can.log", "session.log"}) {
     if (std::filesystem::exists(dir / name, ec)) return true;
   }
   return false;
+}
+
+// The entries of `dir` (recursively) that no bench command writes, as paths relative to `dir`
+// (a folder with a '/' after it); at most `limit` of them.
+std::vector<std::string> foreign_entries(const std::filesystem::path& dir, std::size_t limit) {
+  std::vector<std::string> foreign;
+  std::error_code ec;
+  auto it = std::filesystem::recursive_directory_iterator(dir, ec);
+  for (; !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec)) {
+    const auto relative = std::filesystem::relative(it->path(), dir, ec).string();
+    const bool is_folder = it->is_directory(ec) && !it->is_symlink(ec);
+    if (is_session_file(relative, is_folder)) continue;
+    foreign.push_back(is_folder ? relative + "/" : relative);
+    if (is_folder) it.disable_recursion_pending();
+    if (foreign.size() >= limit) break;
+  }
+  return foreign;
 }
 
 // mkdir(2) of the last component: true when this call created it, false when it existed
@@ -75,8 +119,20 @@ void claim_out_dir(const std::filesystem::path& dir, bool force) {
         "session.log): --force replaces only a session folder; give a new or empty folder",
         dir.string()));
   }
-  // Old and new files must never mix: everything of the old session goes (csv, json, log,
-  // reports, figures, tune trials).
+  // Old and new files must never mix, and nothing but a session's own files may go: anything
+  // else there (notes, other folders) refuses the whole replacement before a file is removed.
+  constexpr std::size_t kListed = 10;
+  if (const auto foreign = foreign_entries(dir, kListed + 1); !foreign.empty()) {
+    const bool more = foreign.size() > kListed;
+    throw std::invalid_argument(fmt::format(
+        "--out {} holds what no session writes: {}{}; --force replaces only a session's own "
+        "files: move those away or give a new or empty folder",
+        dir.string(),
+        fmt::join(foreign.begin(),
+                  foreign.begin() + static_cast<std::ptrdiff_t>(std::min(foreign.size(), kListed)),
+                  ", "),
+        more ? ", ..." : ""));
+  }
   for (const auto& entry : std::filesystem::directory_iterator(dir)) {
     std::filesystem::remove_all(entry.path(), ec);
     if (ec)

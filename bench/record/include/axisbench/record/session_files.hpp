@@ -12,12 +12,18 @@ namespace axisbench::bench {
 /// The software version recorded in every session.json (project version + git describe).
 std::string software_version();
 
+/// True when `relative_path` (relative to a session folder) names a file or folder that a bench
+/// command writes there: what `--force` may remove.
+bool is_session_file(const std::filesystem::path& relative_path, bool is_folder);
+
 /// Creates the session folder and returns it: `out_dir` itself when given, else
 /// `logs_root`/<YYYYmmdd-HHMMSS>[-label], with -2, -3, ... appended when that name is taken
 /// (the folder is made with mkdir, which fails if it exists, so concurrent processes never
 /// share one). An existing `out_dir` must be empty: else std::invalid_argument, unless `force`,
-/// which first removes everything in it (only when it holds a session: session.json,
-/// session.csv, can.log or session.log). Throws std::runtime_error when the folder cannot be
+/// which first removes everything in it, only when it holds a session (session.json,
+/// session.csv, can.log or session.log) and nothing but a session's own files
+/// (is_session_file): else std::invalid_argument listing what else is there, nothing removed.
+/// Throws std::runtime_error when the folder cannot be
 /// created or is not writable.
 std::filesystem::path make_session_dir(const std::string& out_dir, const std::string& label,
                                        const std::filesystem::path& logs_root = "logs",
