@@ -153,8 +153,8 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
   }
   // Refuse bad input (duration, profile, faults, config) before any folder or motor.
-  check_session_input(config,
-                      {o.profile_spec, o.duration_s, o.faults, o.calibrate_only, !loopback});
+  check_session_input(config, {o.profile_spec, o.duration_s, o.faults, o.calibrate_only, !loopback,
+                               builtin && allocates_on_cold_bus(config)});
   std::vector<emulator::FaultSpec> faults;
   for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
 

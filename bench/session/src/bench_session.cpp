@@ -677,6 +677,10 @@ void BenchSession::step_checks(std::uint64_t now_us) {
     refuse(now_us, why.data());
     return;
   }
+  if (ready && !loop_can_close(now_us, why)) {
+    refuse(now_us, why.data());
+    return;
+  }
   if (ready) {
     // From here on the IMU's samples are the calibration's: its role stays on this node.
     node_->hold_roles(true);
@@ -693,6 +697,26 @@ void BenchSession::step_checks(std::uint64_t now_us) {
       refuse(now_us, why.data());
     }
   }
+}
+
+// An armed session whose checks ended too late for calibration, spool-up and one closed-loop
+// step within --duration would spin the motors for nothing: it ends here, before arming, with
+// the duration that would have closed the loop (the checks' time is the rig's: node-ID
+// allocation on a cold bus takes seconds).
+bool BenchSession::loop_can_close(std::uint64_t now_us, std::array<char, kReasonChars>& why) const {
+  if (!plan_.armed || plan_.calibrate_only) return true;
+  const auto& c = plan_.config;
+  const double checks_s = static_cast<double>(now_us - t0_us_) * 1e-6;
+  const double closes_s = checks_s + c.session.calibration_s + c.session.spool_up_s;
+  if (closes_s + c.control.step_s <= plan_.duration_s) return true;
+  format_into(why,
+              "--duration {:g} s ends before the loop closes: the checks took {:.2f} s (node-ID "
+              "allocation included), then calibration (session.calibration_s = {:g} s) and "
+              "spool-up (session.spool_up_s = {:g} s) close it at {:.2f} s; nothing was armed; "
+              "give --duration {:g} or more (a second of closed loop)",
+              plan_.duration_s, checks_s, c.session.calibration_s, c.session.spool_up_s, closes_s,
+              std::ceil((closes_s + c.control.step_s) * 10.0) / 10.0 + 1.0);
+  return false;
 }
 
 void BenchSession::step_calibrating(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {

@@ -7,6 +7,7 @@
 #include <fmt/format.h>
 
 #include "axisbench/emulator/fault_spec.hpp"
+#include "axisbench/rigbus/bench_node.hpp"
 #include "axisbench/session/excitation.hpp"
 #include "axisbench/session/profile.hpp"
 
@@ -194,8 +195,21 @@ void validate_config_specs(const Config& c) {
   }
 }
 
-double shortest_session_duration_s(const Config& c) {
-  const double checks_s = std::max(2.0 / c.imu.rate_hz, 1.0 / c.can.esc_status_hz);
+bool allocates_on_cold_bus(const Config& c) {
+  const bool bound = !c.can.imu_unique_id.empty() ||
+                     std::any_of(c.can.esc_unique_ids.begin(), c.can.esc_unique_ids.end(),
+                                 [](const std::string& id) { return !id.empty(); });
+  return c.emulator.profile != "static" && c.emulator.state_file.empty() && c.can.allocator &&
+         bound;
+}
+
+double shortest_session_duration_s(const Config& c, bool cold_bus_allocation) {
+  // On a cold bus nothing has an ID before the allocator has listened: a lower bound of the
+  // checks (the allocation itself takes 0.6-1 s a stage more; the session ends before arming
+  // when its checks took too long).
+  const double allocation_s =
+      cold_bus_allocation ? static_cast<double>(rigbus::kListenBeforeAllocatingUs) * 1e-6 : 0.0;
+  const double checks_s = allocation_s + std::max(2.0 / c.imu.rate_hz, 1.0 / c.can.esc_status_hz);
   const double loop_closes_s =
       checks_s + c.session.calibration_s + c.session.spool_up_s + c.control.step_s;
   return std::ceil(loop_closes_s * 10.0 - 1e-9) / 10.0;
@@ -212,13 +226,17 @@ void check_session_input(const Config& config, const SessionInput& in) {
     refuse(fmt::format("--duration {}: must be a finite number of seconds above 0", in.duration_s));
   }
   if (!in.calibrate_only) {
-    const double shortest = shortest_session_duration_s(config);
+    const double shortest = shortest_session_duration_s(config, in.cold_bus_allocation);
     if (in.loop_closes && in.duration_s < shortest) {
       refuse(fmt::format(
-          "--duration {:g} s ends before the loop closes: the pre-arm checks, calibration "
+          "--duration {:g} s ends before the loop closes: the pre-arm checks{}, calibration "
           "(session.calibration_s = {:g} s) and spool-up (session.spool_up_s = {:g} s) come "
           "first; the shortest duration with a closed loop is {:g} s",
-          in.duration_s, config.session.calibration_s, config.session.spool_up_s, shortest));
+          in.duration_s,
+          in.cold_bus_allocation ? " (node-ID allocation on the emulator's cold bus: at least "
+                                   "the allocator's 1.1 s of listening)"
+                                 : "",
+          config.session.calibration_s, config.session.spool_up_s, shortest));
     }
     check_profile(config, in.profile_spec, in.duration_s);
   }

@@ -55,14 +55,11 @@ dronecan::UniqueId unique_id_of(const dronecan::Allocation& a) {
   return id;
 }
 
-// Every node on the bus sends NodeStatus at least once a second (DSDL NodeStatus
-// MAX_BROADCASTING_PERIOD_MS = 1000): listening this long after start before answering any
-// allocation request means every node already on the bus has been heard, so no ID it holds is
-// given out again. The hold then lasts while a node heard is not yet known (its GetNodeInfo
-// unanswered), at most NodeDirectory::kMaxInfoAttempts timeouts per node (pydronecan's
-// allocator waits for discovery the same way, unbounded). The allocatee's requests are simply
-// dropped meanwhile: it repeats them every 0.6..1 s.
-constexpr std::uint64_t kListenBeforeAllocatingUs = 1'100'000;
+// The allocator listens kListenBeforeAllocatingUs first (bench_node.hpp). The hold then lasts
+// while a node heard is not yet known (its GetNodeInfo unanswered), at most
+// NodeDirectory::kMaxInfoAttempts timeouts per node (pydronecan's allocator waits for discovery
+// the same way, unbounded). The allocatee's requests are simply dropped meanwhile: it repeats
+// them every 0.6..1 s.
 
 // The tag of the operator's call in the ServiceCallTable: the discovery's GetNodeInfo calls are
 // tagged with their node ID (0..127).

@@ -163,6 +163,9 @@ class BenchSession {
   /// off (0) or shorter than two command periods sets `refuse_now` and says so in `why`.
   bool esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why,
                         bool& refuse_now);
+  /// False (with `why`) when an armed session's checks ended too late for calibration,
+  /// spool-up and a closed-loop step before plan.duration_s: nothing may spin then.
+  bool loop_can_close(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
   enum class Watchdog : std::uint8_t { kUnknown, kAsking, kOk, kBad };
   /// What motor `motor`'s ESC_CMD_TIMO answer means: kBad (with `why`) for 0 or below two
   /// command periods, kOk otherwise (a board without the parameter included).

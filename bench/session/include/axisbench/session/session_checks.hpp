@@ -22,9 +22,11 @@ Config load_session_config(const std::string& file, const std::vector<std::strin
 void validate_config_specs(const Config& config);
 
 /// The shortest session duration that gives a closed loop with `config`, s: the pre-arm checks
-/// (two IMU samples and an ESC Status at the configured rates), session.calibration_s,
-/// session.spool_up_s and one control step, rounded up to 0.1 s.
-double shortest_session_duration_s(const Config& config);
+/// (two IMU samples and an ESC Status at the configured rates, after the allocator's listening
+/// time with `cold_bus_allocation`), session.calibration_s, session.spool_up_s and one control
+/// step, rounded up to 0.1 s. A lower bound: a real bus's checks may take longer, and then the
+/// session ends before arming, saying so.
+double shortest_session_duration_s(const Config& config, bool cold_bus_allocation = false);
 
 /// Session time at which the loop of a session with `config` closes, as the plans of `tune` and
 /// `identify` count it: calibration then spool-up (the pre-arm checks, a few IMU periods, come
@@ -37,10 +39,20 @@ struct SessionInput {
   std::vector<std::string> faults;
   bool calibrate_only = false;  ///< `calibrate`: no closed loop, no profile
   bool loop_closes = true;      ///< false: nothing behind the bus (loopback), the loop idles
+  /// The roles get their node IDs by allocation on a cold bus (the built-in emulator's boards
+  /// boot with the session): the pre-arm checks take at least the allocator's listening time.
+  bool cold_bus_allocation = false;
 };
 
+/// Whether `config`'s roles wait for node-ID allocation when their boards boot with the session
+/// (the built-in emulator without a state file keeping them powered; a firmware profile, the
+/// allocator on, a role bound by unique ID).
+bool allocates_on_cold_bus(const Config& config);
+
 /// Refuses, before anything starts, input with which the session cannot do what it was asked:
-/// an invalid config; a duration that is not finite or ends before the loop would close; a
+/// an invalid config; a duration that is not finite or ends before the loop would close (the
+/// pre-arm checks, with the allocator's listening time on a cold bus, then calibration and
+/// spool-up; a session whose checks take longer is ended before arming by the session); a
 /// profile whose peak is beyond safety.tilt_limit_rad or rig.stop_angle_rad, or whose frequency
 /// is beyond the Nyquist frequency of control.step_s; a fault whose magnitude takes the rig
 /// outside the config's ranges, that starts after the session's end, names an ESC index not in

@@ -87,6 +87,12 @@ struct BenchNodeCounters {
 /// few steps rather than in one burst (the tx queue's length is checked against it).
 inline constexpr int kInfoRequestsPerPoll = 2;
 
+/// How long the allocator listens after the bench starts before it answers any allocation
+/// request: every node already on the bus sends NodeStatus at least once a second (DSDL
+/// NodeStatus MAX_BROADCASTING_PERIOD_MS = 1000), so after this each one has been heard and no
+/// ID it holds is given out again. On a cold bus no role has an ID before it.
+inline constexpr std::uint64_t kListenBeforeAllocatingUs = 1'100'000;
+
 /// Where the operator's service call is (BenchNode::start_call).
 enum class CallState : std::uint8_t {
   kIdle,      ///< None started yet.
