@@ -305,8 +305,13 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
 // A WebSocket client of /api/stream on loopback.
 class StreamClient {
  public:
-  StreamClient(std::uint16_t port, const std::string& target) : ws_(ioc_) {
+  /// `origin`: the Origin header a browser would send; empty: none (not a browser).
+  StreamClient(std::uint16_t port, const std::string& target, const std::string& origin = "")
+      : ws_(ioc_) {
     beast::get_lowest_layer(ws_).connect({asio::ip::make_address("127.0.0.1"), port});
+    if (!origin.empty())
+      ws_.set_option(websocket::stream_base::decorator(
+          [origin](websocket::request_type& req) { req.set(http::field::origin, origin); }));
     ws_.handshake(fmt::format("127.0.0.1:{}", port), target);
   }
   nlohmann::json read() {
@@ -542,11 +547,14 @@ TEST(LiveServer, StopWithoutTheTokenIsRefusedWithItSpoolsDownLikeSigint) {
   EXPECT_EQ(stop(port, {}).status, 403) << "no token";
   EXPECT_EQ(stop(port, {{"X-Axisbench-Token", "wrong"}}).status, 403);
   EXPECT_EQ(stop(port, {{"X-Axisbench-Token", server.token() + "0"}}).status, 403);
-  EXPECT_EQ(
-      stop(port, {{"X-Axisbench-Token", server.token()}, {"Origin", "http://evil.example"}}).status,
-      403)
-      << "a page of another origin, even one that learned the token";
+  const auto foreign =
+      stop(port, {{"X-Axisbench-Token", server.token()}, {"Origin", "http://evil.example"}});
+  EXPECT_EQ(foreign.status, 403) << "a page of another origin, even one that learned the token";
+  EXPECT_NE(foreign.body.find("Origin 'http://evil.example'"), std::string::npos)
+      << "the answer blames the Origin, not the token: " << foreign.body;
+  EXPECT_EQ(foreign.body.find("token"), std::string::npos) << foreign.body;
   EXPECT_EQ(server.counters().stop_refused, 4u);
+  EXPECT_EQ(server.counters().origin_refused, 1u);
   EXPECT_EQ(signals.stops.load(), 0);
   const double t_before = status_of(port)["t_s"].get<double>();
   bool went_on = false;
@@ -809,6 +817,22 @@ std::string long_header_request(std::uint16_t port, std::size_t header_bytes) {
                      std::string(header_bytes, 'a'));
 }
 
+// A WebSocket upgrade of `target` as a browser sends it, with `extra` header lines (each ending
+// in \r\n).
+std::string upgrade_request(std::uint16_t port, const std::string& target,
+                            const std::string& extra = "") {
+  return fmt::format(
+      "GET {} HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+      "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n{}\r\n",
+      target, port, extra);
+}
+
+// The body of the first response in `raw`.
+std::string body_of_raw(const std::string& raw) {
+  const auto end = raw.find("\r\n\r\n");
+  return end == std::string::npos ? std::string() : raw.substr(end + 4);
+}
+
 // Opens `n` connections to be held; raises this process's open-file limit when it is too low
 // for them (a Debian login's soft limit is 1024; the hard limit is far above).
 std::vector<std::unique_ptr<RawConnection>> hold_connections(std::uint16_t port, int n) {
@@ -895,11 +919,7 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
 
   // A WebSocket that asks for every row and never reads.
   RawConnection stalled(port, 4096);
-  stalled.send_all(fmt::format(
-      "GET /api/stream?rate=100000 HTTP/1.1\r\nHost: 127.0.0.1:{}\r\nUpgrade: websocket\r\n"
-      "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-      "Sec-WebSocket-Version: 13\r\n\r\n",
-      port));
+  stalled.send_all(upgrade_request(port, "/api/stream?rate=100000"));
   wait_for_clients(server, 1);
 
   // Malformed requests and very long headers, a hundred of each.
@@ -969,6 +989,190 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
   EXPECT_EQ(json["counters"]["overruns"].get<std::uint64_t>(), 0u);
   EXPECT_EQ(c.rows_pushed + c.ring_dropped, steps);
   EXPECT_GT(c.client_rows_dropped, 0u) << "the stalled client's rows were dropped, counted";
+}
+
+// A page of another site (any page the operator opens) neither watches the session nor learns
+// what it streams; a request naming two hosts or two origins is refused, not read by its first.
+TEST(LiveServer, AStreamFromAnotherSitesPageOrAHeaderGivenTwiceIsRefused) {
+  OperatorSignals signals;
+  LiveServer server(loopback_any_port(), signals);
+  const auto port = server.port();
+  {
+    RawConnection evil(port);
+    evil.send_all(upgrade_request(port, "/api/stream", "Origin: http://evil.example\r\n"));
+    const auto [raw, end] = evil.read_to_end();
+    EXPECT_EQ(status_of_raw(raw), 403) << raw;
+    EXPECT_NE(body_of_raw(raw).find("Origin 'http://evil.example'"), std::string::npos) << raw;
+    EXPECT_EQ(end, RawConnection::End::closed);
+  }
+  EXPECT_EQ(server.counters().origin_refused, 1u);
+  EXPECT_EQ(server.counters().stream_clients, 0u);
+  {
+    // The page's own Origin, and none (not a browser): accepted, and rows come.
+    StreamClient own(port, "/api/stream", fmt::format("http://127.0.0.1:{}", port));
+    StreamClient plain(port, "/api/stream");
+    wait_for_clients(server, 2);
+    SessionRow row;
+    row.step = 7;
+    row.t_s = 0.14;
+    server.row_sink().on_row(row);
+    EXPECT_EQ(own.read()["rows"][0]["step"], 7);
+    EXPECT_EQ(plain.read()["rows"][0]["step"], 7);
+  }
+  const std::string host = fmt::format("Host: 127.0.0.1:{}\r\n", port);
+  const std::string stop_head = "POST /api/stop HTTP/1.1\r\n" + host +
+                                "X-Axisbench-Token: " + server.token() +
+                                "\r\nContent-Length: 0\r\n";
+  struct Case {
+    const char* what;
+    std::string bytes;
+    const char* says;
+  };
+  const std::vector<Case> cases = {
+      {"ours, then another Host",
+       "GET /api/status HTTP/1.1\r\n" + host + "Host: evil.example\r\n\r\n", "two Host headers"},
+      {"another Host, then ours",
+       "GET /api/status HTTP/1.1\r\nHost: evil.example\r\n" + host + "\r\n", "two Host headers"},
+      {"a stream with two Hosts", upgrade_request(port, "/api/stream", host), "two Host headers"},
+      {"a stop with our Origin, then another",
+       stop_head + fmt::format("Origin: http://127.0.0.1:{}\r\n", port) +
+           "Origin: http://evil.example\r\n\r\n",
+       "two Origin headers"},
+  };
+  for (const auto& c : cases) {
+    RawConnection connection(port);
+    connection.send_all(c.bytes);
+    const auto [raw, end] = connection.read_to_end();
+    EXPECT_EQ(status_of_raw(raw), 400) << c.what << ": " << raw;
+    EXPECT_NE(body_of_raw(raw).find(c.says), std::string::npos) << c.what << ": " << raw;
+    EXPECT_EQ(end, RawConnection::End::closed) << c.what;
+  }
+  EXPECT_EQ(server.counters().bad_requests, cases.size());
+  EXPECT_EQ(signals.stops.load(), 0) << "nothing of this stopped anything";
+}
+
+// The stop, or `what` failed, as an answer of status 0 (so that a test that fails says so and
+// goes on to end its session).
+template <class Ask>
+Reply answered(const char* what, Ask ask) {
+  try {
+    return ask();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << what << " was not answered: " << e.what();
+    return {};
+  }
+}
+
+// More viewers than the cap, none of them reading: the oldest make room, the connections left
+// to the page still answer the status and take the STOP.
+TEST(LiveServer, ViewersThatNeverReadCannotKeepTheStopOut) {
+  OperatorSignals signals;
+  LiveOptions lo = loopback_any_port();
+  lo.client_queue_bytes = 64 * 1024;
+  LiveServer server(lo, signals);
+  const auto port = server.port();
+  auto o = virtual_session("live_viewer_cap", 7200.0);  // stopped below
+  o.profile_spec = "hold:value=0";
+  o.watcher = &server;
+  ProcedureResult result;
+  std::thread loop([&] { result = run_session(o, signals); });
+  EXPECT_TRUE(wait_for_state(port, "closed_loop"));
+  const auto cap = static_cast<std::uint64_t>(lo.max_connections - LiveOptions::kStopReserve);
+  const auto viewers = static_cast<std::uint64_t>(lo.max_connections) + 4;
+  {
+    std::vector<std::unique_ptr<RawConnection>> held;
+    for (std::uint64_t i = 1; i <= viewers; ++i) {
+      held.push_back(std::make_unique<RawConnection>(port, 4096));
+      held.back()->send_all(upgrade_request(port, "/api/stream?rate=1000"));
+      // One at a time: each is a viewer (having closed the oldest) before the next comes.
+      const bool taken = poll_until(2000, [&] {
+        const auto c = server.counters();
+        return c.stream_clients + c.stream_evicted == i;
+      });
+      if (!taken) {
+        ADD_FAILURE() << "viewer " << i << " was not taken";
+        break;
+      }
+    }
+    const auto c = server.counters();
+    EXPECT_EQ(c.stream_clients, cap);
+    EXPECT_EQ(c.stream_evicted, viewers - cap) << "the oldest viewers made room";
+    EXPECT_EQ(c.connections_refused, 0u);
+    EXPECT_NE(held.front()->read_to_end().second, RawConnection::End::timed_out)
+        << "the server closed the oldest viewer";
+    EXPECT_EQ(answered("the status", [&] { return get(port, "/api/status"); }).status, 200);
+    const auto stopped = answered("the stop", [&] {
+      return stop(port, {{"X-Axisbench-Token", server.token()},
+                         {"Origin", fmt::format("http://127.0.0.1:{}", port)}});
+    });
+    EXPECT_EQ(stopped.status, 200) << stopped.body;
+    EXPECT_EQ(signals.stops.load(), 1);
+    if (signals.stops.load() == 0) signals.request_stop(0);  // a failed test ends its session
+  }
+  loop.join();
+  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  const auto json = testing::read_json(result.folder / "session.json");
+  EXPECT_EQ(json["end_state"], "disarmed");
+  EXPECT_TRUE(json["operator_stop"].get<bool>());
+  EXPECT_EQ(json["stop_signal"], "stop request");
+  EXPECT_EQ(json["counters"]["live"]["stream_evicted"], viewers - cap);
+  EXPECT_EQ(json["counters"]["live"]["stop_requests"], 1u);
+}
+
+// Every slot the viewers leave taken by a client that asked for a big file and never reads its
+// answer: the STOP closes the oldest of them rather than being shut out.
+TEST(LiveServer, AnswersNeverReadCannotKeepTheStopOutEither) {
+  const auto dir = testing::fresh_dir("live_big_plot_library");
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir / "dygraph.min.js") << std::string(8u << 20, 'x');  // beyond socket buffers
+  std::ofstream(dir / "dygraph.min.css") << "p {}";
+  OperatorSignals signals;
+  LiveOptions lo = loopback_any_port();
+  lo.plot_library_dir = dir;
+  lo.client_queue_bytes = 64 * 1024;
+  LiveServer server(lo, signals);
+  const auto port = server.port();
+  const auto cap = static_cast<std::uint64_t>(lo.max_connections - LiveOptions::kStopReserve);
+  const auto all = static_cast<std::uint64_t>(lo.max_connections);
+  std::vector<std::unique_ptr<RawConnection>> held;
+  for (std::uint64_t i = 0; i < all; ++i) {
+    held.push_back(std::make_unique<RawConnection>(port, 4096));
+    held.back()->send_all(i < cap ? upgrade_request(port, "/api/stream")
+                                  : fmt::format("GET /lib/dygraphs/dygraph.min.js HTTP/1.1\r\n"
+                                                "Host: 127.0.0.1:{}\r\n\r\n",
+                                                port));
+  }
+  EXPECT_TRUE(poll_until(2000, [&] { return server.counters().http_requests == all; }));
+  EXPECT_EQ(server.counters().stream_clients, cap);
+  EXPECT_EQ(server.counters().connections_open, all) << "every slot taken";
+  const auto stopped = answered("the stop", [&] {
+    return stop(port, {{"X-Axisbench-Token", server.token()}});
+  });
+  EXPECT_EQ(stopped.status, 200) << stopped.body;
+  EXPECT_EQ(signals.stops.load(), 1);
+  EXPECT_EQ(server.counters().connections_evicted, 1u) << "one answer never read made room";
+  EXPECT_EQ(server.counters().connections_refused, 0u);
+  EXPECT_EQ(server.counters().stream_clients, cap) << "no viewer was closed for it";
+}
+
+TEST(LiveServer, AStreamViewerCapThatLeavesStopNoConnectionIsRefused) {
+  OperatorSignals signals;
+  for (const int cap : {-1, 64, 65}) {
+    LiveOptions lo = loopback_any_port();
+    lo.max_stream_clients = cap;
+    try {
+      LiveServer server(lo, signals);
+      ADD_FAILURE() << "a cap of " << cap << " was taken";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("[1, max_connections - 1 = 63]"), std::string::npos)
+          << e.what();
+    }
+  }
+  LiveOptions lo = loopback_any_port();
+  lo.max_connections = 8;  // the default reserve would leave viewers none
+  EXPECT_THROW(LiveServer(lo, signals), std::invalid_argument);
+  lo.max_stream_clients = 7;
+  EXPECT_NO_THROW(LiveServer(lo, signals));
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -14,6 +14,7 @@
 #include <functional>
 #include <future>
 #include <list>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange
@@ -206,6 +207,18 @@ std::string query_value(std::string_view target, std::string_view key) {
   return {};
 }
 
+// LiveOptions::max_stream_clients, 0 resolved; one that leaves STOP no connection is refused.
+int resolved_stream_cap(const LiveOptions& o) {
+  const int cap = o.max_stream_clients != 0 ? o.max_stream_clients
+                                            : o.max_connections - LiveOptions::kStopReserve;
+  if (cap < 1 || cap >= o.max_connections)
+    throw std::invalid_argument(fmt::format(
+        "the live view's stream viewer cap {} must be in [1, max_connections - 1 = {}], so that "
+        "STOP always finds a connection",
+        cap, o.max_connections - 1));
+  return cap;
+}
+
 nlohmann::json to_json(const LiveCounters& c) {
   return {{"rows_pushed", c.rows_pushed},
           {"ring_dropped", c.ring_dropped},
@@ -216,6 +229,8 @@ nlohmann::json to_json(const LiveCounters& c) {
           {"stop_requests", c.stop_requests},
           {"stop_refused", c.stop_refused},
           {"host_refused", c.host_refused},
+          {"origin_refused", c.origin_refused},
+          {"stream_evicted", c.stream_evicted},
           {"not_found", c.not_found},
           {"bad_method", c.bad_method},
           {"connections_refused", c.connections_refused},
@@ -276,6 +291,7 @@ struct LiveServer::Impl {
         token(o.token.empty() ? random_token() : o.token),
         ring(o.ring_capacity),
         batch(o.ring_capacity),
+        stream_cap(resolved_stream_cap(o)),
         acceptor(ioc),
         drain_timer(ioc),
         work(asio::make_work_guard(ioc)) {
@@ -294,6 +310,13 @@ struct LiveServer::Impl {
   nlohmann::json status_json() const;
   LiveCounters snapshot() const;
   bool host_allowed(std::string_view host) const;
+  /// Why `req` is refused before any route looks at it (a Host or Origin given twice: 400; a
+  /// Host not naming this server: 403), counted; nothing when it may go on.
+  std::optional<std::pair<http::status, std::string>> screen(
+      const http::request<http::string_body>& req);
+  /// Why a stop or a stream (`what`) is refused for its Origin, counted; "" when the Origin is
+  /// absent (not a browser) or this server's own page.
+  std::string foreign_origin(const http::request<http::string_body>& req, std::string_view what);
   http::response<http::string_body> handle(const http::request<http::string_body>& req);
   void take(const SessionRow& row);
 
@@ -315,19 +338,27 @@ struct LiveServer::Impl {
 
   std::atomic<std::uint64_t> rows_seen{0}, client_rows_sent{0}, client_rows_dropped{0},
       stream_clients{0}, http_requests{0}, stop_requests{0}, stop_refused{0}, host_refused{0},
-      not_found{0}, bad_method{0}, connections_refused{0}, connections_evicted{0}, bad_requests{0};
+      origin_refused{0}, stream_evicted{0}, not_found{0}, bad_method{0}, connections_refused{0},
+      connections_evicted{0}, bad_requests{0};
   // Changed on this thread only; atomic so that counters() may read it from another.
   std::atomic<int> connections{0};
 
   // Server-thread state.
   std::vector<SessionRow> batch;  ///< rows taken from the ring in one drain
   std::deque<SessionRow> history;
+  /// The WebSocket viewers, oldest first, from their upgrade request on (handshake included).
   std::vector<std::weak_ptr<WsClient>> clients;
-  /// HTTP connections not upgraded to WebSocket, oldest first: at the cap the oldest one waiting
-  /// for a request is closed to make room, so that held or idle connections can never keep a
-  /// STOP from the page out (the WebSocket viewers are never closed for it).
+  /// At most this many viewers (LiveOptions::max_stream_clients, resolved): the other
+  /// connections are left to the page, /api/status and STOP.
+  int stream_cap = 0;
+  /// Closes the oldest viewer (for a newer one beyond stream_cap); false when there is none.
+  bool evict_oldest_viewer();
+  /// HTTP connections not upgraded to WebSocket, oldest first: at the cap the oldest one is
+  /// closed to make room, one waiting for a request first, so that held or idle connections can
+  /// never keep a STOP from the page out (the viewers, below their own cap, are never closed
+  /// for it).
   std::list<std::weak_ptr<HttpConnection>> http_connections;
-  bool evict_oldest_idle();
+  bool evict_oldest_http();
   std::filesystem::path dir;
   bool session_known = false, session_over = false;
   SessionRow last{};
@@ -355,12 +386,15 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       : ws_(std::move(socket)), server_(server), rate_hz_(rate_hz), form_(form) {}
   ~WsClient() { --server_.connections; }
 
+  /// Counts the client among the viewers at once (so that their cap holds during handshakes
+  /// too), then answers the upgrade; the history, then the live rows, once it is accepted.
   void accept(http::request<http::string_body> req) {
+    server_.clients.push_back(weak_from_this());
+    ++server_.stream_clients;
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
-      if (ec) return;
-      self->server_.clients.push_back(self);
-      ++self->server_.stream_clients;
+      if (ec || !self->open_) return self->close();
+      self->accepted_ = true;
       if (self->form_ == StreamForm::binary) self->queue(binary_schema(), true);
       self->offer(self->server_.history.begin(), self->server_.history.end(), nullptr);
       self->read();
@@ -374,6 +408,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   // its rows counted; the next message sent says how many were lost so far.
   template <typename It>
   void offer(It begin, It end, const std::vector<std::string>* json) {
+    if (!accepted_) return;  // its handshake's end offers it the history, these rows included
     constexpr std::uint64_t kRowsPerMessage = 256;
     std::string message;
     std::uint64_t count = 0;
@@ -407,9 +442,12 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   /// at once when it already is).
   void finish(std::function<void()> done) {
     done_ = std::move(done);
-    if (!open_) return close();
+    if (!open_ || !accepted_) return close();
     if (!writing_) close_gracefully();
   }
+
+  /// Closes the connection at once: a newer viewer takes its place (the page reconnects).
+  void evict() { close(); }
 
  private:
   void close_gracefully() {
@@ -509,6 +547,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   std::size_t queued_bytes_ = 0;
   bool writing_ = false;
   bool open_ = true;
+  bool accepted_ = false;  ///< the handshake is done: rows may be written
   std::uint64_t sent_ = 0, dropped_ = 0;
   beast::flat_buffer in_;
   std::function<void()> done_;  ///< set by finish()
@@ -533,6 +572,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
 
   /// True while the connection waits for (or reads) a request: no answer of ours is in flight.
   bool idle() const { return reading_ && !evicted_; }
+  bool evicted() const { return evicted_; }
 
   /// Closes the connection to make room for a newer one; its pending read ends aborted.
   void evict() {
@@ -570,39 +610,44 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     }
     auto req = parser_->release();
     ++server_.http_requests;
+    if (auto refusal = server_.screen(req)) return refuse(refusal->first, refusal->second);
     const std::string_view target(req.target().data(), req.target().size());
-    const std::string_view path = target.substr(0, target.find('?'));
-    if (path == "/api/stream" && websocket::is_upgrade(req) &&
+    if (target.substr(0, target.find('?')) == "/api/stream" && websocket::is_upgrade(req) &&
         server_.options.report_dirs.empty()) {
-      const std::string_view host(req[http::field::host].data(), req[http::field::host].size());
-      if (!server_.host_allowed(host)) {
-        ++server_.host_refused;
-        return refuse(http::status::forbidden, "Host does not name this server");
-      }
-      double rate = server_.options.default_rate_hz;
-      const std::string asked = query_value(target, "rate");
-      char* end = nullptr;
-      if (!asked.empty()) rate = std::strtod(asked.c_str(), &end);
-      if (!asked.empty() && (end != asked.c_str() + asked.size() || !std::isfinite(rate) ||
-                             rate < kMinRateHz || rate > kMaxRateHz)) {
-        return refuse(http::status::bad_request,
-                      fmt::format("rate '{}' must be a number in [{:g}, {:g}] rows/s", asked,
-                                  kMinRateHz, kMaxRateHz));
-      }
-      const std::string form_name = query_value(target, "format");
-      if (!form_name.empty() && form_name != "json" && form_name != "binary")
-        return refuse(http::status::bad_request,
-                      fmt::format("format '{}' must be json or binary", form_name));
-      const auto form = form_name == "binary" ? StreamForm::binary : StreamForm::json;
-      stream_.expires_never();
-      upgraded_ = true;
-      server_.http_connections.erase(slot_);
-      registered_ = false;
-      auto client = std::make_shared<WsClient>(stream_.release_socket(), server_, rate, form);
-      client->accept(std::move(req));
-      return;
+      return upgrade(std::move(req));
     }
     write(server_.handle(req));
+  }
+
+  // /api/stream's upgrade: refused (and closed) for a foreign Origin or a bad query; else the
+  // socket goes to a WsClient, the oldest viewer closed first when the viewers are at their cap.
+  void upgrade(http::request<http::string_body> req) {
+    if (auto why = server_.foreign_origin(req, "stream"); !why.empty())
+      return refuse(http::status::forbidden, why);
+    const std::string_view target(req.target().data(), req.target().size());
+    double rate = server_.options.default_rate_hz;
+    const std::string asked = query_value(target, "rate");
+    char* end = nullptr;
+    if (!asked.empty()) rate = std::strtod(asked.c_str(), &end);
+    if (!asked.empty() && (end != asked.c_str() + asked.size() || !std::isfinite(rate) ||
+                           rate < kMinRateHz || rate > kMaxRateHz)) {
+      return refuse(http::status::bad_request,
+                    fmt::format("rate '{}' must be a number in [{:g}, {:g}] rows/s", asked,
+                                kMinRateHz, kMaxRateHz));
+    }
+    const std::string form_name = query_value(target, "format");
+    if (!form_name.empty() && form_name != "json" && form_name != "binary")
+      return refuse(http::status::bad_request,
+                    fmt::format("format '{}' must be json or binary", form_name));
+    const auto form = form_name == "binary" ? StreamForm::binary : StreamForm::json;
+    if (server_.stream_clients >= static_cast<std::uint64_t>(server_.stream_cap))
+      server_.evict_oldest_viewer();
+    stream_.expires_never();
+    upgraded_ = true;
+    server_.http_connections.erase(slot_);
+    registered_ = false;
+    auto client = std::make_shared<WsClient>(stream_.release_socket(), server_, rate, form);
+    client->accept(std::move(req));
   }
 
   // A stream request refused: one plain answer saying why, then the connection is closed.
@@ -642,11 +687,28 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   std::list<std::weak_ptr<HttpConnection>>::iterator slot_;
 };
 
-bool LiveServer::Impl::evict_oldest_idle() {
-  for (const auto& weak : http_connections) {
-    if (auto connection = weak.lock(); connection && connection->idle()) {
-      connection->evict();
-      ++connections_evicted;
+bool LiveServer::Impl::evict_oldest_http() {
+  // One waiting for a request first; else one still being answered (its request was handled
+  // already: a stop it carried has reached the session), so that clients that never read their
+  // answers cannot hold the slots either.
+  for (const bool idle_only : {true, false}) {
+    for (const auto& weak : http_connections) {
+      auto connection = weak.lock();
+      if (connection && !connection->evicted() && (connection->idle() || !idle_only)) {
+        connection->evict();
+        ++connections_evicted;
+        return true;
+      }
+    }
+  }
+  return false;
+}
+
+bool LiveServer::Impl::evict_oldest_viewer() {
+  for (const auto& weak : clients) {
+    if (auto client = weak.lock(); client && client->open()) {
+      client->evict();
+      ++stream_evicted;
       return true;
     }
   }
@@ -665,6 +727,8 @@ LiveCounters LiveServer::Impl::snapshot() const {
   c.stop_requests = stop_requests.load();
   c.stop_refused = stop_refused.load();
   c.host_refused = host_refused.load();
+  c.origin_refused = origin_refused.load();
+  c.stream_evicted = stream_evicted.load();
   c.not_found = not_found.load();
   c.bad_method = bad_method.load();
   c.connections_refused = connections_refused.load();
@@ -704,10 +768,11 @@ void LiveServer::Impl::accept() {
   acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
     if (ec == asio::error::operation_aborted) return;
     if (!ec) {
-      // At the cap the oldest idle HTTP connection makes room (it is counted out when its
-      // aborted read has run, so `connections` may stand one above the cap meanwhile); with
-      // every slot a WebSocket viewer or busy, the newcomer is closed.
-      if (connections >= options.max_connections && !evict_oldest_idle()) {
+      // At the cap the oldest HTTP connection makes room (it is counted out when its aborted
+      // read or write has run, so `connections` may stand above the cap meanwhile). The viewers
+      // are capped below max_connections, so only while every HTTP one is being closed already
+      // is the newcomer closed.
+      if (connections >= options.max_connections && !evict_oldest_http()) {
         ++connections_refused;
         beast::error_code ignored;
         socket.close(ignored);
@@ -819,6 +884,39 @@ bool LiveServer::Impl::host_allowed(std::string_view host) const {
   return !loopback_only && !hostname.empty() && name == hostname;
 }
 
+std::optional<std::pair<http::status, std::string>> LiveServer::Impl::screen(
+    const http::request<http::string_body>& req) {
+  for (const auto field : {http::field::host, http::field::origin}) {
+    if (req.count(field) > 1) {
+      ++bad_requests;
+      const auto name = http::to_string(field);
+      return std::pair{http::status::bad_request,
+                       fmt::format("two {} headers: which one is meant is ambiguous; send one",
+                                   std::string_view(name.data(), name.size()))};
+    }
+  }
+  if (!host_allowed(
+          std::string_view(req[http::field::host].data(), req[http::field::host].size()))) {
+    ++host_refused;
+    return std::pair{http::status::forbidden, std::string("Host does not name this server")};
+  }
+  return std::nullopt;
+}
+
+// A browser names the page a request comes from in Origin; ours is http:// + the Host it was
+// served under (host_allowed has checked that Host already).
+std::string LiveServer::Impl::foreign_origin(const http::request<http::string_body>& req,
+                                             std::string_view what) {
+  const std::string_view origin(req[http::field::origin].data(), req[http::field::origin].size());
+  const std::string_view host(req[http::field::host].data(), req[http::field::host].size());
+  if (origin.empty() || (origin.starts_with("http://") && origin.substr(7) == host)) return {};
+  ++origin_refused;
+  return fmt::format(
+      "{} refused: Origin '{}' is not this server's page (http://{}); a page of another site "
+      "may not {} the session",
+      what, origin, host, what == "stop" ? "stop" : "watch");
+}
+
 nlohmann::json LiveServer::Impl::status_json() const {
   nlohmann::json j;
   j["session"] = session_known ? nlohmann::json(dir.string()) : nlohmann::json(nullptr);
@@ -887,11 +985,6 @@ http::response<http::string_body> LiveServer::Impl::handle(
   auto text = [&](http::status status, const std::string& body) {
     return answer(status, "text/plain; charset=utf-8", body + "\n");
   };
-  const std::string_view host(req[http::field::host].data(), req[http::field::host].size());
-  if (!host_allowed(host)) {
-    ++host_refused;
-    return text(http::status::forbidden, "Host does not name this server");
-  }
   const std::string_view target(req.target().data(), req.target().size());
   const std::string_view path = target.substr(0, target.find('?'));
   const bool get = req.method() == http::verb::get;
@@ -945,11 +1038,12 @@ http::response<http::string_body> LiveServer::Impl::handle(
   }
   if (path == "/api/stop") {
     if (req.method() != http::verb::post) return wrong_method("POST");
-    const auto origin = req[http::field::origin];
-    const std::string expected = "http://" + std::string(host);
+    if (auto why = foreign_origin(req, "stop"); !why.empty()) {
+      ++stop_refused;
+      return text(http::status::forbidden, why);
+    }
     const std::string_view given(req["X-Axisbench-Token"].data(), req["X-Axisbench-Token"].size());
-    if ((!origin.empty() && std::string_view(origin.data(), origin.size()) != expected) ||
-        !same_token(given, token)) {
+    if (!same_token(given, token)) {
       ++stop_refused;
       return text(http::status::forbidden,
                   "stop refused: the token of this session (X-Axisbench-Token) is needed");

@@ -20,7 +20,13 @@
 // can arm, change gains or start motors: the one thing that reaches the session is a stop.
 // A wrong or missing token is 403 and counted. Against DNS rebinding, every request's Host must
 // name this server by an IP literal, "localhost" or this machine's name (with our port), and a
-// stop's Origin, when the browser sends one, must be that same host.
+// stop's or a stream's Origin, when the browser sends one, must be that same host (a page of
+// another site can neither stop nor watch the session). A request with two Host or two Origin
+// headers is 400: which one is meant is ambiguous.
+//
+// STOP cannot be locked out by held connections: viewers are capped below max_connections
+// (max_stream_clients; a newer viewer closes the oldest), and at the connection cap a newcomer
+// closes the oldest HTTP connection, so a stop always finds a slot.
 //
 // The loop is never delayed: it hands rows to a LiveRing (lock-free, fixed size, drops and counts
 // when full) and nothing else. This thread drains the ring every drain_interval_s, and each
@@ -70,9 +76,16 @@ struct LiveOptions {
   std::size_t ring_capacity = 8192;  ///< rows between the loop and this thread
   double history_s = 10.0;           ///< session time replayed to a client that connects
   std::size_t client_queue_bytes = 4u << 20;  ///< unsent data a client may have before drops
-  /// At the cap the oldest idle HTTP connection is closed for a newcomer (counted as evicted);
-  /// with every slot a WebSocket or busy, the newcomer is closed at once (counted as refused).
+  /// At the cap the oldest HTTP connection (one waiting for a request first, else one still
+  /// being answered) is closed for a newcomer (counted as evicted); with no HTTP connection left
+  /// to close, the newcomer is closed at once (counted as refused).
   int max_connections = 64;
+  /// WebSocket viewers of /api/stream at most; 0: max_connections - kStopReserve (56). The rest of
+  /// max_connections is never a viewer, so the page, /api/status and STOP always find a slot.
+  /// A viewer beyond the cap closes the oldest one (counted as stream_evicted). Must be in
+  /// [1, max_connections - 1]; the constructor refuses anything else.
+  int max_stream_clients = 0;
+  static constexpr int kStopReserve = 8;
   double default_rate_hz = 50.0;  ///< WS rows per second of session time, unless ?rate=
   double drain_interval_s = 0.02;
   std::string token;  ///< the stop token; empty: 128 random bits from std::random_device
@@ -97,12 +110,15 @@ struct LiveCounters {
   std::uint64_t stop_requests = 0;        ///< accepted stops, passed to OperatorSignals
   std::uint64_t stop_refused = 0;         ///< 403: no token or a wrong one, or a foreign Origin
   std::uint64_t host_refused = 0;         ///< 403: a Host that is not this server's (DNS rebinding)
+  std::uint64_t origin_refused = 0;       ///< 403: a stop or a stream of another page's Origin
+  std::uint64_t stream_evicted = 0;       ///< viewers closed for a newer one beyond the cap
   std::uint64_t not_found = 0;            ///< 404
   std::uint64_t bad_method = 0;           ///< 405
-  std::uint64_t connections_refused = 0;  ///< beyond max_connections, no idle one to evict
-  std::uint64_t connections_evicted = 0;  ///< idle HTTP connections closed for a newcomer
+  std::uint64_t connections_refused = 0;  ///< beyond max_connections, no HTTP one to evict
+  std::uint64_t connections_evicted = 0;  ///< HTTP connections closed for a newcomer
   std::uint64_t connections_open = 0;     ///< HTTP and WebSocket connections now (<= the cap)
-  std::uint64_t bad_requests = 0;         ///< 400 malformed or 431 headers too long, then closed
+  std::uint64_t bad_requests = 0;  ///< 400 malformed or a Host or Origin given twice, 431 headers
+                                   ///< too long; then closed
 };
 
 class LiveServer final : public SessionWatcher {
