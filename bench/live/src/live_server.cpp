@@ -354,9 +354,9 @@ struct LiveServer::Impl {
   /// Closes the oldest viewer (for a newer one beyond stream_cap); false when there is none.
   bool evict_oldest_viewer();
   /// HTTP connections not upgraded to WebSocket, oldest first: at the cap the oldest one is
-  /// closed to make room, one waiting for a request first, so that held or idle connections can
-  /// never keep a STOP from the page out (the viewers, below their own cap, are never closed
-  /// for it).
+  /// closed to make room (one waiting for a request first, else one being answered), so that
+  /// held connections can never keep a STOP from the page out (the viewers, below their own
+  /// cap, are never closed for it).
   std::list<std::weak_ptr<HttpConnection>> http_connections;
   bool evict_oldest_http();
   std::filesystem::path dir;
