@@ -24,6 +24,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from plot_common import run, save  # noqa: E402
 
 
 def read_csv(path):
@@ -106,8 +107,7 @@ def main():
     ax_s.grid(True, which="both", alpha=0.3)
     ax_mag.set_title("Loop broken at the plant input (axisbench design)")
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "bode.png"), dpi=110)
-    plt.close(fig)
+    save(fig, os.path.join(out, "bode.png"))
 
     fig, ax = plt.subplots(figsize=(7, 7))
     t = [2 * math.pi * k / 200 for k in range(201)]
@@ -130,9 +130,8 @@ def main():
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(os.path.join(out, "nyquist.png"), dpi=110)
-    plt.close(fig)
+    save(fig, os.path.join(out, "nyquist.png"))
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -13,6 +13,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from plot_common import run, save  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -33,8 +34,7 @@ def main():
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(os.path.join(d, "identify-fit.png"), dpi=110)
-    plt.close(fig)
+    save(fig, os.path.join(d, "identify-fit.png"))
 
     with open(os.path.join(d, "session.csv"), newline="") as f:
         reader = csv.DictReader(f)
@@ -68,10 +68,9 @@ def main():
     for a in (mag, ph):
         a.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(os.path.join(d, "identify-bode.png"), dpi=110)
-    plt.close(fig)
+    save(fig, os.path.join(d, "identify-bode.png"))
     print(f"plot: figures in {d}")
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

@@ -17,6 +17,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from plot_common import run, save  # noqa: E402
 
 ACTIVE = ("closed_loop", "spool_down", "aborted")
 
@@ -66,8 +67,7 @@ def plot_tracking(session_dir, out):
     bottom.grid(True, alpha=0.3)
     fig.suptitle(f"axisbench session {name_of(session_dir)}")
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save(fig, out)
     print(f"plot: {out}")
 
 
@@ -88,8 +88,7 @@ def plot_report_figures(session_dir, out_dir):
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "disturbance.png"), dpi=110)
-    plt.close(fig)
+    save(fig, os.path.join(out_dir, "disturbance.png"))
     # Command against u_ref, with the limit seen in the session.
     fig, ax = plt.subplots(figsize=(10, 4))
     ax.plot(t, series("u_cmd_nm"), color="tab:red", lw=1.0, label="command")
@@ -109,8 +108,7 @@ def plot_report_figures(session_dir, out_dir):
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "command.png"), dpi=110)
-    plt.close(fig)
+    save(fig, os.path.join(out_dir, "command.png"))
     # Loop lateness histogram over every step.
     late = [float(v) for v in cols["loop_late_us"]]
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -120,8 +118,7 @@ def plot_report_figures(session_dir, out_dir):
     ax.set_yscale("log")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "lateness.png"), dpi=110)
-    plt.close(fig)
+    save(fig, os.path.join(out_dir, "lateness.png"))
     print(f"plot: figures in {out_dir}")
 
 
@@ -149,8 +146,7 @@ def plot_compare(out_dir, sessions):
         ax.legend(fontsize=7)
     fig.tight_layout()
     out = os.path.join(out_dir, "errors_overlay.png")
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save(fig, out)
     print(f"plot: {out}")
 
 
@@ -172,4 +168,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    run(main)

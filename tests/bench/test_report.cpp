@@ -1,6 +1,8 @@
 // Report metrics against hand-computed values on small synthetic sessions, and the report of a
 // simulate session against its session.json.
 
+#include <unistd.h>
+
 #include <cmath>
 #include <fstream>
 
@@ -11,6 +13,7 @@
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/record/session_csv.hpp"
 #include "axisbench/record/session_files.hpp"
+#include "disk_test_support.hpp"
 #include "session_test_support.hpp"
 
 namespace axisbench::bench {
@@ -22,15 +25,14 @@ std::filesystem::path synthetic_session(const std::string& name, Response y, dou
   const auto dir = testing::fresh_dir(name);
   std::filesystem::create_directories(dir);
   std::ofstream csv(dir / "session.csv");
-  csv << "t_s,state,target_rad,ref_angle_rad,est_angle_rad,err_est_rad,err_meas_rad,u_ref_nm,u_cmd_"
-         "nm,"
-         "u_sat,dist_est_nm,loop_late_us,true_angle_rad,true_dist_nm\n";
+  csv << "t_s,state,target_rad,ref_angle_rad,est_angle_rad,meas_angle_rad,err_est_rad,err_meas_rad,"
+         "u_ref_nm,u_cmd_nm,u_sat,dist_est_nm,loop_late_us,true_angle_rad,true_dist_nm\n";
   for (int i = 0; i <= static_cast<int>(std::lround(end_s / 0.01)); ++i) {
     const double t = i * 0.01;
     const double target = t >= 1.0 ? 1.0 : 0.0;
     const double v = y(t);
-    csv << fmt::format("{:.2f},closed_loop,{},{},{},{},{},0,{},{},0.1,{},{},0.12\n", t, target,
-                       target, v, target - v, target - v, i % 2 ? 0.5 : -0.5, i == 10 ? 1 : 0,
+    csv << fmt::format("{:.2f},closed_loop,{},{},{},{},{},{},0,{},{},0.1,{},{},0.12\n", t, target,
+                       target, v, v, target - v, target - v, i % 2 ? 0.5 : -0.5, i == 10 ? 1 : 0,
                        10 * (i % 5), v);
   }
   return dir;
@@ -131,6 +133,62 @@ TEST(Report, ComparisonTableHasOneRowASession) {
   int rows = 0;
   while (std::getline(md, line)) rows += line.rfind("| axisbench_test_report_cmp_", 0) == 0;
   EXPECT_EQ(rows, 2);
+}
+
+// The working directory `dir` for the life of the object (a shell's `touch x` would land there).
+class InDirectory {
+ public:
+  explicit InDirectory(const std::filesystem::path& dir)
+      : previous_(std::filesystem::current_path()) {
+    std::filesystem::create_directories(dir);
+    std::filesystem::current_path(dir);
+  }
+  ~InDirectory() { std::filesystem::current_path(previous_); }
+  InDirectory(const InDirectory&) = delete;
+  InDirectory& operator=(const InDirectory&) = delete;
+
+ private:
+  std::filesystem::path previous_;
+};
+
+TEST(Report, AFolderNamedWithAQuoteAndACommandGetsItsFiguresAndRunsNothing) {
+  const auto parent = testing::fresh_dir("report_quote");
+  const auto dir = parent / "it's $(touch x)";
+  std::filesystem::create_directories(dir);
+  std::filesystem::copy(
+      synthetic_session("report_quote_src", [](double t) { return t < 1.0 ? 0.0 : 1.0; }) /
+          "session.csv",
+      dir / "session.csv");
+  const auto cwd = testing::fresh_dir("report_quote_cwd");
+  std::vector<std::string> notes;
+  {
+    InDirectory in(cwd);
+    notes = write_session_report(dir, dir, true);
+  }
+  EXPECT_TRUE(notes.empty()) << notes.front();
+  for (const char* png : {"tracking.png", "disturbance.png", "command.png", "lateness.png"})
+    EXPECT_TRUE(std::filesystem::exists(dir / png)) << png;
+  EXPECT_FALSE(std::filesystem::exists(cwd / "x"));
+  EXPECT_FALSE(std::filesystem::exists(dir / "x"));
+}
+
+TEST(Report, ADiskFullWhileDrawingSaysInOneLineThatTheFiguresWereSkippedAndWhy) {
+  const auto session =
+      synthetic_session("report_full_src", [](double t) { return t < 1.0 ? 0.0 : 1.0; });
+  const auto mount_point = testing::fresh_dir("report_full_disk");
+  testing::TinyDisk disk(mount_point, "1m");
+  if (!disk.mounted()) GTEST_SKIP() << "needs root to mount a tmpfs";
+  // Room for report.json and report.md, none for a figure (tracking.png alone is ~100 KB).
+  ASSERT_TRUE(testing::fill_disk_leaving(mount_point, 48 * 1024));
+  const auto notes = write_session_report(session, mount_point / "out", true);
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_EQ(notes[0].find('\n'), std::string::npos) << notes[0];
+  EXPECT_EQ(notes[0].rfind("figures skipped: plot_session.py failed (exit 1): cannot write ", 0),
+            0u)
+      << notes[0];
+  EXPECT_NE(notes[0].find("No space left on device"), std::string::npos) << notes[0];
+  EXPECT_TRUE(std::filesystem::exists(mount_point / "out" / "report.md"));
+  EXPECT_FALSE(std::filesystem::exists(mount_point / "out" / "tracking.png"));
 }
 
 }  // namespace

@@ -1,15 +1,25 @@
 #include "axisbench/analysis/report.hpp"
 
+#include <fcntl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <array>
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <numeric>
 
 #include <fmt/format.h>
+#include <spawn.h>
 
 #include "axisbench/record/metrics.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/record/session_reader.hpp"
+
+extern char** environ;
 
 #ifndef AXISBENCH_SCRIPTS_DIR
 #define AXISBENCH_SCRIPTS_DIR "scripts"
@@ -39,21 +49,89 @@ std::string scripts_dir() {
   return env != nullptr ? env : AXISBENCH_SCRIPTS_DIR;
 }
 
-std::vector<std::string> run_plotter(const std::string& args) {
+std::vector<std::string> run_plotter(const std::vector<std::string>& args) {
   return run_plot_script("plot_session.py", args);
+}
+
+// What a child wrote on stderr: its last kStderrKept bytes (a traceback's end is what says why).
+constexpr std::size_t kStderrKept = 4096;
+
+void read_tail(int fd, std::string& tail) {
+  std::array<char, 1024> buffer{};
+  for (;;) {
+    const ssize_t n = ::read(fd, buffer.data(), buffer.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return;
+    tail.append(buffer.data(), static_cast<std::size_t>(n));
+    if (tail.size() > kStderrKept) tail.erase(0, tail.size() - kStderrKept);
+  }
+}
+
+// The last non-empty line of `text`, at most 300 characters.
+std::string last_line(const std::string& text) {
+  const auto end = text.find_last_not_of(" \t\r\n");
+  if (end == std::string::npos) return {};
+  const auto start = text.find_last_of('\n', end);
+  const std::string line = text.substr(start == std::string::npos ? 0 : start + 1,
+                                       end - (start == std::string::npos ? 0 : start + 1) + 1);
+  return line.size() > 300 ? line.substr(0, 297) + "..." : line;
+}
+
+struct ChildExit {
+  int status = 0;           ///< waitpid's status
+  std::string stderr_tail;  ///< the last kStderrKept bytes of its stderr
+  int spawn_error = 0;      ///< errno when it could not be started
+};
+
+// Runs `argv` (argv[0] the program's path) with stdout to /dev/null and stderr captured; waits.
+ChildExit run_child(const std::vector<std::string>& argv) {
+  ChildExit out;
+  std::array<int, 2> pipe_fds{};
+  if (::pipe2(pipe_fds.data(), O_CLOEXEC) != 0) {
+    out.spawn_error = errno;
+    return out;
+  }
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_adddup2(&actions, pipe_fds[1], STDERR_FILENO);
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  pid_t pid = -1;
+  out.spawn_error = ::posix_spawn(&pid, args[0], &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  ::close(pipe_fds[1]);
+  if (out.spawn_error == 0) read_tail(pipe_fds[0], out.stderr_tail);
+  ::close(pipe_fds[0]);
+  if (out.spawn_error != 0) return out;
+  while (::waitpid(pid, &out.status, 0) < 0 && errno == EINTR) {
+  }
+  return out;
 }
 
 }  // namespace
 
-std::vector<std::string> run_plot_script(const std::string& script_name, const std::string& args) {
+std::vector<std::string> run_plot_script(const std::string& script_name,
+                                         const std::vector<std::string>& args) {
   const std::string script = scripts_dir() + "/" + script_name;
   if (!std::filesystem::exists(script))
     return {"figures skipped: " + script + " not found (set AXISBENCH_SCRIPTS)"};
-  const std::string command = "/usr/bin/python3 '" + script + "' " + args + " >/dev/null";
-  if (std::system(command.c_str()) != 0) {
-    return {"figures skipped: '" + command + "' failed (python3-matplotlib installed?)"};
-  }
-  return {};
+  std::vector<std::string> argv{"/usr/bin/python3", script};
+  argv.insert(argv.end(), args.begin(), args.end());
+  const ChildExit child = run_child(argv);
+  if (child.spawn_error != 0)
+    return {fmt::format("figures skipped: cannot start {}: {}", argv[0],
+                        std::strerror(child.spawn_error))};
+  if (WIFEXITED(child.status) && WEXITSTATUS(child.status) == 0) return {};
+  const std::string said = last_line(child.stderr_tail);
+  const std::string how = WIFEXITED(child.status)
+                              ? fmt::format("exit {}", WEXITSTATUS(child.status))
+                              : fmt::format("signal {}", WTERMSIG(child.status));
+  std::string note = fmt::format("figures skipped: {} failed ({})", script_name, how);
+  if (!said.empty()) note += ": " + said;
+  if (said.find("matplotlib") != std::string::npos) note += " (python3-matplotlib installed?)";
+  return {note};
 }
 
 std::vector<StepResponse> step_responses(const std::vector<double>& t,
@@ -416,7 +494,7 @@ std::vector<std::string> write_session_report(const std::filesystem::path& dir,
   write_json_atomically(out / "report.json", r);
   write_text(out / "report.md", markdown(r));
   if (!figures) return {};
-  return run_plotter(fmt::format("'{}' --figures '{}'", dir.string(), out.string()));
+  return run_plotter({dir.string(), "--figures", out.string()});
 }
 
 std::vector<std::string> write_comparison_report(const std::vector<std::filesystem::path>& dirs,
@@ -457,8 +535,8 @@ std::vector<std::string> write_comparison_report(const std::vector<std::filesyst
   write_json_atomically(out_dir / "report.json", {{"sessions", all}});
   write_text(out_dir / "report.md", md);
   if (figures) {
-    std::string args = fmt::format("--compare '{}'", out_dir.string());
-    for (const auto& d : dirs) args += " '" + d.string() + "'";
+    std::vector<std::string> args{"--compare", out_dir.string()};
+    for (const auto& d : dirs) args.push_back(d.string());
     for (auto& n : run_plotter(args)) notes.push_back(n);
   }
   return notes;

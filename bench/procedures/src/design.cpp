@@ -131,7 +131,7 @@ DesignResult run_design(const DesignRequest& request) {
     if (!out) throw std::runtime_error("cannot write " + (result.folder / "design.json").string());
   }
   if (request.figures) {
-    result.notes = run_plot_script("plot_design.py", fmt::format("'{}'", result.folder.string()));
+    result.notes = run_plot_script("plot_design.py", {result.folder.string()});
   }
   return result;
 }

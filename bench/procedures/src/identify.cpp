@@ -291,7 +291,7 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
       "limit.\n\n![fit](identify-fit.png)\n![bode](identify-bode.png)\n",
       result.residual_rms, result.fit_percent_holdout, 100 * result.whiteness_fraction, beta);
   std::ofstream(dir / "identify.md") << md;
-  for (const auto& note : run_plot_script("plot_identify.py", "'" + dir.string() + "'"))
+  for (const auto& note : run_plot_script("plot_identify.py", {dir.string()}))
     output_or_silent(options.output).warn("identify: " + note + '\n');
   if (!options.quiet) output_or_silent(options.output).say(md);
   return session;

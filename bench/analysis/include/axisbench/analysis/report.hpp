@@ -32,11 +32,14 @@ std::vector<StepResponse> step_responses(const std::vector<double>& t,
                                          const std::vector<bool>& active, double band = 0.02,
                                          double min_step = 1e-6);
 
-/// Runs the plotting script `script_name` of scripts/ (or of $AXISBENCH_SCRIPTS) with python3
-/// and `args` (given as the shell sees them: quote paths). The one place that calls python.
-/// Returns a note when the figures could not be drawn (script missing, python3 or matplotlib
-/// failing), empty when the script ran.
-std::vector<std::string> run_plot_script(const std::string& script_name, const std::string& args);
+/// Runs the plotting script `script_name` of scripts/ (or of $AXISBENCH_SCRIPTS) as
+/// `/usr/bin/python3 SCRIPT ARGS...`, each of `args` one argument as it is (no shell: any
+/// character of a path is safe), and waits for it. The one place that calls python. Returns a
+/// note when the figures could not be drawn (script missing, python3 not started, the script
+/// failing: the note ends with the last line it wrote on stderr, e.g. "cannot write
+/// out/tracking.png: No space left on device"), empty when the script ran.
+std::vector<std::string> run_plot_script(const std::string& script_name,
+                                         const std::vector<std::string>& args);
 
 /// Every figure of the report of one session folder.
 nlohmann::json session_report(const std::filesystem::path& session_dir);
