@@ -135,6 +135,29 @@ TEST(Report, ComparisonTableHasOneRowASession) {
   EXPECT_EQ(rows, 2);
 }
 
+TEST(Report, AHealthySessionLosesNoMessageOverEachNodesPublishingWindow) {
+  // The default emulated rig: AP_Periph boards that publish only once the bench's allocator gave
+  // them their node IDs, ~3 s into the session.
+  const auto f = testing::run_virtual("report_healthy_bus", "hold:value=0", 12.0);
+  ASSERT_EQ(f.json["counters"]["imu_lost_samples"], 0);
+  ASSERT_TRUE(write_session_report(f.dir, f.dir, false).empty());
+  const auto m = testing::read_json(f.dir / "report.json")["messages"];
+  EXPECT_EQ(m["imu_lost"], 0);
+  EXPECT_EQ(m["esc_status_lost"], 0);
+  EXPECT_NEAR(m["imu_rate_hz"].get<double>(), 200.0, 0.5);
+  const double session_s = f.json["counters"]["steps"].get<double>() * 0.02;
+  EXPECT_LT(m["imu_window_s"].get<double>(), session_s - 1.0);  // the seconds before its ID
+  std::ifstream md(f.dir / "report.md");
+  std::stringstream text;
+  text << md.rdbuf();
+  EXPECT_NE(text.str().find(fmt::format("| RawIMU rate (Hz) / nominal / lost, over (s) | 200.0 / "
+                                        "200 / 0 over {:.2f} |",
+                                        m["imu_window_s"].get<double>())),
+            std::string::npos)
+      << text.str();
+  EXPECT_NE(text.str().find("each node's publishing window"), std::string::npos);
+}
+
 // The working directory `dir` for the life of the object (a shell's `touch x` would land there).
 class InDirectory {
  public:

@@ -356,12 +356,12 @@ TEST(Report, ACsvCutMidLineIsSaidTruncatedWithRatesOverTheSessionAndTheJsonEndSt
   EXPECT_EQ(r["rows"], 400);
   EXPECT_EQ(r["end_state"], "disarmed");  // session.json's word
   EXPECT_EQ(r["csv_last_state"], "closed_loop");
-  // Over the session's steps, not the cut CSV's span: the RawIMU count over 11 s, of which the
-  // first ~3 s the IMU board had no node ID yet (so ~150 Hz, not 200).
+  // Over the IMU board's publishing window in can.log, not the cut CSV's span: from its first
+  // RawIMU (once it had its node ID, ~3 s in) to its last, after the CSV's cut.
   const double imu_hz = r["messages"]["imu_rate_hz"].get<double>();
-  const double over_s = f.json["counters"]["steps"].get<double>() * 0.02;
-  EXPECT_NEAR(imu_hz, f.json["counters"]["raw_imu"].get<double>() / over_s, 0.5);
-  EXPECT_GT(over_s, 11.0);  // the duration, then spool-down and the held zeros
+  EXPECT_NEAR(imu_hz, 200.0, 0.5);
+  EXPECT_EQ(r["messages"]["imu_lost"], 0);
+  EXPECT_GT(r["messages"]["imu_window_s"].get<double>(), 8.0);
   write_session_report(f.dir, f.dir, false);
   const std::string md = slurp(f.dir / "report.md");
   EXPECT_NE(md.find("truncated at t = 7.980 s"), std::string::npos) << md;

@@ -10,11 +10,15 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <numeric>
+#include <set>
 
 #include <fmt/format.h>
 #include <spawn.h>
 
+#include "axisbench/can/candump.hpp"
+#include "axisbench/dronecan/transport.hpp"
 #include "axisbench/record/metrics.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/record/session_reader.hpp"
@@ -190,6 +194,139 @@ std::vector<StepResponse> step_responses(const std::vector<double>& t,
 
 namespace {
 
+// One node's stream of one message type in can.log: its transfers, its first and last, and
+// the transfers its transfer IDs skipped (never on the bus as the bench saw it).
+struct Stream {
+  std::uint64_t transfers = 0, skipped = 0;
+  std::uint64_t first_us = 0, last_us = 0;
+  unsigned last_transfer_id = 0;
+  double window_s() const { return static_cast<double>(last_us - first_us) * 1e-6; }
+  double rate_hz() const {
+    return window_s() > 0 ? static_cast<double>(transfers - 1) / window_s() : 0.0;
+  }
+};
+using StreamKey = std::pair<std::uint16_t, std::uint8_t>;  ///< data type ID, source node
+
+void add_transfer(Stream& s, std::uint64_t t_us, unsigned transfer_id) {
+  if (s.transfers == 0) s.first_us = t_us;
+  // Transfer IDs count modulo 32: a step of more than one is transfers that never arrived; a
+  // step of more than 16 is a restart or a repeat, not losses.
+  const unsigned gap = (transfer_id - s.last_transfer_id - 1U) & 31U;
+  if (s.transfers > 0 && gap <= 16) s.skipped += gap;
+  ++s.transfers;
+  s.last_us = std::max(s.last_us, t_us);
+  s.last_transfer_id = transfer_id;
+}
+
+// The message streams of `types` in the candump log `path` (none when there is no log).
+std::map<StreamKey, Stream> message_streams(const std::filesystem::path& path,
+                                            const std::set<std::uint16_t>& types) {
+  std::map<StreamKey, Stream> out;
+  std::ifstream in(path);
+  if (!in) return out;
+  can::CandumpReader reader(in, path.string());
+  reader.set_max_errors_kept(0);
+  reader.set_give_up_after(100);
+  can::CandumpEntry entry;
+  while (reader.next(entry)) {
+    const can::CanFrame& f = entry.frame;
+    if (!f.extended || f.dlc == 0) continue;
+    const auto id = dronecan::parse_can_id(f.id);
+    if (id.kind != dronecan::TransferKind::kMessage || types.count(id.data_type_id) == 0) continue;
+    const auto tail = dronecan::parse_tail_byte(f.data[f.dlc - 1U]);
+    if (tail.start_of_transfer)
+      add_transfer(out[{id.data_type_id, id.source_node}], f.timestamp_us, tail.transfer_id);
+  }
+  return out;
+}
+
+// Transfers the bench rejected while decoding (the delivered ones are counted beside them).
+std::uint64_t rx_rejections(const nlohmann::json& counters) {
+  std::uint64_t rejected = 0;
+  if (!counters.contains("rx")) return 0;
+  for (const auto& [name, value] : counters["rx"].items()) {
+    if (name != "frames" && name != "transfers" && name != "single_frame_transfers" &&
+        name != "multi_frame_transfers" && name != "anonymous_transfers" &&
+        name != "service_requests" && name != "service_responses") {
+      rejected += value.get<std::uint64_t>();
+    }
+  }
+  return rejected;
+}
+
+// What the bench received of some nodes' streams of one message type: `accepted` of the
+// transfers sent over their publishing windows (each node's first message to its last).
+struct Received {
+  bool in_log = false;  ///< every node's stream is in can.log
+  double rate_hz = 0.0, window_s = 0.0;
+  std::uint64_t lost = 0;
+};
+
+Received received(const std::map<StreamKey, Stream>& streams, std::uint16_t type,
+                  const std::set<std::uint8_t>& nodes, double accepted) {
+  Received r;
+  double on_bus_rate = 0.0, seen = 0.0, sent = 0.0;
+  for (const auto node : nodes) {
+    const auto s = streams.find({type, node});
+    if (s == streams.end() || s->second.transfers < 2) return r;
+    on_bus_rate += s->second.rate_hz();
+    r.window_s = std::max(r.window_s, s->second.window_s());
+    seen += static_cast<double>(s->second.transfers);
+    sent += static_cast<double>(s->second.transfers + s->second.skipped);
+  }
+  r.in_log = !nodes.empty();
+  // Frames on the bus that the bench could not reassemble or decode count as lost too.
+  r.rate_hz = on_bus_rate * std::min(1.0, accepted / seen);
+  r.lost = static_cast<std::uint64_t>(std::max(0.0, sent - accepted));
+  return r;
+}
+
+// RawIMU and ESC Status: rate and losses over each node's publishing window, so the seconds
+// before a node had its ID are not taken for losses. Without a whole can.log: the rates over
+// the session's steps, and only the losses the bench counted itself.
+nlohmann::json message_rates(const std::filesystem::path& dir, const nlohmann::json& session,
+                             const SessionTable& csv) {
+  const auto& c = session["counters"];
+  const auto& can = session["config"]["can"];
+  const auto imu_type = can.value("id_raw_imu", std::uint16_t{1003});
+  const auto esc_type = can.value("id_esc_status", std::uint16_t{1034});
+  const bool log_whole =
+      c.value("frames_dropped_by_recorder", 0) == 0 && c.value("frames_not_written", 0) == 0;
+  const auto streams = log_whole ? message_streams(dir / "can.log", {imu_type, esc_type})
+                                 : std::map<StreamKey, Stream>{};
+  std::set<std::uint8_t> esc_nodes;
+  for (const auto& id : can["esc_node_ids"]) esc_nodes.insert(id.get<std::uint8_t>());
+  const double escs = std::max(1.0, static_cast<double>(can["esc_node_ids"].size()));
+  const Received imu = received(streams, imu_type, {can.value("imu_node_id", std::uint8_t{0})},
+                                c.value("raw_imu", 0.0));
+  const Received esc = received(streams, esc_type, esc_nodes, c.value("esc_status", 0.0));
+  // Without the log: over the steps' time (the counters cover every step, whatever part of
+  // session.csv is left), the CSV's span only without a step count.
+  const auto& config = session["config"];
+  const double step_s = config.contains("control") ? config["control"].value("step_s", 0.0) : 0.0;
+  const double steps = c.value("steps", 0.0);
+  const double span_s = steps > 0 && step_s > 0 ? steps * step_s
+                        : csv.rows > 1          ? csv.at("t_s").back() - csv.at("t_s").front()
+                                                : 0.0;
+  const auto per_s = [span_s](double n) { return span_s > 0 ? n / span_s : 0.0; };
+  nlohmann::json m;
+  m["imu_nominal_hz"] = config["imu"].value("rate_hz", 200.0);
+  m["imu_rate_hz"] = imu.in_log ? imu.rate_hz : per_s(c.value("raw_imu", 0.0));
+  m["imu_window_s"] = imu.in_log ? imu.window_s : span_s;
+  m["imu_lost"] = imu.in_log ? imu.lost : c.value("imu_lost_samples", std::uint64_t{0});
+  m["esc_status_nominal_hz"] = can.value("esc_status_hz", 50.0);
+  m["esc_status_rate_hz"] =
+      esc.in_log ? esc.rate_hz / escs : per_s(c.value("esc_status", 0.0)) / escs;
+  m["esc_status_window_s"] = esc.in_log ? esc.window_s : span_s;
+  m["esc_status_lost"] = esc.in_log ? nlohmann::json(esc.lost) : nlohmann::json(nullptr);
+  m["window"] = imu.in_log && esc.in_log ? "each node's publishing window (its first to its "
+                                           "last message in can.log)"
+                                         : "the session's steps (can.log incomplete or absent)";
+  m["decode_rejections"] = rx_rejections(c);
+  m["decode_errors"] = c.value("decode_errors", 0);
+  return m;
+}
+
 nlohmann::json build_report(const std::filesystem::path& dir) {
   const SessionTable csv = read_session_csv(dir / "session.csv", true);
   nlohmann::json session = nlohmann::json::object();
@@ -318,41 +455,8 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
       {"overruns", session.contains("counters") ? session["counters"].value("overruns", 0) : 0}};
 
   // Message rates and losses (sessions on a bus only).
-  if (session.contains("counters") && session["counters"].contains("raw_imu")) {
-    const auto& c = session["counters"];
-    const auto& config = session["config"];
-    // The counters cover the whole session (every step), whatever part of session.csv is
-    // left, so the rates are over the steps' time; the CSV's span only without a step count.
-    const double counted_steps = c.value("steps", 0.0);
-    const double step_s = config.contains("control") ? config["control"].value("step_s", 0.0) : 0.0;
-    const double span_s = counted_steps > 0 && step_s > 0 ? counted_steps * step_s
-                          : csv.rows > 1                  ? t.back() - t.front()
-                                                          : 0.0;
-    const double imu_rate = config["imu"].value("rate_hz", 200.0);
-    const double esc_rate = config["can"].value("esc_status_hz", 50.0);
-    const double escs = static_cast<double>(config["can"]["esc_node_ids"].size());
-    const double imu_got = c.value("raw_imu", 0.0), esc_got = c.value("esc_status", 0.0);
-    std::uint64_t rejected = 0;
-    if (c.contains("rx")) {
-      for (const auto& [name, value] : c["rx"].items()) {
-        // Delivered transfers are counted beside the rejections: leave them out.
-        if (name != "frames" && name != "transfers" && name != "single_frame_transfers" &&
-            name != "multi_frame_transfers" && name != "anonymous_transfers" &&
-            name != "service_requests" && name != "service_responses") {
-          rejected += value.get<std::uint64_t>();
-        }
-      }
-    }
-    j["messages"] = {
-        {"over_s", span_s},
-        {"imu_rate_hz", span_s > 0 ? imu_got / span_s : 0.0},
-        {"imu_expected", std::floor(span_s * imu_rate)},
-        {"imu_lost", std::max(0.0, std::floor(span_s * imu_rate) - imu_got)},
-        {"esc_status_rate_hz", span_s > 0 ? esc_got / span_s / escs : 0.0},
-        {"esc_status_lost", std::max(0.0, std::floor(span_s * esc_rate) * escs - esc_got)},
-        {"decode_rejections", rejected},
-        {"decode_errors", c.value("decode_errors", 0)}};
-  }
+  if (session.contains("counters") && session["counters"].contains("raw_imu"))
+    j["messages"] = message_rates(dir, session, csv);
   return j;
 }
 
@@ -422,13 +526,18 @@ std::string markdown(const nlohmann::json& r) {
   }
   if (r.contains("messages")) {
     const auto& msg = r["messages"];
-    md += "\n## Bus\n\n| figure | value |\n|---|---|\n";
     md += fmt::format(
-        "| RawIMU rate (Hz) / lost | {:.1f} / {:.0f} |\n| ESC Status rate per ESC (Hz) / lost | "
-        "{:.1f} / {:.0f} |\n"
-        "| decode rejections / undecodable | {} / {} |\n",
-        msg["imu_rate_hz"].get<double>(), msg["imu_lost"].get<double>(),
-        msg["esc_status_rate_hz"].get<double>(), msg["esc_status_lost"].get<double>(),
+        "\n## Bus\n\nRates and losses over {}; lost: transfers sent (transfer IDs seen and "
+        "skipped) that the bench did not receive whole.\n\n| figure | value |\n|---|---|\n",
+        msg["window"].get<std::string>());
+    md += fmt::format(
+        "| RawIMU rate (Hz) / nominal / lost, over (s) | {:.1f} / {:g} / {} over {:.2f} |\n"
+        "| ESC Status rate per ESC (Hz) / nominal / lost, over (s) | {:.1f} / {:g} / {} over "
+        "{:.2f} |\n| decode rejections / undecodable | {} / {} |\n",
+        msg["imu_rate_hz"].get<double>(), msg["imu_nominal_hz"].get<double>(),
+        fmt_or_dash(msg["imu_lost"], "{:.0f}"), msg["imu_window_s"].get<double>(),
+        msg["esc_status_rate_hz"].get<double>(), msg["esc_status_nominal_hz"].get<double>(),
+        fmt_or_dash(msg["esc_status_lost"], "{:.0f}"), msg["esc_status_window_s"].get<double>(),
         msg["decode_rejections"].get<std::uint64_t>(), msg["decode_errors"].dump());
   }
   if (r.contains("dronecan")) {
