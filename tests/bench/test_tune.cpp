@@ -4,6 +4,7 @@
 
 #include <fstream>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "axisbench/cli/cli.hpp"
@@ -78,17 +79,12 @@ name = "table1"
   EXPECT_NEAR(tune["candidates"][2]["margins"]["phase_margin_deg"].get<double>(), 32.5, 0.1);
 }
 
-// Each candidate is held to the base config's design.min_* whatever design.enforce_margins says,
-// and a candidate's own [candidate.set] cannot lower them.
+// Each candidate is held to the base config's design.min_* whatever design.enforce_margins says
+// (a candidate cannot set design.*: the plan is refused, below).
 TEST(Tune, CandidatesBelowTheMinimumMarginsAreRefusedNamingTheMargin) {
   const auto plan = parse_tune_plan(std::string(kManoeuvre) + R"(
 [[candidate]]
 name = "table1"
-[[candidate]]
-name = "lowers-its-own-limit"
-[candidate.set]
-"design.min_gain_margin" = 1.0
-"design.min_phase_margin_deg" = 0.0
 [[candidate]]
 name = "margined"
 feedback_gamma = [0.15, 0.15, 0.15]
@@ -96,20 +92,16 @@ predictor_gamma = [0.3, 0.4, 0.5, 0.6]
 )",
                                     "plan.toml");
   const auto checks = check_candidates(plan, Config{});
-  ASSERT_EQ(checks.size(), 3u);
-  for (const std::size_t i : {0u, 1u}) {
-    EXPECT_FALSE(checks[i].accepted);
-    EXPECT_NE(
-        checks[i].reason.find("gain margin 1.54 (3.8 dB) is below design.min_gain_margin = 2"),
-        std::string::npos)
-        << checks[i].reason;
-    EXPECT_NE(checks[i].reason.find("phase margin 32.5 deg"), std::string::npos)
-        << checks[i].reason;
-  }
+  ASSERT_EQ(checks.size(), 2u);
+  EXPECT_FALSE(checks[0].accepted);
+  EXPECT_NE(checks[0].reason.find("gain margin 1.54 (3.8 dB) is below design.min_gain_margin = 2"),
+            std::string::npos)
+      << checks[0].reason;
+  EXPECT_NE(checks[0].reason.find("phase margin 32.5 deg"), std::string::npos) << checks[0].reason;
   // Margins 2.09 and 35.7 deg: past the margin check (the simulation decides the rest).
-  EXPECT_GE(checks[2].margins.gain_margin, 2.0);
-  EXPECT_GE(checks[2].margins.phase_margin_deg, 35.0);
-  EXPECT_EQ(checks[2].reason.find("stability margins"), std::string::npos) << checks[2].reason;
+  EXPECT_GE(checks[1].margins.gain_margin, 2.0);
+  EXPECT_GE(checks[1].margins.phase_margin_deg, 35.0);
+  EXPECT_EQ(checks[1].reason.find("stability margins"), std::string::npos) << checks[1].reason;
 }
 
 TEST(Tune, EveryCandidateRefusedMeansNothingRuns) {
@@ -152,9 +144,33 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
   EXPECT_EQ(second["outcome"], "completed");
   EXPECT_LE(second["measured"]["err_est_max_rad"].get<double>(), 0.02);
   EXPECT_EQ(tune["best"], "soft-predictor");
+  EXPECT_EQ(second["ranked_by"], "err_true_rms_rad");
+  // tune.md names each error column for the error it is, and the one the ranking uses.
+  std::ifstream tune_md(dir / "tune.md");
+  std::stringstream md;
+  md << tune_md.rdbuf();
+  for (const char* label :
+       {"| predicted err_est max (rad) |", "| measured err_est max / RMS (rad) |",
+        "| measured err_true max / RMS (rad) |", "`err_est`: the reference minus the predictor's",
+        "`err_true`: the reference minus the emulator's true angle",
+        "## Ranking (completed trials, by err_true RMS where emulated, else err_est RMS)",
+        "1. soft-predictor — err_true RMS "})
+    EXPECT_NE(md.str().find(label), std::string::npos) << label << "\n" << md.str();
+  EXPECT_NE(md.str().find(fmt::format("| {:.4f} / {:.4f} | {:.4f} / {:.4f} | completed |",
+                                      second["measured"]["err_est_max_rad"].get<double>(),
+                                      second["measured"]["err_est_rms_rad"].get<double>(),
+                                      second["measured"]["err_true_max_rad"].get<double>(),
+                                      second["measured"]["err_true_rms_rad"].get<double>())),
+            std::string::npos)
+      << md.str();
   // Each trial is its own session folder; the cut one ends at its breach.
   const auto t1 = testing::read_json(dir / "trial-1-firm-feedback" / "session.json");
   EXPECT_EQ(t1["end_state"], "cut_short");
+  // What ran: the session's config (its safety limits, step, bus) with the candidate's gains.
+  const auto tune_session = testing::read_json(dir / "session.json");
+  EXPECT_EQ(t1["config"]["safety"], tune_session["config"]["safety"]);
+  EXPECT_EQ(t1["config"]["control"]["step_s"], tune_session["config"]["control"]["step_s"]);
+  EXPECT_EQ(t1["config"]["control"]["feedback_gamma"], nlohmann::json({0.3, 0.3, 0.3}));
   const auto csv1 = testing::read_csv(dir / "trial-1-firm-feedback" / "session.csv");
   EXPECT_LE(csv1.number(csv1.rows.size() - 1, "t_s"), first["breach"]["t_s"].get<double>());
   const auto csv2 = testing::read_csv(dir / "trial-2-soft-predictor" / "session.csv");
@@ -180,6 +196,51 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
   EXPECT_NE(snippet.str().find("d_cutoff_hz = "), std::string::npos) << snippet.str();
   EXPECT_EQ(config_to_toml(read_back, {"control", "pid", "ladrc"}),
             snippet.str().substr(snippet.str().find('\n') + 1));
+}
+
+// The trials run in one session on the base config: a candidate may set its controller's keys
+// only, and a plan that sets any other key is refused when it is read, naming the key and the
+// keys a candidate may set.
+TEST(Tune, ACandidateSettingAKeyItsTrialWouldNotApplyIsRefusedWhenThePlanIsRead) {
+  for (const std::string key : {"safety.tilt_limit_rad", "safety.tracking_error_limit_rad",
+                                "control.step_s", "control.torque_limit_nm", "can.esc_node_ids",
+                                "emulator.profile", "design.min_gain_margin"}) {
+    SCOPED_TRACE(key);
+    const std::string value = key == "can.esc_node_ids"   ? "[30, 31]"
+                              : key == "emulator.profile" ? "\"am32\""
+                                                          : "0.01";
+    const std::string text = std::string(kManoeuvre) + "[[candidate]]\nname = \"ok\"\n" +
+                             "[[candidate]]\nname = \"bad\"\n[candidate.set]\n\"" + key +
+                             "\" = " + value + "\n";
+    try {
+      parse_tune_plan(text, "plan.toml");
+      FAIL() << "accepted a candidate setting " << key;
+    } catch (const ConfigError& e) {
+      const std::string what = e.what();
+      EXPECT_EQ(e.key(), "candidate[1].set." + key) << what;
+      EXPECT_NE(what.find("'" + key + "' is not a key a candidate may set"), std::string::npos)
+          << what;
+      for (const char* allowed :
+           {"control.feedback_gamma", "control.inertia", "pid.rate_p", "ladrc.observer_bandwidth"})
+        EXPECT_NE(what.find(allowed), std::string::npos) << what;
+      const auto list = what.find("; a candidate may set control.");
+      ASSERT_NE(list, std::string::npos) << what;
+      EXPECT_EQ(what.find("safety.", list), std::string::npos) << what;
+      EXPECT_EQ(what.find("control.step_s", list), std::string::npos) << what;
+    }
+  }
+  // The controller's keys, as `identify` and `tune --search` write them, are read.
+  const auto plan = parse_tune_plan(std::string(kManoeuvre) + R"(
+[[candidate]]
+name = "model"
+[candidate.set]
+"control.controller" = "pid"
+"control.inertia" = 0.05
+"control.actuator_pole" = 12.0
+"pid.rate_p" = 0.3
+)",
+                                    "plan.toml");
+  EXPECT_EQ(plan.candidates.at(0).overrides.size(), 4u);
 }
 
 TEST(Tune, PlanErrorsNameTheKey) {

@@ -1,5 +1,6 @@
 #include "axisbench/procedures/tune.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -35,10 +36,62 @@ double plan_number(const std::string& source, const toml::node& node, const std:
   return *v;
 }
 
+// The keys a candidate may set: its controller's (the gains and the model they are designed
+// on), which its trial applies when its gains take over at a hold. The trials run in one
+// session on the base config, so the session's own keys (control.step_s, the
+// control.torque_limit_nm the loop clamps to, safety.*, can.*, emulator.*, ...) are the base
+// config's for every trial; a candidate that set them would be checked on what never runs.
+bool candidate_may_set(const std::string& key) {
+  if (key == "control.step_s" || key == "control.torque_limit_nm") return false;
+  return key.rfind("control.", 0) == 0 || key.rfind("pid.", 0) == 0 || key.rfind("ladrc.", 0) == 0;
+}
+
+std::string candidate_keys() {
+  std::string keys;
+  for (const auto& name : config_key_names())
+    if (candidate_may_set(name)) keys += (keys.empty() ? "" : ", ") + name;
+  return keys;
+}
+
 std::string toml_text(const toml::node& node) {
   std::ostringstream out;
   node.visit([&out](const auto& value) { out << value; });
   return out.str();
+}
+
+TuneCandidate parse_candidate(const std::string& source, const toml::table& c, std::size_t index) {
+  TuneCandidate candidate;
+  candidate.name = fmt::format("candidate{}", index + 1);
+  for (const auto& [k, v] : c) {
+    const std::string key = fmt::format("candidate[{}].{}", index, k.str());
+    if (k == "name" && v.is_string()) {
+      candidate.name = *v.value<std::string>();
+    } else if (k == "controller" && v.is_string()) {
+      candidate.overrides.push_back("control.controller=" + *v.value<std::string>());
+    } else if (k == "predictor_gamma" || k == "feedback_gamma" || k == "guidance_gamma") {
+      candidate.overrides.push_back("control." + std::string(k.str()) + "=" + toml_text(v));
+    } else if (k == "set" && v.is_table()) {
+      for (const auto& [sk, sv] : *v.as_table()) {
+        const std::string set_key(sk.str());
+        if (!candidate_may_set(set_key))
+          plan_error(source, &sv, key + "." + set_key,
+                     fmt::format("'{}' is not a key a candidate may set: the trials run in one "
+                                 "session on the base config, whose keys other than the "
+                                 "controller's hold for every trial (set it with --set or "
+                                 "--config); a candidate may set {}",
+                                 set_key, candidate_keys()));
+        candidate.overrides.push_back(set_key + "=" + toml_text(sv));
+      }
+    } else {
+      plan_error(source, &v, key,
+                 "unknown (candidate keys: name, controller, predictor_gamma, "
+                 "feedback_gamma, guidance_gamma, set)");
+    }
+  }
+  for (char& ch : candidate.name) {
+    if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-' && ch != '_') ch = '_';
+  }
+  return candidate;
 }
 
 }  // namespace
@@ -99,35 +152,9 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
         plan.search.emplace_back(std::string(k.str()), toml_text(v));
       }
     } else if (name == "candidate" && section.is_array_of_tables()) {
-      std::size_t index = 0;
-      for (const auto& element : *section.as_array()) {
-        const auto& c = *element.as_table();
-        TuneCandidate candidate;
-        candidate.name = fmt::format("candidate{}", index + 1);
-        for (const auto& [k, v] : c) {
-          const std::string key = fmt::format("candidate[{}].{}", index, k.str());
-          if (k == "name" && v.is_string()) {
-            candidate.name = *v.value<std::string>();
-          } else if (k == "controller" && v.is_string()) {
-            candidate.overrides.push_back("control.controller=" + *v.value<std::string>());
-          } else if (k == "predictor_gamma" || k == "feedback_gamma" || k == "guidance_gamma") {
-            candidate.overrides.push_back("control." + std::string(k.str()) + "=" + toml_text(v));
-          } else if (k == "set" && v.is_table()) {
-            for (const auto& [sk, sv] : *v.as_table()) {
-              candidate.overrides.push_back(std::string(sk.str()) + "=" + toml_text(sv));
-            }
-          } else {
-            plan_error(source, &v, key,
-                       "unknown (candidate keys: name, controller, predictor_gamma, "
-                       "feedback_gamma, guidance_gamma, set)");
-          }
-        }
-        for (char& ch : candidate.name) {
-          if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '-' && ch != '_') ch = '_';
-        }
-        plan.candidates.push_back(candidate);
-        ++index;
-      }
+      for (const auto& element : *section.as_array())
+        plan.candidates.push_back(
+            parse_candidate(source, *element.as_table(), plan.candidates.size()));
     } else {
       plan_error(source, &section, name,
                  "unknown section (plan sections: [manoeuvre], [limits], [[candidate]], "
@@ -397,41 +424,137 @@ nlohmann::json check_json(const CandidateCheck& c) {
             {"sat_fraction", c.predicted_sat_fraction}}}};
 }
 
-}  // namespace
-
-ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
-                         const OperatorSignals& signals) {
-  // The manoeuvre and the faults, against the longest session the plan can give, before the
-  // candidates are simulated (run_session checks the session it runs again).
-  check_session_input(
-      options.config,
-      {plan.profile_spec,
-       engage_time_s(options.config) + plan.hold_s +
-           static_cast<double>(plan.candidates.size()) * (plan.trial_s + plan.hold_s) + 60.0,
-       options.faults, false});
-  const auto checks = check_candidates(plan, options.config);
-  std::size_t accepted = 0;
-  ProcedureOutput& output = output_or_silent(options.output);
+// What the pre-check said of each candidate, one line each.
+std::string check_listing(const std::vector<CandidateCheck>& checks) {
   std::string listing =
       fmt::format("tune: checking {} candidates before anything spins\n", checks.size());
   for (const auto& c : checks) {
     if (c.accepted) {
-      ++accepted;
-      fmt::format_to(
-          std::back_inserter(listing),
-          "  accepted  {:<16} u_ref peak {:.3f} N m, predicted err {:.4f} rad, command {:.3f} N "
-          "m\n",
-          c.name, c.u_ref_peak_nm, c.predicted_err_est_max_rad, c.predicted_u_peak_nm);
+      fmt::format_to(std::back_inserter(listing),
+                     "  accepted  {:<16} u_ref peak {:.3f} N m, predicted err_est max {:.4f} rad, "
+                     "command {:.3f} N m\n",
+                     c.name, c.u_ref_peak_nm, c.predicted_err_est_max_rad, c.predicted_u_peak_nm);
     } else {
       fmt::format_to(std::back_inserter(listing), "  REFUSED   {:<16} {}\n", c.name, c.reason);
     }
   }
-  output.say(listing);
-  if (accepted == 0) {
-    output.warn("tune: every candidate was refused; nothing runs\n");
-    return {{}, SessionOutcome::refused, "every candidate was refused by the pre-check"};
+  return listing;
+}
+
+nlohmann::json plan_json(const TunePlan& plan) {
+  nlohmann::json search = nlohmann::json::object();
+  for (const auto& [k, v] : plan.search) search[k] = v;
+  return {{"profile", plan.profile_spec},
+          {"trial_s", plan.trial_s},
+          {"hold_s", plan.hold_s},
+          {"torque_margin", plan.torque_margin},
+          {"max_error_rad", plan.max_error_rad},
+          {"on_breach", plan.stop_on_breach ? "stop" : "continue"},
+          {"search", search}};
+}
+
+// Trial `k` as its own session folder in `dir` (its rows of session.csv, a session.json with
+// the config and gains that ran); returns its tune.json entry. `session` is the tune
+// session's session.json.
+nlohmann::json write_trial(const std::filesystem::path& dir, std::size_t k, const TrialRecord& t,
+                           const CandidateCheck& check, const nlohmann::json& session,
+                           const TunePlan& plan) {
+  nlohmann::json tj = check_json(check);
+  tj["ran"] = t.ran();
+  if (!t.ran()) return tj;
+  const auto trial_dir = dir / fmt::format("trial-{}-{}", k + 1, t.name);
+  std::filesystem::create_directories(trial_dir);
+  write_trial_csv(dir / "session.csv", trial_dir, t.start_s, t.end_s >= 0 ? t.end_s : 1e300);
+  nlohmann::json sj = session;
+  sj["kind"] = "tune-trial";
+  sj["candidate"] = t.name;
+  // The session's config with the candidate's controller keys, the only ones it may set.
+  sj["config"] = config_to_json(check.config);
+  sj["controller"] = controller_design_json(
+      *control::make_controller(check.config.control.controller, controller_params(check.config)));
+  sj["trial"] = {{"start_s", t.start_s}, {"end_s", t.end_s}, {"breached", t.breached}};
+  sj["end_state"] = t.breached ? "cut_short" : (t.end_s >= 0 ? "completed" : "interrupted");
+  sj["abort_reason"] =
+      t.breached ? nlohmann::json(fmt::format(
+                       "tracking error {:+.4f} rad beyond the plan's {:.4f} rad at {:.2f} s",
+                       t.breach_error_rad, plan.max_error_rad, t.breach_s))
+                 : nlohmann::json(nullptr);
+  write_json_atomically(trial_dir / "session.json", sj);
+  tj["folder"] = trial_dir.filename().string();
+  tj["measured"] = {{"err_est_max_rad", t.err_est.max_abs},
+                    {"err_est_rms_rad", t.err_est.rms()},
+                    {"u_peak_nm", t.u_cmd.max_abs}};
+  if (t.has_truth) {
+    tj["measured"]["err_true_max_rad"] = t.err_true.max_abs;
+    tj["measured"]["err_true_rms_rad"] = t.err_true.rms();
   }
-  TuneDirector director(plan, options.config, checks, nullptr);
+  tj["outcome"] = sj["end_state"];
+  if (t.breached) tj["breach"] = {{"t_s", t.breach_s}, {"err_est_rad", t.breach_error_rad}};
+  if (!t.breached && t.end_s >= 0) {
+    // Ranked by the true error where the plant is emulated, else by the estimated one.
+    tj["ranked_by"] = t.has_truth ? "err_true_rms_rad" : "err_est_rms_rad";
+    tj["rank_score_rad"] = tj["measured"][tj["ranked_by"].get<std::string>()];
+  }
+  return tj;
+}
+
+std::string max_rms(const nlohmann::json& measured, const std::string& error) {
+  if (!measured.contains(error + "_max_rad")) return "—";
+  return fmt::format("{:.4f} / {:.4f}", measured[error + "_max_rad"].get<double>(),
+                     measured[error + "_rms_rad"].get<double>());
+}
+
+// tune.md: the candidates with what was predicted and measured, each error column named for
+// the error it is, then the ranking (`ranked`: indices into tune["trials"], best first).
+std::string tune_markdown(const std::string& name, const TunePlan& plan, const nlohmann::json& tune,
+                          const std::vector<CandidateCheck>& checks,
+                          const std::vector<std::size_t>& ranked) {
+  std::string md = fmt::format(
+      "# Tuning session {}\n\nManoeuvre `{}`, {:.1f} s a trial, holds of {:.1f} s; error limit "
+      "{:.4f} rad (on err_est).\n\n",
+      name, plan.profile_spec, plan.trial_s, plan.hold_s, plan.max_error_rad);
+  md +=
+      "## Candidates\n\n`err_est`: the reference minus the predictor's estimate, the error the "
+      "trials are cut on; `err_true`: the reference minus the emulator's true angle (emulated "
+      "rigs only), the error they are ranked on where there is one.\n\n"
+      "| candidate | checked | u_ref peak (N·m) | predicted err_est max (rad) | predicted u peak "
+      "(N·m) | measured err_est max / RMS (rad) | measured err_true max / RMS (rad) | outcome "
+      "|\n|---|---|---|---|---|---|---|---|\n";
+  for (const auto& tj : tune["trials"]) {
+    const nlohmann::json measured = tj.value("measured", nlohmann::json::object());
+    md += fmt::format("| {} | accepted | {:.3f} | {:.4f} | {:.3f} | {} | {} | {} |\n",
+                      tj["name"].get<std::string>(), tj["u_ref_peak_nm"].get<double>(),
+                      tj["predicted"]["err_est_max_rad"].get<double>(),
+                      tj["predicted"]["u_peak_nm"].get<double>(), max_rms(measured, "err_est"),
+                      max_rms(measured, "err_true"), tj.value("outcome", "not run"));
+  }
+  for (const auto& c : checks) {
+    if (!c.accepted)
+      md += fmt::format("| {} | **refused**: {} | | | | | | never run |\n", c.name, c.reason);
+  }
+  md += "\n## Ranking (completed trials, by err_true RMS where emulated, else err_est RMS)\n\n";
+  for (std::size_t i = 0; i < ranked.size(); ++i) {
+    const auto& tj = tune["trials"][ranked[i]];
+    const std::string by = tj["ranked_by"].get<std::string>();
+    md += fmt::format("{}. {} — {} RMS {:.5f} rad\n", i + 1, tj["name"].get<std::string>(),
+                      by.substr(0, by.find("_rms")), tj["rank_score_rad"].get<double>());
+  }
+  return md;
+}
+
+// best.toml: every key of the gain sections, written by the config's own TOML writer, so the
+// file reads back as the config that ran (pid.d_cutoff_hz and all).
+void write_best(const std::filesystem::path& dir, const CandidateCheck& best) {
+  std::ofstream(dir / "best.toml") << fmt::format("# axisbench tune: best candidate '{}' of {}\n",
+                                                  best.name, dir.filename().string())
+                                   << config_to_toml(best.config, {"control", "pid", "ladrc"});
+}
+
+// The one session of the trials: a hold at the manoeuvre's start angle, long enough for every
+// accepted trial and its hold, directed by `director`.
+RunOptions trials_session(const RunOptions& options, const TunePlan& plan,
+                          const std::vector<CandidateCheck>& checks, std::size_t accepted,
+                          TuneDirector& director) {
   RunOptions o = options;
   o.kind = "tune";
   o.director = &director;
@@ -448,112 +571,59 @@ ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
       fmt::format("hold:value={}", Profile::parse(plan.profile_spec, plan.trial_s).at(0.0));
   o.duration_s = engage_time_s(o.config) + plan.hold_s +
                  static_cast<double>(accepted) * (plan.trial_s + plan.hold_s) + 60.0;
+  return o;
+}
+
+}  // namespace
+
+ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
+                         const OperatorSignals& signals) {
+  // The manoeuvre and the faults, against the longest session the plan can give, before the
+  // candidates are simulated (run_session checks the session it runs again).
+  check_session_input(
+      options.config,
+      {plan.profile_spec,
+       engage_time_s(options.config) + plan.hold_s +
+           static_cast<double>(plan.candidates.size()) * (plan.trial_s + plan.hold_s) + 60.0,
+       options.faults, false});
+  const auto checks = check_candidates(plan, options.config);
+  const auto accepted = static_cast<std::size_t>(
+      std::count_if(checks.begin(), checks.end(), [](const auto& c) { return c.accepted; }));
+  ProcedureOutput& output = output_or_silent(options.output);
+  output.say(check_listing(checks));
+  if (accepted == 0) {
+    output.warn("tune: every candidate was refused; nothing runs\n");
+    return {{}, SessionOutcome::refused, "every candidate was refused by the pre-check"};
+  }
+  TuneDirector director(plan, options.config, checks, nullptr);
   const ProcedureResult tune_session =
-      run_session(o, signals, [&director](Recorder& r) { director.set_recorder(&r); });
+      run_session(trials_session(options, plan, checks, accepted, director), signals,
+                  [&director](Recorder& r) { director.set_recorder(&r); });
   const auto& dir = tune_session.folder;
 
   // Each trial as its own session folder, then the ranked comparison.
-  nlohmann::json tune = {{"plan",
-                          {{"profile", plan.profile_spec},
-                           {"trial_s", plan.trial_s},
-                           {"hold_s", plan.hold_s},
-                           {"torque_margin", plan.torque_margin},
-                           {"max_error_rad", plan.max_error_rad},
-                           {"on_breach", plan.stop_on_breach ? "stop" : "continue"},
-                           {"search",
-                            [&plan] {
-                              nlohmann::json j = nlohmann::json::object();
-                              for (const auto& [k, v] : plan.search) j[k] = v;
-                              return j;
-                            }()}}},
+  nlohmann::json tune = {{"plan", plan_json(plan)},
                          {"candidates", nlohmann::json::array()},
                          {"trials", nlohmann::json::array()}};
   for (const auto& c : checks) tune["candidates"].push_back(check_json(c));
   const auto session = read_json_file(dir / "session.json");
   std::vector<std::filesystem::path> trial_dirs;
-  struct Ranked {
-    double score;
-    std::size_t trial;
-  };
-  std::vector<Ranked> ranking;
+  std::vector<std::size_t> ranked;
   const auto& trials = director.trials();
   for (std::size_t k = 0; k < trials.size(); ++k) {
-    const auto& t = trials[k];
-    const auto& check = checks[t.check_index];
-    nlohmann::json tj = check_json(check);
-    tj["ran"] = t.ran();
-    if (t.ran()) {
-      const auto trial_dir = dir / fmt::format("trial-{}-{}", k + 1, t.name);
-      std::filesystem::create_directories(trial_dir);
-      write_trial_csv(dir / "session.csv", trial_dir, t.start_s, t.end_s >= 0 ? t.end_s : 1e300);
-      nlohmann::json sj = session;
-      sj["kind"] = "tune-trial";
-      sj["candidate"] = t.name;
-      sj["config"] = config_to_json(check.config);
-      sj["controller"] = controller_design_json(*control::make_controller(
-          check.config.control.controller, controller_params(check.config)));
-      sj["trial"] = {{"start_s", t.start_s}, {"end_s", t.end_s}, {"breached", t.breached}};
-      sj["end_state"] = t.breached ? "cut_short" : (t.end_s >= 0 ? "completed" : "interrupted");
-      sj["abort_reason"] =
-          t.breached ? nlohmann::json(fmt::format(
-                           "tracking error {:+.4f} rad beyond the plan's {:.4f} rad at {:.2f} s",
-                           t.breach_error_rad, plan.max_error_rad, t.breach_s))
-                     : nlohmann::json(nullptr);
-      write_json_atomically(trial_dir / "session.json", sj);
-      trial_dirs.push_back(trial_dir);
-      tj["folder"] = trial_dir.filename().string();
-      tj["measured"] = {{"err_est_max_rad", t.err_est.max_abs},
-                        {"err_est_rms_rad", t.err_est.rms()},
-                        {"u_peak_nm", t.u_cmd.max_abs}};
-      if (t.has_truth) {
-        tj["measured"]["err_true_max_rad"] = t.err_true.max_abs;
-        tj["measured"]["err_true_rms_rad"] = t.err_true.rms();
-      }
-      tj["outcome"] = sj["end_state"];
-      if (t.breached) tj["breach"] = {{"t_s", t.breach_s}, {"err_est_rad", t.breach_error_rad}};
-      if (!t.breached && t.end_s >= 0)
-        ranking.push_back({t.has_truth ? t.err_true.rms() : t.err_est.rms(), k});
-    }
-    tune["trials"].push_back(tj);
+    auto tj = write_trial(dir, k, trials[k], checks[trials[k].check_index], session, plan);
+    if (tj.contains("folder")) trial_dirs.push_back(dir / tj["folder"].get<std::string>());
+    if (tj.contains("rank_score_rad")) ranked.push_back(k);
+    tune["trials"].push_back(std::move(tj));
   }
-  std::sort(ranking.begin(), ranking.end(),
-            [](const Ranked& a, const Ranked& b) { return a.score < b.score; });
-  std::string md = fmt::format(
-      "# Tuning session {}\n\nManoeuvre `{}`, {:.1f} s a trial, holds of {:.1f} s; error limit "
-      "{:.4f} rad.\n\n",
-      dir.filename().string(), plan.profile_spec, plan.trial_s, plan.hold_s, plan.max_error_rad);
-  md +=
-      "## Candidates\n\n| candidate | checked | u_ref peak (N·m) | predicted err max (rad) | "
-      "predicted u peak (N·m) | measured err max / RMS (rad) | outcome "
-      "|\n|---|---|---|---|---|---|---|\n";
-  for (const auto& tj : tune["trials"]) {
-    const std::string measured =
-        tj.contains("measured")
-            ? fmt::format("{:.4f} / {:.4f}", tj["measured"]["err_est_max_rad"].get<double>(),
-                          tj["measured"]["err_est_rms_rad"].get<double>())
-            : "—";
-    md += fmt::format(
-        "| {} | accepted | {:.3f} | {:.4f} | {:.3f} | {} | {} |\n", tj["name"].get<std::string>(),
-        tj["u_ref_peak_nm"].get<double>(), tj["predicted"]["err_est_max_rad"].get<double>(),
-        tj["predicted"]["u_peak_nm"].get<double>(), measured, tj.value("outcome", "not run"));
-  }
-  for (const auto& c : checks) {
-    if (!c.accepted)
-      md += fmt::format("| {} | **refused**: {} | | | | | never run |\n", c.name, c.reason);
-  }
-  md += "\n## Ranking (completed trials, by RMS error: true where emulated, else estimated)\n\n";
-  for (std::size_t i = 0; i < ranking.size(); ++i) {
-    md += fmt::format("{}. {} — {:.5f} rad\n", i + 1, trials[ranking[i].trial].name,
-                      ranking[i].score);
-  }
-  if (!ranking.empty()) {
-    const auto& best = checks[trials[ranking.front().trial].check_index];
-    std::string snippet = fmt::format("# axisbench tune: best candidate '{}' of {}\n", best.name,
-                                      dir.filename().string());
-    // Every key of the gain sections, written by the config's own TOML writer, so the file
-    // reads back as the config that ran (pid.d_cutoff_hz and all).
-    snippet += config_to_toml(best.config, {"control", "pid", "ladrc"});
-    std::ofstream(dir / "best.toml") << snippet;
+  std::stable_sort(ranked.begin(), ranked.end(), [&tune](std::size_t a, std::size_t b) {
+    return tune["trials"][a]["rank_score_rad"].get<double>() <
+           tune["trials"][b]["rank_score_rad"].get<double>();
+  });
+  std::string md = tune_markdown(dir.filename().string(), plan, tune, checks, ranked);
+  if (!ranked.empty()) {
+    const auto& best = checks[trials[ranked.front()].check_index];
+    write_best(dir, best);
     tune["best"] = best.name;
     md += fmt::format("\nBest: **{}**, gains in `best.toml`.\n", best.name);
   }

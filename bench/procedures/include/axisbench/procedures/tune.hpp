@@ -8,7 +8,11 @@
 // candidates are listed with the reason and never run. The accepted ones then run in one armed
 // session, each trial between holds where the gains change bumplessly; a trial that breaches
 // the error limit is cut short, the loop returns to the last good gains and holds, and the
-// session goes on (or stops, as the plan says). Each trial is written as its own session folder.
+// session goes on (or stops, as the plan says). Each trial is written as its own session folder
+// whose session.json records the config that ran (the base, with the candidate's controller
+// keys). tune.md names each error for what it is: `err_est` (reference minus estimate: the
+// pre-check's prediction and the trial's cut), `err_true` (reference minus the emulator's true
+// angle: the ranking, where the plant is emulated).
 //
 // Plan (TOML):
 //   [manoeuvre]  profile = "square:low=0,high=0.1,period=4"   duration_s = 8.0
@@ -20,7 +24,11 @@
 //   [[candidate]] name = "fast"
 //                controller = "adrc-emc" | "pid" | "ladrc"           (optional)
 //                predictor_gamma = [..4], feedback_gamma = [..3], guidance_gamma = [..3] (optional)
-//                [candidate.set] "pid.rate_p" = 0.3 ...  (any config key, optional)
+//                [candidate.set] "pid.rate_p" = 0.3 ...  (optional) its controller's keys only:
+//                control.* but control.step_s and control.torque_limit_nm, pid.*, ladrc.*; the
+//                trials run in one session on the base config, so any other key (safety.*,
+//                can.*, emulator.*, design.*, ...) is refused when the plan is read, naming it
+//                and the keys a candidate may set
 //   [search]     (optional) how `tune --search` made the plan: its cost, constraints, budget;
 //                kept in tune.json as written, not acted on (tune_search.hpp)
 
