@@ -158,6 +158,21 @@ TEST(Report, AHealthySessionLosesNoMessageOverEachNodesPublishingWindow) {
   EXPECT_NE(text.str().find("each node's publishing window"), std::string::npos);
 }
 
+TEST(Report, AStreamNotInCanLogHasItsRateOverTheStepsAndNoLossesClaimed) {
+  // An AP_Periph ESC board without telemetry sends no esc.Status: the pre-arm check refuses the
+  // session, and the report says which rate is over what.
+  const auto f = testing::run_virtual("report_no_esc_status", "hold:value=0", 12.0, {},
+                                      {"emulator.esc_telemetry=false"});
+  ASSERT_EQ(f.json["counters"]["esc_status"], 0);
+  const auto m = session_report(f.dir)["messages"];
+  EXPECT_TRUE(m["esc_status_lost"].is_null());
+  EXPECT_EQ(m["imu_lost"], 0);
+  EXPECT_NEAR(m["imu_rate_hz"].get<double>(), 200.0, 0.5);
+  EXPECT_NE(m["window"].get<std::string>().find("in can.log) for RawIMU, the session's steps"),
+            std::string::npos)
+      << m["window"];
+}
+
 // The working directory `dir` for the life of the object (a shell's `touch x` would land there).
 class InDirectory {
  public:

@@ -281,6 +281,18 @@ Received received(const std::map<StreamKey, Stream>& streams, std::uint16_t type
   return r;
 }
 
+// What the rates of message_rates() are over, in words.
+std::string messages_window(bool imu_in_log, bool esc_in_log) {
+  const std::string window =
+      "each node's publishing window (its first to its last message in "
+      "can.log)";
+  const std::string steps = "the session's steps (no stream in a whole can.log)";
+  if (imu_in_log && esc_in_log) return window;
+  if (!imu_in_log && !esc_in_log) return steps;
+  return fmt::format("{} for {}, {} for {}", window, imu_in_log ? "RawIMU" : "ESC Status", steps,
+                     imu_in_log ? "ESC Status" : "RawIMU");
+}
+
 // RawIMU and ESC Status: rate and losses over each node's publishing window, so the seconds
 // before a node had its ID are not taken for losses. Without a whole can.log: the rates over
 // the session's steps, and only the losses the bench counted itself.
@@ -319,9 +331,7 @@ nlohmann::json message_rates(const std::filesystem::path& dir, const nlohmann::j
       esc.in_log ? esc.rate_hz / escs : per_s(c.value("esc_status", 0.0)) / escs;
   m["esc_status_window_s"] = esc.in_log ? esc.window_s : span_s;
   m["esc_status_lost"] = esc.in_log ? nlohmann::json(esc.lost) : nlohmann::json(nullptr);
-  m["window"] = imu.in_log && esc.in_log ? "each node's publishing window (its first to its "
-                                           "last message in can.log)"
-                                         : "the session's steps (can.log incomplete or absent)";
+  m["window"] = messages_window(imu.in_log, esc.in_log);
   m["decode_rejections"] = rx_rejections(c);
   m["decode_errors"] = c.value("decode_errors", 0);
   return m;
