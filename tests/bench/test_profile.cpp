@@ -25,6 +25,17 @@ TEST(Profile, EachKindGivesItsValues) {
   EXPECT_NEAR(chirp.at(20.0), 0.1 * std::sin(2.0 * std::numbers::pi * 1.05 * 20.0), 1e-12);
 }
 
+// A baseline's reference is the target: the level its loop closes on and each step of the
+// square count whole against the tracking-error limit, so its default stays within half of it.
+TEST(Profile, TheDefaultOfABaselineStepsWithinHalfTheTrackingErrorLimit) {
+  EXPECT_EQ(default_profile_spec("adrc-emc", 0.1), "square:low=0,high=0.1,period=4");
+  EXPECT_EQ(default_profile_spec("pid", 0.1), "square:low=0,high=0.05,period=4");
+  EXPECT_EQ(default_profile_spec("ladrc", 0.1), "square:low=0,high=0.05,period=4");
+  EXPECT_EQ(default_profile_spec("pid", 0.06), "square:low=0,high=0.03,period=4");
+  EXPECT_EQ(default_profile_spec("pid", 0.5), "square:low=0,high=0.1,period=4");
+  EXPECT_DOUBLE_EQ(Profile::parse(default_profile_spec("pid", 0.1), 10).peak_abs(), 0.05);
+}
+
 TEST(Profile, MalformedSpecsAreRefusedWithTheAcceptedForms) {
   for (const char* bad :
        {"square:low=0,high=0.1", "step:amp=x,at=1", "ramp:rate=1", "sine:amp=0.1,freq=1,phase=2",

@@ -185,10 +185,10 @@ void warn_below_margins(Config& config, bool quiet) {
   if (default_design(config)) {
     config.warnings.push_back(fmt::format(
         "the default {} design{} is below the minimum margins: {} (kept as the default: "
-        "docs/design.md; axisbench tune --search finds gains that meet them)",
+        "docs/design.md; {})",
         config.control.controller,
         config.control.controller == "adrc-emc" ? " (the paper's Table 1)" : "",
-        describe(shortfalls)));
+        describe(shortfalls), margin_remedy(config.control.controller)));
     return;
   }
   const std::string text = fmt::format(
@@ -688,6 +688,10 @@ int exit_status(const ProcedureResult& result) {
   return kExitInternal;
 }
 
+constexpr const char* kProfileHelp =
+    "Target profile (default square:low=0,high=0.1,period=4; for pid and ladrc, whose "
+    "reference is the target, high = half safety.tracking_error_limit_rad, 0.05):\n";
+
 int run_cli(int argc, char** argv) {
   CLI::App app{"axisbench: mono-axial attitude test-bench (ADRC-EMC)"};
   app.require_subcommand(1);
@@ -699,7 +703,7 @@ int run_cli(int argc, char** argv) {
                   kExitOk, kExitInternal, kExitConfig, kExitAborted, kExitPreArm, kExitNode));
 
   CommonOptions common;
-  std::string profile = "square:low=0,high=0.1,period=4";
+  std::string profile;  // empty: default_profile_spec() of the configured controller
   double duration = 20.0;
   std::vector<std::string> faults;
   std::string controller;
@@ -707,10 +711,8 @@ int run_cli(int argc, char** argv) {
   auto* simulate = app.add_subcommand(
       "simulate", "Run the controller against the emulated rig, as fast as the CPU allows");
   add_common_options(*simulate, common);
-  simulate
-      ->add_option("--profile", profile,
-                   std::string("Target profile:\n") + std::string(Profile::forms()))
-      ->capture_default_str();
+  simulate->add_option("--profile", profile,
+                       std::string(kProfileHelp) + std::string(Profile::forms()));
   simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
       ->check(finite_in(0.5, 86400.0))
       ->capture_default_str();
@@ -741,8 +743,7 @@ int run_cli(int argc, char** argv) {
   run->add_option("--can", run_options.can_interface, "CAN interface of the rig (e.g. can0, vcan0)")
       ->check(kInterfaceName);
   run->add_option("--profile", run_options.profile_spec,
-                  std::string("Target profile:\n") + std::string(Profile::forms()))
-      ->capture_default_str();
+                  std::string(kProfileHelp) + std::string(Profile::forms()));
   run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
       ->check(finite_in(0.5, 1e7))
       ->capture_default_str();
@@ -979,8 +980,7 @@ int run_cli(int argc, char** argv) {
         std::cerr << "design: " << d.kind
                   << " is below the minimum margins: " << describe(d.shortfalls)
                   << (default_design(as_run)
-                          ? " (the default design; axisbench tune --search --controller " + d.kind +
-                                " finds gains that meet them)"
+                          ? " (the default design; " + margin_remedy(d.kind) + ")"
                           : std::string())
                   << '\n';
       }

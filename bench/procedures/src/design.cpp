@@ -96,6 +96,13 @@ nlohmann::json design_json(const DesignResult& r) {
           {"designs", designs}};
 }
 
+std::string margin_remedy(std::string_view kind) {
+  if (kind == "ladrc")
+    return "no LADRC design that meets them is known: axisbench tune --search --controller "
+           "ladrc finds none, docs/results.md";
+  return fmt::format("axisbench tune --search --controller {} finds gains that meet them", kind);
+}
+
 DesignResult run_design(const DesignRequest& request) {
   const Config& config = request.config;
   DesignResult result;

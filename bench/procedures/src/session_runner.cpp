@@ -19,6 +19,7 @@
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/session/bench_session.hpp"
 #include "axisbench/session/node_report.hpp"
+#include "axisbench/session/profile.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
 #include "axisbench/transport/socketcan.hpp"
@@ -152,15 +153,18 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   if (!builtin && o.virtual_clock) {
     throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
   }
+  const std::string profile_spec =
+      !o.profile_spec.empty()
+          ? o.profile_spec
+          : default_profile_spec(config.control.controller, config.safety.tracking_error_limit_rad);
   // Refuse bad input (duration, profile, faults, config) before any folder or motor.
-  check_session_input(config,
-                      {o.profile_spec, o.duration_s, o.faults, o.calibrate_only, !loopback});
+  check_session_input(config, {profile_spec, o.duration_s, o.faults, o.calibrate_only, !loopback});
   std::vector<emulator::FaultSpec> faults;
   for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
 
   SessionPlan plan;
   plan.config = config;
-  plan.profile_spec = o.profile_spec;
+  plan.profile_spec = profile_spec;
   plan.duration_s = o.duration_s;
   plan.armed = !loopback && (builtin || o.arm);  // the built-in emulator arms by default
   // One session per CAN interface: held to the return (or the process's end, however it ends).
@@ -252,7 +256,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   if (const transport::CanLinkVerdict* link = rig->interface_check())
     j["can_interface"] = {{"summary", link->summary}, {"warnings", link->warnings}};
   j["armed"] = plan.armed;
-  j["profile"] = o.profile_spec;
+  j["profile"] = profile_spec;
   j["duration_s"] = o.duration_s;
   j["faults"] = o.faults;
   j["seed"] = config.session.seed;

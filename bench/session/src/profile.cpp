@@ -35,6 +35,13 @@ constexpr Bound kFrequency{0.0, Profile::kMaxFrequencyHz, "Hz"};
 
 }  // namespace
 
+std::string default_profile_spec(std::string_view controller, double tracking_error_limit_rad) {
+  constexpr double kHigh = 0.1;
+  const double high =
+      controller == "adrc-emc" ? kHigh : std::min(kHigh, 0.5 * tracking_error_limit_rad);
+  return fmt::format("square:low=0,high={:g},period=4", high);
+}
+
 std::string_view Profile::forms() {
   return "  hold:value=V                     constant V rad\n"
          "  step:amp=A,at=T                  A rad from T s on\n"

@@ -9,6 +9,7 @@
 
 #include <filesystem>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -52,6 +53,12 @@ struct DesignResult {
 /// the controller refuses (validate() refuses those first) or an --out folder that is not
 /// empty; std::runtime_error when the folder cannot be written.
 DesignResult run_design(const DesignRequest& request);
+
+/// What is known of gains for `kind` that meet the minimum margins, for the messages about a
+/// default design below them: `axisbench tune --search` finds such gains for adrc-emc and pid;
+/// for ladrc it finds none (docs/results.md: every margin-feasible LADRC lets the 0.2 N m step
+/// through beyond the tracking-error limit), and no feasible LADRC design is known.
+std::string margin_remedy(std::string_view kind);
 
 /// design.json: the rig, the limits and each controller's margins (NaN as null), shortfalls.
 nlohmann::json design_json(const DesignResult& result);

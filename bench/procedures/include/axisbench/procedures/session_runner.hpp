@@ -46,7 +46,7 @@ class SessionWatcher {
 struct RunOptions {
   Config config;
   std::string can_interface;  ///< empty: the built-in emulator
-  std::string profile_spec = "square:low=0,high=0.1,period=4";
+  std::string profile_spec;   ///< empty: default_profile_spec() of the configured controller
   double duration_s = 20.0;
   bool arm = false;            ///< required on CAN; implied with the built-in emulator
   bool realtime = false;       ///< SCHED_FIFO, mlockall, CPU affinity

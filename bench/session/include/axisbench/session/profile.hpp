@@ -7,6 +7,7 @@
 //   chirp:amp=A,f0=F0,f1=F1[,dur=D]  linear sweep from F0 to F1 Hz over D s (default: the
 //                                   session's duration)
 // Times are seconds from the session's start (the CSV's t_s).
+// default_profile_spec() is the profile of a session that names none.
 
 #include <string>
 #include <string_view>
@@ -51,5 +52,13 @@ class Profile {
   double a_ = 0.0, b_ = 0.0, c_ = 0.0, d_ = 0.0;  // meaning per kind, see parse()
   double offset_s_ = 0.0;
 };
+
+/// The profile of a session given none: a 0 -> 0.1 rad square wave of period 4 s for ADRC-EMC,
+/// whose guidance reference starts at the angle the loop closes on and moves to the target
+/// smoothly. A baseline ("pid", "ladrc") takes the target itself as its reference, so the loop
+/// closing on the high level (the default session closes it at about 6 s, 2 s into a period)
+/// and every step of the square are all tracking error at once: its high level is at most half
+/// `tracking_error_limit_rad` (0.05 rad at the default 0.1), the step tune --search gives them.
+std::string default_profile_spec(std::string_view controller, double tracking_error_limit_rad);
 
 }  // namespace axisbench::bench
