@@ -159,7 +159,10 @@ axisbench_test(test_day_one PREFIX commissioning. commissioning/test_day_one.cpp
 target_link_libraries(test_day_one PRIVATE axisbench_bench)
 
 # docs/rig-setup.md, run (issue 14): every ```console block's commands against the built-in
-# emulator, each checked for its exit status and the output the page shows.
-axisbench_test(test_docs PREFIX docs. docs/test_rig_setup.cpp)
+# emulator, each checked for its exit status and the output the page shows. Every command of
+# README.md and the other docs/*.md run or listed as not run, with the reason
+# (test_doc_commands.cpp); one figure of each generated page made again (test_doc_figures.cpp).
+axisbench_test(test_docs PREFIX docs. docs/test_rig_setup.cpp docs/test_doc_commands.cpp
+               docs/test_doc_figures.cpp)
 target_link_libraries(test_docs PRIVATE axisbench_bench)
 target_compile_definitions(test_docs PRIVATE AXISBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -328,6 +328,32 @@ inline std::vector<std::string> missing_lines(const std::vector<std::string>& sh
   return missing;
 }
 
+/// Makes `dir` (created if need be) the working folder and $HOME of what runs while it lives, and
+/// gives both back however it ends.
+class InFolder {
+ public:
+  explicit InFolder(const std::filesystem::path& dir) {
+    std::filesystem::create_directories(dir);
+    if (const char* h = std::getenv("HOME")) home_ = h;
+    ::setenv("HOME", dir.c_str(), 1);
+    std::filesystem::current_path(dir);
+  }
+  ~InFolder() {
+    std::filesystem::current_path(cwd_);
+    if (home_) {
+      ::setenv("HOME", home_->c_str(), 1);
+    } else {
+      ::unsetenv("HOME");
+    }
+  }
+  InFolder(const InFolder&) = delete;
+  InFolder& operator=(const InFolder&) = delete;
+
+ private:
+  std::filesystem::path cwd_ = std::filesystem::current_path();
+  std::optional<std::string> home_;
+};
+
 /// Runs a page's steps in order in `scratch` (the working folder and $HOME of every command);
 /// one message per failure, naming the page's line.
 inline std::vector<std::string> run_doc(const std::string& page_name, const std::string& page,
@@ -337,26 +363,7 @@ inline std::vector<std::string> run_doc(const std::string& page_name, const std:
   std::vector<std::string> failures;
   for (const auto& p : parsed.problems) failures.push_back(page_name + ":" + p);
   std::filesystem::create_directories(scratch);
-  // The working folder and $HOME of the commands, given back however the steps end.
-  struct Scope {
-    std::filesystem::path cwd = std::filesystem::current_path();
-    std::optional<std::string> home;
-    explicit Scope(const std::filesystem::path& dir) {
-      if (const char* h = std::getenv("HOME")) home = h;
-      ::setenv("HOME", dir.c_str(), 1);
-      std::filesystem::current_path(dir);
-    }
-    ~Scope() {
-      std::filesystem::current_path(cwd);
-      if (home) {
-        ::setenv("HOME", home->c_str(), 1);
-      } else {
-        ::unsetenv("HOME");
-      }
-    }
-    Scope(const Scope&) = delete;
-    Scope& operator=(const Scope&) = delete;
-  } scope(scratch);
+  const InFolder scope(scratch);
   int run = 0;
   for (const auto& step : parsed.steps) {
     const std::string where = fmt::format("{}:{}", page_name, step.line);
