@@ -69,72 +69,140 @@ const std::vector<Documented>& commands() {
       {"README.md", "scripts/test.sh", "", "",
        "root, the whole CTest suite and the qemu VM stage (about 15 min)"},
       // README.md: using it.
-      {"README.md", "build/bench/axisbench run", "readme_run", "", "", 0,
+      {"README.md",
+       "build/bench/axisbench run",
+       "readme_run",
+       "",
+       "",
+       0,
        {"logs/*/session.csv", "logs/*/can.log", "logs/*/session.log", "logs/*/session.json"},
        {"outcome completed (end state disarmed)"}},
-      {"README.md", "build/bench/axisbench run --fault imu-silence@8", "readme_run", "", "", 3,
-       {}, {"ABORT in closed_loop: IMU (node 20) silent", "(all ESCs zeroed)"}},
+      {"README.md",
+       "build/bench/axisbench run --fault imu-silence@8",
+       "readme_run",
+       "",
+       "",
+       3,
+       {},
+       {"ABORT in closed_loop: IMU (node 20) silent", "(all ESCs zeroed)"}},
       {"README.md", "build/bench/axisbench run --can can0", "", "", kRig},
-      {"README.md", "build/bench/axisbench run --can loopback --rt", "readme_run",
+      {"README.md",
+       "build/bench/axisbench run --can loopback --rt",
+       "readme_run",
        "run --can loopback --rt --duration 1",
-       "--duration 1 (default 20, in real time): the dry run is the same from its first step", 0,
-       {}, {"no rig behind the bus", "outcome completed"}},
+       "--duration 1 (default 20, in real time): the dry run is the same from its first step",
+       0,
+       {},
+       {"no rig behind the bus", "outcome completed"}},
       {"README.md",
        "build/bench/axisbench run --can can0 --arm --rt --label step01 --profile step:amp=0.1,at=5",
        "", "", kRig},
       {"README.md",
-       "build/bench/axisbench run --can can0 --arm --rt --set session.wake_ahead_s=0.00015", "",
-       "", kRig},
-      {"README.md", "build/bench/axisbench calibrate --can can0", "readme_rig", "calibrate",
-       "against the built-in emulator (no rig here), as docs.RigSetup runs it", 0,
-       {"logs/calibration.json"}, {"calibrated: gyro bias"}},
-      {"README.md", "build/bench/axisbench nodes --can can0 [--rebind]", "readme_rig", "nodes",
-       "against the built-in emulator (no rig here); --rebind: docs.RigSetup", 0, {},
-       {"2 node(s) heard", "IMU", "ESC 0, 1"}},
-      {"README.md", "build/bench/axisbench tune --plan plan.toml [--fault inertia:1.6]",
-       "readme_tune", "tune --plan plan.toml --fault inertia:1.6 --out tuned",
-       "plan.toml written first (Commands.ReadmeTuneAndIdentify: one candidate, a slow feedback that meets the minimum margins)", 0,
-       {"tuned/tune.json", "tuned/best.toml"}, {"Best: **slower**"}},
-      {"README.md", "build/bench/axisbench identify [--excitation prbs:amp=0.3,band=5]",
-       "readme_tune", "identify --excitation prbs:amp=0.3,band=5 --out id", "--out id", 0,
-       {"id/identified.toml", "id/tune-plan.toml", "id/identify.json"}, {}},
+       "build/bench/axisbench run --can can0 --arm --rt --set session.wake_ahead_s=0.00015", "", "",
+       kRig},
       {"README.md",
-       "build/bench/plant-emulator --can vcan0 [--fault esc-silence:1@10] [--truth t.csv]", "",
-       "",
+       "build/bench/axisbench calibrate --can can0",
+       "readme_rig",
+       "calibrate",
+       "against the built-in emulator (no rig here), as docs.RigSetup runs it",
+       0,
+       {"logs/calibration.json"},
+       {"calibrated: gyro bias"}},
+      {"README.md",
+       "build/bench/axisbench nodes --can can0 [--rebind]",
+       "readme_rig",
+       "nodes",
+       "against the built-in emulator (no rig here); --rebind: docs.RigSetup",
+       0,
+       {},
+       {"2 node(s) heard", "IMU", "ESC 0, 1"}},
+      {"README.md",
+       "build/bench/axisbench tune --plan plan.toml [--fault inertia:1.6]",
+       "readme_tune",
+       "tune --plan plan.toml --fault inertia:1.6 --out tuned",
+       "plan.toml written first (Commands.ReadmeTuneAndIdentify: one candidate, a slow feedback "
+       "that meets the minimum margins)",
+       0,
+       {"tuned/tune.json", "tuned/best.toml"},
+       {"Best: **slower**"}},
+      {"README.md",
+       "build/bench/axisbench identify [--excitation prbs:amp=0.3,band=5]",
+       "readme_tune",
+       "identify --excitation prbs:amp=0.3,band=5 --out id",
+       "--out id",
+       0,
+       {"id/identified.toml", "id/tune-plan.toml", "id/identify.json"},
+       {}},
+      {"README.md",
+       "build/bench/plant-emulator --can vcan0 [--fault esc-silence:1@10] [--truth t.csv]", "", "",
        "vcan0: a kernel with CAN; the VM stage (scripts/vcan-session-tests.sh) runs it"},
       {"README.md", "build/bench/axisbench run --live", "", "", kBrowser},
       {"README.md",
        "build/bench/axisbench simulate --profile square:low=0,high=0.1,period=4 --duration 20",
-       "readme_square", "", "", 0, {"logs/*/session.csv", "logs/*/report.md"},
+       "readme_square",
+       "",
+       "",
+       0,
+       {"logs/*/session.csv", "logs/*/report.md"},
        {"outcome completed (end state disarmed)"}},
       {"README.md",
        "build/bench/axisbench simulate --profile hold:value=0 --duration 10 --fault "
        "torque-step:0.2@6",
        "readme_sim",
        "simulate --profile hold:value=0 --duration 10 --fault torque-step:0.2@6 --out hold",
-       "--out hold: a folder the report below names", 0, {"hold/session.csv"},
+       "--out hold: a folder the report below names",
+       0,
+       {"hold/session.csv"},
        {"outcome completed"}},
       {"README.md",
        "build/bench/axisbench simulate --controller pid --seed 3 --set rig.cog_offset_m=0.004 "
        "--out /tmp/s",
-       "readme_sim", "simulate --controller pid --seed 3 --set rig.cog_offset_m=0.004 --out s",
-       "--out s in the scratch folder", 0, {"s/session.csv", "s/can.log", "s/session.json"},
+       "readme_sim",
+       "simulate --controller pid --seed 3 --set rig.cog_offset_m=0.004 --out s",
+       "--out s in the scratch folder",
+       0,
+       {"s/session.csv", "s/can.log", "s/session.json"},
        {"square:low=0,high=0.05,period=4", "outcome completed (end state disarmed)"}},
-      {"README.md", "build/bench/axisbench decode logs/<session>/can.log [--json]", "readme_sim",
-       "decode s/can.log --json", "the session above (s)", 0, {},
+      {"README.md",
+       "build/bench/axisbench decode logs/<session>/can.log [--json]",
+       "readme_sim",
+       "decode s/can.log --json",
+       "the session above (s)",
+       0,
+       {},
        {"\"type\":\"uavcan.equipment.esc.RawCommand\""}},
-      {"README.md", "build/bench/axisbench report logs/<a> logs/<b> --out /tmp/cmp", "readme_sim",
-       "report s hold --out cmp", "the two sessions above; --out in the scratch folder", 0,
-       {"cmp/report.md", "cmp/report.json"}, {"report: cmp/report.md"}},
-      {"README.md", "build/bench/axisbench config --keys", "readme_rig", "", "", 0, {},
+      {"README.md",
+       "build/bench/axisbench report logs/<a> logs/<b> --out /tmp/cmp",
+       "readme_sim",
+       "report s hold --out cmp",
+       "the two sessions above; --out in the scratch folder",
+       0,
+       {"cmp/report.md", "cmp/report.json"},
+       {"report: cmp/report.md"}},
+      {"README.md",
+       "build/bench/axisbench config --keys",
+       "readme_rig",
+       "",
+       "",
+       0,
+       {},
        {"safety.tracking_error_limit_rad", "control.step_s"}},
-      {"README.md", "build/bench/axisbench config --set control.step_s=0.01", "readme_rig", "",
-       "", 0, {}, {"step_s = 0.01"}},
-      {"README.md", "scripts/plot_session.py logs/<session>", "readme_sim",
+      {"README.md",
+       "build/bench/axisbench config --set control.step_s=0.01",
+       "readme_rig",
+       "",
+       "",
+       0,
+       {},
+       {"step_s = 0.01"}},
+      {"README.md",
+       "scripts/plot_session.py logs/<session>",
+       "readme_sim",
        "!/usr/bin/python3 {src}/scripts/plot_session.py s",
        "the session above (s); needs Debian's python3-matplotlib (scripts/setup.sh installs "
        "it): not run without it",
-       0, {"s/tracking.png"}},
+       0,
+       {"s/tracking.png"}},
       // README.md: builds.
       {"README.md", "scripts/setup.sh release", "", "", kRoot},
       {"README.md", "scripts/setup.sh debug", "", "", kRoot},
@@ -150,16 +218,23 @@ const std::vector<Documented>& commands() {
       {"docs/design.md",
        "axisbench design [--config FILE] [--set key=value]... [--all] [--json] [--out DIR] "
        "[--no-figures]",
-       "design", "design --all --no-figures --out d",
+       "design",
+       "design --all --no-figures --out d",
        "the synopsis with --all and --out; --no-figures: python3-matplotlib is not everywhere",
-       4, {"d/design.json", "d/frequency-adrc-emc.csv", "d/frequency-pid.csv",
-           "d/frequency-ladrc.csv"},
+       4,
+       {"d/design.json", "d/frequency-adrc-emc.csv", "d/frequency-pid.csv",
+        "d/frequency-ladrc.csv"},
        {"design: adrc-emc is below the minimum margins: gain margin 1.54 (3.8 dB)",
         "no LADRC design that meets them is known"}},
       {"docs/design.md",
        "axisbench design --set control.internal_model=exact --set "
        "control.predictor_gamma=[0.4,0.5,0.6,0.7]",
-       "design", "", "", 4, {}, {"1.64", "19.4"}},
+       "design",
+       "",
+       "",
+       4,
+       {},
+       {"1.64", "19.4"}},
       {"docs/design.md",
        "axisbench simulate --profile hold:value=0 --duration 14 --fault torque-step:0.2@8 --set "
        "control.internal_model=exact --set control.predictor_gamma=[0.4,0.5,0.6,0.7]",
@@ -172,7 +247,9 @@ const std::vector<Documented>& commands() {
        "a budget of 8 (200: minutes) from docs/results.md's tuned cascade (the configured gains "
        "are the first candidate, feasible): search.json and the plan are written whatever the "
        "budget",
-       0, {"search/search.json", "search/tune-plan.toml"}, {}},
+       0,
+       {"search/search.json", "search/tune-plan.toml"},
+       {}},
       // docs/live.md.
       {"docs/live.md", "build/bench/axisbench run --live", "", "", kBrowser},
       {"docs/live.md", "build/bench/axisbench run --can can0 --arm --rt --live 0.0.0.0:8765", "",
@@ -233,8 +310,8 @@ std::string joined_words(const std::string& command) {
 }
 
 bool is_program(const std::string& word) {
-  static const std::array<const char*, 8> kTools{"axisbench", "plant-emulator", "sudo",
-                                                 "cyclictest", "python3", "ip", "cmake", "ctest"};
+  static const std::array<const char*, 8> kTools{
+      "axisbench", "plant-emulator", "sudo", "cyclictest", "python3", "ip", "cmake", "ctest"};
   for (const char* prefix : {"build/", "scripts/", "tools/"})
     if (word.rfind(prefix, 0) == 0) return true;
   for (const char* tool : kTools)
@@ -274,31 +351,60 @@ std::vector<Found> page_commands(const std::string& page) {
   return found;
 }
 
-TEST(Commands, EveryShownCommandIsRunOrListed) {
+// What breaks the rule of the top of this file for `texts` (page name -> text) and `listed`:
+// a command shown with no entry (or two), an entry whose command no page shows.
+std::vector<std::string> listing_problems(
+    const std::vector<std::pair<std::string, std::string>>& texts,
+    const std::vector<Documented>& listed) {
   std::vector<std::string> problems;
   std::set<std::string> seen;
-  for (const auto& page : pages()) {
-    for (const auto& f : page_commands(read_page(page))) {
-      int entries = 0;
-      for (const auto& c : commands())
-        if (page == c.page && f.key == joined_words(c.shown)) ++entries;
+  for (const auto& [page, text] : texts) {
+    for (const auto& f : page_commands(text)) {
+      const auto entries = std::count_if(listed.begin(), listed.end(), [&](const Documented& c) {
+        return page == c.page && f.key == joined_words(c.shown);
+      });
       if (entries != 1)
-        problems.push_back(fmt::format("{}:{}: `{}` has {} entries in kCommands (run it, or list "
-                                       "it with the reason it is not run)",
-                                       page, f.line, f.key, entries));
+        problems.push_back(
+            fmt::format("{}:{}: `{}` has {} entries in kCommands (run it, or list "
+                        "it with the reason it is not run)",
+                        page, f.line, f.key, entries));
       seen.insert(page + ": " + f.key);
     }
   }
-  for (const auto& c : commands()) {
+  for (const auto& c : listed) {
     if (seen.count(std::string(c.page) + ": " + joined_words(c.shown)) == 0)
-      problems.push_back(fmt::format("kCommands lists `{}` on {}, which no longer shows it",
-                                     c.shown, c.page));
+      problems.push_back(
+          fmt::format("kCommands lists `{}` on {}, which no longer shows it", c.shown, c.page));
     if (std::string(c.group).empty() && std::string(c.why).empty())
       problems.push_back(fmt::format("`{}` is neither run nor says why not", c.shown));
   }
+  return problems;
+}
+
+TEST(Commands, EveryShownCommandIsRunOrListed) {
+  std::vector<std::pair<std::string, std::string>> texts;
+  for (const auto& page : pages()) texts.emplace_back(page, read_page(page));
+  const auto problems = listing_problems(texts, commands());
   std::string all;
   for (const auto& p : problems) all += p + '\n';
   EXPECT_TRUE(problems.empty()) << all;
+}
+
+TEST(Commands, ACommandNeitherRunNorListedIsNamedAndSoIsAStaleEntry) {
+  const std::string page =
+      "Text.\n\n    build/bench/axisbench simulate --duration 5   # shown\n"
+      "    design: printed output, not a command\n\n"
+      "```sh\nscripts/new.sh \\\n  --flag\n```\n";
+  const std::vector<Documented> listed = {
+      {"page.md", "build/bench/axisbench simulate --duration 5", "", "", "a reason"},
+      {"page.md", "build/bench/axisbench gone", "g", "", ""}};
+  const auto problems = listing_problems({{"page.md", page}}, listed);
+  ASSERT_EQ(problems.size(), 2u);
+  EXPECT_EQ(problems[0],
+            "page.md:7: `scripts/new.sh --flag` has 0 entries in kCommands (run it, or list it "
+            "with the reason it is not run)");
+  EXPECT_EQ(problems[1],
+            "kCommands lists `build/bench/axisbench gone` on page.md, which no longer shows it");
 }
 
 // Whether `pattern` (a path relative to `dir`, one `*` for any one folder) exists.
@@ -349,8 +455,8 @@ std::vector<std::string> check(const Documented& c, const fs::path& dir) {
     std::cout << "not run (no python3-matplotlib): " << c.shown << '\n';
     return {};
   }
-  const testing::Printed p = shown[0] == '!' ? run_shell(shown.substr(1), dir)
-                                              : testing::run_captured(args_of(c), dir);
+  const testing::Printed p =
+      shown[0] == '!' ? run_shell(shown.substr(1), dir) : testing::run_captured(args_of(c), dir);
   std::string printed;
   for (const auto& l : p.out) printed += "  | " + l + '\n';
   for (const auto& l : p.err) printed += "  ! " + l + '\n';
@@ -373,8 +479,8 @@ std::vector<std::string> check(const Documented& c, const fs::path& dir) {
   return failures;
 }
 
-void run_group(const std::string& group, const std::vector<std::pair<std::string, std::string>>&
-                                             files_first = {}) {
+void run_group(const std::string& group,
+               const std::vector<std::pair<std::string, std::string>>& files_first = {}) {
   const fs::path dir = testing::fresh_dir("docs_" + group);
   fs::create_directories(dir);
   for (const auto& [name, text] : files_first) std::ofstream(dir / name) << text;
