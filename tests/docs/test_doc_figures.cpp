@@ -49,11 +49,10 @@ testing::Printed run_in(const fs::path& dir, const std::vector<std::string>& arg
 // hold 6-8 s, the peak command, over the closed-loop rows.
 TEST(Figures, DesignTorqueStepRowIsWhatTheCommandGives) {
   const auto dir = testing::fresh_dir("docs_figure_design");
-  const auto p = run_in(dir, {"simulate", "--profile", "hold:value=0", "--duration", "14",
-                              "--fault", "torque-step:0.2@8", "--set",
-                              "control.internal_model=exact", "--set",
-                              "control.predictor_gamma=[0.4,0.5,0.6,0.7]", "--quiet",
-                              "--no-report", "--out", "s"});
+  const auto p = run_in(
+      dir, {"simulate", "--profile", "hold:value=0", "--duration", "14", "--fault",
+            "torque-step:0.2@8", "--set", "control.internal_model=exact", "--set",
+            "control.predictor_gamma=[0.4,0.5,0.6,0.7]", "--quiet", "--no-report", "--out", "s"});
   ASSERT_EQ(p.code, 0);
   const auto csv = testing::read_csv(dir / "s" / "session.csv");
   double peak = 0.0, upeak = 0.0;
@@ -62,8 +61,8 @@ TEST(Figures, DesignTorqueStepRowIsWhatTheCommandGives) {
     if (csv.text(i, "state") != "closed_loop") continue;
     const double t = csv.number(i, "t_s"), u = csv.number(i, "u_cmd_nm");
     if (t >= 8.0)
-      peak = std::max(peak,
-                      std::abs(csv.number(i, "true_angle_rad") - csv.number(i, "target_rad")));
+      peak =
+          std::max(peak, std::abs(csv.number(i, "true_angle_rad") - csv.number(i, "target_rad")));
     if (t >= 6.0 && t < 8.0) hold.push_back(u);
     upeak = std::max(upeak, std::abs(u));
   }
@@ -107,11 +106,10 @@ TEST(Figures, ResultsTorqueStepTable1RowIsWhatSimulateGives) {
   double err_max = 0.0, u_peak = 0.0, rms_sum = 0.0;
   for (int seed = 1; seed <= 3; ++seed) {
     const std::string out = fmt::format("s{}", seed);
-    const auto p = run_in(dir, {"simulate", "--controller", "adrc-emc", "--profile",
-                                "hold:value=0", "--duration", "14", "--seed",
-                                std::to_string(seed), "--out", out, "--no-report", "--quiet",
-                                "--fault", "torque-step:0.2@8", "--set",
-                                "safety.tracking_error_limit_rad=0.3"});
+    const auto p = run_in(
+        dir, {"simulate", "--controller", "adrc-emc", "--profile", "hold:value=0", "--duration",
+              "14", "--seed", std::to_string(seed), "--out", out, "--no-report", "--quiet",
+              "--fault", "torque-step:0.2@8", "--set", "safety.tracking_error_limit_rad=0.3"});
     ASSERT_EQ(p.code, 0) << seed;
     const auto csv = testing::read_csv(dir / out / "session.csv");
     double sum2 = 0.0;
@@ -131,10 +129,9 @@ TEST(Figures, ResultsTorqueStepTable1RowIsWhatSimulateGives) {
   const auto section = page.find("### 0.2 N m torque step at hold");
   ASSERT_NE(section, std::string::npos);
   const std::string row = row_of(page.substr(section), "| ADRC-EMC (Table 1) |");
-  EXPECT_EQ(row.rfind(fmt::format("| ADRC-EMC (Table 1) | {:.4f} | {:.5f} |", err_max,
-                                  rms_sum / 3.0),
-                      0),
-            0u)
+  EXPECT_EQ(
+      row.rfind(fmt::format("| ADRC-EMC (Table 1) | {:.4f} | {:.5f} |", err_max, rms_sum / 3.0), 0),
+      0u)
       << row;
   EXPECT_NE(row.find(fmt::format("| {:.3f} |", u_peak)), std::string::npos) << row;
 }
