@@ -346,13 +346,13 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(Refusal{"run_one_second",
                               {"run", kVc, "--duration", "1"},
                               {"--duration 1 s ends before the loop closes",
-                               "shortest duration with a closed loop is 3.1 s"}},
+                               "shortest duration with a closed loop is 4.2 s"}},
                       Refusal{"run_real_time_one_second",
                               {"run", "--duration", "1"},
                               {"ends before the loop closes"}},
                       Refusal{"simulate_long_spool_up",
                               {"simulate", "--set", "session.spool_up_s=25", "--duration", "5"},
-                              {"--duration 5 s", "session.spool_up_s = 25 s", "is 27.1 s"}}),
+                              {"--duration 5 s", "session.spool_up_s = 25 s", "is 28.2 s"}}),
     name_of);
 
 // Row 11: every key holding a spec is checked when the config is loaded.
@@ -471,9 +471,8 @@ TEST(CliInput, TheShortestDurationStatedGivesAClosedLoop) {
       "session.calibration_file=" + (testing::fresh_dir("shortest_cal") / "c.json").string();
   for (const std::string command : {"run", "simulate"}) {
     SCOPED_TRACE(command);
-    // Static profile, for now: shortest_session_duration_s() counts the pre-arm checks as two
-    // IMU samples, not the seconds a cold bus with node-ID allocation takes (up to ~5 s with
-    // the default AP_Periph boards), so its figure holds only for static nodes. Not yet fixed.
+    // Static nodes: their checks take the two IMU samples shortest_session_duration_s()
+    // counts. A cold bus's allocation takes longer than its bound: the next test.
     std::vector<std::string> base{command, "--set", "session.spool_up_s=0.5", "--set", cal};
     for (const auto& o : testing::static_nodes()) base.insert(base.end(), {"--set", o});
     if (command == "run") base.push_back(kVc);
@@ -497,6 +496,49 @@ TEST(CliInput, TheShortestDurationStatedGivesAClosedLoop) {
     const auto j = testing::read_json(out / "session.json");
     EXPECT_GT(j["metrics"]["closed_loop_steps"].get<std::uint64_t>(), 0u) << j["metrics"].dump();
   }
+}
+
+// A cold bus (the default AP_Periph boards boot with the session and get their IDs by
+// allocation): the stated shortest duration counts the allocator's listening, and a session
+// whose checks then take longer ends before arming, never spinning a motor, and names the
+// duration that closes the loop; that duration does.
+double duration_from_refusal(const std::string& text) {
+  const std::string marker = "give --duration ";
+  const auto at = text.find(marker);
+  if (at == std::string::npos) return NAN;
+  return std::strtod(text.c_str() + at + marker.size(), nullptr);
+}
+
+TEST(CliInput, OnAColdBusChecksTooLongForTheLoopEndTheSessionBeforeArming) {
+  const std::string cal =
+      "session.calibration_file=" + (testing::fresh_dir("cold_bus_cal") / "c.json").string();
+  const auto refused = cli({"simulate", "--duration", "1", "--set", cal});
+  ASSERT_EQ(refused.code, kExitConfig) << refused.err;
+  const double shortest = shortest_from_message(refused.err);
+  EXPECT_DOUBLE_EQ(shortest, shortest_session_duration_s(Config{}, true));
+  EXPECT_NE(refused.err.find("node-ID allocation"), std::string::npos) << refused.err;
+
+  const auto out = testing::fresh_dir("cold_bus_short");
+  const auto late = cli({"simulate", "--duration", fmt::format("{:g}", shortest), "--set", cal,
+                         "--out", out.string(), "--no-report"});
+  ASSERT_EQ(late.code, kExitPreArm) << late.err;
+  EXPECT_NE(late.out.find("nothing was armed"), std::string::npos) << late.out;
+  const auto j = testing::read_json(out / "session.json");
+  EXPECT_EQ(j["outcome"], "refused");
+  EXPECT_EQ(j["metrics"]["closed_loop_steps"].get<std::uint64_t>(), 0u);
+  const auto csv = testing::read_csv(out / "session.csv");
+  for (std::size_t k = 0; k < csv.rows.size(); ++k) {
+    const std::string& state = csv.text(k, "state");
+    ASSERT_TRUE(state != "spool_up" && state != "closed_loop") << "row " << k << ": " << state;
+  }
+  const double enough = duration_from_refusal(late.out);
+  ASSERT_TRUE(std::isfinite(enough)) << late.out;
+  const auto out2 = testing::fresh_dir("cold_bus_enough");
+  const auto ok = cli({"simulate", "--duration", fmt::format("{:g}", enough), "--set", cal, "--out",
+                       out2.string(), "--no-report", "--quiet"});
+  ASSERT_EQ(ok.code, kExitOk) << ok.err;
+  const auto j2 = testing::read_json(out2 / "session.json");
+  EXPECT_GT(j2["metrics"]["closed_loop_steps"].get<std::uint64_t>(), 0u);
 }
 
 // Issue 12: an old key name still works from the command line and from a file, warns once on
@@ -533,8 +575,8 @@ TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {
   const auto out = testing::fresh_dir("old_key_name");
   const std::string cal =
       "session.calibration_file=" + (testing::fresh_dir("old_key_name_cal") / "c.json").string();
-  const auto r = cli({"simulate", "--set", "can.esc_timeout_s=0.3", "--set", cal, "--duration",
-                      "3.5", "--out", out.string(), "--quiet", "--no-report"});
+  const auto r = cli({"simulate", "--set", "can.esc_timeout_s=0.3", "--set", cal, "--duration", "8",
+                      "--out", out.string(), "--quiet", "--no-report"});
   ASSERT_EQ(r.code, kExitOk) << r.err;
   EXPECT_EQ(count_of(r.err, "'can.esc_timeout_s'"), 1u) << r.err;
   EXPECT_NE(r.err.find("warning: --set can.esc_timeout_s=0.3: "), std::string::npos) << r.err;
@@ -700,7 +742,7 @@ TEST(CliInput, DesignAllSaysNoFeasibleLadrcDesignIsKnown) {
 TEST(CliInput, SimulateBelowTheMinimumMarginsWarnsOnStderrAndInSessionLog) {
   const auto table1_dir = testing::fresh_dir("margins_default");
   const auto d =
-      cli({"simulate", "--duration", "3.5", "--no-report", "--out", table1_dir.string(), "--set",
+      cli({"simulate", "--duration", "8", "--no-report", "--out", table1_dir.string(), "--set",
            "session.calibration_file=" + (table1_dir.string() + "-cal/none.json")});
   ASSERT_EQ(d.code, kExitOk) << d.err;
   EXPECT_EQ(d.err.find("minimum margins"), std::string::npos) << d.err;
@@ -714,9 +756,9 @@ TEST(CliInput, SimulateBelowTheMinimumMarginsWarnsOnStderrAndInSessionLog) {
   }
   const auto dir = testing::fresh_dir("margins_warning");
   // A faster feedback than Table 1's: gain margin 1.77, phase margin 32.3 deg.
-  const auto r = cli({"simulate", "--duration", "3.5", "--no-report", "--out", dir.string(),
-                      "--set", "session.calibration_file=" + (dir.string() + "-cal/none.json"),
-                      "--set", "control.feedback_gamma=[0.25, 0.25, 0.25]"});
+  const auto r = cli({"simulate", "--duration", "8", "--no-report", "--out", dir.string(), "--set",
+                      "session.calibration_file=" + (dir.string() + "-cal/none.json"), "--set",
+                      "control.feedback_gamma=[0.25, 0.25, 0.25]"});
   ASSERT_EQ(r.code, kExitOk) << r.err;
   EXPECT_EQ(count_of(r.err, "warning: the adrc-emc design is below the minimum margins"), 1u)
       << r.err;
@@ -726,7 +768,7 @@ TEST(CliInput, SimulateBelowTheMinimumMarginsWarnsOnStderrAndInSessionLog) {
   // --quiet keeps the console to errors; session.log still says it.
   const auto quiet_dir = testing::fresh_dir("margins_warning_quiet");
   const auto q =
-      cli({"simulate", "--duration", "3.5", "--no-report", "--quiet", "--out", quiet_dir.string(),
+      cli({"simulate", "--duration", "8", "--no-report", "--quiet", "--out", quiet_dir.string(),
            "--set", "session.calibration_file=" + (quiet_dir.string() + "-cal/none.json"), "--set",
            "control.feedback_gamma=[0.25, 0.25, 0.25]"});
   ASSERT_EQ(q.code, kExitOk) << q.err;

@@ -344,7 +344,7 @@ TEST(LiveServer, StreamsRowsAtTheAskedRateOfSessionTime) {
   StreamClient fifty(server.port(), "/api/stream");  // the default: 50 rows/s
   wait_for_clients(server, 2);
 
-  const auto result = watched_session(server, signals, "live_stream", 6.0);
+  const auto result = watched_session(server, signals, "live_stream", 8.0);
   ASSERT_EQ(result.outcome, SessionOutcome::completed);
   const auto c = server.counters();
   ASSERT_EQ(c.ring_dropped, 0u) << "the session's rows fit the ring: all reach the clients";
@@ -418,7 +418,7 @@ TEST(LiveServer, TheBinaryFormCarriesTheJsonFormsRowsBitForBitInUnderHalfTheByte
   StreamClient binary(server.port(), "/api/stream?rate=1000&format=binary");
   StreamClient json(server.port(), "/api/stream?rate=1000&format=json");
   wait_for_clients(server, 2);
-  const auto result = watched_session(server, signals, "live_binary", 6.0);
+  const auto result = watched_session(server, signals, "live_binary", 8.0);
   ASSERT_EQ(result.outcome, SessionOutcome::completed);
   const auto csv = testing::read_csv(result.folder / "session.csv");
   const std::uint64_t last_step =
@@ -1179,7 +1179,7 @@ TEST(LiveServer, AStreamViewerCapThatLeavesStopNoConnectionIsRefused) {
 // report --serve: finished sessions read-only, through the same server.
 
 TEST(ReportServer, ServesFinishedSessionsReadOnly) {
-  auto o = virtual_session("live_report_serve", 6.0);
+  auto o = virtual_session("live_report_serve", 8.0);
   OperatorSignals signals;
   const auto result = run_session(o, signals);
   ASSERT_EQ(result.outcome, SessionOutcome::completed);

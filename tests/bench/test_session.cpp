@@ -349,7 +349,7 @@ TEST(Session, CalibrateWritesTheFileThatLaterRunsUse) {
   EXPECT_NEAR(cal->gyro_bias_rad_s, 0.01, 5e-4);
   // A later run removes that level from the accelerometer angle.
   o.calibrate_only = false;
-  o.duration_s = 5.0;
+  o.duration_s = 8.0;  // the loop closes at ~6 s (cold bus)
   o.profile_spec = "hold";
   o.out_dir = (dir / "run").string();
   ASSERT_EQ(exit_status(run_session(o, no)), kExitOk);

@@ -84,7 +84,7 @@ Finished run(const std::vector<std::string>& args, const fs::path& cwd,
 }
 
 std::vector<std::string> quick_simulate(const fs::path& out = {}) {
-  std::vector<std::string> a{"simulate", "--duration", "4", "--quiet", "--no-report"};
+  std::vector<std::string> a{"simulate", "--duration", "8", "--quiet", "--no-report"};
   if (!out.empty()) {
     a.push_back("--out");
     a.push_back(out.string());
@@ -106,7 +106,7 @@ TEST(SessionFolder, ANonEmptyOutIsRefusedNamingForceAndLeftAlone) {
   const std::string json_before = slurp(dir / "session.json");
   const std::string csv_before = slurp(dir / "session.csv");
   auto again = quick_simulate(dir);
-  again[2] = "6";  // a different session
+  again[2] = "9";  // a different session
   const auto second = run(again, base, "second");
   EXPECT_EQ(second.code, kExitConfig);
   EXPECT_NE(second.err.find("not empty"), std::string::npos) << second.err;
@@ -119,7 +119,7 @@ TEST(SessionFolder, ForceReplacesTheOldSessionWithoutMixingFiles) {
   const auto base = testing::fresh_dir("out_force");
   const auto dir = base / "session";
   // An earlier `run` there: its report and log must not survive beside the new simulate files.
-  ASSERT_EQ(run({"run", "--virtual-clock", "--duration", "4", "--quiet", "--out", dir.string(),
+  ASSERT_EQ(run({"run", "--virtual-clock", "--duration", "8", "--quiet", "--out", dir.string(),
                  "--set", "session.calibration_file=" + (base / "cal.json").string()},
                 base, "run")
                 .code,
