@@ -31,6 +31,10 @@ std::string ids_text(const std::vector<std::int64_t>& ids) {
   return fmt::format("[{}]", fmt::join(ids, ", "));
 }
 
+double tilt_safe_target_rad(const Config& c) {
+  return std::max(0.0, c.safety.tilt_limit_rad - c.safety.tracking_error_limit_rad);
+}
+
 void check_profile(const Config& c, const std::string& spec, double duration_s) {
   const Profile profile = Profile::parse(spec, duration_s);
   const double peak = profile.peak_abs();
@@ -38,7 +42,18 @@ void check_profile(const Config& c, const std::string& spec, double duration_s) 
     refuse(
         fmt::format("profile '{}' asks for {:g} rad, beyond safety.tilt_limit_rad ({:g} rad): "
                     "the tilt monitor would abort; keep the target within +-{:g} rad",
-                    spec, peak, c.safety.tilt_limit_rad, c.safety.tilt_limit_rad));
+                    spec, peak, c.safety.tilt_limit_rad, tilt_safe_target_rad(c)));
+  }
+  // The tracking monitor lets the angle be safety.tracking_error_limit_rad from the target: a
+  // target closer than that to the tilt limit lets an error it accepts trip the tilt monitor
+  // (at the limit itself, the accelerometer's noise alone does, every other sample).
+  if (peak > tilt_safe_target_rad(c)) {
+    refuse(fmt::format(
+        "profile '{}' asks for {:g} rad, within safety.tracking_error_limit_rad ({:g} rad) of "
+        "safety.tilt_limit_rad ({:g} rad): a tracking error the monitor accepts would tilt the "
+        "rig beyond the tilt limit and abort; keep the target within +-{:g} rad",
+        spec, peak, c.safety.tracking_error_limit_rad, c.safety.tilt_limit_rad,
+        tilt_safe_target_rad(c)));
   }
   if (peak > c.rig.stop_angle_rad) {
     refuse(
