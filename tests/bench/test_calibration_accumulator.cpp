@@ -64,6 +64,21 @@ TEST(CalibrationAccumulator, MovingRigIsRefusedNamingTheRateSpread) {
             "safety.still_rate_limit_rad_s)");
 }
 
+// A steady 0.5 rad/s passes the stillness check (the rate does not vary) but is no gyro bias:
+// beyond any common MEMS gyro's zero-rate offset.
+TEST(CalibrationAccumulator, ABiasBeyondAnyGyrosZeroRateOffsetIsRefusedNamingTheKey) {
+  CalibrationAccumulator cal(kStep);
+  for (int i = 0; i < 100; ++i) cal.add(step_of(0.5, 0.0));
+  const CalibrationResult r = cal.finish(0.0, CalibrationLimits{});
+  ASSERT_TRUE(r.refused());
+  EXPECT_EQ(std::string(r.refusal.data()),
+            "gyro bias +0.5000 rad/s beyond the 0.3500 rad/s limit "
+            "(safety.gyro_bias_limit_rad_s): the rig turns steadily or the gyro is faulty");
+  CalibrationAccumulator modest(kStep);
+  for (int i = 0; i < 100; ++i) modest.add(step_of(-0.3, 0.0));
+  EXPECT_FALSE(modest.finish(0.0, CalibrationLimits{}).refused());
+}
+
 TEST(CalibrationAccumulator, TiltThatMovesIsRefused) {
   CalibrationAccumulator cal(kStep);
   for (int i = 0; i < 50; ++i) cal.add(step_of(0.0, i < 25 ? 0.0 : 0.06));

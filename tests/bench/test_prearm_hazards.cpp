@@ -58,6 +58,22 @@ TEST(PreArmHazards, AnEscTimeoutBelowTwoCommandPeriodsIsRefused) {
   expect_refused_before_arming(f, "ESC_CMD_TIMO 30 ms, below two command periods (40 ms");
 }
 
+// OUT1_FUNCTION 34 (Motor2) on the ESC board: both outputs drive index 1, index 0 is on none
+// and silent; the refusal names the mapping, not only the silence.
+TEST(PreArmHazards, AnEscIndexOnNoOutputIsRefusedNamingTheOutputMapping) {
+  const auto dir = testing::fresh_dir("prearm_state_out1");
+  std::filesystem::create_directories(dir);
+  const auto file = dir / "emulator-state.txt";
+  std::ofstream(file) << kEscBoard << " OUT1_FUNCTION 34\n";
+  const auto f = testing::run_virtual("prearm_out1", "hold:value=0", 8.0, {},
+                                      {"emulator.state_file=\"" + file.string() + "\""});
+  expect_refused_before_arming(f, "ESC 0 (node 30) not reporting esc.Status");
+  const std::string reason = f.json["abort_reason"].get<std::string>();
+  EXPECT_NE(reason.find("OUTn_FUNCTION is 33 (Motor1)"), std::string::npos) << reason;
+  EXPECT_NE(reason.find("axisbench param --node 30 get OUT1_FUNCTION"), std::string::npos)
+      << reason;
+}
+
 TEST(PreArmHazards, AnEscTimeoutOfTwoCommandPeriodsOrMoreArms) {
   const auto f = testing::run_virtual("prearm_timo40", "hold:value=0", 9.0, {},
                                       {esc_timeout_state("timo40", 40)});

@@ -175,12 +175,32 @@ TEST(SessionFolder, ForceRefusesASessionFolderHoldingOtherFilesListingThemAndRem
   EXPECT_EQ(slurp(dir / "session.json"), json_before);
 }
 
+// design's refusal of a non-empty --out offers --force, and design has it.
+TEST(SessionFolder, DesignReplacesAnEarlierDesignWithForce) {
+  const auto base = testing::fresh_dir("design_force");
+  const auto dir = base / "design";
+  // Table 1's default design is below the minimum margins: exit 4, its files written.
+  const std::vector<std::string> design{"design", "--all", "--no-figures", "--out", dir.string()};
+  const int first = run(design, base, "first").code;
+  ASSERT_TRUE(first == kExitOk || first == kExitPreArm) << first;
+  ASSERT_TRUE(fs::exists(dir / "design.json"));
+  const auto again = run(design, base, "again");
+  EXPECT_EQ(again.code, kExitConfig);
+  EXPECT_NE(again.err.find("--force"), std::string::npos) << again.err;
+  auto forced = design;
+  forced.push_back("--force");
+  const auto r = run(forced, base, "forced");
+  EXPECT_EQ(r.code, first) << r.err;
+  EXPECT_TRUE(fs::exists(dir / "design.json"));
+}
+
 TEST(SessionFolder, EveryFileATuneWritesIsOneForceMayReplace) {
   EXPECT_TRUE(axisbench::bench::is_session_file("trial-2-fast/session.csv", false));
   EXPECT_TRUE(axisbench::bench::is_session_file("comparison/report.md", false));
   EXPECT_TRUE(axisbench::bench::is_session_file("session.json.tmp", false));
   EXPECT_FALSE(axisbench::bench::is_session_file("trial-2-fast/notes.txt", false));
   EXPECT_FALSE(axisbench::bench::is_session_file("sub", true));
+  EXPECT_TRUE(axisbench::bench::is_session_file("frequency-adrc-emc.csv", false));
   EXPECT_FALSE(axisbench::bench::is_session_file("trial-2-fast/deeper/session.csv", false));
 }
 

@@ -883,7 +883,9 @@ int run_cli(int argc, char** argv) {
   design->add_option("--set", design_common.overrides, "Override a config key")->take_all();
   design->add_option("--out", design_common.out_dir,
                      "Folder for design.json, the CSVs and figures (default: "
-                     "logs/<YYYYmmdd-HHMMSS>-design; must be new or empty)");
+                     "logs/<YYYYmmdd-HHMMSS>-design; must be new or empty, or --force)");
+  design->add_flag("--force", design_common.force,
+                   "Replace an earlier design's files in a non-empty --out folder");
   design->add_flag("--all", design_all, "All three controllers, not only control.controller");
   design->add_flag("--json", design_json_out, "Print design.json instead of the table");
   design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
@@ -964,6 +966,7 @@ int run_cli(int argc, char** argv) {
       validate(request.config);
       request.all = design_all;
       request.out_dir = design_common.out_dir;
+      request.force = design_common.force;
       request.figures = !design_no_figures;
       const DesignResult result = run_design(request);
       if (design_json_out) {

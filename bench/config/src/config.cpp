@@ -574,6 +574,10 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(
       real_key("safety.still_rate_limit_rad_s", c.safety.still_rate_limit_rad_s, 1e-4, 1.0));
   k.push_back(with_help(
+      real_key("safety.gyro_bias_limit_rad_s", c.safety.gyro_bias_limit_rad_s, 1e-3, 10.0),
+      "Calibration refuses a gyro bias beyond this (a turning rig or a broken sensor): 0.35 "
+      "rad/s is the widest zero-rate offset of common MEMS gyros (MPU-6000, +-20 deg/s)."));
+  k.push_back(with_help(
       real_key("safety.imu_silence_timeout_s", c.safety.imu_silence_timeout_s, 0.002, 5.0),
       "The bench's IMU-silence monitor: armed, the session aborts when no RawIMU has arrived "
       "for this long."));

@@ -127,7 +127,8 @@ DesignResult run_design(const DesignRequest& request) {
   if (!request.write_files) return result;
 
   // Only now, with every design computed, does a folder appear.
-  result.folder = make_session_dir(request.out_dir, request.out_dir.empty() ? "design" : "");
+  result.folder = make_session_dir(request.out_dir, request.out_dir.empty() ? "design" : "", "logs",
+                                   request.force);
   for (auto& d : result.designs) {
     d.csv = result.folder / ("frequency-" + d.kind + ".csv");
     write_sweep_csv(d.csv, d.sweep);

@@ -47,15 +47,19 @@ bool is_session_file(const std::filesystem::path& relative_path, bool is_folder)
   std::string name = parts[0].string();
   if (is_folder) return is_tune_folder(name);
   if (name.ends_with(".tmp")) name.resize(name.size() - 4);
+  // design's Bode data, one per controller kind: frequency-<kind>.csv.
+  if (name.starts_with("frequency-") && name.ends_with(".csv")) return true;
   return kFiles.contains(name);
 }
 
 namespace {
 
-// What makes a folder recognisably a session folder (the files every session writes).
+// What makes a folder recognisably a session folder (the files every session writes, or
+// design's own).
 bool looks_like_session_folder(const std::filesystem::path& dir) {
   std::error_code ec;
-  for (const char* name : {"session.json", "session.csv", "can.log", "session.log"}) {
+  for (const char* name :
+       {"session.json", "session.csv", "can.log", "session.log", "design.json"}) {
     if (std::filesystem::exists(dir / name, ec)) return true;
   }
   return false;
@@ -115,8 +119,9 @@ void claim_out_dir(const std::filesystem::path& dir, bool force) {
   }
   if (!looks_like_session_folder(dir)) {
     throw std::invalid_argument(fmt::format(
-        "--out {} is not empty and holds no session (no session.json, session.csv, can.log or "
-        "session.log): --force replaces only a session folder; give a new or empty folder",
+        "--out {} is not empty and holds no session (no session.json, session.csv, can.log, "
+        "session.log or design.json): --force replaces only a session folder; give a new or empty "
+        "folder",
         dir.string()));
   }
   // Old and new files must never mix, and nothing but a session's own files may go: anything

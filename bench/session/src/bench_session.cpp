@@ -18,6 +18,7 @@ CalibrationLimits calibration_limits(const Config::Safety& safety) {
   CalibrationLimits limits;
   limits.still_rate_limit_rad_s = safety.still_rate_limit_rad_s;
   limits.tilt_limit_rad = safety.tilt_limit_rad;
+  limits.gyro_bias_limit_rad_s = safety.gyro_bias_limit_rad_s;
   return limits;  // the tilt spread limit: the unit's own
 }
 
@@ -431,8 +432,22 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars
       continue;
     }
     if (node_->esc(k).status.age_s(now_us) > c.safety.esc_silence_timeout_s) {
-      format_into(why, "ESC {} (node {}) not reporting esc.Status (telemetry)",
-                  c.can.esc_indices[kk], p.esc_node_ids[kk]);
+      const auto& rec = node_->directory().node(p.esc_node_ids[kk]);
+      const std::int64_t index = c.can.esc_indices[kk];
+      if (rec.info_known && rec.name_view().starts_with("org.ardupilot.")) {
+        // AP_Periph reports (and drives) RawCommand index i on the output whose OUTn_FUNCTION
+        // is Motor(i+1) = 33 + i (Tools/AP_Periph/rc_out.cpp rcout_esc()); with none, the
+        // board is silent for that index, whatever else it does.
+        format_into(why,
+                    "ESC {} (node {}) not reporting esc.Status (telemetry): on this AP_Periph "
+                    "board an output drives ESC index {} only if its OUTn_FUNCTION is {} "
+                    "(Motor{}); read them with `axisbench param --node {} get OUT1_FUNCTION` "
+                    "(OUT2_FUNCTION, ...)",
+                    index, p.esc_node_ids[kk], index, 33 + index, index + 1, p.esc_node_ids[kk]);
+      } else {
+        format_into(why, "ESC {} (node {}) not reporting esc.Status (telemetry)", index,
+                    p.esc_node_ids[kk]);
+      }
       return false;
     }
   }

@@ -56,6 +56,11 @@ CalibrationResult CalibrationAccumulator::finish(double accel_level_offset_rad,
                 "the rig moved during calibration (accelerometer angle spread {:.3f} rad, limit "
                 "{:.3f})",
                 tilt_max_ - tilt_min_, limits.tilt_spread_limit_rad);
+  } else if (std::abs(r.gyro_bias_rad_s) > limits.gyro_bias_limit_rad_s) {
+    format_into(r.refusal,
+                "gyro bias {:+.4f} rad/s beyond the {:.4f} rad/s limit "
+                "(safety.gyro_bias_limit_rad_s): the rig turns steadily or the gyro is faulty",
+                r.gyro_bias_rad_s, limits.gyro_bias_limit_rad_s);
   } else if (std::abs(r.rest_angle_rad) > limits.tilt_limit_rad) {
     format_into(r.refusal,
                 "tilt {:+.3f} rad at rest beyond the {:.3f} rad limit (safety.tilt_limit_rad)",

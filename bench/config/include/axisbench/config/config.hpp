@@ -213,9 +213,13 @@ struct Config {
     double checks_timeout_s = 10.0;
     double imu_min_rate_fraction = 0.8;    ///< pre-arm: IMU rate at least this x imu.rate_hz
     double still_rate_limit_rad_s = 0.02;  ///< calibration: |gyro rate - bias| must stay below
-    double imu_silence_timeout_s = 0.05;   ///< armed: abort after this long without RawIMU
-    std::int64_t imu_stuck_samples = 20;   ///< armed: abort after this many identical samples
-    double esc_silence_timeout_s = 0.2;    ///< armed: abort after this long without an ESC Status
+    /// Calibration: |gyro bias| at most this. 0.35 rad/s (20 deg/s) is the widest zero-rate
+    /// offset among common MEMS gyros' datasheets (MPU-6000 initial ZRO tolerance +-20 deg/s;
+    /// ICM-42688-P +-0.5, BMI088 +-1); beyond it the rig turns or the sensor is broken.
+    double gyro_bias_limit_rad_s = 0.35;
+    double imu_silence_timeout_s = 0.05;  ///< armed: abort after this long without RawIMU
+    std::int64_t imu_stuck_samples = 20;  ///< armed: abort after this many identical samples
+    double esc_silence_timeout_s = 0.2;   ///< armed: abort after this long without an ESC Status
     /// Armed: an ESC without telemetry aborts after this long without its NodeStatus (DSDL
     /// NodeStatus OFFLINE_TIMEOUT_MS).
     double node_silence_timeout_s = 3.0;

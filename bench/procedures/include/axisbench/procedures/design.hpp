@@ -24,6 +24,7 @@ struct DesignRequest {
   Config config;            ///< validated by the caller
   bool all = false;         ///< the three controllers, not only control.controller
   std::string out_dir;      ///< "" : logs/<YYYYmmdd-HHMMSS>-design
+  bool force = false;       ///< replace the files of an earlier design (or session) in out_dir
   bool write_files = true;  ///< false: margins only (no folder, no CSV, no figures)
   bool figures = true;      ///< PNGs through python3 (needs write_files)
   int sweep_points = 400;   ///< frequency points of the CSV, log-spaced up to pi / T

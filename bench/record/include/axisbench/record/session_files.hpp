@@ -21,7 +21,7 @@ bool is_session_file(const std::filesystem::path& relative_path, bool is_folder)
 /// (the folder is made with mkdir, which fails if it exists, so concurrent processes never
 /// share one). An existing `out_dir` must be empty: else std::invalid_argument, unless `force`,
 /// which first removes everything in it, only when it holds a session (session.json,
-/// session.csv, can.log or session.log) and nothing but a session's own files
+/// session.csv, can.log, session.log or design.json) and nothing but a session's own files
 /// (is_session_file): else std::invalid_argument listing what else is there, nothing removed.
 /// Throws std::runtime_error when the folder cannot be
 /// created or is not writable.

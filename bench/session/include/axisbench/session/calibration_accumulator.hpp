@@ -17,6 +17,7 @@ struct CalibrationLimits {
   double still_rate_limit_rad_s = 0.02;  ///< per-step mean rates within +-this of each other
   double tilt_spread_limit_rad = 0.05;   ///< accelerometer tilt spread during calibration
   double tilt_limit_rad = 0.35;          ///< |rest angle| at most this
+  double gyro_bias_limit_rad_s = 0.35;   ///< |gyro bias| at most this
 };
 
 struct CalibrationResult {
