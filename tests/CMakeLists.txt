@@ -61,6 +61,9 @@ target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transpor
 
 axisbench_test(test_session bench/test_session.cpp bench/test_loop_clock.cpp)
 target_link_libraries(test_session PRIVATE axisbench_bench)
+# The operator's stop: a controlled spool-down; a second stop or an abort zeroes at once.
+axisbench_test(test_spool_down bench/test_spool_down.cpp)
+target_link_libraries(test_spool_down PRIVATE axisbench_bench)
 
 # The bench as a full DroneCAN node in whole sessions (an allocatee beside the static emulator).
 axisbench_test(test_session_nodes bench/test_session_nodes.cpp)

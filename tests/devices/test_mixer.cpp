@@ -86,6 +86,30 @@ TEST(Mixer, NonFiniteTorqueMixesAsZeroAndSpoolFractionScalesTheBase) {
   EXPECT_EQ(mixer.zero().raw, (std::array<std::int16_t, 4>{}));
 }
 
+// The spool-down's torque limit: up to the authority at a base fraction no motor is clipped,
+// beyond it one is. Default rig: base 4 N of 10 N, so below f = 1.25 the headroom is 4 f N, on
+// each motor's arm (plus: 2 x 0.25 m; x: 4 x 0.25 / sqrt(2) m).
+TEST(Mixer, TorqueAuthorityIsWhatTheMotorsGiveAroundTheFallingBase) {
+  for (auto geometry : {MixerGeometry::plus_pair, MixerGeometry::x_quad}) {
+    MixerParams params;
+    params.geometry = geometry;
+    Mixer mixer(params);
+    const double arms = geometry == MixerGeometry::plus_pair ? 0.5 : std::sqrt(2.0) * 0.5;
+    EXPECT_DOUBLE_EQ(mixer.torque_authority_nm(0.0), 0.0);
+    for (double f : {1.0, 0.5, 0.1, 0.02}) {
+      const double authority = mixer.torque_authority_nm(f);
+      EXPECT_NEAR(authority, 4.0 * f * arms, 1e-12);
+      for (double sign : {1.0, -1.0}) {
+        EXPECT_FALSE(mixer.mix(sign * authority * (1.0 - 1e-9), f).clipped) << f;
+        EXPECT_TRUE(mixer.mix(sign * authority * 1.01, f).clipped) << f;
+      }
+    }
+  }
+  MixerParams high;  // the base near the top: the headroom to max thrust is the smaller
+  high.base_thrust_n = 9.0;
+  EXPECT_NEAR(Mixer(high).torque_authority_nm(1.0), 1.0 * 0.5, 1e-12);
+}
+
 TEST(Mixer, BadParametersAreRefused) {
   MixerParams params;
   params.base_thrust_n = 11.0;

@@ -85,6 +85,11 @@ double BenchSession::state_time_s(std::uint64_t now_us) const {
   return static_cast<double>(now_us - state_since_us_) * 1e-6;
 }
 
+bool BenchSession::controller_running() const {
+  return state_ == SessionState::closed_loop ||
+         (state_ == SessionState::spool_down && spool_down_controlled_);
+}
+
 bool BenchSession::motors_may_spin() const {
   return state_ == SessionState::spool_up || state_ == SessionState::closed_loop ||
          state_ == SessionState::spool_down;
@@ -136,6 +141,9 @@ void BenchSession::enter(SessionState state, std::uint64_t now_us) {
                      static_cast<double>(now_us - t0_us_) * 1e-6, state_name(state_),
                      state_name(state));
   }
+  // The loop closed: the spool-down keeps it closed. From spool-up it never was: zero torque.
+  if (state == SessionState::spool_down)
+    spool_down_controlled_ = state_ == SessionState::closed_loop;
   state_ = state;
   state_since_us_ = now_us;
   if (state == SessionState::disarmed || state == SessionState::aborted) {
@@ -523,8 +531,8 @@ MonitorInputs BenchSession::monitor_inputs(std::uint64_t now_us,
 bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
                                  const ClosedLoopInputs* closed_loop) {
   MonitorInputs in = monitor_inputs(now_us, m);
-  if (closed_loop != nullptr) {
-    in.closed_loop = *closed_loop;
+  if (closed_loop != nullptr) in.closed_loop = *closed_loop;
+  if (controller_running()) {
     // The accelerometer imu.lever_arm_m above the pivot also reads the tangential acceleration
     // as tilt: put it back (alpha from the controller's predictor), so that a fast manoeuvre is
     // not read as tilt by the tilt monitor and the drift watch (the correction angle aiding
@@ -751,24 +759,31 @@ void BenchSession::step_closed_loop(std::uint64_t now_us, double t_s,
                                     const devices::ImuStepMeasurement& m) {
   if (t_s >= plan_.duration_s) {
     enter(SessionState::spool_down, now_us);
-    if (!monitors_trip(now_us, m, nullptr)) out_ = mixer_.mix(0.0, 1.0);
+    step_spool_down(now_us, m);  // this step is the first of the spool-down
     return;
   }
-  const double target = closed_loop_target(t_s);
-  row_.target_rad = target;
   const double offset = plan_.director != nullptr ? plan_.director->command_offset(t_s) : 0.0;
-  // The step's accelerometer samples cover the interval the previous step predicted: its
-  // acceleration, not the one predicted now for the next interval, is what they read.
-  accel_over_imu_interval_rad_s2_ = active_->status().est_accel_rad_s2;
-  const double u = active_->step({m.angle_increment_rad, target, applied_torque_,
-                                  m.accel_tilt_rad - plan_.accel_level_offset_rad});
+  const double u = controller_step(closed_loop_target(t_s), m);
   const auto& status = active_->status();
   const ClosedLoopInputs loop{status.input_rejected || !std::isfinite(u),
                               status.ref_angle_rad - status.est_angle_rad};
   if (monitors_trip(now_us, m, &loop)) return;
-  const double limit = plan_.config.control.torque_limit_nm;
-  out_ = mixer_.mix(std::clamp(u + offset, -limit, limit));
+  command_torque(u + offset, plan_.config.control.torque_limit_nm, 1.0);
+}
+
+double BenchSession::controller_step(double target_rad, const devices::ImuStepMeasurement& m) {
+  row_.target_rad = target_rad;
+  // The step's accelerometer samples cover the interval the previous step predicted: its
+  // acceleration, not the one predicted now for the next interval, is what they read.
+  accel_over_imu_interval_rad_s2_ = active_->status().est_accel_rad_s2;
+  return active_->step({m.angle_increment_rad, target_rad, applied_torque_,
+                        m.accel_tilt_rad - plan_.accel_level_offset_rad});
+}
+
+void BenchSession::command_torque(double torque_nm, double limit_nm, double base_fraction) {
+  out_ = mixer_.mix(std::clamp(torque_nm, -limit_nm, limit_nm), base_fraction);
   applied_torque_ = out_.applied_torque_nm;
+  const auto& status = active_->status();
   row_.u_applied_nm = out_.applied_torque_nm;
   row_.u_ref_nm = status.u_ref_nm;
   row_.u_cmd_nm = status.u_cmd_nm;
@@ -788,15 +803,24 @@ double BenchSession::closed_loop_target(double t_s) {
   return plan_.director->target(t_s);
 }
 
+// The thrust falls linearly over session.spool_down_s. After a closed loop the controller keeps
+// running, its target the rig's rest angle, its torque within what the falling thrust allows
+// (no motor asked below zero or above its maximum), so that a stop mid-manoeuvre brings the rig
+// back rather than letting it coast on its rate. The monitors are those of spool-up (the tilt
+// monitor's accelerometer angle with the lever-arm term put back): the return to rest is no
+// tracking task (tracking error and drift watch stay off).
 void BenchSession::step_spool_down(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
-  if (monitors_trip(now_us, m, nullptr)) return;
   const double spool_down_s = plan_.config.session.spool_down_s;
   const double fraction = spool_down_s > 0 ? 1.0 - state_time_s(now_us) / spool_down_s : 0.0;
+  const double u =
+      spool_down_controlled_ && fraction > 0.0 ? controller_step(result_.rest_angle_rad, m) : 0.0;
+  if (monitors_trip(now_us, m, nullptr)) return;
   if (fraction <= 0.0) {
     enter(SessionState::disarmed, now_us);
-  } else {
-    out_ = mixer_.mix(0.0, fraction);
+    return;
   }
+  const double authority = mixer_.torque_authority_nm(fraction);
+  command_torque(u, std::min(plan_.config.control.torque_limit_nm, authority), fraction);
 }
 
 // Disarmed or aborted: zeros for session.zero_hold_s, then the session is over.
@@ -935,7 +959,7 @@ void BenchSession::fill_row(std::uint64_t now_us, double t_s, double lateness_us
   row_.t_s = t_s;
   row_.step = step_index_;
   row_.state = state_;
-  if (state_ != SessionState::closed_loop) row_.target_rad = profile_.at(t_s);
+  if (!controller_running()) row_.target_rad = profile_.at(t_s);
   row_.ref_angle_rad = status.ref_angle_rad;
   row_.est_angle_rad = status.est_angle_rad;
   row_.meas_angle_rad = m.accel_tilt_rad - plan_.accel_level_offset_rad;

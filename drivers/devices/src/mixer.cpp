@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -55,6 +56,8 @@ Mixer::Mixer(const MixerParams& params) : params_(params) {
     const double a = arm / std::sqrt(2.0);
     arms_ = {a, a, -a, -a};
   }
+  for (int k = 0; k < motor_count_; ++k)
+    arm_sq_ += arms_[static_cast<std::size_t>(k)] * arms_[static_cast<std::size_t>(k)];
   levels_ = std::ldexp(1.0, params.command_bits) - 1.0;
 }
 
@@ -77,13 +80,10 @@ double Mixer::torque_of(const std::array<double, kMaxMotors>& thrust_n) const {
 MixerOutput Mixer::mix(double torque_nm, double base_fraction) const {
   const double torque = std::isfinite(torque_nm) ? torque_nm : 0.0;
   const double base = params_.base_thrust_n * std::clamp(base_fraction, 0.0, 1.0);
-  double arm_sq = 0.0;
-  for (int k = 0; k < motor_count_; ++k)
-    arm_sq += arms_[static_cast<std::size_t>(k)] * arms_[static_cast<std::size_t>(k)];
   MixerOutput out;
   for (std::size_t k = 0; k < static_cast<std::size_t>(motor_count_); ++k) {
     // Least-norm split: each motor takes torque * arm_k / sum(arm^2).
-    const double wanted = base + torque * arms_[k] / arm_sq;
+    const double wanted = base + torque * arms_[k] / arm_sq_;
     const double clamped = std::clamp(wanted, 0.0, params_.curve.max_thrust_n);
     out.clipped = out.clipped || clamped != wanted;
     out.raw[k] = quantize(params_.curve.throttle(clamped));
@@ -91,6 +91,16 @@ MixerOutput Mixer::mix(double torque_nm, double base_fraction) const {
   }
   out.applied_torque_nm = torque_of(out.thrust_n);
   return out;
+}
+
+double Mixer::torque_authority_nm(double base_fraction) const {
+  const double base = params_.base_thrust_n * std::clamp(base_fraction, 0.0, 1.0);
+  const double headroom = std::min(base, params_.curve.max_thrust_n - base);
+  double authority = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < static_cast<std::size_t>(motor_count_); ++k) {
+    if (arms_[k] != 0.0) authority = std::min(authority, headroom * arm_sq_ / std::abs(arms_[k]));
+  }
+  return std::isfinite(authority) ? authority : 0.0;
 }
 
 MixerOutput Mixer::zero() const { return MixerOutput{}; }

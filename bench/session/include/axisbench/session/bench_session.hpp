@@ -10,6 +10,9 @@
 //
 // Safety: nothing spins unless `armed`; every abort sends zero to every ESC in the step that
 // detected it and keeps sending zeros for session.zero_hold_s; the reason and time are kept.
+// The end of the session and the operator's first stop spool down over session.spool_down_s
+// under control (after a closed loop: the controller steers to the rig's rest angle with the
+// torque the falling thrust allows); a second stop or any abort zeroes at once.
 
 #include <array>
 #include <atomic>
@@ -63,7 +66,7 @@ class SessionStartObserver {
 struct SessionPlan {
   Config config;
   std::string profile_spec = "hold:value=0";
-  double duration_s = 10.0;  ///< session time at which the loop opens and spool-down starts
+  double duration_s = 10.0;  ///< session time at which spool-down starts
   bool armed = false;        ///< false: a dry run that checks the rig and sends zero commands
   bool calibrate_only = false;
   double accel_level_offset_rad = 0.0;  ///< from the calibration file: tilt read when level
@@ -194,6 +197,11 @@ class BenchSession {
   void warn_if_bias_may_drift(std::uint64_t now_us, const CalibrationResult& calibration);
   void engage(std::uint64_t now_us, double t_s);
   double closed_loop_target(double t_s);
+  /// One step of the active controller towards `target_rad` (the row's target); its command.
+  double controller_step(double target_rad, const devices::ImuStepMeasurement& m);
+  /// Mixes `torque_nm`, clamped to +-`limit_nm`, around `base_fraction` of the base thrust; the
+  /// applied torque is the controller's next input; the row's command columns.
+  void command_torque(double torque_nm, double limit_nm, double base_fraction);
   /// Runs the monitors on this step's inputs (`closed_loop`: the closed loop's, after the
   /// controller's step; null in the other armed states); aborts and returns true if one trips.
   bool monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
@@ -201,6 +209,9 @@ class BenchSession {
   MonitorInputs monitor_inputs(std::uint64_t now_us, const devices::ImuStepMeasurement& m) const;
   double state_time_s(std::uint64_t now_us) const;
   bool motors_may_spin() const;
+  /// The closed loop, or a spool-down that followed one: the controller steps, the lever-arm
+  /// term is put back into the tilt monitor's accelerometer angle.
+  bool controller_running() const;
 
   SessionPlan plan_;
   Profile profile_;
@@ -235,6 +246,7 @@ class BenchSession {
   std::uint64_t next_arming_state_us_ = 0;
   int arming_state_sent_ = -1;  ///< -1 before the first; else the armed flag last published
   bool finished_ = false;
+  bool spool_down_controlled_ = false;  ///< the spool-down followed a closed loop
   int signals_handled_ = 0;
   double bias_ = 0.0;
   double applied_torque_ = 0.0;

@@ -62,6 +62,12 @@ class Mixer {
   /// Never allocates; non-finite torque is treated as zero.
   MixerOutput mix(double torque_nm, double base_fraction = 1.0) const;
 
+  /// The largest |torque| mix() gives around `base_fraction` (0..1) of the base thrust with
+  /// no motor asked below 0 or above max thrust: each motor's headroom (to 0 and to max, the
+  /// smaller) over its share of the torque, the least-norm split's arm_k / sum(arm^2); the
+  /// smallest over the motors. Zero at zero base thrust.
+  double torque_authority_nm(double base_fraction = 1.0) const;
+
   /// All motors commanded off.
   MixerOutput zero() const;
 
@@ -78,6 +84,7 @@ class Mixer {
   MixerParams params_;
   int motor_count_;
   std::array<double, kMaxMotors> arms_{};
+  double arm_sq_ = 0.0;  ///< sum of arm_k^2 over the motors
   double levels_;
 };
 
