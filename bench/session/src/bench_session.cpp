@@ -141,9 +141,12 @@ void BenchSession::enter(SessionState state, std::uint64_t now_us) {
                      static_cast<double>(now_us - t0_us_) * 1e-6, state_name(state_),
                      state_name(state));
   }
-  // The loop closed: the spool-down keeps it closed. From spool-up it never was: zero torque.
-  if (state == SessionState::spool_down)
+  // The loop closed: the spool-down keeps it closed, from where its reference is now. From
+  // spool-up it never was: zero torque.
+  if (state == SessionState::spool_down) {
     spool_down_controlled_ = state_ == SessionState::closed_loop;
+    spool_down_from_rad_ = active_->status().ref_angle_rad;
+  }
   state_ = state;
   state_since_us_ = now_us;
   if (state == SessionState::disarmed || state == SessionState::aborted) {
@@ -531,8 +534,8 @@ MonitorInputs BenchSession::monitor_inputs(std::uint64_t now_us,
 bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMeasurement& m,
                                  const ClosedLoopInputs* closed_loop) {
   MonitorInputs in = monitor_inputs(now_us, m);
-  if (closed_loop != nullptr) in.closed_loop = *closed_loop;
-  if (controller_running()) {
+  if (closed_loop != nullptr) {
+    in.closed_loop = *closed_loop;
     // The accelerometer imu.lever_arm_m above the pivot also reads the tangential acceleration
     // as tilt: put it back (alpha from the controller's predictor), so that a fast manoeuvre is
     // not read as tilt by the tilt monitor and the drift watch (the correction angle aiding
@@ -804,16 +807,19 @@ double BenchSession::closed_loop_target(double t_s) {
 }
 
 // The thrust falls linearly over session.spool_down_s. After a closed loop the controller keeps
-// running, its target the rig's rest angle, its torque within what the falling thrust allows
+// running, its target a ramp from the reference at the stop to the rig's rest angle (over half
+// the spool-down, at most kSpoolDownReturnS), its torque within what the falling thrust allows
 // (no motor asked below zero or above its maximum), so that a stop mid-manoeuvre brings the rig
-// back rather than letting it coast on its rate. The monitors are those of spool-up (the tilt
-// monitor's accelerometer angle with the lever-arm term put back): the return to rest is no
-// tracking task (tracking error and drift watch stay off).
+// back rather than letting it coast on its rate. The monitors are those of spool-up: the
+// return to rest is no tracking task (tracking error and drift watch stay off), and the tilt
+// monitor reads the accelerometer without the predictor's lever-arm term (a rig that came to
+// rest on its lock or stop while the predictor still expects it to move is not tilted).
 void BenchSession::step_spool_down(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
   const double spool_down_s = plan_.config.session.spool_down_s;
   const double fraction = spool_down_s > 0 ? 1.0 - state_time_s(now_us) / spool_down_s : 0.0;
-  const double u =
-      spool_down_controlled_ && fraction > 0.0 ? controller_step(result_.rest_angle_rad, m) : 0.0;
+  const double u = spool_down_controlled_ && fraction > 0.0
+                       ? controller_step(spool_down_target(now_us), m)
+                       : 0.0;
   if (monitors_trip(now_us, m, nullptr)) return;
   if (fraction <= 0.0) {
     enter(SessionState::disarmed, now_us);
@@ -821,6 +827,12 @@ void BenchSession::step_spool_down(std::uint64_t now_us, const devices::ImuStepM
   }
   const double authority = mixer_.torque_authority_nm(fraction);
   command_torque(u, std::min(plan_.config.control.torque_limit_nm, authority), fraction);
+}
+
+double BenchSession::spool_down_target(std::uint64_t now_us) const {
+  const double ramp_s = std::min(0.5 * plan_.config.session.spool_down_s, kSpoolDownReturnS);
+  const double left = ramp_s > 0.0 ? std::max(0.0, 1.0 - state_time_s(now_us) / ramp_s) : 0.0;
+  return result_.rest_angle_rad + left * (spool_down_from_rad_ - result_.rest_angle_rad);
 }
 
 // Disarmed or aborted: zeros for session.zero_hold_s, then the session is over.

@@ -197,6 +197,14 @@ class BenchSession {
   void warn_if_bias_may_drift(std::uint64_t now_us, const CalibrationResult& calibration);
   void engage(std::uint64_t now_us, double t_s);
   double closed_loop_target(double t_s);
+  /// The longest the spool-down's target takes from the reference at the stop to the rest
+  /// angle, s: a stop asks for no manoeuvre sharper than a ramp (a step as large as the profile's
+  /// would take the torque limit and, on the accelerometer's lever arm, read as tilt).
+  static constexpr double kSpoolDownReturnS = 1.0;
+  /// The spool-down's target at `now_us`: a ramp from spool_down_from_rad_ to the rest angle
+  /// (calibration's rest_angle_rad) over half of session.spool_down_s, at most
+  /// kSpoolDownReturnS, then the rest angle.
+  double spool_down_target(std::uint64_t now_us) const;
   /// One step of the active controller towards `target_rad` (the row's target); its command.
   double controller_step(double target_rad, const devices::ImuStepMeasurement& m);
   /// Mixes `torque_nm`, clamped to +-`limit_nm`, around `base_fraction` of the base thrust; the
@@ -209,8 +217,8 @@ class BenchSession {
   MonitorInputs monitor_inputs(std::uint64_t now_us, const devices::ImuStepMeasurement& m) const;
   double state_time_s(std::uint64_t now_us) const;
   bool motors_may_spin() const;
-  /// The closed loop, or a spool-down that followed one: the controller steps, the lever-arm
-  /// term is put back into the tilt monitor's accelerometer angle.
+  /// The closed loop, or a spool-down that followed one: the controller steps (the row's target
+  /// is the controller's).
   bool controller_running() const;
 
   SessionPlan plan_;
@@ -247,6 +255,7 @@ class BenchSession {
   int arming_state_sent_ = -1;  ///< -1 before the first; else the armed flag last published
   bool finished_ = false;
   bool spool_down_controlled_ = false;  ///< the spool-down followed a closed loop
+  double spool_down_from_rad_ = 0.0;    ///< the controller's reference when it began
   int signals_handled_ = 0;
   double bias_ = 0.0;
   double applied_torque_ = 0.0;
