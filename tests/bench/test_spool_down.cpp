@@ -1,6 +1,7 @@
-// The operator's first stop spools the motors down under control: the controller keeps running
-// with its target at level, its torque within what the falling thrust allows; a second stop or
-// any abort during the spool-down zeroes every ESC at once. Whole sessions on the virtual clock
+// The operator's first stop spools the motors down under control: the controller keeps running,
+// its target ramped to the rig's rest angle (level on the emulator), its torque within what the
+// falling thrust allows; a second stop or any abort during the spool-down zeroes every ESC at
+// once. Whole sessions on the virtual clock
 // (the built-in emulator on the in-process bus), read back from their files; the stop at a
 // square edge prints its docs/safety.md row ("FAULT-MATRIX | ... |", fault_test_support.hpp).
 
