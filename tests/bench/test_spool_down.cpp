@@ -243,5 +243,46 @@ TEST(SpoolDown, AnAbortZeroesEveryEscInTheDetectingStep) {
   EXPECT_TRUE(f.last_arming_disarmed);
 }
 
+// A stop halfway through the spool-up: the thrust falls from where it got to, at the
+// spool-down's rate, never back up to the base first; zero torque (the loop never closed).
+TEST(SpoolDown, AStopDuringSpoolUpFallsFromTheThrustReached) {
+  Config config;
+  VirtualLoopClock clock;
+  auto rig = make_builtin_rig(config, {}, clock);
+  SessionPlan plan;
+  plan.config = config;
+  plan.duration_s = 20.0;
+  plan.armed = true;
+  OperatorSignals signals;
+  BenchSession session(plan, clock, *rig, nullptr, &signals);
+  session.start();
+  while (session.state() != SessionState::spool_up) ASSERT_TRUE(session.tick());
+  for (int k = 0; k < 25; ++k) ASSERT_TRUE(session.tick());  // 0.5 s of the 1 s spool-up
+  ASSERT_EQ(session.state(), SessionState::spool_up);
+  const auto reached = session.last_row().esc_cmd;
+  ASSERT_GT(reached[0], 0);
+  // The spool-up's next step would have been one level up from `reached`; the base is far above.
+  const auto base = devices::Mixer(mixer_params(config)).mix(0.0, 1.0).raw;
+  ASSERT_LT(reached[0], base[0]);
+  signals.request_stop(SIGINT);
+  int steps = 0;
+  auto last = base;
+  while (session.tick() && session.state() == SessionState::spool_down) {
+    ++steps;
+    const auto& cmd = session.last_row().esc_cmd;
+    for (std::size_t k = 0; k < 2; ++k) {
+      EXPECT_LE(cmd[k], last[k]);
+      EXPECT_LT(cmd[k], reached[k] + (base[k] - reached[k]) / 4);
+    }
+    EXPECT_EQ(cmd[0], cmd[1]);
+    last = cmd;
+  }
+  // Half the base thrust at the spool-down's rate: half of session.spool_down_s.
+  EXPECT_NEAR(steps * kStep, 0.5 * config.session.spool_down_s, 2 * kStep);
+  while (session.tick()) {
+  }
+  EXPECT_EQ(session.finish().outcome, SessionOutcome::completed);
+}
+
 }  // namespace
 }  // namespace axisbench::bench

@@ -146,6 +146,11 @@ void BenchSession::enter(SessionState state, std::uint64_t now_us) {
   if (state == SessionState::spool_down) {
     spool_down_controlled_ = state_ == SessionState::closed_loop;
     spool_down_from_rad_ = active_->status().ref_angle_rad;
+    // A stop during spool-up falls from the thrust reached, never back up to the base.
+    const double spool_up_s = plan_.config.session.spool_up_s;
+    spool_down_from_fraction_ = state_ == SessionState::spool_up && spool_up_s > 0.0
+                                    ? std::min(1.0, state_time_s(now_us) / spool_up_s)
+                                    : 1.0;
   }
   state_ = state;
   state_since_us_ = now_us;
@@ -806,17 +811,18 @@ double BenchSession::closed_loop_target(double t_s) {
   return plan_.director->target(t_s);
 }
 
-// The thrust falls linearly over session.spool_down_s. After a closed loop the controller keeps
-// running, its target a ramp from the reference at the stop to the rig's rest angle (over half
-// the spool-down, at most kSpoolDownReturnS), its torque within what the falling thrust allows
-// (no motor asked below zero or above its maximum), so that a stop mid-manoeuvre brings the rig
-// back rather than letting it coast on its rate. The monitors are those of spool-up: the
-// return to rest is no tracking task (tracking error and drift watch stay off), and the tilt
+// The thrust falls linearly, from the base to zero over session.spool_down_s. After a closed loop
+// the controller keeps running, its target a ramp from the reference at the stop to the rig's rest
+// angle (over half the spool-down, at most kSpoolDownReturnS), its torque within what the falling
+// thrust allows (no motor asked below zero or above its maximum), so that a stop mid-manoeuvre
+// brings the rig back rather than letting it coast on its rate. The monitors are those of spool-up:
+// the return to rest is no tracking task (tracking error and drift watch stay off), and the tilt
 // monitor reads the accelerometer without the predictor's lever-arm term (a rig that came to
 // rest on its lock or stop while the predictor still expects it to move is not tilted).
 void BenchSession::step_spool_down(std::uint64_t now_us, const devices::ImuStepMeasurement& m) {
   const double spool_down_s = plan_.config.session.spool_down_s;
-  const double fraction = spool_down_s > 0 ? 1.0 - state_time_s(now_us) / spool_down_s : 0.0;
+  const double fraction =
+      spool_down_s > 0 ? spool_down_from_fraction_ - state_time_s(now_us) / spool_down_s : 0.0;
   const double u = spool_down_controlled_ && fraction > 0.0
                        ? controller_step(spool_down_target(now_us), m)
                        : 0.0;

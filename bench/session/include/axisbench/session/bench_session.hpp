@@ -254,8 +254,9 @@ class BenchSession {
   std::uint64_t next_arming_state_us_ = 0;
   int arming_state_sent_ = -1;  ///< -1 before the first; else the armed flag last published
   bool finished_ = false;
-  bool spool_down_controlled_ = false;  ///< the spool-down followed a closed loop
-  double spool_down_from_rad_ = 0.0;    ///< the controller's reference when it began
+  bool spool_down_controlled_ = false;     ///< the spool-down followed a closed loop
+  double spool_down_from_rad_ = 0.0;       ///< the controller's reference when it began
+  double spool_down_from_fraction_ = 1.0;  ///< of the base thrust, when it began
   int signals_handled_ = 0;
   double bias_ = 0.0;
   double applied_torque_ = 0.0;
