@@ -445,6 +445,25 @@ INSTANTIATE_TEST_SUITE_P(
                 {"--seed and --set session.seed=4"}}),
     name_of);
 
+// The command line's words: a label is one safe folder-name part, a --set one line of text,
+// numbers decimal, an interface name as long as the kernel's at most.
+INSTANTIATE_TEST_SUITE_P(
+    CommandLineWords, Refused,
+    ::testing::Values(
+        Refusal{"label_climbs_out",
+                {"simulate", "--label", "x/../../.."},
+                {"--label 'x/../../..'", "A-Z a-z 0-9 . _ -"}},
+        Refusal{"label_dot_dot", {"run", kVc, "--label", ".."}, {"not '.' or '..'"}},
+        Refusal{"label_space", {"simulate", "--label", "my run"}, {"--label 'my run'"}},
+        Refusal{"set_value_with_a_newline",
+                {"simulate", "--set", "control.controller=pid\nsession.seed=3"},
+                {"--set control.controller:", "control character (0x0a)"}},
+        Refusal{"set_key_with_a_carriage_return",
+                {"config", "--set", "session.seed\r=3"},
+                {"--set session.seed:", "control character (0x0d)"},
+                false}),
+    name_of);
+
 TEST(CliInput, VersionPrintsTheSoftwareVersion) {
   const auto r = cli({"--version"});
   EXPECT_EQ(r.code, kExitOk) << r.err;

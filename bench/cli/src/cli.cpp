@@ -136,7 +136,40 @@ void add_rig_options(CLI::App& app, RunOptions& o, const std::string& fault_help
   app.add_flag("--virtual-clock", o.virtual_clock, "Built-in emulator on a virtual clock");
 }
 
+// A --label is one component of the folder name under logs/: safe characters only, so that it
+// can never name a folder elsewhere ("x/../..") nor need quoting.
+void check_label(const std::string& label) {
+  if (label.empty()) return;
+  if (label == "." || label == ".." ||
+      label.find_first_not_of(
+          "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
+          std::string::npos) {
+    throw std::invalid_argument(fmt::format(
+        "--label '{}': a label is one folder-name part of the characters A-Z a-z 0-9 . _ - "
+        "(not '.' or '..')",
+        label));
+  }
+}
+
+// A --set with a control character (a newline, CR, NUL, ...) would be cut or split where the
+// config reads it: refused, naming the key.
+void check_overrides(const std::vector<std::string>& overrides) {
+  const auto control = [](char ch) { return static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f; };
+  for (const auto& assignment : overrides) {
+    const auto bad = std::find_if(assignment.begin(), assignment.end(), control);
+    if (bad == assignment.end()) continue;
+    std::string key = assignment.substr(0, assignment.find('='));
+    key.erase(std::remove_if(key.begin(), key.end(), control), key.end());
+    throw std::invalid_argument(fmt::format(
+        "--set {}: the key or value holds a control character (0x{:02x}); a --set is one line "
+        "of printable text",
+        key, static_cast<unsigned char>(*bad)));
+  }
+}
+
 Config load_config(const CommonOptions& o) {
+  check_label(o.label);
+  check_overrides(o.overrides);
   if (!o.label.empty() && !o.out_dir.empty()) {
     throw std::invalid_argument(
         "--label names the default folder (logs/<YYYYmmdd-HHMMSS>-<label>); with --out give the "
