@@ -36,21 +36,40 @@
 namespace axisbench::bench {
 namespace {
 
-// A number option in [lo, hi]. CLI::Range lets NaN through (every comparison with NaN is false),
-// so every number option of every subcommand takes this instead.
-CLI::Validator finite_in(double lo, double hi) {
+// A number option in [lo, hi] `unit`, written in decimal. CLI::Range lets NaN through (every
+// comparison with NaN is false) and strtod reads hex ("0x10" as 16) and "inf": every number
+// option of every subcommand takes this instead.
+CLI::Validator finite_in(double lo, double hi, const char* unit = "") {
   return CLI::Validator(
-      [lo, hi](std::string& text) -> std::string {
+      [lo, hi, unit](std::string& text) -> std::string {
         char* end = nullptr;
         const double v = std::strtod(text.c_str(), &end);
-        if (text.empty() || end != text.c_str() + text.size() || !std::isfinite(v) || v < lo ||
-            v > hi) {
-          return fmt::format("'{}' is not a finite number in [{:g}, {:g}]", text, lo, hi);
+        if (text.empty() || text.find_first_not_of("0123456789.eE+-") != std::string::npos ||
+            end != text.c_str() + text.size() || !std::isfinite(v)) {
+          return fmt::format("'{}' is not a decimal number (e.g. 20, 0.5, 1e3) in [{:g}, {:g}]{}",
+                             text, lo, hi, unit);
+        }
+        if (v < lo || v > hi) {
+          return fmt::format("'{}' {}: give a value in [{:g}, {:g}]{}", text,
+                             v <= 0.0 && lo > 0.0 ? fmt::format("must be above 0{}", unit)
+                                                  : std::string("is out of range"),
+                             lo, hi, unit);
         }
         return {};
       },
-      fmt::format("in [{:g}, {:g}]", lo, hi));
+      fmt::format("in [{:g}, {:g}]{}", lo, hi, unit));
 }
+
+// An integer option written in decimal: CLI11 also reads 0x, 0o and 0b prefixes.
+const CLI::Validator kDecimalInteger(
+    [](std::string& text) -> std::string {
+      const std::size_t digits = text.find_first_not_of("+-") == 1 ? 1 : 0;
+      if (text.size() <= digits ||
+          text.find_first_not_of("0123456789", digits) != std::string::npos)
+        return fmt::format("'{}' is not a decimal integer (digits only, e.g. 3)", text);
+      return {};
+    },
+    "");
 
 // A --can value: an interface name. An empty or blank one is refused, not taken for "no
 // --can" (the built-in emulator): `--can "$IFACE"` with IFACE unset must not run a rig
@@ -747,13 +766,14 @@ int run_cli(int argc, char** argv) {
   simulate->add_option("--profile", profile,
                        std::string(kProfileHelp) + std::string(Profile::forms()));
   simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
-      ->check(finite_in(0.5, 86400.0))
+      ->check(finite_in(0.5, 86400.0, " s"))
       ->capture_default_str();
   simulate->add_option("--fault", faults,
                        std::string("Fault or disturbance (repeatable):\n") +
                            std::string(emulator::fault_spec_forms()));
   simulate->add_option("--controller", controller, "adrc-emc | pid | ladrc (control.controller)");
   simulate->add_option("--seed", seed, "Random seed (session.seed)")
+      ->check(kDecimalInteger)
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 53));
   bool simulate_no_report = false;
   simulate->add_flag("--no-report", simulate_no_report, "Do not write the report at the end");
@@ -778,7 +798,7 @@ int run_cli(int argc, char** argv) {
   run->add_option("--profile", run_options.profile_spec,
                   std::string(kProfileHelp) + std::string(Profile::forms()));
   run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
-      ->check(finite_in(0.5, 1e7))
+      ->check(finite_in(0.5, 1e7, " s"))
       ->capture_default_str();
   run->add_flag("--arm", run_options.arm,
                 "Let the motors spin (required on CAN; without it the session is a dry run that "
@@ -786,6 +806,7 @@ int run_cli(int argc, char** argv) {
   auto* run_rt =
       run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
   run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)")
+      ->check(kDecimalInteger)
       ->check(CLI::Range(0, static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN))) - 1))
       ->needs(run_rt);
   run->add_option("--fault", run_options.faults,
@@ -833,14 +854,17 @@ int run_cli(int argc, char** argv) {
   const auto search_only = [&](CLI::Option* option) { option->needs(tune_search_flag); };
   search_only(tune->add_option("--budget", search_request.budget,
                                "--search: candidates to simulate (default 200)")
+                  ->check(kDecimalInteger)
                   ->check(CLI::Range(1, 100000)));
   search_only(tune->add_option("--jobs", search_request.jobs,
                                "--search: worker threads (default: the cores)")
+                  ->check(kDecimalInteger)
                   ->check(CLI::Range(1, 256)));
   // Checked before any work: the seed goes into search.json and tune-plan.toml, whose integers
   // are signed 64-bit (a -1 read as 2^64 - 1 failed only when the TOML was written).
   search_only(tune->add_option("--seed", search_request.seed,
                                "--search: the search's seed (the simulations use session.seed)")
+                  ->check(kDecimalInteger)
                   ->check(CLI::Range(std::uint64_t{0}, std::uint64_t{1} << 53)));
   search_only(tune->add_option("--controller", search_request.controller,
                                "--search: adrc-emc | pid | ladrc (default control.controller)"));
@@ -943,7 +967,7 @@ int run_cli(int argc, char** argv) {
   add_commissioning(*nodes, nodes_cli);
   nodes->add_flag("--watch", nodes_watch, "Refresh every second until Ctrl-C");
   nodes->add_option("--listen", nodes_listen, "Seconds to listen before the list")
-      ->check(finite_in(0.5, 3600.0))
+      ->check(finite_in(0.5, 3600.0, " s"))
       ->capture_default_str();
   nodes->add_flag("--assign", nodes_assign,
                   "For each ESC role: which node (asked, or --esc-order), write ESC_INDEX (AM32) "
