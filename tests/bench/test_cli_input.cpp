@@ -609,6 +609,17 @@ TEST(CliInput, TheLiveViewLineComesOnlyWithASession) {
   EXPECT_NE(ran.err.find("stop token "), std::string::npos) << ran.err;
 }
 
+// `config` prints a derived bandwidth as what it is: a gamma in (1, 2) has none.
+TEST(CliInput, ConfigSaysAGammaAboveOneHasNoBandwidth) {
+  const auto r = cli({"config", "--set", "control.feedback_gamma=[0.3, 1.5, 0.3]"});
+  ASSERT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_EQ(r.out.find("nan"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("# feedback_bandwidth = [17.833747196936617, none, 17.833747196936617] "
+                       "(none: a gamma in (1, 2)"),
+            std::string::npos)
+      << r.out;
+}
+
 TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {
   const auto out = testing::fresh_dir("old_key_name");
   const std::string cal =

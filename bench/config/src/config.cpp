@@ -199,8 +199,19 @@ void add_eigenvalue_keys(std::vector<ConfigKey>& k, const std::string& loop, Eig
       out.push_back(std::isfinite(w) ? nlohmann::json(w) : nullptr);
     return out;
   };
+  // A gamma in (1, 2) is a negative eigenvalue 1 - gamma: no real bandwidth gives it (only a
+  // printed comment shows a derived value, so "none" and the reason are said in words).
   bandwidth.toml_value = [&ev, &step_s] {
-    return fmt::format("[{}]", fmt::join(ev.bandwidths(step_s), ", "));
+    std::vector<std::string> words;
+    bool none = false;
+    for (double w : ev.bandwidths(step_s)) {
+      none = none || !std::isfinite(w);
+      words.push_back(std::isfinite(w) ? fmt::format("{}", w) : std::string("none"));
+    }
+    return fmt::format("[{}]{}", fmt::join(words, ", "),
+                       none ? " (none: a gamma in (1, 2), a negative eigenvalue 1 - gamma, has no "
+                              "real bandwidth)"
+                            : "");
   };
   bandwidth.derived = [&ev] { return ev.form != EigenvalueForm::bandwidth; };
   bandwidth.help = fmt::format(
