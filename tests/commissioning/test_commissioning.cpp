@@ -265,6 +265,47 @@ TEST(Param, Am32ListGetSetSaveRestartRoundTrip) {
   expect_nothing_spins(tap);
 }
 
+// param --json: each value as its type's JSON (an integer a number, a boolean true or false,
+// a string a string), an empty one (no default, no bound) as null.
+void expect_json_values_typed(const nlohmann::json& parameters) {
+  ASSERT_FALSE(parameters.empty());
+  for (const auto& p : parameters) {
+    SCOPED_TRACE(p.dump());
+    const std::string type = p["type"];
+    for (const char* field : {"value", "default"}) {
+      const auto& v = p[field];
+      if (v.is_null()) continue;
+      if (type == "integer") {
+        EXPECT_TRUE(v.is_number_integer());
+      }
+      if (type == "real") {
+        EXPECT_TRUE(v.is_number());
+      }
+      if (type == "boolean") {
+        EXPECT_TRUE(v.is_boolean());
+      }
+      if (type == "string") {
+        EXPECT_TRUE(v.is_string());
+      }
+    }
+    EXPECT_FALSE(p["value"].is_null());
+    for (const char* field : {"min", "max"})
+      EXPECT_TRUE(p[field].is_null() || p[field].is_number());
+    for (const char* field : {"value", "default", "min", "max"}) EXPECT_NE(p[field], "(empty)");
+  }
+}
+
+TEST(Param, Am32ListJsonGivesNumbersBooleansAndNull) {
+  const auto keys = rig_keys("am32", state_file("param_json_am32"));
+  const auto list = cli(with_keys({"param", "--node", "30", "list", "--json"}, keys));
+  ASSERT_EQ(list.code, kExitOk) << list.err;
+  const auto doc = nlohmann::json::parse(list.out);
+  expect_json_values_typed(doc["parameters"]);
+  bool boolean_seen = false;
+  for (const auto& p : doc["parameters"]) boolean_seen = boolean_seen || p["value"].is_boolean();
+  EXPECT_TRUE(boolean_seen) << doc.dump(2);
+}
+
 TEST(Param, ApPeriphSetIsSavedAtOnceAndSurvivesTheRestart) {
   const auto keys = rig_keys("ap_periph", state_file("param_periph"));
   const auto list = cli(with_keys({"param", "--node", "30", "list", "--json"}, keys));
@@ -274,7 +315,8 @@ TEST(Param, ApPeriphSetIsSavedAtOnceAndSurvivesTheRestart) {
   for (const auto& p : doc["parameters"]) names.push_back(p["name"]);
   EXPECT_EQ(names, (std::vector<std::string>{"FORMAT_VERSION", "CAN_NODE", "OUT1_FUNCTION",
                                              "OUT2_FUNCTION", "ESC_CMD_TIMO", "ESC_TELEM_RATE"}));
-  EXPECT_EQ(doc["parameters"][2]["value"], "33");  // commissioned: Motor1
+  EXPECT_EQ(doc["parameters"][2]["value"], 33);  // commissioned: Motor1
+  expect_json_values_typed(doc["parameters"]);
   const auto set = cli(with_keys({"param", "--node", "30", "set", "ESC_CMD_TIMO", "300"}, keys));
   ASSERT_EQ(set.code, kExitOk) << set.err;
   EXPECT_NE(set.out.find("ESC_CMD_TIMO was 200"), std::string::npos) << set.out;

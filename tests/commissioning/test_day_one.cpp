@@ -227,7 +227,7 @@ TEST(DayOne, FactoryBoardsAreAllocatedFollowedByUniqueIdAndRestartedToTheirRoles
     EXPECT_EQ(doc["node_now"], 124);
     ASSERT_EQ(doc["parameters"].size(), 1u) << doc.dump(2);
     EXPECT_EQ(doc["parameters"][0]["name"], "INS_SAMPLE_RATE");
-    EXPECT_EQ(doc["parameters"][0]["value"], "200");
+    EXPECT_EQ(doc["parameters"][0]["value"], 200);
     EXPECT_TRUE(has_note(doc["notes"], fmt::format("IMU board {} is node 124", kImuBoard)))
         << doc.dump(2);
   }

@@ -663,6 +663,34 @@ int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool a
   return kExitOk;
 }
 
+// A parameter value as JSON: integers and reals as numbers (a real at its float's shortest
+// decimal), booleans as booleans, strings as strings, an empty value as null.
+nlohmann::json param_value_json(const dronecan::ParamValue& v) {
+  using Tag = dronecan::ParamValue::Tag;
+  switch (v.tag) {
+    case Tag::kInteger:
+      return v.integer_value;
+    case Tag::kReal:
+      return std::isfinite(v.real_value)
+                 ? nlohmann::json(std::stod(fmt::format("{}", v.real_value)))
+                 : nlohmann::json(nullptr);
+    case Tag::kBoolean:
+      return v.boolean_value != 0;
+    case Tag::kString:
+      return std::string(v.string_view());
+    case Tag::kEmpty:
+      break;
+  }
+  return nullptr;
+}
+
+nlohmann::json param_value_json(const dronecan::NumericValue& v) {
+  if (v.tag == dronecan::NumericValue::Tag::kInteger) return v.integer_value;
+  if (v.tag == dronecan::NumericValue::Tag::kReal)
+    return param_value_json(dronecan::ParamValue::real(v.real_value));
+  return nullptr;
+}
+
 int param_command_cli(const CommissioningCli& c, int node, const std::vector<std::string>& args,
                       bool save, bool force) {
   static const std::map<std::string, std::pair<ParamAction, std::size_t>> kActions = {
@@ -700,10 +728,10 @@ int param_command_cli(const CommissioningCli& c, int node, const std::vector<std
       entries.push_back({{"index", e.index},
                          {"name", e.name},
                          {"type", type_name(e.value)},
-                         {"value", format_value(e.value)},
-                         {"default", format_value(e.default_value)},
-                         {"min", format_value(e.min_value)},
-                         {"max", format_value(e.max_value)}});
+                         {"value", param_value_json(e.value)},
+                         {"default", param_value_json(e.default_value)},
+                         {"min", param_value_json(e.min_value)},
+                         {"max", param_value_json(e.max_value)}});
     }
     std::cout << nlohmann::json{{"node", node},
                                 {"node_now", r.node_id},
