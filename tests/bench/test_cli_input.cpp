@@ -620,6 +620,13 @@ TEST(CliInput, ConfigSaysAGammaAboveOneHasNoBandwidth) {
       << r.out;
 }
 
+TEST(CliInput, NodesHelpSaysWatchJsonIsJsonLines) {
+  const auto r = cli({"nodes", "--help"});
+  EXPECT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_NE(r.out.find("with --watch: JSON lines, one object per line"), std::string::npos)
+      << r.out;
+}
+
 TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {
   const auto out = testing::fresh_dir("old_key_name");
   const std::string cal =

@@ -974,14 +974,14 @@ int run_cli(int argc, char** argv) {
   design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
 
   // Commissioning (issue 14): the nodes on the bus and their parameters. Nothing spins.
-  const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c) {
+  const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c, const char* json_help) {
     sub.add_option("--config", c.common.config_file, "TOML config file")->check(CLI::ExistingFile);
     sub.add_option("--set", c.common.overrides, "Override a config key")->take_all();
     sub.add_option("--can", c.can, "CAN interface of the rig (default: built-in emulator)")
         ->check(kInterfaceName);
     sub.add_option("--fault", c.faults,
                    "Built-in emulator fault (repeatable), e.g. node-restart:esc@5");
-    sub.add_flag("--json", c.json, "Print one JSON document");
+    sub.add_flag("--json", c.json, json_help);
   };
   CommissioningCli nodes_cli;
   bool nodes_watch = false, nodes_assign = false, nodes_rebind = false;
@@ -992,7 +992,9 @@ int run_cli(int argc, char** argv) {
       "List the nodes on the bus (running the allocator): ID and how it got it, name, versions, "
       "unique ID, health, mode, uptime, what it publishes, its role in the config; --assign "
       "writes each ESC's index");
-  add_commissioning(*nodes, nodes_cli);
+  add_commissioning(*nodes, nodes_cli,
+                    "Print one JSON document (with --watch: JSON lines, one object per line, "
+                    "one line a refresh)");
   nodes->add_flag("--watch", nodes_watch, "Refresh every second until Ctrl-C");
   nodes->add_option("--listen", nodes_listen, "Seconds to listen before the list")
       ->check(finite_in(0.5, 3600.0, " s"))
@@ -1011,8 +1013,11 @@ int run_cli(int argc, char** argv) {
   bool param_save = false, param_force = false;
   auto* param = app.add_subcommand(
       "param", "A node's parameters: list | get NAME | set NAME VALUE | save | erase | restart");
-  add_commissioning(*param, param_cli);
-  param->add_option("--node", param_node, "Node ID")->required()->check(CLI::Range(1, 127));
+  add_commissioning(*param, param_cli, "Print one JSON document");
+  param->add_option("--node", param_node, "Node ID")
+      ->required()
+      ->check(kDecimalInteger)
+      ->check(CLI::Range(1, 127));
   param
       ->add_option("ACTION", param_args,
                    "list | get NAME | set NAME VALUE | save | erase | restart")
