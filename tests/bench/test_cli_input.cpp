@@ -627,6 +627,25 @@ TEST(CliInput, NodesHelpSaysWatchJsonIsJsonLines) {
       << r.out;
 }
 
+// A HOME that does not exist is never created for the allocation table under ~/.
+TEST(CliInput, AMissingHomeIsRefusedNotCreated) {
+  const char* old = std::getenv("HOME");
+  const std::string saved = old != nullptr ? old : "";
+  const fs::path home = testing::fresh_dir("missing_home") / "nobody";
+  ::setenv("HOME", home.c_str(), 1);
+  const auto r = cli({"nodes", "--listen", "0.5"});
+  if (old != nullptr) {
+    ::setenv("HOME", saved.c_str(), 1);
+  } else {
+    ::unsetenv("HOME");
+  }
+  EXPECT_EQ(r.code, kExitConfig) << r.err;
+  EXPECT_NE(r.err.find("can.allocation_table"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("$HOME (" + home.string() + "), which is not a folder"), std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(home));
+}
+
 TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {
   const auto out = testing::fresh_dir("old_key_name");
   const std::string cal =

@@ -1227,6 +1227,16 @@ std::string allocation_table_path(const Config& c) {
                                     "set; give an absolute path or \"\"",
                                     path));
     }
+    // A missing HOME is never created under it: a typo'd or unset-then-faked HOME would
+    // otherwise keep the node IDs in a tree nobody reads.
+    std::error_code ec;
+    if (!std::filesystem::is_directory(home, ec)) {
+      throw ConfigError("can.allocation_table",
+                        fmt::format("can.allocation_table '{}' is under $HOME ({}), which is not "
+                                    "a folder; set HOME, or give an absolute path or \"\" (kept "
+                                    "in memory only)",
+                                    path, home));
+    }
     return std::string(home) + path.substr(1);
   }
   return path;
