@@ -609,6 +609,29 @@ TEST(CliInput, TheLiveViewLineComesOnlyWithASession) {
   EXPECT_NE(ran.err.find("stop token "), std::string::npos) << ran.err;
 }
 
+// On the virtual clock a live view may see nothing of a session (it lasts as long as the CPU
+// takes) and session.wake_ahead_s does nothing: both said at the start, the way to a real-time
+// session named.
+TEST(CliInput, TheVirtualClockSaysWhatItDoesWithout) {
+  const std::string cal =
+      "session.calibration_file=" + (testing::fresh_dir("virtual_notes_cal") / "c.json").string();
+  const auto dir = testing::fresh_dir("virtual_notes");
+  const auto r = cli({"simulate", "--live", "127.0.0.1:" + testing::free_port(), "--set",
+                      "session.wake_ahead_s=0.001", "--set", cal, "--duration", "8", "--out",
+                      dir.string(), "--no-report"});
+  EXPECT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_NE(r.err.find("session.wake_ahead_s = 0.001 s is ignored on the virtual clock"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("may end before a browser connects; axisbench run --live"),
+            std::string::npos)
+      << r.err;
+  const auto plain = cli({"run", kVc, "--set", cal, "--duration", "8", "--out",
+                          testing::fresh_dir("virtual_notes_plain").string(), "--no-report"});
+  EXPECT_EQ(plain.code, kExitOk) << plain.err;
+  EXPECT_EQ(plain.err.find("note: "), std::string::npos) << plain.err;
+}
+
 // `config` prints a derived bandwidth as what it is: a gamma in (1, 2) has none.
 TEST(CliInput, ConfigSaysAGammaAboveOneHasNoBandwidth) {
   const auto r = cli({"config", "--set", "control.feedback_gamma=[0.3, 1.5, 0.3]"});

@@ -400,6 +400,23 @@ std::unique_ptr<SessionWatcher> start_live(const std::vector<CLI::Option*>& give
       std::make_unique<LiveServer>(options, g_operator_signals));
 }
 
+// What the virtual clock does without: session.wake_ahead_s (the real-time loop's spin before
+// each period) is ignored, and a live view can see a session only as long as it lasts, which
+// on the virtual clock is as long as the CPU takes. Said on stderr at the start.
+void note_virtual_clock(const Config& config, bool live) {
+  if (config.session.wake_ahead_s != Config{}.session.wake_ahead_s) {
+    std::cerr << fmt::format(
+        "note: session.wake_ahead_s = {:g} s is ignored on the virtual clock (it tunes the "
+        "real-time loop's wake-up: axisbench run)\n",
+        config.session.wake_ahead_s);
+  }
+  if (live) {
+    std::cerr << "note: on the virtual clock the session runs as fast as the CPU allows and may "
+                 "end before a browser connects; axisbench run --live runs the built-in emulator "
+                 "in real time\n";
+  }
+}
+
 // `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
 // monitors, bus and files, as fast as the CPU allows.
 ProcedureResult simulate_command(const CommonOptions& common, const std::string& profile,
@@ -426,6 +443,7 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
   options.force = common.force;
   install_signal_handlers();
   warn_below_margins(options.config, options.quiet);
+  if (!options.quiet) note_virtual_clock(options.config, watcher != nullptr);
   return run_session(options, g_operator_signals);
 }
 
@@ -1176,6 +1194,8 @@ int run_cli(int argc, char** argv) {
       options.output = &console_output();
       install_signal_handlers();
       if (run->parsed()) warn_below_margins(options.config, options.quiet);
+      if (options.virtual_clock && !options.quiet)
+        note_virtual_clock(options.config, live != nullptr);
       const ProcedureResult session = run_session(options, g_operator_signals);
       if (run->parsed() && !run_no_report) return report_after_session(session);
       return exit_status(session);
