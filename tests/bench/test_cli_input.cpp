@@ -480,6 +480,13 @@ INSTANTIATE_TEST_SUITE_P(
         Refusal{"listen_hex",
                 {"nodes", "--listen", "0x2"},
                 {"--listen", "'0x2' is not a decimal number"},
+                false},
+        Refusal{"can_name_too_long",
+                {"run", "--can", "can_interface_16"},
+                {"'can_interface_16' is 16 characters", "at most 15 (IFNAMSIZ - 1)"}},
+        Refusal{"nodes_can_name_too_long",
+                {"nodes", "--can", "abcdefghijklmnopq"},
+                {"at most 15"},
                 false}),
     name_of);
 

@@ -1,5 +1,6 @@
 #include "axisbench/cli/cli.hpp"
 
+#include <net/if.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -74,11 +75,16 @@ const CLI::Validator kDecimalInteger(
 // A --can value: an interface name. An empty or blank one is refused, not taken for "no
 // --can" (the built-in emulator): `--can "$IFACE"` with IFACE unset must not run a rig
 // command against the emulator, nor overwrite the rig's calibration with the emulator's.
+// A name longer than the kernel's (IFNAMSIZ - 1) is refused here rather than by rtnetlink.
 const CLI::Validator kInterfaceName(
     [](std::string& text) -> std::string {
       if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
         return "an empty or blank interface name: give the rig's CAN interface (e.g. can0), or "
                "leave out --can for the built-in emulator";
+      }
+      if (text.size() > IFNAMSIZ - 1) {
+        return fmt::format("'{}' is {} characters: an interface name has at most {} (IFNAMSIZ - 1)",
+                           text, text.size(), IFNAMSIZ - 1);
       }
       return {};
     },
