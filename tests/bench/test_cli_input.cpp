@@ -452,6 +452,51 @@ INSTANTIATE_TEST_SUITE_P(
                 {"--seed and --set session.seed=4"}}),
     name_of);
 
+// The command line's words: a label is one safe folder-name part, a --set one line of text,
+// numbers decimal, an interface name as long as the kernel's at most.
+INSTANTIATE_TEST_SUITE_P(
+    CommandLineWords, Refused,
+    ::testing::Values(
+        Refusal{"label_climbs_out",
+                {"simulate", "--label", "x/../../.."},
+                {"--label 'x/../../..'", "A-Z a-z 0-9 . _ -"}},
+        Refusal{"label_dot_dot", {"run", kVc, "--label", ".."}, {"not '.' or '..'"}},
+        Refusal{"label_space", {"simulate", "--label", "my run"}, {"--label 'my run'"}},
+        Refusal{"set_value_with_a_newline",
+                {"simulate", "--set", "control.controller=pid\nsession.seed=3"},
+                {"--set control.controller:", "control character (0x0a)"}},
+        Refusal{"set_key_with_a_carriage_return",
+                {"config", "--set", "session.seed\r=3"},
+                {"--set session.seed:", "control character (0x0d)"},
+                false},
+        Refusal{"duration_hex",
+                {"simulate", "--duration", "0x10"},
+                {"'0x10' is not a decimal number", "[0.5, 86400] s"}},
+        Refusal{"duration_negative",
+                {"simulate", "--duration", "-1"},
+                {"'-1' must be above 0 s", "[0.5, 86400] s"}},
+        Refusal{"duration_zero", {"run", kVc, "--duration", "0"}, {"'0' must be above 0 s"}},
+        Refusal{"duration_too_long",
+                {"simulate", "--duration", "1e6"},
+                {"'1e6' is out of range", "[0.5, 86400] s"}},
+        Refusal{"seed_hex", {"simulate", "--seed", "0x10"}, {"'0x10' is not a decimal integer"}},
+        Refusal{"node_hex",
+                {"param", "--node", "0x10", "list"},
+                {"--node", "'0x10' is not a decimal integer"},
+                false},
+        Refusal{"listen_hex",
+                {"nodes", "--listen", "0x2"},
+                {"--listen", "'0x2' is not a decimal number"},
+                false},
+        Refusal{"can_name_too_long",
+                {"run", "--can", "can_interface_16"},
+                {"'can_interface_16' is 16 characters", "at most 15 (IFNAMSIZ - 1)"}},
+        Refusal{"nodes_can_name_too_long",
+                {"nodes", "--can", "abcdefghijklmnopq"},
+                {"at most 15"},
+                false}),
+    name_of);
+
 TEST(CliInput, VersionPrintsTheSoftwareVersion) {
   const auto r = cli({"--version"});
   EXPECT_EQ(r.code, kExitOk) << r.err;
@@ -576,6 +621,66 @@ TEST(CliInput, TheLiveViewLineComesOnlyWithASession) {
   EXPECT_EQ(ran.code, kExitOk) << ran.err;
   EXPECT_EQ(count_of(ran.err, "live view: http://127.0.0.1:"), 1u) << ran.err;
   EXPECT_NE(ran.err.find("stop token "), std::string::npos) << ran.err;
+}
+
+// On the virtual clock a live view may see nothing of a session (it lasts as long as the CPU
+// takes) and session.wake_ahead_s does nothing: both said at the start, the way to a real-time
+// session named.
+TEST(CliInput, TheVirtualClockSaysWhatItDoesWithout) {
+  const std::string cal =
+      "session.calibration_file=" + (testing::fresh_dir("virtual_notes_cal") / "c.json").string();
+  const auto dir = testing::fresh_dir("virtual_notes");
+  const auto r = cli({"simulate", "--live", "127.0.0.1:" + testing::free_port(), "--set",
+                      "session.wake_ahead_s=0.001", "--set", cal, "--duration", "8", "--out",
+                      dir.string(), "--no-report"});
+  EXPECT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_NE(r.err.find("session.wake_ahead_s = 0.001 s is ignored on the virtual clock"),
+            std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find("may end before a browser connects; axisbench run --live"),
+            std::string::npos)
+      << r.err;
+  const auto plain = cli({"run", kVc, "--set", cal, "--duration", "8", "--out",
+                          testing::fresh_dir("virtual_notes_plain").string(), "--no-report"});
+  EXPECT_EQ(plain.code, kExitOk) << plain.err;
+  EXPECT_EQ(plain.err.find("note: "), std::string::npos) << plain.err;
+}
+
+// `config` prints a derived bandwidth as what it is: a gamma in (1, 2) has none.
+TEST(CliInput, ConfigSaysAGammaAboveOneHasNoBandwidth) {
+  const auto r = cli({"config", "--set", "control.feedback_gamma=[0.3, 1.5, 0.3]"});
+  ASSERT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_EQ(r.out.find("nan"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("# feedback_bandwidth = [17.833747196936617, none, 17.833747196936617] "
+                       "(none: a gamma in (1, 2)"),
+            std::string::npos)
+      << r.out;
+}
+
+TEST(CliInput, NodesHelpSaysWatchJsonIsJsonLines) {
+  const auto r = cli({"nodes", "--help"});
+  EXPECT_EQ(r.code, kExitOk) << r.err;
+  EXPECT_NE(r.out.find("with --watch: JSON lines, one object per line"), std::string::npos)
+      << r.out;
+}
+
+// A HOME that does not exist is never created for the allocation table under ~/.
+TEST(CliInput, AMissingHomeIsRefusedNotCreated) {
+  const char* old = std::getenv("HOME");
+  const std::string saved = old != nullptr ? old : "";
+  const fs::path home = testing::fresh_dir("missing_home") / "nobody";
+  ::setenv("HOME", home.c_str(), 1);
+  const auto r = cli({"nodes", "--listen", "0.5"});
+  if (old != nullptr) {
+    ::setenv("HOME", saved.c_str(), 1);
+  } else {
+    ::unsetenv("HOME");
+  }
+  EXPECT_EQ(r.code, kExitConfig) << r.err;
+  EXPECT_NE(r.err.find("can.allocation_table"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("$HOME (" + home.string() + "), which is not a folder"), std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(home));
 }
 
 TEST(CliInput, AnOldKeyNameWarnsOnceOnStderrAndInSessionLog) {

@@ -1,5 +1,6 @@
 #include "axisbench/cli/cli.hpp"
 
+#include <net/if.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -36,30 +37,54 @@
 namespace axisbench::bench {
 namespace {
 
-// A number option in [lo, hi]. CLI::Range lets NaN through (every comparison with NaN is false),
-// so every number option of every subcommand takes this instead.
-CLI::Validator finite_in(double lo, double hi) {
+// A number option in [lo, hi] `unit`, written in decimal. CLI::Range lets NaN through (every
+// comparison with NaN is false) and strtod reads hex ("0x10" as 16) and "inf": every number
+// option of every subcommand takes this instead.
+CLI::Validator finite_in(double lo, double hi, const char* unit = "") {
   return CLI::Validator(
-      [lo, hi](std::string& text) -> std::string {
+      [lo, hi, unit](std::string& text) -> std::string {
         char* end = nullptr;
         const double v = std::strtod(text.c_str(), &end);
-        if (text.empty() || end != text.c_str() + text.size() || !std::isfinite(v) || v < lo ||
-            v > hi) {
-          return fmt::format("'{}' is not a finite number in [{:g}, {:g}]", text, lo, hi);
+        if (text.empty() || text.find_first_not_of("0123456789.eE+-") != std::string::npos ||
+            end != text.c_str() + text.size() || !std::isfinite(v)) {
+          return fmt::format("'{}' is not a decimal number (e.g. 20, 0.5, 1e3) in [{:g}, {:g}]{}",
+                             text, lo, hi, unit);
+        }
+        if (v < lo || v > hi) {
+          return fmt::format("'{}' {}: give a value in [{:g}, {:g}]{}", text,
+                             v <= 0.0 && lo > 0.0 ? fmt::format("must be above 0{}", unit)
+                                                  : std::string("is out of range"),
+                             lo, hi, unit);
         }
         return {};
       },
-      fmt::format("in [{:g}, {:g}]", lo, hi));
+      fmt::format("in [{:g}, {:g}]{}", lo, hi, unit));
 }
+
+// An integer option written in decimal: CLI11 also reads 0x, 0o and 0b prefixes.
+const CLI::Validator kDecimalInteger(
+    [](std::string& text) -> std::string {
+      const std::size_t digits = text.find_first_not_of("+-") == 1 ? 1 : 0;
+      if (text.size() <= digits ||
+          text.find_first_not_of("0123456789", digits) != std::string::npos)
+        return fmt::format("'{}' is not a decimal integer (digits only, e.g. 3)", text);
+      return {};
+    },
+    "");
 
 // A --can value: an interface name. An empty or blank one is refused, not taken for "no
 // --can" (the built-in emulator): `--can "$IFACE"` with IFACE unset must not run a rig
 // command against the emulator, nor overwrite the rig's calibration with the emulator's.
+// A name longer than the kernel's (IFNAMSIZ - 1) is refused here rather than by rtnetlink.
 const CLI::Validator kInterfaceName(
     [](std::string& text) -> std::string {
       if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
         return "an empty or blank interface name: give the rig's CAN interface (e.g. can0), or "
                "leave out --can for the built-in emulator";
+      }
+      if (text.size() > IFNAMSIZ - 1) {
+        return fmt::format("'{}' is {} characters: an interface name has at most {} (IFNAMSIZ - 1)",
+                           text, text.size(), IFNAMSIZ - 1);
       }
       return {};
     },
@@ -136,7 +161,40 @@ void add_rig_options(CLI::App& app, RunOptions& o, const std::string& fault_help
   app.add_flag("--virtual-clock", o.virtual_clock, "Built-in emulator on a virtual clock");
 }
 
+// A --label is one component of the folder name under logs/: safe characters only, so that it
+// can never name a folder elsewhere ("x/../..") nor need quoting.
+void check_label(const std::string& label) {
+  if (label.empty()) return;
+  if (label == "." || label == ".." ||
+      label.find_first_not_of(
+          "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
+          std::string::npos) {
+    throw std::invalid_argument(fmt::format(
+        "--label '{}': a label is one folder-name part of the characters A-Z a-z 0-9 . _ - "
+        "(not '.' or '..')",
+        label));
+  }
+}
+
+// A --set with a control character (a newline, CR, NUL, ...) would be cut or split where the
+// config reads it: refused, naming the key.
+void check_overrides(const std::vector<std::string>& overrides) {
+  const auto control = [](char ch) { return static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f; };
+  for (const auto& assignment : overrides) {
+    const auto bad = std::find_if(assignment.begin(), assignment.end(), control);
+    if (bad == assignment.end()) continue;
+    std::string key = assignment.substr(0, assignment.find('='));
+    key.erase(std::remove_if(key.begin(), key.end(), control), key.end());
+    throw std::invalid_argument(fmt::format(
+        "--set {}: the key or value holds a control character (0x{:02x}); a --set is one line "
+        "of printable text",
+        key, static_cast<unsigned char>(*bad)));
+  }
+}
+
 Config load_config(const CommonOptions& o) {
+  check_label(o.label);
+  check_overrides(o.overrides);
   if (!o.label.empty() && !o.out_dir.empty()) {
     throw std::invalid_argument(
         "--label names the default folder (logs/<YYYYmmdd-HHMMSS>-<label>); with --out give the "
@@ -348,6 +406,23 @@ std::unique_ptr<SessionWatcher> start_live(const std::vector<CLI::Option*>& give
       std::make_unique<LiveServer>(options, g_operator_signals));
 }
 
+// What the virtual clock does without: session.wake_ahead_s (the real-time loop's spin before
+// each period) is ignored, and a live view can see a session only as long as it lasts, which
+// on the virtual clock is as long as the CPU takes. Said on stderr at the start.
+void note_virtual_clock(const Config& config, bool live) {
+  if (config.session.wake_ahead_s != Config{}.session.wake_ahead_s) {
+    std::cerr << fmt::format(
+        "note: session.wake_ahead_s = {:g} s is ignored on the virtual clock (it tunes the "
+        "real-time loop's wake-up: axisbench run)\n",
+        config.session.wake_ahead_s);
+  }
+  if (live) {
+    std::cerr << "note: on the virtual clock the session runs as fast as the CPU allows and may "
+                 "end before a browser connects; axisbench run --live runs the built-in emulator "
+                 "in real time\n";
+  }
+}
+
 // `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
 // monitors, bus and files, as fast as the CPU allows.
 ProcedureResult simulate_command(const CommonOptions& common, const std::string& profile,
@@ -374,6 +449,7 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
   options.force = common.force;
   install_signal_handlers();
   warn_below_margins(options.config, options.quiet);
+  if (!options.quiet) note_virtual_clock(options.config, watcher != nullptr);
   return run_session(options, g_operator_signals);
 }
 
@@ -611,6 +687,34 @@ int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool a
   return kExitOk;
 }
 
+// A parameter value as JSON: integers and reals as numbers (a real at its float's shortest
+// decimal), booleans as booleans, strings as strings, an empty value as null.
+nlohmann::json param_value_json(const dronecan::ParamValue& v) {
+  using Tag = dronecan::ParamValue::Tag;
+  switch (v.tag) {
+    case Tag::kInteger:
+      return v.integer_value;
+    case Tag::kReal:
+      return std::isfinite(v.real_value)
+                 ? nlohmann::json(std::stod(fmt::format("{}", v.real_value)))
+                 : nlohmann::json(nullptr);
+    case Tag::kBoolean:
+      return v.boolean_value != 0;
+    case Tag::kString:
+      return std::string(v.string_view());
+    case Tag::kEmpty:
+      break;
+  }
+  return nullptr;
+}
+
+nlohmann::json param_value_json(const dronecan::NumericValue& v) {
+  if (v.tag == dronecan::NumericValue::Tag::kInteger) return v.integer_value;
+  if (v.tag == dronecan::NumericValue::Tag::kReal)
+    return param_value_json(dronecan::ParamValue::real(v.real_value));
+  return nullptr;
+}
+
 int param_command_cli(const CommissioningCli& c, int node, const std::vector<std::string>& args,
                       bool save, bool force) {
   static const std::map<std::string, std::pair<ParamAction, std::size_t>> kActions = {
@@ -648,10 +752,10 @@ int param_command_cli(const CommissioningCli& c, int node, const std::vector<std
       entries.push_back({{"index", e.index},
                          {"name", e.name},
                          {"type", type_name(e.value)},
-                         {"value", format_value(e.value)},
-                         {"default", format_value(e.default_value)},
-                         {"min", format_value(e.min_value)},
-                         {"max", format_value(e.max_value)}});
+                         {"value", param_value_json(e.value)},
+                         {"default", param_value_json(e.default_value)},
+                         {"min", param_value_json(e.min_value)},
+                         {"max", param_value_json(e.max_value)}});
     }
     std::cout << nlohmann::json{{"node", node},
                                 {"node_now", r.node_id},
@@ -714,13 +818,14 @@ int run_cli(int argc, char** argv) {
   simulate->add_option("--profile", profile,
                        std::string(kProfileHelp) + std::string(Profile::forms()));
   simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
-      ->check(finite_in(0.5, 86400.0))
+      ->check(finite_in(0.5, 86400.0, " s"))
       ->capture_default_str();
   simulate->add_option("--fault", faults,
                        std::string("Fault or disturbance (repeatable):\n") +
                            std::string(emulator::fault_spec_forms()));
   simulate->add_option("--controller", controller, "adrc-emc | pid | ladrc (control.controller)");
   simulate->add_option("--seed", seed, "Random seed (session.seed)")
+      ->check(kDecimalInteger)
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 53));
   bool simulate_no_report = false;
   simulate->add_flag("--no-report", simulate_no_report, "Do not write the report at the end");
@@ -745,7 +850,7 @@ int run_cli(int argc, char** argv) {
   run->add_option("--profile", run_options.profile_spec,
                   std::string(kProfileHelp) + std::string(Profile::forms()));
   run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
-      ->check(finite_in(0.5, 1e7))
+      ->check(finite_in(0.5, 1e7, " s"))
       ->capture_default_str();
   run->add_flag("--arm", run_options.arm,
                 "Let the motors spin (required on CAN; without it the session is a dry run that "
@@ -753,6 +858,7 @@ int run_cli(int argc, char** argv) {
   auto* run_rt =
       run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
   run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)")
+      ->check(kDecimalInteger)
       ->check(CLI::Range(0, static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN))) - 1))
       ->needs(run_rt);
   run->add_option("--fault", run_options.faults,
@@ -800,14 +906,17 @@ int run_cli(int argc, char** argv) {
   const auto search_only = [&](CLI::Option* option) { option->needs(tune_search_flag); };
   search_only(tune->add_option("--budget", search_request.budget,
                                "--search: candidates to simulate (default 200)")
+                  ->check(kDecimalInteger)
                   ->check(CLI::Range(1, 100000)));
   search_only(tune->add_option("--jobs", search_request.jobs,
                                "--search: worker threads (default: the cores)")
+                  ->check(kDecimalInteger)
                   ->check(CLI::Range(1, 256)));
   // Checked before any work: the seed goes into search.json and tune-plan.toml, whose integers
   // are signed 64-bit (a -1 read as 2^64 - 1 failed only when the TOML was written).
   search_only(tune->add_option("--seed", search_request.seed,
                                "--search: the search's seed (the simulations use session.seed)")
+                  ->check(kDecimalInteger)
                   ->check(CLI::Range(std::uint64_t{0}, std::uint64_t{1} << 53)));
   search_only(tune->add_option("--controller", search_request.controller,
                                "--search: adrc-emc | pid | ladrc (default control.controller)"));
@@ -891,14 +1000,14 @@ int run_cli(int argc, char** argv) {
   design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
 
   // Commissioning (issue 14): the nodes on the bus and their parameters. Nothing spins.
-  const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c) {
+  const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c, const char* json_help) {
     sub.add_option("--config", c.common.config_file, "TOML config file")->check(CLI::ExistingFile);
     sub.add_option("--set", c.common.overrides, "Override a config key")->take_all();
     sub.add_option("--can", c.can, "CAN interface of the rig (default: built-in emulator)")
         ->check(kInterfaceName);
     sub.add_option("--fault", c.faults,
                    "Built-in emulator fault (repeatable), e.g. node-restart:esc@5");
-    sub.add_flag("--json", c.json, "Print one JSON document");
+    sub.add_flag("--json", c.json, json_help);
   };
   CommissioningCli nodes_cli;
   bool nodes_watch = false, nodes_assign = false, nodes_rebind = false;
@@ -909,10 +1018,12 @@ int run_cli(int argc, char** argv) {
       "List the nodes on the bus (running the allocator): ID and how it got it, name, versions, "
       "unique ID, health, mode, uptime, what it publishes, its role in the config; --assign "
       "writes each ESC's index");
-  add_commissioning(*nodes, nodes_cli);
+  add_commissioning(*nodes, nodes_cli,
+                    "Print one JSON document (with --watch: JSON lines, one object per line, "
+                    "one line a refresh)");
   nodes->add_flag("--watch", nodes_watch, "Refresh every second until Ctrl-C");
   nodes->add_option("--listen", nodes_listen, "Seconds to listen before the list")
-      ->check(finite_in(0.5, 3600.0))
+      ->check(finite_in(0.5, 3600.0, " s"))
       ->capture_default_str();
   nodes->add_flag("--assign", nodes_assign,
                   "For each ESC role: which node (asked, or --esc-order), write ESC_INDEX (AM32) "
@@ -928,8 +1039,11 @@ int run_cli(int argc, char** argv) {
   bool param_save = false, param_force = false;
   auto* param = app.add_subcommand(
       "param", "A node's parameters: list | get NAME | set NAME VALUE | save | erase | restart");
-  add_commissioning(*param, param_cli);
-  param->add_option("--node", param_node, "Node ID")->required()->check(CLI::Range(1, 127));
+  add_commissioning(*param, param_cli, "Print one JSON document");
+  param->add_option("--node", param_node, "Node ID")
+      ->required()
+      ->check(kDecimalInteger)
+      ->check(CLI::Range(1, 127));
   param
       ->add_option("ACTION", param_args,
                    "list | get NAME | set NAME VALUE | save | erase | restart")
@@ -1089,6 +1203,8 @@ int run_cli(int argc, char** argv) {
       options.output = &console_output();
       install_signal_handlers();
       if (run->parsed()) warn_below_margins(options.config, options.quiet);
+      if (options.virtual_clock && !options.quiet)
+        note_virtual_clock(options.config, live != nullptr);
       const ProcedureResult session = run_session(options, g_operator_signals);
       if (run->parsed() && !run_no_report) return report_after_session(session);
       return exit_status(session);
