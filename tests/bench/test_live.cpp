@@ -385,8 +385,11 @@ TEST(LiveServer, StreamsRowsAtTheAskedRateOfSessionTime) {
       // The same values as session.csv's row of that step.
       ASSERT_TRUE(csv_row.count(step)) << step;
       const std::size_t k = csv_row[step];
-      EXPECT_NEAR(rows[i]["est_angle_rad"].get<double>(), csv.number(k, "est_angle_rad"), 1e-9);
-      EXPECT_NEAR(rows[i]["u_cmd_nm"].get<double>(), csv.number(k, "u_cmd_nm"), 1e-9);
+      // session.csv keeps 9 significant digits: half a unit of the 9th is its rounding.
+      const auto csv_tolerance = [](double v) { return 5e-9 * std::max(1.0, std::abs(v)); };
+      const double est = csv.number(k, "est_angle_rad"), u = csv.number(k, "u_cmd_nm");
+      EXPECT_NEAR(rows[i]["est_angle_rad"].get<double>(), est, csv_tolerance(est));
+      EXPECT_NEAR(rows[i]["u_cmd_nm"].get<double>(), u, csv_tolerance(u));
       EXPECT_EQ(rows[i]["state"].get<std::string>(), csv.text(k, "state"));
     }
     // Every whole second of session time but the last (cut by the session's end).
