@@ -22,8 +22,15 @@ endfunction()
 axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control/test_adrc_emc.cpp
   control/test_identification.cpp
   control/test_baselines.cpp control/test_loop_margins.cpp
-  control/test_internal_model.cpp control/test_exact_predictor.cpp control/test_gain_search.cpp)
+  control/test_internal_model.cpp control/test_exact_predictor.cpp control/test_gain_search.cpp
+  control/test_ladrc_reference.cpp)
 target_link_libraries(test_control PRIVATE axisbench_control)
+# The LADRC reference sequence (tools/ladrc_reference.py --write) and a check that it is current.
+target_compile_definitions(test_control PRIVATE
+  AXISBENCH_LADRC_REFERENCE="${CMAKE_CURRENT_SOURCE_DIR}/control/data/ladrc_reference.csv")
+add_test(NAME control.LadrcReference.CsvIsWhatTheReferenceWrites
+  COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/ladrc_reference.py
+          --check ${CMAKE_CURRENT_SOURCE_DIR}/control/data/ladrc_reference.csv)
 
 axisbench_test(test_devices devices/test_mixer.cpp devices/test_imu_link.cpp)
 target_link_libraries(test_devices PRIVATE axisbench_devices)
