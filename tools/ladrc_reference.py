@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Independent reference of the discrete linear ADRC (second order), after G. Herbst.
 
-    tools/ladrc_reference.py --write CSV     the reference sequence (inputs and outputs) to CSV
-    tools/ladrc_reference.py --check CSV     exit 1 if CSV differs from what --write would give
-    tools/ladrc_reference.py --loop [WC WO [DELAY_STEPS [B0_SCALE]]]
-                                             closed-loop poles with the rig's motor lag and delay
+    tools/ladrc_reference.py --write CSV [SPEEDUP]   the reference sequence (inputs, outputs) to CSV
+    tools/ladrc_reference.py --check CSV [SPEEDUP]   exit 1 if CSV differs from what --write gives
+    tools/ladrc_reference.py --loop WC WO [SPEEDUP [DELAY_STEPS]]
+                                             closed-loop figures on the rig (motor lag, delay);
+                                             SPEEDUP > 0: the lag-model variant LagLadrc
 
 The plant is taken as y'' = b0 u + f. Herbst, "A Simulative Study on Active Disturbance Rejection
 Control (ADRC) as a Control Tool for Practitioners", Electronics 2013, section 6 (discrete
@@ -87,8 +88,9 @@ def inputs(steps=400):
     return increment, target, applied
 
 
-def reference_rows():
-    ladrc = Ladrc()
+def reference_rows(speedup):
+    """Herbst's LADRC (speedup 0) or LagLadrc on the inputs() sequence, at the default bandwidths."""
+    ladrc = LagLadrc(speedup=speedup) if speedup > 0 else Ladrc()
     rows = []
     for inc, r, a in zip(*inputs()):
         u, u_cmd = ladrc.step(inc, r, a)
@@ -102,37 +104,105 @@ def to_csv(rows):
     return "\n".join(lines) + "\n"
 
 
-def loop_poles(wc, wo, delay_steps, b0_scale, pole=ACTUATOR_POLE, t=T, j=J):
-    """Closed-loop poles of the LADRC on J y'' = tau, tau' = p (u - tau), with `delay_steps` of
-    measurement delay; the ESO is fed u (the command, as the bench's applied torque is)."""
-    b0 = b0_scale / j
-    a_d, b_d = discrete_model(b0, t)
-    gain = herbst_gain(wo, t)
-    # Plant exact ZOH: states (angle, rate, torque).
-    a_c = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / j], [0.0, 0.0, -pole]])
-    b_c = np.array([0.0, 0.0, pole])
-    m = np.zeros((4, 4))
-    m[:3, :3], m[:3, 3] = a_c * t, b_c * t
+def plant_zoh(pole=ACTUATOR_POLE, t=T, j=J):
+    """Exact ZOH of J y'' = tau + d, tau' = p (u - tau): states (angle, rate, torque), inputs (u, d)."""
+    m = np.zeros((5, 5))
+    m[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0 / j], [0.0, 0.0, -pole]]) * t
+    m[2, 3], m[1, 4] = pole * t, t / j
     e = _expm(m)
-    a_p, b_p = e[:3, :3], e[:3, 3]
-    n = 3 + delay_steps + 3 + 1  # plant, delay line, ESO prediction x^(k|k-1), u(k-1)
-    # u(k) is a linear function of the closed-loop state; build the one-step map column by column.
-    cl = np.zeros((n, n))
+    return e[:3, :3], e[:3, 3:5]
+
+
+class LagLadrc(Ladrc):
+    """LADRC with the actuator's known lag (pole p) in its model: the ESO is fed the modelled
+    torque's mean over the step instead of the command, and the law asks the modelled torque to
+    reach the desired one with the faster pole `speedup` x p (speedup 1: no lead on the lag)."""
+
+    def __init__(self, wc=WC, wo=WO, b0=1.0 / J, t=T, pole=ACTUATOR_POLE, speedup=1.0):
+        super().__init__(wc, wo, b0, t)
+        self.a = np.exp(-pole * t)
+        self.mean = (1.0 - self.a) / (pole * t)  # mean of the lag's step response over one step
+        self.lead = (1.0 - np.exp(-speedup * pole * t)) / (1.0 - self.a)
+
+    def reset(self, y0):
+        super().reset(y0)
+        self.tau = 0.0
+
+    def step(self, increment, target, applied):
+        mean_torque = applied + (self.tau - applied) * self.mean
+        if not self.first:
+            self.tau = self.a * self.tau + (1.0 - self.a) * applied
+        u_desired, _ = super().step(increment, target, mean_torque)
+        u = self.tau + self.lead * (u_desired - self.tau)
+        return u, float(np.clip(u, -self.limit, self.limit))
+
+
+def _linear_controller(make):
+    """(A, B, C, D) of y -> u of a controller built by make(), by unit perturbations."""
+    def run(state, y):
+        c = make()
+        c.x, c.y, c.first = state[:3].copy(), 0.0, False
+        if hasattr(c, "tau"):
+            c.tau = state[4]
+        u, _ = c.step(y, 0.0, state[3])
+        return np.array([*c.x, u, getattr(c, "tau", 0.0)]), u
+    n = 5
+    a, b, cc, d = np.zeros((n, n)), np.zeros(n), np.zeros(n), 0.0
     for col in range(n):
-        s = np.zeros(n)
-        s[col] = 1.0
-        cl[:, col] = _loop_step(s, a_p, b_p, a_d, b_d, gain, wc, b0, delay_steps)
-    return np.linalg.eigvals(cl)
+        e = np.zeros(n)
+        e[col] = 1.0
+        a[:, col], cc[col] = run(e, 0.0)
+    b, d = run(np.zeros(n), 1.0)
+    return a, b, cc, d
 
 
-def _loop_step(s, a_p, b_p, a_d, b_d, gain, wc, b0, delay_steps):
-    plant, line, xhat, u_prev = s[:3], s[3 : 3 + delay_steps], s[3 + delay_steps : 6 + delay_steps], s[-1]
-    y = line[0] if delay_steps else plant[0]
-    x = a_d @ xhat + b_d * u_prev
-    x = x + gain * (y - x[0])
-    u = (wc * wc * (0.0 - x[0]) - 2.0 * wc * x[1] - x[2]) / b0
-    new_line = np.append(line[1:], plant[0]) if delay_steps else line
-    return np.concatenate([a_p @ plant + b_p * u, new_line, x, [u]])
+def loop_figures(make, delay_steps=0, pole=ACTUATOR_POLE):
+    """Closed loop of a controller (y -> u, y the measured angle `delay_steps` late) on the rig:
+    spectral radius, gain and phase margins at the plant input, peak angle after a 0.2 N m step."""
+    ac, bc, cc, dc = _linear_controller(make)
+    ap, bp = plant_zoh(pole)
+    nd, nc = delay_steps, len(ac)
+    n = 3 + nd + nc
+    # Closed loop: plant, delay line (oldest first), controller; y = oldest or the plant angle.
+    a, bd = np.zeros((n, n)), np.zeros(n)
+    y_row = np.zeros(n)
+    y_row[3 if nd else 0] = 1.0
+    u_row = dc * y_row
+    u_row[3 + nd :] += cc
+    a[:3, :] = np.outer(bp[:, 0], u_row)
+    a[:3, :3] += ap
+    bd[:3] = bp[:, 1]
+    for i in range(nd):
+        a[3 + i, 3 + i + 1 if i + 1 < nd else 0] = 1.0
+    a[3 + nd :, :] = np.outer(bc, y_row)
+    a[3 + nd :, 3 + nd :] += ac
+    radius = max(abs(np.linalg.eigvals(a)))
+    x, peak = np.zeros(n), 0.0
+    for _ in range(int(5.0 / T)):
+        x = a @ x + bd * 0.2
+        peak = max(peak, abs(x[0]))
+    gm, pm = _margins(ac, bc, cc, dc, ap, bp[:, 0], nd)
+    return radius, gm, pm, peak
+
+
+def _margins(ac, bc, cc, dc, ap, bp, nd):
+    """Gain margin (factor) and phase margin (deg) of L = -K P z^-nd on a frequency grid."""
+    thetas = np.pi * np.logspace(-4, 0, 20000)
+    loop = []
+    for th in thetas:
+        z = np.exp(1j * th)
+        p = (np.linalg.solve(z * np.eye(3) - ap, bp))[0] * z**-nd
+        k = cc @ np.linalg.solve(z * np.eye(len(ac)) - ac, bc) + dc
+        loop.append(-k * p)
+    loop = np.array(loop)
+    gm, pm = np.inf, np.inf
+    for i in range(len(loop) - 1):
+        if loop[i].imag * loop[i + 1].imag < 0.0 and loop[i].real < 0.0:
+            if abs(loop[i]) < 1.0:  # the upper gain margin (a crossing above 1 is a reduction)
+                gm = min(gm, 1.0 / abs(loop[i]))
+        if (abs(loop[i]) - 1.0) * (abs(loop[i + 1]) - 1.0) < 0.0:
+            pm = min(pm, 180.0 + np.degrees(np.angle(loop[i])))
+    return gm, pm
 
 
 def _expm(m, terms=30):
@@ -144,8 +214,8 @@ def _expm(m, terms=30):
 
 
 def main(argv):
-    if len(argv) == 3 and argv[1] in ("--write", "--check"):
-        text = to_csv(reference_rows())
+    if len(argv) in (3, 4) and argv[1] in ("--write", "--check"):
+        text = to_csv(reference_rows(float(argv[3]) if len(argv) == 4 else 0.0))
         if argv[1] == "--write":
             with open(argv[2], "w") as f:
                 f.write(text)
@@ -154,12 +224,15 @@ def main(argv):
             same = f.read() == text
         print("ladrc reference CSV " + ("matches" if same else "differs: rerun --write"))
         return 0 if same else 1
-    if len(argv) >= 2 and argv[1] == "--loop":
-        wc, wo = (float(argv[2]), float(argv[3])) if len(argv) >= 4 else (WC, WO)
-        delay = int(argv[4]) if len(argv) >= 5 else 0
-        scale = float(argv[5]) if len(argv) >= 6 else 1.0
-        poles = loop_poles(wc, wo, delay, scale)
-        print(f"wc {wc} wo {wo} delay {delay} steps b0 x{scale}: max |pole| {max(abs(poles)):.4f}")
+    if len(argv) >= 4 and argv[1] == "--loop":
+        wc, wo = float(argv[2]), float(argv[3])
+        speedup = float(argv[4]) if len(argv) >= 5 else 0.0
+        delay = int(argv[5]) if len(argv) >= 6 else 0
+        make = (lambda: LagLadrc(wc, wo, speedup=speedup)) if speedup > 0 else (lambda: Ladrc(wc, wo, limit=np.inf))
+        radius, gm, pm, peak = loop_figures(make, delay)
+        kind = f"lag model, speedup {speedup:g}" if speedup > 0 else "Herbst"
+        print(f"wc {wc:g} wo {wo:g} ({kind}, {delay} delay steps): spectral radius {radius:.4f} "
+              f"gain margin {gm:.2f} phase margin {pm:.1f} deg 0.2 N m step peak {peak:.3f} rad")
         return 0
     sys.exit(__doc__)
 
