@@ -25,12 +25,15 @@ axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control
   control/test_internal_model.cpp control/test_exact_predictor.cpp control/test_gain_search.cpp
   control/test_ladrc_reference.cpp)
 target_link_libraries(test_control PRIVATE axisbench_control)
-# The LADRC reference sequence (tools/ladrc_reference.py --write) and a check that it is current.
+# The LADRC reference sequences (tools/ladrc_reference.py --write) and checks that they are current.
 target_compile_definitions(test_control PRIVATE
-  AXISBENCH_LADRC_REFERENCE="${CMAKE_CURRENT_SOURCE_DIR}/control/data/ladrc_reference.csv")
+  AXISBENCH_LADRC_REFERENCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/control/data")
 add_test(NAME control.LadrcReference.CsvIsWhatTheReferenceWrites
   COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/ladrc_reference.py
           --check ${CMAKE_CURRENT_SOURCE_DIR}/control/data/ladrc_reference.csv)
+add_test(NAME control.LadrcReference.LagCsvIsWhatTheReferenceWrites
+  COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/ladrc_reference.py
+          --check ${CMAKE_CURRENT_SOURCE_DIR}/control/data/ladrc_lag_reference.csv 4)
 
 axisbench_test(test_devices devices/test_mixer.cpp devices/test_imu_link.cpp)
 target_link_libraries(test_devices PRIVATE axisbench_devices)

@@ -16,7 +16,16 @@ LinearAdrcController::LinearAdrcController(const LinearAdrcParams& params)
   if (!(std::isfinite(params.observer_bandwidth) && params.observer_bandwidth > 0.0)) {
     throw std::invalid_argument("ladrc.observer_bandwidth must be > 0");
   }
+  if (!(std::isfinite(params.actuator_speedup) && params.actuator_speedup >= 0.0)) {
+    throw std::invalid_argument("ladrc.actuator_speedup must be >= 0");
+  }
   const double t = model_.step_s();
+  if (params.actuator_speedup > 0.0) {
+    const double pt = params.model.actuator_pole * t;
+    lag_decay_ = std::exp(-pt);
+    lag_mean_ = (1.0 - lag_decay_) / pt;
+    lag_lead_ = (1.0 - std::exp(-params.actuator_speedup * pt)) / (1.0 - lag_decay_);
+  }
   // clang-format off
   phi_ << 1.0, t,   0.5 * t * t,
           0.0, 1.0, t,
@@ -51,6 +60,15 @@ void LinearAdrcController::reset(double initial_angle_rad) {
   z_ = Eigen::Vector3d(initial_angle_rad, 0.0, 0.0);
   measured_angle_rad_ = initial_angle_rad;
   have_previous_step_ = false;
+  torque_nm_ = 0.0;
+}
+
+void LinearAdrcController::set_state(const Eigen::Vector3d& z, double measured_angle_rad,
+                                     double torque_nm) {
+  z_ = z;
+  measured_angle_rad_ = measured_angle_rad;
+  torque_nm_ = torque_nm;
+  have_previous_step_ = true;
 }
 
 double LinearAdrcController::step(const AxisStepInput& input) {
@@ -58,7 +76,13 @@ double LinearAdrcController::step(const AxisStepInput& input) {
   const AxisStepInput in =
       sanitize_input(input, status_.target_rad, status_.u_cmd_nm, status_, have_measurement);
   if (have_previous_step_) {
-    z_ = phi_ * z_ + gamma_ * in.applied_torque_nm;
+    const double applied = in.applied_torque_nm;
+    double torque = applied;
+    if (params_.actuator_speedup > 0.0) {
+      torque = applied + (torque_nm_ - applied) * lag_mean_;
+      torque_nm_ = lag_decay_ * torque_nm_ + (1.0 - lag_decay_) * applied;
+    }
+    z_ = phi_ * z_ + gamma_ * torque;
     if (have_measurement) {
       measured_angle_rad_ += in.angle_increment_rad;
       z_ += gain_ * (measured_angle_rad_ - z_(0));
@@ -67,7 +91,9 @@ double LinearAdrcController::step(const AxisStepInput& input) {
   have_previous_step_ = true;
 
   const double wc = params_.controller_bandwidth;
-  const double u = (wc * wc * (in.target_rad - z_(0)) - 2.0 * wc * z_(1) - z_(2)) / b0_;
+  const double desired = (wc * wc * (in.target_rad - z_(0)) - 2.0 * wc * z_(1) - z_(2)) / b0_;
+  const double u =
+      params_.actuator_speedup > 0.0 ? torque_nm_ + lag_lead_ * (desired - torque_nm_) : desired;
 
   status_.ref_angle_rad = in.target_rad;
   status_.ref_rate_rad_s = 0.0;

@@ -184,25 +184,21 @@ StateSpace linear_model(const AdrcEmcParams& params) {
 }
 
 StateSpace linear_model(const LinearAdrcParams& params) {
-  const LinearAdrcController controller(params);
-  const double t = params.model.step_s;
-  const double b0 = 1.0 / params.model.inertia;
-  Eigen::Matrix3d phi;
-  // clang-format off
-  phi << 1.0, t,   0.5 * t * t,
-         0.0, 1.0, t,
-         0.0, 0.0, 1.0;
-  // clang-format on
-  const Eigen::Vector3d gamma(0.5 * b0 * t * t, b0 * t, 0.0);
-  const Eigen::Vector3d gain = controller.observer_gain();
-  const double wc = params.controller_bandwidth;
-  return linearize_step(4, [=](const VectorXd& x, const Eigen::Vector3d& w, VectorXd& next) {
-    Eigen::Vector3d z = phi * x.head<3>() + gamma * w(kInputApplied);
-    const double measured = x(3) + w(kInputIncrement);
-    z += gain * (measured - z(0));
-    next << z, measured;
-    return (wc * wc * (w(kInputTarget) - z(0)) - 2.0 * wc * z(1) - z(2)) / b0;
-  });
+  // The real controller, stepped from each unit state: its step() is linear below the torque
+  // limit, and the states it reads are z, the measured angle and (actuator model on) the
+  // modelled torque.
+  const LinearAdrcController prototype(params);
+  const bool lag = params.actuator_speedup > 0.0;
+  return linearize_step(lag ? 5 : 4,
+                        [=](const VectorXd& x, const Eigen::Vector3d& w, VectorXd& next) {
+                          LinearAdrcController c = prototype;
+                          c.set_state(x.head<3>(), x(3), lag ? x(4) : 0.0);
+                          c.step({w(kInputIncrement), w(kInputTarget), w(kInputApplied)});
+                          next.head<3>() = c.observer_state();
+                          next(3) = c.measured_angle_rad();
+                          if (lag) next(4) = c.modelled_torque_nm();
+                          return c.status().u_unlimited_nm;
+                        });
 }
 
 StateSpace linear_model(const CascadePidParams& params) {

@@ -16,8 +16,8 @@ namespace axisbench::control {
 namespace {
 
 // increment, target, applied, u_unlimited, u_cmd, z1, z2, z3 (tools/ladrc_reference.py COLUMNS).
-std::vector<std::vector<double>> read_reference() {
-  std::ifstream file(AXISBENCH_LADRC_REFERENCE);
+std::vector<std::vector<double>> read_reference(const std::string& name) {
+  std::ifstream file(std::string(AXISBENCH_LADRC_REFERENCE_DIR) + "/" + name);
   std::string line;
   std::getline(file, line);  // header
   std::vector<std::vector<double>> rows;
@@ -46,10 +46,11 @@ TEST(LadrcReference, ObserverGainIsHerbstsCurrentFormGain) {
   }
 }
 
-TEST(LadrcReference, EveryStepMatchesTheReference) {
-  const auto rows = read_reference();
+// Drives the controller with the CSV's inputs and compares each step's outputs.
+void expect_matches(const std::string& csv, const LinearAdrcParams& params) {
+  const auto rows = read_reference(csv);
   ASSERT_EQ(rows.size(), 400u);
-  LinearAdrcController controller{LinearAdrcParams{}};
+  LinearAdrcController controller(params);
   controller.reset(0.0);
   for (std::size_t k = 0; k < rows.size(); ++k) {
     const auto& r = rows[k];
@@ -63,6 +64,16 @@ TEST(LadrcReference, EveryStepMatchesTheReference) {
     EXPECT_NEAR(s.est_rate_rad_s, r[6], 1e-10);
     EXPECT_NEAR(s.dist_est_nm / controller.params().model.inertia, r[7], 1e-8);
   }
+}
+
+TEST(LadrcReference, EveryStepMatchesTheReference) {
+  expect_matches("ladrc_reference.csv", LinearAdrcParams{});
+}
+
+TEST(LadrcReference, WithTheActuatorModelEveryStepMatchesTheReference) {
+  LinearAdrcParams params;
+  params.actuator_speedup = 4.0;
+  expect_matches("ladrc_lag_reference.csv", params);
 }
 
 }  // namespace

@@ -153,6 +153,11 @@ TEST(LinearModels, ReproduceTheRealControllersStepByStep) {
     auto controller = make_controller(kind, defaults);
     expect_model_reproduces(*controller, linear_model(kind, defaults));
   }
+  // The linear ADRC with its actuator model (ladrc.actuator_speedup).
+  ControllerParams lag = defaults;
+  lag.ladrc.actuator_speedup = 4.0;
+  LinearAdrcController lag_controller(lag.ladrc);
+  expect_model_reproduces(lag_controller, linear_model(lag.ladrc));
   // With the known torque on, linearised: x1 stays small, so sin x1 = x1 to 1e-9 relative.
   ControllerParams pendulum;
   pendulum.adrc_emc.use_known_torque = true;
@@ -444,6 +449,24 @@ TEST(LoopMargins, DisturbanceResponseIsTheClosedLoopsAndItsStepPeakIsSimulated) 
   // Integral action: no response at low frequency; a peak somewhere inside.
   EXPECT_LT(std::abs(disturbance_response(loop, 1e-3)), 1e-3 * m.disturbance_peak_rad_per_nm);
   EXPECT_GT(m.disturbance_peak_rad_per_nm, m.disturbance_step_peak_rad / 0.2 * 0.3);
+}
+
+// At T = 20 ms the 72 ms motor lag leaves Herbst's LADRC unstable at omega_c = 5, omega_o = 60
+// rad/s; modelled in the ESO and driven 4x faster, the same bandwidths meet the default minimum
+// margins with a 0.2 N m torque step peak well inside the 0.1 rad tracking limit
+// (tools/ladrc_reference.py --loop 5 60 4 gives the same figures independently).
+TEST(LoopMargins, LadrcWithTheActuatorModelMeetsTheMarginsWhereHerbstsFormIsUnstable) {
+  ControllerParams params;
+  params.ladrc.controller_bandwidth = 5.0;
+  params.ladrc.observer_bandwidth = 60.0;
+  EXPECT_EQ(loop_margins(controller_loop("ladrc", params, RigDesignModel{})).status,
+            LoopStatus::unstable);
+  params.ladrc.actuator_speedup = 4.0;
+  const LoopMargins m = loop_margins(controller_loop("ladrc", params, RigDesignModel{}));
+  ASSERT_EQ(m.status, LoopStatus::stable);
+  EXPECT_NEAR(m.gain_margin, 2.48, 0.01);
+  EXPECT_NEAR(m.phase_margin_deg, 37.3, 0.1);
+  EXPECT_NEAR(m.disturbance_step_peak_rad, 0.033, 0.001);
 }
 
 TEST(LoopMargins, UnstableLoopsAreReportedAsSuch) {

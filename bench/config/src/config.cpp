@@ -440,6 +440,10 @@ std::vector<ConfigKey> config_keys(Config& c) {
   // [ladrc]: the linear ADRC baseline.
   k.push_back(real_key("ladrc.controller_bandwidth", c.ladrc.controller_bandwidth, 0.1, 200.0));
   k.push_back(real_key("ladrc.observer_bandwidth", c.ladrc.observer_bandwidth, 0.1, 2000.0));
+  k.push_back(with_help(real_key("ladrc.actuator_speedup", c.ladrc.actuator_speedup, 0.0, 50.0),
+                        "0: the ESO takes the command as the torque (Herbst's LADRC); > 0: it "
+                        "models the actuator lag (control.actuator_pole) and drives the modelled "
+                        "torque with a pole this many times faster."));
   // [mixer] and [esc]: torque to motor commands (shared by the bench and the emulated ESCs).
   k.push_back(choice_key("mixer.geometry", c.mixer.geometry, {"plus", "x"}));
   k.push_back(real_key("mixer.inter_axis_m", c.mixer.inter_axis_m, 0.05, 5.0));
