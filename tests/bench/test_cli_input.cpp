@@ -834,18 +834,18 @@ TEST(CliInput, DesignAllPrintsTheThreeControllersAsJson) {
 
 // No LADRC gains that meet the minimum margins are known (docs/results.md: tune --search finds
 // none), and design --all says so rather than sending the operator to search for them.
-TEST(CliInput, DesignAllSaysNoFeasibleLadrcDesignIsKnown) {
+TEST(CliInput, DesignAllSaysOnlyTheLadrcWithItsActuatorModelMeetsTheMargins) {
   const auto dir = testing::fresh_dir("design_all_ladrc");
   const auto r = cli({"design", "--all", "--no-figures", "--out", dir.string()});
   EXPECT_EQ(r.code, kExitPreArm) << r.err;
   const auto ladrc = r.err.find("design: ladrc is below the minimum margins");
   ASSERT_NE(ladrc, std::string::npos) << r.err;
   const std::string line = r.err.substr(ladrc, r.err.find('\n', ladrc) - ladrc);
-  EXPECT_NE(line.find("(the default design; no LADRC design that meets them is known: axisbench "
-                      "tune --search --controller ladrc finds none, docs/results.md)"),
+  EXPECT_NE(line.find("(the default design; Herbst's form has none; with the actuator model, "
+                      "axisbench tune --search --controller ladrc --set ladrc.actuator_speedup=4 "
+                      "finds gains that meet them, docs/design.md)"),
             std::string::npos)
       << line;
-  EXPECT_EQ(line.find("finds gains"), std::string::npos) << line;
   EXPECT_NE(r.err.find("adrc-emc is below the minimum margins"), std::string::npos) << r.err;
 }
 

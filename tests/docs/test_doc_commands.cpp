@@ -225,7 +225,7 @@ const std::vector<Documented>& commands() {
        {"d/design.json", "d/frequency-adrc-emc.csv", "d/frequency-pid.csv",
         "d/frequency-ladrc.csv"},
        {"design: adrc-emc is below the minimum margins: gain margin 1.54 (3.8 dB)",
-        "no LADRC design that meets them is known"}},
+        "ladrc.actuator_speedup=4 finds gains that meet them"}},
       {"docs/design.md",
        "axisbench design --set control.internal_model=exact --set "
        "control.predictor_gamma=[0.4,0.5,0.6,0.7]",

@@ -98,8 +98,8 @@ nlohmann::json design_json(const DesignResult& r) {
 
 std::string margin_remedy(std::string_view kind) {
   if (kind == "ladrc")
-    return "no LADRC design that meets them is known: axisbench tune --search --controller "
-           "ladrc finds none, docs/results.md";
+    return "Herbst's form has none; with the actuator model, axisbench tune --search --controller "
+           "ladrc --set ladrc.actuator_speedup=4 finds gains that meet them, docs/design.md";
   return fmt::format("axisbench tune --search --controller {} finds gains that meet them", kind);
 }
 
