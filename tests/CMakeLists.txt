@@ -5,6 +5,8 @@ include(GoogleTest)
 # Optional LABELS, last: CTest labels of every test of the program. `exec` marks the programs
 # that start the axisbench binary as a child process (scripts/cross-arm64.sh leaves them out
 # under qemu-user, where an arm64 child cannot be exec'd without a binfmt_misc handler).
+# The tests' HOME (below) exists, as a user's does: the bench never creates a missing HOME.
+file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/test-home)
 function(axisbench_test name)
   cmake_parse_arguments(PARSE_ARGV 1 arg "" "PREFIX" "LABELS")
   add_executable(${name} ${arg_UNPARSED_ARGUMENTS})

@@ -125,6 +125,25 @@ TEST(Config, InconsistentPairsNameTheKeys) {
   }
 }
 
+// A conflict among the role bindings names the key the operator should change, from the
+// conflict's kind (rigbus::RoleBindingError), not from its message's wording.
+TEST(Config, RoleBindingConflictsNameTheKeyToChange) {
+  {
+    Config c;  // the IMU's unique ID given to an ESC board too
+    apply_override(c,
+                   "can.esc_unique_ids=[\"415842454d5501000000000000000000\", "
+                   "\"415842454d5501000000000000000000\"]");
+    expect_config_error([&] { validate(c); }, "can.imu_unique_id", {"is bound to node 20"});
+  }
+  {
+    Config c;  // two ESC indices on one board, bound to two unique IDs
+    apply_override(c,
+                   "can.esc_unique_ids=[\"415842454d5502000000000000000000\", "
+                   "\"415842454d5503000000000000000000\"]");
+    expect_config_error([&] { validate(c); }, "can.esc_unique_ids", {"node ID 30 is bound to"});
+  }
+}
+
 TEST(Config, OverridesAcceptNumbersArraysAndBareWords) {
   Config c;
   apply_override(c, "control.step_s=0.01");

@@ -22,6 +22,23 @@
 namespace axisbench::bench {
 namespace {
 
+// The config key of the RigBusParams field a role-binding conflict blames.
+const char* role_binding_key(rigbus::RoleBindingError::Field field) {
+  switch (field) {
+    case rigbus::RoleBindingError::Field::kImuNodeId:
+      return "can.imu_node_id";
+    case rigbus::RoleBindingError::Field::kEscNodeIds:
+      return "can.esc_node_ids";
+    case rigbus::RoleBindingError::Field::kImuUniqueId:
+      return "can.imu_unique_id";
+    case rigbus::RoleBindingError::Field::kEscUniqueIds:
+      return "can.esc_unique_ids";
+    case rigbus::RoleBindingError::Field::kAllocationTable:
+      return "can.allocation_table";
+  }
+  return "can.imu_unique_id";
+}
+
 struct ConfigKey {
   std::string name;
   std::string allowed;
@@ -1004,12 +1021,9 @@ void validate(const Config& c) {
     }
     try {
       (void)rigbus::allocation_start_table(rig_bus_params(c));
-    } catch (const std::invalid_argument& error) {
-      const std::string what = error.what();
-      const bool esc_side = what.find("ESC") != std::string::npos;
-      const std::string key =
-          esc_side && c.can.imu_unique_id.empty() ? "can.esc_unique_ids" : "can.imu_unique_id";
-      throw ConfigError(key, fmt::format("{}: conflicting role bindings: {}", key, what));
+    } catch (const rigbus::RoleBindingError& error) {
+      const std::string key = role_binding_key(error.field());
+      throw ConfigError(key, fmt::format("{}: conflicting role bindings: {}", key, error.what()));
     }
     std::vector<std::int64_t> indices = c.can.esc_indices;
     std::sort(indices.begin(), indices.end());

@@ -13,6 +13,12 @@ struct Role {
   const std::optional<dronecan::UniqueId>* unique_id;
 };
 
+// The binding to blame in a conflict between role j and a later role (roles() lists the IMU
+// first): the IMU's when it is role j, the ESCs' otherwise.
+RoleBindingError::Field unique_id_field(std::size_t j) {
+  return j == 0 ? RoleBindingError::Field::kImuUniqueId : RoleBindingError::Field::kEscUniqueIds;
+}
+
 std::vector<Role> roles(const RigBusParams& p) {
   std::vector<Role> out{{"the IMU", p.imu_node_id, &p.imu_unique_id}};
   for (int k = 0; k < p.esc_count; ++k) {
@@ -100,18 +106,21 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(
   const auto rs = roles(params);
   for (std::size_t i = 0; i < rs.size(); ++i) {
     if (rs[i].node_id == params.bench_node_id) {
-      throw std::invalid_argument(rs[i].name + " has node ID " + std::to_string(rs[i].node_id) +
-                                  ", the bench's own ID (can.bench_node_id)");
+      throw RoleBindingError(
+          i == 0 ? RoleBindingError::Field::kImuNodeId : RoleBindingError::Field::kEscNodeIds,
+          rs[i].name + " has node ID " + std::to_string(rs[i].node_id) +
+              ", the bench's own ID (can.bench_node_id)");
     }
     for (std::size_t j = 0; j < i; ++j) {
       if (rs[i].node_id != rs[j].node_id || !rs[i].unique_id->has_value() ||
           !rs[j].unique_id->has_value() || **rs[i].unique_id == **rs[j].unique_id) {
         continue;
       }
-      throw std::invalid_argument("node ID " + std::to_string(rs[i].node_id) + " is bound to " +
-                                  unique_id_hex(**rs[j].unique_id) + " for " + rs[j].name +
-                                  " and to " + unique_id_hex(**rs[i].unique_id) + " for " +
-                                  rs[i].name + ": one node ID can be one node only");
+      throw RoleBindingError(unique_id_field(j),
+                             "node ID " + std::to_string(rs[i].node_id) + " is bound to " +
+                                 unique_id_hex(**rs[j].unique_id) + " for " + rs[j].name +
+                                 " and to " + unique_id_hex(**rs[i].unique_id) + " for " +
+                                 rs[i].name + ": one node ID can be one node only");
     }
   }
   // One unique ID bound to two node IDs is two nodes claiming one identity.
@@ -119,10 +128,11 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(
     for (std::size_t j = 0; j < i; ++j) {
       if (rs[i].node_id != rs[j].node_id && rs[i].unique_id->has_value() &&
           rs[j].unique_id->has_value() && **rs[i].unique_id == **rs[j].unique_id) {
-        throw std::invalid_argument("unique ID " + unique_id_hex(**rs[i].unique_id) +
-                                    " is bound to node " + std::to_string(rs[j].node_id) + " for " +
-                                    rs[j].name + " and to node " + std::to_string(rs[i].node_id) +
-                                    " for " + rs[i].name);
+        throw RoleBindingError(unique_id_field(j),
+                               "unique ID " + unique_id_hex(**rs[i].unique_id) +
+                                   " is bound to node " + std::to_string(rs[j].node_id) + " for " +
+                                   rs[j].name + " and to node " + std::to_string(rs[i].node_id) +
+                                   " for " + rs[i].name);
       }
     }
   }
@@ -130,9 +140,10 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(
   std::vector<dronecan::AllocationEntry> table;
   for (const dronecan::AllocationEntry& e : params.allocation_table) {
     if (e.node_id == params.bench_node_id) {
-      throw std::invalid_argument("allocation table gives the bench's own node ID " +
-                                  std::to_string(e.node_id) + " to " + unique_id_hex(e.unique_id) +
-                                  "; remove that entry");
+      throw RoleBindingError(RoleBindingError::Field::kAllocationTable,
+                             "allocation table gives the bench's own node ID " +
+                                 std::to_string(e.node_id) + " to " + unique_id_hex(e.unique_id) +
+                                 "; remove that entry");
     }
     const bool bound_here = binding_of(rs, e.node_id) != nullptr;
     const bool uid_bound = std::any_of(rs.begin(), rs.end(), [&](const Role& r) {

@@ -6,6 +6,7 @@
 #include <bitset>
 #include <cstdint>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -57,10 +58,30 @@ struct RigBusParams {
                                         ///< command for this long stops its motor
 };
 
+/// A conflict among the role bindings, the node IDs and the allocation table, found by
+/// allocation_start_table(): what() names both sides; field() is the RigBusParams field the
+/// operator should change (the later of the two roles, the IMU's when it is one of them).
+class RoleBindingError : public std::invalid_argument {
+ public:
+  enum class Field : std::uint8_t {
+    kImuNodeId,
+    kEscNodeIds,
+    kImuUniqueId,
+    kEscUniqueIds,
+    kAllocationTable
+  };
+  RoleBindingError(Field field, const std::string& what)
+      : std::invalid_argument(what), field_(field) {}
+  Field field() const noexcept { return field_; }
+
+ private:
+  Field field_;
+};
+
 /// The role bindings, the allocation table and the node IDs taken together: the table the
 /// allocator starts from (the loaded table, with each bound unique ID given its role's node ID;
 /// a loaded entry for a bound ID or unique ID is replaced, as the config is the operator's
-/// word). Throws std::invalid_argument with a message naming both sides of a conflict: two
+/// word). Throws RoleBindingError with a message naming both sides of a conflict: two
 /// unique IDs bound to one node ID, a role at the bench's own ID, a table entry holding the
 /// bench's ID.
 /// A loaded entry at a static role's ID (a role bound by node ID only) is stale for this config
