@@ -1076,6 +1076,9 @@ TEST(LiveServer, ViewersThatNeverReadCannotKeepTheStopOut) {
   const auto port = server.port();
   auto o = virtual_session("live_viewer_cap", 7200.0);  // stopped below
   o.profile_spec = "hold:value=0";
+  // The virtual clock runs on while the viewers connect, far ahead under a sanitizer (~900 s of
+  // session in 20 s): without the emulated bias walk no drift watch ends the session first.
+  o.config.imu.gyro_bias_walk = 0.0;
   o.watcher = &server;
   ProcedureResult result;
   std::thread loop([&] { result = run_session(o, signals); });
