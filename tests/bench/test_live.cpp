@@ -1074,15 +1074,22 @@ TEST(LiveServer, ViewersThatNeverReadCannotKeepTheStopOut) {
   lo.client_queue_bytes = 64 * 1024;
   LiveServer server(lo, signals);
   const auto port = server.port();
-  auto o = virtual_session("live_viewer_cap", 7200.0);  // stopped below
+  // On the real clock: connecting 68 viewers takes ~2 s here and ~2 min under TSan, which on
+  // the virtual clock is the whole session (it ended before the STOP). The monitors' limits are
+  // the browser test's, for a loop sharing two CPUs with the viewers.
+  auto o = virtual_session("live_viewer_cap", 7200.0,
+                           {"safety.overrun_late_us=15000", "safety.overrun_budget_s=1.0",
+                            "safety.imu_silence_timeout_s=0.5", "safety.esc_silence_timeout_s=1.0",
+                            "safety.tracking_error_limit_rad=0.3", "safety.tilt_limit_rad=0.6",
+                            "safety.drift_limit_rad=0.5"});  // stopped below
+  o.virtual_clock = false;
   o.profile_spec = "hold:value=0";
-  // The virtual clock runs on while the viewers connect, far ahead under a sanitizer (~900 s of
-  // session in 20 s): without the emulated bias walk no drift watch ends the session first.
-  o.config.imu.gyro_bias_walk = 0.0;
   o.watcher = &server;
   ProcedureResult result;
   std::thread loop([&] { result = run_session(o, signals); });
-  EXPECT_TRUE(wait_for_state(port, "closed_loop"));
+  // The real clock's checks, calibration and spool-up: ~6 s (a bound of 60 s, not a figure).
+  EXPECT_TRUE(
+      poll_until(12000, [&] { return status_of(port).value("state", "") == "closed_loop"; }));
   const auto cap = static_cast<std::uint64_t>(lo.max_connections - LiveOptions::kStopReserve);
   const auto viewers = static_cast<std::uint64_t>(lo.max_connections) + 4;
   {
