@@ -250,6 +250,9 @@ const std::vector<Documented>& commands() {
        0,
        {"search/search.json", "search/tune-plan.toml"},
        {}},
+      {"docs/design.md", "scripts/noise-budget.sh [BUILD_DIR]", "", "",
+       "a campaign: some 300 simulated quiet holds (about 3 min on 2 cores), and it rewrites the "
+       "page's generated noise budget"},
       // docs/live.md.
       {"docs/live.md", "build/bench/axisbench run --live", "", "", kBrowser},
       {"docs/live.md", "build/bench/axisbench run --can can0 --arm --rt --live 0.0.0.0:8765", "",

@@ -1,8 +1,9 @@
 // One figure of each generated page of docs/, made again by the command the page names for it
 // and compared with the page's text to the printed digits (the simulations are deterministic
 // for a seed on the virtual clock). The scripts that make the whole pages:
-// scripts/design-figures.sh (docs/design.md), scripts/identification-table.sh
-// (docs/identification.md), scripts/compare-controllers.sh (docs/results.md).
+// scripts/design-figures.sh and scripts/noise-budget.sh (docs/design.md),
+// scripts/identification-table.sh (docs/identification.md), scripts/compare-controllers.sh
+// (docs/results.md).
 // docs/performance.md's figures are timings of the machine that made them: not compared.
 
 #include <algorithm>
@@ -134,6 +135,52 @@ TEST(Figures, ResultsTorqueStepTable1RowIsWhatSimulateGives) {
       0u)
       << row;
   EXPECT_NE(row.find(fmt::format("| {:.3f} |", u_peak)), std::string::npos) << row;
+}
+
+// docs/design.md, "Where the quiet-hold command noise comes from": the ADRC-EMC (Table 1) row's
+// command std with every source on, over the closed loop from t0 + 1 s to its end and over
+// [t0 + 1, t0 + 3] s (t0 the first closed-loop row), the variance averaged over seeds 1-3, as
+// tools/noise_budget.py runs and computes them.
+TEST(Figures, NoiseBudgetTable1RowIsWhatSimulateGives) {
+  const auto dir = testing::fresh_dir("docs_figure_noise");
+  double var_sum = 0.0, lead_sum = 0.0;
+  const auto variance = [](const std::vector<double>& u) {
+    double mean = 0.0, var = 0.0;
+    for (const double v : u) mean += v / static_cast<double>(u.size());
+    for (const double v : u) var += (v - mean) * (v - mean) / static_cast<double>(u.size());
+    return var;
+  };
+  for (int seed = 1; seed <= 3; ++seed) {
+    const std::string out = fmt::format("s{}", seed);
+    const auto p = run_in(
+        dir, {"simulate", "--profile", "hold:value=0", "--duration", "30", "--seed",
+              std::to_string(seed), "--out", out, "--no-report", "--quiet", "--set",
+              "control.controller=adrc-emc", "--set", "safety.tracking_error_limit_rad=0.3"});
+    ASSERT_EQ(p.code, 0) << seed;
+    const auto csv = testing::read_csv(dir / out / "session.csv");
+    std::vector<double> quiet, lead;
+    double t0 = -1.0;
+    for (std::size_t i = 0; i < csv.rows.size(); ++i) {
+      if (csv.text(i, "state") != "closed_loop") continue;
+      const double t = csv.number(i, "t_s");
+      if (t0 < 0.0) t0 = t;
+      if (t < t0 + 1.0 - 1e-9) continue;
+      quiet.push_back(csv.number(i, "u_cmd_nm"));
+      if (t < t0 + 3.0 - 1e-9) lead.push_back(csv.number(i, "u_cmd_nm"));
+    }
+    ASSERT_FALSE(lead.empty());
+    var_sum += variance(quiet);
+    lead_sum += variance(lead);
+  }
+  const std::string page = read_page("docs/design.md");
+  const auto section = page.find("<!-- noise-budget:begin");
+  ASSERT_NE(section, std::string::npos);
+  const std::string row = row_of(page.substr(section), "| ADRC-EMC (Table 1) |");
+  EXPECT_EQ(row.rfind(fmt::format("| ADRC-EMC (Table 1) | {:.4f} N m | {:.4f} N m |",
+                                  std::sqrt(var_sum / 3.0), std::sqrt(lead_sum / 3.0)),
+                      0),
+            0u)
+      << row;
 }
 
 }  // namespace
