@@ -233,6 +233,13 @@ def adrc_paths(d, session):
     return paths, worst
 
 
+def column_paths(d):
+    """A baseline's command split by its columns: the disturbance estimate's term -dist_est_nm
+    (the cascade's integral, the LADRC's -z3/b0) and the rest, u_cmd - u_ref + dist_est."""
+    rest = [u - r + e for u, r, e in zip(d["u_cmd_nm"], d["u_ref_nm"], d["dist_est_nm"])]
+    return {"estimate": [-e for e in d["dist_est_nm"]], "rest": rest}
+
+
 def alias_hz(f, rate_hz):
     """Where a tone at f lands when sampled at rate_hz (0 .. rate_hz / 2)."""
     return abs(f - rate_hz * round(f / rate_hz))
@@ -251,9 +258,12 @@ def analyse(name, d, session):
     if name == "all":
         out["high"] = high_share(u, step_s, HIGH_HZ)
         paths, worst = adrc_paths(d, session) if session["controller"]["name"] == "adrc-emc" else (None, None)
+        if paths is None and session["controller"]["name"] != "adrc-emc":
+            paths = column_paths(d)
         if paths is not None:
             p = {k: [v[i] for i in w] for k, v in paths.items()}
             out["paths"] = {k: {"cov": covariance(v, u), "var": variance(v)} for k, v in p.items()}
+        if worst is not None:
             out["rerun_error"] = worst
     if name == "only-vib":
         imu = session["config"]["imu"]
@@ -303,13 +313,12 @@ def summarise(figs, session):
          "quant13_std": math.sqrt(mean([f["quant_var"] for f in figs["no-esc"]])),
          "saturated": any(f["saturated"] for runs in figs.values() for f in runs),
          "n": min(f["n"] for runs in figs.values() for f in runs)}
-    gyro = figs["all"]
-    if all("paths" in f for f in gyro):
-        u_var = mean([f["var"] for f in gyro])
-        s["paths"] = {p: {"share": mean([f["paths"][p]["cov"] for f in gyro]) / u_var,
-                          "gain": math.sqrt(mean([f["paths"][p]["var"] for f in gyro])) / unit}
-                      for p in gyro[0]["paths"]}
-        s["rerun_error"] = max(f["rerun_error"] for f in gyro + all_runs)
+    if all("paths" in f for f in all_runs):
+        s["paths"] = {p: {"share": mean([f["paths"][p]["cov"] for f in all_runs]) / total,
+                          "gain": math.sqrt(mean([f["paths"][p]["var"] for f in all_runs])) / unit}
+                      for p in all_runs[0]["paths"]}
+        if all("rerun_error" in f for f in all_runs):
+            s["rerun_error"] = max(f["rerun_error"] for f in all_runs)
     tones = [f["tone"] for f in figs["only-vib"]]
     s["tone_hz"], s["tone_nm"] = tones[0][0], mean([t[1] for t in tones])
     return s
@@ -410,7 +419,7 @@ def paths_table(rows, summary):
          "|---|" + "---|" * len(PATHS)]
     for key, label, _ in rows:
         p = summary[key].get("paths")
-        if p:
+        if p and "x1" in p:
             L.append(f"| {label} | " + " | ".join(f"{pct(p[n]['share'])}, gain {p[n]['gain']:.2f}" for n, _ in PATHS) + " |")
     return L
 
@@ -499,7 +508,7 @@ def gain_findings(rows, summary):
          "the same unit)."]
     for key, label, o in rows:
         p = S[key].get("paths")
-        if not p or o.get("control.angle_aiding"):
+        if not p or "x1" not in p or o.get("control.angle_aiding"):
             continue
         states = sorted(["x1", "x2", "x3", "xd1", "xd2"], key=lambda n: -p[n]["share"])
         L.append(f"- **{label}**: the feedback K e carries {pct(p['feedback']['share'])}, the rejection "
@@ -537,6 +546,15 @@ def section(rows, summary, session, meta):
           f"{max(summary[k]['rerun_error'] for k in summary if 'rerun_error' in summary[k]):.0e} N m). Each cell: the "
           "path's share of the variance, and its own std's noise gain (N m per rad/s):", ""]
     L += paths_table(rows, summary)
+    L += ["", "The baselines' command by their columns, every source on: the disturbance estimate's term "
+          "−dist_est_nm (the cascade's integral, the LADRC's −z3/b0) and the rest (u_cmd − u_ref + dist_est: "
+          "the cascade's P and D, the LADRC's state feedback); share and noise gain as above:", "",
+          "| controller | disturbance estimate's term | the rest |", "|---|---|---|"]
+    for key, label, _ in rows:
+        p = summary[key].get("paths")
+        if p and "estimate" in p:
+            L.append(f"| {label} | {pct(p['estimate']['share'])}, gain {p['estimate']['gain']:.2f} | "
+                     f"{pct(p['rest']['share'])}, gain {p['rest']['gain']:.2f} |")
     L += ["", END]
     return "\n".join(L)
 
