@@ -9,12 +9,28 @@ namespace {
 
 // The paper's model keeps its closed-form design (and so its gains bit for bit).
 PredictorGains predictor_gains_for(const AdrcEmcParams& params, double beta) {
+  if (params.predictor_design == PredictorDesign::kalman) {
+    const DiscreteAxisModel model = params.internal_model == InternalModel::exact
+                                        ? exact_axis_model(beta)
+                                        : paper_axis_model(beta);
+    return design_predictor_kalman(model, beta, params.predictor_noise);
+  }
   if (params.internal_model == InternalModel::exact)
     return design_predictor(exact_axis_model(beta), beta, params.predictor_gammas);
   return design_predictor(beta, params.predictor_gammas);
 }
 
 }  // namespace
+
+std::optional<PredictorDesign> parse_predictor_design(std::string_view text) {
+  if (text == "eigenvalues") return PredictorDesign::eigenvalues;
+  if (text == "kalman") return PredictorDesign::kalman;
+  return std::nullopt;
+}
+
+std::string_view to_string(PredictorDesign design) {
+  return design == PredictorDesign::kalman ? "kalman" : "eigenvalues";
+}
 
 std::optional<InternalModel> parse_internal_model(std::string_view text) {
   if (text == "paper") return InternalModel::paper;

@@ -8,6 +8,7 @@
 #include <string>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 
 namespace axisbench::control {
 namespace {
@@ -122,6 +123,90 @@ PredictorGains design_predictor(const DiscreteAxisModel& model, double beta,
   g.l3 = l(3);
   check_stable("predictor", predictor_loop_matrix(model, beta, g));
   return g;
+}
+
+PredictorNoise predictor_noise_from_bandwidths(double gyro_noise_density, double step_s,
+                                               double step_bandwidth, double ramp_bandwidth) {
+  PredictorNoise noise;
+  noise.measurement = gyro_noise_density * gyro_noise_density * step_s;
+  noise.step = noise.measurement * std::pow(step_bandwidth * step_s, 4);
+  noise.ramp = noise.measurement * std::pow(ramp_bandwidth * step_s, 6);
+  return noise;
+}
+
+namespace {
+
+void check_noise(const PredictorNoise& noise) {
+  auto require = [](bool ok, const char* what, double value) {
+    if (!ok)
+      throw std::invalid_argument(std::string("Kalman predictor: ") + what + " = " +
+                                  format_double(value));
+  };
+  require(std::isfinite(noise.measurement) && noise.measurement > 0.0,
+          "measurement noise variance must be > 0; it is", noise.measurement);
+  require(std::isfinite(noise.step) && noise.step >= 0.0,
+          "step disturbance variance must be >= 0; it is", noise.step);
+  require(std::isfinite(noise.ramp) && noise.ramp > 0.0,
+          "ramp disturbance variance must be > 0 (else the ramp state is not estimated); it is",
+          noise.ramp);
+}
+
+Eigen::Matrix4d process_noise(const PredictorNoise& noise) {
+  return Eigen::Vector4d(0.0, 0.0, noise.step, noise.ramp).asDiagonal();
+}
+
+}  // namespace
+
+PredictorGains design_predictor_kalman(const DiscreteAxisModel& model, double beta,
+                                       const PredictorNoise& noise) {
+  check_beta(beta);
+  check_noise(noise);
+  Eigen::Matrix4d a;
+  Eigen::RowVector4d c;
+  predictor_pair(model, a, c);
+  const Eigen::Matrix4d q = process_noise(noise);
+  // The Riccati recursion of the predictor form from P = Q; it converges monotonically for a
+  // detectable (A, C) and a stabilisable (A, Q^1/2), which the checks above give. Slow
+  // disturbances (tiny Q / r) take up to ~1 / (w T)^2 steps to settle.
+  Eigen::Matrix4d p = q + noise.measurement * Eigen::Matrix4d::Identity();
+  constexpr int kMaxIterations = 2'000'000;
+  for (int i = 0; i < kMaxIterations; ++i) {
+    const Eigen::Vector4d pc = p * c.transpose();
+    const double innovation = (c * pc)(0) + noise.measurement;
+    const Eigen::Vector4d gain = a * pc / innovation;
+    const Eigen::Matrix4d next = a * p * a.transpose() + q - gain * innovation * gain.transpose();
+    const double change = (next - p).cwiseAbs().maxCoeff();
+    p = 0.5 * (next + next.transpose());
+    if (change <= 1e-13 * p.cwiseAbs().maxCoeff()) {
+      PredictorGains g;
+      g.l1 = gain(0);
+      g.l0 = gain(1) / beta;
+      g.l2 = gain(2);
+      g.l3 = gain(3);
+      check_stable("Kalman predictor", predictor_loop_matrix(model, beta, g));
+      return g;
+    }
+  }
+  throw std::invalid_argument("Kalman predictor: the Riccati iteration did not converge (step " +
+                              format_double(noise.step) + ", ramp " + format_double(noise.ramp) +
+                              ", measurement " + format_double(noise.measurement) + ")");
+}
+
+Eigen::Matrix4d predictor_error_covariance(const DiscreteAxisModel& model, double beta,
+                                           const PredictorGains& gains,
+                                           const PredictorNoise& noise) {
+  const Eigen::Matrix4d m = predictor_loop_matrix(model, beta, gains);
+  check_stable("predictor", m);
+  const Eigen::Vector4d l(gains.l1, beta * gains.l0, gains.l2, gains.l3);
+  const Eigen::Matrix4d driven = process_noise(noise) + noise.measurement * l * l.transpose();
+  // vec(Sigma) = (I - M kron M)^-1 vec(driven), column-major vec.
+  Eigen::Matrix<double, 16, 16> system = Eigen::Matrix<double, 16, 16>::Identity();
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) system.block<4, 4>(4 * j, 4 * i) -= m(j, i) * m;
+  const Eigen::Matrix<double, 16, 1> vec =
+      system.partialPivLu().solve(Eigen::Map<const Eigen::Matrix<double, 16, 1>>(driven.data()));
+  Eigen::Matrix4d sigma = Eigen::Map<const Eigen::Matrix4d>(vec.data());
+  return 0.5 * (sigma + sigma.transpose());
 }
 
 TrackingGains design_tracking(std::string_view loop, double beta, const TrackingGammas& gammas) {

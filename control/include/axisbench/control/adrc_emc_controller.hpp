@@ -31,6 +31,16 @@ enum class InternalModel {
   exact,  ///< the zero-order-hold model of the double integrator with actuator lag
 };
 
+/// How the state predictor's gains are chosen.
+enum class PredictorDesign {
+  eigenvalues,  ///< placed at 1 - gamma (paper Table 1; AdrcEmcParams::predictor_gammas)
+  kalman,       ///< the steady-state Kalman gains for AdrcEmcParams::predictor_noise
+};
+
+/// "eigenvalues" | "kalman"; nullopt for another text.
+std::optional<PredictorDesign> parse_predictor_design(std::string_view text);
+std::string_view to_string(PredictorDesign design);
+
 /// "paper" | "exact"; nullopt for another text.
 std::optional<InternalModel> parse_internal_model(std::string_view text);
 std::string_view to_string(InternalModel model);
@@ -134,6 +144,10 @@ struct AdrcEmcParams {
   TrackingGammas guidance_gammas{0.276, 0.276, 0.276};
   TrackingGammas feedback_gammas{0.276, 0.276, 0.276};
   PredictorGammas predictor_gammas{0.276, 0.300, 0.400, 0.500};
+  /// Beyond the paper: PredictorDesign::kalman takes the predictor's gains from
+  /// design_predictor_kalman(internal model, beta, predictor_noise) instead of predictor_gammas.
+  PredictorDesign predictor_design = PredictorDesign::eigenvalues;
+  PredictorNoise predictor_noise;
   /// The known torque h of the rig; when `use_known_torque` is false h_bar is zero.
   bool use_known_torque = false;
   PendulumTorque known_torque;

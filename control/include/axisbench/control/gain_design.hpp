@@ -72,6 +72,43 @@ PredictorGains design_predictor(double beta, const PredictorGammas& gammas);
 PredictorGains design_predictor(const DiscreteAxisModel& model, double beta,
                                 const PredictorGammas& gammas);
 
+/// The noise model of a steady-state Kalman predictor, per control step in the scaled units of
+/// eq. 10: the measured increment is y_bar = C x + v with Var v = `measurement`; the disturbance
+/// xd1 is a random walk of per-step variance `step` (a torque that changes in steps) and its
+/// increment xd2 one of variance `ramp` (a torque that drifts); the actuator state x3 has none
+/// (it follows the known command). Gains depend on the ratios to `measurement` alone.
+struct PredictorNoise {
+  double measurement = 0.0;
+  double step = 0.0;
+  double ramp = 0.0;
+};
+
+/// The PredictorNoise of gyro white noise of density `gyro_noise_density` (rad/s/sqrt(Hz))
+/// integrated over the step (Var v = n^2 T) and disturbances of bandwidths `step_bandwidth` and
+/// `ramp_bandwidth` (rad/s): step = Var v (w1 T)^4, ramp = Var v (w2 T)^6, the process noise for
+/// which the Kalman predictor of that disturbance alone (two and three integrators from the noise
+/// to the increment) has its poles at about w from the origin of the s-plane (Butterworth
+/// pattern). A bandwidth is where the disturbance's increment spectrum meets the gyro's floor.
+PredictorNoise predictor_noise_from_bandwidths(double gyro_noise_density, double step_s,
+                                               double step_bandwidth, double ramp_bandwidth);
+
+/// The steady-state Kalman gains of a predictor running `model` under `noise`: L = A P C^T /
+/// (C P C^T + r) with P the stabilising solution of the discrete Riccati equation of the
+/// predictor's error system (x2, x3, xd1, xd2) (predictor_loop_matrix's A and C), returned as
+/// (l1, l0 = L_x3 / beta, l2, l3). These gains minimise the steady-state error covariance of
+/// every state over all gains (predictor_error_covariance). Throws std::invalid_argument naming
+/// the quantity unless beta is in (0, 1), measurement > 0, step >= 0 and ramp > 0 (finite), or
+/// when the Riccati iteration does not converge.
+PredictorGains design_predictor_kalman(const DiscreteAxisModel& model, double beta,
+                                       const PredictorNoise& noise);
+
+/// The steady-state covariance of the predictor's error (x2, x3, xd1, xd2) with `gains` under
+/// `noise`: Sigma = M Sigma M^T + Q + r L L^T with M = predictor_loop_matrix(model, beta, gains).
+/// Throws std::invalid_argument when M is not stable.
+Eigen::Matrix4d predictor_error_covariance(const DiscreteAxisModel& model, double beta,
+                                           const PredictorGains& gains,
+                                           const PredictorNoise& noise);
+
 /// Tracking-loop gains placing the eigenvalues of Phi(k) at 1 - gamma. `loop` names the loop in
 /// errors ("feedback" or "guidance").
 TrackingGains design_tracking(std::string_view loop, double beta, const TrackingGammas& gammas);
