@@ -146,7 +146,7 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
     const auto point = search_point_of(controller, c);
     Config back = c;
     apply_overrides(back, search_overrides(controller, c, point));
-    const auto dims = search_dimensions(controller);
+    const auto dims = search_dimensions(controller, c);
     for (const auto& d : dims) {
       const auto key = d.name;
       EXPECT_NEAR(
@@ -168,6 +168,20 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
     EXPECT_NEAR(back.control.feedback.gammas(0.02)[i], 0.276, 1e-5);
     EXPECT_NEAR(back.control.guidance.gammas(0.02)[i], 0.276, 1e-5);
   }
+  // With the Kalman predictor its two bandwidths are searched in place of the eigenvalues, and
+  // the candidate carries the design choice.
+  Config kalman = c;
+  apply_overrides(kalman, {"control.predictor_design=\"kalman\"",
+                           "control.kalman_step_bandwidth=40", "control.kalman_ramp_bandwidth=7"});
+  const auto dims = search_dimensions("adrc-emc", kalman);
+  ASSERT_EQ(dims.size(), 5u);
+  EXPECT_EQ(dims[3].name, "control.kalman_step_bandwidth");
+  Config kalman_back;
+  apply_overrides(kalman_back,
+                  search_overrides("adrc-emc", kalman, search_point_of("adrc-emc", kalman)));
+  EXPECT_EQ(kalman_back.control.predictor_design, "kalman");
+  EXPECT_NEAR(kalman_back.control.kalman_step_bandwidth, 40.0, 1e-4);
+  EXPECT_NEAR(kalman_back.control.kalman_ramp_bandwidth, 7.0, 1e-5);
 }
 
 }  // namespace

@@ -435,6 +435,20 @@ std::vector<ConfigKey> config_keys(Config& c) {
       choice_key("control.internal_model", c.control.internal_model, {"paper", "exact"}),
       "ADRC-EMC's state predictor: 'paper' runs eq. 14 as written (Euler forward), 'exact' the "
       "zero-order-hold discretisation of the same rig model (docs/design.md)."));
+  k.push_back(with_help(
+      choice_key("control.predictor_design", c.control.predictor_design, {"eigenvalues", "kalman"}),
+      "Beyond the paper: ADRC-EMC's predictor gains placed at control.predictor_* "
+      "('eigenvalues', Table 1) or the steady-state Kalman gains of its internal model for "
+      "torque steps and drifts of control.kalman_*_bandwidth against the gyro's white noise "
+      "('kalman', docs/design.md)."));
+  k.push_back(with_help(
+      real_key("control.kalman_step_bandwidth", c.control.kalman_step_bandwidth, 0.0, 500.0),
+      "Kalman predictor: bandwidth of torque steps (the disturbance as a random "
+      "walk), rad/s: where their spectrum meets the gyro noise. 0: none."));
+  k.push_back(with_help(
+      real_key("control.kalman_ramp_bandwidth", c.control.kalman_ramp_bandwidth, 0.01, 500.0),
+      "Kalman predictor: bandwidth of torque drifts (the disturbance's rate as a "
+      "random walk), rad/s."));
   k.push_back(with_help(bool_key("control.angle_aiding", c.control.angle_aiding),
                         "Beyond the paper (off = eq. 14): ADRC-EMC's angle estimate pulled toward "
                         "the accelerometer angle (lever-arm term removed) at "
@@ -1163,6 +1177,13 @@ control::ControllerParams controller_params(const Config& c) {
   p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
   p.adrc_emc.internal_model = control::parse_internal_model(c.control.internal_model)
                                   .value_or(control::InternalModel::paper);
+  p.adrc_emc.predictor_design = control::parse_predictor_design(c.control.predictor_design)
+                                    .value_or(control::PredictorDesign::eigenvalues);
+  // The gains depend on the disturbances' noise over the gyro's alone (the bandwidths say it);
+  // the density only scales the covariances, so a noiseless emulated gyro takes a unit one.
+  const double density = c.imu.gyro_noise_density > 0.0 ? c.imu.gyro_noise_density : 1.0;
+  p.adrc_emc.predictor_noise = control::predictor_noise_from_bandwidths(
+      density, c.control.step_s, c.control.kalman_step_bandwidth, c.control.kalman_ramp_bandwidth);
   p.adrc_emc.angle_aiding = {c.control.angle_aiding, c.control.angle_aiding_crossover_hz,
                              c.imu.lever_arm_m};
   p.pid = c.pid;

@@ -37,10 +37,17 @@ nlohmann::json controller_design_json(const control::AxisController& controller)
     const control::DiscreteAxisModel model = p.internal_model == control::InternalModel::exact
                                                  ? control::exact_axis_model(beta)
                                                  : control::paper_axis_model(beta);
-    j["predictor"] = {{"gamma", p.predictor_gammas},
+    j["predictor"] = {{"design", std::string(control::to_string(p.predictor_design))},
+                      {"gamma", p.predictor_gammas},
                       {"l", {l.l0, l.l1, l.l2, l.l3}},
                       {"internal_model", std::string(control::to_string(p.internal_model))},
                       {"eigenvalues", eigen_json(control::predictor_loop_matrix(model, beta, l))}};
+    if (p.predictor_design == control::PredictorDesign::kalman) {
+      j["predictor"]["noise"] = {{"measurement", p.predictor_noise.measurement},
+                                 {"step", p.predictor_noise.step},
+                                 {"ramp", p.predictor_noise.ramp}};
+      j["predictor"].erase("gamma");  // not read by a Kalman design
+    }
     j["feedback"] = tracking_json(adrc->feedback_gains(), beta, p.feedback_gammas);
     j["guidance"] = tracking_json(adrc->guidance_gains(), beta, p.guidance_gammas);
     j["known_torque"] = p.use_known_torque ? "pendulum" : "none";

@@ -58,8 +58,10 @@ std::vector<std::string> model_overrides(const std::string& controller, const Co
       "control.controller=\"" + controller + "\"",
       fmt::format("control.inertia={:.6g}", base.control.inertia),
       fmt::format("control.actuator_pole={:.6g}", base.control.actuator_pole)};
-  if (controller == "adrc-emc")
+  if (controller == "adrc-emc") {
     o.push_back("control.internal_model=\"" + base.control.internal_model + "\"");
+    o.push_back("control.predictor_design=\"" + base.control.predictor_design + "\"");
+  }
   return o;
 }
 
@@ -172,7 +174,19 @@ SearchEvaluation infeasible(SearchEvaluation e, double violation, std::string re
 
 }  // namespace
 
-std::vector<SearchDimension> search_dimensions(const std::string& controller) {
+bool kalman_predictor(const std::string& controller, const Config& base) {
+  return controller == "adrc-emc" && base.control.predictor_design == "kalman";
+}
+
+std::vector<SearchDimension> search_dimensions(const std::string& controller, const Config& base) {
+  if (kalman_predictor(controller, base)) {
+    // The tracking loops as below; the predictor from the disturbances it is designed for.
+    return {{"guidance_bandwidth", 2.0, 30.0},
+            {"feedback_bandwidth", 2.0, 50.0},
+            {"feedback_spread", 1.0, 4.0},
+            {"control.kalman_step_bandwidth", 2.0, 200.0},
+            {"control.kalman_ramp_bandwidth", 0.5, 100.0}};
+  }
   if (controller == "adrc-emc") {
     // Bandwidths (rad/s) of the three loops; a spread is the ratio of a loop's fastest
     // eigenvalue to its slowest, the others geometric in between (Table 1's predictor spreads
@@ -200,7 +214,7 @@ std::vector<SearchDimension> search_dimensions(const std::string& controller) {
 
 std::vector<std::string> search_overrides(const std::string& controller, const Config& base,
                                           const std::vector<double>& point) {
-  const auto dims = search_dimensions(controller);
+  const auto dims = search_dimensions(controller, base);
   if (point.size() != dims.size())
     throw std::invalid_argument("tune --search: a point of the wrong size");
   std::vector<std::string> o = model_overrides(controller, base);
@@ -210,8 +224,13 @@ std::vector<std::string> search_overrides(const std::string& controller, const C
     o.push_back("control.guidance_gamma=" + gamma_list<3>(wg, 1.0, t));
     o.push_back("control.feedback_gamma=" +
                 gamma_list<3>(from_cube(dims[1], point[1]), from_cube(dims[2], point[2]), t));
-    o.push_back("control.predictor_gamma=" +
-                gamma_list<4>(from_cube(dims[3], point[3]), from_cube(dims[4], point[4]), t));
+    if (kalman_predictor(controller, base)) {
+      for (std::size_t i = 3; i < 5; ++i)
+        o.push_back(fmt::format("{}={:.6g}", dims[i].name, from_cube(dims[i], point[i])));
+    } else {
+      o.push_back("control.predictor_gamma=" +
+                  gamma_list<4>(from_cube(dims[3], point[3]), from_cube(dims[4], point[4]), t));
+    }
     return o;
   }
   for (std::size_t i = 0; i < dims.size(); ++i)
@@ -220,15 +239,21 @@ std::vector<std::string> search_overrides(const std::string& controller, const C
 }
 
 std::vector<double> search_point_of(const std::string& controller, const Config& base) {
-  const auto dims = search_dimensions(controller);
+  const auto dims = search_dimensions(controller, base);
   std::vector<double> values;
   if (controller == "adrc-emc") {
     const double t = base.control.step_s;
     const auto g = base.control.guidance.bandwidths(t);
     values.push_back(std::cbrt(g[0] * g[1] * g[2]));
     const auto [wf, sf] = base_and_spread(base.control.feedback.bandwidths(t));
-    const auto [wp, sp] = base_and_spread(base.control.predictor.bandwidths(t));
-    values.insert(values.end(), {wf, sf, wp, sp});
+    values.insert(values.end(), {wf, sf});
+    if (kalman_predictor(controller, base)) {
+      values.insert(values.end(),
+                    {base.control.kalman_step_bandwidth, base.control.kalman_ramp_bandwidth});
+    } else {
+      const auto [wp, sp] = base_and_spread(base.control.predictor.bandwidths(t));
+      values.insert(values.end(), {wp, sp});
+    }
   } else if (controller == "pid") {
     values = {base.pid.angle_p, base.pid.rate_p, base.pid.rate_i, base.pid.rate_d};
   } else {
@@ -434,7 +459,7 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
 SearchResult run_search(const SearchRequest& request) {
   const std::string controller =
       request.controller.empty() ? request.config.control.controller : request.controller;
-  const auto dims = search_dimensions(controller);
+  const auto dims = search_dimensions(controller, request.config);
   if (request.budget < 1 || request.budget > 100000)
     throw std::invalid_argument(fmt::format("--budget {}: must be in [1, 100000]", request.budget));
   if (request.jobs < 1 || request.jobs > 256)

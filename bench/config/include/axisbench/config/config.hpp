@@ -91,7 +91,12 @@ struct Config {
     std::string known_torque = "none";  // "none" | "pendulum"
     double pendulum_mgl_nm = 0.0;
     std::string internal_model = "paper";  // ADRC-EMC's predictor: "paper" | "exact"
-    bool angle_aiding = false;             // beyond the paper: x1 aided by the accelerometer
+    // Beyond the paper: the predictor's gains placed ("eigenvalues", control.predictor_*) or the
+    // steady-state Kalman gains for disturbances of these bandwidths against the gyro's noise.
+    std::string predictor_design = "eigenvalues";  // "eigenvalues" | "kalman"
+    double kalman_step_bandwidth = 15.0;           // rad/s, torque steps (xd1 random walk)
+    double kalman_ramp_bandwidth = 10.0;           // rad/s, torque drifts (xd2 random walk)
+    bool angle_aiding = false;  // beyond the paper: x1 aided by the accelerometer
     double angle_aiding_crossover_hz = 0.05;
   } control;
   /// Minimum stability margins of a design (axisbench design, tune's pre-check; docs/design.md

@@ -77,13 +77,15 @@ struct SearchDimension {
   double lo = 0.0, hi = 0.0;
 };
 
-/// The dimensions searched for `controller` ("adrc-emc", "pid", "ladrc"); throws
-/// std::invalid_argument naming the allowed ones for another.
-std::vector<SearchDimension> search_dimensions(const std::string& controller);
+/// The dimensions searched for `controller` ("adrc-emc", "pid", "ladrc") on `base`: for
+/// ADRC-EMC with control.predictor_design "kalman" the predictor's two Kalman bandwidths take the
+/// place of its eigenvalue bandwidth and spread. Throws std::invalid_argument naming the allowed
+/// controllers for another.
+std::vector<SearchDimension> search_dimensions(const std::string& controller, const Config& base);
 
 /// The config overrides (key=value, as `--set` and a plan's [candidate.set] take them) that
-/// give the gains at `point` (in [0, 1]^d over search_dimensions(controller)) on `base`, and the
-/// point that `base`'s own gains map to (clamped into the cube).
+/// give the gains at `point` (in [0, 1]^d over search_dimensions(controller, base)) on `base`, and
+/// the point that `base`'s own gains map to (clamped into the cube).
 std::vector<std::string> search_overrides(const std::string& controller, const Config& base,
                                           const std::vector<double>& point);
 std::vector<double> search_point_of(const std::string& controller, const Config& base);
