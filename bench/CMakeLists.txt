@@ -69,6 +69,7 @@ add_library(axisbench_procedures
   procedures/src/design.cpp
   procedures/src/tune.cpp
   procedures/src/tune_search.cpp
+  procedures/src/search_front.cpp
   procedures/src/identify.cpp
   procedures/src/commissioning.cpp)
 target_include_directories(axisbench_procedures PUBLIC procedures/include)

@@ -750,6 +750,10 @@ TEST(CliInput, TuneSearchOptionsAndTheIdentifiedRig) {
   EXPECT_EQ(budget_alone.code, kExitConfig);
   EXPECT_NE(budget_alone.err.find("--budget requires --search"), std::string::npos)
       << budget_alone.err;
+  const auto front_alone = cli({"tune", "--front"});
+  EXPECT_EQ(front_alone.code, kExitConfig);
+  EXPECT_NE(front_alone.err.find("--front requires --search"), std::string::npos)
+      << front_alone.err;
   EXPECT_EQ(cli({"tune", "--search", "--budget", "0"}).code, kExitConfig);
   EXPECT_EQ(cli({"tune", "--search", "--controller", "pd", "--budget", "1"}).code, kExitConfig);
   // A seed the search files cannot hold is refused before any work, and no folder is made.

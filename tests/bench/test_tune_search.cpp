@@ -1,7 +1,8 @@
 // `tune --search` (procedures/tune_search.hpp) on the built-in emulator in memory: the same seed
 // gives the same candidates, figures and ranking on one worker or two; only feasible candidates
 // are ranked, and a candidate below the minimum margins is infeasible without a simulation; the
-// plan it writes is read back by `tune --plan` and run there.
+// plan it writes is read back by `tune --plan` and run there; with `front`, the non-dominated
+// candidates over (peak, quiet command std) are kept, written and planned.
 
 #include <fstream>
 
@@ -9,6 +10,7 @@
 
 #include "axisbench/cli/cli.hpp"
 #include "axisbench/config/design_check.hpp"
+#include "axisbench/procedures/search_front.hpp"
 #include "axisbench/procedures/tune.hpp"
 #include "axisbench/procedures/tune_search.hpp"
 #include "session_test_support.hpp"
@@ -168,6 +170,102 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
     EXPECT_NEAR(back.control.feedback.gammas(0.02)[i], 0.276, 1e-5);
     EXPECT_NEAR(back.control.guidance.gammas(0.02)[i], 0.276, 1e-5);
   }
+}
+
+std::vector<std::size_t> front_of(const std::vector<FrontObjectives>& points) {
+  return non_dominated(points);
+}
+
+TEST(SearchFront, NonDominatedKeepsWhatNoOtherPointBeatsOnBoth) {
+  // A single point is its own front; none gives none.
+  EXPECT_EQ(front_of({{0.02, 0.01}}), (std::vector<std::size_t>{0}));
+  EXPECT_TRUE(front_of({}).empty());
+  // Dominated points removed: (0.03, 0.02) is beaten by (0.02, 0.01) on both.
+  EXPECT_EQ(front_of({{0.03, 0.02}, {0.02, 0.01}, {0.01, 0.03}}),
+            (std::vector<std::size_t>{2, 1}));  // by peak
+  // Ties on one objective: the equal peak with the higher std is dominated, and so is the equal
+  // std with the higher peak.
+  EXPECT_EQ(front_of({{0.02, 0.02}, {0.02, 0.01}, {0.03, 0.01}}), (std::vector<std::size_t>{1}));
+  // Duplicates: kept once, the first.
+  EXPECT_EQ(front_of({{0.04, 0.005}, {0.02, 0.01}, {0.02, 0.01}, {0.04, 0.005}}),
+            (std::vector<std::size_t>{1, 0}));
+  // A non-finite objective is never on the front.
+  EXPECT_EQ(front_of({{NAN, 0.001}, {0.02, 0.01}, {0.001, INFINITY}}),
+            (std::vector<std::size_t>{1}));
+}
+
+bool dominates(const SearchFigures& a, const SearchFigures& b) {
+  return a.peak_rad <= b.peak_rad && a.quiet_u_std_nm <= b.quiet_u_std_nm &&
+         (a.peak_rad < b.peak_rad || a.quiet_u_std_nm < b.quiet_u_std_nm);
+}
+
+TEST(SearchFront, FrontWritesTheNonDominatedFeasibleCandidatesAndTheirPlan) {
+  SearchRequest r = small_search("search_front", 2);
+  r.budget = 20;
+  r.front = true;
+  r.figures = false;
+  const SearchResult result = run_search(r);
+  ASSERT_FALSE(result.front.empty());
+  EXPECT_LT(result.front.size(), result.ranking.size());  // this search has dominated ones
+  // On the front: feasible, ranked, dominated by no feasible candidate; off it: dominated by
+  // a front point (or a repeat of one).
+  for (const auto i : result.front) {
+    EXPECT_NE(std::find(result.ranking.begin(), result.ranking.end(), i), result.ranking.end());
+    for (const auto& e : result.evaluations) {
+      if (e.feasible) {
+        EXPECT_FALSE(dominates(e.figures.front(), result.evaluations[i].figures.front()));
+      }
+    }
+  }
+  for (const auto j : result.ranking) {
+    if (std::find(result.front.begin(), result.front.end(), j) != result.front.end()) continue;
+    const auto& fj = result.evaluations[j].figures.front();
+    bool beaten = false;
+    for (const auto i : result.front) {
+      const auto& fi = result.evaluations[i].figures.front();
+      beaten = beaten || dominates(fi, fj) ||
+               (fi.peak_rad == fj.peak_rad && fi.quiet_u_std_nm == fj.quiet_u_std_nm);
+    }
+    EXPECT_TRUE(beaten) << j;
+  }
+  // front.json: by peak, each point named as in front-plan.toml, its overrides those evaluated.
+  const std::filesystem::path dir(r.out_dir);
+  const auto json = testing::read_json(dir / "front.json");
+  ASSERT_EQ(json["points"].size(), result.front.size());
+  ASSERT_FALSE(result.front_plan_file.empty());
+  const TunePlan plan = load_tune_plan(result.front_plan_file.string());
+  double previous = -1.0;
+  for (const auto& p : json["points"]) {
+    EXPECT_GE(p["peak_rad"].get<double>(), previous);
+    previous = p["peak_rad"].get<double>();
+    const auto& e = result.evaluations[p["evaluation"].get<std::size_t>()];
+    EXPECT_EQ(p["overrides"].get<std::vector<std::string>>(), e.overrides);
+    EXPECT_EQ(p["cost"].get<double>(), e.cost);
+    EXPECT_TRUE(p["margins"].contains("gain_margin"));
+    const auto name = p["name"].get<std::string>();
+    const auto c = std::find_if(plan.candidates.begin(), plan.candidates.end(),
+                                [&name](const auto& x) { return x.name == name; });
+    ASSERT_NE(c, plan.candidates.end()) << name;
+    Config planned = r.config;
+    apply_overrides(planned, c->overrides);
+    Config searched = r.config;
+    apply_overrides(searched, e.overrides);
+    EXPECT_EQ(config_to_json(planned), config_to_json(searched)) << name;
+  }
+  // The plan is ranked by cost.
+  ASSERT_EQ(plan.candidates.size(), result.front.size());
+  EXPECT_EQ(plan.candidates.front().name, "front-1");
+  EXPECT_EQ(json["best_cost"]["evaluation"].get<std::size_t>(), result.ranking.front());
+  EXPECT_FALSE(std::filesystem::exists(dir / "front.png"));  // figures off
+
+  // Without front: the same search, no front files.
+  SearchRequest plain = small_search("search_no_front", 2);
+  plain.budget = 20;
+  const SearchResult without = run_search(plain);
+  EXPECT_TRUE(without.front.empty());
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(plain.out_dir) / "front.json"));
+  EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(plain.out_dir) / "front-plan.toml"));
+  EXPECT_EQ(without.ranking, result.ranking);
 }
 
 }  // namespace

@@ -927,6 +927,9 @@ int run_cli(int argc, char** argv) {
   search_only(tune->add_flag(
       "--no-robustness", [&search_request](std::int64_t) { search_request.robustness = false; },
       "--search: score on the nominal rig only (faster)"));
+  search_only(tune->add_flag("--front", search_request.front,
+                             "--search: also the front of peak against quiet command std: "
+                             "front.json, front-plan.toml, front.png"));
 
   RunOptions identify_options;
   CommonOptions identify_common;

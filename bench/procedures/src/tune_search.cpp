@@ -17,6 +17,7 @@
 #include "axisbench/control/gain_design.hpp"
 #include "axisbench/control/gain_search.hpp"
 #include "axisbench/procedures/design.hpp"
+#include "axisbench/procedures/search_front.hpp"
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/procedures/tune.hpp"
 #include "axisbench/record/session_files.hpp"
@@ -374,13 +375,19 @@ nlohmann::json search_evaluation_json(const SearchEvaluation& e) {
 
 std::string search_plan_text(const SearchRequest& request, const std::string& controller,
                              const std::vector<const SearchEvaluation*>& ranked, int evaluated,
-                             int feasible, std::vector<std::string>* names) {
+                             int feasible, std::vector<std::string>* names,
+                             const SearchPlanKind& kind) {
   const SearchCost& k = request.cost;
   const TunePlan defaults = search_manoeuvre(controller);
+  const std::string heading =
+      kind.heading.empty() ? fmt::format(
+                                 "the best feasible {} candidates of {} evaluated ({} feasible),\n"
+                                 "# ranked by the cost below on the simulated rig",
+                                 controller, evaluated, feasible)
+                           : kind.heading;
   std::string s = fmt::format(
-      "# axisbench tune --search: the best feasible {} candidates of {} evaluated ({} feasible),\n"
-      "# ranked by the cost below on the simulated rig. The search proposes, the rig decides:\n"
-      "#   axisbench tune --plan tune-plan.toml [--can IFACE --arm]\n\n"
+      "# axisbench tune --search: {}. The search proposes, the rig decides:\n"
+      "#   axisbench tune --plan {} [--can IFACE --arm]\n\n"
       "[search]\ncontroller = \"{}\"\nseed = {}\nbudget = {}\nevaluated = {}\nfeasible = {}\n"
       "rig = \"{}\"\n"
       "cost = \"IAE / {:g} + peak / {:g} + quiet command std / {:g} + {:g} x max over the "
@@ -394,9 +401,9 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
       "min_gain_margin = {:g}\nmin_phase_margin_deg = {:g}\n\n"
       "[manoeuvre]\nprofile = \"{}\"\nduration_s = {:g}\nhold_s = {:g}\n\n"
       "[limits]\ntorque_margin = {:g}\nmax_error_rad = {:g}\non_breach = \"continue\"\n",
-      controller, evaluated, feasible, controller, request.seed, request.budget, evaluated,
-      feasible, request.rig_file.empty() ? "configured" : request.rig_file, k.iae_scale,
-      k.peak_scale, k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale, k.torque_step_nm,
+      heading, kind.file, controller, request.seed, request.budget, evaluated, feasible,
+      request.rig_file.empty() ? "configured" : request.rig_file, k.iae_scale, k.peak_scale,
+      k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale, k.torque_step_nm,
       k.target_step_rad, 1.0 - k.robustness_factor, 1.0 + k.robustness_factor,
       request.config.design.min_gain_margin, request.config.design.min_phase_margin_deg,
       k.max_overshoot_pct, request.config.design.min_gain_margin,
@@ -415,7 +422,7 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
                             1e3 * worst_peak);
       }
     }
-    const std::string name = fmt::format("search-{}", rank);
+    const std::string name = fmt::format("{}-{}", kind.name_prefix, rank);
     if (names != nullptr) names->push_back(name);
     s += fmt::format(
         "\n# rank {}: J = {:.4f}; nominal IAE {:.5f} rad s, peak {:.2f} mrad, overshoot {:.1f} %, "
@@ -429,6 +436,40 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
     }
   }
   return s;
+}
+
+std::filesystem::path write_search_plan(const std::filesystem::path& folder,
+                                        const std::string& file, const std::string& text) {
+  parse_tune_plan(text, file);  // what tune --plan reads: it must parse
+  const std::filesystem::path path = folder / file;
+  std::ofstream out(path);
+  out << text;
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+  return path;
+}
+
+std::vector<const SearchEvaluation*> accepted_by_tune(const SearchRequest& request,
+                                                      const std::string& controller,
+                                                      const SearchResult& result,
+                                                      const std::vector<std::size_t>& order,
+                                                      std::size_t limit, int feasible,
+                                                      nlohmann::json& refused) {
+  Config base = request.config;
+  apply_override(base, "control.controller=\"" + controller + "\"");
+  const int evaluated = static_cast<int>(result.evaluations.size());
+  std::vector<const SearchEvaluation*> accepted;
+  for (const auto i : order) {
+    if (accepted.size() >= limit) break;
+    const auto* e = &result.evaluations[i];
+    const std::string one = search_plan_text(request, controller, {e}, evaluated, feasible);
+    const auto checks = check_candidates(parse_tune_plan(one, "search"), base);
+    if (checks.front().accepted) {
+      accepted.push_back(e);
+    } else {
+      refused.push_back({{"evaluation", i}, {"reason", checks.front().reason}});
+    }
+  }
+  return accepted;
 }
 
 SearchResult run_search(const SearchRequest& request) {
@@ -567,31 +608,18 @@ SearchResult run_search(const SearchRequest& request) {
     json["dimensions"].push_back({{"name", d.name}, {"lo", d.lo}, {"hi", d.hi}});
   for (const auto& e : result.evaluations) json["evaluations"].push_back(search_evaluation_json(e));
 
-  // The plan: the best few, each through tune's own pre-check (what `tune --plan` will do
-  // before anything spins); one it refuses is left out, and the next in rank takes its place.
-  std::vector<const SearchEvaluation*> planned;
+  // The plan: the best few, each through tune's own pre-check; one it refuses is left out, and
+  // the next in rank takes its place.
   nlohmann::json refused = nlohmann::json::array();
   const int evaluated = static_cast<int>(result.evaluations.size());
-  for (const auto i : result.ranking) {
-    if (static_cast<int>(planned.size()) >= request.plan_candidates) break;
-    const auto* e = &result.evaluations[i];
-    const std::string one = search_plan_text(request, controller, {e}, evaluated, feasible);
-    const auto checks = check_candidates(parse_tune_plan(one, "search"), base);
-    if (checks.front().accepted) {
-      planned.push_back(e);
-    } else {
-      refused.push_back({{"evaluation", i}, {"reason", checks.front().reason}});
-    }
-  }
+  const std::vector<const SearchEvaluation*> planned = accepted_by_tune(
+      request, controller, result, result.ranking,
+      static_cast<std::size_t>(std::max(0, request.plan_candidates)), feasible, refused);
   json["plan_refused"] = refused;
   if (!planned.empty()) {
-    const std::string text =
-        search_plan_text(request, controller, planned, evaluated, feasible, &result.planned);
-    parse_tune_plan(text, "tune-plan.toml");  // what tune --plan reads: it must parse
-    result.plan_file = result.procedure.folder / "tune-plan.toml";
-    std::ofstream out(result.plan_file);
-    out << text;
-    if (!out) throw std::runtime_error("cannot write " + result.plan_file.string());
+    result.plan_file = write_search_plan(
+        result.procedure.folder, "tune-plan.toml",
+        search_plan_text(request, controller, planned, evaluated, feasible, &result.planned));
   }
   json["plan"] = result.plan_file.empty() ? nlohmann::json(nullptr)
                                           : nlohmann::json(result.plan_file.filename().string());
@@ -613,6 +641,7 @@ SearchResult run_search(const SearchRequest& request) {
         fmt::format("search: a ranked candidate left out of the plan, tune's pre-check "
                     "refuses it: {}\n",
                     r["reason"].get<std::string>()));
+  if (request.front) write_search_front(request, controller, result, feasible, output);
   if (result.plan_file.empty()) {
     result.procedure.outcome = SessionOutcome::refused;
     result.procedure.reason = "no feasible candidate: nothing to plan (search.json lists why)";

@@ -32,6 +32,7 @@
 // Output: a folder with search.json (every candidate, its overrides and figures, ranked) and
 // tune-plan.toml, the best feasible candidates as a plan that `axisbench tune --plan` takes as
 // it is (each is run through tune's own pre-check first; one it refuses is left out and said).
+// With `front` (--front), the front of peak against quiet std as well (search_front.hpp).
 // The plan's manoeuvre is tune's default square wave 0 -> 0.1 rad with a 0.03 rad error limit
 // for ADRC-EMC; for the cascade and the LADRC, whose tracking error is the raw step, 0 -> 0.05
 // rad with a 0.08 rad limit (under the session's 0.1 rad tracking-error monitor).
@@ -124,6 +125,8 @@ struct SearchRequest {
   std::uint64_t seed = 1;   ///< the optimiser's seed (the simulations use config.seed)
   int plan_candidates = 5;  ///< the best feasible candidates written into the plan
   bool robustness = true;   ///< false: the nominal rig only (faster; tests)
+  bool front = false;       ///< also the front of peak and quiet std (search_front.hpp)
+  bool figures = true;      ///< with front: front.png through python3
   SearchCost cost;
   std::string out_dir, label;  ///< as every session folder (logs/<stamp>-search)
   bool force = false;
@@ -136,17 +139,44 @@ struct SearchResult {
   std::vector<std::size_t> ranking;           ///< feasible evaluations, best first
   std::filesystem::path plan_file;            ///< "" when nothing was feasible
   std::vector<std::string> planned;           ///< candidate names in the plan
+  std::vector<std::size_t> front;             ///< with front: the front's evaluations, by peak
+  std::filesystem::path front_plan_file;      ///< with front: "" when no front point is planned
 };
 
 /// Runs the search and writes the folder. Throws ConfigError / std::invalid_argument for bad
 /// input before anything is simulated.
 SearchResult run_search(const SearchRequest& request);
 
+/// What a plan holds: its first line says what (after "axisbench tune --search: "; "": the best
+/// feasible candidates), its file's name is shown in the line that runs it, its candidates are
+/// named "<name_prefix>-<rank>".
+struct SearchPlanKind {
+  std::string heading;
+  std::string file = "tune-plan.toml";
+  std::string name_prefix = "search";
+};
+
 /// The plan text for `evaluations` (in the order given, as ranked); `names` gets the
 /// candidates' names.
 std::string search_plan_text(const SearchRequest& request, const std::string& controller,
                              const std::vector<const SearchEvaluation*>& ranked, int evaluated,
-                             int feasible, std::vector<std::string>* names = nullptr);
+                             int feasible, std::vector<std::string>* names = nullptr,
+                             const SearchPlanKind& kind = {});
+
+/// Writes `text` as `folder`/`file` once `parse_tune_plan` reads it (throws what it throws, or
+/// std::runtime_error when the file cannot be written); returns the path.
+std::filesystem::path write_search_plan(const std::filesystem::path& folder,
+                                        const std::string& file, const std::string& text);
+
+/// The evaluations of `order` (indices into `result.evaluations`) that tune's pre-check accepts
+/// (what `tune --plan` does before anything spins), in that order, at most `limit`; each one it
+/// refuses is appended to `refused` as {"evaluation": index, "reason": why}.
+std::vector<const SearchEvaluation*> accepted_by_tune(const SearchRequest& request,
+                                                      const std::string& controller,
+                                                      const SearchResult& result,
+                                                      const std::vector<std::size_t>& order,
+                                                      std::size_t limit, int feasible,
+                                                      nlohmann::json& refused);
 
 /// search.json's object for one evaluation.
 nlohmann::json search_evaluation_json(const SearchEvaluation& evaluation);
