@@ -250,6 +250,16 @@ const std::vector<Documented>& commands() {
        0,
        {"search/search.json", "search/tune-plan.toml"},
        {}},
+      {"docs/design.md",
+       "axisbench tune --search --front --controller pid --budget 300",
+       "design",
+       "tune --search --front --controller pid --budget 8 --no-robustness --out front --set "
+       "pid.angle_p=3.393 --set pid.rate_p=0.8001 --set pid.rate_i=8.743 --set pid.rate_d=0.07035",
+       "a budget of 8 (300: minutes) from docs/results.md's tuned cascade, as above: the front's "
+       "files are written whatever the budget (front.png only with python3-matplotlib)",
+       0,
+       {"front/front.json", "front/front-plan.toml"},
+       {"search: the front, 1 of 1 feasible gain sets", "front-plan.toml (1 candidates)"}},
       // docs/live.md.
       {"docs/live.md", "build/bench/axisbench run --live", "", "", kBrowser},
       {"docs/live.md", "build/bench/axisbench run --can can0 --arm --rt --live 0.0.0.0:8765", "",

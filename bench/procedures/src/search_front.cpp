@@ -38,8 +38,8 @@ nlohmann::json front_json(const std::string& controller, const SearchResult& res
                           const std::vector<std::string>& names, const nlohmann::json& refused) {
   nlohmann::json points = nlohmann::json::array();
   for (const auto i : result.front) {
-    const auto k = static_cast<std::size_t>(std::find(planned.begin(), planned.end(), i) -
-                                            planned.begin());
+    const auto k =
+        static_cast<std::size_t>(std::find(planned.begin(), planned.end(), i) - planned.begin());
     nlohmann::json p = point_json(result, i, k < names.size() ? names[k] : "");
     for (const auto& r : refused)
       if (r["evaluation"] == i) p["plan_refused"] = r["reason"];
@@ -50,8 +50,7 @@ nlohmann::json front_json(const std::string& controller, const SearchResult& res
     const auto b = result.ranking.front();
     best = point_json(result, b, "");
     best.erase("name");
-    best["on_front"] =
-        std::find(result.front.begin(), result.front.end(), b) != result.front.end();
+    best["on_front"] = std::find(result.front.begin(), result.front.end(), b) != result.front.end();
   }
   return {{"controller", controller},
           {"objectives",
@@ -66,6 +65,25 @@ nlohmann::json front_json(const std::string& controller, const SearchResult& res
           {"points", points}};
 }
 
+// The console's line: the front's size and span, and the files written.
+std::string front_summary(const SearchResult& result, std::size_t planned, bool figure) {
+  std::string span;
+  if (!result.front.empty()) {
+    const auto& lo = result.evaluations[result.front.front()].figures.front();
+    const auto& hi = result.evaluations[result.front.back()].figures.front();
+    span = fmt::format(" (peak {:.2f}-{:.2f} mrad, quiet command std {:.4f}-{:.4f} N m)",
+                       1e3 * lo.peak_rad, 1e3 * hi.peak_rad, hi.quiet_u_std_nm, lo.quiet_u_std_nm);
+  }
+  std::string files = (result.procedure.folder / "front.json").string();
+  if (!result.front_plan_file.empty())
+    files += fmt::format(", front-plan.toml ({} candidates)", planned);
+  if (figure) files += ", front.png";
+  return fmt::format(
+      "search: the front, {} of {} feasible gain sets that no other beats on both peak and "
+      "quiet command std{}: {}\n",
+      result.front.size(), result.ranking.size(), span, files);
+}
+
 }  // namespace
 
 std::vector<std::size_t> non_dominated(const std::vector<FrontObjectives>& points) {
@@ -77,8 +95,7 @@ std::vector<std::size_t> non_dominated(const std::vector<FrontObjectives>& point
   std::stable_sort(order.begin(), order.end(), [&points](std::size_t a, std::size_t b) {
     const auto& p = points[a];
     const auto& q = points[b];
-    return p.peak_rad != q.peak_rad ? p.peak_rad < q.peak_rad
-                                    : p.quiet_u_std_nm < q.quiet_u_std_nm;
+    return p.peak_rad != q.peak_rad ? p.peak_rad < q.peak_rad : p.quiet_u_std_nm < q.quiet_u_std_nm;
   });
   // Every point before one in this order has a peak no higher: it is on the front when its
   // std is below all of theirs (an equal std there dominates it, or it repeats one).
@@ -126,23 +143,22 @@ void write_search_front(const SearchRequest& request, const std::string& control
         "front-plan.toml", "front"};
     result.front_plan_file = write_search_plan(
         result.procedure.folder, kind.file,
-        search_plan_text(request, controller, accepted,
-                         static_cast<int>(result.evaluations.size()), feasible, &names, kind));
+        search_plan_text(request, controller, accepted, static_cast<int>(result.evaluations.size()),
+                         feasible, &names, kind));
   }
   write_json_atomically(result.procedure.folder / "front.json",
                         front_json(controller, result, planned, names, refused));
-  output.say(fmt::format("search: a front of {} of {} feasible gain sets over (peak, quiet "
-                         "command std): {}\n",
-                         result.front.size(), result.ranking.size(),
-                         (result.procedure.folder / "front.json").string()));
   for (const auto& r : refused)
-    output.warn(fmt::format("search: a front candidate left out of front-plan.toml, tune's "
-                            "pre-check refuses it: {}\n",
-                            r["reason"].get<std::string>()));
-  if (request.figures && !result.front.empty()) {
-    for (const auto& note : run_plot_script("plot_search_front.py", {result.procedure.folder.string()}))
-      output.warn("search: " + note + "\n");
-  }
+    output.warn(
+        fmt::format("search: a front candidate left out of front-plan.toml, tune's "
+                    "pre-check refuses it: {}\n",
+                    r["reason"].get<std::string>()));
+  std::vector<std::string> notes;
+  if (request.figures && !result.front.empty())
+    notes = run_plot_script("plot_search_front.py", {result.procedure.folder.string()});
+  for (const auto& note : notes) output.warn("search: " + note + "\n");
+  output.say(front_summary(result, names.size(),
+                           request.figures && !result.front.empty() && notes.empty()));
 }
 
 }  // namespace axisbench::bench
