@@ -3,7 +3,9 @@
 # linear ADRC on the emulated rig (issues 6 and 15): every tuned row by `axisbench tune --search`
 # with the same budget, cost and minimum margins (gain margin >= 2, phase margin >= 35 deg), then
 # every scenario with the same rig, limits and seeds; regenerates docs/results.md,
-# docs/results.json and docs/figures/compare_*.png, tuning_search.png, robustness_sweep.png.
+# docs/results.json and docs/figures/compare_*.png, tuning_search.png, robustness_sweep.png and
+# fronts.png (every search runs with --front: each row's front of peak against quiet-hold
+# command std on one axes; results.md says, point by point, where one front beats another).
 #
 #   scripts/compare-controllers.sh [BUILD_DIR]      (default: build; about 5 min on 2 cores)
 #   SEEDS=1,2,3 JOBS=2 BUDGET=300 scripts/compare-controllers.sh /work/build-perf

@@ -11,7 +11,9 @@
 2. Runs every scenario for every row with the same rig, limits and seeds, and the robustness
    sweep.
 3. Writes docs/results.md, docs/results.json (per row: its gains as config overrides for
-   `axisbench simulate --set`, its margins, each scenario's figures) and docs/figures/*.png.
+   `axisbench simulate --set`, its margins, each scenario's figures; per tuned row its search's
+   front of peak against quiet-hold command std) and docs/figures/*.png (fronts.png: every
+   row's front on one axes; results.md says, point by point, where one front beats another).
    Every number and curve comes from the `axisbench` runs made here.
 
 Error is always the true one: target_rad - true_angle_rad (the emulator's angle against the
@@ -57,7 +59,10 @@ SEARCH_SETS = {"adrc-emc-tuned": [], "adrc-emc-exact-tuned": ["control.internal_
 # abort the cascade and the LADRC at every 0.1 rad target step, whose whole size is their
 # tracking error at once (ADRC-EMC's is against its smoothed reference): a safety limit, not a
 # figure of merit. The searches keep the default (their target step is 0.05 rad).
-BENCH_SETS = ("safety.tracking_error_limit_rad=0.3",)
+# The tilt limit goes up with it (0.35 -> 0.55 rad, the stops at 0.7): a target within the
+# tracking limit of the tilt limit is refused (an error the tracking monitor accepts would trip
+# the tilt monitor), and the 0.2 rad jump needs 0.2 + 0.3 rad.
+BENCH_SETS = ("safety.tracking_error_limit_rad=0.3", "safety.tilt_limit_rad=0.55")
 MIN_GAIN_MARGIN = 2.0  # the config's defaults, which every search is held to
 MIN_PHASE_MARGIN_DEG = 35.0
 
@@ -222,15 +227,16 @@ def parse_value(text):
 
 
 def search(axisbench, row, budget, jobs, workdir, log):
-    """`axisbench tune --search` for one tuned row; returns (overrides, search.json, seconds)."""
+    """`axisbench tune --search --front` for one tuned row; returns (overrides, search.json with
+    its front.json under "front", seconds)."""
     cache = os.environ.get("SEARCH_CACHE")  # reuse a finished search of the same budget (a rerun)
     out = os.path.join(cache or workdir, f"search-{row}-{budget}")
     cmd = [axisbench, "tune", "--search", "--controller", CONTROLLER[row], "--budget", str(budget),
-           "--jobs", str(jobs), "--seed", "1", "--out", out]
+           "--jobs", str(jobs), "--seed", "1", "--front", "--out", out]
     for st in SEARCH_SETS[row]:
         cmd += ["--set", st]
     t0 = time.time()
-    if cache and os.path.exists(os.path.join(out, "search.json")):
+    if cache and all(os.path.exists(os.path.join(out, f)) for f in ("search.json", "front.json")):
         proc = subprocess.CompletedProcess(cmd, 0 if os.path.exists(os.path.join(out, "tune-plan.toml")) else 4)
         took = float(open(os.path.join(out, "seconds")).read()) if os.path.exists(os.path.join(out, "seconds")) else 0.0
     else:
@@ -241,8 +247,7 @@ def search(axisbench, row, budget, jobs, workdir, log):
                 f.write(f"{took:.1f}\n")
     if proc.returncode == 4 and os.path.exists(os.path.join(out, "search.json")):
         # No feasible candidate: the row is reported as such, with how close the search came.
-        with open(os.path.join(out, "search.json")) as f:
-            sj = json.load(f)
+        sj = read_search(out)
         margined = [e for e in sj["evaluations"] if e["reason"] and not e["reason"].startswith("stability margins")]
         close = min(sj["evaluations"], key=lambda e: e["violation"])
         log.append(f"{row}: `axisbench tune --search --controller {CONTROLLER[row]} --budget {budget} --seed 1"
@@ -253,8 +258,7 @@ def search(axisbench, row, budget, jobs, workdir, log):
         return None, sj, took
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} -> {proc.returncode}: {proc.stderr.strip()}\n{proc.stdout[-2000:]}")
-    with open(os.path.join(out, "search.json")) as f:
-        sj = json.load(f)
+    sj = read_search(out)
     best = sj["evaluations"][sj["ranking"][0]]
     overrides = {}
     for o in best["overrides"]:
@@ -267,6 +271,15 @@ def search(axisbench, row, budget, jobs, workdir, log):
                f"{best['cost']:.4f}")
     print(log[-1], flush=True)
     return overrides, sj, took
+
+
+def read_search(folder):
+    """A search folder's search.json, with its front.json under "front"."""
+    with open(os.path.join(folder, "search.json")) as f:
+        sj = json.load(f)
+    with open(os.path.join(folder, "front.json")) as f:
+        sj["front"] = json.load(f)
+    return sj
 
 
 def set_args(overrides):
@@ -307,6 +320,118 @@ def tune_eval(runner, row, sets, closure):
     return dict(iae=float(np.sum(np.abs(e[w])) * dt), peak=float(np.max(np.abs(e[w]))),
                 overshoot=sm["overshoot_pct"], settling=sm["settling_s"],
                 u_quiet_std=float(np.std(dist["u_cmd_nm"][quiet])))
+
+
+# ---------------------------------------------------------------- fronts
+
+def front_points(searches):
+    """Every tuned row's front (tune --search --front: seed 1, nominal rig), by peak; rows with
+    no feasible candidate left out."""
+    return {row: sj["front"]["points"] for row, (_, sj, _) in searches.items() if sj["front"]["points"]}
+
+
+def point_name(p):
+    return p["name"] or f"evaluation {p['evaluation']} (not in front-plan.toml)"
+
+
+def point_text(p):
+    return f"{point_name(p)} ({1e3 * p['peak_rad']:.1f} mrad, {p['quiet_u_std_nm']:.4f} N m)"
+
+
+def beaters(p, front):
+    """The points of `front` with both a lower peak and a lower quiet-hold std than `p`."""
+    return [q for q in front if q["peak_rad"] < p["peak_rad"] and q["quiet_u_std_nm"] < p["quiet_u_std_nm"]]
+
+
+def plot_fronts(path, fronts, searches):
+    """Every tuned row's front on one axes, each row's best-cost candidate (its tuned gains) a star."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for row, pts in fronts.items():
+        ax.step([1e3 * p["peak_rad"] for p in pts], [p["quiet_u_std_nm"] for p in pts], "-o", where="post",
+                color=COLOR[row], ms=4, lw=1.2, label=f"{LABEL[row]}: {len(pts)} points")
+        best = searches[row][1]["front"]["best_cost"]
+        ax.plot([1e3 * best["peak_rad"]], [best["quiet_u_std_nm"]], "*", color=COLOR[row], ms=13, mec="k")
+    ax.plot([], [], "*", color="0.6", mec="k", ms=11, label="a row's best-cost candidate (its tuned gains)")
+    ax.set_xlabel("peak true error after the 0.2 N m torque step (mrad), nominal rig, seed 1")
+    ax.set_ylabel("quiet-hold command std (N m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Fronts of tune --search --front (same budget, cost, margins and constraints for every row)",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def front_pair_lines(b, a, fronts):
+    """Whether front `a` beats each point of front `b`, said as a sentence."""
+    pts = fronts[b]
+    unbeaten = [p for p in pts if not beaters(p, fronts[a])]
+    n, k = len(pts), len(pts) - len(unbeaten)
+    head = f"- {LABEL[a]} against {LABEL[b]}: {k} of {n} points of {LABEL[b]}'s front are beaten by a point of " \
+           f"{LABEL[a]}'s (both a lower peak and a lower std)"
+    if not unbeaten:
+        return [head + f": **{LABEL[a]}'s front dominates {LABEL[b]}'s over its whole range** (peak "
+                f"{1e3 * pts[0]['peak_rad']:.1f}-{1e3 * pts[-1]['peak_rad']:.1f} mrad)."]
+    if k == 0:
+        return [head + f": **none**; {LABEL[a]}'s front dominates no part of {LABEL[b]}'s."]
+    shown = ", ".join(point_text(p) for p in unbeaten[:6]) + (f" and {len(unbeaten) - 6} more" if len(unbeaten) > 6 else "")
+    return [head + f"; **not over {LABEL[b]}'s whole range**: no {LABEL[a]} point beats {shown}."]
+
+
+def front_table(b, fronts):
+    """Point by point: for each point of `b`'s front, the points of every other front that beat it."""
+    others = [a for a in fronts if a != b]
+    L = [f"| {LABEL[b]} front point | peak (mrad) | quiet std (N m) | "
+         + " | ".join(f"beaten by {LABEL[a]}" for a in others) + " |",
+         "|---|---|---|" + "---|" * len(others)]
+    for p in fronts[b]:
+        cells = []
+        for a in others:
+            by = beaters(p, fronts[a])
+            names = ", ".join(point_name(q) for q in by[:4]) + (f" +{len(by) - 4}" if len(by) > 4 else "")
+            cells.append(f"yes: {names}" if by else "no")
+        L.append(f"| {point_name(p)} | {1e3 * p['peak_rad']:.2f} | {p['quiet_u_std_nm']:.4f} | " + " | ".join(cells) + " |")
+    return L + [""]
+
+
+def front_lines(fronts, searches, budget):
+    """The section of results.md that compares the fronts, point by point."""
+    L = ["## The trade-off as fronts\n",
+         f"Each tuned row's search above ran with `--front` (`axisbench tune --search --front --budget {budget} "
+         "--seed 1`; docs/design.md, \"Model-based gain search\"): its front is every feasible candidate (the "
+         "ranking's feasibility: the minimum margins and every constraint of the search, the robustness rigs "
+         "included) that no other feasible candidate of the same search beats on both the peak true error after "
+         "the 0.2 N m torque step and the quiet-hold command std. Both figures are the search's own runs on the "
+         "nominal rig, session seed 1, one run per candidate (the goal table above takes the worst of the seeds, "
+         "for the tuned gains only, so a row's numbers there differ). A point of one front is **beaten** by "
+         "another front when some point of that front has both a strictly lower peak and a strictly lower std; "
+         "points are named as in each search's front-plan.toml (their gains: docs/results.json, `fronts`). The "
+         "star of each row is its best-cost candidate, the tuned gains of the tables above; the cost weighs in "
+         "IAE and the robustness rigs too, so it need not be on the front.\n"]
+    L.append("| row | front points | of feasible gain sets | peak (mrad) | quiet std (N m) | best-cost candidate on the front |")
+    L.append("|---|---|---|---|---|---|")
+    for row, (_, sj, _) in searches.items():
+        fr, pts = sj["front"], sj["front"]["points"]
+        if not pts:
+            L.append(f"| {LABEL[row]} | 0 | 0 | none feasible | | |")
+            continue
+        L.append(f"| {LABEL[row]} | {len(pts)} | {fr['feasible_gain_sets']} | {1e3 * pts[0]['peak_rad']:.1f} - "
+                 f"{1e3 * pts[-1]['peak_rad']:.1f} | {pts[-1]['quiet_u_std_nm']:.4f} - {pts[0]['quiet_u_std_nm']:.4f} | "
+                 + ("yes" if fr["best_cost"]["on_front"] else "no") + " |")
+    L.append("")
+    if len(fronts) < 2:
+        L.append("Fewer than two rows have a front: nothing to compare.\n")
+        return L
+    for b in fronts:
+        for a in fronts:
+            if a != b:
+                L.extend(front_pair_lines(b, a, fronts))
+    L.append("")
+    for b in fronts:
+        L.extend(front_table(b, fronts))
+    L.append("![fronts](figures/fronts.png)\n")
+    return L
 
 
 # ---------------------------------------------------------------- robustness sweep
@@ -482,12 +607,14 @@ def main():
                           {c: runs[(c, seeds[0])] for c in ROWS})
             print(f"scenario {sc['key']}: done", flush=True)
         plot_search(os.path.join(figdir, "tuning_search.png"), searches)
+        fronts = front_points(searches)
+        plot_fronts(os.path.join(figdir, "fronts.png"), fronts, searches)
         sw = sweep(runner, gain_sets, seeds[0])
         plot_sweep(os.path.join(figdir, "robustness_sweep.png"), sw)
         print("robustness sweep: done", flush=True)
         elapsed = time.time() - t0
         write_json(os.path.join(args.docs, "results.json"), version, seeds, args.budget, overrides, margins,
-                   tuning, results, sw, closure)
+                   tuning, results, sw, closure, fronts)
         write_md(os.path.join(args.docs, "results.md"), version, seeds, args.budget, overrides, margins, tuning,
                  searches, log, results, runner.count, elapsed, search_seconds, sw, closure)
     finally:
@@ -496,7 +623,7 @@ def main():
           f"{time.time() - t0:.0f} s", flush=True)
 
 
-def write_json(path, version, seeds, budget, overrides, margins, tuning, results, sw, closure):
+def write_json(path, version, seeds, budget, overrides, margins, tuning, results, sw, closure, fronts):
     rows = []
     for row in ROWS:
         scen = {}
@@ -516,7 +643,8 @@ def write_json(path, version, seeds, budget, overrides, margins, tuning, results
                      "(arrays and strings as JSON) and of bench_sets, plus the scenario's command "
                      "(--profile/--duration/--fault/--seed)",
                bench_sets=list(BENCH_SETS),
-               rows=rows)
+               rows=rows,
+               fronts={row: [dict(p, label=LABEL[row]) for p in pts] for row, pts in fronts.items()})
     with open(path, "w") as f:
         json.dump(doc, f, indent=1)
         f.write("\n")
@@ -627,7 +755,9 @@ def write_md(path, version, seeds, budget, overrides, margins, tuning, searches,
              "`not settled` = outside the band at the end of the segment.")
     L.append("- Every run here has `--set safety.tracking_error_limit_rad=0.3` (default 0.1 rad), every row alike: "
              "the cascade's and the LADRC's tracking error is the whole 0.1 rad target step at once, and the "
-             "monitor would abort them at every step of the square wave. Aborts and pre-arm refusals that remain "
+             "monitor would abort them at every step of the square wave; and `--set safety.tilt_limit_rad=0.55` "
+             "(default 0.35 rad, the stops at 0.7): a target within the tracking limit of the tilt limit is refused, "
+             "and the 0.2 rad jump needs 0.2 + 0.3 rad. Aborts and pre-arm refusals that remain "
              "are marked in the tables with the monitor's words.")
     L.append("- Peak command = max |u_cmd| (N m, after the torque limit); saturation fraction = share of "
              "closed-loop steps where the limit clipped the command.")
@@ -669,6 +799,7 @@ def write_md(path, version, seeds, budget, overrides, margins, tuning, searches,
     L.append("\n![search progress](figures/tuning_search.png)\n")
 
     L.extend(goal_lines(results, tuning, margins, sw))
+    L.extend(front_lines(front_points(searches), searches, budget))
     L.append("## Results per scenario\n")
     for sc in SCENARIOS:
         res = results[sc["key"]]
