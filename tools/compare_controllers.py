@@ -368,8 +368,8 @@ def front_pair_lines(b, a, fronts):
     pts = fronts[b]
     unbeaten = [p for p in pts if not beaters(p, fronts[a])]
     n, k = len(pts), len(pts) - len(unbeaten)
-    head = f"- {LABEL[a]} against {LABEL[b]}: {k} of {n} points of {LABEL[b]}'s front are beaten by a point of " \
-           f"{LABEL[a]}'s (both a lower peak and a lower std)"
+    head = f"- {LABEL[a]} against {LABEL[b]}: {k} of {n} points of {LABEL[b]}'s front {'is' if k == 1 else 'are'} " \
+           f"beaten by a point of {LABEL[a]}'s (both a lower peak and a lower std)"
     if not unbeaten:
         return [head + f": **{LABEL[a]}'s front dominates {LABEL[b]}'s over its whole range** (peak "
                 f"{1e3 * pts[0]['peak_rad']:.1f}-{1e3 * pts[-1]['peak_rad']:.1f} mrad)."]
