@@ -6,6 +6,7 @@
 
 #include <fstream>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "axisbench/cli/cli.hpp"
@@ -194,6 +195,14 @@ TEST(SearchFront, NonDominatedKeepsWhatNoOtherPointBeatsOnBoth) {
             (std::vector<std::size_t>{1}));
 }
 
+// What a procedure said, kept.
+class KeptOutput final : public ProcedureOutput {
+ public:
+  void say(std::string_view text) override { said += text; }
+  void warn(std::string_view text) override { warned += text; }
+  std::string said, warned;
+};
+
 bool dominates(const SearchFigures& a, const SearchFigures& b) {
   return a.peak_rad <= b.peak_rad && a.quiet_u_std_nm <= b.quiet_u_std_nm &&
          (a.peak_rad < b.peak_rad || a.quiet_u_std_nm < b.quiet_u_std_nm);
@@ -203,7 +212,8 @@ TEST(SearchFront, FrontWritesTheNonDominatedFeasibleCandidatesAndTheirPlan) {
   SearchRequest r = small_search("search_front", 2);
   r.budget = 20;
   r.front = true;
-  r.figures = false;
+  KeptOutput output;
+  r.output = &output;
   const SearchResult result = run_search(r);
   ASSERT_FALSE(result.front.empty());
   EXPECT_LT(result.front.size(), result.ranking.size());  // this search has dominated ones
@@ -256,12 +266,22 @@ TEST(SearchFront, FrontWritesTheNonDominatedFeasibleCandidatesAndTheirPlan) {
   ASSERT_EQ(plan.candidates.size(), result.front.size());
   EXPECT_EQ(plan.candidates.front().name, "front-1");
   EXPECT_EQ(json["best_cost"]["evaluation"].get<std::size_t>(), result.ranking.front());
-  EXPECT_FALSE(std::filesystem::exists(dir / "front.png"));  // figures off
+  // The figure, or the note that says why it could not be drawn (no python3-matplotlib).
+  EXPECT_TRUE(std::filesystem::exists(dir / "front.png") ||
+              output.warned.find("figures skipped") != std::string::npos)
+      << output.warned;
+  EXPECT_NE(output.said.find(fmt::format("search: the front, {} of {} feasible gain sets",
+                                         result.front.size(), result.ranking.size())),
+            std::string::npos)
+      << output.said;
 
   // Without front: the same search, no front files.
   SearchRequest plain = small_search("search_no_front", 2);
   plain.budget = 20;
+  KeptOutput plain_output;
+  plain.output = &plain_output;
   const SearchResult without = run_search(plain);
+  EXPECT_EQ(plain_output.said.find("search: the front"), std::string::npos) << plain_output.said;
   EXPECT_TRUE(without.front.empty());
   EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(plain.out_dir) / "front.json"));
   EXPECT_FALSE(std::filesystem::exists(std::filesystem::path(plain.out_dir) / "front-plan.toml"));
