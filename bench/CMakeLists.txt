@@ -86,8 +86,9 @@ target_link_libraries(axisbench_live PUBLIC axisbench_procedures
   PRIVATE Boost::headers Threads::Threads fmt::fmt axisbench_warnings)
 
 # The command line: options, console output, exit codes, signals.
-add_library(axisbench_cli cli/src/cli.cpp)
-target_include_directories(axisbench_cli PUBLIC cli/include)
+add_library(axisbench_cli cli/src/cli.cpp cli/src/options.cpp cli/src/console.cpp
+  cli/src/session_command.cpp)
+target_include_directories(axisbench_cli PUBLIC cli/include PRIVATE cli/src)
 target_link_libraries(axisbench_cli PUBLIC axisbench_procedures axisbench_live
   PRIVATE CLI11::CLI11 spdlog::spdlog axisbench_warnings)
 

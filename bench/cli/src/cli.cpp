@@ -33,62 +33,14 @@
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
 #include "axisbench/transport/can_link.hpp"
+#include "console.hpp"
+#include "options.hpp"
+#include "session_command.hpp"
 
 namespace axisbench::bench {
 namespace {
 
-// A number option in [lo, hi] `unit`, written in decimal. CLI::Range lets NaN through (every
-// comparison with NaN is false) and strtod reads hex ("0x10" as 16) and "inf": every number
-// option of every subcommand takes this instead.
-CLI::Validator finite_in(double lo, double hi, const char* unit = "") {
-  return CLI::Validator(
-      [lo, hi, unit](std::string& text) -> std::string {
-        char* end = nullptr;
-        const double v = std::strtod(text.c_str(), &end);
-        if (text.empty() || text.find_first_not_of("0123456789.eE+-") != std::string::npos ||
-            end != text.c_str() + text.size() || !std::isfinite(v)) {
-          return fmt::format("'{}' is not a decimal number (e.g. 20, 0.5, 1e3) in [{:g}, {:g}]{}",
-                             text, lo, hi, unit);
-        }
-        if (v < lo || v > hi) {
-          return fmt::format("'{}' {}: give a value in [{:g}, {:g}]{}", text,
-                             v <= 0.0 && lo > 0.0 ? fmt::format("must be above 0{}", unit)
-                                                  : std::string("is out of range"),
-                             lo, hi, unit);
-        }
-        return {};
-      },
-      fmt::format("in [{:g}, {:g}]{}", lo, hi, unit));
-}
-
-// An integer option written in decimal: CLI11 also reads 0x, 0o and 0b prefixes.
-const CLI::Validator kDecimalInteger(
-    [](std::string& text) -> std::string {
-      const std::size_t digits = text.find_first_not_of("+-") == 1 ? 1 : 0;
-      if (text.size() <= digits ||
-          text.find_first_not_of("0123456789", digits) != std::string::npos)
-        return fmt::format("'{}' is not a decimal integer (digits only, e.g. 3)", text);
-      return {};
-    },
-    "");
-
-// A --can value: an interface name. An empty or blank one is refused, not taken for "no
-// --can" (the built-in emulator): `--can "$IFACE"` with IFACE unset must not run a rig
-// command against the emulator, nor overwrite the rig's calibration with the emulator's.
-// A name longer than the kernel's (IFNAMSIZ - 1) is refused here rather than by rtnetlink.
-const CLI::Validator kInterfaceName(
-    [](std::string& text) -> std::string {
-      if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
-        return "an empty or blank interface name: give the rig's CAN interface (e.g. can0), or "
-               "leave out --can for the built-in emulator";
-      }
-      if (text.size() > IFNAMSIZ - 1) {
-        return fmt::format("'{}' is {} characters: an interface name has at most {} (IFNAMSIZ - 1)",
-                           text, text.size(), IFNAMSIZ - 1);
-      }
-      return {};
-    },
-    "IFACE");
+using namespace cli;
 
 // The edit distance between two words (for "did you mean").
 std::size_t edit_distance(const std::string& a, const std::string& b) {
@@ -126,135 +78,6 @@ std::string unknown_command(CLI::App& app, const std::string& word) {
   if (best <= std::max<std::size_t>(2, word.size() / 3))
     message += fmt::format("; did you mean '{}'?", closest);
   return message + fmt::format(" (commands: {}; axisbench --help)", names);
-}
-
-/// Options every session command shares: config file, overrides, output folder.
-struct CommonOptions {
-  std::string config_file;
-  std::vector<std::string> overrides;
-  std::string out_dir;
-  std::string label;
-  bool quiet = false;
-  bool force = false;
-};
-
-void add_common_options(CLI::App& app, CommonOptions& o) {
-  app.add_option("--config", o.config_file, "TOML config file (defaults: the paper's Table 1 rig)")
-      ->check(CLI::ExistingFile);
-  app.add_option("--set", o.overrides, "Override a config key: --set control.step_s=0.01")
-      ->take_all();
-  app.add_option("--out", o.out_dir, "Session folder (default: logs/<YYYYmmdd-HHMMSS>[-label])");
-  app.add_option("--label", o.label, "Suffix of the session folder name");
-  app.add_flag("--quiet", o.quiet, "Print only errors and the session folder");
-  app.add_flag("--force", o.force,
-               "Replace the session in a non-empty --out folder (its old files are removed)");
-}
-
-// The rig a session-running subcommand (tune, identify) drives: CAN or the built-in emulator,
-// arming, real-time scheduling, emulator faults, the virtual clock.
-void add_rig_options(CLI::App& app, RunOptions& o, const std::string& fault_help) {
-  app.add_option("--can", o.can_interface, "CAN interface of the rig (default: built-in emulator)")
-      ->check(kInterfaceName);
-  app.add_flag("--arm", o.arm, "Let the motors spin (required on CAN)");
-  app.add_flag("--rt", o.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
-  app.add_option("--fault", o.faults, fault_help);
-  app.add_flag("--virtual-clock", o.virtual_clock, "Built-in emulator on a virtual clock");
-}
-
-// A --label is one component of the folder name under logs/: safe characters only, so that it
-// can never name a folder elsewhere ("x/../..") nor need quoting.
-void check_label(const std::string& label) {
-  if (label.empty()) return;
-  if (label == "." || label == ".." ||
-      label.find_first_not_of(
-          "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
-          std::string::npos) {
-    throw std::invalid_argument(fmt::format(
-        "--label '{}': a label is one folder-name part of the characters A-Z a-z 0-9 . _ - "
-        "(not '.' or '..')",
-        label));
-  }
-}
-
-// A --set with a control character (a newline, CR, NUL, ...) would be cut or split where the
-// config reads it: refused, naming the key.
-void check_overrides(const std::vector<std::string>& overrides) {
-  const auto control = [](char ch) { return static_cast<unsigned char>(ch) < 0x20 || ch == 0x7f; };
-  for (const auto& assignment : overrides) {
-    const auto bad = std::find_if(assignment.begin(), assignment.end(), control);
-    if (bad == assignment.end()) continue;
-    std::string key = assignment.substr(0, assignment.find('='));
-    key.erase(std::remove_if(key.begin(), key.end(), control), key.end());
-    throw std::invalid_argument(fmt::format(
-        "--set {}: the key or value holds a control character (0x{:02x}); a --set is one line "
-        "of printable text",
-        key, static_cast<unsigned char>(*bad)));
-  }
-}
-
-Config load_config(const CommonOptions& o) {
-  check_label(o.label);
-  check_overrides(o.overrides);
-  if (!o.label.empty() && !o.out_dir.empty()) {
-    throw std::invalid_argument(
-        "--label names the default folder (logs/<YYYYmmdd-HHMMSS>-<label>); with --out give the "
-        "folder name itself");
-  }
-  Config config = load_session_config(o.config_file, o.overrides);
-  for (const auto& warning : config.warnings) std::cerr << "warning: " << warning << '\n';
-  return config;
-}
-
-// --controller and --seed are shorthands of --set keys: giving both would drop one silently.
-void refuse_twice_given(const CommonOptions& o, const char* option, const std::string& key) {
-  for (const auto& assignment : o.overrides) {
-    std::string name = assignment.substr(0, assignment.find('='));
-    name.erase(name.find_last_not_of(" \t") + 1);
-    if (name == key) {
-      throw std::invalid_argument(
-          fmt::format("{} and --set {} both set {}: give it once", option, assignment, key));
-    }
-  }
-}
-
-// Whether `config` runs its controller's default design: the gains and the model they are built
-// on as shipped (for ADRC-EMC the paper's Table 1), whatever else the config changes.
-bool default_design(const Config& config) {
-  Config shipped;
-  shipped.control.controller = config.control.controller;
-  const auto mine = config_to_json(config);
-  const auto theirs = config_to_json(shipped);
-  for (const char* section : {"control", "pid", "ladrc", "design"}) {
-    if (mine[section] != theirs[section]) return false;
-  }
-  return true;
-}
-
-// run and simulate start a design below the minimum margins (validate() refuses it instead
-// when design.enforce_margins is true). The shipped default design (Table 1) is below them
-// and stays the default (docs/design.md, "The default gains"): a line in session.log says so,
-// the console does not, every time. A design the config changed warns on the console too,
-// unless --quiet. Called after install_signal_handlers(): a closed console then costs the
-// write, not the process (SIGPIPE).
-void warn_below_margins(Config& config, bool quiet) {
-  if (config.design.enforce_margins) return;
-  const auto shortfalls = margin_shortfalls(config_margins(config), config.design);
-  if (shortfalls.empty()) return;
-  if (default_design(config)) {
-    config.warnings.push_back(fmt::format(
-        "the default {} design{} is below the minimum margins: {} (kept as the default: "
-        "docs/design.md; {})",
-        config.control.controller,
-        config.control.controller == "adrc-emc" ? " (the paper's Table 1)" : "",
-        describe(shortfalls), margin_remedy(config.control.controller)));
-    return;
-  }
-  const std::string text = fmt::format(
-      "the {} design is below the minimum margins: {} (axisbench design shows them; "
-      "design.enforce_margins = true refuses such a config)",
-      config.control.controller, describe(shortfalls));
-  if (!quiet) std::cerr << "warning: " << text << '\n';
-  config.warnings.push_back(text);
 }
 
 std::string margin_line(double value, const char* format, double omega) {
@@ -330,42 +153,6 @@ void print_design(const DesignResult& r) {
   if (!r.folder.empty()) std::cout << "\ndesign: " << (r.folder / "design.json").string() << '\n';
 }
 
-// The one process-wide place signals land: a handler cannot take an argument.
-OperatorSignals g_operator_signals;
-
-extern "C" void on_operator_signal(int signo, siginfo_t* info, void*) {
-  // A write of our own to a closed pipe raises SIGPIPE with our own pid (Linux sends it as
-  // SI_USER from the writer): that is a lost console, not a stop request. The write then fails
-  // with EPIPE and the console stops printing; the session carries on under its monitors.
-  // A SIGPIPE sent by another process (kill -PIPE) is a stop request like SIGTERM.
-  if (signo == SIGPIPE && info != nullptr && info->si_pid == ::getpid()) return;
-  g_operator_signals.request_stop(signo);
-}
-
-// For the commands that run a session: every way the operator's terminal can go away or ask
-// to stop (Ctrl-C, kill, a dropped SSH session, SIGQUIT) spools the motors down and finalises the
-// files, never the default action that ends the process with the last command on the bus.
-// The procedures' words at the console: progress and results on stdout, warnings on stderr.
-class ConsoleOutput final : public ProcedureOutput {
- public:
-  void say(std::string_view text) override { std::cout << text << std::flush; }
-  void warn(std::string_view text) override { std::cerr << text; }
-};
-
-ProcedureOutput& console_output() {
-  static ConsoleOutput console;  // stateless
-  return console;
-}
-
-void install_signal_handlers() {
-  struct sigaction action {};
-  action.sa_sigaction = on_operator_signal;
-  action.sa_flags = SA_SIGINFO;
-  sigemptyset(&action.sa_mask);
-  for (const int signo : {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGPIPE})
-    sigaction(signo, &action, nullptr);
-}
-
 // The live view as the session's watcher. It says its console line (address and stop token)
 // when the session starts, i.e. once its folder exists: a command refused before that (a config
 // key out of range, a bad profile or fault, a folder in the way) prints its error alone, not the
@@ -403,24 +190,7 @@ std::unique_ptr<SessionWatcher> start_live(const std::vector<CLI::Option*>& give
   LiveOptions options;
   options.endpoint = parse_live_endpoint(spec);
   return std::make_unique<AnnouncedLiveView>(
-      std::make_unique<LiveServer>(options, g_operator_signals));
-}
-
-// What the virtual clock does without: session.wake_ahead_s (the real-time loop's spin before
-// each period) is ignored, and a live view can see a session only as long as it lasts, which
-// on the virtual clock is as long as the CPU takes. Said on stderr at the start.
-void note_virtual_clock(const Config& config, bool live) {
-  if (config.session.wake_ahead_s != Config{}.session.wake_ahead_s) {
-    std::cerr << fmt::format(
-        "note: session.wake_ahead_s = {:g} s is ignored on the virtual clock (it tunes the "
-        "real-time loop's wake-up: axisbench run)\n",
-        config.session.wake_ahead_s);
-  }
-  if (live) {
-    std::cerr << "note: on the virtual clock the session runs as fast as the CPU allows and may "
-                 "end before a browser connects; axisbench run --live runs the built-in emulator "
-                 "in real time\n";
-  }
+      std::make_unique<LiveServer>(options, operator_signals()));
 }
 
 // `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
@@ -450,22 +220,7 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
   install_signal_handlers();
   warn_below_margins(options.config, options.quiet);
   if (!options.quiet) note_virtual_clock(options.config, watcher != nullptr);
-  return run_session(options, g_operator_signals);
-}
-
-// The report after a session: a failure is said, and never hides the session's own exit
-// status (an abort stays 3); after a completed session it is an internal error.
-int report_after_session(const ProcedureResult& session) {
-  const int code = exit_status(session);
-  if (session.folder.empty()) return code;
-  const auto& dir = session.folder;
-  try {
-    for (const auto& n : write_session_report(dir, dir, true)) std::cerr << n << '\n';
-  } catch (const std::exception& e) {
-    std::cerr << "! report of " << dir.string() << " failed: " << e.what() << '\n';
-    return code == kExitOk ? kExitInternal : code;
-  }
-  return code;
+  return run_session(options, operator_signals());
 }
 
 int decode_command(const std::string& path, bool json, bool strict) {
@@ -666,7 +421,7 @@ int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool a
   if (watch) {
     options.real_clock = true;
     install_signal_handlers();
-    watch_nodes(options, 1.0, 0.0, g_operator_signals, [&](const NodesResult& r) {
+    watch_nodes(options, 1.0, 0.0, operator_signals(), [&](const NodesResult& r) {
       if (c.json) {
         std::cout << nodes_json(r).dump() << std::endl;
       } else {
@@ -1121,7 +876,7 @@ int run_cli(int argc, char** argv) {
         install_signal_handlers();
         std::cerr << fmt::format("report view: {} ({} session(s), read-only; Ctrl-C ends)\n",
                                  server.url(), dirs.size());
-        while (g_operator_signals.stops.load() == 0)
+        while (operator_signals().stops.load() == 0)
           std::this_thread::sleep_for(std::chrono::milliseconds(100));
         return kExitOk;
       }
@@ -1146,16 +901,9 @@ int run_cli(int argc, char** argv) {
       return kExitOk;
     }
     if (identify->parsed()) {
-      RunOptions options = identify_options;
-      options.config = load_config(identify_common);
-      options.out_dir = identify_common.out_dir;
-      options.force = identify_common.force;
-      options.label = identify_common.label;
-      options.quiet = identify_common.quiet;
-      options.watcher = live.get();
-      options.output = &console_output();
+      const RunOptions options = session_options(identify_options, identify_common, live.get());
       install_signal_handlers();
-      return exit_status(run_identify(options, identify_excitation, g_operator_signals));
+      return exit_status(run_identify(options, identify_excitation, operator_signals()));
     }
     if (tune->parsed() && tune_search) {
       search_request.config = load_config(tune_common);
@@ -1177,35 +925,23 @@ int run_cli(int argc, char** argv) {
       throw std::invalid_argument("tune: give --plan FILE (try candidates on the rig) or --search");
     }
     if (tune->parsed()) {
-      RunOptions options = tune_options;
-      options.config = load_config(tune_common);
-      options.out_dir = tune_common.out_dir;
-      options.force = tune_common.force;
-      options.label = tune_common.label.empty() ? "tune" : tune_common.label;
-      options.quiet = tune_common.quiet;
-      options.watcher = live.get();
-      options.output = &console_output();
+      RunOptions options = session_options(tune_options, tune_common, live.get());
+      if (options.label.empty()) options.label = "tune";
       const TunePlan plan = load_tune_plan(tune_plan_path);
       install_signal_handlers();
-      return exit_status(run_tune(plan, options, g_operator_signals));
+      return exit_status(run_tune(plan, options, operator_signals()));
     }
     if (run->parsed() || calibrate->parsed()) {
-      RunOptions options = run->parsed() ? run_options : calibrate_options;
-      const CommonOptions& common_options = run->parsed() ? run_common : calibrate_common;
-      options.config = load_config(common_options);
-      options.out_dir = common_options.out_dir;
-      options.force = common_options.force;
-      options.label = common_options.label;
-      options.quiet = common_options.quiet;
+      RunOptions options =
+          session_options(run->parsed() ? run_options : calibrate_options,
+                          run->parsed() ? run_common : calibrate_common, live.get());
       options.calibrate_only = calibrate->parsed();
       if (run->parsed()) validate(options.config);
-      options.watcher = live.get();
-      options.output = &console_output();
       install_signal_handlers();
       if (run->parsed()) warn_below_margins(options.config, options.quiet);
       if (options.virtual_clock && !options.quiet)
         note_virtual_clock(options.config, live != nullptr);
-      const ProcedureResult session = run_session(options, g_operator_signals);
+      const ProcedureResult session = run_session(options, operator_signals());
       if (run->parsed() && !run_no_report) return report_after_session(session);
       return exit_status(session);
     }
