@@ -33,6 +33,7 @@
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
 #include "axisbench/transport/can_link.hpp"
+#include "command.hpp"
 #include "console.hpp"
 #include "options.hpp"
 #include "session_command.hpp"
@@ -276,263 +277,6 @@ int decode_command(const std::string& path, bool json, bool strict) {
   return kExitOk;
 }
 
-int commissioning_exit(CommissioningStatus status) {
-  switch (status) {
-    case CommissioningStatus::kOk:
-      return kExitOk;
-    case CommissioningStatus::kBadInput:
-      return kExitConfig;
-    case CommissioningStatus::kNodeFailed:
-      return kExitNode;
-  }
-  return kExitInternal;
-}
-
-// The table of `axisbench nodes`: one row a node, then what it publishes. Each column is as
-// wide as its widest entry (a real AP_Periph's name is 33 characters).
-void print_nodes(const NodesResult& r) {
-  std::cout << fmt::format("{} node(s) heard in {:.1f} s\n", r.nodes.size(), r.listened_s);
-  if (r.nodes.empty()) return;
-  const auto dash = [](const std::string& s) { return s.empty() ? std::string("-") : s; };
-  const auto name_of = [](const NodeRow& n) {
-    return n.info == "known" ? n.name : "(GetNodeInfo " + n.info + ")";
-  };
-  std::size_t w_origin = 7, w_name = 4, w_sw = 2, w_hw = 2, w_mode = 4;
-  for (const auto& n : r.nodes) {
-    w_origin = std::max(w_origin, n.origin.size());
-    w_name = std::max(w_name, name_of(n).size());
-    w_sw = std::max(w_sw, dash(n.software_version).size());
-    w_hw = std::max(w_hw, dash(n.hardware_version).size());
-    w_mode = std::max(w_mode, dash(n.mode).size());
-  }
-  std::cout << fmt::format(
-      "{:>4}  {:<{}}  {:<{}}  {:<{}}  {:<{}}  {:<32}  {:<8}  {:<{}}  {:>7}  {}\n", "node",
-      "ID from", w_origin, "name", w_name, "sw", w_sw, "hw", w_hw, "unique ID", "health", "mode",
-      w_mode, "uptime", "role");
-  for (const auto& n : r.nodes) {
-    std::cout << fmt::format(
-        "{:>4}  {:<{}}  {:<{}}  {:<{}}  {:<{}}  {:<32}  {:<8}  {:<{}}  {:>5} s  {}\n", n.node_id,
-        n.origin, w_origin, name_of(n), w_name, dash(n.software_version), w_sw,
-        dash(n.hardware_version), w_hw, dash(n.unique_id), dash(n.health), dash(n.mode), w_mode,
-        n.uptime_s, n.role);
-    std::string published;
-    for (const auto& p : n.publishes) {
-      // One message has no rate: say how many were heard instead of "0.0 Hz".
-      published += (published.empty() ? "" : ", ") +
-                   (p.count < 2 ? fmt::format("{} (1 message, no rate yet)", p.type)
-                                : fmt::format("{} {:.1f} Hz ({})", p.type, p.rate_hz, p.count));
-    }
-    std::cout << "      publishes: " << (published.empty() ? "nothing heard" : published) << '\n';
-  }
-}
-
-void print_param(const ParamEntry& e) {
-  std::string line = e.index >= 0 ? fmt::format("{:>4}  ", e.index) : std::string();
-  line += fmt::format("{:<24} {:<8} {}", e.name, type_name(e.value), format_value(e.value));
-  if (e.default_value.tag != dronecan::ParamValue::Tag::kEmpty)
-    line += fmt::format("  (default {})", format_value(e.default_value));
-  if (e.min_value.tag != dronecan::NumericValue::Tag::kEmpty ||
-      e.max_value.tag != dronecan::NumericValue::Tag::kEmpty) {
-    line += fmt::format("  [{}, {}]", format_value(e.min_value), format_value(e.max_value));
-  }
-  std::cout << line << '\n';
-}
-
-struct CommissioningCli {
-  CommonOptions common;
-  std::string can;
-  std::vector<std::string> faults;
-  bool json = false;
-};
-
-CommissioningOptions commissioning_options(const CommissioningCli& c) {
-  CommissioningOptions o;
-  o.config = load_config(c.common);
-  o.can_interface = c.can;
-  o.faults = c.faults;
-  return o;
-}
-
-std::vector<int> parse_esc_order(const std::string& text) {
-  std::vector<int> ids;
-  std::size_t at = 0;
-  while (at <= text.size()) {
-    const std::size_t comma = std::min(text.find(',', at), text.size());
-    const std::string item = text.substr(at, comma - at);
-    char* end = nullptr;
-    const long v = std::strtol(item.c_str(), &end, 10);
-    if (item.empty() || end != item.c_str() + item.size() || v < 1 || v > 127) {
-      throw std::invalid_argument(fmt::format(
-          "--esc-order '{}': '{}' is not a node ID (1..127); give one ID per ESC, comma-separated",
-          text, item));
-    }
-    ids.push_back(static_cast<int>(v));
-    at = comma + 1;
-  }
-  return ids;
-}
-
-int rebind_command(const CommissioningCli& c, double listen_s) {
-  const RebindResult r = rebind_roles(commissioning_options(c), listen_s);
-  for (const auto& s : r.steps) {
-    std::cout << fmt::format("{} board {}: node {} -> {} (restarted, back in {:.1f} s)\n", s.roles,
-                             s.unique_id, s.from, s.to, s.back_s);
-  }
-  if (r.status == CommissioningStatus::kOk && !r.message.empty()) std::cout << r.message << '\n';
-  for (const auto& n : r.notes) std::cerr << n << '\n';
-  if (r.status != CommissioningStatus::kOk) std::cerr << "nodes --rebind: " << r.message << '\n';
-  return commissioning_exit(r.status);
-}
-
-int nodes_command(const CommissioningCli& c, bool watch, double listen_s, bool assign,
-                  const std::string& esc_order) {
-  CommissioningOptions options = commissioning_options(c);
-  if (assign) {
-    const std::vector<int> order =
-        esc_order.empty() ? std::vector<int>{} : parse_esc_order(esc_order);
-    const EscChooser ask = [](int motor, const NodesResult& nodes) -> std::optional<int> {
-      print_nodes(nodes);
-      std::cout << fmt::format("Which node drives ESC {} (motor {})? Node ID: ", motor, motor)
-                << std::flush;
-      std::string line;
-      if (!std::getline(std::cin, line)) return std::nullopt;
-      char* end = nullptr;
-      const long v = std::strtol(line.c_str(), &end, 10);
-      if (line.empty() || end != line.c_str() + line.size() || v < 1 || v > 127)
-        throw std::invalid_argument(fmt::format("'{}' is not a node ID (1..127)", line));
-      return static_cast<int>(v);
-    };
-    const AssignResult r = assign_escs(options, order, ask);
-    for (const auto& n : r.notes) std::cerr << "note: " << n << '\n';
-    for (const auto& s : r.steps) {
-      // A value is shown as read back only when it was (a failure can stop before).
-      const std::string back =
-          !s.read_back ? std::string("not read back")
-                       : fmt::format("read back after restart{}: {}",
-                                     s.back_as != s.node_id ? fmt::format(" as node {}", s.back_as)
-                                                            : std::string(),
-                                     s.after);
-      std::cout << fmt::format("ESC {}: node {} ({}) {} {} -> {} ({})\n", s.motor, s.node_id,
-                               s.firmware, s.param, s.before, s.value, back);
-    }
-    if (r.status != CommissioningStatus::kOk) std::cerr << "nodes --assign: " << r.message << '\n';
-    return commissioning_exit(r.status);
-  }
-  if (watch) {
-    options.real_clock = true;
-    install_signal_handlers();
-    watch_nodes(options, 1.0, 0.0, operator_signals(), [&](const NodesResult& r) {
-      if (c.json) {
-        std::cout << nodes_json(r).dump() << std::endl;
-      } else {
-        std::cout << fmt::format("--- {:.0f} s\n", r.listened_s);
-        print_nodes(r);
-        std::cout << std::flush;
-      }
-    });
-    return kExitOk;
-  }
-  const NodesResult r = list_nodes(options, listen_s);
-  if (c.json) {
-    std::cout << nodes_json(r).dump(2) << '\n';
-  } else {
-    print_nodes(r);
-  }
-  for (const auto& n : r.notes) std::cerr << n << '\n';
-  return kExitOk;
-}
-
-// A parameter value as JSON: integers and reals as numbers (a real at its float's shortest
-// decimal), booleans as booleans, strings as strings, an empty value as null.
-nlohmann::json param_value_json(const dronecan::ParamValue& v) {
-  using Tag = dronecan::ParamValue::Tag;
-  switch (v.tag) {
-    case Tag::kInteger:
-      return v.integer_value;
-    case Tag::kReal:
-      return std::isfinite(v.real_value)
-                 ? nlohmann::json(std::stod(fmt::format("{}", v.real_value)))
-                 : nlohmann::json(nullptr);
-    case Tag::kBoolean:
-      return v.boolean_value != 0;
-    case Tag::kString:
-      return std::string(v.string_view());
-    case Tag::kEmpty:
-      break;
-  }
-  return nullptr;
-}
-
-nlohmann::json param_value_json(const dronecan::NumericValue& v) {
-  if (v.tag == dronecan::NumericValue::Tag::kInteger) return v.integer_value;
-  if (v.tag == dronecan::NumericValue::Tag::kReal)
-    return param_value_json(dronecan::ParamValue::real(v.real_value));
-  return nullptr;
-}
-
-int param_command_cli(const CommissioningCli& c, int node, const std::vector<std::string>& args,
-                      bool save, bool force) {
-  static const std::map<std::string, std::pair<ParamAction, std::size_t>> kActions = {
-      {"list", {ParamAction::kList, 1}},   {"get", {ParamAction::kGet, 2}},
-      {"set", {ParamAction::kSet, 3}},     {"save", {ParamAction::kSave, 1}},
-      {"erase", {ParamAction::kErase, 1}}, {"restart", {ParamAction::kRestart, 1}}};
-  const auto it = args.empty() ? kActions.end() : kActions.find(args[0]);
-  if (it == kActions.end()) {
-    throw std::invalid_argument(fmt::format(
-        "param: '{}' is not an action: list | get NAME | set NAME VALUE | save | erase | restart",
-        args.empty() ? "" : args[0]));
-  }
-  if (args.size() != it->second.second) {
-    throw std::invalid_argument(
-        fmt::format("param {} takes {}", args[0],
-                    it->second.second == 1 ? "nothing more"
-                                           : (it->second.second == 2 ? "NAME" : "NAME VALUE")));
-  }
-  ParamRequest request;
-  request.node_id = node;
-  request.action = it->second.first;
-  if (args.size() > 1) request.name = args[1];
-  if (args.size() > 2) request.value = args[2];
-  if (save && request.action != ParamAction::kSet)
-    throw std::invalid_argument("--save goes with param set (param save saves on its own)");
-  request.save = save;
-  if (force && request.action != ParamAction::kSet)
-    throw std::invalid_argument("--force goes with param set (of FORMAT_VERSION)");
-  request.force = force;
-  const ParamResult r = param_command(commissioning_options(c), request);
-  for (const auto& n : r.notes) std::cerr << "note: " << n << '\n';
-  if (c.json) {
-    nlohmann::json entries = nlohmann::json::array();
-    for (const auto& e : r.entries) {
-      entries.push_back({{"index", e.index},
-                         {"name", e.name},
-                         {"type", type_name(e.value)},
-                         {"value", param_value_json(e.value)},
-                         {"default", param_value_json(e.default_value)},
-                         {"min", param_value_json(e.min_value)},
-                         {"max", param_value_json(e.max_value)}});
-    }
-    std::cout << nlohmann::json{{"node", node},
-                                {"node_now", r.node_id},
-                                {"notes", r.notes},
-                                {"action", args[0]},
-                                {"ok", r.status == CommissioningStatus::kOk},
-                                {"message", r.message},
-                                {"parameters", entries},
-                                {"counters", r.counters}}
-                     .dump(2)
-              << '\n';
-  } else {
-    if (request.action == ParamAction::kSet && r.before) {
-      std::cout << fmt::format("{} was {}\n", request.name, format_value(r.before->value));
-    }
-    for (const auto& e : r.entries) print_param(e);
-    if (r.status == CommissioningStatus::kOk && !r.message.empty()) std::cout << r.message << '\n';
-  }
-  if (r.status != CommissioningStatus::kOk) std::cerr << "param: " << r.message << '\n';
-  return commissioning_exit(r.status);
-}
-
 }  // namespace
 
 int exit_status(const ProcedureResult& result) {
@@ -754,61 +498,13 @@ int run_cli(int argc, char** argv) {
   design->add_flag("--json", design_json_out, "Print design.json instead of the table");
   design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
 
-  // Commissioning (issue 14): the nodes on the bus and their parameters. Nothing spins.
-  const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c, const char* json_help) {
-    sub.add_option("--config", c.common.config_file, "TOML config file")->check(CLI::ExistingFile);
-    sub.add_option("--set", c.common.overrides, "Override a config key")->take_all();
-    sub.add_option("--can", c.can, "CAN interface of the rig (default: built-in emulator)")
-        ->check(kInterfaceName);
-    sub.add_option("--fault", c.faults,
-                   "Built-in emulator fault (repeatable), e.g. node-restart:esc@5");
-    sub.add_flag("--json", c.json, json_help);
-  };
-  CommissioningCli nodes_cli;
-  bool nodes_watch = false, nodes_assign = false, nodes_rebind = false;
-  double nodes_listen = kDefaultListenS;
-  std::string nodes_esc_order;
-  auto* nodes = app.add_subcommand(
-      "nodes",
-      "List the nodes on the bus (running the allocator): ID and how it got it, name, versions, "
-      "unique ID, health, mode, uptime, what it publishes, its role in the config; --assign "
-      "writes each ESC's index");
-  add_commissioning(*nodes, nodes_cli,
-                    "Print one JSON document (with --watch: JSON lines, one object per line, "
-                    "one line a refresh)");
-  nodes->add_flag("--watch", nodes_watch, "Refresh every second until Ctrl-C");
-  nodes->add_option("--listen", nodes_listen, "Seconds to listen before the list")
-      ->check(finite_in(0.5, 3600.0, " s"))
-      ->capture_default_str();
-  nodes->add_flag("--assign", nodes_assign,
-                  "For each ESC role: which node (asked, or --esc-order), write ESC_INDEX (AM32) "
-                  "or OUTn_FUNCTION (AP_Periph), save, restart, check. Spins nothing");
-  nodes->add_option("--esc-order", nodes_esc_order,
-                    "With --assign: the node ID of each ESC, in motor order, e.g. 30,31");
-  nodes->add_flag("--rebind", nodes_rebind,
-                  "Restart (RestartNode) each board bound by unique ID that is not at its role's "
-                  "node ID, and wait until it is back there. Spins nothing");
-  CommissioningCli param_cli;
-  int param_node = 0;
-  std::vector<std::string> param_args;
-  bool param_save = false, param_force = false;
-  auto* param = app.add_subcommand(
-      "param", "A node's parameters: list | get NAME | set NAME VALUE | save | erase | restart");
-  add_commissioning(*param, param_cli, "Print one JSON document");
-  param->add_option("--node", param_node, "Node ID")
-      ->required()
-      ->check(kDecimalInteger)
-      ->check(CLI::Range(1, 127));
-  param
-      ->add_option("ACTION", param_args,
-                   "list | get NAME | set NAME VALUE | save | erase | restart")
-      ->required();
-  param->add_flag("--save", param_save,
-                  "With set: save (ExecuteOpcode save) once the node took the value; AM32 keeps "
-                  "a set in RAM until then");
-  param->add_flag("--force", param_force,
-                  "With set: allow FORMAT_VERSION, which makes AP_Periph erase every parameter "
-                  "at its next boot");
+  // The commands of their own files, in the order --help lists them after those above.
+  std::vector<std::pair<CLI::App*, std::unique_ptr<Command>>> table;
+  for (const auto make : {&make_nodes_command, &make_param_command}) {
+    std::unique_ptr<Command> command = make();
+    CLI::App& sub = command->add_to(app);
+    table.emplace_back(&sub, std::move(command));
+  }
 
   if (argc > 1) {
     if (const std::string unknown = unknown_command(app, argv[1]); !unknown.empty()) {
@@ -859,16 +555,9 @@ int run_cli(int argc, char** argv) {
       return kExitPreArm;
     }
     if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
-    if (nodes->parsed()) {
-      if (!nodes_esc_order.empty() && !nodes_assign)
-        throw std::invalid_argument("--esc-order goes with --assign");
-      if (int(nodes_assign) + int(nodes_watch) + int(nodes_rebind) > 1)
-        throw std::invalid_argument("--assign, --watch and --rebind: give one");
-      if (nodes_rebind) return rebind_command(nodes_cli, nodes_listen);
-      return nodes_command(nodes_cli, nodes_watch, nodes_listen, nodes_assign, nodes_esc_order);
+    for (const auto& [sub, command] : table) {
+      if (sub->parsed()) return command->run();
     }
-    if (param->parsed())
-      return param_command_cli(param_cli, param_node, param_args, param_save, param_force);
     if (report->parsed()) {
       std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
       if (report_serve_option->count() > 0) {
