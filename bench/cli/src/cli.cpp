@@ -81,79 +81,6 @@ std::string unknown_command(CLI::App& app, const std::string& word) {
   return message + fmt::format(" (commands: {}; axisbench --help)", names);
 }
 
-std::string margin_line(double value, const char* format, double omega) {
-  if (std::isnan(value)) return "-";
-  if (std::isinf(value)) return "none";
-  std::string s = fmt::format(fmt::runtime(format), value);
-  if (std::isfinite(omega)) s += fmt::format(" at {:.3g} rad/s", omega);
-  return s;
-}
-
-// The console table of `axisbench design`.
-void print_design(const DesignResult& r) {
-  std::cout << fmt::format(
-      "design: rig model T = {:g} s, J = {:g} kg m^2, actuator pole {:g} rad/s, "
-      "command delay {:g} s{}; ADRC-EMC internal model '{}'\n",
-      r.rig.step_s, r.rig.inertia, r.rig.actuator_pole, r.rig.command_delay_s,
-      r.rig.pendulum_mgl_nm != 0.0 ? fmt::format(", pendulum {:g} N m", r.rig.pendulum_mgl_nm)
-                                   : std::string(),
-      r.internal_model);
-  const auto limit = [](double v, const std::string& text) {
-    return v > 0.0 ? text : std::string("(no minimum)");
-  };
-  for (const auto& d : r.designs) {
-    const auto& m = d.margins;
-    std::cout << fmt::format("\n{}: {}\n", d.kind,
-                             m.status == control::LoopStatus::stable ? "stable" : "UNSTABLE");
-    const auto row = [](const char* name, const std::string& value, const std::string& tail) {
-      std::string line = fmt::format("  {:<24} {:<34} {}", name, value, tail);
-      line.erase(line.find_last_not_of(' ') + 1);
-      std::cout << line << '\n';
-    };
-    auto verdict = [&](const char* key) {
-      for (const auto& s : d.shortfalls)
-        if (s.key == key) return std::string("BELOW ");
-      return std::string("ok    ");
-    };
-    row("spectral radius", fmt::format("{:.4f}", m.spectral_radius), "");
-    if (m.status != control::LoopStatus::stable) continue;
-    row("gain margin",
-        margin_line(m.gain_margin, "{:.3f}", m.gain_margin_omega_rad_s) +
-            (std::isfinite(m.gain_margin_db) ? fmt::format(" ({:.1f} dB)", m.gain_margin_db) : ""),
-        verdict("design.min_gain_margin") +
-            limit(r.limits.min_gain_margin,
-                  fmt::format("min {:g} ({:.1f} dB)", r.limits.min_gain_margin,
-                              20.0 * std::log10(r.limits.min_gain_margin))));
-    row("gain reduction margin",
-        m.gain_reduction_margin == 0.0
-            ? std::string("0 (stable down to zero gain)")
-            : margin_line(m.gain_reduction_margin, "{:.3f}", m.gain_reduction_omega_rad_s),
-        "");
-    row("phase margin", margin_line(m.phase_margin_deg, "{:.1f} deg", m.gain_crossover_omega_rad_s),
-        verdict("design.min_phase_margin_deg") +
-            limit(r.limits.min_phase_margin_deg,
-                  fmt::format("min {:g} deg", r.limits.min_phase_margin_deg)));
-    row("delay margin",
-        std::isfinite(m.delay_margin_s)
-            ? fmt::format("{:.1f} ms ({:.2f} steps)", 1e3 * m.delay_margin_s, m.delay_margin_steps)
-            : margin_line(m.delay_margin_s, "{}", NAN),
-        "");
-    row("sensitivity peak Ms",
-        margin_line(m.sensitivity_peak, "{:.3f}", m.sensitivity_peak_omega_rad_s), "");
-    row("disturbance peak",
-        margin_line(m.disturbance_peak_rad_per_nm, "{:.4g} rad/(N m)",
-                    m.disturbance_peak_omega_rad_s),
-        "");
-    row("0.2 N m torque step peak",
-        std::isfinite(m.disturbance_step_peak_rad)
-            ? fmt::format("{:.2f} mrad at {:.2f} s", 1e3 * m.disturbance_step_peak_rad,
-                          m.disturbance_step_peak_time_s)
-            : "-",
-        "");
-  }
-  if (!r.folder.empty()) std::cout << "\ndesign: " << (r.folder / "design.json").string() << '\n';
-}
-
 // The live view as the session's watcher. It says its console line (address and stop token)
 // when the session starts, i.e. once its folder exists: a command refused before that (a config
 // key out of range, a bad profile or fault, a folder in the way) prints its error alone, not the
@@ -222,59 +149,6 @@ ProcedureResult simulate_command(const CommonOptions& common, const std::string&
   warn_below_margins(options.config, options.quiet);
   if (!options.quiet) note_virtual_clock(options.config, watcher != nullptr);
   return run_session(options, operator_signals());
-}
-
-int decode_command(const std::string& path, bool json, bool strict) {
-  // A binary or foreign file is refused after this many lines without one frame; of the
-  // malformed lines of a real log, the first kErrorsShown are printed, the rest counted.
-  constexpr std::size_t kGiveUpAfter = 1000;
-  constexpr std::size_t kErrorsShown = 20;
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) {
-    std::cerr << "decode: " << path << " is a directory, not a candump -L log (give a file, e.g. "
-              << (std::filesystem::path(path) / "can.log").string() << ")\n";
-    return kExitConfig;
-  }
-  std::ifstream in(path);
-  if (!in) {
-    std::cerr << "decode: cannot read " << path << '\n';
-    return kExitConfig;
-  }
-  dronecan::LogDecodeOptions options;
-  options.mode = strict ? can::CandumpMode::kStrict : can::CandumpMode::kLenient;
-  options.max_log_errors_kept = kErrorsShown;
-  options.give_up_after_malformed = kGiveUpAfter;
-  const auto result = dronecan::decode_log(in, path, options);
-  for (const auto& error : result.log_errors) std::cerr << error.message << '\n';
-  if (result.malformed_lines > result.log_errors.size()) {
-    std::cerr << fmt::format("decode: ... and {} more malformed lines (the first {} shown)\n",
-                             result.malformed_lines - result.log_errors.size(),
-                             result.log_errors.size());
-  }
-  if (result.gave_up || (result.frames == 0 && result.malformed_lines > 0)) {
-    std::cerr << fmt::format(
-        "decode: {}: no line parsed as candump -L in the {} {} lines{}: not a candump log?\n", path,
-        result.gave_up ? "first" : "file's", result.lines,
-        result.gave_up ? " (stopped reading)" : "");
-    return kExitConfig;
-  }
-  for (const auto& transfer : result.transfers) {
-    std::cout << (json ? dronecan::describe_json(transfer, options.ids)
-                       : dronecan::describe_text(transfer, options.ids))
-              << '\n';
-  }
-  if (json) {
-    std::cout << fmt::format(
-        "{{\"summary\":{{\"lines\":{},\"frames\":{},\"malformed_lines\":{},"
-        "\"decode_errors\":{},\"incomplete_at_end\":{},\"truncated_at_start\":{},"
-        "\"counters\":{}}}}}\n",
-        result.lines, result.frames, result.malformed_lines, result.decode_errors,
-        result.incomplete_at_end, result.truncated_at_start,
-        dronecan::counters_json(result.counters));
-  } else {
-    std::cout << "--- summary\n" << dronecan::summary_text(result);
-  }
-  return kExitOk;
 }
 
 }  // namespace
@@ -448,59 +322,10 @@ int run_cli(int argc, char** argv) {
                                          "127.0.0.1:8765; beyond loopback only with ADDR given)")
                              ->expected(0, 1));
 
-  auto* report = app.add_subcommand(
-      "report",
-      "Metrics, step responses and figures of session folders (report.md, report.json, PNGs); "
-      "several folders: a comparison table and overlaid errors");
-  std::vector<std::string> report_dirs;
-  std::string report_out;
-  bool report_no_figures = false;
-  report->add_option("SESSION_DIR", report_dirs, "Session folder(s)")
-      ->required()
-      ->check(CLI::ExistingDirectory);
-  report->add_option("--out", report_out,
-                     "Where to write (one session: its folder; several: required)");
-  report->add_flag("--no-figures", report_no_figures, "Skip the PNG figures (no python3 needed)");
-  std::string report_serve;
-  auto* report_serve_option =
-      report
-          ->add_option("--serve", report_serve,
-                       "Serve the folders' reports, figures, session.json and CSV read-only at "
-                       "[ADDR:]PORT (default 127.0.0.1:8765) until Ctrl-C; writes nothing")
-          ->expected(0, 1)
-          ->excludes("--out")
-          ->excludes("--no-figures");
-
-  auto* decode = app.add_subcommand(
-      "decode", "Print every DroneCAN transfer of a candump -L log, one a line, then counters");
-  std::string decode_path;
-  bool decode_json = false, decode_strict = false;
-  decode->add_option("FILE", decode_path, "candump -L log (e.g. a session's can.log)")->required();
-  decode->add_flag("--json", decode_json, "One JSON object a line, and a summary object");
-  decode->add_flag("--strict", decode_strict, "Stop at the first malformed line");
-
-  CommonOptions design_common;
-  bool design_all = false, design_json_out = false, design_no_figures = false;
-  auto* design = app.add_subcommand(
-      "design",
-      "Stability margins of the controller on its design model (gain, phase and delay margins, "
-      "Ms, disturbance response), checked against design.min_*; Bode and Nyquist data and "
-      "figures");
-  design->add_option("--config", design_common.config_file, "TOML config file")
-      ->check(CLI::ExistingFile);
-  design->add_option("--set", design_common.overrides, "Override a config key")->take_all();
-  design->add_option("--out", design_common.out_dir,
-                     "Folder for design.json, the CSVs and figures (default: "
-                     "logs/<YYYYmmdd-HHMMSS>-design; must be new or empty, or --force)");
-  design->add_flag("--force", design_common.force,
-                   "Replace an earlier design's files in a non-empty --out folder");
-  design->add_flag("--all", design_all, "All three controllers, not only control.controller");
-  design->add_flag("--json", design_json_out, "Print design.json instead of the table");
-  design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
-
   // The commands of their own files, in the order --help lists them after those above.
   std::vector<std::pair<CLI::App*, std::unique_ptr<Command>>> table;
-  for (const auto make : {&make_nodes_command, &make_param_command}) {
+  for (const auto make : {&make_report_command, &make_decode_command, &make_design_command,
+                          &make_nodes_command, &make_param_command}) {
     std::unique_ptr<Command> command = make();
     CLI::App& sub = command->add_to(app);
     table.emplace_back(&sub, std::move(command));
@@ -525,69 +350,8 @@ int run_cli(int argc, char** argv) {
           simulate_command(common, profile, duration, faults, controller, seed, live.get());
       return simulate_no_report ? exit_status(session) : report_after_session(session);
     }
-    if (design->parsed()) {
-      DesignRequest request;
-      request.config = load_config(design_common);
-      validate(request.config);
-      request.all = design_all;
-      request.out_dir = design_common.out_dir;
-      request.force = design_common.force;
-      request.figures = !design_no_figures;
-      const DesignResult result = run_design(request);
-      if (design_json_out) {
-        std::cout << design_json(result).dump(2) << '\n';
-      } else {
-        print_design(result);
-      }
-      for (const auto& n : result.notes) std::cerr << n << '\n';
-      if (result.passes()) return kExitOk;
-      for (const auto& d : result.designs) {
-        if (d.shortfalls.empty()) continue;
-        Config as_run = request.config;
-        as_run.control.controller = d.kind;
-        std::cerr << "design: " << d.kind
-                  << " is below the minimum margins: " << describe(d.shortfalls)
-                  << (default_design(as_run)
-                          ? " (the default design; " + margin_remedy(d.kind) + ")"
-                          : std::string())
-                  << '\n';
-      }
-      return kExitPreArm;
-    }
-    if (decode->parsed()) return decode_command(decode_path, decode_json, decode_strict);
     for (const auto& [sub, command] : table) {
       if (sub->parsed()) return command->run();
-    }
-    if (report->parsed()) {
-      std::vector<std::filesystem::path> dirs(report_dirs.begin(), report_dirs.end());
-      if (report_serve_option->count() > 0) {
-        const ReportServer server(parse_live_endpoint(report_serve, "--serve"), dirs);
-        install_signal_handlers();
-        std::cerr << fmt::format("report view: {} ({} session(s), read-only; Ctrl-C ends)\n",
-                                 server.url(), dirs.size());
-        while (operator_signals().stops.load() == 0)
-          std::this_thread::sleep_for(std::chrono::milliseconds(100));
-        return kExitOk;
-      }
-      std::vector<std::string> notes;
-      if (dirs.size() == 1) {
-        notes = write_session_report(
-            dirs[0], report_out.empty() ? dirs[0] : std::filesystem::path(report_out),
-            !report_no_figures);
-        std::cout << "report: "
-                  << ((report_out.empty() ? dirs[0] : std::filesystem::path(report_out)) /
-                      "report.md")
-                         .string()
-                  << '\n';
-      } else {
-        if (report_out.empty())
-          throw std::invalid_argument("report: several sessions need --out DIR for the comparison");
-        notes = write_comparison_report(dirs, report_out, !report_no_figures);
-        std::cout << "report: " << (std::filesystem::path(report_out) / "report.md").string()
-                  << '\n';
-      }
-      for (const auto& n : notes) std::cerr << n << '\n';
-      return kExitOk;
     }
     if (identify->parsed()) {
       const RunOptions options = session_options(identify_options, identify_common, live.get());
