@@ -35,6 +35,7 @@
 #include "axisbench/transport/can_link.hpp"
 #include "command.hpp"
 #include "console.hpp"
+#include "live_option.hpp"
 #include "options.hpp"
 #include "session_command.hpp"
 
@@ -79,46 +80,6 @@ std::string unknown_command(CLI::App& app, const std::string& word) {
   if (best <= std::max<std::size_t>(2, word.size() / 3))
     message += fmt::format("; did you mean '{}'?", closest);
   return message + fmt::format(" (commands: {}; axisbench --help)", names);
-}
-
-// The live view as the session's watcher. It says its console line (address and stop token)
-// when the session starts, i.e. once its folder exists: a command refused before that (a config
-// key out of range, a bad profile or fault, a folder in the way) prints its error alone, not the
-// address of a page that will never show a session. Everything else goes to the server as is.
-class AnnouncedLiveView final : public SessionWatcher {
- public:
-  explicit AnnouncedLiveView(std::unique_ptr<LiveServer> server) : server_(std::move(server)) {}
-  RowSink& row_sink() override { return server_->row_sink(); }
-  void session_started(const std::filesystem::path& dir, const Config& config) override {
-    if (!announced_) {
-      std::cerr << fmt::format("live view: {} (stop token {})\n", server_->url(), server_->token());
-      announced_ = true;
-    }
-    server_->session_started(dir, config);
-  }
-  void session_finished() override { server_->session_finished(); }
-  nlohmann::json counters_json() const override { return server_->counters_json(); }
-  void trials_planned(const nlohmann::json& trials) override { server_->trials_planned(trials); }
-  void trial_running(int index, double t_s) noexcept override {
-    server_->trial_running(index, t_s);
-  }
-
- private:
-  std::unique_ptr<LiveServer> server_;
-  bool announced_ = false;
-};
-
-// --live [ADDR:]PORT (issue 17, bench/live/): the server listens before anything else is set
-// up, so a bad address or a port in use is refused (exit 2) before the session starts; its
-// console line waits for the session (AnnouncedLiveView).
-std::unique_ptr<SessionWatcher> start_live(const std::vector<CLI::Option*>& given,
-                                           const std::string& spec) {
-  if (std::none_of(given.begin(), given.end(), [](CLI::Option* o) { return o->count() > 0; }))
-    return nullptr;
-  LiveOptions options;
-  options.endpoint = parse_live_endpoint(spec);
-  return std::make_unique<AnnouncedLiveView>(
-      std::make_unique<LiveServer>(options, operator_signals()));
 }
 
 // `simulate` is `run` on the virtual clock with the built-in emulator: the same session engine,
@@ -254,78 +215,15 @@ int run_cli(int argc, char** argv) {
   calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock,
                       "Built-in emulator on a virtual clock");
 
-  RunOptions tune_options;
-  CommonOptions tune_common;
-  std::string tune_plan_path;
-  auto* tune = app.add_subcommand(
-      "tune",
-      "Try a plan's candidate gains one after another: every candidate checked before "
-      "anything spins, trials cut short on a breach, a ranked report and best.toml");
-  add_common_options(*tune, tune_common);
-  auto* tune_plan_option =
-      tune->add_option("--plan", tune_plan_path,
-                       "Tuning plan (TOML): [manoeuvre], [limits], [[candidate]]")
-          ->check(CLI::ExistingFile);
-  add_rig_options(*tune, tune_options, "Built-in emulator fault (repeatable), e.g. inertia:0.6");
-  // tune --search: the model-based gain search (procedures/tune_search.hpp).
-  SearchRequest search_request;
-  search_request.jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  bool tune_search = false;
-  auto* tune_search_flag = tune->add_flag(
-      "--search", tune_search,
-      "Search the gains in simulation instead: writes search.json and a ranked tune-plan.toml "
-      "for --plan");
-  tune_search_flag->excludes(tune_plan_option);
-  const auto search_only = [&](CLI::Option* option) { option->needs(tune_search_flag); };
-  search_only(tune->add_option("--budget", search_request.budget,
-                               "--search: candidates to simulate (default 200)")
-                  ->check(kDecimalInteger)
-                  ->check(CLI::Range(1, 100000)));
-  search_only(tune->add_option("--jobs", search_request.jobs,
-                               "--search: worker threads (default: the cores)")
-                  ->check(kDecimalInteger)
-                  ->check(CLI::Range(1, 256)));
-  // Checked before any work: the seed goes into search.json and tune-plan.toml, whose integers
-  // are signed 64-bit (a -1 read as 2^64 - 1 failed only when the TOML was written).
-  search_only(tune->add_option("--seed", search_request.seed,
-                               "--search: the search's seed (the simulations use session.seed)")
-                  ->check(kDecimalInteger)
-                  ->check(CLI::Range(std::uint64_t{0}, std::uint64_t{1} << 53)));
-  search_only(tune->add_option("--controller", search_request.controller,
-                               "--search: adrc-emc | pid | ladrc (default control.controller)"));
-  search_only(tune->add_option("--rig", search_request.rig_file,
-                               "--search: an identified rig (identified.toml from identify) "
-                               "laid over the config")
-                  ->check(CLI::ExistingFile));
-  search_only(tune->add_flag(
-      "--no-robustness", [&search_request](std::int64_t) { search_request.robustness = false; },
-      "--search: score on the nominal rig only (faster)"));
-
-  RunOptions identify_options;
-  CommonOptions identify_common;
-  std::string identify_excitation;
-  auto* identify = app.add_subcommand(
-      "identify",
-      "Measure the rig's inertia, actuator pole, constant torque and friction with a small "
-      "excitation on the closed loop; writes identified.toml, identify.md and a tune plan");
-  add_common_options(*identify, identify_common);
-  identify->add_option(
-      "--excitation", identify_excitation,
-      std::string("Excitation (default: identify.excitation):\n") + Excitation::forms());
-  add_rig_options(*identify, identify_options, "Built-in emulator fault (repeatable)");
-
-  std::string live_spec;  // one parses: the one variable serves the four
-  std::vector<CLI::Option*> live_given;
-  for (CLI::App* sub : {simulate, run, tune, identify})
-    live_given.push_back(sub->add_option("--live", live_spec,
-                                         "Serve the live view at [ADDR:]PORT (default "
-                                         "127.0.0.1:8765; beyond loopback only with ADDR given)")
-                             ->expected(0, 1));
+  LiveOption simulate_live, run_live;
+  simulate_live.add_to(*simulate);
+  run_live.add_to(*run);
 
   // The commands of their own files, in the order --help lists them after those above.
   std::vector<std::pair<CLI::App*, std::unique_ptr<Command>>> table;
-  for (const auto make : {&make_report_command, &make_decode_command, &make_design_command,
-                          &make_nodes_command, &make_param_command}) {
+  for (const auto make :
+       {&make_tune_command, &make_identify_command, &make_report_command, &make_decode_command,
+        &make_design_command, &make_nodes_command, &make_param_command}) {
     std::unique_ptr<Command> command = make();
     CLI::App& sub = command->add_to(app);
     table.emplace_back(&sub, std::move(command));
@@ -344,7 +242,8 @@ int run_cli(int argc, char** argv) {
     return code == 0 ? kExitOk : kExitConfig;
   }
   try {
-    const std::unique_ptr<SessionWatcher> live = start_live(live_given, live_spec);
+    std::unique_ptr<SessionWatcher> live = simulate_live.start();
+    if (!live) live = run_live.start();
     if (simulate->parsed()) {
       const ProcedureResult session =
           simulate_command(common, profile, duration, faults, controller, seed, live.get());
@@ -352,37 +251,6 @@ int run_cli(int argc, char** argv) {
     }
     for (const auto& [sub, command] : table) {
       if (sub->parsed()) return command->run();
-    }
-    if (identify->parsed()) {
-      const RunOptions options = session_options(identify_options, identify_common, live.get());
-      install_signal_handlers();
-      return exit_status(run_identify(options, identify_excitation, operator_signals()));
-    }
-    if (tune->parsed() && tune_search) {
-      search_request.config = load_config(tune_common);
-      if (!search_request.rig_file.empty()) {
-        // The identified rig over the config file, then --set over both.
-        load_config_file(search_request.config, search_request.rig_file);
-        apply_overrides(search_request.config, tune_common.overrides);
-      }
-      validate(search_request.config);
-      search_request.out_dir = tune_common.out_dir;
-      search_request.label = tune_common.label;
-      search_request.force = tune_common.force;
-      search_request.output = tune_common.quiet ? nullptr : &console_output();
-      const SearchResult searched = run_search(search_request);
-      if (tune_common.quiet) std::cout << searched.procedure.folder.string() << '\n';
-      return exit_status(searched.procedure);
-    }
-    if (tune->parsed() && tune_plan_path.empty()) {
-      throw std::invalid_argument("tune: give --plan FILE (try candidates on the rig) or --search");
-    }
-    if (tune->parsed()) {
-      RunOptions options = session_options(tune_options, tune_common, live.get());
-      if (options.label.empty()) options.label = "tune";
-      const TunePlan plan = load_tune_plan(tune_plan_path);
-      install_signal_handlers();
-      return exit_status(run_tune(plan, options, operator_signals()));
     }
     if (run->parsed() || calibrate->parsed()) {
       RunOptions options =
