@@ -88,7 +88,8 @@ target_link_libraries(axisbench_live PUBLIC axisbench_procedures
 # The command line: options, console output, exit codes, signals.
 add_library(axisbench_cli cli/src/cli.cpp cli/src/options.cpp cli/src/console.cpp
   cli/src/session_command.cpp cli/src/commissioning_command.cpp
-  cli/src/live_option.cpp cli/src/commands/tune.cpp cli/src/commands/identify.cpp
+  cli/src/live_option.cpp cli/src/commands/run.cpp cli/src/commands/calibrate.cpp
+  cli/src/commands/tune.cpp cli/src/commands/identify.cpp
   cli/src/commands/report.cpp cli/src/commands/decode.cpp cli/src/commands/design.cpp
   cli/src/commands/nodes.cpp cli/src/commands/param.cpp)
 target_include_directories(axisbench_cli PUBLIC cli/include PRIVATE cli/src)

@@ -126,10 +126,6 @@ int exit_status(const ProcedureResult& result) {
   return kExitInternal;
 }
 
-constexpr const char* kProfileHelp =
-    "Target profile (default square:low=0,high=0.1,period=4; for pid and ladrc, whose "
-    "reference is the target, high = half safety.tracking_error_limit_rad, 0.05):\n";
-
 int run_cli(int argc, char** argv) {
   CLI::App app{"axisbench: mono-axial attitude test-bench (ADRC-EMC)"};
   app.require_subcommand(1);
@@ -149,8 +145,7 @@ int run_cli(int argc, char** argv) {
   auto* simulate = app.add_subcommand(
       "simulate", "Run the controller against the emulated rig, as fast as the CPU allows");
   add_common_options(*simulate, common);
-  simulate->add_option("--profile", profile,
-                       std::string(kProfileHelp) + std::string(Profile::forms()));
+  simulate->add_option("--profile", profile, profile_help());
   simulate->add_option("--duration", duration, "Session time at which the loop opens, s")
       ->check(finite_in(0.5, 86400.0, " s"))
       ->capture_default_str();
@@ -174,56 +169,14 @@ int run_cli(int argc, char** argv) {
   config_cmd->add_option("--set", config_common.overrides, "Override a config key")->take_all();
   config_cmd->add_flag("--keys", list_keys, "List keys, allowed values and defaults");
 
-  RunOptions run_options;
-  CommonOptions run_common;
-  auto* run = app.add_subcommand(
-      "run", "A real-time bench session: the built-in emulator (no --can) or the rig on --can");
-  add_common_options(*run, run_common);
-  run->add_option("--can", run_options.can_interface, "CAN interface of the rig (e.g. can0, vcan0)")
-      ->check(kInterfaceName);
-  run->add_option("--profile", run_options.profile_spec,
-                  std::string(kProfileHelp) + std::string(Profile::forms()));
-  run->add_option("--duration", run_options.duration_s, "Session time at which the loop opens, s")
-      ->check(finite_in(0.5, 1e7, " s"))
-      ->capture_default_str();
-  run->add_flag("--arm", run_options.arm,
-                "Let the motors spin (required on CAN; without it the session is a dry run that "
-                "checks the rig and sends zero commands)");
-  auto* run_rt =
-      run->add_flag("--rt", run_options.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
-  run->add_option("--cpu", run_options.cpu, "CPU for --rt (default: the last one)")
-      ->check(kDecimalInteger)
-      ->check(CLI::Range(0, static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN))) - 1))
-      ->needs(run_rt);
-  run->add_option("--fault", run_options.faults,
-                  std::string("Built-in emulator fault (repeatable):\n") +
-                      std::string(emulator::fault_spec_forms()));
-  bool run_no_report = false;
-  run->add_flag("--no-report", run_no_report, "Do not write the report at the end");
-  run->add_flag("--virtual-clock", run_options.virtual_clock,
-                "Built-in emulator on a virtual clock: as fast as possible, deterministic");
-
-  RunOptions calibrate_options;
-  CommonOptions calibrate_common;
-  auto* calibrate = app.add_subcommand(
-      "calibrate",
-      "Measure the gyro bias and the accelerometer level (rig held level and still), "
-      "kept in session.calibration_file for later runs");
-  add_common_options(*calibrate, calibrate_common);
-  calibrate->add_option("--can", calibrate_options.can_interface, "CAN interface of the rig")
-      ->check(kInterfaceName);
-  calibrate->add_flag("--virtual-clock", calibrate_options.virtual_clock,
-                      "Built-in emulator on a virtual clock");
-
-  LiveOption simulate_live, run_live;
+  LiveOption simulate_live;
   simulate_live.add_to(*simulate);
-  run_live.add_to(*run);
 
   // The commands of their own files, in the order --help lists them after those above.
   std::vector<std::pair<CLI::App*, std::unique_ptr<Command>>> table;
-  for (const auto make :
-       {&make_tune_command, &make_identify_command, &make_report_command, &make_decode_command,
-        &make_design_command, &make_nodes_command, &make_param_command}) {
+  for (const auto make : {&make_run_command, &make_calibrate_command, &make_tune_command,
+                          &make_identify_command, &make_report_command, &make_decode_command,
+                          &make_design_command, &make_nodes_command, &make_param_command}) {
     std::unique_ptr<Command> command = make();
     CLI::App& sub = command->add_to(app);
     table.emplace_back(&sub, std::move(command));
@@ -242,8 +195,7 @@ int run_cli(int argc, char** argv) {
     return code == 0 ? kExitOk : kExitConfig;
   }
   try {
-    std::unique_ptr<SessionWatcher> live = simulate_live.start();
-    if (!live) live = run_live.start();
+    const std::unique_ptr<SessionWatcher> live = simulate_live.start();
     if (simulate->parsed()) {
       const ProcedureResult session =
           simulate_command(common, profile, duration, faults, controller, seed, live.get());
@@ -251,20 +203,6 @@ int run_cli(int argc, char** argv) {
     }
     for (const auto& [sub, command] : table) {
       if (sub->parsed()) return command->run();
-    }
-    if (run->parsed() || calibrate->parsed()) {
-      RunOptions options =
-          session_options(run->parsed() ? run_options : calibrate_options,
-                          run->parsed() ? run_common : calibrate_common, live.get());
-      options.calibrate_only = calibrate->parsed();
-      if (run->parsed()) validate(options.config);
-      install_signal_handlers();
-      if (run->parsed()) warn_below_margins(options.config, options.quiet);
-      if (options.virtual_clock && !options.quiet)
-        note_virtual_clock(options.config, live != nullptr);
-      const ProcedureResult session = run_session(options, operator_signals());
-      if (run->parsed() && !run_no_report) return report_after_session(session);
-      return exit_status(session);
     }
     if (config_cmd->parsed()) {
       if (list_keys) {

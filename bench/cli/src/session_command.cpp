@@ -8,6 +8,7 @@
 #include "axisbench/cli/cli.hpp"
 #include "axisbench/config/design_check.hpp"
 #include "axisbench/procedures/design.hpp"
+#include "axisbench/session/profile.hpp"
 #include "console.hpp"
 
 namespace axisbench::bench::cli {
@@ -23,6 +24,13 @@ RunOptions session_options(const RunOptions& rig, const CommonOptions& common,
   options.watcher = watcher;
   options.output = &console_output();
   return options;
+}
+
+std::string profile_help() {
+  return std::string(
+             "Target profile (default square:low=0,high=0.1,period=4; for pid and ladrc, whose "
+             "reference is the target, high = half safety.tracking_error_limit_rad, 0.05):\n") +
+         std::string(Profile::forms());
 }
 
 bool default_design(const Config& config) {

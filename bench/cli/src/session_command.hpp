@@ -2,6 +2,8 @@
 // What the commands that run a session (simulate, run, calibrate, tune, identify) share: their
 // RunOptions from the common options, the warnings before the session, the report after it.
 
+#include <string>
+
 #include "axisbench/config/config.hpp"
 #include "axisbench/procedures/procedure_result.hpp"
 #include "axisbench/procedures/session_runner.hpp"
@@ -13,6 +15,9 @@ namespace axisbench::bench::cli {
 /// session folder options, `watcher` (the live view, or null) and the console as the output.
 RunOptions session_options(const RunOptions& rig, const CommonOptions& common,
                            SessionWatcher* watcher);
+
+/// The help of --profile (simulate, run): the default and the forms of a profile.
+std::string profile_help();
 
 /// Whether `config` runs its controller's default design: the gains and the model they are built
 /// on as shipped (for ADRC-EMC the paper's Table 1), whatever else the config changes.
