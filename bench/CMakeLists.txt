@@ -85,10 +85,12 @@ target_include_directories(axisbench_live PUBLIC live/include)
 target_link_libraries(axisbench_live PUBLIC axisbench_procedures
   PRIVATE Boost::headers Threads::Threads fmt::fmt axisbench_warnings)
 
-# The command line: options, console output, exit codes, signals.
+# The command line: the table of subcommands (commands/, one file each), their shared options,
+# console output, exit codes, signals.
 add_library(axisbench_cli cli/src/cli.cpp cli/src/options.cpp cli/src/console.cpp
   cli/src/session_command.cpp cli/src/commissioning_command.cpp
-  cli/src/live_option.cpp cli/src/commands/run.cpp cli/src/commands/calibrate.cpp
+  cli/src/live_option.cpp cli/src/commands/simulate.cpp cli/src/commands/config.cpp
+  cli/src/commands/run.cpp cli/src/commands/calibrate.cpp
   cli/src/commands/tune.cpp cli/src/commands/identify.cpp
   cli/src/commands/report.cpp cli/src/commands/decode.cpp cli/src/commands/design.cpp
   cli/src/commands/nodes.cpp cli/src/commands/param.cpp)
