@@ -68,7 +68,7 @@ class TuneCommand final : public Command {
             ->check(kDecimalInteger)
             ->check(CLI::Range(1, 256)));
     // Checked before any work: the seed goes into search.json and tune-plan.toml, whose
-    // integers are signed 64-bit (a -1 read as 2^64 - 1 failed only when the TOML was written).
+    // integers are signed 64-bit (a -1 read as 2^64 - 1 would fail only when the TOML is written).
     search_only(tune.add_option("--seed", request_.seed,
                                 "--search: the search's seed (the simulations use session.seed)")
                     ->check(kDecimalInteger)
