@@ -47,6 +47,27 @@ StatePredictor::StatePredictor(double beta, const PredictorGains& gains, Interna
   if (exact_) m_ = exact_axis_model(beta);
 }
 
+double adrc_emc_control_law(const TrackingGains& feedback, double beta, double rejection_lead,
+                            const PredictorState& predictor, const ReferenceState& reference,
+                            double u_ref, double h_bar, AdrcEmcStatus& status) {
+  // Eq. 15: the Q shift puts xd1 on the third error component; M = [1, lead / beta].
+  status.e1 = reference.x1 - predictor.x1;
+  status.e2 = reference.x2 - predictor.x2;
+  status.e3 = reference.x3 - predictor.xd1 - predictor.x3;
+  status.u_feedback = feedback.k1 * status.e1 + feedback.k2 * status.e2 + feedback.k3 * status.e3;
+  status.u_rejection = predictor.xd1 + rejection_lead * predictor.xd2 / beta;
+  status.u_ref = u_ref;
+  status.h_bar = h_bar;
+  status.predictor = predictor;
+  status.reference = reference;
+  return u_ref + status.u_feedback - status.u_rejection - h_bar;
+}
+
+double command_filter_factor(double corner_hz, double step_s) {
+  constexpr double kTwoPi = 6.283185307179586;
+  return corner_hz > 0.0 ? -std::expm1(-kTwoPi * corner_hz * step_s) : 1.0;
+}
+
 AdrcEmcController::AdrcEmcController(const AdrcEmcParams& params)
     : params_(params),
       model_(params.model),
@@ -64,6 +85,17 @@ AdrcEmcController::AdrcEmcController(const AdrcEmcParams& params)
       throw std::invalid_argument("angle aiding lever arm must be finite");
     aiding_gain_ = aiding_gain(aiding.crossover_hz, model_.step_s());
   }
+  if (!(std::isfinite(params.rejection_lead) && params.rejection_lead >= 0.0 &&
+        params.rejection_lead <= 1.0))
+    throw std::invalid_argument("rejection lead " + std::to_string(params.rejection_lead) +
+                                ": must lie in [0, 1]");
+  const double nyquist_hz = 0.5 / model_.step_s();
+  if (!(std::isfinite(params.command_filter_hz) && params.command_filter_hz >= 0.0 &&
+        params.command_filter_hz < nyquist_hz))
+    throw std::invalid_argument("command filter " + std::to_string(params.command_filter_hz) +
+                                " Hz: must be 0 (off) or below " + std::to_string(nyquist_hz) +
+                                " Hz (half the control rate)");
+  filter_factor_ = command_filter_factor(params.command_filter_hz, model_.step_s());
   reset(0.0);
 }
 
@@ -81,6 +113,7 @@ void AdrcEmcController::reset(double initial_angle_rad) {
   status_.est_angle_rad = initial_angle_rad;
   last_h_bar_ = 0.0;
   have_previous_step_ = false;
+  filtered_command_nm_ = 0.0;
 }
 
 void AdrcEmcController::take_over_from(const AxisController& previous) {
@@ -104,6 +137,7 @@ void AdrcEmcController::take_over_from(const AxisController& previous) {
   have_previous_step_ = other->have_previous_step_;
   status_.target_rad = other->status_.target_rad;
   status_.u_cmd_nm = other->status_.u_cmd_nm;
+  filtered_command_nm_ = other->filtered_command_nm_;
 }
 
 double AdrcEmcController::known_term(double angle_rad) const {
@@ -144,17 +178,8 @@ double AdrcEmcController::step(const AxisStepInput& input) {
   const double h_bar = known_term(state_.x1);
   const double u_ref = guidance_.command(reference_, in.target_rad);
   // Eq. 15: the Q shift puts xd1 on the third error component; M = [1, 1/beta].
-  detail_.e1 = reference_.x1 - state_.x1;
-  detail_.e2 = reference_.x2 - state_.x2;
-  detail_.e3 = reference_.x3 - state_.xd1 - state_.x3;
-  detail_.u_feedback =
-      feedback_.k1 * detail_.e1 + feedback_.k2 * detail_.e2 + feedback_.k3 * detail_.e3;
-  detail_.u_rejection = state_.xd1 + state_.xd2 / beta;
-  detail_.u_ref = u_ref;
-  detail_.h_bar = h_bar;
-  detail_.predictor = state_;
-  detail_.reference = reference_;
-  const double u_bar = u_ref + detail_.u_feedback - detail_.u_rejection - h_bar;
+  const double u_bar = adrc_emc_control_law(feedback_, beta, params_.rejection_lead, state_,
+                                            reference_, u_ref, h_bar, detail_);
 
   status_.ref_angle_rad = reference_.x1;
   status_.ref_rate_rad_s = model_.scaled_to_rate(reference_.x2);
@@ -164,8 +189,14 @@ double AdrcEmcController::step(const AxisStepInput& input) {
   status_.est_accel_rad_s2 = (state_.x3 + state_.xd1 + h_bar) / (model_.step_s() * model_.step_s());
   status_.u_ref_nm = model_.scaled_to_torque(u_ref);
   status_.dist_est_nm = model_.scaled_to_torque(state_.xd1);
+  // Off, the command is eq. 15's exactly (f + (u - f) may round away from u).
+  const double unfiltered_nm = model_.scaled_to_torque(u_bar);
+  filtered_command_nm_ =
+      params_.command_filter_hz > 0.0
+          ? filtered_command_nm_ + filter_factor_ * (unfiltered_nm - filtered_command_nm_)
+          : unfiltered_nm;
   const double command =
-      apply_torque_limit(model_.scaled_to_torque(u_bar), model_.torque_limit_nm(), status_);
+      apply_torque_limit(filtered_command_nm_, model_.torque_limit_nm(), status_);
 
   guidance_.update(reference_, u_ref);
   last_h_bar_ = h_bar;

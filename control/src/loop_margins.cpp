@@ -167,7 +167,10 @@ StateSpace linear_model(const AdrcEmcParams& params) {
   // known_term(x1) = torque_to_scaled(-mgl sin x1), linearised at zero.
   const double h_per_angle =
       params.use_known_torque ? model.torque_to_scaled(-params.known_torque.mgl_nm) : 0.0;
-  return linearize_step(8, [=](const VectorXd& x, const Eigen::Vector3d& w, VectorXd& next) {
+  const double lead = params.rejection_lead;
+  const double filter = command_filter_factor(params.command_filter_hz, model.step_s());
+  // State 8 is the command filter's (the last command); with the filter off it is unread.
+  return linearize_step(9, [=](const VectorXd& x, const Eigen::Vector3d& w, VectorXd& next) {
     PredictorState s{x(0), x(1), x(2), x(3), x(4)};
     ReferenceState q{x(5), x(6), x(7)};
     // The h_bar of the last step is the known term at the estimate that step ended with.
@@ -175,11 +178,12 @@ StateSpace linear_model(const AdrcEmcParams& params) {
     predictor.update(s, w(kInputIncrement), model.torque_to_scaled(w(kInputApplied)), last_h);
     const double h = h_per_angle * s.x1;
     const double u_ref = guidance.command(q, w(kInputTarget));
-    const double e1 = q.x1 - s.x1, e2 = q.x2 - s.x2, e3 = q.x3 - s.xd1 - s.x3;
-    const double u_bar = u_ref + fb.k1 * e1 + fb.k2 * e2 + fb.k3 * e3 - (s.xd1 + s.xd2 / beta) - h;
+    AdrcEmcStatus terms;
+    const double u_bar = adrc_emc_control_law(fb, beta, lead, s, q, u_ref, h, terms);
     guidance.update(q, u_ref);
-    next << s.x1, s.x2, s.x3, s.xd1, s.xd2, q.x1, q.x2, q.x3;
-    return model.scaled_to_torque(u_bar);
+    const double u = x(8) + filter * (model.scaled_to_torque(u_bar) - x(8));
+    next << s.x1, s.x2, s.x3, s.xd1, s.xd2, q.x1, q.x2, q.x3, u;
+    return u;
   });
 }
 

@@ -175,9 +175,10 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
   // the candidate carries the design choice.
   Config kalman = c;
   apply_overrides(kalman, {"control.predictor_design=\"kalman\"",
-                           "control.kalman_step_bandwidth=40", "control.kalman_ramp_bandwidth=7"});
+                           "control.kalman_step_bandwidth=40", "control.kalman_ramp_bandwidth=7",
+                           "control.rejection_lead=0.5", "control.command_filter_hz=8"});
   const auto dims = search_dimensions("adrc-emc", kalman);
-  ASSERT_EQ(dims.size(), 5u);
+  ASSERT_EQ(dims.size(), 7u);
   EXPECT_EQ(dims[3].name, "control.kalman_step_bandwidth");
   Config kalman_back;
   apply_overrides(kalman_back,
@@ -185,6 +186,8 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
   EXPECT_EQ(kalman_back.control.predictor_design, "kalman");
   EXPECT_NEAR(kalman_back.control.kalman_step_bandwidth, 40.0, 1e-4);
   EXPECT_NEAR(kalman_back.control.kalman_ramp_bandwidth, 7.0, 1e-5);
+  EXPECT_NEAR(kalman_back.control.rejection_lead, 0.5, 1e-5);
+  EXPECT_NEAR(kalman_back.control.command_filter_hz, 8.0, 1e-5);
 }
 
 std::vector<std::size_t> front_of(const std::vector<FrontObjectives>& points) {

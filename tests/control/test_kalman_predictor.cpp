@@ -2,12 +2,11 @@
 // Riccati equation, minimise the predictor's error covariance over all gains, and an ADRC-EMC
 // unit built on them is quieter on gyro noise than the eigenvalue design of the same speed.
 
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <random>
 
 #include <Eigen/Eigenvalues>
+#include <gtest/gtest.h>
 
 #include "axisbench/control/adrc_emc_controller.hpp"
 #include "axisbench/control/gain_design.hpp"
@@ -81,6 +80,57 @@ TEST(KalmanPredictor, FasterDisturbanceGivesFasterPredictor) {
   EXPECT_LT(spectral_radius(predictor_loop_matrix(model, kBeta, fast)),
             spectral_radius(predictor_loop_matrix(model, kBeta, slow)));
   EXPECT_GT(fast.l2, slow.l2);
+}
+
+AdrcEmcParams kalman_unit() {
+  AdrcEmcParams p;
+  p.internal_model = InternalModel::exact;
+  p.predictor_design = PredictorDesign::kalman;
+  p.predictor_noise = predictor_noise_from_bandwidths(kGyroDensity, 0.02, 2.0, 45.0);
+  p.feedback_gammas = {0.045, 0.072, 0.115};
+  p.guidance_gammas = {0.1, 0.1, 0.1};
+  return p;
+}
+
+// The std of the command's step-to-step change of a unit fed white gyro noise alone, open loop
+// (the command moves nothing): its high-frequency noise gain. (The command itself wanders with
+// the integrated noise of the angle estimate, which no closed loop holds here.)
+double command_change_std_on_gyro_noise(const AdrcEmcParams& params) {
+  AdrcEmcController unit(params);
+  unit.reset(0.0);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> increment(0.0, kGyroDensity * std::sqrt(0.02));
+  double sum2 = 0.0, applied = 0.0;
+  constexpr int kSteps = 20000;
+  for (int k = 0; k < kSteps; ++k) {
+    const double command = unit.step({increment(rng), 0.0, applied});
+    sum2 += (command - applied) * (command - applied);
+    applied = command;
+  }
+  return std::sqrt(sum2 / kSteps);
+}
+
+TEST(KalmanPredictor, TheLeadAndTheCommandFilterLowerTheNoiseTheyPass) {
+  const AdrcEmcParams eq15 = kalman_unit();
+  AdrcEmcParams less_lead = eq15;
+  less_lead.rejection_lead = 0.3;
+  AdrcEmcParams filtered = eq15;
+  filtered.command_filter_hz = 5.0;
+  const double base = command_change_std_on_gyro_noise(eq15);
+  EXPECT_GT(base, 0.0);
+  EXPECT_LT(command_change_std_on_gyro_noise(less_lead), 0.8 * base);
+  EXPECT_LT(command_change_std_on_gyro_noise(filtered), 0.8 * base);
+}
+
+TEST(KalmanPredictor, LeadAndFilterOutOfRangeAreRefused) {
+  AdrcEmcParams p = kalman_unit();
+  p.rejection_lead = 1.5;
+  EXPECT_THROW(AdrcEmcController{p}, std::invalid_argument);
+  p = kalman_unit();
+  p.command_filter_hz = 25.0;  // the Nyquist rate at 20 ms
+  EXPECT_THROW(AdrcEmcController{p}, std::invalid_argument);
+  p.command_filter_hz = -1.0;
+  EXPECT_THROW(AdrcEmcController{p}, std::invalid_argument);
 }
 
 TEST(KalmanPredictor, BadNoiseIsRefusedNamingIt) {

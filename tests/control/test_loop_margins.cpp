@@ -170,6 +170,15 @@ TEST(LinearModels, ReproduceTheRealControllersStepByStep) {
     AdrcEmcController exact_controller(exact.adrc_emc);
     expect_model_reproduces(exact_controller, linear_model(exact.adrc_emc));
   }
+  // The Kalman predictor, a weaker rejection lead and the command filter.
+  ControllerParams quiet = defaults;
+  quiet.adrc_emc.internal_model = InternalModel::exact;
+  quiet.adrc_emc.predictor_design = PredictorDesign::kalman;
+  quiet.adrc_emc.predictor_noise = predictor_noise_from_bandwidths(3e-4, 0.02, 5.0, 40.0);
+  quiet.adrc_emc.rejection_lead = 0.4;
+  quiet.adrc_emc.command_filter_hz = 6.0;
+  AdrcEmcController quiet_controller(quiet.adrc_emc);
+  expect_model_reproduces(quiet_controller, linear_model(quiet.adrc_emc));
 }
 
 // A textbook loop: plant K / (tau s + 1) under ZOH at T, P(z) = b / (z - a) with a = e^{-T/tau},

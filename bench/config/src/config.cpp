@@ -449,6 +449,14 @@ std::vector<ConfigKey> config_keys(Config& c) {
       real_key("control.kalman_ramp_bandwidth", c.control.kalman_ramp_bandwidth, 0.01, 500.0),
       "Kalman predictor: bandwidth of torque drifts (the disturbance's rate as a "
       "random walk), rad/s."));
+  k.push_back(with_help(real_key("control.rejection_lead", c.control.rejection_lead, 0.0, 1.0),
+                        "Beyond the paper: weight of the disturbance increment's lead xd2 / beta "
+                        "in ADRC-EMC's rejection term (1: eq. 15; it carries a fast predictor's "
+                        "gyro noise)."));
+  k.push_back(
+      with_help(real_key("control.command_filter_hz", c.control.command_filter_hz, 0.0, 500.0),
+                "Beyond the paper: first-order low-pass on ADRC-EMC's command, Hz (0: none; "
+                "below half the control rate)."));
   k.push_back(with_help(bool_key("control.angle_aiding", c.control.angle_aiding),
                         "Beyond the paper (off = eq. 14): ADRC-EMC's angle estimate pulled toward "
                         "the accelerometer angle (lever-arm term removed) at "
@@ -1184,6 +1192,8 @@ control::ControllerParams controller_params(const Config& c) {
   const double density = c.imu.gyro_noise_density > 0.0 ? c.imu.gyro_noise_density : 1.0;
   p.adrc_emc.predictor_noise = control::predictor_noise_from_bandwidths(
       density, c.control.step_s, c.control.kalman_step_bandwidth, c.control.kalman_ramp_bandwidth);
+  p.adrc_emc.rejection_lead = c.control.rejection_lead;
+  p.adrc_emc.command_filter_hz = c.control.command_filter_hz;
   p.adrc_emc.angle_aiding = {c.control.angle_aiding, c.control.angle_aiding_crossover_hz,
                              c.imu.lever_arm_m};
   p.pid = c.pid;

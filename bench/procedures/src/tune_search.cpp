@@ -185,8 +185,10 @@ std::vector<SearchDimension> search_dimensions(const std::string& controller, co
     return {{"guidance_bandwidth", 2.0, 30.0},
             {"feedback_bandwidth", 2.0, 50.0},
             {"feedback_spread", 1.0, 4.0},
-            {"control.kalman_step_bandwidth", 2.0, 200.0},
-            {"control.kalman_ramp_bandwidth", 0.5, 100.0}};
+            {"control.kalman_step_bandwidth", 0.5, 200.0},
+            {"control.kalman_ramp_bandwidth", 0.5, 100.0},
+            {"control.rejection_lead", 0.05, 1.0},
+            {"control.command_filter_hz", 1.0, 24.0}};
   }
   if (controller == "adrc-emc") {
     // Bandwidths (rad/s) of the three loops; a spread is the ratio of a loop's fastest
@@ -226,7 +228,7 @@ std::vector<std::string> search_overrides(const std::string& controller, const C
     o.push_back("control.feedback_gamma=" +
                 gamma_list<3>(from_cube(dims[1], point[1]), from_cube(dims[2], point[2]), t));
     if (kalman_predictor(controller, base)) {
-      for (std::size_t i = 3; i < 5; ++i)
+      for (std::size_t i = 3; i < dims.size(); ++i)
         o.push_back(fmt::format("{}={:.6g}", dims[i].name, from_cube(dims[i], point[i])));
     } else {
       o.push_back("control.predictor_gamma=" +
@@ -250,7 +252,8 @@ std::vector<double> search_point_of(const std::string& controller, const Config&
     values.insert(values.end(), {wf, sf});
     if (kalman_predictor(controller, base)) {
       values.insert(values.end(),
-                    {base.control.kalman_step_bandwidth, base.control.kalman_ramp_bandwidth});
+                    {base.control.kalman_step_bandwidth, base.control.kalman_ramp_bandwidth,
+                     base.control.rejection_lead, base.control.command_filter_hz});
     } else {
       const auto [wp, sp] = base_and_spread(base.control.predictor.bandwidths(t));
       values.insert(values.end(), {wp, sp});

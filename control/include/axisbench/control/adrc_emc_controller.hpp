@@ -148,6 +148,13 @@ struct AdrcEmcParams {
   /// design_predictor_kalman(internal model, beta, predictor_noise) instead of predictor_gammas.
   PredictorDesign predictor_design = PredictorDesign::eigenvalues;
   PredictorNoise predictor_noise;
+  /// Beyond the paper: the weight of the disturbance increment's lead xd2 / beta in the
+  /// rejection term (1: eq. 15). The lead makes up for the actuator lag on a drifting torque and
+  /// carries most of a fast predictor's gyro noise (docs/design.md, the noise budget).
+  double rejection_lead = 1.0;
+  /// Beyond the paper: a first-order low-pass on the command at this corner, Hz (0: none, eq. 15
+  /// as written). The predictor reads the torque applied, so it stays consistent.
+  double command_filter_hz = 0.0;
   /// The known torque h of the rig; when `use_known_torque` is false h_bar is zero.
   bool use_known_torque = false;
   PendulumTorque known_torque;
@@ -171,6 +178,17 @@ struct AdrcEmcStatus {
   double e1 = 0.0, e2 = 0.0, e3 = 0.0;
   double aiding_correction = 0.0;  ///< what angle aiding added to x1 this step, rad
 };
+
+/// Eq. 15 in scaled units with the rejection lead: fills `status`'s e1..e3, u_feedback,
+/// u_rejection and returns u_bar = u_ref + K e - (xd1 + lead xd2 / beta) - h_bar. The one
+/// control law of the unit and of its linear model (loop_margins.hpp).
+double adrc_emc_control_law(const TrackingGains& feedback, double beta, double rejection_lead,
+                            const PredictorState& predictor, const ReferenceState& reference,
+                            double u_ref, double h_bar, AdrcEmcStatus& status);
+
+/// The per-step factor of AdrcEmcParams::command_filter_hz at `step_s`: 1 - exp(-2 pi f T), 1
+/// when the filter is off (f = 0).
+double command_filter_factor(double corner_hz, double step_s);
 
 class AdrcEmcController final : public AxisController {
  public:
@@ -210,6 +228,8 @@ class AdrcEmcController final : public AxisController {
   double last_h_bar_ = 0.0;
   bool have_previous_step_ = false;
   double aiding_gain_ = 0.0;
+  double filter_factor_ = 1.0;
+  double filtered_command_nm_ = 0.0;  ///< the command filter's state (the last unlimited command)
 };
 
 }  // namespace axisbench::control

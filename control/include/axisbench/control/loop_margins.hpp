@@ -65,7 +65,8 @@ inline constexpr Eigen::Index kInputIncrement = 0;
 inline constexpr Eigen::Index kInputTarget = 1;
 inline constexpr Eigen::Index kInputApplied = 2;
 
-/// ADRC-EMC (eqs. 14-16): 8 states (predictor x1 x2 x3 xd1 xd2, reference x1 x2 x3). The
+/// ADRC-EMC (eqs. 14-16): 9 states (predictor x1 x2 x3 xd1 xd2, reference x1 x2 x3, the command
+/// filter's last command, unread with the filter off). The
 /// predictor and reference generator are those of the real class (the matrices are taken by
 /// finite differences of StatePredictor::update and ReferenceGenerator, exact since they are
 /// linear); the known torque, when enabled, is linearised at zero angle (sin x = x).

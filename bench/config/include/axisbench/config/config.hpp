@@ -96,7 +96,9 @@ struct Config {
     std::string predictor_design = "eigenvalues";  // "eigenvalues" | "kalman"
     double kalman_step_bandwidth = 15.0;           // rad/s, torque steps (xd1 random walk)
     double kalman_ramp_bandwidth = 10.0;           // rad/s, torque drifts (xd2 random walk)
-    bool angle_aiding = false;  // beyond the paper: x1 aided by the accelerometer
+    double rejection_lead = 1.0;     // weight of xd2 / beta in the rejection (1: eq. 15)
+    double command_filter_hz = 0.0;  // first-order low-pass on the command (0: none, eq. 15)
+    bool angle_aiding = false;       // beyond the paper: x1 aided by the accelerometer
     double angle_aiding_crossover_hz = 0.05;
   } control;
   /// Minimum stability margins of a design (axisbench design, tune's pre-check; docs/design.md
