@@ -6,17 +6,13 @@
 
 #include "axisbench/dronecan/messages.hpp"
 #include "firmware_node.hpp"
+#include "node_messages.hpp"
 
 namespace axisbench::emulator {
 namespace {
 
 // The static profile's stand-in for a reboot (node-restart fault): silent this long.
 constexpr std::uint64_t kStaticRebootUs = 1'000'000;
-
-dronecan::DataType with_id(dronecan::DataType type, std::uint16_t id) {
-  type.id = id;
-  return type;
-}
 
 std::uint64_t period_us(double hz) {
   return static_cast<std::uint64_t>(std::llround(1e6 / std::max(hz, 1e-3)));
@@ -207,20 +203,9 @@ void EmulatedRigNodes::publish_imu(const devices::ImuSample& fresh) {
     return;
   }
   if (bus_us < static_restart_until_us_[0]) return;
-  dronecan::RawImu msg;
-  msg.timestamp_us = bus_us & dronecan::RawImu::kTimestampMask;
-  msg.integration_interval = static_cast<float>(sample.integration_interval_s);
-  for (std::size_t i = 0; i < 3; ++i) {
-    msg.rate_gyro_latest[i] = static_cast<float>(sample.rate_rad_s[i]);
-    msg.rate_gyro_integral[i] = static_cast<float>(sample.rate_integral_rad[i]);
-    msg.accelerometer_latest[i] = static_cast<float>(sample.accel_mps2[i]);
-    msg.accelerometer_integral[i] =
-        static_cast<float>(sample.accel_mps2[i] * sample.integration_interval_s);
-  }
-  std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> buffer;
-  const auto size = dronecan::encode(msg, buffer);
+  const Encoded imu(raw_imu(reading_of(sample), bus_us));
   send(params_.imu_node_id, with_id(dronecan::RawImu::kType, params_.ids.raw_imu),
-       params_.priority_raw_imu, std::span(buffer.data(), size.value_or(0)), bus_us);
+       params_.priority_raw_imu, imu.payload(), bus_us);
   ++counters_.raw_imu;
   publish_foreign(sample, bus_us);
 }
@@ -230,27 +215,22 @@ void EmulatedRigNodes::publish_foreign(const devices::ImuSample& sample, std::ui
   const std::uint64_t before = counters_.frames_sent;
   const std::uint8_t node = foreign_tx_->source_node();
   // What would hurt if it were not ignored: NaN rates, a tilted accelerometer, a stopped ESC.
-  dronecan::RawImu imu;
-  imu.timestamp_us = bus_us & dronecan::RawImu::kTimestampMask;
-  imu.integration_interval = static_cast<float>(sample.integration_interval_s);
-  imu.rate_gyro_latest.fill(std::numeric_limits<float>::quiet_NaN());
-  imu.rate_gyro_integral.fill(std::numeric_limits<float>::quiet_NaN());
-  imu.accelerometer_latest = {0.0F, 9.81F, 0.0F};
-  std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> buffer;
-  auto size = dronecan::encode(imu, buffer);
+  ImuReading reading;
+  reading.interval_s = sample.integration_interval_s;
+  reading.rate_latest.fill(std::numeric_limits<double>::quiet_NaN());
+  reading.rate_integral.fill(std::numeric_limits<double>::quiet_NaN());
+  reading.accel_latest = {0.0, 9.81, 0.0};
   send(node, with_id(dronecan::RawImu::kType, params_.ids.raw_imu), params_.priority_raw_imu,
-       std::span(buffer.data(), size.value_or(0)), bus_us);
+       Encoded(raw_imu(reading, bus_us)).payload(), bus_us);
   dronecan::EscStatus esc;
   esc.esc_index = params_.esc_count > 0 ? params_.esc_indices[0] : std::uint8_t{0};
   esc.error_count = 999;
-  size = dronecan::encode(esc, buffer);
   send(node, with_id(dronecan::EscStatus::kType, params_.ids.esc_status),
-       params_.priority_esc_status, std::span(buffer.data(), size.value_or(0)), bus_us);
+       params_.priority_esc_status, Encoded(esc).payload(), bus_us);
   dronecan::NodeStatus status;
   status.health = dronecan::NodeStatus::kHealthCritical;
-  size = dronecan::encode(status, buffer);
   send(node, with_id(dronecan::NodeStatus::kType, params_.ids.node_status),
-       params_.priority_node_status, std::span(buffer.data(), size.value_or(0)), bus_us);
+       params_.priority_node_status, Encoded(status).payload(), bus_us);
   counters_.foreign_frames += counters_.frames_sent - before;
 }
 
@@ -272,26 +252,14 @@ void EmulatedRigNodes::babble(std::uint64_t now_us) {
 
 void EmulatedRigNodes::publish_periodic(std::uint64_t now_us) {
   const double t = session_s(now_us);
-  const auto& state = rig_.state();
-  const auto& mixer = rig_.model().motors();
   while (now_us >= next_esc_status_us_) {
     for (int k = 0; k < params_.esc_count; ++k) {
       const auto kk = static_cast<std::size_t>(k);
       if (t >= faults_.esc_silence_at_s[params_.esc_indices[kk]]) continue;
       if (now_us < static_restart_until_us_[1]) continue;
-      const double thrust = std::max(state.thrust_n[kk], 0.0);
-      const double fraction = thrust / mixer.params().curve.max_thrust_n;
-      dronecan::EscStatus msg;
-      msg.esc_index = params_.esc_indices[kk];
-      msg.rpm = static_cast<std::int32_t>(std::lround(9000.0 * std::sqrt(fraction)));
-      msg.current = static_cast<float>(0.3 + 2.0 * thrust);
-      msg.voltage = static_cast<float>(16.4 - 0.02 * msg.current);
-      msg.temperature = static_cast<float>(300.0 + 10.0 * fraction);
-      msg.power_rating_pct = static_cast<std::uint8_t>(std::lround(100.0 * fraction));
-      std::array<std::uint8_t, dronecan::EscStatus::kMaxEncodedSize> buffer;
-      const auto size = dronecan::encode(msg, buffer);
+      const Encoded msg(esc_status(rig_, k, params_.esc_indices[kk]));
       send(params_.esc_node_ids[kk], with_id(dronecan::EscStatus::kType, params_.ids.esc_status),
-           params_.priority_esc_status, std::span(buffer.data(), size.value_or(0)), now_us);
+           params_.priority_esc_status, msg.payload(), now_us);
       ++counters_.esc_status;
     }
     next_esc_status_us_ += period_us(params_.esc_status_hz);

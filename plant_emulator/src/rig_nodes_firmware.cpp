@@ -51,6 +51,7 @@
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/emulator/rig_nodes.hpp"
 #include "firmware_node.hpp"
+#include "node_messages.hpp"
 #include "periph_sensors.hpp"
 
 namespace axisbench::emulator {
@@ -102,11 +103,6 @@ constexpr std::uint64_t kBaroPhaseUs = 20'000;
 // receiver reports at 5 Hz (AP_GPS GPS_RATE_MS 200; SITL's SIM_GPS1_HZ 5).
 constexpr std::uint64_t kGnssPeriodUs = 200'000;
 constexpr std::uint64_t kGnssPhaseUs = 130'000;
-
-dronecan::DataType with_id(dronecan::DataType type, std::uint16_t id) {
-  type.id = id;
-  return type;
-}
 
 using Kind = EmulatedRigNodes::FwParam;
 
@@ -1003,28 +999,17 @@ void EmulatedRigNodes::fw_status(FwNode& n, std::uint64_t now_us) {
 void EmulatedRigNodes::fw_esc_status(FwNode& n, int motor, std::uint8_t esc_index,
                                      std::uint64_t now_us) {
   if (session_s(now_us) >= faults_.esc_silence_at_s[esc_index]) return;
-  const auto& state = rig_.state();
-  const auto& mixer = rig_.model().motors();
-  const double thrust = std::max(state.thrust_n[static_cast<std::size_t>(motor)], 0.0);
-  const double fraction = thrust / mixer.params().curve.max_thrust_n;
-  dronecan::EscStatus msg;
-  msg.esc_index = esc_index;
+  dronecan::EscStatus msg = esc_status(rig_, motor, esc_index);
   // The same synthetic sensor values as the static profile (the rig's thrust through the motor
   // model); power_rating_pct 0: AM32 leaves it 0, AP_Periph fills it only with extended
   // telemetry.
+  msg.power_rating_pct = 0;
   // An ESC driving zero is not commutating: it measures no speed ([am32-can] send_ESCStatus()
   // reports e_rpm, which only commutation updates), so a refusing ESC says 0 rpm at once while
   // the rotor coasts down in the physics.
-  msg.rpm = applied_[static_cast<std::size_t>(motor)] == 0
-                ? 0
-                : static_cast<std::int32_t>(std::lround(9000.0 * std::sqrt(fraction)));
-  msg.current = static_cast<float>(0.3 + 2.0 * thrust);
-  msg.voltage = static_cast<float>(16.4 - 0.02 * msg.current);
-  msg.temperature = static_cast<float>(300.0 + 10.0 * fraction);
-  std::array<std::uint8_t, dronecan::EscStatus::kMaxEncodedSize> buffer;
-  const auto size = dronecan::encode(msg, buffer);
+  if (applied_[static_cast<std::size_t>(motor)] == 0) msg.rpm = 0;
   fw_send(n, with_id(dronecan::EscStatus::kType, params_.ids.esc_status), dronecan::kPriorityLow,
-          std::span(buffer.data(), size.value_or(0)), now_us);
+          Encoded(msg).payload(), now_us);
   ++counters_.esc_status;
 }
 
@@ -1115,23 +1100,18 @@ void EmulatedRigNodes::fw_publish_imu(const devices::ImuSample& sample, std::uin
     // [periph-imu25]: timestamp left 0; the integrals, the latest acceleration and (new in the
     // 2025 imu.cpp) the latest gyro rate filled; priority HIGH. canard_broadcast() refuses it
     // without a node ID, but the INS's interval is consumed all the same.
-    dronecan::RawImu msg;
-    msg.timestamp_us = 0;
-    msg.integration_interval = static_cast<float>(n.interval_s);
-    for (std::size_t i = 0; i < 3; ++i) {
-      msg.rate_gyro_latest[i] = static_cast<float>(sample.rate_rad_s[i]);
-      msg.rate_gyro_integral[i] = static_cast<float>(n.gyro_integral[i]);
-      msg.accelerometer_latest[i] = static_cast<float>(sample.accel_mps2[i]);
-      msg.accelerometer_integral[i] = static_cast<float>(n.accel_integral[i]);
-    }
+    ImuReading reading;
+    reading.interval_s = n.interval_s;
+    reading.rate_latest = sample.rate_rad_s;
+    reading.rate_integral = n.gyro_integral;
+    reading.accel_latest = sample.accel_mps2;
+    reading.accel_integral = n.accel_integral;
     n.gyro_integral.fill(0.0);
     n.accel_integral.fill(0.0);
     n.interval_s = 0.0;
     if (!n.allocated()) continue;
-    std::array<std::uint8_t, dronecan::RawImu::kMaxEncodedSize> buffer;
-    const auto size = dronecan::encode(msg, buffer);
     fw_send(n, with_id(dronecan::RawImu::kType, params_.ids.raw_imu), dronecan::kPriorityHigh,
-            std::span(buffer.data(), size.value_or(0)), bus_us);
+            Encoded(raw_imu(reading, 0)).payload(), bus_us);
     ++counters_.raw_imu;
   }
 }
