@@ -1,6 +1,6 @@
 #pragma once
-// The state of one emulated firmware node (ap_periph and am32 profiles): private to
-// rig_nodes.cpp and rig_nodes_firmware.cpp.
+// The state of one emulated firmware node (ap_periph and am32 profiles): private to the
+// firmware nodes' sources (firmware_nodes.cpp).
 
 #include <algorithm>
 #include <array>
@@ -24,7 +24,7 @@ enum class FwRole : std::uint8_t {
   kAm32Esc,    ///< one AM32 ESC, one motor
 };
 
-struct EmulatedRigNodes::FwParam {
+struct FirmwareParam {
   /// The firmware's storage type: AP_Periph's AP_Int16 (no range check on set), AM32's
   /// T_UINT8 / T_UINT16 / T_BOOL.
   enum class Kind : std::uint8_t { kInt16, kUint8, kUint16, kBool };
@@ -37,7 +37,7 @@ struct EmulatedRigNodes::FwParam {
   std::int64_t value = 0;             ///< in RAM, what the node runs with
 };
 
-struct EmulatedRigNodes::FwNode {
+struct FirmwareNode {
   FwRole role = FwRole::kImu;
   std::uint8_t role_byte = 0;
   int motor = -1;  ///< the AM32 ESC's motor (mixer motor index); -1 otherwise
@@ -45,7 +45,7 @@ struct EmulatedRigNodes::FwNode {
   std::string name;
   dronecan::SoftwareVersion software{};
   std::uint8_t hw_major = 0, hw_minor = 0;
-  std::vector<FwParam> params;
+  std::vector<FirmwareParam> params;
   std::uint64_t seed = 1;
 
   // Bus identity.
@@ -112,19 +112,19 @@ struct EmulatedRigNodes::FwNode {
   /// above. `function_motor1` is the function number of Motor1 (SRV_Channel::k_motor1).
   void params_changed(std::int64_t function_motor1) {
     for (std::size_t k = 0; k < output_index.size(); ++k) {
-      const FwParam* p = find_const("OUT" + std::to_string(k + 1) + "_FUNCTION");
+      const FirmwareParam* p = find_const("OUT" + std::to_string(k + 1) + "_FUNCTION");
       output_index[k] = p != nullptr ? p->value - function_motor1 : -1;
     }
     esc_index = get("ESC_INDEX");
     command_timeout_ms = std::max<std::int64_t>(get("ESC_CMD_TIMO"), 0);
   }
-  const FwParam* find_const(std::string_view param_name) const {
+  const FirmwareParam* find_const(std::string_view param_name) const {
     for (const auto& p : params) {
       if (p.name == param_name) return &p;
     }
     return nullptr;
   }
-  FwParam* find(std::string_view param_name) {
+  FirmwareParam* find(std::string_view param_name) {
     for (auto& p : params) {
       if (p.name == param_name) return &p;
     }

@@ -1,7 +1,7 @@
 #pragma once
 // The emulated rig on the bus: the IMU node and the ESC nodes, so that the bench sees the
 // same DroneCAN traffic as from the real rig. Three profiles (emulator.profile):
-//  - static: the bench's own assumptions, as before issue 13: configured node IDs, one node per
+//  - static: the bench's own assumptions, no firmware's: configured node IDs, one node per
 //    ESC that spins on any RawCommand (negative values clamped, can.esc_command_timeout_s
 //    watchdog) and publishes Status at can.esc_status_hz, RawIMU with its timestamp and
 //    latest rate, NodeStatus at can.node_status_hz from every node.
@@ -20,8 +20,8 @@
 #include <array>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <optional>
-#include <random>
 #include <span>
 #include <string>
 #include <string_view>
@@ -173,10 +173,15 @@ struct RigNodesCounters {
   std::uint64_t refused_commands = 0;  ///< steps with a non-zero command held at zero
 };
 
+// The profile's nodes and what they share (plant_emulator/src/node_set.hpp).
+struct NodeContext;
+class NodeSet;
+
+/// The emulated rig's nodes on the bus, whatever the profile: one object per emulator.
 class EmulatedRigNodes {
  public:
   /// `rig` and `bus` must outlive the nodes. `start_us` is the bus time of session time 0.
-  /// With options.profile kStatic the nodes behave exactly as before the profiles existed.
+  /// options.profile kStatic uses the configured node IDs, rates and priorities (params).
   /// The firmware profiles use params.bench_node_id, ids, esc_count, esc_indices (the rig comes
   /// commissioned: OUTn_FUNCTION / ESC_INDEX set to them) and imu_rate_hz; the node IDs are
   /// allocated, the rates, priorities and timeouts are the firmware's. Throws
@@ -191,96 +196,28 @@ class EmulatedRigNodes {
   void step(std::uint64_t now_us);
 
   void set_truth_sink(TruthSink* sink) { truth_ = sink; }
-  const RigNodesCounters& counters() const { return counters_; }
-  /// What the nodes' receiver counted (the firmware profiles have their own receiver).
-  const dronecan::RxCounters& rx_counters() const {
-    return fw_rx_ ? fw_rx_->counters() : reassembler_.counters();
-  }
+  const RigNodesCounters& counters() const;
+  /// What the nodes' receiver counted.
+  const dronecan::RxCounters& rx_counters() const;
   /// The raw command each motor's ESC is applying now.
-  const std::array<std::int16_t, devices::kMaxMotors>& applied_raw() const { return applied_; }
-  NodeProfile profile() const { return options_.profile; }
+  const std::array<std::int16_t, devices::kMaxMotors>& applied_raw() const;
+  NodeProfile profile() const { return profile_; }
   /// The firmware nodes (empty for the static profile).
   std::vector<EmulatedNodeInfo> nodes() const;
 
-  // A firmware node's state and parameters: defined in src/firmware_node.hpp, for the
-  // implementation only.
-  struct FwParam;
-  struct FwNode;
-
  private:
-  void take_commands(std::uint64_t now_us);
-  void apply_timeouts(std::uint64_t now_us);
-  void publish_imu(const devices::ImuSample& sample);
-  void publish_periodic(std::uint64_t now_us);
+  void publish_imu(const devices::ImuSample& fresh);
   void publish_foreign(const devices::ImuSample& sample, std::uint64_t bus_us);
   void babble(std::uint64_t now_us);
-  void send(std::uint8_t source, const dronecan::DataType& type, std::uint8_t priority,
-            std::span<const std::uint8_t> payload, std::uint64_t now_us);
-  double session_s(std::uint64_t bus_us) const;
-  void emit(std::span<can::CanFrame> frames, std::size_t count);
-  void static_restarts_and_refusals(std::uint64_t now_us);
+  void record_truth(const devices::ImuSample& sample);
 
-  // Firmware profiles (rig_nodes_firmware.cpp).
-  void fw_setup(std::uint64_t seed);
-  void fw_boot(FwNode& node, std::uint64_t now_us);
-  void fw_take(std::uint64_t now_us);
-  void fw_on_service(FwNode& node, const dronecan::RxTransfer& t, std::uint64_t now_us);
-  void fw_on_raw_command(const dronecan::RawCommand& msg, std::uint64_t now_us);
-  void fw_update(std::uint64_t now_us);
-  void fw_periodic(std::uint64_t now_us);
-  void fw_publish_imu(const devices::ImuSample& sample, std::uint64_t bus_us);
-  void fw_send(FwNode& node, const dronecan::DataType& type, std::uint8_t priority,
-               std::span<const std::uint8_t> payload, std::uint64_t now_us);
-  void fw_respond(FwNode& node, const dronecan::RxTransfer& request, const dronecan::DataType& type,
-                  std::span<const std::uint8_t> payload, std::uint64_t now_us);
-  void fw_status(FwNode& node, std::uint64_t now_us);
-  void fw_esc_status(FwNode& node, int motor, std::uint8_t esc_index, std::uint64_t now_us);
-  dronecan::NodeStatus fw_node_status(const FwNode& node, std::uint64_t now_us) const;
-  void fw_save(FwNode& node);
-  void fw_erase(FwNode& node);
-  // Power records (keep_powered): written on every change, read once at construction.
-  void fw_write_power(const FwNode& node, std::uint64_t now_us);
-  bool fw_restore(FwNode& node);
-  void fw_restart(FwNode& node, std::uint64_t now_us);
-  void fw_allocation_quirk(const dronecan::RxTransfer& t, std::uint64_t now_us);
-
-  EmulatedRig& rig_;
-  rigbus::RigBusParams params_;
-  transport::Transport& bus_;
-  BusFaults faults_;
-  std::uint64_t start_us_;
-  std::array<dronecan::DataType, 4> types_;
-  dronecan::Reassembler reassembler_;
-  // Kept between calls: on the stack they were cleared on every receive and send.
-  std::array<can::CanFrame, 64> rx_frames_{};
-  std::array<can::CanFrame, 24> tx_frames_{};
-  dronecan::Transmitter imu_tx_;
-  std::optional<dronecan::Transmitter> foreign_tx_;
-  std::uint8_t babble_tid_ = 0;
-  std::vector<dronecan::Transmitter> esc_tx_;
-  std::array<std::int16_t, devices::kMaxMotors> commanded_{};
-  std::array<std::int16_t, devices::kMaxMotors> applied_{};
-  std::array<std::uint64_t, devices::kMaxMotors> last_command_us_{};
-  std::array<bool, devices::kMaxMotors> timed_out_{};
-  std::uint64_t next_esc_status_us_ = 0;
-  std::uint64_t next_node_status_us_ = 0;
-  devices::ImuSample stuck_sample_{};
+  std::unique_ptr<NodeContext> context_;  ///< the rig, the bus endpoint, the counters
+  std::unique_ptr<NodeSet> nodes_;        ///< the profile's nodes
+  NodeProfile profile_;
+  devices::ImuSample stuck_sample_{};  ///< imu-stuck: the sample repeated
   bool stuck_captured_ = false;
-  std::mt19937_64 rng_;
-  std::uniform_real_distribution<double> uniform_{0.0, 1.0};
+  std::uint8_t babble_tid_ = 0;
   TruthSink* truth_ = nullptr;
-  RigNodesCounters counters_;
-
-  EmulatorOptions options_;
-  NodeParamStore own_store_;
-  NodeParamStore* store_ = nullptr;
-  std::vector<FwNode> fw_nodes_;
-  std::optional<dronecan::Reassembler> fw_rx_;
-  std::array<can::CanFrame, 64> fw_tx_frames_{};
-  std::array<std::uint64_t, 2> static_restart_until_us_{};  ///< node-restart, static profile
-  std::array<std::uint64_t, 2> static_boot_us_{};
-  std::array<bool, 2> restart_done_{};
-  bool power_cycle_done_ = false;
 };
 
 }  // namespace axisbench::emulator

@@ -39,6 +39,8 @@
 //  [am32-tgt]    am32-firmware/AM32@0047ea85f905c7e400995e636781b114592375a3 Inc/targets.h
 // docs/emulator.md lists the behaviours with these references.
 
+#include "firmware_nodes.hpp"
+
 #include <algorithm>
 #include <bit>
 #include <cctype>
@@ -50,7 +52,6 @@
 
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/emulator/rig_nodes.hpp"
-#include "firmware_node.hpp"
 #include "node_messages.hpp"
 #include "periph_sensors.hpp"
 
@@ -104,7 +105,7 @@ constexpr std::uint64_t kBaroPhaseUs = 20'000;
 constexpr std::uint64_t kGnssPeriodUs = 200'000;
 constexpr std::uint64_t kGnssPhaseUs = 130'000;
 
-using Kind = EmulatedRigNodes::FwParam;
+using ParamKind = FirmwareParam::Kind;
 
 const std::string kRecordNodeId = std::string(NodeParamStore::kPowerPrefix) + "node_id";
 const std::string kRecordBoot = std::string(NodeParamStore::kPowerPrefix) + "boot_unix_ms";
@@ -115,25 +116,6 @@ std::string ram_name(const std::string& param) {
 }
 
 }  // namespace
-
-const char* to_string(NodeProfile profile) noexcept {
-  switch (profile) {
-    case NodeProfile::kStatic:
-      return "static";
-    case NodeProfile::kApPeriph:
-      return "ap_periph";
-    case NodeProfile::kAm32:
-      return "am32";
-  }
-  return "static";
-}
-
-std::optional<NodeProfile> parse_node_profile(std::string_view text) noexcept {
-  if (text == "static") return NodeProfile::kStatic;
-  if (text == "ap_periph") return NodeProfile::kApPeriph;
-  if (text == "am32") return NodeProfile::kAm32;
-  return std::nullopt;
-}
 
 dronecan::UniqueId emulated_unique_id(std::uint8_t role) noexcept {
   dronecan::UniqueId id{};
@@ -146,17 +128,37 @@ dronecan::UniqueId emulated_unique_id(std::uint8_t role) noexcept {
 // ---------------------------------------------------------------------------------------------
 // Setup and boot
 
-void EmulatedRigNodes::fw_setup(std::uint64_t seed) {
+namespace {
+
+// Every data type the firmware nodes take, the bench's and the protocol's.
+std::vector<dronecan::DataType> firmware_data_types(const dronecan::MessageIds& ids) {
   std::vector<dronecan::DataType> types;
-  for (const auto& t : dronecan::bench_data_types(params_.ids)) types.push_back(t);
+  for (const auto& t : dronecan::bench_data_types(ids)) types.push_back(t);
   for (const auto& t : dronecan::protocol_data_types()) types.push_back(t);
+  return types;
+}
+
+dronecan::ReassemblerConfig firmware_rx_config() {
   dronecan::ReassemblerConfig rx;
   // Several nodes behind one endpoint: take every service frame and route it by destination.
   rx.promiscuous = true;
-  fw_rx_.emplace(types, rx);
+  return rx;
+}
 
+}  // namespace
+
+FirmwareNodes::FirmwareNodes(NodeContext& context, const EmulatorOptions& options,
+                             std::uint64_t seed)
+    : ctx_(context),
+      options_(options),
+      store_(options.store != nullptr ? options.store : &own_store_),
+      rx_(firmware_data_types(context.params.ids), firmware_rx_config()) {
+  setup(seed);
+}
+
+void FirmwareNodes::setup(std::uint64_t seed) {
   auto periph_node = [&](FwRole role, std::uint8_t role_byte, const char* board) {
-    FwNode n;
+    FirmwareNode n;
     n.role = role;
     n.role_byte = role_byte;
     n.unique_id = emulated_unique_id(role_byte);
@@ -176,41 +178,40 @@ void EmulatedRigNodes::fw_setup(std::uint64_t seed) {
     n.hw_minor = static_cast<std::uint8_t>(kPeriphBoardId & 0xFF);
     // [periph-par2] FORMAT_VERSION: GSCALAR default 0, load_parameters() saves k_format_version
     // (2) after a wipe, so the commissioned flash holds 2. AP_Int16.
-    n.params.push_back(
-        {"FORMAT_VERSION", Kind::Kind::kInt16, 0, 32767, 0, kPeriphFormatVersion, 0});
+    n.params.push_back({"FORMAT_VERSION", ParamKind::kInt16, 0, 32767, 0, kPeriphFormatVersion, 0});
     // [periph-par] CAN_NODE: "Value of 0 requests any ID from a DNA server"; default
     // HAL_CAN_DEFAULT_NODE_ID (0 on the boards without a fixed one). Stored as AP_Int16.
-    n.params.push_back({"CAN_NODE", Kind::Kind::kInt16, 0, 127, 0, 0, 0});
+    n.params.push_back({"CAN_NODE", ParamKind::kInt16, 0, 127, 0, 0, 0});
     return n;
   };
 
   // 33 characters, as the universal board's "org.ardupilot.ap_periph_universal" [periph-brd].
-  FwNode imu = periph_node(FwRole::kImu, kRoleApPeriphImu, "AXBEMU_periph_imu_1");
+  FirmwareNode imu = periph_node(FwRole::kImu, kRoleApPeriphImu, "AXBEMU_periph_imu_1");
   // [periph-main] INS_SAMPLE_RATE: firmware default 0 (no IMU thread, no RawIMU); the emulated
   // rig comes commissioned with its IMU rate.
-  imu.params.push_back({"INS_SAMPLE_RATE", Kind::Kind::kInt16, 0, 1000, 0,
-                        static_cast<std::int64_t>(std::lround(params_.imu_rate_hz)), 0});
-  fw_nodes_.push_back(std::move(imu));
+  imu.params.push_back({"INS_SAMPLE_RATE", ParamKind::kInt16, 0, 1000, 0,
+                        static_cast<std::int64_t>(std::lround(ctx_.params.imu_rate_hz)), 0});
+  nodes_.push_back(std::move(imu));
   if (options_.profile == NodeProfile::kApPeriph) {
-    FwNode esc = periph_node(FwRole::kPeriphEsc, kRoleApPeriphEsc, "AXBEMU_periph_esc_1");
+    FirmwareNode esc = periph_node(FwRole::kPeriphEsc, kRoleApPeriphEsc, "AXBEMU_periph_esc_1");
     // Output n drives motor n-1. The firmware default is RCIN n ([periph-rc] rcout_init()); the
     // emulated rig comes commissioned: OUTn_FUNCTION = Motor(esc index + 1), i.e. 33 + the
     // RawCommand index configured for that motor (can.esc_indices).
-    for (int k = 0; k < params_.esc_count; ++k) {
+    for (int k = 0; k < ctx_.params.esc_count; ++k) {
       const auto kk = static_cast<std::size_t>(k);
-      esc.params.push_back({"OUT" + std::to_string(k + 1) + "_FUNCTION", Kind::Kind::kInt16, 0, 200,
-                            kFunctionRcin1 + k, kFunctionMotor1 + params_.esc_indices[kk], 0});
+      esc.params.push_back({"OUT" + std::to_string(k + 1) + "_FUNCTION", ParamKind::kInt16, 0, 200,
+                            kFunctionRcin1 + k, kFunctionMotor1 + ctx_.params.esc_indices[kk], 0});
     }
     // [periph-par2] ESC_CMD_TIMO default 200 ms, range 0-10000, "To disable zeroing of outputs
     // in event of CAN loss, use 0"; ESC_TELEM_RATE default AP_PERIPH_ESC_TELEM_RATE_DEFAULT
     // 50 Hz (RebootRequired).
-    esc.params.push_back({"ESC_CMD_TIMO", Kind::Kind::kInt16, 0, 10000, 200, 200, 0});
-    esc.params.push_back({"ESC_TELEM_RATE", Kind::Kind::kInt16, 0, 1000, 50, 50, 0});
-    fw_nodes_.push_back(std::move(esc));
+    esc.params.push_back({"ESC_CMD_TIMO", ParamKind::kInt16, 0, 10000, 200, 200, 0});
+    esc.params.push_back({"ESC_TELEM_RATE", ParamKind::kInt16, 0, 1000, 50, 50, 0});
+    nodes_.push_back(std::move(esc));
   } else {
-    for (int k = 0; k < params_.esc_count; ++k) {
+    for (int k = 0; k < ctx_.params.esc_count; ++k) {
       const auto kk = static_cast<std::size_t>(k);
-      FwNode n;
+      FirmwareNode n;
       n.role = FwRole::kAm32Esc;
       n.motor = k;
       n.role_byte = static_cast<std::uint8_t>(kRoleAm32EscBase + k);
@@ -228,21 +229,21 @@ void EmulatedRigNodes::fw_setup(std::uint64_t seed) {
       // ESC_INDEX: firmware default 0; the emulated rig comes commissioned, ESC k with the
       // RawCommand index of motor k (can.esc_indices).
       n.params = {
-          {"CAN_NODE", Kind::Kind::kUint8, 0, 127, 0, 0, 0},
-          {"ESC_INDEX", Kind::Kind::kUint8, 0, 32, 0, params_.esc_indices[kk], 0},
-          {"TELEM_RATE", Kind::Kind::kUint8, 0, 200, 25, 25, 0},
-          {"DEBUG_RATE", Kind::Kind::kUint8, 0, 200, 0, 0, 0},
-          {"REQUIRE_ARMING", Kind::Kind::kBool, 0, 1, 1, 1, 0},
-          {"REQUIRE_ZERO_THROTTLE", Kind::Kind::kBool, 0, 1, 1, 1, 0},
-          {"MOTOR_KV", Kind::Kind::kUint16, 20, 10220, 2000, 2000, 0},
-          {"MOTOR_POLES", Kind::Kind::kUint8, 2, 64, 14, 14, 0},
+          {"CAN_NODE", ParamKind::kUint8, 0, 127, 0, 0, 0},
+          {"ESC_INDEX", ParamKind::kUint8, 0, 32, 0, ctx_.params.esc_indices[kk], 0},
+          {"TELEM_RATE", ParamKind::kUint8, 0, 200, 25, 25, 0},
+          {"DEBUG_RATE", ParamKind::kUint8, 0, 200, 0, 0, 0},
+          {"REQUIRE_ARMING", ParamKind::kBool, 0, 1, 1, 1, 0},
+          {"REQUIRE_ZERO_THROTTLE", ParamKind::kBool, 0, 1, 1, 1, 0},
+          {"MOTOR_KV", ParamKind::kUint16, 20, 10220, 2000, 2000, 0},
+          {"MOTOR_POLES", ParamKind::kUint8, 2, 64, 14, 14, 0},
       };
-      fw_nodes_.push_back(std::move(n));
+      nodes_.push_back(std::move(n));
     }
   }
-  for (auto& n : fw_nodes_) {
+  for (auto& n : nodes_) {
     n.seed = (seed ^ 0xA5A5F00DULL) * 0x9E3779B97F4A7C15ULL + n.role_byte;
-    if (!(options_.keep_powered && fw_restore(n))) fw_boot(n, start_us_);
+    if (!(options_.keep_powered && restore(n))) boot(n, ctx_.start_us);
   }
 }
 
@@ -250,7 +251,7 @@ namespace {
 
 // What a board's RAM holds after a boot, and what a restored board starts with besides its
 // node ID, uptime and parameters: safety on, outputs 0, not armed, no command seen.
-void reset_outputs(EmulatedRigNodes::FwNode& n, std::uint64_t now_us) {
+void reset_outputs(FirmwareNode& n, std::uint64_t now_us) {
   n.reboot_at_us = std::numeric_limits<std::uint64_t>::max();
   n.commands_since_status = 0;
   // [periph-rc] rcout_init(): "start up with safety enabled"; telemetry period from
@@ -290,7 +291,7 @@ std::uint64_t sensor_deadline(std::uint64_t from_us, std::uint64_t uptime_us,
 
 // The IMU board's sensor tasks, on their fixed phases from its boot (uptime `uptime_us` at
 // `from_us`): at a boot, and for a board restored as running.
-void schedule_sensors(EmulatedRigNodes::FwNode& n, std::uint64_t from_us, std::uint64_t uptime_us) {
+void schedule_sensors(FirmwareNode& n, std::uint64_t from_us, std::uint64_t uptime_us) {
   n.next_mag_us = sensor_deadline(from_us, uptime_us, kMagPeriodUs, kMagPhaseUs);
   n.next_baro_us = sensor_deadline(from_us, uptime_us, kBaroPeriodUs, kBaroPhaseUs);
   n.next_gnss_us = sensor_deadline(from_us, uptime_us, kGnssPeriodUs, kGnssPhaseUs);
@@ -337,7 +338,7 @@ periph::Fix2 board_fix(std::uint64_t uptime_us) {
 // [periph-mag], [periph-baro], [periph-gps] canard_broadcast(..., CANARD_TRANSFER_PRIORITY_LOW).
 // Stack buffers only.
 template <class Send>
-void periph_sensors(EmulatedRigNodes::FwNode& n, std::uint64_t now_us, bool on_bus, Send&& send) {
+void periph_sensors(FirmwareNode& n, std::uint64_t now_us, bool on_bus, Send&& send) {
   const auto payload = [](const auto& buffer, std::optional<std::size_t> size) {
     return std::span<const std::uint8_t>(buffer.data(), size.value_or(0));
   };
@@ -385,7 +386,7 @@ std::uint64_t unix_ms_at(const EmulatorOptions& options, std::uint64_t start_us,
 
 }  // namespace
 
-void EmulatedRigNodes::fw_write_power(const FwNode& n, std::uint64_t now_us) {
+void FirmwareNodes::write_power(const FirmwareNode& n, std::uint64_t now_us) {
   (void)now_us;
   std::vector<std::pair<std::string, std::int64_t>> record;
   record.reserve(n.params.size() + 3);
@@ -396,7 +397,7 @@ void EmulatedRigNodes::fw_write_power(const FwNode& n, std::uint64_t now_us) {
   store_->set_all(n.unique_id, record);
 }
 
-bool EmulatedRigNodes::fw_restore(FwNode& n) {
+bool FirmwareNodes::restore(FirmwareNode& n) {
   const auto boot_ms = store_->get(n.unique_id, kRecordBoot);
   if (!boot_ms || *boot_ms < 0) return false;
   // RAM as the last command left it: each parameter's RAM value, else its flash.
@@ -410,7 +411,7 @@ bool EmulatedRigNodes::fw_restore(FwNode& n) {
   // an offset so that a small start_us cannot underflow.
   const std::uint64_t boot_us = n.boot_unix_ms * 1000U;
   n.uptime_base_us = options_.wall_clock_us > boot_us ? options_.wall_clock_us - boot_us : 0;
-  n.boot_us = start_us_;
+  n.boot_us = ctx_.start_us;
   n.tx.reset();
   n.allocation.reset();
   n.anonymous_tid = 0;
@@ -423,53 +424,52 @@ bool EmulatedRigNodes::fw_restore(FwNode& n) {
   } else {
     // Still without one: it keeps asking.
     n.allocation.emplace(dronecan::AllocationClientConfig{n.unique_id, 0, n.seed + n.restarts},
-                         start_us_);
+                         ctx_.start_us);
   }
   if (n.role == FwRole::kAm32Esc) {
     n.mode = dronecan::NodeStatus::kModeOperational;
-    n.next_1hz_us = next_phase(start_us_, n.uptime_base_us, kSecondUs);
+    n.next_1hz_us = next_phase(ctx_.start_us, n.uptime_base_us, kSecondUs);
     const std::int64_t rate = n.get("TELEM_RATE");
-    n.next_telem_us = rate > 0 ? next_phase(start_us_, n.uptime_base_us,
+    n.next_telem_us = rate > 0 ? next_phase(ctx_.start_us, n.uptime_base_us,
                                             kSecondUs / static_cast<std::uint64_t>(rate))
-                               : start_us_;
+                               : ctx_.start_us;
   } else {
     // [periph-can] process1HzTasks() at every whole second of uptime from 1 s on; it has set
     // OPERATIONAL after its first run.
     n.mode = n.uptime_base_us >= kSecondUs ? dronecan::NodeStatus::kModeOperational
                                            : dronecan::NodeStatus::kModeInitialization;
     n.next_1hz_us = n.uptime_base_us < kSecondUs
-                        ? start_us_ + (kSecondUs - n.uptime_base_us)
-                        : next_phase(start_us_, n.uptime_base_us, kSecondUs);
+                        ? ctx_.start_us + (kSecondUs - n.uptime_base_us)
+                        : next_phase(ctx_.start_us, n.uptime_base_us, kSecondUs);
     // The IMU thread runs if it was started at the board's boot.
     n.imu_thread = store_->get(n.unique_id, kRecordImuThread).value_or(0) != 0;
     n.periph_vendor_code = n.uptime_base_us >= kSecondUs ? kPeriphFreeMemoryCapped : 0;
-    schedule_sensors(n, start_us_, n.uptime_base_us);
+    schedule_sensors(n, ctx_.start_us, n.uptime_base_us);
   }
-  reset_outputs(n, start_us_);
+  reset_outputs(n, ctx_.start_us);
   n.restored = true;
-  ++counters_.restored;
-  fw_write_power(n, start_us_);
+  ++ctx_.counters.restored;
+  write_power(n, ctx_.start_us);
   return true;
 }
 
-void EmulatedRigNodes::fw_restart(FwNode& n, std::uint64_t now_us) {
+void FirmwareNodes::restart(FirmwareNode& n, std::uint64_t now_us) {
   ++n.restarts;
-  ++counters_.restarts;
-  fw_boot(n, now_us);
+  ++ctx_.counters.restarts;
+  boot(n, now_us);
 }
 
-void EmulatedRigNodes::fw_boot(FwNode& n, std::uint64_t now_us) {
+void FirmwareNodes::boot(FirmwareNode& n, std::uint64_t now_us) {
   n.boot_us = now_us;
   n.uptime_base_us = 0;
   n.restored = false;
-  n.boot_unix_ms = unix_ms_at(options_, start_us_, now_us);
+  n.boot_unix_ms = unix_ms_at(options_, ctx_.start_us, now_us);
   // RAM from flash: what was saved, else what the rig was commissioned with.
   for (auto& p : n.params) {
     p.value = store_->get(n.unique_id, p.name).value_or(p.commissioned);
     // [am32-can] load_settings(): a T_BOOL or T_UINT8 setting out of its range is reset to its
     // default at boot.
-    if (n.role == FwRole::kAm32Esc &&
-        (p.kind == Kind::Kind::kUint8 || p.kind == Kind::Kind::kBool) &&
+    if (n.role == FwRole::kAm32Esc && (p.kind == ParamKind::kUint8 || p.kind == ParamKind::kBool) &&
         (p.value < p.min || p.value > p.max)) {
       p.value = p.firmware_default;
     }
@@ -521,7 +521,7 @@ void EmulatedRigNodes::fw_boot(FwNode& n, std::uint64_t now_us) {
     schedule_sensors(n, now_us, 0);
   }
   reset_outputs(n, now_us);
-  fw_write_power(n, now_us);
+  write_power(n, now_us);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -555,7 +555,7 @@ std::int64_t union_integer(const dronecan::ParamValue& v) {
 }
 
 // [periph-can] handle_get_node_info(), [am32-can] handle_GetNodeInfo(): the encoded response.
-std::size_t node_info(const EmulatedRigNodes::FwNode& n, const dronecan::NodeStatus& status,
+std::size_t node_info(const FirmwareNode& n, const dronecan::NodeStatus& status,
                       std::span<std::uint8_t> buffer) {
   dronecan::GetNodeInfoResponse r;
   r.status = status;
@@ -568,7 +568,7 @@ std::size_t node_info(const EmulatedRigNodes::FwNode& n, const dronecan::NodeSta
 }
 
 // [am32-can] set_input(): the arming gate.
-void am32_set_input(EmulatedRigNodes::FwNode& n, std::int16_t input) {
+void am32_set_input(FirmwareNode& n, std::int16_t input) {
   const bool require_arming = n.get("REQUIRE_ARMING") != 0;
   const bool require_zero = n.get("REQUIRE_ZERO_THROTTLE") != 0;
   if (!n.armed && input != 0 && require_arming && n.dronecan_armed && !require_zero) {
@@ -580,101 +580,100 @@ void am32_set_input(EmulatedRigNodes::FwNode& n, std::int16_t input) {
 
 }  // namespace
 
-void EmulatedRigNodes::fw_take(std::uint64_t now_us) {
-  auto& frames = rx_frames_;
-  for (;;) {
-    const std::size_t count = bus_.receive(frames);
-    for (std::size_t i = 0; i < count; ++i) {
-      const auto result = fw_rx_->push(frames[i]);
-      if (result.status != dronecan::RxStatus::kTransfer) continue;
-      const auto& t = result.transfer;
-      if (t.kind == dronecan::TransferKind::kServiceRequest) {
-        for (auto& n : fw_nodes_) {
-          if (n.allocated() && n.node_id == t.destination_node) {
-            ++counters_.service_requests;
-            fw_on_service(n, t, now_us);
-            break;
-          }
-        }
-        continue;
-      }
-      if (t.kind == dronecan::TransferKind::kServiceResponse) continue;
-      if (t.data_type_id == dronecan::Allocation::kType.id) {
-        fw_allocation_quirk(t, now_us);
-        dronecan::Allocation msg;
-        if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-          ++counters_.decode_errors;
-          continue;
-        }
-        for (auto& n : fw_nodes_) {
-          if (n.allocated() || !n.allocation) continue;
-          // The node's own clock, as for RawCommand below (AP_Periph's allocation handler
-          // reads AP_HAL::millis()).
-          n.allocation->on_allocation(msg, t.source_node, now_us);
-          if (const auto id = n.allocation->node_id()) {
-            n.node_id = *id;
-            n.tx.emplace(*id);
-            fw_write_power(n, now_us);
-          }
-        }
-      } else if (t.data_type_id == params_.ids.raw_command) {
-        dronecan::RawCommand msg;
-        if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-          ++counters_.decode_errors;
-          continue;
-        }
-        ++counters_.commands;
-        // Stamped with the node's own clock as it handles the command, as the firmware does
-        // (AP_Periph handle_esc_rawcommand(): last_esc_raw_command_ms = AP_HAL::millis()), not
-        // with the frame's receive time: on a real bus that can be later than this step's now,
-        // and ESC_CMD_TIMO's unsigned age then wrapped and zeroed the outputs (seen over vcan:
-        // both outputs at zero for ~25 ms every 0.15-0.3 s).
-        fw_on_raw_command(msg, now_us);
-      } else if (t.data_type_id == dronecan::ArmingStatus::kType.id) {
-        dronecan::ArmingStatus msg;
-        if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-          ++counters_.decode_errors;
-          continue;
-        }
-        for (auto& n : fw_nodes_) {
-          if (n.role != FwRole::kAm32Esc) continue;  // AP_Periph: soft-armed only, see the doc
-          // [am32-can] handle_ArmingStatus(): taken with or without a node ID (the frame
-          // filter accepts it), zero input on disarm once commands have come.
-          n.dronecan_armed = msg.status == dronecan::ArmingStatus::kStatusFullyArmed;
-          if (!n.dronecan_armed && n.get("REQUIRE_ARMING") != 0 && n.last_raw_command_us != 0) {
-            am32_set_input(n, 0);
-          }
-        }
-      } else if (t.data_type_id == dronecan::SafetyState::kType.id) {
-        dronecan::SafetyState msg;
-        if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-          ++counters_.decode_errors;
-          continue;
-        }
-        for (auto& n : fw_nodes_) {
-          // [periph-can] onTransferReceived(): nothing but Allocation without a node ID;
-          // [periph-rc] rcout_handle_safety_state(): 255 is safety off, anything else on. The
-          // state is kept when SafetyState stops coming (no timeout).
-          if (n.role != FwRole::kPeriphEsc || !n.allocated()) continue;
-          n.safety_off = msg.status == dronecan::SafetyState::kStatusSafetyOff;
-          n.new_data = true;
-        }
-      }
-    }
-    if (count < frames.size()) break;
-  }
-  fw_rx_->expire(now_us);
+void FirmwareNodes::take(std::uint64_t now_us) {
+  ctx_.bus.receive([&](const can::CanFrame& frame) {
+    const auto result = rx_.push(frame);
+    if (result.status == dronecan::RxStatus::kTransfer) on_transfer(result.transfer, now_us);
+  });
+  rx_.expire(now_us);
 }
 
-void EmulatedRigNodes::fw_on_raw_command(const dronecan::RawCommand& msg, std::uint64_t now_us) {
-  for (auto& n : fw_nodes_) {
+void FirmwareNodes::on_transfer(const dronecan::RxTransfer& t, std::uint64_t now_us) {
+  if (t.kind == dronecan::TransferKind::kServiceRequest) {
+    for (auto& n : nodes_) {
+      if (n.allocated() && n.node_id == t.destination_node) {
+        ++ctx_.counters.service_requests;
+        on_service(n, t, now_us);
+        return;
+      }
+    }
+    return;
+  }
+  if (t.kind == dronecan::TransferKind::kServiceResponse) return;
+  if (t.data_type_id == dronecan::Allocation::kType.id) {
+    allocation_quirk(t, now_us);
+    if (dronecan::Allocation msg; decoded(t, msg)) on_allocation(msg, t.source_node, now_us);
+  } else if (t.data_type_id == ctx_.params.ids.raw_command) {
+    dronecan::RawCommand msg;
+    if (!decoded(t, msg)) return;
+    ++ctx_.counters.commands;
+    // Stamped with the node's own clock as it handles the command, as the firmware does
+    // (AP_Periph handle_esc_rawcommand(): last_esc_raw_command_ms = AP_HAL::millis()), not
+    // with the frame's receive time: on a real bus that can be later than this step's now,
+    // and ESC_CMD_TIMO's unsigned age then wrapped and zeroed the outputs (seen over vcan:
+    // both outputs at zero for ~25 ms every 0.15-0.3 s).
+    on_raw_command(msg, now_us);
+  } else if (t.data_type_id == dronecan::ArmingStatus::kType.id) {
+    if (dronecan::ArmingStatus msg; decoded(t, msg)) on_arming_status(msg);
+  } else if (t.data_type_id == dronecan::SafetyState::kType.id) {
+    if (dronecan::SafetyState msg; decoded(t, msg)) on_safety_state(msg);
+  }
+}
+
+template <class Msg>
+bool FirmwareNodes::decoded(const dronecan::RxTransfer& t, Msg& msg) {
+  if (dronecan::decode(t.payload, msg) == dronecan::DecodeStatus::kOk) return true;
+  ++ctx_.counters.decode_errors;
+  return false;
+}
+
+void FirmwareNodes::on_allocation(const dronecan::Allocation& msg, std::uint8_t source,
+                                  std::uint64_t now_us) {
+  for (auto& n : nodes_) {
+    if (n.allocated() || !n.allocation) continue;
+    // The node's own clock, as for RawCommand (AP_Periph's allocation handler reads
+    // AP_HAL::millis()).
+    n.allocation->on_allocation(msg, source, now_us);
+    if (const auto id = n.allocation->node_id()) {
+      n.node_id = *id;
+      n.tx.emplace(*id);
+      write_power(n, now_us);
+    }
+  }
+}
+
+void FirmwareNodes::on_arming_status(const dronecan::ArmingStatus& msg) {
+  for (auto& n : nodes_) {
+    if (n.role != FwRole::kAm32Esc) continue;  // AP_Periph: soft-armed only, see the doc
+    // [am32-can] handle_ArmingStatus(): taken with or without a node ID (the frame
+    // filter accepts it), zero input on disarm once commands have come.
+    n.dronecan_armed = msg.status == dronecan::ArmingStatus::kStatusFullyArmed;
+    if (!n.dronecan_armed && n.get("REQUIRE_ARMING") != 0 && n.last_raw_command_us != 0) {
+      am32_set_input(n, 0);
+    }
+  }
+}
+
+void FirmwareNodes::on_safety_state(const dronecan::SafetyState& msg) {
+  for (auto& n : nodes_) {
+    // [periph-can] onTransferReceived(): nothing but Allocation without a node ID;
+    // [periph-rc] rcout_handle_safety_state(): 255 is safety off, anything else on. The
+    // state is kept when SafetyState stops coming (no timeout).
+    if (n.role != FwRole::kPeriphEsc || !n.allocated()) continue;
+    n.safety_off = msg.status == dronecan::SafetyState::kStatusSafetyOff;
+    n.new_data = true;
+  }
+}
+
+void FirmwareNodes::on_raw_command(const dronecan::RawCommand& msg, std::uint64_t now_us) {
+  for (auto& n : nodes_) {
     if (n.role == FwRole::kPeriphEsc) {
       if (!n.allocated()) continue;
       // [periph-rc] rcout_esc(): channel i < min(len, 32) sets every output whose function is
       // Motor(i+1), "MAX(0,rc[i])" (no reversal); outputs of higher indices keep their value.
       // [periph-can] handle_esc_rawcommand(): last_esc_num_channels, last_esc_raw_command_ms.
       const std::int64_t channels = std::min<std::int64_t>(msg.cmd_count, kPeriphMotorMax);
-      for (int k = 0; k < params_.esc_count; ++k) {
+      for (int k = 0; k < ctx_.params.esc_count; ++k) {
         const std::int64_t index = n.output_index[static_cast<std::size_t>(k)];
         if (index < 0 || index >= channels) continue;
         n.output[static_cast<std::size_t>(k)] =
@@ -699,22 +698,22 @@ void EmulatedRigNodes::fw_on_raw_command(const dronecan::RawCommand& msg, std::u
 // ---------------------------------------------------------------------------------------------
 // Services
 
-void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
-                                     std::uint64_t now_us) {
+void FirmwareNodes::on_service(FirmwareNode& n, const dronecan::RxTransfer& t,
+                               std::uint64_t now_us) {
   const bool am32 = n.role == FwRole::kAm32Esc;
   if (t.data_type_id == dronecan::GetNodeInfoRequest::kType.id) {
     std::array<std::uint8_t, dronecan::GetNodeInfoResponse::kMaxEncodedSize> buffer;
-    const auto size = node_info(n, fw_node_status(n, now_us), buffer);
-    fw_respond(n, t, dronecan::GetNodeInfoRequest::kType, std::span(buffer.data(), size), now_us);
+    const auto size = node_info(n, node_status(n, now_us), buffer);
+    respond(n, t, dronecan::GetNodeInfoRequest::kType, std::span(buffer.data(), size), now_us);
     return;
   }
   if (t.data_type_id == dronecan::GetSetRequest::kType.id) {
     dronecan::GetSetRequest req;
     if (dronecan::decode(t.payload, req) != dronecan::DecodeStatus::kOk) {
-      ++counters_.decode_errors;
+      ++ctx_.counters.decode_errors;
       return;  // both firmwares return on a decode error: no response
     }
-    FwParam* p = nullptr;
+    FirmwareParam* p = nullptr;
     const std::string_view name = req.name_view();
     if (!name.empty()) {
       if (am32 || name.size() <= kPeriphMaxNameSize) p = n.find(name);
@@ -731,33 +730,33 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
       p->value = static_cast<std::int16_t>(req.value.integer_value);
       n.params_changed(kFunctionMotor1);
       store_->set(n.unique_id, p->name, p->value);
-      fw_write_power(n, now_us);
+      write_power(n, now_us);
     } else if (set) {
       // [am32-can]: T_UINT8 stores integer_value cast to uint8, T_UINT16 to uint16, T_BOOL
       // boolean_value ? 1 : 0; no range check (load_settings() resets out-of-range T_UINT8 and
       // T_BOOL values at the next boot); in RAM until ExecuteOpcode save.
       const std::int64_t raw = union_integer(req.value);
       switch (p->kind) {
-        case Kind::Kind::kUint8:
+        case ParamKind::kUint8:
           p->value = static_cast<std::uint8_t>(raw);
           break;
-        case Kind::Kind::kUint16:
+        case ParamKind::kUint16:
           p->value = static_cast<std::uint16_t>(raw);
           break;
-        case Kind::Kind::kBool:
+        case ParamKind::kBool:
           p->value = (raw & 0xFF) != 0 ? 1 : 0;
           break;
-        case Kind::Kind::kInt16:
+        case ParamKind::kInt16:
           p->value = static_cast<std::int16_t>(raw);
           break;
       }
       n.params_changed(kFunctionMotor1);
-      fw_write_power(n, now_us);
+      write_power(n, now_us);
     }
     dronecan::GetSetResponse r;  // all empty: "no such parameter"
     if (p != nullptr) {
       r.set_name(p->name);
-      if (p->kind == Kind::Kind::kBool) {
+      if (p->kind == ParamKind::kBool) {
         r.value = dronecan::ParamValue::boolean(p->value != 0);
         r.default_value = dronecan::ParamValue::boolean(p->firmware_default != 0);
       } else {
@@ -771,72 +770,72 @@ void EmulatedRigNodes::fw_on_service(FwNode& n, const dronecan::RxTransfer& t,
           r.min_value.integer_value = p->min;
         }
       }
-      if (!am32 && p->kind == Kind::Kind::kBool) r.default_value = {};
+      if (!am32 && p->kind == ParamKind::kBool) r.default_value = {};
     }
     std::array<std::uint8_t, dronecan::GetSetResponse::kMaxEncodedSize> buffer;
     const auto size = dronecan::encode(r, buffer);
-    fw_respond(n, t, dronecan::GetSetRequest::kType, std::span(buffer.data(), size.value_or(0)),
-               now_us);
+    respond(n, t, dronecan::GetSetRequest::kType, std::span(buffer.data(), size.value_or(0)),
+            now_us);
     return;
   }
   if (t.data_type_id == dronecan::ExecuteOpcodeRequest::kType.id) {
     dronecan::ExecuteOpcodeRequest req;
     if (dronecan::decode(t.payload, req) != dronecan::DecodeStatus::kOk) {
-      ++counters_.decode_errors;
+      ++ctx_.counters.decode_errors;
       return;
     }
     dronecan::ExecuteOpcodeResponse r;
     if (!am32) {
       // [periph-can] handle_param_executeopcode(): erase restores every default; any opcode is
       // answered ok (a set was saved already, so save has nothing left to do).
-      if (req.opcode == dronecan::ExecuteOpcodeRequest::kOpcodeErase) fw_erase(n);
+      if (req.opcode == dronecan::ExecuteOpcodeRequest::kOpcodeErase) erase(n);
       r.ok = true;
     } else {
       // [am32-can] handle_param_ExecuteOpcode(): save and erase only when safe_to_write_settings()
       // (!running || newinput == 0); other opcodes are not ok.
       const bool safe = !(n.armed && n.last_can_input != 0);
       if (req.opcode == dronecan::ExecuteOpcodeRequest::kOpcodeErase && safe) {
-        fw_erase(n);
+        erase(n);
         r.ok = true;
       } else if (req.opcode == dronecan::ExecuteOpcodeRequest::kOpcodeSave && safe) {
-        fw_save(n);
+        save(n);
         r.ok = true;
       }
     }
     std::array<std::uint8_t, dronecan::ExecuteOpcodeResponse::kMaxEncodedSize> buffer;
     const auto size = dronecan::encode(r, buffer);
-    fw_respond(n, t, dronecan::ExecuteOpcodeRequest::kType,
-               std::span(buffer.data(), size.value_or(0)), now_us);
+    respond(n, t, dronecan::ExecuteOpcodeRequest::kType, std::span(buffer.data(), size.value_or(0)),
+            now_us);
     return;
   }
   if (t.data_type_id == dronecan::RestartNodeRequest::kType.id) {
     dronecan::RestartNodeRequest req;
     if (dronecan::decode(t.payload, req) != dronecan::DecodeStatus::kOk) {
-      ++counters_.decode_errors;
+      ++ctx_.counters.decode_errors;
       return;
     }
     // Neither firmware checks the magic number (the DSDL says a node should): AP_Periph answers
     // ok and reboots 1 s later ([periph-can] onTransferReceived(), can_update()); AM32 turns
     // its outputs off and resets at once, without an answer ([am32-can] handle_RestartNode()).
     if (am32) {
-      fw_restart(n, now_us);
+      restart(n, now_us);
       return;
     }
     dronecan::RestartNodeResponse r;
     r.ok = true;
     std::array<std::uint8_t, dronecan::RestartNodeResponse::kMaxEncodedSize> buffer;
     const auto size = dronecan::encode(r, buffer);
-    fw_respond(n, t, dronecan::RestartNodeRequest::kType,
-               std::span(buffer.data(), size.value_or(0)), now_us);
+    respond(n, t, dronecan::RestartNodeRequest::kType, std::span(buffer.data(), size.value_or(0)),
+            now_us);
     n.reboot_at_us = now_us + kPeriphRebootDelayUs;
   }
 }
 
-void EmulatedRigNodes::fw_save(FwNode& n) {
+void FirmwareNodes::save(FirmwareNode& n) {
   for (const auto& p : n.params) store_->set(n.unique_id, p.name, p.value);
 }
 
-void EmulatedRigNodes::fw_erase(FwNode& n) {
+void FirmwareNodes::erase(FirmwareNode& n) {
   // AP_Periph: StorageManager::erase() and the defaults; AM32: the default block written to
   // flash and loaded (the CAN settings, 0xFF there, reset to their defaults by load_settings()).
   for (auto& p : n.params) {
@@ -844,33 +843,33 @@ void EmulatedRigNodes::fw_erase(FwNode& n) {
   }
   n.params_changed(kFunctionMotor1);
   for (const auto& p : n.params) store_->set(n.unique_id, p.name, p.value);
-  fw_write_power(n, 0);
+  write_power(n, 0);
 }
 
 // ---------------------------------------------------------------------------------------------
 // Per step
 
-void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
-  const double t = session_s(now_us);
+void FirmwareNodes::update(std::uint64_t now_us) {
+  const double t = ctx_.session_s(now_us);
   for (std::size_t target = 0; target < 2; ++target) {
-    if (restart_done_[target] || t < faults_.node_restart_at_s[target]) continue;
+    if (restart_done_[target] || t < ctx_.faults.node_restart_at_s[target]) continue;
     restart_done_[target] = true;
-    for (auto& n : fw_nodes_) {
+    for (auto& n : nodes_) {
       if ((n.role == FwRole::kImu) != (target == 0)) continue;
-      fw_restart(n, now_us);
+      restart(n, now_us);
     }
   }
   // power-cycle@T: every board loses power and boots (RAM lost, flash kept).
-  if (!power_cycle_done_ && t >= faults_.power_cycle_at_s) {
+  if (!power_cycle_done_ && t >= ctx_.faults.power_cycle_at_s) {
     power_cycle_done_ = true;
-    for (auto& n : fw_nodes_) fw_restart(n, now_us);
+    for (auto& n : nodes_) restart(n, now_us);
   }
-  for (auto& n : fw_nodes_) {
-    if (now_us >= n.reboot_at_us) fw_restart(n, now_us);
+  for (auto& n : nodes_) {
+    if (now_us >= n.reboot_at_us) restart(n, now_us);
   }
   // Allocation requests: anonymous, one frame each ([periph-can] can_do_dna(), [am32-can]
   // request_DNA(), both at CANARD_TRANSFER_PRIORITY_LOW).
-  for (auto& n : fw_nodes_) {
+  for (auto& n : nodes_) {
     if (n.allocated() || !n.allocation) continue;
     const auto request = n.allocation->poll(now_us);
     if (!request) continue;
@@ -881,19 +880,19 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
         dronecan::Allocation::kType, dronecan::kPriorityLow, n.anonymous_tid++,
         std::span(buffer.data(), size.value_or(0)), now_us, frame);
     if (status != dronecan::SplitStatus::kOk) {
-      ++counters_.tx_failures;
+      ++ctx_.counters.tx_failures;
       continue;
     }
-    ++counters_.allocation_requests;
+    ++ctx_.counters.allocation_requests;
     std::array<can::CanFrame, 1> one{frame};
-    emit(one, 1);
+    ctx_.bus.emit(one, 1);
     // On a real bus the other allocatees hear it too (they share one endpoint here): rule C,
     // "Allocation request from another allocatee" resets their exchange.
-    for (auto& other : fw_nodes_) {
+    for (auto& other : nodes_) {
       if (&other == &n || other.allocated() || !other.allocation) continue;
       other.allocation->on_allocation(*request, 0, now_us);
     }
-    // ... and the allocated AP_Periph boards answer it (fw_allocation_quirk()).
+    // ... and the allocated AP_Periph boards answer it (allocation_quirk()).
     dronecan::RxTransfer heard;
     heard.data_type_id = dronecan::Allocation::kType.id;
     heard.kind = dronecan::TransferKind::kAnonymousMessage;
@@ -901,10 +900,10 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
     heard.priority = dronecan::kPriorityLow;
     heard.transfer_id = static_cast<std::uint8_t>((n.anonymous_tid - 1U) & 31U);
     heard.frame_count = 1;
-    fw_allocation_quirk(heard, now_us);
+    allocation_quirk(heard, now_us);
   }
   // The ESCs.
-  for (auto& n : fw_nodes_) {
+  for (auto& n : nodes_) {
     if (n.role == FwRole::kPeriphEsc) {
       // [periph-rc] rcout_update(): ESC_CMD_TIMO (negative taken as 0, 0: never) zeroes the
       // outputs once, until commands come again.
@@ -914,7 +913,7 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
         n.output.fill(0);
         n.last_num_channels = 0;
         n.new_data = true;
-        ++counters_.command_timeouts;
+        ++ctx_.counters.command_timeouts;
       }
     } else if (n.role == FwRole::kAm32Esc && n.allocated()) {
       // [am32-can] DroneCAN_update(), only once the node has its ID: the 250 ms command
@@ -926,7 +925,7 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
       if (n.last_raw_command_us != 0 && now_us - n.last_raw_command_us > kAm32CommandTimeoutUs) {
         n.last_raw_command_us = 0;
         am32_set_input(n, 0);
-        ++counters_.command_timeouts;
+        ++ctx_.counters.command_timeouts;
       }
       n.input_set = true;
     }
@@ -947,11 +946,11 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
       }
     }
   }
-  for (int k = 0; k < params_.esc_count; ++k) {
+  for (int k = 0; k < ctx_.params.esc_count; ++k) {
     const auto kk = static_cast<std::size_t>(k);
     std::int16_t wanted = 0;  // what the firmware was told
     std::int16_t out = 0;     // what reaches the motor
-    for (const auto& n : fw_nodes_) {
+    for (const auto& n : nodes_) {
       if (n.role == FwRole::kPeriphEsc) {
         wanted = n.output[kk];
         out = n.safety_off ? n.output[kk] : std::int16_t{0};
@@ -960,22 +959,21 @@ void EmulatedRigNodes::fw_update(std::uint64_t now_us) {
         out = n.armed && n.input_set ? n.last_can_input : std::int16_t{0};
       }
     }
-    if (t >= faults_.esc_refuse_at_s[params_.esc_indices[kk]]) out = 0;
-    if (wanted != 0 && out == 0) ++counters_.refused_commands;
-    commanded_[kk] = wanted;
-    applied_[kk] = out;
+    if (t >= ctx_.faults.esc_refuse_at_s[ctx_.params.esc_indices[kk]]) out = 0;
+    if (wanted != 0 && out == 0) ++ctx_.counters.refused_commands;
+    ctx_.applied[kk] = out;
   }
-  rig_.command(applied_);
+  ctx_.rig.command(ctx_.applied);
 }
 
-dronecan::NodeStatus EmulatedRigNodes::fw_node_status(const FwNode& n, std::uint64_t now_us) const {
+dronecan::NodeStatus FirmwareNodes::node_status(const FirmwareNode& n, std::uint64_t now_us) const {
   dronecan::NodeStatus s;
   const std::uint64_t since_boot = now_us > n.boot_us ? now_us - n.boot_us : 0;
   s.uptime_sec = static_cast<std::uint32_t>((n.uptime_base_us + since_boot) / kSecondUs);
   s.mode = n.mode;
   const std::size_t target = n.role == FwRole::kImu ? 0U : 1U;
-  if (session_s(now_us) >= faults_.node_health_at_s[target]) {
-    s.health = faults_.node_health_level[target];
+  if (ctx_.session_s(now_us) >= ctx_.faults.node_health_at_s[target]) {
+    s.health = ctx_.faults.node_health_level[target];
   }
   // AM32: RawCommands since the last NodeStatus; AP_Periph: the free memory, capped at 65535
   // ([periph-can] node_status_send()), 0 until the first NodeStatus set it.
@@ -984,22 +982,22 @@ dronecan::NodeStatus EmulatedRigNodes::fw_node_status(const FwNode& n, std::uint
   return s;
 }
 
-void EmulatedRigNodes::fw_status(FwNode& n, std::uint64_t now_us) {
+void FirmwareNodes::send_node_status(FirmwareNode& n, std::uint64_t now_us) {
   if (n.role != FwRole::kAm32Esc) n.periph_vendor_code = kPeriphFreeMemoryCapped;
-  const dronecan::NodeStatus s = fw_node_status(n, now_us);
+  const dronecan::NodeStatus s = node_status(n, now_us);
   std::array<std::uint8_t, dronecan::NodeStatus::kMaxEncodedSize> buffer;
   const auto size = dronecan::encode(s, buffer);
   // [periph-can] node_status_send() and [am32-can] send_NodeStatus(): priority LOW.
-  fw_send(n, with_id(dronecan::NodeStatus::kType, params_.ids.node_status), dronecan::kPriorityLow,
-          std::span(buffer.data(), size.value_or(0)), now_us);
-  ++counters_.node_status;
+  send(n, with_id(dronecan::NodeStatus::kType, ctx_.params.ids.node_status), dronecan::kPriorityLow,
+       std::span(buffer.data(), size.value_or(0)), now_us);
+  ++ctx_.counters.node_status;
   if (n.role == FwRole::kAm32Esc) n.commands_since_status = 0;
 }
 
-void EmulatedRigNodes::fw_esc_status(FwNode& n, int motor, std::uint8_t esc_index,
-                                     std::uint64_t now_us) {
-  if (session_s(now_us) >= faults_.esc_silence_at_s[esc_index]) return;
-  dronecan::EscStatus msg = esc_status(rig_, motor, esc_index);
+void FirmwareNodes::send_esc_status(FirmwareNode& n, int motor, std::uint8_t esc_index,
+                                    std::uint64_t now_us) {
+  if (ctx_.session_s(now_us) >= ctx_.faults.esc_silence_at_s[esc_index]) return;
+  dronecan::EscStatus msg = esc_status(ctx_.rig, motor, esc_index);
   // The same synthetic sensor values as the static profile (the rig's thrust through the motor
   // model); power_rating_pct 0: AM32 leaves it 0, AP_Periph fills it only with extended
   // telemetry.
@@ -1007,33 +1005,34 @@ void EmulatedRigNodes::fw_esc_status(FwNode& n, int motor, std::uint8_t esc_inde
   // An ESC driving zero is not commutating: it measures no speed ([am32-can] send_ESCStatus()
   // reports e_rpm, which only commutation updates), so a refusing ESC says 0 rpm at once while
   // the rotor coasts down in the physics.
-  if (applied_[static_cast<std::size_t>(motor)] == 0) msg.rpm = 0;
-  fw_send(n, with_id(dronecan::EscStatus::kType, params_.ids.esc_status), dronecan::kPriorityLow,
-          Encoded(msg).payload(), now_us);
-  ++counters_.esc_status;
+  if (ctx_.applied[static_cast<std::size_t>(motor)] == 0) msg.rpm = 0;
+  send(n, with_id(dronecan::EscStatus::kType, ctx_.params.ids.esc_status), dronecan::kPriorityLow,
+       Encoded(msg).payload(), now_us);
+  ++ctx_.counters.esc_status;
 }
 
-void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
-  const double t = session_s(now_us);
-  for (auto& n : fw_nodes_) {
+void FirmwareNodes::publish_periodic(std::uint64_t now_us) {
+  const double t = ctx_.session_s(now_us);
+  for (auto& n : nodes_) {
     bool silent = false;
     if (n.role == FwRole::kImu) {
-      silent = t >= faults_.imu_silence_at_s;
+      silent = t >= ctx_.faults.imu_silence_at_s;
     } else if (n.role == FwRole::kAm32Esc) {
-      silent = t >= faults_.esc_silence_at_s[static_cast<std::size_t>(n.esc_index & 31)];
+      silent = t >= ctx_.faults.esc_silence_at_s[static_cast<std::size_t>(n.esc_index & 31)];
     } else {
       // The ESC board goes silent only when every ESC it carries is silenced.
-      silent = params_.esc_count > 0;
-      for (int k = 0; k < params_.esc_count; ++k) {
-        silent = silent &&
-                 t >= faults_.esc_silence_at_s[params_.esc_indices[static_cast<std::size_t>(k)]];
+      silent = ctx_.params.esc_count > 0;
+      for (int k = 0; k < ctx_.params.esc_count; ++k) {
+        silent =
+            silent &&
+            t >= ctx_.faults.esc_silence_at_s[ctx_.params.esc_indices[static_cast<std::size_t>(k)]];
       }
     }
     if (n.role != FwRole::kAm32Esc) {
       // [periph-can] process1HzTasks(): runs with or without a node ID; canard_broadcast()
       // refuses everything but Allocation until there is one.
       while (now_us >= n.next_1hz_us) {
-        if (n.allocated() && !silent) fw_status(n, now_us);
+        if (n.allocated() && !silent) send_node_status(n, now_us);
         n.mode = dronecan::NodeStatus::kModeOperational;
         n.next_1hz_us += kSecondUs;
       }
@@ -1041,7 +1040,7 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
     if (n.role == FwRole::kImu) {
       periph_sensors(n, now_us, n.allocated() && !silent,
                      [&](const dronecan::DataType& type, std::span<const std::uint8_t> payload) {
-                       fw_send(n, type, dronecan::kPriorityLow, payload, now_us);
+                       send(n, type, dronecan::kPriorityLow, payload, now_us);
                      });
     }
     if (!n.allocated()) continue;
@@ -1050,12 +1049,12 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
       // by one period (a node allocated late catches up on the missed ones, one per update).
       if (now_us >= n.next_1hz_us) {
         n.next_1hz_us += kSecondUs;
-        if (!silent) fw_status(n, now_us);
+        if (!silent) send_node_status(n, now_us);
       }
       const std::int64_t rate = n.get("TELEM_RATE");
       if (rate > 0 && now_us >= n.next_telem_us) {
         n.next_telem_us += kSecondUs / static_cast<std::uint64_t>(rate);
-        fw_esc_status(n, n.motor, static_cast<std::uint8_t>(n.esc_index & 31), now_us);
+        send_esc_status(n, n.motor, static_cast<std::uint8_t>(n.esc_index & 31), now_us);
       }
     } else if (n.role == FwRole::kPeriphEsc && n.new_data) {
       // [periph-rc] rcout_update(): only when new output data came (a RawCommand, a
@@ -1065,18 +1064,18 @@ void EmulatedRigNodes::fw_periodic(std::uint64_t now_us) {
       n.new_data = false;
       if (options_.esc_telemetry && now_us - n.last_telem_us >= n.telem_period_us) {
         n.last_telem_us = now_us;
-        for (int k = 0; k < params_.esc_count; ++k) {
+        for (int k = 0; k < ctx_.params.esc_count; ++k) {
           const std::int64_t index = n.output_index[static_cast<std::size_t>(k)];
           if (index < 0 || index >= kPeriphMotorMax) continue;
-          fw_esc_status(n, k, static_cast<std::uint8_t>(index), now_us);
+          send_esc_status(n, k, static_cast<std::uint8_t>(index), now_us);
         }
       }
     }
   }
 }
 
-void EmulatedRigNodes::fw_publish_imu(const devices::ImuSample& sample, std::uint64_t bus_us) {
-  for (auto& n : fw_nodes_) {
+bool FirmwareNodes::publish_imu(const devices::ImuSample& sample, std::uint64_t bus_us) {
+  for (auto& n : nodes_) {
     // [periph-main] no IMU thread unless INS_SAMPLE_RATE was non-zero at boot.
     if (n.role != FwRole::kImu || !n.imu_thread) continue;
     // The INS accumulates every sample until the thread's next imu.update() (delta angle and
@@ -1110,43 +1109,38 @@ void EmulatedRigNodes::fw_publish_imu(const devices::ImuSample& sample, std::uin
     n.accel_integral.fill(0.0);
     n.interval_s = 0.0;
     if (!n.allocated()) continue;
-    fw_send(n, with_id(dronecan::RawImu::kType, params_.ids.raw_imu), dronecan::kPriorityHigh,
-            Encoded(raw_imu(reading, 0)).payload(), bus_us);
-    ++counters_.raw_imu;
+    send(n, with_id(dronecan::RawImu::kType, ctx_.params.ids.raw_imu), dronecan::kPriorityHigh,
+         Encoded(raw_imu(reading, 0)).payload(), bus_us);
+    ++ctx_.counters.raw_imu;
   }
+  return true;
 }
 
 // ---------------------------------------------------------------------------------------------
 // Send
 
-void EmulatedRigNodes::fw_send(FwNode& n, const dronecan::DataType& type, std::uint8_t priority,
-                               std::span<const std::uint8_t> payload, std::uint64_t now_us) {
-  if (!n.tx) return;
-  const auto split = n.tx->send(type, priority, payload, now_us, fw_tx_frames_);
-  if (split.status != dronecan::SplitStatus::kOk) {
-    ++counters_.tx_failures;
-    return;
-  }
-  emit(fw_tx_frames_, split.frames);
+void FirmwareNodes::send(FirmwareNode& n, const dronecan::DataType& type, std::uint8_t priority,
+                         std::span<const std::uint8_t> payload, std::uint64_t now_us) {
+  if (n.tx) ctx_.bus.send(*n.tx, type, priority, payload, now_us);
 }
 
-void EmulatedRigNodes::fw_respond(FwNode& n, const dronecan::RxTransfer& request,
-                                  const dronecan::DataType& type,
-                                  std::span<const std::uint8_t> payload, std::uint64_t now_us) {
+void FirmwareNodes::respond(FirmwareNode& n, const dronecan::RxTransfer& request,
+                            const dronecan::DataType& type, std::span<const std::uint8_t> payload,
+                            std::uint64_t now_us) {
   if (!n.tx) return;
   // Both firmwares answer with the request's transfer ID and priority (canard_respond(),
   // canardRequestOrRespond(..., transfer->priority, CanardResponse, ...)).
   const auto split = n.tx->send_response(type, request.source_node, request.transfer_id,
-                                         request.priority, payload, now_us, fw_tx_frames_);
+                                         request.priority, payload, now_us, ctx_.bus.tx_frames());
   if (split.status != dronecan::SplitStatus::kOk) {
-    ++counters_.tx_failures;
+    ++ctx_.counters.tx_failures;
     return;
   }
-  ++counters_.service_responses;
-  emit(fw_tx_frames_, split.frames);
+  ++ctx_.counters.service_responses;
+  ctx_.bus.emit(ctx_.bus.tx_frames(), split.frames);
 }
 
-void EmulatedRigNodes::fw_allocation_quirk(const dronecan::RxTransfer& t, std::uint64_t now_us) {
+void FirmwareNodes::allocation_quirk(const dronecan::RxTransfer& t, std::uint64_t now_us) {
   // [periph-can] once a board has its node ID, shouldAcceptTransfer() and onTransferReceived()
   // switch on the data type ID alone, whatever the transfer kind: Allocation's ID 1 is
   // GetNodeInfo's, so the board takes the message for a GetNodeInfo request and
@@ -1160,35 +1154,40 @@ void EmulatedRigNodes::fw_allocation_quirk(const dronecan::RxTransfer& t, std::u
   // shouldAcceptTransfer(), onTransferReceived()) and handle_DNA_Allocation() returns once
   // allocated.
   if (t.frame_count > 1) return;
-  for (auto& n : fw_nodes_) {
+  for (auto& n : nodes_) {
     if (n.role == FwRole::kAm32Esc || !n.allocated() || !n.tx) continue;
-    if (session_s(now_us) >= faults_.imu_silence_at_s && n.role == FwRole::kImu) continue;
+    if (ctx_.session_s(now_us) >= ctx_.faults.imu_silence_at_s && n.role == FwRole::kImu) continue;
     std::array<std::uint8_t, dronecan::GetNodeInfoResponse::kMaxEncodedSize> buffer;
-    const auto size = node_info(n, fw_node_status(n, now_us), buffer);
+    const auto size = node_info(n, node_status(n, now_us), buffer);
     // The project's transmitter refuses destination 0 (the DSDL has no such response); the
     // firmware sends it. Split to a stand-in destination, then clear the destination field
     // (bits 8-14 of a service frame's ID; the transfer CRC does not cover the ID).
     const std::uint8_t destination = t.source_node;
     const std::uint8_t stand_in = destination != 0 ? destination : (n.node_id == 1 ? 2 : 1);
-    const auto split =
-        n.tx->send_response(dronecan::GetNodeInfoRequest::kType, stand_in, t.transfer_id,
-                            t.priority, std::span(buffer.data(), size), now_us, fw_tx_frames_);
+    const auto split = n.tx->send_response(
+        dronecan::GetNodeInfoRequest::kType, stand_in, t.transfer_id, t.priority,
+        std::span(buffer.data(), size), now_us, ctx_.bus.tx_frames());
     if (split.status != dronecan::SplitStatus::kOk) {
-      ++counters_.tx_failures;
+      ++ctx_.counters.tx_failures;
       continue;
     }
     if (destination == 0) {
-      for (std::size_t i = 0; i < split.frames; ++i) fw_tx_frames_[i].id &= ~(0x7FU << 8U);
+      for (std::size_t i = 0; i < split.frames; ++i) ctx_.bus.tx_frames()[i].id &= ~(0x7FU << 8U);
     }
-    ++counters_.service_responses;
-    ++counters_.allocation_quirk_responses;
-    emit(fw_tx_frames_, split.frames);
+    ++ctx_.counters.service_responses;
+    ++ctx_.counters.allocation_quirk_responses;
+    ctx_.bus.emit(ctx_.bus.tx_frames(), split.frames);
   }
 }
 
-std::vector<EmulatedNodeInfo> EmulatedRigNodes::nodes() const {
+std::unique_ptr<NodeSet> make_firmware_nodes(NodeContext& context, const EmulatorOptions& options,
+                                             std::uint64_t seed) {
+  return std::make_unique<FirmwareNodes>(context, options, seed);
+}
+
+std::vector<EmulatedNodeInfo> FirmwareNodes::nodes() const {
   std::vector<EmulatedNodeInfo> out;
-  for (const auto& n : fw_nodes_) {
+  for (const auto& n : nodes_) {
     out.push_back({n.role_byte, n.unique_id, n.name, n.node_id, n.restarts, n.restored});
   }
   return out;
