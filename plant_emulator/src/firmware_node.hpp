@@ -1,12 +1,55 @@
 #pragma once
 // The state of one emulated firmware node (ap_periph and am32 profiles): private to the
-// firmware nodes' sources (firmware_nodes.cpp).
+// firmware nodes' sources (firmware_nodes.cpp, periph_board.cpp, ap_periph_nodes.cpp,
+// am32_nodes.cpp).
+//
+// The firmware profiles' nodes (ap_periph, am32) behave as their firmware does: each behaviour is
+// taken from the firmware's public source and cites it by these tags (files and commits read):
+//  [periph-can]  ArduPilot/ardupilot@098928a050d9a95a97c865c3c77e603dbdd4b483
+//                Tools/AP_Periph/can.cpp
+//  [periph-rc]   ArduPilot/ardupilot@9810503419f317c2385acfce9e4399b23aaa5f3d
+//                Tools/AP_Periph/rc_out.cpp
+//  [periph-par]  Tools/AP_Periph/Parameters.cpp (the version with ESC_CMD_TIMO 200 and
+//                AP_PERIPH_ESC_TELEM_RATE_DEFAULT 50; find_string "esc_cmd_timo")
+//  [periph-imu]  ArduPilot/ardupilot@682ea455eb55d45e7f61fc16f5280b9b0cefbb1e
+//                Tools/AP_Periph/imu.cpp
+//  [periph-ver]  ArduPilot/ardupilot@0268976dac645ce036dd4372db7ec64ec40c3644
+//                Tools/AP_Periph/version.h (AP_Periph 1.3)
+//  [periph-imu25] ArduPilot/ardupilot@82c18c1ca890d9d2cdeb239972b96fb9d1337c03
+//                Tools/AP_Periph/imu.cpp (the 2025 can_imu_update(): rate_gyro_latest filled,
+//                delay 1000/INS_SAMPLE_RATE ms per loop)
+//  [periph-mag]  ArduPilot/ardupilot@090d76a47a7fa5e264131f60e0f7d920b0411585
+//                Tools/AP_Periph/compass.cpp can_mag_update() (AP_PERIPH_MAG_MAX_RATE 25)
+//  [periph-baro] ArduPilot/ardupilot@04dc0b71a37d744b653ff93ac4d02f8e0487a101
+//                Tools/AP_Periph/baro.cpp can_baro_update()
+//  [periph-gps]  ArduPilot/ardupilot@0000428eda930f5df6fa5abb4d554aa7bf8df4a0
+//                Tools/AP_Periph/gps.cpp can_gps_update() (Fix2, Auxiliary, gnss.Status)
+//                (these three as the code index labels them, like [periph-can])
+//  [dsdl]        dronecan/DSDL@04e0e818b06c180eb1720fcdf16484d0f12895ee: the layouts of
+//                periph_sensors.hpp
+//  [periph-main] Tools/AP_Periph/AP_Periph.cpp init() of the 2025 tree (AP_PERIPH_IMU_ENABLED:
+//                "if (g.imu_sample_rate) { imu.init(...); thread_create(can_imu_update) }")
+//  [periph-par2] ArduPilot/ardupilot@9f045c9d8cae315c5d7756081ae3c19bf09f67d3
+//                Tools/AP_Periph/Parameters.cpp load_parameters() (FORMAT_VERSION) and
+//                ESC_CMD_TIMO; Parameters.h k_format_version = 2
+//  [periph-brd]  Tools/ardupilotwaf/boards.py, class sitl_periph_universal (APJ_BOARD_ID 100,
+//                CAN_APP_NODE_NAME "org.ardupilot.ap_periph_universal", 33 characters)
+//  [canard]      DroneCAN/libcanard canard.c canardRequestOrRespondObj() (no check of the
+//                destination) and canardHandleRxFrame() (the CRC of a multi-frame transfer
+//                with the signature shouldAcceptTransfer() gave)
+//  [am32-can]    am32-firmware/AM32@ea6b5077c554d7f2cfdbc0d47de4a4fb89d4e3ab
+//                Src/DroneCAN/DroneCAN.c
+//  [am32-main]   am32-firmware/AM32 Src/main.c, tenKhzRoutine() (self-arming)
+//  [am32-ver]    am32-firmware/AM32@011a93c4c715a1e360d0ddd06a2ab2d05277efea Inc/version.h
+//  [am32-tgt]    am32-firmware/AM32@0047ea85f905c7e400995e636781b114592375a3 Inc/targets.h
+// docs/emulator.md lists the behaviours with these references.
 
 #include <algorithm>
 #include <array>
 #include <cstdint>
 #include <limits>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -108,6 +151,8 @@ struct FirmwareNode {
   std::int64_t command_timeout_ms = 0;
 
   bool allocated() const { return node_id != 0; }
+  /// An AP_Periph board (the IMU board or the ESC board), not an AM32 ESC.
+  bool periph() const { return role != FwRole::kAm32Esc; }
   /// Call after any change to a parameter's value (boot, GetSet, erase): refreshes the cache
   /// above. `function_motor1` is the function number of Motor1 (SRV_Channel::k_motor1).
   void params_changed(std::int64_t function_motor1) {
@@ -137,5 +182,17 @@ struct FirmwareNode {
     return 0;
   }
 };
+
+/// The power record's name of the IMU thread's state, and of parameter `param`'s RAM value.
+inline const std::string kRecordImuThread =
+    std::string(NodeParamStore::kPowerPrefix) + "imu_thread";
+inline std::string ram_name(const std::string& param) {
+  return std::string(NodeParamStore::kRamPrefix) + param;
+}
+
+/// [periph-can] handle_get_node_info(), [am32-can] handle_GetNodeInfo(): the encoded response
+/// (its size in `buffer`).
+std::size_t node_info(const FirmwareNode& node, const dronecan::NodeStatus& status,
+                      std::span<std::uint8_t> buffer);
 
 }  // namespace axisbench::emulator
