@@ -106,133 +106,151 @@ std::string_view fault_spec_forms() {
          "flash kept)";
 }
 
-FaultSpec parse_fault(std::string_view text) {
+namespace {
+
+// "NAME@T" faults (imu-silence@T, ...) into `spec`; false for any other text.
+bool parse_time_only(std::string_view text, FaultSpec& spec) {
   for (const auto& [prefix, kind] :
        {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
         std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck},
         std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan},
         std::pair{std::string_view("power-cycle@"), FaultSpec::Kind::power_cycle}}) {
     if (text.substr(0, prefix.size()) == prefix) {
-      FaultSpec spec;
-      spec.text = std::string(text);
       spec.kind = kind;
       parse_time(text, text.substr(prefix.size()), spec.at_s);
-      return spec;
+      return true;
     }
   }
+  return false;
+}
+
+// "T+D" (`duration_required`) or "T[+D]": T into spec.at_s, D into spec.duration_s.
+void parse_time_and_duration(std::string_view text, std::string_view when, bool duration_required,
+                             FaultSpec& spec) {
+  const auto plus = when.find('+');
+  if (plus == std::string_view::npos && duration_required) refuse(text, "missing '+D'");
+  if (plus != std::string_view::npos) {
+    if (!parse_number(when.substr(plus + 1), spec.duration_s) || spec.duration_s <= 0.0) {
+      refuse(text, "bad duration D (must be > 0)");
+    }
+    when = when.substr(0, plus);
+  }
+  parse_time(text, when, spec.at_s);
+}
+
+// torque-step:NM@T, torque-pulse:NM@T+D.
+void parse_torque_fault(std::string_view text, std::string_view name, std::string_view args,
+                        FaultSpec& spec) {
+  const auto at = args.find('@');
+  if (at == std::string_view::npos) refuse(text, "missing '@T'");
+  if (!parse_torque(args.substr(0, at), spec.value)) refuse(text, bad_torque(args.substr(0, at)));
+  const bool pulse = name == "torque-pulse";
+  spec.kind = pulse ? FaultSpec::Kind::torque_pulse : FaultSpec::Kind::torque_step;
+  if (pulse) {
+    parse_time_and_duration(text, args.substr(at + 1), true, spec);
+  } else {
+    parse_time(text, args.substr(at + 1), spec.at_s);
+  }
+}
+
+// node-restart:imu|esc@T, node-health:imu|esc:LEVEL@T.
+void parse_node_fault(std::string_view text, std::string_view name, std::string_view args,
+                      FaultSpec& spec) {
+  spec.kind = name == "node-restart" ? FaultSpec::Kind::node_restart : FaultSpec::Kind::node_health;
+  std::string_view what = target_before_time(text, args, spec);
+  if (spec.kind == FaultSpec::Kind::node_health) {
+    const auto colon = what.find(':');
+    if (colon == std::string_view::npos)
+      refuse(text, "missing ':LEVEL' (warning, error or critical)");
+    const std::string_view level = what.substr(colon + 1);
+    if (level == "warning") {
+      spec.level = 1;
+    } else if (level == "error") {
+      spec.level = 2;
+    } else if (level == "critical") {
+      spec.level = 3;
+    } else {
+      refuse(text, "bad health '" + std::string(level) + "' (warning, error or critical)");
+    }
+    what = what.substr(0, colon);
+  }
+  if (what == "imu") {
+    spec.value = FaultSpec::kTargetImu;
+  } else if (what == "esc") {
+    spec.value = FaultSpec::kTargetEsc;
+  } else {
+    refuse(text, "bad node '" + std::string(what) + "' (imu or esc)");
+  }
+}
+
+// gyro-noise:FACTOR, inertia:FACTOR.
+void parse_factor_fault(std::string_view text, std::string_view name, std::string_view args,
+                        FaultSpec& spec) {
+  spec.kind = name == "inertia" ? FaultSpec::Kind::inertia : FaultSpec::Kind::gyro_noise;
+  if (!parse_number(args, spec.value) || !(spec.value >= kMinFaultFactor) ||
+      !(spec.value <= kMaxFaultFactor)) {
+    refuse(text, "bad factor '" + std::string(args) + "' (a number in " +
+                     range_text(kMinFaultFactor, kMaxFaultFactor) + ")");
+  }
+}
+
+// drop:PROB, bad-crc:PROB, bad-dlc:PROB.
+void parse_probability_fault(std::string_view text, std::string_view name, std::string_view args,
+                             FaultSpec& spec) {
+  spec.kind = name == "drop"      ? FaultSpec::Kind::drop
+              : name == "bad-crc" ? FaultSpec::Kind::bad_crc
+                                  : FaultSpec::Kind::bad_dlc;
+  if (!parse_number(args, spec.value) || spec.value < 0.0 || spec.value > 1.0) {
+    refuse(text, "bad probability (0..1)");
+  }
+}
+
+// "NAME:ARGS" into `spec`; false for an unknown NAME.
+bool parse_with_arguments(std::string_view text, std::string_view name, std::string_view args,
+                          FaultSpec& spec) {
+  if (name == "torque-step" || name == "torque-pulse") {
+    parse_torque_fault(text, name, args, spec);
+  } else if (name == "imbalance") {
+    spec.kind = FaultSpec::Kind::imbalance;
+    if (!parse_torque(args, spec.value)) refuse(text, bad_torque(args));
+  } else if (name == "gyro-noise" || name == "inertia") {
+    parse_factor_fault(text, name, args, spec);
+  } else if (name == "esc-silence" || name == "esc-refuse") {
+    spec.kind = name == "esc-silence" ? FaultSpec::Kind::esc_silence : FaultSpec::Kind::esc_refuse;
+    parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
+  } else if (name == "foreign-flood") {
+    spec.kind = FaultSpec::Kind::foreign_flood;
+    parse_integer(text, target_before_time(text, args, spec), 1, 127, "node ID", spec.value);
+  } else if (name == "node-restart" || name == "node-health") {
+    parse_node_fault(text, name, args, spec);
+  } else if (name == "drop" || name == "bad-crc" || name == "bad-dlc") {
+    parse_probability_fault(text, name, args, spec);
+  } else {
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+FaultSpec parse_fault(std::string_view text) {
+  FaultSpec spec;
+  spec.text = std::string(text);
+  if (parse_time_only(text, spec)) return spec;
   // A known fault without its arguments ("babble", "imu-silence", "torque-step"): say what it
   // needs rather than what character is missing.
   if (const std::string form = form_of(text); !form.empty()) {
     refuse(text, "'" + std::string(text) + "' needs its arguments: " + form);
   }
   if (text.substr(0, 7) == "babble@") {
-    FaultSpec spec;
-    spec.text = std::string(text);
     spec.kind = FaultSpec::Kind::babble;
-    std::string_view when = text.substr(7);
-    const auto plus = when.find('+');
-    if (plus != std::string_view::npos) {
-      if (!parse_number(when.substr(plus + 1), spec.duration_s) || spec.duration_s <= 0.0) {
-        refuse(text, "bad duration D (must be > 0)");
-      }
-      when = when.substr(0, plus);
-    }
-    parse_time(text, when, spec.at_s);
+    parse_time_and_duration(text, text.substr(7), false, spec);
     return spec;
   }
   const auto colon = text.find(':');
   if (colon == std::string_view::npos) refuse(text, "missing ':'");
   const std::string_view name = text.substr(0, colon);
-  const std::string_view args = text.substr(colon + 1);
-  FaultSpec spec;
-  spec.text = std::string(text);
-  if (name == "torque-step" || name == "torque-pulse") {
-    const auto at = args.find('@');
-    if (at == std::string_view::npos) refuse(text, "missing '@T'");
-    if (!parse_torque(args.substr(0, at), spec.value)) refuse(text, bad_torque(args.substr(0, at)));
-    std::string_view when = args.substr(at + 1);
-    if (name == "torque-pulse") {
-      spec.kind = FaultSpec::Kind::torque_pulse;
-      const auto plus = when.find('+');
-      if (plus == std::string_view::npos) refuse(text, "missing '+D'");
-      if (!parse_number(when.substr(plus + 1), spec.duration_s) || spec.duration_s <= 0.0) {
-        refuse(text, "bad duration D (must be > 0)");
-      }
-      when = when.substr(0, plus);
-    } else {
-      spec.kind = FaultSpec::Kind::torque_step;
-    }
-    parse_time(text, when, spec.at_s);
-    return spec;
-  }
-  if (name == "imbalance") {
-    spec.kind = FaultSpec::Kind::imbalance;
-    if (!parse_torque(args, spec.value)) refuse(text, bad_torque(args));
-    return spec;
-  }
-  if (name == "gyro-noise" || name == "inertia") {
-    spec.kind = name == "inertia" ? FaultSpec::Kind::inertia : FaultSpec::Kind::gyro_noise;
-    if (!parse_number(args, spec.value) || !(spec.value >= kMinFaultFactor) ||
-        !(spec.value <= kMaxFaultFactor)) {
-      refuse(text, "bad factor '" + std::string(args) + "' (a number in " +
-                       range_text(kMinFaultFactor, kMaxFaultFactor) + ")");
-    }
-    return spec;
-  }
-  if (name == "esc-silence") {
-    spec.kind = FaultSpec::Kind::esc_silence;
-    parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
-    return spec;
-  }
-  if (name == "foreign-flood") {
-    spec.kind = FaultSpec::Kind::foreign_flood;
-    parse_integer(text, target_before_time(text, args, spec), 1, 127, "node ID", spec.value);
-    return spec;
-  }
-  if (name == "node-restart" || name == "node-health") {
-    spec.kind =
-        name == "node-restart" ? FaultSpec::Kind::node_restart : FaultSpec::Kind::node_health;
-    std::string_view what = target_before_time(text, args, spec);
-    if (spec.kind == FaultSpec::Kind::node_health) {
-      const auto colon2 = what.find(':');
-      if (colon2 == std::string_view::npos) {
-        refuse(text, "missing ':LEVEL' (warning, error or critical)");
-      }
-      const std::string_view level = what.substr(colon2 + 1);
-      if (level == "warning") {
-        spec.level = 1;
-      } else if (level == "error") {
-        spec.level = 2;
-      } else if (level == "critical") {
-        spec.level = 3;
-      } else {
-        refuse(text, "bad health '" + std::string(level) + "' (warning, error or critical)");
-      }
-      what = what.substr(0, colon2);
-    }
-    if (what == "imu") {
-      spec.value = FaultSpec::kTargetImu;
-    } else if (what == "esc") {
-      spec.value = FaultSpec::kTargetEsc;
-    } else {
-      refuse(text, "bad node '" + std::string(what) + "' (imu or esc)");
-    }
-    return spec;
-  }
-  if (name == "esc-refuse") {
-    spec.kind = FaultSpec::Kind::esc_refuse;
-    parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
-    return spec;
-  }
-  if (name == "drop" || name == "bad-crc" || name == "bad-dlc") {
-    spec.kind = name == "drop"      ? FaultSpec::Kind::drop
-                : name == "bad-crc" ? FaultSpec::Kind::bad_crc
-                                    : FaultSpec::Kind::bad_dlc;
-    if (!parse_number(args, spec.value) || spec.value < 0.0 || spec.value > 1.0) {
-      refuse(text, "bad probability (0..1)");
-    }
-    return spec;
-  }
+  if (parse_with_arguments(text, name, text.substr(colon + 1), spec)) return spec;
   if (const std::string form = form_of(name); !form.empty()) {
     refuse(text, "'" + std::string(name) + "' takes the form " + form);
   }
@@ -277,92 +295,100 @@ bool has_start_time(FaultSpec::Kind kind) {
   }
 }
 
+namespace {
+
+void earliest(double& at_s, double t_s) { at_s = std::min(at_s, t_s); }
+
+std::size_t node_target(const FaultSpec& f) { return f.value == FaultSpec::kTargetEsc ? 1U : 0U; }
+
+// A fault on the bus (is_bus_fault()) into `bus`: of several @T faults of one kind and target,
+// the earliest wins.
+void apply_bus_fault(const FaultSpec& f, BusFaults& bus) {
+  const auto index = static_cast<std::size_t>(f.value);  // ESC index (esc-* faults)
+  switch (f.kind) {
+    case FaultSpec::Kind::imu_silence:
+      earliest(bus.imu_silence_at_s, f.at_s);
+      break;
+    case FaultSpec::Kind::imu_stuck:
+      earliest(bus.imu_stuck_at_s, f.at_s);
+      break;
+    case FaultSpec::Kind::imu_nan:
+      earliest(bus.imu_nan_at_s, f.at_s);
+      break;
+    case FaultSpec::Kind::esc_silence:
+      earliest(bus.esc_silence_at_s[index], f.at_s);
+      break;
+    case FaultSpec::Kind::esc_refuse:
+      earliest(bus.esc_refuse_at_s[index], f.at_s);
+      break;
+    case FaultSpec::Kind::power_cycle:
+      earliest(bus.power_cycle_at_s, f.at_s);
+      break;
+    case FaultSpec::Kind::drop:
+      bus.drop_probability = f.value;
+      break;
+    case FaultSpec::Kind::bad_crc:
+      bus.bad_crc_probability = f.value;
+      break;
+    case FaultSpec::Kind::bad_dlc:
+      bus.bad_dlc_probability = f.value;
+      break;
+    case FaultSpec::Kind::foreign_flood:
+      bus.foreign_node_id = static_cast<int>(f.value);
+      bus.foreign_flood_at_s = f.at_s;
+      break;
+    case FaultSpec::Kind::babble:
+      earliest(bus.babble_at_s, f.at_s);
+      bus.babble_until_s =
+          f.duration_s > 0.0 ? f.at_s + f.duration_s : std::numeric_limits<double>::infinity();
+      break;
+    case FaultSpec::Kind::node_restart:
+      earliest(bus.node_restart_at_s[node_target(f)], f.at_s);
+      break;
+    case FaultSpec::Kind::node_health:
+      if (f.at_s < bus.node_health_at_s[node_target(f)]) {
+        bus.node_health_at_s[node_target(f)] = f.at_s;
+        bus.node_health_level[node_target(f)] = static_cast<std::uint8_t>(f.level);
+      }
+      break;
+    default:
+      break;
+  }
+}
+
+// A fault of the plant itself into `rig` and `out`.
+void apply_plant_fault(const FaultSpec& f, RigParams& rig, PlantFaults& out) {
+  switch (f.kind) {
+    case FaultSpec::Kind::torque_step:
+      rig.disturbances.push_back({f.value, f.at_s, -1.0});
+      break;
+    case FaultSpec::Kind::torque_pulse:
+      rig.disturbances.push_back({f.value, f.at_s, f.duration_s});
+      break;
+    case FaultSpec::Kind::imbalance:
+      rig.imbalance_nm += f.value;
+      break;
+    case FaultSpec::Kind::gyro_noise:
+      out.gyro_noise_factor *= f.value;
+      break;
+    case FaultSpec::Kind::inertia:
+      rig.inertia *= f.value;
+      break;
+    default:
+      break;
+  }
+}
+
+}  // namespace
+
 PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
   PlantFaults out;
   for (const auto& f : faults) {
-    switch (f.kind) {
-      case FaultSpec::Kind::torque_step:
-        rig.disturbances.push_back({f.value, f.at_s, -1.0});
-        break;
-      case FaultSpec::Kind::torque_pulse:
-        rig.disturbances.push_back({f.value, f.at_s, f.duration_s});
-        break;
-      case FaultSpec::Kind::imbalance:
-        rig.imbalance_nm += f.value;
-        break;
-      case FaultSpec::Kind::gyro_noise:
-        out.gyro_noise_factor *= f.value;
-        break;
-      case FaultSpec::Kind::inertia:
-        rig.inertia *= f.value;
-        break;
-      case FaultSpec::Kind::imu_silence:
-        out.bus.imu_silence_at_s = std::min(out.bus.imu_silence_at_s, f.at_s);
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::imu_stuck:
-        out.bus.imu_stuck_at_s = std::min(out.bus.imu_stuck_at_s, f.at_s);
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::imu_nan:
-        out.bus.imu_nan_at_s = std::min(out.bus.imu_nan_at_s, f.at_s);
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::esc_silence: {
-        auto& at = out.bus.esc_silence_at_s[static_cast<std::size_t>(f.value)];
-        at = std::min(at, f.at_s);
-        out.has_bus_faults = true;
-        break;
-      }
-      case FaultSpec::Kind::drop:
-        out.bus.drop_probability = f.value;
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::bad_crc:
-        out.bus.bad_crc_probability = f.value;
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::bad_dlc:
-        out.bus.bad_dlc_probability = f.value;
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::foreign_flood:
-        out.bus.foreign_node_id = static_cast<int>(f.value);
-        out.bus.foreign_flood_at_s = f.at_s;
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::babble:
-        out.bus.babble_at_s = std::min(out.bus.babble_at_s, f.at_s);
-        out.bus.babble_until_s =
-            f.duration_s > 0.0 ? f.at_s + f.duration_s : std::numeric_limits<double>::infinity();
-        out.has_bus_faults = true;
-        break;
-      case FaultSpec::Kind::node_restart: {
-        auto& at = out.bus.node_restart_at_s[f.value == FaultSpec::kTargetEsc ? 1U : 0U];
-        at = std::min(at, f.at_s);
-        out.has_bus_faults = true;
-        break;
-      }
-      case FaultSpec::Kind::node_health: {
-        const std::size_t target = f.value == FaultSpec::kTargetEsc ? 1U : 0U;
-        // The earliest one wins, as for the other @T faults.
-        if (f.at_s < out.bus.node_health_at_s[target]) {
-          out.bus.node_health_at_s[target] = f.at_s;
-          out.bus.node_health_level[target] = static_cast<std::uint8_t>(f.level);
-        }
-        out.has_bus_faults = true;
-        break;
-      }
-      case FaultSpec::Kind::esc_refuse: {
-        auto& at = out.bus.esc_refuse_at_s[static_cast<std::size_t>(f.value)];
-        at = std::min(at, f.at_s);
-        out.has_bus_faults = true;
-        break;
-      }
-      case FaultSpec::Kind::power_cycle:
-        out.bus.power_cycle_at_s = std::min(out.bus.power_cycle_at_s, f.at_s);
-        out.has_bus_faults = true;
-        break;
+    if (is_bus_fault(f.kind)) {
+      apply_bus_fault(f, out.bus);
+      out.has_bus_faults = true;
+    } else {
+      apply_plant_fault(f, rig, out);
     }
   }
   return out;
