@@ -1,7 +1,7 @@
 #pragma once
 // The sensor broadcasts of the emulated AP_Periph IMU board besides RawIMU and NodeStatus:
 // what a universal AP_Periph board sends out of the box (magnetometer, barometer, GNSS). Private
-// to plant_emulator/src (rig_nodes_firmware.cpp sends them; the tests check the bytes).
+// to plant_emulator/src (periph_board.cpp sends them; the tests check the bytes).
 //
 // Each encoder is a pure function of a struct of values into a caller-owned byte span, with the
 // project's BitWriter and float16 conversion (drivers/dronecan: bits.hpp, float16.hpp): no
