@@ -50,7 +50,7 @@ class NodeBus {
   transport::Transport& bus_;
   const BusFaults& faults_;
   RigNodesCounters& counters_;
-  // Kept between calls: on the stack they were cleared on every receive and send.
+  // Members, not locals: a local array would be cleared on every receive and send.
   std::array<can::CanFrame, 64> rx_frames_{};
   std::array<can::CanFrame, 64> tx_frames_{};
   std::mt19937_64 rng_;

@@ -342,7 +342,7 @@ bool FirmwareNodes::publish_imu(const devices::ImuSample& sample, std::uint64_t 
     n.accel_integral.fill(0.0);
     n.interval_s = 0.0;
     if (!n.allocated()) continue;
-    send(n, with_id(dronecan::RawImu::kType, ctx_.params.ids.raw_imu), dronecan::kPriorityHigh,
+    send(n, with_id(dronecan::RawImu::kType, params_.ids.raw_imu), dronecan::kPriorityHigh,
          Encoded(raw_imu(reading, 0)).payload(), bus_us);
     ++ctx_.counters.raw_imu;
   }
