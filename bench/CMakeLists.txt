@@ -64,6 +64,7 @@ target_link_libraries(axisbench_analysis PUBLIC axisbench_record
 # What the commands do: run and calibrate, simulate, tune, identify, the controller design.
 add_library(axisbench_procedures
   procedures/src/session_runner.cpp
+  procedures/src/session_json.cpp
   procedures/src/simulation.cpp
   procedures/src/controller_design.cpp
   procedures/src/design.cpp

@@ -23,6 +23,7 @@
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/session/session_checks.hpp"
 #include "axisbench/transport/socketcan.hpp"
+#include "session_json.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -62,34 +63,274 @@ std::vector<std::string> request_realtime(int cpu) {
   return notes;
 }
 
-class ThreadsAtStart final : public SessionStartObserver {
- public:
-  explicit ThreadsAtStart(nlohmann::json& out) : out_(out) {}
-  void rig_started() override { out_ = threads_json(current_tid()); }
-
- private:
-  nlohmann::json& out_;
-};
-
-std::string outcome_name(SessionOutcome o) {
-  switch (o) {
-    case SessionOutcome::completed:
-      return "completed";
-    case SessionOutcome::aborted:
-      return "aborted";
-    case SessionOutcome::refused:
-      return "refused";
-  }
-  return "?";
+// The profile the session runs: the given one, or the configured controller's default.
+std::string profile_of(const RunOptions& o, const Config& config) {
+  return !o.profile_spec.empty() ? o.profile_spec
+                                 : default_profile_spec(config.control.controller,
+                                                        config.safety.tracking_error_limit_rad);
 }
 
-std::string utc_now() {
-  const std::time_t now = std::time(nullptr);
-  std::tm utc{};
-  gmtime_r(&now, &utc);
-  char text[32];
-  std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%SZ", &utc);
-  return text;
+// Refuses what the session cannot do (duration, profile, faults, config, options that need
+// the built-in emulator) before any folder or motor; the faults, parsed.
+std::vector<emulator::FaultSpec> checked_faults(const RunOptions& o, const Config& config,
+                                                const std::string& profile) {
+  const bool builtin = o.can_interface.empty();
+  const bool loopback = o.can_interface == kLoopbackInterface;
+  if (loopback && (o.calibrate_only || o.director != nullptr)) {
+    throw std::invalid_argument("--can loopback has no rig behind it: only `run` (a dry run)");
+  }
+  if (!builtin && !o.faults.empty()) {
+    throw std::invalid_argument(
+        "--fault acts on the built-in emulator; with --can, give the faults "
+        "to plant-emulator");
+  }
+  if (!builtin && o.virtual_clock) {
+    throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
+  }
+  check_session_input(config, {profile, o.duration_s, o.faults, o.calibrate_only, !loopback,
+                               builtin && allocates_on_cold_bus(config)});
+  std::vector<emulator::FaultSpec> faults;
+  for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
+  return faults;
+}
+
+SessionPlan session_plan(const RunOptions& o, const Config& config, const std::string& profile) {
+  SessionPlan plan;
+  plan.config = config;
+  plan.profile_spec = profile;
+  plan.duration_s = o.duration_s;
+  // The built-in emulator arms by default; loopback has nothing to arm.
+  plan.armed = o.can_interface != kLoopbackInterface && (o.can_interface.empty() || o.arm);
+  plan.calibrate_only = o.calibrate_only;
+  plan.director = o.director;
+  if (o.watcher != nullptr) plan.row_sink = &o.watcher->row_sink();
+  return plan;
+}
+
+// One session per CAN interface: held to the session's end (or the process's, however it
+// ends). A dry run takes it too: its zero RawCommands between an armed run's would stop its
+// motors. None for the built-in emulator and loopback.
+std::unique_ptr<InterfaceLock> lock_interface(const RunOptions& o, bool armed) {
+  if (o.can_interface.empty() || o.can_interface == kLoopbackInterface) return nullptr;
+  return std::make_unique<InterfaceLock>(
+      o.can_interface, o.calibrate_only ? "calibrate" : (armed ? "run --arm" : "run"));
+}
+
+// The calibration kept from an earlier `calibrate`, or the problem that refuses the pre-arm
+// check (a calibration file that cannot be read).
+struct StoredCalibration {
+  std::optional<Calibration> calibration;
+  std::string problem;
+};
+
+StoredCalibration stored_calibration(const RunOptions& o, const Config& config) {
+  StoredCalibration stored;
+  try {
+    if (!o.calibrate_only) stored.calibration = read_calibration(config.session.calibration_file);
+  } catch (const std::runtime_error& e) {
+    stored.problem = e.what();
+  }
+  return stored;
+}
+
+struct SessionClock {
+  std::unique_ptr<LoopClock> clock;
+  const RealLoopClock* real = nullptr;  ///< for what its wake-ahead spun; null when virtual
+};
+
+SessionClock session_clock(const RunOptions& o, const Config& config) {
+  if (o.virtual_clock) return {std::make_unique<VirtualLoopClock>(), nullptr};
+  auto real = std::make_unique<RealLoopClock>(
+      static_cast<std::uint64_t>(std::llround(config.session.wake_ahead_s * 1e6)));
+  const RealLoopClock* view = real.get();
+  return {std::move(real), view};
+}
+
+// What a session holds before its recorder, in the order it is made (and unmade backwards).
+struct SessionSetup {
+  SessionPlan plan;
+  std::unique_ptr<InterfaceLock> interface_lock;
+  StoredCalibration stored;
+  SessionClock clock;
+  std::unique_ptr<RigConnection> rig;
+  std::filesystem::path dir;
+};
+
+SessionSetup set_up_session(const RunOptions& o) {
+  Config config = o.config;
+  validate(config);
+  const std::string profile = profile_of(o, config);
+  const std::vector<emulator::FaultSpec> faults = checked_faults(o, config, profile);
+  SessionSetup s;
+  s.plan = session_plan(o, config, profile);
+  s.interface_lock = lock_interface(o, s.plan.armed);
+  s.stored = stored_calibration(o, config);
+  if (s.stored.calibration) s.plan.accel_level_offset_rad = s.stored.calibration->accel_level_rad;
+  s.clock = session_clock(o, config);
+  // Before the session folder: a SocketCAN interface that is missing, down, not CAN or at
+  // another bitrate is refused (transport::CanInterfaceError) with nothing left behind.
+  LoopClock& clock = *s.clock.clock;
+  s.rig = o.can_interface.empty()                 ? make_builtin_rig(config, faults, clock)
+          : o.can_interface == kLoopbackInterface ? make_loopback_rig(clock)
+                                                  : make_socketcan_rig(config, o.can_interface);
+  s.dir = make_session_dir(o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label,
+                           "logs", o.force);
+  return s;
+}
+
+RecorderOptions recorder_options(const RunOptions& o, const SessionSetup& s) {
+  const Config& config = s.plan.config;
+  RecorderOptions ro;
+  ro.dir = s.dir;
+  ro.motor_count = devices::Mixer(mixer_params(config)).motor_count();
+  ro.with_truth = s.rig->has_truth();
+  ro.can_interface = o.can_interface.empty() ? "inproc" : o.can_interface;
+  ro.frame_time_offset_us = static_cast<std::int64_t>(transport::wall_us()) -
+                            static_cast<std::int64_t>(s.clock.clock->now_us());
+  ro.status_line = !o.quiet;
+  ro.status_hz = config.session.status_line_hz;
+  ro.wait_when_full = o.virtual_clock;  // no deadline to keep: never lose a row or a frame
+  return ro;
+}
+
+// The pre-arm problem that refuses the session: the calibration file's, else too little room
+// on the disk for the whole planned session (checked before the recorder opens its files).
+std::string prearm_problem(const RunOptions& o, const SessionSetup& s, const RecorderOptions& ro) {
+  if (!s.stored.problem.empty()) return s.stored.problem;
+  const Config& c = s.plan.config;
+  const double session_s =
+      o.calibrate_only ? c.safety.checks_timeout_s + c.session.calibration_s + c.session.zero_hold_s
+                       : o.duration_s + c.session.spool_down_s + c.session.zero_hold_s;
+  return disk_space_problem(s.dir, estimate_session_disk(c, session_s, ro.motor_count,
+                                                         ro.with_truth, ro.can_interface))
+      .value_or("");
+}
+
+void warn(Recorder& recorder, ProcedureOutput& output, const std::string& warning) {
+  recorder.logger()->warn("{}", warning);
+  output.warn(fmt::format("! {}\n", warning));
+}
+
+// What the set-up found that the operator should know, in session.log (and on the console).
+void log_setup_warnings(const RunOptions& o, const SessionSetup& s, Recorder& recorder,
+                        ProcedureOutput& output) {
+  // Old key names and the like: the command line printed them when it loaded the config.
+  for (const auto& warning : s.plan.config.warnings) recorder.logger()->warn("{}", warning);
+  // The interface's set-up, and at pre-arm what in it may stop the session later (a bus-off
+  // that never recovers, a tx queue too short for the step's burst).
+  if (const transport::CanLinkVerdict* link = s.rig->interface_check()) {
+    recorder.logger()->info("interface {}", link->summary);
+    for (const auto& warning : link->warnings) warn(recorder, output, warning);
+  }
+  // The built-in emulator's IMU noise is the config's; a rig's is measured by its calibration
+  // (BenchSession warns then).
+  if (o.calibrate_only || !o.can_interface.empty()) return;
+  if (auto warning = gyro_drift_warning(s.plan.config, o.duration_s))
+    warn(recorder, output, *warning);
+}
+
+SessionAsked session_asked(const RunOptions& o, const SessionPlan& plan) {
+  return {!o.kind.empty() ? o.kind : (o.calibrate_only ? "calibrate" : "run"),
+          plan.profile_spec,
+          o.duration_s,
+          o.faults,
+          plan.armed,
+          o.virtual_clock};
+}
+
+struct SessionRun {
+  SessionResult result;
+  double wall_s = 0.0;  ///< wall time of session.run(); 0 when refused
+};
+
+// The session, unless a pre-arm problem refuses it before anything spins.
+SessionRun run_unless_refused(BenchSession& session, const std::string& problem,
+                              const RunOptions& o, const SessionSetup& s, Recorder& recorder,
+                              ProcedureOutput& output) {
+  SessionRun run;
+  if (!problem.empty()) {
+    run.result.outcome = SessionOutcome::refused;
+    run.result.end_state = SessionState::disarmed;
+    run.result.reason = "pre-arm check refused: " + problem;
+    run.result.reason_t_s = 0.0;
+    recorder.logger()->error("{}", run.result.reason);
+    output.warn(fmt::format("! {}\n", run.result.reason));
+    return run;
+  }
+  if (!s.stored.calibration && !o.calibrate_only) {
+    recorder.event(0, EventLevel::info, "no calibration file at {}: accelerometer level offset 0",
+                   s.plan.config.session.calibration_file);
+  }
+  const auto wall_start = std::chrono::steady_clock::now();
+  run.result = session.run();
+  run.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  return run;
+}
+
+// Stops the recorder; a last flush that failed (after the loop's last check) leaves the record
+// incomplete, and a completed session aborted.
+void stop_recording(Recorder& recorder, const BenchSession& session, SessionResult& result,
+                    ProcedureOutput& output) {
+  recorder.stop();
+  if (!recorder.write_failed() || result.outcome != SessionOutcome::completed) return;
+  result.outcome = SessionOutcome::aborted;
+  result.reason = "the recorder cannot write the session files (disk full?)";
+  result.reason_t_s = session.session_time_s();
+  output.warn(fmt::format("! {}\n", result.reason));
+}
+
+// The final session.json, into the room reserved for it. False when it could not be written:
+// the motors are already stopped, and the session.json written at the start stays readable.
+bool write_final_json(const std::filesystem::path& dir, const SessionJson& json,
+                      DiskReserve& reserve, ProcedureOutput& output) {
+  try {
+    reserve.release();
+    write_json_atomically(dir / "session.json", json.json());
+    return true;
+  } catch (const std::runtime_error& e) {
+    output.warn(fmt::format("! {}: session.json keeps its start-of-session content\n", e.what()));
+    return false;
+  }
+}
+
+// `calibrate`: the bias and level it measured, kept for the runs that follow.
+void keep_calibration(const std::string& path, const SessionResult& result,
+                      ProcedureOutput& output) {
+  const Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};
+  write_calibration(path, c);
+  output.say(fmt::format(
+      "calibration written to {}: gyro bias {:+.6f} rad/s, accelerometer level {:+.5f} rad\n", path,
+      c.gyro_bias_rad_s, c.accel_level_rad));
+}
+
+// The console's closing lines: the folder, the outcome, the loop's figures, the tracking
+// errors of the closed loop and, on the virtual clock, how fast it ran.
+std::string session_summary(const std::filesystem::path& dir, const SessionResult& result,
+                            const Recorder& recorder, const SessionTiming& timing,
+                            bool virtual_clock) {
+  std::string summary = fmt::format("session   {}\n", dir.string());
+  const auto to = std::back_inserter(summary);
+  fmt::format_to(to, "outcome   {} (end state {}){}{}{}\n", outcome_name(result.outcome),
+                 state_name(result.end_state), result.reason.empty() ? "" : ": ", result.reason,
+                 result.operator_stop && result.outcome == SessionOutcome::completed
+                     ? fmt::format(": stopped by the operator ({})", result.stop_signal)
+                     : std::string());
+  const auto& rc = recorder.counters();
+  fmt::format_to(to, "steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
+                 result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,
+                 rc.rows_written, rc.frames_written);
+  if (const auto& m = recorder.metrics(); m.closed_loop_steps > 0) {
+    fmt::format_to(to, "closed loop: err_est max {:.5f} RMS {:.5f}; err_meas max {:.5f} RMS {:.5f}",
+                   m.err_est.max_abs, m.err_est.rms(), m.err_meas.max_abs, m.err_meas.rms());
+    if (m.has_truth)
+      fmt::format_to(to, "; err_true max {:.5f} RMS {:.5f}", m.err_true.max_abs, m.err_true.rms());
+    fmt::format_to(to, "; u peak {:.3f} N m\n", m.u_cmd.max_abs);
+  }
+  if (virtual_clock) {
+    fmt::format_to(to, "virtual clock: {:.1f} s in {:.2f} s of CPU time, {:.0f}x real time\n",
+                   timing.simulated_s, timing.wall_s, timing.real_time_factor());
+  }
+  return summary;
 }
 
 }  // namespace
@@ -138,319 +379,43 @@ void write_calibration(const std::string& path, const Calibration& c) {
 ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
                             const std::function<void(Recorder&)>& on_recorder) {
   ProcedureOutput& output = output_or_silent(o.output);
-  Config config = o.config;
-  validate(config);
-  const bool builtin = o.can_interface.empty();
-  const bool loopback = o.can_interface == kLoopbackInterface;
-  if (loopback && (o.calibrate_only || o.director != nullptr)) {
-    throw std::invalid_argument("--can loopback has no rig behind it: only `run` (a dry run)");
-  }
-  if (!builtin && !o.faults.empty()) {
-    throw std::invalid_argument(
-        "--fault acts on the built-in emulator; with --can, give the faults "
-        "to plant-emulator");
-  }
-  if (!builtin && o.virtual_clock) {
-    throw std::invalid_argument("--virtual-clock needs the built-in emulator (no --can)");
-  }
-  const std::string profile_spec =
-      !o.profile_spec.empty()
-          ? o.profile_spec
-          : default_profile_spec(config.control.controller, config.safety.tracking_error_limit_rad);
-  // Refuse bad input (duration, profile, faults, config) before any folder or motor.
-  check_session_input(config, {profile_spec, o.duration_s, o.faults, o.calibrate_only, !loopback,
-                               builtin && allocates_on_cold_bus(config)});
-  std::vector<emulator::FaultSpec> faults;
-  for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
-
-  SessionPlan plan;
-  plan.config = config;
-  plan.profile_spec = profile_spec;
-  plan.duration_s = o.duration_s;
-  plan.armed = !loopback && (builtin || o.arm);  // the built-in emulator arms by default
-  // One session per CAN interface: held to the return (or the process's end, however it ends).
-  // A dry run takes it too: its zero RawCommands between an armed run's would stop its motors.
-  std::unique_ptr<InterfaceLock> interface_lock;
-  if (!builtin && !loopback) {
-    interface_lock = std::make_unique<InterfaceLock>(
-        o.can_interface, o.calibrate_only ? "calibrate" : (plan.armed ? "run --arm" : "run"));
-  }
-  plan.calibrate_only = o.calibrate_only;
-  plan.director = o.director;
-  if (o.watcher != nullptr) plan.row_sink = &o.watcher->row_sink();
-
-  std::optional<Calibration> calibration;
-  std::string prearm_problem;
-  try {
-    if (!o.calibrate_only) calibration = read_calibration(config.session.calibration_file);
-  } catch (const std::runtime_error& e) {
-    prearm_problem = e.what();
-  }
-  if (calibration) plan.accel_level_offset_rad = calibration->accel_level_rad;
-
-  std::unique_ptr<LoopClock> clock;
-  const RealLoopClock* real_clock = nullptr;  // for what its wake-ahead spun, in session.json
-  if (o.virtual_clock) {
-    clock = std::make_unique<VirtualLoopClock>();
-  } else {
-    auto real = std::make_unique<RealLoopClock>(
-        static_cast<std::uint64_t>(std::llround(config.session.wake_ahead_s * 1e6)));
-    real_clock = real.get();
-    clock = std::move(real);
-  }
-  // Before the session folder: a SocketCAN interface that is missing, down, not CAN or at
-  // another bitrate is refused (transport::CanInterfaceError) with nothing left behind.
-  std::unique_ptr<RigConnection> rig = builtin    ? make_builtin_rig(config, faults, *clock)
-                                       : loopback ? make_loopback_rig(*clock)
-                                                  : make_socketcan_rig(config, o.can_interface);
-  const auto dir = make_session_dir(
-      o.out_dir, o.label.empty() && o.calibrate_only ? "calibrate" : o.label, "logs", o.force);
-  const devices::Mixer mixer(mixer_params(config));
-
-  RecorderOptions ro;
-  ro.dir = dir;
-  ro.motor_count = mixer.motor_count();
-  ro.with_truth = rig->has_truth();
-  ro.can_interface = builtin ? "inproc" : o.can_interface;
-  ro.frame_time_offset_us =
-      static_cast<std::int64_t>(transport::wall_us()) - static_cast<std::int64_t>(clock->now_us());
-  ro.status_line = !o.quiet;
-  ro.status_hz = config.session.status_line_hz;
-  ro.wait_when_full = o.virtual_clock;  // no deadline to keep: never lose a row or a frame
-  // Pre-arm: room on the disk for the whole planned session (checked before the recorder
-  // opens its files).
-  const double session_s =
-      o.calibrate_only ? config.safety.checks_timeout_s + config.session.calibration_s +
-                             config.session.zero_hold_s
-                       : o.duration_s + config.session.spool_down_s + config.session.zero_hold_s;
-  if (auto problem =
-          disk_space_problem(dir, estimate_session_disk(config, session_s, ro.motor_count,
-                                                        ro.with_truth, ro.can_interface));
-      problem && prearm_problem.empty())
-    prearm_problem = *problem;
+  SessionSetup s = set_up_session(o);
+  const Config& config = s.plan.config;
+  const RecorderOptions ro = recorder_options(o, s);
+  const std::string problem = prearm_problem(o, s, ro);
   Recorder recorder(ro);
   if (on_recorder) on_recorder(recorder);
-  // Old key names and the like: the command line printed them when it loaded the config.
-  for (const auto& warning : config.warnings) recorder.logger()->warn("{}", warning);
-  // The interface's set-up, and at pre-arm what in it may stop the session later (a bus-off
-  // that never recovers, a tx queue too short for the step's burst).
-  if (const transport::CanLinkVerdict* link = rig->interface_check()) {
-    recorder.logger()->info("interface {}", link->summary);
-    for (const auto& warning : link->warnings) {
-      recorder.logger()->warn("{}", warning);
-      output.warn(fmt::format("! {}\n", warning));
-    }
-  }
-  // The built-in emulator's IMU noise is the config's; a rig's is measured by its calibration
-  // (BenchSession warns then).
-  if (auto warning =
-          o.calibrate_only || !builtin ? std::nullopt : gyro_drift_warning(config, o.duration_s)) {
-    recorder.logger()->warn("{}", *warning);
-    output.warn(fmt::format("! {}\n", *warning));
-  }
+  log_setup_warnings(o, s, recorder, output);
 
-  nlohmann::json j;
-  j["kind"] = !o.kind.empty() ? o.kind : (o.calibrate_only ? "calibrate" : "run");
-  j["software_version"] = software_version();
-  j["started_at"] = utc_now();
-  j["rig"] = rig->description();
-  if (const transport::CanLinkVerdict* link = rig->interface_check())
-    j["can_interface"] = {{"summary", link->summary}, {"warnings", link->warnings}};
-  j["armed"] = plan.armed;
-  j["profile"] = profile_spec;
-  j["duration_s"] = o.duration_s;
-  j["faults"] = o.faults;
-  j["seed"] = config.session.seed;
-  j["virtual_clock"] = o.virtual_clock;
-  j["config"] = config_to_json(config);
-  // The keys whose values above were derived (the other form of each eigenvalue set), not given.
-  j["config_derived"] = derived_config_keys(config);
-  j["end_state"] = "running";
-  j["abort_reason"] = nullptr;
-  j["calibration_file"] = {{"path", config.session.calibration_file},
-                           {"loaded", calibration.has_value()},
-                           {"accel_level_rad", calibration ? calibration->accel_level_rad : 0.0}};
-
-  // Every thread of the process as the kernel schedules it, once all are running.
-  ThreadsAtStart threads_at_start(j["threads"]);
-  plan.on_started = &threads_at_start;
-  BenchSession session(plan, *clock, *rig, &recorder, &signals);
-  j["controller"] = controller_design_json(session.controller());
+  SessionJson json(session_asked(o, s.plan), config, *s.rig, s.stored.calibration);
+  s.plan.on_started = &json;  // the process's threads, once all are running
+  BenchSession session(s.plan, *s.clock.clock, *s.rig, &recorder, &signals);
+  json.set_controller(session.controller());
   // Written now, so a killed session still leaves a parseable session.json.
-  write_json_atomically(dir / "session.json", j);
+  write_json_atomically(s.dir / "session.json", json.json());
   // Room for the final session.json (8x its start size), whatever the recorder does to the disk.
-  DiskReserve json_reserve(dir / ".session.json.reserve", 8 * j.dump(2).size() + 4096);
-  if (o.watcher != nullptr) o.watcher->session_started(dir, config);
-
+  DiskReserve json_reserve(s.dir / ".session.json.reserve", 8 * json.json().dump(2).size() + 4096);
+  if (o.watcher != nullptr) o.watcher->session_started(s.dir, config);
   if (o.realtime) {
     for (const auto& note : request_realtime(o.cpu)) {
       recorder.logger()->warn("{}", note);
       output.warn(note + '\n');
     }
   }
-  SessionResult result;
-  double wall_s = 0.0;
-  if (!prearm_problem.empty()) {
-    result.outcome = SessionOutcome::refused;
-    result.end_state = SessionState::disarmed;
-    result.reason = "pre-arm check refused: " + prearm_problem;
-    result.reason_t_s = 0.0;
-    recorder.logger()->error("{}", result.reason);
-    output.warn(fmt::format("! {}\n", result.reason));
-  } else {
-    if (!calibration && !o.calibrate_only) {
-      recorder.event(0, EventLevel::info, "no calibration file at {}: accelerometer level offset 0",
-                     config.session.calibration_file);
-    }
-    const auto wall_start = std::chrono::steady_clock::now();
-    result = session.run();
-    wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
-  }
-  recorder.stop();
-  if (recorder.write_failed() && result.outcome == SessionOutcome::completed) {
-    // The last flush (after the loop's last check) failed: the record is incomplete.
-    result.outcome = SessionOutcome::aborted;
-    result.reason = "the recorder cannot write the session files (disk full?)";
-    result.reason_t_s = session.session_time_s();
-    output.warn(fmt::format("! {}\n", result.reason));
-  }
 
-  const auto& rc = recorder.counters();
-  const auto& node = session.node();
-  nlohmann::json rx = nlohmann::json::object();
-  for (const auto& [name, value] : node.rx_counters().named()) rx[std::string(name)] = value;
-  const auto& bus = node.bus().counters();
-  const auto& nc = node.counters();
-  j["end_state"] = std::string(state_name(result.end_state));
-  j["outcome"] = outcome_name(result.outcome);
-  j["abort_reason"] =
-      result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason);
-  j["abort_time_s"] =
-      result.reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.reason_t_s);
-  j["operator_stop"] = result.operator_stop;
-  j["stop_signal"] =
-      result.stop_signal.empty() ? nlohmann::json(nullptr) : nlohmann::json(result.stop_signal);
-  j["finished_at"] = utc_now();
-  j["calibration"] = {{"gyro_bias_estimate_rad_s", result.gyro_bias_rad_s},
-                      {"rest_angle_rad", result.rest_angle_rad},
-                      {"raw_accel_level_rad", result.raw_level_rad}};
-  j["metrics"] = recorder.metrics().to_json();
-  j["drift_watch"] = recorder.metrics().drift_json();
-  j["timing"] = recorder.timing_json();
-  j["timing"]["clock_start_us"] = result.clock_start_us;
-  if (real_clock != nullptr) {
-    // What the wake-ahead cost: the share of the session's wall time the loop spun.
-    j["timing"]["wake_ahead_us"] = real_clock->wake_ahead_us();
-    j["timing"]["spun_us"] = real_clock->spun_us();
-    j["timing"]["spin_fraction"] =
-        wall_s > 0.0 ? static_cast<double>(real_clock->spun_us()) * 1e-6 / wall_s : 0.0;
-  }
-  const double simulated_s = static_cast<double>(result.counters.steps) * config.control.step_s;
-  const double real_time_factor = wall_s > 0.0 ? simulated_s / wall_s : 0.0;
-  if (o.virtual_clock) j["real_time_factor"] = real_time_factor;
-  j["counters"] = {{"steps", result.counters.steps},
-                   {"rows_written", rc.rows_written},
-                   {"rows_not_written", rc.rows_not_written},
-                   {"frames_not_written", rc.frames_not_written},
-                   {"rows_dropped", rc.rows_dropped + result.counters.rows_not_queued},
-                   {"frames_logged", rc.frames_written},
-                   {"frames_dropped_by_recorder", rc.frames_dropped},
-                   {"events_dropped", rc.events_dropped},
-                   {"overruns", result.counters.overruns},
-                   {"skipped_steps", result.counters.skipped_steps},
-                   {"max_lateness_us", result.counters.max_lateness_us},
-                   {"max_compute_us", result.counters.max_compute_us},
-                   {"command_tx_failures", result.counters.command_tx_failures},
-                   {"raw_imu", nc.raw_imu},
-                   {"esc_status", nc.esc_status},
-                   {"node_status", nc.node_status},
-                   {"decode_errors", nc.decode_errors},
-                   {"unexpected_esc_index", nc.unexpected_esc_index},
-                   {"commands_sent", nc.commands_sent},
-                   {"imu_samples", session.imu().counters().samples},
-                   {"imu_extrapolated_steps", session.imu().counters().extrapolated_steps},
-                   {"imu_non_finite", session.imu().counters().non_finite},
-                   {"imu_out_of_order", session.imu().counters().out_of_order},
-                   {"imu_late_samples", session.imu().counters().late_samples},
-                   {"imu_lost_samples", session.imu().counters().lost_samples},
-                   {"imu_written_off_s", session.imu().counters().written_off_s},
-                   {"imu_timestamped_samples", session.imu().counters().timestamped_samples},
-                   {"imu_timestamp_jitter_max_s", session.imu().counters().timestamp_jitter_max_s},
-                   {"imu_timestamp_jitter_mean_s",
-                    session.imu().counters().timestamped_samples > 0
-                        ? session.imu().counters().timestamp_jitter_sum_s /
-                              static_cast<double>(session.imu().counters().timestamped_samples)
-                        : 0.0},
-                   {"imu_clock_resyncs", session.imu().counters().clock_resyncs},
-                   {"rx", rx},
-                   {"bus",
-                    {{"tx_frames", bus.tx_frames},
-                     {"tx_queue_full", bus.tx_queue_full},
-                     {"tx_retries", bus.tx_retries},
-                     {"tx_bus_off", bus.tx_bus_off},
-                     {"tx_errors", bus.tx_errors},
-                     {"rx_frames", bus.rx_frames},
-                     {"rx_dropped", bus.rx_dropped},
-                     {"rx_errors", bus.rx_errors},
-                     {"error_frames", bus.error_frames},
-                     {"bus_off_events", bus.bus_off_events},
-                     {"error_passive_events", bus.error_passive_events},
-                     {"restarts", bus.restarts},
-                     {"state", std::string(transport::to_string(node.bus().bus_state()))}}},
-                   {"emulator", rig->counters_json()}};
-  if (o.watcher != nullptr) j["counters"]["live"] = o.watcher->counters_json();
-  j["dronecan"] = dronecan_json(node);
-  bool json_written = true;
-  try {
-    json_reserve.release();
-    write_json_atomically(dir / "session.json", j);
-  } catch (const std::runtime_error& e) {
-    // The motors are already stopped; the session.json written at the start stays readable.
-    json_written = false;
-    output.warn(fmt::format("! {}: session.json keeps its start-of-session content\n", e.what()));
-  }
+  auto [result, wall_s] = run_unless_refused(session, problem, o, s, recorder, output);
+  stop_recording(recorder, session, result, output);
+  const SessionTiming timing{
+      wall_s, static_cast<double>(result.counters.steps) * config.control.step_s, s.clock.real};
+  json.set_end(result, recorder, session, *s.rig, timing, o.watcher);
+  const bool json_written = write_final_json(s.dir, json, json_reserve, output);
   if (o.watcher != nullptr) o.watcher->session_finished();
+  if (o.calibrate_only && result.outcome == SessionOutcome::completed)
+    keep_calibration(config.session.calibration_file, result, output);
+  output.say(o.quiet ? s.dir.string() + '\n'
+                     : session_summary(s.dir, result, recorder, timing, o.virtual_clock));
 
-  if (o.calibrate_only && result.outcome == SessionOutcome::completed) {
-    Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};
-    write_calibration(config.session.calibration_file, c);
-    output.say(fmt::format(
-        "calibration written to {}: gyro bias {:+.6f} rad/s, accelerometer level {:+.5f} rad\n",
-        config.session.calibration_file, c.gyro_bias_rad_s, c.accel_level_rad));
-  }
-
-  const auto& m = recorder.metrics();
-  if (o.quiet) {
-    output.say(dir.string() + '\n');
-  } else {
-    std::string summary = fmt::format("session   {}\n", dir.string());
-    fmt::format_to(std::back_inserter(summary), "outcome   {} (end state {}){}{}{}\n",
-                   outcome_name(result.outcome), state_name(result.end_state),
-                   result.reason.empty() ? "" : ": ", result.reason,
-                   result.operator_stop && result.outcome == SessionOutcome::completed
-                       ? fmt::format(": stopped by the operator ({})", result.stop_signal)
-                       : std::string());
-    fmt::format_to(std::back_inserter(summary),
-                   "steps {}  overruns {}  max lateness {:.0f} us  rows {}  frames logged {}\n",
-                   result.counters.steps, result.counters.overruns, result.counters.max_lateness_us,
-                   rc.rows_written, rc.frames_written);
-    if (m.closed_loop_steps > 0) {
-      fmt::format_to(std::back_inserter(summary),
-                     "closed loop: err_est max {:.5f} RMS {:.5f}; err_meas max {:.5f} RMS {:.5f}",
-                     m.err_est.max_abs, m.err_est.rms(), m.err_meas.max_abs, m.err_meas.rms());
-      if (m.has_truth)
-        fmt::format_to(std::back_inserter(summary), "; err_true max {:.5f} RMS {:.5f}",
-                       m.err_true.max_abs, m.err_true.rms());
-      fmt::format_to(std::back_inserter(summary), "; u peak {:.3f} N m\n", m.u_cmd.max_abs);
-    }
-    if (o.virtual_clock) {
-      fmt::format_to(std::back_inserter(summary),
-                     "virtual clock: {:.1f} s in {:.2f} s of CPU time, {:.0f}x real time\n",
-                     simulated_s, wall_s, real_time_factor);
-    }
-    output.say(summary);
-  }
-  ProcedureResult out{dir, result.outcome, result.reason};
+  ProcedureResult out{s.dir, result.outcome, result.reason};
   if (!json_written && out.outcome == SessionOutcome::completed) {
     out.outcome = SessionOutcome::aborted;
     out.reason = "session.json could not be finalised";
