@@ -114,38 +114,15 @@ nlohmann::json estimate_json(const control::Estimate& e) {
   return {{"value", e.value}, {"sigma", e.sigma}};
 }
 
-}  // namespace
-
-ProcedureResult run_identify(const RunOptions& options, const std::string& excitation_spec,
-                             const OperatorSignals& signals) {
-  Config config = options.config;
-  validate(config);
-  const Excitation excitation =
-      Excitation::parse(excitation_spec.empty() ? config.identify.excitation : excitation_spec);
-  const double predicted_angle =
-      check_excitation(config, excitation);  // refuses before anything starts
-  auto controller = control::make_controller(config.control.controller, controller_params(config));
-  IdentifyDirector director(config, excitation, *controller);
-  RunOptions o = options;
-  o.kind = "identify";
-  o.director = &director;
-  o.profile_spec = "hold:value=0";
-  o.duration_s =
-      engage_time_s(config) + config.identify.settle_s + config.identify.duration_s + 60.0;
-  o.label = o.label.empty() ? "identify" : o.label;
-  const ProcedureResult session = run_session(o, signals);
-  const auto& dir = session.folder;
-  if (session.outcome != SessionOutcome::completed) {
-    output_or_silent(options.output)
-        .warn(fmt::format("identify: the session did not complete ({}); no estimate\n",
-                          session.reason));
-    return session;
-  }
-
-  const SessionTable csv = read_session_csv(dir / "session.csv");
+// The closed-loop steps of the excitation window (session.csv's rows): the input of the fit,
+// with the median IMU age as the measurement lag.
+control::IdentificationData identification_data(const SessionTable& csv, double step_s,
+                                                const IdentifyDirector& director,
+                                                const Excitation& excitation) {
   control::IdentificationData data;
-  data.step_s = config.control.step_s;
+  data.step_s = step_s;
   const auto& t = csv.at("t_s");
+  std::vector<double> ages;
   for (std::size_t r = 0; r < csv.rows; ++r) {
     if (csv.state[r] != "closed_loop" || t[r] < director.start_s() || t[r] >= director.end_s())
       continue;
@@ -155,20 +132,20 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
     data.step_time_s.push_back(t[r]);
     data.angle_rad.push_back(csv.at("est_angle_rad")[r]);
     data.excitation_nm.push_back(excitation.at(t[r] - director.start_s()));
+    ages.push_back(csv.at("imu_age_us")[r]);
   }
-  {
-    std::vector<double> ages;
-    for (std::size_t r = 0; r < csv.rows; ++r) {
-      if (csv.state[r] == "closed_loop" && t[r] >= director.start_s() && t[r] < director.end_s())
-        ages.push_back(csv.at("imu_age_us")[r]);
-    }
-    std::nth_element(ages.begin(), ages.begin() + static_cast<long>(ages.size() / 2), ages.end());
-    data.measurement_lag_s = ages.empty() ? 0.0 : ages[ages.size() / 2] * 1e-6;
-  }
-  control::IdentificationOptions io;
-  io.estimate_pendulum = config.identify_pendulum_text == "yes";
-  const auto result = control::identify_rig(data, io);
+  std::nth_element(ages.begin(), ages.begin() + static_cast<long>(ages.size() / 2), ages.end());
+  data.measurement_lag_s = ages.empty() ? 0.0 : ages[ages.size() / 2] * 1e-6;
+  return data;
+}
 
+// identify.json but for the proposals: the excitation, the estimates, the fit and, on the
+// built-in emulator, its truth for comparison (not used by the estimate).
+nlohmann::json identify_json(const RunOptions& options, const Config& config,
+                             const Excitation& excitation, double predicted_angle,
+                             const IdentifyDirector& director,
+                             const control::IdentificationData& data,
+                             const control::IdentificationResult& result) {
   nlohmann::json j;
   j["excitation"] = excitation.spec();
   j["predicted_peak_angle_rad"] = predicted_angle;
@@ -190,7 +167,6 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
               {"fit_percent_holdout", result.fit_percent_holdout},
               {"whiteness_fraction", result.whiteness_fraction}};
   if (options.can_interface.empty()) {
-    // The built-in emulator: its truth, for comparison (not used by the estimate).
     j["truth"] = {{"inertia_kgm2", config.rig.inertia},
                   {"actuator_pole_rad_s", config.rig.actuator_pole},
                   {"viscous_nms", config.rig.viscous_friction},
@@ -198,72 +174,117 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
                   {"constant_torque_nm", config.rig.imbalance_nm},
                   {"faults", options.faults}};
   }
+  return j;
+}
 
-  // Proposed eigenvalue sets for tune: guidance and feedback at the identified actuator
-  // frequency (paper 3.2.4), scaled down until the manoeuvre's reference command peak keeps a
-  // 0.8 margin under the torque limit with the identified inertia.
+// An eigenvalue set proposed for tune: guidance and feedback gamma g, g, g.
+struct Proposal {
+  std::string name;
+  double gamma = 0.0;
+  double u_ref_peak_nm = 0.0;  ///< the manoeuvre's reference command peak with it
+};
+
+// Starting from `gamma`, scaled down (x 0.95, at most 40 times) until the manoeuvre's reference
+// command peak keeps a 0.8 margin under the torque limit with the identified model.
+Proposal scaled_proposal(std::string name, double gamma, const Config& identified,
+                         const Profile& manoeuvre) {
+  Proposal p{std::move(name), gamma, 0.0};
+  for (int attempt = 0; attempt < 40; ++attempt, p.gamma *= 0.95) {
+    Config c = identified;
+    const double g = p.gamma;
+    c.control.guidance.set_gammas({g, g, g});
+    c.control.feedback.set_gammas({g, g, g});
+    try {
+      validate(c);
+    } catch (const ConfigError&) {
+      continue;
+    }
+    control::AdrcEmcController guidance(controller_params(c).adrc_emc);
+    guidance.reset(manoeuvre.at(0.0));
+    p.u_ref_peak_nm = 0.0;
+    for (double tt = 0.0; tt < 8.0; tt += c.control.step_s) {
+      guidance.step({0.0, manoeuvre.at(tt), 0.0});
+      p.u_ref_peak_nm = std::max(p.u_ref_peak_nm, std::abs(guidance.status().u_ref_nm));
+    }
+    if (p.u_ref_peak_nm <= 0.8 * c.control.torque_limit_nm) break;
+  }
+  return p;
+}
+
+// Guidance and feedback at the identified actuator frequency beta = p T (paper 3.2.4), and a
+// gentler set at 0.8 of it.
+std::vector<Proposal> proposals(const Config& config, const control::IdentificationResult& result,
+                                double beta) {
   Config identified = config;
   identified.control.inertia = result.inertia.value;
   identified.control.actuator_pole = result.actuator_pole.value;
-  const double beta = std::clamp(result.actuator_pole.value * data.step_s, 0.02, 0.9);
   const Profile manoeuvre = Profile::parse(config.identify.manoeuvre, 20.0);
-  nlohmann::json proposals = nlohmann::json::array();
+  std::vector<Proposal> out;
+  for (const auto& [name, factor] : {std::pair{"at-actuator", 1.0}, std::pair{"gentle", 0.8}})
+    out.push_back(scaled_proposal(name, std::min(beta * factor, 1.5), identified, manoeuvre));
+  return out;
+}
+
+nlohmann::json proposals_json(const std::vector<Proposal>& proposals) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& p : proposals) {
+    const double g = p.gamma;
+    out.push_back({{"name", p.name},
+                   {"guidance_gamma", {g, g, g}},
+                   {"feedback_gamma", {g, g, g}},
+                   {"u_ref_peak_nm", p.u_ref_peak_nm}});
+  }
+  return out;
+}
+
+// tune-plan.toml: the manoeuvre and limits, one candidate per proposal with the identified model.
+std::string tune_plan_toml(const std::string& session, const Config& config,
+                           const std::vector<Proposal>& proposals,
+                           const control::IdentificationResult& result) {
   std::string plan = fmt::format(
       "# Proposed by axisbench identify ({}): the identified model and eigenvalue sets\n"
       "[manoeuvre]\nprofile = \"{}\"\nduration_s = 8.0\nhold_s = 2.0\n\n[limits]\ntorque_margin = "
       "0.8\nmax_error_rad = 0.03\n",
-      dir.filename().string(), config.identify.manoeuvre);
-  for (const auto& [name, factor] : {std::pair{"at-actuator", 1.0}, std::pair{"gentle", 0.8}}) {
-    double g = std::min(beta * factor, 1.5);
-    double peak = 0.0;
-    for (int attempt = 0; attempt < 40; ++attempt, g *= 0.95) {
-      Config c = identified;
-      c.control.guidance.set_gammas({g, g, g});
-      c.control.feedback.set_gammas({g, g, g});
-      try {
-        validate(c);
-      } catch (const ConfigError&) {
-        continue;
-      }
-      control::AdrcEmcController guidance(controller_params(c).adrc_emc);
-      guidance.reset(manoeuvre.at(0.0));
-      peak = 0.0;
-      for (double tt = 0.0; tt < 8.0; tt += c.control.step_s) {
-        guidance.step({0.0, manoeuvre.at(tt), 0.0});
-        peak = std::max(peak, std::abs(guidance.status().u_ref_nm));
-      }
-      if (peak <= 0.8 * c.control.torque_limit_nm) break;
-    }
-    proposals.push_back({{"name", name},
-                         {"guidance_gamma", {g, g, g}},
-                         {"feedback_gamma", {g, g, g}},
-                         {"u_ref_peak_nm", peak}});
+      session, config.identify.manoeuvre);
+  for (const auto& p : proposals) {
+    const double g = p.gamma;
     plan += fmt::format(
         "\n[[candidate]]\nname = \"{}\"\nguidance_gamma = [{:.4f}, {:.4f}, {:.4f}]\nfeedback_gamma "
         "= [{:.4f}, {:.4f}, {:.4f}]\n"
         "[candidate.set]\n\"control.inertia\" = {:.6g}\n\"control.actuator_pole\" = {:.6g}\n",
-        name, g, g, g, g, g, g, result.inertia.value, result.actuator_pole.value);
+        p.name, g, g, g, g, g, g, result.inertia.value, result.actuator_pole.value);
   }
-  j["proposals"] = proposals;
-  write_json_atomically(dir / "identify.json", j);
-  std::ofstream(dir / "tune-plan.toml") << plan;
-  std::ofstream(dir / "identified.toml") << fmt::format(
+  return plan;
+}
+
+// identified.toml: the estimates as config, for the controller and for the emulator.
+std::string identified_toml(const std::string& session,
+                            const control::IdentificationResult& result) {
+  return fmt::format(
       "# axisbench identify ({}): estimates +- 1 sigma\n[control]\ninertia = {:.6g}          # +- "
       "{:.2g}\nactuator_pole = {:.6g}    # +- {:.2g} rad/s\n\n"
       "[rig]   # the same figures, for the emulator\ninertia = {:.6g}\nactuator_pole = "
       "{:.6g}\nimbalance_nm = {:.6g}\nviscous_friction = {:.6g}\ncoulomb_friction_nm = {:.6g}\n",
-      dir.filename().string(), result.inertia.value, result.inertia.sigma,
-      result.actuator_pole.value, result.actuator_pole.sigma, result.inertia.value,
-      result.actuator_pole.value, result.constant_torque.value, std::max(result.viscous.value, 0.0),
+      session, result.inertia.value, result.inertia.sigma, result.actuator_pole.value,
+      result.actuator_pole.sigma, result.inertia.value, result.actuator_pole.value,
+      result.constant_torque.value, std::max(result.viscous.value, 0.0),
       std::max(result.coulomb.value, 0.0));
-  {
-    std::ofstream fit(dir / "identify-fit.csv");
-    fit << "k,measured_rate_increment_rad_s,predicted_rate_increment_rad_s\n";
-    for (std::size_t k = 0; k < result.holdout_measured.size(); ++k) {
-      fit << fmt::format("{},{:.9g},{:.9g}\n", k, result.holdout_measured[k],
-                         result.holdout_predicted[k]);
-    }
+}
+
+// identify-fit.csv: the held-out rate increments, measured and predicted one step ahead.
+void write_fit_csv(const std::filesystem::path& path, const control::IdentificationResult& result) {
+  std::ofstream fit(path);
+  fit << "k,measured_rate_increment_rad_s,predicted_rate_increment_rad_s\n";
+  for (std::size_t k = 0; k < result.holdout_measured.size(); ++k) {
+    fit << fmt::format("{},{:.9g},{:.9g}\n", k, result.holdout_measured[k],
+                       result.holdout_predicted[k]);
   }
+}
+
+// identify.md: the estimates with their 3-sigma and the emulator's truth, the fit, the figures.
+std::string identify_markdown(const std::string& session, const Config& config,
+                              const Excitation& excitation, const nlohmann::json& j,
+                              const control::IdentificationResult& result, double beta) {
   auto row = [&](const char* name, const char* unit, const control::Estimate& e,
                  const char* truth_key) {
     std::string truth = "—";
@@ -275,7 +296,7 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
   std::string md = fmt::format(
       "# Identification {}\n\nExcitation `{}` for {:.0f} s on the closed loop ({} samples).\n\n"
       "| parameter | estimate | ± 3σ | unit | emulator truth |\n|---|---|---|---|---|\n",
-      dir.filename().string(), excitation.spec(), config.identify.duration_s, result.samples);
+      session, excitation.spec(), config.identify.duration_s, result.samples);
   md += row("inertia J", "kg·m²", result.inertia, "inertia_kgm2");
   md += row("actuator pole p", "rad/s", result.actuator_pole, "actuator_pole_rad_s");
   md += row("constant torque", "N·m", result.constant_torque, "constant_torque_nm");
@@ -290,10 +311,57 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
       "reference peak under 0.8 × the torque "
       "limit.\n\n![fit](identify-fit.png)\n![bode](identify-bode.png)\n",
       result.residual_rms, result.fit_percent_holdout, 100 * result.whiteness_fraction, beta);
+  return md;
+}
+
+}  // namespace
+
+ProcedureResult run_identify(const RunOptions& options, const std::string& excitation_spec,
+                             const OperatorSignals& signals) {
+  ProcedureOutput& output = output_or_silent(options.output);
+  Config config = options.config;
+  validate(config);
+  const Excitation excitation =
+      Excitation::parse(excitation_spec.empty() ? config.identify.excitation : excitation_spec);
+  const double predicted_angle =
+      check_excitation(config, excitation);  // refuses before anything starts
+  auto controller = control::make_controller(config.control.controller, controller_params(config));
+  IdentifyDirector director(config, excitation, *controller);
+  RunOptions o = options;
+  o.kind = "identify";
+  o.director = &director;
+  o.profile_spec = "hold:value=0";
+  o.duration_s =
+      engage_time_s(config) + config.identify.settle_s + config.identify.duration_s + 60.0;
+  o.label = o.label.empty() ? "identify" : o.label;
+  const ProcedureResult session = run_session(o, signals);
+  const auto& dir = session.folder;
+  if (session.outcome != SessionOutcome::completed) {
+    output.warn(
+        fmt::format("identify: the session did not complete ({}); no estimate\n", session.reason));
+    return session;
+  }
+
+  const control::IdentificationData data = identification_data(
+      read_session_csv(dir / "session.csv"), config.control.step_s, director, excitation);
+  control::IdentificationOptions io;
+  io.estimate_pendulum = config.identify_pendulum_text == "yes";
+  const auto result = control::identify_rig(data, io);
+  const double beta = std::clamp(result.actuator_pole.value * data.step_s, 0.02, 0.9);
+  const std::vector<Proposal> proposed = proposals(config, result, beta);
+  nlohmann::json j =
+      identify_json(options, config, excitation, predicted_angle, director, data, result);
+  j["proposals"] = proposals_json(proposed);
+  const std::string name = dir.filename().string();
+  write_json_atomically(dir / "identify.json", j);
+  std::ofstream(dir / "tune-plan.toml") << tune_plan_toml(name, config, proposed, result);
+  std::ofstream(dir / "identified.toml") << identified_toml(name, result);
+  write_fit_csv(dir / "identify-fit.csv", result);
+  const std::string md = identify_markdown(name, config, excitation, j, result, beta);
   std::ofstream(dir / "identify.md") << md;
   for (const auto& note : run_plot_script("plot_identify.py", {dir.string()}))
-    output_or_silent(options.output).warn("identify: " + note + '\n');
-  if (!options.quiet) output_or_silent(options.output).say(md);
+    output.warn("identify: " + note + '\n');
+  if (!options.quiet) output.say(md);
   return session;
 }
 
