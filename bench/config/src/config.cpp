@@ -892,11 +892,21 @@ const std::vector<RenamedKey>& renamed_config_keys() {
   return renamed;
 }
 
-void validate(const Config& c) {
-  auto ratio_is_whole = [](double a, double b) {
-    const double r = a / b;
-    return std::abs(r - std::round(r)) < 1e-6 && std::round(r) >= 1.0;
-  };
+namespace {
+
+bool ratio_is_whole(double a, double b) {
+  const double r = a / b;
+  return std::abs(r - std::round(r)) < 1e-6 && std::round(r) >= 1.0;
+}
+
+bool has_repeats(std::vector<std::int64_t> values) {
+  std::sort(values.begin(), values.end());
+  return std::adjacent_find(values.begin(), values.end()) != values.end();
+}
+
+// The periods fit together: the control step and the IMU period on the plant's step, the
+// wake-ahead and the ESC watchdog on the control step, beta below 1.
+void check_timing(const Config& c) {
   if (!ratio_is_whole(c.control.step_s, c.rig.plant_step_s)) {
     throw ConfigError("control.step_s",
                       fmt::format("inconsistent pair: control.step_s ({:g}) must be a whole "
@@ -932,14 +942,19 @@ void validate(const Config& c) {
                                   "control.step_s = {:g} must be below 1",
                                   beta));
   }
+}
+
+// The config's mixer, once its base thrust is within the ESCs' range (before the mixer is built,
+// which refuses it less clearly) and the differential thrust around it can give the torque
+// limit.
+devices::Mixer checked_mixer(const Config& c) {
   if (c.mixer.base_thrust_n > c.esc.max_thrust_n) {
     throw ConfigError("mixer.base_thrust_n",
                       fmt::format("inconsistent pair: mixer.base_thrust_n ({:g}) exceeds "
                                   "esc.max_thrust_n ({:g})",
                                   c.mixer.base_thrust_n, c.esc.max_thrust_n));
   }
-  // The differential thrust around the base must be able to give the torque limit.
-  const devices::Mixer mixer(mixer_params(c));
+  devices::Mixer mixer(mixer_params(c));
   const double headroom =
       std::min(c.mixer.base_thrust_n, c.esc.max_thrust_n - c.mixer.base_thrust_n);
   double authority = 0.0;
@@ -953,6 +968,12 @@ void validate(const Config& c) {
                                   c.control.torque_limit_nm, authority, c.mixer.base_thrust_n,
                                   c.esc.max_thrust_n));
   }
+  return mixer;
+}
+
+// The monitors can trip: silences of at least two periods, a tilt limit inside the stops; and
+// a pendulum torque has its size.
+void check_monitor_limits(const Config& c) {
   if (c.safety.imu_silence_timeout_s < 2.0 / c.imu.rate_hz) {
     throw ConfigError("safety.imu_silence_timeout_s",
                       fmt::format("inconsistent pair: safety.imu_silence_timeout_s ({:g} s) must "
@@ -978,67 +999,72 @@ void validate(const Config& c) {
                       "inconsistent pair: control.known_torque = 'pendulum' needs a non-zero "
                       "control.pendulum_mgl_nm");
   }
-  if (c.can.esc_node_ids.size() != static_cast<std::size_t>(mixer.motor_count())) {
-    throw ConfigError(
-        "can.esc_node_ids",
-        fmt::format("inconsistent pair: can.esc_node_ids has {} entries but "
-                    "mixer.geometry '{}' has {} motors",
-                    c.can.esc_node_ids.size(), c.mixer.geometry, mixer.motor_count()));
+}
+
+// One entry per motor in every per-ESC list (esc.telemetry: one, or one per ESC).
+void check_esc_lists(const Config& c, const devices::Mixer& mixer) {
+  const std::size_t escs = c.can.esc_node_ids.size();
+  if (escs != static_cast<std::size_t>(mixer.motor_count())) {
+    throw ConfigError("can.esc_node_ids",
+                      fmt::format("inconsistent pair: can.esc_node_ids has {} entries but "
+                                  "mixer.geometry '{}' has {} motors",
+                                  escs, c.mixer.geometry, mixer.motor_count()));
   }
-  if (c.can.esc_indices.size() != c.can.esc_node_ids.size()) {
-    throw ConfigError("can.esc_indices",
-                      fmt::format("inconsistent pair: can.esc_indices has {} entries, "
-                                  "can.esc_node_ids {}",
-                                  c.can.esc_indices.size(), c.can.esc_node_ids.size()));
+  if (c.can.esc_indices.size() != escs) {
+    throw ConfigError("can.esc_indices", fmt::format("inconsistent pair: can.esc_indices has {} "
+                                                     "entries, can.esc_node_ids {}",
+                                                     c.can.esc_indices.size(), escs));
   }
-  {
-    // ESC node IDs may repeat (one node carrying several ESC indices); the bench and the IMU
-    // each have an ID of their own.
-    std::vector<std::int64_t> nodes = c.can.esc_node_ids;
-    std::sort(nodes.begin(), nodes.end());
-    nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
-    nodes.push_back(c.can.bench_node_id);
-    nodes.push_back(c.can.imu_node_id);
-    std::sort(nodes.begin(), nodes.end());
-    if (std::adjacent_find(nodes.begin(), nodes.end()) != nodes.end()) {
-      throw ConfigError("can.esc_node_ids",
-                        "inconsistent pair: can.bench_node_id, can.imu_node_id and "
-                        "can.esc_node_ids must be different node IDs (an ESC node ID may "
-                        "repeat within can.esc_node_ids)");
-    }
-    if (!c.can.esc_unique_ids.empty() && c.can.esc_unique_ids.size() != c.can.esc_node_ids.size()) {
-      throw ConfigError("can.esc_unique_ids",
-                        fmt::format("inconsistent pair: can.esc_unique_ids has {} entries, "
-                                    "can.esc_node_ids {} (give one per ESC, \"\" for none, or "
-                                    "an empty array)",
-                                    c.can.esc_unique_ids.size(), c.can.esc_node_ids.size()));
-    }
-    if (c.esc.telemetry.size() != 1 && c.esc.telemetry.size() != c.can.esc_node_ids.size()) {
-      throw ConfigError("esc.telemetry",
-                        fmt::format("inconsistent pair: esc.telemetry has {} entries, "
-                                    "can.esc_node_ids {} (one value for all, or one per ESC)",
-                                    c.esc.telemetry.size(), c.can.esc_node_ids.size()));
-    }
-    try {
-      (void)rigbus::allocation_start_table(rig_bus_params(c));
-    } catch (const rigbus::RoleBindingError& error) {
-      const std::string key = role_binding_key(error.field());
-      throw ConfigError(key, fmt::format("{}: conflicting role bindings: {}", key, error.what()));
-    }
-    std::vector<std::int64_t> indices = c.can.esc_indices;
-    std::sort(indices.begin(), indices.end());
-    if (std::adjacent_find(indices.begin(), indices.end()) != indices.end()) {
-      throw ConfigError("can.esc_indices", "can.esc_indices must all be different");
-    }
-    std::vector<std::int64_t> ids{c.can.id_raw_command, c.can.id_esc_status, c.can.id_raw_imu,
-                                  c.can.id_node_status};
-    std::sort(ids.begin(), ids.end());
-    if (std::adjacent_find(ids.begin(), ids.end()) != ids.end()) {
-      throw ConfigError("can.id_raw_command",
-                        "inconsistent pair: can.id_raw_command, can.id_esc_status, can.id_raw_imu "
-                        "and can.id_node_status must all be different");
-    }
+  // ESC node IDs may repeat (one node carrying several ESC indices); the bench and the IMU
+  // each have an ID of their own.
+  std::vector<std::int64_t> nodes = c.can.esc_node_ids;
+  std::sort(nodes.begin(), nodes.end());
+  nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
+  nodes.push_back(c.can.bench_node_id);
+  nodes.push_back(c.can.imu_node_id);
+  if (has_repeats(nodes)) {
+    throw ConfigError("can.esc_node_ids",
+                      "inconsistent pair: can.bench_node_id, can.imu_node_id and "
+                      "can.esc_node_ids must be different node IDs (an ESC node ID may "
+                      "repeat within can.esc_node_ids)");
   }
+  if (!c.can.esc_unique_ids.empty() && c.can.esc_unique_ids.size() != escs) {
+    throw ConfigError("can.esc_unique_ids",
+                      fmt::format("inconsistent pair: can.esc_unique_ids has {} entries, "
+                                  "can.esc_node_ids {} (give one per ESC, \"\" for none, or "
+                                  "an empty array)",
+                                  c.can.esc_unique_ids.size(), escs));
+  }
+  if (c.esc.telemetry.size() != 1 && c.esc.telemetry.size() != escs) {
+    throw ConfigError("esc.telemetry",
+                      fmt::format("inconsistent pair: esc.telemetry has {} entries, "
+                                  "can.esc_node_ids {} (one value for all, or one per ESC)",
+                                  c.esc.telemetry.size(), escs));
+  }
+}
+
+// Roles bound to one board each, ESC indices and data type IDs all different.
+void check_bus_bindings(const Config& c) {
+  try {
+    (void)rigbus::allocation_start_table(rig_bus_params(c));
+  } catch (const rigbus::RoleBindingError& error) {
+    const std::string key = role_binding_key(error.field());
+    throw ConfigError(key, fmt::format("{}: conflicting role bindings: {}", key, error.what()));
+  }
+  if (has_repeats(c.can.esc_indices)) {
+    throw ConfigError("can.esc_indices", "can.esc_indices must all be different");
+  }
+  if (has_repeats(
+          {c.can.id_raw_command, c.can.id_esc_status, c.can.id_raw_imu, c.can.id_node_status})) {
+    throw ConfigError("can.id_raw_command",
+                      "inconsistent pair: can.id_raw_command, can.id_esc_status, can.id_raw_imu "
+                      "and can.id_node_status must all be different");
+  }
+}
+
+// The controller can be built from the config (a refusal names the eigenvalue key of the loop
+// it is about, in the form given), and meets the minimum margins when they are enforced.
+void check_controller(const Config& c) {
   try {
     control::make_controller(c.control.controller, controller_params(c));
   } catch (const std::invalid_argument& error) {
@@ -1064,6 +1090,17 @@ void validate(const Config& c) {
                                     c.control.controller, describe(shortfalls)));
     }
   }
+}
+
+}  // namespace
+
+void validate(const Config& c) {
+  check_timing(c);
+  const devices::Mixer mixer = checked_mixer(c);
+  check_monitor_limits(c);
+  check_esc_lists(c, mixer);
+  check_bus_bindings(c);
+  check_controller(c);
 }
 
 nlohmann::json config_to_json(const Config& config) {
