@@ -337,26 +337,31 @@ nlohmann::json message_rates(const std::filesystem::path& dir, const nlohmann::j
   return m;
 }
 
-nlohmann::json build_report(const std::filesystem::path& dir) {
-  const SessionTable csv = read_session_csv(dir / "session.csv", true);
+// session.json as an object; an empty one when there is none.
+nlohmann::json read_session_object(const std::filesystem::path& dir) {
   nlohmann::json session = nlohmann::json::object();
   if (std::filesystem::exists(dir / "session.json")) session = read_json_file(dir / "session.json");
   if (!session.is_object())
     throw SessionFileError((dir / "session.json").string() + ": not a JSON object (" +
                            std::string(session.type_name()) + ")");
-  const bool truth = csv.has("true_angle_rad");
+  return session;
+}
 
-  std::vector<bool> closed(csv.rows);
-  for (std::size_t r = 0; r < csv.rows; ++r) closed[r] = csv.state[r] == "closed_loop";
-
-  // The same metrics code as the session itself, so both give the same figures.
+// What the rows give: the closed loop's metrics by the session's own code (so both give the
+// same figures), the disturbance estimate (against the truth when there is one), and every
+// row's lateness.
+struct RowFigures {
   SessionMetrics metrics;
+  nlohmann::json disturbance;
+  std::vector<double> lateness;
+};
+
+RowFigures row_figures(const SessionTable& csv, const std::vector<bool>& closed, bool truth) {
+  RowFigures f;
   MaxRms dist, dist_error;
   double dist_sum = 0.0, dist_error_sum = 0.0;
-  std::vector<double> lateness;
-  const auto& t = csv.at("t_s");
   for (std::size_t r = 0; r < csv.rows; ++r) {
-    if (csv.has("loop_late_us")) lateness.push_back(csv.at("loop_late_us")[r]);
+    if (csv.has("loop_late_us")) f.lateness.push_back(csv.at("loop_late_us")[r]);
     if (!closed[r]) continue;
     SessionRow row;
     row.state = SessionState::closed_loop;
@@ -367,7 +372,7 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
     row.u_sat = csv.at("u_sat")[r] != 0.0;
     row.ref_angle_rad = csv.at("ref_angle_rad")[r];
     if (truth) row.true_angle_rad = csv.at("true_angle_rad")[r];
-    metrics.add(row, truth);
+    f.metrics.add(row, truth);
     const double d = csv.at("dist_est_nm")[r];
     dist.add(d);
     dist_sum += d;
@@ -377,40 +382,24 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
       dist_error_sum += e;
     }
   }
-  const double n = static_cast<double>(std::max<std::uint64_t>(metrics.closed_loop_steps, 1));
+  const double n = static_cast<double>(std::max<std::uint64_t>(f.metrics.closed_loop_steps, 1));
+  f.disturbance = {{"mean_nm", dist_sum / n}, {"rms_nm", dist.rms()}};
+  if (truth)
+    f.disturbance["error_vs_truth"] = {{"mean_nm", dist_error_sum / n},
+                                       {"rms_nm", dist_error.rms()},
+                                       {"max_nm", dist_error.max_abs}};
+  return f;
+}
 
-  nlohmann::json j;
-  j["session"] = dir.filename().string();
-  j["kind"] = session.value("kind", "?");
-  j["label"] = dir.filename().string();
-  j["controller"] =
-      session.contains("controller") ? session["controller"] : nlohmann::json::object();
-  // The end state is session.json's (the session's own word); the CSV's last row is checked
-  // against it, and what the files say about a session cut short is said plainly.
-  const std::string csv_last_state = csv.rows ? csv.state.back() : "empty";
-  const auto json_end = session.find("end_state");
-  const std::string json_end_state =
-      json_end != session.end() && json_end->is_string() ? json_end->get<std::string>() : "";
-  j["end_state"] = json_end_state.empty() ? csv_last_state : json_end_state;
-  j["csv_last_state"] = csv_last_state;
-  const auto abort_reason = session.find("abort_reason");
-  j["abort_reason"] = abort_reason != session.end() && abort_reason->is_string()
-                          ? *abort_reason
-                          : nlohmann::json(nullptr);
-  j["torn_last_line"] = csv.torn_last_line;
-  j["rows"] = csv.rows;
-  const std::uint64_t rows_recorded =
-      session.contains("counters") && session["counters"].is_object()
-          ? session["counters"].value("rows_written", std::uint64_t{0})
-          : 0;
-  j["rows_recorded"] = rows_recorded;
-  const bool truncated = csv.torn_last_line || rows_recorded > csv.rows;
-  j["truncated"] = truncated;
-  j["last_row_t_s"] = csv.rows ? number_or_null(t.back()) : nlohmann::json(nullptr);
-  j["never_finished"] = json_end_state == "running";
+// A missing session.json, a truncated session.csv, a session that never finished, and files
+// that disagree on the end state.
+nlohmann::json record_warnings(const nlohmann::json& session, const SessionTable& csv,
+                               std::uint64_t rows_recorded, const std::string& json_end_state,
+                               const std::string& csv_last_state) {
   nlohmann::json warnings = nlohmann::json::array();
   if (session.empty()) warnings.push_back("no session.json: end state taken from session.csv");
-  if (truncated) {
+  if (csv.torn_last_line || rows_recorded > csv.rows) {
+    const auto& t = csv.at("t_s");
     std::string w = csv.rows ? fmt::format("session.csv is truncated at t = {:.3f} s (row {})",
                                            t.back(), csv.rows)
                              : std::string("session.csv is truncated before its first row");
@@ -430,18 +419,43 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
         "row of session.csv",
         json_end_state, csv_last_state));
   }
-  j["warnings"] = warnings;
-  j["metrics"] = metrics.to_json();
-  nlohmann::json d{{"mean_nm", dist_sum / n}, {"rms_nm", dist.rms()}};
-  if (truth)
-    d["error_vs_truth"] = {{"mean_nm", dist_error_sum / n},
-                           {"rms_nm", dist_error.rms()},
-                           {"max_nm", dist_error.max_abs}};
-  j["disturbance_estimate"] = d;
+  return warnings;
+}
 
-  const std::string response = truth ? "true_angle_rad" : "est_angle_rad";
+// What the files say of how the session ended. The end state is session.json's (the session's
+// own word); the CSV's last row is checked against it, and a session cut short is said plainly.
+nlohmann::json record_state_json(const nlohmann::json& session, const SessionTable& csv) {
+  nlohmann::json j;
+  const std::string csv_last_state = csv.rows ? csv.state.back() : "empty";
+  const auto json_end = session.find("end_state");
+  const std::string json_end_state =
+      json_end != session.end() && json_end->is_string() ? json_end->get<std::string>() : "";
+  j["end_state"] = json_end_state.empty() ? csv_last_state : json_end_state;
+  j["csv_last_state"] = csv_last_state;
+  const auto abort_reason = session.find("abort_reason");
+  j["abort_reason"] = abort_reason != session.end() && abort_reason->is_string()
+                          ? *abort_reason
+                          : nlohmann::json(nullptr);
+  j["torn_last_line"] = csv.torn_last_line;
+  j["rows"] = csv.rows;
+  const std::uint64_t rows_recorded =
+      session.contains("counters") && session["counters"].is_object()
+          ? session["counters"].value("rows_written", std::uint64_t{0})
+          : 0;
+  j["rows_recorded"] = rows_recorded;
+  j["truncated"] = csv.torn_last_line || rows_recorded > csv.rows;
+  j["last_row_t_s"] = csv.rows ? number_or_null(csv.at("t_s").back()) : nlohmann::json(nullptr);
+  j["never_finished"] = json_end_state == "running";
+  j["warnings"] = record_warnings(session, csv, rows_recorded, json_end_state, csv_last_state);
+  return j;
+}
+
+// The steps of the target and the response to each (the true angle when there is one).
+nlohmann::json steps_json(const SessionTable& csv, const std::vector<bool>& closed,
+                          const std::string& response) {
   nlohmann::json steps = nlohmann::json::array();
-  for (const auto& s : step_responses(t, csv.at("target_rad"), csv.at(response), closed)) {
+  for (const auto& s :
+       step_responses(csv.at("t_s"), csv.at("target_rad"), csv.at(response), closed)) {
     steps.push_back({{"t_s", s.t_s},
                      {"from_rad", s.from},
                      {"to_rad", s.to},
@@ -450,20 +464,42 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
                      {"settling_time_s", number_or_null(s.settling_time_s)},
                      {"steady_state_error_rad", s.steady_state_error}});
   }
-  j["steps"] = steps;
-  j["step_response_of"] = response;
+  return steps;
+}
 
-  // The bench as a DroneCAN node: the nodes on the bus and the allocation / service counters.
-  if (session.contains("dronecan")) j["dronecan"] = session["dronecan"];
-
-  j["timing"] = {
+nlohmann::json lateness_json(const std::vector<double>& lateness, const nlohmann::json& session) {
+  return {
       {"lateness_p50_us", number_or_null(percentile(lateness, 0.5))},
       {"lateness_p99_us", number_or_null(percentile(lateness, 0.99))},
       {"lateness_max_us",
        number_or_null(lateness.empty() ? NAN
                                        : *std::max_element(lateness.begin(), lateness.end()))},
       {"overruns", session.contains("counters") ? session["counters"].value("overruns", 0) : 0}};
+}
 
+nlohmann::json build_report(const std::filesystem::path& dir) {
+  const SessionTable csv = read_session_csv(dir / "session.csv", true);
+  const nlohmann::json session = read_session_object(dir);
+  const bool truth = csv.has("true_angle_rad");
+  std::vector<bool> closed(csv.rows);
+  for (std::size_t r = 0; r < csv.rows; ++r) closed[r] = csv.state[r] == "closed_loop";
+  const RowFigures figures = row_figures(csv, closed, truth);
+
+  nlohmann::json j;
+  j["session"] = dir.filename().string();
+  j["kind"] = session.value("kind", "?");
+  j["label"] = dir.filename().string();
+  j["controller"] =
+      session.contains("controller") ? session["controller"] : nlohmann::json::object();
+  j.update(record_state_json(session, csv));
+  j["metrics"] = figures.metrics.to_json();
+  j["disturbance_estimate"] = figures.disturbance;
+  const std::string response = truth ? "true_angle_rad" : "est_angle_rad";
+  j["steps"] = steps_json(csv, closed, response);
+  j["step_response_of"] = response;
+  // The bench as a DroneCAN node: the nodes on the bus and the allocation / service counters.
+  if (session.contains("dronecan")) j["dronecan"] = session["dronecan"];
+  j["timing"] = lateness_json(figures.lateness, session);
   // Message rates and losses (sessions on a bus only).
   if (session.contains("counters") && session["counters"].contains("raw_imu"))
     j["messages"] = message_rates(dir, session, csv);
@@ -484,7 +520,8 @@ nlohmann::json session_report(const std::filesystem::path& dir) {
 
 namespace {
 
-std::string markdown(const nlohmann::json& r) {
+// The title, what the session was and how it ended, and the warnings of its files.
+std::string header_md(const nlohmann::json& r) {
   std::string md = fmt::format("# Session {}\n\n", r["session"].get<std::string>());
   md += fmt::format(
       "- kind: {}, controller: {}\n- end state: **{}**{}\n- closed-loop steps: {}\n\n",
@@ -496,8 +533,12 @@ std::string markdown(const nlohmann::json& r) {
     for (const auto& w : r["warnings"]) md += "> **Warning:** " + w.get<std::string>() + "\n>\n";
     md += "\n";
   }
-  const auto& m = r["metrics"];
-  md += "## Tracking errors (closed loop)\n\n| error | max (rad) | RMS (rad) |\n|---|---|---|\n";
+  return md;
+}
+
+std::string tracking_md(const nlohmann::json& m) {
+  std::string md =
+      "## Tracking errors (closed loop)\n\n| error | max (rad) | RMS (rad) |\n|---|---|---|\n";
   md += fmt::format("| estimated `err_est` | {:.5f} | {:.5f} |\n",
                     m["err_est_max_rad"].get<double>(), m["err_est_rms_rad"].get<double>());
   md += fmt::format("| measured `err_meas` | {:.5f} | {:.5f} |\n",
@@ -506,8 +547,12 @@ std::string markdown(const nlohmann::json& r) {
     md += fmt::format("| true (emulator) | {:.5f} | {:.5f} |\n",
                       m["err_true_max_rad"].get<double>(), m["err_true_rms_rad"].get<double>());
   }
-  md += fmt::format("\n## Steps of the target (response: `{}`)\n\n",
-                    r["step_response_of"].get<std::string>());
+  return md;
+}
+
+std::string steps_md(const nlohmann::json& r) {
+  std::string md = fmt::format("\n## Steps of the target (response: `{}`)\n\n",
+                               r["step_response_of"].get<std::string>());
   md +=
       "| t (s) | from → to (rad) | rise 10–90 % (s) | overshoot (%) | settling 2 % (s) | "
       "steady-state error (rad) |\n|---|---|---|---|---|---|\n";
@@ -518,13 +563,16 @@ std::string markdown(const nlohmann::json& r) {
                       s["overshoot_pct"].get<double>(), fmt_or_dash(s["settling_time_s"], "{:.3f}"),
                       s["steady_state_error_rad"].get<double>());
   }
-  md += "\n## Command and disturbance\n\n| figure | value |\n|---|---|\n";
+  return md;
+}
+
+std::string command_md(const nlohmann::json& m, const nlohmann::json& d) {
+  std::string md = "\n## Command and disturbance\n\n| figure | value |\n|---|---|\n";
   md += fmt::format(
       "| peak command (N·m) | {:.4f} |\n| RMS command (N·m) | {:.4f} |\n| saturated fraction | "
       "{:.4f} |\n",
       m["u_cmd_peak_nm"].get<double>(), m["u_cmd_rms_nm"].get<double>(),
       m["u_sat_fraction"].get<double>());
-  const auto& d = r["disturbance_estimate"];
   md += fmt::format(
       "| disturbance estimate mean (N·m) | {:+.4f} |\n| disturbance estimate RMS (N·m) | {:.4f} "
       "|\n",
@@ -534,63 +582,81 @@ std::string markdown(const nlohmann::json& r) {
                       d["error_vs_truth"]["mean_nm"].get<double>(),
                       d["error_vs_truth"]["rms_nm"].get<double>());
   }
-  if (r.contains("messages")) {
-    const auto& msg = r["messages"];
-    md += fmt::format(
-        "\n## Bus\n\nRates and losses over {}; lost: transfers sent (transfer IDs seen and "
-        "skipped) that the bench did not receive whole.\n\n| figure | value |\n|---|---|\n",
-        msg["window"].get<std::string>());
-    md += fmt::format(
-        "| RawIMU rate (Hz) / nominal / lost, over (s) | {:.1f} / {:g} / {} over {:.2f} |\n"
-        "| ESC Status rate per ESC (Hz) / nominal / lost, over (s) | {:.1f} / {:g} / {} over "
-        "{:.2f} |\n| decode rejections / undecodable | {} / {} |\n",
-        msg["imu_rate_hz"].get<double>(), msg["imu_nominal_hz"].get<double>(),
-        fmt_or_dash(msg["imu_lost"], "{:.0f}"), msg["imu_window_s"].get<double>(),
-        msg["esc_status_rate_hz"].get<double>(), msg["esc_status_nominal_hz"].get<double>(),
-        fmt_or_dash(msg["esc_status_lost"], "{:.0f}"), msg["esc_status_window_s"].get<double>(),
-        msg["decode_rejections"].get<std::uint64_t>(), msg["decode_errors"].dump());
-  }
-  if (r.contains("dronecan")) {
-    const auto& dc = r["dronecan"]["counters"];
-    const auto n = [&](const char* key) { return dc.value(key, std::uint64_t{0}); };
-    if (!r.contains("messages")) md += "\n## Bus\n\n| figure | value |\n|---|---|\n";
-    md += fmt::format(
-        "| allocations / requests / held for discovery | {} / {} / {} |\n"
-        "| service calls sent / answered / unanswered | {} / {} / {} |\n"
-        "| responses from the wrong node / unsolicited / wrong transfer ID | {} / {} / {} |\n"
-        "| requests served (GetNodeInfo) / not served | {} / {} |\n"
-        "| service frames of unknown type / for other nodes | {} / {} |\n"
-        "| allocation unique ID changed mid-exchange / conflicts | {} / {} |\n"
-        "| frames claiming the bench's node ID | {} |\n",
-        n("allocations"), n("allocation_requests"), n("allocation_held"),
-        n("service_requests_sent"), n("service_answered"), n("service_unanswered"),
-        n("service_wrong_node"), n("service_unsolicited"), n("service_wrong_transfer_id"),
-        n("node_info_served"), n("requests_unserved"), n("service_unknown_type"),
-        n("service_not_for_us"), n("allocation_unique_id_changed"), n("allocation_conflicts"),
-        n("own_id_claims"));
-    const auto& nodes = r["dronecan"]["nodes"];
-    if (!nodes.empty()) {
-      md +=
-          "\n| node | ID from | role | name | sw / hw | unique ID | health | restarts |\n"
-          "|---|---|---|---|---|---|---|---|\n";
-      const auto text = [](const nlohmann::json& v) {
-        return v.is_null() ? std::string("—") : v.is_string() ? v.get<std::string>() : v.dump();
-      };
-      for (const auto& node : nodes) {
-        md +=
-            fmt::format("| {} | {} | {} | {} | {} / {} | {} | {} | {} |\n", node["node_id"].dump(),
-                        text(node["origin"]), text(node["role"]), text(node["name"]),
-                        text(node["software_version"]), text(node["hardware_version"]),
-                        text(node["unique_id"]), text(node["health"]), node["restarts"].dump());
-      }
-    }
-  }
-  const auto& tm = r["timing"];
+  return md;
+}
+
+// The message rates and losses (report.json's "messages").
+std::string messages_md(const nlohmann::json& msg) {
+  std::string md = fmt::format(
+      "\n## Bus\n\nRates and losses over {}; lost: transfers sent (transfer IDs seen and "
+      "skipped) that the bench did not receive whole.\n\n| figure | value |\n|---|---|\n",
+      msg["window"].get<std::string>());
   md += fmt::format(
+      "| RawIMU rate (Hz) / nominal / lost, over (s) | {:.1f} / {:g} / {} over {:.2f} |\n"
+      "| ESC Status rate per ESC (Hz) / nominal / lost, over (s) | {:.1f} / {:g} / {} over "
+      "{:.2f} |\n| decode rejections / undecodable | {} / {} |\n",
+      msg["imu_rate_hz"].get<double>(), msg["imu_nominal_hz"].get<double>(),
+      fmt_or_dash(msg["imu_lost"], "{:.0f}"), msg["imu_window_s"].get<double>(),
+      msg["esc_status_rate_hz"].get<double>(), msg["esc_status_nominal_hz"].get<double>(),
+      fmt_or_dash(msg["esc_status_lost"], "{:.0f}"), msg["esc_status_window_s"].get<double>(),
+      msg["decode_rejections"].get<std::uint64_t>(), msg["decode_errors"].dump());
+  return md;
+}
+
+// The bench node's allocation and service counters, as rows of the Bus table.
+std::string dronecan_counters_md(const nlohmann::json& dc) {
+  const auto n = [&](const char* key) { return dc.value(key, std::uint64_t{0}); };
+  return fmt::format(
+      "| allocations / requests / held for discovery | {} / {} / {} |\n"
+      "| service calls sent / answered / unanswered | {} / {} / {} |\n"
+      "| responses from the wrong node / unsolicited / wrong transfer ID | {} / {} / {} |\n"
+      "| requests served (GetNodeInfo) / not served | {} / {} |\n"
+      "| service frames of unknown type / for other nodes | {} / {} |\n"
+      "| allocation unique ID changed mid-exchange / conflicts | {} / {} |\n"
+      "| frames claiming the bench's node ID | {} |\n",
+      n("allocations"), n("allocation_requests"), n("allocation_held"), n("service_requests_sent"),
+      n("service_answered"), n("service_unanswered"), n("service_wrong_node"),
+      n("service_unsolicited"), n("service_wrong_transfer_id"), n("node_info_served"),
+      n("requests_unserved"), n("service_unknown_type"), n("service_not_for_us"),
+      n("allocation_unique_id_changed"), n("allocation_conflicts"), n("own_id_claims"));
+}
+
+// Every node seen on the bus, a row each (nothing when there was none).
+std::string nodes_md(const nlohmann::json& nodes) {
+  if (nodes.empty()) return "";
+  std::string md =
+      "\n| node | ID from | role | name | sw / hw | unique ID | health | restarts |\n"
+      "|---|---|---|---|---|---|---|---|\n";
+  const auto text = [](const nlohmann::json& v) {
+    return v.is_null() ? std::string("—") : v.is_string() ? v.get<std::string>() : v.dump();
+  };
+  for (const auto& node : nodes) {
+    md += fmt::format("| {} | {} | {} | {} | {} / {} | {} | {} | {} |\n", node["node_id"].dump(),
+                      text(node["origin"]), text(node["role"]), text(node["name"]),
+                      text(node["software_version"]), text(node["hardware_version"]),
+                      text(node["unique_id"]), text(node["health"]), node["restarts"].dump());
+  }
+  return md;
+}
+
+std::string timing_md(const nlohmann::json& tm) {
+  return fmt::format(
       "\n## Loop timing\n\n| lateness p50 (µs) | p99 (µs) | max (µs) | overruns "
       "|\n|---|---|---|---|\n| {} | {} | {} | {} |\n",
       fmt_or_dash(tm["lateness_p50_us"], "{:.0f}"), fmt_or_dash(tm["lateness_p99_us"], "{:.0f}"),
       fmt_or_dash(tm["lateness_max_us"], "{:.0f}"), tm["overruns"].dump());
+}
+
+// report.md: report.json's sections as tables, then the figures.
+std::string markdown(const nlohmann::json& r) {
+  std::string md = header_md(r) + tracking_md(r["metrics"]) + steps_md(r) +
+                   command_md(r["metrics"], r["disturbance_estimate"]);
+  if (r.contains("messages")) md += messages_md(r["messages"]);
+  if (r.contains("dronecan")) {
+    if (!r.contains("messages")) md += "\n## Bus\n\n| figure | value |\n|---|---|\n";
+    md += dronecan_counters_md(r["dronecan"]["counters"]) + nodes_md(r["dronecan"]["nodes"]);
+  }
+  md += timing_md(r["timing"]);
   md +=
       "\n![tracking](tracking.png)\n![disturbance](disturbance.png)\n![command](command.png)\n!["
       "lateness](lateness.png)\n";
