@@ -22,8 +22,36 @@ SessionMonitors::SessionMonitors(const Config& config)
   esc_telemetry_ = bus.esc_telemetry;
 }
 
+namespace {
+
+std::size_t esc_count(const MonitorInputs& in) {
+  return static_cast<std::size_t>(std::clamp(in.esc_count, 0, devices::kMaxMotors));
+}
+
+bool bad_health(std::uint8_t health) {
+  return health == dronecan::NodeStatus::kHealthError ||
+         health == dronecan::NodeStatus::kHealthCritical;
+}
+
+const char* health_name(std::uint8_t health) {
+  return health == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL";
+}
+
+}  // namespace
+
 Monitor SessionMonitors::check(const MonitorInputs& in) {
   reason_[0] = '\0';
+  // In this order: the first that trips is named.
+  for (const auto group : {&SessionMonitors::check_liveness, &SessionMonitors::check_nodes,
+                           &SessionMonitors::check_spin, &SessionMonitors::check_measurements,
+                           &SessionMonitors::check_outputs, &SessionMonitors::check_closed_loop}) {
+    if (const Monitor m = (this->*group)(in); m != Monitor::none) return m;
+  }
+  return Monitor::none;
+}
+
+// The loop runs on time and the IMU and every ESC are heard from.
+Monitor SessionMonitors::check_liveness(const MonitorInputs& in) {
   const auto& s = safety_;
   // First: a loop that has not run on time sees every other symptom late (a rig that fell
   // while the process was stopped, a bunched IMU queue); the stall is the cause to name.
@@ -42,8 +70,7 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
                 in.imu_identical_run);
     return Monitor::imu_stuck;
   }
-  const auto escs = static_cast<std::size_t>(std::clamp(in.esc_count, 0, devices::kMaxMotors));
-  for (std::size_t k = 0; k < escs; ++k) {
+  for (std::size_t k = 0; k < esc_count(in); ++k) {
     const double age = in.esc_age_s[k];
     if (esc_telemetry_[k] && age > s.esc_silence_timeout_s) {
       format_into(reason_, "ESC {} (node {}) silent for {:.0f} ms (limit {:.0f} ms)",
@@ -61,37 +88,42 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
       return Monitor::esc_silence;
     }
   }
-  // A node that rebooted lost its state (an ESC its arming, an IMU its filters): whatever it
-  // sends now was not there when the session armed.
+  return Monitor::none;
+}
+
+// No node restarted or reports an error. A node that rebooted lost its state (an ESC its
+// arming, an IMU its filters): whatever it sends now was not there when the session armed.
+Monitor SessionMonitors::check_nodes(const MonitorInputs& in) {
   if (in.imu_node_restarts > 0) {
     format_into(reason_, "IMU node {} restarted while armed (its uptime went back)", imu_node_id_);
     return Monitor::node_restart;
   }
-  for (std::size_t k = 0; k < escs; ++k) {
+  for (std::size_t k = 0; k < esc_count(in); ++k) {
     if (in.esc_node_restarts[k] > 0) {
       format_into(reason_, "ESC {} node {} restarted while armed (its uptime went back)",
                   esc_indices_[k], esc_node_ids_[k]);
       return Monitor::node_restart;
     }
   }
-  const auto bad_health = [](std::uint8_t h) {
-    return h == dronecan::NodeStatus::kHealthError || h == dronecan::NodeStatus::kHealthCritical;
-  };
   if (bad_health(in.imu_node_health)) {
     format_into(reason_, "IMU node {} reports health {} while armed", imu_node_id_,
-                in.imu_node_health == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
+                health_name(in.imu_node_health));
     return Monitor::node_health;
   }
-  for (std::size_t k = 0; k < escs; ++k) {
+  for (std::size_t k = 0; k < esc_count(in); ++k) {
     if (bad_health(in.esc_node_health[k])) {
-      format_into(
-          reason_, "ESC {} node {} reports health {} while armed", esc_indices_[k],
-          esc_node_ids_[k],
-          in.esc_node_health[k] == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
+      format_into(reason_, "ESC {} node {} reports health {} while armed", esc_indices_[k],
+                  esc_node_ids_[k], health_name(in.esc_node_health[k]));
       return Monitor::node_health;
     }
   }
-  for (std::size_t k = 0; k < escs; ++k) {
+  return Monitor::none;
+}
+
+// Every ESC with telemetry spins when commanded to.
+Monitor SessionMonitors::check_spin(const MonitorInputs& in) {
+  const auto& s = safety_;
+  for (std::size_t k = 0; k < esc_count(in); ++k) {
     if (esc_telemetry_[k] && in.esc_zero_rpm_s[k] > s.esc_spin_timeout_s) {
       format_into(reason_,
                   "ESC {} (node {}) refuses to spin: at most {:.0f} rpm for {:.0f} ms while "
@@ -101,39 +133,56 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
       return Monitor::esc_refuses_to_spin;
     }
   }
+  return Monitor::none;
+}
+
+// The IMU's data are finite and the rig within the tilt limit.
+Monitor SessionMonitors::check_measurements(const MonitorInputs& in) {
   if (!std::isfinite(in.angle_increment_rad) || !std::isfinite(in.accel_tilt_rad) ||
       in.imu_non_finite_since_arm > 0) {
     format_into(reason_, "non-finite IMU data ({} samples with NaN/inf dropped)",
                 in.imu_non_finite_since_arm);
     return Monitor::imu_non_finite;
   }
-  if (std::abs(in.accel_angle_rad) > s.tilt_limit_rad ||
-      (in.closed_loop && std::abs(in.est_angle_rad) > s.tilt_limit_rad)) {
+  const double limit = safety_.tilt_limit_rad;
+  if (std::abs(in.accel_angle_rad) > limit ||
+      (in.closed_loop && std::abs(in.est_angle_rad) > limit)) {
     format_into(reason_,
-                "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
-                s.tilt_limit_rad, in.accel_angle_rad, in.est_angle_rad);
+                "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})", limit,
+                in.accel_angle_rad, in.est_angle_rad);
     return Monitor::tilt;
   }
+  return Monitor::none;
+}
+
+// The commands reach the bus and the record reaches the disk.
+Monitor SessionMonitors::check_outputs(const MonitorInputs& in) {
   if (in.consecutive_tx_failures >= static_cast<std::uint64_t>(tx_failure_steps_)) {
     format_into(reason_,
                 "RawCommand not sent {} times in a row (last: {}, bus {}; budget {:.3f} s)",
                 in.consecutive_tx_failures, transport::to_string(in.last_tx_failure),
-                transport::to_string(in.bus_state), s.tx_failure_budget_s);
+                transport::to_string(in.bus_state), safety_.tx_failure_budget_s);
     return Monitor::tx_failures;
   }
   if (in.recorder_write_failed) {
     format_into(reason_, "the recorder cannot write the session files (disk full?)");
     return Monitor::recorder;
   }
+  return Monitor::none;
+}
+
+// In closed loop: the controller's output is finite, the tracking error within its limit, the
+// estimate not drifting from the accelerometer.
+Monitor SessionMonitors::check_closed_loop(const MonitorInputs& in) {
   if (!in.closed_loop) return Monitor::none;
   if (in.closed_loop->output_non_finite) {
     format_into(reason_, "a non-finite value reached the controller");
     return Monitor::controller_non_finite;
   }
   const double error = in.closed_loop->tracking_error_rad;
-  if (std::abs(error) > s.tracking_error_limit_rad) {
+  if (std::abs(error) > safety_.tracking_error_limit_rad) {
     format_into(reason_, "tracking error {:+.4f} rad beyond the {:.4f} rad limit", error,
-                s.tracking_error_limit_rad);
+                safety_.tracking_error_limit_rad);
     return Monitor::tracking_error;
   }
   return check_drift(in);

@@ -110,6 +110,13 @@ class SessionMonitors {
   const DriftWatch& drift() const { return drift_; }
 
  private:
+  // The groups of check(), in its order; each names the first monitor of it that trips.
+  Monitor check_liveness(const MonitorInputs& in);
+  Monitor check_nodes(const MonitorInputs& in);
+  Monitor check_spin(const MonitorInputs& in);
+  Monitor check_measurements(const MonitorInputs& in);
+  Monitor check_outputs(const MonitorInputs& in);
+  Monitor check_closed_loop(const MonitorInputs& in);
   Monitor check_drift(const MonitorInputs& in);
 
   Config::Safety safety_;
