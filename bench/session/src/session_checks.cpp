@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <span>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -70,106 +71,129 @@ void check_profile(const Config& c, const std::string& spec, double duration_s) 
   }
 }
 
-void check_faults(const Config& c, const SessionInput& in) {
-  using Kind = emulator::FaultSpec::Kind;
+// A fault with a start time starts before the session ends.
+void check_fault_start(const Config& c, const SessionInput& in, const emulator::FaultSpec& f) {
   const double end_s = in.duration_s + c.session.spool_down_s;
-  double inertia_factor = 1.0, noise_factor = 1.0, imbalance_nm = c.rig.imbalance_nm;
-  std::vector<std::string> inertia_specs, noise_specs, imbalance_specs;
-  std::vector<const emulator::FaultSpec*> seen;
-  std::vector<emulator::FaultSpec> faults;
-  for (const auto& text : in.faults) faults.push_back(emulator::parse_fault(text));
-  for (const auto& f : faults) {
-    if (emulator::has_start_time(f.kind) && f.at_s >= end_s) {
-      refuse(
-          fmt::format("fault '{}' starts at {:g} s, after the session ends at {:g} s "
-                      "(duration {:g} s + session.spool_down_s {:g} s): it would never act",
-                      f.text, f.at_s, end_s, in.duration_s, c.session.spool_down_s));
-    }
-    // Faults of which only one acts (the emulator keeps the last): refuse the second.
-    const bool single = f.kind == Kind::drop || f.kind == Kind::bad_crc ||
-                        f.kind == Kind::bad_dlc || f.kind == Kind::foreign_flood ||
-                        f.kind == Kind::babble;
-    if (single) {
-      for (const auto* other : seen) {
-        if (other->kind == f.kind) {
-          refuse(fmt::format("faults '{}' and '{}': only one of this kind acts; give it once",
-                             other->text, f.text));
-        }
-      }
-    }
-    seen.push_back(&f);
-    switch (f.kind) {
-      case Kind::esc_silence:
-      case Kind::esc_refuse: {
-        const auto index = static_cast<std::int64_t>(f.value);
-        const auto& indices = c.can.esc_indices;
-        if (std::find(indices.begin(), indices.end(), index) == indices.end()) {
-          refuse(
-              fmt::format("fault '{}': ESC index {} is not in the config (can.esc_indices = "
-                          "{}): it would never act",
-                          f.text, index, ids_text(indices)));
-        }
-        break;
-      }
-      case Kind::foreign_flood: {
-        const auto node = static_cast<std::int64_t>(f.value);
-        std::string key;
-        if (node == c.can.bench_node_id) key = "can.bench_node_id";
-        if (node == c.can.imu_node_id) key = "can.imu_node_id";
-        const auto& escs = c.can.esc_node_ids;
-        if (std::find(escs.begin(), escs.end(), node) != escs.end())
-          key = fmt::format("can.esc_node_ids = {}", ids_text(escs));
-        if (!key.empty()) {
-          refuse(
-              fmt::format("fault '{}': node {} is a configured node ({}); a foreign flood "
-                          "needs a node ID that is not the bench's, the IMU's or an ESC's",
-                          f.text, node, key));
-        }
-        break;
-      }
-      case Kind::inertia:
-        inertia_factor *= f.value;
-        inertia_specs.push_back(f.text);
-        break;
-      case Kind::gyro_noise:
-        noise_factor *= f.value;
-        noise_specs.push_back(f.text);
-        break;
-      case Kind::imbalance:
-        imbalance_nm += f.value;
-        imbalance_specs.push_back(f.text);
-        break;
-      default:
-        break;
+  if (emulator::has_start_time(f.kind) && f.at_s >= end_s) {
+    refuse(
+        fmt::format("fault '{}' starts at {:g} s, after the session ends at {:g} s "
+                    "(duration {:g} s + session.spool_down_s {:g} s): it would never act",
+                    f.text, f.at_s, end_s, in.duration_s, c.session.spool_down_s));
+  }
+}
+
+// Faults of which only one acts (the emulator keeps the last): the second is refused.
+void check_fault_once(const emulator::FaultSpec& f, std::span<const emulator::FaultSpec> before) {
+  using Kind = emulator::FaultSpec::Kind;
+  const bool single = f.kind == Kind::drop || f.kind == Kind::bad_crc || f.kind == Kind::bad_dlc ||
+                      f.kind == Kind::foreign_flood || f.kind == Kind::babble;
+  if (!single) return;
+  for (const auto& other : before) {
+    if (other.kind == f.kind) {
+      refuse(fmt::format("faults '{}' and '{}': only one of this kind acts; give it once",
+                         other.text, f.text));
     }
   }
-  auto named = [](const std::vector<std::string>& specs) {
-    return fmt::format("fault{} '{}'", specs.size() > 1 ? "s" : "", fmt::join(specs, "', '"));
-  };
-  if (!inertia_specs.empty()) {
-    require_key_range("rig.inertia", c.rig.inertia * inertia_factor,
-                      fmt::format("{} (rig.inertia {:g} x {:g})", named(inertia_specs),
-                                  c.rig.inertia, inertia_factor),
+}
+
+// A fault aimed at an ESC aims at a configured one; a foreign flood at a node ID no configured
+// node has.
+void check_fault_target(const Config& c, const emulator::FaultSpec& f) {
+  using Kind = emulator::FaultSpec::Kind;
+  if (f.kind == Kind::esc_silence || f.kind == Kind::esc_refuse) {
+    const auto index = static_cast<std::int64_t>(f.value);
+    const auto& indices = c.can.esc_indices;
+    if (std::find(indices.begin(), indices.end(), index) == indices.end()) {
+      refuse(
+          fmt::format("fault '{}': ESC index {} is not in the config (can.esc_indices = "
+                      "{}): it would never act",
+                      f.text, index, ids_text(indices)));
+    }
+  } else if (f.kind == Kind::foreign_flood) {
+    const auto node = static_cast<std::int64_t>(f.value);
+    std::string key;
+    if (node == c.can.bench_node_id) key = "can.bench_node_id";
+    if (node == c.can.imu_node_id) key = "can.imu_node_id";
+    const auto& escs = c.can.esc_node_ids;
+    if (std::find(escs.begin(), escs.end(), node) != escs.end())
+      key = fmt::format("can.esc_node_ids = {}", ids_text(escs));
+    if (!key.empty()) {
+      refuse(
+          fmt::format("fault '{}': node {} is a configured node ({}); a foreign flood "
+                      "needs a node ID that is not the bench's, the IMU's or an ESC's",
+                      f.text, node, key));
+    }
+  }
+}
+
+// The faults that change the emulated rig's parameters, combined, and the specs that did it.
+struct FaultedRig {
+  double inertia_factor = 1.0, noise_factor = 1.0;
+  double imbalance_nm = 0.0;  ///< the rig's own plus every imbalance fault's
+  std::vector<std::string> inertia_specs, noise_specs, imbalance_specs;
+
+  void add(const emulator::FaultSpec& f) {
+    using Kind = emulator::FaultSpec::Kind;
+    if (f.kind == Kind::inertia) {
+      inertia_factor *= f.value;
+      inertia_specs.push_back(f.text);
+    } else if (f.kind == Kind::gyro_noise) {
+      noise_factor *= f.value;
+      noise_specs.push_back(f.text);
+    } else if (f.kind == Kind::imbalance) {
+      imbalance_nm += f.value;
+      imbalance_specs.push_back(f.text);
+    }
+  }
+};
+
+std::string faults_named(const std::vector<std::string>& specs) {
+  return fmt::format("fault{} '{}'", specs.size() > 1 ? "s" : "", fmt::join(specs, "', '"));
+}
+
+// The rig's parameters with the faults applied stay within their keys' ranges.
+void check_faulted_rig(const Config& c, const FaultedRig& r) {
+  if (!r.inertia_specs.empty()) {
+    require_key_range("rig.inertia", c.rig.inertia * r.inertia_factor,
+                      fmt::format("{} (rig.inertia {:g} x {:g})", faults_named(r.inertia_specs),
+                                  c.rig.inertia, r.inertia_factor),
                       "kg m^2");
   }
-  if (!noise_specs.empty()) {
+  if (!r.noise_specs.empty()) {
     if (c.imu.gyro_noise_density == 0.0) {
       refuse(
           fmt::format("{}: imu.gyro_noise_density is 0, so no factor makes gyro noise; set "
                       "imu.gyro_noise_density instead",
-                      named(noise_specs)));
+                      faults_named(r.noise_specs)));
     }
-    require_key_range("imu.gyro_noise_density", c.imu.gyro_noise_density * noise_factor,
-                      fmt::format("{} (imu.gyro_noise_density {:g} x {:g})", named(noise_specs),
-                                  c.imu.gyro_noise_density, noise_factor),
-                      "rad/s/sqrt(Hz)");
-  }
-  if (!imbalance_specs.empty()) {
     require_key_range(
-        "rig.imbalance_nm", imbalance_nm,
-        fmt::format("{} (with rig.imbalance_nm {:g})", named(imbalance_specs), c.rig.imbalance_nm),
-        "N m");
+        "imu.gyro_noise_density", c.imu.gyro_noise_density * r.noise_factor,
+        fmt::format("{} (imu.gyro_noise_density {:g} x {:g})", faults_named(r.noise_specs),
+                    c.imu.gyro_noise_density, r.noise_factor),
+        "rad/s/sqrt(Hz)");
   }
+  if (!r.imbalance_specs.empty()) {
+    require_key_range("rig.imbalance_nm", r.imbalance_nm,
+                      fmt::format("{} (with rig.imbalance_nm {:g})",
+                                  faults_named(r.imbalance_specs), c.rig.imbalance_nm),
+                      "N m");
+  }
+}
+
+// Each fault acts within the session on something configured; together they leave the rig's
+// parameters within range.
+void check_faults(const Config& c, const SessionInput& in) {
+  std::vector<emulator::FaultSpec> faults;
+  for (const auto& text : in.faults) faults.push_back(emulator::parse_fault(text));
+  FaultedRig rig;
+  rig.imbalance_nm = c.rig.imbalance_nm;
+  for (std::size_t i = 0; i < faults.size(); ++i) {
+    check_fault_start(c, in, faults[i]);
+    check_fault_once(faults[i], std::span(faults).first(i));
+    check_fault_target(c, faults[i]);
+    rig.add(faults[i]);
+  }
+  check_faulted_rig(c, rig);
 }
 
 }  // namespace
