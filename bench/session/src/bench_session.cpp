@@ -384,11 +384,16 @@ bool BenchSession::rig_node_in_trouble(std::array<char, kReasonChars>& why) cons
 }
 
 bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const {
+  // Presence first: a node that never sent NodeStatus (an AP_Periph still without an ID) is
+  // named as absent, not as a slow IMU.
+  return rig_nodes_present(why) && !rig_node_in_trouble(why) && roles_on_their_boards(why) &&
+         imu_rate_ok(now_us, why) && escs_reporting(now_us, why);
+}
+
+bool BenchSession::rig_nodes_present(std::array<char, kReasonChars>& why) const {
   const auto& c = plan_.config;
   const auto& p = node_->params();
   const auto& dir = node_->directory();
-  // Presence first: a node that never sent NodeStatus (an AP_Periph still without an ID) is
-  // named as absent, not as a slow IMU.
   if (!dir.node(p.imu_node_id).status_seen) {
     format_into(why, "IMU (node {}) not reporting: not present (no NodeStatus)", p.imu_node_id);
     return false;
@@ -401,8 +406,11 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars
       return false;
     }
   }
-  if (rig_node_in_trouble(why)) return false;
-  // A role bound by unique ID runs only on its own board, known by its GetNodeInfo.
+  return true;
+}
+
+bool BenchSession::roles_on_their_boards(std::array<char, kReasonChars>& why) const {
+  const auto& dir = node_->directory();
   for (const rigbus::RoleSlot& r : node_->roles().roles()) {
     if (r.problem != rigbus::RoleProblem::kNone) {
       format_into(why, "{}", rigbus::role_problem_text(r, dir));
@@ -419,23 +427,33 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars
       return false;
     }
   }
+  return true;
+}
+
+bool BenchSession::imu_rate_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const {
+  const auto& c = plan_.config;
+  const auto& p = node_->params();
+  const auto& imu = node_->directory().node(p.imu_node_id);
   const double imu_rate = node_->imu_rate().rate_hz(now_us);
   const double need = c.safety.imu_min_rate_fraction * c.imu.rate_hz;
-  if (imu_rate < need) {
-    if (imu_rate == 0.0 && node_->counters().foreign_messages == 0 &&
-        dir.node(p.imu_node_id).info_known &&
-        dir.node(p.imu_node_id).name_view().starts_with("org.ardupilot.")) {
-      // AP_Periph publishes RawIMU only with INS_SAMPLE_RATE set (imu.cpp; default 0).
-      format_into(why,
-                  "IMU (node {}) publishes no RawIMU: on AP_Periph set INS_SAMPLE_RATE "
-                  "(axisbench param --node {} set INS_SAMPLE_RATE {:.0f})",
-                  p.imu_node_id, p.imu_node_id, c.imu.rate_hz);
-      return false;
-    }
-    format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", p.imu_node_id, imu_rate,
-                need);
+  if (imu_rate >= need) return true;
+  if (imu_rate == 0.0 && node_->counters().foreign_messages == 0 && imu.info_known &&
+      imu.name_view().starts_with("org.ardupilot.")) {
+    // AP_Periph publishes RawIMU only with INS_SAMPLE_RATE set (imu.cpp; default 0).
+    format_into(why,
+                "IMU (node {}) publishes no RawIMU: on AP_Periph set INS_SAMPLE_RATE "
+                "(axisbench param --node {} set INS_SAMPLE_RATE {:.0f})",
+                p.imu_node_id, p.imu_node_id, c.imu.rate_hz);
     return false;
   }
+  format_into(why, "IMU (node {}) at {:.0f} Hz, need at least {:.0f} Hz", p.imu_node_id, imu_rate,
+              need);
+  return false;
+}
+
+bool BenchSession::escs_reporting(std::uint64_t now_us, std::array<char, kReasonChars>& why) const {
+  const auto& c = plan_.config;
+  const auto& p = node_->params();
   for (int k = 0; k < mixer_.motor_count(); ++k) {
     const auto kk = static_cast<std::size_t>(k);
     if (!p.esc_telemetry[kk]) {
@@ -447,25 +465,24 @@ bool BenchSession::prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars
       }
       continue;
     }
-    if (node_->esc(k).status.age_s(now_us) > c.safety.esc_silence_timeout_s) {
-      const auto& rec = node_->directory().node(p.esc_node_ids[kk]);
-      const std::int64_t index = c.can.esc_indices[kk];
-      if (rec.info_known && rec.name_view().starts_with("org.ardupilot.")) {
-        // AP_Periph reports (and drives) RawCommand index i on the output whose OUTn_FUNCTION
-        // is Motor(i+1) = 33 + i (Tools/AP_Periph/rc_out.cpp rcout_esc()); with none, the
-        // board is silent for that index, whatever else it does.
-        format_into(why,
-                    "ESC {} (node {}) not reporting esc.Status (telemetry): on this AP_Periph "
-                    "board an output drives ESC index {} only if its OUTn_FUNCTION is {} "
-                    "(Motor{}); read them with `axisbench param --node {} get OUT1_FUNCTION` "
-                    "(OUT2_FUNCTION, ...)",
-                    index, p.esc_node_ids[kk], index, 33 + index, index + 1, p.esc_node_ids[kk]);
-      } else {
-        format_into(why, "ESC {} (node {}) not reporting esc.Status (telemetry)", index,
-                    p.esc_node_ids[kk]);
-      }
-      return false;
+    if (node_->esc(k).status.age_s(now_us) <= c.safety.esc_silence_timeout_s) continue;
+    const auto& rec = node_->directory().node(p.esc_node_ids[kk]);
+    const std::int64_t index = c.can.esc_indices[kk];
+    if (rec.info_known && rec.name_view().starts_with("org.ardupilot.")) {
+      // AP_Periph reports (and drives) RawCommand index i on the output whose OUTn_FUNCTION
+      // is Motor(i+1) = 33 + i (Tools/AP_Periph/rc_out.cpp rcout_esc()); with none, the
+      // board is silent for that index, whatever else it does.
+      format_into(why,
+                  "ESC {} (node {}) not reporting esc.Status (telemetry): on this AP_Periph "
+                  "board an output drives ESC index {} only if its OUTn_FUNCTION is {} "
+                  "(Motor{}); read them with `axisbench param --node {} get OUT1_FUNCTION` "
+                  "(OUT2_FUNCTION, ...)",
+                  index, p.esc_node_ids[kk], index, 33 + index, index + 1, p.esc_node_ids[kk]);
+    } else {
+      format_into(why, "ESC {} (node {}) not reporting esc.Status (telemetry)", index,
+                  p.esc_node_ids[kk]);
     }
+    return false;
   }
   return true;
 }

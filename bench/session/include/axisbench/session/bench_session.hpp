@@ -176,7 +176,15 @@ class BenchSession {
                                std::array<char, kReasonChars>& why) const;
   /// A rig node reporting health ERROR or CRITICAL, or a stuck IMU: `why` says which.
   bool rig_node_in_trouble(std::array<char, kReasonChars>& why) const;
+  /// The pre-arm checks in order (the first that fails says why): the rig's nodes present,
+  /// none in trouble, every role on its bound board, the IMU at its rate, every ESC reporting.
   bool prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
+  bool rig_nodes_present(std::array<char, kReasonChars>& why) const;
+  /// A role bound by unique ID runs only on its own board, known by its GetNodeInfo.
+  bool roles_on_their_boards(std::array<char, kReasonChars>& why) const;
+  bool imu_rate_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
+  /// esc.Status from every ESC with telemetry, NodeStatus from every one without.
+  bool escs_reporting(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
   /// Logs every node on the bus that is in no role of the config, with its unique ID (so the
   /// operator can bind it); returns how many.
   int log_unconfigured_nodes(std::uint64_t now_us) const;
