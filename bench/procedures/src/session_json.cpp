@@ -36,9 +36,8 @@ nlohmann::json timing_json(const Recorder& recorder, const SessionResult& result
   if (const RealLoopClock* clock = timing.real_clock) {
     j["wake_ahead_us"] = clock->wake_ahead_us();
     j["spun_us"] = clock->spun_us();
-    j["spin_fraction"] = timing.wall_s > 0.0
-                             ? static_cast<double>(clock->spun_us()) * 1e-6 / timing.wall_s
-                             : 0.0;
+    j["spin_fraction"] =
+        timing.wall_s > 0.0 ? static_cast<double>(clock->spun_us()) * 1e-6 / timing.wall_s : 0.0;
   }
   return j;
 }
@@ -123,7 +122,6 @@ nlohmann::json counters_json(const SessionResult& result, const Recorder& record
   return j;
 }
 
-
 }  // namespace
 
 std::string utc_now() {
@@ -147,8 +145,8 @@ std::string_view outcome_name(SessionOutcome outcome) {
   return "?";
 }
 
-SessionJson::SessionJson(const SessionAsked& asked, const Config& config,
-                         const RigConnection& rig, const std::optional<Calibration>& calibration)
+SessionJson::SessionJson(const SessionAsked& asked, const Config& config, const RigConnection& rig,
+                         const std::optional<Calibration>& calibration)
     : virtual_clock_(asked.virtual_clock) {
   j_["kind"] = asked.kind;
   j_["software_version"] = software_version();
