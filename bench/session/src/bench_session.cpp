@@ -254,69 +254,87 @@ int BenchSession::log_unconfigured_nodes(std::uint64_t now_us) const {
 
 bool BenchSession::esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why,
                                     bool& refuse_now) {
+  for (int k = 0; k < mixer_.motor_count(); ++k) {
+    if (!esc_watchdog_ok(k, now_us, why, refuse_now)) return false;
+  }
+  return true;
+}
+
+bool BenchSession::esc_watchdog_ok(int motor, std::uint64_t now_us,
+                                   std::array<char, kReasonChars>& why, bool& refuse_now) {
   const auto& c = plan_.config;
   const auto& p = node_->params();
-  const auto& dir = node_->directory();
-  for (int k = 0; k < mixer_.motor_count(); ++k) {
-    const auto kk = static_cast<std::size_t>(k);
-    Watchdog& state = esc_watchdog_[kk];
-    if (state == Watchdog::kOk) continue;
-    const std::uint8_t id = p.esc_node_ids[kk];
-    // One board carrying several motors answers once for all of them.
-    for (std::size_t j = 0; j < kk && state == Watchdog::kUnknown; ++j) {
-      if (p.esc_node_ids[j] == id) state = esc_watchdog_[j];
-    }
-    if (state == Watchdog::kOk) continue;
-    const auto& rec = dir.node(id);
-    // AM32 has no such parameter (a fixed 250 ms in DroneCAN.c DroneCAN_update()); a node that
-    // answers no GetNodeInfo (the static emulator, whose watchdog is can.esc_command_timeout_s,
-    // checked with the config) cannot be asked.
-    if (rec.info_given_up || (rec.info_known && !rec.name_view().starts_with("org.ardupilot."))) {
-      state = Watchdog::kOk;
-      continue;
-    }
-    if (!rec.info_known) {
-      // A role bound by unique ID has its board's identity (pre-arm waits for it). A role bound
-      // by node ID only is not held up by a node slow to answer GetNodeInfo, or deaf to it.
-      if (!node_->configured().esc_unique_ids[kk]) continue;
-      format_into(why, "ESC {} (node {}): waiting for its GetNodeInfo", c.can.esc_indices[kk], id);
-      return false;
-    }
-    if (state == Watchdog::kUnknown) {
-      dronecan::GetSetRequest req;
-      req.set_name("ESC_CMD_TIMO");
-      std::array<std::uint8_t, dronecan::GetSetRequest::kMaxEncodedSize> buffer{};
-      const auto size = dronecan::encode(req, buffer);
-      if (size &&
-          node_->start_call(dronecan::GetSetRequest::kType, id, std::span(buffer.data(), *size),
-                            now_us) == rigbus::CallState::kPending) {
-        state = Watchdog::kAsking;
-        ++esc_watchdog_asked_[kk];
-      }
-      format_into(why, "ESC {} (node {}): reading its ESC_CMD_TIMO", c.can.esc_indices[kk], id);
-      return false;
-    }
-    const rigbus::CallState call = node_->call_state();
-    if (call == rigbus::CallState::kPending) {
-      format_into(why, "ESC {} (node {}): reading its ESC_CMD_TIMO", c.can.esc_indices[kk], id);
-      return false;
-    }
-    dronecan::GetSetResponse r;
-    const bool answered =
-        call == rigbus::CallState::kAnswered &&
-        dronecan::decode(node_->call_response(), r) == dronecan::DecodeStatus::kOk;
-    if (!answered) {
-      state = esc_watchdog_asked_[kk] < 3 ? Watchdog::kUnknown : Watchdog::kBad;
-      format_into(why, "ESC {} (node {}) did not answer GetSet ESC_CMD_TIMO ({} tries)",
-                  c.can.esc_indices[kk], id, esc_watchdog_asked_[kk]);
-      refuse_now = state == Watchdog::kBad;
-      return false;
-    }
-    state = esc_timeout_verdict(k, r, why);
-    if (state == Watchdog::kBad) {
-      refuse_now = true;
-      return false;
-    }
+  const auto kk = static_cast<std::size_t>(motor);
+  Watchdog& state = esc_watchdog_[kk];
+  if (state == Watchdog::kOk) return true;
+  const std::uint8_t id = p.esc_node_ids[kk];
+  // One board carrying several motors answers once for all of them.
+  for (std::size_t j = 0; j < kk && state == Watchdog::kUnknown; ++j) {
+    if (p.esc_node_ids[j] == id) state = esc_watchdog_[j];
+  }
+  if (state == Watchdog::kOk) return true;
+  const auto& rec = node_->directory().node(id);
+  // AM32 has no such parameter (a fixed 250 ms in DroneCAN.c DroneCAN_update()); a node that
+  // answers no GetNodeInfo (the static emulator, whose watchdog is can.esc_command_timeout_s,
+  // checked with the config) cannot be asked.
+  if (rec.info_given_up || (rec.info_known && !rec.name_view().starts_with("org.ardupilot."))) {
+    state = Watchdog::kOk;
+    return true;
+  }
+  if (!rec.info_known) {
+    // A role bound by unique ID has its board's identity (pre-arm waits for it). A role bound
+    // by node ID only is not held up by a node slow to answer GetNodeInfo, or deaf to it.
+    if (!node_->configured().esc_unique_ids[kk]) return true;
+    format_into(why, "ESC {} (node {}): waiting for its GetNodeInfo", c.can.esc_indices[kk], id);
+    return false;
+  }
+  if (state == Watchdog::kUnknown) {
+    ask_esc_watchdog(motor, now_us);
+    format_into(why, "ESC {} (node {}): reading its ESC_CMD_TIMO", c.can.esc_indices[kk], id);
+    return false;
+  }
+  return esc_watchdog_answer(motor, why, refuse_now);
+}
+
+void BenchSession::ask_esc_watchdog(int motor, std::uint64_t now_us) {
+  const auto kk = static_cast<std::size_t>(motor);
+  dronecan::GetSetRequest req;
+  req.set_name("ESC_CMD_TIMO");
+  std::array<std::uint8_t, dronecan::GetSetRequest::kMaxEncodedSize> buffer{};
+  const auto size = dronecan::encode(req, buffer);
+  if (size &&
+      node_->start_call(dronecan::GetSetRequest::kType, node_->params().esc_node_ids[kk],
+                        std::span(buffer.data(), *size), now_us) == rigbus::CallState::kPending) {
+    esc_watchdog_[kk] = Watchdog::kAsking;
+    ++esc_watchdog_asked_[kk];
+  }
+}
+
+bool BenchSession::esc_watchdog_answer(int motor, std::array<char, kReasonChars>& why,
+                                       bool& refuse_now) {
+  const auto kk = static_cast<std::size_t>(motor);
+  const std::int64_t index = plan_.config.can.esc_indices[kk];
+  const std::uint8_t id = node_->params().esc_node_ids[kk];
+  Watchdog& state = esc_watchdog_[kk];
+  const rigbus::CallState call = node_->call_state();
+  if (call == rigbus::CallState::kPending) {
+    format_into(why, "ESC {} (node {}): reading its ESC_CMD_TIMO", index, id);
+    return false;
+  }
+  dronecan::GetSetResponse r;
+  const bool answered = call == rigbus::CallState::kAnswered &&
+                        dronecan::decode(node_->call_response(), r) == dronecan::DecodeStatus::kOk;
+  if (!answered) {
+    state = esc_watchdog_asked_[kk] < 3 ? Watchdog::kUnknown : Watchdog::kBad;
+    format_into(why, "ESC {} (node {}) did not answer GetSet ESC_CMD_TIMO ({} tries)", index, id,
+                esc_watchdog_asked_[kk]);
+    refuse_now = state == Watchdog::kBad;
+    return false;
+  }
+  state = esc_timeout_verdict(motor, r, why);
+  if (state == Watchdog::kBad) {
+    refuse_now = true;
+    return false;
   }
   return true;
 }

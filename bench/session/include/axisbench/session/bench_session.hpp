@@ -166,6 +166,15 @@ class BenchSession {
   /// off (0) or shorter than two command periods sets `refuse_now` and says so in `why`.
   bool esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why,
                         bool& refuse_now);
+  /// Motor `motor`'s watchdog: true once known good, or when there is none to ask (AM32, a node
+  /// that answers no GetNodeInfo, a board shared with a motor already asked).
+  bool esc_watchdog_ok(int motor, std::uint64_t now_us, std::array<char, kReasonChars>& why,
+                       bool& refuse_now);
+  /// Asks motor `motor`'s board for its ESC_CMD_TIMO (GetSet); kAsking once the call is out.
+  void ask_esc_watchdog(int motor, std::uint64_t now_us);
+  /// The answer to that call, once there is one: a board that does not answer is asked three
+  /// times, then refused.
+  bool esc_watchdog_answer(int motor, std::array<char, kReasonChars>& why, bool& refuse_now);
   /// False (with `why`) when an armed session's checks ended too late for calibration,
   /// spool-up and a closed-loop step before plan.duration_s: nothing may spin then.
   bool loop_can_close(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
