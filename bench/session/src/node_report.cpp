@@ -16,46 +16,44 @@ std::string role_of(const rigbus::RigBusParams& p, std::uint8_t node_id) {
   return role;
 }
 
-}  // namespace
+// One node seen on the bus: its ID and how it got it, its role, what GetNodeInfo and NodeStatus
+// said of it.
+nlohmann::json node_json(const rigbus::RigBusParams& p, unsigned id, const rigbus::NodeRecord& r) {
+  const std::string role = role_of(p, static_cast<std::uint8_t>(id));
+  return {
+      {"node_id", id},
+      {"origin", rigbus::to_string(r.origin)},
+      {"allocated_by", r.allocator_node != 0 ? nlohmann::json(r.allocator_node) : nullptr},
+      {"role", role.empty() ? nlohmann::json(nullptr) : nlohmann::json(role)},
+      {"name", r.info_known ? nlohmann::json(std::string(r.name_view())) : nullptr},
+      {"software_version", r.info_known
+                               ? nlohmann::json(std::to_string(r.software_version.major) + "." +
+                                                std::to_string(r.software_version.minor))
+                               : nullptr},
+      {"hardware_version", r.info_known ? nlohmann::json(std::to_string(r.hardware_major) + "." +
+                                                         std::to_string(r.hardware_minor))
+                                        : nullptr},
+      {"unique_id",
+       r.unique_id_known ? nlohmann::json(rigbus::unique_id_hex(r.unique_id)) : nullptr},
+      {"health", r.status_seen ? nlohmann::json(rigbus::health_name(r.status.health)) : nullptr},
+      {"mode", r.status.mode},
+      {"uptime_s", r.status.uptime_sec},
+      {"vendor_status", r.status.vendor_specific_status_code},
+      {"node_status_count", r.status_count},
+      {"restarts", r.restarts},
+      {"info", r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending")},
+  };
+}
 
-nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
+// The bench node's allocator, service and discovery counters.
+nlohmann::json node_counters_json(const rigbus::BenchNode& node) {
   const auto& p = node.params();
   const auto& dir = node.directory();
-  nlohmann::json nodes = nlohmann::json::array();
-  for (unsigned id = 1; id < 128; ++id) {
-    const auto& r = dir.node(static_cast<std::uint8_t>(id));
-    if (!r.seen) continue;
-    const std::string role = role_of(p, static_cast<std::uint8_t>(id));
-    nlohmann::json n = {
-        {"node_id", id},
-        {"origin", rigbus::to_string(r.origin)},
-        {"allocated_by", r.allocator_node != 0 ? nlohmann::json(r.allocator_node) : nullptr},
-        {"role", role.empty() ? nlohmann::json(nullptr) : nlohmann::json(role)},
-        {"name", r.info_known ? nlohmann::json(std::string(r.name_view())) : nullptr},
-        {"software_version", r.info_known
-                                 ? nlohmann::json(std::to_string(r.software_version.major) + "." +
-                                                  std::to_string(r.software_version.minor))
-                                 : nullptr},
-        {"hardware_version", r.info_known ? nlohmann::json(std::to_string(r.hardware_major) + "." +
-                                                           std::to_string(r.hardware_minor))
-                                          : nullptr},
-        {"unique_id",
-         r.unique_id_known ? nlohmann::json(rigbus::unique_id_hex(r.unique_id)) : nullptr},
-        {"health", r.status_seen ? nlohmann::json(rigbus::health_name(r.status.health)) : nullptr},
-        {"mode", r.status.mode},
-        {"uptime_s", r.status.uptime_sec},
-        {"vendor_status", r.status.vendor_specific_status_code},
-        {"node_status_count", r.status_count},
-        {"restarts", r.restarts},
-        {"info", r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending")},
-    };
-    nodes.push_back(std::move(n));
-  }
   const auto& c = node.counters();
   const auto& a = node.allocator().counters();
   const auto& s = node.service_calls();
   const auto& rx = node.rx_counters();
-  nlohmann::json counters = {
+  return {
       {"allocator", p.allocator},
       {"allocation_requests", c.allocation_requests},
       {"allocation_held", c.allocation_held},
@@ -92,6 +90,17 @@ nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
            ? nlohmann::json(static_cast<double>(node.last_discovery_us()) * 1e-6)
            : nullptr},
   };
+}
+
+}  // namespace
+
+nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
+  const auto& dir = node.directory();
+  nlohmann::json nodes = nlohmann::json::array();
+  for (unsigned id = 1; id < 128; ++id) {
+    const auto& r = dir.node(static_cast<std::uint8_t>(id));
+    if (r.seen) nodes.push_back(node_json(node.params(), id, r));
+  }
   nlohmann::json roles = nlohmann::json::array();
   for (const rigbus::RoleSlot& r : node.roles().roles()) {
     roles.push_back(
@@ -102,7 +111,7 @@ nlohmann::json dronecan_json(const rigbus::BenchNode& node) {
          {"identity_confirmed", r.identity_confirmed},
          {"problem", rigbus::to_string(r.problem)}});
   }
-  return {{"nodes", nodes}, {"counters", counters}, {"roles", roles}};
+  return {{"nodes", nodes}, {"counters", node_counters_json(node)}, {"roles", roles}};
 }
 
 }  // namespace axisbench::bench
