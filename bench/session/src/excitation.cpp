@@ -21,6 +21,19 @@ namespace {
                               Excitation::forms());
 }
 
+// The +-1 levels of a 16-bit maximal-length LFSR (taps 16, 14, 13, 11): its whole period.
+std::vector<signed char> prbs_sequence() {
+  std::vector<signed char> sequence;
+  std::uint16_t lfsr = 0xACE1u;
+  for (int i = 0; i < 65535; ++i) {
+    const std::uint16_t bit =
+        static_cast<std::uint16_t>(((lfsr >> 0) ^ (lfsr >> 2) ^ (lfsr >> 3) ^ (lfsr >> 5)) & 1u);
+    lfsr = static_cast<std::uint16_t>((lfsr >> 1) | (bit << 15));
+    sequence.push_back((lfsr & 1u) ? 1 : -1);
+  }
+  return sequence;
+}
+
 }  // namespace
 
 const char* Excitation::forms() {
@@ -78,13 +91,7 @@ Excitation Excitation::parse(const std::string& spec) {
     if (!(band > 0.0)) refuse_spec(spec, "band must be > 0");
     within("band", band, 0.0, 500.0, "Hz");
     e.chip_s_ = 1.0 / (2.0 * band);
-    std::uint16_t lfsr = 0xACE1u;  // 16-bit maximal-length LFSR (taps 16, 14, 13, 11)
-    for (int i = 0; i < 65535; ++i) {
-      const std::uint16_t bit =
-          static_cast<std::uint16_t>(((lfsr >> 0) ^ (lfsr >> 2) ^ (lfsr >> 3) ^ (lfsr >> 5)) & 1u);
-      lfsr = static_cast<std::uint16_t>((lfsr >> 1) | (bit << 15));
-      e.sequence_.push_back((lfsr & 1u) ? 1 : -1);
-    }
+    e.sequence_ = prbs_sequence();
   } else {
     refuse_spec(spec, "unknown excitation '" + kind + "'");
   }
