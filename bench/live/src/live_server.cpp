@@ -317,7 +317,16 @@ struct LiveServer::Impl {
   /// Why a stop or a stream (`what`) is refused for its Origin, counted; "" when the Origin is
   /// absent (not a browser) or this server's own page.
   std::string foreign_origin(const http::request<http::string_body>& req, std::string_view what);
+  /// The answer to `req` by its route (after screen()).
   http::response<http::string_body> handle(const http::request<http::string_body>& req);
+  http::response<http::string_body> report_route(const http::request<http::string_body>& req,
+                                                 std::string_view path);
+  http::response<http::string_body> stop_route(const http::request<http::string_body>& req);
+  http::response<http::string_body> session_route(const http::request<http::string_body>& req);
+  /// 405 with the methods `allowed`, counted.
+  http::response<http::string_body> wrong_method(const http::request<http::string_body>& req,
+                                                 const char* allowed,
+                                                 const char* why = "method not allowed");
   void take(const SessionRow& row);
 
   LiveOptions options;
@@ -971,90 +980,107 @@ nlohmann::json LiveServer::Impl::status_json() const {
   return j;
 }
 
-http::response<http::string_body> LiveServer::Impl::handle(
-    const http::request<http::string_body>& req) {
-  auto answer = [&req](http::status status, std::string content_type, std::string body) {
-    http::response<http::string_body> res{status, req.version()};
-    res.set(http::field::content_type, content_type);
-    res.set(http::field::cache_control, "no-store");
-    res.keep_alive(req.keep_alive());
-    res.body() = std::move(body);
-    res.prepare_payload();
-    return res;
-  };
-  auto text = [&](http::status status, const std::string& body) {
-    return answer(status, "text/plain; charset=utf-8", body + "\n");
-  };
+namespace {
+
+using Request = http::request<http::string_body>;
+using Response = http::response<http::string_body>;
+
+// An answer to `req`, never cached (but where the caller says otherwise).
+Response answer(const Request& req, http::status status, std::string content_type,
+                std::string body) {
+  Response res{status, req.version()};
+  res.set(http::field::content_type, content_type);
+  res.set(http::field::cache_control, "no-store");
+  res.keep_alive(req.keep_alive());
+  res.body() = std::move(body);
+  res.prepare_payload();
+  return res;
+}
+
+Response text(const Request& req, http::status status, const std::string& body) {
+  return answer(req, status, "text/plain; charset=utf-8", body + "\n");
+}
+
+}  // namespace
+
+Response LiveServer::Impl::wrong_method(const Request& req, const char* allowed, const char* why) {
+  ++bad_method;
+  auto res = text(req, http::status::method_not_allowed, why);
+  res.set(http::field::allow, allowed);
+  return res;
+}
+
+// report --serve: finished sessions, read-only; nothing of the live routes.
+Response LiveServer::Impl::report_route(const Request& req, std::string_view path) {
+  if (req.method() != http::verb::get)
+    return wrong_method(req, "GET", "method not allowed: read-only");
+  ReportAnswer a = report_answer(options.report_dirs, path);
+  if (a.status == 404) ++not_found;
+  auto res = answer(req, static_cast<http::status>(a.status), a.content_type, std::move(a.body));
+  if (!a.download_name.empty())
+    res.set(http::field::content_disposition,
+            fmt::format("attachment; filename=\"{}\"", a.download_name));
+  return res;
+}
+
+// POST /api/stop: the operator's stop, from this server's page with this session's token only.
+Response LiveServer::Impl::stop_route(const Request& req) {
+  if (req.method() != http::verb::post) return wrong_method(req, "POST");
+  if (auto why = foreign_origin(req, "stop"); !why.empty()) {
+    ++stop_refused;
+    return text(req, http::status::forbidden, why);
+  }
+  const std::string_view given(req["X-Axisbench-Token"].data(), req["X-Axisbench-Token"].size());
+  if (!same_token(given, token)) {
+    ++stop_refused;
+    return text(req, http::status::forbidden,
+                "stop refused: the token of this session (X-Axisbench-Token) is needed");
+  }
+  ++stop_requests;
+  signals.request_stop(0);
+  return answer(req, http::status::ok, "application/json",
+                nlohmann::json{{"stops", signals.stops.load()}}.dump());
+}
+
+// GET /api/session: session.json as it stands.
+Response LiveServer::Impl::session_route(const Request& req) {
+  if (!session_known) return text(req, http::status::service_unavailable, "no session yet");
+  auto body = read_whole_file(dir / "session.json");
+  if (!body) return text(req, http::status::service_unavailable, "session.json cannot be read");
+  return answer(req, http::status::ok, "application/json", std::move(*body));
+}
+
+Response LiveServer::Impl::handle(const Request& req) {
   const std::string_view target(req.target().data(), req.target().size());
   const std::string_view path = target.substr(0, target.find('?'));
+  if (!options.report_dirs.empty()) return report_route(req, path);
+  if (path == "/api/stop") return stop_route(req);
   const bool get = req.method() == http::verb::get;
-  if (!options.report_dirs.empty()) {
-    // report --serve: finished sessions, read-only; nothing of the live routes.
-    if (!get) {
-      ++bad_method;
-      auto res = text(http::status::method_not_allowed, "method not allowed: read-only");
-      res.set(http::field::allow, "GET");
-      return res;
-    }
-    ReportAnswer a = report_answer(options.report_dirs, path);
-    if (a.status == 404) ++not_found;
-    auto res = answer(static_cast<http::status>(a.status), a.content_type, std::move(a.body));
-    if (!a.download_name.empty())
-      res.set(http::field::content_disposition,
-              fmt::format("attachment; filename=\"{}\"", a.download_name));
-    return res;
-  }
-  auto wrong_method = [&](const char* allowed) {
-    ++bad_method;
-    auto res = text(http::status::method_not_allowed, "method not allowed");
-    res.set(http::field::allow, allowed);
-    return res;
-  };
   if (path == "/") {
-    if (!get) return wrong_method("GET");
-    return answer(http::status::ok, "text/html; charset=utf-8", live_page(token));
+    if (!get) return wrong_method(req, "GET");
+    return answer(req, http::status::ok, "text/html; charset=utf-8", live_page(token));
   }
   for (std::size_t i = 0; i < plot_bodies.size(); ++i) {
     if (path != kPlotFiles[i].path) continue;
-    if (!get) return wrong_method("GET");
-    auto res = answer(http::status::ok, kPlotFiles[i].content_type, plot_bodies[i]);
+    if (!get) return wrong_method(req, "GET");
+    auto res = answer(req, http::status::ok, kPlotFiles[i].content_type, plot_bodies[i]);
     res.set(http::field::cache_control, "max-age=3600");  // the same file all session long
     return res;
   }
   if (path == "/api/status") {
-    if (!get) return wrong_method("GET");
-    return answer(http::status::ok, "application/json", status_json().dump());
+    if (!get) return wrong_method(req, "GET");
+    return answer(req, http::status::ok, "application/json", status_json().dump());
   }
   if (path == "/api/session") {
-    if (!get) return wrong_method("GET");
-    if (!session_known) return text(http::status::service_unavailable, "no session yet");
-    auto body = read_whole_file(dir / "session.json");
-    if (!body) return text(http::status::service_unavailable, "session.json cannot be read");
-    return answer(http::status::ok, "application/json", std::move(*body));
+    if (!get) return wrong_method(req, "GET");
+    return session_route(req);
   }
   if (path == "/api/stream") {
-    if (!get) return wrong_method("GET");
-    return text(http::status::bad_request, "a WebSocket upgrade is expected here");
-  }
-  if (path == "/api/stop") {
-    if (req.method() != http::verb::post) return wrong_method("POST");
-    if (auto why = foreign_origin(req, "stop"); !why.empty()) {
-      ++stop_refused;
-      return text(http::status::forbidden, why);
-    }
-    const std::string_view given(req["X-Axisbench-Token"].data(), req["X-Axisbench-Token"].size());
-    if (!same_token(given, token)) {
-      ++stop_refused;
-      return text(http::status::forbidden,
-                  "stop refused: the token of this session (X-Axisbench-Token) is needed");
-    }
-    ++stop_requests;
-    signals.request_stop(0);
-    return answer(http::status::ok, "application/json",
-                  nlohmann::json{{"stops", signals.stops.load()}}.dump());
+    if (!get) return wrong_method(req, "GET");
+    return text(req, http::status::bad_request, "a WebSocket upgrade is expected here");
   }
   ++not_found;
-  return text(http::status::not_found, "not found");
+  return text(req, http::status::not_found, "not found");
 }
 
 LiveServer::LiveServer(const LiveOptions& options, OperatorSignals& signals)
