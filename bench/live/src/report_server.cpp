@@ -186,11 +186,10 @@ const char* content_type_of(const std::string& ext) {
   return nullptr;
 }
 
-}  // namespace
+using Lines = std::vector<std::string_view>;
 
-std::string markdown_html(std::string_view markdown, std::string_view file_prefix) {
-  std::string out;
-  std::vector<std::string_view> lines;
+Lines split_lines(std::string_view markdown) {
+  Lines lines;
   for (std::size_t start = 0; start <= markdown.size();) {
     auto end = markdown.find('\n', start);
     if (end == std::string_view::npos) end = markdown.size();
@@ -199,6 +198,68 @@ std::string markdown_html(std::string_view markdown, std::string_view file_prefi
     lines.push_back(line);
     start = end + 1;
   }
+  return lines;
+}
+
+// The blocks of markdown_html(): each renders the block that starts at line `i` into `out`
+// and returns the line after it.
+
+std::size_t fenced_code(const Lines& lines, std::size_t i, std::string& out) {
+  out += "<pre>";
+  for (++i; i < lines.size() && lines[i].rfind("```", 0) != 0; ++i) out += escape(lines[i]) + "\n";
+  out += "</pre>\n";
+  return i + 1;
+}
+
+std::size_t indented_code(const Lines& lines, std::size_t i, std::string& out) {
+  out += "<pre>";
+  for (; i < lines.size() && lines[i].rfind("    ", 0) == 0; ++i)
+    out += escape(lines[i].substr(4)) + "\n";
+  out += "</pre>\n";
+  return i;
+}
+
+// A pipe table: header, separator, rows.
+std::size_t pipe_table(const Lines& lines, std::size_t i, std::string_view file_prefix,
+                       std::string& out) {
+  out += "<table>\n";
+  bool header = true;
+  for (; i < lines.size() && !lines[i].empty() && lines[i].front() == '|'; ++i) {
+    if (separator_row(lines[i])) continue;
+    const bool head = header && i + 1 < lines.size() && separator_row(lines[i + 1]);
+    out += "<tr>";
+    for (const auto cell : table_cells(lines[i]))
+      out += (head ? "<th>" : "<td>") + inline_html(cell, file_prefix) + (head ? "</th>" : "</td>");
+    out += "</tr>\n";
+    header = false;
+  }
+  out += "</table>\n";
+  return i;
+}
+
+bool bullet(std::string_view line) { return line.rfind("- ", 0) == 0 || line.rfind("* ", 0) == 0; }
+
+std::size_t bullet_list(const Lines& lines, std::size_t i, std::string_view file_prefix,
+                        std::string& out) {
+  out += "<ul>\n";
+  for (; i < lines.size() && bullet(lines[i]); ++i)
+    out += "<li>" + inline_html(lines[i].substr(2), file_prefix) + "</li>\n";
+  out += "</ul>\n";
+  return i;
+}
+
+// The level of a "# heading" line (1 to 6); 0 when it is none.
+std::size_t heading_level(std::string_view line) {
+  if (line.empty() || line.front() != '#') return 0;
+  const auto level = line.find_first_not_of('#');
+  return level != std::string_view::npos && level <= 6 && line[level] == ' ' ? level : 0;
+}
+
+}  // namespace
+
+std::string markdown_html(std::string_view markdown, std::string_view file_prefix) {
+  std::string out;
+  const Lines lines = split_lines(markdown);
   std::string paragraph;
   auto flush_paragraph = [&] {
     if (!paragraph.empty()) out += "<p>" + paragraph + "</p>\n";
@@ -206,66 +267,30 @@ std::string markdown_html(std::string_view markdown, std::string_view file_prefi
   };
   for (std::size_t i = 0; i < lines.size();) {
     const auto line = lines[i];
-    if (line.rfind("```", 0) == 0) {  // fenced code
+    if (line.rfind("```", 0) == 0) {
       flush_paragraph();
-      out += "<pre>";
-      for (++i; i < lines.size() && lines[i].rfind("```", 0) != 0; ++i)
-        out += escape(lines[i]) + "\n";
-      out += "</pre>\n";
-      ++i;
-      continue;
-    }
-    if (line.rfind("    ", 0) == 0 && paragraph.empty()) {  // indented code
-      out += "<pre>";
-      for (; i < lines.size() && lines[i].rfind("    ", 0) == 0; ++i)
-        out += escape(lines[i].substr(4)) + "\n";
-      out += "</pre>\n";
-      continue;
-    }
-    if (line.empty()) {
+      i = fenced_code(lines, i, out);
+    } else if (line.rfind("    ", 0) == 0 && paragraph.empty()) {
+      i = indented_code(lines, i, out);
+    } else if (line.empty()) {
       flush_paragraph();
       ++i;
-      continue;
-    }
-    if (line.front() == '#') {
-      const auto level = line.find_first_not_of('#');
-      if (level != std::string_view::npos && level <= 6 && line[level] == ' ') {
-        flush_paragraph();
-        out += fmt::format("<h{0}>{1}</h{0}>\n", level,
-                           inline_html(line.substr(level + 1), file_prefix));
-        ++i;
-        continue;
-      }
-    }
-    if (line.front() == '|') {  // a pipe table: header, separator, rows
+    } else if (const auto level = heading_level(line); level > 0) {
       flush_paragraph();
-      out += "<table>\n";
-      bool header = true;
-      for (; i < lines.size() && !lines[i].empty() && lines[i].front() == '|'; ++i) {
-        if (separator_row(lines[i])) continue;
-        const bool head = header && i + 1 < lines.size() && separator_row(lines[i + 1]);
-        out += "<tr>";
-        for (const auto cell : table_cells(lines[i]))
-          out += (head ? "<th>" : "<td>") + inline_html(cell, file_prefix) +
-                 (head ? "</th>" : "</td>");
-        out += "</tr>\n";
-        header = false;
-      }
-      out += "</table>\n";
-      continue;
-    }
-    if (line.rfind("- ", 0) == 0 || line.rfind("* ", 0) == 0) {
+      out += fmt::format("<h{0}>{1}</h{0}>\n", level,
+                         inline_html(line.substr(level + 1), file_prefix));
+      ++i;
+    } else if (line.front() == '|') {
       flush_paragraph();
-      out += "<ul>\n";
-      for (; i < lines.size() && (lines[i].rfind("- ", 0) == 0 || lines[i].rfind("* ", 0) == 0);
-           ++i)
-        out += "<li>" + inline_html(lines[i].substr(2), file_prefix) + "</li>\n";
-      out += "</ul>\n";
-      continue;
+      i = pipe_table(lines, i, file_prefix, out);
+    } else if (bullet(line)) {
+      flush_paragraph();
+      i = bullet_list(lines, i, file_prefix, out);
+    } else {
+      if (!paragraph.empty()) paragraph += '\n';
+      paragraph += inline_html(line, file_prefix);
+      ++i;
     }
-    if (!paragraph.empty()) paragraph += '\n';
-    paragraph += inline_html(line, file_prefix);
-    ++i;
   }
   flush_paragraph();
   return out;
