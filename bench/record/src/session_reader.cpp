@@ -4,6 +4,7 @@
 #include <charconv>
 #include <cmath>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 
 namespace axisbench::bench {
@@ -30,26 +31,28 @@ const std::vector<double>& SessionTable::at(const std::string& name) const {
   return it->second;
 }
 
-SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn_last_line) {
-  std::error_code exists_error;
-  if (!std::filesystem::exists(path, exists_error))
-    throw SessionFileError(path.string() + ": no such file (not a session folder?)");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error("cannot read " + path.string());
-  SessionTable t;
+namespace {
+
+// Where each column's numbers go: a column per name but "state" (kept as text).
+struct Columns {
+  std::vector<std::vector<double>*> targets;  ///< null for the state column
+  int state_index = -1;
+};
+
+// The header line, refused when missing, cut off or without t_s and state.
+Columns read_header(std::istream& in, const std::filesystem::path& path, SessionTable& t) {
   std::string line;
   if (!std::getline(in, line) || line.empty())
     throw SessionFileError(path.string() + ": empty file (no header line)");
   if (in.eof()) throw SessionFileError(path.string() + ": the header line is cut off (no newline)");
   for (auto name : split(line)) t.header.emplace_back(name);
-  std::vector<std::vector<double>*> targets;
-  int state_index = -1;
+  Columns c;
   for (std::size_t i = 0; i < t.header.size(); ++i) {
     if (t.header[i] == "state") {
-      state_index = static_cast<int>(i);
-      targets.push_back(nullptr);
+      c.state_index = static_cast<int>(i);
+      c.targets.push_back(nullptr);
     } else {
-      targets.push_back(&t.columns[t.header[i]]);
+      c.targets.push_back(&t.columns[t.header[i]]);
     }
   }
   for (const char* needed : {"t_s", "state"}) {
@@ -57,55 +60,68 @@ SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn
       throw SessionFileError(path.string() + ": the header has no '" + needed +
                              "' column (not a session.csv?)");
   }
+  return c;
+}
+
+// The numbers of a row's fields (but the state's) into `values`; the first field that is not
+// a number, if any ("nan" and "-nan" are numbers).
+std::optional<std::string> parse_numbers(const std::vector<std::string_view>& fields,
+                                         const SessionTable& t, int state_index,
+                                         std::vector<double>& values) {
+  for (std::size_t i = 0; i < fields.size(); ++i) {
+    if (static_cast<int>(i) == state_index) continue;
+    const auto f = fields[i];
+    auto [ptr, ec] = std::from_chars(f.data(), f.data() + f.size(), values[i]);
+    if (ec == std::errc() && ptr == f.data() + f.size()) continue;
+    if (f != "nan" && f != "-nan")
+      return "column " + t.header[i] + ": '" + std::string(f.substr(0, 40)) + "' is not a number";
+    values[i] = std::nan("");
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+SessionTable read_session_csv(const std::filesystem::path& path, bool allow_torn_last_line) {
+  std::error_code exists_error;
+  if (!std::filesystem::exists(path, exists_error))
+    throw SessionFileError(path.string() + ": no such file (not a session folder?)");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot read " + path.string());
+  SessionTable t;
+  const Columns columns = read_header(in, path, t);
   std::vector<std::string> lines;
   bool ends_with_newline = true;
-  while (std::getline(in, line)) {
+  for (std::string line; std::getline(in, line);) {
     ends_with_newline = !in.eof();
     lines.push_back(line);
   }
   for (std::size_t r = 0; r < lines.size(); ++r) {
     const auto fields = split(lines[r]);
     const bool last = r + 1 == lines.size();
-    auto fail = [&](const std::string& why) {
-      if (allow_torn_last_line && last) {
-        t.torn_last_line = true;
-        return;
-      }
-      throw SessionFileError(path.string() + ":" + std::to_string(r + 2) + ": " + why);
-    };
+    std::vector<double> values(fields.size(), 0.0);
+    std::optional<std::string> problem;
     // A last line without its newline was cut mid-line (kill -9, a full disk, a copy cut
     // short): even with every field present, its last number may be cut.
     if (last && !ends_with_newline) {
-      fail("the last line is cut off (no newline at the end of the file)");
+      problem = "the last line is cut off (no newline at the end of the file)";
+    } else if (fields.size() != t.header.size()) {
+      problem = "has " + std::to_string(fields.size()) + " fields, the header " +
+                std::to_string(t.header.size());
+    } else {
+      problem = parse_numbers(fields, t, columns.state_index, values);
+    }
+    if (problem) {
+      if (!(allow_torn_last_line && last))
+        throw SessionFileError(path.string() + ":" + std::to_string(r + 2) + ": " + *problem);
+      t.torn_last_line = true;
       break;
     }
-    if (fields.size() != t.header.size()) {
-      fail("has " + std::to_string(fields.size()) + " fields, the header " +
-           std::to_string(t.header.size()));
-      break;
-    }
-    std::vector<double> values(fields.size(), 0.0);
-    bool ok = true;
-    for (std::size_t i = 0; i < fields.size() && ok; ++i) {
-      if (static_cast<int>(i) == state_index) continue;
-      const auto f = fields[i];
-      auto [ptr, ec] = std::from_chars(f.data(), f.data() + f.size(), values[i]);
-      if (ec != std::errc() || ptr != f.data() + f.size()) {
-        if (f == "nan" || f == "-nan") {
-          values[i] = std::nan("");
-        } else {
-          fail("column " + t.header[i] + ": '" + std::string(f.substr(0, 40)) +
-               "' is not a number");
-          ok = false;
-        }
-      }
-    }
-    if (!ok) break;
     for (std::size_t i = 0; i < fields.size(); ++i) {
-      if (static_cast<int>(i) == state_index) {
+      if (static_cast<int>(i) == columns.state_index) {
         t.state.emplace_back(fields[i]);
       } else {
-        targets[i]->push_back(values[i]);
+        columns.targets[i]->push_back(values[i]);
       }
     }
     ++t.rows;
