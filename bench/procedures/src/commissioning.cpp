@@ -638,7 +638,17 @@ void watch_nodes(const CommissioningOptions& options, double refresh_s, double m
   }
 }
 
-ParamResult param_command(const CommissioningOptions& options, const ParamRequest& request) {
+namespace {
+
+// Why a commissioning step failed: the result's status and message.
+struct Failure {
+  CommissioningStatus status;
+  std::string message;
+};
+
+// A request refused before the bus is touched: a name out of length, a FORMAT_VERSION set
+// without --force.
+void check_param_request(const ParamRequest& request) {
   check_node_id(request.node_id);
   if ((request.action == ParamAction::kGet || request.action == ParamAction::kSet) &&
       (request.name.empty() || request.name.size() > dronecan::GetSetRequest::kMaxName)) {
@@ -651,6 +661,142 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
         "parameter at its next boot (load_parameters()); give --force to set it anyway",
         request.name));
   }
+}
+
+// Every parameter of the node by index, until the first without a name (the end of the list).
+std::optional<Failure> list_params(Link& link, std::uint8_t node, ParamResult& result) {
+  const int id = node;
+  for (std::uint16_t index = 0; index <= dronecan::GetSetRequest::kMaxIndex; ++index) {
+    dronecan::GetSetRequest req;
+    req.index = index;
+    const auto answer = link.call<dronecan::GetSetResponse>(req, node);
+    if (answer.status == AnswerStatus::kUnanswered) {
+      return Failure{CommissioningStatus::kNodeFailed,
+                     fmt::format("node {} stopped answering at parameter index {} (GetSet "
+                                 "unanswered {} times, 1 s each; {} parameters listed before)",
+                                 id, index, kAttempts, result.entries.size())};
+    }
+    if (answer.status == AnswerStatus::kUndecodable) {
+      return Failure{
+          CommissioningStatus::kNodeFailed,
+          fmt::format("node {}: its GetSet answer for index {} did not decode", id, index)};
+    }
+    if (answer.response.name_count == 0) break;
+    result.entries.push_back(entry_of(answer.response, index, link.elapsed_s()));
+  }
+  return std::nullopt;
+}
+
+// Sets the parameter from its `current` entry, checks what the node stored, saves on request.
+std::optional<Failure> set_param(Link& link, std::uint8_t node, const ParamRequest& request,
+                                 const ParamEntry& current, ParamResult& result) {
+  const int id = node;
+  const auto value = value_for(current, request.value);
+  if (const auto* error = std::get_if<std::string>(&value))
+    return Failure{CommissioningStatus::kBadInput, *error};
+  const auto& asked = std::get<dronecan::ParamValue>(value);
+  result.before = current;
+  const auto after = getset(link, node, request.name, asked);
+  if (!after) {
+    return Failure{CommissioningStatus::kNodeFailed,
+                   fmt::format("node {} did not answer the set of {} (AP_Periph gives no "
+                               "answer to a value of another type)",
+                               id, request.name)};
+  }
+  result.entries.push_back(entry_of(*after, -1, link.elapsed_s()));
+  const SetOutcome outcome = classify_set(asked, current.value, after->value);
+  result.set_outcome = outcome;
+  if (outcome == SetOutcome::kKept) {
+    return Failure{CommissioningStatus::kNodeFailed,
+                   fmt::format("node {} kept {} = {}, not {}: the parameter is read-only or the "
+                               "node refused the value",
+                               id, request.name, format_value(after->value), format_value(asked))};
+  }
+  if (outcome == SetOutcome::kChanged) {
+    return Failure{CommissioningStatus::kNodeFailed,
+                   fmt::format("node {} stored {} = {}, not {}: the firmware clamped or cast the "
+                               "value (it was {})",
+                               id, request.name, format_value(after->value), format_value(asked),
+                               format_value(current.value))};
+  }
+  if (request.save) {
+    if (auto problem = execute_opcode(link, id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
+      return Failure{CommissioningStatus::kNodeFailed, *problem};
+    result.message = fmt::format("node {}: parameters saved", id);
+  }
+  return std::nullopt;
+}
+
+// Reads the named parameter; `set` goes on to set it.
+std::optional<Failure> get_or_set_param(Link& link, std::uint8_t node, const ParamRequest& request,
+                                        ParamResult& result) {
+  const int id = node;
+  const auto r = getset(link, node, request.name);
+  if (!r) {
+    return Failure{CommissioningStatus::kNodeFailed,
+                   fmt::format("node {} did not answer GetSet for {}", id, request.name)};
+  }
+  if (r->name_count == 0) {
+    return Failure{CommissioningStatus::kBadInput,
+                   fmt::format("node {} has no parameter '{}' (axisbench param --node {} "
+                               "list shows its names)",
+                               id, request.name, id)};
+  }
+  const ParamEntry current = entry_of(*r, -1, link.elapsed_s());
+  if (request.action == ParamAction::kSet) return set_param(link, node, request, current, result);
+  result.entries.push_back(current);
+  return std::nullopt;
+}
+
+// Save or erase: the node's ExecuteOpcode.
+std::optional<Failure> save_or_erase(Link& link, int id, bool save, ParamResult& result) {
+  if (auto problem = execute_opcode(link, id,
+                                    save ? dronecan::ExecuteOpcodeRequest::kOpcodeSave
+                                         : dronecan::ExecuteOpcodeRequest::kOpcodeErase))
+    return Failure{CommissioningStatus::kNodeFailed, *problem};
+  result.message = save ? fmt::format("node {}: parameters saved", id)
+                        : fmt::format(
+                              "node {}: parameters erased to their defaults (from the "
+                              "next restart on some firmware)",
+                              id);
+  return std::nullopt;
+}
+
+// RestartNode, then the node back (perhaps at another ID).
+std::optional<Failure> restart(Link& link, int id, ParamResult& result) {
+  const auto back = restart_node(link, id);
+  if (const auto* problem = std::get_if<std::string>(&back))
+    return Failure{CommissioningStatus::kNodeFailed, *problem};
+  const int at = std::get<int>(back);
+  result.node_id = at;
+  result.message =
+      fmt::format("node {} restarted and is back{} (uptime {} s)", id,
+                  at == id ? std::string() : fmt::format(" as node {}", at),
+                  link.node().directory().node(static_cast<std::uint8_t>(at)).status.uptime_sec);
+  return std::nullopt;
+}
+
+std::optional<Failure> run_param_action(Link& link, std::uint8_t node, const ParamRequest& request,
+                                        ParamResult& result) {
+  switch (request.action) {
+    case ParamAction::kList:
+      return list_params(link, node, result);
+    case ParamAction::kGet:
+    case ParamAction::kSet:
+      return get_or_set_param(link, node, request, result);
+    case ParamAction::kSave:
+    case ParamAction::kErase:
+      return save_or_erase(link, node, request.action == ParamAction::kSave, result);
+    case ParamAction::kRestart:
+      return restart(link, node, result);
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+ParamResult param_command(const CommissioningOptions& options, const ParamRequest& request) {
+  check_param_request(request);
   static constexpr const char* kPurpose[] = {"param list", "param get",   "param set",
                                              "param save", "param erase", "param restart"};
   Link link(options, kPurpose[static_cast<int>(request.action)]);
@@ -665,116 +811,159 @@ ParamResult param_command(const CommissioningOptions& options, const ParamReques
   if (target.problem) return fail(CommissioningStatus::kNodeFailed, *target.problem);
   result.node_id = target.node_id;
   result.ready_s = link.elapsed_s();
+  // The node talked to (and named in the messages).
   const auto node = static_cast<std::uint8_t>(target.node_id);
-  const int id = target.node_id;  // in the messages: the node talked to
-
-  switch (request.action) {
-    case ParamAction::kList:
-      for (std::uint16_t index = 0; index <= dronecan::GetSetRequest::kMaxIndex; ++index) {
-        dronecan::GetSetRequest req;
-        req.index = index;
-        const auto answer = link.call<dronecan::GetSetResponse>(req, node);
-        if (answer.status == AnswerStatus::kUnanswered) {
-          return fail(CommissioningStatus::kNodeFailed,
-                      fmt::format("node {} stopped answering at parameter index {} (GetSet "
-                                  "unanswered {} times, 1 s each; {} parameters listed before)",
-                                  id, index, kAttempts, result.entries.size()));
-        }
-        if (answer.status == AnswerStatus::kUndecodable) {
-          return fail(
-              CommissioningStatus::kNodeFailed,
-              fmt::format("node {}: its GetSet answer for index {} did not decode", id, index));
-        }
-        const auto* r = &answer.response;
-        if (r->name_count == 0) break;  // the end of the list
-        result.entries.push_back(entry_of(*r, index, link.elapsed_s()));
-      }
-      break;
-    case ParamAction::kGet:
-    case ParamAction::kSet: {
-      const auto r = getset(link, node, request.name);
-      if (!r) {
-        return fail(CommissioningStatus::kNodeFailed,
-                    fmt::format("node {} did not answer GetSet for {}", id, request.name));
-      }
-      if (r->name_count == 0) {
-        return fail(CommissioningStatus::kBadInput,
-                    fmt::format("node {} has no parameter '{}' (axisbench param --node {} list "
-                                "shows its names)",
-                                id, request.name, id));
-      }
-      const ParamEntry current = entry_of(*r, -1, link.elapsed_s());
-      if (request.action == ParamAction::kGet) {
-        result.entries.push_back(current);
-        break;
-      }
-      const auto value = value_for(current, request.value);
-      if (const auto* error = std::get_if<std::string>(&value))
-        return fail(CommissioningStatus::kBadInput, *error);
-      const auto& asked = std::get<dronecan::ParamValue>(value);
-      result.before = current;
-      const auto after = getset(link, node, request.name, asked);
-      if (!after) {
-        return fail(CommissioningStatus::kNodeFailed,
-                    fmt::format("node {} did not answer the set of {} (AP_Periph gives no answer "
-                                "to a value of another type)",
-                                id, request.name));
-      }
-      result.entries.push_back(entry_of(*after, -1, link.elapsed_s()));
-      const SetOutcome outcome = classify_set(asked, current.value, after->value);
-      result.set_outcome = outcome;
-      if (outcome == SetOutcome::kKept) {
-        return fail(CommissioningStatus::kNodeFailed,
-                    fmt::format("node {} kept {} = {}, not {}: the parameter is read-only or the "
-                                "node refused the value",
-                                id, request.name, format_value(after->value), format_value(asked)));
-      }
-      if (outcome == SetOutcome::kChanged) {
-        return fail(CommissioningStatus::kNodeFailed,
-                    fmt::format("node {} stored {} = {}, not {}: the firmware clamped or cast the "
-                                "value (it was {})",
-                                id, request.name, format_value(after->value), format_value(asked),
-                                format_value(current.value)));
-      }
-      if (request.save) {
-        if (auto problem = execute_opcode(link, id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
-          return fail(CommissioningStatus::kNodeFailed, *problem);
-        result.message = fmt::format("node {}: parameters saved", id);
-      }
-      break;
-    }
-    case ParamAction::kSave:
-    case ParamAction::kErase: {
-      const bool save = request.action == ParamAction::kSave;
-      if (auto problem = execute_opcode(link, id,
-                                        save ? dronecan::ExecuteOpcodeRequest::kOpcodeSave
-                                             : dronecan::ExecuteOpcodeRequest::kOpcodeErase))
-        return fail(CommissioningStatus::kNodeFailed, *problem);
-      result.message = save ? fmt::format("node {}: parameters saved", id)
-                            : fmt::format(
-                                  "node {}: parameters erased to their defaults (from the "
-                                  "next restart on some firmware)",
-                                  id);
-      break;
-    }
-    case ParamAction::kRestart: {
-      const auto back = restart_node(link, id);
-      if (const auto* problem = std::get_if<std::string>(&back))
-        return fail(CommissioningStatus::kNodeFailed, *problem);
-      const int at = std::get<int>(back);
-      result.node_id = at;
-      result.message = fmt::format(
-          "node {} restarted and is back{} (uptime {} s)", id,
-          at == id ? std::string() : fmt::format(" as node {}", at),
-          link.node().directory().node(static_cast<std::uint8_t>(at)).status.uptime_sec);
-      break;
-    }
-  }
+  if (auto failure = run_param_action(link, node, request, result))
+    return fail(failure->status, std::move(failure->message));
   result.counters = link.counters();
   if (auto note = link.save_table(); !note.empty())
     result.message += (result.message.empty() ? "" : "; ") + note;
   return result;
 }
+
+namespace {
+
+// The ESC firmware of node `id`, from the parameter it has: "am32" (ESC_INDEX) or "ap_periph"
+// (OUT1_FUNCTION).
+std::variant<std::string, Failure> esc_firmware(Link& link, int id) {
+  const auto node = static_cast<std::uint8_t>(id);
+  const auto am32 = getset(link, node, "ESC_INDEX");
+  if (!am32)
+    return Failure{CommissioningStatus::kNodeFailed,
+                   fmt::format("node {} did not answer GetSet", id)};
+  if (am32->name_count != 0) return std::string("am32");
+  const auto periph = getset(link, node, "OUT1_FUNCTION");
+  if (!periph)
+    return Failure{CommissioningStatus::kNodeFailed,
+                   fmt::format("node {} did not answer GetSet", id)};
+  if (periph->name_count == 0) {
+    return Failure{CommissioningStatus::kBadInput,
+                   fmt::format("node {} has neither ESC_INDEX (AM32) nor OUT1_FUNCTION "
+                               "(AP_Periph): not an ESC this bench knows",
+                               id)};
+  }
+  return std::string("ap_periph");
+}
+
+// Every node of the order found and known for what it is before anything is written: which
+// firmware it runs, the parameter that gives each motor its ESC index and its value now.
+std::optional<Failure> plan_assignment(Link& link, const std::vector<int>& order,
+                                       std::vector<AssignStep>& planned) {
+  const auto& params = link.node().params();
+  std::map<int, std::string> firmware;
+  std::map<int, int> outputs_used;
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    const int id = order[k];
+    if (!firmware.count(id)) {
+      auto found = esc_firmware(link, id);
+      if (auto* failure = std::get_if<Failure>(&found)) return std::move(*failure);
+      firmware[id] = std::get<std::string>(found);
+    } else if (firmware[id] == "am32") {
+      return Failure{
+          CommissioningStatus::kBadInput,
+          fmt::format("node {} (AM32) is named for two ESCs: an AM32 drives one motor", id)};
+    }
+    AssignStep step;
+    step.motor = static_cast<int>(k);
+    step.node_id = id;
+    step.firmware = firmware[id];
+    const std::int64_t index = params.esc_indices[k];
+    if (step.firmware == "am32") {
+      step.param = "ESC_INDEX";
+      step.value = index;
+    } else {
+      step.param = fmt::format("OUT{}_FUNCTION", ++outputs_used[id]);
+      step.value = kFunctionMotor1 + index;
+    }
+    const auto before = getset(link, static_cast<std::uint8_t>(id), step.param);
+    if (!before || before->name_count == 0) {
+      return Failure{CommissioningStatus::kNodeFailed,
+                     fmt::format("node {} has no {} (or did not answer)", id, step.param)};
+    }
+    step.before = before->value.integer_value;
+    planned.push_back(step);
+  }
+  return std::nullopt;
+}
+
+// The planned writes, each checked; a step is in the result once written.
+std::optional<Failure> write_assignment(Link& link, const std::vector<AssignStep>& planned,
+                                        AssignResult& result) {
+  for (const AssignStep& step : planned) {
+    const auto node = static_cast<std::uint8_t>(step.node_id);
+    const auto asked = dronecan::ParamValue::integer(step.value);
+    const auto after = getset(link, node, step.param, asked);
+    if (!after)
+      return Failure{CommissioningStatus::kNodeFailed,
+                     fmt::format("node {} did not answer the set of {}", step.node_id, step.param)};
+    if (classify_set(asked, dronecan::ParamValue::integer(step.before), after->value) !=
+        SetOutcome::kApplied) {
+      return Failure{CommissioningStatus::kNodeFailed,
+                     fmt::format("node {} reports {} = {} after the set of {}", step.node_id,
+                                 step.param, format_value(after->value), step.value)};
+    }
+    result.steps.push_back(step);
+  }
+  return std::nullopt;
+}
+
+// Save, restart and read back each node written, once; a board that comes back at another
+// ID (its role's, from a binding) is read back there.
+std::optional<Failure> save_and_read_back(Link& link, AssignResult& result) {
+  std::map<int, int> back_as;
+  for (const auto& step : result.steps) {
+    if (back_as.count(step.node_id)) continue;
+    if (auto problem =
+            execute_opcode(link, step.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
+      return Failure{CommissioningStatus::kNodeFailed, *problem};
+    const auto back = restart_node(link, step.node_id);
+    if (const auto* problem = std::get_if<std::string>(&back))
+      return Failure{CommissioningStatus::kNodeFailed, *problem};
+    back_as[step.node_id] = std::get<int>(back);
+  }
+  for (auto& step : result.steps) {
+    step.back_as = back_as[step.node_id];
+    const auto back = getset(link, static_cast<std::uint8_t>(step.back_as), step.param);
+    if (!back) {
+      const auto& rec = link.node().directory().node(static_cast<std::uint8_t>(step.back_as));
+      return Failure{CommissioningStatus::kNodeFailed,
+                     fmt::format("node {} did not answer GetSet for {} after its restart (last "
+                                 "NodeStatus {:.1f} s ago, uptime {} s)",
+                                 step.back_as, step.param,
+                                 link.elapsed_s() - link.since_start_s(rec.last_seen_us),
+                                 rec.status.uptime_sec)};
+    }
+    step.after = back->value.integer_value;
+    step.read_back = true;
+    if (step.after != step.value) {
+      return Failure{CommissioningStatus::kNodeFailed,
+                     fmt::format("node {}: {} is {} after the save and restart, not {} (not saved)",
+                                 step.node_id, step.param, step.after, step.value)};
+    }
+  }
+  return std::nullopt;
+}
+
+// The run finds each ESC by can.esc_node_ids, or by its board's unique ID when bound: a note
+// when the config names another board.
+void note_config_mismatches(Link& link, int escs, AssignResult& result) {
+  for (int k = 0; k < escs; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    const int configured = link.node().configured().esc_node_ids[kk];
+    const auto& bound = link.node().configured().esc_unique_ids[kk];
+    const auto& rec =
+        link.node().directory().node(static_cast<std::uint8_t>(result.steps[kk].back_as));
+    const bool same_board = bound && rec.unique_id_known && rec.unique_id == *bound;
+    if (!same_board && configured != result.steps[kk].back_as) {
+      result.notes.push_back(fmt::format(
+          "ESC {} is node {}, but can.esc_node_ids[{}] is {}: set can.esc_node_ids (or bind the "
+          "node's unique ID in can.esc_unique_ids) before a run",
+          k, result.steps[kk].back_as, k, configured));
+    }
+  }
+}
+
+}  // namespace
 
 AssignResult assign_escs(const CommissioningOptions& options, const std::vector<int>& esc_order,
                          const EscChooser& choose) {
@@ -791,7 +980,6 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
   const auto fail = failing(link, result);
   // Listen first when the operator chooses: among the nodes heard.
   if (esc_order.empty()) link.run_for(kDefaultListenS);
-  const auto& params = link.node().params();
   std::vector<int> order = esc_order;
   for (int k = 0; order.size() < static_cast<std::size_t>(escs); ++k) {
     const auto id = choose ? choose(k, link.snapshot()) : std::nullopt;
@@ -808,124 +996,12 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
   }
   for (auto& note : link.role_notes([](const rigbus::RoleSlot& r) { return r.name != "IMU"; }))
     result.notes.push_back(std::move(note));
-  // Every node of the order found and known for what it is before anything is written: which
-  // firmware it runs (from the parameter it has), the parameter and its value now.
   std::vector<AssignStep> planned;
-  std::map<int, std::string> firmware;
-  std::map<int, int> outputs_used;
-  for (int k = 0; k < escs; ++k) {
-    const int id = order[static_cast<std::size_t>(k)];
-    const auto node = static_cast<std::uint8_t>(id);
-    if (!firmware.count(id)) {
-      const auto am32 = getset(link, node, "ESC_INDEX");
-      if (!am32)
-        return fail(CommissioningStatus::kNodeFailed,
-                    fmt::format("node {} did not answer GetSet", id));
-      if (am32->name_count != 0) {
-        firmware[id] = "am32";
-      } else {
-        const auto periph = getset(link, node, "OUT1_FUNCTION");
-        if (!periph)
-          return fail(CommissioningStatus::kNodeFailed,
-                      fmt::format("node {} did not answer GetSet", id));
-        if (periph->name_count == 0) {
-          return fail(CommissioningStatus::kBadInput,
-                      fmt::format("node {} has neither ESC_INDEX (AM32) nor OUT1_FUNCTION "
-                                  "(AP_Periph): not an ESC this bench knows",
-                                  id));
-        }
-        firmware[id] = "ap_periph";
-      }
-    } else if (firmware[id] == "am32") {
-      return fail(
-          CommissioningStatus::kBadInput,
-          fmt::format("node {} (AM32) is named for two ESCs: an AM32 drives one motor", id));
-    }
-    AssignStep step;
-    step.motor = k;
-    step.node_id = id;
-    step.firmware = firmware[id];
-    const std::int64_t index = params.esc_indices[static_cast<std::size_t>(k)];
-    if (step.firmware == "am32") {
-      step.param = "ESC_INDEX";
-      step.value = index;
-    } else {
-      step.param = fmt::format("OUT{}_FUNCTION", ++outputs_used[id]);
-      step.value = kFunctionMotor1 + index;
-    }
-    const auto before = getset(link, node, step.param);
-    if (!before || before->name_count == 0) {
-      return fail(CommissioningStatus::kNodeFailed,
-                  fmt::format("node {} has no {} (or did not answer)", id, step.param));
-    }
-    step.before = before->value.integer_value;
-    planned.push_back(step);
-  }
-  // Then the writes; a step is in the result once written.
-  for (const AssignStep& step : planned) {
-    const auto node = static_cast<std::uint8_t>(step.node_id);
-    const auto asked = dronecan::ParamValue::integer(step.value);
-    const auto after = getset(link, node, step.param, asked);
-    if (!after)
-      return fail(CommissioningStatus::kNodeFailed,
-                  fmt::format("node {} did not answer the set of {}", step.node_id, step.param));
-    if (classify_set(asked, dronecan::ParamValue::integer(step.before), after->value) !=
-        SetOutcome::kApplied) {
-      return fail(CommissioningStatus::kNodeFailed,
-                  fmt::format("node {} reports {} = {} after the set of {}", step.node_id,
-                              step.param, format_value(after->value), step.value));
-    }
-    result.steps.push_back(step);
-  }
-  // Save, restart and read back each node written, once; a board that comes back at another
-  // ID (its role's, from a binding) is read back there.
-  std::map<int, int> back_as;
-  for (const auto& step : result.steps) {
-    if (back_as.count(step.node_id)) continue;
-    if (auto problem =
-            execute_opcode(link, step.node_id, dronecan::ExecuteOpcodeRequest::kOpcodeSave))
-      return fail(CommissioningStatus::kNodeFailed, *problem);
-    const auto back = restart_node(link, step.node_id);
-    if (const auto* problem = std::get_if<std::string>(&back))
-      return fail(CommissioningStatus::kNodeFailed, *problem);
-    back_as[step.node_id] = std::get<int>(back);
-  }
-  for (auto& step : result.steps) {
-    step.back_as = back_as[step.node_id];
-    const auto back = getset(link, static_cast<std::uint8_t>(step.back_as), step.param);
-    if (!back) {
-      const auto& rec = link.node().directory().node(static_cast<std::uint8_t>(step.back_as));
-      return fail(CommissioningStatus::kNodeFailed,
-                  fmt::format("node {} did not answer GetSet for {} after its restart (last "
-                              "NodeStatus {:.1f} s ago, uptime {} s)",
-                              step.back_as, step.param,
-                              link.elapsed_s() - link.since_start_s(rec.last_seen_us),
-                              rec.status.uptime_sec));
-    }
-    step.after = back->value.integer_value;
-    step.read_back = true;
-    if (step.after != step.value) {
-      return fail(CommissioningStatus::kNodeFailed,
-                  fmt::format("node {}: {} is {} after the save and restart, not {} (not saved)",
-                              step.node_id, step.param, step.after, step.value));
-    }
-  }
-  // The run finds each ESC by can.esc_node_ids, or by its board's unique ID when bound: say
-  // when the config names another board.
-  for (int k = 0; k < escs; ++k) {
-    const auto kk = static_cast<std::size_t>(k);
-    const int configured = link.node().configured().esc_node_ids[kk];
-    const auto& bound = link.node().configured().esc_unique_ids[kk];
-    const auto& rec =
-        link.node().directory().node(static_cast<std::uint8_t>(result.steps[kk].back_as));
-    const bool same_board = bound && rec.unique_id_known && rec.unique_id == *bound;
-    if (!same_board && configured != result.steps[kk].back_as) {
-      result.notes.push_back(fmt::format(
-          "ESC {} is node {}, but can.esc_node_ids[{}] is {}: set can.esc_node_ids (or bind the "
-          "node's unique ID in can.esc_unique_ids) before a run",
-          k, result.steps[kk].back_as, k, configured));
-    }
-  }
+  auto failure = plan_assignment(link, order, planned);
+  if (!failure) failure = write_assignment(link, planned, result);
+  if (!failure) failure = save_and_read_back(link, result);
+  if (failure) return fail(failure->status, std::move(failure->message));
+  note_config_mismatches(link, escs, result);
   result.counters = link.counters();
   if (auto note = link.save_table(); !note.empty()) result.notes.push_back(note);
   return result;
