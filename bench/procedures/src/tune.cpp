@@ -94,6 +94,49 @@ TuneCandidate parse_candidate(const std::string& source, const toml::table& c, s
   return candidate;
 }
 
+// [manoeuvre]: the profile, each trial's duration and the hold between trials.
+void parse_manoeuvre(const std::string& source, const toml::table& section, TunePlan& plan) {
+  for (const auto& [k, v] : section) {
+    const std::string key = "manoeuvre." + std::string(k.str());
+    if (k == "profile" && v.is_string()) {
+      plan.profile_spec = *v.value<std::string>();
+      try {
+        Profile::parse(plan.profile_spec, 10.0);
+      } catch (const std::invalid_argument& e) {
+        plan_error(source, &v, key, e.what());
+      }
+    } else if (k == "duration_s") {
+      plan.trial_s = plan_number(source, v, key, 0.5, 3600);
+    } else if (k == "hold_s") {
+      plan.hold_s = plan_number(source, v, key, 0.2, 600);
+    } else {
+      plan_error(source, &v, key, "unknown (manoeuvre keys: profile, duration_s, hold_s)");
+    }
+  }
+}
+
+// [limits]: what a trial may do, and what a breach does to the rest.
+void parse_limits(const std::string& source, const toml::table& section, TunePlan& plan) {
+  for (const auto& [k, v] : section) {
+    const std::string key = "limits." + std::string(k.str());
+    if (k == "torque_margin") {
+      plan.torque_margin = plan_number(source, v, key, 0.05, 1.0);
+    } else if (k == "max_error_rad") {
+      plan.max_error_rad = plan_number(source, v, key, 1e-4, 1.5);
+    } else if (k == "max_command_nm") {
+      plan.max_command_nm = plan_number(source, v, key, 0.01, 100);
+    } else if (k == "on_breach" && v.is_string()) {
+      const auto s = *v.value<std::string>();
+      if (s != "continue" && s != "stop")
+        plan_error(source, &v, key, "must be \"continue\" or \"stop\"");
+      plan.stop_on_breach = s == "stop";
+    } else {
+      plan_error(source, &v, key,
+                 "unknown (limits keys: torque_margin, max_error_rad, max_command_nm, on_breach)");
+    }
+  }
+}
+
 }  // namespace
 
 TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
@@ -108,43 +151,9 @@ TunePlan parse_tune_plan(const std::string& text, const std::string& source) {
   for (const auto& [section_key, section] : table) {
     const std::string name(section_key.str());
     if (name == "manoeuvre" && section.is_table()) {
-      for (const auto& [k, v] : *section.as_table()) {
-        const std::string key = "manoeuvre." + std::string(k.str());
-        if (k == "profile" && v.is_string()) {
-          plan.profile_spec = *v.value<std::string>();
-          try {
-            Profile::parse(plan.profile_spec, 10.0);
-          } catch (const std::invalid_argument& e) {
-            plan_error(source, &v, key, e.what());
-          }
-        } else if (k == "duration_s") {
-          plan.trial_s = plan_number(source, v, key, 0.5, 3600);
-        } else if (k == "hold_s") {
-          plan.hold_s = plan_number(source, v, key, 0.2, 600);
-        } else {
-          plan_error(source, &v, key, "unknown (manoeuvre keys: profile, duration_s, hold_s)");
-        }
-      }
+      parse_manoeuvre(source, *section.as_table(), plan);
     } else if (name == "limits" && section.is_table()) {
-      for (const auto& [k, v] : *section.as_table()) {
-        const std::string key = "limits." + std::string(k.str());
-        if (k == "torque_margin") {
-          plan.torque_margin = plan_number(source, v, key, 0.05, 1.0);
-        } else if (k == "max_error_rad") {
-          plan.max_error_rad = plan_number(source, v, key, 1e-4, 1.5);
-        } else if (k == "max_command_nm") {
-          plan.max_command_nm = plan_number(source, v, key, 0.01, 100);
-        } else if (k == "on_breach" && v.is_string()) {
-          const auto s = *v.value<std::string>();
-          if (s != "continue" && s != "stop")
-            plan_error(source, &v, key, "must be \"continue\" or \"stop\"");
-          plan.stop_on_breach = s == "stop";
-        } else {
-          plan_error(
-              source, &v, key,
-              "unknown (limits keys: torque_margin, max_error_rad, max_command_nm, on_breach)");
-        }
-      }
+      parse_limits(source, *section.as_table(), plan);
     } else if (name == "search" && section.is_table()) {
       // How `tune --search` made the plan (cost, constraints, budget): kept for the record in
       // tune.json, never acted on.
@@ -186,70 +195,86 @@ double reference_command_peak_nm(const Config& c, const TunePlan& plan) {
   return peak;
 }
 
+namespace {
+
+// The candidate's session, simulated on its config: the figures it predicts, and why they
+// refuse it (empty when they do not).
+std::string predict(const TunePlan& plan, CandidateCheck& check) {
+  const Config& c = check.config;
+  SimulationRequest request;
+  request.config = c;
+  request.profile_spec = plan.profile_spec;
+  request.profile_delay_s = engage_time_s(c);
+  request.duration_s = engage_time_s(c) + plan.trial_s;
+  NullRowSink sink;
+  const auto summary = simulate_in_memory(request, sink);
+  check.predicted_err_est_max_rad = summary.metrics.err_est.max_abs;
+  check.predicted_err_true_max_rad = summary.metrics.err_true.max_abs;
+  check.predicted_u_peak_nm = summary.metrics.u_cmd.max_abs;
+  check.predicted_sat_fraction = summary.metrics.saturation_fraction();
+  const double max_command =
+      plan.max_command_nm > 0 ? plan.max_command_nm : c.control.torque_limit_nm;
+  if (summary.outcome != SessionOutcome::completed) {
+    // The same session engine and monitors as the trial on the rig.
+    return "the simulated session did not complete: " + summary.reason;
+  }
+  if (check.predicted_err_est_max_rad > plan.max_error_rad) {
+    return fmt::format(
+        "simulation predicts a tracking error of {:.4f} rad, beyond the plan's {:.4f} rad",
+        check.predicted_err_est_max_rad, plan.max_error_rad);
+  }
+  if (check.predicted_u_peak_nm > max_command || check.predicted_sat_fraction > 0.0) {
+    return fmt::format(
+        "simulation predicts a command peak of {:.3f} N m (limit {:.3f}, saturated {:.1f} %)",
+        check.predicted_u_peak_nm, max_command, 100 * check.predicted_sat_fraction);
+  }
+  return "";
+}
+
+// One candidate, refused at the first check it fails: its config, the reference command's
+// peak (ADRC-EMC), the base config's minimum margins, the simulated trial.
+CandidateCheck check_candidate(const TunePlan& plan, const Config& base,
+                               const TuneCandidate& candidate) {
+  CandidateCheck check;
+  check.name = candidate.name;
+  check.config = base;
+  try {
+    apply_overrides(check.config, candidate.overrides);
+    validate(check.config);  // designs the gains: eigenvalues strictly inside the unit circle
+  } catch (const ConfigError& e) {
+    check.reason = e.what();
+    return check;
+  }
+  check.margins = config_margins(check.config);  // recorded for every designed candidate
+  const Config& c = check.config;
+  const double limit = c.control.torque_limit_nm;
+  (void)Profile::parse(plan.profile_spec, plan.trial_s);  // refused over the trial's duration
+  if (c.control.controller == "adrc-emc") {
+    check.u_ref_peak_nm = reference_command_peak_nm(c, plan);
+    if (check.u_ref_peak_nm > plan.torque_margin * limit) {
+      check.reason = fmt::format(
+          "reference command peak {:.3f} N m exceeds {:.2f} x the {:.2f} N m torque limit",
+          check.u_ref_peak_nm, plan.torque_margin, limit);
+      return check;
+    }
+  }
+  // Every candidate is held to the base config's minimum margins (a candidate's own
+  // [candidate.set] cannot lower them), whatever design.enforce_margins says.
+  if (const auto shortfalls = margin_shortfalls(check.margins, base.design); !shortfalls.empty()) {
+    check.reason = "stability margins: " + describe(shortfalls);
+    return check;
+  }
+  check.reason = predict(plan, check);
+  check.accepted = check.reason.empty();
+  return check;
+}
+
+}  // namespace
+
 std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config& base) {
   std::vector<CandidateCheck> out;
-  for (const auto& candidate : plan.candidates) {
-    CandidateCheck check;
-    check.name = candidate.name;
-    check.config = base;
-    try {
-      apply_overrides(check.config, candidate.overrides);
-      validate(check.config);  // designs the gains: eigenvalues strictly inside the unit circle
-    } catch (const ConfigError& e) {
-      check.reason = e.what();
-      out.push_back(check);
-      continue;
-    }
-    check.margins = config_margins(check.config);  // recorded for every designed candidate
-    const Config& c = check.config;
-    const double limit = c.control.torque_limit_nm;
-    const Profile profile = Profile::parse(plan.profile_spec, plan.trial_s);
-    if (c.control.controller == "adrc-emc") {
-      check.u_ref_peak_nm = reference_command_peak_nm(c, plan);
-      if (check.u_ref_peak_nm > plan.torque_margin * limit) {
-        check.reason = fmt::format(
-            "reference command peak {:.3f} N m exceeds {:.2f} x the {:.2f} N m torque limit",
-            check.u_ref_peak_nm, plan.torque_margin, limit);
-        out.push_back(check);
-        continue;
-      }
-    }
-    // Every candidate is held to the base config's minimum margins (a candidate's own
-    // [candidate.set] cannot lower them), whatever design.enforce_margins says.
-    if (const auto shortfalls = margin_shortfalls(check.margins, base.design);
-        !shortfalls.empty()) {
-      check.reason = "stability margins: " + describe(shortfalls);
-      out.push_back(check);
-      continue;
-    }
-    SimulationRequest request;
-    request.config = c;
-    request.profile_spec = plan.profile_spec;
-    request.profile_delay_s = engage_time_s(c);
-    request.duration_s = engage_time_s(c) + plan.trial_s;
-    NullRowSink sink;
-    const auto summary = simulate_in_memory(request, sink);
-    check.predicted_err_est_max_rad = summary.metrics.err_est.max_abs;
-    check.predicted_err_true_max_rad = summary.metrics.err_true.max_abs;
-    check.predicted_u_peak_nm = summary.metrics.u_cmd.max_abs;
-    check.predicted_sat_fraction = summary.metrics.saturation_fraction();
-    const double max_command = plan.max_command_nm > 0 ? plan.max_command_nm : limit;
-    if (summary.outcome != SessionOutcome::completed) {
-      // The same session engine and monitors as the trial on the rig.
-      check.reason = "the simulated session did not complete: " + summary.reason;
-    } else if (check.predicted_err_est_max_rad > plan.max_error_rad) {
-      check.reason = fmt::format(
-          "simulation predicts a tracking error of {:.4f} rad, beyond the plan's {:.4f} rad",
-          check.predicted_err_est_max_rad, plan.max_error_rad);
-    } else if (check.predicted_u_peak_nm > max_command || check.predicted_sat_fraction > 0.0) {
-      check.reason = fmt::format(
-          "simulation predicts a command peak of {:.3f} N m (limit {:.3f}, saturated {:.1f} %)",
-          check.predicted_u_peak_nm, max_command, 100 * check.predicted_sat_fraction);
-    } else {
-      check.accepted = true;
-    }
-    out.push_back(check);
-  }
+  for (const auto& candidate : plan.candidates)
+    out.push_back(check_candidate(plan, base, candidate));
   return out;
 }
 
