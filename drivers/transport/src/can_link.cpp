@@ -220,26 +220,28 @@ std::string can_link_setup_command(const std::string& name, std::uint32_t bitrat
       name, bitrate);
 }
 
-CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
-                              const CanLinkRequirements& needs) {
-  CanLinkVerdict v;
+namespace {
+
+// What the kernel's reply alone refuses: no such interface, an unreadable description, a link
+// that is not CAN. True when it refuses (`v` then says why).
+bool refuse_reply(const LinkReply& reply, const std::string& name, CanLinkVerdict& v) {
   const CanLinkInfo& info = reply.info;
   switch (reply.status) {
     case LinkReplyStatus::kNoSuchInterface:
       v.refusal = "no such interface '" + name + "' (`ip link` lists them; is the adapter " +
                   "plugged in?); " + bring_up_vcan_hint(name);
       v.summary = name + ": no such interface";
-      return v;
+      return true;
     case LinkReplyStatus::kKernelError:
       v.refusal = fmt::format("cannot ask the kernel about interface '{}' (rtnetlink: {})", name,
                               std::strerror(reply.error));
       v.summary = name + ": not readable";
-      return v;
+      return true;
     case LinkReplyStatus::kMalformed:
       v.refusal = "the kernel's description of interface '" + name +
                   "' could not be read (a malformed rtnetlink reply)";
       v.summary = name + ": not readable";
-      return v;
+      return true;
     case LinkReplyStatus::kLink:
       break;
   }
@@ -249,7 +251,7 @@ CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
         "skipped): its set-up cannot be checked",
         name, info.malformed_attributes);
     v.summary = name + ": not readable";
-    return v;
+    return true;
   }
   if (!info.is_can()) {
     v.refusal = fmt::format(
@@ -257,48 +259,60 @@ CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
         "(`ip -details link show` gives each one's kind: can or vcan)",
         name, info.link_type, describe_kind(info));
     v.summary = name + ": not a CAN interface";
-    return v;
+    return true;
   }
-  const std::string setup = can_link_setup_command(name, needs.bitrate);
-  if (info.is_virtual()) {
-    v.summary =
-        fmt::format("{}: virtual CAN ({}), {}: no bit timing (accepted, no bitrate to check)", name,
-                    info.kind, info.up ? "up" : "down");
-    if (!info.up) {
-      v.refusal = fmt::format(
-          "virtual CAN interface '{0}' is down; bring it up with: sudo ip "
-          "link set up {0}",
-          name);
-    }
-    return v;
+  return false;
+}
+
+// A virtual CAN interface has no bit timing to check: it only has to be up.
+CanLinkVerdict virtual_link_verdict(const CanLinkInfo& info, const std::string& name) {
+  CanLinkVerdict v;
+  v.summary = fmt::format("{}: virtual CAN ({}), {}: no bit timing (accepted, no bitrate to check)",
+                          name, info.kind, info.up ? "up" : "down");
+  if (!info.up) {
+    v.refusal = fmt::format(
+        "virtual CAN interface '{0}' is down; bring it up with: sudo ip "
+        "link set up {0}",
+        name);
   }
+  return v;
+}
+
+std::string physical_link_summary(const CanLinkInfo& info, const std::string& name) {
   std::string timing = "bitrate unknown";
   if (info.bitrate) {
     timing = fmt::format("{} bit/s", *info.bitrate);
     if (info.sample_point)
       timing += fmt::format(", sample point {:.1f} %", *info.sample_point / 10.0);
   }
-  v.summary = fmt::format("{}: CAN ({}), {}, {}, restart-ms {}, txqueuelen {}", name,
-                          info.kind.empty() ? "no kind" : info.kind, info.up ? "up" : "down",
-                          timing, info.restart_ms ? fmt::format("{}", *info.restart_ms) : "?",
-                          info.txqueuelen ? fmt::format("{}", *info.txqueuelen) : "?");
+  return fmt::format("{}: CAN ({}), {}, {}, restart-ms {}, txqueuelen {}", name,
+                     info.kind.empty() ? "no kind" : info.kind, info.up ? "up" : "down", timing,
+                     info.restart_ms ? fmt::format("{}", *info.restart_ms) : "?",
+                     info.txqueuelen ? fmt::format("{}", *info.txqueuelen) : "?");
+}
+
+// What a real CAN interface's state refuses: down, no bit timing, another bitrate, bus-off
+// now (an adapter that gives the kernel no bit timing is only warned of). True when it refuses.
+bool refuse_physical(const CanLinkInfo& info, const std::string& name,
+                     const CanLinkRequirements& needs, const std::string& setup,
+                     CanLinkVerdict& v) {
   if (!info.up) {
     v.refusal = fmt::format("CAN interface '{}' is down; bring it up with: {}", name, setup);
-    return v;
+    return true;
   }
   if (info.kind == "can" && (!info.bitrate || *info.bitrate == 0)) {
     v.refusal = fmt::format(
         "CAN interface '{}' has no bit timing (the kernel gives no IFLA_CAN_BITTIMING); set it "
         "with: {}",
         name, setup);
-    return v;
+    return true;
   }
   if (info.bitrate && *info.bitrate != needs.bitrate) {
     v.refusal = fmt::format(
         "CAN interface '{}' runs at {} bit/s but can.bitrate is {} (allowed {}..{}): set the "
         "interface with: {} (or set can.bitrate to the bus's bitrate)",
         name, *info.bitrate, needs.bitrate, needs.bitrate_min, needs.bitrate_max, setup);
-    return v;
+    return true;
   }
   if (!info.bitrate) {
     v.warnings.push_back(fmt::format(
@@ -312,8 +326,16 @@ CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
         "bitrate); restart it with: sudo ip link set {} type can restart, or with automatic "
         "restarts: {}",
         name, name, setup);
-    return v;
+    return true;
   }
+  return false;
+}
+
+// What in an accepted interface may stop the session later: no automatic restart after a
+// bus-off, a tx queue shorter than one step's burst.
+void add_link_advice(const CanLinkInfo& info, const std::string& name,
+                     const CanLinkRequirements& needs, const std::string& setup,
+                     CanLinkVerdict& v) {
   if (info.restart_ms && *info.restart_ms == 0) {
     v.warnings.push_back(fmt::format(
         "CAN interface '{}' has restart-ms 0 (the kernel's default): after a bus-off the "
@@ -338,6 +360,20 @@ CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
         name, *info.txqueuelen, needs.tx_burst_frames, needs.tx_burst_detail, name,
         needs.tx_burst_frames));
   }
+}
+
+}  // namespace
+
+CanLinkVerdict check_can_link(const LinkReply& reply, const std::string& name,
+                              const CanLinkRequirements& needs) {
+  CanLinkVerdict v;
+  if (refuse_reply(reply, name, v)) return v;
+  const CanLinkInfo& info = reply.info;
+  if (info.is_virtual()) return virtual_link_verdict(info, name);
+  const std::string setup = can_link_setup_command(name, needs.bitrate);
+  v.summary = physical_link_summary(info, name);
+  if (refuse_physical(info, name, needs, setup, v)) return v;
+  add_link_advice(info, name, needs, setup, v);
   return v;
 }
 
