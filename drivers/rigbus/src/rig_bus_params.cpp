@@ -101,11 +101,12 @@ std::bitset<128> static_role_ids(const RigBusParams& params) {
   return ids;
 }
 
-std::vector<dronecan::AllocationEntry> allocation_start_table(
-    const RigBusParams& params, std::vector<dronecan::AllocationEntry>* set_aside) {
-  const auto rs = roles(params);
+namespace {
+
+// No role has the bench's own node ID, and one node ID is bound to one unique ID only.
+void check_node_id_bindings(const std::vector<Role>& rs, std::uint8_t bench_node_id) {
   for (std::size_t i = 0; i < rs.size(); ++i) {
-    if (rs[i].node_id == params.bench_node_id) {
+    if (rs[i].node_id == bench_node_id) {
       throw RoleBindingError(
           i == 0 ? RoleBindingError::Field::kImuNodeId : RoleBindingError::Field::kEscNodeIds,
           rs[i].name + " has node ID " + std::to_string(rs[i].node_id) +
@@ -123,7 +124,10 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(
                                  rs[i].name + ": one node ID can be one node only");
     }
   }
-  // One unique ID bound to two node IDs is two nodes claiming one identity.
+}
+
+// One unique ID bound to two node IDs is two nodes claiming one identity.
+void check_unique_id_bindings(const std::vector<Role>& rs) {
   for (std::size_t i = 0; i < rs.size(); ++i) {
     for (std::size_t j = 0; j < i; ++j) {
       if (rs[i].node_id != rs[j].node_id && rs[i].unique_id->has_value() &&
@@ -136,6 +140,13 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(
       }
     }
   }
+}
+
+// The saved table's entries that still hold: not the bench's ID (refused), not replaced by a
+// binding, not a statically configured role's ID (those go to `set_aside`).
+std::vector<dronecan::AllocationEntry> saved_entries(
+    const RigBusParams& params, const std::vector<Role>& rs,
+    std::vector<dronecan::AllocationEntry>* set_aside) {
   const std::bitset<128> statics = static_role_ids(params);
   std::vector<dronecan::AllocationEntry> table;
   for (const dronecan::AllocationEntry& e : params.allocation_table) {
@@ -156,6 +167,18 @@ std::vector<dronecan::AllocationEntry> allocation_start_table(
     }
     table.push_back(e);
   }
+  return table;
+}
+
+}  // namespace
+
+std::vector<dronecan::AllocationEntry> allocation_start_table(
+    const RigBusParams& params, std::vector<dronecan::AllocationEntry>* set_aside) {
+  const auto rs = roles(params);
+  check_node_id_bindings(rs, params.bench_node_id);
+  check_unique_id_bindings(rs);
+  std::vector<dronecan::AllocationEntry> table = saved_entries(params, rs, set_aside);
+  // Every role bound by unique ID, at its node ID, unless the saved table has that ID already.
   for (const Role& r : rs) {
     if (!r.unique_id->has_value()) continue;
     const bool present = std::any_of(table.begin(), table.end(),
