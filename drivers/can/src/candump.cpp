@@ -148,100 +148,120 @@ bool CandumpWriter::write(const CanFrame& frame) {
   return true;
 }
 
-ParsedLine parse_candump_line(std::string_view line) noexcept {
-  std::string_view s = trim(line);
-  if (s.empty() || s.front() == '#' || s.front() == ';') return ParsedLine{};
+namespace {
 
-  // (seconds.fraction)
-  if (s.front() != '(') return fail("expected '(' at the start of the timestamp");
+// The fields of a candump -L line, in order: each consumes its part of `s` and gives the
+// reason it is malformed, or nullptr.
+
+// "(seconds.micros)", up to 6 decimals.
+const char* parse_timestamp(std::string_view& s, std::uint64_t& timestamp_us) noexcept {
+  if (s.front() != '(') return "expected '(' at the start of the timestamp";
   s.remove_prefix(1);
   std::uint64_t seconds = 0;
   std::size_t digits = 0;
   while (!s.empty() && s.front() >= '0' && s.front() <= '9') {
     const auto d = static_cast<std::uint64_t>(s.front() - '0');
     constexpr std::uint64_t kMaxSeconds = std::numeric_limits<std::uint64_t>::max() / 1'000'000U;
-    if (seconds > (kMaxSeconds - d) / 10U) return fail("timestamp out of range");
+    if (seconds > (kMaxSeconds - d) / 10U) return "timestamp out of range";
     seconds = seconds * 10U + d;
     ++digits;
     s.remove_prefix(1);
   }
-  if (digits == 0) return fail("bad timestamp: expected digits after '('");
-  if (s.empty() || s.front() != '.') return fail("bad timestamp: expected '.' after the seconds");
+  if (digits == 0) return "bad timestamp: expected digits after '('";
+  if (s.empty() || s.front() != '.') return "bad timestamp: expected '.' after the seconds";
   s.remove_prefix(1);
   std::uint64_t micros = 0;
   digits = 0;
   while (!s.empty() && s.front() >= '0' && s.front() <= '9') {
-    if (++digits > 6) return fail("bad timestamp: more than 6 decimals");
+    if (++digits > 6) return "bad timestamp: more than 6 decimals";
     micros = micros * 10U + static_cast<std::uint64_t>(s.front() - '0');
     s.remove_prefix(1);
   }
-  if (digits == 0) return fail("bad timestamp: expected decimals after '.'");
+  if (digits == 0) return "bad timestamp: expected decimals after '.'";
   for (std::size_t i = digits; i < 6; ++i) micros *= 10U;
-  if (s.empty() || s.front() != ')') return fail("bad timestamp: expected ')'");
+  if (s.empty() || s.front() != ')') return "bad timestamp: expected ')'";
   s.remove_prefix(1);
+  timestamp_us = seconds * 1'000'000U + micros;
+  return nullptr;
+}
 
-  ParsedLine r;
-  r.kind = LineKind::kFrame;
-  r.frame.timestamp_us = seconds * 1'000'000U + micros;
-
-  // interface
-  if (s.empty() || !is_space(s.front())) return fail("expected a space after the timestamp");
+// " name " between the timestamp and the frame.
+const char* parse_interface(std::string_view& s, std::string_view& name) noexcept {
+  if (s.empty() || !is_space(s.front())) return "expected a space after the timestamp";
   while (!s.empty() && is_space(s.front())) s.remove_prefix(1);
   std::size_t n = 0;
   while (n < s.size() && !is_space(s[n])) ++n;
-  if (n == 0) return fail("missing interface name");
-  r.interface = s.substr(0, n);
+  if (n == 0) return "missing interface name";
+  name = s.substr(0, n);
   // The writer refuses such names (interface_ok), so a line read must not carry one either.
-  if (r.interface.find('\0') != std::string_view::npos)
-    return fail("NUL byte in the interface name");
+  if (name.find('\0') != std::string_view::npos) return "NUL byte in the interface name";
   s.remove_prefix(n);
   while (!s.empty() && is_space(s.front())) s.remove_prefix(1);
-  if (s.empty()) return fail("missing frame after the interface name");
+  if (s.empty()) return "missing frame after the interface name";
+  return nullptr;
+}
 
-  // identifier
+// "ID#": 3 hex digits (standard) or 8 (extended).
+const char* parse_identifier(std::string_view& s, CanFrame& frame) noexcept {
   std::uint32_t id = 0;
-  n = 0;
+  std::size_t n = 0;
   while (n < s.size() && s[n] != '#' && !is_space(s[n])) {
     const int v = hex_value(s[n]);
-    if (v < 0) return fail("bad hex in CAN id");
+    if (v < 0) return "bad hex in CAN id";
     if (n < 8) id = (id << 4) | static_cast<std::uint32_t>(v);
     ++n;
   }
-  if (n == 0) return fail("missing CAN id");
-  if (n >= s.size() || s[n] != '#') return fail("missing '#' between CAN id and data");
+  if (n == 0) return "missing CAN id";
+  if (n >= s.size() || s[n] != '#') return "missing '#' between CAN id and data";
   if (n == 3) {
-    r.frame.extended = false;
-    if (id > kStandardIdMask) return fail("standard CAN id exceeds 0x7FF");
+    frame.extended = false;
+    if (id > kStandardIdMask) return "standard CAN id exceeds 0x7FF";
   } else if (n == 8) {
-    r.frame.extended = true;
-    if (id > kExtendedIdMask) return fail("CAN id exceeds 29 bits (error frame?)");
+    frame.extended = true;
+    if (id > kExtendedIdMask) return "CAN id exceeds 29 bits (error frame?)";
   } else {
-    return fail("CAN id must have 3 (standard) or 8 (extended) hex digits");
+    return "CAN id must have 3 (standard) or 8 (extended) hex digits";
   }
-  r.frame.id = id;
+  frame.id = id;
   s.remove_prefix(n + 1);
+  return nullptr;
+}
 
-  // data
-  if (!s.empty() && s.front() == '#') return fail("CAN FD frames ('##') are not supported");
+// Up to 8 data bytes in hex; CAN FD, remote frames and DLC suffixes are refused.
+const char* parse_data(std::string_view& s, CanFrame& frame) noexcept {
+  if (!s.empty() && s.front() == '#') return "CAN FD frames ('##') are not supported";
   if (!s.empty() && (s.front() == 'R' || s.front() == 'r')) {
-    return fail("remote (RTR) frames are not supported");
+    return "remote (RTR) frames are not supported";
   }
-  n = 0;
+  std::size_t n = 0;
   while (n < s.size() && !is_space(s[n])) {
-    if (s[n] == '_') return fail("DLC suffix ('_') is not supported");
-    if (hex_value(s[n]) < 0) return fail("bad hex in data field");
+    if (s[n] == '_') return "DLC suffix ('_') is not supported";
+    if (hex_value(s[n]) < 0) return "bad hex in data field";
     ++n;
   }
-  if (n % 2 != 0) return fail("odd number of hex digits in data field");
-  if (n > 2 * kMaxDataLength) return fail("more than 8 data bytes");
-  r.frame.dlc = static_cast<std::uint8_t>(n / 2);
-  for (std::size_t i = 0; i < r.frame.dlc; ++i) {
-    r.frame.data[i] =
-        static_cast<std::uint8_t>((hex_value(s[2 * i]) << 4) | hex_value(s[2 * i + 1]));
+  if (n % 2 != 0) return "odd number of hex digits in data field";
+  if (n > 2 * kMaxDataLength) return "more than 8 data bytes";
+  frame.dlc = static_cast<std::uint8_t>(n / 2);
+  for (std::size_t i = 0; i < frame.dlc; ++i) {
+    frame.data[i] = static_cast<std::uint8_t>((hex_value(s[2 * i]) << 4) | hex_value(s[2 * i + 1]));
   }
   s.remove_prefix(n);
-  if (!trim(s).empty()) return fail("unexpected text after data field");
-  return r;
+  return nullptr;
+}
+
+}  // namespace
+
+ParsedLine parse_candump_line(std::string_view line) noexcept {
+  std::string_view s = trim(line);
+  if (s.empty() || s.front() == '#' || s.front() == ';') return ParsedLine{};
+  ParsedLine r;
+  r.kind = LineKind::kFrame;
+  const char* error = parse_timestamp(s, r.frame.timestamp_us);
+  if (error == nullptr) error = parse_interface(s, r.interface);
+  if (error == nullptr) error = parse_identifier(s, r.frame);
+  if (error == nullptr) error = parse_data(s, r.frame);
+  if (error == nullptr && !trim(s).empty()) error = "unexpected text after data field";
+  return error != nullptr ? fail(error) : r;
 }
 
 CandumpReader::CandumpReader(std::istream& in, std::string source_name, CandumpMode mode)
