@@ -166,6 +166,15 @@ class BenchSession {
   /// off (0) or shorter than two command periods sets `refuse_now` and says so in `why`.
   bool esc_watchdogs_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why,
                         bool& refuse_now);
+  /// Motor `motor`'s watchdog: true once known good, or when there is none to ask (AM32, a node
+  /// that answers no GetNodeInfo, a board shared with a motor already asked).
+  bool esc_watchdog_ok(int motor, std::uint64_t now_us, std::array<char, kReasonChars>& why,
+                       bool& refuse_now);
+  /// Asks motor `motor`'s board for its ESC_CMD_TIMO (GetSet); kAsking once the call is out.
+  void ask_esc_watchdog(int motor, std::uint64_t now_us);
+  /// The answer to that call, once there is one: a board that does not answer is asked three
+  /// times, then refused.
+  bool esc_watchdog_answer(int motor, std::array<char, kReasonChars>& why, bool& refuse_now);
   /// False (with `why`) when an armed session's checks ended too late for calibration,
   /// spool-up and a closed-loop step before plan.duration_s: nothing may spin then.
   bool loop_can_close(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
@@ -176,7 +185,15 @@ class BenchSession {
                                std::array<char, kReasonChars>& why) const;
   /// A rig node reporting health ERROR or CRITICAL, or a stuck IMU: `why` says which.
   bool rig_node_in_trouble(std::array<char, kReasonChars>& why) const;
+  /// The pre-arm checks in order (the first that fails says why): the rig's nodes present,
+  /// none in trouble, every role on its bound board, the IMU at its rate, every ESC reporting.
   bool prearm_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
+  bool rig_nodes_present(std::array<char, kReasonChars>& why) const;
+  /// A role bound by unique ID runs only on its own board, known by its GetNodeInfo.
+  bool roles_on_their_boards(std::array<char, kReasonChars>& why) const;
+  bool imu_rate_ok(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
+  /// esc.Status from every ESC with telemetry, NodeStatus from every one without.
+  bool escs_reporting(std::uint64_t now_us, std::array<char, kReasonChars>& why) const;
   /// Logs every node on the bus that is in no role of the config, with its unique ID (so the
   /// operator can bind it); returns how many.
   int log_unconfigured_nodes(std::uint64_t now_us) const;
