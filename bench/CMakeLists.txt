@@ -1,7 +1,7 @@
 # bench/: the application. Each folder is a layer; a layer links only those below it:
-#   cli -> live -> procedures -> {session, analysis} -> record -> config -> platform
-#       -> control / drivers / plant_emulator
-# (README.md, "Layout").
+#   cli -> {live, procedures} -> {session, analysis} -> record -> config -> platform
+#       -> plant_emulator -> control / drivers
+# (README.md, "Layout"; scripts/check-layers.sh checks every include and link against it).
 
 # The config schema, TOML in and out, overrides and validation; the plant-emulator program
 # reads the same TOML through it.
@@ -82,8 +82,8 @@ find_package(Threads REQUIRED)
 add_library(axisbench_live live/src/live_server.cpp live/src/live_page.cpp
   live/src/report_server.cpp)
 target_include_directories(axisbench_live PUBLIC live/include)
-target_link_libraries(axisbench_live PUBLIC axisbench_procedures
-  PRIVATE Boost::headers Threads::Threads fmt::fmt axisbench_warnings)
+target_link_libraries(axisbench_live PUBLIC axisbench_session axisbench_record axisbench_config
+  PRIVATE axisbench_platform Boost::headers Threads::Threads fmt::fmt axisbench_warnings)
 
 # The command line: options, console output, exit codes, signals.
 add_library(axisbench_cli cli/src/cli.cpp)

@@ -150,8 +150,11 @@ target_link_libraries(test_session_files PRIVATE axisbench_bench)
 target_compile_definitions(test_session_files PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
 add_dependencies(test_session_files axisbench)
 
-# README.md's layering, checked on the sources (scripts/check-layers.sh).
+# README.md's layering, checked on the sources and the CMake link graph (scripts/check-layers.sh),
+# and the check itself: each kind of violation, planted in a copy of the sources, is refused.
 add_test(NAME Layout.IncludesRunDownTheLayers COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh)
+add_test(NAME Layout.CheckRefusesEachViolation
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_layers_test.sh ${CMAKE_SOURCE_DIR})
 axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
 target_link_libraries(test_session_profiles PRIVATE axisbench_bench)
 axisbench_test(test_prearm_hazards bench/test_prearm_hazards.cpp)

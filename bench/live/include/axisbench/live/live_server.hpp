@@ -55,8 +55,8 @@
 #include <string_view>
 #include <vector>
 
-#include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/session/operator_signals.hpp"
+#include "axisbench/session/session_watcher.hpp"
 
 namespace axisbench::bench {
 
