@@ -9,7 +9,7 @@ namespace {
 
 // The paper's model keeps its closed-form design (and so its gains bit for bit).
 PredictorGains predictor_gains_for(const AdrcEmcParams& params, double beta) {
-  if (params.internal_model == InternalModel::exact)
+  if (params.internal_model == InternalModel::kExact)
     return design_predictor(exact_axis_model(beta), beta, params.predictor_gammas);
   return design_predictor(beta, params.predictor_gammas);
 }
@@ -17,17 +17,17 @@ PredictorGains predictor_gains_for(const AdrcEmcParams& params, double beta) {
 }  // namespace
 
 std::optional<InternalModel> parse_internal_model(std::string_view text) {
-  if (text == "paper") return InternalModel::paper;
-  if (text == "exact") return InternalModel::exact;
+  if (text == "paper") return InternalModel::kPaper;
+  if (text == "exact") return InternalModel::kExact;
   return std::nullopt;
 }
 
 std::string_view to_string(InternalModel model) {
-  return model == InternalModel::exact ? "exact" : "paper";
+  return model == InternalModel::kExact ? "exact" : "paper";
 }
 
 StatePredictor::StatePredictor(double beta, const PredictorGains& gains, InternalModel model)
-    : beta_(beta), gains_(gains), exact_(model == InternalModel::exact) {
+    : beta_(beta), gains_(gains), exact_(model == InternalModel::kExact) {
   if (exact_) m_ = exact_axis_model(beta);
 }
 

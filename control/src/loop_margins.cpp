@@ -451,7 +451,7 @@ LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options)
   const MatrixXd closed = closed_loop_matrix(loop);
   out.spectral_radius = spectral_radius(closed);
   if (!(out.spectral_radius < 1.0)) return out;
-  out.status = LoopStatus::stable;
+  out.status = LoopStatus::kStable;
   // Found below as the least over the crossings; none found leaves these.
   out.gain_margin = LoopMargins::kInfinite;
   out.gain_reduction_margin = 0.0;

@@ -108,10 +108,10 @@ std::string_view fault_spec_forms() {
 
 FaultSpec parse_fault(std::string_view text) {
   for (const auto& [prefix, kind] :
-       {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
-        std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck},
-        std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan},
-        std::pair{std::string_view("power-cycle@"), FaultSpec::Kind::power_cycle}}) {
+       {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::kImuSilence},
+        std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::kImuStuck},
+        std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::kImuNan},
+        std::pair{std::string_view("power-cycle@"), FaultSpec::Kind::kPowerCycle}}) {
     if (text.substr(0, prefix.size()) == prefix) {
       FaultSpec spec;
       spec.text = std::string(text);
@@ -128,7 +128,7 @@ FaultSpec parse_fault(std::string_view text) {
   if (text.substr(0, 7) == "babble@") {
     FaultSpec spec;
     spec.text = std::string(text);
-    spec.kind = FaultSpec::Kind::babble;
+    spec.kind = FaultSpec::Kind::kBabble;
     std::string_view when = text.substr(7);
     const auto plus = when.find('+');
     if (plus != std::string_view::npos) {
@@ -152,7 +152,7 @@ FaultSpec parse_fault(std::string_view text) {
     if (!parse_torque(args.substr(0, at), spec.value)) refuse(text, bad_torque(args.substr(0, at)));
     std::string_view when = args.substr(at + 1);
     if (name == "torque-pulse") {
-      spec.kind = FaultSpec::Kind::torque_pulse;
+      spec.kind = FaultSpec::Kind::kTorquePulse;
       const auto plus = when.find('+');
       if (plus == std::string_view::npos) refuse(text, "missing '+D'");
       if (!parse_number(when.substr(plus + 1), spec.duration_s) || spec.duration_s <= 0.0) {
@@ -160,18 +160,18 @@ FaultSpec parse_fault(std::string_view text) {
       }
       when = when.substr(0, plus);
     } else {
-      spec.kind = FaultSpec::Kind::torque_step;
+      spec.kind = FaultSpec::Kind::kTorqueStep;
     }
     parse_time(text, when, spec.at_s);
     return spec;
   }
   if (name == "imbalance") {
-    spec.kind = FaultSpec::Kind::imbalance;
+    spec.kind = FaultSpec::Kind::kImbalance;
     if (!parse_torque(args, spec.value)) refuse(text, bad_torque(args));
     return spec;
   }
   if (name == "gyro-noise" || name == "inertia") {
-    spec.kind = name == "inertia" ? FaultSpec::Kind::inertia : FaultSpec::Kind::gyro_noise;
+    spec.kind = name == "inertia" ? FaultSpec::Kind::kInertia : FaultSpec::Kind::kGyroNoise;
     if (!parse_number(args, spec.value) || !(spec.value >= kMinFaultFactor) ||
         !(spec.value <= kMaxFaultFactor)) {
       refuse(text, "bad factor '" + std::string(args) + "' (a number in " +
@@ -180,20 +180,20 @@ FaultSpec parse_fault(std::string_view text) {
     return spec;
   }
   if (name == "esc-silence") {
-    spec.kind = FaultSpec::Kind::esc_silence;
+    spec.kind = FaultSpec::Kind::kEscSilence;
     parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
     return spec;
   }
   if (name == "foreign-flood") {
-    spec.kind = FaultSpec::Kind::foreign_flood;
+    spec.kind = FaultSpec::Kind::kForeignFlood;
     parse_integer(text, target_before_time(text, args, spec), 1, 127, "node ID", spec.value);
     return spec;
   }
   if (name == "node-restart" || name == "node-health") {
     spec.kind =
-        name == "node-restart" ? FaultSpec::Kind::node_restart : FaultSpec::Kind::node_health;
+        name == "node-restart" ? FaultSpec::Kind::kNodeRestart : FaultSpec::Kind::kNodeHealth;
     std::string_view what = target_before_time(text, args, spec);
-    if (spec.kind == FaultSpec::Kind::node_health) {
+    if (spec.kind == FaultSpec::Kind::kNodeHealth) {
       const auto colon2 = what.find(':');
       if (colon2 == std::string_view::npos) {
         refuse(text, "missing ':LEVEL' (warning, error or critical)");
@@ -220,14 +220,14 @@ FaultSpec parse_fault(std::string_view text) {
     return spec;
   }
   if (name == "esc-refuse") {
-    spec.kind = FaultSpec::Kind::esc_refuse;
+    spec.kind = FaultSpec::Kind::kEscRefuse;
     parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
     return spec;
   }
   if (name == "drop" || name == "bad-crc" || name == "bad-dlc") {
-    spec.kind = name == "drop"      ? FaultSpec::Kind::drop
-                : name == "bad-crc" ? FaultSpec::Kind::bad_crc
-                                    : FaultSpec::Kind::bad_dlc;
+    spec.kind = name == "drop"      ? FaultSpec::Kind::kDrop
+                : name == "bad-crc" ? FaultSpec::Kind::kBadCrc
+                                    : FaultSpec::Kind::kBadDlc;
     if (!parse_number(args, spec.value) || spec.value < 0.0 || spec.value > 1.0) {
       refuse(text, "bad probability (0..1)");
     }
@@ -241,11 +241,11 @@ FaultSpec parse_fault(std::string_view text) {
 
 bool is_bus_fault(FaultSpec::Kind kind) {
   switch (kind) {
-    case FaultSpec::Kind::torque_step:
-    case FaultSpec::Kind::torque_pulse:
-    case FaultSpec::Kind::imbalance:
-    case FaultSpec::Kind::gyro_noise:
-    case FaultSpec::Kind::inertia:
+    case FaultSpec::Kind::kTorqueStep:
+    case FaultSpec::Kind::kTorquePulse:
+    case FaultSpec::Kind::kImbalance:
+    case FaultSpec::Kind::kGyroNoise:
+    case FaultSpec::Kind::kInertia:
       return false;
     default:
       return true;
@@ -259,18 +259,18 @@ std::string_view bus_fault_names() {
 
 bool has_start_time(FaultSpec::Kind kind) {
   switch (kind) {
-    case FaultSpec::Kind::torque_step:
-    case FaultSpec::Kind::torque_pulse:
-    case FaultSpec::Kind::imu_silence:
-    case FaultSpec::Kind::imu_stuck:
-    case FaultSpec::Kind::imu_nan:
-    case FaultSpec::Kind::esc_silence:
-    case FaultSpec::Kind::foreign_flood:
-    case FaultSpec::Kind::babble:
-    case FaultSpec::Kind::node_restart:
-    case FaultSpec::Kind::node_health:
-    case FaultSpec::Kind::esc_refuse:
-    case FaultSpec::Kind::power_cycle:
+    case FaultSpec::Kind::kTorqueStep:
+    case FaultSpec::Kind::kTorquePulse:
+    case FaultSpec::Kind::kImuSilence:
+    case FaultSpec::Kind::kImuStuck:
+    case FaultSpec::Kind::kImuNan:
+    case FaultSpec::Kind::kEscSilence:
+    case FaultSpec::Kind::kForeignFlood:
+    case FaultSpec::Kind::kBabble:
+    case FaultSpec::Kind::kNodeRestart:
+    case FaultSpec::Kind::kNodeHealth:
+    case FaultSpec::Kind::kEscRefuse:
+    case FaultSpec::Kind::kPowerCycle:
       return true;
     default:
       return false;
@@ -281,69 +281,69 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
   PlantFaults out;
   for (const auto& f : faults) {
     switch (f.kind) {
-      case FaultSpec::Kind::torque_step:
+      case FaultSpec::Kind::kTorqueStep:
         rig.disturbances.push_back({f.value, f.at_s, -1.0});
         break;
-      case FaultSpec::Kind::torque_pulse:
+      case FaultSpec::Kind::kTorquePulse:
         rig.disturbances.push_back({f.value, f.at_s, f.duration_s});
         break;
-      case FaultSpec::Kind::imbalance:
+      case FaultSpec::Kind::kImbalance:
         rig.imbalance_nm += f.value;
         break;
-      case FaultSpec::Kind::gyro_noise:
+      case FaultSpec::Kind::kGyroNoise:
         out.gyro_noise_factor *= f.value;
         break;
-      case FaultSpec::Kind::inertia:
+      case FaultSpec::Kind::kInertia:
         rig.inertia *= f.value;
         break;
-      case FaultSpec::Kind::imu_silence:
+      case FaultSpec::Kind::kImuSilence:
         out.bus.imu_silence_at_s = std::min(out.bus.imu_silence_at_s, f.at_s);
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::imu_stuck:
+      case FaultSpec::Kind::kImuStuck:
         out.bus.imu_stuck_at_s = std::min(out.bus.imu_stuck_at_s, f.at_s);
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::imu_nan:
+      case FaultSpec::Kind::kImuNan:
         out.bus.imu_nan_at_s = std::min(out.bus.imu_nan_at_s, f.at_s);
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::esc_silence: {
+      case FaultSpec::Kind::kEscSilence: {
         auto& at = out.bus.esc_silence_at_s[static_cast<std::size_t>(f.value)];
         at = std::min(at, f.at_s);
         out.has_bus_faults = true;
         break;
       }
-      case FaultSpec::Kind::drop:
+      case FaultSpec::Kind::kDrop:
         out.bus.drop_probability = f.value;
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::bad_crc:
+      case FaultSpec::Kind::kBadCrc:
         out.bus.bad_crc_probability = f.value;
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::bad_dlc:
+      case FaultSpec::Kind::kBadDlc:
         out.bus.bad_dlc_probability = f.value;
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::foreign_flood:
+      case FaultSpec::Kind::kForeignFlood:
         out.bus.foreign_node_id = static_cast<int>(f.value);
         out.bus.foreign_flood_at_s = f.at_s;
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::babble:
+      case FaultSpec::Kind::kBabble:
         out.bus.babble_at_s = std::min(out.bus.babble_at_s, f.at_s);
         out.bus.babble_until_s =
             f.duration_s > 0.0 ? f.at_s + f.duration_s : std::numeric_limits<double>::infinity();
         out.has_bus_faults = true;
         break;
-      case FaultSpec::Kind::node_restart: {
+      case FaultSpec::Kind::kNodeRestart: {
         auto& at = out.bus.node_restart_at_s[f.value == FaultSpec::kTargetEsc ? 1U : 0U];
         at = std::min(at, f.at_s);
         out.has_bus_faults = true;
         break;
       }
-      case FaultSpec::Kind::node_health: {
+      case FaultSpec::Kind::kNodeHealth: {
         const std::size_t target = f.value == FaultSpec::kTargetEsc ? 1U : 0U;
         // The earliest one wins, as for the other @T faults.
         if (f.at_s < out.bus.node_health_at_s[target]) {
@@ -353,13 +353,13 @@ PlantFaults apply_faults(const std::vector<FaultSpec>& faults, RigParams& rig) {
         out.has_bus_faults = true;
         break;
       }
-      case FaultSpec::Kind::esc_refuse: {
+      case FaultSpec::Kind::kEscRefuse: {
         auto& at = out.bus.esc_refuse_at_s[static_cast<std::size_t>(f.value)];
         at = std::min(at, f.at_s);
         out.has_bus_faults = true;
         break;
       }
-      case FaultSpec::Kind::power_cycle:
+      case FaultSpec::Kind::kPowerCycle:
         out.bus.power_cycle_at_s = std::min(out.bus.power_cycle_at_s, f.at_s);
         out.has_bus_faults = true;
         break;

@@ -185,7 +185,7 @@ TEST(CanInterface, ABusOffWithRestartMsZeroLogsTheCommandThatRestartsIt) {
     recorder.stop();
   }
   // The armed session aborts on the refused RawCommands (the tx failure monitor) ...
-  ASSERT_EQ(result.outcome, SessionOutcome::aborted) << result.reason;
+  ASSERT_EQ(result.outcome, SessionOutcome::kAborted) << result.reason;
   EXPECT_NE(result.reason.find("bus bus-off"), std::string::npos) << result.reason;
   // ... and its log says, at the bus-off, how to bring the controller back.
   std::ifstream in(dir / "session.log");

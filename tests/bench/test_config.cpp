@@ -154,7 +154,7 @@ TEST(Config, OverridesAcceptNumbersArraysAndBareWords) {
   apply_override(c, "rig.inertia=1");  // an integer where a number is expected
   EXPECT_DOUBLE_EQ(c.control.step_s, 0.01);
   EXPECT_DOUBLE_EQ(c.control.guidance.gamma[2], 0.3);
-  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::per_step);
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::kPerStep);
   EXPECT_EQ(c.control.controller, "pid");
   EXPECT_EQ(c.mixer.geometry, "x");
   EXPECT_EQ(c.session.seed, 99);
@@ -193,7 +193,7 @@ TEST(Config, BadGainSetIsRefusedNamingItsKey) {
 
 TEST(Config, DefaultBandwidthsGiveTable1GammasBitForBitAt20Ms) {
   const Config c;
-  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::bandwidth);
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::kBandwidth);
   const auto p = controller_params(c).adrc_emc;
   EXPECT_EQ(p.guidance_gammas, (control::TrackingGammas{0.276, 0.276, 0.276}));
   EXPECT_EQ(p.feedback_gammas, (control::TrackingGammas{0.276, 0.276, 0.276}));
@@ -250,10 +250,10 @@ TEST(Config, BothFormsOfOneEigenvalueSetAreRefusedNamingBoth) {
                    "[control]\nguidance_bandwidth = [10, 11, 12]\nfeedback_gamma = [0.2, 0.2, "
                    "0.2]\n",
                    "mixed.toml");
-  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::bandwidth);
-  EXPECT_EQ(c.control.feedback.form, EigenvalueForm::per_step);
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::kBandwidth);
+  EXPECT_EQ(c.control.feedback.form, EigenvalueForm::kPerStep);
   apply_overrides(c, {"control.guidance_gamma=[0.3, 0.3, 0.3]"});
-  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::per_step);
+  EXPECT_EQ(c.control.guidance.form, EigenvalueForm::kPerStep);
   EXPECT_EQ(controller_params(c).adrc_emc.guidance_gammas,
             (control::TrackingGammas{0.3, 0.3, 0.3}));
 }
@@ -270,7 +270,7 @@ TEST(Config, TheDerivedFormIsACommentInTheTomlSnapshot) {
   Config back;
   load_config_text(back, toml, "snapshot");  // one form each: no refusal
   EXPECT_EQ(config_to_json(back), config_to_json(c));
-  EXPECT_EQ(back.control.feedback.form, EigenvalueForm::per_step);
+  EXPECT_EQ(back.control.feedback.form, EigenvalueForm::kPerStep);
 }
 
 TEST(Config, StepCountedSafetyKeysAreRefusedWithTheirBudgetInSeconds) {
@@ -303,8 +303,8 @@ TEST(Config, DesignKeysRoundTripAndMapToTheController) {
   load_config_text(back, config_to_toml(c), "snapshot");
   EXPECT_TRUE(back.design.enforce_margins);
   EXPECT_EQ(back.design.min_gain_margin, 1.5);
-  EXPECT_EQ(controller_params(back).adrc_emc.internal_model, control::InternalModel::exact);
-  EXPECT_EQ(controller_params(Config{}).adrc_emc.internal_model, control::InternalModel::paper);
+  EXPECT_EQ(controller_params(back).adrc_emc.internal_model, control::InternalModel::kExact);
+  EXPECT_EQ(controller_params(Config{}).adrc_emc.internal_model, control::InternalModel::kPaper);
 }
 
 // Angle aiding (issue 16, beyond the paper): off by default; on, it reaches the controller with
@@ -348,7 +348,7 @@ TEST(Config, EmulatorKeysMapToTheEmulatorOptions) {
 TEST(DesignCheck, Table1IsBelowTheDefaultMinimumsAndEachLimitNamesItsKey) {
   const Config c;
   const auto m = config_margins(c);
-  ASSERT_EQ(m.status, control::LoopStatus::stable);
+  ASSERT_EQ(m.status, control::LoopStatus::kStable);
   const auto below = margin_shortfalls(m, c.design);
   ASSERT_EQ(below.size(), 2u);
   EXPECT_EQ(below[0].key, "design.min_gain_margin");
@@ -370,7 +370,7 @@ TEST(DesignCheck, AnUnstableLoopIsOneShortfallWhateverTheLimits) {
   Config c;
   apply_override(c, "control.predictor_gamma=[0.4, 0.5, 0.6, 0.7]");  // paper model: rho 1.34
   const auto m = config_margins(c);
-  ASSERT_EQ(m.status, control::LoopStatus::unstable);
+  ASSERT_EQ(m.status, control::LoopStatus::kUnstable);
   Config::Design off;
   off.min_gain_margin = 0.0;
   off.min_phase_margin_deg = 0.0;
@@ -380,7 +380,7 @@ TEST(DesignCheck, AnUnstableLoopIsOneShortfallWhateverTheLimits) {
   EXPECT_GT(below[0].value, 1.0);
   // The exact internal model keeps the same predictor stable.
   apply_override(c, "control.internal_model=exact");
-  EXPECT_EQ(config_margins(c).status, control::LoopStatus::stable);
+  EXPECT_EQ(config_margins(c).status, control::LoopStatus::kStable);
 }
 
 TEST(DesignCheck, EnforcedMarginsAreRefusedByValidateNamingMarginValueAndLimit) {

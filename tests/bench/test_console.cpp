@@ -17,7 +17,7 @@ namespace {
 SessionRow busy_row() {
   SessionRow r;
   r.t_s = 86399.99;
-  r.state = SessionState::closed_loop;
+  r.state = SessionState::kClosedLoop;
   r.target_rad = -0.3499;
   r.est_angle_rad = -0.3498;
   r.meas_angle_rad = -0.3512;

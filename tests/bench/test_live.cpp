@@ -250,7 +250,7 @@ TEST(LiveServer, ServesThePageStatusAndSessionAndRefusesEverythingElse) {
   auto o = virtual_session("live_http", 8.0);  // the loop closes at ~6 s (cold bus)
   o.watcher = &server;
   const auto result = run_session(o, signals);
-  EXPECT_EQ(result.outcome, SessionOutcome::completed);
+  EXPECT_EQ(result.outcome, SessionOutcome::kCompleted);
   wait_drained(server);
 
   const auto status = status_of(port);
@@ -345,7 +345,7 @@ TEST(LiveServer, StreamsRowsAtTheAskedRateOfSessionTime) {
   wait_for_clients(server, 2);
 
   const auto result = watched_session(server, signals, "live_stream", 8.0);
-  ASSERT_EQ(result.outcome, SessionOutcome::completed);
+  ASSERT_EQ(result.outcome, SessionOutcome::kCompleted);
   const auto c = server.counters();
   ASSERT_EQ(c.ring_dropped, 0u) << "the session's rows fit the ring: all reach the clients";
   ASSERT_EQ(c.client_rows_dropped, 0u);
@@ -422,7 +422,7 @@ TEST(LiveServer, TheBinaryFormCarriesTheJsonFormsRowsBitForBitInUnderHalfTheByte
   StreamClient json(server.port(), "/api/stream?rate=1000&format=json");
   wait_for_clients(server, 2);
   const auto result = watched_session(server, signals, "live_binary", 8.0);
-  ASSERT_EQ(result.outcome, SessionOutcome::completed);
+  ASSERT_EQ(result.outcome, SessionOutcome::kCompleted);
   const auto csv = testing::read_csv(result.folder / "session.csv");
   const std::uint64_t last_step =
       static_cast<std::uint64_t>(csv.number(csv.rows.size() - 1, "step"));
@@ -573,7 +573,7 @@ TEST(LiveServer, StopWithoutTheTokenIsRefusedWithItSpoolsDownLikeSigint) {
   EXPECT_EQ(accepted.status, 200);
   loop.join();
   EXPECT_EQ(server.counters().stop_requests, 1u);
-  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  EXPECT_EQ(result.outcome, SessionOutcome::kCompleted) << result.reason;
   const auto json = testing::read_json(result.folder / "session.json");
   EXPECT_EQ(json["end_state"], "disarmed");
   EXPECT_TRUE(json["operator_stop"].get<bool>());
@@ -606,7 +606,7 @@ class SpoolDownGate final : public SessionWatcher, private RowSink {
  private:
   void on_row(const SessionRow& row) override {
     server_.row_sink().on_row(row);
-    if (row.state != SessionState::spool_down || held_.exchange(true)) return;
+    if (row.state != SessionState::kSpoolDown || held_.exchange(true)) return;
     poll_until(4000, [&] { return open_.load(); });
   }
   LiveServer& server_;
@@ -633,7 +633,7 @@ TEST(LiveServer, TwoStopsZeroAtOnceLikeTheSecondSigint) {
   loop.join();
   EXPECT_EQ(second.status, 200);
   EXPECT_EQ(server.counters().stop_requests, 2u);
-  EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+  EXPECT_EQ(result.outcome, SessionOutcome::kAborted);
   EXPECT_NE(result.reason.find("second stop signal"), std::string::npos) << result.reason;
   const auto json = testing::read_json(result.folder / "session.json");
   EXPECT_EQ(json["end_state"], "aborted");
@@ -677,7 +677,7 @@ TEST(LiveServer, AStalledClientCostsTheLoopNothing) {
       "stalled client: {} steps; ring: {} pushed, {} dropped; client: {} rows queued, {} "
       "dropped\n",
       steps, c.rows_pushed, c.ring_dropped, c.client_rows_sent, c.client_rows_dropped);
-  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  EXPECT_EQ(result.outcome, SessionOutcome::kCompleted) << result.reason;
   EXPECT_GT(steps, 30000u);
   // Every step went through the loop and was offered to the ring, which returned each time.
   EXPECT_EQ(c.rows_pushed + c.ring_dropped, steps);
@@ -720,7 +720,7 @@ feedback_gamma = [0.2, 0.2, 0.2]
   // test is about the page, not the pre-check.
   o.config.design.min_gain_margin = 1.25;
   o.config.design.min_phase_margin_deg = 25.0;
-  ASSERT_EQ(run_tune(plan, o, signals).outcome, SessionOutcome::completed);
+  ASSERT_EQ(run_tune(plan, o, signals).outcome, SessionOutcome::kCompleted);
   wait_drained(server);
   const auto status = status_of(server.port());
   ASSERT_TRUE(status.contains("tune")) << status.dump();
@@ -780,7 +780,7 @@ class RawConnection {
     return true;
   }
 
-  enum class End { closed, reset, timed_out };
+  enum class End { kClosed, kReset, kTimedOut };
   /// Everything the server sends until it closes the connection, and how it ended.
   std::pair<std::string, End> read_to_end() {
     std::string got;
@@ -791,8 +791,8 @@ class RawConnection {
         got.append(buffer, static_cast<std::size_t>(n));
         continue;
       }
-      if (n == 0) return {got, End::closed};
-      return {got, errno == EAGAIN || errno == EWOULDBLOCK ? End::timed_out : End::reset};
+      if (n == 0) return {got, End::kClosed};
+      return {got, errno == EAGAIN || errno == EWOULDBLOCK ? End::kTimedOut : End::kReset};
     }
   }
 
@@ -885,7 +885,7 @@ TEST(LiveServer, MalformedAndOversizedRequestsAreAnsweredThenClosed) {
   for (const auto& c : cases) {
     const auto [status, end] = send_raw(port, c.bytes);
     EXPECT_EQ(status, c.status) << c.what;
-    EXPECT_NE(end, RawConnection::End::timed_out) << c.what << ": the server closes";
+    EXPECT_NE(end, RawConnection::End::kTimedOut) << c.what << ": the server closes";
   }
   EXPECT_EQ(server.counters().bad_requests, cases.size());
 
@@ -895,7 +895,7 @@ TEST(LiveServer, MalformedAndOversizedRequestsAreAnsweredThenClosed) {
     RawConnection c(port);
     c.send_all(long_header_request(port, 4u << 20));
     const auto [raw, end] = c.read_to_end();
-    EXPECT_NE(end, RawConnection::End::timed_out) << "the server closes";
+    EXPECT_NE(end, RawConnection::End::kTimedOut) << "the server closes";
     if (!raw.empty()) {
       EXPECT_EQ(status_of_raw(raw), 431);
     }
@@ -960,7 +960,7 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
     EXPECT_EQ(c.connections_refused, 0u) << "an idle one could always be closed";
     EXPECT_EQ(c.stream_clients, 1u) << "the WebSocket viewer is kept";
     // An evicted connection is closed by the server: the first one held reads its end.
-    EXPECT_EQ(held.front()->read_to_end().second, RawConnection::End::closed);
+    EXPECT_EQ(held.front()->read_to_end().second, RawConnection::End::kClosed);
     // And the loop goes on meanwhile: it keeps offering rows to the ring.
     bool advanced = false;
     for (int i = 0; i < 4000 && !advanced; ++i) {
@@ -983,7 +983,7 @@ TEST(LiveServer, HostileClientsDuringASessionCostTheLoopNothing) {
       "{} dropped; stalled client {} rows dropped\n",
       steps, c.connections_evicted, c.connections_refused, c.bad_requests, c.rows_pushed,
       c.ring_dropped, c.client_rows_dropped);
-  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  EXPECT_EQ(result.outcome, SessionOutcome::kCompleted) << result.reason;
   EXPECT_EQ(json["end_state"], "disarmed") << "the stop spooled down, nothing aborted";
   EXPECT_TRUE(json["abort_reason"].is_null());
   // Every step recorded, none lost, none late; every step offered to the ring.
@@ -1006,7 +1006,7 @@ TEST(LiveServer, AStreamFromAnotherSitesPageOrAHeaderGivenTwiceIsRefused) {
     const auto [raw, end] = evil.read_to_end();
     EXPECT_EQ(status_of_raw(raw), 403) << raw;
     EXPECT_NE(body_of_raw(raw).find("Origin 'http://evil.example'"), std::string::npos) << raw;
-    EXPECT_EQ(end, RawConnection::End::closed);
+    EXPECT_EQ(end, RawConnection::End::kClosed);
   }
   EXPECT_EQ(server.counters().origin_refused, 1u);
   EXPECT_EQ(server.counters().stream_clients, 0u);
@@ -1048,7 +1048,7 @@ TEST(LiveServer, AStreamFromAnotherSitesPageOrAHeaderGivenTwiceIsRefused) {
     const auto [raw, end] = connection.read_to_end();
     EXPECT_EQ(status_of_raw(raw), 400) << c.what << ": " << raw;
     EXPECT_NE(body_of_raw(raw).find(c.says), std::string::npos) << c.what << ": " << raw;
-    EXPECT_EQ(end, RawConnection::End::closed) << c.what;
+    EXPECT_EQ(end, RawConnection::End::kClosed) << c.what;
   }
   EXPECT_EQ(server.counters().bad_requests, cases.size());
   EXPECT_EQ(signals.stops.load(), 0) << "nothing of this stopped anything";
@@ -1111,7 +1111,7 @@ TEST(LiveServer, ViewersThatNeverReadCannotKeepTheStopOut) {
     EXPECT_EQ(c.stream_clients, cap);
     EXPECT_EQ(c.stream_evicted, viewers - cap) << "the oldest viewers made room";
     EXPECT_EQ(c.connections_refused, 0u);
-    EXPECT_NE(held.front()->read_to_end().second, RawConnection::End::timed_out)
+    EXPECT_NE(held.front()->read_to_end().second, RawConnection::End::kTimedOut)
         << "the server closed the oldest viewer";
     EXPECT_EQ(answered("the status", [&] { return get(port, "/api/status"); }).status, 200);
     const auto stopped = answered("the stop", [&] {
@@ -1123,7 +1123,7 @@ TEST(LiveServer, ViewersThatNeverReadCannotKeepTheStopOut) {
     if (signals.stops.load() == 0) signals.request_stop(0);  // a failed test ends its session
   }
   loop.join();
-  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  EXPECT_EQ(result.outcome, SessionOutcome::kCompleted) << result.reason;
   const auto json = testing::read_json(result.folder / "session.json");
   EXPECT_EQ(json["end_state"], "disarmed");
   EXPECT_TRUE(json["operator_stop"].get<bool>());
@@ -1195,7 +1195,7 @@ TEST(ReportServer, ServesFinishedSessionsReadOnly) {
   auto o = virtual_session("live_report_serve", 8.0);
   OperatorSignals signals;
   const auto result = run_session(o, signals);
-  ASSERT_EQ(result.outcome, SessionOutcome::completed);
+  ASSERT_EQ(result.outcome, SessionOutcome::kCompleted);
   const auto& dir = result.folder;
   write_session_report(dir, dir, false);
   ASSERT_TRUE(std::filesystem::exists(dir / "report.md"));

@@ -42,12 +42,12 @@ void expect_no_allocation_in_steps(const std::string& controller) {
   plan.armed = true;
   BenchSession session(plan, clock, *rig, &recorder, nullptr);
   session.start();
-  while (session.state() != SessionState::closed_loop) ASSERT_TRUE(session.tick());
+  while (session.state() != SessionState::kClosedLoop) ASSERT_TRUE(session.tick());
   for (int i = 0; i < 50; ++i) session.tick();  // warm up
   const std::uint64_t before = g_allocations;
   for (int i = 0; i < 500; ++i) ASSERT_TRUE(session.tick());  // 10 s: five target steps
   const std::uint64_t during = g_allocations - before;
-  EXPECT_EQ(session.state(), SessionState::closed_loop);
+  EXPECT_EQ(session.state(), SessionState::kClosedLoop);
   EXPECT_EQ(during, 0u) << controller << ": " << during << " allocations in 500 control steps";
   while (session.tick()) {
   }

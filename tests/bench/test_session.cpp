@@ -132,7 +132,7 @@ SessionResult run_stalled_session(double duration_s, double at_s, std::uint64_t 
 TEST(Session, OverrunsBeyondTheLimitAbort) {
   // Every step from 6 s on takes 1.5 periods: each one is an overrun.
   const auto result = run_stalled_session(12.0, 6.0, 30000);
-  EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+  EXPECT_EQ(result.outcome, SessionOutcome::kAborted);
   EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos) << result.reason;
   // Five overruns are tolerated, the sixth aborts. A 30 ms step misses the next deadline, so
   // steps run every 40 ms: the abort comes within 7 such steps (+1 step).
@@ -146,12 +146,12 @@ TEST(Session, OneLongStallAbortsLikeThatManyOverruns) {
   for (const std::uint64_t stall_us : {120000u, 60000u}) {
     const auto result = run_stalled_session(8.0, 6.0, stall_us, /*once=*/true);
     if (stall_us > 5 * 20000) {
-      EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+      EXPECT_EQ(result.outcome, SessionOutcome::kAborted);
       EXPECT_NE(result.reason.find("consecutive loop overruns"), std::string::npos)
           << result.reason;
       EXPECT_LE(result.reason_t_s, 6.0 + 0.12 + 2 * kStep);
     } else {
-      EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+      EXPECT_EQ(result.outcome, SessionOutcome::kCompleted) << result.reason;
     }
     EXPECT_GE(result.counters.skipped_steps, stall_us / 20000 - 1);
   }
@@ -169,7 +169,7 @@ TEST(Session, CanTxFailuresAbort) {
   plan.armed = true;
   BenchSession session(plan, clock, rig, nullptr, nullptr);
   const auto result = session.run();
-  EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+  EXPECT_EQ(result.outcome, SessionOutcome::kAborted);
   EXPECT_NE(result.reason.find("RawCommand not sent 3 times"), std::string::npos) << result.reason;
   EXPECT_LE(result.reason_t_s, 6.0 + 3 * kStep + kStep);
 }
@@ -189,11 +189,11 @@ TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
     while (session.session_time_s() < 6.0) ASSERT_TRUE(session.tick());
     signals.request_stop(SIGINT);
     session.tick();
-    EXPECT_EQ(session.state(), SessionState::spool_down);
+    EXPECT_EQ(session.state(), SessionState::kSpoolDown);
     if (signals_sent == 2) {
       signals.request_stop(SIGINT);
       session.tick();
-      EXPECT_EQ(session.state(), SessionState::aborted);
+      EXPECT_EQ(session.state(), SessionState::kAborted);
       EXPECT_EQ(session.last_row().esc_cmd, (std::array<std::int16_t, 4>{}));
     }
     while (session.tick()) {
@@ -201,10 +201,10 @@ TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
     const auto result = session.finish();
     EXPECT_TRUE(result.operator_stop);
     if (signals_sent == 1) {
-      EXPECT_EQ(result.outcome, SessionOutcome::completed);
-      EXPECT_EQ(result.end_state, SessionState::disarmed);
+      EXPECT_EQ(result.outcome, SessionOutcome::kCompleted);
+      EXPECT_EQ(result.end_state, SessionState::kDisarmed);
     } else {
-      EXPECT_EQ(result.outcome, SessionOutcome::aborted);
+      EXPECT_EQ(result.outcome, SessionOutcome::kAborted);
       EXPECT_NE(result.reason.find("second stop signal"), std::string::npos);
     }
   }
@@ -227,14 +227,14 @@ TEST(Session, AStopDuringTheChecksIsSaidAndEndsDisarmed) {
   BenchSession session(plan, clock, *rig, &recorder, &signals);
   session.start();
   while (session.session_time_s() < 1.0) ASSERT_TRUE(session.tick());
-  ASSERT_EQ(session.state(), SessionState::checks);
+  ASSERT_EQ(session.state(), SessionState::kChecks);
   signals.request_stop(SIGINT);
   while (session.tick()) {
   }
   const auto result = session.finish();
   recorder.stop();
   EXPECT_TRUE(result.operator_stop);
-  EXPECT_EQ(result.end_state, SessionState::disarmed);
+  EXPECT_EQ(result.end_state, SessionState::kDisarmed);
   std::ifstream log(dir / "session.log");
   const std::string text((std::istreambuf_iterator<char>(log)), {});
   EXPECT_NE(text.find("operator stop (SIGINT (Ctrl-C)) in checks: nothing was armed"),
@@ -255,11 +255,11 @@ TEST(Session, DryRunChecksTheRigAndNeverSendsANonZeroCommand) {
   bool calibrated = false;
   while (session.tick()) {
     EXPECT_EQ(session.last_row().esc_cmd, (std::array<std::int16_t, 4>{}));
-    calibrated = calibrated || session.state() == SessionState::idle;
+    calibrated = calibrated || session.state() == SessionState::kIdle;
   }
   const auto result = session.finish();
   EXPECT_TRUE(calibrated);
-  EXPECT_EQ(result.outcome, SessionOutcome::completed);
+  EXPECT_EQ(result.outcome, SessionOutcome::kCompleted);
 }
 
 TEST(Session, PreArmRefusesASilentEscAndARigThatMoves) {
@@ -304,7 +304,7 @@ TEST(Session, ItsWordsGoToTheOutputItIsGivenNeverToTheConsole) {
   const ProcedureResult r = run_session(o, no_signals);
   const std::string console =
       ::testing::internal::GetCapturedStdout() + ::testing::internal::GetCapturedStderr();
-  EXPECT_EQ(r.outcome, SessionOutcome::refused);
+  EXPECT_EQ(r.outcome, SessionOutcome::kRefused);
   EXPECT_NE(output.said.find("outcome   refused (end state disarmed): pre-arm check refused: ESC 0 "
                              "(node 30) not reporting"),
             std::string::npos)

@@ -161,7 +161,7 @@ TEST(SessionNodes, AnAllocateeGetsItsIdFromTheBenchDuringAnArmedSession) {
   plan.armed = true;
   BenchSession session(plan, clock, rig, nullptr, nullptr);
   const auto result = session.run();
-  EXPECT_EQ(result.outcome, SessionOutcome::completed) << result.reason;
+  EXPECT_EQ(result.outcome, SessionOutcome::kCompleted) << result.reason;
   ASSERT_TRUE(rig.allocatee().node_id());
   EXPECT_EQ(*rig.allocatee().node_id(), 125);  // the highest free ID, no preference
   EXPECT_EQ(rig.allocatee().info_requests, 1u);
@@ -203,7 +203,7 @@ TEST(SessionNodes, APreArmRefusalNamesTheAbsentRoleAndCountsTheStrangers) {
   plan.armed = true;
   BenchSession session(plan, clock, rig, nullptr, nullptr);
   const auto result = session.run();
-  EXPECT_EQ(result.outcome, SessionOutcome::refused);
+  EXPECT_EQ(result.outcome, SessionOutcome::kRefused);
   EXPECT_NE(result.reason.find("IMU (node 21) not reporting: not present (no NodeStatus)"),
             std::string::npos)
       << result.reason;

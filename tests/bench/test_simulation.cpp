@@ -38,7 +38,7 @@ TEST(Simulation, SquareWaveTracksTheReferenceOnTheEmulatedRig) {
   double max_err = 0.0, max_u_ref = 0.0;
   std::size_t closed = 0;
   for (const auto& r : sink.rows) {
-    if (r.state != SessionState::closed_loop) continue;
+    if (r.state != SessionState::kClosedLoop) continue;
     ++closed;
     max_err = std::max(max_err, std::abs(r.ref_angle_rad - r.true_angle_rad));
     max_u_ref = std::max(max_u_ref, std::abs(r.u_ref_nm));
@@ -59,7 +59,7 @@ TEST(Simulation, TorqueStepAtHoldIsEstimatedWithin5PercentAndRejected) {
   const auto& rows = sink.rows;
   std::size_t checked = 0;
   for (std::size_t i = 4; i < rows.size(); ++i) {
-    if (rows[i].state != SessionState::closed_loop || rows[i].t_s < 7.5) continue;
+    if (rows[i].state != SessionState::kClosedLoop || rows[i].t_s < 7.5) continue;
     double est = 0.0, truth = 0.0;
     for (std::size_t k = i - 4; k <= i; ++k) {
       est += rows[k].dist_est_nm / 5.0;
@@ -85,7 +85,7 @@ double mean_disturbance_estimate(bool model_pendulum) {
   double sum = 0.0;
   int n = 0;
   for (const auto& r : sink.rows) {
-    if (r.state == SessionState::closed_loop && r.t_s > 8.0) {
+    if (r.state == SessionState::kClosedLoop && r.t_s > 8.0) {
       sum += r.dist_est_nm;
       ++n;
     }
@@ -136,11 +136,11 @@ TEST(Simulation, BaselinesRunStableOnTheSameRig) {
     const auto sink = simulate("step:amp=0.08,at=5", 12.0, {}, config);
     const auto last_closed =
         std::find_if(sink.rows.rbegin(), sink.rows.rend(),
-                     [](const SessionRow& r) { return r.state == SessionState::closed_loop; });
+                     [](const SessionRow& r) { return r.state == SessionState::kClosedLoop; });
     ASSERT_NE(last_closed, sink.rows.rend()) << name;
     EXPECT_NEAR(last_closed->t_s, 12.0, 0.03) << name;  // the loop ran to the end
     EXPECT_NEAR(last_closed->true_angle_rad, 0.08, 0.008) << name;
-    EXPECT_EQ(sink.rows.back().state, SessionState::disarmed) << name;
+    EXPECT_EQ(sink.rows.back().state, SessionState::kDisarmed) << name;
   }
 }
 
@@ -153,10 +153,10 @@ TEST(Simulation, CalibrationEstimatesTheGyroBiasAndEngagesBumplessly) {
   EXPECT_NEAR(summary.gyro_bias_estimate_rad_s, summary.gyro_bias_true_rad_s, 5e-4);
   const auto first_closed =
       std::find_if(sink.rows.begin(), sink.rows.end(),
-                   [](const SessionRow& r) { return r.state == SessionState::closed_loop; });
+                   [](const SessionRow& r) { return r.state == SessionState::kClosedLoop; });
   ASSERT_NE(first_closed, sink.rows.end());
   EXPECT_LT(std::abs(first_closed->u_cmd_nm), 0.05);
-  EXPECT_EQ(sink.rows.back().state, SessionState::disarmed);
+  EXPECT_EQ(sink.rows.back().state, SessionState::kDisarmed);
   EXPECT_EQ(sink.rows.back().esc_cmd, (std::array<std::int16_t, 4>{}));
 }
 
@@ -168,9 +168,9 @@ TEST(Simulation, AMonitorAbortsTheSimulationAsOnTheRig) {
   request.faults = {"imu-silence@6"};
   RowCollector sink;
   const auto summary = simulate_in_memory(request, sink);
-  EXPECT_EQ(summary.outcome, SessionOutcome::aborted);
+  EXPECT_EQ(summary.outcome, SessionOutcome::kAborted);
   EXPECT_NE(summary.reason.find("IMU (node 20) silent"), std::string::npos) << summary.reason;
-  EXPECT_EQ(sink.rows.back().state, SessionState::aborted);
+  EXPECT_EQ(sink.rows.back().state, SessionState::kAborted);
   EXPECT_EQ(sink.rows.back().esc_cmd, (std::array<std::int16_t, 4>{}));
 }
 
@@ -183,7 +183,7 @@ TEST(Simulation, SquareWaveTracksAt5MsWithOnlyTheStepChanged) {
   double max_err = 0.0, max_ref = 0.0;
   std::size_t closed = 0;
   for (const auto& r : sink.rows) {
-    if (r.state != SessionState::closed_loop) continue;
+    if (r.state != SessionState::kClosedLoop) continue;
     ++closed;
     max_err = std::max(max_err, std::abs(r.ref_angle_rad - r.true_angle_rad));
     max_ref = std::max(max_ref, r.ref_angle_rad);
@@ -205,12 +205,12 @@ TEST(Simulation, ALeverArmAccelerationIsNotReadAsTilt) {
   const auto sink = simulate("step:amp=0.2,at=5", 10.0, {}, config);
   double raw_peak = 0.0, u_peak = 0.0;
   for (const auto& r : sink.rows) {
-    if (r.state != SessionState::closed_loop) continue;
+    if (r.state != SessionState::kClosedLoop) continue;
     raw_peak = std::max(raw_peak, std::abs(r.meas_angle_rad));
     u_peak = std::max(u_peak, std::abs(r.u_cmd_nm));
   }
-  EXPECT_EQ(sink.rows.back().state, SessionState::disarmed);  // completed, no abort
-  EXPECT_NEAR(u_peak, config.control.torque_limit_nm, 1e-9);  // at the torque limit
+  EXPECT_EQ(sink.rows.back().state, SessionState::kDisarmed);  // completed, no abort
+  EXPECT_NEAR(u_peak, config.control.torque_limit_nm, 1e-9);   // at the torque limit
   EXPECT_GT(raw_peak, 0.25);  // what the monitor would have read without the correction
 
   SimulationRequest tilt;
@@ -219,7 +219,7 @@ TEST(Simulation, ALeverArmAccelerationIsNotReadAsTilt) {
   tilt.duration_s = 10.0;
   RowCollector tilted;
   const auto summary = simulate_in_memory(tilt, tilted);
-  EXPECT_EQ(summary.outcome, SessionOutcome::aborted);
+  EXPECT_EQ(summary.outcome, SessionOutcome::kAborted);
   EXPECT_NE(summary.reason.find("tilt beyond the 0.250 rad limit"), std::string::npos)
       << summary.reason;
 }
@@ -235,7 +235,7 @@ TEST(Simulation, AngleAidingBoundsTheDriftOfTheEstimate) {
   auto est_true_max = [](const RowCollector& sink, double from_s) {
     double worst = 0.0;
     for (const auto& r : sink.rows) {
-      if (r.state != SessionState::closed_loop || r.t_s < from_s) continue;
+      if (r.state != SessionState::kClosedLoop || r.t_s < from_s) continue;
       worst = std::max(worst, std::abs(r.est_angle_rad - r.true_angle_rad));
     }
     return worst;
@@ -243,13 +243,13 @@ TEST(Simulation, AngleAidingBoundsTheDriftOfTheEstimate) {
   const auto paper = simulate("square:low=0,high=0.1,period=4", 300.0, {}, config);
   apply_override(config, "control.angle_aiding=true");
   const auto aided = simulate("square:low=0,high=0.1,period=4", 300.0, {}, config);
-  EXPECT_EQ(aided.rows.back().state, SessionState::disarmed);
+  EXPECT_EQ(aided.rows.back().state, SessionState::kDisarmed);
   EXPECT_GT(est_true_max(paper, 0.0), 0.1);
   EXPECT_LT(est_true_max(aided, 0.0), 0.03);
   // And the tracking still holds (the aided loop follows the accelerometer's truth).
   double err = 0.0;
   for (const auto& r : aided.rows)
-    if (r.state == SessionState::closed_loop && r.t_s > 10.0)
+    if (r.state == SessionState::kClosedLoop && r.t_s > 10.0)
       err = std::max(err, std::abs(r.ref_angle_rad - r.true_angle_rad));
   EXPECT_LT(err, 0.03);
 }

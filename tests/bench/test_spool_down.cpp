@@ -115,7 +115,7 @@ SpoolDownFigures spool_down_figures(const testing::CsvTable& csv, const Config& 
 }
 
 std::string outcome_text(const SessionResult& r) {
-  if (r.outcome == SessionOutcome::completed) return "completed, stopped by the operator";
+  if (r.outcome == SessionOutcome::kCompleted) return "completed, stopped by the operator";
   return fmt::format("aborted at {:.2f} s ({:.2f} s after the stop): {}", r.reason_t_s,
                      r.reason_t_s - kStopAtS, r.reason);
 }
@@ -156,8 +156,8 @@ TEST_P(StopAtASquareEdge, SpoolsDownToLevelAndCompletes) {
   testing::measure_files(s.dir, row, s.result.counters.steps);
   testing::report(row);
 
-  EXPECT_EQ(s.result.outcome, SessionOutcome::completed) << s.result.reason;
-  EXPECT_EQ(s.result.end_state, SessionState::disarmed);
+  EXPECT_EQ(s.result.outcome, SessionOutcome::kCompleted) << s.result.reason;
+  EXPECT_EQ(s.result.end_state, SessionState::kDisarmed);
   EXPECT_TRUE(s.result.operator_stop);
   EXPECT_GE(static_cast<double>(f.rows) * kStep, c.spool_down_s - 2 * kStep);
   EXPECT_LT(f.max_accel_tilt_rad, 0.5 * config.safety.tilt_limit_rad);
@@ -192,17 +192,17 @@ TEST(SpoolDown, ASecondStopZeroesEveryEscInTheNextStep) {
   bool zeroed_in_the_next_step = false;
   const auto s = stop_at("second_stop", config, kStopAtS,
                          [&](BenchSession& session, OperatorSignals& signals) {
-                           EXPECT_EQ(session.state(), SessionState::spool_down);
+                           EXPECT_EQ(session.state(), SessionState::kSpoolDown);
                            EXPECT_FALSE(all_zero(session.last_row()));
                            if (++steps < 25) return true;
                            signals.request_stop(SIGINT);
                            session.tick();
-                           EXPECT_EQ(session.state(), SessionState::aborted);
+                           EXPECT_EQ(session.state(), SessionState::kAborted);
                            zeroed_in_the_next_step = all_zero(session.last_row());
                            return false;
                          });
   EXPECT_TRUE(zeroed_in_the_next_step);
-  EXPECT_EQ(s.result.outcome, SessionOutcome::aborted);
+  EXPECT_EQ(s.result.outcome, SessionOutcome::kAborted);
   EXPECT_NE(s.result.reason.find("second stop signal"), std::string::npos) << s.result.reason;
   testing::FaultFigures f;
   testing::measure_files(s.dir, f, s.result.counters.steps);
@@ -221,17 +221,17 @@ TEST(SpoolDown, AnAbortZeroesEveryEscInTheDetectingStep) {
   bool zeroed_in_the_detecting_step = false;
   const auto s = stop_at("abort", config, kStopAtS,
                          [&](BenchSession& session, OperatorSignals&) {
-                           if (session.state() == SessionState::spool_down) {
+                           if (session.state() == SessionState::kSpoolDown) {
                              EXPECT_FALSE(all_zero(session.last_row()));
                              return true;
                            }
-                           EXPECT_EQ(session.state(), SessionState::aborted);
+                           EXPECT_EQ(session.state(), SessionState::kAborted);
                            zeroed_in_the_detecting_step = all_zero(session.last_row());
                            return false;
                          },
                          {fmt::format("imu-silence@{:g}", fault_at_s)});
   EXPECT_TRUE(zeroed_in_the_detecting_step);
-  EXPECT_EQ(s.result.outcome, SessionOutcome::aborted);
+  EXPECT_EQ(s.result.outcome, SessionOutcome::kAborted);
   EXPECT_NE(s.result.reason.find("silent"), std::string::npos) << s.result.reason;
   EXPECT_LE(s.result.reason_t_s, fault_at_s + config.safety.imu_silence_timeout_s + 2 * kStep);
   testing::FaultFigures f;
@@ -256,9 +256,9 @@ TEST(SpoolDown, AStopDuringSpoolUpFallsFromTheThrustReached) {
   OperatorSignals signals;
   BenchSession session(plan, clock, *rig, nullptr, &signals);
   session.start();
-  while (session.state() != SessionState::spool_up) ASSERT_TRUE(session.tick());
+  while (session.state() != SessionState::kSpoolUp) ASSERT_TRUE(session.tick());
   for (int k = 0; k < 25; ++k) ASSERT_TRUE(session.tick());  // 0.5 s of the 1 s spool-up
-  ASSERT_EQ(session.state(), SessionState::spool_up);
+  ASSERT_EQ(session.state(), SessionState::kSpoolUp);
   const auto reached = session.last_row().esc_cmd;
   ASSERT_GT(reached[0], 0);
   // The spool-up's next step would have been one level up from `reached`; the base is far above.
@@ -267,7 +267,7 @@ TEST(SpoolDown, AStopDuringSpoolUpFallsFromTheThrustReached) {
   signals.request_stop(SIGINT);
   int steps = 0;
   auto last = base;
-  while (session.tick() && session.state() == SessionState::spool_down) {
+  while (session.tick() && session.state() == SessionState::kSpoolDown) {
     ++steps;
     const auto& cmd = session.last_row().esc_cmd;
     for (std::size_t k = 0; k < 2; ++k) {
@@ -281,7 +281,7 @@ TEST(SpoolDown, AStopDuringSpoolUpFallsFromTheThrustReached) {
   EXPECT_NEAR(steps * kStep, 0.5 * config.session.spool_down_s, 2 * kStep);
   while (session.tick()) {
   }
-  EXPECT_EQ(session.finish().outcome, SessionOutcome::completed);
+  EXPECT_EQ(session.finish().outcome, SessionOutcome::kCompleted);
 }
 
 }  // namespace

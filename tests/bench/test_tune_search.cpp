@@ -92,7 +92,7 @@ TEST(TuneSearch, OnlyFeasibleCandidatesAreRankedAndBelowTheMarginsNothingIsSimul
   const SearchResult none = run_search(impossible);
   EXPECT_TRUE(none.ranking.empty());
   EXPECT_TRUE(none.plan_file.empty());
-  EXPECT_EQ(none.procedure.outcome, SessionOutcome::refused);
+  EXPECT_EQ(none.procedure.outcome, SessionOutcome::kRefused);
   for (const auto& e : none.evaluations) EXPECT_FALSE(e.feasible);
 }
 

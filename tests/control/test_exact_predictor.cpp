@@ -66,7 +66,7 @@ TEST(ExactPredictor, ExactDesignPlacesTheEigenvaluesAndDiffersFromThePapers) {
 TEST(ExactPredictor, PaperModelIsEquation14BitForBit) {
   const PredictorGains l = design_predictor(kBeta, kTable1);
   const StatePredictor two_args(kBeta, l);
-  const StatePredictor paper(kBeta, l, InternalModel::paper);
+  const StatePredictor paper(kBeta, l, InternalModel::kPaper);
   PredictorState a{0.1, 0.02, -0.003, 0.004, -0.0005}, b = a, r = a;
   for (int k = 0; k < 200; ++k) {
     const double y = 0.01 * std::sin(0.3 * k), u = 0.02 * std::cos(0.17 * k), h = 1e-4 * k;
@@ -96,8 +96,8 @@ struct ErrorAfter {
 };
 ErrorAfter track_exact_plant(InternalModel model, int steps) {
   const DiscreteAxisModel m = exact_axis_model(kBeta);
-  const PredictorGains gains = model == InternalModel::exact ? design_predictor(m, kBeta, kTable1)
-                                                             : design_predictor(kBeta, kTable1);
+  const PredictorGains gains = model == InternalModel::kExact ? design_predictor(m, kBeta, kTable1)
+                                                              : design_predictor(kBeta, kTable1);
   const StatePredictor predictor(kBeta, gains, model);
   const double d_bar = 2e-3;
   Eigen::Vector3d x(0.0, 0.0, 0.0);
@@ -118,20 +118,20 @@ ErrorAfter track_exact_plant(InternalModel model, int steps) {
 }
 
 TEST(ExactPredictor, FollowsTheExactPlantUnderAnyCommandWhereThePapersCannot) {
-  const ErrorAfter exact = track_exact_plant(InternalModel::exact, 400);
+  const ErrorAfter exact = track_exact_plant(InternalModel::kExact, 400);
   EXPECT_LT(exact.x2, 1e-12);
   EXPECT_LT(exact.xd1, 1e-12);
   EXPECT_LT(std::abs(exact.model_error), 1e-12);
   // The paper's model mistakes the unmodelled part of the command's effect for disturbance.
-  const ErrorAfter paper = track_exact_plant(InternalModel::paper, 400);
+  const ErrorAfter paper = track_exact_plant(InternalModel::kPaper, 400);
   EXPECT_GT(paper.xd1, 1e-5);
 }
 
 TEST(ExactPredictor, ControllerWithTheExactModelRejectsAConstantTorqueOnTheExactPlant) {
   AdrcEmcParams params;
-  params.internal_model = InternalModel::exact;
+  params.internal_model = InternalModel::kExact;
   AdrcEmcController controller(params);
-  ASSERT_EQ(controller.predictor().internal_model(), InternalModel::exact);
+  ASSERT_EQ(controller.predictor().internal_model(), InternalModel::kExact);
   const AxisModel& model = controller.model();
   const DiscreteAxisModel m = exact_axis_model(model.beta());
   const double d_nm = 0.2, d_bar = model.torque_to_scaled(d_nm);
@@ -156,7 +156,7 @@ TEST(ExactPredictor, ControllerWithTheExactModelRejectsAConstantTorqueOnTheExact
 }
 
 TEST(ExactPredictor, InternalModelNamesRoundTrip) {
-  for (const InternalModel m : {InternalModel::paper, InternalModel::exact})
+  for (const InternalModel m : {InternalModel::kPaper, InternalModel::kExact})
     EXPECT_EQ(parse_internal_model(to_string(m)), m);
   EXPECT_FALSE(parse_internal_model("euler").has_value());
 }

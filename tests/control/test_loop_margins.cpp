@@ -166,7 +166,7 @@ TEST(LinearModels, ReproduceTheRealControllersStepByStep) {
   expect_model_reproduces(controller, linear_model(pendulum.adrc_emc));
   // The exact internal model (control.internal_model = "exact"), with and without known torque.
   for (ControllerParams exact : {defaults, pendulum}) {
-    exact.adrc_emc.internal_model = InternalModel::exact;
+    exact.adrc_emc.internal_model = InternalModel::kExact;
     AdrcEmcController exact_controller(exact.adrc_emc);
     expect_model_reproduces(exact_controller, linear_model(exact.adrc_emc));
   }
@@ -203,7 +203,7 @@ TEST(LoopMargins, TextbookDiscretePiOnAFirstOrderPlantMatchesTheHandDerivation) 
   pi.d << -kp, kp, 0.0;
   const FeedbackLoop loop = make_feedback_loop(pi, plant, t);
   const LoopMargins m = loop_margins(loop);
-  ASSERT_EQ(m.status, LoopStatus::stable);
+  ASSERT_EQ(m.status, LoopStatus::kStable);
 
   const double gm = 2.0 * (1.0 + a) / (g * (1.0 + c));
   EXPECT_NEAR(m.gain_margin, gm, 0.01 * gm);
@@ -311,7 +311,7 @@ TEST(LoopMargins, AdrcEmcTable1GainMarginMatchesABruteForceGainSweep) {
   const ControllerParams params;  // Table 1
   const FeedbackLoop loop = controller_loop("adrc-emc", params, RigDesignModel{});
   const LoopMargins m = loop_margins(loop);
-  ASSERT_EQ(m.status, LoopStatus::stable);
+  ASSERT_EQ(m.status, LoopStatus::kStable);
   ASSERT_TRUE(std::isfinite(m.gain_margin));
   ASSERT_FALSE(linear_loop_unstable(loop, 1.0));
   const double k_linear =
@@ -336,7 +336,7 @@ TEST(LoopMargins, AdrcEmcTable1GainMarginMatchesABruteForceGainSweep) {
 TEST(LoopMargins, AdrcEmcTable1DelayMarginMatchesAddedStepsOfDelay) {
   const ControllerParams params;
   const LoopMargins m = design_margins("adrc-emc", params, RigDesignModel{});
-  ASSERT_EQ(m.status, LoopStatus::stable);
+  ASSERT_EQ(m.status, LoopStatus::kStable);
   ASSERT_TRUE(std::isfinite(m.delay_margin_steps));
   // Whole steps: stable up to floor(margin), unstable at the next one, in the linear loop and
   // with the real controller.
@@ -369,7 +369,7 @@ TEST(LoopMargins, BaselinesGainMarginsMatchTheirSpectralRadius) {
     SCOPED_TRACE(kind);
     const FeedbackLoop loop = controller_loop(kind, params, RigDesignModel{});
     const LoopMargins m = loop_margins(loop);
-    ASSERT_EQ(m.status, LoopStatus::stable);
+    ASSERT_EQ(m.status, LoopStatus::kStable);
     EXPECT_LT(spectral_radius(closed_loop_matrix(loop, 0.995 * m.gain_margin)), 1.0);
     EXPECT_GT(spectral_radius(closed_loop_matrix(loop, 1.005 * m.gain_margin)), 1.0);
     EXPECT_GT(m.phase_margin_deg, 0.0);
@@ -460,10 +460,10 @@ TEST(LoopMargins, LadrcWithTheActuatorModelMeetsTheMarginsWhereHerbstsFormIsUnst
   params.ladrc.controller_bandwidth = 5.0;
   params.ladrc.observer_bandwidth = 60.0;
   EXPECT_EQ(loop_margins(controller_loop("ladrc", params, RigDesignModel{})).status,
-            LoopStatus::unstable);
+            LoopStatus::kUnstable);
   params.ladrc.actuator_speedup = 4.0;
   const LoopMargins m = loop_margins(controller_loop("ladrc", params, RigDesignModel{}));
-  ASSERT_EQ(m.status, LoopStatus::stable);
+  ASSERT_EQ(m.status, LoopStatus::kStable);
   EXPECT_NEAR(m.gain_margin, 2.48, 0.01);
   EXPECT_NEAR(m.phase_margin_deg, 37.3, 0.1);
   EXPECT_NEAR(m.disturbance_step_peak_rad, 0.033, 0.001);
@@ -474,7 +474,7 @@ TEST(LoopMargins, UnstableLoopsAreReportedAsSuch) {
   RigDesignModel rig;
   rig.extra_delay_steps = 40;
   const LoopMargins m = design_margins("adrc-emc", params, rig);
-  EXPECT_EQ(m.status, LoopStatus::unstable);
+  EXPECT_EQ(m.status, LoopStatus::kUnstable);
   EXPECT_GE(m.spectral_radius, 1.0);
   EXPECT_TRUE(std::isnan(m.gain_margin) && std::isnan(m.phase_margin_deg) &&
               std::isnan(m.delay_margin_s) && std::isnan(m.sensitivity_peak));
@@ -512,9 +512,9 @@ TEST(LoopMargins, PrintsTheDefaultMargins) {
     // At the design model's own timing every default and tuned design is stable; the 3 ms rows
     // show what a sub-step latency does (the tuned LADRC does not survive it).
     if (r.rig.command_delay_s == 0.0) {
-      EXPECT_EQ(m.status, LoopStatus::stable) << r.label;
+      EXPECT_EQ(m.status, LoopStatus::kStable) << r.label;
     }
-    if (m.status != LoopStatus::stable) {
+    if (m.status != LoopStatus::kStable) {
       std::printf("%-27s %7.4f  unstable\n", r.label, m.spectral_radius);
       continue;
     }

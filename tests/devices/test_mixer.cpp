@@ -31,7 +31,7 @@ TEST(Mixer, ZeroTorqueGivesEqualThrustsAtTheBase) {
 }
 
 TEST(Mixer, AppliedTorqueMatchesTheRequestToTheQuantizationStep) {
-  for (auto geometry : {MixerGeometry::plus_pair, MixerGeometry::x_quad}) {
+  for (auto geometry : {MixerGeometry::kPlusPair, MixerGeometry::kXQuad}) {
     MixerParams params;
     params.geometry = geometry;
     Mixer mixer(params);
@@ -71,7 +71,7 @@ TEST(Mixer, ClampsAtZeroAndMaxThrustAndSaysSo) {
 
 TEST(Mixer, XQuadUsesFourMotorsWithDiagonalArms) {
   MixerParams params;
-  params.geometry = MixerGeometry::x_quad;
+  params.geometry = MixerGeometry::kXQuad;
   Mixer mixer(params);
   EXPECT_EQ(mixer.motor_count(), 4);
   EXPECT_NEAR(mixer.moment_arm_m(0), 0.25 / std::sqrt(2.0), 1e-12);
@@ -90,11 +90,11 @@ TEST(Mixer, NonFiniteTorqueMixesAsZeroAndSpoolFractionScalesTheBase) {
 // beyond it one is. Default rig: base 4 N of 10 N, so below f = 1.25 the headroom is 4 f N, on
 // each motor's arm (plus: 2 x 0.25 m; x: 4 x 0.25 / sqrt(2) m).
 TEST(Mixer, TorqueAuthorityIsWhatTheMotorsGiveAroundTheFallingBase) {
-  for (auto geometry : {MixerGeometry::plus_pair, MixerGeometry::x_quad}) {
+  for (auto geometry : {MixerGeometry::kPlusPair, MixerGeometry::kXQuad}) {
     MixerParams params;
     params.geometry = geometry;
     Mixer mixer(params);
-    const double arms = geometry == MixerGeometry::plus_pair ? 0.5 : std::sqrt(2.0) * 0.5;
+    const double arms = geometry == MixerGeometry::kPlusPair ? 0.5 : std::sqrt(2.0) * 0.5;
     EXPECT_DOUBLE_EQ(mixer.torque_authority_nm(0.0), 0.0);
     for (double f : {1.0, 0.5, 0.1, 0.02}) {
       const double authority = mixer.torque_authority_nm(f);

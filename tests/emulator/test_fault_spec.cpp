@@ -7,17 +7,17 @@ namespace {
 
 TEST(FaultSpec, ParsesEveryForm) {
   auto f = parse_fault("torque-step:0.2@6");
-  EXPECT_EQ(f.kind, FaultSpec::Kind::torque_step);
+  EXPECT_EQ(f.kind, FaultSpec::Kind::kTorqueStep);
   EXPECT_DOUBLE_EQ(f.value, 0.2);
   EXPECT_DOUBLE_EQ(f.at_s, 6.0);
   f = parse_fault("torque-pulse:-0.5@3.5+0.25");
-  EXPECT_EQ(f.kind, FaultSpec::Kind::torque_pulse);
+  EXPECT_EQ(f.kind, FaultSpec::Kind::kTorquePulse);
   EXPECT_DOUBLE_EQ(f.value, -0.5);
   EXPECT_DOUBLE_EQ(f.at_s, 3.5);
   EXPECT_DOUBLE_EQ(f.duration_s, 0.25);
-  EXPECT_EQ(parse_fault("imbalance:0.1").kind, FaultSpec::Kind::imbalance);
+  EXPECT_EQ(parse_fault("imbalance:0.1").kind, FaultSpec::Kind::kImbalance);
   EXPECT_DOUBLE_EQ(parse_fault("gyro-noise:3").value, 3.0);
-  EXPECT_EQ(parse_fault("inertia:0.5").kind, FaultSpec::Kind::inertia);
+  EXPECT_EQ(parse_fault("inertia:0.5").kind, FaultSpec::Kind::kInertia);
 }
 
 TEST(FaultSpec, MalformedSpecsAreRefusedWithTheAcceptedForms) {

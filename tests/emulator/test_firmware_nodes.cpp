@@ -825,15 +825,15 @@ TEST(FirmwareNodes, StaticProfileTakesTheNewFaults) {
 
 TEST(FirmwareNodes, FaultSpecsParse) {
   auto f = emulator::parse_fault("node-restart:imu@2.5");
-  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::node_restart);
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::kNodeRestart);
   EXPECT_EQ(f.value, emulator::FaultSpec::kTargetImu);
   EXPECT_DOUBLE_EQ(f.at_s, 2.5);
   f = emulator::parse_fault("node-health:esc:critical@1");
-  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::node_health);
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::kNodeHealth);
   EXPECT_EQ(f.value, emulator::FaultSpec::kTargetEsc);
   EXPECT_EQ(f.level, 3);
   f = emulator::parse_fault("esc-refuse:3@0");
-  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::esc_refuse);
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::kEscRefuse);
   EXPECT_EQ(f.value, 3.0);
   EXPECT_TRUE(emulator::is_bus_fault(f.kind));
   EXPECT_TRUE(emulator::has_start_time(f.kind));
@@ -1016,7 +1016,7 @@ TEST(FirmwareNodes, BoardsBootWithoutKeepPoweredOnRestartAndOnPowerCycle) {
 
 TEST(FirmwareNodes, PowerCycleParsesAndActsOnTheStaticNodes) {
   const auto f = emulator::parse_fault("power-cycle@2.5");
-  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::power_cycle);
+  EXPECT_EQ(f.kind, emulator::FaultSpec::Kind::kPowerCycle);
   EXPECT_DOUBLE_EQ(f.at_s, 2.5);
   EXPECT_TRUE(emulator::is_bus_fault(f.kind));
   EXPECT_TRUE(emulator::has_start_time(f.kind));

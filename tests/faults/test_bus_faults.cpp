@@ -19,14 +19,14 @@ TEST(FaultSpecs, TheBusFloodFaultsParse) {
   using emulator::FaultSpec;
   using emulator::parse_fault;
   auto f = parse_fault("foreign-flood:77@5");
-  EXPECT_EQ(f.kind, FaultSpec::Kind::foreign_flood);
+  EXPECT_EQ(f.kind, FaultSpec::Kind::kForeignFlood);
   EXPECT_EQ(f.value, 77.0);
   EXPECT_EQ(f.at_s, 5.0);
   f = parse_fault("bad-dlc:0.25");
-  EXPECT_EQ(f.kind, FaultSpec::Kind::bad_dlc);
+  EXPECT_EQ(f.kind, FaultSpec::Kind::kBadDlc);
   EXPECT_EQ(f.value, 0.25);
   f = parse_fault("babble@6");
-  EXPECT_EQ(f.kind, FaultSpec::Kind::babble);
+  EXPECT_EQ(f.kind, FaultSpec::Kind::kBabble);
   EXPECT_EQ(f.at_s, 6.0);
   EXPECT_LT(f.duration_s, 0.0);
   f = parse_fault("babble@6+0.5");

@@ -236,7 +236,7 @@ FaultFigures figures(const RecordedSession& s, const std::string& monitor, const
   f.fault = fault;
   f.fault_at_s = fault_at_s;
   f.reason = s.result.reason;
-  f.detected_at_s = s.result.outcome == SessionOutcome::aborted ? s.result.reason_t_s : NAN;
+  f.detected_at_s = s.result.outcome == SessionOutcome::kAborted ? s.result.reason_t_s : NAN;
   testing::measure_files(s.dir, f, s.result.counters.steps);
   return f;
 }
@@ -248,7 +248,7 @@ TEST(FaultMatrixHooks, LoopOverruns) {
   testing::StallingClock stalling(clock, kFaultAtS, 30000);  // every step from then takes 1.5 T
   const auto s = record("overruns", stalling, *rig, config, nullptr,
                         [](BenchSession& session) { return session.run(); });
-  ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
+  ASSERT_EQ(s.result.outcome, SessionOutcome::kAborted);
   auto f = figures(s, "loop overruns", "every step from 9 s takes 30 ms (T = 20 ms)", kFaultAtS);
   testing::report(f);
   // Six consecutive overruns, steps every 40 ms once they miss their deadlines.
@@ -288,7 +288,7 @@ TEST(FaultMatrixHooks, CanTxFailures) {
   FailingRig rig(make_builtin_rig(config, {}, clock), clock, clock.now_us() + 9'000'000);
   const auto s = record("tx_failures", clock, rig, config, nullptr,
                         [](BenchSession& session) { return session.run(); });
-  ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
+  ASSERT_EQ(s.result.outcome, SessionOutcome::kAborted);
   auto f = figures(s, "CAN tx failures", "every send refused from 9 s", kFaultAtS);
   // Nothing reaches the bus any more: the zero command cannot either. The emulated ESCs stop
   // their motors on their own after can.esc_command_timeout_s without a command.
@@ -330,7 +330,7 @@ TEST(FaultMatrixHooks, OperatorSignals) {
       f.detected_at_s = kFaultAtS;  // acted on in the next step: spool-down, not an abort
       f.reason = "(no abort: controlled spool-down over session.spool_down_s, outcome completed)";
       testing::report(f);
-      EXPECT_EQ(s.result.outcome, SessionOutcome::completed);
+      EXPECT_EQ(s.result.outcome, SessionOutcome::kCompleted);
       EXPECT_TRUE(s.result.operator_stop);
       // Spool-down takes session.spool_down_s, then zeros.
       EXPECT_LE(f.zero_on_bus_at_s,
@@ -341,7 +341,7 @@ TEST(FaultMatrixHooks, OperatorSignals) {
       auto f = figures(s, "operator signal (second)", "SIGINT at 9 s, again one step later",
                        kFaultAtS + kStep);
       testing::report(f);
-      ASSERT_EQ(s.result.outcome, SessionOutcome::aborted);
+      ASSERT_EQ(s.result.outcome, SessionOutcome::kAborted);
       expect_safe_abort(f, "second stop signal", kStep);
     }
   }
@@ -364,7 +364,7 @@ TEST(ArmingState, DryRunNeverArmsAndAnArmedRunArmsOnlyWhileTheMotorsMaySpin) {
           return session.finish();
         },
         armed);
-    ASSERT_EQ(s.result.outcome, SessionOutcome::completed);
+    ASSERT_EQ(s.result.outcome, SessionOutcome::kCompleted);
     std::ifstream log(s.dir / "can.log");
     const auto decoded = dronecan::decode_log(log, "can.log");
     std::size_t arming_frames = 0, safety_frames = 0, fully_armed = 0, safety_off = 0;
@@ -391,8 +391,8 @@ TEST(ArmingState, DryRunNeverArmsAndAnArmedRunArmsOnlyWhileTheMotorsMaySpin) {
       // Armed for the spool-up, closed-loop and spool-down stretch only: about its length at
       // 2 Hz, and never in the first (checks) or last (disarmed) message.
       const auto spinning = std::count_if(states.begin(), states.end(), [](SessionState st) {
-        return st == SessionState::spool_up || st == SessionState::closed_loop ||
-               st == SessionState::spool_down;
+        return st == SessionState::kSpoolUp || st == SessionState::kClosedLoop ||
+               st == SessionState::kSpoolDown;
       });
       const double spinning_s = static_cast<double>(spinning) * config.control.step_s;
       EXPECT_GT(spinning_s, 5.0);

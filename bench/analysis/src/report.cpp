@@ -359,7 +359,7 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
     if (csv.has("loop_late_us")) lateness.push_back(csv.at("loop_late_us")[r]);
     if (!closed[r]) continue;
     SessionRow row;
-    row.state = SessionState::closed_loop;
+    row.state = SessionState::kClosedLoop;
     row.err_est_rad = csv.at("err_est_rad")[r];
     row.err_meas_rad = csv.at("err_meas_rad")[r];
     row.u_cmd_nm = csv.at("u_cmd_nm")[r];

@@ -280,7 +280,7 @@ void print_design(const DesignResult& r) {
   for (const auto& d : r.designs) {
     const auto& m = d.margins;
     std::cout << fmt::format("\n{}: {}\n", d.kind,
-                             m.status == control::LoopStatus::stable ? "stable" : "UNSTABLE");
+                             m.status == control::LoopStatus::kStable ? "stable" : "UNSTABLE");
     const auto row = [](const char* name, const std::string& value, const std::string& tail) {
       std::string line = fmt::format("  {:<24} {:<34} {}", name, value, tail);
       line.erase(line.find_last_not_of(' ') + 1);
@@ -292,7 +292,7 @@ void print_design(const DesignResult& r) {
       return std::string("ok    ");
     };
     row("spectral radius", fmt::format("{:.4f}", m.spectral_radius), "");
-    if (m.status != control::LoopStatus::stable) continue;
+    if (m.status != control::LoopStatus::kStable) continue;
     row("gain margin",
         margin_line(m.gain_margin, "{:.3f}", m.gain_margin_omega_rad_s) +
             (std::isfinite(m.gain_margin_db) ? fmt::format(" ({:.1f} dB)", m.gain_margin_db) : ""),
@@ -782,11 +782,11 @@ int param_command_cli(const CommissioningCli& c, int node, const std::vector<std
 
 int exit_status(const ProcedureResult& result) {
   switch (result.outcome) {
-    case SessionOutcome::completed:
+    case SessionOutcome::kCompleted:
       return kExitOk;
-    case SessionOutcome::aborted:
+    case SessionOutcome::kAborted:
       return kExitAborted;
-    case SessionOutcome::refused:
+    case SessionOutcome::kRefused:
       return kExitPreArm;
   }
   return kExitInternal;

@@ -208,7 +208,7 @@ void add_eigenvalue_keys(std::vector<ConfigKey>& k, const std::string& loop, Eig
       real_array_key("control." + loop + "_bandwidth", ev.bandwidth_rad_s, 0.0, 1e4, true);
   bandwidth.assign = [inner = bandwidth.assign, &ev](const toml::node& node) {
     inner(node);
-    ev.form = EigenvalueForm::bandwidth;
+    ev.form = EigenvalueForm::kBandwidth;
   };
   bandwidth.value = [&ev, &step_s] {
     nlohmann::json out = nlohmann::json::array();
@@ -230,7 +230,7 @@ void add_eigenvalue_keys(std::vector<ConfigKey>& k, const std::string& loop, Eig
                               "real bandwidth)"
                             : "");
   };
-  bandwidth.derived = [&ev] { return ev.form != EigenvalueForm::bandwidth; };
+  bandwidth.derived = [&ev] { return ev.form != EigenvalueForm::kBandwidth; };
   bandwidth.help = fmt::format(
       "The {} loop's eigenvalues as continuous-time bandwidths, rad/s: gamma = 1 - exp(-w "
       "control.step_s), so the loop is the same at any step (default: Table 1's gammas at "
@@ -240,13 +240,13 @@ void add_eigenvalue_keys(std::vector<ConfigKey>& k, const std::string& loop, Eig
       real_array_key("control." + loop + "_gamma", ev.gamma, 0.0, 2.0, true, kGammaNote);
   gamma.assign = [inner = gamma.assign, &ev](const toml::node& node) {
     inner(node);
-    ev.form = EigenvalueForm::per_step;
+    ev.form = EigenvalueForm::kPerStep;
   };
   gamma.value = [&ev, &step_s] { return nlohmann::json(ev.gammas(step_s)); };
   gamma.toml_value = [&ev, &step_s] {
     return fmt::format("[{}]", fmt::join(ev.gammas(step_s), ", "));
   };
-  gamma.derived = [&ev] { return ev.form != EigenvalueForm::per_step; };
+  gamma.derived = [&ev] { return ev.form != EigenvalueForm::kPerStep; };
   gamma.help = fmt::format(
       "The {} loop's eigenvalues per step (paper Table 1's form): they describe a different "
       "loop at another control.step_s. Give this or control.{}_bandwidth, not both; when "
@@ -1050,7 +1050,7 @@ void validate(const Config& c) {
           std::pair{"predictor", ctl.predictor.form}}) {
       if (what.rfind(loop, 0) == 0) {
         key = fmt::format("control.{}_{}", loop,
-                          form == EigenvalueForm::bandwidth ? "bandwidth" : "gamma");
+                          form == EigenvalueForm::kBandwidth ? "bandwidth" : "gamma");
       }
     }
     throw ConfigError(key, key + ": " + what);
@@ -1162,7 +1162,7 @@ control::ControllerParams controller_params(const Config& c) {
   p.adrc_emc.use_known_torque = c.control.known_torque == "pendulum";
   p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
   p.adrc_emc.internal_model = control::parse_internal_model(c.control.internal_model)
-                                  .value_or(control::InternalModel::paper);
+                                  .value_or(control::InternalModel::kPaper);
   p.adrc_emc.angle_aiding = {c.control.angle_aiding, c.control.angle_aiding_crossover_hz,
                              c.imu.lever_arm_m};
   p.pid = c.pid;

@@ -22,7 +22,7 @@ control::LoopMargins config_margins(const Config& config, std::string_view kind)
 std::vector<MarginShortfall> margin_shortfalls(const control::LoopMargins& m,
                                                const Config::Design& limits) {
   std::vector<MarginShortfall> out;
-  if (m.status != control::LoopStatus::stable) {
+  if (m.status != control::LoopStatus::kStable) {
     out.push_back({"design.min_gain_margin", "closed-loop stability", m.spectral_radius, 1.0,
                    fmt::format("the closed loop is unstable (spectral radius {:.4f} >= 1): it "
                                "has no margins",

@@ -143,7 +143,7 @@ std::string binary_schema() {
       .dump();
 }
 
-enum class StreamForm { json, binary };
+enum class StreamForm { kJson, kBinary };
 
 // The plotting library's files as the page asks for them, and where Debian installs them.
 struct PlotFile {
@@ -395,7 +395,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
       if (ec || !self->open_) return self->close();
       self->accepted_ = true;
-      if (self->form_ == StreamForm::binary) self->queue(binary_schema(), true);
+      if (self->form_ == StreamForm::kBinary) self->queue(binary_schema(), true);
       self->offer(self->server_.history.begin(), self->server_.history.end(), nullptr);
       self->read();
     });
@@ -419,7 +419,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       if (have_slot_ && slot == last_slot_) continue;
       have_slot_ = true;
       last_slot_ = slot;
-      if (form_ == StreamForm::binary) {
+      if (form_ == StreamForm::kBinary) {
         if (count++ == 0) message.assign(kBinaryHeaderBytes, '\0');
         append_row_binary(message, *it);
       } else {
@@ -436,7 +436,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   }
 
   bool open() const { return open_; }
-  bool wants_json() const { return form_ == StreamForm::json; }
+  bool wants_json() const { return form_ == StreamForm::kJson; }
 
   /// Sends what is queued, then a WebSocket close; `done` runs once the client is closed (or
   /// at once when it already is).
@@ -461,7 +461,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       server_.client_rows_dropped += count;
       return;
     }
-    if (form_ == StreamForm::binary) {
+    if (form_ == StreamForm::kBinary) {
       message.replace(0, 4, "AXR1");
       put_le(message, 4, count, 4);
       put_le(message, 8, dropped_, 8);
@@ -472,7 +472,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
     }
     sent_ += count;
     server_.client_rows_sent += count;
-    queue(std::move(message), form_ == StreamForm::json);
+    queue(std::move(message), form_ == StreamForm::kJson);
   }
 
   void queue(std::string message, bool text) {
@@ -639,7 +639,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (!form_name.empty() && form_name != "json" && form_name != "binary")
       return refuse(http::status::bad_request,
                     fmt::format("format '{}' must be json or binary", form_name));
-    const auto form = form_name == "binary" ? StreamForm::binary : StreamForm::json;
+    const auto form = form_name == "binary" ? StreamForm::kBinary : StreamForm::kJson;
     if (server_.stream_clients >= static_cast<std::uint64_t>(server_.stream_cap))
       server_.evict_oldest_viewer();
     stream_.expires_never();

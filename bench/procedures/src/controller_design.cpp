@@ -34,7 +34,7 @@ nlohmann::json controller_design_json(const control::AxisController& controller)
     const auto& p = adrc->params();
     const auto& l = adrc->predictor_gains();
     j["beta"] = beta;
-    const control::DiscreteAxisModel model = p.internal_model == control::InternalModel::exact
+    const control::DiscreteAxisModel model = p.internal_model == control::InternalModel::kExact
                                                  ? control::exact_axis_model(beta)
                                                  : control::paper_axis_model(beta);
     j["predictor"] = {{"gamma", p.predictor_gammas},

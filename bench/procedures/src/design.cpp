@@ -43,7 +43,7 @@ bool DesignResult::passes() const {
 }
 
 nlohmann::json margins_json(const control::LoopMargins& m) {
-  return {{"status", m.status == control::LoopStatus::stable ? "stable" : "unstable"},
+  return {{"status", m.status == control::LoopStatus::kStable ? "stable" : "unstable"},
           {"spectral_radius", number(m.spectral_radius)},
           {"gain_margin", number(m.gain_margin)},
           {"gain_margin_db", number(m.gain_margin_db)},

@@ -49,7 +49,7 @@ double check_excitation(const Config& c, const Excitation& excitation) {
     double peak_angle = 0.0, peak_error = 0.0;
     std::uint64_t saturated = 0;
     void on_row(const SessionRow& r) override {
-      if (r.state != SessionState::closed_loop) return;
+      if (r.state != SessionState::kClosedLoop) return;
       peak_angle = std::max(peak_angle, std::abs(r.true_angle_rad));
       peak_error = std::max(peak_error, std::abs(r.err_est_rad));
       saturated += (std::abs(r.u_applied_nm) >= c_limit - 1e-9) ? 1 : 0;
@@ -58,7 +58,7 @@ double check_excitation(const Config& c, const Excitation& excitation) {
   } sink;
   sink.c_limit = limit;
   const auto simulated = simulate_in_memory(request, sink);
-  if (simulated.outcome != SessionOutcome::completed) {
+  if (simulated.outcome != SessionOutcome::kCompleted) {
     throw std::invalid_argument(fmt::format(
         "excitation '{}': the simulated session (the same engine and monitors as on the rig) did "
         "not complete: {}",
@@ -135,7 +135,7 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
   o.label = o.label.empty() ? "identify" : o.label;
   const ProcedureResult session = run_session(o, signals);
   const auto& dir = session.folder;
-  if (session.outcome != SessionOutcome::completed) {
+  if (session.outcome != SessionOutcome::kCompleted) {
     output_or_silent(options.output)
         .warn(fmt::format("identify: the session did not complete ({}); no estimate\n",
                           session.reason));

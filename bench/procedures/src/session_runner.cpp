@@ -73,11 +73,11 @@ class ThreadsAtStart final : public SessionStartObserver {
 
 std::string outcome_name(SessionOutcome o) {
   switch (o) {
-    case SessionOutcome::completed:
+    case SessionOutcome::kCompleted:
       return "completed";
-    case SessionOutcome::aborted:
+    case SessionOutcome::kAborted:
       return "aborted";
-    case SessionOutcome::refused:
+    case SessionOutcome::kRefused:
       return "refused";
   }
   return "?";
@@ -291,15 +291,16 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   SessionResult result;
   double wall_s = 0.0;
   if (!prearm_problem.empty()) {
-    result.outcome = SessionOutcome::refused;
-    result.end_state = SessionState::disarmed;
+    result.outcome = SessionOutcome::kRefused;
+    result.end_state = SessionState::kDisarmed;
     result.reason = "pre-arm check refused: " + prearm_problem;
     result.reason_t_s = 0.0;
     recorder.logger()->error("{}", result.reason);
     output.warn(fmt::format("! {}\n", result.reason));
   } else {
     if (!calibration && !o.calibrate_only) {
-      recorder.event(0, EventLevel::info, "no calibration file at {}: accelerometer level offset 0",
+      recorder.event(0, EventLevel::kInfo,
+                     "no calibration file at {}: accelerometer level offset 0",
                      config.session.calibration_file);
     }
     const auto wall_start = std::chrono::steady_clock::now();
@@ -307,9 +308,9 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   }
   recorder.stop();
-  if (recorder.write_failed() && result.outcome == SessionOutcome::completed) {
+  if (recorder.write_failed() && result.outcome == SessionOutcome::kCompleted) {
     // The last flush (after the loop's last check) failed: the record is incomplete.
-    result.outcome = SessionOutcome::aborted;
+    result.outcome = SessionOutcome::kAborted;
     result.reason = "the recorder cannot write the session files (disk full?)";
     result.reason_t_s = session.session_time_s();
     output.warn(fmt::format("! {}\n", result.reason));
@@ -411,7 +412,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   }
   if (o.watcher != nullptr) o.watcher->session_finished();
 
-  if (o.calibrate_only && result.outcome == SessionOutcome::completed) {
+  if (o.calibrate_only && result.outcome == SessionOutcome::kCompleted) {
     Calibration c{result.gyro_bias_rad_s, result.raw_level_rad, utc_now()};
     write_calibration(config.session.calibration_file, c);
     output.say(fmt::format(
@@ -427,7 +428,7 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     fmt::format_to(std::back_inserter(summary), "outcome   {} (end state {}){}{}{}\n",
                    outcome_name(result.outcome), state_name(result.end_state),
                    result.reason.empty() ? "" : ": ", result.reason,
-                   result.operator_stop && result.outcome == SessionOutcome::completed
+                   result.operator_stop && result.outcome == SessionOutcome::kCompleted
                        ? fmt::format(": stopped by the operator ({})", result.stop_signal)
                        : std::string());
     fmt::format_to(std::back_inserter(summary),
@@ -451,8 +452,8 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
     output.say(summary);
   }
   ProcedureResult out{dir, result.outcome, result.reason};
-  if (!json_written && out.outcome == SessionOutcome::completed) {
-    out.outcome = SessionOutcome::aborted;
+  if (!json_written && out.outcome == SessionOutcome::kCompleted) {
+    out.outcome = SessionOutcome::kAborted;
     out.reason = "session.json could not be finalised";
   }
   return out;

@@ -234,7 +234,7 @@ std::vector<CandidateCheck> check_candidates(const TunePlan& plan, const Config&
     check.predicted_u_peak_nm = summary.metrics.u_cmd.max_abs;
     check.predicted_sat_fraction = summary.metrics.saturation_fraction();
     const double max_command = plan.max_command_nm > 0 ? plan.max_command_nm : limit;
-    if (summary.outcome != SessionOutcome::completed) {
+    if (summary.outcome != SessionOutcome::kCompleted) {
       // The same session engine and monitors as the trial on the rig.
       check.reason = "the simulated session did not complete: " + summary.reason;
     } else if (check.predicted_err_est_max_rad > plan.max_error_rad) {
@@ -294,20 +294,20 @@ class TuneDirector final : public SessionDirector {
   const std::vector<TrialRecord>& trials() const { return trials_; }
 
   void engaged(double t_s) override {
-    phase_ = Phase::hold;
+    phase_ = Phase::kHold;
     phase_start_ = t_s;
     current_ = last_good_;
   }
   control::AxisController& controller(double) override { return *current_; }
   double target(double t_s) override {
-    return phase_ == Phase::trial ? profile_.at(t_s - phase_start_) : hold_angle_;
+    return phase_ == Phase::kTrial ? profile_.at(t_s - phase_start_) : hold_angle_;
   }
 
   bool observe(const SessionRow& row, bool has_truth) override {
     const double t = row.t_s;
     const double in_phase = t - phase_start_;
     switch (phase_) {
-      case Phase::trial: {
+      case Phase::kTrial: {
         TrialRecord& trial = trials_[index_];
         trial.err_est.add(row.err_est_rad);
         trial.u_cmd.add(row.u_cmd_nm);
@@ -320,46 +320,46 @@ class TuneDirector final : public SessionDirector {
           trial.breach_s = t;
           trial.breach_error_rad = row.err_est_rad;
           trial.end_s = t;
-          event(t, EventLevel::warning,
+          event(t, EventLevel::kWarning,
                 "trial {}/{} '{}' cut short at {:.2f} s: tracking error {:+.4f} rad beyond {:.4f}; "
                 "back to the last good gains",
                 index_ + 1, trials_.size(), trial.name, t, row.err_est_rad, plan_.max_error_rad);
           current_ = last_good_;
-          start(Phase::hold, t);
+          start(Phase::kHold, t);
           if (watcher_ != nullptr) watcher_->trial_running(-1, t);
           stop_after_hold_ = plan_.stop_on_breach;
         } else if (in_phase >= plan_.trial_s) {
           trial.end_s = t;
           last_good_ = controllers_[index_].get();
-          event(t, EventLevel::info, "trial {}/{} '{}' done: err_est max {:.4f} RMS {:.4f} rad",
+          event(t, EventLevel::kInfo, "trial {}/{} '{}' done: err_est max {:.4f} RMS {:.4f} rad",
                 index_ + 1, trials_.size(), trial.name, trial.err_est.max_abs, trial.err_est.rms());
-          start(Phase::hold, t);
+          start(Phase::kHold, t);
           if (watcher_ != nullptr) watcher_->trial_running(-1, t);
         }
         return false;
       }
-      case Phase::hold:
+      case Phase::kHold:
         if (in_phase < plan_.hold_s) return false;
         if (stop_after_hold_ || next_ >= trials_.size()) {
-          phase_ = Phase::done;
+          phase_ = Phase::kDone;
           return true;
         }
         index_ = next_++;
         current_ = controllers_[index_].get();  // gains change at the hold, bumplessly
         trials_[index_].start_s = t;
-        event(t, EventLevel::info, "{} trial {}/{} '{}' starts", progress(index_), index_ + 1,
+        event(t, EventLevel::kInfo, "{} trial {}/{} '{}' starts", progress(index_), index_ + 1,
               trials_.size(), trials_[index_].name);
-        start(Phase::trial, t);
+        start(Phase::kTrial, t);
         if (watcher_ != nullptr) watcher_->trial_running(static_cast<int>(index_), t);
         return false;
-      case Phase::done:
+      case Phase::kDone:
         return true;
     }
     return false;
   }
 
  private:
-  enum class Phase { hold, trial, done };
+  enum class Phase { kHold, kTrial, kDone };
   void start(Phase p, double t) {
     phase_ = p;
     phase_start_ = t;
@@ -389,7 +389,7 @@ class TuneDirector final : public SessionDirector {
   std::vector<TrialRecord> trials_;
   control::AxisController* last_good_ = nullptr;
   control::AxisController* current_ = nullptr;
-  Phase phase_ = Phase::hold;
+  Phase phase_ = Phase::kHold;
   double phase_start_ = 0.0;
   double hold_angle_ = 0.0;
   std::size_t index_ = 0, next_ = 0;
@@ -593,7 +593,7 @@ ProcedureResult run_tune(const TunePlan& plan, const RunOptions& options,
   output.say(check_listing(checks));
   if (accepted == 0) {
     output.warn("tune: every candidate was refused; nothing runs\n");
-    return {{}, SessionOutcome::refused, "every candidate was refused by the pre-check"};
+    return {{}, SessionOutcome::kRefused, "every candidate was refused by the pre-check"};
   }
   TuneDirector director(plan, options.config, checks, nullptr);
   const ProcedureResult tune_session =

@@ -71,7 +71,7 @@ struct Row {
 class CollectingSink final : public RowSink {
  public:
   void on_row(const SessionRow& row) override {
-    if (row.state == SessionState::closed_loop)
+    if (row.state == SessionState::kClosedLoop)
       rows.push_back({row.t_s, row.target_rad - row.true_angle_rad, row.u_cmd_nm, row.u_sat});
   }
   std::vector<Row> rows;
@@ -103,7 +103,7 @@ SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name)
     r.faults = {fmt::format("torque-step:{:g}@{:g}", cost.torque_step_nm, event)};
     CollectingSink sink;
     const auto summary = simulate_in_memory(r, sink);
-    completed = completed && summary.outcome == SessionOutcome::completed;
+    completed = completed && summary.outcome == SessionOutcome::kCompleted;
     std::vector<double> quiet, tail;
     bool tail_saturated = false;
     for (const auto& row : sink.rows) {
@@ -120,7 +120,7 @@ SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name)
     }
     f.quiet_u_std_nm = stddev(quiet);
     f.still = !tail.empty() && stddev(tail) < cost.still_std_rad && !tail_saturated &&
-              summary.outcome == SessionOutcome::completed;
+              summary.outcome == SessionOutcome::kCompleted;
   }
   {  // The target step.
     const double at = t0 + 2.0;
@@ -130,7 +130,7 @@ SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name)
     r.duration_s = at + 5.0;
     CollectingSink sink;
     const auto summary = simulate_in_memory(r, sink);
-    completed = completed && summary.outcome == SessionOutcome::completed;
+    completed = completed && summary.outcome == SessionOutcome::kCompleted;
     double over = 0.0;
     std::size_t first = sink.rows.size(), last_out = sink.rows.size();
     for (std::size_t i = 0; i < sink.rows.size(); ++i) {
@@ -614,11 +614,11 @@ SearchResult run_search(const SearchRequest& request) {
                     "refuses it: {}\n",
                     r["reason"].get<std::string>()));
   if (result.plan_file.empty()) {
-    result.procedure.outcome = SessionOutcome::refused;
+    result.procedure.outcome = SessionOutcome::kRefused;
     result.procedure.reason = "no feasible candidate: nothing to plan (search.json lists why)";
     output.warn("search: " + result.procedure.reason + "\n");
   } else {
-    result.procedure.outcome = SessionOutcome::completed;
+    result.procedure.outcome = SessionOutcome::kCompleted;
     output.say(fmt::format("search: plan {} ({} candidates); try it with axisbench tune --plan\n",
                            result.plan_file.string(), planned.size()));
   }

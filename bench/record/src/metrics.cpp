@@ -15,7 +15,7 @@ void MaxRms::add(double x) {
 double MaxRms::rms() const { return count ? std::sqrt(sum_sq / static_cast<double>(count)) : 0.0; }
 
 void SessionMetrics::add(const SessionRow& row, bool with_truth) {
-  if (row.state != SessionState::closed_loop) return;
+  if (row.state != SessionState::kClosedLoop) return;
   ++closed_loop_steps;
   err_est.add(row.err_est_rad);
   err_meas.add(row.err_meas_rad);

@@ -83,12 +83,12 @@ bool Recorder::drain() {
   EventRecord e;
   while (queues_->events.pop(e)) {
     any = true;
-    const auto level = e.level == EventLevel::error     ? spdlog::level::err
-                       : e.level == EventLevel::warning ? spdlog::level::warn
-                                                        : spdlog::level::info;
+    const auto level = e.level == EventLevel::kError     ? spdlog::level::err
+                       : e.level == EventLevel::kWarning ? spdlog::level::warn
+                                                         : spdlog::level::info;
     logger_->log(level, "{}", e.text.data());
-    if (options_.status_line || e.level != EventLevel::info) {
-      console_.event(e.level == EventLevel::info ? "" : "! ", e.text.data());
+    if (options_.status_line || e.level != EventLevel::kInfo) {
+      console_.event(e.level == EventLevel::kInfo ? "" : "! ", e.text.data());
     }
   }
   TappedFrame f;

@@ -4,21 +4,21 @@ namespace axisbench::bench {
 
 std::string_view state_name(SessionState state) {
   switch (state) {
-    case SessionState::idle:
+    case SessionState::kIdle:
       return "idle";
-    case SessionState::checks:
+    case SessionState::kChecks:
       return "checks";
-    case SessionState::calibrating:
+    case SessionState::kCalibrating:
       return "calibrating";
-    case SessionState::spool_up:
+    case SessionState::kSpoolUp:
       return "spool_up";
-    case SessionState::closed_loop:
+    case SessionState::kClosedLoop:
       return "closed_loop";
-    case SessionState::spool_down:
+    case SessionState::kSpoolDown:
       return "spool_down";
-    case SessionState::disarmed:
+    case SessionState::kDisarmed:
       return "disarmed";
-    case SessionState::aborted:
+    case SessionState::kAborted:
       return "aborted";
   }
   return "unknown";

@@ -87,13 +87,13 @@ double BenchSession::state_time_s(std::uint64_t now_us) const {
 }
 
 bool BenchSession::controller_running() const {
-  return state_ == SessionState::closed_loop ||
-         (state_ == SessionState::spool_down && spool_down_controlled_);
+  return state_ == SessionState::kClosedLoop ||
+         (state_ == SessionState::kSpoolDown && spool_down_controlled_);
 }
 
 bool BenchSession::motors_may_spin() const {
-  return state_ == SessionState::spool_up || state_ == SessionState::closed_loop ||
-         state_ == SessionState::spool_down;
+  return state_ == SessionState::kSpoolUp || state_ == SessionState::kClosedLoop ||
+         state_ == SessionState::kSpoolDown;
 }
 
 void BenchSession::start() {
@@ -105,14 +105,14 @@ void BenchSession::start() {
   next_node_status_us_ = t0_us_;
   imu_.reset(t0_us_);
   // With nothing behind the bus there is nothing to check or calibrate: a dry run to the end.
-  state_ = rig_.has_rig() ? SessionState::checks : SessionState::idle;
+  state_ = rig_.has_rig() ? SessionState::kChecks : SessionState::kIdle;
   if (recorder_ != nullptr) {
     recorder_->event(
-        0, EventLevel::info, "session start: {} on {}, {}",
+        0, EventLevel::kInfo, "session start: {} on {}, {}",
         plan_.calibrate_only ? "calibration" : (plan_.armed ? "armed" : "dry run (not armed)"),
         rig_.description(), plan_.profile_spec);
     if (!rig_.has_rig()) {
-      recorder_->event(0, EventLevel::info,
+      recorder_->event(0, EventLevel::kInfo,
                        "no rig behind the bus: no checks, no calibration; the loop idles "
                        "(zero commands) to {:.3f} s",
                        plan_.duration_s);
@@ -126,7 +126,7 @@ void BenchSession::start() {
         if (p.esc_node_ids[kk] != e.node_id) continue;
         roles += fmt::format("{}ESC {}", roles.empty() ? "" : ", ", p.esc_indices[kk]);
       }
-      recorder_->event(0, EventLevel::warning,
+      recorder_->event(0, EventLevel::kWarning,
                        "allocation table {}: its entry node {} = {} is stale here: {} has node "
                        "ID {} as a static node (no unique ID bound), and the static node wins; "
                        "the entry stays in the file, unused in this session",
@@ -138,50 +138,50 @@ void BenchSession::start() {
 
 void BenchSession::enter(SessionState state, std::uint64_t now_us) {
   if (recorder_ != nullptr) {
-    recorder_->event(now_us - t0_us_, EventLevel::info, "{:.3f} s: {} -> {}",
+    recorder_->event(now_us - t0_us_, EventLevel::kInfo, "{:.3f} s: {} -> {}",
                      static_cast<double>(now_us - t0_us_) * 1e-6, state_name(state_),
                      state_name(state));
   }
   // The loop closed: the spool-down keeps it closed, from where its reference is now. From
   // spool-up it never was: zero torque.
-  if (state == SessionState::spool_down) {
-    spool_down_controlled_ = state_ == SessionState::closed_loop;
+  if (state == SessionState::kSpoolDown) {
+    spool_down_controlled_ = state_ == SessionState::kClosedLoop;
     spool_down_from_rad_ = active_->status().ref_angle_rad;
     // A stop during spool-up falls from the thrust reached, never back up to the base.
     const double spool_up_s = plan_.config.session.spool_up_s;
-    spool_down_from_fraction_ = state_ == SessionState::spool_up && spool_up_s > 0.0
+    spool_down_from_fraction_ = state_ == SessionState::kSpoolUp && spool_up_s > 0.0
                                     ? std::min(1.0, state_time_s(now_us) / spool_up_s)
                                     : 1.0;
   }
   state_ = state;
   state_since_us_ = now_us;
-  if (state == SessionState::disarmed || state == SessionState::aborted) {
+  if (state == SessionState::kDisarmed || state == SessionState::kAborted) {
     zero_until_us_ = now_us + seconds_to_us(plan_.config.session.zero_hold_s);
   }
 }
 
 void BenchSession::abort(std::uint64_t now_us, const char* reason) {
-  if (state_ == SessionState::aborted) return;
+  if (state_ == SessionState::kAborted) return;
   format_into(reason_, "{}", reason);
   result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
-  result_.outcome = SessionOutcome::aborted;
+  result_.outcome = SessionOutcome::kAborted;
   if (recorder_ != nullptr) {
-    recorder_->event(now_us - t0_us_, EventLevel::error,
+    recorder_->event(now_us - t0_us_, EventLevel::kError,
                      "{:.3f} s: ABORT in {}: {} (all ESCs zeroed)", result_.reason_t_s,
                      state_name(state_), reason);
   }
-  enter(SessionState::aborted, now_us);
+  enter(SessionState::kAborted, now_us);
 }
 
 void BenchSession::refuse(std::uint64_t now_us, const char* reason) {
   format_into(reason_, "pre-arm check refused: {}", reason);
   result_.reason_t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
-  result_.outcome = SessionOutcome::refused;
+  result_.outcome = SessionOutcome::kRefused;
   if (recorder_ != nullptr) {
-    recorder_->event(now_us - t0_us_, EventLevel::error, "{:.3f} s: {}", result_.reason_t_s,
+    recorder_->event(now_us - t0_us_, EventLevel::kError, "{:.3f} s: {}", result_.reason_t_s,
                      reason_.data());
   }
-  enter(SessionState::disarmed, now_us);
+  enter(SessionState::kDisarmed, now_us);
 }
 
 const char* BenchSession::role_of(std::uint8_t node_id) const {
@@ -211,7 +211,7 @@ void BenchSession::follow_roles(std::uint64_t now_us) {
     for (std::size_t j = 0; j < roles.size(); ++j) {
       if (roles[j].unique_id == r.unique_id) role_move_told_.set(j);
     }
-    recorder_->event(now_us - t0_us_, EventLevel::warning, "{}",
+    recorder_->event(now_us - t0_us_, EventLevel::kWarning, "{}",
                      rigbus::moved_role_note(r, rigbus::roles_of_board(roles, *r.unique_id)));
   }
 }
@@ -243,7 +243,7 @@ int BenchSession::log_unconfigured_nodes(std::uint64_t now_us) const {
     ++n;
     if (recorder_ == nullptr) continue;
     const auto hex = hex_of(r.unique_id);
-    recorder_->event(now_us - t0_us_, EventLevel::warning,
+    recorder_->event(now_us - t0_us_, EventLevel::kWarning,
                      "node {} on the bus is not in the config: '{}', unique ID {}, ID {}; bind "
                      "it with can.imu_unique_id or can.esc_unique_ids",
                      id, r.name_view(), r.unique_id_known ? hex.data() : "unknown",
@@ -484,7 +484,7 @@ void BenchSession::finish_calibration(std::uint64_t now_us) {
     return;
   }
   if (recorder_ == nullptr) return;
-  recorder_->event(now_us - t0_us_, EventLevel::info,
+  recorder_->event(now_us - t0_us_, EventLevel::kInfo,
                    "calibrated: gyro bias {:+.6f} rad/s, accelerometer angle {:+.4f} rad", bias_,
                    result_.rest_angle_rad);
   warn_if_bias_may_drift(now_us, cal);
@@ -500,7 +500,7 @@ void BenchSession::warn_if_bias_may_drift(std::uint64_t now_us, const Calibratio
   const double rest_s = plan_.duration_s - static_cast<double>(now_us - t0_us_) * 1e-6;
   const double drift = gyro_drift_rad(residual, plan_.config.imu.gyro_bias_walk, rest_s);
   if (drift > kDriftFractionOfTiltLimit * plan_.config.safety.tilt_limit_rad) {
-    recorder_->event(now_us - t0_us_, EventLevel::warning,
+    recorder_->event(now_us - t0_us_, EventLevel::kWarning,
                      "gyro bias residual ~{:.1e} rad/s (measured): the estimate may drift "
                      "~{:.2f} rad in {:.0f} s, beyond {:.0f} % of the tilt limit; the drift "
                      "watch aborts beyond {:.2f} rad (safety.drift_limit_rad, 0 = off)",
@@ -565,10 +565,10 @@ bool BenchSession::monitors_trip(std::uint64_t now_us, const devices::ImuStepMea
         control::lever_arm_free_angle(in.accel_angle_rad, plan_.config.imu.lever_arm_m,
                                       accel_over_imu_interval_rad_s2_, max_accel);
   }
-  if (monitors_.check(in) == Monitor::none) {
+  if (monitors_.check(in) == Monitor::kNone) {
     const DriftWatch& drift = monitors_.drift();
     if (drift.warning_began && recorder_ != nullptr) {
-      recorder_->event(now_us - t0_us_, EventLevel::warning,
+      recorder_->event(now_us - t0_us_, EventLevel::kWarning,
                        "{:.3f} s: drift watch: the angle estimate is {:+.3f} rad from the "
                        "accelerometer (filtered), half the {:.3f} rad limit: the gyro bias has "
                        "moved since calibration",
@@ -590,7 +590,7 @@ void BenchSession::log_bus_off(std::uint64_t now_us) {
   // The advice lines were written when the rig opened: nothing is formatted but into the
   // recorder's fixed event buffer.
   for (const auto& line : link->bus_off_advice) {
-    recorder_->event(now_us - t0_us_, EventLevel::warning, "{:.3f} s: CAN bus-off on {}: {}",
+    recorder_->event(now_us - t0_us_, EventLevel::kWarning, "{:.3f} s: CAN bus-off on {}: {}",
                      static_cast<double>(now_us - t0_us_) * 1e-6, node_->bus().name(), line);
   }
 }
@@ -600,7 +600,7 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   log_node_events();
   log_bus_off(now_us);
   const double t_s = static_cast<double>(now_us - t0_us_) * 1e-6;
-  const bool calibrating = state_ == SessionState::checks || state_ == SessionState::calibrating;
+  const bool calibrating = state_ == SessionState::kChecks || state_ == SessionState::kCalibrating;
   const devices::ImuStepMeasurement m = imu_.take_step(now_us, step_s_, calibrating ? 0.0 : bias_);
   handle_operator_signals(now_us, t_s);
   stop_if_unrecordable(now_us);
@@ -608,26 +608,26 @@ void BenchSession::step(std::uint64_t now_us, double lateness_us) {
   row_ = SessionRow{};
   out_ = mixer_.zero();
   switch (state_) {
-    case SessionState::idle:
+    case SessionState::kIdle:
       step_idle(now_us, t_s);
       break;
-    case SessionState::checks:
+    case SessionState::kChecks:
       step_checks(now_us);
       break;
-    case SessionState::calibrating:
+    case SessionState::kCalibrating:
       step_calibrating(now_us, m);
       break;
-    case SessionState::spool_up:
+    case SessionState::kSpoolUp:
       step_spool_up(now_us, t_s, m);
       break;
-    case SessionState::closed_loop:
+    case SessionState::kClosedLoop:
       step_closed_loop(now_us, t_s, m);
       break;
-    case SessionState::spool_down:
+    case SessionState::kSpoolDown:
       step_spool_down(now_us, m);
       break;
-    case SessionState::disarmed:
-    case SessionState::aborted:
+    case SessionState::kDisarmed:
+    case SessionState::kAborted:
       step_disarmed(now_us);
       break;
   }
@@ -651,20 +651,20 @@ void BenchSession::handle_operator_signals(std::uint64_t now_us, double t_s) {
     std::array<char, 160> text{};
     format_into(text, "operator: second stop signal ({}), motors zeroed at once", why);
     abort(now_us, text.data());
-  } else if (state_ == SessionState::spool_up || state_ == SessionState::closed_loop) {
+  } else if (state_ == SessionState::kSpoolUp || state_ == SessionState::kClosedLoop) {
     if (recorder_ != nullptr)
-      recorder_->event(now_us - t0_us_, EventLevel::warning,
+      recorder_->event(now_us - t0_us_, EventLevel::kWarning,
                        "{:.3f} s: operator stop ({}): spooling down", t_s, why);
-    enter(SessionState::spool_down, now_us);
-  } else if (!motors_may_spin() && state_ != SessionState::disarmed &&
-             state_ != SessionState::aborted) {
+    enter(SessionState::kSpoolDown, now_us);
+  } else if (!motors_may_spin() && state_ != SessionState::kDisarmed &&
+             state_ != SessionState::kAborted) {
     // Stopped before anything spun (checks, calibration, a dry run): said, not only shown as
     // a state change.
     if (recorder_ != nullptr)
-      recorder_->event(now_us - t0_us_, EventLevel::warning,
+      recorder_->event(now_us - t0_us_, EventLevel::kWarning,
                        "{:.3f} s: operator stop ({}) in {}: nothing was armed, the session ends",
                        t_s, why, state_name(state_));
-    enter(SessionState::disarmed, now_us);
+    enter(SessionState::kDisarmed, now_us);
   }
 }
 
@@ -672,16 +672,16 @@ void BenchSession::handle_operator_signals(std::uint64_t now_us, double t_s) {
 // ones where the motors may spin.
 void BenchSession::stop_if_unrecordable(std::uint64_t now_us) {
   if (recorder_ == nullptr || !recorder_->write_failed()) return;
-  if (state_ == SessionState::checks || state_ == SessionState::calibrating) {
+  if (state_ == SessionState::kChecks || state_ == SessionState::kCalibrating) {
     refuse(now_us, "the session files cannot be written (disk full?)");
-  } else if (state_ == SessionState::idle) {
+  } else if (state_ == SessionState::kIdle) {
     abort(now_us, "the recorder cannot write the session files (disk full?)");
   }
 }
 
 // A dry run: calibrated, nothing spins, until the session's end.
 void BenchSession::step_idle(std::uint64_t now_us, double t_s) {
-  if (t_s >= plan_.duration_s) enter(SessionState::disarmed, now_us);
+  if (t_s >= plan_.duration_s) enter(SessionState::kDisarmed, now_us);
 }
 
 void BenchSession::step_checks(std::uint64_t now_us) {
@@ -716,7 +716,7 @@ void BenchSession::step_checks(std::uint64_t now_us) {
     // From here on the IMU's samples are the calibration's: its role stays on this node.
     node_->hold_roles(true);
     monitors_.set_node_ids(node_->params().imu_node_id, node_->params().esc_node_ids);
-    enter(SessionState::calibrating, now_us);
+    enter(SessionState::kCalibrating, now_us);
   } else if (state_time_s(now_us) > plan_.config.safety.checks_timeout_s) {
     const int strangers = log_unconfigured_nodes(now_us);
     if (strangers > 0) {
@@ -759,9 +759,9 @@ void BenchSession::step_calibrating(std::uint64_t now_us, const devices::ImuStep
   calibration_.add(m);
   if (state_time_s(now_us) < plan_.config.session.calibration_s) return;
   finish_calibration(now_us);
-  if (state_ != SessionState::calibrating) return;  // refused
+  if (state_ != SessionState::kCalibrating) return;  // refused
   if (plan_.calibrate_only) {
-    enter(SessionState::disarmed, now_us);
+    enter(SessionState::kDisarmed, now_us);
     return;
   }
   non_finite_at_arm_ = imu_.counters().non_finite;
@@ -770,7 +770,7 @@ void BenchSession::step_calibrating(std::uint64_t now_us, const devices::ImuStep
     const auto kk = static_cast<std::size_t>(k);
     esc_restarts_at_arm_[kk] = node_->directory().node(node_->params().esc_node_ids[kk]).restarts;
   }
-  enter(plan_.armed ? SessionState::spool_up : SessionState::idle, now_us);
+  enter(plan_.armed ? SessionState::kSpoolUp : SessionState::kIdle, now_us);
 }
 
 void BenchSession::step_spool_up(std::uint64_t now_us, double t_s,
@@ -799,13 +799,13 @@ void BenchSession::engage(std::uint64_t now_us, double t_s) {
   }
   active_->reset(n > 0 ? sum / static_cast<double>(n) : result_.rest_angle_rad);
   applied_torque_ = 0.0;
-  enter(SessionState::closed_loop, now_us);
+  enter(SessionState::kClosedLoop, now_us);
 }
 
 void BenchSession::step_closed_loop(std::uint64_t now_us, double t_s,
                                     const devices::ImuStepMeasurement& m) {
   if (t_s >= plan_.duration_s) {
-    enter(SessionState::spool_down, now_us);
+    enter(SessionState::kSpoolDown, now_us);
     step_spool_down(now_us, m);  // this step is the first of the spool-down
     return;
   }
@@ -867,7 +867,7 @@ void BenchSession::step_spool_down(std::uint64_t now_us, const devices::ImuStepM
                        : 0.0;
   if (monitors_trip(now_us, m, nullptr)) return;
   if (fraction <= 0.0) {
-    enter(SessionState::disarmed, now_us);
+    enter(SessionState::kDisarmed, now_us);
     return;
   }
   const double authority = mixer_.torque_authority_nm(fraction);
@@ -912,27 +912,28 @@ void BenchSession::log_node_events() {
       case K::kHealthChanged:
         if (e.detail == dronecan::NodeStatus::kHealthWarning && !health_warned_.test(e.node_id)) {
           health_warned_.set(e.node_id);
-          recorder_->event(t, EventLevel::warning, "node {} ({}) reports health WARNING", e.node_id,
-                           role_of(e.node_id));
+          recorder_->event(t, EventLevel::kWarning, "node {} ({}) reports health WARNING",
+                           e.node_id, role_of(e.node_id));
         } else if (e.detail >= dronecan::NodeStatus::kHealthError) {
-          recorder_->event(t, EventLevel::warning, "node {} ({}) reports health {}", e.node_id,
+          recorder_->event(t, EventLevel::kWarning, "node {} ({}) reports health {}", e.node_id,
                            role_of(e.node_id),
                            rigbus::health_name(static_cast<std::uint8_t>(e.detail)));
         }
         return;
       case K::kNewNode:
       case K::kInfoKnown:
-        recorder_->event(t, EventLevel::info, "node {} ({}): {}{}{}", e.node_id, role_of(e.node_id),
-                         rigbus::to_string(e.kind), e.kind == K::kInfoKnown ? ", unique ID " : "",
+        recorder_->event(t, EventLevel::kInfo, "node {} ({}): {}{}{}", e.node_id,
+                         role_of(e.node_id), rigbus::to_string(e.kind),
+                         e.kind == K::kInfoKnown ? ", unique ID " : "",
                          e.kind == K::kInfoKnown ? hex.data() : "");
         return;
       case K::kInfoGivenUp:
         // Informative: a node without GetNodeInfo (the static emulator) is no fault.
-        recorder_->event(t, EventLevel::info, "node {} ({}) did not answer GetNodeInfo ({} tries)",
+        recorder_->event(t, EventLevel::kInfo, "node {} ({}) did not answer GetNodeInfo ({} tries)",
                          e.node_id, role_of(e.node_id), e.detail);
         return;
       case K::kAllocated:
-        recorder_->event(t, EventLevel::info, "allocator: node ID {} ({}) to unique ID {}{}",
+        recorder_->event(t, EventLevel::kInfo, "allocator: node ID {} ({}) to unique ID {}{}",
                          e.node_id, role_of(e.node_id), hex.data(),
                          e.detail == 0 ? ""
                          : rigbus::bound_by_unique_id(node_->configured(), e.node_id, e.unique_id)
@@ -940,17 +941,17 @@ void BenchSession::log_node_events() {
                              : " (from the table)");
         return;
       case K::kWrongResponder:
-        recorder_->event(t, EventLevel::warning,
+        recorder_->event(t, EventLevel::kWarning,
                          "bus: a service response from node {} matched no call ({})", e.node_id,
                          dronecan::to_string(static_cast<dronecan::ResponseMatch>(e.detail)));
         return;
       case K::kAllocationRefused:
-        recorder_->event(t, EventLevel::warning,
+        recorder_->event(t, EventLevel::kWarning,
                          "allocator: refused unique ID {}: its table ID {} is {}", hex.data(),
                          e.node_id, e.detail != 0 ? "a static node's" : "in use by another node");
         return;
       default:
-        recorder_->event(t, EventLevel::warning, "bus: {} (node {}, data type ID {})",
+        recorder_->event(t, EventLevel::kWarning, "bus: {} (node {}, data type ID {})",
                          rigbus::to_string(e.kind), e.node_id, e.detail);
         return;
     }
@@ -969,13 +970,13 @@ void BenchSession::save_allocation_table_if_changed() {
     save_allocation_table(allocation_table_path_, table);
     table_generation_saved_ = node_->allocation_record_generation();
     if (recorder_ != nullptr) {
-      recorder_->event(clock_.now_us() - t0_us_, EventLevel::info,
+      recorder_->event(clock_.now_us() - t0_us_, EventLevel::kInfo,
                        "allocation table saved to {} ({} entries)", allocation_table_path_,
                        table.size());
     }
   } catch (const std::exception& e) {
     if (recorder_ != nullptr) {
-      recorder_->event(clock_.now_us() - t0_us_, EventLevel::warning, "{}", e.what());
+      recorder_->event(clock_.now_us() - t0_us_, EventLevel::kWarning, "{}", e.what());
     }
   }
 }
@@ -1005,7 +1006,7 @@ void BenchSession::send_arming_state(std::uint64_t now_us) {
 
 void BenchSession::send_node_status(std::uint64_t now_us) {
   if (now_us < next_node_status_us_) return;
-  node_->send_node_status(now_us, result_.outcome == SessionOutcome::completed ? 0 : 2, 0);
+  node_->send_node_status(now_us, result_.outcome == SessionOutcome::kCompleted ? 0 : 2, 0);
   next_node_status_us_ += 1'000'000;
 }
 
@@ -1049,9 +1050,9 @@ void BenchSession::fill_row(std::uint64_t now_us, double t_s, double lateness_us
 }
 
 void BenchSession::after_step(std::uint64_t now_us) {
-  if (state_ == SessionState::closed_loop && plan_.director != nullptr &&
+  if (state_ == SessionState::kClosedLoop && plan_.director != nullptr &&
       plan_.director->observe(row_, rig_.has_truth())) {
-    enter(SessionState::spool_down, now_us);
+    enter(SessionState::kSpoolDown, now_us);
   }
 }
 
@@ -1110,11 +1111,11 @@ SessionResult BenchSession::finish() {
   result_.end_state = state_;
   result_.reason = reason_.data();
   result_.stop_signal = stop_signal_.data();
-  if (result_.outcome == SessionOutcome::completed && state_ == SessionState::aborted) {
-    result_.outcome = SessionOutcome::aborted;
+  if (result_.outcome == SessionOutcome::kCompleted && state_ == SessionState::kAborted) {
+    result_.outcome = SessionOutcome::kAborted;
   }
   if (recorder_ != nullptr) {
-    recorder_->event(clock_.now_us() - t0_us_, EventLevel::info, "session end: {}{}{}",
+    recorder_->event(clock_.now_us() - t0_us_, EventLevel::kInfo, "session end: {}{}{}",
                      state_name(state_), result_.reason.empty() ? "" : ": ", reason_.data());
   }
   return result_;

@@ -62,24 +62,24 @@ Profile Profile::parse(std::string_view spec, double session_duration_s) {
   Profile p;
   p.spec_ = std::string(spec);
   if (name == "hold") {
-    p.kind_ = Kind::hold;
+    p.kind_ = Kind::kHold;
     p.a_ = take("value", kAngle, 0.0);
   } else if (name == "step") {
-    p.kind_ = Kind::step;
+    p.kind_ = Kind::kStep;
     p.a_ = take("amp", kAngle);
     p.b_ = take("at", kTime);
   } else if (name == "square") {
-    p.kind_ = Kind::square;
+    p.kind_ = Kind::kSquare;
     p.a_ = take("low", kAngle);
     p.b_ = take("high", kAngle);
     p.c_ = take("period", kTime);
     if (p.c_ <= 0.0) refuse(spec, "period must be > 0");
   } else if (name == "sine") {
-    p.kind_ = Kind::sine;
+    p.kind_ = Kind::kSine;
     p.a_ = take("amp", kAngle);
     p.b_ = take("freq", kFrequency);
   } else if (name == "chirp") {
-    p.kind_ = Kind::chirp;
+    p.kind_ = Kind::kChirp;
     p.a_ = take("amp", kAngle);
     p.b_ = take("f0", kFrequency);
     p.c_ = take("f1", kFrequency);
@@ -95,17 +95,17 @@ Profile Profile::parse(std::string_view spec, double session_duration_s) {
 double Profile::at(double t_s) const {
   const double t = std::max(t_s - offset_s_, 0.0);
   switch (kind_) {
-    case Kind::hold:
+    case Kind::kHold:
       return a_;
-    case Kind::step:
+    case Kind::kStep:
       return t >= b_ ? a_ : 0.0;
-    case Kind::square: {
+    case Kind::kSquare: {
       const double phase = std::fmod(t, c_);
       return phase < 0.5 * c_ ? a_ : b_;
     }
-    case Kind::sine:
+    case Kind::kSine:
       return a_ * std::sin(2.0 * std::numbers::pi * b_ * t);
-    case Kind::chirp: {
+    case Kind::kChirp: {
       const double tt = std::min(t, d_);
       return a_ * std::sin(2.0 * std::numbers::pi * (b_ * tt + 0.5 * (c_ - b_) * tt * tt / d_));
     }
@@ -115,12 +115,12 @@ double Profile::at(double t_s) const {
 
 double Profile::peak_abs() const {
   switch (kind_) {
-    case Kind::hold:
-    case Kind::step:
-    case Kind::sine:
-    case Kind::chirp:
+    case Kind::kHold:
+    case Kind::kStep:
+    case Kind::kSine:
+    case Kind::kChirp:
       return std::abs(a_);
-    case Kind::square:
+    case Kind::kSquare:
       return std::max(std::abs(a_), std::abs(b_));
   }
   return 0.0;
@@ -128,14 +128,14 @@ double Profile::peak_abs() const {
 
 double Profile::max_frequency_hz() const {
   switch (kind_) {
-    case Kind::hold:
-    case Kind::step:
+    case Kind::kHold:
+    case Kind::kStep:
       return 0.0;
-    case Kind::square:
+    case Kind::kSquare:
       return 1.0 / c_;
-    case Kind::sine:
+    case Kind::kSine:
       return b_;
-    case Kind::chirp:
+    case Kind::kChirp:
       return std::max(b_, c_);
   }
   return 0.0;

@@ -65,7 +65,7 @@ DiskEstimate estimate_session_disk(const Config& c, double session_s, int motor_
   SessionRow wide;
   wide.t_s = 99999.9999;
   wide.step = 99999999;
-  wide.state = SessionState::closed_loop;
+  wide.state = SessionState::kClosedLoop;
   for (double* v : {&wide.target_rad, &wide.ref_angle_rad, &wide.est_angle_rad,
                     &wide.meas_angle_rad, &wide.gyro_rate_rad_s, &wide.err_est_rad,
                     &wide.err_meas_rad, &wide.u_ref_nm, &wide.u_cmd_nm, &wide.dist_est_nm,

@@ -86,9 +86,9 @@ void check_faults(const Config& c, const SessionInput& in) {
                       f.text, f.at_s, end_s, in.duration_s, c.session.spool_down_s));
     }
     // Faults of which only one acts (the emulator keeps the last): refuse the second.
-    const bool single = f.kind == Kind::drop || f.kind == Kind::bad_crc ||
-                        f.kind == Kind::bad_dlc || f.kind == Kind::foreign_flood ||
-                        f.kind == Kind::babble;
+    const bool single = f.kind == Kind::kDrop || f.kind == Kind::kBadCrc ||
+                        f.kind == Kind::kBadDlc || f.kind == Kind::kForeignFlood ||
+                        f.kind == Kind::kBabble;
     if (single) {
       for (const auto* other : seen) {
         if (other->kind == f.kind) {
@@ -99,8 +99,8 @@ void check_faults(const Config& c, const SessionInput& in) {
     }
     seen.push_back(&f);
     switch (f.kind) {
-      case Kind::esc_silence:
-      case Kind::esc_refuse: {
+      case Kind::kEscSilence:
+      case Kind::kEscRefuse: {
         const auto index = static_cast<std::int64_t>(f.value);
         const auto& indices = c.can.esc_indices;
         if (std::find(indices.begin(), indices.end(), index) == indices.end()) {
@@ -111,7 +111,7 @@ void check_faults(const Config& c, const SessionInput& in) {
         }
         break;
       }
-      case Kind::foreign_flood: {
+      case Kind::kForeignFlood: {
         const auto node = static_cast<std::int64_t>(f.value);
         std::string key;
         if (node == c.can.bench_node_id) key = "can.bench_node_id";
@@ -127,15 +127,15 @@ void check_faults(const Config& c, const SessionInput& in) {
         }
         break;
       }
-      case Kind::inertia:
+      case Kind::kInertia:
         inertia_factor *= f.value;
         inertia_specs.push_back(f.text);
         break;
-      case Kind::gyro_noise:
+      case Kind::kGyroNoise:
         noise_factor *= f.value;
         noise_specs.push_back(f.text);
         break;
-      case Kind::imbalance:
+      case Kind::kImbalance:
         imbalance_nm += f.value;
         imbalance_specs.push_back(f.text);
         break;

@@ -30,17 +30,17 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
   if (in.consecutive_overruns > static_cast<std::uint64_t>(overrun_steps_)) {
     format_into(reason_, "{} consecutive loop overruns (limit {} steps, {:.3f} s)",
                 in.consecutive_overruns, overrun_steps_, s.overrun_budget_s);
-    return Monitor::overruns;
+    return Monitor::kOverruns;
   }
   if (in.imu_age_s > s.imu_silence_timeout_s) {
     format_into(reason_, "IMU (node {}) silent for {:.0f} ms (limit {:.0f} ms)", imu_node_id_,
                 std::min(in.imu_age_s, 1e6) * 1e3, s.imu_silence_timeout_s * 1e3);
-    return Monitor::imu_silence;
+    return Monitor::kImuSilence;
   }
   if (in.imu_identical_run >= static_cast<std::uint64_t>(s.imu_stuck_samples)) {
     format_into(reason_, "IMU (node {}) stuck: {} identical samples", imu_node_id_,
                 in.imu_identical_run);
-    return Monitor::imu_stuck;
+    return Monitor::kImuStuck;
   }
   const auto escs = static_cast<std::size_t>(std::clamp(in.esc_count, 0, devices::kMaxMotors));
   for (std::size_t k = 0; k < escs; ++k) {
@@ -49,7 +49,7 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
       format_into(reason_, "ESC {} (node {}) silent for {:.0f} ms (limit {:.0f} ms)",
                   esc_indices_[k], esc_node_ids_[k], std::min(age, 1e6) * 1e3,
                   s.esc_silence_timeout_s * 1e3);
-      return Monitor::esc_silence;
+      return Monitor::kEscSilence;
     }
     const double node_age = in.esc_node_age_s[k];
     if (!esc_telemetry_[k] && node_age > s.node_silence_timeout_s) {
@@ -58,20 +58,20 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
                   "{:.0f} ms)",
                   esc_indices_[k], esc_node_ids_[k], std::min(node_age, 1e6) * 1e3,
                   s.node_silence_timeout_s * 1e3);
-      return Monitor::esc_silence;
+      return Monitor::kEscSilence;
     }
   }
   // A node that rebooted lost its state (an ESC its arming, an IMU its filters): whatever it
   // sends now was not there when the session armed.
   if (in.imu_node_restarts > 0) {
     format_into(reason_, "IMU node {} restarted while armed (its uptime went back)", imu_node_id_);
-    return Monitor::node_restart;
+    return Monitor::kNodeRestart;
   }
   for (std::size_t k = 0; k < escs; ++k) {
     if (in.esc_node_restarts[k] > 0) {
       format_into(reason_, "ESC {} node {} restarted while armed (its uptime went back)",
                   esc_indices_[k], esc_node_ids_[k]);
-      return Monitor::node_restart;
+      return Monitor::kNodeRestart;
     }
   }
   const auto bad_health = [](std::uint8_t h) {
@@ -80,7 +80,7 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
   if (bad_health(in.imu_node_health)) {
     format_into(reason_, "IMU node {} reports health {} while armed", imu_node_id_,
                 in.imu_node_health == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
-    return Monitor::node_health;
+    return Monitor::kNodeHealth;
   }
   for (std::size_t k = 0; k < escs; ++k) {
     if (bad_health(in.esc_node_health[k])) {
@@ -88,7 +88,7 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
           reason_, "ESC {} node {} reports health {} while armed", esc_indices_[k],
           esc_node_ids_[k],
           in.esc_node_health[k] == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
-      return Monitor::node_health;
+      return Monitor::kNodeHealth;
     }
   }
   for (std::size_t k = 0; k < escs; ++k) {
@@ -98,43 +98,43 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
                   "commanded {:.0f} % (limit {:.0f} ms; disarmed by itself?)",
                   esc_indices_[k], esc_node_ids_[k], s.esc_spin_min_rpm, in.esc_zero_rpm_s[k] * 1e3,
                   in.esc_commanded_throttle[k] * 100.0, s.esc_spin_timeout_s * 1e3);
-      return Monitor::esc_refuses_to_spin;
+      return Monitor::kEscRefusesToSpin;
     }
   }
   if (!std::isfinite(in.angle_increment_rad) || !std::isfinite(in.accel_tilt_rad) ||
       in.imu_non_finite_since_arm > 0) {
     format_into(reason_, "non-finite IMU data ({} samples with NaN/inf dropped)",
                 in.imu_non_finite_since_arm);
-    return Monitor::imu_non_finite;
+    return Monitor::kImuNonFinite;
   }
   if (std::abs(in.accel_angle_rad) > s.tilt_limit_rad ||
       (in.closed_loop && std::abs(in.est_angle_rad) > s.tilt_limit_rad)) {
     format_into(reason_,
                 "tilt beyond the {:.3f} rad limit (accelerometer {:+.3f}, estimate {:+.3f})",
                 s.tilt_limit_rad, in.accel_angle_rad, in.est_angle_rad);
-    return Monitor::tilt;
+    return Monitor::kTilt;
   }
   if (in.consecutive_tx_failures >= static_cast<std::uint64_t>(tx_failure_steps_)) {
     format_into(reason_,
                 "RawCommand not sent {} times in a row (last: {}, bus {}; budget {:.3f} s)",
                 in.consecutive_tx_failures, transport::to_string(in.last_tx_failure),
                 transport::to_string(in.bus_state), s.tx_failure_budget_s);
-    return Monitor::tx_failures;
+    return Monitor::kTxFailures;
   }
   if (in.recorder_write_failed) {
     format_into(reason_, "the recorder cannot write the session files (disk full?)");
-    return Monitor::recorder;
+    return Monitor::kRecorder;
   }
-  if (!in.closed_loop) return Monitor::none;
+  if (!in.closed_loop) return Monitor::kNone;
   if (in.closed_loop->output_non_finite) {
     format_into(reason_, "a non-finite value reached the controller");
-    return Monitor::controller_non_finite;
+    return Monitor::kControllerNonFinite;
   }
   const double error = in.closed_loop->tracking_error_rad;
   if (std::abs(error) > s.tracking_error_limit_rad) {
     format_into(reason_, "tracking error {:+.4f} rad beyond the {:.4f} rad limit", error,
                 s.tracking_error_limit_rad);
-    return Monitor::tracking_error;
+    return Monitor::kTrackingError;
   }
   return check_drift(in);
 }
@@ -144,18 +144,18 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
 Monitor SessionMonitors::check_drift(const MonitorInputs& in) {
   drift_.warning_began = false;
   const double difference = in.est_angle_rad - in.accel_angle_rad;
-  if (!std::isfinite(difference)) return Monitor::none;  // named by imu_non_finite / controller
+  if (!std::isfinite(difference)) return Monitor::kNone;  // named by imu_non_finite / controller
   drift_.filtered_rad += drift_alpha_ * (difference - drift_.filtered_rad);
   const double size = std::abs(drift_.filtered_rad);
   drift_.max_abs_rad = std::max(drift_.max_abs_rad, size);
   const double limit = safety_.drift_limit_rad;
-  if (limit <= 0.0) return Monitor::none;
+  if (limit <= 0.0) return Monitor::kNone;
   if (size > limit) {
     format_into(reason_,
                 "angle estimate drifted {:+.3f} rad from the accelerometer (filtered, tau {:g} s; "
                 "limit {:.3f} rad)",
                 drift_.filtered_rad, safety_.drift_time_constant_s, limit);
-    return Monitor::drift;
+    return Monitor::kDrift;
   }
   if (!drift_.warning && size >= 0.5 * limit) {
     drift_.warning = true;
@@ -163,7 +163,7 @@ Monitor SessionMonitors::check_drift(const MonitorInputs& in) {
   } else if (drift_.warning && size < 0.4 * limit) {
     drift_.warning = false;
   }
-  return Monitor::none;
+  return Monitor::kNone;
 }
 
 }  // namespace axisbench::bench

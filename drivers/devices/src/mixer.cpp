@@ -9,14 +9,14 @@
 namespace axisbench::devices {
 
 MixerGeometry parse_geometry(std::string_view text) {
-  if (text == "plus") return MixerGeometry::plus_pair;
-  if (text == "x") return MixerGeometry::x_quad;
+  if (text == "plus") return MixerGeometry::kPlusPair;
+  if (text == "x") return MixerGeometry::kXQuad;
   throw std::invalid_argument("mixer geometry '" + std::string(text) +
                               "' is unknown; accepted: plus, x");
 }
 
 std::string_view geometry_name(MixerGeometry geometry) {
-  return geometry == MixerGeometry::plus_pair ? "plus" : "x";
+  return geometry == MixerGeometry::kPlusPair ? "plus" : "x";
 }
 
 double ThrustCurve::thrust_n(double throttle) const {
@@ -48,7 +48,7 @@ Mixer::Mixer(const MixerParams& params) : params_(params) {
     throw std::invalid_argument("esc command_bits must lie in [4, 13]");
   }
   const double arm = 0.5 * params.inter_axis_m;
-  if (params.geometry == MixerGeometry::plus_pair) {
+  if (params.geometry == MixerGeometry::kPlusPair) {
     motor_count_ = 2;
     arms_ = {arm, -arm, 0.0, 0.0};
   } else {

@@ -27,8 +27,8 @@ struct ReferenceState {
 
 /// Which discretisation of the design model the state predictor runs (internal_model.hpp).
 enum class InternalModel {
-  paper,  ///< eq. 14 as written (Euler forward; the increment predicted as x2)
-  exact,  ///< the zero-order-hold model of the double integrator with actuator lag
+  kPaper,  ///< eq. 14 as written (Euler forward; the increment predicted as x2)
+  kExact,  ///< the zero-order-hold model of the double integrator with actuator lag
 };
 
 /// "paper" | "exact"; nullopt for another text.
@@ -37,7 +37,7 @@ std::string_view to_string(InternalModel model);
 
 /// The state predictor of eq. 14. Holds the model and gains only; the state is passed in.
 ///
-/// With InternalModel::paper it is eq. 14 term by term. With InternalModel::exact the same five
+/// With InternalModel::kPaper it is eq. 14 term by term. With InternalModel::kExact the same five
 /// states and gains run the exact model: the predicted increment over the step is
 ///   y_hat = x2 + phi_2 x3 + beta phi_3 u_bar + (xd1 + h_bar) / 2
 /// (x2 = T omega at the tick), the model error e_m = y_bar - y_hat, and
@@ -50,7 +50,7 @@ class StatePredictor {
  public:
   /// The paper's predictor (eq. 14).
   StatePredictor(double beta, const PredictorGains& gains) : beta_(beta), gains_(gains) {}
-  /// A predictor running `model` (InternalModel::paper gives the constructor above).
+  /// A predictor running `model` (InternalModel::kPaper gives the constructor above).
   StatePredictor(double beta, const PredictorGains& gains, InternalModel model);
 
   /// Advances `state` by one step with the measured increment y_bar, the applied scaled command
@@ -84,7 +84,7 @@ class StatePredictor {
 
   const PredictorGains& gains() const { return gains_; }
   InternalModel internal_model() const {
-    return exact_ ? InternalModel::exact : InternalModel::paper;
+    return exact_ ? InternalModel::kExact : InternalModel::kPaper;
   }
 
  private:
@@ -138,7 +138,7 @@ struct AdrcEmcParams {
   bool use_known_torque = false;
   PendulumTorque known_torque;
   /// The predictor's model; the reference generator and the control law stay eq. 15-16.
-  InternalModel internal_model = InternalModel::paper;
+  InternalModel internal_model = InternalModel::kPaper;
   /// Beyond the paper: after each predictor update x1 += k (accel angle - x1), the accelerometer
   /// angle with the lever-arm term removed (lever_arm_free_angle, with the predictor's
   /// acceleration over the samples' interval); k = aiding_gain(crossover, T). Off: eq. 14.

@@ -173,8 +173,8 @@ struct MarginOptions {
 };
 
 enum class LoopStatus {
-  stable,    ///< closed loop at gain 1 strictly inside the unit circle: margins are filled in
-  unstable,  ///< closed loop unstable at gain 1: only spectral_radius is meaningful
+  kStable,    ///< closed loop at gain 1 strictly inside the unit circle: margins are filled in
+  kUnstable,  ///< closed loop unstable at gain 1: only spectral_radius is meaningful
 };
 
 /// Everything `axisbench design` prints. Frequencies in rad/s. When the loop is unstable every
@@ -185,7 +185,7 @@ struct LoopMargins {
   static constexpr double kNone = std::numeric_limits<double>::quiet_NaN();
   static constexpr double kInfinite = std::numeric_limits<double>::infinity();
 
-  LoopStatus status = LoopStatus::unstable;
+  LoopStatus status = LoopStatus::kUnstable;
   double spectral_radius = kNone;  ///< of the closed loop at gain 1
 
   /// Smallest gain factor > 1 at which the loop goes unstable; kInfinite when none exists.

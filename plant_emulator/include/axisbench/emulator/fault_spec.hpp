@@ -48,26 +48,26 @@ struct FaultSpec {
   static constexpr double kTargetImu = 0.0;
   static constexpr double kTargetEsc = 1.0;
   enum class Kind {
-    torque_step,
-    torque_pulse,
-    imbalance,
-    gyro_noise,
-    inertia,
-    imu_silence,
-    imu_stuck,
-    imu_nan,
-    esc_silence,
-    drop,
-    bad_crc,
-    bad_dlc,
-    foreign_flood,
-    babble,
-    node_restart,
-    node_health,
-    esc_refuse,
-    power_cycle
+    kTorqueStep,
+    kTorquePulse,
+    kImbalance,
+    kGyroNoise,
+    kInertia,
+    kImuSilence,
+    kImuStuck,
+    kImuNan,
+    kEscSilence,
+    kDrop,
+    kBadCrc,
+    kBadDlc,
+    kForeignFlood,
+    kBabble,
+    kNodeRestart,
+    kNodeHealth,
+    kEscRefuse,
+    kPowerCycle
   };
-  Kind kind = Kind::torque_step;
+  Kind kind = Kind::kTorqueStep;
   double value = 0.0;  ///< N m, a factor, a probability, an ESC index or a node ID; for
                        ///< node-restart and node-health the target (kTargetImu, kTargetEsc)
   int level = 0;       ///< node-health: the NodeStatus health (1 warning, 2 error, 3 critical)

@@ -38,26 +38,26 @@ class ConfigError : public std::runtime_error {
 /// How a set of ADRC-EMC eigenvalues was given: as continuous-time bandwidths (rad/s, the same
 /// loop at any control.step_s) or as per-step complementary eigenvalues gamma (Table 1's form,
 /// tied to the step it was designed at).
-enum class EigenvalueForm { bandwidth, per_step };
+enum class EigenvalueForm { kBandwidth, kPerStep };
 
 /// One loop's eigenvalues in the form they were given; the other form is derived at the step.
 template <std::size_t N>
 struct Eigenvalues {
   std::array<double, N> bandwidth_rad_s{};  ///< read in the bandwidth form
   std::array<double, N> gamma{};            ///< read in the per-step form
-  EigenvalueForm form = EigenvalueForm::bandwidth;
+  EigenvalueForm form = EigenvalueForm::kBandwidth;
 
   void set_bandwidths(const std::array<double, N>& w) {
     bandwidth_rad_s = w;
-    form = EigenvalueForm::bandwidth;
+    form = EigenvalueForm::kBandwidth;
   }
   void set_gammas(const std::array<double, N>& g) {
     gamma = g;
-    form = EigenvalueForm::per_step;
+    form = EigenvalueForm::kPerStep;
   }
   /// The per-step gammas at `step_s`: given, or 1 - exp(-w step_s).
   std::array<double, N> gammas(double step_s) const {
-    if (form == EigenvalueForm::per_step) return gamma;
+    if (form == EigenvalueForm::kPerStep) return gamma;
     std::array<double, N> g{};
     for (std::size_t i = 0; i < N; ++i)
       g[i] = control::gamma_from_bandwidth(bandwidth_rad_s[i], step_s);
@@ -65,7 +65,7 @@ struct Eigenvalues {
   }
   /// The bandwidths at `step_s`: given, or -ln(1 - gamma) / step_s (NaN for a gamma >= 1).
   std::array<double, N> bandwidths(double step_s) const {
-    if (form == EigenvalueForm::bandwidth) return bandwidth_rad_s;
+    if (form == EigenvalueForm::kBandwidth) return bandwidth_rad_s;
     std::array<double, N> w{};
     for (std::size_t i = 0; i < N; ++i) w[i] = control::bandwidth_from_gamma(gamma[i], step_s);
     return w;

@@ -15,7 +15,7 @@ struct ProcedureResult {
   std::filesystem::path folder;  ///< the session folder; empty when none was made
   /// completed; aborted (a monitor, the operator's second stop, or files not finalised);
   /// refused (a pre-arm check or a pre-check refused everything: nothing spun).
-  SessionOutcome outcome = SessionOutcome::refused;
+  SessionOutcome outcome = SessionOutcome::kRefused;
   std::string reason;  ///< why it did not complete; empty when it did
 };
 

@@ -33,8 +33,8 @@ struct SimulationRequest {
 
 struct SimulationSummary {
   SessionMetrics metrics;
-  SessionState end_state = SessionState::disarmed;
-  SessionOutcome outcome = SessionOutcome::completed;
+  SessionState end_state = SessionState::kDisarmed;
+  SessionOutcome outcome = SessionOutcome::kCompleted;
   std::string reason;  ///< why the session aborted or was refused (a monitor, a pre-arm check)
   std::uint64_t steps = 0;
   double gyro_bias_estimate_rad_s = 0.0;

@@ -33,7 +33,7 @@ class logger;
 
 namespace axisbench::bench {
 
-enum class EventLevel : std::uint8_t { info, warning, error };
+enum class EventLevel : std::uint8_t { kInfo, kWarning, kError };
 
 struct RecorderOptions {
   std::filesystem::path dir;
@@ -165,7 +165,7 @@ class Recorder final : public rigbus::FrameTap {
  private:
   struct EventRecord {
     std::uint64_t t_us = 0;
-    EventLevel level = EventLevel::info;
+    EventLevel level = EventLevel::kInfo;
     std::array<char, 512> text{};  // a refusal naming two boards in full fits
   };
   struct TappedFrame {

@@ -10,17 +10,17 @@
 namespace axisbench::bench {
 
 enum class SessionState {
-  idle,
-  checks,
-  calibrating,
-  spool_up,
-  closed_loop,
-  spool_down,
-  disarmed,
-  aborted
+  kIdle,
+  kChecks,
+  kCalibrating,
+  kSpoolUp,
+  kClosedLoop,
+  kSpoolDown,
+  kDisarmed,
+  kAborted
 };
 /// The enum's last state (codes 0..this are the states; the live view's binary form lists them).
-inline constexpr SessionState kLastSessionState = SessionState::aborted;
+inline constexpr SessionState kLastSessionState = SessionState::kAborted;
 
 /// The CSV/JSON name of a state ("closed_loop", ...).
 std::string_view state_name(SessionState state);
@@ -28,7 +28,7 @@ std::string_view state_name(SessionState state);
 struct SessionRow {
   double t_s = 0.0;
   std::uint64_t step = 0;
-  SessionState state = SessionState::idle;
+  SessionState state = SessionState::kIdle;
   double target_rad = 0.0;
   double ref_angle_rad = 0.0;
   double est_angle_rad = 0.0;

@@ -77,7 +77,7 @@ struct SessionPlan {
   SessionStartObserver* on_started = nullptr;  ///< optional; outlives the session
 };
 
-enum class SessionOutcome { completed, aborted, refused };
+enum class SessionOutcome { kCompleted, kAborted, kRefused };
 
 struct SessionCounters {
   std::uint64_t steps = 0;
@@ -90,8 +90,8 @@ struct SessionCounters {
 };
 
 struct SessionResult {
-  SessionOutcome outcome = SessionOutcome::completed;
-  SessionState end_state = SessionState::disarmed;
+  SessionOutcome outcome = SessionOutcome::kCompleted;
+  SessionState end_state = SessionState::kDisarmed;
   std::string reason;        ///< why it aborted or was refused; empty when completed
   double reason_t_s = -1.0;  ///< session time of the abort / refusal
   double gyro_bias_rad_s = 0.0;
@@ -247,7 +247,7 @@ class BenchSession {
   std::unique_ptr<control::AxisController> controller_;
   control::AxisController* active_ = nullptr;  ///< the controller of the closed loop
 
-  SessionState state_ = SessionState::checks;
+  SessionState state_ = SessionState::kChecks;
   std::uint64_t t0_us_ = 0;
   std::uint64_t state_since_us_ = 0;
   std::uint64_t step_index_ = 0;

@@ -16,7 +16,7 @@ namespace axisbench::bench {
 
 class Profile {
  public:
-  enum class Kind { hold, step, square, sine, chirp };
+  enum class Kind { kHold, kStep, kSquare, kSine, kChirp };
   // Bounds of the parameters parse() accepts (each spec key at most once): angles within
   // +-kMaxAngleRad, times in [0, kMaxTimeS], frequencies in [0, kMaxFrequencyHz] (the Nyquist
   // frequency of the shortest control step). The session checks compare with the config.
@@ -47,7 +47,7 @@ class Profile {
   double max_frequency_hz() const;
 
  private:
-  Kind kind_ = Kind::hold;
+  Kind kind_ = Kind::kHold;
   std::string spec_;
   double a_ = 0.0, b_ = 0.0, c_ = 0.0, d_ = 0.0;  // meaning per kind, see parse()
   double offset_s_ = 0.0;

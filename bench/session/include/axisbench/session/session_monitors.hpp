@@ -19,21 +19,21 @@
 namespace axisbench::bench {
 
 enum class Monitor {
-  none,
-  overruns,
-  imu_silence,
-  imu_stuck,
-  esc_silence,
-  node_restart,
-  node_health,
-  esc_refuses_to_spin,
-  imu_non_finite,
-  tilt,
-  tx_failures,
-  recorder,
-  controller_non_finite,
-  tracking_error,
-  drift,
+  kNone,
+  kOverruns,
+  kImuSilence,
+  kImuStuck,
+  kEscSilence,
+  kNodeRestart,
+  kNodeHealth,
+  kEscRefusesToSpin,
+  kImuNonFinite,
+  kTilt,
+  kTxFailures,
+  kRecorder,
+  kControllerNonFinite,
+  kTrackingError,
+  kDrift,
 };
 
 /// What the closed loop adds to a step's checks, after the controller's step.
@@ -92,7 +92,7 @@ class SessionMonitors {
   /// Keeps the limits (config.safety) and the node IDs and ESC indices the reasons name.
   explicit SessionMonitors(const Config& config);
 
-  /// The first monitor that trips on `in` (Monitor::none when none does); its reason is then
+  /// The first monitor that trips on `in` (Monitor::kNone when none does); its reason is then
   /// in reason() until the next call. O(ESC count); no allocation.
   Monitor check(const MonitorInputs& in);
   /// The node IDs the reasons name: the roles' boards where they are now (a role bound by
@@ -106,7 +106,7 @@ class SessionMonitors {
   const char* reason() const { return reason_.data(); }
   /// The drift watch, updated by each closed-loop check: (est_angle_rad - accel_angle_rad)
   /// through a first-order low-pass of safety.drift_time_constant_s, warning at half of
-  /// safety.drift_limit_rad (cleared again below 0.4 of it), Monitor::drift beyond it.
+  /// safety.drift_limit_rad (cleared again below 0.4 of it), Monitor::kDrift beyond it.
   const DriftWatch& drift() const { return drift_; }
 
  private:

@@ -14,8 +14,8 @@ inline constexpr int kMaxMotors = 4;
 inline constexpr int kRawCommandMax = 8191;
 
 enum class MixerGeometry {
-  plus_pair,  ///< two motors on the rig's axis, at +-arm
-  x_quad,     ///< four motors at 45 degrees: two on each side, at +-arm/sqrt(2)
+  kPlusPair,  ///< two motors on the rig's axis, at +-arm
+  kXQuad,     ///< four motors at 45 degrees: two on each side, at +-arm/sqrt(2)
 };
 
 /// Parses "plus" or "x"; throws std::invalid_argument listing them otherwise.
@@ -34,7 +34,7 @@ struct ThrustCurve {
 };
 
 struct MixerParams {
-  MixerGeometry geometry = MixerGeometry::plus_pair;
+  MixerGeometry geometry = MixerGeometry::kPlusPair;
   double inter_axis_m = 0.5;  ///< distance between opposite motors; the arm is half of it
   double base_thrust_n = 4.0;
   ThrustCurve curve;
