@@ -259,10 +259,10 @@ TEST(SessionMonitors, HealthErrorOrCriticalAbortsWarningDoesNot) {
   EXPECT_EQ(check(in).monitor, Monitor::kNone);  // the session logs it, once per node
   in.esc_node_health[0] = dronecan::NodeStatus::kHealthError;
   EXPECT_EQ(check(in).monitor, Monitor::kNodeHealth);
-  EXPECT_EQ(check(in).reason, "ESC 0 node 30 reports health ERROR while armed");
+  EXPECT_EQ(check(in).reason, "ESC 0 node 30 reports health error while armed");
   in.esc_node_health[0] = 0;
   in.imu_node_health = dronecan::NodeStatus::kHealthCritical;
-  EXPECT_EQ(check(in).reason, "IMU node 20 reports health CRITICAL while armed");
+  EXPECT_EQ(check(in).reason, "IMU node 20 reports health critical while armed");
 }
 
 TEST(SessionMonitors, AnEscThatRefusesToSpinAbortsAfterItsTimeout) {

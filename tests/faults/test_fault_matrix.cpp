@@ -104,7 +104,7 @@ const auto kMatrixCases = ::testing::Values(
                "rig node health",
                {"node-health:imu:error@9"},
                {},
-               "IMU node 20 reports health ERROR while armed",
+               "IMU node 20 reports health error while armed",
                9.0,
                1.0},
     // Static profile: the subject is the uptime going back. An AP_Periph board that

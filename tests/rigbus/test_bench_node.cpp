@@ -1,4 +1,4 @@
-// The bench as a full DroneCAN node (issue 13), on the in-process bus and a virtual clock,
+// The bench as a full DroneCAN node, on the in-process bus and a virtual clock,
 // against test-side fake nodes: allocatees as AP_Periph (CAN_NODE 0: anonymous Allocation
 // requests, then NodeStatus at 1 Hz and GetNodeInfo answers), and nodes with a static ID.
 // Checks: allocation, the registry and GetNodeInfo both ways, the discovery hold, the role
@@ -478,6 +478,25 @@ TEST(RigBusParams, BindingConflictsAreRefusedNamingBoth) {
   EXPECT_TRUE(rigbus::static_role_ids(r).test(30));
   EXPECT_EQ(rigbus::parse_unique_id(rigbus::unique_id_hex(emulator_uid(7))), emulator_uid(7));
   EXPECT_FALSE(rigbus::parse_unique_id("xyz"));
+}
+
+// NodeStatus's health and mode and a node's origin have one text each, the console's, the
+// session log's and session.json's alike (rigbus::health_name, mode_name, to_string).
+TEST(NodeDirectory, NodeStatusAndOriginHaveOneTextEach) {
+  using dronecan::NodeStatus;
+  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthOk), "ok");
+  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthWarning), "warning");
+  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthError), "error");
+  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthCritical), "critical");
+  EXPECT_STREQ(rigbus::health_name(4), "?");
+  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeOperational), "operational");
+  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeInitialization), "initialization");
+  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeMaintenance), "maintenance");
+  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeSoftwareUpdate), "software update");
+  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeOffline), "offline");
+  EXPECT_STREQ(rigbus::mode_name(5), "?");
+  EXPECT_STREQ(rigbus::to_string(rigbus::NodeOrigin::kAllocatedNow), "allocated now");
+  EXPECT_STREQ(rigbus::to_string(rigbus::NodeOrigin::kAllocatedEarlier), "allocated earlier");
 }
 
 }  // namespace

@@ -229,23 +229,6 @@ std::string role_text(const rigbus::RigBusParams& p, int id) {
   return role.empty() ? "not in the config" : role;
 }
 
-const char* mode_name(std::uint8_t mode) {
-  switch (mode) {
-    case dronecan::NodeStatus::kModeOperational:
-      return "operational";
-    case dronecan::NodeStatus::kModeInitialization:
-      return "initialization";
-    case dronecan::NodeStatus::kModeMaintenance:
-      return "maintenance";
-    case dronecan::NodeStatus::kModeSoftwareUpdate:
-      return "software update";
-    case dronecan::NodeStatus::kModeOffline:
-      return "offline";
-    default:
-      return "?";
-  }
-}
-
 // A type by its DSDL name: the configured IDs of the bench's own types first, then the
 // standard IDs; "id N" for one the bench does not know.
 std::string type_label(const rigbus::RigBusParams& p, std::uint16_t id) {
@@ -282,7 +265,7 @@ NodesResult Link::snapshot() const {
     }
     if (r.unique_id_known) row.unique_id = rigbus::unique_id_hex(r.unique_id);
     row.health = r.status_seen ? rigbus::health_name(r.status.health) : "";
-    row.mode = r.status_seen ? mode_name(r.status.mode) : "";
+    row.mode = r.status_seen ? rigbus::mode_name(r.status.mode) : "";
     row.uptime_s = r.status.uptime_sec;
     for (std::size_t i = 0; i < r.published_count; ++i) {
       const auto& t = r.published[i];

@@ -912,8 +912,9 @@ void BenchSession::log_node_events() {
       case K::kHealthChanged:
         if (e.detail == dronecan::NodeStatus::kHealthWarning && !health_warned_.test(e.node_id)) {
           health_warned_.set(e.node_id);
-          recorder_->event(t, EventLevel::kWarning, "node {} ({}) reports health WARNING",
-                           e.node_id, role_of(e.node_id));
+          recorder_->event(t, EventLevel::kWarning, "node {} ({}) reports health {}", e.node_id,
+                           role_of(e.node_id),
+                           rigbus::health_name(dronecan::NodeStatus::kHealthWarning));
         } else if (e.detail >= dronecan::NodeStatus::kHealthError) {
           recorder_->event(t, EventLevel::kWarning, "node {} ({}) reports health {}", e.node_id,
                            role_of(e.node_id),

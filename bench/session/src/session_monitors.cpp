@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "axisbench/rigbus/node_directory.hpp"
 #include "format_into.hpp"
 
 namespace axisbench::bench {
@@ -79,15 +80,13 @@ Monitor SessionMonitors::check(const MonitorInputs& in) {
   };
   if (bad_health(in.imu_node_health)) {
     format_into(reason_, "IMU node {} reports health {} while armed", imu_node_id_,
-                in.imu_node_health == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
+                rigbus::health_name(in.imu_node_health));
     return Monitor::kNodeHealth;
   }
   for (std::size_t k = 0; k < escs; ++k) {
     if (bad_health(in.esc_node_health[k])) {
-      format_into(
-          reason_, "ESC {} node {} reports health {} while armed", esc_indices_[k],
-          esc_node_ids_[k],
-          in.esc_node_health[k] == dronecan::NodeStatus::kHealthError ? "ERROR" : "CRITICAL");
+      format_into(reason_, "ESC {} node {} reports health {} while armed", esc_indices_[k],
+                  esc_node_ids_[k], rigbus::health_name(in.esc_node_health[k]));
       return Monitor::kNodeHealth;
     }
   }

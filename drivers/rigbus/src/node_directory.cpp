@@ -35,6 +35,23 @@ const char* health_name(std::uint8_t health) noexcept {
   }
 }
 
+const char* mode_name(std::uint8_t mode) noexcept {
+  switch (mode) {
+    case dronecan::NodeStatus::kModeOperational:
+      return "operational";
+    case dronecan::NodeStatus::kModeInitialization:
+      return "initialization";
+    case dronecan::NodeStatus::kModeMaintenance:
+      return "maintenance";
+    case dronecan::NodeStatus::kModeSoftwareUpdate:
+      return "software update";
+    case dronecan::NodeStatus::kModeOffline:
+      return "offline";
+    default:
+      return "?";
+  }
+}
+
 const char* to_string(NodeEventKind kind) noexcept {
   switch (kind) {
     case NodeEventKind::kNewNode:

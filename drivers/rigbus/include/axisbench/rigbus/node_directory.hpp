@@ -34,8 +34,12 @@ enum class NodeOrigin : std::uint8_t {
 /// earlier", "allocated elsewhere".
 const char* to_string(NodeOrigin origin) noexcept;
 
-/// "ok", "warning", "error", "critical" (NodeStatus health), "?" beyond.
+/// "ok", "warning", "error", "critical" (NodeStatus health), "?" beyond: the one text of a
+/// health, for the console, session.log and session.json alike.
 const char* health_name(std::uint8_t health) noexcept;
+/// "operational", "initialization", "maintenance", "software update", "offline" (NodeStatus
+/// mode), "?" beyond.
+const char* mode_name(std::uint8_t mode) noexcept;
 
 /// One message type a node publishes, as heard (for `axisbench nodes`).
 struct PublishedType {
