@@ -12,7 +12,7 @@ endif()
 # ccache when installed (scripts/setup.sh installs it): a rebuild of the same sources, from this
 # checkout or another one (the base directory makes paths relative; the build directory is left
 # out of the hash, so debug info may name the first checkout that compiled a file), takes minutes
-# less. A machine without it compiles as before.
+# less. A machine without it compiles every file each time.
 find_program(AXISBENCH_CCACHE ccache)
 if(AXISBENCH_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${CMAKE_SOURCE_DIR}

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # ADRC-EMC (Table 1 and tuned, paper and exact internal model) against the cascade PID and the
-# linear ADRC on the emulated rig (issues 6 and 15): every tuned row by `axisbench tune --search`
+# linear ADRC on the emulated rig: every tuned row by `axisbench tune --search`
 # with the same budget, cost and minimum margins (gain margin >= 2, phase margin >= 35 deg), then
 # every scenario with the same rig, limits and seeds; regenerates docs/results.md,
 # docs/results.json and docs/figures/compare_*.png, tuning_search.png, robustness_sweep.png.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The angle estimate over the soak's hour on the virtual clock (issue 16): `axisbench simulate`
+# The angle estimate over the soak's hour on the virtual clock: `axisbench simulate`
 # of the soak's profile (square 0 / 0.1 rad, period 4 s) at the default 20 ms step for DRIFT_S
 # seconds (default 3600), for each seed, angle aiding off / on, the emulated gyro bias walk off
 # (0) / on (2e-5, the emulator's default). The drift watch is off in these runs

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the figures of docs/identification.md's "Results on the built-in emulator"
-# section (issue 12: every figure of the docs comes from a script): `axisbench identify
+# section (every figure of the docs comes from a script): `axisbench identify
 # --virtual-clock` on nine rigs of known J and p, six seeds at the nominal rig, a PRBS
 # excitation and the noise off; tools/identification_table.py does the work.
 #

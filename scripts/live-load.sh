@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The live view under load (issue 17): a 1 ms real-time session with 20 WebSocket clients of
+# The live view under load: a 1 ms real-time session with 20 WebSocket clients of
 # the live view against the same session with none, in one run side by side (interleaved:
 # none, clients[, clients, none ...]); the loop's lateness distribution of each and the rows the
 # recorder lost (must be 0). tools/live_load.py does the work; this installs what it needs.

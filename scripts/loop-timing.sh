@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The real-time loop against the machine's floor (issues 6, 19), as paired, interleaved
+# The real-time loop against the machine's floor, as paired, interleaved
 # repetitions: for each period (1 ms and 20 ms) and each of LOOP_PAIRS rounds, cyclictest
 # (rt-tests), then `axisbench run --rt` in two configurations, all at SCHED_FIFO 80 on the same
 # CPU for the same time:
@@ -47,7 +47,7 @@ periods="${LOOP_PERIODS:-1000 20000}"
 [[ $secs =~ ^[0-9]+$ && $secs -ge 1 ]] || { echo "loop-timing: LOOP_S=$secs: whole seconds per run, 1 or more" >&2; exit 2; }
 # The 20 ms runs' length apart: at 20 ms a 20 s run has 1 000 wake-ups, so its p99 is its 10th
 # worst and one host hiccup moves it; LOOP_S_20MS=100 gives 5 000 (the 1 ms runs' 20 000 take
-# 20 s). Default: LOOP_S, as before.
+# 20 s). Default: LOOP_S.
 secs_20ms="${LOOP_S_20MS:-$secs}"
 [[ $secs_20ms =~ ^[0-9]+$ && $secs_20ms -ge 1 ]] || { echo "loop-timing: LOOP_S_20MS=$secs_20ms: whole seconds per 20 ms run, 1 or more" >&2; exit 2; }
 secs_for() { if [[ $1 -eq 1000 ]]; then echo "$secs"; else echo "$secs_20ms"; fi; }
@@ -96,8 +96,8 @@ if [[ $wake_ahead_us -gt 0 ]]; then
   set_1ms+=(--set "session.wake_ahead_s=$wake_s")
   set_20ms+=(--set "session.wake_ahead_s=$wake_s")
 fi
-# Said where the figures go too (stderr now, and the report's command list): which budgets are
-# scaled, to what, and why, until they are given in seconds.
+# Said where the figures go too (stderr, and the report's command list): the budgets are
+# given in seconds, so nothing is scaled between the step sizes.
 budgets_note="Budgets in seconds (safety.overrun_budget_s, safety.tx_failure_budget_s, their defaults): the same time at 1 ms and at 20 ms, nothing scaled by hand."
 echo "loop-timing: $budgets_note" >&2
 

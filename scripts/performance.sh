@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# All the performance figures of issue 6 in one command: Google Benchmark microbenchmarks
+# All the performance figures of docs/performance.md in one command: Google Benchmark microbenchmarks
 # (bench_core, bench_codec, parsed from --benchmark_format=json), scripts/loop-timing.sh
 # (cyclictest vs axisbench run at 1 ms and 20 ms, compute cost, IMU-to-command latency), and
 # the peak RSS of a 60 s `axisbench run`; writes docs/performance.md with the machine it ran on.
@@ -60,7 +60,7 @@ done
 echo "performance: loop timing" >&2
 LOOP_TIMING_OUT="$work/loop_timing" "$repo/scripts/loop-timing.sh" "$build" >"$work/loop_timing.md"
 
-# The live view under load (issue 17): 20 clients vs none on a 1 ms run.
+# The live view under load: 20 clients vs none on a 1 ms run.
 echo "performance: live view under load" >&2
 LIVE_LOAD_OUT="$work/live_load" "$repo/scripts/live-load.sh" "$build" >"$work/live_load.md" ||
   echo "performance: live-load failed (see $work/live_load)" >&2

@@ -10,7 +10,7 @@ set -e
 out="${1:-/tmp/vcan-results}"
 config="${2:-/data/vm-session.toml}"
 mkdir -p "$out"
-# The interface checks (issue 14): a session on a vcan that is down (vcan2, left down by
+# The interface checks: a session on a vcan that is down (vcan2, left down by
 # scripts/vcan-tests.sh) or missing (vcan9) is refused with the pre-arm exit status and the
 # command that fixes it, before any session folder.
 for iface in vcan2 vcan9; do
@@ -55,7 +55,7 @@ run_against_emulator armed "$firmware" --arm --duration 23 --profile square:low=
   --set session.calibration_file="$out/none.json"
 run_against_emulator dryrun "$firmware" --duration 6 --profile square:low=0,high=0.1,period=4 \
   --set session.calibration_file="$out/none.json"
-# Commissioning over the bus (issue 14): plant-emulator's am32 rig (the AP_Periph IMU board and
+# Commissioning over the bus: plant-emulator's am32 rig (the AP_Periph IMU board and
 # one AM32 ESC per motor, all without a node ID) with its flash in a --state file, as a lab's
 # rig: `nodes`, then ESC 0's TELEM_RATE set (AM32 keeps it in RAM), saved, the node restarted
 # (it boots from its flash) and read back, then an armed session on the commissioned rig. Each
@@ -89,7 +89,7 @@ kill -TERM "$emulator"
 wait "$emulator" || true
 echo "$status" > "$out/am32-armed.status"
 echo "vcan-session-tests: am32-armed exit status $status"
-# The day-one path (issue 28) against ONE plant-emulator that stays up between the commands, as
+# The day-one path against ONE plant-emulator that stays up between the commands, as
 # a lab's boards stay powered: `nodes` on factory boards (no role bound: allocated 124 and 125),
 # then with the roles bound to those boards: `nodes` meets them where they are (allocated
 # earlier), `param --node 20` reaches the IMU board at its current ID, `--assign` reads the ESC
@@ -127,7 +127,7 @@ kill -TERM "$emulator"
 wait "$emulator" || true
 echo "$status" > "$out/dayone-armed.status"
 echo "vcan-session-tests: dayone-armed exit status $status"
-# Identification over the bus (issue 8): `axisbench identify` against plant-emulator (J 0.04,
+# Identification over the bus: `axisbench identify` against plant-emulator (J 0.04,
 # p 13.8 unless the config says otherwise); the estimates are checked by test_vcan_results.
 plant-emulator --can vcan0 --config "$config" --quiet --rt &
 emulator=$!
@@ -140,7 +140,7 @@ wait "$emulator" || true
 echo "$status" > "$out/identify.status"
 echo "vcan-session-tests: identify exit status $status"
 
-# The fault matrix on vcan (issue 7, docs/safety.md): one short armed session per fault, holding
+# The fault matrix on vcan (docs/safety.md): one short armed session per fault, holding
 # at 0. Emulator faults (--fault) act 7 s after the emulator started (~6 s into the bench's
 # session, ~3 s into the closed loop); faults on the bench's process or on the interface are
 # done by this script 6 s after the bench started, and their time is written to NAME.action_us

@@ -16,7 +16,7 @@ started=$(date +%s%N)
 
 # The commands run on the vcan host (here or in the VM). tbf on vcan1 makes a flood of writes
 # fail with ENOBUFS, as on a congested bus (DESIGN.md section 4); vcan2 is left down, for the
-# interface checks' refusal (issue 14).
+# interface checks' refusal.
 results=$(mktemp -d)
 stage='tc qdisc add dev vcan1 root tbf rate 100kbit burst 1600 limit 3000 && { ip link show vcan2 >/dev/null 2>&1 || ip link add dev vcan2 type vcan; } && ip link set vcan2 down && test_socketcan && vcan-session-tests.sh'
 

@@ -42,7 +42,7 @@ target_link_libraries(test_devices PRIVATE axisbench_devices)
 
 axisbench_test(test_emulator emulator/test_rig_model.cpp emulator/test_fault_spec.cpp)
 target_link_libraries(test_emulator PRIVATE axisbench_emulator)
-# The firmware profiles of the emulated nodes (issue 13) against a test-side allocator.
+# The firmware profiles of the emulated nodes against a test-side allocator.
 axisbench_test(test_emulator_firmware emulator/test_firmware_nodes.cpp)
 target_link_libraries(test_emulator_firmware PRIVATE axisbench_emulator axisbench_transport)
 
@@ -114,7 +114,7 @@ target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_mai
 axisbench_test(test_report bench/test_report.cpp)
 target_link_libraries(test_report PRIVATE axisbench_bench)
 
-# Reliability (issue 7): fuzz targets and their replay test, fault tests.
+# Reliability: fuzz targets and their replay test, fault tests.
 add_subdirectory(fuzz)
 axisbench_test(test_faults faults/test_fault_matrix.cpp faults/test_bus_faults.cpp
   faults/test_recorder_and_files.cpp)
@@ -130,7 +130,7 @@ target_link_libraries(test_tune_search PRIVATE axisbench_bench)
 axisbench_test(test_identify bench/test_identify.cpp)
 target_link_libraries(test_identify PRIVATE axisbench_bench)
 
-# The live view (issue 17): ring, HTTP, WebSocket, stop token, a stalled client.
+# The live view: ring, HTTP, WebSocket, stop token, a stalled client.
 axisbench_test(test_live bench/test_live.cpp)
 target_link_libraries(test_live PRIVATE axisbench_bench Boost::headers)
 # ... and in a real browser: headless Chromium driven by selenium (python3 script) against a
@@ -141,10 +141,10 @@ add_test(NAME LiveBrowser.PlotAdvancesAndStopSpoolsDown
 set_tests_properties(LiveBrowser.PlotAdvancesAndStopSpoolsDown PROPERTIES LABELS "browser;live"
   TIMEOUT 600)
 
-# Bad input refused before anything spins (issue 18): the command line, in-process.
+# Bad input refused before anything spins: the command line, in-process.
 axisbench_test(test_cli_input bench/test_cli_input.cpp)
 target_link_libraries(test_cli_input PRIVATE axisbench_bench)
-# Issue 18 rows 8-10, 12, 13: session folders, disk space, report and decode on bad input.
+# Session folders, disk space, report and decode on bad input.
 axisbench_test(test_session_files bench/test_session_files.cpp LABELS exec)
 target_link_libraries(test_session_files PRIVATE axisbench_bench)
 target_compile_definitions(test_session_files PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:axisbench>")
@@ -159,12 +159,12 @@ axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
 target_link_libraries(test_session_profiles PRIVATE axisbench_bench)
 axisbench_test(test_prearm_hazards bench/test_prearm_hazards.cpp)
 target_link_libraries(test_prearm_hazards PRIVATE axisbench_bench)
-# The SocketCAN interface checks at the command line (issue 14): `--can lo`, a missing name,
+# The SocketCAN interface checks at the command line: `--can lo`, a missing name,
 # can.bitrate out of range, the busiest step's frame count.
 axisbench_test(test_can_interface bench/test_can_interface.cpp)
 target_link_libraries(test_can_interface PRIVATE axisbench_bench)
 
-# Commissioning (issue 14): nodes, param, --assign and the interface lock against the built-in
+# Commissioning: nodes, param, --assign and the interface lock against the built-in
 # emulator's firmware profiles on the virtual clock.
 axisbench_test(test_commissioning PREFIX commissioning. commissioning/test_commissioning.cpp)
 target_link_libraries(test_commissioning PRIVATE axisbench_bench)
@@ -176,7 +176,7 @@ axisbench_test(test_day_one PREFIX commissioning. commissioning/test_day_one.cpp
   commissioning/test_periph_facts_bench.cpp)
 target_link_libraries(test_day_one PRIVATE axisbench_bench)
 
-# docs/rig-setup.md, run (issue 14): every ```console block's commands against the built-in
+# docs/rig-setup.md, run: every ```console block's commands against the built-in
 # emulator, each checked for its exit status and the output the page shows. Every command of
 # README.md and the other docs/*.md run or listed as not run, with the reason
 # (test_doc_commands.cpp); one figure of each generated page made again (test_doc_figures.cpp).

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""ADRC-EMC against the two baselines on the emulated rig (issues 6 and 15).
+"""ADRC-EMC against the two baselines on the emulated rig.
 
     tools/compare_controllers.py --axisbench BUILD/bench/axisbench --docs docs [--seeds 1,2,3]
                                  [--budget 300] [--jobs 2]
@@ -567,7 +567,7 @@ def stable_range(sw_row):
 
 
 def goal_lines(results, tuning, margins, sw):
-    """Issue 15's goal, measured: tuned ADRC-EMC against the tuned cascade."""
+    """The goal of docs/results.md, measured: tuned ADRC-EMC against the tuned cascade."""
     L = ["## Goal (issue 15), as measured\n"]
     peak = {row: max(m["err_max"] for m in results["torque_step"][row]) for row in ROWS}
     L.append("| row | peak error, 0.2 N m step at hold (rad, worst seed) | ratio to the tuned cascade | quiet-hold "

@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""The live view under load (issue 17): a 1 ms real-time session with N WebSocket clients of
+"""The live view under load: a 1 ms real-time session with N WebSocket clients of
 /api/stream against the same session with none, in one run, side by side.
 
 Runs are interleaved A B B A ... (none, clients, clients, none, ...: --rounds pairs) so that a
@@ -345,7 +345,7 @@ def splice(doc, text):
         end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")),
                    len(lines))
         body = "".join(lines[:start]) + text + "\n" + "".join(lines[end:])
-    # The page's first line says every figure came from one performance.sh run; no longer so.
+    # The page's first line says every figure came from one performance.sh run; this section is not.
     claim = "every figure below was measured in that run"
     note = ' (and the section "Live view under load", by `scripts/live-load.sh --doc`)'
     if claim in body and note not in body:

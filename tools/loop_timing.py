@@ -340,7 +340,7 @@ def splice(doc, section):
             sys.exit(f"loop_timing: {heading!r} not found in {doc}")
         start = end = section_end(base)
     text = "".join(lines[:start]) + new + "\n" + "".join(lines[end:])
-    # The page's first line says every figure came from one performance.sh run; no longer so.
+    # The page's first line says every figure came from one performance.sh run; this section is not.
     claim = "every figure below was measured in that run"
     note = (" (but the section \"Real-time loop against the machine's floor\", regenerated on its own by "
             "`scripts/loop-timing.sh --doc`, which gives its own date and load)")

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Writes docs/performance.md from the measurements of scripts/performance.sh (issue 6).
+"""Writes docs/performance.md from the measurements of scripts/performance.sh.
 
     tools/performance_report.py --dir MEASUREMENTS_DIR --out docs/performance.md
 

@@ -1,4 +1,4 @@
-// The SocketCAN interface checks at the command line (issue 14), on this machine's kernel: a
+// The SocketCAN interface checks at the command line, on this machine's kernel: a
 // session on `--can lo` or on a missing name is refused with the pre-arm exit status and the
 // reason, before any session folder; can.bitrate out of range is refused as bad input; the
 // busiest step's frame count the tx queue is checked against; a bus-off in a session on an

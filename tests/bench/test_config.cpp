@@ -307,7 +307,7 @@ TEST(Config, DesignKeysRoundTripAndMapToTheController) {
   EXPECT_EQ(controller_params(Config{}).adrc_emc.internal_model, control::InternalModel::kPaper);
 }
 
-// Angle aiding (issue 16, beyond the paper): off by default; on, it reaches the controller with
+// Angle aiding (beyond the paper): off by default; on, it reaches the controller with
 // its crossover and the IMU's lever arm; the crossover's range is named when refused.
 TEST(Config, AngleAidingKeysMapToTheControllerWithTheirRange) {
   EXPECT_FALSE(controller_params(Config{}).adrc_emc.angle_aiding.enabled);
@@ -325,7 +325,7 @@ TEST(Config, AngleAidingKeysMapToTheControllerWithTheirRange) {
                       "control.angle_aiding_crossover_hz", {"[0.001, 1]"});
 }
 
-// [emulator] (issue 13): the profile and the ESC board's telemetry reach the emulator options;
+// [emulator]: the profile and the ESC board's telemetry reach the emulator options;
 // a profile that is not one of the three is refused naming the key and the choices.
 TEST(Config, EmulatorKeysMapToTheEmulatorOptions) {
   Config c;

@@ -1,4 +1,4 @@
-// The operator's console (issue 18): the live line fits 100 columns with units; to a pipe each
+// The operator's console: the live line fits 100 columns with units; to a pipe each
 // status is a line of its own; a closed pipe stops the printing and nothing else.
 
 #include <signal.h>

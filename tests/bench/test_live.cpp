@@ -1,4 +1,4 @@
-// The live view (issue 17): its ring against the loop, its HTTP and WebSocket answers, the stop
+// The live view: its ring against the loop, its HTTP and WebSocket answers, the stop
 // token rule, and a stalled client against whole sessions on the virtual clock. Every figure
 // asserted is a counter or a row count per second of session time, never a wall-clock time.
 
@@ -737,7 +737,7 @@ feedback_gamma = [0.2, 0.2, 0.2]
 }
 
 // ---------------------------------------------------------------------------------------------
-// Hostile clients (issue 17, "bad input"): malformed HTTP, very long headers, a WebSocket that
+// Hostile clients ("bad input"): malformed HTTP, very long headers, a WebSocket that
 // never reads, 1 000 connections opened and held. The server answers or closes; the loop never
 // notices. Every wait below is bounded by a count of polls or a socket timeout, and what is
 // asserted is a status code or a counter, never how long something took.

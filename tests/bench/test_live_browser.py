@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""The live view in a real browser (issue 17).
+"""The live view in a real browser.
 
 Headless Chromium, driven by selenium through chromedriver (Debian: chromium, chromium-driver,
 python3-selenium; scripts/setup.sh installs them), opens the page of a running real-clock

@@ -1,4 +1,4 @@
-// Hazards the bench refuses before anything spins (issue 29, its safety items 3-5): an ESC
+// Hazards the bench refuses before anything spins: an ESC
 // whose own command watchdog is off or too short (AP_Periph ESC_CMD_TIMO, read at pre-arm), a
 // rig node already reporting CRITICAL, a stuck IMU, a static ESC watchdog below two command
 // periods, and an empty `--can` that would otherwise mean the built-in emulator. Each would have
@@ -121,7 +121,7 @@ TEST(PreArmHazards, AnEmptyOrBlankInterfaceNameIsRefusedEverywhere) {
 }
 
 // `nodes` and `param` on the loopback pseudo-interface (the bench alone, for loop timing) say
-// so, instead of advising `ip link add dev loopback type vcan` (issue 29 item 17).
+// so, instead of advising `ip link add dev loopback type vcan`.
 TEST(PreArmHazards, CommissioningOnTheLoopbackBusSaysItHasNoRig) {
   for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
            {"nodes", "--can", "loopback"},

@@ -1,5 +1,5 @@
-// Every way out of a real `axisbench` process zeroes the motors and finalises the files
-// (issue 18): a closed output pipe (`| head -3`) stops the printing and nothing else; SIGHUP
+// Every way out of a real `axisbench` process zeroes the motors and finalises the files:
+// a closed output pipe (`| head -3`) stops the printing and nothing else; SIGHUP
 // (a dropped SSH session), SIGQUIT and a SIGPIPE sent by another process spool down like
 // SIGTERM; Ctrl-C on `simulate` finalises as on `run`; and each monitor of the fault matrix
 // still aborts, with zeros on the bus, while stdout and stderr are closed pipes.
@@ -46,7 +46,7 @@ Child start(const std::string& name, std::vector<std::string> args, bool close_o
     ::dup2(fds[1], STDERR_FILENO);
     ::close(fds[1]);
     if (!close_output) ::close(fds[0]);
-    signal(SIGPIPE, SIG_DFL);  // as from a shell: the default action, which used to kill it
+    signal(SIGPIPE, SIG_DFL);  // as from a shell: the default action, which kills
     std::vector<char*> argv{const_cast<char*>(AXISBENCH_BINARY)};
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -180,7 +180,7 @@ TEST(ProcessExits, CtrlCOnSimulateFinalisesAsOnRun) {
   expect_final_files(c, j);
 }
 
-// issue 12: simulate is the session: a bus fault trips its monitor, zeros follow, as on `run`.
+// simulate is the session: a bus fault trips its monitor, zeros follow, as on `run`.
 TEST(ProcessExits, SimulateAbortsOnTheImuSilenceMonitorAsRunDoes) {
   Child c = start("simulate_imu_silence",
                   {"simulate", "--fault", "imu-silence@8", "--quiet", "--no-report"}, true);
@@ -236,9 +236,9 @@ INSTANTIATE_TEST_SUITE_P(
             "tracking error"}),
     [](const auto& case_info) { return std::string(case_info.param.name); });
 
-// plant-emulator's exit statuses are the bench's (issue 29 item 17): a bad option is 2 (CLI11
-// gave 106), an interface the check refuses is 4 (was 1), with no advice to leave out a --can it
-// requires; --version answers.
+// plant-emulator's exit statuses are the bench's: a bad option is 2 (not CLI11's own 106), an
+// interface the check refuses is 4, with no advice to leave out a --can it requires; --version
+// answers.
 TEST(ProcessExits, PlantEmulatorExitsWithTheBenchsStatuses) {
   const auto run = [](const std::string& args, std::string* text = nullptr) {
     const std::string command = std::string(PLANT_EMULATOR_BINARY) + " " + args + " 2>&1";

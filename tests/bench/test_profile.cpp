@@ -51,7 +51,7 @@ TEST(Profile, MalformedSpecsAreRefusedWithTheAcceptedForms) {
   }
 }
 
-// Parameters bounded (no 1e308, no negative time, no 1e9 Hz), each key once (issue 18).
+// Parameters bounded (no 1e308, no negative time, no 1e9 Hz), each key once.
 TEST(Profile, ParametersAreBoundedAndGivenOnce) {
   for (const auto& [bad, fragment] :
        {std::pair{"square:low=0,high=1e308,period=4",

@@ -211,7 +211,7 @@ TEST(Session, OperatorSignalsSpoolDownThenZeroAtOnce) {
 }
 
 // A stop before anything spun (here during the pre-arm checks) ends the session disarmed and
-// is said in session.log, not only shown as "checks -> disarmed" (issue 29 item 15).
+// is said in session.log, not only shown as "checks -> disarmed".
 TEST(Session, AStopDuringTheChecksIsSaidAndEndsDisarmed) {
   Config config;
   VirtualLoopClock clock;

@@ -1,4 +1,4 @@
-// Issue 18, rows 8-10, 12 and 13, as a bench engineer meets them: session folders are never
+// Bad input around session folders, as a bench engineer meets it: session folders are never
 // overwritten and default names never collide; a disk too small for the planned session is
 // refused before arming, a write failure aborts on the virtual clock too and its exit status
 // survives a failing report; `report` says what a cut or killed session's files are and refuses

@@ -1,4 +1,4 @@
-// Whole sessions on the virtual clock with the bench as a full DroneCAN node (issue 13): the
+// Whole sessions on the virtual clock with the bench as a full DroneCAN node: the
 // built-in emulator's default AP_Periph boards plus a test-side allocatee (an AP_Periph-like node
 // with CAN_NODE 0) spliced into the bench's transport. The allocatee gets its ID from the bench
 // during the session, becomes known by GetNodeInfo, and appears in the nodes table; a pre-arm

@@ -1,4 +1,4 @@
-// Whole sessions on the virtual clock against each profile of the emulated rig (issue 13): the
+// Whole sessions on the virtual clock against each profile of the emulated rig: the
 // AP_Periph boards, AM32 ESCs, and the static nodes (still the default). Every session
 // starts on a cold bus: the firmware nodes have no ID until the bench's allocator gives them the
 // one their role is bound to, and their ESCs drive nothing until the bench arms them.

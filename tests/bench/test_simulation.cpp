@@ -174,7 +174,7 @@ TEST(Simulation, AMonitorAbortsTheSimulationAsOnTheRig) {
   EXPECT_EQ(sink.rows.back().esc_cmd, (std::array<std::int16_t, 4>{}));
 }
 
-// Issue 16: the eigenvalues are bandwidths, so another step alone keeps the loop (Table 1's
+// The eigenvalues are bandwidths, so another step alone keeps the loop (Table 1's
 // per-step gammas at 5 ms would be a loop four times faster).
 TEST(Simulation, SquareWaveTracksAt5MsWithOnlyTheStepChanged) {
   Config config;
@@ -224,7 +224,7 @@ TEST(Simulation, ALeverArmAccelerationIsNotReadAsTilt) {
       << summary.reason;
 }
 
-// Issue 16, angle aiding (beyond the paper): a gyro bias that moves after calibration (the
+// Angle aiding (beyond the paper): a gyro bias that moves after calibration (the
 // emulated walk, 15x its default) drifts the paper's estimate without bound; aided by the
 // accelerometer it stays within what the bias over the crossover allows. Virtual clock, 5 min.
 TEST(Simulation, AngleAidingBoundsTheDriftOfTheEstimate) {

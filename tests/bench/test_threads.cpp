@@ -1,4 +1,4 @@
-// Threads that are not the control loop never inherit its policy or CPU (issue 19): helper
+// Threads that are not the control loop never inherit its policy or CPU: helper
 // threads created before or after the loop asked for SCHED_FIFO and pinned itself are
 // SCHED_OTHER and off its CPU; and the real `axisbench run --rt` records every thread in
 // session.json with the loop FIFO (when the system allows it) and no other thread FIFO or on

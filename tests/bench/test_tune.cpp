@@ -188,7 +188,7 @@ predictor_gamma = [0.15, 0.2, 0.4, 0.5]
   EXPECT_NE(snippet.str().find("predictor_gamma = [0.15, 0.2, 0.4, 0.5]"), std::string::npos)
       << snippet.str();
   // It is a config file: read back over the defaults it gives the gains that ran, every key of
-  // the gain sections written (pid.d_cutoff_hz was once left out).
+  // the gain sections written (pid.d_cutoff_hz included).
   Config read_back;
   load_config_text(read_back, snippet.str(), "best.toml");
   EXPECT_EQ(read_back.control.predictor.gammas(read_back.control.step_s),

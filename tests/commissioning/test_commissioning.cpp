@@ -1,4 +1,4 @@
-// The commissioning commands (issue 14) against the built-in emulator on the virtual clock, in
+// The commissioning commands against the built-in emulator on the virtual clock, in
 // the ap_periph and am32 profiles: `nodes`, `param list/get/set/save/erase/restart`,
 // `nodes --assign`, the interface lock, and the bad input each refuses with its exit status.
 // Nothing here spins a motor: every frame the bench sends is checked for ArmingStatus,
@@ -458,7 +458,7 @@ TEST(Assign, Am32EscsSwappedAreAssignedSavedAndThenRunArmed) {
   EXPECT_LT(s.json["metrics"]["err_true_max_rad"].get<double>(), 0.012);
 }
 
-// The whole order is checked before anything is written (issue 29 item 13): an order whose
+// The whole order is checked before anything is written: an order whose
 // second node is no ESC (the IMU board) leaves the first ESC's parameter as it was, and no
 // value is reported read back.
 TEST(Assign, AnOrderWithANodeThatIsNoEscWritesNothing) {

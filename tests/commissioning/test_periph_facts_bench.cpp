@@ -133,8 +133,8 @@ TEST(PeriphFacts, NodesListsTheImuBoardsSensorBroadcastsByName) {
     EXPECT_NE(text.out.find(name), std::string::npos) << text.out;
 }
 
-// A type heard once in a short listen has no rate: `nodes` says so instead of "0.0 Hz (1)"
-// (issue 29 item 18). The boards are powered already, so NodeStatus comes once a second from
+// A type heard once in a short listen has no rate: `nodes` says so instead of "0.0 Hz (1)".
+// The boards are powered already, so NodeStatus comes once a second from
 // the first second on.
 TEST(PeriphFacts, NodesGivesNoRateForATypeHeardOnce) {
   const auto keys = folder_keys(testing::fresh_dir("periph_once"), true);

@@ -1,4 +1,4 @@
-// docs/rig-setup.md, run (issue 14): every ```console block's commands in page order against the
+// docs/rig-setup.md, run: every ```console block's commands in page order against the
 // built-in emulator on its virtual clock, in one scratch folder and $HOME, each checked for its
 // exit status and the output lines the page shows (the convention: doc_commands.hpp and the
 // page's "How this page is tested"). Then the checker itself on small pages that break it.

@@ -254,7 +254,7 @@ TEST(AnonymousReassembly, SingleFrameAllocationDecodedOthersCounted) {
   EXPECT_EQ(rx.push(to_frame({0x1E6F5D00, "55101112131415a0"})).reject, RxReject::kAnonymous);
   EXPECT_EQ(rx.push(to_frame({0x1E6F5E00, "0102c0"})).reject, RxReject::kAnonymous);
   EXPECT_EQ(rx.counters().anonymous, 2U);
-  // The bench's four types only: anonymous frames are rejected as before.
+  // The bench's four types only: anonymous frames are rejected, as above.
   const auto four = bench_data_types();
   Reassembler old(four);
   EXPECT_EQ(old.push(to_frame({0x1E6F5D00, "55101112131415c0"})).reject, RxReject::kAnonymous);

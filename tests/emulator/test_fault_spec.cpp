@@ -34,7 +34,7 @@ TEST(FaultSpec, MalformedSpecsAreRefusedWithTheAcceptedForms) {
   }
 }
 
-// Magnitudes are bounded, the range in the message, numbers printed as given (issue 18 row 5);
+// Magnitudes are bounded, the range in the message, numbers printed as given;
 // a known fault without its arguments says what it takes.
 TEST(FaultSpec, MagnitudesAreBoundedAndMissingArgumentsNamed) {
   for (const auto& [bad, fragment] :

@@ -850,7 +850,7 @@ TEST(FirmwareNodes, FaultSpecsParse) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Issue 28: boards that stay powered, the AP_Periph quirk, the 2025 firmware facts.
+// Boards that stay powered, the AP_Periph quirk, the 2025 firmware facts.
 
 constexpr std::uint64_t kWallUs = 1'750'000'000'000'000ULL;  // a Unix time in 2025
 

@@ -1,4 +1,4 @@
-// Bus faults beyond the monitors' own (issue 7), in-process bus on the virtual clock: a flood
+// Bus faults beyond the monitors' own, in-process bus on the virtual clock: a flood
 // from a foreign node ID (counted, ignored, session unaffected), frames with a wrong DLC
 // (counted), a babbling node at full bus load (the bench aborts, the motors stop), and the new
 // fault specs. The in-process bus has no error states, hence no bus-off: that case is covered on
@@ -67,7 +67,7 @@ TEST(BusFaults, AForeignNodeFloodIsCountedIgnoredAndChangesNothing) {
   EXPECT_EQ(s.json["outcome"], "completed");
   const auto& rx = s.json["counters"]["rx"];
   // The bench takes every node's NodeStatus (its node registry), so the flood is not filtered
-  // by source any more: ~200 Hz of RawIMU counted as foreign and ignored, of ESC Status counted
+  // by source: ~200 Hz of RawIMU counted as foreign and ignored, of ESC Status counted
   // as unexpected and ignored; node 77's critical health is in no role, so nothing aborts.
   EXPECT_EQ(rx["source_filtered"], 0);
   EXPECT_GT(s.json["dronecan"]["counters"]["foreign_messages"].get<double>(), 8 * 200 * 0.9);

@@ -1,4 +1,4 @@
-// Every config error names its key (issue 7): for every key of config_key_names(), a value of
+// Every config error names its key: for every key of config_key_names(), a value of
 // the wrong type and values out of the range that config_reference() advertises are refused by
 // apply_override with a ConfigError whose key() is that key and whose message names it; unknown
 // keys likewise; and every inconsistent pair of validate() names the key(s) it is about.
@@ -294,7 +294,7 @@ TEST(ConfigErrors, EveryInconsistentPairNamesItsKeys) {
   }
 }
 
-// A key renamed to say what it is (issue 12) is still read by its old name, in a file and in
+// A key renamed to say what it is is still read by its old name, in a file and in
 // --set, with one warning naming the new name; the effective config uses the new name only;
 // old and new name together are refused naming both.
 struct Renamed {

@@ -1,4 +1,4 @@
-# Fuzzing (issue 7). Always: the replay test (gcc or clang), which runs the seed corpus and every
+# Fuzzing. Always: the replay test (gcc or clang), which runs the seed corpus and every
 # crash reproducer through the fuzz entry points. With -DAXISBENCH_FUZZ=ON (clang only, together
 # with -DAXISBENCH_SANITIZE=ON for ASan+UBSan): one libFuzzer executable per target,
 # fuzz_<target>, and the parsing libraries instrumented for coverage. scripts/fuzz.sh does both.

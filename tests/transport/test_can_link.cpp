@@ -1,4 +1,4 @@
-// The SocketCAN interface checks (issue 14): RTM_NEWLINK replies built here byte by byte as the
+// The SocketCAN interface checks: RTM_NEWLINK replies built here byte by byte as the
 // kernel lays them out (struct nlmsghdr, struct ifinfomsg, rtattrs 4-byte aligned, IFLA_LINKINFO
 // nesting IFLA_INFO_KIND and IFLA_INFO_DATA with struct can_bittiming), parsed and judged; cut
 // and corrupted replies counted or refused, never read past the end (each parse gets a buffer

@@ -2,7 +2,7 @@
 // stage, scripts/vcan-vm.sh; never registered with the host's CTest, never skipped):
 // open/bind/filters, send and receive with kernel timestamps, error frames into counters and
 // bus states, a flood into a rate-limited tx queue handled and counted, plant-emulator
-// serving a bench node, and the interface checks (issue 14: vcan accepted as virtual, a down
+// serving a bench node, and the interface checks (vcan accepted as virtual, a down
 // or missing interface refused with the command that fixes it).
 //
 // Interfaces: $AXISBENCH_VCAN (default vcan0, plain), $AXISBENCH_VCAN_TBF (default vcan1,

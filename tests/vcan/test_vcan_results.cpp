@@ -6,7 +6,7 @@
 //    zero rejected frames (frames of a transfer already under way when the log began are
 //    truncation, counted apart);
 //  - dryrun: without --arm no non-zero RawCommand ever appears in can.log; its session.json
-//    names vcan0 as virtual CAN (the interface check, issue 14);
+//    names vcan0 as virtual CAN (the interface check);
 //  - am32-*: the am32 rig commissioned over vcan0: `nodes` lists its three nodes in their roles,
 //    `param set` + `save` + `restart` of ESC 0's TELEM_RATE survives the reboot, then an armed
 //    square wave completes and tracks, ESC 0 reporting at its new rate;
@@ -177,7 +177,7 @@ TEST(VcanSession, Am32RigCommissionedWithNodesAndParamThenRunsArmed) {
   EXPECT_NEAR(rate_hz(31), 25.0, 2.5);
 }
 
-// The day-one path (vcan-session-tests.sh, issue 28): one plant-emulator up for every command,
+// The day-one path (vcan-session-tests.sh): one plant-emulator up for every command,
 // no power cycle, nothing refused.
 TEST(VcanSession, DayOnePathOnPoweredBoardsNeedsNoPowerCycle) {
   ASSERT_EQ(exit_status("dayone-factory"), kExitOk) << text_of("dayone-factory.err");

@@ -393,7 +393,7 @@ class AnnouncedLiveView final : public SessionWatcher {
   bool announced_ = false;
 };
 
-// --live [ADDR:]PORT (issue 17, bench/live/): the server listens before anything else is set
+// --live [ADDR:]PORT (bench/live/): the server listens before anything else is set
 // up, so a bad address or a port in use is refused (exit 2) before the session starts; its
 // console line waits for the session (AnnouncedLiveView).
 std::unique_ptr<SessionWatcher> start_live(const std::vector<CLI::Option*>& given,
@@ -999,7 +999,7 @@ int run_cli(int argc, char** argv) {
   design->add_flag("--json", design_json_out, "Print design.json instead of the table");
   design->add_flag("--no-figures", design_no_figures, "Skip the PNG figures (no python3 needed)");
 
-  // Commissioning (issue 14): the nodes on the bus and their parameters. Nothing spins.
+  // Commissioning: the nodes on the bus and their parameters. Nothing spins.
   const auto add_commissioning = [](CLI::App& sub, CommissioningCli& c, const char* json_help) {
     sub.add_option("--config", c.common.config_file, "TOML config file")->check(CLI::ExistingFile);
     sub.add_option("--set", c.common.overrides, "Override a config key")->take_all();

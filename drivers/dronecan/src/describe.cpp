@@ -656,7 +656,7 @@ std::string summary_text(const LogDecodeResult& r) {
   out += "lines " + std::to_string(r.lines) + ", frames " + std::to_string(r.frames) +
          ", malformed lines " + std::to_string(std::max(r.malformed_lines, r.log_errors.size())) +
          (r.gave_up ? " (stopped reading: no frame parsed)" : "") + "\n";
-  // Only when there are any, so a bench-only log reads as before.
+  // Only when there are any: a log of the bench's own traffic has no service line.
   const std::uint64_t service = r.counters.service_requests + r.counters.service_responses;
   const std::string kinds =
       service + r.counters.anonymous_transfers == 0

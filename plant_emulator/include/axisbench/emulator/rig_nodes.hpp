@@ -1,7 +1,7 @@
 #pragma once
 // The emulated rig on the bus: the IMU node and the ESC nodes, so that the bench sees the
 // same DroneCAN traffic as from the real rig. Three profiles (emulator.profile):
-//  - static: the bench's own assumptions, as before issue 13: configured node IDs, one node per
+//  - static: the bench's own assumptions, no firmware's: configured node IDs, one node per
 //    ESC that spins on any RawCommand (negative values clamped, can.esc_command_timeout_s
 //    watchdog) and publishes Status at can.esc_status_hz, RawIMU with its timestamp and
 //    latest rate, NodeStatus at can.node_status_hz from every node.
@@ -176,7 +176,7 @@ struct RigNodesCounters {
 class EmulatedRigNodes {
  public:
   /// `rig` and `bus` must outlive the nodes. `start_us` is the bus time of session time 0.
-  /// With options.profile kStatic the nodes behave exactly as before the profiles existed.
+  /// With options.profile kStatic the nodes are the static profile above.
   /// The firmware profiles use params.bench_node_id, ids, esc_count, esc_indices (the rig comes
   /// commissioned: OUTn_FUNCTION / ESC_INDEX set to them) and imu_rate_hz; the node IDs are
   /// allocated, the rates, priorities and timeouts are the firmware's. Throws
@@ -251,7 +251,7 @@ class EmulatedRigNodes {
   std::uint64_t start_us_;
   std::array<dronecan::DataType, 4> types_;
   dronecan::Reassembler reassembler_;
-  // Kept between calls: on the stack they were cleared on every receive and send.
+  // Kept between calls: on the stack they would be cleared on every receive and send.
   std::array<can::CanFrame, 64> rx_frames_{};
   std::array<can::CanFrame, 24> tx_frames_{};
   dronecan::Transmitter imu_tx_;

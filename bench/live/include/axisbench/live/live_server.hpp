@@ -1,5 +1,5 @@
 #pragma once
-// The live view (`--live [ADDR:]PORT`, issue 17): a session watched, and stopped, from a
+// The live view (`--live [ADDR:]PORT`): a session watched, and stopped, from a
 // browser. One HTTP + WebSocket server (Boost.Beast) on a HelperThread of its own:
 //
 //   GET  /             the page (HTML, JS and CSS built into the binary), with this session's

@@ -1,5 +1,5 @@
 #pragma once
-// Commissioning a rig (issue 14): what `axisbench nodes`, `axisbench param` and
+// Commissioning a rig: what `axisbench nodes`, `axisbench param` and
 // `axisbench nodes --assign` do, without printing (bench/cli prints the results).
 //
 // Each procedure opens the bus (the rig on a SocketCAN interface, or the built-in emulator on

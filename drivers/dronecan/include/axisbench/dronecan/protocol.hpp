@@ -1,4 +1,4 @@
-// The DroneCAN protocol-level types a rig node needs beyond the bench's four messages (issue 13):
+// The DroneCAN protocol-level types a rig node needs beyond the bench's four messages:
 // node-ID allocation, node info, parameters, restart, and the arming/safety broadcasts.
 // Layouts as the public DSDL (github.com/dronecan/DSDL) defines them; signatures and maximum
 // sizes as pydronecan computes them from those definitions (see tests/dronecan/test_protocol.cpp

@@ -93,8 +93,8 @@ struct RxCounters {
   // Transfers abandoned before their last frame.
   std::uint64_t timeout = 0;      ///< Session idle beyond the timeout with a transfer in progress.
   std::uint64_t interrupted = 0;  ///< A new start frame replaced a transfer in progress.
-  // Added with service transfers (issue 13); kept after the older counters so named() keeps
-  // its first 19 entries in place.
+  // Service transfers and anonymous ones: after the message counters, which named() lists
+  // first (its first 19 entries).
   std::uint64_t other_destination = 0;
   std::uint64_t unknown_service = 0;
   std::uint64_t anonymous_transfers = 0;  ///< Delivered anonymous transfers (also in transfers).

@@ -151,7 +151,7 @@ namespace detail {
 // n zero bytes; kCrcTables[0] is the classic byte-at-a-time table. The CRC is linear, so four
 // bytes b0..b3 fold into a 16-bit register c as
 //   c' = T3[(c >> 8) ^ b0] ^ T2[(c & 0xFF) ^ b1] ^ T1[b2] ^ T0[b3],
-// four independent loads instead of a chain of four dependent ones (the byte loop was ~13 % of
+// four independent loads instead of a chain of four dependent ones (a byte loop takes ~13 % of
 // a simulated session: every RawIMU is split and reassembled with its CRC).
 constexpr std::array<std::array<std::uint16_t, 256>, 4> make_crc_tables() noexcept {
   std::array<std::array<std::uint16_t, 256>, 4> t{};

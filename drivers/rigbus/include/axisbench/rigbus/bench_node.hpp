@@ -3,7 +3,7 @@
 // ESC Status into per-ESC telemetry, NodeStatus into node liveness) and sends the RawCommand.
 // RawIMU and ESC Status from node IDs not in the configuration are counted and ignored.
 //
-// It is also a full node for the rest of the bus (issue 13): the dynamic node-ID allocator on
+// It is also a full node for the rest of the bus: the dynamic node-ID allocator on
 // anonymous Allocation frames (answers broadcast from the bench's ID), a registry of every
 // node seen (NodeDirectory), GetNodeInfo answered about itself and asked once of every node,
 // and bad input (a unique ID changing mid-exchange, a response from the wrong node, a service
@@ -57,7 +57,7 @@ struct BenchNodeCounters {
   std::uint64_t commands_sent = 0;
   std::uint64_t command_tx_failures = 0;  ///< RawCommand transfers with a frame not sent
   std::uint64_t frames_sent = 0;
-  // Issue 13: the node's other traffic and its bad input.
+  // The node's other traffic and its bad input.
   std::uint64_t foreign_messages = 0;     ///< RawIMU from a node that is not the IMU
   std::uint64_t allocation_requests = 0;  ///< Anonymous Allocation messages received
   std::uint64_t allocation_held = 0;      ///< Of those, dropped while discovery was running
@@ -76,7 +76,7 @@ struct BenchNodeCounters {
   /// allocatee's request). Known behaviour: counted here, not reported as bad input.
   std::uint64_t node_info_after_allocation = 0;
   std::uint64_t role_moves = 0;  ///< Times a bound role was put on another node ID
-  // Issue 14: the operator's service calls (start_call).
+  // The operator's service calls (start_call).
   std::uint64_t calls_started = 0;     ///< Requests sent whole and waited on
   std::uint64_t calls_answered = 0;    ///< Of those, answered in time
   std::uint64_t calls_unanswered = 0;  ///< Of those, timed out
@@ -251,8 +251,8 @@ class BenchNode {
   bool polled_ = false;
   std::uint64_t last_discovery_us_ = 0;
   dronecan::Transmitter transmitter_;
-  // Frame buffers kept between calls: built on the stack they were cleared on every poll and
-  // send, the largest cost of the in-process bus in a simulation.
+  // Frame buffers kept between calls: built on the stack they would be cleared on every poll
+  // and send, the largest cost of the in-process bus in a simulation.
   std::array<can::CanFrame, 64> rx_frames_{};
   std::array<can::CanFrame, 24> tx_frames_{};  // the bench's largest transfer: its node info
   std::array<EscTelemetry, devices::kMaxMotors> escs_{};

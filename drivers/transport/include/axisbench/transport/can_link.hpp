@@ -1,5 +1,5 @@
 #pragma once
-// What the kernel says about a SocketCAN interface before the bench uses it (issue 14): does
+// What the kernel says about a SocketCAN interface before the bench uses it: does
 // it exist, is it up, is it CAN at all (ARPHRD_CAN; IFLA_INFO_KIND "can", "vcan", ...), and, for
 // a real controller, its bit timing, restart-ms and tx queue length, from rtnetlink.
 //
