@@ -1,4 +1,4 @@
-// Bad input is refused before anything spins (issue 18, rows 3-7, 11, 12 and the smaller ones):
+// Bad input is refused before anything spins:
 // the command line entry run_cli, in-process, with every refusal asserted by its exit status
 // (2), the words of its message, and the absence of a session folder.
 
@@ -102,7 +102,7 @@ const std::string kVc = "--virtual-clock";
 // A port of 127.0.0.1 this process listens on as long as it runs (the socket is kept open on
 // purpose), for --live to find in use.
 std::string held_port() {
-  static const std::string port = [] {
+  static const std::string kPort = [] {
     const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
     sockaddr_in a{};
     a.sin_family = AF_INET;
@@ -113,10 +113,10 @@ std::string held_port() {
       return std::string("0");
     return std::to_string(ntohs(a.sin_port));
   }();
-  return port;
+  return kPort;
 }
 
-// --live (issue 17): a bad port, an address that is not an IP literal or not this machine's, a
+// --live: a bad port, an address that is not an IP literal or not this machine's, a
 // port in use: refused with the reason before any folder, before anything spins.
 INSTANTIATE_TEST_SUITE_P(
     LiveView, Refused,
@@ -147,7 +147,7 @@ std::string not_a_session_folder() {
   return dir.string();
 }
 
-// report --serve (issue 17): a folder that is not a session's, the --live rules for the
+// report --serve: a folder that is not a session's, the --live rules for the
 // endpoint (named --serve), and the options that write, which --serve never does.
 INSTANTIATE_TEST_SUITE_P(
     ReportServe, Refused,
@@ -593,7 +593,7 @@ TEST(CliInput, OnAColdBusChecksTooLongForTheLoopEndTheSessionBeforeArming) {
   EXPECT_GT(j2["metrics"]["closed_loop_steps"].get<std::uint64_t>(), 0u);
 }
 
-// Issue 12: an old key name still works from the command line and from a file, warns once on
+// An old key name still works from the command line and from a file, warns once on
 // stderr and once in session.log naming the new name; the effective config and session.json
 // use the new names only; old and new together are refused naming both.
 std::size_t count_of(const std::string& text, const std::string& what) {
@@ -602,7 +602,7 @@ std::size_t count_of(const std::string& text, const std::string& what) {
   return n;
 }
 
-// --live (issue 17): the console line with the page's address and stop token comes when the
+// --live: the console line with the page's address and stop token comes when the
 // session starts, so a command refused before that prints its error alone (the server listened
 // meanwhile: a port in use is still refused first, above); a session that starts prints it once.
 TEST(CliInput, TheLiveViewLineComesOnlyWithASession) {

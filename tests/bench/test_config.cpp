@@ -281,9 +281,11 @@ TEST(Config, StepCountedSafetyKeysAreRefusedWithTheirBudgetInSeconds) {
         std::tuple{"safety.max_consecutive_tx_failures", "safety.tx_failure_budget_s", 60,
                    "0.06"}}) {
     Config c;
+    // Formatted out here: clang before 16 cannot capture a structured binding in a lambda.
+    const std::string old_setting = fmt::format("{}={}", old_key, steps);
     expect_config_error(
         [&] {
-          apply_overrides(c, {"control.step_s=0.001", fmt::format("{}={}", old_key, steps)});
+          apply_overrides(c, {"control.step_s=0.001", old_setting});
         },
         old_key, {new_key, "in seconds", fmt::format("{} = {}", new_key, at_1ms).c_str()});
     const std::string leaf = std::string(old_key).substr(7);

@@ -74,7 +74,7 @@ TEST(Identify, SessionOnTheEmulatedRigWritesEstimatesAndAPlanTuneAccepts) {
 // (inertia, pole, viscous and Coulomb friction).
 struct RigCase {
   double inertia, pole;
-  std::uint64_t seed;
+  std::int64_t seed;  // as session.seed
 };
 
 class IdentifyRig : public ::testing::TestWithParam<RigCase> {};

@@ -41,7 +41,7 @@ namespace asio = boost::asio;
 namespace beast = boost::beast;
 namespace http = beast::http;
 namespace websocket = beast::websocket;
-using tcp = asio::ip::tcp;
+using Tcp = asio::ip::tcp;
 
 struct Reply {
   int status = 0;
@@ -56,7 +56,7 @@ Reply request(std::uint16_t port, http::verb verb, const std::string& target,
               const std::map<std::string, std::string>& headers = {},
               const std::string& host = "") {
   asio::io_context ioc;
-  tcp::socket socket(ioc);
+  Tcp::socket socket(ioc);
   socket.connect({asio::ip::make_address("127.0.0.1"), port});
   http::request<http::string_body> req{verb, target, 11};
   req.set(http::field::host, host.empty() ? fmt::format("127.0.0.1:{}", port) : host);
@@ -325,11 +325,11 @@ class StreamClient {
     ws_.read(buffer);
     return {beast::buffers_to_string(buffer.data()), ws_.got_text()};
   }
-  websocket::stream<tcp::socket>& ws() { return ws_; }
+  websocket::stream<Tcp::socket>& ws() { return ws_; }
 
  private:
   asio::io_context ioc_;
-  websocket::stream<tcp::socket> ws_;
+  websocket::stream<Tcp::socket> ws_;
 };
 
 void wait_for_clients(const LiveServer& server, std::uint64_t n) {
@@ -652,9 +652,9 @@ TEST(LiveServer, AStalledClientCostsTheLoopNothing) {
   LiveServer server(lo, signals);
   // A client that asks for every row, then never reads: its socket buffers fill, then its queue.
   asio::io_context ioc;
-  websocket::stream<tcp::socket> stalled(ioc);
+  websocket::stream<Tcp::socket> stalled(ioc);
   auto& socket = beast::get_lowest_layer(stalled);
-  socket.open(tcp::v4());
+  socket.open(Tcp::v4());
   socket.set_option(asio::socket_base::receive_buffer_size(4096));
   socket.connect({asio::ip::make_address("127.0.0.1"), server.port()});
   stalled.handshake(fmt::format("127.0.0.1:{}", server.port()), "/api/stream?rate=100000");

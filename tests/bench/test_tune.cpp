@@ -14,7 +14,7 @@
 namespace axisbench::bench {
 namespace {
 
-const char* kManoeuvre = R"(
+const char* const kManoeuvre = R"(
 [manoeuvre]
 profile = "square:low=0,high=0.1,period=4"
 duration_s = 8.0

@@ -212,6 +212,8 @@ const std::vector<Documented>& commands() {
        "a benchmark: timings of the machine, not behaviour"},
       {"README.md", "scripts/format.sh [--fix]", "", "",
        "clang-format over every source (about 45 s here): scripts/test.sh checks it"},
+      {"README.md", "scripts/clang-tidy.sh [--changed BASE]", "", "",
+       "clang-tidy over the build's sources (minutes): a stage of .ci/run"},
       {"README.md", "scripts/cross-arm64.sh", "", "",
        "root (multiarch packages), an arm64 build and its tests under qemu (6-18 min)"},
       // docs/design.md.
@@ -358,8 +360,10 @@ std::vector<std::string> listing_problems(
     const std::vector<Documented>& listed) {
   std::vector<std::string> problems;
   std::set<std::string> seen;
-  for (const auto& [page, text] : texts) {
-    for (const auto& f : page_commands(text)) {
+  for (const auto& page_text : texts) {
+    // Not a structured binding: clang before 16 cannot capture one in the lambda below.
+    const std::string& page = page_text.first;
+    for (const auto& f : page_commands(page_text.second)) {
       const auto entries = std::count_if(listed.begin(), listed.end(), [&](const Documented& c) {
         return page == c.page && f.key == joined_words(c.shown);
       });

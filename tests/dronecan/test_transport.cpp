@@ -69,9 +69,9 @@ TEST(TailByte, Layout) {
 }
 
 TEST(Crc, CcittFalseCheckValue) {
-  constexpr std::array<std::uint8_t, 9> check{'1', '2', '3', '4', '5', '6', '7', '8', '9'};
-  EXPECT_EQ(crc16_add(kCrcInitial, check), 0x29B1);  // the catalogued CRC-16/CCITT-FALSE check
-  static_assert(crc16_add(kCrcInitial, check) == 0x29B1);  // and the same at compile time
+  constexpr std::array<std::uint8_t, 9> kCheck{'1', '2', '3', '4', '5', '6', '7', '8', '9'};
+  EXPECT_EQ(crc16_add(kCrcInitial, kCheck), 0x29B1);  // the catalogued CRC-16/CCITT-FALSE check
+  static_assert(crc16_add(kCrcInitial, kCheck) == 0x29B1);  // and the same at compile time
 }
 
 // The definition, bit by bit (CRC-16/CCITT-FALSE: poly 0x1021, MSB first, no reflection):
@@ -138,7 +138,7 @@ struct GoldenTransfer {
 
 // pydronecan to_frames() == libcanard canardBroadcast() for each (see the file header).
 const std::vector<GoldenTransfer>& golden_transfers() {
-  static const std::vector<GoldenTransfer> k = {
+  static const std::vector<GoldenTransfer> kGolden = {
       {"NodeStatus",
        NodeStatus::kType,
        16,
@@ -204,7 +204,7 @@ const std::vector<GoldenTransfer>& golden_transfers() {
         {0x1003EB3C, "1f211f211f250032"},
         {0x1003EB3C, "380038003c52"}}},
   };
-  return k;
+  return kGolden;
 }
 
 TEST(Split, GoldenFramesFromPayloads) {

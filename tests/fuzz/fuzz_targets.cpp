@@ -136,11 +136,11 @@ int dronecan_frames(const std::uint8_t* data, std::size_t size) {
   // First byte: bit 0 a source filter, bit 1 the reassembler is node 42 (services to it are
   // taken), bit 2 promiscuous. Allocation transfers also go through an allocation server and a
   // client, service responses through a call table.
-  static const auto types = fuzz_data_types();
+  static const auto kTypes = fuzz_data_types();
   dronecan::ReassemblerConfig config{2'000'000, 4};
   if (size > 0 && (data[0] & 2U)) config.local_node = 42;
   if (size > 0 && (data[0] & 4U)) config.promiscuous = true;
-  dronecan::Reassembler rx(types, config);
+  dronecan::Reassembler rx(kTypes, config);
   dronecan::AllocationServerConfig server_config;
   server_config.own_node_id = 42;
   server_config.static_nodes.set(20).set(30);

@@ -171,7 +171,7 @@ struct Fixture {
     for (auto& f : fakes) f->step(now);
     node->poll(now);
     if (now % 1'000'000 == 0) node->send_node_status(now, 0, 0);
-    raw_end->receive(sink_);  // the raw endpoint only sends
+    raw_end->receive(sink);  // the raw endpoint only sends
   }
   // Runs until `done()` or `limit_s` of bus time; returns whether done.
   template <class Done>
@@ -202,7 +202,7 @@ struct Fixture {
                        [&](const auto& e) { return e.kind == kind && e.node_id == node_id; });
   }
   void send_raw(const can::CanFrame& f) { ASSERT_EQ(raw_end->send(f), transport::TxStatus::kOk); }
-  std::array<can::CanFrame, 64> sink_{};
+  std::array<can::CanFrame, 64> sink{};
 };
 
 TEST(BenchNodeBus, TwoAnonymousNodesAreAllocatedAndKnownFromAColdBus) {

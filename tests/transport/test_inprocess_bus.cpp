@@ -151,7 +151,7 @@ TEST(InProcessBus, ADetachedEndpointReceivesNothingAndOthersGoOn) {
 class BlockingClock {
  public:
   std::uint64_t now() {
-    if (block_this_thread_) {
+    if (block_this_thread) {
       std::unique_lock lock(mutex_);
       ++blocked_;
       changed_.notify_all();
@@ -169,7 +169,7 @@ class BlockingClock {
     changed_.notify_all();
   }
   void advance(std::uint64_t us) { now_ += us; }
-  static thread_local bool block_this_thread_;
+  static thread_local bool block_this_thread;
 
  private:
   std::atomic<std::uint64_t> now_{1000};
@@ -178,7 +178,7 @@ class BlockingClock {
   int blocked_ = 0;
   bool released_ = false;
 };
-thread_local bool BlockingClock::block_this_thread_ = false;
+thread_local bool BlockingClock::block_this_thread = false;
 
 void bench_side_goes_on_while_rig_is_stopped_in(bool rig_in_send) {
   BlockingClock clock;
@@ -189,7 +189,7 @@ void bench_side_goes_on_while_rig_is_stopped_in(bool rig_in_send) {
   ASSERT_EQ(rig->send(frame(9)), TxStatus::kOk);  // one frame for the bench to receive
   std::size_t rig_got = 0;                        // what the stopped receive() takes once released
   std::thread rig_thread([&] {
-    BlockingClock::block_this_thread_ = true;
+    BlockingClock::block_this_thread = true;
     std::array<can::CanFrame, 4> out;
     if (rig_in_send) {
       rig->send(frame(10));

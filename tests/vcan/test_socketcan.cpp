@@ -71,7 +71,11 @@ int raw_socket(const std::string& iface) {
   sockaddr_can addr{};
   addr.can_family = AF_CAN;
   addr.can_ifindex = static_cast<int>(if_nametoindex(iface.c_str()));
-  ::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr);
+  // -1 when it cannot be bound (the caller asserts a socket): unbound, its writes would fail.
+  if (fd >= 0 && ::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    ::close(fd);
+    return -1;
+  }
   return fd;
 }
 

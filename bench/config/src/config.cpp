@@ -883,13 +883,13 @@ void apply_overrides(Config& config, const std::vector<std::string>& assignments
 }
 
 const std::vector<RenamedKey>& renamed_config_keys() {
-  static const std::vector<RenamedKey> renamed{
+  static const std::vector<RenamedKey> kRenamed{
       {"can.esc_timeout_s", "can.esc_command_timeout_s"},
       {"safety.esc_timeout_s", "safety.esc_silence_timeout_s"},
       {"safety.imu_timeout_s", "safety.imu_silence_timeout_s"},
       {"session.status_hz", "session.status_line_hz"},
   };
-  return renamed;
+  return kRenamed;
 }
 
 void validate(const Config& c) {

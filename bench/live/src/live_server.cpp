@@ -39,7 +39,7 @@ namespace asio = boost::asio;
 namespace beast = boost::beast;
 namespace http = beast::http;
 namespace websocket = beast::websocket;
-using tcp = asio::ip::tcp;
+using Tcp = asio::ip::tcp;
 
 namespace {
 
@@ -372,7 +372,7 @@ struct LiveServer::Impl {
   // Declared after the state above: destroying `ioc` destroys the connections still pending,
   // which count themselves out of `connections`.
   asio::io_context ioc{1};
-  tcp::acceptor acceptor;
+  Tcp::acceptor acceptor;
   asio::steady_timer drain_timer;
   asio::executor_work_guard<asio::io_context::executor_type> work;
   HelperThread thread;  // last: joined before anything it uses goes
@@ -382,7 +382,7 @@ struct LiveServer::Impl {
 // slow reader is bounded by client_queue_bytes.
 class WsClient : public std::enable_shared_from_this<WsClient> {
  public:
-  WsClient(tcp::socket socket, LiveServer::Impl& server, double rate_hz, StreamForm form)
+  WsClient(Tcp::socket socket, LiveServer::Impl& server, double rate_hz, StreamForm form)
       : ws_(std::move(socket)), server_(server), rate_hz_(rate_hz), form_(form) {}
   ~WsClient() { --server_.connections; }
 
@@ -556,7 +556,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
 // One HTTP connection: requests answered in turn (keep-alive), or handed over to a WsClient.
 class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
  public:
-  HttpConnection(tcp::socket socket, LiveServer::Impl& server)
+  HttpConnection(Tcp::socket socket, LiveServer::Impl& server)
       : stream_(std::move(socket)), server_(server) {}
   ~HttpConnection() {
     if (registered_) server_.http_connections.erase(slot_);
@@ -578,7 +578,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   void evict() {
     evicted_ = true;
     beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+    stream_.socket().shutdown(Tcp::socket::shutdown_both, ignored);
     stream_.socket().close(ignored);
   }
 
@@ -672,7 +672,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
 
   void shutdown() {
     beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+    stream_.socket().shutdown(Tcp::socket::shutdown_send, ignored);
   }
 
   beast::tcp_stream stream_;
@@ -750,7 +750,7 @@ void LiveServer::Impl::listen() {
         options.report_dirs.empty() ? "--live" : "report --serve", name, what, ec.message()));
   };
   if (ec) fail("parse the address");
-  const tcp::endpoint endpoint(address, e.port);
+  const Tcp::endpoint endpoint(address, e.port);
   acceptor.open(endpoint.protocol(), ec);
   if (ec) fail("open a socket");
   // Without this a port held by a closed session's TIME_WAIT connections is refused for a
@@ -765,7 +765,7 @@ void LiveServer::Impl::listen() {
 }
 
 void LiveServer::Impl::accept() {
-  acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
+  acceptor.async_accept([this](beast::error_code ec, Tcp::socket socket) {
     if (ec == asio::error::operation_aborted) return;
     if (!ec) {
       // At the cap the oldest HTTP connection makes room (it is counted out when its aborted

@@ -64,10 +64,10 @@ std::string link_target(const std::string& target, std::string_view file_prefix)
 // One line's inline markup, on text already escaped (the markup characters are not escaped).
 std::string inline_html(std::string_view raw, std::string_view file_prefix) {
   std::string text = escape(raw);
-  static const std::regex image(R"(!\[([^\]]*)\]\(([^)\s]+)\))");
-  static const std::regex link(R"(\[([^\]]+)\]\(([^)\s]+)\))");
-  static const std::regex code("`([^`]+)`");
-  static const std::regex bold(R"(\*\*([^*]+)\*\*)");
+  static const std::regex kImage(R"(!\[([^\]]*)\]\(([^)\s]+)\))");
+  static const std::regex kLink(R"(\[([^\]]+)\]\(([^)\s]+)\))");
+  static const std::regex kCode("`([^`]+)`");
+  static const std::regex kBold(R"(\*\*([^*]+)\*\*)");
   auto replace = [&](const std::regex& re, auto&& make) {
     std::string out;
     auto begin = std::sregex_iterator(text.begin(), text.end(), re);
@@ -80,17 +80,17 @@ std::string inline_html(std::string_view raw, std::string_view file_prefix) {
     out.append(text, last);
     text = std::move(out);
   };
-  replace(image, [&](const std::smatch& m) {
+  replace(kImage, [&](const std::smatch& m) {
     const auto target = link_target(m[2].str(), file_prefix);
     return target.empty() ? m[0].str()
                           : fmt::format("<img src=\"{}\" alt=\"{}\">", target, m[1].str());
   });
-  replace(link, [&](const std::smatch& m) {
+  replace(kLink, [&](const std::smatch& m) {
     const auto target = link_target(m[2].str(), file_prefix);
     return target.empty() ? m[0].str() : fmt::format("<a href=\"{}\">{}</a>", target, m[1].str());
   });
-  replace(code, [](const std::smatch& m) { return "<code>" + m[1].str() + "</code>"; });
-  replace(bold, [](const std::smatch& m) { return "<b>" + m[1].str() + "</b>"; });
+  replace(kCode, [](const std::smatch& m) { return "<code>" + m[1].str() + "</code>"; });
+  replace(kBold, [](const std::smatch& m) { return "<b>" + m[1].str() + "</b>"; });
   return text;
 }
 

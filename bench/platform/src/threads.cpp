@@ -53,7 +53,7 @@ Registry& registry() {
 }
 
 // At start-up, before any thread can pin itself: the process's CPUs as it was started.
-[[maybe_unused]] const bool primed = (registry(), true);
+[[maybe_unused]] const bool kPrimed = (registry(), true);
 
 std::vector<int> to_list(const cpu_set_t& s) {
   std::vector<int> cpus;
@@ -136,7 +136,7 @@ HelperThread::HelperThread(const std::string& name, std::function<void()> body) 
   const int rc = pthread_create(&handle_, &attr, trampoline, start.get());
   pthread_attr_destroy(&attr);
   if (rc != 0) throw std::system_error(rc, std::generic_category(), "thread " + name);
-  start.release();  // the thread owns it now
+  static_cast<void>(start.release());  // the thread owns it now
   joinable_ = true;
   // Named from here, so that it has its name as soon as the constructor returns.
   pthread_setname_np(handle_, name.substr(0, 15).c_str());

@@ -183,9 +183,9 @@ void Console::close() {
 }
 
 void Recorder::run() {
-  using clock = std::chrono::steady_clock;
-  auto next_flush = clock::now() + std::chrono::duration<double>(options_.flush_interval_s);
-  auto next_status = clock::now();
+  using Clock = std::chrono::steady_clock;
+  auto next_flush = Clock::now() + std::chrono::duration<double>(options_.flush_interval_s);
+  auto next_status = Clock::now();
   // A terminal redraws the line in place at status_hz; a pipe or file gets one line a second.
   const auto status_period =
       std::chrono::duration<double>(console_.redraws() ? 1.0 / options_.status_hz : 1.0);
@@ -193,10 +193,10 @@ void Recorder::run() {
     const bool stopping = stop_requested_.load();
     const std::uint64_t sync_wanted = sync_requested_.load();
     const bool any = drain();
-    const auto now = clock::now();
+    const auto now = Clock::now();
     if (now >= next_flush || sync_wanted > sync_done_.load()) {
       flush_files();
-      next_flush = now + std::chrono::duration_cast<clock::duration>(
+      next_flush = now + std::chrono::duration_cast<Clock::duration>(
                              std::chrono::duration<double>(options_.flush_interval_s));
       if (sync_wanted > sync_done_.load()) {
         const std::lock_guard lock(sync_mutex_);
@@ -206,7 +206,7 @@ void Recorder::run() {
     }
     if (options_.status_line && have_row_ && now >= next_status) {
       console_.status(status_line_text(last_row_));
-      next_status = now + std::chrono::duration_cast<clock::duration>(status_period);
+      next_status = now + std::chrono::duration_cast<Clock::duration>(status_period);
     }
     if (!console_loss_logged_ && (!console_.status_ok() || !console_.events_ok())) {
       console_loss_logged_ = true;
