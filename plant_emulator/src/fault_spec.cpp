@@ -111,10 +111,10 @@ namespace {
 // "NAME@T" faults (imu-silence@T, ...) into `spec`; false for any other text.
 bool parse_time_only(std::string_view text, FaultSpec& spec) {
   for (const auto& [prefix, kind] :
-       {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::imu_silence},
-        std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::imu_stuck},
-        std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::imu_nan},
-        std::pair{std::string_view("power-cycle@"), FaultSpec::Kind::power_cycle}}) {
+       {std::pair{std::string_view("imu-silence@"), FaultSpec::Kind::kImuSilence},
+        std::pair{std::string_view("imu-stuck@"), FaultSpec::Kind::kImuStuck},
+        std::pair{std::string_view("imu-nan@"), FaultSpec::Kind::kImuNan},
+        std::pair{std::string_view("power-cycle@"), FaultSpec::Kind::kPowerCycle}}) {
     if (text.substr(0, prefix.size()) == prefix) {
       spec.kind = kind;
       parse_time(text, text.substr(prefix.size()), spec.at_s);
@@ -145,7 +145,7 @@ void parse_torque_fault(std::string_view text, std::string_view name, std::strin
   if (at == std::string_view::npos) refuse(text, "missing '@T'");
   if (!parse_torque(args.substr(0, at), spec.value)) refuse(text, bad_torque(args.substr(0, at)));
   const bool pulse = name == "torque-pulse";
-  spec.kind = pulse ? FaultSpec::Kind::torque_pulse : FaultSpec::Kind::torque_step;
+  spec.kind = pulse ? FaultSpec::Kind::kTorquePulse : FaultSpec::Kind::kTorqueStep;
   if (pulse) {
     parse_time_and_duration(text, args.substr(at + 1), true, spec);
   } else {
@@ -156,9 +156,9 @@ void parse_torque_fault(std::string_view text, std::string_view name, std::strin
 // node-restart:imu|esc@T, node-health:imu|esc:LEVEL@T.
 void parse_node_fault(std::string_view text, std::string_view name, std::string_view args,
                       FaultSpec& spec) {
-  spec.kind = name == "node-restart" ? FaultSpec::Kind::node_restart : FaultSpec::Kind::node_health;
+  spec.kind = name == "node-restart" ? FaultSpec::Kind::kNodeRestart : FaultSpec::Kind::kNodeHealth;
   std::string_view what = target_before_time(text, args, spec);
-  if (spec.kind == FaultSpec::Kind::node_health) {
+  if (spec.kind == FaultSpec::Kind::kNodeHealth) {
     const auto colon = what.find(':');
     if (colon == std::string_view::npos)
       refuse(text, "missing ':LEVEL' (warning, error or critical)");
@@ -186,7 +186,7 @@ void parse_node_fault(std::string_view text, std::string_view name, std::string_
 // gyro-noise:FACTOR, inertia:FACTOR.
 void parse_factor_fault(std::string_view text, std::string_view name, std::string_view args,
                         FaultSpec& spec) {
-  spec.kind = name == "inertia" ? FaultSpec::Kind::inertia : FaultSpec::Kind::gyro_noise;
+  spec.kind = name == "inertia" ? FaultSpec::Kind::kInertia : FaultSpec::Kind::kGyroNoise;
   if (!parse_number(args, spec.value) || !(spec.value >= kMinFaultFactor) ||
       !(spec.value <= kMaxFaultFactor)) {
     refuse(text, "bad factor '" + std::string(args) + "' (a number in " +
@@ -197,9 +197,9 @@ void parse_factor_fault(std::string_view text, std::string_view name, std::strin
 // drop:PROB, bad-crc:PROB, bad-dlc:PROB.
 void parse_probability_fault(std::string_view text, std::string_view name, std::string_view args,
                              FaultSpec& spec) {
-  spec.kind = name == "drop"      ? FaultSpec::Kind::drop
-              : name == "bad-crc" ? FaultSpec::Kind::bad_crc
-                                  : FaultSpec::Kind::bad_dlc;
+  spec.kind = name == "drop"      ? FaultSpec::Kind::kDrop
+              : name == "bad-crc" ? FaultSpec::Kind::kBadCrc
+                                  : FaultSpec::Kind::kBadDlc;
   if (!parse_number(args, spec.value) || spec.value < 0.0 || spec.value > 1.0) {
     refuse(text, "bad probability (0..1)");
   }
@@ -211,15 +211,15 @@ bool parse_with_arguments(std::string_view text, std::string_view name, std::str
   if (name == "torque-step" || name == "torque-pulse") {
     parse_torque_fault(text, name, args, spec);
   } else if (name == "imbalance") {
-    spec.kind = FaultSpec::Kind::imbalance;
+    spec.kind = FaultSpec::Kind::kImbalance;
     if (!parse_torque(args, spec.value)) refuse(text, bad_torque(args));
   } else if (name == "gyro-noise" || name == "inertia") {
     parse_factor_fault(text, name, args, spec);
   } else if (name == "esc-silence" || name == "esc-refuse") {
-    spec.kind = name == "esc-silence" ? FaultSpec::Kind::esc_silence : FaultSpec::Kind::esc_refuse;
+    spec.kind = name == "esc-silence" ? FaultSpec::Kind::kEscSilence : FaultSpec::Kind::kEscRefuse;
     parse_integer(text, target_before_time(text, args, spec), 0, 31, "ESC index", spec.value);
   } else if (name == "foreign-flood") {
-    spec.kind = FaultSpec::Kind::foreign_flood;
+    spec.kind = FaultSpec::Kind::kForeignFlood;
     parse_integer(text, target_before_time(text, args, spec), 1, 127, "node ID", spec.value);
   } else if (name == "node-restart" || name == "node-health") {
     parse_node_fault(text, name, args, spec);
@@ -243,7 +243,7 @@ FaultSpec parse_fault(std::string_view text) {
     refuse(text, "'" + std::string(text) + "' needs its arguments: " + form);
   }
   if (text.substr(0, 7) == "babble@") {
-    spec.kind = FaultSpec::Kind::babble;
+    spec.kind = FaultSpec::Kind::kBabble;
     parse_time_and_duration(text, text.substr(7), false, spec);
     return spec;
   }
@@ -259,11 +259,11 @@ FaultSpec parse_fault(std::string_view text) {
 
 bool is_bus_fault(FaultSpec::Kind kind) {
   switch (kind) {
-    case FaultSpec::Kind::torque_step:
-    case FaultSpec::Kind::torque_pulse:
-    case FaultSpec::Kind::imbalance:
-    case FaultSpec::Kind::gyro_noise:
-    case FaultSpec::Kind::inertia:
+    case FaultSpec::Kind::kTorqueStep:
+    case FaultSpec::Kind::kTorquePulse:
+    case FaultSpec::Kind::kImbalance:
+    case FaultSpec::Kind::kGyroNoise:
+    case FaultSpec::Kind::kInertia:
       return false;
     default:
       return true;
@@ -277,18 +277,18 @@ std::string_view bus_fault_names() {
 
 bool has_start_time(FaultSpec::Kind kind) {
   switch (kind) {
-    case FaultSpec::Kind::torque_step:
-    case FaultSpec::Kind::torque_pulse:
-    case FaultSpec::Kind::imu_silence:
-    case FaultSpec::Kind::imu_stuck:
-    case FaultSpec::Kind::imu_nan:
-    case FaultSpec::Kind::esc_silence:
-    case FaultSpec::Kind::foreign_flood:
-    case FaultSpec::Kind::babble:
-    case FaultSpec::Kind::node_restart:
-    case FaultSpec::Kind::node_health:
-    case FaultSpec::Kind::esc_refuse:
-    case FaultSpec::Kind::power_cycle:
+    case FaultSpec::Kind::kTorqueStep:
+    case FaultSpec::Kind::kTorquePulse:
+    case FaultSpec::Kind::kImuSilence:
+    case FaultSpec::Kind::kImuStuck:
+    case FaultSpec::Kind::kImuNan:
+    case FaultSpec::Kind::kEscSilence:
+    case FaultSpec::Kind::kForeignFlood:
+    case FaultSpec::Kind::kBabble:
+    case FaultSpec::Kind::kNodeRestart:
+    case FaultSpec::Kind::kNodeHealth:
+    case FaultSpec::Kind::kEscRefuse:
+    case FaultSpec::Kind::kPowerCycle:
       return true;
     default:
       return false;
@@ -306,46 +306,46 @@ std::size_t node_target(const FaultSpec& f) { return f.value == FaultSpec::kTarg
 void apply_bus_fault(const FaultSpec& f, BusFaults& bus) {
   const auto index = static_cast<std::size_t>(f.value);  // ESC index (esc-* faults)
   switch (f.kind) {
-    case FaultSpec::Kind::imu_silence:
+    case FaultSpec::Kind::kImuSilence:
       earliest(bus.imu_silence_at_s, f.at_s);
       break;
-    case FaultSpec::Kind::imu_stuck:
+    case FaultSpec::Kind::kImuStuck:
       earliest(bus.imu_stuck_at_s, f.at_s);
       break;
-    case FaultSpec::Kind::imu_nan:
+    case FaultSpec::Kind::kImuNan:
       earliest(bus.imu_nan_at_s, f.at_s);
       break;
-    case FaultSpec::Kind::esc_silence:
+    case FaultSpec::Kind::kEscSilence:
       earliest(bus.esc_silence_at_s[index], f.at_s);
       break;
-    case FaultSpec::Kind::esc_refuse:
+    case FaultSpec::Kind::kEscRefuse:
       earliest(bus.esc_refuse_at_s[index], f.at_s);
       break;
-    case FaultSpec::Kind::power_cycle:
+    case FaultSpec::Kind::kPowerCycle:
       earliest(bus.power_cycle_at_s, f.at_s);
       break;
-    case FaultSpec::Kind::drop:
+    case FaultSpec::Kind::kDrop:
       bus.drop_probability = f.value;
       break;
-    case FaultSpec::Kind::bad_crc:
+    case FaultSpec::Kind::kBadCrc:
       bus.bad_crc_probability = f.value;
       break;
-    case FaultSpec::Kind::bad_dlc:
+    case FaultSpec::Kind::kBadDlc:
       bus.bad_dlc_probability = f.value;
       break;
-    case FaultSpec::Kind::foreign_flood:
+    case FaultSpec::Kind::kForeignFlood:
       bus.foreign_node_id = static_cast<int>(f.value);
       bus.foreign_flood_at_s = f.at_s;
       break;
-    case FaultSpec::Kind::babble:
+    case FaultSpec::Kind::kBabble:
       earliest(bus.babble_at_s, f.at_s);
       bus.babble_until_s =
           f.duration_s > 0.0 ? f.at_s + f.duration_s : std::numeric_limits<double>::infinity();
       break;
-    case FaultSpec::Kind::node_restart:
+    case FaultSpec::Kind::kNodeRestart:
       earliest(bus.node_restart_at_s[node_target(f)], f.at_s);
       break;
-    case FaultSpec::Kind::node_health:
+    case FaultSpec::Kind::kNodeHealth:
       if (f.at_s < bus.node_health_at_s[node_target(f)]) {
         bus.node_health_at_s[node_target(f)] = f.at_s;
         bus.node_health_level[node_target(f)] = static_cast<std::uint8_t>(f.level);
@@ -359,19 +359,19 @@ void apply_bus_fault(const FaultSpec& f, BusFaults& bus) {
 // A fault of the plant itself into `rig` and `out`.
 void apply_plant_fault(const FaultSpec& f, RigParams& rig, PlantFaults& out) {
   switch (f.kind) {
-    case FaultSpec::Kind::torque_step:
+    case FaultSpec::Kind::kTorqueStep:
       rig.disturbances.push_back({f.value, f.at_s, -1.0});
       break;
-    case FaultSpec::Kind::torque_pulse:
+    case FaultSpec::Kind::kTorquePulse:
       rig.disturbances.push_back({f.value, f.at_s, f.duration_s});
       break;
-    case FaultSpec::Kind::imbalance:
+    case FaultSpec::Kind::kImbalance:
       rig.imbalance_nm += f.value;
       break;
-    case FaultSpec::Kind::gyro_noise:
+    case FaultSpec::Kind::kGyroNoise:
       out.gyro_noise_factor *= f.value;
       break;
-    case FaultSpec::Kind::inertia:
+    case FaultSpec::Kind::kInertia:
       rig.inertia *= f.value;
       break;
     default:

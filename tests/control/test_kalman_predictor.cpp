@@ -84,8 +84,8 @@ TEST(KalmanPredictor, FasterDisturbanceGivesFasterPredictor) {
 
 AdrcEmcParams kalman_unit() {
   AdrcEmcParams p;
-  p.internal_model = InternalModel::exact;
-  p.predictor_design = PredictorDesign::kalman;
+  p.internal_model = InternalModel::kExact;
+  p.predictor_design = PredictorDesign::kKalman;
   p.predictor_noise = predictor_noise_from_bandwidths(kGyroDensity, 0.02, 2.0, 45.0);
   p.feedback_gammas = {0.045, 0.072, 0.115};
   p.guidance_gammas = {0.1, 0.1, 0.1};

@@ -96,11 +96,11 @@ int run_command(cli::Command& command) {
 
 int exit_status(const ProcedureResult& result) {
   switch (result.outcome) {
-    case SessionOutcome::completed:
+    case SessionOutcome::kCompleted:
       return kExitOk;
-    case SessionOutcome::aborted:
+    case SessionOutcome::kAborted:
       return kExitAborted;
-    case SessionOutcome::refused:
+    case SessionOutcome::kRefused:
       return kExitPreArm;
   }
   return kExitInternal;

@@ -39,7 +39,7 @@ namespace asio = boost::asio;
 namespace beast = boost::beast;
 namespace http = beast::http;
 namespace websocket = beast::websocket;
-using tcp = asio::ip::tcp;
+using Tcp = asio::ip::tcp;
 
 namespace {
 
@@ -143,7 +143,7 @@ std::string binary_schema() {
       .dump();
 }
 
-enum class StreamForm { json, binary };
+enum class StreamForm { kJson, kBinary };
 
 // The plotting library's files as the page asks for them, and where Debian installs them.
 struct PlotFile {
@@ -381,7 +381,7 @@ struct LiveServer::Impl {
   // Declared after the state above: destroying `ioc` destroys the connections still pending,
   // which count themselves out of `connections`.
   asio::io_context ioc{1};
-  tcp::acceptor acceptor;
+  Tcp::acceptor acceptor;
   asio::steady_timer drain_timer;
   asio::executor_work_guard<asio::io_context::executor_type> work;
   HelperThread thread;  // last: joined before anything it uses goes
@@ -391,7 +391,7 @@ struct LiveServer::Impl {
 // slow reader is bounded by client_queue_bytes.
 class WsClient : public std::enable_shared_from_this<WsClient> {
  public:
-  WsClient(tcp::socket socket, LiveServer::Impl& server, double rate_hz, StreamForm form)
+  WsClient(Tcp::socket socket, LiveServer::Impl& server, double rate_hz, StreamForm form)
       : ws_(std::move(socket)), server_(server), rate_hz_(rate_hz), form_(form) {}
   ~WsClient() { --server_.connections; }
 
@@ -404,7 +404,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
     ws_.async_accept(req, [self = shared_from_this()](beast::error_code ec) {
       if (ec || !self->open_) return self->close();
       self->accepted_ = true;
-      if (self->form_ == StreamForm::binary) self->queue(binary_schema(), true);
+      if (self->form_ == StreamForm::kBinary) self->queue(binary_schema(), true);
       self->offer(self->server_.history.begin(), self->server_.history.end(), nullptr);
       self->read();
     });
@@ -428,7 +428,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       if (have_slot_ && slot == last_slot_) continue;
       have_slot_ = true;
       last_slot_ = slot;
-      if (form_ == StreamForm::binary) {
+      if (form_ == StreamForm::kBinary) {
         if (count++ == 0) message.assign(kBinaryHeaderBytes, '\0');
         append_row_binary(message, *it);
       } else {
@@ -445,7 +445,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
   }
 
   bool open() const { return open_; }
-  bool wants_json() const { return form_ == StreamForm::json; }
+  bool wants_json() const { return form_ == StreamForm::kJson; }
 
   /// Sends what is queued, then a WebSocket close; `done` runs once the client is closed (or
   /// at once when it already is).
@@ -470,7 +470,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
       server_.client_rows_dropped += count;
       return;
     }
-    if (form_ == StreamForm::binary) {
+    if (form_ == StreamForm::kBinary) {
       message.replace(0, 4, "AXR1");
       put_le(message, 4, count, 4);
       put_le(message, 8, dropped_, 8);
@@ -481,7 +481,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
     }
     sent_ += count;
     server_.client_rows_sent += count;
-    queue(std::move(message), form_ == StreamForm::json);
+    queue(std::move(message), form_ == StreamForm::kJson);
   }
 
   void queue(std::string message, bool text) {
@@ -565,7 +565,7 @@ class WsClient : public std::enable_shared_from_this<WsClient> {
 // One HTTP connection: requests answered in turn (keep-alive), or handed over to a WsClient.
 class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
  public:
-  HttpConnection(tcp::socket socket, LiveServer::Impl& server)
+  HttpConnection(Tcp::socket socket, LiveServer::Impl& server)
       : stream_(std::move(socket)), server_(server) {}
   ~HttpConnection() {
     if (registered_) server_.http_connections.erase(slot_);
@@ -587,7 +587,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   void evict() {
     evicted_ = true;
     beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+    stream_.socket().shutdown(Tcp::socket::shutdown_both, ignored);
     stream_.socket().close(ignored);
   }
 
@@ -648,7 +648,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (!form_name.empty() && form_name != "json" && form_name != "binary")
       return refuse(http::status::bad_request,
                     fmt::format("format '{}' must be json or binary", form_name));
-    const auto form = form_name == "binary" ? StreamForm::binary : StreamForm::json;
+    const auto form = form_name == "binary" ? StreamForm::kBinary : StreamForm::kJson;
     if (server_.stream_clients >= static_cast<std::uint64_t>(server_.stream_cap))
       server_.evict_oldest_viewer();
     stream_.expires_never();
@@ -681,7 +681,7 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
 
   void shutdown() {
     beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+    stream_.socket().shutdown(Tcp::socket::shutdown_send, ignored);
   }
 
   beast::tcp_stream stream_;
@@ -759,7 +759,7 @@ void LiveServer::Impl::listen() {
         options.report_dirs.empty() ? "--live" : "report --serve", name, what, ec.message()));
   };
   if (ec) fail("parse the address");
-  const tcp::endpoint endpoint(address, e.port);
+  const Tcp::endpoint endpoint(address, e.port);
   acceptor.open(endpoint.protocol(), ec);
   if (ec) fail("open a socket");
   // Without this a port held by a closed session's TIME_WAIT connections is refused for a
@@ -774,7 +774,7 @@ void LiveServer::Impl::listen() {
 }
 
 void LiveServer::Impl::accept() {
-  acceptor.async_accept([this](beast::error_code ec, tcp::socket socket) {
+  acceptor.async_accept([this](beast::error_code ec, Tcp::socket socket) {
     if (ec == asio::error::operation_aborted) return;
     if (!ec) {
       // At the cap the oldest HTTP connection makes room (it is counted out when its aborted

@@ -34,7 +34,7 @@ nlohmann::json controller_design_json(const control::AxisController& controller)
     const auto& p = adrc->params();
     const auto& l = adrc->predictor_gains();
     j["beta"] = beta;
-    const control::DiscreteAxisModel model = p.internal_model == control::InternalModel::exact
+    const control::DiscreteAxisModel model = p.internal_model == control::InternalModel::kExact
                                                  ? control::exact_axis_model(beta)
                                                  : control::paper_axis_model(beta);
     j["predictor"] = {{"design", std::string(control::to_string(p.predictor_design))},
@@ -42,7 +42,7 @@ nlohmann::json controller_design_json(const control::AxisController& controller)
                       {"l", {l.l0, l.l1, l.l2, l.l3}},
                       {"internal_model", std::string(control::to_string(p.internal_model))},
                       {"eigenvalues", eigen_json(control::predictor_loop_matrix(model, beta, l))}};
-    if (p.predictor_design == control::PredictorDesign::kalman) {
+    if (p.predictor_design == control::PredictorDesign::kKalman) {
       j["predictor"]["noise"] = {{"measurement", p.predictor_noise.measurement},
                                  {"step", p.predictor_noise.step},
                                  {"ramp", p.predictor_noise.ramp}};

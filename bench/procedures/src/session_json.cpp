@@ -135,11 +135,11 @@ std::string utc_now() {
 
 std::string_view outcome_name(SessionOutcome outcome) {
   switch (outcome) {
-    case SessionOutcome::completed:
+    case SessionOutcome::kCompleted:
       return "completed";
-    case SessionOutcome::aborted:
+    case SessionOutcome::kAborted:
       return "aborted";
-    case SessionOutcome::refused:
+    case SessionOutcome::kRefused:
       return "refused";
   }
   return "?";

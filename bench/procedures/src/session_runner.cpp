@@ -249,8 +249,8 @@ SessionRun run_unless_refused(BenchSession& session, const std::string& problem,
                               ProcedureOutput& output) {
   SessionRun run;
   if (!problem.empty()) {
-    run.result.outcome = SessionOutcome::refused;
-    run.result.end_state = SessionState::disarmed;
+    run.result.outcome = SessionOutcome::kRefused;
+    run.result.end_state = SessionState::kDisarmed;
     run.result.reason = "pre-arm check refused: " + problem;
     run.result.reason_t_s = 0.0;
     recorder.logger()->error("{}", run.result.reason);
@@ -258,7 +258,7 @@ SessionRun run_unless_refused(BenchSession& session, const std::string& problem,
     return run;
   }
   if (!s.stored.calibration && !o.calibrate_only) {
-    recorder.event(0, EventLevel::info, "no calibration file at {}: accelerometer level offset 0",
+    recorder.event(0, EventLevel::kInfo, "no calibration file at {}: accelerometer level offset 0",
                    s.plan.config.session.calibration_file);
   }
   const auto wall_start = std::chrono::steady_clock::now();
@@ -272,8 +272,8 @@ SessionRun run_unless_refused(BenchSession& session, const std::string& problem,
 void stop_recording(Recorder& recorder, const BenchSession& session, SessionResult& result,
                     ProcedureOutput& output) {
   recorder.stop();
-  if (!recorder.write_failed() || result.outcome != SessionOutcome::completed) return;
-  result.outcome = SessionOutcome::aborted;
+  if (!recorder.write_failed() || result.outcome != SessionOutcome::kCompleted) return;
+  result.outcome = SessionOutcome::kAborted;
   result.reason = "the recorder cannot write the session files (disk full?)";
   result.reason_t_s = session.session_time_s();
   output.warn(fmt::format("! {}\n", result.reason));
@@ -312,7 +312,7 @@ std::string session_summary(const std::filesystem::path& dir, const SessionResul
   const auto to = std::back_inserter(summary);
   fmt::format_to(to, "outcome   {} (end state {}){}{}{}\n", outcome_name(result.outcome),
                  state_name(result.end_state), result.reason.empty() ? "" : ": ", result.reason,
-                 result.operator_stop && result.outcome == SessionOutcome::completed
+                 result.operator_stop && result.outcome == SessionOutcome::kCompleted
                      ? fmt::format(": stopped by the operator ({})", result.stop_signal)
                      : std::string());
   const auto& rc = recorder.counters();
@@ -410,14 +410,14 @@ ProcedureResult run_session(const RunOptions& o, const OperatorSignals& signals,
   json.set_end(result, recorder, session, *s.rig, timing, o.watcher);
   const bool json_written = write_final_json(s.dir, json, json_reserve, output);
   if (o.watcher != nullptr) o.watcher->session_finished();
-  if (o.calibrate_only && result.outcome == SessionOutcome::completed)
+  if (o.calibrate_only && result.outcome == SessionOutcome::kCompleted)
     keep_calibration(config.session.calibration_file, result, output);
   output.say(o.quiet ? s.dir.string() + '\n'
                      : session_summary(s.dir, result, recorder, timing, o.virtual_clock));
 
   ProcedureResult out{s.dir, result.outcome, result.reason};
-  if (!json_written && out.outcome == SessionOutcome::completed) {
-    out.outcome = SessionOutcome::aborted;
+  if (!json_written && out.outcome == SessionOutcome::kCompleted) {
+    out.outcome = SessionOutcome::kAborted;
     out.reason = "session.json could not be finalised";
   }
   return out;

@@ -85,8 +85,8 @@ void check_fault_start(const Config& c, const SessionInput& in, const emulator::
 // Faults of which only one acts (the emulator keeps the last): the second is refused.
 void check_fault_once(const emulator::FaultSpec& f, std::span<const emulator::FaultSpec> before) {
   using Kind = emulator::FaultSpec::Kind;
-  const bool single = f.kind == Kind::drop || f.kind == Kind::bad_crc || f.kind == Kind::bad_dlc ||
-                      f.kind == Kind::foreign_flood || f.kind == Kind::babble;
+  const bool single = f.kind == Kind::kDrop || f.kind == Kind::kBadCrc || f.kind == Kind::kBadDlc ||
+                      f.kind == Kind::kForeignFlood || f.kind == Kind::kBabble;
   if (!single) return;
   for (const auto& other : before) {
     if (other.kind == f.kind) {
@@ -100,7 +100,7 @@ void check_fault_once(const emulator::FaultSpec& f, std::span<const emulator::Fa
 // node has.
 void check_fault_target(const Config& c, const emulator::FaultSpec& f) {
   using Kind = emulator::FaultSpec::Kind;
-  if (f.kind == Kind::esc_silence || f.kind == Kind::esc_refuse) {
+  if (f.kind == Kind::kEscSilence || f.kind == Kind::kEscRefuse) {
     const auto index = static_cast<std::int64_t>(f.value);
     const auto& indices = c.can.esc_indices;
     if (std::find(indices.begin(), indices.end(), index) == indices.end()) {
@@ -109,7 +109,7 @@ void check_fault_target(const Config& c, const emulator::FaultSpec& f) {
                       "{}): it would never act",
                       f.text, index, ids_text(indices)));
     }
-  } else if (f.kind == Kind::foreign_flood) {
+  } else if (f.kind == Kind::kForeignFlood) {
     const auto node = static_cast<std::int64_t>(f.value);
     std::string key;
     if (node == c.can.bench_node_id) key = "can.bench_node_id";
@@ -134,13 +134,13 @@ struct FaultedRig {
 
   void add(const emulator::FaultSpec& f) {
     using Kind = emulator::FaultSpec::Kind;
-    if (f.kind == Kind::inertia) {
+    if (f.kind == Kind::kInertia) {
       inertia_factor *= f.value;
       inertia_specs.push_back(f.text);
-    } else if (f.kind == Kind::gyro_noise) {
+    } else if (f.kind == Kind::kGyroNoise) {
       noise_factor *= f.value;
       noise_specs.push_back(f.text);
-    } else if (f.kind == Kind::imbalance) {
+    } else if (f.kind == Kind::kImbalance) {
       imbalance_nm += f.value;
       imbalance_specs.push_back(f.text);
     }

@@ -98,9 +98,9 @@ void print_design(const DesignResult& r) {
   for (const auto& d : r.designs) {
     const auto& m = d.margins;
     std::cout << fmt::format("\n{}: {}\n", d.kind,
-                             m.status == control::LoopStatus::stable ? "stable" : "UNSTABLE");
+                             m.status == control::LoopStatus::kStable ? "stable" : "UNSTABLE");
     print_row("spectral radius", fmt::format("{:.4f}", m.spectral_radius), "");
-    if (m.status != control::LoopStatus::stable) continue;
+    if (m.status != control::LoopStatus::kStable) continue;
     print_margins(d, r.limits);
     print_robustness(m);
   }

@@ -27,14 +27,14 @@ struct ReferenceState {
 
 /// Which discretisation of the design model the state predictor runs (internal_model.hpp).
 enum class InternalModel {
-  paper,  ///< eq. 14 as written (Euler forward; the increment predicted as x2)
-  exact,  ///< the zero-order-hold model of the double integrator with actuator lag
+  kPaper,  ///< eq. 14 as written (Euler forward; the increment predicted as x2)
+  kExact,  ///< the zero-order-hold model of the double integrator with actuator lag
 };
 
 /// How the state predictor's gains are chosen.
 enum class PredictorDesign {
-  eigenvalues,  ///< placed at 1 - gamma (paper Table 1; AdrcEmcParams::predictor_gammas)
-  kalman,       ///< the steady-state Kalman gains for AdrcEmcParams::predictor_noise
+  kEigenvalues,  ///< placed at 1 - gamma (paper Table 1; AdrcEmcParams::predictor_gammas)
+  kKalman,       ///< the steady-state Kalman gains for AdrcEmcParams::predictor_noise
 };
 
 /// "eigenvalues" | "kalman"; nullopt for another text.
@@ -47,7 +47,7 @@ std::string_view to_string(InternalModel model);
 
 /// The state predictor of eq. 14. Holds the model and gains only; the state is passed in.
 ///
-/// With InternalModel::paper it is eq. 14 term by term. With InternalModel::exact the same five
+/// With InternalModel::kPaper it is eq. 14 term by term. With InternalModel::kExact the same five
 /// states and gains run the exact model: the predicted increment over the step is
 ///   y_hat = x2 + phi_2 x3 + beta phi_3 u_bar + (xd1 + h_bar) / 2
 /// (x2 = T omega at the tick), the model error e_m = y_bar - y_hat, and
@@ -60,7 +60,7 @@ class StatePredictor {
  public:
   /// The paper's predictor (eq. 14).
   StatePredictor(double beta, const PredictorGains& gains) : beta_(beta), gains_(gains) {}
-  /// A predictor running `model` (InternalModel::paper gives the constructor above).
+  /// A predictor running `model` (InternalModel::kPaper gives the constructor above).
   StatePredictor(double beta, const PredictorGains& gains, InternalModel model);
 
   /// Advances `state` by one step with the measured increment y_bar, the applied scaled command
@@ -94,7 +94,7 @@ class StatePredictor {
 
   const PredictorGains& gains() const { return gains_; }
   InternalModel internal_model() const {
-    return exact_ ? InternalModel::exact : InternalModel::paper;
+    return exact_ ? InternalModel::kExact : InternalModel::kPaper;
   }
 
  private:
@@ -144,9 +144,9 @@ struct AdrcEmcParams {
   TrackingGammas guidance_gammas{0.276, 0.276, 0.276};
   TrackingGammas feedback_gammas{0.276, 0.276, 0.276};
   PredictorGammas predictor_gammas{0.276, 0.300, 0.400, 0.500};
-  /// Beyond the paper: PredictorDesign::kalman takes the predictor's gains from
+  /// Beyond the paper: PredictorDesign::kKalman takes the predictor's gains from
   /// design_predictor_kalman(internal model, beta, predictor_noise) instead of predictor_gammas.
-  PredictorDesign predictor_design = PredictorDesign::eigenvalues;
+  PredictorDesign predictor_design = PredictorDesign::kEigenvalues;
   PredictorNoise predictor_noise;
   /// Beyond the paper: the weight of the disturbance increment's lead xd2 / beta in the
   /// rejection term (1: eq. 15). The lead makes up for the actuator lag on a drifting torque and
@@ -159,7 +159,7 @@ struct AdrcEmcParams {
   bool use_known_torque = false;
   PendulumTorque known_torque;
   /// The predictor's model; the reference generator and the control law stay eq. 15-16.
-  InternalModel internal_model = InternalModel::paper;
+  InternalModel internal_model = InternalModel::kPaper;
   /// Beyond the paper: after each predictor update x1 += k (accel angle - x1), the accelerometer
   /// angle with the lever-arm term removed (lever_arm_free_angle, with the predictor's
   /// acceleration over the samples' interval); k = aiding_gain(crossover, T). Off: eq. 14.

@@ -1,5 +1,5 @@
 #pragma once
-// The live view (`--live [ADDR:]PORT`, issue 17): a session watched, and stopped, from a
+// The live view (`--live [ADDR:]PORT`): a session watched, and stopped, from a
 // browser. One HTTP + WebSocket server (Boost.Beast) on a HelperThread of its own:
 //
 //   GET  /             the page (HTML, JS and CSS built into the binary), with this session's
@@ -55,8 +55,8 @@
 #include <string_view>
 #include <vector>
 
-#include "axisbench/procedures/session_runner.hpp"
 #include "axisbench/session/operator_signals.hpp"
+#include "axisbench/session/session_watcher.hpp"
 
 namespace axisbench::bench {
 
