@@ -44,17 +44,29 @@ import numpy as np  # noqa: E402
 BAND_RAD = 0.002  # recovery band for disturbances, rad, around the undisturbed error level
 STEP_BAND = 0.05  # settling band for target steps, fraction of the step
 OVERSHOOT_LIMIT_PCT = 10.0
-ROWS = ["adrc-emc-table1", "adrc-emc-tuned", "adrc-emc-exact-tuned", "pid", "ladrc"]  # less any without a feasible design
+# less any without a feasible design; the searched rows are searched in this order (the cascade
+# before the Kalman front's quiet point, which is chosen at the cascade's noise).
+ROWS = ["adrc-emc-table1", "adrc-emc-tuned", "adrc-emc-exact-tuned", "pid", "adrc-emc-kalman-tuned",
+        "adrc-emc-kalman-quiet", "ladrc"]
 CONTROLLER = {"adrc-emc-table1": "adrc-emc", "adrc-emc-tuned": "adrc-emc",
-              "adrc-emc-exact-tuned": "adrc-emc", "pid": "pid", "ladrc": "ladrc"}
+              "adrc-emc-exact-tuned": "adrc-emc", "adrc-emc-kalman-tuned": "adrc-emc",
+              "adrc-emc-kalman-quiet": "adrc-emc", "pid": "pid", "ladrc": "ladrc"}
 LABEL = {"adrc-emc-table1": "ADRC-EMC (Table 1)", "adrc-emc-tuned": "ADRC-EMC (tuned)",
-         "adrc-emc-exact-tuned": "ADRC-EMC exact model (tuned)", "pid": "cascade PID (tuned)",
-         "ladrc": "LADRC (tuned)"}
+         "adrc-emc-exact-tuned": "ADRC-EMC exact model (tuned)",
+         "adrc-emc-kalman-tuned": "ADRC-EMC Kalman predictor (tuned)",
+         "adrc-emc-kalman-quiet": "ADRC-EMC Kalman predictor (front, at the cascade's noise)",
+         "pid": "cascade PID (tuned)", "ladrc": "LADRC (tuned)"}
 COLOR = {"adrc-emc-table1": "tab:blue", "adrc-emc-tuned": "tab:purple",
-         "adrc-emc-exact-tuned": "tab:orange", "pid": "tab:red", "ladrc": "tab:green"}
-# What each tuned row's search starts from (besides --controller): the exact row's model.
+         "adrc-emc-exact-tuned": "tab:orange", "adrc-emc-kalman-tuned": "tab:brown",
+         "adrc-emc-kalman-quiet": "tab:olive", "pid": "tab:red", "ladrc": "tab:green"}
+# What each tuned row's search starts from (besides --controller): the exact row's model; the
+# Kalman rows' predictor design (with the rejection lead and the command filter searched too);
+# the LADRC's actuator model.
+KALMAN_SETS = ["control.internal_model=exact", "control.predictor_design=kalman"]
 SEARCH_SETS = {"adrc-emc-tuned": [], "adrc-emc-exact-tuned": ["control.internal_model=exact"],
-               "pid": [], "ladrc": []}
+               "adrc-emc-kalman-tuned": KALMAN_SETS, "pid": [],
+               "ladrc": ["ladrc.actuator_speedup=4"]}
+TUNED_ADRC = ("adrc-emc-tuned", "adrc-emc-exact-tuned", "adrc-emc-kalman-tuned", "adrc-emc-kalman-quiet")
 # Every comparison run, every row alike: the tracking-error monitor (0.1 rad by default) would
 # abort the cascade and the LADRC at every 0.1 rad target step, whose whole size is their
 # tracking error at once (ADRC-EMC's is against its smoothed reference): a safety limit, not a
@@ -271,6 +283,34 @@ def search(axisbench, row, budget, jobs, workdir, log):
                f"{best['cost']:.4f}")
     print(log[-1], flush=True)
     return overrides, sj, took
+
+
+def overrides_of(override_list):
+    out = {}
+    for o in override_list:
+        k, v = o.split("=", 1)
+        out[k] = parse_value(v)
+    return out
+
+
+def quiet_front_point(searches, log):
+    """The Kalman search's front point with the smallest peak among those no noisier at the quiet
+    hold than the tuned cascade (its search's best), or None."""
+    kalman, pid = searches.get("adrc-emc-kalman-tuned"), searches.get("pid")
+    if not kalman or kalman[0] is None or not pid or pid[0] is None:
+        return None
+    best_pid = pid[1]["evaluations"][pid[1]["ranking"][0]]["figures"][0]["quiet_u_std_nm"]
+    quiet = [p for p in kalman[1]["front"]["points"] if p["quiet_u_std_nm"] <= best_pid]
+    if not quiet:
+        log.append(f"adrc-emc-kalman-quiet: no point of the Kalman front is as quiet as the cascade "
+                   f"({best_pid:.4f} N m)")
+        return None
+    p = min(quiet, key=lambda q: q["peak_rad"])
+    log.append(f"adrc-emc-kalman-quiet: {p['name']} of the Kalman front, the smallest peak "
+               f"({1e3 * p['peak_rad']:.1f} mrad) at a quiet-hold std ({p['quiet_u_std_nm']:.4f} N m) no "
+               f"higher than the tuned cascade's search figure ({best_pid:.4f} N m)")
+    print(log[-1], flush=True)
+    return overrides_of(p["overrides"])
 
 
 def read_search(folder):
@@ -580,6 +620,13 @@ def main():
         searches = {}
         overrides = {"adrc-emc-table1": {"control.controller": "adrc-emc"}}
         for row in list(ROWS[1:]):
+            if row == "adrc-emc-kalman-quiet":
+                ov = quiet_front_point(searches, log)
+                if ov is None:
+                    ROWS.remove(row)
+                else:
+                    overrides[row] = ov
+                continue
             ov, sj, took = search(axisbench, row, args.budget, args.jobs, work, log)
             searches[row] = (ov, sj, took)
             if ov is None:
@@ -708,22 +755,24 @@ def goal_lines(results, tuning, margins, sw):
         L.append(f"| {LABEL[row]} | {peak[row]:.4f} | {(peak[row] / peak['pid']) if 'pid' in peak else float('nan'):.2f} | {tuning[row]['u_quiet_std']:.4f} | "
                  + (f"x{rng[0]:g} - x{rng[1]:g}" if rng else "none") + f" | {gm} | {pm} |")
     L.append("")
-    if "pid" not in ROWS or not any(r in ROWS for r in ("adrc-emc-tuned", "adrc-emc-exact-tuned")):
+    tuned = [r for r in TUNED_ADRC if r in ROWS]
+    if "pid" not in ROWS or not tuned:
         L.append("No feasible tuned cascade or tuned ADRC-EMC: the goal cannot be measured (see the search lines above).")
         return L
-    best_adrc = min((r for r in ("adrc-emc-tuned", "adrc-emc-exact-tuned") if r in ROWS), key=lambda r: peak[r])
-    ratio = peak[best_adrc] / peak["pid"]
-    quieter = tuning[best_adrc]["u_quiet_std"] <= tuning["pid"]["u_quiet_std"]
-    ra, rp = stable_range(sw["inertia"][best_adrc]), stable_range(sw["inertia"]["pid"])
-    wider = bool(ra) and (not rp or (ra[1] / ra[0] > rp[1] / rp[0]))
-    met = ratio <= 1.0 and quieter and wider
-    L.append(f"Best tuned ADRC-EMC row: {LABEL[best_adrc]}. Peak ratio to the tuned cascade {ratio:.2f} "
-             f"(goal <= 1.0, aim 0.8); quiet-hold command std {tuning[best_adrc]['u_quiet_std']:.4f} against "
-             f"{tuning['pid']['u_quiet_std']:.4f} N m ({'no higher' if quieter else 'higher'}); stable inertia range "
-             + (f"x{ra[0]:g}-x{ra[1]:g}" if ra else "none") + " against "
-             + (f"x{rp[0]:g}-x{rp[1]:g}" if rp else "none") + f" ({'wider' if wider else 'not wider'}). "
-             + ("**Goal met.**" if met else "**Goal not met**: docs/design.md, \"What limits ADRC-EMC at the minimum "
-                "margins\", says what limits it."))
+    # The goal: quiet-hold command std <= the cascade's and peak <= 0.8 x the cascade's (worst seed).
+    quiet_pid = tuning["pid"]["u_quiet_std"]
+    for row in tuned:
+        ratio = peak[row] / peak["pid"]
+        quieter = tuning[row]["u_quiet_std"] <= quiet_pid
+        L.append(f"- {LABEL[row]}: peak ratio {ratio:.2f} (goal <= 0.8), quiet-hold command std "
+                 f"{tuning[row]['u_quiet_std']:.4f} against {quiet_pid:.4f} N m "
+                 f"({'no higher' if quieter else 'higher'}): "
+                 + ("**goal met**" if quieter and ratio <= 0.8 else "goal not met"))
+    met = any(tuning[r]["u_quiet_std"] <= quiet_pid and peak[r] / peak["pid"] <= 0.8 for r in tuned)
+    L.append("")
+    L.append("**Goal met** by at least one tuned ADRC-EMC row." if met else
+             "**Goal not met** by any tuned ADRC-EMC row: docs/design.md, \"What limits ADRC-EMC at the "
+             "minimum margins\", says what limits it.")
     L.append("")
     return L
 

@@ -188,6 +188,12 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
   EXPECT_NEAR(kalman_back.control.kalman_ramp_bandwidth, 7.0, 1e-5);
   EXPECT_NEAR(kalman_back.control.rejection_lead, 0.5, 1e-5);
   EXPECT_NEAR(kalman_back.control.command_filter_hz, 8.0, 1e-5);
+  // The LADRC's candidates carry its actuator model, which their margins were computed with.
+  Config lag = c;
+  apply_override(lag, "ladrc.actuator_speedup=4");
+  Config lag_back;
+  apply_overrides(lag_back, search_overrides("ladrc", lag, search_point_of("ladrc", lag)));
+  EXPECT_DOUBLE_EQ(lag_back.ladrc.actuator_speedup, 4.0);
 }
 
 std::vector<std::size_t> front_of(const std::vector<FrontObjectives>& points) {

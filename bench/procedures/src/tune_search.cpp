@@ -63,6 +63,8 @@ std::vector<std::string> model_overrides(const std::string& controller, const Co
     o.push_back("control.internal_model=\"" + base.control.internal_model + "\"");
     o.push_back("control.predictor_design=\"" + base.control.predictor_design + "\"");
   }
+  if (controller == "ladrc")  // its actuator model is part of the design the gains were found for
+    o.push_back(fmt::format("ladrc.actuator_speedup={:.6g}", base.ladrc.actuator_speedup));
   return o;
 }
 
