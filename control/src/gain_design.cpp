@@ -97,6 +97,19 @@ void predictor_pair(const DiscreteAxisModel& m, Eigen::Matrix4d& a, Eigen::RowVe
   c << m.increment_row(1), m.increment_row(2), m.disturbance_increment, 0.0;
 }
 
+// The gains of a correction L = (l1, beta l0, l2, l3) of (x2, x3, xd1, xd2), after checking
+// that the loop they close is stable.
+PredictorGains checked_gains(std::string_view loop, const DiscreteAxisModel& model, double beta,
+                             const Eigen::Vector4d& l) {
+  PredictorGains g;
+  g.l1 = l(0);
+  g.l0 = l(1) / beta;
+  g.l2 = l(2);
+  g.l3 = l(3);
+  check_stable(loop, predictor_loop_matrix(model, beta, g));
+  return g;
+}
+
 }  // namespace
 
 PredictorGains design_predictor(const DiscreteAxisModel& model, double beta,
@@ -116,13 +129,7 @@ PredictorGains design_predictor(const DiscreteAxisModel& model, double beta,
   Eigen::Matrix4d p = Eigen::Matrix4d::Identity();
   for (const double gamma : gammas) p = p * (a - (1.0 - gamma) * Eigen::Matrix4d::Identity());
   const Eigen::Vector4d l = p * observability.inverse() * Eigen::Vector4d(0.0, 0.0, 0.0, 1.0);
-  PredictorGains g;
-  g.l1 = l(0);
-  g.l0 = l(1) / beta;
-  g.l2 = l(2);
-  g.l3 = l(3);
-  check_stable("predictor", predictor_loop_matrix(model, beta, g));
-  return g;
+  return checked_gains("predictor", model, beta, l);
 }
 
 PredictorNoise predictor_noise_from_bandwidths(double gyro_noise_density, double step_s,
@@ -177,15 +184,8 @@ PredictorGains design_predictor_kalman(const DiscreteAxisModel& model, double be
     const Eigen::Matrix4d next = a * p * a.transpose() + q - gain * innovation * gain.transpose();
     const double change = (next - p).cwiseAbs().maxCoeff();
     p = 0.5 * (next + next.transpose());
-    if (change <= 1e-13 * p.cwiseAbs().maxCoeff()) {
-      PredictorGains g;
-      g.l1 = gain(0);
-      g.l0 = gain(1) / beta;
-      g.l2 = gain(2);
-      g.l3 = gain(3);
-      check_stable("Kalman predictor", predictor_loop_matrix(model, beta, g));
-      return g;
-    }
+    if (change <= 1e-13 * p.cwiseAbs().maxCoeff())
+      return checked_gains("Kalman predictor", model, beta, gain);
   }
   throw std::invalid_argument("Kalman predictor: the Riccati iteration did not converge (step " +
                               format_double(noise.step) + ", ramp " + format_double(noise.ramp) +
