@@ -8,7 +8,9 @@
 # A crash leaves its reproducer in build-fuzz/crashes/<target>-crash-*: copy it to
 # tests/fuzz/crashes/<corpus-name>-<what> and the replay test (test_fuzz_replay) runs it in the
 # normal suite. Exit status: 0 when no target crashed, 1 otherwise (2: build failed).
-# Environment: FUZZ_JOBS (build parallelism, default 2), FUZZ_BUILD_DIR (default build-fuzz).
+# Environment: FUZZ_JOBS (build parallelism, default 2), FUZZ_BUILD_DIR (default build-fuzz),
+# FUZZ_TARGETS (corpus names to run, e.g. "config tune"; default all), FUZZ_TIMEOUT (seconds one
+# input may take before libFuzzer calls it a hang, default 10), FUZZ_NO_BUILD=1 (run what is built).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds="${1:-20}"
@@ -24,19 +26,32 @@ bound=(-max_total_time="$seconds")
 [ -n "$runs" ] && bound=(-runs="$runs" -max_total_time="$seconds")
 build="${FUZZ_BUILD_DIR:-build-fuzz}"
 jobs="${FUZZ_JOBS:-2}"
+timeout="${FUZZ_TIMEOUT:-10}"
+[[ $timeout =~ ^[0-9]+$ && $timeout -gt 0 ]] || { echo "fuzz: FUZZ_TIMEOUT must be a positive integer" >&2; exit 2; }
 
-# libFuzzer ships in libclang-rt-*-dev on Debian.
-scripts/install-packages.sh clang libclang-rt-dev
-
-# Werror off: the gcc build keeps the warnings honest; clang may warn differently on others' code.
-cmake -S . -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DAXISBENCH_SANITIZE=ON -DAXISBENCH_FUZZ=ON -DAXISBENCH_BENCHMARKS=OFF -DAXISBENCH_WERROR=OFF \
-  >/dev/null || exit 2
 # name in the corpus : executable
 targets=(dronecan:fuzz_dronecan_frames candump:fuzz_candump_log config:fuzz_config_text specs:fuzz_spec_parsers tune:fuzz_tune_plan)
-exes=()
+exes=()  # every target is built, whichever run
 for t in "${targets[@]}"; do exes+=("${t#*:}"); done
-nice cmake --build "$build" -j "$jobs" --target "${exes[@]}" || exit 2
+if [ -n "${FUZZ_TARGETS:-}" ]; then
+  chosen=()
+  for name in $FUZZ_TARGETS; do
+    match=""
+    for t in "${targets[@]}"; do [ "${t%%:*}" = "$name" ] && match=$t; done
+    [ -n "$match" ] || { echo "fuzz: unknown target '$name' in FUZZ_TARGETS (dronecan candump config specs tune)" >&2; exit 2; }
+    chosen+=("$match")
+  done
+  targets=("${chosen[@]}")
+fi
+if [ "${FUZZ_NO_BUILD:-0}" != 1 ]; then
+  # libFuzzer ships in libclang-rt-*-dev on Debian.
+  scripts/install-packages.sh clang libclang-rt-dev
+  # Werror off: the gcc build keeps the warnings honest; clang may warn differently on others' code.
+  cmake -S . -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DAXISBENCH_SANITIZE=ON -DAXISBENCH_FUZZ=ON -DAXISBENCH_BENCHMARKS=OFF -DAXISBENCH_WERROR=OFF \
+    >/dev/null || exit 2
+  nice cmake --build "$build" -j "$jobs" --target "${exes[@]}" || exit 2
+fi
 
 mkdir -p "$build/crashes"
 status=0
@@ -47,7 +62,7 @@ for t in "${targets[@]}"; do
   dict=()
   [ -f "tests/fuzz/$name.dict" ] && dict=(-dict="tests/fuzz/$name.dict")
   if [ -n "$runs" ]; then echo "fuzz: $exe for $runs executions"; else echo "fuzz: $exe for $seconds s"; fi
-  if ! "$build/tests/fuzz/$exe" "${bound[@]}" -max_len=4096 -timeout=10 \
+  if ! "$build/tests/fuzz/$exe" "${bound[@]}" -max_len=4096 -timeout="$timeout" \
       -rss_limit_mb=2048 -print_final_stats=1 "${dict[@]}" \
       -artifact_prefix="$build/crashes/$name-" "$corpus" "tests/fuzz/corpus/$name" \
       >"$build/$name.log" 2>&1; then
