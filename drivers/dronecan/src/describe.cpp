@@ -68,54 +68,25 @@ void append_quoted(std::string& out, std::string_view text) {
   out += '"';
 }
 
-// Field sinks: the message visitors below describe each message once, in DSDL order, and the
-// sinks decide the syntax.
-struct TextSink {
-  std::string& out;
-  void key(std::string_view name) { out.append(" ").append(name).append("="); }
-  template <class Int>
-  void integer(std::string_view name, Int v) {
-    key(name);
-    append_int(out, v);
-  }
-  void real(std::string_view name, float v) {
-    key(name);
-    append_float(out, v, false);
-  }
-  void text(std::string_view name, std::string_view v) {
-    key(name);
-    append_quoted(out, v);
-  }
-  void bytes(std::string_view name, std::span<const std::uint8_t> v) {
-    key(name);
-    out += '"';
-    append_hex(out, v);
-    out += '"';
-  }
-  template <class T>
-  void array(std::string_view name, std::span<const T> values) {
-    key(name);
-    out += '[';
-    for (std::size_t i = 0; i < values.size(); ++i) {
-      if (i != 0) out += ',';
-      if constexpr (std::is_floating_point_v<T>) {
-        append_float(out, values[i], false);
-      } else {
-        append_int(out, values[i]);
-      }
-    }
-    out += ']';
-  }
-};
+// The field sink: the message visitors below describe each message once, in DSDL order, and
+// the sink's syntax decides how a field is written: text ` name=value`, or JSON `"name":value`
+// (a non-finite real as null).
+enum class Syntax : std::uint8_t { kText, kJson };
 
-struct JsonSink {
+struct FieldSink {
   std::string& out;
+  Syntax syntax;
   bool first = true;
   void key(std::string_view name) {
+    if (syntax == Syntax::kText) {
+      out.append(" ").append(name).append("=");
+      return;
+    }
     if (!first) out += ',';
     first = false;
     out.append("\"").append(name).append("\":");
   }
+  bool json() const { return syntax == Syntax::kJson; }
   template <class Int>
   void integer(std::string_view name, Int v) {
     key(name);
@@ -123,7 +94,7 @@ struct JsonSink {
   }
   void real(std::string_view name, float v) {
     key(name);
-    append_float(out, v, true);
+    append_float(out, v, json());
   }
   void text(std::string_view name, std::string_view v) {
     key(name);
@@ -142,7 +113,7 @@ struct JsonSink {
     for (std::size_t i = 0; i < values.size(); ++i) {
       if (i != 0) out += ',';
       if constexpr (std::is_floating_point_v<T>) {
-        append_float(out, values[i], true);
+        append_float(out, values[i], json());
       } else {
         append_int(out, values[i]);
       }
@@ -151,13 +122,9 @@ struct JsonSink {
   }
 };
 
-template <class Sink>
-void visit(const RawCommand& m, Sink& s) {
-  s.array("cmd", m.commands());
-}
+void visit(const RawCommand& m, FieldSink& s) { s.array("cmd", m.commands()); }
 
-template <class Sink>
-void visit(const EscStatus& m, Sink& s) {
+void visit(const EscStatus& m, FieldSink& s) {
   s.integer("error_count", m.error_count);
   s.real("voltage", m.voltage);
   s.real("current", m.current);
@@ -167,8 +134,7 @@ void visit(const EscStatus& m, Sink& s) {
   s.integer("esc_index", unsigned{m.esc_index});
 }
 
-template <class Sink>
-void visit(const RawImu& m, Sink& s) {
+void visit(const RawImu& m, FieldSink& s) {
   s.integer("timestamp_us", m.timestamp_us);
   s.real("integration_interval", m.integration_interval);
   s.array("rate_gyro_latest", std::span<const float>(m.rate_gyro_latest));
@@ -178,8 +144,7 @@ void visit(const RawImu& m, Sink& s) {
   s.array("covariance", std::span<const float>(m.covariance.data(), m.covariance_count));
 }
 
-template <class Sink>
-void visit(const NodeStatus& m, Sink& s) {
+void visit(const NodeStatus& m, FieldSink& s) {
   s.integer("uptime_sec", m.uptime_sec);
   s.integer("health", unsigned{m.health});
   s.integer("mode", unsigned{m.mode});
@@ -196,8 +161,7 @@ struct Prefixed {
   }
 };
 
-template <class Sink>
-void visit_value(std::string_view prefix, const ParamValue& v, Sink& s) {
+void visit_value(std::string_view prefix, const ParamValue& v, FieldSink& s) {
   Prefixed p;
   switch (v.tag) {
     case ParamValue::Tag::kEmpty:
@@ -218,8 +182,7 @@ void visit_value(std::string_view prefix, const ParamValue& v, Sink& s) {
   }
 }
 
-template <class Sink>
-void visit_value(std::string_view prefix, const NumericValue& v, Sink& s) {
+void visit_value(std::string_view prefix, const NumericValue& v, FieldSink& s) {
   Prefixed p;
   switch (v.tag) {
     case NumericValue::Tag::kEmpty:
@@ -234,18 +197,15 @@ void visit_value(std::string_view prefix, const NumericValue& v, Sink& s) {
   }
 }
 
-template <class Sink>
-void visit(const Allocation& m, Sink& s) {
+void visit(const Allocation& m, FieldSink& s) {
   s.integer("node_id", unsigned{m.node_id});
   s.integer("first_part_of_unique_id", unsigned{m.first_part_of_unique_id});
   s.bytes("unique_id", m.unique_id_bytes());
 }
 
-template <class Sink>
-void visit(const GetNodeInfoRequest&, Sink&) {}
+void visit(const GetNodeInfoRequest&, FieldSink&) {}
 
-template <class Sink>
-void visit(const GetNodeInfoResponse& m, Sink& s) {
+void visit(const GetNodeInfoResponse& m, FieldSink& s) {
   s.integer("status.uptime_sec", m.status.uptime_sec);
   s.integer("status.health", unsigned{m.status.health});
   s.integer("status.mode", unsigned{m.status.mode});
@@ -267,15 +227,13 @@ void visit(const GetNodeInfoResponse& m, Sink& s) {
   s.text("name", m.name_view());
 }
 
-template <class Sink>
-void visit(const GetSetRequest& m, Sink& s) {
+void visit(const GetSetRequest& m, FieldSink& s) {
   s.integer("index", unsigned{m.index});
   visit_value("value", m.value, s);
   s.text("name", m.name_view());
 }
 
-template <class Sink>
-void visit(const GetSetResponse& m, Sink& s) {
+void visit(const GetSetResponse& m, FieldSink& s) {
   visit_value("value", m.value, s);
   visit_value("default_value", m.default_value, s);
   visit_value("max_value", m.max_value, s);
@@ -283,37 +241,23 @@ void visit(const GetSetResponse& m, Sink& s) {
   s.text("name", m.name_view());
 }
 
-template <class Sink>
-void visit(const ExecuteOpcodeRequest& m, Sink& s) {
+void visit(const ExecuteOpcodeRequest& m, FieldSink& s) {
   s.integer("opcode", unsigned{m.opcode});
   s.integer("argument", m.argument);
 }
 
-template <class Sink>
-void visit(const ExecuteOpcodeResponse& m, Sink& s) {
+void visit(const ExecuteOpcodeResponse& m, FieldSink& s) {
   s.integer("argument", m.argument);
   s.integer("ok", unsigned{m.ok});
 }
 
-template <class Sink>
-void visit(const RestartNodeRequest& m, Sink& s) {
-  s.integer("magic_number", m.magic_number);
-}
+void visit(const RestartNodeRequest& m, FieldSink& s) { s.integer("magic_number", m.magic_number); }
 
-template <class Sink>
-void visit(const RestartNodeResponse& m, Sink& s) {
-  s.integer("ok", unsigned{m.ok});
-}
+void visit(const RestartNodeResponse& m, FieldSink& s) { s.integer("ok", unsigned{m.ok}); }
 
-template <class Sink>
-void visit(const ArmingStatus& m, Sink& s) {
-  s.integer("status", unsigned{m.status});
-}
+void visit(const ArmingStatus& m, FieldSink& s) { s.integer("status", unsigned{m.status}); }
 
-template <class Sink>
-void visit(const SafetyState& m, Sink& s) {
-  s.integer("status", unsigned{m.status});
-}
+void visit(const SafetyState& m, FieldSink& s) { s.integer("status", unsigned{m.status}); }
 
 enum class Kind {
   kRawCommand,
@@ -394,8 +338,8 @@ std::string_view name_of(Kind k) {
   return {};
 }
 
-template <class Msg, class Sink>
-DecodeStatus decode_visit(std::span<const std::uint8_t> payload, Sink& sink) {
+template <class Msg>
+DecodeStatus decode_visit(std::span<const std::uint8_t> payload, FieldSink& sink) {
   Msg m;
   const DecodeStatus st = decode(payload, m);
   if (st == DecodeStatus::kOk) visit(m, sink);
@@ -421,9 +365,7 @@ bool is_service(TransferKind k) {
 }
 
 // Decodes the payload as `kind` and feeds its fields to `sink`; returns the decode status.
-template <class Sink>
-DecodeStatus decode_into(Kind kind, std::span<const std::uint8_t> payload, Sink& sink) {
-  DecodeStatus st = DecodeStatus::kOk;
+DecodeStatus decode_into(Kind kind, std::span<const std::uint8_t> payload, FieldSink& sink) {
   switch (kind) {
     case Kind::kAllocation:
       return decode_visit<Allocation>(payload, sink);
@@ -447,30 +389,18 @@ DecodeStatus decode_into(Kind kind, std::span<const std::uint8_t> payload, Sink&
       return decode_visit<RestartNodeRequest>(payload, sink);
     case Kind::kRestartNodeResponse:
       return decode_visit<RestartNodeResponse>(payload, sink);
-    case Kind::kRawCommand: {
-      RawCommand m;
-      if ((st = decode(payload, m)) == DecodeStatus::kOk) visit(m, sink);
-      break;
-    }
-    case Kind::kEscStatus: {
-      EscStatus m;
-      if ((st = decode(payload, m)) == DecodeStatus::kOk) visit(m, sink);
-      break;
-    }
-    case Kind::kRawImu: {
-      RawImu m;
-      if ((st = decode(payload, m)) == DecodeStatus::kOk) visit(m, sink);
-      break;
-    }
-    case Kind::kNodeStatus: {
-      NodeStatus m;
-      if ((st = decode(payload, m)) == DecodeStatus::kOk) visit(m, sink);
-      break;
-    }
+    case Kind::kRawCommand:
+      return decode_visit<RawCommand>(payload, sink);
+    case Kind::kEscStatus:
+      return decode_visit<EscStatus>(payload, sink);
+    case Kind::kRawImu:
+      return decode_visit<RawImu>(payload, sink);
+    case Kind::kNodeStatus:
+      return decode_visit<NodeStatus>(payload, sink);
     case Kind::kUnknown:
       break;
   }
-  return st;
+  return DecodeStatus::kOk;
 }
 
 }  // namespace
@@ -514,7 +444,7 @@ std::string describe_text(const DecodedTransfer& t, const MessageIds& ids) {
   out += " tid ";
   append_int(out, unsigned{t.transfer_id});
   const std::size_t fields_at = out.size();
-  TextSink sink{out};
+  FieldSink sink{out, Syntax::kText};
   const DecodeStatus st = decode_into(kind, t.payload, sink);
   if (kind == Kind::kUnknown || st != DecodeStatus::kOk) {
     out.resize(fields_at);
@@ -556,7 +486,7 @@ std::string describe_json(const DecodedTransfer& t, const MessageIds& ids) {
   append_int(out, unsigned{t.priority});
   const std::size_t fields_at = out.size();
   out += ",\"fields\":{";
-  JsonSink sink{out};
+  FieldSink sink{out, Syntax::kJson};
   const DecodeStatus st = decode_into(kind, t.payload, sink);
   if (kind == Kind::kUnknown || st != DecodeStatus::kOk) {
     out.resize(fields_at);
@@ -583,10 +513,13 @@ std::string counters_json(const RxCounters& counters) {
   return out;
 }
 
-LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
-                           const LogDecodeOptions& options) {
+namespace {
+
+// The data types a log is decoded with: the bench's own (at options.ids), then the protocol's
+// and the named ones whose ID (and service flag) none before took.
+std::vector<DataType> log_data_types(const MessageIds& ids) {
   std::vector<DataType> types;
-  for (const DataType& t : bench_data_types(options.ids)) types.push_back(t);
+  for (const DataType& t : bench_data_types(ids)) types.push_back(t);
   for (const DataType& t : protocol_data_types()) {
     const bool clash = std::any_of(types.begin(), types.end(), [&](const DataType& o) {
       return o.id == t.id && o.service == t.service;
@@ -597,6 +530,47 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
     if (std::none_of(types.begin(), types.end(), [&](const DataType& o) { return o.id == t.id; }))
       types.push_back(t);
   }
+  return types;
+}
+
+// The transfers a log starts in the middle of: a frame of a session (source, data type ID,
+// kind, destination) the reassembler would take, read before that session's first
+// start-of-transfer frame.
+class StartWatch {
+ public:
+  StartWatch(const std::vector<DataType>& types, const std::bitset<128>& accepted)
+      : types_(types), accepted_(accepted) {}
+  /// True when `frame` continues a transfer whose start the log does not hold.
+  bool cut_at_start(const can::CanFrame& frame) {
+    if (!frame.extended || frame.dlc < 1 || frame.dlc > can::kMaxDataLength) return false;
+    const CanIdFields id = parse_can_id(frame.id);
+    const bool service = is_service(id.kind);
+    const bool registered = std::any_of(types_.begin(), types_.end(), [&](const DataType& t) {
+      return t.id == id.data_type_id && t.service == service;
+    });
+    if (id.kind == TransferKind::kAnonymousMessage || !registered ||
+        !accepted_.test(id.source_node)) {
+      return false;
+    }
+    const auto key = std::make_tuple(id.source_node, id.data_type_id, id.kind, id.destination_node);
+    if (parse_tail_byte(frame.data[frame.dlc - 1U]).start_of_transfer) {
+      started_.insert(key);
+      return false;
+    }
+    return !started_.contains(key);
+  }
+
+ private:
+  const std::vector<DataType>& types_;
+  const std::bitset<128>& accepted_;
+  std::set<std::tuple<std::uint8_t, std::uint16_t, TransferKind, std::uint8_t>> started_;
+};
+
+}  // namespace
+
+LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
+                           const LogDecodeOptions& options) {
+  const std::vector<DataType> types = log_data_types(options.ids);
   ReassemblerConfig rx_config = options.reassembly;
   rx_config.promiscuous = true;  // a log shows every node's calls, not only ours
   Reassembler rx(types, rx_config);
@@ -605,30 +579,13 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
   reader.set_max_errors_kept(options.max_log_errors_kept);
   reader.set_give_up_after(options.give_up_after_malformed);
   LogDecodeResult result;
+  StartWatch start_watch(types, options.accepted_sources);
   can::CandumpEntry entry;
-  // Sessions (source, data type id, kind, destination) whose first start-of-transfer frame has
-  // been read.
-  std::set<std::tuple<std::uint8_t, std::uint16_t, TransferKind, std::uint8_t>> started;
+  std::string discard;
   while (reader.next(entry)) {
-    const can::CanFrame& frame = entry.frame;
-    if (frame.extended && frame.dlc >= 1 && frame.dlc <= can::kMaxDataLength) {
-      const CanIdFields id = parse_can_id(frame.id);
-      const bool service =
-          id.kind == TransferKind::kServiceRequest || id.kind == TransferKind::kServiceResponse;
-      const bool registered = std::any_of(types.begin(), types.end(), [&](const DataType& t) {
-        return t.id == id.data_type_id && t.service == service;
-      });
-      if (id.kind != TransferKind::kAnonymousMessage && registered &&
-          options.accepted_sources.test(id.source_node)) {
-        const auto key =
-            std::make_tuple(id.source_node, id.data_type_id, id.kind, id.destination_node);
-        if (parse_tail_byte(frame.data[frame.dlc - 1U]).start_of_transfer) {
-          started.insert(key);
-        } else if (!started.contains(key)) {
-          ++result.truncated_at_start;
-          continue;
-        }
-      }
+    if (start_watch.cut_at_start(entry.frame)) {
+      ++result.truncated_at_start;
+      continue;
     }
     // Time comes from the log itself; sweeping each frame keeps silent senders' stale
     // transfers counted as timeouts at the right moment.
@@ -636,8 +593,8 @@ LogDecodeResult decode_log(std::istream& in, std::string_view source_name,
     const RxResult r = rx.push(entry.frame);
     if (r.status != RxStatus::kTransfer) continue;
     result.transfers.push_back(DecodedTransfer::from(r.transfer, entry.line));
-    std::string discard;
-    TextSink sink{discard};
+    discard.clear();
+    FieldSink sink{discard, Syntax::kText};
     const Kind kind = kind_of(r.transfer.data_type_id, r.transfer.kind, options.ids);
     if (decode_into(kind, r.transfer.payload, sink) != DecodeStatus::kOk) ++result.decode_errors;
   }
