@@ -7,6 +7,8 @@
 #include <limits>
 #include <stdexcept>
 
+#include "axisbench/dronecan/messages.hpp"
+
 namespace axisbench::emulator {
 namespace {
 
@@ -163,15 +165,13 @@ void parse_node_fault(std::string_view text, std::string_view name, std::string_
     if (colon == std::string_view::npos)
       refuse(text, "missing ':LEVEL' (warning, error or critical)");
     const std::string_view level = what.substr(colon + 1);
-    if (level == "warning") {
-      spec.level = 1;
-    } else if (level == "error") {
-      spec.level = 2;
-    } else if (level == "critical") {
-      spec.level = 3;
-    } else {
-      refuse(text, "bad health '" + std::string(level) + "' (warning, error or critical)");
+    using dronecan::NodeStatus;
+    for (const std::uint8_t health :
+         {NodeStatus::kHealthWarning, NodeStatus::kHealthError, NodeStatus::kHealthCritical}) {
+      if (level == dronecan::health_name(health)) spec.level = health;
     }
+    if (spec.level == 0)
+      refuse(text, "bad health '" + std::string(level) + "' (warning, error or critical)");
     what = what.substr(0, colon);
   }
   if (what == "imu") {

@@ -360,5 +360,21 @@ TEST(StandardNames, DecodedTypesKeepTheirNamesAndOthersAreNamedByTheirDsdlId) {
   EXPECT_EQ(standard_message_name(4242), "");
 }
 
+// NodeStatus's health and mode have one text each, the console's, the session log's and
+// session.json's alike.
+TEST(NodeStatus, HealthAndModeHaveOneTextEach) {
+  EXPECT_STREQ(health_name(NodeStatus::kHealthOk), "ok");
+  EXPECT_STREQ(health_name(NodeStatus::kHealthWarning), "warning");
+  EXPECT_STREQ(health_name(NodeStatus::kHealthError), "error");
+  EXPECT_STREQ(health_name(NodeStatus::kHealthCritical), "critical");
+  EXPECT_STREQ(health_name(4), "?");
+  EXPECT_STREQ(mode_name(NodeStatus::kModeOperational), "operational");
+  EXPECT_STREQ(mode_name(NodeStatus::kModeInitialization), "initialization");
+  EXPECT_STREQ(mode_name(NodeStatus::kModeMaintenance), "maintenance");
+  EXPECT_STREQ(mode_name(NodeStatus::kModeSoftwareUpdate), "software update");
+  EXPECT_STREQ(mode_name(NodeStatus::kModeOffline), "offline");
+  EXPECT_STREQ(mode_name(5), "?");
+}
+
 }  // namespace
 }  // namespace axisbench::dronecan

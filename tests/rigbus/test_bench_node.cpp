@@ -480,23 +480,17 @@ TEST(RigBusParams, BindingConflictsAreRefusedNamingBoth) {
   EXPECT_FALSE(rigbus::parse_unique_id("xyz"));
 }
 
-// NodeStatus's health and mode and a node's origin have one text each, the console's, the
-// session log's and session.json's alike (rigbus::health_name, mode_name, to_string).
-TEST(NodeDirectory, NodeStatusAndOriginHaveOneTextEach) {
-  using dronecan::NodeStatus;
-  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthOk), "ok");
-  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthWarning), "warning");
-  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthError), "error");
-  EXPECT_STREQ(rigbus::health_name(NodeStatus::kHealthCritical), "critical");
-  EXPECT_STREQ(rigbus::health_name(4), "?");
-  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeOperational), "operational");
-  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeInitialization), "initialization");
-  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeMaintenance), "maintenance");
-  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeSoftwareUpdate), "software update");
-  EXPECT_STREQ(rigbus::mode_name(NodeStatus::kModeOffline), "offline");
-  EXPECT_STREQ(rigbus::mode_name(5), "?");
+// A node's origin and its GetNodeInfo state have one text each, the console's, the session
+// log's and session.json's alike (rigbus::to_string, info_state).
+TEST(NodeDirectory, OriginAndInfoStateHaveOneTextEach) {
   EXPECT_STREQ(rigbus::to_string(rigbus::NodeOrigin::kAllocatedNow), "allocated now");
   EXPECT_STREQ(rigbus::to_string(rigbus::NodeOrigin::kAllocatedEarlier), "allocated earlier");
+  rigbus::NodeRecord r;
+  EXPECT_STREQ(rigbus::info_state(r), "pending");
+  r.info_given_up = true;
+  EXPECT_STREQ(rigbus::info_state(r), "unanswered");
+  r.info_known = true;
+  EXPECT_STREQ(rigbus::info_state(r), "known");
 }
 
 }  // namespace

@@ -22,6 +22,7 @@
 #include "axisbench/record/metrics.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/record/session_reader.hpp"
+#include "axisbench/record/session_row.hpp"
 
 extern char** environ;
 
@@ -482,7 +483,8 @@ nlohmann::json build_report(const std::filesystem::path& dir) {
   const nlohmann::json session = read_session_object(dir);
   const bool truth = csv.has("true_angle_rad");
   std::vector<bool> closed(csv.rows);
-  for (std::size_t r = 0; r < csv.rows; ++r) closed[r] = csv.state[r] == "closed_loop";
+  for (std::size_t r = 0; r < csv.rows; ++r)
+    closed[r] = csv.state[r] == state_name(SessionState::kClosedLoop);
   const RowFigures figures = row_figures(csv, closed, truth);
 
   nlohmann::json j;

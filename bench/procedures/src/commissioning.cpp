@@ -256,7 +256,7 @@ NodesResult Link::snapshot() const {
     NodeRow row;
     row.node_id = id;
     row.origin = origin_text(r);
-    row.info = r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending");
+    row.info = rigbus::info_state(r);
     if (r.info_known) {
       row.name = std::string(r.name_view());
       row.software_version =
@@ -264,8 +264,8 @@ NodesResult Link::snapshot() const {
       row.hardware_version = fmt::format("{}.{}", r.hardware_major, r.hardware_minor);
     }
     if (r.unique_id_known) row.unique_id = rigbus::unique_id_hex(r.unique_id);
-    row.health = r.status_seen ? rigbus::health_name(r.status.health) : "";
-    row.mode = r.status_seen ? rigbus::mode_name(r.status.mode) : "";
+    row.health = r.status_seen ? dronecan::health_name(r.status.health) : "";
+    row.mode = r.status_seen ? dronecan::mode_name(r.status.mode) : "";
     row.uptime_s = r.status.uptime_sec;
     for (std::size_t i = 0; i < r.published_count; ++i) {
       const auto& t = r.published[i];

@@ -16,6 +16,7 @@
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/record/session_files.hpp"
 #include "axisbench/record/session_reader.hpp"
+#include "axisbench/record/session_row.hpp"
 #include "axisbench/session/bench_session.hpp"
 #include "axisbench/session/excitation.hpp"
 #include "axisbench/session/profile.hpp"
@@ -124,7 +125,8 @@ control::IdentificationData identification_data(const SessionTable& csv, double 
   const auto& t = csv.at("t_s");
   std::vector<double> ages;
   for (std::size_t r = 0; r < csv.rows; ++r) {
-    if (csv.state[r] != "closed_loop" || t[r] < director.start_s() || t[r] >= director.end_s())
+    if (csv.state[r] != state_name(SessionState::kClosedLoop) || t[r] < director.start_s() ||
+        t[r] >= director.end_s())
       continue;
     data.torque_nm.push_back(csv.at("u_applied_nm")[r]);
     data.rate_rad_s.push_back(csv.at("gyro_rate_rad_s")[r]);

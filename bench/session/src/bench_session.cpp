@@ -6,6 +6,7 @@
 
 #include "axisbench/control/angle_aiding.hpp"
 #include "axisbench/control/controller_factory.hpp"
+#include "axisbench/dronecan/messages.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "format_into.hpp"
 
@@ -379,7 +380,7 @@ bool BenchSession::rig_node_in_trouble(std::array<char, kReasonChars>& why) cons
   const auto& imu = dir.node(p.imu_node_id);
   if (imu.status_seen && bad_health(imu.status.health)) {
     format_into(why, "IMU (node {}) reports health {}", p.imu_node_id,
-                rigbus::health_name(imu.status.health));
+                dronecan::health_name(imu.status.health));
     return true;
   }
   for (int k = 0; k < mixer_.motor_count(); ++k) {
@@ -387,7 +388,7 @@ bool BenchSession::rig_node_in_trouble(std::array<char, kReasonChars>& why) cons
     const auto& esc = dir.node(p.esc_node_ids[kk]);
     if (esc.status_seen && bad_health(esc.status.health)) {
       format_into(why, "ESC {} (node {}) reports health {}", c.can.esc_indices[kk],
-                  p.esc_node_ids[kk], rigbus::health_name(esc.status.health));
+                  p.esc_node_ids[kk], dronecan::health_name(esc.status.health));
       return true;
     }
   }
@@ -949,11 +950,11 @@ void BenchSession::log_node_events() {
           health_warned_.set(e.node_id);
           recorder_->event(t, EventLevel::kWarning, "node {} ({}) reports health {}", e.node_id,
                            role_of(e.node_id),
-                           rigbus::health_name(dronecan::NodeStatus::kHealthWarning));
+                           dronecan::health_name(dronecan::NodeStatus::kHealthWarning));
         } else if (e.detail >= dronecan::NodeStatus::kHealthError) {
           recorder_->event(t, EventLevel::kWarning, "node {} ({}) reports health {}", e.node_id,
                            role_of(e.node_id),
-                           rigbus::health_name(static_cast<std::uint8_t>(e.detail)));
+                           dronecan::health_name(static_cast<std::uint8_t>(e.detail)));
         }
         return;
       case K::kNewNode:

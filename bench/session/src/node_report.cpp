@@ -2,6 +2,8 @@
 
 #include <string>
 
+#include "axisbench/dronecan/messages.hpp"
+
 namespace axisbench::bench {
 namespace {
 
@@ -35,13 +37,13 @@ nlohmann::json node_json(const rigbus::RigBusParams& p, unsigned id, const rigbu
                                         : nullptr},
       {"unique_id",
        r.unique_id_known ? nlohmann::json(rigbus::unique_id_hex(r.unique_id)) : nullptr},
-      {"health", r.status_seen ? nlohmann::json(rigbus::health_name(r.status.health)) : nullptr},
+      {"health", r.status_seen ? nlohmann::json(dronecan::health_name(r.status.health)) : nullptr},
       {"mode", r.status.mode},
       {"uptime_s", r.status.uptime_sec},
       {"vendor_status", r.status.vendor_specific_status_code},
       {"node_status_count", r.status_count},
       {"restarts", r.restarts},
-      {"info", r.info_known ? "known" : (r.info_given_up ? "unanswered" : "pending")},
+      {"info", rigbus::info_state(r)},
   };
 }
 

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "axisbench/rigbus/node_directory.hpp"
+#include "axisbench/dronecan/messages.hpp"
 #include "format_into.hpp"
 
 namespace axisbench::bench {
@@ -104,13 +104,13 @@ Monitor SessionMonitors::check_nodes(const MonitorInputs& in) {
   }
   if (bad_health(in.imu_node_health)) {
     format_into(reason_, "IMU node {} reports health {} while armed", imu_node_id_,
-                rigbus::health_name(in.imu_node_health));
+                dronecan::health_name(in.imu_node_health));
     return Monitor::kNodeHealth;
   }
   for (std::size_t k = 0; k < esc_count(in); ++k) {
     if (bad_health(in.esc_node_health[k])) {
       format_into(reason_, "ESC {} node {} reports health {} while armed", esc_indices_[k],
-                  esc_node_ids_[k], rigbus::health_name(in.esc_node_health[k]));
+                  esc_node_ids_[k], dronecan::health_name(in.esc_node_health[k]));
       return Monitor::kNodeHealth;
     }
   }

@@ -65,6 +65,38 @@ const char* to_string(DecodeStatus status) noexcept {
   return "unknown";
 }
 
+const char* health_name(std::uint8_t health) noexcept {
+  switch (health) {
+    case NodeStatus::kHealthOk:
+      return "ok";
+    case NodeStatus::kHealthWarning:
+      return "warning";
+    case NodeStatus::kHealthError:
+      return "error";
+    case NodeStatus::kHealthCritical:
+      return "critical";
+    default:
+      return "?";
+  }
+}
+
+const char* mode_name(std::uint8_t mode) noexcept {
+  switch (mode) {
+    case NodeStatus::kModeOperational:
+      return "operational";
+    case NodeStatus::kModeInitialization:
+      return "initialization";
+    case NodeStatus::kModeMaintenance:
+      return "maintenance";
+    case NodeStatus::kModeSoftwareUpdate:
+      return "software update";
+    case NodeStatus::kModeOffline:
+      return "offline";
+    default:
+      return "?";
+  }
+}
+
 bool operator==(const RawCommand& a, const RawCommand& b) noexcept {
   return a.cmd_count == b.cmd_count &&
          std::equal(a.commands().begin(), a.commands().end(), b.commands().begin());

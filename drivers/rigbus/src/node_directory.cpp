@@ -20,38 +20,6 @@ const char* to_string(NodeOrigin origin) noexcept {
   return "?";
 }
 
-const char* health_name(std::uint8_t health) noexcept {
-  switch (health) {
-    case dronecan::NodeStatus::kHealthOk:
-      return "ok";
-    case dronecan::NodeStatus::kHealthWarning:
-      return "warning";
-    case dronecan::NodeStatus::kHealthError:
-      return "error";
-    case dronecan::NodeStatus::kHealthCritical:
-      return "critical";
-    default:
-      return "?";
-  }
-}
-
-const char* mode_name(std::uint8_t mode) noexcept {
-  switch (mode) {
-    case dronecan::NodeStatus::kModeOperational:
-      return "operational";
-    case dronecan::NodeStatus::kModeInitialization:
-      return "initialization";
-    case dronecan::NodeStatus::kModeMaintenance:
-      return "maintenance";
-    case dronecan::NodeStatus::kModeSoftwareUpdate:
-      return "software update";
-    case dronecan::NodeStatus::kModeOffline:
-      return "offline";
-    default:
-      return "?";
-  }
-}
-
 const char* to_string(NodeEventKind kind) noexcept {
   switch (kind) {
     case NodeEventKind::kNewNode:
@@ -80,6 +48,11 @@ const char* to_string(NodeEventKind kind) noexcept {
       return "service_not_for_us";
   }
   return "?";
+}
+
+const char* info_state(const NodeRecord& r) noexcept {
+  if (r.info_known) return "known";
+  return r.info_given_up ? "unanswered" : "pending";
 }
 
 NodeRecord& NodeDirectory::mark_seen(std::uint8_t node_id, std::uint64_t now_us) noexcept {

@@ -112,6 +112,13 @@ struct NodeStatus {
   friend bool operator==(const NodeStatus&, const NodeStatus&) noexcept = default;
 };
 
+/// "ok", "warning", "error", "critical" (NodeStatus health), "?" beyond: the one text of a
+/// health, for the console, session.log and session.json alike.
+const char* health_name(std::uint8_t health) noexcept;
+/// "operational", "initialization", "maintenance", "software update", "offline" (NodeStatus
+/// mode), "?" beyond.
+const char* mode_name(std::uint8_t mode) noexcept;
+
 // Encoders write the payload into `out` and return its size in bytes, or nullopt (with `out`
 // partly written) when `out` is too small or an array count exceeds its bound. A buffer of
 // T::kMaxEncodedSize always suffices. No heap, O(payload size).

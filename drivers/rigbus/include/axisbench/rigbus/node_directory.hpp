@@ -34,13 +34,6 @@ enum class NodeOrigin : std::uint8_t {
 /// earlier", "allocated elsewhere".
 const char* to_string(NodeOrigin origin) noexcept;
 
-/// "ok", "warning", "error", "critical" (NodeStatus health), "?" beyond: the one text of a
-/// health, for the console, session.log and session.json alike.
-const char* health_name(std::uint8_t health) noexcept;
-/// "operational", "initialization", "maintenance", "software update", "offline" (NodeStatus
-/// mode), "?" beyond.
-const char* mode_name(std::uint8_t mode) noexcept;
-
 /// One message type a node publishes, as heard (for `axisbench nodes`).
 struct PublishedType {
   /// The rate is measured over windows of at least this long: the mean since the first message
@@ -97,6 +90,10 @@ struct NodeRecord {
 
   std::string_view name_view() const noexcept { return {name.data(), name_count}; }
 };
+
+/// Where GetNodeInfo stands with the node: "known" (answered), "unanswered" (every attempt
+/// went unanswered), "pending"; the one text for `axisbench nodes` and session.json alike.
+const char* info_state(const NodeRecord& r) noexcept;
 
 enum class NodeEventKind : std::uint8_t {
   kNewNode,            ///< First NodeStatus from an ID.
