@@ -7,8 +7,10 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -153,60 +155,55 @@ class FailingTransport final : public transport::Transport {
   transport::TransportCounters counters_;
 };
 
-class FailingRig final : public RigConnection {
+// The rig `inner` with its bus seen through a `Bus`, a transport built over inner's bus as
+// Bus(inner->bus(), args...); everything else is inner's.
+template <class Bus>
+class RigOverBus final : public RigConnection {
  public:
-  FailingRig(std::unique_ptr<RigConnection> inner, LoopClock& clock, std::uint64_t fail_from_us)
-      : inner_(std::move(inner)), failing_(inner_->bus(), clock, fail_from_us) {}
-  transport::Transport& bus() override { return failing_; }
-  bool has_truth() const override { return true; }
+  template <class... Args>
+  explicit RigOverBus(std::unique_ptr<RigConnection> inner, Args&&... args)
+      : inner_(std::move(inner)), bus_(inner_->bus(), std::forward<Args>(args)...) {}
+  transport::Transport& bus() override { return bus_; }
+  const Bus& wrapped_bus() const { return bus_; }
+  bool has_truth() const override { return inner_->has_truth(); }
+  bool has_rig() const override { return inner_->has_rig(); }
   Truth truth() const override { return inner_->truth(); }
   void start(std::uint64_t now_us) override { inner_->start(now_us); }
   void stop() override { inner_->stop(); }
-  std::string description() const override { return "failing bus"; }
+  std::string description() const override { return inner_->description(); }
+  nlohmann::json counters_json() const override { return inner_->counters_json(); }
+  const transport::CanLinkVerdict* interface_check() const override {
+    return inner_->interface_check();
+  }
 
  private:
   std::unique_ptr<RigConnection> inner_;
-  FailingTransport failing_;
+  Bus bus_;
 };
 
-// The clock of a stalled or starved loop: from session time `at_s` on (only once when
-// `once`), every control step takes `compute_us` of virtual time. The session runs on this
-// clock, the target (its bus and emulator) on `inner`, which this clock drives: the first
-// reading after each sleep_until is the wake-up time (the step's start), and the next one finds
-// `compute_us` spent, as a real clock read at the end of a step that long would. Session time
-// is counted from `inner`'s time at construction (the session starts there).
-class StallingClock final : public LoopClock {
- public:
-  StallingClock(VirtualLoopClock& inner, double at_s, std::uint64_t compute_us, bool once = false)
-      : inner_(inner), t0_us_(inner.now_us()), at_s_(at_s), compute_us_(compute_us), once_(once) {}
+/// A rig whose bus refuses every send from loop time `fail_from_us` on.
+using FailingRig = RigOverBus<FailingTransport>;
 
-  std::uint64_t now_us() override {
-    const std::uint64_t now = inner_.now_us();
-    if (reads_since_wake_ < 0) return now;
-    if (reads_since_wake_++ == 0) return now;  // the step's start
-    reads_since_wake_ = -1;
-    if (static_cast<double>(now - t0_us_) * 1e-6 >= at_s_) {
-      inner_.spend(compute_us_);
-      if (once_) at_s_ = 1e300;
-    }
-    return inner_.now_us();
-  }
-  std::uint64_t sleep_until(std::uint64_t t_us) override {
-    reads_since_wake_ = 1;  // what this returns is the first reading: the wake-up time
-    return inner_.sleep_until(t_us);
-  }
-  bool is_virtual() const override { return true; }
-  bool set_on_tick(std::function<void(std::uint64_t)> hook) override {
-    return inner_.set_on_tick(std::move(hook));
+// The steps of a stalled or starved loop, for a VirtualLoopClock: from session time `at_s` on
+// (only once when `once`), every control step takes `compute_us` of virtual time. Session time
+// is counted from `start_us` (the clock's start, where the session starts).
+class StallingSteps final : public StepTime {
+ public:
+  StallingSteps(double at_s, std::uint64_t compute_us, bool once = false,
+                std::uint64_t start_us = VirtualLoopClock::kStartUs)
+      : start_us_(start_us), at_s_(at_s), compute_us_(compute_us), once_(once) {}
+
+  std::uint64_t step_us(std::uint64_t wake_us) override {
+    if (static_cast<double>(wake_us - start_us_) * 1e-6 < at_s_) return 0;
+    if (once_) at_s_ = 1e300;
+    return compute_us_;
   }
 
  private:
-  VirtualLoopClock& inner_;
-  std::uint64_t t0_us_;
+  std::uint64_t start_us_;
   double at_s_;
   std::uint64_t compute_us_;
   bool once_;
-  int reads_since_wake_ = -1;  ///< -1: not in a step
 };
 
 }  // namespace axisbench::bench::testing

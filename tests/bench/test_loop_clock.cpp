@@ -1,5 +1,6 @@
 // The real loop clock's wake-ahead (session.wake_ahead_s) driven by a fake time: where it
-// sleeps to, that it never returns before the deadline, and what it counts as spun.
+// sleeps to, that it never returns before the deadline, and what it counts as spun. The virtual
+// clock's ticks, and the time a step takes on it (a StepTime given at construction).
 #include <cstdint>
 #include <vector>
 
@@ -75,6 +76,48 @@ TEST(RealLoopClock, ADeadlineInsideTheMarginIsSpunToWithoutSleeping) {
   // A deadline already past: no sleep, no spin, at once.
   EXPECT_EQ(clock.sleep_until(10'000), 20'001u);
   EXPECT_TRUE(FakeTime::sleeps.empty());
+}
+
+// A step time that gives every step `us` and records the wake-ups it was asked about.
+struct FixedStep final : StepTime {
+  explicit FixedStep(std::uint64_t step) : us(step) {}
+  std::uint64_t step_us(std::uint64_t wake_us) override {
+    wakes.push_back(wake_us);
+    return us;
+  }
+  std::uint64_t us;
+  std::vector<std::uint64_t> wakes;
+};
+
+TEST(VirtualLoopClock, WithoutAStepTimeItTicksToTheDeadlineAndAStepTakesNoTime) {
+  VirtualLoopClock clock;
+  std::vector<std::uint64_t> ticks;
+  clock.set_on_tick([&](std::uint64_t t) { ticks.push_back(t); });
+  const std::uint64_t t0 = clock.now_us();
+  EXPECT_EQ(t0, VirtualLoopClock::kStartUs);
+  EXPECT_EQ(clock.sleep_until(t0 + 1'200), t0 + 1'200);
+  EXPECT_EQ(ticks, (std::vector<std::uint64_t>{t0 + 500, t0 + 1'000, t0 + 1'200}));
+  EXPECT_EQ(clock.now_us(), t0 + 1'200);
+}
+
+TEST(VirtualLoopClock, AStepTakesItsTimeWithoutATickBetweenTheWakeUpAndTheNextReading) {
+  FixedStep step(1'200);
+  VirtualLoopClock clock(step);
+  std::vector<std::uint64_t> ticks;
+  clock.set_on_tick([&](std::uint64_t t) { ticks.push_back(t); });
+  const std::uint64_t t0 = clock.now_us();
+  EXPECT_EQ(clock.sleep_until(t0 + 1'000), t0 + 1'000);  // the wake-up time
+  EXPECT_EQ(ticks, (std::vector<std::uint64_t>{t0 + 500, t0 + 1'000}));
+  EXPECT_EQ(clock.now_us(), t0 + 2'200);  // the step's time found spent
+  EXPECT_EQ(clock.now_us(), t0 + 2'200);  // once
+  // The next deadline passed during the step: back at once, no tick.
+  ticks.clear();
+  EXPECT_EQ(clock.sleep_until(t0 + 2'000), t0 + 2'200);
+  EXPECT_TRUE(ticks.empty());
+  // A step not read before the next sleep is spent before it.
+  EXPECT_EQ(clock.sleep_until(t0 + 4'000), t0 + 4'000);
+  EXPECT_EQ(ticks, (std::vector<std::uint64_t>{t0 + 3'900, t0 + 4'000}));
+  EXPECT_EQ(step.wakes, (std::vector<std::uint64_t>{t0 + 1'000, t0 + 2'200, t0 + 4'000}));
 }
 
 }  // namespace

@@ -117,15 +117,15 @@ SessionResult run_stalled_session(double duration_s, double at_s, std::uint64_t 
                                   bool once = false) {
   Config config;
   config.session.calibration_file = "/nonexistent/cal.json";
-  VirtualLoopClock clock;
+  testing::StallingSteps stalling(at_s, compute_us, once);
+  VirtualLoopClock clock(stalling);
   auto rig = make_builtin_rig(config, {}, clock);
-  testing::StallingClock stalling(clock, at_s, compute_us, once);
   SessionPlan plan;
   plan.config = config;
   plan.profile_spec = "hold:value=0";
   plan.duration_s = duration_s;
   plan.armed = true;
-  BenchSession session(plan, stalling, *rig, nullptr, nullptr);
+  BenchSession session(plan, clock, *rig, nullptr, nullptr);
   return session.run();
 }
 

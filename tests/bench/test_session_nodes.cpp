@@ -16,6 +16,7 @@
 #include "axisbench/dronecan/reassembly.hpp"
 #include "axisbench/session/bench_session.hpp"
 #include "axisbench/session/node_report.hpp"
+#include "session_test_support.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -128,22 +129,7 @@ class AllocateeTransport final : public transport::Transport {
   std::uint64_t next_status_us_ = 0;
 };
 
-class RigWithAllocatee final : public RigConnection {
- public:
-  RigWithAllocatee(std::unique_ptr<RigConnection> inner, LoopClock& clock)
-      : inner_(std::move(inner)), bus_(inner_->bus(), clock) {}
-  transport::Transport& bus() override { return bus_; }
-  bool has_truth() const override { return inner_->has_truth(); }
-  Truth truth() const override { return inner_->truth(); }
-  void start(std::uint64_t now_us) override { inner_->start(now_us); }
-  void stop() override { inner_->stop(); }
-  std::string description() const override { return "built-in emulator + an allocatee"; }
-  const AllocateeTransport& allocatee() const { return bus_; }
-
- private:
-  std::unique_ptr<RigConnection> inner_;
-  AllocateeTransport bus_;
-};
+using RigWithAllocatee = testing::RigOverBus<AllocateeTransport>;
 
 Config memory_only_config() {
   Config config;
@@ -162,9 +148,9 @@ TEST(SessionNodes, AnAllocateeGetsItsIdFromTheBenchDuringAnArmedSession) {
   BenchSession session(plan, clock, rig, nullptr, nullptr);
   const auto result = session.run();
   EXPECT_EQ(result.outcome, SessionOutcome::kCompleted) << result.reason;
-  ASSERT_TRUE(rig.allocatee().node_id());
-  EXPECT_EQ(*rig.allocatee().node_id(), 125);  // the highest free ID, no preference
-  EXPECT_EQ(rig.allocatee().info_requests, 1u);
+  ASSERT_TRUE(rig.wrapped_bus().node_id());
+  EXPECT_EQ(*rig.wrapped_bus().node_id(), 125);  // the highest free ID, no preference
+  EXPECT_EQ(rig.wrapped_bus().info_requests, 1u);
   const auto& r = session.node().directory().node(125);
   EXPECT_EQ(r.origin, rigbus::NodeOrigin::kAllocatedNow);
   EXPECT_TRUE(r.info_known);

@@ -243,10 +243,10 @@ FaultFigures figures(const RecordedSession& s, const std::string& monitor, const
 
 TEST(FaultMatrixHooks, LoopOverruns) {
   Config config;
-  VirtualLoopClock clock;
+  testing::StallingSteps stalling(kFaultAtS, 30000);  // every step from then takes 1.5 T
+  VirtualLoopClock clock(stalling);
   auto rig = make_builtin_rig(config, {}, clock);
-  testing::StallingClock stalling(clock, kFaultAtS, 30000);  // every step from then takes 1.5 T
-  const auto s = record("overruns", stalling, *rig, config, nullptr,
+  const auto s = record("overruns", clock, *rig, config, nullptr,
                         [](BenchSession& session) { return session.run(); });
   ASSERT_EQ(s.result.outcome, SessionOutcome::kAborted);
   auto f = figures(s, "loop overruns", "every step from 9 s takes 30 ms (T = 20 ms)", kFaultAtS);

@@ -1,11 +1,14 @@
 #pragma once
 // The loop's clock: the one place time enters (STYLE.md 2). The real clock sleeps to absolute
-// monotonic deadlines; the virtual clock advances only when the loop sleeps, in fixed ticks,
-// calling a hook on every tick (the in-process emulator runs there), so whole sessions run fast
-// and deterministically in tests.
+// monotonic deadlines; the virtual clock advances when the loop sleeps, in fixed ticks, calling
+// a hook on every tick (the in-process emulator runs there), so whole sessions run fast and
+// deterministically in tests. Each takes what it depends on at construction: the real clock its
+// two platform calls, the virtual clock the time a step takes (none by default).
 
+#include <algorithm>
 #include <cstdint>
 #include <functional>
+#include <utility>
 
 #include "axisbench/transport/clock.hpp"
 
@@ -94,17 +97,43 @@ class RealLoopClock final : public LoopClock {
   std::uint64_t spun_us_ = 0;
 };
 
+/// How long a loop step takes on the virtual clock: the virtual time the loop's own work uses
+/// between a wake-up and what the clock reads next. The virtual clock's default takes none (a
+/// step costs no virtual time); a test passes its own to model a stalled or starved loop.
+class StepTime {
+ public:
+  virtual ~StepTime() = default;
+  /// Microseconds the step that woke at `wake_us` takes.
+  virtual std::uint64_t step_us(std::uint64_t wake_us) = 0;
+};
+
+/// The virtual clock: time advances in ticks of `tick_us` while the loop sleeps, calling the
+/// tick hook at each, and (with a StepTime) by the step's time, without a tick, between a
+/// wake-up and the next reading: sleep_until() returns the wake-up time, every reading after
+/// it finds the step's time spent (as a real clock read at the end of a step that long would).
 class VirtualLoopClock final : public LoopClock {
  public:
-  explicit VirtualLoopClock(std::uint64_t start_us = 1'000'000, std::uint64_t tick_us = 500)
-      : now_(start_us), tick_us_(tick_us) {}
+  static constexpr std::uint64_t kStartUs = 1'000'000;
+  static constexpr std::uint64_t kTickUs = 500;
 
-  std::uint64_t now_us() override { return now_; }
+  explicit VirtualLoopClock(std::uint64_t start_us = kStartUs, std::uint64_t tick_us = kTickUs,
+                            StepTime* step_time = nullptr)
+      : now_(start_us), tick_us_(tick_us), step_time_(step_time) {}
+  /// The default start and tick, steps taking `step_time`.
+  explicit VirtualLoopClock(StepTime& step_time)
+      : VirtualLoopClock(kStartUs, kTickUs, &step_time) {}
+
+  std::uint64_t now_us() override {
+    spend_step();
+    return now_;
+  }
   std::uint64_t sleep_until(std::uint64_t t_us) override {
+    spend_step();
     while (now_ < t_us) {
       now_ = std::min(now_ + tick_us_, t_us);
       if (on_tick_) on_tick_(now_);
     }
+    if (step_time_ != nullptr) step_left_us_ = step_time_->step_us(now_);
     return now_;
   }
   bool is_virtual() const override { return true; }
@@ -113,13 +142,17 @@ class VirtualLoopClock final : public LoopClock {
     on_tick_ = std::move(hook);
     return true;
   }
-  /// Moves time forward without ticking (a loop step that took `us` of compute: tests' clocks
-  /// of a stalled loop).
-  void spend(std::uint64_t us) { now_ += us; }
 
  private:
+  void spend_step() {
+    now_ += step_left_us_;
+    step_left_us_ = 0;
+  }
+
   std::uint64_t now_;
   std::uint64_t tick_us_;
+  StepTime* step_time_;
+  std::uint64_t step_left_us_ = 0;  ///< the step's time not yet read
   std::function<void(std::uint64_t)> on_tick_;
 };
 
