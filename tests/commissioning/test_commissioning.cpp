@@ -6,11 +6,15 @@
 
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <memory>
+#include <span>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -24,6 +28,7 @@
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/platform/interface_lock.hpp"
 #include "axisbench/procedures/commissioning.hpp"
+#include "axisbench/transport/transport.hpp"
 
 namespace axisbench::bench {
 namespace {
@@ -75,11 +80,21 @@ double rate_of(const nlohmann::json& node, const std::string& type) {
   return 0.0;
 }
 
-// Records the bench's transmitted frames that could make a motor spin.
-class SpinTap final : public rigbus::FrameTap {
+// Counts the frames the bench sends that could make a motor spin, at the bus: a RigOpener that
+// opens the procedure's rig (open_commissioning_rig) and hands the bench that rig's bus seen
+// through this tap.
+class SpinTap {
  public:
-  void on_frame(const can::CanFrame& frame, bool transmitted) override {
-    if (!transmitted) return;
+  RigOpener opener() {
+    return [this](const CommissioningOptions& o, LoopClock& clock) {
+      return std::make_unique<testing::RigOverBus<TappedBus>>(open_commissioning_rig(o, clock),
+                                                              *this);
+    };
+  }
+  int sent = 0, arming = 0, safety = 0, raw_command = 0;
+
+ private:
+  void on_sent(const can::CanFrame& frame) {
     ++sent;
     const auto f = dronecan::parse_can_id(frame.id);
     if (f.kind != dronecan::TransferKind::kMessage) return;
@@ -87,13 +102,31 @@ class SpinTap final : public rigbus::FrameTap {
     if (f.data_type_id == dronecan::SafetyState::kType.id) ++safety;
     if (f.data_type_id == dronecan::MessageIds{}.raw_command) ++raw_command;
   }
-  int sent = 0, arming = 0, safety = 0, raw_command = 0;
+
+  // A transport over the rig's bus that tells the tap of every frame the bench sent.
+  class TappedBus final : public transport::Transport {
+   public:
+    TappedBus(transport::Transport& inner, SpinTap& tap) : inner_(inner), tap_(tap) {}
+    transport::TxStatus send(const can::CanFrame& f) override {
+      const transport::TxStatus status = inner_.send(f);
+      if (status == transport::TxStatus::kOk) tap_.on_sent(f);
+      return status;
+    }
+    std::size_t receive(std::span<can::CanFrame> out) override { return inner_.receive(out); }
+    bool wait_readable(std::chrono::microseconds t) override { return inner_.wait_readable(t); }
+    const transport::TransportCounters& counters() const override { return inner_.counters(); }
+    transport::BusState bus_state() const override { return inner_.bus_state(); }
+    const std::string& name() const override { return inner_.name(); }
+
+   private:
+    transport::Transport& inner_;
+    SpinTap& tap_;
+  };
 };
 
-CommissioningOptions options_for(const std::vector<std::string>& keys, SpinTap* tap) {
+CommissioningOptions options_for(const std::vector<std::string>& keys) {
   CommissioningOptions o;
   for (const auto& k : keys) apply_override(o.config, k);
-  o.tap = tap;
   return o;
 }
 
@@ -143,7 +176,7 @@ TEST(Nodes, Am32EscsListedAndANodeOutsideTheConfigSaysSo) {
   keys.push_back("can.esc_unique_ids=[\"" + std::string(kAm32Esc0) + "\", \"\"]");
   keys.push_back("can.esc_node_ids=[30, 41]");  // ESC 1 expected elsewhere: its node is not
   SpinTap tap;
-  const NodesResult r = list_nodes(options_for(keys, &tap), 8.0);
+  const NodesResult r = list_nodes(options_for(keys), 8.0, tap.opener());
   expect_nothing_spins(tap);
   ASSERT_EQ(r.nodes.size(), 3u) << nodes_json(r).dump(2);
   int am32 = 0;
@@ -201,9 +234,10 @@ TEST(Nodes, AnUnboundNodeIsAllocatedNowThenAllocatedEarlier) {
 TEST(Param, Am32ListGetSetSaveRestartRoundTrip) {
   const auto keys = rig_keys("am32", state_file("param_am32"));
   SpinTap tap;
-  auto o = options_for(keys, &tap);
+  const RigOpener tapped = tap.opener();
+  auto o = options_for(keys);
   ParamRequest list{30, ParamAction::kList, "", ""};
-  const ParamResult listed = param_command(o, list);
+  const ParamResult listed = param_command(o, list, tapped);
   ASSERT_EQ(listed.status, CommissioningStatus::kOk) << listed.message;
   ASSERT_EQ(listed.entries.size(), 8u);
   EXPECT_EQ(listed.entries[1].name, "ESC_INDEX");
@@ -238,7 +272,7 @@ TEST(Param, Am32ListGetSetSaveRestartRoundTrip) {
   EXPECT_NE(set.out.find("saved"), std::string::npos) << set.out;
   ParamRequest set_bool{30, ParamAction::kSet, "REQUIRE_ZERO_THROTTLE", "false"};
   set_bool.save = true;
-  const ParamResult set_b = param_command(o, set_bool);
+  const ParamResult set_b = param_command(o, set_bool, tapped);
   ASSERT_EQ(set_b.status, CommissioningStatus::kOk) << set_b.message;
   EXPECT_EQ(set_b.entries.at(0).value, dronecan::ParamValue::boolean(false));
   const auto save = cli(with_keys({"param", "--node", "30", "save"}, keys));
@@ -248,20 +282,21 @@ TEST(Param, Am32ListGetSetSaveRestartRoundTrip) {
   EXPECT_NE(restart.out.find("restarted and is back"), std::string::npos) << restart.out;
   // After the restart (and in a new command) the node runs with what was saved.
   ParamRequest get{30, ParamAction::kGet, "TELEM_RATE", ""};
-  const ParamResult after = param_command(o, get);
+  const ParamResult after = param_command(o, get, tapped);
   ASSERT_EQ(after.status, CommissioningStatus::kOk) << after.message;
   EXPECT_EQ(after.entries.at(0).value, dronecan::ParamValue::integer(50));
   get.name = "REQUIRE_ZERO_THROTTLE";
-  EXPECT_EQ(param_command(o, get).entries.at(0).value, dronecan::ParamValue::boolean(false));
+  EXPECT_EQ(param_command(o, get, tapped).entries.at(0).value,
+            dronecan::ParamValue::boolean(false));
   // The other ESC kept its own.
   get.node_id = 31;
   get.name = "TELEM_RATE";
-  EXPECT_EQ(param_command(o, get).entries.at(0).value, dronecan::ParamValue::integer(25));
+  EXPECT_EQ(param_command(o, get, tapped).entries.at(0).value, dronecan::ParamValue::integer(25));
   // Erase: the firmware defaults from the next boot.
   ParamRequest erase{30, ParamAction::kErase, "", ""};
-  ASSERT_EQ(param_command(o, erase).status, CommissioningStatus::kOk);
+  ASSERT_EQ(param_command(o, erase, tapped).status, CommissioningStatus::kOk);
   get.node_id = 30;
-  EXPECT_EQ(param_command(o, get).entries.at(0).value, dronecan::ParamValue::integer(25));
+  EXPECT_EQ(param_command(o, get, tapped).entries.at(0).value, dronecan::ParamValue::integer(25));
   expect_nothing_spins(tap);
 }
 
@@ -377,7 +412,7 @@ TEST(Param, SetOutcomeTellsAReadOnlyParameterFromACastOne) {
 
 TEST(Param, ANodeThatStopsAnsweringMidListIsNamed) {
   const auto keys = rig_keys("am32", state_file("param_midlist"));
-  auto o = options_for(keys, nullptr);
+  auto o = options_for(keys);
   ParamRequest list{30, ParamAction::kList, "", ""};
   const ParamResult whole = param_command(o, list);
   ASSERT_EQ(whole.status, CommissioningStatus::kOk) << whole.message;
@@ -386,7 +421,7 @@ TEST(Param, ANodeThatStopsAnsweringMidListIsNamed) {
   // first command's boards stay powered in theirs), the ESC nodes restarting between the
   // answers for index 2 and 3; a restarted AM32 answers nothing until it has an ID again.
   const double t = 0.5 * (whole.entries[2].t_s + whole.entries[3].t_s);
-  o = options_for(rig_keys("am32", state_file("param_midlist_cut")), nullptr);
+  o = options_for(rig_keys("am32", state_file("param_midlist_cut")));
   o.faults = {fmt::format("node-restart:esc@{:.4f}", t)};
   const ParamResult cut = param_command(o, list);
   EXPECT_EQ(cut.status, CommissioningStatus::kNodeFailed);
@@ -400,39 +435,60 @@ TEST(Param, ANodeThatStopsAnsweringMidListIsNamed) {
   EXPECT_GE(cut.counters["calls_unanswered"].get<int>(), 2);
 }
 
+// Interface names of this process's own (no two test processes share a lock): "vl<pid>" and
+// "vl<pid>b", at most 15 characters as Linux allows.
+std::string own_interface(const char* suffix = "") {
+  return "vl" + std::to_string(::getpid()) + suffix;
+}
+
 TEST(Lock, ACommandRefusesAnInterfaceAnArmedRunHolds) {
   const fs::path dir = testing::fresh_dir("commissioning_lock");
   fs::create_directories(dir);
-  ::setenv("AXISBENCH_LOCK_DIR", dir.c_str(), 1);
+  const std::string held = own_interface(), other = own_interface("b");
   {
-    const InterfaceLock armed("vcanlock0", "run --arm");
+    // In the folder every axisbench process takes its locks in (the commands' default).
+    const InterfaceLock armed(held, "run --arm");
     for (const std::vector<std::string>& args :
-         {std::vector<std::string>{"nodes", "--can", "vcanlock0"},
-          std::vector<std::string>{"param", "--node", "30", "--can", "vcanlock0", "list"},
-          std::vector<std::string>{"nodes", "--can", "vcanlock0", "--assign", "--esc-order",
-                                   "30,31"},
-          std::vector<std::string>{"run", "--can", "vcanlock0", "--arm", "--duration", "5", "--out",
+         {std::vector<std::string>{"nodes", "--can", held},
+          std::vector<std::string>{"param", "--node", "30", "--can", held, "list"},
+          std::vector<std::string>{"nodes", "--can", held, "--assign", "--esc-order", "30,31"},
+          std::vector<std::string>{"run", "--can", held, "--arm", "--duration", "5", "--out",
                                    (dir / "run").string()}}) {
       const auto r = cli(args);
       EXPECT_EQ(r.code, kExitPreArm) << args[0] << ": " << r.err;
-      EXPECT_NE(r.err.find("CAN interface vcanlock0 is in use by pid " +
+      EXPECT_NE(r.err.find("CAN interface " + held + " is in use by pid " +
                            std::to_string(::getpid()) + " (axisbench run --arm)"),
                 std::string::npos)
           << r.err;
     }
     EXPECT_FALSE(fs::exists(dir / "run"));  // refused before any session folder
     // Another interface is free.
-    EXPECT_NO_THROW(InterfaceLock("vcanlock1", "param list"));
+    EXPECT_NO_THROW(InterfaceLock(other, "param list"));
   }
   // Released with its holder: taken again at once.
-  EXPECT_NO_THROW(InterfaceLock("vcanlock0", "param list"));
-  ::unsetenv("AXISBENCH_LOCK_DIR");
+  EXPECT_NO_THROW(InterfaceLock(held, "param list"));
+  for (const auto& name : {held, other})
+    fs::remove(interface_lock_dir() / ("axisbench-" + name + ".lock"));
+}
+
+TEST(Lock, TheFolderGivenHoldsTheLockFile) {
+  const fs::path a = testing::fresh_dir("commissioning_lock_a"),
+                 b = testing::fresh_dir("commissioning_lock_b");
+  fs::create_directories(a);
+  fs::create_directories(b);
+  const InterfaceLock held("vcan0", "run --arm", a);
+  EXPECT_EQ(held.path(), a / "axisbench-vcan0.lock");
+  EXPECT_TRUE(fs::exists(held.path()));
+  EXPECT_THROW(InterfaceLock("vcan0", "param list", a), InterfaceBusy);
+  // The same interface's lock in another folder is another lock.
+  EXPECT_NO_THROW(InterfaceLock("vcan0", "param list", b));
+  EXPECT_THROW(InterfaceLock("vcan0", "param list", a / "missing"), std::runtime_error);
 }
 
 TEST(Assign, Am32EscsSwappedAreAssignedSavedAndThenRunArmed) {
   const fs::path state = state_file("assign_am32");
   const auto keys = rig_keys("am32", state);
-  auto o = options_for(keys, nullptr);
+  auto o = options_for(keys);
   // A rig whose ESCs came with each other's index: ESC_INDEX swapped, saved.
   for (const auto& [node, index] : {std::pair{30, "1"}, std::pair{31, "0"}}) {
     ParamRequest set{node, ParamAction::kSet, "ESC_INDEX", index};
@@ -440,8 +496,7 @@ TEST(Assign, Am32EscsSwappedAreAssignedSavedAndThenRunArmed) {
     ASSERT_EQ(param_command(o, set).status, CommissioningStatus::kOk);
   }
   SpinTap tap;
-  o.tap = &tap;
-  const AssignResult r = assign_escs(o, {30, 31}, nullptr);
+  const AssignResult r = assign_escs(o, {30, 31}, nullptr, tap.opener());
   ASSERT_EQ(r.status, CommissioningStatus::kOk) << r.message;
   ASSERT_EQ(r.steps.size(), 2u);
   EXPECT_EQ(r.steps[0].param, "ESC_INDEX");
@@ -463,7 +518,7 @@ TEST(Assign, Am32EscsSwappedAreAssignedSavedAndThenRunArmed) {
 // value is reported read back.
 TEST(Assign, AnOrderWithANodeThatIsNoEscWritesNothing) {
   const auto keys = rig_keys("ap_periph", state_file("assign_not_esc"));
-  auto o = options_for(keys, nullptr);
+  auto o = options_for(keys);
   ASSERT_EQ(param_command(o, {30, ParamAction::kSet, "OUT1_FUNCTION", "51"}).status,
             CommissioningStatus::kOk);
   const AssignResult r = assign_escs(o, {30, 20}, nullptr);
@@ -479,7 +534,7 @@ TEST(Assign, AnOrderWithANodeThatIsNoEscWritesNothing) {
 
 TEST(Assign, ApPeriphBoardGetsOutputFunctionsFromTheOrder) {
   const auto keys = rig_keys("ap_periph", state_file("assign_periph"));
-  auto o = options_for(keys, nullptr);
+  auto o = options_for(keys);
   // Factory state: outputs on RCIN (51, 52), saved at once by AP_Periph.
   for (const auto& [name, value] :
        {std::pair{"OUT1_FUNCTION", "51"}, std::pair{"OUT2_FUNCTION", "52"}})

@@ -13,8 +13,6 @@
 namespace axisbench::bench {
 
 std::filesystem::path interface_lock_dir() {
-  if (const char* dir = std::getenv("AXISBENCH_LOCK_DIR"); dir != nullptr && *dir != '\0')
-    return dir;
   if (::access("/run/lock", W_OK) == 0) return "/run/lock";
   if (const char* dir = std::getenv("XDG_RUNTIME_DIR"); dir != nullptr && *dir != '\0') return dir;
   return "/tmp";
@@ -33,8 +31,9 @@ std::string read_holder(int fd) {
 
 }  // namespace
 
-InterfaceLock::InterfaceLock(const std::string& interface, const std::string& purpose)
-    : path_(interface_lock_dir() / ("axisbench-" + interface + ".lock")) {
+InterfaceLock::InterfaceLock(const std::string& interface, const std::string& purpose,
+                             const std::filesystem::path& dir)
+    : path_(dir / ("axisbench-" + interface + ".lock")) {
   // An interface name is at most IFNAMSIZ-1 characters of [A-Za-z0-9_.-]; a '/' would put the
   // file elsewhere.
   if (interface.empty() || interface.find('/') != std::string::npos)
@@ -43,7 +42,8 @@ InterfaceLock::InterfaceLock(const std::string& interface, const std::string& pu
   if (fd_ < 0) {
     throw std::runtime_error("cannot open the lock file " + path_.string() + ": " +
                              std::strerror(errno) +
-                             " (set AXISBENCH_LOCK_DIR to a writable folder)");
+                             " (the lock files go in /run/lock when writable, else "
+                             "$XDG_RUNTIME_DIR, else /tmp)");
   }
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int error = errno;

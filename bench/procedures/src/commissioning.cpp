@@ -15,6 +15,7 @@
 #include "axisbench/dronecan/messages.hpp"
 #include "axisbench/emulator/fault_spec.hpp"
 #include "axisbench/platform/interface_lock.hpp"
+#include "axisbench/rigbus/bench_node.hpp"
 #include "axisbench/session/loop_clock.hpp"
 #include "axisbench/session/rig_connection.hpp"
 
@@ -48,7 +49,7 @@ struct Answer {
 // The bus, the bench node and the clock of one commissioning command.
 class Link {
  public:
-  Link(const CommissioningOptions& o, const std::string& purpose)
+  Link(const CommissioningOptions& o, const std::string& purpose, const RigOpener& open_rig)
       : config_(o.config), imu_(imu_mapping(o.config), 1.0 / o.config.imu.rate_hz) {
     validate(config_);
     const bool builtin = o.can_interface.empty();
@@ -61,8 +62,6 @@ class Link {
       throw std::invalid_argument(
           "--fault acts on the built-in emulator; with --can, give the faults to plant-emulator");
     }
-    std::vector<emulator::FaultSpec> faults;
-    for (const auto& f : o.faults) faults.push_back(emulator::parse_fault(f));
     // The lock before the socket: nothing goes on a bus an armed run holds.
     if (!builtin) lock_ = std::make_unique<InterfaceLock>(o.can_interface, purpose);
     if (builtin && !o.real_clock) {
@@ -70,8 +69,7 @@ class Link {
     } else {
       clock_ = std::make_unique<RealLoopClock>();
     }
-    rig_ = builtin ? make_builtin_rig(config_, faults, *clock_)
-                   : make_socketcan_rig(config_, o.can_interface);
+    rig_ = open_rig(o, *clock_);
     rigbus::RigBusParams bus = rig_bus_params(config_);
     table_path_ = allocation_table_path(config_);
     bus.allocation_table = load_allocation_table(table_path_);
@@ -81,7 +79,6 @@ class Link {
       throw ConfigError("can.allocation_table",
                         fmt::format("can.allocation_table {}: {}", table_path_, e.what()));
     }
-    if (o.tap != nullptr) node_->set_tap(o.tap);
     generation_ = node_->allocation_record_generation();
     start_us_ = clock_->now_us();
     rig_->start(start_us_);
@@ -595,8 +592,18 @@ nlohmann::json nodes_json(const NodesResult& r) {
       {"listened_s", r.listened_s}, {"nodes", nodes}, {"notes", r.notes}, {"counters", r.counters}};
 }
 
-NodesResult list_nodes(const CommissioningOptions& options, double listen_s) {
-  Link link(options, "nodes");
+std::unique_ptr<RigConnection> open_commissioning_rig(const CommissioningOptions& options,
+                                                      LoopClock& clock) {
+  if (!options.can_interface.empty())
+    return make_socketcan_rig(options.config, options.can_interface);
+  std::vector<emulator::FaultSpec> faults;
+  for (const auto& f : options.faults) faults.push_back(emulator::parse_fault(f));
+  return make_builtin_rig(options.config, faults, clock);
+}
+
+NodesResult list_nodes(const CommissioningOptions& options, double listen_s,
+                       const RigOpener& open_rig) {
+  Link link(options, "nodes", open_rig);
   link.run_for(listen_s);
   NodesResult result = link.snapshot();
   result.notes = link.role_notes();
@@ -606,8 +613,9 @@ NodesResult list_nodes(const CommissioningOptions& options, double listen_s) {
 
 void watch_nodes(const CommissioningOptions& options, double refresh_s, double max_s,
                  const OperatorSignals& signals,
-                 const std::function<void(const NodesResult&)>& on_refresh) {
-  Link link(options, "nodes --watch");
+                 const std::function<void(const NodesResult&)>& on_refresh,
+                 const RigOpener& open_rig) {
+  Link link(options, "nodes --watch", open_rig);
   const int stops_before = signals.stops.load(std::memory_order_acquire);
   const auto stopped = [&] {
     return signals.stops.load(std::memory_order_acquire) != stops_before;
@@ -778,11 +786,12 @@ std::optional<Failure> run_param_action(Link& link, std::uint8_t node, const Par
 
 }  // namespace
 
-ParamResult param_command(const CommissioningOptions& options, const ParamRequest& request) {
+ParamResult param_command(const CommissioningOptions& options, const ParamRequest& request,
+                          const RigOpener& open_rig) {
   check_param_request(request);
   static constexpr const char* kPurpose[] = {"param list", "param get",   "param set",
                                              "param save", "param erase", "param restart"};
-  Link link(options, kPurpose[static_cast<int>(request.action)]);
+  Link link(options, kPurpose[static_cast<int>(request.action)], open_rig);
   ParamResult result;
   const auto fail = failing(link, result);
   const Target target = wait_for_node(link, request.node_id);
@@ -949,7 +958,7 @@ void note_config_mismatches(Link& link, int escs, AssignResult& result) {
 }  // namespace
 
 AssignResult assign_escs(const CommissioningOptions& options, const std::vector<int>& esc_order,
-                         const EscChooser& choose) {
+                         const EscChooser& choose, const RigOpener& open_rig) {
   const int escs = rig_bus_params(options.config).esc_count;
   if (!esc_order.empty() && static_cast<int>(esc_order.size()) != escs) {
     throw std::invalid_argument(fmt::format(
@@ -958,7 +967,7 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
         esc_order.size(), escs));
   }
   for (const int id : esc_order) check_node_id(id);
-  Link link(options, "nodes --assign");
+  Link link(options, "nodes --assign", open_rig);
   AssignResult result;
   const auto fail = failing(link, result);
   // Listen first when the operator chooses: among the nodes heard.
@@ -990,8 +999,9 @@ AssignResult assign_escs(const CommissioningOptions& options, const std::vector<
   return result;
 }
 
-RebindResult rebind_roles(const CommissioningOptions& options, double listen_s) {
-  Link link(options, "nodes --rebind");
+RebindResult rebind_roles(const CommissioningOptions& options, double listen_s,
+                          const RigOpener& open_rig) {
+  Link link(options, "nodes --rebind", open_rig);
   RebindResult result;
   const auto fail = failing(link, result);
   link.run_for(listen_s);

@@ -5,9 +5,10 @@
 // is flock(2) on the file: the kernel releases it when the process ends, however it ends
 // (return, exception, signal, crash), so a stale file never blocks the next session.
 //
-// Where the files live: $AXISBENCH_LOCK_DIR if set, else /run/lock when writable, else
-// $XDG_RUNTIME_DIR, else /tmp. The file is `axisbench-<interface>.lock` and holds the holder's
-// pid and what it is doing (for the refusal message).
+// Where the files live: the folder given to the lock, by default interface_lock_dir() (/run/lock
+// when writable, else $XDG_RUNTIME_DIR, else /tmp), the one every axisbench process agrees on.
+// The file is `axisbench-<interface>.lock` and holds the holder's pid and what it is doing (for
+// the refusal message).
 
 #include <filesystem>
 #include <stdexcept>
@@ -15,16 +16,17 @@
 
 namespace axisbench::bench {
 
-/// The folder the lock files go in (see the top of this header).
+/// The folder the lock files go in by default (see the top of this header).
 std::filesystem::path interface_lock_dir();
 
 class InterfaceLock {
  public:
-  /// Takes the lock of `interface` for `purpose` ("an armed run", "param set", ...) without
-  /// waiting. Throws InterfaceBusy naming the holder's pid and purpose when another process
-  /// (or another InterfaceLock in this one) holds it; std::runtime_error when the file cannot
-  /// be opened.
-  InterfaceLock(const std::string& interface, const std::string& purpose);
+  /// Takes the lock of `interface` for `purpose` ("an armed run", "param set", ...) in folder
+  /// `dir` without waiting. Throws InterfaceBusy naming the holder's pid and purpose when
+  /// another process (or another InterfaceLock in this one) holds it; std::runtime_error when
+  /// the file cannot be opened.
+  InterfaceLock(const std::string& interface, const std::string& purpose,
+                const std::filesystem::path& dir = interface_lock_dir());
   ~InterfaceLock();
   InterfaceLock(const InterfaceLock&) = delete;
   InterfaceLock& operator=(const InterfaceLock&) = delete;

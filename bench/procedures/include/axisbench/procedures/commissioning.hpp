@@ -12,6 +12,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -20,8 +21,9 @@
 
 #include "axisbench/config/config.hpp"
 #include "axisbench/dronecan/protocol.hpp"
-#include "axisbench/rigbus/bench_node.hpp"
+#include "axisbench/session/loop_clock.hpp"
 #include "axisbench/session/operator_signals.hpp"
+#include "axisbench/session/rig_connection.hpp"
 
 namespace axisbench::bench {
 
@@ -30,8 +32,19 @@ struct CommissioningOptions {
   std::string can_interface;        ///< "": the built-in emulator
   std::vector<std::string> faults;  ///< built-in emulator faults (fault_spec.hpp forms)
   bool real_clock = false;          ///< the built-in emulator on the real clock (--watch)
-  rigbus::FrameTap* tap = nullptr;  ///< gets every frame sent and received (tests)
 };
+
+/// Opens the rig a commissioning command talks to, on the command's clock. Each procedure
+/// below takes one, open_commissioning_rig unless given another: a test passes its own (e.g.
+/// one that wraps that rig to see every frame on its bus).
+using RigOpener = std::function<std::unique_ptr<RigConnection>(const CommissioningOptions& options,
+                                                               LoopClock& clock)>;
+
+/// The built-in emulator with options.faults (fault_spec.hpp forms; a bad one throws
+/// std::invalid_argument) when options.can_interface is "", else the rig on that SocketCAN
+/// interface (make_builtin_rig, make_socketcan_rig).
+std::unique_ptr<RigConnection> open_commissioning_rig(const CommissioningOptions& options,
+                                                      LoopClock& clock);
 
 /// How a procedure ended; the command line maps it to its exit status.
 enum class CommissioningStatus : std::uint8_t {
@@ -73,13 +86,15 @@ struct NodesResult {
 nlohmann::json nodes_json(const NodesResult& result);
 
 /// Listens `listen_s` seconds (allocating IDs as asked) and returns every node heard.
-NodesResult list_nodes(const CommissioningOptions& options, double listen_s);
+NodesResult list_nodes(const CommissioningOptions& options, double listen_s,
+                       const RigOpener& open_rig = open_commissioning_rig);
 
 /// `--watch`: as list_nodes, calling `on_refresh` every `refresh_s` with everything heard so
 /// far, until `signals` asks to stop (SIGINT) or `max_s` (0: no limit) has passed.
 void watch_nodes(const CommissioningOptions& options, double refresh_s, double max_s,
                  const OperatorSignals& signals,
-                 const std::function<void(const NodesResult&)>& on_refresh);
+                 const std::function<void(const NodesResult&)>& on_refresh,
+                 const RigOpener& open_rig = open_commissioning_rig);
 
 enum class ParamAction : std::uint8_t { kList, kGet, kSet, kSave, kErase, kRestart };
 
@@ -141,7 +156,8 @@ struct ParamResult {
 /// One `axisbench param` command against node `request.node_id`. Waits for the node (up to
 /// kNodeWaitS), then runs the action; each request is retried once before the node is taken
 /// as not answering. `restart` waits for the node to come back (its uptime restarted).
-ParamResult param_command(const CommissioningOptions& options, const ParamRequest& request);
+ParamResult param_command(const CommissioningOptions& options, const ParamRequest& request,
+                          const RigOpener& open_rig = open_commissioning_rig);
 
 /// How long a command waits for a node to be heard (a cold bus allocates in ~3 s).
 inline constexpr double kNodeWaitS = 10.0;
@@ -179,7 +195,8 @@ struct AssignResult {
 /// OUTn_FUNCTION = 33 + can.esc_indices[k] (AP_Periph: the n-th time the board is named, output
 /// n), then every node written is saved, restarted and read back. Spins nothing.
 AssignResult assign_escs(const CommissioningOptions& options, const std::vector<int>& esc_order,
-                         const EscChooser& choose);
+                         const EscChooser& choose,
+                         const RigOpener& open_rig = open_commissioning_rig);
 
 /// One board `nodes --rebind` moved.
 struct RebindStep {
@@ -201,6 +218,7 @@ struct RebindResult {
 /// bound to a role by unique ID that is not at its role's node ID, and waits until it is back
 /// there (the allocator gives a bound board its role's ID). Refused, naming both, when a bound
 /// ID is held by another board or two boards report one unique ID. Spins nothing.
-RebindResult rebind_roles(const CommissioningOptions& options, double listen_s);
+RebindResult rebind_roles(const CommissioningOptions& options, double listen_s,
+                          const RigOpener& open_rig = open_commissioning_rig);
 
 }  // namespace axisbench::bench
