@@ -755,6 +755,13 @@ TEST(CliInput, TuneSearchOptionsAndTheIdentifiedRig) {
   EXPECT_NE(front_alone.err.find("--front requires --search"), std::string::npos)
       << front_alone.err;
   EXPECT_EQ(cli({"tune", "--search", "--budget", "0"}).code, kExitConfig);
+  for (const char* scale : {"0", "-0.01", "2"}) {
+    const auto bad_scale = cli({"tune", "--search", "--noise-scale", scale});
+    EXPECT_EQ(bad_scale.code, kExitConfig) << scale;
+    EXPECT_NE(bad_scale.err.find("--noise-scale"), std::string::npos) << bad_scale.err;
+  }
+  EXPECT_NE(cli({"tune", "--noise-scale", "0.002"}).err.find("--noise-scale requires --search"),
+            std::string::npos);
   EXPECT_EQ(cli({"tune", "--search", "--controller", "pd", "--budget", "1"}).code, kExitConfig);
   // A seed the search files cannot hold is refused before any work, and no folder is made.
   const auto seed_dir = testing::fresh_dir("search_bad_seed");
@@ -772,12 +779,13 @@ TEST(CliInput, TuneSearchOptionsAndTheIdentifiedRig) {
       << "[control]\ninertia = 0.05\nactuator_pole = 12.0\n[rig]\ninertia = 0.05\n";
   const auto out = dir / "search";
   const auto r = cli({"tune", "--search", "--budget", "2", "--jobs", "1", "--no-robustness",
-                      "--rig", (dir / "identified.toml").string(), "--out", out.string(), "--set",
-                      "control.actuator_pole=12.5", "--set",
+                      "--noise-scale", "0.002", "--rig", (dir / "identified.toml").string(),
+                      "--out", out.string(), "--set", "control.actuator_pole=12.5", "--set",
                       "session.calibration_file=" + (dir / "cal" / "none.json").string()});
   EXPECT_TRUE(r.code == kExitOk || r.code == kExitPreArm) << r.err;  // 4: nothing feasible
   const auto j = testing::read_json(out / "search.json");
   ASSERT_EQ(j["evaluations"].size(), 2u);
+  EXPECT_DOUBLE_EQ(j["cost"]["noise_scale"].get<double>(), 0.002);
   const auto overrides = j["evaluations"][0]["overrides"].get<std::vector<std::string>>();
   // The file's model, with --set over it, is what every candidate is built on.
   EXPECT_NE(std::find(overrides.begin(), overrides.end(), "control.inertia=0.05"), overrides.end());

@@ -82,6 +82,10 @@ class TuneCommand final : public Command {
     search_only(tune.add_flag(
         "--no-robustness", [this](std::int64_t) { request_.robustness = false; },
         "--search: score on the nominal rig only (faster)"));
+    search_only(tune.add_option("--noise-scale", request_.cost.noise_scale,
+                                "--search: the cost's scale of the quiet-hold command std, N m "
+                                "(default 0.01; a smaller one weighs the noise more)")
+                    ->check(CLI::Range(1e-4, 1.0)));
     search_only(tune.add_flag("--front", request_.front,
                               "--search: also the front of peak against quiet command std: "
                               "front.json, front-plan.toml, front.png"));
