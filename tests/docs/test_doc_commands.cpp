@@ -252,6 +252,25 @@ const std::vector<Documented>& commands() {
        0,
        {"search/search.json", "search/tune-plan.toml"},
        {}},
+      {"docs/design.md",
+       "axisbench design --no-figures --set design.command_delay_s=0.006 --set "
+       "control.internal_model=exact --set control.predictor_design=kalman --set "
+       "control.feedback_gamma=[0.122842,0.187548,0.280453] --set "
+       "control.kalman_step_bandwidth=74.0795 --set control.kalman_ramp_bandwidth=73.1191 --set "
+       "control.rejection_lead=0.080506 --set control.command_filter_hz=12.0349",
+       "design",
+       "",
+       "",
+       4,
+       {},
+       {"1.681", "25.3 deg", "16.67 mrad"}},
+      {"docs/design.md",
+       "axisbench tune --search --front --controller adrc-emc --budget 300 --seed 1 "
+       "--noise-scale 0.002 --set control.internal_model=exact --set "
+       "control.predictor_design=kalman",
+       "", "",
+       "a search of 300 candidates (minutes); the design group runs tune --search --front at a "
+       "small budget, CliInput.TuneSearchOptionsAndTheIdentifiedRig checks --noise-scale"},
       {"docs/design.md", "scripts/noise-budget.sh [BUILD_DIR]", "", "",
        "a campaign: some 300 simulated quiet holds (about 3 min on 2 cores), and it rewrites the "
        "page's generated noise budget"},
