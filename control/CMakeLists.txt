@@ -9,6 +9,7 @@ add_library(axisbench_control
   src/linear_adrc_controller.cpp
   src/controller_factory.cpp
   src/loop_margins.cpp
+  src/loop_noise.cpp
   src/internal_model.cpp
   src/rig_identification.cpp
   src/gain_search.cpp)

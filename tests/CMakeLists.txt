@@ -25,7 +25,7 @@ axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control
   control/test_identification.cpp
   control/test_baselines.cpp control/test_loop_margins.cpp
   control/test_internal_model.cpp control/test_exact_predictor.cpp control/test_gain_search.cpp
-  control/test_ladrc_reference.cpp control/test_kalman_predictor.cpp)
+  control/test_ladrc_reference.cpp control/test_kalman_predictor.cpp control/test_loop_noise.cpp)
 target_link_libraries(test_control PRIVATE axisbench_control)
 # The LADRC reference sequences (tools/ladrc_reference.py --write) and checks that they are current.
 target_compile_definitions(test_control PRIVATE

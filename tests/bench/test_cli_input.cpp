@@ -820,12 +820,17 @@ TEST(CliInput, DesignReportsTheTable1DesignBelowTheDefaultMinimumsAndSaysWhy) {
   EXPECT_FALSE(j["passes"].get<bool>());
   const auto csv = testing::read_csv(dir / "frequency-adrc-emc.csv");
   EXPECT_EQ(csv.rows.size(), 400u);
+  // The linear command noise under the configured gyro noise (Table 1: 0.0243 N m).
+  EXPECT_NE(r.out.find("gyro-noise command std   0.0243 N m"), std::string::npos) << r.out;
+  const double noise = j["designs"][0]["gyro_noise_command_std_nm"].get<double>();
 
-  const auto lenient =
-      cli({"design", "--no-figures", "--out", (dir / "lenient").string(), "--set",
-           "design.min_gain_margin=1.5", "--set", "design.min_phase_margin_deg=30"});
+  const auto lenient = cli({"design", "--no-figures", "--out", (dir / "lenient").string(), "--set",
+                            "design.min_gain_margin=1.5", "--set", "design.min_phase_margin_deg=30",
+                            "--set", "imu.gyro_noise_density=0.0006"});
   EXPECT_EQ(lenient.code, kExitOk) << lenient.err;
   EXPECT_EQ(lenient.err.find("refused"), std::string::npos) << lenient.err;
+  const auto twice = testing::read_json(dir / "lenient" / "design.json");
+  EXPECT_NEAR(twice["designs"][0]["gyro_noise_command_std_nm"].get<double>(), 2.0 * noise, 1e-12);
 }
 
 TEST(CliInput, DesignAllPrintsTheThreeControllersAsJson) {

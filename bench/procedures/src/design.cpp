@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "axisbench/analysis/report.hpp"
+#include "axisbench/control/loop_noise.hpp"
 #include "axisbench/record/session_files.hpp"
 
 namespace axisbench::bench {
@@ -75,6 +76,7 @@ nlohmann::json design_json(const DesignResult& r) {
     }
     designs.push_back({{"controller", d.kind},
                        {"margins", margins_json(d.margins)},
+                       {"gyro_noise_command_std_nm", number(d.gyro_noise_command_std_nm)},
                        {"passes", d.shortfalls.empty()},
                        {"shortfalls", shortfalls},
                        {"csv", d.csv.empty() ? nlohmann::json(nullptr)
@@ -122,6 +124,8 @@ DesignResult run_design(const DesignRequest& request) {
     d.margins = control::loop_margins(loop);
     d.shortfalls = margin_shortfalls(d.margins, config.design);
     d.sweep = control::frequency_sweep(loop, request.sweep_points);
+    d.gyro_noise_command_std_nm =
+        control::gyro_noise_command_std(kind, params, result.rig, config.imu.gyro_noise_density);
     result.designs.push_back(std::move(d));
   }
   if (!request.write_files) return result;

@@ -103,6 +103,8 @@ void print_design(const DesignResult& r) {
     if (m.status != control::LoopStatus::kStable) continue;
     print_margins(d, r.limits);
     print_robustness(m);
+    print_row("gyro-noise command std", fmt::format("{:.4f} N m", d.gyro_noise_command_std_nm),
+              "linear, at imu.gyro_noise_density");
   }
   if (!r.folder.empty()) std::cout << "\ndesign: " << (r.folder / "design.json").string() << '\n';
 }

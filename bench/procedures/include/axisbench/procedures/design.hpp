@@ -36,6 +36,9 @@ struct ControllerDesign {
   control::LoopMargins margins;
   std::vector<MarginShortfall> shortfalls;  ///< below the config's design.min_*; empty: passes
   std::vector<control::FrequencyPoint> sweep;
+  /// The command's std under the gyro's white noise alone (imu.gyro_noise_density) on the design
+  /// model (control/loop_noise.hpp): the linear quiet-hold noise, without friction or the rest.
+  double gyro_noise_command_std_nm = 0.0;
   std::filesystem::path csv;  ///< frequency-<kind>.csv ("" when no files were written)
 };
 
