@@ -15,7 +15,8 @@ double increment_noise_command_std(const FeedbackLoop& loop, const StateSpace& c
   const StateSpace& ol = loop.open_loop;
   const Eigen::Index n = ol.states(), nc = controller.states(), np = n - nc - 1;
   if (np < 0 || controller.inputs() != 3 || controller.outputs() != 1)
-    throw std::invalid_argument("increment_noise_command_std: the controller does not fit the loop");
+    throw std::invalid_argument(
+        "increment_noise_command_std: the controller does not fit the loop");
   const Eigen::MatrixXd a = closed_loop_matrix(loop);
   if (!(a.eigenvalues().cwiseAbs().maxCoeff() < 1.0))
     return std::numeric_limits<double>::infinity();
@@ -40,8 +41,7 @@ double gyro_noise_command_std(std::string_view kind, const ControllerParams& par
                               const RigDesignModel& rig, double gyro_noise_density) {
   if (!(std::isfinite(gyro_noise_density) && gyro_noise_density >= 0.0))
     throw std::invalid_argument("gyro noise density must be finite and >= 0");
-  return increment_noise_command_std(controller_loop(kind, params, rig),
-                                     linear_model(kind, params),
+  return increment_noise_command_std(controller_loop(kind, params, rig), linear_model(kind, params),
                                      gyro_noise_density * std::sqrt(rig.step_s));
 }
 

@@ -82,9 +82,22 @@ TEST(LoopNoise, ScalesWithTheDensityAndRefusesABadOne) {
   EXPECT_EQ(gyro_noise_command_std("pid", params, RigDesignModel{}, 0.0), 0.0);
   EXPECT_THROW(gyro_noise_command_std("pid", params, RigDesignModel{}, -1e-4),
                std::invalid_argument);
-  EXPECT_THROW(
-      gyro_noise_command_std("pid", params, RigDesignModel{}, std::numeric_limits<double>::quiet_NaN()),
-      std::invalid_argument);
+  EXPECT_THROW(gyro_noise_command_std("pid", params, RigDesignModel{},
+                                      std::numeric_limits<double>::quiet_NaN()),
+               std::invalid_argument);
+}
+
+TEST(LoopNoise, AControllerThatDoesNotFitTheLoopOrANegativeStdIsRefused) {
+  const ControllerParams params = tuned_rows();
+  const FeedbackLoop loop = controller_loop("pid", params, RigDesignModel{});
+  EXPECT_THROW(increment_noise_command_std(loop, linear_model("pid", params), -1e-5),
+               std::invalid_argument);
+  StateSpace too_large;  // more states than the whole loop
+  too_large.a = Eigen::MatrixXd::Zero(40, 40);
+  too_large.b = Eigen::MatrixXd::Zero(40, 3);
+  too_large.c = Eigen::MatrixXd::Zero(1, 40);
+  too_large.d = Eigen::MatrixXd::Zero(1, 3);
+  EXPECT_THROW(increment_noise_command_std(loop, too_large, 1e-5), std::invalid_argument);
 }
 
 TEST(LoopNoise, AnUnstableLoopHasUnboundedNoise) {

@@ -267,7 +267,8 @@ const std::vector<Documented>& commands() {
       {"docs/design.md",
        "axisbench tune --search --front --controller adrc-emc --budget 300 --seed 1 "
        "--noise-scale 0.002 --set control.internal_model=exact --set "
-       "control.predictor_design=kalman",
+       "control.predictor_design=kalman --set safety.tracking_error_limit_rad=0.3 --set "
+       "safety.tilt_limit_rad=0.55",
        "", "",
        "a search of 300 candidates (minutes); the design group runs tune --search --front at a "
        "small budget, CliInput.TuneSearchOptionsAndTheIdentifiedRig checks --noise-scale"},
