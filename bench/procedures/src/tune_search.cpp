@@ -1,6 +1,7 @@
 #include "axisbench/procedures/tune_search.hpp"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -92,69 +93,85 @@ double stddev(const std::vector<double>& v) {
   return std::sqrt(s / static_cast<double>(v.size()));
 }
 
+// The closed-loop rows of a simulated session of `config` and whether it completed.
+struct RunRows {
+  bool completed = false;
+  std::vector<Row> rows;
+};
+
+RunRows simulate_rows(const Config& config, std::string profile_spec, double duration_s,
+                      std::vector<std::string> faults = {}) {
+  SimulationRequest r;
+  r.config = config;
+  r.profile_spec = std::move(profile_spec);
+  r.duration_s = duration_s;
+  r.faults = std::move(faults);
+  CollectingSink sink;
+  const auto summary = simulate_in_memory(r, sink);
+  return {summary.outcome == SessionOutcome::kCompleted, std::move(sink.rows)};
+}
+
+// The torque step at hold: IAE and peak after it, the quiet command std before it and whether
+// the tail is still, into `f`; returns whether the session completed.
+bool run_torque_step(const Config& c, const SearchCost& cost, SearchFigures& f) {
+  const double t0 = cost.closure_s;
+  const double event = t0 + 3.0;
+  const double duration = event + 5.0;
+  const RunRows run =
+      simulate_rows(c, "hold:value=0", duration,
+                    {fmt::format("torque-step:{:g}@{:g}", cost.torque_step_nm, event)});
+  std::vector<double> quiet, tail;
+  bool tail_saturated = false;
+  for (const auto& row : run.rows) {
+    if (row.t >= event - 1e-9) {
+      f.iae_rad_s += std::abs(row.e) * c.control.step_s;
+      f.peak_rad = std::max(f.peak_rad, std::abs(row.e));
+    } else if (row.t >= t0 + 1.0) {
+      quiet.push_back(row.u);
+    }
+    if (row.t >= duration - 2.0) {
+      tail.push_back(row.e);
+      tail_saturated = tail_saturated || row.sat;
+    }
+  }
+  f.quiet_u_std_nm = stddev(quiet);
+  f.still = !tail.empty() && stddev(tail) < cost.still_std_rad && !tail_saturated && run.completed;
+  return run.completed;
+}
+
+// The target step: overshoot and 5 % settling time into `f`; returns whether the session
+// completed.
+bool run_target_step(const Config& c, const SearchCost& cost, SearchFigures& f) {
+  const double at = cost.closure_s + 2.0;
+  const RunRows run =
+      simulate_rows(c, fmt::format("step:amp={:g},at={:g}", cost.target_step_rad, at), at + 5.0);
+  const auto& rows = run.rows;
+  double over = 0.0;
+  std::size_t first = rows.size(), last_out = rows.size();
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const auto& row = rows[i];
+    if (row.t < at - 1e-9) continue;
+    if (first == rows.size()) first = i;
+    over = std::max(over, -row.e);  // the true angle beyond the target
+    if (std::abs(row.e) > 0.05 * cost.target_step_rad) last_out = i;
+  }
+  f.overshoot_pct = 100.0 * over / cost.target_step_rad;
+  if (first < rows.size()) {
+    if (last_out == rows.size()) {
+      f.settling_s = 0.0;
+    } else if (last_out + 1 < rows.size()) {
+      f.settling_s = rows[last_out + 1].t - at;
+    }
+  }
+  return run.completed;
+}
+
 SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name) {
   SearchFigures f;
   f.rig = std::move(name);
-  const double t0 = cost.closure_s;
-  const double step = c.control.step_s;
-  bool completed = true;
-
-  {  // The torque step at hold.
-    const double event = t0 + 3.0;
-    SimulationRequest r;
-    r.config = c;
-    r.profile_spec = "hold:value=0";
-    r.duration_s = event + 5.0;
-    r.faults = {fmt::format("torque-step:{:g}@{:g}", cost.torque_step_nm, event)};
-    CollectingSink sink;
-    const auto summary = simulate_in_memory(r, sink);
-    completed = completed && summary.outcome == SessionOutcome::kCompleted;
-    std::vector<double> quiet, tail;
-    bool tail_saturated = false;
-    for (const auto& row : sink.rows) {
-      if (row.t >= event - 1e-9) {
-        f.iae_rad_s += std::abs(row.e) * step;
-        f.peak_rad = std::max(f.peak_rad, std::abs(row.e));
-      } else if (row.t >= t0 + 1.0) {
-        quiet.push_back(row.u);
-      }
-      if (row.t >= r.duration_s - 2.0) {
-        tail.push_back(row.e);
-        tail_saturated = tail_saturated || row.sat;
-      }
-    }
-    f.quiet_u_std_nm = stddev(quiet);
-    f.still = !tail.empty() && stddev(tail) < cost.still_std_rad && !tail_saturated &&
-              summary.outcome == SessionOutcome::kCompleted;
-  }
-  {  // The target step.
-    const double at = t0 + 2.0;
-    SimulationRequest r;
-    r.config = c;
-    r.profile_spec = fmt::format("step:amp={:g},at={:g}", cost.target_step_rad, at);
-    r.duration_s = at + 5.0;
-    CollectingSink sink;
-    const auto summary = simulate_in_memory(r, sink);
-    completed = completed && summary.outcome == SessionOutcome::kCompleted;
-    double over = 0.0;
-    std::size_t first = sink.rows.size(), last_out = sink.rows.size();
-    for (std::size_t i = 0; i < sink.rows.size(); ++i) {
-      const auto& row = sink.rows[i];
-      if (row.t < at - 1e-9) continue;
-      if (first == sink.rows.size()) first = i;
-      over = std::max(over, -row.e);  // the true angle beyond the target
-      if (std::abs(row.e) > 0.05 * cost.target_step_rad) last_out = i;
-    }
-    f.overshoot_pct = 100.0 * over / cost.target_step_rad;
-    if (first < sink.rows.size()) {
-      if (last_out == sink.rows.size()) {
-        f.settling_s = 0.0;
-      } else if (last_out + 1 < sink.rows.size()) {
-        f.settling_s = sink.rows[last_out + 1].t - at;
-      }
-    }
-  }
-  f.completed = completed;
+  const bool held = run_torque_step(c, cost, f);
+  const bool stepped = run_target_step(c, cost, f);
+  f.completed = held && stepped;
   return f;
 }
 
@@ -283,6 +300,112 @@ double loop_closure_s(const Config& config) {
   return sink.rows.front().t;
 }
 
+namespace {
+
+// Violations grade how far out a candidate is, so that the search heads for feasibility: below
+// the margins from 10 up, the reference command 5-6, the simulated constraints 0-5.5 (a
+// candidate that meets the margins but fails in simulation is nearer than one that does not).
+double margin_violation(const std::vector<MarginShortfall>& shortfalls) {
+  double v = 10.0;
+  for (const auto& s : shortfalls) {
+    v += s.margin == "closed-loop stability" || !std::isfinite(s.value)
+             ? 1.0 + (std::isfinite(s.value) ? s.value : 1.0)
+             : std::max(0.0, (s.limit - s.value) / s.limit);
+  }
+  return v;
+}
+
+// How far a candidate breaks a constraint and why ("" and 0: it breaks none).
+struct Violation {
+  double amount = 0.0;
+  std::string reason;
+  void add(double v, const std::string& why) {
+    amount += v;
+    reason += (reason.empty() ? "" : "; ") + why;
+  }
+};
+
+// The reference command of tune's manoeuvre within tune's margin: what its pre-check asks (a
+// plan candidate above it would be refused before anything spins).
+Violation reference_command_violation(const Config& candidate) {
+  const TunePlan manoeuvre;
+  const double limit = manoeuvre.torque_margin * candidate.control.torque_limit_nm;
+  Violation v;
+  if (const double peak = reference_command_peak_nm(candidate, manoeuvre); peak > limit) {
+    v.add(5.0 + std::min(1.0, peak / limit - 1.0),
+          fmt::format("reference command peak {:.3f} N m on tune's manoeuvre exceeds {:.2f} x the "
+                      "{:.2f} N m torque limit",
+                      peak, manoeuvre.torque_margin, candidate.control.torque_limit_nm));
+  }
+  return v;
+}
+
+// The nominal rig, then (with `robustness`) its inertia and its actuator pole off by the cost's
+// factor either way, the controller's model unchanged.
+std::vector<SearchFigures> run_rigs(const Config& candidate, const SearchCost& cost,
+                                    bool robustness) {
+  std::vector<SearchFigures> figures{run_rig(candidate, cost, "nominal")};
+  if (!robustness) return figures;
+  const std::array<double, 2> factors{1.0 - cost.robustness_factor, 1.0 + cost.robustness_factor};
+  for (const double f : factors) {
+    Config c = candidate;
+    c.rig.inertia *= f;
+    figures.push_back(run_rig(c, cost, fmt::format("inertia x{:g}", f)));
+  }
+  for (const double f : factors) {
+    Config c = candidate;
+    c.rig.actuator_pole *= f;
+    figures.push_back(run_rig(c, cost, fmt::format("actuator pole x{:g}", f)));
+  }
+  return figures;
+}
+
+// The simulated constraints: the nominal rig completes, is still, within the overshoot limit
+// and settled; every robustness rig completes and is still.
+Violation simulated_violation(const std::vector<SearchFigures>& figures, const SearchCost& cost) {
+  const SearchFigures& n = figures.front();
+  Violation v;
+  if (!n.completed || !n.still) {
+    v.add(1.0, n.completed ? "nominal rig: not still after the torque step"
+                           : "nominal rig: a session aborted");
+  }
+  if (n.overshoot_pct > cost.max_overshoot_pct) {
+    v.add(std::min(1.0, (n.overshoot_pct - cost.max_overshoot_pct) / cost.max_overshoot_pct),
+          fmt::format("overshoot {:.1f} % above {:g} %", n.overshoot_pct, cost.max_overshoot_pct));
+  }
+  if (n.settling_s < 0.0) v.add(0.5, "target step not settled within 5 %");
+  for (std::size_t i = 1; i < figures.size(); ++i) {
+    const auto& r = figures[i];
+    if (!r.completed || !r.still)
+      v.add(0.5, r.rig + (r.completed ? ": not still" : ": a session aborted"));
+  }
+  return v;
+}
+
+// J: the nominal rig's figures plus the weighted worst robustness rig.
+double search_cost(const std::vector<SearchFigures>& figures, const SearchCost& cost) {
+  const SearchFigures& n = figures.front();
+  double worst = 0.0;
+  for (std::size_t i = 1; i < figures.size(); ++i) {
+    const auto& r = figures[i];
+    worst = std::max(worst, r.iae_rad_s / cost.iae_scale + r.peak_rad / cost.peak_scale);
+  }
+  return n.iae_rad_s / cost.iae_scale + n.peak_rad / cost.peak_scale +
+         n.quiet_u_std_nm / cost.noise_scale + cost.robustness_weight * worst;
+}
+
+// A session the monitor aborts stops near the same error whatever the gains; the design model's
+// step peak (linear, no monitor) grades how far off it is, so the search has a slope to follow
+// out of the aborting region.
+double abort_slope(const control::LoopMargins& margins, const Config& candidate) {
+  const double linear_peak = margins.disturbance_step_peak_rad;
+  return 0.5 * std::min(2.0, std::isfinite(linear_peak)
+                                 ? linear_peak / candidate.safety.tracking_error_limit_rad
+                                 : 2.0);
+}
+
+}  // namespace
+
 SearchEvaluation evaluate_search_candidate(const Config& candidate, const SearchCost& given,
                                            bool robustness) {
   SearchEvaluation e;
@@ -291,89 +414,19 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
   } catch (const ConfigError& error) {
     return infeasible(e, 10.0, error.what());
   }
-  SearchCost cost = given;
   // The margins first: below them a candidate is infeasible, whatever it would simulate to.
   e.margins = config_margins(candidate);
-  if (const auto shortfalls = margin_shortfalls(e.margins, candidate.design); !shortfalls.empty()) {
-    // Violations grade how far out a candidate is, so that the search heads for feasibility:
-    // below the margins from 10 up, the reference command 5-6, the simulated constraints 0-5.5
-    // (a candidate that meets the margins but fails in simulation is nearer than one that
-    // does not).
-    double v = 10.0;
-    for (const auto& s : shortfalls) {
-      v += s.margin == "closed-loop stability" || !std::isfinite(s.value)
-               ? 1.0 + (std::isfinite(s.value) ? s.value : 1.0)
-               : std::max(0.0, (s.limit - s.value) / s.limit);
-    }
-    return infeasible(e, v, "stability margins: " + describe(shortfalls));
-  }
-  // The reference command of tune's manoeuvre within tune's margin: what its pre-check asks
-  // (a plan candidate above it would be refused before anything spins).
-  const TunePlan manoeuvre;
-  if (const double peak = reference_command_peak_nm(candidate, manoeuvre);
-      peak > manoeuvre.torque_margin * candidate.control.torque_limit_nm) {
-    return infeasible(
-        e,
-        5.0 + std::min(1.0,
-                       peak / (manoeuvre.torque_margin * candidate.control.torque_limit_nm) - 1.0),
-        fmt::format("reference command peak {:.3f} N m on tune's manoeuvre exceeds {:.2f} x the "
-                    "{:.2f} N m torque limit",
-                    peak, manoeuvre.torque_margin, candidate.control.torque_limit_nm));
-  }
+  if (const auto shortfalls = margin_shortfalls(e.margins, candidate.design); !shortfalls.empty())
+    return infeasible(e, margin_violation(shortfalls),
+                      "stability margins: " + describe(shortfalls));
+  if (const Violation v = reference_command_violation(candidate); v.amount > 0.0)
+    return infeasible(e, v.amount, v.reason);
+  SearchCost cost = given;
   if (cost.closure_s <= 0.0) cost.closure_s = loop_closure_s(candidate);
-  e.figures.push_back(run_rig(candidate, cost, "nominal"));
-  if (robustness) {
-    for (const double f : {1.0 - cost.robustness_factor, 1.0 + cost.robustness_factor}) {
-      Config c = candidate;
-      c.rig.inertia *= f;
-      e.figures.push_back(run_rig(c, cost, fmt::format("inertia x{:g}", f)));
-    }
-    for (const double f : {1.0 - cost.robustness_factor, 1.0 + cost.robustness_factor}) {
-      Config c = candidate;
-      c.rig.actuator_pole *= f;
-      e.figures.push_back(run_rig(c, cost, fmt::format("actuator pole x{:g}", f)));
-    }
-  }
-  const SearchFigures& n = e.figures.front();
-  double violation = 0.0;
-  std::vector<std::string> reasons;
-  if (!n.completed || !n.still) {
-    violation += 1.0;
-    reasons.push_back(n.completed ? "nominal rig: not still after the torque step"
-                                  : "nominal rig: a session aborted");
-  }
-  if (n.overshoot_pct > cost.max_overshoot_pct) {
-    violation += std::min(1.0, (n.overshoot_pct - cost.max_overshoot_pct) / cost.max_overshoot_pct);
-    reasons.push_back(
-        fmt::format("overshoot {:.1f} % above {:g} %", n.overshoot_pct, cost.max_overshoot_pct));
-  }
-  if (n.settling_s < 0.0) {
-    violation += 0.5;
-    reasons.push_back("target step not settled within 5 %");
-  }
-  double worst = 0.0;
-  for (std::size_t i = 1; i < e.figures.size(); ++i) {
-    const auto& r = e.figures[i];
-    if (!r.completed || !r.still) {
-      violation += 0.5;
-      reasons.push_back(r.rig + (r.completed ? ": not still" : ": a session aborted"));
-    }
-    worst = std::max(worst, r.iae_rad_s / cost.iae_scale + r.peak_rad / cost.peak_scale);
-  }
-  e.cost = n.iae_rad_s / cost.iae_scale + n.peak_rad / cost.peak_scale +
-           n.quiet_u_std_nm / cost.noise_scale + cost.robustness_weight * worst;
-  if (violation > 0.0) {
-    // A session the monitor aborts stops near the same error whatever the gains; the design
-    // model's step peak (linear, no monitor) grades how far off it is, so the search has a
-    // slope to follow out of the aborting region.
-    const double linear_peak = e.margins.disturbance_step_peak_rad;
-    violation += 0.5 * std::min(2.0, std::isfinite(linear_peak)
-                                         ? linear_peak / candidate.safety.tracking_error_limit_rad
-                                         : 2.0);
-    std::string reason;
-    for (const auto& r : reasons) reason += (reason.empty() ? "" : "; ") + r;
-    return infeasible(e, violation, reason);
-  }
+  e.figures = run_rigs(candidate, cost, robustness);
+  e.cost = search_cost(e.figures, cost);
+  if (const Violation v = simulated_violation(e.figures, cost); v.amount > 0.0)
+    return infeasible(e, v.amount + abort_slope(e.margins, candidate), v.reason);
   e.feasible = true;
   e.violation = 0.0;
   return e;
@@ -403,10 +456,12 @@ nlohmann::json search_evaluation_json(const SearchEvaluation& e) {
           {"figures", figures}};
 }
 
-std::string search_plan_text(const SearchRequest& request, const std::string& controller,
-                             const std::vector<const SearchEvaluation*>& ranked, int evaluated,
-                             int feasible, std::vector<std::string>* names,
-                             const SearchPlanKind& kind) {
+namespace {
+
+// The plan's comment lines, [search] (what was searched, how it was scored), [manoeuvre] and
+// [limits].
+std::string search_plan_header(const SearchRequest& request, const std::string& controller,
+                               int evaluated, int feasible, const SearchPlanKind& kind) {
   const SearchCost& k = request.cost;
   const TunePlan defaults = search_manoeuvre(controller);
   const std::string heading =
@@ -415,7 +470,7 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
                                  "# ranked by the cost below on the simulated rig",
                                  controller, evaluated, feasible)
                            : kind.heading;
-  std::string s = fmt::format(
+  return fmt::format(
       "# axisbench tune --search: {}. The search proposes, the rig decides:\n"
       "#   axisbench tune --plan {} [--can IFACE --arm]\n\n"
       "[search]\ncontroller = \"{}\"\nseed = {}\nbudget = {}\nevaluated = {}\nfeasible = {}\n"
@@ -439,31 +494,52 @@ std::string search_plan_text(const SearchRequest& request, const std::string& co
       k.max_overshoot_pct, request.config.design.min_gain_margin,
       request.config.design.min_phase_margin_deg, defaults.profile_spec, defaults.trial_s,
       defaults.hold_s, defaults.torque_margin, defaults.max_error_rad);
+}
+
+// "; worst robustness rig <rig> (peak <mrad>)" for the robustness rig of the largest peak, ""
+// without robustness rigs.
+std::string worst_robustness_text(const SearchEvaluation& e) {
+  std::string worst;
+  double worst_peak = -1.0;
+  for (std::size_t i = 1; i < e.figures.size(); ++i) {
+    if (e.figures[i].peak_rad > worst_peak) {
+      worst_peak = e.figures[i].peak_rad;
+      worst = fmt::format("; worst robustness rig {} (peak {:.1f} mrad)", e.figures[i].rig,
+                          1e3 * worst_peak);
+    }
+  }
+  return worst;
+}
+
+// One [[candidate]] of the plan: a comment with its figures, its name and its overrides.
+std::string plan_candidate_text(const SearchEvaluation& e, int rank, const std::string& name) {
+  const auto& n = e.figures.front();
+  std::string s = fmt::format(
+      "\n# rank {}: J = {:.4f}; nominal IAE {:.5f} rad s, peak {:.2f} mrad, overshoot {:.1f} %, "
+      "settling {:.2f} s, quiet command std {:.4f} N m{}; gain margin {:.3f}, phase margin "
+      "{:.1f} deg\n[[candidate]]\nname = \"{}\"\n[candidate.set]\n",
+      rank, e.cost, n.iae_rad_s, 1e3 * n.peak_rad, n.overshoot_pct, n.settling_s, n.quiet_u_std_nm,
+      worst_robustness_text(e), e.margins.gain_margin, e.margins.phase_margin_deg, name);
+  for (const auto& o : e.overrides) {
+    const auto eq = o.find('=');
+    s += fmt::format("\"{}\" = {}\n", o.substr(0, eq), o.substr(eq + 1));
+  }
+  return s;
+}
+
+}  // namespace
+
+std::string search_plan_text(const SearchRequest& request, const std::string& controller,
+                             const std::vector<const SearchEvaluation*>& ranked, int evaluated,
+                             int feasible, std::vector<std::string>* names,
+                             const SearchPlanKind& kind) {
+  std::string s = search_plan_header(request, controller, evaluated, feasible, kind);
   int rank = 0;
   for (const auto* e : ranked) {
     ++rank;
-    const auto& n = e->figures.front();
-    std::string worst;
-    double worst_peak = -1.0;
-    for (std::size_t i = 1; i < e->figures.size(); ++i) {
-      if (e->figures[i].peak_rad > worst_peak) {
-        worst_peak = e->figures[i].peak_rad;
-        worst = fmt::format("; worst robustness rig {} (peak {:.1f} mrad)", e->figures[i].rig,
-                            1e3 * worst_peak);
-      }
-    }
     const std::string name = fmt::format("{}-{}", kind.name_prefix, rank);
     if (names != nullptr) names->push_back(name);
-    s += fmt::format(
-        "\n# rank {}: J = {:.4f}; nominal IAE {:.5f} rad s, peak {:.2f} mrad, overshoot {:.1f} %, "
-        "settling {:.2f} s, quiet command std {:.4f} N m{}; gain margin {:.3f}, phase margin "
-        "{:.1f} deg\n[[candidate]]\nname = \"{}\"\n[candidate.set]\n",
-        rank, e->cost, n.iae_rad_s, 1e3 * n.peak_rad, n.overshoot_pct, n.settling_s,
-        n.quiet_u_std_nm, worst, e->margins.gain_margin, e->margins.phase_margin_deg, name);
-    for (const auto& o : e->overrides) {
-      const auto eq = o.find('=');
-      s += fmt::format("\"{}\" = {}\n", o.substr(0, eq), o.substr(eq + 1));
-    }
+    s += plan_candidate_text(*e, rank, name);
   }
   return s;
 }
@@ -502,118 +578,169 @@ std::vector<const SearchEvaluation*> accepted_by_tune(const SearchRequest& reque
   return accepted;
 }
 
-SearchResult run_search(const SearchRequest& request) {
-  const std::string controller =
+namespace {
+
+// What a search runs on: the controller, its dimensions, the base config set to that
+// controller (validated) and the cost with the loop's closure time.
+struct SearchSetup {
+  std::string controller;
+  std::vector<SearchDimension> dims;
+  Config base;
+  SearchCost cost;
+};
+
+SearchSetup prepare_search(const SearchRequest& request) {
+  SearchSetup s;
+  s.controller =
       request.controller.empty() ? request.config.control.controller : request.controller;
-  const auto dims = search_dimensions(controller, request.config);
+  s.dims = search_dimensions(s.controller, request.config);
   if (request.budget < 1 || request.budget > 100000)
     throw std::invalid_argument(fmt::format("--budget {}: must be in [1, 100000]", request.budget));
   if (request.jobs < 1 || request.jobs > 256)
     throw std::invalid_argument(fmt::format("--jobs {}: must be in [1, 256]", request.jobs));
-  Config base = request.config;
-  apply_override(base, "control.controller=\"" + controller + "\"");
-  validate(base);
-  ProcedureOutput& output = output_or_silent(request.output);
-  SearchCost cost = request.cost;
-  if (cost.closure_s <= 0.0) cost.closure_s = loop_closure_s(base);
+  s.base = request.config;
+  apply_override(s.base, "control.controller=\"" + s.controller + "\"");
+  validate(s.base);
+  s.cost = request.cost;
+  if (s.cost.closure_s <= 0.0) s.cost.closure_s = loop_closure_s(s.base);
+  return s;
+}
 
+control::SearchOptions search_options(const SearchRequest& request, const SearchSetup& s) {
   control::SearchOptions options;
-  options.dimensions = static_cast<int>(dims.size());
+  options.dimensions = static_cast<int>(s.dims.size());
   options.budget = request.budget;
   options.seed = request.seed;
-  options.starts = {search_point_of(controller, base)};  // the configured gains come first
-  control::GainOptimizer optimizer(options);
+  options.starts = {search_point_of(s.controller, s.base)};  // the configured gains come first
+  return options;
+}
 
-  SearchResult result;
-  result.procedure.folder = make_session_dir(
-      request.out_dir,
-      request.out_dir.empty() ? (request.label.empty() ? "search" : request.label) : "", "logs",
-      request.force);
-  output.say(fmt::format(
-      "tune --search: {} on the {} rig, {} candidates on {} worker(s), seed {}; searching {}\n",
-      controller, request.rig_file.empty() ? "configured" : "identified (" + request.rig_file + ")",
-      request.budget, request.jobs, request.seed, [&dims] {
-        std::string s;
-        for (const auto& d : dims)
-          s += fmt::format("{}{} [{:g}, {:g}]", s.empty() ? "" : ", ", d.name, d.lo, d.hi);
-        return s;
-      }()));
+// "name [lo, hi], ..." of the searched dimensions.
+std::string dimensions_text(const std::vector<SearchDimension>& dims) {
+  std::string s;
+  for (const auto& d : dims)
+    s += fmt::format("{}{} [{:g}, {:g}]", s.empty() ? "" : ", ", d.name, d.lo, d.hi);
+  return s;
+}
 
+// One point of the cube: its overrides on the base config, then the candidate's runs (an
+// override the config refuses makes it infeasible).
+SearchEvaluation evaluate_point(const SearchSetup& s, const std::vector<double>& point,
+                                bool robustness) {
+  SearchEvaluation e;
+  e.overrides = search_overrides(s.controller, s.base, point);
+  Config c = s.base;
+  try {
+    apply_overrides(c, e.overrides);
+  } catch (const ConfigError& error) {
+    return infeasible(std::move(e), 10.0, error.what());
+  }
+  SearchEvaluation scored = evaluate_search_candidate(c, s.cost, robustness);
+  scored.overrides = std::move(e.overrides);
+  return scored;
+}
+
+// The batch's evaluations in its order, on `jobs` threads (the calling one among them); the
+// first exception a worker meets is rethrown once all have stopped.
+std::vector<SearchEvaluation> evaluate_batch(const SearchSetup& s,
+                                             const std::vector<std::vector<double>>& batch,
+                                             int jobs, bool robustness) {
+  std::vector<SearchEvaluation> evaluations(batch.size());
+  std::atomic<std::size_t> next{0};
+  std::mutex failure_mutex;
+  std::exception_ptr failure;
+  const auto work = [&] {
+    for (std::size_t i = next++; i < batch.size(); i = next++) {
+      try {
+        evaluations[i] = evaluate_point(s, batch[i], robustness);
+      } catch (...) {
+        const std::lock_guard lock(failure_mutex);
+        if (!failure) failure = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> workers;
+  const auto helpers = std::min<std::size_t>(static_cast<std::size_t>(jobs), batch.size()) - 1;
+  for (std::size_t w = 0; w < helpers; ++w) workers.emplace_back(work);
+  work();
+  for (auto& w : workers) w.join();
+  if (failure) std::rethrow_exception(failure);
+  return evaluations;
+}
+
+// Tells the optimiser the batch's scores (in its order) and appends its evaluations, with their
+// points and generations, to `result`; returns how many of them are feasible.
+int record_batch(control::GainOptimizer& optimizer, const std::vector<std::vector<double>>& batch,
+                 std::vector<SearchEvaluation> evaluations, SearchResult& result) {
+  int feasible = 0;
+  std::vector<control::SearchScore> scores;
+  for (std::size_t i = 0; i < batch.size(); ++i) {
+    evaluations[i].point = batch[i];
+    scores.push_back({evaluations[i].feasible, evaluations[i].cost, evaluations[i].violation});
+    feasible += evaluations[i].feasible ? 1 : 0;
+  }
+  optimizer.tell(scores);
+  for (auto& e : evaluations) {
+    e.generation = optimizer.trials()[result.evaluations.size()].generation;
+    result.evaluations.push_back(std::move(e));
+  }
+  return feasible;
+}
+
+// The progress line after a batch: candidates so far, their rate, the best one's figures.
+std::string progress_text(const SearchResult& result, const control::GainOptimizer& optimizer,
+                          int budget, int feasible, double elapsed_s) {
+  const auto best = optimizer.best();
+  std::string best_text = "none feasible yet";
+  if (best && result.evaluations[*best].feasible) {
+    const auto& b = result.evaluations[*best];
+    const auto& n = b.figures.front();
+    best_text = fmt::format(
+        "best J {:.4f} (peak {:.2f} mrad, IAE {:.5f} rad s, command std {:.4f} N m, gain margin "
+        "{:.2f}, phase margin {:.1f} deg)",
+        b.cost, 1e3 * n.peak_rad, n.iae_rad_s, n.quiet_u_std_nm, b.margins.gain_margin,
+        b.margins.phase_margin_deg);
+  }
+  return fmt::format("search: {}/{} candidates, {:.1f}/s, {} feasible; {}\n",
+                     result.evaluations.size(), budget,
+                     static_cast<double>(result.evaluations.size()) / std::max(elapsed_s, 1e-9),
+                     feasible, best_text);
+}
+
+// Asks, scores and tells until the budget is spent, saying the progress after each batch;
+// returns how many candidates were feasible.
+int run_batches(const SearchRequest& request, const SearchSetup& s,
+                control::GainOptimizer& optimizer, SearchResult& result, ProcedureOutput& output) {
   const auto started = std::chrono::steady_clock::now();
   int feasible = 0;
   for (auto batch = optimizer.ask(); !batch.empty(); batch = optimizer.ask()) {
-    std::vector<SearchEvaluation> evaluations(batch.size());
-    std::atomic<std::size_t> next{0};
-    std::mutex failure_mutex;
-    std::exception_ptr failure;
-    const auto work = [&] {
-      for (std::size_t i = next++; i < batch.size(); i = next++) {
-        SearchEvaluation& e = evaluations[i];
-        try {
-          e.overrides = search_overrides(controller, base, batch[i]);
-          Config c = base;
-          try {
-            apply_overrides(c, e.overrides);
-          } catch (const ConfigError& error) {
-            e = infeasible(e, 10.0, error.what());
-            continue;
-          }
-          std::vector<std::string> overrides = std::move(e.overrides);
-          e = evaluate_search_candidate(c, cost, request.robustness);
-          e.overrides = std::move(overrides);
-        } catch (...) {
-          const std::lock_guard lock(failure_mutex);
-          if (!failure) failure = std::current_exception();
-        }
-      }
-    };
-    std::vector<std::thread> workers;
-    const auto helpers =
-        std::min<std::size_t>(static_cast<std::size_t>(request.jobs), batch.size()) - 1;
-    for (std::size_t w = 0; w < helpers; ++w) workers.emplace_back(work);
-    work();
-    for (auto& w : workers) w.join();
-    if (failure) std::rethrow_exception(failure);
-
-    std::vector<control::SearchScore> scores;
-    for (std::size_t i = 0; i < batch.size(); ++i) {
-      evaluations[i].point = batch[i];
-      scores.push_back({evaluations[i].feasible, evaluations[i].cost, evaluations[i].violation});
-      feasible += evaluations[i].feasible ? 1 : 0;
-    }
-    optimizer.tell(scores);
-    for (auto& e : evaluations) {
-      e.generation = optimizer.trials()[result.evaluations.size()].generation;
-      result.evaluations.push_back(std::move(e));
-    }
+    feasible += record_batch(optimizer, batch,
+                             evaluate_batch(s, batch, request.jobs, request.robustness), result);
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    const auto best = optimizer.best();
-    std::string best_text = "none feasible yet";
-    if (best && result.evaluations[*best].feasible) {
-      const auto& b = result.evaluations[*best];
-      const auto& n = b.figures.front();
-      best_text = fmt::format(
-          "best J {:.4f} (peak {:.2f} mrad, IAE {:.5f} rad s, command std {:.4f} N m, gain margin "
-          "{:.2f}, phase margin {:.1f} deg)",
-          b.cost, 1e3 * n.peak_rad, n.iae_rad_s, n.quiet_u_std_nm, b.margins.gain_margin,
-          b.margins.phase_margin_deg);
-    }
-    output.say(fmt::format("search: {}/{} candidates, {:.1f}/s, {} feasible; {}\n",
-                           result.evaluations.size(), request.budget,
-                           static_cast<double>(result.evaluations.size()) / std::max(elapsed, 1e-9),
-                           feasible, best_text));
+    output.say(progress_text(result, optimizer, request.budget, feasible, elapsed));
   }
+  return feasible;
+}
 
-  // The ranking: feasible candidates only, best first, each gain set once.
+// The ranking: feasible candidates only, best first, each gain set once.
+std::vector<std::size_t> distinct_feasible_ranking(const control::GainOptimizer& optimizer,
+                                                   const std::vector<SearchEvaluation>& all) {
+  std::vector<std::size_t> ranking;
   std::set<std::vector<std::string>> seen;
   for (const auto i : optimizer.ranking()) {
-    const auto& e = result.evaluations[i];
+    const auto& e = all[i];
     if (!e.feasible) break;  // Deb's rule ranks every feasible one first
-    if (seen.insert(e.overrides).second) result.ranking.push_back(i);
+    if (seen.insert(e.overrides).second) ranking.push_back(i);
   }
+  return ranking;
+}
 
-  nlohmann::json json = {{"controller", controller},
+// search.json but for the plan: the request, the cost, the dimensions, the ranking and every
+// evaluation.
+nlohmann::json search_json(const SearchRequest& request, const SearchSetup& s,
+                           const SearchResult& result) {
+  nlohmann::json json = {{"controller", s.controller},
                          {"seed", request.seed},
                          {"budget", request.budget},
                          {"jobs", request.jobs},
@@ -629,32 +756,37 @@ SearchResult run_search(const SearchRequest& request) {
                            {"torque_step_nm", request.cost.torque_step_nm},
                            {"target_step_rad", request.cost.target_step_rad},
                            {"robustness_factor", request.cost.robustness_factor},
-                           {"loop_closure_s", cost.closure_s},
-                           {"min_gain_margin", base.design.min_gain_margin},
-                           {"min_phase_margin_deg", base.design.min_phase_margin_deg}}},
+                           {"loop_closure_s", s.cost.closure_s},
+                           {"min_gain_margin", s.base.design.min_gain_margin},
+                           {"min_phase_margin_deg", s.base.design.min_phase_margin_deg}}},
                          {"ranking", result.ranking},
                          {"evaluations", nlohmann::json::array()}};
-  for (const auto& d : dims)
+  for (const auto& d : s.dims)
     json["dimensions"].push_back({{"name", d.name}, {"lo", d.lo}, {"hi", d.hi}});
   for (const auto& e : result.evaluations) json["evaluations"].push_back(search_evaluation_json(e));
+  return json;
+}
 
-  // The plan: the best few, each through tune's own pre-check; one it refuses is left out, and
-  // the next in rank takes its place.
-  nlohmann::json refused = nlohmann::json::array();
+// The plan: the best few, each through tune's own pre-check; one it refuses is left out (into
+// `refused`), and the next in rank takes its place. Writes tune-plan.toml when any is left.
+std::vector<const SearchEvaluation*> write_plan(const SearchRequest& request,
+                                                const std::string& controller, SearchResult& result,
+                                                int feasible, nlohmann::json& refused) {
   const int evaluated = static_cast<int>(result.evaluations.size());
   const std::vector<const SearchEvaluation*> planned = accepted_by_tune(
       request, controller, result, result.ranking,
       static_cast<std::size_t>(std::max(0, request.plan_candidates)), feasible, refused);
-  json["plan_refused"] = refused;
   if (!planned.empty()) {
     result.plan_file = write_search_plan(
         result.procedure.folder, "tune-plan.toml",
         search_plan_text(request, controller, planned, evaluated, feasible, &result.planned));
   }
-  json["plan"] = result.plan_file.empty() ? nlohmann::json(nullptr)
-                                          : nlohmann::json(result.plan_file.filename().string());
-  write_json_atomically(result.procedure.folder / "search.json", json);
+  return planned;
+}
 
+// The closing summary: how many were feasible and the figures of the first five planned.
+std::string planned_summary_text(const std::vector<const SearchEvaluation*>& planned, int feasible,
+                                 int evaluated) {
   std::string summary = fmt::format("\nsearch: {} of {} candidates feasible", feasible, evaluated);
   for (std::size_t r = 0; r < std::min<std::size_t>(planned.size(), 5); ++r) {
     const auto& e = *planned[r];
@@ -665,13 +797,11 @@ SearchResult run_search(const SearchRequest& request) {
         r + 1, e.cost, 1e3 * n.peak_rad, n.iae_rad_s, n.overshoot_pct, n.quiet_u_std_nm,
         e.margins.gain_margin, e.margins.phase_margin_deg);
   }
-  output.say(summary + "\n");
-  for (const auto& r : refused)
-    output.warn(
-        fmt::format("search: a ranked candidate left out of the plan, tune's pre-check "
-                    "refuses it: {}\n",
-                    r["reason"].get<std::string>()));
-  if (request.front) write_search_front(request, controller, result, feasible, output);
+  return summary;
+}
+
+// Completed with a plan, refused without one; says which.
+void conclude_search(SearchResult& result, std::size_t planned, ProcedureOutput& output) {
   if (result.plan_file.empty()) {
     result.procedure.outcome = SessionOutcome::kRefused;
     result.procedure.reason = "no feasible candidate: nothing to plan (search.json lists why)";
@@ -679,8 +809,46 @@ SearchResult run_search(const SearchRequest& request) {
   } else {
     result.procedure.outcome = SessionOutcome::kCompleted;
     output.say(fmt::format("search: plan {} ({} candidates); try it with axisbench tune --plan\n",
-                           result.plan_file.string(), planned.size()));
+                           result.plan_file.string(), planned));
   }
+}
+
+}  // namespace
+
+SearchResult run_search(const SearchRequest& request) {
+  const SearchSetup s = prepare_search(request);
+  ProcedureOutput& output = output_or_silent(request.output);
+  control::GainOptimizer optimizer(search_options(request, s));
+  SearchResult result;
+  result.procedure.folder = make_session_dir(
+      request.out_dir,
+      request.out_dir.empty() ? (request.label.empty() ? "search" : request.label) : "", "logs",
+      request.force);
+  output.say(fmt::format(
+      "tune --search: {} on the {} rig, {} candidates on {} worker(s), seed {}; searching {}\n",
+      s.controller,
+      request.rig_file.empty() ? "configured" : "identified (" + request.rig_file + ")",
+      request.budget, request.jobs, request.seed, dimensions_text(s.dims)));
+
+  const int feasible = run_batches(request, s, optimizer, result, output);
+  result.ranking = distinct_feasible_ranking(optimizer, result.evaluations);
+  nlohmann::json json = search_json(request, s, result);
+  nlohmann::json refused = nlohmann::json::array();
+  const auto planned = write_plan(request, s.controller, result, feasible, refused);
+  json["plan_refused"] = refused;
+  json["plan"] = result.plan_file.empty() ? nlohmann::json(nullptr)
+                                          : nlohmann::json(result.plan_file.filename().string());
+  write_json_atomically(result.procedure.folder / "search.json", json);
+
+  const int evaluated = static_cast<int>(result.evaluations.size());
+  output.say(planned_summary_text(planned, feasible, evaluated) + "\n");
+  for (const auto& r : refused)
+    output.warn(
+        fmt::format("search: a ranked candidate left out of the plan, tune's pre-check "
+                    "refuses it: {}\n",
+                    r["reason"].get<std::string>()));
+  if (request.front) write_search_front(request, s.controller, result, feasible, output);
+  conclude_search(result, planned.size(), output);
   return result;
 }
 
