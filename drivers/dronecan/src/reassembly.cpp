@@ -276,138 +276,164 @@ void Reassembler::count_kind(TransferKind kind) noexcept {
   }
 }
 
-RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
-  ++counters_.frames;
-  if (!frame.extended) return reject(RxReject::kNotExtended);
-  if (frame.dlc == 0 || frame.dlc > can::kMaxDataLength) return reject(RxReject::kEmptyFrame);
-  const CanIdFields id = parse_can_id(frame.id);
+RxReject Reassembler::route(const can::CanFrame& frame, Incoming& in) const noexcept {
+  if (!frame.extended) return RxReject::kNotExtended;
+  if (frame.dlc == 0 || frame.dlc > can::kMaxDataLength) return RxReject::kEmptyFrame;
+  in.id = parse_can_id(frame.id);
   const bool service =
-      id.kind == TransferKind::kServiceRequest || id.kind == TransferKind::kServiceResponse;
-  const bool anonymous = id.kind == TransferKind::kAnonymousMessage;
+      in.id.kind == TransferKind::kServiceRequest || in.id.kind == TransferKind::kServiceResponse;
+  in.anonymous = in.id.kind == TransferKind::kAnonymousMessage;
   if (service) {
-    if (config_.local_node == 0 && !config_.promiscuous) return reject(RxReject::kServiceFrame);
-    if (!config_.promiscuous && id.destination_node != config_.local_node) {
-      return reject(RxReject::kOtherDestination);
+    if (config_.local_node == 0 && !config_.promiscuous) return RxReject::kServiceFrame;
+    if (!config_.promiscuous && in.id.destination_node != config_.local_node) {
+      return RxReject::kOtherDestination;
     }
   }
-  if (!anonymous && !accepted_.test(id.source_node)) return reject(RxReject::kSourceFiltered);
-  const std::size_t type_index = find_type(id.data_type_id, service);
-  if (type_index == types_.size()) {
-    return reject(service     ? RxReject::kUnknownService
-                  : anonymous ? RxReject::kAnonymous
-                              : RxReject::kUnknownDataType);
+  if (!in.anonymous && !accepted_.test(in.id.source_node)) return RxReject::kSourceFiltered;
+  in.type_index = find_type(in.id.data_type_id, service);
+  if (in.type_index == types_.size()) {
+    return service        ? RxReject::kUnknownService
+           : in.anonymous ? RxReject::kAnonymous
+                          : RxReject::kUnknownDataType;
   }
-  const DataType& type = types_[type_index];
-  const std::size_t max_payload = type.max_payload_for(id.kind == TransferKind::kServiceResponse);
-
-  const std::uint64_t now = frame.timestamp_us;
-  const TailByte tail = parse_tail_byte(frame.data[frame.dlc - 1U]);
-  const std::size_t n = frame.dlc - 1U;  // payload bytes in this frame
-
-  if (anonymous && !(tail.start_of_transfer && tail.end_of_transfer)) {
-    return reject(RxReject::kAnonymous);  // every anonymous node shares source 0: no sessions
+  in.max_payload =
+      types_[in.type_index].max_payload_for(in.id.kind == TransferKind::kServiceResponse);
+  in.now_us = frame.timestamp_us;
+  in.tail = parse_tail_byte(frame.data[frame.dlc - 1U]);
+  in.payload = std::span<const std::uint8_t>(frame.data.data(), frame.dlc - 1U);
+  if (in.anonymous && !(in.tail.start_of_transfer && in.tail.end_of_transfer)) {
+    return RxReject::kAnonymous;  // every anonymous node shares source 0: no sessions
   }
-  Session* s =
-      anonymous ? nullptr : find(id.source_node, id.data_type_id, id.kind, id.destination_node);
-  if (s != nullptr && stale(*s, now)) {
+  return RxReject::kNone;
+}
+
+Reassembler::Session* Reassembler::live_session(const Incoming& in) noexcept {
+  if (in.anonymous) return nullptr;
+  Session* s = find(in.id.source_node, in.id.data_type_id, in.id.kind, in.id.destination_node);
+  if (s != nullptr && stale(*s, in.now_us)) {
     if (s->in_progress) ++counters_.timeout;
     *s = Session{};
     s = nullptr;
   }
+  return s;
+}
 
+RxResult Reassembler::accepted(const Incoming& in) const noexcept {
   RxResult out;
-  out.transfer.data_type_id = id.data_type_id;
-  out.transfer.source_node = id.source_node;
-  out.transfer.priority = id.priority;
-  out.transfer.transfer_id = tail.transfer_id;
-  out.transfer.type = &type;
-  out.transfer.kind = id.kind;
-  out.transfer.destination_node = id.destination_node;
+  out.transfer.data_type_id = in.id.data_type_id;
+  out.transfer.source_node = in.id.source_node;
+  out.transfer.priority = in.id.priority;
+  out.transfer.transfer_id = in.tail.transfer_id;
+  out.transfer.type = &types_[in.type_index];
+  out.transfer.kind = in.id.kind;
+  out.transfer.destination_node = in.id.destination_node;
+  return out;
+}
 
-  if (tail.start_of_transfer && tail.end_of_transfer) {
-    if (tail.toggle) return reject(RxReject::kWrongToggle);
-    if (n > max_payload) return reject(RxReject::kTooLong);
-    if (s != nullptr && s->in_progress) {
-      ++counters_.interrupted;
-      s->in_progress = false;
-    }
-    std::copy_n(frame.data.begin(), n, single_.begin());
-    ++counters_.transfers;
-    ++counters_.single_frame_transfers;
-    count_kind(id.kind);
-    out.status = RxStatus::kTransfer;
-    out.transfer.timestamp_us = now;
-    out.transfer.last_frame_us = now;
-    out.transfer.frame_count = 1;
-    out.transfer.payload = std::span<const std::uint8_t>(single_.data(), n);
-    return out;
+RxResult Reassembler::single_frame(const Incoming& in, Session* s) noexcept {
+  const std::size_t n = in.payload.size();
+  if (in.tail.toggle) return reject(RxReject::kWrongToggle);
+  if (n > in.max_payload) return reject(RxReject::kTooLong);
+  if (s != nullptr && s->in_progress) {
+    ++counters_.interrupted;
+    s->in_progress = false;
   }
+  std::copy_n(in.payload.begin(), n, single_.begin());
+  ++counters_.transfers;
+  ++counters_.single_frame_transfers;
+  count_kind(in.id.kind);
+  RxResult out = accepted(in);
+  out.status = RxStatus::kTransfer;
+  out.transfer.timestamp_us = in.now_us;
+  out.transfer.last_frame_us = in.now_us;
+  out.transfer.frame_count = 1;
+  out.transfer.payload = std::span<const std::uint8_t>(single_.data(), n);
+  return out;
+}
 
-  if (tail.start_of_transfer) {
-    if (tail.toggle) return reject(RxReject::kWrongToggle);
-    if (s != nullptr && !s->in_progress && s->has_last_tid && s->transfer_id == tail.transfer_id) {
-      return reject(RxReject::kUnexpectedTransferId);  // a repeat of the last transfer
-    }
-    if (frame.dlc < 4) return reject(RxReject::kShortFrame);
-    if (n - 2U > max_payload) return reject(RxReject::kTooLong);
-    if (s == nullptr) {
-      s = allocate(now);
-      if (s == nullptr) return reject(RxReject::kNoFreeSlot);
-      *s = Session{};
-      s->used = true;
-      s->source_node = id.source_node;
-      s->data_type_id = id.data_type_id;
-      s->kind = id.kind;
-      s->destination = id.destination_node;
-    } else if (s->in_progress) {
-      ++counters_.interrupted;
-    }
-    s->in_progress = true;
-    s->has_last_tid = true;
-    s->transfer_id = tail.transfer_id;
-    s->priority = id.priority;
-    s->type_index = type_index;
-    s->next_toggle = true;
-    s->crc_expected = static_cast<std::uint16_t>(frame.data[0] | (frame.data[1] << 8U));
-    const std::span<const std::uint8_t> bytes(frame.data.data() + 2, n - 2U);
-    s->crc_running = crc16_add(crc16_add_signature(kCrcInitial, type.signature), bytes);
-    std::copy(bytes.begin(), bytes.end(), buffer(*s));
-    s->length = bytes.size();
-    s->frames = 1;
-    s->start_us = now;
-    touch(*s, now);
-    return out;  // kAccepted
+Reassembler::Session* Reassembler::open_session(const Incoming& in) noexcept {
+  Session* s = allocate(in.now_us);
+  if (s == nullptr) return nullptr;
+  *s = Session{};
+  s->used = true;
+  s->source_node = in.id.source_node;
+  s->data_type_id = in.id.data_type_id;
+  s->kind = in.id.kind;
+  s->destination = in.id.destination_node;
+  return s;
+}
+
+RxResult Reassembler::start_frame(const Incoming& in, Session* s) noexcept {
+  if (in.tail.toggle) return reject(RxReject::kWrongToggle);
+  if (s != nullptr && !s->in_progress && s->has_last_tid && s->transfer_id == in.tail.transfer_id) {
+    return reject(RxReject::kUnexpectedTransferId);  // a repeat of the last transfer
   }
+  if (in.payload.size() < 3) return reject(RxReject::kShortFrame);  // dlc < 4: CRC + 1 byte
+  if (in.payload.size() - 2U > in.max_payload) return reject(RxReject::kTooLong);
+  if (s == nullptr) {
+    s = open_session(in);
+    if (s == nullptr) return reject(RxReject::kNoFreeSlot);
+  } else if (s->in_progress) {
+    ++counters_.interrupted;
+  }
+  s->in_progress = true;
+  s->has_last_tid = true;
+  s->transfer_id = in.tail.transfer_id;
+  s->priority = in.id.priority;
+  s->type_index = in.type_index;
+  s->next_toggle = true;
+  s->crc_expected = static_cast<std::uint16_t>(in.payload[0] | (in.payload[1] << 8U));
+  const std::span<const std::uint8_t> bytes = in.payload.subspan(2);
+  s->crc_running =
+      crc16_add(crc16_add_signature(kCrcInitial, types_[in.type_index].signature), bytes);
+  std::copy(bytes.begin(), bytes.end(), buffer(*s));
+  s->length = bytes.size();
+  s->frames = 1;
+  s->start_us = in.now_us;
+  touch(*s, in.now_us);
+  return accepted(in);
+}
 
-  // Middle or last frame.
+RxResult Reassembler::next_frame(const Incoming& in, Session* s) noexcept {
+  const std::size_t n = in.payload.size();
   if (s == nullptr || !s->in_progress) return reject(RxReject::kMissedStart);
-  if (tail.toggle != s->next_toggle) return reject(RxReject::kWrongToggle);
-  if (tail.transfer_id != s->transfer_id) return reject(RxReject::kUnexpectedTransferId);
-  if (s->length + n > max_payload) {
+  if (in.tail.toggle != s->next_toggle) return reject(RxReject::kWrongToggle);
+  if (in.tail.transfer_id != s->transfer_id) return reject(RxReject::kUnexpectedTransferId);
+  if (s->length + n > in.max_payload) {
     s->in_progress = false;
     return reject(RxReject::kTooLong);
   }
-  const std::span<const std::uint8_t> bytes(frame.data.data(), n);
-  std::copy(bytes.begin(), bytes.end(), buffer(*s) + s->length);
+  std::copy(in.payload.begin(), in.payload.end(), buffer(*s) + s->length);
   s->length += n;
-  s->crc_running = crc16_add(s->crc_running, bytes);
+  s->crc_running = crc16_add(s->crc_running, in.payload);
   s->next_toggle = !s->next_toggle;
-  touch(*s, now);
+  touch(*s, in.now_us);
   ++s->frames;
-  if (!tail.end_of_transfer) return out;  // kAccepted
+  if (!in.tail.end_of_transfer) return accepted(in);
 
   s->in_progress = false;
   if (s->crc_running != s->crc_expected) return reject(RxReject::kBadCrc);
   ++counters_.transfers;
   ++counters_.multi_frame_transfers;
-  count_kind(id.kind);
+  count_kind(in.id.kind);
+  RxResult out = accepted(in);
   out.status = RxStatus::kTransfer;
   out.transfer.timestamp_us = s->start_us;
-  out.transfer.last_frame_us = now;
+  out.transfer.last_frame_us = in.now_us;
   out.transfer.priority = s->priority;
   out.transfer.frame_count = s->frames;
   out.transfer.payload = std::span<const std::uint8_t>(buffer(*s), s->length);
   return out;
+}
+
+RxResult Reassembler::push(const can::CanFrame& frame) noexcept {
+  ++counters_.frames;
+  Incoming in;
+  if (const RxReject reason = route(frame, in); reason != RxReject::kNone) return reject(reason);
+  Session* s = live_session(in);
+  if (in.tail.start_of_transfer && in.tail.end_of_transfer) return single_frame(in, s);
+  if (in.tail.start_of_transfer) return start_frame(in, s);
+  return next_frame(in, s);  // a middle or the last frame
 }
 
 void Reassembler::touch(Session& s, std::uint64_t now_us) noexcept {

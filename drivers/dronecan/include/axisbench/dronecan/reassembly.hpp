@@ -204,6 +204,32 @@ class Reassembler {
     std::uint64_t last_us = 0;
   };
 
+  /// One frame that passed the filters: its id and tail byte, its registered type and the
+  /// payload bytes before the tail byte.
+  struct Incoming {
+    CanIdFields id;
+    TailByte tail;
+    bool anonymous = false;
+    std::size_t type_index = 0;
+    std::size_t max_payload = 0;  ///< Of the type, for this kind (request or response).
+    std::span<const std::uint8_t> payload;
+    std::uint64_t now_us = 0;
+  };
+
+  /// Parses `frame` into `in` and says why it is not taken (kNone: taken; the caller counts).
+  RxReject route(const can::CanFrame& frame, Incoming& in) const noexcept;
+  /// The session of `in`'s transfer, nullptr for none or anonymous; a stale one is forgotten
+  /// (a transfer in progress on it counted as timed out).
+  Session* live_session(const Incoming& in) noexcept;
+  /// A free (or reclaimed) session set to `in`'s source, type, kind and destination; nullptr
+  /// when every session holds a transfer in progress.
+  Session* open_session(const Incoming& in) noexcept;
+  /// kAccepted with `in`'s transfer fields.
+  RxResult accepted(const Incoming& in) const noexcept;
+  /// The frame kinds: single-frame transfer, first frame, middle or last frame.
+  RxResult single_frame(const Incoming& in, Session* s) noexcept;
+  RxResult start_frame(const Incoming& in, Session* s) noexcept;
+  RxResult next_frame(const Incoming& in, Session* s) noexcept;
   RxResult reject(RxReject reason) noexcept;
   void count_kind(TransferKind kind) noexcept;
   bool stale(const Session& s, std::uint64_t now_us) const noexcept;
