@@ -258,6 +258,16 @@ std::uint32_t BenchNode::lost_imu_transfers(const dronecan::RxTransfer& t) const
   return std::min(gap, plausible);
 }
 
+namespace {
+// Decodes `t`'s payload into `msg`; a payload that does not decode is counted in `errors`.
+template <class Message>
+bool decode_counted(const dronecan::RxTransfer& t, Message& msg, std::uint64_t& errors) {
+  if (dronecan::decode(t.payload, msg) == dronecan::DecodeStatus::kOk) return true;
+  ++errors;
+  return false;
+}
+}  // namespace
+
 void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
   if (t.source_node != 0 && t.source_node == params_.bench_node_id) {
     // Two nodes with one ID corrupt each other's transfers; nothing it says can be trusted.
@@ -280,98 +290,108 @@ void BenchNode::handle(const dronecan::RxTransfer& t, std::uint64_t now_us) {
       handle_response(t, now_us);
       return;
     case dronecan::TransferKind::kMessage:
-      break;
+      handle_message(t);
+      return;
   }
+}
+
+void BenchNode::handle_message(const dronecan::RxTransfer& t) {
   if (t.source_node != 0) directory_.on_message(t.source_node, t.data_type_id, t.timestamp_us);
   const auto& ids = params_.ids;
-  if (t.data_type_id == ids.raw_imu && t.source_node != params_.imu_node_id) {
-    ++counters_.foreign_messages;
-  } else if (t.data_type_id == ids.raw_imu) {
-    dronecan::RawImu msg;
-    if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-      ++counters_.decode_errors;
-      return;
-    }
-    ++counters_.raw_imu;
-    const bool identical = counters_.raw_imu > 1 &&
-                           msg.rate_gyro_integral == last_imu_.rate_gyro_integral &&
-                           msg.rate_gyro_latest == last_imu_.rate_gyro_latest &&
-                           msg.accelerometer_latest == last_imu_.accelerometer_latest;
-    imu_identical_run_ = identical ? imu_identical_run_ + 1 : 0;
-    last_imu_ = msg;
-    imu_rate_.arrival(t.timestamp_us);
-    devices::ImuSample sample = to_imu_sample(msg, t.last_frame_us);
-    if (counters_.raw_imu > 1 && t.source_node == imu_source_) {
-      sample.lost_before = lost_imu_transfers(t);
-    }
-    imu_source_ = t.source_node;
-    last_imu_transfer_id_ = t.transfer_id;
-    last_imu_receive_us_ = t.last_frame_us;
-    imu_.push(sample);
+  if (t.data_type_id == ids.raw_imu) {
+    on_raw_imu(t);
   } else if (t.data_type_id == ids.esc_status) {
-    dronecan::EscStatus msg;
-    if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-      ++counters_.decode_errors;
-      return;
-    }
-    for (int k = 0; k < params_.esc_count; ++k) {
-      const auto kk = static_cast<std::size_t>(k);
-      if (params_.esc_indices[kk] == msg.esc_index && params_.esc_node_ids[kk] == t.source_node) {
-        auto& e = escs_[kk];
-        e.voltage = msg.voltage;
-        e.current = msg.current;
-        e.temperature_k = msg.temperature;
-        e.rpm = msg.rpm;
-        e.error_count = msg.error_count;
-        e.status.arrival(t.timestamp_us);
-        ++counters_.esc_status;
-        return;
-      }
-    }
-    ++counters_.unexpected_esc_index;
+    on_esc_status(t);
   } else if (t.data_type_id == ids.node_status) {
-    dronecan::NodeStatus msg;
-    if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-      ++counters_.decode_errors;
-      return;
-    }
-    ++counters_.node_status;
-    const bool known_before = directory_.node(t.source_node).status_seen;
-    if (directory_.on_node_status(t.source_node, msg, t.timestamp_us)) {
-      ++counters_.restarts_seen;
-      roles_dirty_ = true;
-    }
-    if (!known_before) {
-      classify_origin(t.source_node);
-      roles_dirty_ = true;
-    }
-    // An ID the table holds is not "taken" by its own node: only a node of another unique ID
-    // there is a conflict, and that is known from its GetNodeInfo (handle_response).
-    const auto table = allocator_.table();
-    if (std::none_of(table.begin(), table.end(),
-                     [&](const auto& e) { return e.node_id == t.source_node; })) {
-      allocator_.note_node_seen(t.source_node);
-    }
-    if (t.source_node == params_.imu_node_id) imu_node_.arrival(t.timestamp_us);
-    for (int k = 0; k < params_.esc_count; ++k) {
-      if (params_.esc_node_ids[static_cast<std::size_t>(k)] == t.source_node) {
-        esc_nodes_[static_cast<std::size_t>(k)].arrival(t.timestamp_us);
-      }
-    }
+    on_node_status(t);
   } else if (t.data_type_id == dronecan::Allocation::kType.id) {
-    // A non-anonymous Allocation is another allocator's answer: the server counts it.
-    note_allocation(t.source_node, t.transfer_id, t.timestamp_us);
-    dronecan::Allocation msg;
-    if (dronecan::decode(t.payload, msg) != dronecan::DecodeStatus::kOk) {
-      ++counters_.decode_errors;
+    on_allocation_answer(t);
+  }
+}
+
+void BenchNode::on_raw_imu(const dronecan::RxTransfer& t) {
+  if (t.source_node != params_.imu_node_id) {
+    ++counters_.foreign_messages;
+    return;
+  }
+  dronecan::RawImu msg;
+  if (!decode_counted(t, msg, counters_.decode_errors)) return;
+  ++counters_.raw_imu;
+  const bool identical = counters_.raw_imu > 1 &&
+                         msg.rate_gyro_integral == last_imu_.rate_gyro_integral &&
+                         msg.rate_gyro_latest == last_imu_.rate_gyro_latest &&
+                         msg.accelerometer_latest == last_imu_.accelerometer_latest;
+  imu_identical_run_ = identical ? imu_identical_run_ + 1 : 0;
+  last_imu_ = msg;
+  imu_rate_.arrival(t.timestamp_us);
+  devices::ImuSample sample = to_imu_sample(msg, t.last_frame_us);
+  if (counters_.raw_imu > 1 && t.source_node == imu_source_) {
+    sample.lost_before = lost_imu_transfers(t);
+  }
+  imu_source_ = t.source_node;
+  last_imu_transfer_id_ = t.transfer_id;
+  last_imu_receive_us_ = t.last_frame_us;
+  imu_.push(sample);
+}
+
+void BenchNode::on_esc_status(const dronecan::RxTransfer& t) {
+  dronecan::EscStatus msg;
+  if (!decode_counted(t, msg, counters_.decode_errors)) return;
+  for (int k = 0; k < params_.esc_count; ++k) {
+    const auto kk = static_cast<std::size_t>(k);
+    if (params_.esc_indices[kk] == msg.esc_index && params_.esc_node_ids[kk] == t.source_node) {
+      auto& e = escs_[kk];
+      e.voltage = msg.voltage;
+      e.current = msg.current;
+      e.temperature_k = msg.temperature;
+      e.rpm = msg.rpm;
+      e.error_count = msg.error_count;
+      e.status.arrival(t.timestamp_us);
+      ++counters_.esc_status;
       return;
     }
-    // Its final answer (a whole unique ID and an ID) is how that node got its ID.
-    if (msg.node_id != 0 && msg.unique_id_count == dronecan::UniqueId{}.size()) {
-      granted_by_[msg.node_id & 0x7FU] = t.source_node;
-    }
-    (void)allocator_.on_allocation(msg, t.source_node, t.last_frame_us);
   }
+  ++counters_.unexpected_esc_index;
+}
+
+void BenchNode::on_node_status(const dronecan::RxTransfer& t) {
+  dronecan::NodeStatus msg;
+  if (!decode_counted(t, msg, counters_.decode_errors)) return;
+  ++counters_.node_status;
+  const bool known_before = directory_.node(t.source_node).status_seen;
+  if (directory_.on_node_status(t.source_node, msg, t.timestamp_us)) {
+    ++counters_.restarts_seen;
+    roles_dirty_ = true;
+  }
+  if (!known_before) {
+    classify_origin(t.source_node);
+    roles_dirty_ = true;
+  }
+  // An ID the table holds is not "taken" by its own node: only a node of another unique ID
+  // there is a conflict, and that is known from its GetNodeInfo (handle_response).
+  const auto table = allocator_.table();
+  if (std::none_of(table.begin(), table.end(),
+                   [&](const auto& e) { return e.node_id == t.source_node; })) {
+    allocator_.note_node_seen(t.source_node);
+  }
+  if (t.source_node == params_.imu_node_id) imu_node_.arrival(t.timestamp_us);
+  for (int k = 0; k < params_.esc_count; ++k) {
+    if (params_.esc_node_ids[static_cast<std::size_t>(k)] == t.source_node) {
+      esc_nodes_[static_cast<std::size_t>(k)].arrival(t.timestamp_us);
+    }
+  }
+}
+
+void BenchNode::on_allocation_answer(const dronecan::RxTransfer& t) {
+  // A non-anonymous Allocation is another allocator's answer: the server counts it.
+  note_allocation(t.source_node, t.transfer_id, t.timestamp_us);
+  dronecan::Allocation msg;
+  if (!decode_counted(t, msg, counters_.decode_errors)) return;
+  // Its final answer (a whole unique ID and an ID) is how that node got its ID.
+  if (msg.node_id != 0 && msg.unique_id_count == dronecan::UniqueId{}.size()) {
+    granted_by_[msg.node_id & 0x7FU] = t.source_node;
+  }
+  (void)allocator_.on_allocation(msg, t.source_node, t.last_frame_us);
 }
 
 void BenchNode::handle_allocation(const dronecan::RxTransfer& t, std::uint64_t now_us) {

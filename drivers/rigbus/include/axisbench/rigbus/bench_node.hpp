@@ -204,6 +204,12 @@ class BenchNode {
   void handle_allocation(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
   void handle_request(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
   void handle_response(const dronecan::RxTransfer& transfer, std::uint64_t now_us);
+  // One handler per message the bench takes (handle_message dispatches by data type id).
+  void handle_message(const dronecan::RxTransfer& transfer);
+  void on_raw_imu(const dronecan::RxTransfer& transfer);
+  void on_esc_status(const dronecan::RxTransfer& transfer);
+  void on_node_status(const dronecan::RxTransfer& transfer);
+  void on_allocation_answer(const dronecan::RxTransfer& transfer);
   void note_rejected(const can::CanFrame& frame, dronecan::RxReject reason);
   void classify_origin(std::uint8_t node_id);
   void record_grant(const dronecan::UniqueId& unique_id, std::uint8_t node_id);
