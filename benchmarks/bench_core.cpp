@@ -11,8 +11,8 @@ namespace {
 
 using namespace axisbench;
 
-void BM_ControllerStep(benchmark::State& state, const char* name) {
-  auto controller = control::make_controller(name, control::ControllerParams{});
+void BM_ControllerStep(benchmark::State& state, control::ControllerKind kind) {
+  auto controller = control::make_controller(kind, control::ControllerParams{});
   controller->reset(0.0);
   double increment = 1e-4, applied = 0.0;
   for (auto _ : state) {
@@ -21,9 +21,9 @@ void BM_ControllerStep(benchmark::State& state, const char* name) {
     benchmark::DoNotOptimize(applied);
   }
 }
-BENCHMARK_CAPTURE(BM_ControllerStep, adrc_emc, "adrc-emc");
-BENCHMARK_CAPTURE(BM_ControllerStep, pid, "pid");
-BENCHMARK_CAPTURE(BM_ControllerStep, ladrc, "ladrc");
+BENCHMARK_CAPTURE(BM_ControllerStep, adrc_emc, control::ControllerKind::kAdrcEmc);
+BENCHMARK_CAPTURE(BM_ControllerStep, pid, control::ControllerKind::kCascadePid);
+BENCHMARK_CAPTURE(BM_ControllerStep, ladrc, control::ControllerKind::kLinearAdrc);
 
 void BM_PlantRk4Step(benchmark::State& state) {
   const emulator::RigModel model(emulator::RigParams{});

@@ -8,6 +8,7 @@ add_library(axisbench_control
   src/cascade_pid_controller.cpp
   src/linear_adrc_controller.cpp
   src/controller_factory.cpp
+  src/controller_kind.cpp
   src/loop_margins.cpp
   src/internal_model.cpp
   src/rig_identification.cpp

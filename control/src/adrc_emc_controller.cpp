@@ -117,7 +117,9 @@ void AdrcEmcController::reset(double initial_angle_rad) {
 }
 
 void AdrcEmcController::take_over_from(const AxisController& previous) {
-  const auto* other = dynamic_cast<const AdrcEmcController*>(&previous);
+  const ControllerRef ref = previous.self();
+  const auto* const* same_kind = std::get_if<const AdrcEmcController*>(&ref);
+  const AdrcEmcController* other = same_kind != nullptr ? *same_kind : nullptr;
   if (other == nullptr || other->model().step_s() != model_.step_s()) {
     AxisController::take_over_from(previous);
     return;

@@ -224,26 +224,12 @@ StateSpace linear_model(const CascadePidParams& params) {
   });
 }
 
-StateSpace linear_model(std::string_view kind, const ControllerParams& params) {
-  if (kind == "adrc-emc") return linear_model(params.adrc_emc);
-  if (kind == "pid") return linear_model(params.pid);
-  if (kind == "ladrc") return linear_model(params.ladrc);
-  throw std::invalid_argument("controller '" + std::string(kind) +
-                              "' is unknown; accepted: adrc-emc, pid, ladrc");
+StateSpace linear_model(const ControllerSpec& spec) {
+  return std::visit([](const auto& params) { return linear_model(params); }, spec);
 }
 
 StateSpace linear_model(const AxisController& controller) {
-  if (const auto* c = dynamic_cast<const AdrcEmcController*>(&controller)) {
-    return linear_model(c->params());
-  }
-  if (const auto* c = dynamic_cast<const LinearAdrcController*>(&controller)) {
-    return linear_model(c->params());
-  }
-  if (const auto* c = dynamic_cast<const CascadePidController*>(&controller)) {
-    return linear_model(c->params());
-  }
-  throw std::invalid_argument("linear_model: no linear model for controller '" +
-                              std::string(controller.name()) + "'");
+  return std::visit([](const auto* c) { return linear_model(c->params()); }, controller.self());
 }
 
 RigDesignModel rig_design_model(const AxisModelParams& model) {
@@ -543,24 +529,21 @@ LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options)
   return out;
 }
 
-FeedbackLoop controller_loop(std::string_view kind, const ControllerParams& params,
-                             const RigDesignModel& rig) {
-  const AxisModelParams& model = kind == "pid"     ? params.pid.model
-                                 : kind == "ladrc" ? params.ladrc.model
-                                                   : params.adrc_emc.model;
+FeedbackLoop controller_loop(const ControllerSpec& spec, const RigDesignModel& rig) {
+  const AxisModelParams& model =
+      std::visit([](const auto& params) -> const AxisModelParams& { return params.model; }, spec);
   require(std::abs(model.step_s - rig.step_s) <= 1e-12 * rig.step_s,
           "controller_loop: the controller's step_s (" + std::to_string(model.step_s) +
               ") differs from the rig model's (" + std::to_string(rig.step_s) + ")");
   if (rig.pendulum_mgl_nm == 0.0) {
-    return make_feedback_loop(linear_model(kind, params), discretize_rig_increments(rig),
-                              rig.step_s, true);
+    return make_feedback_loop(linear_model(spec), discretize_rig_increments(rig), rig.step_s, true);
   }
-  return make_feedback_loop(linear_model(kind, params), discretize_rig(rig), rig.step_s);
+  return make_feedback_loop(linear_model(spec), discretize_rig(rig), rig.step_s);
 }
 
-LoopMargins design_margins(std::string_view kind, const ControllerParams& params,
-                           const RigDesignModel& rig, const MarginOptions& options) {
-  return loop_margins(controller_loop(kind, params, rig), options);
+LoopMargins design_margins(const ControllerSpec& spec, const RigDesignModel& rig,
+                           const MarginOptions& options) {
+  return loop_margins(controller_loop(spec, rig), options);
 }
 
 }  // namespace axisbench::control

@@ -28,12 +28,20 @@ TEST(Profile, EachKindGivesItsValues) {
 // A baseline's reference is the target: the level its loop closes on and each step of the
 // square count whole against the tracking-error limit, so its default stays within half of it.
 TEST(Profile, TheDefaultOfABaselineStepsWithinHalfTheTrackingErrorLimit) {
-  EXPECT_EQ(default_profile_spec("adrc-emc", 0.1), "square:low=0,high=0.1,period=4");
-  EXPECT_EQ(default_profile_spec("pid", 0.1), "square:low=0,high=0.05,period=4");
-  EXPECT_EQ(default_profile_spec("ladrc", 0.1), "square:low=0,high=0.05,period=4");
-  EXPECT_EQ(default_profile_spec("pid", 0.06), "square:low=0,high=0.03,period=4");
-  EXPECT_EQ(default_profile_spec("pid", 0.5), "square:low=0,high=0.1,period=4");
-  EXPECT_DOUBLE_EQ(Profile::parse(default_profile_spec("pid", 0.1), 10).peak_abs(), 0.05);
+  EXPECT_EQ(default_profile_spec(control::ControllerKind::kAdrcEmc, 0.1),
+            "square:low=0,high=0.1,period=4");
+  EXPECT_EQ(default_profile_spec(control::ControllerKind::kCascadePid, 0.1),
+            "square:low=0,high=0.05,period=4");
+  EXPECT_EQ(default_profile_spec(control::ControllerKind::kLinearAdrc, 0.1),
+            "square:low=0,high=0.05,period=4");
+  EXPECT_EQ(default_profile_spec(control::ControllerKind::kCascadePid, 0.06),
+            "square:low=0,high=0.03,period=4");
+  EXPECT_EQ(default_profile_spec(control::ControllerKind::kCascadePid, 0.5),
+            "square:low=0,high=0.1,period=4");
+  EXPECT_DOUBLE_EQ(
+      Profile::parse(default_profile_spec(control::ControllerKind::kCascadePid, 0.1), 10)
+          .peak_abs(),
+      0.05);
 }
 
 TEST(Profile, MalformedSpecsAreRefusedWithTheAcceptedForms) {

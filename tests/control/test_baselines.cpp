@@ -1,6 +1,9 @@
 // The baselines on the same interface: PX4-style cascade and linear ADRC.
 
 #include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -37,24 +40,43 @@ double settle(AxisController& controller, double target, double disturbance, int
   return plant.angle;
 }
 
-TEST(Baselines, FactoryBuildsEachByNameAndRefusesOthers) {
-  ControllerParams params;
-  for (const char* name : {"adrc-emc", "pid", "ladrc"}) {
-    EXPECT_EQ(make_controller(name, params)->name(), name);
+TEST(ControllerKinds, EachNameParsesBackToItsKind) {
+  std::vector<std::string> names;
+  for (const ControllerKind kind : kControllerKinds) {
+    EXPECT_EQ(parse_controller_kind(to_string(kind)), kind) << to_string(kind);
+    names.emplace_back(to_string(kind));
   }
-  try {
-    make_controller("lqr", params);
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("adrc-emc, pid, ladrc"), std::string::npos);
+  EXPECT_EQ(names, (std::vector<std::string>{"adrc-emc", "pid", "ladrc"}));
+  EXPECT_EQ(controller_names(), names);
+}
+
+TEST(ControllerKinds, AnUnknownNameIsRefusedWithTheAcceptedOnes) {
+  for (const char* name : {"lqr", "", "ADRC-EMC", "adrc_emc", "cascade"}) {
+    try {
+      parse_controller_kind(name);
+      FAIL() << name;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_EQ(std::string(e.what()), "controller '" + std::string(name) +
+                                           "' is unknown; accepted: adrc-emc, pid, ladrc");
+    }
+  }
+}
+
+TEST(Baselines, FactoryBuildsTheControllerOfEachKind) {
+  ControllerParams params;
+  for (const ControllerKind kind : kControllerKinds) {
+    const ControllerSpec spec = controller_spec(kind, params);
+    EXPECT_EQ(kind_of(spec), kind);
+    EXPECT_EQ(make_controller(spec)->kind(), kind);
+    EXPECT_EQ(make_controller(kind, params)->name(), to_string(kind));
   }
 }
 
 TEST(Baselines, EachRejectsAConstantDisturbanceWithZeroSteadyStateError) {
   ControllerParams params;
-  for (const char* name : {"adrc-emc", "pid", "ladrc"}) {
-    SCOPED_TRACE(name);
-    auto controller = make_controller(name, params);
+  for (const ControllerKind kind : kControllerKinds) {
+    SCOPED_TRACE(to_string(kind));
+    auto controller = make_controller(kind, params);
     EXPECT_NEAR(settle(*controller, 0.1, 0.2, 1500), 0.1, 1e-4);
     EXPECT_NEAR(controller->status().dist_est_nm, 0.2, 0.01);
   }
@@ -113,8 +135,8 @@ TEST(Baselines, BadGainsAreRefusedNamingTheKey) {
 
 TEST(Baselines, NonFiniteInputsAreRejectedByEveryController) {
   ControllerParams params;
-  for (const char* name : {"adrc-emc", "pid", "ladrc"}) {
-    auto c = make_controller(name, params);
+  for (const ControllerKind kind : kControllerKinds) {
+    auto c = make_controller(kind, params);
     c->reset(0.0);
     c->step({0.0, 0.0, 0.0});
     EXPECT_TRUE(std::isfinite(c->step({std::nan(""), std::nan(""), std::nan("")})));

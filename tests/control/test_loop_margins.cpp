@@ -141,17 +141,17 @@ void expect_model_reproduces(AxisController& controller, const StateSpace& model
 
 TEST(LinearModels, ReproduceTheRealControllersStepByStep) {
   ControllerParams params = tuned_baselines();
-  for (const char* kind : {"adrc-emc", "pid", "ladrc"}) {
-    SCOPED_TRACE(kind);
+  for (const ControllerKind kind : kControllerKinds) {
+    SCOPED_TRACE(to_string(kind));
     auto controller = make_controller(kind, params);
-    expect_model_reproduces(*controller, linear_model(kind, params));
+    expect_model_reproduces(*controller, linear_model(controller_spec(kind, params)));
     expect_model_reproduces(*controller, linear_model(*controller));
   }
   ControllerParams defaults;
-  for (const char* kind : {"pid", "ladrc"}) {
-    SCOPED_TRACE(kind);
+  for (const ControllerKind kind : {ControllerKind::kCascadePid, ControllerKind::kLinearAdrc}) {
+    SCOPED_TRACE(to_string(kind));
     auto controller = make_controller(kind, defaults);
-    expect_model_reproduces(*controller, linear_model(kind, defaults));
+    expect_model_reproduces(*controller, linear_model(controller_spec(kind, defaults)));
   }
   // The linear ADRC with its actuator model (ladrc.actuator_speedup).
   ControllerParams lag = defaults;
@@ -287,7 +287,7 @@ bool linear_loop_unstable(const FeedbackLoop& loop, double k) {
 
 // The real controller (with its torque limit and first step) on the RK4 rig, small signal, the
 // rig's torque scaled by k and `delay` whole steps between command and actuator.
-bool real_loop_unstable(const char* kind, const ControllerParams& params, double k, int delay) {
+bool real_loop_unstable(ControllerKind kind, const ControllerParams& params, double k, int delay) {
   auto controller = make_controller(kind, params);
   controller->reset(0.0);
   Rk4Rig rig{RigDesignModel{}};
@@ -318,7 +318,7 @@ double critical(F unstable, double lo, double hi) {
 
 TEST(LoopMargins, AdrcEmcTable1GainMarginMatchesABruteForceGainSweep) {
   const ControllerParams params;  // Table 1
-  const FeedbackLoop loop = controller_loop("adrc-emc", params, RigDesignModel{});
+  const FeedbackLoop loop = controller_loop(params.adrc_emc, RigDesignModel{});
   const LoopMargins m = loop_margins(loop);
   ASSERT_EQ(m.status, LoopStatus::kStable);
   ASSERT_TRUE(std::isfinite(m.gain_margin));
@@ -328,8 +328,8 @@ TEST(LoopMargins, AdrcEmcTable1GainMarginMatchesABruteForceGainSweep) {
   std::printf("gain margin %.4f, linear loop unstable from %.4f\n", m.gain_margin, k_linear);
   EXPECT_NEAR(k_linear, m.gain_margin, 0.01 * m.gain_margin);
   const double k_real =
-      critical([&](double k) { return real_loop_unstable("adrc-emc", params, k, 0); }, 1.0,
-               3.0 * m.gain_margin);
+      critical([&](double k) { return real_loop_unstable(ControllerKind::kAdrcEmc, params, k, 0); },
+               1.0, 3.0 * m.gain_margin);
   std::printf("real controller on the RK4 rig unstable from %.4f\n", k_real);
   EXPECT_NEAR(k_real, m.gain_margin, 0.03 * m.gain_margin);
   if (m.gain_reduction_margin > 0.0) {
@@ -344,7 +344,7 @@ TEST(LoopMargins, AdrcEmcTable1GainMarginMatchesABruteForceGainSweep) {
 
 TEST(LoopMargins, AdrcEmcTable1DelayMarginMatchesAddedStepsOfDelay) {
   const ControllerParams params;
-  const LoopMargins m = design_margins("adrc-emc", params, RigDesignModel{});
+  const LoopMargins m = design_margins(params.adrc_emc, RigDesignModel{});
   ASSERT_EQ(m.status, LoopStatus::kStable);
   ASSERT_TRUE(std::isfinite(m.delay_margin_steps));
   // Whole steps: stable up to floor(margin), unstable at the next one, in the linear loop and
@@ -355,8 +355,8 @@ TEST(LoopMargins, AdrcEmcTable1DelayMarginMatchesAddedStepsOfDelay) {
     RigDesignModel rig;
     rig.extra_delay_steps = n;
     const bool expect_unstable = n > tolerated;
-    EXPECT_EQ(linear_loop_unstable(controller_loop("adrc-emc", params, rig), 1.0), expect_unstable);
-    EXPECT_EQ(real_loop_unstable("adrc-emc", params, 1.0, n), expect_unstable);
+    EXPECT_EQ(linear_loop_unstable(controller_loop(params.adrc_emc, rig), 1.0), expect_unstable);
+    EXPECT_EQ(real_loop_unstable(ControllerKind::kAdrcEmc, params, 1.0, n), expect_unstable);
   }
   // A continuous delay between command and actuator (a fraction of a step is not quite a pure
   // phase lag of the sampled loop, so a few per cent).
@@ -364,7 +364,7 @@ TEST(LoopMargins, AdrcEmcTable1DelayMarginMatchesAddedStepsOfDelay) {
       [&](double delay_s) {
         RigDesignModel rig;
         rig.command_delay_s = delay_s;
-        return linear_loop_unstable(controller_loop("adrc-emc", params, rig), 1.0);
+        return linear_loop_unstable(controller_loop(params.adrc_emc, rig), 1.0);
       },
       1e-4, 3.0 * m.delay_margin_s);
   std::printf("delay margin %.2f ms (%.3f steps), linear loop unstable from %.2f ms\n",
@@ -374,9 +374,9 @@ TEST(LoopMargins, AdrcEmcTable1DelayMarginMatchesAddedStepsOfDelay) {
 
 TEST(LoopMargins, BaselinesGainMarginsMatchTheirSpectralRadius) {
   const ControllerParams params = tuned_baselines();
-  for (const char* kind : {"adrc-emc", "pid", "ladrc"}) {
-    SCOPED_TRACE(kind);
-    const FeedbackLoop loop = controller_loop(kind, params, RigDesignModel{});
+  for (const ControllerKind kind : kControllerKinds) {
+    SCOPED_TRACE(to_string(kind));
+    const FeedbackLoop loop = controller_loop(controller_spec(kind, params), RigDesignModel{});
     const LoopMargins m = loop_margins(loop);
     ASSERT_EQ(m.status, LoopStatus::kStable);
     EXPECT_LT(spectral_radius(closed_loop_matrix(loop, 0.995 * m.gain_margin)), 1.0);
@@ -389,7 +389,8 @@ TEST(LoopMargins, BaselinesGainMarginsMatchTheirSpectralRadius) {
     for (const double factor : {0.97, 1.03}) {
       RigDesignModel rig;
       rig.command_delay_s = factor * m.delay_margin_s;
-      EXPECT_EQ(spectral_radius(closed_loop_matrix(controller_loop(kind, params, rig))) < 1.0,
+      EXPECT_EQ(spectral_radius(
+                    closed_loop_matrix(controller_loop(controller_spec(kind, params), rig))) < 1.0,
                 factor < 1.0)
           << factor;
     }
@@ -422,7 +423,7 @@ TEST(LoopMargins, PredictTheVerdictsOfTheSimulatedRobustnessSweep) {
         {0, 0, 1, 1, 1, 1, 1, 1, 0, 0},
         {0, 0, 0, 0, 0, 1, 1, 1, 1, 1}}},
   };
-  const char* kinds[] = {"adrc-emc", "pid", "ladrc"};
+  const auto& kinds = kControllerKinds;
   for (const auto& sweep : sweeps) {
     for (std::size_t c = 0; c < 3; ++c) {
       for (std::size_t i = 0; i < sweep.factors.size(); ++i) {
@@ -430,10 +431,11 @@ TEST(LoopMargins, PredictTheVerdictsOfTheSimulatedRobustnessSweep) {
         if (verdict < 0) continue;
         RigDesignModel rig;
         (sweep.inertia ? rig.inertia : rig.actuator_pole) *= sweep.factors[i];
-        const double rho =
-            spectral_radius(closed_loop_matrix(controller_loop(kinds[c], params, rig)));
-        EXPECT_EQ(rho < 1.0, verdict == 1) << kinds[c] << (sweep.inertia ? " inertia x" : " pole x")
-                                           << sweep.factors[i] << ": spectral radius " << rho;
+        const double rho = spectral_radius(
+            closed_loop_matrix(controller_loop(controller_spec(kinds[c], params), rig)));
+        EXPECT_EQ(rho < 1.0, verdict == 1)
+            << to_string(kinds[c]) << (sweep.inertia ? " inertia x" : " pole x") << sweep.factors[i]
+            << ": spectral radius " << rho;
       }
     }
   }
@@ -441,10 +443,10 @@ TEST(LoopMargins, PredictTheVerdictsOfTheSimulatedRobustnessSweep) {
 
 TEST(LoopMargins, DisturbanceResponseIsTheClosedLoopsAndItsStepPeakIsSimulated) {
   const ControllerParams params;
-  const FeedbackLoop loop = controller_loop("adrc-emc", params, RigDesignModel{});
+  const FeedbackLoop loop = controller_loop(params.adrc_emc, RigDesignModel{});
   const LoopMargins m = loop_margins(loop);
   // The real controller on the RK4 rig, a 0.2 N m step at rest: the same peak.
-  auto controller = make_controller("adrc-emc", params);
+  auto controller = make_controller(params.adrc_emc);
   controller->reset(0.0);
   controller->step({0.0, 0.0, 0.0});
   Rk4Rig rig{RigDesignModel{}};
@@ -468,10 +470,10 @@ TEST(LoopMargins, LadrcWithTheActuatorModelMeetsTheMarginsWhereHerbstsFormIsUnst
   ControllerParams params;
   params.ladrc.controller_bandwidth = 5.0;
   params.ladrc.observer_bandwidth = 60.0;
-  EXPECT_EQ(loop_margins(controller_loop("ladrc", params, RigDesignModel{})).status,
+  EXPECT_EQ(loop_margins(controller_loop(params.ladrc, RigDesignModel{})).status,
             LoopStatus::kUnstable);
   params.ladrc.actuator_speedup = 4.0;
-  const LoopMargins m = loop_margins(controller_loop("ladrc", params, RigDesignModel{}));
+  const LoopMargins m = loop_margins(controller_loop(params.ladrc, RigDesignModel{}));
   ASSERT_EQ(m.status, LoopStatus::kStable);
   EXPECT_NEAR(m.gain_margin, 2.48, 0.01);
   EXPECT_NEAR(m.phase_margin_deg, 37.3, 0.1);
@@ -482,7 +484,7 @@ TEST(LoopMargins, UnstableLoopsAreReportedAsSuch) {
   ControllerParams params;
   RigDesignModel rig;
   rig.extra_delay_steps = 40;
-  const LoopMargins m = design_margins("adrc-emc", params, rig);
+  const LoopMargins m = design_margins(params.adrc_emc, rig);
   EXPECT_EQ(m.status, LoopStatus::kUnstable);
   EXPECT_GE(m.spectral_radius, 1.0);
   EXPECT_TRUE(std::isnan(m.gain_margin) && std::isnan(m.phase_margin_deg) &&
@@ -490,7 +492,7 @@ TEST(LoopMargins, UnstableLoopsAreReportedAsSuch) {
   ControllerParams other_step;
   other_step.adrc_emc.model.step_s = 0.01;
   other_step.adrc_emc.model.actuator_pole = 13.8;
-  EXPECT_THROW(controller_loop("adrc-emc", other_step, RigDesignModel{}), std::invalid_argument);
+  EXPECT_THROW(controller_loop(other_step.adrc_emc, RigDesignModel{}), std::invalid_argument);
 }
 
 // `ctest -R PrintsTheDefaultMargins -V` (or test_control --gtest_filter=*PrintsTheDefault*)
@@ -498,26 +500,26 @@ TEST(LoopMargins, UnstableLoopsAreReportedAsSuch) {
 TEST(LoopMargins, PrintsTheDefaultMargins) {
   struct Row {
     const char* label;
-    const char* kind;
+    ControllerKind kind;
     ControllerParams params;
     RigDesignModel rig;
   };
   RigDesignModel delayed;
   delayed.command_delay_s = 0.003;
   std::vector<Row> rows = {
-      {"ADRC-EMC (Table 1)", "adrc-emc", ControllerParams{}, RigDesignModel{}},
-      {"cascade PID (defaults)", "pid", ControllerParams{}, RigDesignModel{}},
-      {"LADRC (defaults)", "ladrc", ControllerParams{}, RigDesignModel{}},
-      {"cascade PID (tuned)", "pid", tuned_baselines(), RigDesignModel{}},
-      {"LADRC (tuned)", "ladrc", tuned_baselines(), RigDesignModel{}},
-      {"ADRC-EMC (Table 1), 3 ms", "adrc-emc", ControllerParams{}, delayed},
-      {"cascade PID (tuned), 3 ms", "pid", tuned_baselines(), delayed},
-      {"LADRC (tuned), 3 ms", "ladrc", tuned_baselines(), delayed},
+      {"ADRC-EMC (Table 1)", ControllerKind::kAdrcEmc, ControllerParams{}, RigDesignModel{}},
+      {"cascade PID (defaults)", ControllerKind::kCascadePid, ControllerParams{}, RigDesignModel{}},
+      {"LADRC (defaults)", ControllerKind::kLinearAdrc, ControllerParams{}, RigDesignModel{}},
+      {"cascade PID (tuned)", ControllerKind::kCascadePid, tuned_baselines(), RigDesignModel{}},
+      {"LADRC (tuned)", ControllerKind::kLinearAdrc, tuned_baselines(), RigDesignModel{}},
+      {"ADRC-EMC (Table 1), 3 ms", ControllerKind::kAdrcEmc, ControllerParams{}, delayed},
+      {"cascade PID (tuned), 3 ms", ControllerKind::kCascadePid, tuned_baselines(), delayed},
+      {"LADRC (tuned), 3 ms", ControllerKind::kLinearAdrc, tuned_baselines(), delayed},
   };
   std::printf("%-27s %7s %7s %9s %8s %9s %7s %8s %6s %11s %11s\n", "design", "rho", "GM", "GM dB",
               "w_gm", "GRM", "PM deg", "w_c", "DM ms", "DM steps", "Ms");
   for (const auto& r : rows) {
-    const LoopMargins m = design_margins(r.kind, r.params, r.rig);
+    const LoopMargins m = design_margins(controller_spec(r.kind, r.params), r.rig);
     // At the design model's own timing every default and tuned design is stable; the 3 ms rows
     // show what a sub-step latency does (the tuned LADRC does not survive it).
     if (r.rig.command_delay_s == 0.0) {

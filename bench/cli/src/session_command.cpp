@@ -59,8 +59,9 @@ void warn_below_margins(Config& config, bool quiet) {
         "the default {} design{} is below the minimum margins: {} (kept as the default: "
         "docs/design.md; {})",
         config.control.controller,
-        config.control.controller == "adrc-emc" ? " (the paper's Table 1)" : "",
-        describe(shortfalls), margin_remedy(config.control.controller)));
+        controller_kind(config) == control::ControllerKind::kAdrcEmc ? " (the paper's Table 1)"
+                                                                     : "",
+        describe(shortfalls), margin_remedy(controller_kind(config))));
     return;
   }
   const std::string text = fmt::format(

@@ -419,7 +419,7 @@ ConfigKey bool_or_bool_array_key(std::string name, std::vector<std::uint8_t>& ta
 std::vector<ConfigKey> config_keys(Config& c) {
   std::vector<ConfigKey> k;
   // [control]: the controller's internal model and gains.
-  k.push_back(choice_key("control.controller", c.control.controller, {"adrc-emc", "pid", "ladrc"}));
+  k.push_back(choice_key("control.controller", c.control.controller, control::controller_names()));
   k.push_back(real_key("control.step_s", c.control.step_s, 0.001, 0.1));
   k.push_back(real_key("control.actuator_pole", c.control.actuator_pole, 0.5, 500.0));
   k.push_back(real_key("control.inertia", c.control.inertia, 1e-3, 10.0));
@@ -1088,7 +1088,7 @@ void check_bus_bindings(const Config& c) {
 // it is about, in the form given), and meets the minimum margins when they are enforced.
 void check_controller(const Config& c) {
   try {
-    control::make_controller(c.control.controller, controller_params(c));
+    control::make_controller(controller_spec(c));
   } catch (const std::invalid_argument& error) {
     const std::string what = error.what();
     std::string key = "control.controller";
@@ -1238,6 +1238,14 @@ control::ControllerParams controller_params(const Config& c) {
   p.ladrc = c.ladrc;
   p.ladrc.model = model;
   return p;
+}
+
+control::ControllerKind controller_kind(const Config& c) {
+  return control::parse_controller_kind(c.control.controller);
+}
+
+control::ControllerSpec controller_spec(const Config& c) {
+  return control::controller_spec(controller_kind(c), controller_params(c));
 }
 
 devices::MixerParams mixer_params(const Config& c) {

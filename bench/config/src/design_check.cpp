@@ -14,9 +14,8 @@ control::RigDesignModel design_rig(const Config& config) {
   return rig;
 }
 
-control::LoopMargins config_margins(const Config& config, std::string_view kind) {
-  const std::string_view name = kind.empty() ? std::string_view(config.control.controller) : kind;
-  return control::design_margins(name, controller_params(config), design_rig(config));
+control::LoopMargins config_margins(const Config& config) {
+  return control::design_margins(controller_spec(config), design_rig(config));
 }
 
 std::vector<MarginShortfall> margin_shortfalls(const control::LoopMargins& m,

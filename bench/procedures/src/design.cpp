@@ -73,7 +73,7 @@ nlohmann::json design_json(const DesignResult& r) {
                             {"limit", s.limit},
                             {"text", s.text}});
     }
-    designs.push_back({{"controller", d.kind},
+    designs.push_back({{"controller", control::to_string(d.kind)},
                        {"margins", margins_json(d.margins)},
                        {"passes", d.shortfalls.empty()},
                        {"shortfalls", shortfalls},
@@ -96,11 +96,12 @@ nlohmann::json design_json(const DesignResult& r) {
           {"designs", designs}};
 }
 
-std::string margin_remedy(std::string_view kind) {
-  if (kind == "ladrc")
+std::string margin_remedy(control::ControllerKind kind) {
+  if (kind == control::ControllerKind::kLinearAdrc)
     return "Herbst's form has none; with the actuator model, axisbench tune --search --controller "
            "ladrc --set ladrc.actuator_speedup=4 finds gains that meet them, docs/design.md";
-  return fmt::format("axisbench tune --search --controller {} finds gains that meet them", kind);
+  return fmt::format("axisbench tune --search --controller {} finds gains that meet them",
+                     control::to_string(kind));
 }
 
 DesignResult run_design(const DesignRequest& request) {
@@ -109,16 +110,17 @@ DesignResult run_design(const DesignRequest& request) {
   result.rig = design_rig(config);
   result.limits = config.design;
   result.internal_model = config.control.internal_model;
-  std::vector<std::string> kinds{config.control.controller};
+  std::vector<control::ControllerKind> kinds{controller_kind(config)};
   if (request.all) {
-    for (const char* k : {"adrc-emc", "pid", "ladrc"})
-      if (k != config.control.controller) kinds.emplace_back(k);
+    for (const auto k : control::kControllerKinds)
+      if (k != kinds.front()) kinds.push_back(k);
   }
   const control::ControllerParams params = controller_params(config);
   for (const auto& kind : kinds) {
     ControllerDesign d;
     d.kind = kind;
-    const control::FeedbackLoop loop = control::controller_loop(kind, params, result.rig);
+    const control::FeedbackLoop loop =
+        control::controller_loop(control::controller_spec(kind, params), result.rig);
     d.margins = control::loop_margins(loop);
     d.shortfalls = margin_shortfalls(d.margins, config.design);
     d.sweep = control::frequency_sweep(loop, request.sweep_points);
@@ -130,7 +132,7 @@ DesignResult run_design(const DesignRequest& request) {
   result.folder = make_session_dir(request.out_dir, request.out_dir.empty() ? "design" : "", "logs",
                                    request.force);
   for (auto& d : result.designs) {
-    d.csv = result.folder / ("frequency-" + d.kind + ".csv");
+    d.csv = result.folder / fmt::format("frequency-{}.csv", control::to_string(d.kind));
     write_sweep_csv(d.csv, d.sweep);
   }
   {

@@ -325,7 +325,7 @@ ProcedureResult run_identify(const RunOptions& options, const std::string& excit
       Excitation::parse(excitation_spec.empty() ? config.identify.excitation : excitation_spec);
   const double predicted_angle =
       check_excitation(config, excitation);  // refuses before anything starts
-  auto controller = control::make_controller(config.control.controller, controller_params(config));
+  auto controller = control::make_controller(controller_spec(config));
   IdentifyDirector director(config, excitation, *controller);
   RunOptions o = options;
   o.kind = "identify";

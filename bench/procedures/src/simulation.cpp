@@ -18,8 +18,7 @@ class RequestDirector final : public SessionDirector {
   RequestDirector(const SimulationRequest& request, Profile profile)
       : request_(request),
         profile_(std::move(profile)),
-        controller_(control::make_controller(request.config.control.controller,
-                                             controller_params(request.config))) {}
+        controller_(control::make_controller(controller_spec(request.config))) {}
   void engaged(double) override {}
   control::AxisController& controller(double) override { return *controller_; }
   double target(double t_s) override { return profile_.at(t_s); }

@@ -182,7 +182,7 @@ TunePlan load_tune_plan(const std::string& path) {
 }
 
 double reference_command_peak_nm(const Config& c, const TunePlan& plan) {
-  if (c.control.controller != "adrc-emc") return 0.0;
+  if (controller_kind(c) != control::ControllerKind::kAdrcEmc) return 0.0;
   // The guidance runs open loop on the target: its command peak needs no plant.
   const Profile profile = Profile::parse(plan.profile_spec, plan.trial_s);
   control::AdrcEmcController guidance(controller_params(c).adrc_emc);
@@ -249,7 +249,7 @@ CandidateCheck check_candidate(const TunePlan& plan, const Config& base,
   const Config& c = check.config;
   const double limit = c.control.torque_limit_nm;
   (void)Profile::parse(plan.profile_spec, plan.trial_s);  // refused over the trial's duration
-  if (c.control.controller == "adrc-emc") {
+  if (controller_kind(c) == control::ControllerKind::kAdrcEmc) {
     check.u_ref_peak_nm = reference_command_peak_nm(c, plan);
     if (check.u_ref_peak_nm > plan.torque_margin * limit) {
       check.reason = fmt::format(
@@ -300,11 +300,10 @@ class TuneDirector final : public SessionDirector {
       : plan_(plan),
         profile_(Profile::parse(plan.profile_spec, plan.trial_s)),
         recorder_(recorder) {
-    base_ = control::make_controller(base.control.controller, controller_params(base));
+    base_ = control::make_controller(controller_spec(base));
     for (std::size_t i = 0; i < checks.size(); ++i) {
       if (!checks[i].accepted) continue;
-      controllers_.push_back(control::make_controller(checks[i].config.control.controller,
-                                                      controller_params(checks[i].config)));
+      controllers_.push_back(control::make_controller(controller_spec(checks[i].config)));
       TrialRecord t;
       t.name = checks[i].name;
       t.check_index = i;
@@ -495,8 +494,8 @@ nlohmann::json write_trial(const std::filesystem::path& dir, std::size_t k, cons
   sj["candidate"] = t.name;
   // The session's config with the candidate's controller keys, the only ones it may set.
   sj["config"] = config_to_json(check.config);
-  sj["controller"] = controller_design_json(
-      *control::make_controller(check.config.control.controller, controller_params(check.config)));
+  sj["controller"] =
+      controller_design_json(*control::make_controller(controller_spec(check.config)));
   sj["trial"] = {{"start_s", t.start_s}, {"end_s", t.end_s}, {"breached", t.breached}};
   sj["end_state"] = t.breached ? "cut_short" : (t.end_s >= 0 ? "completed" : "interrupted");
   sj["abort_reason"] =

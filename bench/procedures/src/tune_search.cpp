@@ -52,18 +52,28 @@ std::pair<double, double> base_and_spread(const std::array<double, N>& w) {
   return {*lo, *lo > 0.0 ? *hi / *lo : 1.0};
 }
 
+// The controller `name` names; another name is refused with the names accepted.
+control::ControllerKind search_kind(const std::string& name) {
+  try {
+    return control::parse_controller_kind(name);
+  } catch (const std::invalid_argument& error) {
+    throw std::invalid_argument(std::string("tune --search: ") + error.what());
+  }
+}
+
 // The model keys a candidate carries into the plan, so that `tune --plan` builds the gains on
 // the model they were searched on (an identified rig's) whatever its base config says.
-std::vector<std::string> model_overrides(const std::string& controller, const Config& base) {
+std::vector<std::string> model_overrides(control::ControllerKind controller, const Config& base) {
   std::vector<std::string> o{
-      "control.controller=\"" + controller + "\"",
+      fmt::format("control.controller=\"{}\"", control::to_string(controller)),
       fmt::format("control.inertia={:.6g}", base.control.inertia),
       fmt::format("control.actuator_pole={:.6g}", base.control.actuator_pole)};
-  if (controller == "adrc-emc") {
+  if (controller == control::ControllerKind::kAdrcEmc) {
     o.push_back("control.internal_model=\"" + base.control.internal_model + "\"");
     o.push_back("control.predictor_design=\"" + base.control.predictor_design + "\"");
   }
-  if (controller == "ladrc")  // its actuator model is part of the design the gains were found for
+  if (controller == control::ControllerKind::kLinearAdrc)  // its actuator model is part of the
+                                                           // design the gains were found for
     o.push_back(fmt::format("ladrc.actuator_speedup={:.6g}", base.ladrc.actuator_speedup));
   return o;
 }
@@ -161,7 +171,7 @@ SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name)
 // The manoeuvre and limits of the plan a search writes (tune_search.hpp says why they differ).
 TunePlan search_manoeuvre(const std::string& controller) {
   TunePlan plan;
-  if (controller != "adrc-emc") {
+  if (search_kind(controller) != control::ControllerKind::kAdrcEmc) {
     plan.profile_spec = "square:low=0,high=0.05,period=4";
     plan.max_error_rad = 0.08;
   }
@@ -175,13 +185,15 @@ SearchEvaluation infeasible(SearchEvaluation e, double violation, std::string re
   return e;
 }
 
-}  // namespace
-
-bool kalman_predictor(const std::string& controller, const Config& base) {
-  return controller == "adrc-emc" && base.control.predictor_design == "kalman";
+bool kalman_predictor(control::ControllerKind controller, const Config& base) {
+  return controller == control::ControllerKind::kAdrcEmc &&
+         base.control.predictor_design == "kalman";
 }
 
-std::vector<SearchDimension> search_dimensions(const std::string& controller, const Config& base) {
+}  // namespace
+
+std::vector<SearchDimension> search_dimensions(const std::string& name, const Config& base) {
+  const control::ControllerKind controller = search_kind(name);
   if (kalman_predictor(controller, base)) {
     // The tracking loops as below; the predictor from the disturbances it is designed for.
     return {{"guidance_bandwidth", 2.0, 30.0},
@@ -192,7 +204,7 @@ std::vector<SearchDimension> search_dimensions(const std::string& controller, co
             {"control.rejection_lead", 0.05, 1.0},
             {"control.command_filter_hz", 1.0, 24.0}};
   }
-  if (controller == "adrc-emc") {
+  if (controller == control::ControllerKind::kAdrcEmc) {
     // Bandwidths (rad/s) of the three loops; a spread is the ratio of a loop's fastest
     // eigenvalue to its slowest, the others geometric in between (Table 1's predictor spreads
     // 2.15, its tracking loops 1). The guidance shapes the reference only: one bandwidth.
@@ -204,26 +216,23 @@ std::vector<SearchDimension> search_dimensions(const std::string& controller, co
             {"predictor_bandwidth", 4.0, 80.0},
             {"predictor_spread", 1.0, 4.0}};
   }
-  if (controller == "pid") {
+  if (controller == control::ControllerKind::kCascadePid) {
     return {{"pid.angle_p", 0.5, 50.0},
             {"pid.rate_p", 0.02, 5.0},
             {"pid.rate_i", 0.01, 30.0},
             {"pid.rate_d", 1e-4, 0.2}};
   }
-  if (controller == "ladrc") {
-    return {{"ladrc.controller_bandwidth", 0.5, 60.0}, {"ladrc.observer_bandwidth", 2.0, 400.0}};
-  }
-  throw std::invalid_argument("tune --search: controller '" + controller +
-                              "' (allowed: adrc-emc, pid, ladrc)");
+  return {{"ladrc.controller_bandwidth", 0.5, 60.0}, {"ladrc.observer_bandwidth", 2.0, 400.0}};
 }
 
-std::vector<std::string> search_overrides(const std::string& controller, const Config& base,
+std::vector<std::string> search_overrides(const std::string& name, const Config& base,
                                           const std::vector<double>& point) {
-  const auto dims = search_dimensions(controller, base);
+  const auto dims = search_dimensions(name, base);
   if (point.size() != dims.size())
     throw std::invalid_argument("tune --search: a point of the wrong size");
+  const control::ControllerKind controller = search_kind(name);
   std::vector<std::string> o = model_overrides(controller, base);
-  if (controller == "adrc-emc") {
+  if (controller == control::ControllerKind::kAdrcEmc) {
     const double t = base.control.step_s;
     const double wg = from_cube(dims[0], point[0]);
     o.push_back("control.guidance_gamma=" + gamma_list<3>(wg, 1.0, t));
@@ -243,10 +252,11 @@ std::vector<std::string> search_overrides(const std::string& controller, const C
   return o;
 }
 
-std::vector<double> search_point_of(const std::string& controller, const Config& base) {
-  const auto dims = search_dimensions(controller, base);
+std::vector<double> search_point_of(const std::string& name, const Config& base) {
+  const auto dims = search_dimensions(name, base);
+  const control::ControllerKind controller = search_kind(name);
   std::vector<double> values;
-  if (controller == "adrc-emc") {
+  if (controller == control::ControllerKind::kAdrcEmc) {
     const double t = base.control.step_s;
     const auto g = base.control.guidance.bandwidths(t);
     values.push_back(std::cbrt(g[0] * g[1] * g[2]));
@@ -260,7 +270,7 @@ std::vector<double> search_point_of(const std::string& controller, const Config&
       const auto [wp, sp] = base_and_spread(base.control.predictor.bandwidths(t));
       values.insert(values.end(), {wp, sp});
     }
-  } else if (controller == "pid") {
+  } else if (controller == control::ControllerKind::kCascadePid) {
     values = {base.pid.angle_p, base.pid.rate_p, base.pid.rate_i, base.pid.rate_d};
   } else {
     values = {base.ladrc.controller_bandwidth, base.ladrc.observer_bandwidth};

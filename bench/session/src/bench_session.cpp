@@ -70,8 +70,7 @@ BenchSession::BenchSession(const SessionPlan& plan, LoopClock& clock, RigConnect
   }
   if (recorder_ != nullptr) node_->set_tap(recorder_);
   label_roles();
-  controller_ =
-      control::make_controller(plan.config.control.controller, controller_params(plan.config));
+  controller_ = control::make_controller(controller_spec(plan.config));
   active_ = controller_.get();
   out_ = mixer_.zero();
 }

@@ -35,10 +35,12 @@ constexpr Bound kFrequency{0.0, Profile::kMaxFrequencyHz, "Hz"};
 
 }  // namespace
 
-std::string default_profile_spec(std::string_view controller, double tracking_error_limit_rad) {
+std::string default_profile_spec(control::ControllerKind controller,
+                                 double tracking_error_limit_rad) {
   constexpr double kHigh = 0.1;
-  const double high =
-      controller == "adrc-emc" ? kHigh : std::min(kHigh, 0.5 * tracking_error_limit_rad);
+  const double high = controller == control::ControllerKind::kAdrcEmc
+                          ? kHigh
+                          : std::min(kHigh, 0.5 * tracking_error_limit_rad);
   return fmt::format("square:low=0,high={:g},period=4", high);
 }
 

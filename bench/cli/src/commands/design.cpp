@@ -97,7 +97,7 @@ void print_design(const DesignResult& r) {
       r.internal_model);
   for (const auto& d : r.designs) {
     const auto& m = d.margins;
-    std::cout << fmt::format("\n{}: {}\n", d.kind,
+    std::cout << fmt::format("\n{}: {}\n", control::to_string(d.kind),
                              m.status == control::LoopStatus::kStable ? "stable" : "UNSTABLE");
     print_row("spectral radius", fmt::format("{:.4f}", m.spectral_radius), "");
     if (m.status != control::LoopStatus::kStable) continue;
@@ -112,8 +112,9 @@ void print_shortfalls(const DesignResult& result, const Config& config) {
   for (const auto& d : result.designs) {
     if (d.shortfalls.empty()) continue;
     Config as_run = config;
-    as_run.control.controller = d.kind;
-    std::cerr << "design: " << d.kind << " is below the minimum margins: " << describe(d.shortfalls)
+    as_run.control.controller = control::to_string(d.kind);
+    std::cerr << "design: " << control::to_string(d.kind)
+              << " is below the minimum margins: " << describe(d.shortfalls)
               << (default_design(as_run) ? " (the default design; " + margin_remedy(d.kind) + ")"
                                          : std::string())
               << '\n';

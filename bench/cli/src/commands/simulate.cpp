@@ -6,8 +6,10 @@
 #include <string>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "axisbench/cli/cli.hpp"
+#include "axisbench/control/controller_kind.hpp"
 #include "axisbench/emulator/fault_spec.hpp"
 #include "command.hpp"
 #include "console.hpp"
@@ -31,8 +33,9 @@ class SimulateCommand final : public Command {
     simulate->add_option("--fault", rig_.faults,
                          std::string("Fault or disturbance (repeatable):\n") +
                              std::string(emulator::fault_spec_forms()));
-    simulate->add_option("--controller", controller_,
-                         "adrc-emc | pid | ladrc (control.controller)");
+    simulate->add_option(
+        "--controller", controller_,
+        fmt::format("{} (control.controller)", fmt::join(control::controller_names(), " | ")));
     simulate->add_option("--seed", seed_, "Random seed (session.seed)")
         ->check(kDecimalInteger)
         ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 53));

@@ -8,7 +8,11 @@
 #include <stdexcept>
 #include <thread>
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
 #include "axisbench/cli/cli.hpp"
+#include "axisbench/control/controller_kind.hpp"
 #include "axisbench/procedures/tune_search.hpp"
 #include "command.hpp"
 #include "console.hpp"
@@ -74,7 +78,8 @@ class TuneCommand final : public Command {
                     ->check(kDecimalInteger)
                     ->check(CLI::Range(std::uint64_t{0}, std::uint64_t{1} << 53)));
     search_only(tune.add_option("--controller", request_.controller,
-                                "--search: adrc-emc | pid | ladrc (default control.controller)"));
+                                fmt::format("--search: {} (default control.controller)",
+                                            fmt::join(control::controller_names(), " | "))));
     search_only(tune.add_option("--rig", request_.rig_file,
                                 "--search: an identified rig (identified.toml from identify) "
                                 "laid over the config")

@@ -202,7 +202,7 @@ class AdrcEmcController final : public AxisController {
   void take_over_from(const AxisController& previous) override;
   double step(const AxisStepInput& input) override;
   const AxisStatus& status() const override { return status_; }
-  std::string_view name() const override { return "adrc-emc"; }
+  ControllerRef self() const override { return this; }
 
   const AdrcEmcStatus& detail() const { return detail_; }
   const AxisModel& model() const { return model_; }

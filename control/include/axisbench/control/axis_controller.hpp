@@ -6,8 +6,20 @@
 #include <cstdint>
 #include <limits>
 #include <string_view>
+#include <variant>
+
+#include "axisbench/control/controller_kind.hpp"
 
 namespace axisbench::control {
+
+class AdrcEmcController;
+class CascadePidController;
+class LinearAdrcController;
+
+/// A controller as its own type, the alternatives in ControllerKind order: what std::visit
+/// dispatches on where the kind decides what to do (the design figures, the linear model).
+using ControllerRef = std::variant<const AdrcEmcController*, const CascadePidController*,
+                                   const LinearAdrcController*>;
 
 /// What the loop hands the controller at each control step.
 struct AxisStepInput {
@@ -69,8 +81,13 @@ class AxisController {
 
   virtual const AxisStatus& status() const = 0;
 
-  /// Short name as used on the command line: "adrc-emc", "pid", "ladrc".
-  virtual std::string_view name() const = 0;
+  /// This controller as its own type (never null).
+  virtual ControllerRef self() const = 0;
+
+  ControllerKind kind() const { return static_cast<ControllerKind>(self().index()); }
+
+  /// The name of kind(), as used on the command line: "adrc-emc", "pid", "ladrc".
+  std::string_view name() const { return to_string(kind()); }
 };
 
 /// Shared input screening of step(): replaces non-finite inputs as documented above and counts

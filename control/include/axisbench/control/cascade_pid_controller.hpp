@@ -26,7 +26,7 @@ class CascadePidController final : public AxisController {
   void reset(double initial_angle_rad) override;
   double step(const AxisStepInput& input) override;
   const AxisStatus& status() const override { return status_; }
-  std::string_view name() const override { return "pid"; }
+  ControllerRef self() const override { return this; }
   const CascadePidParams& params() const { return params_; }
   double integrator_nm() const { return integrator_nm_; }
 

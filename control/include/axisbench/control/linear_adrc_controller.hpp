@@ -36,7 +36,7 @@ class LinearAdrcController final : public AxisController {
   void reset(double initial_angle_rad) override;
   double step(const AxisStepInput& input) override;
   const AxisStatus& status() const override { return status_; }
-  std::string_view name() const override { return "ladrc"; }
+  ControllerRef self() const override { return this; }
   const LinearAdrcParams& params() const { return params_; }
   /// The observer's correction gain (current-estimator form).
   const Eigen::Vector3d& observer_gain() const { return gain_; }

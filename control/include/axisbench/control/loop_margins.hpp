@@ -81,12 +81,10 @@ StateSpace linear_model(const LinearAdrcParams& params);
 /// integrator). Throws as the controller's constructor does.
 StateSpace linear_model(const CascadePidParams& params);
 
-/// The model of the controller named `kind` ("adrc-emc", "pid", "ladrc"); throws
-/// std::invalid_argument for another name.
-StateSpace linear_model(std::string_view kind, const ControllerParams& params);
+/// The model of the controller `spec` builds.
+StateSpace linear_model(const ControllerSpec& spec);
 
-/// The model of a constructed controller (its kind and parameters). Throws std::invalid_argument
-/// for a controller type this file does not know.
+/// The model of a constructed controller (its kind and parameters).
 StateSpace linear_model(const AxisController& controller);
 
 // ---------------------------------------------------------------------------------------------
@@ -220,14 +218,13 @@ struct LoopMargins {
 /// Margins of `loop`. Never throws for a loop from make_feedback_loop.
 LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options = {});
 
-/// The loop of the controller `kind` with `params` around `rig` (same step; throws
+/// The loop of the controller `spec` builds around `rig` (same step; throws
 /// std::invalid_argument otherwise): the increments-only rig when it has no pendulum, the full
 /// one otherwise.
-FeedbackLoop controller_loop(std::string_view kind, const ControllerParams& params,
-                             const RigDesignModel& rig);
+FeedbackLoop controller_loop(const ControllerSpec& spec, const RigDesignModel& rig);
 
-/// Margins of the controller `kind` with `params` around `rig`: what `axisbench design` prints.
-LoopMargins design_margins(std::string_view kind, const ControllerParams& params,
-                           const RigDesignModel& rig, const MarginOptions& options = {});
+/// Margins of the controller `spec` builds around `rig`: what `axisbench design` prints.
+LoopMargins design_margins(const ControllerSpec& spec, const RigDesignModel& rig,
+                           const MarginOptions& options = {});
 
 }  // namespace axisbench::control

@@ -78,7 +78,7 @@ inline constexpr std::int64_t kCanBitrateMax = 1'000'000;
 
 struct Config {
   struct Control {
-    std::string controller = "adrc-emc";
+    std::string controller{control::to_string(control::ControllerKind::kAdrcEmc)};
     double step_s = 0.020;
     double actuator_pole = 13.8;  // beta = 0.276 at 20 ms
     double inertia = 0.04;
@@ -318,6 +318,10 @@ std::string config_to_toml(const Config& config, const std::vector<std::string>&
 // Typed parameter sets for the modules, derived from the config.
 control::AxisModelParams axis_model_params(const Config& config);
 control::ControllerParams controller_params(const Config& config);
+/// control.controller (validate() admits only the names parse_controller_kind takes).
+control::ControllerKind controller_kind(const Config& config);
+/// The parameters of the controller control.controller names.
+control::ControllerSpec controller_spec(const Config& config);
 devices::MixerParams mixer_params(const Config& config);
 /// The emulated rig: [rig] plus the motors of [mixer] and [esc] (faults are applied later).
 emulator::RigParams rig_params(const Config& config);

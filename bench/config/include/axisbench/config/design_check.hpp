@@ -11,7 +11,6 @@
 // milliseconds).
 
 #include <string>
-#include <string_view>
 #include <vector>
 
 #include "axisbench/config/config.hpp"
@@ -24,10 +23,10 @@ namespace axisbench::bench {
 /// "pendulum") with the latency design.command_delay_s.
 control::RigDesignModel design_rig(const Config& config);
 
-/// Margins of the controller `kind` ("adrc-emc", "pid", "ladrc") with the config's gains;
-/// `kind` empty: control.controller. Throws std::invalid_argument for a bad gain set (as
-/// make_controller does); validate() refuses those first.
-control::LoopMargins config_margins(const Config& config, std::string_view kind = {});
+/// Margins of the controller control.controller with the config's gains. Throws
+/// std::invalid_argument for a bad gain set (as make_controller does); validate() refuses those
+/// first.
+control::LoopMargins config_margins(const Config& config);
 
 /// One margin below its minimum.
 struct MarginShortfall {

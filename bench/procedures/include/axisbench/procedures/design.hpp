@@ -9,7 +9,6 @@
 
 #include <filesystem>
 #include <string>
-#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -32,7 +31,7 @@ struct DesignRequest {
 
 /// One controller's design.
 struct ControllerDesign {
-  std::string kind;  ///< "adrc-emc", "pid", "ladrc"
+  control::ControllerKind kind = control::ControllerKind::kAdrcEmc;
   control::LoopMargins margins;
   std::vector<MarginShortfall> shortfalls;  ///< below the config's design.min_*; empty: passes
   std::vector<control::FrequencyPoint> sweep;
@@ -59,7 +58,7 @@ DesignResult run_design(const DesignRequest& request);
 /// default design below them: `axisbench tune --search` finds such gains for adrc-emc and pid;
 /// for ladrc it finds none (docs/results.md: every margin-feasible LADRC lets the 0.2 N m step
 /// through beyond the tracking-error limit), and no feasible LADRC design is known.
-std::string margin_remedy(std::string_view kind);
+std::string margin_remedy(control::ControllerKind kind);
 
 /// design.json: the rig, the limits and each controller's margins (NaN as null), shortfalls.
 nlohmann::json design_json(const DesignResult& result);

@@ -78,7 +78,7 @@ struct SearchDimension {
   double lo = 0.0, hi = 0.0;
 };
 
-/// The dimensions searched for `controller` ("adrc-emc", "pid", "ladrc") on `base`: for
+/// The dimensions searched for the controller named `controller` on `base`: for
 /// ADRC-EMC with control.predictor_design "kalman" the predictor's two Kalman bandwidths take the
 /// place of its eigenvalue bandwidth and spread. Throws std::invalid_argument naming the allowed
 /// controllers for another.

@@ -12,6 +12,8 @@
 #include <string>
 #include <string_view>
 
+#include "axisbench/control/controller_kind.hpp"
+
 namespace axisbench::bench {
 
 class Profile {
@@ -55,10 +57,11 @@ class Profile {
 
 /// The profile of a session given none: a 0 -> 0.1 rad square wave of period 4 s for ADRC-EMC,
 /// whose guidance reference starts at the angle the loop closes on and moves to the target
-/// smoothly. A baseline ("pid", "ladrc") takes the target itself as its reference, so the loop
+/// smoothly. A baseline (PID, LADRC) takes the target itself as its reference, so the loop
 /// closing on the high level (the default session closes it at about 6 s, 2 s into a period)
 /// and every step of the square are all tracking error at once: its high level is at most half
 /// `tracking_error_limit_rad` (0.05 rad at the default 0.1), the step tune --search gives them.
-std::string default_profile_spec(std::string_view controller, double tracking_error_limit_rad);
+std::string default_profile_spec(control::ControllerKind controller,
+                                 double tracking_error_limit_rad);
 
 }  // namespace axisbench::bench
