@@ -240,7 +240,9 @@ RigDesignModel rig_design_model(const AxisModelParams& model) {
   return rig;
 }
 
-StateSpace discretize_rig(const RigDesignModel& rig) {
+namespace {
+
+void check_rig(const RigDesignModel& rig) {
   require(std::isfinite(rig.step_s) && rig.step_s > 0.0, "rig.step_s must be > 0");
   require(std::isfinite(rig.inertia) && rig.inertia > 0.0, "rig.inertia must be > 0");
   require(std::isfinite(rig.actuator_pole) && rig.actuator_pole > 0.0,
@@ -253,10 +255,11 @@ StateSpace discretize_rig(const RigDesignModel& rig) {
           "rig.command_delay_s must be in [0, 100 steps]");
   require(rig.extra_delay_steps >= 0 && rig.extra_delay_steps <= 100,
           "rig.extra_delay_steps must be in [0, 100]");
-  const double t = rig.step_s;
+}
 
-  // Continuous model on (theta, omega, u_m) with inputs (u, d), exponentiated with the inputs
-  // as extra constant states: exp([[A, B], [0, 0]] s) = [[Phi(s), Gamma(s)], [0, I]].
+// Continuous model on (theta, omega, u_m) with inputs (u, d), the inputs as extra constant
+// states, so that exp(M s) = [[Phi(s), Gamma(s)], [0, I]].
+MatrixXd continuous_rig(const RigDesignModel& rig) {
   MatrixXd m = MatrixXd::Zero(5, 5);
   m(0, 1) = 1.0;
   m(1, 0) = -rig.pendulum_mgl_nm / rig.inertia;
@@ -265,10 +268,19 @@ StateSpace discretize_rig(const RigDesignModel& rig) {
   m(1, 4) = 1.0 / rig.inertia;
   m(2, 2) = -rig.actuator_pole;
   m(2, 3) = rig.actuator_pole;
-  auto flow = [&](double s) -> MatrixXd { return (m * s).exp(); };
+  return m;
+}
 
-  // Split the delay into whole steps and a fraction; a fraction within rounding of 0 or of a
-  // whole step is taken as that, so a delay of exactly n steps gets no spurious state.
+// The command delay as whole steps (registers, the extra delay steps included) and a fraction
+// of a step, s; a fraction within rounding of 0 or of a whole step is taken as that, so a delay
+// of exactly n steps gets no spurious state.
+struct CommandDelay {
+  int registers = 0;
+  double fraction_s = 0.0;
+};
+
+CommandDelay command_delay(const RigDesignModel& rig) {
+  const double t = rig.step_s;
   const double steps = rig.command_delay_s / t;
   auto whole = static_cast<int>(std::floor(steps));
   double fraction = (steps - whole) * t;
@@ -277,11 +289,16 @@ StateSpace discretize_rig(const RigDesignModel& rig) {
     fraction = 0.0;
   }
   if (fraction < t * 1e-12) fraction = 0.0;
-  const int registers = whole + rig.extra_delay_steps;
-  const bool split = fraction > 0.0;
+  return {whole + rig.extra_delay_steps, fraction};
+}
 
-  // States: theta omega u_m | theta_prev | held (the command still acting at the tick, when the
-  // delay has a fraction) | registers, newest first.
+// States: theta omega u_m | theta_prev | held (the command still acting at the tick, when the
+// delay has a fraction) | registers, newest first.
+StateSpace delayed_rig(const MatrixXd& m, double t, const CommandDelay& delay) {
+  auto flow = [&](double s) -> MatrixXd { return (m * s).exp(); };
+  const int registers = delay.registers;
+  const double fraction = delay.fraction_s;
+  const bool split = fraction > 0.0;
   const Index held = 4;
   const Index first_register = split ? 5 : 4;
   const Index n = first_register + registers;
@@ -328,6 +345,13 @@ StateSpace discretize_rig(const RigDesignModel& rig) {
   ss.c(0, 3) = -1.0;
   ss.c(1, 0) = 1.0;
   return ss;
+}
+
+}  // namespace
+
+StateSpace discretize_rig(const RigDesignModel& rig) {
+  check_rig(rig);
+  return delayed_rig(continuous_rig(rig), rig.step_s, command_delay(rig));
 }
 
 StateSpace discretize_rig_increments(const RigDesignModel& rig) {
@@ -436,82 +460,71 @@ std::vector<FrequencyPoint> frequency_sweep(const FeedbackLoop& loop, int points
   return out;
 }
 
-LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options) {
-  LoopMargins out;
-  const MatrixXd closed = closed_loop_matrix(loop);
-  out.spectral_radius = spectral_radius(closed);
-  if (!(out.spectral_radius < 1.0)) return out;
-  out.status = LoopStatus::kStable;
-  // Found below as the least over the crossings; none found leaves these.
-  out.gain_margin = LoopMargins::kInfinite;
+namespace {
+
+// Stability can change only where k L(e^{j theta}) = -1, i.e. at a phase crossover (L real
+// and negative) with k = -1 / Re L: the first such k above 1 and the last below 1 are the
+// margins.
+void take_phase_crossover(LoopMargins& out, double theta, std::complex<double> value, double t) {
+  if (!(value.real() < 0.0)) return;
+  const double k = -1.0 / value.real();
+  if (k > 1.0 && k < out.gain_margin) {
+    out.gain_margin = k;
+    out.gain_margin_omega_rad_s = theta / t;
+  } else if (k < 1.0 && k > out.gain_reduction_margin) {
+    out.gain_reduction_margin = k;
+    out.gain_reduction_omega_rad_s = theta / t;
+  }
+}
+
+// A delay of n steps turns L into L e^{-j n theta}: at a gain crossover with phase margin pm
+// the loop first reaches -1 after n = (pm mod 2 pi) / theta steps.
+void take_gain_crossover(LoopMargins& out, double theta, std::complex<double> value, double t) {
+  const double pm = std::arg(-value);
+  if (pm * 180.0 / kPi < out.phase_margin_deg) {
+    out.phase_margin_deg = pm * 180.0 / kPi;
+    out.gain_crossover_omega_rad_s = theta / t;
+  }
+  const double lag = pm >= 0.0 ? pm : pm + 2.0 * kPi;
+  const double steps = lag / theta;
+  if (steps < out.delay_margin_steps) {
+    out.delay_margin_steps = steps;
+    out.delay_margin_s = steps * t;
+  }
+}
+
+// The gain, phase and delay margins: the least over the crossings found between the points of
+// `grid`; theta = pi is a phase crossover whenever Re L(-1) < 0, since L(-1) is real.
+template <class L>
+void find_crossing_margins(LoopMargins& out, L l_of, const std::vector<double>& grid, double t) {
+  out.gain_margin = LoopMargins::kInfinite;  // none found leaves these
   out.gain_reduction_margin = 0.0;
   out.phase_margin_deg = LoopMargins::kInfinite;
   out.delay_margin_s = LoopMargins::kInfinite;
   out.delay_margin_steps = LoopMargins::kInfinite;
-
-  const double t = loop.step_s;
-  const VectorXd b = loop.open_loop.b.col(0);
-  const Eigen::RowVectorXd c = loop.open_loop.c.row(0);
-  auto l_of = [&](double theta) { return -evaluate(loop.open_loop.a, b, c, theta); };
-  const int points = std::max(options.grid_points, 16);
-  const double lowest = std::clamp(options.lowest_fraction, 1e-9, 0.5);
-  const std::vector<double> grid = log_grid(points, lowest);
   std::vector<std::complex<double>> l(grid.size());
   for (std::size_t i = 0; i < grid.size(); ++i) l[i] = l_of(grid[i]);
-
-  // Stability can change only where k L(e^{j theta}) = -1, i.e. at a phase crossover (L real
-  // and negative) with k = -1 / Re L: the first such k above 1 and the last below 1 are the
-  // margins. theta = pi is a crossover whenever Re L(-1) < 0, since L(-1) is real.
-  auto consider_gain = [&](double theta, std::complex<double> value) {
-    if (!(value.real() < 0.0)) return;
-    const double k = -1.0 / value.real();
-    if (k > 1.0 && k < out.gain_margin) {
-      out.gain_margin = k;
-      out.gain_margin_omega_rad_s = theta / t;
-    } else if (k < 1.0 && k > out.gain_reduction_margin) {
-      out.gain_reduction_margin = k;
-      out.gain_reduction_omega_rad_s = theta / t;
-    }
-  };
-  // A delay of n steps turns L into L e^{-j n theta}: at a gain crossover with phase margin pm
-  // the loop first reaches -1 after n = (pm mod 2 pi) / theta steps.
-  auto consider_crossover = [&](double theta) {
-    const double pm = std::arg(-l_of(theta));
-    if (pm * 180.0 / kPi < out.phase_margin_deg) {
-      out.phase_margin_deg = pm * 180.0 / kPi;
-      out.gain_crossover_omega_rad_s = theta / t;
-    }
-    const double lag = pm >= 0.0 ? pm : pm + 2.0 * kPi;
-    const double steps = lag / theta;
-    if (steps < out.delay_margin_steps) {
-      out.delay_margin_steps = steps;
-      out.delay_margin_s = steps * t;
-    }
-  };
   for (std::size_t i = 0; i + 1 < grid.size(); ++i) {
     if (l[i].imag() * l[i + 1].imag() < 0.0) {
       const double theta = bisect([&](double x) { return l_of(x).imag(); }, grid[i], grid[i + 1]);
-      consider_gain(theta, l_of(theta));
+      take_phase_crossover(out, theta, l_of(theta), t);
     }
     const double g0 = std::log(std::abs(l[i])), g1 = std::log(std::abs(l[i + 1]));
     if (g0 * g1 < 0.0) {
-      consider_crossover(
-          bisect([&](double x) { return std::log(std::abs(l_of(x))); }, grid[i], grid[i + 1]));
+      const double theta =
+          bisect([&](double x) { return std::log(std::abs(l_of(x))); }, grid[i], grid[i + 1]);
+      take_gain_crossover(out, theta, l_of(theta), t);
     }
   }
-  consider_gain(kPi, l.back());
+  take_phase_crossover(out, kPi, l.back(), t);
   out.gain_margin_db = 20.0 * std::log10(out.gain_margin);
+}
 
-  const auto [ms_theta, ms] =
-      refined_peak([&](double x) { return 1.0 / std::abs(1.0 + l_of(x)); }, grid);
-  out.sensitivity_peak = ms;
-  out.sensitivity_peak_omega_rad_s = ms_theta / t;
-  const auto [d_theta, d_peak] =
-      refined_peak([&](double x) { return std::abs(angle_response(loop, closed, x)); }, grid);
-  out.disturbance_peak_rad_per_nm = d_peak;
-  out.disturbance_peak_omega_rad_s = d_theta / t;
-
-  // theta_k at t = k T; the step is applied from k = 0, held over every step.
+// The peak angle after a disturbance step (theta_k at t = k T; the step applied from k = 0,
+// held over every step) and when it happens.
+void find_step_peak(LoopMargins& out, const FeedbackLoop& loop, const MatrixXd& closed,
+                    const MarginOptions& options) {
+  const double t = loop.step_s;
   const auto steps = static_cast<long>(std::ceil(std::max(options.step_response_s, t) / t));
   VectorXd x = VectorXd::Zero(closed.rows());
   out.disturbance_step_peak_rad = 0.0;
@@ -526,6 +539,35 @@ LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options)
     }
     x = closed * x + loop.disturbance_input * options.disturbance_step_nm;
   }
+}
+
+}  // namespace
+
+LoopMargins loop_margins(const FeedbackLoop& loop, const MarginOptions& options) {
+  LoopMargins out;
+  const MatrixXd closed = closed_loop_matrix(loop);
+  out.spectral_radius = spectral_radius(closed);
+  if (!(out.spectral_radius < 1.0)) return out;
+  out.status = LoopStatus::kStable;
+
+  const double t = loop.step_s;
+  const VectorXd b = loop.open_loop.b.col(0);
+  const Eigen::RowVectorXd c = loop.open_loop.c.row(0);
+  auto l_of = [&](double theta) { return -evaluate(loop.open_loop.a, b, c, theta); };
+  const int points = std::max(options.grid_points, 16);
+  const double lowest = std::clamp(options.lowest_fraction, 1e-9, 0.5);
+  const std::vector<double> grid = log_grid(points, lowest);
+  find_crossing_margins(out, l_of, grid, t);
+
+  const auto [ms_theta, ms] =
+      refined_peak([&](double x) { return 1.0 / std::abs(1.0 + l_of(x)); }, grid);
+  out.sensitivity_peak = ms;
+  out.sensitivity_peak_omega_rad_s = ms_theta / t;
+  const auto [d_theta, d_peak] =
+      refined_peak([&](double x) { return std::abs(angle_response(loop, closed, x)); }, grid);
+  out.disturbance_peak_rad_per_nm = d_peak;
+  out.disturbance_peak_omega_rad_s = d_theta / t;
+  find_step_peak(out, loop, closed, options);
   return out;
 }
 
