@@ -37,11 +37,11 @@ double increment_noise_command_std(const FeedbackLoop& loop, const StateSpace& c
   return std::sqrt(variance) * increment_noise_rad;
 }
 
-double gyro_noise_command_std(std::string_view kind, const ControllerParams& params,
-                              const RigDesignModel& rig, double gyro_noise_density) {
+double gyro_noise_command_std(const ControllerSpec& spec, const RigDesignModel& rig,
+                              double gyro_noise_density) {
   if (!(std::isfinite(gyro_noise_density) && gyro_noise_density >= 0.0))
     throw std::invalid_argument("gyro noise density must be finite and >= 0");
-  return increment_noise_command_std(controller_loop(kind, params, rig), linear_model(kind, params),
+  return increment_noise_command_std(controller_loop(spec, rig), linear_model(spec),
                                      gyro_noise_density * std::sqrt(rig.step_s));
 }
 

@@ -41,7 +41,7 @@ ControllerParams tuned_rows() {
 // carrying white noise of density kDensity alone.
 double simulated_command_std(std::string_view kind, const ControllerParams& params) {
   const StateSpace plant = discretize_rig(RigDesignModel{});
-  auto controller = make_controller(kind, params);
+  auto controller = make_controller(parse_controller_kind(kind), params);
   controller->reset(0.0);
   std::mt19937 rng(5);
   std::normal_distribution<double> noise(0.0, kDensity * std::sqrt(0.02));
@@ -67,7 +67,8 @@ TEST(LoopNoise, TheDesignModelsCommandNoiseIsTheRealControllersInClosedLoop) {
   const ControllerParams params = tuned_rows();
   for (const char* kind : {"adrc-emc", "pid", "ladrc"}) {
     SCOPED_TRACE(kind);
-    const double predicted = gyro_noise_command_std(kind, params, RigDesignModel{}, kDensity);
+    const double predicted = gyro_noise_command_std(
+        controller_spec(parse_controller_kind(kind), params), RigDesignModel{}, kDensity);
     const double simulated = simulated_command_std(kind, params);
     EXPECT_GT(predicted, 1e-3);
     EXPECT_NEAR(simulated / predicted, 1.0, 0.02) << predicted << " against " << simulated;
@@ -76,22 +77,27 @@ TEST(LoopNoise, TheDesignModelsCommandNoiseIsTheRealControllersInClosedLoop) {
 
 TEST(LoopNoise, ScalesWithTheDensityAndRefusesABadOne) {
   const ControllerParams params = tuned_rows();
-  const double one = gyro_noise_command_std("pid", params, RigDesignModel{}, kDensity);
-  EXPECT_NEAR(gyro_noise_command_std("pid", params, RigDesignModel{}, 3.0 * kDensity), 3.0 * one,
-              1e-12);
-  EXPECT_EQ(gyro_noise_command_std("pid", params, RigDesignModel{}, 0.0), 0.0);
-  EXPECT_THROW(gyro_noise_command_std("pid", params, RigDesignModel{}, -1e-4),
+  const double one = gyro_noise_command_std(controller_spec(ControllerKind::kCascadePid, params),
+                                            RigDesignModel{}, kDensity);
+  EXPECT_NEAR(gyro_noise_command_std(controller_spec(ControllerKind::kCascadePid, params),
+                                     RigDesignModel{}, 3.0 * kDensity),
+              3.0 * one, 1e-12);
+  EXPECT_EQ(gyro_noise_command_std(controller_spec(ControllerKind::kCascadePid, params),
+                                   RigDesignModel{}, 0.0),
+            0.0);
+  EXPECT_THROW(gyro_noise_command_std(controller_spec(ControllerKind::kCascadePid, params),
+                                      RigDesignModel{}, -1e-4),
                std::invalid_argument);
-  EXPECT_THROW(gyro_noise_command_std("pid", params, RigDesignModel{},
-                                      std::numeric_limits<double>::quiet_NaN()),
+  EXPECT_THROW(gyro_noise_command_std(controller_spec(ControllerKind::kCascadePid, params),
+                                      RigDesignModel{}, std::numeric_limits<double>::quiet_NaN()),
                std::invalid_argument);
 }
 
 TEST(LoopNoise, AControllerThatDoesNotFitTheLoopOrANegativeStdIsRefused) {
   const ControllerParams params = tuned_rows();
-  const FeedbackLoop loop = controller_loop("pid", params, RigDesignModel{});
-  EXPECT_THROW(increment_noise_command_std(loop, linear_model("pid", params), -1e-5),
-               std::invalid_argument);
+  const ControllerSpec spec = controller_spec(ControllerKind::kCascadePid, params);
+  const FeedbackLoop loop = controller_loop(spec, RigDesignModel{});
+  EXPECT_THROW(increment_noise_command_std(loop, linear_model(spec), -1e-5), std::invalid_argument);
   StateSpace too_large;  // more states than the whole loop
   too_large.a = Eigen::MatrixXd::Zero(40, 40);
   too_large.b = Eigen::MatrixXd::Zero(40, 3);
@@ -103,7 +109,8 @@ TEST(LoopNoise, AControllerThatDoesNotFitTheLoopOrANegativeStdIsRefused) {
 TEST(LoopNoise, AnUnstableLoopHasUnboundedNoise) {
   ControllerParams params = tuned_rows();
   params.pid.rate_p = 5.0;  // far past the gain margin
-  EXPECT_TRUE(std::isinf(gyro_noise_command_std("pid", params, RigDesignModel{}, kDensity)));
+  EXPECT_TRUE(std::isinf(gyro_noise_command_std(
+      controller_spec(ControllerKind::kCascadePid, params), RigDesignModel{}, kDensity)));
 }
 
 }  // namespace

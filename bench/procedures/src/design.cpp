@@ -121,13 +121,13 @@ DesignResult run_design(const DesignRequest& request) {
   for (const auto& kind : kinds) {
     ControllerDesign d;
     d.kind = kind;
-    const control::FeedbackLoop loop =
-        control::controller_loop(control::controller_spec(kind, params), result.rig);
+    const control::ControllerSpec spec = control::controller_spec(kind, params);
+    const control::FeedbackLoop loop = control::controller_loop(spec, result.rig);
     d.margins = control::loop_margins(loop);
     d.shortfalls = margin_shortfalls(d.margins, config.design);
     d.sweep = control::frequency_sweep(loop, request.sweep_points);
     d.gyro_noise_command_std_nm =
-        control::gyro_noise_command_std(kind, params, result.rig, config.imu.gyro_noise_density);
+        control::gyro_noise_command_std(spec, result.rig, config.imu.gyro_noise_density);
     result.designs.push_back(std::move(d));
   }
   if (!request.write_files) return result;

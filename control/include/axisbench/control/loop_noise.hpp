@@ -2,8 +2,6 @@
 // The command noise of a closed loop of loop_margins.hpp driven by white noise on the measured
 // increment: the gyro's white noise, as the loop sees it, on the design model. Pure computation.
 
-#include <string_view>
-
 #include "axisbench/control/loop_margins.hpp"
 
 namespace axisbench::control {
@@ -17,10 +15,10 @@ namespace axisbench::control {
 double increment_noise_command_std(const FeedbackLoop& loop, const StateSpace& controller,
                                    double increment_noise_rad);
 
-/// The same for the controller `kind` with `params` around `rig` (controller_loop) under gyro
-/// white noise of density `gyro_noise_density` (rad/s/sqrt(Hz)): the increment over a step T
-/// carries density * sqrt(T).
-double gyro_noise_command_std(std::string_view kind, const ControllerParams& params,
-                              const RigDesignModel& rig, double gyro_noise_density);
+/// The same for the controller `spec` around `rig` (controller_loop) under gyro white noise of
+/// density `gyro_noise_density` (rad/s/sqrt(Hz)): the increment over a step T carries
+/// density * sqrt(T).
+double gyro_noise_command_std(const ControllerSpec& spec, const RigDesignModel& rig,
+                              double gyro_noise_density);
 
 }  // namespace axisbench::control
