@@ -5,7 +5,15 @@
 
 # The config schema, TOML in and out, overrides and validation; the plant-emulator program
 # reads the same TOML through it.
-add_library(axisbench_config config/src/config.cpp config/src/spec_args.cpp
+add_library(axisbench_config
+  config/src/config_keys.cpp
+  config/src/config_key_builders.cpp
+  config/src/config_load.cpp
+  config/src/config_validate.cpp
+  config/src/config_output.cpp
+  config/src/config_params.cpp
+  config/src/allocation_table.cpp
+  config/src/spec_args.cpp
   config/src/design_check.cpp)
 target_include_directories(axisbench_config PUBLIC config/include)
 target_link_libraries(axisbench_config

@@ -39,7 +39,7 @@ cases=(
   "live includes procedures|bench/live/src/live_page.cpp|axisbench/procedures/session_runner.hpp"
   "procedures includes live|bench/procedures/src/tune.cpp|axisbench/live/live_server.hpp"
   "session includes analysis|bench/session/src/profile.cpp|axisbench/analysis/report.hpp"
-  "config includes record|bench/config/src/config.cpp|axisbench/record/session_row.hpp"
+  "config includes record|bench/config/src/config_load.cpp|axisbench/record/session_row.hpp"
   "control includes drivers|control/src/axis_model.cpp|axisbench/dronecan/messages.hpp"
   "control includes the emulator|control/src/axis_model.cpp|axisbench/emulator/rig_model.hpp"
   "the emulator includes a bench layer|plant_emulator/src/rig_model.cpp|axisbench/config/config.hpp"
