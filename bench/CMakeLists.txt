@@ -12,6 +12,7 @@ add_library(axisbench_config
   config/src/config_validate.cpp
   config/src/config_output.cpp
   config/src/config_params.cpp
+  config/src/emulator_config.cpp
   config/src/allocation_table.cpp
   config/src/spec_args.cpp
   config/src/design_check.cpp)

@@ -15,6 +15,7 @@
 
 #include "axisbench/config/config.hpp"
 #include "axisbench/config/design_check.hpp"
+#include "axisbench/config/emulator_config.hpp"
 
 namespace axisbench::bench {
 namespace {

@@ -26,6 +26,7 @@
 
 #include "axisbench/cli/exit_status.hpp"
 #include "axisbench/config/config.hpp"
+#include "axisbench/config/emulator_config.hpp"
 #include "axisbench/emulator/fault_spec.hpp"
 #include "axisbench/emulator/rig_nodes.hpp"
 #include "axisbench/record/session_files.hpp"

@@ -1,5 +1,5 @@
-// The typed parameter sets of the modules (control, devices, rigbus, the emulator), derived from
-// the config.
+// The typed parameter sets of the modules (control, devices, rigbus), derived from the config;
+// the emulator's are in emulator_config.cpp.
 
 #include <algorithm>
 #include <cmath>
@@ -55,13 +55,6 @@ devices::MixerParams mixer_params(const Config& c) {
   return p;
 }
 
-emulator::RigParams rig_params(const Config& c) {
-  emulator::RigParams p = c.rig;
-  p.motors = mixer_params(c);
-  p.disturbances.clear();
-  return p;
-}
-
 devices::ImuAxisMapping imu_mapping(const Config& c) {
   return devices::ImuAxisMapping::parse(c.imu_axis);
 }
@@ -100,21 +93,6 @@ rigbus::RigBusParams rig_bus_params(const Config& c) {
     const std::size_t at = c.esc.telemetry.size() == 1 ? 0 : k;
     p.esc_telemetry[k] = at >= c.esc.telemetry.size() || c.esc.telemetry[at] != 0;
   }
-  return p;
-}
-
-emulator::EmulatorOptions emulator_options(const Config& c) {
-  emulator::EmulatorOptions o;
-  // choice_key() admits only the three names, so the parse cannot fail here.
-  o.profile =
-      emulator::parse_node_profile(c.emulator.profile).value_or(emulator::NodeProfile::kStatic);
-  o.esc_telemetry = c.emulator.esc_telemetry;
-  return o;
-}
-
-emulator::ImuParams imu_params(const Config& c) {
-  emulator::ImuParams p = c.imu;
-  p.mapping = imu_mapping(c);
   return p;
 }
 

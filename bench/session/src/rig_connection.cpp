@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "axisbench/config/emulator_config.hpp"
 #include "axisbench/platform/threads.hpp"
 #include "axisbench/session/session_budget.hpp"
 #include "axisbench/transport/socketcan.hpp"

@@ -319,17 +319,11 @@ std::string config_to_toml(const Config& config, const std::vector<std::string>&
 control::AxisModelParams axis_model_params(const Config& config);
 control::ControllerParams controller_params(const Config& config);
 devices::MixerParams mixer_params(const Config& config);
-/// The emulated rig: [rig] plus the motors of [mixer] and [esc] (faults are applied later).
-emulator::RigParams rig_params(const Config& config);
-emulator::ImuParams imu_params(const Config& config);
 devices::ImuAxisMapping imu_mapping(const Config& config);
 /// Node IDs, ESC indices, priorities, data type IDs and rates of the rig's bus, the role
 /// bindings and esc.telemetry (the allocation table is not read here: see
 /// load_allocation_table()).
 rigbus::RigBusParams rig_bus_params(const Config& config);
-/// The emulated nodes' profile and telemetry ([emulator]); `store` is left null (the caller
-/// owns the saved parameters).
-emulator::EmulatorOptions emulator_options(const Config& config);
 
 /// can.allocation_table with a leading "~/" replaced by $HOME ("" stays "").
 std::string allocation_table_path(const Config& config);
