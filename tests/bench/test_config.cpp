@@ -192,6 +192,48 @@ TEST(Config, BadGainSetIsRefusedNamingItsKey) {
   expect_config_error([&] { validate(c); }, "control.feedback_gamma", {"feedback: gamma[1]"});
 }
 
+// The config's [rig] and [imu] sections keep the emulator's defaults: a default config builds
+// the same emulated rig as the emulator's own defaults (with the config's motors and axis).
+TEST(Config, RigAndImuSectionsMapToTheEmulatorsDefaults) {
+  const Config c;
+  const emulator::RigParams rig = rig_params(c);
+  const emulator::RigParams rig_default;
+  for (const auto& [field, got, want] :
+       {std::tuple{"inertia", rig.inertia, rig_default.inertia},
+        std::tuple{"actuator_pole", rig.actuator_pole, rig_default.actuator_pole},
+        std::tuple{"mass_kg", rig.mass_kg, rig_default.mass_kg},
+        std::tuple{"cog_offset_m", rig.cog_offset_m, rig_default.cog_offset_m},
+        std::tuple{"viscous_friction", rig.viscous_friction, rig_default.viscous_friction},
+        std::tuple{"coulomb_friction_nm", rig.coulomb_friction_nm, rig_default.coulomb_friction_nm},
+        std::tuple{"imbalance_nm", rig.imbalance_nm, rig_default.imbalance_nm},
+        std::tuple{"stop_angle_rad", rig.stop_angle_rad, rig_default.stop_angle_rad},
+        std::tuple{"plant_step_s", rig.plant_step_s, rig_default.plant_step_s},
+        std::tuple{"initial_angle_rad", rig.initial_angle_rad, rig_default.initial_angle_rad}}) {
+    EXPECT_EQ(got, want) << "rig." << field;
+  }
+  EXPECT_TRUE(rig.disturbances.empty());
+  EXPECT_EQ(rig.motors.base_thrust_n, c.mixer.base_thrust_n);
+  const emulator::ImuParams imu = imu_params(c);
+  const emulator::ImuParams imu_default;
+  for (const auto& [field, got, want] :
+       {std::tuple{"rate_hz", imu.rate_hz, imu_default.rate_hz},
+        std::tuple{"gyro_noise_density", imu.gyro_noise_density, imu_default.gyro_noise_density},
+        std::tuple{"gyro_bias_rad_s", imu.gyro_bias_rad_s, imu_default.gyro_bias_rad_s},
+        std::tuple{"gyro_bias_walk", imu.gyro_bias_walk, imu_default.gyro_bias_walk},
+        std::tuple{"accel_noise_density", imu.accel_noise_density, imu_default.accel_noise_density},
+        std::tuple{"lever_arm_m", imu.lever_arm_m, imu_default.lever_arm_m},
+        std::tuple{"vibration_mps2", imu.vibration_mps2, imu_default.vibration_mps2},
+        std::tuple{"vibration_hz", imu.vibration_hz, imu_default.vibration_hz}}) {
+    EXPECT_EQ(got, want) << "imu." << field;
+  }
+  Config turned;
+  apply_override(turned, "imu.axis=-y");
+  apply_override(turned, "rig.inertia=0.08");
+  EXPECT_EQ(imu_params(turned).mapping.axis, 1);
+  EXPECT_EQ(imu_params(turned).mapping.sign, -1);
+  EXPECT_EQ(rig_params(turned).inertia, 0.08);
+}
+
 TEST(Config, DefaultBandwidthsGiveTable1GammasBitForBitAt20Ms) {
   const Config c;
   EXPECT_EQ(c.control.guidance.form, EigenvalueForm::kBandwidth);

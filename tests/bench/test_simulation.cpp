@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "axisbench/config/emulator_config.hpp"
 #include "axisbench/procedures/simulation.hpp"
 #include "axisbench/record/session_csv.hpp"
 
@@ -79,7 +80,7 @@ double mean_disturbance_estimate(bool model_pendulum) {
   config.rig.cog_offset_m = 0.004;  // m g l = 0.098 N m: 9.8 mN m at 0.1 rad
   if (model_pendulum) {
     config.control.known_torque = "pendulum";
-    config.control.pendulum_mgl_nm = config.rig.pendulum_mgl_nm();
+    config.control.pendulum_mgl_nm = rig_params(config).pendulum_mgl_nm();
   }
   const auto sink = simulate("hold:value=0.1", 12.0, {}, config);
   double sum = 0.0;

@@ -135,14 +135,14 @@ TEST_P(StopAtASquareEdge, SpoolsDownToLevelAndCompletes) {
   const EdgeCase& c = GetParam();
   Config config;
   config.session.spool_down_s = c.spool_down_s;
-  config.rig_lock_release_fraction = c.lock_release_fraction;
+  config.rig.lock_release_fraction = c.lock_release_fraction;
   const auto s = stop_at(fmt::format("edge_{:g}_{:g}", c.spool_down_s, c.lock_release_fraction),
                          config, kStopAtS, keep_going);
   const SpoolDownFigures f = spool_down_figures(s.csv, config);
   testing::FaultFigures row;
   row.monitor =
       fmt::format("operator signal, first, at a square edge (spool_down_s {:g}{})", c.spool_down_s,
-                  c.lock_release_fraction == Config{}.rig_lock_release_fraction
+                  c.lock_release_fraction == Config{}.rig.lock_release_fraction
                       ? ""
                       : fmt::format(", rig.lock_release_fraction {:g}", c.lock_release_fraction));
   row.fault = fmt::format("{}, SIGINT at {:g} s (0.1 s after its rising edge)", kSquare, kStopAtS);

@@ -207,7 +207,7 @@ void run_emulator(const EmulatorCli& o) {
                             plant_faults.gyro_noise_factor);
   // Over CAN nobody tells the rig the session phase: it rests on its lock until the motors
   // are up to 95 % of the base thrust.
-  rig.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
+  rig.set_auto_hold(config.rig.lock_release_fraction * config.mixer.base_thrust_n);
   const std::uint64_t start = transport::monotonic_us();
   emulator::NodeParamStore store;
   if (!o.state_path.empty()) store = emulator::NodeParamStore(o.state_path);

@@ -96,7 +96,8 @@ ConfigKey integer_key(std::string name, Int& target, std::int64_t lo, std::int64
 }
 
 template ConfigKey integer_key<int>(std::string, int&, std::int64_t, std::int64_t);
-template ConfigKey integer_key<std::int64_t>(std::string, std::int64_t&, std::int64_t, std::int64_t);
+template ConfigKey integer_key<std::int64_t>(std::string, std::int64_t&, std::int64_t,
+                                             std::int64_t);
 
 ConfigKey choice_key(std::string name, std::string& target, std::vector<std::string> choices) {
   ConfigKey key;

@@ -111,10 +111,10 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(real_key("rig.stop_angle_rad", c.rig.stop_angle_rad, 0.05, 3.1));
   k.push_back(real_key("rig.plant_step_s", c.rig.plant_step_s, 1e-5, 0.01));
   k.push_back(real_key("rig.initial_angle_rad", c.rig.initial_angle_rad, -3.1, 3.1));
-  k.push_back(real_key("rig.lock_release_fraction", c.rig_lock_release_fraction, 0.0, 1.0));
+  k.push_back(real_key("rig.lock_release_fraction", c.rig.lock_release_fraction, 0.0, 1.0));
   // [imu]
   k.push_back(real_key("imu.rate_hz", c.imu.rate_hz, 10.0, 4000.0));
-  k.push_back(choice_key("imu.axis", c.imu_axis, {"x", "-x", "y", "-y"}));
+  k.push_back(choice_key("imu.axis", c.imu.axis, {"x", "-x", "y", "-y"}));
   k.push_back(real_key("imu.gyro_noise_density", c.imu.gyro_noise_density, 0.0, 0.1));
   k.push_back(real_key("imu.gyro_bias_rad_s", c.imu.gyro_bias_rad_s, -1.0, 1.0));
   k.push_back(real_key("imu.gyro_bias_walk", c.imu.gyro_bias_walk, 0.0, 0.01));

@@ -56,7 +56,7 @@ devices::MixerParams mixer_params(const Config& c) {
 }
 
 devices::ImuAxisMapping imu_mapping(const Config& c) {
-  return devices::ImuAxisMapping::parse(c.imu_axis);
+  return devices::ImuAxisMapping::parse(c.imu.axis);
 }
 
 rigbus::RigBusParams rig_bus_params(const Config& c) {

@@ -66,7 +66,7 @@ class BuiltInRig final : public RigConnection {
     }
     emulator_options_.store = &param_store_;
     // As over CAN, the rig rests on its lock until the motors are nearly up to the base thrust.
-    rig_.set_auto_hold(config.rig_lock_release_fraction * config.mixer.base_thrust_n);
+    rig_.set_auto_hold(config.rig.lock_release_fraction * config.mixer.base_thrust_n);
   }
   ~BuiltInRig() override { stop(); }
 

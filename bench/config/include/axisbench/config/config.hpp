@@ -17,9 +17,6 @@
 #include "axisbench/control/gain_design.hpp"
 #include "axisbench/devices/imu_link.hpp"
 #include "axisbench/devices/mixer.hpp"
-#include "axisbench/emulator/imu_model.hpp"
-#include "axisbench/emulator/rig_model.hpp"
-#include "axisbench/emulator/rig_nodes.hpp"
 #include "axisbench/rigbus/rig_bus_params.hpp"
 
 namespace axisbench::bench {
@@ -127,13 +124,37 @@ struct Config {
     /// (Bytes 0/1, not std::vector<bool>: GCC 12 warns inside its bit references.)
     std::vector<std::uint8_t> telemetry{1};
   } esc;
-  emulator::RigParams rig;  // .motors and .disturbances unused: from [mixer], [esc], faults
-  /// The emulated rig rests on its lock until the mean motor thrust reaches this fraction of
-  /// the base thrust (0: no lock, always free). Used where nobody tells the rig the session
-  /// phase (over the bus).
-  double rig_lock_release_fraction = 0.95;
-  emulator::ImuParams imu;  // .mapping unused: from imu_axis
-  std::string imu_axis = "x";
+  /// The emulated rig's physics, the truth the controller's model is compared with
+  /// (emulator_config.hpp: rig_params() adds the motors of [mixer] and [esc]).
+  struct Rig {
+    double inertia = 0.04;        ///< kg m^2 about the pivot
+    double actuator_pole = 13.8;  ///< rad/s, each motor's thrust lag
+    double mass_kg = 2.5;
+    double cog_offset_m = 0.0;        ///< CoG below the pivot (> 0: stable pendulum)
+    double viscous_friction = 0.002;  ///< N m per rad/s
+    double coulomb_friction_nm = 0.004;
+    double imbalance_nm = 0.0;     ///< constant torque (e.g. unequal props)
+    double stop_angle_rad = 0.7;   ///< mechanical stops at +-this angle
+    double plant_step_s = 0.0005;  ///< the emulator's RK4 step
+    double initial_angle_rad = 0.0;
+    /// The emulated rig rests on its lock until the mean motor thrust reaches this fraction of
+    /// the base thrust (0: no lock, always free). Used where nobody tells the rig the session
+    /// phase (over the bus).
+    double lock_release_fraction = 0.95;
+  } rig;
+  /// The IMU: its rate and axis (the bench reads both) and the emulated sensor's errors
+  /// (emulator_config.hpp: imu_params()).
+  struct Imu {
+    double rate_hz = 200.0;
+    std::string axis = "x";              ///< the sensor axis about the rig's: x, -x, y, -y
+    double gyro_noise_density = 3e-4;    ///< rad/s/sqrt(Hz)
+    double gyro_bias_rad_s = 0.01;       ///< constant bias about every axis
+    double gyro_bias_walk = 2e-5;        ///< rad/s/sqrt(s)
+    double accel_noise_density = 0.003;  ///< m/s^2/sqrt(Hz)
+    double lever_arm_m = 0.05;           ///< IMU height above the pivot
+    double vibration_mps2 = 0.3;         ///< at full throttle
+    double vibration_hz = 87.0;
+  } imu;
   struct Can {
     std::int64_t bench_node_id = 100;
     std::int64_t imu_node_id = 20;
