@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The layering of README.md's "Layout", checked on the sources and on the CMake link graph:
-# every file includes headers of its own component or of those below it only, every axisbench
-# target links only targets of the components below it, exit codes are known to bench/cli/
-# alone, and the procedures print nothing themselves.
+# every file includes headers of its own component or of those below it only (and config.hpp no
+# emulator header), every axisbench target links only targets of the components below it, exit
+# codes are known to bench/cli/ alone, and the procedures print nothing themselves.
 #   scripts/check-layers.sh [ROOT]   (default: this checkout; the tests run it on a copy)
 # Exit 1 with each offending line named.
 set -euo pipefail
@@ -63,6 +63,11 @@ for c in "${components[@]}"; do
           | grep -vE "#include [\"<]axisbench/($(allowed_regex "$c"))/" || true)
   [ -z "$bad" ] || fail "layering: ${folder[$c]} includes a component it may not ($c may include: ${below[$c]:-nothing else}):" "$bad"
 done
+# config.hpp keeps the emulator out of every file that reads a config: of the config's headers
+# only emulator_config.hpp, for the code that builds an emulator, includes the emulator's.
+bad=$(grep -rnE '#include ["<]axisbench/emulator/' bench/config/include \
+        | grep -v '^bench/config/include/axisbench/config/emulator_config.hpp:' || true)
+[ -z "$bad" ] || fail "layering: a config header other than emulator_config.hpp includes the emulator:" "$bad"
 # Every source file lies in a component's folder (a new folder is added to the table above).
 sources=$(find bench control drivers plant_emulator -name '*.cpp' -o -name '*.hpp' | sort)
 bad=$(echo "$sources" | grep -vE "^($(printf '%s/|' "${folder[@]}" | sed 's/|$//'))" || true)

@@ -40,6 +40,7 @@ cases=(
   "procedures includes live|bench/procedures/src/tune.cpp|axisbench/live/live_server.hpp"
   "session includes analysis|bench/session/src/profile.cpp|axisbench/analysis/report.hpp"
   "config includes record|bench/config/src/config_load.cpp|axisbench/record/session_row.hpp"
+  "config.hpp includes the emulator|bench/config/include/axisbench/config/config.hpp|axisbench/emulator/rig_model.hpp"
   "control includes drivers|control/src/axis_model.cpp|axisbench/dronecan/messages.hpp"
   "control includes the emulator|control/src/axis_model.cpp|axisbench/emulator/rig_model.hpp"
   "the emulator includes a bench layer|plant_emulator/src/rig_model.cpp|axisbench/config/config.hpp"
