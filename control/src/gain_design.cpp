@@ -43,8 +43,9 @@ std::array<double, N> monic_coefficients(const std::array<double, N>& gammas) {
 void check_stable(std::string_view loop, const Eigen::MatrixXd& matrix) {
   const double radius = spectral_radius(matrix);
   if (!(radius < 1.0)) {
-    throw std::invalid_argument(std::string(loop) + ": designed loop has spectral radius " +
-                                format_double(radius) + ", not strictly inside the unit circle");
+    throw LoopDesignError(loop, std::string(loop) + ": designed loop has spectral radius " +
+                                    format_double(radius) +
+                                    ", not strictly inside the unit circle");
   }
 }
 
@@ -63,10 +64,10 @@ void check_complementary_eigenvalues(std::string_view loop, const double* gammas
   for (int i = 0; i < count; ++i) {
     const double gamma = gammas[i];
     if (!(std::isfinite(gamma) && gamma > 0.0 && gamma < 2.0)) {
-      throw std::invalid_argument(std::string(loop) + ": gamma[" + std::to_string(i) +
-                                  "] = " + format_double(gamma) + " gives eigenvalue " +
-                                  format_double(1.0 - gamma) +
-                                  ", not strictly inside the unit circle (need 0 < gamma < 2)");
+      throw LoopDesignError(loop, std::string(loop) + ": gamma[" + std::to_string(i) +
+                                      "] = " + format_double(gamma) + " gives eigenvalue " +
+                                      format_double(1.0 - gamma) +
+                                      ", not strictly inside the unit circle (need 0 < gamma < 2)");
     }
   }
 }

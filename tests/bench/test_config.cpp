@@ -190,6 +190,9 @@ TEST(Config, BadGainSetIsRefusedNamingItsKey) {
   // design through a valid-looking key set is impossible, so check the mapping of loop names.
   c.control.feedback.set_gammas({0.2, 2.5, 0.2});  // bypass the key check to reach the design
   expect_config_error([&] { validate(c); }, "control.feedback_gamma", {"feedback: gamma[1]"});
+  Config p;
+  p.control.predictor.set_gammas({0.276, 0.3, 3.0, 0.5});
+  expect_config_error([&] { validate(p); }, "control.predictor_gamma", {"predictor: gamma[2]"});
 }
 
 // The config's [rig] and [imu] sections keep the emulator's defaults: a default config builds

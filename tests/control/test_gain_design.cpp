@@ -153,5 +153,25 @@ TEST(GainDesign, EigenvaluesOutsideTheUnitCircleAreRefusedNamingLoopAndValue) {
   EXPECT_THROW(design_tracking("guidance", 1.5, {0.2, 0.2, 0.2}), std::invalid_argument);
 }
 
+// A caller tells which loop's gains were refused from the error's loop(), not from its text.
+TEST(GainDesign, ARefusedLoopIsNamedInTheErrorsLoop) {
+  const auto loop_of = [](const auto& design) -> std::string {
+    try {
+      design();
+    } catch (const LoopDesignError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind(e.loop(), 0), 0u) << e.what();
+      return e.loop();
+    } catch (const std::invalid_argument&) {
+      return "(not a loop)";
+    }
+    return "(accepted)";
+  };
+  EXPECT_EQ(loop_of([] { design_tracking("guidance", kBeta, {0.276, 2.5, 0.276}); }), "guidance");
+  EXPECT_EQ(loop_of([] { design_tracking("feedback", kBeta, {0.0, 0.276, 0.276}); }), "feedback");
+  EXPECT_EQ(loop_of([] { design_predictor(kBeta, {0.276, 0.3, 3.0, 0.5}); }), "predictor");
+  // A bad beta is about the model, not about one loop's gains.
+  EXPECT_EQ(loop_of([] { design_tracking("guidance", 1.5, {0.2, 0.2, 0.2}); }), "(not a loop)");
+}
+
 }  // namespace
 }  // namespace axisbench::control

@@ -198,24 +198,30 @@ void check_bus_bindings(const Config& c) {
   }
 }
 
+// The eigenvalue key of a loop the gain design refused, in the form it was given; other loops
+// (the Kalman predictor: its bandwidths, not eigenvalues) are control.controller's.
+std::string loop_key(const Config::Control& ctl, const std::string& loop) {
+  for (const auto& [name, form] :
+       {std::pair{"guidance", ctl.guidance.form}, std::pair{"feedback", ctl.feedback.form},
+        std::pair{"predictor", ctl.predictor.form}}) {
+    if (loop == name) {
+      return fmt::format("control.{}_{}", name,
+                         form == EigenvalueForm::kBandwidth ? "bandwidth" : "gamma");
+    }
+  }
+  return "control.controller";
+}
+
 // The controller can be built from the config (a refusal names the eigenvalue key of the loop
 // it is about, in the form given), and meets the minimum margins when they are enforced.
 void check_controller(const Config& c) {
   try {
     control::make_controller(c.control.controller, controller_params(c));
+  } catch (const control::LoopDesignError& error) {
+    const std::string key = loop_key(c.control, error.loop());
+    throw ConfigError(key, key + ": " + error.what());
   } catch (const std::invalid_argument& error) {
-    const std::string what = error.what();
-    std::string key = "control.controller";
-    const auto& ctl = c.control;
-    for (const auto& [loop, form] :
-         {std::pair{"guidance", ctl.guidance.form}, std::pair{"feedback", ctl.feedback.form},
-          std::pair{"predictor", ctl.predictor.form}}) {
-      if (what.rfind(loop, 0) == 0) {
-        key = fmt::format("control.{}_{}", loop,
-                          form == EigenvalueForm::kBandwidth ? "bandwidth" : "gamma");
-      }
-    }
-    throw ConfigError(key, key + ": " + what);
+    throw ConfigError("control.controller", std::string("control.controller: ") + error.what());
   }
   if (c.design.enforce_margins) {
     const auto shortfalls = margin_shortfalls(config_margins(c), c.design);

@@ -10,6 +10,8 @@
 
 #include <array>
 #include <complex>
+#include <stdexcept>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -53,7 +55,20 @@ inline constexpr std::array<double, 3> kTable1TrackingBandwidths{
 inline constexpr std::array<double, 4> kTable1PredictorBandwidths{
     16.148194329821035, 17.833747196936617, 25.541281188299536, 34.657359027997266};
 
-/// Throws std::invalid_argument unless every gamma is finite and 0 < gamma < 2 (so that the
+/// A gain set refused for one loop: the loop's name as the design was given it ("guidance",
+/// "feedback", "predictor", "Kalman predictor") in loop(), so that a caller can tell which of
+/// its settings is at fault without reading the message; the message starts with the name.
+class LoopDesignError : public std::invalid_argument {
+ public:
+  LoopDesignError(std::string_view loop, const std::string& message)
+      : std::invalid_argument(message), loop_(loop) {}
+  const std::string& loop() const { return loop_; }
+
+ private:
+  std::string loop_;
+};
+
+/// Throws LoopDesignError unless every gamma is finite and 0 < gamma < 2 (so that the
 /// eigenvalue 1 - gamma lies strictly inside the unit circle). The message names `loop`, the
 /// index and the value, e.g. "feedback: gamma[1] = 2.1 gives eigenvalue -1.1, ...".
 void check_complementary_eigenvalues(std::string_view loop, const double* gammas, int count);
