@@ -13,6 +13,10 @@ namespace {
 thread_local std::uint64_t g_allocations = 0;
 }
 
+// The replacements pair malloc with free; GCC 12 still flags the free() as mismatched once a
+// delete is inlined into a caller that got its pointer from operator new.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t size) {
   ++g_allocations;
   if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
@@ -23,6 +27,7 @@ void operator delete(void* p) noexcept { std::free(p); }
 void operator delete[](void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+#pragma GCC diagnostic pop
 
 namespace axisbench::bench {
 namespace {
