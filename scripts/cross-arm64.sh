@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The arm64 rig computer (a Raspberry Pi class board running Debian), checked from an amd64
 # Debian machine: installs Debian's cross compiler and the arm64 builds of the project's
-# libraries (multiarch), cross-builds axisbench, plant-emulator and the test programs into
-# build-arm64/ (cmake --preset arm64, cmake/toolchain-aarch64.cmake), runs the CTest suite under
+# libraries (multiarch), cross-builds axisbench, plant-emulator and the test programs labelled
+# `arch` into build-arm64/ (cmake --preset arm64, cmake/toolchain-aarch64.cmake), runs them under
 # qemu-user, then one short virtual-clock session and its report under qemu. With an amd64
 # build in build/ (scripts/setup.sh), the same session is also run natively and the two
 # session.csv files are compared.
@@ -40,39 +40,26 @@ scripts/install-packages.sh --no-recommends \
   libeigen3-dev libcli11-dev nlohmann-json3-dev \
   libboost-dev:arm64 libfmt-dev:arm64 libspdlog-dev:arm64 libtomlplusplus-dev:arm64 \
   libgtest-dev:arm64 libgmock-dev:arm64 \
-  python3 python3-matplotlib python3-numpy \
-  libjs-dygraphs  # arch-independent: the live view's tests read it from the host's /usr/share
+  python3 python3-matplotlib python3-numpy
 stage "packages"
 
 # 2. Cross build (through ccache like the native one: CMakeLists.txt sets the launcher).
 cmake --preset arm64 >/dev/null
-nice cmake --build --preset arm64 -j "$jobs"
+# The test programs labelled `arch` (tests/CMakeLists.txt: the codecs, the controllers and the
+# emulator's numerics, the config and CSV parsers, the threads of the recorder and the bus); the
+# rest of the suite checks what this architecture does not change (command lines, documents,
+# processes), and the release build on amd64 runs it.
+nice cmake --build --preset arm64 -j "$jobs" --target axisbench plant-emulator arch_tests
 stage "build"
 # ctest and the session below run the arm64 programs through this (the toolchain file's
 # CMAKE_CROSSCOMPILING_EMULATOR): the multiarch arm64 loader and libc, never the cross
 # toolchain's loader with them (cmake/toolchain-aarch64.cmake says why).
 qemu=(qemu-aarch64)
-
-# 3. The CTest suite under qemu-user, less what cannot run there:
-# - the live view's browser test (label browser): Chromium drives a real-clock `run --live` that
-#   the python script starts as a child process, and the kernel cannot exec an arm64 program
-#   without a binfmt_misc handler for qemu (absent in containers);
-# - for the same reason the programs that start axisbench as a child process (CTest label
-#   `exec`, tests/CMakeLists.txt: test_process, test_process_exits, test_threads,
-#   test_session_files): left out unless /proc/sys/fs/binfmt_misc has an enabled aarch64
-#   handler (qemu-user-static + binfmt-support on a host that allows it), with which they run
-#   as the rest.
-# The tests that need vcan are not in CTest (scripts/vcan-tests.sh, a VM stage on amd64).
+# 3. The `arch` tests under qemu-user (none of them execs a child process or needs a browser).
 if [ "$run_tests" -eq 1 ]; then
-  labels=browser
-  if ! grep -qsx enabled /proc/sys/fs/binfmt_misc/qemu-aarch64; then
-    echo "cross-arm64: no binfmt_misc handler for aarch64: the tests that exec axisbench (label exec) are left out"
-    labels="browser|exec"
-  fi
-  ctest --preset arm64 -j "$jobs" -LE "$labels"
-  stage "ctest under qemu-aarch64"
+  ctest --preset arm64 -j "$jobs" -L arch
+  stage "ctest -L arch under qemu-aarch64"
 fi
-
 # 4. One short virtual-clock session and its report, under qemu.
 out="$build/session-check"
 rm -rf "$out"

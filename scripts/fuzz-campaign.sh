@@ -3,15 +3,15 @@
 # tests/fuzz/ for RUNS executions (default 10^7), at the lowest CPU priority so the machine stays
 # usable, in two lanes (one per core) whose work is about even at this machine's exec/s. The
 # figures (executions, exec/s, coverage, time per target) go into docs/safety.md; any crash input
-# is kept in build-fuzz/crashes/ for tests/fuzz/crashes/ (see scripts/fuzz.sh).
+# is kept in build-asan/crashes/ for tests/fuzz/crashes/ (see scripts/fuzz.sh).
 #   scripts/fuzz-campaign.sh [RUNS]      (about 1-2 h on 2 idle cores for 10^7; logs:
-#                                         build-fuzz/<target>.log, build-fuzz/lane-*.log)
+#                                         build-asan/<target>.log, build-asan/lane-*.log)
 # A slow input is called a hang only after 120 s: at nice 19 on a busy machine a 0.3 s input has
 # taken 14 s of wall-clock time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs="${1:-10000000}"
-build="${FUZZ_BUILD_DIR:-build-fuzz}"
+build="${FUZZ_BUILD_DIR:-build-asan}"
 start=$(date +%s)
 FUZZ_RUNS=1 FUZZ_TARGETS=tune scripts/fuzz.sh 0 >/dev/null  # builds every target, runs one input
 lane() {

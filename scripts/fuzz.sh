@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets (tests/fuzz/) with clang, ASan and UBSan into build-fuzz/ and runs
+# Builds the libFuzzer targets (tests/fuzz/) with clang, ASan and UBSan into build-asan/ and runs
 # each for a bounded time, starting from its seed corpus (tests/fuzz/corpus/<target>/; the
-# corpus grown by the run is kept in build-fuzz/corpus/<target>/, not in the repo).
+# corpus grown by the run is kept in build-asan/corpus/<target>/, not in the repo).
 #   scripts/fuzz.sh [SECONDS_PER_TARGET]       (default 20; 5 targets, so ~2 min + build)
 #   FUZZ_RUNS=10000000 scripts/fuzz.sh 0       (a campaign: each target for that many executions,
 #                                               no time limit; scripts/fuzz-campaign.sh)
-# A crash leaves its reproducer in build-fuzz/crashes/<target>-crash-*: copy it to
+# A crash leaves its reproducer in build-asan/crashes/<target>-crash-*: copy it to
 # tests/fuzz/crashes/<corpus-name>-<what> and the replay test (test_fuzz_replay) runs it in the
 # normal suite. Exit status: 0 when no target crashed, 1 otherwise (2: build failed).
-# Environment: FUZZ_JOBS (build parallelism, default 2), FUZZ_BUILD_DIR (default build-fuzz),
-# FUZZ_TARGETS (corpus names to run, e.g. "config tune"; default all), FUZZ_TIMEOUT (seconds one
+# Environment: FUZZ_JOBS (build parallelism, default 2), FUZZ_BUILD_DIR (default build-asan: the
+# asan preset's folder), FUZZ_TARGETS (corpus names to run, e.g. "config tune"; default all), FUZZ_TIMEOUT (seconds one
 # input may take before libFuzzer calls it a hang, default 10), FUZZ_NO_BUILD=1 (run what is built).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,7 +24,7 @@ fi
 # libFuzzer's bound: a time (-max_total_time), or with FUZZ_RUNS a count of executions (-runs).
 bound=(-max_total_time="$seconds")
 [ -n "$runs" ] && bound=(-runs="$runs" -max_total_time="$seconds")
-build="${FUZZ_BUILD_DIR:-build-fuzz}"
+build="${FUZZ_BUILD_DIR:-build-asan}"
 jobs="${FUZZ_JOBS:-2}"
 timeout="${FUZZ_TIMEOUT:-10}"
 [[ $timeout =~ ^[0-9]+$ && $timeout -gt 0 ]] || { echo "fuzz: FUZZ_TIMEOUT must be a positive integer" >&2; exit 2; }
@@ -44,12 +44,11 @@ if [ -n "${FUZZ_TARGETS:-}" ]; then
   targets=("${chosen[@]}")
 fi
 if [ "${FUZZ_NO_BUILD:-0}" != 1 ]; then
-  # libFuzzer ships in libclang-rt-*-dev on Debian.
+  # libFuzzer ships in libclang-rt-*-dev on Debian. The asan preset (clang, ASan+UBSan, the
+  # fuzz targets, warnings not errors: the gcc build keeps them honest) is the build the ASan
+  # stage of .ci/run then completes and tests: one clang build serves both.
   scripts/install-packages.sh clang libclang-rt-dev
-  # Werror off: the gcc build keeps the warnings honest; clang may warn differently on others' code.
-  cmake -S . -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DAXISBENCH_SANITIZE=ON -DAXISBENCH_FUZZ=ON -DAXISBENCH_BENCHMARKS=OFF -DAXISBENCH_WERROR=OFF \
-    >/dev/null || exit 2
+  cmake --preset asan -B "$build" >/dev/null || exit 2
   nice cmake --build "$build" -j "$jobs" --target "${exes[@]}" || exit 2
 fi
 

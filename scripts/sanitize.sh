@@ -15,13 +15,17 @@ filter="${2:-*}"
 [ "$kind" = tsan ] || { echo "usage: scripts/sanitize.sh tsan [GTEST_FILTER]   (ASan+UBSan: scripts/test.sh asan)" >&2; exit 2; }
 build="${SANITIZE_BUILD_DIR:-build-tsan}"
 jobs="${SANITIZE_JOBS:-2}"
+scripts/install-packages.sh clang
 programs=(test_transport test_session test_faults test_process test_live)
 
-# -Wno-tsan: GCC warns (an error with -Werror) that TSan does not model atomic_thread_fence,
-# which Boost.Asio's fenced blocks use; TSan still checks every access around them.
-flags="-fsanitize=thread -fno-omit-frame-pointer -g -Wno-tsan"
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DAXISBENCH_BENCHMARKS=OFF \
-  -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
+# clang, as the asan preset: it compiles these sources in about 40 % of gcc's time (13 s against
+# 33 s for tests/bench/test_session.cpp under a sanitizer), and line tables are all a report's
+# stack needs. Warnings are not errors here: the gcc build keeps them honest.
+flags="-fsanitize=thread -fno-omit-frame-pointer"
+cmake -S . -B "$build" -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" -DAXISBENCH_BENCHMARKS=OFF \
+  -DAXISBENCH_WERROR=OFF -DCMAKE_CXX_FLAGS="$flags" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" \
+  >/dev/null
 nice cmake --build "$build" -j "$jobs" --target "${programs[@]}" axisbench
 
 # halt_on_error: the first race fails the program (and its exit status) at once.

@@ -15,6 +15,9 @@ packages=(
   libjs-dygraphs  # the live view's plots, served from /usr/share/javascript/dygraphs
   chromium chromium-driver python3-selenium  # the live view's browser test (ctest -L browser)
 )
+# The asan preset is a clang build (ASan+UBSan, and the libFuzzer targets of scripts/fuzz.sh):
+# libFuzzer ships in libclang-rt-*-dev.
+[ "$preset" = asan ] && packages+=(clang libclang-rt-dev)
 scripts/install-packages.sh "${packages[@]}"
 
 cmake --preset "$preset" >/dev/null

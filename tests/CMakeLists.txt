@@ -17,6 +17,9 @@ function(axisbench_test name)
   if(arg_LABELS)
     list(APPEND properties LABELS "${arg_LABELS}")
   endif()
+  if("arch" IN_LIST arg_LABELS)
+    set_property(GLOBAL APPEND PROPERTY AXISBENCH_ARCH_TESTS ${name})
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${arg_PREFIX}"
                        PROPERTIES ${properties})
 endfunction()
@@ -25,7 +28,7 @@ axisbench_test(test_control PREFIX control. control/test_gain_design.cpp control
   control/test_identification.cpp
   control/test_baselines.cpp control/test_loop_margins.cpp
   control/test_internal_model.cpp control/test_exact_predictor.cpp control/test_gain_search.cpp
-  control/test_ladrc_reference.cpp control/test_kalman_predictor.cpp)
+  control/test_ladrc_reference.cpp control/test_kalman_predictor.cpp LABELS arch)
 target_link_libraries(test_control PRIVATE axisbench_control)
 # The LADRC reference sequences (tools/ladrc_reference.py --write) and checks that they are current.
 target_compile_definitions(test_control PRIVATE
@@ -37,32 +40,32 @@ add_test(NAME control.LadrcReference.LagCsvIsWhatTheReferenceWrites
   COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tools/ladrc_reference.py
           --check ${CMAKE_CURRENT_SOURCE_DIR}/control/data/ladrc_lag_reference.csv 4)
 
-axisbench_test(test_devices devices/test_mixer.cpp devices/test_imu_link.cpp)
+axisbench_test(test_devices devices/test_mixer.cpp devices/test_imu_link.cpp LABELS arch)
 target_link_libraries(test_devices PRIVATE axisbench_devices)
 
-axisbench_test(test_emulator emulator/test_rig_model.cpp emulator/test_fault_spec.cpp)
+axisbench_test(test_emulator emulator/test_rig_model.cpp emulator/test_fault_spec.cpp LABELS arch)
 target_link_libraries(test_emulator PRIVATE axisbench_emulator)
 # The firmware profiles of the emulated nodes against a test-side allocator.
-axisbench_test(test_emulator_firmware emulator/test_firmware_nodes.cpp)
+axisbench_test(test_emulator_firmware emulator/test_firmware_nodes.cpp LABELS arch)
 target_link_libraries(test_emulator_firmware PRIVATE axisbench_emulator axisbench_transport)
 
 axisbench_test(test_bench bench/test_config.cpp bench/test_profile.cpp bench/test_simulation.cpp
   bench/test_console.cpp
-  bench/test_recorder.cpp)
+  bench/test_recorder.cpp LABELS arch)
 target_link_libraries(test_bench PRIVATE axisbench_bench)
 
 add_subdirectory(can)
 add_subdirectory(dronecan)
 
-axisbench_test(test_transport transport/test_inprocess_bus.cpp transport/test_can_link.cpp)
+axisbench_test(test_transport transport/test_inprocess_bus.cpp transport/test_can_link.cpp LABELS arch)
 target_link_libraries(test_transport PRIVATE axisbench_transport)
 
-axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp)
+axisbench_test(test_rigbus rigbus/test_rig_nodes.cpp LABELS arch)
 target_link_libraries(test_rigbus PRIVATE axisbench_emulator axisbench_rigbus)
 
 # The bench as a full DroneCAN node against test-side fake nodes (no emulator).
 # RoleMap (roles bound by unique ID follow their boards) against a directory fed by hand.
-axisbench_test(test_bench_node rigbus/test_bench_node.cpp rigbus/test_role_map.cpp)
+axisbench_test(test_bench_node rigbus/test_bench_node.cpp rigbus/test_role_map.cpp LABELS arch)
 target_link_libraries(test_bench_node PRIVATE axisbench_rigbus axisbench_transport)
 
 # Real SocketCAN tests: not registered with CTest (the host may have no vcan); run by
@@ -71,7 +74,7 @@ add_executable(test_socketcan vcan/test_socketcan.cpp)
 target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transport GTest::gtest_main
   axisbench_warnings)
 
-axisbench_test(test_session bench/test_session.cpp bench/test_loop_clock.cpp)
+axisbench_test(test_session bench/test_session.cpp bench/test_loop_clock.cpp LABELS arch)
 target_link_libraries(test_session PRIVATE axisbench_bench)
 # The operator's stop: a controlled spool-down; a second stop or an abort zeroes at once.
 axisbench_test(test_spool_down bench/test_spool_down.cpp)
@@ -82,7 +85,7 @@ axisbench_test(test_session_nodes bench/test_session_nodes.cpp)
 target_link_libraries(test_session_nodes PRIVATE axisbench_bench)
 # The session's own units on hand-made inputs: calibration and monitors.
 axisbench_test(test_session_units bench/test_calibration_accumulator.cpp
-  bench/test_session_monitors.cpp)
+  bench/test_session_monitors.cpp LABELS arch)
 target_link_libraries(test_session_units PRIVATE axisbench_bench)
 
 # It replaces the global operator new, which the sanitizer runtimes intercept themselves.
@@ -184,3 +187,11 @@ axisbench_test(test_docs PREFIX docs. docs/test_rig_setup.cpp docs/test_doc_comm
                docs/test_doc_figures.cpp)
 target_link_libraries(test_docs PRIVATE axisbench_bench)
 target_compile_definitions(test_docs PRIVATE AXISBENCH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+# The programs labelled `arch`: what can differ on another architecture (byte order and
+# alignment in the codecs, floating point in the controllers and the emulator, the memory model
+# under the recorder's and the bus's threads). scripts/cross-arm64.sh builds this target and
+# runs `ctest -L arch` under qemu.
+get_property(arch_tests GLOBAL PROPERTY AXISBENCH_ARCH_TESTS)
+add_custom_target(arch_tests)
+add_dependencies(arch_tests ${arch_tests})

@@ -7,7 +7,7 @@ option(AXISBENCH_FUZZ "Build the libFuzzer targets (clang)" OFF)
 add_library(axisbench_fuzz_targets STATIC fuzz_targets.cpp)
 target_link_libraries(axisbench_fuzz_targets PUBLIC axisbench_bench PRIVATE axisbench_warnings)
 
-axisbench_test(test_fuzz_replay test_fuzz_replay.cpp)
+axisbench_test(test_fuzz_replay test_fuzz_replay.cpp LABELS arch)
 target_link_libraries(test_fuzz_replay PRIVATE axisbench_fuzz_targets)
 target_compile_definitions(test_fuzz_replay PRIVATE AXISBENCH_FUZZ_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
