@@ -13,11 +13,8 @@
 # Needs a built axisbench (scripts/setup.sh or cmake) and Debian's python3-matplotlib and
 # python3-numpy (installed here when missing). Not part of CI: slow and machine-dependent.
 set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="${1:-$repo/build}"
-build="$(cd "$build" && pwd)"
-axisbench="$build/bench/axisbench"
-[[ -x "$axisbench" ]] || { echo "compare-controllers: $axisbench not found; build first (scripts/setup.sh)" >&2; exit 2; }
+source "$(dirname "${BASH_SOURCE[0]}")/campaign-args.sh"
+campaign_args compare-controllers nodoc "$@"
 
 py=/usr/bin/python3
 "$repo/scripts/install-packages.sh" python3-matplotlib python3-numpy

@@ -9,17 +9,8 @@
 # About a minute on 2 cores (virtual clock: machine load changes the time, not the figures).
 # Output in $ID_TABLE_OUT (default a new /tmp/axisbench-id-table.XXXX). Not part of CI.
 set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="$repo/build"
-doc=()
-while [[ $# -gt 0 ]]; do
-  case "$1" in
-    --doc) doc=(--doc "$2"); shift 2 ;;
-    *) build="$(cd "$1" && pwd)"; shift ;;
-  esac
-done
-axisbench="$build/bench/axisbench"
-[[ -x "$axisbench" ]] || { echo "identification-table: $axisbench not found; build first" >&2; exit 2; }
+source "$(dirname "${BASH_SOURCE[0]}")/campaign-args.sh"
+campaign_args identification-table doc "$@"
 out="${ID_TABLE_OUT:-$(mktemp -d /tmp/axisbench-id-table.XXXX)}"
 exec /usr/bin/python3 "$repo/tools/identification_table.py" --axisbench "$axisbench" --out "$out" \
   --jobs "${ID_TABLE_JOBS:-2}" --commit "$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo '?')" \

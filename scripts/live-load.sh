@@ -20,17 +20,8 @@
 # figures mean anything). Run it on a quiet machine. Not part of CI. Exit status 1 when any row
 # was lost.
 set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="$repo/build"
-doc=()
-while [[ $# -gt 0 ]]; do
-  case "$1" in
-    --doc) doc=(--doc "$2"); shift 2 ;;
-    *) build="$(cd "$1" && pwd)"; shift ;;
-  esac
-done
-axisbench="$build/bench/axisbench"
-[[ -x "$axisbench" ]] || { echo "live-load: $axisbench not found; build first" >&2; exit 2; }
+source "$(dirname "${BASH_SOURCE[0]}")/campaign-args.sh"
+campaign_args live-load doc "$@"
 "$repo/scripts/install-packages.sh" python3-numpy python3-matplotlib
 out="${LIVE_LOAD_OUT:-$(mktemp -d /tmp/axisbench-live-load.XXXX)}"
 source "$repo/scripts/lib/rt-tuning.sh"

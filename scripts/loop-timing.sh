@@ -30,17 +30,8 @@
 # /tmp/axisbench-loop-timing.XXXX). Run it on a quiet machine: it prints the load average before
 # each run. Not part of CI.
 set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="$repo/build"
-doc=""
-while [[ $# -gt 0 ]]; do
-  case "$1" in
-    --doc) doc="$2"; shift 2 ;;
-    *) build="$(cd "$1" && pwd)"; shift ;;
-  esac
-done
-axisbench="$build/bench/axisbench"
-[[ -x "$axisbench" ]] || { echo "loop-timing: $axisbench not found; build first" >&2; exit 2; }
+source "$(dirname "${BASH_SOURCE[0]}")/campaign-args.sh"
+campaign_args loop-timing doc "$@"
 secs="${LOOP_S:-20}"
 pairs="${LOOP_PAIRS:-${PAIRS:-5}}"  # PAIRS is accepted as a short name for LOOP_PAIRS
 periods="${LOOP_PERIODS:-1000 20000}"
@@ -223,7 +214,7 @@ head=$(git -C "$repo" rev-parse --short HEAD 2>/dev/null || echo "?")
   --invocation "LOOP_S=$secs$([[ $secs == "$secs_20ms" ]] || echo " LOOP_S_20MS=$secs_20ms") LOOP_PAIRS=$pairs$([[ $wake_ahead_us -eq 0 ]] || echo " LOOP_WAKE_AHEAD_US=$wake_ahead_us") scripts/loop-timing.sh" \
   >"$out/loop_timing.md"
 cat "$out/loop_timing.md"
-if [[ -n $doc ]]; then
-  "$py" "$repo/tools/loop_timing.py" --splice "$doc" --section "$out/loop_timing.md"
-  echo "loop-timing: section replaced in $doc" >&2
+if [[ ${#doc[@]} -gt 0 ]]; then
+  "$py" "$repo/tools/loop_timing.py" --splice "${doc[1]}" --section "$out/loop_timing.md"
+  echo "loop-timing: section replaced in ${doc[1]}" >&2
 fi

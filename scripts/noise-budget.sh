@@ -11,11 +11,8 @@
 # Needs a built axisbench and python3 (its standard library only). Not part of CI: minutes of
 # simulation; tests/docs/test_doc_commands.cpp lists it as a campaign.
 set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="${1:-$repo/build}"
-build="$(cd "$build" && pwd)"
-axisbench="$build/bench/axisbench"
-[[ -x "$axisbench" ]] || { echo "noise-budget: $axisbench not found; build first (scripts/setup.sh)" >&2; exit 2; }
+source "$(dirname "${BASH_SOURCE[0]}")/campaign-args.sh"
+campaign_args noise-budget nodoc "$@"
 
 start=$(date +%s)
 nice python3 "$repo/tools/noise_budget.py" --axisbench "$axisbench" --docs "$repo/docs" \

@@ -8,10 +8,8 @@
 #
 # Installs rt-tests and time when missing. Not part of CI (slow, machine-dependent).
 set -euo pipefail
-repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="$(cd "${1:-$repo/build}" && pwd)"
-axisbench="$build/bench/axisbench"
-[[ -x "$axisbench" ]] || { echo "performance: $axisbench not found; build first" >&2; exit 2; }
+source "$(dirname "${BASH_SOURCE[0]}")/campaign-args.sh"
+campaign_args performance nodoc "$@"
 py=/usr/bin/python3
 "$repo/scripts/install-packages.sh" time python3-numpy
 
