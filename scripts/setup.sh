@@ -12,6 +12,7 @@ packages=(
   python3 python3-matplotlib python3-numpy
   can-utils     # cansend: error frames for the bus-off case of the vcan stage
   clang-format  # scripts/format.sh, run by scripts/test.sh
+  universal-ctags  # scripts/long-functions.sh, the test Layout.NoFunctionPastAScreen
   libjs-dygraphs  # the live view's plots, served from /usr/share/javascript/dygraphs
   chromium chromium-driver python3-selenium  # the live view's browser test (ctest -L browser)
 )

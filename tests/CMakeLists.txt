@@ -157,6 +157,13 @@ add_dependencies(test_session_files axisbench)
 # README.md's layering, checked on the sources and the CMake link graph (scripts/check-layers.sh),
 # and the check itself: each kind of violation, planted in a copy of the sources, is refused.
 add_test(NAME Layout.IncludesRunDownTheLayers COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh)
+# No function past a screen (60 lines) in the product's code but the declarative tables, and
+# the check itself can fail (20 lines: the control layer has functions longer than that).
+add_test(NAME Layout.NoFunctionPastAScreen COMMAND ${CMAKE_SOURCE_DIR}/scripts/long-functions.sh --check)
+add_test(NAME Layout.LongFunctionCheckRefusesALongFunction
+  COMMAND ${CMAKE_SOURCE_DIR}/scripts/long-functions.sh --check -n 20 control)
+set_tests_properties(Layout.LongFunctionCheckRefusesALongFunction PROPERTIES
+  PASS_REGULAR_EXPRESSION "function\\(s\\) over 20 lines: split them")
 add_test(NAME Layout.CheckRefusesEachViolation
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_layers_test.sh ${CMAKE_SOURCE_DIR})
 axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
