@@ -156,7 +156,7 @@ TEST(Config, OverridesAcceptNumbersArraysAndBareWords) {
   EXPECT_DOUBLE_EQ(c.control.step_s, 0.01);
   EXPECT_DOUBLE_EQ(c.control.guidance.gamma[2], 0.3);
   EXPECT_EQ(c.control.guidance.form, EigenvalueForm::kPerStep);
-  EXPECT_EQ(c.control.controller, "pid");
+  EXPECT_EQ(c.control.controller, control::ControllerKind::kCascadePid);
   EXPECT_EQ(c.mixer.geometry, "x");
   EXPECT_EQ(c.session.seed, 99);
   EXPECT_DOUBLE_EQ(c.rig.inertia, 1.0);

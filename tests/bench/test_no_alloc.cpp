@@ -32,12 +32,13 @@ void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 namespace axisbench::bench {
 namespace {
 
-void expect_no_allocation_in_steps(const std::string& controller) {
+void expect_no_allocation_in_steps(control::ControllerKind controller) {
   Config config;
   config.control.controller = controller;
   VirtualLoopClock clock;
   auto rig = make_builtin_rig(config, {}, clock);
-  const RecorderOptions ro = testing::quiet_recorder_options("noalloc_" + controller);
+  const RecorderOptions ro =
+      testing::quiet_recorder_options("noalloc_" + std::string(control::to_string(controller)));
   Recorder recorder(ro);
   SessionPlan plan;
   plan.config = config;
@@ -53,7 +54,8 @@ void expect_no_allocation_in_steps(const std::string& controller) {
   for (int i = 0; i < 500; ++i) ASSERT_TRUE(session.tick());  // 10 s: five target steps
   const std::uint64_t during = g_allocations - before;
   EXPECT_EQ(session.state(), SessionState::kClosedLoop);
-  EXPECT_EQ(during, 0u) << controller << ": " << during << " allocations in 500 control steps";
+  EXPECT_EQ(during, 0u) << control::to_string(controller) << ": " << during
+                        << " allocations in 500 control steps";
   while (session.tick()) {
   }
   session.finish();
@@ -62,8 +64,7 @@ void expect_no_allocation_in_steps(const std::string& controller) {
 }
 
 TEST(NoAllocation, RunningControlStepsDoNotAllocate) {
-  for (const char* controller : {"adrc-emc", "pid", "ladrc"})
-    expect_no_allocation_in_steps(controller);
+  for (const auto controller : control::kControllerKinds) expect_no_allocation_in_steps(controller);
 }
 
 TEST(NoAllocation, TheCounterSeesAllocations) {

@@ -129,9 +129,11 @@ TEST(Simulation, SameSeedSameCsvByteForByte) {
 }
 
 TEST(Simulation, BaselinesRunStableOnTheSameRig) {
-  for (const char* name : {"pid", "ladrc"}) {
+  for (const auto kind :
+       {control::ControllerKind::kCascadePid, control::ControllerKind::kLinearAdrc}) {
+    const std::string name(control::to_string(kind));
     Config config;
-    config.control.controller = name;
+    config.control.controller = kind;
     // A baseline's reference is the target itself: a step as large as the tracking-error limit
     // (0.1 rad) trips that monitor at once, as it would on the rig.
     const auto sink = simulate("step:amp=0.08,at=5", 12.0, {}, config);

@@ -134,18 +134,20 @@ TEST(TuneSearch, ThePlanItWritesIsReadBackAndRunByTunePlan) {
   EXPECT_TRUE(tune["plan"]["search"].contains("constraints"));
 }
 
-TEST(TuneSearch, RefusesAnUnknownControllerAndABadBudget) {
+TEST(TuneSearch, RefusesABadBudgetAndBadJobs) {
   SearchRequest r = small_search("search_bad", 1);
-  r.controller = "pd";
-  EXPECT_THROW(run_search(r), std::invalid_argument);
-  r.controller = "pid";
+  r.controller = control::ControllerKind::kCascadePid;
   r.budget = 0;
+  EXPECT_THROW(run_search(r), std::invalid_argument);
+  r.budget = 1;
+  r.jobs = 0;
   EXPECT_THROW(run_search(r), std::invalid_argument);
 }
 
 TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
   Config c;
-  for (const std::string controller : {"pid", "ladrc"}) {
+  for (const auto controller :
+       {control::ControllerKind::kCascadePid, control::ControllerKind::kLinearAdrc}) {
     const auto point = search_point_of(controller, c);
     Config back = c;
     apply_overrides(back, search_overrides(controller, c, point));
@@ -160,13 +162,13 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
           1e-5 * std::abs(
                      config_to_json(c)[key.substr(0, key.find('.'))][key.substr(key.find('.') + 1)]
                          .get<double>()))
-          << controller << " " << key;
+          << control::to_string(controller) << " " << key;
     }
   }
   // ADRC-EMC: Table 1's tracking loops are one bandwidth each (spread 1), reproduced.
-  const auto point = search_point_of("adrc-emc", c);
+  const auto point = search_point_of(control::ControllerKind::kAdrcEmc, c);
   Config back = c;
-  apply_overrides(back, search_overrides("adrc-emc", c, point));
+  apply_overrides(back, search_overrides(control::ControllerKind::kAdrcEmc, c, point));
   for (std::size_t i = 0; i < 3; ++i) {
     EXPECT_NEAR(back.control.feedback.gammas(0.02)[i], 0.276, 1e-5);
     EXPECT_NEAR(back.control.guidance.gammas(0.02)[i], 0.276, 1e-5);
@@ -177,12 +179,13 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
   apply_overrides(kalman, {"control.predictor_design=\"kalman\"",
                            "control.kalman_step_bandwidth=40", "control.kalman_ramp_bandwidth=7",
                            "control.rejection_lead=0.5", "control.command_filter_hz=8"});
-  const auto dims = search_dimensions("adrc-emc", kalman);
+  const auto dims = search_dimensions(control::ControllerKind::kAdrcEmc, kalman);
   ASSERT_EQ(dims.size(), 7u);
   EXPECT_EQ(dims[3].name, "control.kalman_step_bandwidth");
   Config kalman_back;
   apply_overrides(kalman_back,
-                  search_overrides("adrc-emc", kalman, search_point_of("adrc-emc", kalman)));
+                  search_overrides(control::ControllerKind::kAdrcEmc, kalman,
+                                   search_point_of(control::ControllerKind::kAdrcEmc, kalman)));
   EXPECT_EQ(kalman_back.control.predictor_design, "kalman");
   EXPECT_NEAR(kalman_back.control.kalman_step_bandwidth, 40.0, 1e-4);
   EXPECT_NEAR(kalman_back.control.kalman_ramp_bandwidth, 7.0, 1e-5);
@@ -192,7 +195,9 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
   Config lag = c;
   apply_override(lag, "ladrc.actuator_speedup=4");
   Config lag_back;
-  apply_overrides(lag_back, search_overrides("ladrc", lag, search_point_of("ladrc", lag)));
+  apply_overrides(lag_back,
+                  search_overrides(control::ControllerKind::kLinearAdrc, lag,
+                                   search_point_of(control::ControllerKind::kLinearAdrc, lag)));
   EXPECT_DOUBLE_EQ(lag_back.ladrc.actuator_speedup, 4.0);
 }
 

@@ -58,16 +58,16 @@ void warn_below_margins(Config& config, bool quiet) {
     config.warnings.push_back(fmt::format(
         "the default {} design{} is below the minimum margins: {} (kept as the default: "
         "docs/design.md; {})",
-        config.control.controller,
-        controller_kind(config) == control::ControllerKind::kAdrcEmc ? " (the paper's Table 1)"
-                                                                     : "",
-        describe(shortfalls), margin_remedy(controller_kind(config))));
+        control::to_string(config.control.controller),
+        config.control.controller == control::ControllerKind::kAdrcEmc ? " (the paper's Table 1)"
+                                                                       : "",
+        describe(shortfalls), margin_remedy(config.control.controller)));
     return;
   }
   const std::string text = fmt::format(
       "the {} design is below the minimum margins: {} (axisbench design shows them; "
       "design.enforce_margins = true refuses such a config)",
-      config.control.controller, describe(shortfalls));
+      control::to_string(config.control.controller), describe(shortfalls));
   if (!quiet) std::cerr << "warning: " << text << '\n';
   config.warnings.push_back(text);
 }

@@ -8,6 +8,7 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -42,6 +43,20 @@ ConfigKey real_key(std::string name, double& target, double lo, double hi);
 template <typename Int>
 ConfigKey integer_key(std::string name, Int& target, std::int64_t lo, std::int64_t hi);
 ConfigKey choice_key(std::string name, std::string& target, std::vector<std::string> choices);
+/// A choice among `choices` whose index goes to `choose`; `chosen` is the current text.
+ConfigKey choice_key_with(std::string name, std::vector<std::string> choices,
+                          std::function<void(std::size_t)> choose,
+                          std::function<std::string()> chosen);
+/// A choice among `values`, each written as `name_of(value)`, read into the enum `target`.
+template <typename Enum, std::size_t N>
+ConfigKey enum_key(std::string name, Enum& target, const std::array<Enum, N>& values,
+                   std::string_view (*name_of)(Enum)) {
+  std::vector<std::string> names;
+  for (const Enum v : values) names.emplace_back(name_of(v));
+  return choice_key_with(
+      std::move(name), std::move(names), [&target, values](std::size_t i) { target = values[i]; },
+      [&target, name_of] { return std::string(name_of(target)); });
+}
 /// Instantiated for 3 and 4 eigenvalues.
 template <std::size_t N>
 void add_eigenvalue_keys(std::vector<ConfigKey>& k, const std::string& loop, Eigenvalues<N>& ev,

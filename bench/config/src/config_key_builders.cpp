@@ -99,27 +99,35 @@ template ConfigKey integer_key<int>(std::string, int&, std::int64_t, std::int64_
 template ConfigKey integer_key<std::int64_t>(std::string, std::int64_t&, std::int64_t,
                                              std::int64_t);
 
-ConfigKey choice_key(std::string name, std::string& target, std::vector<std::string> choices) {
+ConfigKey choice_key_with(std::string name, std::vector<std::string> choices,
+                          std::function<void(std::size_t)> choose,
+                          std::function<std::string()> chosen) {
   ConfigKey key;
   std::string list;
   for (const auto& c : choices) list += (list.empty() ? "" : ", ") + c;
   key.allowed = "one of: " + list;
-  key.assign = [&target, choices, name, allowed = key.allowed](const toml::node& node) {
+  key.assign = [choices, choose, name, allowed = key.allowed](const toml::node& node) {
     const auto text = node.value<std::string>();
     if (!node.is_string() || !text) {
       throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
                                           describe_node(node)));
     }
-    if (std::find(choices.begin(), choices.end(), *text) == choices.end()) {
+    const auto found = std::find(choices.begin(), choices.end(), *text);
+    if (found == choices.end()) {
       throw ConfigError(name,
                         fmt::format("config key '{}' = '{}' is not {}", name, *text, allowed));
     }
-    target = *text;
+    choose(static_cast<std::size_t>(found - choices.begin()));
   };
-  key.value = [&target] { return nlohmann::json(target); };
-  key.toml_value = [&target] { return fmt::format("\"{}\"", target); };
+  key.value = [chosen] { return nlohmann::json(chosen()); };
+  key.toml_value = [chosen] { return fmt::format("\"{}\"", chosen()); };
   key.name = std::move(name);
   return key;
+}
+
+ConfigKey choice_key(std::string name, std::string& target, std::vector<std::string> choices) {
+  auto choose = [&target, choices](std::size_t i) { target = choices[i]; };
+  return choice_key_with(std::move(name), std::move(choices), choose, [&target] { return target; });
 }
 
 namespace {

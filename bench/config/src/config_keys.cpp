@@ -13,7 +13,8 @@ namespace detail {
 std::vector<ConfigKey> config_keys(Config& c) {
   std::vector<ConfigKey> k;
   // [control]: the controller's internal model and gains.
-  k.push_back(choice_key("control.controller", c.control.controller, control::controller_names()));
+  k.push_back(enum_key("control.controller", c.control.controller, control::kControllerKinds,
+                       control::to_string));
   k.push_back(real_key("control.step_s", c.control.step_s, 0.001, 0.1));
   k.push_back(real_key("control.actuator_pole", c.control.actuator_pole, 0.5, 500.0));
   k.push_back(real_key("control.inertia", c.control.inertia, 1e-3, 10.0));

@@ -45,12 +45,8 @@ control::ControllerParams controller_params(const Config& c) {
   return p;
 }
 
-control::ControllerKind controller_kind(const Config& c) {
-  return control::parse_controller_kind(c.control.controller);
-}
-
 control::ControllerSpec controller_spec(const Config& c) {
-  return control::controller_spec(controller_kind(c), controller_params(c));
+  return control::controller_spec(c.control.controller, controller_params(c));
 }
 
 devices::MixerParams mixer_params(const Config& c) {

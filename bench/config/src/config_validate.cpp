@@ -226,10 +226,11 @@ void check_controller(const Config& c) {
   if (c.design.enforce_margins) {
     const auto shortfalls = margin_shortfalls(config_margins(c), c.design);
     if (!shortfalls.empty()) {
-      throw ConfigError(shortfalls.front().key,
-                        fmt::format("the {} design is below the minimum margins (design."
-                                    "enforce_margins = true): {}",
-                                    c.control.controller, describe(shortfalls)));
+      throw ConfigError(
+          shortfalls.front().key,
+          fmt::format("the {} design is below the minimum margins (design."
+                      "enforce_margins = true): {}",
+                      control::to_string(c.control.controller), describe(shortfalls)));
     }
   }
 }

@@ -112,7 +112,7 @@ DesignResult run_design(const DesignRequest& request) {
   result.rig = design_rig(config);
   result.limits = config.design;
   result.internal_model = config.control.internal_model;
-  std::vector<control::ControllerKind> kinds{controller_kind(config)};
+  std::vector<control::ControllerKind> kinds{config.control.controller};
   if (request.all) {
     for (const auto k : control::kControllerKinds)
       if (k != kinds.front()) kinds.push_back(k);

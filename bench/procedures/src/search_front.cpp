@@ -33,7 +33,7 @@ nlohmann::json point_json(const SearchResult& result, std::size_t i, const std::
 
 // The front's points by peak, each with its name in the plan (null when tune's pre-check
 // refused it, with the reason), the best-cost candidate and where it stands.
-nlohmann::json front_json(const std::string& controller, const SearchResult& result,
+nlohmann::json front_json(control::ControllerKind controller, const SearchResult& result,
                           const std::vector<std::size_t>& planned,
                           const std::vector<std::string>& names, const nlohmann::json& refused) {
   nlohmann::json points = nlohmann::json::array();
@@ -52,7 +52,7 @@ nlohmann::json front_json(const std::string& controller, const SearchResult& res
     best.erase("name");
     best["on_front"] = std::find(result.front.begin(), result.front.end(), b) != result.front.end();
   }
-  return {{"controller", controller},
+  return {{"controller", control::to_string(controller)},
           {"objectives",
            "peak_rad: the peak true error after the torque step; quiet_u_std_nm: the command's "
            "std over the quiet hold before it; both on the nominal rig, lower is better"},
@@ -118,7 +118,7 @@ std::vector<std::size_t> search_front(const SearchResult& result) {
   return front;
 }
 
-void write_search_front(const SearchRequest& request, const std::string& controller,
+void write_search_front(const SearchRequest& request, control::ControllerKind controller,
                         SearchResult& result, int feasible, ProcedureOutput& output) {
   result.front = search_front(result);
   // The plan ranks the front by cost: the ranking's order.
@@ -139,7 +139,8 @@ void write_search_front(const SearchRequest& request, const std::string& control
                     "# that no feasible one beats on both peak after the torque step and "
                     "quiet-hold command\n# std (front.json), ranked by the cost below on the "
                     "simulated rig",
-                    accepted.size(), controller, result.evaluations.size(), feasible),
+                    accepted.size(), control::to_string(controller), result.evaluations.size(),
+                    feasible),
         "front-plan.toml", "front"};
     result.front_plan_file = write_search_plan(
         result.procedure.folder, kind.file,

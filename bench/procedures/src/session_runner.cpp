@@ -66,7 +66,7 @@ std::vector<std::string> request_realtime(int cpu) {
 // The profile the session runs: the given one, or the configured controller's default.
 std::string profile_of(const RunOptions& o, const Config& config) {
   return !o.profile_spec.empty() ? o.profile_spec
-                                 : default_profile_spec(controller_kind(config),
+                                 : default_profile_spec(config.control.controller,
                                                         config.safety.tracking_error_limit_rad);
 }
 

@@ -182,7 +182,7 @@ TunePlan load_tune_plan(const std::string& path) {
 }
 
 double reference_command_peak_nm(const Config& c, const TunePlan& plan) {
-  if (controller_kind(c) != control::ControllerKind::kAdrcEmc) return 0.0;
+  if (c.control.controller != control::ControllerKind::kAdrcEmc) return 0.0;
   // The guidance runs open loop on the target: its command peak needs no plant.
   const Profile profile = Profile::parse(plan.profile_spec, plan.trial_s);
   control::AdrcEmcController guidance(controller_params(c).adrc_emc);
@@ -249,7 +249,7 @@ CandidateCheck check_candidate(const TunePlan& plan, const Config& base,
   const Config& c = check.config;
   const double limit = c.control.torque_limit_nm;
   (void)Profile::parse(plan.profile_spec, plan.trial_s);  // refused over the trial's duration
-  if (controller_kind(c) == control::ControllerKind::kAdrcEmc) {
+  if (c.control.controller == control::ControllerKind::kAdrcEmc) {
     check.u_ref_peak_nm = reference_command_peak_nm(c, plan);
     if (check.u_ref_peak_nm > plan.torque_margin * limit) {
       check.reason = fmt::format(

@@ -53,15 +53,6 @@ std::pair<double, double> base_and_spread(const std::array<double, N>& w) {
   return {*lo, *lo > 0.0 ? *hi / *lo : 1.0};
 }
 
-// The controller `name` names; another name is refused with the names accepted.
-control::ControllerKind search_kind(const std::string& name) {
-  try {
-    return control::parse_controller_kind(name);
-  } catch (const std::invalid_argument& error) {
-    throw std::invalid_argument(std::string("tune --search: ") + error.what());
-  }
-}
-
 // The model keys a candidate carries into the plan, so that `tune --plan` builds the gains on
 // the model they were searched on (an identified rig's) whatever its base config says.
 std::vector<std::string> model_overrides(control::ControllerKind controller, const Config& base) {
@@ -186,9 +177,9 @@ SearchFigures run_rig(const Config& c, const SearchCost& cost, std::string name)
 }
 
 // The manoeuvre and limits of the plan a search writes (tune_search.hpp says why they differ).
-TunePlan search_manoeuvre(const std::string& controller) {
+TunePlan search_manoeuvre(control::ControllerKind controller) {
   TunePlan plan;
-  if (search_kind(controller) != control::ControllerKind::kAdrcEmc) {
+  if (controller != control::ControllerKind::kAdrcEmc) {
     plan.profile_spec = "square:low=0,high=0.05,period=4";
     plan.max_error_rad = 0.08;
   }
@@ -209,8 +200,8 @@ bool kalman_predictor(control::ControllerKind controller, const Config& base) {
 
 }  // namespace
 
-std::vector<SearchDimension> search_dimensions(const std::string& name, const Config& base) {
-  const control::ControllerKind controller = search_kind(name);
+std::vector<SearchDimension> search_dimensions(control::ControllerKind controller,
+                                               const Config& base) {
   if (kalman_predictor(controller, base)) {
     // The tracking loops as below; the predictor from the disturbances it is designed for.
     return {{"guidance_bandwidth", 2.0, 30.0},
@@ -242,12 +233,11 @@ std::vector<SearchDimension> search_dimensions(const std::string& name, const Co
   return {{"ladrc.controller_bandwidth", 0.5, 60.0}, {"ladrc.observer_bandwidth", 2.0, 400.0}};
 }
 
-std::vector<std::string> search_overrides(const std::string& name, const Config& base,
+std::vector<std::string> search_overrides(control::ControllerKind controller, const Config& base,
                                           const std::vector<double>& point) {
-  const auto dims = search_dimensions(name, base);
+  const auto dims = search_dimensions(controller, base);
   if (point.size() != dims.size())
     throw std::invalid_argument("tune --search: a point of the wrong size");
-  const control::ControllerKind controller = search_kind(name);
   std::vector<std::string> o = model_overrides(controller, base);
   if (controller == control::ControllerKind::kAdrcEmc) {
     const double t = base.control.step_s;
@@ -269,9 +259,8 @@ std::vector<std::string> search_overrides(const std::string& name, const Config&
   return o;
 }
 
-std::vector<double> search_point_of(const std::string& name, const Config& base) {
-  const auto dims = search_dimensions(name, base);
-  const control::ControllerKind controller = search_kind(name);
+std::vector<double> search_point_of(control::ControllerKind controller, const Config& base) {
+  const auto dims = search_dimensions(controller, base);
   std::vector<double> values;
   if (controller == control::ControllerKind::kAdrcEmc) {
     const double t = base.control.step_s;
@@ -470,7 +459,7 @@ namespace {
 
 // The plan's comment lines, [search] (what was searched, how it was scored), [manoeuvre] and
 // [limits].
-std::string search_plan_header(const SearchRequest& request, const std::string& controller,
+std::string search_plan_header(const SearchRequest& request, control::ControllerKind controller,
                                int evaluated, int feasible, const SearchPlanKind& kind) {
   const SearchCost& k = request.cost;
   const TunePlan defaults = search_manoeuvre(controller);
@@ -478,7 +467,7 @@ std::string search_plan_header(const SearchRequest& request, const std::string& 
       kind.heading.empty() ? fmt::format(
                                  "the best feasible {} candidates of {} evaluated ({} feasible),\n"
                                  "# ranked by the cost below on the simulated rig",
-                                 controller, evaluated, feasible)
+                                 control::to_string(controller), evaluated, feasible)
                            : kind.heading;
   return fmt::format(
       "# axisbench tune --search: {}. The search proposes, the rig decides:\n"
@@ -496,9 +485,9 @@ std::string search_plan_header(const SearchRequest& request, const std::string& 
       "min_gain_margin = {:g}\nmin_phase_margin_deg = {:g}\n\n"
       "[manoeuvre]\nprofile = \"{}\"\nduration_s = {:g}\nhold_s = {:g}\n\n"
       "[limits]\ntorque_margin = {:g}\nmax_error_rad = {:g}\non_breach = \"continue\"\n",
-      heading, kind.file, controller, request.seed, request.budget, evaluated, feasible,
-      request.rig_file.empty() ? "configured" : request.rig_file, k.iae_scale, k.peak_scale,
-      k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale, k.torque_step_nm,
+      heading, kind.file, control::to_string(controller), request.seed, request.budget, evaluated,
+      feasible, request.rig_file.empty() ? "configured" : request.rig_file, k.iae_scale,
+      k.peak_scale, k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale, k.torque_step_nm,
       k.target_step_rad, 1.0 - k.robustness_factor, 1.0 + k.robustness_factor,
       request.config.design.min_gain_margin, request.config.design.min_phase_margin_deg,
       k.max_overshoot_pct, request.config.design.min_gain_margin,
@@ -539,7 +528,7 @@ std::string plan_candidate_text(const SearchEvaluation& e, int rank, const std::
 
 }  // namespace
 
-std::string search_plan_text(const SearchRequest& request, const std::string& controller,
+std::string search_plan_text(const SearchRequest& request, control::ControllerKind controller,
                              const std::vector<const SearchEvaluation*>& ranked, int evaluated,
                              int feasible, std::vector<std::string>* names,
                              const SearchPlanKind& kind) {
@@ -565,13 +554,13 @@ std::filesystem::path write_search_plan(const std::filesystem::path& folder,
 }
 
 std::vector<const SearchEvaluation*> accepted_by_tune(const SearchRequest& request,
-                                                      const std::string& controller,
+                                                      control::ControllerKind controller,
                                                       const SearchResult& result,
                                                       const std::vector<std::size_t>& order,
                                                       std::size_t limit, int feasible,
                                                       nlohmann::json& refused) {
   Config base = request.config;
-  apply_override(base, "control.controller=\"" + controller + "\"");
+  base.control.controller = controller;
   const int evaluated = static_cast<int>(result.evaluations.size());
   std::vector<const SearchEvaluation*> accepted;
   for (const auto i : order) {
@@ -593,7 +582,7 @@ namespace {
 // What a search runs on: the controller, its dimensions, the base config set to that
 // controller (validated) and the cost with the loop's closure time.
 struct SearchSetup {
-  std::string controller;
+  control::ControllerKind controller = control::ControllerKind::kAdrcEmc;
   std::vector<SearchDimension> dims;
   Config base;
   SearchCost cost;
@@ -601,15 +590,14 @@ struct SearchSetup {
 
 SearchSetup prepare_search(const SearchRequest& request) {
   SearchSetup s;
-  s.controller =
-      request.controller.empty() ? request.config.control.controller : request.controller;
+  s.controller = request.controller.value_or(request.config.control.controller);
   s.dims = search_dimensions(s.controller, request.config);
   if (request.budget < 1 || request.budget > 100000)
     throw std::invalid_argument(fmt::format("--budget {}: must be in [1, 100000]", request.budget));
   if (request.jobs < 1 || request.jobs > 256)
     throw std::invalid_argument(fmt::format("--jobs {}: must be in [1, 256]", request.jobs));
   s.base = request.config;
-  apply_override(s.base, "control.controller=\"" + s.controller + "\"");
+  s.base.control.controller = s.controller;
   validate(s.base);
   s.cost = request.cost;
   if (s.cost.closure_s <= 0.0) s.cost.closure_s = loop_closure_s(s.base);
@@ -750,7 +738,7 @@ std::vector<std::size_t> distinct_feasible_ranking(const control::GainOptimizer&
 // evaluation.
 nlohmann::json search_json(const SearchRequest& request, const SearchSetup& s,
                            const SearchResult& result) {
-  nlohmann::json json = {{"controller", s.controller},
+  nlohmann::json json = {{"controller", control::to_string(s.controller)},
                          {"seed", request.seed},
                          {"budget", request.budget},
                          {"jobs", request.jobs},
@@ -780,8 +768,9 @@ nlohmann::json search_json(const SearchRequest& request, const SearchSetup& s,
 // The plan: the best few, each through tune's own pre-check; one it refuses is left out (into
 // `refused`), and the next in rank takes its place. Writes tune-plan.toml when any is left.
 std::vector<const SearchEvaluation*> write_plan(const SearchRequest& request,
-                                                const std::string& controller, SearchResult& result,
-                                                int feasible, nlohmann::json& refused) {
+                                                control::ControllerKind controller,
+                                                SearchResult& result, int feasible,
+                                                nlohmann::json& refused) {
   const int evaluated = static_cast<int>(result.evaluations.size());
   const std::vector<const SearchEvaluation*> planned = accepted_by_tune(
       request, controller, result, result.ranking,
@@ -836,7 +825,7 @@ SearchResult run_search(const SearchRequest& request) {
       request.force);
   output.say(fmt::format(
       "tune --search: {} on the {} rig, {} candidates on {} worker(s), seed {}; searching {}\n",
-      s.controller,
+      control::to_string(s.controller),
       request.rig_file.empty() ? "configured" : "identified (" + request.rig_file + ")",
       request.budget, request.jobs, request.seed, dimensions_text(s.dims)));
 

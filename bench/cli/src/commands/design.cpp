@@ -114,7 +114,7 @@ void print_shortfalls(const DesignResult& result, const Config& config) {
   for (const auto& d : result.designs) {
     if (d.shortfalls.empty()) continue;
     Config as_run = config;
-    as_run.control.controller = control::to_string(d.kind);
+    as_run.control.controller = d.kind;
     std::cerr << "design: " << control::to_string(d.kind)
               << " is below the minimum margins: " << describe(d.shortfalls)
               << (default_design(as_run) ? " (the default design; " + margin_remedy(d.kind) + ")"

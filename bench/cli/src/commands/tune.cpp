@@ -77,7 +77,7 @@ class TuneCommand final : public Command {
                                 "--search: the search's seed (the simulations use session.seed)")
                     ->check(kDecimalInteger)
                     ->check(CLI::Range(std::uint64_t{0}, std::uint64_t{1} << 53)));
-    search_only(tune.add_option("--controller", request_.controller,
+    search_only(tune.add_option("--controller", controller_,
                                 fmt::format("--search: {} (default control.controller)",
                                             fmt::join(control::controller_names(), " | "))));
     search_only(tune.add_option("--rig", request_.rig_file,
@@ -104,6 +104,13 @@ class TuneCommand final : public Command {
       apply_overrides(request_.config, common_.overrides);
     }
     validate(request_.config);
+    if (!controller_.empty()) {
+      try {
+        request_.controller = control::parse_controller_kind(controller_);
+      } catch (const std::invalid_argument& error) {
+        throw std::invalid_argument(std::string("tune --search --controller: ") + error.what());
+      }
+    }
     request_.out_dir = common_.out_dir;
     request_.label = common_.label;
     request_.force = common_.force;
@@ -117,6 +124,7 @@ class TuneCommand final : public Command {
   RunOptions rig_;
   std::string plan_path_;
   bool search_ = false;
+  std::string controller_;  // --search --controller: "" for control.controller
   SearchRequest request_;
   LiveOption live_;
 };

@@ -75,7 +75,7 @@ inline constexpr std::int64_t kCanBitrateMax = 1'000'000;
 
 struct Config {
   struct Control {
-    std::string controller{control::to_string(control::ControllerKind::kAdrcEmc)};
+    control::ControllerKind controller = control::ControllerKind::kAdrcEmc;
     double step_s = 0.020;
     double actuator_pole = 13.8;  // beta = 0.276 at 20 ms
     double inertia = 0.04;
@@ -339,8 +339,6 @@ std::string config_to_toml(const Config& config, const std::vector<std::string>&
 // Typed parameter sets for the modules, derived from the config.
 control::AxisModelParams axis_model_params(const Config& config);
 control::ControllerParams controller_params(const Config& config);
-/// control.controller (validate() admits only the names parse_controller_kind takes).
-control::ControllerKind controller_kind(const Config& config);
 /// The parameters of the controller control.controller names.
 control::ControllerSpec controller_spec(const Config& config);
 devices::MixerParams mixer_params(const Config& config);

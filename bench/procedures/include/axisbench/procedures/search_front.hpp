@@ -40,7 +40,7 @@ std::vector<std::size_t> search_front(const SearchResult& result);
 /// Writes front.json, front-plan.toml (when a front point passes tune's pre-check) and, when
 /// `request.figures`, front.png into `result.procedure.folder`; sets `result.front` and
 /// `result.front_plan_file`, and says the front on `output` (a figure problem as a warning).
-void write_search_front(const SearchRequest& request, const std::string& controller,
+void write_search_front(const SearchRequest& request, control::ControllerKind controller,
                         SearchResult& result, int feasible, ProcedureOutput& output);
 
 }  // namespace axisbench::bench

@@ -39,12 +39,14 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "axisbench/config/config.hpp"
+#include "axisbench/control/controller_kind.hpp"
 #include "axisbench/control/loop_margins.hpp"
 #include "axisbench/procedures/procedure_result.hpp"
 
@@ -78,18 +80,18 @@ struct SearchDimension {
   double lo = 0.0, hi = 0.0;
 };
 
-/// The dimensions searched for the controller named `controller` on `base`: for
+/// The dimensions searched for `controller` on `base`: for
 /// ADRC-EMC with control.predictor_design "kalman" the predictor's two Kalman bandwidths take the
-/// place of its eigenvalue bandwidth and spread. Throws std::invalid_argument naming the allowed
-/// controllers for another.
-std::vector<SearchDimension> search_dimensions(const std::string& controller, const Config& base);
+/// place of its eigenvalue bandwidth and spread.
+std::vector<SearchDimension> search_dimensions(control::ControllerKind controller,
+                                               const Config& base);
 
 /// The config overrides (key=value, as `--set` and a plan's [candidate.set] take them) that
 /// give the gains at `point` (in [0, 1]^d over search_dimensions(controller, base)) on `base`, and
 /// the point that `base`'s own gains map to (clamped into the cube).
-std::vector<std::string> search_overrides(const std::string& controller, const Config& base,
+std::vector<std::string> search_overrides(control::ControllerKind controller, const Config& base,
                                           const std::vector<double>& point);
-std::vector<double> search_point_of(const std::string& controller, const Config& base);
+std::vector<double> search_point_of(control::ControllerKind controller, const Config& base);
 
 /// The figures of one rig.
 struct SearchFigures {
@@ -119,8 +121,8 @@ SearchEvaluation evaluate_search_candidate(const Config& candidate, const Search
                                            bool robustness = true);
 
 struct SearchRequest {
-  Config config;            ///< base config (the rig and the model), validated
-  std::string controller;   ///< "": config.control.controller
+  Config config;  ///< base config (the rig and the model), validated
+  std::optional<control::ControllerKind> controller;  ///< nullopt: config.control.controller
   std::string rig_file;     ///< the identified rig laid over config ("" none), for the record
   int budget = 200;         ///< candidates in all
   int jobs = 1;             ///< worker threads
@@ -160,7 +162,7 @@ struct SearchPlanKind {
 
 /// The plan text for `evaluations` (in the order given, as ranked); `names` gets the
 /// candidates' names.
-std::string search_plan_text(const SearchRequest& request, const std::string& controller,
+std::string search_plan_text(const SearchRequest& request, control::ControllerKind controller,
                              const std::vector<const SearchEvaluation*>& ranked, int evaluated,
                              int feasible, std::vector<std::string>* names = nullptr,
                              const SearchPlanKind& kind = {});
@@ -174,7 +176,7 @@ std::filesystem::path write_search_plan(const std::filesystem::path& folder,
 /// (what `tune --plan` does before anything spins), in that order, at most `limit`; each one it
 /// refuses is appended to `refused` as {"evaluation": index, "reason": why}.
 std::vector<const SearchEvaluation*> accepted_by_tune(const SearchRequest& request,
-                                                      const std::string& controller,
+                                                      control::ControllerKind controller,
                                                       const SearchResult& result,
                                                       const std::vector<std::size_t>& order,
                                                       std::size_t limit, int feasible,
