@@ -19,6 +19,17 @@ if(AXISBENCH_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
       CCACHE_NOHASHDIR=1 ${AXISBENCH_CCACHE})
 endif()
 
+# LLVM's lld when the compiler can use it (setup.sh installs it): it links a test program in
+# about 40 % of GNU ld's time, and CI links some 40 programs in each of its four builds.
+option(AXISBENCH_LLD "Link with lld when the compiler takes -fuse-ld=lld" ON)
+if(AXISBENCH_LLD)
+  include(CheckLinkerFlag)
+  check_linker_flag(CXX "-fuse-ld=lld" AXISBENCH_HAVE_LLD)
+  if(AXISBENCH_HAVE_LLD)
+    add_link_options(-fuse-ld=lld)
+  endif()
+endif()
+
 option(AXISBENCH_WERROR "Treat warnings as errors" ON)
 option(AXISBENCH_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(AXISBENCH_BENCHMARKS "Build the Google Benchmark programs" ON)

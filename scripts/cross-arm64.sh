@@ -36,7 +36,7 @@ if ! dpkg --print-foreign-architectures | grep -qx arm64; then
   $sudo dpkg --add-architecture arm64
 fi
 scripts/install-packages.sh --no-recommends \
-  cmake git ccache crossbuild-essential-arm64 qemu-user \
+  cmake ninja-build lld git ccache crossbuild-essential-arm64 qemu-user \
   libeigen3-dev libcli11-dev nlohmann-json3-dev \
   libboost-dev:arm64 libfmt-dev:arm64 libspdlog-dev:arm64 libtomlplusplus-dev:arm64 \
   libgtest-dev:arm64 libgmock-dev:arm64 \
@@ -44,6 +44,8 @@ scripts/install-packages.sh --no-recommends \
 stage "packages"
 
 # 2. Cross build (through ccache like the native one: CMakeLists.txt sets the launcher).
+. scripts/build-dir.sh
+ninja_build_dir build-arm64
 cmake --preset arm64 >/dev/null
 # The test programs labelled `arch` (tests/CMakeLists.txt: the codecs, the controllers and the
 # emulator's numerics, the config and CSV parsers, the threads of the recorder and the bus); the

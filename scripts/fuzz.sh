@@ -47,7 +47,9 @@ if [ "${FUZZ_NO_BUILD:-0}" != 1 ]; then
   # libFuzzer ships in libclang-rt-*-dev on Debian. The asan preset (clang, ASan+UBSan, the
   # fuzz targets, warnings not errors: the gcc build keeps them honest) is the build the ASan
   # stage of .ci/run then completes and tests: one clang build serves both.
-  scripts/install-packages.sh clang libclang-rt-dev
+  scripts/install-packages.sh clang libclang-rt-dev ninja-build lld
+  . scripts/build-dir.sh
+  ninja_build_dir "$build"
   cmake --preset asan -B "$build" >/dev/null || exit 2
   nice cmake --build "$build" -j "$jobs" --target "${exes[@]}" || exit 2
 fi

@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 preset="${1:-release}"
 
 packages=(
-  build-essential cmake git pkg-config ccache
+  build-essential cmake ninja-build lld git pkg-config ccache
   libeigen3-dev libboost-dev libcli11-dev libspdlog-dev libfmt-dev libtomlplusplus-dev
   nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy
@@ -21,5 +21,7 @@ packages=(
 [ "$preset" = asan ] && packages+=(clang libclang-rt-dev)
 scripts/install-packages.sh "${packages[@]}"
 
+. scripts/build-dir.sh
+ninja_build_dir "$(case "$preset" in release) echo build ;; *) echo "build-$preset" ;; esac)"
 cmake --preset "$preset" >/dev/null
 cmake --build --preset "$preset" -j "$(nproc)"
