@@ -41,6 +41,48 @@ namespace {
 
 std::string range_text(double lo, double hi) { return fmt::format("[{:g}, {:g}]", lo, hi); }
 
+// The error of a value of the wrong kind: "config key 'k' must be <allowed>, got <value>".
+ConfigError wrong_kind(const std::string& name, const std::string& allowed,
+                       const toml::node& node) {
+  return ConfigError(
+      name, fmt::format("config key '{}' must be {}, got {}", name, allowed, describe_node(node)));
+}
+
+// How many elements an array key takes; `count_words` ("3 numbers") names the count in the
+// error of an array of another size, or is "" for keys whose error is wrong_kind's.
+struct ArrayCount {
+  std::size_t min = 1, max = 1;
+  std::string count_words;
+};
+
+// The elements of the array `node`, each read by `element(node, index)` (nullopt: refused with
+// the element's error; it may throw its own). Throws the array keys' errors, naming `name` and
+// `allowed`.
+template <typename T, typename Element>
+std::vector<T> read_array(const std::string& name, const std::string& allowed,
+                          const toml::node& node, const ArrayCount& count, Element element) {
+  const toml::array* array = node.as_array();
+  const bool count_ok =
+      array != nullptr && array->size() >= count.min && array->size() <= count.max;
+  if (array == nullptr || (!count_ok && count.count_words.empty()))
+    throw wrong_kind(name, allowed, node);
+  if (!count_ok) {
+    throw ConfigError(
+        name, fmt::format("config key '{}' needs {}, got an array of {}; it must be {}", name,
+                          count.count_words, array->size(), allowed));
+  }
+  std::vector<T> values;
+  for (std::size_t i = 0; i < array->size(); ++i) {
+    const std::optional<T> value = element(*array->get(i), i);
+    if (!value) {
+      throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name, i,
+                                          describe_node(*array->get(i)), allowed));
+    }
+    values.push_back(*value);
+  }
+  return values;
+}
+
 }  // namespace
 
 std::optional<double> as_number(const toml::node& node) {
@@ -53,10 +95,7 @@ ConfigKey real_key(std::string name, double& target, double lo, double hi) {
   key.allowed = "a number in " + range_text(lo, hi);
   key.assign = [&target, lo, hi, name, allowed = key.allowed](const toml::node& node) {
     const auto number = as_number(node);
-    if (!number) {
-      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
-                                          describe_node(node)));
-    }
+    if (!number) throw wrong_kind(name, allowed, node);
     if (!(std::isfinite(*number) && *number >= lo && *number <= hi)) {
       throw ConfigError(name, fmt::format("config key '{}' = {:g} is out of range {}", name,
                                           *number, range_text(lo, hi)));
@@ -76,10 +115,7 @@ ConfigKey integer_key(std::string name, Int& target, std::int64_t lo, std::int64
   ConfigKey key;
   key.allowed = fmt::format("an integer in [{}, {}]", lo, hi);
   key.assign = [&target, lo, hi, name, allowed = key.allowed](const toml::node& node) {
-    if (!node.is_integer()) {
-      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
-                                          describe_node(node)));
-    }
+    if (!node.is_integer()) throw wrong_kind(name, allowed, node);
     const std::int64_t v = *node.value<std::int64_t>();
     if (v < lo || v > hi) {
       throw ConfigError(
@@ -108,10 +144,7 @@ ConfigKey choice_key_with(std::string name, std::vector<std::string> choices,
   key.allowed = "one of: " + list;
   key.assign = [choices, choose, name, allowed = key.allowed](const toml::node& node) {
     const auto text = node.value<std::string>();
-    if (!node.is_string() || !text) {
-      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
-                                          describe_node(node)));
-    }
+    if (!node.is_string() || !text) throw wrong_kind(name, allowed, node);
     const auto found = std::find(choices.begin(), choices.end(), *text);
     if (found == choices.end()) {
       throw ConfigError(name,
@@ -141,29 +174,16 @@ ConfigKey real_array_key(std::string name, std::array<double, N>& target, double
   key.allowed = fmt::format("an array of {} numbers in {}{}", N, interval, note);
   key.assign = [&target, lo, hi, open_interval, name,
                 allowed = key.allowed](const toml::node& node) {
-    const toml::array* array = node.as_array();
-    if (array == nullptr) {
-      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
-                                          describe_node(node)));
-    }
-    if (array->size() != N) {
-      throw ConfigError(name, fmt::format("config key '{}' needs {} numbers, got an array of {}; "
-                                          "it must be {}",
-                                          name, N, array->size(), allowed));
-    }
-    std::array<double, N> values{};
-    for (std::size_t i = 0; i < N; ++i) {
-      const auto number = as_number(*array->get(i));
-      const bool inside =
-          number && std::isfinite(*number) &&
-          (open_interval ? (*number > lo && *number < hi) : (*number >= lo && *number <= hi));
-      if (!inside) {
-        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
-                                            i, describe_node(*array->get(i)), allowed));
-      }
-      values[i] = *number;
-    }
-    target = values;
+    const auto inside = [&](const toml::node& element, std::size_t) -> std::optional<double> {
+      const auto number = as_number(element);
+      if (number && std::isfinite(*number) &&
+          (open_interval ? (*number > lo && *number < hi) : (*number >= lo && *number <= hi)))
+        return number;
+      return std::nullopt;
+    };
+    const auto values =
+        read_array<double>(name, allowed, node, {N, N, fmt::format("{} numbers", N)}, inside);
+    std::copy(values.begin(), values.end(), target.begin());
   };
   key.value = [&target] { return nlohmann::json(target); };
   key.toml_value = [&target] { return fmt::format("[{}]", fmt::join(target, ", ")); };
@@ -275,27 +295,14 @@ ConfigKey integer_array_key(std::string name, std::vector<std::int64_t>& target,
   ConfigKey key;
   key.allowed = fmt::format("an array of 1 to {} integers in [{}, {}]", max_count, lo, hi);
   key.assign = [&target, lo, hi, max_count, name, allowed = key.allowed](const toml::node& node) {
-    const toml::array* array = node.as_array();
-    if (array == nullptr) {
-      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
-                                          describe_node(node)));
-    }
-    if (array->empty() || array->size() > max_count) {
-      throw ConfigError(name, fmt::format("config key '{}' needs 1 to {} integers, got an array "
-                                          "of {}; it must be {}",
-                                          name, max_count, array->size(), allowed));
-    }
-    std::vector<std::int64_t> values;
-    for (std::size_t i = 0; i < array->size(); ++i) {
-      const auto* element = array->get(i);
-      if (!element->is_integer() || *element->value<std::int64_t>() < lo ||
-          *element->value<std::int64_t>() > hi) {
-        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
-                                            i, describe_node(*element), allowed));
-      }
-      values.push_back(*element->value<std::int64_t>());
-    }
-    target = values;
+    const auto inside = [lo, hi](const toml::node& element,
+                                 std::size_t) -> std::optional<std::int64_t> {
+      const auto value = element.value<std::int64_t>();
+      if (element.is_integer() && value && *value >= lo && *value <= hi) return value;
+      return std::nullopt;
+    };
+    target = read_array<std::int64_t>(
+        name, allowed, node, {1, max_count, fmt::format("1 to {} integers", max_count)}, inside);
   };
   key.value = [&target] { return nlohmann::json(target); };
   key.toml_value = [&target] { return fmt::format("[{}]", fmt::join(target, ", ")); };
@@ -337,22 +344,14 @@ ConfigKey unique_id_array_key(std::string name, std::vector<std::string>& target
   key.allowed = fmt::format(
       "a string list of 0 to {} entries, each \"\" or a unique ID of 32 hex digits", max_count);
   key.assign = [&target, max_count, name, allowed = key.allowed](const toml::node& node) {
-    const toml::array* array = node.as_array();
-    if (array == nullptr || array->size() > max_count) {
-      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
-                                          describe_node(node)));
-    }
-    std::vector<std::string> values;
-    for (std::size_t i = 0; i < array->size(); ++i) {
-      const auto* element = array->get(i);
-      if (!element->is_string()) {
-        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
-                                            i, describe_node(*element), allowed));
-      }
-      values.push_back(*element->value<std::string>());
-      check_unique_id_text(name, values.back(), fmt::format(" element {}", i).c_str());
-    }
-    target = values;
+    const auto unique_id = [&name](const toml::node& element,
+                                   std::size_t i) -> std::optional<std::string> {
+      if (!element.is_string()) return std::nullopt;
+      std::string text = *element.value<std::string>();
+      check_unique_id_text(name, text, fmt::format(" element {}", i).c_str());
+      return text;
+    };
+    target = read_array<std::string>(name, allowed, node, {0, max_count, ""}, unique_id);
   };
   key.value = [&target] { return nlohmann::json(target); };
   key.toml_value = [&target] { return nlohmann::json(target).dump(); };
@@ -371,20 +370,11 @@ ConfigKey bool_or_bool_array_key(std::string name, std::vector<std::uint8_t>& ta
       target = {static_cast<std::uint8_t>(*node.value<bool>() ? 1 : 0)};
       return;
     }
-    const toml::array* array = node.as_array();
-    if (array == nullptr || array->empty() || array->size() > max_count) {
-      throw ConfigError(name, fmt::format("config key '{}' must be {}, got {}", name, allowed,
-                                          describe_node(node)));
-    }
-    std::vector<std::uint8_t> values;
-    for (std::size_t i = 0; i < array->size(); ++i) {
-      if (!array->get(i)->is_boolean()) {
-        throw ConfigError(name, fmt::format("config key '{}': element {} is {}; must be {}", name,
-                                            i, describe_node(*array->get(i)), allowed));
-      }
-      values.push_back(static_cast<std::uint8_t>(*array->get(i)->value<bool>() ? 1 : 0));
-    }
-    target = values;
+    const auto flag = [](const toml::node& element, std::size_t) -> std::optional<std::uint8_t> {
+      if (!element.is_boolean()) return std::nullopt;
+      return static_cast<std::uint8_t>(*element.value<bool>() ? 1 : 0);
+    };
+    target = read_array<std::uint8_t>(name, allowed, node, {1, max_count, ""}, flag);
   };
   key.value = [&target] {
     if (target.size() == 1) return nlohmann::json(target[0] != 0);
