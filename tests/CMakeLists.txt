@@ -7,10 +7,29 @@ include(GoogleTest)
 # under qemu-user, where an arm64 child cannot be exec'd without a binfmt_misc handler).
 # The tests' HOME (below) exists, as a user's does: the bench never creates a missing HOME.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/test-home)
+# A test program's own sources compile at -O1 in every optimised build: what they test is the
+# libraries, which keep the build type's flags (-O3 in Release); the assertions and fixtures
+# around them compile about twice as fast at -O1 (tests/bench/test_cli_input.cpp 27 -> 11 s with
+# gcc 12), and CI builds the tests in four builds. The last -O on the command line wins.
+# GCC 12 at -O1 reports -Wstringop-overflow inside std::vector::insert into a vector it has just
+# allocated ("writing 1 or more bytes into a region of size 0", tests/transport/
+# test_can_link.cpp's Netlink::append): a false positive of its middle-end, as -Wrestrict is
+# (CMakeLists.txt); the -O3 and clang builds keep the warning.
+set(AXISBENCH_TEST_OPTIMIZATION "-O1" CACHE STRING
+    "The test programs' own optimisation flag in optimised builds (\"\": the build type's)")
+function(axisbench_test_flags name)
+  if(AXISBENCH_TEST_OPTIMIZATION)
+    target_compile_options(${name} PRIVATE $<$<NOT:$<CONFIG:Debug>>:${AXISBENCH_TEST_OPTIMIZATION}>)
+  endif()
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    target_compile_options(${name} PRIVATE $<$<NOT:$<CONFIG:Debug>>:-Wno-stringop-overflow>)
+  endif()
+endfunction()
 function(axisbench_test name)
   cmake_parse_arguments(PARSE_ARGV 1 arg "" "PREFIX" "LABELS")
   add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE GTest::gtest_main axisbench_warnings)
+  axisbench_test_flags(${name})
   # HOME inside the build tree: what a session keeps under ~ (the allocator's table) never
   # touches the user's, nor carries from one clean build's run to the next.
   set(properties ENVIRONMENT "HOME=${CMAKE_BINARY_DIR}/test-home")
@@ -72,6 +91,7 @@ target_link_libraries(test_bench_node PRIVATE axisbench_rigbus axisbench_transpo
 # Real SocketCAN tests: not registered with CTest (the host may have no vcan); run by
 # scripts/vcan-tests.sh, directly or inside the qemu VM (scripts/vcan-vm.sh).
 add_executable(test_socketcan vcan/test_socketcan.cpp)
+axisbench_test_flags(test_socketcan)
 target_link_libraries(test_socketcan PRIVATE axisbench_rigbus axisbench_transport GTest::gtest_main
   axisbench_warnings)
 
@@ -113,6 +133,7 @@ target_compile_definitions(test_threads PRIVATE AXISBENCH_BINARY="$<TARGET_FILE:
 add_dependencies(test_threads axisbench)
 # Checks the results of scripts/vcan-session-tests.sh (run by scripts/vcan-tests.sh).
 add_executable(test_vcan_results vcan/test_vcan_results.cpp)
+axisbench_test_flags(test_vcan_results)
 target_link_libraries(test_vcan_results PRIVATE axisbench_bench GTest::gtest_main axisbench_warnings)
 
 axisbench_test(test_report bench/test_report.cpp)
@@ -166,6 +187,12 @@ set_tests_properties(Layout.LongFunctionCheckRefusesALongFunction PROPERTIES
   PASS_REGULAR_EXPRESSION "function\\(s\\) over 20 lines: split them")
 add_test(NAME Layout.CheckRefusesEachViolation
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_layers_test.sh ${CMAKE_SOURCE_DIR})
+# Label `source`: they read the sources, not the build, so a sanitizer build's run (.ci/run's
+# ASan stage) leaves them to the release suite.
+set_tests_properties(Layout.IncludesRunDownTheLayers Layout.NoFunctionPastAScreen
+  Layout.LongFunctionCheckRefusesALongFunction Layout.CheckRefusesEachViolation
+  control.LadrcReference.CsvIsWhatTheReferenceWrites
+  control.LadrcReference.LagCsvIsWhatTheReferenceWrites PROPERTIES LABELS source)
 axisbench_test(test_session_profiles bench/test_session_profiles.cpp)
 target_link_libraries(test_session_profiles PRIVATE axisbench_bench)
 axisbench_test(test_prearm_hazards bench/test_prearm_hazards.cpp)
