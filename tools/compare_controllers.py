@@ -45,7 +45,7 @@ BAND_RAD = 0.002  # recovery band for disturbances, rad, around the undisturbed 
 STEP_BAND = 0.05  # settling band for target steps, fraction of the step
 OVERSHOOT_LIMIT_PCT = 10.0
 # less any without a feasible design; the searched rows are searched in this order (the cascade
-# before the Kalman front's quiet point, which is chosen at the cascade's noise).
+# before the Kalman quiet search, whose row is its front's point at the cascade's noise).
 ROWS = ["adrc-emc-table1", "adrc-emc-tuned", "adrc-emc-exact-tuned", "pid", "adrc-emc-kalman-tuned",
         "adrc-emc-kalman-quiet", "ladrc"]
 CONTROLLER = {"adrc-emc-table1": "adrc-emc", "adrc-emc-tuned": "adrc-emc",
@@ -54,7 +54,7 @@ CONTROLLER = {"adrc-emc-table1": "adrc-emc", "adrc-emc-tuned": "adrc-emc",
 LABEL = {"adrc-emc-table1": "ADRC-EMC (Table 1)", "adrc-emc-tuned": "ADRC-EMC (tuned)",
          "adrc-emc-exact-tuned": "ADRC-EMC exact model (tuned)",
          "adrc-emc-kalman-tuned": "ADRC-EMC Kalman predictor (tuned)",
-         "adrc-emc-kalman-quiet": "ADRC-EMC Kalman predictor (front, at the cascade's noise)",
+         "adrc-emc-kalman-quiet": "ADRC-EMC Kalman predictor (quiet search, at the cascade's noise)",
          "pid": "cascade PID (tuned)", "ladrc": "LADRC (tuned)"}
 COLOR = {"adrc-emc-table1": "tab:blue", "adrc-emc-tuned": "tab:purple",
          "adrc-emc-exact-tuned": "tab:orange", "adrc-emc-kalman-tuned": "tab:brown",
@@ -64,8 +64,11 @@ COLOR = {"adrc-emc-table1": "tab:blue", "adrc-emc-tuned": "tab:purple",
 # the LADRC's actuator model.
 KALMAN_SETS = ["control.internal_model=exact", "control.predictor_design=kalman"]
 SEARCH_SETS = {"adrc-emc-tuned": [], "adrc-emc-exact-tuned": ["control.internal_model=exact"],
-               "adrc-emc-kalman-tuned": KALMAN_SETS, "pid": [],
+               "adrc-emc-kalman-tuned": KALMAN_SETS, "adrc-emc-kalman-quiet": KALMAN_SETS, "pid": [],
                "ladrc": ["ladrc.actuator_speedup=4"]}
+# The quiet search weighs the quiet-hold std 5x more (--noise-scale 0.002 N m against the default
+# 0.01), which puts its candidates at the quiet end of the front, where the cascade is.
+SEARCH_ARGS = {"adrc-emc-kalman-quiet": ["--noise-scale", "0.002"]}
 TUNED_ADRC = ("adrc-emc-tuned", "adrc-emc-exact-tuned", "adrc-emc-kalman-tuned", "adrc-emc-kalman-quiet")
 # Every comparison run, every row alike: the tracking-error monitor (0.1 rad by default) would
 # abort the cascade and the LADRC at every 0.1 rad target step, whose whole size is their
@@ -247,6 +250,7 @@ def search(axisbench, row, budget, jobs, workdir, log):
            "--jobs", str(jobs), "--seed", "1", "--front", "--out", out]
     for st in SEARCH_SETS[row]:
         cmd += ["--set", st]
+    cmd += SEARCH_ARGS.get(row, [])
     t0 = time.time()
     if cache and all(os.path.exists(os.path.join(out, f)) for f in ("search.json", "front.json")):
         proc = subprocess.CompletedProcess(cmd, 0 if os.path.exists(os.path.join(out, "tune-plan.toml")) else 4)
@@ -263,7 +267,7 @@ def search(axisbench, row, budget, jobs, workdir, log):
         margined = [e for e in sj["evaluations"] if e["reason"] and not e["reason"].startswith("stability margins")]
         close = min(sj["evaluations"], key=lambda e: e["violation"])
         log.append(f"{row}: `axisbench tune --search --controller {CONTROLLER[row]} --budget {budget} --seed 1"
-                   + "".join(f" --set {x}" for x in SEARCH_SETS[row])
+                   + "".join(f" --set {x}" for x in SEARCH_SETS[row]) + "".join(f" {x}" for x in SEARCH_ARGS.get(row, [])) + "".join(f" {x}" for x in SEARCH_ARGS.get(row, []))
                    + f"`: {len(sj['evaluations'])} candidates, **none feasible** ({len(margined)} met the minimum "
                    f"margins but failed in simulation; the closest: {close['reason']}); {took:.0f} s")
         print(log[-1], flush=True)
@@ -278,7 +282,7 @@ def search(axisbench, row, budget, jobs, workdir, log):
         overrides[k] = parse_value(v)
     feasible = sum(1 for e in sj["evaluations"] if e["feasible"])
     log.append(f"{row}: `axisbench tune --search --controller {CONTROLLER[row]} --budget {budget} --seed 1"
-               + "".join(f" --set {x}" for x in SEARCH_SETS[row])
+               + "".join(f" --set {x}" for x in SEARCH_SETS[row]) + "".join(f" {x}" for x in SEARCH_ARGS.get(row, []))
                + f"`: {len(sj['evaluations'])} candidates, {feasible} feasible, {took:.0f} s; best J "
                f"{best['cost']:.4f}")
     print(log[-1], flush=True)
@@ -294,19 +298,19 @@ def overrides_of(override_list):
 
 
 def quiet_front_point(searches, log):
-    """The Kalman search's front point with the smallest peak among those no noisier at the quiet
-    hold than the tuned cascade (its search's best), or None."""
-    kalman, pid = searches.get("adrc-emc-kalman-tuned"), searches.get("pid")
+    """The Kalman quiet search's front point with the smallest peak among those no noisier at the
+    quiet hold than the tuned cascade (its search's best), or None."""
+    kalman, pid = searches.get("adrc-emc-kalman-quiet"), searches.get("pid")
     if not kalman or kalman[0] is None or not pid or pid[0] is None:
         return None
     best_pid = pid[1]["evaluations"][pid[1]["ranking"][0]]["figures"][0]["quiet_u_std_nm"]
     quiet = [p for p in kalman[1]["front"]["points"] if p["quiet_u_std_nm"] <= best_pid]
     if not quiet:
-        log.append(f"adrc-emc-kalman-quiet: no point of the Kalman front is as quiet as the cascade "
+        log.append(f"adrc-emc-kalman-quiet: no point of the quiet search's front is as quiet as the cascade "
                    f"({best_pid:.4f} N m)")
         return None
     p = min(quiet, key=lambda q: q["peak_rad"])
-    log.append(f"adrc-emc-kalman-quiet: {p['name']} of the Kalman front, the smallest peak "
+    log.append(f"adrc-emc-kalman-quiet: {p['name']} of the quiet search's front, the smallest peak "
                f"({1e3 * p['peak_rad']:.1f} mrad) at a quiet-hold std ({p['quiet_u_std_nm']:.4f} N m) no "
                f"higher than the tuned cascade's search figure ({best_pid:.4f} N m)")
     print(log[-1], flush=True)
@@ -620,15 +624,10 @@ def main():
         searches = {}
         overrides = {"adrc-emc-table1": {"control.controller": "adrc-emc"}}
         for row in list(ROWS[1:]):
-            if row == "adrc-emc-kalman-quiet":
-                ov = quiet_front_point(searches, log)
-                if ov is None:
-                    ROWS.remove(row)
-                else:
-                    overrides[row] = ov
-                continue
             ov, sj, took = search(axisbench, row, args.budget, args.jobs, work, log)
             searches[row] = (ov, sj, took)
+            if row == "adrc-emc-kalman-quiet" and ov is not None:
+                ov = quiet_front_point(searches, log)
             if ov is None:
                 ROWS.remove(row)
             else:
