@@ -297,9 +297,11 @@ int config_text(const std::uint8_t* data, std::size_t size) {
   try {
     bench::load_config_text(config, toml, "fuzz.toml");
     if (split != std::string::npos) {
-      std::istringstream overrides(text.substr(split + 4));
-      std::string line;
-      while (std::getline(overrides, line)) bench::apply_override(config, line);
+      // The lines after "%%" as one --set list, the way the commands apply theirs.
+      std::istringstream lines(text.substr(split + 4));
+      std::vector<std::string> overrides;
+      for (std::string line; std::getline(lines, line);) overrides.push_back(line);
+      bench::apply_overrides(config, overrides);
     }
     bench::validate(config);
   } catch (const bench::ConfigError&) {

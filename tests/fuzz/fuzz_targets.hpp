@@ -16,7 +16,8 @@ namespace axisbench::fuzz {
 int dronecan_frames(const std::uint8_t* data, std::size_t size);
 /// candump -L text through parse_candump_line, CandumpReader (lenient and strict) and decode_log.
 int candump_log(const std::uint8_t* data, std::size_t size);
-/// TOML text, then `%%` lines of key=value overrides, then validate().
+/// TOML text, then `%%` lines of key=value overrides (applied as one apply_overrides list),
+/// then validate().
 int config_text(const std::uint8_t* data, std::size_t size);
 /// One line: a profile spec for Profile::parse, and the same text for emulator::parse_fault.
 int spec_parsers(const std::uint8_t* data, std::size_t size);

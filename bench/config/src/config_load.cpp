@@ -150,7 +150,12 @@ void load_config_file(Config& config, const std::string& path) {
   load_config_text(config, *text, path);
 }
 
-void apply_override(Config& config, const std::string& assignment) {
+namespace {
+
+// One override through `keys`, the key table of `config` (config_keys binds each key to it):
+// the table is built once for a batch, since building it costs more than applying a key.
+void apply_override_with(Config& config, std::vector<ConfigKey>& keys,
+                         const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0) {
     throw ConfigError(
@@ -167,7 +172,6 @@ void apply_override(Config& config, const std::string& assignment) {
     parsed = toml::table{{"v", value}};
   }
   refuse_step_counted(config, name, *parsed.get("v"));
-  auto keys = config_keys(config);
   ConfigKey& key = find_key(keys, current_name(name));
   try {
     key.assign(*parsed.get("v"));
@@ -175,6 +179,13 @@ void apply_override(Config& config, const std::string& assignment) {
     rethrow_as_given(error, name);
   }
   if (key.name != name) warn_old_name(config, "--set " + assignment, name);
+}
+
+}  // namespace
+
+void apply_override(Config& config, const std::string& assignment) {
+  auto keys = config_keys(config);
+  apply_override_with(config, keys, assignment);
 }
 
 void apply_overrides(Config& config, const std::vector<std::string>& assignments) {
@@ -196,7 +207,9 @@ void apply_overrides(Config& config, const std::vector<std::string>& assignments
                         name);
     }
   }
-  for (const auto& assignment : assignments) apply_override(config, assignment);
+  if (assignments.empty()) return;
+  auto keys = config_keys(config);
+  for (const auto& assignment : assignments) apply_override_with(config, keys, assignment);
 }
 
 }  // namespace axisbench::bench
