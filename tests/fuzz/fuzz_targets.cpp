@@ -359,7 +359,7 @@ int tune_plan(const std::uint8_t* data, std::size_t size) {
     for (const auto& c : plan.candidates) {
       bench::Config config;
       try {
-        for (const auto& o : c.overrides) bench::apply_override(config, o);
+        bench::apply_overrides(config, c.overrides);  // as tune's check_candidate does
         bench::validate(config);
       } catch (const bench::ConfigError&) {
         // a candidate may be refused by the pre-check: that is its job
