@@ -518,6 +518,17 @@ TEST(Config, CanNodeKeysBindRolesAndRefuseConflictsNamingBoth) {
   }
 }
 
+// fuzz_config_text's crash of 2026-12-25 (tests/fuzz/crashes/config-float-beyond-int64-in-an-
+// integer-array): an integer array's floating element went through toml++'s unchecked cast.
+TEST(Config, AnIntegerArrayRefusesAFloatingElementBeyondInt64) {
+  for (const char* element : {"1e308", "-1e308", "31.0"}) {
+    Config c;
+    expect_config_error(
+        [&] { apply_override(c, fmt::format("can.esc_node_ids=[30, {}]", element)); },
+        "can.esc_node_ids", {"element 1", "an array of 1 to"});
+  }
+}
+
 TEST(Config, AllocationTableFileRoundTripsAndRefusesBadEntries) {
   const std::string dir = ::testing::TempDir() + "/axisbench_alloc_" + std::to_string(::getpid());
   const std::string path = dir + "/sub/allocation.toml";
@@ -539,6 +550,16 @@ TEST(Config, AllocationTableFileRoundTripsAndRefusesBadEntries) {
   }
   expect_config_error([&] { (void)load_allocation_table(path); }, "can.allocation_table",
                       {"entry 2", "node_id 3"});
+  // A floating node_id is not an integer, however whole; 1e308 once reached toml++'s unchecked
+  // cast to int64 (undefined behaviour, found by fuzz_config_text).
+  for (const char* id : {"1e308", "3.0"}) {
+    {
+      std::ofstream out(path);
+      out << "[[node]]\nunique_id = \"" << std::string(32, 'a') << "\"\nnode_id = " << id << "\n";
+    }
+    expect_config_error([&] { (void)load_allocation_table(path); }, "can.allocation_table",
+                        {"entry 1", "node_id must be an integer in [1, 127]"});
+  }
   Config c;
   c.can.allocation_table = "/abs/table.toml";
   EXPECT_EQ(allocation_table_path(c), "/abs/table.toml");

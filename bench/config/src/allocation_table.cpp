@@ -11,6 +11,7 @@
 #include <toml++/toml.h>
 
 #include "axisbench/config/config.hpp"
+#include "config_internal.hpp"
 
 namespace axisbench::bench {
 
@@ -67,7 +68,7 @@ std::vector<dronecan::AllocationEntry> load_allocation_table(const std::string& 
     const toml::table* entry = nodes->get(i)->as_table();
     if (entry == nullptr) throw bad("not a table");
     const auto uid_text = (*entry)["unique_id"].value<std::string>();
-    const auto id = (*entry)["node_id"].value<std::int64_t>();
+    const auto id = detail::as_integer(entry->get("node_id"));
     if (!uid_text) throw bad("unique_id missing (a string of 32 hex digits)");
     const auto uid = rigbus::parse_unique_id(*uid_text);
     if (!uid) throw bad(fmt::format("unique_id \"{}\" is not 32 hex digits", *uid_text));

@@ -38,6 +38,9 @@ ConfigKey with_help(ConfigKey key, std::string help);
 std::string describe_node(const toml::node& node);
 /// A number or an integer node as a double; nullopt for any other node.
 std::optional<double> as_number(const toml::node& node);
+/// An integer node's value; nullopt for any other node. toml++'s value<int64_t>() of a floating
+/// node casts it unchecked (undefined for 1e308), so a floating node is never converted.
+std::optional<std::int64_t> as_integer(const toml::node* node);
 ConfigKey real_key(std::string name, double& target, double lo, double hi);
 /// Instantiated for int and std::int64_t.
 template <typename Int>

@@ -90,6 +90,11 @@ std::optional<double> as_number(const toml::node& node) {
   return std::nullopt;
 }
 
+std::optional<std::int64_t> as_integer(const toml::node* node) {
+  if (node == nullptr || !node->is_integer()) return std::nullopt;
+  return node->value<std::int64_t>();
+}
+
 ConfigKey real_key(std::string name, double& target, double lo, double hi) {
   ConfigKey key;
   key.allowed = "a number in " + range_text(lo, hi);
@@ -297,8 +302,8 @@ ConfigKey integer_array_key(std::string name, std::vector<std::int64_t>& target,
   key.assign = [&target, lo, hi, max_count, name, allowed = key.allowed](const toml::node& node) {
     const auto inside = [lo, hi](const toml::node& element,
                                  std::size_t) -> std::optional<std::int64_t> {
-      const auto value = element.value<std::int64_t>();
-      if (element.is_integer() && value && *value >= lo && *value <= hi) return value;
+      const auto value = as_integer(&element);
+      if (value && *value >= lo && *value <= hi) return value;
       return std::nullopt;
     };
     target = read_array<std::int64_t>(
