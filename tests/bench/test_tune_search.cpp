@@ -186,7 +186,7 @@ TEST(TuneSearch, TheConfiguredGainsMapToTheirOwnPointAndBack) {
   apply_overrides(kalman_back,
                   search_overrides(control::ControllerKind::kAdrcEmc, kalman,
                                    search_point_of(control::ControllerKind::kAdrcEmc, kalman)));
-  EXPECT_EQ(kalman_back.control.predictor_design, "kalman");
+  EXPECT_EQ(kalman_back.control.predictor_design, control::PredictorDesign::kKalman);
   EXPECT_NEAR(kalman_back.control.kalman_step_bandwidth, 40.0, 1e-4);
   EXPECT_NEAR(kalman_back.control.kalman_ramp_bandwidth, 7.0, 1e-5);
   EXPECT_NEAR(kalman_back.control.rejection_lead, 0.5, 1e-5);

@@ -27,11 +27,13 @@ std::vector<ConfigKey> config_keys(Config& c) {
   k.push_back(choice_key("control.known_torque", c.control.known_torque, {"none", "pendulum"}));
   k.push_back(real_key("control.pendulum_mgl_nm", c.control.pendulum_mgl_nm, -50.0, 50.0));
   k.push_back(with_help(
-      choice_key("control.internal_model", c.control.internal_model, {"paper", "exact"}),
+      enum_key("control.internal_model", c.control.internal_model, control::kInternalModels,
+               control::to_string),
       "ADRC-EMC's state predictor: 'paper' runs eq. 14 as written (Euler forward), 'exact' the "
       "zero-order-hold discretisation of the same rig model (docs/design.md)."));
   k.push_back(with_help(
-      choice_key("control.predictor_design", c.control.predictor_design, {"eigenvalues", "kalman"}),
+      enum_key("control.predictor_design", c.control.predictor_design, control::kPredictorDesigns,
+               control::to_string),
       "Beyond the paper: ADRC-EMC's predictor gains placed at control.predictor_* "
       "('eigenvalues', Table 1) or the steady-state Kalman gains of its internal model for "
       "torque steps and drifts of control.kalman_*_bandwidth against the gyro's white noise "

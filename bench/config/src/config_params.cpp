@@ -25,10 +25,8 @@ control::ControllerParams controller_params(const Config& c) {
   p.adrc_emc.predictor_gammas = c.control.predictor.gammas(c.control.step_s);
   p.adrc_emc.use_known_torque = c.control.known_torque == "pendulum";
   p.adrc_emc.known_torque = control::PendulumTorque{c.control.pendulum_mgl_nm};
-  p.adrc_emc.internal_model = control::parse_internal_model(c.control.internal_model)
-                                  .value_or(control::InternalModel::kPaper);
-  p.adrc_emc.predictor_design = control::parse_predictor_design(c.control.predictor_design)
-                                    .value_or(control::PredictorDesign::kEigenvalues);
+  p.adrc_emc.internal_model = c.control.internal_model;
+  p.adrc_emc.predictor_design = c.control.predictor_design;
   // The gains depend on the disturbances' noise over the gyro's alone (the bandwidths say it);
   // the density only scales the covariances, so a noiseless emulated gyro takes a unit one.
   const double density = c.imu.gyro_noise_density > 0.0 ? c.imu.gyro_noise_density : 1.0;

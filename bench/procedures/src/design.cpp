@@ -111,7 +111,7 @@ DesignResult run_design(const DesignRequest& request) {
   DesignResult result;
   result.rig = design_rig(config);
   result.limits = config.design;
-  result.internal_model = config.control.internal_model;
+  result.internal_model = control::to_string(config.control.internal_model);
   std::vector<control::ControllerKind> kinds{config.control.controller};
   if (request.all) {
     for (const auto k : control::kControllerKinds)

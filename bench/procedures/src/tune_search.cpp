@@ -61,8 +61,10 @@ std::vector<std::string> model_overrides(control::ControllerKind controller, con
       fmt::format("control.inertia={:.6g}", base.control.inertia),
       fmt::format("control.actuator_pole={:.6g}", base.control.actuator_pole)};
   if (controller == control::ControllerKind::kAdrcEmc) {
-    o.push_back("control.internal_model=\"" + base.control.internal_model + "\"");
-    o.push_back("control.predictor_design=\"" + base.control.predictor_design + "\"");
+    o.push_back(fmt::format("control.internal_model=\"{}\"",
+                            control::to_string(base.control.internal_model)));
+    o.push_back(fmt::format("control.predictor_design=\"{}\"",
+                            control::to_string(base.control.predictor_design)));
   }
   if (controller == control::ControllerKind::kLinearAdrc)  // its actuator model is part of the
                                                            // design the gains were found for
@@ -195,7 +197,7 @@ SearchEvaluation infeasible(SearchEvaluation e, double violation, std::string re
 
 bool kalman_predictor(control::ControllerKind controller, const Config& base) {
   return controller == control::ControllerKind::kAdrcEmc &&
-         base.control.predictor_design == "kalman";
+         base.control.predictor_design == control::PredictorDesign::kKalman;
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 // predictor with the second-order disturbance rejector (eq. 14), the control law (eq. 15) and
 // the model-based reference generator (eq. 16), all in the scaled units of eq. 10.
 
+#include <array>
 #include <optional>
 #include <string_view>
 
@@ -36,6 +37,11 @@ enum class PredictorDesign {
   kEigenvalues,  ///< placed at 1 - gamma (paper Table 1; AdrcEmcParams::predictor_gammas)
   kKalman,       ///< the steady-state Kalman gains for AdrcEmcParams::predictor_noise
 };
+
+/// Every internal model and predictor design, in the order their names are listed.
+inline constexpr std::array kInternalModels{InternalModel::kPaper, InternalModel::kExact};
+inline constexpr std::array kPredictorDesigns{PredictorDesign::kEigenvalues,
+                                              PredictorDesign::kKalman};
 
 /// "eigenvalues" | "kalman"; nullopt for another text.
 std::optional<PredictorDesign> parse_predictor_design(std::string_view text);

@@ -87,15 +87,15 @@ struct Config {
     Eigenvalues<4> predictor{control::kTable1PredictorBandwidths, {0.276, 0.300, 0.400, 0.500}};
     std::string known_torque = "none";  // "none" | "pendulum"
     double pendulum_mgl_nm = 0.0;
-    std::string internal_model = "paper";  // ADRC-EMC's predictor: "paper" | "exact"
+    control::InternalModel internal_model = control::InternalModel::kPaper;  // ADRC-EMC's predictor
     // Beyond the paper: the predictor's gains placed ("eigenvalues", control.predictor_*) or the
     // steady-state Kalman gains for disturbances of these bandwidths against the gyro's noise.
-    std::string predictor_design = "eigenvalues";  // "eigenvalues" | "kalman"
-    double kalman_step_bandwidth = 15.0;           // rad/s, torque steps (xd1 random walk)
-    double kalman_ramp_bandwidth = 10.0;           // rad/s, torque drifts (xd2 random walk)
-    double rejection_lead = 1.0;     // weight of xd2 / beta in the rejection (1: eq. 15)
-    double command_filter_hz = 0.0;  // first-order low-pass on the command (0: none, eq. 15)
-    bool angle_aiding = false;       // beyond the paper: x1 aided by the accelerometer
+    control::PredictorDesign predictor_design = control::PredictorDesign::kEigenvalues;
+    double kalman_step_bandwidth = 15.0;  // rad/s, torque steps (xd1 random walk)
+    double kalman_ramp_bandwidth = 10.0;  // rad/s, torque drifts (xd2 random walk)
+    double rejection_lead = 1.0;          // weight of xd2 / beta in the rejection (1: eq. 15)
+    double command_filter_hz = 0.0;       // first-order low-pass on the command (0: none, eq. 15)
+    bool angle_aiding = false;            // beyond the paper: x1 aided by the accelerometer
     double angle_aiding_crossover_hz = 0.05;
   } control;
   /// Minimum stability margins of a design (axisbench design, tune's pre-check; docs/design.md
