@@ -529,6 +529,18 @@ TEST(Config, AnIntegerArrayRefusesAFloatingElementBeyondInt64) {
   }
 }
 
+// fuzz_config_text's second crash of 2026-12-25 (tests/fuzz/crashes/config-negative-zero-dumps-
+// as-an-integer): -0.0 was dumped as "-0", a TOML integer read back as +0.
+TEST(Config, ANegativeZeroIsReadAsZeroSoTheDumpIsItsOwnFixedPoint) {
+  Config c;
+  load_config_text(c, "[pid]\nrate_p = -0.0\n", "x.toml");
+  EXPECT_EQ(c.pid.rate_p, 0.0);
+  EXPECT_FALSE(std::signbit(c.pid.rate_p));
+  Config back;
+  load_config_text(back, config_to_toml(c), "snapshot");
+  EXPECT_EQ(config_to_toml(back), config_to_toml(c));
+}
+
 TEST(Config, AllocationTableFileRoundTripsAndRefusesBadEntries) {
   const std::string dir = ::testing::TempDir() + "/axisbench_alloc_" + std::to_string(::getpid());
   const std::string path = dir + "/sub/allocation.toml";

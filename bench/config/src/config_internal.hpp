@@ -36,7 +36,7 @@ struct ConfigKey {
 ConfigKey with_help(ConfigKey key, std::string help);
 /// A TOML value in words for an error ("string \"x\"", "an array", "boolean true", "3").
 std::string describe_node(const toml::node& node);
-/// A number or an integer node as a double; nullopt for any other node.
+/// A number or an integer node as a double (a negative zero as 0); nullopt for any other node.
 std::optional<double> as_number(const toml::node& node);
 /// An integer node's value; nullopt for any other node. toml++'s value<int64_t>() of a floating
 /// node casts it unchecked (undefined for 1e308), so a floating node is never converted.

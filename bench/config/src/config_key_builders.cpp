@@ -86,7 +86,9 @@ std::vector<T> read_array(const std::string& name, const std::string& allowed,
 }  // namespace
 
 std::optional<double> as_number(const toml::node& node) {
-  if (node.is_floating_point() || node.is_integer()) return node.value<double>();
+  // + 0.0 makes a negative zero 0: config_to_toml writes -0.0 as "-0", an integer, which reads
+  // back as +0, so the dump of a -0.0 would not be its own fixed point.
+  if (node.is_floating_point() || node.is_integer()) return *node.value<double>() + 0.0;
   return std::nullopt;
 }
 
