@@ -541,6 +541,19 @@ TEST(Config, ANegativeZeroIsReadAsZeroSoTheDumpIsItsOwnFixedPoint) {
   EXPECT_EQ(config_to_toml(back), config_to_toml(c));
 }
 
+// fuzz_config_text's third crash of 2026-12-25 (tests/fuzz/crashes/config-set-value-not-utf8):
+// a --set word that was not UTF-8 became a string key's value, and config_to_toml threw on it.
+TEST(Config, ASetValueThatIsNotUtf8IsRefused) {
+  for (const char* assignment : {"identify.manoeuvre=chirp\xff", "identify.manoeuvre=\"chirp\xff\"",
+                                 "can.imu_unique_id=\xc3"}) {
+    Config c;
+    const std::string key = std::string(assignment).substr(0, std::string(assignment).find('='));
+    expect_config_error([&] { apply_override(c, assignment); }, key, {"not valid UTF-8"});
+  }
+  Config c;
+  apply_override(c, "identify.manoeuvre=chirp:amp=0.05");  // a plain word still reads
+}
+
 TEST(Config, AllocationTableFileRoundTripsAndRefusesBadEntries) {
   const std::string dir = ::testing::TempDir() + "/axisbench_alloc_" + std::to_string(::getpid());
   const std::string path = dir + "/sub/allocation.toml";

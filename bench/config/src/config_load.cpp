@@ -152,6 +152,15 @@ void load_config_file(Config& config, const std::string& path) {
 
 namespace {
 
+bool is_utf8(const std::string& text) {
+  try {
+    (void)nlohmann::json(text).dump();  // documented: type_error 316 for invalid UTF-8
+    return true;
+  } catch (const nlohmann::json::type_error&) {
+    return false;
+  }
+}
+
 // One override through `keys`, the key table of `config` (config_keys binds each key to it):
 // the table is built once for a batch, since building it costs more than applying a key.
 void apply_override_with(Config& config, std::vector<ConfigKey>& keys,
@@ -168,7 +177,13 @@ void apply_override_with(Config& config, std::vector<ConfigKey>& keys,
   try {
     parsed = toml::parse("v = " + value);
   } catch (const toml::parse_error&) {
-    // A bare word (controller=pid) is meant as a string.
+    // A bare word (controller=pid) is meant as a string. TOML text is UTF-8 (a file's invalid
+    // byte is a syntax error), so a word that is not is refused here, before config_to_toml and
+    // session.json meet it; the value is not echoed, to keep the bytes off the terminal.
+    if (!is_utf8(value)) {
+      throw ConfigError(current_name(name),
+                        fmt::format("--set {}=...: the value is not valid UTF-8", name));
+    }
     parsed = toml::table{{"v", value}};
   }
   refuse_step_counted(config, name, *parsed.get("v"));
