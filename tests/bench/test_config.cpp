@@ -554,6 +554,19 @@ TEST(Config, ASetValueThatIsNotUtf8IsRefused) {
   apply_override(c, "identify.manoeuvre=chirp:amp=0.05");  // a plain word still reads
 }
 
+// fuzz_config_text's fourth crash of 2026-12-25 (tests/fuzz/crashes/config-string-with-delete-
+// dumps-unescaped): a string key holding U+007F was dumped unescaped, and the dump did not load.
+TEST(Config, AStringKeyWithControlCharactersDumpsAsTomlThatLoadsAgain) {
+  Config c;
+  load_config_text(c, "[can]\nallocation_table = \"a\\u007Fb\\tc\\u0001d\\\"e\\\\f\"\n", "x.toml");
+  EXPECT_EQ(c.can.allocation_table, std::string("a\x7f"
+                                                "b\tc\x01"
+                                                "d\"e\\f"));
+  Config back;
+  load_config_text(back, config_to_toml(c), "snapshot");
+  EXPECT_EQ(back.can.allocation_table, c.can.allocation_table);
+}
+
 TEST(Config, AllocationTableFileRoundTripsAndRefusesBadEntries) {
   const std::string dir = ::testing::TempDir() + "/axisbench_alloc_" + std::to_string(::getpid());
   const std::string path = dir + "/sub/allocation.toml";
