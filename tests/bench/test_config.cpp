@@ -567,6 +567,18 @@ TEST(Config, AStringKeyWithControlCharactersDumpsAsTomlThatLoadsAgain) {
   EXPECT_EQ(back.can.allocation_table, c.can.allocation_table);
 }
 
+TEST(Config, TomlQuotedTextReadsBackAsItself) {
+  for (const std::string& text :
+       {std::string("plain"), std::string("rig \"quoted\".toml"), std::string("back\\slash"),
+        std::string("del\x7f"
+                    "tab\t"),
+        std::string("line\nbreak"), std::string()}) {
+    Config c;
+    load_config_text(c, "[can]\nallocation_table = " + toml_quoted(text) + "\n", "x.toml");
+    EXPECT_EQ(c.can.allocation_table, text) << toml_quoted(text);
+  }
+}
+
 TEST(Config, AllocationTableFileRoundTripsAndRefusesBadEntries) {
   const std::string dir = ::testing::TempDir() + "/axisbench_alloc_" + std::to_string(::getpid());
   const std::string path = dir + "/sub/allocation.toml";

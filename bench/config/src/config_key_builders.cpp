@@ -39,14 +39,6 @@ std::string describe_node(const toml::node& node) {
 
 namespace {
 
-// `text` as a TOML string, quoted and escaped by toml++: JSON's quoting, used before, leaves
-// U+007F raw, which a TOML string may not hold (fuzz_config_text's fourth crash).
-std::string toml_string(const std::string& text) {
-  std::ostringstream out;
-  out << toml::value<std::string>(text);
-  return out.str();
-}
-
 std::string range_text(double lo, double hi) { return fmt::format("[{:g}, {:g}]", lo, hi); }
 
 // The error of a value of the wrong kind: "config key 'k' must be <allowed>, got <value>".
@@ -300,7 +292,9 @@ ConfigKey text_key(std::string name, std::string& target) {
     target = *node.value<std::string>();
   };
   key.value = [&target] { return nlohmann::json(target); };
-  key.toml_value = [&target] { return toml_string(target); };
+  // Not JSON's quoting, used before: it leaves U+007F raw, which a TOML string may not hold
+  // (fuzz_config_text's fourth crash).
+  key.toml_value = [&target] { return toml_quoted(target); };
   key.name = std::move(name);
   return key;
 }

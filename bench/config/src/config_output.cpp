@@ -1,6 +1,7 @@
 // The effective config out: every key and its value as JSON or TOML, and which keys were derived.
 
 #include <algorithm>
+#include <sstream>
 
 #include <fmt/format.h>
 
@@ -9,6 +10,12 @@
 namespace axisbench::bench {
 
 using detail::config_keys;
+
+std::string toml_quoted(const std::string& text) {
+  std::ostringstream out;
+  out << toml::value<std::string>(text);
+  return out.str();
+}
 
 nlohmann::json config_to_json(const Config& config) {
   Config copy = config;

@@ -245,9 +245,9 @@ std::string tune_plan_toml(const std::string& session, const Config& config,
                            const control::IdentificationResult& result) {
   std::string plan = fmt::format(
       "# Proposed by axisbench identify ({}): the identified model and eigenvalue sets\n"
-      "[manoeuvre]\nprofile = \"{}\"\nduration_s = 8.0\nhold_s = 2.0\n\n[limits]\ntorque_margin = "
+      "[manoeuvre]\nprofile = {}\nduration_s = 8.0\nhold_s = 2.0\n\n[limits]\ntorque_margin = "
       "0.8\nmax_error_rad = 0.03\n",
-      session, config.identify.manoeuvre);
+      session, toml_quoted(config.identify.manoeuvre));
   for (const auto& p : proposals) {
     const double g = p.gamma;
     plan += fmt::format(

@@ -475,7 +475,7 @@ std::string search_plan_header(const SearchRequest& request, control::Controller
       "# axisbench tune --search: {}. The search proposes, the rig decides:\n"
       "#   axisbench tune --plan {} [--can IFACE --arm]\n\n"
       "[search]\ncontroller = \"{}\"\nseed = {}\nbudget = {}\nevaluated = {}\nfeasible = {}\n"
-      "rig = \"{}\"\n"
+      "rig = {}\n"
       "cost = \"IAE / {:g} + peak / {:g} + quiet command std / {:g} + {:g} x max over the "
       "robustness rigs of (IAE / {:g} + peak / {:g})\"\n"
       "runs = \"{:g} N m torque step at hold (IAE, peak over 5 s; command std over the quiet hold "
@@ -488,9 +488,9 @@ std::string search_plan_header(const SearchRequest& request, control::Controller
       "[manoeuvre]\nprofile = \"{}\"\nduration_s = {:g}\nhold_s = {:g}\n\n"
       "[limits]\ntorque_margin = {:g}\nmax_error_rad = {:g}\non_breach = \"continue\"\n",
       heading, kind.file, control::to_string(controller), request.seed, request.budget, evaluated,
-      feasible, request.rig_file.empty() ? "configured" : request.rig_file, k.iae_scale,
-      k.peak_scale, k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale, k.torque_step_nm,
-      k.target_step_rad, 1.0 - k.robustness_factor, 1.0 + k.robustness_factor,
+      feasible, toml_quoted(request.rig_file.empty() ? "configured" : request.rig_file),
+      k.iae_scale, k.peak_scale, k.noise_scale, k.robustness_weight, k.iae_scale, k.peak_scale,
+      k.torque_step_nm, k.target_step_rad, 1.0 - k.robustness_factor, 1.0 + k.robustness_factor,
       request.config.design.min_gain_margin, request.config.design.min_phase_margin_deg,
       k.max_overshoot_pct, request.config.design.min_gain_margin,
       request.config.design.min_phase_margin_deg, defaults.profile_spec, defaults.trial_s,

@@ -335,6 +335,9 @@ nlohmann::json config_to_json(const Config& config);
 /// Every key and its value, as a TOML document; with `sections`, those sections only (in the
 /// config's order), every key of each.
 std::string config_to_toml(const Config& config, const std::vector<std::string>& sections = {});
+/// `text` as a TOML string value, quoted and escaped (toml++'s formatter), for any file that
+/// writes a free text (a path, a label) into TOML: it reads back as `text`.
+std::string toml_quoted(const std::string& text);
 
 // Typed parameter sets for the modules, derived from the config.
 control::AxisModelParams axis_model_params(const Config& config);
