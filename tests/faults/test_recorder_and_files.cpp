@@ -4,6 +4,7 @@
 
 #include <fcntl.h>
 #include <sys/mount.h>
+#include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
 
@@ -118,6 +119,35 @@ TEST(DiskFull, SessionJsonIsFinalisedWithTheAbortReasonOnAFullDisk) {
   EXPECT_NE(j["abort_reason"].get<std::string>().find("recorder cannot write"), std::string::npos);
   EXPECT_FALSE(fs::exists(r.dir / "session.json.tmp"));
   EXPECT_FALSE(fs::exists(r.dir / ".session.json.reserve"));
+}
+
+// session.log sets room aside when it opens (AppendReserve): a line logged once the disk is
+// full (the abort that says so) lands, and what was not used is given back at the end.
+TEST(DiskFull, ALineLoggedAfterTheDiskFilledUpStillReachesSessionLog) {
+  const auto mount_point = testing::fresh_dir("tinydisk3");
+  TinyDisk disk(mount_point, "1m");
+  if (!disk.mounted()) GTEST_SKIP() << "needs root to mount a tmpfs";
+  RecorderOptions ro;
+  ro.dir = mount_point / "session";
+  ro.status_line = false;
+  fs::create_directories(ro.dir);
+  const std::string line = "ABORT in closed_loop: the recorder cannot write the session files";
+  {
+    Recorder recorder(ro);
+    ASSERT_TRUE(fill_disk_leaving(mount_point, 0));
+    recorder.event(0, EventLevel::kInfo, "session started");
+    recorder.event(1000, EventLevel::kError, "{}", line);
+    recorder.stop();
+  }
+  std::ifstream log_in(ro.dir / "session.log");
+  const std::string log((std::istreambuf_iterator<char>(log_in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(log.find("session started"), std::string::npos) << log;
+  EXPECT_NE(log.find(line), std::string::npos) << log;
+  struct stat st {};
+  ASSERT_EQ(::stat((ro.dir / "session.log").c_str(), &st), 0);
+  EXPECT_LE(static_cast<std::uint64_t>(st.st_blocks) * 512,
+            (static_cast<std::uint64_t>(st.st_size) + 4095) / 4096 * 4096)
+      << "the unused room is given back";
 }
 
 struct CalibrationCase {

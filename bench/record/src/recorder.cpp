@@ -16,8 +16,12 @@
 
 #include "axisbench/can/candump.hpp"
 #include "axisbench/record/session_csv.hpp"
+#include "axisbench/record/session_files.hpp"
 
 namespace axisbench::bench {
+namespace {
+constexpr std::size_t kSessionLogReserveBytes = 64 * 1024;
+}  // namespace
 
 struct Recorder::Queues {
   Queues(std::size_t rows_capacity, std::size_t frames_capacity)
@@ -48,6 +52,10 @@ Recorder::Recorder(const RecorderOptions& options)
   logger_ = std::make_shared<spdlog::logger>("session", file_sink);
   logger_->set_pattern("%Y-%m-%d %H:%M:%S.%e [%l] %v");
   logger_->flush_on(spdlog::level::warn);
+  // The abort that names a full disk is logged after the disk filled up: its line (and the rest
+  // of a session's log, ~2 kB) must not need new space.
+  log_reserve_ =
+      std::make_unique<AppendReserve>(options.dir / "session.log", kSessionLogReserveBytes);
   thread_ = HelperThread("ab-recorder", [this] { run(); });
 }
 
@@ -251,6 +259,8 @@ void Recorder::stop() {
   counters_.frames_dropped = frames_dropped_.load();
   counters_.events_dropped = events_dropped_.load();
   files_.reset();  // closes the files
+  logger_->flush();
+  log_reserve_->release();
 }
 
 MicrosecondDistribution::MicrosecondDistribution()

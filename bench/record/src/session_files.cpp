@@ -199,6 +199,27 @@ void DiskReserve::release() {
   reserved_ = false;
 }
 
+AppendReserve::AppendReserve(const std::filesystem::path& path, std::size_t bytes) {
+  fd_ = ::open(path.c_str(), O_WRONLY | O_CLOEXEC);
+  if (fd_ < 0) return;
+  struct stat st {};
+  reserved_ = ::fstat(fd_, &st) == 0 &&
+              ::fallocate(fd_, FALLOC_FL_KEEP_SIZE, st.st_size, static_cast<off_t>(bytes)) == 0;
+  if (!reserved_) release();
+}
+
+AppendReserve::~AppendReserve() { release(); }
+
+void AppendReserve::release() {
+  if (fd_ < 0) return;
+  struct stat st {};
+  // The size is the writer's: truncating to it only drops the allocation past the end.
+  if (reserved_ && ::fstat(fd_, &st) == 0) (void)::ftruncate(fd_, st.st_size);
+  ::close(fd_);
+  fd_ = -1;
+  reserved_ = false;
+}
+
 void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json) {
   const std::filesystem::path tmp = path.string() + ".tmp";
   {

@@ -33,6 +33,8 @@ class logger;
 
 namespace axisbench::bench {
 
+class AppendReserve;  // session_files.hpp
+
 enum class EventLevel : std::uint8_t { kInfo, kWarning, kError };
 
 struct RecorderOptions {
@@ -183,6 +185,7 @@ class Recorder final : public rigbus::FrameTap {
   Console console_{stdout, stderr};
   std::unique_ptr<Queues> queues_;
   std::shared_ptr<spdlog::logger> logger_;
+  std::unique_ptr<AppendReserve> log_reserve_;  ///< session.log's room on a full disk
   std::atomic<bool> stop_requested_{false};
   std::atomic<bool> write_failed_{false};
   std::atomic<std::uint64_t> rows_dropped_{0}, frames_dropped_{0}, events_dropped_{0};

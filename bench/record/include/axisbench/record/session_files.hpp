@@ -50,6 +50,30 @@ class DiskReserve {
   bool reserved_ = false;
 };
 
+/// Disk space set aside at the end of a file that is only appended to (session.log), so that the
+/// lines logged after the disk filled up (the abort that names the full disk, the end of the
+/// session) still land: `bytes` past the file's end really allocated (fallocate with
+/// FALLOC_FL_KEEP_SIZE: the file's size does not change, appends use the blocks), and what is
+/// left unused given back by release() and the destructor (a truncate to the file's size frees
+/// the blocks past it on tmpfs, ext4 and xfs). Best effort, as DiskReserve: reserved() is false
+/// when the file system cannot set space aside, and nothing else changes. Call release() only
+/// once nothing writes the file any more.
+class AppendReserve {
+ public:
+  AppendReserve(const std::filesystem::path& path, std::size_t bytes);
+  ~AppendReserve();
+  AppendReserve(const AppendReserve&) = delete;
+  AppendReserve& operator=(const AppendReserve&) = delete;
+
+  /// Gives back the unused space (idempotent).
+  void release();
+  bool reserved() const { return reserved_; }
+
+ private:
+  int fd_ = -1;
+  bool reserved_ = false;
+};
+
 /// Writes `json` to `path` atomically (temporary file + rename), so a reader never sees half a
 /// file. Throws std::runtime_error on failure.
 void write_json_atomically(const std::filesystem::path& path, const nlohmann::json& json);
