@@ -99,7 +99,8 @@ DiskEstimate estimate_session_disk(const Config& c, double session_s, int motor_
   e.csv_bytes = static_cast<std::uint64_t>(std::ceil(session_s * e.rows_per_s * e.row_bytes));
   e.can_log_bytes =
       static_cast<std::uint64_t>(std::ceil(session_s * e.frames_per_s * e.frame_bytes));
-  // session.json with the config snapshot (~10 kB) and its 8x reserve, session.log.
+  // session.json with the config snapshot (~10 kB) and its 8x reserve, session.log (~2 kB, in
+  // the 64 kB it sets aside).
   e.fixed_bytes = 256 * 1024;
   e.needed_bytes =
       static_cast<std::uint64_t>(
