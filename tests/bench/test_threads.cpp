@@ -60,10 +60,36 @@ TEST(Threads, ListsEveryThreadWithItsSchedulingAndMarksTheLoop) {
   EXPECT_TRUE(found_helper);
 }
 
+TEST(Threads, CpuListsReadAsTheKernelWritesThem) {
+  using Cpus = std::vector<int>;
+  EXPECT_EQ(parse_cpu_list(""), Cpus{});
+  EXPECT_EQ(parse_cpu_list("\n"), Cpus{});
+  EXPECT_EQ(parse_cpu_list("3\n"), (Cpus{3}));
+  EXPECT_EQ(parse_cpu_list("0-3,5"), (Cpus{0, 1, 2, 3, 5}));
+  EXPECT_EQ(parse_cpu_list("5,0-1"), (Cpus{0, 1, 5}));
+  for (const char* bad : {"a", "1-", "-1", "3-1", "1,,2", "1;2", "99999", "1 2"}) {
+    EXPECT_EQ(parse_cpu_list(bad), std::nullopt) << bad;
+  }
+}
+
+// With no CPU asked for, the loop tries the isolated CPUs, then the process's, each from the
+// last: never a CPU outside both.
+TEST(Threads, TheLoopTriesTheIsolatedCpusFirstThenTheProcesssFromTheLast) {
+  const auto order = loop_cpu_candidates();
+  const auto isolated = isolated_cpus();
+  const auto own = process_cpus();
+  ASSERT_FALSE(order.empty());
+  std::vector<int> expected(isolated.rbegin(), isolated.rend());
+  for (auto c = own.rbegin(); c != own.rend(); ++c) {
+    if (!contains(isolated, *c)) expected.push_back(*c);
+  }
+  EXPECT_EQ(order, expected);
+}
+
 // A stand-in loop on its own std::thread (so this test process's main thread keeps its policy):
 // helpers started before and after it takes SCHED_FIFO and a CPU.
 TEST(Threads, HelpersNeitherInheritTheLoopsPolicyNorShareItsCpu) {
-  if (sysconf(_SC_NPROCESSORS_ONLN) < 2) GTEST_SKIP() << "one CPU: nothing to keep apart";
+  if (process_cpus().size() < 2) GTEST_SKIP() << "one CPU: nothing to keep apart";
   std::string skipped;
   std::vector<ThreadInfo> seen;
   std::thread loop([&] {
@@ -79,7 +105,7 @@ TEST(Threads, HelpersNeitherInheritTheLoopsPolicyNorShareItsCpu) {
       stop = true;
       return;
     }
-    const int cpu = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)) - 1;
+    const int cpu = process_cpus().back();
     cpu_set_t one;
     CPU_ZERO(&one);
     CPU_SET(static_cast<unsigned>(cpu), &one);
@@ -177,7 +203,7 @@ TEST(Threads, TheRecordMatchesProcForEveryThread) {
     sched_param sp{};
     sp.sched_priority = 11;
     if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) fifo_refused = std::strerror(errno);
-    const int cpu = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)) - 1;
+    const int cpu = process_cpus().back();
     cpu_set_t one;
     CPU_ZERO(&one);
     CPU_SET(static_cast<unsigned>(cpu), &one);
@@ -212,7 +238,7 @@ TEST(Threads, TheRecordMatchesProcForEveryThread) {
       saw_helper = true;
       EXPECT_EQ(p.policy, SCHED_OTHER);
       EXPECT_EQ(p.rt_priority, 0);
-      if (pinned && sysconf(_SC_NPROCESSORS_ONLN) > 1) {
+      if (pinned && process_cpus().size() > 1) {
         const auto loop_it =
             std::find_if(listed.begin(), listed.end(), [](auto& x) { return x.loop; });
         ASSERT_NE(loop_it, listed.end());
@@ -225,7 +251,10 @@ TEST(Threads, TheRecordMatchesProcForEveryThread) {
 }
 
 // The real process: `axisbench run --rt`, against the built-in emulator and the loopback rig.
-nlohmann::json run_rt(const std::string& name, std::vector<std::string> extra) {
+// `only_cpu`: the child starts with that one CPU as its affinity (taskset -c N), as under a
+// cgroup cpuset.
+nlohmann::json run_rt(const std::string& name, std::vector<std::string> extra,
+                      std::optional<int> only_cpu = std::nullopt) {
   const auto dir = testing::fresh_dir(name);
   const std::string cal =
       "session.calibration_file=" + (testing::fresh_dir(name + "_cal") / "c.json").string();
@@ -235,6 +264,12 @@ nlohmann::json run_rt(const std::string& name, std::vector<std::string> extra) {
   args.insert(args.end(), extra.begin(), extra.end());
   const pid_t pid = fork();
   if (pid == 0) {
+    if (only_cpu) {
+      cpu_set_t one;
+      CPU_ZERO(&one);
+      CPU_SET(static_cast<unsigned>(*only_cpu), &one);
+      if (sched_setaffinity(0, sizeof one, &one) != 0) _exit(126);
+    }
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -243,7 +278,7 @@ nlohmann::json run_rt(const std::string& name, std::vector<std::string> extra) {
   }
   int status = 0;
   waitpid(pid, &status, 0);
-  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) != 127);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) != 127 && WEXITSTATUS(status) != 126);
   return testing::read_json(dir / "session.json");
 }
 
@@ -273,7 +308,7 @@ void expect_loop_alone(const nlohmann::json& j, const std::vector<std::string>& 
     if (t["loop"].get<bool>()) continue;
     EXPECT_NE(t["policy"], "SCHED_FIFO") << t.dump();
     EXPECT_NE(t["policy"], "SCHED_RR") << t.dump();
-    if (sysconf(_SC_NPROCESSORS_ONLN) > 1) {
+    if (process_cpus().size() > 1) {
       EXPECT_FALSE(contains(t["cpus"].get<std::vector<int>>(), loop_cpus[0]))
           << "on the loop's CPU: " << t.dump();
     }
@@ -333,6 +368,24 @@ TEST(Threads, RunRtOnTheLoopbackRigKeepsTheLoopAloneAndRunsDry) {
   EXPECT_GT(j["counters"]["bus"]["tx_frames"].get<int>(), 0);
   expect_loop_alone(j, {"ab-recorder"});
   for (const auto& t : j["threads"]) EXPECT_NE(t["name"], "ab-emulator");
+}
+
+// Under an affinity of one CPU that is not the machine's last (taskset, a cgroup cpuset), the
+// loop pins itself to that CPU (not to the machine's last, which leaves the taskset and which a
+// cpuset refuses), and the helpers share it.
+TEST(Threads, RunRtUnderAOneCpuAffinityPinsTheLoopToThatCpu) {
+  const int only = process_cpus().front();
+  if (only == static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN)) - 1)
+    GTEST_SKIP() << "one CPU here: the machine's last is the process's";
+  const auto j = run_rt("threads_one_cpu", {"--can", "loopback", "--duration", "0.5"}, only);
+  ASSERT_TRUE(j.contains("threads")) << j.dump(1);
+  for (const auto& t : j["threads"]) {
+    EXPECT_EQ(t["cpus"].get<std::vector<int>>(), std::vector<int>{only}) << t.dump();
+  }
+  EXPECT_EQ(std::count_if(j["threads"].begin(), j["threads"].end(),
+                          [](const nlohmann::json& t) { return t["loop"].get<bool>(); }),
+            1);
+  EXPECT_EQ(j["outcome"], "completed");
 }
 
 // session.wake_ahead_s reaches the real clock and session.json says what it cost; without it

@@ -182,6 +182,61 @@ std::vector<int> helper_cpus() {
   return to_list(r.helper_set());
 }
 
+std::vector<int> process_cpus() {
+  auto& r = registry();
+  std::lock_guard lock(r.mutex);
+  return to_list(r.process);
+}
+
+std::optional<std::vector<int>> parse_cpu_list(std::string_view text) {
+  while (!text.empty() && (text.back() == '\n' || text.back() == ' ')) text.remove_suffix(1);
+  std::vector<int> cpus;
+  if (text.empty()) return cpus;
+  auto number = [&text](int& out) {
+    std::size_t n = 0;
+    out = 0;
+    while (n < text.size() && text[n] >= '0' && text[n] <= '9' && n < 5) {
+      out = out * 10 + (text[n] - '0');
+      ++n;
+    }
+    text.remove_prefix(n);
+    return n > 0 && out < CPU_SETSIZE;
+  };
+  for (;;) {
+    int first = 0;
+    if (!number(first)) return std::nullopt;
+    int last = first;
+    if (!text.empty() && text.front() == '-') {
+      text.remove_prefix(1);
+      if (!number(last) || last < first) return std::nullopt;
+    }
+    for (int c = first; c <= last; ++c) cpus.push_back(c);
+    if (text.empty()) break;
+    if (text.front() != ',') return std::nullopt;
+    text.remove_prefix(1);
+  }
+  std::sort(cpus.begin(), cpus.end());
+  cpus.erase(std::unique(cpus.begin(), cpus.end()), cpus.end());
+  return cpus;
+}
+
+std::vector<int> isolated_cpus() {
+  std::ifstream in("/sys/devices/system/cpu/isolated");
+  std::string line;
+  std::getline(in, line);
+  return parse_cpu_list(line).value_or(std::vector<int>{});
+}
+
+std::vector<int> loop_cpu_candidates() {
+  std::vector<int> order;
+  for (const auto& set : {isolated_cpus(), process_cpus()}) {
+    for (auto c = set.rbegin(); c != set.rend(); ++c) {
+      if (std::find(order.begin(), order.end(), *c) == order.end()) order.push_back(*c);
+    }
+  }
+  return order;
+}
+
 std::vector<ThreadInfo> list_threads(pid_t loop_tid) {
   std::vector<ThreadInfo> out;
   DIR* dir = opendir("/proc/self/task");

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstring>
 #include <fstream>
+#include <optional>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -49,16 +50,32 @@ std::vector<std::string> request_realtime(int cpu) {
   }
   // The deadline's wake-up from idle, as cyclictest has it by default (see threads.hpp).
   notes.push_back(hold_cpu_wakeup_latency(0));
-  const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
-  const int chosen = cpu >= 0 ? cpu : static_cast<int>(cpus - 1);
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  CPU_SET(static_cast<unsigned>(chosen), &set);
-  if (sched_setaffinity(0, sizeof set, &set) != 0) {
-    notes.push_back(fmt::format("--rt: CPU {} refused ({})", chosen, std::strerror(errno)));
+  // Asked for none: an isolated CPU, else the last the process may use, not the machine's last
+  // (the loop would leave the CPUs a taskset gave it; a cgroup cpuset refuses it).
+  const std::vector<int> candidates = cpu >= 0 ? std::vector<int>{cpu} : loop_cpu_candidates();
+  std::optional<int> chosen;
+  int refusal = 0;
+  for (const int c : candidates) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(static_cast<unsigned>(c), &set);
+    if (sched_setaffinity(0, sizeof set, &set) == 0) {
+      chosen = c;
+      break;
+    }
+    refusal = errno;
+  }
+  if (!chosen) {
+    notes.push_back(fmt::format("--rt: CPU {} refused ({}); the process may run on CPUs {}",
+                                fmt::join(candidates, ","), std::strerror(refusal),
+                                fmt::join(process_cpus(), ",")));
+  } else if (const auto helpers = reserve_loop_cpu(*chosen); helpers == std::vector<int>{*chosen}) {
+    notes.push_back(fmt::format(
+        "--rt: pinned to CPU {}, the only one the process may run on: the other threads share it",
+        *chosen));
   } else {
-    notes.push_back(fmt::format("--rt: pinned to CPU {}; other threads on CPUs {}", chosen,
-                                fmt::join(reserve_loop_cpu(chosen), ",")));
+    notes.push_back(fmt::format("--rt: pinned to CPU {}; other threads on CPUs {}", *chosen,
+                                fmt::join(helpers, ",")));
   }
   return notes;
 }

@@ -33,7 +33,9 @@ class RunCommand final : public Command {
                   "Let the motors spin (required on CAN; without it the session is a dry run that "
                   "checks the rig and sends zero commands)");
     auto* rt = run->add_flag("--rt", rig_.realtime, "Ask for SCHED_FIFO, mlockall and a CPU");
-    run->add_option("--cpu", rig_.cpu, "CPU for --rt (default: the last one)")
+    run->add_option("--cpu", rig_.cpu,
+                    "CPU for --rt (default: the last one kept apart by isolcpus, else the last the "
+                    "process may run on)")
         ->check(kDecimalInteger)
         ->check(CLI::Range(0, static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN))) - 1))
         ->needs(rt);

@@ -16,7 +16,9 @@
 #include <sys/types.h>
 
 #include <functional>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json_fwd.hpp>
@@ -54,6 +56,23 @@ std::vector<int> reserve_loop_cpu(int cpu);
 
 /// The CPUs helper threads are allowed on (all of the process's but the reserved one).
 std::vector<int> helper_cpus();
+
+/// The CPUs the process could run on as it was started (its affinity: taskset, a cgroup cpuset
+/// and isolcpus leave fewer than the machine has online), in increasing order, never empty.
+std::vector<int> process_cpus();
+
+/// The CPUs the kernel keeps out of the scheduler's balancing (isolcpus=, read from
+/// /sys/devices/system/cpu/isolated), in increasing order; empty when none or unreadable.
+std::vector<int> isolated_cpus();
+
+/// A kernel CPU list ("0-3,5", "" for none, a trailing newline allowed) as its CPUs in
+/// increasing order; nullopt when it is not one.
+std::optional<std::vector<int>> parse_cpu_list(std::string_view text);
+
+/// The CPUs a loop asking for no particular one tries, in order: the isolated CPUs (the ones
+/// set apart for it, outside the process's affinity by design), then the process's own, each
+/// from the last. The first the kernel lets the loop pin itself to is the loop's.
+std::vector<int> loop_cpu_candidates();
 
 struct ThreadInfo {
   pid_t tid = 0;
