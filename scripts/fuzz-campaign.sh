@@ -4,7 +4,7 @@
 # usable, in two lanes (one per core) whose work is about even at this machine's exec/s. The
 # figures (executions, exec/s, coverage, time per target) go into docs/safety.md; any crash input
 # is kept in build-asan/crashes/ for tests/fuzz/crashes/ (see scripts/fuzz.sh).
-#   scripts/fuzz-campaign.sh [RUNS]      (about 2-3 h on 2 idle cores for 10^7, most of it
+#   scripts/fuzz-campaign.sh [RUNS]      (about 3 h on 2 idle cores for 10^7, most of it
 #                                         fuzz_tune_plan and fuzz_config_text; logs:
 #                                         build-asan/<target>.log, build-asan/lane-*.log)
 # A slow input is called a hang only after 120 s: at nice 19 on a busy machine a 0.3 s input has
@@ -19,8 +19,8 @@ lane() {
   FUZZ_NO_BUILD=1 FUZZ_TIMEOUT=120 FUZZ_TARGETS="$1" FUZZ_RUNS="$runs" nice -n 19 scripts/fuzz.sh 0 \
     >"$build/lane-$2.log" 2>&1
 }
-lane "tune specs" a & a=$!
-lane "config dronecan candump" b & b=$!
+lane "tune specs dronecan" a & a=$!
+lane "config candump" b & b=$!
 status=0
 wait "$a" || status=1
 wait "$b" || status=1
