@@ -79,6 +79,7 @@ TEST(Threads, TheLoopTriesTheIsolatedCpusFirstThenTheProcesssFromTheLast) {
   const auto isolated = isolated_cpus();
   const auto own = process_cpus();
   ASSERT_FALSE(order.empty());
+  for (const int c : own) EXPECT_TRUE(contains(online_cpus(), c)) << c << " is not online";
   std::vector<int> expected(isolated.rbegin(), isolated.rend());
   for (auto c = own.rbegin(); c != own.rend(); ++c) {
     if (!contains(isolated, *c)) expected.push_back(*c);

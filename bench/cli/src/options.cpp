@@ -9,7 +9,9 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
+#include "axisbench/platform/threads.hpp"
 #include "axisbench/session/session_checks.hpp"
 
 namespace axisbench::bench::cli {
@@ -58,6 +60,16 @@ const CLI::Validator kInterfaceName(
       return {};
     },
     "IFACE");
+
+const CLI::Validator kOnlineCpu(
+    [](std::string& text) -> std::string {
+      const auto cpus = online_cpus();
+      const long cpu = std::strtol(text.c_str(), nullptr, 10);
+      if (std::find(cpus.begin(), cpus.end(), cpu) != cpus.end()) return {};
+      return fmt::format("CPU {} is not an online CPU of this machine: CPUs {}", text,
+                         fmt::join(cpus, ","));
+    },
+    "CPU");
 
 void add_common_options(CLI::App& app, CommonOptions& o) {
   app.add_option("--config", o.config_file, "TOML config file (defaults: the paper's Table 1 rig)")

@@ -27,6 +27,10 @@ extern const CLI::Validator kDecimalInteger;
 /// A name longer than the kernel's (IFNAMSIZ - 1) is refused here rather than by rtnetlink.
 extern const CLI::Validator kInterfaceName;
 
+/// A --cpu value (after kDecimalInteger): one of the machine's online CPUs (online_cpus()); an
+/// isolated CPU outside the process's affinity is one, on purpose. The error lists them.
+extern const CLI::Validator kOnlineCpu;
+
 /// Options every session command shares: config file, overrides, output folder.
 struct CommonOptions {
   std::string config_file;

@@ -227,6 +227,17 @@ std::vector<int> isolated_cpus() {
   return parse_cpu_list(line).value_or(std::vector<int>{});
 }
 
+std::vector<int> online_cpus() {
+  std::ifstream in("/sys/devices/system/cpu/online");
+  std::string line;
+  std::getline(in, line);
+  if (auto cpus = parse_cpu_list(line); cpus && !cpus->empty()) return *cpus;
+  std::vector<int> cpus;
+  for (long c = 0; c < std::max(1L, sysconf(_SC_NPROCESSORS_ONLN)) && c < CPU_SETSIZE; ++c)
+    cpus.push_back(static_cast<int>(c));
+  return cpus;
+}
+
 std::vector<int> loop_cpu_candidates() {
   std::vector<int> order;
   for (const auto& set : {isolated_cpus(), process_cpus()}) {

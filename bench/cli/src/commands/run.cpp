@@ -1,8 +1,6 @@
 // `axisbench run`: a real-time bench session on the built-in emulator (no --can) or the rig on
 // --can; the report at the end.
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <string>
 
@@ -37,7 +35,7 @@ class RunCommand final : public Command {
                     "CPU for --rt (default: the last one kept apart by isolcpus, else the last the "
                     "process may run on)")
         ->check(kDecimalInteger)
-        ->check(CLI::Range(0, static_cast<int>(std::max(1L, sysconf(_SC_NPROCESSORS_ONLN))) - 1))
+        ->check(kOnlineCpu)
         ->needs(rt);
     run->add_option("--fault", rig_.faults,
                     std::string("Built-in emulator fault (repeatable):\n") +

@@ -65,6 +65,10 @@ std::vector<int> process_cpus();
 /// /sys/devices/system/cpu/isolated), in increasing order; empty when none or unreadable.
 std::vector<int> isolated_cpus();
 
+/// The machine's online CPUs (/sys/devices/system/cpu/online; their numbers may have gaps), in
+/// increasing order; when unreadable, 0 to sysconf(_SC_NPROCESSORS_ONLN) - 1.
+std::vector<int> online_cpus();
+
 /// A kernel CPU list ("0-3,5", "" for none, a trailing newline allowed) as its CPUs in
 /// increasing order; nullopt when it is not one.
 std::optional<std::vector<int>> parse_cpu_list(std::string_view text);
