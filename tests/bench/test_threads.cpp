@@ -107,10 +107,7 @@ TEST(Threads, HelpersNeitherInheritTheLoopsPolicyNorShareItsCpu) {
       return;
     }
     const int cpu = process_cpus().back();
-    cpu_set_t one;
-    CPU_ZERO(&one);
-    CPU_SET(static_cast<unsigned>(cpu), &one);
-    if (sched_setaffinity(0, sizeof one, &one) != 0) {
+    if (!pin_current_thread(cpu)) {
       skipped = std::string("CPU pinning refused: ") + std::strerror(errno);
       stop = true;
       return;
@@ -205,10 +202,7 @@ TEST(Threads, TheRecordMatchesProcForEveryThread) {
     sp.sched_priority = 11;
     if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0) fifo_refused = std::strerror(errno);
     const int cpu = process_cpus().back();
-    cpu_set_t one;
-    CPU_ZERO(&one);
-    CPU_SET(static_cast<unsigned>(cpu), &one);
-    pinned = sched_setaffinity(0, sizeof one, &one) == 0;
+    pinned = pin_current_thread(cpu);
     reserve_loop_cpu(cpu);
     std::atomic<bool> stop{false};
     HelperThread helper("ab-proc-check", [&stop] {
@@ -265,12 +259,7 @@ nlohmann::json run_rt(const std::string& name, std::vector<std::string> extra,
   args.insert(args.end(), extra.begin(), extra.end());
   const pid_t pid = fork();
   if (pid == 0) {
-    if (only_cpu) {
-      cpu_set_t one;
-      CPU_ZERO(&one);
-      CPU_SET(static_cast<unsigned>(*only_cpu), &one);
-      if (sched_setaffinity(0, sizeof one, &one) != 0) _exit(126);
-    }
+    if (only_cpu && !pin_current_thread(*only_cpu)) _exit(126);
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);

@@ -220,22 +220,38 @@ std::optional<std::vector<int>> parse_cpu_list(std::string_view text) {
   return cpus;
 }
 
-std::vector<int> isolated_cpus() {
-  std::ifstream in("/sys/devices/system/cpu/isolated");
+namespace {
+// A CPU list file of sysfs; nullopt when unreadable or not a list.
+std::optional<std::vector<int>> read_cpu_list(const char* path) {
+  std::ifstream in(path);
   std::string line;
-  std::getline(in, line);
-  return parse_cpu_list(line).value_or(std::vector<int>{});
+  if (!std::getline(in, line)) return std::nullopt;
+  return parse_cpu_list(line);
+}
+}  // namespace
+
+std::vector<int> isolated_cpus() {
+  return read_cpu_list("/sys/devices/system/cpu/isolated").value_or(std::vector<int>{});
 }
 
 std::vector<int> online_cpus() {
-  std::ifstream in("/sys/devices/system/cpu/online");
-  std::string line;
-  std::getline(in, line);
-  if (auto cpus = parse_cpu_list(line); cpus && !cpus->empty()) return *cpus;
+  if (auto cpus = read_cpu_list("/sys/devices/system/cpu/online"); cpus && !cpus->empty())
+    return *cpus;
   std::vector<int> cpus;
   for (long c = 0; c < std::max(1L, sysconf(_SC_NPROCESSORS_ONLN)) && c < CPU_SETSIZE; ++c)
     cpus.push_back(static_cast<int>(c));
   return cpus;
+}
+
+bool pin_current_thread(int cpu) {
+  if (cpu < 0 || cpu >= CPU_SETSIZE) {
+    errno = EINVAL;
+    return false;
+  }
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(static_cast<unsigned>(cpu), &one);
+  return sched_setaffinity(0, sizeof one, &one) == 0;
 }
 
 std::vector<int> loop_cpu_candidates() {

@@ -56,10 +56,7 @@ std::vector<std::string> request_realtime(int cpu) {
   std::optional<int> chosen;
   int refusal = 0;
   for (const int c : candidates) {
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    CPU_SET(static_cast<unsigned>(c), &set);
-    if (sched_setaffinity(0, sizeof set, &set) == 0) {
+    if (pin_current_thread(c)) {
       chosen = c;
       break;
     }

@@ -73,6 +73,10 @@ std::vector<int> online_cpus();
 /// increasing order; nullopt when it is not one.
 std::optional<std::vector<int>> parse_cpu_list(std::string_view text);
 
+/// Pins the calling thread to `cpu` alone. False, with errno set, when the kernel refuses (a CPU
+/// offline, or outside the process's cgroup cpuset); the affinity is then unchanged.
+bool pin_current_thread(int cpu);
+
 /// The CPUs a loop asking for no particular one tries, in order: the isolated CPUs (the ones
 /// set apart for it, outside the process's affinity by design), then the process's own, each
 /// from the last. The first the kernel lets the loop pin itself to is the loop's.

@@ -55,8 +55,8 @@ class DiskReserve {
 /// session) still land: `bytes` past the file's end really allocated (fallocate with
 /// FALLOC_FL_KEEP_SIZE: the file's size does not change, appends use the blocks), and what is
 /// left unused given back by release() and the destructor (a truncate to the file's size frees
-/// the blocks past it on tmpfs, ext4 and xfs). Best effort, as DiskReserve: reserved() is false
-/// when the file system cannot set space aside, and nothing else changes. Call release() only
+/// the blocks past it on tmpfs, ext4 and xfs). Best effort, as DiskReserve: when the file system
+/// cannot set space aside, nothing changes. Call release() only
 /// once nothing writes the file any more.
 class AppendReserve {
  public:
@@ -67,7 +67,6 @@ class AppendReserve {
 
   /// Gives back the unused space (idempotent).
   void release();
-  bool reserved() const { return reserved_; }
 
  private:
   int fd_ = -1;
